@@ -1,0 +1,65 @@
+"""``prosthesis-sym show`` and ``prosthesis-sym linearize``: inspect the derived leg."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+__all__ = ["register"]
+
+
+def _add_model_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
+    parser.add_argument("--segments", type=int, default=None, metavar="N",
+                        help="number of leg segments (2 = thigh and shank, the paper; 3 adds a foot)")
+
+
+def register(sub) -> None:
+    show = sub.add_parser("show", help="print the derived equations of the leg or its linearization")
+    show.add_argument("what", choices=("leg", "linear"))
+    show.add_argument("--format", choices=("pretty", "latex", "markdown"), default="pretty")
+    show.add_argument("--inputs", choices=("knee", "all"), default="knee",
+                      help="columns of B: the knee torque tau2 (the paper) or all torques")
+    _add_model_options(show)
+    show.set_defaults(func=run_show)
+
+    lin = sub.add_parser("linearize", help="print the linear model about the hanging equilibrium")
+    lin.add_argument("--json", action="store_true", help="machine-readable JSON (the default output)")
+    lin.add_argument("--inputs", choices=("knee", "all"), default="knee")
+    _add_model_options(lin)
+    lin.set_defaults(func=run_linearize)
+
+
+def _load(args):
+    from ..parameters import load_parameters
+    from ..symbolic.leg import derive_leg
+
+    params = load_parameters(args.params, segments=args.segments)
+    return derive_leg(params.leg.segments), params.leg
+
+
+def run_show(args) -> int:
+    from ..codegen.equations import leg_sections, linear_sections, render
+
+    model, leg = _load(args)
+    if args.what == "leg":
+        sections = leg_sections(model)
+        title = f"Leg of {model.segments} segments"
+    else:
+        sections = linear_sections(model, leg, inputs=args.inputs)
+        title = f"Linear model of the leg ({model.segments} segments)"
+    sys.stdout.write(render(sections, args.format, title=title))
+    return 0
+
+
+def run_linearize(args) -> int:
+    from ..symbolic.linearize import linearize
+
+    model, leg = _load(args)
+    lin = linearize(model, leg, inputs=args.inputs)
+    data = lin.to_json_dict()
+    data["parameters"] = {"name": leg.name, **leg.as_dict()}
+    json.dump(data, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+    return 0

@@ -1,0 +1,132 @@
+"""Derived equations as readable documents: terminal (pretty), LaTeX and Markdown.
+
+A document is a list of :class:`Section`; each holds named equations
+``lhs = rhs``. The same sections feed ``prosthesis-sym show`` and
+``generated/equations.md`` / ``equations.tex``, so what a user inspects on the
+command line is what the generated code was built from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from ..errors import InputError
+from ..parameters import LegParams
+from ..symbolic.leg import LegModel
+from ..symbolic.linearize import linearize, symbolic_linearization
+
+__all__ = ["Equation", "Section", "render", "leg_sections", "linear_sections", "FORMATS"]
+
+FORMATS = ("pretty", "latex", "markdown")
+
+
+@dataclass(frozen=True)
+class Equation:
+    """``lhs = rhs``; ``lhs`` is LaTeX-ready text or a SymPy expression."""
+
+    lhs: str | sp.Basic
+    rhs: sp.Basic | str
+
+
+@dataclass(frozen=True)
+class Section:
+    title: str
+    equations: tuple[Equation, ...]
+    note: str = ""
+
+
+def _latex(obj) -> str:
+    return obj if isinstance(obj, str) else sp.latex(obj)
+
+
+def _pretty(obj) -> str:
+    return obj if isinstance(obj, str) else sp.pretty(obj, use_unicode=True, wrap_line=False)
+
+
+def render(sections: list[Section], fmt: str = "pretty", title: str | None = None) -> str:
+    """Render sections as ``pretty`` (terminal), ``latex`` (a standalone body) or ``markdown``."""
+    if fmt not in FORMATS:
+        raise InputError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    out: list[str] = []
+    if fmt == "pretty":
+        if title:
+            out += [title, "=" * len(title), ""]
+        for sec in sections:
+            out += [sec.title, "-" * len(sec.title)]
+            if sec.note:
+                out += [sec.note]
+            for eq in sec.equations:
+                rhs = _pretty(eq.rhs)
+                lhs = eq.lhs if isinstance(eq.lhs, str) else _pretty(eq.lhs)
+                lines = rhs.splitlines() or [""]
+                mid = len(lines) // 2
+                pad = " " * (len(lhs) + 3)
+                out += [(f"{lhs} = " if i == mid else pad) + line for i, line in enumerate(lines)]
+                out.append("")
+        return "\n".join(out).rstrip() + "\n"
+    if fmt == "latex":
+        if title:
+            out += [f"\\section*{{{title}}}", ""]
+        for sec in sections:
+            out += [f"\\subsection*{{{sec.title}}}"]
+            if sec.note:
+                out += [sec.note, ""]
+            for eq in sec.equations:
+                out += ["\\begin{equation*}", f"{_latex(eq.lhs)} = {_latex(eq.rhs)}", "\\end{equation*}"]
+            out.append("")
+        return "\n".join(out).rstrip() + "\n"
+    if title:
+        out += [f"# {title}", ""]
+    for sec in sections:
+        out += [f"## {sec.title}", ""]
+        if sec.note:
+            out += [sec.note, ""]
+        for eq in sec.equations:
+            out += ["$$", f"{_latex(eq.lhs)} = {_latex(eq.rhs)}", "$$", ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def leg_sections(model: LegModel) -> list[Section]:
+    """Energies, Lagrangian, Euler-Lagrange equations, M and F of the leg."""
+    s = model.symbols
+    n = model.segments
+    qdd = sp.Matrix(s.qdd)
+    energies = Section("Energies", (
+        Equation("T", model.kinetic_energy),
+        Equation("V", model.potential_energy),
+        Equation("D", model.dissipation),
+        Equation("L = T - V", model.lagrangian),
+    ), note=(f"Leg of {n} segments; absolute angles theta_i from the downward vertical [rad], "
+             "rates omega_i [rad/s], accelerations alpha_i [rad/s^2]."))
+    el = Section("Euler-Lagrange equations", tuple(
+        Equation(sp.Symbol(f"tau{j + 1}"), sp.expand(model.equations[j] + s.tau[j])) for j in range(n)),
+        note="d/dt dL/d(omega) - dL/d(theta) + dD/d(omega) = tau.")
+    mf = Section("Mass matrix and forcing", (
+        Equation("M(q)", model.mass_matrix),
+        Equation("F(q, \\dot q, \\tau)", model.forcing),
+    ), note="M(q) qdd = F(q, qd, tau); the generated functions solve this system, M is never inverted "
+            "symbolically.")
+    del qdd
+    return [energies, el, mf]
+
+
+def linear_sections(model: LegModel, params: LegParams, inputs: str = "knee") -> list[Section]:
+    """Symbolic and numeric A, B at the hanging equilibrium."""
+    a_sym, b_sym = symbolic_linearization(model)
+    lin = linearize(model, params, inputs=inputs)
+    cols = [model.input_names.index(name) for name in lin.input]
+    b_sym = b_sym[:, cols]
+
+    def numeric(arr) -> sp.Matrix:
+        return sp.Matrix(arr).applyfunc(lambda v: sp.Float(round(float(v), 4), 8))
+
+    return [
+        Section("Linearization (symbolic)", (
+            Equation("A", a_sym), Equation("B", b_sym)),
+            note=f"x = ({', '.join(lin.state)}), u = ({', '.join(lin.input)}), about x = 0, u = 0."),
+        Section(f"Linearization (numeric, parameters: {params.name})", (
+            Equation("A", numeric(lin.A)), Equation("B", numeric(lin.B)),
+            Equation("C", sp.Matrix(lin.C.astype(int))), Equation("D", sp.Matrix(lin.D.astype(int))))),
+    ]

@@ -1,0 +1,532 @@
+"""Physical parameters: frozen dataclasses, named presets, subject scaling and TOML files.
+
+One place for defaults. Every numeric parameter the toolkit uses is defined
+here, with its unit; models read them through :meth:`LegParams.vector` and
+:meth:`DamperParams.vector`, whose order is the public parameter order of the
+generated functions (see ``generated/manifest.json``).
+
+A parameter file is TOML with up to three tables::
+
+    [leg]
+    preset = "paper"        # or "winter" (scaled from height and body_mass)
+    segments = 2            # 2 = thigh + shank (the paper), 3 adds a foot
+    height = 1.77           # [m], only with preset = "winter"
+    body_mass = 80.0        # [kg], only with preset = "winter"
+    m2 = 3.9                # any symbol of MODEL.md overrides the preset
+
+    [damper]
+    preset = "paper"        # or "spencer1997"
+    v_max = 2.25
+
+    [knee]
+    moment_arm = 0.03       # [m]
+
+Keys missing from the file are taken from the preset; unknown keys, tables or
+non-physical values raise :class:`~prosthesis_sym.errors.ParameterError` with a
+message naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import ParameterError
+
+__all__ = [
+    "LegParams",
+    "DamperParams",
+    "KneeMount",
+    "ParameterSet",
+    "WINTER_SEGMENTS",
+    "GRAVITY",
+    "leg_preset",
+    "damper_preset",
+    "scaled_leg",
+    "load_parameters",
+    "parameters_from_mapping",
+    "LEG_PRESETS",
+    "DAMPER_PRESETS",
+]
+
+GRAVITY = 9.81
+"""Standard gravity used by every preset [m/s^2]."""
+
+
+@dataclass(frozen=True)
+class WinterSegment:
+    """One row of Winter's anthropometric segment table (GAIT.md).
+
+    Attributes
+    ----------
+    mass_fraction : float [-]
+        Segment mass / body mass.
+    length_fraction : float [-]
+        Segment length / body height.
+    com_fraction : float [-]
+        Distance of the CoM from the proximal joint / segment length.
+    gyration_fraction : float [-]
+        Radius of gyration about the CoM / segment length.
+    """
+
+    mass_fraction: float
+    length_fraction: float
+    com_fraction: float
+    gyration_fraction: float
+
+
+WINTER_SEGMENTS: tuple[WinterSegment, ...] = (
+    WinterSegment(0.100, 0.245, 0.433, 0.323),   # thigh
+    WinterSegment(0.0465, 0.246, 0.433, 0.302),  # shank (leg)
+    WinterSegment(0.0145, 0.152, 0.50, 0.475),   # foot (length along the foot)
+)
+"""Winter's table, proximal to distal, as GAIT.md gives it."""
+
+
+def _check_finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{name} must be finite, got {value}")
+    return value
+
+
+def _check_positive(name: str, value: Any) -> float:
+    value = _check_finite(name, value)
+    if value <= 0.0:
+        raise ParameterError(f"{name} must be positive, got {value}")
+    return value
+
+
+def _check_nonnegative(name: str, value: Any) -> float:
+    value = _check_finite(name, value)
+    if value < 0.0:
+        raise ParameterError(f"{name} must be non-negative, got {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class LegParams:
+    """Parameters of a planar serial chain of N segments hanging from the hip.
+
+    Segment 1 is the thigh, 2 the shank, 3 the foot. Angles are absolute, from
+    the downward vertical (MODEL.md section 1).
+
+    Attributes
+    ----------
+    m : tuple of float [kg]
+        Segment masses m1..mN (point masses at the CoMs).
+    l : tuple of float [m]
+        Lengths l1..l(N-1) of the segments that carry another one (joint to
+        joint). The last segment's length does not enter the dynamics.
+    r : tuple of float [m]
+        Distances r1..rN from each segment's proximal joint to its CoM.
+    inertia : tuple of float [kg m^2]
+        Moments of inertia I1..IN about each CoM (0 in the paper).
+    beta : tuple of float [N m s/rad] (= kg m^2/s)
+        Viscous friction on the absolute angular rates, beta1..betaN.
+    g : float [m/s^2]
+        Gravity.
+    name : str
+        Where the set came from (for reports).
+    """
+
+    m: tuple[float, ...]
+    l: tuple[float, ...]
+    r: tuple[float, ...]
+    inertia: tuple[float, ...]
+    beta: tuple[float, ...]
+    g: float = GRAVITY
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        n = len(self.m)
+        if n < 1:
+            raise ParameterError("the leg needs at least one segment, got 0")
+        for field, expected in (("l", n - 1), ("r", n), ("inertia", n), ("beta", n)):
+            got = len(getattr(self, field))
+            if got != expected:
+                raise ParameterError(
+                    f"{field} must have {expected} entries for {n} segments, got {got}")
+        for i, value in enumerate(self.m, 1):
+            _check_positive(f"m{i}", value)
+        for i, value in enumerate(self.l, 1):
+            _check_positive(f"l{i}", value)
+        for i, value in enumerate(self.r, 1):
+            _check_positive(f"r{i}", value)
+        for i, value in enumerate(self.inertia, 1):
+            _check_nonnegative(f"I{i}", value)
+        for i, value in enumerate(self.beta, 1):
+            _check_nonnegative(f"beta{i}", value)
+        _check_positive("g", self.g)
+        for i, (r_i, l_i) in enumerate(zip(self.r, self.l), 1):
+            if r_i > l_i:
+                raise ParameterError(
+                    f"r{i} = {r_i} m lies beyond its segment: the CoM must satisfy r{i} <= l{i} = {l_i} m")
+
+    @property
+    def segments(self) -> int:
+        """Number of segments N."""
+        return len(self.m)
+
+    @staticmethod
+    def names(segments: int) -> tuple[str, ...]:
+        """Parameter names in the public order of the generated functions.
+
+        ``(m1..mN, l1..l(N-1), r1..rN, I1..IN, beta1..betaN, g)``.
+
+        >>> LegParams.names(2)
+        ('m1', 'm2', 'l1', 'r1', 'r2', 'I1', 'I2', 'beta1', 'beta2', 'g')
+        """
+        n = segments
+        return (tuple(f"m{i}" for i in range(1, n + 1))
+                + tuple(f"l{i}" for i in range(1, n))
+                + tuple(f"r{i}" for i in range(1, n + 1))
+                + tuple(f"I{i}" for i in range(1, n + 1))
+                + tuple(f"beta{i}" for i in range(1, n + 1))
+                + ("g",))
+
+    def vector(self) -> tuple[float, ...]:
+        """Values in the order of :meth:`names`."""
+        return tuple(float(v) for v in (*self.m, *self.l, *self.r, *self.inertia, *self.beta, self.g))
+
+    def as_dict(self) -> dict[str, float]:
+        """Values keyed by the symbols of MODEL.md (the parameter-file keys)."""
+        return dict(zip(self.names(self.segments), self.vector()))
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, float], segments: int, name: str = "custom") -> "LegParams":
+        """Build from a complete mapping keyed as :meth:`names`."""
+        missing = [k for k in cls.names(segments) if k not in values]
+        if missing:
+            raise ParameterError(f"missing leg parameters: {', '.join(missing)}")
+        n = segments
+        return cls(
+            m=tuple(values[f"m{i}"] for i in range(1, n + 1)),
+            l=tuple(values[f"l{i}"] for i in range(1, n)),
+            r=tuple(values[f"r{i}"] for i in range(1, n + 1)),
+            inertia=tuple(values[f"I{i}"] for i in range(1, n + 1)),
+            beta=tuple(values[f"beta{i}"] for i in range(1, n + 1)),
+            g=values["g"],
+            name=name,
+        )
+
+
+# The paper's friction coefficients have no anthropometric source; extra
+# segments beyond the paper's two get the knee's value as a neutral choice.
+_PAPER_BETA = (2.288, 0.175)
+
+
+def scaled_leg(height: float, body_mass: float, segments: int = 2,
+               with_inertia: bool = False, name: str | None = None) -> LegParams:
+    """Leg parameters scaled from body height and mass with Winter's table.
+
+    Parameters
+    ----------
+    height : float [m]
+        Body height.
+    body_mass : float [kg]
+        Body mass.
+    segments : int
+        2 (thigh, shank) or 3 (thigh, shank, foot).
+    with_inertia : bool
+        If True, each segment gets ``I = m (k L)^2`` from Winter's radius of
+        gyration k; the default False keeps the paper's point masses, so that a
+        scaled subject is directly comparable with the ``paper`` preset.
+
+    Returns
+    -------
+    LegParams
+        Friction coefficients are the paper's (they do not scale with Winter's
+        table); a foot's friction is the knee's.
+
+    >>> leg = scaled_leg(1.77, 80.0)
+    >>> round(leg.m[0], 3), round(leg.r[0], 4)
+    (8.0, 0.1878)
+    """
+    height = _check_positive("height", height)
+    body_mass = _check_positive("body_mass", body_mass)
+    if segments not in (1, 2, 3):
+        raise ParameterError(f"Winter scaling covers 1 to 3 segments (thigh, shank, foot), got {segments}")
+    rows = WINTER_SEGMENTS[:segments]
+    lengths = [row.length_fraction * height for row in rows]
+    masses = [row.mass_fraction * body_mass for row in rows]
+    inertia = [m * (row.gyration_fraction * length) ** 2 if with_inertia else 0.0
+               for m, row, length in zip(masses, rows, lengths)]
+    beta = [_PAPER_BETA[min(i, 1)] for i in range(segments)]
+    return LegParams(
+        m=tuple(masses),
+        l=tuple(lengths[:-1]),
+        r=tuple(row.com_fraction * length for row, length in zip(rows, lengths)),
+        inertia=tuple(inertia),
+        beta=tuple(beta),
+        g=GRAVITY,
+        name=name or f"winter(height={height:g} m, body_mass={body_mass:g} kg)",
+    )
+
+
+def _paper_leg(segments: int) -> LegParams:
+    """The paper's subject (1.77 m, 80 kg), MODEL.md section 1.
+
+    For 3 segments a foot is added from Winter's table for the same subject,
+    hanging from the ankle at the end of a shank of length r2 / 0.433 (the
+    shank length the paper's r2 implies, GAIT.md).
+    """
+    if segments == 2:
+        return LegParams(m=(8.0, 3.72), l=(0.45,), r=(0.195, 0.165), inertia=(0.0, 0.0),
+                         beta=_PAPER_BETA, g=GRAVITY, name="paper")
+    if segments == 3:
+        foot = WINTER_SEGMENTS[2]
+        shank_length = 0.165 / WINTER_SEGMENTS[1].com_fraction
+        return LegParams(m=(8.0, 3.72, foot.mass_fraction * 80.0), l=(0.45, shank_length),
+                         r=(0.195, 0.165, foot.com_fraction * foot.length_fraction * 1.77),
+                         inertia=(0.0, 0.0, 0.0), beta=(*_PAPER_BETA, _PAPER_BETA[1]),
+                         g=GRAVITY, name="paper+foot")
+    raise ParameterError(f"the paper preset has 2 or 3 segments (with a foot), got {segments}")
+
+
+LEG_PRESETS = ("paper", "winter")
+
+
+def leg_preset(name: str = "paper", segments: int = 2, height: float = 1.77,
+               body_mass: float = 80.0) -> LegParams:
+    """A named leg parameter set: ``paper`` (default) or ``winter`` (scaled)."""
+    _check_segments(segments)
+    if name == "paper":
+        return _paper_leg(segments)
+    if name == "winter":
+        return scaled_leg(height, body_mass, segments)
+    raise ParameterError(f"unknown leg preset {name!r}; choose one of {', '.join(LEG_PRESETS)}")
+
+
+def _check_segments(segments: Any) -> int:
+    if isinstance(segments, bool) or not isinstance(segments, int):
+        raise ParameterError(f"segments must be an integer, got {segments!r}")
+    if segments < 1:
+        raise ParameterError(f"segments must be at least 1, got {segments}")
+    return segments
+
+
+@dataclass(frozen=True)
+class DamperParams:
+    """Modified Bouc-Wen MR damper (Spencer et al. 1997), MODEL.md section 2, SI units.
+
+    Attributes
+    ----------
+    c0a : float [N s/m]      viscous damping at large velocity, at 0 V
+    c0b : float [N s/(m V)]  its growth with the filtered voltage u
+    c1a : float [N s/m]      viscous damping at low velocity, at 0 V
+    c1b : float [N s/(m V)]  its growth with u
+    alpha_a : float [N/m]    hysteretic stiffness at 0 V
+    alpha_b : float [N/(m V)]  its growth with u
+    k0 : float [N/m]         stiffness at large velocity
+    k1 : float [N/m]         accumulator stiffness
+    x0 : float [m]           accumulator spring's initial displacement
+    gamma : float [1/m^2]    hysteresis shape
+    beta : float [1/m^2]     hysteresis shape
+    A : float [-]            hysteresis scale
+    n : float [-]            hysteresis exponent
+    eta : float [1/s]        rate of the first-order coil filter
+    v_max : float [V]        largest allowed coil voltage
+    name : str
+    """
+
+    c0a: float
+    c0b: float
+    c1a: float
+    c1b: float
+    alpha_a: float
+    alpha_b: float
+    k0: float
+    k1: float
+    x0: float
+    gamma: float
+    beta: float
+    A: float
+    n: float
+    eta: float
+    v_max: float = 2.25
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        for key in ("c0a", "c1a", "k0", "A", "eta", "v_max"):
+            _check_positive(key, getattr(self, key))
+        for key in ("c0b", "c1b", "alpha_a", "alpha_b", "k1", "gamma"):
+            _check_nonnegative(key, getattr(self, key))
+        _check_finite("x0", self.x0)
+        _check_finite("beta", self.beta)
+        n = _check_finite("n", self.n)
+        if n < 1.0:
+            raise ParameterError(f"n must be at least 1 (the model's exponent), got {n}")
+        if self.gamma < abs(self.beta):
+            raise ParameterError(
+                f"gamma = {self.gamma} < |beta| = {abs(self.beta)}: the hysteresis would not be dissipative")
+
+    @staticmethod
+    def names() -> tuple[str, ...]:
+        """Parameter names in the public order of the generated damper functions (v_max excluded)."""
+        return ("c0a", "c0b", "c1a", "c1b", "alpha_a", "alpha_b", "k0", "k1", "x0",
+                "gamma", "beta", "A", "n", "eta")
+
+    def vector(self) -> tuple[float, ...]:
+        """Values in the order of :meth:`names`."""
+        return tuple(float(getattr(self, k)) for k in self.names())
+
+    def as_dict(self) -> dict[str, float]:
+        """Values keyed as the parameter file, ``v_max`` included."""
+        values = dict(zip(self.names(), self.vector()))
+        values["v_max"] = float(self.v_max)
+        return values
+
+    def check_voltage(self, v: float) -> float:
+        """Return ``v`` [V] if it lies in [0, v_max], else raise ParameterError."""
+        v = _check_finite("voltage", v)
+        if not 0.0 <= v <= self.v_max:
+            raise ParameterError(f"voltage {v} V is outside [0, {self.v_max}] V of damper set {self.name!r}")
+        return v
+
+
+DAMPER_PRESETS = ("paper", "spencer1997")
+
+_PAPER_DAMPER = dict(c0a=2.71e3, c0b=3.50e2, c1a=2.83e4, c1b=2.95e2, alpha_a=1.40e4,
+                     alpha_b=6.95e4, k0=4.69e3, k1=500.0, x0=0.143, gamma=3.63e6,
+                     beta=3.63e6, A=301.0, n=2.0, eta=190.0, v_max=2.25)
+
+
+def damper_preset(name: str = "paper") -> DamperParams:
+    """A named damper set.
+
+    ``paper``: the paper's Table 1 (default). ``spencer1997``: the same with
+    c0a = 2.10e3 N s/m, the value commonly quoted from Spencer et al. (1997).
+    """
+    if name == "paper":
+        return DamperParams(**_PAPER_DAMPER, name="paper")
+    if name == "spencer1997":
+        return DamperParams(**{**_PAPER_DAMPER, "c0a": 2.10e3}, name="spencer1997")
+    raise ParameterError(f"unknown damper preset {name!r}; choose one of {', '.join(DAMPER_PRESETS)}")
+
+
+@dataclass(frozen=True)
+class KneeMount:
+    """How the linear MR damper is mounted across the knee (MODEL.md section 5).
+
+    Attributes
+    ----------
+    moment_arm : float [m]
+        Lever arm of the piston about the knee: piston displacement
+        x = x_mid + moment_arm * (theta2 - theta1).
+        Default 0.01 m: at 0 V the damper's viscous coefficient c0a ~ 2.7e3 N s/m
+        gives a passive knee damping of c0a a^2 ~ 0.27 N m s/rad, about a knee
+        rate of 5 rad/s in swing gives ~1.4 N m, within the few N m of
+        swing-phase braking that GAIT.md quotes, while Vmax can still raise
+        the braking to the few-N-m level; a 3 cm arm would already over-damp
+        the swing at 0 V (9x the torque).
+    x_mid : float [m]
+        Piston displacement with the knee straight (theta2 = theta1).
+    """
+
+    moment_arm: float = 0.01
+    x_mid: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_positive("moment_arm", self.moment_arm)
+        _check_finite("x_mid", self.x_mid)
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """Everything a model needs: the leg, the damper and its mounting at the knee."""
+
+    leg: LegParams
+    damper: DamperParams
+    knee: KneeMount = KneeMount()
+    source: str = "defaults"
+
+
+_LEG_META = ("preset", "segments", "height", "body_mass")
+
+
+def parameters_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> ParameterSet:
+    """Build a :class:`ParameterSet` from a parsed parameter file (see module docstring)."""
+    unknown_tables = sorted(set(data) - {"leg", "damper", "knee"})
+    if unknown_tables:
+        raise ParameterError(f"{source}: unknown table(s) {', '.join(unknown_tables)}; "
+                             "allowed: [leg], [damper], [knee]")
+    for table in ("leg", "damper", "knee"):
+        if table in data and not isinstance(data[table], Mapping):
+            raise ParameterError(f"{source}: {table} must be a table")
+    leg_data = dict(data.get("leg", {}))
+    preset = leg_data.pop("preset", "paper")
+    segments = _check_segments(leg_data.pop("segments", 2))
+    height = leg_data.pop("height", 1.77)
+    body_mass = leg_data.pop("body_mass", 80.0)
+    if preset != "winter" and ("height" in data.get("leg", {}) or "body_mass" in data.get("leg", {})):
+        raise ParameterError(f"{source}: [leg] height and body_mass only apply with preset = \"winter\"")
+    base = leg_preset(preset, segments, height, body_mass)
+    allowed = set(LegParams.names(segments))
+    unknown = sorted(set(leg_data) - allowed)
+    if unknown:
+        raise ParameterError(f"{source}: unknown key(s) in [leg]: {', '.join(unknown)}; "
+                             f"allowed: {', '.join((*_LEG_META, *LegParams.names(segments)))}")
+    leg_values = {**base.as_dict(), **leg_data}
+    leg = LegParams.from_dict(leg_values, segments, name=f"{base.name} + {source}" if leg_data else base.name)
+
+    damper_data = dict(data.get("damper", {}))
+    damper_base = damper_preset(damper_data.pop("preset", "paper"))
+    allowed = set(DamperParams.names()) | {"v_max"}
+    unknown = sorted(set(damper_data) - allowed)
+    if unknown:
+        raise ParameterError(f"{source}: unknown key(s) in [damper]: {', '.join(unknown)}; "
+                             f"allowed: preset, {', '.join(sorted(allowed))}")
+    damper = dataclasses.replace(damper_base, **damper_data,
+                                 name=f"{damper_base.name} + {source}" if damper_data else damper_base.name)
+
+    knee_data = dict(data.get("knee", {}))
+    allowed = {f.name for f in dataclasses.fields(KneeMount)}
+    unknown = sorted(set(knee_data) - allowed)
+    if unknown:
+        raise ParameterError(f"{source}: unknown key(s) in [knee]: {', '.join(unknown)}; "
+                             f"allowed: {', '.join(sorted(allowed))}")
+    knee = KneeMount(**knee_data)
+    return ParameterSet(leg=leg, damper=damper, knee=knee, source=source)
+
+
+def load_parameters(path: str | Path | None = None, segments: int | None = None) -> ParameterSet:
+    """Load a parameter file, or the defaults (``paper`` leg and damper) when ``path`` is None.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        TOML file (see the module docstring).
+    segments : int, optional
+        Number of leg segments; overrides the file's ``segments`` key if given.
+
+    Raises
+    ------
+    ParameterError
+        Missing or unreadable file, invalid TOML, unknown key, non-physical value.
+    """
+    if path is None:
+        data: dict[str, Any] = {}
+        source = "defaults"
+    else:
+        path = Path(path)
+        source = str(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ParameterError(f"parameter file not found: {path}") from None
+        except OSError as exc:
+            raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"{path}: invalid TOML: {exc}") from None
+    if segments is not None:
+        data = {**data, "leg": {**data.get("leg", {}), "segments": _check_segments(segments)}}
+    return parameters_from_mapping(data, source)
