@@ -130,3 +130,17 @@ def linear_sections(model: LegModel, params: LegParams, inputs: str = "knee") ->
             Equation("A", numeric(lin.A)), Equation("B", numeric(lin.B)),
             Equation("C", sp.Matrix(lin.C.astype(int))), Equation("D", sp.Matrix(lin.D.astype(int))))),
     ]
+
+
+def damper_sections() -> list[Section]:
+    """The modified Bouc-Wen damper: ODEs, force, stored energy."""
+    from ..symbolic.damper import derive_damper
+
+    model = derive_damper()
+    names = ("\\dot y", "\\dot z", "\\dot u")
+    return [Section("MR damper (modified Bouc-Wen)", (
+        *(Equation(lhs, model.state_derivative[i]) for i, lhs in enumerate(names)),
+        Equation("F", model.force),
+        Equation("S", model.stored_energy),
+    ), note="States y [m], z [m], u [V]; piston displacement x [m] and rate [m/s]; commanded voltage v [V]. "
+            "S is the energy stored in the springs and the hysteretic element (MODEL.md section 5).")]

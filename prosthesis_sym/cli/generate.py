@@ -1,0 +1,21 @@
+"""``prosthesis-sym generate``: emit generated/ (see :mod:`prosthesis_sym.codegen.generate`)."""
+
+from __future__ import annotations
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    gen = sub.add_parser("generate", help="generate CasADi functions, C sources and equations into generated/")
+    gen.add_argument("--out", metavar="DIR", default=None, help="output folder (default: generated/)")
+    gen.add_argument("--force", action="store_true", help="regenerate even if the input hash is unchanged")
+    gen.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..codegen.generate import generate
+
+    result = generate(args.out, force=args.force)
+    state = "up to date, skipped" if result.skipped else f"wrote {len(result.files)} files"
+    print(f"{result.output_dir}: {state} (input hash {result.input_hash[:12]})")
+    return 0

@@ -1,0 +1,1 @@
+"""Numerical runtime: loading generated functions, integrators and simulations."""
