@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
-.PHONY: all install generate design figures test clean
+.PHONY: all install generate design figures test bench clean
 
 all: generate design figures
 
@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 generate: $(STAMP)
-	@echo "generate: not yet implemented (issue 4)"
+	$(VENV)/bin/prosthesis-sym generate $(if $(FORCE),--force,)
 
 design: $(STAMP)
 	@echo "design: not yet implemented (issue 5)"
@@ -31,6 +31,14 @@ figures: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+BENCH_STAMP := $(VENV)/.installed-bench
+$(BENCH_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,bench]'
+	touch $@
+
+bench: $(BENCH_STAMP) generate
+	$(PY) benchmarks/run.py
 
 clean:
 	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info
