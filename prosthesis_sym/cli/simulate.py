@@ -1,0 +1,89 @@
+"""``prosthesis-sym simulate leg``: the free response of the paper's Figures 2 and 3."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+
+__all__ = ["register"]
+
+
+def _finite(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(text)
+    return value
+
+
+def register(sub) -> None:
+    sim = sub.add_parser("simulate", help="simulate the leg (free response)")
+    what = sim.add_subparsers(dest="what", required=True, parser_class=type(sim))
+    leg = what.add_parser("leg", help="free response from an initial angle (paper, Figures 2 and 3)")
+    leg.add_argument("--theta1", type=_finite, default=0.349, help="initial thigh angle [rad] (default 0.349)")
+    leg.add_argument("--theta2", type=_finite, default=0.0, help="initial shank angle [rad] (default 0)")
+    leg.add_argument("--duration", type=_finite, default=10.0, help="simulated time [s] (default 10)")
+    leg.add_argument("--dt", type=_finite, default=0.01, help="output sample step [s] (default 0.01)")
+    leg.add_argument("--integrator", choices=("cvodes", "rk4"), default="cvodes",
+                     help="CasADi CVODES (rtol 1e-10) or the generated fixed-step RK4 (1 ms)")
+    leg.add_argument("--params", metavar="FILE", help="TOML parameter file")
+    leg.add_argument("--json", action="store_true", help="print the time series as JSON")
+    leg.add_argument("--plot", metavar="DIR", help="write leg_hip_angle.png and leg_knee_angle.png to DIR")
+    leg.set_defaults(func=run_leg)
+
+
+def run_leg(args) -> int:
+    from ..parameters import load_parameters
+    from ..runtime.leg import simulate_free, simulate_rk4
+
+    leg = load_parameters(args.params).leg
+    if args.duration <= 0:
+        raise InputError(f"--duration must be positive, got {args.duration}")
+    if not 0 < args.dt <= args.duration:
+        raise InputError(f"--dt must be in (0, duration], got {args.dt}")
+    x0 = [args.theta1, 0.0, args.theta2, 0.0]
+    if args.integrator == "cvodes":
+        result = simulate_free(leg, x0, args.duration, args.dt)
+    else:
+        result = simulate_rk4(leg, x0, args.duration, 1e-3)
+        stride = max(1, int(round(args.dt / 1e-3)))
+        from ..runtime.leg import FreeResponse
+        result = FreeResponse(result.time[::stride], result.state[::stride], result.kinetic[::stride],
+                              result.potential[::stride])
+    if args.plot:
+        _plot(result, Path(args.plot), leg.name)
+    if args.json:
+        json.dump({"parameters": leg.name, "integrator": args.integrator,
+                   "time": result.time.tolist(), "theta1": result.theta1.tolist(),
+                   "theta2": result.theta2.tolist(), "omega1": result.state[:, 1].tolist(),
+                   "omega2": result.state[:, 3].tolist(), "kinetic_energy": result.kinetic.tolist(),
+                   "potential_energy": result.potential.tolist()}, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        e0 = result.kinetic[0] + result.potential[0]
+        e1 = result.kinetic[-1] + result.potential[-1]
+        print(f"free response of the leg ({leg.name}), {args.integrator}, {result.time[-1]:g} s")
+        print(f"  theta1: {result.theta1[0]:+.4f} -> {result.theta1[-1]:+.6f} rad, "
+              f"max |theta1| after 0.5 s {abs(result.theta1[result.time >= 0.5]).max():.4f} rad")
+        print(f"  theta2: {result.theta2[0]:+.4f} -> {result.theta2[-1]:+.6f} rad, "
+              f"peak |theta2| {abs(result.theta2).max():.4f} rad")
+        print(f"  T + V: {e0:.4f} -> {e1:.4f} J (dissipated by friction: {e0 - e1:.4f} J)")
+    return 0
+
+
+def _plot(result, out: Path, name: str) -> None:
+    from ..figures import new_figure, save_figure
+
+    for column, label, filename, title in (
+            (0, r"$\theta_1$ [rad]", "leg_hip_angle.png", "Hip (thigh) angle, free response"),
+            (2, r"$\theta_2$ [rad]", "leg_knee_angle.png", "Knee (shank) angle, free response")):
+        fig, ax = new_figure()
+        ax.plot(result.time, result.state[:, column], lw=1.2)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(label)
+        ax.set_title(f"{title} ({name})")
+        ax.grid(True, alpha=0.3)
+        save_figure(fig, out / filename)
