@@ -1,0 +1,185 @@
+"""Desired pole, discrete knee plant and the root-locus conditions (MODEL.md section 4).
+
+The plant is the knee channel tau2 -> theta2 of a :class:`~prosthesis_sym.linear.LinearModel`,
+discretized by a zero-order hold at Ts. A point z is on the root locus of
+``1 + K L(z) = 0`` (K > 0) when
+
+    angle condition      arg L(z) = -180 deg  (mod 360)
+    magnitude condition  K = 1 / |L(z)|
+
+and on the complementary (K < 0) locus when arg L(z) = 0 deg (mod 360).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import cont2discrete, ss2tf
+
+from ..errors import SpecificationError
+from ..linear import LinearModel
+from .specs import DesignSpec
+
+__all__ = [
+    "DesiredPole",
+    "DiscretePlant",
+    "desired_pole",
+    "knee_plant",
+    "wrap_deg",
+    "required_controller_angle_deg",
+    "closed_loop_poles",
+    "closed_loop_dc_gain",
+    "polyval_ratio",
+]
+
+
+@dataclass(frozen=True)
+class DesiredPole:
+    """Dominant closed-loop pole from OV and ts.
+
+    Attributes
+    ----------
+    xi : float [-]
+        Damping ratio, ``-ln(OV/100) / sqrt(pi^2 + ln^2(OV/100))``.
+    wn : float [rad/s]
+        Natural frequency, ``4 / (xi ts)`` (2 % settling of the envelope).
+    wd : float [rad/s]
+        Damped frequency, ``wn sqrt(1 - xi^2)``.
+    radius : float [-]
+        ``|z_d| = exp(-Ts xi wn)``.
+    angle_rad : float [rad]
+        ``arg z_d = Ts wd``.
+    z : complex
+        ``z_d = radius exp(j angle)`` (upper half plane).
+    """
+
+    xi: float
+    wn: float
+    wd: float
+    radius: float
+    angle_rad: float
+    z: complex
+
+    @property
+    def s(self) -> complex:
+        """The matching continuous pole ``-xi wn + j wd`` [1/s]."""
+        return complex(-self.xi * self.wn, self.wd)
+
+
+def desired_pole(spec: DesignSpec) -> DesiredPole:
+    """The desired pole z_d of the specifications.
+
+    >>> p = desired_pole(DesignSpec())
+    >>> round(p.xi, 4), round(p.wn, 4), round(p.radius, 4)
+    (0.5912, 3.3832, 0.8187)
+    """
+    log_ov = math.log(spec.overshoot_pct / 100.0)
+    xi = -log_ov / math.sqrt(math.pi ** 2 + log_ov ** 2)
+    wn = 4.0 / (xi * spec.settling_time_s)
+    wd = wn * math.sqrt(1.0 - xi ** 2)
+    radius = math.exp(-spec.sample_time_s * xi * wn)
+    angle = spec.sample_time_s * wd
+    return DesiredPole(xi, wn, wd, radius, angle, complex(radius * math.cos(angle), radius * math.sin(angle)))
+
+
+def _trim(poly: np.ndarray, rel: float = 1e-12) -> np.ndarray:
+    """Drop leading coefficients that are round-off (e.g. the z^n term of a strictly proper plant)."""
+    poly = np.atleast_1d(np.asarray(poly, float).ravel())
+    scale = np.max(np.abs(poly)) if poly.size else 0.0
+    k = 0
+    while k < poly.size - 1 and abs(poly[k]) <= rel * scale:
+        k += 1
+    return poly[k:]
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """The ZOH-discretized SISO plant ``x[k+1] = A x[k] + B u[k]``, ``y[k] = C x[k] + D u[k]``.
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray
+        Discrete state-space matrices, shapes (n, n), (n, 1), (1, n), (1, 1).
+    Ts : float [s]
+    num, den : ndarray
+        Transfer function in descending powers of z, ``den[0] = 1``.
+    input_name, output_name : str
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Ts: float
+    num: np.ndarray
+    den: np.ndarray
+    input_name: str
+    output_name: str
+
+    def __call__(self, z: complex) -> complex:
+        """Frequency response ``G(z) = C (zI - A)^-1 B + D`` (from the state space, not the polynomials)."""
+        n = self.A.shape[0]
+        return complex((self.C @ np.linalg.solve(z * np.eye(n) - self.A, self.B) + self.D)[0, 0])
+
+    @property
+    def poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A)
+
+    @property
+    def zeros(self) -> np.ndarray:
+        return np.roots(self.num) if self.num.size > 1 else np.zeros(0)
+
+
+def knee_plant(model: LinearModel, sample_time_s: float, input_name: str = "tau2",
+               output_name: str = "theta2") -> DiscretePlant:
+    """ZOH discretization of the channel ``input_name -> output_name``.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Continuous model, e.g. ``prosthesis_sym.runtime.leg.linear_model(leg)``.
+    sample_time_s : float [s]
+    input_name, output_name : str
+        The knee torque and the knee (shank) angle by default.
+    """
+    if not sample_time_s > 0:
+        raise SpecificationError(f"sampling period Ts must be positive, got {sample_time_s}")
+    try:
+        ch = model.channel(input_name, output_name)
+    except KeyError as exc:
+        raise SpecificationError(str(exc.args[0])) from None
+    ad, bd, cd, dd, _ = cont2discrete((ch.A, ch.B, ch.C, ch.D), sample_time_s, method="zoh")
+    num, den = ss2tf(ad, bd, cd, dd)
+    return DiscretePlant(np.asarray(ad), np.asarray(bd), np.asarray(cd), np.asarray(dd), float(sample_time_s),
+                         _trim(num[0]), _trim(den), input_name, output_name)
+
+
+def wrap_deg(angle: float, upper: float = 0.0) -> float:
+    """``angle`` [deg] wrapped into ``(upper - 360, upper]``."""
+    return upper - ((upper - angle) % 360.0)
+
+
+def required_controller_angle_deg(plant: DiscretePlant, z: complex) -> float:
+    """Controller angle from the angle condition ``arg C(z) + arg G(z) = -180 deg``, in (-360, 0] [deg]."""
+    return wrap_deg(-180.0 - math.degrees(np.angle(plant(z))))
+
+
+def polyval_ratio(num, den, z: complex) -> complex:
+    """``num(z) / den(z)`` for polynomials in descending powers."""
+    return complex(np.polyval(num, z) / np.polyval(den, z))
+
+
+def closed_loop_poles(plant: DiscretePlant, num_c, den_c) -> np.ndarray:
+    """Roots of ``den_c den_g + num_c num_g`` (unity negative feedback), largest modulus first."""
+    char = np.polyadd(np.polymul(den_c, plant.den), np.polymul(num_c, plant.num))
+    roots = np.roots(_trim(char))
+    return roots[np.argsort(-np.abs(roots), kind="stable")]
+
+
+def closed_loop_dc_gain(plant: DiscretePlant, num_c, den_c) -> float:
+    """``T(1)`` of ``T = CG / (1 + CG)``, exact for an integrating controller (den_c(1) = 0)."""
+    ng = np.polymul(num_c, plant.num)
+    char = np.polyadd(np.polymul(den_c, plant.den), ng)
+    return float(np.polyval(ng, 1.0) / np.polyval(char, 1.0))

@@ -1,0 +1,124 @@
+"""Design specifications of the digital knee controller and their validation.
+
+One place for the defaults of the design (MODEL.md section 4): overshoot
+OV = 10 %, settling time ts = 2 s, sampling period Ts = 0.1 s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import SpecificationError
+
+__all__ = ["DesignSpec", "MIN_SAMPLES_PER_SETTLING", "SETTLING_BANDS"]
+
+MIN_SAMPLES_PER_SETTLING = 10
+"""Rule for "Ts small against ts": at least this many samples within ts.
+
+The desired pole z_d = exp(-Ts xi wn) turns by Ts wd per sample; with fewer
+than ten samples per settling time the sampled loop no longer resembles the
+continuous second-order model the formulas of MODEL.md section 4 assume
+(the usual rule of thumb is 10 to 20 samples per rise or settling time).
+"""
+
+SETTLING_BANDS = (0.02, 0.05)
+"""Settling bands reported for every response [-, fraction of the final value]."""
+
+
+def _finite(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SpecificationError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise SpecificationError(f"{name} must be finite, got {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """What the closed knee loop must do, and how it is exercised.
+
+    Attributes
+    ----------
+    overshoot_pct : float [%]
+        Largest allowed step overshoot OV, in (0, 100).
+    settling_time_s : float [s]
+        Largest allowed settling time ts, judged in the ``settling_band``.
+    sample_time_s : float [s]
+        Sampling period Ts of the digital controller; ts / Ts must be at least
+        :data:`MIN_SAMPLES_PER_SETTLING`.
+    settling_band : float [-]
+        Band (fraction of the final value) in which ts is judged; 0.02 (2 %),
+        the band that matches ts = 4 / (xi wn).
+    reference_rad : float [rad]
+        Amplitude of the knee-angle step (Figure 7); 1 rad, a unit step.
+    disturbance_Nm : float [N m]
+        Step disturbance added to the knee torque tau2 at the plant input
+        (Figure 8); 5 N m by default, a strong push of the order of the
+        steady torque a unit step needs to hold the shank.
+    disturbance_time_s : float [s]
+        When the disturbance starts; 2.5 s as in Figure 8.
+    horizon_s : float [s]
+        Length of every simulation; must exceed ts and the disturbance time.
+    """
+
+    overshoot_pct: float = 10.0
+    settling_time_s: float = 2.0
+    sample_time_s: float = 0.1
+    settling_band: float = 0.02
+    reference_rad: float = 1.0
+    disturbance_Nm: float = 5.0
+    disturbance_time_s: float = 2.5
+    horizon_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        ov = _finite("overshoot", self.overshoot_pct)
+        if not 0.0 < ov < 100.0:
+            raise SpecificationError(f"overshoot must lie strictly between 0 and 100 %, got {ov:g} %")
+        ts = _finite("settling time", self.settling_time_s)
+        if ts <= 0.0:
+            raise SpecificationError(f"settling time must be positive, got {ts:g} s")
+        dt = _finite("sampling period Ts", self.sample_time_s)
+        if dt <= 0.0:
+            raise SpecificationError(f"sampling period Ts must be positive, got {dt:g} s")
+        if ts / dt < MIN_SAMPLES_PER_SETTLING:
+            raise SpecificationError(
+                f"sampling period Ts = {dt:g} s is not small against the settling time ts = {ts:g} s: "
+                f"need ts/Ts >= {MIN_SAMPLES_PER_SETTLING}, got {ts / dt:.3g}")
+        band = _finite("settling band", self.settling_band)
+        if band not in SETTLING_BANDS:
+            raise SpecificationError(f"settling band must be one of {SETTLING_BANDS}, got {band:g}")
+        ref = _finite("reference", self.reference_rad)
+        if ref == 0.0:
+            raise SpecificationError("reference step must be nonzero")
+        _finite("disturbance", self.disturbance_Nm)
+        td = _finite("disturbance time", self.disturbance_time_s)
+        if td < 0.0:
+            raise SpecificationError(f"disturbance time must be non-negative, got {td:g} s")
+        horizon = _finite("horizon", self.horizon_s)
+        if horizon <= max(ts, td) + dt:
+            raise SpecificationError(
+                f"horizon {horizon:g} s must exceed the settling time and the disturbance time")
+
+    @property
+    def samples(self) -> int:
+        """Number of sampling periods in the horizon."""
+        return int(round(self.horizon_s / self.sample_time_s))
+
+    @property
+    def disturbance_sample(self) -> int:
+        """Index k of the first sample t = k Ts at which the disturbance acts."""
+        return int(math.ceil(self.disturbance_time_s / self.sample_time_s - 1e-9))
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "overshoot_pct": self.overshoot_pct,
+            "settling_time_s": self.settling_time_s,
+            "settling_band": self.settling_band,
+            "sample_time_s": self.sample_time_s,
+            "reference_rad": self.reference_rad,
+            "disturbance_Nm": self.disturbance_Nm,
+            "disturbance_time_s": self.disturbance_time_s,
+            "horizon_s": self.horizon_s,
+        }

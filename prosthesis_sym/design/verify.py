@@ -1,0 +1,170 @@
+"""Closing the knee loop: the linear discrete plant and the nonlinear leg, sampled and held.
+
+Both loops run the same difference equation of the controller, once per
+sampling period Ts: sample ``theta2[k]``, compute ``u[k]`` from the error
+``e[k] = r - theta2[k]``, hold ``u[k] + d[k]`` on the knee torque tau2 until
+``(k + 1) Ts``. The disturbance d is a step at the plant input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, step_metrics
+from .rootlocus import DiscretePlant, closed_loop_dc_gain, closed_loop_poles
+from .specs import DesignSpec
+
+__all__ = ["DifferenceEquation", "LoopResponse", "Stepper", "simulate_linear", "simulate_nonlinear",
+           "LoopMetrics", "assess_linear", "assess_nonlinear"]
+
+
+class DifferenceEquation:
+    """``u[k] = (sum_i b_i e[k-i] - sum_{i>=1} a_i u[k-i]) / a_0`` for ``C(z) = num/den``."""
+
+    def __init__(self, num, den):
+        num = np.asarray(num, float)
+        den = np.asarray(den, float)
+        if len(num) > len(den):
+            raise ValueError("controller must be proper")
+        self.b = np.concatenate([np.zeros(len(den) - len(num)), num]) / den[0]
+        self.a = den / den[0]
+        self.e = np.zeros(len(self.a))
+        self.u = np.zeros(len(self.a))
+
+    def update(self, error: float) -> float:
+        self.e = np.roll(self.e, 1)
+        self.e[0] = error
+        self.u = np.roll(self.u, 1)
+        self.u[0] = float(self.b @ self.e - self.a[1:] @ self.u[1:])
+        return self.u[0]
+
+
+class Stepper(Protocol):
+    """What :func:`simulate_nonlinear` needs, e.g. ``prosthesis_sym.runtime.leg.LegStepper``."""
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class LoopResponse:
+    """Samples of one closed-loop run at t = k Ts.
+
+    Attributes
+    ----------
+    t : ndarray [s]
+    y : ndarray [rad]
+        theta2[k].
+    u : ndarray [N m]
+        Controller torque u[k] (without the disturbance).
+    d : ndarray [N m]
+        Disturbance d[k].
+    reference : float [rad]
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    d: np.ndarray
+    reference: float
+
+
+def _disturbance(spec: DesignSpec, magnitude: float) -> np.ndarray:
+    d = np.zeros(spec.samples + 1)
+    d[spec.disturbance_sample:] = magnitude
+    return d
+
+
+def simulate_linear(plant: DiscretePlant, num, den, spec: DesignSpec, disturbance: float = 0.0) -> LoopResponse:
+    """The loop on the ZOH plant ``x[k+1] = A x[k] + B (u[k] + d[k])`` from rest.
+
+    The step at the disturbance time is exact, since it starts on a sample.
+    """
+    ctrl = DifferenceEquation(num, den)
+    n = spec.samples
+    d = _disturbance(spec, disturbance)
+    x = np.zeros(plant.A.shape[0])
+    ys, us = np.empty(n + 1), np.empty(n + 1)
+    bcol = plant.B[:, 0]
+    for k in range(n + 1):
+        y = float(plant.C[0] @ x)  # D = 0 for the ZOH plant of a mechanical model
+        u = ctrl.update(spec.reference_rad - y)
+        ys[k], us[k] = y, u
+        x = plant.A @ x + bcol * (u + d[k])
+    return LoopResponse(np.arange(n + 1) * spec.sample_time_s, ys, us, d, spec.reference_rad)
+
+
+def simulate_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x0, output_index: int,
+                       input_index: int, n_inputs: int, disturbance: float = 0.0,
+                       x_eq=None, u_eq=None) -> LoopResponse:
+    """The loop on the nonlinear leg, the controller sampled and held.
+
+    Parameters
+    ----------
+    stepper : Stepper
+        Integrates the leg over Ts with the inputs held (``LegStepper(leg, Ts)``).
+    x0 : array_like, shape(2N,)
+        Initial state [rad, rad/s], usually the equilibrium of the linear model.
+    output_index, input_index : int
+        Where theta2 sits in the state and tau2 in the inputs.
+    n_inputs : int
+        N, the number of generalized forces.
+    x_eq, u_eq : array_like, optional
+        Operating point of the linearization: the controller acts on deviations,
+        ``y = x[output_index] - x_eq[output_index]``, ``u_total = u_eq + u``.
+    """
+    ctrl = DifferenceEquation(num, den)
+    n = spec.samples
+    d = _disturbance(spec, disturbance)
+    x = np.asarray(x0, float).copy()
+    x_eq = np.zeros_like(x) if x_eq is None or len(x_eq) == 0 else np.asarray(x_eq, float)
+    u_eq = np.zeros(n_inputs) if u_eq is None or len(u_eq) == 0 else np.asarray(u_eq, float)
+    ys, us = np.full(n + 1, np.nan), np.full(n + 1, np.nan)
+    for k in range(n + 1):
+        y = float(x[output_index] - x_eq[output_index])
+        u = ctrl.update(spec.reference_rad - y)
+        ys[k], us[k] = y, u
+        if not (np.isfinite(y) and abs(y) < 1e3):
+            break  # diverged: the rest stays NaN
+        forces = u_eq.copy()
+        forces[input_index] += u + d[k]
+        x = stepper.step(x, forces)
+    return LoopResponse(np.arange(n + 1) * spec.sample_time_s, ys, us, d, spec.reference_rad)
+
+
+@dataclass(frozen=True)
+class LoopMetrics:
+    """The step run (Figure 7) and the disturbed run (Figure 8) with their metrics."""
+
+    step: LoopResponse
+    disturbed: LoopResponse
+    step_metrics: StepMetrics
+    disturbance: DisturbanceMetrics
+
+
+def assess_linear(plant: DiscretePlant, num, den, spec: DesignSpec) -> LoopMetrics:
+    """Metrics on the linear loop; the final value is the exact closed-loop DC gain (NaN if unstable)."""
+    stable = bool(np.max(np.abs(closed_loop_poles(plant, num, den))) < 1.0)
+    final = spec.reference_rad * closed_loop_dc_gain(plant, num, den) if stable else np.nan
+    step = simulate_linear(plant, num, den, spec)
+    dist = simulate_linear(plant, num, den, spec, spec.disturbance_Nm)
+    return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad, final),
+                       disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
+                                           spec.disturbance_time_s, spec.settling_band))
+
+
+def assess_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x_eq, u_eq, output_index: int,
+                     input_index: int) -> LoopMetrics:
+    """Metrics on the nonlinear leg from the equilibrium; the final value is the last sample."""
+    x_eq = np.asarray(x_eq, float)
+    u_eq = np.asarray(u_eq, float)
+    n_inputs = len(u_eq)
+    step = simulate_nonlinear(stepper, num, den, spec, x_eq, output_index, input_index, n_inputs,
+                              0.0, x_eq, u_eq)
+    dist = simulate_nonlinear(stepper, num, den, spec, x_eq, output_index, input_index, n_inputs,
+                              spec.disturbance_Nm, x_eq, u_eq)
+    return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad),
+                       disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
+                                           spec.disturbance_time_s, spec.settling_band))
