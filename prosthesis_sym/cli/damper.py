@@ -1,0 +1,159 @@
+"""``prosthesis-sym damper``: hysteresis loops of the MR damper under a sinusoidal piston motion."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from ..errors import InputError
+
+__all__ = ["register", "parse_voltages", "write_plots", "PLOT_FILES"]
+
+log = logging.getLogger(__name__)
+
+PLOT_FILES = ("damper_force_displacement.png", "damper_force_velocity.png", "damper_force_time.png")
+"""Files written by ``--plot DIR``."""
+
+
+def register(sub) -> None:
+    from ..runtime.damper import DEFAULT_AMPLITUDE, DEFAULT_FREQUENCY, DEFAULT_VOLTAGES
+
+    parser = sub.add_parser(
+        "damper", help="simulate the MR damper's hysteresis under x(t) = X sin(2 pi f t)",
+        description="Force of the modified Bouc-Wen MR damper over one steady-state cycle of a "
+                    "sinusoidal piston motion, at constant voltages (MODEL.md section 2).")
+    parser.add_argument("--amplitude", type=float, default=DEFAULT_AMPLITUDE, metavar="X",
+                        help=f"piston amplitude [m] (default {DEFAULT_AMPLITUDE})")
+    parser.add_argument("--frequency", type=float, default=DEFAULT_FREQUENCY, metavar="F",
+                        help=f"drive frequency [Hz] (default {DEFAULT_FREQUENCY})")
+    parser.add_argument("--voltages", default=",".join(f"{v:g}" for v in DEFAULT_VOLTAGES), metavar="V,V,...",
+                        help="comma-separated constant coil voltages [V] (default %(default)s)")
+    parser.add_argument("--cycles", type=int, default=3, metavar="N",
+                        help="cycles simulated; the last is kept (default 3)")
+    parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
+    parser.add_argument("--json", action="store_true", help="print the loops as JSON")
+    parser.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
+    parser.set_defaults(func=run_damper)
+
+
+def parse_voltages(text: str) -> tuple[float, ...]:
+    """``"0,0.75,1.5"`` -> ``(0.0, 0.75, 1.5)`` [V]; raises InputError on a bad entry."""
+    values = []
+    for item in text.split(","):
+        item = item.strip()
+        try:
+            value = float(item)
+        except ValueError:
+            raise InputError(f"--voltages: {item!r} is not a number") from None
+        if not math.isfinite(value):
+            raise InputError(f"--voltages: {item!r} is not finite")
+        values.append(value)
+    return tuple(values)
+
+
+def _atomic_savefig(fig, path: Path) -> None:
+    """Write a PNG through a temporary file in the same folder, so no reader sees half a file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            fig.savefig(stream, format="png", dpi=120)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a plot is meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
+    """Force vs displacement, vs velocity and vs time, one curve per voltage.
+
+    Parameters
+    ----------
+    cycles : sequence of HysteresisCycle
+    directory : str or Path
+        Created if missing.
+    title : str
+        Figure title prefix (e.g. the damper set and the drive).
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of :data:`PLOT_FILES`.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise InputError(f"--plot: {directory} exists and is not a folder")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--plot: cannot create {directory}: {exc.strerror}") from None
+
+    panels = (
+        ("force vs displacement", "piston displacement x [mm]", lambda c: 1e3 * c.x),
+        ("force vs velocity", "piston velocity dx/dt [m/s]", lambda c: c.xdot),
+        ("force vs time (one steady-state cycle)", "time t [s]", lambda c: c.time),
+    )
+    written = []
+    for filename, (name, xlabel, abscissa) in zip(PLOT_FILES, panels):
+        fig = Figure(figsize=(6.4, 4.8))
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        for cycle in cycles:
+            ax.plot(abscissa(cycle), cycle.force, label=f"{cycle.voltage:g} V")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("damper force F [N]")
+        ax.set_title(f"{title}: {name}" if title else name, fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.legend(title="voltage")
+        fig.tight_layout()
+        path = directory / filename
+        _atomic_savefig(fig, path)
+        log.info("wrote %s", path)
+        written.append(path)
+    return written
+
+
+def run_damper(args) -> int:
+    from ..parameters import load_parameters
+    from ..runtime.damper import check_drive, hysteresis_loops
+
+    amplitude, frequency = check_drive(args.amplitude, args.frequency)
+    voltages = parse_voltages(args.voltages)
+    damper = load_parameters(args.params).damper
+    for v in voltages:
+        damper.check_voltage(v)
+    if args.cycles < 2:
+        raise InputError(f"--cycles must be at least 2, got {args.cycles}")
+    if args.plot and Path(args.plot).exists() and not Path(args.plot).is_dir():
+        raise InputError(f"--plot: {args.plot} exists and is not a folder")
+
+    cycles = hysteresis_loops(damper, voltages, amplitude, frequency, cycles=args.cycles)
+    if args.plot:
+        write_plots(cycles, args.plot,
+                    title=f"MR damper {damper.name!r}, {1e3 * amplitude:g} mm at {frequency:g} Hz")
+    if args.json:
+        data = {
+            "amplitude_m": amplitude,
+            "frequency_hz": frequency,
+            "damper": {"name": damper.name, **damper.as_dict()},
+            "cycles": [c.to_json_dict() for c in cycles],
+        }
+        json.dump(data, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return 0
+    out = sys.stdout
+    out.write(f"MR damper {damper.name!r}: x(t) = {amplitude:g} m sin(2 pi {frequency:g} Hz t), "
+              f"last of {args.cycles} cycles\n")
+    out.write(f"{'voltage [V]':>12} {'force_max [N]':>14} {'force_min [N]':>14} {'energy_per_cycle [J]':>21}\n")
+    for c in cycles:
+        out.write(f"{c.voltage:12.3f} {c.force_max:14.1f} {c.force_min:14.1f} {c.energy_per_cycle:21.3f}\n")
+    return 0
