@@ -13,7 +13,10 @@ import pytest
 from prosthesis_sym.cli import main
 from prosthesis_sym.runtime.damper import DamperFunctions
 
-from .test_damper_simulation import casadi_damper_functions
+try:
+    from .test_damper_simulation import casadi_damper_functions
+except ImportError:  # tests/ is not a package: pytest's rootdir-relative imports
+    from test_damper_simulation import casadi_damper_functions
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 CONSOLE_SCRIPT = Path(sys.executable).with_name("prosthesis-sym")
