@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import casadi as ca
 import numpy as np
@@ -293,7 +294,7 @@ def simulate_cycle(params: DamperParams, voltage: float, amplitude: float = DEFA
     )
 
 
-def hysteresis_loops(params: DamperParams, voltages=DEFAULT_VOLTAGES, amplitude: float = DEFAULT_AMPLITUDE,
+def hysteresis_loops(params: DamperParams, voltages: Sequence[float] = DEFAULT_VOLTAGES, amplitude: float = DEFAULT_AMPLITUDE,
                      frequency: float = DEFAULT_FREQUENCY, *, cycles: int = 3, samples_per_cycle: int = 400,
                      functions: DamperFunctions | None = None) -> tuple[HysteresisCycle, ...]:
     """:func:`simulate_cycle` at each voltage (all validated before any simulation)."""

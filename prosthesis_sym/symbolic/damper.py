@@ -172,10 +172,12 @@ class DamperModel:
 
     @property
     def state_names(self) -> tuple[str, ...]:
+        """``("y", "z", "u")``."""
         return tuple(str(s) for s in self.symbols.state)
 
     @property
     def input_names(self) -> tuple[str, ...]:
+        """``("x", "xdot", "v")``: the columns of ``jacobian_input``."""
         return tuple(str(s) for s in self.symbols.inputs)
 
     def time_derivative(self, expr: sp.Expr, xddot: sp.Expr | None = None) -> sp.Expr:
