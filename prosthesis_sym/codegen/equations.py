@@ -24,10 +24,15 @@ FORMATS = ("pretty", "latex", "markdown")
 
 @dataclass(frozen=True)
 class Equation:
-    """``lhs = rhs``; ``lhs`` is LaTeX-ready text or a SymPy expression."""
+    """``lhs = rhs``; ``lhs`` is plain text or a SymPy expression, ``latex`` its LaTeX form if different."""
 
     lhs: str | sp.Basic
     rhs: sp.Basic | str
+    latex: str | None = None
+
+    @property
+    def latex_lhs(self) -> str:
+        return self.latex if self.latex is not None else _latex(self.lhs)
 
 
 @dataclass(frozen=True)
@@ -74,7 +79,7 @@ def render(sections: list[Section], fmt: str = "pretty", title: str | None = Non
             if sec.note:
                 out += [sec.note, ""]
             for eq in sec.equations:
-                out += ["\\begin{equation*}", f"{_latex(eq.lhs)} = {_latex(eq.rhs)}", "\\end{equation*}"]
+                out += ["\\begin{equation*}", f"{eq.latex_lhs} = {_latex(eq.rhs)}", "\\end{equation*}"]
             out.append("")
         return "\n".join(out).rstrip() + "\n"
     if title:
@@ -84,7 +89,7 @@ def render(sections: list[Section], fmt: str = "pretty", title: str | None = Non
         if sec.note:
             out += [sec.note, ""]
         for eq in sec.equations:
-            out += ["$$", f"{_latex(eq.lhs)} = {_latex(eq.rhs)}", "$$", ""]
+            out += ["$$", f"{eq.latex_lhs} = {_latex(eq.rhs)}", "$$", ""]
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -105,11 +110,34 @@ def leg_sections(model: LegModel) -> list[Section]:
         note="d/dt dL/d(omega) - dL/d(theta) + dD/d(omega) = tau.")
     mf = Section("Mass matrix and forcing", (
         Equation("M(q)", model.mass_matrix),
-        Equation("F(q, \\dot q, \\tau)", model.forcing),
+        Equation("F(q, qd, tau)", model.forcing, latex="F(q, \\dot q, \\tau)"),
     ), note="M(q) qdd = F(q, qd, tau); the generated functions solve this system, M is never inverted "
             "symbolically.")
     del qdd
-    return [energies, el, mf]
+    sections = [energies, el, mf]
+    if n == 2:
+        sections.append(paper_section(model))
+    return sections
+
+
+def paper_section(model: LegModel) -> Section:
+    """The paper's printed equations beside the derivation, with each difference stated."""
+    from ..symbolic.paper import compare_with_paper
+
+    eqs = []
+    notes = []
+    for diff in compare_with_paper(model):
+        k = diff.equation[1]
+        eqs.append(Equation(f"tau{k} (paper)", diff.paper, latex=f"\\tau_{k}^{{\\mathrm{{paper}}}}"))
+        eqs.append(Equation(f"tau{k} (derived) - tau{k} (paper)", diff.difference,
+                            latex=f"\\tau_{k}^{{\\mathrm{{derived}}}} - \\tau_{k}^{{\\mathrm{{paper}}}}"))
+        notes.append(f"equation {diff.equation}: " + ("agrees with the derivation" if diff.agrees else
+                     "DIFFERS from the derivation by the term shown"))
+    notes.append("The paper's equation (2) prints the coupling term with the shank acceleration alpha2; "
+                 "the derivation gives the thigh acceleration alpha1 (M must be symmetric), and the paper's "
+                 "own A and B follow from alpha1, so the print is a typo.")
+    return Section("Comparison with the paper's equations (1) and (2) (point masses)", tuple(eqs),
+                   note="; ".join(notes[:-1]) + ". " + notes[-1])
 
 
 def linear_sections(model: LegModel, params: LegParams, inputs: str = "knee") -> list[Section]:
@@ -137,9 +165,9 @@ def damper_sections() -> list[Section]:
     from ..symbolic.damper import derive_damper
 
     model = derive_damper()
-    names = ("\\dot y", "\\dot z", "\\dot u")
+    names = (("dy/dt", "\\dot y"), ("dz/dt", "\\dot z"), ("du/dt", "\\dot u"))
     return [Section("MR damper (modified Bouc-Wen)", (
-        *(Equation(lhs, model.state_derivative[i]) for i, lhs in enumerate(names)),
+        *(Equation(plain, model.state_derivative[i], latex=tex) for i, (plain, tex) in enumerate(names)),
         Equation("F", model.force),
         Equation("S", model.stored_energy),
     ), note="States y [m], z [m], u [V]; piston displacement x [m] and rate [m/s]; commanded voltage v [V]. "

@@ -1,0 +1,39 @@
+"""Shared fixtures: the CLI runner and the paper's printed checks (tests are the only place they live)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from prosthesis_sym.cli import main
+
+# The paper's linearization, to 4 decimals (MODEL.md section 3). Checks, never inputs.
+PAPER_A = np.array([[0, 1, 0, 0],
+                    [-104.2917, -7.5214, 53.9840, 1.5689],
+                    [0, 0, 0, 1],
+                    [284.4320, 20.5128, -206.6837, -6.0069]])
+PAPER_B = np.array([0, -8.9654, 0, 34.3250])
+
+
+class CliResult:
+    def __init__(self, code, out, err):
+        self.code, self.out, self.err = code, out, err
+
+    @property
+    def err_lines(self):
+        return [line for line in self.err.splitlines() if line.strip()]
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``prosthesis-sym ARGS`` in-process; returns exit code, stdout, stderr."""
+
+    def run(*args):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse exits on usage errors
+            code = exc.code
+        captured = capsys.readouterr()
+        return CliResult(code, captured.out, captured.err)
+
+    return run
