@@ -36,6 +36,7 @@ __all__ = [
     "search_pi",
     "rootlocus_pid",
     "spec_cost",
+    "OVERSHOOT_MARGIN",
     "closed_loop_step",
     "DEFAULT_FILTER_TIME_FACTOR",
 ]
@@ -200,10 +201,10 @@ class PISearch:
     design : ControllerDesign
         The best PI found.
     cost : float [-]
-        ``max(OV / OV_spec, max |e| / (band r) after ts)``: below 1 means both
-        specifications are met on the linear discrete loop.
+        :func:`spec_cost`; below 1 means both specifications are met on the
+        linear discrete loop.
     found : bool
-        ``cost < 1``.
+        The best PI meets OV and ts by the sample-based metrics of :mod:`.metrics`.
     evaluated : int
         Number of (Kp, Ki) pairs simulated.
     box : tuple of float
@@ -225,18 +226,36 @@ def closed_loop_step(plant: DiscretePlant, num_c, den_c, n: int) -> np.ndarray:
     return lfilter(ng / char[0], char / char[0], np.ones(n + 1))
 
 
+OVERSHOOT_MARGIN = 0.99
+"""The searches aim at OV <= 0.99 OV_spec, so that no design sits on the strict limit."""
+
+
 def spec_cost(plant: DiscretePlant, num_c, den_c, spec: DesignSpec) -> float:
-    """The search cost of :class:`PISearch` (inf for an unstable loop)."""
+    """Search cost ``t_s / ts_spec + 100 max(0, OV / (0.99 OV_spec) - 1)`` (inf if unstable).
+
+    ``t_s`` is the settling time in ``spec.settling_band``, interpolated
+    between the last sample outside the band and the next one so that the cost
+    varies smoothly with the gains; whether a design meets the specifications
+    is always decided by the sample-based metrics of :mod:`.metrics`.
+    """
     if np.max(np.abs(closed_loop_poles(plant, num_c, den_c))) >= 1.0:
         return math.inf
     y = closed_loop_step(plant, num_c, den_c, spec.samples)
     if not np.all(np.isfinite(y)):
         return math.inf
     overshoot = max(0.0, (y.max() - 1.0) * 100.0)
-    # Settling time t[k_last_out + 1] < ts  <=>  no sample from ts - Ts on lies outside the band.
-    k0 = max(0, int(round(spec.settling_time_s / spec.sample_time_s)) - 1)
-    tail = np.max(np.abs(y[k0:] - 1.0)) / spec.settling_band
-    return max(overshoot / spec.overshoot_pct, tail)
+    err = np.abs(y - 1.0)
+    outside = np.nonzero(err >= spec.settling_band)[0]
+    if outside.size == 0:
+        t_settle = 0.0
+    elif outside[-1] + 1 >= err.size:
+        t_settle = spec.horizon_s * (1.0 + err[-1])  # unsettled: worse the farther out
+    else:
+        k = outside[-1]
+        frac = (err[k] - spec.settling_band) / max(err[k] - err[k + 1], 1e-12)
+        t_settle = (k + min(frac, 1.0)) * spec.sample_time_s
+    penalty = 100.0 * max(0.0, overshoot / (OVERSHOOT_MARGIN * spec.overshoot_pct) - 1.0)
+    return float(t_settle / spec.settling_time_s + penalty)
 
 
 def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
@@ -273,11 +292,18 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
         candidates.append((float(res.fun), float(res.x[0]), float(res.x[1])))
     c, kp, ki = min(candidates)
     log.info("PI search: best cost %.4f at Kp=%.4f Ki=%.4f (%d evaluations)", c, kp, ki, count)
-    found = c < 1.0
+    from .metrics import step_metrics
+    from .rootlocus import closed_loop_dc_gain
+
+    best_design = pi_design(kp, ki, plant.Ts)
+    y = closed_loop_step(plant, best_design.num, best_design.den, spec.samples)
+    m = step_metrics(np.arange(y.size) * plant.Ts, y, np.zeros(1), 1.0,
+                     closed_loop_dc_gain(plant, best_design.num, best_design.den))
+    found = bool(m.overshoot_pct < spec.overshoot_pct and m.settling_time(spec.settling_band) < spec.settling_time_s)
     band = f"{spec.settling_band:.0%}"
     placement = (f"grid {grid}x{grid} over Kp in [{kp_range[0]:.3g}, {kp_range[1]:.3g}], "
                  f"Ki in [{ki_range[0]:.3g}, {ki_range[1]:.3g}] + Nelder-Mead; "
-                 f"cost max(OV/OV_spec, max|e| after ts / {band} band) = {c:.3f}")
+                 f"cost t_s({band} band)/ts + overshoot penalty = {c:.3f}")
     return PISearch(pi_design(kp, ki, plant.Ts, name=name, placement=placement), c, found, count,
                     (*kp_range, *ki_range))
 
@@ -329,7 +355,7 @@ def rootlocus_pid(plant: DiscretePlant, pole: DesiredPole, spec: DesignSpec,
     others = [q for q in poles if min(abs(q - z), abs(q - z.conjugate())) > 1e-6]
     band = f"{spec.settling_band:.0%}"
     placement = (f"root locus: C(z_d) = -1/G(z_d) fixes Kp, Ki for each Kd; Kd from a scan + bounded search "
-                 f"of the cost max(OV/OV_spec, max|e| after ts / {band} band) = {cost(kd):.3f}; "
+                 f"of the cost t_s({band} band)/ts + overshoot penalty = {cost(kd):.3f}; "
                  f"other poles' largest |z| = {max(abs(q) for q in others):.4f}; "
                  f"derivative filter Tf = {filter_time_factor:g} Ts, p = {p:.4f}")
     return pid_design(d.Kp, d.Ki, kd, p, Ts, name=name, placement=placement)

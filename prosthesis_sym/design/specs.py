@@ -52,11 +52,16 @@ class DesignSpec:
         Band (fraction of the final value) in which ts is judged; 0.02 (2 %),
         the band that matches ts = 4 / (xi wn).
     reference_rad : float [rad]
-        Amplitude of the knee-angle step (Figure 7); 1 rad, a unit step.
+        Amplitude of the knee-angle step (Figure 7). 0.1 rad (5.7 deg) by
+        default: small enough for the nonlinear leg to stay near the hanging
+        equilibrium the linear model describes. The linear metrics other than
+        the peak torque and the disturbance deviation do not depend on it;
+        1 rad gives the paper's unit step, where the nonlinear leg is far
+        from its linearization.
     disturbance_Nm : float [N m]
         Step disturbance added to the knee torque tau2 at the plant input
-        (Figure 8); 5 N m by default, a strong push of the order of the
-        steady torque a unit step needs to hold the shank.
+        (Figure 8); 1 N m by default, a strong push: larger than the steady
+        knee torque that holds the default 0.1 rad step.
     disturbance_time_s : float [s]
         When the disturbance starts; 2.5 s as in Figure 8.
     horizon_s : float [s]
@@ -67,8 +72,8 @@ class DesignSpec:
     settling_time_s: float = 2.0
     sample_time_s: float = 0.1
     settling_band: float = 0.02
-    reference_rad: float = 1.0
-    disturbance_Nm: float = 5.0
+    reference_rad: float = 0.1
+    disturbance_Nm: float = 1.0
     disturbance_time_s: float = 2.5
     horizon_s: float = 20.0
 

@@ -1,0 +1,422 @@
+"""The design report: the paper check, each design with its verdict, JSON and figures.
+
+Figures are drawn with matplotlib's Agg backend and every file is written
+atomically (a temporary file in the same folder, then ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ..linear import LinearModel
+from .metrics import StepMetrics
+from .paper_claims import PAPER_CLAIMS
+from .pi import ControllerDesign, PISearch, RootLocusPI, rootlocus_pi, rootlocus_pid, search_pi
+from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, desired_pole, knee_plant,
+                        required_controller_angle_deg)
+from .specs import DesignSpec
+from .verify import LoopMetrics, Stepper, assess_linear, assess_nonlinear
+
+__all__ = ["DesignResult", "DesignReport", "build_report", "meets_specs", "write_atomic"]
+
+log = logging.getLogger(__name__)
+
+
+def meets_specs(metrics: StepMetrics, spec: DesignSpec, stable: bool = True) -> bool:
+    """OV < OV_spec and ts < ts_spec in ``spec.settling_band``, on a stable loop."""
+    ts = metrics.settling_time(spec.settling_band)
+    return bool(stable and math.isfinite(metrics.overshoot_pct) and math.isfinite(ts)
+                and metrics.overshoot_pct < spec.overshoot_pct and ts < spec.settling_time_s)
+
+
+def _band(spec: DesignSpec) -> str:
+    return f"{spec.settling_band * 100:g} % band"
+
+
+def _fmt(v: float, unit: str = "", digits: int = 4) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    return f"{v:.{digits}g}{unit}"
+
+
+def _cplx(z: complex) -> str:
+    return f"{z.real:.4f}{'+' if z.imag >= 0 else '-'}{abs(z.imag):.4f}j"
+
+
+def _metrics_line(m: StepMetrics, spec: DesignSpec) -> str:
+    if not math.isfinite(m.final_value):
+        return f"DIVERGED (peak torque {_fmt(m.peak_torque_Nm, ' N m')})"
+    if not math.isfinite(m.settling_time_2pct_s) and not math.isfinite(m.settling_time_5pct_s):
+        return (f"not settled within the {spec.horizon_s:g} s horizon (final value "
+                f"{_fmt(m.final_value, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')})")
+    return (f"OV {_fmt(m.overshoot_pct, ' %')}, ts {_fmt(m.settling_time_2pct_s, ' s')} (2 % band) / "
+            f"{_fmt(m.settling_time_5pct_s, ' s')} (5 % band)")
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """One design with its closed loop, its metrics and its verdict.
+
+    Attributes
+    ----------
+    design : ControllerDesign
+    poles : ndarray, complex
+        Closed-loop poles of the linear discrete loop, largest modulus first.
+    stable : bool
+        All poles strictly inside the unit circle.
+    linear : LoopMetrics
+    nonlinear : LoopMetrics or None
+        None when no nonlinear stepper was given.
+    meets_specs : bool
+        On the linear discrete loop, in ``spec.settling_band``.
+    meets_specs_nonlinear : bool or None
+    margins : dict
+        Gain margin [-], phase margin [deg] and their frequencies [rad/s].
+    verdict : str
+    """
+
+    design: ControllerDesign
+    poles: np.ndarray
+    stable: bool
+    linear: LoopMetrics
+    nonlinear: LoopMetrics | None
+    meets_specs: bool
+    meets_specs_nonlinear: bool | None
+    margins: dict[str, float]
+    verdict: str
+
+
+def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]:
+    import control
+
+    loop = control.tf(list(design.num), list(design.den), design.Ts) * control.tf(
+        list(plant.num), list(plant.den), plant.Ts)
+    gm, pm, _, wcg, wcp, _ = control.stability_margins(loop)
+    return {"gain_margin": float(gm), "gain_margin_dB": float(20 * np.log10(gm)) if gm > 0 else math.nan,
+            "phase_margin_deg": float(pm), "phase_crossover_rad_s": float(wcg),
+            "gain_crossover_rad_s": float(wcp)}
+
+
+def _verdict(res_design: ControllerDesign, stable: bool, poles: np.ndarray, lin: StepMetrics,
+             nl: StepMetrics | None, ok: bool, ok_nl: bool | None, spec: DesignSpec) -> str:
+    parts = [f"stable (largest |pole| {np.max(np.abs(poles)):.4f})" if stable
+             else f"UNSTABLE (largest |pole| {np.max(np.abs(poles)):.4f})"]
+    if stable:
+        parts.append(f"linear loop: {_metrics_line(lin, spec)}: "
+                     + ("meets the specifications" if ok else
+                        f"does NOT meet OV < {spec.overshoot_pct:g} % and ts < {spec.settling_time_s:g} s "
+                        f"({_band(spec)})"))
+    if nl is not None:
+        parts.append(f"nonlinear leg: {_metrics_line(nl, spec)}: "
+                     + ("meets the specifications" if ok_nl else "does NOT meet them"))
+    return "; ".join(parts)
+
+
+def _assess(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec,
+            nonlinear: Callable[[ControllerDesign], LoopMetrics] | None, prefix: str = "") -> DesignResult:
+    poles = closed_loop_poles(plant, design.num, design.den)
+    stable = bool(np.max(np.abs(poles)) < 1.0)
+    lin = assess_linear(plant, design.num, design.den, spec)
+    ok = meets_specs(lin.step_metrics, spec, stable)
+    nl = nonlinear(design) if nonlinear is not None and stable else None
+    ok_nl = meets_specs(nl.step_metrics, spec) if nl is not None else None
+    verdict = _verdict(design, stable, poles, lin.step_metrics, nl.step_metrics if nl else None, ok, ok_nl, spec)
+    return DesignResult(design, poles, stable, lin, nl, ok, ok_nl, _margins(plant, design),
+                        prefix + verdict)
+
+
+def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: DesignResult) -> list[dict]:
+    """Rows quantity | paper | toolkit | verdict; the paper's values are only compared, never used."""
+    p = PAPER_CLAIMS
+    rows: list[dict[str, Any]] = []
+
+    def close(a: float, b: float, tol: float) -> bool:
+        return abs(a - b) <= tol
+
+    for key, name, unit, value in (("xi", "xi", "", pole.xi), ("wn", "wn", " rad/s", pole.wn),
+                                   ("wd", "wd", " rad/s", pole.wd)):
+        same = close(value, p[key], 5e-5 * max(1.0, abs(p[key])))
+        rows.append({"quantity": name + (f" [{unit.strip()}]" if unit else ""), "paper": p[key],
+                     "toolkit": round(value, 6),
+                     "verdict": "reproduced (to the paper's 4 decimals)" if same else
+                                f"differs by {value - p[key]:+.4g}"})
+    # The paper's |z| and angle: which sampling period (or settling time) would they follow from?
+    ts_from_radius = -math.log(p["z_abs"]) / (pole.xi * pole.wn)
+    ts_from_angle = p["z_angle_rad"] / pole.wd
+    consistent = abs(ts_from_radius - ts_from_angle) < 0.01 * spec.sample_time_s
+    implied_ts = 4.0 * spec.sample_time_s / -math.log(p["z_abs"])
+    why = (f"the paper's |z| and angle both follow with Ts = {ts_from_radius:.4f} s / {ts_from_angle:.4f} s "
+           f"instead of {spec.sample_time_s:g} s (equivalently ts = {implied_ts:.3f} s with the same xi), "
+           f"not from its own formulas") if consistent else (
+           f"the paper's |z| implies Ts = {ts_from_radius:.4f} s and its angle Ts = {ts_from_angle:.4f} s: "
+           f"no single consistent choice")
+    rows.append({"quantity": "|z_d|", "paper": p["z_abs"], "toolkit": round(pole.radius, 6),
+                 "verdict": f"differs: exp(-Ts xi wn) = exp({-spec.sample_time_s * pole.xi * pole.wn:.4g}) "
+                            f"= {pole.radius:.4f}; {why}"})
+    rows.append({"quantity": "angle z_d [rad]", "paper": p["z_angle_rad"], "toolkit": round(pole.angle_rad, 6),
+                 "verdict": f"differs: Ts wd = {pole.angle_rad:.4f} rad "
+                            f"({math.degrees(pole.angle_rad):.4f} deg, paper {p['z_angle_deg']} deg); "
+                            f"same cause as |z_d|"})
+    zp = p["z"]
+    self_consistent = abs(abs(zp) - p["z_abs"]) < 1e-3 and abs(np.angle(zp) - p["z_angle_rad"]) < 1e-3
+    rows.append({"quantity": "z_d", "paper": [zp.real, zp.imag], "toolkit": [round(pole.z.real, 6),
+                                                                         round(pole.z.imag, 6)],
+                 "verdict": f"differs by {abs(pole.z - zp):.4f}: follows from |z_d| and angle above; the paper's "
+                            f"z {'is' if self_consistent else 'is NOT'} consistent with its own |z| and angle"})
+    phi = required_controller_angle_deg(plant, pole.z)
+    g_angle = math.degrees(np.angle(plant(pole.z)))
+    phi_at_paper_z = required_controller_angle_deg(plant, zp)
+    implied_g = -180.0 - p["controller_angle_deg"]
+    same = close(phi, p["controller_angle_deg"], 0.01)
+    rows.append({"quantity": "controller angle [deg]", "paper": p["controller_angle_deg"],
+                 "toolkit": round(phi, 4),
+                 "verdict": "reproduced" if same else
+                            f"differs: -180 - arg G(z_d) with arg G(z_d) = {g_angle:.4f} deg; the paper's value "
+                            f"implies arg G = {implied_g:+.4f} deg, and even at the paper's z this plant needs "
+                            f"{phi_at_paper_z:.4f} deg: the paper's plant angle is not reproduced"})
+    m = rl.linear.step_metrics
+    name = rl.design.name
+    ov = m.overshoot_pct
+    rows.append({"quantity": "overshoot [%]", "paper": p["overshoot_pct"], "toolkit": _round(ov),
+                 "verdict": (f"{name}: " + ("UNSTABLE loop" if not rl.stable else
+                             f"{ov:.3g} % {'<' if ov < spec.overshoot_pct else '>='} {spec.overshoot_pct:g} %: "
+                             + ("meets" if ov < spec.overshoot_pct else "fails") + " the overshoot spec"
+                             + ("" if rl.meets_specs else " (but the design fails, see its verdict)")))})
+    ts = m.settling_time(spec.settling_band)
+    ts_ok = math.isfinite(ts) and ts < spec.settling_time_s
+    rows.append({"quantity": f"settling time [s] ({_band(spec)})", "paper": p["settling_time_s"],
+                 "toolkit": _round(ts),
+                 "verdict": f"{name}: " + ("UNSTABLE loop" if not rl.stable else
+                            ("not settled within the horizon" if not math.isfinite(ts) else
+                             f"{ts:.3g} s: {'meets' if ts_ok else 'fails'} ts < {spec.settling_time_s:g} s"))
+                            + f" (the paper states no band; 5 % band: {_fmt(m.settling_time_5pct_s, ' s')})"})
+    return rows
+
+
+def _round(v: float, nd: int = 6):
+    return None if v is None or not math.isfinite(v) else round(float(v), nd)
+
+
+@dataclass(frozen=True)
+class DesignReport:
+    """Everything ``scripts/design_pi.py`` prints, writes and draws."""
+
+    spec: DesignSpec
+    pole: DesiredPole
+    plant: DiscretePlant
+    rootlocus: RootLocusPI
+    search: PISearch
+    designs: list[DesignResult]
+    paper_check: list[dict]
+    model_source: str
+
+    # ------------------------------------------------------------------ JSON
+    def to_json_dict(self) -> dict[str, Any]:
+        rl = self.rootlocus
+        return {
+            "specs": self.spec.as_dict(),
+            "model": self.model_source,
+            "plant": {"num": list(map(float, self.plant.num)), "den": list(map(float, self.plant.den)),
+                      "Ts": self.plant.Ts, "input": self.plant.input_name, "output": self.plant.output_name},
+            "desired_pole": {"xi": self.pole.xi, "wn": self.pole.wn, "wd": self.pole.wd,
+                             "abs": self.pole.radius, "angle_rad": self.pole.angle_rad,
+                             "angle_deg": math.degrees(self.pole.angle_rad), "z": _c(self.pole.z)},
+            "root_locus": {"plant_angle_deg": rl.plant_angle_deg, "plant_magnitude": rl.plant_magnitude,
+                           "controller_angle_deg": rl.controller_angle_deg,
+                           "integrator_angle_deg": rl.integrator_angle_deg,
+                           "zero_angle_required_deg": rl.zero_angle_deg, "pi_exists": rl.exists,
+                           "zero": rl.zero, "complementary_zero": rl.complementary_zero, "gain": rl.gain},
+            "pi_search": {"found": self.search.found, "cost": self.search.cost,
+                          "evaluated": self.search.evaluated, "box_Kp_Ki": list(self.search.box),
+                          "settling_band": self.spec.settling_band},
+            "paper_check": [{k: _jsonable(v) for k, v in row.items()} for row in self.paper_check],
+            "designs": [self._design_json(r) for r in self.designs],
+        }
+
+    def _design_json(self, r: DesignResult) -> dict[str, Any]:
+        d = r.design
+        out = {
+            "name": d.name, "kind": d.kind, "Kp": d.Kp, "Ki": d.Ki, "Kd": d.Kd, "filter_pole": d.filter_pole,
+            "num": list(d.num), "den": list(d.den), "Ts": d.Ts, "zeros": [_c(q) for q in d.zeros],
+            "placement": d.placement,
+            "closed_loop_poles": [_c(q) for q in r.poles], "stable": r.stable,
+            "metrics": _metrics_json(r.linear), "margins": {k: _jsonable(v) for k, v in r.margins.items()},
+            "meets_specs": r.meets_specs, "verdict": r.verdict,
+        }
+        if r.nonlinear is not None:
+            out["nonlinear"] = {"metrics": _metrics_json(r.nonlinear), "meets_specs": r.meets_specs_nonlinear}
+        return out
+
+    def write_json(self, path: str | Path) -> None:
+        write_atomic(Path(path), json.dumps(self.to_json_dict(), indent=2, allow_nan=False) + "\n")
+
+    # ------------------------------------------------------------------ text
+    def format_text(self) -> str:
+        s, p, rl = self.spec, self.pole, self.rootlocus
+        lines = [f"Digital PI for the knee by root locus: OV < {s.overshoot_pct:g} %, "
+                 f"ts < {s.settling_time_s:g} s ({_band(s)}), Ts = {s.sample_time_s:g} s",
+                 f"plant {self.plant.input_name} -> {self.plant.output_name}, ZOH, model: {self.model_source}",
+                 f"  G(z) num {np.array2string(self.plant.num, precision=5)}",
+                 f"       den {np.array2string(self.plant.den, precision=5)}", ""]
+        rows = [("quantity", "paper", "toolkit", "verdict")]
+        for row in self.paper_check:
+            rows.append((row["quantity"], _show(row["paper"]), _show(row["toolkit"]), row["verdict"]))
+        w = [max(len(r[i]) for r in rows) for i in range(3)]
+        for i, r in enumerate(rows):
+            lines.append(f"{r[0]:<{w[0]}} | {r[1]:<{w[1]}} | {r[2]:<{w[2]}} | {r[3]}")
+            if i == 0:
+                lines.append("-" * (w[0] + w[1] + w[2] + 9 + 7))
+        lines += ["", f"root locus at z_d = {_cplx(p.z)}: arg G(z_d) = {rl.plant_angle_deg:.4f} deg, "
+                      f"|G(z_d)| = {rl.plant_magnitude:.5f} rad/(N m), controller angle "
+                      f"{rl.controller_angle_deg:.4f} deg, arg(z_d - 1) = {rl.integrator_angle_deg:.4f} deg",
+                  "  root-locus PI C = K (z - a)/(z - 1), K > 0: " + (
+                      f"exists, zero a = {rl.zero:.5f}" if rl.exists else
+                      f"does NOT exist: the zero must give arg(z_d - a) = {rl.zero_angle_deg:.4f} deg, a real a "
+                      f"gives only (0, 180) deg"),
+                  ("" if rl.exists else
+                   f"  complementary locus (K < 0): zero a = {rl.complementary_zero:.5f} "
+                   f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), "
+                   f"K = {rl.gain:.5f}"),
+                  f"  PI search ({_band(s)}): " + ("a PI meeting the specifications was found" if self.search.found
+                                                   else "NO PI in the search box meets the specifications; "
+                                                        "the best one is shown")]
+        for r in self.designs:
+            d, m = r.design, r.linear.step_metrics
+            dm = r.linear.disturbance
+            lines += ["", f"== {d.name} ({d.kind}) ==",
+                      f"  placement: {d.placement}",
+                      f"  Kp = {d.Kp:.6g} N m/rad, Ki = {d.Ki:.6g} N m/(rad s)"
+                      + (f", Kd = {d.Kd:.6g} N m s/rad, filter pole {d.filter_pole:.4f}" if d.Kd is not None else ""),
+                      f"  C(z) num {_poly(d.num)}  den {_poly(d.den)}  Ts {d.Ts:g} s",
+                      "  closed-loop poles: " + ", ".join(_cplx(q) for q in r.poles),
+                      f"  margins: gain {_fmt(r.margins['gain_margin_dB'], ' dB')}, "
+                      f"phase {_fmt(r.margins['phase_margin_deg'], ' deg')}",
+                      f"  linear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
+                      f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
+                      f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
+                      f"disturbance {dm.magnitude_Nm:g} N m at {dm.time_s:g} s: peak deviation "
+                      f"{_fmt(dm.peak_deviation_rad, ' rad')}, recovery {_fmt(dm.recovery_time_s, ' s')} "
+                      f"({dm.band * 100:g} % band)"]
+            if r.nonlinear is not None:
+                m, dm = r.nonlinear.step_metrics, r.nonlinear.disturbance
+                lines.append(f"  nonlinear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
+                             f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
+                             f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
+                             f"disturbance: peak deviation {_fmt(dm.peak_deviation_rad, ' rad')}, recovery "
+                             f"{_fmt(dm.recovery_time_s, ' s')} ({dm.band * 100:g} % band)")
+            lines.append(f"  verdict: {r.verdict}")
+        return "\n".join(line for line in lines if line is not None)
+
+    # ------------------------------------------------------------------ figures
+    def write_figures(self, folder: str | Path) -> list[Path]:
+        """rootlocus.png, step.png (Figure 7), disturbance.png (Figure 8), bode.png."""
+        from . import _figures
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        return _figures.write_all(self, folder)
+
+
+def _c(z: complex) -> list[float]:
+    return [float(np.real(z)), float(np.imag(z))]
+
+
+def _poly(c) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in c) + "]"
+
+
+def _show(v) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, (list, tuple)) and len(v) == 2:
+        return _cplx(complex(v[0], v[1]))
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _jsonable(v):
+    if isinstance(v, complex):
+        return _c(v)
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _metrics_json(loop: LoopMetrics) -> dict[str, Any]:
+    m, d = loop.step_metrics, loop.disturbance
+    return {
+        "overshoot_pct": _round(m.overshoot_pct), "settling_time_2pct_s": _round(m.settling_time_2pct_s),
+        "settling_time_5pct_s": _round(m.settling_time_5pct_s), "rise_time_s": _round(m.rise_time_s),
+        "steady_state_error": _round(m.steady_state_error, 9), "peak_torque_Nm": _round(m.peak_torque_Nm),
+        "final_value": _round(m.final_value, 9),
+        "disturbance_Nm": d.magnitude_Nm, "disturbance_time_s": d.time_s,
+        "disturbance_peak_deviation_rad": _round(d.peak_deviation_rad),
+        "disturbance_recovery_time_s": _round(d.recovery_time_s), "disturbance_band": d.band,
+    }
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None = None,
+                 model_source: str = "linear model") -> DesignReport:
+    """Design, verify and judge every controller.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Continuous model with the knee torque tau2 among its inputs and theta2 among its outputs.
+    spec : DesignSpec
+    stepper : Stepper, optional
+        Nonlinear leg integrator over Ts (``LegStepper(leg, spec.sample_time_s)``); without it the
+        nonlinear verification is skipped.
+    """
+    pole = desired_pole(spec)
+    plant = knee_plant(model, spec.sample_time_s)
+    rl = rootlocus_pi(plant, pole)
+    search = search_pi(plant, spec)
+    pid = rootlocus_pid(plant, pole, spec)
+    nonlinear = None
+    if stepper is not None:
+        out_i = model.state.index(plant.output_name)
+        in_i = int(plant.input_name.removeprefix("tau")) - 1
+        x_eq = model.x_eq if len(model.x_eq) else np.zeros(len(model.state))
+        u_eq = model.u_eq if len(model.u_eq) else np.zeros(len(model.state) // 2)
+
+        def nonlinear(design: ControllerDesign) -> LoopMetrics:
+            return assess_nonlinear(stepper, design.num, design.den, spec, x_eq, u_eq, out_i, in_i)
+
+    rl_prefix = ("root-locus PI (K > 0) exists; " if rl.exists else
+                 f"no K > 0 PI satisfies the angle condition; this is the K < 0 (0 deg) locus PI, zero "
+                 f"a = {rl.complementary_zero:.4f} "
+                 f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), Kp < 0; ")
+    search_prefix = ("searched PI meets OV and ts on the linear loop; " if search.found else
+                     f"no PI in the search box meets OV < {spec.overshoot_pct:g} % and ts < "
+                     f"{spec.settling_time_s:g} s ({_band(spec)}); best found; ")
+    designs = [
+        _assess(plant, rl.design, spec, nonlinear, rl_prefix),
+        _assess(plant, search.design, spec, nonlinear, search_prefix),
+        _assess(plant, pid, spec, nonlinear, "z_d placed exactly by the root-locus conditions; "),
+    ]
+    return DesignReport(spec, pole, plant, rl, search, designs,
+                        _paper_check(spec, pole, plant, designs[0]), model_source)
