@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9946b9cdb7f49cae80406552214f3fb7cc5d25761ff321542cbd14f4188ca770
+ * Input hash (sha256): eaf79dd95042ce65f63b5b9903bb12de9d521aa2c40ddd20f1e1545b5fca6911
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

@@ -1,0 +1,301 @@
+"""Generated code as a product: SymPy, CasADi SX and compiled C agree; C compiles clean; output is reproducible."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from prosthesis_sym.codegen.functions import all_functions
+from prosthesis_sym.codegen.generate import generate, render_outputs, silence_unused_parameters
+from prosthesis_sym.codegen.translate import TranslationError, to_sx
+from prosthesis_sym.parameters import damper_preset, leg_preset
+from prosthesis_sym.runtime.functions import (CompilerError, build_shared_library, find_compiler, generated_dir,
+                                              load_function)
+from prosthesis_sym.symbolic.damper import derive_damper
+from prosthesis_sym.symbolic.leg import derive_leg
+
+needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
+C_STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+
+
+# --- SymPy references, built independently of the generator -------------------------------------------
+
+@lru_cache(maxsize=None)
+def leg_reference():
+    """f(x, u, p) with the mass matrix inverted symbolically (fine for 2 segments, in a test)."""
+    model = derive_leg(2)
+    s = model.symbols
+    qdd = model.mass_matrix.inv() * model.forcing
+    f = sp.Matrix([s.qd[0], qdd[0], s.qd[1], qdd[1]])
+    x, u, p = sp.Matrix(s.state), sp.Matrix(s.tau), s.params
+    args = (list(s.state), list(s.tau), list(p))
+    return {
+        "leg_ode": sp.lambdify(args, [f], "numpy"),
+        "leg_jacobians": sp.lambdify(args, [f.jacobian(x), f.jacobian(u)], "numpy"),
+        "leg_mass_matrix": sp.lambdify((list(s.q), list(p)), [model.mass_matrix], "numpy"),
+        "leg_energy": sp.lambdify((list(s.state), list(p)), [model.kinetic_energy, model.potential_energy],
+                                  "numpy"),
+    }
+
+
+def rk4_reference(x, u, p, h):
+    f = leg_reference()["leg_ode"]
+    ev = lambda xx: np.array(f(xx, u, p)[0], float).ravel()  # noqa: E731
+    k1 = ev(x)
+    k2 = ev(x + h / 2 * k1)
+    k3 = ev(x + h / 2 * k2)
+    k4 = ev(x + h * k3)
+    return [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)]
+
+
+@lru_cache(maxsize=None)
+def damper_reference():
+    model = derive_damper()
+    s = model.symbols
+    args = (list(s.state), list(s.drive), [s.voltage], list(s.params))
+    return {
+        "damper_ode": sp.lambdify(args, [model.state_derivative], "numpy"),
+        "damper_force": sp.lambdify(args, [model.force], "numpy"),
+        "damper_jacobians": sp.lambdify(args, [model.jacobian_state, model.jacobian_input], "numpy"),
+    }
+
+
+@lru_cache(maxsize=None)
+def in_memory_functions():
+    return {spec.name: spec.function for spec in all_functions(2)}
+
+
+BACKENDS = ["sx", "serialized"] + (["compiled"] if find_compiler() else [])
+
+
+def _function(name, backend):
+    if backend == "sx":
+        return in_memory_functions()[name]
+    return load_function(name, backend)
+
+
+def _agree(reference_outputs, function_outputs):
+    for ref, got in zip(reference_outputs, function_outputs):
+        ref = np.atleast_2d(np.array(ref, float))
+        got = np.atleast_2d(np.array(got, float)).reshape(ref.shape)
+        scale = max(1.0, float(np.max(np.abs(ref))))
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * scale)
+
+
+floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
+leg_points = st.tuples(
+    st.lists(floats(-np.pi, np.pi), min_size=2, max_size=2),
+    st.lists(floats(-10, 10), min_size=2, max_size=2),
+    st.lists(floats(-50, 50), min_size=2, max_size=2),
+    st.lists(floats(0.5, 2.0), min_size=10, max_size=10),
+)
+
+
+@pytest.mark.parametrize("name", ["leg_ode", "leg_jacobians", "leg_mass_matrix", "leg_energy", "leg_rk4_step"])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point=leg_points)
+def test_leg_functions_agree_with_sympy_at_random_points(name, point):
+    angles, rates, u, scale = point
+    x = np.array([angles[0], rates[0], angles[1], rates[1]])
+    u = np.array(u)
+    p = np.array(leg_preset().vector()) * np.array(scale)
+    p[5:7] = scale[5:7]  # inertias around 1 kg m^2, not 0, so that they are exercised
+    if name == "leg_mass_matrix":
+        ref, args = leg_reference()[name](x[::2], p), (x[::2], p)
+    elif name == "leg_energy":
+        ref, args = leg_reference()[name](x, p), (x, p)
+    elif name == "leg_rk4_step":
+        ref, args = rk4_reference(x, u, p, 1e-3), (x, u, p, 1e-3)
+    else:
+        ref, args = leg_reference()[name](x, u, p), (x, u, p)
+    for backend in BACKENDS:
+        out = _function(name, backend)(*args)
+        _agree(ref, out if isinstance(out, tuple) else [out])
+
+
+damper_points = st.tuples(
+    floats(-0.05, 0.05), st.one_of(st.just(0.0), floats(-0.02, 0.02)), floats(0, 2.25),
+    floats(-0.05, 0.05), floats(-1.0, 1.0), floats(0, 2.25),
+    st.lists(floats(0.5, 1.5), min_size=14, max_size=14),
+)
+
+
+@pytest.mark.parametrize("name", ["damper_ode", "damper_force", "damper_jacobians"])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point=damper_points)
+def test_damper_functions_agree_with_sympy_at_random_points(name, point):
+    y, z, u, x, xdot, v, scale = point
+    p = np.array(damper_preset().vector()) * np.array(scale)
+    p[12] = 1.0 + scale[12]  # the exponent n in [1.5, 2.5]
+    p[10] = min(p[10], p[9])  # gamma >= |beta|
+    args = ([y, z, u], [x, xdot], [v], p)
+    ref = damper_reference()[name](*args)
+    for backend in BACKENDS:
+        out = _function(name, backend)(*args)
+        _agree(ref, out if isinstance(out, tuple) else [out])
+
+
+def test_damper_functions_are_finite_where_z_and_the_relative_velocity_vanish():
+    p = damper_preset().vector()
+    # xdot chosen so that xdot - ydot = 0 exactly at y = x, z = 0: ydot = c0 xdot / (c0 + c1).
+    for backend in BACKENDS:
+        js, jin = _function("damper_jacobians", backend)([0.0, 0.0, 0.0], [0.0, 0.0], [0.0], p)
+        assert np.all(np.isfinite(np.array(js))) and np.all(np.isfinite(np.array(jin)))
+
+
+# --- C: compiles clean, builds, errors carry stderr --------------------------------------------------
+
+@needs_cc
+def test_generated_c_compiles_clean_with_strict_flags(tmp_path):
+    source = generated_dir() / "c" / "prosthesis_model.c"
+    proc = subprocess.run([find_compiler(), *C_STRICT, "-c", str(source), "-o", str(tmp_path / "m.o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+
+
+def test_generated_c_has_no_unsupported_constructs_and_a_header():
+    text = (generated_dir() / "c" / "prosthesis_model.c").read_text()
+    assert "Not supported" not in text
+    head = text[:4000]
+    assert "generated by prosthesis-sym" in head and "sympy 1.14.0" in head and "casadi 3.8.2" in head
+    assert "leg_ode(x[4], u[2], p[10]) -> (xdot[4])" in head
+    assert "theta1 [rad]" in head and "Input hash (sha256)" in head
+
+
+@needs_cc
+def test_compiler_failure_carries_its_stderr(tmp_path):
+    bad = tmp_path / "bad.c"
+    bad.write_text("int f(void) { return undefined_symbol_here; }\n")
+    with pytest.raises(CompilerError, match="undefined_symbol_here"):
+        build_shared_library(bad, tmp_path)
+
+
+def test_silencing_unused_parameters_keeps_the_code_and_adds_casts():
+    src = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, " \
+          "int mem) {\n  return 0;\n}\nint g(void) {\n  return 1;\n}\n"
+    out = silence_unused_parameters(src)
+    assert "(void)arg; (void)res; (void)iw; (void)w; (void)mem;" in out
+    assert "int g(void) {\n  return 1;" in out
+
+
+# --- the translator: tiny printer cases ---------------------------------------------------------------
+
+def test_translator_prints_abs_and_sign_as_valid_c():
+    a = sp.Symbol("a", real=True)
+    sym = ca.SX.sym("a")
+    f = ca.Function("f", [sym], [to_sx(sp.Abs(a) * sp.sign(a), {a: sym})])
+    code = ca.CodeGenerator("t.c")
+    code.add(f)
+    text = code.dump()
+    assert "fabs(" in text and "casadi_sign" in text and "Not supported" not in text
+    assert float(f(-2.0)) == -2.0 and float(f(0.0)) == 0.0
+
+
+def test_translator_handles_piecewise_and_shares_subexpressions():
+    a = sp.Symbol("a", real=True)
+    sym = ca.SX.sym("a")
+    expr = sp.Piecewise((sp.sin(a) ** 2, a > 0), (sp.cos(a), True)) + sp.sin(a) ** 2
+    f = ca.Function("f", [sym], [to_sx(expr, {a: sym})])
+    assert float(f(0.5)) == pytest.approx(2 * np.sin(0.5) ** 2)
+    assert float(f(-0.5)) == pytest.approx(np.cos(-0.5) + np.sin(-0.5) ** 2)
+    code = ca.CodeGenerator("t.c")
+    code.add(f)
+    body = code.dump().split("casadi_f0(")[1]
+    assert body.count("sin(") == 1  # sin(a)^2 is one node, shared by both uses
+
+
+def test_translator_refuses_unknown_constructs_and_undeclared_symbols():
+    a, b = sp.symbols("a b", real=True)
+    with pytest.raises(TranslationError, match="not among the function's arguments: b"):
+        to_sx(a + b, {a: ca.SX.sym("a")})
+    with pytest.raises(TranslationError, match="no CasADi translation"):
+        to_sx(sp.gamma(a), {a: ca.SX.sym("a")})
+
+
+# --- reproducibility, skipping, atomicity -------------------------------------------------------------
+
+def test_committed_generated_files_equal_a_fresh_generation():
+    files, digest, _ = render_outputs(2)
+    for name, data in files.items():
+        committed = (generated_dir() / name).read_bytes()
+        assert committed == data, f"generated/{name} is stale: run `make generate` and commit"
+    listed = {p.relative_to(generated_dir()).as_posix() for p in generated_dir().rglob("*") if p.is_file()}
+    assert listed == set(files), "generated/ holds files the generator does not produce"
+
+
+def test_two_generations_are_byte_identical(tmp_path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    generate(first, force=True)
+    generate(second, force=True)
+    files = sorted(p.relative_to(first) for p in first.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(second) for p in second.rglob("*") if p.is_file())
+    for rel in files:
+        assert (first / rel).read_bytes() == (second / rel).read_bytes(), rel
+
+
+def test_generation_is_skipped_when_inputs_are_unchanged_and_redone_on_force(tmp_path):
+    first = generate(tmp_path, force=True)
+    assert not first.skipped
+    assert generate(tmp_path).skipped
+    (tmp_path / "equations.md").write_text("tampered")
+    again = generate(tmp_path)
+    assert not again.skipped and (tmp_path / "equations.md").read_text() != "tampered"
+    assert not generate(tmp_path, force=True).skipped
+
+
+def test_failed_generation_leaves_the_output_untouched(tmp_path, monkeypatch):
+    generate(tmp_path, force=True)
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    import prosthesis_sym.codegen.generate as gen
+
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("simulated failure during C generation")
+
+    monkeypatch.setattr(gen, "_c_sources", broken)
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        generate(tmp_path, force=True)
+    after = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_manifest_names_every_function_with_shapes_and_hashes():
+    manifest = json.loads((generated_dir() / "manifest.json").read_text())
+    names = [f["name"] for f in manifest["functions"]]
+    assert names == ["leg_ode", "leg_jacobians", "leg_mass_matrix", "leg_energy", "leg_rk4_step",
+                     "damper_ode", "damper_force", "damper_jacobians"]
+    ode = manifest["functions"][0]
+    assert [a["name"] for a in ode["inputs"]] == ["x", "u", "p"]
+    assert ode["inputs"][0]["shape"] == [4, 1]
+    assert manifest["parameter_order"]["leg"][:3] == ["m1", "m2", "l1"]
+    assert manifest["versions"]["sympy"] == "1.14.0" and manifest["versions"]["casadi"] == "3.8.2"
+    import hashlib
+
+    for name, sha in manifest["files"].items():
+        assert hashlib.sha256((generated_dir() / name).read_bytes()).hexdigest() == sha
+
+
+def test_serialized_functions_load_in_a_fresh_process_with_only_casadi_and_numpy(tmp_path):
+    script = f"""
+import sys, casadi, numpy as np
+f = casadi.Function.load({str(generated_dir() / 'casadi' / 'leg_ode.casadi')!r})
+out = np.array(f([0.3, 0.1, -0.2, 0.5], [0.0, 1.0], {list(leg_preset().vector())!r})).ravel()
+banned = [m for m in ("sympy", "prosthesis_sym") if m in sys.modules]
+print(repr(out.tolist()), banned)
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    values, banned = proc.stdout.rsplit(" ", 1)
+    assert banned.strip() == "[]"
+    expected = np.array(in_memory_functions()["leg_ode"]([0.3, 0.1, -0.2, 0.5], [0.0, 1.0],
+                                                         leg_preset().vector())).ravel()
+    np.testing.assert_array_equal(np.array(eval(values)), expected)
