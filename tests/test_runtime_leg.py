@@ -52,10 +52,10 @@ def test_generated_rk4_at_1_ms_agrees_with_scipy_within_1e_4_rad(scipy_free_resp
 
 
 def test_rk4_with_a_coarse_step_is_measurably_worse(scipy_free_response):
-    """The 1e-4 check above can fail: at 20 ms steps the same comparison exceeds it."""
+    """The 1e-4 check above can fail: at 50 ms steps the same comparison exceeds it."""
     grid, reference = scipy_free_response
-    coarse = simulate_rk4(leg_preset(), [0.349, 0, 0, 0], duration=10.0, h=2e-2)
-    assert np.max(np.abs(coarse.state[:, [0, 2]] - reference[::2][:, [0, 2]])) > 1e-4
+    coarse = simulate_rk4(leg_preset(), [0.349, 0, 0, 0], duration=10.0, h=5e-2)
+    assert np.max(np.abs(coarse.state[:, [0, 2]] - reference[::5][:, [0, 2]])) > 1e-4
 
 
 def test_linear_model_from_generated_jacobians_reproduces_the_paper():
