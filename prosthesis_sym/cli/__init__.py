@@ -30,12 +30,26 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def run_command(prog: str, func: Callable[[], int | None]) -> int:
-    """Run ``func``; an :class:`InputError` becomes one line on stderr and status 2."""
+    """Run ``func``; user errors become one line on stderr.
+
+    An :class:`InputError` (bad parameters, specifications, options) gives
+    status 2; a missing ``generated/`` or a failing C compiler gives status 1,
+    with the first line of the reason (the compiler's full stderr goes to the
+    log at ``--verbose``).
+    """
+    from ..runtime.functions import CompilerError, GeneratedFilesMissing
+
     try:
         return int(func() or 0)
     except InputError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    except (GeneratedFilesMissing, CompilerError) as exc:
+        first, _, rest = str(exc).partition("\n")
+        if rest:
+            logging.getLogger(__name__).info("%s", rest)
+        print(f"{prog}: error: {first}", file=sys.stderr)
+        return 1
     except BrokenPipeError:
         return 0
 
