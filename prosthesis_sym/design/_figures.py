@@ -68,39 +68,55 @@ def _locus(report, folder: Path) -> Path:
 
 
 def _responses(report, folder: Path, which: str) -> Path:
+    """Three panels: theta2 near the reference, theta2 over the full linear range, torque."""
     spec = report.spec
-    fig, (ax, axu) = plt.subplots(2, 1, figsize=(9, 7), sharex=True, height_ratios=(2, 1))
+    fig, (ax, axf, axu) = plt.subplots(3, 1, figsize=(9, 9.5), sharex=True, height_ratios=(2, 1.2, 1.2))
     r = spec.reference_rad
+    lin_y, lin_u = [], []
     for i, res in enumerate(report.designs):
         color = _STYLES[i % len(_STYLES)]
         lin = res.linear.step if which == "step" else res.linear.disturbed
-        ax.step(lin.t, lin.y, where="post", color=color, label=f"{res.design.name} (linear)")
+        lin_y.append(lin.y)
+        lin_u.append(lin.u)
+        for a in (ax, axf):
+            a.step(lin.t, lin.y, where="post", color=color, label=f"{res.design.name} (linear)")
         axu.step(lin.t, lin.u, where="post", color=color)
         if res.nonlinear is not None:
             nl = res.nonlinear.step if which == "step" else res.nonlinear.disturbed
-            ax.plot(nl.t, nl.y, "o", ms=2.5, color=color, label=f"{res.design.name} (nonlinear leg)")
+            for a in (ax, axf):
+                a.plot(nl.t, nl.y, "o", ms=2.5, color=color, label=f"{res.design.name} (nonlinear leg)")
             axu.plot(nl.t, nl.u, "o", ms=2, color=color)
     band = spec.settling_band
-    ax.axhspan(r * (1 - band), r * (1 + band), color="0.85", label=f"{band * 100:g} % band")
-    ax.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8, label=f"OV {spec.overshoot_pct:g} %")
-    ax.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8, label=f"ts {spec.settling_time_s:g} s")
-    if which == "disturbance":
-        ax.axvline(spec.disturbance_time_s, color="C3", ls="-.", lw=0.8,
-                   label=f"disturbance {spec.disturbance_Nm:g} N m")
-        axu.axvline(spec.disturbance_time_s, color="C3", ls="-.", lw=0.8)
-    lo = min(-0.6 * abs(r), np.nanmin([np.nanmin(res.linear.step.y) for res in report.designs]))
-    ax.set_ylim(max(lo, -3 * abs(r)), 2.0 * abs(r))
+    for a in (ax, axf):
+        a.axhspan(r * (1 - band), r * (1 + band), color="0.85", label=f"{band * 100:g} % band")
+        a.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8,
+                  label=f"OV {spec.overshoot_pct:g} %")
+        a.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8, label=f"ts {spec.settling_time_s:g} s")
+        a.grid(alpha=0.3)
+        a.set_ylabel("theta2 [rad]")
+    for a in (ax, axf, axu):
+        if which == "disturbance":
+            a.axvline(spec.disturbance_time_s, color="C3", ls="-.", lw=0.8,
+                      label=f"disturbance {spec.disturbance_Nm:g} N m" if a is ax else None)
+    ys = np.concatenate(lin_y)
+    ys = ys[np.isfinite(ys)]
+    span = max(np.max(np.abs(ys)), abs(r)) * 1.1
+    axf.set_ylim(-span, span)
+    axf.set_title("full range of the linear responses (nonlinear points beyond it clipped)", fontsize=9)
+    lo, hi = sorted((-0.6 * r, 1.6 * r))
+    ax.set_ylim(lo, hi)
+    us = np.concatenate(lin_u)
+    us = us[np.isfinite(us)]
+    umax = max(np.max(np.abs(us)), 1e-6) * 1.2
+    axu.set_ylim(-umax, umax)
     ax.set_xlim(0, min(spec.horizon_s, 10.0))
-    ax.set_ylabel("theta2 [rad]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, ncol=2, loc="lower right")
     axu.set_ylabel("controller torque u [N m]")
     axu.set_xlabel("t [s]")
     axu.grid(alpha=0.3)
     title = ("Figure 7: step response" if which == "step" else
-             f"Figure 8: step + {spec.disturbance_Nm:g} N m disturbance at the plant input at "
-             f"{spec.disturbance_time_s:g} s")
-    ax.set_title(f"{title}, Ts = {spec.sample_time_s:g} s (samples held)")
+             f"Figure 8: {spec.disturbance_Nm:g} N m step on tau2 at {spec.disturbance_time_s:g} s")
+    ax.set_title(f"{title} (r = {r:g} rad, Ts = {spec.sample_time_s:g} s, sampled and held)")
     fig.tight_layout()
     return _save(fig, folder / ("step.png" if which == "step" else "disturbance.png"))
 
