@@ -2,7 +2,8 @@
 """Digital PI knee controller by root locus, verified on the linear and the nonlinear leg (issue 5).
 
     python scripts/design_pi.py [--overshoot 10] [--settling-time 2] [--ts 0.1] [--params FILE]
-                                [--disturbance NM] [--json FILE] [--plot DIR]
+                                [--disturbance NM] [--reference RAD] [--json FILE] [--plot DIR]
+                                [--linear-only]
 
 Prints the paper check (quantity | paper | toolkit | verdict) and every design
 with its gains, controller, closed-loop poles, metrics and verdict. Bad
@@ -17,6 +18,7 @@ from pathlib import Path
 
 from prosthesis_sym.cli import OneLineParser, run_command
 from prosthesis_sym.design import DesignSpec, build_report
+from prosthesis_sym.errors import InputError
 from prosthesis_sym.parameters import load_parameters
 
 PROG = "design_pi.py"
@@ -35,6 +37,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--disturbance", type=float, default=_DEFAULTS.disturbance_Nm, metavar="NM",
                    help="step disturbance on tau2 at %g s [N m] (default %%(default)g)"
                         % _DEFAULTS.disturbance_time_s)
+    p.add_argument("--reference", type=float, default=_DEFAULTS.reference_rad, metavar="RAD",
+                   help="knee-angle step [rad] (default %(default)g, small enough for the nonlinear leg to "
+                        "stay near the linearization; 1 = the paper's unit step)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the report as JSON")
     p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the four figures (PNG) here")
     p.add_argument("--linear-only", action="store_true", help="skip the nonlinear leg")
@@ -44,13 +49,17 @@ def build_parser() -> OneLineParser:
 
 def run(args) -> int:
     spec = DesignSpec(overshoot_pct=args.overshoot, settling_time_s=args.settling_time,
-                      sample_time_s=args.ts, disturbance_Nm=args.disturbance)
+                      sample_time_s=args.ts, disturbance_Nm=args.disturbance, reference_rad=args.reference)
+    from prosthesis_sym.runtime.functions import GeneratedFilesMissing
     from prosthesis_sym.runtime.leg import LegStepper, linear_model
 
     params = load_parameters(args.params)
     leg = params.leg
-    model = linear_model(leg, inputs="knee")
-    stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
+    try:
+        model = linear_model(leg, inputs="knee")
+        stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
+    except GeneratedFilesMissing as exc:
+        raise InputError(str(exc)) from None
     report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})")
     print(report.format_text())
     if args.json is not None:

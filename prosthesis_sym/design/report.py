@@ -138,6 +138,8 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
     """Rows quantity | paper | toolkit | verdict; the paper's values are only compared, never used."""
     p = PAPER_CLAIMS
     rows: list[dict[str, Any]] = []
+    paper_specs = (spec.overshoot_pct, spec.settling_time_s, spec.sample_time_s) == (10.0, 2.0, 0.1)
+    other = "" if paper_specs else " (the specifications differ from the paper's OV 10 %, ts 2 s, Ts 0.1 s)"
 
     def close(a: float, b: float, tol: float) -> bool:
         return abs(a - b) <= tol
@@ -148,7 +150,7 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
         rows.append({"quantity": name + (f" [{unit.strip()}]" if unit else ""), "paper": p[key],
                      "toolkit": round(value, 6),
                      "verdict": "reproduced (to the paper's 4 decimals)" if same else
-                                f"differs by {value - p[key]:+.4g}"})
+                                f"differs by {value - p[key]:+.4g}{other}"})
     # The paper's |z| and angle: which sampling period (or settling time) would they follow from?
     ts_from_radius = -math.log(p["z_abs"]) / (pole.xi * pole.wn)
     ts_from_angle = p["z_angle_rad"] / pole.wd
@@ -190,7 +192,8 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
                  "verdict": (f"{name}: " + ("UNSTABLE loop" if not rl.stable else
                              f"{ov:.3g} % {'<' if ov < spec.overshoot_pct else '>='} {spec.overshoot_pct:g} %: "
                              + ("meets" if ov < spec.overshoot_pct else "fails") + " the overshoot spec"
-                             + ("" if rl.meets_specs else " (but the design fails, see its verdict)")))})
+                             + ("" if rl.meets_specs or ov >= spec.overshoot_pct
+                                else " (but the design fails, see its verdict)")))})
     ts = m.settling_time(spec.settling_band)
     ts_ok = math.isfinite(ts) and ts < spec.settling_time_s
     rows.append({"quantity": f"settling time [s] ({_band(spec)})", "paper": p["settling_time_s"],

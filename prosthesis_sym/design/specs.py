@@ -64,8 +64,9 @@ class DesignSpec:
         knee torque that holds the default 0.1 rad step.
     disturbance_time_s : float [s]
         When the disturbance starts; 2.5 s as in Figure 8.
-    horizon_s : float [s]
+    horizon_s : float or None [s]
         Length of every simulation; must exceed ts and the disturbance time.
+        None (default): ``max(20 s, 10 ts, t_d + 5 ts)``.
     """
 
     overshoot_pct: float = 10.0
@@ -75,7 +76,7 @@ class DesignSpec:
     reference_rad: float = 0.1
     disturbance_Nm: float = 1.0
     disturbance_time_s: float = 2.5
-    horizon_s: float = 20.0
+    horizon_s: float | None = None
 
     def __post_init__(self) -> None:
         ov = _finite("overshoot", self.overshoot_pct)
@@ -101,6 +102,8 @@ class DesignSpec:
         td = _finite("disturbance time", self.disturbance_time_s)
         if td < 0.0:
             raise SpecificationError(f"disturbance time must be non-negative, got {td:g} s")
+        if self.horizon_s is None:
+            object.__setattr__(self, "horizon_s", max(20.0, 10.0 * ts, td + 5.0 * ts))
         horizon = _finite("horizon", self.horizon_s)
         if horizon <= max(ts, td) + dt:
             raise SpecificationError(
