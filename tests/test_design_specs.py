@@ -93,3 +93,9 @@ def test_script_process_exit_status_for_a_sampling_period_too_long():
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "not small against the settling time" in proc.stderr
+
+
+def test_design_package_does_not_import_sympy():
+    code = ("import sys, prosthesis_sym.design, prosthesis_sym.design.report; "
+            "sys.exit(1 if any(m == 'sympy' or m.startswith('sympy.') for m in sys.modules) else 0)")
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
