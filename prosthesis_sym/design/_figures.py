@@ -103,7 +103,9 @@ def _responses(report, folder: Path, which: str) -> Path:
     span = max(np.max(np.abs(ys)), abs(r)) * 1.1
     axf.set_ylim(-span, span)
     axf.set_title("full range of the linear responses (nonlinear points beyond it clipped)", fontsize=9)
-    lo, hi = sorted((-0.6 * r, 1.6 * r))
+    near = [y for y in lin_y if np.all(np.isfinite(y)) and np.max(np.abs(y)) < 3 * abs(r)]
+    top = max([1.6 * abs(r)] + [1.1 * np.max(np.abs(y)) for y in near])
+    lo, hi = sorted((-0.6 * r, np.sign(r) * top))
     ax.set_ylim(lo, hi)
     us = np.concatenate(lin_u)
     us = us[np.isfinite(us)]

@@ -194,12 +194,18 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
                              + ("meets" if ov < spec.overshoot_pct else "fails") + " the overshoot spec"
                              + ("" if rl.meets_specs or ov >= spec.overshoot_pct
                                 else " (but the design fails, see its verdict)")))})
+    y_min = float(np.min(rl.linear.step.y / spec.reference_rad))
+    if rl.stable and y_min < 0.0:
+        rows[-1]["verdict"] += f"; it first moves the wrong way, undershoot {-100.0 * y_min:.0f} %"
     ts = m.settling_time(spec.settling_band)
+    slowest = float(np.max(np.abs(rl.poles)))
+    slow_note = (f" (slowest pole |z| = {slowest:.4f}, time constant {-spec.sample_time_s / math.log(slowest):.3g} s)"
+                 if 0.0 < slowest < 1.0 else "")
     ts_ok = math.isfinite(ts) and ts < spec.settling_time_s
     rows.append({"quantity": f"settling time [s] ({_band(spec)})", "paper": p["settling_time_s"],
                  "toolkit": _round(ts),
                  "verdict": f"{name}: " + ("UNSTABLE loop" if not rl.stable else
-                            ("not settled within the horizon" if not math.isfinite(ts) else
+                            (f"not settled within the {spec.horizon_s:g} s horizon{slow_note}" if not math.isfinite(ts) else
                              f"{ts:.3g} s: {'meets' if ts_ok else 'fails'} ts < {spec.settling_time_s:g} s"))
                             + f" (the paper states no band; 5 % band: {_fmt(m.settling_time_5pct_s, ' s')})"})
     return rows
