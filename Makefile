@@ -21,13 +21,16 @@ install: $(STAMP)
 generate: $(STAMP)
 	$(VENV)/bin/prosthesis-sym generate $(if $(FORCE),--force,)
 
-design: $(STAMP)
-	@echo "design: not yet implemented (issue 5)"
+design: $(STAMP) generate
+	@mkdir -p $(OUT)/design
+	$(PY) scripts/design_pi.py --plot $(OUT)/design --json $(OUT)/design/design.json
 
-figures: $(STAMP)
+figures: $(STAMP) generate
 	@mkdir -p $(OUT)
 	$(VENV)/bin/prosthesis-sym show leg > $(OUT)/leg_equations.txt
 	$(VENV)/bin/prosthesis-sym linearize --json > $(OUT)/linear.json
+	$(VENV)/bin/prosthesis-sym simulate leg --plot $(OUT)/leg
+	$(VENV)/bin/prosthesis-sym damper --plot $(OUT)/damper
 
 test: $(STAMP)
 	$(PY) -m pytest -q
