@@ -33,7 +33,7 @@ import numpy as np
 
 from .functions import GeneratedFilesMissing, build_dir, build_shared_library, generated_dir, manifest
 
-__all__ = ["CompiledFunction", "BatchedFunction", "BatchOptions", "compiled_library", "default_threads"]
+__all__ = ["CompiledFunction", "BatchedFunction", "StepAccumulator", "BatchOptions", "compiled_library", "default_threads"]
 
 log = logging.getLogger(__name__)
 
@@ -416,3 +416,112 @@ class BatchedFunction:
         if self._fn(n, self._in_ptr, self._in_stride, self._out_ptr, self._out_stride, self.threads):
             raise RuntimeError(f"{self.name} returned an error at some point")
         return outs[0] if len(outs) == 1 else outs
+
+
+_ACCUMULATE = """\
+/* Repeated steps of the generated function {name}: x_(k+1) = {name}(x_k, other inputs), in a C loop.
+ * Written by prosthesis_sym.runtime.fastcall; the model and the step are in the generated source. */
+#include "{source}"
+
+CASADI_SYMBOL_EXPORT int {name}_accumulate(long long steps, long long every, const double* x0,
+                                           const double** in, double* out);
+
+CASADI_SYMBOL_EXPORT int {name}_accumulate(long long steps, long long every, const double* x0,
+                                           const double** in, double* out) {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  casadi_real w[{sz_w}];
+  casadi_real a[{nx}], b[{nx}];
+  casadi_real* cur = a;
+  casadi_real* nxt = b;
+  casadi_real* tmp;
+  long long k;
+  int i, failed = 0;
+  for (i = 0; i < {sz_arg}; ++i) arg[i] = i < {n_in} ? in[i] : 0;
+  for (i = 0; i < {sz_res}; ++i) res[i] = 0;
+  for (i = 0; i < {nx}; ++i) cur[i] = out[i] = x0[i];
+  for (k = 1; k <= steps; ++k) {{
+    arg[0] = cur;
+    res[0] = nxt;
+    failed |= {name}(arg, res, iw, w, 0);
+    tmp = cur; cur = nxt; nxt = tmp;
+    if (k % every == 0)
+      for (i = 0; i < {nx}; ++i) out[(k / every) * {nx} + i] = cur[i];
+  }}
+  return failed;
+}}
+"""
+
+
+class StepAccumulator:
+    """Iterate a generated step function (e.g. ``leg_rk4_step``) in a C loop: ``x <- step(x, ...)``.
+
+    Parameters
+    ----------
+    name : str
+        A generated function whose first input and first output are the state, e.g. ``"leg_rk4_step"``.
+    flags : tuple of str
+        Extra compiler flags.
+
+    Examples
+    --------
+    >>> from prosthesis_sym.parameters import leg_preset
+    >>> rk4 = StepAccumulator("leg_rk4_step")
+    >>> xs = rk4([0.1, 0, 0, 0], 1000, 10, [0.0, 0.0], leg_preset().vector(), [1e-3])
+    >>> xs.shape
+    (101, 4)
+    """
+
+    def __init__(self, name: str, flags: tuple[str, ...] = ("-O3", "-fno-math-errno")):
+        library = compiled_library()
+        self.signature = sig = _signature(ctypes.CDLL(str(library)), name)
+        if sig.in_sizes[0] != sig.out_sizes[0]:
+            raise ValueError(f"{name}: the first input and output must both be the state")
+        self.name = name
+        source = generated_dir() / manifest()["c_sources"][0]
+        text = _ACCUMULATE.format(name=name, source=source, sz_arg=max(sig.sz_arg, 1), sz_res=max(sig.sz_res, 1),
+                                  sz_iw=max(sig.sz_iw, 1), sz_w=max(sig.sz_w, 1), nx=sig.in_sizes[0],
+                                  n_in=len(sig.in_sizes))
+        tag = hashlib.sha256(source.read_bytes() + text.encode()).hexdigest()[:12]
+        driver = build_dir() / f"accumulate_{name}_{tag}.c"
+        if not driver.exists():
+            driver.parent.mkdir(parents=True, exist_ok=True)
+            driver.write_text(text)
+        self._lib = ctypes.CDLL(str(build_shared_library(driver, extra_flags=tuple(flags))))
+        self._fn = getattr(self._lib, f"{name}_accumulate")
+        self._fn.restype = ctypes.c_int
+        self._fn.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
+                             ctypes.c_void_p]
+
+    def __call__(self, x0, steps: int, every: int, *others) -> np.ndarray:
+        """States after every ``every`` steps, from ``x0`` (row 0) to step ``steps``: shape ``(steps // every + 1, nx)``.
+
+        Parameters
+        ----------
+        x0 : array_like
+            Initial state.
+        steps, every : int
+            Number of steps; keep one state every ``every`` steps (``steps`` a multiple of ``every``).
+        *others : array_like
+            The remaining inputs of the step function, held over every step (e.g. ``u, p, h``).
+        """
+        sig = self.signature
+        if steps < 1 or every < 1 or steps % every:
+            raise ValueError(f"steps ({steps}) must be a positive multiple of every ({every})")
+        if len(others) != len(sig.in_sizes) - 1:
+            raise TypeError(f"{self.name} takes {len(sig.in_sizes) - 1} inputs after the state")
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        arrays = [x0]
+        for value, size in zip(others, sig.in_sizes[1:]):
+            a = np.ascontiguousarray(value, dtype=float)
+            if a.size != size:
+                raise ValueError(f"an input of {self.name} needs {size} entries, got {a.size}")
+            arrays.append(a)
+        if x0.size != sig.in_sizes[0]:
+            raise ValueError(f"the state of {self.name} has {sig.in_sizes[0]} entries, got {x0.size}")
+        ptrs = (ctypes.c_void_p * len(arrays))(*(a.ctypes.data for a in arrays))
+        out = np.empty((steps // every + 1, sig.in_sizes[0]))
+        if self._fn(steps, every, x0.ctypes.data, ptrs, out.ctypes.data):
+            raise RuntimeError(f"{self.name} returned an error")
+        return out

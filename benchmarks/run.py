@@ -1,0 +1,148 @@
+"""``make bench``: measure every row for this toolkit and the peers in one run; write results.json and results.md.
+
+Rows (issue 7): (a) one call from Python, (b) batched over 10^5 points, (c)
+``make generate`` from clean split into derivation, code generation and
+compilation, (d) simulations as simulated seconds per wall second at a stated
+accuracy, (e) chains of N = 2..5 segments, (f) peak resident memory. Every
+timed function is checked against the reference at the same points first.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    __package__ = "benchmarks"
+
+from benchmarks import report, row_calls, row_simulate  # noqa: E402
+from benchmarks.timing import run_measured  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+CHAIN = (2, 3, 4, 5)
+GEN_REPEATS = 3
+
+
+def _child(*args):
+    return run_measured([sys.executable, "-m", "benchmarks.gen_child", *map(str, args)])
+
+
+def _median(values):
+    values = sorted(values)
+    return values[len(values) // 2]
+
+
+def generate_rows(tmp: Path) -> list[dict]:
+    runs = [_child("generate", tmp / f"gen{i}") for i in range(GEN_REPEATS)]
+    parts = [json.loads(r["stdout"].splitlines()[-1]) for r in runs]
+    total = [r["wall_s"] for r in runs]
+    peak = max(r["peak_rss_mb"] for r in runs)
+    pydy = [_child("pydy", 2) for _ in range(GEN_REPEATS)]
+    pydy_parts = [json.loads(r["stdout"].splitlines()[-1]) for r in pydy]
+    casadi = [_child("casadi_codegen", tmp / f"cc{i}") for i in range(GEN_REPEATS)]
+    casadi_parts = [json.loads(r["stdout"].splitlines()[-1]) for r in casadi]
+
+    def entry(name, who, samples, note=""):
+        s = sorted(samples)
+        return {"name": name, "who": who, "median": _median(s), "q1": s[0], "q3": s[-1], "repeats": len(s),
+                "note": note}
+
+    split = {k: _median([p[k] for p in parts]) for k in ("imports_s", "derivation_s", "codegen_s", "compile_s")}
+    note = ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in split.items())
+    return [{
+        "id": "c_generate", "title": "(c) make generate from clean (+ compile of the library)", "unit": "s",
+        "better": "lower", "target": 5.0, "spread": "min-max",
+        "entries": [
+            entry("prosthesis-sym: whole process", "ours", total, note),
+            entry("prosthesis-sym: derivation", "ours", [p["derivation_s"] for p in parts]),
+            entry("prosthesis-sym: code generation (all of generated/)", "ours", [p["codegen_s"] for p in parts]),
+            entry("prosthesis-sym: compilation", "ours", [p["compile_s"] for p in parts]),
+            entry("PyDy cython backend (derive + generate + compile, in process)", "peer",
+                  [p["generation_s"] for p in pydy_parts]),
+            entry("CasADi generate + gcc of leg_ode alone (no derivation)", "peer",
+                  [p["generation_s"] for p in casadi_parts]),
+        ]}, {
+        "id": "f_generate_memory", "title": "(f) peak resident memory of make generate (+ compile)", "unit": "MB",
+        "better": "lower", "target": 1024.0, "spread": "min-max",
+        "entries": [entry("prosthesis-sym", "ours", [r["peak_rss_mb"] for r in runs]),
+                    entry("PyDy cython backend", "peer", [r["peak_rss_mb"] for r in pydy])]}]
+
+
+def chain_rows(tmp: Path) -> list[dict]:
+    data = {"ours": {}, "pydy": {}}
+    for n in CHAIN:
+        r = _child("chain", n, tmp / f"chain{n}")
+        data["ours"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
+                           "wall_s": r["wall_s"]}
+        r = _child("pydy", n)
+        data["pydy"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
+                           "wall_s": r["wall_s"]}
+
+    def slope(tool, key):
+        xs = [math.log(n) for n in CHAIN]
+        ys = [math.log(data[tool][n][key]) for n in CHAIN]
+        mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+        return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+
+    return [{"id": "e_chains", "title": "(e) chains of N segments", "data": data,
+             "growth_exponent": {"ours": slope("ours", "generation_s"), "pydy": slope("pydy", "generation_s")},
+             "target": {"exponent_max": 3.0, "n5_generation_s_max": 30.0}}]
+
+
+def simulation_memory_row() -> dict:
+    entries = []
+    for what, name in (("leg", "free leg 10 s (StepAccumulator RK4)"), ("damper", "damper 2 s (simulate_cycle)")):
+        runs = [_child("simulate", what) for _ in range(3)]
+        s = sorted(r["peak_rss_mb"] for r in runs)
+        entries.append({"name": f"prosthesis-sym {name}, whole process", "who": "ours", "median": _median(s),
+                        "q1": s[0], "q3": s[-1], "repeats": 3, "note": ""})
+    return {"id": "f_sim_memory", "title": "(f) peak resident memory of the simulations", "unit": "MB",
+            "better": "lower", "target": None, "spread": "min-max", "entries": entries}
+
+
+def main() -> int:
+    t0 = time.perf_counter()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="prosthesis-bench-") as tmp:
+        tmp = Path(tmp)
+        steps = [
+            ("one call", lambda: row_calls.one_call_rows()),
+            ("batched", lambda: row_calls.batched_rows()),
+            ("generate", lambda: generate_rows(tmp)),
+            ("free leg", lambda: [row_simulate.free_leg_row()]),
+            ("damper", lambda: [row_simulate.damper_row()]),
+            ("gait", lambda: [row_simulate.gait_row()]),
+            ("chains", lambda: chain_rows(tmp)),
+            ("simulation memory", lambda: [simulation_memory_row()]),
+        ]
+        for label, step in steps:
+            ts = time.perf_counter()
+            rows += step()
+            print(f"bench: {label} done in {time.perf_counter() - ts:.1f} s", flush=True)
+    import casadi
+    import numpy
+    import pydy
+    import scipy
+    import sympy
+
+    meta = {"python": platform.python_version(), "machine": platform.machine(), "cpus": report.cpu_count(),
+            "cpu": report.cpu_model(), "versions": {"sympy": sympy.__version__, "casadi": casadi.__version__,
+                                                    "pydy": pydy.__version__, "numpy": numpy.__version__,
+                                                    "scipy": scipy.__version__},
+            "bench_wall_s": time.perf_counter() - t0}
+    results = {"meta": meta, "rows": rows}
+    (HERE / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    (HERE / "results.md").write_text(report.markdown(results))
+    print((HERE / "results.md").read_text())
+    print(f"bench: wrote {HERE / 'results.json'} and results.md in {meta['bench_wall_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
