@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import tomllib
 from pathlib import Path
 
 from prosthesis_sym.cli import OneLineParser, run_command
@@ -22,6 +23,8 @@ from prosthesis_sym.errors import InputError
 from prosthesis_sym.parameters import load_parameters
 
 PROG = "design_pi.py"
+PAPER_CLAIMS = Path(__file__).with_name("paper_claims.toml")
+"""The paper's printed design numbers, shown beside the derived ones (never used to design)."""
 _DEFAULTS = DesignSpec()
 
 
@@ -60,7 +63,9 @@ def run(args) -> int:
         stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
     except GeneratedFilesMissing as exc:
         raise InputError(str(exc)) from None
-    report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})")
+    claims = tomllib.loads(PAPER_CLAIMS.read_text())
+    report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})",
+                          paper_claims=claims)
     print(report.format_text())
     if args.json is not None:
         report.write_json(args.json)

@@ -13,13 +13,13 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ..errors import InputError
 from ..linear import LinearModel
 from .metrics import StepMetrics
-from .paper_claims import PAPER_CLAIMS
 from .pi import ControllerDesign, PISearch, RootLocusPI, rootlocus_pi, rootlocus_pid, search_pi
 from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, desired_pole, knee_plant,
                         required_controller_angle_deg)
@@ -134,9 +134,19 @@ def _assess(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec,
                         prefix + verdict)
 
 
-def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: DesignResult) -> list[dict]:
+PAPER_CLAIM_KEYS = ("xi", "wn", "wd", "z_abs", "z_angle_rad", "z_angle_deg", "z_re", "z_im",
+                    "controller_angle_deg", "overshoot_pct", "settling_time_s")
+"""Keys of the paper's printed claims (``scripts/paper_claims.toml`` holds the values)."""
+
+
+def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: DesignResult,
+                 claims: Mapping[str, float]) -> list[dict]:
     """Rows quantity | paper | toolkit | verdict; the paper's values are only compared, never used."""
-    p = PAPER_CLAIMS
+    missing = [k for k in PAPER_CLAIM_KEYS if k not in claims]
+    if missing:
+        raise InputError(f"paper claims lack {', '.join(missing)}")
+    p = dict(claims)
+    p["z"] = complex(p["z_re"], p["z_im"])
     rows: list[dict[str, Any]] = []
     paper_specs = (spec.overshoot_pct, spec.settling_time_s, spec.sample_time_s) == (10.0, 2.0, 0.1)
     other = "" if paper_specs else " (the specifications differ from the paper's OV 10 %, ts 2 s, Ts 0.1 s)"
@@ -388,7 +398,8 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None = None,
-                 model_source: str = "linear model") -> DesignReport:
+                 model_source: str = "linear model",
+                 paper_claims: Mapping[str, float] | None = None) -> DesignReport:
     """Design, verify and judge every controller.
 
     Parameters
@@ -399,6 +410,9 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
     stepper : Stepper, optional
         Nonlinear leg integrator over Ts (``LegStepper(leg, spec.sample_time_s)``); without it the
         nonlinear verification is skipped.
+    paper_claims : mapping, optional
+        The paper's printed numbers (keys :data:`PAPER_CLAIM_KEYS`), shown beside the derived
+        values in the paper check; without them the check is empty.
     """
     pole = desired_pole(spec)
     plant = knee_plant(model, spec.sample_time_s)
@@ -428,4 +442,5 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
         _assess(plant, pid, spec, nonlinear, "z_d placed exactly by the root-locus conditions; "),
     ]
     return DesignReport(spec, pole, plant, rl, search, designs,
-                        _paper_check(spec, pole, plant, designs[0]), model_source)
+                        _paper_check(spec, pole, plant, designs[0], paper_claims) if paper_claims else [],
+                        model_source)
