@@ -77,12 +77,29 @@ class DamperFunctions:
     jacobians: ca.Function
 
     @classmethod
-    def load(cls) -> "DamperFunctions":
-        """Load the generated functions with :func:`~prosthesis_sym.runtime.functions.load_function`."""
+    def load(cls, backend: str = "serialized") -> "DamperFunctions":
+        """Load the generated functions with :func:`~prosthesis_sym.runtime.functions.load_function`.
+
+        The default is the serialized SX functions: the integrators inline them
+        into one SX graph, which CVODES evaluates in-process (measured faster,
+        for this stiff model's many small evaluations, than calls into the
+        compiled library). ``backend="compiled"`` uses the C library, with the
+        generated Jacobians attached for CVODES.
+        """
         from .functions import load_function
 
-        return cls(ode=load_function("damper_ode"), force=load_function("damper_force"),
-                   jacobians=load_function("damper_jacobians"))
+        return cls(ode=load_function("damper_ode", backend), force=load_function("damper_force", backend),
+                   jacobians=load_function("damper_jacobians", backend))
+
+    @property
+    def symbolic(self) -> bool:
+        """True if the functions are SX functions that integrators can inline."""
+        return self.ode.is_a("SXFunction") and self.force.is_a("SXFunction")
+
+    @property
+    def sym(self):
+        """The CasADi symbol type for building integrators over these functions."""
+        return ca.SX if self.symbolic else ca.MX
 
 
 @dataclass(frozen=True)
@@ -188,8 +205,15 @@ def _rhs_with_jacobian(functions: DamperFunctions, params: DamperParams) -> ca.F
     CasADi asks a Function with ``custom_jacobian`` for ``jac_<out>_<in>``
     blocks; they are the columns of ``J_s`` and ``J_in``. The parameters are
     constants here, so no derivative with respect to p is ever needed.
+    With SX functions (the serialized ones) the result is an SX function that
+    callers inline; CasADi differentiates the generated expressions themselves
+    (equal to ``damper_jacobians``, which tests/test_codegen.py checks).
     """
     p = ca.DM(params.vector())
+    if functions.symbolic:
+        s, xd, v = ca.SX.sym("s", 3), ca.SX.sym("xd", 2), ca.SX.sym("v", 1)
+        return ca.Function("damper_rhs", [s, xd, v], [functions.ode(s, xd, v, p)],
+                           ["s", "xd", "v"], ["sdot"])
     s = ca.MX.sym("s", 3)
     xd = ca.MX.sym("xd", 2)
     v = ca.MX.sym("v", 1)
@@ -204,9 +228,10 @@ def _rhs_with_jacobian(functions: DamperFunctions, params: DamperParams) -> ca.F
 def _sinusoid_integrator(functions: DamperFunctions, params: DamperParams, grid: np.ndarray) -> ca.Function:
     """CVODES over ``grid`` for x = X sin(omega t); integrator parameters ``(v, X, omega)``."""
     rhs = _rhs_with_jacobian(functions, params)
-    s = ca.MX.sym("s", 3)
-    t = ca.MX.sym("t")
-    q = ca.MX.sym("q", 3)
+    sym = functions.sym
+    s = sym.sym("s", 3)
+    t = sym.sym("t")
+    q = sym.sym("q", 3)
     v, amplitude, omega = q[0], q[1], q[2]
     xd = ca.vertcat(amplitude * ca.sin(omega * t), amplitude * omega * ca.cos(omega * t))
     force = functions.force(s, xd, v, ca.DM(params.vector()))
@@ -341,7 +366,7 @@ def voltage_step_response(params: DamperParams, v_final: float, v_initial: float
     functions = _resolve(functions)
     grid = np.linspace(0.0, duration, samples)
     rhs = _rhs_with_jacobian(functions, params)
-    s = ca.MX.sym("s", 3)
+    s = functions.sym.sym("s", 3)
     xd = ca.DM([0.0, 0.0])
     dae = {"x": s, "ode": rhs(s, xd, v_final)}
     opts = {"reltol": _RELTOL, "abstol": _ABSTOL, "linear_multistep_method": "bdf", "newton_scheme": "direct"}

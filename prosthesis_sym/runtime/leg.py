@@ -68,14 +68,19 @@ def linear_model(leg: LegParams, inputs: str = "knee", x_eq=None, u_eq=None) -> 
 
 
 def leg_integrator(grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-                   backend: str = "auto") -> ca.Function:
-    """CVODES (BDF, exact Jacobian from the generated ``jac_leg_ode``) over a time grid [s].
+                   backend: str = "serialized") -> ca.Function:
+    """CVODES (BDF, exact Jacobian) over a time grid [s].
 
     Returns a CasADi integrator with inputs ``x0``, ``u`` (held over the grid) and ``p``.
+    With the default serialized (SX) ``leg_ode`` the ODE is inlined into one SX
+    graph that CVODES evaluates in-process and differentiates by AD, measured
+    faster than calls into the compiled library; ``backend="compiled"`` calls
+    the C library, with the generated ``jac_leg_ode`` for the Jacobian.
     """
     ode = load_function("leg_ode", backend)
     nx, nu, np_ = (ode.size1_in(i) for i in range(3))
-    x, u, p = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", np_)
+    sym = ca.SX if ode.is_a("SXFunction") else ca.MX
+    x, u, p = sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", np_)
     grid = np.asarray(grid, float)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000}
     return ca.integrator("leg_cvodes", "cvodes", {"x": x, "u": u, "p": p, "ode": ode(x, u, p)},
