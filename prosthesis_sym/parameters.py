@@ -419,13 +419,21 @@ class KneeMount:
     ----------
     moment_arm : float [m]
         Lever arm of the piston about the knee: piston displacement
-        x = x_mid + moment_arm * (theta2 - theta1).
-        Default 0.01 m: at 0 V the damper's viscous coefficient c0a ~ 2.7e3 N s/m
-        gives a passive knee damping of c0a a^2 ~ 0.27 N m s/rad, about a knee
-        rate of 5 rad/s in swing gives ~1.4 N m, within the few N m of
-        swing-phase braking that GAIT.md quotes, while Vmax can still raise
-        the braking to the few-N-m level; a 3 cm arm would already over-damp
-        the swing at 0 V (9x the torque).
+        x = x_mid + moment_arm * (theta2 - theta1), i.e. flexing the knee
+        pushes the piston in (prosthesis_sym.symbolic.knee).
+        Default 0.01 m, sized from the swing-phase torques. Along GAIT.md's
+        normal swing the hip-held knee needs a shank torque of at most
+        ~6 N m (the reference's inverse dynamics: "a few N m" of braking)
+        at knee rates up to ~6.5 rad/s. In steady sliding the damper's
+        knee torque is about a * r [alpha(u) z_s + c0(u) a |phidot|] with
+        r = c1a/(c0a + c1a) = 0.91 and z_s = (A/(gamma + beta))^(1/n) = 6.4 mm:
+        at 6 rad/s and a = 1 cm that is ~2.3 N m at 0 V and ~12 N m at
+        Vmax = 2.25 V, a window that brackets the demand, so the passive
+        damper does not over-damp the swing and Vmax still has twice the
+        braking needed. At 5 mm Vmax gives only ~5 N m (less than the
+        demand); at 3 cm the 0 V torque alone (~16 N m) over-damps the
+        swing and leaves no room to control (the gait simulation confirms
+        both: ``prosthesis-sym simulate gait``).
     x_mid : float [m]
         Piston displacement with the knee straight (theta2 = theta1).
     """

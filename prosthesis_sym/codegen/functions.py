@@ -10,6 +10,10 @@ Function names and argument orders are public API:
 - ``damper_ode(s, xd, v, p) -> sdot``
 - ``damper_force(s, xd, v, p) -> F``
 - ``damper_jacobians(s, xd, v, p) -> (J_s, J_in)``
+- ``knee_mr_ode(x, hip, v, p) -> xdot`` (leg + MR damper at the knee, hip prescribed)
+- ``knee_mr_jacobian(x, hip, v, p) -> (J_x, J_hip, J_v)`` (its Jacobians, valid at z = 0)
+- ``knee_mr_outputs(x, v, p) -> y`` (knee angle, piston, damper force and torque, energies)
+- ``knee_torque_ode(x, hip, tau, p) -> xdot`` (leg with an ideal knee torque, hip prescribed)
 
 Every SymPy expression is translated with :mod:`.translate`; nothing here
 retypes a model equation. The leg's accelerations are ``solve(M, F)`` inside
@@ -29,7 +33,8 @@ from ..parameters import DamperParams, LegParams
 from ..symbolic.leg import LegModel, derive_leg
 from .translate import SXTranslator
 
-__all__ = ["Arg", "FunctionSpec", "leg_functions", "damper_functions", "all_functions", "ODE_FUNCTIONS"]
+__all__ = ["Arg", "FunctionSpec", "leg_functions", "damper_functions", "knee_functions", "all_functions",
+           "ODE_FUNCTIONS", "KNEE_OUTPUTS"]
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,7 @@ class FunctionSpec:
                 "outputs": [a.as_dict() for a in self.outputs]}
 
 
-ODE_FUNCTIONS = ("leg_ode", "damper_ode")
+ODE_FUNCTIONS = ("leg_ode", "damper_ode", "knee_torque_ode")
 """Functions whose Jacobian is generated alongside (``jac_<name>``), for implicit integrators."""
 
 
@@ -209,12 +214,124 @@ def damper_functions() -> list[FunctionSpec]:
     ]
 
 
+_DAMPER_UNITS = {"c0a": "N s/m", "c0b": "N s/(m V)", "c1a": "N s/m", "c1b": "N s/(m V)", "alpha_a": "N/m",
+                 "alpha_b": "N/(m V)", "k0": "N/m", "k1": "N/m", "x0": "m", "gamma": "1/m^2",
+                 "beta": "1/m^2", "A": "-", "n": "-", "eta": "1/s"}
+
+KNEE_OUTPUTS = ("phi [rad]", "phidot [rad/s]", "x [m]", "xdot [m/s]", "F [N]", "tau_d [N m]", "S [J]",
+                "P [W]", "P_alpha [W]")
+"""Entries of ``knee_mr_outputs``: knee flexion theta1 - theta2 and its rate, piston displacement
+and rate, damper force on the piston, damper torque on the shank Q2 = -a F, stored energy S,
+power into the damper F xdot, and (d alpha/dt) z^2/(2A) (MODEL.md section 5)."""
+
+
+def knee_functions(segments: int = 2) -> list[FunctionSpec]:
+    """The knee functions: the leg with the MR damper across the knee, the hip by prescribed motion.
+
+    The prescribed thigh acceleration alpha1 (input ``hip``) replaces the
+    hip's equation of motion; the distal rows ``M_rr qdd_r = F_r + Q_r - M_r1
+    alpha1`` are solved inside the function. The Jacobian uses the damper's
+    z = 0-safe derivatives and ``M_rr dqdd_r/dx = d(F - M qdd)_r/dx``.
+    """
+    from ..symbolic.knee import KNEE_PARAM_NAMES, derive_knee
+
+    model = derive_knee(segments)
+    leg = model.leg
+    ls = leg.symbols
+    n = segments
+    nx = 2 * n + 3
+    x, hip, v, p = _sym("x", nx), _sym("hip", 1), _sym("v", 1), _sym("p", len(model.params))
+    qdd = [ca.SX.sym(str(a)) for a in ls.qdd]
+    table = {sym: x[i] for i, sym in enumerate(model.state)}
+    table[model.voltage] = v[0]
+    table.update({sym: p[i] for i, sym in enumerate(model.params)})
+    table.update(dict(zip(ls.qdd, qdd)))
+    table.update({t: ca.SX(0) for t in ls.tau})  # no actuator: the damper is the only knee force
+    translate = SXTranslator(table)
+
+    mass = translate(model.mass_matrix)
+    forcing = translate(model.forcing)
+    rhs_r = forcing[1:] - mass[1:, 0] * hip[0]
+    qdd_r = ca.solve(mass[1:, 1:], rhs_r)
+    qdd_all = ca.vertcat(hip[0], qdd_r)
+    rates = translate(model.damper_rates)
+    xdot = ca.vertcat(*[e for i in range(n) for e in (x[2 * i + 1], qdd_all[i])], rates)
+
+    dres = translate(model.state_jacobian_of_distal_forcing())
+    dres = ca.substitute(dres, ca.vertcat(*qdd), qdd_all)
+    dqdd_r = ca.solve(mass[1:, 1:], dres)
+    rows = []
+    for i in range(n):
+        unit = ca.SX(1, nx)
+        unit[0, 2 * i + 1] = 1
+        rows.append(unit)
+        rows.append(ca.SX(1, nx) if i == 0 else dqdd_r[i - 1, :])
+    jac = ca.densify(ca.vertcat(*rows, translate(model.damper_rates_state_jacobian())))
+    dqdd_r_hip = ca.solve(mass[1:, 1:], -mass[1:, 0])
+    hip_rows = [ca.SX(1) if i == 0 else dqdd_r_hip[i - 1] for i in range(n)]
+    jac_hip = ca.densify(ca.vertcat(*[e for i in range(n) for e in (ca.SX(1, 1), hip_rows[i])],
+                                    ca.SX(3, 1)))
+    # The voltage enters only the coil filter: F depends on the filtered u, not on v.
+    jac_v = ca.densify(ca.vertcat(ca.SX(2 * n, 1), translate(model.damper_jacobian_voltage)))
+
+    outputs = translate(sp.Matrix([model.knee_flexion, model.knee_flexion_rate, model.piston, model.piston_rate,
+                                   model.force, model.generalized_forces[1], model.stored_energy,
+                                   model.damper_power, model.alpha_rate_power]))
+
+    leg_entries = _units_leg_state(leg)
+    state_arg = _col("x", (*leg_entries, "y [m]", "z [m]", "u [V]"),
+                     "leg state (absolute angles and rates, interleaved), then the damper state")
+    hip_arg = _col("hip", ("alpha1 [rad/s^2]",),
+                   "prescribed thigh angular acceleration: the hip follows the thigh trajectory exactly")
+    volt_arg = _col("v", ("v [V]",), "commanded coil voltage")
+    param_arg = _col("p", (*_leg_param_entries(n), *(f"{k} [{_DAMPER_UNITS[k]}]" for k in DamperParams.names()),
+                           *(f"{k} [m]" for k in KNEE_PARAM_NAMES)),
+                     "leg parameters (LegParams.names), damper parameters (DamperParams.names), "
+                     "moment_arm, x_mid (KneeMount)")
+    xdot_arg = _col("xdot", tuple(f"d{e.split(' ')[0]}/dt" for e in state_arg.entries), "state derivative")
+    ins = (state_arg, hip_arg, volt_arg, param_arg)
+
+    xt, tau = _sym("x", 2 * n), _sym("tau", n - 1)
+    pl = _sym("p", len(ls.params))
+    t_table = {sym: xt[i] for i, sym in enumerate(ls.state)}
+    t_table.update({sym: pl[i] for i, sym in enumerate(ls.params)})
+    t_table.update(dict(zip(ls.qdd, qdd)))
+    t_table[ls.tau[0]] = ca.SX(0)  # the hip torque is whatever the prescribed motion takes
+    t_table.update({sym: tau[i] for i, sym in enumerate(ls.tau[1:])})
+    t_translate = SXTranslator(t_table)
+    t_mass = t_translate(leg.mass_matrix)
+    t_forcing = t_translate(leg.forcing)
+    t_qdd = ca.vertcat(hip[0], ca.solve(t_mass[1:, 1:], t_forcing[1:] - t_mass[1:, 0] * hip[0]))
+    t_xdot = ca.vertcat(*[e for i in range(n) for e in (xt[2 * i + 1], t_qdd[i])])
+    t_state = _col("x", leg_entries, "leg state: absolute angles and rates, interleaved")
+    t_tau = _col("tau", tuple(f"{t} [N m]" for t in map(str, ls.tau[1:])),
+                 "ideal actuator torques on the distal angles (tau[0] is the knee torque tau2)")
+    t_param = _col("p", _leg_param_entries(n), "leg parameters, in the order of LegParams.names")
+    return [
+        _make("knee_mr_ode", ins, (xdot_arg,), (x, hip, v, p), (xdot,),
+              "Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration."),
+        _make("knee_mr_jacobian", ins,
+              (Arg("J_x", (nx, nx), (), "d xdot / d x"), Arg("J_hip", (nx, 1), (), "d xdot / d hip"),
+               Arg("J_v", (nx, 1), (), "d xdot / d v")),
+              (x, hip, v, p), (jac, jac_hip, jac_v),
+              "Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0)."),
+        _make("knee_mr_outputs", (state_arg, volt_arg, param_arg), (_col("y", KNEE_OUTPUTS, "knee outputs"),),
+              (x, v, p), (outputs,),
+              "Knee flexion, piston motion, damper force and torque on the shank, energy terms."),
+        _make("knee_torque_ode", (t_state, hip_arg, t_tau, t_param),
+              (_col("xdot", tuple(f"d{e.split(' ')[0]}/dt" for e in leg_entries), "state derivative"),),
+              (xt, hip, tau, pl), (t_xdot,),
+              "Leg with an ideal knee torque actuator, hip by prescribed acceleration (the PI benchmark)."),
+    ]
+
+
 FUNCTION_GROUPS: dict[str, Callable[[], list[FunctionSpec]]] = {
     "leg": leg_functions,
     "damper": damper_functions,
+    "knee": knee_functions,
 }
 
 
 def all_functions(segments: int = 2) -> list[FunctionSpec]:
     """Every generated function, in the order of the manifest and the C file."""
-    return [*leg_functions(segments), *damper_functions()]
+    return [*leg_functions(segments), *damper_functions(), *knee_functions(segments)]

@@ -1,0 +1,526 @@
+"""Swing phase of gait with the MR knee: reference, closed-loop simulation, controllers, metrics.
+
+Reference. The normal-gait knee flexion and thigh angle of GAIT.md
+(``prosthesis_sym/data/winter_gait.csv``, Winter's Table A.1) are fitted by a
+Fourier series of :data:`HARMONICS` harmonics over the stride, so angles,
+rates and accelerations are smooth and periodic.
+
+Hip. Prescribed motion: the thigh's angular acceleration from the reference
+is the input ``hip`` of the generated ``knee_mr_ode`` and ``knee_torque_ode``
+(evaluated at the integrator's own time points, not sampled), so the thigh
+follows its reference exactly; the knee is what is controlled.
+
+Swing. The leg has no ground contact, so each simulated gait cycle is its
+swing phase, from toe-off to the next heel strike, started on the reference
+(angles and rates at toe-off), with the damper relaxed (y = x, z = 0) and its
+coil at the voltage of the first sample, and the controller reset (a swing
+controller is enabled at toe-off). The stance is not modelled; with
+``cycles > 1`` the swings are simulated one after the other, each from its
+own toe-off.
+
+Controllers (:data:`CONTROLLERS`), each sampled at Ts with the output held:
+
+- ``pi``: the ideal knee torque actuator driven by the swing PI plus the
+  reference's inverse-dynamics feedforward (no damper): what full actuation
+  could do;
+- ``semi-active``: the same torque demand turned into a coil voltage in
+  [0, Vmax] by the inverse damper model of :mod:`prosthesis_sym.design.semiactive`;
+- ``passive-0`` and ``passive-max``: the damper at 0 V and at Vmax.
+
+Every controller step is :func:`prosthesis_sym.design.semiactive.controller_step`
+(the reference implementation of ``generated/c/knee_controller.c``).
+Integration is CVODES (BDF) with the exact Jacobians of ``knee_mr_jacobian``
+(the damper is stiff), and the work ``W = int F xdot dt`` and
+``R = int (alpha_dot / 2A) z^2 dt`` as quadratures for the passivity check of
+MODEL.md section 5.
+
+No SymPy here.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from ..design.semiactive import (SWING_SAMPLE_TIME, ControllerState, KneeControllerConfig, controller_config,
+                                 controller_step)
+from ..errors import InputError
+from ..parameters import ParameterSet
+from .functions import load_function
+from .leg import check_segments
+
+__all__ = ["HARMONICS", "CONTROLLERS", "GaitReference", "load_reference", "SwingRun", "SwingMetrics",
+           "simulate_swing", "swing_metrics", "compare_controllers", "check_cycles", "check_controller",
+           "PASSIVITY_TOLERANCE"]
+
+log = logging.getLogger(__name__)
+
+HARMONICS = 6
+"""Fourier harmonics of the reference fit (GAIT.md: "about 6")."""
+
+CONTROLLERS = ("pi", "semi-active", "passive-0", "passive-max")
+
+PASSIVITY_TOLERANCE = 1e-6
+"""Slack of the passivity check [J]: the integrator's error on W, S and R (tolerances 1e-10)."""
+
+_RELTOL = 1e-9
+_ABSTOL = 1e-11
+
+
+# --------------------------------------------------------------------------- reference
+
+@dataclass(frozen=True)
+class GaitReference:
+    """Knee flexion and thigh angle over one stride, as Fourier series of the stride phase.
+
+    Attributes
+    ----------
+    stride_time : float [s]
+        From heel strike to heel strike.
+    toe_off : float [-]
+        Toe-off as a fraction of the stride.
+    thigh, flexion : tuple of float [rad]
+        Coefficients ``(c0, a1, b1, ..., aH, bH)`` of
+        ``c0 + sum_k a_k cos(k w t) + b_k sin(k w t)``, ``w = 2 pi / stride_time``.
+    percent, thigh_deg, flexion_deg : tuple of float
+        The table the series was fitted to [%, deg, deg].
+    source : str
+    """
+
+    stride_time: float
+    toe_off: float
+    thigh: tuple[float, ...]
+    flexion: tuple[float, ...]
+    percent: tuple[float, ...]
+    thigh_deg: tuple[float, ...]
+    flexion_deg: tuple[float, ...]
+    source: str
+
+    @property
+    def omega(self) -> float:
+        """Stride frequency [rad/s]."""
+        return 2.0 * math.pi / self.stride_time
+
+    @property
+    def swing_start(self) -> float:
+        """Toe-off time within the stride [s]."""
+        return self.toe_off * self.stride_time
+
+    def _series(self, coef, t, derivative: int):
+        t = np.asarray(t, float)
+        w = self.omega
+        out = np.full(t.shape, coef[0] if derivative == 0 else 0.0)
+        for k in range(1, (len(coef) - 1) // 2 + 1):
+            a, b = coef[2 * k - 1], coef[2 * k]
+            kw = k * w
+            c, s = np.cos(kw * t), np.sin(kw * t)
+            if derivative == 0:
+                out = out + a * c + b * s
+            elif derivative == 1:
+                out = out + kw * (-a * s + b * c)
+            else:
+                out = out - kw ** 2 * (a * c + b * s)
+        return out
+
+    def thigh_angle(self, t, derivative: int = 0):
+        """theta1 [rad] (or its rate [rad/s], acceleration [rad/s^2]) at time t [s] from heel strike."""
+        return self._series(self.thigh, t, derivative)
+
+    def knee_flexion(self, t, derivative: int = 0):
+        """phi = theta1 - theta2 [rad] (or its derivatives) at time t [s]."""
+        return self._series(self.flexion, t, derivative)
+
+    def leg_state(self, t) -> np.ndarray:
+        """``(theta1, omega1, theta2, omega2)`` of the reference at time t [s]."""
+        th1, w1 = self.thigh_angle(t), self.thigh_angle(t, 1)
+        th2, w2 = th1 - self.knee_flexion(t), w1 - self.knee_flexion(t, 1)
+        return np.array([th1, w1, th2, w2], float)
+
+    def hip_acceleration_mx(self, t: ca.MX) -> ca.MX:
+        """The thigh's angular acceleration [rad/s^2] as a CasADi expression of time t [s]."""
+        w = self.omega
+        out = 0
+        for k in range(1, (len(self.thigh) - 1) // 2 + 1):
+            a, b = self.thigh[2 * k - 1], self.thigh[2 * k]
+            out = out - (k * w) ** 2 * (a * ca.cos(k * w * t) + b * ca.sin(k * w * t))
+        return out
+
+
+def _fit(phase: np.ndarray, values: np.ndarray, harmonics: int) -> tuple[float, ...]:
+    cols = [np.ones_like(phase)]
+    for k in range(1, harmonics + 1):
+        cols += [np.cos(2 * math.pi * k * phase), np.sin(2 * math.pi * k * phase)]
+    coef, *_ = np.linalg.lstsq(np.column_stack(cols), values, rcond=None)
+    return tuple(float(c) for c in coef)
+
+
+def load_reference(path: str | Path | None = None, harmonics: int = HARMONICS) -> GaitReference:
+    """Read the gait table (default: the package's ``winter_gait.csv``) and fit the series.
+
+    The stride time and toe-off come from the frames in the file's header
+    (``sample_rate_hz``, ``heel_strike_frames``, ``toe_off_frame``). The 0 %
+    and 100 % rows are the same phase; the least-squares fit averages them.
+    """
+    if path is None:
+        text = resources.files("prosthesis_sym.data").joinpath("winter_gait.csv").read_text(encoding="utf-8")
+        source = "prosthesis_sym/data/winter_gait.csv"
+    else:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise InputError(f"cannot read gait table {path}: {exc.strerror}") from None
+        source = str(path)
+    meta, rows = {}, []
+    for line in text.splitlines():
+        match = re.match(r"#\s*(\w+)\s*=\s*(.+)$", line)
+        if match:
+            meta[match.group(1)] = match.group(2)
+        elif line.strip() and not line.startswith("#") and not line.startswith("percent"):
+            rows.append([float(v) for v in line.split(",")])
+    try:
+        rate = float(meta["sample_rate_hz"])
+        strikes = [int(v) for v in meta["heel_strike_frames"].split(",")]
+        toe = int(meta["toe_off_frame"])
+    except (KeyError, ValueError) as exc:
+        raise InputError(f"{source}: header lacks sample_rate_hz, heel_strike_frames or toe_off_frame") from exc
+    table = np.array(rows)
+    if table.ndim != 2 or table.shape[1] != 3 or table.shape[0] < 2 * harmonics + 1:
+        raise InputError(f"{source}: need at least {2 * harmonics + 1} rows of percent, knee, thigh")
+    phase = table[:, 0] / 100.0
+    frames = strikes[1] - strikes[0]
+    return GaitReference(
+        stride_time=frames / rate,
+        toe_off=(toe - strikes[0]) / frames,
+        thigh=_fit(phase, np.radians(table[:, 2]), harmonics),
+        flexion=_fit(phase, np.radians(table[:, 1]), harmonics),
+        percent=tuple(table[:, 0]), thigh_deg=tuple(table[:, 2]), flexion_deg=tuple(table[:, 1]),
+        source=source,
+    )
+
+
+# --------------------------------------------------------------------------- simulation
+
+def check_cycles(cycles) -> int:
+    """``cycles`` as an int >= 1, else InputError."""
+    if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
+        raise InputError(f"cycles must be a positive integer, got {cycles!r}")
+    return int(cycles)
+
+
+def check_controller(name: str) -> str:
+    if name not in CONTROLLERS:
+        raise InputError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    return name
+
+
+@dataclass(frozen=True)
+class SwingRun:
+    """One controller over the swing phase of ``cycles`` strides, sampled at t_k = t_toe + k Ts.
+
+    Attributes
+    ----------
+    controller : str
+    Ts : float [s]
+    moment_arm : float [m]
+    time : ndarray [s]
+        Time from the first heel strike, samples of all swings one after the other.
+    cycle : ndarray of int
+        Which swing each sample belongs to.
+    state : ndarray, shape(n, 7)
+        ``(theta1, omega1, theta2, omega2, y, z, u)`` [rad, rad/s, m, m, V]
+        (the damper columns are NaN for the torque actuator).
+    phi, phi_ref : ndarray [rad]
+        Knee flexion and its reference.
+    voltage : ndarray [V]
+        Commanded coil voltage held from t_k (NaN for ``pi``).
+    torque : ndarray [N m]
+        Knee torque on the shank: the actuator's for ``pi``, the damper's
+        ``-a F`` otherwise.
+    demand : ndarray [N m]
+        The controller's torque demand (NaN for the passive baselines).
+    work : ndarray [J]
+        ``W = int F xdot dt`` from the start of each swing (0 for ``pi``).
+    stored : ndarray [J]
+        ``S(t) - S(t_toe)`` of the damper.
+    alpha_term : ndarray [J]
+        ``R = int (alpha_dot / 2A) z^2 dt`` from the start of each swing.
+    """
+
+    controller: str
+    Ts: float
+    moment_arm: float
+    time: np.ndarray
+    cycle: np.ndarray
+    state: np.ndarray
+    phi: np.ndarray
+    phi_ref: np.ndarray
+    voltage: np.ndarray
+    torque: np.ndarray
+    demand: np.ndarray
+    work: np.ndarray
+    stored: np.ndarray
+    alpha_term: np.ndarray
+
+    @property
+    def error(self) -> np.ndarray:
+        """Knee tracking error phi - phi_ref [rad]."""
+        return self.phi - self.phi_ref
+
+    @property
+    def passivity_margin(self) -> np.ndarray:
+        """``W - (S - S0) + R`` [J]: the energy dissipated inside the damper, >= 0 (MODEL.md section 5)."""
+        return self.work - self.stored + self.alpha_term
+
+
+def _mr_rhs(p: np.ndarray) -> ca.Function:
+    """``knee_rhs(x, hip, v) -> xdot`` at fixed parameters, with the generated Jacobians attached."""
+    ode = load_function("knee_mr_ode")
+    jacobians = load_function("knee_mr_jacobian")
+    x, hip, v = ca.MX.sym("x", 7), ca.MX.sym("hip"), ca.MX.sym("v")
+    out = ca.MX.sym("out_xdot", 7)
+    j_x, j_hip, j_v = jacobians(x, hip, v, p)
+    jac = ca.Function("jac_knee_rhs", [x, hip, v, out], [j_x, j_hip, j_v], ["x", "hip", "v", "out_xdot"],
+                      ["jac_xdot_x", "jac_xdot_hip", "jac_xdot_v"])
+    return ca.Function("knee_rhs", [x, hip, v], [ode(x, hip, v, p)], ["x", "hip", "v"], ["xdot"],
+                       {"custom_jacobian": jac, "jac_penalty": 0})
+
+
+def _step_integrators(params: ParameterSet, reference: GaitReference, Ts: float):
+    """CVODES over one sample [t0, t0 + Ts] for the MR knee and for the torque actuator."""
+    p_mr = np.concatenate([params.leg.vector(), params.damper.vector(),
+                           [params.knee.moment_arm, params.knee.x_mid]])
+    rhs = _mr_rhs(p_mr)
+    outputs = load_function("knee_mr_outputs")
+    t, q = ca.MX.sym("t"), ca.MX.sym("q", 2)  # q = (v, t0)
+    hip = reference.hip_acceleration_mx(q[1] + t)
+    x = ca.MX.sym("x", 7)
+    y = outputs(x, q[0], p_mr)
+    opts = {"reltol": _RELTOL, "abstol": _ABSTOL, "linear_multistep_method": "bdf", "newton_scheme": "direct",
+            "max_num_steps": 100000}
+    mr = ca.integrator("knee_mr_step", "cvodes", {"x": x, "t": t, "p": q, "ode": rhs(x, hip, q[0]),
+                                                  "quad": ca.vertcat(y[7], y[8])}, 0.0, Ts, opts)
+    xt = ca.MX.sym("x", 4)
+    torque_ode = load_function("knee_torque_ode")
+    qt = ca.MX.sym("q", 2)  # (tau2, t0)
+    ideal = ca.integrator("knee_torque_step", "cvodes",
+                          {"x": xt, "t": t, "p": qt,
+                           "ode": torque_ode(xt, reference.hip_acceleration_mx(qt[1] + t), qt[0],
+                                             np.asarray(params.leg.vector()))}, 0.0, Ts, opts)
+    return mr, ideal, outputs, p_mr
+
+
+def feedforward_torque(params: ParameterSet, reference: GaitReference, t) -> np.ndarray:
+    """Inverse-dynamics shank torque [N m] that makes the hip-held leg follow the reference exactly.
+
+    ``knee_torque_ode`` is affine in the knee torque, so two evaluations give
+    ``tau2 = (alpha2_ref - alpha2(tau = 0)) / (d alpha2 / d tau2)``.
+    """
+    f = load_function("knee_torque_ode")
+    t = np.atleast_1d(np.asarray(t, float))
+    p = np.asarray(params.leg.vector())
+    out = np.empty(t.size)
+    for i, ti in enumerate(t):
+        x = reference.leg_state(ti)
+        hip = float(reference.thigh_angle(ti, 2))
+        acc2 = float(reference.thigh_angle(ti, 2) - reference.knee_flexion(ti, 2))
+        a0 = float(np.array(f(x, hip, 0.0, p))[3, 0])
+        a1 = float(np.array(f(x, hip, 1.0, p))[3, 0])
+        out[i] = (acc2 - a0) / (a1 - a0)
+    return out
+
+
+def simulate_swing(params: ParameterSet, controller: str, cycles: int = 1, reference: GaitReference | None = None,
+                   Ts: float = SWING_SAMPLE_TIME, config: KneeControllerConfig | None = None,
+                   step: Callable | None = None) -> SwingRun:
+    """Simulate the swing phase of ``cycles`` strides under one controller.
+
+    Parameters
+    ----------
+    params : ParameterSet
+        Leg (2 segments), damper and mounting.
+    controller : {"pi", "semi-active", "passive-0", "passive-max"}
+    cycles : int >= 1
+    reference : GaitReference, optional
+        Default :func:`load_reference`.
+    Ts : float [s]
+        Sample time of the controller.
+    config : KneeControllerConfig, optional
+        Default :func:`~prosthesis_sym.design.semiactive.controller_config` of the parameters.
+    step : callable, optional
+        ``step(config, state, phi_ref, phi, phidot, tau_ff) -> (state, output)``,
+        by default :func:`~prosthesis_sym.design.semiactive.controller_step`;
+        a test passes the compiled C controller here.
+    """
+    check_controller(controller)
+    cycles = check_cycles(cycles)
+    check_segments(params.leg)
+    if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and 0 < Ts <= 0.05):
+        raise InputError(f"sample time must be in (0, 0.05] s, got {Ts!r}")
+    reference = reference or load_reference()
+    mode = "torque" if controller == "pi" else "semi-active"
+    config = config or controller_config(params.leg, params.damper, params.knee, mode, Ts)
+    step = step or controller_step
+    mr, ideal, outputs, p_mr = _step_integrators(params, reference, Ts)
+    t_toe = reference.swing_start
+    n = int(round((reference.stride_time - t_toe) / Ts))
+    a, x_mid = params.knee.moment_arm, params.knee.x_mid
+    v_max = params.damper.v_max
+    tk_local = t_toe + Ts * np.arange(n + 1)
+    tau_ff = feedforward_torque(params, reference, tk_local) if controller in ("pi", "semi-active") else None
+
+    cols = {k: [] for k in ("time", "cycle", "state", "phi_ref", "voltage", "demand", "work", "R")}
+    for c in range(cycles):
+        leg0 = reference.leg_state(t_toe)
+        x_p = x_mid + a * (leg0[2] - leg0[0])
+        state = ControllerState()
+        work = r_term = 0.0
+        v0 = v_max if controller == "passive-max" else 0.0
+        x = np.concatenate([leg0, [x_p, 0.0, v0]]) if controller != "pi" else leg0.copy()
+        for k in range(n + 1):
+            t_local = tk_local[k]
+            phi_ref = float(reference.knee_flexion(t_local))
+            phi, phidot = x[0] - x[2], x[1] - x[3]
+            if controller in ("pi", "semi-active"):
+                state, out = step(config, state, phi_ref, phi, phidot, float(tau_ff[k]))
+                v, demand = out.voltage, out.torque
+            else:
+                v, demand = (v_max if controller == "passive-max" else 0.0), math.nan
+            cols["time"].append(c * reference.stride_time + t_local)
+            cols["cycle"].append(c)
+            cols["state"].append(np.concatenate([x, [math.nan] * 3]) if controller == "pi" else x.copy())
+            cols["phi_ref"].append(phi_ref)
+            cols["voltage"].append(math.nan if controller == "pi" else v)
+            cols["demand"].append(demand)
+            cols["work"].append(work)
+            cols["R"].append(r_term)
+            if k == n:
+                break
+            if controller == "pi":
+                res = ideal(x0=x, p=[demand, t_local])
+                x = np.array(res["xf"]).ravel()
+            else:
+                res = mr(x0=x, p=[v, t_local])
+                x = np.array(res["xf"]).ravel()
+                qf = np.array(res["qf"]).ravel()
+                work += qf[0]
+                r_term += qf[1]
+            if not np.all(np.isfinite(x)):
+                raise RuntimeError(f"{controller}: the simulation diverged at t = {t_local:.4f} s")
+    state_arr = np.array(cols["state"])
+    time = np.array(cols["time"])
+    voltage = np.array(cols["voltage"])
+    demand = np.array(cols["demand"])
+    if controller == "pi":
+        torque = demand.copy()
+        stored = np.zeros(time.size)
+    else:
+        y = np.array(outputs.map(time.size)(state_arr.T, np.nan_to_num(voltage), p_mr))
+        torque = y[5]
+        cyc = np.array(cols["cycle"])
+        starts = np.array([y[6][np.argmax(cyc == ci)] for ci in range(cycles)])
+        stored = y[6] - starts[cyc]
+    phi = state_arr[:, 0] - state_arr[:, 2]
+    return SwingRun(controller=controller, Ts=float(Ts), moment_arm=float(a), time=time,
+                    cycle=np.array(cols["cycle"]), state=state_arr, phi=phi, phi_ref=np.array(cols["phi_ref"]),
+                    voltage=voltage, torque=torque, demand=demand, work=np.array(cols["work"]), stored=stored,
+                    alpha_term=np.array(cols["R"]))
+
+
+# --------------------------------------------------------------------------- metrics
+
+@dataclass(frozen=True)
+class SwingMetrics:
+    """What the comparison table shows for one controller.
+
+    Attributes
+    ----------
+    controller : str
+    rms_error_deg, peak_error_deg : float [deg]
+        RMS and largest |phi - phi_ref| over the swing samples.
+    peak_voltage, mean_voltage : float [V]
+        NaN for the torque actuator.
+    dissipated : float [J]
+        Energy dissipated inside the damper over all swings, ``W - dS + R``
+        at the end of each swing, summed.
+    work : float [J]
+        ``W``: energy the leg gave the damper (summed over swings).
+    max_returned : float [J]
+        Largest energy the damper had returned to the leg at any time, ``max(-W)``.
+    accumulator_bound : float [J]
+        What the springs and the voltage term allow it to return at that time,
+        ``S0 - S + R`` (MODEL.md section 5).
+    passive : bool
+        The passivity check ``W >= S - S0 - R - tolerance`` holds at every sample.
+    peak_torque : float [N m]
+        Largest |knee torque on the shank|.
+    """
+
+    controller: str
+    rms_error_deg: float
+    peak_error_deg: float
+    peak_voltage: float
+    mean_voltage: float
+    dissipated: float
+    work: float
+    max_returned: float
+    accumulator_bound: float
+    passive: bool
+    peak_torque: float
+
+    def as_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in self.__dict__.items()}
+
+
+def swing_metrics(run: SwingRun) -> SwingMetrics:
+    """Metrics of one run (see :class:`SwingMetrics`)."""
+    err = np.degrees(run.error)
+    is_mr = run.controller != "pi"
+    ends = [np.nonzero(run.cycle == c)[0][-1] for c in np.unique(run.cycle)]
+    margin = run.passivity_margin
+    k = int(np.argmax(-run.work)) if is_mr else 0
+    return SwingMetrics(
+        controller=run.controller,
+        rms_error_deg=float(np.sqrt(np.mean(err ** 2))),
+        peak_error_deg=float(np.max(np.abs(err))),
+        peak_voltage=float(np.max(run.voltage)) if is_mr else math.nan,
+        mean_voltage=float(np.mean(run.voltage)) if is_mr else math.nan,
+        dissipated=float(sum(margin[e] for e in ends)) if is_mr else 0.0,
+        work=float(sum(run.work[e] for e in ends)) if is_mr else 0.0,
+        max_returned=float(max(0.0, -run.work[k])) if is_mr else 0.0,
+        accumulator_bound=float(run.alpha_term[k] - run.stored[k]) if is_mr else 0.0,
+        passive=bool(np.all(margin >= -PASSIVITY_TOLERANCE)) if is_mr else True,
+        peak_torque=float(np.max(np.abs(run.torque))),
+    )
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Runs and metrics of several controllers, with the settings they share."""
+
+    runs: tuple[SwingRun, ...]
+    metrics: tuple[SwingMetrics, ...]
+    Ts: float
+    moment_arm: float
+    cycles: int
+    reference: GaitReference = field(repr=False)
+
+
+def compare_controllers(params: ParameterSet, controllers=CONTROLLERS, cycles: int = 1,
+                        reference: GaitReference | None = None, Ts: float = SWING_SAMPLE_TIME) -> Comparison:
+    """:func:`simulate_swing` and :func:`swing_metrics` for each controller (validated first)."""
+    controllers = tuple(check_controller(c) for c in controllers)
+    cycles = check_cycles(cycles)
+    reference = reference or load_reference()
+    runs = tuple(simulate_swing(params, c, cycles, reference, Ts) for c in controllers)
+    for run in runs:
+        log.info("%s: %d samples", run.controller, run.time.size)
+    return Comparison(runs, tuple(swing_metrics(r) for r in runs), float(Ts), params.knee.moment_arm, cycles,
+                      reference)
