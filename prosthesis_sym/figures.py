@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from pathlib import Path
+
+from .files import write_atomic
 
 __all__ = ["new_figure", "save_figure"]
 
@@ -19,18 +20,15 @@ def new_figure(rows: int = 1, cols: int = 1, **kwargs):
 
 
 def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Save ``fig`` as a PNG at ``path`` atomically; returns the path."""
+    """Save ``fig`` as a PNG at ``path`` atomically; returns the path.
+
+    Works for figures from :func:`new_figure` and from ``pyplot`` alike
+    (closing a pyplot figure stays the caller's job).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    if fig.canvas is None or not hasattr(fig.canvas, "print_png"):
+        FigureCanvasAgg(fig)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=dpi, format="png")
+    return write_atomic(path, buffer.getvalue())

@@ -6,9 +6,7 @@ import argparse
 import json
 import logging
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from ..errors import InputError
@@ -57,19 +55,6 @@ def parse_voltages(text: str) -> tuple[float, ...]:
     return tuple(values)
 
 
-def _atomic_savefig(fig, path: Path) -> None:
-    """Write a PNG through a temporary file in the same folder, so no reader sees half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            fig.savefig(stream, format="png", dpi=120)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a plot is meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
     """Force vs displacement, vs velocity and vs time, one curve per voltage.
 
@@ -88,6 +73,8 @@ def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+
+    from ..figures import save_figure
 
     directory = Path(directory)
     if directory.exists() and not directory.is_dir():
@@ -116,7 +103,7 @@ def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
         ax.legend(title="voltage")
         fig.tight_layout()
         path = directory / filename
-        _atomic_savefig(fig, path)
+        save_figure(fig, path)
         log.info("wrote %s", path)
         written.append(path)
     return written

@@ -9,8 +9,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -18,6 +16,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..errors import InputError
+from ..files import write_atomic
 from ..linear import LinearModel
 from .metrics import StepMetrics
 from .pi import ControllerDesign, PISearch, RootLocusPI, rootlocus_pi, rootlocus_pid, search_pi
@@ -26,7 +25,7 @@ from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, desired_p
 from .specs import DesignSpec
 from .verify import LoopMetrics, Stepper, assess_linear, assess_nonlinear
 
-__all__ = ["DesignResult", "DesignReport", "build_report", "meets_specs", "write_atomic"]
+__all__ = ["DesignResult", "DesignReport", "build_report", "meets_specs"]
 
 log = logging.getLogger(__name__)
 
@@ -382,19 +381,6 @@ def _metrics_json(loop: LoopMetrics) -> dict[str, Any]:
         "disturbance_peak_deviation_rad": _round(d.peak_deviation_rad),
         "disturbance_recovery_time_s": _round(d.recovery_time_s), "disturbance_band": d.band,
     }
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None = None,
