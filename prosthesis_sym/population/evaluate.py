@@ -1,0 +1,403 @@
+"""Evaluate the knee controllers on one subject: linear and nonlinear loops, every design metric.
+
+Runs inside the Dask workers; never imports SymPy. Per subject:
+
+1. the Winter-scaled leg is linearized at the hanging equilibrium
+   (:func:`~prosthesis_sym.runtime.leg.linear_model`) and the knee channel
+   discretized by a ZOH at Ts (:func:`~prosthesis_sym.design.knee_plant`);
+2. every controller of the :class:`SweepContext` (the nominal designs, made
+   once for the paper's subject, and optionally the root-locus PID redesigned
+   for this subject) is judged as in the design report: closed-loop poles,
+   gain and phase margins, the step and the disturbance run on the linear
+   discrete loop and on the nonlinear leg, sampled and held, with the metrics
+   of :mod:`prosthesis_sym.design.metrics` and the verdict of
+   :func:`~prosthesis_sym.design.meets_specs`;
+3. a failure (an integrator that gives up, a singular model) becomes the
+   row's ``error`` text; the other controllers are still evaluated.
+
+The nonlinear loop runs, by default, as one CasADi call per run: the
+controller's difference equation and ``substeps`` steps of the generated
+``leg_rk4_step`` per sampling period, unrolled into one SX function of the
+state, the disturbance samples, the leg parameters and the controller
+coefficients, and repeated with ``mapaccum`` over the horizon. The function is
+built once per process (:func:`loop_function`) and serves every subject and
+controller. ``nonlinear="cvodes"`` instead steps CVODES over each sampling
+period as :class:`~prosthesis_sym.runtime.leg.LegStepper` does (the design
+report's integrator, about 20 times slower), with one integrator per process
+whose leg parameters are an input.
+
+The step metrics of the design issue compare the active knee loop; the
+damper enters only the optional swing-phase check (:func:`swing_metrics`: one swing
+phase with the semi-active controller of ``runtime.gait``).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..design import (ControllerDesign, DesignSpec, assess_linear, assess_nonlinear, closed_loop_poles,
+                      desired_pole, disturbance_metrics, knee_plant, meets_specs, rootlocus_pid, search_pi,
+                      step_metrics)
+from ..design.rootlocus import DiscretePlant
+from ..design.verify import LoopMetrics, LoopResponse
+from ..errors import InputError
+from ..parameters import leg_preset
+from ..runtime.functions import generated_dir, load_function
+from ..runtime.leg import leg_integrator, linear_model
+from .sampling import Subject
+
+__all__ = ["SweepContext", "nominal_context", "evaluate_subject", "evaluate_batch", "loop_function",
+           "simulate_loop", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS", "CONTROLLER_ORDER",
+           "swing_available"]
+
+log = logging.getLogger(__name__)
+
+NONLINEAR_METHODS = ("rk4", "cvodes")
+DEFAULT_SUBSTEPS = 20
+"""RK4 steps per sampling period: h = Ts/20 = 5 ms keeps the knee angle within 1e-7 rad of CVODES
+(rtol 1e-9) over the 20 s runs of the paper's subject; Ts/10 gives 1e-6 rad."""
+CONTROLLER_ORDER = 2
+"""Largest controller order the compiled loop takes (the PID; a PI is padded)."""
+DIVERGED_RAD = 1e3
+"""A run whose knee angle leaves this bound is cut there, as in ``design.verify.simulate_nonlinear``."""
+
+OUTPUT_INDEX = 2  # theta2 in x = (theta1, omega1, theta2, omega2)
+INPUT_INDEX = 1   # tau2 in u = (tau1, tau2)
+
+
+@dataclass(frozen=True)
+class SweepContext:
+    """What every worker needs to evaluate a subject (small, pickled once per batch).
+
+    Attributes
+    ----------
+    spec : DesignSpec
+    controllers : tuple of (str, ControllerDesign)
+        Column prefix and design of each nominal controller.
+    redesign : bool
+        Also redesign the root-locus PID for each subject (prefix ``pid_redesign``).
+    nonlinear : {"rk4", "cvodes"}
+        Integrator of the nonlinear loop (see the module docstring).
+    substeps : int
+        RK4 steps per sampling period.
+    margins : bool
+        Compute gain and phase margins (python-control, about 30 ms per controller).
+    swing : bool
+        Add the swing phase with the semi-active damper controller (needs ``runtime.gait``).
+    generated : str or None
+        The client's ``generated/`` folder, used by workers that would not find one themselves.
+    nominal_source : str
+        How the nominal controllers were obtained (for the report).
+    """
+
+    spec: DesignSpec
+    controllers: tuple[tuple[str, ControllerDesign], ...]
+    redesign: bool = False
+    nonlinear: str = "rk4"
+    substeps: int = DEFAULT_SUBSTEPS
+    margins: bool = True
+    swing: bool = False
+    generated: str | None = None
+    nominal_source: str = ""
+    notes: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if self.nonlinear not in NONLINEAR_METHODS:
+            raise ValueError(f"unknown nonlinear method {self.nonlinear!r}; choose {', '.join(NONLINEAR_METHODS)}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError(f"substeps must be a positive integer, got {self.substeps!r}")
+
+    @property
+    def controller_keys(self) -> tuple[str, ...]:
+        return tuple(k for k, _ in self.controllers) + (("pid_redesign",) if self.redesign else ())
+
+
+def nominal_context(spec: DesignSpec | None = None, redesign: bool = False, nonlinear: str = "rk4",
+                    substeps: int = DEFAULT_SUBSTEPS, margins: bool = True,
+                    swing: bool = False) -> SweepContext:
+    """The nominal controllers, designed once for the paper's subject (80 kg, 1.77 m).
+
+    As in ``scripts/design_pi.py``: the root-locus PID (``pid``), the design the
+    paper report recommends because it meets the specifications, and the
+    searched PI (``pi``), the best PI the search finds (on the paper's subject
+    it narrowly misses them). The root-locus PI is not swept: no K > 0 PI
+    satisfies the angle condition and its K < 0 substitute is unstable.
+
+    Parameters
+    ----------
+    swing : bool
+        Add one swing phase with the semi-active controller per subject (about
+        0.16 s each, twice the step and disturbance checks).
+    """
+    spec = spec or DesignSpec()
+    leg = leg_preset("paper")
+    plant = knee_plant(linear_model(leg), spec.sample_time_s)
+    pid = rootlocus_pid(plant, desired_pole(spec), spec)
+    pi = search_pi(plant, spec).design
+    if swing and not swing_available():
+        raise InputError("the swing-phase check needs the gait simulation (prosthesis_sym.runtime.gait), "
+                         "which this installation lacks")
+    return SweepContext(spec, (("pid", pid), ("pi", pi)), redesign=redesign, nonlinear=nonlinear,
+                        substeps=substeps, margins=margins, swing=bool(swing), generated=str(generated_dir()),
+                        nominal_source=f"designed for the paper's subject ({leg.name}: 80 kg, 1.77 m)")
+
+
+# --------------------------------------------------------------------------- worker-side caches
+
+def _use_generated(ctx: SweepContext) -> None:
+    """Point a worker without its own ``generated/`` at the client's (a shared file system)."""
+    if ctx.generated and "PROSTHESIS_SYM_GENERATED" not in os.environ:
+        here = generated_dir()
+        if not (here / "manifest.json").exists() and (Path(ctx.generated) / "manifest.json").exists():
+            os.environ["PROSTHESIS_SYM_GENERATED"] = ctx.generated
+
+
+@functools.lru_cache(maxsize=None)
+def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Function:
+    """The sampled knee loop over ``samples`` periods as one CasADi function (built once per process).
+
+    Inputs ``z0`` (leg state and controller memory, 4 + 2 ``CONTROLLER_ORDER``),
+    ``d`` (1 x samples, disturbance torque on tau2 held over each period [N m]),
+    ``p`` (leg parameters), ``c`` (``b0..b2, a1, a2, r``: the controller
+    ``u[k] = sum b_i e[k-i] - sum a_i u[k-i]`` and the reference [rad]).
+    Outputs ``y`` (theta2[k] [rad]) and ``u`` (u[k] [N m]), 1 x samples.
+    """
+    step = load_function("leg_rk4_step", "serialized")
+    order = CONTROLLER_ORDER
+    nz = 4 + 2 * order
+    z = ca.SX.sym("z", nz)
+    d = ca.SX.sym("d")
+    p = ca.SX.sym("p", step.size1_in(2))
+    c = ca.SX.sym("c", 2 * order + 2)
+    x = z[:4]
+    e_past, u_past = z[4:4 + order], z[4 + order:]
+    b, a, r = c[:order + 1], c[order + 1:2 * order + 1], c[2 * order + 1]
+    y = x[OUTPUT_INDEX]
+    e = r - y
+    u = b[0] * e + ca.dot(b[1:], e_past) - ca.dot(a, u_past)
+    forces = ca.SX.zeros(2)
+    forces[INPUT_INDEX] = u + d
+    h = sample_time_s / substeps
+    for _ in range(substeps):
+        x = step(x, forces, p, h)
+    z_next = ca.vertcat(x, e, e_past[:-1], u, u_past[:-1])
+    one = ca.Function("knee_loop_sample", [z, d, p, c], [z_next, y, u],
+                      ["z", "d", "p", "c"], ["z_next", "y", "u"])
+    return one.mapaccum("knee_loop", samples, [0], [0])
+
+
+def _coefficients(design: ControllerDesign, reference: float) -> np.ndarray:
+    num, den = np.asarray(design.num, float), np.asarray(design.den, float)
+    if len(den) > CONTROLLER_ORDER + 1 or len(num) > len(den):
+        raise ValueError(f"{design.name}: the compiled loop takes proper controllers up to order "
+                         f"{CONTROLLER_ORDER}, got num {len(num) - 1}, den {len(den) - 1}")
+    b = np.concatenate([np.zeros(len(den) - len(num)), num]) / den[0]
+    a = den / den[0]
+    pad = CONTROLLER_ORDER + 1
+    b = np.concatenate([b, np.zeros(pad - len(b))])
+    a = np.concatenate([a, np.zeros(pad - len(a))])
+    return np.concatenate([b, a[1:], [reference]])
+
+
+def _disturbance(spec: DesignSpec, magnitude: float) -> np.ndarray:
+    d = np.zeros(spec.samples + 1)
+    d[spec.disturbance_sample:] = magnitude
+    return d
+
+
+def simulate_loop(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
+                  substeps: int = DEFAULT_SUBSTEPS) -> LoopResponse:
+    """The nonlinear knee loop from rest at the hanging equilibrium, RK4 at Ts/substeps.
+
+    Same loop as :func:`prosthesis_sym.design.simulate_nonlinear` (sample,
+    control, hold, step); after the knee angle leaves ``DIVERGED_RAD`` or turns
+    non-finite the rest of the run is NaN, as there.
+    """
+    n = spec.samples + 1
+    f = loop_function(n, substeps, spec.sample_time_s)
+    d = _disturbance(spec, disturbance)
+    out = f(z=np.zeros(f.size1_in(0)), d=d[None, :], p=np.asarray(p, float),
+            c=_coefficients(design, spec.reference_rad))
+    y = np.array(out["y"]).ravel()
+    u = np.array(out["u"]).ravel()
+    bad = np.nonzero(~(np.isfinite(y) & (np.abs(y) < DIVERGED_RAD)))[0]
+    if bad.size:
+        y[bad[0] + 1:] = np.nan
+        u[bad[0] + 1:] = np.nan
+    return LoopResponse(np.arange(n) * spec.sample_time_s, y, u, d, spec.reference_rad)
+
+
+@functools.lru_cache(maxsize=None)
+def _cvodes(sample_time_s: float) -> ca.Function:
+    return leg_integrator([0.0, sample_time_s], 1e-9, 1e-11)  # LegStepper's tolerances
+
+
+class _ParamStepper:
+    """LegStepper's ``step`` on the per-process integrator, the leg parameters passed as ``p``."""
+
+    def __init__(self, p, sample_time_s: float):
+        self._p = np.asarray(p, float)
+        self._f = _cvodes(float(sample_time_s))
+
+    def step(self, x, u) -> np.ndarray:
+        return np.array(self._f(x0=np.asarray(x, float), u=np.asarray(u, float), p=self._p)["xf"]).ravel()
+
+
+def _nonlinear(p, design: ControllerDesign, ctx: SweepContext) -> LoopMetrics:
+    spec = ctx.spec
+    if ctx.nonlinear == "cvodes":
+        return assess_nonlinear(_ParamStepper(p, spec.sample_time_s), design.num, design.den, spec,
+                                np.zeros(4), np.zeros(2), OUTPUT_INDEX, INPUT_INDEX)
+    step = simulate_loop(p, design, spec, 0.0, ctx.substeps)
+    dist = simulate_loop(p, design, spec, spec.disturbance_Nm, ctx.substeps)
+    return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad),
+                       disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
+                                           spec.disturbance_time_s, spec.settling_band))
+
+
+# --------------------------------------------------------------------------- metrics
+
+def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]:
+    import control
+
+    loop = control.tf(list(design.num), list(design.den), design.Ts) * control.tf(
+        list(plant.num), list(plant.den), plant.Ts)
+    gm, pm, _, _, _, _ = control.stability_margins(loop)
+    return {"gain_margin_dB": float(20 * np.log10(gm)) if gm > 0 else math.nan, "phase_margin_deg": float(pm)}
+
+
+_STEP_FIELDS = ("overshoot_pct", "settling_time_2pct_s", "settling_time_5pct_s", "rise_time_s",
+                "steady_state_error", "peak_torque_Nm", "final_value")
+
+
+def _loop_columns(prefix: str, loop: LoopMetrics | None, spec: DesignSpec, stable: bool) -> dict:
+    if loop is None:
+        row = {f"{prefix}_{k}": math.nan for k in _STEP_FIELDS}
+        row.update({f"{prefix}_dist_peak_deviation_rad": math.nan, f"{prefix}_dist_recovery_time_s": math.nan,
+                    f"{prefix}_meets_specs": False})
+        return row
+    m = loop.step_metrics.as_dict()
+    row = {f"{prefix}_{k}": float(m[k]) for k in _STEP_FIELDS}
+    row[f"{prefix}_dist_peak_deviation_rad"] = loop.disturbance.peak_deviation_rad
+    row[f"{prefix}_dist_recovery_time_s"] = loop.disturbance.recovery_time_s
+    row[f"{prefix}_meets_specs"] = meets_specs(loop.step_metrics, spec, stable)
+    return row
+
+
+def _controller_columns(key: str, design: ControllerDesign, plant: DiscretePlant, p, ctx: SweepContext) -> dict:
+    spec = ctx.spec
+    poles = closed_loop_poles(plant, design.num, design.den)
+    largest = float(np.max(np.abs(poles)))
+    stable = largest < 1.0
+    row: dict = {f"{key}_stable": stable, f"{key}_max_pole": largest}
+    if ctx.margins:
+        row.update({f"{key}_{k}": v for k, v in _margins(plant, design).items()})
+    row.update(_loop_columns(f"{key}_lin", assess_linear(plant, design.num, design.den, spec), spec, stable))
+    nl = _nonlinear(p, design, ctx) if stable else None
+    row.update(_loop_columns(f"{key}_nl", nl, spec, True))
+    row[f"{key}_nl_diverged"] = bool(nl is not None and not (np.all(np.isfinite(nl.step.y))
+                                                             and np.all(np.isfinite(nl.disturbed.y))))
+    return row
+
+
+# --------------------------------------------------------------------------- swing phase
+
+def swing_available() -> bool:
+    """True when the gait simulation (``prosthesis_sym.runtime.gait``) is importable."""
+    import importlib.util
+
+    return importlib.util.find_spec("prosthesis_sym.runtime.gait") is not None
+
+
+@functools.lru_cache(maxsize=None)
+def _gait_reference():
+    from ..runtime.gait import load_reference
+
+    return load_reference()
+
+
+SWING_CONTROLLER = "semi-active"
+_SWING_FIELDS = (("rms_error_deg", "rms_error_deg"), ("peak_error_deg", "peak_error_deg"),
+                 ("peak_voltage", "peak_voltage_V"), ("mean_voltage", "mean_voltage_V"),
+                 ("dissipated", "dissipated_J"), ("work", "work_J"), ("passive", "passive"),
+                 ("peak_torque", "peak_torque_Nm"))
+
+
+def swing_metrics(subject: Subject) -> dict:
+    """One swing phase (toe-off to heel strike) with the semi-active damper controller.
+
+    :func:`prosthesis_sym.runtime.gait.simulate_swing` with the subject's leg
+    and tolerance-perturbed damper on the default 1 cm moment arm, following
+    Winter's normal-gait knee reference (the same for every subject: the
+    table is not scaled with height); the controller's swing PI and inverse
+    damper law are made from the subject's own parameters, as the gait module
+    does. Columns ``swing_*``: tracking error, voltages, damper energy, the
+    passivity check and the peak knee torque.
+    """
+    from ..parameters import KneeMount, ParameterSet
+    from ..runtime.gait import simulate_swing, swing_metrics as gait_metrics
+
+    params = ParameterSet(leg=subject.leg(), damper=subject.damper(), knee=KneeMount(),
+                          source=f"subject {subject.index}")
+    m = gait_metrics(simulate_swing(params, SWING_CONTROLLER, 1, _gait_reference()))
+    return {f"swing_{out}": (bool(getattr(m, attr)) if attr == "passive" else float(getattr(m, attr)))
+            for attr, out in _SWING_FIELDS}
+
+
+# --------------------------------------------------------------------------- subjects
+
+def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
+    """One row of the results table: the subject's sample columns, then every controller's metrics.
+
+    Never raises for a subject: a failure is logged and kept in the ``error``
+    column (``"<controller>: <Exception>: <message>"``, several joined by
+    ``"; "``), the metrics it prevented stay NaN.
+    """
+    row = subject.as_row()
+    errors: list[str] = []
+    spec = ctx.spec
+    try:
+        leg = subject.leg()
+        p = np.asarray(leg.vector())
+        plant = knee_plant(linear_model(leg), spec.sample_time_s)
+    except Exception as exc:  # a subject the model cannot take: record, do not stop the sweep
+        log.warning("subject %d: linearization failed: %s", subject.index, exc)
+        row["error"] = f"linearize: {type(exc).__name__}: {exc}"
+        return row
+    controllers = list(ctx.controllers)
+    if ctx.redesign:
+        try:
+            pid = rootlocus_pid(plant, desired_pole(spec), spec, name="redesigned root-locus PID")
+            controllers.append(("pid_redesign", pid))
+            row.update({"pid_redesign_Kp": pid.Kp, "pid_redesign_Ki": pid.Ki, "pid_redesign_Kd": pid.Kd})
+        except Exception as exc:
+            log.warning("subject %d: redesign failed: %s", subject.index, exc)
+            errors.append(f"pid_redesign: {type(exc).__name__}: {exc}")
+    for key, design in controllers:
+        try:
+            row.update(_controller_columns(key, design, plant, p, ctx))
+        except Exception as exc:  # e.g. CVODES giving up (RuntimeError from CasADi)
+            log.warning("subject %d, %s: %s", subject.index, key, exc)
+            errors.append(f"{key}: {type(exc).__name__}: {exc}")
+    if ctx.swing:
+        try:
+            row.update(swing_metrics(subject))
+        except Exception as exc:
+            log.warning("subject %d, swing: %s", subject.index, exc)
+            errors.append(f"swing: {type(exc).__name__}: {exc}")
+    row["error"] = "; ".join(errors) if errors else None
+    return row
+
+
+def evaluate_batch(subjects: list[Subject], ctx: SweepContext) -> list[dict]:
+    """Rows of a batch of subjects, in the batch's order (the Dask task)."""
+    _use_generated(ctx)
+    return [evaluate_subject(s, ctx) for s in subjects]

@@ -1,0 +1,186 @@
+"""A reproducible population of subjects: height, body mass and a damper within its tolerance.
+
+Every subject ``i`` draws from its own generator, seeded by child ``i`` of
+``numpy.random.SeedSequence(seed).spawn(...)``. Child ``i`` depends only on the
+sweep seed and ``i``, so subject ``i`` is the same whatever the number of
+subjects, the batching or the worker that evaluates it.
+
+Per subject, in this order of draws:
+
+1. height ``H ~ U(height_range)`` [m];
+2. body-mass index ``BMI ~ U(bmi_range)`` [kg/m^2], body mass ``BMI H^2`` [kg];
+3. one factor ``1 + U(-tol, tol)`` per entry of :data:`PERTURBED_DAMPER`, in
+   that order, multiplying the ``paper`` damper's value.
+
+The leg follows from Winter's table (:func:`~prosthesis_sym.parameters.scaled_leg`,
+point masses as in the paper). The damper's ``gamma`` and ``beta`` share one
+factor: the paper has ``gamma = beta``, and the model is dissipative only for
+``gamma >= |beta|``, so independent factors would make half the dampers
+non-physical. The exponent ``n`` (a model order, not a tolerance-bearing
+coefficient), the accumulator offset ``x0`` and ``v_max`` stay nominal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..parameters import DamperParams, LegParams, damper_preset, scaled_leg
+
+__all__ = ["PopulationSpec", "Subject", "sample_population", "PERTURBED_DAMPER", "DEFAULT_HEIGHT_RANGE",
+           "DEFAULT_BMI_RANGE", "DEFAULT_DAMPER_TOLERANCE", "MAX_SUBJECTS"]
+
+DEFAULT_HEIGHT_RANGE = (1.50, 1.95)
+"""Adult body heights [m]."""
+DEFAULT_BMI_RANGE = (18.5, 35.0)
+"""Body-mass index from the lower limit of normal weight to class-I obesity [kg/m^2]."""
+DEFAULT_DAMPER_TOLERANCE = 0.10
+"""Relative tolerance of each damper coefficient [-] (+-10 %)."""
+MAX_SUBJECTS = 10_000_000
+"""A sanity bound: larger sweeps are almost certainly a typo."""
+
+PERTURBED_DAMPER: tuple[tuple[str, ...], ...] = (
+    ("c0a",), ("c0b",), ("c1a",), ("c1b",), ("alpha_a",), ("alpha_b",), ("k0",), ("k1",),
+    ("gamma", "beta"), ("A",), ("eta",),
+)
+"""Groups of damper coefficients that receive one tolerance factor each, in the order of the draws."""
+
+
+def _pair(name: str, value, lo_limit: float, hi_limit: float, unit: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be two numbers (low, high), got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise InputError(f"{name} must be finite, got {lo:g} to {hi:g}")
+    if lo > hi:
+        raise InputError(f"{name} is upside down: {lo:g} > {hi:g} {unit}; give the low end first")
+    if lo < lo_limit or hi > hi_limit:
+        raise InputError(f"{name} {lo:g} to {hi:g} {unit} lies outside the plausible {lo_limit:g} to "
+                         f"{hi_limit:g} {unit}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class PopulationSpec:
+    """Ranges the population is drawn from, and the seed.
+
+    Attributes
+    ----------
+    subjects : int
+        Number of subjects (>= 1).
+    seed : int
+        Root of the per-subject seeds (>= 0).
+    height_range : (float, float) [m]
+        Body height, uniform.
+    bmi_range : (float, float) [kg/m^2]
+        Body-mass index, uniform; body mass = BMI height^2.
+    damper_tolerance : float [-]
+        Each group of :data:`PERTURBED_DAMPER` is scaled by ``1 + U(-tol, tol)``; in [0, 1).
+
+    Raises
+    ------
+    InputError
+        Zero subjects, a range upside down or implausible, a tolerance outside [0, 1).
+    """
+
+    subjects: int = 1000
+    seed: int = 1
+    height_range: tuple[float, float] = DEFAULT_HEIGHT_RANGE
+    bmi_range: tuple[float, float] = DEFAULT_BMI_RANGE
+    damper_tolerance: float = DEFAULT_DAMPER_TOLERANCE
+
+    def __post_init__(self) -> None:
+        if isinstance(self.subjects, bool) or not isinstance(self.subjects, (int, np.integer)):
+            raise InputError(f"the number of subjects must be an integer, got {self.subjects!r}")
+        if not 1 <= self.subjects <= MAX_SUBJECTS:
+            raise InputError(f"the number of subjects must be between 1 and {MAX_SUBJECTS}, got {self.subjects}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise InputError(f"the seed must be a non-negative integer, got {self.seed!r}")
+        object.__setattr__(self, "subjects", int(self.subjects))
+        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "height_range", _pair("height range", self.height_range, 0.5, 2.5, "m"))
+        object.__setattr__(self, "bmi_range", _pair("body-mass index range", self.bmi_range, 10.0, 70.0, "kg/m^2"))
+        tol = self.damper_tolerance
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol):
+            raise InputError(f"the damper tolerance must be a number, got {tol!r}")
+        if not 0.0 <= tol < 1.0:
+            raise InputError(f"the damper tolerance must lie in [0, 1) (a fraction, 0.1 = 10 %), got {tol:g}")
+        object.__setattr__(self, "damper_tolerance", float(tol))
+
+    def as_dict(self) -> dict:
+        return {"subjects": self.subjects, "seed": self.seed, "height_range_m": list(self.height_range),
+                "bmi_range_kg_m2": list(self.bmi_range), "damper_tolerance": self.damper_tolerance,
+                "perturbed_damper": [list(g) for g in PERTURBED_DAMPER]}
+
+
+@dataclass(frozen=True)
+class Subject:
+    """One sampled subject.
+
+    Attributes
+    ----------
+    index : int
+        Position in the population (0-based); child ``index`` of the seed sequence.
+    height_m : float [m]
+    body_mass_kg : float [kg]
+    bmi : float [kg/m^2]
+    damper_factors : tuple of float [-]
+        One factor per group of :data:`PERTURBED_DAMPER`.
+    """
+
+    index: int
+    height_m: float
+    body_mass_kg: float
+    bmi: float
+    damper_factors: tuple[float, ...]
+
+    def leg(self) -> LegParams:
+        """Winter-scaled two-segment leg (point masses, the paper's friction)."""
+        return scaled_leg(self.height_m, self.body_mass_kg, segments=2, name=f"subject {self.index}")
+
+    def damper(self) -> DamperParams:
+        """The ``paper`` damper with this subject's tolerance factors applied."""
+        base = damper_preset("paper")
+        changes = {}
+        for group, factor in zip(PERTURBED_DAMPER, self.damper_factors):
+            for key in group:
+                changes[key] = getattr(base, key) * factor
+        return dataclasses.replace(base, **changes, name=f"paper +- tolerance, subject {self.index}")
+
+    def as_row(self) -> dict[str, float]:
+        """The sample columns of the results table: subject, body, leg and damper values."""
+        row: dict[str, float] = {"subject": self.index, "height_m": self.height_m,
+                                 "body_mass_kg": self.body_mass_kg, "bmi": self.bmi}
+        row.update({f"leg_{k}": v for k, v in self.leg().as_dict().items() if k[0] in "mlr"})
+        damper = self.damper()
+        for group, factor in zip(PERTURBED_DAMPER, self.damper_factors):
+            for key in group:
+                row[f"damper_{key}"] = getattr(damper, key)
+            row[f"damper_factor_{'_'.join(group)}"] = factor
+        return row
+
+
+def _draw(index: int, child: np.random.SeedSequence, spec: PopulationSpec) -> Subject:
+    rng = np.random.default_rng(child)
+    height = float(rng.uniform(*spec.height_range))
+    bmi = float(rng.uniform(*spec.bmi_range))
+    tol = spec.damper_tolerance
+    factors = tuple(float(f) for f in 1.0 + rng.uniform(-tol, tol, len(PERTURBED_DAMPER)))
+    return Subject(index, height, bmi * height ** 2, bmi, factors)
+
+
+def sample_population(spec: PopulationSpec) -> list[Subject]:
+    """Draw ``spec.subjects`` subjects; subject ``i`` depends only on ``spec.seed`` and ``i``.
+
+    >>> a = sample_population(PopulationSpec(subjects=3, seed=7))
+    >>> b = sample_population(PopulationSpec(subjects=10, seed=7))
+    >>> a == b[:3]
+    True
+    """
+    children = np.random.SeedSequence(spec.seed).spawn(spec.subjects)
+    return [_draw(i, child, spec) for i, child in enumerate(children)]
