@@ -1,4 +1,7 @@
-"""``prosthesis-sym simulate leg``: the free response of the paper's Figures 2 and 3."""
+"""``prosthesis-sym simulate leg``: the free response of the paper's Figures 2 and 3.
+
+``prosthesis-sym simulate gait``: swing-phase knee control with the MR damper (:mod:`.gait`).
+"""
 
 from __future__ import annotations
 
@@ -20,7 +23,7 @@ def _finite(text: str) -> float:
 
 
 def register(sub) -> None:
-    sim = sub.add_parser("simulate", help="simulate the leg (free response)")
+    sim = sub.add_parser("simulate", help="simulate the leg (free response) or the swing phase of gait")
     what = sim.add_subparsers(dest="what", required=True, parser_class=type(sim))
     leg = what.add_parser("leg", help="free response from an initial angle (paper, Figures 2 and 3)")
     leg.add_argument("--theta1", type=_finite, default=0.349, help="initial thigh angle [rad] (default 0.349)")
@@ -33,6 +36,9 @@ def register(sub) -> None:
     leg.add_argument("--json", action="store_true", help="print the time series as JSON")
     leg.add_argument("--plot", metavar="DIR", help="write leg_hip_angle.png and leg_knee_angle.png to DIR")
     leg.set_defaults(func=run_leg)
+    from .gait import add_parser
+
+    add_parser(what)
 
 
 def run_leg(args) -> int:

@@ -4,6 +4,7 @@ Output layout (``generated/``)::
 
     casadi/<name>.casadi        serialized CasADi Functions (load with casadi.Function.load)
     c/prosthesis_model.c, .h    CasADi's C code for every function (+ jac_<ode> for integrators)
+    c/knee_controller.c, .h     the embeddable swing-phase knee controller (codegen.controller_c)
     equations.md, equations.tex the derived equations
     manifest.json               signatures, parameter order, sha256 per file, versions, input hash
 
@@ -31,6 +32,7 @@ import sympy as sp
 
 from .. import __version__
 from ..parameters import DamperParams, LegParams
+from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
 
 __all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
@@ -40,7 +42,8 @@ log = logging.getLogger(__name__)
 
 C_BASENAME = "prosthesis_model"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
-HASHED_SOURCES = ("parameters.py", "symbolic", "codegen")
+HASHED_SOURCES = ("parameters.py", "symbolic", "codegen", "design/semiactive.py", "design/pi.py")
+"""Sources whose content shapes the output: the models, the generator, and the knee controller's design."""
 
 
 def default_output_dir() -> Path:
@@ -212,6 +215,14 @@ def _equation_documents(segments: int) -> dict[str, bytes]:
             "equations.tex": render(sections, "latex", title).encode()}
 
 
+def _controller_config(segments: int):
+    """The knee controller of the default parameter set (paper leg and damper, default mounting)."""
+    from ..design.semiactive import controller_config
+    from ..parameters import KneeMount, damper_preset, leg_preset
+
+    return controller_config(leg_preset("paper", segments), damper_preset(), KneeMount(), mode="semi-active")
+
+
 def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[FunctionSpec]]:
     """Produce every output file in memory: ``({relative path: bytes}, input hash, specs)``."""
     digest = input_hash(segments)
@@ -220,6 +231,8 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
     files.update(_serialized(specs))
     files.update(_c_sources(specs, digest))
     files.update(_equation_documents(segments))
+    controller = _controller_config(segments)
+    files.update(controller_sources(controller, digest))
     manifest = {
         "generator": "prosthesis_sym.codegen.generate",
         "versions": tool_versions(),
@@ -229,6 +242,15 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
         "functions": [spec.as_dict() for spec in specs],
         "c_sources": [f"c/{C_BASENAME}.c"],
         "c_extra_functions": [f"jac_{n}" for n in ODE_FUNCTIONS],
+        "hip": "knee_mr_ode and knee_torque_ode: hip = prescribed thigh angular acceleration alpha1 "
+               "[rad/s^2]; theta1 and omega1 integrate it, so the thigh follows its trajectory exactly",
+        "c_controller": {
+            "sources": [f"c/{CONTROLLER_BASENAME}.c", f"c/{CONTROLLER_BASENAME}.h"],
+            "design": "prosthesis_sym.design.semiactive.controller_config of the default parameters",
+            "mode": controller.mode, "Ts": controller.Ts, "Kp": controller.Kp, "Ki": controller.Ki,
+            "torque_limit": controller.torque_limit,
+            "voltage_law": dict(controller.law.__dict__),
+        },
         "files": {name: _sha256(data) for name, data in sorted(files.items())},
     }
     files["manifest.json"] = (json.dumps(manifest, indent=2, sort_keys=False) + "\n").encode()

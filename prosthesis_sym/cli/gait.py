@@ -1,0 +1,180 @@
+"""``prosthesis-sym simulate gait``: swing-phase knee control with the MR damper, controllers compared."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+
+__all__ = ["add_parser", "run_gait", "write_plots", "PLOT_FILES", "format_table"]
+
+PLOT_FILES = ("gait_knee_angle.png", "gait_voltage.png", "gait_torque.png")
+"""Files written by ``--plot DIR``."""
+
+_CHOICES = ("pi", "semi-active", "passive-0", "passive-max", "all")
+
+
+def add_parser(what) -> None:
+    """Register ``gait`` under ``simulate``."""
+    gait = what.add_parser(
+        "gait", help="swing phase of gait: the MR knee under PI, semi-active and passive control",
+        description="Swing phase (toe-off to heel strike) of normal gait (GAIT.md), the thigh on its "
+                    "reference by prescribed motion, the knee controlled: the ideal torque PI, the "
+                    "semi-active damper, and the damper at 0 V and at Vmax.")
+    gait.add_argument("--controller", choices=_CHOICES, default="all",
+                      help="which controller to simulate (default: all)")
+    gait.add_argument("--cycles", type=int, default=1, metavar="N", help="gait cycles (swings) (default 1)")
+    gait.add_argument("--params", metavar="FILE", help="TOML parameter file ([leg], [damper], [knee])")
+    gait.add_argument("--json", action="store_true", help="print metrics and time series as JSON")
+    gait.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
+    gait.set_defaults(func=run_gait)
+
+
+def _fmt(value: float, spec: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return f"{'-':>{int(spec.split('.')[0])}}"
+    return format(value, spec)
+
+
+def format_table(comparison) -> list[str]:
+    """The comparison table as text lines."""
+    head = (f"{'controller':<12} {'RMS err':>8} {'peak err':>8} {'peak V':>7} {'mean V':>7} {'W':>8} "
+            f"{'dissip.':>8} {'returned':>9} {'allowed':>8} {'passive':>8} {'peak tau':>8}")
+    units = (f"{'':<12} {'[deg]':>8} {'[deg]':>8} {'[V]':>7} {'[V]':>7} {'[J]':>8} {'[J]':>8} {'[J]':>9} "
+             f"{'[J]':>8} {'':>8} {'[N m]':>8}")
+    lines = [head, units]
+    for m in comparison.metrics:
+        mr = m.controller != "pi"
+        lines.append(f"{m.controller:<12} {m.rms_error_deg:8.3f} {m.peak_error_deg:8.3f} "
+                     f"{_fmt(m.peak_voltage, '7.3f')} {_fmt(m.mean_voltage, '7.3f')} "
+                     f"{_fmt(m.work if mr else math.nan, '8.4f')} {_fmt(m.dissipated if mr else math.nan, '8.4f')} "
+                     f"{_fmt(m.max_returned if mr else math.nan, '9.2e')} "
+                     f"{_fmt(m.accumulator_bound if mr else math.nan, '8.2e')} "
+                     f"{('yes' if m.passive else 'NO') if mr else '-':>8} {m.peak_torque:8.3f}")
+    return lines
+
+
+def _improvements(comparison) -> list[str]:
+    by = {m.controller: m for m in comparison.metrics}
+    if "semi-active" not in by:
+        return []
+    semi = by["semi-active"].rms_error_deg
+    out = []
+    for base in ("passive-0", "passive-max"):
+        if base in by:
+            b = by[base].rms_error_deg
+            out.append(f"semi-active vs {base}: RMS error {semi:.3f} vs {b:.3f} deg, "
+                       f"{100.0 * (b - semi) / b:+.1f} % lower" if b > 0 else f"{base}: zero error")
+    if "pi" in by:
+        out.append(f"ideal torque PI (full actuation): RMS error {by['pi'].rms_error_deg:.3f} deg")
+    return out
+
+
+def run_gait(args) -> int:
+    from ..design.semiactive import SWING_SAMPLE_TIME, controller_config
+    from ..parameters import load_parameters
+    from ..runtime.gait import CONTROLLERS, check_cycles, compare_controllers
+
+    cycles = check_cycles(args.cycles)
+    params = load_parameters(args.params)
+    if params.leg.segments != 2:
+        raise InputError(f"simulate gait needs the 2-segment leg, got {params.leg.segments} segments")
+    controllers = CONTROLLERS if args.controller == "all" else (args.controller,)
+    comparison = compare_controllers(params, controllers, cycles, Ts=SWING_SAMPLE_TIME)
+    config = controller_config(params.leg, params.damper, params.knee)
+    ref = comparison.reference
+    if args.plot:
+        write_plots(comparison, Path(args.plot))
+    if args.json:
+        json.dump({
+            "parameters": params.source, "Ts": comparison.Ts, "moment_arm": comparison.moment_arm,
+            "cycles": cycles, "stride_time": ref.stride_time, "toe_off": ref.toe_off, "reference": ref.source,
+            "pi": {"Kp": config.Kp, "Ki": config.Ki, "torque_limit": config.torque_limit},
+            "semi_active_law": "inverse Bingham model of the damper (prosthesis_sym.design.semiactive)",
+            "metrics": [m.as_dict() for m in comparison.metrics],
+            "runs": {r.controller: {"time": r.time.tolist(), "phi": r.phi.tolist(), "phi_ref": r.phi_ref.tolist(),
+                                    "voltage": [None if math.isnan(v) else v for v in r.voltage.tolist()],
+                                    "torque": r.torque.tolist(), "work": r.work.tolist(),
+                                    "passivity_margin": r.passivity_margin.tolist()}
+                     for r in comparison.runs},
+        }, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"swing phase of gait ({ref.source}: stride {ref.stride_time:.3f} s, toe-off at "
+          f"{100 * ref.toe_off:.1f} %), {cycles} cycle(s), hip by prescribed motion")
+    print(f"Ts = {comparison.Ts:g} s ({1 / comparison.Ts:g} Hz), moment arm a = {comparison.moment_arm:g} m, "
+          f"damper {params.damper.name} (Vmax = {params.damper.v_max:g} V)")
+    print(f"PI: Kp = {config.Kp:.4g} N m/rad, Ki = {config.Ki:.4g} N m/(rad s), |tau| <= "
+          f"{config.torque_limit:g} N m, plus the reference's inverse-dynamics feedforward; "
+          f"semi-active: inverse Bingham model of the damper")
+    for line in format_table(comparison):
+        print(line)
+    for line in _improvements(comparison):
+        print(line)
+    print("passivity: returned = max energy the damper gave back to the leg, allowed = S0 - S + R at "
+          "that time (accumulator and springs, MODEL.md section 5); W = work done on the damper")
+    return 0
+
+
+def write_plots(comparison, directory: Path) -> list[Path]:
+    """Knee angle against the reference, voltage and knee torque over time, one curve per controller."""
+    import numpy as np
+
+    from ..figures import new_figure, save_figure
+
+    directory = Path(directory)
+    runs = comparison.runs
+    styles = {"pi": ("tab:green", "ideal torque PI"), "semi-active": ("tab:blue", "semi-active"),
+              "passive-0": ("tab:orange", "passive 0 V"), "passive-max": ("tab:red", "passive Vmax")}
+    note = f"Ts = {comparison.Ts * 1e3:g} ms, a = {comparison.moment_arm * 100:g} cm"
+    paths = []
+
+    def split(run, values):
+        # One line per swing: NaN between swings so that they are not joined.
+        t, v = [], []
+        for c in np.unique(run.cycle):
+            sel = run.cycle == c
+            t += [run.time[sel], [np.nan]]
+            v += [values[sel], [np.nan]]
+        return np.concatenate(t), np.concatenate(v)
+
+    fig, ax = new_figure()
+    ax.plot(*split(runs[0], np.degrees(runs[0].phi_ref)), color="k", lw=2.2, alpha=0.35, label="reference (Winter)")
+    for run in runs:
+        color, label = styles[run.controller]
+        ax.plot(*split(run, np.degrees(run.phi)), color=color, lw=1.2, label=label)
+    ax.set_xlabel("time from heel strike [s]")
+    ax.set_ylabel("knee flexion [deg]")
+    ax.set_title(f"Swing-phase knee angle against the reference ({note})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(save_figure(fig, directory / PLOT_FILES[0]))
+
+    fig, ax = new_figure()
+    for run in runs:
+        if run.controller == "pi":
+            continue
+        color, label = styles[run.controller]
+        ax.step(*split(run, run.voltage), where="post", color=color, lw=1.2, label=label)
+    ax.set_xlabel("time from heel strike [s]")
+    ax.set_ylabel("coil voltage v [V]")
+    ax.set_title(f"Commanded coil voltage ({note})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(save_figure(fig, directory / PLOT_FILES[1]))
+
+    fig, ax = new_figure()
+    for run in runs:
+        color, label = styles[run.controller]
+        ax.plot(*split(run, run.torque), color=color, lw=1.2,
+                label=f"{label} (actuator)" if run.controller == "pi" else f"{label} (damper)")
+    ax.set_xlabel("time from heel strike [s]")
+    ax.set_ylabel(r"knee torque on the shank $\tau_2$ [N m]")
+    ax.set_title(f"Damper torque -a F (and the ideal actuator's) ({note})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(save_figure(fig, directory / PLOT_FILES[2]))
+    return paths
