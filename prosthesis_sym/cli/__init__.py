@@ -18,7 +18,7 @@ from ..errors import InputError
 
 __all__ = ["main", "OneLineParser", "run_command", "COMMAND_MODULES"]
 
-COMMAND_MODULES = ("show", "generate", "simulate", "damper")
+COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
 
 

@@ -270,7 +270,8 @@ def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]
 
     loop = control.tf(list(design.num), list(design.den), design.Ts) * control.tf(
         list(plant.num), list(plant.den), plant.Ts)
-    gm, pm, _, _, _, _ = control.stability_margins(loop)
+    with np.errstate(divide="ignore", invalid="ignore"):  # python-control evaluates L at the integrator's pole
+        gm, pm, _, _, _, _ = control.stability_margins(loop)
     return {"gain_margin_dB": float(20 * np.log10(gm)) if gm > 0 else math.nan, "phase_margin_deg": float(pm)}
 
 

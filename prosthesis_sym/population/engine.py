@@ -1,0 +1,287 @@
+"""The sweep on ``dask.distributed``: batches of subjects as tasks, on a local or an existing cluster.
+
+- :func:`open_client`: an embedded ``LocalCluster`` (worker processes, one
+  thread each: CasADi and numpy hold the GIL) or a connection to an existing
+  scheduler with a short timeout;
+- :func:`submit_sweep`: one task per batch of consecutive subjects, so the
+  scheduling overhead (about a millisecond a task) stays far below the work
+  (tens of milliseconds a subject);
+- :func:`collect_sweep`: gathers the batches as they finish, with an optional
+  progress line on stderr; a batch whose task failed (for instance on workers
+  that kept dying) becomes rows carrying the error instead of stopping the sweep;
+- :func:`run_sweep`: all of it.
+
+Dask reschedules the tasks of a worker that dies; since every subject's
+evaluation depends only on the subject and the context, a rerun gives the same
+row, and the table does not depend on the number of workers or the batching.
+Workers build the generated functions once per process (the caches of
+:mod:`.evaluate` and ``runtime.functions``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass
+from typing import Iterator, Sequence, TextIO
+
+from ..errors import InputError
+from .evaluate import SweepContext, evaluate_batch
+from .sampling import Subject
+
+__all__ = ["open_client", "submit_sweep", "collect_sweep", "run_sweep", "SweepRun", "default_workers",
+           "default_batch_size", "CONNECT_TIMEOUT_S", "MAX_BATCH"]
+
+log = logging.getLogger(__name__)
+
+CONNECT_TIMEOUT_S = 3.0
+"""How long to try an existing scheduler before giving up [s]."""
+WORKER_WAIT_S = 10.0
+"""How long to wait for an existing scheduler to have at least one worker [s]."""
+MAX_BATCH = 20
+"""Largest batch: about 1.5 s of work, so the last batches do not leave workers idle for long."""
+TASKS_PER_WORKER = 8
+
+
+def default_workers() -> int:
+    """Cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+def default_batch_size(subjects: int, workers: int) -> int:
+    """About :data:`TASKS_PER_WORKER` tasks per worker, at most :data:`MAX_BATCH` subjects each."""
+    return max(1, min(MAX_BATCH, math.ceil(subjects / (TASKS_PER_WORKER * max(1, workers)))))
+
+
+_ADDRESS = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?([^\s:/]+|\[[0-9a-fA-F:]+\])(?::(\d{1,5}))?/?$")
+
+
+def _check_address(address: str) -> str:
+    m = _ADDRESS.match(address.strip())
+    if not m or (m.group(3) is not None and not 0 < int(m.group(3)) < 65536):
+        raise InputError(f"scheduler address {address!r} is not of the form [tcp://]HOST[:PORT]")
+    return address.strip()
+
+
+def check_workers(workers) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"the number of workers must be a positive integer, got {workers!r}")
+    return workers
+
+
+@contextlib.contextmanager
+def open_client(scheduler: str | None = None, workers: int | None = None,
+                timeout_s: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:  # noqa: F821
+    """A ``distributed.Client``: on an existing scheduler, or on an embedded LocalCluster.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``). None: start a
+        LocalCluster for the duration of the block.
+    workers : int, optional
+        Worker processes of the LocalCluster (default: the usable cores).
+        Only with the embedded cluster.
+    timeout_s : float [s]
+        Connect timeout for ``scheduler``.
+
+    Raises
+    ------
+    InputError
+        Malformed or unreachable address, a scheduler without workers, ``workers`` with ``scheduler``.
+    """
+    from distributed import Client, LocalCluster
+
+    if not log.isEnabledFor(logging.INFO):
+        # distributed logs every worker start and stop at INFO on its own logger; keep it to
+        # warnings (a lost worker) unless the toolkit itself is verbose.
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+    if scheduler is not None:
+        if workers is not None:
+            raise InputError("--workers sets the size of the embedded cluster; an existing scheduler "
+                             "(--scheduler) brings its own workers")
+        address = _check_address(scheduler)
+        try:
+            client = Client(address, timeout=timeout_s)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
+                             f"({type(exc).__name__}: {exc})") from None
+        try:
+            try:
+                client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+            except TimeoutError:
+                raise InputError(f"the Dask scheduler at {address} has no workers "
+                                 f"(waited {WORKER_WAIT_S:g} s)") from None
+            yield client
+        finally:
+            client.close()
+        return
+    n = default_workers() if workers is None else check_workers(workers)
+    # No dashboard, and its HTTP server on a free local port: sweeps running side by side
+    # (tests, benchmarks) must not fight over 8787.
+    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address=None,
+                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def _batches(subjects: Sequence[Subject], size: int) -> list[list[Subject]]:
+    return [list(subjects[i:i + size]) for i in range(0, len(subjects), size)]
+
+
+def submit_sweep(client, subjects: Sequence[Subject], ctx: SweepContext,
+                 batch_size: int | None = None) -> list[tuple[list[Subject], "distributed.Future"]]:  # noqa: F821
+    """One task per batch of consecutive subjects; returns (batch, future) pairs in order."""
+    if batch_size is None:
+        batch_size = default_batch_size(len(subjects), max(1, len(client.nthreads())))
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise InputError(f"the batch size must be a positive integer, got {batch_size!r}")
+    pairs = []
+    for i, batch in enumerate(_batches(subjects, batch_size)):
+        # pure=False: a rerun of the same sweep is computed again, not served from a cache.
+        pairs.append((batch, client.submit(evaluate_batch, batch, ctx, pure=False,
+                                           key=f"prosthesis-sweep-batch-{i}-{os.urandom(4).hex()}")))
+    return pairs
+
+
+class _Progress:
+    """``sweep: 120/1000 subjects (12 %), 9.8 s, about 72 s left`` rewritten in place on a stream."""
+
+    def __init__(self, total: int, stream: TextIO | None):
+        self.total, self.stream, self.done = total, stream, 0
+        self.start = time.perf_counter()
+
+    def update(self, count: int) -> None:
+        self.done += count
+        if self.stream is None:
+            return
+        elapsed = time.perf_counter() - self.start
+        left = elapsed / self.done * (self.total - self.done) if self.done else math.nan
+        self.stream.write(f"\rsweep: {self.done}/{self.total} subjects ({100 * self.done // self.total} %), "
+                          f"{elapsed:.1f} s" + (f", about {left:.0f} s left " if self.done < self.total else "   "))
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _failed_rows(batch: list[Subject], exc: BaseException) -> list[dict]:
+    rows = []
+    for subject in batch:
+        row = subject.as_row()
+        row["error"] = f"task: {type(exc).__name__}: {exc}"
+        rows.append(row)
+    return rows
+
+
+def collect_sweep(pairs, progress: TextIO | None = None) -> list[dict]:
+    """Rows of every batch, ordered by subject, as the batches finish.
+
+    Parameters
+    ----------
+    pairs : list of (batch, Future)
+        From :func:`submit_sweep`.
+    progress : text stream, optional
+        Where to draw the progress line (e.g. ``sys.stderr``); None for silence.
+    """
+    from distributed import as_completed
+
+    by_future = {fut.key: batch for batch, fut in pairs}
+    bar = _Progress(sum(len(b) for b in by_future.values()), progress)
+    rows: list[dict] = []
+    try:
+        for fut in as_completed([f for _, f in pairs]):
+            batch = by_future[fut.key]
+            try:
+                got = fut.result()
+            except Exception as exc:  # a task that failed for good (e.g. KilledWorker): keep its rows
+                log.warning("batch of subjects %d..%d failed: %s", batch[0].index, batch[-1].index, exc)
+                got = _failed_rows(batch, exc)
+            rows.extend(got)
+            bar.update(len(batch))
+    finally:
+        bar.close()
+    rows.sort(key=lambda r: r["subject"])
+    return rows
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """Rows of a finished sweep and how it ran.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One per subject, ordered by subject.
+    workers : int
+        Workers when the sweep started.
+    batch_size : int
+    wall_time_s : float [s]
+        From submitting the first batch to the last row (cluster start excluded).
+    scheduler : str
+        Address of the scheduler used.
+    """
+
+    rows: list[dict]
+    workers: int
+    batch_size: int
+    wall_time_s: float
+    scheduler: str
+
+    @property
+    def subjects_per_s(self) -> float:
+        return len(self.rows) / self.wall_time_s if self.wall_time_s > 0 else math.nan
+
+
+def run_sweep(subjects: Sequence[Subject], ctx: SweepContext, client=None, scheduler: str | None = None,
+              workers: int | None = None, batch_size: int | None = None,
+              progress: TextIO | None = None) -> SweepRun:
+    """Evaluate every subject on Dask.
+
+    Parameters
+    ----------
+    subjects : sequence of Subject
+    ctx : SweepContext
+        From :func:`~prosthesis_sym.population.evaluate.nominal_context`.
+    client : distributed.Client, optional
+        Use this client (and its cluster) instead of opening one.
+    scheduler, workers :
+        See :func:`open_client` (ignored when ``client`` is given).
+    batch_size : int, optional
+        Subjects per task; default :func:`default_batch_size`.
+    progress : text stream, optional
+        Where to draw the progress line.
+    """
+    if not subjects:
+        raise InputError("the sweep needs at least one subject")
+    with contextlib.ExitStack() as stack:
+        if client is None:
+            client = stack.enter_context(open_client(scheduler, workers))
+        n_workers = len(client.nthreads())
+        size = batch_size or default_batch_size(len(subjects), n_workers)
+        start = time.perf_counter()
+        pairs = submit_sweep(client, subjects, ctx, size)
+        rows = collect_sweep(pairs, progress)
+        wall = time.perf_counter() - start
+        return SweepRun(rows, n_workers, size, wall, str(client.scheduler.address))
+
+
+def progress_stream(force: bool = False) -> TextIO | None:
+    """stderr when it is a terminal (or ``force``), else None."""
+    return sys.stderr if force or sys.stderr.isatty() else None
