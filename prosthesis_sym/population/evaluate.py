@@ -37,6 +37,7 @@ import functools
 import logging
 import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,11 +53,11 @@ from ..errors import InputError
 from ..parameters import leg_preset
 from ..runtime.functions import generated_dir, load_function
 from ..runtime.leg import leg_integrator, linear_model
-from .sampling import Subject
+from .sampling import PERTURBED_DAMPER, Subject
 
 __all__ = ["SweepContext", "nominal_context", "evaluate_subject", "evaluate_batch", "loop_function",
            "simulate_loop", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS", "CONTROLLER_ORDER",
-           "swing_available"]
+           "swing_available", "swing_metrics", "warm_up"]
 
 log = logging.getLogger(__name__)
 
@@ -270,7 +271,10 @@ def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]
 
     loop = control.tf(list(design.num), list(design.den), design.Ts) * control.tf(
         list(plant.num), list(plant.den), plant.Ts)
-    with np.errstate(divide="ignore", invalid="ignore"):  # python-control evaluates L at the integrator's pole
+    with warnings.catch_warnings():
+        # python-control evaluates L at the integrator's pole z = 1 when a phase crossing sits there,
+        # and warns about the resulting division by zero (its own errstate overrides numpy's).
+        warnings.simplefilter("ignore", RuntimeWarning)
         gm, pm, _, _, _, _ = control.stability_margins(loop)
     return {"gain_margin_dB": float(20 * np.log10(gm)) if gm > 0 else math.nan, "phase_margin_deg": float(pm)}
 
@@ -396,6 +400,16 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
             errors.append(f"swing: {type(exc).__name__}: {exc}")
     row["error"] = "; ".join(errors) if errors else None
     return row
+
+
+def warm_up(ctx: SweepContext) -> None:
+    """Load the generated functions and build the compiled loop in this process (e.g. on every worker).
+
+    Evaluates one subject of the paper's build; a sweep does this implicitly on
+    its first subject, a benchmark calls it to time only the steady state.
+    """
+    _use_generated(ctx)
+    evaluate_subject(Subject(-1, 1.77, 80.0, 80.0 / 1.77 ** 2, (1.0,) * len(PERTURBED_DAMPER)), ctx)
 
 
 def evaluate_batch(subjects: list[Subject], ctx: SweepContext) -> list[dict]:

@@ -1,0 +1,119 @@
+"""Sweep throughput (issue 8): subjects per second with 1 and 2 Dask workers, and a 1000-subject run.
+
+    python benchmarks/sweep_throughput.py [--subjects 200] [--full 1000]
+
+:func:`run` measures, for 1 and 2 worker processes of an embedded
+LocalCluster, the wall time of a sweep of ``subjects`` subjects (step and
+disturbance checks on the linear loop and the nonlinear leg, both nominal
+controllers, margins included) after every worker has been warmed up
+(generated functions loaded, the compiled loop built), so the rate is the
+steady throughput (best of ``repeats`` runs on the same cluster); then the wall time of a complete ``full``-subject sweep on
+2 workers as ``prosthesis-sym sweep`` runs it: cluster start, the nominal
+design, the sweep, the table, summary and figures. It also checks that the
+1- and 2-worker tables are identical.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+__all__ = ["run", "row"]
+
+SPEEDUP_TARGET = 1.7
+FULL_TARGET_S = 120.0
+
+
+def _warm(ctx) -> bool:
+    from prosthesis_sym.population.evaluate import warm_up
+
+    warm_up(ctx)
+    return True
+
+
+def _throughput(workers: int, subjects, ctx, repeats: int) -> tuple[float, list[dict]]:
+    """Best rate of ``repeats`` sweeps on one warmed cluster (the best run is the least disturbed
+    by whatever else the machine is doing)."""
+    from prosthesis_sym.population.engine import open_client, run_sweep
+
+    with open_client(workers=workers) as client:
+        client.run(_warm, ctx)
+        sweeps = [run_sweep(subjects, ctx, client=client) for _ in range(repeats)]
+    return max(s.subjects_per_s for s in sweeps), sweeps[0].rows
+
+
+def _full(subjects: int, workers: int) -> float:
+    from prosthesis_sym.cli import main
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        code = main(["sweep", "--subjects", str(subjects), "--workers", str(workers), "--out", tmp])
+        wall = time.perf_counter() - start
+    if code != 0:
+        raise RuntimeError(f"prosthesis-sym sweep exited with {code}")
+    return wall
+
+
+def run(subjects: int = 200, full: int = 1000, seed: int = 1, repeats: int = 3) -> dict:
+    """Subjects per second with 1 and 2 workers, their ratio, and the wall time of a ``full``-subject sweep.
+
+    Returns
+    -------
+    dict
+        ``subjects``, ``per_s_1``, ``per_s_2`` [1/s], ``speedup`` [-],
+        ``identical`` (the two tables agree exactly), ``full_subjects``,
+        ``full_wall_s`` [s] (None when ``full`` is 0), and the targets.
+    """
+    import pandas as pd
+
+    from prosthesis_sym.population.evaluate import nominal_context
+    from prosthesis_sym.population.results import results_frame
+    from prosthesis_sym.population.sampling import PopulationSpec, sample_population
+
+    ctx = nominal_context()
+    sample = sample_population(PopulationSpec(subjects=subjects, seed=seed))
+    rate1, rows1 = _throughput(1, sample, ctx, repeats)
+    rate2, rows2 = _throughput(2, sample, ctx, repeats)
+    try:
+        pd.testing.assert_frame_equal(results_frame(rows1), results_frame(rows2), check_exact=True)
+        identical = True
+    except AssertionError:
+        identical = False
+    full_wall = _full(full, 2) if full else None
+    return {"subjects": subjects, "repeats": repeats, "per_s_1": rate1, "per_s_2": rate2, "speedup": rate2 / rate1,
+            "speedup_target": SPEEDUP_TARGET, "identical": identical, "full_subjects": full,
+            "full_wall_s": full_wall, "full_target_s": FULL_TARGET_S}
+
+
+def row(result: dict) -> dict:
+    """The result as one benchmark row (the layout of ``benchmarks/run.py``)."""
+    full = (f"; {result['full_subjects']} subjects end to end (cluster start, design, sweep, files) "
+            f"{result['full_wall_s']:.1f} s (target < {result['full_target_s']:g} s)"
+            if result["full_wall_s"] is not None else "")
+    return {"id": "g_sweep", "title": "(g) population sweep on Dask, subjects per second", "unit": "subjects/s",
+            "better": "higher", "values": {"1 worker": result["per_s_1"], "2 workers": result["per_s_2"]},
+            "note": (f"speedup {result['speedup']:.2f}x (target >= {result['speedup_target']:g}x), "
+                     f"tables {'identical' if result['identical'] else 'DIFFER'}{full}")}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--subjects", type=int, default=200, help="subjects of the throughput runs (default 200)")
+    p.add_argument("--full", type=int, default=1000, help="subjects of the end-to-end run (0: skip; default 1000)")
+    args = p.parse_args(argv)
+    result = run(args.subjects, args.full)
+    print(json.dumps(result, indent=2))
+    ok = (result["speedup"] >= SPEEDUP_TARGET and result["identical"]
+          and (result["full_wall_s"] is None or result["full_wall_s"] < FULL_TARGET_S))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
