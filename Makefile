@@ -31,6 +31,7 @@ figures: $(STAMP) generate
 	$(VENV)/bin/prosthesis-sym linearize --json > $(OUT)/linear.json
 	$(VENV)/bin/prosthesis-sym simulate leg --plot $(OUT)/leg
 	$(VENV)/bin/prosthesis-sym damper --plot $(OUT)/damper
+	$(VENV)/bin/prosthesis-sym simulate gait --controller all --plot $(OUT)/gait
 
 test: $(STAMP)
 	$(PY) -m pytest -q
