@@ -33,7 +33,7 @@ import numpy as np
 
 from .functions import GeneratedFilesMissing, build_dir, build_shared_library, generated_dir, manifest
 
-__all__ = ["CompiledFunction", "BatchedFunction", "StepAccumulator", "BatchOptions", "compiled_library", "default_threads"]
+__all__ = ["CompiledFunction", "BatchedFunction", "StepAccumulator", "HeldRK4", "BatchOptions", "compiled_library", "default_threads"]
 
 log = logging.getLogger(__name__)
 
@@ -525,3 +525,184 @@ class StepAccumulator:
         if self._fn(steps, every, x0.ctypes.data, ptrs, out.ctypes.data):
             raise RuntimeError(f"{self.name} returned an error")
         return out
+
+
+_HELD_RK4 = """\
+/* Fixed-step RK4 of the generated ODE {ode}(x, w(t), held, p) over one sampling period, with the input w(t) a
+ * Fourier series of time (the prescribed hip acceleration) and, optionally, quadratures of chosen outputs of
+ * {quad}(x, held, p). Written by prosthesis_sym.runtime.fastcall; the model is in the generated source. */
+#include <math.h>
+#include "{source}"
+
+#define NX {nx}
+#define NQ {nq}
+#define NA (NX + NQ)
+#define SZ_ARG {sz_arg}
+#define SZ_RES {sz_res}
+#define SZ_IW {sz_iw}
+#define SZ_W {sz_w}
+
+#if NQ > 0
+static const int quad_index[{nq_alloc}] = {{{quad_index}}};
+#endif
+
+static int held_rhs(const casadi_real* x, double t, const casadi_real* held, const casadi_real* p,
+                    const double* coef, int harmonics, double omega, casadi_real* dx,
+                    const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w) {{
+  double forcing = 0.0;
+  int k;
+  for (k = 1; k <= harmonics; ++k) {{
+    double kw = k * omega;
+    forcing -= kw * kw * (coef[2 * k - 1] * cos(kw * t) + coef[2 * k] * sin(kw * t));
+  }}
+  for (k = 0; k < SZ_ARG; ++k) arg[k] = 0;
+  for (k = 0; k < SZ_RES; ++k) res[k] = 0;
+  arg[0] = x; arg[1] = &forcing; arg[2] = held; arg[3] = p; res[0] = dx;
+  if ({ode}(arg, res, iw, w, 0)) return 1;
+#if NQ > 0
+  {{
+    casadi_real y[{ny}];
+    for (k = 0; k < SZ_ARG; ++k) arg[k] = 0;
+    arg[0] = x; arg[1] = held; arg[2] = p; res[0] = y;
+    if ({quad}(arg, res, iw, w, 0)) return 1;
+    for (k = 0; k < NQ; ++k) dx[NX + k] = y[quad_index[k]];
+  }}
+#endif
+  return 0;
+}}
+
+CASADI_SYMBOL_EXPORT int {tag}_advance(long long steps, double h, double t0, double* x, const double* held,
+                                      const double* p, const double* coef, int harmonics, double omega);
+
+CASADI_SYMBOL_EXPORT int {tag}_advance(long long steps, double h, double t0, double* x, const double* held,
+                                      const double* p, const double* coef, int harmonics, double omega) {{
+  const casadi_real* arg[SZ_ARG];
+  casadi_real* res[SZ_RES];
+  casadi_int iw[SZ_IW];
+  casadi_real w[SZ_W];
+  casadi_real k1[NA], k2[NA], k3[NA], k4[NA], tmp[NA];
+  long long s;
+  int i;
+  for (s = 0; s < steps; ++s) {{
+    double t = t0 + s * h;
+    if (held_rhs(x, t, held, p, coef, harmonics, omega, k1, arg, res, iw, w)) return 1;
+    for (i = 0; i < NX; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
+    if (held_rhs(tmp, t + 0.5 * h, held, p, coef, harmonics, omega, k2, arg, res, iw, w)) return 1;
+    for (i = 0; i < NX; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
+    if (held_rhs(tmp, t + 0.5 * h, held, p, coef, harmonics, omega, k3, arg, res, iw, w)) return 1;
+    for (i = 0; i < NX; ++i) tmp[i] = x[i] + h * k3[i];
+    if (held_rhs(tmp, t + h, held, p, coef, harmonics, omega, k4, arg, res, iw, w)) return 1;
+    for (i = 0; i < NA; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+  }}
+  for (i = 0; i < NA; ++i)
+    if (!isfinite(x[i])) return 2;
+  return 0;
+}}
+"""
+
+
+class HeldRK4:
+    """Classical RK4 of a generated ODE over one sampling period, in C, with the controller's output held.
+
+    The ODE is a generated function ``ode(x, w, held, p) -> xdot`` whose second
+    input ``w`` is a prescribed function of time given as a Fourier series
+    (the hip acceleration of ``knee_mr_ode`` and ``knee_torque_ode``:
+    ``w(t) = -sum_k (k omega)^2 (a_k cos(k omega t) + b_k sin(k omega t))``,
+    coefficients ``(c0, a1, b1, ..., aH, bH)`` of the angle series), and
+    ``held`` the controller's output held over the period (a voltage, a torque).
+    Optionally, entries ``quad_index`` of ``quad(x, held, p)`` are integrated
+    alongside as quadratures, appended to the state.
+
+    One call advances the state in place by ``steps`` steps of ``h``; the C
+    driver includes the generated source, so the model is never retyped.
+
+    Parameters
+    ----------
+    ode : str
+        e.g. ``"knee_mr_ode"``.
+    quad : str, optional
+        e.g. ``"knee_mr_outputs"``.
+    quad_index : tuple of int
+        Which outputs of ``quad`` to integrate.
+    flags : tuple of str
+        Extra compiler flags.
+
+    Attributes
+    ----------
+    state : ndarray
+        The state buffer ``(x, quadratures)``, advanced in place by :meth:`advance`.
+    held, p, coef : ndarray
+        Input buffers: write into them (or use :meth:`set_parameters`).
+    """
+
+    def __init__(self, ode: str, quad: str | None = None, quad_index: tuple[int, ...] = (),
+                 harmonics: int = 6, flags: tuple[str, ...] = ("-O2", "-fno-math-errno")):
+        library = compiled_library()
+        lib = ctypes.CDLL(str(library))
+        sig = _signature(lib, ode)
+        if len(sig.in_sizes) != 4 or sig.in_sizes[1] != 1 or sig.out_sizes[0] != sig.in_sizes[0]:
+            raise ValueError(f"{ode} must be ode(x, w, held, p) -> xdot with a scalar w")
+        sizes = [sig]
+        ny = 1
+        if quad is not None:
+            qsig = _signature(lib, quad)
+            if len(qsig.in_sizes) != 3 or qsig.in_sizes[0] != sig.in_sizes[0] or qsig.in_sizes[1:] != sig.in_sizes[2:]:
+                raise ValueError(f"{quad} must take (x, held, p) of {ode}")
+            ny = qsig.out_sizes[0]
+            if any(not 0 <= i < ny for i in quad_index):
+                raise ValueError(f"quad_index {quad_index} outside the {ny} outputs of {quad}")
+            sizes.append(qsig)
+        elif quad_index:
+            raise ValueError("quad_index without quad")
+        self.ode, self.quad, self.quad_index = ode, quad, tuple(int(i) for i in quad_index)
+        self.nx, self.nq = sig.in_sizes[0], len(self.quad_index)
+        source = generated_dir() / manifest()["c_sources"][0]
+        tag = f"{ode}_rk4"
+        text = _HELD_RK4.format(
+            ode=ode, quad=quad or ode, source=source, nx=self.nx, nq=self.nq, nq_alloc=max(self.nq, 1),
+            quad_index=", ".join(map(str, self.quad_index)) or "0", ny=ny, tag=tag,
+            sz_arg=max(max(s.sz_arg for s in sizes), 4), sz_res=max(max(s.sz_res for s in sizes), 1),
+            sz_iw=max(max(s.sz_iw for s in sizes), 1), sz_w=max(max(s.sz_w for s in sizes), 1))
+        digest = hashlib.sha256(source.read_bytes() + text.encode()).hexdigest()[:12]
+        driver = build_dir() / f"heldrk4_{tag}_{digest}.c"
+        if not driver.exists():
+            driver.parent.mkdir(parents=True, exist_ok=True)
+            driver.write_text(text)
+        self._lib = ctypes.CDLL(str(build_shared_library(driver, extra_flags=tuple(flags))))
+        fn = getattr(self._lib, f"{tag}_advance")
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
+                       ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+        self._fn = fn
+        self.state = np.zeros(self.nx + self.nq)
+        self.held = np.zeros(sig.in_sizes[2])
+        self.p = np.zeros(sig.in_sizes[3])
+        self.coef = np.zeros(2 * harmonics + 1)
+        self.harmonics = int(harmonics)
+        self.omega = 0.0
+        self._ptrs = (self.state.ctypes.data, self.held.ctypes.data, self.p.ctypes.data, self.coef.ctypes.data)
+
+    def set_parameters(self, p, coef, omega: float) -> None:
+        """Parameters of the ODE, the Fourier coefficients ``(c0, a1, b1, ...)`` and frequency [rad/s] of w(t)."""
+        coef = np.asarray(coef, float)
+        if coef.size != self.coef.size:
+            raise ValueError(f"need {self.coef.size} Fourier coefficients ({self.harmonics} harmonics), got {coef.size}")
+        _copyto(self.p, p)
+        _copyto(self.coef, coef)
+        self.omega = float(omega)
+
+    def advance(self, steps: int, h: float, t0: float) -> np.ndarray:
+        """``steps`` RK4 steps of ``h`` [s] from time ``t0`` [s] on :attr:`state` (in place); returns it.
+
+        Raises
+        ------
+        FloatingPointError
+            The state is no longer finite (the step diverged).
+        """
+        s, v, p, c = self._ptrs
+        code = self._fn(steps, h, t0, s, v, p, c, self.harmonics, self.omega)
+        if code == 2:
+            raise FloatingPointError(f"{self.ode}: the RK4 state is not finite after the step from t = {t0:.6g} s")
+        if code:
+            raise RuntimeError(f"{self.ode} returned an error")
+        return self.state

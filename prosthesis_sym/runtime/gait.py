@@ -29,10 +29,19 @@ Controllers (:data:`CONTROLLERS`), each sampled at Ts with the output held:
 
 Every controller step is :func:`prosthesis_sym.design.semiactive.controller_step`
 (the reference implementation of ``generated/c/knee_controller.c``).
-Integration is CVODES (BDF) with the exact Jacobians of ``knee_mr_jacobian``
-(the damper is stiff), and the work ``W = int F xdot dt`` and
+Each sample is integrated with the work ``W = int F xdot dt`` and
 ``R = int (alpha_dot / 2A) z^2 dt`` as quadratures for the passivity check of
-MODEL.md section 5.
+MODEL.md section 5, by one of two integrators (``integrator=``):
+
+- ``rk4`` (the default where a C compiler exists): classical RK4 at
+  :data:`RK4_MAX_STEP` in a C loop over the generated ``knee_mr_ode`` and
+  ``knee_mr_outputs`` (or ``knee_torque_ode``), with the hip acceleration
+  evaluated in C (:class:`~prosthesis_sym.runtime.fastcall.HeldRK4`): one
+  ctypes call per sample. The damper is stiff-ish (eigenvalues down to about
+  -4e3 1/s), well within RK4's stability region at this step; see
+  :data:`RK4_MAX_STEP` for its accuracy.
+- ``cvodes``: CVODES (BDF) at rtol 1e-9 with the exact Jacobians of
+  ``knee_mr_jacobian``, restarted at every sample.
 
 No SymPy here.
 """
@@ -42,6 +51,7 @@ from __future__ import annotations
 import logging
 import math
 import re
+import threading
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -54,12 +64,12 @@ from ..design.semiactive import (SWING_SAMPLE_TIME, ControllerState, KneeControl
                                  controller_step)
 from ..errors import InputError
 from ..parameters import ParameterSet
-from .functions import load_function
+from .functions import find_compiler, load_function
 from .leg import check_segments
 
 __all__ = ["HARMONICS", "CONTROLLERS", "GaitReference", "load_reference", "SwingRun", "SwingMetrics",
            "simulate_swing", "swing_metrics", "compare_controllers", "check_cycles", "check_controller",
-           "PASSIVITY_TOLERANCE"]
+           "PASSIVITY_TOLERANCE", "INTEGRATORS", "RK4_MAX_STEP", "rk4_substeps", "feedforward_torque"]
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +83,16 @@ PASSIVITY_TOLERANCE = 1e-6
 
 _RELTOL = 1e-9
 _ABSTOL = 1e-11
+
+INTEGRATORS = ("auto", "rk4", "cvodes")
+
+RK4_MAX_STEP = 31.25e-6
+"""Largest step of the ``rk4`` integrator [s] (32 steps per 1 ms sample). The swing's stiffest
+eigenvalue of ``knee_mr_jacobian`` is about -4e3 1/s at a = 1 cm (the piston's hysteretic variable;
+larger on a longer moment arm), so the step is well inside RK4's stability bound 2.79/|lambda|.
+Against CVODES at rtol 1e-12 the knee angle agrees to about 2e-9 rad at a = 1 cm (CVODES at this
+module's rtol 1e-9: 6e-8 rad) and to 1e-8 rad, the damper work W to 4e-7 J (under
+:data:`PASSIVITY_TOLERANCE`), at a = 3 cm and Vmax."""
 
 
 # --------------------------------------------------------------------------- reference
@@ -321,25 +341,53 @@ def feedforward_torque(params: ParameterSet, reference: GaitReference, t) -> np.
     """Inverse-dynamics shank torque [N m] that makes the hip-held leg follow the reference exactly.
 
     ``knee_torque_ode`` is affine in the knee torque, so two evaluations give
-    ``tau2 = (alpha2_ref - alpha2(tau = 0)) / (d alpha2 / d tau2)``.
+    ``tau2 = (alpha2_ref - alpha2(tau = 0)) / (d alpha2 / d tau2)`` (each one
+    call of the generated function mapped over all the time points).
     """
     f = load_function("knee_torque_ode")
     t = np.atleast_1d(np.asarray(t, float))
     p = np.asarray(params.leg.vector())
-    out = np.empty(t.size)
-    for i, ti in enumerate(t):
-        x = reference.leg_state(ti)
-        hip = float(reference.thigh_angle(ti, 2))
-        acc2 = float(reference.thigh_angle(ti, 2) - reference.knee_flexion(ti, 2))
-        a0 = float(np.array(f(x, hip, 0.0, p))[3, 0])
-        a1 = float(np.array(f(x, hip, 1.0, p))[3, 0])
-        out[i] = (acc2 - a0) / (a1 - a0)
-    return out
+    x = np.vstack([reference.thigh_angle(t), reference.thigh_angle(t, 1),
+                   reference.thigh_angle(t) - reference.knee_flexion(t),
+                   reference.thigh_angle(t, 1) - reference.knee_flexion(t, 1)])
+    hip = reference.thigh_angle(t, 2)
+    acc2 = hip - reference.knee_flexion(t, 2)
+    mapped = f.map(t.size)
+    a0 = np.array(mapped(x, hip[None, :], np.zeros((1, t.size)), p))[3]
+    a1 = np.array(mapped(x, hip[None, :], np.ones((1, t.size)), p))[3]
+    return (acc2 - a0) / (a1 - a0)
+
+
+def _check_integrator(integrator: str) -> str:
+    if integrator not in INTEGRATORS:
+        raise InputError(f"unknown integrator {integrator!r}; choose one of {', '.join(INTEGRATORS)}")
+    if integrator == "auto":
+        return "rk4" if find_compiler() is not None else "cvodes"
+    return integrator
+
+
+_RK4_CACHE = threading.local()
+
+
+def _held_rk4(kind: str):
+    """The per-thread :class:`~prosthesis_sym.runtime.fastcall.HeldRK4` of the MR knee or the torque actuator."""
+    from .fastcall import HeldRK4
+
+    cache = _RK4_CACHE.__dict__.setdefault("steppers", {})
+    if kind not in cache:
+        cache[kind] = (HeldRK4("knee_mr_ode", "knee_mr_outputs", (7, 8), HARMONICS) if kind == "mr"
+                       else HeldRK4("knee_torque_ode", harmonics=HARMONICS))
+    return cache[kind]
+
+
+def rk4_substeps(Ts: float) -> int:
+    """RK4 steps per sample: the fewest whose step is at most :data:`RK4_MAX_STEP`."""
+    return max(1, math.ceil(Ts / RK4_MAX_STEP - 1e-9))
 
 
 def simulate_swing(params: ParameterSet, controller: str, cycles: int = 1, reference: GaitReference | None = None,
                    Ts: float = SWING_SAMPLE_TIME, config: KneeControllerConfig | None = None,
-                   step: Callable | None = None) -> SwingRun:
+                   step: Callable | None = None, integrator: str = "auto") -> SwingRun:
     """Simulate the swing phase of ``cycles`` strides under one controller.
 
     Parameters
@@ -358,80 +406,115 @@ def simulate_swing(params: ParameterSet, controller: str, cycles: int = 1, refer
         ``step(config, state, phi_ref, phi, phidot, tau_ff) -> (state, output)``,
         by default :func:`~prosthesis_sym.design.semiactive.controller_step`;
         a test passes the compiled C controller here.
+    integrator : {"auto", "rk4", "cvodes"}
+        How each sample is integrated (see the module's docstring): ``rk4``,
+        the generated functions in a fixed-step C loop
+        (:class:`~prosthesis_sym.runtime.fastcall.HeldRK4`, :func:`rk4_substeps`
+        steps per sample); ``cvodes``, CVODES BDF at rtol 1e-9 with the
+        generated Jacobians; ``auto``, ``rk4`` where a C compiler exists.
     """
     check_controller(controller)
     cycles = check_cycles(cycles)
     check_segments(params.leg)
     if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and 0 < Ts <= 0.05):
         raise InputError(f"sample time must be in (0, 0.05] s, got {Ts!r}")
+    integrator = _check_integrator(integrator)
     reference = reference or load_reference()
     mode = "torque" if controller == "pi" else "semi-active"
     config = config or controller_config(params.leg, params.damper, params.knee, mode, Ts)
     step = step or controller_step
-    mr, ideal, outputs, p_mr = _step_integrators(params, reference, Ts)
+    is_mr = controller != "pi"
+    p_mr = np.concatenate([params.leg.vector(), params.damper.vector(),
+                           [params.knee.moment_arm, params.knee.x_mid]])
+    outputs = load_function("knee_mr_outputs")
+    if integrator == "cvodes":
+        mr, ideal, outputs, p_mr = _step_integrators(params, reference, Ts)
+        rk4 = None
+    else:
+        rk4 = _held_rk4("mr" if is_mr else "torque")
+        rk4.set_parameters(p_mr if is_mr else np.asarray(params.leg.vector()), reference.thigh, reference.omega)
+        substeps = rk4_substeps(Ts)
+        h = Ts / substeps
     t_toe = reference.swing_start
     n = int(round((reference.stride_time - t_toe) / Ts))
     a, x_mid = params.knee.moment_arm, params.knee.x_mid
     v_max = params.damper.v_max
     tk_local = t_toe + Ts * np.arange(n + 1)
-    tau_ff = feedforward_torque(params, reference, tk_local) if controller in ("pi", "semi-active") else None
+    phi_refs = reference.knee_flexion(tk_local).tolist()
+    tau_ff = feedforward_torque(params, reference, tk_local).tolist() if controller in ("pi", "semi-active") else None
+    closed_loop = controller in ("pi", "semi-active")
+    nx = 7 if is_mr else 4
+    leg0 = reference.leg_state(t_toe)
 
-    cols = {k: [] for k in ("time", "cycle", "state", "phi_ref", "voltage", "demand", "work", "R")}
+    m = n + 1
+    states = np.empty((cycles * m, 7))
+    voltage = np.full(cycles * m, math.nan)
+    demand = np.full(cycles * m, math.nan)
+    work = np.zeros(cycles * m)
+    r_col = np.zeros(cycles * m)
+    if not is_mr:
+        states[:, 4:] = math.nan
     for c in range(cycles):
-        leg0 = reference.leg_state(t_toe)
         x_p = x_mid + a * (leg0[2] - leg0[0])
         state = ControllerState()
-        work = r_term = 0.0
+        w_acc = r_acc = 0.0
         v0 = v_max if controller == "passive-max" else 0.0
-        x = np.concatenate([leg0, [x_p, 0.0, v0]]) if controller != "pi" else leg0.copy()
-        for k in range(n + 1):
+        x = np.concatenate([leg0, [x_p, 0.0, v0]]) if is_mr else leg0.copy()
+        if rk4 is not None:
+            rk4.state[:] = 0.0
+            rk4.state[:nx] = x
+        row = c * m
+        for k in range(m):
             t_local = tk_local[k]
-            phi_ref = float(reference.knee_flexion(t_local))
             phi, phidot = x[0] - x[2], x[1] - x[3]
-            if controller in ("pi", "semi-active"):
-                state, out = step(config, state, phi_ref, phi, phidot, float(tau_ff[k]))
-                v, demand = out.voltage, out.torque
+            if closed_loop:
+                state, out = step(config, state, phi_refs[k], phi, phidot, tau_ff[k])
+                v, dem = out.voltage, out.torque
             else:
-                v, demand = (v_max if controller == "passive-max" else 0.0), math.nan
-            cols["time"].append(c * reference.stride_time + t_local)
-            cols["cycle"].append(c)
-            cols["state"].append(np.concatenate([x, [math.nan] * 3]) if controller == "pi" else x.copy())
-            cols["phi_ref"].append(phi_ref)
-            cols["voltage"].append(math.nan if controller == "pi" else v)
-            cols["demand"].append(demand)
-            cols["work"].append(work)
-            cols["R"].append(r_term)
+                v, dem = (v_max if controller == "passive-max" else 0.0), math.nan
+            states[row + k, :nx] = x
+            if is_mr:
+                voltage[row + k] = v
+            demand[row + k] = dem
+            work[row + k] = w_acc
+            r_col[row + k] = r_acc
             if k == n:
                 break
+            if rk4 is not None:
+                rk4.held[0] = dem if controller == "pi" else v
+                try:
+                    xa = rk4.advance(substeps, h, t_local)
+                except FloatingPointError:
+                    raise RuntimeError(f"{controller}: the simulation diverged at t = {t_local:.4f} s") from None
+                x = xa[:nx].copy()
+                if is_mr:
+                    w_acc, r_acc = float(xa[7]), float(xa[8])
+                continue
             if controller == "pi":
-                res = ideal(x0=x, p=[demand, t_local])
+                res = ideal(x0=x, p=[dem, t_local])
                 x = np.array(res["xf"]).ravel()
             else:
                 res = mr(x0=x, p=[v, t_local])
                 x = np.array(res["xf"]).ravel()
                 qf = np.array(res["qf"]).ravel()
-                work += qf[0]
-                r_term += qf[1]
+                w_acc += qf[0]
+                r_acc += qf[1]
             if not np.all(np.isfinite(x)):
                 raise RuntimeError(f"{controller}: the simulation diverged at t = {t_local:.4f} s")
-    state_arr = np.array(cols["state"])
-    time = np.array(cols["time"])
-    voltage = np.array(cols["voltage"])
-    demand = np.array(cols["demand"])
+    cycle = np.repeat(np.arange(cycles), m)
+    time = (cycle * reference.stride_time + np.tile(tk_local, cycles))
     if controller == "pi":
         torque = demand.copy()
         stored = np.zeros(time.size)
     else:
-        y = np.array(outputs.map(time.size)(state_arr.T, np.nan_to_num(voltage), p_mr))
+        y = np.array(outputs.map(time.size)(states.T, np.nan_to_num(voltage), p_mr))
         torque = y[5]
-        cyc = np.array(cols["cycle"])
-        starts = np.array([y[6][np.argmax(cyc == ci)] for ci in range(cycles)])
-        stored = y[6] - starts[cyc]
-    phi = state_arr[:, 0] - state_arr[:, 2]
-    return SwingRun(controller=controller, Ts=float(Ts), moment_arm=float(a), time=time,
-                    cycle=np.array(cols["cycle"]), state=state_arr, phi=phi, phi_ref=np.array(cols["phi_ref"]),
-                    voltage=voltage, torque=torque, demand=demand, work=np.array(cols["work"]), stored=stored,
-                    alpha_term=np.array(cols["R"]))
+        starts = y[6][::m]
+        stored = y[6] - starts[cycle]
+    phi = states[:, 0] - states[:, 2]
+    return SwingRun(controller=controller, Ts=float(Ts), moment_arm=float(a), time=time, cycle=cycle,
+                    state=states, phi=phi, phi_ref=np.tile(np.asarray(phi_refs), cycles), voltage=voltage,
+                    torque=torque, demand=demand, work=work, stored=stored, alpha_term=r_col)
 
 
 # --------------------------------------------------------------------------- metrics
