@@ -5,7 +5,7 @@ Modes:
   chain N OUT           the leg functions of an N-segment chain: derive, generate C, compile, one call
   pydy N                PyDy: KanesMethod derivation, cython backend, one call
   casadi_codegen OUT    CasADi's C generation of leg_ode alone + gcc (the "CasADi generate + gcc" peer)
-  simulate WHAT         one simulation (leg | damper), for its peak memory
+  simulate WHAT         one simulation (leg | damper | gait), for its peak memory
 """
 
 from __future__ import annotations
@@ -138,6 +138,11 @@ def simulate(what):
         from .row_simulate import LEG_X0
 
         StepAccumulator("leg_rk4_step")(LEG_X0, 4000, 4, np.zeros(2), leg_preset().vector(), [0.0025])
+    elif what == "gait":
+        from prosthesis_sym.parameters import load_parameters
+        from prosthesis_sym.runtime.gait import simulate_swing
+
+        simulate_swing(load_parameters(), "semi-active", 1)
     else:
         from prosthesis_sym.runtime.damper import simulate_cycle
 

@@ -211,7 +211,99 @@ def damper_row(duration=DAMPER_DURATION, repeats=7) -> dict:
                 wrapped, reference[last], scale, duration, repeats)
 
 
-def gait_row() -> dict:
-    return {"id": "d_gait", "title": "(d) closed-loop gait cycle", "unit": "simulated s per wall s",
-            "better": "higher", "target": None, "entries": [], "status": "not available yet",
-            "note": "the closed-loop gait simulation (design/ and runtime/) does not exist yet"}
+# --------------------------------------------------------------------------- (d) closed-loop swing
+
+GAIT_RTOL, GAIT_ATOL = 1e-9, 1e-11
+"""Tolerances of the plain CVODES peer: those of ``simulate_swing(integrator="cvodes")``."""
+GAIT_CONTROLLER = "semi-active"
+
+
+def _gait_setup():
+    from prosthesis_sym.design.semiactive import SWING_SAMPLE_TIME, controller_config
+    from prosthesis_sym.parameters import load_parameters
+    from prosthesis_sym.runtime import gait
+
+    params = load_parameters()
+    reference = gait.load_reference()
+    Ts = SWING_SAMPLE_TIME
+    p_mr = np.concatenate([params.leg.vector(), params.damper.vector(),
+                           [params.knee.moment_arm, params.knee.x_mid]])
+    config = controller_config(params.leg, params.damper, params.knee, "semi-active", Ts)
+    return params, reference, Ts, p_mr, config
+
+
+def gait_plain_integrator(reference, Ts, p_mr, rtol, atol):
+    """CasADi CVODES used plainly: the serialized (SX) knee_mr_ode inlined in one SX graph, BDF, CasADi's own
+    AD Jacobian, over one sample [0, Ts]; parameters ``(v, t0)`` (held voltage, sample start)."""
+    sx = load_function("knee_mr_ode", "serialized")
+    x, t, q = ca.SX.sym("x", 7), ca.SX.sym("t"), ca.SX.sym("q", 2)
+    w, hip = reference.omega, 0
+    for k in range(1, (len(reference.thigh) - 1) // 2 + 1):
+        a, b = reference.thigh[2 * k - 1], reference.thigh[2 * k]
+        hip = hip - (k * w) ** 2 * (a * ca.cos(k * w * (q[1] + t)) + b * ca.sin(k * w * (q[1] + t)))
+    return ca.integrator("knee_plain", "cvodes", {"x": x, "t": t, "p": q, "ode": sx(x, hip, q[0], p_mr)}, 0.0, Ts,
+                         {"reltol": rtol, "abstol": atol, "max_num_steps": 200000})
+
+
+def gait_plain_loop(integrator, params, reference, Ts, config) -> np.ndarray:
+    """The swing loop of ``runtime.gait.simulate_swing`` (semi-active), written plainly around ``integrator``:
+    the same reference, feedforward and ``controller_step``, sampled and held at Ts. Returns phi [rad] per sample."""
+    from prosthesis_sym.design.semiactive import ControllerState, controller_step
+    from prosthesis_sym.runtime.gait import feedforward_torque
+
+    t_toe = reference.swing_start
+    n = int(round((reference.stride_time - t_toe) / Ts))
+    tk = t_toe + Ts * np.arange(n + 1)
+    tau_ff = feedforward_torque(params, reference, tk).tolist()
+    phi_ref = reference.knee_flexion(tk).tolist()
+    leg0 = reference.leg_state(t_toe)
+    x = np.concatenate([leg0, [params.knee.x_mid + params.knee.moment_arm * (leg0[2] - leg0[0]), 0.0, 0.0]])
+    state = ControllerState()
+    phi = np.empty(n + 1)
+    for k in range(n + 1):
+        phi[k] = x[0] - x[2]
+        if k == n:
+            break
+        state, out = controller_step(config, state, phi_ref[k], x[0] - x[2], x[1] - x[3], tau_ff[k])
+        x = np.array(integrator(x0=x, p=[out.voltage, tk[k]])["xf"]).ravel()
+    return phi
+
+
+def gait_reference() -> np.ndarray:
+    """phi [rad] of the semi-active swing with the plain loop at CVODES rtol 1e-12, atol 1e-14."""
+    params, reference, Ts, p_mr, config = _gait_setup()
+    return gait_plain_loop(gait_plain_integrator(reference, Ts, p_mr, 1e-12, 1e-14), params, reference, Ts, config)
+
+
+def gait_candidates() -> tuple[dict, float]:
+    """``({name: (who, run() -> phi per sample)}, simulated duration [s])`` for the closed-loop swing."""
+    from prosthesis_sym.runtime import gait
+
+    params, reference, Ts, p_mr, config = _gait_setup()
+    plain = gait_plain_integrator(reference, Ts, p_mr, GAIT_RTOL, GAIT_ATOL)
+    n = int(round((reference.stride_time - reference.swing_start) / Ts))
+    h_us = Ts / gait.rk4_substeps(Ts) * 1e6
+    return {
+        f"CasADi CVODES, plain (SX, BDF, rtol {GAIT_RTOL:g}) per sample, same loop": (
+            "peer", lambda: gait_plain_loop(plain, params, reference, Ts, config)),
+        f"prosthesis-sym simulate_swing (public API, default: generated knee_mr_ode in a C RK4 loop, "
+        f"h = {h_us:g} µs; + energy quadratures and outputs)": (
+            "ours", lambda: gait.simulate_swing(params, GAIT_CONTROLLER, 1, reference, Ts).phi),
+        f"prosthesis-sym simulate_swing(integrator=\"cvodes\") (public API, CVODES BDF rtol {GAIT_RTOL:g} "
+        f"+ generated Jacobians)": (
+            "ours", lambda: gait.simulate_swing(params, GAIT_CONTROLLER, 1, reference, Ts, integrator="cvodes").phi),
+    }, n * Ts
+
+
+def gait_row(repeats=7) -> dict:
+    """Row (d) for the closed loop: one semi-active swing (toe-off to heel strike, 0.4 s, Ts = 1 ms).
+
+    Error: the largest |phi - phi_reference| over the swing's samples, in rad (absolute; the knee
+    flexes to about 1.05 rad), against the same loop at CVODES rtol 1e-12.
+    """
+    reference = gait_reference()
+    candidates, duration = gait_candidates()
+    row = _row("d_gait", f"(d) closed-loop swing, semi-active MR knee at Ts = 1 ms, {duration:g} s, error in rad",
+               candidates, reference, 1.0, duration, repeats)
+    row["error_definition"] = "max |phi - phi_ref(CVODES rtol 1e-12)| over the swing samples [rad]"
+    return row

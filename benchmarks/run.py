@@ -3,8 +3,10 @@
 Rows (issue 7): (a) one call from Python, (b) batched over 10^5 points, (c)
 ``make generate`` from clean split into derivation, code generation and
 compilation, (d) simulations as simulated seconds per wall second at a stated
-accuracy, (e) chains of N = 2..5 segments, (f) peak resident memory. Every
-timed function is checked against the reference at the same points first.
+accuracy (the free leg, the damper, the closed-loop swing with the MR knee), (e)
+chains of N = 2..5 segments, (f) peak resident memory, (g) the population sweep
+on Dask (``benchmarks/sweep_throughput.py``). Every timed function is checked
+against the reference at the same points first.
 """
 
 from __future__ import annotations
@@ -97,13 +99,51 @@ def chain_rows(tmp: Path) -> list[dict]:
 
 def simulation_memory_row() -> dict:
     entries = []
-    for what, name in (("leg", "free leg 10 s (StepAccumulator RK4)"), ("damper", "damper 2 s (simulate_cycle)")):
+    for what, name in (("leg", "free leg 10 s (StepAccumulator RK4)"), ("damper", "damper 2 s (simulate_cycle)"),
+                       ("gait", "closed-loop swing 0.4 s (simulate_swing, semi-active)")):
         runs = [_child("simulate", what) for _ in range(3)]
         s = sorted(r["peak_rss_mb"] for r in runs)
         entries.append({"name": f"prosthesis-sym {name}, whole process", "who": "ours", "median": _median(s),
                         "q1": s[0], "q3": s[-1], "repeats": 3, "note": ""})
     return {"id": "f_sim_memory", "title": "(f) peak resident memory of the simulations", "unit": "MB",
             "better": "lower", "target": None, "spread": "min-max", "entries": entries}
+
+
+SWEEP_SUBJECTS = 200
+SWEEP_FULL = 1000
+
+
+def _single(name, value, note=""):
+    return {"name": name, "who": "ours", "median": value, "q1": value, "q3": value, "repeats": 1, "note": note}
+
+
+def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[dict]:
+    """Row (g) from ``benchmarks.sweep_throughput.run``: subjects/s with 1 and 2 workers, their ratio, and the
+    wall time of a ``full``-subject ``prosthesis-sym sweep`` (or a "not available yet" row without the script)."""
+    title = "(g) population sweep on Dask"
+    try:
+        from benchmarks import sweep_throughput
+    except ImportError as exc:
+        return [{"id": "g_sweep", "title": title, "unit": "subjects/s", "better": "higher", "target": None,
+                 "entries": [], "status": "not available yet", "note": f"benchmarks/sweep_throughput.py: {exc}"}]
+    r = sweep_throughput.run(subjects=subjects, full=full)
+    best = f"best of {r['repeats']} sweeps of {r['subjects']} subjects on one warmed LocalCluster"
+    tables = "the 1- and 2-worker tables are identical" if r["identical"] else "**the 1- and 2-worker tables DIFFER**"
+    rows = [{"id": "g_sweep_rate", "title": f"{title}, throughput", "unit": "subjects per s", "better": "higher",
+             "target": None, "sweep": r, "entries": [
+                 _single("prosthesis-sym sweep, 1 worker process", r["per_s_1"], best),
+                 _single("prosthesis-sym sweep, 2 worker processes", r["per_s_2"], tables)]},
+            {"id": "g_sweep_speedup", "title": f"{title}, 2 workers over 1", "unit": "×", "better": "higher",
+             "target": r["speedup_target"], "target_text": f"≥ {r['speedup_target']:g}× on 2 workers",
+             "entries": [_single("prosthesis-sym sweep, subjects/s with 2 workers / with 1", r["speedup"])]}]
+    if r.get("full_wall_s") is not None:
+        rows.append({"id": "g_sweep_full", "title": f"{title}, {r['full_subjects']} subjects end to end",
+                     "unit": "s", "better": "lower", "target": r["full_target_s"],
+                     "target_text": f"< {r['full_target_s']:g} s",
+                     "entries": [_single(f"prosthesis-sym sweep --subjects {r['full_subjects']} --workers 2 "
+                                         "(cluster start, design, sweep, table, summary, figures)",
+                                         r["full_wall_s"])]})
+    return rows
 
 
 def main() -> int:
@@ -120,6 +160,7 @@ def main() -> int:
             ("gait", lambda: [row_simulate.gait_row()]),
             ("chains", lambda: chain_rows(tmp)),
             ("simulation memory", lambda: [simulation_memory_row()]),
+            ("population sweep", lambda: sweep_rows()),
         ]
         for label, step in steps:
             ts = time.perf_counter()

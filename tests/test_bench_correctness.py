@@ -61,6 +61,49 @@ def test_simulation_candidates_reach_the_reference():
         assert err < 1e-5, (name, err)
 
 
-def test_gait_row_says_not_available_rather_than_a_number():
-    row = row_simulate.gait_row()
-    assert row["status"] == "not available yet" and row["entries"] == []
+def test_gait_candidates_reach_the_tight_reference_and_the_peer_loop_is_the_toolkit_loop():
+    """Every closed-loop swing candidate is within 1e-6 rad of the rtol 1e-12 loop; the default path is at least
+    as accurate as plain CVODES at rtol 1e-9 (what qualifies it for the target), and the plain peer's loop is
+    the toolkit's: with the same CVODES tolerances it gives the toolkit's cvodes path's knee angle."""
+    reference = row_simulate.gait_reference()
+    assert reference.size == 401 and 0.9 < reference.max() < 1.2
+    candidates, duration = row_simulate.gait_candidates()
+    assert duration == pytest.approx(0.4)
+    errors, phis = {}, {}
+    for name, (_, run) in candidates.items():
+        phis[name] = phi = run()
+        assert phi.shape == reference.shape, name
+        errors[name] = float(np.max(np.abs(phi - reference)))
+        assert errors[name] < 1e-6, (name, errors[name])
+    plain = next(k for k in errors if k.startswith("CasADi CVODES, plain"))
+    default = next(k for k in errors if "default" in k)
+    cvodes = next(k for k in errors if "integrator=" in k)
+    assert errors[default] <= row_simulate.ACCURACY_SLACK * errors[plain]
+    assert np.max(np.abs(phis[cvodes] - phis[plain])) < 1e-8
+
+
+def test_sweep_row_reuses_the_report_layout_and_states_missing_results():
+    import benchmarks.run as bench_run
+    from benchmarks import report
+
+    fake = {"subjects": 10, "repeats": 3, "per_s_1": 20.0, "per_s_2": 36.0, "speedup": 1.8, "speedup_target": 1.7,
+            "identical": True, "full_subjects": 1000, "full_wall_s": 60.0, "full_target_s": 120.0}
+    sweep = pytest.importorskip("benchmarks.sweep_throughput")
+    original = sweep.run
+    try:
+        sweep.run = lambda subjects, full: fake
+        rows = bench_run.sweep_rows()
+    finally:
+        sweep.run = original
+    assert [r["id"] for r in rows] == ["g_sweep_rate", "g_sweep_speedup", "g_sweep_full"]
+    meta = {"cpus": 2, "cpu": "x", "python": "3", "bench_wall_s": 1.0,
+            "versions": {k: "0" for k in ("sympy", "casadi", "pydy", "numpy", "scipy")}}
+    text = report.markdown({"meta": meta, "rows": rows})
+    assert "met (1.8 ≥ 1.7)" in text and "met (60.0 ≤ 120)" in text
+    fake.update(speedup=1.5, full_wall_s=130.0)
+    sweep.run = lambda subjects, full: fake
+    try:
+        text = report.markdown({"meta": meta, "rows": bench_run.sweep_rows()})
+    finally:
+        sweep.run = original
+    assert "**missed** by 1.13×" in text and "**missed** by 1.08×" in text
