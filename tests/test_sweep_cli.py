@@ -38,6 +38,12 @@ def test_bad_input_is_one_line_and_status_2(cli, tmp_path, args, words):
     assert not (tmp_path / "out").exists()
 
 
+def test_help_names_the_nominal_controllers(cli):
+    result = cli("sweep", "--help")
+    assert result.code == 0
+    assert "root-locus" in result.out and "--scheduler ADDRESS" in result.out
+
+
 def test_sweep_writes_table_summary_and_figures(cli, tmp_path, scheduler):
     out = tmp_path / "sweep"
     result = cli("sweep", "--subjects", "8", "--seed", "3", "--scheduler", scheduler, "--redesign", "--out", str(out))

@@ -144,3 +144,30 @@ def test_population_modules_never_import_sympy():
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
     for path in [*(ROOT / "prosthesis_sym" / "population").glob("*.py"), ROOT / "prosthesis_sym" / "cli" / "sweep.py"]:
         assert not re.search(r"^\s*(import|from)\s+sympy", path.read_text(), re.M), path
+
+
+def _grid_gain_margin_dB(plant, design):
+    """Brute force: |L| at every negative-real-axis crossing of a dense grid, Nyquist frequency included."""
+    w = np.linspace(1e-3, math.pi / design.Ts, 100001)
+    z = np.exp(1j * w * design.Ts)
+    L = np.polyval(design.num, z) / np.polyval(design.den, z) * np.polyval(plant.num, z) / np.polyval(plant.den, z)
+    cross = np.nonzero(np.diff(np.sign(L.imag)) != 0)[0]
+    values = [abs(L[k].real) for k in cross if L[k].real < 0]
+    if L[-1].real < 0:
+        values.append(abs(L[-1].real))
+    gms = 1.0 / np.array(values)
+    return 20 * math.log10(gms[np.argmin(np.abs(np.log(gms)))]) if values else math.inf
+
+
+@pytest.mark.parametrize("index", [0, 56, 109])  # 56, 109: python-control alone gives -235 dB and +inf
+@pytest.mark.parametrize("key", ["pid", "pi"])
+def test_gain_margin_matches_a_dense_frequency_grid(ctx, index, key):
+    from prosthesis_sym.design import knee_plant
+    from prosthesis_sym.runtime.leg import linear_model
+
+    subject = sample_population(PopulationSpec(subjects=index + 1, seed=1))[index]
+    plant = knee_plant(linear_model(subject.leg()), ctx.spec.sample_time_s)
+    design = dict(ctx.controllers)[key]
+    gm = evaluate._margins(plant, design)["gain_margin_dB"]
+    assert math.isfinite(gm) and gm > 0
+    assert gm == pytest.approx(_grid_gain_margin_dB(plant, design), abs=0.01)

@@ -47,7 +47,10 @@ def register(sub) -> None:
     from ..population.sampling import DEFAULT_BMI_RANGE, DEFAULT_DAMPER_TOLERANCE, DEFAULT_HEIGHT_RANGE
 
     p = sub.add_parser("sweep", help="Monte Carlo sweep over subjects and damper tolerances (Dask)",
-                       description=__doc__.splitlines()[0])
+                       description="Population robustness of the knee controllers: a Monte Carlo sweep "
+                                   "over subjects (height, body-mass index) and damper tolerances on Dask. "
+                                   "Nominal controllers, designed for the paper's subject: the root-locus "
+                                   "PID (pid, meets the specifications) and the searched PI (pi).")
     p.add_argument("--subjects", type=_int, default=1000, metavar="N", help="number of subjects (default 1000)")
     p.add_argument("--seed", type=_int, default=1, help="seed of the population (default 1)")
     p.add_argument("--height-range", type=_float, nargs=2, default=DEFAULT_HEIGHT_RANGE, metavar=("LOW", "HIGH"),
@@ -55,8 +58,8 @@ def register(sub) -> None:
     p.add_argument("--bmi-range", type=_float, nargs=2, default=DEFAULT_BMI_RANGE, metavar=("LOW", "HIGH"),
                    help="body-mass index [kg/m^2] (default %g %g)" % DEFAULT_BMI_RANGE)
     p.add_argument("--damper-tolerance", type=_float, default=DEFAULT_DAMPER_TOLERANCE, metavar="FRAC",
-                   help="relative tolerance of each damper coefficient (default %g = +-%g %%)"
-                        % (DEFAULT_DAMPER_TOLERANCE, 100 * DEFAULT_DAMPER_TOLERANCE))
+                   help=f"relative tolerance of each damper coefficient (default {DEFAULT_DAMPER_TOLERANCE:g} = "
+                        f"+-{100 * DEFAULT_DAMPER_TOLERANCE:g} %%)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="address of a running Dask scheduler (default: an embedded LocalCluster)")
     p.add_argument("--workers", type=_int, default=None, metavar="N",

@@ -266,7 +266,13 @@ def write_figures(df: pd.DataFrame, ctx: SweepContext, folder: str | Path) -> li
         fig, ax = new_figure()
         values = [df[f"{k}_nl_{metric}"].to_numpy(float) for k in keys]
         finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.zeros(0)
-        bins = np.linspace(finite.min(), finite.max(), 41) if finite.size and np.ptp(finite) > 0 else 20
+        if not finite.size or np.ptp(finite) == 0:
+            bins = 20
+        elif metric.startswith("settling"):  # sampled: multiples of Ts, one bin each
+            ts = spec.sample_time_s
+            bins = np.arange(finite.min() - ts / 2, finite.max() + ts, ts)
+        else:
+            bins = np.linspace(finite.min(), finite.max(), 41)
         for k, v in zip(keys, values):
             ok = v[np.isfinite(v)]
             ax.hist(ok, bins=bins, alpha=0.55, label=f"{k} ({v.size - ok.size} undefined)")
