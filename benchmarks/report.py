@@ -70,12 +70,21 @@ def _table_row(row):
     return lines, _verdict(row, best_ours), row.get("target_text")
 
 
+def _load_text(meta) -> str:
+    before, after = meta.get("load_before"), meta.get("load_after")
+    if not before or not after:
+        return ""
+    return (f" (1-minute load average {before[0]:g} before, {after[0]:g} after: above the core count, other "
+            "processes shared the machine)" if max(before[0], after[0]) > meta["cpus"] else
+            f" (1-minute load average {before[0]:g} before, {after[0]:g} after)")
+
+
 def markdown(results: dict) -> str:
     meta = results["meta"]
     v = meta["versions"]
     out = [f"Measured by `make bench` on {meta['cpus']} cores ({meta['cpu']}), Python {meta['python']}, "
            f"sympy {v['sympy']}, casadi {v['casadi']}, pydy {v['pydy']}, numpy {v['numpy']}, scipy {v['scipy']}; "
-           f"whole run {meta['bench_wall_s']:.0f} s. Median of repeated runs; spread is the interquartile "
+           f"whole run {meta['bench_wall_s']:.0f} s{_load_text(meta)}. Median of repeated runs; spread is the interquartile "
            "range (min – max for the process rows); ratio is the median over the best peer's "
            "(lower is better for times and memory, higher for simulation speed). ★ marks the best "
            "entry of this toolkit that qualifies for the target.", ""]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import sys
 import tempfile
@@ -146,8 +147,16 @@ def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[d
     return rows
 
 
+def _load() -> list[float] | None:
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:
+        return None
+
+
 def main() -> int:
     t0 = time.perf_counter()
+    load_before = _load()
     rows = []
     with tempfile.TemporaryDirectory(prefix="prosthesis-bench-") as tmp:
         tmp = Path(tmp)
@@ -176,7 +185,7 @@ def main() -> int:
             "cpu": report.cpu_model(), "versions": {"sympy": sympy.__version__, "casadi": casadi.__version__,
                                                     "pydy": pydy.__version__, "numpy": numpy.__version__,
                                                     "scipy": scipy.__version__},
-            "bench_wall_s": time.perf_counter() - t0}
+            "bench_wall_s": time.perf_counter() - t0, "load_before": load_before, "load_after": _load()}
     results = {"meta": meta, "rows": rows}
     (HERE / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     (HERE / "results.md").write_text(report.markdown(results))
