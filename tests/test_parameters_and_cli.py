@@ -128,3 +128,9 @@ def test_show_linear_prints_symbolic_and_numeric_matrices(cli, fmt):
 def test_show_leg_three_segments(cli):
     result = cli("show", "leg", "--segments", "3", "--format", "markdown")
     assert result.code == 0 and "theta_{3}" in result.out
+
+
+def test_show_linear_three_segments_uses_the_implicit_form_and_stays_quick(cli):
+    result = cli("show", "linear", "--segments", "3")
+    assert result.code == 0
+    assert "implicit form" in result.out and "M(q*) d(qdd)/dx" in result.out

@@ -15,7 +15,7 @@ import sympy as sp
 from ..errors import InputError
 from ..parameters import LegParams
 from ..symbolic.leg import LegModel
-from ..symbolic.linearize import linearize, symbolic_linearization
+from ..symbolic.linearize import jacobian_parts, linearize, symbolic_linearization
 
 __all__ = ["Equation", "Section", "render", "leg_sections", "linear_sections", "FORMATS"]
 
@@ -140,20 +140,40 @@ def paper_section(model: LegModel) -> Section:
                    note="; ".join(notes[:-1]) + ". " + notes[-1])
 
 
+EXPLICIT_LINEARIZATION_MAX_SEGMENTS = 2
+"""Up to this many segments the symbolic A and B are shown solved; beyond, in the M, dF form."""
+
+
 def linear_sections(model: LegModel, params: LegParams, inputs: str = "knee") -> list[Section]:
-    """Symbolic and numeric A, B at the hanging equilibrium."""
-    a_sym, b_sym = symbolic_linearization(model)
+    """Symbolic and numeric A, B at the hanging equilibrium.
+
+    For chains longer than :data:`EXPLICIT_LINEARIZATION_MAX_SEGMENTS` the
+    symbolic part is the implicit form ``M(q*) d(qdd)/dx = dF/dx``: solving it
+    symbolically swells quickly with N (the same reason the generated code
+    never inverts M), while the numeric A and B are always shown.
+    """
     lin = linearize(model, params, inputs=inputs)
     cols = [model.input_names.index(name) for name in lin.input]
-    b_sym = b_sym[:, cols]
+    where = f"x = ({', '.join(lin.state)}), u = ({', '.join(lin.input)}), about x = 0, u = 0."
+    if model.segments <= EXPLICIT_LINEARIZATION_MAX_SEGMENTS:
+        a_sym, b_sym = symbolic_linearization(model)
+        symbolic = Section("Linearization (symbolic)", (
+            Equation("A", a_sym), Equation("B", b_sym[:, cols])), note=where)
+    else:
+        parts = jacobian_parts(model)
+        symbolic = Section("Linearization (symbolic, implicit form)", (
+            Equation("M(q*)", parts.mass_matrix),
+            Equation("M(q*) d(qdd)/dx", parts.dforcing_dx, latex="M(q^*)\\,\\partial\\ddot q/\\partial x"),
+            Equation("M(q*) d(qdd)/du", parts.dforcing_du[:, cols],
+                     latex="M(q^*)\\,\\partial\\ddot q/\\partial u")),
+            note=where + " A interleaves the identity rows d(theta_i)/dt = omega_i with the rows of "
+                         "d(qdd)/dx; B likewise with d(qdd)/du.")
 
     def numeric(arr) -> sp.Matrix:
         return sp.Matrix(arr).applyfunc(lambda v: sp.Float(round(float(v), 4), 8))
 
     return [
-        Section("Linearization (symbolic)", (
-            Equation("A", a_sym), Equation("B", b_sym)),
-            note=f"x = ({', '.join(lin.state)}), u = ({', '.join(lin.input)}), about x = 0, u = 0."),
+        symbolic,
         Section(f"Linearization (numeric, parameters: {params.name})", (
             Equation("A", numeric(lin.A)), Equation("B", numeric(lin.B)),
             Equation("C", sp.Matrix(lin.C.astype(int))), Equation("D", sp.Matrix(lin.D.astype(int))))),
