@@ -211,8 +211,9 @@ def format_summary(summary: dict) -> str:
                                                    if summary["errors"] else ""))
     primary = summary["primary_controller"]
     lines += ["", f"percentiles of the {primary} controller's metrics (p5 / p50 / p95, undefined count):"]
+    others = [k for k in summary["meets_specs"] if k != primary and k.startswith(primary + "_")]
     for col, entry in summary["percentiles"].items():
-        if col.startswith(primary + "_"):
+        if col.startswith(primary + "_") and not any(col.startswith(k + "_") for k in others):
             lines.append(f"  {col:<40} {_num(entry['p5']):>10} {_num(entry['p50']):>10} {_num(entry['p95']):>10}"
                          f"  {entry['undefined']}")
     band = "2pct" if s["settling_band"] == 0.02 else "5pct"
