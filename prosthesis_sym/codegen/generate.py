@@ -31,12 +31,13 @@ import casadi as ca
 import sympy as sp
 
 from .. import __version__
+from ..files import write_atomic
 from ..parameters import DamperParams, LegParams
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
 
 __all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
-           "write_atomic", "render_outputs"]
+           "render_outputs"]
 
 log = logging.getLogger(__name__)
 
@@ -80,19 +81,6 @@ def input_hash(segments: int = 2) -> str:
     versions = {k: v for k, v in tool_versions().items() if k in ("sympy", "casadi", "prosthesis_sym")}
     digest.update(json.dumps({"versions": versions, "segments": segments}, sort_keys=True).encode())
     return digest.hexdigest()
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _sha256(data: bytes) -> str:
