@@ -16,6 +16,8 @@ design, the sweep, the table, summary and figures. It also checks that the
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import sys
 import tempfile
@@ -52,7 +54,8 @@ def _throughput(workers: int, subjects, ctx, repeats: int) -> tuple[float, list[
 def _full(subjects: int, workers: int) -> float:
     from prosthesis_sym.cli import main
 
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()), \
+            contextlib.redirect_stderr(io.StringIO()):
         start = time.perf_counter()
         code = main(["sweep", "--subjects", str(subjects), "--workers", str(workers), "--out", tmp])
         wall = time.perf_counter() - start
