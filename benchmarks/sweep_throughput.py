@@ -27,7 +27,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-__all__ = ["run", "row"]
+__all__ = ["run"]
 
 SPEEDUP_TARGET = 1.7
 FULL_TARGET_S = 120.0
@@ -93,17 +93,6 @@ def run(subjects: int = 200, full: int = 1000, seed: int = 1, repeats: int = 3) 
     return {"subjects": subjects, "repeats": repeats, "per_s_1": rate1, "per_s_2": rate2, "speedup": rate2 / rate1,
             "speedup_target": SPEEDUP_TARGET, "identical": identical, "full_subjects": full,
             "full_wall_s": full_wall, "full_target_s": FULL_TARGET_S}
-
-
-def row(result: dict) -> dict:
-    """The result as one benchmark row (the layout of ``benchmarks/run.py``)."""
-    full = (f"; {result['full_subjects']} subjects end to end (cluster start, design, sweep, files) "
-            f"{result['full_wall_s']:.1f} s (target < {result['full_target_s']:g} s)"
-            if result["full_wall_s"] is not None else "")
-    return {"id": "g_sweep", "title": "(g) population sweep on Dask, subjects per second", "unit": "subjects/s",
-            "better": "higher", "values": {"1 worker": result["per_s_1"], "2 workers": result["per_s_2"]},
-            "note": (f"speedup {result['speedup']:.2f}x (target >= {result['speedup_target']:g}x), "
-                     f"tables {'identical' if result['identical'] else 'DIFFER'}{full}")}
 
 
 def main(argv=None) -> int:
