@@ -68,7 +68,7 @@ def register(sub) -> None:
                    help="subjects per Dask task (default: about 8 tasks per worker, at most 20)")
     p.add_argument("--redesign", action="store_true", help="also redesign the root-locus PID for each subject")
     p.add_argument("--swing", action="store_true",
-                   help="also simulate one swing phase with the semi-active damper controller (~0.16 s a subject)")
+                   help="also simulate one swing phase with the semi-active damper controller (runtime.gait)")
     p.add_argument("--nonlinear", choices=NONLINEAR_METHODS, default="rk4",
                    help=f"integrator of the nonlinear loop: RK4 at Ts/{DEFAULT_SUBSTEPS} in one CasADi call "
                         "(default) or CVODES per sample (the design report's, ~20x slower)")

@@ -135,8 +135,8 @@ def nominal_context(spec: DesignSpec | None = None, redesign: bool = False, nonl
     Parameters
     ----------
     swing : bool
-        Add one swing phase with the semi-active controller per subject (about
-        0.16 s each, twice the step and disturbance checks).
+        Add one swing phase with the semi-active controller per subject
+        (``runtime.gait.simulate_swing`` with its default integrator).
     """
     spec = spec or DesignSpec()
     leg = leg_preset("paper")
