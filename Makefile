@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
-.PHONY: all install generate design figures test bench clean
+.PHONY: all install generate design figures sweep test bench clean
 
 all: generate design figures
 
@@ -32,6 +32,9 @@ figures: $(STAMP) generate
 	$(VENV)/bin/prosthesis-sym simulate leg --plot $(OUT)/leg
 	$(VENV)/bin/prosthesis-sym damper --plot $(OUT)/damper
 	$(VENV)/bin/prosthesis-sym simulate gait --controller all --plot $(OUT)/gait
+
+sweep: $(STAMP) generate
+	$(VENV)/bin/prosthesis-sym sweep --subjects 1000 --out $(OUT)/sweep
 
 test: $(STAMP)
 	$(PY) -m pytest -q
