@@ -23,8 +23,8 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
-@pytest.mark.parametrize("layer", ["runtime", "design"])
-def test_runtime_and_design_never_import_sympy(layer):
+@pytest.mark.parametrize("layer", ["runtime", "design", "population"])
+def test_runtime_design_and_population_never_import_sympy(layer):
     offenders = [p.name for p in (PACKAGE / layer).rglob("*.py") if "sympy" in _imports(p)]
     assert offenders == []
 
@@ -36,6 +36,6 @@ def test_symbolic_never_imports_casadi():
 
 def test_importing_runtime_and_design_loads_no_sympy_at_run_time():
     code = ("import sys, prosthesis_sym.runtime.leg, prosthesis_sym.runtime.damper, prosthesis_sym.design, "
-            "prosthesis_sym.linear; print('sympy' in sys.modules)")
+            "prosthesis_sym.population.evaluate, prosthesis_sym.runtime.gait, prosthesis_sym.linear; print('sympy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
