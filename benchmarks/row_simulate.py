@@ -165,10 +165,12 @@ def damper_candidates(duration=DAMPER_DURATION) -> tuple[dict, np.ndarray, np.nd
         return _forces(sol.y.T, grid, p)
 
     plain = _damper_sx_integrator(grid, RTOL, atol, p)
-    # The toolkit's integrator: compiled damper_ode with the generated Jacobian attached (runtime.damper).
+    # The toolkit's integrator as runtime.damper builds it: the generated functions inlined into one SX
+    # graph (the default, serialized backend), or MX calls into the compiled library with the generated
+    # Jacobian attached (backend="compiled").
     functions = damper_rt.DamperFunctions.load()
     rhs = damper_rt._rhs_with_jacobian(functions, params)
-    sm, tm = ca.MX.sym("s", 3), ca.MX.sym("t")
+    sm, tm = functions.sym.sym("s", 3), functions.sym.sym("t")
     xdm = ca.vertcat(amp * ca.sin(omega * tm), amp * omega * ca.cos(omega * tm))
     ours = ca.integrator("damper_ours", "cvodes", {"x": sm, "t": tm, "ode": rhs(sm, xdm, DAMPER_VOLTAGE)}, 0.0,
                          grid[1:], {"reltol": RTOL, "abstol": atol, "newton_scheme": "direct",
@@ -186,7 +188,7 @@ def damper_candidates(duration=DAMPER_DURATION) -> tuple[dict, np.ndarray, np.nd
     candidates = {
         "scipy LSODA + lambdify (math, cse)": ("peer", lsoda),
         "CasADi CVODES, plain (SX, BDF)": ("peer", lambda: _forces(states(plain(x0=s0)["xf"]), grid, p)),
-        "prosthesis-sym compiled damper_ode + generated Jacobian, CVODES BDF":
+        "prosthesis-sym runtime.damper integrator (generated SX functions inlined, CVODES BDF)":
             ("ours", lambda: _forces(states(ours(x0=s0)["xf"]), grid, p)),
         "prosthesis-sym simulate_cycle (public API, rtol 1e-9, last cycle only)": ("ours", public),
     }

@@ -5,6 +5,7 @@ No SymPy here: the linear model comes in as a :class:`~prosthesis_sym.linear.Lin
 (``prosthesis_sym.runtime.leg.LegStepper``).
 """
 
+from .margins import loop_margins
 from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, settling_time, step_metrics
 from .pi import (ControllerDesign, PISearch, RootLocusPI, pi_design, pid_design, rootlocus_pi, rootlocus_pid,
                  search_pi)
@@ -22,5 +23,5 @@ __all__ = [
     "rootlocus_pid",
     "StepMetrics", "DisturbanceMetrics", "step_metrics", "disturbance_metrics", "settling_time",
     "LoopResponse", "LoopMetrics", "simulate_linear", "simulate_nonlinear", "assess_linear", "assess_nonlinear",
-    "DesignReport", "DesignResult", "build_report", "meets_specs",
+    "DesignReport", "DesignResult", "build_report", "meets_specs", "loop_margins",
 ]

@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import InputError
 from ..files import write_atomic
 from ..linear import LinearModel
+from .margins import loop_margins
 from .metrics import StepMetrics
 from .pi import ControllerDesign, PISearch, RootLocusPI, rootlocus_pi, rootlocus_pid, search_pi
 from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, desired_pole, knee_plant,
@@ -94,17 +95,6 @@ class DesignResult:
     verdict: str
 
 
-def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]:
-    import control
-
-    loop = control.tf(list(design.num), list(design.den), design.Ts) * control.tf(
-        list(plant.num), list(plant.den), plant.Ts)
-    gm, pm, _, wcg, wcp, _ = control.stability_margins(loop)
-    return {"gain_margin": float(gm), "gain_margin_dB": float(20 * np.log10(gm)) if gm > 0 else math.nan,
-            "phase_margin_deg": float(pm), "phase_crossover_rad_s": float(wcg),
-            "gain_crossover_rad_s": float(wcp)}
-
-
 def _verdict(res_design: ControllerDesign, stable: bool, poles: np.ndarray, lin: StepMetrics,
              nl: StepMetrics | None, ok: bool, ok_nl: bool | None, spec: DesignSpec) -> str:
     parts = [f"stable (largest |pole| {np.max(np.abs(poles)):.4f})" if stable
@@ -129,7 +119,7 @@ def _assess(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec,
     nl = nonlinear(design) if nonlinear is not None and stable else None
     ok_nl = meets_specs(nl.step_metrics, spec) if nl is not None else None
     verdict = _verdict(design, stable, poles, lin.step_metrics, nl.step_metrics if nl else None, ok, ok_nl, spec)
-    return DesignResult(design, poles, stable, lin, nl, ok, ok_nl, _margins(plant, design),
+    return DesignResult(design, poles, stable, lin, nl, ok, ok_nl, loop_margins(plant, design),
                         prefix + verdict)
 
 

@@ -37,7 +37,6 @@ import functools
 import logging
 import math
 import os
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,7 +46,8 @@ import numpy as np
 from ..design import (ControllerDesign, DesignSpec, assess_linear, assess_nonlinear, closed_loop_poles,
                       desired_pole, disturbance_metrics, knee_plant, meets_specs, rootlocus_pid, search_pi,
                       step_metrics)
-from ..design.rootlocus import DiscretePlant, polyval_ratio
+from ..design.margins import loop_margins
+from ..design.rootlocus import DiscretePlant
 from ..design.verify import LoopMetrics, LoopResponse
 from ..errors import InputError
 from ..parameters import leg_preset
@@ -267,38 +267,9 @@ def _nonlinear(p, design: ControllerDesign, ctx: SweepContext) -> LoopMetrics:
 # --------------------------------------------------------------------------- metrics
 
 def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]:
-    """Gain margin [dB] and phase margin [deg] of the loop ``C G`` (python-control, polynomial method).
-
-    As the design report's, with two corrections at the ends of the
-    frequency axis, where python-control's root finding is unreliable: a
-    -180 deg "crossing" at w = 0 is dropped (with the integrator's pole at
-    z = 1, ``L(1)`` is infinite, and python-control reports a gain margin of
-    about -250 dB, or +inf, for it on light subjects: not a phase
-    crossover), and the Nyquist frequency z = -1, where ``L`` is real, is
-    always a candidate when ``L(-1) < 0`` (python-control misses it when the
-    phase only reaches -180 deg there). The gain margin is then taken, as
-    python-control does, at the crossover whose |log GM| is least; +inf
-    when the phase never crosses -180 deg.
-    """
-    import control
-
-    loop = control.tf(list(design.num), list(design.den), design.Ts) * control.tf(
-        list(plant.num), list(plant.den), plant.Ts)
-    with warnings.catch_warnings():
-        # python-control evaluates L at z = 1 for that crossing and warns about the
-        # division by zero (its own errstate overrides numpy's).
-        warnings.simplefilter("ignore", RuntimeWarning)
-        gms, pms, _, w180, _, _ = control.stability_margins(loop, returnall=True)
-    w180 = np.asarray(w180, float)
-    gms = np.asarray(gms, float)[(w180 > 1e-9) & (w180 < math.pi / design.Ts * (1 - 1e-9))]
-    at_nyquist = polyval_ratio(design.num, design.den, -1.0) * polyval_ratio(plant.num, plant.den, -1.0)
-    if at_nyquist.real < 0.0:  # z = -1: L is real there, a crossover whenever it is negative
-        gms = np.append(gms, 1.0 / abs(at_nyquist.real))
-    gms = gms[np.isfinite(gms) & (gms > 0)]
-    gm = float(gms[np.argmin(np.abs(np.log(gms)))]) if gms.size else math.inf
-    pms = np.asarray(pms, float)
-    pm = float(pms[np.argmin(np.abs(pms))]) if pms.size else math.inf
-    return {"gain_margin_dB": 20.0 * math.log10(gm) if math.isfinite(gm) else math.inf, "phase_margin_deg": pm}
+    """Gain margin [dB] and phase margin [deg] (:func:`prosthesis_sym.design.margins.loop_margins`)."""
+    margins = loop_margins(plant, design)
+    return {"gain_margin_dB": margins["gain_margin_dB"], "phase_margin_deg": margins["phase_margin_deg"]}
 
 
 _STEP_FIELDS = ("overshoot_pct", "settling_time_2pct_s", "settling_time_5pct_s", "rise_time_s",
