@@ -277,7 +277,8 @@ def write_figures(df: pd.DataFrame, ctx: SweepContext, folder: str | Path) -> li
         for k, v in zip(keys, values):
             ok = v[np.isfinite(v)]
             ax.hist(ok, bins=bins, alpha=0.55, label=f"{k} ({v.size - ok.size} undefined)")
-        ax.axvline(limit, color="k", ls="--", lw=1, label=f"specification {limit:g}")
+        unit = label.rsplit("[", 1)[-1].rstrip("]")
+        ax.axvline(limit, color="k", ls="--", lw=1, label=f"specification {limit:g} {unit}")
         ax.set_xlabel(label)
         ax.set_ylabel("subjects")
         ax.set_title(f"nonlinear leg, {len(df)} subjects")
