@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 03441981818d5a74e2716a96c0c2fa7660862c270a3e0ba986b1e64e92e7326f
+ * Input hash (sha256): 0313ca1b2d2c922832621dece5118a030cbcf31dec8c74394fd62da3ba7e07cf
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

@@ -14,6 +14,8 @@ it, instead of producing wrong code.
 
 from __future__ import annotations
 
+import functools
+import operator
 from typing import Iterable, Mapping
 
 import casadi as ca
@@ -90,17 +92,9 @@ class SXTranslator:
         if expr.is_NumberSymbol:
             return ca.SX(float(expr))
         if isinstance(expr, sp.Add):
-            terms = [self._node(a) for a in expr.args]
-            total = terms[0]
-            for t in terms[1:]:
-                total = total + t
-            return total
+            return self._fold(operator.add, expr.args)
         if isinstance(expr, sp.Mul):
-            factors = [self._node(a) for a in expr.args]
-            prod = factors[0]
-            for f in factors[1:]:
-                prod = prod * f
-            return prod
+            return self._fold(operator.mul, expr.args)
         if isinstance(expr, sp.Pow):
             return self._power(expr)
         for func, op in _UNARY.items():
@@ -109,32 +103,23 @@ class SXTranslator:
         if isinstance(expr, sp.atan2):
             return ca.atan2(self._node(expr.args[0]), self._node(expr.args[1]))
         if isinstance(expr, (sp.Max, sp.Min)):
-            op = ca.fmax if isinstance(expr, sp.Max) else ca.fmin
-            args = [self._node(a) for a in expr.args]
-            acc = args[0]
-            for a in args[1:]:
-                acc = op(acc, a)
-            return acc
+            return self._fold(ca.fmax if isinstance(expr, sp.Max) else ca.fmin, expr.args)
         for rel, op in _RELATIONS.items():
             if isinstance(expr, rel):
                 return op(self._node(expr.lhs), self._node(expr.rhs))
         if isinstance(expr, sp.And):
-            args = [self._node(a) for a in expr.args]
-            acc = args[0]
-            for a in args[1:]:
-                acc = ca.logic_and(acc, a)
-            return acc
+            return self._fold(ca.logic_and, expr.args)
         if isinstance(expr, sp.Or):
-            args = [self._node(a) for a in expr.args]
-            acc = args[0]
-            for a in args[1:]:
-                acc = ca.logic_or(acc, a)
-            return acc
+            return self._fold(ca.logic_or, expr.args)
         if isinstance(expr, sp.Not):
             return ca.logic_not(self._node(expr.args[0]))
         if isinstance(expr, sp.Piecewise):
             return self._piecewise(expr)
         raise TranslationError(f"no CasADi translation for {type(expr).__name__}: {expr}")
+
+    def _fold(self, op, args) -> ca.SX:
+        """Left fold of a binary CasADi operation over translated arguments (in SymPy's order)."""
+        return functools.reduce(op, (self._node(a) for a in args))
 
     def _power(self, expr: sp.Pow) -> ca.SX:
         base, exponent = expr.args
