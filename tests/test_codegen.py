@@ -300,3 +300,63 @@ print(repr(out.tolist()), banned)
     expected = np.array(in_memory_functions()["leg_ode"]([0.3, 0.1, -0.2, 0.5], [0.0, 1.0],
                                                          leg_preset().vector())).ravel()
     np.testing.assert_array_equal(np.array(eval(values)), expected)
+
+
+# --- the knee with the MR damper: every knee function against SymPy ----------------------------------
+
+@lru_cache(maxsize=None)
+def knee_reference():
+    """The knee functions from the SymPy model, solving the 1x1 distal block explicitly (a test may)."""
+    from prosthesis_sym.symbolic.knee import derive_knee
+
+    model = derive_knee(2)
+    ls = model.leg.symbols
+    hip, tau2 = sp.Symbol("hip_ref", real=True), sp.Symbol("tau2_ref", real=True)
+    m = model.mass_matrix
+    no_actuator = {t: 0 for t in ls.tau}
+    qdd2 = ((model.forcing[1] - m[1, 0] * hip) / m[1, 1]).subs(no_actuator)
+    xdot = sp.Matrix([ls.qd[0], hip, ls.qd[1], qdd2, *model.damper_rates])
+    state = sp.Matrix(model.state)
+    args = (list(model.state), [hip], [model.voltage], list(model.params))
+    outputs = sp.Matrix([model.knee_flexion, model.knee_flexion_rate, model.piston, model.piston_rate, model.force,
+                         model.generalized_forces[1], model.stored_energy, model.damper_power,
+                         model.alpha_rate_power])
+    leg = model.leg
+    lm = leg.mass_matrix
+    t_qdd2 = ((leg.forcing[1] - lm[1, 0] * hip) / lm[1, 1]).subs({ls.tau[0]: 0, ls.tau[1]: tau2})
+    t_xdot = sp.Matrix([ls.qd[0], hip, ls.qd[1], t_qdd2])
+    return {
+        "knee_mr_ode": sp.lambdify(args, [xdot], "numpy"),
+        "knee_mr_jacobian": sp.lambdify(args, [xdot.jacobian(state), xdot.diff(hip), xdot.diff(model.voltage)],
+                                        "numpy"),
+        "knee_mr_outputs": sp.lambdify((list(model.state), [model.voltage], list(model.params)), [outputs],
+                                       "numpy"),
+        "knee_torque_ode": sp.lambdify((list(ls.state), [hip], [tau2], list(ls.params)), [t_xdot], "numpy"),
+    }
+
+
+nonzero = lambda lo, hi: st.tuples(st.sampled_from([-1.0, 1.0]), floats(lo, hi)).map(lambda t: t[0] * t[1])  # noqa: E731,E501
+knee_points = st.tuples(
+    st.lists(floats(-1.0, 1.0), min_size=2, max_size=2), st.lists(floats(-6.0, 6.0), min_size=2, max_size=2),
+    floats(-0.02, 0.02), nonzero(1e-6, 6e-3), floats(0, 2.25), floats(-50, 50), floats(0, 2.25),
+    floats(0.005, 0.03), floats(-0.01, 0.01),
+)
+
+
+@pytest.mark.parametrize("name", ["knee_mr_ode", "knee_mr_jacobian", "knee_mr_outputs", "knee_torque_ode"])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point=knee_points)
+def test_knee_functions_agree_with_sympy_at_random_points(name, point):
+    angles, rates, y, z, u, hip, v, arm, x_mid = point
+    x = np.array([angles[0], rates[0], angles[1], rates[1], y, z, u])
+    p = np.array([*leg_preset().vector(), *damper_preset().vector(), arm, x_mid])
+    if name == "knee_mr_outputs":
+        args = (x, [v], p)
+    elif name == "knee_torque_ode":
+        args = (x[:4], [hip], [v * 10.0], np.array(leg_preset().vector()))
+    else:
+        args = (x, [hip], [v], p)
+    ref = knee_reference()[name](*args)
+    for backend in BACKENDS:
+        out = _function(name, backend)(*args)
+        _agree(ref, out if isinstance(out, tuple) else [out])
