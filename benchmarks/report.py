@@ -99,7 +99,7 @@ def markdown(results: dict) -> str:
             verdicts.append((row["title"], row["status"]))
             continue
         lines, verdict, text = _table_row(row)
-        out += [line.replace("| ", f"| ", 1) for line in lines]
+        out += lines
         out[-len(lines)] = out[-len(lines)].replace(f"| {row['title']} |", f"| {row['title']} [{row['unit']}] |", 1)
         verdicts.append((row["title"], verdict + (f"; target: {text}" if text and verdict != "–" else "")))
     chains = next((r for r in results["rows"] if r["id"] == "e_chains"), None)

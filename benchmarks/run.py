@@ -45,7 +45,6 @@ def generate_rows(tmp: Path) -> list[dict]:
     runs = [_child("generate", tmp / f"gen{i}") for i in range(GEN_REPEATS)]
     parts = [json.loads(r["stdout"].splitlines()[-1]) for r in runs]
     total = [r["wall_s"] for r in runs]
-    peak = max(r["peak_rss_mb"] for r in runs)
     pydy = [_child("pydy", 2) for _ in range(GEN_REPEATS)]
     pydy_parts = [json.loads(r["stdout"].splitlines()[-1]) for r in pydy]
     casadi = [_child("casadi_codegen", tmp / f"cc{i}") for i in range(GEN_REPEATS)]

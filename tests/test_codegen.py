@@ -6,7 +6,6 @@ import json
 import subprocess
 import sys
 from functools import lru_cache
-from pathlib import Path
 
 import casadi as ca
 import numpy as np

@@ -11,22 +11,9 @@ from pathlib import Path
 import pytest
 
 from prosthesis_sym.cli import main
-from prosthesis_sym.runtime.damper import DamperFunctions
-
-try:
-    from .test_damper_simulation import casadi_damper_functions
-except ImportError:  # tests/ is not a package: pytest's rootdir-relative imports
-    from test_damper_simulation import casadi_damper_functions
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 CONSOLE_SCRIPT = Path(sys.executable).with_name("prosthesis-sym")
-
-
-@pytest.fixture(autouse=True)
-def lambdified_functions(monkeypatch):
-    """Run the CLI on functions built from the SymPy model, independent of generated/."""
-    functions = casadi_damper_functions()
-    monkeypatch.setattr(DamperFunctions, "load", classmethod(lambda cls: functions))
 
 
 def _png_size(path: Path) -> tuple[int, int]:

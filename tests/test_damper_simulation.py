@@ -46,18 +46,10 @@ def casadi_damper_functions() -> DamperFunctions:
     )
 
 
-def _generated(backend: str) -> DamperFunctions:
-    try:
-        from prosthesis_sym.runtime.functions import load_function
-        return DamperFunctions(*(load_function(name, backend)
-                                 for name in ("damper_ode", "damper_force", "damper_jacobians")))
-    except Exception as exc:  # missing module, generated/ files or compiler
-        pytest.skip(f"generated damper functions ({backend}) unavailable: {exc}")
-
-
 @pytest.fixture(scope="module")
 def functions() -> DamperFunctions:
-    return casadi_damper_functions()
+    """The generated functions, as the toolkit loads them (the path under test)."""
+    return DamperFunctions.load()
 
 
 @pytest.fixture(scope="module")
@@ -175,11 +167,12 @@ def test_generated_jacobians_match_automatic_differentiation(functions):
         assert np.all(np.isfinite(np.array(block)))
 
 
-@pytest.mark.parametrize("backend", ["serialized", "compiled"])
-def test_generated_functions_give_the_same_loops(paper, loops, backend):
-    generated = _generated(backend)
+@pytest.mark.parametrize("backend", ["sympy-built", "compiled"])
+def test_other_builds_of_the_functions_give_the_same_loops(paper, loops, backend):
+    """Functions built in this test from the SymPy model, and the compiled C, give the generated loops."""
+    other_functions = casadi_damper_functions() if backend == "sympy-built" else DamperFunctions.load("compiled")
     for cycle in loops[::3]:
-        other = simulate_cycle(paper, cycle.voltage, functions=generated)
+        other = simulate_cycle(paper, cycle.voltage, functions=other_functions)
         assert other.force_max == pytest.approx(cycle.force_max, rel=1e-6)
         assert other.energy_per_cycle == pytest.approx(cycle.energy_per_cycle, rel=1e-5)
 

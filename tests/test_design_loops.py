@@ -8,8 +8,6 @@ import control as ct
 import numpy as np
 import pytest
 
-pytest.importorskip("prosthesis_sym.runtime.leg",
-                    reason="prosthesis_sym.runtime.leg (linear_model, LegStepper) is not available")
 
 from prosthesis_sym.design import (DesignSpec, assess_linear, desired_pole, knee_plant, pi_design, rootlocus_pid,
                                    simulate_linear, simulate_nonlinear, step_metrics)

@@ -19,8 +19,6 @@ import control as ct
 import numpy as np
 import pytest
 
-pytest.importorskip("prosthesis_sym.runtime.leg",
-                    reason="prosthesis_sym.runtime.leg (linear_model, LegStepper) is not available")
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "design_pi.py"
 

@@ -97,7 +97,6 @@ def leg_sections(model: LegModel) -> list[Section]:
     """Energies, Lagrangian, Euler-Lagrange equations, M and F of the leg."""
     s = model.symbols
     n = model.segments
-    qdd = sp.Matrix(s.qdd)
     energies = Section("Energies", (
         Equation("T", model.kinetic_energy),
         Equation("V", model.potential_energy),
@@ -113,7 +112,6 @@ def leg_sections(model: LegModel) -> list[Section]:
         Equation("F(q, qd, tau)", model.forcing, latex="F(q, \\dot q, \\tau)"),
     ), note="M(q) qdd = F(q, qd, tau); the generated functions solve this system, M is never inverted "
             "symbolically.")
-    del qdd
     sections = [energies, el, mf]
     if n == 2:
         sections.append(paper_section(model))

@@ -28,7 +28,10 @@ import re
 import sys
 import time
 from dataclasses import dataclass
-from typing import Iterator, Sequence, TextIO
+from typing import TYPE_CHECKING, Iterator, Sequence, TextIO
+
+if TYPE_CHECKING:
+    import distributed
 
 from ..errors import InputError
 from .evaluate import SweepContext, evaluate_batch
@@ -79,7 +82,7 @@ def check_workers(workers) -> int:
 
 @contextlib.contextmanager
 def open_client(scheduler: str | None = None, workers: int | None = None,
-                timeout_s: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:  # noqa: F821
+                timeout_s: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:
     """A ``distributed.Client``: on an existing scheduler, or on an embedded LocalCluster.
 
     Parameters
@@ -144,7 +147,7 @@ def _batches(subjects: Sequence[Subject], size: int) -> list[list[Subject]]:
 
 
 def submit_sweep(client, subjects: Sequence[Subject], ctx: SweepContext,
-                 batch_size: int | None = None) -> list[tuple[list[Subject], "distributed.Future"]]:  # noqa: F821
+                 batch_size: int | None = None) -> list[tuple[list[Subject], "distributed.Future"]]:
     """One task per batch of consecutive subjects; returns (batch, future) pairs in order."""
     if batch_size is None:
         batch_size = default_batch_size(len(subjects), max(1, len(client.nthreads())))

@@ -167,7 +167,6 @@ def derive_leg(segments: int = 2) -> LegModel:
     s = leg_symbols(segments)
     n = segments
     q = sp.Matrix(s.q)
-    qd = sp.Matrix(s.qd)
     qdd = sp.Matrix(s.qdd)
 
     def direction(theta: sp.Symbol) -> sp.Matrix:
