@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import write_atomic
 from .functions import GeneratedFilesMissing, build_dir, build_shared_library, generated_dir, manifest
 
 __all__ = ["CompiledFunction", "BatchedFunction", "StepAccumulator", "HeldRK4", "BatchOptions", "compiled_library", "default_threads"]
@@ -122,12 +123,24 @@ class _CallContext(ctypes.Structure):
                 ("iw", ctypes.c_void_p), ("w", ctypes.c_void_p), ("mem", ctypes.c_int)]
 
 
+def _compile_driver(prefix: str, text: str, flags=(), depends: Path | None = None) -> Path:
+    """Write a driver C source to ``build/`` under a content-hash name and compile it.
+
+    The name carries the hash of the driver text and of ``depends`` (the
+    generated source a driver includes), so a stale copy is never used; the
+    source is written atomically because several processes (Dask workers)
+    may build the same driver at once.
+    """
+    extra = depends.read_bytes() if depends is not None else b""
+    tag = hashlib.sha256(extra + text.encode()).hexdigest()[:12]
+    driver = build_dir() / f"{prefix}_{tag}.c"
+    if not driver.exists():
+        write_atomic(driver, text)
+    return build_shared_library(driver, extra_flags=tuple(flags))
+
+
 def _trampoline() -> ctypes.CDLL:
-    source = build_dir() / f"prosthesis_call_{hashlib.sha256(_TRAMPOLINE.encode()).hexdigest()[:12]}.c"
-    if not source.exists():
-        source.parent.mkdir(parents=True, exist_ok=True)
-        source.write_text(_TRAMPOLINE)
-    return ctypes.CDLL(str(build_shared_library(source)))
+    return ctypes.CDLL(str(_compile_driver("prosthesis_call", _TRAMPOLINE)))
 
 
 class CompiledFunction:
@@ -323,13 +336,7 @@ def _build_driver(sig: _Signature, library: Path, options: BatchOptions) -> Path
     flags = list(options.flags)
     if options.threads != 1:
         flags.append("-fopenmp")
-    # The driver's name carries the hash of the generated source too, so a stale inlined copy is never used.
-    tag = hashlib.sha256(source.read_bytes() + text.encode()).hexdigest()[:12]
-    driver = build_dir() / f"batch_{sig.name}_{tag}.c"
-    driver.parent.mkdir(parents=True, exist_ok=True)
-    if not driver.exists():
-        driver.write_text(text)
-    return build_shared_library(driver, extra_flags=tuple(flags))
+    return _compile_driver(f"batch_{sig.name}", text, flags, depends=source)
 
 
 class BatchedFunction:
@@ -483,12 +490,7 @@ class StepAccumulator:
         text = _ACCUMULATE.format(name=name, source=source, sz_arg=max(sig.sz_arg, 1), sz_res=max(sig.sz_res, 1),
                                   sz_iw=max(sig.sz_iw, 1), sz_w=max(sig.sz_w, 1), nx=sig.in_sizes[0],
                                   n_in=len(sig.in_sizes))
-        tag = hashlib.sha256(source.read_bytes() + text.encode()).hexdigest()[:12]
-        driver = build_dir() / f"accumulate_{name}_{tag}.c"
-        if not driver.exists():
-            driver.parent.mkdir(parents=True, exist_ok=True)
-            driver.write_text(text)
-        self._lib = ctypes.CDLL(str(build_shared_library(driver, extra_flags=tuple(flags))))
+        self._lib = ctypes.CDLL(str(_compile_driver(f"accumulate_{name}", text, flags, depends=source)))
         self._fn = getattr(self._lib, f"{name}_accumulate")
         self._fn.restype = ctypes.c_int
         self._fn.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
@@ -663,12 +665,7 @@ class HeldRK4:
             quad_index=", ".join(map(str, self.quad_index)) or "0", ny=ny, tag=tag,
             sz_arg=max(max(s.sz_arg for s in sizes), 4), sz_res=max(max(s.sz_res for s in sizes), 1),
             sz_iw=max(max(s.sz_iw for s in sizes), 1), sz_w=max(max(s.sz_w for s in sizes), 1))
-        digest = hashlib.sha256(source.read_bytes() + text.encode()).hexdigest()[:12]
-        driver = build_dir() / f"heldrk4_{tag}_{digest}.c"
-        if not driver.exists():
-            driver.parent.mkdir(parents=True, exist_ok=True)
-            driver.write_text(text)
-        self._lib = ctypes.CDLL(str(build_shared_library(driver, extra_flags=tuple(flags))))
+        self._lib = ctypes.CDLL(str(_compile_driver(f"heldrk4_{tag}", text, flags, depends=source)))
         fn = getattr(self._lib, f"{tag}_advance")
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
