@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import sys
 from pathlib import Path
 
+from .. import validate
 from ..errors import InputError
 
 __all__ = ["register", "parse_voltages", "write_plots", "PLOT_FILES"]
@@ -48,9 +48,7 @@ def parse_voltages(text: str) -> tuple[float, ...]:
             value = float(item)
         except ValueError:
             raise InputError(f"--voltages: {item!r} is not a number") from None
-        if not math.isfinite(value):
-            raise InputError(f"--voltages: {item!r} is not finite")
-        values.append(value)
+        values.append(validate.number("--voltages", value))
     return tuple(values)
 
 
@@ -117,8 +115,7 @@ def run_damper(args) -> int:
     damper = load_parameters(args.params).damper
     for v in voltages:
         damper.check_voltage(v)
-    if args.cycles < 2:
-        raise InputError(f"--cycles must be at least 2, got {args.cycles}")
+    validate.integer("--cycles", args.cycles, minimum=2)
     if args.plot and Path(args.plot).exists() and not Path(args.plot).is_dir():
         raise InputError(f"--plot: {args.plot} exists and is not a folder")
 

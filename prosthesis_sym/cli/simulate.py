@@ -6,20 +6,18 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
+from .. import validate
 from ..errors import InputError
 
 __all__ = ["register"]
 
 
 def _finite(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(text)
-    return value
+    # argparse type: a ValueError (InputError is one) becomes its usual "invalid value" usage error.
+    return validate.number("value", float(text))
 
 
 def register(sub) -> None:
@@ -46,8 +44,7 @@ def run_leg(args) -> int:
     from ..runtime.leg import simulate_free, simulate_rk4
 
     leg = load_parameters(args.params).leg
-    if args.duration <= 0:
-        raise InputError(f"--duration must be positive, got {args.duration}")
+    validate.positive("--duration", args.duration)
     if not 0 < args.dt <= args.duration:
         raise InputError(f"--dt must be in (0, duration], got {args.dt}")
     x0 = [args.theta1, 0.0, args.theta2, 0.0]

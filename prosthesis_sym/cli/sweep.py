@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from .. import validate
 from ..errors import InputError
 
 __all__ = ["register", "run"]
@@ -91,8 +92,8 @@ def run(args) -> int:
                                 bmi_range=tuple(args.bmi_range), damper_tolerance=args.damper_tolerance)
     if args.workers is not None:
         check_workers(args.workers)
-    if args.batch_size is not None and args.batch_size < 1:
-        raise InputError(f"--batch-size must be a positive integer, got {args.batch_size}")
+    if args.batch_size is not None:
+        validate.integer("--batch-size", args.batch_size, minimum=1)
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out} exists and is not a folder")
     started = time.perf_counter()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .. import validate
 from ..errors import SpecificationError
 
 __all__ = ["DesignSpec", "MIN_SAMPLES_PER_SETTLING", "SETTLING_BANDS"]
@@ -24,15 +25,6 @@ continuous second-order model the formulas of MODEL.md section 4 assume
 
 SETTLING_BANDS = (0.02, 0.05)
 """Settling bands reported for every response [-, fraction of the final value]."""
-
-
-def _finite(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecificationError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise SpecificationError(f"{name} must be finite, got {value}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -79,32 +71,27 @@ class DesignSpec:
     horizon_s: float | None = None
 
     def __post_init__(self) -> None:
-        ov = _finite("overshoot", self.overshoot_pct)
-        if not 0.0 < ov < 100.0:
+        error = SpecificationError
+        ov = validate.number("overshoot", self.overshoot_pct, error=error)
+        if not 0.0 < ov < 100.0:  # open interval: validate.in_range is closed
             raise SpecificationError(f"overshoot must lie strictly between 0 and 100 %, got {ov:g} %")
-        ts = _finite("settling time", self.settling_time_s)
-        if ts <= 0.0:
-            raise SpecificationError(f"settling time must be positive, got {ts:g} s")
-        dt = _finite("sampling period Ts", self.sample_time_s)
-        if dt <= 0.0:
-            raise SpecificationError(f"sampling period Ts must be positive, got {dt:g} s")
+        ts = validate.positive("settling time", self.settling_time_s, error=error)
+        dt = validate.positive("sampling period Ts", self.sample_time_s, error=error)
         if ts / dt < MIN_SAMPLES_PER_SETTLING:
             raise SpecificationError(
                 f"sampling period Ts = {dt:g} s is not small against the settling time ts = {ts:g} s: "
                 f"need ts/Ts >= {MIN_SAMPLES_PER_SETTLING}, got {ts / dt:.3g}")
-        band = _finite("settling band", self.settling_band)
+        band = validate.number("settling band", self.settling_band, error=error)
         if band not in SETTLING_BANDS:
             raise SpecificationError(f"settling band must be one of {SETTLING_BANDS}, got {band:g}")
-        ref = _finite("reference", self.reference_rad)
+        ref = validate.number("reference", self.reference_rad, error=error)
         if ref == 0.0:
             raise SpecificationError("reference step must be nonzero")
-        _finite("disturbance", self.disturbance_Nm)
-        td = _finite("disturbance time", self.disturbance_time_s)
-        if td < 0.0:
-            raise SpecificationError(f"disturbance time must be non-negative, got {td:g} s")
+        validate.number("disturbance", self.disturbance_Nm, error=error)
+        td = validate.nonnegative("disturbance time", self.disturbance_time_s, error=error)
         if self.horizon_s is None:
             object.__setattr__(self, "horizon_s", max(20.0, 10.0 * ts, td + 5.0 * ts))
-        horizon = _finite("horizon", self.horizon_s)
+        horizon = validate.number("horizon", self.horizon_s, error=error)
         if horizon <= max(ts, td) + dt:
             raise SpecificationError(
                 f"horizon {horizon:g} s must exceed the settling time and the disturbance time")

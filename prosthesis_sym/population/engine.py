@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Iterator, Sequence, TextIO
 if TYPE_CHECKING:
     import distributed
 
+from .. import validate
 from ..errors import InputError
 from .evaluate import SweepContext, evaluate_batch
 from .sampling import Subject
@@ -75,9 +76,7 @@ def _check_address(address: str) -> str:
 
 
 def check_workers(workers) -> int:
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InputError(f"the number of workers must be a positive integer, got {workers!r}")
-    return workers
+    return validate.integer("the number of workers", workers, minimum=1)
 
 
 @contextlib.contextmanager
@@ -151,8 +150,7 @@ def submit_sweep(client, subjects: Sequence[Subject], ctx: SweepContext,
     """One task per batch of consecutive subjects; returns (batch, future) pairs in order."""
     if batch_size is None:
         batch_size = default_batch_size(len(subjects), max(1, len(client.nthreads())))
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise InputError(f"the batch size must be a positive integer, got {batch_size!r}")
+    batch_size = validate.integer("the batch size", batch_size, minimum=1)
     pairs = []
     for i, batch in enumerate(_batches(subjects, batch_size)):
         # pure=False: a rerun of the same sweep is computed again, not served from a cache.

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError
 from ..parameters import DamperParams, LegParams, damper_preset, scaled_leg
 
@@ -95,22 +96,20 @@ class PopulationSpec:
     damper_tolerance: float = DEFAULT_DAMPER_TOLERANCE
 
     def __post_init__(self) -> None:
-        if isinstance(self.subjects, bool) or not isinstance(self.subjects, (int, np.integer)):
-            raise InputError(f"the number of subjects must be an integer, got {self.subjects!r}")
-        if not 1 <= self.subjects <= MAX_SUBJECTS:
-            raise InputError(f"the number of subjects must be between 1 and {MAX_SUBJECTS}, got {self.subjects}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise InputError(f"the seed must be a non-negative integer, got {self.seed!r}")
-        object.__setattr__(self, "subjects", int(self.subjects))
-        object.__setattr__(self, "seed", int(self.seed))
+        subjects = validate.integer("the number of subjects", self.subjects)
+        if not 1 <= subjects <= MAX_SUBJECTS:
+            raise InputError(f"the number of subjects must be between 1 and {MAX_SUBJECTS}, got {subjects}")
+        seed = validate.integer("the seed", self.seed)
+        if seed < 0:
+            raise InputError(f"the seed must be a non-negative integer, got {seed}")
+        object.__setattr__(self, "subjects", subjects)
+        object.__setattr__(self, "seed", seed)
         object.__setattr__(self, "height_range", _pair("height range", self.height_range, 0.5, 2.5, "m"))
         object.__setattr__(self, "bmi_range", _pair("body-mass index range", self.bmi_range, 10.0, 70.0, "kg/m^2"))
-        tol = self.damper_tolerance
-        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol):
-            raise InputError(f"the damper tolerance must be a number, got {tol!r}")
-        if not 0.0 <= tol < 1.0:
+        tol = validate.number("the damper tolerance", self.damper_tolerance)
+        if not 0.0 <= tol < 1.0:  # half-open: validate.in_range is closed
             raise InputError(f"the damper tolerance must lie in [0, 1) (a fraction, 0.1 = 10 %), got {tol:g}")
-        object.__setattr__(self, "damper_tolerance", float(tol))
+        object.__setattr__(self, "damper_tolerance", tol)
 
     def as_dict(self) -> dict:
         return {"subjects": self.subjects, "seed": self.seed, "height_range_m": list(self.height_range),
