@@ -1,9 +1,10 @@
 """Physical parameters: frozen dataclasses, named presets, subject scaling and TOML files.
 
-One place for defaults. Every numeric parameter the toolkit uses is defined
-here, with its unit; models read them through :meth:`LegParams.vector` and
-:meth:`DamperParams.vector`, whose order is the public parameter order of the
-generated functions (see ``generated/manifest.json``).
+One place for defaults. The names, units, order and physical signs of every
+parameter are those of :mod:`prosthesis_sym.model.layout`; models read the
+values through :meth:`LegParams.vector`, :meth:`DamperParams.vector` and
+:meth:`ParameterSet.knee_vector`, whose order is the public parameter order
+of the generated functions (see ``generated/manifest.json``).
 
 A parameter file is TOML with up to three tables::
 
@@ -35,7 +36,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from . import validate
 from .errors import ParameterError
+from .model import layout
 
 __all__ = [
     "LegParams",
@@ -87,27 +90,12 @@ WINTER_SEGMENTS: tuple[WinterSegment, ...] = (
 """Winter's table, proximal to distal, as GAIT.md gives it."""
 
 
-def _check_finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{name} must be finite, got {value}")
-    return value
-
-
-def _check_positive(name: str, value: Any) -> float:
-    value = _check_finite(name, value)
-    if value <= 0.0:
-        raise ParameterError(f"{name} must be positive, got {value}")
-    return value
-
-
-def _check_nonnegative(name: str, value: Any) -> float:
-    value = _check_finite(name, value)
-    if value < 0.0:
-        raise ParameterError(f"{name} must be non-negative, got {value}")
-    return value
+def _check_entries(obj, params: layout.Layout) -> None:
+    """Validate every value of ``obj`` against the sign its layout entry declares."""
+    check = {"positive": validate.positive, "nonnegative": validate.nonnegative, "real": validate.number}
+    for entry in params:
+        value = getattr(obj, entry.field or entry.name)
+        check[entry.sign](entry.name, value if entry.index is None else value[entry.index], error=ParameterError)
 
 
 @dataclass(frozen=True)
@@ -153,17 +141,7 @@ class LegParams:
             if got != expected:
                 raise ParameterError(
                     f"{field} must have {expected} entries for {n} segments, got {got}")
-        for i, value in enumerate(self.m, 1):
-            _check_positive(f"m{i}", value)
-        for i, value in enumerate(self.l, 1):
-            _check_positive(f"l{i}", value)
-        for i, value in enumerate(self.r, 1):
-            _check_positive(f"r{i}", value)
-        for i, value in enumerate(self.inertia, 1):
-            _check_nonnegative(f"I{i}", value)
-        for i, value in enumerate(self.beta, 1):
-            _check_nonnegative(f"beta{i}", value)
-        _check_positive("g", self.g)
+        _check_entries(self, layout.leg_parameters(n))
         for i, (r_i, l_i) in enumerate(zip(self.r, self.l), 1):
             if r_i > l_i:
                 raise ParameterError(
@@ -176,24 +154,18 @@ class LegParams:
 
     @staticmethod
     def names(segments: int) -> tuple[str, ...]:
-        """Parameter names in the public order of the generated functions.
+        """Parameter names in the public order of the generated functions (:func:`~.model.layout.leg_parameters`).
 
         ``(m1..mN, l1..l(N-1), r1..rN, I1..IN, beta1..betaN, g)``.
 
         >>> LegParams.names(2)
         ('m1', 'm2', 'l1', 'r1', 'r2', 'I1', 'I2', 'beta1', 'beta2', 'g')
         """
-        n = segments
-        return (tuple(f"m{i}" for i in range(1, n + 1))
-                + tuple(f"l{i}" for i in range(1, n))
-                + tuple(f"r{i}" for i in range(1, n + 1))
-                + tuple(f"I{i}" for i in range(1, n + 1))
-                + tuple(f"beta{i}" for i in range(1, n + 1))
-                + ("g",))
+        return layout.leg_parameters(segments).names
 
     def vector(self) -> tuple[float, ...]:
         """Values in the order of :meth:`names`."""
-        return tuple(float(v) for v in (*self.m, *self.l, *self.r, *self.inertia, *self.beta, self.g))
+        return layout.values_of(layout.leg_parameters(self.segments), self)
 
     def as_dict(self) -> dict[str, float]:
         """Values keyed by the symbols of MODEL.md (the parameter-file keys)."""
@@ -205,16 +177,7 @@ class LegParams:
         missing = [k for k in cls.names(segments) if k not in values]
         if missing:
             raise ParameterError(f"missing leg parameters: {', '.join(missing)}")
-        n = segments
-        return cls(
-            m=tuple(values[f"m{i}"] for i in range(1, n + 1)),
-            l=tuple(values[f"l{i}"] for i in range(1, n)),
-            r=tuple(values[f"r{i}"] for i in range(1, n + 1)),
-            inertia=tuple(values[f"I{i}"] for i in range(1, n + 1)),
-            beta=tuple(values[f"beta{i}"] for i in range(1, n + 1)),
-            g=values["g"],
-            name=name,
-        )
+        return cls(**layout.fields_from(layout.leg_parameters(segments), values), name=name)
 
 
 # The paper's friction coefficients have no anthropometric source; extra
@@ -249,8 +212,8 @@ def scaled_leg(height: float, body_mass: float, segments: int = 2,
     >>> round(leg.m[0], 3), round(leg.r[0], 4)
     (8.0, 0.1878)
     """
-    height = _check_positive("height", height)
-    body_mass = _check_positive("body_mass", body_mass)
+    height = validate.positive("height", height, error=ParameterError)
+    body_mass = validate.positive("body_mass", body_mass, error=ParameterError)
     if segments not in (1, 2, 3):
         raise ParameterError(f"Winter scaling covers 1 to 3 segments (thigh, shank, foot), got {segments}")
     rows = WINTER_SEGMENTS[:segments]
@@ -305,11 +268,7 @@ def leg_preset(name: str = "paper", segments: int = 2, height: float = 1.77,
 
 
 def _check_segments(segments: Any) -> int:
-    if isinstance(segments, bool) or not isinstance(segments, int):
-        raise ParameterError(f"segments must be an integer, got {segments!r}")
-    if segments < 1:
-        raise ParameterError(f"segments must be at least 1, got {segments}")
-    return segments
+    return validate.integer("segments", segments, minimum=1, error=ParameterError)
 
 
 @dataclass(frozen=True)
@@ -354,15 +313,10 @@ class DamperParams:
     name: str = "custom"
 
     def __post_init__(self) -> None:
-        for key in ("c0a", "c1a", "k0", "A", "eta", "v_max"):
-            _check_positive(key, getattr(self, key))
-        for key in ("c0b", "c1b", "alpha_a", "alpha_b", "k1", "gamma"):
-            _check_nonnegative(key, getattr(self, key))
-        _check_finite("x0", self.x0)
-        _check_finite("beta", self.beta)
-        n = _check_finite("n", self.n)
-        if n < 1.0:
-            raise ParameterError(f"n must be at least 1 (the model's exponent), got {n}")
+        _check_entries(self, layout.DAMPER_PARAMETERS)
+        validate.positive("v_max", self.v_max, error=ParameterError)
+        if self.n < 1.0:
+            raise ParameterError(f"n must be at least 1 (the model's exponent), got {self.n}")
         if self.gamma < abs(self.beta):
             raise ParameterError(
                 f"gamma = {self.gamma} < |beta| = {abs(self.beta)}: the hysteresis would not be dissipative")
@@ -370,12 +324,11 @@ class DamperParams:
     @staticmethod
     def names() -> tuple[str, ...]:
         """Parameter names in the public order of the generated damper functions (v_max excluded)."""
-        return ("c0a", "c0b", "c1a", "c1b", "alpha_a", "alpha_b", "k0", "k1", "x0",
-                "gamma", "beta", "A", "n", "eta")
+        return layout.DAMPER_PARAMETERS.names
 
     def vector(self) -> tuple[float, ...]:
         """Values in the order of :meth:`names`."""
-        return tuple(float(getattr(self, k)) for k in self.names())
+        return layout.values_of(layout.DAMPER_PARAMETERS, self)
 
     def as_dict(self) -> dict[str, float]:
         """Values keyed as the parameter file, ``v_max`` included."""
@@ -385,30 +338,32 @@ class DamperParams:
 
     def check_voltage(self, v: float) -> float:
         """Return ``v`` [V] if it lies in [0, v_max], else raise ParameterError."""
-        v = _check_finite("voltage", v)
+        v = validate.number("voltage", v, error=ParameterError)
         if not 0.0 <= v <= self.v_max:
             raise ParameterError(f"voltage {v} V is outside [0, {self.v_max}] V of damper set {self.name!r}")
         return v
 
 
-DAMPER_PRESETS = ("paper", "spencer1997")
-
 _PAPER_DAMPER = dict(c0a=2.71e3, c0b=3.50e2, c1a=2.83e4, c1b=2.95e2, alpha_a=1.40e4,
                      alpha_b=6.95e4, k0=4.69e3, k1=500.0, x0=0.143, gamma=3.63e6,
                      beta=3.63e6, A=301.0, n=2.0, eta=190.0, v_max=2.25)
 
+DAMPER_PRESETS: dict[str, dict[str, float]] = {
+    "paper": _PAPER_DAMPER,
+    "spencer1997": {**_PAPER_DAMPER, "c0a": 2.10e3},
+}
+"""Named damper sets, keyed by name: the values of :class:`DamperParams` (a new preset is one entry here).
+
+``paper``: the paper's Table 1 (default). ``spencer1997``: the same with
+c0a = 2.10e3 N s/m, the value commonly quoted from Spencer et al. (1997).
+"""
+
 
 def damper_preset(name: str = "paper") -> DamperParams:
-    """A named damper set.
-
-    ``paper``: the paper's Table 1 (default). ``spencer1997``: the same with
-    c0a = 2.10e3 N s/m, the value commonly quoted from Spencer et al. (1997).
-    """
-    if name == "paper":
-        return DamperParams(**_PAPER_DAMPER, name="paper")
-    if name == "spencer1997":
-        return DamperParams(**{**_PAPER_DAMPER, "c0a": 2.10e3}, name="spencer1997")
-    raise ParameterError(f"unknown damper preset {name!r}; choose one of {', '.join(DAMPER_PRESETS)}")
+    """A named damper set from :data:`DAMPER_PRESETS`."""
+    if name not in DAMPER_PRESETS:
+        raise ParameterError(f"unknown damper preset {name!r}; choose one of {', '.join(DAMPER_PRESETS)}")
+    return DamperParams(**DAMPER_PRESETS[name], name=name)
 
 
 @dataclass(frozen=True)
@@ -442,8 +397,16 @@ class KneeMount:
     x_mid: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_positive("moment_arm", self.moment_arm)
-        _check_finite("x_mid", self.x_mid)
+        _check_entries(self, layout.KNEE_MOUNT)
+
+    @staticmethod
+    def names() -> tuple[str, ...]:
+        """Mounting parameters, in the order they follow the leg and damper parameters."""
+        return layout.KNEE_MOUNT.names
+
+    def vector(self) -> tuple[float, ...]:
+        """Values in the order of :meth:`names`."""
+        return layout.values_of(layout.KNEE_MOUNT, self)
 
 
 @dataclass(frozen=True)
@@ -454,6 +417,10 @@ class ParameterSet:
     damper: DamperParams
     knee: KneeMount = KneeMount()
     source: str = "defaults"
+
+    def knee_vector(self) -> tuple[float, ...]:
+        """``p`` of the generated knee functions (:func:`~.model.layout.knee_parameters`)."""
+        return (*self.leg.vector(), *self.damper.vector(), *self.knee.vector())
 
 
 _LEG_META = ("preset", "segments", "height", "body_mass")
@@ -495,7 +462,7 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
                                  name=f"{damper_base.name} + {source}" if damper_data else damper_base.name)
 
     knee_data = dict(data.get("knee", {}))
-    allowed = {f.name for f in dataclasses.fields(KneeMount)}
+    allowed = set(KneeMount.names())
     unknown = sorted(set(knee_data) - allowed)
     if unknown:
         raise ParameterError(f"{source}: unknown key(s) in [knee]: {', '.join(unknown)}; "

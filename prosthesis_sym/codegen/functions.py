@@ -16,7 +16,8 @@ Function names and argument orders are public API:
 - ``knee_torque_ode(x, hip, tau, p) -> xdot`` (leg with an ideal knee torque, hip prescribed)
 
 Every SymPy expression is translated with :mod:`.translate`; nothing here
-retypes a model equation. The leg's accelerations are ``solve(M, F)`` inside
+retypes a model equation. Argument sizes and their entries (names with units)
+come from :mod:`prosthesis_sym.model.layout`. The leg's accelerations are ``solve(M, F)`` inside
 the function (never a symbolic inverse), and its Jacobians are assembled from
 the SymPy derivatives of M and F: ``M dqdd/dx = dF/dx - d(M qdd)/dx``.
 """
@@ -29,12 +30,14 @@ from typing import Callable
 import casadi as ca
 import sympy as sp
 
-from ..parameters import DamperParams, LegParams
-from ..symbolic.leg import LegModel, derive_leg
+from ..model import layout
+from ..symbolic.damper import derive_damper
+from ..symbolic.knee import derive_knee
+from ..symbolic.leg import derive_leg
 from .translate import SXTranslator
 
 __all__ = ["Arg", "FunctionSpec", "leg_functions", "damper_functions", "knee_functions", "all_functions",
-           "ODE_FUNCTIONS", "KNEE_OUTPUTS"]
+           "ODE_FUNCTIONS"]
 
 
 @dataclass(frozen=True)
@@ -75,24 +78,23 @@ def _col(name: str, entries: tuple[str, ...], description: str) -> Arg:
     return Arg(name, (len(entries), 1), entries, description)
 
 
+def _arg(name: str, vector: layout.Layout, description: str) -> Arg:
+    """A column argument whose entries are the labels (``name [unit]``) of a layout."""
+    return _col(name, vector.labels, description)
+
+
+def _rates(name: str, vector: layout.Layout, description: str) -> Arg:
+    """The time derivative of a layout: entries ``d<name>/dt``."""
+    return _col(name, tuple(f"d{n}/dt" for n in vector.names), description)
+
+
 def _sym(name: str, n: int) -> ca.SX:
     return ca.SX.sym(name, n)
 
 
-def _units_leg_state(model: LegModel) -> tuple[str, ...]:
-    return tuple(f"{name} [rad]" if name.startswith("theta") else f"{name} [rad/s]"
-                 for name in model.state_names)
-
-
-_LEG_PARAM_UNITS = {"m": "kg", "l": "m", "r": "m", "I": "kg m^2", "beta": "N m s/rad", "g": "m/s^2"}
-
-
-def _leg_param_entries(n: int) -> tuple[str, ...]:
-    out = []
-    for name in LegParams.names(n):
-        key = name.rstrip("0123456789")
-        out.append(f"{name} [{_LEG_PARAM_UNITS[key]}]")
-    return tuple(out)
+def _bind(symbols, sx: ca.SX) -> dict:
+    """``{symbol: sx[i]}`` for the i-th symbol of a sequence."""
+    return {sym: sx[i] for i, sym in enumerate(symbols)}
 
 
 def _make(name, inputs, outputs, sx_in, sx_out, doc) -> FunctionSpec:
@@ -105,10 +107,9 @@ def leg_functions(segments: int = 2) -> list[FunctionSpec]:
     model = derive_leg(segments)
     s = model.symbols
     n = segments
-    x, u, p = _sym("x", 2 * n), _sym("u", n), _sym("p", len(s.params))
-    table = {sym: x[i] for i, sym in enumerate(s.state)}
-    table.update({sym: u[i] for i, sym in enumerate(s.tau)})
-    table.update({sym: p[i] for i, sym in enumerate(s.params)})
+    states, inputs, params = layout.leg_state(n), layout.leg_input(n), layout.leg_parameters(n)
+    x, u, p = _sym("x", states.size), _sym("u", inputs.size), _sym("p", params.size)
+    table = {**_bind(s.state, x), **_bind(s.tau, u), **_bind(s.params, p)}
     qdd_syms = [ca.SX.sym(str(a)) for a in s.qdd]
     table_acc = {**table, **dict(zip(s.qdd, qdd_syms))}
     translate = SXTranslator(table_acc)
@@ -138,15 +139,13 @@ def leg_functions(segments: int = 2) -> list[FunctionSpec]:
     kinetic = translate(model.kinetic_energy)
     potential = translate(model.potential_energy)
 
-    state_arg = _col("x", _units_leg_state(model), "leg state: absolute angles and rates, interleaved")
-    input_arg = _col("u", tuple(f"{t} [N m]" for t in model.input_names),
-                     "generalized forces on the absolute angles (u[1] is the knee torque tau2)")
-    param_arg = _col("p", _leg_param_entries(n), "leg parameters, in the order of LegParams.names")
-    xdot_arg = _col("xdot", tuple(f"d{e.split(' ')[0]}/dt" for e in state_arg.entries), "state derivative")
-    q = _sym("q", n)
-    q_table = {sym: q[i] for i, sym in enumerate(s.q)}
-    q_table.update({sym: p[i] for i, sym in enumerate(s.params)})
-    mass_q = SXTranslator(q_table)(model.mass_matrix)
+    state_arg = _arg("x", states, "leg state: absolute angles and rates, interleaved")
+    input_arg = _arg("u", inputs, "generalized forces on the absolute angles (u[1] is the knee torque tau2)")
+    param_arg = _arg("p", params, "leg parameters, in the order of LegParams.names")
+    xdot_arg = _rates("xdot", states, "state derivative")
+    angles = layout.Layout("angles", states.entries[0::2])
+    q = _sym("q", angles.size)
+    mass_q = SXTranslator({**_bind(s.q, q), **_bind(s.params, p)})(model.mass_matrix)
 
     h = _sym("h", 1)
     k1 = xdot
@@ -164,7 +163,7 @@ def leg_functions(segments: int = 2) -> list[FunctionSpec]:
               (x, u, p), (jac_a, jac_b),
               "Jacobians of leg_ode, assembled from the symbolic derivatives of M and F."),
         _make("leg_mass_matrix",
-              (_col("q", tuple(f"{t} [rad]" for t in map(str, s.q)), "absolute angles"), param_arg),
+              (_arg("q", angles, "absolute angles"), param_arg),
               (Arg("M", (n, n), (), "mass matrix [kg m^2]"),), (q, p), (mass_q,),
               "Mass matrix M(q)."),
         _make("leg_energy", (state_arg, param_arg),
@@ -178,35 +177,27 @@ def leg_functions(segments: int = 2) -> list[FunctionSpec]:
 
 def damper_functions() -> list[FunctionSpec]:
     """The MR damper's generated functions (modified Bouc-Wen)."""
-    from ..symbolic.damper import derive_damper
-
     model = derive_damper()
     sy = model.symbols
-    s, xd, v, p = _sym("s", 3), _sym("xd", 2), _sym("v", 1), _sym("p", len(sy.params))
-    table = {sym: s[i] for i, sym in enumerate(sy.state)}
-    table.update({sym: xd[i] for i, sym in enumerate(sy.drive)})
-    table[sy.voltage] = v[0]
-    table.update({sym: p[i] for i, sym in enumerate(sy.params)})
+    s, xd, v, p = (_sym("s", layout.DAMPER_STATE.size), _sym("xd", layout.DAMPER_DRIVE.size),
+                   _sym("v", layout.DAMPER_VOLTAGE.size), _sym("p", layout.DAMPER_PARAMETERS.size))
+    table = {**_bind(sy.state, s), **_bind(sy.drive, xd), **_bind((sy.voltage,), v), **_bind(sy.params, p)}
     translate = SXTranslator(table)
     sdot = translate(model.state_derivative)
     force = translate(model.force)
     jac_s = translate(model.jacobian_state)
     jac_in = translate(model.jacobian_input)
 
-    units = {"c0a": "N s/m", "c0b": "N s/(m V)", "c1a": "N s/m", "c1b": "N s/(m V)", "alpha_a": "N/m",
-             "alpha_b": "N/(m V)", "k0": "N/m", "k1": "N/m", "x0": "m", "gamma": "1/m^2",
-             "beta": "1/m^2", "A": "-", "n": "-", "eta": "1/s"}
-    state_arg = _col("s", ("y [m]", "z [m]", "u [V]"),
+    state_arg = _arg("s", layout.DAMPER_STATE,
                      "damper state: internal displacement, hysteretic variable, filtered voltage")
-    drive_arg = _col("xd", ("x [m]", "xdot [m/s]"), "piston displacement and rate")
-    volt_arg = _col("v", ("v [V]",), "commanded coil voltage")
-    param_arg = _col("p", tuple(f"{k} [{units[k]}]" for k in DamperParams.names()),
-                     "damper parameters, in the order of DamperParams.names")
+    drive_arg = _arg("xd", layout.DAMPER_DRIVE, "piston displacement and rate")
+    volt_arg = _arg("v", layout.DAMPER_VOLTAGE, "commanded coil voltage")
+    param_arg = _arg("p", layout.DAMPER_PARAMETERS, "damper parameters, in the order of DamperParams.names")
     ins = (state_arg, drive_arg, volt_arg, param_arg)
     return [
-        _make("damper_ode", ins, (_col("sdot", ("dy/dt", "dz/dt", "du/dt"), "state derivative"),),
+        _make("damper_ode", ins, (_rates("sdot", layout.DAMPER_STATE, "state derivative"),),
               (s, xd, v, p), (sdot,), "Modified Bouc-Wen damper dynamics (Spencer et al. 1997)."),
-        _make("damper_force", ins, (_col("F", ("F [N]",), "damper force on the piston"),),
+        _make("damper_force", ins, (_arg("F", _FORCE, "damper force on the piston"),),
               (s, xd, v, p), (force,), "Damper force F = c1 ydot + k1 (x - x0)."),
         _make("damper_jacobians", ins,
               (Arg("J_s", (3, 3), (), "d sdot / d s"), Arg("J_in", (3, 3), (), "d sdot / d (x, xdot, v)")),
@@ -214,38 +205,20 @@ def damper_functions() -> list[FunctionSpec]:
     ]
 
 
-_DAMPER_UNITS = {"c0a": "N s/m", "c0b": "N s/(m V)", "c1a": "N s/m", "c1b": "N s/(m V)", "alpha_a": "N/m",
-                 "alpha_b": "N/(m V)", "k0": "N/m", "k1": "N/m", "x0": "m", "gamma": "1/m^2",
-                 "beta": "1/m^2", "A": "-", "n": "-", "eta": "1/s"}
-
-KNEE_OUTPUTS = ("phi [rad]", "phidot [rad/s]", "x [m]", "xdot [m/s]", "F [N]", "tau_d [N m]", "S [J]",
-                "P [W]", "P_alpha [W]")
-"""Entries of ``knee_mr_outputs``: knee flexion theta1 - theta2 and its rate, piston displacement
-and rate, damper force on the piston, damper torque on the shank Q2 = -a F, stored energy S,
-power into the damper F xdot, and (d alpha/dt) z^2/(2A) (MODEL.md section 5)."""
+_FORCE = layout.DAMPER_FORCE
 
 
-def knee_functions(segments: int = 2) -> list[FunctionSpec]:
-    """The knee functions: the leg with the MR damper across the knee, the hip by prescribed motion.
-
-    The prescribed thigh acceleration alpha1 (input ``hip``) replaces the
-    hip's equation of motion; the distal rows ``M_rr qdd_r = F_r + Q_r - M_r1
-    alpha1`` are solved inside the function. The Jacobian uses the damper's
-    z = 0-safe derivatives and ``M_rr dqdd_r/dx = d(F - M qdd)_r/dx``.
-    """
-    from ..symbolic.knee import KNEE_PARAM_NAMES, derive_knee
-
+def _knee_mr_functions(segments: int, qdd: list[ca.SX]) -> list[FunctionSpec]:
+    """``knee_mr_ode``, ``knee_mr_jacobian`` and ``knee_mr_outputs``: the leg with the MR damper at the knee."""
     model = derive_knee(segments)
-    leg = model.leg
-    ls = leg.symbols
+    ls = model.leg.symbols
     n = segments
-    nx = 2 * n + 3
-    x, hip, v, p = _sym("x", nx), _sym("hip", 1), _sym("v", 1), _sym("p", len(model.params))
-    qdd = [ca.SX.sym(str(a)) for a in ls.qdd]
-    table = {sym: x[i] for i, sym in enumerate(model.state)}
-    table[model.voltage] = v[0]
-    table.update({sym: p[i] for i, sym in enumerate(model.params)})
-    table.update(dict(zip(ls.qdd, qdd)))
+    states, params = layout.knee_state(n), layout.knee_parameters(n)
+    nx = states.size
+    x, hip, v, p = (_sym("x", nx), _sym("hip", layout.KNEE_HIP.size), _sym("v", layout.DAMPER_VOLTAGE.size),
+                    _sym("p", params.size))
+    table = {**_bind(model.state, x), **_bind((model.voltage,), v), **_bind(model.params, p),
+             **dict(zip(ls.qdd, qdd))}
     table.update({t: ca.SX(0) for t in ls.tau})  # no actuator: the damper is the only knee force
     translate = SXTranslator(table)
 
@@ -270,59 +243,72 @@ def knee_functions(segments: int = 2) -> list[FunctionSpec]:
     dqdd_r_hip = ca.solve(mass[1:, 1:], -mass[1:, 0])
     hip_rows = [ca.SX(1) if i == 0 else dqdd_r_hip[i - 1] for i in range(n)]
     jac_hip = ca.densify(ca.vertcat(*[e for i in range(n) for e in (ca.SX(1, 1), hip_rows[i])],
-                                    ca.SX(3, 1)))
+                                    ca.SX(layout.DAMPER_STATE.size, 1)))
     # The voltage enters only the coil filter: F depends on the filtered u, not on v.
     jac_v = ca.densify(ca.vertcat(ca.SX(2 * n, 1), translate(model.damper_jacobian_voltage)))
 
-    outputs = translate(sp.Matrix([model.knee_flexion, model.knee_flexion_rate, model.piston, model.piston_rate,
-                                   model.force, model.generalized_forces[1], model.stored_energy,
-                                   model.damper_power, model.alpha_rate_power]))
+    by_output = {"phi": model.knee_flexion, "phidot": model.knee_flexion_rate, "x": model.piston,
+                 "xdot": model.piston_rate, "F": model.force, "tau_d": model.generalized_forces[1],
+                 "S": model.stored_energy, "P": model.damper_power, "P_alpha": model.alpha_rate_power}
+    outputs = translate(sp.Matrix([by_output[name] for name in layout.KNEE_OUTPUTS.names]))
 
-    leg_entries = _units_leg_state(leg)
-    state_arg = _col("x", (*leg_entries, "y [m]", "z [m]", "u [V]"),
-                     "leg state (absolute angles and rates, interleaved), then the damper state")
-    hip_arg = _col("hip", ("alpha1 [rad/s^2]",),
-                   "prescribed thigh angular acceleration: the hip follows the thigh trajectory exactly")
-    volt_arg = _col("v", ("v [V]",), "commanded coil voltage")
-    param_arg = _col("p", (*_leg_param_entries(n), *(f"{k} [{_DAMPER_UNITS[k]}]" for k in DamperParams.names()),
-                           *(f"{k} [m]" for k in KNEE_PARAM_NAMES)),
-                     "leg parameters (LegParams.names), damper parameters (DamperParams.names), "
-                     "moment_arm, x_mid (KneeMount)")
-    xdot_arg = _col("xdot", tuple(f"d{e.split(' ')[0]}/dt" for e in state_arg.entries), "state derivative")
-    ins = (state_arg, hip_arg, volt_arg, param_arg)
-
-    xt, tau = _sym("x", 2 * n), _sym("tau", n - 1)
-    pl = _sym("p", len(ls.params))
-    t_table = {sym: xt[i] for i, sym in enumerate(ls.state)}
-    t_table.update({sym: pl[i] for i, sym in enumerate(ls.params)})
-    t_table.update(dict(zip(ls.qdd, qdd)))
-    t_table[ls.tau[0]] = ca.SX(0)  # the hip torque is whatever the prescribed motion takes
-    t_table.update({sym: tau[i] for i, sym in enumerate(ls.tau[1:])})
-    t_translate = SXTranslator(t_table)
-    t_mass = t_translate(leg.mass_matrix)
-    t_forcing = t_translate(leg.forcing)
-    t_qdd = ca.vertcat(hip[0], ca.solve(t_mass[1:, 1:], t_forcing[1:] - t_mass[1:, 0] * hip[0]))
-    t_xdot = ca.vertcat(*[e for i in range(n) for e in (xt[2 * i + 1], t_qdd[i])])
-    t_state = _col("x", leg_entries, "leg state: absolute angles and rates, interleaved")
-    t_tau = _col("tau", tuple(f"{t} [N m]" for t in map(str, ls.tau[1:])),
-                 "ideal actuator torques on the distal angles (tau[0] is the knee torque tau2)")
-    t_param = _col("p", _leg_param_entries(n), "leg parameters, in the order of LegParams.names")
+    state_arg = _arg("x", states, "leg state (absolute angles and rates, interleaved), then the damper state")
+    ins = (state_arg, _hip_arg(), _arg("v", layout.DAMPER_VOLTAGE, "commanded coil voltage"),
+           _arg("p", params, "leg parameters (LegParams.names), damper parameters (DamperParams.names), "
+                             "moment_arm, x_mid (KneeMount)"))
     return [
-        _make("knee_mr_ode", ins, (xdot_arg,), (x, hip, v, p), (xdot,),
+        _make("knee_mr_ode", ins, (_rates("xdot", states, "state derivative"),), (x, hip, v, p), (xdot,),
               "Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration."),
         _make("knee_mr_jacobian", ins,
               (Arg("J_x", (nx, nx), (), "d xdot / d x"), Arg("J_hip", (nx, 1), (), "d xdot / d hip"),
                Arg("J_v", (nx, 1), (), "d xdot / d v")),
               (x, hip, v, p), (jac, jac_hip, jac_v),
               "Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0)."),
-        _make("knee_mr_outputs", (state_arg, volt_arg, param_arg), (_col("y", KNEE_OUTPUTS, "knee outputs"),),
+        _make("knee_mr_outputs", (state_arg, ins[2], ins[3]), (_arg("y", layout.KNEE_OUTPUTS, "knee outputs"),),
               (x, v, p), (outputs,),
               "Knee flexion, piston motion, damper force and torque on the shank, energy terms."),
-        _make("knee_torque_ode", (t_state, hip_arg, t_tau, t_param),
-              (_col("xdot", tuple(f"d{e.split(' ')[0]}/dt" for e in leg_entries), "state derivative"),),
-              (xt, hip, tau, pl), (t_xdot,),
-              "Leg with an ideal knee torque actuator, hip by prescribed acceleration (the PI benchmark)."),
     ]
+
+
+def _hip_arg() -> Arg:
+    return _arg("hip", layout.KNEE_HIP,
+                "prescribed thigh angular acceleration: the hip follows the thigh trajectory exactly")
+
+
+def _knee_torque_function(segments: int, qdd: list[ca.SX]) -> FunctionSpec:
+    """``knee_torque_ode``: the leg with an ideal knee torque actuator, the hip by prescribed acceleration."""
+    leg = derive_leg(segments)
+    ls = leg.symbols
+    n = segments
+    states, torques, params = layout.leg_state(n), layout.knee_torque_input(n), layout.leg_parameters(n)
+    x, hip, tau, p = (_sym("x", states.size), _sym("hip", layout.KNEE_HIP.size), _sym("tau", torques.size),
+                      _sym("p", params.size))
+    table = {**_bind(ls.state, x), **_bind(ls.params, p), **dict(zip(ls.qdd, qdd))}
+    table[ls.tau[0]] = ca.SX(0)  # the hip torque is whatever the prescribed motion takes
+    table.update(_bind(ls.tau[1:], tau))
+    translate = SXTranslator(table)
+    mass = translate(leg.mass_matrix)
+    forcing = translate(leg.forcing)
+    acc = ca.vertcat(hip[0], ca.solve(mass[1:, 1:], forcing[1:] - mass[1:, 0] * hip[0]))
+    xdot = ca.vertcat(*[e for i in range(n) for e in (x[2 * i + 1], acc[i])])
+    ins = (_arg("x", states, "leg state: absolute angles and rates, interleaved"), _hip_arg(),
+           _arg("tau", torques, "ideal actuator torques on the distal angles (tau[0] is the knee torque tau2)"),
+           _arg("p", params, "leg parameters, in the order of LegParams.names"))
+    return _make("knee_torque_ode", ins, (_rates("xdot", states, "state derivative"),), (x, hip, tau, p), (xdot,),
+                 "Leg with an ideal knee torque actuator, hip by prescribed acceleration (the PI benchmark).")
+
+
+def knee_functions(segments: int = 2) -> list[FunctionSpec]:
+    """The knee functions: the leg with the MR damper across the knee, the hip by prescribed motion.
+
+    The prescribed thigh acceleration alpha1 (input ``hip``) replaces the
+    hip's equation of motion; the distal rows ``M_rr qdd_r = F_r + Q_r - M_r1
+    alpha1`` are solved inside the function. The Jacobian uses the damper's
+    z = 0-safe derivatives and ``M_rr dqdd_r/dx = d(F - M qdd)_r/dx``. Both
+    functions share the acceleration placeholders ``qdd`` (substituted away).
+    """
+    qdd = [ca.SX.sym(name) for name in layout.leg_acceleration(segments).names]
+    return [*_knee_mr_functions(segments, qdd), _knee_torque_function(segments, qdd)]
 
 
 FUNCTION_GROUPS: dict[str, Callable[[], list[FunctionSpec]]] = {

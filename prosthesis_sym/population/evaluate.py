@@ -50,6 +50,7 @@ from ..design.margins import loop_margins
 from ..design.rootlocus import DiscretePlant
 from ..design.verify import LoopMetrics, LoopResponse
 from ..errors import InputError
+from ..model import layout
 from ..parameters import leg_preset
 from ..runtime.functions import generated_dir, load_function
 from ..runtime.leg import leg_integrator, linear_model
@@ -70,8 +71,11 @@ CONTROLLER_ORDER = 2
 DIVERGED_RAD = 1e3
 """A run whose knee angle leaves this bound is cut there, as in ``design.verify.simulate_nonlinear``."""
 
-OUTPUT_INDEX = 2  # theta2 in x = (theta1, omega1, theta2, omega2)
-INPUT_INDEX = 1   # tau2 in u = (tau1, tau2)
+_LEG_STATE, _LEG_INPUT = layout.leg_state(2), layout.leg_input(2)
+OUTPUT_INDEX = _LEG_STATE.index("theta2")
+"""The knee loop's output theta2 in the leg state."""
+INPUT_INDEX = _LEG_INPUT.index("tau2")
+"""The knee loop's input tau2 in the leg input."""
 
 
 @dataclass(frozen=True)
@@ -165,7 +169,7 @@ def _use_generated(ctx: SweepContext) -> None:
 def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Function:
     """The sampled knee loop over ``samples`` periods as one CasADi function (built once per process).
 
-    Inputs ``z0`` (leg state and controller memory, 4 + 2 ``CONTROLLER_ORDER``),
+    Inputs ``z0`` (leg state and controller memory, nx + 2 ``CONTROLLER_ORDER``),
     ``d`` (1 x samples, disturbance torque on tau2 held over each period [N m]),
     ``p`` (leg parameters), ``c`` (``b0..b2, a1, a2, r``: the controller
     ``u[k] = sum b_i e[k-i] - sum a_i u[k-i]`` and the reference [rad]).
@@ -173,18 +177,19 @@ def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Funct
     """
     step = load_function("leg_rk4_step", "serialized")
     order = CONTROLLER_ORDER
-    nz = 4 + 2 * order
+    nx = _LEG_STATE.size
+    nz = nx + 2 * order
     z = ca.SX.sym("z", nz)
     d = ca.SX.sym("d")
     p = ca.SX.sym("p", step.size1_in(2))
     c = ca.SX.sym("c", 2 * order + 2)
-    x = z[:4]
-    e_past, u_past = z[4:4 + order], z[4 + order:]
+    x = z[:nx]
+    e_past, u_past = z[nx:nx + order], z[nx + order:]
     b, a, r = c[:order + 1], c[order + 1:2 * order + 1], c[2 * order + 1]
     y = x[OUTPUT_INDEX]
     e = r - y
     u = b[0] * e + ca.dot(b[1:], e_past) - ca.dot(a, u_past)
-    forces = ca.SX.zeros(2)
+    forces = ca.SX.zeros(_LEG_INPUT.size)
     forces[INPUT_INDEX] = u + d
     h = sample_time_s / substeps
     for _ in range(substeps):
@@ -256,7 +261,7 @@ def _nonlinear(p, design: ControllerDesign, ctx: SweepContext) -> LoopMetrics:
     spec = ctx.spec
     if ctx.nonlinear == "cvodes":
         return assess_nonlinear(_ParamStepper(p, spec.sample_time_s), design.num, design.den, spec,
-                                np.zeros(4), np.zeros(2), OUTPUT_INDEX, INPUT_INDEX)
+                                np.zeros(_LEG_STATE.size), np.zeros(_LEG_INPUT.size), OUTPUT_INDEX, INPUT_INDEX)
     step = simulate_loop(p, design, spec, 0.0, ctx.substeps)
     dist = simulate_loop(p, design, spec, spec.disturbance_Nm, ctx.substeps)
     return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad),

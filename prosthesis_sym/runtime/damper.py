@@ -25,7 +25,9 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from .. import validate
 from ..errors import InputError
+from ..model import layout
 from ..parameters import DamperParams
 
 __all__ = [
@@ -191,12 +193,7 @@ def check_drive(amplitude: float, frequency: float) -> tuple[float, float]:
     InputError
         Amplitude or frequency not a finite positive number.
     """
-    for name, value, unit in (("amplitude", amplitude, "m"), ("frequency", frequency, "Hz")):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise InputError(f"{name} must be a number, got {value!r}")
-        if not math.isfinite(value) or value <= 0.0:
-            raise InputError(f"{name} must be a finite positive number [{unit}], got {value}")
-    return float(amplitude), float(frequency)
+    return validate.positive("amplitude", amplitude), validate.positive("frequency", frequency)
 
 
 def _rhs_with_jacobian(functions: DamperFunctions, params: DamperParams) -> ca.Function:
@@ -210,16 +207,18 @@ def _rhs_with_jacobian(functions: DamperFunctions, params: DamperParams) -> ca.F
     (equal to ``damper_jacobians``, which tests/test_codegen.py checks).
     """
     p = ca.DM(params.vector())
+    ns, nd, nv = layout.DAMPER_STATE.size, layout.DAMPER_DRIVE.size, layout.DAMPER_VOLTAGE.size
     if functions.symbolic:
-        s, xd, v = ca.SX.sym("s", 3), ca.SX.sym("xd", 2), ca.SX.sym("v", 1)
+        s, xd, v = ca.SX.sym("s", ns), ca.SX.sym("xd", nd), ca.SX.sym("v", nv)
         return ca.Function("damper_rhs", [s, xd, v], [functions.ode(s, xd, v, p)],
                            ["s", "xd", "v"], ["sdot"])
-    s = ca.MX.sym("s", 3)
-    xd = ca.MX.sym("xd", 2)
-    v = ca.MX.sym("v", 1)
-    sdot_out = ca.MX.sym("out_sdot", 3)
+    s = ca.MX.sym("s", ns)
+    xd = ca.MX.sym("xd", nd)
+    v = ca.MX.sym("v", nv)
+    sdot_out = ca.MX.sym("out_sdot", ns)
     j_s, j_in = functions.jacobians(s, xd, v, p)
-    jac = ca.Function("jac_damper_rhs", [s, xd, v, sdot_out], [j_s, j_in[:, 0:2], j_in[:, 2]],
+    # J_in's columns are (x, xdot, v): the drive, then the voltage.
+    jac = ca.Function("jac_damper_rhs", [s, xd, v, sdot_out], [j_s, j_in[:, 0:nd], j_in[:, nd]],
                       ["s", "xd", "v", "out_sdot"], ["jac_sdot_s", "jac_sdot_xd", "jac_sdot_v"])
     return ca.Function("damper_rhs", [s, xd, v], [functions.ode(s, xd, v, p)],
                        ["s", "xd", "v"], ["sdot"], {"custom_jacobian": jac, "jac_penalty": 0})
@@ -229,7 +228,7 @@ def _sinusoid_integrator(functions: DamperFunctions, params: DamperParams, grid:
     """CVODES over ``grid`` for x = X sin(omega t); integrator parameters ``(v, X, omega)``."""
     rhs = _rhs_with_jacobian(functions, params)
     sym = functions.sym
-    s = sym.sym("s", 3)
+    s = sym.sym("s", layout.DAMPER_STATE.size)
     t = sym.sym("t")
     q = sym.sym("q", 3)
     v, amplitude, omega = q[0], q[1], q[2]
@@ -276,10 +275,8 @@ def simulate_cycle(params: DamperParams, voltage: float, amplitude: float = DEFA
     """
     voltage = params.check_voltage(voltage)
     amplitude, frequency = check_drive(amplitude, frequency)
-    if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 2:
-        raise InputError(f"cycles must be an integer >= 2, got {cycles!r}")
-    if isinstance(samples_per_cycle, bool) or not isinstance(samples_per_cycle, int) or samples_per_cycle < 8:
-        raise InputError(f"samples_per_cycle must be an integer >= 8, got {samples_per_cycle!r}")
+    cycles = validate.integer("cycles", cycles, minimum=2)
+    samples_per_cycle = validate.integer("samples_per_cycle", samples_per_cycle, minimum=8)
     functions = _resolve(functions)
     period = 1.0 / frequency
     omega = 2.0 * math.pi * frequency
@@ -359,20 +356,20 @@ def voltage_step_response(params: DamperParams, v_final: float, v_initial: float
         raise InputError(f"the step needs two different voltages, got {v_initial} V twice")
     if duration is None:
         duration = 5.0 / params.eta
-    if not math.isfinite(duration) or duration <= 0.0:
-        raise InputError(f"duration must be a finite positive number [s], got {duration}")
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
-        raise InputError(f"samples must be an integer >= 2, got {samples!r}")
+    duration = validate.positive("duration", duration)
+    samples = validate.integer("samples", samples, minimum=2)
     functions = _resolve(functions)
     grid = np.linspace(0.0, duration, samples)
     rhs = _rhs_with_jacobian(functions, params)
-    s = functions.sym.sym("s", 3)
-    xd = ca.DM([0.0, 0.0])
+    s = functions.sym.sym("s", layout.DAMPER_STATE.size)
+    xd = ca.DM.zeros(layout.DAMPER_DRIVE.size)
     dae = {"x": s, "ode": rhs(s, xd, v_final)}
     opts = {"reltol": _RELTOL, "abstol": _ABSTOL, "linear_multistep_method": "bdf", "newton_scheme": "direct"}
     integrator = ca.integrator("damper_step", "cvodes", dae, 0.0, grid[1:], opts)
-    s0 = ca.DM([0.0, 0.0, v_initial])
+    u = layout.DAMPER_STATE.index("u")
+    s0 = ca.DM([v_initial if i == u else 0.0 for i in range(layout.DAMPER_STATE.size)])
     states = np.hstack([np.array(s0), np.array(integrator(x0=s0)["xf"])])
     force_map = functions.force.map(grid.size)
-    force = np.array(force_map(states, np.zeros((2, grid.size)), v_final, ca.DM(params.vector()))).ravel()
-    return StepResponse(v_initial=v_initial, v_final=v_final, time=grid, u=states[2], force=force)
+    force = np.array(force_map(states, np.zeros((layout.DAMPER_DRIVE.size, grid.size)), v_final,
+                               ca.DM(params.vector()))).ravel()
+    return StepResponse(v_initial=v_initial, v_final=v_final, time=grid, u=states[u], force=force)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..linear import LinearModel
+from ..model import layout
 from ..parameters import LegParams
 from .functions import load_function, manifest
 
@@ -44,26 +45,26 @@ def linear_model(leg: LegParams, inputs: str = "knee", x_eq=None, u_eq=None) -> 
     """
     check_segments(leg)
     n = leg.segments
-    x_eq = np.zeros(2 * n) if x_eq is None else np.asarray(x_eq, float)
-    u_eq = np.zeros(n) if u_eq is None else np.asarray(u_eq, float)
+    states, torques = layout.leg_state(n), layout.leg_input(n)
+    x_eq = np.zeros(states.size) if x_eq is None else np.asarray(x_eq, float)
+    u_eq = np.zeros(torques.size) if u_eq is None else np.asarray(u_eq, float)
     xdot = np.array(load_function("leg_ode")(x_eq, u_eq, leg.vector())).ravel()
     if np.max(np.abs(xdot)) > 1e-9:
         raise InputError("the operating point is not an equilibrium of the leg")
     a, b = load_function("leg_jacobians")(x_eq, u_eq, leg.vector())
     a, b = np.array(a), np.array(b)
-    names = [f"tau{i}" for i in range(1, n + 1)]
     if inputs == "knee":
-        cols = [1]
+        cols = [torques.index("tau2")]
     elif inputs == "all":
-        cols = list(range(n))
+        cols = list(range(torques.size))
     else:
         raise InputError(f"unknown inputs {inputs!r}; choose knee or all")
-    c = np.zeros((n, 2 * n))
-    for i in range(n):
-        c[i, 2 * i] = 1.0
-    state = tuple(name for i in range(1, n + 1) for name in (f"theta{i}", f"omega{i}"))
-    return LinearModel(A=a, B=b[:, cols], C=c, D=np.zeros((n, len(cols))), state=state,
-                       input=tuple(names[j] for j in cols), output=tuple(f"theta{i}" for i in range(1, n + 1)),
+    angles = [i for i, name in enumerate(states.names) if name.startswith("theta")]
+    c = np.zeros((len(angles), states.size))
+    for row, i in enumerate(angles):
+        c[row, i] = 1.0
+    return LinearModel(A=a, B=b[:, cols], C=c, D=np.zeros((len(angles), len(cols))), state=states.names,
+                       input=tuple(torques.names[j] for j in cols), output=tuple(states.names[i] for i in angles),
                        x_eq=x_eq, u_eq=u_eq)
 
 
@@ -136,11 +137,11 @@ class FreeResponse:
 
     @property
     def theta1(self) -> np.ndarray:
-        return self.state[:, 0]
+        return self.state[:, layout.leg_state(2).index("theta1")]
 
     @property
     def theta2(self) -> np.ndarray:
-        return self.state[:, 2]
+        return self.state[:, layout.leg_state(2).index("theta2")]
 
 
 def _energies(leg: LegParams, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -3,7 +3,7 @@
 States ``s = (y, z, u)``: internal displacement y [m], evolutionary
 hysteretic variable z [m], filtered coil voltage u [V]. Inputs: the piston
 drive ``xd = (x, xdot)`` [m, m/s] and the commanded voltage v [V].
-Parameters follow :meth:`prosthesis_sym.parameters.DamperParams.names`.
+Parameters follow :data:`prosthesis_sym.model.layout.DAMPER_PARAMETERS`.
 This is the fixed argument order ``(s, xd, v, p)`` of the generated
 functions ``damper_ode``, ``damper_force`` and ``damper_jacobians``.
 
@@ -46,7 +46,8 @@ from functools import lru_cache
 
 import sympy as sp
 
-from ..parameters import DamperParams
+from ..model import layout
+from .leg import symbol
 
 __all__ = ["DamperModel", "DamperSymbols", "damper_symbols", "derive_damper"]
 
@@ -64,7 +65,7 @@ class DamperSymbols:
     voltage : Symbol
         Commanded coil voltage v [V].
     params : tuple of Symbol
-        In the order of :meth:`~prosthesis_sym.parameters.DamperParams.names`.
+        In the order of :data:`~prosthesis_sym.model.layout.DAMPER_PARAMETERS`.
     """
 
     state: tuple[sp.Symbol, ...]
@@ -78,30 +79,17 @@ class DamperSymbols:
         return (*self.drive, self.voltage)
 
     def param(self, name: str) -> sp.Symbol:
-        """The parameter symbol called ``name`` (a key of ``DamperParams.names()``)."""
-        return self.params[DamperParams.names().index(name)]
-
-
-# Signs the parameters may take: beta may be negative and x0 either way;
-# everything else is non-negative (DamperParams validates the same).
-_POSITIVE = {"c0a", "c1a", "k0", "A", "eta", "n"}
-_REAL = {"x0", "beta"}
+        """The parameter symbol called ``name`` (an entry of ``DAMPER_PARAMETERS``)."""
+        return self.params[layout.DAMPER_PARAMETERS.index(name)]
 
 
 def damper_symbols() -> DamperSymbols:
-    """Build the damper's symbols (all real; parameters with their known signs)."""
-    def param(name: str) -> sp.Symbol:
-        if name in _POSITIVE:
-            return sp.Symbol(name, positive=True)
-        if name in _REAL:
-            return sp.Symbol(name, real=True)
-        return sp.Symbol(name, nonnegative=True)
-
+    """Build the damper's symbols from :mod:`~prosthesis_sym.model.layout` (names and signs)."""
     return DamperSymbols(
-        state=tuple(sp.Symbol(name, real=True) for name in ("y", "z", "u")),
-        drive=(sp.Symbol("x", real=True), sp.Symbol("xdot", real=True)),
-        voltage=sp.Symbol("v", real=True),
-        params=tuple(param(name) for name in DamperParams.names()),
+        state=tuple(symbol(e) for e in layout.DAMPER_STATE),
+        drive=tuple(symbol(e) for e in layout.DAMPER_DRIVE),
+        voltage=symbol(layout.DAMPER_VOLTAGE.entries[0]),
+        params=tuple(symbol(e) for e in layout.DAMPER_PARAMETERS),
     )
 
 
@@ -219,7 +207,7 @@ def derive_damper() -> DamperModel:
     y, z, u = s.state
     x, xdot = s.drive
     v = s.voltage
-    p = {name: sym for name, sym in zip(DamperParams.names(), s.params)}
+    p = {name: sym for name, sym in zip(layout.DAMPER_PARAMETERS.names, s.params)}
     n = p["n"]
 
     alpha = p["alpha_a"] + p["alpha_b"] * u

@@ -42,13 +42,13 @@ from functools import lru_cache
 
 import sympy as sp
 
+from .. import validate
+from ..errors import ParameterError
+from ..model import layout
 from .damper import DamperModel, derive_damper
-from .leg import LegModel, derive_leg
+from .leg import LegModel, derive_leg, symbol
 
-__all__ = ["KneeModel", "KneeSymbols", "derive_knee", "KNEE_PARAM_NAMES"]
-
-KNEE_PARAM_NAMES = ("moment_arm", "x_mid")
-"""Mounting parameters, in the order they follow the leg and damper parameters."""
+__all__ = ["KneeModel", "KneeSymbols", "derive_knee"]
 
 
 @dataclass(frozen=True)
@@ -197,30 +197,29 @@ def derive_knee(segments: int = 2) -> KneeModel:
     >>> model.piston
     moment_arm*(-theta1 + theta2) + x_mid
     """
-    if isinstance(segments, bool) or not isinstance(segments, int) or segments < 2:
-        raise ValueError(f"the knee needs at least 2 segments, got {segments!r}")
+    validate.integer("segments (the knee needs a thigh and a shank)", segments, minimum=2, error=ParameterError)
     leg = derive_leg(segments)
     damper = derive_damper()
     ls, ds = leg.symbols, damper.symbols
-    a = sp.Symbol("moment_arm", positive=True)
-    x_mid = sp.Symbol("x_mid", real=True)
+    mount = {e.name: symbol(e) for e in layout.KNEE_MOUNT}
+    a, x_mid = mount["moment_arm"], mount["x_mid"]
     symbols = KneeSymbols(moment_arm=a, x_mid=x_mid, hip=ls.qdd[0])
 
     piston = x_mid + a * (ls.q[1] - ls.q[0])
     piston_rate = a * (ls.qd[1] - ls.qd[0])
     x_sym, xdot_sym = ds.drive
-    mount = {x_sym: piston, xdot_sym: piston_rate}
+    drive = {x_sym: piston, xdot_sym: piston_rate}
 
     def mounted(expr):
-        return expr.subs(mount) if isinstance(expr, sp.Basic) else expr
+        return expr.subs(drive) if isinstance(expr, sp.Basic) else expr
 
     force = mounted(damper.force)
     q_forces = [a * force, -a * force] + [sp.Integer(0)] * (segments - 2)
     generalized_forces = sp.Matrix(q_forces)
     forcing = leg.forcing + generalized_forces
 
-    damper_rates = damper.state_derivative.subs(mount)
-    jin = damper.jacobian_input.subs(mount)
+    damper_rates = damper.state_derivative.subs(drive)
+    jin = damper.jacobian_input.subs(drive)
     stored = mounted(damper.stored_energy)
     alpha_b, area = ds.param("alpha_b"), ds.param("A")
     z = ds.state[1]
@@ -233,7 +232,7 @@ def derive_knee(segments: int = 2) -> KneeModel:
         damper=damper,
         symbols=symbols,
         state=(*ls.state, *ds.state),
-        params=(*ls.params, *ds.params, a, x_mid),
+        params=(*ls.params, *ds.params, *mount.values()),
         piston=piston,
         piston_rate=piston_rate,
         knee_flexion=ls.q[0] - ls.q[1],
@@ -243,7 +242,7 @@ def derive_knee(segments: int = 2) -> KneeModel:
         mass_matrix=leg.mass_matrix,
         forcing=forcing,
         damper_rates=damper_rates,
-        damper_jacobian_state=damper.jacobian_state.subs(mount),
+        damper_jacobian_state=damper.jacobian_state.subs(drive),
         damper_jacobian_drive=jin[:, 0:2],
         damper_jacobian_voltage=jin[:, 2:3],
         stored_energy=stored,

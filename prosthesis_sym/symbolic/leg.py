@@ -11,7 +11,8 @@ is never inverted symbolically (the generated functions solve it).
 State order is interleaved, as the paper: ``x = (theta1, omega1, theta2,
 omega2, ...)`` with ``omega_i = d theta_i / dt``; inputs are the generalized
 forces ``u = (tau1, ..., tauN)``; parameters follow
-:meth:`prosthesis_sym.parameters.LegParams.names`.
+:func:`prosthesis_sym.model.layout.leg_parameters`. Every symbol's name and
+assumption comes from that layout.
 """
 
 from __future__ import annotations
@@ -21,9 +22,11 @@ from functools import lru_cache
 
 import sympy as sp
 
+from .. import validate
 from ..errors import ParameterError
+from ..model import layout
 
-__all__ = ["LegModel", "derive_leg", "leg_symbols", "LegSymbols"]
+__all__ = ["LegModel", "derive_leg", "leg_symbols", "LegSymbols", "symbol"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,8 @@ class LegSymbols:
         friction [N m s/rad].
     g : Symbol
         Gravity [m/s^2].
+    params : tuple of Symbol
+        p in the order of :func:`~prosthesis_sym.model.layout.leg_parameters`.
     """
 
     q: tuple[sp.Symbol, ...]
@@ -53,34 +58,36 @@ class LegSymbols:
     inertia: tuple[sp.Symbol, ...]
     beta: tuple[sp.Symbol, ...]
     g: sp.Symbol
+    params: tuple[sp.Symbol, ...]
 
     @property
     def state(self) -> tuple[sp.Symbol, ...]:
         """x = (theta1, omega1, theta2, omega2, ...)."""
         return tuple(s for pair in zip(self.q, self.qd) for s in pair)
 
-    @property
-    def params(self) -> tuple[sp.Symbol, ...]:
-        """p in the order of ``LegParams.names``."""
-        return (*self.m, *self.l, *self.r, *self.inertia, *self.beta, self.g)
+
+_ASSUMPTIONS = {"positive": dict(positive=True), "nonnegative": dict(nonnegative=True), "real": dict(real=True)}
+
+
+def symbol(entry: layout.Entry) -> sp.Symbol:
+    """The SymPy symbol of a layout entry: its name, with the assumption of its sign."""
+    return sp.Symbol(entry.name, **_ASSUMPTIONS[entry.sign])
 
 
 def leg_symbols(segments: int) -> LegSymbols:
-    """Build the symbols of an N-segment leg (all real; parameters positive)."""
-    n = segments
-    idx = range(1, n + 1)
-    pos = dict(positive=True)
+    """Build the symbols of an N-segment leg from :mod:`~prosthesis_sym.model.layout` (all real)."""
+    params = layout.leg_parameters(segments)
+    by_field = {field: tuple(symbol(e) for e in params.select(field))
+                for field in ("m", "l", "r", "inertia", "beta")}
+    state = tuple(symbol(e) for e in layout.leg_state(segments))
     return LegSymbols(
-        q=tuple(sp.Symbol(f"theta{i}", real=True) for i in idx),
-        qd=tuple(sp.Symbol(f"omega{i}", real=True) for i in idx),
-        qdd=tuple(sp.Symbol(f"alpha{i}", real=True) for i in idx),
-        tau=tuple(sp.Symbol(f"tau{i}", real=True) for i in idx),
-        m=tuple(sp.Symbol(f"m{i}", **pos) for i in idx),
-        l=tuple(sp.Symbol(f"l{i}", **pos) for i in range(1, n)),
-        r=tuple(sp.Symbol(f"r{i}", **pos) for i in idx),
-        inertia=tuple(sp.Symbol(f"I{i}", nonnegative=True) for i in idx),
-        beta=tuple(sp.Symbol(f"beta{i}", nonnegative=True) for i in idx),
-        g=sp.Symbol("g", **pos),
+        q=state[0::2],
+        qd=state[1::2],
+        qdd=tuple(symbol(e) for e in layout.leg_acceleration(segments)),
+        tau=tuple(symbol(e) for e in layout.leg_input(segments)),
+        **by_field,
+        g=symbol(params.entry("g")),
+        params=tuple(symbol(e) for e in params),
     )
 
 
@@ -162,8 +169,7 @@ def derive_leg(segments: int = 2) -> LegModel:
     >>> model.mass_matrix[0, 1]
     l1*m2*r2*cos(theta1 - theta2)
     """
-    if isinstance(segments, bool) or not isinstance(segments, int) or segments < 1:
-        raise ParameterError(f"segments must be an integer >= 1, got {segments!r}")
+    validate.integer("segments", segments, minimum=1, error=ParameterError)
     s = leg_symbols(segments)
     n = segments
     q = sp.Matrix(s.q)

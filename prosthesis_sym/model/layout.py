@@ -1,0 +1,263 @@
+"""Names, units and order of every model vector, defined once.
+
+Each vector the toolkit passes between layers (a model's parameters, states,
+inputs and outputs) is a :class:`Layout`: an ordered tuple of
+:class:`Entry`, each with its name (the symbol of MODEL.md and the
+parameter-file key), unit, sign (what values are physical, and the SymPy
+assumption of its symbol) and, for parameters, the attribute of the
+parameter dataclass that holds it. Everything else is derived from here:
+
+- :class:`~prosthesis_sym.parameters.LegParams`, ``DamperParams`` and
+  ``KneeMount``: their ``names()``, ``vector()``, ``from_dict`` and validation;
+- the SymPy symbols of :mod:`prosthesis_sym.symbolic` (names and assumptions);
+- the generated functions' argument descriptions (``generated/manifest.json``
+  and the C header's layout comment) and the manifest's ``parameter_order``;
+- the runtime's indices (``knee_state(2).index("theta2")``) and sizes.
+
+No literal index or size of a model vector belongs anywhere else. This module
+imports nothing of the package.
+
+>>> leg_parameters(2).names
+('m1', 'm2', 'l1', 'r1', 'r2', 'I1', 'I2', 'beta1', 'beta2', 'g')
+>>> knee_state(2).index("theta2"), knee_state(2).size
+(2, 7)
+>>> KNEE_OUTPUTS.labels[5]
+'tau_d [N m]'
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterator, Mapping
+
+__all__ = ["Entry", "Layout", "SIGNS", "leg_parameters", "leg_state", "leg_input", "leg_acceleration",
+           "DAMPER_PARAMETERS", "DAMPER_STATE", "DAMPER_DRIVE", "DAMPER_VOLTAGE", "DAMPER_FORCE", "KNEE_MOUNT",
+           "knee_parameters", "knee_state", "knee_torque_input", "KNEE_HIP", "KNEE_OUTPUTS",
+           "values_of", "fields_from"]
+
+SIGNS = ("positive", "nonnegative", "real")
+"""What values of an entry are physical: > 0, >= 0, or any finite number."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One entry of a model vector.
+
+    Attributes
+    ----------
+    name : str
+        Symbol name (MODEL.md), parameter-file key, and SymPy symbol name.
+    unit : str
+        SI unit, ``-`` for dimensionless.
+    description : str
+        What it is, in a few words.
+    sign : {"positive", "nonnegative", "real"}
+        Physical values, and the SymPy assumption of the symbol.
+    field : str or None
+        Attribute of the parameter dataclass that holds the value.
+    index : int or None
+        Position within that attribute when it is a tuple (``m[0]`` is m1).
+    """
+
+    name: str
+    unit: str
+    description: str
+    sign: str = "real"
+    field: str | None = None
+    index: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.sign not in SIGNS:
+            raise ValueError(f"{self.name}: sign must be one of {SIGNS}, got {self.sign!r}")
+
+    @property
+    def label(self) -> str:
+        """``name [unit]``, as the manifest and the C header print it."""
+        return f"{self.name} [{self.unit}]"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """An ordered model vector: its entries and how to look them up."""
+
+    name: str
+    entries: tuple[Entry, ...]
+
+    def __post_init__(self) -> None:
+        names = [e.name for e in self.entries]
+        if len(set(names)) != len(names):
+            raise ValueError(f"layout {self.name} repeats a name: {names}")
+
+    def __iter__(self) -> Iterator[Entry]:
+        return iter(self.entries)
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __add__(self, other: "Layout") -> "Layout":
+        return Layout(f"{self.name} + {other.name}", self.entries + other.entries)
+
+    @property
+    def size(self) -> int:
+        return len(self.entries)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(e.name for e in self.entries)
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """``name [unit]`` of every entry."""
+        return tuple(e.label for e in self.entries)
+
+    def index(self, name: str) -> int:
+        """Position of entry ``name``; KeyError naming the layout if absent."""
+        for i, entry in enumerate(self.entries):
+            if entry.name == name:
+                return i
+        raise KeyError(f"{name!r} is not an entry of {self.name} ({', '.join(self.names)})")
+
+    def entry(self, name: str) -> Entry:
+        return self.entries[self.index(name)]
+
+    def select(self, field: str) -> tuple[Entry, ...]:
+        """Entries held by dataclass attribute ``field``, in order."""
+        return tuple(e for e in self.entries if e.field == field)
+
+
+def values_of(layout: Layout, obj: Any) -> tuple[float, ...]:
+    """The values of ``obj``'s attributes in the order of ``layout`` (the public parameter vector)."""
+    out = []
+    for e in layout:
+        value = getattr(obj, e.field or e.name)
+        out.append(float(value if e.index is None else value[e.index]))
+    return tuple(out)
+
+
+def fields_from(layout: Layout, values: Mapping[str, Any]) -> dict[str, Any]:
+    """Dataclass keyword arguments from a mapping keyed by entry name (tuples for indexed fields)."""
+    grouped: dict[str, Any] = {}
+    for e in layout:
+        field = e.field or e.name
+        if e.index is None:
+            grouped[field] = values[e.name]
+        else:
+            grouped.setdefault(field, []).append(values[e.name])
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in grouped.items()}
+
+
+# --------------------------------------------------------------------------- leg
+
+def _indexed(prefix: str, count: int, unit: str, description: str, sign: str, field: str) -> tuple[Entry, ...]:
+    return tuple(Entry(f"{prefix}{i + 1}", unit, f"{description} {i + 1}", sign, field, i) for i in range(count))
+
+
+def leg_parameters(segments: int) -> Layout:
+    """``p`` of the leg functions: ``(m1..mN, l1..l(N-1), r1..rN, I1..IN, beta1..betaN, g)``."""
+    n = segments
+    return Layout("leg parameters", (
+        *_indexed("m", n, "kg", "mass of segment", "positive", "m"),
+        *_indexed("l", n - 1, "m", "length (joint to joint) of segment", "positive", "l"),
+        *_indexed("r", n, "m", "distance from the proximal joint to the CoM of segment", "positive", "r"),
+        *_indexed("I", n, "kg m^2", "moment of inertia about the CoM of segment", "nonnegative", "inertia"),
+        *_indexed("beta", n, "N m s/rad", "viscous friction on the absolute rate of segment", "nonnegative",
+                  "beta"),
+        Entry("g", "m/s^2", "gravity", "positive", "g"),
+    ))
+
+
+def leg_state(segments: int) -> Layout:
+    """``x`` of the leg: ``(theta1, omega1, theta2, omega2, ...)``, absolute angles from the downward vertical."""
+    entries = []
+    for i in range(1, segments + 1):
+        entries += [Entry(f"theta{i}", "rad", f"absolute angle of segment {i}"),
+                    Entry(f"omega{i}", "rad/s", f"absolute angular rate of segment {i}")]
+    return Layout("leg state", tuple(entries))
+
+
+def leg_input(segments: int) -> Layout:
+    """``u`` of the leg: generalized forces on the absolute angles (tau2 is the knee torque on the shank)."""
+    return Layout("leg input", tuple(Entry(f"tau{i}", "N m", f"generalized force on theta{i}")
+                                     for i in range(1, segments + 1)))
+
+
+def leg_acceleration(segments: int) -> Layout:
+    """The accelerations ``qdd``: ``alpha_i = d omega_i / dt``."""
+    return Layout("leg acceleration", tuple(Entry(f"alpha{i}", "rad/s^2", f"angular acceleration of segment {i}")
+                                            for i in range(1, segments + 1)))
+
+
+# --------------------------------------------------------------------------- damper
+
+DAMPER_PARAMETERS = Layout("damper parameters", (
+    Entry("c0a", "N s/m", "viscous damping at large velocity, at 0 V", "positive"),
+    Entry("c0b", "N s/(m V)", "growth of c0 with the filtered voltage u", "nonnegative"),
+    Entry("c1a", "N s/m", "viscous damping at low velocity, at 0 V", "positive"),
+    Entry("c1b", "N s/(m V)", "growth of c1 with u", "nonnegative"),
+    Entry("alpha_a", "N/m", "hysteretic stiffness at 0 V", "nonnegative"),
+    Entry("alpha_b", "N/(m V)", "growth of alpha with u", "nonnegative"),
+    Entry("k0", "N/m", "stiffness at large velocity", "positive"),
+    Entry("k1", "N/m", "accumulator stiffness", "nonnegative"),
+    Entry("x0", "m", "accumulator spring's initial displacement", "real"),
+    Entry("gamma", "1/m^2", "hysteresis shape", "nonnegative"),
+    Entry("beta", "1/m^2", "hysteresis shape (mu in the paper)", "real"),
+    Entry("A", "-", "hysteresis scale", "positive"),
+    Entry("n", "-", "hysteresis exponent (>= 1)", "positive"),
+    Entry("eta", "1/s", "rate of the first-order coil filter", "positive"),
+))
+"""``p`` of the damper functions (the limit ``v_max`` is not a model parameter)."""
+
+DAMPER_STATE = Layout("damper state", (
+    Entry("y", "m", "internal displacement"),
+    Entry("z", "m", "evolutionary hysteretic variable"),
+    Entry("u", "V", "filtered coil voltage"),
+))
+
+DAMPER_DRIVE = Layout("damper drive", (
+    Entry("x", "m", "piston displacement"),
+    Entry("xdot", "m/s", "piston rate"),
+))
+
+DAMPER_VOLTAGE = Layout("damper voltage", (Entry("v", "V", "commanded coil voltage"),))
+
+DAMPER_FORCE = Layout("damper force", (Entry("F", "N", "damper force on the piston, c1 ydot + k1 (x - x0)"),))
+
+
+# --------------------------------------------------------------------------- knee (leg + damper)
+
+KNEE_MOUNT = Layout("knee mount", (
+    Entry("moment_arm", "m", "lever arm a of the piston about the knee", "positive"),
+    Entry("x_mid", "m", "piston displacement with the knee straight", "real"),
+))
+"""How the damper is mounted across the knee; follows the leg and damper parameters in the knee's ``p``."""
+
+
+def knee_parameters(segments: int) -> Layout:
+    """``p`` of the knee functions: leg, damper, then mount parameters."""
+    return Layout("knee parameters", (leg_parameters(segments) + DAMPER_PARAMETERS + KNEE_MOUNT).entries)
+
+
+def knee_state(segments: int) -> Layout:
+    """``x`` of ``knee_mr_ode``: the leg state, then the damper state."""
+    return Layout("knee state", (leg_state(segments) + DAMPER_STATE).entries)
+
+
+def knee_torque_input(segments: int) -> Layout:
+    """``tau`` of ``knee_torque_ode``: ideal actuator torques on the distal angles (tau2 first)."""
+    return Layout("knee torque input", leg_input(segments).entries[1:])
+
+
+KNEE_HIP = Layout("hip", (Entry("alpha1", "rad/s^2", "prescribed thigh angular acceleration"),))
+
+KNEE_OUTPUTS = Layout("knee outputs", (
+    Entry("phi", "rad", "knee flexion theta1 - theta2"),
+    Entry("phidot", "rad/s", "knee flexion rate"),
+    Entry("x", "m", "piston displacement"),
+    Entry("xdot", "m/s", "piston rate"),
+    Entry("F", "N", "damper force on the piston"),
+    Entry("tau_d", "N m", "damper torque on the shank, Q2 = -a F"),
+    Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
+    Entry("P", "W", "power into the damper, F xdot"),
+    Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
+))
+"""``y`` of ``knee_mr_outputs``."""
