@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import damper_preset, leg_preset
 from prosthesis_sym.runtime import damper as damper_rt
 from prosthesis_sym.runtime.fastcall import StepAccumulator
@@ -221,15 +222,14 @@ GAIT_CONTROLLER = "semi-active"
 
 
 def _gait_setup():
-    from prosthesis_sym.design.semiactive import SWING_SAMPLE_TIME, controller_config
+    from prosthesis_sym.control.knee import SWING_SAMPLE_TIME, controller_config
     from prosthesis_sym.parameters import load_parameters
     from prosthesis_sym.runtime import gait
 
     params = load_parameters()
     reference = gait.load_reference()
     Ts = SWING_SAMPLE_TIME
-    p_mr = np.concatenate([params.leg.vector(), params.damper.vector(),
-                           [params.knee.moment_arm, params.knee.x_mid]])
+    p_mr = np.asarray(params.knee_vector())
     config = controller_config(params.leg, params.damper, params.knee, "semi-active", Ts)
     return params, reference, Ts, p_mr, config
 
@@ -237,12 +237,11 @@ def _gait_setup():
 def gait_plain_integrator(reference, Ts, p_mr, rtol, atol):
     """CasADi CVODES used plainly: the serialized (SX) knee_mr_ode inlined in one SX graph, BDF, CasADi's own
     AD Jacobian, over one sample [0, Ts]; parameters ``(v, t0)`` (held voltage, sample start)."""
+    from prosthesis_sym.runtime.gait import fourier_series
+
     sx = load_function("knee_mr_ode", "serialized")
-    x, t, q = ca.SX.sym("x", 7), ca.SX.sym("t"), ca.SX.sym("q", 2)
-    w, hip = reference.omega, 0
-    for k in range(1, (len(reference.thigh) - 1) // 2 + 1):
-        a, b = reference.thigh[2 * k - 1], reference.thigh[2 * k]
-        hip = hip - (k * w) ** 2 * (a * ca.cos(k * w * (q[1] + t)) + b * ca.sin(k * w * (q[1] + t)))
+    x, t, q = ca.SX.sym("x", layout.knee_state(2).size), ca.SX.sym("t"), ca.SX.sym("q", 2)
+    hip = fourier_series(reference.thigh, reference.omega, q[1] + t, 2, ca.cos, ca.sin)
     return ca.integrator("knee_plain", "cvodes", {"x": x, "t": t, "p": q, "ode": sx(x, hip, q[0], p_mr)}, 0.0, Ts,
                          {"reltol": rtol, "abstol": atol, "max_num_steps": 200000})
 
@@ -250,7 +249,7 @@ def gait_plain_integrator(reference, Ts, p_mr, rtol, atol):
 def gait_plain_loop(integrator, params, reference, Ts, config) -> np.ndarray:
     """The swing loop of ``runtime.gait.simulate_swing`` (semi-active), written plainly around ``integrator``:
     the same reference, feedforward and ``controller_step``, sampled and held at Ts. Returns phi [rad] per sample."""
-    from prosthesis_sym.design.semiactive import ControllerState, controller_step
+    from prosthesis_sym.control.knee import controller_step, initial_state
     from prosthesis_sym.runtime.gait import feedforward_torque
 
     t_toe = reference.swing_start
@@ -259,14 +258,16 @@ def gait_plain_loop(integrator, params, reference, Ts, config) -> np.ndarray:
     tau_ff = feedforward_torque(params, reference, tk).tolist()
     phi_ref = reference.knee_flexion(tk).tolist()
     leg0 = reference.leg_state(t_toe)
-    x = np.concatenate([leg0, [params.knee.x_mid + params.knee.moment_arm * (leg0[2] - leg0[0]), 0.0, 0.0]])
-    state = ControllerState()
+    state_layout = layout.knee_state(2)
+    th1, w1, th2, w2 = (state_layout.index(name) for name in ("theta1", "omega1", "theta2", "omega2"))
+    x = np.concatenate([leg0, [params.knee.x_mid + params.knee.moment_arm * (leg0[th2] - leg0[th1]), 0.0, 0.0]])
+    state = initial_state(config)
     phi = np.empty(n + 1)
     for k in range(n + 1):
-        phi[k] = x[0] - x[2]
+        phi[k] = x[th1] - x[th2]
         if k == n:
             break
-        state, out = controller_step(config, state, phi_ref[k], x[0] - x[2], x[1] - x[3], tau_ff[k])
+        state, out = controller_step(config, state, phi_ref[k], x[th1] - x[th2], x[w1] - x[w2], tau_ff[k])
         x = np.array(integrator(x0=x, p=[out.voltage, tk[k]])["xf"]).ravel()
     return phi
 

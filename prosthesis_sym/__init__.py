@@ -1,12 +1,18 @@
 """prosthesis-sym: symbolic-to-numeric model generation for an MR-damped transfemoral prosthesis.
 
-The pipeline is visible in the sub-packages:
+The pipeline is visible in the sub-packages, on two shared lower layers:
 
+``model``     the names, units and order of every model vector (``model/layout.py``).
+``control``   feedback laws (PI, PID, lead-lag) and the embedded knee controller's step.
 ``symbolic``  SymPy only: the leg (Euler-Lagrange), the MR damper (modified Bouc-Wen),
               linearization.
 ``codegen``   SymPy -> CasADi functions, C sources and equation documents in ``generated/``.
 ``runtime``   loading the generated functions, integrators, simulations.
 ``design``    specifications, root locus, digital PI, verification (never imports SymPy).
+
+``prosthesis_sym.layers`` holds the matrix of allowed imports between the layers.
 """
 
-__version__ = "0.1.0"
+from .version import __version__
+
+__all__ = ["__version__"]

@@ -7,7 +7,8 @@ import subprocess
 
 import pytest
 
-from prosthesis_sym.design.semiactive import ControllerOutput, ControllerState, controller_config, controller_step
+from prosthesis_sym.control.knee import (ControllerOutput, ControllerState, controller_config, controller_step,
+                                        initial_state)
 from prosthesis_sym.parameters import load_parameters
 from prosthesis_sym.runtime.functions import find_compiler, generated_dir
 from prosthesis_sym.runtime.gait import simulate_swing, swing_metrics
@@ -125,10 +126,10 @@ def test_c_controller_equals_python_in_the_closed_loop_over_a_gait_cycle(tmp_pat
         new_py, out_py = controller_step(config, state, phi_ref, phi, phidot, tau_ff)
         out_c, integral_c = c.step(phi_ref, phi, phidot, tau_ff)
         for a, b in ((out_c.torque, out_py.torque), (out_c.voltage, out_py.voltage),
-                     (integral_c, new_py.integral)):
+                     (integral_c, new_py.memory[0])):
             worst[0] = max(worst[0], abs(a - b))
         assert (out_c.saturated, out_c.fault) == (out_py.saturated, out_py.fault)
-        return ControllerState(integral_c, out_c.fault), out_c  # the C controller drives the loop
+        return ControllerState((integral_c,), out_c.fault), out_c  # the C controller drives the loop
 
     params = load_parameters()
     run_c = simulate_swing(params, "semi-active", 1, step=c_step)
@@ -147,12 +148,12 @@ def test_c_controller_torque_mode_matches_python_and_saturates(tmp_path):
     c = CController(exe, mode=0)
     params = load_parameters()
     config = controller_config(params.leg, params.damper, params.knee, "torque")
-    state = ControllerState()
+    state = initial_state(config)
     for k in range(200):
         phi_ref, phi, phidot, tau_ff = 0.5, 0.5 + 0.01 * k, 1.0, 0.1 * k  # the error grows into saturation
         state, out_py = controller_step(config, state, phi_ref, phi, phidot, tau_ff)
         out_c, integral_c = c.step(phi_ref, phi, phidot, tau_ff)
-        assert abs(out_c.torque - out_py.torque) <= 1e-12 and abs(integral_c - state.integral) <= 1e-12
+        assert abs(out_c.torque - out_py.torque) <= 1e-12 and abs(integral_c - state.memory[0]) <= 1e-12
         assert out_c.voltage == 0.0
     assert out_c.saturated and out_c.torque == config.torque_limit
     c.close()
@@ -181,7 +182,7 @@ def test_c_controller_fails_safe_on_nan_and_inf(tmp_path, bad, position):
 def test_python_controller_fails_safe_the_same_way():
     params = load_parameters()
     config = controller_config(params.leg, params.damper, params.knee)
-    state, out = controller_step(config, ControllerState(), 0.7, math.nan, -3.0, -4.0)
+    state, out = controller_step(config, initial_state(config), 0.7, math.nan, -3.0, -4.0)
     assert state.fault and out.fault and out.voltage == 0.0
     _, out = controller_step(config, state, 0.7, 0.8, -3.0, -4.0)
     assert out.fault and out.voltage == 0.0

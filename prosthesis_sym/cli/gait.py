@@ -74,7 +74,7 @@ def _improvements(comparison) -> list[str]:
 
 
 def run_gait(args) -> int:
-    from ..design.semiactive import SWING_SAMPLE_TIME, controller_config
+    from ..control.knee import SWING_SAMPLE_TIME, controller_config
     from ..parameters import load_parameters
     from ..runtime.gait import CONTROLLERS, check_cycles, compare_controllers
 
@@ -92,8 +92,8 @@ def run_gait(args) -> int:
         json.dump({
             "parameters": params.source, "Ts": comparison.Ts, "moment_arm": comparison.moment_arm,
             "cycles": cycles, "stride_time": ref.stride_time, "toe_off": ref.toe_off, "reference": ref.source,
-            "pi": {"Kp": config.Kp, "Ki": config.Ki, "torque_limit": config.torque_limit},
-            "semi_active_law": "inverse Bingham model of the damper (prosthesis_sym.design.semiactive)",
+            "pi": {"Kp": config.feedback.Kp, "Ki": config.feedback.Ki, "torque_limit": config.torque_limit},
+            "semi_active_law": "inverse Bingham model of the damper (prosthesis_sym.control.knee)",
             "metrics": [m.as_dict() for m in comparison.metrics],
             "runs": {r.controller: {"time": r.time.tolist(), "phi": r.phi.tolist(), "phi_ref": r.phi_ref.tolist(),
                                     "voltage": [None if math.isnan(v) else v for v in r.voltage.tolist()],
@@ -107,7 +107,7 @@ def run_gait(args) -> int:
           f"{100 * ref.toe_off:.1f} %), {cycles} cycle(s), hip by prescribed motion")
     print(f"Ts = {comparison.Ts:g} s ({1 / comparison.Ts:g} Hz), moment arm a = {comparison.moment_arm:g} m, "
           f"damper {params.damper.name} (Vmax = {params.damper.v_max:g} V)")
-    print(f"PI: Kp = {config.Kp:.4g} N m/rad, Ki = {config.Ki:.4g} N m/(rad s), |tau| <= "
+    print(f"PI: Kp = {config.feedback.Kp:.4g} N m/rad, Ki = {config.feedback.Ki:.4g} N m/(rad s), |tau| <= "
           f"{config.torque_limit:g} N m, plus the reference's inverse-dynamics feedforward; "
           f"semi-active: inverse Bingham model of the damper")
     for line in format_table(comparison):

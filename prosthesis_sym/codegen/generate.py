@@ -9,14 +9,17 @@ Output layout (``generated/``)::
     manifest.json               signatures, parameter order, sha256 per file, versions, input hash
 
 Generation is deterministic (no timestamps, fixed orders) and skipped when the
-hash of everything that goes in (the sources of ``symbolic/``, ``codegen/``,
-``parameters.py``, the tool versions and the options) matches the manifest and
-every listed file is intact. Nothing is written unless every file was produced:
+hash of exactly what shapes the output (:func:`input_hash`: the sources of the
+layout, the symbolic models, the control law, the generator and its
+templates; the values of the parameter set it is generated for; the pinned
+tool versions and the options) matches the manifest and every listed file is
+intact. Nothing is written unless every file was produced:
 each file goes to a temporary name in its folder and is renamed into place.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
@@ -24,27 +27,31 @@ import os
 import re
 import tempfile
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 
 import casadi as ca
-import sympy as sp
 
-from .. import __version__
+from ..control.knee import KneeControllerConfig, controller_config
 from ..files import write_atomic
-from ..parameters import DamperParams, LegParams
+from ..model import layout
+from ..parameters import ParameterSet, damper_preset, leg_preset
+from ..templates import template_files
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
+from .header import header_comment, tool_versions
 
 __all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
-           "render_outputs"]
+           "render_outputs", "generation_parameters"]
 
 log = logging.getLogger(__name__)
 
 C_BASENAME = "prosthesis_model"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
-HASHED_SOURCES = ("parameters.py", "symbolic", "codegen", "design/semiactive.py", "design/pi.py")
-"""Sources whose content shapes the output: the models, the generator, and the knee controller's design."""
+HASHED_SOURCES = ("model", "symbolic", "control", "codegen", "linear.py", "templates.py", "version.py")
+"""Package sources that shape ``generated/``: the layout, the symbolic models, the control law, the
+generator, the state-space contract of the equation documents, the template renderer and the version
+printed in every header. ``parameters.py`` is not among them: generation uses only the values of
+:func:`generation_parameters`, which the hash covers instead."""
 
 
 def default_output_dir() -> Path:
@@ -53,33 +60,37 @@ def default_output_dir() -> Path:
     return Path(env) if env else PACKAGE_DIR.parent / "generated"
 
 
-def tool_versions() -> dict[str, str]:
-    """Versions of the tools that shape the output."""
-    return {"prosthesis_sym": __version__, "sympy": sp.__version__, "casadi": ca.__version__,
-            "python_control": _dist_version("control")}
+def generation_parameters(segments: int = 2) -> ParameterSet:
+    """The parameter set ``generated/`` is made for: the paper's leg and damper, the default mounting."""
+    return ParameterSet(leg=leg_preset("paper", segments), damper=damper_preset("paper"), source="paper")
 
 
-def _dist_version(name: str) -> str:
-    try:
-        return metadata.version(name)
-    except metadata.PackageNotFoundError:
-        return "absent"
+def _controller_config(segments: int) -> KneeControllerConfig:
+    """The knee controller of the generation parameters, semi-active."""
+    params = generation_parameters(segments)
+    return controller_config(params.leg, params.damper, params.knee, mode="semi-active")
 
 
 def input_hash(segments: int = 2) -> str:
-    """sha256 over the generator's sources, tool versions (sympy, casadi) and options."""
+    """sha256 over what shapes the output: sources, templates, parameter values, tool versions, options."""
     digest = hashlib.sha256()
     files = []
     for entry in HASHED_SOURCES:
         path = PACKAGE_DIR / entry
-        files += sorted(path.rglob("*.py")) if path.is_dir() else [path]
-    for file in files:
-        digest.update(file.relative_to(PACKAGE_DIR).as_posix().encode())
+        files += [(f.relative_to(PACKAGE_DIR).as_posix(), f) for f in
+                  (sorted(path.rglob("*.py")) if path.is_dir() else [path])]
+    files += [(f"codegen/templates/{f.name}", f) for f in template_files("prosthesis_sym.codegen")]
+    for name, file in files:
+        digest.update(name.encode())
         digest.update(b"\0")
         digest.update(file.read_bytes())
         digest.update(b"\0")
+    params = generation_parameters(segments)
+    values = {"leg": params.leg.as_dict(), "damper": params.damper.as_dict(),
+              "knee": dict(zip(params.knee.names(), params.knee.vector()))}
     versions = {k: v for k, v in tool_versions().items() if k in ("sympy", "casadi", "prosthesis_sym")}
-    digest.update(json.dumps({"versions": versions, "segments": segments}, sort_keys=True).encode())
+    digest.update(json.dumps({"versions": versions, "segments": segments, "parameters": values},
+                             sort_keys=True).encode())
     return digest.hexdigest()
 
 
@@ -102,26 +113,18 @@ def _layout_comment(specs: list[FunctionSpec]) -> list[str]:
     return lines
 
 
+_MODEL_SOURCE = ["Source: the symbolic models of prosthesis_sym/symbolic (leg: Euler-Lagrange from T, V, D;",
+                 "damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by",
+                 "CasADi's C code generator."]
+
+
 def c_header_comment(filename: str, specs: list[FunctionSpec], digest: str, extra: list[str] | None = None) -> str:
-    """The comment that opens every generated C file."""
-    v = tool_versions()
-    lines = [
-        f"{filename}: generated by prosthesis-sym {v['prosthesis_sym']} (prosthesis_sym.codegen). Do not edit;",
-        "regenerate with `make generate`.",
-        "Source: the symbolic models of prosthesis_sym/symbolic (leg: Euler-Lagrange from T, V, D;",
-        "damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by",
-        "CasADi's C code generator.",
-        f"Tools: sympy {v['sympy']}, casadi {v['casadi']}.",
-        f"Input hash (sha256): {digest}",
-        "",
-        "Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,",
-        "casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;",
-        "dense arguments, column-major. Functions and argument layout [units]:",
-        *_layout_comment(specs),
-        *(extra or []),
-    ]
-    body = "\n".join((" * " + line).rstrip() for line in lines)
-    return f"/*\n{body}\n */\n"
+    """The comment that opens the generated model's C files: provenance, then the argument layout."""
+    body = ["Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,",
+            "casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;",
+            "dense arguments, column-major. Functions and argument layout [units]:",
+            *_layout_comment(specs), *(extra or [])]
+    return header_comment(filename, "prosthesis_sym.codegen", _MODEL_SOURCE, digest, body)
 
 
 @dataclass(frozen=True)
@@ -192,23 +195,15 @@ def _serialized(specs: list[FunctionSpec]) -> dict[str, bytes]:
 
 
 def _equation_documents(segments: int) -> dict[str, bytes]:
-    from ..parameters import leg_preset
     from ..symbolic.leg import derive_leg
     from .equations import damper_sections, leg_sections, linear_sections, render
 
     model = derive_leg(segments)
-    sections = [*leg_sections(model), *linear_sections(model, leg_preset("paper", segments)), *damper_sections()]
+    sections = [*leg_sections(model), *linear_sections(model, generation_parameters(segments).leg),
+                *damper_sections()]
     title = "Derived equations of prosthesis-sym"
     return {"equations.md": render(sections, "markdown", title).encode(),
             "equations.tex": render(sections, "latex", title).encode()}
-
-
-def _controller_config(segments: int):
-    """The knee controller of the default parameter set (paper leg and damper, default mounting)."""
-    from ..design.semiactive import controller_config
-    from ..parameters import KneeMount, damper_preset, leg_preset
-
-    return controller_config(leg_preset("paper", segments), damper_preset(), KneeMount(), mode="semi-active")
 
 
 def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[FunctionSpec]]:
@@ -226,7 +221,9 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
         "versions": tool_versions(),
         "input_hash": digest,
         "segments": segments,
-        "parameter_order": {"leg": list(LegParams.names(segments)), "damper": list(DamperParams.names())},
+        "parameter_order": {"leg": list(layout.leg_parameters(segments).names),
+                            "damper": list(layout.DAMPER_PARAMETERS.names),
+                            "knee": list(layout.knee_parameters(segments).names)},
         "functions": [spec.as_dict() for spec in specs],
         "c_sources": [f"c/{C_BASENAME}.c"],
         "c_extra_functions": [f"jac_{n}" for n in ODE_FUNCTIONS],
@@ -234,10 +231,10 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
                "[rad/s^2]; theta1 and omega1 integrate it, so the thigh follows its trajectory exactly",
         "c_controller": {
             "sources": [f"c/{CONTROLLER_BASENAME}.c", f"c/{CONTROLLER_BASENAME}.h"],
-            "design": "prosthesis_sym.design.semiactive.controller_config of the default parameters",
-            "mode": controller.mode, "Ts": controller.Ts, "Kp": controller.Kp, "Ki": controller.Ki,
-            "torque_limit": controller.torque_limit,
-            "voltage_law": dict(controller.law.__dict__),
+            "design": "prosthesis_sym.control.knee.controller_config of the generation parameters",
+            "mode": controller.mode, "Ts": controller.Ts, "Kp": controller.feedback.Kp,
+            "Ki": controller.feedback.Ki, "torque_limit": controller.torque_limit,
+            "voltage_law": dataclasses.asdict(controller.voltage_law),
         },
         "files": {name: _sha256(data) for name, data in sorted(files.items())},
     }

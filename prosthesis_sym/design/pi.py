@@ -9,7 +9,9 @@ Controller forms (all in descending powers of z, sampling period Ts):
 
 The PI integrator is the backward-Euler (rectangular, current error included)
 sum; the PID derivative is the ZOH equivalent of ``Kd s / (Tf s + 1)``, with
-the filter pole ``p = exp(-Ts / Tf)``.
+the filter pole ``p = exp(-Ts / Tf)``. The forms themselves (their transfer
+functions and their sample-by-sample steps) are the control layer's laws,
+:mod:`prosthesis_sym.control.laws`; this module chooses their gains.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.signal import lfilter
 
+from ..control.laws import PI, PID, FeedbackLaw
 from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, required_controller_angle_deg,
                         wrap_deg)
 from .specs import DesignSpec
@@ -86,23 +89,27 @@ class ControllerDesign:
     def __call__(self, z: complex) -> complex:
         return complex(np.polyval(self.num, z) / np.polyval(self.den, z))
 
+    @property
+    def law(self) -> FeedbackLaw:
+        """The control layer's law with these gains (what the knee controller runs)."""
+        if self.kind == "PID":
+            return PID(self.Kp, self.Ki, self.Kd, self.filter_pole, self.Ts)
+        return PI(self.Kp, self.Ki, self.Ts)
+
 
 def pi_design(Kp: float, Ki: float, Ts: float, name: str = "PI", placement: str = "given") -> ControllerDesign:
     """The PI ``C(z) = Kp + Ki Ts z/(z - 1)`` as a :class:`ControllerDesign`."""
-    return ControllerDesign(name, "PI", float(Kp), float(Ki), float(Ts),
-                            (float(Kp + Ki * Ts), float(-Kp)), (1.0, -1.0), placement)
+    num, den = PI(float(Kp), float(Ki), float(Ts)).transfer_function()
+    return ControllerDesign(name, "PI", float(Kp), float(Ki), float(Ts), num, den, placement)
 
 
 def pid_design(Kp: float, Ki: float, Kd: float, filter_pole: float, Ts: float, name: str = "PID",
                placement: str = "given") -> ControllerDesign:
     """The filtered PID of the module docstring over the common denominator ``(z - 1)(z - p)``."""
-    p = float(filter_pole)
-    kd = Kd * (1.0 - p) / Ts
-    num = (Kp * np.polymul([1.0, -1.0], [1.0, -p]) + Ki * Ts * np.array([1.0, -p, 0.0])
-           + kd * np.array([1.0, -2.0, 1.0]))
-    den = np.polymul([1.0, -1.0], [1.0, -p])
-    return ControllerDesign(name, "PID", float(Kp), float(Ki), float(Ts), tuple(map(float, num)),
-                            tuple(map(float, den)), placement, Kd=float(Kd), filter_pole=p)
+    law = PID(float(Kp), float(Ki), float(Kd), float(filter_pole), float(Ts))
+    num, den = law.transfer_function()
+    return ControllerDesign(name, "PID", law.Kp, law.Ki, law.Ts, num, den, placement, Kd=law.Kd,
+                            filter_pole=law.filter_pole)
 
 
 # --------------------------------------------------------------------------- root-locus PI

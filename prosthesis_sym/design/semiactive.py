@@ -1,285 +1,33 @@
-"""Swing-phase knee control: the torque PI, the semi-active voltage law, and one controller step.
+"""The swing-phase knee controller as a design: the swing PI's gains as a :class:`~.pi.ControllerDesign`.
 
-This module is the reference (Python) implementation of the embedded
-controller ``generated/c/knee_controller.c`` (emitted by
-:mod:`prosthesis_sym.codegen.controller_c` from the same
-:class:`KneeControllerConfig`); :func:`controller_step` and the C function
-``knee_controller_step`` perform the same floating-point operations in the
-same order.
-
-Signals (per sample, period Ts):
-
-- measured knee flexion ``phi = theta1 - theta2`` [rad] and its rate
-  ``phidot`` [rad/s], reference flexion ``phi_ref`` [rad], and a feedforward
-  torque ``tau_ff`` [N m] (the inverse-dynamics knee torque of the
-  reference, 0 if unused);
-- the PI works on ``e = phi - phi_ref`` [rad] (= theta2_ref - theta2 when
-  the thigh is on its reference), the error sign of the design issue's loop
-  tau2 -> theta2, and demands the shank torque
-  ``tau = sat(tau_ff + Kp e + I)``, ``I <- I + Ki Ts e`` (the backward-Euler
-  integrator of :func:`prosthesis_sym.design.pi.pi_design`);
-- semi-active mode turns the demand into a coil voltage by an inverse damper
-  model (:func:`inverse_voltage`); torque mode passes the torque through.
-
-Anti-windup is conditional integration: the integrator keeps its value in a
-sample where the actuator saturates, i.e. the torque is clipped at
-``torque_limit`` or, in semi-active mode, the voltage law had to clip its
-voltage to 0 or to Vmax (including a demand the damper cannot deliver
-because it would inject energy).
-
-Fail-safe: a NaN or infinite input sets a latched fault flag; from then on
-the output is 0 V (the damper stays passive) and 0 N m until
-:func:`reset_state`.
-
-Why an inverse model rather than the clipped-optimal law (Dyke et al. 1996)?
-The clipped-optimal law switches between 0 and Vmax on the sign of
-``(F_demand - F_measured) F_measured``: it needs a force sensor on the piston
-and gives bang-bang voltages that the coil filter (eta = 190 1/s) smears
-into torque ripple. The inverse model needs only the knee encoder (phi and
-phidot) and gives a continuous voltage, so the demanded torque is met
-wherever it is dissipative and within the damper's range.
+The controller itself (configuration, state, step, the semi-active voltage
+law) lives in the control layer, :mod:`prosthesis_sym.control.knee`, which
+the code generator and the gait simulation use too; this module only puts
+its PI into the design layer's form, for reports and comparisons.
 
 No SymPy here.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, replace
-
+from ..control.knee import (SWING_BANDWIDTH_HZ, SWING_SAMPLE_TIME, TORQUE_LIMIT, KneeControllerConfig,
+                            controller_config, swing_pi_gains)
 from ..parameters import DamperParams, KneeMount, LegParams
 from .pi import ControllerDesign, pi_design
 
-__all__ = ["SWING_SAMPLE_TIME", "SWING_BANDWIDTH_HZ", "TORQUE_LIMIT", "MODES", "VoltageLaw",
-           "KneeControllerConfig", "ControllerState", "ControllerOutput", "swing_pi", "voltage_law",
-           "controller_config", "inverse_voltage", "initial_state", "reset_state", "controller_step"]
-
-SWING_SAMPLE_TIME = 1e-3
-"""Ts of the swing controller [s]: ~400 samples over a 0.4 s swing, five times faster than the coil
-filter's time constant 1/eta ~ 5 ms (MODEL.md section 5)."""
-
-SWING_BANDWIDTH_HZ = 5.0
-"""Natural frequency of the PI's error loop on the hip-held knee [Hz]: twice the highest harmonic
-that carries most of the swing's knee motion (~2.5 Hz at a 1 s stride), a sixth of the coil
-filter's corner eta / (2 pi) ~ 30 Hz."""
-
-TORQUE_LIMIT = 40.0
-"""Output saturation of the torque PI [N m]: GAIT.md's peak net knee moment for an 80 kg walker
-(0.46 N m/kg extensor), the most a prosthetic knee actuator need deliver."""
-
-MODES = ("torque", "semi-active")
-
-
-@dataclass(frozen=True)
-class VoltageLaw:
-    """Inverse Bingham model of the damper mounted at the knee.
-
-    In steady sliding the modified Bouc-Wen force is close to
-    ``F = r [alpha(u) z_s sign(xdot) + c0(u) xdot] + k1 (x - x0)``, with
-    ``r = c1a / (c0a + c1a)`` (the share of the force carried through the
-    c1 dashpot), ``z_s = (A / (gamma + beta))^(1/n)`` (the saturated
-    hysteretic variable), ``alpha(u) = alpha_a + alpha_b u`` and
-    ``c0(u) = c0a + c0b u``. Solving for u at the demanded force gives
-    :func:`inverse_voltage`.
-
-    Attributes
-    ----------
-    moment_arm : float [m]
-    x_mid : float [m]
-    k1 : float [N/m]
-    x0 : float [m]
-    ratio : float [-]          r
-    z_sat : float [m]          z_s
-    alpha_a : float [N/m]
-    alpha_b : float [N/(m V)]
-    c0a : float [N s/m]
-    c0b : float [N s/(m V)]
-    v_max : float [V]
-    """
-
-    moment_arm: float
-    x_mid: float
-    k1: float
-    x0: float
-    ratio: float
-    z_sat: float
-    alpha_a: float
-    alpha_b: float
-    c0a: float
-    c0b: float
-    v_max: float
-
-
-@dataclass(frozen=True)
-class KneeControllerConfig:
-    """Everything the embedded controller needs (the C struct ``knee_controller_config``).
-
-    Attributes
-    ----------
-    mode : {"torque", "semi-active"}
-    Kp : float [N m/rad]
-    Ki : float [N m/(rad s)]
-    Ts : float [s]
-    torque_limit : float [N m]
-    law : VoltageLaw
-    """
-
-    mode: str
-    Kp: float
-    Ki: float
-    Ts: float
-    torque_limit: float
-    law: VoltageLaw
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-
-
-@dataclass(frozen=True)
-class ControllerState:
-    """The caller-owned state: integrator [N m] and the latched fault flag."""
-
-    integral: float = 0.0
-    fault: bool = False
-
-
-@dataclass(frozen=True)
-class ControllerOutput:
-    """One sample's output.
-
-    Attributes
-    ----------
-    torque : float [N m]
-        Saturated torque demand on the shank (tau2).
-    voltage : float [V]
-        Coil voltage in [0, v_max] (0 in torque mode and on a fault).
-    saturated : bool
-        The integrator was held this sample (anti-windup).
-    fault : bool
-        Latched: an input was NaN or infinite.
-    """
-
-    torque: float
-    voltage: float
-    saturated: bool
-    fault: bool
+__all__ = ["swing_pi", "design_config"]
 
 
 def swing_pi(leg: LegParams, Ts: float = SWING_SAMPLE_TIME, bandwidth_hz: float = SWING_BANDWIDTH_HZ,
              name: str = "swing PI") -> ControllerDesign:
-    """The knee PI for swing, in the design issue's form ``C(z) = Kp + Ki Ts z/(z - 1)``.
-
-    The plant is the knee with the thigh on its (prescribed) trajectory,
-    linearized at the hanging leg: ``J theta2'' + beta2 theta2' + k theta2 = tau2``
-    with ``J = m2 r2^2 + I2`` and ``k = m2 r2 g``. Kp puts the error loop's
-    natural frequency at ``wc = 2 pi bandwidth_hz``: ``Kp = J wc^2 - k``. With
-    a PI on a nearly undamped inertia the Routh condition of
-    ``J s^3 + beta2 s^2 + (k + Kp) s + Ki`` is ``Ki < beta2 (k + Kp) / J``;
-    Ki is half that bound, so the integrator removes slow offsets without
-    destabilizing the loop. (The paper's 10 Hz root-locus PI has no real
-    zero at this Ts and speed, see :mod:`.pi`; the feedforward torque, not
-    the PI, carries the trajectory.)
-    """
-    wc = 2.0 * math.pi * bandwidth_hz
-    inertia = leg.m[1] * leg.r[1] ** 2 + leg.inertia[1]
-    stiffness = leg.m[1] * leg.r[1] * leg.g
-    kp = max(inertia * wc ** 2 - stiffness, 0.0)
-    ki = 0.5 * leg.beta[1] * (stiffness + kp) / inertia
+    """The knee PI for swing (:func:`~prosthesis_sym.control.knee.swing_pi_gains`), ``C(z) = Kp + Ki Ts z/(z - 1)``."""
+    kp, ki = swing_pi_gains(leg, bandwidth_hz)
     placement = (f"swing rule on the hip-held knee: Kp = J wc^2 - m2 r2 g with wc = 2 pi {bandwidth_hz:g} Hz, "
                  f"Ki = half the Routh bound beta2 (k + Kp)/J")
     return pi_design(kp, ki, Ts, name=name, placement=placement)
 
 
-def voltage_law(damper: DamperParams, knee: KneeMount) -> VoltageLaw:
-    """The inverse-model coefficients of :class:`VoltageLaw` from the damper's parameters."""
-    z_sat = (damper.A / (damper.gamma + damper.beta)) ** (1.0 / damper.n)
-    return VoltageLaw(moment_arm=knee.moment_arm, x_mid=knee.x_mid, k1=damper.k1, x0=damper.x0,
-                      ratio=damper.c1a / (damper.c0a + damper.c1a), z_sat=z_sat, alpha_a=damper.alpha_a,
-                      alpha_b=damper.alpha_b, c0a=damper.c0a, c0b=damper.c0b, v_max=damper.v_max)
-
-
-def controller_config(leg: LegParams, damper: DamperParams, knee: KneeMount, mode: str = "semi-active",
-                      Ts: float = SWING_SAMPLE_TIME, torque_limit: float = TORQUE_LIMIT,
-                      design: ControllerDesign | None = None) -> KneeControllerConfig:
-    """The controller of one mode from the parameters (PI from :func:`swing_pi` unless given)."""
-    design = design or swing_pi(leg, Ts)
-    return KneeControllerConfig(mode=mode, Kp=design.Kp, Ki=design.Ki, Ts=design.Ts,
-                                torque_limit=float(torque_limit), law=voltage_law(damper, knee))
-
-
-def inverse_voltage(law: VoltageLaw, torque: float, phi: float, phidot: float) -> tuple[float, bool]:
-    """Voltage [V] for the shank torque ``torque`` [N m] at knee flexion ``phi`` [rad], rate ``phidot`` [rad/s].
-
-    The damper's torque on the shank is ``-a F``, so the demanded piston force
-    is ``F = -torque / a``; the accumulator's ``k1 (x - x0)`` is subtracted and
-    the rest must oppose the piston's motion (``F_dis xdot > 0``): otherwise
-    the demand would need the damper to give energy, and the voltage is 0.
-
-    Returns
-    -------
-    (voltage, clipped) : (float [V], bool)
-        ``clipped`` is True when the unclipped voltage fell outside (0, v_max)
-        or the demand was not dissipative.
-    """
-    x = law.x_mid - law.moment_arm * phi
-    xdot = -law.moment_arm * phidot
-    force = -torque / law.moment_arm - law.k1 * (x - law.x0)
-    if force * xdot <= 0.0:
-        return 0.0, True
-    speed = math.fabs(xdot)
-    passive = law.ratio * (law.alpha_a * law.z_sat + law.c0a * speed)
-    slope = law.ratio * (law.alpha_b * law.z_sat + law.c0b * speed)
-    v = (math.fabs(force) - passive) / slope
-    if v <= 0.0:
-        return 0.0, True
-    if v >= law.v_max:
-        return law.v_max, True
-    return v, False
-
-
-def initial_state() -> ControllerState:
-    """Integrator at 0, no fault."""
-    return ControllerState()
-
-
-def reset_state(state: ControllerState) -> ControllerState:
-    """Clear the integrator and the fault flag (e.g. at toe-off)."""
-    return replace(state, integral=0.0, fault=False)
-
-
-def controller_step(config: KneeControllerConfig, state: ControllerState, phi_ref: float, phi: float,
-                    phidot: float, tau_ff: float = 0.0) -> tuple[ControllerState, ControllerOutput]:
-    """One sample of the controller: ``(new state, output)``.
-
-    Parameters
-    ----------
-    config : KneeControllerConfig
-    state : ControllerState
-    phi_ref : float [rad]
-        Reference knee flexion.
-    phi : float [rad]
-        Measured knee flexion theta1 - theta2.
-    phidot : float [rad/s]
-        Measured knee flexion rate.
-    tau_ff : float [N m]
-        Feedforward torque on the shank.
-    """
-    if state.fault or not all(math.isfinite(s) for s in (phi_ref, phi, phidot, tau_ff)):
-        return replace(state, fault=True), ControllerOutput(0.0, 0.0, True, True)
-    error = phi - phi_ref
-    candidate = state.integral + config.Ki * config.Ts * error
-    torque = tau_ff + config.Kp * error + candidate
-    saturated = False
-    if torque > config.torque_limit:
-        torque = config.torque_limit
-        saturated = True
-    elif torque < -config.torque_limit:
-        torque = -config.torque_limit
-        saturated = True
-    voltage = 0.0
-    if config.mode == "semi-active":
-        voltage, clipped = inverse_voltage(config.law, torque, phi, phidot)
-        saturated = saturated or clipped
-    integral = state.integral if saturated else candidate
-    return ControllerState(integral, False), ControllerOutput(torque, voltage, saturated, False)
+def design_config(design: ControllerDesign, leg: LegParams, damper: DamperParams, knee: KneeMount,
+                  mode: str = "semi-active", torque_limit: float = TORQUE_LIMIT) -> KneeControllerConfig:
+    """The knee controller running ``design``'s law (PI or PID) at its Ts, in ``mode``."""
+    return controller_config(leg, damper, knee, mode, design.Ts, torque_limit, feedback=design.law)

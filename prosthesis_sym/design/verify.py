@@ -13,33 +13,13 @@ from typing import Protocol
 
 import numpy as np
 
+from ..control.laws import DifferenceEquation
 from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, step_metrics
 from .rootlocus import DiscretePlant, closed_loop_dc_gain, closed_loop_poles
 from .specs import DesignSpec
 
-__all__ = ["DifferenceEquation", "LoopResponse", "Stepper", "simulate_linear", "simulate_nonlinear",
+__all__ = ["LoopResponse", "Stepper", "simulate_linear", "simulate_nonlinear",
            "LoopMetrics", "assess_linear", "assess_nonlinear"]
-
-
-class DifferenceEquation:
-    """``u[k] = (sum_i b_i e[k-i] - sum_{i>=1} a_i u[k-i]) / a_0`` for ``C(z) = num/den``."""
-
-    def __init__(self, num, den):
-        num = np.asarray(num, float)
-        den = np.asarray(den, float)
-        if len(num) > len(den):
-            raise ValueError("controller must be proper")
-        self.b = np.concatenate([np.zeros(len(den) - len(num)), num]) / den[0]
-        self.a = den / den[0]
-        self.e = np.zeros(len(self.a))
-        self.u = np.zeros(len(self.a))
-
-    def update(self, error: float) -> float:
-        self.e = np.roll(self.e, 1)
-        self.e[0] = error
-        self.u = np.roll(self.u, 1)
-        self.u[0] = float(self.b @ self.e - self.a[1:] @ self.u[1:])
-        return self.u[0]
 
 
 class Stepper(Protocol):

@@ -24,14 +24,17 @@ Controllers (:data:`CONTROLLERS`), each sampled at Ts with the output held:
   reference's inverse-dynamics feedforward (no damper): what full actuation
   could do;
 - ``semi-active``: the same torque demand turned into a coil voltage in
-  [0, Vmax] by the inverse damper model of :mod:`prosthesis_sym.design.semiactive`;
+  [0, Vmax] by the inverse damper model of :mod:`prosthesis_sym.control.knee`;
 - ``passive-0`` and ``passive-max``: the damper at 0 V and at Vmax.
 
-Every controller step is :func:`prosthesis_sym.design.semiactive.controller_step`
+Controllers are :class:`~prosthesis_sym.control.swing.SwingController`
+objects, looked up by name in :data:`~prosthesis_sym.control.swing.SWING_CONTROLLERS`;
+the closed-loop ones step :func:`prosthesis_sym.control.knee.controller_step`
 (the reference implementation of ``generated/c/knee_controller.c``).
 Each sample is integrated with the work ``W = int F xdot dt`` and
 ``R = int (alpha_dot / 2A) z^2 dt`` as quadratures for the passivity check of
-MODEL.md section 5, by one of two integrators (``integrator=``):
+MODEL.md section 5, by one of two integrators (``integrator=``), each one
+plant object with one ``advance`` per sample:
 
 - ``rk4`` (the default where a C compiler exists): classical RK4 at
   :data:`RK4_MAX_STEP` in a C loop over the generated ``knee_mr_ode`` and
@@ -60,9 +63,11 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from ..design.semiactive import (SWING_SAMPLE_TIME, ControllerState, KneeControllerConfig, controller_config,
-                                 controller_step)
+from .. import validate
+from ..control.knee import SWING_SAMPLE_TIME, KneeControllerConfig
+from ..control.swing import SWING_CONTROLLERS, StepFunction, SwingController, swing_controller
 from ..errors import InputError
+from ..model import layout
 from ..parameters import ParameterSet
 from .functions import find_compiler, load_function
 from .leg import check_segments
@@ -76,7 +81,14 @@ log = logging.getLogger(__name__)
 HARMONICS = 6
 """Fourier harmonics of the reference fit (GAIT.md: "about 6")."""
 
-CONTROLLERS = ("pi", "semi-active", "passive-0", "passive-max")
+CONTROLLERS = tuple(SWING_CONTROLLERS)
+
+_SEGMENTS = 2
+_LEG_STATE = layout.leg_state(_SEGMENTS)
+_KNEE_STATE = layout.knee_state(_SEGMENTS)
+_OUTPUTS = layout.KNEE_OUTPUTS
+_QUADRATURES = (_OUTPUTS.index("P"), _OUTPUTS.index("P_alpha"))
+"""Outputs of ``knee_mr_outputs`` integrated alongside the state: W = int P dt and R = int P_alpha dt."""
 
 PASSIVITY_TOLERANCE = 1e-6
 """Slack of the passivity check [J]: the integrator's error on W, S and R (tolerances 1e-10)."""
@@ -136,19 +148,7 @@ class GaitReference:
 
     def _series(self, coef, t, derivative: int):
         t = np.asarray(t, float)
-        w = self.omega
-        out = np.full(t.shape, coef[0] if derivative == 0 else 0.0)
-        for k in range(1, (len(coef) - 1) // 2 + 1):
-            a, b = coef[2 * k - 1], coef[2 * k]
-            kw = k * w
-            c, s = np.cos(kw * t), np.sin(kw * t)
-            if derivative == 0:
-                out = out + a * c + b * s
-            elif derivative == 1:
-                out = out + kw * (-a * s + b * c)
-            else:
-                out = out - kw ** 2 * (a * c + b * s)
-        return out
+        return fourier_series(coef, self.omega, t, derivative) + np.zeros(t.shape)
 
     def thigh_angle(self, t, derivative: int = 0):
         """theta1 [rad] (or its rate [rad/s], acceleration [rad/s^2]) at time t [s] from heel strike."""
@@ -159,19 +159,45 @@ class GaitReference:
         return self._series(self.flexion, t, derivative)
 
     def leg_state(self, t) -> np.ndarray:
-        """``(theta1, omega1, theta2, omega2)`` of the reference at time t [s]."""
+        """The leg state (:func:`~prosthesis_sym.model.layout.leg_state`) of the reference at time t [s]."""
         th1, w1 = self.thigh_angle(t), self.thigh_angle(t, 1)
-        th2, w2 = th1 - self.knee_flexion(t), w1 - self.knee_flexion(t, 1)
-        return np.array([th1, w1, th2, w2], float)
+        values = {"theta1": th1, "omega1": w1, "theta2": th1 - self.knee_flexion(t),
+                  "omega2": w1 - self.knee_flexion(t, 1)}
+        return np.array([values[name] for name in _LEG_STATE.names], float)
 
     def hip_acceleration_mx(self, t: ca.MX) -> ca.MX:
         """The thigh's angular acceleration [rad/s^2] as a CasADi expression of time t [s]."""
-        w = self.omega
-        out = 0
-        for k in range(1, (len(self.thigh) - 1) // 2 + 1):
-            a, b = self.thigh[2 * k - 1], self.thigh[2 * k]
-            out = out - (k * w) ** 2 * (a * ca.cos(k * w * t) + b * ca.sin(k * w * t))
-        return out
+        return fourier_series(self.thigh, self.omega, t, 2, ca.cos, ca.sin)
+
+
+def fourier_series(coef, omega: float, t, derivative: int = 0, cos=np.cos, sin=np.sin):
+    """``c0 + sum_k a_k cos(k w t) + b_k sin(k w t)`` (or its first or second time derivative).
+
+    Parameters
+    ----------
+    coef : sequence of float
+        ``(c0, a1, b1, ..., aH, bH)``.
+    omega : float [rad/s]
+        Fundamental frequency w.
+    t : float, ndarray or CasADi expression [s]
+    derivative : {0, 1, 2}
+    cos, sin : callable
+        Of the type of ``t`` (numpy's, or ``casadi.cos`` / ``casadi.sin``). The
+        generated C RK4 (``runtime/fastcall/templates/held_rk4.c``) evaluates the
+        same second derivative.
+    """
+    out = coef[0] if derivative == 0 else 0.0
+    for k in range(1, (len(coef) - 1) // 2 + 1):
+        a, b = coef[2 * k - 1], coef[2 * k]
+        kw = k * omega
+        c, s = cos(kw * t), sin(kw * t)
+        if derivative == 0:
+            out = out + a * c + b * s
+        elif derivative == 1:
+            out = out + kw * (-a * s + b * c)
+        else:
+            out = out - kw ** 2 * (a * c + b * s)
+    return out
 
 
 def _fit(phase: np.ndarray, values: np.ndarray, harmonics: int) -> tuple[float, ...]:
@@ -230,15 +256,12 @@ def load_reference(path: str | Path | None = None, harmonics: int = HARMONICS) -
 
 def check_cycles(cycles) -> int:
     """``cycles`` as an int >= 1, else InputError."""
-    if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
-        raise InputError(f"cycles must be a positive integer, got {cycles!r}")
-    return int(cycles)
+    return validate.integer("cycles", cycles, minimum=1)
 
 
 def check_controller(name: str) -> str:
-    if name not in CONTROLLERS:
-        raise InputError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
-    return name
+    """``name`` if it is a registered swing controller, else InputError."""
+    return validate.one_of("controller", name, CONTROLLERS)
 
 
 @dataclass(frozen=True)
@@ -248,19 +271,22 @@ class SwingRun:
     Attributes
     ----------
     controller : str
+    actuator : {"torque", "damper"}
+        What the controller drove: the ideal knee torque actuator or the MR damper.
     Ts : float [s]
     moment_arm : float [m]
     time : ndarray [s]
         Time from the first heel strike, samples of all swings one after the other.
     cycle : ndarray of int
         Which swing each sample belongs to.
-    state : ndarray, shape(n, 7)
+    state : ndarray, shape(n, nx)
+        The knee state (:func:`~prosthesis_sym.model.layout.knee_state`):
         ``(theta1, omega1, theta2, omega2, y, z, u)`` [rad, rad/s, m, m, V]
         (the damper columns are NaN for the torque actuator).
     phi, phi_ref : ndarray [rad]
         Knee flexion and its reference.
     voltage : ndarray [V]
-        Commanded coil voltage held from t_k (NaN for ``pi``).
+        Commanded coil voltage held from t_k (NaN for the torque actuator).
     torque : ndarray [N m]
         Knee torque on the shank: the actuator's for ``pi``, the damper's
         ``-a F`` otherwise.
@@ -275,6 +301,7 @@ class SwingRun:
     """
 
     controller: str
+    actuator: str
     Ts: float
     moment_arm: float
     time: np.ndarray
@@ -304,37 +331,14 @@ def _mr_rhs(p: np.ndarray) -> ca.Function:
     """``knee_rhs(x, hip, v) -> xdot`` at fixed parameters, with the generated Jacobians attached."""
     ode = load_function("knee_mr_ode")
     jacobians = load_function("knee_mr_jacobian")
-    x, hip, v = ca.MX.sym("x", 7), ca.MX.sym("hip"), ca.MX.sym("v")
-    out = ca.MX.sym("out_xdot", 7)
+    nx = _KNEE_STATE.size
+    x, hip, v = ca.MX.sym("x", nx), ca.MX.sym("hip"), ca.MX.sym("v")
+    out = ca.MX.sym("out_xdot", nx)
     j_x, j_hip, j_v = jacobians(x, hip, v, p)
     jac = ca.Function("jac_knee_rhs", [x, hip, v, out], [j_x, j_hip, j_v], ["x", "hip", "v", "out_xdot"],
                       ["jac_xdot_x", "jac_xdot_hip", "jac_xdot_v"])
     return ca.Function("knee_rhs", [x, hip, v], [ode(x, hip, v, p)], ["x", "hip", "v"], ["xdot"],
                        {"custom_jacobian": jac, "jac_penalty": 0})
-
-
-def _step_integrators(params: ParameterSet, reference: GaitReference, Ts: float):
-    """CVODES over one sample [t0, t0 + Ts] for the MR knee and for the torque actuator."""
-    p_mr = np.concatenate([params.leg.vector(), params.damper.vector(),
-                           [params.knee.moment_arm, params.knee.x_mid]])
-    rhs = _mr_rhs(p_mr)
-    outputs = load_function("knee_mr_outputs")
-    t, q = ca.MX.sym("t"), ca.MX.sym("q", 2)  # q = (v, t0)
-    hip = reference.hip_acceleration_mx(q[1] + t)
-    x = ca.MX.sym("x", 7)
-    y = outputs(x, q[0], p_mr)
-    opts = {"reltol": _RELTOL, "abstol": _ABSTOL, "linear_multistep_method": "bdf", "newton_scheme": "direct",
-            "max_num_steps": 100000}
-    mr = ca.integrator("knee_mr_step", "cvodes", {"x": x, "t": t, "p": q, "ode": rhs(x, hip, q[0]),
-                                                  "quad": ca.vertcat(y[7], y[8])}, 0.0, Ts, opts)
-    xt = ca.MX.sym("x", 4)
-    torque_ode = load_function("knee_torque_ode")
-    qt = ca.MX.sym("q", 2)  # (tau2, t0)
-    ideal = ca.integrator("knee_torque_step", "cvodes",
-                          {"x": xt, "t": t, "p": qt,
-                           "ode": torque_ode(xt, reference.hip_acceleration_mx(qt[1] + t), qt[0],
-                                             np.asarray(params.leg.vector()))}, 0.0, Ts, opts)
-    return mr, ideal, outputs, p_mr
 
 
 def feedforward_torque(params: ParameterSet, reference: GaitReference, t) -> np.ndarray:
@@ -347,37 +351,21 @@ def feedforward_torque(params: ParameterSet, reference: GaitReference, t) -> np.
     f = load_function("knee_torque_ode")
     t = np.atleast_1d(np.asarray(t, float))
     p = np.asarray(params.leg.vector())
-    x = np.vstack([reference.thigh_angle(t), reference.thigh_angle(t, 1),
-                   reference.thigh_angle(t) - reference.knee_flexion(t),
-                   reference.thigh_angle(t, 1) - reference.knee_flexion(t, 1)])
+    x = reference.leg_state(t)
     hip = reference.thigh_angle(t, 2)
     acc2 = hip - reference.knee_flexion(t, 2)
     mapped = f.map(t.size)
-    a0 = np.array(mapped(x, hip[None, :], np.zeros((1, t.size)), p))[3]
-    a1 = np.array(mapped(x, hip[None, :], np.ones((1, t.size)), p))[3]
+    shank_rate = _LEG_STATE.index("omega2")
+    a0 = np.array(mapped(x, hip[None, :], np.zeros((1, t.size)), p))[shank_rate]
+    a1 = np.array(mapped(x, hip[None, :], np.ones((1, t.size)), p))[shank_rate]
     return (acc2 - a0) / (a1 - a0)
 
 
 def _check_integrator(integrator: str) -> str:
-    if integrator not in INTEGRATORS:
-        raise InputError(f"unknown integrator {integrator!r}; choose one of {', '.join(INTEGRATORS)}")
+    validate.one_of("integrator", integrator, INTEGRATORS)
     if integrator == "auto":
         return "rk4" if find_compiler() is not None else "cvodes"
     return integrator
-
-
-_RK4_CACHE = threading.local()
-
-
-def _held_rk4(kind: str):
-    """The per-thread :class:`~prosthesis_sym.runtime.fastcall.HeldRK4` of the MR knee or the torque actuator."""
-    from .fastcall import HeldRK4
-
-    cache = _RK4_CACHE.__dict__.setdefault("steppers", {})
-    if kind not in cache:
-        cache[kind] = (HeldRK4("knee_mr_ode", "knee_mr_outputs", (7, 8), HARMONICS) if kind == "mr"
-                       else HeldRK4("knee_torque_ode", harmonics=HARMONICS))
-    return cache[kind]
 
 
 def rk4_substeps(Ts: float) -> int:
@@ -385,27 +373,127 @@ def rk4_substeps(Ts: float) -> int:
     return max(1, math.ceil(Ts / RK4_MAX_STEP - 1e-9))
 
 
-def simulate_swing(params: ParameterSet, controller: str, cycles: int = 1, reference: GaitReference | None = None,
-                   Ts: float = SWING_SAMPLE_TIME, config: KneeControllerConfig | None = None,
-                   step: Callable | None = None, integrator: str = "auto") -> SwingRun:
+# --------------------------------------------------------------------------- plants, one per integrator
+
+_RK4_CACHE = threading.local()
+
+
+def _held_rk4(actuator: str):
+    """The per-thread :class:`~prosthesis_sym.runtime.fastcall.HeldRK4` of the MR knee or the torque actuator."""
+    from .fastcall import HeldRK4
+
+    cache = _RK4_CACHE.__dict__.setdefault("steppers", {})
+    if actuator not in cache:
+        cache[actuator] = (HeldRK4("knee_mr_ode", "knee_mr_outputs", _QUADRATURES, HARMONICS)
+                           if actuator == "damper" else HeldRK4("knee_torque_ode", harmonics=HARMONICS))
+    return cache[actuator]
+
+
+class _RK4Plant:
+    """The plant over one sample by fixed-step RK4 in C (:class:`~prosthesis_sym.runtime.fastcall.HeldRK4`)."""
+
+    def __init__(self, actuator: str, params: ParameterSet, reference: GaitReference, Ts: float):
+        self.nx = _KNEE_STATE.size if actuator == "damper" else _LEG_STATE.size
+        self.quadratures = actuator == "damper"
+        self.rk4 = _held_rk4(actuator)
+        p = params.knee_vector() if actuator == "damper" else params.leg.vector()
+        self.rk4.set_parameters(np.asarray(p), reference.thigh, reference.omega)
+        self.substeps = rk4_substeps(Ts)
+        self.h = Ts / self.substeps
+
+    def start(self, x0: np.ndarray) -> None:
+        self.rk4.state[:] = 0.0
+        self.rk4.state[:self.nx] = x0
+
+    def advance(self, held: float, t0: float) -> tuple[np.ndarray, float, float]:
+        """``(x, W, R)`` at ``t0 + Ts`` with ``held`` on the actuator from ``t0`` [s]."""
+        self.rk4.held[0] = held
+        try:
+            xa = self.rk4.advance(self.substeps, self.h, t0)
+        except FloatingPointError:
+            raise RuntimeError(f"the simulation diverged at t = {t0:.4f} s") from None
+        if self.quadratures:
+            return xa[:self.nx].copy(), float(xa[self.nx]), float(xa[self.nx + 1])
+        return xa[:self.nx].copy(), 0.0, 0.0
+
+
+class _CvodesPlant:
+    """The plant over one sample by CVODES (BDF, exact Jacobians), restarted at every sample."""
+
+    def __init__(self, actuator: str, params: ParameterSet, reference: GaitReference, Ts: float):
+        opts = {"reltol": _RELTOL, "abstol": _ABSTOL, "linear_multistep_method": "bdf",
+                "newton_scheme": "direct", "max_num_steps": 100000}
+        t, q = ca.MX.sym("t"), ca.MX.sym("q", 2)  # q = (held input, t0)
+        hip = reference.hip_acceleration_mx(q[1] + t)
+        self.quadratures = actuator == "damper"
+        if self.quadratures:
+            p = np.asarray(params.knee_vector())
+            x = ca.MX.sym("x", _KNEE_STATE.size)
+            y = load_function("knee_mr_outputs")(x, q[0], p)
+            dae = {"x": x, "t": t, "p": q, "ode": _mr_rhs(p)(x, hip, q[0]),
+                   "quad": ca.vertcat(*(y[i] for i in _QUADRATURES))}
+        else:
+            x = ca.MX.sym("x", _LEG_STATE.size)
+            ode = load_function("knee_torque_ode")(x, hip, q[0], np.asarray(params.leg.vector()))
+            dae = {"x": x, "t": t, "p": q, "ode": ode}
+        self.integrator = ca.integrator("knee_step", "cvodes", dae, 0.0, Ts, opts)
+
+    def start(self, x0: np.ndarray) -> None:
+        self.x, self.work, self.alpha_term = x0, 0.0, 0.0
+
+    def advance(self, held: float, t0: float) -> tuple[np.ndarray, float, float]:
+        res = self.integrator(x0=self.x, p=[held, t0])
+        self.x = np.array(res["xf"]).ravel()
+        if not np.all(np.isfinite(self.x)):
+            raise RuntimeError(f"the simulation diverged at t = {t0:.4f} s")
+        if self.quadratures:
+            qf = np.array(res["qf"]).ravel()
+            self.work += qf[0]
+            self.alpha_term += qf[1]
+        return self.x, self.work, self.alpha_term
+
+
+_PLANTS = {"rk4": _RK4Plant, "cvodes": _CvodesPlant}
+
+
+# --------------------------------------------------------------------------- simulation
+
+def _initial_state(controller: SwingController, params: ParameterSet, leg0: np.ndarray) -> np.ndarray:
+    """The plant state at toe-off: the reference leg, and for the damper y = x (relaxed), z = 0, u at its coil."""
+    if controller.actuator != "damper":
+        return leg0.copy()
+    th1, th2 = leg0[_LEG_STATE.index("theta1")], leg0[_LEG_STATE.index("theta2")]
+    damper = {"y": params.knee.x_mid + params.knee.moment_arm * (th2 - th1), "z": 0.0,
+              "u": controller.initial_voltage}
+    return np.concatenate([leg0, [damper[name] for name in layout.DAMPER_STATE.names]])
+
+
+def simulate_swing(params: ParameterSet, controller: str | SwingController, cycles: int = 1,
+                   reference: GaitReference | None = None, Ts: float = SWING_SAMPLE_TIME,
+                   config: KneeControllerConfig | None = None, step: StepFunction | None = None,
+                   integrator: str = "auto") -> SwingRun:
     """Simulate the swing phase of ``cycles`` strides under one controller.
 
     Parameters
     ----------
     params : ParameterSet
         Leg (2 segments), damper and mounting.
-    controller : {"pi", "semi-active", "passive-0", "passive-max"}
+    controller : str or SwingController
+        A name of :data:`CONTROLLERS` (``"pi"``, ``"semi-active"``, ``"passive-0"``,
+        ``"passive-max"``), or any :class:`~prosthesis_sym.control.swing.SwingController`.
     cycles : int >= 1
     reference : GaitReference, optional
         Default :func:`load_reference`.
     Ts : float [s]
         Sample time of the controller.
     config : KneeControllerConfig, optional
-        Default :func:`~prosthesis_sym.design.semiactive.controller_config` of the parameters.
+        For a named closed-loop controller: its configuration, by default
+        :func:`~prosthesis_sym.control.knee.controller_config` of the parameters.
     step : callable, optional
-        ``step(config, state, phi_ref, phi, phidot, tau_ff) -> (state, output)``,
-        by default :func:`~prosthesis_sym.design.semiactive.controller_step`;
-        a test passes the compiled C controller here.
+        For a named closed-loop controller: ``step(config, state, phi_ref, phi,
+        phidot, tau_ff) -> (state, output)``, by default
+        :func:`~prosthesis_sym.control.knee.controller_step`; a test passes
+        the compiled C controller here.
     integrator : {"auto", "rk4", "cvodes"}
         How each sample is integrated (see the module's docstring): ``rk4``,
         the generated functions in a fixed-step C loop
@@ -413,108 +501,65 @@ def simulate_swing(params: ParameterSet, controller: str, cycles: int = 1, refer
         steps per sample); ``cvodes``, CVODES BDF at rtol 1e-9 with the
         generated Jacobians; ``auto``, ``rk4`` where a C compiler exists.
     """
-    check_controller(controller)
     cycles = check_cycles(cycles)
     check_segments(params.leg)
     if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and 0 < Ts <= 0.05):
         raise InputError(f"sample time must be in (0, 0.05] s, got {Ts!r}")
-    integrator = _check_integrator(integrator)
+    if isinstance(controller, str):
+        controller = swing_controller(check_controller(controller), params, Ts, config, step)
     reference = reference or load_reference()
-    mode = "torque" if controller == "pi" else "semi-active"
-    config = config or controller_config(params.leg, params.damper, params.knee, mode, Ts)
-    step = step or controller_step
-    is_mr = controller != "pi"
-    p_mr = np.concatenate([params.leg.vector(), params.damper.vector(),
-                           [params.knee.moment_arm, params.knee.x_mid]])
-    outputs = load_function("knee_mr_outputs")
-    if integrator == "cvodes":
-        mr, ideal, outputs, p_mr = _step_integrators(params, reference, Ts)
-        rk4 = None
-    else:
-        rk4 = _held_rk4("mr" if is_mr else "torque")
-        rk4.set_parameters(p_mr if is_mr else np.asarray(params.leg.vector()), reference.thigh, reference.omega)
-        substeps = rk4_substeps(Ts)
-        h = Ts / substeps
+    plant = _PLANTS[_check_integrator(integrator)](controller.actuator, params, reference, Ts)
     t_toe = reference.swing_start
     n = int(round((reference.stride_time - t_toe) / Ts))
-    a, x_mid = params.knee.moment_arm, params.knee.x_mid
-    v_max = params.damper.v_max
-    tk_local = t_toe + Ts * np.arange(n + 1)
-    phi_refs = reference.knee_flexion(tk_local).tolist()
-    tau_ff = feedforward_torque(params, reference, tk_local).tolist() if controller in ("pi", "semi-active") else None
-    closed_loop = controller in ("pi", "semi-active")
-    nx = 7 if is_mr else 4
-    leg0 = reference.leg_state(t_toe)
-
     m = n + 1
-    states = np.empty((cycles * m, 7))
-    voltage = np.full(cycles * m, math.nan)
-    demand = np.full(cycles * m, math.nan)
-    work = np.zeros(cycles * m)
-    r_col = np.zeros(cycles * m)
-    if not is_mr:
-        states[:, 4:] = math.nan
+    tk = t_toe + Ts * np.arange(m)
+    phi_refs = reference.knee_flexion(tk).tolist()
+    tau_ff = (feedforward_torque(params, reference, tk) if controller.uses_feedforward else np.zeros(m)).tolist()
+    x0 = _initial_state(controller, params, reference.leg_state(t_toe))
+    nx = x0.size
+    i1, w1 = _LEG_STATE.index("theta1"), _LEG_STATE.index("omega1")
+    i2, w2 = _LEG_STATE.index("theta2"), _LEG_STATE.index("omega2")
+
+    states = np.full((cycles * m, _KNEE_STATE.size), math.nan)
+    voltage, demand = np.full(cycles * m, math.nan), np.full(cycles * m, math.nan)
+    work, alpha_term = np.zeros(cycles * m), np.zeros(cycles * m)
     for c in range(cycles):
-        x_p = x_mid + a * (leg0[2] - leg0[0])
-        state = ControllerState()
-        w_acc = r_acc = 0.0
-        v0 = v_max if controller == "passive-max" else 0.0
-        x = np.concatenate([leg0, [x_p, 0.0, v0]]) if is_mr else leg0.copy()
-        if rk4 is not None:
-            rk4.state[:] = 0.0
-            rk4.state[:nx] = x
-        row = c * m
+        plant.start(x0)
+        x, w_acc, r_acc = x0, 0.0, 0.0
+        state = controller.start()
         for k in range(m):
-            t_local = tk_local[k]
-            phi, phidot = x[0] - x[2], x[1] - x[3]
-            if closed_loop:
-                state, out = step(config, state, phi_refs[k], phi, phidot, tau_ff[k])
-                v, dem = out.voltage, out.torque
-            else:
-                v, dem = (v_max if controller == "passive-max" else 0.0), math.nan
-            states[row + k, :nx] = x
-            if is_mr:
-                voltage[row + k] = v
-            demand[row + k] = dem
-            work[row + k] = w_acc
-            r_col[row + k] = r_acc
-            if k == n:
-                break
-            if rk4 is not None:
-                rk4.held[0] = dem if controller == "pi" else v
+            row = c * m + k
+            state, command = controller.step(state, phi_refs[k], x[i1] - x[i2], x[w1] - x[w2], tau_ff[k])
+            states[row, :nx] = x
+            voltage[row], demand[row] = command.voltage, command.demand
+            work[row], alpha_term[row] = w_acc, r_acc
+            if k < n:
                 try:
-                    xa = rk4.advance(substeps, h, t_local)
-                except FloatingPointError:
-                    raise RuntimeError(f"{controller}: the simulation diverged at t = {t_local:.4f} s") from None
-                x = xa[:nx].copy()
-                if is_mr:
-                    w_acc, r_acc = float(xa[7]), float(xa[8])
-                continue
-            if controller == "pi":
-                res = ideal(x0=x, p=[dem, t_local])
-                x = np.array(res["xf"]).ravel()
-            else:
-                res = mr(x0=x, p=[v, t_local])
-                x = np.array(res["xf"]).ravel()
-                qf = np.array(res["qf"]).ravel()
-                w_acc += qf[0]
-                r_acc += qf[1]
-            if not np.all(np.isfinite(x)):
-                raise RuntimeError(f"{controller}: the simulation diverged at t = {t_local:.4f} s")
+                    x, w_acc, r_acc = plant.advance(command.held, tk[k])
+                except RuntimeError as exc:
+                    raise RuntimeError(f"{controller.name}: {exc}") from None
+    return _swing_run(controller, params, reference, Ts, m, cycles, states, voltage, demand, work, alpha_term,
+                      np.tile(np.asarray(phi_refs), cycles), tk)
+
+
+def _swing_run(controller: SwingController, params: ParameterSet, reference: GaitReference, Ts: float, m: int,
+               cycles: int, states, voltage, demand, work, alpha_term, phi_ref, tk) -> SwingRun:
+    """The :class:`SwingRun` of the sampled arrays, with the damper's torque and stored energy from its outputs."""
     cycle = np.repeat(np.arange(cycles), m)
-    time = (cycle * reference.stride_time + np.tile(tk_local, cycles))
-    if controller == "pi":
-        torque = demand.copy()
-        stored = np.zeros(time.size)
+    time = cycle * reference.stride_time + np.tile(tk, cycles)
+    if controller.actuator == "torque":
+        torque, stored = demand.copy(), np.zeros(time.size)
     else:
-        y = np.array(outputs.map(time.size)(states.T, np.nan_to_num(voltage), p_mr))
-        torque = y[5]
-        starts = y[6][::m]
-        stored = y[6] - starts[cycle]
-    phi = states[:, 0] - states[:, 2]
-    return SwingRun(controller=controller, Ts=float(Ts), moment_arm=float(a), time=time, cycle=cycle,
-                    state=states, phi=phi, phi_ref=np.tile(np.asarray(phi_refs), cycles), voltage=voltage,
-                    torque=torque, demand=demand, work=work, stored=stored, alpha_term=r_col)
+        outputs = load_function("knee_mr_outputs")
+        y = np.array(outputs.map(time.size)(states.T, np.nan_to_num(voltage), np.asarray(params.knee_vector())))
+        torque = y[_OUTPUTS.index("tau_d")]
+        energy = y[_OUTPUTS.index("S")]
+        stored = energy - energy[::m][cycle]
+    phi = states[:, _KNEE_STATE.index("theta1")] - states[:, _KNEE_STATE.index("theta2")]
+    return SwingRun(controller=controller.name, actuator=controller.actuator, Ts=float(Ts),
+                    moment_arm=float(params.knee.moment_arm), time=time, cycle=cycle, state=states, phi=phi,
+                    phi_ref=phi_ref, voltage=voltage, torque=torque, demand=demand, work=work, stored=stored,
+                    alpha_term=alpha_term)
 
 
 # --------------------------------------------------------------------------- metrics
@@ -565,7 +610,7 @@ class SwingMetrics:
 def swing_metrics(run: SwingRun) -> SwingMetrics:
     """Metrics of one run (see :class:`SwingMetrics`)."""
     err = np.degrees(run.error)
-    is_mr = run.controller != "pi"
+    is_mr = run.actuator == "damper"
     ends = [np.nonzero(run.cycle == c)[0][-1] for c in np.unique(run.cycle)]
     margin = run.passivity_margin
     k = int(np.argmax(-run.work)) if is_mr else 0
