@@ -1,0 +1,117 @@
+"""The compiled library, the signatures of its functions, and the build of the C drivers around them.
+
+Every other module of :mod:`prosthesis_sym.runtime.fastcall` goes through
+here: :func:`_signature` reads a generated function's argument sizes from
+the compiled library itself (no manifest, no SymPy), and
+:func:`_compile_template` renders one C template of this package
+(``templates/``) and compiles it under a content-hash name.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from ...files import write_atomic
+from ...templates import render
+from ..functions import GeneratedFilesMissing, build_dir, build_shared_library, generated_dir, manifest
+
+_INT = ctypes.c_longlong  # casadi_int of the generated code ("long long int", see codegen.generate)
+
+# The package whose templates/ folder holds the C drivers (prosthesis_sym/templates.py finds them by package).
+_PACKAGE = "prosthesis_sym.runtime.fastcall"
+
+
+def _generated_source() -> Path:
+    """The generated C source (``generated/c/...``) named by the manifest; not checked for existence."""
+    return generated_dir() / manifest()["c_sources"][0]
+
+
+def compiled_library() -> Path:
+    """The shared library of the generated C source (compiled on first use)."""
+    source = _generated_source()
+    if not source.exists():
+        raise GeneratedFilesMissing(f"{source} not found: run `make generate`")
+    return build_shared_library(source)
+
+
+def default_threads() -> int:
+    """Cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class _Signature:
+    """Dense sizes of a generated function's inputs and outputs, and of its work vectors (entries)."""
+
+    name: str
+    in_sizes: tuple[int, ...]
+    out_sizes: tuple[int, ...]
+    sz_arg: int
+    sz_res: int
+    sz_iw: int
+    sz_w: int
+
+
+def _dense_sizes(lib: ctypes.CDLL, name: str, kind: str, count: int) -> tuple[int, ...]:
+    sparsity = getattr(lib, f"{name}_sparsity_{kind}")
+    sparsity.restype = ctypes.POINTER(_INT)
+    sparsity.argtypes = [_INT]
+    sizes = []
+    for i in range(count):
+        sp = sparsity(i)
+        rows, cols = sp[0], sp[1]
+        if sp[2] != 1:  # CasADi's compact marker for a dense pattern
+            nnz = sp[2 + cols]
+            if nnz != rows * cols:
+                raise ValueError(f"{name}: {kind}put {i} is sparse; only dense arguments are supported")
+        sizes.append(int(rows * cols))
+    return tuple(sizes)
+
+
+def _signature(lib: ctypes.CDLL, name: str) -> _Signature:
+    try:
+        getattr(lib, name)
+    except AttributeError:
+        raise KeyError(f"the compiled library has no function {name!r}") from None
+    n_in, n_out = getattr(lib, f"{name}_n_in"), getattr(lib, f"{name}_n_out")
+    n_in.restype = n_out.restype = _INT
+    work = getattr(lib, f"{name}_work")
+    sizes = [_INT() for _ in range(4)]
+    if work(*(ctypes.byref(s) for s in sizes)) != 0:
+        raise RuntimeError(f"{name}_work failed")
+    return _Signature(name, _dense_sizes(lib, name, "in", n_in()), _dense_sizes(lib, name, "out", n_out()),
+                      *(int(s.value) for s in sizes))
+
+
+def _compile_driver(prefix: str, text: str, flags=(), depends: Path | None = None) -> Path:
+    """Write a driver C source to ``build/`` under a content-hash name and compile it.
+
+    The name carries the hash of the driver text and of ``depends`` (the
+    generated source a driver includes), so a stale copy is never used; the
+    source is written atomically because several processes (Dask workers)
+    may build the same driver at once.
+    """
+    extra = depends.read_bytes() if depends is not None else b""
+    tag = hashlib.sha256(extra + text.encode()).hexdigest()[:12]
+    driver = build_dir() / f"{prefix}_{tag}.c"
+    if not driver.exists():
+        write_atomic(driver, text)
+    return build_shared_library(driver, extra_flags=tuple(flags))
+
+
+def _compile_template(prefix: str, template: str, /, *, flags=(), depends: Path | None = None,
+                      **values: object) -> Path:
+    """Render template ``template`` of this package with ``values`` and compile it (see :func:`_compile_driver`).
+
+    ``prefix`` and ``template`` are positional-only so that any placeholder
+    name may be passed in ``values``; the renderer is strict, so a value the
+    template does not use (or a placeholder left without one) raises.
+    """
+    return _compile_driver(prefix, render(_PACKAGE, template, **values), flags, depends=depends)
