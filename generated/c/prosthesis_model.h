@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 631e31156efb61aa49f897f29e45c3bd15af21e4e833d9a2538cbd7f8cf55380
+ * Input hash (sha256): ca903999463e3b7480e43824d0a67fee1784a1fc396aa3f2bf58d3730de78da8
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
