@@ -6,7 +6,13 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
-.PHONY: all install generate design figures sweep test bench clean
+.PHONY: all install tools generate design figures sweep test bench clean
+
+# The embedded tests build the knee controller for Cortex-M and run it in QEMU, and check it with cppcheck's
+# MISRA addon: `make test` installs those Debian packages when a tool is missing (root, or sudo).
+EMBEDDED_TOOLS    := arm-none-eabi-gcc qemu-system-arm cppcheck
+EMBEDDED_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 all: generate design figures
 
@@ -36,7 +42,15 @@ figures: $(STAMP) generate
 sweep: $(STAMP) generate
 	$(VENV)/bin/prosthesis-sym sweep --subjects 1000 --out $(OUT)/sweep
 
-test: $(STAMP)
+tools:
+	@missing=""; for t in $(EMBEDDED_TOOLS); do command -v $$t >/dev/null 2>&1 || missing="$$missing $$t"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing the embedded toolchain (missing:$$missing)"; \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(EMBEDDED_PACKAGES); \
+	fi
+
+test: $(STAMP) tools
 	$(PY) -m pytest -q
 
 BENCH_STAMP := $(VENV)/.installed-bench

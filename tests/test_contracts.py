@@ -155,16 +155,34 @@ def test_knee_controller_runs_any_feedback_law_and_the_swing_any_controller():
     assert np.all(held.voltage == 1.0) and np.all(np.isnan(held.demand))
 
 
-def test_generated_c_controller_refuses_a_law_it_does_not_implement():
+@pytest.mark.parametrize("law", LAWS[1:], ids=lambda law: law.kind)
+def test_generated_c_controller_runs_any_law_bit_for_bit_like_python(tmp_path, law):
+    from prosthesis_sym.runtime.functions import find_compiler
+
+    from .knee_c import OP_STEP, PythonMirror, build, records, run_batch
+
+    if find_compiler() is None:
+        pytest.skip("no C compiler on this machine")
     params = load_parameters()
-    config = controller_config(params.leg, params.damper, params.knee, feedback=LAWS[2])
-    with pytest.raises(ValueError, match="implements a PI"):
-        controller_sources(config, "0" * 64)
+    config = controller_config(params.leg, params.damper, params.knee, "torque",
+                               feedback=dataclasses.replace(law, Ts=1e-3))
+    for name, data in controller_sources(config, "0" * 64).items():
+        (tmp_path / name.split("/")[-1]).write_bytes(data)
+    rng = np.random.default_rng(5)
+    rows = [(OP_STEP, 0, (0.5, 0.5 + 0.3 * np.sin(k / 9.0), rng.normal(), 2.0 * rng.normal())) for k in range(300)]
+    out = run_batch(build(tmp_path, config, "double", source_dir=tmp_path), records(rows), law.memory_size, mode=0)
+    mirror = PythonMirror(config)
+    for row, r in zip(rows, out):
+        _, state, py = mirror.apply(*row)
+        assert np.array([py.torque, *state.memory], float).tobytes() == \
+            np.array([r["torque"], *r["memory"]], float).tobytes()
+    assert not out["fault"].any() and np.ptp(out["torque"]) > 1.0
 
 
 def test_template_renderer_refuses_missing_and_unused_values():
-    values = dict(header="", sample_time="KNEE_REAL(0.001)", sample_time_repr="0.001", config_fields="")
-    assert "KNEE_CONTROLLER_TS KNEE_REAL(0.001)" in render("prosthesis_sym.codegen", "knee_controller.h", **values)
+    values = dict(header="", sample_time="0.001", sample_time_repr="0.001", config_fields="", law_kind="PI",
+                  law_line="", memory_size=1, memory_doc="", config_codes="", code_defines="")
+    assert "PSYM_KNEE_TS PSYM_KNEE_REAL(0.001)" in render("prosthesis_sym.codegen", "knee_controller.h", **values)
     with pytest.raises(KeyError):
         render("prosthesis_sym.codegen", "knee_controller.h", **{k: v for k, v in values.items() if k != "header"})
     with pytest.raises(ValueError, match="no placeholder for extra"):

@@ -1,188 +1,187 @@
-"""The generated knee controller in C: strict and sanitized builds, closed loop equal to Python, fail-safe."""
+"""The generated knee controller in C: strict builds in both precisions and under many flags, equal to the Python
+controller bit for bit (double and float), in the closed-loop swing and on fault sequences, and a fail-safe
+that no input, configuration or compiler flag defeats."""
 
 from __future__ import annotations
 
 import math
 import subprocess
 
+import numpy as np
 import pytest
 
-from prosthesis_sym.control.knee import (ControllerOutput, ControllerState, controller_config, controller_step,
-                                        initial_state)
+from prosthesis_sym.codegen.controller_c import config_fields
+from prosthesis_sym.control.knee import (CONFIG_ERRORS, ControllerOutput, ControllerState, check_config,
+                                        controller_config, controller_step, initial_state)
 from prosthesis_sym.parameters import load_parameters
 from prosthesis_sym.runtime.functions import find_compiler, generated_dir
 from prosthesis_sym.runtime.gait import simulate_swing, swing_metrics
 
+from .knee_c import (OP_FIELD, OP_INIT, OP_MEMORY, OP_MODE, OP_STEP, PRECISIONS, SANITIZE, STRICT, Interactive,
+                     PythonMirror, build, records, run_batch)
+
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"]
-
-DRIVER = r"""
-#include <stdio.h>
-#include <stdlib.h>
-#include "knee_controller.h"
-
-/* Reads "phi_ref phi phidot tau_ff" per line (hex or decimal floats, nan, inf), or "R" to reset;
-   prints "torque voltage saturated fault integral" with %a, so no digit is lost. */
-int main(int argc, char **argv) {
-    knee_controller_config cfg;
-    knee_controller_state st;
-    knee_controller_output out;
-    char line[512];
-    knee_controller_default_config(&cfg, argc > 1 ? atoi(argv[1]) : KNEE_MODE_SEMI_ACTIVE);
-    knee_controller_init(&st);
-    while (fgets(line, sizeof line, stdin)) {
-        char *p = line;
-        double in[4];
-        int i;
-        if (line[0] == 'R') {
-            knee_controller_init(&st);
-            printf("ok\n");
-            fflush(stdout);
-            continue;
-        }
-        for (i = 0; i < 4; i++) {
-            in[i] = strtod(p, &p);
-        }
-        knee_controller_step(&st, &cfg, (knee_real)in[0], (knee_real)in[1], (knee_real)in[2], (knee_real)in[3], &out);
-        printf("%a %a %d %d %a\n", (double)out.torque, (double)out.voltage, out.saturated, out.fault,
-               (double)st.integral);
-        fflush(stdout);
-    }
-    return 0;
-}
-"""
+SOURCE = generated_dir() / "c" / "knee_controller.c"
 
 
-def _compile(tmp_path, flags, name="driver"):
-    source = generated_dir() / "c" / "knee_controller.c"
-    driver = tmp_path / "driver.c"
-    driver.write_text(DRIVER)
-    exe = tmp_path / name
-    cmd = [find_compiler(), *STRICT, *flags, f"-I{source.parent}", str(driver), str(source), "-o", str(exe), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
-    return exe
-
-
-class CController:
-    """The compiled driver, one sample per line through a pipe."""
-
-    def __init__(self, exe, mode=1):
-        self.proc = subprocess.Popen([str(exe), str(mode)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, bufsize=1)
-
-    def step(self, *inputs):
-        self.proc.stdin.write(" ".join(float(v).hex() for v in inputs) + "\n")
-        self.proc.stdin.flush()
-        fields = self.proc.stdout.readline().split()
-        assert len(fields) == 5, self.proc.stderr.read() if self.proc.poll() is not None else fields
-        torque, voltage, sat, fault, integral = fields
-        return ControllerOutput(float.fromhex(torque), float.fromhex(voltage), bool(int(sat)),
-                                bool(int(fault))), float.fromhex(integral)
-
-    def reset(self):
-        self.proc.stdin.write("R\n")
-        self.proc.stdin.flush()
-        assert self.proc.stdout.readline().strip() == "ok"
-
-    def close(self):
-        self.proc.stdin.close()
-        self.proc.wait(timeout=10)
-        err = self.proc.stderr.read()
-        assert self.proc.returncode == 0, err
-        assert "runtime error" not in err and "AddressSanitizer" not in err, err
+@pytest.fixture(scope="module")
+def config():
+    params = load_parameters()
+    return controller_config(params.leg, params.damper, params.knee, "semi-active")
 
 
 @needs_cc
-@pytest.mark.parametrize("flags", [[], ["-DKNEE_CONTROLLER_FLOAT"]], ids=["double", "float"])
-def test_knee_controller_compiles_clean_with_strict_flags(tmp_path, flags):
-    source = generated_dir() / "c" / "knee_controller.c"
-    proc = subprocess.run([find_compiler(), *STRICT, *flags, "-c", str(source), "-o", str(tmp_path / "k.o")],
-                          capture_output=True, text=True)
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("flags", [["-O0"], ["-O2"], ["-O3"], ["-Os"], ["-O2", "-Wconversion", "-Wshadow"],
+                                   ["-O2", "-funsafe-math-optimizations", "-fno-math-errno"]],
+                         ids=lambda f: " ".join(f))
+def test_knee_controller_compiles_warning_free(tmp_path, precision, flags):
+    proc = subprocess.run([find_compiler(), *STRICT, *PRECISIONS[precision], *flags, "-c", str(SOURCE), "-o",
+                           str(tmp_path / "k.o")], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
 
 
-def test_knee_controller_uses_no_heap_no_globals_and_only_math_h():
-    text = (generated_dir() / "c" / "knee_controller.c").read_text()
+@needs_cc
+@pytest.mark.parametrize("flags", [["-ffast-math"], ["-ffinite-math-only"], ["-Ofast"]], ids=lambda f: f[0])
+def test_knee_controller_refuses_flags_that_assume_no_nan(tmp_path, flags):
+    proc = subprocess.run([find_compiler(), *STRICT, *flags, "-c", str(SOURCE), "-o", str(tmp_path / "k.o")],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0 and "must not be compiled with -ffast-math" in proc.stderr
+
+
+def test_knee_controller_uses_no_heap_no_globals_and_no_library():
+    text = SOURCE.read_text()
     body = text.split("*/", 1)[1]
     includes = [line for line in body.splitlines() if line.startswith("#include")]
-    assert includes == ['#include "knee_controller.h"', "#include <math.h>"]
-    for banned in ("malloc", "calloc", "free(", "printf", "static double", "static float"):
-        assert banned not in body
+    assert includes == ['#include "knee_controller.h"', "#include <stddef.h>", "#include <stdint.h>"]
+    for banned in ("malloc", "calloc", "free(", "printf", "math.h", "fabs", " isfinite(", "static double",
+                   "static float"):
+        assert banned not in body, banned
     top_level = [line for line in body.splitlines() if line and not line[0].isspace() and line.endswith(";")]
     assert top_level == [], top_level  # no file-scope variables
     head = (generated_dir() / "c" / "knee_controller.h").read_text()
-    assert "Ts = 0.001 s" in head and "Call sequence" in head and "[rad/s]" in head
+    for promised in ("Ts = 0.001 s", "What the caller must do", "Return codes", "Example", "[rad/s]",
+                     *CONFIG_ERRORS.values()):
+        assert promised in head, promised
 
 
 @needs_cc
-def test_c_controller_equals_python_in_the_closed_loop_over_a_gait_cycle(tmp_path):
-    exe = _compile(tmp_path, SANITIZE, "driver_asan")
-    c = CController(exe, mode=1)
-    worst = [0.0]
+def test_every_exported_symbol_and_public_name_of_the_controller_is_prefixed(tmp_path):
+    import re
+    import shutil
 
-    def c_step(config, state, phi_ref, phi, phidot, tau_ff):
-        new_py, out_py = controller_step(config, state, phi_ref, phi, phidot, tau_ff)
-        out_c, integral_c = c.step(phi_ref, phi, phidot, tau_ff)
-        for a, b in ((out_c.torque, out_py.torque), (out_c.voltage, out_py.voltage),
-                     (integral_c, new_py.memory[0])):
-            worst[0] = max(worst[0], abs(a - b))
-        assert (out_c.saturated, out_c.fault) == (out_py.saturated, out_py.fault)
-        return ControllerState((integral_c,), out_c.fault), out_c  # the C controller drives the loop
+    obj = tmp_path / "k.o"
+    subprocess.run([find_compiler(), *STRICT, "-c", str(SOURCE), "-o", str(obj)], check=True)
+    nm = subprocess.run([shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True,
+                        text=True, check=True).stdout.split()
+    exported = nm[2::3]
+    assert exported and all(name.startswith("psym_knee_") for name in exported), exported
+    code = re.sub(r"/\*.*?\*/", "", (generated_dir() / "c" / "knee_controller.h").read_text(), flags=re.S)
+    macros = re.findall(r"^#define (\w+)", code, flags=re.M)
+    types = re.findall(r"}\s*(\w+);|typedef \w+ (\w+);", code)
+    assert macros and all(m.startswith("PSYM_KNEE_") for m in macros), macros
+    assert all(t.startswith("psym_knee_") for pair in types for t in pair if t), types
 
-    params = load_parameters()
-    run_c = simulate_swing(params, "semi-active", 1, step=c_step)
-    c.close()
-    run_py = simulate_swing(params, "semi-active", 1)
-    assert run_c.time.size > 350  # the whole swing at 1 kHz
-    assert worst[0] <= 1e-12
-    assert max(abs(a - b) for a, b in zip(run_c.voltage, run_py.voltage)) <= 1e-12
-    assert max(abs(a - b) for a, b in zip(run_c.phi, run_py.phi)) <= 1e-12
-    assert 0.0 < swing_metrics(run_c).mean_voltage < params.damper.v_max  # the law was really exercised
+
+def _swing_inputs(config, c_step=None):
+    """The semi-active swing with ``c_step`` (or Python) in the loop; returns the run."""
+    return simulate_swing(load_parameters(), "semi-active", 1, config=config, step=c_step)
 
 
 @needs_cc
-def test_c_controller_torque_mode_matches_python_and_saturates(tmp_path):
-    exe = _compile(tmp_path, [], "driver_plain")
-    c = CController(exe, mode=0)
-    params = load_parameters()
-    config = controller_config(params.leg, params.damper, params.knee, "torque")
-    state = initial_state(config)
-    for k in range(200):
-        phi_ref, phi, phidot, tau_ff = 0.5, 0.5 + 0.01 * k, 1.0, 0.1 * k  # the error grows into saturation
-        state, out_py = controller_step(config, state, phi_ref, phi, phidot, tau_ff)
-        out_c, integral_c = c.step(phi_ref, phi, phidot, tau_ff)
-        assert abs(out_c.torque - out_py.torque) <= 1e-12 and abs(integral_c - state.memory[0]) <= 1e-12
-        assert out_c.voltage == 0.0
-    assert out_c.saturated and out_c.torque == config.torque_limit
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_c_controller_equals_python_bit_for_bit_in_the_closed_loop_swing(tmp_path, config, precision):
+    exe = build(tmp_path, config, precision, SANITIZE)
+    c = Interactive(exe, config.feedback.memory_size)
+    single = precision == "float"
+    mismatches = []
+
+    def c_step(cfg, state, phi_ref, phi, phidot, tau_ff):
+        new_py, out_py = controller_step(cfg, state, phi_ref, phi, phidot, tau_ff, single=single)
+        r = c.send(OP_STEP, 0, (phi_ref, phi, phidot, tau_ff))
+        got = (float(r["torque"]), float(r["voltage"]), bool(r["saturated"]), bool(r["fault"]),
+               float(r["memory"][0]))
+        want = (float(out_py.torque), float(out_py.voltage), out_py.saturated, out_py.fault, float(new_py.memory[0]))
+        if _bits(*got) != _bits(*want):
+            mismatches.append((phi, got, want))
+        # the C controller drives the loop, its state as Python's type
+        return ControllerState((float(r["memory"][0]),), bool(r["fault"])), ControllerOutput(*got[:4])
+
+    run_c = _swing_inputs(config, c_step)
     c.close()
+    assert run_c.time.size > 350 and mismatches == [], mismatches[:3]
+    assert not run_c.voltage.size or 0.0 < swing_metrics(run_c).mean_voltage < config.voltage_law.v_max
+    if not single:
+        run_py = _swing_inputs(config)
+        assert np.array_equal(run_c.voltage, run_py.voltage) and np.array_equal(run_c.phi, run_py.phi)
+
+
+def _bits(*values) -> bytes:
+    """The IEEE double bits of each value (NaN equals NaN, -0.0 differs from 0.0: bit for bit)."""
+    return np.array([float(v) for v in values], float).tobytes()
+
+
+def _fault_sequence(config):
+    """Valid and invalid inputs, configurations and states interleaved, with re-arming."""
+    names = [name for name, _, _ in config_fields(config)]
+    ok = (0.7, 0.6, -3.0, -4.0)
+    rows = [(OP_STEP, 0, ok)]
+    for position in range(4):
+        for bad in (math.nan, math.inf, -math.inf, 1e308, -1e308):
+            inputs = list(ok)
+            inputs[position] = bad
+            rows += [(OP_STEP, 0, tuple(inputs)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    rows += [(OP_STEP, 0, (0.7, 0.6, 29.0, 0.0)), (OP_STEP, 0, (0.7, 0.6, 31.0, 0.0)), (OP_INIT, 0, ()),
+             (OP_STEP, 0, (2.9, 0.6, 1.0, 0.0)), (OP_INIT, 0, ()), (OP_STEP, 0, (0.7, -0.7, 1.0, 0.0)),
+             (OP_INIT, 0, ()), (OP_STEP, 0, (5e-324, -0.0, -0.0, 5e-324))]
+    rows += [(OP_MEMORY, 0, (math.nan,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    for name in ("Ts", "Kp", "torque_limit", "moment_arm", "v_max", "alpha_b", "phidot_max"):
+        i = names.index(name)
+        for bad in (math.nan, math.inf, 0.0, -1.0):
+            rows += [(OP_FIELD, i, (bad,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok),
+                     (OP_FIELD, i, (PythonMirror(config).values[name],)), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    rows += [(OP_MODE, 7, ()), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_MODE, 0, ()), (OP_INIT, 0, ()),
+             (OP_STEP, 0, ok), (OP_MODE, 1, ()), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    return rows
 
 
 @needs_cc
-@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-@pytest.mark.parametrize("position", range(4))
-def test_c_controller_fails_safe_on_nan_and_inf(tmp_path, bad, position):
-    exe = _compile(tmp_path, SANITIZE, "driver_asan")
-    c = CController(exe, mode=1)
-    ok, _ = c.step(0.7, 0.6, -3.0, -4.0)  # extending past the reference: the damper brakes
-    assert not ok.fault and ok.voltage > 0.0
-    inputs = [0.7, 0.6, -3.0, -4.0]
-    inputs[position] = bad
-    out, _ = c.step(*inputs)
-    assert out.fault and out.voltage == 0.0 and out.torque == 0.0
-    latched, _ = c.step(0.7, 0.6, -3.0, -4.0)
-    assert latched.fault and latched.voltage == 0.0  # latched until the caller re-initializes
-    c.reset()
-    again, _ = c.step(0.7, 0.6, -3.0, -4.0)
-    assert not again.fault and again.voltage == ok.voltage
-    c.close()
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_c_and_python_agree_on_every_fault_sequence(tmp_path, config, precision):
+    rows = _fault_sequence(config)
+    out = run_batch(build(tmp_path, config, precision, SANITIZE), records(rows), config.feedback.memory_size)
+    mirror = PythonMirror(config, single=precision == "float")
+    for k, (row, r) in enumerate(zip(rows, out)):
+        code, state, py = mirror.apply(*row)
+        if row[0] in (OP_STEP, OP_INIT):
+            assert r["code"] == code, (k, row)
+        assert bool(r["fault"]) == state.fault and _bits(r["memory"][0]) == _bits(state.memory[0]), (k, row)
+        if row[0] == OP_STEP:
+            assert _bits(r["torque"], r["voltage"]) == _bits(py.torque, py.voltage), (k, row)
+            assert bool(r["saturated"]) == py.saturated, (k, row)
+    steps = out[[row[0] == OP_STEP for row in rows]]
+    assert np.all(np.isfinite(steps["torque"])) and np.all(np.isfinite(steps["voltage"]))
+    assert steps["fault"].sum() > 40 and (steps["fault"] == 0).sum() > 20  # both paths were exercised
 
 
-def test_python_controller_fails_safe_the_same_way():
-    params = load_parameters()
-    config = controller_config(params.leg, params.damper, params.knee)
+def test_python_controller_fails_safe_and_latches(config):
     state, out = controller_step(config, initial_state(config), 0.7, math.nan, -3.0, -4.0)
-    assert state.fault and out.fault and out.voltage == 0.0
+    assert state.fault and out.fault and out.voltage == 0.0 and out.torque == 0.0
     _, out = controller_step(config, state, 0.7, 0.8, -3.0, -4.0)
     assert out.fault and out.voltage == 0.0
+    state, out = controller_step(config, initial_state(config), 0.7, 0.6, 1e308, -4.0)  # finite, implausible
+    assert out.fault and out.voltage == 0.0
+
+
+def test_refused_configurations_name_the_requirement(config):
+    from dataclasses import replace
+
+    from prosthesis_sym.control.laws import PI
+    from prosthesis_sym.errors import SpecificationError
+
+    assert check_config(config) == 0
+    for change, words in ((dict(torque_limit=math.nan), "torque_limit"), (dict(phi_min=3.0), "plausible ranges"),
+                          (dict(voltage_law=replace(config.voltage_law, moment_arm=0.0)), "moment_arm"),
+                          (dict(feedback=PI(-1.0, 1.0, 1e-3)), "Kp <= 0")):
+        with pytest.raises(SpecificationError, match=words):
+            replace(config, **change)

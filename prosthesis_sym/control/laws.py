@@ -1,7 +1,9 @@
 """Discrete feedback laws on the knee error: the interface a controller implements, and PI, PID, lead-lag.
 
 A law maps the sampled error ``e[k]`` (and a feedforward) to an unsaturated
-command once per sampling period Ts, with its own memory. The caller (the
+command once per sampling period Ts, with its own memory. It is written once,
+as expressions of :mod:`.program`: its Python step and the generated C are
+printed from them. The caller (the
 knee controller step of :mod:`.knee`) saturates the command and decides, by
 conditional integration, whether the law's memory advances normally or
 holds its integrator (anti-windup). Every law also states its transfer
@@ -24,6 +26,7 @@ No SymPy, no CasADi: numbers only.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -32,8 +35,9 @@ import numpy as np
 
 from .. import validate
 from ..errors import SpecificationError
+from .program import Const, Expr, Let, Program, Ref, Result, compile_python
 
-__all__ = ["FeedbackLaw", "LawStep", "PI", "PID", "LeadLag", "DifferenceEquation"]
+__all__ = ["FeedbackLaw", "LawStep", "LawExpressions", "PI", "PID", "LeadLag", "DifferenceEquation"]
 
 
 @dataclass(frozen=True)
@@ -55,9 +59,38 @@ class LawStep:
     hold: tuple[float, ...]
 
 
+@dataclass(frozen=True)
+class LawExpressions:
+    """A law's sample as expressions of :mod:`.program` (what the Python step and the C are printed from).
+
+    Attributes
+    ----------
+    lets : tuple of Let
+        Intermediate values, in order (names prefixed ``law_``).
+    command : Expr
+        Feedforward plus the law's output [N m].
+    advance, hold : tuple of Expr
+        The next memory without / with anti-windup (the integrator kept).
+    integrating : Expr
+        The integrator's increment [N m] (its sign says which way integration pushes the
+        command; zero for a law without an integrator).
+    """
+
+    lets: tuple[Let, ...]
+    command: Expr
+    advance: tuple[Expr, ...]
+    hold: tuple[Expr, ...]
+    integrating: Expr
+
+
 @runtime_checkable
 class FeedbackLaw(Protocol):
     """What a knee feedback law implements (PI, PID, lead-lag, ...).
+
+    A law states its gains as configuration fields and its sample as
+    expressions of :mod:`.program` over them; its Python :meth:`step`, the
+    knee controller's step and the generated C are all printed from those
+    expressions.
 
     Attributes
     ----------
@@ -65,19 +98,62 @@ class FeedbackLaw(Protocol):
         Short name, e.g. ``"PI"``.
     Ts : float [s]
         Sampling period.
+    fields : tuple of (str, str, str)
+        ``(name, unit, description)`` of each gain, the configuration fields of the law.
+    memory_size : int
+        Entries of the law's memory.
     """
 
     kind: str
     Ts: float
 
-    def initial_memory(self) -> tuple[float, ...]:
-        """The memory at rest (integrator empty)."""
+    @property
+    def fields(self) -> tuple[tuple[str, str, str], ...]: ...
 
-    def step(self, memory: tuple[float, ...], error: float, feedforward: float) -> LawStep:
-        """One sample on the error ``e[k]`` [rad]."""
+    @property
+    def memory_size(self) -> int: ...
+
+    def expressions(self, error: Expr, feedforward: Expr) -> LawExpressions:
+        """The sample on the error ``e[k]`` [rad] with the feedforward [N m]."""
 
     def transfer_function(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(num, den)`` of C(z), descending powers of z."""
+
+
+def _cfg(name: str) -> Ref:
+    return Ref("cfg", name)
+
+
+def _mem(i: int) -> Ref:
+    return Ref("mem", f"m{i}")
+
+
+@functools.lru_cache(maxsize=None)
+def _law_step(law_type: type, single: bool):
+    """The compiled Python step of a law type (the same expressions for every instance of it)."""
+    law = law_type.example()
+    ex = law.expressions(Ref("in", "error"), Ref("in", "feedforward"))
+    program = Program(f"{law.kind} law", ("error", "feedforward"),
+                      (*ex.lets, Result({"command": ex.command}, (*ex.advance, *ex.hold))))
+    return compile_python(program, single)
+
+
+class _Law:
+    """The parts every law shares: its configuration values and its step, printed from :meth:`expressions`."""
+
+    def values(self) -> dict[str, float]:
+        """``{field: value}`` of the gains, in the order of :attr:`fields`."""
+        return {name: float(getattr(self, name)) for name, _, _ in self.fields}
+
+    def initial_memory(self) -> tuple[float, ...]:
+        """The memory at rest (integrator empty)."""
+        return (0.0,) * self.memory_size
+
+    def step(self, memory: tuple[float, ...], error: float, feedforward: float) -> LawStep:
+        """One sample on the error ``e[k]`` [rad], in double precision."""
+        _, out, mem = _law_step(type(self), False)(self.values(), tuple(memory), float(error), float(feedforward))
+        n = self.memory_size
+        return LawStep(out["command"], mem[:n], mem[n:])
 
 
 def _sample_time(Ts: float) -> float:
@@ -85,7 +161,7 @@ def _sample_time(Ts: float) -> float:
 
 
 @dataclass(frozen=True)
-class PI:
+class PI(_Law):
     """``C(z) = Kp + Ki Ts z/(z - 1)``; memory ``(I,)``, the integrator [N m].
 
     Attributes
@@ -100,26 +176,34 @@ class PI:
     Ts: float
     kind: str = "PI"
 
+    fields = (("Kp", "N m/rad", "proportional gain"),
+              ("Ki", "N m/(rad s)", "integral gain"),
+              ("Ts", "s", "sample time"))
+    memory_size = 1
+
     def __post_init__(self) -> None:
         validate.number("Kp", self.Kp, error=SpecificationError)
         validate.number("Ki", self.Ki, error=SpecificationError)
         _sample_time(self.Ts)
 
-    def initial_memory(self) -> tuple[float, ...]:
-        return (0.0,)
+    @classmethod
+    def example(cls) -> "PI":
+        return cls(1.0, 1.0, 1.0)
 
-    def step(self, memory: tuple[float, ...], error: float, feedforward: float) -> LawStep:
-        (integral,) = memory
-        candidate = integral + self.Ki * self.Ts * error
-        command = feedforward + self.Kp * error + candidate
-        return LawStep(command, (candidate,), (integral,))
+    def expressions(self, error: Expr, feedforward: Expr) -> LawExpressions:
+        integral = _mem(0)
+        increment = _cfg("Ki") * _cfg("Ts") * error
+        lets = (Let("law_increment", increment), Let("law_candidate", integral + Ref("local", "law_increment")))
+        candidate = Ref("local", "law_candidate")
+        command = feedforward + _cfg("Kp") * error + candidate
+        return LawExpressions(lets, command, (candidate,), (integral,), Ref("local", "law_increment"))
 
     def transfer_function(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         return (float(self.Kp + self.Ki * self.Ts), float(-self.Kp)), (1.0, -1.0)
 
 
 @dataclass(frozen=True)
-class PID:
+class PID(_Law):
     """The filtered PID of the module docstring; memory ``(I, D, e_prev)`` [N m, N m, rad].
 
     Attributes
@@ -139,6 +223,13 @@ class PID:
     Ts: float
     kind: str = "PID"
 
+    fields = (("Kp", "N m/rad", "proportional gain"),
+              ("Ki", "N m/(rad s)", "integral gain"),
+              ("Kd", "N m s/rad", "derivative gain"),
+              ("filter_pole", "-", "pole p = exp(-Ts/Tf) of the derivative filter"),
+              ("Ts", "s", "sample time"))
+    memory_size = 3
+
     def __post_init__(self) -> None:
         for name in ("Kp", "Ki", "Kd"):
             validate.number(name, getattr(self, name), error=SpecificationError)
@@ -147,20 +238,25 @@ class PID:
             raise SpecificationError(f"filter_pole must be in [0, 1), got {pole}")
         _sample_time(self.Ts)
 
+    @classmethod
+    def example(cls) -> "PID":
+        return cls(1.0, 1.0, 1.0, 0.5, 1.0)
+
     @property
     def derivative_gain(self) -> float:
         """``Kd (1 - p)/Ts`` [N m/rad], the gain of the filtered difference."""
         return self.Kd * (1.0 - self.filter_pole) / self.Ts
 
-    def initial_memory(self) -> tuple[float, ...]:
-        return (0.0, 0.0, 0.0)
-
-    def step(self, memory: tuple[float, ...], error: float, feedforward: float) -> LawStep:
-        integral, derivative, previous = memory
-        candidate = integral + self.Ki * self.Ts * error
-        derivative = self.filter_pole * derivative + self.derivative_gain * (error - previous)
-        command = feedforward + self.Kp * error + candidate + derivative
-        return LawStep(command, (candidate, derivative, error), (integral, derivative, error))
+    def expressions(self, error: Expr, feedforward: Expr) -> LawExpressions:
+        integral, derivative, previous = _mem(0), _mem(1), _mem(2)
+        gain = _cfg("Kd") * (1.0 - _cfg("filter_pole")) / _cfg("Ts")
+        lets = (Let("law_increment", _cfg("Ki") * _cfg("Ts") * error),
+                Let("law_candidate", integral + Ref("local", "law_increment")),
+                Let("law_derivative", _cfg("filter_pole") * derivative + gain * (error - previous)))
+        candidate, d = Ref("local", "law_candidate"), Ref("local", "law_derivative")
+        command = feedforward + _cfg("Kp") * error + candidate + d
+        return LawExpressions(lets, command, (candidate, d, error), (integral, d, error),
+                              Ref("local", "law_increment"))
 
     def transfer_function(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         p = float(self.filter_pole)
@@ -171,7 +267,7 @@ class PID:
 
 
 @dataclass(frozen=True)
-class LeadLag:
+class LeadLag(_Law):
     """``C(z) = K (z - zc)/(z - pc)``; memory ``(u_prev, e_prev)`` [N m, rad]; no integrator to hold.
 
     Attributes
@@ -188,6 +284,12 @@ class LeadLag:
     Ts: float
     kind: str = "lead-lag"
 
+    fields = (("gain", "N m/rad", "gain K"),
+              ("zero", "-", "zero zc"),
+              ("pole", "-", "pole pc"),
+              ("Ts", "s", "sample time"))
+    memory_size = 2
+
     def __post_init__(self) -> None:
         validate.number("gain", self.gain, error=SpecificationError)
         for name in ("zero", "pole"):
@@ -196,13 +298,15 @@ class LeadLag:
                 raise SpecificationError(f"{name} must lie inside the unit circle (-1, 1), got {value}")
         _sample_time(self.Ts)
 
-    def initial_memory(self) -> tuple[float, ...]:
-        return (0.0, 0.0)
+    @classmethod
+    def example(cls) -> "LeadLag":
+        return cls(1.0, 0.5, 0.5, 1.0)
 
-    def step(self, memory: tuple[float, ...], error: float, feedforward: float) -> LawStep:
-        previous_u, previous_e = memory
-        u = self.pole * previous_u + self.gain * (error - self.zero * previous_e)
-        return LawStep(feedforward + u, (u, error), (u, error))
+    def expressions(self, error: Expr, feedforward: Expr) -> LawExpressions:
+        previous_u, previous_e = _mem(0), _mem(1)
+        lets = (Let("law_output", _cfg("pole") * previous_u + _cfg("gain") * (error - _cfg("zero") * previous_e)),)
+        u = Ref("local", "law_output")
+        return LawExpressions(lets, feedforward + u, (u, error), (u, error), Const(0.0))
 
     def transfer_function(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         return (float(self.gain), float(-self.gain * self.zero)), (1.0, float(-self.pole))

@@ -10,7 +10,7 @@ one loop; adding a controller is one class (or one factory) and one entry of
 
 - ``pi``: the knee torque actuator driven by the swing PI plus feedforward;
 - ``semi-active``: the same demand turned into a coil voltage by the
-  inverse damper model (:func:`~.knee.inverse_voltage`);
+  inverse damper model (:func:`~.knee.step_program`);
 - ``passive-0`` and ``passive-max``: the damper held at 0 V and at Vmax.
 """
 

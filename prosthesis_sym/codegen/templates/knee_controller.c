@@ -1,85 +1,78 @@
-${header}/* The algorithm, its inputs and outputs, and the call sequence: see knee_controller.h. */
+${header}/* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"
 
-#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
 
-#ifdef KNEE_CONTROLLER_FLOAT
-#define KNEE_FABS(x) fabsf(x)
-#else
-#define KNEE_FABS(x) fabs(x)
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && (__FINITE_MATH_ONLY__ != 0))
+#error "knee_controller.c must not be compiled with -ffast-math or -ffinite-math-only (they assume no NaN or Inf)"
 #endif
 
-void knee_controller_default_config(knee_controller_config *cfg, int mode) {
-    cfg->mode = mode;
+/* Finite-ness from the IEEE exponent bits: no flag can fold this away (the C library macro can be). */
+static bool psym_knee_isfinite(psym_knee_real x) {
+#ifdef PSYM_KNEE_DOUBLE
+    union { double value; uint64_t bits; } u;
+    u.value = x;
+    return (u.bits & UINT64_C(0x7FF0000000000000)) != UINT64_C(0x7FF0000000000000);
+#else
+    union { float value; uint32_t bits; } u;
+    u.value = x;
+    return (u.bits & UINT32_C(0x7F800000)) != UINT32_C(0x7F800000);
+#endif
+}
+
+static int psym_knee_fail_safe(psym_knee_state *state, psym_knee_output *out) {
+    state->fault = true;
+    out->torque = PSYM_KNEE_REAL(0.0);
+    out->voltage = PSYM_KNEE_REAL(0.0);
+    out->saturated = true;
+    out->fault = true;
+    return PSYM_KNEE_STEP_FAULT;
+}
+
+void psym_knee_default_config(psym_knee_config *cfg, int mode) {
+    if (cfg != NULL) {
+        cfg->mode = mode;
 ${default_assignments}
+    }
 }
 
-void knee_controller_init(knee_controller_state *state) {
-    state->integral = KNEE_REAL(0.0);
-    state->fault = 0;
+int psym_knee_check_config(const psym_knee_config *cfg) {
+    if (cfg == NULL) {
+        return PSYM_KNEE_E_NULL;
+    }
+${config_checks}
+    return PSYM_KNEE_CONFIG_OK;
 }
 
-/* Inverse damper model: the voltage for the shank torque tau; *clipped is set when the
-   voltage had to be clipped to [0, v_max] or the demand was not dissipative. */
-static knee_real knee_voltage(const knee_controller_config *cfg, knee_real tau, knee_real phi,
-                              knee_real phidot, int *clipped) {
-    knee_real x = cfg->x_mid - cfg->moment_arm * phi;
-    knee_real xdot = -cfg->moment_arm * phidot;
-    knee_real force = -tau / cfg->moment_arm - cfg->k1 * (x - cfg->x0);
-    knee_real speed, passive, slope, v;
-    if (force * xdot <= KNEE_REAL(0.0)) {
-        *clipped = 1;
-        return KNEE_REAL(0.0);
+int psym_knee_init(psym_knee_state *state, const psym_knee_config *cfg) {
+    int code = psym_knee_check_config(cfg);
+    int i;
+    if (state == NULL) {
+        return PSYM_KNEE_E_NULL;
     }
-    speed = KNEE_FABS(xdot);
-    passive = cfg->ratio * (cfg->alpha_a * cfg->z_sat + cfg->c0a * speed);
-    slope = cfg->ratio * (cfg->alpha_b * cfg->z_sat + cfg->c0b * speed);
-    v = (KNEE_FABS(force) - passive) / slope;
-    if (v <= KNEE_REAL(0.0)) {
-        *clipped = 1;
-        return KNEE_REAL(0.0);
+    for (i = 0; i < PSYM_KNEE_MEMORY; ++i) {
+        state->memory[i] = PSYM_KNEE_REAL(0.0);
     }
-    if (v >= cfg->v_max) {
-        *clipped = 1;
-        return cfg->v_max;
-    }
-    *clipped = 0;
-    return v;
+    state->fault = (code != PSYM_KNEE_CONFIG_OK);
+    return code;
 }
 
-int knee_controller_step(knee_controller_state *state, const knee_controller_config *cfg,
-                         knee_real phi_ref, knee_real phi, knee_real phidot, knee_real tau_ff,
-                         knee_controller_output *out) {
-    knee_real error, candidate, torque, voltage = KNEE_REAL(0.0);
-    int saturated = 0, clipped = 0;
-    if (state->fault || !isfinite(phi_ref) || !isfinite(phi) || !isfinite(phidot) || !isfinite(tau_ff)) {
-        state->fault = 1;
-        out->torque = KNEE_REAL(0.0);
-        out->voltage = KNEE_REAL(0.0);
-        out->saturated = 1;
-        out->fault = 1;
-        return 1;
+int psym_knee_step(psym_knee_state *state, const psym_knee_config *cfg,
+                   psym_knee_real phi_ref, psym_knee_real phi, psym_knee_real phidot, psym_knee_real tau_ff,
+                   psym_knee_output *out) {
+${declarations}
+    if ((state == NULL) || (out == NULL)) {
+        if (out != NULL) {
+            out->torque = PSYM_KNEE_REAL(0.0);
+            out->voltage = PSYM_KNEE_REAL(0.0);
+            out->saturated = true;
+            out->fault = true;
+        }
+        return PSYM_KNEE_STEP_FAULT;
     }
-    error = phi - phi_ref;
-    candidate = state->integral + cfg->Ki * cfg->Ts * error;
-    torque = tau_ff + cfg->Kp * error + candidate;
-    if (torque > cfg->torque_limit) {
-        torque = cfg->torque_limit;
-        saturated = 1;
-    } else if (torque < -cfg->torque_limit) {
-        torque = -cfg->torque_limit;
-        saturated = 1;
+    if (state->fault || (cfg == NULL)) {
+        return psym_knee_fail_safe(state, out);
     }
-    if (cfg->mode == KNEE_MODE_SEMI_ACTIVE) {
-        voltage = knee_voltage(cfg, torque, phi, phidot, &clipped);
-        saturated = saturated || clipped;
-    }
-    if (!saturated) {
-        state->integral = candidate;
-    }
-    out->torque = torque;
-    out->voltage = voltage;
-    out->saturated = saturated;
-    out->fault = 0;
-    return 0;
+${body}
 }

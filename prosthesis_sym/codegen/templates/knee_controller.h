@@ -1,76 +1,111 @@
 ${header}/*
- * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee
- * flexion error with output saturation and anti-windup, and the semi-active voltage law
- * (inverse Bingham model of the modified Bouc-Wen damper). The same algorithm as
- * prosthesis_sym.control.knee.controller_step; the default configuration is the
- * controller of the default parameter set (prosthesis_sym.control.knee.controller_config).
+ * Swing-phase knee controller of the MR-damped prosthesis: a discrete ${law_kind} on the knee
+ * flexion error with output saturation and clamping anti-windup, the semi-active voltage law
+ * (inverse Bingham model of the modified Bouc-Wen damper), and a fail-safe that checks the
+ * configuration, the state, every input and every output. The step is printed from the same
+ * description as the Python controller (prosthesis_sym.control.knee.step_program); the default
+ * configuration is the controller of the default parameter set.
  *
- * Sample time: Ts = ${sample_time_repr} s (call knee_controller_step once every Ts).
- * Precision: double; compile with -DKNEE_CONTROLLER_FLOAT for float.
- * No heap, no globals: the caller owns the config, state and output structs.
+ * Sample time: Ts = ${sample_time_repr} s (call psym_knee_step once every Ts).
+ * Precision: float by default (the Cortex-M4F's FPU is single precision; double is software
+ * there, about 25 times slower); compile with -DPSYM_KNEE_DOUBLE for double.
+ * No heap, no globals, no library calls: the caller owns the config, state and output structs.
  *
- * Inputs of knee_controller_step, per sample [units]:
- *   phi_ref  reference knee flexion theta1 - theta2 [rad]
- *   phi      measured knee flexion theta1 - theta2 [rad] (positive: shank behind the thigh)
- *   phidot   measured knee flexion rate [rad/s]
- *   tau_ff   feedforward shank torque [N m] (inverse dynamics of the reference; 0 if none)
- * Outputs (knee_controller_output):
- *   torque     saturated torque demand on the shank tau2 [N m] (torque mode: the command)
- *   voltage    coil voltage in [0, v_max] [V] (semi-active mode; 0 in torque mode)
- *   saturated  1 if the integrator was held this sample (anti-windup)
- *   fault      1 once any input was NaN or infinite (latched): the output is then
- *              0 V and 0 N m (fail-safe: the damper stays passive) until knee_controller_init
+ * Build requirements:
+ *   - C99 or later, IEEE 754 arithmetic, FLT_EVAL_METHOD 0 (every operation rounded to its type);
+ *   - no contraction into fused multiply-add (-std=c99 does this with GCC; with -std=gnu99 add
+ *     -ffp-contract=off), or results differ from the Python reference in the last bits;
+ *   - not -ffast-math / -ffinite-math-only: the file refuses to compile (#error) under them.
+ *     Finite-ness is tested on the IEEE bits in any case, so no flag folds the fail-safe away.
  *
- * Law: e = phi - phi_ref; I' = I + Ki Ts e; tau = sat(tau_ff + Kp e + I', +-torque_limit);
- * semi-active: x = x_mid - a phi, xdot = -a phidot, F = -tau/a - k1 (x - x0);
- * v = 0 if F xdot <= 0 (the damper cannot give energy), else
+ * What the caller must do:
+ *   1. fill a psym_knee_config (psym_knee_default_config, then change what differs);
+ *   2. call psym_knee_init at toe-off (or after a fault, to re-arm) and check its result:
+ *      anything but PSYM_KNEE_CONFIG_OK means the config is refused and every step will fail safe;
+ *   3. every Ts call psym_knee_step and apply out.voltage (semi-active mode) or out.torque
+ *      (torque mode); on PSYM_KNEE_STEP_FAULT the outputs are 0 V and 0 N m (the damper is
+ *      passive) and stay so until psym_knee_init.
+ *
+ * Inputs of psym_knee_step, per sample [units]:
+ *   phi_ref  reference knee flexion theta1 - theta2 [rad], inside [phi_min, phi_max]
+ *   phi      measured knee flexion theta1 - theta2 [rad], inside [phi_min, phi_max]
+ *   phidot   measured knee flexion rate [rad/s], inside [-phidot_max, phidot_max]
+ *   tau_ff   feedforward shank torque [N m] (inverse dynamics of the reference; 0 if none), finite
+ * Outputs (psym_knee_output):
+ *   torque     saturated torque demand on the shank tau2 [N m], inside [-torque_limit, torque_limit]
+ *   voltage    coil voltage [V], inside [0, v_max] (semi-active mode; 0 in torque mode)
+ *   saturated  true if the integrator was held this sample (anti-windup)
+ *   fault      true once the step failed safe (latched)
+ *
+ * Return codes:
+ *   psym_knee_check_config, psym_knee_init:
+${config_codes}
+ *   psym_knee_step:
+ *     PSYM_KNEE_STEP_OK     0  outputs computed and checked
+ *     PSYM_KNEE_STEP_FAULT  1  fail-safe output (0 V, 0 N m), fault latched: a NULL pointer, a refused
+ *                              configuration, a non-finite memory, an input outside its range (NaN and
+ *                              infinities included), an output or next memory that was not finite or
+ *                              outside its range, or a fault latched before
+ *
+ * Law: e = phi - phi_ref; ${law_line}
+ * tau = sat(command, +-torque_limit); semi-active: x = x_mid - a phi, xdot = -a phidot,
+ * F = -tau/a - k1 (x - x0); v = 0 if F xdot <= 0 (the damper cannot give energy), else
  * v = (|F| - r (alpha_a z_sat + c0a |xdot|)) / (r (alpha_b z_sat + c0b |xdot|)) clipped to [0, v_max].
- * Anti-windup (conditional integration): I keeps its value when tau or v was clipped.
+ * Anti-windup (clamping): the integrator is held only when the actuator is at a limit and
+ * integrating would push further past it.
  *
- * Call sequence:
- *   knee_controller_config cfg; knee_controller_state st; knee_controller_output out;
- *   knee_controller_default_config(&cfg, KNEE_MODE_SEMI_ACTIVE);   (or fill cfg yourself)
- *   knee_controller_init(&st);                                      (at toe-off)
- *   every Ts: knee_controller_step(&st, &cfg, phi_ref, phi, phidot, tau_ff, &out);
- *             apply out.voltage (or out.torque in KNEE_MODE_TORQUE).
- * knee_controller_step returns 0, or 1 when the fault flag is set.
+ * Example:
+ *   psym_knee_config cfg; psym_knee_state st; psym_knee_output out;
+ *   psym_knee_default_config(&cfg, PSYM_KNEE_MODE_SEMI_ACTIVE);
+ *   if (psym_knee_init(&st, &cfg) != PSYM_KNEE_CONFIG_OK) { handle the refused config }
+ *   every Ts:
+ *       (void)psym_knee_step(&st, &cfg, phi_ref, phi, phidot, tau_ff, &out);
+ *       set the coil to out.voltage;      (out.fault: the damper is passive; re-arm with psym_knee_init)
  */
-#ifndef KNEE_CONTROLLER_H
-#define KNEE_CONTROLLER_H
+#ifndef PSYM_KNEE_CONTROLLER_H
+#define PSYM_KNEE_CONTROLLER_H
 
-#ifdef KNEE_CONTROLLER_FLOAT
-typedef float knee_real;
-#define KNEE_REAL(x) ((float)(x))
+#include <stdbool.h>
+
+#ifdef PSYM_KNEE_DOUBLE
+typedef double psym_knee_real;
+#define PSYM_KNEE_REAL(x) ((double)(x))
 #else
-typedef double knee_real;
-#define KNEE_REAL(x) (x)
+typedef float psym_knee_real;
+#define PSYM_KNEE_REAL(x) ((float)(x))
 #endif
 
-#define KNEE_MODE_TORQUE 0
-#define KNEE_MODE_SEMI_ACTIVE 1
-#define KNEE_CONTROLLER_TS ${sample_time} /* [s] sample time of the default design */
+#define PSYM_KNEE_MODE_TORQUE 0
+#define PSYM_KNEE_MODE_SEMI_ACTIVE 1
+#define PSYM_KNEE_MEMORY ${memory_size} /* entries of the law's memory: ${memory_doc} */
+#define PSYM_KNEE_TS PSYM_KNEE_REAL(${sample_time}) /* [s] sample time of the default design */
+
+${code_defines}
+#define PSYM_KNEE_STEP_OK 0
+#define PSYM_KNEE_STEP_FAULT 1
 
 typedef struct {
-    int mode; /* KNEE_MODE_TORQUE or KNEE_MODE_SEMI_ACTIVE */
+    int mode; /* PSYM_KNEE_MODE_TORQUE or PSYM_KNEE_MODE_SEMI_ACTIVE */
 ${config_fields}
-} knee_controller_config;
+} psym_knee_config;
 
 typedef struct {
-    knee_real integral; /* [N m] PI integrator */
-    int fault;          /* latched: an input was NaN or infinite */
-} knee_controller_state;
+    psym_knee_real memory[PSYM_KNEE_MEMORY]; /* the law's memory (memory[0]: the integrator [N m]) */
+    bool fault;                              /* latched: the step failed safe */
+} psym_knee_state;
 
 typedef struct {
-    knee_real torque;  /* [N m] saturated torque demand on the shank */
-    knee_real voltage; /* [V] coil voltage in [0, v_max] */
-    int saturated;     /* integrator held this sample */
-    int fault;         /* latched fault flag */
-} knee_controller_output;
+    psym_knee_real torque;  /* [N m] saturated torque demand on the shank */
+    psym_knee_real voltage; /* [V] coil voltage in [0, v_max] */
+    bool saturated;         /* integrator held this sample */
+    bool fault;             /* latched fault flag */
+} psym_knee_output;
 
-void knee_controller_default_config(knee_controller_config *cfg, int mode);
-void knee_controller_init(knee_controller_state *state);
-int knee_controller_step(knee_controller_state *state, const knee_controller_config *cfg,
-                         knee_real phi_ref, knee_real phi, knee_real phidot, knee_real tau_ff,
-                         knee_controller_output *out);
+void psym_knee_default_config(psym_knee_config *cfg, int mode);
+int psym_knee_check_config(const psym_knee_config *cfg);
+int psym_knee_init(psym_knee_state *state, const psym_knee_config *cfg);
+int psym_knee_step(psym_knee_state *state, const psym_knee_config *cfg,
+                   psym_knee_real phi_ref, psym_knee_real phi, psym_knee_real phidot, psym_knee_real tau_ff,
+                   psym_knee_output *out);
 
-#endif /* KNEE_CONTROLLER_H */
+#endif /* PSYM_KNEE_CONTROLLER_H */
