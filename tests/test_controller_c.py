@@ -185,3 +185,23 @@ def test_refused_configurations_name_the_requirement(config):
                           (dict(feedback=PI(-1.0, 1.0, 1e-3)), "Kp <= 0")):
         with pytest.raises(SpecificationError, match=words):
             replace(config, **change)
+
+
+def test_python_and_c_steps_are_both_printed_from_the_one_program(config):
+    """Neither step is written by hand: Python runs the program's print, the C file carries the program's print."""
+    from prosthesis_sym.codegen.controller_c import c_step_body
+    from prosthesis_sym.control import knee
+    from prosthesis_sym.control.program import python_source
+
+    program = knee.step_program(config.feedback)
+    for single in (False, True):
+        step = knee._compiled(type(config.feedback), single)[1]
+        printed = getattr(step, "__wrapped__", step)
+        assert printed.__code__.co_filename == "<knee controller step, generated from control.program>"
+    from prosthesis_sym.control.program import Require
+
+    requires = sum(isinstance(st, Require) for st in program.statements)
+    declarations, body = c_step_body(program)
+    assert requires == 4 and python_source(program).count("return False") == requires
+    assert body.count("psym_knee_fail_safe(state, out)") == requires
+    assert body in SOURCE.read_text() and declarations in SOURCE.read_text()

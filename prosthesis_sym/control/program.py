@@ -300,5 +300,5 @@ def compile_python(program: Program, single: bool = False, helpers: Mapping[str,
     def single_step(cfg, mem, *inputs):
         with np.errstate(all="ignore"):
             return step(cfg, mem, *inputs)
-    single_step.__doc__ = step.__doc__
+    single_step.__wrapped__ = step
     return single_step
