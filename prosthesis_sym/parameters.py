@@ -25,6 +25,41 @@ A parameter file is TOML with up to three tables::
 Keys missing from the file are taken from the preset; unknown keys, tables or
 non-physical values raise :class:`~prosthesis_sym.errors.ParameterError` with a
 message naming the key.
+
+Every value must also lie in its plausible range, :data:`PLAUSIBLE` (one
+table, keyed by the layout's dataclass field for the indexed leg entries and
+by name for the rest): wide enough for any human subject, prosthesis or
+laboratory damper (a child to a heavy adult, the Moon to Jupiter), narrow
+enough that the models' numbers stay far from overflow and underflow (a mass
+of 1e308 kg or 5e-324 kg is refused with the key, the value and the range,
+not turned into NaN). The ranges:
+
+==================  =====================  ==========================================
+key                 range                  unit
+==================  =====================  ==========================================
+m1..mN              [0.01, 100]            kg (segment masses)
+l1..l(N-1), r1..rN  [0.005, 2]             m
+I1..IN              [0, 10]                kg m^2
+beta1..betaN        [0, 100]               N m s/rad
+g                   [1, 25]                m/s^2
+height              [0.5, 2.5]             m (preset = "winter")
+body_mass           [10, 300]              kg (preset = "winter")
+c0a, c1a            [1, 1e7]               N s/m
+c0b, c1b            [0, 1e7]               N s/(m V)
+alpha_a             [0, 1e8]               N/m
+alpha_b             [0, 1e8]               N/(m V)
+k0                  [1, 1e7]               N/m
+k1                  [0, 1e7]               N/m
+x0                  [-1, 1]                m
+gamma               [0, 1e10]              1/m^2
+beta (damper)       [-1e10, 1e10]          1/m^2
+A                   [1e-3, 1e6]            -
+n                   [1, 10]                -
+eta                 [0.1, 1e5]             1/s
+v_max               [0.01, 50]             V
+moment_arm          [0.001, 0.2]           m
+x_mid               [-0.5, 0.5]            m
+==================  =====================  ==========================================
 """
 
 from __future__ import annotations
@@ -54,6 +89,9 @@ __all__ = [
     "parameters_from_mapping",
     "LEG_PRESETS",
     "DAMPER_PRESETS",
+    "PLAUSIBLE",
+    "PlausibleRange",
+    "plausible",
 ]
 
 GRAVITY = 9.81
@@ -90,12 +128,71 @@ WINTER_SEGMENTS: tuple[WinterSegment, ...] = (
 """Winter's table, proximal to distal, as GAIT.md gives it."""
 
 
+@dataclass(frozen=True)
+class PlausibleRange:
+    """The closed interval [low, high] of plausible values of one parameter, in its SI unit."""
+
+    low: float
+    high: float
+    unit: str
+
+
+PLAUSIBLE: dict[str, PlausibleRange] = {
+    # leg, keyed by the LegParams field of the indexed entries (m -> m1..mN, ...)
+    "m": PlausibleRange(0.01, 100.0, "kg"),
+    "l": PlausibleRange(0.005, 2.0, "m"),
+    "r": PlausibleRange(0.005, 2.0, "m"),
+    "inertia": PlausibleRange(0.0, 10.0, "kg m^2"),
+    "beta": PlausibleRange(0.0, 100.0, "N m s/rad"),
+    "g": PlausibleRange(1.0, 25.0, "m/s^2"),
+    "height": PlausibleRange(0.5, 2.5, "m"),
+    "body_mass": PlausibleRange(10.0, 300.0, "kg"),
+    # damper, keyed by name (the damper's beta is its own entry: "damper.beta")
+    "c0a": PlausibleRange(1.0, 1e7, "N s/m"),
+    "c0b": PlausibleRange(0.0, 1e7, "N s/(m V)"),
+    "c1a": PlausibleRange(1.0, 1e7, "N s/m"),
+    "c1b": PlausibleRange(0.0, 1e7, "N s/(m V)"),
+    "alpha_a": PlausibleRange(0.0, 1e8, "N/m"),
+    "alpha_b": PlausibleRange(0.0, 1e8, "N/(m V)"),
+    "k0": PlausibleRange(1.0, 1e7, "N/m"),
+    "k1": PlausibleRange(0.0, 1e7, "N/m"),
+    "x0": PlausibleRange(-1.0, 1.0, "m"),
+    "gamma": PlausibleRange(0.0, 1e10, "1/m^2"),
+    "damper.beta": PlausibleRange(-1e10, 1e10, "1/m^2"),
+    "A": PlausibleRange(1e-3, 1e6, "-"),
+    "n": PlausibleRange(1.0, 10.0, "-"),
+    "eta": PlausibleRange(0.1, 1e5, "1/s"),
+    "v_max": PlausibleRange(0.01, 50.0, "V"),
+    # knee mount
+    "moment_arm": PlausibleRange(0.001, 0.2, "m"),
+    "x_mid": PlausibleRange(-0.5, 0.5, "m"),
+}
+"""Plausible range of every physical parameter (the table of the module docstring), the one place they live."""
+
+
+def plausible(key: str, name: str, value: Any) -> float:
+    """``value`` as a float if it lies in ``PLAUSIBLE[key]``, else ParameterError naming ``name``, value and range."""
+    bounds = PLAUSIBLE[key]
+    unit = "" if bounds.unit == "-" else bounds.unit
+    return validate.in_range(name, value, bounds.low, bounds.high, unit=unit, error=ParameterError)
+
+
+def _range_key(params: layout.Layout, entry: layout.Entry) -> str:
+    if params is layout.DAMPER_PARAMETERS and entry.name == "beta":
+        return "damper.beta"
+    return entry.field if entry.index is not None else entry.name
+
+
 def _check_entries(obj, params: layout.Layout) -> None:
-    """Validate every value of ``obj`` against the sign its layout entry declares."""
+    """Validate every value of ``obj`` against the sign its layout entry declares, then its plausible range."""
     check = {"positive": validate.positive, "nonnegative": validate.nonnegative, "real": validate.number}
     for entry in params:
         value = getattr(obj, entry.field or entry.name)
-        check[entry.sign](entry.name, value if entry.index is None else value[entry.index], error=ParameterError)
+        value = check[entry.sign](entry.name, value if entry.index is None else value[entry.index],
+                                  error=ParameterError)
+        key = _range_key(params, entry)
+        if key in PLAUSIBLE:
+            plausible(key, entry.name, value)
 
 
 @dataclass(frozen=True)
@@ -212,8 +309,8 @@ def scaled_leg(height: float, body_mass: float, segments: int = 2,
     >>> round(leg.m[0], 3), round(leg.r[0], 4)
     (8.0, 0.1878)
     """
-    height = validate.positive("height", height, error=ParameterError)
-    body_mass = validate.positive("body_mass", body_mass, error=ParameterError)
+    height = plausible("height", "height", height)
+    body_mass = plausible("body_mass", "body_mass", body_mass)
     if segments not in (1, 2, 3):
         raise ParameterError(f"Winter scaling covers 1 to 3 segments (thigh, shank, foot), got {segments}")
     rows = WINTER_SEGMENTS[:segments]
@@ -314,7 +411,7 @@ class DamperParams:
 
     def __post_init__(self) -> None:
         _check_entries(self, layout.DAMPER_PARAMETERS)
-        validate.positive("v_max", self.v_max, error=ParameterError)
+        plausible("v_max", "v_max", self.v_max)
         if self.n < 1.0:
             raise ParameterError(f"n must be at least 1 (the model's exponent), got {self.n}")
         if self.gamma < abs(self.beta):
@@ -498,6 +595,8 @@ def load_parameters(path: str | Path | None = None, segments: int | None = None)
             raise ParameterError(f"parameter file not found: {path}") from None
         except OSError as exc:
             raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

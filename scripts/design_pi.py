@@ -7,70 +7,130 @@
 
 Prints the paper check (quantity | paper | toolkit | verdict) and every design
 with its gains, controller, closed-loop poles, metrics and verdict. Bad
-specifications give one line on stderr and exit status 2.
+specifications and output paths give one line on stderr and exit status 2,
+before anything is computed; a missing or invalid ``generated/`` and a result
+that came out non-finite give one line and exit status 1.
+
+The work is bounded: every simulation runs ``horizon / Ts`` samples (the
+nonlinear leg about 1 ms each), so the settling time, the sampling period and
+their ratio have bounds (:data:`MAX_SETTLING_TIME`, :data:`MIN_SAMPLE_TIME`,
+:data:`MAX_SAMPLE_TIME`, :data:`MAX_SAMPLES`) that keep a run under about
+half a minute; the knee-angle step and the disturbance have plausible bounds
+(:data:`MAX_REFERENCE`, :data:`MAX_DISTURBANCE`).
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import math
+import re
 import sys
 import tomllib
 from pathlib import Path
 
+from prosthesis_sym import validate
 from prosthesis_sym.cli import OneLineParser, run_command
-from prosthesis_sym.design import DesignSpec, build_report
-from prosthesis_sym.errors import InputError
+from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
+from prosthesis_sym.errors import ResultError, SpecificationError
 from prosthesis_sym.parameters import load_parameters
 
 PROG = "design_pi.py"
 PAPER_CLAIMS = Path(__file__).with_name("paper_claims.toml")
 """The paper's printed design numbers, shown beside the derived ones (never used to design)."""
-_DEFAULTS = DesignSpec()
+
+MAX_SETTLING_TIME = 20.0
+"""Largest settling time ts [s]: ten times the paper's 2 s (the horizon is max(20 s, 10 ts, ...))."""
+MIN_SAMPLE_TIME = 1e-3
+"""Smallest sampling period Ts [s] (1 kHz, the fastest knee controller worth designing by root locus)."""
+MAX_SAMPLE_TIME = 1.0
+"""Largest sampling period Ts [s]."""
+MAX_SAMPLES = 20_000
+"""Most samples per simulation (horizon / Ts): ~25 s for a whole run with the nonlinear leg."""
+MAX_REFERENCE = math.pi / 2
+"""Largest |knee-angle step| [rad] (90 degrees of flexion)."""
+MAX_DISTURBANCE = 100.0
+"""Largest |step disturbance| on the knee torque [N m]: several times the swing's peak knee torque."""
+
+# A number printed as "nan" or "inf" (not inside a word such as "info").
+_NON_FINITE_WORD = re.compile(r"(?<![A-Za-z])[-+]?(?:nan|inf)(?![A-Za-z])", re.IGNORECASE)
+
+
+def check_work_bounds(spec) -> None:
+    """Refuse a specification whose simulations would run for minutes, or whose amplitudes are implausible.
+
+    Raises
+    ------
+    SpecificationError
+        Naming the option, the value and the bound (exit status 2).
+    """
+    error = SpecificationError
+    validate.in_range("--settling-time", spec.settling_time_s, 0.0, MAX_SETTLING_TIME, unit="s", error=error)
+    validate.in_range("--ts", spec.sample_time_s, MIN_SAMPLE_TIME, MAX_SAMPLE_TIME, unit="s", error=error)
+    validate.in_range("--reference", spec.reference_rad, -MAX_REFERENCE, MAX_REFERENCE, unit="rad", error=error)
+    validate.in_range("--disturbance", spec.disturbance_Nm, -MAX_DISTURBANCE, MAX_DISTURBANCE, unit="N m",
+                      error=error)
+    if spec.samples > MAX_SAMPLES:
+        raise SpecificationError(
+            f"--settling-time {spec.settling_time_s:g} s with --ts {spec.sample_time_s:g} s gives a "
+            f"{spec.horizon_s:g} s horizon of {spec.samples} samples, more than {MAX_SAMPLES}: "
+            "raise --ts or shorten --settling-time")
 
 
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
-    p.add_argument("--overshoot", type=float, default=_DEFAULTS.overshoot_pct, metavar="PCT",
-                   help="largest overshoot OV [%%] (default %(default)g)")
-    p.add_argument("--settling-time", type=float, default=_DEFAULTS.settling_time_s, metavar="S",
-                   help="largest settling time ts [s], 2 %% band (default %(default)g)")
-    p.add_argument("--ts", type=float, default=_DEFAULTS.sample_time_s, metavar="S",
-                   help="sampling period Ts [s] (default %(default)g); ts/Ts must be >= 10")
+    add_spec_options(p)
     p.add_argument("--params", type=Path, default=None, metavar="FILE", help="parameter file (TOML)")
-    p.add_argument("--disturbance", type=float, default=_DEFAULTS.disturbance_Nm, metavar="NM",
-                   help="step disturbance on tau2 at %g s [N m] (default %%(default)g)"
-                        % _DEFAULTS.disturbance_time_s)
-    p.add_argument("--reference", type=float, default=_DEFAULTS.reference_rad, metavar="RAD",
-                   help="knee-angle step [rad] (default %(default)g, small enough for the nonlinear leg to "
-                        "stay near the linearization; 1 = the paper's unit step)")
-    p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the report as JSON")
-    p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the four figures (PNG) here")
+    p.add_argument("--json", default=None, metavar="FILE", help="write the report as JSON")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write the four figures (PNG) here")
     p.add_argument("--linear-only", action="store_true", help="skip the nonlinear leg")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
     return p
 
 
+def _check_finite_report(report, text: str) -> str:
+    """The report's JSON text, after checking that neither it nor ``text`` carries a non-finite number."""
+    for r in report.designs:
+        d = r.design
+        validate.finite_result(f"the gains of {d.name}", [d.Kp, d.Ki])
+        validate.finite_result(f"the closed-loop poles of {d.name}", [[p.real, p.imag] for p in r.poles])
+    match = _NON_FINITE_WORD.search(text)
+    if match:
+        line = text[:match.start()].count("\n") + 1
+        raise ResultError(f"the report came out with a non-finite number ({match.group(0)!r}, line {line}): "
+                          "the loop overflowed for these inputs")
+    try:
+        return json.dumps(report.to_json_dict(), indent=2, allow_nan=False) + "\n"
+    except ValueError:
+        raise ResultError("the report has a non-finite number that JSON cannot hold") from None
+
+
 def run(args) -> int:
-    spec = DesignSpec(overshoot_pct=args.overshoot, settling_time_s=args.settling_time,
-                      sample_time_s=args.ts, disturbance_Nm=args.disturbance, reference_rad=args.reference)
-    from prosthesis_sym.runtime.functions import GeneratedFilesMissing
+    from prosthesis_sym.design import build_report
+    from prosthesis_sym.files import write_atomic
     from prosthesis_sym.runtime.leg import LegStepper, linear_model
 
+    # Everything a user can get wrong is checked before anything is computed or written.
+    spec = spec_from_args(args)
+    check_work_bounds(spec)
+    json_path = validate.output_file("--json", args.json) if args.json is not None else None
+    plot_dir = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     params = load_parameters(args.params)
     leg = params.leg
-    try:
-        model = linear_model(leg, inputs="knee")
-        stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
-    except GeneratedFilesMissing as exc:
-        raise InputError(str(exc)) from None
-    claims = tomllib.loads(PAPER_CLAIMS.read_text())
+    # A missing or invalid generated/ propagates: one line and exit status 1 (run_command).
+    model = linear_model(leg, inputs="knee")
+    validate.finite_result("the linear model (A, B)", [*model.A.ravel(), *model.B.ravel()])
+    stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
+    claims = tomllib.loads(PAPER_CLAIMS.read_text(encoding="utf-8"))
     report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})",
                           paper_claims=claims)
-    print(report.format_text())
-    if args.json is not None:
-        report.write_json(args.json)
-    if args.plot is not None:
-        for path in report.write_figures(args.plot):
+    text = report.format_text()
+    json_text = _check_finite_report(report, text)
+    print(text)
+    if json_path is not None:
+        write_atomic(json_path, json_text)
+    if plot_dir is not None:
+        for path in report.write_figures(plot_dir):
             print(f"wrote {path}", file=sys.stderr)
     return 0
 

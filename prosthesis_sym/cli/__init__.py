@@ -3,7 +3,14 @@
 Each sub-command lives in its own module of this package, which defines
 ``register(subparsers)``; this module only dispatches and turns user errors
 into one line on stderr with exit status 2 (argparse's own usage errors
-included), never a traceback.
+included), never a traceback. A missing or invalid ``generated/``, a failing
+compiler, a result that came out non-finite and a file that could not be
+written are one line and exit status 1.
+
+Options that take numbers parse them with :func:`prosthesis_sym.validate.ascii_float`
+and :func:`~prosthesis_sym.validate.ascii_int` (ASCII numerals only, finite);
+output paths are checked with :func:`~prosthesis_sym.validate.output_dir` and
+:func:`~prosthesis_sym.validate.output_file` before any work.
 """
 
 from __future__ import annotations
@@ -14,44 +21,56 @@ import logging
 import sys
 from typing import Callable, Sequence
 
-from ..errors import InputError
+from ..errors import InputError, ResultError
 
-__all__ = ["main", "OneLineParser", "run_command", "COMMAND_MODULES"]
+__all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES"]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: line breaks a user put into a value or a path are shown escaped."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
 
 
 class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line, exit status 2."""
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse's API
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def run_command(prog: str, func: Callable[[], int | None]) -> int:
     """Run ``func``; user errors become one line on stderr.
 
     An :class:`InputError` (bad parameters, specifications, options) gives
-    status 2; a missing ``generated/`` or a failing C compiler gives status 1,
-    with the first line of the reason (the compiler's full stderr goes to the
-    log at ``--verbose``).
+    status 2; a missing or invalid ``generated/``, a failing C compiler, a
+    non-finite result (:class:`~prosthesis_sym.errors.ResultError`) or a
+    file that could not be written give status 1, with the first line of the
+    reason (the compiler's full stderr goes to the log at ``--verbose``).
     """
     from ..runtime.functions import CompilerError, GeneratedFilesMissing
 
     try:
         return int(func() or 0)
     except InputError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
-    except (GeneratedFilesMissing, CompilerError) as exc:
+    except (GeneratedFilesMissing, CompilerError, ResultError) as exc:
         first, _, rest = str(exc).partition("\n")
         if rest:
             logging.getLogger(__name__).info("%s", rest)
-        print(f"{prog}: error: {first}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(first)}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         return 0
+    except OSError as exc:
+        # The output paths were checked before the work; this is the disk filling up or a folder
+        # removed meanwhile. One line, not a traceback.
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"{prog}: error: {one_line(f'cannot write{where}: {exc.strerror or exc}')}", file=sys.stderr)
+        return 1
 
 
 def build_parser() -> OneLineParser:
@@ -61,6 +80,29 @@ def build_parser() -> OneLineParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for name in COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}").register(sub)
+    ascii_numbers(parser)
+    return parser
+
+
+def ascii_numbers(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Make every ``type=float`` / ``type=int`` option of ``parser`` and its sub-commands ASCII-only.
+
+    Python's ``float`` and ``int`` accept digits of every script (``float("١")``
+    is 1.0); a command line value must be what its reader sees. One policy for
+    every command, present and future: ``float`` becomes
+    :func:`~prosthesis_sym.validate.ascii_real` (NaN and infinities still reach
+    the command's own range check, which names the option) and ``int``
+    :func:`~prosthesis_sym.validate.ascii_int`.
+    """
+    from .. import validate
+
+    replacement = {float: validate.ascii_real, int: validate.ascii_int}
+    for action in parser._actions:  # argparse has no public API to walk its options
+        if action.type in replacement:
+            action.type = replacement[action.type]
+        if isinstance(action, argparse._SubParsersAction):
+            for child in set(action.choices.values()):
+                ascii_numbers(child)
     return parser
 
 

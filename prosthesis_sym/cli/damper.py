@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import sys
@@ -16,6 +17,8 @@ log = logging.getLogger(__name__)
 
 PLOT_FILES = ("damper_force_displacement.png", "damper_force_velocity.png", "damper_force_time.png")
 """Files written by ``--plot DIR``."""
+MAX_VOLTAGES = 16
+"""Most voltages of one ``--voltages`` list (one simulation and one curve each)."""
 
 
 def register(sub) -> None:
@@ -25,14 +28,14 @@ def register(sub) -> None:
         "damper", help="simulate the MR damper's hysteresis under x(t) = X sin(2 pi f t)",
         description="Force of the modified Bouc-Wen MR damper over one steady-state cycle of a "
                     "sinusoidal piston motion, at constant voltages (MODEL.md section 2).")
-    parser.add_argument("--amplitude", type=float, default=DEFAULT_AMPLITUDE, metavar="X",
+    parser.add_argument("--amplitude", type=validate.ascii_real, default=DEFAULT_AMPLITUDE, metavar="X",
                         help=f"piston amplitude [m] (default {DEFAULT_AMPLITUDE})")
-    parser.add_argument("--frequency", type=float, default=DEFAULT_FREQUENCY, metavar="F",
+    parser.add_argument("--frequency", type=validate.ascii_real, default=DEFAULT_FREQUENCY, metavar="F",
                         help=f"drive frequency [Hz] (default {DEFAULT_FREQUENCY})")
     parser.add_argument("--voltages", default=",".join(f"{v:g}" for v in DEFAULT_VOLTAGES), metavar="V,V,...",
                         help="comma-separated constant coil voltages [V] (default %(default)s)")
-    parser.add_argument("--cycles", type=int, default=3, metavar="N",
-                        help="cycles simulated; the last is kept (default 3)")
+    parser.add_argument("--cycles", type=validate.ascii_int, default=3, metavar="N",
+                        help="cycles simulated, 2 to 100; the last is kept (default 3)")
     parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
     parser.add_argument("--json", action="store_true", help="print the loops as JSON")
     parser.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
@@ -42,13 +45,15 @@ def register(sub) -> None:
 def parse_voltages(text: str) -> tuple[float, ...]:
     """``"0,0.75,1.5"`` -> ``(0.0, 0.75, 1.5)`` [V]; raises InputError on a bad entry."""
     values = []
-    for item in text.split(","):
-        item = item.strip()
+    items = text.split(",")
+    if len(items) > MAX_VOLTAGES:
+        raise InputError(f"--voltages: at most {MAX_VOLTAGES} voltages, got {len(items)}")
+    for item in items:
         try:
-            value = float(item)
-        except ValueError:
-            raise InputError(f"--voltages: {item!r} is not a number") from None
-        values.append(validate.number("--voltages", value))
+            value = validate.ascii_float(item)
+        except argparse.ArgumentTypeError:
+            raise InputError(f"--voltages: {validate.show_value(item.strip())} is not a finite number") from None
+        values.append(value)
     return tuple(values)
 
 
@@ -73,9 +78,7 @@ def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
 
     from ..figures import save_figure
 
-    directory = Path(directory)
-    if directory.exists() and not directory.is_dir():
-        raise InputError(f"--plot: {directory} exists and is not a folder")
+    directory = validate.output_dir("--plot", directory)
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -108,19 +111,22 @@ def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
 
 def run_damper(args) -> int:
     from ..parameters import load_parameters
-    from ..runtime.damper import check_drive, hysteresis_loops
+    from ..runtime.damper import check_cycles, check_drive, hysteresis_loops
 
-    amplitude, frequency = check_drive(args.amplitude, args.frequency)
+    amplitude, frequency = check_drive(args.amplitude, args.frequency, names=("--amplitude", "--frequency"))
     voltages = parse_voltages(args.voltages)
+    check_cycles(args.cycles, "--cycles")
+    if args.plot is not None:
+        validate.output_dir("--plot", args.plot)
     damper = load_parameters(args.params).damper
     for v in voltages:
         damper.check_voltage(v)
-    validate.integer("--cycles", args.cycles, minimum=2)
-    if args.plot and Path(args.plot).exists() and not Path(args.plot).is_dir():
-        raise InputError(f"--plot: {args.plot} exists and is not a folder")
 
     cycles = hysteresis_loops(damper, voltages, amplitude, frequency, cycles=args.cycles)
-    if args.plot:
+    for c in cycles:
+        validate.finite_result(f"the damper force at {c.voltage:g} V", [c.force_max, c.force_min, c.energy_per_cycle])
+        validate.finite_result(f"the damper force at {c.voltage:g} V", c.force)
+    if args.plot is not None:
         write_plots(cycles, args.plot,
                     title=f"MR damper {damper.name!r}, {1e3 * amplitude:g} mm at {frequency:g} Hz")
     if args.json:

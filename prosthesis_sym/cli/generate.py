@@ -13,8 +13,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from .. import validate
     from ..codegen.generate import generate
 
+    if args.out is not None:
+        validate.output_dir("--out", args.out)  # before the minute of derivation, not after
     result = generate(args.out, force=args.force)
     state = "up to date, skipped" if result.skipped else f"wrote {len(result.files)} files"
     print(f"{result.output_dir}: {state} (input hash {result.input_hash[:12]})")

@@ -6,12 +6,15 @@ import argparse
 import json
 import sys
 
+from .. import validate
+from ..errors import ResultError
+
 __all__ = ["register"]
 
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
-    parser.add_argument("--segments", type=int, default=None, metavar="N",
+    parser.add_argument("--segments", type=validate.ascii_int, default=None, metavar="N",
                         help="number of leg segments (2 = thigh and shank, the paper; 3 adds a foot)")
 
 
@@ -58,8 +61,14 @@ def run_linearize(args) -> int:
 
     model, leg = _load(args)
     lin = linearize(model, leg, inputs=args.inputs)
+    validate.finite_result("the linear model (A, B)", [*lin.A.ravel(), *lin.B.ravel()])
     data = lin.to_json_dict()
     data["parameters"] = {"name": leg.name, **leg.as_dict()}
-    json.dump(data, sys.stdout, indent=2)
-    sys.stdout.write("\n")
+    try:
+        # allow_nan=False: never print NaN or Infinity (not JSON) for anything the check above missed
+        text = json.dumps(data, indent=2, allow_nan=False)
+    except ValueError:
+        raise ResultError("the linear model has a non-finite entry: the model overflowed for these "
+                          "parameters") from None
+    sys.stdout.write(text + "\n")
     return 0

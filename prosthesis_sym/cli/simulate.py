@@ -5,19 +5,37 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
 
-__all__ = ["register"]
+__all__ = ["register", "MAX_DURATION", "MIN_DT", "MAX_SAMPLES", "MAX_ANGLE"]
+
+MAX_DURATION = 120.0
+"""Longest simulated time of ``simulate leg`` [s]: the free response has died out long before (~10 s);
+120 s takes a few seconds with either integrator."""
+MIN_DT = 1e-4
+"""Smallest output step [s] (a tenth of the RK4 step)."""
+MAX_SAMPLES = 200_000
+"""Most output samples (duration / dt): beyond, the JSON alone is hundreds of MB."""
+MAX_ANGLE = math.pi
+"""Largest initial |theta| [rad]."""
+_SETTLED_AFTER = 0.5
+"""The text report's "max |theta1| after" time [s]: past the first swing of the free response."""
+
 
 
 def _finite(text: str) -> float:
-    # argparse type: a ValueError (InputError is one) becomes its usual "invalid value" usage error.
-    return validate.number("value", float(text))
+    # argparse type: a ValueError becomes its usual one-line "invalid _finite value: 'nan'" usage error.
+    try:
+        return validate.ascii_float(text)
+    except argparse.ArgumentTypeError as exc:
+        raise ValueError(str(exc)) from None
 
 
 def register(sub) -> None:
@@ -43,10 +61,19 @@ def run_leg(args) -> int:
     from ..parameters import load_parameters
     from ..runtime.leg import simulate_free, simulate_rk4
 
-    leg = load_parameters(args.params).leg
+    # Everything a user can get wrong is checked before the parameters are even loaded.
+    for option, value in (("--theta1", args.theta1), ("--theta2", args.theta2)):
+        validate.in_range(option, value, -MAX_ANGLE, MAX_ANGLE, unit="rad")
     validate.positive("--duration", args.duration)
+    validate.in_range("--duration", args.duration, 0.0, MAX_DURATION, unit="s")
     if not 0 < args.dt <= args.duration:
         raise InputError(f"--dt must be in (0, duration], got {args.dt}")
+    validate.in_range("--dt", args.dt, MIN_DT, args.duration, unit="s")
+    if args.duration / args.dt > MAX_SAMPLES:
+        raise InputError(f"--duration / --dt gives {args.duration / args.dt:.3g} samples, more than "
+                         f"{MAX_SAMPLES}: raise --dt or shorten --duration")
+    plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
+    leg = load_parameters(args.params).leg
     x0 = [args.theta1, 0.0, args.theta2, 0.0]
     if args.integrator == "cvodes":
         result = simulate_free(leg, x0, args.duration, args.dt)
@@ -56,8 +83,10 @@ def run_leg(args) -> int:
         from ..runtime.leg import FreeResponse
         result = FreeResponse(result.time[::stride], result.state[::stride], result.kinetic[::stride],
                               result.potential[::stride])
-    if args.plot:
-        _plot(result, Path(args.plot), leg.name)
+    validate.finite_result("the simulated leg state", result.state)
+    validate.finite_result("the leg's energy", [result.kinetic, result.potential])
+    if plot is not None:
+        _plot(result, plot, leg.name)
     if args.json:
         json.dump({"parameters": leg.name, "integrator": args.integrator,
                    "time": result.time.tolist(), "theta1": result.theta1.tolist(),
@@ -69,8 +98,10 @@ def run_leg(args) -> int:
         e0 = result.kinetic[0] + result.potential[0]
         e1 = result.kinetic[-1] + result.potential[-1]
         print(f"free response of the leg ({leg.name}), {args.integrator}, {result.time[-1]:g} s")
-        print(f"  theta1: {result.theta1[0]:+.4f} -> {result.theta1[-1]:+.6f} rad, "
-              f"max |theta1| after 0.5 s {abs(result.theta1[result.time >= 0.5]).max():.4f} rad")
+        late = result.theta1[result.time >= _SETTLED_AFTER]
+        after = (f"max |theta1| after {_SETTLED_AFTER:g} s {abs(late).max():.4f} rad" if late.size
+                 else f"(shorter than {_SETTLED_AFTER:g} s)")
+        print(f"  theta1: {result.theta1[0]:+.4f} -> {result.theta1[-1]:+.6f} rad, {after}")
         print(f"  theta2: {result.theta2[0]:+.4f} -> {result.theta2[-1]:+.6f} rad, "
               f"peak |theta2| {abs(result.theta2).max():.4f} rad")
         print(f"  T + V: {e0:.4f} -> {e1:.4f} J (dissipated by friction: {e0 - e1:.4f} J)")

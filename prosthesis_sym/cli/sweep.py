@@ -11,12 +11,9 @@ summary and the figures to ``--out``.
 
 from __future__ import annotations
 
-import argparse
 import logging
-import math
 import sys
 import time
-from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
@@ -26,21 +23,28 @@ __all__ = ["register", "run"]
 log = logging.getLogger(__name__)
 
 
-def _int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+_int = validate.ascii_int
+_float = validate.ascii_float
 
 
-def _float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
+def _check_subject_ranges(height_range, bmi_range) -> None:
+    """Every subject the ranges can draw must be a plausible leg (:data:`prosthesis_sym.parameters.PLAUSIBLE`).
+
+    Checked here, before a cluster starts, so that no worker meets a subject
+    the parameter checks refuse.
+    """
+    from ..parameters import PLAUSIBLE
+
+    height = PLAUSIBLE["height"]
+    for h in height_range:
+        if not height.low <= h <= height.high:
+            raise InputError(f"--height-range must lie in [{height.low:g}, {height.high:g}] m, got {h:g} m")
+    mass = PLAUSIBLE["body_mass"]
+    lightest, heaviest = bmi_range[0] * height_range[0] ** 2, bmi_range[1] * height_range[1] ** 2
+    if lightest < mass.low or heaviest > mass.high:
+        raise InputError(f"--bmi-range {bmi_range[0]:g} {bmi_range[1]:g} with --height-range {height_range[0]:g} "
+                         f"{height_range[1]:g} gives body masses {lightest:.3g} to {heaviest:.3g} kg, outside the "
+                         f"plausible [{mass.low:g}, {mass.high:g}] kg")
 
 
 def register(sub) -> None:
@@ -74,7 +78,7 @@ def register(sub) -> None:
                    help=f"integrator of the nonlinear loop: RK4 at Ts/{DEFAULT_SUBSTEPS} in one CasADi call "
                         "(default) or CVODES per sample (the design report's, ~20x slower)")
     p.add_argument("--no-margins", action="store_true", help="skip the gain and phase margins (faster)")
-    p.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR",
+    p.add_argument("--out", default="out/sweep", metavar="DIR",
                    help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the PNGs")
     p.add_argument("--progress", action="store_true", help="show the progress line even when stderr is not a terminal")
@@ -94,14 +98,14 @@ def run(args) -> int:
         check_workers(args.workers)
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1)
-    if args.out.exists() and not args.out.is_dir():
-        raise InputError(f"--out {args.out} exists and is not a folder")
+    _check_subject_ranges(population.height_range, population.bmi_range)
+    out = validate.output_dir("--out", args.out)
     started = time.perf_counter()
     with open_client(args.scheduler, args.workers) as client:
         subjects = sample_population(population)
         ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
                               swing=args.swing)
-        write_sample(subjects, args.out)
+        write_sample(subjects, out)
         sweep = run_sweep(subjects, ctx, client=client, batch_size=args.batch_size,
                           progress=progress_stream(args.progress))
     total = time.perf_counter() - started
@@ -109,7 +113,7 @@ def run(args) -> int:
     summary = summarize(df, ctx, population, run={
         "workers": sweep.workers, "batch_size": sweep.batch_size, "wall_time_s": sweep.wall_time_s,
         "subjects_per_s": sweep.subjects_per_s, "total_time_s": total, "scheduler": sweep.scheduler})
-    paths = write_results(df, summary, ctx, args.out, figures=not args.no_figures)
+    paths = write_results(df, summary, ctx, out, figures=not args.no_figures)
     print(format_summary(summary))
     for path in paths:
         print(f"wrote {path}", file=sys.stderr)

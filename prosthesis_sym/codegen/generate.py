@@ -13,25 +13,33 @@ hash of exactly what shapes the output (:func:`input_hash`: the sources of the
 layout, the symbolic models, the control law, the generator and its
 templates; the values of the parameter set it is generated for; the pinned
 tool versions and the options) matches the manifest and every listed file is
-intact. Nothing is written unless every file was produced:
-each file goes to a temporary name in its folder and is renamed into place.
+intact. Nothing is written unless every file was produced, and ``generated/``
+is replaced as one set: the files go into a sibling staging folder that one
+atomic exchange swaps in (:func:`generate`), so neither a reader nor a killed
+run ever sees new files beside an old manifest.
 """
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import errno as _errno
+import glob
 import hashlib
 import json
 import logging
 import os
 import re
+import shutil
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
 from ..control.knee import KneeControllerConfig, controller_config
+from ..errors import InputError
 from ..files import write_atomic
 from ..model import layout
 from ..parameters import ParameterSet, damper_preset, leg_preset
@@ -243,24 +251,130 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
 
 
 def _up_to_date(output_dir: Path, digest: str) -> bool:
+    """True if ``output_dir`` holds exactly the set its manifest lists, every file intact, for ``digest``."""
     manifest_path = output_dir / "manifest.json"
     try:
-        manifest = json.loads(manifest_path.read_text())
+        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    if manifest.get("input_hash") != digest:
+    if not isinstance(manifest, dict) or manifest.get("input_hash") != digest:
         return False
-    for name, sha in manifest.get("files", {}).items():
+    files = manifest.get("files")
+    if not isinstance(files, dict) or not files:
+        return False
+    for name, sha in files.items():
         try:
             if _sha256((output_dir / name).read_bytes()) != sha:
                 return False
-        except OSError:
+        except (OSError, TypeError):
             return False
     return True
 
 
+# ------------------------------------------------------------------ the atomic swap of the whole set
+
+STAGING_SUFFIX = ".staging-"
+"""``<output>.staging-<pid>``: the sibling folder a run writes the new set into before the swap."""
+OLD_SUFFIX = ".old-"
+"""``<output>.old-<pid>``: where the previous set waits to be removed when the swap had to use two renames."""
+PAUSE_ENV = "PROSTHESIS_SYM_GENERATE_PAUSE"
+"""Testing hook: seconds to sleep between the steps of writing and swapping (the crash test kills the
+generator in between; see tests/test_trust_generate.py). Unset in normal use."""
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2  # linux/fs.h
+
+
+def _pause() -> None:
+    delay = os.environ.get(PAUSE_ENV)
+    if delay:
+        time.sleep(float(delay))
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def _remove_leftovers(out: Path) -> None:
+    """Remove the staging and old folders of earlier runs that died (their process is gone)."""
+    if not out.parent.is_dir():
+        return
+    for suffix in (STAGING_SUFFIX, OLD_SUFFIX):
+        for path in out.parent.glob(f"{glob.escape(out.name)}{suffix}*"):
+            pid = path.name[len(out.name) + len(suffix):]
+            if not pid.isdigit() or (int(pid) != os.getpid() and _pid_alive(int(pid))):
+                continue  # not ours, or a generator still running
+            log.info("removing %s left by an interrupted run", path)
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two directories in one atomic step (Linux ``renameat2(RENAME_EXCHANGE)``); False if unsupported."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    renameat2.restype = ctypes.c_int
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    errno = ctypes.get_errno()
+    if errno in (_errno.EINVAL, _errno.ENOSYS, _errno.ENOTSUP, _errno.EOPNOTSUPP):
+        return False
+    raise OSError(errno, os.strerror(errno), str(b))
+
+
+def _swap_in(staging: Path, out: Path) -> None:
+    """Make ``staging`` the new ``out`` so that any reader sees the old set or the new one, never a mix."""
+    if not out.exists():
+        os.rename(staging, out)
+        return
+    if _exchange(staging, out):
+        _pause()
+        shutil.rmtree(staging)  # now holds the old set
+        return
+    # No atomic exchange (not Linux, or a file system without it): two renames. A reader between them
+    # finds no generated/ (a clear "run make generate"), still never a mix of two sets.
+    old = out.with_name(f"{out.name}{OLD_SUFFIX}{os.getpid()}")
+    os.rename(out, old)
+    _pause()
+    os.rename(staging, out)
+    shutil.rmtree(old)
+
+
+def _kept_files(out: Path, new: dict[str, bytes]) -> dict[str, bytes]:
+    """Files of the old folder that are not generated (e.g. a README), carried over into the new set.
+
+    Stale generated files (under ``casadi/`` and ``c/``, not in the new set) are not carried over.
+    """
+    kept = {}
+    if not out.is_dir():
+        return kept
+    for path in sorted(out.rglob("*")):
+        rel = path.relative_to(out).as_posix()
+        if path.is_file() and rel not in new and rel.split("/")[0] not in ("casadi", "c"):
+            kept[rel] = path.read_bytes()
+        elif path.is_file() and rel not in new:
+            log.info("removing stale %s", rel)
+    return kept
+
+
 def generate(output_dir: str | Path | None = None, force: bool = False, segments: int = 2) -> GenerationResult:
-    """Generate every file into ``output_dir`` (default ``generated/``).
+    """Generate every file into ``output_dir`` (default ``generated/``), replacing the folder as one set.
+
+    The new set is written into a sibling staging folder
+    (``<output>.staging-<pid>``) and swapped in with one atomic operation
+    (``renameat2(RENAME_EXCHANGE)`` on Linux; a plain rename when the folder
+    does not exist yet), so a reader, or a run killed at any point, sees
+    the old set or the new one, never a mix. Staging folders left by a killed
+    run are removed by the next one.
 
     Parameters
     ----------
@@ -269,24 +383,37 @@ def generate(output_dir: str | Path | None = None, force: bool = False, segments
         Regenerate even if the input hash is unchanged.
     segments : int
         Number of leg segments of the generated leg functions (2: the paper).
+
+    Raises
+    ------
+    InputError
+        If ``output_dir`` is empty, a file, under a file or not writable.
     """
+    if output_dir is not None and not os.fspath(output_dir).strip():
+        raise InputError("the output folder name is empty")
     out = Path(output_dir) if output_dir is not None else default_output_dir()
+    if out.is_symlink():
+        out = out.resolve()  # swap the folder the link points to, keep the link
+    out = Path(os.path.abspath(out))
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output folder {out} exists and is not a folder")
+    _remove_leftovers(out)
     digest = input_hash(segments)
     if not force and _up_to_date(out, digest):
         log.info("generated/ is up to date (input hash %s), nothing to do", digest[:12])
         manifest = json.loads((out / "manifest.json").read_text())
         return GenerationResult(out, tuple(sorted(manifest["files"])) + ("manifest.json",), True, digest)
     files, digest, _ = render_outputs(segments)
-    for name, data in sorted(files.items()):
-        if name == "manifest.json":
-            continue
-        write_atomic(out / name, data)
-    # The manifest goes last: a run interrupted before it leaves generation "not up to date".
-    write_atomic(out / "manifest.json", files["manifest.json"])
-    for sub in ("casadi", "c"):
-        for stale in sorted((out / sub).glob("*")) if (out / sub).is_dir() else []:
-            rel = f"{sub}/{stale.name}"
-            if stale.is_file() and rel not in files:
-                log.info("removing stale %s", rel)
-                stale.unlink()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = out.with_name(f"{out.name}{STAGING_SUFFIX}{os.getpid()}")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    try:
+        for name, data in sorted({**_kept_files(out, files), **files}.items()):
+            write_atomic(staging / name, data)
+            _pause()
+        _swap_in(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     return GenerationResult(out, tuple(sorted(files)), False, digest)

@@ -38,6 +38,10 @@ __all__ = [
     "hysteresis_loops",
     "voltage_step_response",
     "check_drive",
+    "check_cycles",
+    "AMPLITUDE_RANGE",
+    "FREQUENCY_RANGE",
+    "MAX_CYCLES",
     "DEFAULT_AMPLITUDE",
     "DEFAULT_FREQUENCY",
     "DEFAULT_VOLTAGES",
@@ -51,6 +55,13 @@ DEFAULT_FREQUENCY = 2.5
 """Frequency of the hysteresis check [Hz]."""
 DEFAULT_VOLTAGES = (0.0, 0.75, 1.5, 2.25)
 """Spencer's constant voltages [V]."""
+AMPLITUDE_RANGE = (1e-5, 0.2)
+"""Plausible piston amplitudes [m]: from far inside the hysteresis (z_s ~ 6 mm) to a long-stroke damper."""
+FREQUENCY_RANGE = (0.01, 50.0)
+"""Plausible drive frequencies [Hz]: quasi-static to far above gait (~1 Hz); a cycle costs about the
+same at any of them (fixed samples per cycle), so the bound is physical, not a cost."""
+MAX_CYCLES = 100
+"""Most simulated cycles: the loop settles in 2 to 3; 100 take ~5 s per voltage."""
 
 # Tolerances for CVODES: states are y ~ 1e-2 m, z ~ 1e-3 m, u ~ 1 V.
 _RELTOL = 1e-9
@@ -185,15 +196,30 @@ class StepResponse:
         return (self.u - self.v_initial) / (self.v_final - self.v_initial)
 
 
-def check_drive(amplitude: float, frequency: float) -> tuple[float, float]:
+def check_drive(amplitude: float, frequency: float, *, names: tuple[str, str] = ("amplitude", "frequency")
+                ) -> tuple[float, float]:
     """Validate the sinusoidal drive; return ``(amplitude [m], frequency [Hz])`` as floats.
+
+    Parameters
+    ----------
+    names : (str, str)
+        How the messages name the two values (the command line passes its options).
 
     Raises
     ------
     InputError
-        Amplitude or frequency not a finite positive number.
+        Amplitude or frequency not a finite positive number, or outside
+        :data:`AMPLITUDE_RANGE`, :data:`FREQUENCY_RANGE`.
     """
-    return validate.positive("amplitude", amplitude), validate.positive("frequency", frequency)
+    amplitude = validate.positive(names[0], amplitude)
+    frequency = validate.positive(names[1], frequency)
+    return (validate.in_range(names[0], amplitude, *AMPLITUDE_RANGE, unit="m"),
+            validate.in_range(names[1], frequency, *FREQUENCY_RANGE, unit="Hz"))
+
+
+def check_cycles(cycles, name: str = "cycles") -> int:
+    """``cycles`` as an int in [2, MAX_CYCLES] (the last is kept and compared with the one before)."""
+    return validate.integer(name, cycles, minimum=2, maximum=MAX_CYCLES)
 
 
 def _rhs_with_jacobian(functions: DamperFunctions, params: DamperParams) -> ca.Function:
@@ -275,7 +301,7 @@ def simulate_cycle(params: DamperParams, voltage: float, amplitude: float = DEFA
     """
     voltage = params.check_voltage(voltage)
     amplitude, frequency = check_drive(amplitude, frequency)
-    cycles = validate.integer("cycles", cycles, minimum=2)
+    cycles = check_cycles(cycles)
     samples_per_cycle = validate.integer("samples_per_cycle", samples_per_cycle, minimum=8)
     functions = _resolve(functions)
     period = 1.0 / frequency

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ...files import write_atomic
 from ...templates import render
-from ..functions import GeneratedFilesMissing, build_dir, build_shared_library, generated_dir, manifest
+from ..functions import build_dir, build_shared_library, manifest, verified_file
 
 _INT = ctypes.c_longlong  # casadi_int of the generated code ("long long int", see codegen.generate)
 
@@ -26,16 +26,22 @@ _PACKAGE = "prosthesis_sym.runtime.fastcall"
 
 
 def _generated_source() -> Path:
-    """The generated C source (``generated/c/...``) named by the manifest; not checked for existence."""
-    return generated_dir() / manifest()["c_sources"][0]
+    """The generated C source (``generated/c/...``) named by the manifest, its sha256 checked against it.
+
+    The drivers that ``#include`` it and the library compiled from it both come
+    through here, so no unverified C is ever compiled.
+
+    Raises
+    ------
+    GeneratedFilesMissing, GeneratedFilesInvalid
+        If it is missing or differs from ``generated/manifest.json``.
+    """
+    return verified_file(manifest()["c_sources"][0])
 
 
 def compiled_library() -> Path:
-    """The shared library of the generated C source (compiled on first use)."""
-    source = _generated_source()
-    if not source.exists():
-        raise GeneratedFilesMissing(f"{source} not found: run `make generate`")
-    return build_shared_library(source)
+    """The shared library of the verified generated C source (compiled on first use, again if build/ lost it)."""
+    return build_shared_library(_generated_source())
 
 
 def default_threads() -> int:
