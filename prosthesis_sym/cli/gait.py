@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+from .. import validate
 from ..errors import InputError
 
 __all__ = ["add_parser", "run_gait", "write_plots", "PLOT_FILES", "format_table"]
@@ -79,6 +80,7 @@ def run_gait(args) -> int:
     from ..runtime.gait import CONTROLLERS, check_cycles, compare_controllers
 
     cycles = check_cycles(args.cycles)
+    plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     params = load_parameters(args.params)
     if params.leg.segments != 2:
         raise InputError(f"simulate gait needs the 2-segment leg, got {params.leg.segments} segments")
@@ -86,8 +88,8 @@ def run_gait(args) -> int:
     comparison = compare_controllers(params, controllers, cycles, Ts=SWING_SAMPLE_TIME)
     config = controller_config(params.leg, params.damper, params.knee)
     ref = comparison.reference
-    if args.plot:
-        write_plots(comparison, Path(args.plot))
+    if plot is not None:
+        write_plots(comparison, Path(plot))
     if args.json:
         json.dump({
             "parameters": params.source, "Ts": comparison.Ts, "moment_arm": comparison.moment_arm,

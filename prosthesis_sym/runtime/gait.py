@@ -74,7 +74,7 @@ from .leg import check_segments
 
 __all__ = ["HARMONICS", "CONTROLLERS", "GaitReference", "load_reference", "SwingRun", "SwingMetrics",
            "simulate_swing", "swing_metrics", "compare_controllers", "check_cycles", "check_controller",
-           "PASSIVITY_TOLERANCE", "INTEGRATORS", "RK4_MAX_STEP", "rk4_substeps", "feedforward_torque"]
+           "PASSIVITY_TOLERANCE", "MAX_CYCLES", "INTEGRATORS", "RK4_MAX_STEP", "rk4_substeps", "feedforward_torque"]
 
 log = logging.getLogger(__name__)
 
@@ -254,9 +254,13 @@ def load_reference(path: str | Path | None = None, harmonics: int = HARMONICS) -
 
 # --------------------------------------------------------------------------- simulation
 
+MAX_CYCLES = 20
+"""Most swings one call simulates (each is the same swing from its own toe-off; 20 take about a second)."""
+
+
 def check_cycles(cycles) -> int:
-    """``cycles`` as an int >= 1, else InputError."""
-    return validate.integer("cycles", cycles, minimum=1)
+    """``cycles`` as an int in [1, :data:`MAX_CYCLES`], else InputError."""
+    return validate.integer("cycles", cycles, minimum=1, maximum=MAX_CYCLES)
 
 
 def check_controller(name: str) -> str:
