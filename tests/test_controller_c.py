@@ -182,7 +182,7 @@ def test_refused_configurations_name_the_requirement(config):
     assert check_config(config) == 0
     for change, words in ((dict(torque_limit=math.nan), "torque_limit"), (dict(phi_min=3.0), "plausible ranges"),
                           (dict(voltage_law=replace(config.voltage_law, moment_arm=0.0)), "moment_arm"),
-                          (dict(feedback=PI(-1.0, 1.0, 1e-3)), "Kp <= 0")):
+                          (dict(feedback=PI(1.0, -1.0, 1e-3)), "Ki < 0")):
         with pytest.raises(SpecificationError, match=words):
             replace(config, **change)
 

@@ -117,8 +117,7 @@ def c_step_body(program: Program) -> tuple[str, str]:
     bools = [name for name, boolean in kinds.items() if boolean]
     declarations = []
     for type_name, names in (("psym_knee_real", reals), ("bool", bools)):
-        for start in range(0, len(names), 8):
-            declarations.append(f"    {type_name} {', '.join(names[start:start + 8])};")
+        declarations += [f"    {type_name} {name};" for name in names]  # one per line (MISRA 12.3)
     body = []
     for st in program.statements:
         if isinstance(st, Let):

@@ -68,7 +68,7 @@ __all__ = ["SWING_SAMPLE_TIME", "SWING_BANDWIDTH_HZ", "TORQUE_LIMIT", "MODES", "
            "KNEE_RATE_LIMIT", "VoltageLaw", "KneeControllerConfig", "ControllerState", "ControllerOutput",
            "swing_pi_gains", "voltage_law", "controller_config", "initial_state",
            "controller_step", "step_values", "config_values", "check_config", "check_values", "config_checks",
-           "step_program", "CONFIG_OK", "CONFIG_ERRORS", "FAULT", "VOLTAGE_LAW_FIELDS"]
+           "step_program", "law_accepted", "CONFIG_OK", "CONFIG_ERRORS", "FAULT", "VOLTAGE_LAW_FIELDS"]
 
 SWING_SAMPLE_TIME = 1e-3
 """Ts of the swing controller [s]: ~400 samples over a 0.4 s swing, five times faster than the coil
@@ -241,7 +241,7 @@ CONFIG_ERRORS = {
     1: "a pointer argument is NULL",
     2: "mode is neither torque (0) nor semi-active (1)",
     3: "Ts is not finite and positive",
-    4: "a gain is not finite, or Kp <= 0, or Ki, Kd < 0, or a pole or zero lies outside [0, 1)",
+    4: "a gain is not finite, or Ki < 0, or a filter pole outside [0, 1), or a zero or pole outside (-1, 1)",
     5: "torque_limit is not finite and positive",
     6: "moment_arm is not finite and positive",
     7: "a voltage-law coefficient is not finite or has the wrong sign (v_max, ratio, z_sat, alpha_b > 0 needed)",
@@ -265,9 +265,10 @@ def config_checks(law: FeedbackLaw) -> tuple[tuple[int, Expr], ...]:
     """``(code, condition)`` pairs, in order: the first condition that fails gives the code (see :data:`CONFIG_ERRORS`)."""
     gain_names = [n for n, _, _ in law.fields if n != "Ts"]
     gains = [isfinite(_c(n)) for n in gain_names]
-    if "Kp" in gain_names:
-        gains.append(_c("Kp") > 0.0)
-    gains += [_c(n) >= 0.0 for n in ("Ki", "Kd") if n in gain_names]
+    # Only the integral gain has a sign every stabilizing law shares (the knee's static gain is positive,
+    # so integration must push the command the way the error asks); a PID's proportional and derivative
+    # gains may take either sign to place its zeros (the paper subject's root-locus PID has Kp < 0).
+    gains += [_c(n) >= 0.0 for n in ("Ki",) if n in gain_names]
     gains += [all_of(_c(n) >= 0.0, _c(n) < 1.0) for n in ("filter_pole",) if n in gain_names]
     gains += [all_of(_c(n) > -1.0, _c(n) < 1.0) for n in ("zero", "pole") if n in gain_names]
     law_signs = [_c(n) > 0.0 for n in ("ratio", "z_sat", "alpha_b", "v_max")]
@@ -354,6 +355,17 @@ def _compiled(law_type: type, single: bool):
     checks = compile_checks(config_checks(law), CONFIG_OK)
     step = compile_python(step_program(law), single, {"config_ok": checks})
     return checks, step
+
+
+@functools.lru_cache(maxsize=None)
+def _gain_check(law_type: type):
+    gains = dict(config_checks(law_type.example()))[4]
+    return compile_checks(((4, gains),), CONFIG_OK)
+
+
+def law_accepted(law: FeedbackLaw) -> bool:
+    """Whether the embedded controller accepts the law's gains (the check of code 4 of :data:`CONFIG_ERRORS`)."""
+    return _gain_check(type(law))(law.values()) == CONFIG_OK
 
 
 def check_values(values: Mapping) -> int:
