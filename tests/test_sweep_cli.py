@@ -60,7 +60,7 @@ def test_sweep_writes_table_summary_and_figures(cli, tmp_path, scheduler):
     assert "pid_redesign_nl_meets_specs" in table.columns
     summary = json.loads((out / "summary.json").read_text())
     assert summary["subjects"] == 8 and summary["errors"] == 0
-    assert set(summary["meets_specs"]) == {"pid", "pi", "pid_redesign"}
+    assert set(summary["meets_specs"]) == {"pid", "pi", "pid_redesign", "patient"}
     frac = summary["meets_specs"]["pid"]["nonlinear"]
     assert frac == pytest.approx(table["pid_nl_meets_specs"].mean())
     assert len(summary["worst"]) == 8

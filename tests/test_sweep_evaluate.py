@@ -64,7 +64,9 @@ def test_cvodes_and_rk4_rows_agree(ctx, subjects):
     cvodes = evaluate_subject(subjects[1], dataclasses.replace(ctx, nonlinear="cvodes"))
     assert rk4["error"] is None and cvodes["error"] is None
     for k, v in rk4.items():
-        if "_nl_" in k and isinstance(v, float) and "steady_state_error" not in k:
+        # The continuous-trajectory columns (_nl_cont_) come from the RK4 loop's substeps; CVODES steps
+        # from sample to sample and leaves them undefined.
+        if "_nl_" in k and "_nl_cont_" not in k and isinstance(v, float) and "steady_state_error" not in k:
             assert math.isclose(v, cvodes[k], rel_tol=1e-4, abs_tol=1e-6), k
 
 

@@ -25,7 +25,7 @@ from ..errors import InputError, ResultError
 
 __all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES"]
 
-COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep")
+COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep", "design")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
 
 

@@ -11,6 +11,7 @@ summary and the figures to ``--out``.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import time
@@ -71,7 +72,14 @@ def register(sub) -> None:
                    help="worker processes of the embedded cluster (default: the usable cores)")
     p.add_argument("--batch-size", type=_int, default=None, metavar="N",
                    help="subjects per Dask task (default: about 8 tasks per worker, at most 20)")
-    p.add_argument("--redesign", action="store_true", help="also redesign the root-locus PID for each subject")
+    p.add_argument("--redesign", action="store_true",
+                   help="also design for each subject: the root-locus PID and the per-patient rule (patient)")
+    p.add_argument("--robust", action="store_true",
+                   help="also fit one robust PID on a training population (--train-seed) and sweep it (robust)")
+    p.add_argument("--train-seed", type=_int, default=None, metavar="SEED",
+                   help="seed of the robust PID's training population (default 2; must differ from --seed)")
+    p.add_argument("--train-subjects", type=_int, default=None, metavar="N",
+                   help="subjects of the training population (default 100, at most 400)")
     p.add_argument("--swing", action="store_true",
                    help="also simulate one swing phase with the semi-active damper controller (runtime.gait)")
     p.add_argument("--nonlinear", choices=NONLINEAR_METHODS, default="rk4",
@@ -83,6 +91,35 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="do not draw the PNGs")
     p.add_argument("--progress", action="store_true", help="show the progress line even when stderr is not a terminal")
     p.set_defaults(func=run)
+
+
+def _training_population(args, population):
+    from ..population.robust import TRAIN_SEED, TRAIN_SUBJECTS
+    from ..population.sampling import PopulationSpec
+
+    seed = TRAIN_SEED if args.train_seed is None else args.train_seed
+    if seed == population.seed:
+        raise InputError(f"--train-seed must differ from --seed ({seed}): the robust PID is tested on "
+                         "subjects it was not fitted to")
+    subjects = TRAIN_SUBJECTS if args.train_subjects is None else args.train_subjects
+    validate.integer("--train-subjects", subjects, minimum=5, maximum=400)
+    return dataclasses.replace(population, seed=seed, subjects=subjects)
+
+
+def _fit_robust(ctx, train, client):
+    """The robust PID on the training population, and its fractions there on the nonlinear leg too."""
+    from ..population.engine import run_sweep
+    from ..population.results import results_frame, summarize
+    from ..population.robust import robust_pid
+    from ..population.sampling import sample_population
+
+    print(f"fitting the robust PID on {train.subjects} training subjects (seed {train.seed}); this takes "
+          f"about {2 * train.subjects} s", file=sys.stderr)
+    robust = robust_pid(ctx.spec, train)
+    train_ctx = dataclasses.replace(ctx, controllers=(("robust", robust.design),), redesign=False, swing=False)
+    rows = run_sweep(sample_population(train), train_ctx, client=client).rows
+    train_summary = summarize(results_frame(rows), train_ctx, train, run={})["meets_specs"]["robust"]
+    return robust, train_summary
 
 
 def run(args) -> int:
@@ -99,12 +136,17 @@ def run(args) -> int:
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1)
     _check_subject_ranges(population.height_range, population.bmi_range)
+    train = _training_population(args, population) if args.robust else None
     out = validate.output_dir("--out", args.out)
     started = time.perf_counter()
     with open_client(args.scheduler, args.workers) as client:
         subjects = sample_population(population)
         ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
                               swing=args.swing)
+        robust = None
+        if train is not None:
+            robust, train_summary = _fit_robust(ctx, train, client)
+            ctx = dataclasses.replace(ctx, controllers=(*ctx.controllers, ("robust", robust.design)))
         write_sample(subjects, out)
         sweep = run_sweep(subjects, ctx, client=client, batch_size=args.batch_size,
                           progress=progress_stream(args.progress))
@@ -113,6 +155,12 @@ def run(args) -> int:
     summary = summarize(df, ctx, population, run={
         "workers": sweep.workers, "batch_size": sweep.batch_size, "wall_time_s": sweep.wall_time_s,
         "subjects_per_s": sweep.subjects_per_s, "total_time_s": total, "scheduler": sweep.scheduler})
+    if robust is not None:
+        summary["robust"] = {"Kp": robust.design.Kp, "Ki": robust.design.Ki, "Kd": robust.design.Kd,
+                             "filter_pole": robust.design.filter_pole, "placement": robust.design.placement,
+                             "train_seed": robust.train.seed, "train_subjects": robust.train.subjects,
+                             "train_fraction_linear_full": robust.train_fraction_linear,
+                             "train_meets_specs": train_summary, "test_meets_specs": summary["meets_specs"]["robust"]}
     paths = write_results(df, summary, ctx, out, figures=not args.no_figures)
     print(format_summary(summary))
     for path in paths:

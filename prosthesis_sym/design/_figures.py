@@ -150,3 +150,104 @@ def _bode(report, folder: Path) -> Path:
 def write_all(report, folder: Path) -> list[Path]:
     return [_locus(report, folder), _responses(report, folder, "step"),
             _responses(report, folder, "disturbance"), _bode(report, folder)]
+
+
+# --------------------------------------------------------------------------- one patient (prosthesis-sym design)
+
+def _spec_region(ax, spec, color="C2") -> None:
+    """Shade the z-plane region where a second-order pole meets OV and ts: |z| < exp(-4 Ts/ts), zeta >= zeta_spec."""
+    log_ov = np.log(spec.overshoot_pct / 100.0)
+    zeta = -log_ov / np.sqrt(np.pi ** 2 + log_ov ** 2)
+    sigma = 4.0 / spec.settling_time_s  # xi wn of the envelope settling in ts (2 % band)
+    ts = spec.sample_time_s
+    # Boundary: the constant-zeta spiral out to the constant-sigma circle, and back mirrored.
+    wd = np.linspace(0.0, np.pi / ts, 400)
+    s_spiral = -zeta / np.sqrt(1 - zeta ** 2) * wd + 1j * wd
+    s_spiral = s_spiral[s_spiral.real <= -sigma]
+    z_spiral = np.exp(s_spiral * ts)
+    r = np.exp(-sigma * ts)
+    top_angle = np.angle(z_spiral[0]) if z_spiral.size else 0.0
+    arc = r * np.exp(1j * np.linspace(0.0, top_angle, 100))
+    upper = np.concatenate([arc, z_spiral])
+    boundary = np.concatenate([upper, upper[::-1].conj()])
+    ax.fill(boundary.real, boundary.imag, color=color, alpha=0.15,
+            label=f"spec region (zeta >= {zeta:.3f}, |z| <= {r:.3f})")
+
+
+def _patient_locus(report, folder: Path) -> Path:
+    import control
+
+    plant = report.plant.to_tf()
+    n = len(report.designs)
+    cols = min(n, 3)
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows), squeeze=False)
+    theta = np.linspace(0, 2 * np.pi, 400)
+    for ax, res in zip(axes.ravel(), report.designs):
+        d = res.design
+        loop = d.to_tf() * plant
+        gains = np.concatenate([[0.0], np.logspace(-3, 1.5, 600)])  # multiples of the design's gain (k = 1)
+        rl = control.root_locus_map(loop, gains=gains)
+        loci = np.asarray(rl.loci)
+        for j in range(loci.shape[1]):
+            ax.plot(loci[:, j].real, loci[:, j].imag, "-", lw=0.9, color="C0")
+        _spec_region(ax, report.spec)
+        _zgrid(ax)
+        ax.plot(np.cos(theta), np.sin(theta), "k:", lw=0.8)
+        op, oz = loop.poles(), loop.zeros()
+        ax.plot(op.real, op.imag, "x", color="k", ms=8, label="open-loop poles")
+        ax.plot(oz.real, oz.imag, "o", mfc="none", color="k", ms=8, label="open-loop zeros")
+        cl = res.poles
+        ax.plot(cl.real, cl.imag, "s", mfc="none", color="C3", ms=9, label="closed loop (gain 1)")
+        ax.set_xlim(-1.3, 1.5)
+        ax.set_ylim(-1.2, 1.2)
+        ax.set_aspect("equal")
+        ax.set_xlabel("Re z")
+        ax.set_ylabel("Im z")
+        mark = " (chosen)" if res is report.chosen_design else ""
+        ax.set_title(f"{d.name}{mark}: locus of k C(z) G(z)", fontsize=9)
+        ax.legend(fontsize=6, loc="lower left")
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    fig.suptitle(f"Root loci (python-control root_locus_map), Ts = {report.plant.Ts:g} s")
+    fig.tight_layout()
+    return _save(fig, folder / "rootlocus.png")
+
+
+def _zgrid(ax) -> None:
+    """python-control's z-plane grid of constant zeta and wn on ``ax``."""
+    import control.grid
+
+    control.grid.zgrid(ax=ax)
+
+
+def _patient_steps(report, folder: Path) -> Path:
+    from .intersample import simulate_linear_dense
+
+    spec = report.spec
+    fig, ax = plt.subplots(figsize=(9, 5.5))
+    r = spec.reference_rad
+    for i, res in enumerate(report.designs):
+        if not res.stable:
+            continue
+        color = _STYLES[i % len(_STYLES)]
+        dense = simulate_linear_dense(report.plant, res.design.num, res.design.den, spec)
+        ax.plot(dense.t, dense.y, color=color, lw=1.0, label=f"{res.design.name} (linear, continuous)")
+        ax.plot(dense.sampled.t, dense.sampled.y, "o", ms=2.5, color=color)
+    ax.axhspan(r * (1 - spec.settling_band), r * (1 + spec.settling_band), color="0.85",
+               label=f"{spec.settling_band * 100:g} % band")
+    ax.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8, label=f"OV {spec.overshoot_pct:g} %")
+    ax.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8, label=f"ts {spec.settling_time_s:g} s")
+    ax.set_xlim(0, min(spec.horizon_s, 5 * spec.settling_time_s))
+    ax.set_ylim(-0.2 * abs(r), 1.6 * abs(r))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("theta2 [rad]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title("Step response between the samples (lines) and at them (dots)")
+    fig.tight_layout()
+    return _save(fig, folder / "step.png")
+
+
+def write_patient(report, folder: Path) -> list[Path]:
+    return [_patient_locus(report, folder), _patient_steps(report, folder), _bode(report, folder)]

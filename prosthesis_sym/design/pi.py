@@ -89,6 +89,12 @@ class ControllerDesign:
     def __call__(self, z: complex) -> complex:
         return complex(np.polyval(self.num, z) / np.polyval(self.den, z))
 
+    def to_tf(self):
+        """``C(z)`` as a python-control ``TransferFunction`` with ``dt = Ts``."""
+        import control
+
+        return control.tf(list(map(float, self.num)), list(map(float, self.den)), self.Ts)
+
     @property
     def law(self) -> FeedbackLaw:
         """The control layer's law with these gains (what the knee controller runs)."""

@@ -106,6 +106,10 @@ class DiscretePlant:
     num, den : ndarray
         Transfer function in descending powers of z, ``den[0] = 1``.
     input_name, output_name : str
+    continuous : tuple of ndarray or None
+        ``(A_c, B_c, C_c, D_c)`` of the continuous channel the ZOH was taken of;
+        the intersample response (:mod:`.intersample`) needs it. None for a
+        plant given only in discrete time.
     """
 
     A: np.ndarray
@@ -117,6 +121,13 @@ class DiscretePlant:
     den: np.ndarray
     input_name: str
     output_name: str
+    continuous: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def to_tf(self):
+        """``G(z)`` as a python-control ``TransferFunction`` with ``dt = Ts``."""
+        import control
+
+        return control.tf(list(map(float, self.num)), list(map(float, self.den)), self.Ts)
 
     def __call__(self, z: complex) -> complex:
         """Frequency response ``G(z) = C (zI - A)^-1 B + D`` (from the state space, not the polynomials)."""
@@ -153,7 +164,8 @@ def knee_plant(model: LinearModel, sample_time_s: float, input_name: str = "tau2
     ad, bd, cd, dd, _ = cont2discrete((ch.A, ch.B, ch.C, ch.D), sample_time_s, method="zoh")
     num, den = ss2tf(ad, bd, cd, dd)
     return DiscretePlant(np.asarray(ad), np.asarray(bd), np.asarray(cd), np.asarray(dd), float(sample_time_s),
-                         _trim(num[0]), _trim(den), input_name, output_name)
+                         _trim(num[0]), _trim(den), input_name, output_name,
+                         tuple(np.array(m, float) for m in (ch.A, ch.B, ch.C, ch.D)))
 
 
 def wrap_deg(angle: float, upper: float = 0.0) -> float:

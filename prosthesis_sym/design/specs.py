@@ -59,6 +59,13 @@ class DesignSpec:
     horizon_s : float or None [s]
         Length of every simulation; must exceed ts and the disturbance time.
         None (default): ``max(20 s, 10 ts, t_d + 5 ts)``.
+    gain_margin_dB : float [dB]
+        Smallest allowed gain margin of the discrete loop ``C(z) G(z)``, 6 dB by
+        default (the loop tolerates twice its gain). Judged by
+        :func:`prosthesis_sym.design.patient.requirements`; the paper's check of OV
+        and ts alone (:func:`~prosthesis_sym.design.report.meets_specs`) ignores it.
+    phase_margin_deg : float [deg]
+        Smallest allowed phase margin, in [0, 180); 30 deg by default.
     """
 
     overshoot_pct: float = 10.0
@@ -69,6 +76,8 @@ class DesignSpec:
     disturbance_Nm: float = 1.0
     disturbance_time_s: float = 2.5
     horizon_s: float | None = None
+    gain_margin_dB: float = 6.0
+    phase_margin_deg: float = 30.0
 
     def __post_init__(self) -> None:
         error = SpecificationError
@@ -89,6 +98,10 @@ class DesignSpec:
             raise SpecificationError("reference step must be nonzero")
         validate.number("disturbance", self.disturbance_Nm, error=error)
         td = validate.nonnegative("disturbance time", self.disturbance_time_s, error=error)
+        validate.nonnegative("gain margin", self.gain_margin_dB, error=error)
+        pm = validate.nonnegative("phase margin", self.phase_margin_deg, error=error)
+        if pm >= 180.0:
+            raise SpecificationError(f"phase margin must be below 180 deg, got {pm:g} deg")
         if self.horizon_s is None:
             object.__setattr__(self, "horizon_s", max(20.0, 10.0 * ts, td + 5.0 * ts))
         horizon = validate.number("horizon", self.horizon_s, error=error)
@@ -116,4 +129,6 @@ class DesignSpec:
             "disturbance_Nm": self.disturbance_Nm,
             "disturbance_time_s": self.disturbance_time_s,
             "horizon_s": self.horizon_s,
+            "gain_margin_dB": self.gain_margin_dB,
+            "phase_margin_deg": self.phase_margin_deg,
         }

@@ -48,6 +48,11 @@ from ..design import (ControllerDesign, DesignSpec, assess_linear, assess_nonlin
                       step_metrics)
 from ..design.margins import loop_margins
 from ..design.rootlocus import DiscretePlant
+from ..design.intersample import (DenseResponse, continuous_metrics, intersample, linear_final_value,
+                                   simulate_linear_dense)
+from ..design.metrics import StepMetrics
+from ..design.patient import PatientSearch, patient_designs
+from ..design.requirements import failing_requirements
 from ..design.verify import LoopMetrics, LoopResponse
 from ..errors import InputError
 from ..model import layout
@@ -88,7 +93,8 @@ class SweepContext:
     controllers : tuple of (str, ControllerDesign)
         Column prefix and design of each nominal controller.
     redesign : bool
-        Also redesign the root-locus PID for each subject (prefix ``pid_redesign``).
+        Also design for each subject: the root-locus PID (prefix ``pid_redesign``) and the
+        per-patient rule's controller (prefix ``patient``, :func:`patient_controller`).
     nonlinear : {"rk4", "cvodes"}
         Integrator of the nonlinear loop (see the module docstring).
     substeps : int
@@ -122,7 +128,7 @@ class SweepContext:
 
     @property
     def controller_keys(self) -> tuple[str, ...]:
-        return tuple(k for k, _ in self.controllers) + (("pid_redesign",) if self.redesign else ())
+        return tuple(k for k, _ in self.controllers) + (("pid_redesign", "patient") if self.redesign else ())
 
 
 def nominal_context(spec: DesignSpec | None = None, redesign: bool = False, nonlinear: str = "rk4",
@@ -173,7 +179,9 @@ def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Funct
     ``d`` (1 x samples, disturbance torque on tau2 held over each period [N m]),
     ``p`` (leg parameters), ``c`` (``b0..b2, a1, a2, r``: the controller
     ``u[k] = sum b_i e[k-i] - sum a_i u[k-i]`` and the reference [rad]).
-    Outputs ``y`` (theta2[k] [rad]) and ``u`` (u[k] [N m]), 1 x samples.
+    Outputs ``y`` (theta2[k] [rad]) and ``u`` (u[k] [N m]), 1 x samples, and ``y_fine``
+    (substeps x samples: theta2 after each RK4 step of period k, the continuous knee angle
+    between the samples at Ts/substeps [rad]).
     """
     step = load_function("leg_rk4_step", "serialized")
     order = CONTROLLER_ORDER
@@ -192,11 +200,13 @@ def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Funct
     forces = ca.SX.zeros(_LEG_INPUT.size)
     forces[INPUT_INDEX] = u + d
     h = sample_time_s / substeps
+    fine = []
     for _ in range(substeps):
         x = step(x, forces, p, h)
+        fine.append(x[OUTPUT_INDEX])
     z_next = ca.vertcat(x, e, e_past[:-1], u, u_past[:-1])
-    one = ca.Function("knee_loop_sample", [z, d, p, c], [z_next, y, u],
-                      ["z", "d", "p", "c"], ["z_next", "y", "u"])
+    one = ca.Function("knee_loop_sample", [z, d, p, c], [z_next, y, u, ca.vertcat(*fine)],
+                      ["z", "d", "p", "c"], ["z_next", "y", "u", "y_fine"])
     return one.mapaccum("knee_loop", samples, [0], [0])
 
 
@@ -219,13 +229,14 @@ def _disturbance(spec: DesignSpec, magnitude: float) -> np.ndarray:
     return d
 
 
-def simulate_loop(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
-                  substeps: int = DEFAULT_SUBSTEPS) -> LoopResponse:
-    """The nonlinear knee loop from rest at the hanging equilibrium, RK4 at Ts/substeps.
+def simulate_loop_dense(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
+                        substeps: int = DEFAULT_SUBSTEPS) -> DenseResponse:
+    """The nonlinear knee loop from rest at the hanging equilibrium, RK4 at Ts/substeps, between samples too.
 
     Same loop as :func:`prosthesis_sym.design.simulate_nonlinear` (sample,
-    control, hold, step); after the knee angle leaves ``DIVERGED_RAD`` or turns
-    non-finite the rest of the run is NaN, as there.
+    control, hold, step); the continuous knee angle is theta2 after every RK4
+    step (``substeps`` points per sampling period). After the knee angle
+    leaves ``DIVERGED_RAD`` or turns non-finite the rest of the run is NaN, as there.
     """
     n = spec.samples + 1
     f = loop_function(n, substeps, spec.sample_time_s)
@@ -234,11 +245,22 @@ def simulate_loop(p, design: ControllerDesign, spec: DesignSpec, disturbance: fl
             c=_coefficients(design, spec.reference_rad))
     y = np.array(out["y"]).ravel()
     u = np.array(out["u"]).ravel()
+    fine = np.concatenate([y[:1], np.array(out["y_fine"])[:, :-1].T.ravel()])
     bad = np.nonzero(~(np.isfinite(y) & (np.abs(y) < DIVERGED_RAD)))[0]
     if bad.size:
         y[bad[0] + 1:] = np.nan
         u[bad[0] + 1:] = np.nan
-    return LoopResponse(np.arange(n) * spec.sample_time_s, y, u, d, spec.reference_rad)
+        fine[1 + bad[0] * substeps:] = np.nan
+    t = np.arange(n) * spec.sample_time_s
+    h = spec.sample_time_s / substeps
+    t_fine = np.concatenate([[0.0], (t[:-1, None] + h * np.arange(1, substeps + 1)[None, :]).ravel()])
+    return DenseResponse(LoopResponse(t, y, u, d, spec.reference_rad), t_fine, fine)
+
+
+def simulate_loop(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
+                  substeps: int = DEFAULT_SUBSTEPS) -> LoopResponse:
+    """The samples of :func:`simulate_loop_dense`."""
+    return simulate_loop_dense(p, design, spec, disturbance, substeps).sampled
 
 
 @functools.lru_cache(maxsize=None)
@@ -257,16 +279,21 @@ class _ParamStepper:
         return np.array(self._f(x0=np.asarray(x, float), u=np.asarray(u, float), p=self._p)["xf"]).ravel()
 
 
-def _nonlinear(p, design: ControllerDesign, ctx: SweepContext) -> LoopMetrics:
+def _nonlinear(p, design: ControllerDesign, ctx: SweepContext) -> tuple[LoopMetrics, StepMetrics | None]:
+    """The nonlinear step and disturbed runs, and the step run's metrics over the continuous knee angle
+    (None with CVODES, which steps from sample to sample)."""
     spec = ctx.spec
     if ctx.nonlinear == "cvodes":
         return assess_nonlinear(_ParamStepper(p, spec.sample_time_s), design.num, design.den, spec,
-                                np.zeros(_LEG_STATE.size), np.zeros(_LEG_INPUT.size), OUTPUT_INDEX, INPUT_INDEX)
-    step = simulate_loop(p, design, spec, 0.0, ctx.substeps)
+                                np.zeros(_LEG_STATE.size), np.zeros(_LEG_INPUT.size), OUTPUT_INDEX,
+                                INPUT_INDEX), None
+    dense = simulate_loop_dense(p, design, spec, 0.0, ctx.substeps)
+    step = dense.sampled
     dist = simulate_loop(p, design, spec, spec.disturbance_Nm, ctx.substeps)
-    return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad),
-                       disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
-                                           spec.disturbance_time_s, spec.settling_band))
+    return (LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad),
+                        disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
+                                            spec.disturbance_time_s, spec.settling_band)),
+            continuous_metrics(dense))
 
 
 # --------------------------------------------------------------------------- metrics
@@ -295,20 +322,57 @@ def _loop_columns(prefix: str, loop: LoopMetrics | None, spec: DesignSpec, stabl
     return row
 
 
-def _controller_columns(key: str, design: ControllerDesign, plant: DiscretePlant, p, ctx: SweepContext) -> dict:
+def _full_spec_columns(prefix: str, metrics: StepMetrics | None, margins: dict | None, spec: DesignSpec,
+                       stable: bool) -> dict:
+    """Continuous-trajectory OV and ts and the verdict of the full specification (OV, ts, both margins)."""
+    band = "2pct" if spec.settling_band == 0.02 else "5pct"
+    if metrics is None:
+        return {f"{prefix}_cont_overshoot_pct": math.nan, f"{prefix}_cont_settling_time_{band}_s": math.nan,
+                f"{prefix}_meets_full_spec": False}
+    full = margins is not None and not failing_requirements(metrics, margins, spec, stable)
+    return {f"{prefix}_cont_overshoot_pct": float(metrics.overshoot_pct),
+            f"{prefix}_cont_settling_time_{band}_s": float(metrics.settling_time(spec.settling_band)),
+            f"{prefix}_meets_full_spec": bool(full)}
+
+
+def _controller_columns(key: str, design: ControllerDesign, plant: DiscretePlant, p, ctx: SweepContext,
+                        maps=None) -> dict:
     spec = ctx.spec
     poles = closed_loop_poles(plant, design.num, design.den)
     largest = float(np.max(np.abs(poles)))
     stable = largest < 1.0
     row: dict = {f"{key}_stable": stable, f"{key}_max_pole": largest}
+    margins = None
     if ctx.margins:
-        row.update({f"{key}_{k}": v for k, v in _margins(plant, design).items()})
+        margins = _margins(plant, design)
+        row.update({f"{key}_{k}": v for k, v in margins.items()})
     row.update(_loop_columns(f"{key}_lin", assess_linear(plant, design.num, design.den, spec), spec, stable))
-    nl = _nonlinear(p, design, ctx) if stable else None
+    lin_c = continuous_metrics(simulate_linear_dense(plant, design.num, design.den, spec, 0.0, maps),
+                               linear_final_value(plant, design.num, design.den, spec)) if stable else None
+    row.update(_full_spec_columns(f"{key}_lin", lin_c, margins, spec, stable))
+    nl, nl_c = _nonlinear(p, design, ctx) if stable else (None, None)
     row.update(_loop_columns(f"{key}_nl", nl, spec, True))
+    row.update(_full_spec_columns(f"{key}_nl", nl_c, margins, spec, stable))
     row[f"{key}_nl_diverged"] = bool(nl is not None and not (np.all(np.isfinite(nl.step.y))
                                                              and np.all(np.isfinite(nl.disturbed.y))))
     return row
+
+
+def patient_controller(plant: DiscretePlant, p, ctx: SweepContext, start: ControllerDesign | None = None,
+                       maps=None) -> tuple[ControllerDesign, PatientSearch]:
+    """The per-patient rule (:func:`prosthesis_sym.design.patient.patient_designs`) on one subject.
+
+    The nonlinear leg is the compiled RK4 loop (the continuous knee angle at
+    Ts/substeps); the design kept is the patient PID or PI with the lower
+    final score (PID on a tie).
+    """
+    spec = ctx.spec
+
+    def step_run(design: ControllerDesign) -> DenseResponse:
+        return simulate_loop_dense(p, design, spec, 0.0, ctx.substeps)
+
+    search = patient_designs(plant, spec, step_run, start=start, maps=maps)
+    return (search.pid if search.pid_score <= search.pi_score else search.pi), search
 
 
 # --------------------------------------------------------------------------- swing phase
@@ -376,7 +440,9 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
         row["error"] = f"linearize: {type(exc).__name__}: {exc}"
         return row
     controllers = list(ctx.controllers)
+    maps = intersample(plant)
     if ctx.redesign:
+        pid = None
         try:
             pid = rootlocus_pid(plant, desired_pole(spec), spec, name="redesigned root-locus PID")
             controllers.append(("pid_redesign", pid))
@@ -384,9 +450,19 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
         except Exception as exc:
             log.warning("subject %d: redesign failed: %s", subject.index, exc)
             errors.append(f"pid_redesign: {type(exc).__name__}: {exc}")
+        try:
+            chosen, search = patient_controller(plant, p, ctx, start=pid, maps=maps)
+            controllers.append(("patient", chosen))
+            row.update({"patient_is_pid": chosen.kind == "PID", "patient_Kp": chosen.Kp, "patient_Ki": chosen.Ki,
+                        "patient_Kd": chosen.Kd if chosen.Kd is not None else math.nan,
+                        "patient_score": min(search.pid_score, search.pi_score),
+                        "patient_searched_on_nonlinear": chosen.kind in search.nonlinear_searched})
+        except Exception as exc:
+            log.warning("subject %d: per-patient design failed: %s", subject.index, exc)
+            errors.append(f"patient: {type(exc).__name__}: {exc}")
     for key, design in controllers:
         try:
-            row.update(_controller_columns(key, design, plant, p, ctx))
+            row.update(_controller_columns(key, design, plant, p, ctx, maps))
         except Exception as exc:  # e.g. CVODES giving up (RuntimeError from CasADi)
             log.warning("subject %d, %s: %s", subject.index, key, exc)
             errors.append(f"{key}: {type(exc).__name__}: {exc}")

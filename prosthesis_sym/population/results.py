@@ -121,7 +121,9 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
     for key in keys:
         meets[key] = {"linear": _fraction(df.get(f"{key}_lin_meets_specs")),
                       "nonlinear": _fraction(df.get(f"{key}_nl_meets_specs")),
-                      "stable": _fraction(df.get(f"{key}_stable"))}
+                      "stable": _fraction(df.get(f"{key}_stable")),
+                      "linear_full": _fraction(df.get(f"{key}_lin_meets_full_spec")),
+                      "nonlinear_full": _fraction(df.get(f"{key}_nl_meets_full_spec"))}
     metric_cols = [c for c in df.columns if not _is_sample(c) and c != "error"
                    and pd.api.types.is_float_dtype(df[c])]
     percentiles = {}
@@ -192,11 +194,14 @@ def format_summary(summary: dict) -> str:
         lines.append(f"  {key}: {d['name']} ({gains})")
     if summary["redesign"]:
         lines.append("  pid_redesign: root-locus PID redesigned for each subject")
+        lines.append("  patient: the per-patient rule (minimax-spec search of PID and PI gains) for each subject")
     lines.append(f"nonlinear leg: {summary['nonlinear_integrator']}")
-    lines += ["", "fraction meeting the specifications (errors count as not met):",
-              f"  {'controller':<14} {'linear':>8} {'nonlinear':>10} {'stable':>8}"]
+    lines += ["", "fraction meeting the specifications (errors count as not met); OV and ts at the samples, "
+                  "and the full specification (OV and ts over the continuous knee angle, gain and phase margins):",
+              f"  {'controller':<14} {'linear':>8} {'nonlinear':>10} {'stable':>8} {'full lin':>9} {'full nl':>9}"]
     for key, m in summary["meets_specs"].items():
-        lines.append(f"  {key:<14} {_pct(m['linear']):>8} {_pct(m['nonlinear']):>10} {_pct(m['stable']):>8}")
+        lines.append(f"  {key:<14} {_pct(m['linear']):>8} {_pct(m['nonlinear']):>10} {_pct(m['stable']):>8} "
+                     f"{_pct(m.get('linear_full')):>9} {_pct(m.get('nonlinear_full')):>9}")
     swing = summary["swing"]
     if isinstance(swing, dict):
         lines.append(f"  swing phase, semi-active controller: passive in {_pct(swing['passive'])}")

@@ -1,0 +1,50 @@
+"""Row (h): ``prosthesis-sym design`` for one patient, end to end (design, both verifications, C, no figures).
+
+Target: under 10 s on one core. Each repeat runs the command in a fresh
+process (``taskset`` to one core where available), so that the imports, the
+loading of the generated functions and the CasADi loop's construction are
+counted as a user meets them.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["run", "TARGET_S", "REPEATS"]
+
+TARGET_S = 10.0
+REPEATS = 3
+SUBJECT = ("1.77", "80")
+
+
+def _command(out: Path) -> list[str]:
+    cmd = [sys.executable, "-m", "prosthesis_sym", "design", "--height", SUBJECT[0], "--mass", SUBJECT[1],
+           "--json", str(out / "patient.json"), "--c-out", str(out / "c")]
+    taskset = shutil.which("taskset")
+    return ([taskset, "-c", "0"] if taskset else []) + cmd
+
+
+def run(repeats: int = REPEATS) -> dict:
+    """The row: median, spread and whether the target is met (one core, fresh process per repeat)."""
+    times = []
+    with tempfile.TemporaryDirectory(prefix="prosthesis-patient-") as tmp:
+        out = Path(tmp)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run(_command(out), check=True, capture_output=True)
+            times.append(time.perf_counter() - t0)
+    s = sorted(times)
+    entry = {"name": f"prosthesis-sym design --height {SUBJECT[0]} --mass {SUBJECT[1]} --json --c-out "
+                     "(one core, fresh process)", "who": "ours", "median": s[len(s) // 2], "q1": s[0],
+             "q3": s[-1], "repeats": repeats, "note": "design, linear and nonlinear verification, C written"}
+    return {"id": "h_patient", "title": "(h) one patient's controller, end to end", "unit": "s", "better": "lower",
+            "target": TARGET_S, "target_text": f"< {TARGET_S:g} s", "spread": "min-max", "entries": [entry]}
+
+
+if __name__ == "__main__":
+    print(run())

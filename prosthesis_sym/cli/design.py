@@ -1,0 +1,135 @@
+"""``prosthesis-sym design``: the knee controller of one patient, verified, with its embedded C.
+
+The subject is given by height and body mass (Winter scaling, as ``sweep``
+does) or by a parameter file. One run designs the paper's root-locus PI and
+PID, the searched PI and the per-patient designs (the minimax-spec search of
+:mod:`prosthesis_sym.design.patient`), verifies every one on the linear
+loop and on the nonlinear leg (the generated ``leg_rk4_step`` at Ts/N in one
+CasADi call, the knee angle kept between the samples), with python-control's
+margins, and names the recommended design (``chosen``). An infeasible
+specification is an answer (``meets_specs: false``, the failing requirement
+named, exit status 0), not an error.
+
+Plausible subjects: height 1.0 to 2.3 m, body mass 20 to 250 kg (the range
+Winter's proportions are meant for, adults and older children); anything
+else, NaN or infinite is refused with one line and exit status 2, before
+anything is computed or written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import sys
+from pathlib import Path
+
+from .. import validate
+from ..errors import InputError
+from .spec_options import add_spec_options, spec_from_args
+
+__all__ = ["register", "run", "HEIGHT_RANGE_M", "MASS_RANGE_KG", "write_controller_c"]
+
+log = logging.getLogger(__name__)
+
+HEIGHT_RANGE_M = (1.0, 2.3)
+"""Plausible body height [m]."""
+MASS_RANGE_KG = (20.0, 250.0)
+"""Plausible body mass [kg]."""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("design", help="design and verify the knee controller of one patient (PI/PID, C)",
+                       description=__doc__.splitlines()[0].strip("`").split(": ", 1)[-1])
+    p.add_argument("--height", type=validate.ascii_float, default=None, metavar="M",
+                   help=f"body height [m], {HEIGHT_RANGE_M[0]:g} to {HEIGHT_RANGE_M[1]:g} (with --mass)")
+    p.add_argument("--mass", type=validate.ascii_float, default=None, metavar="KG",
+                   help=f"body mass [kg], {MASS_RANGE_KG[0]:g} to {MASS_RANGE_KG[1]:g} (with --height)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file (TOML) instead of --height/--mass")
+    add_spec_options(p, margins=True)
+    p.add_argument("--json", default=None, metavar="FILE", help="write the report as JSON (- for stdout)")
+    p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the figures (PNG) here")
+    p.add_argument("--c-out", type=Path, default=None, metavar="DIR",
+                   help="write the chosen controller's C (knee_controller.c, .h) here")
+    p.set_defaults(func=run)
+
+
+def _subject(args):
+    """``(ParameterSet, subject dict)`` from the options, every value checked."""
+    from ..parameters import KneeMount, ParameterSet, damper_preset, load_parameters, scaled_leg
+
+    given = (args.height is not None, args.mass is not None)
+    if args.params is not None:
+        if any(given):
+            raise InputError("give either --params or --height and --mass, not both")
+        params = load_parameters(args.params)
+        return params, {"height_m": None, "body_mass_kg": None}
+    if not all(given):
+        raise InputError("give the subject: --height M and --mass KG, or --params FILE")
+    height = validate.in_range("--height", args.height, *HEIGHT_RANGE_M, unit="m")
+    mass = validate.in_range("--mass", args.mass, *MASS_RANGE_KG, unit="kg")
+    leg = scaled_leg(height, mass)
+    return (ParameterSet(leg=leg, damper=damper_preset(), knee=KneeMount(), source=leg.name),
+            {"height_m": height, "body_mass_kg": mass})
+
+
+def nonlinear_run(leg, points: int):
+    """The nonlinear leg's loop of a design with the continuous knee angle (RK4 at Ts/points)."""
+    import numpy as np
+
+    from ..population.evaluate import simulate_loop_dense
+
+    p = np.asarray(leg.vector(), float)
+
+    def run_loop(design, disturbance: float, spec):
+        return simulate_loop_dense(p, design, spec, disturbance, points)
+
+    return run_loop
+
+
+def write_controller_c(report, params, folder: Path) -> list[Path]:
+    """The chosen design's C (``knee_controller.c``, ``.h``, torque mode) into ``folder``."""
+    from ..codegen.controller_c import controller_sources
+    from ..design.semiactive import design_config
+    from ..files import write_atomic
+
+    chosen = report.chosen_design.design
+    config = design_config(chosen, params.leg, params.damper, params.knee, mode="torque")
+    identity = {"subject": report.subject, "design": {"name": chosen.name, "kind": chosen.kind,
+                                                      "num": list(chosen.num), "den": list(chosen.den),
+                                                      "Ts": chosen.Ts}, "leg": params.leg.as_dict()}
+    digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+    folder.mkdir(parents=True, exist_ok=True)
+    return [write_atomic(folder / Path(name).name, data)
+            for name, data in controller_sources(config, digest).items()]
+
+
+def run(args) -> int:
+    from ..design.intersample import INTERSAMPLE_POINTS
+    from ..design.patient_report import design_patient
+    from ..runtime.leg import linear_model
+
+    # Everything a user can get wrong is checked before anything is computed or written.
+    spec = spec_from_args(args)
+    params, subject = _subject(args)
+    for option, folder in (("--plot", args.plot), ("--c-out", args.c_out)):
+        if folder is not None:
+            validate.output_dir(option, folder)
+    json_path = None if args.json in (None, "-") else validate.output_file("--json", args.json)
+    model = linear_model(params.leg, inputs="knee")
+    run_loop = nonlinear_run(params.leg, INTERSAMPLE_POINTS)
+    report = design_patient(model, spec, lambda d, dist: run_loop(d, dist, spec), subject)
+    if args.json == "-":
+        sys.stdout.write(report.json_text())
+    else:
+        print(report.format_text())
+    if json_path is not None:
+        report.write_json(json_path)
+    if args.c_out is not None:
+        for path in write_controller_c(report, params, args.c_out):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.plot is not None:
+        for path in report.write_figures(args.plot):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
