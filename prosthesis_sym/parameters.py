@@ -59,6 +59,10 @@ eta                 [0.1, 1e5]             1/s
 v_max               [0.01, 50]             V
 moment_arm          [0.001, 0.2]           m
 x_mid               [-0.5, 0.5]            m
+stop_angle          [-0.5, 0.5]            rad
+stop_stiffness      [0, 1e5]               N m/rad
+stop_damping        [0, 1e3]               N m s/rad
+stop_smoothing      [1e-4, 0.1]            rad
 ==================  =====================  ==========================================
 """
 
@@ -166,6 +170,10 @@ PLAUSIBLE: dict[str, PlausibleRange] = {
     # knee mount
     "moment_arm": PlausibleRange(0.001, 0.2, "m"),
     "x_mid": PlausibleRange(-0.5, 0.5, "m"),
+    "stop_angle": PlausibleRange(-0.5, 0.5, "rad"),
+    "stop_stiffness": PlausibleRange(0.0, 1e5, "N m/rad"),
+    "stop_damping": PlausibleRange(0.0, 1e3, "N m s/rad"),
+    "stop_smoothing": PlausibleRange(1e-4, 0.1, "rad"),
 }
 """Plausible range of every physical parameter (the table of the module docstring), the one place they live."""
 
@@ -465,7 +473,7 @@ def damper_preset(name: str = "paper") -> DamperParams:
 
 @dataclass(frozen=True)
 class KneeMount:
-    """How the linear MR damper is mounted across the knee (MODEL.md section 5).
+    """The knee: how the linear MR damper is mounted across it (MODEL.md section 5), and its extension stop.
 
     Attributes
     ----------
@@ -488,17 +496,36 @@ class KneeMount:
         both: ``prosthesis-sym simulate gait``).
     x_mid : float [m]
         Piston displacement with the knee straight (theta2 = theta1).
+    stop_angle : float [rad]
+        Knee flexion at which the extension stop engages (prosthesis_sym.symbolic.knee): -0.035 rad
+        (2 deg of hyperextension), so that the stop never fights GAIT.md's normal knee, whose
+        Fourier fit reaches -0.65 deg at heel strike, and still catches a knee swinging into
+        hyperextension, as a prosthetic knee's bumper does.
+    stop_stiffness : float [N m/rad]
+        3000 N m/rad: a stiff bumper, which lets a free 0 V knee swinging into it penetrate a few
+        degrees; with the shank's inertia about the knee (m2 r2^2 ~ 0.1 kg m^2) its natural
+        frequency is ~170 rad/s, still far inside the swing integrators' step (RK4 at 31 us,
+        h omega ~ 0.005). 0 removes the stop.
+    stop_damping : float [N m s/rad]
+        5 N m s/rad while engaged: the bumper's losses (a damping ratio of about 0.15).
+    stop_smoothing : float [rad]
+        0.005 rad: the width over which the stop engages (a smooth ramp instead of a kink, so
+        that the model stays differentiable for the implicit integrators).
     """
 
     moment_arm: float = 0.01
     x_mid: float = 0.0
+    stop_angle: float = -0.035
+    stop_stiffness: float = 3000.0
+    stop_damping: float = 5.0
+    stop_smoothing: float = 0.005
 
     def __post_init__(self) -> None:
         _check_entries(self, layout.KNEE_MOUNT)
 
     @staticmethod
     def names() -> tuple[str, ...]:
-        """Mounting parameters, in the order they follow the leg and damper parameters."""
+        """Mounting and stop parameters, in the order they follow the leg and damper parameters."""
         return layout.KNEE_MOUNT.names
 
     def vector(self) -> tuple[float, ...]:

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from prosthesis_sym.codegen.functions import all_functions
 from prosthesis_sym.codegen.generate import generate, render_outputs, silence_unused_parameters
 from prosthesis_sym.codegen.translate import TranslationError, to_sx
-from prosthesis_sym.parameters import damper_preset, leg_preset
+from prosthesis_sym.parameters import KneeMount, ParameterSet, damper_preset, leg_preset
 from prosthesis_sym.runtime.functions import (CompilerError, build_shared_library, find_compiler, generated_dir,
                                               load_function)
 from prosthesis_sym.symbolic.damper import derive_damper
@@ -319,10 +319,11 @@ def knee_reference():
     args = (list(model.state), [hip], [model.voltage], list(model.params))
     outputs = sp.Matrix([model.knee_flexion, model.knee_flexion_rate, model.piston, model.piston_rate, model.force,
                          model.generalized_forces[1], model.stored_energy, model.damper_power,
-                         model.alpha_rate_power])
+                         model.alpha_rate_power, model.stop_forces[1]])
     leg = model.leg
     lm = leg.mass_matrix
-    t_qdd2 = ((leg.forcing[1] - lm[1, 0] * hip) / lm[1, 1]).subs({ls.tau[0]: 0, ls.tau[1]: tau2})
+    t_qdd2 = ((leg.forcing[1] + model.stop_forces[1] - lm[1, 0] * hip) / lm[1, 1]).subs({ls.tau[0]: 0,
+                                                                                            ls.tau[1]: tau2})
     t_xdot = sp.Matrix([ls.qd[0], hip, ls.qd[1], t_qdd2])
     return {
         "knee_mr_ode": sp.lambdify(args, [xdot], "numpy"),
@@ -330,7 +331,7 @@ def knee_reference():
                                         "numpy"),
         "knee_mr_outputs": sp.lambdify((list(model.state), [model.voltage], list(model.params)), [outputs],
                                        "numpy"),
-        "knee_torque_ode": sp.lambdify((list(ls.state), [hip], [tau2], list(ls.params)), [t_xdot], "numpy"),
+        "knee_torque_ode": sp.lambdify((list(ls.state), [hip], [tau2], list(model.params)), [t_xdot], "numpy"),
     }
 
 
@@ -339,6 +340,7 @@ knee_points = st.tuples(
     st.lists(floats(-1.0, 1.0), min_size=2, max_size=2), st.lists(floats(-6.0, 6.0), min_size=2, max_size=2),
     floats(-0.02, 0.02), nonzero(1e-6, 6e-3), floats(0, 2.25), floats(-50, 50), floats(0, 2.25),
     floats(0.005, 0.03), floats(-0.01, 0.01),
+    floats(-0.5, 0.5), floats(0.0, 5000.0), floats(0.0, 10.0), floats(1e-3, 0.05),  # the extension stop
 )
 
 
@@ -346,13 +348,15 @@ knee_points = st.tuples(
 @settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(point=knee_points)
 def test_knee_functions_agree_with_sympy_at_random_points(name, point):
-    angles, rates, y, z, u, hip, v, arm, x_mid = point
+    angles, rates, y, z, u, hip, v, arm, x_mid, stop_angle, stiffness, damping, smoothing = point
     x = np.array([angles[0], rates[0], angles[1], rates[1], y, z, u])
-    p = np.array([*leg_preset().vector(), *damper_preset().vector(), arm, x_mid])
+    mount = KneeMount(moment_arm=arm, x_mid=x_mid, stop_angle=stop_angle, stop_stiffness=stiffness,
+                      stop_damping=damping, stop_smoothing=smoothing)
+    p = np.array(ParameterSet(leg_preset(), damper_preset(), mount).knee_vector())
     if name == "knee_mr_outputs":
         args = (x, [v], p)
     elif name == "knee_torque_ode":
-        args = (x[:4], [hip], [v * 10.0], np.array(leg_preset().vector()))
+        args = (x[:4], [hip], [v * 10.0], p)
     else:
         args = (x, [hip], [v], p)
     ref = knee_reference()[name](*args)

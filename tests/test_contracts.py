@@ -62,21 +62,21 @@ def test_parameter_values_follow_the_layout_order():
 def test_a_parameter_added_to_a_copy_of_the_layout_reaches_symbols_manifest_and_runtime(monkeypatch):
     """One edit (the layout, plus the value it names) and the new parameter is everywhere."""
     base = load_parameters()
-    stop = layout.Entry("stop_angle", "rad", "knee extension stop", "real")
+    stop = layout.Entry("flexion_stop_angle", "rad", "knee flexion stop", "real")
     monkeypatch.setattr(layout, "KNEE_MOUNT", layout.Layout("knee mount", (*layout.KNEE_MOUNT.entries, stop)))
-    mount_cls = dataclasses.make_dataclass("KneeMountWithStop", [("stop_angle", float, -0.05)], bases=(KneeMount,),
+    mount_cls = dataclasses.make_dataclass("KneeMountWithFlexionStop", [("flexion_stop_angle", float, 2.6)], bases=(KneeMount,),
                                            frozen=True)
     derive_knee.cache_clear()
     try:
         params = ParameterSet(base.leg, base.damper, mount_cls())
-        assert KneeMount.names()[-1] == "stop_angle" and len(params.knee_vector()) == len(layout.knee_parameters(2))
-        assert str(derive_knee(2).params[-1]) == "stop_angle"
+        assert KneeMount.names()[-1] == "flexion_stop_angle" and len(params.knee_vector()) == len(layout.knee_parameters(2))
+        assert str(derive_knee(2).params[-1]) == "flexion_stop_angle"
         specs = {spec.name: spec for spec in knee_functions(2)}
         ode = specs["knee_mr_ode"]
-        assert ode.inputs[3].entries[-1] == "stop_angle [rad]"
+        assert ode.inputs[3].entries[-1] == "flexion_stop_angle [rad]"
         assert ode.function.size1_in(3) == len(params.knee_vector())
         order = layout.knee_parameters(2).names
-        assert order[-1] == "stop_angle"
+        assert order[-1] == "flexion_stop_angle"
         # the runtime's vector feeds the new function; the unused parameter changes nothing
         x = np.array([0.3, -1.0, 0.1, 2.0, 0.0, 1e-3, 0.5])
         new = np.array(ode.function(x, 1.5, 0.7, params.knee_vector())).ravel()

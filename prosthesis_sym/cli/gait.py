@@ -122,16 +122,23 @@ def run_gait(args) -> int:
 
 
 def write_plots(comparison, directory: Path) -> list[Path]:
-    """Knee angle against the reference, voltage and knee torque over time, one curve per controller."""
+    """Knee angle against the reference, voltage and knee torque over % of the gait cycle, one curve per controller.
+
+    The reference is drawn last (black, dashed) so that no controller's curve hides it; the extension
+    stop's angle is marked; the held voltage is a staircase (it is held), the simulated angle and torque
+    are lines.
+    """
     import numpy as np
 
     from ..figures import new_figure, save_figure
 
     directory = Path(directory)
     runs = comparison.runs
+    stride = comparison.reference.stride_time
     styles = {"pi": ("tab:green", "ideal torque PI"), "semi-active": ("tab:blue", "semi-active"),
-              "passive-0": ("tab:orange", "passive 0 V"), "passive-max": ("tab:red", "passive Vmax")}
-    note = f"Ts = {comparison.Ts * 1e3:g} ms, a = {comparison.moment_arm * 100:g} cm"
+              "passive-0": ("tab:orange", "passive 0 V"), "passive-max": ("tab:red", "passive $V_{max}$")}
+    note = f"$T_s$ = {comparison.Ts * 1e3:g} ms, a = {comparison.moment_arm * 100:g} cm"
+    xlabel = "gait cycle [% of the stride, heel strike at 0 %]"
     paths = []
 
     def split(run, values):
@@ -139,44 +146,48 @@ def write_plots(comparison, directory: Path) -> list[Path]:
         t, v = [], []
         for c in np.unique(run.cycle):
             sel = run.cycle == c
-            t += [run.time[sel], [np.nan]]
+            t += [100.0 * run.time[sel] / stride, [np.nan]]
             v += [values[sel], [np.nan]]
         return np.concatenate(t), np.concatenate(v)
 
     fig, ax = new_figure()
-    ax.plot(*split(runs[0], np.degrees(runs[0].phi_ref)), color="k", lw=2.2, alpha=0.35, label="reference (Winter)")
     for run in runs:
         color, label = styles[run.controller]
-        ax.plot(*split(run, np.degrees(run.phi)), color=color, lw=1.2, label=label)
-    ax.set_xlabel("time from heel strike [s]")
-    ax.set_ylabel("knee flexion [deg]")
-    ax.set_title(f"Swing-phase knee angle against the reference ({note})")
+        ax.plot(*split(run, np.degrees(run.phi)), color=color, lw=2.0 if run.controller == "pi" else 1.3,
+                alpha=0.6 if run.controller == "pi" else 1.0, label=label)
+    ax.plot(*split(runs[0], np.degrees(runs[0].phi_ref)), color="k", lw=1.2, ls="--", zorder=5,
+            label="reference (Winter)")
+    if comparison.stop_angle is not None:
+        ax.axhline(np.degrees(comparison.stop_angle), color="0.4", lw=0.8, ls=":", label="extension stop")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(r"knee flexion $\varphi = \theta_1 - \theta_2$ [deg]")
+    ax.set_title(f"Swing phase: knee angle against the reference\n{note}")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=9)
     paths.append(save_figure(fig, directory / PLOT_FILES[0]))
 
     fig, ax = new_figure()
     for run in runs:
-        if run.controller == "pi":
+        if run.actuator != "damper":
             continue
         color, label = styles[run.controller]
         ax.step(*split(run, run.voltage), where="post", color=color, lw=1.2, label=label)
-    ax.set_xlabel("time from heel strike [s]")
-    ax.set_ylabel("coil voltage v [V]")
-    ax.set_title(f"Commanded coil voltage ({note})")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("commanded coil voltage $v$ [V] (held over each sample)")
+    ax.set_title(f"Swing phase: commanded coil voltage\n{note}")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=9)
     paths.append(save_figure(fig, directory / PLOT_FILES[1]))
 
     fig, ax = new_figure()
     for run in runs:
         color, label = styles[run.controller]
         ax.plot(*split(run, run.torque), color=color, lw=1.2,
-                label=f"{label} (actuator)" if run.controller == "pi" else f"{label} (damper)")
-    ax.set_xlabel("time from heel strike [s]")
+                label=f"{label} (actuator)" if run.actuator == "torque" else f"{label} (damper, $-aF$)")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel(r"knee torque on the shank $\tau_2$ [N m]")
-    ax.set_title(f"Damper torque -a F (and the ideal actuator's) ({note})")
+    ax.set_title(f"Swing phase: torque on the shank\n{note}")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=9)
     paths.append(save_figure(fig, directory / PLOT_FILES[2]))
     return paths

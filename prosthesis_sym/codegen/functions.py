@@ -249,13 +249,14 @@ def _knee_mr_functions(segments: int, qdd: list[ca.SX]) -> list[FunctionSpec]:
 
     by_output = {"phi": model.knee_flexion, "phidot": model.knee_flexion_rate, "x": model.piston,
                  "xdot": model.piston_rate, "F": model.force, "tau_d": model.generalized_forces[1],
-                 "S": model.stored_energy, "P": model.damper_power, "P_alpha": model.alpha_rate_power}
+                 "S": model.stored_energy, "P": model.damper_power, "P_alpha": model.alpha_rate_power,
+                 "tau_stop": model.stop_forces[1]}
     outputs = translate(sp.Matrix([by_output[name] for name in layout.KNEE_OUTPUTS.names]))
 
     state_arg = _arg("x", states, "leg state (absolute angles and rates, interleaved), then the damper state")
     ins = (state_arg, _hip_arg(), _arg("v", layout.DAMPER_VOLTAGE, "commanded coil voltage"),
            _arg("p", params, "leg parameters (LegParams.names), damper parameters (DamperParams.names), "
-                             "moment_arm, x_mid (KneeMount)"))
+                             "mounting and extension stop (KneeMount.names)"))
     return [
         _make("knee_mr_ode", ins, (_rates("xdot", states, "state derivative"),), (x, hip, v, p), (xdot,),
               "Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration."),
@@ -276,26 +277,31 @@ def _hip_arg() -> Arg:
 
 
 def _knee_torque_function(segments: int, qdd: list[ca.SX]) -> FunctionSpec:
-    """``knee_torque_ode``: the leg with an ideal knee torque actuator, the hip by prescribed acceleration."""
-    leg = derive_leg(segments)
+    """``knee_torque_ode``: the leg with an ideal knee torque actuator and the extension stop, the hip prescribed.
+
+    It takes the knee's whole parameter vector (the damper's entries unused), like the MR knee's functions.
+    """
+    model = derive_knee(segments)
+    leg = model.leg
     ls = leg.symbols
     n = segments
-    states, torques, params = layout.leg_state(n), layout.knee_torque_input(n), layout.leg_parameters(n)
+    states, torques, params = layout.leg_state(n), layout.knee_torque_input(n), layout.knee_parameters(n)
     x, hip, tau, p = (_sym("x", states.size), _sym("hip", layout.KNEE_HIP.size), _sym("tau", torques.size),
                       _sym("p", params.size))
-    table = {**_bind(ls.state, x), **_bind(ls.params, p), **dict(zip(ls.qdd, qdd))}
+    table = {**_bind(ls.state, x), **_bind(model.params, p), **dict(zip(ls.qdd, qdd))}
     table[ls.tau[0]] = ca.SX(0)  # the hip torque is whatever the prescribed motion takes
     table.update(_bind(ls.tau[1:], tau))
     translate = SXTranslator(table)
     mass = translate(leg.mass_matrix)
-    forcing = translate(leg.forcing)
+    forcing = translate(leg.forcing + model.stop_forces)
     acc = ca.vertcat(hip[0], ca.solve(mass[1:, 1:], forcing[1:] - mass[1:, 0] * hip[0]))
     xdot = ca.vertcat(*[e for i in range(n) for e in (x[2 * i + 1], acc[i])])
     ins = (_arg("x", states, "leg state: absolute angles and rates, interleaved"), _hip_arg(),
            _arg("tau", torques, "ideal actuator torques on the distal angles (tau[0] is the knee torque tau2)"),
-           _arg("p", params, "leg parameters, in the order of LegParams.names"))
+           _arg("p", params, "knee parameters (leg, damper, mount and stop; the damper's unused here)"))
     return _make("knee_torque_ode", ins, (_rates("xdot", states, "state derivative"),), (x, hip, tau, p), (xdot,),
-                 "Leg with an ideal knee torque actuator, hip by prescribed acceleration (the PI benchmark).")
+                 "Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration "
+                 "(the PI benchmark).")
 
 
 def knee_functions(segments: int = 2) -> list[FunctionSpec]:

@@ -228,8 +228,13 @@ DAMPER_FORCE = Layout("damper force", (Entry("F", "N", "damper force on the pist
 KNEE_MOUNT = Layout("knee mount", (
     Entry("moment_arm", "m", "lever arm a of the piston about the knee", "positive"),
     Entry("x_mid", "m", "piston displacement with the knee straight", "real"),
+    Entry("stop_angle", "rad", "knee flexion at which the extension stop engages", "real"),
+    Entry("stop_stiffness", "N m/rad", "stiffness of the extension stop (0: no stop)", "nonnegative"),
+    Entry("stop_damping", "N m s/rad", "damping of the extension stop while engaged", "nonnegative"),
+    Entry("stop_smoothing", "rad", "width of the stop's smooth engagement", "positive"),
 ))
-"""How the damper is mounted across the knee; follows the leg and damper parameters in the knee's ``p``."""
+"""The knee: how the damper is mounted across it and its extension stop; follows the leg and damper parameters
+in the knee's ``p``."""
 
 
 def knee_parameters(segments: int) -> Layout:
@@ -259,5 +264,6 @@ KNEE_OUTPUTS = Layout("knee outputs", (
     Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
     Entry("P", "W", "power into the damper, F xdot"),
     Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
+    Entry("tau_stop", "N m", "extension stop's torque on the shank"),
 ))
 """``y`` of ``knee_mr_outputs``."""

@@ -354,7 +354,7 @@ def feedforward_torque(params: ParameterSet, reference: GaitReference, t) -> np.
     """
     f = load_function("knee_torque_ode")
     t = np.atleast_1d(np.asarray(t, float))
-    p = np.asarray(params.leg.vector())
+    p = np.asarray(params.knee_vector())
     x = reference.leg_state(t)
     hip = reference.thigh_angle(t, 2)
     acc2 = hip - reference.knee_flexion(t, 2)
@@ -400,8 +400,7 @@ class _RK4Plant:
         self.nx = _KNEE_STATE.size if actuator == "damper" else _LEG_STATE.size
         self.quadratures = actuator == "damper"
         self.rk4 = _held_rk4(actuator)
-        p = params.knee_vector() if actuator == "damper" else params.leg.vector()
-        self.rk4.set_parameters(np.asarray(p), reference.thigh, reference.omega)
+        self.rk4.set_parameters(np.asarray(params.knee_vector()), reference.thigh, reference.omega)
         self.substeps = rk4_substeps(Ts)
         self.h = Ts / self.substeps
 
@@ -438,7 +437,7 @@ class _CvodesPlant:
                    "quad": ca.vertcat(*(y[i] for i in _QUADRATURES))}
         else:
             x = ca.MX.sym("x", _LEG_STATE.size)
-            ode = load_function("knee_torque_ode")(x, hip, q[0], np.asarray(params.leg.vector()))
+            ode = load_function("knee_torque_ode")(x, hip, q[0], np.asarray(params.knee_vector()))
             dae = {"x": x, "t": t, "p": q, "ode": ode}
         self.integrator = ca.integrator("knee_step", "cvodes", dae, 0.0, Ts, opts)
 
@@ -643,6 +642,8 @@ class Comparison:
     moment_arm: float
     cycles: int
     reference: GaitReference = field(repr=False)
+    stop_angle: float | None = None
+    """Knee flexion of the extension stop [rad] (None without a stop)."""
 
 
 def compare_controllers(params: ParameterSet, controllers=CONTROLLERS, cycles: int = 1,
@@ -654,5 +655,6 @@ def compare_controllers(params: ParameterSet, controllers=CONTROLLERS, cycles: i
     runs = tuple(simulate_swing(params, c, cycles, reference, Ts) for c in controllers)
     for run in runs:
         log.info("%s: %d samples", run.controller, run.time.size)
+    stop = params.knee.stop_angle if params.knee.stop_stiffness > 0.0 else None
     return Comparison(runs, tuple(swing_metrics(r) for r in runs), float(Ts), params.knee.moment_arm, cycles,
-                      reference)
+                      reference, stop)

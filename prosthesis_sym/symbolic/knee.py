@@ -20,7 +20,19 @@ generalized forces ::
 
 and ``Q . qdot = -F xdot``: the power the leg gives to the damper.
 
-Combined equations: ``M(q) qdd = F_leg(q, qd, tau) + Q(q, qd, y, z, u)``
+Extension stop. A unilateral spring-damper at full extension keeps the knee
+from hyperextending, derived like the rest from an energy and a dissipation
+function of the knee flexion ``phi = theta1 - theta2``: with the
+penetration ``p = phi_s - phi`` past the stop angle ``phi_s`` and the smooth
+positive part ``s(p) = (p + sqrt(p^2 + eps^2))/2`` (``s`` -> max(p, 0) as
+eps -> 0, but infinitely differentiable, so the implicit integrators see a
+smooth model),
+
+    V_stop = k_s * int_0^p s(u) du          (SymPy integrates it)
+    D_stop = c_s * s'(p) * phidot^2 / 2     (damping only while engaged)
+    Q_stop = -dV_stop/dq - dD_stop/dqd      (= (+T, -T, 0, ...), T flexing the knee)
+
+Combined equations: ``M(q) qdd = F_leg(q, qd, tau) + Q(q, qd, y, z, u) + Q_stop``
 together with the damper's ``(ydot, zdot, udot)``. The state is
 ``(theta1, omega1, theta2, omega2, [theta3, omega3,] y, z, u)``.
 
@@ -118,6 +130,10 @@ class KneeModel:
     hip_torque : Expr
         tau1 [N m] that the prescribed thigh motion needs, from the first
         equation of motion, in terms of the accelerations ``qdd``.
+    stop_forces : Matrix, shape(N, 1)
+        Q_stop [N m] of the extension stop on the absolute angles (included in ``forcing``).
+    stop_energy : Expr
+        V_stop [J], the stop's potential (0 at the stop angle).
     """
 
     leg: LegModel
@@ -141,6 +157,8 @@ class KneeModel:
     damper_power: sp.Expr
     alpha_rate_power: sp.Expr
     hip_torque: sp.Expr
+    stop_forces: sp.Matrix
+    stop_energy: sp.Expr
 
     @property
     def segments(self) -> int:
@@ -216,7 +234,8 @@ def derive_knee(segments: int = 2) -> KneeModel:
     force = mounted(damper.force)
     q_forces = [a * force, -a * force] + [sp.Integer(0)] * (segments - 2)
     generalized_forces = sp.Matrix(q_forces)
-    forcing = leg.forcing + generalized_forces
+    stop_forces, stop_energy = _extension_stop(leg, mount)
+    forcing = leg.forcing + generalized_forces + stop_forces
 
     damper_rates = damper.state_derivative.subs(drive)
     jin = damper.jacobian_input.subs(drive)
@@ -249,4 +268,22 @@ def derive_knee(segments: int = 2) -> KneeModel:
         damper_power=force * piston_rate,
         alpha_rate_power=alpha_rate_power,
         hip_torque=hip_torque,
+        stop_forces=stop_forces,
+        stop_energy=stop_energy,
     )
+
+
+def _extension_stop(leg: LegModel, mount: dict[str, sp.Symbol]) -> tuple[sp.Matrix, sp.Expr]:
+    """``(Q_stop, V_stop)`` of the knee's extension stop (see the module docstring)."""
+    ls = leg.symbols
+    k, c, eps, angle = (mount[n] for n in ("stop_stiffness", "stop_damping", "stop_smoothing", "stop_angle"))
+    u = sp.Dummy("u", real=True)
+    positive_part = (u + sp.sqrt(u ** 2 + eps ** 2)) / 2
+    penetration = angle - (ls.q[0] - ls.q[1])
+    # Differentiated as an integral with a variable limit (Leibniz: the integrand at the limit), so the
+    # forces are k s(p) dp/dq rather than the derivative of the asinh closed form; the energy is the closed form.
+    energy = k * sp.Integral(positive_part, (u, 0, penetration))
+    flexion_rate = ls.qd[0] - ls.qd[1]
+    dissipation = c * sp.diff(positive_part, u).subs(u, penetration) * flexion_rate ** 2 / 2
+    forces = sp.Matrix([-sp.diff(energy, q).doit() - sp.diff(dissipation, qd) for q, qd in zip(ls.q, ls.qd)])
+    return forces.applyfunc(sp.factor_terms), energy.doit()
