@@ -12,7 +12,6 @@ target runs no conversion and the controller sees exactly the recorded inputs.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import shutil
@@ -23,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from prosthesis_sym.codegen.controller_c import config_fields
 from prosthesis_sym.control.knee import (
     KneeControllerConfig,
     controller_config,
@@ -33,16 +31,7 @@ from prosthesis_sym.parameters import load_parameters
 from prosthesis_sym.runtime.functions import find_compiler, generated_dir
 from prosthesis_sym.runtime.gait import simulate_swing
 
-from .knee_c import (
-    OP_FIELD,
-    OP_INIT,
-    OP_MEMORY,
-    OP_MODE,
-    OP_STEP,
-    PRECISIONS,
-    STRICT,
-    PythonMirror,
-)
+from .knee_c import OP_STEP, PRECISIONS, STRICT, PythonMirror
 
 TARGET_DIR = Path(__file__).with_name("c") / "target"
 CROSS_TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-objdump", "qemu-system-arm")
@@ -114,30 +103,6 @@ def swing_rows(config: KneeControllerConfig, single: bool) -> list[tuple]:
     return rows
 
 
-def fault_rows(config: KneeControllerConfig) -> list[tuple]:
-    """Valid and invalid inputs, configurations and states interleaved, with re-arming (the host suite's
-    sequence of tests/test_controller_c.py, copied so that both can evolve)."""
-    names = [name for name, _, _ in config_fields(config)]
-    ok = (0.7, 0.6, -3.0, -4.0)
-    rows = [(OP_STEP, 0, ok)]
-    for position in range(4):
-        for bad in (math.nan, math.inf, -math.inf, 1e308, -1e308):
-            inputs = list(ok)
-            inputs[position] = bad
-            rows += [(OP_STEP, 0, tuple(inputs)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    rows += [(OP_STEP, 0, (0.7, 0.6, 29.0, 0.0)), (OP_STEP, 0, (0.7, 0.6, 31.0, 0.0)), (OP_INIT, 0, ()),
-             (OP_STEP, 0, (2.9, 0.6, 1.0, 0.0)), (OP_INIT, 0, ()), (OP_STEP, 0, (0.7, -0.7, 1.0, 0.0)),
-             (OP_INIT, 0, ()), (OP_STEP, 0, (5e-324, -0.0, -0.0, 5e-324))]
-    rows += [(OP_MEMORY, 0, (math.nan,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    defaults = PythonMirror(config).values
-    for name in ("Ts", "Kp", "torque_limit", "moment_arm", "v_max", "alpha_b", "phidot_max"):
-        i = names.index(name)
-        for bad in (math.nan, math.inf, 0.0, -1.0):
-            rows += [(OP_FIELD, i, (bad,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok),
-                     (OP_FIELD, i, (defaults[name],)), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    rows += [(OP_MODE, 7, ()), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_MODE, 0, ()), (OP_INIT, 0, ()),
-             (OP_STEP, 0, ok), (OP_MODE, 1, ()), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    return rows
 
 
 def _bits(value: float, single: bool) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -113,3 +114,28 @@ class PythonMirror:
             memory[arg] = self.real(v[0])
             self.state = replace(self.state, memory=tuple(memory))
         return code, self.state, self.out
+
+
+def fault_rows(config: KneeControllerConfig) -> list[tuple]:
+    """Valid and invalid inputs, configurations and states interleaved, with re-arming (host and target suites)."""
+    names = [name for name, _, _ in config_fields(config)]
+    ok = (0.7, 0.6, -3.0, -4.0)
+    rows = [(OP_STEP, 0, ok)]
+    for position in range(4):
+        for bad in (math.nan, math.inf, -math.inf, 1e308, -1e308):
+            inputs = list(ok)
+            inputs[position] = bad
+            rows += [(OP_STEP, 0, tuple(inputs)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    rows += [(OP_STEP, 0, (0.7, 0.6, 29.0, 0.0)), (OP_STEP, 0, (0.7, 0.6, 31.0, 0.0)), (OP_INIT, 0, ()),
+             (OP_STEP, 0, (2.9, 0.6, 1.0, 0.0)), (OP_INIT, 0, ()), (OP_STEP, 0, (0.7, -0.7, 1.0, 0.0)),
+             (OP_INIT, 0, ()), (OP_STEP, 0, (5e-324, -0.0, -0.0, 5e-324))]
+    rows += [(OP_MEMORY, 0, (math.nan,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    defaults = PythonMirror(config).values
+    for name in ("Ts", "Kp", "Ki", "torque_limit", "moment_arm", "v_max", "alpha_b", "phidot_max"):
+        i = names.index(name)
+        for bad in (math.nan, math.inf, 0.0, -1.0):
+            rows += [(OP_FIELD, i, (bad,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok),
+                     (OP_FIELD, i, (defaults[name],)), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    rows += [(OP_MODE, 7, ()), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_MODE, 0, ()), (OP_INIT, 0, ()),
+             (OP_STEP, 0, ok), (OP_MODE, 1, ()), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+    return rows

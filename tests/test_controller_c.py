@@ -10,15 +10,14 @@ import subprocess
 import numpy as np
 import pytest
 
-from prosthesis_sym.codegen.controller_c import config_fields
 from prosthesis_sym.control.knee import (CONFIG_ERRORS, ControllerOutput, ControllerState, check_config,
                                         controller_config, controller_step, initial_state)
 from prosthesis_sym.parameters import load_parameters
 from prosthesis_sym.runtime.functions import find_compiler, generated_dir
 from prosthesis_sym.runtime.gait import simulate_swing, swing_metrics
 
-from .knee_c import (OP_FIELD, OP_INIT, OP_MEMORY, OP_MODE, OP_STEP, PRECISIONS, SANITIZE, STRICT, Interactive,
-                     PythonMirror, build, records, run_batch)
+from .knee_c import (OP_INIT, OP_STEP, PRECISIONS, SANITIZE, STRICT, Interactive, PythonMirror, build, fault_rows,
+                     records, run_batch)
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 SOURCE = generated_dir() / "c" / "knee_controller.c"
@@ -121,34 +120,10 @@ def _bits(*values) -> bytes:
     return np.array([float(v) for v in values], float).tobytes()
 
 
-def _fault_sequence(config):
-    """Valid and invalid inputs, configurations and states interleaved, with re-arming."""
-    names = [name for name, _, _ in config_fields(config)]
-    ok = (0.7, 0.6, -3.0, -4.0)
-    rows = [(OP_STEP, 0, ok)]
-    for position in range(4):
-        for bad in (math.nan, math.inf, -math.inf, 1e308, -1e308):
-            inputs = list(ok)
-            inputs[position] = bad
-            rows += [(OP_STEP, 0, tuple(inputs)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    rows += [(OP_STEP, 0, (0.7, 0.6, 29.0, 0.0)), (OP_STEP, 0, (0.7, 0.6, 31.0, 0.0)), (OP_INIT, 0, ()),
-             (OP_STEP, 0, (2.9, 0.6, 1.0, 0.0)), (OP_INIT, 0, ()), (OP_STEP, 0, (0.7, -0.7, 1.0, 0.0)),
-             (OP_INIT, 0, ()), (OP_STEP, 0, (5e-324, -0.0, -0.0, 5e-324))]
-    rows += [(OP_MEMORY, 0, (math.nan,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    for name in ("Ts", "Kp", "torque_limit", "moment_arm", "v_max", "alpha_b", "phidot_max"):
-        i = names.index(name)
-        for bad in (math.nan, math.inf, 0.0, -1.0):
-            rows += [(OP_FIELD, i, (bad,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok),
-                     (OP_FIELD, i, (PythonMirror(config).values[name],)), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    rows += [(OP_MODE, 7, ()), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_MODE, 0, ()), (OP_INIT, 0, ()),
-             (OP_STEP, 0, ok), (OP_MODE, 1, ()), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    return rows
-
-
 @needs_cc
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_c_and_python_agree_on_every_fault_sequence(tmp_path, config, precision):
-    rows = _fault_sequence(config)
+    rows = fault_rows(config)
     out = run_batch(build(tmp_path, config, precision, SANITIZE), records(rows), config.feedback.memory_size)
     mirror = PythonMirror(config, single=precision == "float")
     for k, (row, r) in enumerate(zip(rows, out)):

@@ -21,7 +21,7 @@ from prosthesis_sym.control.knee import MODE_CODES
 from prosthesis_sym.runtime.functions import find_compiler
 
 from . import embedded_support as es
-from .knee_c import OP_STEP, PRECISIONS
+from .knee_c import OP_STEP, PRECISIONS, fault_rows
 
 TRACED_STEPS = 50  # single-step logging is slow: the instruction count runs on the swing's first 50 samples
 
@@ -49,7 +49,7 @@ class Replay:
         self.precision, self.workdir = precision, workdir
         single = precision == "float"
         self.swing = es.swing_rows(config, single)
-        self.rows = self.swing + es.fault_rows(config)
+        self.rows = self.swing + fault_rows(config)
         real_fields = len(config_fields(config))
         mode = MODE_CODES[config.mode]
         es.write_header(workdir / "replay_data.h", self.rows, mode, real_fields)
