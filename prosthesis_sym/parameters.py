@@ -69,7 +69,8 @@ stop_smoothing      [1e-4, 0.1]            rad
 from __future__ import annotations
 
 import dataclasses
-import math
+import os
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -601,7 +602,8 @@ def load_parameters(path: str | Path | None = None, segments: int | None = None)
     Parameters
     ----------
     path : str or Path, optional
-        TOML file (see the module docstring).
+        TOML file (see the module docstring); ``"-"`` reads the TOML from
+        standard input (a file named ``-`` is ``./-``).
     segments : int, optional
         Number of leg segments; overrides the file's ``segments`` key if given.
 
@@ -613,6 +615,18 @@ def load_parameters(path: str | Path | None = None, segments: int | None = None)
     if path is None:
         data: dict[str, Any] = {}
         source = "defaults"
+    elif os.fspath(path) == "-":
+        source = "<stdin>"
+        try:
+            text = sys.stdin.buffer.read().decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"standard input: not UTF-8 text (byte {exc.start}); TOML is UTF-8") from None
+        except (OSError, ValueError, AttributeError) as exc:  # closed or absent stdin
+            raise ParameterError(f"cannot read the parameters from standard input: {exc}") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"standard input: invalid TOML: {exc}") from None
     else:
         path = Path(path)
         source = str(path)

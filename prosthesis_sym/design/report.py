@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import InputError
 from ..files import write_atomic
 from ..linear import LinearModel
+from ..model import layout
 from .margins import loop_margins
 from .metrics import StepMetrics
 from .pi import ControllerDesign, PISearch, RootLocusPI, rootlocus_pi, rootlocus_pid, search_pi
@@ -397,10 +398,12 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
     pid = rootlocus_pid(plant, pole, spec)
     nonlinear = None
     if stepper is not None:
+        segments = next(n for n in range(1, len(model.state) + 1) if layout.leg_state(n).names == tuple(model.state))
+        torques = layout.leg_input(segments)
         out_i = model.state.index(plant.output_name)
-        in_i = int(plant.input_name.removeprefix("tau")) - 1
+        in_i = torques.index(plant.input_name)
         x_eq = model.x_eq if len(model.x_eq) else np.zeros(len(model.state))
-        u_eq = model.u_eq if len(model.u_eq) else np.zeros(len(model.state) // 2)
+        u_eq = model.u_eq if len(model.u_eq) else np.zeros(torques.size)
 
         def nonlinear(design: ControllerDesign) -> LoopMetrics:
             return assess_nonlinear(stepper, design.num, design.den, spec, x_eq, u_eq, out_i, in_i)

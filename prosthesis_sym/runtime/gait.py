@@ -58,7 +58,6 @@ import threading
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Callable
 
 import casadi as ca
 import numpy as np
