@@ -6,7 +6,9 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
-.PHONY: all install tools generate design figures sweep test bench clean
+.PHONY: all install tools generate design figures sweep docs test bench clean .FORCE
+# A recipe that fails leaves no target behind that would look up to date.
+.DELETE_ON_ERROR:
 
 # The embedded tests build the knee controller for Cortex-M and run it in QEMU, and check it with cppcheck's
 # MISRA addon: `make test` installs those Debian packages when a tool is missing (root, or sudo).
@@ -14,7 +16,26 @@ EMBEDDED_TOOLS    := arm-none-eabi-gcc qemu-system-arm cppcheck
 EMBEDDED_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-all: generate design figures
+# `make` writes generated/, the design report and figures, every figure of the commands and the sweep's
+# (what the README's first line promises). Each result is a file target on what it is made from, so a
+# second `make` with nothing changed does no work:
+# - generate: a stamp, $(GEN_STAMP), on the sources that shape generated/ (the generator's own
+#   HASHED_SOURCES); its recipe is cheap when nothing changed (the generator compares the input hash
+#   and skips), and the stamp keeps make from even starting Python then. The committed generated/
+#   is never touched when it is up to date. FORCE=1 regenerates.
+# - design, figures, sweep: files under $(OUT) on the package sources, generated/manifest.json and
+#   their scripts; the venv is an order-only prerequisite (reinstalling it does not redo the results).
+PKG_SOURCES := $(shell find prosthesis_sym -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' -o -name '*.csv' \) -not -path '*/__pycache__/*')
+GEN_SOURCES := $(filter prosthesis_sym/model/% prosthesis_sym/symbolic/% prosthesis_sym/control/% prosthesis_sym/codegen/% \
+                 prosthesis_sym/linear.py prosthesis_sym/templates.py prosthesis_sym/version.py,$(PKG_SOURCES))
+GEN_STAMP   := $(VENV)/.generated
+MANIFEST    := generated/manifest.json
+DESIGN      := $(OUT)/design/design.json
+FIGURES     := $(OUT)/.figures
+SWEEP       := $(OUT)/sweep/summary.json
+DOCS        := docs/_build/html/index.html
+
+all: generate design figures sweep
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,23 +45,35 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-generate: $(STAMP)
+generate: $(GEN_STAMP)
+# pyproject.toml: the pinned sympy and casadi are part of the input hash.
+$(GEN_STAMP): $(GEN_SOURCES) pyproject.toml $(if $(FORCE),.FORCE,) | $(STAMP)
 	$(VENV)/bin/prosthesis-sym generate $(if $(FORCE),--force,)
+	touch $@
 
-design: $(STAMP) generate
+design: $(DESIGN)
+$(DESIGN): $(PKG_SOURCES) $(MANIFEST) scripts/design_pi.py scripts/paper_claims.toml | $(STAMP) $(GEN_STAMP)
 	@mkdir -p $(OUT)/design
-	$(PY) scripts/design_pi.py --plot $(OUT)/design --json $(OUT)/design/design.json
+	$(PY) scripts/design_pi.py --plot $(OUT)/design --json $@
 
-figures: $(STAMP) generate
+figures: $(FIGURES)
+$(FIGURES): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
 	@mkdir -p $(OUT)
 	$(VENV)/bin/prosthesis-sym show leg > $(OUT)/leg_equations.txt
-	$(VENV)/bin/prosthesis-sym linearize --json > $(OUT)/linear.json
+	$(VENV)/bin/prosthesis-sym linearize --json $(OUT)/linear.json
 	$(VENV)/bin/prosthesis-sym simulate leg --plot $(OUT)/leg
 	$(VENV)/bin/prosthesis-sym damper --plot $(OUT)/damper
 	$(VENV)/bin/prosthesis-sym simulate gait --controller all --plot $(OUT)/gait
+	touch $@
 
-sweep: $(STAMP) generate
+sweep: $(SWEEP)
+$(SWEEP): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
 	$(VENV)/bin/prosthesis-sym sweep --subjects 1000 --out $(OUT)/sweep
+
+# The API reference; tests/test_docs.py runs the same build (warnings are errors) in `make test`.
+docs: $(DOCS)
+$(DOCS): $(PKG_SOURCES) $(wildcard docs/*.py docs/*.rst docs/*.md docs/_templates/*/*) README.md | $(STAMP)
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
 
 tools:
 	@missing=""; for t in $(EMBEDDED_TOOLS); do command -v $$t >/dev/null 2>&1 || missing="$$missing $$t"; done; \
@@ -62,4 +95,4 @@ bench: $(BENCH_STAMP) generate
 	$(PY) benchmarks/run.py
 
 clean:
-	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info
+	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info docs/_build docs/_autosummary

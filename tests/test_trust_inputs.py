@@ -95,7 +95,7 @@ def test_implausible_parameter_is_one_line_naming_key_value_and_range(cli, tmp_p
 def test_every_physical_parameter_has_a_range_and_the_presets_lie_inside():
     params = load_parameters()
     assert params.leg.g == 9.81
-    names = {"m", "l", "r", "inertia", "beta", "g", "height", "body_mass", "v_max", "moment_arm", "x_mid",
+    names = {"m", "l", "r", "inertia", "beta", "g", "height", "body_mass", "v_max", *params.knee.names(),
              "damper.beta", *(n for n in params.damper.names() if n != "beta")}
     assert names == set(PLAUSIBLE)
     for key, bounds in PLAUSIBLE.items():

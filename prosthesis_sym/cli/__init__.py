@@ -11,6 +11,16 @@ Options that take numbers parse them with :func:`prosthesis_sym.validate.ascii_f
 and :func:`~prosthesis_sym.validate.ascii_int` (ASCII numerals only, finite);
 output paths are checked with :func:`~prosthesis_sym.validate.output_dir` and
 :func:`~prosthesis_sym.validate.output_file` before any work.
+
+Conventions shared by every command (and ``scripts/design_pi.py``):
+
+- ``--version`` prints ``prosthesis-sym VERSION``;
+- ``-v/--verbose`` is accepted before or after the sub-command;
+- ``--json FILE`` writes the command's JSON to ``FILE`` (atomically), and
+  ``--json -`` or a bare ``--json`` to standard output (:func:`add_json_option`,
+  :func:`emit_json`);
+- ``--params FILE`` reads a TOML parameter file, ``--params -`` reads it from
+  standard input (:func:`prosthesis_sym.parameters.load_parameters`).
 """
 
 from __future__ import annotations
@@ -19,11 +29,14 @@ import argparse
 import importlib
 import logging
 import sys
+from pathlib import Path
 from typing import Callable, Sequence
 
 from ..errors import InputError, ResultError
+from ..version import __version__
 
-__all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES"]
+__all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES",
+           "add_global_options", "add_json_option", "json_target", "emit_json", "STDOUT"]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep", "design")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
@@ -73,13 +86,73 @@ def run_command(prog: str, func: Callable[[], int | None]) -> int:
         return 1
 
 
+STDOUT = "-"
+"""The ``--json`` value (and the bare ``--json``) that means standard output."""
+
+
+def add_json_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--json [FILE]``: write ``what`` as JSON to FILE, or to standard output for ``-`` or no value.
+
+    The bare flag means standard output because that is what ``--json`` did
+    before it took a file (backwards compatible); ``--json -`` says the same
+    explicitly. Check the value with :func:`json_target` before any work.
+    """
+    parser.add_argument("--json", nargs="?", const=STDOUT, default=None, metavar="FILE",
+                        help=f"write {what} as JSON to FILE (- or no FILE: standard output)")
+
+
+def json_target(value: str | None) -> Path | str | None:
+    """The checked ``--json`` value: None (not asked), :data:`STDOUT`, or a writable file path.
+
+    Raises
+    ------
+    InputError
+        For an empty name, a folder, a path under a file or a read-only folder.
+    """
+    from .. import validate
+
+    if value is None or value == STDOUT:
+        return value
+    return validate.output_file("--json", value)
+
+
+def emit_json(target, text: str) -> None:
+    """Write ``text`` (one JSON document, newline added if missing) to standard output or atomically to a file."""
+    from ..files import write_atomic
+
+    if not text.endswith("\n"):
+        text += "\n"
+    if target == STDOUT:
+        sys.stdout.write(text)
+    else:
+        write_atomic(target, text)
+        logging.getLogger(__name__).info("wrote %s", target)
+
+
+def add_global_options(parser: argparse.ArgumentParser, top: bool = True) -> argparse.ArgumentParser:
+    """``-v/--verbose`` on ``parser`` and on every sub-command under it, so that it may follow the sub-command.
+
+    On the sub-commands the option's default is suppressed: ``prosthesis-sym -v
+    sweep`` and ``prosthesis-sym sweep -v`` both set ``verbose``, and a
+    sub-command without ``-v`` does not reset the value given before it.
+    """
+    default = False if top else argparse.SUPPRESS
+    parser.add_argument("-v", "--verbose", action="store_true", default=default, help="log progress to stderr")
+    for action in parser._actions:  # argparse has no public API to walk its sub-commands
+        if isinstance(action, argparse._SubParsersAction):
+            for child in set(action.choices.values()):
+                add_global_options(child, top=False)
+    return parser
+
+
 def build_parser() -> OneLineParser:
     parser = OneLineParser(prog="prosthesis-sym",
                            description="Symbolic-to-numeric models of an MR-damped transfemoral prosthesis.")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for name in COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}").register(sub)
+    add_global_options(parser)
     ascii_numbers(parser)
     return parser
 

@@ -23,6 +23,7 @@ MAX_VOLTAGES = 16
 
 def register(sub) -> None:
     from ..runtime.damper import DEFAULT_AMPLITUDE, DEFAULT_FREQUENCY, DEFAULT_VOLTAGES
+    from . import add_json_option
 
     parser = sub.add_parser(
         "damper", help="simulate the MR damper's hysteresis under x(t) = X sin(2 pi f t)",
@@ -37,7 +38,7 @@ def register(sub) -> None:
     parser.add_argument("--cycles", type=validate.ascii_int, default=3, metavar="N",
                         help="cycles simulated, 2 to 100; the last is kept (default 3)")
     parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
-    parser.add_argument("--json", action="store_true", help="print the loops as JSON")
+    add_json_option(parser, "the loops")
     parser.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
     parser.set_defaults(func=run_damper)
 
@@ -111,6 +112,7 @@ def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
 
 def run_damper(args) -> int:
     from ..parameters import load_parameters
+    from . import STDOUT, emit_json, json_target
     from ..runtime.damper import check_cycles, check_drive, hysteresis_loops
 
     amplitude, frequency = check_drive(args.amplitude, args.frequency, names=("--amplitude", "--frequency"))
@@ -118,6 +120,7 @@ def run_damper(args) -> int:
     check_cycles(args.cycles, "--cycles")
     if args.plot is not None:
         validate.output_dir("--plot", args.plot)
+    json_out = json_target(args.json)
     damper = load_parameters(args.params).damper
     for v in voltages:
         damper.check_voltage(v)
@@ -129,16 +132,16 @@ def run_damper(args) -> int:
     if args.plot is not None:
         write_plots(cycles, args.plot,
                     title=f"MR damper {damper.name!r}, {1e3 * amplitude:g} mm at {frequency:g} Hz")
-    if args.json:
+    if json_out is not None:
         data = {
             "amplitude_m": amplitude,
             "frequency_hz": frequency,
             "damper": {"name": damper.name, **damper.as_dict()},
             "cycles": [c.to_json_dict() for c in cycles],
         }
-        json.dump(data, sys.stdout, indent=1)
-        sys.stdout.write("\n")
-        return 0
+        emit_json(json_out, json.dumps(data, indent=1))
+        if json_out == STDOUT:
+            return 0
     out = sys.stdout
     out.write(f"MR damper {damper.name!r}: x(t) = {amplitude:g} m sin(2 pi {frequency:g} Hz t), "
               f"last of {args.cycles} cycles\n")

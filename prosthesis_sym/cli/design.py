@@ -39,6 +39,8 @@ MASS_RANGE_KG = (20.0, 250.0)
 
 
 def register(sub) -> None:
+    from . import add_json_option
+
     p = sub.add_parser("design", help="design and verify the knee controller of one patient (PI/PID, C)",
                        description=__doc__.splitlines()[0].strip("`").split(": ", 1)[-1])
     p.add_argument("--height", type=validate.ascii_float, default=None, metavar="M",
@@ -46,9 +48,9 @@ def register(sub) -> None:
     p.add_argument("--mass", type=validate.ascii_float, default=None, metavar="KG",
                    help=f"body mass [kg], {MASS_RANGE_KG[0]:g} to {MASS_RANGE_KG[1]:g} (with --height)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="parameter file (TOML) instead of --height/--mass")
+                   help="parameter file (TOML; - reads standard input) instead of --height/--mass")
     add_spec_options(p, margins=True)
-    p.add_argument("--json", default=None, metavar="FILE", help="write the report as JSON (- for stdout)")
+    add_json_option(p, "the report (- or no FILE: the JSON instead of the text on standard output)")
     p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the figures (PNG) here")
     p.add_argument("--c-out", type=Path, default=None, metavar="DIR",
                    help="write the chosen controller's C (knee_controller.c, .h) here")
@@ -109,6 +111,7 @@ def run(args) -> int:
     from ..design.intersample import INTERSAMPLE_POINTS
     from ..design.patient_report import design_patient
     from ..runtime.leg import linear_model
+    from . import STDOUT, json_target
 
     # Everything a user can get wrong is checked before anything is computed or written.
     spec = spec_from_args(args)
@@ -116,11 +119,12 @@ def run(args) -> int:
     for option, folder in (("--plot", args.plot), ("--c-out", args.c_out)):
         if folder is not None:
             validate.output_dir(option, folder)
-    json_path = None if args.json in (None, "-") else validate.output_file("--json", args.json)
+    json_out = json_target(args.json)
+    json_path = None if json_out in (None, STDOUT) else json_out
     model = linear_model(params.leg, inputs="knee")
     run_loop = nonlinear_run(params.leg, INTERSAMPLE_POINTS)
     report = design_patient(model, spec, lambda d, dist: run_loop(d, dist, spec), subject)
-    if args.json == "-":
+    if json_out == STDOUT:
         sys.stdout.write(report.json_text())
     else:
         print(report.format_text())

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 from .. import validate
@@ -20,6 +19,8 @@ _CHOICES = ("pi", "semi-active", "passive-0", "passive-max", "all")
 
 def add_parser(what) -> None:
     """Register ``gait`` under ``simulate``."""
+    from . import add_json_option
+
     gait = what.add_parser(
         "gait", help="swing phase of gait: the MR knee under PI, semi-active and passive control",
         description="Swing phase (toe-off to heel strike) of normal gait (GAIT.md), the thigh on its "
@@ -29,7 +30,7 @@ def add_parser(what) -> None:
                       help="which controller to simulate (default: all)")
     gait.add_argument("--cycles", type=int, default=1, metavar="N", help="gait cycles (swings) (default 1)")
     gait.add_argument("--params", metavar="FILE", help="TOML parameter file ([leg], [damper], [knee])")
-    gait.add_argument("--json", action="store_true", help="print metrics and time series as JSON")
+    add_json_option(gait, "the metrics and time series")
     gait.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
     gait.set_defaults(func=run_gait)
 
@@ -76,11 +77,13 @@ def _improvements(comparison) -> list[str]:
 
 def run_gait(args) -> int:
     from ..control.knee import SWING_SAMPLE_TIME, controller_config
+    from . import STDOUT, emit_json, json_target
     from ..parameters import load_parameters
     from ..runtime.gait import CONTROLLERS, check_cycles, compare_controllers
 
     cycles = check_cycles(args.cycles)
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
+    json_out = json_target(args.json)
     params = load_parameters(args.params)
     if params.leg.segments != 2:
         raise InputError(f"simulate gait needs the 2-segment leg, got {params.leg.segments} segments")
@@ -90,8 +93,8 @@ def run_gait(args) -> int:
     ref = comparison.reference
     if plot is not None:
         write_plots(comparison, Path(plot))
-    if args.json:
-        json.dump({
+    if json_out is not None:
+        emit_json(json_out, json.dumps({
             "parameters": params.source, "Ts": comparison.Ts, "moment_arm": comparison.moment_arm,
             "cycles": cycles, "stride_time": ref.stride_time, "toe_off": ref.toe_off, "reference": ref.source,
             "pi": {"Kp": config.feedback.Kp, "Ki": config.feedback.Ki, "torque_limit": config.torque_limit},
@@ -102,9 +105,9 @@ def run_gait(args) -> int:
                                     "torque": r.torque.tolist(), "work": r.work.tolist(),
                                     "passivity_margin": r.passivity_margin.tolist()}
                      for r in comparison.runs},
-        }, sys.stdout)
-        sys.stdout.write("\n")
-        return 0
+        }))
+        if json_out == STDOUT:
+            return 0
     print(f"swing phase of gait ({ref.source}: stride {ref.stride_time:.3f} s, toe-off at "
           f"{100 * ref.toe_off:.1f} %), {cycles} cycle(s), hip by prescribed motion")
     print(f"Ts = {comparison.Ts:g} s ({1 / comparison.Ts:g} Hz), moment arm a = {comparison.moment_arm:g} m, "

@@ -28,7 +28,9 @@ def register(sub) -> None:
     show.set_defaults(func=run_show)
 
     lin = sub.add_parser("linearize", help="print the linear model about the hanging equilibrium")
-    lin.add_argument("--json", action="store_true", help="machine-readable JSON (the default output)")
+    lin.add_argument("--json", nargs="?", const="-", default="-", metavar="FILE",
+                     help="write the JSON to FILE (default, - or no FILE: standard output; JSON is the "
+                          "only output)")
     lin.add_argument("--inputs", choices=("knee", "all"), default="knee")
     _add_model_options(lin)
     lin.set_defaults(func=run_linearize)
@@ -58,7 +60,9 @@ def run_show(args) -> int:
 
 def run_linearize(args) -> int:
     from ..symbolic.linearize import linearize
+    from . import emit_json, json_target
 
+    target = json_target(args.json)  # checked before the derivation
     model, leg = _load(args)
     lin = linearize(model, leg, inputs=args.inputs)
     validate.finite_result("the linear model (A, B)", [*lin.A.ravel(), *lin.B.ravel()])
@@ -70,5 +74,5 @@ def run_linearize(args) -> int:
     except ValueError:
         raise ResultError("the linear model has a non-finite entry: the model overflowed for these "
                           "parameters") from None
-    sys.stdout.write(text + "\n")
+    emit_json(target, text)
     return 0

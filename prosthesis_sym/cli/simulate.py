@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 from .. import validate
@@ -39,6 +38,8 @@ def _finite(text: str) -> float:
 
 
 def register(sub) -> None:
+    from . import add_json_option
+
     sim = sub.add_parser("simulate", help="simulate the leg (free response) or the swing phase of gait")
     what = sim.add_subparsers(dest="what", required=True, parser_class=type(sim))
     leg = what.add_parser("leg", help="free response from an initial angle (paper, Figures 2 and 3)")
@@ -49,7 +50,7 @@ def register(sub) -> None:
     leg.add_argument("--integrator", choices=("cvodes", "rk4"), default="cvodes",
                      help="CasADi CVODES (rtol 1e-10) or the generated fixed-step RK4 (1 ms)")
     leg.add_argument("--params", metavar="FILE", help="TOML parameter file")
-    leg.add_argument("--json", action="store_true", help="print the time series as JSON")
+    add_json_option(leg, "the time series")
     leg.add_argument("--plot", metavar="DIR", help="write leg_hip_angle.png and leg_knee_angle.png to DIR")
     leg.set_defaults(func=run_leg)
     from .gait import add_parser
@@ -59,6 +60,7 @@ def register(sub) -> None:
 
 def run_leg(args) -> int:
     from ..parameters import load_parameters
+    from . import STDOUT, emit_json, json_target
     from ..runtime.leg import simulate_free, simulate_rk4
 
     # Everything a user can get wrong is checked before the parameters are even loaded.
@@ -73,6 +75,7 @@ def run_leg(args) -> int:
         raise InputError(f"--duration / --dt gives {args.duration / args.dt:.3g} samples, more than "
                          f"{MAX_SAMPLES}: raise --dt or shorten --duration")
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
+    json_out = json_target(args.json)
     leg = load_parameters(args.params).leg
     x0 = [args.theta1, 0.0, args.theta2, 0.0]
     if args.integrator == "cvodes":
@@ -87,14 +90,14 @@ def run_leg(args) -> int:
     validate.finite_result("the leg's energy", [result.kinetic, result.potential])
     if plot is not None:
         _plot(result, plot, leg.name)
-    if args.json:
-        json.dump({"parameters": leg.name, "integrator": args.integrator,
-                   "time": result.time.tolist(), "theta1": result.theta1.tolist(),
-                   "theta2": result.theta2.tolist(), "omega1": result.state[:, 1].tolist(),
-                   "omega2": result.state[:, 3].tolist(), "kinetic_energy": result.kinetic.tolist(),
-                   "potential_energy": result.potential.tolist()}, sys.stdout)
-        sys.stdout.write("\n")
-    else:
+    if json_out is not None:
+        emit_json(json_out, json.dumps({
+            "parameters": leg.name, "integrator": args.integrator,
+            "time": result.time.tolist(), "theta1": result.theta1.tolist(),
+            "theta2": result.theta2.tolist(), "omega1": result.state[:, 1].tolist(),
+            "omega2": result.state[:, 3].tolist(), "kinetic_energy": result.kinetic.tolist(),
+            "potential_energy": result.potential.tolist()}))
+    if json_out != STDOUT:
         e0 = result.kinetic[0] + result.potential[0]
         e1 = result.kinetic[-1] + result.potential[-1]
         print(f"free response of the leg ({leg.name}), {args.integrator}, {result.time[-1]:g} s")

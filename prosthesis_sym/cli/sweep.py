@@ -51,6 +51,7 @@ def _check_subject_ranges(height_range, bmi_range) -> None:
 def register(sub) -> None:
     from ..population.evaluate import DEFAULT_SUBSTEPS, NONLINEAR_METHODS
     from ..population.sampling import DEFAULT_BMI_RANGE, DEFAULT_DAMPER_TOLERANCE, DEFAULT_HEIGHT_RANGE
+    from . import add_json_option
 
     p = sub.add_parser("sweep", help="Monte Carlo sweep over subjects and damper tolerances (Dask)",
                        description="Population robustness of the knee controllers: a Monte Carlo sweep "
@@ -89,13 +90,13 @@ def register(sub) -> None:
     p.add_argument("--out", default="out/sweep", metavar="DIR",
                    help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the PNGs")
-    p.add_argument("--progress", action="store_true", help="show the progress line even when stderr is not a terminal")
+    add_json_option(p, "the summary (summary.json; - or no FILE: instead of the text on standard output)")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.set_defaults(func=run)
 
 
 def _training_population(args, population):
     from ..population.robust import TRAIN_SEED, TRAIN_SUBJECTS
-    from ..population.sampling import PopulationSpec
 
     seed = TRAIN_SEED if args.train_seed is None else args.train_seed
     if seed == population.seed:
@@ -127,6 +128,7 @@ def run(args) -> int:
     from ..population.evaluate import nominal_context
     from ..population.results import format_summary, results_frame, summarize, write_results, write_sample
     from ..population.sampling import PopulationSpec, sample_population
+    from . import STDOUT, emit_json, json_target
 
     # Everything a user can get wrong is checked before a cluster starts.
     population = PopulationSpec(subjects=args.subjects, seed=args.seed, height_range=tuple(args.height_range),
@@ -138,8 +140,10 @@ def run(args) -> int:
     _check_subject_ranges(population.height_range, population.bmi_range)
     train = _training_population(args, population) if args.robust else None
     out = validate.output_dir("--out", args.out)
+    json_out = json_target(args.json)
     started = time.perf_counter()
     with open_client(args.scheduler, args.workers) as client:
+        print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         subjects = sample_population(population)
         ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
                               swing=args.swing)
@@ -162,7 +166,11 @@ def run(args) -> int:
                              "train_fraction_linear_full": robust.train_fraction_linear,
                              "train_meets_specs": train_summary, "test_meets_specs": summary["meets_specs"]["robust"]}
     paths = write_results(df, summary, ctx, out, figures=not args.no_figures)
-    print(format_summary(summary))
+    if json_out is not None:
+        # summary.json as written (its non-finite values already made JSON-safe by write_results)
+        emit_json(json_out, (out / "summary.json").read_text(encoding="utf-8"))
+    if json_out != STDOUT:
+        print(format_summary(summary))
     for path in paths:
         print(f"wrote {path}", file=sys.stderr)
     return 0

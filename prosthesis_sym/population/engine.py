@@ -7,7 +7,7 @@
   scheduling overhead (about a millisecond a task) stays far below the work
   (tens of milliseconds a subject);
 - :func:`collect_sweep`: gathers the batches as they finish, with an optional
-  progress line on stderr; a batch whose task failed (for instance on workers
+  progress bar (tqdm) on stderr; a batch whose task failed (for instance on workers
   that kept dying) becomes rows carrying the error instead of stopping the sweep;
 - :func:`run_sweep`: all of it.
 
@@ -127,10 +127,10 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
             client.close()
         return
     n = default_workers() if workers is None else check_workers(workers)
-    # No dashboard, and its HTTP server on a free local port: sweeps running side by side
-    # (tests, benchmarks) must not fight over 8787.
-    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address=None,
-                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
+    # The dashboard (bokeh) on a free port of the loopback interface: sweeps running side by side
+    # (tests, benchmarks) must not fight over 8787, and nothing is served beyond this machine.
+    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
+                           silence_logs=logging.ERROR)
     try:
         client = Client(cluster)
         try:
@@ -159,27 +159,58 @@ def submit_sweep(client, subjects: Sequence[Subject], ctx: SweepContext,
     return pairs
 
 
-class _Progress:
-    """``sweep: 120/1000 subjects (12 %), 9.8 s, about 72 s left`` rewritten in place on a stream."""
+class _SweepProgress:
+    """The sweep's progress bar (tqdm) on ``stream``, with an ETA from the steady rate only.
 
-    def __init__(self, total: int, stream: TextIO | None):
-        self.total, self.stream, self.done = total, stream, 0
-        self.start = time.perf_counter()
+    The first batch of every worker carries that worker's warm-up (loading,
+    verifying and compiling the generated functions): a rate measured from
+    the start overstates the time left several-fold at first (7 s left shown
+    as about 60 s). So the rate is measured from the first finished batch on
+    (``smoothing=0``: subjects since then over the time since, not a moving
+    average of the bursty batch completions), and the ETA is shown once
+    ``warmup_batches`` batches (one per worker, whose warm-ups run side by
+    side) and one more have finished; before, the bar counts subjects and
+    time only. Measured (400 subjects, 2 workers, 29 s on a loaded machine):
+    the first ETA said 21 s when 27 s remained, within 30 % from then on.
+    ``stream=None`` draws nothing.
+    """
 
-    def update(self, count: int) -> None:
-        self.done += count
-        if self.stream is None:
-            return
-        elapsed = time.perf_counter() - self.start
-        left = elapsed / self.done * (self.total - self.done) if self.done else math.nan
-        self.stream.write(f"\rsweep: {self.done}/{self.total} subjects ({100 * self.done // self.total} %), "
-                          f"{elapsed:.1f} s" + (f", about {left:.0f} s left " if self.done < self.total else "   "))
-        self.stream.flush()
+    _WARMING_UP = "{desc} (warming up): {n_fmt}/{total_fmt} subjects [{elapsed}]"
+
+    def __init__(self, total: int, stream: TextIO | None, warmup_batches: int = 1):
+        self.total, self.stream, self.warmup_left = total, stream, max(1, warmup_batches) + 1
+        self.timed = False
+        self.bar = self._bar(0, self._WARMING_UP, leave=False)
+
+    def _bar(self, initial: int, bar_format: str | None, leave: bool):
+        from tqdm import tqdm
+
+        return tqdm(total=self.total, initial=initial, file=self.stream, disable=self.stream is None, desc="sweep",
+                    unit="subject", smoothing=0, dynamic_ncols=True, leave=leave, bar_format=bar_format)
+
+    def update(self, subjects: int) -> None:
+        """``subjects`` more done, in one finished batch."""
+        if not self.timed:
+            # The clock of the rate starts at the first finished batch: (re)start the bar there.
+            done = self.bar.n + subjects
+            self.bar.close()
+            self.bar = self._bar(done, self._WARMING_UP, leave=True)
+            self.timed = True
+        else:
+            self.bar.update(subjects)
+        self.warmup_left -= 1
+        if self.warmup_left == 0:
+            self.bar.bar_format = None  # tqdm's default: with the rate and the ETA
+            self.bar.refresh()
 
     def close(self) -> None:
-        if self.stream is not None:
-            self.stream.write("\n")
-            self.stream.flush()
+        self.bar.close()
+
+    def __enter__(self) -> "_SweepProgress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _failed_rows(batch: list[Subject], exc: BaseException) -> list[dict]:
@@ -191,7 +222,7 @@ def _failed_rows(batch: list[Subject], exc: BaseException) -> list[dict]:
     return rows
 
 
-def collect_sweep(pairs, progress: TextIO | None = None) -> list[dict]:
+def collect_sweep(pairs, progress: TextIO | None = None, workers: int = 1) -> list[dict]:
     """Rows of every batch, ordered by subject, as the batches finish.
 
     Parameters
@@ -199,14 +230,15 @@ def collect_sweep(pairs, progress: TextIO | None = None) -> list[dict]:
     pairs : list of (batch, Future)
         From :func:`submit_sweep`.
     progress : text stream, optional
-        Where to draw the progress line (e.g. ``sys.stderr``); None for silence.
+        Where to draw the progress bar (tqdm, e.g. on ``sys.stderr``); None for silence.
+    workers : int
+        Workers of the cluster: the ETA is shown once each has finished its first batch.
     """
     from distributed import as_completed
 
     by_future = {fut.key: batch for batch, fut in pairs}
-    bar = _Progress(sum(len(b) for b in by_future.values()), progress)
     rows: list[dict] = []
-    try:
+    with _SweepProgress(sum(len(b) for b in by_future.values()), progress, warmup_batches=workers) as bar:
         for fut in as_completed([f for _, f in pairs]):
             batch = by_future[fut.key]
             try:
@@ -216,8 +248,6 @@ def collect_sweep(pairs, progress: TextIO | None = None) -> list[dict]:
                 got = _failed_rows(batch, exc)
             rows.extend(got)
             bar.update(len(batch))
-    finally:
-        bar.close()
     rows.sort(key=lambda r: r["subject"])
     return rows
 
@@ -267,7 +297,7 @@ def run_sweep(subjects: Sequence[Subject], ctx: SweepContext, client=None, sched
     batch_size : int, optional
         Subjects per task; default :func:`default_batch_size`.
     progress : text stream, optional
-        Where to draw the progress line.
+        Where to draw the progress bar.
     """
     if not subjects:
         raise InputError("the sweep needs at least one subject")
@@ -278,7 +308,7 @@ def run_sweep(subjects: Sequence[Subject], ctx: SweepContext, client=None, sched
         size = batch_size or default_batch_size(len(subjects), n_workers)
         start = time.perf_counter()
         pairs = submit_sweep(client, subjects, ctx, size)
-        rows = collect_sweep(pairs, progress)
+        rows = collect_sweep(pairs, progress, workers=n_workers)
         wall = time.perf_counter() - start
         return SweepRun(rows, n_workers, size, wall, str(client.scheduler.address))
 

@@ -1,10 +1,13 @@
 """Load the generated functions: compiled C through ``casadi.external``, or the serialized ones.
 
-The generated files live in ``generated/`` at the project root (override with
-the environment variable ``PROSTHESIS_SYM_GENERATED``). The C sources are
-compiled once into ``build/`` (override with ``PROSTHESIS_SYM_BUILD``) as a
-shared library whose name carries the source's sha256, so a stale library is
-never loaded. Where no C compiler is found, the serialized ``.casadi``
+The generated files are found by :func:`generated_dir`: the environment
+variable ``PROSTHESIS_SYM_GENERATED``, else ``generated/`` of the project
+checkout (a source tree or an editable install), else the copy an installed
+package ships as ``prosthesis_sym/generated/``. The C sources are compiled
+once into :func:`build_dir` (``PROSTHESIS_SYM_BUILD``, else ``build/`` of the
+checkout, else a per-user cache: never into site-packages) as a shared
+library whose name carries the source's sha256, so a stale library is never
+loaded. Where no C compiler is found, the serialized ``.casadi``
 functions are loaded instead, and a warning says so once.
 
 This module never imports SymPy.
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.resources
 import json
 import logging
 import os
@@ -26,13 +30,14 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["CompilerError", "GeneratedFilesMissing", "GeneratedFilesInvalid", "generated_dir", "build_dir", "manifest",
+__all__ = ["CompilerError", "GeneratedFilesMissing", "GeneratedFilesInvalid", "generated_dir", "build_dir", "in_checkout", "manifest",
            "check_manifest", "verified_file", "clear_caches", "find_compiler", "build_shared_library", "load_function", "BACKENDS"]
 
 log = logging.getLogger(__name__)
 
 BACKENDS = ("auto", "compiled", "serialized")
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
+"""The folder that holds the package: the project checkout, or site-packages for an installed package."""
 
 
 class CompilerError(RuntimeError):
@@ -52,18 +57,57 @@ class GeneratedFilesInvalid(GeneratedFilesMissing):
     """
 
 
-FIX = "run `make generate`"
+def in_checkout() -> bool:
+    """Whether the package runs from the project's checkout (source tree or editable install).
+
+    The checkout is recognized by the ``pyproject.toml`` beside the package;
+    an installed package has site-packages there, which holds no
+    ``pyproject.toml``.
+    """
+    return (PROJECT_ROOT / "pyproject.toml").is_file() and (PROJECT_ROOT / "prosthesis_sym").is_dir()
+
+
+FIX = ("run `make generate`" if in_checkout() else
+       "reinstall prosthesis-sym, or point PROSTHESIS_SYM_GENERATED to a folder written by "
+       "`prosthesis-sym generate --out DIR`")
 """What every message about a missing or invalid generated file tells the user to do."""
 
 
 def generated_dir() -> Path:
+    """The folder of the generated files, ``generated/``.
+
+    In order: the environment variable ``PROSTHESIS_SYM_GENERATED``; the
+    checkout's ``generated/`` (even if missing, so that the error says to
+    run ``make generate`` rather than falling back to another copy); the
+    ``prosthesis_sym/generated/`` that an installed package ships
+    (``pyproject.toml`` maps the committed ``generated/`` there).
+    """
     env = os.environ.get("PROSTHESIS_SYM_GENERATED")
-    return Path(env) if env else PROJECT_ROOT / "generated"
+    if env:
+        return Path(env)
+    if in_checkout():
+        return PROJECT_ROOT / "generated"
+    # A regular (non-zipped) install: files() is a real folder.
+    return Path(os.fspath(importlib.resources.files("prosthesis_sym") / "generated"))
 
 
 def build_dir() -> Path:
+    """The folder of the compiled libraries.
+
+    ``PROSTHESIS_SYM_BUILD`` if set; the checkout's ``build/``; for an
+    installed package a per-user cache, ``$XDG_CACHE_HOME/prosthesis-sym/build``
+    (``~/.cache/prosthesis-sym/build`` when ``XDG_CACHE_HOME`` is unset):
+    site-packages may be read-only and is shared by users and removed by
+    ``pip uninstall``. The libraries carry the source's hash in their name,
+    so versions never mix in the cache.
+    """
     env = os.environ.get("PROSTHESIS_SYM_BUILD")
-    return Path(env) if env else PROJECT_ROOT / "build"
+    if env:
+        return Path(env)
+    if in_checkout():
+        return PROJECT_ROOT / "build"
+    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(cache) / "prosthesis-sym" / "build"
 
 
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
