@@ -2,7 +2,9 @@
 
 Modes:
   generate OUT          derivation, code generation (all of generated/) and compilation, from scratch
-  chain N OUT           the leg functions of an N-segment chain: derive, generate C, compile, one call
+  chain N OUT [full]    an N-segment chain: derive, generate C of leg_ode (all leg functions with "full"),
+                        compile, check, one call (ctypes, the extension module, Pinocchio, MuJoCo)
+  symforce N [REF]      SymForce: Lagrangian derivation, Python code generation of (M, F), one call
   pydy N                PyDy: KanesMethod derivation, cython backend, one call
   casadi_codegen OUT    CasADi's C generation of leg_ode alone + gcc (the "CasADi generate + gcc" peer)
   simulate WHAT         one simulation (leg | damper | gait), for its peak memory
@@ -13,32 +15,96 @@ from __future__ import annotations
 import json
 import sys
 import time
+from pathlib import Path
 
 T_START = time.perf_counter()
 
 
-def _one_call(library, segments):
+def _timed_us(func) -> float:
+    """Median time of one call [µs] (benchmarks.timing.time_call: repeated loops of about 20 ms)."""
+    from .timing import time_call
+
+    return time_call(func)["median"] * 1e6
+
+
+def _reference(segments, path=None):
+    """The chain's 3 check points and their 30-digit reference; saved to / read from ``path`` (JSON) so that
+    the SymForce child of the same N does not derive the SymPy model a second time."""
+    import numpy as np
+
+    from . import models
+
+    x, u, p = models.leg_points(3, segments)
+    if path is not None and Path(path).exists():
+        return x, u, p, np.array(json.loads(Path(path).read_text()))
+    ref = models.leg_reference(x, u, p, segments)
+    if path is not None:
+        Path(path).write_text(json.dumps(ref.tolist()))
+    return x, u, p, ref
+
+
+def _one_call(library, source, segments, reference_path=None):
+    """The compiled chain's leg_ode, checked against the 30-digit reference, then timed from Python: ctypes
+    (call() on buffers, f(x, u) copying) and the extension module's natural f(x, u, p); Pinocchio's aba and
+    MuJoCo's mj_forward on the same chain in the same process (each checked first)."""
     import functools
-    import timeit
 
     import numpy as np
 
     from prosthesis_sym.runtime.fastcall import CompiledFunction
+    from prosthesis_sym.runtime.fastcall.extension import extension_module
 
-    from . import models
+    from . import models, peers
 
     f = CompiledFunction("leg_ode", library)
-    x, u, p = models.leg_points(3, segments)
+    x, u, p, ref = _reference(segments, reference_path)
     f.inputs[2][:] = p
-    ref = models.leg_reference(x, u, p, segments)
     got = np.array([np.array(f(a, b, None)) for a, b in zip(x, u)])
     err = models.relative_error(got, ref)
     assert err < 1e-12, err
+    t0 = time.perf_counter()
+    module = extension_module(source, ["leg_ode"], {"leg_ode": (("x", "u", "p"), ("xdot",))})
+    extension_compile_s = time.perf_counter() - t0
+    natural = module.leg_ode
+    ext_err = models.relative_error(np.array([natural(a, b, p) for a, b in zip(x, u)]), ref)
+    assert ext_err < 1e-12, ext_err
     f.inputs[0][:], f.inputs[1][:] = x[0], u[0]
-    n = 100000
-    call = min(timeit.repeat(f.call, number=n, repeat=5)) / n
-    copy = min(timeit.repeat(functools.partial(f, x[0], u[0], None), number=n, repeat=5)) / n
-    return {"one_call_us": call * 1e6, "one_call_copy_us": copy * 1e6, "check_error": err}
+    xa, ua, out = np.array(x[0]), np.array(u[0]), np.empty(2 * segments)
+    result = {"one_call_us": _timed_us(f.call), "one_call_copy_us": _timed_us(
+        functools.partial(f, x[0], u[0], None)), "natural_us": _timed_us(
+        functools.partial(natural, xa, ua, p)), "natural_out_us": _timed_us(
+        functools.partial(natural, xa, ua, p, out=out)), "check_error": max(err, ext_err),
+        "extension_compile_s": extension_compile_s}
+    for key, module_name, build in (("pinocchio", "pinocchio", peers.pinocchio_leg),
+                                    ("mujoco", "mujoco", peers.mujoco_leg)):
+        if not peers.available(module_name):
+            continue
+        leg = build(p, segments)
+        peer_err = models.relative_error(np.array([leg(a, b, p) for a, b in zip(x, u)]), ref)
+        assert peer_err < 1e-12, (key, peer_err)
+        result[f"{key}_us"] = _timed_us(leg.timed(x[0], u[0], p))
+        result[f"{key}_check_error"] = peer_err
+    return result
+
+
+def _leg_ode_source(spec, segments):
+    """The generator's C of leg_ode alone (its printer settings and cleanup, without the other leg functions
+    and CasADi's jac_leg_ode, which make up most of the full set's source at N >= 6)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    import casadi as ca
+
+    from prosthesis_sym.codegen.generate import silence_unused_parameters
+
+    generator = ca.CodeGenerator("prosthesis_model.c", {"with_header": True, "casadi_real": "double",
+                                                        "casadi_int": "long long int"})
+    generator.add(spec.function)
+    with tempfile.TemporaryDirectory() as tmp:
+        generator.generate(tmp + os.sep)
+        return (f"/* leg_ode of the {segments}-segment chain: benchmark source (benchmarks/gen_child.py). */\n"
+                + silence_unused_parameters(Path(tmp, "prosthesis_model.c").read_text()))
 
 
 def generate(out):
@@ -62,7 +128,12 @@ def generate(out):
             "total_s": t3 - T_START, "in_process_import_s": t0 - t_import}
 
 
-def chain(n, out):
+def chain(n, out, full=False):
+    """Derive the N-segment chain, generate C, compile, check and time one call.
+
+    ``full``: the C of every leg function (``_c_sources``, with CasADi's ``jac_leg_ode``); otherwise
+    ``leg_ode`` alone (what a call of it needs).
+    """
     from pathlib import Path
 
     from prosthesis_sym.codegen import generate as gen
@@ -74,15 +145,34 @@ def chain(n, out):
     derive_leg(n)
     t1 = time.perf_counter()
     specs = leg_functions(n)
-    files = gen._c_sources(specs, "benchmark")
     source = Path(out) / "prosthesis_model.c"
     source.parent.mkdir(parents=True, exist_ok=True)
-    source.write_bytes(files["c/prosthesis_model.c"])
+    if full:
+        source.write_bytes(gen._c_sources(specs, "benchmark")["c/prosthesis_model.c"])
+    else:
+        source.write_text(_leg_ode_source(next(s for s in specs if s.name == "leg_ode"), n))
     t2 = time.perf_counter()
     library = build_shared_library(source, out_dir=Path(out))
     t3 = time.perf_counter()
     return {"derivation_s": t1 - t0, "codegen_s": t2 - t1, "compile_s": t3 - t2, "generation_s": t3 - t0,
-            **_one_call(library, n)}
+            "source_bytes": source.stat().st_size, "full": full,
+            **_one_call(library, source, n, Path(out) / "reference.json")}
+
+
+def symforce(n, reference_path=None):
+    """SymForce: derive the chain's Lagrangian, generate its Python (M, F), check, time one call."""
+    import numpy as np
+
+    from . import models, peers
+
+    t0 = time.perf_counter()
+    leg = peers.symforce_leg(n)
+    t1 = time.perf_counter()
+    x, u, p, ref = _reference(n, reference_path)
+    err = models.relative_error(np.array([leg(a, b, p) for a, b in zip(x, u)]), ref)
+    assert err < 1e-12, err
+    return {"derivation_s": leg.derivation_s, "codegen_s": leg.codegen_s, "generation_s": t1 - t0,
+            "one_call_us": _timed_us(leg.timed(x[0], u[0], p)), "check_error": err}
 
 
 def pydy(n):
@@ -155,7 +245,9 @@ def main(argv):
     if mode == "generate":
         result = generate(args[0])
     elif mode == "chain":
-        result = chain(int(args[0]), args[1])
+        result = chain(int(args[0]), args[1], full=len(args) > 2 and args[2] == "full")
+    elif mode == "symforce":
+        result = symforce(int(args[0]), args[1] if len(args) > 1 else None)
     elif mode == "pydy":
         result = pydy(int(args[0]))
     elif mode == "casadi_codegen":

@@ -79,11 +79,66 @@ def _load_text(meta) -> str:
             f" (1-minute load average {before[0]:g} before, {after[0]:g} after)")
 
 
+def _get(table: dict, n):
+    return table.get(str(n), table.get(n))
+
+
+def _chain_section(chains: dict) -> tuple[list[str], list[tuple[str, str]]]:
+    """The table of row (e) and its verdicts: generation at N = 10, growth, natural call vs Pinocchio."""
+    data = chains["data"]
+    ours, sym, pydy = data["ours"], data.get("symforce", {}), data.get("pydy", {})
+    limit = chains["target"].get("n10_generation_s_max", 30.0)
+    lines = ["", "Chains of N segments (row e), each N in fresh processes. This toolkit: generation = derivation "
+             "(SymPy) + code generation (SX, CSE, C of leg_ode) + compilation, then one call of the compiled "
+             "leg_ode: the natural f(x, u, p) of the extension module and ctypes' call() on buffers; Pinocchio's "
+             "aba and MuJoCo's mj_forward on the same chain, in the same process and minute, each checked "
+             "against the 30-digit reference first. SymForce: its Lagrangian derivation + Python code generation "
+             "of (M, F), and its call (+ numpy.linalg.solve). PyDy: KanesMethod + cython backend.", "",
+             "| N | prosthesis-sym generation [s] (derive / codegen / compile) | f(x, u, p) [µs] (call() "
+             "[µs]) | Pinocchio aba [µs] | MuJoCo mj_forward [µs] | f(x, u, p) / aba | SymForce generation [s] "
+             "(derive / codegen) | SymForce call [µs] | PyDy generation [s] | PyDy call [µs] | peak RSS [MB] "
+             "(ours / SymForce) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    slower = []
+    for n, o in ours.items():
+        s, d = _get(sym, n) or {}, _get(pydy, n) or {}
+        pin = o.get("pinocchio_us")
+        ratio = o["natural_us"] / pin if pin else None
+        if ratio is not None and ratio >= 1.0:
+            slower.append(str(n))
+        lines.append(
+            f"| {n} | {_fmt(o['generation_s'])} ({_fmt(o['derivation_s'])} / {_fmt(o['codegen_s'])} / "
+            f"{_fmt(o['compile_s'])}) | {_fmt(o['natural_us'])} ({_fmt(o['one_call_us'])}) | {_fmt(pin)} | "
+            f"{_fmt(o.get('mujoco_us'))} | {'–' if ratio is None else f'{ratio:.2f}'} | "
+            f"{_fmt(s.get('generation_s'))} ({_fmt(s.get('derivation_s'))} / {_fmt(s.get('codegen_s'))}) | "
+            f"{_fmt(s.get('one_call_us'))} | {_fmt(d.get('generation_s'))} | {_fmt(d.get('one_call_us'))} | "
+            f"{_fmt(o['peak_rss_mb'])} / {_fmt(s.get('peak_rss_mb'))} |")
+    g = chains["growth_exponent"]
+    last = list(ours)[-1]
+    top = ours[last]
+    ok_time = top["generation_s"] <= limit
+    lines += ["", f"Generation time grows as N^{g['ours']:.2f} for this toolkit (its derivation alone as "
+              f"N^{g.get('ours_derivation', float('nan')):.2f}; SymForce: N^{g.get('symforce', float('nan')):.2f}"
+              f"; PyDy to N = 5: N^{g.get('pydy', float('nan')):.2f}), least-squares slope of log time over log N "
+              f"for N = {list(ours)[0]}..{last}; N = {last} takes {top['generation_s']:.1f} s "
+              f"({top['derivation_s']:.1f} s of it the SymPy derivation)."]
+    verdicts = [(f"(e) generation at N = {last} ≤ {limit:g} s",
+                 f"met ({_fmt(top['generation_s'])} ≤ {limit:g})" if ok_time else
+                 f"**missed** by {top['generation_s'] / limit:.2f}× ({_fmt(top['generation_s'])} vs {limit:g})"),
+                (f"(e) growth exponent of generation, N = {list(ours)[0]}..{last}", f"N^{g['ours']:.2f} (reported)")]
+    if any(o.get("pinocchio_us") for o in ours.values()):
+        verdicts.append(("(e) natural f(x, u, p) faster than Pinocchio's aba at every N",
+                         "met" if not slower else f"**missed** at N = {', '.join(slower)}"))
+    return lines, verdicts
+
+
 def markdown(results: dict) -> str:
     meta = results["meta"]
     v = meta["versions"]
+    peers = ", ".join(f"{k} {v[k]}" for k in ("pin", "mujoco", "symforce") if k in v)
     out = [f"Measured by `make bench` on {meta['cpus']} cores ({meta['cpu']}), Python {meta['python']}, "
-           f"sympy {v['sympy']}, casadi {v['casadi']}, pydy {v['pydy']}, numpy {v['numpy']}, scipy {v['scipy']}; "
+           f"sympy {v['sympy']}, casadi {v['casadi']}, pydy {v['pydy']}, numpy {v['numpy']}, scipy {v['scipy']}"
+           f"{', ' + peers if peers else ''}; "
            f"whole run {meta['bench_wall_s']:.0f} s{_load_text(meta)}. Median of repeated runs; spread is the interquartile "
            "range (min – max for the process rows); ratio is the median over the best peer's "
            "(lower is better for times and memory, higher for simulation speed). ★ marks the best "
@@ -104,24 +159,9 @@ def markdown(results: dict) -> str:
         verdicts.append((row["title"], verdict + (f"; target: {text}" if text and verdict != "–" else "")))
     chains = next((r for r in results["rows"] if r["id"] == "e_chains"), None)
     if chains:
-        out += ["", "Chains of N segments (row e): generation = derivation + code generation + compilation of "
-                "the leg's functions, in one fresh process; one call of the compiled leg_ode.", "",
-                "| N | prosthesis-sym generation [s] (derive / codegen / compile) | peak RSS [MB] | one call "
-                "[µs] (call() / f(x, u)) | PyDy cython generation [s] | PyDy peak RSS [MB] | PyDy one call [µs] |",
-                "|---|---|---|---|---|---|---|"]
-        for n, o in chains["data"]["ours"].items():
-            p = chains["data"]["pydy"][n]
-            out.append(f"| {n} | {_fmt(o['generation_s'])} ({_fmt(o['derivation_s'])} / {_fmt(o['codegen_s'])} / "
-                       f"{_fmt(o['compile_s'])}) | {_fmt(o['peak_rss_mb'])} | {_fmt(o['one_call_us'])} / "
-                       f"{_fmt(o['one_call_copy_us'])} | {_fmt(p['generation_s'])} | {_fmt(p['peak_rss_mb'])} | "
-                       f"{_fmt(p['one_call_us'])} |")
-        g = chains["growth_exponent"]
-        n5 = chains["data"]["ours"].get("5", chains["data"]["ours"].get(5))
-        ok = g["ours"] <= 3.0 and n5["generation_s"] < 30.0
-        out += ["", f"Generation time grows as N^{g['ours']:.2f} for this toolkit (PyDy: N^{g['pydy']:.2f}), "
-                f"least-squares slope of log time over log N for N = 2..5; N = 5 takes "
-                f"{n5['generation_s']:.1f} s. Target (≤ N^3, N = 5 under 30 s): {'met' if ok else '**missed**'}."]
-        verdicts.append(("(e) growth with N", "met" if ok else "missed"))
+        lines, chain_verdicts = _chain_section(chains)
+        out += lines
+        verdicts += chain_verdicts
     out += ["", "| target | verdict |", "|---|---|"]
     out += [f"| {t} | {v} |" for t, v in verdicts]
     return "\n".join(out) + "\n"

@@ -4,7 +4,8 @@ Rows (issue 7): (a) one call from Python, (b) batched over 10^5 points, (c)
 ``make generate`` from clean split into derivation, code generation and
 compilation, (d) simulations as simulated seconds per wall second at a stated
 accuracy (the free leg, the damper, the closed-loop swing with the MR knee), (e)
-chains of N = 2..5 segments, (f) peak resident memory, (g) the population sweep
+chains of N = 2..10 segments (this toolkit, Pinocchio, MuJoCo, SymForce; PyDy to N = 5),
+(f) peak resident memory, (g) the population sweep
 on Dask (``benchmarks/sweep_throughput.py``). Every timed function is checked
 against the reference at the same points first.
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+from importlib import metadata
 import os
 import platform
 import sys
@@ -24,12 +26,14 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     __package__ = "benchmarks"
 
-from benchmarks import report, row_calls, row_simulate  # noqa: E402
+from benchmarks import report, row_calls, row_patient, row_simulate  # noqa: E402
 from benchmarks.timing import run_measured  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-CHAIN = (2, 3, 4, 5)
+CHAIN = tuple(range(2, 11))
+PYDY_CHAIN = (2, 3, 4, 5)  # PyDy's KanesMethod + cython build grows too slow for the 5-minute bench beyond
 GEN_REPEATS = 3
+CHAIN_TARGET_S = 30.0  # generation at N = 10 (issue 16)
 
 
 def _child(*args):
@@ -76,25 +80,36 @@ def generate_rows(tmp: Path) -> list[dict]:
                     entry("PyDy cython backend", "peer", [r["peak_rss_mb"] for r in pydy])]}]
 
 
+def _slope(points: dict) -> float:
+    """Least-squares slope of log(value) over log(N)."""
+    xs = [math.log(int(n)) for n in points]
+    ys = [math.log(v) for v in points.values()]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+
+
 def chain_rows(tmp: Path) -> list[dict]:
-    data = {"ours": {}, "pydy": {}}
+    """Row (e): per N, this toolkit's generation of leg_ode (derive, C, compile) and its one call next to
+    Pinocchio's aba and MuJoCo's mj_forward on the same chain (same child process), SymForce's derivation and
+    code generation, PyDy's (to N = 5)."""
+    data = {"ours": {}, "symforce": {}, "pydy": {}}
     for n in CHAIN:
         r = _child("chain", n, tmp / f"chain{n}")
         data["ours"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
                            "wall_s": r["wall_s"]}
-        r = _child("pydy", n)
-        data["pydy"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
-                           "wall_s": r["wall_s"]}
-
-    def slope(tool, key):
-        xs = [math.log(n) for n in CHAIN]
-        ys = [math.log(data[tool][n][key]) for n in CHAIN]
-        mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
-        return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
-
-    return [{"id": "e_chains", "title": "(e) chains of N segments", "data": data,
-             "growth_exponent": {"ours": slope("ours", "generation_s"), "pydy": slope("pydy", "generation_s")},
-             "target": {"exponent_max": 3.0, "n5_generation_s_max": 30.0}}]
+        r = _child("symforce", n, tmp / f"chain{n}" / "reference.json")  # the chain child's reference points
+        data["symforce"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
+                               "wall_s": r["wall_s"]}
+        if n in PYDY_CHAIN:
+            r = _child("pydy", n)
+            data["pydy"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
+                               "wall_s": r["wall_s"]}
+    growth = {"ours": _slope({n: d["generation_s"] for n, d in data["ours"].items()}),
+              "ours_derivation": _slope({n: d["derivation_s"] for n, d in data["ours"].items()}),
+              "symforce": _slope({n: d["generation_s"] for n, d in data["symforce"].items()}),
+              "pydy": _slope({n: d["generation_s"] for n, d in data["pydy"].items()})}
+    return [{"id": "e_chains", "title": "(e) chains of N segments", "data": data, "growth_exponent": growth,
+             "target": {"n10_generation_s_max": CHAIN_TARGET_S, "natural_faster_than_pinocchio": True}}]
 
 
 def simulation_memory_row() -> dict:
@@ -169,6 +184,7 @@ def main() -> int:
             ("chains", lambda: chain_rows(tmp)),
             ("simulation memory", lambda: [simulation_memory_row()]),
             ("population sweep", lambda: sweep_rows()),
+            ("one patient", lambda: [row_patient.run()]),
         ]
         for label, step in steps:
             ts = time.perf_counter()
@@ -180,10 +196,15 @@ def main() -> int:
     import scipy
     import sympy
 
+    versions = {"sympy": sympy.__version__, "casadi": casadi.__version__, "pydy": pydy.__version__,
+                "numpy": numpy.__version__, "scipy": scipy.__version__}
+    for dist in ("pin", "mujoco", "symforce"):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = "absent"
     meta = {"python": platform.python_version(), "machine": platform.machine(), "cpus": report.cpu_count(),
-            "cpu": report.cpu_model(), "versions": {"sympy": sympy.__version__, "casadi": casadi.__version__,
-                                                    "pydy": pydy.__version__, "numpy": numpy.__version__,
-                                                    "scipy": scipy.__version__},
+            "cpu": report.cpu_model(), "versions": versions,
             "bench_wall_s": time.perf_counter() - t0, "load_before": load_before, "load_after": _load()}
     results = {"meta": meta, "rows": rows}
     (HERE / "results.json").write_text(json.dumps(results, indent=1) + "\n")

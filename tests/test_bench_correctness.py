@@ -49,8 +49,82 @@ def test_pydy_peer_agrees_with_the_reference(tmp_path):
 def test_batched_candidates_agree_with_the_reference():
     x, u, p = models.leg_points(500, seed=3)
     ref = models.leg_reference(x[::25], u[::25], p)
-    for name, (_, f) in row_calls.leg_batched_candidates(500).items():
-        assert models.relative_error(np.asarray(f(x, u, p))[::25], ref) <= row_calls.TOLERANCE, name
+    candidates = row_calls.leg_batched_candidates(500)
+    assert any("structure-of-arrays" in name for name in candidates)
+    for name, (_, f, prepare) in candidates.items():
+        values = row_calls._soa_to_rows(f(*prepare(x, u, p)))
+        assert values.shape == (500, 4), name
+        assert models.relative_error(values[::25], ref) <= row_calls.TOLERANCE, name
+
+
+PEERS = {"pinocchio": "pinocchio_leg", "mujoco": "mujoco_leg"}
+
+
+@pytest.mark.parametrize("segments", [2, 3, 4])
+@pytest.mark.parametrize("peer", sorted(PEERS))
+def test_pinocchio_and_mujoco_agree_with_the_reference_on_the_same_chain(peer, segments):
+    """The peers' chains (relative angles, friction as applied forces) give the toolkit's xdot."""
+    pytest.importorskip(peer, reason=f"{peer} is a peer of make bench: install the bench extra")
+    peers = pytest.importorskip("benchmarks.peers")
+    x, u, p = models.leg_points(6, segments, seed=segments)
+    leg = getattr(peers, PEERS[peer])(p, segments)
+    got = np.array([leg(a, b, p) for a, b in zip(x, u)])
+    assert models.relative_error(got, models.leg_reference(x, u, p, segments)) < row_calls.TOLERANCE
+    leg.timed(x[0], u[0], p)()  # the timed call runs on the prepared point
+
+
+@pytest.mark.parametrize("segments", [2, 4])
+def test_symforce_peer_agrees_with_the_reference(segments):
+    pytest.importorskip("symforce", reason="symforce is a peer of make bench: install the bench extra")
+    peers = pytest.importorskip("benchmarks.peers")
+    leg = peers.symforce_leg(segments)
+    x, u, p = models.leg_points(5, segments)
+    got = np.array([leg(a, b, p) for a, b in zip(x, u)])
+    assert models.relative_error(got, models.leg_reference(x, u, p, segments)) < row_calls.TOLERANCE
+    assert leg.derivation_s >= 0 and leg.codegen_s > 0
+
+
+def test_friction_and_relative_angles_matter_in_the_peer_conversion():
+    """A peer check that can fail: dropping the friction, or passing absolute angles, breaks the agreement."""
+    pytest.importorskip("pinocchio", reason="pinocchio is a peer of make bench: install the bench extra")
+    import pinocchio as pin
+
+    peers = pytest.importorskip("benchmarks.peers")
+    x, u, p = models.leg_points(4, 2, seed=1)
+    leg = peers.pinocchio_leg(p, 2)
+    ref = models.leg_reference(x, u, p)
+    absolute = np.array([peers._absolute(a, pin.aba(leg.model, leg.data, a[0::2], a[1::2], b)) for a, b in zip(x, u)])
+    assert models.relative_error(absolute, ref) > 1e-3
+
+
+def test_chain_child_checks_the_extension_and_the_peers(tmp_path):
+    """gen_child's chain mode: leg_ode alone of a 3-segment chain, its extension call and the peers, checked."""
+    gen_child = pytest.importorskip("benchmarks.gen_child")
+    result = gen_child.chain(3, tmp_path)
+    assert result["check_error"] < 1e-12 and result["natural_us"] > 0
+    import importlib.util
+
+    for peer in ("pinocchio", "mujoco"):
+        if importlib.util.find_spec(peer) is not None:
+            assert result[f"{peer}_check_error"] < 1e-12
+
+
+def test_report_of_the_chains_states_the_verdicts():
+    from benchmarks import report
+
+    def entry(gen, natural, pin):
+        return {"generation_s": gen, "derivation_s": gen / 2, "codegen_s": 0.1, "compile_s": 0.1,
+                "natural_us": natural, "one_call_us": 0.2, "pinocchio_us": pin, "mujoco_us": 1.0,
+                "peak_rss_mb": 100.0}
+
+    chains = {"id": "e_chains", "data": {"ours": {"2": entry(1.0, 0.1, 0.8), "10": entry(40.0, 3.0, 2.0)},
+                                         "symforce": {}, "pydy": {}},
+              "growth_exponent": {"ours": 2.3}, "target": {"n10_generation_s_max": 30.0}}
+    lines, verdicts = report._chain_section(chains)
+    text = "\n".join(lines) + repr(verdicts)
+    assert "**missed** by 1.33× (40.0 vs 30)" in text
+    assert "**missed** at N = 10" in text
+    assert "N^2.30" in text
 
 
 def test_simulation_candidates_reach_the_reference():

@@ -32,7 +32,9 @@ from __future__ import annotations
 from .batch import BatchedFunction, BatchOptions
 from .call import CompiledFunction
 from .driver import compiled_library, default_threads
+from .extension import extension_function, extension_module
+from .soa import SoAFunction, SoAOptions
 from .stepping import HeldRK4, StepAccumulator
 
 __all__ = ["CompiledFunction", "BatchedFunction", "StepAccumulator", "HeldRK4", "BatchOptions", "compiled_library",
-           "default_threads"]
+           "default_threads", "extension_function", "extension_module", "SoAFunction", "SoAOptions"]
