@@ -93,6 +93,7 @@ $(BENCH_STAMP): $(STAMP)
 
 bench: $(BENCH_STAMP) generate
 	$(PY) benchmarks/run.py
+	$(PY) -m benchmarks.readme_section
 
 clean:
 	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info docs/_build docs/_autosummary

@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): ca903999463e3b7480e43824d0a67fee1784a1fc396aa3f2bf58d3730de78da8
+ * Input hash (sha256): cc91c971108c9fb7efc37279753368b36996684e0a3a4382506e2bdc07905aec
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
@@ -63,34 +63,34 @@
  *       p: c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s]
  *       J_s: 3x3, column-major, d sdot / d s
  *       J_in: 3x3, column-major, d sdot / d (x, xdot, v)
- *   knee_mr_ode(x[7], hip[1], v[1], p[26]) -> (xdot[7])
+ *   knee_mr_ode(x[7], hip[1], v[1], p[30]) -> (xdot[7])
  *       Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       hip: alpha1 [rad/s^2]
  *       v: v [V]
- *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m]
+ *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dy/dt, dz/dt, du/dt
- *   knee_mr_jacobian(x[7], hip[1], v[1], p[26]) -> (J_x[49], J_hip[7], J_v[7])
+ *   knee_mr_jacobian(x[7], hip[1], v[1], p[30]) -> (J_x[49], J_hip[7], J_v[7])
  *       Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       hip: alpha1 [rad/s^2]
  *       v: v [V]
- *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m]
+ *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       J_x: 7x7, column-major, d xdot / d x
  *       J_hip: 7x1, column-major, d xdot / d hip
  *       J_v: 7x1, column-major, d xdot / d v
- *   knee_mr_outputs(x[7], v[1], p[26]) -> (y[9])
+ *   knee_mr_outputs(x[7], v[1], p[30]) -> (y[10])
  *       Knee flexion, piston motion, damper force and torque on the shank, energy terms.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       v: v [V]
- *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m]
- *       y: phi [rad], phidot [rad/s], x [m], xdot [m/s], F [N], tau_d [N m], S [J], P [W], P_alpha [W]
- *   knee_torque_ode(x[4], hip[1], tau[1], p[10]) -> (xdot[4])
- *       Leg with an ideal knee torque actuator, hip by prescribed acceleration (the PI benchmark).
+ *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       y: phi [rad], phidot [rad/s], x [m], xdot [m/s], F [N], tau_d [N m], S [J], P [W], P_alpha [W], tau_stop [N m]
+ *   knee_torque_ode(x[4], hip[1], tau[1], p[30]) -> (xdot[4])
+ *       Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration (the PI benchmark).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       hip: alpha1 [rad/s^2]
  *       tau: tau2 [N m]
- *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
+ *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt
  *
  * Also generated: jac_leg_ode, jac_damper_ode, jac_knee_torque_ode (CasADi's full Jacobian convention), so that casadi.external gives implicit

@@ -46,6 +46,7 @@ from ..parameters import ParameterSet, damper_preset, leg_preset
 from ..templates import template_files
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
+from .soa import SOA_BASENAME, soa_sources
 from .header import header_comment, tool_versions
 
 __all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
@@ -221,6 +222,7 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
     files: dict[str, bytes] = {}
     files.update(_serialized(specs))
     files.update(_c_sources(specs, digest))
+    files.update(soa_sources(specs, digest))
     files.update(_equation_documents(segments))
     controller = _controller_config(segments)
     files.update(controller_sources(controller, digest))
@@ -234,6 +236,7 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
                             "knee": list(layout.knee_parameters(segments).names)},
         "functions": [spec.as_dict() for spec in specs],
         "c_sources": [f"c/{C_BASENAME}.c"],
+        "c_soa_sources": [f"c/{SOA_BASENAME}.c", f"c/{SOA_BASENAME}.h"],
         "c_extra_functions": [f"jac_{n}" for n in ODE_FUNCTIONS],
         "hip": "knee_mr_ode and knee_torque_ode: hip = prescribed thigh angular acceleration alpha1 "
                "[rad/s^2]; theta1 and omega1 integrate it, so the thigh follows its trajectory exactly",
