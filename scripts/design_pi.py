@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
 """Digital PI knee controller by root locus, verified on the linear and the nonlinear leg (issue 5).
 
-    python scripts/design_pi.py [--overshoot 10] [--settling-time 2] [--ts 0.1] [--params FILE]
-                                [--disturbance NM] [--reference RAD] [--json FILE] [--plot DIR]
-                                [--linear-only]
+    python scripts/design_pi.py [--overshoot 10] [--settling-time 2] [--ts 0.1] [--params FILE|-]
+                                [--disturbance NM] [--reference RAD] [--json [FILE|-]] [--plot DIR]
+                                [--linear-only] [-v] [--version]
 
 Prints the paper check (quantity | paper | toolkit | verdict) and every design
-with its gains, controller, closed-loop poles, metrics and verdict. Bad
+with its gains, controller, closed-loop poles, metrics and verdict. The options
+follow the sub-commands' conventions (``prosthesis-sym design``): ``--json FILE``
+writes the report as JSON, ``--json -`` (or a bare ``--json``) prints the JSON
+instead of the text; ``--params -`` reads the parameters from standard input. Bad
 specifications and output paths give one line on stderr and exit status 2,
 before anything is computed; a missing or invalid ``generated/`` and a result
 that came out non-finite give one line and exit status 1.
@@ -30,7 +33,8 @@ import tomllib
 from pathlib import Path
 
 from prosthesis_sym import validate
-from prosthesis_sym.cli import OneLineParser, run_command
+from prosthesis_sym import __version__
+from prosthesis_sym.cli import STDOUT, OneLineParser, add_json_option, emit_json, json_target, run_command
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
 from prosthesis_sym.errors import ResultError, SpecificationError
 from prosthesis_sym.parameters import load_parameters
@@ -80,11 +84,13 @@ def check_work_bounds(spec) -> None:
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     add_spec_options(p)
-    p.add_argument("--params", type=Path, default=None, metavar="FILE", help="parameter file (TOML)")
-    p.add_argument("--json", default=None, metavar="FILE", help="write the report as JSON")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file (TOML; - reads standard input)")
+    add_json_option(p, "the report (- or no FILE: the JSON instead of the text on standard output)")
     p.add_argument("--plot", default=None, metavar="DIR", help="write the four figures (PNG) here")
     p.add_argument("--linear-only", action="store_true", help="skip the nonlinear leg")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    p.add_argument("--version", action="version", version=f"%(prog)s (prosthesis-sym {__version__})")
     return p
 
 
@@ -107,13 +113,12 @@ def _check_finite_report(report, text: str) -> str:
 
 def run(args) -> int:
     from prosthesis_sym.design import build_report
-    from prosthesis_sym.files import write_atomic
     from prosthesis_sym.runtime.leg import LegStepper, linear_model
 
     # Everything a user can get wrong is checked before anything is computed or written.
     spec = spec_from_args(args)
     check_work_bounds(spec)
-    json_path = validate.output_file("--json", args.json) if args.json is not None else None
+    json_out = json_target(args.json)
     plot_dir = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     params = load_parameters(args.params)
     leg = params.leg
@@ -126,9 +131,10 @@ def run(args) -> int:
                           paper_claims=claims)
     text = report.format_text()
     json_text = _check_finite_report(report, text)
-    print(text)
-    if json_path is not None:
-        write_atomic(json_path, json_text)
+    if json_out != STDOUT:
+        print(text)
+    if json_out is not None:
+        emit_json(json_out, json_text)
     if plot_dir is not None:
         for path in report.write_figures(plot_dir):
             print(f"wrote {path}", file=sys.stderr)
