@@ -65,23 +65,27 @@ class _Signature:
     sz_w: int
 
 
-def _dense_sizes(lib: ctypes.CDLL, name: str, kind: str, count: int) -> tuple[int, ...]:
+def _positions(lib: ctypes.CDLL, name: str, kind: str, count: int) -> list[tuple[int, list[int] | None]]:
+    """``(dense size, positions of the nonzeros in the column-major dense array, or None if dense)`` per argument."""
     sparsity = getattr(lib, f"{name}_sparsity_{kind}")
     sparsity.restype = ctypes.POINTER(_INT)
     sparsity.argtypes = [_INT]
-    sizes = []
+    out = []
     for i in range(count):
         sp = sparsity(i)
-        rows, cols = sp[0], sp[1]
-        if sp[2] != 1:  # CasADi's compact marker for a dense pattern
-            nnz = sp[2 + cols]
-            if nnz != rows * cols:
-                raise ValueError(f"{name}: {kind}put {i} is sparse; only dense arguments are supported")
-        sizes.append(int(rows * cols))
-    return tuple(sizes)
+        rows, cols = int(sp[0]), int(sp[1])
+        if sp[2] == 1:  # CasADi's compact marker for a dense pattern
+            out.append((rows * cols, None))
+            continue
+        colind = [int(sp[2 + c]) for c in range(cols + 1)]
+        positions = [c * rows + int(sp[3 + cols + k]) for c in range(cols) for k in range(colind[c], colind[c + 1])]
+        out.append((rows * cols, None if len(positions) == rows * cols else positions))
+    return out
 
 
-def _signature(lib: ctypes.CDLL, name: str) -> _Signature:
+def _signature(lib: ctypes.CDLL, name: str, sparse_outputs: bool = False) -> _Signature:
+    """Sizes of ``name``'s arguments and work vectors; dense arguments only unless ``sparse_outputs``
+    (the dense sizes are given then, and :func:`_positions` says where the nonzeros go)."""
     try:
         getattr(lib, name)
     except AttributeError:
@@ -92,8 +96,12 @@ def _signature(lib: ctypes.CDLL, name: str) -> _Signature:
     sizes = [_INT() for _ in range(4)]
     if work(*(ctypes.byref(s) for s in sizes)) != 0:
         raise RuntimeError(f"{name}_work failed")
-    return _Signature(name, _dense_sizes(lib, name, "in", n_in()), _dense_sizes(lib, name, "out", n_out()),
-                      *(int(s.value) for s in sizes))
+    inputs, outputs = _positions(lib, name, "in", n_in()), _positions(lib, name, "out", n_out())
+    for kind, args in (("in", inputs), ("out", () if sparse_outputs else outputs)):
+        for i, (_, pos) in enumerate(args):
+            if pos is not None:
+                raise ValueError(f"{name}: {kind}put {i} is sparse; only dense arguments are supported")
+    return _Signature(name, tuple(d for d, _ in inputs), tuple(d for d, _ in outputs), *(int(s.value) for s in sizes))
 
 
 def _compile_driver(prefix: str, text: str, flags=(), depends: Path | None = None) -> Path:

@@ -47,14 +47,7 @@ from types import ModuleType
 
 from ...templates import template_text
 from ..functions import build_dir, build_shared_library, manifest
-from .driver import (
-    _INT,
-    _PACKAGE,
-    _compile_template,
-    _generated_source,
-    _Signature,
-    compiled_library,
-)
+from .driver import _PACKAGE, _compile_template, _generated_source, _positions, _signature, compiled_library
 
 __all__ = ["extension_module", "extension_function"]
 
@@ -79,57 +72,20 @@ def _argument_names(names: tuple[str, ...]) -> dict[str, tuple[tuple[str, ...], 
     return {n: table[n] for n in names if n in table}
 
 
-def _signature_any(lib: ctypes.CDLL, name: str) -> _Signature:
-    """Like :func:`.driver._signature`, with sparse outputs allowed (dense sizes; scattered by the wrapper)."""
-    try:
-        getattr(lib, name)
-    except AttributeError:
-        raise KeyError(f"the compiled library has no function {name!r}") from None
-    n_in, n_out = getattr(lib, f"{name}_n_in"), getattr(lib, f"{name}_n_out")
-    n_in.restype = n_out.restype = _INT
-    work = getattr(lib, f"{name}_work")
-    sizes = [_INT() for _ in range(4)]
-    if work(*(ctypes.byref(s) for s in sizes)) != 0:
-        raise RuntimeError(f"{name}_work failed")
-    return _Signature(name, tuple(d for d, _ in _dense_positions(lib, name, "in", n_in())),
-                      tuple(d for d, _ in _dense_positions(lib, name, "out", n_out())),
-                      *(int(s.value) for s in sizes))
-
-
 def _c_strings(values) -> str:
     return ", ".join('"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"' for v in values)
-
-
-def _dense_positions(lib: ctypes.CDLL, name: str, kind: str, count: int) -> list[tuple[int, list[int] | None]]:
-    """``(dense size, positions of the nonzeros in the column-major dense array or None if dense)`` per argument."""
-    sparsity = getattr(lib, f"{name}_sparsity_{kind}")
-    sparsity.restype = ctypes.POINTER(_INT)
-    sparsity.argtypes = [_INT]
-    out = []
-    for i in range(count):
-        sp = sparsity(i)
-        rows, cols = int(sp[0]), int(sp[1])
-        if sp[2] == 1:  # CasADi's compact marker for a dense pattern
-            out.append((rows * cols, None))
-            continue
-        colind = [int(sp[2 + c]) for c in range(cols + 1)]
-        positions = [c * rows + int(sp[3 + cols + k]) for c in range(cols) for k in range(colind[c], colind[c + 1])]
-        out.append((rows * cols, None if len(positions) == rows * cols else positions))
-    return out
 
 
 def _render_values(source: Path, library: Path, names: tuple[str, ...],
                    arg_names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]) -> dict[str, str]:
     lib = ctypes.CDLL(str(library))
-    sigs = [_signature_any(lib, n) for n in names]
+    sigs = [_signature(lib, n, sparse_outputs=True) for n in names]
     tables, entries, stubs, methods = [], [], [], []
     max_nnz = 1
     for i, sig in enumerate(sigs):
         n = sig.name
-        if any(pos is not None for _, pos in _dense_positions(lib, n, "in", len(sig.in_sizes))):
-            raise ValueError(f"{n}: a sparse input; only dense inputs are supported")
         scatter = []
-        for j, (_, pos) in enumerate(_dense_positions(lib, n, "out", len(sig.out_sizes))):
+        for j, (_, pos) in enumerate(_positions(lib, n, "out", len(sig.out_sizes))):
             if pos is None:
                 scatter.append(("0", "NULL"))
             else:
