@@ -96,11 +96,13 @@ def _leg_ode_source(spec, segments):
 
     import casadi as ca
 
-    from prosthesis_sym.codegen.generate import silence_unused_parameters
+    from prosthesis_sym.codegen.generate import _renamed, silence_unused_parameters
+    from prosthesis_sym.codegen.header import C_SYMBOL_PREFIX
 
     generator = ca.CodeGenerator("prosthesis_model.c", {"with_header": True, "casadi_real": "double",
-                                                        "casadi_int": "long long int"})
-    generator.add(spec.function)
+                                                        "casadi_int": "long long int",
+                                                        "prefix": C_SYMBOL_PREFIX.rstrip("_")})
+    generator.add(_renamed(spec.function, C_SYMBOL_PREFIX + spec.name))  # the symbols the runtime looks up
     with tempfile.TemporaryDirectory() as tmp:
         generator.generate(tmp + os.sep)
         return (f"/* leg_ode of the {segments}-segment chain: benchmark source (benchmarks/gen_child.py). */\n"
@@ -148,7 +150,9 @@ def chain(n, out, full=False):
     source = Path(out) / "prosthesis_model.c"
     source.parent.mkdir(parents=True, exist_ok=True)
     if full:
-        source.write_bytes(gen._c_sources(specs, "benchmark")["c/prosthesis_model.c"])
+        files = gen._c_sources(specs, "benchmark")
+        source.write_bytes(files["c/prosthesis_model.c"])
+        source.with_suffix(".h").write_bytes(files["c/prosthesis_model.h"])  # the .c includes its own header
     else:
         source.write_text(_leg_ode_source(next(s for s in specs if s.name == "leg_ode"), n))
     t2 = time.perf_counter()

@@ -363,3 +363,26 @@ def test_knee_functions_agree_with_sympy_at_random_points(name, point):
     for backend in BACKENDS:
         out = _function(name, backend)(*args)
         _agree(ref, out if isinstance(out, tuple) else [out])
+
+
+def test_every_exported_symbol_of_the_generated_model_c_is_prefixed(tmp_path):
+    """The model's C links into firmware beside other code: one prefix, and each .c includes its own header."""
+    import re
+    import shutil
+    import subprocess
+
+    from prosthesis_sym.codegen.header import C_SYMBOL_PREFIX
+    from prosthesis_sym.runtime.functions import find_compiler
+
+    if find_compiler() is None:
+        pytest.skip("no C compiler on this machine")
+    for name in ("prosthesis_model", "prosthesis_model_soa"):
+        source = generated_dir() / "c" / f"{name}.c"
+        assert f'#include "{name}.h"' in source.read_text()
+        obj = tmp_path / f"{name}.o"
+        subprocess.run([find_compiler(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c", str(source),
+                        "-o", str(obj)], check=True)
+        listing = subprocess.run([shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True,
+                                 text=True, check=True).stdout
+        exported = re.findall(r"^\S+ [A-Za-z] (\S+)$", listing, flags=re.M)
+        assert exported and all(symbol.startswith(C_SYMBOL_PREFIX) for symbol in exported), exported

@@ -147,6 +147,7 @@ def test_a_chain_source_generated_elsewhere_gets_its_own_module(tmp_path):
     files = gen._c_sources(leg_functions(3), "test")
     source = tmp_path / "prosthesis_model.c"
     source.write_bytes(files["c/prosthesis_model.c"])
+    (tmp_path / "prosthesis_model.h").write_bytes(files["c/prosthesis_model.h"])  # the .c includes its header
     module = extension.extension_module(source, ["leg_ode"], {"leg_ode": (("x", "u", "p"), ("xdot",))})
     x, u, p = np.linspace(-1, 1, 6), np.array([1.0, -2.0, 0.5]), np.array(leg_preset("paper", 3).vector())
     ref = leg_functions(3)[0].function

@@ -52,7 +52,7 @@ def test_sources_are_deterministic_and_open_with_the_header_comment(specs):
     assert source.startswith(opening.splitlines()[0])
     assert ("ab" * 32) in source.split("*/", 1)[0]
     for spec in specs:
-        assert f"int {spec.name}_soa(" in source
+        assert f"int psym_{spec.name}_soa(" in source  # every exported symbol is prefixed
 
 
 def test_compiles_warning_free_as_strict_c99_with_and_without_the_simd_pragma(soa_source, tmp_path):

@@ -88,7 +88,7 @@ def test_an_edited_c_source_is_neither_compiled_nor_loaded(gen, tmp_path, monkey
     monkeypatch.setenv("PROSTHESIS_SYM_BUILD", str(tmp_path / "build"))
     source = gen / "c" / "prosthesis_model.c"
     text = source.read_text()
-    body = text.index("/* leg_jacobians:")  # double the first product of leg_jacobians' body
+    body = text.index("/* psym_leg_jacobians:")  # double the first product of leg_jacobians' body
     product = text.index("*a", body)
     source.write_text(text[:product] + "*2.*" + text[product + 1:])
     with pytest.raises(GeneratedFilesInvalid, match=r"prosthesis_model\.c.*make generate"):

@@ -5,57 +5,57 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): cc91c971108c9fb7efc37279753368b36996684e0a3a4382506e2bdc07905aec
+ * Input hash (sha256): 01869cbc21f805fc9e1d382a7a865135005554fc0f9e186a5e287f8177b4e69e
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
  * dense arguments, column-major. Functions and argument layout [units]:
- *   leg_ode(x[4], u[2], p[10]) -> (xdot[4])
+ *   psym_leg_ode(x[4], u[2], p[10]) -> (xdot[4])
  *       Explicit first-order leg dynamics: qdd solves M(q) qdd = F(q, qd, u).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       u: tau1 [N m], tau2 [N m]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt
- *   leg_jacobians(x[4], u[2], p[10]) -> (A[16], B[8])
+ *   psym_leg_jacobians(x[4], u[2], p[10]) -> (A[16], B[8])
  *       Jacobians of leg_ode, assembled from the symbolic derivatives of M and F.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       u: tau1 [N m], tau2 [N m]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       A: 4x4, column-major, d xdot / d x
  *       B: 4x2, column-major, d xdot / d u
- *   leg_mass_matrix(q[2], p[10]) -> (M[4])
+ *   psym_leg_mass_matrix(q[2], p[10]) -> (M[4])
  *       Mass matrix M(q).
  *       q: theta1 [rad], theta2 [rad]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       M: 2x2, column-major, mass matrix [kg m^2]
- *   leg_energy(x[4], p[10]) -> (T[1], V[1])
+ *   psym_leg_energy(x[4], p[10]) -> (T[1], V[1])
  *       Kinetic and potential energy.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       T: T [J]
  *       V: V [J]
- *   leg_rk4_step(x[4], u[2], p[10], h[1]) -> (x_next[4])
+ *   psym_leg_rk4_step(x[4], u[2], p[10], h[1]) -> (x_next[4])
  *       One classical fixed-step RK4 step of leg_ode (embedded use).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       u: tau1 [N m], tau2 [N m]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       h: h [s]
  *       x_next: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
- *   damper_ode(s[3], xd[2], v[1], p[14]) -> (sdot[3])
+ *   psym_damper_ode(s[3], xd[2], v[1], p[14]) -> (sdot[3])
  *       Modified Bouc-Wen damper dynamics (Spencer et al. 1997).
  *       s: y [m], z [m], u [V]
  *       xd: x [m], xdot [m/s]
  *       v: v [V]
  *       p: c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s]
  *       sdot: dy/dt, dz/dt, du/dt
- *   damper_force(s[3], xd[2], v[1], p[14]) -> (F[1])
+ *   psym_damper_force(s[3], xd[2], v[1], p[14]) -> (F[1])
  *       Damper force F = c1 ydot + k1 (x - x0).
  *       s: y [m], z [m], u [V]
  *       xd: x [m], xdot [m/s]
  *       v: v [V]
  *       p: c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s]
  *       F: F [N]
- *   damper_jacobians(s[3], xd[2], v[1], p[14]) -> (J_s[9], J_in[9])
+ *   psym_damper_jacobians(s[3], xd[2], v[1], p[14]) -> (J_s[9], J_in[9])
  *       Symbolic Jacobians of damper_ode.
  *       s: y [m], z [m], u [V]
  *       xd: x [m], xdot [m/s]
@@ -63,14 +63,14 @@
  *       p: c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s]
  *       J_s: 3x3, column-major, d sdot / d s
  *       J_in: 3x3, column-major, d sdot / d (x, xdot, v)
- *   knee_mr_ode(x[7], hip[1], v[1], p[30]) -> (xdot[7])
+ *   psym_knee_mr_ode(x[7], hip[1], v[1], p[30]) -> (xdot[7])
  *       Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       hip: alpha1 [rad/s^2]
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dy/dt, dz/dt, du/dt
- *   knee_mr_jacobian(x[7], hip[1], v[1], p[30]) -> (J_x[49], J_hip[7], J_v[7])
+ *   psym_knee_mr_jacobian(x[7], hip[1], v[1], p[30]) -> (J_x[49], J_hip[7], J_v[7])
  *       Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       hip: alpha1 [rad/s^2]
@@ -79,13 +79,13 @@
  *       J_x: 7x7, column-major, d xdot / d x
  *       J_hip: 7x1, column-major, d xdot / d hip
  *       J_v: 7x1, column-major, d xdot / d v
- *   knee_mr_outputs(x[7], v[1], p[30]) -> (y[10])
+ *   psym_knee_mr_outputs(x[7], v[1], p[30]) -> (y[10])
  *       Knee flexion, piston motion, damper force and torque on the shank, energy terms.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       y: phi [rad], phidot [rad/s], x [m], xdot [m/s], F [N], tau_d [N m], S [J], P [W], P_alpha [W], tau_stop [N m]
- *   knee_torque_ode(x[4], hip[1], tau[1], p[30]) -> (xdot[4])
+ *   psym_knee_torque_ode(x[4], hip[1], tau[1], p[30]) -> (xdot[4])
  *       Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration (the PI benchmark).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       hip: alpha1 [rad/s^2]
@@ -93,9 +93,10 @@
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt
  *
- * Also generated: jac_leg_ode, jac_damper_ode, jac_knee_torque_ode (CasADi's full Jacobian convention), so that casadi.external gives implicit
- * integrators exact derivatives.
+ * Also generated: psym_jac_leg_ode, psym_jac_damper_ode, psym_jac_knee_torque_ode (CasADi's full Jacobian convention: inputs, then the outputs; one block per
+ * input), which the runtime attaches as the exact derivatives of the implicit integrators.
  */
+#include "prosthesis_model.h"
 /* This file was automatically generated by CasADi 3.8.2.
  *  It consists of: 
  *   1) content generated by CasADi runtime: not copyrighted
@@ -113,7 +114,7 @@ extern "C" {
   #define _CASADI_NAMESPACE_CONCAT(NS, ID) NS ## ID
   #define CASADI_PREFIX(ID) CASADI_NAMESPACE_CONCAT(CODEGEN_PREFIX, ID)
 #else
-  #define CASADI_PREFIX(ID) prosthesis_model_ ## ID
+  #define CASADI_PREFIX(ID) psym_ ## ID
 #endif
 
 #include <math.h>
@@ -199,14 +200,14 @@ casadi_real casadi_fabs(casadi_real x) {
 casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
 
 /* Configuration this file was compiled with */
-CASADI_SYMBOL_EXPORT void prosthesis_model_casadi_version(int* major, int* minor, int* patch) {
+CASADI_SYMBOL_EXPORT void psym_casadi_version(int* major, int* minor, int* patch) {
   (void)major; (void)minor; (void)patch;
   *major = 3;
   *minor = 8;
   *patch = 2;
 }
-CASADI_SYMBOL_EXPORT int prosthesis_model_casadi_int_size(void) { return (int) sizeof(casadi_int); }
-CASADI_SYMBOL_EXPORT int prosthesis_model_casadi_real_size(void) { return (int) sizeof(casadi_real); }
+CASADI_SYMBOL_EXPORT int psym_casadi_int_size(void) { return (int) sizeof(casadi_int); }
+CASADI_SYMBOL_EXPORT int psym_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
 static const casadi_int casadi_s0[3] = {4, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};
@@ -260,7 +261,7 @@ static const casadi_int casadi_s23[43] =
   10, 3, 3, 3, 3, 3, 3, 3,
   3, 3, 3};
 
-/* leg_ode:(x[4],u[2],p[10])->(xdot[4]) */
+/* psym_leg_ode:(x[4],u[2],p[10])->(xdot[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -346,36 +347,36 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f0(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int leg_ode_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_leg_ode_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void leg_ode_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_leg_ode_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void leg_ode_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_ode_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void leg_ode_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int leg_ode_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_ode_n_in(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_int leg_ode_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_ode_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real leg_ode_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_leg_ode_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_ode_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_ode_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -385,7 +386,7 @@ CASADI_SYMBOL_EXPORT const char* leg_ode_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_ode_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_ode_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "xdot";
@@ -393,7 +394,7 @@ CASADI_SYMBOL_EXPORT const char* leg_ode_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_ode_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_ode_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -403,7 +404,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_ode_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_ode_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_ode_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -411,7 +412,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_ode_sparsity_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT int leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
@@ -420,7 +421,7 @@ CASADI_SYMBOL_EXPORT int leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -429,7 +430,7 @@ CASADI_SYMBOL_EXPORT int leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
   return 0;
 }
 
-/* jac_leg_ode:(x[4],u[2],p[10],out_xdot[4x1,0nz])->(jac_xdot_x[4x4,10nz],jac_xdot_u[4x2,4nz],jac_xdot_p[4x10,20nz]) */
+/* psym_jac_leg_ode:(x[4],u[2],p[10],out_xdot[4x1,0nz])->(jac_xdot_x[4x4,10nz],jac_xdot_u[4x2,4nz],jac_xdot_p[4x10,20nz]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -751,36 +752,36 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int jac_leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_jac_leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f1(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int jac_leg_ode_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_jac_leg_ode_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void jac_leg_ode_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_jac_leg_ode_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void jac_leg_ode_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_jac_leg_ode_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void jac_leg_ode_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_jac_leg_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int jac_leg_ode_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_jac_leg_ode_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int jac_leg_ode_n_out(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int psym_jac_leg_ode_n_out(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_real jac_leg_ode_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_jac_leg_ode_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* jac_leg_ode_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_jac_leg_ode_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -791,7 +792,7 @@ CASADI_SYMBOL_EXPORT const char* jac_leg_ode_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* jac_leg_ode_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_jac_leg_ode_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "jac_xdot_x";
@@ -801,7 +802,7 @@ CASADI_SYMBOL_EXPORT const char* jac_leg_ode_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* jac_leg_ode_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_jac_leg_ode_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -812,7 +813,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_leg_ode_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* jac_leg_ode_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_jac_leg_ode_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s4;
@@ -822,7 +823,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_leg_ode_sparsity_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT int jac_leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_jac_leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 3;
@@ -831,7 +832,7 @@ CASADI_SYMBOL_EXPORT int jac_leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int jac_leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_jac_leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 3*sizeof(casadi_real*);
@@ -840,7 +841,7 @@ CASADI_SYMBOL_EXPORT int jac_leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* 
   return 0;
 }
 
-/* leg_jacobians:(x[4],u[2],p[10])->(A[4x4,10nz],B[4x2,4nz]) */
+/* psym_leg_jacobians:(x[4],u[2],p[10])->(A[4x4,10nz],B[4x2,4nz]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -1042,36 +1043,36 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_leg_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f2(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int leg_jacobians_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_leg_jacobians_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void leg_jacobians_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_leg_jacobians_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void leg_jacobians_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_jacobians_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void leg_jacobians_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_jacobians_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int leg_jacobians_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_jacobians_n_in(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_int leg_jacobians_n_out(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_jacobians_n_out(void) { return 2;}
 
-CASADI_SYMBOL_EXPORT casadi_real leg_jacobians_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_leg_jacobians_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_jacobians_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_jacobians_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -1081,7 +1082,7 @@ CASADI_SYMBOL_EXPORT const char* leg_jacobians_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_jacobians_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_jacobians_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "A";
@@ -1090,7 +1091,7 @@ CASADI_SYMBOL_EXPORT const char* leg_jacobians_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_jacobians_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_jacobians_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -1100,7 +1101,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_jacobians_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_jacobians_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_jacobians_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s4;
@@ -1109,7 +1110,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_jacobians_sparsity_out(casadi_int i) 
   }
 }
 
-CASADI_SYMBOL_EXPORT int leg_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
@@ -1118,7 +1119,7 @@ CASADI_SYMBOL_EXPORT int leg_jacobians_work(casadi_int *sz_arg, casadi_int* sz_r
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
@@ -1127,7 +1128,7 @@ CASADI_SYMBOL_EXPORT int leg_jacobians_work_bytes(casadi_int *sz_arg, casadi_int
   return 0;
 }
 
-/* leg_mass_matrix:(q[2],p[10])->(M[2x2]) */
+/* psym_leg_mass_matrix:(q[2],p[10])->(M[2x2]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
@@ -1161,36 +1162,36 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_leg_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f3(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int leg_mass_matrix_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_leg_mass_matrix_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void leg_mass_matrix_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_leg_mass_matrix_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void leg_mass_matrix_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_mass_matrix_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void leg_mass_matrix_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_mass_matrix_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int leg_mass_matrix_n_in(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_mass_matrix_n_in(void) { return 2;}
 
-CASADI_SYMBOL_EXPORT casadi_int leg_mass_matrix_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_mass_matrix_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real leg_mass_matrix_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_leg_mass_matrix_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_mass_matrix_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_mass_matrix_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "q";
@@ -1199,7 +1200,7 @@ CASADI_SYMBOL_EXPORT const char* leg_mass_matrix_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_mass_matrix_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_mass_matrix_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "M";
@@ -1207,7 +1208,7 @@ CASADI_SYMBOL_EXPORT const char* leg_mass_matrix_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_mass_matrix_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_mass_matrix_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s1;
@@ -1216,7 +1217,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_mass_matrix_sparsity_in(casadi_int i)
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_mass_matrix_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_mass_matrix_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s7;
@@ -1224,7 +1225,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_mass_matrix_sparsity_out(casadi_int i
   }
 }
 
-CASADI_SYMBOL_EXPORT int leg_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
@@ -1233,7 +1234,7 @@ CASADI_SYMBOL_EXPORT int leg_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -1242,7 +1243,7 @@ CASADI_SYMBOL_EXPORT int leg_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* leg_energy:(x[4],p[10])->(T,V) */
+/* psym_leg_energy:(x[4],p[10])->(T,V) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -1306,36 +1307,36 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_leg_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f4(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int leg_energy_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_leg_energy_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void leg_energy_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_leg_energy_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void leg_energy_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_energy_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void leg_energy_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_energy_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int leg_energy_n_in(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_energy_n_in(void) { return 2;}
 
-CASADI_SYMBOL_EXPORT casadi_int leg_energy_n_out(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_energy_n_out(void) { return 2;}
 
-CASADI_SYMBOL_EXPORT casadi_real leg_energy_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_leg_energy_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_energy_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_energy_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -1344,7 +1345,7 @@ CASADI_SYMBOL_EXPORT const char* leg_energy_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_energy_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_energy_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "T";
@@ -1353,7 +1354,7 @@ CASADI_SYMBOL_EXPORT const char* leg_energy_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_energy_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_energy_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -1362,7 +1363,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_energy_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_energy_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_energy_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s8;
@@ -1371,7 +1372,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_energy_sparsity_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT int leg_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
@@ -1380,7 +1381,7 @@ CASADI_SYMBOL_EXPORT int leg_energy_work(casadi_int *sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
@@ -1389,7 +1390,7 @@ CASADI_SYMBOL_EXPORT int leg_energy_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-/* leg_rk4_step:(x[4],u[2],p[10],h)->(x_next[4]) */
+/* psym_leg_rk4_step:(x[4],u[2],p[10],h)->(x_next[4]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -1643,36 +1644,36 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_rk4_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_leg_rk4_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f5(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int leg_rk4_step_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_leg_rk4_step_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void leg_rk4_step_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_leg_rk4_step_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void leg_rk4_step_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_rk4_step_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void leg_rk4_step_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_leg_rk4_step_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int leg_rk4_step_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_rk4_step_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int leg_rk4_step_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_leg_rk4_step_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real leg_rk4_step_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_leg_rk4_step_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_rk4_step_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_rk4_step_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -1683,7 +1684,7 @@ CASADI_SYMBOL_EXPORT const char* leg_rk4_step_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* leg_rk4_step_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_leg_rk4_step_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x_next";
@@ -1691,7 +1692,7 @@ CASADI_SYMBOL_EXPORT const char* leg_rk4_step_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_rk4_step_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_rk4_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -1702,7 +1703,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_rk4_step_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* leg_rk4_step_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_leg_rk4_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -1710,7 +1711,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* leg_rk4_step_sparsity_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT int leg_rk4_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_rk4_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
@@ -1719,7 +1720,7 @@ CASADI_SYMBOL_EXPORT int leg_rk4_step_work(casadi_int *sz_arg, casadi_int* sz_re
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int leg_rk4_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_leg_rk4_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -1728,7 +1729,7 @@ CASADI_SYMBOL_EXPORT int leg_rk4_step_work_bytes(casadi_int *sz_arg, casadi_int*
   return 0;
 }
 
-/* damper_ode:(s[3],xd[2],v,p[14])->(sdot[3]) */
+/* psym_damper_ode:(s[3],xd[2],v,p[14])->(sdot[3]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
@@ -1790,36 +1791,36 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f6(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int damper_ode_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_damper_ode_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void damper_ode_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_damper_ode_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void damper_ode_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_damper_ode_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void damper_ode_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_damper_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int damper_ode_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_damper_ode_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int damper_ode_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_damper_ode_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real damper_ode_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_damper_ode_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* damper_ode_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_damper_ode_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "s";
@@ -1830,7 +1831,7 @@ CASADI_SYMBOL_EXPORT const char* damper_ode_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* damper_ode_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_damper_ode_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "sdot";
@@ -1838,7 +1839,7 @@ CASADI_SYMBOL_EXPORT const char* damper_ode_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* damper_ode_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_damper_ode_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s9;
@@ -1849,7 +1850,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* damper_ode_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* damper_ode_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_damper_ode_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s9;
@@ -1857,7 +1858,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* damper_ode_sparsity_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT int damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
@@ -1866,7 +1867,7 @@ CASADI_SYMBOL_EXPORT int damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -1875,7 +1876,7 @@ CASADI_SYMBOL_EXPORT int damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-/* jac_damper_ode:(s[3],xd[2],v,p[14],out_sdot[3x1,0nz])->(jac_sdot_s[3x3,7nz],jac_sdot_xd[3x2,4nz],jac_sdot_v[3x1,1nz],jac_sdot_p[3x14,19nz]) */
+/* psym_jac_damper_ode:(s[3],xd[2],v,p[14],out_sdot[3x1,0nz])->(jac_sdot_s[3x3,7nz],jac_sdot_xd[3x2,4nz],jac_sdot_v[3x1,1nz],jac_sdot_p[3x14,19nz]) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -2041,36 +2042,36 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int jac_damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_jac_damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f7(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int jac_damper_ode_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_jac_damper_ode_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void jac_damper_ode_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_jac_damper_ode_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void jac_damper_ode_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_jac_damper_ode_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void jac_damper_ode_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_jac_damper_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int jac_damper_ode_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int psym_jac_damper_ode_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int jac_damper_ode_n_out(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_jac_damper_ode_n_out(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_real jac_damper_ode_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_jac_damper_ode_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* jac_damper_ode_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_jac_damper_ode_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "s";
@@ -2082,7 +2083,7 @@ CASADI_SYMBOL_EXPORT const char* jac_damper_ode_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* jac_damper_ode_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_jac_damper_ode_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "jac_sdot_s";
@@ -2093,7 +2094,7 @@ CASADI_SYMBOL_EXPORT const char* jac_damper_ode_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* jac_damper_ode_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_jac_damper_ode_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s9;
@@ -2105,7 +2106,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_damper_ode_sparsity_in(casadi_int i) 
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* jac_damper_ode_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_jac_damper_ode_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s12;
@@ -2116,7 +2117,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_damper_ode_sparsity_out(casadi_int i)
   }
 }
 
-CASADI_SYMBOL_EXPORT int jac_damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_jac_damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 4;
@@ -2125,7 +2126,7 @@ CASADI_SYMBOL_EXPORT int jac_damper_ode_work(casadi_int *sz_arg, casadi_int* sz_
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int jac_damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_jac_damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 4*sizeof(casadi_real*);
@@ -2134,7 +2135,7 @@ CASADI_SYMBOL_EXPORT int jac_damper_ode_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* damper_force:(s[3],xd[2],v,p[14])->(F) */
+/* psym_damper_force:(s[3],xd[2],v,p[14])->(F) */
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
@@ -2176,36 +2177,36 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int damper_force(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_damper_force(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f8(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int damper_force_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_damper_force_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void damper_force_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_damper_force_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void damper_force_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_damper_force_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void damper_force_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_damper_force_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int damper_force_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_damper_force_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int damper_force_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_damper_force_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real damper_force_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_damper_force_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* damper_force_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_damper_force_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "s";
@@ -2216,7 +2217,7 @@ CASADI_SYMBOL_EXPORT const char* damper_force_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* damper_force_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_damper_force_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "F";
@@ -2224,7 +2225,7 @@ CASADI_SYMBOL_EXPORT const char* damper_force_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* damper_force_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_damper_force_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s9;
@@ -2235,7 +2236,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* damper_force_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* damper_force_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_damper_force_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s8;
@@ -2243,7 +2244,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* damper_force_sparsity_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT int damper_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_damper_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
@@ -2252,7 +2253,7 @@ CASADI_SYMBOL_EXPORT int damper_force_work(casadi_int *sz_arg, casadi_int* sz_re
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int damper_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_damper_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -2261,7 +2262,7 @@ CASADI_SYMBOL_EXPORT int damper_force_work_bytes(casadi_int *sz_arg, casadi_int*
   return 0;
 }
 
-/* damper_jacobians:(s[3],xd[2],v,p[14])->(J_s[3x3],J_in[3x3]) */
+/* psym_damper_jacobians:(s[3],xd[2],v,p[14])->(J_s[3x3],J_in[3x3]) */
 static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -2414,36 +2415,36 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int damper_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_damper_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f9(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int damper_jacobians_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_damper_jacobians_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void damper_jacobians_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_damper_jacobians_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void damper_jacobians_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_damper_jacobians_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void damper_jacobians_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_damper_jacobians_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int damper_jacobians_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_damper_jacobians_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int damper_jacobians_n_out(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int psym_damper_jacobians_n_out(void) { return 2;}
 
-CASADI_SYMBOL_EXPORT casadi_real damper_jacobians_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_damper_jacobians_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* damper_jacobians_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_damper_jacobians_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "s";
@@ -2454,7 +2455,7 @@ CASADI_SYMBOL_EXPORT const char* damper_jacobians_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* damper_jacobians_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_damper_jacobians_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "J_s";
@@ -2463,7 +2464,7 @@ CASADI_SYMBOL_EXPORT const char* damper_jacobians_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* damper_jacobians_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_damper_jacobians_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s9;
@@ -2474,7 +2475,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* damper_jacobians_sparsity_in(casadi_int i
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* damper_jacobians_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_damper_jacobians_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s16;
@@ -2483,7 +2484,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* damper_jacobians_sparsity_out(casadi_int 
   }
 }
 
-CASADI_SYMBOL_EXPORT int damper_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_damper_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
@@ -2492,7 +2493,7 @@ CASADI_SYMBOL_EXPORT int damper_jacobians_work(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int damper_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_damper_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
@@ -2501,7 +2502,7 @@ CASADI_SYMBOL_EXPORT int damper_jacobians_work_bytes(casadi_int *sz_arg, casadi_
   return 0;
 }
 
-/* knee_mr_ode:(x[7],hip,v,p[30])->(xdot[7]) */
+/* psym_knee_mr_ode:(x[7],hip,v,p[30])->(xdot[7]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -2657,36 +2658,36 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_knee_mr_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f10(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_ode_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_ode_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_ode_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_ode_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_ode_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_ode_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_ode_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int knee_mr_ode_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_mr_ode_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int knee_mr_ode_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_mr_ode_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real knee_mr_ode_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_knee_mr_ode_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_mr_ode_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_mr_ode_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -2697,7 +2698,7 @@ CASADI_SYMBOL_EXPORT const char* knee_mr_ode_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_mr_ode_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_mr_ode_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "xdot";
@@ -2705,7 +2706,7 @@ CASADI_SYMBOL_EXPORT const char* knee_mr_ode_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_ode_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_mr_ode_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s17;
@@ -2716,7 +2717,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_ode_sparsity_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_ode_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_mr_ode_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s17;
@@ -2724,7 +2725,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_ode_sparsity_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
@@ -2733,7 +2734,7 @@ CASADI_SYMBOL_EXPORT int knee_mr_ode_work(casadi_int *sz_arg, casadi_int* sz_res
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -2742,7 +2743,7 @@ CASADI_SYMBOL_EXPORT int knee_mr_ode_work_bytes(casadi_int *sz_arg, casadi_int* 
   return 0;
 }
 
-/* knee_mr_jacobian:(x[7],hip,v,p[30])->(J_x[7x7],J_hip[7],J_v[7]) */
+/* psym_knee_mr_jacobian:(x[7],hip,v,p[30])->(J_x[7x7],J_hip[7],J_v[7]) */
 static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -3121,36 +3122,36 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_knee_mr_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f11(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_jacobian_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_jacobian_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_jacobian_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_jacobian_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_jacobian_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_jacobian_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_jacobian_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_jacobian_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int knee_mr_jacobian_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_mr_jacobian_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int knee_mr_jacobian_n_out(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_mr_jacobian_n_out(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_real knee_mr_jacobian_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_knee_mr_jacobian_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_mr_jacobian_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_mr_jacobian_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -3161,7 +3162,7 @@ CASADI_SYMBOL_EXPORT const char* knee_mr_jacobian_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_mr_jacobian_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_mr_jacobian_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "J_x";
@@ -3171,7 +3172,7 @@ CASADI_SYMBOL_EXPORT const char* knee_mr_jacobian_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_jacobian_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_mr_jacobian_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s17;
@@ -3182,7 +3183,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_jacobian_sparsity_in(casadi_int i
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_jacobian_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_mr_jacobian_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s19;
@@ -3192,7 +3193,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_jacobian_sparsity_out(casadi_int 
   }
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 3;
@@ -3201,7 +3202,7 @@ CASADI_SYMBOL_EXPORT int knee_mr_jacobian_work(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 3*sizeof(casadi_real*);
@@ -3210,7 +3211,7 @@ CASADI_SYMBOL_EXPORT int knee_mr_jacobian_work_bytes(casadi_int *sz_arg, casadi_
   return 0;
 }
 
-/* knee_mr_outputs:(x[7],v,p[30])->(y[10]) */
+/* psym_knee_mr_outputs:(x[7],v,p[30])->(y[10]) */
 static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -3325,36 +3326,36 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_knee_mr_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f12(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_outputs_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_outputs_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_outputs_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_outputs_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_outputs_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_outputs_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void knee_mr_outputs_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_mr_outputs_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int knee_mr_outputs_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_mr_outputs_n_in(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_int knee_mr_outputs_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_mr_outputs_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real knee_mr_outputs_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_knee_mr_outputs_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_mr_outputs_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_mr_outputs_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -3364,7 +3365,7 @@ CASADI_SYMBOL_EXPORT const char* knee_mr_outputs_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_mr_outputs_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_mr_outputs_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "y";
@@ -3372,7 +3373,7 @@ CASADI_SYMBOL_EXPORT const char* knee_mr_outputs_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_outputs_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_mr_outputs_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s17;
@@ -3382,7 +3383,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_outputs_sparsity_in(casadi_int i)
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_outputs_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_mr_outputs_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s2;
@@ -3390,7 +3391,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_mr_outputs_sparsity_out(casadi_int i
   }
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
@@ -3399,7 +3400,7 @@ CASADI_SYMBOL_EXPORT int knee_mr_outputs_work(casadi_int *sz_arg, casadi_int* sz
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_mr_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_mr_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -3408,7 +3409,7 @@ CASADI_SYMBOL_EXPORT int knee_mr_outputs_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* knee_torque_ode:(x[4],hip,tau,p[30])->(xdot[4]) */
+/* psym_knee_torque_ode:(x[4],hip,tau,p[30])->(xdot[4]) */
 static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -3481,36 +3482,36 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f13(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int knee_torque_ode_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_knee_torque_ode_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void knee_torque_ode_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_knee_torque_ode_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void knee_torque_ode_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_torque_ode_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void knee_torque_ode_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_knee_torque_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int knee_torque_ode_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_torque_ode_n_in(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_int knee_torque_ode_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int psym_knee_torque_ode_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real knee_torque_ode_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_knee_torque_ode_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_torque_ode_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_torque_ode_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -3521,7 +3522,7 @@ CASADI_SYMBOL_EXPORT const char* knee_torque_ode_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* knee_torque_ode_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_knee_torque_ode_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "xdot";
@@ -3529,7 +3530,7 @@ CASADI_SYMBOL_EXPORT const char* knee_torque_ode_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_torque_ode_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_torque_ode_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -3540,7 +3541,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_torque_ode_sparsity_in(casadi_int i)
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* knee_torque_ode_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_knee_torque_ode_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -3548,7 +3549,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* knee_torque_ode_sparsity_out(casadi_int i
   }
 }
 
-CASADI_SYMBOL_EXPORT int knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
@@ -3557,7 +3558,7 @@ CASADI_SYMBOL_EXPORT int knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
@@ -3566,7 +3567,7 @@ CASADI_SYMBOL_EXPORT int knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* jac_knee_torque_ode:(x[4],hip,tau,p[30],out_xdot[4x1,0nz])->(jac_xdot_x[4x4,6nz],jac_xdot_hip[4x1,2nz],jac_xdot_tau[4x1,1nz],jac_xdot_p[4x30,10nz]) */
+/* psym_jac_knee_torque_ode:(x[4],hip,tau,p[30],out_xdot[4x1,0nz])->(jac_xdot_x[4x4,6nz],jac_xdot_hip[4x1,2nz],jac_xdot_tau[4x1,1nz],jac_xdot_p[4x30,10nz]) */
 static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
@@ -3735,36 +3736,36 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int jac_knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int psym_jac_knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f14(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int jac_knee_torque_ode_checkout(void) {
+CASADI_SYMBOL_EXPORT int psym_jac_knee_torque_ode_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void jac_knee_torque_ode_release(int mem) {
+CASADI_SYMBOL_EXPORT void psym_jac_knee_torque_ode_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void jac_knee_torque_ode_incref(void) {
+CASADI_SYMBOL_EXPORT void psym_jac_knee_torque_ode_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void jac_knee_torque_ode_decref(void) {
+CASADI_SYMBOL_EXPORT void psym_jac_knee_torque_ode_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int jac_knee_torque_ode_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int psym_jac_knee_torque_ode_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int jac_knee_torque_ode_n_out(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int psym_jac_knee_torque_ode_n_out(void) { return 4;}
 
-CASADI_SYMBOL_EXPORT casadi_real jac_knee_torque_ode_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real psym_jac_knee_torque_ode_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* jac_knee_torque_ode_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_jac_knee_torque_ode_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "x";
@@ -3776,7 +3777,7 @@ CASADI_SYMBOL_EXPORT const char* jac_knee_torque_ode_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* jac_knee_torque_ode_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* psym_jac_knee_torque_ode_name_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "jac_xdot_x";
@@ -3787,7 +3788,7 @@ CASADI_SYMBOL_EXPORT const char* jac_knee_torque_ode_name_out(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* jac_knee_torque_ode_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_jac_knee_torque_ode_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s0;
@@ -3799,7 +3800,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_knee_torque_ode_sparsity_in(casadi_in
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* jac_knee_torque_ode_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* psym_jac_knee_torque_ode_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s20;
@@ -3810,7 +3811,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_knee_torque_ode_sparsity_out(casadi_i
   }
 }
 
-CASADI_SYMBOL_EXPORT int jac_knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_jac_knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 4;
@@ -3819,7 +3820,7 @@ CASADI_SYMBOL_EXPORT int jac_knee_torque_ode_work(casadi_int *sz_arg, casadi_int
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int jac_knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int psym_jac_knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 4*sizeof(casadi_real*);

@@ -5,57 +5,57 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): cc91c971108c9fb7efc37279753368b36996684e0a3a4382506e2bdc07905aec
+ * Input hash (sha256): 01869cbc21f805fc9e1d382a7a865135005554fc0f9e186a5e287f8177b4e69e
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
  * dense arguments, column-major. Functions and argument layout [units]:
- *   leg_ode(x[4], u[2], p[10]) -> (xdot[4])
+ *   psym_leg_ode(x[4], u[2], p[10]) -> (xdot[4])
  *       Explicit first-order leg dynamics: qdd solves M(q) qdd = F(q, qd, u).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       u: tau1 [N m], tau2 [N m]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt
- *   leg_jacobians(x[4], u[2], p[10]) -> (A[16], B[8])
+ *   psym_leg_jacobians(x[4], u[2], p[10]) -> (A[16], B[8])
  *       Jacobians of leg_ode, assembled from the symbolic derivatives of M and F.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       u: tau1 [N m], tau2 [N m]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       A: 4x4, column-major, d xdot / d x
  *       B: 4x2, column-major, d xdot / d u
- *   leg_mass_matrix(q[2], p[10]) -> (M[4])
+ *   psym_leg_mass_matrix(q[2], p[10]) -> (M[4])
  *       Mass matrix M(q).
  *       q: theta1 [rad], theta2 [rad]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       M: 2x2, column-major, mass matrix [kg m^2]
- *   leg_energy(x[4], p[10]) -> (T[1], V[1])
+ *   psym_leg_energy(x[4], p[10]) -> (T[1], V[1])
  *       Kinetic and potential energy.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       T: T [J]
  *       V: V [J]
- *   leg_rk4_step(x[4], u[2], p[10], h[1]) -> (x_next[4])
+ *   psym_leg_rk4_step(x[4], u[2], p[10], h[1]) -> (x_next[4])
  *       One classical fixed-step RK4 step of leg_ode (embedded use).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       u: tau1 [N m], tau2 [N m]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2]
  *       h: h [s]
  *       x_next: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
- *   damper_ode(s[3], xd[2], v[1], p[14]) -> (sdot[3])
+ *   psym_damper_ode(s[3], xd[2], v[1], p[14]) -> (sdot[3])
  *       Modified Bouc-Wen damper dynamics (Spencer et al. 1997).
  *       s: y [m], z [m], u [V]
  *       xd: x [m], xdot [m/s]
  *       v: v [V]
  *       p: c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s]
  *       sdot: dy/dt, dz/dt, du/dt
- *   damper_force(s[3], xd[2], v[1], p[14]) -> (F[1])
+ *   psym_damper_force(s[3], xd[2], v[1], p[14]) -> (F[1])
  *       Damper force F = c1 ydot + k1 (x - x0).
  *       s: y [m], z [m], u [V]
  *       xd: x [m], xdot [m/s]
  *       v: v [V]
  *       p: c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s]
  *       F: F [N]
- *   damper_jacobians(s[3], xd[2], v[1], p[14]) -> (J_s[9], J_in[9])
+ *   psym_damper_jacobians(s[3], xd[2], v[1], p[14]) -> (J_s[9], J_in[9])
  *       Symbolic Jacobians of damper_ode.
  *       s: y [m], z [m], u [V]
  *       xd: x [m], xdot [m/s]
@@ -63,14 +63,14 @@
  *       p: c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s]
  *       J_s: 3x3, column-major, d sdot / d s
  *       J_in: 3x3, column-major, d sdot / d (x, xdot, v)
- *   knee_mr_ode(x[7], hip[1], v[1], p[30]) -> (xdot[7])
+ *   psym_knee_mr_ode(x[7], hip[1], v[1], p[30]) -> (xdot[7])
  *       Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       hip: alpha1 [rad/s^2]
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dy/dt, dz/dt, du/dt
- *   knee_mr_jacobian(x[7], hip[1], v[1], p[30]) -> (J_x[49], J_hip[7], J_v[7])
+ *   psym_knee_mr_jacobian(x[7], hip[1], v[1], p[30]) -> (J_x[49], J_hip[7], J_v[7])
  *       Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       hip: alpha1 [rad/s^2]
@@ -79,13 +79,13 @@
  *       J_x: 7x7, column-major, d xdot / d x
  *       J_hip: 7x1, column-major, d xdot / d hip
  *       J_v: 7x1, column-major, d xdot / d v
- *   knee_mr_outputs(x[7], v[1], p[30]) -> (y[10])
+ *   psym_knee_mr_outputs(x[7], v[1], p[30]) -> (y[10])
  *       Knee flexion, piston motion, damper force and torque on the shank, energy terms.
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], y [m], z [m], u [V]
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       y: phi [rad], phidot [rad/s], x [m], xdot [m/s], F [N], tau_d [N m], S [J], P [W], P_alpha [W], tau_stop [N m]
- *   knee_torque_ode(x[4], hip[1], tau[1], p[30]) -> (xdot[4])
+ *   psym_knee_torque_ode(x[4], hip[1], tau[1], p[30]) -> (xdot[4])
  *       Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration (the PI benchmark).
  *       x: theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s]
  *       hip: alpha1 [rad/s^2]
@@ -93,8 +93,8 @@
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt
  *
- * Also generated: jac_leg_ode, jac_damper_ode, jac_knee_torque_ode (CasADi's full Jacobian convention), so that casadi.external gives implicit
- * integrators exact derivatives.
+ * Also generated: psym_jac_leg_ode, psym_jac_damper_ode, psym_jac_knee_torque_ode (CasADi's full Jacobian convention: inputs, then the outputs; one block per
+ * input), which the runtime attaches as the exact derivatives of the implicit integrators.
  */
 /* This file was automatically generated by CasADi 3.8.2.
  *  It consists of: 
@@ -115,279 +115,279 @@ extern "C" {
 #define casadi_int long long int
 #endif
 
-int leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int leg_ode_checkout(void);
-void leg_ode_release(int mem);
-void leg_ode_incref(void);
-void leg_ode_decref(void);
-casadi_int leg_ode_n_in(void);
-casadi_int leg_ode_n_out(void);
-casadi_real leg_ode_default_in(casadi_int i);
-const char* leg_ode_name_in(casadi_int i);
-const char* leg_ode_name_out(casadi_int i);
-const casadi_int* leg_ode_sparsity_in(casadi_int i);
-const casadi_int* leg_ode_sparsity_out(casadi_int i);
-int leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define leg_ode_SZ_ARG 3
-#define leg_ode_SZ_RES 1
-#define leg_ode_SZ_IW 0
-#define leg_ode_SZ_W 0
-int jac_leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int jac_leg_ode_checkout(void);
-void jac_leg_ode_release(int mem);
-void jac_leg_ode_incref(void);
-void jac_leg_ode_decref(void);
-casadi_int jac_leg_ode_n_in(void);
-casadi_int jac_leg_ode_n_out(void);
-casadi_real jac_leg_ode_default_in(casadi_int i);
-const char* jac_leg_ode_name_in(casadi_int i);
-const char* jac_leg_ode_name_out(casadi_int i);
-const casadi_int* jac_leg_ode_sparsity_in(casadi_int i);
-const casadi_int* jac_leg_ode_sparsity_out(casadi_int i);
-int jac_leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int jac_leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define jac_leg_ode_SZ_ARG 4
-#define jac_leg_ode_SZ_RES 3
-#define jac_leg_ode_SZ_IW 0
-#define jac_leg_ode_SZ_W 0
-int leg_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int leg_jacobians_checkout(void);
-void leg_jacobians_release(int mem);
-void leg_jacobians_incref(void);
-void leg_jacobians_decref(void);
-casadi_int leg_jacobians_n_in(void);
-casadi_int leg_jacobians_n_out(void);
-casadi_real leg_jacobians_default_in(casadi_int i);
-const char* leg_jacobians_name_in(casadi_int i);
-const char* leg_jacobians_name_out(casadi_int i);
-const casadi_int* leg_jacobians_sparsity_in(casadi_int i);
-const casadi_int* leg_jacobians_sparsity_out(casadi_int i);
-int leg_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int leg_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define leg_jacobians_SZ_ARG 3
-#define leg_jacobians_SZ_RES 2
-#define leg_jacobians_SZ_IW 0
-#define leg_jacobians_SZ_W 0
-int leg_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int leg_mass_matrix_checkout(void);
-void leg_mass_matrix_release(int mem);
-void leg_mass_matrix_incref(void);
-void leg_mass_matrix_decref(void);
-casadi_int leg_mass_matrix_n_in(void);
-casadi_int leg_mass_matrix_n_out(void);
-casadi_real leg_mass_matrix_default_in(casadi_int i);
-const char* leg_mass_matrix_name_in(casadi_int i);
-const char* leg_mass_matrix_name_out(casadi_int i);
-const casadi_int* leg_mass_matrix_sparsity_in(casadi_int i);
-const casadi_int* leg_mass_matrix_sparsity_out(casadi_int i);
-int leg_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int leg_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define leg_mass_matrix_SZ_ARG 2
-#define leg_mass_matrix_SZ_RES 1
-#define leg_mass_matrix_SZ_IW 0
-#define leg_mass_matrix_SZ_W 0
-int leg_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int leg_energy_checkout(void);
-void leg_energy_release(int mem);
-void leg_energy_incref(void);
-void leg_energy_decref(void);
-casadi_int leg_energy_n_in(void);
-casadi_int leg_energy_n_out(void);
-casadi_real leg_energy_default_in(casadi_int i);
-const char* leg_energy_name_in(casadi_int i);
-const char* leg_energy_name_out(casadi_int i);
-const casadi_int* leg_energy_sparsity_in(casadi_int i);
-const casadi_int* leg_energy_sparsity_out(casadi_int i);
-int leg_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int leg_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define leg_energy_SZ_ARG 2
-#define leg_energy_SZ_RES 2
-#define leg_energy_SZ_IW 0
-#define leg_energy_SZ_W 0
-int leg_rk4_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int leg_rk4_step_checkout(void);
-void leg_rk4_step_release(int mem);
-void leg_rk4_step_incref(void);
-void leg_rk4_step_decref(void);
-casadi_int leg_rk4_step_n_in(void);
-casadi_int leg_rk4_step_n_out(void);
-casadi_real leg_rk4_step_default_in(casadi_int i);
-const char* leg_rk4_step_name_in(casadi_int i);
-const char* leg_rk4_step_name_out(casadi_int i);
-const casadi_int* leg_rk4_step_sparsity_in(casadi_int i);
-const casadi_int* leg_rk4_step_sparsity_out(casadi_int i);
-int leg_rk4_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int leg_rk4_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define leg_rk4_step_SZ_ARG 4
-#define leg_rk4_step_SZ_RES 1
-#define leg_rk4_step_SZ_IW 0
-#define leg_rk4_step_SZ_W 0
-int damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int damper_ode_checkout(void);
-void damper_ode_release(int mem);
-void damper_ode_incref(void);
-void damper_ode_decref(void);
-casadi_int damper_ode_n_in(void);
-casadi_int damper_ode_n_out(void);
-casadi_real damper_ode_default_in(casadi_int i);
-const char* damper_ode_name_in(casadi_int i);
-const char* damper_ode_name_out(casadi_int i);
-const casadi_int* damper_ode_sparsity_in(casadi_int i);
-const casadi_int* damper_ode_sparsity_out(casadi_int i);
-int damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define damper_ode_SZ_ARG 4
-#define damper_ode_SZ_RES 1
-#define damper_ode_SZ_IW 0
-#define damper_ode_SZ_W 0
-int jac_damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int jac_damper_ode_checkout(void);
-void jac_damper_ode_release(int mem);
-void jac_damper_ode_incref(void);
-void jac_damper_ode_decref(void);
-casadi_int jac_damper_ode_n_in(void);
-casadi_int jac_damper_ode_n_out(void);
-casadi_real jac_damper_ode_default_in(casadi_int i);
-const char* jac_damper_ode_name_in(casadi_int i);
-const char* jac_damper_ode_name_out(casadi_int i);
-const casadi_int* jac_damper_ode_sparsity_in(casadi_int i);
-const casadi_int* jac_damper_ode_sparsity_out(casadi_int i);
-int jac_damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int jac_damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define jac_damper_ode_SZ_ARG 5
-#define jac_damper_ode_SZ_RES 4
-#define jac_damper_ode_SZ_IW 0
-#define jac_damper_ode_SZ_W 0
-int damper_force(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int damper_force_checkout(void);
-void damper_force_release(int mem);
-void damper_force_incref(void);
-void damper_force_decref(void);
-casadi_int damper_force_n_in(void);
-casadi_int damper_force_n_out(void);
-casadi_real damper_force_default_in(casadi_int i);
-const char* damper_force_name_in(casadi_int i);
-const char* damper_force_name_out(casadi_int i);
-const casadi_int* damper_force_sparsity_in(casadi_int i);
-const casadi_int* damper_force_sparsity_out(casadi_int i);
-int damper_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int damper_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define damper_force_SZ_ARG 4
-#define damper_force_SZ_RES 1
-#define damper_force_SZ_IW 0
-#define damper_force_SZ_W 0
-int damper_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int damper_jacobians_checkout(void);
-void damper_jacobians_release(int mem);
-void damper_jacobians_incref(void);
-void damper_jacobians_decref(void);
-casadi_int damper_jacobians_n_in(void);
-casadi_int damper_jacobians_n_out(void);
-casadi_real damper_jacobians_default_in(casadi_int i);
-const char* damper_jacobians_name_in(casadi_int i);
-const char* damper_jacobians_name_out(casadi_int i);
-const casadi_int* damper_jacobians_sparsity_in(casadi_int i);
-const casadi_int* damper_jacobians_sparsity_out(casadi_int i);
-int damper_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int damper_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define damper_jacobians_SZ_ARG 4
-#define damper_jacobians_SZ_RES 2
-#define damper_jacobians_SZ_IW 0
-#define damper_jacobians_SZ_W 0
-int knee_mr_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int knee_mr_ode_checkout(void);
-void knee_mr_ode_release(int mem);
-void knee_mr_ode_incref(void);
-void knee_mr_ode_decref(void);
-casadi_int knee_mr_ode_n_in(void);
-casadi_int knee_mr_ode_n_out(void);
-casadi_real knee_mr_ode_default_in(casadi_int i);
-const char* knee_mr_ode_name_in(casadi_int i);
-const char* knee_mr_ode_name_out(casadi_int i);
-const casadi_int* knee_mr_ode_sparsity_in(casadi_int i);
-const casadi_int* knee_mr_ode_sparsity_out(casadi_int i);
-int knee_mr_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int knee_mr_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define knee_mr_ode_SZ_ARG 4
-#define knee_mr_ode_SZ_RES 1
-#define knee_mr_ode_SZ_IW 0
-#define knee_mr_ode_SZ_W 0
-int knee_mr_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int knee_mr_jacobian_checkout(void);
-void knee_mr_jacobian_release(int mem);
-void knee_mr_jacobian_incref(void);
-void knee_mr_jacobian_decref(void);
-casadi_int knee_mr_jacobian_n_in(void);
-casadi_int knee_mr_jacobian_n_out(void);
-casadi_real knee_mr_jacobian_default_in(casadi_int i);
-const char* knee_mr_jacobian_name_in(casadi_int i);
-const char* knee_mr_jacobian_name_out(casadi_int i);
-const casadi_int* knee_mr_jacobian_sparsity_in(casadi_int i);
-const casadi_int* knee_mr_jacobian_sparsity_out(casadi_int i);
-int knee_mr_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int knee_mr_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define knee_mr_jacobian_SZ_ARG 4
-#define knee_mr_jacobian_SZ_RES 3
-#define knee_mr_jacobian_SZ_IW 0
-#define knee_mr_jacobian_SZ_W 0
-int knee_mr_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int knee_mr_outputs_checkout(void);
-void knee_mr_outputs_release(int mem);
-void knee_mr_outputs_incref(void);
-void knee_mr_outputs_decref(void);
-casadi_int knee_mr_outputs_n_in(void);
-casadi_int knee_mr_outputs_n_out(void);
-casadi_real knee_mr_outputs_default_in(casadi_int i);
-const char* knee_mr_outputs_name_in(casadi_int i);
-const char* knee_mr_outputs_name_out(casadi_int i);
-const casadi_int* knee_mr_outputs_sparsity_in(casadi_int i);
-const casadi_int* knee_mr_outputs_sparsity_out(casadi_int i);
-int knee_mr_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int knee_mr_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define knee_mr_outputs_SZ_ARG 3
-#define knee_mr_outputs_SZ_RES 1
-#define knee_mr_outputs_SZ_IW 0
-#define knee_mr_outputs_SZ_W 0
-int knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int knee_torque_ode_checkout(void);
-void knee_torque_ode_release(int mem);
-void knee_torque_ode_incref(void);
-void knee_torque_ode_decref(void);
-casadi_int knee_torque_ode_n_in(void);
-casadi_int knee_torque_ode_n_out(void);
-casadi_real knee_torque_ode_default_in(casadi_int i);
-const char* knee_torque_ode_name_in(casadi_int i);
-const char* knee_torque_ode_name_out(casadi_int i);
-const casadi_int* knee_torque_ode_sparsity_in(casadi_int i);
-const casadi_int* knee_torque_ode_sparsity_out(casadi_int i);
-int knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define knee_torque_ode_SZ_ARG 4
-#define knee_torque_ode_SZ_RES 1
-#define knee_torque_ode_SZ_IW 0
-#define knee_torque_ode_SZ_W 0
-int jac_knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int jac_knee_torque_ode_checkout(void);
-void jac_knee_torque_ode_release(int mem);
-void jac_knee_torque_ode_incref(void);
-void jac_knee_torque_ode_decref(void);
-casadi_int jac_knee_torque_ode_n_in(void);
-casadi_int jac_knee_torque_ode_n_out(void);
-casadi_real jac_knee_torque_ode_default_in(casadi_int i);
-const char* jac_knee_torque_ode_name_in(casadi_int i);
-const char* jac_knee_torque_ode_name_out(casadi_int i);
-const casadi_int* jac_knee_torque_ode_sparsity_in(casadi_int i);
-const casadi_int* jac_knee_torque_ode_sparsity_out(casadi_int i);
-int jac_knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int jac_knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define jac_knee_torque_ode_SZ_ARG 5
-#define jac_knee_torque_ode_SZ_RES 4
-#define jac_knee_torque_ode_SZ_IW 0
-#define jac_knee_torque_ode_SZ_W 0
-void prosthesis_model_casadi_version(int* major, int* minor, int* patch);
-int prosthesis_model_casadi_int_size(void);
-int prosthesis_model_casadi_real_size(void);
+int psym_leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_leg_ode_checkout(void);
+void psym_leg_ode_release(int mem);
+void psym_leg_ode_incref(void);
+void psym_leg_ode_decref(void);
+casadi_int psym_leg_ode_n_in(void);
+casadi_int psym_leg_ode_n_out(void);
+casadi_real psym_leg_ode_default_in(casadi_int i);
+const char* psym_leg_ode_name_in(casadi_int i);
+const char* psym_leg_ode_name_out(casadi_int i);
+const casadi_int* psym_leg_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_leg_ode_sparsity_out(casadi_int i);
+int psym_leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_leg_ode_SZ_ARG 3
+#define psym_leg_ode_SZ_RES 1
+#define psym_leg_ode_SZ_IW 0
+#define psym_leg_ode_SZ_W 0
+int psym_jac_leg_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_jac_leg_ode_checkout(void);
+void psym_jac_leg_ode_release(int mem);
+void psym_jac_leg_ode_incref(void);
+void psym_jac_leg_ode_decref(void);
+casadi_int psym_jac_leg_ode_n_in(void);
+casadi_int psym_jac_leg_ode_n_out(void);
+casadi_real psym_jac_leg_ode_default_in(casadi_int i);
+const char* psym_jac_leg_ode_name_in(casadi_int i);
+const char* psym_jac_leg_ode_name_out(casadi_int i);
+const casadi_int* psym_jac_leg_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_jac_leg_ode_sparsity_out(casadi_int i);
+int psym_jac_leg_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_jac_leg_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_jac_leg_ode_SZ_ARG 4
+#define psym_jac_leg_ode_SZ_RES 3
+#define psym_jac_leg_ode_SZ_IW 0
+#define psym_jac_leg_ode_SZ_W 0
+int psym_leg_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_leg_jacobians_checkout(void);
+void psym_leg_jacobians_release(int mem);
+void psym_leg_jacobians_incref(void);
+void psym_leg_jacobians_decref(void);
+casadi_int psym_leg_jacobians_n_in(void);
+casadi_int psym_leg_jacobians_n_out(void);
+casadi_real psym_leg_jacobians_default_in(casadi_int i);
+const char* psym_leg_jacobians_name_in(casadi_int i);
+const char* psym_leg_jacobians_name_out(casadi_int i);
+const casadi_int* psym_leg_jacobians_sparsity_in(casadi_int i);
+const casadi_int* psym_leg_jacobians_sparsity_out(casadi_int i);
+int psym_leg_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_leg_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_leg_jacobians_SZ_ARG 3
+#define psym_leg_jacobians_SZ_RES 2
+#define psym_leg_jacobians_SZ_IW 0
+#define psym_leg_jacobians_SZ_W 0
+int psym_leg_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_leg_mass_matrix_checkout(void);
+void psym_leg_mass_matrix_release(int mem);
+void psym_leg_mass_matrix_incref(void);
+void psym_leg_mass_matrix_decref(void);
+casadi_int psym_leg_mass_matrix_n_in(void);
+casadi_int psym_leg_mass_matrix_n_out(void);
+casadi_real psym_leg_mass_matrix_default_in(casadi_int i);
+const char* psym_leg_mass_matrix_name_in(casadi_int i);
+const char* psym_leg_mass_matrix_name_out(casadi_int i);
+const casadi_int* psym_leg_mass_matrix_sparsity_in(casadi_int i);
+const casadi_int* psym_leg_mass_matrix_sparsity_out(casadi_int i);
+int psym_leg_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_leg_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_leg_mass_matrix_SZ_ARG 2
+#define psym_leg_mass_matrix_SZ_RES 1
+#define psym_leg_mass_matrix_SZ_IW 0
+#define psym_leg_mass_matrix_SZ_W 0
+int psym_leg_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_leg_energy_checkout(void);
+void psym_leg_energy_release(int mem);
+void psym_leg_energy_incref(void);
+void psym_leg_energy_decref(void);
+casadi_int psym_leg_energy_n_in(void);
+casadi_int psym_leg_energy_n_out(void);
+casadi_real psym_leg_energy_default_in(casadi_int i);
+const char* psym_leg_energy_name_in(casadi_int i);
+const char* psym_leg_energy_name_out(casadi_int i);
+const casadi_int* psym_leg_energy_sparsity_in(casadi_int i);
+const casadi_int* psym_leg_energy_sparsity_out(casadi_int i);
+int psym_leg_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_leg_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_leg_energy_SZ_ARG 2
+#define psym_leg_energy_SZ_RES 2
+#define psym_leg_energy_SZ_IW 0
+#define psym_leg_energy_SZ_W 0
+int psym_leg_rk4_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_leg_rk4_step_checkout(void);
+void psym_leg_rk4_step_release(int mem);
+void psym_leg_rk4_step_incref(void);
+void psym_leg_rk4_step_decref(void);
+casadi_int psym_leg_rk4_step_n_in(void);
+casadi_int psym_leg_rk4_step_n_out(void);
+casadi_real psym_leg_rk4_step_default_in(casadi_int i);
+const char* psym_leg_rk4_step_name_in(casadi_int i);
+const char* psym_leg_rk4_step_name_out(casadi_int i);
+const casadi_int* psym_leg_rk4_step_sparsity_in(casadi_int i);
+const casadi_int* psym_leg_rk4_step_sparsity_out(casadi_int i);
+int psym_leg_rk4_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_leg_rk4_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_leg_rk4_step_SZ_ARG 4
+#define psym_leg_rk4_step_SZ_RES 1
+#define psym_leg_rk4_step_SZ_IW 0
+#define psym_leg_rk4_step_SZ_W 0
+int psym_damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_damper_ode_checkout(void);
+void psym_damper_ode_release(int mem);
+void psym_damper_ode_incref(void);
+void psym_damper_ode_decref(void);
+casadi_int psym_damper_ode_n_in(void);
+casadi_int psym_damper_ode_n_out(void);
+casadi_real psym_damper_ode_default_in(casadi_int i);
+const char* psym_damper_ode_name_in(casadi_int i);
+const char* psym_damper_ode_name_out(casadi_int i);
+const casadi_int* psym_damper_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_damper_ode_sparsity_out(casadi_int i);
+int psym_damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_damper_ode_SZ_ARG 4
+#define psym_damper_ode_SZ_RES 1
+#define psym_damper_ode_SZ_IW 0
+#define psym_damper_ode_SZ_W 0
+int psym_jac_damper_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_jac_damper_ode_checkout(void);
+void psym_jac_damper_ode_release(int mem);
+void psym_jac_damper_ode_incref(void);
+void psym_jac_damper_ode_decref(void);
+casadi_int psym_jac_damper_ode_n_in(void);
+casadi_int psym_jac_damper_ode_n_out(void);
+casadi_real psym_jac_damper_ode_default_in(casadi_int i);
+const char* psym_jac_damper_ode_name_in(casadi_int i);
+const char* psym_jac_damper_ode_name_out(casadi_int i);
+const casadi_int* psym_jac_damper_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_jac_damper_ode_sparsity_out(casadi_int i);
+int psym_jac_damper_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_jac_damper_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_jac_damper_ode_SZ_ARG 5
+#define psym_jac_damper_ode_SZ_RES 4
+#define psym_jac_damper_ode_SZ_IW 0
+#define psym_jac_damper_ode_SZ_W 0
+int psym_damper_force(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_damper_force_checkout(void);
+void psym_damper_force_release(int mem);
+void psym_damper_force_incref(void);
+void psym_damper_force_decref(void);
+casadi_int psym_damper_force_n_in(void);
+casadi_int psym_damper_force_n_out(void);
+casadi_real psym_damper_force_default_in(casadi_int i);
+const char* psym_damper_force_name_in(casadi_int i);
+const char* psym_damper_force_name_out(casadi_int i);
+const casadi_int* psym_damper_force_sparsity_in(casadi_int i);
+const casadi_int* psym_damper_force_sparsity_out(casadi_int i);
+int psym_damper_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_damper_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_damper_force_SZ_ARG 4
+#define psym_damper_force_SZ_RES 1
+#define psym_damper_force_SZ_IW 0
+#define psym_damper_force_SZ_W 0
+int psym_damper_jacobians(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_damper_jacobians_checkout(void);
+void psym_damper_jacobians_release(int mem);
+void psym_damper_jacobians_incref(void);
+void psym_damper_jacobians_decref(void);
+casadi_int psym_damper_jacobians_n_in(void);
+casadi_int psym_damper_jacobians_n_out(void);
+casadi_real psym_damper_jacobians_default_in(casadi_int i);
+const char* psym_damper_jacobians_name_in(casadi_int i);
+const char* psym_damper_jacobians_name_out(casadi_int i);
+const casadi_int* psym_damper_jacobians_sparsity_in(casadi_int i);
+const casadi_int* psym_damper_jacobians_sparsity_out(casadi_int i);
+int psym_damper_jacobians_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_damper_jacobians_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_damper_jacobians_SZ_ARG 4
+#define psym_damper_jacobians_SZ_RES 2
+#define psym_damper_jacobians_SZ_IW 0
+#define psym_damper_jacobians_SZ_W 0
+int psym_knee_mr_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_knee_mr_ode_checkout(void);
+void psym_knee_mr_ode_release(int mem);
+void psym_knee_mr_ode_incref(void);
+void psym_knee_mr_ode_decref(void);
+casadi_int psym_knee_mr_ode_n_in(void);
+casadi_int psym_knee_mr_ode_n_out(void);
+casadi_real psym_knee_mr_ode_default_in(casadi_int i);
+const char* psym_knee_mr_ode_name_in(casadi_int i);
+const char* psym_knee_mr_ode_name_out(casadi_int i);
+const casadi_int* psym_knee_mr_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_knee_mr_ode_sparsity_out(casadi_int i);
+int psym_knee_mr_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_knee_mr_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_knee_mr_ode_SZ_ARG 4
+#define psym_knee_mr_ode_SZ_RES 1
+#define psym_knee_mr_ode_SZ_IW 0
+#define psym_knee_mr_ode_SZ_W 0
+int psym_knee_mr_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_knee_mr_jacobian_checkout(void);
+void psym_knee_mr_jacobian_release(int mem);
+void psym_knee_mr_jacobian_incref(void);
+void psym_knee_mr_jacobian_decref(void);
+casadi_int psym_knee_mr_jacobian_n_in(void);
+casadi_int psym_knee_mr_jacobian_n_out(void);
+casadi_real psym_knee_mr_jacobian_default_in(casadi_int i);
+const char* psym_knee_mr_jacobian_name_in(casadi_int i);
+const char* psym_knee_mr_jacobian_name_out(casadi_int i);
+const casadi_int* psym_knee_mr_jacobian_sparsity_in(casadi_int i);
+const casadi_int* psym_knee_mr_jacobian_sparsity_out(casadi_int i);
+int psym_knee_mr_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_knee_mr_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_knee_mr_jacobian_SZ_ARG 4
+#define psym_knee_mr_jacobian_SZ_RES 3
+#define psym_knee_mr_jacobian_SZ_IW 0
+#define psym_knee_mr_jacobian_SZ_W 0
+int psym_knee_mr_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_knee_mr_outputs_checkout(void);
+void psym_knee_mr_outputs_release(int mem);
+void psym_knee_mr_outputs_incref(void);
+void psym_knee_mr_outputs_decref(void);
+casadi_int psym_knee_mr_outputs_n_in(void);
+casadi_int psym_knee_mr_outputs_n_out(void);
+casadi_real psym_knee_mr_outputs_default_in(casadi_int i);
+const char* psym_knee_mr_outputs_name_in(casadi_int i);
+const char* psym_knee_mr_outputs_name_out(casadi_int i);
+const casadi_int* psym_knee_mr_outputs_sparsity_in(casadi_int i);
+const casadi_int* psym_knee_mr_outputs_sparsity_out(casadi_int i);
+int psym_knee_mr_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_knee_mr_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_knee_mr_outputs_SZ_ARG 3
+#define psym_knee_mr_outputs_SZ_RES 1
+#define psym_knee_mr_outputs_SZ_IW 0
+#define psym_knee_mr_outputs_SZ_W 0
+int psym_knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_knee_torque_ode_checkout(void);
+void psym_knee_torque_ode_release(int mem);
+void psym_knee_torque_ode_incref(void);
+void psym_knee_torque_ode_decref(void);
+casadi_int psym_knee_torque_ode_n_in(void);
+casadi_int psym_knee_torque_ode_n_out(void);
+casadi_real psym_knee_torque_ode_default_in(casadi_int i);
+const char* psym_knee_torque_ode_name_in(casadi_int i);
+const char* psym_knee_torque_ode_name_out(casadi_int i);
+const casadi_int* psym_knee_torque_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_knee_torque_ode_sparsity_out(casadi_int i);
+int psym_knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_knee_torque_ode_SZ_ARG 4
+#define psym_knee_torque_ode_SZ_RES 1
+#define psym_knee_torque_ode_SZ_IW 0
+#define psym_knee_torque_ode_SZ_W 0
+int psym_jac_knee_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_jac_knee_torque_ode_checkout(void);
+void psym_jac_knee_torque_ode_release(int mem);
+void psym_jac_knee_torque_ode_incref(void);
+void psym_jac_knee_torque_ode_decref(void);
+casadi_int psym_jac_knee_torque_ode_n_in(void);
+casadi_int psym_jac_knee_torque_ode_n_out(void);
+casadi_real psym_jac_knee_torque_ode_default_in(casadi_int i);
+const char* psym_jac_knee_torque_ode_name_in(casadi_int i);
+const char* psym_jac_knee_torque_ode_name_out(casadi_int i);
+const casadi_int* psym_jac_knee_torque_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_jac_knee_torque_ode_sparsity_out(casadi_int i);
+int psym_jac_knee_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_jac_knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_jac_knee_torque_ode_SZ_ARG 5
+#define psym_jac_knee_torque_ode_SZ_RES 4
+#define psym_jac_knee_torque_ode_SZ_IW 0
+#define psym_jac_knee_torque_ode_SZ_W 0
+void psym_casadi_version(int* major, int* minor, int* patch);
+int psym_casadi_int_size(void);
+int psym_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

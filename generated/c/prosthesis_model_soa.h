@@ -4,84 +4,84 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): cc91c971108c9fb7efc37279753368b36996684e0a3a4382506e2bdc07905aec
+ * Input hash (sha256): 01869cbc21f805fc9e1d382a7a865135005554fc0f9e186a5e287f8177b4e69e
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:
- *   leg_ode_soa: Explicit first-order leg dynamics: qdd solves M(q) qdd = F(q, qd, u).
- *   leg_jacobians_soa: Jacobians of leg_ode, assembled from the symbolic derivatives of M and F.
- *   leg_mass_matrix_soa: Mass matrix M(q).
- *   leg_energy_soa: Kinetic and potential energy.
- *   leg_rk4_step_soa: One classical fixed-step RK4 step of leg_ode (embedded use).
- *   damper_ode_soa: Modified Bouc-Wen damper dynamics (Spencer et al. 1997).
- *   damper_force_soa: Damper force F = c1 ydot + k1 (x - x0).
- *   damper_jacobians_soa: Symbolic Jacobians of damper_ode.
- *   knee_mr_ode_soa: Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration.
- *   knee_mr_jacobian_soa: Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0).
- *   knee_mr_outputs_soa: Knee flexion, piston motion, damper force and torque on the shank, energy terms.
- *   knee_torque_ode_soa: Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration (the PI benchmark).
+ *   psym_leg_ode_soa: Explicit first-order leg dynamics: qdd solves M(q) qdd = F(q, qd, u).
+ *   psym_leg_jacobians_soa: Jacobians of leg_ode, assembled from the symbolic derivatives of M and F.
+ *   psym_leg_mass_matrix_soa: Mass matrix M(q).
+ *   psym_leg_energy_soa: Kinetic and potential energy.
+ *   psym_leg_rk4_step_soa: One classical fixed-step RK4 step of leg_ode (embedded use).
+ *   psym_damper_ode_soa: Modified Bouc-Wen damper dynamics (Spencer et al. 1997).
+ *   psym_damper_force_soa: Damper force F = c1 ydot + k1 (x - x0).
+ *   psym_damper_jacobians_soa: Symbolic Jacobians of damper_ode.
+ *   psym_knee_mr_ode_soa: Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration.
+ *   psym_knee_mr_jacobian_soa: Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0).
+ *   psym_knee_mr_outputs_soa: Knee flexion, piston motion, damper force and torque on the shank, energy terms.
+ *   psym_knee_torque_ode_soa: Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration (the PI benchmark).
  */
 #ifndef PROSTHESIS_MODEL_SOA_H
 #define PROSTHESIS_MODEL_SOA_H
 
-/* leg_ode(x[4], u[2], p[10]) -> (xdot[4]) at n points; leg_ode_soa_sizes: n_in, n_out, then the
+/* leg_ode(x[4], u[2], p[10]) -> (xdot[4]) at n points; psym_leg_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int leg_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int leg_ode_soa_sizes[6];
+int psym_leg_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_leg_ode_soa_sizes[6];
 
-/* leg_jacobians(x[4], u[2], p[10]) -> (A[16], B[8]) at n points; leg_jacobians_soa_sizes: n_in, n_out, then the
+/* leg_jacobians(x[4], u[2], p[10]) -> (A[16], B[8]) at n points; psym_leg_jacobians_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int leg_jacobians_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int leg_jacobians_soa_sizes[7];
+int psym_leg_jacobians_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_leg_jacobians_soa_sizes[7];
 
-/* leg_mass_matrix(q[2], p[10]) -> (M[4]) at n points; leg_mass_matrix_soa_sizes: n_in, n_out, then the
+/* leg_mass_matrix(q[2], p[10]) -> (M[4]) at n points; psym_leg_mass_matrix_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int leg_mass_matrix_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int leg_mass_matrix_soa_sizes[5];
+int psym_leg_mass_matrix_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_leg_mass_matrix_soa_sizes[5];
 
-/* leg_energy(x[4], p[10]) -> (T[1], V[1]) at n points; leg_energy_soa_sizes: n_in, n_out, then the
+/* leg_energy(x[4], p[10]) -> (T[1], V[1]) at n points; psym_leg_energy_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int leg_energy_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int leg_energy_soa_sizes[6];
+int psym_leg_energy_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_leg_energy_soa_sizes[6];
 
-/* leg_rk4_step(x[4], u[2], p[10], h[1]) -> (x_next[4]) at n points; leg_rk4_step_soa_sizes: n_in, n_out, then the
+/* leg_rk4_step(x[4], u[2], p[10], h[1]) -> (x_next[4]) at n points; psym_leg_rk4_step_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int leg_rk4_step_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int leg_rk4_step_soa_sizes[7];
+int psym_leg_rk4_step_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_leg_rk4_step_soa_sizes[7];
 
-/* damper_ode(s[3], xd[2], v[1], p[14]) -> (sdot[3]) at n points; damper_ode_soa_sizes: n_in, n_out, then the
+/* damper_ode(s[3], xd[2], v[1], p[14]) -> (sdot[3]) at n points; psym_damper_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int damper_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int damper_ode_soa_sizes[7];
+int psym_damper_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_damper_ode_soa_sizes[7];
 
-/* damper_force(s[3], xd[2], v[1], p[14]) -> (F[1]) at n points; damper_force_soa_sizes: n_in, n_out, then the
+/* damper_force(s[3], xd[2], v[1], p[14]) -> (F[1]) at n points; psym_damper_force_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int damper_force_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int damper_force_soa_sizes[7];
+int psym_damper_force_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_damper_force_soa_sizes[7];
 
-/* damper_jacobians(s[3], xd[2], v[1], p[14]) -> (J_s[9], J_in[9]) at n points; damper_jacobians_soa_sizes: n_in, n_out, then the
+/* damper_jacobians(s[3], xd[2], v[1], p[14]) -> (J_s[9], J_in[9]) at n points; psym_damper_jacobians_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int damper_jacobians_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int damper_jacobians_soa_sizes[8];
+int psym_damper_jacobians_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_damper_jacobians_soa_sizes[8];
 
-/* knee_mr_ode(x[7], hip[1], v[1], p[30]) -> (xdot[7]) at n points; knee_mr_ode_soa_sizes: n_in, n_out, then the
+/* knee_mr_ode(x[7], hip[1], v[1], p[30]) -> (xdot[7]) at n points; psym_knee_mr_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int knee_mr_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int knee_mr_ode_soa_sizes[7];
+int psym_knee_mr_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_knee_mr_ode_soa_sizes[7];
 
-/* knee_mr_jacobian(x[7], hip[1], v[1], p[30]) -> (J_x[49], J_hip[7], J_v[7]) at n points; knee_mr_jacobian_soa_sizes: n_in, n_out, then the
+/* knee_mr_jacobian(x[7], hip[1], v[1], p[30]) -> (J_x[49], J_hip[7], J_v[7]) at n points; psym_knee_mr_jacobian_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int knee_mr_jacobian_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int knee_mr_jacobian_soa_sizes[9];
+int psym_knee_mr_jacobian_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_knee_mr_jacobian_soa_sizes[9];
 
-/* knee_mr_outputs(x[7], v[1], p[30]) -> (y[10]) at n points; knee_mr_outputs_soa_sizes: n_in, n_out, then the
+/* knee_mr_outputs(x[7], v[1], p[30]) -> (y[10]) at n points; psym_knee_mr_outputs_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int knee_mr_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int knee_mr_outputs_soa_sizes[6];
+int psym_knee_mr_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_knee_mr_outputs_soa_sizes[6];
 
-/* knee_torque_ode(x[4], hip[1], tau[1], p[30]) -> (xdot[4]) at n points; knee_torque_ode_soa_sizes: n_in, n_out, then the
+/* knee_torque_ode(x[4], hip[1], tau[1], p[30]) -> (xdot[4]) at n points; psym_knee_torque_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
-int knee_torque_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
-extern const long long int knee_torque_ode_soa_sizes[7];
+int psym_knee_torque_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_knee_torque_ode_soa_sizes[7];
 
 #endif /* PROSTHESIS_MODEL_SOA_H */

@@ -47,7 +47,7 @@ from ..templates import template_files
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
 from .soa import SOA_BASENAME, soa_sources
-from .header import header_comment, tool_versions
+from .header import C_SYMBOL_PREFIX, header_comment, tool_versions
 
 __all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
            "render_outputs", "generation_parameters"]
@@ -112,7 +112,7 @@ def _layout_comment(specs: list[FunctionSpec]) -> list[str]:
     for spec in specs:
         ins = ", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.inputs)
         outs = ", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.outputs)
-        lines.append(f"  {spec.name}({ins}) -> ({outs})")
+        lines.append(f"  {C_SYMBOL_PREFIX}{spec.name}({ins}) -> ({outs})")
         lines.append(f"      {spec.doc}")
         for arg in (*spec.inputs, *spec.outputs):
             if arg.entries:
@@ -173,20 +173,31 @@ def silence_unused_parameters(c_text: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def _renamed(function: ca.Function, name: str) -> ca.Function:
+    """The same SX function under another name (the same algorithm: calling it on its own inputs inlines it)."""
+    args = function.sx_in()
+    return ca.Function(name, args, function.call(args), function.name_in(), function.name_out())
+
+
 def _c_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
+    # Every exported symbol carries C_SYMBOL_PREFIX (psym_leg_ode, psym_jac_leg_ode, psym_casadi_*): the
+    # functions are renamed, CasADi's own helpers take its "prefix" option.
     generator = ca.CodeGenerator(f"{C_BASENAME}.c", {"with_header": True, "casadi_real": "double",
-                                                     "casadi_int": "long long int"})
+                                                     "casadi_int": "long long int",
+                                                     "prefix": C_SYMBOL_PREFIX.rstrip("_")})
     for spec in specs:
-        generator.add(spec.function)
+        function = _renamed(spec.function, C_SYMBOL_PREFIX + spec.name)
+        generator.add(function)
         if spec.name in ODE_FUNCTIONS:
-            generator.add(spec.function.jacobian())
+            generator.add(_renamed(function.jacobian(), f"{C_SYMBOL_PREFIX}jac_{spec.name}"))
     with tempfile.TemporaryDirectory() as tmp:
         generator.generate(tmp + os.sep)
         c_text = silence_unused_parameters(Path(tmp, f"{C_BASENAME}.c").read_text())
         h_text = Path(tmp, f"{C_BASENAME}.h").read_text()
-    jac_note = ["", "Also generated: " + ", ".join(f"jac_{n}" for n in ODE_FUNCTIONS)
-                + " (CasADi's full Jacobian convention), so that casadi.external gives implicit",
-                "integrators exact derivatives."]
+    c_text = f'#include "{C_BASENAME}.h"\n' + c_text
+    jac_note = ["", "Also generated: " + ", ".join(f"{C_SYMBOL_PREFIX}jac_{n}" for n in ODE_FUNCTIONS)
+                + " (CasADi's full Jacobian convention: inputs, then the outputs; one block per",
+                "input), which the runtime attaches as the exact derivatives of the implicit integrators."]
     return {
         f"c/{C_BASENAME}.c": (c_header_comment(f"{C_BASENAME}.c", specs, digest, jac_note) + c_text).encode(),
         f"c/{C_BASENAME}.h": (c_header_comment(f"{C_BASENAME}.h", specs, digest, jac_note) + h_text).encode(),
@@ -237,7 +248,8 @@ def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[Funct
         "functions": [spec.as_dict() for spec in specs],
         "c_sources": [f"c/{C_BASENAME}.c"],
         "c_soa_sources": [f"c/{SOA_BASENAME}.c", f"c/{SOA_BASENAME}.h"],
-        "c_extra_functions": [f"jac_{n}" for n in ODE_FUNCTIONS],
+        "c_symbol_prefix": C_SYMBOL_PREFIX,
+        "c_extra_functions": [f"{C_SYMBOL_PREFIX}jac_{n}" for n in ODE_FUNCTIONS],
         "hip": "knee_mr_ode and knee_torque_ode: hip = prescribed thigh angular acceleration alpha1 "
                "[rad/s^2]; theta1 and omega1 integrate it, so the thigh follows its trajectory exactly",
         "c_controller": {

@@ -9,7 +9,11 @@ import sympy as sp
 
 from ..version import __version__
 
-__all__ = ["tool_versions", "header_comment"]
+__all__ = ["tool_versions", "header_comment", "C_SYMBOL_PREFIX"]
+
+C_SYMBOL_PREFIX = "psym_"
+"""Prefix of every exported symbol of the generated C (``psym_leg_ode``, ``psym_knee_step``, ...), so that it
+links into firmware without collisions; the manifest records it (``c_symbol_prefix``) for the runtime."""
 
 
 def tool_versions() -> dict[str, str]:

@@ -8,7 +8,7 @@ prints the same SX algorithm (the instructions of each ``FunctionSpec``'s
 as the body of one ``for`` loop over points, every operation on scalars and
 every argument read from and written to arrays::
 
-    int leg_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg,
+    int psym_leg_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg,
                     double* const* res, const long long int* ld_res);
 
 Entry ``j`` of point ``i`` of argument ``k`` is ``arg[k][j * ld_arg[k] + i]``
@@ -39,7 +39,7 @@ import math
 import casadi as ca
 
 from .functions import FunctionSpec
-from .header import header_comment
+from .header import C_SYMBOL_PREFIX, header_comment
 
 __all__ = ["soa_sources", "soa_function_text", "SOA_BASENAME"]
 
@@ -139,12 +139,14 @@ def soa_function_text(spec: FunctionSpec) -> tuple[str, str]:
     body += [f"{name}[i] = 0.0;" for name in zeros]
     ins = ", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.inputs)
     outs = ", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.outputs)
-    signature = (f"int {spec.name}_soa(long long int n, const double* const* arg, const long long int* ld_arg, "
+    signature = (f"int {C_SYMBOL_PREFIX}{spec.name}_soa(long long int n, const double* const* arg, "
+                 "const long long int* ld_arg, "
                  f"double* const* res, const long long int* ld_res)")
     sizes = [func.n_in(), func.n_out(), *(func.numel_in(k) for k in range(func.n_in())),
              *(func.numel_out(j) for j in range(func.n_out()))]
-    table = f"const long long int {spec.name}_soa_sizes[{len(sizes)}]"
-    declaration = (f"/* {spec.name}({ins}) -> ({outs}) at n points; {spec.name}_soa_sizes: n_in, n_out, then the\n"
+    table = f"const long long int {C_SYMBOL_PREFIX}{spec.name}_soa_sizes[{len(sizes)}]"
+    declaration = (f"/* {spec.name}({ins}) -> ({outs}) at n points; {C_SYMBOL_PREFIX}{spec.name}_soa_sizes: n_in, "
+                   "n_out, then the\n"
                    f" * dense size of each input and output. */\n{signature};\nextern {table};\n")
     rows = [f"  const double* const a{k}_{j} = arg[{k}] + {j} * ld_arg[{k}];" for k, j in sorted(inputs)]
     rows += [f"  double* const r{j}_{pos} = res[{j}] + {pos} * ld_res[{j}];"
@@ -205,11 +207,11 @@ def soa_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
     pairs = [soa_function_text(spec) for spec in specs]
     layout = ["Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]",
               "(ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:",
-              *(f"  {spec.name}_soa: {spec.doc}" for spec in specs)]
+              *(f"  {C_SYMBOL_PREFIX}{spec.name}_soa: {spec.doc}" for spec in specs)]
     macros = "".join(f"#ifndef SOA_{m}\n#define SOA_{m} {f}\n#endif\n" for m, f in _LIBM.items())
     guard = SOA_BASENAME.upper() + "_H"
     header = (header_comment(f"{SOA_BASENAME}.h", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout)
               + f"#ifndef {guard}\n#define {guard}\n\n" + "\n".join(d for d, _ in pairs) + f"\n#endif /* {guard} */\n")
     source = (header_comment(f"{SOA_BASENAME}.c", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout)
-              + _PRELUDE + macros + "\n" + "\n".join(d for d, _ in pairs) + "\n" + "\n".join(c for _, c in pairs))
+              + f'#include "{SOA_BASENAME}.h"\n' + _PRELUDE + macros + "\n" + "\n".join(c for _, c in pairs))
     return {f"c/{SOA_BASENAME}.c": source.encode(), f"c/{SOA_BASENAME}.h": header.encode()}

@@ -31,7 +31,8 @@ from pathlib import Path
 import casadi as ca
 
 __all__ = ["CompilerError", "GeneratedFilesMissing", "GeneratedFilesInvalid", "generated_dir", "build_dir", "in_checkout", "manifest",
-           "check_manifest", "verified_file", "clear_caches", "find_compiler", "build_shared_library", "load_function", "BACKENDS"]
+           "check_manifest", "verified_file", "clear_caches", "find_compiler", "build_shared_library", "load_function", "BACKENDS",
+           "c_symbol"]
 
 log = logging.getLogger(__name__)
 
@@ -401,8 +402,28 @@ def _load(name: str, key: tuple) -> ca.Function:
         except RuntimeError as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unreadable"
             raise _invalid(Path(path), f"CasADi cannot load it ({first})") from None
-    library = _compiled_library(Path(path))
-    return ca.external(name, str(library))
+    library = str(_compiled_library(Path(path)))
+    info = manifest()
+    function = ca.external(c_symbol(name), library)
+    jacobian = f"{info.get('c_symbol_prefix', '')}jac_{name}"
+    if jacobian not in info.get("c_extra_functions", ()):
+        return function
+    # casadi.external finds a Jacobian only as jac_<symbol>; the generated one is prefixed like every other
+    # exported symbol, so it is attached here as the function's custom Jacobian (exact, for implicit integrators).
+    # (CasADi wants the custom Jacobian named jac_<name>: the external one is wrapped under that name).
+    return _wrapped(name, function, {"custom_jacobian": _wrapped(f"jac_{name}", ca.external(jacobian, library)),
+                                     "jac_penalty": 0})
+
+
+def _wrapped(name: str, function: ca.Function, options: dict | None = None) -> ca.Function:
+    """``function`` as an MX function called ``name`` (with ``options``)."""
+    args = [ca.MX.sym(function.name_in(i), function.sparsity_in(i)) for i in range(function.n_in())]
+    return ca.Function(name, args, function.call(args), function.name_in(), function.name_out(), options or {})
+
+
+def c_symbol(name: str) -> str:
+    """The exported C symbol of generated function ``name`` (``psym_leg_ode``: the manifest's ``c_symbol_prefix``)."""
+    return manifest().get("c_symbol_prefix", "") + name
 
 
 def clear_caches() -> None:

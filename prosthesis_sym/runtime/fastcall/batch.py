@@ -83,7 +83,7 @@ class BatchedFunction:
         # RTLD_GLOBAL: a driver that is not inlined resolves the generated function from this library.
         self._model = ctypes.CDLL(str(library), mode=ctypes.RTLD_GLOBAL)
         self._lib = ctypes.CDLL(str(_build_driver(sig, library, options)))
-        self._fn = getattr(self._lib, f"{name}_batch")
+        self._fn = getattr(self._lib, f"{sig.name}_batch")
         self._fn.restype = ctypes.c_int
         self._fn.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                              ctypes.c_void_p, ctypes.c_int]

@@ -68,11 +68,11 @@ class CompiledFunction:
             res[i] = buf.ctypes.data
         iw = (_INT * max(sig.sz_iw, 1))()
         w = (ctypes.c_double * max(sig.sz_w, 1))()
-        checkout = getattr(self._lib, f"{name}_checkout")
+        checkout = getattr(self._lib, f"{sig.name}_checkout")
         self._mem = int(checkout())
-        self._release = getattr(self._lib, f"{name}_release")
+        self._release = getattr(self._lib, f"{sig.name}_release")
         self._keep = (arg, res, iw, w)
-        self._ctx = _CallContext(ctypes.cast(getattr(self._lib, name), ctypes.c_void_p).value,
+        self._ctx = _CallContext(ctypes.cast(getattr(self._lib, sig.name), ctypes.c_void_p).value,
                                  ctypes.addressof(arg), ctypes.addressof(res), ctypes.addressof(iw),
                                  ctypes.addressof(w), self._mem)
         self._arg = arg

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ...files import write_atomic
 from ...templates import render
-from ..functions import build_dir, build_shared_library, manifest, verified_file
+from ..functions import build_dir, build_shared_library, c_symbol, manifest, verified_file
 
 _INT = ctypes.c_longlong  # casadi_int of the generated code ("long long int", see codegen.generate)
 
@@ -83,13 +83,17 @@ def _positions(lib: ctypes.CDLL, name: str, kind: str, count: int) -> list[tuple
     return out
 
 
-def _signature(lib: ctypes.CDLL, name: str, sparse_outputs: bool = False) -> _Signature:
-    """Sizes of ``name``'s arguments and work vectors; dense arguments only unless ``sparse_outputs``
-    (the dense sizes are given then, and :func:`_positions` says where the nonzeros go)."""
+def _signature(lib: ctypes.CDLL, function: str, sparse_outputs: bool = False) -> _Signature:
+    """Sizes of generated ``function``'s arguments and work vectors (``name`` of the result: its C symbol).
+
+    Dense arguments only unless ``sparse_outputs`` (the dense sizes are given then, and :func:`_positions`
+    says where the nonzeros go).
+    """
+    name = c_symbol(function)
     try:
         getattr(lib, name)
     except AttributeError:
-        raise KeyError(f"the compiled library has no function {name!r}") from None
+        raise KeyError(f"the compiled library has no function {function!r} (symbol {name})") from None
     n_in, n_out = getattr(lib, f"{name}_n_in"), getattr(lib, f"{name}_n_out")
     n_in.restype = n_out.restype = _INT
     work = getattr(lib, f"{name}_work")

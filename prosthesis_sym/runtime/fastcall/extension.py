@@ -82,10 +82,10 @@ def _render_values(source: Path, library: Path, names: tuple[str, ...],
     sigs = [_signature(lib, n, sparse_outputs=True) for n in names]
     tables, entries, stubs, methods = [], [], [], []
     max_nnz = 1
-    for i, sig in enumerate(sigs):
-        n = sig.name
+    for i, (n, sig) in enumerate(zip(names, sigs)):
+        symbol = sig.name  # the exported C symbol (psym_<n>); n names the Python method and the tables
         scatter = []
-        for j, (_, pos) in enumerate(_positions(lib, n, "out", len(sig.out_sizes))):
+        for j, (_, pos) in enumerate(_positions(lib, symbol, "out", len(sig.out_sizes))):
             if pos is None:
                 scatter.append(("0", "NULL"))
             else:
@@ -100,7 +100,7 @@ def _render_values(source: Path, library: Path, names: tuple[str, ...],
                    f"static const npy_intp {n}_out_sizes[] = {{{', '.join(map(str, sig.out_sizes))}}};",
                    f"static const char* const {n}_in_names[] = {{{_c_strings(ins)}}};",
                    f"static const char* const {n}_out_names[] = {{{_c_strings(outs)}}};"]
-        entries.append(f'  {{"{n}", {n}, {n}_checkout, {len(sig.in_sizes)}, {len(sig.out_sizes)}, {n}_in_sizes, '
+        entries.append(f'  {{"{n}", {symbol}, {symbol}_checkout, {len(sig.in_sizes)}, {len(sig.out_sizes)}, {n}_in_sizes, '
                        f"{n}_out_sizes, {n}_out_nnz, {n}_out_positions, {n}_in_names, {n}_out_names, 0}}")
         stubs.append(f"static PyObject* py_{n}(PyObject* self, PyObject* const* args, Py_ssize_t nargs, "
                      f"PyObject* kwnames) {{\n  (void) self;\n  return call(&specs[{i}], args, nargs, kwnames);\n}}")

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..functions import GeneratedFilesMissing, verified_file
+from ..functions import GeneratedFilesMissing, c_symbol, verified_file
 from .driver import _compile_template, default_threads
 
 __all__ = ["SoAFunction", "SoAOptions", "soa_source"]
@@ -136,19 +136,20 @@ class SoAFunction:
         self.threads = default_threads() if options.threads is None else int(options.threads)
         self.source = source
         text = source.read_text()
-        if f"int {name}_soa(" not in text:
+        symbol = f"{c_symbol(name)}_soa"
+        if f"int {symbol}(" not in text:
             raise KeyError(f"{source.name} has no function {name!r}")
         max_arg = max(int(line.split("[")[1].split("]")[0]) for line in text.splitlines()
                       if line.startswith("const long long int ") and "_soa_sizes[" in line)
         path = _compile_template("soa_batch", "soa_batch.c", flags=_flags(options), depends=source,
                                  include=f'#include "{source}"', max_in=max_arg, max_out=max_arg, chunk=CHUNK)
         self._lib = lib = ctypes.CDLL(str(path))
-        sizes = (ctypes.c_longlong * 2).in_dll(lib, f"{name}_soa_sizes")
+        sizes = (ctypes.c_longlong * 2).in_dll(lib, f"{symbol}_sizes")
         n_in, n_out = int(sizes[0]), int(sizes[1])
-        table = (ctypes.c_longlong * (2 + n_in + n_out)).in_dll(lib, f"{name}_soa_sizes")
+        table = (ctypes.c_longlong * (2 + n_in + n_out)).in_dll(lib, f"{symbol}_sizes")
         self.in_sizes = tuple(int(v) for v in table[2:2 + n_in])
         self.out_sizes = tuple(int(v) for v in table[2 + n_in:])
-        self._fn = ctypes.cast(getattr(lib, f"{name}_soa"), ctypes.c_void_p).value
+        self._fn = ctypes.cast(getattr(lib, symbol), ctypes.c_void_p).value
         self._batch = lib.prosthesis_soa_batch
         self._batch.restype = ctypes.c_int
         self._batch.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_void_p,

@@ -39,11 +39,11 @@ class StepAccumulator:
         self.name = name
         source = _generated_source()
         path = _compile_template(f"accumulate_{name}", "accumulate.c", flags=flags, depends=source,
-                                 function=name, source=source, sz_arg=max(sig.sz_arg, 1), sz_res=max(sig.sz_res, 1),
+                                 function=sig.name, source=source, sz_arg=max(sig.sz_arg, 1), sz_res=max(sig.sz_res, 1),
                                  sz_iw=max(sig.sz_iw, 1), sz_w=max(sig.sz_w, 1), nx=sig.in_sizes[0],
                                  n_in=len(sig.in_sizes))
         self._lib = ctypes.CDLL(str(path))
-        self._fn = getattr(self._lib, f"{name}_accumulate")
+        self._fn = getattr(self._lib, f"{sig.name}_accumulate")
         self._fn.restype = ctypes.c_int
         self._fn.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
                              ctypes.c_void_p]
@@ -145,7 +145,7 @@ class HeldRK4:
         # placeholders still need values (quad_index "0" fills a one-entry array that is never read).
         path = _compile_template(
             f"heldrk4_{tag}", "held_rk4.c", flags=flags, depends=source,
-            ode=ode, quad=quad or ode, source=source, nx=self.nx, nq=self.nq, nq_alloc=max(self.nq, 1),
+            ode=sig.name, quad=qsig.name if quad is not None else sig.name, source=source, nx=self.nx, nq=self.nq, nq_alloc=max(self.nq, 1),
             quad_index=", ".join(map(str, self.quad_index)) or "0", ny=ny, tag=tag,
             sz_arg=max(max(s.sz_arg for s in sizes), 4), sz_res=max(max(s.sz_res for s in sizes), 1),
             sz_iw=max(max(s.sz_iw for s in sizes), 1), sz_w=max(max(s.sz_w for s in sizes), 1))
