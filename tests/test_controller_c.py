@@ -109,7 +109,7 @@ def test_c_controller_equals_python_bit_for_bit_in_the_closed_loop_swing(tmp_pat
     run_c = _swing_inputs(config, c_step)
     c.close()
     assert run_c.time.size > 350 and mismatches == [], mismatches[:3]
-    assert not run_c.voltage.size or 0.0 < swing_metrics(run_c).mean_voltage < config.voltage_law.v_max
+    assert 0.0 < swing_metrics(run_c).mean_voltage < config.voltage_law.v_max  # the law was exercised
     if not single:
         run_py = _swing_inputs(config)
         assert np.array_equal(run_c.voltage, run_py.voltage) and np.array_equal(run_c.phi, run_py.phi)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from prosthesis_sym.cli import main
-from prosthesis_sym.design import DesignSpec, knee_plant
+from prosthesis_sym.design import DesignSpec
 from prosthesis_sym.design.intersample import (INTERSAMPLE_POINTS, continuous_metrics, linear_final_value,
                                                simulate_linear_dense)
 from prosthesis_sym.design.patient_report import design_patient

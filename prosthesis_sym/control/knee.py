@@ -370,8 +370,7 @@ def law_accepted(law: FeedbackLaw) -> bool:
 
 def check_values(values: Mapping) -> int:
     """The code of :data:`CONFIG_ERRORS` for configuration values (0: valid); what ``psym_knee_check_config`` returns."""
-    law_type = _LAW_BY_FIELDS[tuple(k for k in values if k not in _FIXED_FIELDS)]
-    return _compiled(law_type, False)[0](values)
+    return _compiled(_law_type(values), False)[0](values)
 
 
 def check_config(config: KneeControllerConfig) -> int:
@@ -435,7 +434,7 @@ def step_values(values: Mapping, state: ControllerState, phi_ref: float, phi: fl
     The embedded controller's view: the configuration is whatever the caller
     wrote into the struct, and an invalid one faults.
     """
-    law_type = law_type or _LAW_BY_FIELDS[tuple(k for k in values if k not in _FIXED_FIELDS)]
+    law_type = law_type or _law_type(values)
     step = _compiled(law_type, single)[1]
     if state.fault:
         return state, _FAIL_SAFE
@@ -477,3 +476,8 @@ def _values(config: KneeControllerConfig, single: bool) -> dict:
 
 _FIXED_FIELDS = frozenset(("mode", "torque_limit", *VOLTAGE_LAW_FIELDS, "phi_min", "phi_max", "phidot_max"))
 _LAW_BY_FIELDS = {tuple(name for name, _, _ in law.fields): law for law in (PI, PID, LeadLag)}
+
+
+def _law_type(values: Mapping) -> type:
+    """The law whose gains are the configuration's fields beyond the fixed ones (raw values carry no type)."""
+    return _LAW_BY_FIELDS[tuple(k for k in values if k not in _FIXED_FIELDS)]

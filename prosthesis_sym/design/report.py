@@ -396,7 +396,7 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
     rl = rootlocus_pi(plant, pole)
     search = search_pi(plant, spec)
     pid = rootlocus_pid(plant, pole, spec)
-    nonlinear = None
+    nonlinear: Callable[[ControllerDesign], LoopMetrics] | None = None
     if stepper is not None:
         segments = next(n for n in range(1, len(model.state) + 1) if layout.leg_state(n).names == tuple(model.state))
         torques = layout.leg_input(segments)
@@ -405,8 +405,10 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
         x_eq = model.x_eq if len(model.x_eq) else np.zeros(len(model.state))
         u_eq = model.u_eq if len(model.u_eq) else np.zeros(torques.size)
 
-        def nonlinear(design: ControllerDesign) -> LoopMetrics:
+        def run_nonlinear(design: ControllerDesign) -> LoopMetrics:
             return assess_nonlinear(stepper, design.num, design.den, spec, x_eq, u_eq, out_i, in_i)
+
+        nonlinear = run_nonlinear
 
     rl_prefix = ("root-locus PI (K > 0) exists; " if rl.exists else
                  f"no K > 0 PI satisfies the angle condition; this is the K < 0 (0 deg) locus PI, zero "
