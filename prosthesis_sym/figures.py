@@ -1,34 +1,147 @@
-"""Figures: matplotlib on the Agg backend, written atomically (temporary file, then rename)."""
+"""Figures: matplotlib on the Agg backend, one house style, written atomically in PNG, SVG or PDF.
+
+Every figure of the toolkit is built with :func:`new_figure` (or inside
+:func:`house_style`) and written with :func:`save_figure`, so that one place
+decides what a figure looks like when it lands in a paper:
+
+- sized for a column (:data:`COLUMN_WIDTH`, 3.5 in) or a page
+  (:data:`PAGE_WIDTH`, 7.2 in) at 10 pt type, legends at 8 pt (readable at
+  column width, not the 7 pt of matplotlib's ``fontsize=7``);
+- labels in mathtext with their units (``r"$\\theta_2$ [rad]"``);
+- PNG at 200 dpi, or vector SVG and PDF (:data:`FORMATS`, the ``--format``
+  option of every command that plots);
+- deterministic: the same figure gives the same bytes on a rerun in every
+  format (no creation dates in SVG and PDF metadata, a fixed SVG hash salt),
+  so figures can be compared and committed like the generated sources.
+"""
 
 from __future__ import annotations
 
+import functools
 import io
 from pathlib import Path
 
 from .files import write_atomic
 
-__all__ = ["new_figure", "save_figure"]
+__all__ = ["FORMATS", "DEFAULT_FORMAT", "COLUMN_WIDTH", "PAGE_WIDTH", "STYLE", "house_style", "styled",
+           "new_figure", "save_figure", "figure_path", "plain_text"]
+
+FORMATS = ("png", "svg", "pdf")
+"""File formats of ``--format``: raster PNG, vector SVG and PDF."""
+DEFAULT_FORMAT = "png"
+COLUMN_WIDTH = 3.5
+"""Width of a one-column figure [in] (IEEE and Elsevier two-column layouts)."""
+PAGE_WIDTH = 7.2
+"""Width of a full-page figure [in]."""
+DPI = 200
+"""Resolution of PNG files [dots per inch]."""
+
+STYLE = {
+    "font.size": 10.0,
+    "axes.titlesize": 10.0,
+    "axes.labelsize": 10.0,
+    "xtick.labelsize": 9.0,
+    "ytick.labelsize": 9.0,
+    "legend.fontsize": 8.0,
+    "legend.title_fontsize": 8.0,
+    "figure.titlesize": 11.0,
+    "lines.linewidth": 1.4,
+    "lines.markersize": 4.0,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.6,
+    "legend.framealpha": 0.85,
+    "mathtext.fontset": "dejavusans",
+    "savefig.dpi": DPI,
+    "svg.hashsalt": "prosthesis-sym",
+    "svg.fonttype": "path",
+    "pdf.fonttype": 42,
+}
+"""The house style (matplotlib rcParams), applied while a figure is built and written."""
+
+_METADATA = {
+    "png": {"Software": None},
+    "svg": {"Date": None, "Creator": None},
+    "pdf": {"CreationDate": None, "ModDate": None, "Creator": None, "Producer": None},
+}
+"""File metadata left out so that a rerun gives the same bytes (dates, tool versions)."""
 
 
-def new_figure(rows: int = 1, cols: int = 1, **kwargs):
-    """A (figure, axes) pair on the Agg backend, without touching pyplot's global state."""
+def plain_text(text: str) -> str:
+    """``text`` shown as it is in a matplotlib label: a user's ``$`` (a parameter set's name) is not mathtext."""
+    return str(text).replace("$", r"\$")
+
+
+def house_style():
+    """A context manager applying :data:`STYLE` (matplotlib resolves sizes when artists are created)."""
+    import matplotlib
+
+    return matplotlib.rc_context(STYLE)
+
+
+def styled(function):
+    """Decorator: run a function that builds figures inside :func:`house_style`."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        with house_style():
+            return function(*args, **kwargs)
+
+    return wrapper
+
+
+def new_figure(rows: int = 1, cols: int = 1, *, width: float = PAGE_WIDTH / 1.4, aspect: float = 0.62, **kwargs):
+    """A (figure, axes) pair in the house style on the Agg backend, without touching pyplot's state.
+
+    Parameters
+    ----------
+    rows, cols : int
+        Grid of axes (``fig.subplots``; ``squeeze``, ``sharex``... pass through ``kwargs``).
+    width : float
+        Figure width [in]; :data:`COLUMN_WIDTH` or :data:`PAGE_WIDTH` for a paper.
+    aspect : float
+        Height / width of the whole figure (ignored when ``figsize`` is given).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=kwargs.pop("figsize", (7.0, 4.5)), layout="constrained")
-    axes = fig.subplots(rows, cols, **kwargs)
+    figsize = kwargs.pop("figsize", (width, width * aspect))
+    with house_style():
+        fig = Figure(figsize=figsize, layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(rows, cols, **kwargs)
     return fig, axes
 
 
-def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Save ``fig`` as a PNG at ``path`` atomically; returns the path.
+def figure_path(path: str | Path, fmt: str | None = None) -> Path:
+    """``path`` with the suffix of ``fmt`` (``"svg"``: ``step.png`` -> ``step.svg``); unchanged for None."""
+    path = Path(path)
+    if fmt is None:
+        return path
+    if fmt not in FORMATS:
+        from .errors import InputError
 
-    Works for figures from :func:`new_figure` and from ``pyplot`` alike
-    (closing a pyplot figure stays the caller's job).
+        raise InputError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    return path.with_suffix(f".{fmt}")
+
+
+def save_figure(fig, path: str | Path, fmt: str | None = None, dpi: int = DPI) -> Path:
+    """Write ``fig`` atomically at ``path`` in format ``fmt``; returns the path written.
+
+    ``fmt`` replaces the suffix of ``path`` (:func:`figure_path`); None keeps
+    the suffix's own format (``.png``, ``.svg`` or ``.pdf``). Works for figures
+    from :func:`new_figure` and from ``pyplot`` alike (closing a pyplot figure
+    stays the caller's job).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+    path = figure_path(path, fmt)
+    fmt = path.suffix.lstrip(".").lower()
+    if fmt not in FORMATS:
+        raise ValueError(f"cannot tell the figure format of {path}: use one of {', '.join(FORMATS)}")
     if fig.canvas is None or not hasattr(fig.canvas, "print_png"):
         FigureCanvasAgg(fig)
     buffer = io.BytesIO()
-    fig.savefig(buffer, dpi=dpi, format="png")
+    with house_style():
+        fig.savefig(buffer, dpi=dpi, format=fmt, metadata=_METADATA[fmt])
     return write_atomic(path, buffer.getvalue())

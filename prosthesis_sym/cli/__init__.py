@@ -20,7 +20,9 @@ Conventions shared by every command (and ``scripts/design_pi.py``):
   ``--json -`` or a bare ``--json`` to standard output (:func:`add_json_option`,
   :func:`emit_json`);
 - ``--params FILE`` reads a TOML parameter file, ``--params -`` reads it from
-  standard input (:func:`prosthesis_sym.parameters.load_parameters`).
+  standard input (:func:`prosthesis_sym.parameters.load_parameters`);
+- ``--format png|svg|pdf`` on every command that plots chooses the figures'
+  file format (:func:`add_format_option`, :mod:`prosthesis_sym.figures`).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from ..errors import InputError, ResultError
 from ..version import __version__
 
 __all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES",
-           "add_global_options", "add_json_option", "json_target", "emit_json", "STDOUT"]
+           "add_global_options", "add_json_option", "add_format_option", "json_target", "emit_json", "STDOUT"]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep", "design")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
@@ -99,6 +101,14 @@ def add_json_option(parser: argparse.ArgumentParser, what: str) -> None:
     """
     parser.add_argument("--json", nargs="?", const=STDOUT, default=None, metavar="FILE",
                         help=f"write {what} as JSON to FILE (- or no FILE: standard output)")
+
+
+def add_format_option(parser: argparse.ArgumentParser) -> None:
+    """``--format {png,svg,pdf}``: the file format of the figures ``--plot`` writes (default png)."""
+    from ..figures import DEFAULT_FORMAT, FORMATS
+
+    parser.add_argument("--format", choices=FORMATS, default=DEFAULT_FORMAT, dest="figure_format",
+                        help=f"file format of the --plot figures (default {DEFAULT_FORMAT})")
 
 
 def json_target(value: str | None) -> Path | str | None:

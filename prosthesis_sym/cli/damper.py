@@ -10,6 +10,7 @@ from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
+from ..figures import plain_text, styled
 
 __all__ = ["register", "parse_voltages", "write_plots", "PLOT_FILES"]
 
@@ -23,7 +24,7 @@ MAX_VOLTAGES = 16
 
 def register(sub) -> None:
     from ..runtime.damper import DEFAULT_AMPLITUDE, DEFAULT_FREQUENCY, DEFAULT_VOLTAGES
-    from . import add_json_option
+    from . import add_format_option, add_json_option
 
     parser = sub.add_parser(
         "damper", help="simulate the MR damper's hysteresis under x(t) = X sin(2 pi f t)",
@@ -40,6 +41,7 @@ def register(sub) -> None:
     parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
     add_json_option(parser, "the loops")
     parser.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
+    add_format_option(parser)
     parser.set_defaults(func=run_damper)
 
 
@@ -58,7 +60,8 @@ def parse_voltages(text: str) -> tuple[float, ...]:
     return tuple(values)
 
 
-def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
+@styled
+def write_plots(cycles, directory: str | Path, title: str = "", fmt: str | None = None) -> list[Path]:
     """Force vs displacement, vs velocity and vs time, one curve per voltage.
 
     Parameters
@@ -67,17 +70,16 @@ def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
     directory : str or Path
         Created if missing.
     title : str
-        Figure title prefix (e.g. the damper set and the drive).
+        What is driven (e.g. the damper set and the drive), the first line of each title.
+    fmt : {"png", "svg", "pdf"}, optional
+        File format (default: the suffix of :data:`PLOT_FILES`, PNG).
 
     Returns
     -------
     list of Path
         The files written, in the order of :data:`PLOT_FILES`.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from ..figures import save_figure
+    from ..figures import new_figure, save_figure
 
     directory = validate.output_dir("--plot", directory)
     try:
@@ -86,25 +88,20 @@ def write_plots(cycles, directory: str | Path, title: str = "") -> list[Path]:
         raise InputError(f"--plot: cannot create {directory}: {exc.strerror}") from None
 
     panels = (
-        ("force vs displacement", "piston displacement x [mm]", lambda c: 1e3 * c.x),
-        ("force vs velocity", "piston velocity dx/dt [m/s]", lambda c: c.xdot),
-        ("force vs time (one steady-state cycle)", "time t [s]", lambda c: c.time),
+        ("hysteresis: force against piston displacement", "piston displacement $x$ [mm]", lambda c: 1e3 * c.x),
+        ("hysteresis: force against piston velocity", r"piston velocity $\dot{x}$ [m/s]", lambda c: c.xdot),
+        ("force over one steady-state cycle", "time $t$ [s]", lambda c: c.time),
     )
     written = []
     for filename, (name, xlabel, abscissa) in zip(PLOT_FILES, panels):
-        fig = Figure(figsize=(6.4, 4.8))
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
+        fig, ax = new_figure()
         for cycle in cycles:
             ax.plot(abscissa(cycle), cycle.force, label=f"{cycle.voltage:g} V")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("damper force F [N]")
-        ax.set_title(f"{title}: {name}" if title else name, fontsize=10)
-        ax.grid(True, alpha=0.3)
-        ax.legend(title="voltage")
-        fig.tight_layout()
-        path = directory / filename
-        save_figure(fig, path)
+        ax.set_ylabel("damper force $F$ [N]")
+        ax.set_title(f"{title}\n{name}" if title else name)
+        ax.legend(title="coil voltage $v$")
+        path = save_figure(fig, directory / filename, fmt)
         log.info("wrote %s", path)
         written.append(path)
     return written
@@ -130,8 +127,8 @@ def run_damper(args) -> int:
         validate.finite_result(f"the damper force at {c.voltage:g} V", [c.force_max, c.force_min, c.energy_per_cycle])
         validate.finite_result(f"the damper force at {c.voltage:g} V", c.force)
     if args.plot is not None:
-        write_plots(cycles, args.plot,
-                    title=f"MR damper {damper.name!r}, {1e3 * amplitude:g} mm at {frequency:g} Hz")
+        write_plots(cycles, args.plot, fmt=args.figure_format,
+                    title=f"MR damper {plain_text(repr(damper.name))}, {1e3 * amplitude:g} mm amplitude at {frequency:g} Hz")
     if json_out is not None:
         data = {
             "amplitude_m": amplitude,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
+from ..figures import styled
 
 __all__ = ["add_parser", "run_gait", "write_plots", "PLOT_FILES", "format_table"]
 
@@ -19,7 +20,7 @@ _CHOICES = ("pi", "semi-active", "passive-0", "passive-max", "all")
 
 def add_parser(what) -> None:
     """Register ``gait`` under ``simulate``."""
-    from . import add_json_option
+    from . import add_format_option, add_json_option
 
     gait = what.add_parser(
         "gait", help="swing phase of gait: the MR knee under PI, semi-active and passive control",
@@ -32,6 +33,7 @@ def add_parser(what) -> None:
     gait.add_argument("--params", metavar="FILE", help="TOML parameter file ([leg], [damper], [knee])")
     add_json_option(gait, "the metrics and time series")
     gait.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
+    add_format_option(gait)
     gait.set_defaults(func=run_gait)
 
 
@@ -92,7 +94,7 @@ def run_gait(args) -> int:
     config = controller_config(params.leg, params.damper, params.knee)
     ref = comparison.reference
     if plot is not None:
-        write_plots(comparison, Path(plot))
+        write_plots(comparison, Path(plot), args.figure_format)
     if json_out is not None:
         emit_json(json_out, json.dumps({
             "parameters": params.source, "Ts": comparison.Ts, "moment_arm": comparison.moment_arm,
@@ -124,12 +126,14 @@ def run_gait(args) -> int:
     return 0
 
 
-def write_plots(comparison, directory: Path) -> list[Path]:
+@styled
+def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Path]:
     """Knee angle against the reference, voltage and knee torque over % of the gait cycle, one curve per controller.
 
     The reference is drawn last (black, dashed) so that no controller's curve hides it; the extension
-    stop's angle is marked; the held voltage is a staircase (it is held), the simulated angle and torque
-    are lines.
+    stop's angle is marked; the held voltage is a staircase (it is held: a zero-order hold is what the
+    coil receives), the simulated angle and torque are lines. ``fmt`` is the file format (png, svg,
+    pdf; :data:`PLOT_FILES` names the PNGs).
     """
     import numpy as np
 
@@ -139,8 +143,8 @@ def write_plots(comparison, directory: Path) -> list[Path]:
     runs = comparison.runs
     stride = comparison.reference.stride_time
     styles = {"pi": ("tab:green", "ideal torque PI"), "semi-active": ("tab:blue", "semi-active"),
-              "passive-0": ("tab:orange", "passive 0 V"), "passive-max": ("tab:red", "passive $V_{max}$")}
-    note = f"$T_s$ = {comparison.Ts * 1e3:g} ms, a = {comparison.moment_arm * 100:g} cm"
+              "passive-0": ("tab:orange", "passive 0 V"), "passive-max": ("tab:red", r"passive $V_\mathrm{max}$")}
+    note = f"$T_s$ = {comparison.Ts * 1e3:g} ms, moment arm $a$ = {comparison.moment_arm * 100:g} cm"
     xlabel = "gait cycle [% of the stride, heel strike at 0 %]"
     paths = []
 
@@ -165,22 +169,22 @@ def write_plots(comparison, directory: Path) -> list[Path]:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"knee flexion $\varphi = \theta_1 - \theta_2$ [deg]")
     ax.set_title(f"Swing phase: knee angle against the reference\n{note}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=9)
-    paths.append(save_figure(fig, directory / PLOT_FILES[0]))
+    ax.legend()
+    paths.append(save_figure(fig, directory / PLOT_FILES[0], fmt))
 
     fig, ax = new_figure()
     for run in runs:
         if run.actuator != "damper":
             continue
         color, label = styles[run.controller]
-        ax.step(*split(run, run.voltage), where="post", color=color, lw=1.2, label=label)
+        # The semi-active law on top: at 0 V it would hide under the passive 0 V line.
+        ax.step(*split(run, run.voltage), where="post", color=color, lw=1.2, label=label,
+                zorder=3 if run.controller == "semi-active" else 2)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("commanded coil voltage $v$ [V] (held over each sample)")
-    ax.set_title(f"Swing phase: commanded coil voltage\n{note}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=9)
-    paths.append(save_figure(fig, directory / PLOT_FILES[1]))
+    ax.set_ylabel("coil voltage $v$ [V]")
+    ax.set_title(f"Swing phase: commanded coil voltage, held over each sample\n{note}")
+    ax.legend()
+    paths.append(save_figure(fig, directory / PLOT_FILES[1], fmt))
 
     fig, ax = new_figure()
     for run in runs:
@@ -189,8 +193,7 @@ def write_plots(comparison, directory: Path) -> list[Path]:
                 label=f"{label} (actuator)" if run.actuator == "torque" else f"{label} (damper, $-aF$)")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"knee torque on the shank $\tau_2$ [N m]")
-    ax.set_title(f"Swing phase: torque on the shank\n{note}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=9)
-    paths.append(save_figure(fig, directory / PLOT_FILES[2]))
+    ax.set_title(f"Swing phase: knee torque on the shank\n{note}")
+    ax.legend()
+    paths.append(save_figure(fig, directory / PLOT_FILES[2], fmt))
     return paths

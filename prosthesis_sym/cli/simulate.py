@@ -12,8 +12,12 @@ from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
+from ..figures import styled
 
-__all__ = ["register", "MAX_DURATION", "MIN_DT", "MAX_SAMPLES", "MAX_ANGLE"]
+__all__ = ["register", "write_plots", "PLOT_FILES", "MAX_DURATION", "MIN_DT", "MAX_SAMPLES", "MAX_ANGLE"]
+
+PLOT_FILES = ("leg_hip_angle.png", "leg_knee_angle.png")
+"""Files written by ``simulate leg --plot DIR`` (the suffix follows ``--format``)."""
 
 MAX_DURATION = 120.0
 """Longest simulated time of ``simulate leg`` [s]: the free response has died out long before (~10 s);
@@ -38,7 +42,7 @@ def _finite(text: str) -> float:
 
 
 def register(sub) -> None:
-    from . import add_json_option
+    from . import add_format_option, add_json_option
 
     sim = sub.add_parser("simulate", help="simulate the leg (free response) or the swing phase of gait")
     what = sim.add_subparsers(dest="what", required=True, parser_class=type(sim))
@@ -51,7 +55,8 @@ def register(sub) -> None:
                      help="CasADi CVODES (rtol 1e-10) or the generated fixed-step RK4 (1 ms)")
     leg.add_argument("--params", metavar="FILE", help="TOML parameter file")
     add_json_option(leg, "the time series")
-    leg.add_argument("--plot", metavar="DIR", help="write leg_hip_angle.png and leg_knee_angle.png to DIR")
+    leg.add_argument("--plot", metavar="DIR", help=f"write {' and '.join(PLOT_FILES)} to DIR")
+    add_format_option(leg)
     leg.set_defaults(func=run_leg)
     from .gait import add_parser
 
@@ -89,7 +94,7 @@ def run_leg(args) -> int:
     validate.finite_result("the simulated leg state", result.state)
     validate.finite_result("the leg's energy", [result.kinetic, result.potential])
     if plot is not None:
-        _plot(result, plot, leg.name)
+        write_plots(result, plot, leg.name, args.integrator, args.figure_format)
     if json_out is not None:
         emit_json(json_out, json.dumps({
             "parameters": leg.name, "integrator": args.integrator,
@@ -111,16 +116,36 @@ def run_leg(args) -> int:
     return 0
 
 
-def _plot(result, out: Path, name: str) -> None:
-    from ..figures import new_figure, save_figure
+@styled
+def write_plots(result, out: Path, name: str, integrator: str = "cvodes", fmt: str | None = None) -> list[Path]:
+    """Hip and knee angle of the free response (paper, Figures 2 and 3) over time; returns the paths.
 
+    Parameters
+    ----------
+    result : FreeResponse
+        From :func:`prosthesis_sym.runtime.leg.simulate_free` or ``simulate_rk4``.
+    out : Path
+        Existing folder.
+    name : str
+        The parameter set's name (shown in the titles).
+    integrator : str
+        ``"cvodes"`` or ``"rk4"`` (shown in the titles).
+    fmt : {"png", "svg", "pdf"}, optional
+        File format (default PNG).
+    """
+    from ..figures import new_figure, plain_text, save_figure
+
+    paths = []
+    x0 = result.state[0]
+    start = rf"$\theta_1(0)$ = {x0[0]:.3g} rad, $\theta_2(0)$ = {x0[2]:.3g} rad"
     for column, label, filename, title in (
-            (0, r"$\theta_1$ [rad]", "leg_hip_angle.png", "Hip (thigh) angle, free response"),
-            (2, r"$\theta_2$ [rad]", "leg_knee_angle.png", "Knee (shank) angle, free response")):
+            (0, r"thigh angle $\theta_1$ [rad]", PLOT_FILES[0], "Hip (thigh) angle, free response"),
+            (2, r"shank angle $\theta_2$ [rad]", PLOT_FILES[1], "Knee (shank) angle, free response")):
         fig, ax = new_figure()
-        ax.plot(result.time, result.state[:, column], lw=1.2)
-        ax.set_xlabel("time [s]")
+        ax.plot(result.time, result.state[:, column])
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_xlabel("time $t$ [s]")
         ax.set_ylabel(label)
-        ax.set_title(f"{title} ({name})")
-        ax.grid(True, alpha=0.3)
-        save_figure(fig, out / filename)
+        ax.set_title(f"{title} of the leg {plain_text(repr(name))}\nfrom {start}, {integrator.upper()}")
+        paths.append(save_figure(fig, out / filename, fmt))
+    return paths

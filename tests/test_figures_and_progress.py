@@ -1,0 +1,117 @@
+"""Figures in every format, deterministic and in the house style; the progress of ``generate`` (issue 15)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from prosthesis_sym import figures
+from prosthesis_sym.errors import InputError
+
+MAGIC = {"png": (b"\x89PNG\r\n\x1a\n",), "svg": (b"<?xml", b"<svg"), "pdf": (b"%PDF-",)}
+
+
+def _cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "prosthesis_sym", *args], capture_output=True, text=True,
+                          timeout=600, **kwargs)
+
+
+def _has_magic(path: Path, fmt: str) -> bool:
+    return path.read_bytes().lstrip()[:8].startswith(MAGIC[fmt])
+
+
+def _line_figure():
+    fig, ax = figures.new_figure()
+    t = np.linspace(0.0, 1.0, 50)
+    ax.plot(t, np.sin(6 * t), label=r"$\theta_2$")
+    ax.set_xlabel("time $t$ [s]")
+    ax.legend()
+    return fig
+
+
+@pytest.mark.parametrize("fmt", figures.FORMATS)
+def test_save_figure_writes_each_format_with_its_magic_bytes_and_the_same_bytes_twice(tmp_path, fmt):
+    first = figures.save_figure(_line_figure(), tmp_path / "a.png", fmt)
+    second = figures.save_figure(_line_figure(), tmp_path / "b.png", fmt)
+    assert first.suffix == f".{fmt}" and second.suffix == f".{fmt}"
+    assert _has_magic(first, fmt)
+    assert first.read_bytes() == second.read_bytes()
+
+
+def test_an_unknown_format_is_refused():
+    with pytest.raises(InputError, match="--format must be one of png, svg, pdf"):
+        figures.figure_path("x.png", "jpg")
+    with pytest.raises(ValueError, match="cannot tell the figure format"):
+        figures.save_figure(_line_figure(), "x.jpg")
+
+
+def test_the_house_style_sets_readable_legends_without_touching_the_global_rcparams():
+    import matplotlib
+
+    before = matplotlib.rcParams["legend.fontsize"]
+    fig = _line_figure()
+    assert fig.axes[0].get_legend().get_texts()[0].get_fontsize() >= 8.0
+    assert fig.axes[0].xaxis.label.get_fontsize() == figures.STYLE["axes.labelsize"]
+    assert matplotlib.rcParams["legend.fontsize"] == before
+
+
+def test_a_dollar_in_a_user_name_is_shown_as_text_not_parsed_as_mathtext(tmp_path):
+    fig, ax = figures.new_figure()
+    name = "set $^$ 2"  # between two $ a name is mathtext, and this one does not parse
+    ax.set_title(f"damper {figures.plain_text(name)}")
+    figures.save_figure(fig, tmp_path / "ok.png")
+    fig, ax = figures.new_figure()
+    ax.set_title(f"damper {name}")
+    with pytest.raises(ValueError):
+        figures.save_figure(fig, tmp_path / "bad.png")
+
+
+@pytest.mark.parametrize("command, files", [
+    (["damper", "--voltages", "0,1.5", "--cycles", "2"],
+     ("damper_force_displacement", "damper_force_velocity", "damper_force_time")),
+    (["simulate", "leg", "--duration", "2"], ("leg_hip_angle", "leg_knee_angle")),
+    (["simulate", "gait", "--controller", "semi-active"], ("gait_knee_angle", "gait_voltage", "gait_torque")),
+])
+def test_every_plotting_command_writes_its_figures_in_the_format_asked(tmp_path, command, files):
+    for fmt in ("svg", "pdf"):
+        proc = _cli(*command, "--plot", str(tmp_path / fmt), "--format", fmt)
+        assert proc.returncode == 0, proc.stderr
+        written = sorted(p.name for p in (tmp_path / fmt).iterdir())
+        assert written == sorted(f"{name}.{fmt}" for name in files)
+        assert all(_has_magic(tmp_path / fmt / name, fmt) for name in written)
+    rerun = _cli(*command, "--plot", str(tmp_path / "again"), "--format", "pdf")
+    assert rerun.returncode == 0, rerun.stderr
+    for name in files:
+        assert (tmp_path / "again" / f"{name}.pdf").read_bytes() == (tmp_path / "pdf" / f"{name}.pdf").read_bytes()
+
+
+def test_a_bad_format_is_one_line_and_status_2(tmp_path):
+    proc = _cli("damper", "--plot", str(tmp_path), "--format", "jpg")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "invalid choice: 'jpg'" in proc.stderr
+    assert not any(tmp_path.iterdir())
+
+
+def test_generate_progress_names_every_stage_and_counts_them_all(tmp_path):
+    from prosthesis_sym.codegen.generate import GENERATION_STAGES, WRITING_STAGE
+
+    proc = _cli("generate", "--out", str(tmp_path / "gen"), "--progress")
+    assert proc.returncode == 0, proc.stderr
+    shown = proc.stderr.replace("\r", "\n")
+    stages = (*GENERATION_STAGES, WRITING_STAGE)
+    for stage in stages:
+        assert f"generate ({stage})" in shown
+    assert f"{len(stages)}/{len(stages)} stages done" in shown
+    assert "<" not in shown  # no ETA: the stages' costs differ too much for one (cli/generate.py)
+    assert "wrote" in proc.stdout
+
+
+def test_generate_draws_no_progress_off_a_terminal_and_none_when_up_to_date(tmp_path):
+    out = tmp_path / "gen"
+    assert _cli("generate", "--out", str(out)).stderr == ""
+    again = _cli("generate", "--out", str(out), "--progress")
+    assert again.returncode == 0 and "up to date" in again.stdout
+    assert again.stderr == ""
