@@ -62,7 +62,7 @@ def _which_set(folder: Path, old: dict[str, bytes], new: dict[str, bytes]) -> st
 def _child(out: Path, files: dict[str, bytes]) -> None:
     """Runs in the forked child: generate() with a prepared set, then exit without any cleanup."""
     try:
-        gen.render_outputs = lambda segments=2: (files, "f" * 64, [])
+        gen.render_outputs = lambda segments=2, progress=None: (files, "f" * 64, [])
         gen.input_hash = lambda segments=2: "f" * 64
         os.environ[gen.PAUSE_ENV] = str(PAUSE)
         gen.generate(out, force=True)
@@ -116,7 +116,7 @@ def test_a_leftover_of_a_dead_run_is_removed_and_a_live_one_kept(tmp_path, sets,
     (dead / "half.c").write_text("half")
     live = out.with_name(f"generated.staging-{os.getppid()}")  # the parent of this process is alive
     live.mkdir()
-    monkeypatch.setattr(gen, "render_outputs", lambda segments=2: (new, "f" * 64, []))
+    monkeypatch.setattr(gen, "render_outputs", lambda segments=2, progress=None: (new, "f" * 64, []))
     monkeypatch.setattr(gen, "input_hash", lambda segments=2: "f" * 64)
     gen.generate(out, force=True)
     assert not dead.exists() and live.exists()
@@ -128,7 +128,7 @@ def test_without_an_atomic_exchange_the_set_is_still_never_mixed(tmp_path, sets,
     out = tmp_path / "generated"
     shutil.copytree(generated_dir(), out)
     monkeypatch.setattr(gen, "_exchange", lambda a, b: False)
-    monkeypatch.setattr(gen, "render_outputs", lambda segments=2: (new, "f" * 64, []))
+    monkeypatch.setattr(gen, "render_outputs", lambda segments=2, progress=None: (new, "f" * 64, []))
     monkeypatch.setattr(gen, "input_hash", lambda segments=2: "f" * 64)
     gen.generate(out, force=True)
     assert _which_set(out, old, new) == "new"
@@ -137,7 +137,7 @@ def test_without_an_atomic_exchange_the_set_is_still_never_mixed(tmp_path, sets,
 
 def test_a_first_generation_is_a_plain_rename_and_other_files_are_kept(tmp_path, sets, monkeypatch):
     old, new = sets
-    monkeypatch.setattr(gen, "render_outputs", lambda segments=2: (new, "f" * 64, []))
+    monkeypatch.setattr(gen, "render_outputs", lambda segments=2, progress=None: (new, "f" * 64, []))
     monkeypatch.setattr(gen, "input_hash", lambda segments=2: "f" * 64)
     out = tmp_path / "fresh" / "generated"
     gen.generate(out, force=True)

@@ -35,6 +35,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 
@@ -50,7 +51,7 @@ from .soa import SOA_BASENAME, soa_sources
 from .header import C_SYMBOL_PREFIX, header_comment, tool_versions
 
 __all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
-           "render_outputs", "generation_parameters"]
+           "render_outputs", "generation_parameters", "GENERATION_STAGES", "WRITING_STAGE"]
 
 log = logging.getLogger(__name__)
 
@@ -226,15 +227,41 @@ def _equation_documents(segments: int) -> dict[str, bytes]:
             "equations.tex": render(sections, "latex", title).encode()}
 
 
-def render_outputs(segments: int = 2) -> tuple[dict[str, bytes], str, list[FunctionSpec]]:
-    """Produce every output file in memory: ``({relative path: bytes}, input hash, specs)``."""
+GENERATION_STAGES = (
+    "deriving the model (SymPy) into CasADi functions",
+    "serializing the CasADi functions",
+    "CasADi's C of the model",
+    "the batched (SoA) C",
+    "the equation documents",
+    "the knee controller's C",
+)
+"""What :func:`render_outputs` does, in order (reported to its ``progress`` callback); :func:`generate`
+adds :data:`WRITING_STAGE`."""
+WRITING_STAGE = "writing the files"
+
+
+def render_outputs(segments: int = 2, progress: Callable[[str], None] | None = None
+                   ) -> tuple[dict[str, bytes], str, list[FunctionSpec]]:
+    """Produce every output file in memory: ``({relative path: bytes}, input hash, specs)``.
+
+    ``progress(stage)`` is called as each of :data:`GENERATION_STAGES` starts
+    (for a progress bar: the derivation dominates, more so with the number of
+    segments).
+    """
+    report = progress or (lambda stage: None)
     digest = input_hash(segments)
+    report(GENERATION_STAGES[0])
     specs = all_functions(segments)
     files: dict[str, bytes] = {}
+    report(GENERATION_STAGES[1])
     files.update(_serialized(specs))
+    report(GENERATION_STAGES[2])
     files.update(_c_sources(specs, digest))
+    report(GENERATION_STAGES[3])
     files.update(soa_sources(specs, digest))
+    report(GENERATION_STAGES[4])
     files.update(_equation_documents(segments))
+    report(GENERATION_STAGES[5])
     controller = _controller_config(segments)
     files.update(controller_sources(controller, digest))
     manifest = {
@@ -381,7 +408,8 @@ def _kept_files(out: Path, new: dict[str, bytes]) -> dict[str, bytes]:
     return kept
 
 
-def generate(output_dir: str | Path | None = None, force: bool = False, segments: int = 2) -> GenerationResult:
+def generate(output_dir: str | Path | None = None, force: bool = False, segments: int = 2,
+             progress: Callable[[str], None] | None = None) -> GenerationResult:
     """Generate every file into ``output_dir`` (default ``generated/``), replacing the folder as one set.
 
     The new set is written into a sibling staging folder
@@ -398,6 +426,9 @@ def generate(output_dir: str | Path | None = None, force: bool = False, segments
         Regenerate even if the input hash is unchanged.
     segments : int
         Number of leg segments of the generated leg functions (2: the paper).
+    progress : callable, optional
+        ``progress(stage)`` as each stage starts (:data:`GENERATION_STAGES`, then
+        :data:`WRITING_STAGE`); not called when the folder is up to date.
 
     Raises
     ------
@@ -418,7 +449,9 @@ def generate(output_dir: str | Path | None = None, force: bool = False, segments
         log.info("generated/ is up to date (input hash %s), nothing to do", digest[:12])
         manifest = json.loads((out / "manifest.json").read_text())
         return GenerationResult(out, tuple(sorted(manifest["files"])) + ("manifest.json",), True, digest)
-    files, digest, _ = render_outputs(segments)
+    files, digest, _ = render_outputs(segments, progress)
+    if progress is not None:
+        progress(WRITING_STAGE)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = out.with_name(f"{out.name}{STAGING_SUFFIX}{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
