@@ -168,6 +168,51 @@ def _load() -> list[float] | None:
         return None
 
 
+class StepProgress:
+    """The bench's progress bar (tqdm, on a terminal only), its ETA from the previous run's step times.
+
+    The steps differ in cost by a factor of 50 (one call: seconds; chains:
+    minutes), so a rate per step would be no estimate at all. The bar instead
+    advances by each step's wall time in the last run (``results.json``,
+    ``meta.step_wall_s``) and tqdm's ETA is then "the rest of the last run,
+    scaled by how this run compares": honest within the machine's noise.
+    Without a previous run it counts steps and shows no ETA. Off a terminal
+    it prints one line per finished step instead.
+    """
+
+    def __init__(self, labels, previous: dict[str, float] | None, stream=None):
+        from tqdm import tqdm
+
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = self.stream.isatty()
+        self.weights = {label: 1.0 for label in labels}
+        known = previous is not None and all(label in previous for label in labels)
+        if known:
+            self.weights = {label: max(float(previous[label]), 0.1) for label in labels}
+        bar_format = ("{desc}: {percentage:3.0f}% of the last run's time [{elapsed}<{remaining}]" if known
+                      else "{desc}: {n:.0f}/{total:.0f} steps [{elapsed}]")
+        self.bar = tqdm(total=sum(self.weights.values()), file=self.stream, disable=not self.tty, desc="bench",
+                        smoothing=0, dynamic_ncols=True, bar_format=bar_format)
+
+    def start(self, label: str) -> None:
+        self.bar.set_description_str(f"bench ({label})")
+
+    def done(self, label: str, seconds: float) -> None:
+        self.bar.update(self.weights[label])
+        if not self.tty:
+            print(f"bench: {label} done in {seconds:.1f} s", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _previous_step_times() -> dict[str, float] | None:
+    try:
+        return json.loads((HERE / "results.json").read_text())["meta"]["step_wall_s"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def main() -> int:
     t0 = time.perf_counter()
     load_before = _load()
@@ -186,10 +231,17 @@ def main() -> int:
             ("population sweep", lambda: sweep_rows()),
             ("one patient", lambda: [row_patient.run()]),
         ]
-        for label, step in steps:
-            ts = time.perf_counter()
-            rows += step()
-            print(f"bench: {label} done in {time.perf_counter() - ts:.1f} s", flush=True)
+        progress = StepProgress([label for label, _ in steps], _previous_step_times())
+        step_wall = {}
+        try:
+            for label, step in steps:
+                progress.start(label)
+                ts = time.perf_counter()
+                rows += step()
+                step_wall[label] = round(time.perf_counter() - ts, 2)
+                progress.done(label, step_wall[label])
+        finally:
+            progress.close()
     import casadi
     import numpy
     import pydy
@@ -205,7 +257,8 @@ def main() -> int:
             versions[dist] = "absent"
     meta = {"python": platform.python_version(), "machine": platform.machine(), "cpus": report.cpu_count(),
             "cpu": report.cpu_model(), "versions": versions,
-            "bench_wall_s": time.perf_counter() - t0, "load_before": load_before, "load_after": _load()}
+            "bench_wall_s": time.perf_counter() - t0, "step_wall_s": step_wall,
+            "load_before": load_before, "load_after": _load()}
     results = {"meta": meta, "rows": rows}
     (HERE / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     (HERE / "results.md").write_text(report.markdown(results))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import pytest
 
@@ -181,3 +183,44 @@ def test_sweep_row_reuses_the_report_layout_and_states_missing_results():
     finally:
         sweep.run = original
     assert "**missed** by 1.13×" in text and "**missed** by 1.08×" in text
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_bench_progress_weighs_each_step_by_its_time_in_the_last_run():
+    from benchmarks.run import StepProgress
+
+    stream = _Terminal()
+    bar = StepProgress(["one call", "chains"], {"one call": 1.0, "chains": 3.0}, stream)
+    bar.start("one call")
+    bar.done("one call", 1.2)
+    bar.bar.refresh()
+    shown = stream.getvalue().replace("\r", "\n")
+    bar.close()
+    assert "25% of the last run's time" in shown and "<" in shown  # the ETA: elapsed<remaining
+    assert "done in" not in shown  # on a terminal the bar, not the lines
+
+
+def test_bench_progress_without_a_last_run_counts_steps_and_claims_no_eta():
+    from benchmarks.run import StepProgress
+
+    stream = _Terminal()
+    bar = StepProgress(["one call", "chains"], None, stream)
+    bar.done("one call", 1.0)
+    bar.bar.refresh()
+    shown = stream.getvalue()
+    bar.close()
+    assert "1/2 steps" in shown and "<" not in shown
+
+
+def test_bench_progress_off_a_terminal_is_one_line_per_step():
+    from benchmarks.run import StepProgress
+
+    stream = io.StringIO()
+    bar = StepProgress(["one call"], None, stream)
+    bar.done("one call", 1.25)
+    bar.close()
+    assert stream.getvalue() == "bench: one call done in 1.2 s\n"
