@@ -10,12 +10,17 @@ from .. import validate
 from ..errors import InputError
 from ..figures import styled
 
-__all__ = ["add_parser", "run_gait", "write_plots", "PLOT_FILES", "format_table"]
+__all__ = ["add_parser", "run_gait", "write_plots", "PLOT_FILES", "format_table", "CONTROLLER_NAMES"]
 
 PLOT_FILES = ("gait_knee_angle.png", "gait_voltage.png", "gait_torque.png")
 """Files written by ``--plot DIR``."""
 
 _CHOICES = ("pi", "semi-active", "passive-0", "passive-max", "all")
+
+CONTROLLER_NAMES = {"pi": "ideal torque PI", "semi-active": "semi-active", "passive-0": "passive 0 V",
+                    "passive-max": "passive Vmax"}
+"""How the table and the figures name each controller (``--controller`` and the JSON use the keys)."""
+_FIGURE_NAMES = {**CONTROLLER_NAMES, "passive-max": r"passive $V_\mathrm{max}$"}
 
 
 def add_parser(what) -> None:
@@ -45,14 +50,14 @@ def _fmt(value: float, spec: str) -> str:
 
 def format_table(comparison) -> list[str]:
     """The comparison table as text lines."""
-    head = (f"{'controller':<12} {'RMS err':>8} {'peak err':>8} {'peak V':>7} {'mean V':>7} {'W':>8} "
+    head = (f"{'controller':<16} {'RMS err':>8} {'peak err':>8} {'peak V':>7} {'mean V':>7} {'W':>8} "
             f"{'dissip.':>8} {'returned':>9} {'allowed':>8} {'passive':>8} {'peak tau':>8}")
-    units = (f"{'':<12} {'[deg]':>8} {'[deg]':>8} {'[V]':>7} {'[V]':>7} {'[J]':>8} {'[J]':>8} {'[J]':>9} "
+    units = (f"{'':<16} {'[deg]':>8} {'[deg]':>8} {'[V]':>7} {'[V]':>7} {'[J]':>8} {'[J]':>8} {'[J]':>9} "
              f"{'[J]':>8} {'':>8} {'[N m]':>8}")
     lines = [head, units]
     for m in comparison.metrics:
         mr = m.controller != "pi"
-        lines.append(f"{m.controller:<12} {m.rms_error_deg:8.3f} {m.peak_error_deg:8.3f} "
+        lines.append(f"{CONTROLLER_NAMES[m.controller]:<16} {m.rms_error_deg:8.3f} {m.peak_error_deg:8.3f} "
                      f"{_fmt(m.peak_voltage, '7.3f')} {_fmt(m.mean_voltage, '7.3f')} "
                      f"{_fmt(m.work if mr else math.nan, '8.4f')} {_fmt(m.dissipated if mr else math.nan, '8.4f')} "
                      f"{_fmt(m.max_returned if mr else math.nan, '9.2e')} "
@@ -69,9 +74,13 @@ def _improvements(comparison) -> list[str]:
     out = []
     for base in ("passive-0", "passive-max"):
         if base in by:
-            b = by[base].rms_error_deg
-            out.append(f"semi-active vs {base}: RMS error {semi:.3f} vs {b:.3f} deg, "
-                       f"{100.0 * (b - semi) / b:+.1f} % lower" if b > 0 else f"{base}: zero error")
+            b, name = by[base].rms_error_deg, CONTROLLER_NAMES[base]
+            if b <= 0:
+                out.append(f"{name}: zero error")
+                continue
+            change = 100.0 * (b - semi) / b
+            out.append(f"semi-active vs {name}: RMS error {semi:.3f} vs {b:.3f} deg, "
+                       f"{abs(change):.1f} % {'lower' if change >= 0 else 'higher'}")
     if "pi" in by:
         out.append(f"ideal torque PI (full actuation): RMS error {by['pi'].rms_error_deg:.3f} deg")
     return out
@@ -142,8 +151,8 @@ def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Pat
     directory = Path(directory)
     runs = comparison.runs
     stride = comparison.reference.stride_time
-    styles = {"pi": ("tab:green", "ideal torque PI"), "semi-active": ("tab:blue", "semi-active"),
-              "passive-0": ("tab:orange", "passive 0 V"), "passive-max": ("tab:red", r"passive $V_\mathrm{max}$")}
+    colors = {"pi": "tab:green", "semi-active": "tab:blue", "passive-0": "tab:orange", "passive-max": "tab:red"}
+    styles = {key: (colors[key], _FIGURE_NAMES[key]) for key in colors}
     note = f"$T_s$ = {comparison.Ts * 1e3:g} ms, moment arm $a$ = {comparison.moment_arm * 100:g} cm"
     xlabel = "gait cycle [% of the stride, heel strike at 0 %]"
     paths = []
