@@ -136,6 +136,46 @@ def test_swing_phase_with_the_semi_active_controller(ctx, subjects):
     assert 0.0 < row["swing_rms_error_deg"] < 30.0
 
 
+def test_the_nominal_subject_of_a_parameter_file_is_the_one_the_controllers_are_designed_for(ctx):
+    from prosthesis_sym.parameters import parameters_from_mapping
+
+    params = parameters_from_mapping({"leg": {"preset": "winter", "height": 1.6, "body_mass": 60.0},
+                                      "knee": {"moment_arm": 0.012}}, source="light.toml")
+    light = nominal_context(parameters=params)
+    assert light.nominal_leg == params.leg and light.knee.moment_arm == 0.012
+    assert light.parameters_source == "light.toml" and "winter" in light.nominal_source
+    assert [k for k, _ in light.controllers] == ["pid", "pi"]
+    for key in ("pid", "pi"):  # another plant, other gains; the same kinds of design
+        ours, paper = dict(light.controllers)[key], dict(ctx.controllers)[key]
+        assert ours.name == paper.name and abs(ours.Kp - paper.Kp) > 1e-3 * abs(paper.Kp)
+    assert ctx.nominal_leg == leg_preset("paper") and ctx.parameters_source == "defaults"
+
+
+def test_a_nominal_leg_of_three_segments_is_refused():
+    from prosthesis_sym.errors import InputError
+    from prosthesis_sym.parameters import parameters_from_mapping
+
+    with pytest.raises(InputError, match="two-segment"):
+        nominal_context(parameters=parameters_from_mapping({"leg": {"segments": 3}}, source="foot.toml"))
+
+
+def test_controller_names_are_those_of_the_text_summary(ctx):
+    names = dataclasses.replace(ctx, redesign=True).controller_names
+    assert names == {"pid": "root-locus PID", "pi": "searched PI",
+                     "pid_redesign": "root-locus PID redesigned per subject", "patient": "per-patient rule"}
+
+
+@pytest.mark.skipif(not evaluate.swing_available(), reason="the gait simulation (runtime.gait) is not available")
+def test_swing_phase_uses_the_knee_mount_of_the_context(ctx, subjects):
+    from prosthesis_sym.parameters import KneeMount
+
+    swing = dataclasses.replace(ctx, swing=True)
+    default = evaluate_subject(subjects[0], swing)
+    wider = evaluate_subject(subjects[0], dataclasses.replace(swing, knee=KneeMount(moment_arm=0.02)))
+    assert default["swing_rms_error_deg"] != wider["swing_rms_error_deg"]
+    assert evaluate_subject(subjects[0], dataclasses.replace(swing, knee=KneeMount())) == default
+
+
 def test_population_modules_never_import_sympy():
     code = ("import sys\n"
             "import prosthesis_sym.cli.sweep, prosthesis_sym.population.engine, prosthesis_sym.population.results\n"

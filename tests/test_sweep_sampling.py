@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -69,3 +70,29 @@ def test_bad_population_is_an_input_error(kwargs, words):
     with pytest.raises(InputError, match=None) as info:
         PopulationSpec(**kwargs)
     assert words in str(info.value)
+
+
+def test_another_nominal_damper_moves_the_drawn_dampers_but_not_the_draws():
+    nominal = dataclasses.replace(damper_preset("paper"), c0a=4.0e3, k0=3.0e3, name="stiffer")
+    paper = sample_population(PopulationSpec(subjects=20, seed=6))
+    other = sample_population(PopulationSpec(subjects=20, seed=6, damper=nominal))
+    for a, b in zip(paper, other):
+        assert (a.height_m, a.body_mass_kg, a.damper_factors) == (b.height_m, b.body_mass_kg, b.damper_factors)
+        assert a.leg() == b.leg()  # the leg is anthropometric, whatever the damper
+        da, db = a.damper(), b.damper()
+        assert math.isclose(db.c0a, 4.0e3 * b.damper_factors[0], rel_tol=1e-12) and db.c0a != da.c0a
+        assert db.c1a == da.c1a  # untouched coefficients keep the paper's nominal value
+        assert db.name.startswith("stiffer +- tolerance")
+        assert b.as_row()["damper_c0a"] == db.c0a
+
+
+@pytest.mark.parametrize("c0a, tolerance, ok", [(1.2, 0.1, True), (1.05, 0.1, False), (1.05, 0.04, True)])
+def test_a_tolerance_that_would_draw_a_non_physical_damper_is_refused(c0a, tolerance, ok):
+    nominal = dataclasses.replace(damper_preset("paper"), c0a=c0a)  # c0a must stay >= 1 N s/m (PLAUSIBLE)
+    if ok:
+        spec = PopulationSpec(subjects=200, seed=1, damper=nominal, damper_tolerance=tolerance)
+        assert all(s.damper().c0a >= 1.0 for s in sample_population(spec))
+    else:
+        with pytest.raises(InputError, match="c0a") as info:
+            PopulationSpec(subjects=200, seed=1, damper=nominal, damper_tolerance=tolerance)
+        assert "low end" in str(info.value)

@@ -103,12 +103,15 @@ def add_json_option(parser: argparse.ArgumentParser, what: str) -> None:
                         help=f"write {what} as JSON to FILE (- or no FILE: standard output)")
 
 
-def add_format_option(parser: argparse.ArgumentParser) -> None:
-    """``--format {png,svg,pdf}``: the file format of the figures ``--plot`` writes (default png)."""
+def add_format_option(parser: argparse.ArgumentParser, where: str = "--plot") -> None:
+    """``--format {png,svg,pdf}``: the file format of the figures the command writes (default png).
+
+    ``where`` names the option whose folder receives them (``--plot``; the sweep's ``--out``).
+    """
     from ..figures import DEFAULT_FORMAT, FORMATS
 
     parser.add_argument("--format", choices=FORMATS, default=DEFAULT_FORMAT, dest="figure_format",
-                        help=f"file format of the --plot figures (default {DEFAULT_FORMAT})")
+                        help=f"file format of the figures written to {where} (default {DEFAULT_FORMAT})")
 
 
 def json_target(value: str | None) -> Path | str | None:

@@ -1,12 +1,34 @@
 """``prosthesis-sym sweep``: population robustness of the knee controllers, on Dask.
 
 Draws subjects (height, body-mass index, damper within its tolerance) from a
-seed, evaluates on each the nominal controllers designed for the paper's
+seed, evaluates on each the nominal controllers designed for the nominal
 subject, the root-locus PID (``pid``, the design that meets the
-specifications) and the searched PI (``pi``), optionally a root-locus PID
-redesigned per subject (``--redesign``) and a swing phase with the
-semi-active damper controller (``--swing``), and writes the table, the
-summary and the figures to ``--out``.
+specifications on the paper's subject) and the searched PI (``pi``),
+optionally a root-locus PID redesigned per subject (``--redesign``) and a
+swing phase with the semi-active damper controller (``--swing``), and writes
+the table, the summary and the figures (``--format png|svg|pdf``) to ``--out``.
+
+``--params FILE`` (``-``: standard input) is a parameter file as for the other
+commands (:func:`prosthesis_sym.parameters.load_parameters`). For a population
+it means, table by table:
+
+- ``[leg]``: the nominal subject, the one the nominal controllers (and the
+  robust PID's first start) are designed for; it must have two segments.
+  The subjects' own legs do not come from it: each is Winter-scaled from the
+  subject's height and body mass, drawn from ``--height-range`` and
+  ``--bmi-range`` (point masses, the paper's friction), with or without a file;
+- ``[damper]``: the nominal damper, around which ``--damper-tolerance``
+  draws each subject's damper (the draws are the same for every nominal
+  damper: one seed, the same factors);
+- ``[knee]``: the damper's mounting at the knee in the ``--swing`` check.
+
+Without ``--params`` all three are the paper's set (the ``paper`` presets),
+exactly as a file naming the paper's values would give. ``summary.json``
+records the source (``parameters.source``: ``"defaults"``, the file's path or
+``"<stdin>"``) and the nominal leg, damper and knee mount. A file that does
+not load (unknown key, non-physical value, unreadable), a leg of other than
+two segments or a tolerance that would draw a non-physical damper around the
+file's is one line and exit status 2, before any cluster starts.
 """
 
 from __future__ import annotations
@@ -51,13 +73,22 @@ def _check_subject_ranges(height_range, bmi_range) -> None:
 def register(sub) -> None:
     from ..population.evaluate import DEFAULT_SUBSTEPS, NONLINEAR_METHODS
     from ..population.sampling import DEFAULT_BMI_RANGE, DEFAULT_DAMPER_TOLERANCE, DEFAULT_HEIGHT_RANGE
-    from . import add_json_option
+    from . import add_format_option, add_json_option
 
     p = sub.add_parser("sweep", help="Monte Carlo sweep over subjects and damper tolerances (Dask)",
                        description="Population robustness of the knee controllers: a Monte Carlo sweep "
                                    "over subjects (height, body-mass index) and damper tolerances on Dask. "
-                                   "Nominal controllers, designed for the paper's subject: the root-locus "
-                                   "PID (pid, meets the specifications) and the searched PI (pi).")
+                                   "Nominal controllers, designed for the nominal subject (the paper's, or "
+                                   "the [leg] of --params): the root-locus PID (pid, meets the "
+                                   "specifications on the paper's subject) and the searched PI (pi). With "
+                                   "--params, the file's [damper] is the nominal damper the tolerance draws "
+                                   "around and its [knee] the knee mount of --swing; every subject's leg is "
+                                   "still Winter-scaled from its height and body mass.")
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="TOML parameter file (- = standard input): [leg] the nominal subject the nominal "
+                        "controllers are designed for (two segments), [damper] the nominal damper the "
+                        "tolerance draws around, [knee] the knee mount of --swing; the subjects' legs "
+                        "come from --height-range and --bmi-range (default: the paper's set)")
     p.add_argument("--subjects", type=_int, default=1000, metavar="N", help="number of subjects (default 1000)")
     p.add_argument("--seed", type=_int, default=1, help="seed of the population (default 1)")
     p.add_argument("--height-range", type=_float, nargs=2, default=DEFAULT_HEIGHT_RANGE, metavar=("LOW", "HIGH"),
@@ -89,7 +120,8 @@ def register(sub) -> None:
     p.add_argument("--no-margins", action="store_true", help="skip the gain and phase margins (faster)")
     p.add_argument("--out", default="out/sweep", metavar="DIR",
                    help="output folder (default out/sweep)")
-    p.add_argument("--no-figures", action="store_true", help="do not draw the PNGs")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    add_format_option(p, where="--out")
     add_json_option(p, "the summary (summary.json; - or no FILE: instead of the text on standard output)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.set_defaults(func=run)
@@ -116,7 +148,7 @@ def _fit_robust(ctx, train, client):
 
     print(f"fitting the robust PID on {train.subjects} training subjects (seed {train.seed}); this takes "
           f"about {2 * train.subjects} s", file=sys.stderr)
-    robust = robust_pid(ctx.spec, train)
+    robust = robust_pid(ctx.spec, train, nominal_leg=ctx.nominal_leg)
     train_ctx = dataclasses.replace(ctx, controllers=(("robust", robust.design),), redesign=False, swing=False)
     rows = run_sweep(sample_population(train), train_ctx, client=client).rows
     train_summary = summarize(results_frame(rows), train_ctx, train, run={})["meets_specs"]["robust"]
@@ -124,19 +156,23 @@ def _fit_robust(ctx, train, client):
 
 
 def run(args) -> int:
+    from ..parameters import load_parameters
     from ..population.engine import check_workers, open_client, progress_stream, run_sweep
-    from ..population.evaluate import nominal_context
+    from ..population.evaluate import check_nominal, nominal_context
     from ..population.results import format_summary, results_frame, summarize, write_results, write_sample
     from ..population.sampling import PopulationSpec, sample_population
     from . import STDOUT, emit_json, json_target
 
-    # Everything a user can get wrong is checked before a cluster starts.
-    population = PopulationSpec(subjects=args.subjects, seed=args.seed, height_range=tuple(args.height_range),
-                                bmi_range=tuple(args.bmi_range), damper_tolerance=args.damper_tolerance)
+    # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
     if args.workers is not None:
         check_workers(args.workers)
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1)
+    parameters = load_parameters(args.params)
+    check_nominal(parameters, args.swing)
+    population = PopulationSpec(subjects=args.subjects, seed=args.seed, height_range=tuple(args.height_range),
+                                bmi_range=tuple(args.bmi_range), damper_tolerance=args.damper_tolerance,
+                                damper=parameters.damper)
     _check_subject_ranges(population.height_range, population.bmi_range)
     train = _training_population(args, population) if args.robust else None
     out = validate.output_dir("--out", args.out)
@@ -146,7 +182,7 @@ def run(args) -> int:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         subjects = sample_population(population)
         ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
-                              swing=args.swing)
+                              swing=args.swing, parameters=parameters)
         robust = None
         if train is not None:
             robust, train_summary = _fit_robust(ctx, train, client)
@@ -165,7 +201,7 @@ def run(args) -> int:
                              "train_seed": robust.train.seed, "train_subjects": robust.train.subjects,
                              "train_fraction_linear_full": robust.train_fraction_linear,
                              "train_meets_specs": train_summary, "test_meets_specs": summary["meets_specs"]["robust"]}
-    paths = write_results(df, summary, ctx, out, figures=not args.no_figures)
+    paths = write_results(df, summary, ctx, out, figures=not args.no_figures, fmt=args.figure_format)
     if json_out is not None:
         # summary.json as written (its non-finite values already made JSON-safe by write_results)
         emit_json(json_out, (out / "summary.json").read_text(encoding="utf-8"))

@@ -29,6 +29,15 @@ whose leg parameters are an input.
 The step metrics of the design issue compare the active knee loop; the
 damper enters only the optional swing-phase check (:func:`swing_metrics`: one swing
 phase with the semi-active controller of ``runtime.gait``).
+
+The nominal subject comes from a :class:`~prosthesis_sym.parameters.ParameterSet`
+(:func:`nominal_context`; the paper's set by default, a parameter file with
+``prosthesis-sym sweep --params``): its leg is the subject the nominal
+controllers are designed for, its knee mount is the one of the swing-phase
+check, and its damper is the nominal damper the population's tolerance draws
+around (:attr:`~prosthesis_sym.population.sampling.PopulationSpec.damper`).
+Every subject's own leg is Winter-scaled from its height and body mass
+(:meth:`~prosthesis_sym.population.sampling.Subject.leg`), never the file's.
 """
 
 from __future__ import annotations
@@ -56,14 +65,14 @@ from ..design.requirements import failing_requirements
 from ..design.verify import LoopMetrics, LoopResponse
 from ..errors import InputError
 from ..model import layout
-from ..parameters import leg_preset
+from ..parameters import KneeMount, LegParams, ParameterSet, leg_preset, load_parameters
 from ..runtime.functions import generated_dir, load_function
 from ..runtime.leg import leg_integrator, linear_model
 from .sampling import PERTURBED_DAMPER, Subject
 
-__all__ = ["SweepContext", "nominal_context", "evaluate_subject", "evaluate_batch", "loop_function",
-           "simulate_loop", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS", "CONTROLLER_ORDER",
-           "swing_available", "swing_metrics", "warm_up"]
+__all__ = ["SweepContext", "nominal_context", "check_nominal", "PER_SUBJECT_CONTROLLERS", "evaluate_subject",
+           "evaluate_batch", "loop_function", "simulate_loop", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS",
+           "CONTROLLER_ORDER", "swing_available", "swing_metrics", "warm_up"]
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +90,10 @@ OUTPUT_INDEX = _LEG_STATE.index("theta2")
 """The knee loop's output theta2 in the leg state."""
 INPUT_INDEX = _LEG_INPUT.index("tau2")
 """The knee loop's input tau2 in the leg input."""
+
+PER_SUBJECT_CONTROLLERS = {"pid_redesign": "root-locus PID redesigned per subject",
+                           "patient": "per-patient rule"}
+"""Column prefix and name (in the summary and the figures) of the controllers ``redesign`` designs per subject."""
 
 
 @dataclass(frozen=True)
@@ -107,6 +120,13 @@ class SweepContext:
         The client's ``generated/`` folder, used by workers that would not find one themselves.
     nominal_source : str
         How the nominal controllers were obtained (for the report).
+    notes : tuple of str
+    nominal_leg : LegParams
+        The nominal subject's leg, the one the nominal controllers were designed for (for the report).
+    knee : KneeMount
+        The damper's mounting at the knee in the swing-phase check.
+    parameters_source : str
+        Where the nominal subject came from: ``"defaults"`` (the paper's set), a file, ``"<stdin>"``.
     """
 
     spec: DesignSpec
@@ -119,6 +139,9 @@ class SweepContext:
     generated: str | None = None
     nominal_source: str = ""
     notes: tuple[str, ...] = field(default=())
+    nominal_leg: LegParams = field(default_factory=leg_preset)
+    knee: KneeMount = field(default_factory=KneeMount)
+    parameters_source: str = "defaults"
 
     def __post_init__(self) -> None:
         if self.nonlinear not in NONLINEAR_METHODS:
@@ -128,13 +151,35 @@ class SweepContext:
 
     @property
     def controller_keys(self) -> tuple[str, ...]:
-        return tuple(k for k, _ in self.controllers) + (("pid_redesign", "patient") if self.redesign else ())
+        return tuple(k for k, _ in self.controllers) + (tuple(PER_SUBJECT_CONTROLLERS) if self.redesign else ())
+
+    @property
+    def controller_names(self) -> dict[str, str]:
+        """Column prefix -> the controller's name in the summary and the figures (``pid`` -> "root-locus PID")."""
+        names = {k: d.name for k, d in self.controllers}
+        if self.redesign:
+            names.update(PER_SUBJECT_CONTROLLERS)
+        return names
+
+
+def check_nominal(parameters: ParameterSet, swing: bool = False) -> None:
+    """Raise :class:`~prosthesis_sym.errors.InputError` if a sweep cannot take this nominal subject.
+
+    The knee loop is the two-segment leg's (thigh and shank); ``swing`` needs
+    the gait simulation. Cheap: a command checks it before it starts a cluster.
+    """
+    if parameters.leg.segments != 2:
+        raise InputError(f"the sweep's knee loop is the two-segment leg (thigh and shank); the nominal subject "
+                         f"({parameters.source}) has {parameters.leg.segments} segments")
+    if swing and not swing_available():
+        raise InputError("the swing-phase check needs the gait simulation (prosthesis_sym.runtime.gait), "
+                         "which this installation lacks")
 
 
 def nominal_context(spec: DesignSpec | None = None, redesign: bool = False, nonlinear: str = "rk4",
                     substeps: int = DEFAULT_SUBSTEPS, margins: bool = True,
-                    swing: bool = False) -> SweepContext:
-    """The nominal controllers, designed once for the paper's subject (80 kg, 1.77 m).
+                    swing: bool = False, parameters: ParameterSet | None = None) -> SweepContext:
+    """The nominal controllers, designed once for the nominal subject (by default the paper's).
 
     As in ``scripts/design_pi.py``: the root-locus PID (``pid``), the design the
     paper report recommends because it meets the specifications, and the
@@ -144,21 +189,37 @@ def nominal_context(spec: DesignSpec | None = None, redesign: bool = False, nonl
 
     Parameters
     ----------
+    spec : DesignSpec, optional
+        Specifications and sampling time (default: the paper's).
+    redesign, nonlinear, substeps, margins :
+        See :class:`SweepContext`.
     swing : bool
         Add one swing phase with the semi-active controller per subject
         (``runtime.gait.simulate_swing`` with its default integrator).
+    parameters : ParameterSet, optional
+        The nominal subject (:func:`~prosthesis_sym.parameters.load_parameters`;
+        default: the paper's set): its leg, two segments, is the one the
+        controllers are designed for, its knee mount the swing check's. Its
+        damper is not used here: it is the population's
+        (:attr:`~prosthesis_sym.population.sampling.PopulationSpec.damper`).
+
+    Raises
+    ------
+    InputError
+        A leg of other than two segments (the knee loop is the thigh and shank's),
+        ``swing`` without the gait simulation, a nominal leg the designs refuse.
     """
     spec = spec or DesignSpec()
-    leg = leg_preset("paper")
+    parameters = parameters or load_parameters()
+    check_nominal(parameters, swing)
+    leg = parameters.leg
     plant = knee_plant(linear_model(leg), spec.sample_time_s)
     pid = rootlocus_pid(plant, desired_pole(spec), spec)
     pi = search_pi(plant, spec).design
-    if swing and not swing_available():
-        raise InputError("the swing-phase check needs the gait simulation (prosthesis_sym.runtime.gait), "
-                         "which this installation lacks")
     return SweepContext(spec, (("pid", pid), ("pi", pi)), redesign=redesign, nonlinear=nonlinear,
                         substeps=substeps, margins=margins, swing=bool(swing), generated=str(generated_dir()),
-                        nominal_source=f"designed for the paper's subject ({leg.name}: 80 kg, 1.77 m)")
+                        nominal_source=f"designed for the nominal subject, the {leg.name!r} leg",
+                        nominal_leg=leg, knee=parameters.knee, parameters_source=parameters.source)
 
 
 # --------------------------------------------------------------------------- worker-side caches
@@ -398,21 +459,21 @@ _SWING_FIELDS = (("rms_error_deg", "rms_error_deg"), ("peak_error_deg", "peak_er
                  ("peak_torque", "peak_torque_Nm"))
 
 
-def swing_metrics(subject: Subject) -> dict:
+def swing_metrics(subject: Subject, knee: KneeMount | None = None) -> dict:
     """One swing phase (toe-off to heel strike) with the semi-active damper controller.
 
     :func:`prosthesis_sym.runtime.gait.simulate_swing` with the subject's leg
-    and tolerance-perturbed damper on the default 1 cm moment arm, following
+    and tolerance-perturbed damper on the knee mount ``knee`` (default
+    :class:`~prosthesis_sym.parameters.KneeMount`: a 1 cm moment arm), following
     Winter's normal-gait knee reference (the same for every subject: the
     table is not scaled with height); the controller's swing PI and inverse
     damper law are made from the subject's own parameters, as the gait module
     does. Columns ``swing_*``: tracking error, voltages, damper energy, the
     passivity check and the peak knee torque.
     """
-    from ..parameters import KneeMount, ParameterSet
     from ..runtime.gait import simulate_swing, swing_metrics as gait_metrics
 
-    params = ParameterSet(leg=subject.leg(), damper=subject.damper(), knee=KneeMount(),
+    params = ParameterSet(leg=subject.leg(), damper=subject.damper(), knee=knee or KneeMount(),
                           source=f"subject {subject.index}")
     m = gait_metrics(simulate_swing(params, SWING_CONTROLLER, 1, _gait_reference()))
     return {f"swing_{out}": (bool(getattr(m, attr)) if attr == "passive" else float(getattr(m, attr)))
@@ -468,7 +529,7 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
             errors.append(f"{key}: {type(exc).__name__}: {exc}")
     if ctx.swing:
         try:
-            row.update(swing_metrics(subject))
+            row.update(swing_metrics(subject, ctx.knee))
         except Exception as exc:
             log.warning("subject %d, swing: %s", subject.index, exc)
             errors.append(f"swing: {type(exc).__name__}: {exc}")

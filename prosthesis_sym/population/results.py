@@ -1,4 +1,4 @@
-"""Results of a sweep: the table (Parquet, CSV), the summary (JSON, text) and the figures (PNG).
+"""Results of a sweep: the table (Parquet, CSV), the summary (JSON, text) and the figures (PNG, SVG or PDF).
 
 Files written by :func:`write_results` into the output folder, each atomically:
 
@@ -10,9 +10,23 @@ Files written by :func:`write_results` into the output folder, each atomically:
   optional ``swing_*`` columns and ``error`` (empty when the subject ran);
 - ``sample.csv``: the sample columns alone, written before the sweep starts;
 - ``summary.json``, ``summary.txt``: fraction meeting the specifications per
-  controller and loop, percentiles of every metric, the ten worst subjects;
-- ``overshoot_hist.png``, ``settling_time_hist.png``, ``overshoot_vs_body_mass.png``,
-  ``overshoot_vs_height.png``: the nonlinear leg's step response.
+  controller and loop, percentiles of every metric, the ten worst subjects,
+  the controllers' names and where the nominal subject's parameters came from
+  (``parameters``: ``"defaults"``, the paper's set, or the ``--params`` file);
+- the figures (:data:`FIGURES`, in the format of ``--format``: ``.png``,
+  ``.svg`` or ``.pdf``), all on the nonlinear leg's step response:
+  ``overshoot_hist`` and ``settling_time_hist`` (histograms per controller),
+  ``overshoot_vs_body_mass`` and ``overshoot_vs_height`` (scatter), and
+  ``specs_by_height_and_mass``: one panel per controller, every subject a
+  marker at its height and body mass showing which specification it meets
+  (:func:`spec_categories`: both, overshoot only, settling time only,
+  neither, or unstable or diverged), with the counts in the legend.
+
+Controllers are named as in the text summary (:attr:`SweepContext.controller_names
+<prosthesis_sym.population.evaluate.SweepContext.controller_names>`: "root-locus PID",
+not the column prefix ``pid``). A figure mentions undefined values only when
+there are some, and says what they are (the run was unstable or diverged, or
+did not settle within the horizon).
 """
 
 from __future__ import annotations
@@ -26,12 +40,14 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
+from ..figures import DEFAULT_FORMAT, save_figure, styled
 from ..files import write_atomic
 from .evaluate import SweepContext
 from .sampling import PopulationSpec, Subject
 
 __all__ = ["results_frame", "sample_frame", "summarize", "format_summary", "write_results", "write_sample",
-           "write_figures", "PERCENTILES", "WORST", "spec_score"]
+           "write_figures", "sweep_figures", "PERCENTILES", "WORST", "spec_score", "spec_categories", "spec_counts",
+           "SPEC_CATEGORIES", "FIGURES"]
 
 PERCENTILES = (0, 5, 25, 50, 75, 95, 100)
 WORST = 10
@@ -40,6 +56,11 @@ SAMPLE_PREFIXES = ("subject", "height_m", "body_mass_kg", "bmi", "leg_", "damper
 
 def _is_sample(col: str) -> bool:
     return col.startswith(SAMPLE_PREFIXES)
+
+
+def _band(spec) -> str:
+    """The settling band's column suffix."""
+    return "2pct" if spec.settling_band == 0.02 else "5pct"
 
 
 def sample_frame(subjects: Sequence[Subject]) -> pd.DataFrame:
@@ -77,7 +98,7 @@ def results_frame(rows: Sequence[dict]) -> pd.DataFrame:
 def spec_score(df: pd.DataFrame, key: str, ctx: SweepContext, where: str = "nl") -> pd.Series:
     """``max(OV / OV_spec, ts / ts_spec)`` of controller ``key``; > 1 misses the specs, inf if undefined."""
     spec = ctx.spec
-    band = "2pct" if spec.settling_band == 0.02 else "5pct"
+    band = _band(spec)
     ov = df.get(f"{key}_{where}_overshoot_pct", pd.Series(np.nan, index=df.index)) / spec.overshoot_pct
     ts = df.get(f"{key}_{where}_settling_time_{band}_s", pd.Series(np.nan, index=df.index)) / spec.settling_time_s
     score = np.maximum(ov, ts)
@@ -108,6 +129,15 @@ def _design_json(design) -> dict:
             "den": list(design.den)}
 
 
+def _parameters_json(ctx: SweepContext, population: PopulationSpec) -> dict:
+    """Where the nominal subject came from, and its leg, damper and knee mount."""
+    leg, damper, knee = ctx.nominal_leg, population.damper, ctx.knee
+    return {"source": ctx.parameters_source,
+            "nominal_leg": {"name": leg.name, **leg.as_dict()},
+            "nominal_damper": {"name": damper.name, **damper.as_dict()},
+            "knee": dict(zip(knee.names(), knee.vector()))}
+
+
 def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
               run: dict | None = None) -> dict:
     """Fractions meeting the specifications, percentiles of every metric, the worst subjects.
@@ -136,7 +166,7 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
     primary = keys[0]
     score = spec_score(df, primary, ctx)
     order = sorted(range(len(df)), key=lambda i: (-score.iloc[i], int(df["subject"].iloc[i])))[:WORST]
-    band = "2pct" if ctx.spec.settling_band == 0.02 else "5pct"
+    band = _band(ctx.spec)
     worst_cols = ["subject", "height_m", "body_mass_kg", "bmi", "leg_m1", "leg_m2", "leg_l1", "leg_r1", "leg_r2",
                   f"{primary}_nl_overshoot_pct", f"{primary}_nl_settling_time_{band}_s",
                   f"{primary}_nl_dist_peak_deviation_rad", f"{primary}_max_pole", "error"]
@@ -151,8 +181,10 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
     errors = df["error"].notna()
     return {
         "population": population.as_dict(),
+        "parameters": _parameters_json(ctx, population),
         "specs": ctx.spec.as_dict(),
         "nominal_controllers": {k: _design_json(d) for k, d in ctx.controllers},
+        "controller_names": ctx.controller_names,
         "nominal_source": ctx.nominal_source,
         "redesign": ctx.redesign,
         "nonlinear_integrator": (f"RK4 at Ts/{ctx.substeps}, one CasADi call per run" if ctx.nonlinear == "rk4"
@@ -177,6 +209,15 @@ def _num(v, unit: str = "", digits: int = 4) -> str:
     return "n/a" if v is None else f"{v:.{digits}g}{unit}"
 
 
+def _parameters_lines(parameters: dict | None) -> list[str]:
+    if not parameters:
+        return []
+    source = parameters["source"]
+    where = "the paper's set (no parameter file)" if source == "defaults" else source
+    return [f"parameters: {where}; nominal leg {parameters['nominal_leg']['name']!r}, nominal damper "
+            f"{parameters['nominal_damper']['name']!r}, knee moment arm {parameters['knee']['moment_arm']:g} m"]
+
+
 def format_summary(summary: dict) -> str:
     """The summary as text (what ``prosthesis-sym sweep`` prints)."""
     pop = summary["population"]
@@ -188,13 +229,16 @@ def format_summary(summary: dict) -> str:
              f"specifications: OV < {s['overshoot_pct']:g} %, ts < {s['settling_time_s']:g} s "
              f"({100 * s['settling_band']:g} % band), Ts {s['sample_time_s']:g} s, step {s['reference_rad']:g} rad, "
              f"disturbance {s['disturbance_Nm']:g} N m at {s['disturbance_time_s']:g} s",
+             *_parameters_lines(summary.get("parameters")),
              f"nominal controllers ({summary['nominal_source']}):"]
     for key, d in summary["nominal_controllers"].items():
         gains = f"Kp {d['Kp']:.5g}, Ki {d['Ki']:.5g}" + (f", Kd {d['Kd']:.5g}" if d["Kd"] is not None else "")
         lines.append(f"  {key}: {d['name']} ({gains})")
     if summary["redesign"]:
-        lines.append("  pid_redesign: root-locus PID redesigned for each subject")
-        lines.append("  patient: the per-patient rule (minimax-spec search of PID and PI gains) for each subject")
+        names = summary.get("controller_names", {})
+        lines.append(f"  pid_redesign: {names.get('pid_redesign', 'pid_redesign')}")
+        lines.append(f"  patient: {names.get('patient', 'patient')} (minimax-spec search of PID and PI gains, "
+                     "for each subject)")
     lines.append(f"nonlinear leg: {summary['nonlinear_integrator']}")
     lines += ["", "fraction meeting the specifications (errors count as not met); OV and ts at the samples, "
                   "and the full specification (OV and ts over the continuous knee angle, gain and phase margins):",
@@ -256,61 +300,257 @@ def write_sample(subjects: Sequence[Subject], folder: str | Path) -> Path:
     return _write_csv(sample_frame(subjects), Path(folder) / "sample.csv")
 
 
-def write_figures(df: pd.DataFrame, ctx: SweepContext, folder: str | Path) -> list[Path]:
-    """Histograms of overshoot and settling time, overshoot against body mass and height (nonlinear leg)."""
-    from ..figures import new_figure, save_figure
+FIGURES = ("overshoot_hist", "settling_time_hist", "overshoot_vs_body_mass", "overshoot_vs_height",
+           "specs_by_height_and_mass")
+"""The figures :func:`write_figures` writes, by file name without the suffix, in this order."""
 
-    folder = Path(folder)
+SPEC_CATEGORIES = ("both", "overshoot only", "settling time only", "neither", "unstable or diverged")
+"""What a subject meets on the nonlinear leg (:func:`spec_categories`), in the legend's order."""
+
+_CATEGORY_STYLE = {  # Okabe-Ito colours (safe for colour-blind readers) and distinct markers (safe in grey)
+    "both": ("#009E73", "o"),
+    "overshoot only": ("#E69F00", "^"),
+    "settling time only": ("#0072B2", "s"),
+    "neither": ("#D55E00", "X"),
+    "unstable or diverged": ("0.15", "x"),
+}
+
+
+def _floats(df: pd.DataFrame, col: str) -> np.ndarray:
+    if col not in df.columns:
+        return np.full(len(df), np.nan)
+    return pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+
+
+def _trues(df: pd.DataFrame, col: str) -> np.ndarray:
+    """``df[col] == True`` as a numpy array (missing values and a missing column are False)."""
+    if col not in df.columns:
+        return np.zeros(len(df), dtype=bool)
+    return df[col].astype("boolean").fillna(False).to_numpy(dtype=bool)
+
+
+def spec_categories(df: pd.DataFrame, key: str, ctx: SweepContext) -> pd.Series:
+    """Which of the two step specifications controller ``key`` meets on the nonlinear leg, per subject.
+
+    OV < OV_spec and ts < ts_spec (in ``spec.settling_band``), read at the
+    samples as ``K_nl_meets_specs`` is (:func:`prosthesis_sym.design.meets_specs`):
+    ``"both"`` (exactly the subjects that meet the specifications, the
+    ``nonlinear`` fraction of ``summary["meets_specs"]``), ``"overshoot only"``,
+    ``"settling time only"``, ``"neither"`` (a knee that never settles within the
+    horizon fails ts), and ``"unstable or diverged"``: the closed loop is
+    unstable, the nonlinear run diverged or the subject's evaluation failed, so
+    that there is no overshoot to judge.
+
+    Returns
+    -------
+    pandas.Series
+        Categorical with the categories :data:`SPEC_CATEGORIES`, on ``df``'s index.
+    """
     spec = ctx.spec
-    band = "2pct" if spec.settling_band == 0.02 else "5pct"
+    ov = _floats(df, f"{key}_nl_overshoot_pct")
+    ts = _floats(df, f"{key}_nl_settling_time_{_band(spec)}_s")
+    undefined = ~_trues(df, f"{key}_stable") | ~np.isfinite(ov)
+    with np.errstate(invalid="ignore"):
+        ov_ok = np.isfinite(ov) & (ov < spec.overshoot_pct)
+        ts_ok = np.isfinite(ts) & (ts < spec.settling_time_s)
+    codes = np.select([undefined, ov_ok & ts_ok, ov_ok, ts_ok], [4, 0, 1, 2], default=3)
+    return pd.Series(pd.Categorical.from_codes(codes, SPEC_CATEGORIES), index=df.index, name=f"{key}_nl_specs")
+
+
+def spec_counts(df: pd.DataFrame, key: str, ctx: SweepContext) -> dict[str, int]:
+    """Subjects per category of :func:`spec_categories`, every category present (0 when empty)."""
+    counts = spec_categories(df, key, ctx).value_counts()
+    return {c: int(counts.get(c, 0)) for c in SPEC_CATEGORIES}
+
+
+def _undefined_note(n: int) -> str:
+    """The legend entry's count of values not drawn, only when there are some."""
+    return f" ({n} not shown)" if n else ""
+
+
+def _legend_above_data(ax, top: float, why: str | None, **kwargs):
+    """A legend in the upper right, the y axis raised so that no data (up to ``top``) lies under it.
+
+    ``why`` (what "not shown" means) becomes the legend's title when given.
+    The figure is laid out once to measure the legend (deterministic).
+    """
+    legend = ax.legend(loc="upper right", title=why, **kwargs)
+    if not np.isfinite(top):
+        return legend
+    fig = ax.figure
+    fig.canvas.draw()
+    box = legend.get_window_extent().transformed(ax.transAxes.inverted())
+    free = max(box.y0 - 0.04, 0.35)  # the axes' fraction below the legend
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, max(hi, lo + (top - lo) / free))
+    return legend
+
+
+def _histogram(df, ctx, keys, names, metric: str, xlabel: str, limit: float, limit_label: str, title: str,
+               why: str):
+    from matplotlib.ticker import MaxNLocator
+
+    from ..figures import new_figure
+
+    spec = ctx.spec
+    fig, ax = new_figure()
+    values = [_floats(df, f"{k}_nl_{metric}") for k in keys]
+    finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.zeros(0)
+    if not finite.size or np.ptp(finite) == 0:
+        bins = 20
+    elif metric.startswith("settling"):  # sampled: multiples of Ts, one bin each
+        ts = spec.sample_time_s
+        bins = np.arange(finite.min() - ts / 2, finite.max() + ts, ts)
+    else:
+        bins = np.linspace(finite.min(), finite.max(), 41)
+    colors = _controller_colors(keys)
+    top, missing = 0.0, 0
+    for k, v in zip(keys, values):
+        ok = v[np.isfinite(v)]
+        missing += v.size - ok.size
+        counts, _, _ = ax.hist(ok, bins=bins, histtype="stepfilled", facecolor=(*colors[k], 0.3),
+                               edgecolor=colors[k], linewidth=1.2, label=names[k] + _undefined_note(v.size - ok.size))
+        top = max(top, float(np.max(counts, initial=0.0)))
+    ax.axvline(limit, color="k", ls="--", lw=1, label=limit_label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("subjects")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_title(title)
+    _legend_above_data(ax, top, f"not shown: {why}" if missing else None)
+    return fig
+
+
+def _controller_colors(keys) -> dict[str, tuple[float, float, float]]:
+    """One colour per controller, the same in every figure (matplotlib's default cycle, in the keys' order)."""
+    from matplotlib.colors import to_rgb
+
+    cycle = [f"C{i}" for i in range(10)]
+    return {k: to_rgb(cycle[i % len(cycle)]) for i, k in enumerate(keys)}
+
+
+def _scatter(df, ctx, keys, names, col: str, xlabel: str, title: str, why: str):
+    from ..figures import new_figure
+
+    spec = ctx.spec
+    fig, ax = new_figure()
+    colors = _controller_colors(keys)
+    x = _floats(df, col)
+    size = float(np.clip(1000.0 / max(len(df), 1), 5.0, 14.0))
+    top, missing = spec.overshoot_pct, 0
+    for k in keys:
+        y = _floats(df, f"{k}_nl_overshoot_pct")
+        ok = np.isfinite(y) & np.isfinite(x)
+        missing += int((~ok).sum())
+        ax.scatter(x[ok], y[ok], s=size, alpha=0.6, color=colors[k], linewidths=0,
+                   label=names[k] + _undefined_note(int((~ok).sum())))
+        top = max(top, float(np.max(y[ok], initial=-np.inf)))
+    ax.axhline(spec.overshoot_pct, color="k", ls="--", lw=1, label=f"specification: OV < {spec.overshoot_pct:g} %")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("overshoot OV [%]")
+    ax.set_title(title)
+    _legend_above_data(ax, top, f"not shown: {why}" if missing else None,
+                       markerscale=max(1.0, (30.0 / size) ** 0.5))
+    return fig
+
+
+def _specs_map(df, ctx, keys, names):
+    """One panel per controller: each subject at (height, body mass), marked by what it meets."""
+    from matplotlib import rcParams
+
+    from ..figures import COLUMN_WIDTH, PAGE_WIDTH, new_figure
+
+    spec = ctx.spec
+    n = len(keys)
+    cols = 1 if n == 1 else 2  # panels of about a column's width each
+    rows = -(-n // cols)
+    width = COLUMN_WIDTH * 1.15 if n == 1 else PAGE_WIDTH
+    fig, axes = new_figure(rows, cols, figsize=(width, rows * 2.9 + 0.55), sharex=True, sharey=True,
+                           squeeze=False)
+    height, mass = _floats(df, "height_m"), _floats(df, "body_mass_kg")
+    size = float(np.clip(1500.0 / max(len(df), 1), 4.0, 18.0))
+    for i, ax in enumerate(axes.flat):
+        if i >= n:
+            ax.set_visible(False)
+            above = axes.flat[i - cols]
+            above.xaxis.set_tick_params(labelbottom=True)
+            above.set_xlabel("body height [m]")
+            continue
+        key = keys[i]
+        categories = spec_categories(df, key, ctx)
+        for category in SPEC_CATEGORIES:
+            mask = (categories == category).to_numpy()
+            if category == "unstable or diverged" and not mask.any():
+                continue  # shown only when it happens
+            color, marker = _CATEGORY_STYLE[category]
+            ax.scatter(height[mask], mass[mask], s=size, color=color, marker=marker,
+                       linewidths=0.7 if marker == "x" else 0, label=f"{category} ({int(mask.sum())})")
+        # Above the axes, titled with the controller's name: inside, a legend hides subjects wherever it goes.
+        legend = ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False,
+                           title=names[key], markerscale=max(1.0, (18.0 / size) ** 0.5), handletextpad=0.2,
+                           columnspacing=1.0, borderaxespad=0.2)
+        legend.get_title().set_fontsize(rcParams["axes.titlesize"])
+        if i // cols == rows - 1:
+            ax.set_xlabel("body height [m]")
+        if i % cols == 0:
+            ax.set_ylabel("body mass [kg]")
+    fig.suptitle(f"Specifications met on the nonlinear leg, {len(df)} subjects: OV < {spec.overshoot_pct:g} % "
+                 f"and $t_s$ < {spec.settling_time_s:g} s ({100 * spec.settling_band:g} % band)\n"
+                 f"at the samples of the {spec.reference_rad:g} rad knee step")
+    return fig
+
+
+@styled
+def sweep_figures(df: pd.DataFrame, ctx: SweepContext) -> dict[str, Any]:
+    """The figures of :data:`FIGURES` (see the module docstring), by name, in the house style, not written.
+
+    ``specs_by_height_and_mass`` is left out when no controller has a column in ``df``.
+    """
+    spec = ctx.spec
+    band = _band(spec)
+    names = ctx.controller_names
     keys = [k for k in ctx.controller_keys if f"{k}_nl_overshoot_pct" in df.columns]
-    paths = []
-    for metric, label, limit, name in (
-            ("overshoot_pct", "overshoot [%]", spec.overshoot_pct, "overshoot_hist.png"),
-            (f"settling_time_{band}_s", f"settling time, {100 * spec.settling_band:g} % band [s]",
-             spec.settling_time_s, "settling_time_hist.png")):
-        fig, ax = new_figure()
-        values = [df[f"{k}_nl_{metric}"].to_numpy(float) for k in keys]
-        finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.zeros(0)
-        if not finite.size or np.ptp(finite) == 0:
-            bins = 20
-        elif metric.startswith("settling"):  # sampled: multiples of Ts, one bin each
-            ts = spec.sample_time_s
-            bins = np.arange(finite.min() - ts / 2, finite.max() + ts, ts)
-        else:
-            bins = np.linspace(finite.min(), finite.max(), 41)
-        for k, v in zip(keys, values):
-            ok = v[np.isfinite(v)]
-            ax.hist(ok, bins=bins, alpha=0.55, label=f"{k} ({v.size - ok.size} undefined)")
-        unit = label.rsplit("[", 1)[-1].rstrip("]")
-        ax.axvline(limit, color="k", ls="--", lw=1, label=f"specification {limit:g} {unit}")
-        ax.set_xlabel(label)
-        ax.set_ylabel("subjects")
-        ax.set_title(f"nonlinear leg, {len(df)} subjects")
-        ax.legend()
-        paths.append(save_figure(fig, folder / name))
-    for col, label, name in (("body_mass_kg", "body mass [kg]", "overshoot_vs_body_mass.png"),
-                             ("height_m", "height [m]", "overshoot_vs_height.png")):
-        fig, ax = new_figure()
-        for k in keys:
-            ax.scatter(df[col], df[f"{k}_nl_overshoot_pct"], s=6, alpha=0.6, label=k)
-        ax.axhline(spec.overshoot_pct, color="k", ls="--", lw=1, label=f"specification {spec.overshoot_pct:g} %")
-        ax.set_xlabel(label)
-        ax.set_ylabel("overshoot on the nonlinear leg [%]")
-        ax.set_title(f"step {spec.reference_rad:g} rad, {len(df)} subjects")
-        ax.legend(markerscale=3)
-        paths.append(save_figure(fig, folder / name))
-    return paths
+    subjects = len(df)
+    what = "of the knee step on the nonlinear leg"
+    step = f"{subjects} subjects, a step of {spec.reference_rad:g} rad"
+    not_settled = f"unstable, diverged or not settled in {spec.horizon_s:g} s"
+    figures = {
+        "overshoot_hist": _histogram(
+            df, ctx, keys, names, "overshoot_pct", "overshoot OV [%]", spec.overshoot_pct,
+            f"specification: OV < {spec.overshoot_pct:g} %", f"Overshoot {what}\n{step}", "unstable or diverged"),
+        "settling_time_hist": _histogram(
+            df, ctx, keys, names, f"settling_time_{band}_s",
+            rf"settling time $t_s$ ({100 * spec.settling_band:g} % band) [s]", spec.settling_time_s,
+            rf"specification: $t_s$ < {spec.settling_time_s:g} s", f"Settling time {what}\n{step}", not_settled),
+        "overshoot_vs_body_mass": _scatter(
+            df, ctx, keys, names, "body_mass_kg", "body mass [kg]",
+            f"Overshoot {what}\nagainst body mass, {step}", "unstable or diverged"),
+        "overshoot_vs_height": _scatter(
+            df, ctx, keys, names, "height_m", "body height [m]",
+            f"Overshoot {what}\nagainst body height, {step}", "unstable or diverged"),
+    }
+    if keys:
+        figures["specs_by_height_and_mass"] = _specs_map(df, ctx, keys, names)
+    return {name: figures[name] for name in FIGURES if name in figures}
+
+
+def write_figures(df: pd.DataFrame, ctx: SweepContext, folder: str | Path, fmt: str = DEFAULT_FORMAT) -> list[Path]:
+    """:func:`sweep_figures` written to ``folder`` as ``NAME.fmt`` (png, svg or pdf); returns the paths.
+
+    In the order of :data:`FIGURES`. Every file is deterministic
+    (:func:`prosthesis_sym.figures.save_figure`): the same table gives the same bytes.
+    """
+    folder = Path(folder)
+    return [save_figure(fig, folder / f"{name}.{fmt}", fmt) for name, fig in sweep_figures(df, ctx).items()]
 
 
 def write_results(df: pd.DataFrame, summary: dict, ctx: SweepContext, folder: str | Path,
-                  figures: bool = True) -> list[Path]:
-    """The table (Parquet, CSV), the summary (JSON, text) and the figures; returns the paths written."""
+                  figures: bool = True, fmt: str = DEFAULT_FORMAT) -> list[Path]:
+    """The table (Parquet, CSV), the summary (JSON, text) and the figures in format ``fmt``; returns the paths."""
     folder = Path(folder)
     paths = [_write_parquet(df, folder / "results.parquet"), _write_csv(df, folder / "results.csv"),
              write_atomic(folder / "summary.json", json.dumps(summary, indent=2, allow_nan=False,
                                                               default=_finite) + "\n"),
              write_atomic(folder / "summary.txt", format_summary(summary) + "\n")]
     if figures:
-        paths += write_figures(df, ctx, folder)
+        paths += write_figures(df, ctx, folder, fmt)
     return paths

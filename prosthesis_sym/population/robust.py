@@ -12,8 +12,9 @@ minimax-fraction search"):
    score) / width))``, so that Nelder-Mead sees a slope where the plain fraction
    is flat;
 3. Nelder-Mead over (Kp, Ki, Kd) of the filtered PID from the nominal
-   root-locus PID and from the per-patient PID of the median subject, Ki >= 0
-   (what the embedded controller accepts).
+   root-locus PID (designed for the nominal subject: the paper's, or the leg
+   of ``prosthesis-sym sweep --params``) and from the per-patient PID of the
+   median subject, Ki >= 0 (what the embedded controller accepts).
 
 The result is then evaluated like any controller, by the sweep
 (:func:`prosthesis_sym.population.evaluate.evaluate_subject`) on the
@@ -32,7 +33,7 @@ from scipy.optimize import minimize
 from ..design import DesignSpec, desired_pole, knee_plant, pid_design, rootlocus_pid
 from ..design.patient import linear_scorer, patient_designs
 from ..design.pi import ControllerDesign
-from ..parameters import leg_preset
+from ..parameters import LegParams, leg_preset
 from ..runtime.leg import linear_model
 from .sampling import PopulationSpec, sample_population
 
@@ -67,8 +68,19 @@ class RobustPID:
     evaluations: int
 
 
-def robust_pid(spec: DesignSpec | None = None, train: PopulationSpec | None = None) -> RobustPID:
-    """Fit the robust PID on the training population (see the module docstring)."""
+def robust_pid(spec: DesignSpec | None = None, train: PopulationSpec | None = None,
+               nominal_leg: LegParams | None = None) -> RobustPID:
+    """Fit the robust PID on the training population (see the module docstring).
+
+    Parameters
+    ----------
+    spec : DesignSpec, optional
+        Default: the paper's specifications.
+    train : PopulationSpec, optional
+        Default: :data:`TRAIN_SUBJECTS` subjects of seed :data:`TRAIN_SEED`.
+    nominal_leg : LegParams, optional
+        The nominal subject, whose root-locus PID is the first start (default: the paper's leg).
+    """
     spec = spec or DesignSpec()
     train = train or PopulationSpec(subjects=TRAIN_SUBJECTS, seed=TRAIN_SEED)
     subjects = sample_population(train)
@@ -76,7 +88,8 @@ def robust_pid(spec: DesignSpec | None = None, train: PopulationSpec | None = No
     scorers = [linear_scorer(plant, spec) for plant in plants]
     Ts = spec.sample_time_s
     pole = math.exp(-1.0)
-    nominal = rootlocus_pid(knee_plant(linear_model(leg_preset("paper")), Ts), desired_pole(spec), spec)
+    nominal_plant = knee_plant(linear_model(nominal_leg or leg_preset("paper")), Ts)
+    nominal = rootlocus_pid(nominal_plant, desired_pole(spec), spec)
     median = sorted(range(len(subjects)), key=lambda i: subjects[i].body_mass_kg)[len(subjects) // 2]
     patient = patient_designs(plants[median], spec).pid
     count = [0]

@@ -10,10 +10,16 @@ Per subject, in this order of draws:
 1. height ``H ~ U(height_range)`` [m];
 2. body-mass index ``BMI ~ U(bmi_range)`` [kg/m^2], body mass ``BMI H^2`` [kg];
 3. one factor ``1 + U(-tol, tol)`` per entry of :data:`PERTURBED_DAMPER`, in
-   that order, multiplying the ``paper`` damper's value.
+   that order, multiplying the nominal damper's value.
+
+The nominal damper is :attr:`PopulationSpec.damper`: the ``paper`` preset by
+default, or the ``[damper]`` of a parameter file (``prosthesis-sym sweep
+--params``). The draws do not depend on it, so the same seed gives the same
+heights, body masses and tolerance factors around any nominal damper.
 
 The leg follows from Winter's table (:func:`~prosthesis_sym.parameters.scaled_leg`,
-point masses as in the paper). The damper's ``gamma`` and ``beta`` share one
+point masses as in the paper, the paper's friction) for every subject, whatever
+the nominal subject: the population is anthropometric. The damper's ``gamma`` and ``beta`` share one
 factor: the paper has ``gamma = beta``, and the model is dissipative only for
 ``gamma >= |beta|``, so independent factors would make half the dampers
 non-physical. The exponent ``n`` (a model order, not a tolerance-bearing
@@ -24,16 +30,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .. import validate
-from ..errors import InputError
+from ..errors import InputError, ParameterError
 from ..parameters import DamperParams, LegParams, damper_preset, scaled_leg
 
-__all__ = ["PopulationSpec", "Subject", "sample_population", "PERTURBED_DAMPER", "DEFAULT_HEIGHT_RANGE",
-           "DEFAULT_BMI_RANGE", "DEFAULT_DAMPER_TOLERANCE", "MAX_SUBJECTS"]
+__all__ = ["PopulationSpec", "Subject", "sample_population", "perturbed_damper", "PERTURBED_DAMPER",
+           "DEFAULT_HEIGHT_RANGE", "DEFAULT_BMI_RANGE", "DEFAULT_DAMPER_TOLERANCE", "MAX_SUBJECTS"]
 
 DEFAULT_HEIGHT_RANGE = (1.50, 1.95)
 """Adult body heights [m]."""
@@ -66,6 +72,33 @@ def _pair(name: str, value, lo_limit: float, hi_limit: float, unit: str) -> tupl
     return lo, hi
 
 
+def perturbed_damper(nominal: DamperParams, factors, name: str) -> DamperParams:
+    """``nominal`` with each group of :data:`PERTURBED_DAMPER` multiplied by its factor of ``factors``."""
+    changes = {}
+    for group, factor in zip(PERTURBED_DAMPER, factors, strict=True):
+        for key in group:
+            changes[key] = getattr(nominal, key) * factor
+    return dataclasses.replace(nominal, **changes, name=name)
+
+
+def _check_tolerance_box(nominal: DamperParams, tol: float) -> None:
+    """Every damper the tolerance can draw around ``nominal`` is physical and plausible.
+
+    The checks of :class:`~prosthesis_sym.parameters.DamperParams` are an
+    interval per coefficient (its sign and :data:`~prosthesis_sym.parameters.PLAUSIBLE`
+    range) and ``gamma >= |beta|``, which a shared factor keeps; so the two
+    corners of the box, every factor at ``1 - tol`` and every factor at
+    ``1 + tol``, stand for every draw. Checked here, before any subject is
+    drawn, so that no worker meets a damper the parameter checks refuse.
+    """
+    for end, factor in (("low", 1.0 - tol), ("high", 1.0 + tol)):
+        try:
+            perturbed_damper(nominal, (factor,) * len(PERTURBED_DAMPER), name=f"{nominal.name}, {end} end")
+        except ParameterError as exc:
+            raise InputError(f"the damper tolerance +-{100 * tol:g} % around the nominal damper "
+                             f"({nominal.name}) leaves the physical range at its {end} end: {exc}") from None
+
+
 @dataclass(frozen=True)
 class PopulationSpec:
     """Ranges the population is drawn from, and the seed.
@@ -82,11 +115,14 @@ class PopulationSpec:
         Body-mass index, uniform; body mass = BMI height^2.
     damper_tolerance : float [-]
         Each group of :data:`PERTURBED_DAMPER` is scaled by ``1 + U(-tol, tol)``; in [0, 1).
+    damper : DamperParams
+        The nominal damper the tolerance draws around (default: the ``paper`` preset).
 
     Raises
     ------
     InputError
-        Zero subjects, a range upside down or implausible, a tolerance outside [0, 1).
+        Zero subjects, a range upside down or implausible, a tolerance outside [0, 1),
+        a tolerance that would draw a non-physical damper around ``damper``.
     """
 
     subjects: int = 1000
@@ -94,6 +130,7 @@ class PopulationSpec:
     height_range: tuple[float, float] = DEFAULT_HEIGHT_RANGE
     bmi_range: tuple[float, float] = DEFAULT_BMI_RANGE
     damper_tolerance: float = DEFAULT_DAMPER_TOLERANCE
+    damper: DamperParams = field(default_factory=damper_preset)
 
     def __post_init__(self) -> None:
         subjects = validate.integer("the number of subjects", self.subjects)
@@ -110,6 +147,9 @@ class PopulationSpec:
         if not 0.0 <= tol < 1.0:  # half-open: validate.in_range is closed
             raise InputError(f"the damper tolerance must lie in [0, 1) (a fraction, 0.1 = 10 %), got {tol:g}")
         object.__setattr__(self, "damper_tolerance", tol)
+        if not isinstance(self.damper, DamperParams):
+            raise InputError(f"the nominal damper must be a DamperParams, got {type(self.damper).__name__}")
+        _check_tolerance_box(self.damper, tol)
 
     def as_dict(self) -> dict:
         return {"subjects": self.subjects, "seed": self.seed, "height_range_m": list(self.height_range),
@@ -130,6 +170,8 @@ class Subject:
     bmi : float [kg/m^2]
     damper_factors : tuple of float [-]
         One factor per group of :data:`PERTURBED_DAMPER`.
+    nominal_damper : DamperParams
+        The damper the factors multiply (:attr:`PopulationSpec.damper`; default the ``paper`` preset).
     """
 
     index: int
@@ -137,19 +179,16 @@ class Subject:
     body_mass_kg: float
     bmi: float
     damper_factors: tuple[float, ...]
+    nominal_damper: DamperParams = field(default_factory=damper_preset)
 
     def leg(self) -> LegParams:
         """Winter-scaled two-segment leg (point masses, the paper's friction)."""
         return scaled_leg(self.height_m, self.body_mass_kg, segments=2, name=f"subject {self.index}")
 
     def damper(self) -> DamperParams:
-        """The ``paper`` damper with this subject's tolerance factors applied."""
-        base = damper_preset("paper")
-        changes = {}
-        for group, factor in zip(PERTURBED_DAMPER, self.damper_factors):
-            for key in group:
-                changes[key] = getattr(base, key) * factor
-        return dataclasses.replace(base, **changes, name=f"paper +- tolerance, subject {self.index}")
+        """The nominal damper with this subject's tolerance factors applied."""
+        base = self.nominal_damper
+        return perturbed_damper(base, self.damper_factors, name=f"{base.name} +- tolerance, subject {self.index}")
 
     def as_row(self) -> dict[str, float]:
         """The sample columns of the results table: subject, body, leg and damper values."""
@@ -170,7 +209,7 @@ def _draw(index: int, child: np.random.SeedSequence, spec: PopulationSpec) -> Su
     bmi = float(rng.uniform(*spec.bmi_range))
     tol = spec.damper_tolerance
     factors = tuple(float(f) for f in 1.0 + rng.uniform(-tol, tol, len(PERTURBED_DAMPER)))
-    return Subject(index, height, bmi * height ** 2, bmi, factors)
+    return Subject(index, height, bmi * height ** 2, bmi, factors, spec.damper)
 
 
 def sample_population(spec: PopulationSpec) -> list[Subject]:
