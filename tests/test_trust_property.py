@@ -97,6 +97,10 @@ def _run_cli(capsys, argv):
     return code, out
 
 
+FORMATS = st.sampled_from(["png", "svg", "pdf", "jpg", ""])
+"""``--format`` values: the three of every plotting command and two it must refuse."""
+
+
 def param_files(paths):
     base = Path(paths["folder"])
     files = {}
@@ -127,7 +131,7 @@ def test_simulate_leg(capsys, paths, data):
     argv = ["simulate", "leg"] + options(data.draw, {
         "--theta1": cheap("0.349", "-0.2"), "--theta2": cheap("0", "0.1"), "--duration": cheap("0.3", "0.05"),
         "--dt": cheap("0.01", "0.05"), "--integrator": st.sampled_from(["cvodes", "rk4", "euler"]),
-        "--params": param_files(paths), "--json": None, "--plot": bad_path(paths)})
+        "--params": param_files(paths), "--json": None, "--plot": bad_path(paths), "--format": FORMATS})
     if "--duration" not in argv:  # the default 10 s is valid and not cheap
         argv += ["--duration", data.draw(cheap("0.3"))]
     _run_cli(capsys, argv)
@@ -141,7 +145,7 @@ def test_simulate_gait_with_one_invalid_value(capsys, paths, data):
                                          ["--cycles", "-3"], ["--params", ""]]))
     argv = ["simulate", "gait"] + options(data.draw, {
         "--controller": st.sampled_from(["pi", "semi-active", "passive-0", "all", "none"]),
-        "--params": param_files(paths), "--json": None, "--plot": bad_path(paths)})
+        "--params": param_files(paths), "--json": None, "--plot": bad_path(paths), "--format": FORMATS})
     code, _ = _run_cli(capsys, argv + invalid)
     assert code == 2
 
@@ -152,7 +156,8 @@ def test_damper(capsys, paths, data):
     argv = ["damper"] + options(data.draw, {
         "--amplitude": cheap("0.015"), "--frequency": cheap("2.5"),
         "--voltages": st.one_of(st.sampled_from(["0", "0,2.25", "0,abc", "", ",", "3", "0," * 20]), numbers),
-        "--cycles": cheap("2"), "--params": param_files(paths), "--json": None, "--plot": bad_path(paths)})
+        "--cycles": cheap("2"), "--params": param_files(paths), "--json": None, "--plot": bad_path(paths),
+        "--format": FORMATS})
     if "--voltages" not in argv:
         argv += ["--voltages", "1.5"]
     if "--cycles" not in argv:
@@ -183,7 +188,7 @@ def test_sweep_with_one_invalid_value(capsys, paths, data, monkeypatch):
         "--subjects": cheap("1"), "--seed": cheap("1"), "--damper-tolerance": cheap("0.1"),
         "--workers": cheap("1"), "--batch-size": cheap("1"), "--redesign": None, "--swing": None,
         "--nonlinear": st.sampled_from(["rk4", "cvodes", "x"]), "--no-margins": None, "--no-figures": None,
-        "--out": bad_path(paths)})
+        "--out": bad_path(paths), "--params": param_files(paths), "--format": FORMATS})
     code, _ = _run_cli(capsys, argv + invalid)
     assert code == 2
 
@@ -202,7 +207,7 @@ def test_design_pi(capsys, paths, design_pi, data):
     argv = ["--linear-only"] + options(data.draw, {
         "--overshoot": cheap("10"), "--settling-time": cheap("2"), "--ts": cheap("0.1"),
         "--reference": cheap("0.1"), "--disturbance": cheap("1"), "--params": param_files(paths),
-        "--json": bad_path(paths), "--plot": bad_path(paths)})
+        "--json": bad_path(paths), "--plot": bad_path(paths), "--format": FORMATS})
     try:
         code = design_pi.main(argv)
     except SystemExit as exc:
