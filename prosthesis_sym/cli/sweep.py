@@ -168,6 +168,8 @@ def run(args) -> int:
         check_workers(args.workers)
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1)
+    out = validate.output_dir("--out", args.out)
+    json_out = json_target(args.json)
     parameters = load_parameters(args.params)
     check_nominal(parameters, args.swing)
     population = PopulationSpec(subjects=args.subjects, seed=args.seed, height_range=tuple(args.height_range),
@@ -175,8 +177,6 @@ def run(args) -> int:
                                 damper=parameters.damper)
     _check_subject_ranges(population.height_range, population.bmi_range)
     train = _training_population(args, population) if args.robust else None
-    out = validate.output_dir("--out", args.out)
-    json_out = json_target(args.json)
     started = time.perf_counter()
     with open_client(args.scheduler, args.workers) as client:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
