@@ -125,6 +125,28 @@ def figure_path(path: str | Path, fmt: str | None = None) -> Path:
     return path.with_suffix(f".{fmt}")
 
 
+def _freeze_layout(fig) -> None:
+    """Lay ``fig`` out once, round every axes position far below a pixel and fix it (no layout engine after).
+
+    Constrained layout's solver can return positions that differ in the last
+    bits between two layouts of the same figure (measured on the design
+    report's figures, drawn twice in one process); a PNG does not show it, but
+    an SVG names every clip path by a hash of the clip rectangle's exact
+    floats, so a rerun gave other bytes. Frozen at 1e-9 of the figure, the
+    layout is the same on every run (``tests/test_design_figures.py`` fails
+    without this).
+    """
+    from matplotlib.layout_engine import ConstrainedLayoutEngine, TightLayoutEngine
+
+    if not isinstance(fig.get_layout_engine(), (ConstrainedLayoutEngine, TightLayoutEngine)):
+        return  # laid out by hand, or frozen already
+    with house_style():
+        fig.draw_without_rendering()
+    for ax in fig.axes:
+        ax.set_position([round(v, 9) for v in ax.get_position(original=True).bounds])
+    fig.set_layout_engine("none")
+
+
 def save_figure(fig, path: str | Path, fmt: str | None = None, dpi: int = DPI) -> Path:
     """Write ``fig`` atomically at ``path`` in format ``fmt``; returns the path written.
 
@@ -141,6 +163,7 @@ def save_figure(fig, path: str | Path, fmt: str | None = None, dpi: int = DPI) -
         raise ValueError(f"cannot tell the figure format of {path}: use one of {', '.join(FORMATS)}")
     if fig.canvas is None or not hasattr(fig.canvas, "print_png"):
         FigureCanvasAgg(fig)
+    _freeze_layout(fig)
     buffer = io.BytesIO()
     with house_style():
         fig.savefig(buffer, dpi=dpi, format=fmt, metadata=_METADATA[fmt])

@@ -115,3 +115,4 @@ def test_generate_draws_no_progress_off_a_terminal_and_none_when_up_to_date(tmp_
     again = _cli("generate", "--out", str(out), "--progress")
     assert again.returncode == 0 and "up to date" in again.stdout
     assert again.stderr == ""
+
