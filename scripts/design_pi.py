@@ -3,10 +3,16 @@
 
     python scripts/design_pi.py [--overshoot 10] [--settling-time 2] [--ts 0.1] [--params FILE|-]
                                 [--disturbance NM] [--reference RAD] [--json [FILE|-]] [--plot DIR]
-                                [--linear-only] [-v] [--version]
+                                [--format png|svg|pdf] [--linear-only] [-v] [--version]
 
 Prints the paper check (quantity | paper | toolkit | verdict) and every design
-with its gains, controller, closed-loop poles, metrics and verdict. The options
+with its gains, controller, closed-loop poles, metrics and verdict. The paper
+check is printed for the paper's subject and specifications only (the
+default run; :func:`prosthesis_sym.design.report.paper_subject_differences`
+recognizes them by value): for another leg (``--params``) or other
+``--overshoot``, ``--settling-time`` or ``--ts`` one line says why it is not
+shown. ``--plot DIR`` writes rootlocus, step, disturbance, bode and nyquist
+in the ``--format`` (png by default, svg or pdf). The options
 follow the sub-commands' conventions (``prosthesis-sym design``): ``--json FILE``
 writes the report as JSON, ``--json -`` (or a bare ``--json``) prints the JSON
 instead of the text; ``--params -`` reads the parameters from standard input. Bad
@@ -34,7 +40,8 @@ from pathlib import Path
 
 from prosthesis_sym import validate
 from prosthesis_sym import __version__
-from prosthesis_sym.cli import STDOUT, OneLineParser, add_json_option, emit_json, json_target, run_command
+from prosthesis_sym.cli import (STDOUT, OneLineParser, add_format_option, add_json_option, emit_json, json_target,
+                                run_command)
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
 from prosthesis_sym.errors import ResultError, SpecificationError
 from prosthesis_sym.parameters import load_parameters
@@ -87,7 +94,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (TOML; - reads standard input)")
     add_json_option(p, "the report (- or no FILE: the JSON instead of the text on standard output)")
-    p.add_argument("--plot", default=None, metavar="DIR", help="write the four figures (PNG) here")
+    p.add_argument("--plot", default=None, metavar="DIR",
+                   help="write the figures here (rootlocus, step, disturbance, bode, nyquist)")
+    add_format_option(p)
     p.add_argument("--linear-only", action="store_true", help="skip the nonlinear leg")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
     p.add_argument("--version", action="version", version=f"%(prog)s (prosthesis-sym {__version__})")
@@ -113,6 +122,7 @@ def _check_finite_report(report, text: str) -> str:
 
 def run(args) -> int:
     from prosthesis_sym.design import build_report
+    from prosthesis_sym.design.report import paper_subject_differences
     from prosthesis_sym.runtime.leg import LegStepper, linear_model
 
     # Everything a user can get wrong is checked before anything is computed or written.
@@ -128,7 +138,7 @@ def run(args) -> int:
     stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
     claims = tomllib.loads(PAPER_CLAIMS.read_text(encoding="utf-8"))
     report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})",
-                          paper_claims=claims)
+                          paper_claims=claims, subject_differences=paper_subject_differences(leg, spec))
     text = report.format_text()
     json_text = _check_finite_report(report, text)
     if json_out != STDOUT:
@@ -136,7 +146,7 @@ def run(args) -> int:
     if json_out is not None:
         emit_json(json_out, json_text)
     if plot_dir is not None:
-        for path in report.write_figures(plot_dir):
+        for path in report.write_figures(plot_dir, args.figure_format):
             print(f"wrote {path}", file=sys.stderr)
     return 0
 

@@ -210,8 +210,79 @@ def test_report_prints_every_design_with_gains_controller_poles_and_verdict(run)
 
 def test_figures_are_written(run):
     _, _, out = run
-    for name in ("rootlocus.png", "step.png", "disturbance.png", "bode.png"):
+    for name in ("rootlocus.png", "step.png", "disturbance.png", "bode.png", "nyquist.png"):
         path = out / name
         assert path.stat().st_size > 10_000
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(out.glob(".*"))  # no temporary files left behind
+
+
+# --------------------------------------------------------------------------- the paper table: the paper's subject only
+
+TABLE_HEADER = "quantity "
+
+
+@pytest.fixture(scope="module")
+def design_pi():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("design_pi_report", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run_linear(design_pi, capsys, tmp_path, *argv):
+    out = tmp_path / "design.json"
+    assert design_pi.main(["--linear-only", "--json", str(out), *argv]) == 0
+    return capsys.readouterr().out, json.loads(out.read_text())
+
+
+def test_the_default_run_prints_the_paper_table(run):
+    stdout, data, _ = run
+    assert any(line.startswith(TABLE_HEADER) and "| paper" in line for line in stdout.splitlines())
+    assert len(data["paper_check"]) == 9 and data["paper_check_omitted"] is None
+    assert "paper comparison not shown" not in stdout
+
+
+@pytest.mark.parametrize("case", [
+    ("params", "[leg]\nm2 = 3.9\n", "m2 = 3.9 kg (the paper's 3.72 kg)"),
+    ("params", '[leg]\npreset = "winter"\nheight = 1.6\nbody_mass = 55.0\n', "m1 = "),
+    ("option", ["--overshoot", "15"], "OV = 15 % (the paper's 10 %)"),
+    ("option", ["--ts", "0.05"], "Ts = 0.05 s (the paper's 0.1 s)"),
+], ids=["m2", "winter-subject", "overshoot", "sample-time"])
+def test_another_subject_or_specification_gets_no_paper_table_and_one_line_why(design_pi, capsys, tmp_path, case):
+    kind, value, why = case
+    if kind == "params":
+        (tmp_path / "leg.toml").write_text(value)
+        argv = ["--params", str(tmp_path / "leg.toml")]
+    else:
+        argv = value
+    stdout, data = _run_linear(design_pi, capsys, tmp_path, *argv)
+    assert data["paper_check"] == []
+    notes = [line for line in stdout.splitlines() if line.startswith("paper comparison not shown")]
+    assert len(notes) == 1 and why in notes[0] and notes[0] == data["paper_check_omitted"]
+    assert not any(line.startswith(TABLE_HEADER) for line in stdout.splitlines())
+    assert "== root-locus PI (PI) ==" in stdout  # the designs are reported as before
+
+
+def test_a_parameter_file_restating_the_paper_leg_is_the_paper_subject(design_pi, capsys, tmp_path):
+    (tmp_path / "same.toml").write_text("[leg]\nm2 = 3.72\nr1 = 0.195\n\n[damper]\nv_max = 2.0\n")
+    stdout, data = _run_linear(design_pi, capsys, tmp_path, "--params", str(tmp_path / "same.toml"))
+    assert len(data["paper_check"]) == 9 and data["paper_check_omitted"] is None
+    assert any(line.startswith(TABLE_HEADER) for line in stdout.splitlines())
+
+
+def test_paper_subject_differences_name_each_difference():
+    from prosthesis_sym.design import DesignSpec
+    from prosthesis_sym.design.report import paper_subject_differences
+    from prosthesis_sym.parameters import leg_preset, scaled_leg
+
+    assert paper_subject_differences(leg_preset(), DesignSpec()) == ()
+    assert paper_subject_differences(leg_preset(), DesignSpec(reference_rad=1.0, disturbance_Nm=2.0)) == ()
+    assert paper_subject_differences(leg_preset("paper", 3), DesignSpec()) == (
+        "a leg of 3 segments (the paper's has 2)",)
+    winter = paper_subject_differences(scaled_leg(1.77, 80.0), DesignSpec())
+    assert winter and all("(the paper's" in d for d in winter)
+    both = paper_subject_differences(leg_preset(), DesignSpec(overshoot_pct=5.0, settling_time_s=3.0))
+    assert both == ("OV = 5 % (the paper's 10 %)", "ts = 3 s (the paper's 2 s)")

@@ -8,6 +8,7 @@ import subprocess
 import control as ct
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from prosthesis_sym.cli import main
 from prosthesis_sym.design import DesignSpec
@@ -65,12 +66,22 @@ def test_chosen_design_metrics_and_margins_equal_python_control(reports, subject
     assert mc.overshoot_pct == pytest.approx(cont["Overshoot"], abs=1e-7)
     assert mc.settling_time_2pct_s == pytest.approx(cont["SettlingTime"], abs=1e-9)
     loop = d.to_tf() * plant.to_tf()
-    _, pm, _, _ = ct.margin(loop)
-    assert chosen.margins["phase_margin_deg"] == pytest.approx(pm, abs=1e-6)
-    # Gain margin from python-control's frequency response on a dense grid up to the Nyquist
-    # frequency, which it is real at (ct.margin misses a crossover exactly there).
+    # Both margins from python-control's frequency response on a dense grid up to the Nyquist
+    # frequency, not from ct.margin: its polynomial roots include points off the unit circle (the
+    # 1.77 m subject's chosen PID gets PM 64.8 deg at 4.55 rad/s, where |L| = 0.28) and it misses
+    # a phase crossover exactly at the Nyquist frequency, where L is real.
     w = np.linspace(1e-3, np.pi / spec.sample_time_s, 200_001)
     resp = loop.frequency_response(w).complex.ravel()
+
+    def excess(freq):
+        return abs(complex(loop.frequency_response([freq]).complex.ravel()[0])) - 1.0
+
+    edges = np.nonzero(np.signbit(np.abs(resp[:-1]) - 1.0) != np.signbit(np.abs(resp[1:]) - 1.0))[0]
+    crossings = [brentq(excess, w[i], w[i + 1], xtol=1e-14) for i in edges]
+    pms = [np.remainder(np.degrees(np.angle(loop.frequency_response([c]).complex.ravel()[0])), 360.0) - 180.0
+           for c in crossings]
+    pm = min(pms, key=abs) if pms else np.inf
+    assert chosen.margins["phase_margin_deg"] == pytest.approx(pm, abs=1e-6)
     cross = np.nonzero((np.signbit(resp.imag[:-1]) != np.signbit(resp.imag[1:])) & (resp.real[:-1] < 0))[0]
     gains = [-1.0 / resp.real[i] for i in cross] + ([-1.0 / resp.real[-1]] if resp.real[-1] < 0 else [])
     gm = min(gains, key=lambda g: abs(np.log(g))) if gains else np.inf
@@ -222,3 +233,11 @@ def test_patient_c_equals_python_in_the_nonlinear_loop(tmp_path):
     assert c.wait(timeout=10) == 0
     assert worst <= 1e-12
     assert moved > 0.09  # the knee followed the 0.1 rad step
+
+
+def test_design_plot_writes_rootlocus_step_bode_and_nyquist_in_the_format_asked(tmp_path, capsys):
+    out = tmp_path / "figures"
+    assert main(["design", "--height", "1.6", "--mass", "55", "--plot", str(out), "--format", "pdf"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["bode.pdf", "nyquist.pdf", "rootlocus.pdf", "step.pdf"]
+    assert all(p.read_bytes().startswith(b"%PDF-") for p in out.iterdir())
+    assert capsys.readouterr().err.count("wrote ") == 4

@@ -39,7 +39,7 @@ MASS_RANGE_KG = (20.0, 250.0)
 
 
 def register(sub) -> None:
-    from . import add_json_option
+    from . import add_format_option, add_json_option
 
     p = sub.add_parser("design", help="design and verify the knee controller of one patient (PI/PID, C)",
                        description=__doc__.splitlines()[0].strip("`").split(": ", 1)[-1])
@@ -51,7 +51,9 @@ def register(sub) -> None:
                    help="parameter file (TOML; - reads standard input) instead of --height/--mass")
     add_spec_options(p, margins=True)
     add_json_option(p, "the report (- or no FILE: the JSON instead of the text on standard output)")
-    p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the figures (PNG) here")
+    p.add_argument("--plot", type=Path, default=None, metavar="DIR",
+                   help="write the figures here (rootlocus, step, bode, nyquist)")
+    add_format_option(p)
     p.add_argument("--c-out", type=Path, default=None, metavar="DIR",
                    help="write the chosen controller's C (knee_controller.c, .h) here")
     p.set_defaults(func=run)
@@ -134,6 +136,6 @@ def run(args) -> int:
         for path in write_controller_c(report, params, args.c_out):
             print(f"wrote {path}", file=sys.stderr)
     if args.plot is not None:
-        for path in report.write_figures(args.plot):
+        for path in report.write_figures(args.plot, args.figure_format):
             print(f"wrote {path}", file=sys.stderr)
     return 0

@@ -1,163 +1,61 @@
-"""Figures of the design report (matplotlib Agg, atomic writes)."""
+"""Figures of the design reports, in the house style of :mod:`prosthesis_sym.figures`.
+
+``scripts/design_pi.py`` (:func:`write_all`): rootlocus, step, disturbance,
+bode, nyquist; ``prosthesis-sym design`` (:func:`write_patient`): rootlocus,
+step, bode, nyquist. The loci come from python-control's ``root_locus_map``
+(negative gains for the complementary, K < 0, locus: it takes them as they
+are), the Bode curves from ``frequency_response`` up to the Nyquist
+frequency pi/Ts, the Nyquist curves from ``nyquist_response`` and
+``nyquist_plot``; the crossovers they mark are those of
+:func:`~.margins.loop_crossovers`, every one of them. The knee angle is the
+continuous plant output drawn as a line (:mod:`.intersample`), its samples
+as dots; the nonlinear leg, which is only integrated from sample to sample
+here, as open squares at the samples; the controller torque, held by the
+zero-order hold, as the staircase it is.
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..figures import PAGE_WIDTH, STYLE, new_figure, save_figure, styled
+from .margins import Crossovers, loop_crossovers, loop_margins, nyquist_count
+from .rootlocus import polyval_ratio
 
-from ..figures import save_figure  # noqa: E402
+__all__ = ["write_all", "write_patient", "bode_figure", "nyquist_figure", "NYQUIST_RADIUS"]
 
-__all__ = ["write_all"]
+NYQUIST_RADIUS = 2.5
+"""Nyquist plots: ``|L|`` beyond this is drawn compressed onto the circle of this radius (python-control's
+``max_curve_magnitude``), so that the arcs closing the curve at the integrator's pole stay in view."""
 
-_STYLES = ("C0", "C1", "C2", "C3", "C4")
-
-
-def _save(fig, path: Path) -> Path:
-    try:
-        return save_figure(fig, path)
-    finally:
-        plt.close(fig)
+_MATH_MINUS = "\N{MINUS SIGN}"
 
 
-def _locus(report, folder: Path) -> Path:
-    plant, rl, pole = report.plant, report.rootlocus, report.pole
-    a = rl.zero if rl.exists else rl.complementary_zero
-    num_c, den_c = np.array([1.0, -a]), np.array([1.0, -1.0])
-    ng, dg = np.polymul(num_c, plant.num), np.polymul(den_c, plant.den)
-    ng = np.concatenate([np.zeros(len(dg) - len(ng)), ng])
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2))
-    theta = np.linspace(0, 2 * np.pi, 400)
-    for ax, sign, title in ((axes[0], 1.0, "K > 0 (180 deg condition)"), (axes[1], -1.0, "K < 0 (0 deg condition)")):
-        gains = sign * np.concatenate([np.logspace(-4, 3, 1500)])
-        roots = np.array([np.sort_complex(np.roots(dg + k * ng)) for k in gains])
-        for j in range(roots.shape[1]):
-            ax.plot(roots[:, j].real, roots[:, j].imag, ".", ms=1.5, color="C0")
-        ax.plot(np.cos(theta), np.sin(theta), "k:", lw=0.8)
-        op = np.roots(dg)
-        oz = np.roots(ng[np.argmax(np.abs(ng) > 0):])
-        ax.plot(op.real, op.imag, "x", color="k", ms=8, label="open-loop poles")
-        ax.plot(oz.real, oz.imag, "o", mfc="none", color="k", ms=8, label="open-loop zeros")
-        ax.plot([pole.z.real, pole.z.real], [pole.z.imag, -pole.z.imag], "*", color="C3", ms=14,
-                label=f"z_d = {pole.z.real:.4f} ± {pole.z.imag:.4f}j")
-        if (sign < 0) != rl.exists:
-            cl = report.designs[0].poles
-            ax.plot(cl.real, cl.imag, "s", mfc="none", color="C2", ms=9, label=f"closed loop at K = {rl.gain:.3f}")
-        ax.set_xlim(-1.3, 1.5)
-        ax.set_ylim(-1.2, 1.2)
-        ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
-        ax.set_xlabel("Re z")
-        ax.set_ylabel("Im z")
-        ax.set_title(f"PI zero a = {a:.4f}: {title}")
-        ax.legend(fontsize=7, loc="lower left")
-    fig.suptitle("Root locus of K (z - a)/(z - 1) G(z), Ts = %g s" % plant.Ts)
-    fig.tight_layout()
-    return _save(fig, folder / "rootlocus.png")
+def _color(i: int) -> str:
+    return f"C{i % 10}"
 
 
-def _responses(report, folder: Path, which: str) -> Path:
-    """Three panels: theta2 near the reference, theta2 over the full linear range, torque."""
-    spec = report.spec
-    fig, (ax, axf, axu) = plt.subplots(3, 1, figsize=(9, 9.5), sharex=True, height_ratios=(2, 1.2, 1.2))
-    r = spec.reference_rad
-    lin_y, lin_u = [], []
-    for i, res in enumerate(report.designs):
-        color = _STYLES[i % len(_STYLES)]
-        lin = res.linear.step if which == "step" else res.linear.disturbed
-        lin_y.append(lin.y)
-        lin_u.append(lin.u)
-        for a in (ax, axf):
-            a.step(lin.t, lin.y, where="post", color=color, label=f"{res.design.name} (linear)")
-        axu.step(lin.t, lin.u, where="post", color=color)
-        if res.nonlinear is not None:
-            nl = res.nonlinear.step if which == "step" else res.nonlinear.disturbed
-            for a in (ax, axf):
-                a.plot(nl.t, nl.y, "o", ms=2.5, color=color, label=f"{res.design.name} (nonlinear leg)")
-            axu.plot(nl.t, nl.u, "o", ms=2, color=color)
-    band = spec.settling_band
-    for a in (ax, axf):
-        a.axhspan(r * (1 - band), r * (1 + band), color="0.85", label=f"{band * 100:g} % band")
-        a.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8,
-                  label=f"OV {spec.overshoot_pct:g} %")
-        a.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8, label=f"ts {spec.settling_time_s:g} s")
-        a.grid(alpha=0.3)
-        a.set_ylabel("theta2 [rad]")
-    for a in (ax, axf, axu):
-        if which == "disturbance":
-            a.axvline(spec.disturbance_time_s, color="C3", ls="-.", lw=0.8,
-                      label=f"disturbance {spec.disturbance_Nm:g} N m" if a is ax else None)
-    ys = np.concatenate(lin_y)
-    ys = ys[np.isfinite(ys)]
-    span = max(np.max(np.abs(ys)), abs(r)) * 1.1
-    axf.set_ylim(-span, span)
-    axf.set_title("full range of the linear responses (nonlinear points beyond it clipped)", fontsize=9)
-    near = [y for y in lin_y if np.all(np.isfinite(y)) and np.max(np.abs(y)) < 3 * abs(r)]
-    top = max([1.6 * abs(r)] + [1.1 * np.max(np.abs(y)) for y in near])
-    lo, hi = sorted((-0.6 * r, np.sign(r) * top))
-    ax.set_ylim(lo, hi)
-    us = np.concatenate(lin_u)
-    us = us[np.isfinite(us)]
-    umax = max(np.max(np.abs(us)), 1e-6) * 1.2
-    axu.set_ylim(-umax, umax)
-    ax.set_xlim(0, min(spec.horizon_s, 10.0))
-    ax.legend(fontsize=7, ncol=2, loc="lower right")
-    axu.set_ylabel("controller torque u [N m]")
-    axu.set_xlabel("t [s]")
-    axu.grid(alpha=0.3)
-    title = ("Figure 7: step response" if which == "step" else
-             f"Figure 8: {spec.disturbance_Nm:g} N m step on tau2 at {spec.disturbance_time_s:g} s")
-    ax.set_title(f"{title} (r = {r:g} rad, Ts = {spec.sample_time_s:g} s, sampled and held)")
-    fig.tight_layout()
-    return _save(fig, folder / ("step.png" if which == "step" else "disturbance.png"))
+def _num(v: float, digits: int = 3) -> str:
+    """A number for a label, with a typographic minus."""
+    return f"{v:.{digits}g}".replace("-", _MATH_MINUS)
 
 
-def _bode(report, folder: Path) -> Path:
-    plant = report.plant
-    w = np.logspace(-2, np.log10(np.pi / plant.Ts), 800)
-    z = np.exp(1j * w * plant.Ts)
-    fig, (am, ap) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-    for i, res in enumerate(report.designs):
-        d = res.design
-        loop = np.array([d(zz) * plant(zz) for zz in z])
-        mg = res.margins
-        label = (f"{d.name}: GM {mg['gain_margin_dB']:.3g} dB at {mg['phase_crossover_rad_s']:.3g} rad/s, "
-                 f"PM {mg['phase_margin_deg']:.3g} deg at {mg['gain_crossover_rad_s']:.3g} rad/s")
-        color = _STYLES[i % len(_STYLES)]
-        am.semilogx(w, 20 * np.log10(np.abs(loop)), color=color, label=label)
-        ap.semilogx(w, np.degrees(np.unwrap(np.angle(loop))), color=color)
-        if np.isfinite(mg["gain_crossover_rad_s"]):
-            am.axvline(mg["gain_crossover_rad_s"], color=color, ls=":", lw=0.8)
-            ap.axvline(mg["gain_crossover_rad_s"], color=color, ls=":", lw=0.8)
-    am.axhline(0, color="k", lw=0.8)
-    for k in (-180, -540, 180):
-        ap.axhline(k, color="k", lw=0.6, ls="--")
-    am.set_ylabel("|C G| [dB]")
-    ap.set_ylabel("arg C G [deg]")
-    ap.set_xlabel("omega [rad/s] (up to the Nyquist frequency pi/Ts)")
-    am.legend(fontsize=7)
-    am.grid(alpha=0.3, which="both")
-    ap.grid(alpha=0.3, which="both")
-    am.set_title("Open loop C(z) G(z) on z = exp(j omega Ts), with stability margins")
-    fig.tight_layout()
-    return _save(fig, folder / "bode.png")
+def _unit_circle(ax) -> None:
+    theta = np.linspace(0.0, 2.0 * np.pi, 400)
+    ax.plot(np.cos(theta), np.sin(theta), color="k", ls=":", lw=0.8)
 
 
-def write_all(report, folder: Path) -> list[Path]:
-    return [_locus(report, folder), _responses(report, folder, "step"),
-            _responses(report, folder, "disturbance"), _bode(report, folder)]
+def _zeta(spec) -> float:
+    log_ov = math.log(spec.overshoot_pct / 100.0)
+    return -log_ov / math.sqrt(math.pi ** 2 + log_ov ** 2)
 
-
-# --------------------------------------------------------------------------- one patient (prosthesis-sym design)
 
 def _spec_region(ax, spec, color="C2") -> None:
     """Shade the z-plane region where a second-order pole meets OV and ts: |z| < exp(-4 Ts/ts), zeta >= zeta_spec."""
-    log_ov = np.log(spec.overshoot_pct / 100.0)
-    zeta = -log_ov / np.sqrt(np.pi ** 2 + log_ov ** 2)
+    zeta = _zeta(spec)
     sigma = 4.0 / spec.settling_time_s  # xi wn of the envelope settling in ts (2 % band)
     ts = spec.sample_time_s
     # Boundary: the constant-zeta spiral out to the constant-sigma circle, and back mirrored.
@@ -170,84 +68,433 @@ def _spec_region(ax, spec, color="C2") -> None:
     arc = r * np.exp(1j * np.linspace(0.0, top_angle, 100))
     upper = np.concatenate([arc, z_spiral])
     boundary = np.concatenate([upper, upper[::-1].conj()])
-    ax.fill(boundary.real, boundary.imag, color=color, alpha=0.15,
-            label=f"spec region (zeta >= {zeta:.3f}, |z| <= {r:.3f})")
+    ax.fill(boundary.real, boundary.imag, color=color, alpha=0.15, lw=0,
+            label=rf"OV and $t_s$ met ($\zeta \geq {zeta:.3f}$, $|z| \leq {r:.3f}$)")
 
 
-def _patient_locus(report, folder: Path) -> Path:
+def _z_plane(ax) -> None:
+    ax.set_xlim(-1.3, 1.5)
+    ax.set_ylim(-1.2, 1.2)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"Re $z$")
+    ax.set_ylabel(r"Im $z$")
+
+
+def _legend_below(fig, handles, labels, ncol: int):
+    return fig.legend(handles, labels, loc="outside lower center", ncol=ncol)
+
+
+def _legend_in_spare_axes(fig, axes, used: int, handles, labels):
+    """The legend in the first unused panel of ``axes`` when there is one, below the figure otherwise."""
+    spare = axes.ravel()[used:]
+    for ax in spare:
+        ax.axis("off")
+    if spare.size:
+        spare[0].legend(handles, labels, loc="center", frameon=False)
+    else:
+        _legend_below(fig, handles, labels, ncol=3)
+
+
+# --------------------------------------------------------------------------- root locus (design_pi)
+
+def _pi_locus_loop(report):
+    """``(z - a)/(z - 1) G(z)`` of the root-locus PI, its gain K left out, and the zero a."""
+    import control
+
+    rl = report.rootlocus
+    a = rl.zero if rl.exists else rl.complementary_zero
+    return control.tf([1.0, -a], [1.0, -1.0], report.plant.Ts) * report.plant.to_tf(), a
+
+
+def locus_gains(sign: float) -> np.ndarray:
+    """Gains of one panel of the design_pi root locus: 0, then ``sign`` times 1e-4 to 1e3."""
+    return np.concatenate([[0.0], sign * np.logspace(-4, 3, 1500)])
+
+
+@styled
+def _locus(report, folder: Path, fmt: str) -> Path:
+    import control
+
+    plant, rl, pole, spec = report.plant, report.rootlocus, report.pole, report.spec
+    loop, a = _pi_locus_loop(report)
+    fig, axes = new_figure(1, 2, width=PAGE_WIDTH, aspect=0.56)
+    for ax, sign, title in ((axes[0], 1.0, r"$K > 0$ (180° condition)"),
+                            (axes[1], -1.0, r"$K < 0$ (0° condition)")):
+        # root_locus_map takes negative gains as they are (the roots of den + K num): the K < 0 panel
+        # is the complementary locus (tests/test_design_figures.py checks it at the design's K).
+        loci = np.asarray(control.root_locus_map(loop, gains=locus_gains(sign)).loci)
+        _spec_region(ax, spec)
+        _unit_circle(ax)
+        for j in range(loci.shape[1]):
+            ax.plot(loci[:, j].real, loci[:, j].imag, "-", color="C0", lw=1.0,
+                    label="root locus" if j == 0 else None)
+        op, oz = loop.poles(), loop.zeros()
+        ax.plot(op.real, op.imag, "x", color="k", ms=7, label="open-loop poles")
+        ax.plot(oz.real, oz.imag, "o", mfc="none", color="k", ms=7, label="open-loop zeros")
+        ax.plot([pole.z.real, pole.z.real], [pole.z.imag, -pole.z.imag], "*", color="C3", ms=11,
+                label=rf"$z_d = {pole.z.real:.4f} \pm {pole.z.imag:.4f}j$")
+        if (sign < 0) != rl.exists:
+            cl = report.designs[0].poles
+            ax.plot(cl.real, cl.imag, "s", mfc="none", color="C1", ms=8, mew=1.2,
+                    label=f"{report.designs[0].design.name}: closed loop at K = {_num(rl.gain, 4)}")
+        _z_plane(ax)
+        ax.set_title(title)
+    handles = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    _legend_below(fig, list(handles.values()), list(handles), ncol=3)
+    fig.suptitle(rf"Root locus of $K\,(z - a)/(z - 1)\,G(z)$, PI zero $a = {a:.4f}$, $T_s = {plant.Ts:g}$ s")
+    return _save(fig, folder / "rootlocus.png", fmt)
+
+
+# --------------------------------------------------------------------------- step and disturbance (design_pi)
+
+def _style_handles(nonlinear: bool, torque: bool = True):
+    from matplotlib.lines import Line2D
+
+    out = [(Line2D([], [], color="k"), r"linear loop, $\theta_2(t)$ between the samples"),
+           (Line2D([], [], color="k", ls="none", marker="o", ms=3), "linear loop, samples")]
+    if nonlinear:
+        out.append((Line2D([], [], color="k", ls="none", marker="s", mfc="none", ms=4), "nonlinear leg, samples"))
+    if torque:
+        out.append((Line2D([], [], color="k", drawstyle="steps-post"), r"$u$ held over $T_s$"))
+    return out
+
+
+@styled
+def _responses(report, folder: Path, which: str, fmt: str) -> Path:
+    """Three panels: theta2 near the reference, theta2 over the linear loop's full range, the torque."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from .intersample import simulate_linear_dense
+
+    spec, plant = report.spec, report.plant
+    disturbance = spec.disturbance_Nm if which == "disturbance" else 0.0
+    fig, (ax, axf, axu) = new_figure(3, 1, width=PAGE_WIDTH, aspect=1.0, sharex=True,
+                                     height_ratios=(2, 1.2, 1.2))
+    r = spec.reference_rad
+    lin_y, lin_u, design_handles = [], [], []
+    any_nonlinear = False
+    for i, res in enumerate(report.designs):
+        color = _color(i)
+        dense = simulate_linear_dense(plant, res.design.num, res.design.den, spec, disturbance)
+        lin = dense.sampled
+        lin_y.append(dense.y)
+        lin_u.append(lin.u)
+        for a in (ax, axf):
+            a.plot(dense.t, dense.y, color=color, lw=1.1)
+            a.plot(lin.t, lin.y, "o", color=color, ms=2.0)
+        axu.step(lin.t, lin.u, where="post", color=color, lw=1.0)
+        if res.nonlinear is not None:
+            any_nonlinear = True
+            nl = res.nonlinear.step if which == "step" else res.nonlinear.disturbed
+            for a in (ax, axf):
+                a.plot(nl.t, nl.y, "s", mfc="none", color=color, ms=3.0, mew=0.7)
+            axu.plot(nl.t, nl.u, "s", mfc="none", color=color, ms=3.0, mew=0.7)
+        design_handles.append((Line2D([], [], color=color), res.design.name))
+    band = spec.settling_band
+    for a in (ax, axf):
+        a.axhspan(r * (1 - band), r * (1 + band), color="0.85", lw=0)
+        a.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8)
+        a.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8)
+        a.set_ylabel(r"$\theta_2$ [rad]")
+    marks = [(Patch(color="0.85"), f"{band * 100:g} % band"),
+             (Line2D([], [], color="k", ls=":", lw=0.8), f"OV {spec.overshoot_pct:g} %"),
+             (Line2D([], [], color="k", ls="--", lw=0.8), rf"$t_s$ = {spec.settling_time_s:g} s")]
+    if which == "disturbance":
+        for a in (ax, axf, axu):
+            a.axvline(spec.disturbance_time_s, color="C3", ls="-.", lw=0.8)
+        marks.append((Line2D([], [], color="C3", ls="-.", lw=0.8),
+                      f"disturbance {_num(spec.disturbance_Nm)} N m at {spec.disturbance_time_s:g} s"))
+    ys = np.concatenate(lin_y)
+    ys = ys[np.isfinite(ys)]
+    span = max(np.max(np.abs(ys)), abs(r)) * 1.1
+    axf.set_ylim(-span, span)
+    axf.set_title("full range of the linear loop (nonlinear samples beyond it are clipped)")
+    near = [y for y in lin_y if np.all(np.isfinite(y)) and np.max(np.abs(y)) < 3 * abs(r)]
+    top = max([1.6 * abs(r)] + [1.1 * np.max(np.abs(y)) for y in near])
+    lo, hi = sorted((-0.6 * r, np.sign(r) * top))
+    ax.set_ylim(lo, hi)
+    us = np.concatenate(lin_u)
+    us = us[np.isfinite(us)]
+    umax = max(np.max(np.abs(us)), 1e-6) * 1.2
+    axu.set_ylim(-umax, umax)
+    ax.set_xlim(0, min(spec.horizon_s, 10.0))
+    axu.set_ylabel(r"$u$ [N m]")
+    axu.set_xlabel(r"$t$ [s]")
+    entries = design_handles + _style_handles(any_nonlinear) + marks
+    _legend_below(fig, [h for h, _ in entries], [lab for _, lab in entries], ncol=3)
+    if which == "step":
+        title = rf"Knee-angle step of $r$ = {_num(r)} rad, $T_s$ = {spec.sample_time_s:g} s"
+    else:
+        title = (rf"Step disturbance of {_num(spec.disturbance_Nm)} N m on $\tau_2$ at "
+                 rf"{spec.disturbance_time_s:g} s during the $r$ = {_num(r)} rad step, $T_s$ = {spec.sample_time_s:g} s")
+    fig.suptitle(title)
+    return _save(fig, folder / f"{which}.png", fmt)
+
+
+# --------------------------------------------------------------------------- Bode
+
+def _nyquist_frequency(Ts: float) -> float:
+    """pi/Ts, rounded down until python-control accepts it as not above the Nyquist frequency."""
+    w = math.pi / Ts
+    while w * Ts > math.pi:
+        w = np.nextafter(w, 0.0)
+    return float(w)
+
+
+def bode_marks(plant, design) -> Crossovers:
+    """What the Bode and Nyquist figures mark for one design: :func:`~.margins.loop_crossovers`."""
+    return loop_crossovers(plant, design)
+
+
+def _margin_label(name: str, c: Crossovers) -> str:
+    def listed(values, unit, freqs):
+        if not len(values):
+            return None
+        return (", ".join(_num(v) + unit for v in values) + " at "
+                + ", ".join(_num(w) for w in freqs) + " rad/s")
+
+    pm = listed(c.phase_margin_deg, "°", c.gain_rad_s)
+    gm = listed(c.gain_margin_dB, " dB", c.phase_rad_s)
+    return (f"{name}: PM " + (pm or "none (no gain crossover)") + "; GM "
+            + (gm or "infinite (no phase crossover)"))
+
+
+@styled
+def bode_figure(designs, plant, title: str, chosen=None):
+    """Bode plot of ``C G`` for every design, every crossover marked (gid ``gain crossovers: <name>``...)."""
+    import control
+    from matplotlib.lines import Line2D
+
+    nyquist = _nyquist_frequency(plant.Ts)
+    all_marks = [bode_marks(plant, r.design) for r in designs]
+    lowest = min([1e-2] + [0.5 * w for c in all_marks for w in (*c.gain_rad_s, *c.phase_rad_s)])
+    fig, (am, ap) = new_figure(2, 1, width=PAGE_WIDTH, aspect=0.82, sharex=True)
+    phase_range = [np.inf, -np.inf]
+    labels = []
+    for i, (res, marks) in enumerate(zip(designs, all_marks)):
+        d, color = res.design, _color(i)
+        name = d.name + (" (chosen)" if res is chosen else "")
+        grid = np.logspace(np.log10(lowest), np.log10(nyquist), 1200)
+        grid[-1] = nyquist  # 10 ** log10(w) may round above it
+        w = np.union1d(grid, np.concatenate([marks.gain_rad_s, marks.phase_rad_s]).clip(lowest, nyquist))
+        response = control.frequency_response(d.to_tf() * plant.to_tf(), w)
+        value = np.asarray(response.complex).ravel()
+        mag_db = 20.0 * np.log10(np.abs(value))
+        phase = np.degrees(np.unwrap(np.angle(value)))
+        phase_range = [min(phase_range[0], phase.min()), max(phase_range[1], phase.max())]
+        am.semilogx(w, mag_db, color=color)
+        ap.semilogx(w, phase, color=color)
+        report_margins = loop_margins(plant, d)
+        gc, pc = marks.gain_rad_s, marks.phase_rad_s  # the grid w holds them: interp is exact there
+        for panel, freqs, ys, decisive, marker, what in (
+                (am, gc, np.zeros_like(gc), report_margins["gain_crossover_rad_s"], "o", "gain crossovers"),
+                (ap, gc, np.interp(gc, w, phase), report_margins["gain_crossover_rad_s"], "o",
+                 "gain crossovers (phase)"),
+                (ap, pc, np.interp(pc, w, phase), report_margins["phase_crossover_rad_s"], "^", "phase crossovers"),
+                (am, pc, np.interp(pc, w, mag_db), report_margins["phase_crossover_rad_s"], "^",
+                 "phase crossovers (magnitude)")):
+            freqs = np.asarray(freqs, float)
+            if not freqs.size:
+                continue
+            filled = np.isclose(freqs, decisive, rtol=1e-12, atol=0.0)
+            for sel, face, gid in ((~filled, "white", what), (filled, color, what + ", reported")):
+                if sel.any():  # an empty unclipped line has an infinite extent: the layout would collapse
+                    # Unclipped, so that a crossover at the Nyquist frequency, the axis' end, shows whole.
+                    panel.plot(freqs[sel], ys[sel], marker, mfc=face, color=color, ms=6, mew=1.2, ls="none",
+                               clip_on=False, zorder=4, gid=f"{gid}: {d.name}")
+        labels.append((Line2D([], [], color=color), _margin_label(name, marks)))
+    am.axhline(0.0, color="k", lw=0.8)
+    for k in range(int(np.ceil((phase_range[0] + 180) / 360)), int(np.floor((phase_range[1] + 180) / 360)) + 1):
+        ap.axhline(-180.0 + 360.0 * k, color="k", lw=0.6, ls="--")
+    ap.set_xlim(lowest, nyquist)
+    am.set_ylabel(r"$|C G|$ [dB]")
+    ap.set_ylabel(r"$\arg\, C G$ [deg]")
+    ap.set_xlabel(r"$\omega$ [rad/s], up to the Nyquist frequency $\pi/T_s$")
+    keys = [(Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=6), "gain crossover: PM"),
+            (Line2D([], [], color="k", marker="^", mfc="white", ls="none", ms=6), r"phase crossover ($-180°$): GM"),
+            (Line2D([], [], color="k", marker="o", ls="none", ms=6), "filled: the margins of the report")]
+    ap.legend([h for h, _ in keys], [lab for _, lab in keys], loc="lower left")
+    _legend_below(fig, [h for h, _ in labels], [lab for _, lab in labels], ncol=1)
+    fig.suptitle(title)
+    return fig
+
+
+def _bode_title(Ts: float) -> str:
+    return rf"Open loop $C(z)\,G(z)$ on $z = e^{{j\omega T_s}}$, $T_s$ = {Ts:g} s: every crossover marked"
+
+
+# --------------------------------------------------------------------------- Nyquist
+
+@styled
+def nyquist_figure(designs, plant, title: str, chosen=None):
+    """One Nyquist panel per design (python-control's ``nyquist_plot``), N, P_ol and P_cl in its title."""
+    import control
+    from matplotlib.lines import Line2D
+
+    n = len(designs)
+    cols = min(n, 3)
+    rows = int(np.ceil(n / cols))
+    legend_below = rows * cols == n  # no spare panel for the legend
+    fig, axes = new_figure(rows, cols, width=PAGE_WIDTH, aspect=0.43 * rows + (0.2 if legend_below else 0.06),
+                           squeeze=False)
+    limit = NYQUIST_RADIUS * 1.12
+    blend = (1.0 - 0.15) * NYQUIST_RADIUS  # python-control's blend_fraction 0.15: unscaled below it
+    for i, (ax, res) in enumerate(zip(axes.ravel(), designs)):
+        d, color = res.design, _color(i)
+        count = nyquist_count(plant, d, res.poles)
+        control.nyquist_plot(count.response, ax=ax, color=color, unit_circle=True,
+                             max_curve_magnitude=NYQUIST_RADIUS, arrows=2, arrow_size=6, rcParams=STYLE,
+                             show_legend=False, label=d.name, start_marker="", primary_style=["-", "-."],
+                             mirror_style=["--", ":"])
+        ax.plot([-1.0], [0.0], "+", color="r", ms=10, mew=1.6, zorder=5)
+        marks = bode_marks(plant, d)
+        margins = loop_margins(plant, d)
+        z = np.exp(1j * marks.gain_rad_s * plant.Ts)
+        at_gc = np.array([polyval_ratio(d.num, d.den, q) * polyval_ratio(plant.num, plant.den, q) for q in z])
+        at_pc = -1.0 / marks.gain_margin
+        for values, freqs, decisive, marker, what in (
+                (at_gc, marks.gain_rad_s, margins["gain_crossover_rad_s"], "o", "gain crossovers"),
+                (at_pc.astype(complex), marks.phase_rad_s, margins["phase_crossover_rad_s"], "^", "phase crossovers")):
+            keep = np.abs(values) <= blend  # beyond it the curve is drawn compressed: see the Bode plot
+            filled = np.isclose(freqs, decisive, rtol=1e-12, atol=0.0)
+            for sel, face in ((keep & ~filled, "white"), (keep & filled, color)):
+                ax.plot(values[sel].real, values[sel].imag, marker, color=color, mfc=face, ms=6, mew=1.2,
+                        ls="none", zorder=4, gid=f"{what}: {d.name}")
+        ax.set_xlim(-limit, limit)
+        ax.set_ylim(-limit, limit)
+        ax.set_aspect("equal")
+        ax.set_xlabel(r"Re $L$")
+        ax.set_ylabel(r"Im $L$" if i % cols == 0 else "")
+        verdict = "stable" if count.closed_loop_unstable == 0 else "UNSTABLE"
+        if not count.consistent:
+            verdict += r", $N \neq P_\mathrm{cl} - P_\mathrm{ol}$!"
+        pm = margins["phase_margin_deg"]
+        name = d.name + (" (chosen)" if res is chosen else "")
+        ax.set_title(f"{name}\n" + rf"$N = {count.encirclements}$, $P_\mathrm{{ol}} = {count.open_loop_unstable}$, "
+                     rf"$P_\mathrm{{cl}} = {count.closed_loop_unstable}$: {verdict}" + "\n"
+                     + (f"PM {_num(pm)}°" if math.isfinite(pm) else "no gain crossover"))
+    keys = [(Line2D([], [], color="k"), r"$L(e^{j\omega T_s})$, $0 \leq \omega \leq \pi/T_s$"),
+            (Line2D([], [], color="k", ls="--"), r"mirror, $\omega < 0$"),
+            (Line2D([], [], color="k", ls="-."), rf"$|L| > {NYQUIST_RADIUS:g}$, drawn at radius {NYQUIST_RADIUS:g}"),
+            (Line2D([], [], color="k", ls=":"), "its mirror"),
+            (Line2D([], [], color="r", marker="+", ls="none", ms=10, mew=1.6), r"the point $-1$"),
+            (Line2D([], [], color="k", ls="--", lw=0.8), "unit circle"),
+            (Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=6), "gain crossover (PM)"),
+            (Line2D([], [], color="k", marker="^", mfc="white", ls="none", ms=6), "phase crossover (GM)"),
+            (Line2D([], [], color="k", marker="o", ls="none", ms=6), "filled: the report's margin")]
+    _legend_in_spare_axes(fig, axes, n, [h for h, _ in keys], [lab for _, lab in keys])
+    fig.suptitle(title)
+    return fig
+
+
+def _nyquist_title() -> str:
+    return (r"Nyquist plots of $L = C(z)\,G(z)$: $N$ clockwise encirclements of $-1$, "
+            r"$N = P_\mathrm{cl} - P_\mathrm{ol}$" + "\n"
+            + r"$P_\mathrm{ol}$, $P_\mathrm{cl}$: unstable open- and closed-loop poles ($|z| > 1$; $|z| \geq 1$)")
+
+
+@styled
+def _save(fig, path: Path, fmt: str) -> Path:
+    return save_figure(fig, path, fmt)  # lays the figure out once and freezes it (deterministic SVG)
+
+
+def write_all(report, folder: Path, fmt: str = "png") -> list[Path]:
+    """The figures of ``scripts/design_pi.py``: rootlocus, step, disturbance, bode, nyquist."""
+    return [_locus(report, folder, fmt), _responses(report, folder, "step", fmt),
+            _responses(report, folder, "disturbance", fmt),
+            _save(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts)), folder / "bode.png", fmt),
+            _save(nyquist_figure(report.designs, report.plant, _nyquist_title()), folder / "nyquist.png", fmt)]
+
+
+# --------------------------------------------------------------------------- one patient (prosthesis-sym design)
+
+@styled
+def _patient_locus(report, folder: Path, fmt: str) -> Path:
     import control
 
     plant = report.plant.to_tf()
     n = len(report.designs)
     cols = min(n, 3)
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows), squeeze=False)
-    theta = np.linspace(0, 2 * np.pi, 400)
-    for ax, res in zip(axes.ravel(), report.designs):
+    fig, axes = new_figure(rows, cols, width=PAGE_WIDTH, aspect=0.31 * rows + 0.05, squeeze=False)
+    for i, (ax, res) in enumerate(zip(axes.ravel(), report.designs)):
         d = res.design
         loop = d.to_tf() * plant
         gains = np.concatenate([[0.0], np.logspace(-3, 1.5, 600)])  # multiples of the design's gain (k = 1)
-        rl = control.root_locus_map(loop, gains=gains)
-        loci = np.asarray(rl.loci)
-        for j in range(loci.shape[1]):
-            ax.plot(loci[:, j].real, loci[:, j].imag, "-", lw=0.9, color="C0")
+        loci = np.asarray(control.root_locus_map(loop, gains=gains).loci)
         _spec_region(ax, report.spec)
-        _zgrid(ax)
-        ax.plot(np.cos(theta), np.sin(theta), "k:", lw=0.8)
+        _unit_circle(ax)
+        for j in range(loci.shape[1]):
+            ax.plot(loci[:, j].real, loci[:, j].imag, "-", lw=0.9, color="C0",
+                    label=r"locus of $k\,C(z)\,G(z)$" if j == 0 else None)
         op, oz = loop.poles(), loop.zeros()
-        ax.plot(op.real, op.imag, "x", color="k", ms=8, label="open-loop poles")
-        ax.plot(oz.real, oz.imag, "o", mfc="none", color="k", ms=8, label="open-loop zeros")
+        ax.plot(op.real, op.imag, "x", color="k", ms=6, label="open-loop poles")
+        ax.plot(oz.real, oz.imag, "o", mfc="none", color="k", ms=6, label="open-loop zeros")
         cl = res.poles
-        ax.plot(cl.real, cl.imag, "s", mfc="none", color="C3", ms=9, label="closed loop (gain 1)")
-        ax.set_xlim(-1.3, 1.5)
-        ax.set_ylim(-1.2, 1.2)
-        ax.set_aspect("equal")
-        ax.set_xlabel("Re z")
-        ax.set_ylabel("Im z")
+        ax.plot(cl.real, cl.imag, "s", mfc="none", color="C3", ms=7, mew=1.1, label="closed loop ($k$ = 1)")
+        _z_plane(ax)
+        if i % cols:
+            ax.set_ylabel("")
         mark = " (chosen)" if res is report.chosen_design else ""
-        ax.set_title(f"{d.name}{mark}: locus of k C(z) G(z)", fontsize=9)
-        ax.legend(fontsize=6, loc="lower left")
-    for ax in axes.ravel()[n:]:
-        ax.axis("off")
-    fig.suptitle(f"Root loci (python-control root_locus_map), Ts = {report.plant.Ts:g} s")
-    fig.tight_layout()
-    return _save(fig, folder / "rootlocus.png")
+        ax.set_title(f"{d.name}{mark}")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    _legend_in_spare_axes(fig, axes, n, handles, labels)
+    fig.suptitle(rf"Root loci of $k\,C(z)\,G(z)$ for each design, $T_s$ = {report.plant.Ts:g} s")
+    return _save(fig, folder / "rootlocus.png", fmt)
 
 
-def _zgrid(ax) -> None:
-    """python-control's z-plane grid of constant zeta and wn on ``ax``."""
-    import control.grid
+@styled
+def _patient_steps(report, folder: Path, fmt: str) -> Path:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
-    control.grid.zgrid(ax=ax)
-
-
-def _patient_steps(report, folder: Path) -> Path:
     from .intersample import simulate_linear_dense
 
     spec = report.spec
-    fig, ax = plt.subplots(figsize=(9, 5.5))
+    fig, ax = new_figure(1, 1, width=PAGE_WIDTH, aspect=0.62)
     r = spec.reference_rad
+    entries = []
+    any_nonlinear = False
     for i, res in enumerate(report.designs):
         if not res.stable:
             continue
-        color = _STYLES[i % len(_STYLES)]
+        color = _color(i)
         dense = simulate_linear_dense(report.plant, res.design.num, res.design.den, spec)
-        ax.plot(dense.t, dense.y, color=color, lw=1.0, label=f"{res.design.name} (linear, continuous)")
-        ax.plot(dense.sampled.t, dense.sampled.y, "o", ms=2.5, color=color)
-    ax.axhspan(r * (1 - spec.settling_band), r * (1 + spec.settling_band), color="0.85",
-               label=f"{spec.settling_band * 100:g} % band")
-    ax.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8, label=f"OV {spec.overshoot_pct:g} %")
-    ax.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8, label=f"ts {spec.settling_time_s:g} s")
+        chosen = res is report.chosen_design
+        ax.plot(dense.t, dense.y, color=color, lw=2.0 if chosen else 1.1, zorder=3 if chosen else 2)
+        ax.plot(dense.sampled.t, dense.sampled.y, "o", ms=2.0, color=color)
+        if res.nonlinear is not None:
+            any_nonlinear = True
+            nl = res.nonlinear.step
+            ax.plot(nl.t, nl.y, "s", mfc="none", color=color, ms=3.0, mew=0.7)
+        entries.append((Line2D([], [], color=color, lw=2.0 if chosen else 1.1),
+                        res.design.name + (" (chosen)" if chosen else "")))
+    ax.axhspan(r * (1 - spec.settling_band), r * (1 + spec.settling_band), color="0.85", lw=0)
+    ax.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8)
+    ax.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8)
+    entries += _style_handles(any_nonlinear, torque=False) + [
+        (Patch(color="0.85"), f"{spec.settling_band * 100:g} % band"),
+        (Line2D([], [], color="k", ls=":", lw=0.8), f"OV {spec.overshoot_pct:g} %"),
+        (Line2D([], [], color="k", ls="--", lw=0.8), rf"$t_s$ = {spec.settling_time_s:g} s")]
     ax.set_xlim(0, min(spec.horizon_s, 5 * spec.settling_time_s))
-    ax.set_ylim(-0.2 * abs(r), 1.6 * abs(r))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("theta2 [rad]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    ax.set_title("Step response between the samples (lines) and at them (dots)")
-    fig.tight_layout()
-    return _save(fig, folder / "step.png")
+    lo, hi = sorted((-0.2 * r, 1.6 * r))
+    ax.set_ylim(lo, hi)
+    ax.set_xlabel(r"$t$ [s]")
+    ax.set_ylabel(r"$\theta_2$ [rad]")
+    _legend_below(fig, [h for h, _ in entries], [lab for _, lab in entries], ncol=3)
+    fig.suptitle(rf"Knee-angle step of $r$ = {_num(r)} rad for each stable design, $T_s$ = {spec.sample_time_s:g} s")
+    return _save(fig, folder / "step.png", fmt)
 
 
-def write_patient(report, folder: Path) -> list[Path]:
-    return [_patient_locus(report, folder), _patient_steps(report, folder), _bode(report, folder)]
+def write_patient(report, folder: Path, fmt: str = "png") -> list[Path]:
+    """The figures of ``prosthesis-sym design``: rootlocus, step, bode, nyquist."""
+    chosen = report.chosen_design
+    return [_patient_locus(report, folder, fmt), _patient_steps(report, folder, fmt),
+            _save(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts), chosen),
+                  folder / "bode.png", fmt),
+            _save(nyquist_figure(report.designs, report.plant, _nyquist_title(), chosen),
+                  folder / "nyquist.png", fmt)]

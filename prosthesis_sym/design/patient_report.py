@@ -236,13 +236,13 @@ class PatientReport:
         return "\n".join(lines)
 
     # ------------------------------------------------------------------ figures
-    def write_figures(self, folder: str | Path) -> list[Path]:
-        """rootlocus.png (every design's locus), step.png (continuous and sampled), bode.png."""
+    def write_figures(self, folder: str | Path, fmt: str = "png") -> list[Path]:
+        """rootlocus (every design's locus), step (continuous and sampled), bode and nyquist, in ``fmt``."""
         from . import _figures
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        return _figures.write_patient(self, folder)
+        return _figures.write_patient(self, folder, fmt)
 
 
 def _metrics_cont_json(m: StepMetrics | None) -> dict[str, Any] | None:

@@ -1,7 +1,11 @@
 """The design report: the paper check, each design with its verdict, JSON and figures.
 
-Figures are drawn with matplotlib's Agg backend and every file is written
-atomically (a temporary file in the same folder, then ``os.replace``).
+The paper check (quantity | paper | toolkit | verdict) is shown only for the
+paper's own subject and specifications (:func:`paper_subject_differences`):
+for another leg or other specifications the paper's numbers answer a
+different question, and the report says in one line why the table is left
+out. Figures (:mod:`._figures`) are drawn in the house style of
+:mod:`prosthesis_sym.figures` and every file is written atomically.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -19,6 +23,7 @@ from ..errors import InputError
 from ..files import write_atomic
 from ..linear import LinearModel
 from ..model import layout
+from ..parameters import LegParams, leg_preset
 from .margins import loop_margins
 from .metrics import StepMetrics
 from .pi import ControllerDesign, PISearch, RootLocusPI, rootlocus_pi, rootlocus_pid, search_pi
@@ -27,7 +32,7 @@ from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, desired_p
 from .specs import DesignSpec
 from .verify import LoopMetrics, Stepper, assess_linear, assess_nonlinear
 
-__all__ = ["DesignResult", "DesignReport", "build_report", "meets_specs"]
+__all__ = ["DesignResult", "DesignReport", "build_report", "meets_specs", "paper_subject_differences"]
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +52,13 @@ def _fmt(v: float, unit: str = "", digits: int = 4) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "n/a"
     return f"{v:.{digits}g}{unit}"
+
+
+def _margin(v: float, unit: str, crossover: str) -> str:
+    """A margin for the text: infinite (not "inf") when the loop has no such crossover."""
+    if math.isinf(v) and v > 0:
+        return f"infinite (no {crossover} crossover)"
+    return _fmt(v, unit)
 
 
 def _cplx(z: complex) -> str:
@@ -138,8 +150,6 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
     p = dict(claims)
     p["z"] = complex(p["z_re"], p["z_im"])
     rows: list[dict[str, Any]] = []
-    paper_specs = (spec.overshoot_pct, spec.settling_time_s, spec.sample_time_s) == (10.0, 2.0, 0.1)
-    other = "" if paper_specs else " (the specifications differ from the paper's OV 10 %, ts 2 s, Ts 0.1 s)"
 
     def close(a: float, b: float, tol: float) -> bool:
         return abs(a - b) <= tol
@@ -150,7 +160,7 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
         rows.append({"quantity": name + (f" [{unit.strip()}]" if unit else ""), "paper": p[key],
                      "toolkit": round(value, 6),
                      "verdict": "reproduced (to the paper's 4 decimals)" if same else
-                                f"differs by {value - p[key]:+.4g}{other}"})
+                                f"differs by {value - p[key]:+.4g}"})
     # The paper's |z| and angle: which sampling period (or settling time) would they follow from?
     ts_from_radius = -math.log(p["z_abs"]) / (pole.xi * pole.wn)
     ts_from_angle = p["z_angle_rad"] / pole.wd
@@ -211,6 +221,43 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
     return rows
 
 
+def paper_subject_differences(leg: LegParams, spec: DesignSpec) -> tuple[str, ...]:
+    """What makes a run other than the paper's: empty for the paper's subject and specifications.
+
+    The paper's subject is recognized by its values, not by a name: the leg
+    has the ``paper`` preset's segments and every parameter equal to it
+    (:func:`~prosthesis_sym.parameters.leg_preset`), so a parameter file
+    that restates the paper's values is the paper's subject, and one that
+    changes any of them, a Winter-scaled leg or a leg with a foot is not.
+    The paper's specifications are :class:`~.specs.DesignSpec`'s defaults
+    (MODEL.md section 4) of the quantities the paper check compares: the
+    overshoot, the settling time and the sampling period (the desired pole
+    and the controller angle follow from them; the settling band is stated
+    in the table, the step's size and the disturbance enter none of its rows).
+
+    Returns
+    -------
+    tuple of str
+        One phrase per difference (``"m2 = 3.9 kg (the paper's 3.72 kg)"``).
+    """
+    paper_leg, paper_spec = leg_preset("paper"), DesignSpec()
+    out: list[str] = []
+    if leg.segments != paper_leg.segments:
+        out.append(f"a leg of {leg.segments} segments (the paper's has {paper_leg.segments})")
+    else:
+        for entry, value, paper in zip(layout.leg_parameters(leg.segments), leg.vector(), paper_leg.vector()):
+            if value != paper:
+                unit = "" if entry.unit == "-" else f" {entry.unit}"
+                out.append(f"{entry.name} = {value:.6g}{unit} (the paper's {paper:.6g}{unit})")
+    for name, unit, value, paper in (
+            ("OV", "%", spec.overshoot_pct, paper_spec.overshoot_pct),
+            ("ts", "s", spec.settling_time_s, paper_spec.settling_time_s),
+            ("Ts", "s", spec.sample_time_s, paper_spec.sample_time_s)):
+        if value != paper:
+            out.append(f"{name} = {value:g} {unit} (the paper's {paper:g} {unit})")
+    return tuple(out)
+
+
 def _round(v: float, nd: int = 6):
     return None if v is None or not math.isfinite(v) else round(float(v), nd)
 
@@ -227,6 +274,8 @@ class DesignReport:
     designs: list[DesignResult]
     paper_check: list[dict]
     model_source: str
+    paper_note: str = ""
+    """Why the paper check is empty although the paper's claims were given ("" otherwise)."""
 
     # ------------------------------------------------------------------ JSON
     def to_json_dict(self) -> dict[str, Any]:
@@ -248,6 +297,7 @@ class DesignReport:
                           "evaluated": self.search.evaluated, "box_Kp_Ki": list(self.search.box),
                           "settling_band": self.spec.settling_band},
             "paper_check": [{k: _jsonable(v) for k, v in row.items()} for row in self.paper_check],
+            "paper_check_omitted": self.paper_note or None,
             "designs": [self._design_json(r) for r in self.designs],
         }
 
@@ -276,14 +326,17 @@ class DesignReport:
                  f"plant {self.plant.input_name} -> {self.plant.output_name}, ZOH, model: {self.model_source}",
                  f"  G(z) num {np.array2string(self.plant.num, precision=5)}",
                  f"       den {np.array2string(self.plant.den, precision=5)}", ""]
-        rows = [("quantity", "paper", "toolkit", "verdict")]
-        for row in self.paper_check:
-            rows.append((row["quantity"], _show(row["paper"]), _show(row["toolkit"]), row["verdict"]))
-        w = [max(len(r[i]) for r in rows) for i in range(3)]
-        for i, r in enumerate(rows):
-            lines.append(f"{r[0]:<{w[0]}} | {r[1]:<{w[1]}} | {r[2]:<{w[2]}} | {r[3]}")
-            if i == 0:
-                lines.append("-" * (w[0] + w[1] + w[2] + 9 + 7))
+        if self.paper_check:
+            rows = [("quantity", "paper", "toolkit", "verdict")]
+            for row in self.paper_check:
+                rows.append((row["quantity"], _show(row["paper"]), _show(row["toolkit"]), row["verdict"]))
+            w = [max(len(r[i]) for r in rows) for i in range(3)]
+            for i, r in enumerate(rows):
+                lines.append(f"{r[0]:<{w[0]}} | {r[1]:<{w[1]}} | {r[2]:<{w[2]}} | {r[3]}")
+                if i == 0:
+                    lines.append("-" * (w[0] + w[1] + w[2] + 9 + 7))
+        elif self.paper_note:
+            lines.append(self.paper_note)
         lines += ["", f"root locus at z_d = {_cplx(p.z)}: arg G(z_d) = {rl.plant_angle_deg:.4f} deg, "
                       f"|G(z_d)| = {rl.plant_magnitude:.5f} rad/(N m), controller angle "
                       f"{rl.controller_angle_deg:.4f} deg, arg(z_d - 1) = {rl.integrator_angle_deg:.4f} deg",
@@ -307,8 +360,8 @@ class DesignReport:
                       + (f", Kd = {d.Kd:.6g} N m s/rad, filter pole {d.filter_pole:.4f}" if d.Kd is not None else ""),
                       f"  C(z) num {_poly(d.num)}  den {_poly(d.den)}  Ts {d.Ts:g} s",
                       "  closed-loop poles: " + ", ".join(_cplx(q) for q in r.poles),
-                      f"  margins: gain {_fmt(r.margins['gain_margin_dB'], ' dB')}, "
-                      f"phase {_fmt(r.margins['phase_margin_deg'], ' deg')}",
+                      f"  margins: gain {_margin(r.margins['gain_margin_dB'], ' dB', 'phase')}, "
+                      f"phase {_margin(r.margins['phase_margin_deg'], ' deg', 'gain')}",
                       f"  linear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
                       f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
                       f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
@@ -326,13 +379,13 @@ class DesignReport:
         return "\n".join(line for line in lines if line is not None)
 
     # ------------------------------------------------------------------ figures
-    def write_figures(self, folder: str | Path) -> list[Path]:
-        """rootlocus.png, step.png (Figure 7), disturbance.png (Figure 8), bode.png."""
+    def write_figures(self, folder: str | Path, fmt: str = "png") -> list[Path]:
+        """rootlocus, step, disturbance, bode and nyquist in ``folder``, in format ``fmt`` (png, svg, pdf)."""
         from . import _figures
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        return _figures.write_all(self, folder)
+        return _figures.write_all(self, folder, fmt)
 
 
 def _c(z: complex) -> list[float]:
@@ -376,7 +429,8 @@ def _metrics_json(loop: LoopMetrics) -> dict[str, Any]:
 
 def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None = None,
                  model_source: str = "linear model",
-                 paper_claims: Mapping[str, float] | None = None) -> DesignReport:
+                 paper_claims: Mapping[str, float] | None = None,
+                 subject_differences: Sequence[str] = ()) -> DesignReport:
     """Design, verify and judge every controller.
 
     Parameters
@@ -390,6 +444,10 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
     paper_claims : mapping, optional
         The paper's printed numbers (keys :data:`PAPER_CLAIM_KEYS`), shown beside the derived
         values in the paper check; without them the check is empty.
+    subject_differences : sequence of str, optional
+        :func:`paper_subject_differences` of the run: when any, the paper check is left out
+        (the paper's numbers are another subject's or other specifications') and
+        ``paper_note`` says why in one line.
     """
     pole = desired_pole(spec)
     plant = knee_plant(model, spec.sample_time_s)
@@ -422,6 +480,10 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
         _assess(plant, search.design, spec, nonlinear, search_prefix),
         _assess(plant, pid, spec, nonlinear, "z_d placed exactly by the root-locus conditions; "),
     ]
-    return DesignReport(spec, pole, plant, rl, search, designs,
-                        _paper_check(spec, pole, plant, designs[0], paper_claims) if paper_claims else [],
-                        model_source)
+    check, note = [], ""
+    if paper_claims and subject_differences:
+        note = ("paper comparison not shown: the paper's numbers are for its own subject and specifications, "
+                "and this run differs: " + "; ".join(subject_differences))
+    elif paper_claims:
+        check = _paper_check(spec, pole, plant, designs[0], paper_claims)
+    return DesignReport(spec, pole, plant, rl, search, designs, check, model_source, note)
