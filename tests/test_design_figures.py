@@ -96,8 +96,10 @@ def test_bode_marks_every_crossover_python_control_finds_on_the_unit_circle(pape
         grid_gc = w[_sign_changes(np.abs(value) - 1.0)]
         true_gc = [(wi, pm) for wi, pm in zip(wc, pms) if np.min(np.abs(grid_gc - wi), initial=np.inf) < near]
         dropped += len(wc) - len(true_gc)
-        assert marks.gain_rad_s == pytest.approx([wi for wi, _ in true_gc], rel=1e-12), label
-        assert marks.phase_margin_deg == pytest.approx([pm for _, pm in true_gc], abs=1e-9), label
+        # python-control's estimates, refined on the circle: |L| = 1 there to rounding (python-control's own L)
+        assert marks.gain_rad_s == pytest.approx([wi for wi, _ in true_gc], rel=1e-6), label
+        assert np.abs(_on_circle(loop, marks.gain_rad_s)) == pytest.approx(1.0, abs=1e-12), label
+        assert marks.phase_margin_deg == pytest.approx([pm for _, pm in true_gc], abs=1e-5), label
         assert len(marks.gain_rad_s) == len(grid_gc), (label, grid_gc)
         # phase crossovers: Im L changes sign where Re L < 0, and the Nyquist frequency when L(-1) < 0
         idx = _sign_changes(value.imag)
@@ -110,8 +112,11 @@ def test_bode_marks_every_crossover_python_control_finds_on_the_unit_circle(pape
             assert np.min(np.abs(np.asarray(w180) - np.pi / plant.Ts), initial=np.inf) > 1e-6  # missed there
             true_pc.append((np.pi / plant.Ts, -1.0 / at_nyquist.real))
             grid_pc.append(np.pi / plant.Ts)
-        assert marks.phase_rad_s == pytest.approx([wi for wi, _ in true_pc], rel=1e-12), label
-        assert marks.gain_margin == pytest.approx([g for _, g in true_pc], rel=1e-9), label
+        assert marks.phase_rad_s == pytest.approx([wi for wi, _ in true_pc], rel=1e-6), label
+        at_marks = _on_circle(loop, marks.phase_rad_s)
+        assert np.all(at_marks.real < 0) and np.all(np.abs(at_marks.imag) <= 1e-10 * np.abs(at_marks)), label
+        assert marks.gain_margin == pytest.approx([g for _, g in true_pc], rel=1e-6), label
+        assert marks.gain_margin == pytest.approx(1.0 / np.abs(at_marks), rel=1e-10), label
         assert len(marks.phase_rad_s) == len(grid_pc), (label, grid_pc)
     assert dropped > 0  # python-control's spurious roots do occur on these loops
 
@@ -141,6 +146,31 @@ def test_python_control_misses_the_phase_crossover_at_the_nyquist_frequency(pape
     marks = loop_crossovers(paper.plant, res.design)
     assert marks.phase_rad_s[-1] == pytest.approx(nyquist, rel=1e-15)
     assert marks.gain_margin[-1] == pytest.approx(-1.0 / at_nyquist.real, rel=1e-12)
+
+
+def test_a_low_gain_loop_keeps_its_crossover_near_z_1_where_python_control_misses_the_circle(paper):
+    """Why each estimate is refined, not just checked: at Kp = Ki = 0.01 the only gain crossover lies at
+    about 1.7e-3 rad/s, where python-control's root misses |L| = 1 by 2e-5 (a check alone would drop it
+    and report an infinite phase margin)."""
+    from prosthesis_sym.design.pi import pid_design
+
+    design = pid_design(0.01, 0.01, 0.0, float(np.exp(-1.0)), paper.plant.Ts)
+    loop = _loop(paper.plant, design)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        _, _, _, _, wc, _ = ct.stability_margins(loop, returnall=True, method="poly")  # the library's method
+    w, value = _dense(loop, paper.plant.Ts)
+    crossings = w[_sign_changes(np.abs(value) - 1.0)]
+    assert crossings.size == 1 and crossings[0] < 2e-3
+    estimate = wc[np.argmin(np.abs(wc - crossings[0]))]
+    assert abs(np.abs(_on_circle(loop, estimate)[0]) - 1.0) > 1e-6  # python-control's root is off the circle
+    marks = loop_crossovers(paper.plant, design)
+    step = w[1] - w[0]
+    assert marks.gain_rad_s.size == 1 and abs(marks.gain_rad_s[0] - crossings[0]) < 2 * step
+    assert np.abs(_on_circle(loop, marks.gain_rad_s)) == pytest.approx(1.0, abs=1e-12)
+    margins = loop_margins(paper.plant, design)
+    assert np.isfinite(margins["phase_margin_deg"])
+    assert margins["gain_crossover_rad_s"] == marks.gain_rad_s[0]
 
 
 def test_a_crossover_off_the_unit_circle_does_not_decide_the_phase_margin(patients):
@@ -284,7 +314,7 @@ def test_format_option_of_design_pi_and_of_the_design_command():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     for parser, prefix in ((module.build_parser(), []), (build_parser(), ["design", "--height", "1.7", "--mass", "70"])):
-        assert parser.parse_args(prefix).figure_format == "png"
+        assert parser.parse_args(prefix).figure_format is None  # png unless asked; refused without --plot
         for fmt in FORMATS:
             assert parser.parse_args([*prefix, "--format", fmt]).figure_format == fmt
         with pytest.raises(SystemExit) as exc:

@@ -16,23 +16,29 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import brentq
 
 from .pi import ControllerDesign
 from .rootlocus import DiscretePlant, polyval_ratio
 
 __all__ = ["Crossovers", "loop_crossovers", "loop_margins", "open_loop", "NyquistCount", "nyquist_count",
-           "ON_CIRCLE_TOLERANCE"]
+           "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET"]
 
 ON_CIRCLE_TOLERANCE = 1e-6
-"""Largest relative residual of a crossover python-control reports, checked on the unit circle [-].
+"""Largest relative residual a crossover keeps after its refinement on the unit circle [-].
 
 ``| |L(e^{j omega Ts})| - 1 |`` for a gain crossover, ``|Im L| / |L|`` for a
-phase crossover. python-control's polynomial roots of the true crossovers
-hold it to about 1e-9; the roots it keeps although they lie off the unit
-circle (it accepts ``| |z| - 1 | < eps^(1/n)``, about 0.1 for these loops)
-miss it by 1e-2 to 1: the paper's root-locus PID has a "gain crossover" at
-4.63 rad/s where ``|L| = 0.21`` (``tests/test_design_figures.py``).
+phase crossover, at the frequency a root finder reaches from python-control's
+estimate (:data:`REFINE_BRACKET`). python-control's polynomial roots of the
+true crossovers are close to the circle but not on it (near z = 1 a low-gain
+loop's root missed by 2e-5), and it keeps roots that lie off the circle
+altogether (it accepts ``| |z| - 1 | < eps^(1/n)``, about 0.1 for these
+loops): the paper's root-locus PID has a "gain crossover" at 4.63 rad/s where
+``|L| = 0.21`` (``tests/test_design_figures.py``).
 """
+REFINE_BRACKET = 0.02
+"""Relative half-width of the frequency bracket searched around each of python-control's estimates [-]:
+a true crossover changes sign inside it, a root off the circle does not."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +81,11 @@ def _on_circle(plant: DiscretePlant, design: ControllerDesign, omega: float) -> 
     return polyval_ratio(design.num, design.den, z) * polyval_ratio(plant.num, plant.den, z)
 
 
+def _near(w: float, found: list[float]) -> bool:
+    """True if ``w`` [rad/s] is a crossover already in ``found`` (two estimates refined to one root)."""
+    return any(abs(w - f) <= 1e-9 * max(w, f) for f in found)
+
+
 def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossovers:
     """Every gain and phase crossover of ``C(z) G(z)`` on the upper unit circle.
 
@@ -83,9 +94,10 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
     response), with three corrections where its root finding is unreliable,
     each shown by a test in ``tests/test_design_figures.py``:
 
-    - a crossover whose root lies off the unit circle is dropped: evaluated
-      at ``z = exp(j omega Ts)`` it misses ``|L| = 1`` (or ``Im L = 0``) by
-      more than :data:`ON_CIRCLE_TOLERANCE`;
+    - each estimate is refined on the unit circle: a root finder (Brent) on
+      ``|L| - 1`` (or ``Im L / |L|``) within :data:`REFINE_BRACKET` of it, and
+      the margin is read there; an estimate without a sign change in its
+      bracket lies off the unit circle and is dropped;
     - a -180 deg "crossing" at omega = 0 is dropped: with the integrator's
       pole at z = 1, ``L(1)`` is infinite, not a phase crossover;
     - the Nyquist frequency (z = -1, where ``L`` is real) is a phase
@@ -104,17 +116,37 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
     def inside(w: float) -> bool:
         return 1e-9 * nyquist < w < nyquist * (1 - 1e-9)
 
-    gain, pm = [], []
-    for w, margin in zip(np.asarray(wc, float), np.asarray(pms, float)):
-        if inside(w) and abs(abs(_on_circle(plant, design, w)) - 1.0) <= ON_CIRCLE_TOLERANCE:
-            gain.append(w)
-            pm.append(margin)
-    phase, gm = [], []
-    for w, margin in zip(np.asarray(w180, float), np.asarray(gms, float)):
-        value = _on_circle(plant, design, w) if inside(w) else complex(math.nan)
-        if inside(w) and value.real < 0 and abs(value.imag) <= ON_CIRCLE_TOLERANCE * abs(value):
-            phase.append(w)
-            gm.append(margin)
+    def refined(w: float, residual) -> float | None:
+        """The crossover near ``w`` where ``residual`` changes sign on the unit circle, or None."""
+        lo, hi = max(w * (1 - REFINE_BRACKET), 1e-9 * nyquist), min(w * (1 + REFINE_BRACKET), nyquist)
+        f_lo, f_hi = residual(lo), residual(hi)
+        if not (math.isfinite(f_lo) and math.isfinite(f_hi)) or f_lo * f_hi > 0:
+            return None  # no sign change: the root lies off the circle
+        root = lo if f_lo == 0 else hi if f_hi == 0 else brentq(residual, lo, hi, xtol=1e-14 * hi, rtol=1e-14)
+        return root if inside(root) else None
+
+    def unit_gain(w: float) -> float:
+        return abs(_on_circle(plant, design, w)) - 1.0
+
+    def imaginary(w: float) -> float:
+        value = _on_circle(plant, design, w)
+        return value.imag / abs(value)
+
+    gain: list[float] = []
+    for w in np.asarray(wc, float):
+        root = refined(w, unit_gain) if inside(w) else None
+        if root is not None and abs(unit_gain(root)) <= ON_CIRCLE_TOLERANCE and not _near(root, gain):
+            gain.append(root)
+    pm = [float(np.remainder(np.degrees(np.angle(_on_circle(plant, design, w))), 360.0) - 180.0) for w in gain]
+    phase: list[float] = []
+    for w in np.asarray(w180, float):
+        root = refined(w, imaginary) if inside(w) else None
+        if root is None or _near(root, phase):
+            continue
+        value = _on_circle(plant, design, root)
+        if value.real < 0 and abs(value.imag) <= ON_CIRCLE_TOLERANCE * abs(value):
+            phase.append(root)
+    gm = [1.0 / abs(_on_circle(plant, design, w)) for w in phase]
     at_nyquist = _on_circle(plant, design, nyquist).real  # L(-1) is real: real polynomials at z = -1
     if at_nyquist < 0.0:
         phase.append(nyquist)
@@ -227,6 +259,9 @@ def nyquist_count(plant: DiscretePlant, design: ControllerDesign, closed_loop_po
     with warnings.catch_warnings():
         # Its own check of N = Z - P: this module's caller reports and tests it instead.
         warnings.filterwarnings("ignore", message="number of encirclements")
+        # Its warning that the contour's indentation around z = 1 may miss a closed-loop pole near it:
+        # P_cl comes from the closed-loop poles themselves, and N = P_cl - P_ol is checked by the tests.
+        warnings.filterwarnings("ignore", message="indented contour may miss")
         response = control.nyquist_response(loop)
     p_ol = int(np.sum(np.abs(loop.poles()) > 1.0))
     p_cl = int(np.sum(np.abs(np.asarray(closed_loop_poles)) >= 1.0))
