@@ -40,7 +40,8 @@ from pathlib import Path
 
 from prosthesis_sym import validate
 from prosthesis_sym import __version__
-from prosthesis_sym.cli import (STDOUT, OneLineParser, add_format_option, add_json_option, emit_json, json_target,
+from prosthesis_sym.cli import (STDOUT, OneLineParser, add_format_option, add_json_option, emit_json, figure_format,
+                                json_target,
                                 run_command)
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
 from prosthesis_sym.errors import ResultError, SpecificationError
@@ -122,7 +123,6 @@ def _check_finite_report(report, text: str) -> str:
 
 def run(args) -> int:
     from prosthesis_sym.design import build_report
-    from prosthesis_sym.design.report import paper_subject_differences
     from prosthesis_sym.runtime.leg import LegStepper, linear_model
 
     # Everything a user can get wrong is checked before anything is computed or written.
@@ -130,6 +130,7 @@ def run(args) -> int:
     check_work_bounds(spec)
     json_out = json_target(args.json)
     plot_dir = validate.output_dir("--plot", args.plot) if args.plot is not None else None
+    fmt = figure_format(args, plot_dir is not None)
     params = load_parameters(args.params)
     leg = params.leg
     # A missing or invalid generated/ propagates: one line and exit status 1 (run_command).
@@ -138,7 +139,7 @@ def run(args) -> int:
     stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
     claims = tomllib.loads(PAPER_CLAIMS.read_text(encoding="utf-8"))
     report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})",
-                          paper_claims=claims, subject_differences=paper_subject_differences(leg, spec))
+                          paper_claims=claims, leg=leg)
     text = report.format_text()
     json_text = _check_finite_report(report, text)
     if json_out != STDOUT:
@@ -146,7 +147,7 @@ def run(args) -> int:
     if json_out is not None:
         emit_json(json_out, json_text)
     if plot_dir is not None:
-        for path in report.write_figures(plot_dir, args.figure_format):
+        for path in report.write_figures(plot_dir, fmt):
             print(f"wrote {path}", file=sys.stderr)
     return 0
 

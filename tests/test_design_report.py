@@ -286,3 +286,19 @@ def test_paper_subject_differences_name_each_difference():
     assert winter and all("(the paper's" in d for d in winter)
     both = paper_subject_differences(leg_preset(), DesignSpec(overshoot_pct=5.0, settling_time_s=3.0))
     assert both == ("OV = 5 % (the paper's 10 %)", "ts = 3 s (the paper's 2 s)")
+
+
+def test_the_library_never_shows_the_paper_table_for_a_leg_it_was_not_told_is_the_paper_s():
+    import tomllib
+
+    from prosthesis_sym.design import DesignSpec, build_report
+    from prosthesis_sym.parameters import scaled_leg
+    from prosthesis_sym.runtime.leg import linear_model
+
+    claims = tomllib.loads((Path(__file__).resolve().parents[1] / "scripts" / "paper_claims.toml").read_text())
+    leg = scaled_leg(1.77, 80.0)
+    model = linear_model(leg, inputs="knee")
+    with pytest.raises(ValueError, match="paper_claims need the leg"):
+        build_report(model, DesignSpec(), paper_claims=claims)
+    report = build_report(model, DesignSpec(), paper_claims=claims, leg=leg)
+    assert report.paper_check == [] and report.paper_note.startswith("paper comparison not shown")

@@ -430,7 +430,7 @@ def _metrics_json(loop: LoopMetrics) -> dict[str, Any]:
 def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None = None,
                  model_source: str = "linear model",
                  paper_claims: Mapping[str, float] | None = None,
-                 subject_differences: Sequence[str] = ()) -> DesignReport:
+                 leg: LegParams | None = None) -> DesignReport:
     """Design, verify and judge every controller.
 
     Parameters
@@ -444,11 +444,14 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
     paper_claims : mapping, optional
         The paper's printed numbers (keys :data:`PAPER_CLAIM_KEYS`), shown beside the derived
         values in the paper check; without them the check is empty.
-    subject_differences : sequence of str, optional
-        :func:`paper_subject_differences` of the run: when any, the paper check is left out
-        (the paper's numbers are another subject's or other specifications') and
-        ``paper_note`` says why in one line.
+    leg : LegParams
+        The leg ``model`` was linearized from; required with ``paper_claims``. When it or ``spec``
+        is not the paper's (:func:`paper_subject_differences`), the paper check is left out (the
+        paper's numbers are another subject's or other specifications') and ``paper_note`` says
+        why in one line.
     """
+    if paper_claims and leg is None:
+        raise ValueError("build_report: paper_claims need the leg, to tell whether it is the paper's subject")
     pole = desired_pole(spec)
     plant = knee_plant(model, spec.sample_time_s)
     rl = rootlocus_pi(plant, pole)
@@ -481,6 +484,7 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
         _assess(plant, pid, spec, nonlinear, "z_d placed exactly by the root-locus conditions; "),
     ]
     check, note = [], ""
+    subject_differences = paper_subject_differences(leg, spec) if paper_claims else ()
     if paper_claims and subject_differences:
         note = ("paper comparison not shown: the paper's numbers are for its own subject and specifications, "
                 "and this run differs: " + "; ".join(subject_differences))
