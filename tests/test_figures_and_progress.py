@@ -116,3 +116,20 @@ def test_generate_draws_no_progress_off_a_terminal_and_none_when_up_to_date(tmp_
     assert again.returncode == 0 and "up to date" in again.stdout
     assert again.stderr == ""
 
+
+
+@pytest.mark.parametrize("command", [["damper"], ["simulate", "leg"], ["simulate", "gait"],
+                                     ["design", "--height", "1.7", "--mass", "70"], ["sweep", "--no-figures"]])
+def test_a_format_without_figures_to_write_is_refused_not_ignored(command):
+    proc = _cli(*command, "--format", "svg")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--format svg" in proc.stderr
+    assert proc.stdout == ""
+
+
+def test_design_pi_refuses_a_format_without_plot_too():
+    from prosthesis_sym.runtime.functions import PROJECT_ROOT
+
+    proc = subprocess.run([sys.executable, str(PROJECT_ROOT / "scripts" / "design_pi.py"), "--format", "pdf"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stderr.strip() == (
+        "design_pi.py: error: --format pdf needs --plot DIR: without it no figure is written")

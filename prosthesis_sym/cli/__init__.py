@@ -38,7 +38,7 @@ from ..errors import InputError, ResultError
 from ..version import __version__
 
 __all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES",
-           "add_global_options", "add_json_option", "add_format_option", "json_target", "emit_json", "STDOUT"]
+           "add_global_options", "add_json_option", "add_format_option", "figure_format", "json_target", "emit_json", "STDOUT"]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep", "design")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
@@ -110,8 +110,22 @@ def add_format_option(parser: argparse.ArgumentParser, where: str = "--plot") ->
     """
     from ..figures import DEFAULT_FORMAT, FORMATS
 
-    parser.add_argument("--format", choices=FORMATS, default=DEFAULT_FORMAT, dest="figure_format",
+    parser.add_argument("--format", choices=FORMATS, default=None, dest="figure_format",
                         help=f"file format of the figures written to {where} (default {DEFAULT_FORMAT})")
+
+
+def figure_format(args: argparse.Namespace, writes_figures: bool,
+                  why_not: str = "needs --plot DIR: without it no figure is written") -> str:
+    """The checked ``--format``: its value, or png; an :class:`InputError` when no figure would be written.
+
+    A ``--format`` without ``--plot`` (or with the sweep's ``--no-figures``) would be ignored in
+    silence: a user who asked for PDFs and got nothing should hear why.
+    """
+    from ..figures import DEFAULT_FORMAT
+
+    if args.figure_format is not None and not writes_figures:
+        raise InputError(f"--format {args.figure_format} {why_not}")
+    return args.figure_format or DEFAULT_FORMAT
 
 
 def json_target(value: str | None) -> Path | str | None:

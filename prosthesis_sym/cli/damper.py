@@ -109,7 +109,7 @@ def write_plots(cycles, directory: str | Path, title: str = "", fmt: str | None 
 
 def run_damper(args) -> int:
     from ..parameters import load_parameters
-    from . import STDOUT, emit_json, json_target
+    from . import STDOUT, emit_json, figure_format, json_target
     from ..runtime.damper import check_cycles, check_drive, hysteresis_loops
 
     amplitude, frequency = check_drive(args.amplitude, args.frequency, names=("--amplitude", "--frequency"))
@@ -118,6 +118,7 @@ def run_damper(args) -> int:
     if args.plot is not None:
         validate.output_dir("--plot", args.plot)
     json_out = json_target(args.json)
+    fmt = figure_format(args, args.plot is not None)
     damper = load_parameters(args.params).damper
     for v in voltages:
         damper.check_voltage(v)
@@ -127,7 +128,7 @@ def run_damper(args) -> int:
         validate.finite_result(f"the damper force at {c.voltage:g} V", [c.force_max, c.force_min, c.energy_per_cycle])
         validate.finite_result(f"the damper force at {c.voltage:g} V", c.force)
     if args.plot is not None:
-        write_plots(cycles, args.plot, fmt=args.figure_format,
+        write_plots(cycles, args.plot, fmt=fmt,
                     title=f"MR damper {plain_text(repr(damper.name))}, {1e3 * amplitude:g} mm amplitude at {frequency:g} Hz")
     if json_out is not None:
         data = {

@@ -113,7 +113,7 @@ def run(args) -> int:
     from ..design.intersample import INTERSAMPLE_POINTS
     from ..design.patient_report import design_patient
     from ..runtime.leg import linear_model
-    from . import STDOUT, json_target
+    from . import STDOUT, figure_format, json_target
 
     # Everything a user can get wrong is checked before anything is computed or written.
     spec = spec_from_args(args)
@@ -122,6 +122,7 @@ def run(args) -> int:
         if folder is not None:
             validate.output_dir(option, folder)
     json_out = json_target(args.json)
+    fmt = figure_format(args, args.plot is not None)
     json_path = None if json_out in (None, STDOUT) else json_out
     model = linear_model(params.leg, inputs="knee")
     run_loop = nonlinear_run(params.leg, INTERSAMPLE_POINTS)
@@ -136,6 +137,6 @@ def run(args) -> int:
         for path in write_controller_c(report, params, args.c_out):
             print(f"wrote {path}", file=sys.stderr)
     if args.plot is not None:
-        for path in report.write_figures(args.plot, args.figure_format):
+        for path in report.write_figures(args.plot, fmt):
             print(f"wrote {path}", file=sys.stderr)
     return 0

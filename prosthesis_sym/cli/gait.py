@@ -88,13 +88,14 @@ def _improvements(comparison) -> list[str]:
 
 def run_gait(args) -> int:
     from ..control.knee import SWING_SAMPLE_TIME, controller_config
-    from . import STDOUT, emit_json, json_target
+    from . import STDOUT, emit_json, figure_format, json_target
     from ..parameters import load_parameters
     from ..runtime.gait import CONTROLLERS, check_cycles, compare_controllers
 
     cycles = check_cycles(args.cycles)
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
+    fmt = figure_format(args, plot is not None)
     params = load_parameters(args.params)
     if params.leg.segments != 2:
         raise InputError(f"simulate gait needs the 2-segment leg, got {params.leg.segments} segments")
@@ -103,7 +104,7 @@ def run_gait(args) -> int:
     config = controller_config(params.leg, params.damper, params.knee)
     ref = comparison.reference
     if plot is not None:
-        write_plots(comparison, Path(plot), args.figure_format)
+        write_plots(comparison, Path(plot), fmt)
     if json_out is not None:
         emit_json(json_out, json.dumps({
             "parameters": params.source, "Ts": comparison.Ts, "moment_arm": comparison.moment_arm,

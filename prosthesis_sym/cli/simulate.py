@@ -65,7 +65,7 @@ def register(sub) -> None:
 
 def run_leg(args) -> int:
     from ..parameters import load_parameters
-    from . import STDOUT, emit_json, json_target
+    from . import STDOUT, emit_json, figure_format, json_target
     from ..runtime.leg import simulate_free, simulate_rk4
 
     # Everything a user can get wrong is checked before the parameters are even loaded.
@@ -81,6 +81,7 @@ def run_leg(args) -> int:
                          f"{MAX_SAMPLES}: raise --dt or shorten --duration")
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
+    fmt = figure_format(args, plot is not None)
     leg = load_parameters(args.params).leg
     x0 = [args.theta1, 0.0, args.theta2, 0.0]
     if args.integrator == "cvodes":
@@ -94,7 +95,7 @@ def run_leg(args) -> int:
     validate.finite_result("the simulated leg state", result.state)
     validate.finite_result("the leg's energy", [result.kinetic, result.potential])
     if plot is not None:
-        write_plots(result, plot, leg.name, args.integrator, args.figure_format)
+        write_plots(result, plot, leg.name, args.integrator, fmt)
     if json_out is not None:
         emit_json(json_out, json.dumps({
             "parameters": leg.name, "integrator": args.integrator,

@@ -161,7 +161,7 @@ def run(args) -> int:
     from ..population.evaluate import check_nominal, nominal_context
     from ..population.results import format_summary, results_frame, summarize, write_results, write_sample
     from ..population.sampling import PopulationSpec, sample_population
-    from . import STDOUT, emit_json, json_target
+    from . import STDOUT, emit_json, figure_format, json_target
 
     # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
     if args.workers is not None:
@@ -170,6 +170,7 @@ def run(args) -> int:
         validate.integer("--batch-size", args.batch_size, minimum=1)
     out = validate.output_dir("--out", args.out)
     json_out = json_target(args.json)
+    fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
     parameters = load_parameters(args.params)
     check_nominal(parameters, args.swing)
     population = PopulationSpec(subjects=args.subjects, seed=args.seed, height_range=tuple(args.height_range),
@@ -178,11 +179,12 @@ def run(args) -> int:
     _check_subject_ranges(population.height_range, population.bmi_range)
     train = _training_population(args, population) if args.robust else None
     started = time.perf_counter()
+    # The nominal designs need no cluster: a leg they refuse fails here, before one starts.
+    ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
+                          swing=args.swing, parameters=parameters)
     with open_client(args.scheduler, args.workers) as client:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         subjects = sample_population(population)
-        ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
-                              swing=args.swing, parameters=parameters)
         robust = None
         if train is not None:
             robust, train_summary = _fit_robust(ctx, train, client)
@@ -201,7 +203,7 @@ def run(args) -> int:
                              "train_seed": robust.train.seed, "train_subjects": robust.train.subjects,
                              "train_fraction_linear_full": robust.train_fraction_linear,
                              "train_meets_specs": train_summary, "test_meets_specs": summary["meets_specs"]["robust"]}
-    paths = write_results(df, summary, ctx, out, figures=not args.no_figures, fmt=args.figure_format)
+    paths = write_results(df, summary, ctx, out, figures=not args.no_figures, fmt=fmt)
     if json_out is not None:
         # summary.json as written (its non-finite values already made JSON-safe by write_results)
         emit_json(json_out, (out / "summary.json").read_text(encoding="utf-8"))
