@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..figures import PAGE_WIDTH, STYLE, new_figure, save_figure, styled
-from .margins import Crossovers, loop_crossovers, loop_margins, nyquist_count
+from .margins import Crossovers, loop_crossovers, nyquist_count
 from .rootlocus import polyval_ratio
 
 __all__ = ["write_all", "write_patient", "bode_figure", "nyquist_figure", "NYQUIST_RADIUS"]
@@ -288,7 +288,7 @@ def bode_figure(designs, plant, title: str, chosen=None):
         phase_range = [min(phase_range[0], phase.min()), max(phase_range[1], phase.max())]
         am.semilogx(w, mag_db, color=color)
         ap.semilogx(w, phase, color=color)
-        report_margins = loop_margins(plant, d)
+        report_margins = res.margins  # the report's margins: the filled marks
         gc, pc = marks.gain_rad_s, marks.phase_rad_s  # the grid w holds them: interp is exact there
         for panel, freqs, ys, decisive, marker, what in (
                 (am, gc, np.zeros_like(gc), report_margins["gain_crossover_rad_s"], "o", "gain crossovers"),
@@ -346,13 +346,15 @@ def nyquist_figure(designs, plant, title: str, chosen=None):
     for i, (ax, res) in enumerate(zip(axes.ravel(), designs)):
         d, color = res.design, _color(i)
         count = nyquist_count(plant, d, res.poles)
-        control.nyquist_plot(count.response, ax=ax, color=color, unit_circle=True,
+        theta = np.linspace(0.0, 2.0 * np.pi, 400)  # gray: python-control's black dashed circle looked like a mirror
+        ax.plot(np.cos(theta), np.sin(theta), color="0.55", ls=":", lw=1.0)
+        control.nyquist_plot(count.response, ax=ax, color=color, unit_circle=False,
                              max_curve_magnitude=NYQUIST_RADIUS, arrows=2, arrow_size=6, rcParams=STYLE,
                              show_legend=False, label=d.name, start_marker="", primary_style=["-", "-."],
                              mirror_style=["--", ":"])
         ax.plot([-1.0], [0.0], "+", color="r", ms=10, mew=1.6, zorder=5)
         marks = bode_marks(plant, d)
-        margins = loop_margins(plant, d)
+        margins = res.margins
         z = np.exp(1j * marks.gain_rad_s * plant.Ts)
         at_gc = np.array([polyval_ratio(d.num, d.den, q) * polyval_ratio(plant.num, plant.den, q) for q in z])
         at_pc = -1.0 / marks.gain_margin
@@ -382,7 +384,7 @@ def nyquist_figure(designs, plant, title: str, chosen=None):
             (Line2D([], [], color="k", ls="-."), rf"$|L| > {NYQUIST_RADIUS:g}$, drawn at radius {NYQUIST_RADIUS:g}"),
             (Line2D([], [], color="k", ls=":"), "its mirror"),
             (Line2D([], [], color="r", marker="+", ls="none", ms=10, mew=1.6), r"the point $-1$"),
-            (Line2D([], [], color="k", ls="--", lw=0.8), "unit circle"),
+            (Line2D([], [], color="0.55", ls=":", lw=1.0), "unit circle"),
             (Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=6), "gain crossover (PM)"),
             (Line2D([], [], color="k", marker="^", mfc="white", ls="none", ms=6), "phase crossover (GM)"),
             (Line2D([], [], color="k", marker="o", ls="none", ms=6), "filled: the report's margin")]

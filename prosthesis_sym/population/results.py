@@ -220,6 +220,7 @@ def _parameters_lines(parameters: dict | None) -> list[str]:
 
 def format_summary(summary: dict) -> str:
     """The summary as text (what ``prosthesis-sym sweep`` prints)."""
+    names = summary.get("controller_names", {})
     pop = summary["population"]
     s = summary["specs"]
     lines = [f"population sweep: {summary['subjects']} subjects, seed {pop['seed']}, height "
@@ -235,16 +236,21 @@ def format_summary(summary: dict) -> str:
         gains = f"Kp {d['Kp']:.5g}, Ki {d['Ki']:.5g}" + (f", Kd {d['Kd']:.5g}" if d["Kd"] is not None else "")
         lines.append(f"  {key}: {d['name']} ({gains})")
     if summary["redesign"]:
-        names = summary.get("controller_names", {})
         lines.append(f"  pid_redesign: {names.get('pid_redesign', 'pid_redesign')}")
         lines.append(f"  patient: {names.get('patient', 'patient')} (minimax-spec search of PID and PI gains, "
                      "for each subject)")
     lines.append(f"nonlinear leg: {summary['nonlinear_integrator']}")
     lines += ["", "fraction meeting the specifications (errors count as not met); OV and ts at the samples, "
                   "and the full specification (OV and ts over the continuous knee angle, gain and phase margins):",
-              f"  {'controller':<14} {'linear':>8} {'nonlinear':>10} {'stable':>8} {'full lin':>9} {'full nl':>9}"]
+              f"  {'controller (key)':<54} {'linear':>8} {'nonlinear':>10} {'stable':>8} {'full lin':>9} "
+              f"{'full nl':>9}"]
+
+    def named(key: str) -> str:
+        """The summary's name of a controller with its key (the columns of results.csv use the key)."""
+        return f"{names[key]} ({key})" if key in names else key
+
     for key, m in summary["meets_specs"].items():
-        lines.append(f"  {key:<14} {_pct(m['linear']):>8} {_pct(m['nonlinear']):>10} {_pct(m['stable']):>8} "
+        lines.append(f"  {named(key):<54} {_pct(m['linear']):>8} {_pct(m['nonlinear']):>10} {_pct(m['stable']):>8} "
                      f"{_pct(m.get('linear_full')):>9} {_pct(m.get('nonlinear_full')):>9}")
     swing = summary["swing"]
     if isinstance(swing, dict):
@@ -259,14 +265,14 @@ def format_summary(summary: dict) -> str:
     lines.append(f"errors: {summary['errors']}" + (f" (e.g. {summary['error_examples'][0]})"
                                                    if summary["errors"] else ""))
     primary = summary["primary_controller"]
-    lines += ["", f"percentiles of the {primary} controller's metrics (p5 / p50 / p95, undefined count):"]
+    lines += ["", f"percentiles of the {named(primary)} metrics (p5 / p50 / p95, undefined count):"]
     others = [k for k in summary["meets_specs"] if k != primary and k.startswith(primary + "_")]
     for col, entry in summary["percentiles"].items():
         if col.startswith(primary + "_") and not any(col.startswith(k + "_") for k in others):
             lines.append(f"  {col:<40} {_num(entry['p5']):>10} {_num(entry['p50']):>10} {_num(entry['p95']):>10}"
                          f"  {entry['undefined']}")
     band = "2pct" if s["settling_band"] == 0.02 else "5pct"
-    lines += ["", f"ten worst subjects for {primary} on the nonlinear leg (score = max(OV/OV_spec, ts/ts_spec)):",
+    lines += ["", f"ten worst subjects for the {named(primary)} on the nonlinear leg (score = max(OV/OV_spec, ts/ts_spec)):",
               f"  {'subject':>7} {'H [m]':>6} {'mass [kg]':>9} {'BMI':>5} {'m2 [kg]':>7} {'r2 [m]':>6} "
               f"{'OV [%]':>7} {'ts [s]':>6} {'score':>6}  error"]
     for w in summary["worst"]:
