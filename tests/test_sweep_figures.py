@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -118,7 +119,8 @@ def test_undefined_values_are_mentioned_only_when_there_are_some(frame, ctx):
         assert f"high-gain PD ({n} not shown)" in labels, (name, labels)
         assert {"root-locus PID", "searched PI"} <= labels  # none missing: no "(0 not shown)"
         assert legend.get_title().get_text().startswith("not shown: unstable")
-    clean = sweep_figures(frame.drop(columns=[c for c in frame.columns if c.startswith("wild_")]), ctx)
+    nominal = dataclasses.replace(ctx, controllers=tuple(c for c in ctx.controllers if c[0] != "wild"))
+    clean = sweep_figures(frame.drop(columns=[c for c in frame.columns if c.startswith("wild_")]), nominal)
     for name, fig in clean.items():
         assert "not shown" not in "\n".join(_texts(fig)), name
         labels = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
@@ -161,3 +163,15 @@ def test_no_title_label_or_legend_is_clipped(frame, ctx):
             box = artist.get_window_extent(renderer)
             assert box.x0 >= -0.5 and box.y0 >= -0.5 and box.x1 <= width + 0.5 and box.y1 <= height + 0.5, \
                 (name, getattr(artist, "get_text", lambda: type(artist).__name__)())
+
+
+def test_a_controller_every_run_failed_for_is_still_drawn_as_not_shown(ctx):
+    """All rows errored: the figures keep every controller (each "5 not shown"), the pass/fail map included."""
+    df = pd.DataFrame({"subject": range(5), "height_m": np.linspace(1.5, 1.9, 5),
+                       "body_mass_kg": np.linspace(50.0, 90.0, 5), "error": ["failed"] * 5})
+    figures = sweep_figures(df, ctx)
+    assert "specs_by_height_and_mass" in figures
+    labels = {t.get_text() for t in figures["overshoot_hist"].axes[0].get_legend().get_texts()}
+    assert {f"{ctx.controller_names[k]} (5 not shown)" for k in ctx.controller_keys} <= labels
+    bottom, top = figures["overshoot_hist"].axes[0].get_ylim()
+    assert bottom == 0.0 and top >= 1.0  # whole subjects from 0, not matplotlib's -0.05 to 0.05

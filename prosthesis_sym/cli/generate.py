@@ -42,11 +42,13 @@ class StageProgress:
             self.bar.update(1)  # the previous stage is done
         self.bar.refresh()
 
-    def close(self) -> None:
+    def close(self, finished: bool = True) -> None:
+        """Close the bar; ``finished`` fills it (a failed generation leaves it where it stopped)."""
         if self.bar is not None:
-            self.bar.set_description_str("generate", refresh=False)
-            self.bar.update(self.bar.total - self.bar.n)
-            self.bar.refresh()
+            if finished:
+                self.bar.set_description_str("generate", refresh=False)
+                self.bar.update(self.bar.total - self.bar.n)
+                self.bar.refresh()
             self.bar.close()
 
 
@@ -71,8 +73,10 @@ def run(args) -> int:
     progress = StageProgress((*GENERATION_STAGES, WRITING_STAGE), stream)
     try:
         result = generate(args.out, force=args.force, progress=progress)
-    finally:
-        progress.close()
+    except BaseException:
+        progress.close(finished=False)
+        raise
+    progress.close()
     state = "up to date, skipped" if result.skipped else f"wrote {len(result.files)} files"
     print(f"{result.output_dir}: {state} (input hash {result.input_hash[:12]})")
     return 0

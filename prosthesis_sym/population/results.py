@@ -422,6 +422,8 @@ def _histogram(df, ctx, keys, names, metric: str, xlabel: str, limit: float, lim
     ax.set_ylabel("subjects")
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_title(title)
+    if top == 0.0:  # nothing to count: an axis of whole subjects from 0, not matplotlib's -0.05 to 0.05
+        ax.set_ylim(0.0, 1.0)
     _legend_above_data(ax, top, f"not shown: {why}" if missing else None)
     return fig
 
@@ -514,7 +516,7 @@ def sweep_figures(df: pd.DataFrame, ctx: SweepContext) -> dict[str, Any]:
     spec = ctx.spec
     band = _band(spec)
     names = ctx.controller_names
-    keys = [k for k in ctx.controller_keys if f"{k}_nl_overshoot_pct" in df.columns]
+    keys = list(ctx.controller_keys)  # a controller every subject's run failed for is drawn as "not shown"
     subjects = len(df)
     what = "of the knee step on the nonlinear leg"
     step = f"{subjects} subjects, a step of {spec.reference_rad:g} rad"
