@@ -4,9 +4,12 @@ Every figure of the toolkit is built with :func:`new_figure` (or inside
 :func:`house_style`) and written with :func:`save_figure`, so that one place
 decides what a figure looks like when it lands in a paper:
 
-- sized for a column (:data:`COLUMN_WIDTH`, 3.5 in) or a page
-  (:data:`PAGE_WIDTH`, 7.2 in) at 10 pt type, legends at 8 pt (readable at
-  column width, not the 7 pt of matplotlib's ``fontsize=7``);
+- sized for a column (:data:`COLUMN_WIDTH`, 3.5 in: every one-panel
+  figure) or a page (:data:`PAGE_WIDTH`, 7.2 in: the multi-panel ones) at
+  10 pt type with 8 pt legends, so that placed at that width its text is
+  printed at that size; a legend that would hide data goes below the axes,
+  and :func:`clipped_texts` (used by the tests on every figure) finds any
+  text that runs off the figure;
 - labels in mathtext with their units (``r"$\\theta_2$ [rad]"``);
 - PNG at 200 dpi, or vector SVG and PDF (:data:`FORMATS`, the ``--format``
   option of every command that plots);
@@ -24,7 +27,7 @@ from pathlib import Path
 from .files import write_atomic
 
 __all__ = ["FORMATS", "DEFAULT_FORMAT", "COLUMN_WIDTH", "PAGE_WIDTH", "STYLE", "house_style", "styled",
-           "new_figure", "save_figure", "figure_path", "plain_text"]
+           "new_figure", "save_figure", "figure_path", "plain_text", "clipped_texts"]
 
 FORMATS = ("png", "svg", "pdf")
 """File formats of ``--format``: raster PNG, vector SVG and PDF."""
@@ -67,9 +70,16 @@ _METADATA = {
 """File metadata left out so that a rerun gives the same bytes (dates, tool versions)."""
 
 
-def plain_text(text: str) -> str:
-    """``text`` shown as it is in a matplotlib label: a user's ``$`` (a parameter set's name) is not mathtext."""
-    return str(text).replace("$", r"\$")
+def plain_text(text: str, limit: int | None = None) -> str:
+    """``text`` shown as it is in a matplotlib label: a user's ``$`` (a parameter set's name) is not mathtext.
+
+    With ``limit``, a longer text keeps its last ``limit - 1`` characters after an ellipsis (a
+    parameter file's path as a set's name must not run off a column-wide title).
+    """
+    text = str(text)
+    if limit is not None and len(text) > limit:
+        text = "\N{HORIZONTAL ELLIPSIS}" + text[-(limit - 1):]
+    return text.replace("$", r"\$")
 
 
 def house_style():
@@ -90,7 +100,7 @@ def styled(function):
     return wrapper
 
 
-def new_figure(rows: int = 1, cols: int = 1, *, width: float = PAGE_WIDTH / 1.4, aspect: float = 0.62, **kwargs):
+def new_figure(rows: int = 1, cols: int = 1, *, width: float = COLUMN_WIDTH, aspect: float = 0.8, **kwargs):
     """A (figure, axes) pair in the house style on the Agg backend, without touching pyplot's state.
 
     Parameters
@@ -98,7 +108,7 @@ def new_figure(rows: int = 1, cols: int = 1, *, width: float = PAGE_WIDTH / 1.4,
     rows, cols : int
         Grid of axes (``fig.subplots``; ``squeeze``, ``sharex``... pass through ``kwargs``).
     width : float
-        Figure width [in]; :data:`COLUMN_WIDTH` or :data:`PAGE_WIDTH` for a paper.
+        Figure width [in]: :data:`COLUMN_WIDTH` (the default) or :data:`PAGE_WIDTH`.
     aspect : float
         Height / width of the whole figure (ignored when ``figsize`` is given).
     """
@@ -111,6 +121,43 @@ def new_figure(rows: int = 1, cols: int = 1, *, width: float = PAGE_WIDTH / 1.4,
         FigureCanvasAgg(fig)
         axes = fig.subplots(rows, cols, **kwargs)
     return fig, axes
+
+
+def clipped_texts(fig) -> list[str]:
+    """The titles, axis labels, tick labels and legends of ``fig`` that reach beyond its edges (none: all shown).
+
+    What a figure sized for a column must be checked for: constrained layout
+    shrinks the axes to fit what it can, but a title or legend wider than the
+    figure is cut at the edge. Returns the clipped texts (a legend as
+    ``"legend: <first entry>"``).
+    """
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    width, height = fig.bbox.width, fig.bbox.height
+    artists = [t for t in (fig._suptitle, *fig.legends) if t is not None]
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        artists += [ax.title, ax._left_title, ax._right_title, ax.xaxis.label, ax.yaxis.label]
+        for axis in (ax.xaxis, ax.yaxis):
+            low, high = sorted(axis.get_view_interval())
+            span = high - low
+            artists += [tick.label1 for tick in axis.get_major_ticks()
+                        if tick.label1.get_visible() and low - 1e-9 * span <= tick.get_loc() <= high + 1e-9 * span]
+        if ax.get_legend() is not None:
+            artists.append(ax.get_legend())
+    clipped = []
+    for artist in artists:
+        text = artist.get_text() if hasattr(artist, "get_text") else None
+        if text == "":
+            continue
+        box = artist.get_window_extent(renderer)
+        if box.x0 < -0.5 or box.y0 < -0.5 or box.x1 > width + 0.5 or box.y1 > height + 0.5:
+            if text is None:
+                entries = artist.get_texts()
+                text = "legend: " + (entries[0].get_text() if entries else "")
+            clipped.append(text)
+    return clipped
 
 
 def figure_path(path: str | Path, fmt: str | None = None) -> Path:

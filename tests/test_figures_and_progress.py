@@ -133,3 +133,52 @@ def test_design_pi_refuses_a_format_without_plot_too():
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and proc.stderr.strip() == (
         "design_pi.py: error: --format pdf needs --plot DIR: without it no figure is written")
+
+
+@pytest.fixture()
+def drawn(monkeypatch):
+    """Every figure a command saves, by file name, with the texts that run off its edges."""
+    import prosthesis_sym.design._figures as design_figures
+    import prosthesis_sym.population.results as results
+
+    seen = {}
+    save = figures.save_figure
+
+    def checking_save(fig, path, fmt=None, dpi=figures.DPI):
+        seen[Path(path).name] = figures.clipped_texts(fig)
+        return save(fig, path, fmt, dpi)
+
+    for module in (figures, design_figures, results):
+        monkeypatch.setattr(module, "save_figure", checking_save)
+    return seen
+
+
+@pytest.mark.parametrize("command", [
+    ["damper", "--voltages", "0,0.75,1.5,2.25", "--cycles", "2"],
+    ["simulate", "leg", "--duration", "2"],
+    ["simulate", "gait"],
+    ["design", "--height", "1.6", "--mass", "55"],
+])
+def test_no_title_label_tick_or_legend_runs_off_a_figure(tmp_path, capsys, drawn, command):
+    from prosthesis_sym.cli import main
+
+    assert main([*command, "--plot", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert drawn and all(clipped == [] for clipped in drawn.values()), drawn
+
+
+def test_no_text_runs_off_the_design_report_figures(tmp_path, drawn):
+    from prosthesis_sym.design import DesignSpec, build_report
+    from prosthesis_sym.parameters import leg_preset
+    from prosthesis_sym.runtime.leg import linear_model
+
+    build_report(linear_model(leg_preset(), inputs="knee"), DesignSpec()).write_figures(tmp_path)
+    assert len(drawn) == 5 and all(clipped == [] for clipped in drawn.values()), drawn
+
+
+def test_clipped_texts_finds_a_title_wider_than_its_figure():
+    fig, ax = figures.new_figure()
+    ax.set_title("a title far too long for a figure one column wide, as every default figure is here")
+    assert figures.clipped_texts(fig) == [ax.get_title()]
+    ax.set_title("short")
+    assert figures.clipped_texts(fig) == []

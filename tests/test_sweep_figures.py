@@ -147,22 +147,10 @@ def test_labels_use_mathtext_for_symbols(frame, ctx):
 
 
 def test_no_title_label_or_legend_is_clipped(frame, ctx):
+    from prosthesis_sym.figures import clipped_texts
+
     for name, fig in sweep_figures(frame, ctx).items():
-        fig.canvas.draw()
-        renderer = fig.canvas.get_renderer()
-        width, height = fig.bbox.width, fig.bbox.height
-        artists = [fig._suptitle] if fig._suptitle is not None else []
-        for ax in fig.axes:
-            if ax.get_visible():
-                artists += [ax.title, ax.xaxis.label, ax.yaxis.label]
-                if ax.get_legend() is not None:
-                    artists.append(ax.get_legend())
-        for artist in artists:
-            if hasattr(artist, "get_text") and not artist.get_text():
-                continue
-            box = artist.get_window_extent(renderer)
-            assert box.x0 >= -0.5 and box.y0 >= -0.5 and box.x1 <= width + 0.5 and box.y1 <= height + 0.5, \
-                (name, getattr(artist, "get_text", lambda: type(artist).__name__)())
+        assert clipped_texts(fig) == [], name
 
 
 def test_a_controller_every_run_failed_for_is_still_drawn_as_not_shown(ctx):

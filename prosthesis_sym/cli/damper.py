@@ -88,19 +88,19 @@ def write_plots(cycles, directory: str | Path, title: str = "", fmt: str | None 
         raise InputError(f"--plot: cannot create {directory}: {exc.strerror}") from None
 
     panels = (
-        ("hysteresis: force against piston displacement", "piston displacement $x$ [mm]", lambda c: 1e3 * c.x),
-        ("hysteresis: force against piston velocity", r"piston velocity $\dot{x}$ [m/s]", lambda c: c.xdot),
+        ("force against displacement", "piston displacement $x$ [mm]", lambda c: 1e3 * c.x),
+        ("force against velocity", r"piston velocity $\dot{x}$ [m/s]", lambda c: c.xdot),
         ("force over one steady-state cycle", "time $t$ [s]", lambda c: c.time),
     )
     written = []
     for filename, (name, xlabel, abscissa) in zip(PLOT_FILES, panels):
-        fig, ax = new_figure()
+        fig, ax = new_figure(aspect=0.95)
         for cycle in cycles:
             ax.plot(abscissa(cycle), cycle.force, label=f"{cycle.voltage:g} V")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("damper force $F$ [N]")
         ax.set_title(f"{title}\n{name}" if title else name)
-        ax.legend(title="coil voltage $v$")
+        fig.legend(title="coil voltage $v$", loc="outside lower center", ncol=min(len(cycles), 4))
         path = save_figure(fig, directory / filename, fmt)
         log.info("wrote %s", path)
         written.append(path)
@@ -129,7 +129,7 @@ def run_damper(args) -> int:
         validate.finite_result(f"the damper force at {c.voltage:g} V", c.force)
     if args.plot is not None:
         write_plots(cycles, args.plot, fmt=fmt,
-                    title=f"MR damper {plain_text(repr(damper.name))}, {1e3 * amplitude:g} mm amplitude at {frequency:g} Hz")
+                    title=f"MR damper {plain_text(repr(damper.name), 16)}, {1e3 * amplitude:g} mm at {frequency:g} Hz")
     if json_out is not None:
         data = {
             "amplitude_m": amplitude,

@@ -155,7 +155,7 @@ def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Pat
     colors = {"pi": "tab:green", "semi-active": "tab:blue", "passive-0": "tab:orange", "passive-max": "tab:red"}
     styles = {key: (colors[key], _FIGURE_NAMES[key]) for key in colors}
     note = f"$T_s$ = {comparison.Ts * 1e3:g} ms, moment arm $a$ = {comparison.moment_arm * 100:g} cm"
-    xlabel = "gait cycle [% of the stride, heel strike at 0 %]"
+    xlabel = "gait cycle [%] (heel strike at 0 %)"
     paths = []
 
     def split(run, values):
@@ -167,7 +167,8 @@ def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Pat
             v += [values[sel], [np.nan]]
         return np.concatenate(t), np.concatenate(v)
 
-    fig, ax = new_figure()
+    # Column-wide figures: the legends go below the axes, where they hide no curve.
+    fig, ax = new_figure(aspect=1.05)
     for run in runs:
         color, label = styles[run.controller]
         ax.plot(*split(run, np.degrees(run.phi)), color=color, lw=2.0 if run.controller == "pi" else 1.3,
@@ -178,11 +179,11 @@ def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Pat
         ax.axhline(np.degrees(comparison.stop_angle), color="0.4", lw=0.8, ls=":", label="extension stop")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"knee flexion $\varphi = \theta_1 - \theta_2$ [deg]")
-    ax.set_title(f"Swing phase: knee angle against the reference\n{note}")
-    ax.legend()
+    ax.set_title(f"Knee angle in the swing phase\n{note}")
+    fig.legend(loc="outside lower center", ncol=2)
     paths.append(save_figure(fig, directory / PLOT_FILES[0], fmt))
 
-    fig, ax = new_figure()
+    fig, ax = new_figure(aspect=0.95)
     for run in runs:
         if run.actuator != "damper":
             continue
@@ -192,18 +193,17 @@ def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Pat
                 zorder=3 if run.controller == "semi-active" else 2)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("coil voltage $v$ [V]")
-    ax.set_title(f"Swing phase: commanded coil voltage, held over each sample\n{note}")
-    ax.legend()
+    ax.set_title(f"Coil voltage, held over each sample\n{note}")
+    fig.legend(loc="outside lower center", ncol=2)
     paths.append(save_figure(fig, directory / PLOT_FILES[1], fmt))
 
-    fig, ax = new_figure()
+    fig, ax = new_figure(aspect=1.0)
     for run in runs:
         color, label = styles[run.controller]
-        ax.plot(*split(run, run.torque), color=color, lw=1.2,
-                label=f"{label} (actuator)" if run.actuator == "torque" else f"{label} (damper, $-aF$)")
+        ax.plot(*split(run, run.torque), color=color, lw=1.2, label=label)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"knee torque on the shank $\tau_2$ [N m]")
-    ax.set_title(f"Swing phase: knee torque on the shank\n{note}")
-    ax.legend()
+    ax.set_title(f"Knee torque (damper: $-aF$)\n{note}")
+    fig.legend(loc="outside lower center", ncol=2)
     paths.append(save_figure(fig, directory / PLOT_FILES[2], fmt))
     return paths

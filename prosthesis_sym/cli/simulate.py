@@ -138,7 +138,7 @@ def write_plots(result, out: Path, name: str, integrator: str = "cvodes", fmt: s
 
     paths = []
     x0 = result.state[0]
-    start = rf"$\theta_1(0)$ = {x0[0]:.3g} rad, $\theta_2(0)$ = {x0[2]:.3g} rad"
+    start = rf"from $\theta_1(0)$ = {x0[0]:.3g} rad, $\theta_2(0)$ = {x0[2]:.3g} rad"
     for column, label, filename, title in (
             (0, r"thigh angle $\theta_1$ [rad]", PLOT_FILES[0], "Hip (thigh) angle, free response"),
             (2, r"shank angle $\theta_2$ [rad]", PLOT_FILES[1], "Knee (shank) angle, free response")):
@@ -147,6 +147,6 @@ def write_plots(result, out: Path, name: str, integrator: str = "cvodes", fmt: s
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_xlabel("time $t$ [s]")
         ax.set_ylabel(label)
-        ax.set_title(f"{title} of the leg {plain_text(repr(name))}\nfrom {start}, {integrator.upper()}")
+        ax.set_title(f"{title}\nleg {plain_text(repr(name), 16)}, {integrator.upper()}\n{start}")
         paths.append(save_figure(fig, out / filename, fmt))
     return paths

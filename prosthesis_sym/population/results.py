@@ -518,8 +518,9 @@ def sweep_figures(df: pd.DataFrame, ctx: SweepContext) -> dict[str, Any]:
     names = ctx.controller_names
     keys = list(ctx.controller_keys)  # a controller every subject's run failed for is drawn as "not shown"
     subjects = len(df)
-    what = "of the knee step on the nonlinear leg"
-    step = f"{subjects} subjects, a step of {spec.reference_rad:g} rad"
+    # Titles fit a column (3.5 in): what is shown, then on which runs.
+    what = "on the nonlinear leg"
+    step = f"{subjects} subjects, {spec.reference_rad:g} rad knee step"
     not_settled = f"unstable, diverged or not settled in {spec.horizon_s:g} s"
     figures = {
         "overshoot_hist": _histogram(
@@ -531,10 +532,10 @@ def sweep_figures(df: pd.DataFrame, ctx: SweepContext) -> dict[str, Any]:
             rf"specification: $t_s$ < {spec.settling_time_s:g} s", f"Settling time {what}\n{step}", not_settled),
         "overshoot_vs_body_mass": _scatter(
             df, ctx, keys, names, "body_mass_kg", "body mass [kg]",
-            f"Overshoot {what}\nagainst body mass, {step}", "unstable or diverged"),
+            f"Overshoot against body mass\n{what}\n{step}", "unstable or diverged"),
         "overshoot_vs_height": _scatter(
             df, ctx, keys, names, "height_m", "body height [m]",
-            f"Overshoot {what}\nagainst body height, {step}", "unstable or diverged"),
+            f"Overshoot against body height\n{what}\n{step}", "unstable or diverged"),
     }
     if keys:
         figures["specs_by_height_and_mass"] = _specs_map(df, ctx, keys, names)
