@@ -623,6 +623,10 @@ def load_parameters(path: str | Path | None = None, segments: int | None = None)
             raise ParameterError(f"standard input: not UTF-8 text (byte {exc.start}); TOML is UTF-8") from None
         except (OSError, ValueError, AttributeError) as exc:  # closed or absent stdin
             raise ParameterError(f"cannot read the parameters from standard input: {exc}") from None
+        if not text.strip():
+            # Nothing piped in is a mistake far more often than a request for the defaults.
+            raise ParameterError("standard input is empty: pipe a TOML parameter file into --params -, "
+                                 "or leave --params out for the defaults")
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

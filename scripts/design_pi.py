@@ -94,7 +94,7 @@ def build_parser() -> OneLineParser:
     add_spec_options(p)
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (TOML; - reads standard input)")
-    add_json_option(p, "the report (- or no FILE: the JSON instead of the text on standard output)")
+    add_json_option(p, "the report (with - it replaces the text on standard output)")
     p.add_argument("--plot", default=None, metavar="DIR",
                    help="write the figures here (rootlocus, step, disturbance, bode, nyquist)")
     add_format_option(p)

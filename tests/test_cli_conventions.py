@@ -115,3 +115,8 @@ def test_sweep_json_on_stdout_and_the_dashboard_address(tmp_path):
     assert summary["subjects"] == 4
     assert json.loads((tmp_path / "sweep" / "summary.json").read_text()) == summary
     assert "Dask dashboard: http://127.0.0.1:" in proc.stderr
+
+
+def test_params_dash_with_nothing_piped_in_is_refused_not_read_as_the_defaults():
+    proc = _cli("damper", "--voltages", "0", "--params", "-", stdin="  \n")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "standard input is empty" in proc.stderr

@@ -260,6 +260,7 @@ def test_the_product_of_transfer_functions_puts_the_integrator_outside_the_circl
 def test_the_nyquist_figure_shows_n_p_ol_and_p_cl(paper):
     fig = _figures.nyquist_figure(paper.designs, paper.plant, "title")
     titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    assert len(titles) == len(paper.designs)
     for res, title in zip(paper.designs, titles):
         count = nyquist_count(paper.plant, res.design, res.poles)
         assert title.startswith(res.design.name)

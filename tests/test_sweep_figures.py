@@ -163,3 +163,14 @@ def test_a_controller_every_run_failed_for_is_still_drawn_as_not_shown(ctx):
     assert {f"{ctx.controller_names[k]} (5 not shown)" for k in ctx.controller_keys} <= labels
     bottom, top = figures["overshoot_hist"].axes[0].get_ylim()
     assert bottom == 0.0 and top >= 1.0  # whole subjects from 0, not matplotlib's -0.05 to 0.05
+
+
+def test_without_margins_the_full_specification_is_not_judged_rather_than_failed(frame, ctx, population):
+    from prosthesis_sym.population.results import format_summary
+
+    no_margins = dataclasses.replace(ctx, margins=False)
+    summary = summarize(frame, no_margins, population, run={})
+    assert all(m["linear_full"] is None and m["nonlinear_full"] is None for m in summary["meets_specs"].values())
+    row = next(line for line in format_summary(summary).splitlines() if line.strip().startswith("root-locus PID"))
+    assert row.split()[-2:] == ["n/a", "n/a"]
+    assert _summary(frame, ctx, population)["meets_specs"]["pid"]["nonlinear_full"] is not None

@@ -50,7 +50,7 @@ def register(sub) -> None:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="parameter file (TOML; - reads standard input) instead of --height/--mass")
     add_spec_options(p, margins=True)
-    add_json_option(p, "the report (- or no FILE: the JSON instead of the text on standard output)")
+    add_json_option(p, "the report (with - it replaces the text on standard output)")
     p.add_argument("--plot", type=Path, default=None, metavar="DIR",
                    help="write the figures here (rootlocus, step, bode, nyquist)")
     add_format_option(p)

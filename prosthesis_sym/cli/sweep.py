@@ -122,7 +122,7 @@ def register(sub) -> None:
                    help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     add_format_option(p, where="--out")
-    add_json_option(p, "the summary (summary.json; - or no FILE: instead of the text on standard output)")
+    add_json_option(p, "the summary (summary.json's content; with - it replaces the text on standard output)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.set_defaults(func=run)
 

@@ -41,7 +41,7 @@ REFINE_BRACKET = 0.02
 a true crossover changes sign inside it, a root off the circle does not."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Crossovers:
     """Every crossover of the loop ``L = C G`` on ``0 < omega <= pi/Ts``, by increasing frequency.
 

@@ -38,7 +38,7 @@ from .margins import loop_margins
 from .metrics import StepMetrics, disturbance_metrics, step_metrics
 from .patient import PatientSearch, patient_designs
 from .pi import ControllerDesign
-from .report import DesignReport, _metrics_json, _round, build_report
+from .report import DesignReport, _metrics_json, _round, build_report, margin_text
 from .requirements import failing_requirements, spec_ratios, spec_score
 from .rootlocus import DiscretePlant, closed_loop_poles
 from .specs import DesignSpec
@@ -107,7 +107,8 @@ class VerifiedDesign:
     def verdict(self) -> str:
         largest = float(np.max(np.abs(self.poles)))
         parts = [f"{'stable' if self.stable else 'UNSTABLE'} (largest |pole| {largest:.4f})",
-                 f"margins GM {_num(self.margins['gain_margin_dB'])} dB, PM {_num(self.margins['phase_margin_deg'])} deg"]
+                 f"margins GM {margin_text(self.margins['gain_margin_dB'], ' dB', 'phase')}, "
+                 f"PM {margin_text(self.margins['phase_margin_deg'], ' deg', 'gain')}"]
         for where, sampled, cont, failing in (
                 ("linear loop", self.linear.step_metrics, self.linear_continuous, self.failing_linear),
                 ("nonlinear leg", self.nonlinear.step_metrics if self.nonlinear else None,

@@ -54,11 +54,15 @@ def _fmt(v: float, unit: str = "", digits: int = 4) -> str:
     return f"{v:.{digits}g}{unit}"
 
 
-def _margin(v: float, unit: str, crossover: str) -> str:
-    """A margin for the text: infinite (not "inf") when the loop has no such crossover."""
-    if math.isinf(v) and v > 0:
+def margin_text(value: float, unit: str, crossover: str) -> str:
+    """A margin for a text report: ``"7.12 dB"``, or "infinite (no phase crossover)" (never "inf dB").
+
+    ``unit`` is appended with its leading space (``" dB"``, ``" deg"``); ``crossover`` names the
+    crossover whose absence makes the margin infinite (``"phase"`` for the gain margin).
+    """
+    if math.isinf(value) and value > 0:
         return f"infinite (no {crossover} crossover)"
-    return _fmt(v, unit)
+    return _fmt(value, unit)
 
 
 def _cplx(z: complex) -> str:
@@ -360,8 +364,8 @@ class DesignReport:
                       + (f", Kd = {d.Kd:.6g} N m s/rad, filter pole {d.filter_pole:.4f}" if d.Kd is not None else ""),
                       f"  C(z) num {_poly(d.num)}  den {_poly(d.den)}  Ts {d.Ts:g} s",
                       "  closed-loop poles: " + ", ".join(_cplx(q) for q in r.poles),
-                      f"  margins: gain {_margin(r.margins['gain_margin_dB'], ' dB', 'phase')}, "
-                      f"phase {_margin(r.margins['phase_margin_deg'], ' deg', 'gain')}",
+                      f"  margins: gain {margin_text(r.margins['gain_margin_dB'], ' dB', 'phase')}, "
+                      f"phase {margin_text(r.margins['phase_margin_deg'], ' deg', 'gain')}",
                       f"  linear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
                       f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
                       f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "

@@ -152,8 +152,9 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
         meets[key] = {"linear": _fraction(df.get(f"{key}_lin_meets_specs")),
                       "nonlinear": _fraction(df.get(f"{key}_nl_meets_specs")),
                       "stable": _fraction(df.get(f"{key}_stable")),
-                      "linear_full": _fraction(df.get(f"{key}_lin_meets_full_spec")),
-                      "nonlinear_full": _fraction(df.get(f"{key}_nl_meets_full_spec"))}
+                      # Without margins (--no-margins) the full specification is not judged: None, "n/a".
+                      "linear_full": _fraction(df.get(f"{key}_lin_meets_full_spec")) if ctx.margins else None,
+                      "nonlinear_full": _fraction(df.get(f"{key}_nl_meets_full_spec")) if ctx.margins else None}
     metric_cols = [c for c in df.columns if not _is_sample(c) and c != "error"
                    and pd.api.types.is_float_dtype(df[c])]
     percentiles = {}
