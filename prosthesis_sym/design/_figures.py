@@ -23,7 +23,7 @@ import numpy as np
 
 from ..figures import PAGE_WIDTH, STYLE, new_figure, save_figure, styled
 from .margins import Crossovers, loop_crossovers, nyquist_count
-from .rootlocus import polyval_ratio
+from .rootlocus import desired_pole, polyval_ratio
 
 __all__ = ["write_all", "write_patient", "bode_figure", "nyquist_figure", "NYQUIST_RADIUS"]
 
@@ -48,22 +48,20 @@ def _unit_circle(ax) -> None:
     ax.plot(np.cos(theta), np.sin(theta), color="k", ls=":", lw=0.8)
 
 
-def _zeta(spec) -> float:
-    log_ov = math.log(spec.overshoot_pct / 100.0)
-    return -log_ov / math.sqrt(math.pi ** 2 + log_ov ** 2)
-
-
 def _spec_region(ax, spec, color="C2") -> None:
-    """Shade the z-plane region where a second-order pole meets OV and ts: |z| < exp(-4 Ts/ts), zeta >= zeta_spec."""
-    zeta = _zeta(spec)
-    sigma = 4.0 / spec.settling_time_s  # xi wn of the envelope settling in ts (2 % band)
-    ts = spec.sample_time_s
+    """Shade the z-plane region where a second-order pole meets OV and ts: ``|z| <= |z_d|``, ``zeta >= zeta_d``.
+
+    The damping ratio and the radius are those of :func:`~.rootlocus.desired_pole` (one formula
+    for the design and its figure).
+    """
+    pole = desired_pole(spec)
+    zeta, sigma, ts = pole.xi, pole.xi * pole.wn, spec.sample_time_s
     # Boundary: the constant-zeta spiral out to the constant-sigma circle, and back mirrored.
     wd = np.linspace(0.0, np.pi / ts, 400)
     s_spiral = -zeta / np.sqrt(1 - zeta ** 2) * wd + 1j * wd
     s_spiral = s_spiral[s_spiral.real <= -sigma]
     z_spiral = np.exp(s_spiral * ts)
-    r = np.exp(-sigma * ts)
+    r = pole.radius
     top_angle = np.angle(z_spiral[0]) if z_spiral.size else 0.0
     arc = r * np.exp(1j * np.linspace(0.0, top_angle, 100))
     upper = np.concatenate([arc, z_spiral])
