@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
-.PHONY: all install tools generate design figures sweep docs test bench clean .FORCE
+.PHONY: all install tools generate design patient figures sweep docs test bench clean .FORCE
 # A recipe that fails leaves no target behind that would look up to date.
 .DELETE_ON_ERROR:
 
@@ -23,7 +23,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 #   HASHED_SOURCES); its recipe is cheap when nothing changed (the generator compares the input hash
 #   and skips), and the stamp keeps make from even starting Python then. The committed generated/
 #   is never touched when it is up to date. FORCE=1 regenerates.
-# - design, figures, sweep: files under $(OUT) on the package sources, generated/manifest.json and
+# - design, patient, figures, sweep: files under $(OUT) on the package sources, generated/manifest.json and
 #   their scripts; the venv is an order-only prerequisite (reinstalling it does not redo the results).
 PKG_SOURCES := $(shell find prosthesis_sym -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' -o -name '*.csv' \) -not -path '*/__pycache__/*')
 GEN_SOURCES := $(filter prosthesis_sym/model/% prosthesis_sym/symbolic/% prosthesis_sym/control/% prosthesis_sym/codegen/% \
@@ -31,11 +31,12 @@ GEN_SOURCES := $(filter prosthesis_sym/model/% prosthesis_sym/symbolic/% prosthe
 GEN_STAMP   := $(VENV)/.generated
 MANIFEST    := generated/manifest.json
 DESIGN      := $(OUT)/design/design.json
+PATIENT     := $(OUT)/patient/design.json
 FIGURES     := $(OUT)/.figures
 SWEEP       := $(OUT)/sweep/summary.json
 DOCS        := docs/_build/html/index.html
 
-all: generate design figures sweep
+all: generate design patient figures sweep
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +56,12 @@ design: $(DESIGN)
 $(DESIGN): $(PKG_SOURCES) $(MANIFEST) scripts/design_pi.py scripts/paper_claims.toml | $(STAMP) $(GEN_STAMP)
 	@mkdir -p $(OUT)/design
 	$(PY) scripts/design_pi.py --plot $(OUT)/design --json $@
+
+# One patient's controller (prosthesis-sym design): the per-patient figures, for a short, light subject.
+patient: $(PATIENT)
+$(PATIENT): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
+	@mkdir -p $(OUT)/patient
+	$(VENV)/bin/prosthesis-sym design --height 1.6 --mass 55 --plot $(OUT)/patient --json $@
 
 figures: $(FIGURES)
 $(FIGURES): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
