@@ -24,6 +24,19 @@ class CliResult:
         return [line for line in self.err.splitlines() if line.strip()]
 
 
+@pytest.fixture(scope="session")
+def design_pi():
+    """``scripts/design_pi.py`` loaded as a module (it is a script, not part of the package): call ``.main(argv)``."""
+    import importlib.util
+
+    from prosthesis_sym.runtime.functions import PROJECT_ROOT
+
+    spec = importlib.util.spec_from_file_location("design_pi", PROJECT_ROOT / "scripts" / "design_pi.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture
 def cli(capsys):
     """Run ``prosthesis-sym ARGS`` in-process; returns exit code, stdout, stderr."""

@@ -305,16 +305,10 @@ def test_every_figure_in_every_format_has_its_magic_bytes_and_is_reproducible(pa
     assert not list(tmp_path.rglob(".*"))  # no temporary files left
 
 
-def test_format_option_of_design_pi_and_of_the_design_command():
-    import importlib.util
-
+def test_format_option_of_design_pi_and_of_the_design_command(design_pi):
     from prosthesis_sym.cli import build_parser
-    from prosthesis_sym.runtime.functions import PROJECT_ROOT
 
-    spec = importlib.util.spec_from_file_location("design_pi_figures", PROJECT_ROOT / "scripts" / "design_pi.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    for parser, prefix in ((module.build_parser(), []), (build_parser(), ["design", "--height", "1.7", "--mass", "70"])):
+    for parser, prefix in ((design_pi.build_parser(), []), (build_parser(), ["design", "--height", "1.7", "--mass", "70"])):
         assert parser.parse_args(prefix).figure_format is None  # png unless asked; refused without --plot
         for fmt in FORMATS:
             assert parser.parse_args([*prefix, "--format", fmt]).figure_format == fmt
@@ -323,15 +317,8 @@ def test_format_option_of_design_pi_and_of_the_design_command():
         assert exc.value.code == 2
 
 
-def test_design_pi_writes_the_figures_in_the_format_asked(tmp_path, capsys):
-    import importlib.util
-
-    from prosthesis_sym.runtime.functions import PROJECT_ROOT
-
-    spec = importlib.util.spec_from_file_location("design_pi_format", PROJECT_ROOT / "scripts" / "design_pi.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    assert module.main(["--linear-only", "--plot", str(tmp_path), "--format", "svg"]) == 0
+def test_design_pi_writes_the_figures_in_the_format_asked(tmp_path, capsys, design_pi):
+    assert design_pi.main(["--linear-only", "--plot", str(tmp_path), "--format", "svg"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         f"{n}.svg" for n in ("rootlocus", "step", "disturbance", "bode", "nyquist"))
     err = capsys.readouterr().err

@@ -222,16 +222,6 @@ def test_figures_are_written(run):
 TABLE_HEADER = "quantity "
 
 
-@pytest.fixture(scope="module")
-def design_pi():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("design_pi_report", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _run_linear(design_pi, capsys, tmp_path, *argv):
     out = tmp_path / "design.json"
     assert design_pi.main(["--linear-only", "--json", str(out), *argv]) == 0

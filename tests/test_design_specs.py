@@ -60,21 +60,12 @@ def test_sampling_rule_accepts_exactly_ten_samples_per_settling_time():
         DesignSpec(settling_time_s=2.0, sample_time_s=0.21)
 
 
-def _load_script():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("design_pi_script", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.parametrize("args", [
     ["--overshoot", "0"], ["--overshoot", "100"], ["--overshoot", "120"], ["--settling-time", "0"],
     ["--settling-time", "-2"], ["--ts", "0"], ["--ts", "-0.1"], ["--ts", "0.5"], ["--overshoot", "abc"],
 ])
-def test_script_bad_specification_is_one_line_and_status_2(args, capsys):
-    script = _load_script()
+def test_script_bad_specification_is_one_line_and_status_2(args, capsys, design_pi):
+    script = design_pi
     try:
         code = script.main(args)
     except SystemExit as exc:  # argparse's own errors exit through OneLineParser

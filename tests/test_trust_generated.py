@@ -6,7 +6,6 @@ never on the committed folder.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
@@ -21,8 +20,6 @@ from prosthesis_sym.cli import main
 from prosthesis_sym.runtime import functions as rt
 from prosthesis_sym.runtime.functions import CompilerError, GeneratedFilesInvalid, GeneratedFilesMissing
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "design_pi.py"
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                               reason="no C compiler on this machine")
 
@@ -150,29 +147,22 @@ def test_the_cli_prints_one_line_exit_1_and_nothing_computed(gen, capsys, argv):
     assert out == ""
 
 
-def _load_script():
-    spec = importlib.util.spec_from_file_location("design_pi_trust", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_design_pi_does_not_design_on_an_edited_c_source(gen, capsys):
+def test_design_pi_does_not_design_on_an_edited_c_source(gen, capsys, design_pi):
     (gen / "c" / "prosthesis_model.c").write_text((gen / "c" / "prosthesis_model.c").read_text() + "/* x */\n")
     for name in ("leg_jacobians", "leg_ode"):
         _flip_byte(gen / "casadi" / f"{name}.casadi")
-    code = _load_script().main(["--linear-only"])
+    code = design_pi.main(["--linear-only"])
     out, err = capsys.readouterr()
     lines = [line for line in err.splitlines() if line.strip() and "Warning" not in line]
     assert code == 1 and len(lines) == 1 and "make generate" in lines[0], err
     assert out == ""
 
 
-def test_design_pi_exits_1_when_generated_is_missing(tmp_path, monkeypatch, capsys):
+def test_design_pi_exits_1_when_generated_is_missing(tmp_path, monkeypatch, capsys, design_pi):
     monkeypatch.setenv("PROSTHESIS_SYM_GENERATED", str(tmp_path / "nowhere"))
     rt.clear_caches()
     try:
-        code = _load_script().main(["--linear-only"])
+        code = design_pi.main(["--linear-only"])
     finally:
         rt.clear_caches()
     out, err = capsys.readouterr()

@@ -7,7 +7,6 @@ captured output; a few go through the real entry points.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import os
@@ -22,20 +21,11 @@ from prosthesis_sym import validate
 from prosthesis_sym.errors import ParameterError
 from prosthesis_sym.parameters import PLAUSIBLE, load_parameters, parameters_from_mapping
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "design_pi.py"
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("design_pi_inputs", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture
-def design(capsys):
-    module = _script()
+def design(capsys, design_pi):
+    module = design_pi
 
     def run(*argv):
         try:

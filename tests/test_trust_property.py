@@ -15,7 +15,6 @@ to minutes; their valid runs are covered by their own tests).
 
 from __future__ import annotations
 
-import importlib.util
 import os
 from pathlib import Path
 
@@ -25,8 +24,6 @@ from hypothesis import strategies as st
 
 from prosthesis_sym.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "design_pi.py"
 
 SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                         HealthCheck.too_slow])
@@ -191,14 +188,6 @@ def test_sweep_with_one_invalid_value(capsys, paths, data, monkeypatch):
         "--out": bad_path(paths), "--params": param_files(paths), "--format": FORMATS})
     code, _ = _run_cli(capsys, argv + invalid)
     assert code == 2
-
-
-@pytest.fixture(scope="module")
-def design_pi():
-    spec = importlib.util.spec_from_file_location("design_pi_property", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @settings(max_examples=25, **SETTINGS)
