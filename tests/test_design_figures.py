@@ -90,7 +90,7 @@ def test_bode_marks_every_crossover_python_control_finds_on_the_unit_circle(pape
         loop = _loop(plant, res.design)
         gms, pms, _, w180, wc, _ = _python_control_margins(loop)
         w, value = _dense(loop, plant.Ts)
-        marks = _figures.bode_marks(plant, res.design)
+        marks = loop_crossovers(plant, res.design)
         # gain crossovers: |L| - 1 changes sign on the grid next to every true one
         near = 2.0 * (w[1] - w[0])  # a true crossover lies within one grid step of a sign change
         grid_gc = w[_sign_changes(np.abs(value) - 1.0)]

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from ..figures import PAGE_WIDTH, STYLE, new_figure, save_figure, styled
-from .margins import Crossovers, loop_crossovers, nyquist_count
-from .rootlocus import desired_pole, polyval_ratio
+from .margins import Crossovers, loop_crossovers, loop_response, nyquist_count
+from .rootlocus import desired_pole
 
 __all__ = ["write_all", "write_patient", "bode_figure", "nyquist_figure", "NYQUIST_RADIUS"]
 
@@ -43,9 +43,24 @@ def _num(v: float, digits: int = 3) -> str:
     return f"{v:.{digits}g}".replace("-", _MATH_MINUS)
 
 
-def _unit_circle(ax) -> None:
+def _unit_circle(ax, color: str = "k", lw: float = 0.8) -> None:
     theta = np.linspace(0.0, 2.0 * np.pi, 400)
-    ax.plot(np.cos(theta), np.sin(theta), color="k", ls=":", lw=0.8)
+    ax.plot(np.cos(theta), np.sin(theta), color=color, ls=":", lw=lw)
+
+
+def _spec_marks(axes, spec) -> list:
+    """The settling band, the overshoot limit and ts on each of ``axes``; returns their legend entries."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    r, band = spec.reference_rad, spec.settling_band
+    for a in axes:
+        a.axhspan(r * (1 - band), r * (1 + band), color="0.85", lw=0)
+        a.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8)
+        a.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8)
+    return [(Patch(color="0.85"), f"{band * 100:g} % band"),
+            (Line2D([], [], color="k", ls=":", lw=0.8), f"OV {spec.overshoot_pct:g} %"),
+            (Line2D([], [], color="k", ls="--", lw=0.8), rf"$t_s$ = {spec.settling_time_s:g} s")]
 
 
 def _spec_region(ax, spec, color="C2") -> None:
@@ -143,7 +158,7 @@ def _locus(report, folder: Path, fmt: str) -> Path:
             handles.setdefault(lab, h)
     _legend_below(fig, list(handles.values()), list(handles), ncol=3)
     fig.suptitle(rf"Root locus of $K\,(z - a)/(z - 1)\,G(z)$, PI zero $a = {a:.4f}$, $T_s = {plant.Ts:g}$ s")
-    return _save(fig, folder / "rootlocus.png", fmt)
+    return save_figure(fig, folder / "rootlocus.png", fmt)
 
 
 # --------------------------------------------------------------------------- step and disturbance (design_pi)
@@ -164,7 +179,6 @@ def _style_handles(nonlinear: bool, torque: bool = True):
 def _responses(report, folder: Path, which: str, fmt: str) -> Path:
     """Three panels: theta2 near the reference, theta2 over the linear loop's full range, the torque."""
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
 
     from .intersample import simulate_linear_dense
 
@@ -192,15 +206,9 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
                 a.plot(nl.t, nl.y, "s", mfc="none", color=color, ms=3.0, mew=0.7)
             axu.plot(nl.t, nl.u, "s", mfc="none", color=color, ms=3.0, mew=0.7)
         design_handles.append((Line2D([], [], color=color), res.design.name))
-    band = spec.settling_band
+    marks = _spec_marks((ax, axf), spec)
     for a in (ax, axf):
-        a.axhspan(r * (1 - band), r * (1 + band), color="0.85", lw=0)
-        a.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8)
-        a.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8)
         a.set_ylabel(r"$\theta_2$ [rad]")
-    marks = [(Patch(color="0.85"), f"{band * 100:g} % band"),
-             (Line2D([], [], color="k", ls=":", lw=0.8), f"OV {spec.overshoot_pct:g} %"),
-             (Line2D([], [], color="k", ls="--", lw=0.8), rf"$t_s$ = {spec.settling_time_s:g} s")]
     if which == "disturbance":
         for a in (ax, axf, axu):
             a.axvline(spec.disturbance_time_s, color="C3", ls="-.", lw=0.8)
@@ -230,7 +238,7 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
         title = (rf"Step disturbance of {_num(spec.disturbance_Nm)} N m on $\tau_2$ at "
                  rf"{spec.disturbance_time_s:g} s during the $r$ = {_num(r)} rad step, $T_s$ = {spec.sample_time_s:g} s")
     fig.suptitle(title)
-    return _save(fig, folder / f"{which}.png", fmt)
+    return save_figure(fig, folder / f"{which}.png", fmt)
 
 
 # --------------------------------------------------------------------------- Bode
@@ -241,11 +249,6 @@ def _nyquist_frequency(Ts: float) -> float:
     while w * Ts > math.pi:
         w = np.nextafter(w, 0.0)
     return float(w)
-
-
-def bode_marks(plant, design) -> Crossovers:
-    """What the Bode and Nyquist figures mark for one design: :func:`~.margins.loop_crossovers`."""
-    return loop_crossovers(plant, design)
 
 
 def _margin_label(name: str, c: Crossovers) -> str:
@@ -268,7 +271,7 @@ def bode_figure(designs, plant, title: str, chosen=None):
     from matplotlib.lines import Line2D
 
     nyquist = _nyquist_frequency(plant.Ts)
-    all_marks = [bode_marks(plant, r.design) for r in designs]
+    all_marks = [loop_crossovers(plant, r.design) for r in designs]
     lowest = min([1e-2] + [0.5 * w for c in all_marks for w in (*c.gain_rad_s, *c.phase_rad_s)])
     fig, (am, ap) = new_figure(2, 1, width=PAGE_WIDTH, aspect=0.82, sharex=True)
     phase_range = [np.inf, -np.inf]
@@ -344,17 +347,15 @@ def nyquist_figure(designs, plant, title: str, chosen=None):
     for i, (ax, res) in enumerate(zip(axes.ravel(), designs)):
         d, color = res.design, _color(i)
         count = nyquist_count(plant, d, res.poles)
-        theta = np.linspace(0.0, 2.0 * np.pi, 400)  # gray: python-control's black dashed circle looked like a mirror
-        ax.plot(np.cos(theta), np.sin(theta), color="0.55", ls=":", lw=1.0)
+        _unit_circle(ax, color="0.55", lw=1.0)  # gray: python-control's black dashed one looked like a mirror
         control.nyquist_plot(count.response, ax=ax, color=color, unit_circle=False,
                              max_curve_magnitude=NYQUIST_RADIUS, arrows=2, arrow_size=6, rcParams=STYLE,
                              show_legend=False, label=d.name, start_marker="", primary_style=["-", "-."],
                              mirror_style=["--", ":"])
         ax.plot([-1.0], [0.0], "+", color="r", ms=10, mew=1.6, zorder=5)
-        marks = bode_marks(plant, d)
+        marks = loop_crossovers(plant, d)
         margins = res.margins
-        z = np.exp(1j * marks.gain_rad_s * plant.Ts)
-        at_gc = np.array([polyval_ratio(d.num, d.den, q) * polyval_ratio(plant.num, plant.den, q) for q in z])
+        at_gc = np.array([loop_response(plant, d, w) for w in marks.gain_rad_s], complex)
         at_pc = -1.0 / marks.gain_margin
         for values, freqs, decisive, marker, what in (
                 (at_gc, marks.gain_rad_s, margins["gain_crossover_rad_s"], "o", "gain crossovers"),
@@ -397,17 +398,12 @@ def _nyquist_title() -> str:
             + r"$P_\mathrm{ol}$, $P_\mathrm{cl}$: unstable open- and closed-loop poles ($|z| > 1$; $|z| \geq 1$)")
 
 
-@styled
-def _save(fig, path: Path, fmt: str) -> Path:
-    return save_figure(fig, path, fmt)  # lays the figure out once and freezes it (deterministic SVG)
-
-
 def write_all(report, folder: Path, fmt: str = "png") -> list[Path]:
     """The figures of ``scripts/design_pi.py``: rootlocus, step, disturbance, bode, nyquist."""
     return [_locus(report, folder, fmt), _responses(report, folder, "step", fmt),
             _responses(report, folder, "disturbance", fmt),
-            _save(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts)), folder / "bode.png", fmt),
-            _save(nyquist_figure(report.designs, report.plant, _nyquist_title()), folder / "nyquist.png", fmt)]
+            save_figure(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts)), folder / "bode.png", fmt),
+            save_figure(nyquist_figure(report.designs, report.plant, _nyquist_title()), folder / "nyquist.png", fmt)]
 
 
 # --------------------------------------------------------------------------- one patient (prosthesis-sym design)
@@ -444,13 +440,12 @@ def _patient_locus(report, folder: Path, fmt: str) -> Path:
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     _legend_in_spare_axes(fig, axes, n, handles, labels)
     fig.suptitle(rf"Root loci of $k\,C(z)\,G(z)$ for each design, $T_s$ = {report.plant.Ts:g} s")
-    return _save(fig, folder / "rootlocus.png", fmt)
+    return save_figure(fig, folder / "rootlocus.png", fmt)
 
 
 @styled
 def _patient_steps(report, folder: Path, fmt: str) -> Path:
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
 
     from .intersample import simulate_linear_dense
 
@@ -473,13 +468,7 @@ def _patient_steps(report, folder: Path, fmt: str) -> Path:
             ax.plot(nl.t, nl.y, "s", mfc="none", color=color, ms=3.0, mew=0.7)
         entries.append((Line2D([], [], color=color, lw=2.0 if chosen else 1.1),
                         res.design.name + (" (chosen)" if chosen else "")))
-    ax.axhspan(r * (1 - spec.settling_band), r * (1 + spec.settling_band), color="0.85", lw=0)
-    ax.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8)
-    ax.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8)
-    entries += _style_handles(any_nonlinear, torque=False) + [
-        (Patch(color="0.85"), f"{spec.settling_band * 100:g} % band"),
-        (Line2D([], [], color="k", ls=":", lw=0.8), f"OV {spec.overshoot_pct:g} %"),
-        (Line2D([], [], color="k", ls="--", lw=0.8), rf"$t_s$ = {spec.settling_time_s:g} s")]
+    entries += _style_handles(any_nonlinear, torque=False) + _spec_marks((ax,), spec)
     ax.set_xlim(0, min(spec.horizon_s, 5 * spec.settling_time_s))
     lo, hi = sorted((-0.2 * r, 1.6 * r))
     ax.set_ylim(lo, hi)
@@ -487,14 +476,14 @@ def _patient_steps(report, folder: Path, fmt: str) -> Path:
     ax.set_ylabel(r"$\theta_2$ [rad]")
     _legend_below(fig, [h for h, _ in entries], [lab for _, lab in entries], ncol=3)
     fig.suptitle(rf"Knee-angle step of $r$ = {_num(r)} rad for each stable design, $T_s$ = {spec.sample_time_s:g} s")
-    return _save(fig, folder / "step.png", fmt)
+    return save_figure(fig, folder / "step.png", fmt)
 
 
 def write_patient(report, folder: Path, fmt: str = "png") -> list[Path]:
     """The figures of ``prosthesis-sym design``: rootlocus, step, bode, nyquist."""
     chosen = report.chosen_design
     return [_patient_locus(report, folder, fmt), _patient_steps(report, folder, fmt),
-            _save(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts), chosen),
+            save_figure(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts), chosen),
                   folder / "bode.png", fmt),
-            _save(nyquist_figure(report.designs, report.plant, _nyquist_title(), chosen),
+            save_figure(nyquist_figure(report.designs, report.plant, _nyquist_title(), chosen),
                   folder / "nyquist.png", fmt)]

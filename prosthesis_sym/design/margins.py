@@ -21,7 +21,7 @@ from scipy.optimize import brentq
 from .pi import ControllerDesign
 from .rootlocus import DiscretePlant, polyval_ratio
 
-__all__ = ["Crossovers", "loop_crossovers", "loop_margins", "open_loop", "NyquistCount", "nyquist_count",
+__all__ = ["Crossovers", "loop_crossovers", "loop_margins", "loop_response", "open_loop", "NyquistCount", "nyquist_count",
            "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET"]
 
 ON_CIRCLE_TOLERANCE = 1e-6
@@ -69,14 +69,8 @@ class Crossovers:
         return 20.0 * np.log10(self.gain_margin)
 
 
-def _loop_tf(plant: DiscretePlant, design: ControllerDesign):
-    import control
-
-    return control.tf(list(design.num), list(design.den), design.Ts) * control.tf(
-        list(plant.num), list(plant.den), plant.Ts)
-
-
-def _on_circle(plant: DiscretePlant, design: ControllerDesign, omega: float) -> complex:
+def loop_response(plant: DiscretePlant, design: ControllerDesign, omega: float) -> complex:
+    """``L(e^{j omega Ts}) = C G`` at ``omega`` [rad/s], from the polynomials (as python-control's transfer functions)."""
     z = np.exp(1j * omega * plant.Ts)
     return polyval_ratio(design.num, design.den, z) * polyval_ratio(plant.num, plant.den, z)
 
@@ -109,7 +103,7 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
         # python-control evaluates L at z = 1 for the omega = 0 crossing and warns about the
         # division by zero (its own errstate overrides numpy's).
         warnings.simplefilter("ignore", RuntimeWarning)
-        gms, pms, _, w180, wc, _ = control.stability_margins(_loop_tf(plant, design), returnall=True,
+        gms, pms, _, w180, wc, _ = control.stability_margins(design.to_tf() * plant.to_tf(), returnall=True,
                                                               method="poly")
     nyquist = math.pi / plant.Ts
 
@@ -126,10 +120,10 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
         return root if inside(root) else None
 
     def unit_gain(w: float) -> float:
-        return abs(_on_circle(plant, design, w)) - 1.0
+        return abs(loop_response(plant, design, w)) - 1.0
 
     def imaginary(w: float) -> float:
-        value = _on_circle(plant, design, w)
+        value = loop_response(plant, design, w)
         return value.imag / abs(value)
 
     gain: list[float] = []
@@ -137,17 +131,17 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
         root = refined(w, unit_gain) if inside(w) else None
         if root is not None and abs(unit_gain(root)) <= ON_CIRCLE_TOLERANCE and not _near(root, gain):
             gain.append(root)
-    pm = [float(np.remainder(np.degrees(np.angle(_on_circle(plant, design, w))), 360.0) - 180.0) for w in gain]
+    pm = [float(np.remainder(np.degrees(np.angle(loop_response(plant, design, w))), 360.0) - 180.0) for w in gain]
     phase: list[float] = []
     for w in np.asarray(w180, float):
         root = refined(w, imaginary) if inside(w) else None
         if root is None or _near(root, phase):
             continue
-        value = _on_circle(plant, design, root)
+        value = loop_response(plant, design, root)
         if value.real < 0 and abs(value.imag) <= ON_CIRCLE_TOLERANCE * abs(value):
             phase.append(root)
-    gm = [1.0 / abs(_on_circle(plant, design, w)) for w in phase]
-    at_nyquist = _on_circle(plant, design, nyquist).real  # L(-1) is real: real polynomials at z = -1
+    gm = [1.0 / abs(loop_response(plant, design, w)) for w in phase]
+    at_nyquist = loop_response(plant, design, nyquist).real  # L(-1) is real: real polynomials at z = -1
     if at_nyquist < 0.0:
         phase.append(nyquist)
         gm.append(1.0 / abs(at_nyquist))
