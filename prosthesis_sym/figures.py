@@ -200,7 +200,8 @@ def save_figure(fig, path: str | Path, fmt: str | None = None, dpi: int = DPI) -
     ``fmt`` replaces the suffix of ``path`` (:func:`figure_path`); None keeps
     the suffix's own format (``.png``, ``.svg`` or ``.pdf``). Works for figures
     from :func:`new_figure` and from ``pyplot`` alike (closing a pyplot figure
-    stays the caller's job).
+    stays the caller's job). Saving freezes the figure's layout
+    (:func:`_freeze_layout`): axes added after it are not laid out again.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 

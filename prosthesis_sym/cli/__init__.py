@@ -38,7 +38,7 @@ from ..errors import InputError, ResultError
 from ..version import __version__
 
 __all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES",
-           "add_global_options", "add_json_option", "add_format_option", "figure_format", "json_target", "emit_json", "STDOUT"]
+           "add_global_options", "add_json_option", "add_format_option", "figure_format", "progress_stream", "json_target", "emit_json", "STDOUT"]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep", "design")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
@@ -126,6 +126,11 @@ def figure_format(args: argparse.Namespace, writes_figures: bool,
     if args.figure_format is not None and not writes_figures:
         raise InputError(f"--format {args.figure_format} {why_not}")
     return args.figure_format or DEFAULT_FORMAT
+
+
+def progress_stream(force: bool = False):
+    """Where a command draws its progress bar: stderr when it is a terminal (or ``force``, ``--progress``), else None."""
+    return sys.stderr if force or sys.stderr.isatty() else None
 
 
 def json_target(value: str | None) -> Path | str | None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 __all__ = ["register", "StageProgress"]
 
 
@@ -56,6 +54,7 @@ def run(args) -> int:
     import os
 
     from .. import validate
+    from . import progress_stream
     from ..codegen.generate import generate
     from ..errors import InputError
     from ..runtime.functions import in_checkout
@@ -69,8 +68,7 @@ def run(args) -> int:
         validate.output_dir("--out", args.out)  # before the minute of derivation, not after
     from ..codegen.generate import GENERATION_STAGES, WRITING_STAGE
 
-    stream = sys.stderr if args.progress or sys.stderr.isatty() else None
-    progress = StageProgress((*GENERATION_STAGES, WRITING_STAGE), stream)
+    progress = StageProgress((*GENERATION_STAGES, WRITING_STAGE), progress_stream(args.progress))
     try:
         result = generate(args.out, force=args.force, progress=progress)
     except BaseException:

@@ -157,11 +157,11 @@ def _fit_robust(ctx, train, client):
 
 def run(args) -> int:
     from ..parameters import load_parameters
-    from ..population.engine import check_workers, open_client, progress_stream, run_sweep
+    from ..population.engine import check_workers, open_client, run_sweep
     from ..population.evaluate import check_nominal, nominal_context
     from ..population.results import format_summary, results_frame, summarize, write_results, write_sample
     from ..population.sampling import PopulationSpec, sample_population
-    from . import STDOUT, emit_json, figure_format, json_target
+    from . import STDOUT, emit_json, figure_format, json_target, progress_stream
 
     # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
     if args.workers is not None:

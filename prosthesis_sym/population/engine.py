@@ -25,7 +25,6 @@ import logging
 import math
 import os
 import re
-import sys
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterator, Sequence, TextIO
@@ -312,7 +311,3 @@ def run_sweep(subjects: Sequence[Subject], ctx: SweepContext, client=None, sched
         wall = time.perf_counter() - start
         return SweepRun(rows, n_workers, size, wall, str(client.scheduler.address))
 
-
-def progress_stream(force: bool = False) -> TextIO | None:
-    """stderr when it is a terminal (or ``force``), else None."""
-    return sys.stderr if force or sys.stderr.isatty() else None
