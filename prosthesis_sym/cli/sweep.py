@@ -158,7 +158,7 @@ def _fit_robust(ctx, train, client):
 def run(args) -> int:
     from ..parameters import load_parameters
     from ..population.engine import check_workers, open_client, run_sweep
-    from ..population.evaluate import check_nominal, nominal_context
+    from ..population.evaluate import nominal_context
     from ..population.results import format_summary, results_frame, summarize, write_results, write_sample
     from ..population.sampling import PopulationSpec, sample_population
     from . import STDOUT, emit_json, figure_format, json_target, progress_stream
@@ -172,14 +172,13 @@ def run(args) -> int:
     json_out = json_target(args.json)
     fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
     parameters = load_parameters(args.params)
-    check_nominal(parameters, args.swing)
     population = PopulationSpec(subjects=args.subjects, seed=args.seed, height_range=tuple(args.height_range),
                                 bmi_range=tuple(args.bmi_range), damper_tolerance=args.damper_tolerance,
                                 damper=parameters.damper)
     _check_subject_ranges(population.height_range, population.bmi_range)
     train = _training_population(args, population) if args.robust else None
     started = time.perf_counter()
-    # The nominal designs need no cluster: a leg they refuse fails here, before one starts.
+    # The nominal designs need no cluster: a leg they refuse (check_nominal first) fails here, before one starts.
     ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
                           swing=args.swing, parameters=parameters)
     with open_client(args.scheduler, args.workers) as client:

@@ -120,7 +120,6 @@ class SweepContext:
         The client's ``generated/`` folder, used by workers that would not find one themselves.
     nominal_source : str
         How the nominal controllers were obtained (for the report).
-    notes : tuple of str
     nominal_leg : LegParams
         The nominal subject's leg, the one the nominal controllers were designed for (for the report).
     knee : KneeMount
@@ -138,7 +137,6 @@ class SweepContext:
     swing: bool = False
     generated: str | None = None
     nominal_source: str = ""
-    notes: tuple[str, ...] = field(default=())
     nominal_leg: LegParams = field(default_factory=leg_preset)
     knee: KneeMount = field(default_factory=KneeMount)
     parameters_source: str = "defaults"
