@@ -71,7 +71,7 @@ from ..runtime.leg import leg_integrator, linear_model
 from .sampling import PERTURBED_DAMPER, Subject
 
 __all__ = ["SweepContext", "nominal_context", "check_nominal", "PER_SUBJECT_CONTROLLERS", "evaluate_subject",
-           "evaluate_batch", "loop_function", "simulate_loop", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS",
+           "evaluate_batch", "band_suffix", "loop_function", "simulate_loop", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS",
            "CONTROLLER_ORDER", "swing_available", "swing_metrics", "warm_up"]
 
 log = logging.getLogger(__name__)
@@ -381,10 +381,15 @@ def _loop_columns(prefix: str, loop: LoopMetrics | None, spec: DesignSpec, stabl
     return row
 
 
+def band_suffix(settling_band: float) -> str:
+    """The settling band's suffix in the table's column names: ``"2pct"`` for 0.02, else ``"5pct"``."""
+    return "2pct" if settling_band == 0.02 else "5pct"
+
+
 def _full_spec_columns(prefix: str, metrics: StepMetrics | None, margins: dict | None, spec: DesignSpec,
                        stable: bool) -> dict:
     """Continuous-trajectory OV and ts and the verdict of the full specification (OV, ts, both margins)."""
-    band = "2pct" if spec.settling_band == 0.02 else "5pct"
+    band = band_suffix(spec.settling_band)
     if metrics is None:
         return {f"{prefix}_cont_overshoot_pct": math.nan, f"{prefix}_cont_settling_time_{band}_s": math.nan,
                 f"{prefix}_meets_full_spec": False}

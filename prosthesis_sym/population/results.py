@@ -42,7 +42,7 @@ import pandas as pd
 
 from ..figures import DEFAULT_FORMAT, save_figure, styled
 from ..files import write_atomic
-from .evaluate import SweepContext
+from .evaluate import SweepContext, band_suffix
 from .sampling import PopulationSpec, Subject
 
 __all__ = ["results_frame", "sample_frame", "summarize", "format_summary", "write_results", "write_sample",
@@ -56,11 +56,6 @@ SAMPLE_PREFIXES = ("subject", "height_m", "body_mass_kg", "bmi", "leg_", "damper
 
 def _is_sample(col: str) -> bool:
     return col.startswith(SAMPLE_PREFIXES)
-
-
-def _band(spec) -> str:
-    """The settling band's column suffix."""
-    return "2pct" if spec.settling_band == 0.02 else "5pct"
 
 
 def sample_frame(subjects: Sequence[Subject]) -> pd.DataFrame:
@@ -98,7 +93,7 @@ def results_frame(rows: Sequence[dict]) -> pd.DataFrame:
 def spec_score(df: pd.DataFrame, key: str, ctx: SweepContext, where: str = "nl") -> pd.Series:
     """``max(OV / OV_spec, ts / ts_spec)`` of controller ``key``; > 1 misses the specs, inf if undefined."""
     spec = ctx.spec
-    band = _band(spec)
+    band = band_suffix(spec.settling_band)
     ov = df.get(f"{key}_{where}_overshoot_pct", pd.Series(np.nan, index=df.index)) / spec.overshoot_pct
     ts = df.get(f"{key}_{where}_settling_time_{band}_s", pd.Series(np.nan, index=df.index)) / spec.settling_time_s
     score = np.maximum(ov, ts)
@@ -167,7 +162,7 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
     primary = keys[0]
     score = spec_score(df, primary, ctx)
     order = sorted(range(len(df)), key=lambda i: (-score.iloc[i], int(df["subject"].iloc[i])))[:WORST]
-    band = _band(ctx.spec)
+    band = band_suffix(ctx.spec.settling_band)
     worst_cols = ["subject", "height_m", "body_mass_kg", "bmi", "leg_m1", "leg_m2", "leg_l1", "leg_r1", "leg_r2",
                   f"{primary}_nl_overshoot_pct", f"{primary}_nl_settling_time_{band}_s",
                   f"{primary}_nl_dist_peak_deviation_rad", f"{primary}_max_pole", "error"]
@@ -272,7 +267,7 @@ def format_summary(summary: dict) -> str:
         if col.startswith(primary + "_") and not any(col.startswith(k + "_") for k in others):
             lines.append(f"  {col:<40} {_num(entry['p5']):>10} {_num(entry['p50']):>10} {_num(entry['p95']):>10}"
                          f"  {entry['undefined']}")
-    band = "2pct" if s["settling_band"] == 0.02 else "5pct"
+    band = band_suffix(s["settling_band"])
     lines += ["", f"ten worst subjects for the {named(primary)} on the nonlinear leg (score = max(OV/OV_spec, ts/ts_spec)):",
               f"  {'subject':>7} {'H [m]':>6} {'mass [kg]':>9} {'BMI':>5} {'m2 [kg]':>7} {'r2 [m]':>6} "
               f"{'OV [%]':>7} {'ts [s]':>6} {'score':>6}  error"]
@@ -355,7 +350,7 @@ def spec_categories(df: pd.DataFrame, key: str, ctx: SweepContext) -> pd.Series:
     """
     spec = ctx.spec
     ov = _floats(df, f"{key}_nl_overshoot_pct")
-    ts = _floats(df, f"{key}_nl_settling_time_{_band(spec)}_s")
+    ts = _floats(df, f"{key}_nl_settling_time_{band_suffix(spec.settling_band)}_s")
     undefined = ~_trues(df, f"{key}_stable") | ~np.isfinite(ov)
     with np.errstate(invalid="ignore"):
         ov_ok = np.isfinite(ov) & (ov < spec.overshoot_pct)
@@ -512,10 +507,10 @@ def _specs_map(df, ctx, keys, names):
 def sweep_figures(df: pd.DataFrame, ctx: SweepContext) -> dict[str, Any]:
     """The figures of :data:`FIGURES` (see the module docstring), by name, in the house style, not written.
 
-    ``specs_by_height_and_mass`` is left out when no controller has a column in ``df``.
+    Every controller of ``ctx`` is drawn, one whose runs all failed as "not shown".
     """
     spec = ctx.spec
-    band = _band(spec)
+    band = band_suffix(spec.settling_band)
     names = ctx.controller_names
     keys = list(ctx.controller_keys)  # a controller every subject's run failed for is drawn as "not shown"
     subjects = len(df)
