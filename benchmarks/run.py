@@ -185,10 +185,8 @@ class StepProgress:
 
         self.stream = stream if stream is not None else sys.stderr
         self.tty = self.stream.isatty()
-        self.weights = {label: 1.0 for label in labels}
         known = previous is not None and all(label in previous for label in labels)
-        if known:
-            self.weights = {label: max(float(previous[label]), 0.1) for label in labels}
+        self.weights = {label: max(float(previous[label]), 0.1) if known else 1.0 for label in labels}
         bar_format = ("{desc}: {percentage:3.0f}% of the last run's time [{elapsed}<{remaining}]" if known
                       else "{desc}: {n:.0f}/{total:.0f} steps [{elapsed}]")
         self.bar = tqdm(total=sum(self.weights.values()), file=self.stream, disable=not self.tty, desc="bench",

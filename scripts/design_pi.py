@@ -41,8 +41,7 @@ from pathlib import Path
 from prosthesis_sym import validate
 from prosthesis_sym import __version__
 from prosthesis_sym.cli import (STDOUT, OneLineParser, add_format_option, add_json_option, emit_json, figure_format,
-                                json_target,
-                                run_command)
+                                json_target, run_command)
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
 from prosthesis_sym.errors import ResultError, SpecificationError
 from prosthesis_sym.parameters import load_parameters

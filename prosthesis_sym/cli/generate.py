@@ -29,14 +29,15 @@ class StageProgress:
 
     def __call__(self, stage: str) -> None:
         # The bar starts with the first stage: an up-to-date folder (nothing to do) draws nothing.
-        if self.bar is None:
+        first = self.bar is None
+        if first:
             from tqdm import tqdm
 
             self.bar = tqdm(total=len(self.stages), file=self.stream, disable=self.stream is None,
                             desc="generate", unit="stage", leave=False, dynamic_ncols=True,
                             bar_format="{desc}: {n}/{total} stages done [{elapsed}]")
         self.bar.set_description_str(f"generate ({stage})", refresh=False)
-        if self.bar.n < self.bar.total and stage != self.stages[0]:
+        if not first:
             self.bar.update(1)  # the previous stage is done
         self.bar.refresh()
 
