@@ -14,6 +14,11 @@ Function names and argument orders are public API:
 - ``knee_mr_jacobian(x, hip, v, p) -> (J_x, J_hip, J_v)`` (its Jacobians, valid at z = 0)
 - ``knee_mr_outputs(x, v, p) -> y`` (knee angle, piston, damper force and torque, energies)
 - ``knee_torque_ode(x, hip, tau, p) -> xdot`` (leg with an ideal knee torque, hip prescribed)
+- ``walk_mr_ode(x, u, v, p) -> xdot`` (the loaded leg on the ground with the MR knee, :mod:`..symbolic.walk`)
+- ``walk_mr_outputs(x, u, v, p) -> y`` (knee, load cell, ground reaction, damper and energy terms)
+- ``walk_mr_power(x, v, p) -> (P, P_alpha)`` (the damper's power terms, for the passivity quadratures)
+- ``walk_torque_ode(x, u, tau, p) -> xdot`` and ``walk_torque_outputs(x, u, tau, p) -> y`` (ideal knee actuator)
+- ``walk_mass_matrix(q, p) -> M`` and ``walk_bias(x, p) -> h`` (the rigid bodies: ``M qdd + h = 0`` unforced)
 
 Every SymPy expression is translated with :mod:`.translate`; nothing here
 retypes a model equation. Argument sizes and their entries (names with units)
@@ -34,10 +39,11 @@ from ..model import layout
 from ..symbolic.damper import derive_damper
 from ..symbolic.knee import derive_knee
 from ..symbolic.leg import derive_leg
+from ..symbolic.walk import derive_walk
 from .translate import SXTranslator
 
-__all__ = ["Arg", "FunctionSpec", "leg_functions", "damper_functions", "knee_functions", "all_functions",
-           "ODE_FUNCTIONS"]
+__all__ = ["Arg", "FunctionSpec", "leg_functions", "damper_functions", "knee_functions", "walk_functions",
+           "all_functions", "ODE_FUNCTIONS"]
 
 
 @dataclass(frozen=True)
@@ -317,13 +323,83 @@ def knee_functions(segments: int = 2) -> list[FunctionSpec]:
     return [*_knee_mr_functions(segments, qdd), _knee_torque_function(segments, qdd)]
 
 
+def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
+    """``walk_<mr|torque>_ode`` and ``walk_<mr|torque>_outputs``: the loaded leg with one knee actuator."""
+    model = derive_walk(actuator)
+    states = layout.walk_state() if actuator == "damper" else layout.walk_torque_state()
+    command_layout = layout.DAMPER_VOLTAGE if actuator == "damper" else layout.WALK_KNEE_TORQUE
+    params = layout.walk_parameters()
+    command_name = command_layout.names[0] if actuator == "torque" else "v"
+    x, u, c, p = (_sym("x", states.size), _sym("u", layout.WALK_INPUT.size), _sym(command_name, 1),
+                  _sym("p", params.size))
+    qdd = [ca.SX.sym(str(a)) for a in model.qdd]
+    translate = SXTranslator({**_bind(model.state, x), **_bind(model.inputs, u), model.command: c[0],
+                              **_bind(model.params, p), **dict(zip(model.qdd, qdd))})
+    acc = ca.solve(translate(model.mass_matrix), translate(model.forcing))
+    rigid = [e for i in range(len(model.q)) for e in (x[2 * i + 1], acc[i])]
+    xdot = ca.vertcat(*rigid, translate(model.damper_rates)) if actuator == "damper" else ca.vertcat(*rigid)
+    outputs = translate(sp.Matrix([model.outputs[name] for name in layout.WALK_OUTPUTS.names]))
+    outputs = ca.substitute(outputs, ca.vertcat(*qdd), acc)
+    tag = "mr" if actuator == "damper" else "torque"
+    what = ("the MR damper across the knee (Q1 = a F, Q2 = -a F)" if actuator == "damper" else
+            "an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh)")
+    ins = (_arg("x", states, "body and leg coordinates and rates, interleaved" +
+                (", then the damper state" if actuator == "damper" else "")),
+           _arg("u", layout.WALK_INPUT, "the wearer's hip torque and the external force on the body at the hip"),
+           _arg(command_name, command_layout,
+                "commanded coil voltage" if actuator == "damper" else "ideal knee actuator torque"),
+           _arg("p", params, "walk parameters: 3-segment leg (LegParams.names), body and ground (WalkParams), "
+                             "damper (DamperParams.names), knee mount (KneeMount.names)"))
+    extra = []
+    if actuator == "damper":
+        power = translate(sp.Matrix([model.outputs["P"], model.outputs["P_alpha"]]))
+        power_arg = _arg("power", layout.Layout("damper power", tuple(layout.WALK_OUTPUTS.entry(n)
+                                                                     for n in ("P", "P_alpha"))),
+                         "the damper's power terms, integrated for the passivity check")
+        extra.append(_make("walk_mr_power", (ins[0], ins[2], ins[3]), (power_arg,), (x, c, p), (power,),
+                           "Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures."))
+    return [
+        _make(f"walk_{tag}_ode", ins, (_rates("xdot", states, "state derivative"),), (x, u, c, p), (xdot,),
+              f"The loaded leg on the ground with {what}: qdd solves M(q) qdd = F (compliant heel and ball)."),
+        _make(f"walk_{tag}_outputs", ins, (_arg("y", layout.WALK_OUTPUTS, "walking outputs"),), (x, u, c, p),
+              (outputs,), "Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, "
+                          "contact points, damper and energy terms."),
+        *extra,
+    ]
+
+
+def walk_functions() -> list[FunctionSpec]:
+    """The loaded leg's functions (:mod:`prosthesis_sym.symbolic.walk`): MR and ideal knee, M and the rigid bias."""
+    model = derive_walk("torque")
+    rigid, params = layout.walk_torque_state(), layout.walk_parameters()
+    x, p = _sym("x", rigid.size), _sym("p", params.size)
+    q = _sym("q", layout.WALK_COORDINATES.size)
+    mass = SXTranslator({**_bind(model.q, q), **_bind(model.params, p)})(model.mass_matrix)
+    bias = SXTranslator({**_bind(model.state, x), **_bind(model.params, p)})(model.rigid_bias)
+    nq = layout.WALK_COORDINATES.size
+    param_arg = _arg("p", params, "walk parameters (as walk_mr_ode)")
+    return [
+        *_walk_model_functions("damper"),
+        *_walk_model_functions("torque"),
+        _make("walk_mass_matrix", (_arg("q", layout.WALK_COORDINATES, "body and leg coordinates"), param_arg),
+              (Arg("M", (nq, nq), (), "mass matrix [kg, kg m, kg m^2 by entry]"),), (q, p), (mass,),
+              "Mass matrix M(q) of the loaded leg's rigid bodies."),
+        _make("walk_bias", (_arg("x", rigid, "body and leg coordinates and rates, interleaved"), param_arg),
+              (_arg("h", layout.Layout("walk bias", tuple(
+                  layout.Entry(f"h_{e.name}", "N" if e.unit == "m" else "N m", f"bias force on {e.name}")
+                  for e in layout.WALK_COORDINATES)), "Coriolis, centrifugal and gravity forces"),),
+              (x, p), (bias,), "Rigid-body bias h(q, qd): M qdd + h = 0 for the unforced, undamped bodies."),
+    ]
+
+
 FUNCTION_GROUPS: dict[str, Callable[[], list[FunctionSpec]]] = {
     "leg": leg_functions,
     "damper": damper_functions,
     "knee": knee_functions,
+    "walk": walk_functions,
 }
 
 
 def all_functions(segments: int = 2) -> list[FunctionSpec]:
     """Every generated function, in the order of the manifest and the C file."""
-    return [*leg_functions(segments), *damper_functions(), *knee_functions(segments)]
+    return [*leg_functions(segments), *damper_functions(), *knee_functions(segments), *walk_functions()]

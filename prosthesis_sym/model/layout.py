@@ -33,7 +33,8 @@ from typing import Any, Iterator, Mapping
 __all__ = ["Entry", "Layout", "SIGNS", "leg_parameters", "leg_state", "leg_input", "leg_acceleration",
            "DAMPER_PARAMETERS", "DAMPER_STATE", "DAMPER_DRIVE", "DAMPER_VOLTAGE", "DAMPER_FORCE", "KNEE_MOUNT",
            "knee_parameters", "knee_state", "knee_torque_input", "KNEE_HIP", "KNEE_OUTPUTS",
-           "values_of", "fields_from"]
+           "WALK_COORDINATES", "WALK_LEG_SEGMENTS", "WALK_BODY", "WALK_INPUT", "WALK_KNEE_TORQUE", "WALK_OUTPUTS",
+           "walk_state", "walk_torque_state", "walk_parameters", "values_of", "fields_from"]
 
 SIGNS = ("positive", "nonnegative", "real")
 """What values of an entry are physical: > 0, >= 0, or any finite number."""
@@ -267,3 +268,106 @@ KNEE_OUTPUTS = Layout("knee outputs", (
     Entry("tau_stop", "N m", "extension stop's torque on the shank"),
 ))
 """``y`` of ``knee_mr_outputs``."""
+
+
+# --------------------------------------------------------------------------- the loaded leg (walking)
+
+WALK_LEG_SEGMENTS = 3
+"""The walking leg's segments: thigh (residual limb and socket), shank (pylon) and foot."""
+
+WALK_COORDINATES = Layout("walk coordinates", (
+    Entry("hip_x", "m", "hip position, forward (the body's point mass)"),
+    Entry("hip_y", "m", "hip height above the ground"),
+    Entry("theta1", "rad", "thigh angle from the downward vertical, forward positive"),
+    Entry("theta2", "rad", "shank angle from the downward vertical, forward positive"),
+    Entry("theta3", "rad", "foot (sole) angle from the horizontal, toes up positive"),
+))
+"""Generalized coordinates q of the loaded leg (:mod:`prosthesis_sym.symbolic.walk`)."""
+
+_WALK_RATES = {"hip_x": ("hip_vx", "m/s", "hip velocity, forward"),
+               "hip_y": ("hip_vy", "m/s", "hip velocity, upward"),
+               "theta1": ("omega1", "rad/s", "thigh angular rate"),
+               "theta2": ("omega2", "rad/s", "shank angular rate"),
+               "theta3": ("omega3", "rad/s", "foot angular rate")}
+
+
+def walk_torque_state() -> Layout:
+    """The rigid loaded leg's state: each coordinate followed by its rate (``hip_x, hip_vx, hip_y, ...``)."""
+    entries = []
+    for e in WALK_COORDINATES:
+        name, unit, description = _WALK_RATES[e.name]
+        entries += [e, Entry(name, unit, description)]
+    return Layout("walk state", tuple(entries))
+
+
+def walk_state() -> Layout:
+    """``x`` of ``walk_mr_ode``: the rigid state (:func:`walk_torque_state`), then the damper state."""
+    return Layout("walk MR state", (walk_torque_state() + DAMPER_STATE).entries)
+
+
+WALK_INPUT = Layout("walk input", (
+    Entry("tau_hip", "N m", "the wearer's hip torque on the thigh (from the pelvis, held upright)"),
+    Entry("force_x", "N", "external force on the body at the hip, forward (the other leg, the support)"),
+    Entry("force_y", "N", "external force on the body at the hip, upward"),
+))
+"""``u`` of the walking functions: what the wearer and the world apply besides the prosthesis and the ground."""
+
+WALK_KNEE_TORQUE = Layout("walk knee torque", (
+    Entry("tau_knee", "N m", "ideal actuator torque extending the knee (on the shank, its reaction on the thigh)"),
+))
+
+WALK_BODY = Layout("walk body", (
+    Entry("body_mass", "kg", "body mass of the wearer, this leg included", "positive"),
+    Entry("foot_com_x", "m", "foot CoM ahead of the ankle, in the foot's frame"),
+    Entry("foot_com_y", "m", "foot CoM above the ankle, in the foot's frame (negative: below)"),
+    Entry("heel_x", "m", "heel contact point ahead of the ankle (negative: behind)"),
+    Entry("heel_y", "m", "heel contact point above the ankle (negative: below)"),
+    Entry("ball_x", "m", "ball-of-foot contact point ahead of the ankle"),
+    Entry("ball_y", "m", "ball-of-foot contact point above the ankle (negative: below)"),
+    Entry("knee_friction", "N m s/rad", "viscous friction of the knee joint on its flexion rate", "nonnegative"),
+    Entry("ankle_stiffness", "N m/rad", "rotational stiffness of the prosthetic foot's ankle", "nonnegative"),
+    Entry("ankle_damping", "N m s/rad", "rotational damping of the prosthetic foot's ankle", "nonnegative"),
+    Entry("ankle_neutral", "rad", "ankle angle theta3 - theta2 at which the foot's spring is relaxed"),
+    Entry("contact_stiffness", "N/m^3", "cubic ground stiffness of each contact point", "positive"),
+    Entry("contact_damping", "s/m", "ground damping of each contact point (multiplies the elastic force)",
+          "nonnegative"),
+    Entry("friction_coefficient", "-", "ground friction coefficient", "nonnegative"),
+    Entry("friction_speed", "m/s", "sliding speed over which friction develops (tanh)", "positive"),
+    Entry("contact_smoothing", "m", "width of the smooth onset of the penetration depth", "positive"),
+))
+"""The loaded leg's parameters beyond the leg, damper and knee: the body, the foot, the ankle and the ground."""
+
+
+def walk_parameters() -> Layout:
+    """``p`` of the walking functions: the 3-segment leg, the body and ground, the damper, the knee mount.
+
+    Of the leg's entries, ``r3`` and ``beta1..beta3`` do not enter the walking model: the foot's CoM is
+    given in its own frame (``foot_com_x``, ``foot_com_y``) and the only joint friction is the knee's
+    (``knee_friction``; the hip's belongs to the wearer).
+    """
+    return Layout("walk parameters", (leg_parameters(WALK_LEG_SEGMENTS) + WALK_BODY + DAMPER_PARAMETERS
+                                      + KNEE_MOUNT).entries)
+
+
+WALK_OUTPUTS = Layout("walk outputs", (
+    Entry("phi", "rad", "knee flexion theta1 - theta2"),
+    Entry("phidot", "rad/s", "knee flexion rate"),
+    Entry("axial_load", "N", "pylon's axial load at the ankle, compression positive (the load cell)"),
+    Entry("grf_x", "N", "ground reaction on the prosthetic foot, forward"),
+    Entry("grf_y", "N", "ground reaction on the prosthetic foot, upward"),
+    Entry("heel_y", "m", "height of the heel contact point"),
+    Entry("ball_y", "m", "height of the ball contact point"),
+    Entry("heel_vx", "m/s", "forward speed of the heel contact point"),
+    Entry("ball_vx", "m/s", "forward speed of the ball contact point"),
+    Entry("ankle_angle", "rad", "theta3 - theta2, dorsiflexion positive"),
+    Entry("tau_knee_total", "N m", "knee torque on the shank from the damper or actuator, the stop and friction"),
+    Entry("tau_d", "N m", "damper torque on the shank, -a F (0 for the torque actuator)"),
+    Entry("F", "N", "damper force on the piston (0 for the torque actuator)"),
+    Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
+    Entry("P", "W", "power into the damper, F xdot"),
+    Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
+    Entry("tau_stop", "N m", "extension stop's torque on the shank"),
+    Entry("T", "J", "kinetic energy"),
+    Entry("V", "J", "potential energy: gravity, the foot's spring and the stop"),
+))
+"""``y`` of ``walk_mr_outputs`` and ``walk_torque_outputs``."""

@@ -60,7 +60,7 @@ from ..model import layout
 from .damper import DamperModel, derive_damper
 from .leg import LegModel, derive_leg, symbol
 
-__all__ = ["KneeModel", "KneeSymbols", "derive_knee"]
+__all__ = ["KneeModel", "KneeSymbols", "derive_knee", "extension_stop"]
 
 
 @dataclass(frozen=True)
@@ -276,14 +276,32 @@ def derive_knee(segments: int = 2) -> KneeModel:
 def _extension_stop(leg: LegModel, mount: dict[str, sp.Symbol]) -> tuple[sp.Matrix, sp.Expr]:
     """``(Q_stop, V_stop)`` of the knee's extension stop (see the module docstring)."""
     ls = leg.symbols
+    return extension_stop(ls.q[0] - ls.q[1], ls.q, ls.qd, mount)
+
+
+def extension_stop(flexion: sp.Expr, coordinates, rates, mount: dict[str, sp.Symbol]) -> tuple[sp.Matrix, sp.Expr]:
+    """``(Q_stop, V_stop)``: the extension stop's generalized forces on ``coordinates`` and its potential [J].
+
+    Parameters
+    ----------
+    flexion : Expr
+        Knee flexion [rad] as a function of the coordinates (its rate follows by the chain rule).
+    coordinates, rates : sequence of Symbol
+        The generalized coordinates and their rates.
+    mount : dict of str to Symbol
+        The symbols of :data:`~prosthesis_sym.model.layout.KNEE_MOUNT` by name.
+
+    The stop is a smooth unilateral spring-damper on the penetration ``p = stop_angle - flexion`` (the
+    module docstring); ``Q = -dV/dq - dD/dqd``.
+    """
     k, c, eps, angle = (mount[n] for n in ("stop_stiffness", "stop_damping", "stop_smoothing", "stop_angle"))
     u = sp.Dummy("u", real=True)
     positive_part = (u + sp.sqrt(u ** 2 + eps ** 2)) / 2
-    penetration = angle - (ls.q[0] - ls.q[1])
+    penetration = angle - flexion
     # Differentiated as an integral with a variable limit (Leibniz: the integrand at the limit), so the
     # forces are k s(p) dp/dq rather than the derivative of the asinh closed form; the energy is the closed form.
     energy = k * sp.Integral(positive_part, (u, 0, penetration))
-    flexion_rate = ls.qd[0] - ls.qd[1]
+    flexion_rate = sum((sp.diff(flexion, q) * qd for q, qd in zip(coordinates, rates)), sp.Integer(0))
     dissipation = c * sp.diff(positive_part, u).subs(u, penetration) * flexion_rate ** 2 / 2
-    forces = sp.Matrix([-sp.diff(energy, q).doit() - sp.diff(dissipation, qd) for q, qd in zip(ls.q, ls.qd)])
+    forces = sp.Matrix([-sp.diff(energy, q).doit() - sp.diff(dissipation, qd) for q, qd in zip(coordinates, rates)])
     return forces.applyfunc(sp.factor_terms), energy.doit()

@@ -1,0 +1,317 @@
+"""The loaded leg: the body, thigh, shank and foot on the ground, derived by Euler-Lagrange from its energies.
+
+The swing model (:mod:`.knee`) hangs the leg from a hip that follows its
+reference; here the leg carries the body. Planar, with the generalized
+coordinates of :data:`~prosthesis_sym.model.layout.WALK_COORDINATES`::
+
+    q = (hip_x, hip_y, theta1, theta2, theta3)
+
+- a point mass ``m0 = body_mass - (m1 + m2 + m3)`` at the hip for the rest of
+  the body (the trunk, the arms and the other leg), which does not rotate:
+  the wearer holds the pelvis upright;
+- the thigh (residual limb and socket) and the shank (pylon), each a mass at
+  its CoM with its moment of inertia, at absolute angles from the downward
+  vertical (forward positive, as the swing model): the knee is at
+  ``hip + l1 d(theta1)``, the ankle at ``knee + l2 d(theta2)``, with
+  ``d(theta) = (sin theta, -cos theta)``;
+- the foot, a rigid body at the ankle whose sole makes the angle ``theta3``
+  with the horizontal (toes up positive); its CoM, heel and ball are points
+  given in the foot's frame ``(forward, up) = ((cos theta3, sin theta3),
+  (-sin theta3, cos theta3))`` relative to the ankle.
+
+Energies and dissipation, from which the equations follow
+(``d/dt dL/dqd - dL/dq + dD/dqd = Q``, ``L = T - V``):
+
+- T: the body's translation, each segment's CoM speed and rotation;
+- V: gravity, the prosthetic foot's ankle spring ``k_a (psi - psi_0)^2 / 2``
+  on the ankle angle ``psi = theta3 - theta2`` (a passive foot), and the
+  knee's extension stop (:func:`.knee.extension_stop`, the swing model's);
+- D: the knee's joint friction ``beta_k phidot^2 / 2`` on the flexion rate
+  ``phidot`` (``phi = theta1 - theta2``), the ankle's damping
+  ``c_a psidot^2 / 2`` and the stop's damping.
+
+Generalized forces through virtual power (``Q = sum J_P^T F_P``):
+
+- the wearer's hip torque ``tau_hip`` on the thigh (input ``u``);
+- an external force on the body at the hip, ``(force_x, force_y)``: the other
+  leg's ground reaction and whatever support the simulation reports;
+- the MR damper across the knee (:mod:`.damper`, mounted as in
+  :mod:`.knee`: piston ``x = x_mid + a (theta2 - theta1)``, so
+  ``Q_theta1 = a F``, ``Q_theta2 = -a F``), or, for the ideal actuator, a knee
+  torque ``tau_knee`` on the shank with its reaction on the thigh;
+- the ground, a compliant contact at the heel and at the ball of the foot
+  (Hunt-Crossley with a cubic spring, as gait2d; Ackermann and van den Bogert
+  2010): with the penetration ``d = s(-y_P)`` of a point at height ``y_P``,
+  ``s`` the smooth positive part of :func:`smooth_positive`,
+
+      F_n = k_c d^3 (1 - b_c ydot_P),    F_t = -mu F_n tanh(xdot_P / v_s).
+
+  Swing and stance are one set of equations: in the air ``d`` is of the order
+  of ``eps^2 / |y_P|`` and the force vanishes (below 1e-12 N a centimetre up).
+
+The pylon's load cell (what the controller senses) measures the axial force
+the shank transmits to the foot at the ankle, compression positive: with the
+foot's Newton equation, ``F_shank->foot = m3 a_foot - m3 g - F_heel - F_ball``
+projected on the shank's axis ``d(theta2)``; it needs the accelerations, which
+the generated function solves for (``M qdd = F``, never a symbolic inverse).
+
+SymPy only (no CasADi).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Mapping
+
+import sympy as sp
+
+from .. import validate
+from ..errors import ParameterError
+from ..model import layout
+from .damper import derive_damper
+from .knee import extension_stop
+from .leg import symbol
+
+__all__ = ["WalkModel", "derive_walk", "smooth_positive", "ACTUATORS", "POINTS"]
+
+ACTUATORS = ("damper", "torque")
+"""What drives the knee: the MR damper (``walk_mr_*``) or an ideal torque actuator (``walk_torque_*``)."""
+
+POINTS = ("hip", "thigh_com", "knee", "shank_com", "ankle", "foot_com", "heel", "ball")
+"""The named points of :attr:`WalkModel.points`, proximal to distal."""
+
+
+def smooth_positive(u: sp.Expr, eps: sp.Expr) -> sp.Expr:
+    """``(u + sqrt(u^2 + eps^2)) / 2``: max(u, 0) as eps -> 0, infinitely differentiable (the stop's ramp too)."""
+    return (u + sp.sqrt(u ** 2 + eps ** 2)) / 2
+
+
+@dataclass(frozen=True)
+class WalkModel:
+    """The loaded leg's equations, ``M(q) qdd = forcing``, with its outputs.
+
+    Attributes
+    ----------
+    actuator : {"damper", "torque"}
+    q, qd, qdd : tuple of Symbol
+        Coordinates [m, m, rad, rad, rad], rates and accelerations.
+    state : tuple of Symbol
+        ``(hip_x, hip_vx, ..., theta3, omega3)`` then, with the damper, ``(y, z, u)``.
+    inputs : tuple of Symbol
+        ``(tau_hip, force_x, force_y)`` [N m, N, N].
+    command : Symbol
+        The knee's command: the coil voltage v [V] (damper) or ``tau_knee`` [N m] (torque).
+    params : tuple of Symbol
+        In the order of :func:`~prosthesis_sym.model.layout.walk_parameters`.
+    points : dict of str to Matrix, shape(2, 1)
+        Positions [m] of :data:`POINTS`.
+    kinetic_energy, potential_energy, dissipation : Expr
+        T [J]; V [J] (gravity and the ankle spring; the stop's potential is in the output ``V``); D [W] (half the
+        power the knee's friction and the ankle's damping dissipate; the stop's damping is in its forces).
+    mass_matrix : Matrix, shape(5, 5)
+        M(q) [kg, kg m, kg m^2 by entry].
+    rigid_bias : Matrix, shape(5, 1)
+        ``h(q, qd)`` of the rigid bodies alone (Coriolis, centrifugal, gravity): ``M qdd + h = 0`` for the
+        free, unforced, undamped body (what Pinocchio calls the nonlinear effects).
+    forcing : Matrix, shape(5, 1)
+        Everything on the right of ``M qdd = forcing`` [N, N m].
+    damper_rates : Matrix, shape(3, 1)
+        ``(ydot, zdot, udot)`` with the piston driven by the knee (empty for the torque actuator).
+    outputs : dict of str to Expr
+        The entries of :data:`~prosthesis_sym.model.layout.WALK_OUTPUTS`, in terms of the state, the inputs, the
+        command, the parameters and ``qdd`` (the axial load).
+    """
+
+    actuator: str
+    q: tuple[sp.Symbol, ...]
+    qd: tuple[sp.Symbol, ...]
+    qdd: tuple[sp.Symbol, ...]
+    state: tuple[sp.Symbol, ...]
+    inputs: tuple[sp.Symbol, ...]
+    command: sp.Symbol
+    params: tuple[sp.Symbol, ...]
+    points: Mapping[str, sp.Matrix]
+    kinetic_energy: sp.Expr
+    potential_energy: sp.Expr
+    dissipation: sp.Expr
+    mass_matrix: sp.Matrix
+    rigid_bias: sp.Matrix
+    forcing: sp.Matrix
+    damper_rates: sp.Matrix
+    outputs: Mapping[str, sp.Expr]
+
+    def param(self, name: str) -> sp.Symbol:
+        """The parameter symbol called ``name`` (an entry of :func:`~prosthesis_sym.model.layout.walk_parameters`)."""
+        return self.params[layout.walk_parameters().index(name)]
+
+
+def _simplified(expr: sp.Expr) -> sp.Expr:
+    """Fold products of sines and cosines of the segment angles into ``cos(a - b)`` forms (small expressions)."""
+    return sp.trigsimp(sp.expand(expr))
+
+
+def _time_derivative(expr: sp.Expr, q, qd, qdd) -> sp.Expr:
+    """d/dt of an expression in ``(q, qd)``, by the chain rule on plain symbols."""
+    return sum((sp.diff(expr, a) * b + sp.diff(expr, b) * c for a, b, c in zip(q, qd, qdd)), sp.Integer(0))
+
+
+@lru_cache(maxsize=None)
+def derive_walk(actuator: str = "damper") -> WalkModel:
+    """Derive the loaded leg (see the module docstring).
+
+    Parameters
+    ----------
+    actuator : {"damper", "torque"}
+        The MR damper across the knee (state with the damper's ``(y, z, u)``, command the coil voltage) or an
+        ideal knee torque actuator (command ``tau_knee``).
+
+    Returns
+    -------
+    WalkModel
+
+    >>> model = derive_walk("torque")
+    >>> model.mass_matrix[0, 0] == model.param("body_mass")
+    True
+    >>> model.mass_matrix.is_symmetric()
+    True
+    """
+    validate.one_of("actuator", actuator, ACTUATORS, error=ParameterError)
+    coordinates = tuple(symbol(e) for e in layout.WALK_COORDINATES)
+    rigid_state = tuple(symbol(e) for e in layout.walk_torque_state())
+    q, qd = rigid_state[0::2], rigid_state[1::2]
+    qdd = tuple(sp.Symbol(f"d{rate}", real=True) for rate in qd)
+    assert q == coordinates
+    entries = layout.walk_parameters()
+    params = tuple(symbol(e) for e in entries)
+    p = dict(zip(entries.names, params))
+    tau_hip, force_x, force_y = inputs = tuple(symbol(e) for e in layout.WALK_INPUT)
+    hip_x, hip_y, th1, th2, th3 = q
+    w1, w2, w3 = qd[2:]
+    g = p["g"]
+
+    def down(theta):
+        return sp.Matrix([sp.sin(theta), -sp.cos(theta)])
+
+    forward = sp.Matrix([sp.cos(th3), sp.sin(th3)])
+    up = sp.Matrix([-sp.sin(th3), sp.cos(th3)])
+    hip = sp.Matrix([hip_x, hip_y])
+    knee = hip + p["l1"] * down(th1)
+    ankle = knee + p["l2"] * down(th2)
+
+    def on_foot(name: str) -> sp.Matrix:
+        return ankle + p[f"{name}_x"] * forward + p[f"{name}_y"] * up
+
+    points = {"hip": hip, "thigh_com": hip + p["r1"] * down(th1), "knee": knee,
+              "shank_com": knee + p["r2"] * down(th2), "ankle": ankle, "foot_com": on_foot("foot_com"),
+              "heel": on_foot("heel"), "ball": on_foot("ball")}
+    m1, m2, m3 = p["m1"], p["m2"], p["m3"]
+    body = p["body_mass"] - (m1 + m2 + m3)
+    masses = {"hip": body, "thigh_com": m1, "shank_com": m2, "foot_com": m3}
+    inertias = {w1: p["I1"], w2: p["I2"], w3: p["I3"]}
+
+    # T = qd^T M qd / 2, M = sum m J^T J + diag(I): each entry of J^T J simplified on its own (small expressions).
+    qvec = sp.Matrix(q)
+    n = len(q)
+    mass_matrix = sp.zeros(n, n)
+    for name, mass in masses.items():
+        jac = points[name].jacobian(qvec)
+        for i in range(n):
+            for j in range(i, n):
+                term = jac[:, i].dot(jac[:, j])
+                if term != 0:
+                    mass_matrix[i, j] += mass * _simplified(term)
+    for i, rate in enumerate(qd):
+        if rate in inertias:
+            mass_matrix[i, i] += inertias[rate]
+    for i in range(n):
+        for j in range(i):
+            mass_matrix[i, j] = mass_matrix[j, i]
+    qdvec = sp.Matrix(qd)
+    kinetic = sp.expand((qdvec.T * mass_matrix * qdvec)[0, 0] / 2)
+
+    mount = {e.name: p[e.name] for e in layout.KNEE_MOUNT}
+    flexion = th1 - th2
+    flexion_rate = w1 - w2
+    stop_forces, stop_energy = extension_stop(flexion, q, qd, mount)
+    ankle_angle = th3 - th2
+    gravity = g * sum((mass * points[name][1] for name, mass in masses.items()), sp.Integer(0))
+    ankle_energy = p["ankle_stiffness"] * (ankle_angle - p["ankle_neutral"]) ** 2 / 2
+    potential = sp.expand(gravity) + ankle_energy  # the stop enters as its forces (they carry its damping)
+    dissipation = (p["knee_friction"] * flexion_rate ** 2 + p["ankle_damping"] * (w3 - w2) ** 2) / 2
+
+    # Contact at the heel and the ball: point forces through the point's Jacobian.
+    contact_forces = sp.zeros(n, 1)
+    ground = {}
+    for name in ("heel", "ball"):
+        point = points[name]
+        velocity = point.jacobian(qvec) * qdvec
+        depth = smooth_positive(-point[1], p["contact_smoothing"])
+        normal = p["contact_stiffness"] * depth ** 3 * (1 - p["contact_damping"] * velocity[1])
+        tangential = -p["friction_coefficient"] * normal * sp.tanh(velocity[0] / p["friction_speed"])
+        ground[name] = (sp.Matrix([tangential, normal]), velocity)
+        contact_forces += point.jacobian(qvec).T * ground[name][0]
+
+    applied = sp.Matrix([force_x, force_y, tau_hip, 0, 0])
+    damper_rates = sp.zeros(0, 1)
+    state = rigid_state
+    if actuator == "damper":
+        damper = derive_damper()
+        ds = damper.symbols
+        command = ds.voltage
+        piston = mount["x_mid"] + mount["moment_arm"] * (th2 - th1)
+        piston_rate = mount["moment_arm"] * (w2 - w1)
+        drive = dict(zip(ds.drive, (piston, piston_rate)))
+        rename = {old: p[name] for old, name in zip(ds.params, layout.DAMPER_PARAMETERS.names)}
+        damper_force = damper.force.subs(drive).subs(rename)
+        knee_forces = sp.Matrix([0, 0, mount["moment_arm"] * damper_force, -mount["moment_arm"] * damper_force, 0])
+        damper_rates = damper.state_derivative.subs(drive).subs(rename)
+        state = (*rigid_state, *ds.state)
+        udot = damper_rates[2]
+        z = ds.state[1]
+        damper_outputs = {"tau_d": knee_forces[3], "F": damper_force,
+                          "S": damper.stored_energy.subs(drive).subs(rename),
+                          "P": damper_force * piston_rate,
+                          "P_alpha": p["alpha_b"] * udot * z ** 2 / (2 * p["A"])}
+    else:
+        command = symbol(layout.WALK_KNEE_TORQUE.entries[0])
+        knee_forces = sp.Matrix([0, 0, -command, command, 0])
+        damper_outputs = {"tau_d": sp.Integer(0), "F": sp.Integer(0), "S": sp.Integer(0), "P": sp.Integer(0),
+                          "P_alpha": sp.Integer(0)}
+
+    lagrangian = kinetic - potential
+    residuals = []
+    rigid = []
+    for j in range(n):
+        dl_dqd = sp.diff(lagrangian, qd[j])
+        residual = (_time_derivative(dl_dqd, q, qd, qdd) - sp.diff(lagrangian, q[j])
+                    + sp.diff(dissipation, qd[j]))
+        residuals.append(sp.expand(residual))
+        rigid_l = kinetic - gravity
+        rigid_dl = sp.diff(rigid_l, qd[j])
+        rigid.append(sp.expand(_time_derivative(rigid_dl, q, qd, qdd) - sp.diff(rigid_l, q[j])))
+    equations = sp.Matrix(residuals)
+    zero_acc = {a: 0 for a in qdd}
+    forcing = (-equations.subs(zero_acc)).applyfunc(sp.factor_terms) + applied + knee_forces + stop_forces + contact_forces
+    rigid_bias = sp.Matrix(rigid).subs(zero_acc)
+
+    # The load cell: the force the shank applies to the foot at the ankle, along the shank's axis.
+    foot_velocity = points["foot_com"].jacobian(qvec) * qdvec
+    foot_acceleration = foot_velocity.applyfunc(lambda e: _time_derivative(e, q, qd, qdd))
+    on_foot = m3 * foot_acceleration - sp.Matrix([0, -m3 * g]) - ground["heel"][0] - ground["ball"][0]
+    axial_load = (on_foot.T * down(th2))[0, 0]
+    grf = ground["heel"][0] + ground["ball"][0]
+    knee_total = knee_forces[3] + stop_forces[3] + p["knee_friction"] * flexion_rate
+    outputs = {
+        "phi": flexion, "phidot": flexion_rate, "axial_load": axial_load, "grf_x": grf[0], "grf_y": grf[1],
+        "heel_y": points["heel"][1], "ball_y": points["ball"][1], "heel_vx": ground["heel"][1][0],
+        "ball_vx": ground["ball"][1][0], "ankle_angle": ankle_angle, "tau_knee_total": knee_total,
+        **damper_outputs, "tau_stop": stop_forces[3], "T": kinetic, "V": potential + stop_energy,
+    }
+    missing = set(layout.WALK_OUTPUTS.names) ^ set(outputs)
+    if missing:  # the layout is the contract: a renamed output must not be dropped in silence
+        raise AssertionError(f"walk outputs and layout.WALK_OUTPUTS differ in {sorted(missing)}")
+    return WalkModel(actuator=actuator, q=q, qd=qd, qdd=qdd, state=state, inputs=inputs, command=command,
+                     params=params, points=points, kinetic_energy=kinetic, potential_energy=potential,
+                     dissipation=dissipation, mass_matrix=mass_matrix, rigid_bias=rigid_bias, forcing=forcing,
+                     damper_rates=damper_rates, outputs={k: outputs[k] for k in layout.WALK_OUTPUTS.names})
