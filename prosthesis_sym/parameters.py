@@ -84,7 +84,10 @@ __all__ = [
     "LegParams",
     "DamperParams",
     "KneeMount",
+    "WalkParams",
     "ParameterSet",
+    "walking_parameters",
+    "WALKING_FRACTIONS",
     "WINTER_SEGMENTS",
     "GRAVITY",
     "leg_preset",
@@ -175,6 +178,22 @@ PLAUSIBLE: dict[str, PlausibleRange] = {
     "stop_stiffness": PlausibleRange(0.0, 1e5, "N m/rad"),
     "stop_damping": PlausibleRange(0.0, 1e3, "N m s/rad"),
     "stop_smoothing": PlausibleRange(1e-4, 0.1, "rad"),
+    # the loaded leg (WalkParams); body_mass shares the "winter" preset's range above
+    "foot_com_x": PlausibleRange(-0.5, 0.5, "m"),
+    "foot_com_y": PlausibleRange(-0.5, 0.5, "m"),
+    "heel_x": PlausibleRange(-0.5, 0.5, "m"),
+    "heel_y": PlausibleRange(-0.5, 0.0, "m"),
+    "ball_x": PlausibleRange(0.0, 0.5, "m"),
+    "ball_y": PlausibleRange(-0.5, 0.0, "m"),
+    "knee_friction": PlausibleRange(0.0, 100.0, "N m s/rad"),
+    "ankle_stiffness": PlausibleRange(0.0, 1e5, "N m/rad"),
+    "ankle_damping": PlausibleRange(0.0, 1e3, "N m s/rad"),
+    "ankle_neutral": PlausibleRange(-0.5, 0.5, "rad"),
+    "contact_stiffness": PlausibleRange(1e3, 1e12, "N/m^3"),
+    "contact_damping": PlausibleRange(0.0, 10.0, "s/m"),
+    "friction_coefficient": PlausibleRange(0.0, 5.0, "-"),
+    "friction_speed": PlausibleRange(1e-4, 1.0, "m/s"),
+    "contact_smoothing": PlausibleRange(1e-6, 1e-2, "m"),
 }
 """Plausible range of every physical parameter (the table of the module docstring), the one place they live."""
 
@@ -534,18 +553,128 @@ class KneeMount:
         return layout.values_of(layout.KNEE_MOUNT, self)
 
 
+WALKING_FRACTIONS = {
+    "foot_com_x": 0.0425, "foot_com_y": -0.0195, "heel_x": -0.035, "heel_y": -0.039, "ball_x": 0.085,
+    "ball_y": -0.039,
+}
+"""The foot's points in its own frame as fractions of body height (:class:`WalkParams`): the sole 0.039 H below
+the ankle (Winter's foot height), the ball 0.085 H ahead of it (0.15 m at 1.77 m, where the foot rolls off:
+a contact at the toe tip would scuff in swing), the heel 0.035 H behind (6 cm: the calcaneus behind the
+malleolus), the CoM halfway along the ankle-ball line (Winter's 0.50 of the foot segment)."""
+
+
+@dataclass(frozen=True)
+class WalkParams:
+    """The loaded leg's body, foot, ankle and ground (:data:`~.model.layout.WALK_BODY`, :mod:`.symbolic.walk`).
+
+    Defaults are the paper's subject (1.77 m, 80 kg) through :func:`walking_parameters`' rules.
+
+    Attributes
+    ----------
+    body_mass : float [kg]
+        The wearer's body mass, this leg included (the rest sits at the hip).
+    foot_com_x, foot_com_y, heel_x, heel_y, ball_x, ball_y : float [m]
+        The foot's CoM and contact points in its frame (forward, up) from the ankle
+        (:data:`WALKING_FRACTIONS` of height).
+    knee_friction : float [N m s/rad]
+        The knee joint's viscous friction on its flexion rate: the paper's knee value, 0.175.
+    ankle_stiffness : float [N m/rad]
+        The prosthetic foot's rotational stiffness: 5 N m/(rad kg) of body mass (400 N m/rad, 7 N m/deg, at
+        80 kg), within the 5 to 10 N m/deg quasi-stiffness of energy-storing feet under body weight.
+    ankle_damping : float [N m s/rad]
+        0.01 s times the stiffness: the foot's keel losses.
+    ankle_neutral : float [rad]
+        The ankle angle at which the foot's spring is relaxed (0: the sole square to the pylon).
+    contact_stiffness, contact_damping : float [N/m^3], [s/m]
+        5e7 N/m^3 and 0.85 s/m: gait2d's Hunt-Crossley contact (Ackermann and van den Bogert 2010); each point
+        sinks about 2 cm under half the body weight.
+    friction_coefficient : float [-]
+        1.0 (gait2d).
+    friction_speed : float [m/s]
+        0.05 m/s: the sliding speed at which tanh friction reaches 76 % of mu F_n. gait2d's logistic
+        friction develops over about 0.01 m/s; at that speed the stuck foot's friction is a damper of
+        ~mu F_n / v_s = 4e4 N s/m, too stiff for a fixed step of the explicit RK4. At 0.05 m/s a stance foot
+        under a tenth of mu F_n creeps at 5 mm/s.
+    contact_smoothing : float [m]
+        1e-4 m: the width of the penetration's smooth onset (in the air a point 1 cm up feels 1e-12 N).
+    """
+
+    body_mass: float = 80.0
+    foot_com_x: float = WALKING_FRACTIONS["foot_com_x"] * 1.77
+    foot_com_y: float = WALKING_FRACTIONS["foot_com_y"] * 1.77
+    heel_x: float = WALKING_FRACTIONS["heel_x"] * 1.77
+    heel_y: float = WALKING_FRACTIONS["heel_y"] * 1.77
+    ball_x: float = WALKING_FRACTIONS["ball_x"] * 1.77
+    ball_y: float = WALKING_FRACTIONS["ball_y"] * 1.77
+    knee_friction: float = 0.175
+    ankle_stiffness: float = 5.0 * 80.0
+    ankle_damping: float = 0.01 * 5.0 * 80.0
+    ankle_neutral: float = 0.0
+    contact_stiffness: float = 5e7
+    contact_damping: float = 0.85
+    friction_coefficient: float = 1.0
+    friction_speed: float = 0.05
+    contact_smoothing: float = 1e-4
+
+    def __post_init__(self) -> None:
+        _check_entries(self, layout.WALK_BODY)
+        if not self.heel_x < self.ball_x:
+            raise ParameterError(f"heel_x = {self.heel_x} m must lie behind ball_x = {self.ball_x} m")
+
+    @staticmethod
+    def names() -> tuple[str, ...]:
+        return layout.WALK_BODY.names
+
+    def vector(self) -> tuple[float, ...]:
+        return layout.values_of(layout.WALK_BODY, self)
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(zip(self.names(), self.vector()))
+
+
+def walking_parameters(height: float = 1.77, body_mass: float = 80.0, **overrides: float) -> "WalkParams":
+    """:class:`WalkParams` scaled for a subject: the foot from :data:`WALKING_FRACTIONS` of ``height`` [m], the
+    ankle's stiffness and damping per kg of ``body_mass`` [kg]; keyword ``overrides`` replace single values."""
+    height = plausible("height", "height", height)
+    body_mass = plausible("body_mass", "body_mass", body_mass)
+    stiffness = 5.0 * body_mass
+    values = {name: fraction * height for name, fraction in WALKING_FRACTIONS.items()}
+    values.update(body_mass=body_mass, ankle_stiffness=stiffness, ankle_damping=0.01 * stiffness)
+    return WalkParams(**{**values, **overrides})
+
+
 @dataclass(frozen=True)
 class ParameterSet:
-    """Everything a model needs: the leg, the damper and its mounting at the knee."""
+    """Everything a model needs: the leg, the damper and its mounting at the knee; for walking, the body."""
 
     leg: LegParams
     damper: DamperParams
     knee: KneeMount = KneeMount()
     source: str = "defaults"
+    walk: WalkParams | None = None
+    """The loaded leg's body, foot and ground (:class:`WalkParams`); None where only the swing is modelled."""
 
     def knee_vector(self) -> tuple[float, ...]:
         """``p`` of the generated knee functions (:func:`~.model.layout.knee_parameters`)."""
         return (*self.leg.vector(), *self.damper.vector(), *self.knee.vector())
+
+    def walk_vector(self) -> tuple[float, ...]:
+        """``p`` of the generated walking functions (:func:`~.model.layout.walk_parameters`).
+
+        Raises
+        ------
+        ParameterError
+            Without :attr:`walk`, with a leg of other than three segments, or a body lighter than its leg.
+        """
+        if self.walk is None:
+            raise ParameterError("the walking model needs the body and ground parameters ([walk])")
+        if self.leg.segments != layout.WALK_LEG_SEGMENTS:
+            raise ParameterError(f"the walking leg has {layout.WALK_LEG_SEGMENTS} segments (thigh, shank, foot), "
+                                 f"got {self.leg.segments}")
+        if self.walk.body_mass <= sum(self.leg.m):
+            raise ParameterError(f"body_mass = {self.walk.body_mass} kg must exceed the leg's mass "
+                                 f"{sum(self.leg.m):g} kg")
+        return (*self.leg.vector(), *self.walk.vector(), *self.damper.vector(), *self.knee.vector())
 
 
 _LEG_META = ("preset", "segments", "height", "body_mass")

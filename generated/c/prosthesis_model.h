@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9b5c4f7d5d29a2e535dce710820486e3c53d5e88fbfa10b70b0365c9b54a0555
+ * Input hash (sha256): 1294ee25d055b030557ab6dd96c1294c0d028451014cca085c0db893010d5cf7
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
@@ -92,6 +92,50 @@
  *       tau: tau2 [N m]
  *       p: m1 [kg], m2 [kg], l1 [m], r1 [m], r2 [m], I1 [kg m^2], I2 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], g [m/s^2], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt
+ *   psym_walk_mr_ode(x[13], u[3], v[1], p[51]) -> (xdot[13])
+ *       The loaded leg on the ground with the MR damper across the knee (Q1 = a F, Q2 = -a F): qdd solves M(q) qdd = F (compliant heel and ball).
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], y [m], z [m], u [V]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dy/dt, dz/dt, du/dt
+ *   psym_walk_mr_outputs(x[13], u[3], v[1], p[51]) -> (y[19])
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], y [m], z [m], u [V]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], heel_vx [m/s], ball_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_mr_power(x[13], v[1], p[51]) -> (power[2])
+ *       Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], y [m], z [m], u [V]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       power: P [W], P_alpha [W]
+ *   psym_walk_torque_ode(x[10], u[3], tau_knee[1], p[51]) -> (xdot[10])
+ *       The loaded leg on the ground with an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh): qdd solves M(q) qdd = F (compliant heel and ball).
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       tau_knee: tau_knee [N m]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt
+ *   psym_walk_torque_outputs(x[10], u[3], tau_knee[1], p[51]) -> (y[19])
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       tau_knee: tau_knee [N m]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], heel_vx [m/s], ball_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_mass_matrix(q[5], p[51]) -> (M[25])
+ *       Mass matrix M(q) of the loaded leg's rigid bodies.
+ *       q: hip_x [m], hip_y [m], theta1 [rad], theta2 [rad], theta3 [rad]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       M: 5x5, column-major, mass matrix [kg, kg m, kg m^2 by entry]
+ *   psym_walk_bias(x[10], p[51]) -> (h[5])
+ *       Rigid-body bias h(q, qd): M qdd + h = 0 for the unforced, undamped bodies.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       h: h_hip_x [N], h_hip_y [N], h_theta1 [N m], h_theta2 [N m], h_theta3 [N m]
  *
  * Also generated: psym_jac_leg_ode, psym_jac_damper_ode, psym_jac_knee_torque_ode (CasADi's full Jacobian convention: inputs, then the outputs; one block per
  * input), which the runtime attaches as the exact derivatives of the implicit integrators.
@@ -385,6 +429,132 @@ int psym_jac_knee_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define psym_jac_knee_torque_ode_SZ_RES 4
 #define psym_jac_knee_torque_ode_SZ_IW 0
 #define psym_jac_knee_torque_ode_SZ_W 0
+int psym_walk_mr_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_mr_ode_checkout(void);
+void psym_walk_mr_ode_release(int mem);
+void psym_walk_mr_ode_incref(void);
+void psym_walk_mr_ode_decref(void);
+casadi_int psym_walk_mr_ode_n_in(void);
+casadi_int psym_walk_mr_ode_n_out(void);
+casadi_real psym_walk_mr_ode_default_in(casadi_int i);
+const char* psym_walk_mr_ode_name_in(casadi_int i);
+const char* psym_walk_mr_ode_name_out(casadi_int i);
+const casadi_int* psym_walk_mr_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_mr_ode_sparsity_out(casadi_int i);
+int psym_walk_mr_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_mr_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_mr_ode_SZ_ARG 4
+#define psym_walk_mr_ode_SZ_RES 1
+#define psym_walk_mr_ode_SZ_IW 0
+#define psym_walk_mr_ode_SZ_W 0
+int psym_walk_mr_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_mr_outputs_checkout(void);
+void psym_walk_mr_outputs_release(int mem);
+void psym_walk_mr_outputs_incref(void);
+void psym_walk_mr_outputs_decref(void);
+casadi_int psym_walk_mr_outputs_n_in(void);
+casadi_int psym_walk_mr_outputs_n_out(void);
+casadi_real psym_walk_mr_outputs_default_in(casadi_int i);
+const char* psym_walk_mr_outputs_name_in(casadi_int i);
+const char* psym_walk_mr_outputs_name_out(casadi_int i);
+const casadi_int* psym_walk_mr_outputs_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_mr_outputs_sparsity_out(casadi_int i);
+int psym_walk_mr_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_mr_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_mr_outputs_SZ_ARG 4
+#define psym_walk_mr_outputs_SZ_RES 1
+#define psym_walk_mr_outputs_SZ_IW 0
+#define psym_walk_mr_outputs_SZ_W 0
+int psym_walk_mr_power(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_mr_power_checkout(void);
+void psym_walk_mr_power_release(int mem);
+void psym_walk_mr_power_incref(void);
+void psym_walk_mr_power_decref(void);
+casadi_int psym_walk_mr_power_n_in(void);
+casadi_int psym_walk_mr_power_n_out(void);
+casadi_real psym_walk_mr_power_default_in(casadi_int i);
+const char* psym_walk_mr_power_name_in(casadi_int i);
+const char* psym_walk_mr_power_name_out(casadi_int i);
+const casadi_int* psym_walk_mr_power_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_mr_power_sparsity_out(casadi_int i);
+int psym_walk_mr_power_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_mr_power_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_mr_power_SZ_ARG 3
+#define psym_walk_mr_power_SZ_RES 1
+#define psym_walk_mr_power_SZ_IW 0
+#define psym_walk_mr_power_SZ_W 0
+int psym_walk_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_torque_ode_checkout(void);
+void psym_walk_torque_ode_release(int mem);
+void psym_walk_torque_ode_incref(void);
+void psym_walk_torque_ode_decref(void);
+casadi_int psym_walk_torque_ode_n_in(void);
+casadi_int psym_walk_torque_ode_n_out(void);
+casadi_real psym_walk_torque_ode_default_in(casadi_int i);
+const char* psym_walk_torque_ode_name_in(casadi_int i);
+const char* psym_walk_torque_ode_name_out(casadi_int i);
+const casadi_int* psym_walk_torque_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_torque_ode_sparsity_out(casadi_int i);
+int psym_walk_torque_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_torque_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_torque_ode_SZ_ARG 4
+#define psym_walk_torque_ode_SZ_RES 1
+#define psym_walk_torque_ode_SZ_IW 0
+#define psym_walk_torque_ode_SZ_W 0
+int psym_walk_torque_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_torque_outputs_checkout(void);
+void psym_walk_torque_outputs_release(int mem);
+void psym_walk_torque_outputs_incref(void);
+void psym_walk_torque_outputs_decref(void);
+casadi_int psym_walk_torque_outputs_n_in(void);
+casadi_int psym_walk_torque_outputs_n_out(void);
+casadi_real psym_walk_torque_outputs_default_in(casadi_int i);
+const char* psym_walk_torque_outputs_name_in(casadi_int i);
+const char* psym_walk_torque_outputs_name_out(casadi_int i);
+const casadi_int* psym_walk_torque_outputs_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_torque_outputs_sparsity_out(casadi_int i);
+int psym_walk_torque_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_torque_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_torque_outputs_SZ_ARG 4
+#define psym_walk_torque_outputs_SZ_RES 1
+#define psym_walk_torque_outputs_SZ_IW 0
+#define psym_walk_torque_outputs_SZ_W 0
+int psym_walk_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_mass_matrix_checkout(void);
+void psym_walk_mass_matrix_release(int mem);
+void psym_walk_mass_matrix_incref(void);
+void psym_walk_mass_matrix_decref(void);
+casadi_int psym_walk_mass_matrix_n_in(void);
+casadi_int psym_walk_mass_matrix_n_out(void);
+casadi_real psym_walk_mass_matrix_default_in(casadi_int i);
+const char* psym_walk_mass_matrix_name_in(casadi_int i);
+const char* psym_walk_mass_matrix_name_out(casadi_int i);
+const casadi_int* psym_walk_mass_matrix_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_mass_matrix_sparsity_out(casadi_int i);
+int psym_walk_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_mass_matrix_SZ_ARG 2
+#define psym_walk_mass_matrix_SZ_RES 1
+#define psym_walk_mass_matrix_SZ_IW 0
+#define psym_walk_mass_matrix_SZ_W 0
+int psym_walk_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_bias_checkout(void);
+void psym_walk_bias_release(int mem);
+void psym_walk_bias_incref(void);
+void psym_walk_bias_decref(void);
+casadi_int psym_walk_bias_n_in(void);
+casadi_int psym_walk_bias_n_out(void);
+casadi_real psym_walk_bias_default_in(casadi_int i);
+const char* psym_walk_bias_name_in(casadi_int i);
+const char* psym_walk_bias_name_out(casadi_int i);
+const casadi_int* psym_walk_bias_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_bias_sparsity_out(casadi_int i);
+int psym_walk_bias_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_bias_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_bias_SZ_ARG 2
+#define psym_walk_bias_SZ_RES 1
+#define psym_walk_bias_SZ_IW 0
+#define psym_walk_bias_SZ_W 0
 void psym_casadi_version(int* major, int* minor, int* patch);
 int psym_casadi_int_size(void);
 int psym_casadi_real_size(void);

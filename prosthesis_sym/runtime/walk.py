@@ -1,0 +1,675 @@
+"""Walking: the loaded leg over whole gait cycles, with the wearer, the ground and the knee's controller.
+
+The model is :mod:`prosthesis_sym.symbolic.walk` (generated as ``walk_mr_*``
+and ``walk_torque_*``); the reference is Winter's ensemble
+(:mod:`.walk_reference`). What the simulation adds is the wearer, the part of
+the person that is not the prosthesis, evaluated in C at every RK4 stage
+(:class:`~prosthesis_sym.runtime.fastcall.walking.WalkStepper`):
+
+- **the hip**: a PD toward the thigh's reference angle, stiffness
+  :attr:`Wearer.hip_stiffness` (default :data:`HIP_STIFFNESS`, 800 N m/rad;
+  :data:`WEAK_HIP_STIFFNESS`, 300 N m/rad, is a weak hip) and damping ratio
+  :attr:`Wearer.hip_damping_ratio` on the swinging leg's inertia about the hip
+  (:func:`hip_damping`). The thigh is not prescribed: a loaded leg pushes back;
+- **the other leg**: Winter's left-leg ground reaction acts on the body at the
+  hip (:mod:`.walk_reference`);
+- **the support**: a PD of the body toward its path (Winter's forces
+  integrated twice about the walking speed), natural frequencies
+  :attr:`Wearer.support_hz` (forward, up), critically damped on the body mass.
+  Whatever it applies is reported (:class:`WalkMetrics`, body weights), never
+  hidden: it is the force the legs failed to provide. It is soft by design,
+  so that a knee that gives way lets the body fall rather than being held up.
+
+The wearer's rhythm follows the prosthesis (the clock of the hip, the other
+leg and the path is the wearer's, reset at each heel strike of the prosthetic
+foot, :func:`simulate_walk`): a stride begins when the prosthetic heel
+lands, and when the prosthesis has not landed by the end of the wearer's
+cycle, the wearer waits, standing on the other leg (it carries the body's
+weight and no more), with the hip going on into the next stride's pattern
+(retracting the thigh toward the ground), until it does. Without this a
+clock-driven wearer would unload the other leg before a late prosthetic foot
+had landed and drop the body onto it. The prosthesis' own stride time is
+therefore a result (:attr:`WalkMetrics.stride_time`), and ``cadence`` is the
+wearer's.
+
+Controllers (:data:`WALK_CONTROLLERS`), sampled at Ts = 1 ms with the output
+held; each senses only what its hardware could:
+
+- ``semi-active``: the phase-aware MR knee of :mod:`prosthesis_sym.control.walk`
+  (knee angle, rate, the pylon's axial load);
+- ``constant``: the damper at one voltage tuned for normal cadence
+  (:func:`tuned_constant_voltage`), the behaviour of a single-speed
+  hydraulic knee;
+- ``passive-0`` and ``passive-max``: the damper at 0 V and at Vmax;
+- ``torque``: an ideal knee torque actuator, a stiff PD toward Winter's knee
+  angle on the wearer's clock (what full actuation with the gait's phase known
+  could do: an upper bound, not a device).
+
+Heel strikes and toe-offs are the wearer's events (the prosthetic foot's
+vertical ground reaction crossing :data:`CONTACT_ON` and :data:`CONTACT_OFF`
+of body weight); each stride is normalized from one heel strike to the next,
+as a gait laboratory does, and compared with Winter's mean.
+
+No SymPy.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from .. import validate
+from ..control.walk import (STATES, WALK_SAMPLE_TIME, WalkControllerConfig, walk_controller_config,
+                            walk_controller_step, walk_initial_state)
+from ..errors import InputError, ParameterError
+from ..model import layout
+from ..parameters import DamperParams, KneeMount, ParameterSet, damper_preset, scaled_leg, walking_parameters
+from .walk_reference import HARMONICS, PATH_HARMONICS, WalkingReference, winter_ensemble, walking_reference
+
+__all__ = ["HIP_STIFFNESS", "WEAK_HIP_STIFFNESS", "HIP_STIFFNESS_RANGE", "Wearer", "hip_damping", "walking_subject",
+           "WALK_CONTROLLERS", "WalkCommand", "WalkController", "walk_controller", "WalkRun", "simulate_walk",
+           "WalkMetrics", "walk_metrics", "MAX_STRIDES", "RK4_SUBSTEPS", "CONTACT_ON", "CONTACT_OFF",
+           "tuned_constant_voltage", "stride_cycles", "check_strides", "check_controller", "CONTROLLER_NAMES",
+           "FIRST_STEADY_STRIDE", "TORQUE_GAINS", "TORQUE_LIMIT"]
+
+log = logging.getLogger(__name__)
+
+HIP_STIFFNESS = 800.0
+"""The wearer's hip stiffness [N m/rad] by default: a hip that keeps the loaded leg under it (with a knee at its
+least resistance the stance knee flexes to about 20 deg)."""
+WEAK_HIP_STIFFNESS = 300.0
+"""A weak hip [N m/rad]: under it a knee that gives no resistance buckles in stance."""
+HIP_STIFFNESS_RANGE = (50.0, 5000.0)
+"""``--hip-stiffness`` [N m/rad]: from a hip that barely holds the thigh to one far stiffer than a person's."""
+HIP_DAMPING_RATIO = 0.7
+"""The hip PD's damping ratio on the swinging leg's inertia about the hip [-]."""
+SUPPORT_HZ = (1.0, 0.7)
+"""Natural frequencies of the support toward the body's path, forward and up [Hz], critically damped on the body
+mass: soft (below the stride's 0.9 Hz and its harmonics the body is free to move), so that what it applies is the
+legs' shortfall, and a knee that gives way lets the body sink."""
+
+MAX_STRIDES = 30
+"""Most strides one call simulates (``--strides``); ten take about a second."""
+FIRST_STEADY_STRIDE = 3
+"""Strides 0 to 2 settle from the initial state; the metrics of the limit cycle are over the strides after."""
+RK4_SUBSTEPS = 8
+"""RK4 steps per 1 ms sample (125 us): the stiffest modes are the damper's hysteresis (about -4e3 1/s at 1 cm) and
+the heel and ball on the ground (about -3e3 1/s), inside RK4's bound 2.79/|lambda| ~ 0.7 ms; the knee angle
+agrees with 32 steps per sample to about 0.1 deg over a stride (tests/test_walk.py)."""
+CONTACT_ON = 0.02
+"""Heel strike: the prosthetic foot's vertical ground reaction rises above this fraction of body weight, after the
+foot has been off the ground."""
+CONTACT_OFF = 0.01
+"""Toe-off: the reaction falls below this fraction of body weight after a loaded stance."""
+LOADED = 0.5
+"""A stance counts as loaded once the reaction has passed this fraction of body weight (the wearer's toe-off
+detection waits for it, so the touch at heel strike is not taken for a toe-off)."""
+FALLEN = 0.6
+"""The body has fallen when the hip is below this fraction of its height at the first heel strike."""
+TORQUE_GAINS = (400.0, 0.7)
+"""The ideal actuator's PD: stiffness [N m/rad] and damping ratio on the shank's inertia about the knee."""
+TORQUE_LIMIT = 120.0
+"""The ideal actuator's torque limit [N m] (1.5 N m/kg at 80 kg, above any knee moment of walking)."""
+
+CONTROLLER_NAMES = {"semi-active": "phase-aware semi-active", "constant": "constant voltage (tuned)",
+                    "passive-0": "passive 0 V", "passive-max": "passive Vmax", "torque": "ideal torque actuator"}
+"""How tables and figures name each controller (``--controller`` and the JSON use the keys)."""
+
+
+@dataclass(frozen=True)
+class Wearer:
+    """The wearer's hip and the support of the body (see the module docstring).
+
+    Attributes
+    ----------
+    hip_stiffness : float [N m/rad]
+    hip_damping_ratio : float [-]
+    support_hz : tuple of float [Hz]
+        Forward and vertical natural frequencies of the support.
+    """
+
+    hip_stiffness: float = HIP_STIFFNESS
+    hip_damping_ratio: float = HIP_DAMPING_RATIO
+    support_hz: tuple[float, float] = SUPPORT_HZ
+
+    def __post_init__(self) -> None:
+        validate.in_range("--hip-stiffness", self.hip_stiffness, *HIP_STIFFNESS_RANGE, unit="N m/rad",
+                          error=InputError)
+        validate.in_range("hip damping ratio", self.hip_damping_ratio, 0.05, 5.0, error=InputError)
+        for hz in self.support_hz:
+            validate.in_range("support frequency", hz, 0.01, 20.0, unit="Hz", error=InputError)
+
+
+def walking_subject(height: float = 1.77, body_mass: float = 80.0, damper: DamperParams | None = None,
+                    knee: KneeMount | None = None, source: str | None = None) -> ParameterSet:
+    """The walking subject: Winter's three segments scaled to ``height`` [m] and ``body_mass`` [kg] with their
+    moments of inertia (the loaded leg needs them: a point-mass foot has none about its own CoM), the body and
+    ground of :func:`~prosthesis_sym.parameters.walking_parameters`, the paper's damper and the default knee."""
+    leg = scaled_leg(height, body_mass, layout.WALK_LEG_SEGMENTS, with_inertia=True)
+    return ParameterSet(leg=leg, damper=damper or damper_preset(), knee=knee or KneeMount(),
+                        source=source or leg.name, walk=walking_parameters(height, body_mass))
+
+
+def _swing_inertia(params: ParameterSet) -> float:
+    """The straight leg's moment of inertia about the hip [kg m^2] (thigh, shank, foot)."""
+    leg, body = params.leg, params.walk
+    foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
+    return (leg.m[0] * leg.r[0] ** 2 + leg.inertia[0] + leg.m[1] * (leg.l[0] + leg.r[1]) ** 2 + leg.inertia[1]
+            + leg.m[2] * (leg.l[0] + foot) ** 2 + leg.inertia[2])
+
+
+def hip_damping(params: ParameterSet, wearer: Wearer) -> float:
+    """The hip PD's damping [N m s/rad]: ``2 zeta sqrt(K J)`` with J the straight leg's inertia about the hip."""
+    return 2.0 * wearer.hip_damping_ratio * math.sqrt(wearer.hip_stiffness * _swing_inertia(params))
+
+
+def _shank_inertia(params: ParameterSet) -> float:
+    """The shank and foot's moment of inertia about the knee [kg m^2] (the ideal actuator's load)."""
+    leg, body = params.leg, params.walk
+    foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
+    return leg.m[1] * leg.r[1] ** 2 + leg.inertia[1] + leg.m[2] * foot ** 2 + leg.inertia[2]
+
+
+# --------------------------------------------------------------------------- controllers
+
+@dataclass(frozen=True)
+class WalkCommand:
+    """What a controller holds for one sample: the actuator's input (V or N m), and for the record the voltage
+    (NaN for the torque actuator) and the gait state (-1 where the controller has none)."""
+
+    held: float
+    voltage: float
+    state: int = -1
+
+
+@runtime_checkable
+class WalkController(Protocol):
+    """What the walk needs of a knee controller: a name, an actuator, a start and a step on the sensed values.
+
+    ``step(state, phi, phidot, load, clock)``: knee flexion [rad], its rate [rad/s], the pylon's axial load [N],
+    and the wearer's time into the stride [s] (only the ideal actuator may read it).
+    """
+
+    name: str
+    actuator: str
+
+    def start(self) -> Any: ...
+
+    def step(self, state: Any, phi: float, phidot: float, load: float, clock: float) -> tuple[Any, WalkCommand]: ...
+
+
+@dataclass(frozen=True)
+class ConstantVoltage:
+    """The damper held at one voltage [V]."""
+
+    name: str
+    voltage: float
+    actuator: str = "damper"
+
+    def start(self) -> None:
+        return None
+
+    def step(self, state, phi, phidot, load, clock):
+        return state, WalkCommand(self.voltage, self.voltage)
+
+
+@dataclass(frozen=True)
+class PhaseAware:
+    """The phase-aware semi-active knee of :mod:`prosthesis_sym.control.walk` (its Python print)."""
+
+    name: str
+    config: WalkControllerConfig
+    actuator: str = "damper"
+    step_function: Any = walk_controller_step
+
+    def start(self):
+        return walk_initial_state()
+
+    def step(self, state, phi, phidot, load, clock):
+        state, out = self.step_function(self.config, state, phi, phidot, load)
+        return state, WalkCommand(out.voltage, out.voltage, out.state)
+
+
+@dataclass(frozen=True)
+class IdealTorque:
+    """A PD toward Winter's knee angle on the wearer's clock, saturated at :data:`TORQUE_LIMIT` (an upper bound)."""
+
+    name: str
+    reference: WalkingReference
+    stiffness: float
+    damping: float
+    actuator: str = "torque"
+
+    def start(self) -> None:
+        return None
+
+    def step(self, state, phi, phidot, load, clock):
+        error = phi - float(self.reference.knee_flexion(clock))
+        rate = phidot - float(self.reference.knee_flexion(clock, 1))
+        torque = min(max(self.stiffness * error + self.damping * rate, -TORQUE_LIMIT), TORQUE_LIMIT)
+        return state, WalkCommand(torque, math.nan)
+
+
+def _constant(params, reference, wearer, config):
+    return ConstantVoltage("constant", tuned_constant_voltage(params, wearer))
+
+
+WALK_CONTROLLERS = {
+    "semi-active": lambda params, reference, wearer, config: PhaseAware(
+        "semi-active", config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)),
+    "constant": _constant,
+    "passive-0": lambda params, reference, wearer, config: ConstantVoltage("passive-0", 0.0),
+    "passive-max": lambda params, reference, wearer, config: ConstantVoltage("passive-max", params.damper.v_max),
+    "torque": lambda params, reference, wearer, config: IdealTorque(
+        "torque", reference, TORQUE_GAINS[0],
+        2.0 * TORQUE_GAINS[1] * math.sqrt(TORQUE_GAINS[0] * _shank_inertia(params))),
+}
+"""Factories ``(params, reference, wearer, config) -> WalkController`` by name (:data:`CONTROLLER_NAMES`)."""
+
+
+def walk_controller(name: str, params: ParameterSet, reference: WalkingReference, wearer: Wearer,
+                    config: WalkControllerConfig | None = None) -> WalkController:
+    """The controller registered as ``name``."""
+    return WALK_CONTROLLERS[check_controller(name)](params, reference, wearer, config)
+
+
+def check_controller(name: str) -> str:
+    return validate.one_of("controller", name, WALK_CONTROLLERS)
+
+
+def check_strides(strides) -> int:
+    """``strides`` as an int in [1, :data:`MAX_STRIDES`], else InputError."""
+    return validate.integer("--strides", strides, minimum=1, maximum=MAX_STRIDES)
+
+
+# --------------------------------------------------------------------------- the simulation
+
+@dataclass(frozen=True)
+class WalkRun:
+    """One controller over ``strides`` strides, sampled at ``Ts``.
+
+    Attributes
+    ----------
+    controller, actuator : str
+    Ts : float [s]
+    time : ndarray [s]
+    state : ndarray, shape(n, nx)
+        The walking state (:func:`~prosthesis_sym.model.layout.walk_state` or ``walk_torque_state``).
+    outputs : ndarray, shape(n, ny)
+        :data:`~prosthesis_sym.model.layout.WALK_OUTPUTS` at each sample.
+    hip_torque : ndarray [N m]
+        The wearer's hip torque.
+    other_leg, support : ndarray, shape(n, 2) [N]
+        The other leg's force and the support's, on the body (forward, up).
+    command, voltage : ndarray
+        The held command (V or N m) and the voltage (NaN for the torque actuator).
+    gait_state : ndarray of int
+        The controller's gait state (:data:`~prosthesis_sym.control.walk.STATES`), -1 without one.
+    work, alpha_term : ndarray [J]
+        ``W = int F xdot dt`` and ``R = int (alpha_dot / 2A) z^2 dt`` from the start (0 for the torque actuator).
+    heel_strikes, toe_offs : tuple of float [s]
+        The prosthetic foot's events; the first heel strike is t = 0.
+    fell : bool
+        The body fell (the hip below :data:`FALLEN` of its starting height) or the simulation diverged.
+    body_weight : float [N]
+    reference : WalkingReference
+    params : ParameterSet
+    wearer : Wearer
+    """
+
+    controller: str
+    actuator: str
+    Ts: float
+    time: np.ndarray
+    state: np.ndarray
+    outputs: np.ndarray
+    hip_torque: np.ndarray
+    other_leg: np.ndarray
+    support: np.ndarray
+    command: np.ndarray
+    voltage: np.ndarray
+    gait_state: np.ndarray
+    work: np.ndarray
+    alpha_term: np.ndarray
+    heel_strikes: tuple[float, ...]
+    toe_offs: tuple[float, ...]
+    fell: bool
+    body_weight: float
+    reference: WalkingReference = field(repr=False)
+    params: ParameterSet = field(repr=False)
+    wearer: Wearer = field(repr=False)
+
+    def output(self, name: str) -> np.ndarray:
+        """One output column (:data:`~prosthesis_sym.model.layout.WALK_OUTPUTS`)."""
+        return self.outputs[:, layout.WALK_OUTPUTS.index(name)]
+
+    @property
+    def knee_flexion(self) -> np.ndarray:
+        return self.output("phi")
+
+    @property
+    def hip_height(self) -> np.ndarray:
+        states = layout.walk_state() if self.actuator == "damper" else layout.walk_torque_state()
+        return self.state[:, states.index("hip_y")]
+
+    @property
+    def vgrf(self) -> np.ndarray:
+        """The prosthetic foot's vertical ground reaction [body weights]."""
+        return self.output("grf_y") / self.body_weight
+
+    @property
+    def passivity_margin(self) -> np.ndarray:
+        """``W - (S - S0) + R`` [J]: the energy dissipated inside the damper since the start, >= 0 (MODEL.md 5)."""
+        stored = self.output("S")
+        return self.work - (stored - stored[0]) + self.alpha_term
+
+
+@functools.lru_cache(maxsize=4)
+def _stepper(actuator: str, knots: int):
+    from .fastcall.walking import WalkStepper, WearerSeries
+
+    return WalkStepper(actuator, WearerSeries(HARMONICS, PATH_HARMONICS, knots))
+
+
+def _initial_state(params: ParameterSet, reference: WalkingReference, actuator: str,
+                   voltage: float) -> tuple[np.ndarray, float]:
+    """The state at the first heel strike and the hip's height [m] there: the reference's thigh, the knee extended
+    (a prosthetic knee lands straight; Winter's intact knee lands at 4 deg), the foot at Winter's ankle angle, the
+    heel just touching the ground, the body on its path's velocity, the damper relaxed (y = x, z = 0) at
+    ``voltage``. The height sets the body's path (:func:`_wearer_array`): the straight prosthetic leg reaches the
+    ground at the reference's heel strike."""
+    leg, body = params.leg, params.walk
+    th1, w1 = float(reference.thigh_angle(0.0)), float(reference.thigh_angle(0.0, 1))
+    th2, w2 = th1, w1 - float(reference.knee_flexion(0.0, 1))
+    th3, w3 = th2 + float(reference.ankle_angle(0.0)), w2
+    ankle_y = -leg.l[0] * math.cos(th1) - leg.l[1] * math.cos(th2)
+    heel_y = ankle_y + body.heel_x * math.sin(th3) + body.heel_y * math.cos(th3)
+    vx, vy = (float(v) for v in reference.body_path(0.0, 1))
+    values = {"hip_x": 0.0, "hip_vx": vx, "hip_y": -heel_y, "hip_vy": vy, "theta1": th1, "omega1": w1,
+              "theta2": th2, "omega2": w2, "theta3": th3, "omega3": w3,
+              "y": params.knee.x_mid + params.knee.moment_arm * (th2 - th1), "z": 0.0, "u": voltage}
+    states = layout.walk_state() if actuator == "damper" else layout.walk_torque_state()
+    return np.array([values[n] for n in states.names]), -heel_y
+
+
+def _wearer_array(params: ParameterSet, reference: WalkingReference, wearer: Wearer, hip_height: float,
+                  weight: float) -> np.ndarray:
+    from .fastcall.walking import WEARER_FIELDS
+
+    from .walk_reference import _fourier
+
+    mass = params.walk.body_mass
+    (fx, fy) = (2.0 * math.pi * hz for hz in wearer.support_hz)
+    head = {"omega": reference.omega, "hip_stiffness": wearer.hip_stiffness,
+            "hip_damping": hip_damping(params, wearer), "support_kx": mass * fx ** 2, "support_dx": 2 * mass * fx,
+            "support_ky": mass * fy ** 2, "support_dy": 2 * mass * fy, "speed": reference.speed,
+            "x0": -float(_fourier(reference.path_x, reference.omega, 0.0)),
+            "y0": hip_height - float(_fourier(reference.path_y, reference.omega, 0.0)), "weight": weight, "t0": 0.0}
+    return np.concatenate([[head[f] for f in WEARER_FIELDS], reference.thigh, reference.path_x, reference.path_y,
+                           reference.other_leg_x.coefficients.ravel(), reference.other_leg_y.coefficients.ravel()])
+
+
+def simulate_walk(params: ParameterSet, controller: str | WalkController, strides: int = 10, cadence: float = 1.0,
+                  wearer: Wearer | None = None, Ts: float = WALK_SAMPLE_TIME,
+                  config: WalkControllerConfig | None = None, substeps: int = RK4_SUBSTEPS) -> WalkRun:
+    """Walk ``strides`` strides from one heel strike, with no reset between them.
+
+    Parameters
+    ----------
+    params : ParameterSet
+        A 3-segment leg with its ``walk`` body (:func:`walking_subject`), the damper and the knee.
+    controller : str or WalkController
+        A name of :data:`WALK_CONTROLLERS` or any :class:`WalkController`.
+    strides : int
+        Strides after the first heel strike (:func:`check_strides`).
+    cadence : float
+        The wearer's cadence as a fraction of Winter's (:data:`~.walk_reference.CADENCE_RANGE`).
+    wearer : Wearer, optional
+    Ts : float [s]
+        The controller's sample time.
+    config : WalkControllerConfig, optional
+        For ``semi-active``: its configuration (default :func:`~prosthesis_sym.control.walk.walk_controller_config`).
+    substeps : int
+        RK4 steps per sample (:data:`RK4_SUBSTEPS`).
+
+    Returns
+    -------
+    WalkRun
+        Until ``strides`` heel strikes after the first, or until the body fell (``fell``), or at most
+        ``2 strides`` wearer cycles.
+    """
+    strides = check_strides(strides)
+    wearer = wearer or Wearer()
+    params.walk_vector()  # a walking subject, or a ParameterError naming what is missing
+    reference = walking_reference(params.leg.l[0], params.leg.l[1], cadence)
+    if isinstance(controller, str):
+        controller = walk_controller(controller, params, reference, wearer, config)
+    weight = params.walk.body_mass * params.leg.g
+    stepper = _stepper(controller.actuator, reference.other_leg_x.knots)
+    state0 = controller.start()
+    first = controller.step(state0, 0.0, 0.0, 0.0, 0.0)[1]  # the coil's voltage at the start (damper only)
+    x0, hip_height = _initial_state(params, reference, controller.actuator,
+                                    first.voltage if controller.actuator == "damper" else 0.0)
+    stepper.state[:] = 0.0
+    stepper.state[:x0.size] = x0
+    stepper.p[:] = params.walk_vector()
+    stepper.wearer[:] = _wearer_array(params, reference, wearer, hip_height, weight)
+    from .fastcall.walking import WEARER_FIELDS
+    i_t0, i_x0 = WEARER_FIELDS.index("t0"), WEARER_FIELDS.index("x0")
+    from .walk_reference import _fourier
+
+    n_max = int(math.ceil(2 * strides * reference.stride_time / Ts)) + 1
+    nx, ny = x0.size, stepper.y.size
+    states, outputs = np.empty((n_max, nx)), np.empty((n_max, ny))
+    inputs = np.empty((n_max, 7))
+    command, voltage, gait = np.empty(n_max), np.empty(n_max), np.empty(n_max, dtype=int)
+    quad = np.zeros((n_max, 2))
+    Y = layout.WALK_OUTPUTS
+    i_phi, i_rate, i_load, i_grf = (Y.index(n) for n in ("phi", "phidot", "axial_load", "grf_y"))
+    i_hip_y = layout.walk_torque_state().index("hip_y")
+    h = Ts / substeps
+    stepper.held[0] = 0.0
+    stepper.advance(0, h, 0.0)
+    heel_strikes, toe_offs = [0.0], []
+    loaded, airborne, fell = False, False, False
+    state = state0
+    k = 0
+    for k in range(n_max):
+        t = k * Ts
+        y = stepper.y
+        grf = y[i_grf] / weight
+        # The wearer's events: a toe-off after a loaded stance, a heel strike after the foot was in the air.
+        if not airborne:
+            loaded = loaded or grf > LOADED
+            if loaded and grf < CONTACT_OFF:
+                airborne, loaded = True, False
+                toe_offs.append(t)
+        elif grf > CONTACT_ON:
+            airborne = False
+            w = stepper.wearer
+            phase = min((t - w[i_t0]) / reference.stride_time, 1.0)
+            # The body's forward path stays continuous across the reset of the wearer's clock.
+            x_ref = w[i_x0] + reference.speed * (t - w[i_t0]) + float(
+                _fourier(reference.path_x, reference.omega, phase * reference.stride_time))
+            w[i_x0] = x_ref - float(_fourier(reference.path_x, reference.omega, 0.0))
+            w[i_t0] = t
+            heel_strikes.append(t)
+        state, cmd = controller.step(state, float(y[i_phi]), float(y[i_rate]), float(y[i_load]),
+                                     t - stepper.wearer[i_t0])
+        states[k] = stepper.state[:nx]
+        outputs[k] = y
+        inputs[k] = stepper.u
+        command[k], voltage[k], gait[k] = cmd.held, cmd.voltage, cmd.state
+        if controller.actuator == "damper":
+            quad[k] = stepper.state[nx:nx + 2]
+        if len(heel_strikes) > strides:
+            break
+        if stepper.state[i_hip_y] < FALLEN * hip_height:
+            fell = True
+            break
+        stepper.held[0] = cmd.held
+        try:
+            stepper.advance(substeps, h, t)
+        except FloatingPointError:
+            log.info("%s: the walk diverged at t = %.3f s", controller.name, t)
+            fell = True
+            break
+    n = k + 1
+    other = inputs[:n, 5:7]
+    return WalkRun(controller=controller.name, actuator=controller.actuator, Ts=float(Ts), time=np.arange(n) * Ts,
+                   state=states[:n], outputs=outputs[:n], hip_torque=inputs[:n, 0], other_leg=other,
+                   support=inputs[:n, 3:5], command=command[:n], voltage=voltage[:n], gait_state=gait[:n],
+                   work=quad[:n, 0], alpha_term=quad[:n, 1], heel_strikes=tuple(heel_strikes),
+                   toe_offs=tuple(toe_offs), fell=fell, body_weight=weight, reference=reference, params=params,
+                   wearer=wearer)
+
+
+# --------------------------------------------------------------------------- metrics
+
+def stride_cycles(run: WalkRun, values: np.ndarray, points: int = 101) -> np.ndarray:
+    """``values`` of each complete stride resampled at ``points`` fractions of its cycle (0 to 100 %):
+    shape ``(strides, points)``; stride i runs from heel strike i to heel strike i + 1."""
+    strikes = run.heel_strikes
+    grid = np.linspace(0.0, 1.0, points)
+    rows = []
+    for a, b in zip(strikes[:-1], strikes[1:]):
+        rows.append(np.interp(a + grid * (b - a), run.time, values))
+    return np.array(rows).reshape(len(rows), points)
+
+
+@dataclass(frozen=True)
+class WalkMetrics:
+    """What the walk table shows for one controller, over the limit cycle (strides from
+    :data:`FIRST_STEADY_STRIDE` on; fewer strides: all of them).
+
+    Angles [deg], forces [body weights], torques [N m], times [s], fractions of the cycle [%].
+    """
+
+    controller: str
+    strides: int
+    fell: bool
+    stride_time: float
+    toe_off_pct: float
+    stance_peak_deg: float
+    stance_peak_pct: float
+    swing_peak_deg: float
+    swing_peak_pct: float
+    heel_strike_knee_deg: float
+    knee_rms_deg: float
+    loading_pct: float
+    vgrf_peaks_bw: tuple[float, float]
+    vgrf_rms_bw: float
+    stride_change_deg: float
+    passive: bool
+    hip_torque_rms: float
+    hip_torque_peak: float
+    support_rms_bw: tuple[float, float]
+    support_mean_bw: tuple[float, float]
+    support_peak_bw: tuple[float, float]
+    max_stance_knee_deg: float
+
+    def as_dict(self) -> dict:
+        out = {}
+        for key, value in self.__dict__.items():
+            if isinstance(value, tuple):
+                value = [None if isinstance(v, float) and not math.isfinite(v) else v for v in value]
+            elif isinstance(value, float) and not math.isfinite(value):
+                value = None
+            out[key] = value
+        return out
+
+
+LOADING_LEVEL = 0.1
+"""Loading has begun when the prosthetic foot's vertical ground reaction passes this fraction of body weight
+(Winter's reaches it within 1 % of the cycle)."""
+
+
+def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
+    """The metrics of one run (see :class:`WalkMetrics`)."""
+    nan = math.nan
+    complete = len(run.heel_strikes) - 1
+    start = first if complete > first else 0
+    if complete < 1:
+        return WalkMetrics(run.controller, 0, True, nan, nan, nan, nan, nan, nan, nan, nan, nan, (nan, nan), nan, nan,
+                           bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
+                           float(np.sqrt(np.mean(run.hip_torque ** 2))), float(np.max(np.abs(run.hip_torque))),
+                           (nan, nan), (nan, nan), (nan, nan), float(np.degrees(np.max(run.knee_flexion))))
+    knee = np.degrees(stride_cycles(run, run.knee_flexion))[start:]
+    grf = stride_cycles(run, run.vgrf)[start:]
+    pct = np.linspace(0.0, 100.0, knee.shape[1])
+    ensemble = winter_ensemble()
+    winter_knee, _ = ensemble.knee_flexion_deg("r")
+    winter_grf, _ = ensemble.vertical_grf("r")
+    on = ensemble.percent
+    mean_knee, mean_grf = knee.mean(axis=0), grf.mean(axis=0)
+    stance, swing = pct <= 40.0, (pct >= 50.0) & (pct <= 95.0)
+    i_st = int(np.argmax(np.where(stance, mean_knee, -np.inf)))
+    i_sw = int(np.argmax(np.where(swing, mean_knee, -np.inf)))
+    knee_at = np.interp(on, pct, mean_knee)
+    grf_at = np.interp(on, pct, mean_grf)
+    toe = [t for t in run.toe_offs]
+    strikes = run.heel_strikes
+    toe_pct = []
+    for a, b in zip(strikes[start:-1], strikes[start + 1:]):
+        inside = [t for t in toe if a < t < b]
+        if inside:
+            toe_pct.append(100.0 * (inside[0] - a) / (b - a))
+    toe_off = float(np.mean(toe_pct)) if toe_pct else nan
+    stance_mask = on <= (toe_off if math.isfinite(toe_off) else 60.0)
+    loading = np.argmax(mean_grf >= LOADING_LEVEL) if np.any(mean_grf >= LOADING_LEVEL) else None
+    first_half, second_half = (pct < 30.0), (pct >= 30.0) & (pct < 65.0)
+    changes = [float(np.sqrt(np.mean((knee[i + 1] - knee[i]) ** 2))) for i in range(len(knee) - 1)]
+    a, b = strikes[start], strikes[-1]
+    window = (run.time >= a) & (run.time <= b)
+    support = run.support[window] / run.body_weight
+    hip = run.hip_torque[window]
+    stance_knee = [float(np.max(row[pct <= 45.0])) for row in knee]
+    return WalkMetrics(
+        controller=run.controller, strides=len(knee), fell=run.fell,
+        stride_time=float(np.mean(np.diff(strikes[start:]))), toe_off_pct=toe_off,
+        stance_peak_deg=float(mean_knee[i_st]), stance_peak_pct=float(pct[i_st]),
+        swing_peak_deg=float(mean_knee[i_sw]), swing_peak_pct=float(pct[i_sw]),
+        heel_strike_knee_deg=float(np.mean(knee[:, 0])),
+        knee_rms_deg=float(np.sqrt(np.mean((knee_at - winter_knee) ** 2))),
+        loading_pct=float(pct[loading]) if loading is not None else nan,
+        vgrf_peaks_bw=(float(np.max(mean_grf[first_half])), float(np.max(mean_grf[second_half]))),
+        vgrf_rms_bw=float(np.sqrt(np.mean((grf_at[stance_mask] - winter_grf[stance_mask]) ** 2))),
+        stride_change_deg=float(max(changes)) if changes else nan,
+        passive=bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
+        hip_torque_rms=float(np.sqrt(np.mean(hip ** 2))), hip_torque_peak=float(np.max(np.abs(hip))),
+        support_rms_bw=tuple(float(v) for v in np.sqrt(np.mean(support ** 2, axis=0))),
+        support_mean_bw=tuple(float(v) for v in np.mean(support, axis=0)),
+        support_peak_bw=tuple(float(v) for v in np.max(np.abs(support), axis=0)),
+        max_stance_knee_deg=float(max(stance_knee)),
+    )
+
+
+@functools.lru_cache(maxsize=32)
+def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 5) -> float:
+    """The one voltage [V] in [0, v_max] that best walks at Winter's cadence: golden-section search on the knee's
+    RMS difference from Winter's mean over the strides after the first two (a prosthetist tuning a single-speed
+    hydraulic knee at the patient's usual speed). Cached per subject and wearer."""
+    def cost(v: float) -> float:
+        run = simulate_walk(params, ConstantVoltage("constant", v), strides, 1.0, wearer)
+        m = walk_metrics(run, first=2)
+        return m.knee_rms_deg if not m.fell and math.isfinite(m.knee_rms_deg) else 1e3 + v
+
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    lo, hi = 0.0, params.damper.v_max
+    c, d = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+    fc, fd = cost(c), cost(d)
+    for _ in range(8):
+        if fc < fd:
+            hi, d, fd = d, c, fc
+            c = hi - ratio * (hi - lo)
+            fc = cost(c)
+        else:
+            lo, c, fc = c, d, fd
+            d = lo + ratio * (hi - lo)
+            fd = cost(d)
+    return float(round((lo + hi) / 2.0, 3))
