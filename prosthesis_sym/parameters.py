@@ -94,6 +94,7 @@ __all__ = [
     "damper_preset",
     "scaled_leg",
     "load_parameters",
+    "read_parameter_file",
     "parameters_from_mapping",
     "LEG_PRESETS",
     "DAMPER_PRESETS",
@@ -725,6 +726,46 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
     return ParameterSet(leg=leg, damper=damper, knee=knee, source=source)
 
 
+def read_parameter_file(path: str | Path) -> tuple[dict, str]:
+    """The parsed TOML of a parameter file (``"-"``: standard input) and its name for messages.
+
+    Raises
+    ------
+    ParameterError
+        Missing or unreadable file, empty standard input, text that is not UTF-8, invalid TOML.
+    """
+    if os.fspath(path) == "-":
+        source = "<stdin>"
+        try:
+            text = sys.stdin.buffer.read().decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"standard input: not UTF-8 text (byte {exc.start}); TOML is UTF-8") from None
+        except (OSError, ValueError, AttributeError) as exc:  # closed or absent stdin
+            raise ParameterError(f"cannot read the parameters from standard input: {exc}") from None
+        if not text.strip():
+            # Nothing piped in is a mistake far more often than a request for the defaults.
+            raise ParameterError("standard input is empty: pipe a TOML parameter file into --params -, "
+                                 "or leave --params out for the defaults")
+        try:
+            return tomllib.loads(text), source
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"standard input: invalid TOML: {exc}") from None
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ParameterError(f"parameter file not found: {path}") from None
+    except OSError as exc:
+        raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
+    try:
+        return tomllib.loads(text), source
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: invalid TOML: {exc}") from None
+
+
 def load_parameters(path: str | Path | None = None, segments: int | None = None) -> ParameterSet:
     """Load a parameter file, or the defaults (``paper`` leg and damper) when ``path`` is None.
 
@@ -744,37 +785,8 @@ def load_parameters(path: str | Path | None = None, segments: int | None = None)
     if path is None:
         data: dict[str, Any] = {}
         source = "defaults"
-    elif os.fspath(path) == "-":
-        source = "<stdin>"
-        try:
-            text = sys.stdin.buffer.read().decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ParameterError(f"standard input: not UTF-8 text (byte {exc.start}); TOML is UTF-8") from None
-        except (OSError, ValueError, AttributeError) as exc:  # closed or absent stdin
-            raise ParameterError(f"cannot read the parameters from standard input: {exc}") from None
-        if not text.strip():
-            # Nothing piped in is a mistake far more often than a request for the defaults.
-            raise ParameterError("standard input is empty: pipe a TOML parameter file into --params -, "
-                                 "or leave --params out for the defaults")
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"standard input: invalid TOML: {exc}") from None
     else:
-        path = Path(path)
-        source = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ParameterError(f"parameter file not found: {path}") from None
-        except OSError as exc:
-            raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
-        except UnicodeDecodeError as exc:
-            raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{path}: invalid TOML: {exc}") from None
+        data, source = read_parameter_file(path)
     if segments is not None:
         data = {**data, "leg": {**data.get("leg", {}), "segments": _check_segments(segments)}}
     return parameters_from_mapping(data, source)

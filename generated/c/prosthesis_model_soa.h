@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 1294ee25d055b030557ab6dd96c1294c0d028451014cca085c0db893010d5cf7
+ * Input hash (sha256): 9895bbf080684b9fa784320d4ec05e819f9a02a2ab69e4d3d32c1b7c3e4aad6a
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

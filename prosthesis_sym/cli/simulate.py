@@ -1,6 +1,8 @@
 """``prosthesis-sym simulate leg``: the free response of the paper's Figures 2 and 3.
 
 ``prosthesis-sym simulate gait``: swing-phase knee control with the MR damper (:mod:`.gait`).
+
+``prosthesis-sym simulate walk``: whole gait cycles of the loaded leg (:mod:`.walk`).
 """
 
 from __future__ import annotations
@@ -59,8 +61,10 @@ def register(sub) -> None:
     add_format_option(leg)
     leg.set_defaults(func=run_leg)
     from .gait import add_parser
+    from .walk import add_parser as add_walk
 
     add_parser(what)
+    add_walk(what)
 
 
 def run_leg(args) -> int:

@@ -32,8 +32,9 @@ coil voltage ``v`` in [0, v_max]:
 Transitions, evaluated once per sample, from the sensed values only (``W`` is
 the configured body weight [N]; the thresholds are fractions of it):
 
-- 0 -> 1 when the knee extends (``phidot < -rate_threshold``), 1 -> 0 when it flexes again
-  (``phidot > rate_threshold``: the weight bending a knee that was straightening);
+- 0 -> 1 when the knee extends (``phidot < -rate_threshold``); not back: in terminal stance the knee begins to flex
+  toward toe-off under a load still near body weight, and resisting that at the stance voltage would delay the
+  swing (a knee that re-flexes under load in mid stance meets ``v_stance_extension``);
 - 0 or 1 -> 2 when the load falls below ``unload_fraction W`` after it has
   passed ``load_fraction W`` in this stance (the memory's second entry, a
   latch set in stance, cleared in swing): late stance, weight moving to the
@@ -249,9 +250,7 @@ def walk_step_program() -> Program:
         Let("extending", phidot < -_c("rate_threshold")),
         Let("from_stance_flexion", select(local("unloading"), float(PRESWING),
                                           select(local("extending"), float(STANCE_EXTENSION), float(STANCE_FLEXION)))),
-        Let("from_stance_extension", select(local("unloading"), float(PRESWING),
-                                            select(phidot > _c("rate_threshold"), float(STANCE_FLEXION),
-                                                   float(STANCE_EXTENSION)))),
+        Let("from_stance_extension", select(local("unloading"), float(PRESWING), float(STANCE_EXTENSION))),
         Let("from_preswing", select(negate(local("contact")), float(SWING_FLEXION),
                                     select(local("loaded"), float(STANCE_FLEXION), float(PRESWING)))),
         Let("from_swing_flexion", select(local("contact"), float(STANCE_FLEXION),

@@ -75,7 +75,8 @@ __all__ = ["HIP_STIFFNESS", "WEAK_HIP_STIFFNESS", "HIP_STIFFNESS_RANGE", "Wearer
            "WALK_CONTROLLERS", "WalkCommand", "WalkController", "walk_controller", "WalkRun", "simulate_walk",
            "WalkMetrics", "walk_metrics", "MAX_STRIDES", "RK4_SUBSTEPS", "CONTACT_ON", "CONTACT_OFF",
            "tuned_constant_voltage", "stride_cycles", "check_strides", "check_controller", "CONTROLLER_NAMES",
-           "FIRST_STEADY_STRIDE", "TORQUE_GAINS", "TORQUE_LIMIT"]
+           "FIRST_STEADY_STRIDE", "TORQUE_GAINS", "TORQUE_LIMIT", "Target", "walking_targets",
+           "walking_subject_from_file", "TARGET_CADENCES"]
 
 log = logging.getLogger(__name__)
 
@@ -152,7 +153,8 @@ def walking_subject(height: float = 1.77, body_mass: float = 80.0, damper: Dampe
     ground of :func:`~prosthesis_sym.parameters.walking_parameters`, the paper's damper and the default knee."""
     leg = scaled_leg(height, body_mass, layout.WALK_LEG_SEGMENTS, with_inertia=True)
     return ParameterSet(leg=leg, damper=damper or damper_preset(), knee=knee or KneeMount(),
-                        source=source or leg.name, walk=walking_parameters(height, body_mass))
+                        source=source or f"Winter-scaled subject, {height:g} m, {body_mass:g} kg",
+                        walk=walking_parameters(height, body_mass))
 
 
 def _swing_inertia(params: ParameterSet) -> float:
@@ -673,3 +675,112 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
             d = lo + ratio * (hi - lo)
             fd = cost(d)
     return float(round((lo + hi) / 2.0, 3))
+
+
+# --------------------------------------------------------------------------- the targets of issue 21
+
+TARGET_CADENCES = (0.85, 1.15)
+"""The cadences at which the semi-active knee's swing peak is checked (a fraction of Winter's)."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """One target: what was measured (text), what is wanted (text), and whether it is met."""
+
+    name: str
+    measured: str
+    wanted: str
+    met: bool
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _within(value: float, low: float, high: float) -> bool:
+    return math.isfinite(value) and low <= value <= high
+
+
+def walking_targets(params: ParameterSet, wearer: Wearer, runs: list[WalkRun] | None = None,
+                    metrics: list[WalkMetrics] | None = None, strides: int = 10) -> list[Target]:
+    """The targets of issue 21 measured on this subject: the phase-aware knee's shape against Winter's, the ground
+    reaction, what the controller adds over 0 V (at ``wearer``'s hip and at :data:`WEAK_HIP_STIFFNESS`), the limit
+    cycle, passivity and the swing peak at :data:`TARGET_CADENCES`. ``runs`` and ``metrics`` at ``wearer``'s hip and
+    Winter's cadence are reused where given (``semi-active`` and ``passive-0``)."""
+    by = {m.controller: (r, m) for r, m in zip(runs or [], metrics or [])}
+
+    def measured(name: str, hip: Wearer = wearer, cadence: float = 1.0) -> WalkMetrics:
+        if hip == wearer and cadence == 1.0 and name in by:
+            return by[name][1]
+        return walk_metrics(simulate_walk(params, name, strides, cadence, hip))
+
+    semi, zero = measured("semi-active"), measured("passive-0")
+    weak = Wearer(WEAK_HIP_STIFFNESS, wearer.hip_damping_ratio, wearer.support_hz)
+    weak_semi, weak_zero = measured("semi-active", weak), measured("passive-0", weak)
+    out = [
+        Target("semi-active: stance flexion peak", f"{semi.stance_peak_deg:.1f} deg at {semi.stance_peak_pct:.0f} %",
+               "10 to 25 deg at 8 to 20 %", _within(semi.stance_peak_deg, 10, 25) and
+               _within(semi.stance_peak_pct, 8, 20)),
+        Target("semi-active: swing flexion peak", f"{semi.swing_peak_deg:.1f} deg at {semi.swing_peak_pct:.0f} %",
+               "55 to 70 deg at 65 to 78 %", _within(semi.swing_peak_deg, 55, 70) and
+               _within(semi.swing_peak_pct, 65, 78)),
+        Target("semi-active: knee at heel strike", f"{semi.heel_strike_knee_deg:.1f} deg",
+               "within 5 deg of full extension", _within(semi.heel_strike_knee_deg, -5, 5)),
+        Target("semi-active: knee RMS against Winter", f"{semi.knee_rms_deg:.1f} deg", "<= 8 deg",
+               _within(semi.knee_rms_deg, 0, 8)),
+        Target("semi-active: loading after heel strike", f"{semi.loading_pct:.0f} % of the cycle",
+               f"<= 3 % (vGRF > {LOADING_LEVEL:g} BW)", _within(semi.loading_pct, 0, 3)),
+        Target("semi-active: vGRF peaks", f"{semi.vgrf_peaks_bw[0]:.2f} and {semi.vgrf_peaks_bw[1]:.2f} BW",
+               "0.9 to 1.4 BW each", all(_within(v, 0.9, 1.4) for v in semi.vgrf_peaks_bw)),
+        Target("semi-active: vGRF RMS over stance", f"{semi.vgrf_rms_bw:.2f} BW", "<= 0.2 BW",
+               _within(semi.vgrf_rms_bw, 0, 0.2)),
+        Target(f"0 V vs semi-active, hip {wearer.hip_stiffness:g} N m/rad",
+               f"{zero.max_stance_knee_deg:.1f} vs {semi.max_stance_knee_deg:.1f} deg (hip "
+               f"{zero.hip_torque_rms:.0f} vs {semi.hip_torque_rms:.0f} N m RMS)",
+               "0 V flexes >= 5 deg more", zero.max_stance_knee_deg - semi.max_stance_knee_deg >= 5.0),
+        Target(f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): 0 V",
+               f"{weak_zero.max_stance_knee_deg:.1f} deg" + (", fell" if weak_zero.fell else ""),
+               "buckles (> 35 deg, or falls)", weak_zero.fell or weak_zero.max_stance_knee_deg > 35.0),
+        Target(f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): semi-active",
+               f"{weak_semi.max_stance_knee_deg:.1f} deg" + (", fell" if weak_semi.fell else ""), "<= 25 deg",
+               not weak_semi.fell and weak_semi.max_stance_knee_deg <= 25.0),
+        Target("semi-active: stride-to-stride change", f"{semi.stride_change_deg:.2f} deg RMS",
+               f"<= 1 deg after stride {FIRST_STEADY_STRIDE}", _within(semi.stride_change_deg, 0, 1.0)),
+        Target("semi-active: passivity on every stride", "yes" if semi.passive else "NO", "yes", semi.passive),
+        Target("semi-active: support", f"{semi.support_rms_bw[0]:.3f} / {semi.support_rms_bw[1]:.3f} BW RMS",
+               "<= 0.15 BW RMS each", all(_within(v, 0, 0.15) for v in semi.support_rms_bw)),
+    ]
+    for cadence in TARGET_CADENCES:
+        m = measured("semi-active", wearer, cadence)
+        out.append(Target(f"semi-active at {100 * cadence:.0f} % cadence: swing peak",
+                          f"{m.swing_peak_deg:.1f} deg" + (", fell" if m.fell else ""), "55 to 70 deg",
+                          not m.fell and _within(m.swing_peak_deg, 55, 70)))
+    return out
+
+
+def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.0) -> ParameterSet:
+    """The walking subject of ``height`` [m] and ``body_mass`` [kg] with the ``[damper]``, ``[knee]`` and ``[walk]``
+    tables of a parameter file (``-``: standard input). The leg is always Winter's, scaled: a ``[leg]`` table is
+    refused (its presets are the swing model's point-mass legs); ``[walk]`` overrides single values of
+    :class:`~prosthesis_sym.parameters.WalkParams`."""
+    from ..parameters import read_parameter_file
+
+    data, source = read_parameter_file(path)
+    unknown = sorted(set(data) - {"damper", "knee", "walk"})
+    if unknown:
+        raise ParameterError(f"{source}: simulate walk reads [damper], [knee] and [walk]; not {', '.join(unknown)} "
+                             "(the leg is scaled from --height and --mass)")
+    from ..parameters import parameters_from_mapping
+
+    swing = parameters_from_mapping({k: data[k] for k in ("damper", "knee") if k in data}, source)
+    walk = data.get("walk", {})
+    if not isinstance(walk, dict):
+        raise ParameterError(f"{source}: walk must be a table")
+    allowed = set(layout.WALK_BODY.names)
+    extra = sorted(set(walk) - allowed)
+    if extra:
+        raise ParameterError(f"{source}: unknown key(s) in [walk]: {', '.join(extra)}; allowed: "
+                             f"{', '.join(layout.WALK_BODY.names)}")
+    subject = walking_subject(height, walk.get("body_mass", body_mass), swing.damper, swing.knee, source=source)
+    body = walking_parameters(height, walk.get("body_mass", body_mass),
+                              **{k: v for k, v in walk.items() if k != "body_mass"})
+    return ParameterSet(leg=subject.leg, damper=subject.damper, knee=subject.knee, source=source, walk=body)

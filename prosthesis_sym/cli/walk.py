@@ -1,0 +1,281 @@
+"""``prosthesis-sym simulate walk``: whole gait cycles of the loaded leg, the knee's controllers compared."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from .. import validate
+from ..errors import InputError
+from ..figures import styled
+
+__all__ = ["add_parser", "run_walk", "write_plots", "PLOT_FILES", "format_table", "CHOICES"]
+
+PLOT_FILES = ("walk_knee_angle.png", "walk_vgrf.png", "walk_voltage.png", "walk_body.png")
+"""Files written by ``--plot DIR`` (the suffix follows ``--format``)."""
+
+CHOICES = ("semi-active", "constant", "passive-0", "passive-max", "torque", "all")
+_ORDER = CHOICES[:-1]
+_COLORS = {"semi-active": "tab:blue", "constant": "tab:purple", "passive-0": "tab:orange", "passive-max": "tab:red",
+           "torque": "tab:green"}
+_FIGURE_NAMES = {"semi-active": "phase-aware semi-active", "constant": "constant voltage (tuned)",
+                 "passive-0": "passive 0 V", "passive-max": r"passive $V_\mathrm{max}$",
+                 "torque": "ideal torque actuator"}
+
+
+def add_parser(what) -> None:
+    """Register ``walk`` under ``simulate``."""
+    from . import add_format_option, add_json_option
+    from ..runtime.walk import HIP_STIFFNESS, MAX_STRIDES
+
+    walk = what.add_parser(
+        "walk", help="whole gait cycles: the loaded leg on the ground, the MR knee's controllers compared",
+        description="Strides of the loaded leg (body, thigh, shank, foot on a compliant ground) from one heel "
+                    "strike, with no reset between them: the wearer's hip drives the thigh, the other leg and a "
+                    "soft support carry the body, the knee is the MR damper under a controller (or an ideal "
+                    "torque actuator). Compared with Winter's normal-gait ensemble.")
+    walk.add_argument("--controller", choices=CHOICES, default="all", help="which controller (default: all)")
+    walk.add_argument("--strides", type=int, default=10, metavar="N",
+                      help=f"strides after the first heel strike, 1 to {MAX_STRIDES} (default 10)")
+    walk.add_argument("--cadence", type=float, default=1.0, metavar="F",
+                      help="the wearer's cadence as a fraction of Winter's (default 1)")
+    walk.add_argument("--height", type=float, default=None, metavar="M",
+                      help="body height [m]: the leg scaled with Winter's table (default 1.77)")
+    walk.add_argument("--mass", type=float, default=None, metavar="KG", help="body mass [kg] (default 80)")
+    walk.add_argument("--hip-stiffness", type=float, default=HIP_STIFFNESS, metavar="K",
+                      help=f"the wearer's hip stiffness [N m/rad] (default {HIP_STIFFNESS:g}; 300 is a weak hip)")
+    walk.add_argument("--params", metavar="FILE",
+                      help="TOML parameter file ([damper], [knee], [walk]; - reads standard input)")
+    walk.add_argument("--targets", action="store_true",
+                      help="also run the target scenarios (a weak hip, 85 %% and 115 %% cadence) and print the "
+                           "table of targets")
+    add_json_option(walk, "the metrics and time series")
+    walk.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
+    add_format_option(walk)
+    walk.set_defaults(func=run_walk)
+
+
+def _fmt(value, spec: str) -> str:
+    width = int(spec.split(".")[0]) if spec[0].isdigit() else 0
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return f"{'-':>{width}}"
+    return format(value, spec)
+
+
+def format_table(metrics) -> list[str]:
+    """The comparison table as text lines: one row per controller (the limit cycle's metrics)."""
+    from ..runtime.walk import CONTROLLER_NAMES
+
+    head = (f"{'controller':<26} {'stance pk':>12} {'swing pk':>12} {'at HS':>6} {'RMS':>5} {'load':>5} "
+            f"{'vGRF peaks':>10} {'vGRF':>5} {'stride':>6} {'passive':>7} {'hip tau':>9} {'support x/y':>11}")
+    units = (f"{'':<26} {'[deg @ %]':>12} {'[deg @ %]':>12} {'[deg]':>6} {'[deg]':>5} {'[%]':>5} "
+             f"{'[BW]':>10} {'RMS':>5} {'[s]':>6} {'':>7} {'RMS/pk':>9} {'RMS [BW]':>11}")
+    lines = [head, units]
+    for m in metrics:
+        if m.strides == 0:
+            lines.append(f"{CONTROLLER_NAMES[m.controller]:<26} fell before the first full stride")
+            continue
+        name = CONTROLLER_NAMES[m.controller] + (" (fell)" if m.fell else "")
+        lines.append(
+            f"{name:<26} {_fmt(m.stance_peak_deg, '5.1f')} @ {_fmt(m.stance_peak_pct, '3.0f'):>3} "
+            f"{_fmt(m.swing_peak_deg, '5.1f')} @ {_fmt(m.swing_peak_pct, '3.0f'):>3} "
+            f"{_fmt(m.heel_strike_knee_deg, '6.1f')} {_fmt(m.knee_rms_deg, '5.1f')} {_fmt(m.loading_pct, '5.0f')} "
+            f"{_fmt(m.vgrf_peaks_bw[0], '4.2f')}, {_fmt(m.vgrf_peaks_bw[1], '4.2f')} {_fmt(m.vgrf_rms_bw, '5.2f')} "
+            f"{_fmt(m.stride_time, '6.3f')} {('yes' if m.passive else 'NO'):>7} "
+            f"{_fmt(m.hip_torque_rms, '4.0f')}/{_fmt(m.hip_torque_peak, '4.0f')} "
+            f"{_fmt(m.support_rms_bw[0], '5.3f')}/{_fmt(m.support_rms_bw[1], '5.3f')}")
+    return lines
+
+
+def _subject(args):
+    """``(ParameterSet, description)`` from ``--height``, ``--mass`` and ``--params``, every value checked."""
+    from ..parameters import PLAUSIBLE
+    from ..runtime.walk import walking_subject, walking_subject_from_file
+
+    height = 1.77 if args.height is None else validate.in_range(
+        "--height", args.height, PLAUSIBLE["height"].low, PLAUSIBLE["height"].high, unit="m")
+    mass = 80.0 if args.mass is None else validate.in_range(
+        "--mass", args.mass, PLAUSIBLE["body_mass"].low, PLAUSIBLE["body_mass"].high, unit="kg")
+    if args.params is not None:
+        return walking_subject_from_file(args.params, height, mass)
+    return walking_subject(height, mass)
+
+
+def run_walk(args) -> int:
+    from . import STDOUT, emit_json, figure_format, json_target
+    from ..runtime.walk import (CONTROLLER_NAMES, Wearer, check_strides, simulate_walk, walk_metrics,
+                                walking_targets, hip_damping)
+    from ..runtime.walk_reference import CADENCE_RANGE
+
+    strides = check_strides(args.strides)
+    validate.in_range("--cadence", args.cadence, *CADENCE_RANGE, error=InputError)
+    wearer = Wearer(hip_stiffness=args.hip_stiffness)
+    plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
+    json_out = json_target(args.json)
+    fmt = figure_format(args, plot is not None)
+    params = _subject(args)
+    controllers = _ORDER if args.controller == "all" else (args.controller,)
+    runs = [simulate_walk(params, c, strides, args.cadence, wearer) for c in controllers]
+    metrics = [walk_metrics(r) for r in runs]
+    targets = walking_targets(params, wearer, runs, metrics) if args.targets else None
+    if plot is not None:
+        write_plots(runs, metrics, Path(plot), fmt)
+    ref = runs[0].reference
+    if json_out is not None:
+        emit_json(json_out, json.dumps(_json(params, args, wearer, runs, metrics, targets), allow_nan=False))
+        if json_out == STDOUT:
+            return 0
+    body = params.walk
+    print(f"walking: {params.source}, body {body.body_mass:g} kg; the wearer's cadence {args.cadence:g} of Winter's "
+          f"(stride {ref.stride_time:.3f} s), speed {ref.speed:.3f} m/s")
+    print(f"hip PD {wearer.hip_stiffness:g} N m/rad, {hip_damping(params, wearer):.1f} N m s/rad; support "
+          f"{wearer.support_hz[0]:g} / {wearer.support_hz[1]:g} Hz (forward / up); moment arm "
+          f"{params.knee.moment_arm * 100:g} cm, damper {params.damper.name} (Vmax {params.damper.v_max:g} V); "
+          f"Ts = {runs[0].Ts * 1e3:g} ms; metrics over strides {_steady(metrics)} of {strides}, each from heel "
+          f"strike to heel strike")
+    for line in format_table(metrics):
+        print(line)
+    if targets is not None:
+        print("targets (issue 21):")
+        for line in format_targets(targets):
+            print(line)
+    return 0
+
+
+def _steady(metrics) -> str:
+    from ..runtime.walk import FIRST_STEADY_STRIDE
+
+    counts = [m.strides for m in metrics if m.strides]
+    if not counts:
+        return "none"
+    first = FIRST_STEADY_STRIDE if max(counts) > 1 and max(counts) < 100 else 0
+    return f"{first + 1} to {first + max(counts)}"
+
+
+def format_targets(targets) -> list[str]:
+    """The targets table as text lines."""
+    width = max(len(t.name) for t in targets)
+    lines = [f"{'target':<{width}}  {'measured':<34} {'wanted':<26} verdict"]
+    for t in targets:
+        lines.append(f"{t.name:<{width}}  {t.measured:<34} {t.wanted:<26} {'met' if t.met else 'MISSED'}")
+    return lines
+
+
+def _json(params, args, wearer, runs, metrics, targets) -> dict:
+    import numpy as np
+
+    def clean(values):
+        return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, float).tolist()]
+
+    return {
+        "subject": params.source, "body_mass": params.walk.body_mass, "cadence": args.cadence,
+        "strides": args.strides, "Ts": runs[0].Ts, "speed": runs[0].reference.speed,
+        "stride_time": runs[0].reference.stride_time,
+        "wearer": {"hip_stiffness": wearer.hip_stiffness, "hip_damping_ratio": wearer.hip_damping_ratio,
+                   "support_hz": list(wearer.support_hz)},
+        "runs": {r.controller: {"t": clean(r.time), "knee_flexion_rad": clean(r.knee_flexion),
+                                "vgrf_bw": clean(r.vgrf), "hip_height_m": clean(r.hip_height),
+                                "voltage": clean(r.voltage), "state": [int(s) for s in r.gait_state],
+                                "heel_strikes": [float(t) for t in r.heel_strikes],
+                                "toe_offs": [float(t) for t in r.toe_offs], "fell": bool(r.fell)}
+                 for r in runs},
+        "metrics": {m.controller: m.as_dict() for m in metrics},
+        **({"targets": [t.as_dict() for t in targets]} if targets is not None else {}),
+    }
+
+
+@styled
+def write_plots(runs, metrics, directory: Path, fmt: str | None = None) -> list[Path]:
+    """The walk's figures over % of the gait cycle (heel strike to heel strike of the prosthesis), Winter's mean and
+    standard deviation as a gray band: knee angle, the prosthetic leg's vertical ground reaction, the coil voltage
+    with the semi-active controller's state, and the body (hip height, support and other leg's forces).
+
+    Each controller's curve is the mean of its steady strides (the first three settle), drawn as a line; the held
+    voltage is a staircase.
+    """
+    import numpy as np
+
+    from ..control.walk import STATES
+    from ..figures import new_figure, save_figure, PAGE_WIDTH
+    from ..runtime.walk import FIRST_STEADY_STRIDE, stride_cycles
+    from ..runtime.walk_reference import winter_ensemble
+
+    directory = Path(directory)
+    ensemble = winter_ensemble()
+    pct = np.linspace(0.0, 100.0, 101)
+    xlabel = "gait cycle [%] (heel strike at 0 %)"
+    paths = []
+
+    def steady(run, values):
+        cycles = stride_cycles(run, values)
+        if len(cycles) == 0:
+            return None
+        return cycles[FIRST_STEADY_STRIDE:].mean(axis=0) if len(cycles) > FIRST_STEADY_STRIDE else cycles.mean(axis=0)
+
+    def band(ax, mean, sd, label):
+        ax.fill_between(ensemble.percent, mean - sd, mean + sd, color="0.85", lw=0, label=f"{label} $\\pm$ SD")
+        ax.plot(ensemble.percent, mean, color="k", lw=1.0, ls="--", label=label, zorder=5)
+
+    params = runs[0].params
+    note = (f"{params.walk.body_mass:g} kg, cadence {runs[0].reference.cadence:g}, "
+            f"hip {runs[0].wearer.hip_stiffness:g} N m/rad")
+    fig, ax = new_figure(aspect=1.05)
+    band(ax, *ensemble.knee_flexion_deg("r"), "Winter")
+    for run in runs:
+        curve = steady(run, np.degrees(run.knee_flexion))
+        if curve is not None:
+            ax.plot(pct, curve, color=_COLORS[run.controller], label=_FIGURE_NAMES[run.controller])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(r"knee flexion $\varphi$ [deg]")
+    ax.set_title(f"Knee angle over the gait cycle\n{note}", fontsize=8)
+    fig.legend(loc="outside lower center", ncol=2)
+    paths.append(save_figure(fig, directory / PLOT_FILES[0], fmt))
+
+    fig, ax = new_figure(aspect=1.0)
+    mean, sd = ensemble.vertical_grf("r")
+    band(ax, mean, sd, "Winter")
+    for run in runs:
+        curve = steady(run, run.vgrf)
+        if curve is not None:
+            ax.plot(pct, curve, color=_COLORS[run.controller], label=_FIGURE_NAMES[run.controller])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("vertical GRF [body weights]")
+    ax.set_title(f"Prosthetic foot's vertical ground reaction\n{note}", fontsize=8)
+    fig.legend(loc="outside lower center", ncol=2)
+    paths.append(save_figure(fig, directory / PLOT_FILES[1], fmt))
+
+    fig, (ax, ax2) = new_figure(2, 1, width=PAGE_WIDTH, aspect=0.55, sharex=True)
+    for run in runs:
+        if run.actuator != "damper":
+            continue
+        curve = steady(run, run.voltage)
+        if curve is not None:
+            ax.step(pct, curve, where="post", color=_COLORS[run.controller], label=_FIGURE_NAMES[run.controller])
+    ax.set_ylabel("coil voltage $v$ [V]")
+    ax.set_title("Coil voltage (mean of the steady strides) and the semi-active controller's state")
+    semi = [r for r in runs if r.controller == "semi-active"]
+    if semi:
+        cycles = stride_cycles(semi[0], semi[0].gait_state.astype(float))
+        if len(cycles):
+            last = cycles[-1]
+            ax2.step(pct, np.round(last), where="post", color=_COLORS["semi-active"], label="semi-active: state, last stride")
+    ax2.set_yticks(range(len(STATES)))
+    ax2.set_yticklabels(STATES)
+    ax2.set_xlabel(xlabel)
+    fig.legend(loc="outside lower center", ncol=3)
+    paths.append(save_figure(fig, directory / PLOT_FILES[2], fmt))
+
+    fig, (ax, ax2) = new_figure(2, 1, width=PAGE_WIDTH, aspect=0.55, sharex=True)
+    for run in runs:
+        t = run.time
+        ax.plot(t, run.hip_height, color=_COLORS[run.controller], label=_FIGURE_NAMES[run.controller])
+        ax2.plot(t, run.support[:, 1] / run.body_weight, color=_COLORS[run.controller])
+        ax2.plot(t, run.support[:, 0] / run.body_weight, color=_COLORS[run.controller], ls=":")
+    ax.set_ylabel("hip height [m]")
+    ax.set_title("The body: hip height, and the support's force (solid: up, dotted: forward)")
+    ax2.set_ylabel("support [body weights]")
+    ax2.set_xlabel("time [s]")
+    fig.legend(loc="outside lower center", ncol=3)
+    paths.append(save_figure(fig, directory / PLOT_FILES[3], fmt))
+    return paths

@@ -1,0 +1,190 @@
+"""The walking simulation (issue 21): the loaded leg over whole gait cycles, its controllers, its command line."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from prosthesis_sym.cli import main
+from prosthesis_sym.control.program import python_source
+from prosthesis_sym.control.walk import (STATES, walk_controller_config, walk_controller_step, walk_initial_state,
+                                         walk_step_program)
+from prosthesis_sym.runtime.walk import (FIRST_STEADY_STRIDE, RK4_SUBSTEPS, Wearer, simulate_walk, stride_cycles,
+                                         walk_metrics, walking_subject)
+from prosthesis_sym.runtime.walk_reference import walking_reference, walking_speed
+
+pytestmark = pytest.mark.compiler
+
+
+@pytest.fixture(scope="module")
+def subject():
+    return walking_subject()
+
+
+@pytest.fixture(scope="module")
+def semi_run(subject):
+    return simulate_walk(subject, "semi-active", 6)
+
+
+def test_the_controller_senses_only_what_a_knee_can():
+    program = walk_step_program()
+    assert program.inputs == ("phi", "phidot", "load")
+    refs = set()
+
+    def walk(expr):
+        from prosthesis_sym.control.program import Op, Ref
+        if isinstance(expr, Ref):
+            refs.add((expr.space, expr.name))
+        elif isinstance(expr, Op):
+            for a in expr.args:
+                walk(a)
+
+    from prosthesis_sym.control.program import Let, Require, Result
+    for st in program.statements:
+        if isinstance(st, Let):
+            walk(st.expr)
+        elif isinstance(st, Require):
+            walk(st.condition)
+        elif isinstance(st, Result):
+            for e in (*st.outputs.values(), *st.memory):
+                walk(e)
+    assert {name for space, name in refs if space == "in"} == {"phi", "phidot", "load"}
+
+
+def test_the_python_controller_is_printed_from_its_program():
+    source = python_source(walk_step_program())
+    from prosthesis_sym.control import walk as module
+    step = module._compiled(False)[1]
+    assert step.__code__.co_filename.startswith("<walking controller step")
+    assert "def step(cfg, mem, phi, phidot, load):" in source
+
+
+def test_a_gait_cycle_of_sensed_values_visits_every_state_in_order(subject):
+    config = walk_controller_config(subject.damper, subject.walk.body_mass, subject.leg.g)
+    weight = config.body_weight
+    # heel strike, weight acceptance, extension, unloading, toe-off, swing flexion, swing extension, heel strike
+    samples = [(0.05, 1.0, 0.3 * weight), (0.2, 0.5, 1.1 * weight), (0.25, -0.8, 1.0 * weight),
+               (0.1, -0.5, 0.45 * weight), (0.5, 3.0, 0.02 * weight), (1.0, 2.0, 0.0), (0.9, -4.0, 0.0),
+               (0.1, -2.0, 0.0), (0.05, -1.0, 0.3 * weight)]
+    state, seen = walk_initial_state(), []
+    for phi, rate, load in samples:
+        state, out = walk_controller_step(config, state, phi, rate, load)
+        assert not out.fault
+        seen.append(STATES[out.state])
+    assert seen == ["stance flexion", "stance flexion", "stance extension", "pre-swing", "swing flexion",
+                    "swing flexion", "swing extension", "swing extension", "stance flexion"]
+
+
+def test_a_fault_holds_the_safe_voltage_until_reset(subject):
+    config = walk_controller_config(subject.damper, subject.walk.body_mass, subject.leg.g, safe_voltage=1.5)
+    state, out = walk_controller_step(config, walk_initial_state(), math.nan, 0.0, 0.0)
+    assert out.fault and out.voltage == 1.5
+    state, out = walk_controller_step(config, state, 0.1, 0.0, 100.0)
+    assert out.fault and out.voltage == 1.5
+    _, out = walk_controller_step(config, walk_initial_state(), 0.1, 0.0, 100.0)
+    assert not out.fault
+
+
+def test_the_reference_path_is_periodic_and_the_speed_follows_the_leg():
+    ref = walking_reference(0.434, 0.435)
+    t = np.array([0.0, ref.stride_time])
+    x, y = ref.body_path(t)
+    assert y[1] == pytest.approx(y[0], abs=1e-12)
+    assert x[1] - x[0] == pytest.approx(ref.speed * ref.stride_time, rel=1e-12)
+    assert walking_speed(0.5, 0.5) > walking_speed(0.4, 0.4) > 0.0
+    fast = walking_reference(0.434, 0.435, cadence=1.15)
+    assert fast.speed == pytest.approx(1.15 * ref.speed, rel=1e-12)
+
+
+def test_the_walk_settles_into_a_passive_limit_cycle(semi_run):
+    m = walk_metrics(semi_run)
+    assert not semi_run.fell and len(semi_run.heel_strikes) == 7
+    assert m.passive
+    assert np.all(semi_run.passivity_margin >= -1e-6)
+    assert m.stride_change_deg <= 1.0
+    # every stride has one toe-off between its heel strikes
+    for a, b in zip(semi_run.heel_strikes[:-1], semi_run.heel_strikes[1:]):
+        assert sum(a < t < b for t in semi_run.toe_offs) == 1
+
+
+def test_the_wearer_waits_for_the_prosthesis_and_never_runs_ahead(semi_run):
+    strides = np.diff(semi_run.heel_strikes)
+    assert np.all(strides >= semi_run.reference.stride_time - semi_run.Ts)
+
+
+def test_the_fixed_step_agrees_with_a_four_times_finer_step(subject):
+    coarse = simulate_walk(subject, "passive-0", 2)
+    fine = simulate_walk(subject, "passive-0", 2, substeps=4 * RK4_SUBSTEPS)
+    n = min(coarse.time.size, fine.time.size)
+    assert coarse.heel_strikes == pytest.approx(fine.heel_strikes, abs=2 * coarse.Ts)
+    assert np.max(np.abs(np.degrees(coarse.knee_flexion[:n] - fine.knee_flexion[:n]))) < 0.5
+
+
+def test_stride_cycles_run_from_heel_strike_to_heel_strike(semi_run):
+    cycles = stride_cycles(semi_run, semi_run.vgrf)
+    assert cycles.shape == (6, 101)
+    assert np.all(cycles[:, 0] < 0.2)  # the foot just landed
+    assert np.all(np.max(cycles, axis=1) > 0.8)
+
+
+def test_a_weak_hip_flexes_the_knee_more(subject):
+    strong = walk_metrics(simulate_walk(subject, "passive-0", FIRST_STEADY_STRIDE + 1))
+    weak = walk_metrics(simulate_walk(subject, "passive-0", FIRST_STEADY_STRIDE + 1, wearer=Wearer(300.0)))
+    assert weak.max_stance_knee_deg > strong.max_stance_knee_deg
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--strides", "0"], "--strides must be at least 1"),
+    (["--strides", "31"], "--strides must be at most 30"),
+    (["--cadence", "-1"], "--cadence must be in"),
+    (["--cadence", "nan"], "--cadence must be finite"),
+    (["--cadence", "1e30"], "--cadence must be in"),
+    (["--hip-stiffness", "1e308"], "--hip-stiffness must be in"),
+    (["--height", "9"], "--height must be in"),
+    (["--format", "svg"], "--format svg needs --plot"),
+])
+def test_bad_input_to_simulate_walk_is_one_line_and_status_2(argv, message, capsys):
+    assert main(["simulate", "walk", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_a_params_file_with_a_leg_table_is_refused(tmp_path, capsys):
+    path = tmp_path / "p.toml"
+    path.write_text("[leg]\nm1 = 8.0\n")
+    assert main(["simulate", "walk", "--params", str(path)]) == 2
+    assert "the leg is scaled from --height and --mass" in capsys.readouterr().err
+
+
+def test_the_json_has_every_run_and_its_metrics(capsys):
+    assert main(["simulate", "walk", "--controller", "passive-0", "--strides", "1", "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    run = data["runs"]["passive-0"]
+    assert set(run) >= {"t", "knee_flexion_rad", "vgrf_bw", "hip_height_m", "voltage", "state", "heel_strikes",
+                        "toe_offs"}
+    assert len(run["t"]) == len(run["knee_flexion_rad"]) == len(run["vgrf_bw"]) == len(run["state"])
+    assert run["heel_strikes"][0] == 0.0 and len(run["heel_strikes"]) == 2
+    assert data["metrics"]["passive-0"]["passive"] is True
+
+
+def test_the_figures_are_drawn_and_nothing_runs_off_them(tmp_path, monkeypatch):
+    from prosthesis_sym.cli.walk import PLOT_FILES, write_plots
+    from prosthesis_sym import figures
+
+    clipped = []
+    real_save = figures.save_figure
+
+    def save(fig, path, fmt=None, dpi=figures.DPI):
+        clipped.extend(figures.clipped_texts(fig))
+        return real_save(fig, path, fmt, dpi)
+
+    monkeypatch.setattr(figures, "save_figure", save)
+    subject = walking_subject()
+    runs = [simulate_walk(subject, c, 1) for c in ("semi-active", "passive-0")]
+    paths = write_plots(runs, [walk_metrics(r) for r in runs], tmp_path)
+    assert [p.name for p in paths] == list(PLOT_FILES)
+    assert all(p.stat().st_size > 10_000 for p in paths)
+    assert clipped == []
