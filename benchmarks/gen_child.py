@@ -116,11 +116,16 @@ def generate(out):
     from prosthesis_sym.codegen.generate import generate as gen
     from prosthesis_sym.runtime.functions import build_shared_library
     from prosthesis_sym.symbolic.damper import derive_damper
+    from prosthesis_sym.symbolic.knee import derive_knee
     from prosthesis_sym.symbolic.leg import derive_leg
+    from prosthesis_sym.symbolic.walk import derive_walk
 
     t0 = time.perf_counter()
     derive_leg(2)
     derive_damper()
+    derive_knee(2)
+    derive_walk("damper")
+    derive_walk("torque")
     t1 = time.perf_counter()
     gen(out, force=True)  # the derivations above are cached: this is translation, CSE, C and the documents
     t2 = time.perf_counter()

@@ -26,7 +26,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     __package__ = "benchmarks"
 
-from benchmarks import report, row_calls, row_patient, row_simulate  # noqa: E402
+from benchmarks import report, row_calls, row_patient, row_simulate, row_walk  # noqa: E402
 from benchmarks.timing import run_measured  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -228,6 +228,7 @@ def main() -> int:
             ("simulation memory", lambda: [simulation_memory_row()]),
             ("population sweep", lambda: sweep_rows()),
             ("one patient", lambda: [row_patient.run()]),
+            ("walking", row_walk.run),
         ]
         progress = StepProgress([label for label, _ in steps], _previous_step_times())
         step_wall = {}
