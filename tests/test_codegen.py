@@ -273,7 +273,9 @@ def test_manifest_names_every_function_with_shapes_and_hashes():
     names = [f["name"] for f in manifest["functions"]]
     assert names == ["leg_ode", "leg_jacobians", "leg_mass_matrix", "leg_energy", "leg_rk4_step",
                      "damper_ode", "damper_force", "damper_jacobians",
-                     "knee_mr_ode", "knee_mr_jacobian", "knee_mr_outputs", "knee_torque_ode"]
+                     "knee_mr_ode", "knee_mr_jacobian", "knee_mr_outputs", "knee_torque_ode",
+                     "walk_mr_ode", "walk_mr_outputs", "walk_mr_power", "walk_torque_ode", "walk_torque_outputs",
+                     "walk_mass_matrix", "walk_bias"]
     ode = manifest["functions"][0]
     assert [a["name"] for a in ode["inputs"]] == ["x", "u", "p"]
     assert ode["inputs"][0]["shape"] == [4, 1]

@@ -35,6 +35,8 @@ def random_arguments(name: str, rng: np.random.Generator) -> list[np.ndarray]:
         return args
     if name.startswith("damper"):
         return [rng.uniform(-0.01, 0.01, 3) * [1, 0.1, 100], rng.uniform(-0.1, 0.1, 2), rng.uniform(0, 2, 1), damper]
+    if name.startswith("walk"):
+        return _walk_arguments(name, rng, inputs)
     angles = rng.uniform(-1, 1, 4) * [1, 3, 1, 3]
     if name == "knee_torque_ode":
         return [angles, rng.uniform(-50, 50, 1), rng.uniform(-20, 20, 1), knee]
@@ -42,6 +44,30 @@ def random_arguments(name: str, rng: np.random.Generator) -> list[np.ndarray]:
     if name == "knee_mr_outputs":
         return [x, rng.uniform(0, 2.25, 1), knee]
     return [x, rng.uniform(-50, 50, 1), rng.uniform(0, 2.25, 1), knee]
+
+
+def _walk_arguments(name: str, rng: np.random.Generator, inputs: list[dict]) -> list[np.ndarray]:
+    """A plausible point of a walking function: the body near its height (a foot on, in or above the ground), the
+    segments in their walking ranges, the damper's state as the knee's, the wearer's inputs, the walking subject."""
+    from prosthesis_sym.runtime.walk import walking_subject
+
+    th1 = rng.uniform(-0.4, 0.4)
+    th2 = th1 - rng.uniform(-0.05, 1.2)
+    rigid = {"hip_x": rng.uniform(-1, 1), "hip_vx": rng.uniform(0, 1.5), "hip_y": rng.uniform(0.85, 0.98),
+             "hip_vy": rng.uniform(-0.3, 0.3), "theta1": th1, "omega1": rng.uniform(-3, 3), "theta2": th2,
+             "omega2": rng.uniform(-6, 6), "theta3": th2 + rng.uniform(-0.3, 0.3), "omega3": rng.uniform(-6, 6),
+             "y": rng.uniform(-0.02, 0.02), "z": rng.uniform(1e-6, 6e-3), "u": rng.uniform(0, 2.25)}
+    p = np.array(walking_subject().walk_vector())
+    values = {"u": rng.uniform(-1, 1, 3) * [100, 400, 800], "v": rng.uniform(0, 2.25, 1),
+              "tau_knee": rng.uniform(-50, 50, 1), "p": p}
+    out = []
+    for a in inputs:
+        if a["name"] in ("x", "q"):
+            names = [e.split(" [")[0] for e in a["entries"]]
+            out.append(np.array([rigid[n] for n in names]))
+        else:
+            out.append(values[a["name"]])
+    return out
 
 
 def test_every_generated_function_has_a_builtin():
