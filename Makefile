@@ -71,6 +71,7 @@ $(FIGURES): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
 	$(VENV)/bin/prosthesis-sym simulate leg --plot $(OUT)/leg
 	$(VENV)/bin/prosthesis-sym damper --plot $(OUT)/damper
 	$(VENV)/bin/prosthesis-sym simulate gait --controller all --plot $(OUT)/gait
+	$(VENV)/bin/prosthesis-sym simulate walk --controller all --targets --plot $(OUT)/walk > $(OUT)/walk.txt
 	touch $@
 
 sweep: $(SWEEP)

@@ -155,10 +155,12 @@ def _steady(metrics) -> str:
 
 def format_targets(targets) -> list[str]:
     """The targets table as text lines."""
-    width = max(len(t.name) for t in targets)
-    lines = [f"{'target':<{width}}  {'measured':<34} {'wanted':<26} verdict"]
+    widths = [max(len(getattr(t, f)) for t in targets) for f in ("name", "measured", "wanted")]
+    widths = [max(w, len(h)) for w, h in zip(widths, ("target", "measured", "wanted"))]
+    lines = [f"{'target':<{widths[0]}}  {'measured':<{widths[1]}}  {'wanted':<{widths[2]}}  verdict"]
     for t in targets:
-        lines.append(f"{t.name:<{width}}  {t.measured:<34} {t.wanted:<26} {'met' if t.met else 'MISSED'}")
+        lines.append(f"{t.name:<{widths[0]}}  {t.measured:<{widths[1]}}  {t.wanted:<{widths[2]}}  "
+                     f"{'met' if t.met else 'MISSED'}")
     return lines
 
 
