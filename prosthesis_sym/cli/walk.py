@@ -10,10 +10,12 @@ from .. import validate
 from ..errors import InputError
 from ..figures import styled
 
-__all__ = ["add_parser", "run_walk", "write_plots", "PLOT_FILES", "format_table", "CHOICES"]
+__all__ = ["add_parser", "run_walk", "write_plots", "PLOT_FILES", "FAULT_PLOT", "format_table", "CHOICES"]
 
 PLOT_FILES = ("walk_knee_angle.png", "walk_vgrf.png", "walk_voltage.png", "walk_body.png")
 """Files written by ``--plot DIR`` (the suffix follows ``--format``)."""
+FAULT_PLOT = "walk_fault.png"
+"""Written as well with ``--fault-at``."""
 
 CHOICES = ("semi-active", "constant", "passive-0", "passive-max", "torque", "all")
 _ORDER = CHOICES[:-1]
@@ -47,6 +49,9 @@ def add_parser(what) -> None:
                       help=f"the wearer's hip stiffness [N m/rad] (default {HIP_STIFFNESS:g}; 300 is a weak hip)")
     walk.add_argument("--params", metavar="FILE",
                       help="TOML parameter file ([damper], [knee], [walk]; - reads standard input)")
+    walk.add_argument("--fault-at", type=float, default=None, metavar="PCT",
+                      help="inject a sensor fault (the knee encoder reads NaN from then on) at PCT %% of stride 4, "
+                           "0 to 100 (0: its heel strike)")
     walk.add_argument("--targets", action="store_true",
                       help="also run the target scenarios (a weak hip, 85 %% and 115 %% cadence) and print the "
                            "table of targets")
@@ -104,19 +109,23 @@ def _subject(args):
 
 def run_walk(args) -> int:
     from . import STDOUT, emit_json, figure_format, json_target
-    from ..runtime.walk import (CONTROLLER_NAMES, Wearer, check_strides, simulate_walk, walk_metrics,
-                                walking_targets, hip_damping)
+    from ..runtime.walk import (FIRST_STEADY_STRIDE, Wearer, check_fault_at, check_strides, hip_damping,
+                                simulate_walk, stance_after, walk_metrics, walking_targets)
     from ..runtime.walk_reference import CADENCE_RANGE
 
     strides = check_strides(args.strides)
     validate.in_range("--cadence", args.cadence, *CADENCE_RANGE, error=InputError)
+    fault_at = check_fault_at(args.fault_at) if args.fault_at is not None else None
+    if fault_at is not None and strides < FIRST_STEADY_STRIDE + 2:
+        raise InputError(f"--fault-at needs --strides {FIRST_STEADY_STRIDE + 2} or more (the fault is in stride "
+                         f"{FIRST_STEADY_STRIDE + 1} and the stance after it is drawn)")
     wearer = Wearer(hip_stiffness=args.hip_stiffness)
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
     params = _subject(args)
     controllers = _ORDER if args.controller == "all" else (args.controller,)
-    runs = [simulate_walk(params, c, strides, args.cadence, wearer) for c in controllers]
+    runs = [simulate_walk(params, c, strides, args.cadence, wearer, fault_at=fault_at) for c in controllers]
     metrics = [walk_metrics(r) for r in runs]
     targets = walking_targets(params, wearer, runs, metrics) if args.targets else None
     if plot is not None:
@@ -136,6 +145,12 @@ def run_walk(args) -> int:
           f"strike to heel strike")
     for line in format_table(metrics):
         print(line)
+    if fault_at is not None:
+        print(f"sensor fault at {fault_at:g} % of stride {FIRST_STEADY_STRIDE + 1} (the knee encoder reads NaN "
+              "from then on); the stance after it:")
+        for run in runs:
+            peak, fell = stance_after(run)
+            print(f"  {run.controller:<12} knee peak {peak:5.1f} deg" + (" (fell)" if fell else ""))
     if targets is not None:
         print("targets (issue 21):")
         for line in format_targets(targets):
@@ -176,11 +191,14 @@ def _json(params, args, wearer, runs, metrics, targets) -> dict:
         "stride_time": runs[0].reference.stride_time,
         "wearer": {"hip_stiffness": wearer.hip_stiffness, "hip_damping_ratio": wearer.hip_damping_ratio,
                    "support_hz": list(wearer.support_hz)},
+        **({"fault_at_pct": args.fault_at} if args.fault_at is not None else {}),
         "runs": {r.controller: {"t": clean(r.time), "knee_flexion_rad": clean(r.knee_flexion),
                                 "vgrf_bw": clean(r.vgrf), "hip_height_m": clean(r.hip_height),
                                 "voltage": clean(r.voltage), "state": [int(s) for s in r.gait_state],
                                 "heel_strikes": [float(t) for t in r.heel_strikes],
-                                "toe_offs": [float(t) for t in r.toe_offs], "fell": bool(r.fell)}
+                                "toe_offs": [float(t) for t in r.toe_offs], "fell": bool(r.fell),
+                                **({"fault_time": r.fault_time, "stance_after_fault_deg": stance_after(r)[0]}
+                                   if r.fault_time is not None else {})}
                  for r in runs},
         "metrics": {m.controller: m.as_dict() for m in metrics},
         **({"targets": [t.as_dict() for t in targets]} if targets is not None else {}),
@@ -280,4 +298,23 @@ def write_plots(runs, metrics, directory: Path, fmt: str | None = None) -> list[
     ax2.set_xlabel("time [s]")
     fig.legend(loc="outside lower center", ncol=3)
     paths.append(save_figure(fig, directory / PLOT_FILES[3], fmt))
+    faulted = [r for r in runs if r.fault_time is not None]
+    if faulted:
+        fig, (ax, ax2) = new_figure(2, 1, width=PAGE_WIDTH, aspect=0.55, sharex=True)
+        t0 = faulted[0].fault_time
+        for run in faulted:
+            near = (run.time >= t0 - 1.5) & (run.time <= t0 + 2.5)
+            ax.plot(run.time[near] - t0, np.degrees(run.knee_flexion[near]), color=_COLORS[run.controller],
+                    label=_FIGURE_NAMES[run.controller])
+            if run.actuator == "damper":
+                ax2.step(run.time[near] - t0, run.voltage[near], where="post", color=_COLORS[run.controller])
+        ax.axhline(25.0, color="0.4", lw=0.8, ls=":", label="25 deg")
+        for a in (ax, ax2):
+            a.axvline(0.0, color="k", lw=0.8)
+        ax.set_ylabel(r"knee flexion $\varphi$ [deg]")
+        ax.set_title("A sensor fault at t = 0 (the encoder reads NaN) and what follows")
+        ax2.set_ylabel("coil voltage $v$ [V]")
+        ax2.set_xlabel("time from the fault [s]")
+        fig.legend(loc="outside lower center", ncol=3)
+        paths.append(save_figure(fig, directory / FAULT_PLOT, fmt))
     return paths

@@ -76,7 +76,8 @@ __all__ = ["HIP_STIFFNESS", "WEAK_HIP_STIFFNESS", "HIP_STIFFNESS_RANGE", "Wearer
            "WalkMetrics", "walk_metrics", "MAX_STRIDES", "RK4_SUBSTEPS", "CONTACT_ON", "CONTACT_OFF",
            "tuned_constant_voltage", "stride_cycles", "check_strides", "check_controller", "CONTROLLER_NAMES",
            "FIRST_STEADY_STRIDE", "TORQUE_GAINS", "TORQUE_LIMIT", "Target", "walking_targets",
-           "walking_subject_from_file", "TARGET_CADENCES"]
+           "walking_subject_from_file", "TARGET_CADENCES", "check_fault_at", "stance_after", "safe_voltage_rule",
+           "SAFE_STANCE_KNEE"]
 
 log = logging.getLogger(__name__)
 
@@ -251,6 +252,8 @@ class IdealTorque:
         return None
 
     def step(self, state, phi, phidot, load, clock):
+        if not (math.isfinite(phi) and math.isfinite(phidot)):
+            return state, WalkCommand(0.0, math.nan)  # an actuator without its sensor lets go
         error = phi - float(self.reference.knee_flexion(clock))
         rate = phidot - float(self.reference.knee_flexion(clock, 1))
         torque = min(max(self.stiffness * error + self.damping * rate, -TORQUE_LIMIT), TORQUE_LIMIT)
@@ -282,6 +285,14 @@ def walk_controller(name: str, params: ParameterSet, reference: WalkingReference
 
 def check_controller(name: str) -> str:
     return validate.one_of("controller", name, WALK_CONTROLLERS)
+
+
+def check_fault_at(value) -> float:
+    """``--fault-at`` as a float in [0, 100) [% of the stride], else InputError."""
+    value = validate.number("--fault-at", value, error=InputError)
+    if not 0.0 <= value < 100.0:
+        raise InputError(f"--fault-at must be in [0, 100) % of the stride, got {value:g}")
+    return value
 
 
 def check_strides(strides) -> int:
@@ -318,6 +329,8 @@ class WalkRun:
         The prosthetic foot's events; the first heel strike is t = 0.
     fell : bool
         The body fell (the hip below :data:`FALLEN` of its starting height) or the simulation diverged.
+    fault_time : float or None [s]
+        When an injected sensor fault began.
     body_weight : float [N]
     reference : WalkingReference
     params : ParameterSet
@@ -345,6 +358,8 @@ class WalkRun:
     reference: WalkingReference = field(repr=False)
     params: ParameterSet = field(repr=False)
     wearer: Wearer = field(repr=False)
+    fault_time: float | None = None
+    """When the injected sensor fault began [s] (None without one)."""
 
     def output(self, name: str) -> np.ndarray:
         """One output column (:data:`~prosthesis_sym.model.layout.WALK_OUTPUTS`)."""
@@ -418,7 +433,8 @@ def _wearer_array(params: ParameterSet, reference: WalkingReference, wearer: Wea
 
 def simulate_walk(params: ParameterSet, controller: str | WalkController, strides: int = 10, cadence: float = 1.0,
                   wearer: Wearer | None = None, Ts: float = WALK_SAMPLE_TIME,
-                  config: WalkControllerConfig | None = None, substeps: int = RK4_SUBSTEPS) -> WalkRun:
+                  config: WalkControllerConfig | None = None, substeps: int = RK4_SUBSTEPS,
+                  fault_at: float | None = None, fault_stride: int = FIRST_STEADY_STRIDE) -> WalkRun:
     """Walk ``strides`` strides from one heel strike, with no reset between them.
 
     Parameters
@@ -438,6 +454,12 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
         For ``semi-active``: its configuration (default :func:`~prosthesis_sym.control.walk.walk_controller_config`).
     substeps : int
         RK4 steps per sample (:data:`RK4_SUBSTEPS`).
+    fault_at : float, optional [%]
+        Inject a sensor fault at this point of stride ``fault_stride`` (0 is its heel strike; the stride's length is
+        taken as the one before it): from then on the knee encoder reads NaN, as a broken wire would
+        (:func:`check_fault_at`).
+    fault_stride : int
+        The stride of the fault (counted from 0; default :data:`FIRST_STEADY_STRIDE`, on the limit cycle).
 
     Returns
     -------
@@ -479,6 +501,11 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
     stepper.advance(0, h, 0.0)
     heel_strikes, toe_offs = [0.0], []
     loaded, airborne, fell = False, False, False
+    fault_time = math.inf
+    if fault_at is not None:
+        fault_at = check_fault_at(fault_at)
+        fault_stride = validate.integer("fault stride", fault_stride, minimum=1, maximum=strides - 1,
+                                        error=InputError)
     state = state0
     k = 0
     for k in range(n_max):
@@ -501,8 +528,10 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
             w[i_x0] = x_ref - float(_fourier(reference.path_x, reference.omega, 0.0))
             w[i_t0] = t
             heel_strikes.append(t)
-        state, cmd = controller.step(state, float(y[i_phi]), float(y[i_rate]), float(y[i_load]),
-                                     t - stepper.wearer[i_t0])
+            if fault_at is not None and len(heel_strikes) == fault_stride + 1:
+                fault_time = t + fault_at / 100.0 * (t - heel_strikes[-2])
+        phi = float(y[i_phi]) if t < fault_time else math.nan
+        state, cmd = controller.step(state, phi, float(y[i_rate]), float(y[i_load]), t - stepper.wearer[i_t0])
         states[k] = stepper.state[:nx]
         outputs[k] = y
         inputs[k] = stepper.u
@@ -528,7 +557,7 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
                    support=inputs[:n, 3:5], command=command[:n], voltage=voltage[:n], gait_state=gait[:n],
                    work=quad[:n, 0], alpha_term=quad[:n, 1], heel_strikes=tuple(heel_strikes),
                    toe_offs=tuple(toe_offs), fell=fell, body_weight=weight, reference=reference, params=params,
-                   wearer=wearer)
+                   wearer=wearer, fault_time=fault_time if math.isfinite(fault_time) else None)
 
 
 # --------------------------------------------------------------------------- metrics
@@ -630,7 +659,7 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
     window = (run.time >= a) & (run.time <= b)
     support = run.support[window] / run.body_weight
     hip = run.hip_torque[window]
-    stance_knee = [float(np.max(row[pct <= 45.0])) for row in knee]
+    stance_knee = [float(np.max(row[pct <= STANCE_WINDOW])) for row in knee]
     return WalkMetrics(
         controller=run.controller, strides=len(knee), fell=run.fell,
         stride_time=float(np.mean(np.diff(strikes[start:]))), toe_off_pct=toe_off,
@@ -784,3 +813,51 @@ def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.
     body = walking_parameters(height, walk.get("body_mass", body_mass),
                               **{k: v for k, v in walk.items() if k != "body_mass"})
     return ParameterSet(leg=subject.leg, damper=subject.damper, knee=subject.knee, source=source, walk=body)
+
+
+# --------------------------------------------------------------------------- faults
+
+SAFE_STANCE_KNEE = 25.0
+"""The knee flexion [deg] a stance after a fault must stay under (issue 22)."""
+STANCE_WINDOW = 45.0
+"""The part of a stride [%] over which a stance's knee flexion under the weight is taken (the metrics' too)."""
+
+
+def stance_after(run: WalkRun) -> tuple[float, bool]:
+    """``(peak knee flexion [deg] in the first stance after the fault, fell)``. The stance is the first
+    :data:`STANCE_WINDOW` % of the stride that begins at the first heel strike at or after the fault (its length
+    taken as the stride before it), where the weight flexes the knee; the flexion toward toe-off comes after."""
+    if run.fault_time is None:
+        raise ValueError("the run has no fault")
+    strikes = [t for t in run.heel_strikes if t >= run.fault_time - run.Ts / 2]
+    if not strikes:
+        return math.nan, True
+    start = strikes[0]
+    before = [t for t in run.heel_strikes if t < start]
+    length = start - before[-1] if before else run.reference.stride_time
+    window = (run.time >= start) & (run.time <= start + STANCE_WINDOW / 100.0 * length)
+    return float(np.degrees(np.max(run.knee_flexion[window]))), run.fell
+
+
+def safe_voltage_rule(params: ParameterSet, wearer: Wearer, steps: int = 8, strides: int = 5) -> float:
+    """The smallest coil voltage [V] at which a stance with a sensor fault at its heel strike keeps the knee under
+    :data:`SAFE_STANCE_KNEE` (issue 22): bisection on [0, v_max] of the phase-aware controller's walk with the fault
+    at 0 % of stride :data:`FIRST_STEADY_STRIDE`, its safe voltage the candidate. Returns v_max when even v_max does
+    not keep the knee under the bound (the stiffest there is)."""
+    from ..control.walk import walk_controller_config
+
+    def ok(voltage: float) -> bool:
+        config = walk_controller_config(params.damper, params.walk.body_mass, params.leg.g, safe_voltage=voltage)
+        run = simulate_walk(params, "semi-active", strides, 1.0, wearer, config=config, fault_at=0.0)
+        peak, fell = stance_after(run)
+        return not fell and math.isfinite(peak) and peak < SAFE_STANCE_KNEE
+
+    low, high = 0.0, params.damper.v_max
+    if ok(low):
+        return 0.0
+    if not ok(high):
+        return high
+    for _ in range(steps):
+        mid = 0.5 * (low + high)
+        low, high = (low, mid) if ok(mid) else (mid, high)
+    return high
