@@ -85,9 +85,13 @@ def test_implausible_parameter_is_one_line_naming_key_value_and_range(cli, tmp_p
 def test_every_physical_parameter_has_a_range_and_the_presets_lie_inside():
     params = load_parameters()
     assert params.leg.g == 9.81
+    from prosthesis_sym.parameters import WalkParams, walking_parameters
+
     names = {"m", "l", "r", "inertia", "beta", "g", "height", "body_mass", "v_max", *params.knee.names(),
-             "damper.beta", *(n for n in params.damper.names() if n != "beta")}
+             "damper.beta", *(n for n in params.damper.names() if n != "beta"), *WalkParams.names()}
     assert names == set(PLAUSIBLE)
+    for height, mass in ((0.5, 10.0), (2.5, 300.0)):  # the walking body of any subject lies inside its ranges
+        walking_parameters(height, mass)
     for key, bounds in PLAUSIBLE.items():
         assert bounds.low < bounds.high and math.isfinite(bounds.low) and math.isfinite(bounds.high), key
     parameters_from_mapping({"leg": {"preset": "winter", "segments": 3, "height": 2.5, "body_mass": 300}})

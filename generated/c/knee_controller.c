@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9895bbf080684b9fa784320d4ec05e819f9a02a2ab69e4d3d32c1b7c3e4aad6a
+ * Input hash (sha256): ee46afc9cb4d3ab8e836ed0673e6368158f3ce2db67964c1d72dfe47f8d215a4
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

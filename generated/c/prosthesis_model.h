@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9895bbf080684b9fa784320d4ec05e819f9a02a2ab69e4d3d32c1b7c3e4aad6a
+ * Input hash (sha256): ee46afc9cb4d3ab8e836ed0673e6368158f3ce2db67964c1d72dfe47f8d215a4
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

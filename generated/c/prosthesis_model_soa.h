@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9895bbf080684b9fa784320d4ec05e819f9a02a2ab69e4d3d32c1b7c3e4aad6a
+ * Input hash (sha256): ee46afc9cb4d3ab8e836ed0673e6368158f3ce2db67964c1d72dfe47f8d215a4
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

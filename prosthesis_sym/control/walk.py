@@ -104,7 +104,7 @@ class WalkControllerConfig:
         Load thresholds as fractions of ``body_weight``: foot on the ground (0.1), the stance's weight
         accepted (0.7), the weight leaving before toe-off (0.5).
     rate_threshold : float [rad/s]
-        |phidot| beyond which the knee counts as extending in stance (0.1 rad/s, above the encoder's noise).
+        The knee rate's magnitude beyond which the knee counts as extending in stance (0.1 rad/s, above the encoder's noise).
     v_stance_flexion, v_stance_extension, v_preswing : float [V]
         The stance states' voltages.
     swing_brake_start, swing_brake_full : float [rad]
