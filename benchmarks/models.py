@@ -2,7 +2,8 @@
 
 - The reference: the SymPy model of :mod:`prosthesis_sym.symbolic`, evaluated
   with mpmath at 30 digits (``M qdd = F`` solved numerically, never inverted
-  symbolically).
+  symbolically), from :mod:`prosthesis_sym.symbolic.reference` (the same
+  30-digit evaluation the tests compare the generated functions with).
 - The lambdify peers: ``sympy.lambdify`` of the explicit state derivative
   (``M.LUsolve(F)``, affordable for the 2-segment leg) with ``math`` (one
   point) or ``numpy`` (arrays), with ``cse=True``.
@@ -17,18 +18,17 @@ import time
 from dataclasses import dataclass
 from functools import lru_cache
 
-import mpmath
 import numpy as np
 import sympy as sp
 
 from prosthesis_sym.parameters import damper_preset, leg_preset
 from prosthesis_sym.symbolic.damper import derive_damper
 from prosthesis_sym.symbolic.leg import derive_leg
+from prosthesis_sym.symbolic.reference import damper_state_derivative, leg_state_derivative
 
 __all__ = ["leg_points", "leg_parameters", "damper_points", "leg_reference", "damper_reference", "leg_lambdified",
            "damper_lambdified", "pydy_leg", "PydyLeg", "relative_error"]
 
-DIGITS = 30
 
 
 def relative_error(value, reference) -> float:
@@ -64,46 +64,16 @@ def damper_points(count: int, seed: int = 11) -> tuple[np.ndarray, np.ndarray, n
     return s, xd, v, np.array(damper_preset().vector())
 
 
-@lru_cache(maxsize=None)
-def _leg_mp(segments: int):
-    model = derive_leg(segments)
-    s = model.symbols
-    args = [*s.state, *s.tau, *s.params]
-    mass = sp.lambdify(args, model.mass_matrix, "mpmath")
-    forcing = sp.lambdify(args, model.forcing, "mpmath")
-    return mass, forcing
-
-
 def leg_reference(x, u, p, segments: int = 2) -> np.ndarray:
-    """xdot at each row of ``x``, ``u`` from the SymPy model at 30 digits."""
-    mass, forcing = _leg_mp(segments)
-    out = np.empty_like(np.atleast_2d(x), dtype=float)
-    with mpmath.workdps(DIGITS):
-        for k, (xk, uk) in enumerate(zip(np.atleast_2d(x), np.atleast_2d(u))):
-            vals = [mpmath.mpf(float(v)) for v in (*xk, *uk, *p)]
-            qdd = mpmath.lu_solve(mpmath.matrix(mass(*vals).tolist()), mpmath.matrix(forcing(*vals).tolist()))
-            out[k, 0::2] = xk[1::2]
-            out[k, 1::2] = [float(a) for a in qdd]
-    return out
-
-
-@lru_cache(maxsize=None)
-def _damper_mp():
-    model = derive_damper()
-    sy = model.symbols
-    args = [*sy.state, *sy.drive, sy.voltage, *sy.params]
-    return sp.lambdify(args, list(model.state_derivative), "mpmath")
+    """xdot at each row of ``x``, ``u`` from the SymPy model at 30 digits
+    (:func:`prosthesis_sym.symbolic.reference.leg_state_derivative`, shared with the tests)."""
+    return leg_state_derivative(x, u, p, segments)
 
 
 def damper_reference(s, xd, v, p) -> np.ndarray:
-    """sdot at each row from the SymPy damper model at 30 digits."""
-    f = _damper_mp()
-    rows = []
-    with mpmath.workdps(DIGITS):
-        for sk, xk, vk in zip(np.atleast_2d(s), np.atleast_2d(xd), np.atleast_2d(v)):
-            vals = [mpmath.mpf(float(a)) for a in (*sk, *xk, *vk, *p)]
-            rows.append([float(e) for e in f(*vals)])
-    return np.array(rows)
+    """sdot at each row from the SymPy damper model at 30 digits
+    (:func:`prosthesis_sym.symbolic.reference.damper_state_derivative`)."""
+    return damper_state_derivative(s, xd, v, p)
 
 
 @lru_cache(maxsize=None)

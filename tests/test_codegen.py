@@ -17,17 +17,32 @@ from hypothesis import strategies as st
 from prosthesis_sym.codegen.functions import all_functions
 from prosthesis_sym.codegen.generate import generate, render_outputs, silence_unused_parameters
 from prosthesis_sym.codegen.translate import TranslationError, to_sx
+from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import KneeMount, ParameterSet, damper_preset, leg_preset
 from prosthesis_sym.runtime.functions import (CompilerError, build_shared_library, find_compiler, generated_dir,
                                               load_function)
 from prosthesis_sym.symbolic.damper import derive_damper
 from prosthesis_sym.symbolic.leg import derive_leg
+from prosthesis_sym.symbolic.reference import Rounded, reference_function, reference_values
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 C_STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 
 
-# --- SymPy references, built independently of the generator -------------------------------------------
+# --- SymPy references, built independently of the generator, evaluated at 30 digits ------------------
+#
+# Every generated function is compared, entry by entry, with the SymPy model evaluated at 30 significant digits
+# (prosthesis_sym.symbolic.reference). The tolerance is the point's own: ``|got - ref| <= ROUNDOFF_FACTOR * bound``,
+# where ``bound`` is the first-order bound of the rounding error that evaluating the reference's expression tree
+# in double would make, ``sum over its operations of |d output / d operation| * k u |operation's result|``
+# (u = 2^-53, k = 1 for + - * / sqrt, 2 for the C library's sin, cos, pow): where terms of size S cancel to a
+# result r, the bound is about u S, not u |r| (``bound / (u |r|)`` is the point's condition number). The
+# generated code orders the same operations differently (common subexpressions, a linear solve in place of the
+# reference's inverse), so its error is of the bound's size, not inside it: ROUNDOFF_FACTOR allows a few times
+# it. The 30-digit reference's own error (below 1e-28 of the terms) is far below that.
+
+ROUNDOFF_FACTOR = 4.0
+
 
 @lru_cache(maxsize=None)
 def leg_reference():
@@ -39,22 +54,23 @@ def leg_reference():
     x, u, p = sp.Matrix(s.state), sp.Matrix(s.tau), s.params
     args = (list(s.state), list(s.tau), list(p))
     return {
-        "leg_ode": sp.lambdify(args, [f], "numpy"),
-        "leg_jacobians": sp.lambdify(args, [f.jacobian(x), f.jacobian(u)], "numpy"),
-        "leg_mass_matrix": sp.lambdify((list(s.q), list(p)), [model.mass_matrix], "numpy"),
-        "leg_energy": sp.lambdify((list(s.state), list(p)), [model.kinetic_energy, model.potential_energy],
-                                  "numpy"),
+        "leg_ode": reference_function(args, [f]),
+        "leg_jacobians": reference_function(args, [f.jacobian(x), f.jacobian(u)]),
+        "leg_mass_matrix": reference_function((list(s.q), list(p)), [model.mass_matrix]),
+        "leg_energy": reference_function((list(s.state), list(p)), [model.kinetic_energy, model.potential_energy]),
     }
 
 
 def rk4_reference(x, u, p, h):
+    """One RK4 step of the reference leg_ode, each stage's rounding carried into the next."""
     f = leg_reference()["leg_ode"]
-    ev = lambda xx: np.array(f(xx, u, p)[0], float).ravel()  # noqa: E731
+    ev = lambda xx: f.rounded(xx, u, p)[0].ravel()  # noqa: E731
+    h = Rounded(h)
     k1 = ev(x)
     k2 = ev(x + h / 2 * k1)
     k3 = ev(x + h / 2 * k2)
     k4 = ev(x + h * k3)
-    return [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)]
+    return [reference_values((x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)).reshape(4, 1))]
 
 
 @lru_cache(maxsize=None)
@@ -63,9 +79,9 @@ def damper_reference():
     s = model.symbols
     args = (list(s.state), list(s.drive), [s.voltage], list(s.params))
     return {
-        "damper_ode": sp.lambdify(args, [model.state_derivative], "numpy"),
-        "damper_force": sp.lambdify(args, [model.force], "numpy"),
-        "damper_jacobians": sp.lambdify(args, [model.jacobian_state, model.jacobian_input], "numpy"),
+        "damper_ode": reference_function(args, [model.state_derivative]),
+        "damper_force": reference_function(args, [model.force]),
+        "damper_jacobians": reference_function(args, [model.jacobian_state, model.jacobian_input]),
     }
 
 
@@ -77,18 +93,32 @@ def in_memory_functions():
 BACKENDS = ["sx", "serialized"] + (["compiled"] if find_compiler() else [])
 
 
+@lru_cache(maxsize=None)
 def _function(name, backend):
     if backend == "sx":
         return in_memory_functions()[name]
     return load_function(name, backend)
 
 
-def _agree(reference_outputs, function_outputs):
-    for ref, got in zip(reference_outputs, function_outputs):
-        ref = np.atleast_2d(np.array(ref, float))
-        got = np.atleast_2d(np.array(got, float)).reshape(ref.shape)
-        scale = max(1.0, float(np.max(np.abs(ref))))
-        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * scale)
+def roundoff_excess(reference, function_outputs) -> float:
+    """The largest ``|got - ref| / (ROUNDOFF_FACTOR * bound)`` over every entry of every output (> 1: the
+    outputs differ by more than rounding)."""
+    return max(float(np.max(ref.error_ratio(np.array(got, float), ROUNDOFF_FACTOR)))
+               for ref, got in zip(reference, function_outputs))
+
+
+def _agree(reference, function_outputs, where=""):
+    excess = roundoff_excess(reference, function_outputs)
+    assert excess <= 1.0, (f"{where}: differs from the 30-digit reference by {excess:.3g} times the allowed "
+                           f"rounding ({ROUNDOFF_FACTOR} x the bound)\nreference {[r.value.tolist() for r in reference]}"
+                           f"\nbound {[r.bound.tolist() for r in reference]}"
+                           f"\ngot {[np.array(g).tolist() for g in function_outputs]}")
+
+
+def _check_backends(name, reference, args):
+    for backend in BACKENDS:
+        out = _function(name, backend)(*args)
+        _agree(reference, out if isinstance(out, tuple) else [out], f"{name} ({backend})")
 
 
 floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
@@ -100,26 +130,26 @@ leg_points = st.tuples(
 )
 
 
-@pytest.mark.parametrize("name", ["leg_ode", "leg_jacobians", "leg_mass_matrix", "leg_energy", "leg_rk4_step"])
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(point=leg_points)
-def test_leg_functions_agree_with_sympy_at_random_points(name, point):
+def _leg_arguments(name, point):
     angles, rates, u, scale = point
     x = np.array([angles[0], rates[0], angles[1], rates[1]])
     u = np.array(u)
     p = np.array(leg_preset().vector()) * np.array(scale)
     p[5:7] = scale[5:7]  # inertias around 1 kg m^2, not 0, so that they are exercised
-    if name == "leg_mass_matrix":
-        ref, args = leg_reference()[name](x[::2], p), (x[::2], p)
-    elif name == "leg_energy":
-        ref, args = leg_reference()[name](x, p), (x, p)
-    elif name == "leg_rk4_step":
-        ref, args = rk4_reference(x, u, p, 1e-3), (x, u, p, 1e-3)
-    else:
-        ref, args = leg_reference()[name](x, u, p), (x, u, p)
-    for backend in BACKENDS:
-        out = _function(name, backend)(*args)
-        _agree(ref, out if isinstance(out, tuple) else [out])
+    return {"leg_mass_matrix": (x[::2], p), "leg_energy": (x, p), "leg_rk4_step": (x, u, p, 1e-3)}.get(name,
+                                                                                                      (x, u, p))
+
+
+def _leg_reference_at(name, args):
+    return rk4_reference(*args) if name == "leg_rk4_step" else leg_reference()[name](*args)
+
+
+@pytest.mark.parametrize("name", ["leg_ode", "leg_jacobians", "leg_mass_matrix", "leg_energy", "leg_rk4_step"])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point=leg_points)
+def test_leg_functions_agree_with_sympy_at_random_points(name, point):
+    args = _leg_arguments(name, point)
+    _check_backends(name, _leg_reference_at(name, args), args)
 
 
 damper_points = st.tuples(
@@ -129,19 +159,20 @@ damper_points = st.tuples(
 )
 
 
-@pytest.mark.parametrize("name", ["damper_ode", "damper_force", "damper_jacobians"])
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(point=damper_points)
-def test_damper_functions_agree_with_sympy_at_random_points(name, point):
+def _damper_arguments(point):
     y, z, u, x, xdot, v, scale = point
     p = np.array(damper_preset().vector()) * np.array(scale)
     p[12] = 1.0 + scale[12]  # the exponent n in [1.5, 2.5]
     p[10] = min(p[10], p[9])  # gamma >= |beta|
-    args = ([y, z, u], [x, xdot], [v], p)
-    ref = damper_reference()[name](*args)
-    for backend in BACKENDS:
-        out = _function(name, backend)(*args)
-        _agree(ref, out if isinstance(out, tuple) else [out])
+    return ([y, z, u], [x, xdot], [v], p)
+
+
+@pytest.mark.parametrize("name", ["damper_ode", "damper_force", "damper_jacobians"])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point=damper_points)
+def test_damper_functions_agree_with_sympy_at_random_points(name, point):
+    args = _damper_arguments(point)
+    _check_backends(name, damper_reference()[name](*args), args)
 
 
 def test_damper_functions_are_finite_where_z_and_the_relative_velocity_vanish():
@@ -326,12 +357,11 @@ def knee_reference():
                                                                                             ls.tau[1]: tau2})
     t_xdot = sp.Matrix([ls.qd[0], hip, ls.qd[1], t_qdd2])
     return {
-        "knee_mr_ode": sp.lambdify(args, [xdot], "numpy"),
-        "knee_mr_jacobian": sp.lambdify(args, [xdot.jacobian(state), xdot.diff(hip), xdot.diff(model.voltage)],
-                                        "numpy"),
-        "knee_mr_outputs": sp.lambdify((list(model.state), [model.voltage], list(model.params)), [outputs],
-                                       "numpy"),
-        "knee_torque_ode": sp.lambdify((list(ls.state), [hip], [tau2], list(model.params)), [t_xdot], "numpy"),
+        "knee_mr_ode": reference_function(args, [xdot]),
+        "knee_mr_jacobian": reference_function(args, [xdot.jacobian(state), xdot.diff(hip),
+                                                      xdot.diff(model.voltage)]),
+        "knee_mr_outputs": reference_function((list(model.state), [model.voltage], list(model.params)), [outputs]),
+        "knee_torque_ode": reference_function((list(ls.state), [hip], [tau2], list(model.params)), [t_xdot]),
     }
 
 
@@ -344,25 +374,69 @@ knee_points = st.tuples(
 )
 
 
-@pytest.mark.parametrize("name", ["knee_mr_ode", "knee_mr_jacobian", "knee_mr_outputs", "knee_torque_ode"])
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(point=knee_points)
-def test_knee_functions_agree_with_sympy_at_random_points(name, point):
+def _knee_arguments(name, point):
     angles, rates, y, z, u, hip, v, arm, x_mid, stop_angle, stiffness, damping, smoothing = point
     x = np.array([angles[0], rates[0], angles[1], rates[1], y, z, u])
     mount = KneeMount(moment_arm=arm, x_mid=x_mid, stop_angle=stop_angle, stop_stiffness=stiffness,
                       stop_damping=damping, stop_smoothing=smoothing)
     p = np.array(ParameterSet(leg_preset(), damper_preset(), mount).knee_vector())
     if name == "knee_mr_outputs":
-        args = (x, [v], p)
-    elif name == "knee_torque_ode":
-        args = (x[:4], [hip], [v * 10.0], p)
-    else:
-        args = (x, [hip], [v], p)
-    ref = knee_reference()[name](*args)
-    for backend in BACKENDS:
-        out = _function(name, backend)(*args)
-        _agree(ref, out if isinstance(out, tuple) else [out])
+        return (x, [v], p)
+    if name == "knee_torque_ode":
+        return (x[:4], [hip], [v * 10.0], p)
+    return (x, [hip], [v], p)
+
+
+@pytest.mark.parametrize("name", ["knee_mr_ode", "knee_mr_jacobian", "knee_mr_outputs", "knee_torque_ode"])
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point=knee_points)
+def test_knee_functions_agree_with_sympy_at_random_points(name, point):
+    args = _knee_arguments(name, point)
+    _check_backends(name, knee_reference()[name](*args), args)
+
+
+def _random_point(group: str, rng: np.random.Generator) -> tuple:
+    """A point in the format of the group's strategy (leg_points, damper_points, knee_points), drawn by ``rng``."""
+    u = lambda lo, hi, n=None: rng.uniform(lo, hi) if n is None else list(rng.uniform(lo, hi, n))  # noqa: E731
+    if group == "leg":
+        return u(-np.pi, np.pi, 2), u(-10, 10, 2), u(-50, 50, 2), u(0.5, 2.0, 10)
+    if group == "damper":
+        return u(-0.05, 0.05), u(-0.02, 0.02), u(0, 2.25), u(-0.05, 0.05), u(-1, 1), u(0, 2.25), u(0.5, 1.5, 14)
+    return (u(-1, 1, 2), u(-6, 6, 2), u(-0.02, 0.02), u(1e-6, 6e-3), u(0, 2.25), u(-50, 50), u(0, 2.25),
+            u(0.005, 0.03), u(-0.01, 0.01), u(-0.5, 0.5), u(0, 5000), u(0, 10), u(1e-3, 0.05))
+
+
+@pytest.mark.parametrize("name, coefficient", [("leg_jacobians", "l1"), ("damper_ode", "c0a"),
+                                               ("knee_torque_ode", "m2")])
+def test_a_coefficient_off_by_1e_10_fails_the_agreement_check(name, coefficient):
+    """The check has teeth: the generated function with one parameter scaled by 1 + 1e-10 (a coefficient typed
+    wrong in the tenth digit) differs from the reference by more than its rounding at every one of 20 points,
+    where the function itself agrees."""
+    group = name.split("_")[0]
+    names = {"leg": layout.leg_parameters(2), "damper": layout.DAMPER_PARAMETERS,
+             "knee": layout.knee_parameters(2)}[group].names
+    f = in_memory_functions()[name]
+    args_sx = f.sx_in()
+    scale = np.ones(len(names))
+    scale[names.index(coefficient)] += 1e-10
+    wrong = ca.Function("wrong", args_sx, f.call([*args_sx[:-1], args_sx[-1] * ca.DM(scale)]))
+    rng = np.random.default_rng(24)
+    excess = []
+    for _ in range(20):
+        point = _random_point(group, rng)
+        if group == "leg":
+            args = _leg_arguments(name, point)
+            reference = _leg_reference_at(name, args)
+        elif group == "damper":
+            args = _damper_arguments(point)
+            reference = damper_reference()[name](*args)
+        else:
+            args = _knee_arguments(name, point)
+            reference = knee_reference()[name](*args)
+        out = wrong(*args)
+        assert roundoff_excess(reference, f(*args) if isinstance(f(*args), tuple) else [f(*args)]) <= 1.0
+        excess.append(roundoff_excess(reference, out if isinstance(out, tuple) else [out]))
+    assert min(excess) > 1.0, sorted(excess)[:5]
 
 
 def test_every_exported_symbol_of_the_generated_model_c_is_prefixed(tmp_path):

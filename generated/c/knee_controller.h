@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9b5c4f7d5d29a2e535dce710820486e3c53d5e88fbfa10b70b0365c9b54a0555
+ * Input hash (sha256): b9f8e1ea1b2059fcaf5d2c8a6bfc3d2acd6c0ce2169e31dee11f7ecea6f80142
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee
