@@ -2,9 +2,13 @@
 
 The generator runs in a forked child (fast: no new interpreter, no SymPy
 derivation; its ``render_outputs`` returns a prepared "new" set) with the
-testing hook ``PROSTHESIS_SYM_GENERATE_PAUSE`` sleeping between its steps; the
-parent kills it with SIGKILL at random moments and checks each time that the
-folder is exactly the old set or exactly the new set, by the manifest's sha256s.
+testing hook ``PROSTHESIS_SYM_GENERATE_PAUSE=stop``: the child stops itself
+(SIGSTOP) at each step of writing and swapping the set. A first run counts the
+steps; then, for each step k in turn, a child is continued k - 1 times and
+killed with SIGKILL at step k, and the folder must be exactly the old set or
+exactly the new set, by the manifest's sha256s: the old one while the steps
+write the staging folder, the new one from the exchange on. No kill depends on
+timing, so both sides of the swap are covered on any machine, busy or not.
 """
 
 from __future__ import annotations
@@ -12,19 +16,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import random
 import shutil
 import signal
-import time
 from pathlib import Path
 
 import pytest
 
 from prosthesis_sym.codegen import generate as gen
 from prosthesis_sym.runtime.functions import generated_dir
-
-TRIALS = 40
-PAUSE = 0.002  # [s] between steps of the child: ~20 files and the swap take ~50 ms
 
 
 def _sha(data: bytes) -> str:
@@ -59,16 +58,47 @@ def _which_set(folder: Path, old: dict[str, bytes], new: dict[str, bytes]) -> st
     return f"a mix: {sorted(set(got) ^ set(old))[:4]} ..."
 
 
-def _child(out: Path, files: dict[str, bytes]) -> None:
-    """Runs in the forked child: generate() with a prepared set, then exit without any cleanup."""
+def _child(out: Path, files: dict[str, bytes], stop: bool) -> None:
+    """Runs in the forked child: generate() with a prepared set (stopping at each step if ``stop``), then exit
+    without any cleanup."""
     try:
         gen.render_outputs = lambda segments=2, progress=None: (files, "f" * 64, [])
         gen.input_hash = lambda segments=2: "f" * 64
-        os.environ[gen.PAUSE_ENV] = str(PAUSE)
+        if stop:
+            os.environ[gen.PAUSE_ENV] = "stop"
+        else:
+            os.environ.pop(gen.PAUSE_ENV, None)
         gen.generate(out, force=True)
         os._exit(0)
     except BaseException:  # noqa: BLE001 - the child must never return into pytest
         os._exit(3)
+
+
+def _start(out: Path, files: dict[str, bytes], stop: bool) -> int:
+    pid = os.fork()
+    if pid == 0:
+        _child(out, files, stop)
+    return pid
+
+
+def _next_stop(pid: int) -> bool:
+    """Wait until the child stops at its next step (True) or exits (False; it must have succeeded)."""
+    _, status = os.waitpid(pid, os.WUNTRACED)
+    if os.WIFSTOPPED(status):
+        return True
+    assert os.waitstatus_to_exitcode(status) == 0, status
+    return False
+
+
+def _steps(tmp_path: Path, new: dict[str, bytes]) -> int:
+    """The number of steps at which the generator stops, from one run continued at each of them."""
+    out = tmp_path / "count" / "generated"
+    shutil.copytree(generated_dir(), out)
+    pid, steps = _start(out, new, stop=True), 0
+    while _next_stop(pid):
+        steps += 1
+        os.kill(pid, signal.SIGCONT)
+    return steps
 
 
 @pytest.fixture(scope="module")
@@ -79,32 +109,31 @@ def sets():
 
 def test_killed_at_any_moment_the_folder_is_the_old_set_or_the_new_one(tmp_path, sets):
     old, new = sets
-    rng = random.Random(13)
-    seen = {"old": 0, "new": 0}
-    for trial in range(TRIALS):
-        out = tmp_path / f"t{trial}" / "generated"
+    steps = _steps(tmp_path, new)
+    assert steps == len(new) + 2  # the staging folder made, each file written, the exchange
+    seen = []
+    for step in range(1, steps + 1):
+        out = tmp_path / f"t{step}" / "generated"
         out.parent.mkdir()
         shutil.copytree(generated_dir(), out)
-        pid = os.fork()
-        if pid == 0:
-            _child(out, new)
-        time.sleep(rng.uniform(0.0, 0.07))
-        os.kill(pid, signal.SIGKILL)
+        pid = _start(out, new, stop=True)
+        for _ in range(step - 1):
+            assert _next_stop(pid)
+            os.kill(pid, signal.SIGCONT)
+        assert _next_stop(pid)
+        os.kill(pid, signal.SIGKILL)  # stopped at step `step`: killed there
         os.waitpid(pid, 0)
         state = _which_set(out, old, new)
-        assert state in ("old", "new"), f"trial {trial}: {state}"
-        seen[state] += 1
+        assert state in ("old", "new"), f"killed at step {step} of {steps}: {state}"
+        seen.append(state)
         # The next run removes what the killed one left and leaves the new set alone beside it.
         leftovers = [p.name for p in out.parent.iterdir() if p.name != "generated"]
-        child = os.fork()
-        if child == 0:
-            _child(out, new)
-        _, status = os.waitpid(child, 0)
-        assert os.waitstatus_to_exitcode(status) == 0
+        assert not _next_stop(_start(out, new, stop=False))
         assert _which_set(out, old, new) == "new"
         assert [p.name for p in out.parent.iterdir()] == ["generated"], leftovers
-    # the kill moments cover both sides of the swap (otherwise the test proved nothing)
-    assert seen["old"] >= 3 and seen["new"] >= 3, seen
+    # the old set until the exchange, the new one from it on: both sides of the swap, each step once
+    swapped = seen.index("new")
+    assert seen == ["old"] * swapped + ["new"] * (steps - swapped) and swapped == steps - 1, seen
 
 
 def test_a_leftover_of_a_dead_run_is_removed_and_a_live_one_kept(tmp_path, sets, monkeypatch):

@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): b9f8e1ea1b2059fcaf5d2c8a6bfc3d2acd6c0ce2169e31dee11f7ecea6f80142
+ * Input hash (sha256): 8f4f877841c486c54f296b6bc48b531a8ecc0ddcddde9de2b8b981b800894213
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): b9f8e1ea1b2059fcaf5d2c8a6bfc3d2acd6c0ce2169e31dee11f7ecea6f80142
+ * Input hash (sha256): 8f4f877841c486c54f296b6bc48b531a8ecc0ddcddde9de2b8b981b800894213
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

@@ -31,6 +31,7 @@ import logging
 import os
 import re
 import shutil
+import signal
 import tempfile
 import time
 from dataclasses import dataclass
@@ -320,17 +321,21 @@ STAGING_SUFFIX = ".staging-"
 OLD_SUFFIX = ".old-"
 """``<output>.old-<pid>``: where the previous set waits to be removed when the swap had to use two renames."""
 PAUSE_ENV = "PROSTHESIS_SYM_GENERATE_PAUSE"
-"""Testing hook: seconds to sleep between the steps of writing and swapping (the crash test kills the
-generator in between; see tests/test_trust_generate.py). Unset in normal use."""
+"""Testing hook, unset in normal use: at each step of writing and swapping the set (after the staging folder
+is made, after each file, after the exchange), ``stop`` makes the process stop itself (SIGSTOP) until it is
+continued, and a number sleeps that many seconds. The crash test kills the stopped generator at each step in
+turn, so that it knows where every kill landed (tests/test_trust_generate.py)."""
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2  # linux/fs.h
 
 
 def _pause() -> None:
-    delay = os.environ.get(PAUSE_ENV)
-    if delay:
-        time.sleep(float(delay))
+    hook = os.environ.get(PAUSE_ENV)
+    if hook == "stop":
+        os.kill(os.getpid(), signal.SIGSTOP)
+    elif hook:
+        time.sleep(float(hook))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -456,6 +461,7 @@ def generate(output_dir: str | Path | None = None, force: bool = False, segments
     staging = out.with_name(f"{out.name}{STAGING_SUFFIX}{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
+    _pause()
     try:
         for name, data in sorted({**_kept_files(out, files), **files}.items()):
             write_atomic(staging / name, data)
