@@ -1,11 +1,28 @@
-"""Shared fixtures: the CLI runner and the paper's printed checks (tests are the only place they live)."""
+"""Shared fixtures: the CLI runner and the paper's printed checks (tests are the only place they live); the
+Hypothesis profile of CI."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from prosthesis_sym.cli import main
+
+HYPOTHESIS_PROFILE_ENV = "PROSTHESIS_SYM_HYPOTHESIS_PROFILE"
+"""Names the Hypothesis profile to load; ``.ci/run`` sets it to ``ci``."""
+
+# In CI every property test is derandomized: its examples come from a hash of the test, the same on every run,
+# so that a failure is a failure every time and a pass a pass (no example database either: a clean clone has
+# none). Locally the examples vary from run to run, and any --hypothesis-seed must pass as well. A CI service
+# that sets CI gets the profile without the variable. Per-test settings (max_examples, deadline) inherit it.
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+_profile = os.environ.get(HYPOTHESIS_PROFILE_ENV) or (
+    "ci" if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no") else None)
+if _profile:
+    settings.load_profile(_profile)
 
 # The paper's linearization, to 4 decimals (MODEL.md section 3). Checks, never inputs.
 PAPER_A = np.array([[0, 1, 0, 0],

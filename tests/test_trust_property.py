@@ -25,8 +25,8 @@ from hypothesis import strategies as st
 from prosthesis_sym.cli import main
 
 
-SETTINGS = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                                        HealthCheck.too_slow])
+# Derandomized in CI by the profile of tests/conftest.py; locally the examples vary.
+SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 SPECIAL_NUMBERS = ["nan", "NaN", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e-308", "5e-324", "1e999", "0",
                    "-0", "-1", "-1e-9", "1" + "0" * 400, "\u0661", "\u0661.5", "\uff11", "\u0966", "", " ", "abc",
