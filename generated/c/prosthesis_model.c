@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 8f4f877841c486c54f296b6bc48b531a8ecc0ddcddde9de2b8b981b800894213
+ * Input hash (sha256): b16235b8a55a6ab528cf410e2d88e2f9aa3c0baaa5f491e4f0c8543f0bb005ee
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

@@ -45,7 +45,7 @@ from ..errors import InputError
 from ..files import write_atomic
 from ..model import layout
 from ..parameters import ParameterSet, damper_preset, leg_preset
-from ..templates import template_files
+from ..templates import render, template_files
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
 from .soa import SOA_BASENAME, soa_sources
@@ -196,12 +196,14 @@ def _c_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
         generator.generate(tmp + os.sep)
         c_text = silence_unused_parameters(Path(tmp, f"{C_BASENAME}.c").read_text())
         h_text = Path(tmp, f"{C_BASENAME}.h").read_text()
-    c_text = f'#include "{C_BASENAME}.h"\n' + c_text
     jac_note = ["", "Also generated: " + ", ".join(f"{C_SYMBOL_PREFIX}jac_{n}" for n in ODE_FUNCTIONS)
                 + " (CasADi's full Jacobian convention: inputs, then the outputs; one block per",
                 "input), which the runtime attaches as the exact derivatives of the implicit integrators."]
+    source = render("prosthesis_sym.codegen", f"{C_BASENAME}.c", header=c_header_comment(f"{C_BASENAME}.c", specs,
+                                                                                        digest, jac_note),
+                    casadi_code=c_text.removesuffix("\n"))
     return {
-        f"c/{C_BASENAME}.c": (c_header_comment(f"{C_BASENAME}.c", specs, digest, jac_note) + c_text).encode(),
+        f"c/{C_BASENAME}.c": source.encode(),
         f"c/{C_BASENAME}.h": (c_header_comment(f"{C_BASENAME}.h", specs, digest, jac_note) + h_text).encode(),
     }
 

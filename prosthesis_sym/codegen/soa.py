@@ -35,15 +35,18 @@ math (e.g. SLEEF) without touching the generated text.
 from __future__ import annotations
 
 import math
+import re
 
 import casadi as ca
 
+from ..templates import render
 from .functions import FunctionSpec
 from .header import C_SYMBOL_PREFIX, header_comment
 
 __all__ = ["soa_sources", "soa_function_text", "SOA_BASENAME"]
 
 SOA_BASENAME = "prosthesis_model_soa"
+_PACKAGE = "prosthesis_sym.codegen"  # its templates/ folder holds the file and function templates
 
 _SOURCE = ["Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),",
            "printed instruction by instruction as one loop over points (structure of arrays)."]
@@ -58,12 +61,6 @@ _UNARY_CALL = {ca.OP_SIN: "SIN", ca.OP_COS: "COS", ca.OP_TAN: "TAN", ca.OP_ASIN:
                ca.OP_CEIL: "CEIL"}
 _BINARY_CALL = {ca.OP_POW: "POW", ca.OP_CONSTPOW: "POW", ca.OP_ATAN2: "ATAN2", ca.OP_FMIN: "FMIN",
                 ca.OP_FMAX: "FMAX", ca.OP_FMOD: "FMOD", ca.OP_COPYSIGN: "COPYSIGN"}
-_LIBM = {"SIN": "sin", "COS": "cos", "TAN": "tan", "ASIN": "asin", "ACOS": "acos", "ATAN": "atan", "EXP": "exp",
-         "LOG": "log", "SQRT": "sqrt", "FABS": "fabs", "SINH": "sinh", "COSH": "cosh", "TANH": "tanh",
-         "ASINH": "asinh", "ACOSH": "acosh", "ATANH": "atanh", "ERF": "erf", "FLOOR": "floor", "CEIL": "ceil",
-         "POW": "pow", "ATAN2": "atan2", "FMIN": "fmin", "FMAX": "fmax", "FMOD": "fmod", "COPYSIGN": "copysign"}
-
-
 def _constant(value: float) -> str:
     if math.isnan(value):
         return "NAN"
@@ -121,7 +118,8 @@ def _output_positions(func: ca.Function, j: int) -> tuple[int, list[int]]:
 
 
 def soa_function_text(spec: FunctionSpec) -> tuple[str, str]:
-    """``(declaration, definition)`` of ``<name>_soa`` for one generated function."""
+    """``(declaration, definition)`` of ``<name>_soa`` for one generated function (templates
+    ``soa_function.h`` and ``soa_function.c``, each without its final newline)."""
     func = spec.function
     if not func.is_a("SXFunction"):
         raise TypeError(f"{spec.name}: the structure-of-arrays form needs an SX function")
@@ -137,60 +135,35 @@ def soa_function_text(spec: FunctionSpec) -> tuple[str, str]:
     inputs: dict = {}
     body = [_statement(func, k, inputs, outputs) for k in range(func.n_instructions())]
     body += [f"{name}[i] = 0.0;" for name in zeros]
-    ins = ", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.inputs)
-    outs = ", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.outputs)
-    signature = (f"int {C_SYMBOL_PREFIX}{spec.name}_soa(long long int n, const double* const* arg, "
-                 "const long long int* ld_arg, "
-                 f"double* const* res, const long long int* ld_res)")
     sizes = [func.n_in(), func.n_out(), *(func.numel_in(k) for k in range(func.n_in())),
              *(func.numel_out(j) for j in range(func.n_out()))]
-    table = f"const long long int {C_SYMBOL_PREFIX}{spec.name}_soa_sizes[{len(sizes)}]"
-    declaration = (f"/* {spec.name}({ins}) -> ({outs}) at n points; {C_SYMBOL_PREFIX}{spec.name}_soa_sizes: n_in, "
-                   "n_out, then the\n"
-                   f" * dense size of each input and output. */\n{signature};\nextern {table};\n")
+    names = dict(name=spec.name, function=f"{C_SYMBOL_PREFIX}{spec.name}_soa", size_count=len(sizes),
+                 inputs=", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.inputs),
+                 outputs=", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.outputs))
     rows = [f"  const double* const a{k}_{j} = arg[{k}] + {j} * ld_arg[{k}];" for k, j in sorted(inputs)]
     rows += [f"  double* const r{j}_{pos} = res[{j}] + {pos} * ld_res[{j}];"
              for j in range(func.n_out()) for pos in range(func.size1_out(j) * func.size2_out(j))]
     used = {int(n[1:]) for line in body for n in line.replace("(", " ").replace(")", " ").replace(";", " ").split()
             if n.startswith("w") and n[1:].isdigit()}
     work = [f"w{i}" for i in sorted(used)]
-    decl = []
-    for start in range(0, len(work), 12):
-        decl.append("    double " + ", ".join(work[start:start + 12]) + ";")
-    definition = "\n".join([
-        f"{table} = {{{', '.join(map(str, sizes))}}};",
-        "",
-        f"/* {spec.name}({ins}) -> ({outs}): {spec.doc} */",
-        f"{signature} {{",
-        *rows,
-        "  long long int i;",
-        "  PROSTHESIS_SOA_SIMD",
-        "  for (i = 0; i < n; ++i) {",
-        *decl,
-        *("    " + line for line in body),
-        "  }",
-        "  return 0;",
-        "}",
-        "",
-    ])
-    return declaration, definition
+    decl = ["    double " + ", ".join(work[start:start + 12]) + ";" for start in range(0, len(work), 12)]
+    if not (rows and decl and body):
+        raise ValueError(f"{spec.name}: a function without arguments, work or instructions")
+    declaration = render(_PACKAGE, "soa_function.h", **names)
+    definition = render(_PACKAGE, "soa_function.c", **names, sizes=", ".join(map(str, sizes)), doc=spec.doc,
+                        pointers="\n".join(rows), work="\n".join(decl), body="\n".join("    " + line for line in body))
+    return declaration.rstrip("\n"), definition.rstrip("\n")
 
 
-_PRELUDE = """#include <math.h>
-
-/* Empty, or the driver's "omp simd" (compiled with -DPROSTHESIS_SOA_VECTORIZE -fopenmp-simd). */
-#ifdef PROSTHESIS_SOA_VECTORIZE
-#define PROSTHESIS_SOA_SIMD _Pragma("omp simd")
-#else
-#define PROSTHESIS_SOA_SIMD
-#endif
-
-/* The elementary functions; a driver may define SOA_SIN etc. before including this file. */
-"""
+_MACRO = re.compile(r"^#define SOA_(\w+) ", flags=re.M)
 
 
 def soa_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
     """The structure-of-arrays C source and header of ``specs``: ``{"c/<base>.c": ..., "c/<base>.h": ...}``.
+
+    Rendered from the templates ``codegen/templates/prosthesis_model_soa.{c,h}`` (which define the
+    elementary-function macros ``SOA_SIN`` etc.) and ``soa_function.{c,h}`` (one function's definition and
+    declaration around its printed statements).
 
     Parameters
     ----------
@@ -203,15 +176,22 @@ def soa_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
     -------
     dict of str to bytes
         Deterministic: the same specs and digest give the same bytes.
+
+    Raises
+    ------
+    RuntimeError
+        The source template does not define exactly the ``SOA_`` macros the printer calls.
     """
     pairs = [soa_function_text(spec) for spec in specs]
     layout = ["Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]",
               "(ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:",
               *(f"  {C_SYMBOL_PREFIX}{spec.name}_soa: {spec.doc}" for spec in specs)]
-    macros = "".join(f"#ifndef SOA_{m}\n#define SOA_{m} {f}\n#endif\n" for m, f in _LIBM.items())
-    guard = SOA_BASENAME.upper() + "_H"
-    header = (header_comment(f"{SOA_BASENAME}.h", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout)
-              + f"#ifndef {guard}\n#define {guard}\n\n" + "\n".join(d for d, _ in pairs) + f"\n#endif /* {guard} */\n")
-    source = (header_comment(f"{SOA_BASENAME}.c", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout)
-              + f'#include "{SOA_BASENAME}.h"\n' + _PRELUDE + macros + "\n" + "\n".join(c for _, c in pairs))
+    header = render(_PACKAGE, f"{SOA_BASENAME}.h", declarations="\n\n".join(d for d, _ in pairs),
+                    header=header_comment(f"{SOA_BASENAME}.h", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout))
+    source = render(_PACKAGE, f"{SOA_BASENAME}.c", definitions="\n\n".join(c for _, c in pairs),
+                    header=header_comment(f"{SOA_BASENAME}.c", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout))
+    defined, called = set(_MACRO.findall(source)), {*_UNARY_CALL.values(), *_BINARY_CALL.values()}
+    if defined != called:
+        raise RuntimeError(f"templates/{SOA_BASENAME}.c defines SOA_ macros {sorted(defined - called)} that the "
+                           f"printer never calls and lacks {sorted(called - defined)}")
     return {f"c/{SOA_BASENAME}.c": source.encode(), f"c/{SOA_BASENAME}.h": header.encode()}

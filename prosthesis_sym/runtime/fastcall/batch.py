@@ -36,7 +36,7 @@ class BatchOptions:
 def _build_driver(sig: _Signature, library: Path, options: BatchOptions) -> Path:
     source = _generated_source()
     if options.inline:
-        include = f'#include "{source}"'
+        include = render(_PACKAGE, "inline_prologue.h", source=source).rstrip("\n")
     else:
         # Declarations only: the function is resolved from the library loaded with RTLD_GLOBAL.
         include = render(_PACKAGE, "extern_prologue.h", function=sig.name)

@@ -45,7 +45,7 @@ import sysconfig
 from pathlib import Path
 from types import ModuleType
 
-from ...templates import template_text
+from ...templates import render, template_text
 from ..functions import build_dir, build_shared_library, manifest
 from .driver import _PACKAGE, _compile_template, _generated_source, _positions, _signature, compiled_library
 
@@ -102,14 +102,13 @@ def _render_values(source: Path, library: Path, names: tuple[str, ...],
                    f"static const char* const {n}_out_names[] = {{{_c_strings(outs)}}};"]
         entries.append(f'  {{"{n}", {symbol}, {symbol}_checkout, {len(sig.in_sizes)}, {len(sig.out_sizes)}, {n}_in_sizes, '
                        f"{n}_out_sizes, {n}_out_nnz, {n}_out_positions, {n}_in_names, {n}_out_names, 0}}")
-        stubs.append(f"static PyObject* py_{n}(PyObject* self, PyObject* const* args, Py_ssize_t nargs, "
-                     f"PyObject* kwnames) {{\n  (void) self;\n  return call(&specs[{i}], args, nargs, kwnames);\n}}")
+        stubs.append(render(_PACKAGE, "extension_method.c", name=n, index=i).rstrip("\n"))
         doc = f"{n}({', '.join(ins)}, out=None) -> {', '.join(outs)}: float64 arrays of shapes " \
               f"{', '.join(f'({s},)' for s in sig.in_sizes)} -> {', '.join(f'({s},)' for s in sig.out_sizes)}"
         methods.append(f'  {{"{n}", (PyCFunction) (void (*)(void)) py_{n}, METH_FASTCALL | METH_KEYWORDS, '
                        f'"{doc}"}},')
-    tables.append("static struct spec specs[] = {\n" + ",\n".join(entries) + "\n};")
-    return {"include": f'#include "{source}"', "tables": "\n".join(tables), "stubs": "\n\n".join(stubs),
+    return {"source": str(source), "tables": "\n".join(tables), "specs": ",\n".join(entries),
+            "stubs": "\n\n".join(stubs),
             "methods": "\n".join(methods),
             "max_arg": str(max([1] + [s.sz_arg for s in sigs])), "max_res": str(max([1] + [s.sz_res for s in sigs])),
             "max_iw": str(max([1] + [s.sz_iw for s in sigs])), "max_w": str(max([1] + [s.sz_w for s in sigs])),

@@ -142,7 +142,7 @@ class SoAFunction:
         max_arg = max(int(line.split("[")[1].split("]")[0]) for line in text.splitlines()
                       if line.startswith("const long long int ") and "_soa_sizes[" in line)
         path = _compile_template("soa_batch", "soa_batch.c", flags=_flags(options), depends=source,
-                                 include=f'#include "{source}"', max_in=max_arg, max_out=max_arg, chunk=CHUNK)
+                                 source=source, max_in=max_arg, max_out=max_arg, chunk=CHUNK)
         self._lib = lib = ctypes.CDLL(str(path))
         sizes = (ctypes.c_longlong * 2).in_dll(lib, f"{symbol}_sizes")
         n_in, n_out = int(sizes[0]), int(sizes[1])

@@ -18,7 +18,7 @@
 /* The generated functions stay private to this module (compiled with -fvisibility=hidden): a library of
  * the same names loaded with RTLD_GLOBAL (BatchedFunction does) must not interpose on them. */
 #define CASADI_SYMBOL_EXPORT
-${include}
+#include "${source}"
 
 typedef int (*casadi_function)(const double** arg, double** res, long long int* iw, double* w, int mem);
 
@@ -44,6 +44,9 @@ struct spec {
 #define MAX_NNZ ${max_nnz}
 
 ${tables}
+static struct spec specs[] = {
+${specs}
+};
 
 static PyObject* shape_of(PyArrayObject* a) {
   int k, nd = PyArray_NDIM(a);

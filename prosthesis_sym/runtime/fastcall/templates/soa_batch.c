@@ -22,7 +22,7 @@ extern double log(double);
 extern double pow(double, double);
 #endif
 
-${include}
+#include "${source}"
 
 typedef int (*soa_function)(long long int n, const double* const* arg, const long long int* ld_arg,
                             double* const* res, const long long int* ld_res);

@@ -1,0 +1,2 @@
+${header}#include "prosthesis_model.h"
+${casadi_code}
