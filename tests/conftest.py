@@ -67,3 +67,16 @@ def cli(capsys):
         return CliResult(code, captured.out, captured.err)
 
     return run
+
+
+@pytest.fixture(scope="session")
+def embedded_measurements(tmp_path_factory):
+    """The generated knee controller replayed and traced on every emulated target and precision, the whole
+    swing (:func:`prosthesis_sym.runtime.targets.replay.measure`, what ``scripts/embedded_report.py`` prints):
+    built and run once per session, shared by ``test_embedded.py`` and the table checks of ``test_tables.py``."""
+    from prosthesis_sym.runtime.targets.replay import measure
+
+    from .embedded_support import require_tools
+
+    require_tools()
+    return measure(tmp_path_factory.mktemp("embedded"))

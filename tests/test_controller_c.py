@@ -180,3 +180,12 @@ def test_python_and_c_steps_are_both_printed_from_the_one_program(config):
     assert requires == 4 and python_source(program).count("return False") == requires
     assert body.count("psym_knee_fail_safe(state, out)") == requires
     assert body in SOURCE.read_text() and declarations in SOURCE.read_text()
+
+
+def test_the_replay_records_index_the_config_fields_of_the_c_struct(config):
+    """The records' OP_FIELD index (runtime.targets.replay, which may not import the code generator) is the
+    position of the field in psym_knee_config that the generator prints."""
+    from prosthesis_sym.codegen.controller_c import config_fields
+    from prosthesis_sym.runtime.targets.replay import real_field_names
+
+    assert real_field_names(config) == [name for name, _, _ in config_fields(config)]

@@ -93,12 +93,7 @@ def _classify(findings) -> dict[str, list[dict]]:
 
 @pytest.fixture(scope="module")
 def cppcheck_ready():
-    missing = es.missing_tools(es.MISRA_TOOLS)
-    if missing:
-        message = "missing cppcheck: install the Debian package cppcheck (make tools)"
-        if es.in_ci():
-            pytest.fail(message + " - CI must run the MISRA check", pytrace=False)
-        pytest.skip(message)
+    es.require_tools(es.MISRA_TOOLS, host_compiler=False)
 
 
 @pytest.mark.parametrize("defines", [[], ["-DPSYM_KNEE_DOUBLE"]], ids=["float", "double"])

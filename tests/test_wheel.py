@@ -79,9 +79,11 @@ def test_the_wheel_holds_every_package_and_the_generated_files(installed):
     packages = {p.parent.relative_to(PROJECT_ROOT).as_posix() for p in (PROJECT_ROOT / "prosthesis_sym").rglob("__init__.py")}
     missing = sorted(f"{p}/__init__.py" for p in packages if f"{p}/__init__.py" not in names)
     assert not missing, f"packages missing from the wheel (add them to pyproject.toml): {missing}"
-    data = [p.relative_to(PROJECT_ROOT).as_posix() for folder in ("data", "codegen/templates", "runtime/fastcall/templates")
-            for p in (PROJECT_ROOT / "prosthesis_sym" / folder).iterdir() if p.is_file()]
-    assert data and not sorted(set(data) - names)
+    folders = [PROJECT_ROOT / "prosthesis_sym" / "data",
+               *(p for p in (PROJECT_ROOT / "prosthesis_sym").rglob("templates") if p.is_dir())]
+    data = [p.relative_to(PROJECT_ROOT).as_posix() for folder in folders for p in folder.iterdir() if p.is_file()]
+    assert "prosthesis_sym/runtime/targets/templates/startup.c" in data
+    assert not sorted(set(data) - names), "data files missing from the wheel (add them to pyproject.toml)"
     manifest = json.loads((generated_dir() / "manifest.json").read_text())
     shipped = {f"prosthesis_sym/generated/{name}" for name in [*manifest["files"], "manifest.json"]}
     assert not sorted(shipped - names), "generated files missing from the wheel"

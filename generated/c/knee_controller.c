@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): b16235b8a55a6ab528cf410e2d88e2f9aa3c0baaa5f491e4f0c8543f0bb005ee
+ * Input hash (sha256): 57cf7783f13387abcaa73ad977af58e67912b1a912f0219947ce6ec1ea20155b
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

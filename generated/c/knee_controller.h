@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): b16235b8a55a6ab528cf410e2d88e2f9aa3c0baaa5f491e4f0c8543f0bb005ee
+ * Input hash (sha256): 57cf7783f13387abcaa73ad977af58e67912b1a912f0219947ce6ec1ea20155b
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee
@@ -16,7 +16,7 @@
  *
  * Sample time: Ts = 0.001 s (call psym_knee_step once every Ts).
  * Precision: float by default (the Cortex-M4F's FPU is single precision; double is software
- * there, about 25 times slower); compile with -DPSYM_KNEE_DOUBLE for double.
+ * there, about 13 times the instructions per step); compile with -DPSYM_KNEE_DOUBLE for double.
  * No heap, no globals, no library calls: the caller owns the config, state and output structs.
  *
  * Build requirements:

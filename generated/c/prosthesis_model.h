@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): b16235b8a55a6ab528cf410e2d88e2f9aa3c0baaa5f491e4f0c8543f0bb005ee
+ * Input hash (sha256): 57cf7783f13387abcaa73ad977af58e67912b1a912f0219947ce6ec1ea20155b
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

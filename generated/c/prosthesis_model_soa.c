@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): b16235b8a55a6ab528cf410e2d88e2f9aa3c0baaa5f491e4f0c8543f0bb005ee
+ * Input hash (sha256): 57cf7783f13387abcaa73ad977af58e67912b1a912f0219947ce6ec1ea20155b
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

@@ -8,7 +8,7 @@ ${header}/*
  *
  * Sample time: Ts = ${sample_time_repr} s (call psym_knee_step once every Ts).
  * Precision: float by default (the Cortex-M4F's FPU is single precision; double is software
- * there, about 25 times slower); compile with -DPSYM_KNEE_DOUBLE for double.
+ * there, about 13 times the instructions per step); compile with -DPSYM_KNEE_DOUBLE for double.
  * No heap, no globals, no library calls: the caller owns the config, state and output structs.
  *
  * Build requirements:

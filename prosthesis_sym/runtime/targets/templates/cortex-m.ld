@@ -1,12 +1,12 @@
-/* Linker script of the emulated Cortex-M4F (QEMU -M mps2-an386):
- * flash 4096K at 0x00000000, RAM 4096K at 0x20000000. The stack grows down from the top of RAM; the heap
- * (newlib's printf buffers, through librdimon's _sbrk) starts at `end`. */
+/* Linker script of the emulated ${target} (QEMU -M ${machine}), rendered by prosthesis_sym.runtime.targets:
+ * flash ${flash_kib}K at ${flash_origin}, RAM ${ram_kib}K at ${ram_origin}. The stack grows down from the top of
+ * RAM; the heap (newlib's printf buffers, through librdimon's _sbrk) starts at `end`. */
 ENTRY(Reset_Handler)
 
 MEMORY
 {
-    FLASH (rx)  : ORIGIN = 0x00000000, LENGTH = 4096K
-    RAM   (rwx) : ORIGIN = 0x20000000, LENGTH = 4096K
+    FLASH (rx)  : ORIGIN = ${flash_origin}, LENGTH = ${flash_kib}K
+    RAM   (rwx) : ORIGIN = ${ram_origin}, LENGTH = ${ram_kib}K
 }
 
 _estack = ORIGIN(RAM) + LENGTH(RAM);
