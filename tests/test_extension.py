@@ -4,6 +4,7 @@ through CasADi, for every generated function; clear errors for wrong arguments (
 from __future__ import annotations
 
 import threading
+import zlib
 
 import numpy as np
 import pytest
@@ -55,7 +56,7 @@ def test_every_generated_function_has_a_builtin():
 def test_agrees_with_load_function_at_random_points(name):
     f = extension.extension_function(name)
     ref = load_function(name, "compiled")
-    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))  # hash(str) differs from process to process
     for _ in range(POINTS):
         args = random_arguments(name, rng)
         got = f(*args)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import pandas as pd
 import pytest
@@ -30,10 +29,19 @@ def scheduler():
     (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
     (["--scheduler", "not an address"], "not of the form"),
 ])
-def test_bad_input_is_one_line_and_status_2(cli, tmp_path, args, words):
-    start = time.monotonic()
+def test_bad_input_is_one_line_and_status_2(cli, tmp_path, monkeypatch, args, words):
+    """Refused before any work: an option error before the nominal design and the cluster (patched to fail);
+    a scheduler's address when the client connects, within CONNECT_TIMEOUT_S (no wall-clock bound: a busy
+    machine may take longer to get there)."""
+    import prosthesis_sym.population.engine as engine
+    import prosthesis_sym.population.evaluate as evaluate
+
+    if "--scheduler" not in args:
+        monkeypatch.setattr(evaluate, "nominal_context", lambda *a, **k: pytest.fail("the nominal design started"))
+        monkeypatch.setattr(engine, "open_client", lambda *a, **k: pytest.fail("a cluster started"))
     result = cli("sweep", "--out", str(tmp_path / "out"), *args)
-    assert time.monotonic() - start < 6.0
+    if "cannot reach" in words:
+        assert f"within {engine.CONNECT_TIMEOUT_S:g} s" in result.err
     assert result.code == 2
     assert len(result.err_lines) == 1, result.err
     assert words in result.err_lines[0]
@@ -183,9 +191,7 @@ def test_a_bad_parameter_file_is_one_line_and_no_cluster(cli, tmp_path, monkeypa
     path = tmp_path / "params.toml"
     if text is not None:
         path.write_text(text)
-    start = time.monotonic()
     result = cli("sweep", "--subjects", "2", "--params", str(path), "--out", str(tmp_path / "out"))
-    assert time.monotonic() - start < 10.0
     assert result.code == 2, result.err
     assert len(result.err_lines) == 1 and words in result.err_lines[0], result.err
     assert "Traceback" not in result.err and "Dask dashboard" not in result.err

@@ -49,19 +49,31 @@ def test_same_seed_same_table_with_one_and_two_workers(client, sample, ctx, refe
     assert reference["error"].isna().all()
 
 
+def _freeze_a_worker_holding_batches(client) -> tuple[str, int, list]:
+    """Stop (SIGSTOP) a worker while the scheduler has batches on it: ``(address, pid, their keys)``.
+
+    A stopped worker finishes nothing, so whatever it holds is still unfinished when it is killed, however
+    slow or busy the machine (no race between looking and killing)."""
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        for nanny in client.cluster.workers.values():
+            pid = nanny.process.process.pid
+            os.kill(pid, signal.SIGSTOP)
+            held = client.processing().get(nanny.worker_address, [])
+            if held:
+                return nanny.worker_address, pid, list(held)
+            os.kill(pid, signal.SIGCONT)
+        time.sleep(0.01)
+    raise AssertionError("no worker held a batch of the sweep within 30 s")
+
+
 def test_sweep_survives_a_killed_worker(client, ctx):
     sample = sample_population(PopulationSpec(subjects=20, seed=9))
     pairs = submit_sweep(client, sample, ctx, batch_size=1)
     futures = [f for _, f in pairs]
-    deadline = time.monotonic() + 30
-    while not any(f.done() for f in futures):  # the sweep is under way
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
-    assert not all(f.done() for f in futures)  # killed in the middle, not after the end
-    busy = [w for w, keys in client.processing().items() if keys]
-    victim = busy[0] if busy else next(iter(client.nthreads()))
-    nanny = next(n for n in client.cluster.workers.values() if n.worker_address == victim)
-    os.kill(nanny.process.process.pid, signal.SIGKILL)  # a crash, not a polite shutdown
+    victim, pid, held = _freeze_a_worker_holding_batches(client)
+    os.kill(pid, signal.SIGKILL)  # a crash, not a polite shutdown
+    assert held and not all(f.done() for f in futures)  # killed in the middle, holding batches of the sweep
     rows = collect_sweep(pairs)
     table = results_frame(rows)
     assert list(table["subject"]) == list(range(20))
