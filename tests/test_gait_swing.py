@@ -114,3 +114,31 @@ def test_cli_bad_input_gives_one_line_and_status_2(cli, tmp_path, args, needle):
     args = tuple(str(bad) if a == "NEG" else a for a in args)
     res = cli("simulate", "gait", *args)
     assert res.code == 2 and len(res.err_lines) == 1 and needle in res.err, res.err
+
+
+def test_the_readme_table_is_what_simulate_gait_prints(comparison):
+    """The README's swing table (marked simulate_gait) holds the numbers `prosthesis-sym simulate gait
+    --controller all` prints, each to the digits the README shows."""
+    from prosthesis_sym.cli.gait import CONTROLLER_NAMES, format_table
+
+    from .test_tables import marked_block
+
+    printed = {}
+    for line in format_table(comparison)[2:]:
+        name = next(n for n in CONTROLLER_NAMES.values() if line.startswith(n + " "))
+        printed[name] = line[len(name):].split()
+    page, block = marked_block("simulate_gait")
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in block.splitlines()[2:]]
+    # README columns after the name: RMS error, peak error, peak V, mean V, dissipated, passive; the printed ones:
+    # RMS err, peak err, peak V, mean V, W, dissip., returned, allowed, passive, peak tau
+    columns = (0, 1, 2, 3, 5, 8)
+    assert sorted(row[0] for row in rows) == sorted(printed), (page.name, rows)
+    for name, *cells in rows:
+        for cell, column in zip(cells, columns, strict=True):
+            value = printed[name][column]
+            if cell in ("-", "yes", "NO"):
+                assert value == cell, (name, cell, value)
+            else:
+                digits = len(cell.split(".")[1]) if "." in cell else 0
+                assert round(float(value), digits) == float(cell), (f"{page.name}: {name} shows {cell}, "
+                                                                    f"simulate gait prints {value}")

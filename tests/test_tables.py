@@ -4,8 +4,10 @@ A table is marked in a page (``README.md`` or ``docs/*.md``) by ``<!-- NAME:begi
 ``<!-- NAME:end -->``; the test of each tool runs it and compares (so the table may move between pages, it
 is found wherever it is, once). The embedded table comes from ``scripts/embedded_report.py`` run on the
 session's builds (``embedded_measurements``, which test_embedded.py checks too), so that the table costs no
-second build. The benchmark tables are checked against what ``make bench`` wrote (test_readme.py): they are
-timings, never reproduced in a test.
+second build. The swing table (``simulate_gait``) is checked in test_gait_swing.py, on the comparison that
+module simulates anyway. The benchmark tables are checked against what ``make bench`` wrote (test_readme.py):
+they are timings, never reproduced in a test. The sweep's table (1000 subjects, redesigned and robust) is not
+rerun here: it takes minutes.
 """
 
 from __future__ import annotations
