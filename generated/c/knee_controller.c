@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 57cf7783f13387abcaa73ad977af58e67912b1a912f0219947ce6ec1ea20155b
+ * Input hash (sha256): 4fc9a5ff71cbe5a798b3fa37e8a32d025b10b952ffb20b880222ec535f3539a6
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 57cf7783f13387abcaa73ad977af58e67912b1a912f0219947ce6ec1ea20155b
+ * Input hash (sha256): 4fc9a5ff71cbe5a798b3fa37e8a32d025b10b952ffb20b880222ec535f3539a6
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

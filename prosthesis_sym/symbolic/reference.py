@@ -6,6 +6,8 @@ What generated code is checked against (``tests/test_codegen.py``, ``benchmarks/
   bound of the error that evaluating the same operations in IEEE double would accumulate (running error
   analysis, N. J. Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., 2002, section 3.3).
   :func:`reference_function` evaluates SymPy expressions on them.
+  Each output comes back as :class:`ReferenceValues`: the 30-digit value rounded to double, what that
+  rounding dropped (so that a double is compared with the reference itself) and the bound.
 - :func:`leg_state_derivative` and :func:`damper_state_derivative`: the leg's ``xdot`` (``M qdd = F``
   solved numerically at 30 digits, never a symbolic inverse) and the damper's ``sdot``, the benchmarks'
   reference.
@@ -13,12 +15,13 @@ What generated code is checked against (``tests/test_codegen.py``, ``benchmarks/
 The bound. Each operation ``r = op(a, b)`` done in double with unit roundoff ``u = 2**-53`` adds its own
 rounding to the propagated errors of its operands::
 
-    err(r) = |d op/d a| err(a) + |d op/d b| err(b) + k u |r|
+    err(r) = |d op/d a| err(a) + |d op/d b| err(b) + k u |r| + eta
 
-with ``k = 1`` for ``+ - * /`` and ``sqrt`` (correctly rounded in IEEE 754) and ``k = 2`` for ``sin``,
-``cos``, ``exp``, ``log`` and ``pow`` (the C library's are within one ulp). Sums and products of more than
-two terms are taken left to right, as printed code evaluates them, so a sum's bound holds the rounding of
-every partial sum: where terms cancel, the bound stays the size of the terms, not of the result
+with ``k = 1`` for ``+ - * /`` and ``sqrt`` (correctly rounded in IEEE 754), ``k = 2`` for ``sin``,
+``cos``, ``exp``, ``log`` and ``pow`` (the C library's are within one ulp), and ``eta = 2**-1074`` (a
+result in the subnormal range is off by up to one subnormal ulp, whatever its size). Sums and products of
+more than two terms are taken left to right, as printed code evaluates them, so a sum's bound holds the
+rounding of every partial sum: where terms cancel, the bound stays the size of the terms, not of the result
 (``err / |r|`` is the point's condition times ``u``). Inputs are exact (they are doubles); a constant is
 exact when its double is (integers, dyadic rationals), else it carries ``u |c|``. The bound is first order
 (products of errors, about ``u**2``, are dropped) and belongs to this expression tree: an evaluation that
@@ -44,7 +47,7 @@ import sympy as sp
 from .damper import derive_damper
 from .leg import derive_leg
 
-__all__ = ["DIGITS", "UNIT_ROUNDOFF", "Rounded", "ReferenceFunction", "reference_function", "as_rounded",
+__all__ = ["DIGITS", "UNIT_ROUNDOFF", "Rounded", "ReferenceFunction", "reference_function",
            "ReferenceValues", "reference_values", "leg_state_derivative", "damper_state_derivative"]
 
 DIGITS = 30
@@ -381,12 +384,6 @@ def reference_function(arguments, outputs) -> ReferenceFunction:
         shapes.append(tuple(matrix.shape))
         slots.append(tuple(slot(sp.sympify(e)) for e in matrix))  # row-major, as Matrix iterates
     return ReferenceFunction(arguments, tuple(shapes), tuple(program), tuple(slots))
-
-
-def as_rounded(values) -> np.ndarray:
-    """Floats (any shape) as an object array of exact :class:`Rounded` inputs."""
-    array = np.asarray(values, dtype=float)
-    return np.array([Rounded(v) for v in array.ravel()], dtype=object).reshape(array.shape)
 
 
 @dataclass(frozen=True)
