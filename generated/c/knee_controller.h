@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9b5c4f7d5d29a2e535dce710820486e3c53d5e88fbfa10b70b0365c9b54a0555
+ * Input hash (sha256): 4fc9a5ff71cbe5a798b3fa37e8a32d025b10b952ffb20b880222ec535f3539a6
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee
@@ -16,7 +16,7 @@
  *
  * Sample time: Ts = 0.001 s (call psym_knee_step once every Ts).
  * Precision: float by default (the Cortex-M4F's FPU is single precision; double is software
- * there, about 25 times slower); compile with -DPSYM_KNEE_DOUBLE for double.
+ * there, about 13 times the instructions per step); compile with -DPSYM_KNEE_DOUBLE for double.
  * No heap, no globals, no library calls: the caller owns the config, state and output structs.
  *
  * Build requirements:

@@ -31,6 +31,7 @@ import logging
 import os
 import re
 import shutil
+import signal
 import tempfile
 import time
 from dataclasses import dataclass
@@ -44,7 +45,7 @@ from ..errors import InputError
 from ..files import write_atomic
 from ..model import layout
 from ..parameters import ParameterSet, damper_preset, leg_preset
-from ..templates import template_files
+from ..templates import render, template_files
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
 from .soa import SOA_BASENAME, soa_sources
@@ -195,12 +196,14 @@ def _c_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
         generator.generate(tmp + os.sep)
         c_text = silence_unused_parameters(Path(tmp, f"{C_BASENAME}.c").read_text())
         h_text = Path(tmp, f"{C_BASENAME}.h").read_text()
-    c_text = f'#include "{C_BASENAME}.h"\n' + c_text
     jac_note = ["", "Also generated: " + ", ".join(f"{C_SYMBOL_PREFIX}jac_{n}" for n in ODE_FUNCTIONS)
                 + " (CasADi's full Jacobian convention: inputs, then the outputs; one block per",
                 "input), which the runtime attaches as the exact derivatives of the implicit integrators."]
+    source = render("prosthesis_sym.codegen", f"{C_BASENAME}.c", header=c_header_comment(f"{C_BASENAME}.c", specs,
+                                                                                        digest, jac_note),
+                    casadi_code=c_text.removesuffix("\n"))
     return {
-        f"c/{C_BASENAME}.c": (c_header_comment(f"{C_BASENAME}.c", specs, digest, jac_note) + c_text).encode(),
+        f"c/{C_BASENAME}.c": source.encode(),
         f"c/{C_BASENAME}.h": (c_header_comment(f"{C_BASENAME}.h", specs, digest, jac_note) + h_text).encode(),
     }
 
@@ -320,17 +323,21 @@ STAGING_SUFFIX = ".staging-"
 OLD_SUFFIX = ".old-"
 """``<output>.old-<pid>``: where the previous set waits to be removed when the swap had to use two renames."""
 PAUSE_ENV = "PROSTHESIS_SYM_GENERATE_PAUSE"
-"""Testing hook: seconds to sleep between the steps of writing and swapping (the crash test kills the
-generator in between; see tests/test_trust_generate.py). Unset in normal use."""
+"""Testing hook, unset in normal use: at each step of writing and swapping the set (after the staging folder
+is made, after each file, after the exchange), ``stop`` makes the process stop itself (SIGSTOP) until it is
+continued, and a number sleeps that many seconds. The crash test kills the stopped generator at each step in
+turn, so that it knows where every kill landed (tests/test_trust_generate.py)."""
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2  # linux/fs.h
 
 
 def _pause() -> None:
-    delay = os.environ.get(PAUSE_ENV)
-    if delay:
-        time.sleep(float(delay))
+    hook = os.environ.get(PAUSE_ENV)
+    if hook == "stop":
+        os.kill(os.getpid(), signal.SIGSTOP)
+    elif hook:
+        time.sleep(float(hook))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -456,6 +463,7 @@ def generate(output_dir: str | Path | None = None, force: bool = False, segments
     staging = out.with_name(f"{out.name}{STAGING_SUFFIX}{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
+    _pause()
     try:
         for name, data in sorted({**_kept_files(out, files), **files}.items()):
             write_atomic(staging / name, data)
