@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): ee46afc9cb4d3ab8e836ed0673e6368158f3ce2db67964c1d72dfe47f8d215a4
+ * Input hash (sha256): abb15dead2ace90633557ef0aef1485e8e903833852bd151024ebe253f774d2a
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee
@@ -16,7 +16,7 @@
  *
  * Sample time: Ts = 0.001 s (call psym_knee_step once every Ts).
  * Precision: float by default (the Cortex-M4F's FPU is single precision; double is software
- * there, about 25 times slower); compile with -DPSYM_KNEE_DOUBLE for double.
+ * there, about 13 times the instructions per step); compile with -DPSYM_KNEE_DOUBLE for double.
  * No heap, no globals, no library calls: the caller owns the config, state and output structs.
  *
  * Build requirements:
