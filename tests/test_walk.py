@@ -188,3 +188,22 @@ def test_the_figures_are_drawn_and_nothing_runs_off_them(tmp_path, monkeypatch):
     assert [p.name for p in paths] == list(PLOT_FILES)
     assert all(p.stat().st_size > 10_000 for p in paths)
     assert clipped == []
+
+
+def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject(subject):
+    from prosthesis_sym.control.walk import DEFAULT_SAFE_VOLTAGE
+    from prosthesis_sym.runtime.walk import safe_voltage_rule
+
+    assert safe_voltage_rule(subject, Wearer()) == DEFAULT_SAFE_VOLTAGE
+
+
+@pytest.mark.parametrize("fault_at", [0.0, 80.0])
+def test_a_fault_at_heel_strike_or_in_mid_swing_keeps_the_next_stance_under_25_deg(subject, fault_at):
+    from prosthesis_sym.runtime.walk import SAFE_STANCE_KNEE, stance_after
+
+    run = simulate_walk(subject, "semi-active", FIRST_STEADY_STRIDE + 2, fault_at=fault_at)
+    assert run.fault_time is not None and run.fault_time >= run.heel_strikes[FIRST_STEADY_STRIDE]
+    peak, fell = stance_after(run)
+    assert not fell and peak < SAFE_STANCE_KNEE
+    after = run.time >= run.fault_time
+    assert np.all(run.voltage[after] == run.voltage[after][0])  # the fault holds one voltage

@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): abb15dead2ace90633557ef0aef1485e8e903833852bd151024ebe253f774d2a
+ * Input hash (sha256): 84d278911e9d57b6bae4632d11d39b82ec02058f4d86b1887a178a8f31d6999b
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): abb15dead2ace90633557ef0aef1485e8e903833852bd151024ebe253f774d2a
+ * Input hash (sha256): 84d278911e9d57b6bae4632d11d39b82ec02058f4d86b1887a178a8f31d6999b
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): abb15dead2ace90633557ef0aef1485e8e903833852bd151024ebe253f774d2a
+ * Input hash (sha256): 84d278911e9d57b6bae4632d11d39b82ec02058f4d86b1887a178a8f31d6999b
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

@@ -49,9 +49,23 @@ Fail-safe: as the swing controller (:mod:`.knee`), the step checks its
 configuration, its memory (finite, a known state, a 0/1 latch) and its
 inputs (finite, inside the plausible ranges) before it computes, and the
 voltage before it leaves; any failure latches a fault and holds the
-configured ``safe_voltage`` (never a computed value: a stiff knee, since
-0 V under load is the fall a knee exists to prevent), until the state is
-reset with :func:`walk_initial_state`.
+configured ``safe_voltage`` (a configured constant, never a value computed
+from the readings that just failed), until the state is reset with
+:func:`walk_initial_state`.
+
+The default safe voltage, :data:`DEFAULT_SAFE_VOLTAGE`, was chosen from the
+loaded leg by the rule of issue 22
+(:func:`prosthesis_sym.runtime.walk.safe_voltage_rule`): the smallest voltage
+at which a stance with the fault at its heel strike keeps the knee under
+25 deg. For the default walking subject (1.77 m, 80 kg, the 1 cm mount, a hip
+of 800 N m/rad) that is 0 V: the stance after the fault peaks at 17 deg at
+0 V (21 deg with a weak hip of 300 N m/rad), because the damper on this
+mount gives at most about 7 N m in stance against knee moments of tens of
+N m, so the hip and the ground, not the damper, decide the stance. A stiffer
+safe voltage is worse here: held through a swing, it slows the knee's
+extension, the foot lands on a flexed knee and the next stance flexes more
+(a fault in mid swing: 17 deg at 0 V, 25 deg at Vmax; 22 and 31 deg with the
+weak hip). ``tests/test_walk.py`` checks the rule still gives this value.
 """
 
 from __future__ import annotations
@@ -72,7 +86,7 @@ __all__ = ["STATES", "STANCE_FLEXION", "STANCE_EXTENSION", "PRESWING", "SWING_FL
            "WalkControllerConfig", "WalkControllerState", "WalkControllerOutput", "walk_controller_config",
            "walk_initial_state", "walk_controller_step", "walk_step_values", "walk_config_values",
            "walk_config_checks", "walk_step_program", "check_walk_values", "WALK_CONFIG_ERRORS", "WALK_CONFIG_OK",
-           "LOAD_LIMIT_FRACTION", "WALK_SAMPLE_TIME"]
+           "LOAD_LIMIT_FRACTION", "WALK_SAMPLE_TIME", "DEFAULT_SAFE_VOLTAGE"]
 
 STATES = ("stance flexion", "stance extension", "pre-swing", "swing flexion", "swing extension")
 """The gait phases of the state machine, by code (the memory's first entry)."""
@@ -80,6 +94,9 @@ STANCE_FLEXION, STANCE_EXTENSION, PRESWING, SWING_FLEXION, SWING_EXTENSION = ran
 
 WALK_SAMPLE_TIME = 1e-3
 """Ts of the walking controller [s] (1 kHz, as the swing controller: MODEL.md section 5)."""
+
+DEFAULT_SAFE_VOLTAGE = 0.0
+"""The safe voltage [V] a fault holds by default (see the module docstring for how it was chosen)."""
 
 LOAD_LIMIT_FRACTION = 5.0
 """Plausible axial loads, as a multiple of the configured body weight: a reading beyond +-5 W (a jump from a
@@ -294,11 +311,11 @@ def walk_controller_config(damper: DamperParams, body_mass: float, gravity: floa
                            safe_voltage: float | None = None, **settings: float) -> WalkControllerConfig:
     """The walking controller for a damper and a wearer of ``body_mass`` [kg] (defaults of the module docstring).
 
-    ``safe_voltage`` defaults to v_max (the stiffest knee); keyword ``settings`` replace any other field.
+    ``safe_voltage`` defaults to :data:`DEFAULT_SAFE_VOLTAGE`; keyword ``settings`` replace any other field.
     """
     v_max = float(damper.v_max)
     defaults = {"v_stance_flexion": v_max, "v_stance_extension": 0.25 * v_max, "v_terminal": 0.5 * v_max}
-    return WalkControllerConfig(Ts=float(Ts), v_max=v_max, safe_voltage=v_max if safe_voltage is None else
+    return WalkControllerConfig(Ts=float(Ts), v_max=v_max, safe_voltage=DEFAULT_SAFE_VOLTAGE if safe_voltage is None else
                                 float(safe_voltage), body_weight=float(body_mass * gravity),
                                 **{**defaults, **settings})
 
