@@ -1,39 +1,295 @@
-"""Atomic file writes: every file the toolkit produces goes through here.
+"""The one writer of every file the toolkit produces, and the output set of one command.
 
-A file is written to a temporary name in its own folder and renamed into
-place, so a reader (or an interrupted run) never sees half of it.
+:func:`write_atomic` chooses by what the target is (:func:`target_kind`):
+
+- a **regular file or a new path**: the data go to a temporary file in the
+  target's own folder (flushed and ``fsync``'ed, so a full disk is seen
+  here, not later) that is then renamed over the target. A reader, or a run
+  that dies at any point, sees the old file or the new one, never a part;
+  on any failure (a full disk included) the temporary file is removed and
+  nothing of the new content is left. A file that is replaced keeps its
+  permission bits; a new one gets ``mode``;
+- a **character device** (``/dev/null``, ``/dev/stdout``, a terminal) is
+  written in place, since renaming over it would replace the device with a
+  regular file; a **FIFO** is written in place when a process reads it, and
+  refused (:class:`OutputError`) when none does (opening it would block
+  forever);
+- a **block device, a socket or a folder** is refused: writing a report over
+  a disk is never what a user means;
+- a **symbolic link** is followed: the file it points to is written by the
+  rules above (a link to nothing creates its target), and the link stays.
+
+Inside :func:`output_set` (every command line run opens one), the writes of
+regular files are *staged*: each temporary file is written and checked at
+once (so a full disk is an error at the write), and the renames happen
+together when the block ends without an error; the in-place writes of
+devices and FIFOs happen then too, before the renames. An error, Ctrl-C
+(SIGINT) or SIGTERM inside the block removes every staged file, so a command
+leaves all of its files or none of them. Writes that must be on disk at
+once pass ``transactional=False`` (the build cache) or run in
+:func:`immediate` (``generate``, whose staging folder is its own set).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import errno
 import os
+import stat
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
-__all__ = ["write_atomic"]
+__all__ = ["write_atomic", "output_set", "immediate", "commit_pending", "folder_lock", "FolderBusy", "target_kind", "resolved_target", "OutputError", "KINDS",
+           "committing"]
+
+KINDS = ("new", "file", "character device", "fifo", "block device", "socket", "folder", "other")
+"""What :func:`target_kind` can answer."""
+
+WRITTEN_IN_PLACE = ("character device", "fifo")
+"""Target kinds written in place (never renamed over)."""
+REFUSED = ("block device", "socket", "folder", "other")
+"""Target kinds never written."""
 
 
-def write_atomic(path: str | Path, data: bytes | str, mode: int = 0o644) -> Path:
-    """Write ``data`` (text is UTF-8 encoded) to ``path`` atomically; returns the path.
+class OutputError(OSError):
+    """A target that cannot be written by the policy of this module (a block device, a FIFO nobody reads)."""
+
+
+def resolved_target(path: str | Path) -> Path:
+    """``path``, or the file a symbolic link at ``path`` points to (through every link), absolute if it was a link.
+
+    A link to nothing resolves to the path it names, which the writer then creates.
+    """
+    path = Path(path)
+    if os.path.islink(path):
+        return Path(os.path.realpath(path))
+    return path
+
+
+def target_kind(path: str | Path) -> str:
+    """What ``path`` (after its links) is: one of :data:`KINDS` (``"new"`` if nothing is there)."""
+    try:
+        st = os.stat(resolved_target(path))
+    except FileNotFoundError:
+        return "new"
+    except NotADirectoryError:
+        return "new"  # under a file: the write itself reports it
+    mode = st.st_mode
+    for test, kind in ((stat.S_ISREG, "file"), (stat.S_ISCHR, "character device"), (stat.S_ISFIFO, "fifo"),
+                       (stat.S_ISBLK, "block device"), (stat.S_ISSOCK, "socket"), (stat.S_ISDIR, "folder")):
+        if test(mode):
+            return kind
+    return "other"
+
+
+@dataclass
+class _Pending:
+    """The output set being written: staged renames and deferred in-place writes, in the order they were asked."""
+
+    renames: list[tuple[str, Path]] = field(default_factory=list)
+    in_place: list[tuple[Path, bytes, str]] = field(default_factory=list)
+
+
+_PENDING: contextvars.ContextVar[_Pending | None] = contextvars.ContextVar("prosthesis_sym_output_set", default=None)
+_COMMIT_DEPTH = [0]
+
+
+def committing() -> bool:
+    """Whether an output set is being renamed into place now (a signal handler waits until it is done)."""
+    return _COMMIT_DEPTH[0] > 0
+
+
+def _discard(pending: _Pending) -> None:
+    for tmp, _ in pending.renames:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    pending.renames.clear()
+    pending.in_place.clear()
+
+
+@contextlib.contextmanager
+def output_set() -> Iterator[None]:
+    """Collect the writes of the block into one set: all of them land when it ends well, none otherwise.
+
+    Nested blocks join the outer one. See the module docstring.
+    """
+    if _PENDING.get() is not None:
+        yield
+        return
+    pending = _Pending()
+    token = _PENDING.set(pending)
+    try:
+        try:
+            yield
+        except BaseException:
+            _discard(pending)
+            raise
+        _commit(pending)
+    finally:
+        _PENDING.reset(token)
+
+
+def commit_pending() -> None:
+    """Land the writes staged so far in the current output set now (a command that holds a lock until they have)."""
+    pending = _PENDING.get()
+    if pending is not None:
+        _commit(pending)
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | Path, what: str) -> Iterator[None]:
+    """Hold an exclusive lock on ``folder`` (its file ``.lock``) for the block, or raise :class:`FolderBusy` at once.
+
+    Two runs that write the same folder (two sweeps into one ``--out``) would
+    otherwise mix their files. The lock is ``flock`` on ``folder/.lock``
+    (created with the folder if needed, never removed: removing a lock file
+    races with the next run), released when the block ends or the process
+    dies; ``what`` names the holder in its file, for the message of the next run.
+    """
+    import fcntl
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+            raise FolderBusy(errno.EBUSY, f"{holder} is writing there", str(folder)) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{what} (pid {os.getpid()})\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+class FolderBusy(OSError):
+    """Another run holds the folder's lock (:func:`folder_lock`)."""
+
+
+@contextlib.contextmanager
+def immediate() -> Iterator[None]:
+    """Inside an output set, a block whose writes land at once (a program that stages its own set, ``generate``)."""
+    token = _PENDING.set(None)
+    try:
+        yield
+    finally:
+        _PENDING.reset(token)
+
+
+def _commit(pending: _Pending) -> None:
+    """In-place writes first (they can fail: ``/dev/full``), then the renames (which do not, short of a crash)."""
+    _COMMIT_DEPTH[0] += 1
+    try:
+        try:
+            for path, data, kind in pending.in_place:
+                _write_in_place(path, data, kind)
+            pending.in_place.clear()
+        except BaseException:
+            _discard(pending)
+            raise
+        for tmp, target in pending.renames:
+            os.replace(tmp, target)
+        pending.renames.clear()
+    finally:
+        _COMMIT_DEPTH[0] -= 1
+
+
+def _open_fifo(path: Path) -> int:
+    """A write descriptor on the FIFO ``path``, or :class:`OutputError` if no process has it open for reading."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK | os.O_NOCTTY)
+    except OSError as exc:
+        if exc.errno == errno.ENXIO:
+            raise OutputError(errno.ENXIO, "a FIFO that no process reads (refused: writing would block)",
+                              str(path)) from None
+        raise
+    os.set_blocking(fd, True)
+    return fd
+
+
+def _write_in_place(path: Path, data: bytes, kind: str) -> None:
+    fd = _open_fifo(path) if kind == "fifo" else os.open(path, os.O_WRONLY | os.O_NOCTTY)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+    finally:
+        os.close(fd)
+
+
+def _staged_copy(path: Path, payload: bytes, mode: int) -> str:
+    """A complete, synced temporary copy of ``payload`` beside ``path``; its name. Nothing is left on failure."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        try:
+            view = memoryview(payload)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        try:
+            keep = stat.S_IMODE(os.stat(path).st_mode)
+        except OSError:
+            keep = mode
+        os.chmod(tmp, keep)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return tmp
+
+
+def write_atomic(path: str | Path, data: bytes | str, mode: int = 0o644, *, transactional: bool = True) -> Path:
+    """Write ``data`` (text is UTF-8 encoded) to ``path`` by the policy of the module docstring; returns ``path``.
 
     Parameters
     ----------
     path : path
-        Target; its folder is created if needed.
+        Target. A new regular file's folder is created if needed.
     data : bytes or str
     mode : int
-        Permission bits of the result (temporary files start as 0600).
+        Permission bits of a new file (a replaced file keeps its own).
+    transactional : bool
+        Inside :func:`output_set`, stage the write until the set is committed
+        (default); False writes at once (caches, staging folders of their own).
+
+    Raises
+    ------
+    OutputError
+        For a block device, socket or folder at ``path``, or a FIFO no process reads.
+    OSError
+        What the file system says (a full disk, a read-only folder); nothing of ``data`` is left then.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(payload)
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    given = Path(path)
+    target = resolved_target(given)
+    payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    kind = target_kind(target)
+    if kind in REFUSED:
+        raise OutputError(errno.EISDIR if kind == "folder" else errno.EINVAL,
+                          f"a {kind}, not a file (refused: never written over)", str(given))
+    pending = _PENDING.get() if transactional else None
+    if kind in WRITTEN_IN_PLACE:
+        # A FIFO is not opened to probe it: a reader such as cat would see the probe's close as the end.
+        if pending is None:
+            _write_in_place(target, payload, kind)
+        else:
+            pending.in_place.append((target, payload, kind))
+        return given
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _staged_copy(target, payload, mode)
+    if pending is None:
+        try:
+            os.replace(tmp, target)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+    else:
+        pending.renames.append((tmp, target))
+    return given

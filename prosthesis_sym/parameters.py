@@ -29,7 +29,7 @@ message naming the key.
 Every value must also lie in its plausible range, :data:`PLAUSIBLE` (one
 table, keyed by the layout's dataclass field for the indexed leg entries and
 by name for the rest): wide enough for any human subject, prosthesis or
-laboratory damper (a child to a heavy adult, the Moon to Jupiter), narrow
+laboratory damper (an older child to a heavy adult, the Moon to Jupiter), narrow
 enough that the models' numbers stay far from overflow and underflow (a mass
 of 1e308 kg or 5e-324 kg is refused with the key, the value and the range,
 not turned into NaN). The ranges:
@@ -42,8 +42,9 @@ l1..l(N-1), r1..rN  [0.005, 2]             m
 I1..IN              [0, 10]                kg m^2
 beta1..betaN        [0, 100]               N m s/rad
 g                   [1, 25]                m/s^2
-height              [0.5, 2.5]             m (preset = "winter")
-body_mass           [10, 300]              kg (preset = "winter")
+height              [1, 2.3]               m (preset = "winter"; a subject of design and sweep)
+body_mass           [20, 250]              kg (preset = "winter"; a subject of design and sweep)
+bmi                 [10, 70]               kg/m^2 (the sweep's body-mass index)
 c0a, c1a            [1, 1e7]               N s/m
 c0b, c1b            [0, 1e7]               N s/(m V)
 alpha_a             [0, 1e8]               N/m
@@ -69,9 +70,6 @@ stop_smoothing      [1e-4, 0.1]            rad
 from __future__ import annotations
 
 import dataclasses
-import os
-import sys
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -133,13 +131,8 @@ WINTER_SEGMENTS: tuple[WinterSegment, ...] = (
 """Winter's table, proximal to distal, as GAIT.md gives it."""
 
 
-@dataclass(frozen=True)
-class PlausibleRange:
-    """The closed interval [low, high] of plausible values of one parameter, in its SI unit."""
-
-    low: float
-    high: float
-    unit: str
+PlausibleRange = validate.Bound
+"""The closed interval [low, high] of plausible values of one parameter, in its SI unit (:class:`~prosthesis_sym.validate.Bound`)."""
 
 
 PLAUSIBLE: dict[str, PlausibleRange] = {
@@ -150,8 +143,11 @@ PLAUSIBLE: dict[str, PlausibleRange] = {
     "inertia": PlausibleRange(0.0, 10.0, "kg m^2"),
     "beta": PlausibleRange(0.0, 100.0, "N m s/rad"),
     "g": PlausibleRange(1.0, 25.0, "m/s^2"),
-    "height": PlausibleRange(0.5, 2.5, "m"),
-    "body_mass": PlausibleRange(10.0, 300.0, "kg"),
+    # a subject (preset = "winter", `design --height/--mass`, the sweep's ranges): the range Winter's
+    # proportions are meant for, adults and older children
+    "height": PlausibleRange(1.0, 2.3, "m"),
+    "body_mass": PlausibleRange(20.0, 250.0, "kg"),
+    "bmi": PlausibleRange(10.0, 70.0, "kg/m^2"),
     # damper, keyed by name (the damper's beta is its own entry: "damper.beta")
     "c0a": PlausibleRange(1.0, 1e7, "N s/m"),
     "c0b": PlausibleRange(0.0, 1e7, "N s/(m V)"),
@@ -283,7 +279,9 @@ class LegParams:
         missing = [k for k in cls.names(segments) if k not in values]
         if missing:
             raise ParameterError(f"missing leg parameters: {', '.join(missing)}")
-        return cls(**layout.fields_from(layout.leg_parameters(segments), values), name=name)
+        fields = layout.fields_from(layout.leg_parameters(segments), values)
+        fields.setdefault("l", ())  # one segment carries no other: it has no length entry
+        return cls(**fields, name=name)
 
 
 # The paper's friction coefficients have no anthropometric source; extra
@@ -373,8 +371,12 @@ def leg_preset(name: str = "paper", segments: int = 2, height: float = 1.77,
     raise ParameterError(f"unknown leg preset {name!r}; choose one of {', '.join(LEG_PRESETS)}")
 
 
+MAX_SEGMENTS = len(WINTER_SEGMENTS)
+"""Most leg segments a preset can give (thigh, shank, foot)."""
+
+
 def _check_segments(segments: Any) -> int:
-    return validate.integer("segments", segments, minimum=1, error=ParameterError)
+    return validate.integer("segments", segments, minimum=1, maximum=MAX_SEGMENTS, error=ParameterError)
 
 
 @dataclass(frozen=True)
@@ -561,7 +563,7 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
         if table in data and not isinstance(data[table], Mapping):
             raise ParameterError(f"{source}: {table} must be a table")
     leg_data = dict(data.get("leg", {}))
-    preset = leg_data.pop("preset", "paper")
+    preset = validate.one_of("[leg] preset", leg_data.pop("preset", "paper"), LEG_PRESETS, error=ParameterError)
     segments = _check_segments(leg_data.pop("segments", 2))
     height = leg_data.pop("height", 1.77)
     body_mass = leg_data.pop("body_mass", 80.0)
@@ -577,7 +579,8 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
     leg = LegParams.from_dict(leg_values, segments, name=f"{base.name} + {source}" if leg_data else base.name)
 
     damper_data = dict(data.get("damper", {}))
-    damper_base = damper_preset(damper_data.pop("preset", "paper"))
+    damper_base = damper_preset(validate.one_of("[damper] preset", damper_data.pop("preset", "paper"),
+                                                DAMPER_PRESETS, error=ParameterError))
     allowed = set(DamperParams.names()) | {"v_max"}
     unknown = sorted(set(damper_data) - allowed)
     if unknown:
@@ -615,37 +618,8 @@ def load_parameters(path: str | Path | None = None, segments: int | None = None)
     if path is None:
         data: dict[str, Any] = {}
         source = "defaults"
-    elif os.fspath(path) == "-":
-        source = "<stdin>"
-        try:
-            text = sys.stdin.buffer.read().decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ParameterError(f"standard input: not UTF-8 text (byte {exc.start}); TOML is UTF-8") from None
-        except (OSError, ValueError, AttributeError) as exc:  # closed or absent stdin
-            raise ParameterError(f"cannot read the parameters from standard input: {exc}") from None
-        if not text.strip():
-            # Nothing piped in is a mistake far more often than a request for the defaults.
-            raise ParameterError("standard input is empty: pipe a TOML parameter file into --params -, "
-                                 "or leave --params out for the defaults")
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"standard input: invalid TOML: {exc}") from None
     else:
-        path = Path(path)
-        source = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ParameterError(f"parameter file not found: {path}") from None
-        except OSError as exc:
-            raise ParameterError(f"cannot read parameter file {path}: {exc.strerror}") from None
-        except UnicodeDecodeError as exc:
-            raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{path}: invalid TOML: {exc}") from None
+        data, source = validate.read_toml(path, error=ParameterError)
     if segments is not None:
         data = {**data, "leg": {**data.get("leg", {}), "segments": _check_segments(segments)}}
     return parameters_from_mapping(data, source)

@@ -21,22 +21,74 @@ import math
 import numbers
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
 from .errors import InputError, ResultError
 
 __all__ = ["number", "positive", "nonnegative", "integer", "one_of", "in_range", "ascii_float", "ascii_real", "ascii_int",
-           "output_dir", "output_file", "finite_result", "show_value"]
+           "output_dir", "output_file", "finite_result", "show_value", "Bound", "bounded",
+           "toml_document", "read_toml", "MAX_TOML_BYTES", "MAX_TOML_DEPTH"]
 
 _SHOWN = 40
 """Longest repr of a rejected value a message shows (a 400-digit integer is cut, the line stays short)."""
+_MAX_DIGITS = 1000
+"""Most digits of one number literal, in an option or a TOML file: refused before it is converted
+(Python refuses to convert more than 4300, and the time to convert grows with the square of the length)."""
 
 
 def show_value(value: Any) -> str:
-    """``repr(value)``, cut to a few dozen characters (a message stays one short line)."""
+    """``repr(value)``, cut to a few dozen characters (a message stays one short line).
+
+    An integer too long for Python to print (over 4300 digits) is shown by its size.
+
+    >>> show_value("x" * 1000)
+    "'xxxxxxxxxxxxxxxxxxxxxxxxxxx...(1002 chars)"
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 3 * _MAX_DIGITS:
+        return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
     text = repr(value)
     return text if len(text) <= _SHOWN else f"{text[:_SHOWN - 12]}...({len(text)} chars)"
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A documented range of one value: ``[low, high]`` in ``unit``, either end open if asked.
+
+    The one type of every range the toolkit checks: the physical parameters'
+    (:data:`prosthesis_sym.parameters.PLAUSIBLE`), the design specification's
+    (:data:`prosthesis_sym.design.specs.SPEC_BOUNDS`) and the options' work bounds.
+    """
+
+    low: float
+    high: float
+    unit: str = ""
+    low_open: bool = False
+    high_open: bool = False
+
+    def contains(self, value: float) -> bool:
+        above = value > self.low if self.low_open else value >= self.low
+        below = value < self.high if self.high_open else value <= self.high
+        return above and below
+
+    def text(self) -> str:
+        """``"[0.001, 1] s"``, ``"(0, 100) %"``."""
+        unit = "" if self.unit in ("", "-") else f" {self.unit}"
+        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}{unit}"
+
+
+def bounded(name: str, value: Any, bound: Bound, *, error: type[InputError] = InputError) -> float:
+    """``value`` as a finite float inside ``bound``, else ``error`` naming ``name``, the range and the value.
+
+    >>> bounded("--ts", 0.1, Bound(1e-3, 1.0, "s"))
+    0.1
+    """
+    value = number(name, value, error=error)
+    if not bound.contains(value):
+        unit = "" if bound.unit in ("", "-") else f" {bound.unit}"
+        raise error(f"{name} must be in {bound.text()}, got {value:g}{unit}")
+    return value
 
 
 def _is_number(value: Any) -> bool:
@@ -53,7 +105,7 @@ def number(name: str, value: Any, *, error: type[InputError] = InputError) -> fl
         raise error(f"{name} must be finite, got {show_value(value)}") from None
     if not math.isfinite(value):
         raise error(f"{name} must be finite, got {value}")
-    return value
+    return value + 0.0  # -0.0 becomes 0.0: a tolerance of -0 is no tolerance, not a negative one
 
 
 def positive(name: str, value: Any, *, error: type[InputError] = InputError) -> float:
@@ -98,7 +150,7 @@ def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int |
 def one_of(name: str, value: Any, choices: Iterable[str], *, error: type[InputError] = InputError) -> str:
     """``value`` if it is one of ``choices``, else ``error`` listing them."""
     choices = tuple(choices)
-    if value not in choices:
+    if not isinstance(value, str) or value not in choices:
         raise error(f"unknown {name} {show_value(value)}; choose one of {', '.join(choices)}")
     return value
 
@@ -107,6 +159,14 @@ def one_of(name: str, value: Any, choices: Iterable[str], *, error: type[InputEr
 # user almost never means and a reader of the command line cannot check.
 _FLOAT = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
 _INT = re.compile(r"[+-]?[0-9]{1,18}", re.ASCII)
+
+
+def _numeral(text: str) -> str:
+    """``text`` stripped, refused (argparse's one line) if longer than a number can usefully be."""
+    text = text.strip()
+    if len(text) > _MAX_DIGITS:
+        raise argparse.ArgumentTypeError(f"expected a number, got {len(text)} characters")
+    return text
 
 
 def ascii_float(text: str) -> float:
@@ -121,7 +181,7 @@ def ascii_float(text: str) -> float:
     >>> ascii_float("2.5e-3")
     0.0025
     """
-    text = text.strip()
+    text = _numeral(text)
     if not _FLOAT.fullmatch(text):
         raise argparse.ArgumentTypeError(f"expected a number in ASCII digits, got {show_value(text)}")
     value = float(text)
@@ -140,7 +200,7 @@ def ascii_real(text: str) -> float:
     non-finite value is refused by the check, naming the option, with exit
     status 2 returned rather than argparse's exit).
     """
-    stripped = text.strip()
+    stripped = _numeral(text)
     if _NON_FINITE.fullmatch(stripped):
         return float(stripped)
     if not _FLOAT.fullmatch(stripped):
@@ -154,10 +214,118 @@ def ascii_int(text: str) -> int:
     >>> ascii_int("12")
     12
     """
-    text = text.strip()
+    text = _numeral(text)
     if not _INT.fullmatch(text):
         raise argparse.ArgumentTypeError(f"expected an integer in ASCII digits (at most 18), got {show_value(text)}")
     return int(text)
+
+
+MAX_TOML_BYTES = 2**20
+"""Largest TOML document read [bytes] (a parameter file is about a kilobyte)."""
+MAX_TOML_DEPTH = 16
+"""Deepest nesting of arrays and inline tables in a TOML document (a parameter file needs 2)."""
+
+_LONG_NUMBER = re.compile(r"[0-9][0-9_]{%d,}" % _MAX_DIGITS, re.ASCII)
+
+
+def _nesting_depth(text: str) -> int:
+    """Deepest nesting of ``[`` and ``{`` outside strings and comments (a bound checked before parsing)."""
+    depth = deepest = 0
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == "#":
+            i = text.find("\n", i)
+            i = n if i < 0 else i
+        elif c in "\"'":
+            if text.startswith(c * 3, i):
+                end = text.find(c * 3, i + 3)
+                i = n if end < 0 else end + 2
+            else:
+                i += 1
+                while i < n and text[i] not in (c, "\n"):
+                    i += 2 if c == '"' and text[i] == "\\" else 1
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(0, depth - 1)
+        i += 1
+    return deepest
+
+
+def toml_document(data: bytes, source: str, *, error: type[InputError] = InputError) -> dict:
+    """``data`` parsed as a TOML document, every bound checked before the parser sees it.
+
+    The one TOML reader of the toolkit (parameter files, standard input, the
+    scripts' own tables). Refused, with ``error`` naming ``source``: more than
+    :data:`MAX_TOML_BYTES`; not UTF-8; a carriage return that does not end a
+    line with a line feed (TOML's line ends are LF and CR LF, and a file is
+    read without Python's newline translation, which would turn lone CRs into
+    line ends); a number literal of more than 1000 digits (before Python
+    converts it); arrays or inline tables nested deeper than
+    :data:`MAX_TOML_DEPTH`; anything ``tomllib`` refuses.
+    """
+    if len(data) > MAX_TOML_BYTES:
+        raise error(f"{source}: larger than {MAX_TOML_BYTES // 2**20} MiB, not a parameter file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{source}: not UTF-8 text (byte {exc.start}); TOML is UTF-8") from None
+    lone = re.search(r"\r(?!\n)", text)
+    if lone:
+        line = text.count("\n", 0, lone.start()) + 1
+        raise error(f"{source}: a carriage return without a line feed on line {line}; TOML line ends are "
+                    "LF or CR LF")
+    long = _LONG_NUMBER.search(text)
+    if long:
+        line = text.count("\n", 0, long.start()) + 1
+        raise error(f"{source}: a number of more than {_MAX_DIGITS} digits on line {line}")
+    if _nesting_depth(text) > MAX_TOML_DEPTH:
+        raise error(f"{source}: arrays or tables nested deeper than {MAX_TOML_DEPTH}")
+    import tomllib
+
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{source}: invalid TOML: {exc}") from None
+    except (RecursionError, ValueError) as exc:  # what the bounds above should have caught first
+        raise error(f"{source}: invalid TOML ({type(exc).__name__})") from None
+
+
+def read_toml(path: str | os.PathLike, *, error: type[InputError] = InputError) -> tuple[dict, str]:
+    """The TOML document at ``path`` (``"-"``: standard input) and its source name (``"<stdin>"`` or the path).
+
+    Reads at most :data:`MAX_TOML_BYTES` + 1 bytes, then :func:`toml_document`.
+
+    Raises
+    ------
+    error
+        For a missing, unreadable or empty-on-stdin source and every refusal of :func:`toml_document`.
+    """
+    import sys
+
+    text = os.fspath(path)
+    if text == "-":
+        try:
+            data = sys.stdin.buffer.read(MAX_TOML_BYTES + 1)
+        except (OSError, ValueError, AttributeError) as exc:  # closed or absent stdin
+            raise error(f"cannot read the parameters from standard input: {exc}") from None
+        if not data.strip():
+            # Nothing piped in is a mistake far more often than a request for the defaults.
+            raise error("standard input is empty: pipe a TOML parameter file into --params -, "
+                        "or leave --params out for the defaults")
+        return toml_document(data, "standard input", error=error), "<stdin>"
+    if not text.strip():
+        raise error("the parameter file name is empty")
+    try:
+        with open(text, "rb") as handle:
+            data = handle.read(MAX_TOML_BYTES + 1)
+    except FileNotFoundError:
+        raise error(f"parameter file not found: {text}") from None
+    except OSError as exc:
+        raise error(f"cannot read parameter file {text}: {exc.strerror or exc}") from None
+    return toml_document(data, text, error=error), text
 
 
 def _existing_ancestor(path: Path) -> Path:
@@ -209,29 +377,45 @@ def output_dir(option: str, path: Any, *, error: type[InputError] = InputError) 
 
 
 def output_file(option: str, path: Any, *, error: type[InputError] = InputError) -> Path:
-    """``path`` as a file a command can write (replace) atomically, checked before any work.
+    """``path`` as a file a command can write, checked before any work (see :mod:`prosthesis_sym.files`).
+
+    A regular file or a new path must lie in a writable folder (it is replaced
+    atomically through a sibling temporary file); a character device or a FIFO
+    must be writable (it is written in place); a symbolic link is judged by
+    what it points to.
 
     Raises
     ------
     error
-        For an empty path, a folder where a file is expected, a path under a
-        file, or a read-only folder; the message names ``option``.
+        For an empty path, a folder, a block device or a socket where a file is
+        expected, a path under a file, a device without write permission, or a
+        read-only folder; the message names ``option``.
     """
+    from .files import REFUSED, WRITTEN_IN_PLACE, resolved_target, target_kind
+
     text = os.fspath(path) if isinstance(path, (str, os.PathLike)) else None
     if not text or not text.strip():
         raise error(f"{option}: the file name is empty")
-    target = Path(text)
-    if target.is_dir() or text.endswith(os.sep):
-        raise error(f"{option}: {target} is a folder, not a file")
+    given = Path(text)
+    kind = target_kind(given)
+    if kind == "folder" or (kind == "new" and text.endswith(os.sep)):
+        raise error(f"{option}: {given} is a folder, not a file")
+    if kind in REFUSED:
+        raise error(f"{option}: {given} is a {kind}, not a file (refused: never written over)")
+    target = resolved_target(given)
+    if kind in WRITTEN_IN_PLACE:
+        if not os.access(target, os.W_OK):
+            raise error(f"{option}: cannot write to {given} (a {kind} without write permission)")
+        return given
     parent = target.parent
     anchor = _existing_ancestor(parent)
     if anchor != parent and not anchor.is_dir():
-        raise error(f"{option}: {target} lies under {anchor}, which is a file")
+        raise error(f"{option}: {given} lies under {anchor}, which is a file")
     if anchor == parent and not parent.is_dir():
-        raise error(f"{option}: {target} lies under {parent}, which is a file")
+        raise error(f"{option}: {given} lies under {parent}, which is a file")
     # write_atomic writes a sibling temporary and renames it: the folder must be writable.
     _check_writable_folder(option, anchor, error=error)
-    return target
+    return given
 
 
 def finite_result(name: str, values: Any, *, error: type[ResultError] = ResultError) -> Any:

@@ -21,21 +21,21 @@ before anything is computed; a missing or invalid ``generated/`` and a result
 that came out non-finite give one line and exit status 1.
 
 The work is bounded: every simulation runs ``horizon / Ts`` samples (the
-nonlinear leg about 1 ms each), so the settling time, the sampling period and
-their ratio have bounds (:data:`MAX_SETTLING_TIME`, :data:`MIN_SAMPLE_TIME`,
-:data:`MAX_SAMPLE_TIME`, :data:`MAX_SAMPLES`) that keep a run under about
-half a minute; the knee-angle step and the disturbance have plausible bounds
-(:data:`MAX_REFERENCE`, :data:`MAX_DISTURBANCE`).
+nonlinear leg about 1 ms each), so every specification value has its range
+(:data:`prosthesis_sym.design.specs.SPEC_BOUNDS`: settling time at most 20 s,
+Ts from 1 ms to 1 s, the knee-angle step within 90 degrees, the disturbance
+within 100 N m, ...) and a simulation at most
+:data:`~prosthesis_sym.design.specs.MAX_SAMPLES` samples, which keeps a run
+under about half a minute. SIGINT and SIGTERM end it with one line and exit
+status 130 and 143, leaving no file (:mod:`prosthesis_sym.cli.process`).
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import math
 import re
 import sys
-import tomllib
 from pathlib import Path
 
 from prosthesis_sym import validate
@@ -43,55 +43,29 @@ from prosthesis_sym import __version__
 from prosthesis_sym.cli import (STDOUT, OneLineParser, add_format_option, add_json_option, emit_json, figure_format,
                                 json_target, run_command)
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
-from prosthesis_sym.errors import ResultError, SpecificationError
+from prosthesis_sym.errors import InputError, ResultError
 from prosthesis_sym.parameters import load_parameters
 
 PROG = "design_pi.py"
 PAPER_CLAIMS = Path(__file__).with_name("paper_claims.toml")
 """The paper's printed design numbers, shown beside the derived ones (never used to design)."""
 
-MAX_SETTLING_TIME = 20.0
-"""Largest settling time ts [s]: ten times the paper's 2 s (the horizon is max(20 s, 10 ts, ...))."""
-MIN_SAMPLE_TIME = 1e-3
-"""Smallest sampling period Ts [s] (1 kHz, the fastest knee controller worth designing by root locus)."""
-MAX_SAMPLE_TIME = 1.0
-"""Largest sampling period Ts [s]."""
-MAX_SAMPLES = 20_000
-"""Most samples per simulation (horizon / Ts): ~25 s for a whole run with the nonlinear leg."""
-MAX_REFERENCE = math.pi / 2
-"""Largest |knee-angle step| [rad] (90 degrees of flexion)."""
-MAX_DISTURBANCE = 100.0
-"""Largest |step disturbance| on the knee torque [N m]: several times the swing's peak knee torque."""
-
 # A number printed as "nan" or "inf" (not inside a word such as "info").
 _NON_FINITE_WORD = re.compile(r"(?<![A-Za-z])[-+]?(?:nan|inf)(?![A-Za-z])", re.IGNORECASE)
 
 
-def check_work_bounds(spec) -> None:
-    """Refuse a specification whose simulations would run for minutes, or whose amplitudes are implausible.
-
-    Raises
-    ------
-    SpecificationError
-        Naming the option, the value and the bound (exit status 2).
-    """
-    error = SpecificationError
-    validate.in_range("--settling-time", spec.settling_time_s, 0.0, MAX_SETTLING_TIME, unit="s", error=error)
-    validate.in_range("--ts", spec.sample_time_s, MIN_SAMPLE_TIME, MAX_SAMPLE_TIME, unit="s", error=error)
-    validate.in_range("--reference", spec.reference_rad, -MAX_REFERENCE, MAX_REFERENCE, unit="rad", error=error)
-    validate.in_range("--disturbance", spec.disturbance_Nm, -MAX_DISTURBANCE, MAX_DISTURBANCE, unit="N m",
-                      error=error)
-    if spec.samples > MAX_SAMPLES:
-        raise SpecificationError(
-            f"--settling-time {spec.settling_time_s:g} s with --ts {spec.sample_time_s:g} s gives a "
-            f"{spec.horizon_s:g} s horizon of {spec.samples} samples, more than {MAX_SAMPLES}: "
-            "raise --ts or shorten --settling-time")
+def _paper_claims() -> dict:
+    """The paper's printed numbers (:data:`PAPER_CLAIMS`), read by the toolkit's one TOML reader."""
+    try:
+        return validate.toml_document(PAPER_CLAIMS.read_bytes(), str(PAPER_CLAIMS))
+    except (OSError, InputError) as exc:  # a shipped file: broken install, not bad input
+        raise ResultError(f"cannot read the paper's claims: {exc}") from None
 
 
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     add_spec_options(p)
-    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+    p.add_argument("--params", default=None, metavar="FILE",
                    help="parameter file (TOML; - reads standard input)")
     add_json_option(p, "the report (with - it replaces the text on standard output)")
     p.add_argument("--plot", default=None, metavar="DIR",
@@ -125,8 +99,7 @@ def run(args) -> int:
     from prosthesis_sym.runtime.leg import LegStepper, linear_model
 
     # Everything a user can get wrong is checked before anything is computed or written.
-    spec = spec_from_args(args)
-    check_work_bounds(spec)
+    spec = spec_from_args(args)  # every value in its range, at most MAX_SAMPLES samples per simulation
     json_out = json_target(args.json)
     plot_dir = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     fmt = figure_format(args, plot_dir is not None)
@@ -136,7 +109,7 @@ def run(args) -> int:
     model = linear_model(leg, inputs="knee")
     validate.finite_result("the linear model (A, B)", [*model.A.ravel(), *model.B.ravel()])
     stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
-    claims = tomllib.loads(PAPER_CLAIMS.read_text(encoding="utf-8"))
+    claims = _paper_claims()
     report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})",
                           paper_claims=claims, leg=leg)
     text = report.format_text()
@@ -152,9 +125,14 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
-    return run_command(PROG, lambda: run(args))
+    from prosthesis_sym.cli.process import run_program
+
+    def parse():
+        args = build_parser().parse_args(argv)
+        logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
+        return args
+
+    return run_program(PROG, parse, lambda args: run_command(PROG, lambda: run(args)))
 
 
 if __name__ == "__main__":

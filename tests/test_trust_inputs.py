@@ -69,8 +69,8 @@ def _param_file(tmp_path, text: str | bytes) -> str:
     ("[leg]\nm1 = 5e-324\n", "m1 must be in [0.01, 100] kg"),
     ("[leg]\ng = 1e308\n", "g must be in [1, 25] m/s^2"),
     ("[leg]\nm1 = " + "9" * 400 + "\n", "m1 must be finite"),
-    ("[leg]\npreset = \"winter\"\nheight = 40\n", "height must be in [0.5, 2.5] m"),
-    ("[leg]\npreset = \"winter\"\nbody_mass = 1e9\n", "body_mass must be in [10, 300] kg"),
+    ("[leg]\npreset = \"winter\"\nheight = 40\n", "height must be in [1, 2.3] m"),
+    ("[leg]\npreset = \"winter\"\nbody_mass = 1e9\n", "body_mass must be in [20, 250] kg"),
     ("[damper]\nc0a = 1e300\n", "c0a must be in"),
     ("[knee]\nmoment_arm = 1e3\n", "moment_arm must be in [0.001, 0.2] m"),
     (b"[leg]\nm1 = 8\xff\n", "not UTF-8"),
@@ -85,12 +85,13 @@ def test_implausible_parameter_is_one_line_naming_key_value_and_range(cli, tmp_p
 def test_every_physical_parameter_has_a_range_and_the_presets_lie_inside():
     params = load_parameters()
     assert params.leg.g == 9.81
-    names = {"m", "l", "r", "inertia", "beta", "g", "height", "body_mass", "v_max", *params.knee.names(),
+    names = {"m", "l", "r", "inertia", "beta", "g", "height", "body_mass", "bmi", "v_max", *params.knee.names(),
              "damper.beta", *(n for n in params.damper.names() if n != "beta")}
     assert names == set(PLAUSIBLE)
     for key, bounds in PLAUSIBLE.items():
         assert bounds.low < bounds.high and math.isfinite(bounds.low) and math.isfinite(bounds.high), key
-    parameters_from_mapping({"leg": {"preset": "winter", "segments": 3, "height": 2.5, "body_mass": 300}})
+    parameters_from_mapping({"leg": {"preset": "winter", "segments": 3, "height": PLAUSIBLE["height"].high,
+                                     "body_mass": PLAUSIBLE["body_mass"].high}})
     parameters_from_mapping({"damper": {"preset": "spencer1997"}})
     with pytest.raises(ParameterError, match=r"r1 must be in \[0.005, 2\] m"):
         parameters_from_mapping({"leg": {"r1": 0.001}})
@@ -105,7 +106,7 @@ def test_every_physical_parameter_has_a_range_and_the_presets_lie_inside():
     (["damper", "--amplitude", "5"], "--amplitude must be in"),
     (["damper", "--cycles", "1000000"], "--cycles must be at most 100"),
     (["damper", "--voltages", ",".join(["0"] * 17)], "at most 16 voltages"),
-    (["sweep", "--height-range", "1.5", "2.5", "--bmi-range", "18", "60"], "body masses"),
+    (["sweep", "--height-range", "1.5", "2.2", "--bmi-range", "18", "60"], "body masses"),
 ])
 def test_out_of_range_option_is_one_line_exit_2(cli, argv, needle):
     result = cli(*argv)

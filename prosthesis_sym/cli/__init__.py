@@ -37,7 +37,7 @@ from typing import Callable, Sequence
 from ..errors import InputError, ResultError
 from ..version import __version__
 
-__all__ = ["main", "OneLineParser", "run_command", "one_line", "ascii_numbers", "COMMAND_MODULES",
+__all__ = ["main", "OneLineParser", "run_command", "one_line", "show_text", "MAX_MESSAGE", "ascii_numbers", "COMMAND_MODULES",
            "add_global_options", "add_json_option", "add_format_option", "figure_format", "progress_stream", "json_target", "emit_json", "STDOUT"]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep", "design")
@@ -53,39 +53,58 @@ class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line, exit status 2."""
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse's API
-        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(show_text(message))}\n")
 
 
 def run_command(prog: str, func: Callable[[], int | None]) -> int:
-    """Run ``func``; user errors become one line on stderr.
+    """Run ``func`` with its files as one output set; user errors become one line on stderr.
 
     An :class:`InputError` (bad parameters, specifications, options) gives
     status 2; a missing or invalid ``generated/``, a failing C compiler, a
     non-finite result (:class:`~prosthesis_sym.errors.ResultError`) or a
     file that could not be written give status 1, with the first line of the
     reason (the compiler's full stderr goes to the log at ``--verbose``).
+    Every file ``func`` writes through :func:`prosthesis_sym.files.write_atomic`
+    lands when it returns, none when it fails (:func:`prosthesis_sym.files.output_set`).
+    A closed standard output (:class:`~.process.StdoutClosed`), SIGINT and
+    SIGTERM are :func:`~.process.run_program`'s.
     """
+    from ..files import output_set
     from ..runtime.functions import CompilerError, GeneratedFilesMissing
+    from .process import StdoutClosed
 
     try:
-        return int(func() or 0)
+        with output_set():
+            return int(func() or 0)
     except InputError as exc:
-        print(f"{prog}: error: {one_line(str(exc))}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(show_text(str(exc)))}", file=sys.stderr)
         return 2
     except (GeneratedFilesMissing, CompilerError, ResultError) as exc:
         first, _, rest = str(exc).partition("\n")
         if rest:
             logging.getLogger(__name__).info("%s", rest)
-        print(f"{prog}: error: {one_line(first)}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(show_text(first))}", file=sys.stderr)
         return 1
-    except BrokenPipeError:
-        return 0
+    except StdoutClosed:
+        raise
     except OSError as exc:
-        # The output paths were checked before the work; this is the disk filling up or a folder
-        # removed meanwhile. One line, not a traceback.
+        # The output paths were checked before the work; this is the disk filling up, a folder
+        # removed meanwhile, or a target the writer refuses (a FIFO nobody reads). One line, not a traceback.
         where = f" {exc.filename}" if exc.filename else ""
-        print(f"{prog}: error: {one_line(f'cannot write{where}: {exc.strerror or exc}')}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(show_text(f'cannot write{where}: {exc.strerror or exc}'))}",
+              file=sys.stderr)
         return 1
+
+
+MAX_MESSAGE = 400
+"""Longest error line [characters]: a message echoing a 10 MB value is cut (:func:`show_text`)."""
+
+
+def show_text(text: str) -> str:
+    """``text`` cut to :data:`MAX_MESSAGE` characters, saying how long it was."""
+    if len(text) <= MAX_MESSAGE:
+        return text
+    return f"{text[:MAX_MESSAGE - 30]}... ({len(text)} characters)"
 
 
 STDOUT = "-"
@@ -212,12 +231,20 @@ def ascii_numbers(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(name)s: %(message)s")
-    return run_command(parser.prog, lambda: args.func(args))
+    """Entry point of the console script; returns the exit status (:func:`~.process.run_program`)."""
+    from .process import run_program
+
+    parser = None
+
+    def parse():
+        nonlocal parser
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                            format="%(name)s: %(message)s")
+        return args
+
+    return run_program("prosthesis-sym", parse, lambda args: run_command(parser.prog, lambda: args.func(args)))
 
 
 if __name__ == "__main__":

@@ -26,16 +26,21 @@ from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
+from ..parameters import PLAUSIBLE
 from .spec_options import add_spec_options, spec_from_args
 
-__all__ = ["register", "run", "HEIGHT_RANGE_M", "MASS_RANGE_KG", "write_controller_c"]
+__all__ = ["register", "run", "HEIGHT_RANGE_M", "MASS_RANGE_KG", "MAX_SAMPLES", "write_controller_c"]
 
 log = logging.getLogger(__name__)
 
-HEIGHT_RANGE_M = (1.0, 2.3)
-"""Plausible body height [m]."""
-MASS_RANGE_KG = (20.0, 250.0)
-"""Plausible body mass [kg]."""
+MAX_SAMPLES = 2_000
+"""Most samples per simulation of ``design`` (horizon / Ts): its per-patient search simulates each
+candidate on the nonlinear leg, ~15 ms a sample, so 2000 samples (ts = 2 s at Ts = 0.01 s, or ts = 20 s at
+the paper's 0.1 s) is about half a minute; the default specification is 200."""
+HEIGHT_RANGE_M = (PLAUSIBLE["height"].low, PLAUSIBLE["height"].high)
+"""Plausible body height [m] (:data:`prosthesis_sym.parameters.PLAUSIBLE`)."""
+MASS_RANGE_KG = (PLAUSIBLE["body_mass"].low, PLAUSIBLE["body_mass"].high)
+"""Plausible body mass [kg] (:data:`prosthesis_sym.parameters.PLAUSIBLE`)."""
 
 
 def register(sub) -> None:
@@ -47,14 +52,14 @@ def register(sub) -> None:
                    help=f"body height [m], {HEIGHT_RANGE_M[0]:g} to {HEIGHT_RANGE_M[1]:g} (with --mass)")
     p.add_argument("--mass", type=validate.ascii_float, default=None, metavar="KG",
                    help=f"body mass [kg], {MASS_RANGE_KG[0]:g} to {MASS_RANGE_KG[1]:g} (with --height)")
-    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+    p.add_argument("--params", default=None, metavar="FILE",
                    help="parameter file (TOML; - reads standard input) instead of --height/--mass")
     add_spec_options(p, margins=True)
     add_json_option(p, "the report (with - it replaces the text on standard output)")
-    p.add_argument("--plot", type=Path, default=None, metavar="DIR",
+    p.add_argument("--plot", default=None, metavar="DIR",
                    help="write the figures here (rootlocus, step, bode, nyquist)")
     add_format_option(p)
-    p.add_argument("--c-out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--c-out", default=None, metavar="DIR",
                    help="write the chosen controller's C (knee_controller.c, .h) here")
     p.set_defaults(func=run)
 
@@ -116,13 +121,12 @@ def run(args) -> int:
     from . import STDOUT, figure_format, json_target
 
     # Everything a user can get wrong is checked before anything is computed or written.
-    spec = spec_from_args(args)
+    spec = spec_from_args(args, MAX_SAMPLES)
     params, subject = _subject(args)
-    for option, folder in (("--plot", args.plot), ("--c-out", args.c_out)):
-        if folder is not None:
-            validate.output_dir(option, folder)
+    plot, c_out = (None if folder is None else validate.output_dir(option, folder)
+                   for option, folder in (("--plot", args.plot), ("--c-out", args.c_out)))
     json_out = json_target(args.json)
-    fmt = figure_format(args, args.plot is not None)
+    fmt = figure_format(args, plot is not None)
     json_path = None if json_out in (None, STDOUT) else json_out
     model = linear_model(params.leg, inputs="knee")
     run_loop = nonlinear_run(params.leg, INTERSAMPLE_POINTS)
@@ -133,10 +137,10 @@ def run(args) -> int:
         print(report.format_text())
     if json_path is not None:
         report.write_json(json_path)
-    if args.c_out is not None:
-        for path in write_controller_c(report, params, args.c_out):
+    if c_out is not None:
+        for path in write_controller_c(report, params, c_out):
             print(f"wrote {path}", file=sys.stderr)
-    if args.plot is not None:
-        for path in report.write_figures(args.plot, fmt):
+    if plot is not None:
+        for path in report.write_figures(plot, fmt):
             print(f"wrote {path}", file=sys.stderr)
     return 0

@@ -58,6 +58,7 @@ def run(args) -> int:
     from . import progress_stream
     from ..codegen.generate import generate
     from ..errors import InputError
+    from ..files import immediate
     from ..runtime.functions import in_checkout
 
     if args.out is None and not os.environ.get("PROSTHESIS_SYM_GENERATED") and not in_checkout():
@@ -71,7 +72,8 @@ def run(args) -> int:
 
     progress = StageProgress((*GENERATION_STAGES, WRITING_STAGE), progress_stream(args.progress))
     try:
-        result = generate(args.out, force=args.force, progress=progress)
+        with immediate():  # generate() stages and swaps its folder as one set of its own
+            result = generate(args.out, force=args.force, progress=progress)
     except BaseException:
         progress.close(finished=False)
         raise

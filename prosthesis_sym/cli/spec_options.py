@@ -13,21 +13,28 @@ from __future__ import annotations
 import argparse
 
 from .. import validate
-from ..design.specs import SETTLING_BANDS, DesignSpec
+from ..design.specs import MAX_SAMPLES, SETTLING_BANDS, SPEC_BOUNDS, DesignSpec, check_samples
+from ..errors import SpecificationError
 
-__all__ = ["add_spec_options", "spec_from_args"]
+__all__ = ["add_spec_options", "spec_from_args", "OPTIONS"]
 
 _DEFAULTS = DesignSpec()
+
+
+def _range(field: str) -> str:
+    return SPEC_BOUNDS[field].text().replace("%", "%%")
 
 
 def add_spec_options(parser: argparse.ArgumentParser, margins: bool = False) -> None:
     """Add the specification options to ``parser`` (values stay unchecked until :func:`spec_from_args`)."""
     parser.add_argument("--overshoot", type=validate.ascii_float, default=_DEFAULTS.overshoot_pct, metavar="PCT",
-                        help="largest overshoot OV [%%] (default %(default)g)")
+                        help=f"largest overshoot OV [%%], {_range('overshoot_pct')} (default %(default)g)")
     parser.add_argument("--settling-time", type=validate.ascii_float, default=_DEFAULTS.settling_time_s, metavar="S",
-                        help="largest settling time ts [s] in the settling band (default %(default)g)")
+                        help=f"largest settling time ts [s] in the settling band, {_range('settling_time_s')} "
+                             "(default %(default)g)")
     parser.add_argument("--ts", type=validate.ascii_float, default=_DEFAULTS.sample_time_s, metavar="S",
-                        help="sampling period Ts [s] (default %(default)g); ts/Ts must be >= 10")
+                        help=f"sampling period Ts [s], {_range('sample_time_s')} (default %(default)g); "
+                             "ts/Ts must be >= 10")
     parser.add_argument("--band", type=validate.ascii_float, default=_DEFAULTS.settling_band, metavar="FRAC",
                         help="settling band, one of %s (default %%(default)g)"
                              % ", ".join(f"{b:g}" for b in SETTLING_BANDS))
@@ -44,8 +51,33 @@ def add_spec_options(parser: argparse.ArgumentParser, margins: bool = False) -> 
                             help="smallest phase margin [deg] (default %(default)g)")
 
 
-def spec_from_args(args: argparse.Namespace) -> DesignSpec:
-    """The :class:`DesignSpec` of parsed options (margins at their defaults when the parser lacks them)."""
+OPTIONS = {"overshoot": ("--overshoot", "overshoot_pct"), "settling_time": ("--settling-time", "settling_time_s"),
+           "ts": ("--ts", "sample_time_s"), "disturbance": ("--disturbance", "disturbance_Nm"),
+           "reference": ("--reference", "reference_rad"), "gain_margin": ("--gain-margin", "gain_margin_dB"),
+           "phase_margin": ("--phase-margin", "phase_margin_deg")}
+"""``{argparse dest: (option, DesignSpec field)}``: each option is checked against ``SPEC_BOUNDS[field]``."""
+
+
+def spec_from_args(args: argparse.Namespace, max_samples: int = MAX_SAMPLES) -> DesignSpec:
+    """The :class:`DesignSpec` of parsed options (margins at their defaults when the parser lacks them).
+
+    Every option is checked against its range (:data:`~prosthesis_sym.design.specs.SPEC_BOUNDS`) under
+    its own name, then the number of samples against ``max_samples`` (the command's work bound).
+
+    Raises
+    ------
+    SpecificationError
+        Naming the option, its range and the value (exit status 2).
+    """
+    for dest, (option, field) in OPTIONS.items():
+        if hasattr(args, dest):
+            validate.bounded(option, getattr(args, dest), SPEC_BOUNDS[field], error=SpecificationError)
+    spec = _spec(args)
+    check_samples(spec, max_samples)
+    return spec
+
+
+def _spec(args: argparse.Namespace) -> DesignSpec:
     return DesignSpec(overshoot_pct=args.overshoot, settling_time_s=args.settling_time, sample_time_s=args.ts,
                       settling_band=getattr(args, "band", _DEFAULTS.settling_band),
                       disturbance_Nm=args.disturbance, reference_rad=args.reference,

@@ -156,18 +156,20 @@ def _fit_robust(ctx, train, client):
 
 
 def run(args) -> int:
+    from ..files import FolderBusy, commit_pending, folder_lock
     from ..parameters import load_parameters
-    from ..population.engine import check_workers, open_client, run_sweep
+    from ..population.engine import check_scheduler, check_workers
     from ..population.evaluate import nominal_context
-    from ..population.results import format_summary, results_frame, summarize, write_results, write_sample
-    from ..population.sampling import PopulationSpec, sample_population
-    from . import STDOUT, emit_json, figure_format, json_target, progress_stream
+    from ..population.sampling import MAX_SUBJECTS, PopulationSpec
+    from . import figure_format, json_target
 
     # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
     if args.workers is not None:
         check_workers(args.workers)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler, args.workers)
     if args.batch_size is not None:
-        validate.integer("--batch-size", args.batch_size, minimum=1)
+        validate.integer("--batch-size", args.batch_size, minimum=1, maximum=MAX_SUBJECTS)
     out = validate.output_dir("--out", args.out)
     json_out = json_target(args.json)
     fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
@@ -177,10 +179,28 @@ def run(args) -> int:
                                 damper=parameters.damper)
     _check_subject_ranges(population.height_range, population.bmi_range)
     train = _training_population(args, population) if args.robust else None
-    started = time.perf_counter()
+    # One sweep at a time per folder, until its files have landed: two would mix their sets.
     # The nominal designs need no cluster: a leg they refuse (check_nominal first) fails here, before one starts.
     ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
                           swing=args.swing, parameters=parameters)
+    try:
+        with folder_lock(out, "a sweep"):
+            _sweep(args, out, json_out, fmt, ctx, population, train)
+            commit_pending()
+    except FolderBusy as exc:
+        raise InputError(f"--out {out}: {exc.strerror}; wait for it to finish or give another --out") from None
+    return 0
+
+
+def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
+    """The sweep itself, once everything a user can get wrong is checked (see :func:`run`)."""
+    from ..population.engine import open_client, run_sweep
+    from ..population.results import (format_summary, results_frame, summarize, summary_json, write_results,
+                                      write_sample)
+    from ..population.sampling import sample_population
+    from . import STDOUT, emit_json, progress_stream
+
+    started = time.perf_counter()
     with open_client(args.scheduler, args.workers) as client:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         subjects = sample_population(population)
@@ -204,10 +224,9 @@ def run(args) -> int:
                              "train_meets_specs": train_summary, "test_meets_specs": summary["meets_specs"]["robust"]}
     paths = write_results(df, summary, ctx, out, figures=not args.no_figures, fmt=fmt)
     if json_out is not None:
-        # summary.json as written (its non-finite values already made JSON-safe by write_results)
-        emit_json(json_out, (out / "summary.json").read_text(encoding="utf-8"))
+        # summary.json's text (its non-finite values made JSON-safe as in the file)
+        emit_json(json_out, summary_json(summary))
     if json_out != STDOUT:
         print(format_summary(summary))
     for path in paths:
         print(f"wrote {path}", file=sys.stderr)
-    return 0

@@ -1,7 +1,28 @@
 """Design specifications of the digital knee controller and their validation.
 
 One place for the defaults of the design (MODEL.md section 4): overshoot
-OV = 10 %, settling time ts = 2 s, sampling period Ts = 0.1 s.
+OV = 10 %, settling time ts = 2 s, sampling period Ts = 0.1 s; and for the
+ranges of every specification value (:data:`SPEC_BOUNDS`), which
+:class:`DesignSpec` enforces for every caller and the command-line options
+(``--overshoot``, ``--settling-time``, ``--ts``, ...) check under their own
+names:
+
+=====================  ==================  =========================================================
+value (option)         range               why
+=====================  ==================  =========================================================
+OV (--overshoot)       [0.01, 95] %        below, the damping ratio is 1 to 5 digits; above, no loop
+ts (--settling-time)   [0.05, 20] s        ten times the paper's 2 s at most (the horizon is 10 ts)
+Ts (--ts)              [0.001, 1] s        1 kHz, the fastest knee controller worth a root locus
+reference              [-pi/2, pi/2] rad   90 degrees of flexion; never 0
+disturbance            [-100, 100] N m     several times the swing's peak knee torque
+disturbance time       [0, 100] s
+horizon                (0, 2000] s         200 s (10 ts at ts = 20 s) with room
+gain margin            [0, 60] dB
+phase margin           [0, 180) deg
+=====================  ==================  =========================================================
+
+Each simulation runs ``horizon / Ts`` samples, so their number is bounded
+too (:data:`MAX_SAMPLES`, and tighter per command: :func:`check_samples`).
 """
 
 from __future__ import annotations
@@ -12,7 +33,7 @@ from dataclasses import dataclass
 from .. import validate
 from ..errors import SpecificationError
 
-__all__ = ["DesignSpec", "MIN_SAMPLES_PER_SETTLING", "SETTLING_BANDS"]
+__all__ = ["DesignSpec", "MIN_SAMPLES_PER_SETTLING", "SETTLING_BANDS", "SPEC_BOUNDS", "MAX_SAMPLES", "check_samples"]
 
 MIN_SAMPLES_PER_SETTLING = 10
 """Rule for "Ts small against ts": at least this many samples within ts.
@@ -26,6 +47,37 @@ continuous second-order model the formulas of MODEL.md section 4 assume
 SETTLING_BANDS = (0.02, 0.05)
 """Settling bands reported for every response [-, fraction of the final value]."""
 
+SPEC_BOUNDS: dict[str, validate.Bound] = {
+    "overshoot_pct": validate.Bound(0.01, 95.0, "%"),
+    "settling_time_s": validate.Bound(0.05, 20.0, "s"),
+    "sample_time_s": validate.Bound(1e-3, 1.0, "s"),
+    "reference_rad": validate.Bound(-math.pi / 2, math.pi / 2, "rad"),
+    "disturbance_Nm": validate.Bound(-100.0, 100.0, "N m"),
+    "disturbance_time_s": validate.Bound(0.0, 100.0, "s"),
+    "horizon_s": validate.Bound(0.0, 2000.0, "s", low_open=True),
+    "gain_margin_dB": validate.Bound(0.0, 60.0, "dB"),
+    "phase_margin_deg": validate.Bound(0.0, 180.0, "deg", high_open=True),
+}
+"""The range of every specification value (the table of the module docstring), keyed by :class:`DesignSpec` field."""
+
+MAX_SAMPLES = 20_000
+"""Most samples per simulation (horizon / Ts) of any specification: ~25 s for ``scripts/design_pi.py``'s run."""
+
+
+def check_samples(spec: "DesignSpec", most: int = MAX_SAMPLES, options: tuple[str, str] = ("--settling-time", "--ts"),
+                  error: type[validate.InputError] = SpecificationError) -> None:
+    """Refuse ``spec`` if its simulations run more than ``most`` samples (a command's own work bound).
+
+    Raises
+    ------
+    SpecificationError
+        Naming the two options whose ratio is too large, the horizon and the bound.
+    """
+    if spec.samples > most:
+        raise error(f"{options[0]} {spec.settling_time_s:g} s with {options[1]} {spec.sample_time_s:g} s gives a "
+                    f"{spec.horizon_s:g} s horizon of {spec.samples} samples, more than {most}: "
+                    f"raise {options[1]} or shorten {options[0]}")
+
 
 @dataclass(frozen=True)
 class DesignSpec:
@@ -34,7 +86,7 @@ class DesignSpec:
     Attributes
     ----------
     overshoot_pct : float [%]
-        Largest allowed step overshoot OV, in (0, 100).
+        Largest allowed step overshoot OV. Every value has its range in :data:`SPEC_BOUNDS`.
     settling_time_s : float [s]
         Largest allowed settling time ts, judged in the ``settling_band``.
     sample_time_s : float [s]
@@ -81,11 +133,9 @@ class DesignSpec:
 
     def __post_init__(self) -> None:
         error = SpecificationError
-        ov = validate.number("overshoot", self.overshoot_pct, error=error)
-        if not 0.0 < ov < 100.0:  # open interval: validate.in_range is closed
-            raise SpecificationError(f"overshoot must lie strictly between 0 and 100 %, got {ov:g} %")
-        ts = validate.positive("settling time", self.settling_time_s, error=error)
-        dt = validate.positive("sampling period Ts", self.sample_time_s, error=error)
+        ov = validate.bounded("overshoot", self.overshoot_pct, SPEC_BOUNDS["overshoot_pct"], error=error)
+        ts = validate.bounded("settling time", self.settling_time_s, SPEC_BOUNDS["settling_time_s"], error=error)
+        dt = validate.bounded("sampling period Ts", self.sample_time_s, SPEC_BOUNDS["sample_time_s"], error=error)
         if ts / dt < MIN_SAMPLES_PER_SETTLING:
             raise SpecificationError(
                 f"sampling period Ts = {dt:g} s is not small against the settling time ts = {ts:g} s: "
@@ -93,21 +143,21 @@ class DesignSpec:
         band = validate.number("settling band", self.settling_band, error=error)
         if band not in SETTLING_BANDS:
             raise SpecificationError(f"settling band must be one of {SETTLING_BANDS}, got {band:g}")
-        ref = validate.number("reference", self.reference_rad, error=error)
+        ref = validate.bounded("reference", self.reference_rad, SPEC_BOUNDS["reference_rad"], error=error)
         if ref == 0.0:
             raise SpecificationError("reference step must be nonzero")
-        validate.number("disturbance", self.disturbance_Nm, error=error)
-        td = validate.nonnegative("disturbance time", self.disturbance_time_s, error=error)
-        validate.nonnegative("gain margin", self.gain_margin_dB, error=error)
-        pm = validate.nonnegative("phase margin", self.phase_margin_deg, error=error)
-        if pm >= 180.0:
-            raise SpecificationError(f"phase margin must be below 180 deg, got {pm:g} deg")
+        validate.bounded("disturbance", self.disturbance_Nm, SPEC_BOUNDS["disturbance_Nm"], error=error)
+        td = validate.bounded("disturbance time", self.disturbance_time_s, SPEC_BOUNDS["disturbance_time_s"],
+                              error=error)
+        validate.bounded("gain margin", self.gain_margin_dB, SPEC_BOUNDS["gain_margin_dB"], error=error)
+        validate.bounded("phase margin", self.phase_margin_deg, SPEC_BOUNDS["phase_margin_deg"], error=error)
         if self.horizon_s is None:
             object.__setattr__(self, "horizon_s", max(20.0, 10.0 * ts, td + 5.0 * ts))
-        horizon = validate.number("horizon", self.horizon_s, error=error)
+        horizon = validate.bounded("horizon", self.horizon_s, SPEC_BOUNDS["horizon_s"], error=error)
         if horizon <= max(ts, td) + dt:
             raise SpecificationError(
                 f"horizon {horizon:g} s must exceed the settling time and the disturbance time")
+        check_samples(self, MAX_SAMPLES, ("settling time", "Ts"))
 
     @property
     def samples(self) -> int:

@@ -1,8 +1,9 @@
 """The sweep on ``dask.distributed``: batches of subjects as tasks, on a local or an existing cluster.
 
 - :func:`open_client`: an embedded ``LocalCluster`` (worker processes, one
-  thread each: CasADi and numpy hold the GIL) or a connection to an existing
-  scheduler with a short timeout;
+  thread each: CasADi and numpy hold the GIL; at most :data:`WORKERS_PER_CORE`
+  per core) or a connection to an existing scheduler, refused within
+  :data:`CONNECT_TIMEOUT_S` when what answers is not one;
 - :func:`submit_sweep`: one task per batch of consecutive subjects, so the
   scheduling overhead (about a millisecond a task) stays far below the work
   (tens of milliseconds a subject);
@@ -38,12 +39,15 @@ from .evaluate import SweepContext, evaluate_batch
 from .sampling import Subject
 
 __all__ = ["open_client", "submit_sweep", "collect_sweep", "run_sweep", "SweepRun", "default_workers",
-           "default_batch_size", "CONNECT_TIMEOUT_S", "MAX_BATCH"]
+           "default_batch_size", "CONNECT_TIMEOUT_S", "MAX_BATCH", "WORKERS_PER_CORE", "max_workers", "check_workers",
+           "check_scheduler"]
 
 log = logging.getLogger(__name__)
 
 CONNECT_TIMEOUT_S = 3.0
-"""How long to try an existing scheduler before giving up [s]."""
+"""How long to try an existing scheduler before giving up [s]: to connect, and for its handshake to arrive
+(:func:`_probe_scheduler`); an address that does not answer as a Dask scheduler within it is "cannot reach
+the Dask scheduler" (exit status 2)."""
 WORKER_WAIT_S = 10.0
 """How long to wait for an existing scheduler to have at least one worker [s]."""
 MAX_BATCH = 20
@@ -70,12 +74,106 @@ _ADDRESS = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?([^\s:/]+|\[[0-9a-fA
 def _check_address(address: str) -> str:
     m = _ADDRESS.match(address.strip())
     if not m or (m.group(3) is not None and not 0 < int(m.group(3)) < 65536):
-        raise InputError(f"scheduler address {address!r} is not of the form [tcp://]HOST[:PORT]")
+        raise InputError(f"scheduler address {validate.show_value(address)} is not of the form [tcp://]HOST[:PORT]")
     return address.strip()
 
 
+WORKERS_PER_CORE = 4
+"""Most worker processes of the embedded cluster per usable core: more only adds processes (about
+200 MB each) that wait for the same cores."""
+
+
+def max_workers() -> int:
+    """Most worker processes of the embedded cluster: :data:`WORKERS_PER_CORE` per usable core."""
+    return WORKERS_PER_CORE * default_workers()
+
+
 def check_workers(workers) -> int:
-    return validate.integer("the number of workers", workers, minimum=1)
+    """``workers`` if it is an integer in [1, :func:`max_workers`], else InputError."""
+    return validate.integer("the number of workers", workers, minimum=1, maximum=max_workers())
+
+
+_HANDSHAKE_MAX = 2**16
+"""Largest first message a Dask scheduler sends (its handshake, about a hundred bytes) [bytes]."""
+
+
+def _probe_scheduler(address: str, timeout_s: float) -> None:
+    """Refuse, within ``timeout_s``, an address where no Dask scheduler answers (a TCP address only).
+
+    A scheduler speaks first: on a new connection it sends its handshake,
+    a frame of a few hundred bytes behind an 8-byte length. Whatever answers
+    otherwise is refused here, before ``distributed`` reads it: a server that
+    accepts and stays silent (an HTTP server waits for a request) would keep
+    the client waiting, and one that sends other bytes (a proxy) would have it
+    allocate whatever length those bytes spell, up to exabytes.
+
+    Raises
+    ------
+    InputError
+        "cannot reach the Dask scheduler", naming the address, the timeout and why.
+    """
+    import socket
+    import struct
+
+    scheme, host, port = _ADDRESS.match(address).groups()
+    if scheme not in (None, "tcp"):
+        return  # other transports have their own handshakes; distributed's timeout applies
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout_s
+
+    def refuse(why: str) -> InputError:
+        return InputError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s ({why})")
+
+    def receive(sock, n: int) -> bytes:
+        data = b""
+        while len(data) < n:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise refuse("it accepted the connection but sent no Dask handshake")
+            sock.settimeout(left)
+            try:
+                chunk = sock.recv(n - len(data))
+            except TimeoutError:
+                raise refuse("it accepted the connection but sent no Dask handshake") from None
+            if not chunk:
+                raise refuse("it closed the connection without a Dask handshake")
+            data += chunk
+        return data
+
+    try:
+        sock = socket.create_connection((host, int(port or 8786)), timeout=timeout_s)
+    except (OSError, ValueError) as exc:
+        raise refuse(getattr(exc, "strerror", None) or str(exc) or type(exc).__name__) from None
+    with sock:
+        try:
+            (length,) = struct.unpack("Q", receive(sock, 8))
+            if not 0 < length <= _HANDSHAKE_MAX:
+                raise refuse(f"what answers is not a Dask scheduler: a first message of {length} bytes")
+            frames = receive(sock, length)
+        except OSError as exc:
+            raise refuse(exc.strerror or str(exc)) from None
+    # The frames start with their own count and lengths (distributed.protocol.utils.pack_frames_prelude),
+    # in the machine's byte order as distributed writes them.
+    count = struct.unpack_from("Q", frames)[0] if len(frames) >= 8 else 0
+    if not 0 < count <= 16 or len(frames) < 8 * (count + 1):
+        raise refuse("what answers is not a Dask scheduler: its first message is not Dask's")
+
+
+def check_scheduler(scheduler: str, workers: int | None = None, timeout_s: float = CONNECT_TIMEOUT_S) -> str:
+    """The address of a running scheduler, checked: its form, no ``workers`` beside it, and that it answers.
+
+    Raises
+    ------
+    InputError
+        A malformed address, ``workers`` given too, or nothing that answers as a Dask scheduler within
+        ``timeout_s`` (:func:`_probe_scheduler`).
+    """
+    if workers is not None:
+        raise InputError("--workers sets the size of the embedded cluster; an existing scheduler "
+                         "(--scheduler) brings its own workers")
+    address = _check_address(scheduler)
+    _probe_scheduler(address, timeout_s)
+    return address
 
 
 @contextlib.contextmanager
@@ -106,10 +204,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
         # warnings (a lost worker) unless the toolkit itself is verbose.
         logging.getLogger("distributed").setLevel(logging.WARNING)
     if scheduler is not None:
-        if workers is not None:
-            raise InputError("--workers sets the size of the embedded cluster; an existing scheduler "
-                             "(--scheduler) brings its own workers")
-        address = _check_address(scheduler)
+        address = check_scheduler(scheduler, workers, timeout_s)
         try:
             client = Client(address, timeout=timeout_s)
         except (OSError, TimeoutError, ValueError) as exc:

@@ -45,7 +45,7 @@ from ..files import write_atomic
 from .evaluate import SweepContext, band_suffix
 from .sampling import PopulationSpec, Subject
 
-__all__ = ["results_frame", "sample_frame", "summarize", "format_summary", "write_results", "write_sample",
+__all__ = ["results_frame", "sample_frame", "summarize", "format_summary", "write_results", "write_sample", "summary_json",
            "write_figures", "sweep_figures", "PERCENTILES", "WORST", "spec_score", "spec_categories", "spec_counts",
            "SPEC_CATEGORIES", "FIGURES"]
 
@@ -268,7 +268,8 @@ def format_summary(summary: dict) -> str:
             lines.append(f"  {col:<40} {_num(entry['p5']):>10} {_num(entry['p50']):>10} {_num(entry['p95']):>10}"
                          f"  {entry['undefined']}")
     band = band_suffix(s["settling_band"])
-    lines += ["", f"ten worst subjects for the {named(primary)} on the nonlinear leg (score = max(OV/OV_spec, ts/ts_spec)):",
+    lines += ["", f"ten worst subjects for the {named(primary)} on the nonlinear leg (score = max(OV/OV_spec, ts/ts_spec); "
+              "n/a: unstable, diverged or not settled, ranked first):",
               f"  {'subject':>7} {'H [m]':>6} {'mass [kg]':>9} {'BMI':>5} {'m2 [kg]':>7} {'r2 [m]':>6} "
               f"{'OV [%]':>7} {'ts [s]':>6} {'score':>6}  error"]
     for w in summary["worst"]:
@@ -276,7 +277,7 @@ def format_summary(summary: dict) -> str:
                      f"{_num(w.get('leg_m2'), digits=3):>7} {_num(w.get('leg_r2'), digits=3):>6} "
                      f"{_num(w.get(f'{primary}_nl_overshoot_pct'), digits=3):>7} "
                      f"{_num(w.get(f'{primary}_nl_settling_time_{band}_s'), digits=3):>6} "
-                     f"{_num(w['score'], digits=3) if w['score'] is not None else 'inf':>6}  {w.get('error') or ''}")
+                     f"{_num(w['score'], digits=3):>6}  {w.get('error') or ''}")
     run = summary.get("run") or {}
     if run:
         lines += ["", f"run: {run.get('workers')} workers, batches of {run.get('batch_size')}, "
@@ -548,13 +549,17 @@ def write_figures(df: pd.DataFrame, ctx: SweepContext, folder: str | Path, fmt: 
     return [save_figure(fig, folder / f"{name}.{fmt}", fmt) for name, fig in sweep_figures(df, ctx).items()]
 
 
+def summary_json(summary: dict) -> str:
+    """``summary.json``'s text: the summary with its non-finite values made JSON-safe (:func:`_finite`)."""
+    return json.dumps(summary, indent=2, allow_nan=False, default=_finite) + "\n"
+
+
 def write_results(df: pd.DataFrame, summary: dict, ctx: SweepContext, folder: str | Path,
                   figures: bool = True, fmt: str = DEFAULT_FORMAT) -> list[Path]:
     """The table (Parquet, CSV), the summary (JSON, text) and the figures in format ``fmt``; returns the paths."""
     folder = Path(folder)
     paths = [_write_parquet(df, folder / "results.parquet"), _write_csv(df, folder / "results.csv"),
-             write_atomic(folder / "summary.json", json.dumps(summary, indent=2, allow_nan=False,
-                                                              default=_finite) + "\n"),
+             write_atomic(folder / "summary.json", summary_json(summary)),
              write_atomic(folder / "summary.txt", format_summary(summary) + "\n")]
     if figures:
         paths += write_figures(df, ctx, folder, fmt)

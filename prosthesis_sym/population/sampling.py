@@ -36,7 +36,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import InputError, ParameterError
-from ..parameters import DamperParams, LegParams, damper_preset, scaled_leg
+from ..parameters import PLAUSIBLE, DamperParams, LegParams, damper_preset, scaled_leg
 
 __all__ = ["PopulationSpec", "Subject", "sample_population", "perturbed_damper", "PERTURBED_DAMPER",
            "DEFAULT_HEIGHT_RANGE", "DEFAULT_BMI_RANGE", "DEFAULT_DAMPER_TOLERANCE", "MAX_SUBJECTS"]
@@ -47,8 +47,9 @@ DEFAULT_BMI_RANGE = (18.5, 35.0)
 """Body-mass index from the lower limit of normal weight to class-I obesity [kg/m^2]."""
 DEFAULT_DAMPER_TOLERANCE = 0.10
 """Relative tolerance of each damper coefficient [-] (+-10 %)."""
-MAX_SUBJECTS = 10_000_000
-"""A sanity bound: larger sweeps are almost certainly a typo."""
+MAX_SUBJECTS = 100_000
+"""Most subjects of one sweep: about an hour on two cores (30 subjects/s) and 100 MB of table; more is
+almost certainly a typo, and would hold every subject in memory."""
 
 PERTURBED_DAMPER: tuple[tuple[str, ...], ...] = (
     ("c0a",), ("c0b",), ("c1a",), ("c1b",), ("alpha_a",), ("alpha_b",), ("k0",), ("k1",),
@@ -141,8 +142,11 @@ class PopulationSpec:
             raise InputError(f"the seed must be a non-negative integer, got {seed}")
         object.__setattr__(self, "subjects", subjects)
         object.__setattr__(self, "seed", seed)
-        object.__setattr__(self, "height_range", _pair("height range", self.height_range, 0.5, 2.5, "m"))
-        object.__setattr__(self, "bmi_range", _pair("body-mass index range", self.bmi_range, 10.0, 70.0, "kg/m^2"))
+        height, bmi = PLAUSIBLE["height"], PLAUSIBLE["bmi"]
+        object.__setattr__(self, "height_range", _pair("height range", self.height_range, height.low, height.high,
+                                                       "m"))
+        object.__setattr__(self, "bmi_range", _pair("body-mass index range", self.bmi_range, bmi.low, bmi.high,
+                                                    "kg/m^2"))
         tol = validate.number("the damper tolerance", self.damper_tolerance)
         if not 0.0 <= tol < 1.0:  # half-open: validate.in_range is closed
             raise InputError(f"the damper tolerance must lie in [0, 1) (a fraction, 0.1 = 10 %), got {tol:g}")

@@ -7,7 +7,10 @@ package ships as ``prosthesis_sym/generated/``. The C sources are compiled
 once into :func:`build_dir` (``PROSTHESIS_SYM_BUILD``, else ``build/`` of the
 checkout, else a per-user cache: never into site-packages) as a shared
 library whose name carries the source's sha256, so a stale library is never
-loaded. Where no C compiler is found, the serialized ``.casadi``
+loaded; the library's own sha256 is recorded beside it when it is built
+(``<library>.sha256``) and checked before every load, so a truncated,
+overwritten or garbage library in the cache is compiled again, never handed
+to the dynamic loader (:func:`build_shared_library`). Where no C compiler is found, the serialized ``.casadi``
 functions are loaded instead, and a warning says so once.
 
 This module never imports SymPy.
@@ -30,8 +33,10 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["CompilerError", "GeneratedFilesMissing", "GeneratedFilesInvalid", "generated_dir", "build_dir", "in_checkout", "manifest",
-           "check_manifest", "verified_file", "clear_caches", "find_compiler", "build_shared_library", "load_function", "BACKENDS",
+__all__ = ["CompilerError", "GeneratedFilesMissing", "GeneratedFilesInvalid", "UnknownFunction", "model_c_source",
+           "check_c_source", "c_signatures", "generated_dir", "build_dir", "in_checkout", "manifest",
+           "check_manifest", "verified_file", "clear_caches", "find_compiler", "build_shared_library", "verified_library",
+           "load_function", "BACKENDS", "DIGEST_SUFFIX",
            "c_symbol"]
 
 log = logging.getLogger(__name__)
@@ -56,6 +61,12 @@ class GeneratedFilesInvalid(GeneratedFilesMissing):
     handles a missing ``generated/`` (the command line: one line, exit 1)
     handles a broken one the same way.
     """
+
+
+class UnknownFunction(GeneratedFilesInvalid, KeyError):
+    """The manifest lists no generated function of that name (a KeyError too, for callers that look names up)."""
+
+    __str__ = BaseException.__str__
 
 
 def in_checkout() -> bool:
@@ -112,13 +123,27 @@ def build_dir() -> Path:
 
 
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 # The manifest's schema: required key -> type. Only what the runtime relies on is required; the
-# rest (versions, the controller's record, ...) is documentation for people.
+# rest (versions, the hip's note, ...) is documentation for people.
 _MANIFEST_KEYS: dict[str, type | tuple[type, ...]] = {
     "generator": str, "input_hash": str, "segments": int, "parameter_order": dict,
-    "functions": list, "c_sources": list, "files": dict,
+    "functions": list, "c_sources": list, "c_soa_sources": list, "c_symbol_prefix": str,
+    "c_extra_functions": list, "c_controller": dict, "files": dict,
 }
+MAX_MANIFEST_BYTES = 8 * 2**20
+"""Largest manifest read [bytes] (the generated one is about 30 kB)."""
+MAX_SEGMENTS = 64
+"""Most leg segments a manifest may declare (the generator is exercised to a few; the layouts stay small)."""
+_MAX_ENTRIES = 10**6
+"""Most entries of one argument of a generated function (rows x columns)."""
+
+# CasADi's code generator writes each function's signature as a comment above it, from the Function itself:
+#   /* psym_leg_ode:(x[4],u[2],p[10])->(xdot[4]) */      (x: 4x1; T alone: 1x1; A[4x4,10nz]: 4x4, sparse)
+_C_SIGNATURE = re.compile(r"^/\* (?P<symbol>[A-Za-z_][A-Za-z0-9_]*):\((?P<ins>[^()]*)\)->\((?P<outs>[^()]*)\) \*/$",
+                          re.MULTILINE)
+_C_ARGUMENT = re.compile(r"(?P<name>[A-Za-z_][A-Za-z0-9_]*)(?:\[(?P<rows>\d+)(?:x(?P<cols>\d+))?(?:,\d+nz)?\])?")
 
 
 def _invalid(path: Path, why: str) -> GeneratedFilesInvalid:
@@ -130,18 +155,144 @@ def _safe_relative(name: str) -> bool:
     return bool(parts) and not Path(name).is_absolute() and ".." not in parts
 
 
-def check_manifest(data: object, path: Path) -> dict:
-    """``data`` (the parsed manifest at ``path``) if it has the schema the runtime relies on.
+def _c_arguments(text: str) -> list[tuple[str, tuple[int, int]]] | None:
+    """``[(name, (rows, cols))]`` of one side of a CasADi signature comment, or None if it does not parse."""
+    if not text:
+        return []
+    out, pos = [], 0
+    while pos <= len(text):
+        match = _C_ARGUMENT.match(text, pos)
+        if match is None:
+            return None
+        rows = int(match["rows"]) if match["rows"] else 1
+        cols = int(match["cols"]) if match["cols"] else 1
+        out.append((match["name"], (rows, cols)))
+        pos = match.end()
+        if pos == len(text):
+            return out
+        if text[pos] != ",":
+            return None
+        pos += 1
+    return None
 
-    Required: the keys of ``_MANIFEST_KEYS`` with their types; ``input_hash``
-    and every value of ``files`` a lowercase sha256; ``files`` keyed by
-    relative paths inside ``generated/``; every ``c_sources`` entry and the
-    ``casadi/<name>.casadi`` of every function listed in ``files``.
+
+def c_signatures(c_text: str) -> dict[str, tuple[list, list]]:
+    """``{symbol: (inputs, outputs)}`` of every function CasADi's C code generator wrote into ``c_text``.
+
+    Read from the signature comment CasADi writes above each function (its
+    names and shapes come from the CasADi Function itself), so the manifest
+    can be checked against what the generator actually wrote.
+
+    >>> c_signatures("/* psym_f:(x[4],p[2x3])->(y,J[4x4,10nz]) */")
+    {'psym_f': ([('x', (4, 1)), ('p', (2, 3))], [('y', (1, 1)), ('J', (4, 4))])}
+    """
+    table = {}
+    for match in _C_SIGNATURE.finditer(c_text):
+        ins, outs = _c_arguments(match["ins"]), _c_arguments(match["outs"])
+        if ins is not None and outs is not None:
+            table[match["symbol"]] = (ins, outs)
+    return table
+
+
+def _shape(path: Path, where: str, arg: object) -> tuple[str, tuple[int, int]]:
+    if not isinstance(arg, dict) or not isinstance(arg.get("name"), str) or not _IDENTIFIER.match(arg["name"]):
+        raise _invalid(path, f"{where} needs a name that is a C identifier")
+    shape = arg.get("shape")
+    if not (isinstance(shape, list) and len(shape) == 2
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in shape)
+            and shape[0] * shape[1] <= _MAX_ENTRIES):
+        raise _invalid(path, f"{where} ({arg['name']}) needs a shape [rows, columns] of positive integers")
+    entries = arg.get("entries", [])
+    if not isinstance(entries, list) or not all(isinstance(e, str) for e in entries) \
+            or len(entries) not in (0, shape[0] * shape[1]):
+        raise _invalid(path, f"{where} ({arg['name']}) has entries that do not match its shape")
+    return arg["name"], (shape[0], shape[1])
+
+
+def _check_functions(data: dict, path: Path) -> None:
+    """'functions': non-empty, unique C identifiers, each a name with inputs and outputs of positive shapes."""
+    functions = data["functions"]
+    if not functions:
+        raise _invalid(path, "'functions' is empty: the generator writes every generated function there")
+    seen = set()
+    for i, function in enumerate(functions):
+        where = f"'functions[{i}]'"
+        if not (isinstance(function, dict) and isinstance(function.get("name"), str)
+                and isinstance(function.get("inputs"), list) and isinstance(function.get("outputs"), list)):
+            raise _invalid(path, f"{where}: every entry of 'functions' needs a name, inputs and outputs")
+        name = function["name"]
+        if not _IDENTIFIER.match(name) or name in seen:
+            raise _invalid(path, f"{where}: name {name[:40]!r} is not a C identifier, or listed twice")
+        seen.add(name)
+        if not function["outputs"]:
+            raise _invalid(path, f"{where} ({name}) has no outputs")
+        for side in ("inputs", "outputs"):
+            for j, arg in enumerate(function[side]):
+                _shape(path, f"{where} ({name}) {side}[{j}]", arg)
+
+
+def _check_parameter_order(data: dict, path: Path) -> None:
+    """'parameter_order' is the model layout's for 'segments' (the order the runtime fills ``p`` in)."""
+    from ..model import layout
+
+    segments = data["segments"]
+    expected = {"leg": layout.leg_parameters(segments).names, "damper": layout.DAMPER_PARAMETERS.names,
+                "knee": layout.knee_parameters(segments).names}
+    order = data["parameter_order"]
+    for key, names in expected.items():
+        if order.get(key) != list(names):
+            raise _invalid(path, f"'parameter_order.{key}' is not the order of prosthesis_sym.model.layout "
+                                 f"for {segments} segments")
+
+
+def _check_sources(data: dict, path: Path) -> None:
+    """C source lists: relative paths listed in 'files'; the model's sources are neither the SoA's nor the controller's."""
+    files = data["files"]
+    controller = data["c_controller"].get("sources")
+    if not isinstance(controller, list):
+        raise _invalid(path, "'c_controller.sources' must be a list of file names")
+    for key, names in (("c_sources", data["c_sources"]), ("c_soa_sources", data["c_soa_sources"]),
+                       ("c_controller.sources", controller)):
+        if not names or not all(isinstance(c, str) for c in names):
+            raise _invalid(path, f"'{key}' must be a non-empty list of file names")
+        for name in names:
+            if name not in files:
+                raise _invalid(path, f"'files' has no sha256 for {name} (named by '{key}')")
+    if not data["c_sources"][0].endswith(".c"):
+        raise _invalid(path, f"'c_sources[0]' must be a C source (.c), got {data['c_sources'][0][:60]!r}")
+    for key, names in (("c_soa_sources", data["c_soa_sources"]), ("c_controller.sources", controller)):
+        shared = sorted(set(data["c_sources"]) & set(names))
+        if shared:
+            raise _invalid(path, f"'c_sources' names {shared[0]}, a file of '{key}', not the model's C")
+    prefix = data["c_symbol_prefix"]
+    if not _IDENTIFIER.match(prefix):
+        raise _invalid(path, f"'c_symbol_prefix' {prefix[:40]!r} is not the start of a C identifier")
+    for extra in data["c_extra_functions"]:
+        if not isinstance(extra, str) or not extra.startswith(prefix) or not _IDENTIFIER.match(extra):
+            raise _invalid(path, f"'c_extra_functions' names {str(extra)[:40]!r}, not a symbol with the prefix "
+                                 f"{prefix!r}")
+
+
+def check_manifest(data: object, path: Path) -> dict:
+    """``data`` (the parsed manifest at ``path``) if it has the schema the generator writes.
+
+    Checked, beyond the sha256 of each file: the keys of ``_MANIFEST_KEYS``
+    with their types; ``input_hash`` and every value of ``files`` a lowercase
+    sha256; ``files`` keyed by relative paths inside ``generated/``;
+    ``segments`` in [1, :data:`MAX_SEGMENTS`] and ``parameter_order`` the
+    model layout's for it; ``functions`` a non-empty list of uniquely named
+    functions whose arguments have positive shapes, each with its
+    ``casadi/<name>.casadi`` in ``files`` and no other serialized function
+    there; the C source lists (``c_sources``, ``c_soa_sources``,
+    ``c_controller.sources``) in ``files``, the model's C not one of the
+    others; ``c_symbol_prefix`` a C identifier that starts every
+    ``c_extra_functions`` entry. What the C source itself declares is checked
+    by :func:`check_c_source` when the source is verified.
 
     Raises
     ------
     GeneratedFilesInvalid
-        Naming the manifest and the first violation.
+        Naming the manifest and the first violation (the field).
     """
     if not isinstance(data, dict):
         raise _invalid(path, f"not a JSON object (got {type(data).__name__})")
@@ -153,24 +304,62 @@ def check_manifest(data: object, path: Path) -> dict:
             raise _invalid(path, f"{key!r} must be a {kind.__name__}, got {type(value).__name__}")
     if not _SHA256.match(data["input_hash"]):
         raise _invalid(path, "'input_hash' is not a sha256")
-    if data["segments"] < 1:
-        raise _invalid(path, f"'segments' must be at least 1, got {data['segments']}")
+    if not 1 <= data["segments"] <= MAX_SEGMENTS:
+        raise _invalid(path, f"'segments' must be in [1, {MAX_SEGMENTS}], got {str(data['segments'])[:20]}")
     files = data["files"]
     for name, sha in files.items():
         if not _safe_relative(name):
-            raise _invalid(path, f"'files' names {name!r}, not a path inside generated/")
+            raise _invalid(path, f"'files' names {name[:60]!r}, not a path inside generated/")
         if not isinstance(sha, str) or not _SHA256.match(sha) or sha == "0" * 64:
-            raise _invalid(path, f"'files' has no valid sha256 for {name}")
-    if not data["c_sources"] or not all(isinstance(c, str) for c in data["c_sources"]):
-        raise _invalid(path, "'c_sources' must be a non-empty list of file names")
-    for function in data["functions"]:
-        if not (isinstance(function, dict) and isinstance(function.get("name"), str)
-                and isinstance(function.get("inputs"), list) and isinstance(function.get("outputs"), list)):
-            raise _invalid(path, "every entry of 'functions' needs a name, inputs and outputs")
-    for name in (*data["c_sources"], *(f"casadi/{f['name']}.casadi" for f in data["functions"])):
+            raise _invalid(path, f"'files' has no valid sha256 for {name[:60]}")
+    _check_parameter_order(data, path)
+    _check_functions(data, path)
+    _check_sources(data, path)
+    names = [f["name"] for f in data["functions"]]
+    for name in (f"casadi/{n}.casadi" for n in names):
         if name not in files:
             raise _invalid(path, f"'files' has no sha256 for {name}")
+    serialized = sorted(n for n in files if n.startswith("casadi/") and n[len("casadi/"):-len(".casadi")] not in names)
+    if serialized:
+        raise _invalid(path, f"'functions' lacks the function of {serialized[0]}, which 'files' lists")
     return data
+
+
+def check_c_source(info: dict, path: Path, c_text: str) -> None:
+    """The verified model C at ``path`` declares exactly the manifest's functions, with their signatures.
+
+    Every function of ``functions`` must be exported as ``c_symbol_prefix + name``
+    with the inputs and outputs (names, shapes) the manifest records, every
+    ``c_extra_functions`` symbol must be there, and the source must define no
+    other function (:func:`c_signatures`).
+
+    Raises
+    ------
+    GeneratedFilesInvalid
+        Naming the manifest field that disagrees with the source.
+    """
+    manifest_path = generated_dir() / "manifest.json"
+    declared = c_signatures(c_text)
+    prefix = info["c_symbol_prefix"]
+    if not declared:
+        raise _invalid(manifest_path, f"'c_sources' names {path.name}, which declares no generated function")
+    expected = {}
+    for i, function in enumerate(info["functions"]):
+        symbol = prefix + function["name"]
+        if symbol not in declared:
+            raise _invalid(manifest_path, f"'functions[{i}]' ({function['name']}) with 'c_symbol_prefix' "
+                                          f"{prefix!r} names {symbol}, which {path.name} does not export")
+        sides = tuple([(a["name"], tuple(a["shape"])) for a in function[side]] for side in ("inputs", "outputs"))
+        if sides != declared[symbol]:
+            raise _invalid(manifest_path, f"'functions[{i}]' ({function['name']}): its inputs and outputs "
+                                          f"differ from those {path.name} exports")
+        expected[symbol] = sides
+    for extra in info["c_extra_functions"]:
+        if extra not in declared:
+            raise _invalid(manifest_path, f"'c_extra_functions' names {extra}, which {path.name} does not export")
+    unknown = sorted(set(declared) - set(expected) - set(info["c_extra_functions"]))
+    if unknown:
+        raise _invalid(manifest_path, f"'functions' lacks {unknown[0]}, which {path.name} exports")
 
 
 def _stat_key(path: Path) -> tuple[str, int, int, int]:
@@ -187,6 +376,8 @@ def _stat_key(path: Path) -> tuple[str, int, int, int]:
 @functools.lru_cache(maxsize=64)
 def _parsed_manifest(key: tuple[str, int, int, int]) -> dict:
     path = Path(key[0])
+    if key[3] > MAX_MANIFEST_BYTES:
+        raise _invalid(path, f"larger than {MAX_MANIFEST_BYTES // 2**20} MiB, not a manifest the generator writes")
     try:
         text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
@@ -201,6 +392,8 @@ def _parsed_manifest(key: tuple[str, int, int, int]) -> dict:
         data = json.loads(text)
     except ValueError as exc:
         raise _invalid(path, f"not valid JSON ({exc})") from None
+    except RecursionError:
+        raise _invalid(path, "nested too deeply, not a manifest the generator writes") from None
     return check_manifest(data, path)
 
 
@@ -293,30 +486,93 @@ C_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
 LIBRARY_MODE = 0o755
 """Permission bits of a compiled library: loadable by every user of a shared checkout."""
 
+DIGEST_SUFFIX = ".sha256"
+"""``lib<name>-<tag>.so.sha256``: the library's own sha256, written after the library, read before every load."""
+_BUILD_ATTEMPTS = 3
+"""Builds tried when the library on disk keeps differing from its record (another process rebuilding it too)."""
+
+
+def _digest_path(library: Path) -> Path:
+    return library.with_name(library.name + DIGEST_SUFFIX)
+
+
+def _file_key(path: Path) -> tuple[str, int, int, int] | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return str(path), st.st_ino, st.st_mtime_ns, st.st_size
+
+
+@functools.lru_cache(maxsize=64)
+def _matches_record(library_key: tuple, digest_key: tuple) -> bool:
+    """Whether the library (one version, by its stat key) has the sha256 its record (one version) names."""
+    library, record = Path(library_key[0]), Path(digest_key[0])
+    try:
+        text = record.read_bytes()[:256].decode("ascii")
+        data = library.read_bytes()
+    except (OSError, UnicodeDecodeError):
+        return False
+    recorded = text.split()[0] if text.split() else ""
+    return bool(_SHA256.match(recorded)) and hashlib.sha256(data).hexdigest() == recorded
+
+
+def verified_library(library: Path) -> bool:
+    """Whether ``library`` and its record (:data:`DIGEST_SUFFIX`) exist and its sha256 is the recorded one.
+
+    Each version of the pair is hashed once per process. Nothing that fails this is ever loaded: a
+    truncated library mapped by the dynamic loader kills the process with SIGBUS, and a garbage one
+    is at best an unreadable error.
+    """
+    library_key, digest_key = _file_key(library), _file_key(_digest_path(library))
+    return library_key is not None and digest_key is not None and _matches_record(library_key, digest_key)
+
 
 def build_shared_library(source: Path, out_dir: Path | None = None, compiler: str | None = None,
                          extra_flags: tuple[str, ...] = ()) -> Path:
-    """Compile one C source into a shared library named after its content hash.
+    """The shared library of one C source, named after its content hash, compiled unless a verified copy exists.
 
     The name carries the sha256 of the source, the compiler and the flags,
-    so a stale library is never loaded; ``out_dir`` (default ``build/``) is
-    created, or created again if it disappeared, and the library is written
-    under a temporary name and renamed into place with mode 0755.
+    so a stale library is never loaded; ``out_dir`` (default :func:`build_dir`)
+    is created, or created again if it disappeared. The library is compiled
+    under a temporary name and renamed into place with mode 0755, then its own
+    sha256 is recorded beside it (``<library>.sha256``, written atomically
+    after the library). The path is returned only once the library on disk
+    has the recorded sha256 (:func:`verified_library`): a library without a
+    record, or one that differs from it (truncated, overwritten, a copy of
+    another), is compiled again, never loaded.
 
     Raises
     ------
     CompilerError
-        If no compiler is found or compilation fails (with the compiler's stderr).
+        If no compiler is found, compilation fails (with the compiler's stderr),
+        the build folder cannot be written, or the library keeps differing from
+        its record.
     """
     compiler = compiler or find_compiler()
     if compiler is None:
-        raise CompilerError("no C compiler found (set CC or install cc)")
+        raise CompilerError("no C compiler found (set CC or install cc) to build the C library")
     data = source.read_bytes()
     tag = hashlib.sha256(data + " ".join((compiler, *extra_flags)).encode()).hexdigest()[:16]
     out_dir = out_dir or build_dir()
     target = out_dir / f"lib{source.stem}-{tag}.so"
-    if target.exists():
+    for _ in range(_BUILD_ATTEMPTS):
+        if verified_library(target):
+            return target
+        if os.path.lexists(target):
+            log.warning("%s differs from its recorded sha256 (or has no record): compiling it again", target)
+        _compile(source, target, compiler, extra_flags)
+    if verified_library(target):
         return target
+    raise CompilerError(f"{target} keeps changing after it is compiled (another process writing it?); "
+                        "remove it and try again")
+
+
+def _compile(source: Path, target: Path, compiler: str, extra_flags: tuple[str, ...]) -> None:
+    """Compile ``source`` to ``target`` atomically, then record its sha256 (nothing is left on failure)."""
+    from ..files import write_atomic
+
+    out_dir = target.parent
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=out_dir)
@@ -325,18 +581,25 @@ def build_shared_library(source: Path, out_dir: Path | None = None, compiler: st
     os.close(fd)
     cmd = [*shlex.split(compiler), *C_FLAGS, *extra_flags, "-o", tmp, str(source), "-lm"]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, errors="replace")
+        except OSError as exc:
+            raise CompilerError(f"cannot run the C compiler {cmd[0]}: {exc.strerror}") from None
+        if proc.returncode != 0:
+            raise CompilerError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
+        # mkstemp creates 0600 and the linker keeps those bits (plus x): make it readable by others.
+        os.chmod(tmp, LIBRARY_MODE)
+        with open(tmp, "rb") as handle:
+            digest = hashlib.sha256(handle.read()).hexdigest()
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    try:
+        write_atomic(_digest_path(target), f"{digest}  {target.name}\n", transactional=False)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise CompilerError(f"cannot run the C compiler {cmd[0]}: {exc.strerror}") from None
-    if proc.returncode != 0:
-        Path(tmp).unlink(missing_ok=True)
-        raise CompilerError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
-    # mkstemp creates 0600 and the linker keeps those bits (plus x): make it readable by others.
-    os.chmod(tmp, LIBRARY_MODE)
-    os.replace(tmp, target)
-    log.info("compiled %s -> %s", source.name, target)
-    return target
+        raise CompilerError(f"cannot record the sha256 of {target}: {exc.strerror}") from None
+    log.info("compiled %s -> %s (sha256 %s)", source.name, target, digest[:12])
 
 
 def _compiled_library(source: Path) -> Path:
@@ -376,7 +639,8 @@ def load_function(name: str, backend: str = "auto") -> ca.Function:
     info = manifest()
     names = [f["name"] for f in info["functions"]]
     if name not in names:
-        raise KeyError(f"no generated function {name!r}; generated: {', '.join(names)}")
+        raise UnknownFunction(f"{generated_dir() / 'manifest.json'}: 'functions' lists no {name[:40]!r} "
+                              f"(generated: {', '.join(names)[:200]}); {FIX}")
     if backend == "auto":
         if find_compiler() is None:
             _warn_no_compiler()
@@ -387,9 +651,46 @@ def load_function(name: str, backend: str = "auto") -> ca.Function:
         path = verified_file(f"casadi/{name}.casadi")
         key = (_stat_key(path), "serialized")
     else:
-        path = verified_file(info["c_sources"][0])
+        path = model_c_source()
         key = (_stat_key(path), "compiled")
     return _load(name, key)
+
+
+def model_c_source() -> Path:
+    """The generated model C (``c_sources[0]``), its sha256 and its exported signatures checked against the manifest.
+
+    Raises
+    ------
+    GeneratedFilesMissing, GeneratedFilesInvalid
+        If it is missing, differs from its sha256, or declares other functions
+        than the manifest lists (:func:`check_c_source`).
+    """
+    path = verified_file(manifest()["c_sources"][0])
+    _checked_c_source(_stat_key(path), _stat_key(generated_dir() / "manifest.json"))
+    return path
+
+
+@functools.lru_cache(maxsize=16)
+def _checked_c_source(key: tuple[str, int, int, int], manifest_key: tuple[str, int, int, int]) -> None:
+    path = Path(key[0])
+    try:
+        text = path.read_bytes().decode("utf-8", errors="replace")
+    except OSError as exc:
+        raise _invalid(path, f"cannot read it ({exc.strerror})") from None
+    check_c_source(_parsed_manifest(manifest_key), path, text)
+
+
+def _check_loaded(name: str, function: ca.Function, path: str) -> ca.Function:
+    """``function`` (loaded from ``path``) if its name and arguments are the manifest's for ``name``."""
+    record = next(f for f in manifest()["functions"] if f["name"] == name)
+    sides = ([(a["name"], tuple(a["shape"])) for a in record["inputs"]],
+             [(a["name"], tuple(a["shape"])) for a in record["outputs"]])
+    loaded = ([(function.name_in(i), function.size_in(i)) for i in range(function.n_in())],
+              [(function.name_out(i), function.size_out(i)) for i in range(function.n_out())])
+    if function.name() != name or loaded != sides:
+        raise _invalid(Path(path), f"holds the function {function.name()[:40]!r} with other inputs or outputs than "
+                                   f"'functions' records for {name}")
+    return function
 
 
 @functools.lru_cache(maxsize=None)
@@ -398,10 +699,11 @@ def _load(name: str, key: tuple) -> ca.Function:
     (path, *_), backend = key
     if backend == "serialized":
         try:
-            return ca.Function.load(path)
+            function = ca.Function.load(path)
         except RuntimeError as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else "unreadable"
             raise _invalid(Path(path), f"CasADi cannot load it ({first})") from None
+        return _check_loaded(name, function, path)
     library = str(_compiled_library(Path(path)))
     info = manifest()
     function = ca.external(c_symbol(name), library)
@@ -429,6 +731,8 @@ def c_symbol(name: str) -> str:
 def clear_caches() -> None:
     """Forget every loaded function and verified file (tests that swap ``generated/`` or the compiler)."""
     _load.cache_clear()
+    _matches_record.cache_clear()
+    _checked_c_source.cache_clear()
     _check_sha256.cache_clear()
     _parsed_manifest.cache_clear()
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ...files import write_atomic
 from ...templates import render
-from ..functions import build_dir, build_shared_library, c_symbol, manifest, verified_file
+from ..functions import build_dir, build_shared_library, c_symbol, model_c_source
 
 _INT = ctypes.c_longlong  # casadi_int of the generated code ("long long int", see codegen.generate)
 
@@ -36,7 +36,7 @@ def _generated_source() -> Path:
     GeneratedFilesMissing, GeneratedFilesInvalid
         If it is missing or differs from ``generated/manifest.json``.
     """
-    return verified_file(manifest()["c_sources"][0])
+    return model_c_source()
 
 
 def compiled_library() -> Path:
@@ -119,8 +119,12 @@ def _compile_driver(prefix: str, text: str, flags=(), depends: Path | None = Non
     extra = depends.read_bytes() if depends is not None else b""
     tag = hashlib.sha256(extra + text.encode()).hexdigest()[:12]
     driver = build_dir() / f"{prefix}_{tag}.c"
-    if not driver.exists():
-        write_atomic(driver, text)
+    try:
+        intact = driver.read_bytes() == text.encode()
+    except OSError:
+        intact = False
+    if not intact:  # missing, or damaged since it was written: never compile what was not rendered here
+        write_atomic(driver, text, transactional=False)  # a cache, not an output: compiled at once
     return build_shared_library(driver, extra_flags=tuple(flags))
 
 
