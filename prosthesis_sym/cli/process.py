@@ -99,12 +99,15 @@ def flush_stdout() -> None:
 @contextlib.contextmanager
 def _streams() -> Iterator[None]:
     """Standard streams for one run: escapes for unencodable text, :class:`_Stdout`, a sink for a closed stderr."""
+    closed = set()
     for fd in (1, 2):
         # A closed descriptor 1 or 2 would be reused by the next file opened (a temporary output file, say),
-        # and whatever a C library prints would land in it.
+        # and whatever a C library prints would land in it: /dev/null takes its place, and the stream
+        # stays closed for Python's writes.
         try:
             os.fstat(fd)
         except OSError:
+            closed.add(fd)
             null = os.open(os.devnull, os.O_WRONLY)
             if null != fd:
                 os.dup2(null, fd)
@@ -115,9 +118,9 @@ def _streams() -> Iterator[None]:
             with contextlib.suppress(ValueError, io.UnsupportedOperation):
                 stream.reconfigure(errors="backslashreplace")
     sink = None
-    if saved_err is None:
+    if saved_err is None or 2 in closed:
         sink = sys.stderr = open(os.devnull, "w", encoding="utf-8")
-    sys.stdout = _Stdout(saved_out)
+    sys.stdout = _Stdout(None if 1 in closed else saved_out)
     try:
         yield
     finally:

@@ -177,6 +177,30 @@ def check_scheduler(scheduler: str, workers: int | None = None, timeout_s: float
 
 
 @contextlib.contextmanager
+def _interrupts_held() -> Iterator[None]:
+    """Start the cluster with SIGINT blocked in this thread, so that its threads and worker processes inherit it.
+
+    Ctrl-C in a terminal signals the whole process group: worker processes that
+    took it would each die printing a KeyboardInterrupt traceback, and their
+    nannies another. With SIGINT blocked where they are started (a signal mask
+    is inherited by new threads and across fork and exec) only this process
+    takes it; it then closes the cluster, whose workers exit cleanly. A SIGINT
+    that arrives meanwhile waits, and is taken as soon as the cluster is up.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+@contextlib.contextmanager
 def open_client(scheduler: str | None = None, workers: int | None = None,
                 timeout_s: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:
     """A ``distributed.Client``: on an existing scheduler, or on an embedded LocalCluster.
@@ -223,8 +247,9 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
     n = default_workers() if workers is None else check_workers(workers)
     # The dashboard (bokeh) on a free port of the loopback interface: sweeps running side by side
     # (tests, benchmarks) must not fight over 8787, and nothing is served beyond this machine.
-    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
-                           silence_logs=logging.ERROR)
+    with _interrupts_held():
+        cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
+                               silence_logs=logging.ERROR)
     try:
         client = Client(cluster)
         try:
