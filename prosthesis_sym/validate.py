@@ -328,6 +328,24 @@ def read_toml(path: str | os.PathLike, *, error: type[InputError] = InputError) 
     return toml_document(data, text, error=error), text
 
 
+_NAME_MAX = 255
+"""Longest file or folder name most file systems take [bytes] (Linux's NAME_MAX)."""
+_PATH_MAX = 4095
+"""Longest path the system calls take [bytes] (Linux's PATH_MAX less the NUL)."""
+
+
+def _check_name_lengths(option: str, text: str, *, error: type[InputError]) -> None:
+    """Refuse a path the file system would refuse only at the write, after the work: too long, or with NUL."""
+    raw = os.fsencode(text)
+    if b"\0" in raw:
+        raise error(f"{option}: the path holds a NUL character")
+    if len(raw) > _PATH_MAX:
+        raise error(f"{option}: the path is {len(raw)} bytes long, more than {_PATH_MAX}")
+    longest = max(raw.split(b"/"), key=len)
+    if len(longest) > _NAME_MAX:
+        raise error(f"{option}: a name in the path is {len(longest)} bytes long, more than {_NAME_MAX}")
+
+
 def _existing_ancestor(path: Path) -> Path:
     """The nearest of ``path`` and its parents that exists (``.`` at worst)."""
     for candidate in (path, *path.parents):
@@ -366,6 +384,7 @@ def output_dir(option: str, path: Any, *, error: type[InputError] = InputError) 
     text = os.fspath(path) if isinstance(path, (str, os.PathLike)) else None
     if not text or not text.strip():
         raise error(f"{option}: the folder name is empty")
+    _check_name_lengths(option, text, error=error)
     folder = Path(text)
     anchor = _existing_ancestor(folder)
     if anchor == folder and not folder.is_dir():
@@ -396,6 +415,7 @@ def output_file(option: str, path: Any, *, error: type[InputError] = InputError)
     text = os.fspath(path) if isinstance(path, (str, os.PathLike)) else None
     if not text or not text.strip():
         raise error(f"{option}: the file name is empty")
+    _check_name_lengths(option, text, error=error)
     given = Path(text)
     kind = target_kind(given)
     if kind == "folder" or (kind == "new" and text.endswith(os.sep)):

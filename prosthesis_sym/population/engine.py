@@ -250,14 +250,24 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
     with _interrupts_held():
         cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
                                silence_logs=logging.ERROR)
+    distributed_log = logging.getLogger("distributed")
+    level = distributed_log.level
     try:
         client = Client(cluster)
         try:
             yield client
+        except BaseException:
+            # Ended early (an error, Ctrl-C, SIGTERM): the shutdown of busy workers is logged by distributed
+            # ("reschedule task", "still alive, killing"), noise beside the one line that says why it ended.
+            distributed_log.setLevel(logging.CRITICAL)
+            raise
         finally:
             client.close()
     finally:
-        cluster.close()
+        try:
+            cluster.close()
+        finally:
+            distributed_log.setLevel(level)
 
 
 def _batches(subjects: Sequence[Subject], size: int) -> list[list[Subject]]:
