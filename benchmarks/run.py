@@ -258,8 +258,11 @@ def main() -> int:
             "bench_wall_s": time.perf_counter() - t0, "step_wall_s": step_wall,
             "load_before": load_before, "load_after": _load()}
     results = {"meta": meta, "rows": rows}
-    (HERE / "results.json").write_text(json.dumps(results, indent=1) + "\n")
-    (HERE / "results.md").write_text(report.markdown(results))
+    from prosthesis_sym.files import output_set, write_atomic
+
+    with output_set():  # the two land together: results.md is always the table of results.json
+        write_atomic(HERE / "results.json", json.dumps(results, indent=1) + "\n")
+        write_atomic(HERE / "results.md", report.markdown(results))
     print((HERE / "results.md").read_text())
     print(f"bench: wrote {HERE / 'results.json'} and results.md in {meta['bench_wall_s']:.0f} s")
     return 0

@@ -96,15 +96,16 @@ def warm_build(build):
     with pytest.MonkeyPatch.context() as patch:
         patch.delenv("PROSTHESIS_SYM_BUILD")
         rt.clear_caches()
-        rt.build_shared_library(rt.model_c_source())
+        model = rt.build_shared_library(rt.model_c_source())
         shutil.copytree(rt.build_dir(), build)
     rt.clear_caches()
-    return build
+    return build, model.name
 
 
 @needs_cc
 def test_a_truncated_model_library_is_rebuilt_before_any_function_is_loaded(warm_build):
-    (library,) = warm_build.glob("libprosthesis_model-*.so")
+    folder, name = warm_build
+    library = folder / name
     good = library.read_bytes()
     library.write_bytes(good[:3000])
     f = rt.load_function("leg_ode", "compiled")  # SIGBUS here before the fix
@@ -123,17 +124,17 @@ def test_no_compiler_is_one_error_and_the_damaged_library_stays_unloaded(build, 
 @needs_cc
 def test_simulate_gait_with_a_truncated_cached_library_is_not_killed(warm_build, tmp_path):
     # issue: a truncated copy of the compiled library in PROSTHESIS_SYM_BUILD: SIGBUS (exit -7), no message
-    libraries = sorted(warm_build.glob("*.so"))
-    for library in libraries:
+    folder, name = warm_build
+    for library in sorted(folder.glob("*.so")):
         library.write_bytes(library.read_bytes()[:4096])
-    env = {**os.environ, "PROSTHESIS_SYM_BUILD": str(warm_build)}
+    env = {**os.environ, "PROSTHESIS_SYM_BUILD": str(folder)}
     proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", "simulate", "gait", "--controller", "semi-active",
                            "--json", str(tmp_path / "gait.json")], capture_output=True, text=True, env=env,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "compiling it again" in proc.stderr
     assert json.loads((tmp_path / "gait.json").read_text())["metrics"]
-    assert rt.verified_library(next(warm_build.glob("libprosthesis_model-*.so")))
+    assert rt.verified_library(folder / name)
 
 
 # ------------------------------------------------------------------ the manifest's schema

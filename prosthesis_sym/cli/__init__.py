@@ -8,9 +8,51 @@ compiler, a result that came out non-finite and a file that could not be
 written are one line and exit status 1.
 
 Options that take numbers parse them with :func:`prosthesis_sym.validate.ascii_float`
-and :func:`~prosthesis_sym.validate.ascii_int` (ASCII numerals only, finite);
+and :func:`~prosthesis_sym.validate.ascii_int` (ASCII numerals only, finite, at
+most 1000 characters; integers at most 18 digits, refused before conversion);
 output paths are checked with :func:`~prosthesis_sym.validate.output_dir` and
-:func:`~prosthesis_sym.validate.output_file` before any work.
+:func:`~prosthesis_sym.validate.output_file` before any work; parameter files
+and standard input are read by :func:`~prosthesis_sym.validate.read_toml` (at
+most 1 MiB, nesting at most 16 deep, numbers of at most 1000 digits, LF or
+CR LF line ends). An error line is cut to :data:`MAX_MESSAGE` characters.
+
+The bounds of every option, in one place (each is checked before any work;
+outside it, one line and exit status 2), with where each bound lives:
+
+- ``show`` / ``linearize --segments``: 1 to 3 (``parameters.MAX_SEGMENTS``);
+- ``simulate leg``: ``--theta1``/``--theta2`` in [-pi, pi] rad, ``--duration``
+  in (0, 120] s, ``--dt`` in [1e-4 s, duration] and at most 200000 samples
+  (``cli.simulate.MAX_ANGLE``, ``MAX_DURATION``, ``MIN_DT``, ``MAX_SAMPLES``);
+- ``simulate gait --cycles``: 1 to 20 (``runtime.gait.MAX_CYCLES``);
+- ``damper``: ``--amplitude`` in [1e-5, 0.2] m, ``--frequency`` in [0.01, 50] Hz,
+  ``--cycles`` 2 to 100, ``--voltages`` at most 16, each in [0, v_max] V
+  (``runtime.damper.AMPLITUDE_RANGE``, ``FREQUENCY_RANGE``, ``MAX_CYCLES``,
+  ``cli.damper.MAX_VOLTAGES``);
+- ``design --height`` / ``--mass``: [1, 2.3] m / [20, 250] kg, the subject
+  ranges of ``parameters.PLAUSIBLE`` (the same for the sweep and the TOML
+  ``winter`` preset);
+- the specification (``design`` and ``scripts/design_pi.py``): ``--overshoot``
+  [0.01, 95] %, ``--settling-time`` [0.05, 20] s, ``--ts`` [0.001, 1] s with
+  ts/Ts >= 10, ``--reference`` [-pi/2, pi/2] rad and not 0, ``--disturbance``
+  [-100, 100] N m, ``--gain-margin`` [0, 60] dB, ``--phase-margin`` [0, 180) deg
+  (``design.specs.SPEC_BOUNDS``); at most 2000 samples per simulation for
+  ``design`` and 20000 for ``design_pi.py`` (``cli.design.MAX_SAMPLES``,
+  ``design.specs.MAX_SAMPLES``);
+- ``sweep``: ``--subjects`` and ``--batch-size`` 1 to 100000
+  (``population.sampling.MAX_SUBJECTS``); ``--seed`` and ``--train-seed`` 0 to
+  10^18 - 1; ``--height-range`` within [1, 2.3] m and ``--bmi-range`` within
+  [10, 70] kg/m^2, every drawn body mass within [20, 250] kg
+  (``parameters.PLAUSIBLE``); ``--damper-tolerance`` in [0, 1) with every drawn
+  damper plausible; ``--workers`` 1 to 4 per usable core
+  (``population.engine.WORKERS_PER_CORE``); ``--train-subjects`` 5 to 400;
+  ``--scheduler`` must answer as a Dask scheduler within 3 s
+  (``population.engine.CONNECT_TIMEOUT_S``).
+
+How a run ends (:mod:`.process`): SIGINT (Ctrl-C) and SIGTERM give one line
+and exit status 130 and 143, and leave none of the command's files; a closed
+or broken standard output is one line and exit status 1. The files a command
+writes are one output set (:func:`prosthesis_sym.files.output_set`): all land
+when it succeeds, none when it fails.
 
 Conventions shared by every command (and ``scripts/design_pi.py``):
 
