@@ -3,12 +3,15 @@
 :func:`write_atomic` chooses by what the target is (:func:`target_kind`):
 
 - a **regular file or a new path**: the data go to a temporary file in the
-  target's own folder (flushed and ``fsync``'ed, so a full disk is seen
-  here, not later) that is then renamed over the target. A reader, or a run
-  that dies at any point, sees the old file or the new one, never a part;
-  on any failure (a full disk included) the temporary file is removed and
-  nothing of the new content is left. A file that is replaced keeps its
-  permission bits; a new one gets ``mode``;
+  target's own folder, written unbuffered (a full disk is an error of that
+  write: the file systems reserve the space there), that is then renamed
+  over the target. A reader, or a run that dies at any point, sees the old
+  file or the new one, never a part; on any failure (a full disk included)
+  the temporary file is removed and nothing of the new content is left. A
+  file that is replaced keeps its permission bits; a new one gets ``mode``.
+  There is no ``fsync``: the guarantee is against interrupted runs and
+  readers, not power cuts (which would cost every write of the test suite
+  and of ``generate`` a disk flush);
 - a **character device** (``/dev/null``, ``/dev/stdout``, a terminal) is
   written in place, since renaming over it would replace the device with a
   regular file; a **FIFO** is written in place when a process reads it, and
@@ -42,7 +45,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["write_atomic", "output_set", "immediate", "commit_pending", "folder_lock", "FolderBusy", "target_kind", "resolved_target", "OutputError", "KINDS",
+__all__ = ["write_atomic", "output_set", "immediate", "commit_pending", "folder_lock", "check_folder_free",
+           "FolderBusy", "target_kind", "resolved_target", "OutputError", "KINDS",
            "committing"]
 
 KINDS = ("new", "file", "character device", "fifo", "block device", "socket", "folder", "other")
@@ -91,6 +95,7 @@ class _Pending:
 
     renames: list[tuple[str, Path]] = field(default_factory=list)
     in_place: list[tuple[Path, bytes, str]] = field(default_factory=list)
+    before_commit: object = None
 
 
 _PENDING: contextvars.ContextVar[_Pending | None] = contextvars.ContextVar("prosthesis_sym_output_set", default=None)
@@ -111,15 +116,17 @@ def _discard(pending: _Pending) -> None:
 
 
 @contextlib.contextmanager
-def output_set() -> Iterator[None]:
+def output_set(before_commit=None) -> Iterator[None]:
     """Collect the writes of the block into one set: all of them land when it ends well, none otherwise.
 
-    Nested blocks join the outer one. See the module docstring.
+    Nested blocks join the outer one. ``before_commit()``, if given, runs just
+    before the set lands; an exception it raises discards the set (a program
+    asked to stop meanwhile). See the module docstring.
     """
     if _PENDING.get() is not None:
         yield
         return
-    pending = _Pending()
+    pending = _Pending(before_commit=before_commit)
     token = _PENDING.set(pending)
     try:
         try:
@@ -167,6 +174,25 @@ def folder_lock(folder: str | Path, what: str) -> Iterator[None]:
         os.close(fd)
 
 
+def check_folder_free(folder: str | Path) -> None:
+    """Raise :class:`FolderBusy` if another run holds ``folder``'s lock now (creates nothing; a quick early check)."""
+    import fcntl
+
+    try:
+        fd = os.open(Path(folder) / ".lock", os.O_RDWR)
+    except OSError:
+        return  # no folder or no lock file: nobody holds it
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+            raise FolderBusy(errno.EBUSY, f"{holder} is writing there", str(folder)) from None
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
 class FolderBusy(OSError):
     """Another run holds the folder's lock (:func:`folder_lock`)."""
 
@@ -183,6 +209,12 @@ def immediate() -> Iterator[None]:
 
 def _commit(pending: _Pending) -> None:
     """In-place writes first (they can fail: ``/dev/full``), then the renames (which do not, short of a crash)."""
+    try:
+        if pending.before_commit is not None:
+            pending.before_commit()
+    except BaseException:
+        _discard(pending)
+        raise
     _COMMIT_DEPTH[0] += 1
     try:
         try:
@@ -223,14 +255,13 @@ def _write_in_place(path: Path, data: bytes, kind: str) -> None:
 
 
 def _staged_copy(path: Path, payload: bytes, mode: int) -> str:
-    """A complete, synced temporary copy of ``payload`` beside ``path``; its name. Nothing is left on failure."""
+    """A complete temporary copy of ``payload`` beside ``path``; its name. Nothing is left on failure."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         try:
             view = memoryview(payload)
             while view:
                 view = view[os.write(fd, view):]
-            os.fsync(fd)
         finally:
             os.close(fd)
         try:

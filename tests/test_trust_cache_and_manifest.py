@@ -122,6 +122,7 @@ def test_no_compiler_is_one_error_and_the_damaged_library_stays_unloaded(build, 
 
 
 @needs_cc
+@pytest.mark.slow  # a subprocess or many runs: see --durations
 def test_simulate_gait_with_a_truncated_cached_library_is_not_killed(warm_build, tmp_path):
     # issue: a truncated copy of the compiled library in PROSTHESIS_SYM_BUILD: SIGBUS (exit -7), no message
     folder, name = warm_build

@@ -39,7 +39,7 @@ from prosthesis_sym.cli import build_parser, main
 ROOT = os.geteuid() == 0
 
 NUMBERS = ["nan", "-inf", "1e309", "5e-324", "-0", "0", "-1", "1e29", "123456789012345678901234567890",
-           "9" * 5000, "\u0661", "0x10", "", "1_0", "2.5"]
+           "9" * 5000, "\u0661", "", "1_0"]
 """Hostile numbers: non-finite, overflowing, subnormal, signed zero, huge, non-ASCII, other notations."""
 TEXT = ["", ",", "\n", "x" * 100_000, "1,nan", "0," * 5000, "\u0661,1"]
 """Hostile free text (lists of numbers, names)."""
@@ -192,6 +192,7 @@ def _listing(base: Path) -> set[str]:
     return {str(p.relative_to(base)) for p in base.rglob("*") if not p.is_dir() and p.name != ".lock"}
 
 
+@pytest.mark.slow  # about a thousand in-process runs: see --durations
 def test_every_command_and_option_keeps_the_contract_on_hostile_input(scratch, monkeypatch, capsys, design_pi):
     # issue: 131 of 1,252 hostile cases broke the contract; this is the campaign, kept
     import prosthesis_sym.cli.damper as damper

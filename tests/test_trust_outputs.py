@@ -254,6 +254,7 @@ def _entry(*argv, **kwargs):
                           env=env, timeout=120, **kwargs)
 
 
+@pytest.mark.slow  # a subprocess or many runs: see --durations
 def test_a_closed_stdout_descriptor_is_one_line_exit_1_not_a_silent_success():
     # issue: `simulate leg >&-` exited 0 with nothing written
     proc = subprocess.run([sys.executable, "-c", "import os, sys, runpy; os.close(1); sys.argv = ['x', 'simulate', "
@@ -263,6 +264,7 @@ def test_a_closed_stdout_descriptor_is_one_line_exit_1_not_a_silent_success():
     assert proc.stderr.strip() == "prosthesis-sym: error: standard output is closed"
 
 
+@pytest.mark.slow  # a subprocess or many runs: see --durations
 def test_a_reader_gone_before_the_output_is_one_line_exit_1():
     read, write = os.pipe()
     os.close(read)  # the reader is gone before anything is written: EPIPE at the first write
@@ -275,6 +277,7 @@ def test_a_reader_gone_before_the_output_is_one_line_exit_1():
     assert proc.stderr.strip() == "prosthesis-sym: error: standard output is closed (broken pipe)"
 
 
+@pytest.mark.slow  # a subprocess or many runs: see --durations
 def test_an_ascii_terminal_and_a_non_ascii_path_is_one_line_not_a_traceback(tmp_path):
     # issue: PYTHONIOENCODING=ascii with a non-ASCII parameter path was a UnicodeEncodeError traceback
     folder = tmp_path / "m\u00fcller"

@@ -28,7 +28,7 @@ import pytest
 
 from prosthesis_sym.runtime.functions import PROJECT_ROOT
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux's /proc")
+needs_proc = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux's /proc")
 
 
 def _handles(pid: int, signum: int) -> bool:
@@ -93,13 +93,17 @@ MODEL = "libprosthesis_model-"
 """The compiled generated functions: mapped once a command's simulation begins."""
 
 
+@needs_proc
+@pytest.mark.slow  # a subprocess each: see --durations
 @pytest.mark.parametrize("name, argv, signum, loaded, settle_s", [
     ("design", [*PS, "design", "--height", "1.7", "--mass", "70", "--json", "d.json", "--plot", "plots",
                 "--c-out", "c"], signal.SIGINT, MODEL, 1.0),
     ("simulate gait", [*PS, "simulate", "gait", "--cycles", "20", "--json", "g.json", "--plot", "plots"],
-     signal.SIGTERM, "libheldrk4_", 0.0),
+     signal.SIGTERM, MODEL, 0.0),
     ("linearize", [*PS, "linearize", "--segments", "3", "--json", "lin.json"], signal.SIGINT, None, 2.0),
     ("generate", [*PS, "generate", "--out", "gen", "--force"], signal.SIGTERM, None, 2.0),
+    # CVODES polls for signals and would turn the KeyboardInterrupt into a RuntimeError, a traceback
+    ("damper", [*PS, "damper", "--cycles", "100", "--json", "dm.json"], signal.SIGINT, None, 3.0),
     ("design_pi.py", [sys.executable, str(PROJECT_ROOT / "scripts" / "design_pi.py"), "--json", "d.json",
                       "--plot", "plots"], signal.SIGINT, MODEL, 1.0),
 ])
@@ -111,6 +115,8 @@ def test_a_signal_ends_the_command_in_one_line_and_leaves_no_file(tmp_path, name
     assert _outputs_left(tmp_path) == []
 
 
+@needs_proc
+@pytest.mark.slow  # a subprocess that starts a cluster: see --durations
 def test_ctrl_c_during_a_sweep_is_one_line_and_leaves_no_sample(tmp_path):
     # issue: Ctrl-C during sweep printed tracebacks (the workers' too) and left sample.csv
     argv = [*PS, "sweep", "--subjects", "60", "--workers", "1", "--no-margins", "--no-figures", "--out", "out"]

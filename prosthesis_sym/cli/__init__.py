@@ -113,10 +113,10 @@ def run_command(prog: str, func: Callable[[], int | None]) -> int:
     """
     from ..files import output_set
     from ..runtime.functions import CompilerError, GeneratedFilesMissing
-    from .process import StdoutClosed
+    from .process import StdoutClosed, raise_if_asked_to_stop
 
     try:
-        with output_set():
+        with output_set(before_commit=raise_if_asked_to_stop):
             return int(func() or 0)
     except InputError as exc:
         print(f"{prog}: error: {one_line(show_text(str(exc)))}", file=sys.stderr)

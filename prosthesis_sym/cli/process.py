@@ -9,7 +9,11 @@
   output set (:func:`prosthesis_sym.files.output_set`): a signal before the
   set is complete leaves none of them, and one that arrives while the set is
   being renamed into place waits until it is (then the files are whole and
-  the exit status is still 130 or 143);
+  the exit status is still 130 or 143); one that arrives during an import
+  waits for its end (a few seconds at most, at start). This holds from the
+  moment :func:`run_program` starts (before it, in the first tenth of a
+  second of the interpreter's start, Python's own handling applies). A
+  signal the parent ignores (``nohup``) stays ignored;
 - a **closed or broken standard output** (``>&-``, a pipe whose reader is
   gone) is one line on stderr and exit status 1 (a run whose output nobody
   received did not succeed), where stderr is open; a closed standard
@@ -30,9 +34,13 @@ import os
 import signal
 import sys
 import threading
+from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
 
-__all__ = ["run_program", "Terminated", "StdoutClosed", "EXIT_INTERRUPTED", "EXIT_TERMINATED", "flush_stdout"]
+from ..files import committing
+
+__all__ = ["run_program", "Terminated", "StdoutClosed", "EXIT_INTERRUPTED", "EXIT_TERMINATED", "flush_stdout",
+           "raise_if_asked_to_stop"]
 
 EXIT_INTERRUPTED = 128 + signal.SIGINT
 """Exit status after SIGINT (130)."""
@@ -143,29 +151,143 @@ def _silence_stdout() -> None:
         os.close(null)
 
 
-@contextlib.contextmanager
-def _signals() -> Iterator[list[int]]:
-    """SIGINT raises KeyboardInterrupt and SIGTERM :class:`Terminated`, except while an output set is renamed.
+_REDELIVER_S = 0.05
+"""How soon a signal the run has not stopped for yet is delivered again [s]."""
 
-    Yields the list of signals that arrived during such a commit (raised by :func:`run_program` after it).
+
+def _importing(frame) -> bool:
+    """Whether ``frame`` runs inside an import (a KeyboardInterrupt there can surface as an ImportError)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+_SWALLOWING = (f"{os.sep}casadi{os.sep}",)
+"""Packages whose C code polls for signals and turns the exception into an error of its own.
+
+CasADi checks for Ctrl-C during long calls (an integrator's steps); a
+KeyboardInterrupt raised there becomes "rhs failed: KeyboardInterrupt", a
+RuntimeError, a traceback. A signal that arrives while the innermost Python
+frame is CasADi's wrapper waits until the call returns."""
+
+
+def _in_swallowing_call(frame) -> bool:
+    """Whether ``frame`` or a frame below it is such a library's (its C code may have called back into Python)."""
+    while frame is not None:
+        if any(part in frame.f_code.co_filename for part in _SWALLOWING):
+            return True
+        frame = frame.f_back
+    return False
+
+
+@dataclass
+class _Stop:
+    """The signals a run was asked to stop by and not yet stopped for, and whether it is stopping."""
+
+    waiting: set[int] = field(default_factory=set)
+    stopping: bool = False
+
+    def exception(self) -> BaseException:
+        return KeyboardInterrupt() if signal.SIGINT in self.waiting else Terminated()
+
+
+_RUNNING: list[_Stop] = []
+"""The stop state of the program running now (innermost last)."""
+
+
+def raise_if_asked_to_stop() -> None:
+    """Raise the KeyboardInterrupt or :class:`Terminated` of a signal the running program has not stopped for.
+
+    Called before a command's files are renamed into place (:func:`prosthesis_sym.cli.run_command`): a
+    signal that waited while C code ran must not let the files land.
     """
-    from ..files import committing
+    if _RUNNING and _RUNNING[-1].waiting and not _RUNNING[-1].stopping:
+        raise _RUNNING[-1].exception()
 
-    deferred: list[int] = []
-    if threading.current_thread() is not threading.main_thread():
-        yield deferred  # signal handlers can only be set from the main thread
+
+def _raise_at_next_line(stop: _Stop) -> None:
+    """Raise the stop's exception at the next line of Python that runs outside a C library's call.
+
+    A trace function on every active frame of this thread: the signal arrived
+    inside a call of a library that would swallow the exception, and the
+    first line of Python after that call returns is where it can be raised.
+    Left alone when a trace function is already set (a debugger, coverage):
+    the redelivery of the signal still stops the run.
+    """
+    if sys.gettrace() is not None:
         return
 
-    def handler(signum, frame):
-        if committing():
-            deferred.append(signum)
-            return
-        raise KeyboardInterrupt if signum == signal.SIGINT else Terminated
+    def tracer(frame, event, arg):
+        if stop.stopping or not stop.waiting:
+            sys.settrace(None)
+            return None
+        if event == "line" and not (_in_swallowing_call(frame) or _importing(frame) or committing()):
+            sys.settrace(None)
+            raise stop.exception()
+        return tracer
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    sys.settrace(tracer)
+    frame = sys._getframe(2)  # the frame the signal interrupted (below the handler and this function)
+    while frame is not None:
+        frame.f_trace = tracer
+        frame = frame.f_back
+
+
+@contextlib.contextmanager
+def _signals() -> Iterator[_Stop]:
+    """SIGINT raises KeyboardInterrupt and SIGTERM :class:`Terminated`, until the run stops for it.
+
+    Where the exception would not reach :func:`run_program` the signal waits
+    and is delivered again every :data:`_REDELIVER_S` until the run stops for
+    it: during an import (an exception raised there can come out as an
+    ImportError or a SystemError of an extension module), while an output
+    set is renamed into place, and inside a call of a C library that turns
+    it into an error of its own (:data:`_SWALLOWING`: CasADi reports it as a
+    RuntimeError, which a caller may even take for a failed integration). While the exception is
+    already unwinding (cleanups in ``finally`` blocks) it is not raised again.
+    A signal the parent process ignores (``nohup``, a background job) stays ignored.
+    """
+    stop = _Stop()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop  # signal handlers can only be set from the main thread
+        return
+    timers: list[threading.Timer] = []
+
+    def redeliver(signum: int) -> None:
+        if signum in stop.waiting and not stop.stopping:
+            os.kill(os.getpid(), signum)
+
+    def handler(signum, frame):
+        if stop.stopping:
+            return
+        stop.waiting.add(signum)
+        timer = threading.Timer(_REDELIVER_S, redeliver, (signum,))
+        timer.daemon = True
+        timers.append(timer)
+        timer.start()
+        if isinstance(sys.exc_info()[1], (KeyboardInterrupt, Terminated)):
+            return  # already on its way out
+        if _in_swallowing_call(frame):
+            _raise_at_next_line(stop)
+            return
+        if committing() or _importing(frame):
+            return  # again in a moment
+        raise stop.exception()
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            previous[sig] = signal.signal(sig, handler)
+    _RUNNING.append(stop)
     try:
-        yield deferred
+        yield stop
     finally:
+        _RUNNING.remove(stop)
+        stop.stopping = True
+        for timer in timers:
+            timer.cancel()
         for sig, old in previous.items():
             signal.signal(sig, old)
 
@@ -176,7 +298,7 @@ def run_program(prog: str, parse: Callable[[], Any], work: Callable[[Any], int])
     ``work`` returns the exit status (it is :func:`prosthesis_sym.cli.run_command` wrapped around the
     command). argparse's own exits (usage errors, ``--help``, ``--version``) pass through as SystemExit.
     """
-    with _streams(), _signals() as deferred:
+    with _streams(), _signals() as stop:
         try:
             try:
                 args = parse()
@@ -186,15 +308,14 @@ def run_program(prog: str, parse: Callable[[], Any], work: Callable[[Any], int])
                 print(f"{prog}: error: {exc}", file=sys.stderr)
                 _silence_stdout()
                 return 1
-            if deferred:
-                raise KeyboardInterrupt if deferred[0] == signal.SIGINT else Terminated
+            if stop.waiting:  # during the last commit (the files are whole), or swallowed by a C library
+                raise stop.exception()
             return code
-        except KeyboardInterrupt:
-            _finish_line(f"{prog}: interrupted (SIGINT)")
-            return EXIT_INTERRUPTED
-        except Terminated:
-            _finish_line(f"{prog}: terminated (SIGTERM)")
-            return EXIT_TERMINATED
+        except (KeyboardInterrupt, Terminated) as exc:
+            stop.stopping = True
+            interrupted = isinstance(exc, KeyboardInterrupt)
+            _finish_line(f"{prog}: interrupted (SIGINT)" if interrupted else f"{prog}: terminated (SIGTERM)")
+            return EXIT_INTERRUPTED if interrupted else EXIT_TERMINATED
 
 
 def _finish_line(text: str) -> None:

@@ -156,7 +156,7 @@ def _fit_robust(ctx, train, client):
 
 
 def run(args) -> int:
-    from ..files import FolderBusy, commit_pending, folder_lock
+    from ..files import FolderBusy, check_folder_free, commit_pending, folder_lock
     from ..parameters import load_parameters
     from ..population.engine import check_scheduler, check_workers
     from ..population.evaluate import nominal_context
@@ -171,6 +171,10 @@ def run(args) -> int:
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1, maximum=MAX_SUBJECTS)
     out = validate.output_dir("--out", args.out)
+    try:
+        check_folder_free(out)  # before the nominal designs; the lock itself is taken once they are done
+    except FolderBusy as exc:
+        raise InputError(f"--out {out}: {exc.strerror}; wait for it to finish or give another --out") from None
     json_out = json_target(args.json)
     fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
     parameters = load_parameters(args.params)
