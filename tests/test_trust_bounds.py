@@ -30,10 +30,12 @@ def no_work(monkeypatch):
     """Every expensive command stops with ReachedWork where its work would begin."""
     import prosthesis_sym.design.patient_report as patient_report
     import prosthesis_sym.population.engine as engine
+    import prosthesis_sym.population.evaluate as evaluate
 
     def stop(*args, **kwargs):
         raise ReachedWork
 
+    monkeypatch.setattr(evaluate, "nominal_context", stop)  # the sweep's nominal designs, before its cluster
     monkeypatch.setattr(engine, "open_client", stop)
     monkeypatch.setattr(patient_report, "design_patient", stop)
 
