@@ -49,12 +49,12 @@ __all__ = ["write_atomic", "output_set", "immediate", "commit_pending", "folder_
            "FolderBusy", "target_kind", "resolved_target", "OutputError", "KINDS",
            "committing"]
 
-KINDS = ("new", "file", "character device", "fifo", "block device", "socket", "folder", "other")
+KINDS = ("new", "file", "character device", "fifo", "block device", "socket", "folder", "unreachable", "other")
 """What :func:`target_kind` can answer."""
 
 WRITTEN_IN_PLACE = ("character device", "fifo")
 """Target kinds written in place (never renamed over)."""
-REFUSED = ("block device", "socket", "folder", "other")
+REFUSED = ("block device", "socket", "folder", "unreachable", "other")
 """Target kinds never written."""
 
 
@@ -81,6 +81,8 @@ def target_kind(path: str | Path) -> str:
         return "new"
     except NotADirectoryError:
         return "new"  # under a file: the write itself reports it
+    except OSError:
+        return "unreachable"  # a loop of links, a name too long, a folder that may not be searched
     mode = st.st_mode
     for test, kind in ((stat.S_ISREG, "file"), (stat.S_ISCHR, "character device"), (stat.S_ISFIFO, "fifo"),
                        (stat.S_ISBLK, "block device"), (stat.S_ISSOCK, "socket"), (stat.S_ISDIR, "folder")):
@@ -301,6 +303,8 @@ def write_atomic(path: str | Path, data: bytes | str, mode: int = 0o644, *, tran
     target = resolved_target(given)
     payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
     kind = target_kind(target)
+    if kind == "unreachable":
+        os.stat(target)  # the file system's own reason (ELOOP, ENAMETOOLONG, EACCES)
     if kind in REFUSED:
         raise OutputError(errno.EISDIR if kind == "folder" else errno.EINVAL,
                           f"a {kind}, not a file (refused: never written over)", str(given))

@@ -418,6 +418,11 @@ def output_file(option: str, path: Any, *, error: type[InputError] = InputError)
     _check_name_lengths(option, text, error=error)
     given = Path(text)
     kind = target_kind(given)
+    if kind == "unreachable":
+        try:
+            os.stat(given)
+        except OSError as exc:
+            raise error(f"{option}: cannot reach {given} ({exc.strerror})") from None
     if kind == "folder" or (kind == "new" and text.endswith(os.sep)):
         raise error(f"{option}: {given} is a folder, not a file")
     if kind in REFUSED:

@@ -10,7 +10,9 @@
   set is complete leaves none of them, and one that arrives while the set is
   being renamed into place waits until it is (then the files are whole and
   the exit status is still 130 or 143); one that arrives during an import
-  waits for its end (a few seconds at most, at start). This holds from the
+  waits for its end (a few seconds at most, at start), and one that arrives
+  inside a CasADi call (whose C code would turn the exception into a
+  RuntimeError) is raised when the call returns. This holds from the
   moment :func:`run_program` starts (before it, in the first tenth of a
   second of the interpreter's start, Python's own handling applies). A
   signal the parent ignores (``nohup``) stays ignored;
@@ -94,6 +96,14 @@ class _Stdout(io.TextIOBase):
         if self._stream is None:
             raise StdoutClosed("standard output is closed")
         return self._stream.fileno()
+
+    @property
+    def encoding(self):  # io.TextIOBase says None: the wrapped stream's
+        return getattr(self._stream, "encoding", None)
+
+    @property
+    def errors(self):
+        return getattr(self._stream, "errors", None)
 
     def __getattr__(self, name: str):
         return getattr(self._stream, name)

@@ -559,8 +559,10 @@ def build_shared_library(source: Path, out_dir: Path | None = None, compiler: st
     for _ in range(_BUILD_ATTEMPTS):
         if verified_library(target):
             return target
-        if os.path.lexists(target):
-            log.warning("%s differs from its recorded sha256 (or has no record): compiling it again", target)
+        if os.path.lexists(_digest_path(target)):
+            log.warning("%s differs from its recorded sha256: compiling it again", target)
+        elif os.path.lexists(target):  # built before libraries had records, or the record was removed
+            log.info("%s has no recorded sha256: compiling it again", target)
         _compile(source, target, compiler, extra_flags)
     if verified_library(target):
         return target
