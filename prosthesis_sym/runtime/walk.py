@@ -791,9 +791,7 @@ def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.
     tables of a parameter file (``-``: standard input). The leg is always Winter's, scaled: a ``[leg]`` table is
     refused (its presets are the swing model's point-mass legs); ``[walk]`` overrides single values of
     :class:`~prosthesis_sym.parameters.WalkParams`."""
-    from ..parameters import read_parameter_file
-
-    data, source = read_parameter_file(path)
+    data, source = validate.read_toml(path, error=ParameterError)
     unknown = sorted(set(data) - {"damper", "knee", "walk"})
     if unknown:
         raise ParameterError(f"{source}: simulate walk reads [damper], [knee] and [walk]; not {', '.join(unknown)} "
