@@ -203,11 +203,13 @@ def test_every_command_and_option_keeps_the_contract_on_hostile_input(scratch, m
     import prosthesis_sym.design.patient_report as patient_report
     import prosthesis_sym.population.evaluate as evaluate
     import prosthesis_sym.runtime.gait as gait
+    import prosthesis_sym.runtime.walk as walk
 
     # Where each command's work takes seconds: the sweep's nominal designs (before its cluster), a design,
-    # the gait simulation, a generation, design_pi's report, SymPy's printing of the equations, the figures.
+    # the gait and walk simulations, a generation, design_pi's report, SymPy's printing of the equations, the figures.
     for module, name in ((evaluate, "nominal_context"), (patient_report, "design_patient"),
-                         (gait, "compare_controllers"), (generate, "generate"), (design, "build_report"),
+                         (gait, "compare_controllers"), (walk, "simulate_walk"), (generate, "generate"),
+                         (design, "build_report"),
                          (equations, "leg_sections"), (equations, "linear_sections"), (simulate, "write_plots"),
                          (damper, "write_plots")):
         monkeypatch.setattr(module, name, _stop)

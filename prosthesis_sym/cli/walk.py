@@ -146,8 +146,8 @@ def run_walk(args) -> int:
     for line in format_table(metrics):
         print(line)
     if fault_at is not None:
-        print(f"sensor fault at {fault_at:g} % of stride {FIRST_STEADY_STRIDE + 1} (the knee encoder reads NaN "
-              "from then on); the stance after it:")
+        print(f"sensor fault at {fault_at:g} % of stride {FIRST_STEADY_STRIDE + 1} (from then on the knee encoder's "
+              "reading is not a number); the stance after it:")
         for run in runs:
             peak, fell = stance_after(run)
             print(f"  {run.controller:<12} knee peak {peak:5.1f} deg" + (" (fell)" if fell else ""))
