@@ -85,9 +85,14 @@ def test_implausible_parameter_is_one_line_naming_key_value_and_range(cli, tmp_p
 def test_every_physical_parameter_has_a_range_and_the_presets_lie_inside():
     params = load_parameters()
     assert params.leg.g == 9.81
+    from prosthesis_sym.parameters import WalkParams, walking_parameters
+
     names = {"m", "l", "r", "inertia", "beta", "g", "height", "body_mass", "bmi", "v_max", *params.knee.names(),
-             "damper.beta", *(n for n in params.damper.names() if n != "beta")}
+             "damper.beta", *(n for n in params.damper.names() if n != "beta"), *WalkParams.names()}
     assert names == set(PLAUSIBLE)
+    for height, mass in ((PLAUSIBLE["height"].low, PLAUSIBLE["body_mass"].low),
+                         (PLAUSIBLE["height"].high, PLAUSIBLE["body_mass"].high)):
+        walking_parameters(height, mass)  # the walking body of any subject lies inside its ranges
     for key, bounds in PLAUSIBLE.items():
         assert bounds.low < bounds.high and math.isfinite(bounds.low) and math.isfinite(bounds.high), key
     parameters_from_mapping({"leg": {"preset": "winter", "segments": 3, "height": PLAUSIBLE["height"].high,

@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 4fc9a5ff71cbe5a798b3fa37e8a32d025b10b952ffb20b880222ec535f3539a6
+ * Input hash (sha256): 84d278911e9d57b6bae4632d11d39b82ec02058f4d86b1887a178a8f31d6999b
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee
