@@ -99,10 +99,11 @@ MAX_STRIDES = 30
 """Most strides one call simulates (``--strides``); ten take about a second."""
 FIRST_STEADY_STRIDE = 3
 """Strides 0 to 2 settle from the initial state; the metrics of the limit cycle are over the strides after."""
-RK4_SUBSTEPS = 8
-"""RK4 steps per 1 ms sample (125 us): the stiffest modes are the damper's hysteresis (about -4e3 1/s at 1 cm) and
-the heel and ball on the ground (about -3e3 1/s), inside RK4's bound 2.79/|lambda| ~ 0.7 ms; the knee angle
-agrees with 32 steps per sample to about 0.1 deg over a stride (tests/test_walk.py)."""
+RK4_SUBSTEPS = 4
+"""RK4 steps per 1 ms sample (250 us): the stiffest modes are the damper's hysteresis (about -4e3 1/s at 1 cm) and
+the heel and ball on the ground (about -3e3 1/s), inside RK4's bound 2.79/|lambda| ~ 0.7 ms; over ten strides the
+knee's metrics agree with 8 and 32 steps per sample to 0.01 deg, and the knee angle with 16 steps to 0.5 deg at every
+sample (tests/test_walk.py)."""
 CONTACT_ON = 0.02
 """Heel strike: the prosthetic foot's vertical ground reaction rises above this fraction of body weight, after the
 foot has been off the ground."""
