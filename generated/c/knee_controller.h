@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9b5c4f7d5d29a2e535dce710820486e3c53d5e88fbfa10b70b0365c9b54a0555
+ * Input hash (sha256): 33091d509edf867999f39052435fec4f87d8db97c5e505c37cd65b8ab786d0e7
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee

@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9b5c4f7d5d29a2e535dce710820486e3c53d5e88fbfa10b70b0365c9b54a0555
+ * Input hash (sha256): 33091d509edf867999f39052435fec4f87d8db97c5e505c37cd65b8ab786d0e7
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

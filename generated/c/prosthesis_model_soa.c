@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 9b5c4f7d5d29a2e535dce710820486e3c53d5e88fbfa10b70b0365c9b54a0555
+ * Input hash (sha256): 33091d509edf867999f39052435fec4f87d8db97c5e505c37cd65b8ab786d0e7
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from importlib import metadata
 
 import casadi as ca
-import sympy as sp
 
 from ..version import __version__
 
@@ -17,8 +16,9 @@ links into firmware without collisions; the manifest records it (``c_symbol_pref
 
 
 def tool_versions() -> dict[str, str]:
-    """Versions of the tools that shape the output."""
-    return {"prosthesis_sym": __version__, "sympy": sp.__version__, "casadi": ca.__version__,
+    """Versions of the tools that shape the output (sympy's from its distribution: the C of one controller,
+    ``prosthesis-sym design --c-out``, then needs no SymPy import)."""
+    return {"prosthesis_sym": __version__, "sympy": _dist_version("sympy"), "casadi": ca.__version__,
             "python_control": _dist_version("control")}
 
 
