@@ -240,20 +240,23 @@ def test_nyquist_count_agrees_with_the_closed_loop_poles(paper, patients):
     assert unstable >= 1  # a root-locus PI of a heavier subject is unstable: N = 1 there
 
 
-def test_the_product_of_transfer_functions_puts_the_integrator_outside_the_circle(paper):
+def test_the_product_of_transfer_functions_puts_the_integrator_outside_the_circle(paper, patients):
     """Why :func:`open_loop` realizes the integrator on its own: from the product C(z) G(z), the
-    paper's root-locus PID has its integrator's pole just outside the unit circle, and
-    python-control then counts it in P (N = -1 for a stable loop)."""
-    res = next(r for r in paper.designs if r.design.name == "root-locus PID")
-    product = _loop(paper.plant, res.design)
-    assert np.max(np.abs(product.poles())) > 1.0
+    roots of the denominator put the integrator's pole of some stable loops just outside the unit
+    circle (by rounding: which loops depends on the last bits of the plant), and python-control then
+    counts it in P (N = -1 for a stable loop)."""
+    outside = [(plant, res) for _, plant, res in _cases(paper, patients)
+               if res.stable and np.max(np.abs(_loop(plant, res.design).poles())) > 1.0]
+    assert outside, "no stable design's product C G has its integrator's pole outside the circle"
+    plant, res = outside[0]
+    product = _loop(plant, res.design)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         assert ct.nyquist_response(product).count == -1
-    realized = open_loop(paper.plant, res.design)
+    realized = open_loop(plant, res.design)
     assert np.max(np.abs(realized.poles())) == 1.0
     assert ct.nyquist_response(realized).count == 0
-    w = np.linspace(0.05, np.pi / paper.plant.Ts, 500)
+    w = np.linspace(0.05, np.pi / plant.Ts, 500)
     assert np.allclose(_on_circle(realized, w), _on_circle(product, w), rtol=1e-10)
 
 

@@ -11,7 +11,6 @@ import pytest
 
 from prosthesis_sym.design import (DesignSpec, assess_linear, desired_pole, knee_plant, pi_design, rootlocus_pid,
                                    simulate_linear, simulate_nonlinear, step_metrics)
-from prosthesis_sym.design.pi import closed_loop_step
 from prosthesis_sym.parameters import leg_preset
 
 
@@ -62,10 +61,13 @@ def test_settling_time_is_nan_when_the_response_has_not_settled():
 
 
 def test_linear_loop_simulation_matches_the_closed_loop_transfer_function(plant):
+    """The state-space recursion of design.loop against python-control's closed loop CG/(1 + CG)."""
     spec = DesignSpec()
     d = pi_design(3.0, 10.0, 0.1)
     resp = simulate_linear(plant, d.num, d.den, spec)
-    y = closed_loop_step(plant, d.num, d.den, spec.samples) * spec.reference_rad
+    t = np.arange(spec.samples + 1) * spec.sample_time_s
+    y = ct.forced_response(ct.feedback(d.to_tf() * plant.to_tf(), 1), T=t,
+                           U=np.full(t.size, spec.reference_rad)).outputs
     assert np.allclose(resp.y, y, atol=1e-12)
 
 

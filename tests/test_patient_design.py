@@ -12,8 +12,8 @@ from scipy.optimize import brentq
 
 from prosthesis_sym.cli import main
 from prosthesis_sym.design import DesignSpec
-from prosthesis_sym.design.intersample import (INTERSAMPLE_POINTS, continuous_metrics, linear_final_value,
-                                               simulate_linear_dense)
+from prosthesis_sym.design.intersample import INTERSAMPLE_POINTS, continuous_metrics, linear_final_value
+from prosthesis_sym.design.loop import Loop
 from prosthesis_sym.design.patient_report import design_patient
 from prosthesis_sym.parameters import scaled_leg
 from prosthesis_sym.runtime.functions import find_compiler
@@ -103,7 +103,7 @@ def test_continuous_overshoot_is_at_least_the_sampled_one(reports):
 def test_intersample_response_equals_a_finer_zoh_in_python_control(reports):
     report = reports[SUBJECTS[1]]
     d = report.designs[2].design  # the root-locus PID, which overshoots more between the samples
-    dense = simulate_linear_dense(report.plant, d.num, d.den, report.spec)
+    dense = Loop(report.plant, d).run(report.spec)
     _, y_k, _, y_fine = _held_response(report.plant, d, report.spec)
     assert np.max(np.abs(dense.sampled.y - y_k)) < 1e-12
     assert np.max(np.abs(dense.y - y_fine)) < 1e-12

@@ -78,10 +78,12 @@ def test_workers_build_the_compiled_loop_once(client, sample, ctx):
     run_sweep(sample, ctx, client=client, batch_size=2)
 
     def builds():
-        from prosthesis_sym.population.evaluate import loop_function
-        from prosthesis_sym.runtime.functions import load_function
+        from prosthesis_sym.population.evaluate import _compiled_loop, loop_function
+        from prosthesis_sym.runtime.functions import find_compiler, load_function
 
-        return loop_function.cache_info().misses, load_function.cache_info().misses
+        # The compiled C loop where a compiler exists, else the CasADi function: either is built once.
+        built = _compiled_loop if find_compiler() is not None else loop_function
+        return built.cache_info().misses, load_function.cache_info().misses
 
     counts = client.run(builds)
     assert counts and all(loops <= 1 for loops, _ in counts.values())

@@ -4,11 +4,16 @@ The subject is given by height and body mass (Winter scaling, as ``sweep``
 does) or by a parameter file. One run designs the paper's root-locus PI and
 PID, the searched PI and the per-patient designs (the minimax-spec search of
 :mod:`prosthesis_sym.design.patient`), verifies every one on the linear
-loop and on the nonlinear leg (the generated ``leg_rk4_step`` at Ts/N in one
-CasADi call, the knee angle kept between the samples), with python-control's
-margins, and names the recommended design (``chosen``). An infeasible
+loop and on the nonlinear leg (the generated ``leg_rk4_step`` at Ts/N in a
+compiled loop, the knee angle kept between the samples), with python-control's
+margins, and on the leg's perturbed family (``--legs`` legs within
+``--mass-tolerance``, ``--com-tolerance``, ``--inertia``,
+``--friction-tolerance`` of the estimate; ``population.perturbed``, linear and
+nonlinear), and names the recommended design (``chosen``: the nominal
+specification first, then the most perturbed legs). An infeasible
 specification is an answer (``meets_specs: false``, the failing requirement
-named, exit status 0), not an error.
+named, the global stage's statement of what the box holds, exit status 0),
+not an error.
 
 Plausible subjects: height 1.0 to 2.3 m, body mass 20 to 250 kg (the range
 Winter's proportions are meant for, adults and older children); anything
@@ -56,7 +61,41 @@ def register(sub) -> None:
     add_format_option(p)
     p.add_argument("--c-out", type=Path, default=None, metavar="DIR",
                    help="write the chosen controller's C (knee_controller.c, .h) here")
+    _add_tolerance_options(p)
     p.set_defaults(func=run)
+
+
+def _add_tolerance_options(p) -> None:
+    """The perturbed family's options (:class:`~prosthesis_sym.population.perturbed.LegTolerance`)."""
+    from ..population.perturbed import DEFAULT_FAMILY, DEFAULT_SEED, LegTolerance
+
+    tol = LegTolerance()
+    p.add_argument("--legs", type=validate.ascii_int, default=DEFAULT_FAMILY, metavar="N",
+                   help=f"perturbed legs every design is also verified on (default {DEFAULT_FAMILY}; 0: none)")
+    p.add_argument("--leg-seed", type=validate.ascii_int, default=DEFAULT_SEED, metavar="SEED",
+                   help=f"seed of the perturbed legs (default {DEFAULT_SEED})")
+    p.add_argument("--mass-tolerance", type=validate.ascii_float, default=tol.mass, metavar="FRAC",
+                   help=f"segment masses within +-FRAC of the estimate (default {tol.mass:g})")
+    p.add_argument("--com-tolerance", type=validate.ascii_float, default=tol.com, metavar="FRAC",
+                   help=f"centres of mass within +-FRAC of the estimate (default {tol.com:g})")
+    p.add_argument("--inertia", type=validate.ascii_float, default=tol.inertia, metavar="FRAC",
+                   help="segment inertias from 0 to FRAC times Winter's radius-of-gyration inertia "
+                        f"(default {tol.inertia:g})")
+    p.add_argument("--friction-tolerance", type=validate.ascii_float, default=tol.friction, metavar="FRAC",
+                   help=f"friction coefficients within +-FRAC of the paper's (default {tol.friction:g})")
+
+
+def _tolerance(args, leg):
+    """The perturbed family's :class:`~prosthesis_sym.population.perturbed.LegTolerance`, None for ``--legs 0``."""
+    from ..population.perturbed import LegTolerance, check_tolerance
+
+    validate.integer("--legs", args.legs, minimum=0)
+    if args.legs == 0:
+        return None
+    tol = LegTolerance(mass=args.mass_tolerance, com=args.com_tolerance, inertia=args.inertia,
+                       friction=args.friction_tolerance, legs=args.legs, seed=args.leg_seed)
+    check_tolerance(leg, tol)
+    return tol
 
 
 def _subject(args):
@@ -112,12 +151,14 @@ def write_controller_c(report, params, folder: Path) -> list[Path]:
 def run(args) -> int:
     from ..design.intersample import INTERSAMPLE_POINTS
     from ..design.patient_report import design_patient
+    from ..population.evaluate import perturbed_family
     from ..runtime.leg import linear_model
     from . import STDOUT, figure_format, json_target
 
     # Everything a user can get wrong is checked before anything is computed or written.
     spec = spec_from_args(args)
     params, subject = _subject(args)
+    tolerance = _tolerance(args, params.leg)
     for option, folder in (("--plot", args.plot), ("--c-out", args.c_out)):
         if folder is not None:
             validate.output_dir(option, folder)
@@ -126,7 +167,8 @@ def run(args) -> int:
     json_path = None if json_out in (None, STDOUT) else json_out
     model = linear_model(params.leg, inputs="knee")
     run_loop = nonlinear_run(params.leg, INTERSAMPLE_POINTS)
-    report = design_patient(model, spec, lambda d, dist: run_loop(d, dist, spec), subject)
+    family = perturbed_family(params.leg, spec, tolerance, INTERSAMPLE_POINTS) if tolerance is not None else None
+    report = design_patient(model, spec, lambda d, dist: run_loop(d, dist, spec), subject, family)
     if json_out == STDOUT:
         sys.stdout.write(report.json_text())
     else:

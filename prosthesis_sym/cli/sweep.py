@@ -147,7 +147,7 @@ def _fit_robust(ctx, train, client):
     from ..population.sampling import sample_population
 
     print(f"fitting the robust PID on {train.subjects} training subjects (seed {train.seed}); this takes "
-          f"about {2 * train.subjects} s", file=sys.stderr)
+          f"about {max(5, train.subjects // 3)} s", file=sys.stderr)
     robust = robust_pid(ctx.spec, train, nominal_leg=ctx.nominal_leg)
     train_ctx = dataclasses.replace(ctx, controllers=(("robust", robust.design),), redesign=False, swing=False)
     rows = run_sweep(sample_population(train), train_ctx, client=client).rows

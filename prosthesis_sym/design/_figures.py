@@ -8,7 +8,7 @@ are), the Bode curves from ``frequency_response`` up to the Nyquist
 frequency pi/Ts, the Nyquist curves from ``nyquist_response`` and
 ``nyquist_plot``; the crossovers they mark are those of
 :func:`~.margins.loop_crossovers`, every one of them. The knee angle is the
-continuous plant output drawn as a line (:mod:`.intersample`), its samples
+continuous plant output drawn as a line (:meth:`.loop.Loop.run`), its samples
 as dots; the nonlinear leg, which is only integrated from sample to sample
 here, as open squares at the samples; the controller torque, held by the
 zero-order hold, as the staircase it is.
@@ -180,7 +180,7 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
     """Three panels: theta2 near the reference, theta2 over the linear loop's full range, the torque."""
     from matplotlib.lines import Line2D
 
-    from .intersample import simulate_linear_dense
+    from .loop import Loop
 
     spec, plant = report.spec, report.plant
     disturbance = spec.disturbance_Nm if which == "disturbance" else 0.0
@@ -191,7 +191,7 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
     any_nonlinear = False
     for i, res in enumerate(report.designs):
         color = _color(i)
-        dense = simulate_linear_dense(plant, res.design.num, res.design.den, spec, disturbance)
+        dense = Loop(plant, res.design).run(spec, disturbance)
         lin = dense.sampled
         lin_y.append(dense.y)
         lin_u.append(lin.u)
@@ -447,7 +447,7 @@ def _patient_locus(report, folder: Path, fmt: str) -> Path:
 def _patient_steps(report, folder: Path, fmt: str) -> Path:
     from matplotlib.lines import Line2D
 
-    from .intersample import simulate_linear_dense
+    from .loop import Loop
 
     spec = report.spec
     fig, ax = new_figure(1, 1, width=PAGE_WIDTH, aspect=0.62)
@@ -458,7 +458,7 @@ def _patient_steps(report, folder: Path, fmt: str) -> Path:
         if not res.stable:
             continue
         color = _color(i)
-        dense = simulate_linear_dense(report.plant, res.design.num, res.design.den, spec)
+        dense = Loop(report.plant, res.design).run(spec)
         chosen = res is report.chosen_design
         ax.plot(dense.t, dense.y, color=color, lw=2.0 if chosen else 1.1, zorder=3 if chosen else 2)
         ax.plot(dense.sampled.t, dense.sampled.y, "o", ms=2.0, color=color)

@@ -7,6 +7,13 @@ python-control's ``stability_margins(..., returnall=True)``;
 :func:`nyquist_count` checks the loop's stability by the Nyquist criterion
 with python-control's ``nyquist_response``. The Bode and Nyquist figures
 mark exactly what :func:`loop_crossovers` returns.
+
+Beside them, the searches' fast variant, :func:`grid_margins`: the same
+selection of the two margins from crossovers found as sign changes on a
+frequency grid, for many loops at once (one numpy call over every gain set
+of a search), optionally refined on the unit circle by a few bracketed
+root-finding steps. ``tests/test_design_loop.py`` checks that it agrees with
+:func:`loop_margins`.
 """
 
 from __future__ import annotations
@@ -18,11 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .pi import ControllerDesign
+from .controller import ControllerDesign
 from .rootlocus import DiscretePlant, polyval_ratio
 
 __all__ = ["Crossovers", "loop_crossovers", "loop_margins", "loop_response", "open_loop", "NyquistCount", "nyquist_count",
-           "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET"]
+           "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET", "grid_margins", "margin_grid"]
 
 ON_CIRCLE_TOLERANCE = 1e-6
 """Largest relative residual a crossover keeps after its refinement on the unit circle [-].
@@ -181,6 +188,114 @@ def loop_margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, fl
         pm, w_pm = math.inf, math.nan
     return {"gain_margin": gm, "gain_margin_dB": 20.0 * math.log10(gm) if math.isfinite(gm) else math.inf,
             "phase_margin_deg": pm, "phase_crossover_rad_s": w_gm, "gain_crossover_rad_s": w_pm}
+
+
+def margin_grid(Ts: float, points: int) -> np.ndarray:
+    """The frequency grid of :func:`grid_margins` [rad/s]: ``points`` log-spaced from 1e-3 pi/Ts to pi/Ts."""
+    nyquist = math.pi / Ts
+    return np.logspace(math.log10(1e-3 * nyquist), math.log10(nyquist), points)
+
+
+def _bracketed_roots(residual, lo: np.ndarray, hi: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray,
+                     iterations: int) -> np.ndarray:
+    """Roots of ``residual(w)`` in brackets ``[lo, hi]`` (sign change), all at once: the Illinois method."""
+    lo, hi, f_lo, f_hi = (np.array(v, float) for v in (lo, hi, f_lo, f_hi))
+    side = np.zeros(lo.shape, int)
+    for _ in range(iterations):
+        denom = f_hi - f_lo
+        mid = np.where(denom != 0.0, hi - f_hi * (hi - lo) / np.where(denom != 0.0, denom, 1.0), 0.5 * (lo + hi))
+        mid = np.clip(mid, np.minimum(lo, hi), np.maximum(lo, hi))
+        f_mid = residual(mid)
+        left = np.signbit(f_mid) == np.signbit(f_lo)  # the root lies in [mid, hi]
+        # Illinois: halve the value kept at the end that stayed twice, so the bracket shrinks from both sides.
+        f_hi = np.where(left & (side == 1), 0.5 * f_hi, f_hi)
+        f_lo = np.where(~left & (side == -1), 0.5 * f_lo, f_lo)
+        lo, f_lo = np.where(left, mid, lo), np.where(left, f_mid, f_lo)
+        hi, f_hi = np.where(left, hi, mid), np.where(left, f_hi, f_mid)
+        side = np.where(left, 1, -1)
+    return np.where(np.abs(f_lo) <= np.abs(f_hi), lo, hi)
+
+
+def _least(rows: np.ndarray, key: np.ndarray, values: np.ndarray, count: int, empty: float) -> np.ndarray:
+    """Per row of ``count``, the entry of ``values`` whose ``key`` is least (``empty`` for a row without one)."""
+    out = np.full(count, empty)
+    if rows.size:
+        order = np.lexsort((key, rows))
+        first = np.ones(order.size, bool)
+        first[1:] = rows[order][1:] != rows[order][:-1]
+        out[rows[order][first]] = values[order][first]
+    return out
+
+
+def grid_margins(loop: np.ndarray, w: np.ndarray, at_nyquist: np.ndarray, evaluate=None,
+                 iterations: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``(gain margin [dB], phase margin [deg])`` of many loops sampled on one frequency grid.
+
+    The selection of :func:`loop_margins`: every phase crossover (``Im L``
+    changes sign with ``Re L < 0``, and the Nyquist frequency when
+    ``L(-1) < 0``) gives a gain margin ``-1 / Re L``, the one with the least
+    ``|log GM|`` is kept (+inf without one); every gain crossover (``|L| - 1``
+    changes sign) gives a phase margin, the least ``|PM|`` is kept (+inf
+    without one). Without ``evaluate`` each crossover is read by linear
+    interpolation between its two grid points (the search's inner loop); with
+    it, ``iterations`` steps of the Illinois method locate it on the unit
+    circle first, to about machine precision for 8 or more.
+
+    Parameters
+    ----------
+    loop : ndarray, shape(..., W), complex
+        ``L(e^{j w Ts})`` of each loop on the grid.
+    w : ndarray, shape(W,) [rad/s]
+        Increasing frequencies, below the Nyquist frequency (e.g. :func:`margin_grid`).
+    at_nyquist : ndarray, shape(...)
+        ``L(-1)`` (real for real polynomials).
+    evaluate : callable, optional
+        ``evaluate(omega, rows) -> L`` at frequencies ``omega`` [rad/s] of the loops ``rows`` (indices into the
+        flattened leading axes), both 1-D of one length.
+    iterations : int
+        Refinement steps per crossover (with ``evaluate``).
+    """
+    loop = np.asarray(loop, complex)
+    lead = loop.shape[:-1]
+    flat = loop.reshape(-1, loop.shape[-1])
+    count = flat.shape[0]
+    w = np.asarray(w, float)
+    nyq = np.asarray(at_nyquist, float).reshape(-1)
+    refine = evaluate is not None and iterations > 0
+    im, mag = flat.imag, np.abs(flat)
+    # Phase crossovers.
+    rows, cols = np.nonzero(np.signbit(im[:, :-1]) != np.signbit(im[:, 1:]))
+    if refine and rows.size:
+        def imaginary(omega):
+            value = evaluate(omega, rows)
+            return value.imag / np.abs(value)
+
+        at = _bracketed_roots(imaginary, w[cols], w[cols + 1], im[rows, cols] / mag[rows, cols],
+                              im[rows, cols + 1] / mag[rows, cols + 1], iterations)
+        real = evaluate(at, rows).real
+    else:
+        frac = im[rows, cols] / (im[rows, cols] - im[rows, cols + 1])
+        real = flat.real[rows, cols] + frac * (flat.real[rows, cols + 1] - flat.real[rows, cols])
+    keep = real < 0.0
+    gm_rows = np.concatenate([rows[keep], np.nonzero(nyq < 0.0)[0]])
+    gms = np.concatenate([-1.0 / real[keep], -1.0 / nyq[nyq < 0.0]])
+    valid = np.isfinite(gms) & (gms > 0.0)
+    gm = _least(gm_rows[valid], np.abs(np.log(gms[valid])), gms[valid], count, math.inf)
+    with np.errstate(divide="ignore"):
+        gm_db = np.where(np.isfinite(gm), 20.0 * np.log10(gm), math.inf)
+    # Gain crossovers.
+    excess = mag - 1.0
+    rows, cols = np.nonzero(np.signbit(excess[:, :-1]) != np.signbit(excess[:, 1:]))
+    if refine and rows.size:
+        at = _bracketed_roots(lambda omega: np.abs(evaluate(omega, rows)) - 1.0, w[cols], w[cols + 1],
+                              excess[rows, cols], excess[rows, cols + 1], iterations)
+        value = evaluate(at, rows)
+    else:
+        frac = excess[rows, cols] / (excess[rows, cols] - excess[rows, cols + 1])
+        value = flat[rows, cols] + frac * (flat[rows, cols + 1] - flat[rows, cols])
+    pms = np.remainder(np.degrees(np.angle(value)), 360.0) - 180.0
+    pm = _least(rows, np.abs(pms), pms, count, math.inf)
+    return gm_db.reshape(lead), pm.reshape(lead)
 
 
 def open_loop(plant: DiscretePlant, design: ControllerDesign):

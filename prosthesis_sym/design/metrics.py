@@ -10,6 +10,13 @@ normalised by the final value y_f):
 * steady-state error: ``r - y_f`` [rad];
 * peak torque: ``max |u|`` of the controller output [N m].
 
+The gain searches use a second settling time beside the first,
+:func:`settling_time_interpolated`: the same last crossing of the band, but
+located between the two grid points around it by linear interpolation, so
+that it varies continuously with the gains (the first one jumps by a grid
+step). It is never above :func:`settling_time` and at most one grid step below
+it (``tests/test_design_loop.py``); every verdict uses :func:`settling_time`.
+
 After a step disturbance at t_d (with the loop at reference r):
 
 * peak deviation: ``max |y - r|`` for t >= t_d [rad];
@@ -24,7 +31,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["StepMetrics", "DisturbanceMetrics", "step_metrics", "disturbance_metrics", "settling_time"]
+__all__ = ["StepMetrics", "DisturbanceMetrics", "step_metrics", "disturbance_metrics", "settling_time",
+           "settling_time_interpolated"]
 
 
 @dataclass(frozen=True)
@@ -96,6 +104,39 @@ def settling_time(t: np.ndarray, y: np.ndarray, final: float, band: float) -> fl
     outside = np.nonzero(np.abs(y / final - 1.0) >= band)[0]
     k = 0 if outside.size == 0 else outside[-1] + 1
     return float(t[k]) if k < len(t) else math.nan
+
+
+def settling_time_interpolated(error: np.ndarray, band: float, step: float, horizon: float) -> np.ndarray:
+    """The search's settling time [s]: the last crossing of ``band``, interpolated between grid points.
+
+    Parameters
+    ----------
+    error : ndarray, shape(..., n) [-]
+        ``|y / y_f - 1|`` on a uniform grid ``t_i = i step`` (any leading axes: many runs at once).
+    band : float [-]
+    step : float [s]
+        Grid step.
+    horizon : float [s]
+        Length of the run; a run still outside the band at its end gets ``horizon (1 + error[-1])``,
+        finite and worse the farther out, so that a search sees a slope where :func:`settling_time` is NaN.
+
+    Returns
+    -------
+    ndarray, shape(...) [s]
+        0 where the run never leaves the band; otherwise ``(k + f) step`` with k the last point outside
+        and ``f = (e_k - b) / (e_k - e_(k+1))`` in [0, 1], where :func:`settling_time` gives ``(k + 1) step``.
+    """
+    error = np.asarray(error, float)
+    outside = error >= band
+    n = error.shape[-1]
+    last = n - 1 - np.argmax(outside[..., ::-1], axis=-1)
+    k = np.minimum(last, n - 2)[..., None]
+    e_k = np.take_along_axis(error, k, axis=-1)[..., 0]
+    e_next = np.take_along_axis(error, k + 1, axis=-1)[..., 0]
+    frac = np.minimum((e_k - band) / np.maximum(e_k - e_next, 1e-12), 1.0)
+    ts = (k[..., 0] + frac) * step
+    ts = np.where(last == n - 1, horizon * (1.0 + error[..., -1]), ts)
+    return np.where(outside.any(axis=-1), ts, 0.0)
 
 
 def step_metrics(t, y, u, reference: float, final_value: float | None = None) -> StepMetrics:

@@ -1,30 +1,51 @@
-"""The per-patient rule: a minimax search of the PID and PI gains against the full specification.
+"""The per-patient rule: a global search of the PID and PI gains against the full specification, then its polish.
 
-Rule ("minimax-spec search"), for one subject's plant:
+Rule ("global minimax-spec search"), for one subject's plant:
 
 1. **Score.** A design's score is the worst of its requirement ratios
    (:func:`~.requirements.spec_score`): ``OV / OV_spec`` and ``ts / ts_spec``
-   over the *continuous* knee angle of the linear sampled-and-held loop
-   (:mod:`.intersample`, N points per sample), ``GM_spec / GM`` and
-   ``PM_spec / PM``. Below 1 means the specification holds; the lower, the
-   larger the relative slack of the tightest requirement.
-2. **Linear search.** Nelder-Mead minimises the score over (Kp, Ki, Kd) of the
-   filtered PID of :mod:`.pi` (derivative filter Tf = Ts), with Ki >= 0 (the
-   embedded controller's own check of its gains; Kp and Kd take either sign), started from the
-   subject's root-locus PID (:func:`~.pi.rootlocus_pid`) and from a
-   proportional-derivative start scaled by the plant's static gain; then over
-   (Kp, Ki) of the PI, started from the best PID's Kp and Ki. Inside the
-   search the margins come from a frequency grid (:func:`~.requirements.fast_margins`);
-   minimising the worst ratio rather than ts alone keeps every requirement
-   away from its limit, which is what lets a linear design survive the
-   nonlinear leg.
-3. **Nonlinear check, searched again if needed.** When a nonlinear loop is
-   given and the best design's nonlinear score (continuous OV and ts on the
-   leg, the linear margins) is not below 1, Nelder-Mead continues from it on
-   the nonlinear score, a bounded number of runs.
+   over the *continuous* knee angle of the linear sampled-and-held loop,
+   ``GM_spec / GM`` and ``PM_spec / PM``, every candidate evaluated by
+   :class:`~.loop.GainLoops` (many at once). Below 1 means the specification
+   holds; the lower, the larger the relative slack of the tightest
+   requirement. Minimising the worst ratio rather than ts alone keeps every
+   requirement away from its limit, which is what lets a linear design
+   survive the nonlinear leg.
+2. **The box** (:class:`GainBox`). The gains are searched in units of the
+   plant's response at the desired pole z_d (:func:`~.rootlocus.desired_pole`):
+   ``Kp |G(z_d)|`` in [-1, 2], ``Ki |G(z_d)| / wn`` in [0, 3] and
+   ``Kd wn |G(z_d)|`` in [-0.5, 1.5], wn the desired natural frequency, PI
+   and PID alike (a PI has Kd = 0). A controller that places z_d has
+   ``|C(z_d)| = 1 / |G(z_d)|``, so these units make the box the same for
+   every leg; Ki >= 0, the sign the embedded controller accepts
+   (``control.knee.config_checks``), and Kp, Kd of either sign.
+3. **Global stage.** A scrambled Sobol sequence of :data:`PID_CANDIDATES`
+   PID and :data:`PI_CANDIDATES` PI gain sets over the box (seed
+   :data:`SOBOL_SEED`, so the scan is the same on every run), plus the
+   subject's root-locus PID, all scored in one batch on the nominal leg's
+   linear loop (:data:`GLOBAL_POINTS` points per sample, a coarser margin
+   grid). The best few, apart from each other, are the starts of
+4. **the local polish**: Nelder-Mead on the score (every start at once,
+   :func:`~.neldermead.minimize_many`, the continuous angle at
+   :data:`~.loop.INTERSAMPLE_POINTS` points per sample) gives the
+   **patient PID** and the **patient PI**. If the best PID or PI does not
+   meet the specification, no gain set of the box does as far as the scan and
+   its polish can tell: the search says so (:class:`GlobalStage`: the box,
+   the candidates evaluated, the best score and its failing requirement).
+5. **Robust polish** (when the leg's perturbed family is given, see
+   ``population.perturbed``). The patient PID's scores on the family's linear
+   loops pick the :data:`SCENARIOS` legs where it does worst; Nelder-Mead from
+   it then minimises the worst score over those scenario legs, with the
+   nominal score held below ``max(0.95, its own)`` by a penalty: the
+   **robust patient PID**, the design that keeps the nominal leg's
+   specification and gives the most to the legs the estimate may be wrong about.
+6. **Nonlinear check.** When a nonlinear loop is given and a design that
+   meets the specification on the linear loop has a nonlinear score
+   (continuous OV and ts on the leg, the linear margins) not below 1,
+   Nelder-Mead continues from it on the nonlinear score, a bounded number of runs.
 
 The result is checked again by python-control's margins and the exact
-metrics, never by the search's own numbers.
+metrics (:class:`~.loop.Loop`), never by the search's own numbers.
 """
 
 from __future__ import annotations
@@ -32,128 +53,143 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import minimize
 
-from .intersample import (ClosedLoop, DenseResponse, Intersample, continuous_metrics, intersample,
-                          linear_final_value)
-from .metrics import step_metrics
-from .pi import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign, pi_design, pid_design, rootlocus_pid
-from .requirements import UNMET, fast_margins, spec_ratios, spec_score
-from .rootlocus import DiscretePlant, closed_loop_poles, desired_pole
+from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign, pi_design, pid_design
+from .loop import DenseResponse, GainLoops, Intersample, Loop, continuous_metrics, intersample
+from .neldermead import minimize_many
+from .pi import rootlocus_pid
+from .requirements import UNMET, spec_ratios, spec_score
+from .rootlocus import DiscretePlant, desired_pole
 from .specs import DesignSpec
 
-__all__ = ["PatientSearch", "patient_designs", "linear_score", "NonlinearStep", "RULE_NAME",
-           "NONLINEAR_EVALUATIONS", "LINEAR_EVALUATIONS"]
+__all__ = ["GainBox", "GlobalStage", "PatientSearch", "patient_designs", "linear_score", "linear_scorer",
+           "scan_points", "distinct_starts", "box_steps",
+           "NonlinearStep", "RULE_NAME", "PID_CANDIDATES", "PI_CANDIDATES", "SOBOL_SEED", "LINEAR_EVALUATIONS",
+           "NONLINEAR_EVALUATIONS", "ROBUST_EVALUATIONS", "SCENARIOS", "NOMINAL_CEILING"]
 
 log = logging.getLogger(__name__)
 
-RULE_NAME = "minimax-spec search"
-LINEAR_EVALUATIONS = 400
-"""Nelder-Mead evaluations per start on the linear loop (about 1 ms each)."""
+RULE_NAME = "global minimax-spec search"
+PID_CANDIDATES = 1024
+"""Sobol points of the PID scan (2^10: about ten per gain across the box)."""
+PI_CANDIDATES = 256
+"""Sobol points of the PI scan (2^8)."""
+SOBOL_SEED = 23
+"""Seed of the scrambled Sobol sequence: the scan is the same for every run and every patient."""
+GLOBAL_POINTS = 5
+"""Points per sample of the continuous knee angle in the scan (the polish uses INTERSAMPLE_POINTS)."""
+GLOBAL_GRID = 400
+"""Frequencies of the scan's margin grid."""
+PID_STARTS, PI_STARTS = 3, 1
+"""Starts of the polish: the best scan points at least :data:`START_SEPARATION` apart."""
+START_SEPARATION = 0.1
+"""Smallest distance between two starts, in box widths (each gain's range scaled to [0, 1])."""
+LINEAR_EVALUATIONS = 300
+"""Nelder-Mead evaluations per start on the linear loop."""
+ROBUST_EVALUATIONS = 200
+"""Nelder-Mead evaluations of the robust polish (it starts from the patient PID, near its optimum)."""
 NONLINEAR_EVALUATIONS = 60
-"""Largest number of nonlinear step runs of the second search (about 10 ms each with the compiled loop)."""
+"""Largest number of nonlinear step runs of the nonlinear search (about 1 ms each with the compiled loop)."""
+SCENARIOS = 4
+"""Scenario legs of the robust polish: the family legs where the patient PID scores worst."""
+NOMINAL_CEILING = 0.95
+"""The robust polish keeps the nominal score at most ``max(NOMINAL_CEILING, the patient PID's)``."""
+NOMINAL_PENALTY = 10.0
+"""Slope of the penalty on a nominal score above that ceiling [score per score]."""
+XATOL, FATOL = 1e-3, 1e-3
+"""Nelder-Mead's stopping tolerances: a thousandth of a box unit (each gain to about 0.05 % of its range) and
+of the score."""
 
 NonlinearStep = Callable[[ControllerDesign], DenseResponse]
 """The nonlinear leg's step run (no disturbance) of a design, with the continuous trajectory."""
 
 
-def _embeddable(v: np.ndarray) -> np.ndarray:
-    """Gains ``(Kp, Ki[, Kd])`` with Ki >= 0, the sign rule of the embedded controller's check."""
-    v = np.array(v, float)
-    v[1] = abs(v[1])
-    return v
+@dataclass(frozen=True)
+class GainBox:
+    """The documented box of the global stage, in units of the plant's response at the desired pole.
 
+    With ``g = |G(z_d)|`` and ``wn`` the desired natural frequency
+    (:func:`~.rootlocus.desired_pole`): ``Kp g``, ``Ki g / wn`` and ``Kd wn g`` in the
+    ranges below (a PI uses the first two).
 
-class _Evaluator:
-    """Scores of candidate gains on one plant, the intersample maps and the frequency grid made once."""
+    Attributes
+    ----------
+    kp, ki, kd : (float, float) [-]
+    """
 
-    def __init__(self, plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None = None,
-                 embeddable: bool = True):
-        self.plant, self.spec = plant, spec
-        self.embeddable = embeddable
-        self.maps = maps or intersample(plant)
-        self.w = np.logspace(math.log10(1e-3 * math.pi / plant.Ts), math.log10(math.pi / plant.Ts), 3000)
-        self.d = np.zeros(spec.samples + 1)
-        self.g1 = abs(plant(1.0 + 0j))
-        self.p = math.exp(-1.0 / DEFAULT_FILTER_TIME_FACTOR)
-        self.count = 0
+    kp: tuple[float, float] = (-1.0, 2.0)
+    ki: tuple[float, float] = (0.0, 3.0)
+    kd: tuple[float, float] = (-0.5, 1.5)
 
-    def design(self, v, kind: str) -> ControllerDesign:
-        # The embedded controller takes Ki >= 0 (control.knee.config_checks): the search runs on |Ki|,
-        # so that every candidate is one the C can run.
-        if self.embeddable:
-            v = _embeddable(v)
-        if kind == "PID":
-            return pid_design(v[0], v[1], v[2], self.p, self.plant.Ts)
-        return pi_design(v[0], v[1], self.plant.Ts)
+    @staticmethod
+    def unit(plant: DiscretePlant, spec: DesignSpec) -> np.ndarray:
+        """``(1/g, wn/g, 1/(wn g))``: the physical gains [N m/rad, N m/(rad s), N m s/rad] of one box unit."""
+        pole = desired_pole(spec)
+        g = abs(plant(pole.z))
+        return np.array([1.0 / g, pole.wn / g, 1.0 / (pole.wn * g)])
 
-    def margins(self, d: ControllerDesign) -> dict[str, float]:
-        gm, pm = fast_margins(np.polymul(d.num, self.plant.num), np.polymul(d.den, self.plant.den),
-                              self.plant.Ts, self.w)
-        return {"gain_margin_dB": gm, "phase_margin_deg": pm}
+    def bounds(self, kind: str) -> np.ndarray:
+        """``(2, d)``: lower and upper corners in box units, d = 3 (PID) or 2 (PI)."""
+        b = np.array([self.kp, self.ki, self.kd], float).T
+        return b if kind == "PID" else b[:, :2]
 
-    def linear(self, d: ControllerDesign) -> float:
-        self.count += 1
-        if np.max(np.abs(closed_loop_poles(self.plant, d.num, d.den))) >= 1.0:
-            return 10 * UNMET
-        y, u, fine = ClosedLoop(self.plant, d.num, d.den, self.maps).run(self.spec.reference_rad, self.d)
-        with np.errstate(divide="ignore", invalid="ignore"):  # a pole on z = 1 (Ki = 0): scored as unmet
-            final = linear_final_value(self.plant, d.num, d.den, self.spec)
-        return self._score(fine, final, self.margins(d))
+    def describe(self, kind: str, unit: np.ndarray) -> str:
+        """The box in physical units, for the reports."""
+        names = (("Kp", "N m/rad"), ("Ki", "N m/(rad s)"), ("Kd", "N m s/rad"))[:3 if kind == "PID" else 2]
+        lo, hi = self.bounds(kind)
+        return ", ".join(f"{n} in [{a * u:.4g}, {b * u:.4g}] {unit_}" for (n, unit_), a, b, u in zip(names, lo, hi, unit))
 
-    def _score(self, fine: np.ndarray, final: float, margins: dict) -> float:
-        spec = self.spec
-        if not (np.all(np.isfinite(fine)) and math.isfinite(final) and final != 0.0):
-            return 10 * UNMET
-        ratios = spec_ratios(_smooth_metrics(fine, final, spec, self.maps.tau.size), margins, spec)
-        return spec_score(ratios)
-
-    def nonlinear(self, d: ControllerDesign, run: NonlinearStep) -> float:
-        if np.max(np.abs(closed_loop_poles(self.plant, d.num, d.den))) >= 1.0:
-            return 10 * UNMET
-        r = run(d)
-        return self._score(r.y, float(r.sampled.y[-1]), self.margins(d))
+    def as_dict(self) -> dict:
+        return {"Kp_times_G_zd": list(self.kp), "Ki_times_G_zd_over_wn": list(self.ki),
+                "Kd_times_wn_G_zd": list(self.kd)}
 
 
 @dataclass(frozen=True)
-class _Smooth:
-    overshoot_pct: float
-    ts: float
+class GlobalStage:
+    """What the global stage and its polish found for one controller form.
 
-    def settling_time(self, band: float) -> float:
-        return self.ts
+    Attributes
+    ----------
+    kind : {"PID", "PI"}
+    box : str
+        The box in physical units (:meth:`GainBox.describe`).
+    candidates : int
+        Gain sets of the scan.
+    evaluations : int
+        Gain sets evaluated in all: the scan and the local polish.
+    best_score : float
+        The nominal linear score of the best design after the polish.
+    failing : tuple of str
+        Its unmet requirements (exact metrics and python-control's margins), empty when it meets them.
+    """
 
+    kind: str
+    box: str
+    candidates: int
+    evaluations: int
+    best_score: float
+    failing: tuple[str, ...]
 
-def _smooth_metrics(fine: np.ndarray, final: float, spec: DesignSpec, points: int) -> _Smooth:
-    """Overshoot and a settling time interpolated between grid points, so that the score is continuous."""
-    h = spec.sample_time_s / points
-    sgn = math.copysign(1.0, final)
-    ov = max(0.0, 100.0 * (float(np.max(sgn * fine)) - abs(final)) / abs(final))
-    err = np.abs(fine / final - 1.0)
-    band = spec.settling_band
-    outside = np.nonzero(err >= band)[0]
-    if outside.size == 0:
-        ts = 0.0
-    elif outside[-1] + 1 >= err.size:
-        ts = spec.horizon_s * (1.0 + err[-1])
-    else:
-        k = outside[-1]
-        frac = (err[k] - band) / max(err[k] - err[k + 1], 1e-12)
-        ts = (k + min(frac, 1.0)) * h
-    return _Smooth(ov, ts)
+    @property
+    def met(self) -> bool:
+        return not self.failing
 
+    def statement(self) -> str:
+        """One plain sentence: whether any gain set of the box meets the specification on the nominal leg."""
+        counted = (f"{self.candidates} candidates scanned, {self.evaluations} evaluated with the local polish; "
+                   f"best score {self.best_score:.3f}")
+        if self.met:
+            return f"{self.kind}: the box ({self.box}) holds designs meeting the specification ({counted})"
+        return (f"{self.kind}: no design in the box ({self.box}) meets the specification on the nominal leg "
+                f"({counted}, failing: {'; '.join(self.failing)})")
 
-def linear_score(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec) -> float:
-    """The search's score of ``design`` on the linear loop (grid margins, interpolated ts)."""
-    return _Evaluator(plant, spec).linear(design)
-
-
-def linear_scorer(plant: DiscretePlant, spec: DesignSpec) -> Callable[[ControllerDesign], float]:
-    """:func:`linear_score` for many designs on one plant (the intersample maps and grids built once)."""
-    return _Evaluator(plant, spec).linear
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "box": self.box, "candidates": self.candidates, "evaluations": self.evaluations,
+                "best_score": self.best_score if math.isfinite(self.best_score) else None,
+                "meets_specs": self.met, "failing": list(self.failing), "statement": self.statement()}
 
 
 @dataclass(frozen=True)
@@ -163,13 +199,20 @@ class PatientSearch:
     Attributes
     ----------
     pid, pi : ControllerDesign
-        The best PID and the best PI (names ``patient PID``, ``patient PI``).
-    pid_score, pi_score : float
-        Their final search scores (nonlinear where searched again there, else linear).
+        The best PID and the best PI on the nominal leg (names ``patient PID``, ``patient PI``).
+    robust : ControllerDesign or None
+        The robust patient PID (``robust patient PID``), None when no perturbed legs were given.
+    pid_score, pi_score, robust_score : float
+        Their final search scores (nominal, nonlinear where searched again there; the robust one's
+        worst score over its scenario legs, NaN without it).
     nonlinear_searched : tuple of str
-        Kinds ("PID", "PI") that failed on the nonlinear leg and were searched again there.
+        Names of the designs that failed on the nonlinear leg and were searched again there.
     evaluations : int
-        Linear and nonlinear runs of the search.
+        Gain sets evaluated, linear and nonlinear.
+    stages : tuple of GlobalStage
+        The PID's and the PI's global stage.
+    scenarios : tuple of int
+        Indices into the perturbed legs of the robust polish's scenario legs.
     """
 
     pid: ControllerDesign
@@ -178,18 +221,113 @@ class PatientSearch:
     pi_score: float
     nonlinear_searched: tuple[str, ...]
     evaluations: int
+    stages: tuple[GlobalStage, ...] = ()
+    robust: ControllerDesign | None = None
+    robust_score: float = math.nan
+    scenarios: tuple[int, ...] = ()
+
+    @property
+    def designs(self) -> tuple[ControllerDesign, ...]:
+        """The patient PID, the robust patient PID (when made) and the patient PI."""
+        return (self.pid,) + ((self.robust,) if self.robust is not None else ()) + (self.pi,)
+
+    def stage(self, kind: str) -> GlobalStage | None:
+        return next((s for s in self.stages if s.kind == kind), None)
 
 
-def _minimize(cost, x0: np.ndarray, scale: np.ndarray, maxfev: int) -> tuple[float, np.ndarray, int]:
-    simplex = np.vstack([x0] + [x0 + np.eye(x0.size)[i] * scale[i] for i in range(x0.size)])
-    res = minimize(cost, x0, method="Nelder-Mead",
-                   options={"initial_simplex": simplex, "maxfev": maxfev, "xatol": 1e-6, "fatol": 1e-5})
-    return float(res.fun), np.asarray(res.x, float), int(res.nfev)
+def linear_score(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec) -> float:
+    """The search's score of ``design`` on the linear loop (grid margins, interpolated ts)."""
+    return linear_scorer(plant, spec)(design)
+
+
+def linear_scorer(plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None = None
+                  ) -> Callable[[ControllerDesign], float]:
+    """:func:`linear_score` for many designs on one plant (the intersample maps and grids built once)."""
+    loops = GainLoops([plant], spec, maps=None if maps is None else [maps])
+
+    def score(design: ControllerDesign) -> float:
+        return float(loops.scores(np.array([design.gains]))[0])
+
+    return score
+
+
+def distinct_starts(points: np.ndarray, scores: np.ndarray, box: GainBox, kind: str, count: int) -> list[int]:
+    """Indices of the ``count`` best-scored points, each at least :data:`START_SEPARATION` box widths from the
+    better ones (the polish's starts)."""
+    lo, hi = box.bounds(kind)
+    scaled = (points - lo) / (hi - lo)
+    picked: list[int] = []
+    for i in np.argsort(scores, kind="stable"):
+        if all(np.max(np.abs(scaled[i] - scaled[j])) >= START_SEPARATION for j in picked):
+            picked.append(int(i))
+            if len(picked) == count:
+                break
+    return picked
+
+
+def scan_points(box: GainBox, kind: str, count: int) -> np.ndarray:
+    """The global stage's scan: ``count`` points of a scrambled Sobol sequence (seed :data:`SOBOL_SEED`) in the
+    box, in box units, shape ``(count, 3 or 2)``."""
+    from scipy.stats import qmc
+
+    lo, hi = box.bounds(kind)
+    return lo + qmc.Sobol(lo.size, scramble=True, seed=SOBOL_SEED).random(count) * (hi - lo)
+
+
+class _Search:
+    """The evaluators of one subject: the scan's, the polish's, and the counts."""
+
+    def __init__(self, plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None, embeddable: bool,
+                 box: GainBox):
+        self.plant, self.spec, self.box = plant, spec, box
+        self.embeddable = embeddable
+        self.p = math.exp(-1.0 / DEFAULT_FILTER_TIME_FACTOR)
+        self.unit = box.unit(plant, spec)
+        self.maps = maps or intersample(plant)
+        self.scan = GainLoops([plant], spec, self.p, points=GLOBAL_POINTS, grid=GLOBAL_GRID)
+        self.fine = GainLoops([plant], spec, self.p, maps=[self.maps])
+        self.count = 0
+
+    def gains(self, x: np.ndarray, kind: str) -> np.ndarray:
+        """Physical ``(Kp, Ki, Kd)`` of box coordinates (Ki as |Ki| when embeddable: the C takes Ki >= 0)."""
+        x = np.atleast_2d(np.asarray(x, float))
+        g = np.zeros((x.shape[0], 3))
+        g[:, :x.shape[1]] = x * self.unit[:x.shape[1]]
+        if self.embeddable:
+            g[:, 1] = np.abs(g[:, 1])
+        return g
+
+    def design(self, x, kind: str, name: str, placement: str = "given") -> ControllerDesign:
+        kp, ki, kd = self.gains(x, kind)[0]
+        if kind == "PID":
+            return pid_design(kp, ki, kd, self.p, self.plant.Ts, name=name, placement=placement)
+        return pi_design(kp, ki, self.plant.Ts, name=name, placement=placement)
+
+    def scores(self, points: Sequence[np.ndarray], loops: GainLoops | None = None) -> np.ndarray:
+        """Nominal linear scores of box points of either form (PI points have two coordinates)."""
+        self.count += len(points)
+        g = np.vstack([self.gains(x, "PID" if len(x) == 3 else "PI") for x in points])
+        return (loops or self.fine).scores(g)
+
+    def global_stage(self, kind: str, candidates: int, extra: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The scan: its points (box units, ``extra`` first) and their scores."""
+        points = scan_points(self.box, kind, candidates)
+        if extra is not None:
+            points = np.vstack([extra, points])
+        self.count += points.shape[0]
+        return points, self.scan.scores(self.gains(points, kind))
+
+
+def box_steps(kind: str, box: GainBox) -> np.ndarray:
+    """Nelder-Mead's initial simplex steps: 5 % of each gain's range."""
+    lo, hi = box.bounds(kind)
+    return 0.05 * (hi - lo)
 
 
 def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: NonlinearStep | None = None,
                     start: ControllerDesign | None = None, maps: Intersample | None = None,
-                    embeddable: bool = True) -> PatientSearch:
+                    embeddable: bool = True, perturbed: Sequence[DiscretePlant] = (),
+                    box: GainBox | None = None) -> PatientSearch:
     """Apply the rule of the module docstring to one plant.
 
     Parameters
@@ -201,79 +339,145 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
         The nonlinear leg's step run of a design (:data:`NonlinearStep`); without it
         the rule stops after the linear search.
     start : ControllerDesign, optional
-        The PID to start from; the subject's root-locus PID when omitted.
+        A PID added to the scan; the subject's root-locus PID when omitted.
+    maps : Intersample, optional
+        The plant's intersample maps, when already made.
     embeddable : bool
         Keep Ki >= 0, the gains the embedded controller accepts (default); False searches
         every sign, for designs the generated C refuses.
+    perturbed : sequence of DiscretePlant
+        The knee plants of the leg's perturbed family (``population.perturbed``); with them the rule
+        adds the robust patient PID.
+    box : GainBox, optional
+        The global stage's box (default :class:`GainBox`).
     """
-    ev = _Evaluator(plant, spec, maps, embeddable)
-    Ts = plant.Ts
-    g1, ts = ev.g1, spec.settling_time_s
-    # Gains in units of the plant's static gain: Kp G(1), Ki G(1) ts, Kd G(1) / ts.
-    unit = np.array([1.0 / g1, 1.0 / (g1 * ts), ts / g1])
+    box = box or GainBox()
+    s = _Search(plant, spec, maps, embeddable, box)
     start = start or rootlocus_pid(plant, desired_pole(spec), spec)
-    rl = np.array([start.Kp, start.Ki, start.Kd]) / unit
-    starts = [_embeddable(rl) if embeddable else rl, np.array([4.0, 4.0, 0.2]), np.array([0.1, 4.0, 0.04])]
+    band = f"{spec.settling_band:.0%}"
+    how = (f"{RULE_NAME}: Sobol scan of the box, then Nelder-Mead on max(OV/OV_spec, ts/ts_spec, GM_spec/GM, "
+           f"PM_spec/PM), OV and ts ({band} band) over the continuous knee angle ({s.maps.tau.size} points per "
+           f"sample)")
+    # Global stage, both forms in one batch of starts for the polish.
+    rl = np.array(start.gains) / s.unit
+    pid_points, pid_scan = s.global_stage("PID", PID_CANDIDATES, rl[None])
+    pi_points, pi_scan = s.global_stage("PI", PI_CANDIDATES, None)
+    starts, kinds = [], []
+    for kind, points, scan, count in (("PID", pid_points, pid_scan, PID_STARTS), ("PI", pi_points, pi_scan, PI_STARTS)):
+        for i in distinct_starts(points, scan, box, kind, count):
+            starts.append(points[i])
+            kinds.append(kind)
+    before = s.count
+    results = minimize_many(s.scores, starts, [box_steps(k, box) for k in kinds], LINEAR_EVALUATIONS, XATOL, FATOL)
+    s.count = before + sum(r.nfev for r in results)
+    best = {}
+    for kind, res in zip(kinds, results):
+        if kind not in best or res.fun < best[kind].fun:
+            best[kind] = res
+    pid_x, pid_score = np.asarray(best["PID"].x, float).copy(), best["PID"].fun
+    pi_x, pi_score = np.asarray(best["PI"].x, float).copy(), best["PI"].fun
+    if embeddable:
+        pid_x[1], pi_x[1] = abs(pid_x[1]), abs(pi_x[1])
+    stages = []
+    polish = {k: sum(r.nfev for kk, r in zip(kinds, results) if kk == k) for k in ("PID", "PI")}
+    for kind, x, score, points in (("PID", pid_x, pid_score, pid_points), ("PI", pi_x, pi_score, pi_points)):
+        failing = ()
+        if not score < 1.0:  # the statement names the failing requirements, from the exact evaluation
+            failing = tuple(Loop(plant, s.design(x, kind, kind), s.maps).failing(spec, where="linear loop")
+                            ) or (f"score {score:.3f} on the search's grid",)
+        stages.append(GlobalStage(kind, box.describe(kind, s.unit), points.shape[0], points.shape[0] + polish[kind],
+                                  float(score), failing))
+    # Robust polish over the scenario legs.
+    robust_x, robust_score, scenarios, ceiling = None, math.nan, (), max(NOMINAL_CEILING, float(pid_score))
+    legs = None
+    if perturbed:
+        family = GainLoops(list(perturbed), spec, s.p)
+        worst = np.max(family.evaluate(s.gains(pid_x, "PID")).ratios(spec), axis=-1)[0]
+        scenarios = tuple(int(i) for i in np.argsort(-worst, kind="stable")[:SCENARIOS])
+        legs = GainLoops([plant] + [perturbed[i] for i in scenarios], spec, s.p)
 
-    def pid_cost(x):
-        return ev.linear(ev.design(x * unit, "PID"))
+        def robust_terms(points: Sequence[np.ndarray]) -> np.ndarray:
+            """``(points, 1 + scenarios)``: the nominal and every scenario leg's score."""
+            s.count += len(points)
+            e = legs.evaluate(np.vstack([s.gains(x, "PID") for x in points]))
+            return np.where(e.stable, np.max(e.ratios(spec), axis=-1), 10.0 * UNMET)
 
-    best = None
-    for x0 in starts:
-        scale = 0.25 * np.maximum(np.abs(x0), 0.5)
-        c, x, _ = _minimize(pid_cost, x0, scale, LINEAR_EVALUATIONS)
-        if best is None or c < best[0]:
-            best = (c, x)
-    pid_score, pid_x = best
-    unit_pi = unit[:2]
+        def scenario_worst(points: Sequence[np.ndarray]) -> np.ndarray:
+            return np.max(robust_terms(points)[:, 1:], axis=1)
 
-    def pi_cost(x):
-        return ev.linear(ev.design(x * unit_pi, "PI"))
+        def robust_cost(points: Sequence[np.ndarray]) -> np.ndarray:
+            terms = robust_terms(points)
+            return np.max(terms[:, 1:], axis=1) + NOMINAL_PENALTY * np.maximum(0.0, terms[:, 0] - ceiling)
 
-    x0 = pid_x[:2]
-    pi_score, pi_x, _ = _minimize(pi_cost, x0, 0.25 * np.maximum(np.abs(x0), 0.5), LINEAR_EVALUATIONS)
+        res = minimize_many(robust_cost, [pid_x], [box_steps("PID", box)], ROBUST_EVALUATIONS, XATOL, FATOL)[0]
+        robust_x, robust_score = np.asarray(res.x, float).copy(), float(res.fun)
+        if embeddable:
+            robust_x[1] = abs(robust_x[1])
     searched = []
     if nonlinear is not None:
-        for kind in ("PID", "PI"):
-            x, u = (pid_x, unit) if kind == "PID" else (pi_x, unit_pi)
-            nl = ev.nonlinear(ev.design(x * u, kind), nonlinear)
-            if nl < 1.0:
-                if kind == "PID":
-                    pid_score = nl
-                else:
-                    pi_score = nl
+        def nonlinear_scores(points: Sequence[np.ndarray], kind: str) -> np.ndarray:
+            """Nominal scores with OV and ts of the nonlinear leg's step run (margins of the linear loop)."""
+            g = np.vstack([s.gains(x, kind) for x in points])
+            gm, pm = s.fine.margins(g)
+            out = np.full(len(points), 10.0 * UNMET)
+            for i, x in enumerate(points):
+                d = s.design(x, kind, kind)
+                if not Loop(plant, d, s.maps).stable:
+                    continue
+                r = nonlinear(d)
+                s.count += 1
+                final = float(r.sampled.y[-1])
+                if np.all(np.isfinite(r.y)) and math.isfinite(final) and final != 0.0:
+                    margins = {"gain_margin_dB": float(gm[i, 0]), "phase_margin_deg": float(pm[i, 0])}
+                    out[i] = spec_score(spec_ratios(continuous_metrics(r), margins, spec))
+            return out
+
+        def robust_nonlinear(points: Sequence[np.ndarray]) -> np.ndarray:
+            return (scenario_worst(points) + NOMINAL_PENALTY
+                    * np.maximum(0.0, nonlinear_scores(points, "PID") - ceiling))
+
+        designs = [("patient PID", "PID", pid_score), ("patient PI", "PI", pi_score)]
+        if robust_x is not None:
+            designs.append(("robust patient PID", "PID", robust_score))
+        for name, kind, linear in designs:
+            x = {"patient PID": pid_x, "patient PI": pi_x, "robust patient PID": robust_x}[name]
+            if name != "robust patient PID" and not linear < 1.0:
+                continue  # the linear loop already fails: the box holds nothing for the nonlinear leg to keep
+            if nonlinear_scores([x], kind)[0] < 1.0:
                 continue
-            searched.append(kind)
-
-            def nl_cost(v, kind=kind, u=u):
-                return ev.nonlinear(ev.design(v * u, kind), nonlinear)
-
-            c, xn, _ = _minimize(nl_cost, x, 0.05 * np.maximum(np.abs(x), 0.5), NONLINEAR_EVALUATIONS)
-            if c < nl:
-                x = xn
+            searched.append(name)
+            if name == "robust patient PID":
+                cost, start_cost = robust_nonlinear, float(robust_nonlinear([x])[0])
             else:
-                c = nl
-            if kind == "PID":
-                pid_x, pid_score = x, c
-            else:
-                pi_x, pi_score = x, c
-    k = (_embeddable(pid_x) if embeddable else pid_x) * unit
-    kpi = (_embeddable(pi_x) if embeddable else pi_x) * unit_pi
-    band = f"{spec.settling_band:.0%}"
-    how = (f"{RULE_NAME}: Nelder-Mead on max(OV/OV_spec, ts/ts_spec, GM_spec/GM, PM_spec/PM), OV and ts "
-           f"({band} band) over the continuous knee angle ({ev.maps.tau.size} points per sample)")
-    pid = pid_design(k[0], k[1], k[2], ev.p, Ts, name="patient PID",
-                     placement=how + f", from the root-locus PID; score {pid_score:.3f}"
-                     + ("; searched again on the nonlinear leg" if "PID" in searched else ""))
-    pi = pi_design(kpi[0], kpi[1], Ts, name="patient PI",
-                   placement=how + f", from the patient PID's Kp, Ki; score {pi_score:.3f}"
-                   + ("; searched again on the nonlinear leg" if "PI" in searched else ""))
-    log.info("patient search: PID score %.4f, PI score %.4f, %d evaluations", pid_score, pi_score, ev.count)
-    return PatientSearch(pid, pi, float(pid_score), float(pi_score), tuple(searched), ev.count)
-
-
-def dense_step_metrics(response: DenseResponse, final_value: float | None = None):
-    """Sampled and continuous step metrics of one run ``(sampled, continuous)``."""
-    s = response.sampled
-    return (step_metrics(s.t, s.y, s.u, s.reference, final_value),
-            continuous_metrics(response, final_value))
+                cost = lambda pts, kind=kind: nonlinear_scores(pts, kind)  # noqa: E731
+                start_cost = float(nonlinear_scores([x], kind)[0])
+            res = minimize_many(cost, [x], [0.2 * box_steps(kind, box)], NONLINEAR_EVALUATIONS, XATOL, FATOL)[0]
+            if res.fun < start_cost:
+                x = np.asarray(res.x, float).copy()
+                if embeddable:
+                    x[1] = abs(x[1])
+                if name == "patient PID":
+                    pid_x, pid_score = x, float(res.fun)
+                elif name == "patient PI":
+                    pi_x, pi_score = x, float(res.fun)
+                else:
+                    robust_x, robust_score = x, float(res.fun)
+    again = "; searched again on the nonlinear leg"
+    pid = s.design(pid_x, "PID", "patient PID",
+                   how + f", from the best of {PID_CANDIDATES} PID candidates and the root-locus PID; score "
+                         f"{pid_score:.3f}" + (again if "patient PID" in searched else ""))
+    pi = s.design(pi_x, "PI", "patient PI",
+                  how + f", from the best of {PI_CANDIDATES} PI candidates; score {pi_score:.3f}"
+                  + (again if "patient PI" in searched else ""))
+    robust = None
+    if robust_x is not None:
+        robust = s.design(robust_x, "PID", "robust patient PID",
+                          f"{RULE_NAME}, robust polish: Nelder-Mead from the patient PID on the worst score over "
+                          f"{len(scenarios)} scenario legs (the perturbed legs {', '.join(map(str, scenarios))}, "
+                          f"where the patient PID scores worst), the nominal score held below "
+                          f"{ceiling:.3f}; cost {robust_score:.3f}"
+                          + (again if "robust patient PID" in searched else ""))
+    log.info("patient search: PID score %.4f, PI score %.4f, robust %.4f, %d evaluations", pid_score, pi_score,
+             robust_score, s.count)
+    return PatientSearch(pid, pi, float(pid_score), float(pi_score), tuple(searched), s.count, tuple(stages),
+                         robust, float(robust_score), scenarios)

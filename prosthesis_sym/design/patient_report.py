@@ -8,15 +8,23 @@ searched PI (:func:`~.report.build_report`) and the per-patient designs of
   continuous knee angle (:mod:`.intersample`);
 * on the nonlinear leg, when a nonlinear run is given: the same two sets of
   metrics, the trajectory between samples from the integrator's dense output;
-* by python-control's gain and phase margins (:func:`~.margins.loop_margins`).
+* by python-control's gain and phase margins (:func:`~.margins.loop_margins`);
+* on the leg's perturbed family, when given (:class:`PerturbedFamily`, made by
+  ``population.perturbed.perturbed_family``): on every perturbed leg's linear
+  loop (:class:`~.loop.GainLoops`: the exact runs, the margins refined on the
+  unit circle) and, with its nonlinear runs, on every perturbed nonlinear leg.
 
-A design meets the specification when the continuous-trajectory OV and ts and
-both margins hold (:mod:`.requirements`), on the nonlinear leg when it was
-simulated. ``chosen`` is, among the designs the embedded controller accepts
-(:func:`embeddable`: Ki >= 0 and finite gains; the per-patient designs always are), the one with the
-lowest score (the worst requirement ratio) there: the one with the most
-slack, which meets the specification whenever any of them does; otherwise
-the best compromise, with its failing requirements named.
+Every evaluation of a linear loop is :mod:`.loop`'s. A design meets the
+specification when the continuous-trajectory OV and ts and both margins hold
+(:mod:`.requirements`), on the nonlinear leg when it was simulated; a
+perturbed leg counts as met on the same terms (its nonlinear run, its own
+linear margins). ``chosen`` is, among the designs the embedded controller
+accepts (:func:`embeddable`: Ki >= 0 and finite gains; the per-patient designs
+always are), the one that meets the specification on the nominal leg and on
+the most perturbed legs, ties going to the lowest score (the worst
+requirement ratio: the most slack); when none meets it on the nominal leg,
+the best compromise by the same order, with its failing requirements named
+and the global stage's statement of what the box holds.
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -33,21 +41,136 @@ from ..control.knee import law_accepted
 from ..errors import InputError
 from ..files import write_atomic
 from ..linear import LinearModel
-from .intersample import DenseResponse, Intersample, continuous_metrics, intersample, linear_final_value
-from .margins import loop_margins
+from .controller import ControllerDesign
+from .loop import DenseResponse, GainLoops, Intersample, Loop, LoopMetrics, continuous_metrics, intersample
 from .metrics import StepMetrics, disturbance_metrics, step_metrics
 from .patient import PatientSearch, patient_designs
-from .pi import ControllerDesign
 from .report import DesignReport, _metrics_json, _round, build_report, margin_text
-from .requirements import failing_requirements, spec_ratios, spec_score
-from .rootlocus import DiscretePlant, closed_loop_poles
+from .requirements import REQUIREMENTS, failing_requirements, spec_ratios, spec_score
+from .rootlocus import DiscretePlant, knee_plant
 from .specs import DesignSpec
-from .verify import LoopMetrics, assess_linear
 
-__all__ = ["NonlinearRun", "VerifiedDesign", "PatientReport", "verify_design", "design_patient", "embeddable"]
+__all__ = ["NonlinearRun", "FamilyRuns", "PerturbedFamily", "FamilyCheck", "VerifiedDesign", "PatientReport",
+           "verify_design", "check_family", "choose", "design_patient", "embeddable", "MARGIN_REFINEMENT"]
 
 NonlinearRun = Callable[[ControllerDesign, float], DenseResponse]
 """The nonlinear leg's closed loop of a design with a step disturbance [N m] (0: the step run)."""
+FamilyRuns = Callable[[ControllerDesign, Sequence[int]], Sequence[DenseResponse]]
+"""The step runs of a design on the perturbed nonlinear legs of the given indices, in that order."""
+MARGIN_REFINEMENT = 12
+"""Illinois steps that locate each crossover of a perturbed leg's loop on the unit circle (to rounding)."""
+
+
+@dataclass(frozen=True)
+class PerturbedFamily:
+    """A patient's perturbed legs as the design layer takes them (``population.perturbed.perturbed_family``).
+
+    Attributes
+    ----------
+    models : tuple of LinearModel
+        Each perturbed leg linearized at its hanging equilibrium.
+    labels : tuple of str
+        One description per leg (its factors), for the reports.
+    details : tuple of dict
+        The same as JSON (factors of each leg).
+    description : str
+        The ranges, the size and the seed of the family.
+    nonlinear : FamilyRuns or None
+        Step runs on the perturbed nonlinear legs; without it the family is checked on the linear loops only.
+    tolerance : dict
+        The ranges as JSON.
+    """
+
+    models: tuple[LinearModel, ...]
+    labels: tuple[str, ...]
+    details: tuple[dict, ...]
+    description: str
+    nonlinear: FamilyRuns | None = None
+    tolerance: dict | None = None
+
+    def plants(self, sample_time_s: float) -> tuple[DiscretePlant, ...]:
+        """The knee plants of the perturbed legs (ZOH at Ts)."""
+        return tuple(knee_plant(m, sample_time_s) for m in self.models)
+
+
+_WORST = (("overshoot_pct", "OV", "%", max), ("settling_time_s", "ts", "s", max),
+          ("gain_margin_dB", "GM", "dB", min), ("phase_margin_deg", "PM", "deg", min))
+
+
+@dataclass(frozen=True)
+class FamilyCheck:
+    """One design on the perturbed family.
+
+    Arrays have one entry per perturbed leg. OV and ts are over the continuous
+    knee angle of the nonlinear leg when it was simulated (else of the linear
+    loop); the margins are each leg's linear loop's.
+
+    Attributes
+    ----------
+    labels : tuple of str
+    overshoot_pct, settling_time_s : ndarray [%, s]
+        NaN where the loop is unstable, diverged or (ts) did not settle.
+    gain_margin_dB, phase_margin_deg : ndarray [dB, deg]
+    meets_linear : ndarray of bool
+        The full specification on the leg's linear loop.
+    meets : ndarray of bool
+        The verdict: on the nonlinear leg when simulated, else the linear one.
+    failing : tuple of (int, tuple of str)
+        Each failing leg's index and unmet requirements.
+    nonlinear : bool
+        Whether the nonlinear legs were simulated.
+    """
+
+    labels: tuple[str, ...]
+    overshoot_pct: np.ndarray
+    settling_time_s: np.ndarray
+    gain_margin_dB: np.ndarray
+    phase_margin_deg: np.ndarray
+    meets_linear: np.ndarray
+    meets: np.ndarray
+    failing: tuple[tuple[int, tuple[str, ...]], ...]
+    nonlinear: bool
+
+    @property
+    def passes(self) -> int:
+        """Perturbed legs meeting the full specification."""
+        return int(np.sum(self.meets))
+
+    @property
+    def fraction(self) -> float:
+        return self.passes / len(self.labels)
+
+    def worst(self) -> dict[str, tuple[float, int]]:
+        """``{metric: (worst value, leg index)}``: largest OV and ts, smallest GM and PM (NaN counts as worst)."""
+        out = {}
+        for key, _, _, pick in _WORST:
+            v = np.asarray(getattr(self, key), float)
+            bad = ~np.isfinite(v) if key in ("overshoot_pct", "settling_time_s") else np.isnan(v)
+            if bad.any():
+                i = int(np.nonzero(bad)[0][0])
+            else:
+                i = int(np.argmax(v) if pick is max else np.argmin(v))
+            out[key] = (float(v[i]), i)
+        return out
+
+    def summary(self) -> str:
+        """One line: how many legs meet the specification, the worst of each requirement and its leg."""
+        where = "nonlinear legs" if self.nonlinear else "linear loops"
+        parts = []
+        for key, name, unit, _ in _WORST:
+            value, i = self.worst()[key]
+            shown = "n/a" if not math.isfinite(value) else f"{value:.4g} {unit}"
+            parts.append(f"{name} {shown} ({self.labels[i]})")
+        return (f"{self.passes}/{len(self.labels)} perturbed {where} meet the specification "
+                f"({100 * self.fraction:.1f} %); worst " + ", ".join(parts))
+
+    def as_json(self) -> dict[str, Any]:
+        worst = self.worst()
+        return {"legs": len(self.labels), "meets_specs": self.passes, "fraction_meeting": self.fraction,
+                "nonlinear": self.nonlinear,
+                "worst": {key: {"value": _finite(worst[key][0]), "leg": worst[key][1], "label": self.labels[worst[key][1]]}
+                          for key, _, _, _ in _WORST},
+                "failing": [{"leg": i, "label": self.labels[i], "requirements": list(req)} for i, req in self.failing]}
 
 
 @dataclass(frozen=True)
@@ -72,6 +195,8 @@ class VerifiedDesign:
         Unmet requirements (continuous OV and ts, margins); empty when met.
     score : float
         Worst requirement ratio where the verdict is taken (nonlinear leg if simulated).
+    family : FamilyCheck or None
+        The design on the perturbed family, when one was given.
     """
 
     design: ControllerDesign
@@ -85,6 +210,12 @@ class VerifiedDesign:
     failing_linear: tuple[str, ...]
     failing_nonlinear: tuple[str, ...] | None
     score: float
+    family: FamilyCheck | None = None
+
+    @property
+    def perturbed_passes(self) -> int:
+        """Perturbed legs meeting the specification (0 without a family)."""
+        return self.family.passes if self.family is not None else 0
 
     @property
     def meets_specs_linear(self) -> bool:
@@ -119,6 +250,8 @@ class VerifiedDesign:
                          f"at the samples), ts {_num(cont.settling_time_2pct_s)} s / {_num(cont.settling_time_5pct_s)} s "
                          f"(2 % / 5 % band, continuous): "
                          + ("meets the specification" if not failing else "FAILS: " + "; ".join(failing)))
+        if self.family is not None:
+            parts.append(self.family.summary())
         return "; ".join(parts)
 
 
@@ -136,17 +269,19 @@ def _loop_metrics(step: DenseResponse, dist: DenseResponse, spec: DesignSpec,
 
 
 def verify_design(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec,
-                  nonlinear: NonlinearRun | None = None, maps: Intersample | None = None) -> VerifiedDesign:
-    """Every check of the module docstring for one design."""
-    from .intersample import simulate_linear_dense
+                  nonlinear: NonlinearRun | None = None, maps: Intersample | None = None,
+                  family: PerturbedFamily | None = None, family_loops: GainLoops | None = None,
+                  margins: dict[str, float] | None = None) -> VerifiedDesign:
+    """Every check of the module docstring for one design.
 
-    maps = maps or intersample(plant)
-    poles = closed_loop_poles(plant, design.num, design.den)
-    stable = bool(np.max(np.abs(poles)) < 1.0)
-    linear = assess_linear(plant, design.num, design.den, spec)
-    final = linear_final_value(plant, design.num, design.den, spec)
-    lin_c = continuous_metrics(simulate_linear_dense(plant, design.num, design.den, spec, 0.0, maps), final)
-    margins = loop_margins(plant, design)
+    ``family_loops``: the family's :class:`~.loop.GainLoops`, when already made (one per patient);
+    ``margins``: the design's :func:`~.margins.loop_margins`, when already computed (the base report's).
+    """
+    loop = Loop(plant, design, maps)
+    poles, stable = loop.poles, loop.stable
+    linear = loop.assess(spec)
+    lin_c = loop.metrics(spec)[1]
+    margins = margins if margins is not None else loop.margins()
     failing_lin = tuple(failing_requirements(lin_c, margins, spec, stable, "continuous, linear loop"))
     nl = nl_c = failing_nl = None
     where = lin_c
@@ -157,7 +292,47 @@ def verify_design(plant: DiscretePlant, design: ControllerDesign, spec: DesignSp
     elif nonlinear is not None:
         failing_nl = tuple(failing_requirements(nl_c, margins, spec, False, "nonlinear leg"))
     score = spec_score(spec_ratios(where, margins, spec, stable))
-    return VerifiedDesign(design, poles, stable, linear, lin_c, nl, nl_c, margins, failing_lin, failing_nl, score)
+    check = None
+    if family is not None:
+        loops = family_loops or GainLoops(family.plants(spec.sample_time_s), spec)
+        check = check_family(loops, design, spec, family)
+    return VerifiedDesign(design, poles, stable, linear, lin_c, nl, nl_c, margins, failing_lin, failing_nl, score,
+                          check)
+
+
+def _requirement_names(ratios: np.ndarray) -> tuple[str, ...]:
+    return tuple(name.replace("_", " ") for name, r in zip(REQUIREMENTS, ratios) if not r < 1.0)
+
+
+def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, family: PerturbedFamily) -> FamilyCheck:
+    """``design`` on every perturbed leg: its linear loop (``loops``, one plant per leg) and its nonlinear run.
+
+    The linear loops are :class:`~.loop.GainLoops`' (the exact runs, the margins refined on the unit circle by
+    :data:`MARGIN_REFINEMENT` steps); a leg meets the specification on the terms of the nominal leg's verdict.
+    """
+    e = loops.evaluate(np.array([design.gains]), margin_iterations=MARGIN_REFINEMENT)
+    ratios = e.ratios(spec, interpolated=False)[0]  # (legs, 4)
+    meets_linear = np.all(ratios < 1.0, axis=1)
+    ov, ts = e.overshoot_pct[0].copy(), e.settling_time_s[0].copy()
+    gm, pm = e.gain_margin_dB[0], e.phase_margin_deg[0]
+    stable = e.stable[0]
+    meets = meets_linear
+    simulated = family.nonlinear is not None
+    if simulated:
+        ov, ts = np.full(stable.size, math.nan), np.full(stable.size, math.nan)
+        legs = np.nonzero(stable)[0]  # an unstable linear loop fails there whatever the nonlinear leg does
+        for i, run in zip(legs, family.nonlinear(design, legs) if legs.size else ()):
+            m = continuous_metrics(run)
+            ov[i], ts[i] = m.overshoot_pct, m.settling_time(spec.settling_band)
+        with np.errstate(invalid="ignore"):
+            ratios = ratios.copy()
+            ratios[:, 0] = np.where(np.isfinite(ov) & stable, ov / spec.overshoot_pct, np.inf)
+            ratios[:, 1] = np.where(np.isfinite(ts) & stable, ts / spec.settling_time_s, np.inf)
+        meets = np.all(ratios < 1.0, axis=1)
+    failing = tuple((int(i), ("stability",) if not stable[i] else _requirement_names(ratios[i]))
+                    for i in np.nonzero(~meets)[0])
+    return FamilyCheck(family.labels, ov, ts, np.asarray(gm, float), np.asarray(pm, float), meets_linear, meets,
+                       failing, simulated)
 
 
 @dataclass(frozen=True)
@@ -174,9 +349,11 @@ class PatientReport:
         The paper's root-locus designs and the searched PI (linear report).
     search : PatientSearch
     designs : tuple of VerifiedDesign
-        Root-locus PI, searched PI, root-locus PID, patient PID, patient PI.
+        Root-locus PI, searched PI, root-locus PID, patient PID, robust patient PID (with a family), patient PI.
     chosen : int
         Index of the recommended design.
+    family : PerturbedFamily or None
+        The perturbed legs every design was also checked on.
     """
 
     spec: DesignSpec
@@ -186,6 +363,7 @@ class PatientReport:
     search: PatientSearch
     designs: tuple[VerifiedDesign, ...]
     chosen: int
+    family: PerturbedFamily | None = None
 
     @property
     def chosen_design(self) -> VerifiedDesign:
@@ -205,6 +383,11 @@ class PatientReport:
             "chosen": c.design.name,
             "meets_specs": c.meets_specs,
             "failing": list(c.failing),
+            "chosen_perturbed": c.family.as_json() if c.family is not None else None,
+            "global_stage": [stage.as_dict() for stage in self.search.stages],
+            "perturbed_legs": None if self.family is None else {
+                "description": self.family.description, "tolerance": self.family.tolerance,
+                "nonlinear": self.family.nonlinear is not None, "legs": list(self.family.details)},
             "plant": {"num": list(map(float, self.plant.num)), "den": list(map(float, self.plant.den)),
                       "Ts": self.plant.Ts, "input": self.plant.input_name, "output": self.plant.output_name},
             "designs": [_design_json(r) for r in self.designs],
@@ -230,10 +413,17 @@ class PatientReport:
             mark = "  <- chosen" if i == self.chosen else ""
             lines += ["", f"== {d.name} ({d.kind}): {gains}{mark}", f"  placement: {d.placement}",
                       f"  verdict: {r.verdict}"]
+        if self.family is not None:
+            lines += ["", f"perturbed legs: {self.family.description}"]
+        lines += ["", "global stage:"] + [f"  {stage.statement()}" for stage in self.search.stages]
         c = self.chosen_design
+        perturbed = ""
+        if c.family is not None:
+            perturbed = f" on the nominal leg; on {c.family.passes} of {len(c.family.labels)} perturbed legs"
         lines += ["", f"chosen: {c.design.name} (score {c.score:.3f}): "
-                      + ("meets the specification" if c.meets_specs else
-                         "NO design meets the specification; best compromise, failing: " + "; ".join(c.failing))]
+                      + (f"meets the specification{perturbed}" if c.meets_specs else
+                         "NO design meets the specification; best compromise, failing: " + "; ".join(c.failing)
+                         + (f"{perturbed.replace(' on the nominal leg; on', '; it meets it on')}" if perturbed else ""))]
         return "\n".join(lines)
 
     # ------------------------------------------------------------------ figures
@@ -277,6 +467,8 @@ def _design_json(r: VerifiedDesign) -> dict[str, Any]:
         out["nonlinear"] = {"metrics": _metrics_json(r.nonlinear) if r.nonlinear else None,
                             "metrics_continuous": _metrics_cont_json(r.nonlinear_continuous),
                             "meets_specs": r.meets_specs_nonlinear}
+    if r.family is not None:
+        out["perturbed"] = r.family.as_json()
     return out
 
 
@@ -288,8 +480,17 @@ def embeddable(design: ControllerDesign) -> bool:
         return False
 
 
+def choose(verified: Sequence[VerifiedDesign]) -> int:
+    """The recommended design: among the embeddable ones, the first by (meets the specification on the nominal
+    leg, most perturbed legs meeting it, lowest score, order)."""
+    runnable = [i for i, r in enumerate(verified) if embeddable(r.design)]
+    return min(runnable, key=lambda i: (not verified[i].meets_specs, -verified[i].perturbed_passes,
+                                        verified[i].score, i))
+
+
 def design_patient(model: LinearModel, spec: DesignSpec, nonlinear: NonlinearRun | None = None,
-                   subject: dict[str, float | None] | None = None) -> PatientReport:
+                   subject: dict[str, float | None] | None = None,
+                   family: PerturbedFamily | None = None) -> PatientReport:
     """Design, verify and choose the knee controller of one patient.
 
     Parameters
@@ -303,15 +504,18 @@ def design_patient(model: LinearModel, spec: DesignSpec, nonlinear: NonlinearRun
         on a dense stepper); without it the verdict is the linear loop's.
     subject : dict, optional
         ``height_m``, ``body_mass_kg`` for the report.
+    family : PerturbedFamily, optional
+        The leg's perturbed family (``population.perturbed.perturbed_family``): the search adds the
+        robust patient PID, and every design is also checked on each perturbed leg.
     """
     base = build_report(model, spec, None, model_source="linear model")
     plant = base.plant
     maps = intersample(plant)
     step = (lambda d: nonlinear(d, 0.0)) if nonlinear is not None else None
-    search = patient_designs(plant, spec, step, start=base.designs[2].design, maps=maps)
-    candidates = [r.design for r in base.designs] + [search.pid, search.pi]
-    verified = tuple(verify_design(plant, d, spec, nonlinear, maps) for d in candidates)
-    runnable = [i for i, r in enumerate(verified) if embeddable(r.design)]
-    chosen = min(runnable, key=lambda i: (verified[i].score, i))
+    perturbed = family.plants(spec.sample_time_s) if family is not None else ()
+    search = patient_designs(plant, spec, step, start=base.designs[2].design, maps=maps, perturbed=perturbed)
+    candidates = [(r.design, r.margins) for r in base.designs] + [(d, None) for d in search.designs]
+    loops = GainLoops(perturbed, spec) if perturbed else None
+    verified = tuple(verify_design(plant, d, spec, nonlinear, maps, family, loops, margins) for d, margins in candidates)
     subject = subject or {"height_m": None, "body_mass_kg": None}
-    return PatientReport(spec, subject, plant, base, search, verified, chosen)
+    return PatientReport(spec, subject, plant, base, search, verified, choose(verified), family)

@@ -1,17 +1,18 @@
 """Digital PI (and PID) knee controllers: root-locus placement and gain search.
 
-Controller forms (all in descending powers of z, sampling period Ts):
+The controller forms (:mod:`.controller`, the control layer's laws) in
+descending powers of z, sampling period Ts:
 
     PI    C(z) = Kp + Ki Ts z / (z - 1)
                = (Kp + Ki Ts) (z - a) / (z - 1),      a = Kp / (Kp + Ki Ts)
 
     PID   C(z) = Kp + Ki Ts z / (z - 1) + Kd (1 - p)/Ts (z - 1) / (z - p)
 
-The PI integrator is the backward-Euler (rectangular, current error included)
-sum; the PID derivative is the ZOH equivalent of ``Kd s / (Tf s + 1)``, with
-the filter pole ``p = exp(-Ts / Tf)``. The forms themselves (their transfer
-functions and their sample-by-sample steps) are the control layer's laws,
-:mod:`prosthesis_sym.control.laws`; this module chooses their gains.
+This module chooses their gains the paper's way: the root-locus conditions at
+the desired pole, and a search of the PI gains on the paper's two
+specifications at the samples (:func:`spec_cost`). Every candidate's step run
+comes from :mod:`.loop` (many candidates at once through
+:class:`~.loop.GainLoops`).
 """
 
 from __future__ import annotations
@@ -21,12 +22,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
-from scipy.signal import lfilter
 
-from ..control.laws import PI, PID, FeedbackLaw
-from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, required_controller_angle_deg,
-                        wrap_deg)
+from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign, pi_design, pid_design
+from .loop import GainLoops, Loop
+from .neldermead import minimize_many, scipy_steps
+from .rootlocus import DesiredPole, DiscretePlant, closed_loop_poles, required_controller_angle_deg, wrap_deg
 from .specs import DesignSpec
 
 __all__ = [
@@ -40,83 +40,10 @@ __all__ = [
     "rootlocus_pid",
     "spec_cost",
     "OVERSHOOT_MARGIN",
-    "closed_loop_step",
     "DEFAULT_FILTER_TIME_FACTOR",
 ]
 
 log = logging.getLogger(__name__)
-
-DEFAULT_FILTER_TIME_FACTOR = 1.0
-"""Derivative filter time constant of the PID as a multiple of Ts (Tf = Ts, p = exp(-1))."""
-
-
-@dataclass(frozen=True)
-class ControllerDesign:
-    """One discrete controller, with how it was obtained.
-
-    Attributes
-    ----------
-    name : str
-        Short label used in tables, JSON and figures.
-    kind : {"PI", "PID"}
-    Kp : float [N m/rad]
-    Ki : float [N m/(rad s)]
-    Kd : float or None [N m s/rad]
-    filter_pole : float or None [-]
-        Pole p of the PID's derivative filter.
-    Ts : float [s]
-    num, den : tuple of float
-        ``C(z)`` in descending powers of z.
-    placement : str
-        One line saying how the gains were chosen.
-    """
-
-    name: str
-    kind: str
-    Kp: float
-    Ki: float
-    Ts: float
-    num: tuple[float, ...]
-    den: tuple[float, ...]
-    placement: str
-    Kd: float | None = None
-    filter_pole: float | None = None
-
-    @property
-    def zeros(self) -> np.ndarray:
-        return np.roots(self.num) if len(self.num) > 1 else np.zeros(0)
-
-    def __call__(self, z: complex) -> complex:
-        return complex(np.polyval(self.num, z) / np.polyval(self.den, z))
-
-    def to_tf(self):
-        """``C(z)`` as a python-control ``TransferFunction`` with ``dt = Ts``."""
-        import control
-
-        return control.tf(list(map(float, self.num)), list(map(float, self.den)), self.Ts)
-
-    @property
-    def law(self) -> FeedbackLaw:
-        """The control layer's law with these gains (what the knee controller runs)."""
-        if self.kind == "PID":
-            return PID(self.Kp, self.Ki, self.Kd, self.filter_pole, self.Ts)
-        return PI(self.Kp, self.Ki, self.Ts)
-
-
-def pi_design(Kp: float, Ki: float, Ts: float, name: str = "PI", placement: str = "given") -> ControllerDesign:
-    """The PI ``C(z) = Kp + Ki Ts z/(z - 1)`` as a :class:`ControllerDesign`."""
-    num, den = PI(float(Kp), float(Ki), float(Ts)).transfer_function()
-    return ControllerDesign(name, "PI", float(Kp), float(Ki), float(Ts), num, den, placement)
-
-
-def pid_design(Kp: float, Ki: float, Kd: float, filter_pole: float, Ts: float, name: str = "PID",
-               placement: str = "given") -> ControllerDesign:
-    """The filtered PID of the module docstring over the common denominator ``(z - 1)(z - p)``."""
-    law = PID(float(Kp), float(Ki), float(Kd), float(filter_pole), float(Ts))
-    num, den = law.transfer_function()
-    return ControllerDesign(name, "PID", law.Kp, law.Ki, law.Ts, num, den, placement, Kd=law.Kd,
-                            filter_pole=law.filter_pole)
-
 
 # --------------------------------------------------------------------------- root-locus PI
 
@@ -231,16 +158,24 @@ class PISearch:
     box: tuple[float, float, float, float] = field(default=(0, 0, 0, 0))
 
 
-def closed_loop_step(plant: DiscretePlant, num_c, den_c, n: int) -> np.ndarray:
-    """Unit-step output samples y[0..n] of ``CG/(1 + CG)`` by direct filtering (fast, for searches)."""
-    ng = np.polymul(num_c, plant.num)
-    char = np.polyadd(np.polymul(den_c, plant.den), ng)
-    ng = np.concatenate([np.zeros(len(char) - len(ng)), ng])
-    return lfilter(ng / char[0], char / char[0], np.ones(n + 1))
-
-
 OVERSHOOT_MARGIN = 0.99
 """The searches aim at OV <= 0.99 OV_spec, so that no design sits on the strict limit."""
+
+
+def sampled_cost(y: np.ndarray, spec: DesignSpec) -> np.ndarray:
+    """:func:`spec_cost` of unit-step samples ``y[..., 0..K]`` of stable integrating loops (final value 1).
+
+    ``t_s`` is interpolated between the last sample outside ``spec.settling_band``
+    and the next one (:func:`~.metrics.settling_time_interpolated` on the samples).
+    """
+    from .metrics import settling_time_interpolated
+
+    y = np.asarray(y, float)
+    overshoot = np.maximum(0.0, (np.max(y, axis=-1) - 1.0) * 100.0)
+    t_settle = settling_time_interpolated(np.abs(y - 1.0), spec.settling_band, spec.sample_time_s, spec.horizon_s)
+    penalty = 100.0 * np.maximum(0.0, overshoot / (OVERSHOOT_MARGIN * spec.overshoot_pct) - 1.0)
+    cost = t_settle / spec.settling_time_s + penalty
+    return np.where(np.all(np.isfinite(y), axis=-1), cost, math.inf)
 
 
 def spec_cost(plant: DiscretePlant, num_c, den_c, spec: DesignSpec) -> float:
@@ -249,26 +184,29 @@ def spec_cost(plant: DiscretePlant, num_c, den_c, spec: DesignSpec) -> float:
     ``t_s`` is the settling time in ``spec.settling_band``, interpolated
     between the last sample outside the band and the next one so that the cost
     varies smoothly with the gains; whether a design meets the specifications
-    is always decided by the sample-based metrics of :mod:`.metrics`.
+    is always decided by the sample-based metrics of :mod:`.metrics`. The
+    searches evaluate the same cost for many gains at once (:func:`_costs`).
     """
-    if np.max(np.abs(closed_loop_poles(plant, num_c, den_c))) >= 1.0:
+    loop = Loop.of_polynomials(plant, num_c, den_c)
+    if not loop.stable:
         return math.inf
-    y = closed_loop_step(plant, num_c, den_c, spec.samples)
-    if not np.all(np.isfinite(y)):
-        return math.inf
-    overshoot = max(0.0, (y.max() - 1.0) * 100.0)
-    err = np.abs(y - 1.0)
-    outside = np.nonzero(err >= spec.settling_band)[0]
-    if outside.size == 0:
-        t_settle = 0.0
-    elif outside[-1] + 1 >= err.size:
-        t_settle = spec.horizon_s * (1.0 + err[-1])  # unsettled: worse the farther out
-    else:
-        k = outside[-1]
-        frac = (err[k] - spec.settling_band) / max(err[k] - err[k + 1], 1e-12)
-        t_settle = (k + min(frac, 1.0)) * spec.sample_time_s
-    penalty = 100.0 * max(0.0, overshoot / (OVERSHOOT_MARGIN * spec.overshoot_pct) - 1.0)
-    return float(t_settle / spec.settling_time_s + penalty)
+    return float(sampled_cost(loop.run(spec).sampled.y / spec.reference_rad, spec))
+
+
+def _costs(loops: GainLoops, gains: np.ndarray) -> np.ndarray:
+    """:func:`spec_cost` of many gain sets on ``loops`` (one plant, one point per sample: the samples' OV and
+    interpolated ts, read by :meth:`~.loop.GainLoops.evaluate` without forming the settled tails)."""
+    spec = loops.spec
+    e = loops.evaluate(gains)
+    ov, ts = e.overshoot_pct[:, 0], e.settling_time_interpolated_s[:, 0]
+    with np.errstate(invalid="ignore"):
+        cost = ts / spec.settling_time_s + 100.0 * np.maximum(0.0, ov / (OVERSHOOT_MARGIN * spec.overshoot_pct) - 1.0)
+    return np.where(e.stable[:, 0], cost, math.inf)
+
+
+def _sample_loops(plant: DiscretePlant, spec: DesignSpec, filter_pole: float = math.exp(-1.0)) -> GainLoops:
+    """The loop of ``plant`` read at the samples only (one intersample point: the next sample)."""
+    return GainLoops([plant], spec, filter_pole=filter_pole, points=1, grid=2)
 
 
 def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
@@ -282,36 +220,30 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
     g1 = abs(plant(1.0 + 0j))
     kp_range = (-2.0 / g1, 12.0 / g1)
     ki_range = (0.0, 40.0 / (g1 * spec.settling_time_s))
-    best: list[tuple[float, float, float]] = []
-    count = 0
-    for kp in np.linspace(*kp_range, grid):
-        for ki in np.linspace(*ki_range, grid):
-            d = pi_design(kp, ki, plant.Ts)
-            c = spec_cost(plant, d.num, d.den, spec)
-            count += 1
-            if math.isfinite(c):
-                best.append((c, kp, ki))
-    best.sort()
+    loops = _sample_loops(plant, spec)
+    kp, ki = (v.ravel() for v in np.meshgrid(np.linspace(*kp_range, grid), np.linspace(*ki_range, grid),
+                                             indexing="ij"))
+    costs = _costs(loops, np.stack([kp, ki, np.zeros_like(kp)], axis=1))
+    count = costs.size
+    finite = np.nonzero(np.isfinite(costs))[0]
+    best = sorted(zip(costs[finite], kp[finite], ki[finite]))
 
-    def cost(v: np.ndarray) -> float:
-        d = pi_design(v[0], v[1], plant.Ts)
-        return min(spec_cost(plant, d.num, d.den, spec), 1e6)
+    def cost(points) -> np.ndarray:
+        g = np.array([[v[0], v[1], 0.0] for v in points])
+        return np.minimum(_costs(loops, g), 1e6)
 
-    candidates = list(best[:5])
-    for c0, kp, ki in best[:5]:
-        res = minimize(cost, np.array([kp, ki]), method="Nelder-Mead",
-                       options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 400})
+    # Nelder-Mead from the five best points (scipy's default simplex, every start in one batch per iteration).
+    starts = [np.array([kp0, ki0]) for _, kp0, ki0 in best[:5]]
+    results = minimize_many(cost, starts, [scipy_steps(x) for x in starts], np.inf, xatol=1e-4, fatol=1e-6,
+                            maxiter=400)
+    candidates = [(float(c), float(a), float(b)) for c, a, b in best[:5]]
+    for res in results:
         count += res.nfev
         candidates.append((float(res.fun), float(res.x[0]), float(res.x[1])))
     c, kp, ki = min(candidates)
     log.info("PI search: best cost %.4f at Kp=%.4f Ki=%.4f (%d evaluations)", c, kp, ki, count)
-    from .metrics import step_metrics
-    from .rootlocus import closed_loop_dc_gain
-
     best_design = pi_design(kp, ki, plant.Ts)
-    y = closed_loop_step(plant, best_design.num, best_design.den, spec.samples)
-    m = step_metrics(np.arange(y.size) * plant.Ts, y, np.zeros(1), 1.0,
-                     closed_loop_dc_gain(plant, best_design.num, best_design.den))
+    m = Loop(plant, best_design).assess(spec).step_metrics
     found = bool(m.overshoot_pct < spec.overshoot_pct and m.settling_time(spec.settling_band) < spec.settling_time_s)
     band = f"{spec.settling_band:.0%}"
     placement = (f"grid {grid}x{grid} over Kp in [{kp_range[0]:.3g}, {kp_range[1]:.3g}], "
@@ -346,19 +278,24 @@ def rootlocus_pid(plant: DiscretePlant, pole: DesiredPole, spec: DesignSpec,
     alpha = Ts * z / (z - 1.0)
     beta = (1.0 - p) * (z - 1.0) / (Ts * (z - p))
 
-    def member(kd: float) -> ControllerDesign:
-        rhs = w - kd * beta
+    def gains(kd: np.ndarray) -> np.ndarray:
+        rhs = w - np.asarray(kd, float) * beta
         ki = rhs.imag / alpha.imag
         kp = rhs.real - ki * alpha.real
+        return np.stack([kp, ki, np.asarray(kd, float)], axis=-1).reshape(-1, 3)
+
+    def member(kd: float) -> ControllerDesign:
+        kp, ki, _ = gains(kd)[0]
         return pid_design(kp, ki, kd, p, Ts, name=name)
 
+    loops = _sample_loops(plant, spec, p)
+
     def cost(kd: float) -> float:
-        d = member(kd)
-        return min(spec_cost(plant, d.num, d.den, spec), 1e6)
+        return min(float(_costs(loops, gains(kd))[0]), 1e6)
 
     g1 = abs(plant(1.0 + 0j))
     scan = np.linspace(-5.0 / g1, 5.0 / g1, grid)
-    values = np.array([cost(kd) for kd in scan])
+    values = np.minimum(_costs(loops, gains(scan)), 1e6)
     k = int(np.argmin(values))
     lo, hi = scan[max(k - 1, 0)], scan[min(k + 1, len(scan) - 1)]
     res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})

@@ -13,7 +13,9 @@ A design meets the specification when, on a stable loop,
 :func:`spec_ratios` expresses each requirement as a ratio that is below 1
 when it holds (``OV / OV_spec``, ``ts / ts_spec``, ``GM_spec / GM``,
 ``PM_spec / PM``); their maximum, :func:`spec_score`, is what the per-patient
-search of :mod:`.patient` minimises and how designs are ranked.
+search of :mod:`.patient` minimises and how designs are ranked. How the
+metrics and margins are obtained for a design (exactly, or fast for many gain
+sets at once) is :mod:`.loop`'s business.
 """
 
 from __future__ import annotations
@@ -25,21 +27,28 @@ import numpy as np
 from .metrics import StepMetrics
 from .specs import DesignSpec
 
-__all__ = ["REQUIREMENTS", "spec_ratios", "spec_score", "failing_requirements", "fast_margins"]
+__all__ = ["REQUIREMENTS", "UNMET", "spec_ratios", "spec_score", "failing_requirements", "ratio_margin"]
 
 REQUIREMENTS = ("overshoot", "settling_time", "gain_margin", "phase_margin")
 UNMET = 1e3
 """Ratio given to a requirement that cannot be judged (unsettled run, no margin, unstable loop)."""
 
 
-def _ratio_margin(required: float, value: float) -> float:
+def ratio_margin(required: float, value):
+    """``required / value`` of a margin (below 1 when met), elementwise on arrays.
+
+    0 when nothing is required or the margin is +inf (no crossover), :data:`UNMET` for NaN or -inf, and
+    ``UNMET + |value|`` for a margin at or below zero (worse the more negative).
+    """
+    value = np.asarray(value, float)
     if required <= 0.0:
-        return 0.0
-    if not math.isfinite(value):
-        return 0.0 if value > 0 else UNMET  # +inf: the phase never crosses
-    if value <= 0.0:
-        return UNMET + abs(value)
-    return required / value
+        out = np.zeros(value.shape)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = np.where(np.isposinf(value), 0.0,
+                           np.where(~np.isfinite(value), UNMET,
+                                    np.where(value <= 0.0, UNMET + np.abs(value), required / value)))
+    return float(out) if out.ndim == 0 else out
 
 
 def spec_ratios(metrics: StepMetrics, margins: dict, spec: DesignSpec, stable: bool = True) -> dict[str, float]:
@@ -50,8 +59,8 @@ def spec_ratios(metrics: StepMetrics, margins: dict, spec: DesignSpec, stable: b
     return {
         "overshoot": ov / spec.overshoot_pct if math.isfinite(ov) else UNMET,
         "settling_time": ts / spec.settling_time_s if math.isfinite(ts) else UNMET,
-        "gain_margin": _ratio_margin(spec.gain_margin_dB, margins["gain_margin_dB"]),
-        "phase_margin": _ratio_margin(spec.phase_margin_deg, margins["phase_margin_deg"]),
+        "gain_margin": ratio_margin(spec.gain_margin_dB, margins["gain_margin_dB"]),
+        "phase_margin": ratio_margin(spec.phase_margin_deg, margins["phase_margin_deg"]),
     }
 
 
@@ -81,39 +90,3 @@ def failing_requirements(metrics: StepMetrics, margins: dict, spec: DesignSpec, 
     if not pm >= spec.phase_margin_deg:
         out.append(f"phase margin: {pm:.3g} deg < {spec.phase_margin_deg:g} deg")
     return out
-
-
-def fast_margins(loop_num, loop_den, Ts: float, w: np.ndarray) -> tuple[float, float]:
-    """``(gain margin [dB], phase margin [deg])`` of ``L = num/den`` on a frequency grid ``w`` [rad/s].
-
-    The same selection as :func:`~.margins.loop_margins` (the phase crossover
-    with the least |log GM|, the Nyquist frequency included; the gain
-    crossover with the least |PM|), with the crossings found by linear
-    interpolation on the grid instead of polynomial roots: about 50 times
-    faster, for the inner loop of a search. The searches' results are always
-    judged again by :func:`~.margins.loop_margins`.
-    """
-    z = np.exp(1j * w * Ts)
-    loop = np.polyval(loop_num, z) / np.polyval(loop_den, z)
-    im, re = loop.imag, loop.real
-    gms = []
-    idx = np.nonzero(np.signbit(im[:-1]) != np.signbit(im[1:]))[0]
-    for i in idx:
-        frac = im[i] / (im[i] - im[i + 1])
-        r = re[i] + frac * (re[i + 1] - re[i])
-        if r < 0.0:
-            gms.append(-1.0 / r)
-    at_nyquist = complex(np.polyval(loop_num, -1.0) / np.polyval(loop_den, -1.0))
-    if at_nyquist.real < 0.0:
-        gms.append(-1.0 / at_nyquist.real)
-    gms = np.array([g for g in gms if g > 0 and math.isfinite(g)])
-    gm_db = float(20.0 * np.log10(gms[np.argmin(np.abs(np.log(gms)))])) if gms.size else math.inf
-    mag = np.abs(loop) - 1.0
-    idx = np.nonzero(np.signbit(mag[:-1]) != np.signbit(mag[1:]))[0]
-    pms = []
-    for i in idx:
-        frac = mag[i] / (mag[i] - mag[i + 1])
-        at = loop[i] + frac * (loop[i + 1] - loop[i])
-        pms.append((math.degrees(np.angle(at)) + 180.0 + 180.0) % 360.0 - 180.0)
-    pm = float(min(pms, key=abs)) if pms else math.inf
-    return gm_db, pm

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import cont2discrete, ss2tf
+from scipy.signal import ss2tf
 
 from ..errors import SpecificationError
 from ..linear import LinearModel
@@ -32,6 +32,8 @@ __all__ = [
     "closed_loop_poles",
     "closed_loop_dc_gain",
     "polyval_ratio",
+    "expm",
+    "zoh",
 ]
 
 
@@ -161,11 +163,55 @@ def knee_plant(model: LinearModel, sample_time_s: float, input_name: str = "tau2
         ch = model.channel(input_name, output_name)
     except KeyError as exc:
         raise SpecificationError(str(exc.args[0])) from None
-    ad, bd, cd, dd, _ = cont2discrete((ch.A, ch.B, ch.C, ch.D), sample_time_s, method="zoh")
+    ad, bd = zoh(ch.A, ch.B, sample_time_s)
+    cd, dd = np.asarray(ch.C, float), np.asarray(ch.D, float)
     num, den = ss2tf(ad, bd, cd, dd)
     return DiscretePlant(np.asarray(ad), np.asarray(bd), np.asarray(cd), np.asarray(dd), float(sample_time_s),
                          _trim(num[0]), _trim(den), input_name, output_name,
                          tuple(np.array(m, float) for m in (ch.A, ch.B, ch.C, ch.D)))
+
+
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0,
+           960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def expm(a: np.ndarray) -> np.ndarray:
+    """The matrix exponential by scaling and squaring with the degree-13 Pade approximant (Higham 2005).
+
+    What ``scipy.linalg.expm`` computes, in numpy alone: the plants here are a few states, and
+    scipy's LAPACK path spends milliseconds per call on its thread pool when the cores are busy
+    (measured 8 to 16 ms for a 5 x 5 matrix on a loaded two-core machine, against 20 us), which a
+    population of plants would pay thousands of times. Agrees with scipy to rounding
+    (``tests/test_design_loop.py``).
+    """
+    a = np.asarray(a, float)
+    n = a.shape[0]
+    norm = float(np.max(np.sum(np.abs(a), axis=0))) if n else 0.0
+    squarings = max(0, int(math.ceil(math.log2(norm / _THETA13)))) if norm > _THETA13 else 0
+    a = a / 2.0 ** squarings
+    b = _PADE13
+    eye = np.eye(n)
+    a2 = a @ a
+    a4 = a2 @ a2
+    a6 = a4 @ a2
+    u = a @ (a6 @ (b[13] * a6 + b[11] * a4 + b[9] * a2) + b[7] * a6 + b[5] * a4 + b[3] * a2 + b[1] * eye)
+    v = a6 @ (b[12] * a6 + b[10] * a4 + b[8] * a2) + b[6] * a6 + b[4] * a4 + b[2] * a2 + b[0] * eye
+    r = np.linalg.solve(v - u, v + u)
+    for _ in range(squarings):
+        r = r @ r
+    return r
+
+
+def zoh(a: np.ndarray, b: np.ndarray, sample_time_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(A_d, B_d)`` of the zero-order hold at Ts: the exponential of ``[[A, B], [0, 0]] Ts``."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n, m = a.shape[0], b.shape[1]
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = a * sample_time_s, b * sample_time_s
+    e = expm(aug)
+    return e[:n, :n], e[:n, n:]
 
 
 def wrap_deg(angle: float, upper: float = 0.0) -> float:

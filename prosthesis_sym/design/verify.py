@@ -1,21 +1,22 @@
-"""Closing the knee loop: the linear discrete plant and the nonlinear leg, sampled and held.
+"""The knee loop on the nonlinear leg, sampled and held, beside the linear one of :mod:`.loop`.
 
 Both loops run the same difference equation of the controller, once per
 sampling period Ts: sample ``theta2[k]``, compute ``u[k]`` from the error
 ``e[k] = r - theta2[k]``, hold ``u[k] + d[k]`` on the knee torque tau2 until
-``(k + 1) Ts``. The disturbance d is a step at the plant input.
+``(k + 1) Ts``. The disturbance d is a step at the plant input. The linear
+loop's runs and metrics (:func:`simulate_linear`, :func:`assess_linear`) are
+:class:`~.loop.Loop`'s, named here too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from ..control.laws import DifferenceEquation
-from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, step_metrics
-from .rootlocus import DiscretePlant, closed_loop_dc_gain, closed_loop_poles
+from .loop import LoopMetrics, LoopResponse, assess_linear, disturbance_samples, simulate_linear
+from .metrics import disturbance_metrics, step_metrics
 from .specs import DesignSpec
 
 __all__ = ["LoopResponse", "Stepper", "simulate_linear", "simulate_nonlinear",
@@ -26,54 +27,6 @@ class Stepper(Protocol):
     """What :func:`simulate_nonlinear` needs, e.g. ``prosthesis_sym.runtime.leg.LegStepper``."""
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
-
-
-@dataclass(frozen=True)
-class LoopResponse:
-    """Samples of one closed-loop run at t = k Ts.
-
-    Attributes
-    ----------
-    t : ndarray [s]
-    y : ndarray [rad]
-        theta2[k].
-    u : ndarray [N m]
-        Controller torque u[k] (without the disturbance).
-    d : ndarray [N m]
-        Disturbance d[k].
-    reference : float [rad]
-    """
-
-    t: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    d: np.ndarray
-    reference: float
-
-
-def _disturbance(spec: DesignSpec, magnitude: float) -> np.ndarray:
-    d = np.zeros(spec.samples + 1)
-    d[spec.disturbance_sample:] = magnitude
-    return d
-
-
-def simulate_linear(plant: DiscretePlant, num, den, spec: DesignSpec, disturbance: float = 0.0) -> LoopResponse:
-    """The loop on the ZOH plant ``x[k+1] = A x[k] + B (u[k] + d[k])`` from rest.
-
-    The step at the disturbance time is exact, since it starts on a sample.
-    """
-    ctrl = DifferenceEquation(num, den)
-    n = spec.samples
-    d = _disturbance(spec, disturbance)
-    x = np.zeros(plant.A.shape[0])
-    ys, us = np.empty(n + 1), np.empty(n + 1)
-    bcol = plant.B[:, 0]
-    for k in range(n + 1):
-        y = float(plant.C[0] @ x)  # D = 0 for the ZOH plant of a mechanical model
-        u = ctrl.update(spec.reference_rad - y)
-        ys[k], us[k] = y, u
-        x = plant.A @ x + bcol * (u + d[k])
-    return LoopResponse(np.arange(n + 1) * spec.sample_time_s, ys, us, d, spec.reference_rad)
 
 
 def simulate_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x0, output_index: int,
@@ -97,7 +50,7 @@ def simulate_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x0, output_
     """
     ctrl = DifferenceEquation(num, den)
     n = spec.samples
-    d = _disturbance(spec, disturbance)
+    d = disturbance_samples(spec, disturbance)
     x = np.asarray(x0, float).copy()
     x_eq = np.zeros_like(x) if x_eq is None or len(x_eq) == 0 else np.asarray(x_eq, float)
     u_eq = np.zeros(n_inputs) if u_eq is None or len(u_eq) == 0 else np.asarray(u_eq, float)
@@ -112,27 +65,6 @@ def simulate_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x0, output_
         forces[input_index] += u + d[k]
         x = stepper.step(x, forces)
     return LoopResponse(np.arange(n + 1) * spec.sample_time_s, ys, us, d, spec.reference_rad)
-
-
-@dataclass(frozen=True)
-class LoopMetrics:
-    """The step run (Figure 7) and the disturbed run (Figure 8) with their metrics."""
-
-    step: LoopResponse
-    disturbed: LoopResponse
-    step_metrics: StepMetrics
-    disturbance: DisturbanceMetrics
-
-
-def assess_linear(plant: DiscretePlant, num, den, spec: DesignSpec) -> LoopMetrics:
-    """Metrics on the linear loop; the final value is the exact closed-loop DC gain (NaN if unstable)."""
-    stable = bool(np.max(np.abs(closed_loop_poles(plant, num, den))) < 1.0)
-    final = spec.reference_rad * closed_loop_dc_gain(plant, num, den) if stable else np.nan
-    step = simulate_linear(plant, num, den, spec)
-    dist = simulate_linear(plant, num, den, spec, spec.disturbance_Nm)
-    return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad, final),
-                       disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
-                                           spec.disturbance_time_s, spec.settling_band))
 
 
 def assess_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x_eq, u_eq, output_index: int,

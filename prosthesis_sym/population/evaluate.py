@@ -15,13 +15,13 @@ Runs inside the Dask workers; never imports SymPy. Per subject:
 3. a failure (an integrator that gives up, a singular model) becomes the
    row's ``error`` text; the other controllers are still evaluated.
 
-The nonlinear loop runs, by default, as one CasADi call per run: the
-controller's difference equation and ``substeps`` steps of the generated
-``leg_rk4_step`` per sampling period, unrolled into one SX function of the
-state, the disturbance samples, the leg parameters and the controller
-coefficients, and repeated with ``mapaccum`` over the horizon. The function is
-built once per process (:func:`loop_function`) and serves every subject and
-controller. ``nonlinear="cvodes"`` instead steps CVODES over each sampling
+The nonlinear loop runs, by default, as the controller's difference
+equation and ``substeps`` steps of the generated ``leg_rk4_step`` per
+sampling period in a compiled C loop (:func:`simulate_loops_dense`, many legs
+per call); without a C compiler, as one CasADi call per run: the same steps
+unrolled into one SX function of the state, the disturbance samples, the leg
+parameters and the controller coefficients, repeated with ``mapaccum`` over
+the horizon, built once per process (:func:`loop_function`). ``nonlinear="cvodes"`` instead steps CVODES over each sampling
 period as :class:`~prosthesis_sym.runtime.leg.LegStepper` does (the design
 report's integrator, about 20 times slower), with one integrator per process
 whose leg parameters are an input.
@@ -42,6 +42,7 @@ Every subject's own leg is Winter-scaled from its height and body mass
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -57,21 +58,24 @@ from ..design import (ControllerDesign, DesignSpec, assess_linear, assess_nonlin
                       step_metrics)
 from ..design.margins import loop_margins
 from ..design.rootlocus import DiscretePlant
-from ..design.intersample import (DenseResponse, continuous_metrics, intersample, linear_final_value,
-                                   simulate_linear_dense)
+from ..design.loop import DenseResponse, Loop, continuous_metrics, intersample
 from ..design.metrics import StepMetrics
+from ..design.loop import GainLoops
 from ..design.patient import PatientSearch, patient_designs
+from ..design.patient_report import PerturbedFamily, VerifiedDesign, check_family, choose, verify_design
 from ..design.requirements import failing_requirements
 from ..design.verify import LoopMetrics, LoopResponse
 from ..errors import InputError
 from ..model import layout
 from ..parameters import KneeMount, LegParams, ParameterSet, leg_preset, load_parameters
-from ..runtime.functions import generated_dir, load_function
-from ..runtime.leg import leg_integrator, linear_model
+from ..runtime.functions import find_compiler, generated_dir, load_function
+from ..runtime.leg import leg_integrator, linear_model, linear_models
+from .perturbed import LegTolerance, perturbed_legs
 from .sampling import PERTURBED_DAMPER, Subject
 
 __all__ = ["SweepContext", "nominal_context", "check_nominal", "PER_SUBJECT_CONTROLLERS", "evaluate_subject",
-           "evaluate_batch", "band_suffix", "loop_function", "simulate_loop", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS",
+           "evaluate_batch", "band_suffix", "loop_function", "simulate_loop", "simulate_loop_dense", "simulate_loops_dense",
+           "loop_backend", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS",
            "CONTROLLER_ORDER", "swing_available", "swing_metrics", "warm_up"]
 
 log = logging.getLogger(__name__)
@@ -126,6 +130,8 @@ class SweepContext:
         The damper's mounting at the knee in the swing-phase check.
     parameters_source : str
         Where the nominal subject came from: ``"defaults"`` (the paper's set), a file, ``"<stdin>"``.
+    tolerance : LegTolerance
+        The perturbed family each subject's per-patient designs are checked on (with ``redesign``).
     """
 
     spec: DesignSpec
@@ -140,6 +146,7 @@ class SweepContext:
     nominal_leg: LegParams = field(default_factory=leg_preset)
     knee: KneeMount = field(default_factory=KneeMount)
     parameters_source: str = "defaults"
+    tolerance: LegTolerance = field(default_factory=LegTolerance)
 
     def __post_init__(self) -> None:
         if self.nonlinear not in NONLINEAR_METHODS:
@@ -288,6 +295,60 @@ def _disturbance(spec: DesignSpec, magnitude: float) -> np.ndarray:
     return d
 
 
+@functools.lru_cache(maxsize=None)
+def _compiled_loop():
+    """The compiled loop (:class:`~prosthesis_sym.runtime.fastcall.SampledLoop`), None without a C compiler."""
+    from ..runtime.fastcall import SampledLoop
+
+    return SampledLoop("leg_rk4_step", CONTROLLER_ORDER) if find_compiler() is not None else None
+
+
+def loop_backend() -> str:
+    """How :func:`simulate_loop_dense` runs: ``"compiled C loop"`` or ``"CasADi mapaccum"`` (no C compiler)."""
+    return "compiled C loop" if _compiled_loop() is not None else "CasADi mapaccum"
+
+
+def simulate_loops_dense(ps, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
+                         substeps: int = DEFAULT_SUBSTEPS) -> list[DenseResponse]:
+    """:func:`simulate_loop_dense` of one design on many legs (parameter vectors ``ps``), in one call.
+
+    The loop is the generated ``leg_rk4_step`` in a C loop
+    (:class:`~prosthesis_sym.runtime.fastcall.SampledLoop`, every leg in one
+    call); without a C compiler, the CasADi function of :func:`loop_function`
+    per leg. The two are the same arithmetic (agreeing to rounding).
+    """
+    ps = np.atleast_2d(np.asarray(ps, float))
+    n = spec.samples + 1
+    d = _disturbance(spec, disturbance)
+    coef = _coefficients(design, spec.reference_rad)
+    compiled = _compiled_loop()
+    if compiled is not None:
+        y, u, fine_all = compiled.run(ps, np.tile(coef, (ps.shape[0], 1)), np.tile(d, (ps.shape[0], 1)),
+                                      spec.sample_time_s / substeps, substeps, OUTPUT_INDEX, INPUT_INDEX, DIVERGED_RAD)
+        fine_all = fine_all[:, :-substeps]  # the last period runs past the horizon
+    else:
+        f = loop_function(n, substeps, spec.sample_time_s)
+        y, u, fine_all = (np.empty((ps.shape[0], n)), np.empty((ps.shape[0], n)),
+                          np.empty((ps.shape[0], (n - 1) * substeps)))
+        for i, p in enumerate(ps):
+            out = f(z=np.zeros(f.size1_in(0)), d=d[None, :], p=p, c=coef)
+            y[i], u[i] = np.array(out["y"]).ravel(), np.array(out["u"]).ravel()
+            fine_all[i] = np.array(out["y_fine"])[:, :-1].T.ravel()
+    t = np.arange(n) * spec.sample_time_s
+    h = spec.sample_time_s / substeps
+    t_fine = np.concatenate([[0.0], (t[:-1, None] + h * np.arange(1, substeps + 1)[None, :]).ravel()])
+    runs = []
+    for yi, ui, fi in zip(y, u, fine_all):
+        fine = np.concatenate([yi[:1], fi])
+        bad = np.nonzero(~(np.isfinite(yi) & (np.abs(yi) < DIVERGED_RAD)))[0]
+        if bad.size:
+            yi[bad[0] + 1:] = np.nan
+            ui[bad[0] + 1:] = np.nan
+            fine[1 + bad[0] * substeps:] = np.nan
+        runs.append(DenseResponse(LoopResponse(t, yi, ui, d, spec.reference_rad), t_fine, fine))
+    return runs
+
+
 def simulate_loop_dense(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
                         substeps: int = DEFAULT_SUBSTEPS) -> DenseResponse:
     """The nonlinear knee loop from rest at the hanging equilibrium, RK4 at Ts/substeps, between samples too.
@@ -296,24 +357,9 @@ def simulate_loop_dense(p, design: ControllerDesign, spec: DesignSpec, disturban
     control, hold, step); the continuous knee angle is theta2 after every RK4
     step (``substeps`` points per sampling period). After the knee angle
     leaves ``DIVERGED_RAD`` or turns non-finite the rest of the run is NaN, as there.
+    Run by :func:`simulate_loops_dense`.
     """
-    n = spec.samples + 1
-    f = loop_function(n, substeps, spec.sample_time_s)
-    d = _disturbance(spec, disturbance)
-    out = f(z=np.zeros(f.size1_in(0)), d=d[None, :], p=np.asarray(p, float),
-            c=_coefficients(design, spec.reference_rad))
-    y = np.array(out["y"]).ravel()
-    u = np.array(out["u"]).ravel()
-    fine = np.concatenate([y[:1], np.array(out["y_fine"])[:, :-1].T.ravel()])
-    bad = np.nonzero(~(np.isfinite(y) & (np.abs(y) < DIVERGED_RAD)))[0]
-    if bad.size:
-        y[bad[0] + 1:] = np.nan
-        u[bad[0] + 1:] = np.nan
-        fine[1 + bad[0] * substeps:] = np.nan
-    t = np.arange(n) * spec.sample_time_s
-    h = spec.sample_time_s / substeps
-    t_fine = np.concatenate([[0.0], (t[:-1, None] + h * np.arange(1, substeps + 1)[None, :]).ravel()])
-    return DenseResponse(LoopResponse(t, y, u, d, spec.reference_rad), t_fine, fine)
+    return simulate_loops_dense([p], design, spec, disturbance, substeps)[0]
 
 
 def simulate_loop(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
@@ -411,8 +457,7 @@ def _controller_columns(key: str, design: ControllerDesign, plant: DiscretePlant
         margins = _margins(plant, design)
         row.update({f"{key}_{k}": v for k, v in margins.items()})
     row.update(_loop_columns(f"{key}_lin", assess_linear(plant, design.num, design.den, spec), spec, stable))
-    lin_c = continuous_metrics(simulate_linear_dense(plant, design.num, design.den, spec, 0.0, maps),
-                               linear_final_value(plant, design.num, design.den, spec)) if stable else None
+    lin_c = Loop(plant, design, maps).metrics(spec)[1] if stable else None
     row.update(_full_spec_columns(f"{key}_lin", lin_c, margins, spec, stable))
     nl, nl_c = _nonlinear(p, design, ctx) if stable else (None, None)
     row.update(_loop_columns(f"{key}_nl", nl, spec, True))
@@ -422,21 +467,57 @@ def _controller_columns(key: str, design: ControllerDesign, plant: DiscretePlant
     return row
 
 
+def perturbed_family(leg: LegParams, spec: DesignSpec, tolerance: LegTolerance | None = None,
+                     substeps: int = DEFAULT_SUBSTEPS, nonlinear: bool = True) -> PerturbedFamily:
+    """The leg's perturbed family (:func:`~prosthesis_sym.population.perturbed.perturbed_legs`) for the design layer.
+
+    Each perturbed leg is linearized at its hanging equilibrium; with ``nonlinear`` the family's step runs
+    are :func:`simulate_loops_dense` on every perturbed leg at once.
+    """
+    tolerance = tolerance or LegTolerance()
+    legs = perturbed_legs(leg, tolerance)
+    models = tuple(linear_models([p.leg for p in legs]))
+    ps = np.array([p.leg.vector() for p in legs], float)
+
+    def runs(design: ControllerDesign, legs) -> list[DenseResponse]:
+        return simulate_loops_dense(ps[np.asarray(legs, int)], design, spec, 0.0, substeps)
+
+    return PerturbedFamily(models, tuple(p.describe() for p in legs), tuple(p.as_dict() for p in legs),
+                           tolerance.describe(), runs if nonlinear else None, tolerance.as_dict())
+
+
 def patient_controller(plant: DiscretePlant, p, ctx: SweepContext, start: ControllerDesign | None = None,
-                       maps=None) -> tuple[ControllerDesign, PatientSearch]:
+                       maps=None, leg: LegParams | None = None) -> tuple[ControllerDesign, PatientSearch, VerifiedDesign]:
     """The per-patient rule (:func:`prosthesis_sym.design.patient.patient_designs`) on one subject.
 
     The nonlinear leg is the compiled RK4 loop (the continuous knee angle at
-    Ts/substeps); the design kept is the patient PID or PI with the lower
-    final score (PID on a tie).
+    Ts/substeps). With the subject's ``leg`` the rule also gets the leg's
+    perturbed family (``ctx.tolerance``), and every patient design is verified
+    there as ``prosthesis-sym design`` verifies it; the design kept is the one
+    :func:`~prosthesis_sym.design.patient_report.choose` picks among the rule's
+    designs (the nominal specification first, then the most perturbed legs,
+    then the score).
     """
     spec = ctx.spec
 
-    def step_run(design: ControllerDesign) -> DenseResponse:
-        return simulate_loop_dense(p, design, spec, 0.0, ctx.substeps)
+    def run(design: ControllerDesign, disturbance: float) -> DenseResponse:
+        return simulate_loop_dense(p, design, spec, disturbance, ctx.substeps)
 
-    search = patient_designs(plant, spec, step_run, start=start, maps=maps)
-    return (search.pid if search.pid_score <= search.pi_score else search.pi), search
+    family = perturbed_family(leg, spec, ctx.tolerance, ctx.substeps) if leg is not None else None
+    perturbed = family.plants(spec.sample_time_s) if family is not None else ()
+    search = patient_designs(plant, spec, lambda d: run(d, 0.0), start=start, maps=maps, perturbed=perturbed)
+    verified = [verify_design(plant, d, spec, run, maps) for d in search.designs]
+    if family is not None:
+        # A design failing on the nominal leg cannot be chosen while another meets it: its perturbed legs
+        # would not change the choice, so only the contenders are checked there.
+        contenders = [i for i, r in enumerate(verified) if r.meets_specs] or list(range(len(verified)))
+        loops = GainLoops(perturbed, spec)
+        for i in contenders:
+            verified[i] = dataclasses.replace(verified[i], family=check_family(loops, verified[i].design, spec,
+                                                                               family))
+        verified = [verified[i] for i in contenders]
+    chosen = verified[choose(verified)]
+    return chosen.design, search, chosen
 
 
 # --------------------------------------------------------------------------- swing phase
@@ -485,6 +566,23 @@ def swing_metrics(subject: Subject, knee: KneeMount | None = None) -> dict:
 
 # --------------------------------------------------------------------------- subjects
 
+def _patient_columns(chosen: ControllerDesign, search: PatientSearch, verified: VerifiedDesign) -> dict:
+    """The per-patient rule's own columns: the chosen design, its global stage, its perturbed legs."""
+    stage = search.stage(chosen.kind)
+    row = {"patient_design": chosen.name, "patient_is_pid": chosen.kind == "PID", "patient_Kp": chosen.Kp,
+           "patient_Ki": chosen.Ki, "patient_Kd": chosen.Kd if chosen.Kd is not None else math.nan,
+           "patient_score": verified.score,
+           "patient_searched_on_nonlinear": chosen.name in search.nonlinear_searched,
+           "patient_box_meets_specs": bool(stage.met) if stage is not None else None,
+           "patient_global_statement": stage.statement() if stage is not None and not stage.met else None}
+    family = verified.family
+    if family is not None:
+        row.update({"patient_perturbed_legs": len(family.labels), "patient_perturbed_meets": family.passes,
+                    "patient_perturbed_all": family.passes == len(family.labels),
+                    "patient_perturbed_failing": ";".join(f"{i}:{'+'.join(req)}" for i, req in family.failing) or None})
+    return row
+
+
 def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
     """One row of the results table: the subject's sample columns, then every controller's metrics.
 
@@ -515,12 +613,9 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
             log.warning("subject %d: redesign failed: %s", subject.index, exc)
             errors.append(f"pid_redesign: {type(exc).__name__}: {exc}")
         try:
-            chosen, search = patient_controller(plant, p, ctx, start=pid, maps=maps)
+            chosen, search, verified = patient_controller(plant, p, ctx, start=pid, maps=maps, leg=leg)
             controllers.append(("patient", chosen))
-            row.update({"patient_is_pid": chosen.kind == "PID", "patient_Kp": chosen.Kp, "patient_Ki": chosen.Ki,
-                        "patient_Kd": chosen.Kd if chosen.Kd is not None else math.nan,
-                        "patient_score": min(search.pid_score, search.pi_score),
-                        "patient_searched_on_nonlinear": chosen.kind in search.nonlinear_searched})
+            row.update(_patient_columns(chosen, search, verified))
         except Exception as exc:
             log.warning("subject %d: per-patient design failed: %s", subject.index, exc)
             errors.append(f"patient: {type(exc).__name__}: {exc}")

@@ -42,7 +42,8 @@ import pandas as pd
 
 from ..figures import DEFAULT_FORMAT, save_figure, styled
 from ..files import write_atomic
-from .evaluate import SweepContext, band_suffix
+from .evaluate import SweepContext, band_suffix, loop_backend
+from .perturbed import perturbed_legs
 from .sampling import PopulationSpec, Subject
 
 __all__ = ["results_frame", "sample_frame", "summarize", "format_summary", "write_results", "write_sample",
@@ -78,7 +79,7 @@ def results_frame(rows: Sequence[dict]) -> pd.DataFrame:
     for col in order:
         values = [row.get(col) for row in rows]
         present = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
-        if col == "error":
+        if col == "error" or (present and all(isinstance(v, str) for v in present)):
             df[col] = pd.array([v if v else None for v in values], dtype="string")
         elif present and all(isinstance(v, (bool, np.bool_)) for v in present):
             df[col] = pd.array([None if v is None or (isinstance(v, float) and math.isnan(v)) else bool(v)
@@ -183,8 +184,9 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
         "controller_names": ctx.controller_names,
         "nominal_source": ctx.nominal_source,
         "redesign": ctx.redesign,
-        "nonlinear_integrator": (f"RK4 at Ts/{ctx.substeps}, one CasADi call per run" if ctx.nonlinear == "rk4"
+        "nonlinear_integrator": (f"RK4 at Ts/{ctx.substeps}, {loop_backend()}" if ctx.nonlinear == "rk4"
                                  else "CVODES over each sampling period (LegStepper)"),
+        "perturbed": perturbed_summary(df, ctx) if ctx.redesign else None,
         "swing": swing if ctx.swing else "not run (--swing)",
         "subjects": int(len(df)),
         "errors": int(errors.sum()),
@@ -195,6 +197,65 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
         "worst": worst,
         "run": run or {},
     }
+
+
+PERTURBED_WORST = 10
+"""Perturbed legs listed in the summary: those failing for the most subjects."""
+
+
+def perturbed_summary(df: pd.DataFrame, ctx: SweepContext) -> dict:
+    """How the per-patient rule's chosen designs fare on their perturbed legs, and where they fail.
+
+    Every subject's family has the same factors (one seed), so leg ``i`` is the same perturbation of every
+    subject's estimate: ``failing_legs`` counts, per leg, the subjects whose chosen design fails there and
+    which requirements fail (OV, ts on the nonlinear leg; GM, PM on its linear loop), the most frequent first.
+    """
+    tol = ctx.tolerance
+    legs = _floats(df, "patient_perturbed_legs")
+    meets = _floats(df, "patient_perturbed_meets")
+    ran = np.isfinite(legs)
+    counts: dict[int, dict[str, int]] = {}
+    subjects_by_requirement: dict[str, int] = {}
+    for text in df.get("patient_perturbed_failing", pd.Series(dtype="string")).dropna():
+        seen = set()
+        for part in str(text).split(";"):
+            index, requirements = part.split(":", 1)
+            entry = counts.setdefault(int(index), {})
+            entry["subjects"] = entry.get("subjects", 0) + 1
+            for req in requirements.split("+"):
+                entry[req] = entry.get(req, 0) + 1
+                seen.add(req)
+        for req in seen:
+            subjects_by_requirement[req] = subjects_by_requirement.get(req, 0) + 1
+    from ..parameters import leg_preset
+
+    labels = [p.describe() for p in perturbed_legs(leg_preset(), tol)]  # the factors, the same for every subject
+    worst = sorted(counts.items(), key=lambda kv: (-kv[1]["subjects"], kv[0]))[:PERTURBED_WORST]
+    n = len(df)
+    return {"description": tol.describe(), "tolerance": tol.as_dict(), "subjects": int(ran.sum()),
+            "all_legs": float(np.sum(np.nan_to_num(meets[ran]) == legs[ran]) / n) if n else None,
+            "mean_fraction": float(np.mean(meets[ran] / legs[ran])) if ran.any() else None,
+            "subjects_failing_by_requirement": dict(sorted(subjects_by_requirement.items(), key=lambda kv: -kv[1])),
+            "failing_legs": [{"leg": i, "label": labels[i] if i < len(labels) else str(i),
+                              "subjects": c["subjects"],
+                              "requirements": {k: v for k, v in c.items() if k != "subjects"}} for i, c in worst]}
+
+
+def _perturbed_lines(perturbed: dict | None, names: dict) -> list[str]:
+    if not perturbed:
+        return []
+    name = names.get("patient", "patient")
+    lines = ["", f"{name} on its perturbed legs ({perturbed['description']}): the chosen design meets the full "
+                 f"specification on all of them for {_pct(perturbed['all_legs'])} of the subjects "
+                 f"(mean {_pct(perturbed['mean_fraction'])} of the legs)"]
+    if perturbed["subjects_failing_by_requirement"]:
+        lines.append("  subjects with a perturbed leg failing, by requirement: "
+                     + ", ".join(f"{k} {v}" for k, v in perturbed["subjects_failing_by_requirement"].items()))
+        lines.append("  the perturbed legs failing for the most subjects (requirement: subjects):")
+        for entry in perturbed["failing_legs"]:
+            reqs = ", ".join(f"{k} {v}" for k, v in sorted(entry["requirements"].items(), key=lambda kv: -kv[1]))
+            lines.append(f"    {entry['label']}: {entry['subjects']} subjects ({reqs})")
+    return lines
 
 
 def _pct(v) -> str:
@@ -233,8 +294,9 @@ def format_summary(summary: dict) -> str:
         lines.append(f"  {key}: {d['name']} ({gains})")
     if summary["redesign"]:
         lines.append(f"  pid_redesign: {names.get('pid_redesign', 'pid_redesign')}")
-        lines.append(f"  patient: {names.get('patient', 'patient')} (minimax-spec search of PID and PI gains, "
-                     "for each subject)")
+        lines.append(f"  patient: {names.get('patient', 'patient')} (global minimax-spec search of PID and PI gains "
+                     "for each subject, robust polish over its perturbed legs; the design prosthesis-sym design "
+                     "would choose among the rule's)")
     lines.append(f"nonlinear leg: {summary['nonlinear_integrator']}")
     lines += ["", "fraction meeting the specifications (errors count as not met); OV and ts at the samples, "
                   "and the full specification (OV and ts over the continuous knee angle, gain and phase margins):",
@@ -248,6 +310,7 @@ def format_summary(summary: dict) -> str:
     for key, m in summary["meets_specs"].items():
         lines.append(f"  {named(key):<54} {_pct(m['linear']):>8} {_pct(m['nonlinear']):>10} {_pct(m['stable']):>8} "
                      f"{_pct(m.get('linear_full')):>9} {_pct(m.get('nonlinear_full')):>9}")
+    lines += _perturbed_lines(summary.get("perturbed"), names)
     swing = summary["swing"]
     if isinstance(swing, dict):
         lines.append(f"  swing phase, semi-active controller: passive in {_pct(swing['passive'])}")

@@ -11,10 +11,15 @@ minimax-fraction search"):
    margins; a subject counts when its score is below 1), ``mean(sigmoid((1 -
    score) / width))``, so that Nelder-Mead sees a slope where the plain fraction
    is flat;
-3. Nelder-Mead over (Kp, Ki, Kd) of the filtered PID from the nominal
-   root-locus PID (designed for the nominal subject: the paper's, or the leg
-   of ``prosthesis-sym sweep --params``) and from the per-patient PID of the
-   median subject, Ki >= 0 (what the embedded controller accepts).
+3. the per-patient rule's global stage (:mod:`prosthesis_sym.design.patient`)
+   on this objective: the same Sobol scan of the same box of PID gains, in the
+   units of the nominal subject's plant (``|G(z_d)|``; the paper's subject,
+   or the leg of ``prosthesis-sym sweep --params``), every candidate scored on
+   every training subject in one batch; then Nelder-Mead over (Kp, Ki, Kd)
+   of the filtered PID from the best distinct scan points, the nominal
+   root-locus PID and the per-patient PID of the median subject (all at
+   once, :func:`~prosthesis_sym.design.neldermead.minimize_many`), Ki >= 0
+   (what the embedded controller accepts).
 
 The result is then evaluated like any controller, by the sweep
 (:func:`prosthesis_sym.population.evaluate.evaluate_subject`) on the
@@ -28,11 +33,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..design import DesignSpec, desired_pole, knee_plant, pid_design, rootlocus_pid
-from ..design.patient import linear_scorer, patient_designs
-from ..design.pi import ControllerDesign
+from ..design.controller import ControllerDesign
+from ..design.loop import GainLoops
+from ..design.neldermead import minimize_many
+from ..design.patient import (GLOBAL_GRID, GLOBAL_POINTS, PID_CANDIDATES, GainBox, box_steps, distinct_starts,
+                              patient_designs, scan_points)
+from ..design.requirements import UNMET
 from ..parameters import LegParams, leg_preset
 from ..runtime.leg import linear_model
 from .sampling import PopulationSpec, sample_population
@@ -47,6 +55,11 @@ TRAIN_SUBJECTS = 100
 SIGMOID_WIDTH = 0.05
 """Width of the smooth count [-, in score units]: a subject at score 0.95 counts 0.73, at 1.05 counts 0.27."""
 EVALUATIONS = 300
+"""Nelder-Mead evaluations in all, shared by the starts."""
+STARTS = 2
+"""Best distinct scan points among the starts (besides the nominal root-locus PID and the median subject's)."""
+CHUNK = 64
+"""Gain sets scored at once in the scan (times the training subjects: the loops of one numpy call)."""
 
 
 @dataclass(frozen=True)
@@ -85,40 +98,53 @@ def robust_pid(spec: DesignSpec | None = None, train: PopulationSpec | None = No
     train = train or PopulationSpec(subjects=TRAIN_SUBJECTS, seed=TRAIN_SEED)
     subjects = sample_population(train)
     plants = [knee_plant(linear_model(s.leg()), spec.sample_time_s) for s in subjects]
-    scorers = [linear_scorer(plant, spec) for plant in plants]
     Ts = spec.sample_time_s
     pole = math.exp(-1.0)
     nominal_plant = knee_plant(linear_model(nominal_leg or leg_preset("paper")), Ts)
     nominal = rootlocus_pid(nominal_plant, desired_pole(spec), spec)
     median = sorted(range(len(subjects)), key=lambda i: subjects[i].body_mass_kg)[len(subjects) // 2]
     patient = patient_designs(plants[median], spec).pid
+    box = GainBox()
+    unit = box.unit(nominal_plant, spec)
+    fine = GainLoops(plants, spec, pole)
+    coarse = GainLoops(plants, spec, pole, points=GLOBAL_POINTS, grid=GLOBAL_GRID)
     count = [0]
 
     def design(v) -> ControllerDesign:
         return pid_design(v[0], abs(v[1]), v[2], pole, Ts, name="robust PID")
 
-    def scores(v) -> np.ndarray:
-        d = design(v)
-        return np.array([score(d) for score in scorers])
+    def gains(points) -> np.ndarray:
+        g = np.atleast_2d(np.asarray(points, float)) * unit
+        g[:, 1] = np.abs(g[:, 1])
+        return g
 
-    def cost(v) -> float:
-        count[0] += 1
-        z = np.clip((1.0 - scores(v)) / SIGMOID_WIDTH, -50.0, 50.0)
-        return -float(np.mean(1.0 / (1.0 + np.exp(-z))))
+    def subject_scores(loops: GainLoops, points) -> np.ndarray:
+        """``(B, subjects)``: each training subject's score of each gain set."""
+        e = loops.evaluate(gains(points))
+        return np.where(e.stable, np.max(e.ratios(spec), axis=-1), 10.0 * UNMET)
 
-    best = None
-    for start in (nominal, patient):
-        x0 = np.array([start.Kp, start.Ki, start.Kd])
-        simplex = np.vstack([x0] + [x0 + np.eye(3)[i] * 0.2 * max(abs(x0[i]), 0.5) for i in range(3)])
-        res = minimize(cost, x0, method="Nelder-Mead",
-                       options={"initial_simplex": simplex, "maxfev": EVALUATIONS // 2, "fatol": 1e-4})
-        if best is None or res.fun < best.fun:
-            best = res
-    final = design(best.x)
-    fraction = float(np.mean(scores(best.x) < 1.0))
-    placement = (f"robust minimax-fraction search: Nelder-Mead on the smooth count of {len(subjects)} training "
-                 f"subjects (seed {train.seed}) meeting the full specification on the linear loop; "
-                 f"{100 * fraction:.1f} % of them do")
+    def smooth_count(scores: np.ndarray) -> np.ndarray:
+        z = np.clip((1.0 - scores) / SIGMOID_WIDTH, -50.0, 50.0)
+        return np.mean(1.0 / (1.0 + np.exp(-z)), axis=-1)
+
+    def cost(points) -> np.ndarray:
+        count[0] += len(points)
+        return -smooth_count(subject_scores(fine, points))
+
+    scan = scan_points(box, "PID", PID_CANDIDATES)
+    scanned = -np.concatenate([smooth_count(subject_scores(coarse, scan[i:i + CHUNK]))
+                               for i in range(0, scan.shape[0], CHUNK)])
+    starts = [scan[i] for i in distinct_starts(scan, scanned, box, "PID", STARTS)]
+    starts += [np.array([d.Kp, d.Ki, d.Kd]) / unit for d in (nominal, patient)]
+    results = minimize_many(cost, starts, [box_steps("PID", box)] * len(starts), EVALUATIONS // len(starts),
+                            xatol=1e-3, fatol=1e-4)
+    best = min(results, key=lambda r: r.fun)
+    final = design(gains(best.x)[0])
+    fraction = float(np.mean(subject_scores(fine, [best.x])[0] < 1.0))
+    placement = (f"robust minimax-fraction search: the per-patient rule's global stage ({PID_CANDIDATES} Sobol "
+                 f"candidates of its box, in the units of the nominal subject's plant), then Nelder-Mead on the "
+                 f"smooth count of {len(subjects)} training subjects (seed {train.seed}) meeting the full "
+                 f"specification on the linear loop; {100 * fraction:.1f} % of them do")
     log.info("robust PID: %s, training fraction %.3f, %d evaluations", final, fraction, count[0])
     return RobustPID(pid_design(final.Kp, final.Ki, final.Kd, pole, Ts, name="robust PID", placement=placement),
-                     fraction, train, count[0])
+                     fraction, train, count[0] + PID_CANDIDATES)

@@ -19,7 +19,7 @@ from ..model import layout
 from ..parameters import LegParams
 from .functions import load_function, manifest
 
-__all__ = ["linear_model", "LegStepper", "FreeResponse", "simulate_free", "simulate_rk4", "leg_integrator",
+__all__ = ["linear_model", "linear_models", "LegStepper", "FreeResponse", "simulate_free", "simulate_rk4", "leg_integrator",
            "check_segments"]
 
 DEFAULT_RTOL = 1e-10
@@ -66,6 +66,40 @@ def linear_model(leg: LegParams, inputs: str = "knee", x_eq=None, u_eq=None) -> 
     return LinearModel(A=a, B=b[:, cols], C=c, D=np.zeros((len(angles), len(cols))), state=states.names,
                        input=tuple(torques.names[j] for j in cols), output=tuple(states.names[i] for i in angles),
                        x_eq=x_eq, u_eq=u_eq)
+
+
+def linear_models(legs, inputs: str = "knee") -> list[LinearModel]:
+    """:func:`linear_model` of many legs at the hanging equilibrium, their Jacobians in one call.
+
+    ``leg_jacobians`` mapped over the legs (CasADi's ``map``): for a patient's perturbed family, where one
+    call per leg would cost more than the Jacobians.
+    """
+    legs = list(legs)
+    if not legs:
+        return []
+    for leg in legs:
+        check_segments(leg)
+    n = legs[0].segments
+    if any(leg.segments != n for leg in legs):
+        raise InputError("linear_models takes legs of one segment count")
+    states, torques = layout.leg_state(n), layout.leg_input(n)
+    x_eq, u_eq = np.zeros(states.size), np.zeros(torques.size)
+    cols = {"knee": [torques.index("tau2")], "all": list(range(torques.size))}.get(inputs)
+    if cols is None:
+        raise InputError(f"unknown inputs {inputs!r}; choose knee or all")
+    p = np.array([leg.vector() for leg in legs], float).T
+    a, b = load_function("leg_jacobians").map(len(legs))(np.tile(x_eq[:, None], (1, len(legs))),
+                                                          np.tile(u_eq[:, None], (1, len(legs))), p)
+    a, b = np.array(a), np.array(b)  # (nx, nx * legs), (nx, nu * legs)
+    angles = [i for i, name in enumerate(states.names) if name.startswith("theta")]
+    c = np.zeros((len(angles), states.size))
+    for row, i in enumerate(angles):
+        c[row, i] = 1.0
+    nx, nu = states.size, torques.size
+    return [LinearModel(A=a[:, k * nx:(k + 1) * nx], B=b[:, k * nu:(k + 1) * nu][:, cols], C=c,
+                        D=np.zeros((len(angles), len(cols))), state=states.names,
+                        input=tuple(torques.names[j] for j in cols), output=tuple(states.names[i] for i in angles),
+                        x_eq=x_eq, u_eq=u_eq) for k in range(len(legs))]
 
 
 def leg_integrator(grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,

@@ -15,8 +15,9 @@ This package calls the same compiled C function of the generated library
   driver loops over the points in C, calling the generated function on each
   (optionally on several threads with OpenMP); the model is never retyped,
   the driver only moves pointers.
-- :class:`StepAccumulator` and :class:`HeldRK4` (``stepping.py``): time
-  stepping in C around a generated step function or ODE.
+- :class:`StepAccumulator`, :class:`HeldRK4` and :class:`SampledLoop`
+  (``stepping.py``): time stepping in C around a generated step function or
+  ODE; the last closes a linear controller's loop around it, many runs per call.
 
 The C drivers are templates in ``templates/`` (package data), filled by
 :func:`prosthesis_sym.templates.render` and compiled under a content-hash
@@ -34,7 +35,7 @@ from .call import CompiledFunction
 from .driver import compiled_library, default_threads
 from .extension import extension_function, extension_module
 from .soa import SoAFunction, SoAOptions
-from .stepping import HeldRK4, StepAccumulator
+from .stepping import HeldRK4, SampledLoop, StepAccumulator
 
 __all__ = ["CompiledFunction", "BatchedFunction", "StepAccumulator", "HeldRK4", "BatchOptions", "compiled_library",
-           "default_threads", "extension_function", "extension_module", "SoAFunction", "SoAOptions"]
+           "default_threads", "extension_function", "extension_module", "SoAFunction", "SoAOptions", "SampledLoop"]

@@ -1,5 +1,6 @@
-"""Time stepping in C around generated functions: repeated steps (``templates/accumulate.c``) and a held-input
-RK4 over one sampling period (``templates/held_rk4.c``)."""
+"""Time stepping in C around generated functions: repeated steps (``templates/accumulate.c``), a held-input
+RK4 over one sampling period (``templates/held_rk4.c``) and the sampled loop of a linear controller around a
+generated step (``templates/sampled_loop.c``)."""
 
 from __future__ import annotations
 
@@ -187,3 +188,88 @@ class HeldRK4:
         if code:
             raise RuntimeError(f"{self.ode} returned an error")
         return self.state
+
+
+class SampledLoop:
+    """The sampled-and-held loop of a linear controller on a generated step function, many runs per call, in C.
+
+    Per sampling period: the controller's difference equation ``u[k] = sum_i b_i e[k-i] - sum_i a_i u[k-i]``
+    on ``e[k] = r - x[output]``, then ``substeps`` steps of the generated ``step(x, u, p, h)`` (e.g.
+    ``leg_rk4_step``) with ``u[k] + d[k]`` held on input ``input``, the output kept after each step
+    (``templates/sampled_loop.c``; the model is never retyped). Runs start from rest, ``x = 0``.
+
+    Parameters
+    ----------
+    step : str
+        A generated function ``step(x, u, p, h) -> x_next``.
+    order : int
+        Largest controller order (the number of past errors and commands kept).
+    flags : tuple of str
+        Extra compiler flags.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from prosthesis_sym.parameters import leg_preset
+    >>> loop = SampledLoop("leg_rk4_step")
+    >>> coef = np.array([[50.0, 0.0, 0.0, 0.0, 0.0, 0.1]])  # u = 50 e, r = 0.1 rad
+    >>> y, u, fine = loop.run(leg_preset().vector()[None], coef, np.zeros((1, 11)), 0.01, 4, 2, 1)
+    >>> y.shape, fine.shape
+    ((1, 11), (1, 44))
+    """
+
+    def __init__(self, step: str = "leg_rk4_step", order: int = 2,
+                 flags: tuple[str, ...] = ("-O2", "-fno-math-errno")):
+        library = compiled_library()
+        sig = _signature(ctypes.CDLL(str(library)), step)
+        if len(sig.in_sizes) != 4 or sig.in_sizes[3] != 1 or sig.out_sizes[0] != sig.in_sizes[0]:
+            raise ValueError(f"{step} must be step(x, u, p, h) -> x_next with a scalar h")
+        self.step, self.order = step, int(order)
+        self.nx, self.nu, self.np = sig.in_sizes[:3]
+        source = _generated_source()
+        tag = f"{step}_loop{self.order}"
+        path = _compile_template(f"sampled_loop_{tag}", "sampled_loop.c", flags=flags, depends=source,
+                                 function=sig.name, source=source, nx=self.nx, nu=self.nu, np=self.np,
+                                 order=self.order, tag=tag, substeps_name="substeps", sz_arg=max(sig.sz_arg, 4),
+                                 sz_res=max(sig.sz_res, 1), sz_iw=max(sig.sz_iw, 1), sz_w=max(sig.sz_w, 1))
+        self._lib = ctypes.CDLL(str(path))
+        fn = getattr(self._lib, f"{tag}_run")
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double,
+                       ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [ctypes.c_void_p] * 6
+        self._fn = fn
+
+    def run(self, p, coef, d, h: float, substeps: int, output: int, input: int,
+            diverged: float = 1e3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(y, u, fine)`` of every run: shapes ``(runs, samples)``, ``(runs, samples)``, ``(runs, samples substeps)``.
+
+        Parameters
+        ----------
+        p : array_like, shape(runs, np)
+            Parameters of each run.
+        coef : array_like, shape(runs, 2 order + 2)
+            ``(b_0..b_order, a_1..a_order, r)`` of each run (``den[0] = 1``).
+        d : array_like, shape(runs, samples) [input's unit]
+            Disturbance added to the held command; its length sets the number of samples.
+        h : float [s]
+            Step of ``step``.
+        substeps : int
+            Steps per sampling period.
+        output, input : int
+            The output's index in the state, the command's in the input.
+        diverged : float
+            A run whose output leaves ``|y| < diverged`` (or turns non-finite) is NaN from the next sample on.
+        """
+        p, coef, d = (np.ascontiguousarray(a, dtype=float) for a in (p, coef, d))
+        runs, samples = d.shape
+        if p.shape != (runs, self.np) or coef.shape != (runs, 2 * self.order + 2):
+            raise ValueError(f"p must be ({runs}, {self.np}) and coef ({runs}, {2 * self.order + 2}), got "
+                             f"{p.shape} and {coef.shape}")
+        if not (0 <= output < self.nx and 0 <= input < self.nu and substeps >= 1):
+            raise ValueError(f"output {output}, input {input} or substeps {substeps} out of range")
+        y, u = np.empty((runs, samples)), np.empty((runs, samples))
+        fine = np.empty((runs, samples * substeps))
+        if self._fn(runs, samples, substeps, float(h), output, input, float(diverged), p.ctypes.data,
+                    coef.ctypes.data, d.ctypes.data, y.ctypes.data, u.ctypes.data, fine.ctypes.data):
+            raise RuntimeError(f"{self.step} returned an error")
+        return y, u, fine

@@ -1,0 +1,201 @@
+"""A patient's estimated leg and the legs it may be: a seeded family of perturbed legs around it.
+
+A patient's leg is estimated (Winter's table is a population average; the
+design's leg has point masses, so a real segment's own inertia is not in it
+at all), and the friction is the paper's guess. A controller is therefore
+verified on a family of legs around the estimate, and the per-patient search
+maximises its worst case over the few of them where its nominal design does
+worst (``design.patient``, the robust polish).
+
+Ranges (:class:`LegTolerance`, every one an option of ``prosthesis-sym design``):
+
+* **segment masses** ``m_i * (1 + U(-0.15, 0.15))``: the published tables
+  differ by about this much for the thigh and shank of one subject (Winter
+  2009, Table 4.1, after Dempster 1955: thigh 10.0 %, shank 4.65 % of body
+  mass; de Leva 1996: thigh 14.2 / 14.8 %, shank 4.33 / 4.81 % for men /
+  women), and a socket and a prosthetic shank replace the biological ones;
+* **centres of mass** ``r_i * (1 + U(-0.10, 0.10))``: the same tables put the
+  CoM at 43.3 % (Winter) and 41.0 / 36.1 % (thigh) or 44.6 / 44.2 % (shank,
+  de Leva) of the segment from its proximal joint;
+* **inertias** ``I_i = U(0, 1) m_i (k_i L_i)^2``: from the design's point mass
+  up to Winter's radius of gyration about the CoM (``k`` of
+  :data:`~prosthesis_sym.parameters.WINTER_SEGMENTS`: 0.323 thigh, 0.302
+  shank), with the segment length ``L_i = r_i / c_i`` from the leg's CoM and
+  Winter's CoM fraction c (as the ``paper`` preset's three-segment leg does);
+* **friction** ``beta_i * (1 + U(-0.5, 0.5))``: the paper gives its viscous
+  coefficients without a source; +-50 % says that only their order of
+  magnitude is known.
+
+The magnitudes are the ones issue 23 asks for; the sources above say why
+they are of that size, not that a population was measured. Lengths ``l`` and
+gravity stay the estimate's (a prosthetist measures the thigh).
+
+Leg ``i`` of the family draws from child ``i`` of
+``numpy.random.SeedSequence(seed)`` (the same family for any family size),
+in this order: the mass factors (thigh first), the CoM factors, the inertia
+fractions, the friction factors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import validate
+from ..errors import InputError, ParameterError
+from ..parameters import WINTER_SEGMENTS, LegParams
+
+__all__ = ["LegTolerance", "PerturbedLeg", "perturb", "perturbed_legs", "check_tolerance", "DEFAULT_FAMILY",
+           "DEFAULT_SEED", "MAX_FAMILY"]
+
+DEFAULT_FAMILY = 64
+"""Perturbed legs each design is verified on."""
+DEFAULT_SEED = 23
+"""Seed of the family (any patient gets the same factors; the legs differ with the estimate they scale)."""
+MAX_FAMILY = 1024
+"""A bound on ``--legs``: each leg costs a linear and a nonlinear run per design."""
+
+
+@dataclass(frozen=True)
+class LegTolerance:
+    """How far a patient's real leg may lie from its estimate, and how the family is drawn.
+
+    Attributes
+    ----------
+    mass : float [-]
+        Relative half-range of each segment mass (0.15: +-15 %).
+    com : float [-]
+        Relative half-range of each CoM distance r_i (0.10: +-10 %).
+    inertia : float [-]
+        Largest segment inertia as a fraction of Winter's, ``m (k L)^2`` (1: up to Winter's radius of gyration;
+        0: point masses only).
+    friction : float [-]
+        Relative half-range of each friction coefficient (0.5: +-50 %).
+    legs : int
+        Size of the family.
+    seed : int
+        Seed of the family.
+    """
+
+    mass: float = 0.15
+    com: float = 0.10
+    inertia: float = 1.0
+    friction: float = 0.5
+    legs: int = DEFAULT_FAMILY
+    seed: int = DEFAULT_SEED
+
+    def __post_init__(self) -> None:
+        for name, value, high in (("mass", self.mass, 0.9), ("com", self.com, 0.9), ("friction", self.friction, 1.0)):
+            v = validate.number(f"{name} tolerance", value)
+            if not 0.0 <= v < high:
+                raise InputError(f"the {name} tolerance must lie in [0, {high:g}), got {v:g}")
+        v = validate.number("inertia fraction", self.inertia)
+        if not 0.0 <= v <= 4.0:
+            raise InputError(f"the inertia fraction must lie in [0, 4] (of Winter's), got {v:g}")
+        validate.integer("legs", self.legs, minimum=1, maximum=MAX_FAMILY)
+        validate.integer("seed", self.seed, minimum=0)
+
+    def as_dict(self) -> dict:
+        return {"mass": self.mass, "com": self.com, "inertia_of_winter": self.inertia, "friction": self.friction,
+                "legs": self.legs, "seed": self.seed}
+
+    def describe(self) -> str:
+        """One line for reports: the ranges, the family size and its seed."""
+        return (f"masses +-{100 * self.mass:g} %, centres of mass +-{100 * self.com:g} %, inertias 0 to "
+                f"{'' if self.inertia == 1 else f'{self.inertia:g} x '}Winter's radius of gyration, friction "
+                f"+-{100 * self.friction:g} %; {self.legs} legs, seed {self.seed}")
+
+
+@dataclass(frozen=True)
+class PerturbedLeg:
+    """One leg of the family: its parameters and the factors that made it from the estimate.
+
+    Attributes
+    ----------
+    index : int
+        Position in the family.
+    leg : LegParams
+    mass, com, friction : tuple of float [-]
+        Factors on m_i, r_i, beta_i.
+    inertia : tuple of float [-]
+        I_i as a fraction of Winter's ``m_i (k_i L_i)^2`` of this leg.
+    """
+
+    index: int
+    leg: LegParams
+    mass: tuple[float, ...]
+    com: tuple[float, ...]
+    inertia: tuple[float, ...]
+    friction: tuple[float, ...]
+
+    def describe(self) -> str:
+        """``"leg 17 (m x0.91/1.12, r x1.04/0.97, I 0.31/0.88 of Winter's, beta x1.40/0.62)"``."""
+        def pair(values, fmt):
+            return "/".join(fmt.format(v) for v in values)
+
+        return (f"leg {self.index} (m x{pair(self.mass, '{:.2f}')}, r x{pair(self.com, '{:.2f}')}, "
+                f"I {pair(self.inertia, '{:.2f}')} of Winter's, beta x{pair(self.friction, '{:.2f}')})")
+
+    def as_dict(self) -> dict:
+        return {"index": self.index, "mass_factor": list(self.mass), "com_factor": list(self.com),
+                "inertia_of_winter": list(self.inertia), "friction_factor": list(self.friction)}
+
+
+def _winter_inertia(leg: LegParams, com_factors, mass_factors) -> np.ndarray:
+    """Winter's ``m (k L)^2`` of each segment of the perturbed leg, ``L = r / c`` [kg m^2]."""
+    if leg.segments > len(WINTER_SEGMENTS):
+        raise InputError(f"Winter's table covers {len(WINTER_SEGMENTS)} segments, the leg has {leg.segments}")
+    rows = WINTER_SEGMENTS[:leg.segments]
+    m = np.asarray(leg.m, float) * np.asarray(mass_factors, float)
+    r = np.asarray(leg.r, float) * np.asarray(com_factors, float)
+    length = r / np.array([row.com_fraction for row in rows])
+    return m * (np.array([row.gyration_fraction for row in rows]) * length) ** 2
+
+
+def perturb(leg: LegParams, index: int, mass, com, inertia, friction) -> PerturbedLeg:
+    """The leg with these factors (see the module docstring); its CoMs stay within its segments."""
+    mass, com, inertia, friction = (tuple(float(v) for v in a) for a in (mass, com, inertia, friction))
+    winter = _winter_inertia(leg, com, mass)
+    r = np.asarray(leg.r, float) * com
+    carried = np.asarray(leg.l, float)
+    r[:carried.size] = np.minimum(r[:carried.size], carried)  # r_i <= l_i (a CoM on its segment)
+    new = dataclasses.replace(
+        leg, m=tuple(float(v) for v in np.asarray(leg.m) * mass), r=tuple(float(v) for v in r),
+        inertia=tuple(float(leg.inertia[i] + inertia[i] * winter[i]) for i in range(leg.segments)),
+        beta=tuple(float(v) for v in np.asarray(leg.beta) * friction),
+        name=f"{leg.name}, perturbed {index}")
+    return PerturbedLeg(index, new, mass, com, inertia, friction)
+
+
+def perturbed_legs(leg: LegParams, tolerance: LegTolerance | None = None) -> tuple[PerturbedLeg, ...]:
+    """The family of ``tolerance.legs`` legs around ``leg`` (module docstring), seeded by ``tolerance.seed``.
+
+    The inertia is added to the estimate's own (zero for the Winter-scaled point masses).
+    """
+    tol = tolerance or LegTolerance()
+    n = leg.segments
+    out = []
+    for i, child in enumerate(np.random.SeedSequence(tol.seed).spawn(tol.legs)):
+        rng = np.random.default_rng(child)
+        mass = 1.0 + rng.uniform(-tol.mass, tol.mass, n)
+        com = 1.0 + rng.uniform(-tol.com, tol.com, n)
+        inertia = tol.inertia * rng.uniform(0.0, 1.0, n)
+        friction = 1.0 + rng.uniform(-tol.friction, tol.friction, n)
+        out.append(perturb(leg, i, mass, com, inertia, friction))
+    return tuple(out)
+
+
+def check_tolerance(leg: LegParams, tolerance: LegTolerance) -> None:
+    """Raise InputError if the corners of the box around ``leg`` leave the physical parameter ranges."""
+    n = leg.segments
+    for sign in (-1.0, 1.0):
+        try:
+            perturb(leg, 0, [1 + sign * tolerance.mass] * n, [1 + sign * tolerance.com] * n,
+                    [tolerance.inertia if sign > 0 else 0.0] * n, [1 + sign * tolerance.friction] * n)
+        except ParameterError as exc:  # naming the key
+            raise InputError(f"the leg tolerance ({tolerance.describe()}) leaves the physical range: {exc}") from None
+    if not math.isfinite(float(np.sum(leg.vector()))):
+        raise InputError("the leg has non-finite parameters")
