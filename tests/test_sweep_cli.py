@@ -79,6 +79,14 @@ def test_sweep_writes_table_summary_and_figures(cli, tmp_path, scheduler):
         assert counts["both"] == round(fractions["nonlinear"] * 8) and sum(counts.values()) == 8, key
     assert summary["controller_names"]["pid_redesign"] == "root-locus PID redesigned per subject"
     assert "root-locus PID redesigned per subject" in result.out
+    # The per-patient rule's chosen design on its perturbed legs: per subject, and summed up.
+    assert {"patient_design", "patient_perturbed_meets", "patient_perturbed_all", "patient_box_meets_specs"} <= set(table.columns)
+    perturbed = summary["perturbed"]
+    assert perturbed["subjects"] == 8 and perturbed["tolerance"]["legs"] == 64
+    assert perturbed["all_legs"] == pytest.approx(table["patient_perturbed_all"].astype(float).mean())
+    failing = table["patient_perturbed_failing"].dropna()
+    assert sum(e["subjects"] for e in perturbed["failing_legs"]) <= sum(len(f.split(";")) for f in failing)
+    assert "on its perturbed legs" in result.out
 
 
 def test_same_seed_same_files(cli, tmp_path, scheduler):

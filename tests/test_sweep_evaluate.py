@@ -59,6 +59,28 @@ def test_compiled_loop_follows_the_legstepper_loop(ctx, subjects, which, key, di
     assert math.isclose(a.overshoot_pct, b.overshoot_pct, abs_tol=1e-3)
 
 
+def test_compiled_c_loop_equals_the_casadi_loop(ctx, subjects, monkeypatch):
+    """simulate_loops_dense: the C loop (many legs per call) and the CasADi mapaccum (no compiler) agree,
+    divergence included (a gain that throws the knee past the bound: NaN from the next sample on, both ways)."""
+    from prosthesis_sym.design.controller import pid_design
+
+    legs = np.array([leg_preset().vector(), subjects[0].leg().vector()])
+    wild = pid_design(400.0, 0.0, 0.0, math.exp(-1), ctx.spec.sample_time_s, name="wild")
+    for design in (dict(ctx.controllers)["pid"], wild):
+        compiled = evaluate.simulate_loops_dense(legs, design, ctx.spec, 1.0)
+        with monkeypatch.context() as m:
+            m.setattr(evaluate, "_compiled_loop", lambda: None)
+            casadi_runs = evaluate.simulate_loops_dense(legs, design, ctx.spec, 1.0)
+        for a, b in zip(compiled, casadi_runs):
+            for x, y in ((a.sampled.y, b.sampled.y), (a.sampled.u, b.sampled.u), (a.y, b.y)):
+                assert np.array_equal(np.isnan(x), np.isnan(y))
+                # Up to the bound; beyond it (the step that leaves it) rounding grows with the blow-up.
+                ok = np.abs(np.nan_to_num(x, nan=np.inf)) < evaluate.DIVERGED_RAD
+                assert np.array_equal(ok, np.abs(np.nan_to_num(y, nan=np.inf)) < evaluate.DIVERGED_RAD)
+                assert np.max(np.abs(x[ok] - y[ok]), initial=0.0) <= 1e-12 * max(1.0, np.max(np.abs(x[ok]), initial=1.0))
+    assert np.isnan(evaluate.simulate_loops_dense(legs[:1], wild, ctx.spec)[0].sampled.y[-1])
+
+
 def test_cvodes_and_rk4_rows_agree(ctx, subjects):
     rk4 = evaluate_subject(subjects[1], ctx)
     cvodes = evaluate_subject(subjects[1], dataclasses.replace(ctx, nonlinear="cvodes"))

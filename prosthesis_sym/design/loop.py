@@ -65,7 +65,8 @@ nonlinear loop (``population.evaluate.DEFAULT_SUBSTEPS``); the knee's fastest cl
 (~20 rad/s) turns by 0.1 rad between two points, so the peak is missed by less than 0.1 % of it."""
 MARGIN_GRID_POINTS = 1000
 """Frequencies of the searches' margin grid (:func:`~.margins.margin_grid`, 1e-3 pi/Ts to pi/Ts): a step
-of 0.7 % in frequency, where linear interpolation reads the margins to about 1e-3 dB and 1e-2 deg."""
+of 0.7 % in frequency, where linear interpolation reads the margins to about 1e-3 dB and 3e-3 deg (median
+over random PIDs on three legs; at most 0.06 dB and 0.13 deg); refined on the unit circle, to rounding."""
 MODAL_LIMIT = 64
 """Largest number of loops :class:`GainLoops` evaluates by the modal closed form; more go through the recursion,
 whose per-sample numpy calls then serve many loops each."""

@@ -29,7 +29,7 @@ from .controller import ControllerDesign
 from .rootlocus import DiscretePlant, polyval_ratio
 
 __all__ = ["Crossovers", "loop_crossovers", "loop_margins", "loop_response", "open_loop", "NyquistCount", "nyquist_count",
-           "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET", "grid_margins", "margin_grid"]
+           "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET", "REFINE_NARROWING", "grid_margins", "margin_grid"]
 
 ON_CIRCLE_TOLERANCE = 1e-6
 """Largest relative residual a crossover keeps after its refinement on the unit circle [-].
@@ -44,8 +44,11 @@ loops): the paper's root-locus PID has a "gain crossover" at 4.63 rad/s where
 ``|L| = 0.21`` (``tests/test_design_figures.py``).
 """
 REFINE_BRACKET = 0.02
-"""Relative half-width of the frequency bracket searched around each of python-control's estimates [-]:
+"""Relative half-width of the widest frequency bracket searched around each of python-control's estimates [-]:
 a true crossover changes sign inside it, a root off the circle does not."""
+REFINE_NARROWING = (1.0, 0.1, 0.01, 0.001)
+"""The brackets tried in turn, as fractions of :data:`REFINE_BRACKET`: two crossovers closer than the widest
+bracket (a resonance crossed twice within 1 %) cancel their sign changes there, and a narrower one separates them."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,8 +100,10 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
 
     - each estimate is refined on the unit circle: a root finder (Brent) on
       ``|L| - 1`` (or ``Im L / |L|``) within :data:`REFINE_BRACKET` of it, and
-      the margin is read there; an estimate without a sign change in its
-      bracket lies off the unit circle and is dropped;
+      the margin is read there (in a narrower bracket when two crossovers
+      cancel their sign changes in the widest, :data:`REFINE_NARROWING`); an
+      estimate without a sign change in any bracket lies off the unit circle
+      and is dropped;
     - a -180 deg "crossing" at omega = 0 is dropped: with the integrator's
       pole at z = 1, ``L(1)`` is infinite, not a phase crossover;
     - the Nyquist frequency (z = -1, where ``L`` is real) is a phase
@@ -119,12 +124,14 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
 
     def refined(w: float, residual) -> float | None:
         """The crossover near ``w`` where ``residual`` changes sign on the unit circle, or None."""
-        lo, hi = max(w * (1 - REFINE_BRACKET), 1e-9 * nyquist), min(w * (1 + REFINE_BRACKET), nyquist)
-        f_lo, f_hi = residual(lo), residual(hi)
-        if not (math.isfinite(f_lo) and math.isfinite(f_hi)) or f_lo * f_hi > 0:
-            return None  # no sign change: the root lies off the circle
-        root = lo if f_lo == 0 else hi if f_hi == 0 else brentq(residual, lo, hi, xtol=1e-14 * hi, rtol=1e-14)
-        return root if inside(root) else None
+        for narrowing in REFINE_NARROWING:
+            width = REFINE_BRACKET * narrowing
+            lo, hi = max(w * (1 - width), 1e-9 * nyquist), min(w * (1 + width), nyquist)
+            f_lo, f_hi = residual(lo), residual(hi)
+            if math.isfinite(f_lo) and math.isfinite(f_hi) and f_lo * f_hi <= 0:
+                root = lo if f_lo == 0 else hi if f_hi == 0 else brentq(residual, lo, hi, xtol=1e-14 * hi, rtol=1e-14)
+                return root if inside(root) else None
+        return None  # no sign change in any bracket: the root lies off the circle
 
     def unit_gain(w: float) -> float:
         return abs(loop_response(plant, design, w)) - 1.0

@@ -21,7 +21,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["NelderMeadResult", "minimize_many", "scipy_steps"]
+__all__ = ["NelderMeadResult", "minimize_many", "scipy_simplex", "step_simplex"]
 
 RHO, CHI, PSI, SIGMA = 1.0, 2.0, 0.5, 0.5
 
@@ -51,17 +51,26 @@ class NelderMeadResult:
     batched: int
 
 
-def scipy_steps(x0: np.ndarray) -> np.ndarray:
-    """The initial simplex scipy builds without ``initial_simplex``: 5 % of each nonzero coordinate, else 0.00025."""
+def scipy_simplex(x0: np.ndarray) -> np.ndarray:
+    """The initial simplex scipy builds without ``initial_simplex``: each nonzero coordinate times 1.05 in turn,
+    a zero one set to 0.00025 (the same floating-point operations), shape ``(n + 1, n)``."""
     x0 = np.asarray(x0, float)
-    return np.where(x0 != 0.0, 0.05 * x0, 0.00025)
+    sim = np.tile(x0, (x0.size + 1, 1))
+    for k in range(x0.size):
+        sim[k + 1, k] = (1.0 + 0.05) * x0[k] if x0[k] != 0 else 0.00025
+    return sim
+
+
+def step_simplex(x0: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """The simplex of ``x0`` and ``x0`` moved by ``steps[i]`` along each coordinate i, shape ``(n + 1, n)``."""
+    x0 = np.asarray(x0, float)
+    return np.vstack([x0] + [x0 + np.eye(x0.size)[i] * steps[i] for i in range(x0.size)])
 
 
 class _Simplex:
-    def __init__(self, x0: np.ndarray, step: np.ndarray):
-        x0 = np.asarray(x0, float)
-        n = x0.size
-        self.sim = np.vstack([x0] + [x0 + np.eye(n)[i] * step[i] for i in range(n)])
+    def __init__(self, simplex: np.ndarray):
+        self.sim = np.array(simplex, float)
+        n = self.sim.shape[1]
         self.fsim = np.full(n + 1, np.inf)
         self.nfev = 0
         self.batched = 0
@@ -74,7 +83,7 @@ class _Simplex:
 
     def trials(self) -> np.ndarray:
         """Reflected, expanded, outside- and inside-contracted points of this iteration."""
-        xbar = np.mean(self.sim[:-1], axis=0)
+        xbar = np.add.reduce(self.sim[:-1], 0) / (self.sim.shape[0] - 1)  # as scipy writes it (same rounding)
         worst = self.sim[-1]
         return np.vstack([(1 + RHO) * xbar - RHO * worst, (1 + RHO * CHI) * xbar - RHO * CHI * worst,
                           (1 + PSI * RHO) * xbar - PSI * RHO * worst, (1 - PSI) * xbar + PSI * worst])
@@ -107,8 +116,8 @@ class _Simplex:
         return self.sim[1:]
 
 
-def minimize_many(cost: BatchCost, starts: Sequence[np.ndarray], steps: Sequence[np.ndarray], maxfev: float,
-                  xatol: float = 1e-4, fatol: float = 1e-4, maxiter: float = np.inf) -> list[NelderMeadResult]:
+def minimize_many(cost: BatchCost, simplices: Sequence[np.ndarray], maxfev: float, xatol: float = 1e-4,
+                  fatol: float = 1e-4, maxiter: float = np.inf) -> list[NelderMeadResult]:
     """Nelder-Mead from every start, in lockstep (module docstring).
 
     Parameters
@@ -116,10 +125,9 @@ def minimize_many(cost: BatchCost, starts: Sequence[np.ndarray], steps: Sequence
     cost : callable
         ``cost(points) -> values``: the cost of each point of a list (points of different starts may
         have different dimensions).
-    starts : sequence of ndarray
-        Initial points.
-    steps : sequence of ndarray
-        Initial simplex: vertex i + 1 is the start moved by ``steps[i]`` along coordinate i.
+    simplices : sequence of ndarray
+        Each start's initial simplex, shape ``(n + 1, n)`` (:func:`step_simplex`, :func:`scipy_simplex`); its
+        first vertex is the start.
     maxfev : int or inf
         Evaluations per start (of the sequential method).
     maxiter : int or inf
@@ -128,7 +136,7 @@ def minimize_many(cost: BatchCost, starts: Sequence[np.ndarray], steps: Sequence
         Stop a start when every vertex lies within ``xatol`` of the best (per coordinate) and every
         cost within ``fatol`` of the best one, as scipy does.
     """
-    simplices = [_Simplex(x, np.asarray(s, float)) for x, s in zip(starts, steps, strict=True)]
+    simplices = [_Simplex(sim) for sim in simplices]
     values = cost([v for s in simplices for v in s.sim])
     at = 0
     for s in simplices:

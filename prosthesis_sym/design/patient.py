@@ -59,7 +59,7 @@ import numpy as np
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign, pi_design, pid_design
 from .loop import DenseResponse, GainLoops, Intersample, Loop, continuous_metrics, intersample
-from .neldermead import minimize_many
+from .neldermead import minimize_many, step_simplex
 from .pi import rootlocus_pid
 from .requirements import UNMET, spec_ratios, spec_score
 from .rootlocus import DiscretePlant, desired_pole
@@ -164,6 +164,8 @@ class GlobalStage:
         The nominal linear score of the best design after the polish.
     failing : tuple of str
         Its unmet requirements (exact metrics and python-control's margins), empty when it meets them.
+    scanned : bool
+        Whether the box was scanned (False: the local polish alone, ``patient_designs(global_stage=False)``).
     """
 
     kind: str
@@ -172,6 +174,7 @@ class GlobalStage:
     evaluations: int
     best_score: float
     failing: tuple[str, ...]
+    scanned: bool = True
 
     @property
     def met(self) -> bool:
@@ -181,6 +184,11 @@ class GlobalStage:
         """One plain sentence: whether any gain set of the box meets the specification on the nominal leg."""
         counted = (f"{self.candidates} candidates scanned, {self.evaluations} evaluated with the local polish; "
                    f"best score {self.best_score:.3f}")
+        if not self.scanned:
+            return (f"{self.kind}: the local polish alone (no scan of the box) "
+                    + ("found a design meeting the specification" if self.met
+                       else f"found no design meeting the specification, failing: {'; '.join(self.failing)}")
+                    + f" ({self.evaluations} evaluated; best score {self.best_score:.3f})")
         if self.met:
             return f"{self.kind}: the box ({self.box}) holds designs meeting the specification ({counted})"
         return (f"{self.kind}: no design in the box ({self.box}) meets the specification on the nominal leg "
@@ -189,7 +197,8 @@ class GlobalStage:
     def as_dict(self) -> dict:
         return {"kind": self.kind, "box": self.box, "candidates": self.candidates, "evaluations": self.evaluations,
                 "best_score": self.best_score if math.isfinite(self.best_score) else None,
-                "meets_specs": self.met, "failing": list(self.failing), "statement": self.statement()}
+                "meets_specs": self.met, "failing": list(self.failing), "scanned": self.scanned,
+                "statement": self.statement()}
 
 
 @dataclass(frozen=True)
@@ -311,7 +320,7 @@ class _Search:
 
     def global_stage(self, kind: str, candidates: int, extra: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """The scan: its points (box units, ``extra`` first) and their scores."""
-        points = scan_points(self.box, kind, candidates)
+        points = scan_points(self.box, kind, candidates) if candidates else np.zeros((0, 3 if kind == "PID" else 2))
         if extra is not None:
             points = np.vstack([extra, points])
         self.count += points.shape[0]
@@ -327,7 +336,7 @@ def box_steps(kind: str, box: GainBox) -> np.ndarray:
 def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: NonlinearStep | None = None,
                     start: ControllerDesign | None = None, maps: Intersample | None = None,
                     embeddable: bool = True, perturbed: Sequence[DiscretePlant] = (),
-                    box: GainBox | None = None) -> PatientSearch:
+                    box: GainBox | None = None, global_stage: bool = True) -> PatientSearch:
     """Apply the rule of the module docstring to one plant.
 
     Parameters
@@ -350,25 +359,31 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
         adds the robust patient PID.
     box : GainBox, optional
         The global stage's box (default :class:`GainBox`).
+    global_stage : bool
+        Scan the box (default). False polishes from the root-locus PID alone (and the PI from its Kp,
+        Ki): the local search without the global stage, for comparison.
     """
     box = box or GainBox()
     s = _Search(plant, spec, maps, embeddable, box)
     start = start or rootlocus_pid(plant, desired_pole(spec), spec)
     band = f"{spec.settling_band:.0%}"
-    how = (f"{RULE_NAME}: Sobol scan of the box, then Nelder-Mead on max(OV/OV_spec, ts/ts_spec, GM_spec/GM, "
+    how = (f"{RULE_NAME}: {'Sobol scan of the box, then ' if global_stage else ''}Nelder-Mead on "
+           f"max(OV/OV_spec, ts/ts_spec, GM_spec/GM, "
            f"PM_spec/PM), OV and ts ({band} band) over the continuous knee angle ({s.maps.tau.size} points per "
            f"sample)")
     # Global stage, both forms in one batch of starts for the polish.
     rl = np.array(start.gains) / s.unit
-    pid_points, pid_scan = s.global_stage("PID", PID_CANDIDATES, rl[None])
-    pi_points, pi_scan = s.global_stage("PI", PI_CANDIDATES, None)
+    scanned = (PID_CANDIDATES, PI_CANDIDATES) if global_stage else (0, 0)
+    pid_points, pid_scan = s.global_stage("PID", scanned[0], rl[None])
+    pi_points, pi_scan = s.global_stage("PI", scanned[1], None if global_stage else rl[None, :2])
     starts, kinds = [], []
     for kind, points, scan, count in (("PID", pid_points, pid_scan, PID_STARTS), ("PI", pi_points, pi_scan, PI_STARTS)):
         for i in distinct_starts(points, scan, box, kind, count):
             starts.append(points[i])
             kinds.append(kind)
     before = s.count
-    results = minimize_many(s.scores, starts, [box_steps(k, box) for k in kinds], LINEAR_EVALUATIONS, XATOL, FATOL)
+    results = minimize_many(s.scores, [step_simplex(x, box_steps(k, box)) for x, k in zip(starts, kinds)],
+                            LINEAR_EVALUATIONS, XATOL, FATOL)
     s.count = before + sum(r.nfev for r in results)
     best = {}
     for kind, res in zip(kinds, results):
@@ -386,7 +401,7 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
             failing = tuple(Loop(plant, s.design(x, kind, kind), s.maps).failing(spec, where="linear loop")
                             ) or (f"score {score:.3f} on the search's grid",)
         stages.append(GlobalStage(kind, box.describe(kind, s.unit), points.shape[0], points.shape[0] + polish[kind],
-                                  float(score), failing))
+                                  float(score), failing, global_stage))
     # Robust polish over the scenario legs.
     robust_x, robust_score, scenarios, ceiling = None, math.nan, (), max(NOMINAL_CEILING, float(pid_score))
     legs = None
@@ -409,7 +424,8 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
             terms = robust_terms(points)
             return np.max(terms[:, 1:], axis=1) + NOMINAL_PENALTY * np.maximum(0.0, terms[:, 0] - ceiling)
 
-        res = minimize_many(robust_cost, [pid_x], [box_steps("PID", box)], ROBUST_EVALUATIONS, XATOL, FATOL)[0]
+        res = minimize_many(robust_cost, [step_simplex(pid_x, box_steps("PID", box))], ROBUST_EVALUATIONS, XATOL,
+                            FATOL)[0]
         robust_x, robust_score = np.asarray(res.x, float).copy(), float(res.fun)
         if embeddable:
             robust_x[1] = abs(robust_x[1])
@@ -451,7 +467,8 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
             else:
                 cost = lambda pts, kind=kind: nonlinear_scores(pts, kind)  # noqa: E731
                 start_cost = float(nonlinear_scores([x], kind)[0])
-            res = minimize_many(cost, [x], [0.2 * box_steps(kind, box)], NONLINEAR_EVALUATIONS, XATOL, FATOL)[0]
+            res = minimize_many(cost, [step_simplex(x, 0.2 * box_steps(kind, box))], NONLINEAR_EVALUATIONS, XATOL,
+                                FATOL)[0]
             if res.fun < start_cost:
                 x = np.asarray(res.x, float).copy()
                 if embeddable:
@@ -464,10 +481,12 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
                     robust_x, robust_score = x, float(res.fun)
     again = "; searched again on the nonlinear leg"
     pid = s.design(pid_x, "PID", "patient PID",
-                   how + f", from the best of {PID_CANDIDATES} PID candidates and the root-locus PID; score "
-                         f"{pid_score:.3f}" + (again if "patient PID" in searched else ""))
+                   how + (f", from the best of {scanned[0]} PID candidates and the root-locus PID"
+                          if scanned[0] else ", from the root-locus PID (no global stage)")
+                   + f"; score {pid_score:.3f}" + (again if "patient PID" in searched else ""))
     pi = s.design(pi_x, "PI", "patient PI",
-                  how + f", from the best of {PI_CANDIDATES} PI candidates; score {pi_score:.3f}"
+                  how + (f", from the best of {scanned[1]} PI candidates" if scanned[1]
+                         else ", from the root-locus PID's Kp, Ki (no global stage)") + f"; score {pi_score:.3f}"
                   + (again if "patient PI" in searched else ""))
     robust = None
     if robust_x is not None:

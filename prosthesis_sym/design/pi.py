@@ -25,7 +25,7 @@ import numpy as np
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign, pi_design, pid_design
 from .loop import GainLoops, Loop
-from .neldermead import minimize_many, scipy_steps
+from .neldermead import minimize_many, scipy_simplex
 from .rootlocus import DesiredPole, DiscretePlant, closed_loop_poles, required_controller_angle_deg, wrap_deg
 from .specs import DesignSpec
 
@@ -234,7 +234,7 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
 
     # Nelder-Mead from the five best points (scipy's default simplex, every start in one batch per iteration).
     starts = [np.array([kp0, ki0]) for _, kp0, ki0 in best[:5]]
-    results = minimize_many(cost, starts, [scipy_steps(x) for x in starts], np.inf, xatol=1e-4, fatol=1e-6,
+    results = minimize_many(cost, [scipy_simplex(x) for x in starts], np.inf, xatol=1e-4, fatol=1e-6,
                             maxiter=400)
     candidates = [(float(c), float(a), float(b)) for c, a, b in best[:5]]
     for res in results:

@@ -37,7 +37,7 @@ import numpy as np
 from ..design import DesignSpec, desired_pole, knee_plant, pid_design, rootlocus_pid
 from ..design.controller import ControllerDesign
 from ..design.loop import GainLoops
-from ..design.neldermead import minimize_many
+from ..design.neldermead import minimize_many, step_simplex
 from ..design.patient import (GLOBAL_GRID, GLOBAL_POINTS, PID_CANDIDATES, GainBox, box_steps, distinct_starts,
                               patient_designs, scan_points)
 from ..design.requirements import UNMET
@@ -136,7 +136,7 @@ def robust_pid(spec: DesignSpec | None = None, train: PopulationSpec | None = No
                                for i in range(0, scan.shape[0], CHUNK)])
     starts = [scan[i] for i in distinct_starts(scan, scanned, box, "PID", STARTS)]
     starts += [np.array([d.Kp, d.Ki, d.Kd]) / unit for d in (nominal, patient)]
-    results = minimize_many(cost, starts, [box_steps("PID", box)] * len(starts), EVALUATIONS // len(starts),
+    results = minimize_many(cost, [step_simplex(x, box_steps("PID", box)) for x in starts], EVALUATIONS // len(starts),
                             xatol=1e-3, fatol=1e-4)
     best = min(results, key=lambda r: r.fun)
     final = design(gains(best.x)[0])
