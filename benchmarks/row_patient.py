@@ -1,9 +1,14 @@
-"""Row (h): ``prosthesis-sym design`` for one patient, end to end (design, both verifications, C, no figures).
+"""Row (h): ``prosthesis-sym design`` for one patient, end to end (search, every verification, C, no figures).
 
-Target: under 10 s on one core. Each repeat runs the command in a fresh
-process (``taskset`` to one core where available), so that the imports, the
-loading of the generated functions and the CasADi loop's construction are
-counted as a user meets them.
+What one run does: the paper's designs, the per-patient rule's global stage
+(a Sobol scan of the box) and its local polish, the robust polish over the
+perturbed legs, and every design verified on the linear loop, the nonlinear
+leg and the 64 perturbed legs (linear and nonlinear), the chosen design's C
+written. Target (issue 23): at most 5 s on one core. Each repeat runs the
+command in a fresh process (``taskset`` to one core where available), so that
+the imports, the loading of the generated functions and of the compiled loop
+are counted as a user meets them; the compiled libraries are built once before
+the timed repeats (a user's first run builds them into the cache).
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from pathlib import Path
 
 __all__ = ["run", "TARGET_S", "REPEATS"]
 
-TARGET_S = 10.0
+TARGET_S = 5.0
 REPEATS = 3
 SUBJECT = ("1.77", "80")
 
@@ -34,6 +39,7 @@ def run(repeats: int = REPEATS) -> dict:
     times = []
     with tempfile.TemporaryDirectory(prefix="prosthesis-patient-") as tmp:
         out = Path(tmp)
+        subprocess.run(_command(out), check=True, capture_output=True)  # builds the compiled loop, untimed
         for _ in range(repeats):
             t0 = time.perf_counter()
             subprocess.run(_command(out), check=True, capture_output=True)
@@ -41,9 +47,11 @@ def run(repeats: int = REPEATS) -> dict:
     s = sorted(times)
     entry = {"name": f"prosthesis-sym design --height {SUBJECT[0]} --mass {SUBJECT[1]} --json --c-out "
                      "(one core, fresh process)", "who": "ours", "median": s[len(s) // 2], "q1": s[0],
-             "q3": s[-1], "repeats": repeats, "note": "design, linear and nonlinear verification, C written"}
+             "q3": s[-1], "repeats": repeats,
+             "note": "global and local search, nominal and 64 perturbed legs verified (linear and nonlinear), C written"}
     return {"id": "h_patient", "title": "(h) one patient's controller, end to end", "unit": "s", "better": "lower",
-            "target": TARGET_S, "target_text": f"< {TARGET_S:g} s", "spread": "min-max", "entries": [entry]}
+            "target": TARGET_S, "target_text": f"≤ {TARGET_S:g} s on one core", "spread": "min-max",
+            "entries": [entry]}
 
 
 if __name__ == "__main__":

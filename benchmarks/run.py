@@ -6,8 +6,10 @@ compilation, (d) simulations as simulated seconds per wall second at a stated
 accuracy (the free leg, the damper, the closed-loop swing with the MR knee), (e)
 chains of N = 2..10 segments (this toolkit, Pinocchio, MuJoCo, SymForce; PyDy to N = 5),
 (f) peak resident memory, (g) the population sweep
-on Dask (``benchmarks/sweep_throughput.py``). Every timed function is checked
-against the reference at the same points first.
+on Dask (``benchmarks/sweep_throughput.py``), (h) one patient's controller end
+to end (``benchmarks/row_patient.py``), (i) the sweep with the per-patient
+redesign. Every timed function is checked against the reference at the same
+points first.
 """
 
 from __future__ import annotations
@@ -161,6 +163,18 @@ def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[d
     return rows
 
 
+def redesign_row(subjects: int = SWEEP_FULL) -> dict:
+    """Row (i): ``prosthesis-sym sweep --redesign --subjects 1000 --workers 2``, end to end."""
+    from benchmarks import sweep_throughput
+
+    r = sweep_throughput.redesign(subjects)
+    return {"id": "i_redesign", "title": f"(i) population sweep with the per-patient redesign, {subjects} subjects",
+            "unit": "s", "better": "lower", "target": r["target_s"],
+            "target_text": f"≤ {r['target_s']:g} s on 2 cores", "entries": [_single(
+                f"prosthesis-sym sweep --redesign --subjects {subjects} --workers 2 (the rule's global and robust "
+                "search per subject, its designs on 64 perturbed legs)", r["wall_s"])]}
+
+
 def _load() -> list[float] | None:
     try:
         return [round(v, 2) for v in os.getloadavg()]
@@ -228,6 +242,7 @@ def main() -> int:
             ("simulation memory", lambda: [simulation_memory_row()]),
             ("population sweep", lambda: sweep_rows()),
             ("one patient", lambda: [row_patient.run()]),
+            ("redesign sweep", lambda: [redesign_row()]),
         ]
         progress = StepProgress([label for label, _ in steps], _previous_step_times())
         step_wall = {}

@@ -10,7 +10,9 @@ controllers, margins included) after every worker has been warmed up
 steady throughput (best of ``repeats`` runs on the same cluster); then the wall time of a complete ``full``-subject sweep on
 2 workers as ``prosthesis-sym sweep`` runs it: cluster start, the nominal
 design, the sweep, the table, summary and figures. It also checks that the
-1- and 2-worker tables are identical.
+1- and 2-worker tables are identical. :func:`redesign` times ``prosthesis-sym
+sweep --redesign`` the same way (the per-patient rule for every subject, its
+designs checked on 64 perturbed legs each): row (i).
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ __all__ = ["run"]
 
 SPEEDUP_TARGET = 1.7
 FULL_TARGET_S = 120.0
+REDESIGN_TARGET_S = 600.0
+"""``sweep --redesign --subjects 1000`` on 2 cores (issue 23: at most 10 minutes; 27 minutes before it)."""
 
 
 def _warm(ctx) -> bool:
@@ -51,17 +55,23 @@ def _throughput(workers: int, subjects, ctx, repeats: int) -> tuple[float, list[
     return max(s.subjects_per_s for s in sweeps), sweeps[0].rows
 
 
-def _full(subjects: int, workers: int) -> float:
+def _full(subjects: int, workers: int, *extra: str) -> float:
     from prosthesis_sym.cli import main
 
     with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()), \
             contextlib.redirect_stderr(io.StringIO()):
         start = time.perf_counter()
-        code = main(["sweep", "--subjects", str(subjects), "--workers", str(workers), "--out", tmp])
+        code = main(["sweep", "--subjects", str(subjects), "--workers", str(workers), *extra, "--out", tmp])
         wall = time.perf_counter() - start
     if code != 0:
         raise RuntimeError(f"prosthesis-sym sweep exited with {code}")
     return wall
+
+
+def redesign(subjects: int = 1000, workers: int = 2) -> dict:
+    """The wall time of ``prosthesis-sym sweep --redesign --subjects N --workers 2`` as a user runs it [s]."""
+    return {"subjects": subjects, "workers": workers, "wall_s": _full(subjects, workers, "--redesign"),
+            "target_s": REDESIGN_TARGET_S}
 
 
 def run(subjects: int = 200, full: int = 1000, seed: int = 1, repeats: int = 3) -> dict:

@@ -208,9 +208,16 @@ def closed_loop_recursion(M: np.ndarray, b_r: np.ndarray, b_d: np.ndarray, refer
     ndarray, shape(L, K, m)
     """
     loops, size = b_r.shape
-    z = np.zeros((loops, size))
     out = np.empty((d.size, loops, size))
     br = b_r * reference
+    if loops == 1:  # one loop (an exact run): a plain matrix-vector product per sample
+        z = np.zeros(size)
+        m, b, bd = M[0], br[0], b_d[0]
+        for k in range(d.size):
+            out[k, 0] = z
+            z = m @ z + b + bd * d[k]
+        return out.transpose(1, 0, 2)
+    z = np.zeros((loops, size))
     for k in range(d.size):
         out[k] = z
         z = np.einsum("lij,lj->li", M, z) + br + b_d * d[k]
@@ -688,7 +695,12 @@ class GainLoops:
 
 
 def _first_below(amplitude: np.ndarray, rho: np.ndarray, bound: np.ndarray, periods: int) -> np.ndarray:
-    """Per loop, the first k in [0, periods] with ``sum_i a_i rho_i^k < bound`` (a decreasing envelope): bisection."""
+    """Per loop, the first k in [0, periods] with ``sum_i a_i rho_i^k < bound`` (a decreasing envelope).
+
+    The whole envelope for a few loops; bisection (eight evaluations of it) for many."""
+    if bound.size * periods <= 4096:
+        envelope = (rho[:, None, :] ** np.arange(periods)[None, :, None]) @ amplitude[..., None]
+        return np.sum(envelope[..., 0] >= bound[:, None], axis=1)
     lo = np.zeros(bound.size, int)  # the envelope is at or above the bound before lo
     hi = np.full(bound.size, periods)  # ... and below it from hi on (periods: not within the horizon)
     while np.any(lo < hi):

@@ -335,7 +335,7 @@ def box_steps(kind: str, box: GainBox) -> np.ndarray:
 
 def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: NonlinearStep | None = None,
                     start: ControllerDesign | None = None, maps: Intersample | None = None,
-                    embeddable: bool = True, perturbed: Sequence[DiscretePlant] = (),
+                    embeddable: bool = True, perturbed: Sequence[DiscretePlant] | GainLoops = (),
                     box: GainBox | None = None, global_stage: bool = True) -> PatientSearch:
     """Apply the rule of the module docstring to one plant.
 
@@ -354,9 +354,9 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
     embeddable : bool
         Keep Ki >= 0, the gains the embedded controller accepts (default); False searches
         every sign, for designs the generated C refuses.
-    perturbed : sequence of DiscretePlant
-        The knee plants of the leg's perturbed family (``population.perturbed``); with them the rule
-        adds the robust patient PID.
+    perturbed : sequence of DiscretePlant, or GainLoops
+        The knee plants of the leg's perturbed family (``population.perturbed``), or their
+        :class:`~.loop.GainLoops` when already made; with them the rule adds the robust patient PID.
     box : GainBox, optional
         The global stage's box (default :class:`GainBox`).
     global_stage : bool
@@ -405,8 +405,9 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
     # Robust polish over the scenario legs.
     robust_x, robust_score, scenarios, ceiling = None, math.nan, (), max(NOMINAL_CEILING, float(pid_score))
     legs = None
-    if perturbed:
-        family = GainLoops(list(perturbed), spec, s.p)
+    if isinstance(perturbed, GainLoops) or len(perturbed):
+        family = perturbed if isinstance(perturbed, GainLoops) else GainLoops(list(perturbed), spec, s.p)
+        perturbed = family.plants
         worst = np.max(family.evaluate(s.gains(pid_x, "PID")).ratios(spec), axis=-1)[0]
         scenarios = tuple(int(i) for i in np.argsort(-worst, kind="stable")[:SCENARIOS])
         legs = GainLoops([plant] + [perturbed[i] for i in scenarios], spec, s.p)

@@ -512,10 +512,10 @@ def design_patient(model: LinearModel, spec: DesignSpec, nonlinear: NonlinearRun
     plant = base.plant
     maps = intersample(plant)
     step = (lambda d: nonlinear(d, 0.0)) if nonlinear is not None else None
-    perturbed = family.plants(spec.sample_time_s) if family is not None else ()
-    search = patient_designs(plant, spec, step, start=base.designs[2].design, maps=maps, perturbed=perturbed)
+    loops = GainLoops(family.plants(spec.sample_time_s), spec) if family is not None else None
+    search = patient_designs(plant, spec, step, start=base.designs[2].design, maps=maps,
+                             perturbed=loops if loops is not None else ())
     candidates = [(r.design, r.margins) for r in base.designs] + [(d, None) for d in search.designs]
-    loops = GainLoops(perturbed, spec) if perturbed else None
     verified = tuple(verify_design(plant, d, spec, nonlinear, maps, family, loops, margins) for d, margins in candidates)
     subject = subject or {"height_m": None, "body_mass_kg": None}
     return PatientReport(spec, subject, plant, base, search, verified, choose(verified), family)

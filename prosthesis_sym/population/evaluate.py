@@ -504,14 +504,13 @@ def patient_controller(plant: DiscretePlant, p, ctx: SweepContext, start: Contro
         return simulate_loop_dense(p, design, spec, disturbance, ctx.substeps)
 
     family = perturbed_family(leg, spec, ctx.tolerance, ctx.substeps) if leg is not None else None
-    perturbed = family.plants(spec.sample_time_s) if family is not None else ()
-    search = patient_designs(plant, spec, lambda d: run(d, 0.0), start=start, maps=maps, perturbed=perturbed)
+    loops = GainLoops(family.plants(spec.sample_time_s), spec) if family is not None else ()
+    search = patient_designs(plant, spec, lambda d: run(d, 0.0), start=start, maps=maps, perturbed=loops)
     verified = [verify_design(plant, d, spec, run, maps) for d in search.designs]
     if family is not None:
         # A design failing on the nominal leg cannot be chosen while another meets it: its perturbed legs
         # would not change the choice, so only the contenders are checked there.
         contenders = [i for i, r in enumerate(verified) if r.meets_specs] or list(range(len(verified)))
-        loops = GainLoops(perturbed, spec)
         for i in contenders:
             verified[i] = dataclasses.replace(verified[i], family=check_family(loops, verified[i].design, spec,
                                                                                family))
