@@ -137,6 +137,45 @@ def test_expm_and_zoh_equal_scipy():
     assert np.allclose(ad2, ad, rtol=1e-12, atol=1e-14) and np.allclose(bd2, bd, rtol=1e-12, atol=1e-14)
 
 
+def test_crossing_estimates_are_python_controls(plants, designs):
+    """The numpy polynomial method of margins.crossing_estimates lists python-control's estimates."""
+    import warnings
+
+    import control as ct
+
+    from prosthesis_sym.design.margins import crossing_estimates
+
+    for d in designs:
+        for plant in plants:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                _, _, _, w180, wc, _ = ct.stability_margins(d.to_tf() * plant.to_tf(), returnall=True, method="poly")
+            ours = crossing_estimates(np.polymul(d.num, plant.num), np.polymul(d.den, plant.den), plant.Ts)
+            for mine, theirs in zip(ours, (w180, wc)):
+                assert np.allclose(np.sort(mine), np.sort(np.asarray(theirs, float)), rtol=1e-9, atol=1e-9)
+
+
+def test_sobol_points_are_scipys_and_the_bounded_minimum_is_scipys():
+    from scipy.optimize import minimize_scalar
+    from scipy.stats import qmc
+
+    from prosthesis_sym.design.patient import sobol
+    from prosthesis_sym.design.pi import bounded_minimum
+
+    for d in (2, 3):
+        assert np.array_equal(sobol(d, 512), qmc.Sobol(d, scramble=False).random(512))
+        shifted = sobol(d, 512, seed=5)
+        assert np.array_equal(shifted, sobol(d, 512, seed=5)) and not np.array_equal(shifted, sobol(d, 512))
+        # a digital shift keeps the net: every dyadic interval of 1/512 holds one point per coordinate
+        assert all(np.unique(np.floor(shifted[:, k] * 512)).size == 512 for k in range(d))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        c = rng.standard_normal(3)
+        f = lambda x, c=c: math.cos(3 * x + c[0]) * c[1] + (x - c[2]) ** 2  # noqa: E731
+        ref = minimize_scalar(f, bounds=(-2, 2), method="bounded", options={"xatol": 1e-6})
+        assert bounded_minimum(f, -2.0, 2.0, 1e-6) == (ref.x, ref.fun)
+
+
 def test_lockstep_nelder_mead_follows_scipy_start_by_start():
     def f(x):
         return (x[0] - 1.0) ** 2 + 10.0 * (x[1] + 0.5) ** 2 + abs(x[-1]) + math.sin(3.0 * x[0])

@@ -87,9 +87,10 @@ def _add_tolerance_options(p) -> None:
 
 def _tolerance(args, leg):
     """The perturbed family's :class:`~prosthesis_sym.population.perturbed.LegTolerance`, None for ``--legs 0``."""
-    from ..population.perturbed import LegTolerance, check_tolerance
+    from ..population.perturbed import MAX_FAMILY, LegTolerance, check_tolerance
 
-    validate.integer("--legs", args.legs, minimum=0)
+    validate.integer("--legs", args.legs, minimum=0, maximum=MAX_FAMILY)
+    validate.integer("--leg-seed", args.leg_seed, minimum=0)
     if args.legs == 0:
         return None
     tol = LegTolerance(mass=args.mass_tolerance, com=args.com_tolerance, inertia=args.inertia,

@@ -1,10 +1,14 @@
 """Digital knee controllers: specifications, root locus, PI/PID designs, verification, report.
 
+How a design is evaluated (its linear loop's runs, metrics, margins and score, exactly for one design or
+fast for many gain sets at once) is :mod:`.loop`'s.
+
 No SymPy here: the linear model comes in as a :class:`~prosthesis_sym.linear.LinearModel`
 (``prosthesis_sym.runtime.leg.linear_model``) and the nonlinear leg as a stepper
 (``prosthesis_sym.runtime.leg.LegStepper``).
 """
 
+from .loop import GainLoops, Loop
 from .margins import loop_margins
 from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, settling_time, step_metrics
 from .pi import (ControllerDesign, PISearch, RootLocusPI, pi_design, pid_design, rootlocus_pi, rootlocus_pid,
@@ -23,5 +27,5 @@ __all__ = [
     "rootlocus_pid",
     "StepMetrics", "DisturbanceMetrics", "step_metrics", "disturbance_metrics", "settling_time",
     "LoopResponse", "LoopMetrics", "simulate_linear", "simulate_nonlinear", "assess_linear", "assess_nonlinear",
-    "DesignReport", "DesignResult", "build_report", "meets_specs", "loop_margins",
+    "DesignReport", "DesignResult", "build_report", "meets_specs", "loop_margins", "Loop", "GainLoops",
 ]

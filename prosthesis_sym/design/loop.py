@@ -27,10 +27,11 @@ what the verification, the reports and the figures use:
 :mod:`.controller` on one or several plants), what the searches use, each
 part the fast variant of an exact one above:
 
-* the step run: the same recursion for every gain set in one numpy
-  call, or, for a few gain sets, the modal closed form
-  ``z[k] = z_ss - V diag(lambda^k) V^-1 z_ss`` of the same state-space loop
-  (no loop over the samples; recursion again where V is ill-conditioned);
+* the step run: the modal closed form ``z[k] = z_ss - V diag(lambda^k) V^-1 z_ss``
+  of the same state-space loop, for every gain set in one numpy call and
+  without a loop over the samples, formed only until the modes certify the
+  run inside the band (:meth:`GainLoops.evaluate`); the recursion where V is
+  ill-conditioned;
 * the settling time: :func:`~.metrics.settling_time_interpolated` (continuous in the gains);
 * the margins: :func:`~.margins.grid_margins` on a frequency grid, interpolated, or refined on the unit circle.
 
@@ -45,7 +46,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.signal import tf2ss
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign
 from .margins import grid_margins, loop_margins, margin_grid
@@ -56,7 +56,7 @@ from .rootlocus import DiscretePlant, closed_loop_dc_gain, closed_loop_poles, zo
 from .specs import DesignSpec
 
 __all__ = ["INTERSAMPLE_POINTS", "MARGIN_GRID_POINTS", "LoopResponse", "DenseResponse", "LoopMetrics",
-           "Intersample", "intersample", "closed_loop_recursion", "Loop", "simulate_linear", "assess_linear",
+           "Intersample", "intersample", "closed_loop_recursion", "controller_realization", "Loop", "simulate_linear", "assess_linear",
            "continuous_metrics", "linear_final_value", "GainLoops", "GainEvaluation", "disturbance_samples"]
 
 INTERSAMPLE_POINTS = 20
@@ -67,9 +67,6 @@ MARGIN_GRID_POINTS = 1000
 """Frequencies of the searches' margin grid (:func:`~.margins.margin_grid`, 1e-3 pi/Ts to pi/Ts): a step
 of 0.7 % in frequency, where linear interpolation reads the margins to about 1e-3 dB and 3e-3 deg (median
 over random PIDs on three legs; at most 0.06 dB and 0.13 deg); refined on the unit circle, to rounding."""
-MODAL_LIMIT = 64
-"""Largest number of loops :class:`GainLoops` evaluates by the modal closed form; more go through the recursion,
-whose per-sample numpy calls then serve many loops each."""
 MODAL_CONDITION = 1e8
 """Largest condition number of the eigenvector matrix the modal closed form is trusted with (its error is
 about this times the machine epsilon); a loop above it is run by the recursion instead."""
@@ -226,6 +223,29 @@ def closed_loop_recursion(M: np.ndarray, b_r: np.ndarray, b_d: np.ndarray, refer
 
 # --------------------------------------------------------------------------- one design, exactly
 
+def controller_realization(num, den) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """``(A_c, b_c, c_c, d_c)`` of ``C(z) = num/den``: the controllable canonical form scipy.signal.tf2ss builds.
+
+    ``x_c[k+1] = A_c x_c[k] + b_c e[k]``, ``u[k] = c_c x_c[k] + d_c e[k]``; a static gain has no state.
+    """
+    num, den = np.atleast_1d(np.asarray(num, float)), np.atleast_1d(np.asarray(den, float))
+    den = np.trim_zeros(den, "f")
+    num = num / den[0]
+    den = den / den[0]
+    order = den.size - 1
+    if num.size > den.size:
+        raise ValueError("an improper controller has no state-space realization")
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    if order == 0:
+        return np.zeros((0, 0)), np.zeros(0), np.zeros(0), float(num[0])
+    a = np.zeros((order, order))
+    a[0] = -den[1:]
+    a[1:, :-1] = np.eye(order - 1)
+    b = np.zeros(order)
+    b[0] = 1.0
+    return a, b, num[1:] - num[0] * den[1:], float(num[0])
+
+
 def _polynomial_design(plant: DiscretePlant, num, den) -> ControllerDesign:
     """A controller given only by its polynomials (the ``simulate_linear(plant, num, den, ...)`` calls)."""
     return ControllerDesign("C(z)", "given", math.nan, math.nan, plant.Ts, tuple(map(float, num)),
@@ -285,14 +305,10 @@ class Loop:
         return reference * closed_loop_dc_gain(self.plant, self.design.num, self.design.den)
 
     def _state_space(self):
-        num, den = np.asarray(self.design.num, float), np.asarray(self.design.den, float)
-        ac, bc, cc, dc = tf2ss(num, den)
+        ac, bcv, cc, dc = controller_realization(self.design.num, self.design.den)
         plant = self.plant
         n, m = plant.A.shape[0], ac.shape[0]
         cp, bp = plant.C[0], plant.B[:, 0]
-        dc = float(np.squeeze(dc)) if np.size(dc) else 0.0
-        cc = np.asarray(cc, float).reshape(-1) if m else np.zeros(0)
-        bcv = np.asarray(bc, float).reshape(-1) if m else np.zeros(0)
         M = np.zeros((n + m, n + m))
         M[:n, :n] = plant.A - dc * np.outer(bp, cp)
         if m:
@@ -695,20 +711,24 @@ class GainLoops:
 
 
 def _first_below(amplitude: np.ndarray, rho: np.ndarray, bound: np.ndarray, periods: int) -> np.ndarray:
-    """Per loop, the first k in [0, periods] with ``sum_i a_i rho_i^k < bound`` (a decreasing envelope).
+    """Per loop, the first k in [0, periods] with ``sum_i a_i rho_i^k < bound`` (``periods`` if none).
 
-    The whole envelope for a few loops; bisection (eight evaluations of it) for many."""
-    if bound.size * periods <= 4096:
-        envelope = (rho[:, None, :] ** np.arange(periods)[None, :, None]) @ amplitude[..., None]
-        return np.sum(envelope[..., 0] >= bound[:, None], axis=1)
-    lo = np.zeros(bound.size, int)  # the envelope is at or above the bound before lo
-    hi = np.full(bound.size, periods)  # ... and below it from hi on (periods: not within the horizon)
-    while np.any(lo < hi):
-        mid = (lo + hi) // 2
-        below = np.sum(amplitude * rho ** mid[:, None], axis=1) < bound
-        hi = np.where(below, mid, hi)
-        lo = np.where(below | (lo >= hi), lo, mid + 1)
-    return hi
+    The envelope decreases, so it is evaluated every :data:`_COARSE` periods first and then period by
+    period inside the coarse step where it falls below the bound.
+    """
+    loops = bound.size
+    coarse = np.arange(0, periods, _COARSE)
+    env = np.einsum("lkm,lm->lk", rho[:, None, :] ** coarse[None, :, None], amplitude)
+    above = np.sum(env >= bound[:, None], axis=1)  # coarse points still at or above the bound
+    start = np.maximum(above - 1, 0) * _COARSE  # the last coarse point above it (or 0)
+    fine = np.minimum(start[:, None] + np.arange(_COARSE + 1)[None, :], periods)
+    env = np.einsum("lkm,lm->lk", rho[:, None, :] ** fine[:, :, None], amplitude)
+    first = start + np.sum(env >= bound[:, None], axis=1)
+    return np.where(above == 0, 0, np.minimum(first, periods)).astype(int) if loops else np.zeros(0, int)
+
+
+_COARSE = 8
+"""Periods between the envelope's coarse evaluations in :func:`_first_below`."""
 
 
 def _stacked(polynomials) -> np.ndarray:

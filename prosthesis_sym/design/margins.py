@@ -2,7 +2,11 @@
 
 :func:`loop_crossovers` lists every gain crossover (``|L| = 1``) and every
 phase crossover (``L`` real and negative) on ``0 < omega <= pi/Ts``, from
-python-control's ``stability_margins(..., returnall=True)``;
+the polynomial method of python-control's ``stability_margins(...,
+returnall=True, method="poly")`` (:func:`crossing_estimates`: the same
+polynomials and the same filter, in numpy, so that a design's verification
+needs no python-control import, three seconds of SciPy's signal and stats
+modules);
 :func:`loop_margins` reads the report's two margins from them, and
 :func:`nyquist_count` checks the loop's stability by the Nyquist criterion
 with python-control's ``nyquist_response``. The Bode and Nyquist figures
@@ -23,12 +27,11 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .controller import ControllerDesign
 from .rootlocus import DiscretePlant, polyval_ratio
 
-__all__ = ["Crossovers", "loop_crossovers", "loop_margins", "loop_response", "open_loop", "NyquistCount", "nyquist_count",
+__all__ = ["Crossovers", "crossing_estimates", "loop_crossovers", "loop_margins", "loop_response", "open_loop", "NyquistCount", "nyquist_count",
            "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET", "REFINE_NARROWING", "grid_margins", "margin_grid"]
 
 ON_CIRCLE_TOLERANCE = 1e-6
@@ -90,15 +93,80 @@ def _near(w: float, found: list[float]) -> bool:
     return any(abs(w - f) <= 1e-9 * max(w, f) for f in found)
 
 
+def crossing_estimates(num, den, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(phase crossover estimates, gain crossover estimates)`` [rad/s] of ``L = num/den``, as python-control finds them.
+
+    python-control's ``stability_margins(method="poly")`` for a discrete loop,
+    line by line: ``L`` is real on the unit circle where ``num(z) den(1/z) =
+    num(1/z) den(z)`` and ``|L| = 1`` where ``num(z) num(1/z) = den(z)
+    den(1/z)`` (both multiplied through by the powers of z that make them
+    polynomials); the roots with ``| |z| - 1 | < eps^(1/n)`` (n the length of the
+    polynomial) and ``0 <= arg z < pi`` are the estimates, ``omega = arg z / Ts``
+    (the phase crossovers with omega >= 0 where ``L(z) <= 0`` as numpy compares
+    complex numbers, the gain crossovers with omega > 0).
+    ``tests/test_design_figures.py`` checks them against python-control's.
+    """
+    num, den = np.asarray(num, float), np.asarray(den, float)
+    p_q = len(num) - len(den)
+    if p_q > 0:
+        raise ValueError("not a proper loop: the denominator must have at least the numerator's order")
+    num_inv, den_inv = num[::-1], den[::-1]  # z^p num(1/z), z^q den(1/z)
+    shift = [1.0] + [0.0] * (-p_q)
+
+    def on_circle(poly: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray]:
+        z = np.roots(poly)
+        z = z[np.abs(np.abs(z) - 1.0) < np.finfo(float).eps ** (1.0 / length)]
+        arg = np.angle(z)
+        keep = (0 <= arg) & (arg < np.pi)
+        return z[keep], arg[keep] / Ts
+
+    p1, p2 = np.polymul(num, den_inv), np.polymul(num_inv, den)
+    if p_q < 0:
+        p2 = np.polymul(p2, shift)
+    z, w180 = on_circle(np.polysub(p1, p2), len(p2))
+    with np.errstate(all="ignore"):  # z = 1 is a pole of an integrating loop
+        negative = (np.polyval(num, z) / np.polyval(den, z)) <= 0.0
+    p1, p2 = np.polymul(num, num_inv), np.polymul(den, den_inv)
+    if p_q < 0:
+        p1 = np.polymul(p1, shift)
+    _, wc = on_circle(np.polysub(p1, p2), len(p2))
+    return w180[(w180 >= 0.0) & negative], wc[wc > 0.0]
+
+
+def _root(residual, lo: float, hi: float, f_lo: float, f_hi: float) -> float:
+    """A root of ``residual`` in ``[lo, hi]`` (a sign change) to 1e-14 relative: the Illinois method."""
+    side = 0
+    for _ in range(200):
+        if abs(hi - lo) <= 1e-14 * max(abs(hi), abs(lo)):
+            break
+        mid = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
+        if not min(lo, hi) < mid < max(lo, hi):
+            mid = 0.5 * (lo + hi)
+        f_mid = residual(mid)
+        if f_mid == 0.0:
+            return mid
+        if math.copysign(1.0, f_mid) == math.copysign(1.0, f_lo):
+            lo, f_lo = mid, f_mid
+            if side == 1:
+                f_hi *= 0.5
+            side = 1
+        else:
+            hi, f_hi = mid, f_mid
+            if side == -1:
+                f_lo *= 0.5
+            side = -1
+    return lo if abs(f_lo) <= abs(f_hi) else hi
+
+
 def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossovers:
     """Every gain and phase crossover of ``C(z) G(z)`` on the upper unit circle.
 
-    python-control's ``stability_margins(loop, returnall=True, method="poly")``
-    (the polynomial method: its ``"frd"`` fallback interpolates a sampled
-    response), with three corrections where its root finding is unreliable,
-    each shown by a test in ``tests/test_design_figures.py``:
+    The estimates of python-control's ``stability_margins(loop, returnall=True,
+    method="poly")`` (:func:`crossing_estimates`; its ``"frd"`` fallback
+    interpolates a sampled response), with three corrections where that root
+    finding is unreliable, each shown by a test in ``tests/test_design_figures.py``:
 
-    - each estimate is refined on the unit circle: a root finder (Brent) on
+    - each estimate is refined on the unit circle: a root finder (Illinois) on
       ``|L| - 1`` (or ``Im L / |L|``) within :data:`REFINE_BRACKET` of it, and
       the margin is read there (in a narrower bracket when two crossovers
       cancel their sign changes in the widest, :data:`REFINE_NARROWING`); an
@@ -109,14 +177,7 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
     - the Nyquist frequency (z = -1, where ``L`` is real) is a phase
       crossover whenever ``L(-1) < 0``; python-control misses it there.
     """
-    import control
-
-    with warnings.catch_warnings():
-        # python-control evaluates L at z = 1 for the omega = 0 crossing and warns about the
-        # division by zero (its own errstate overrides numpy's).
-        warnings.simplefilter("ignore", RuntimeWarning)
-        gms, pms, _, w180, wc, _ = control.stability_margins(design.to_tf() * plant.to_tf(), returnall=True,
-                                                              method="poly")
+    w180, wc = crossing_estimates(np.polymul(design.num, plant.num), np.polymul(design.den, plant.den), plant.Ts)
     nyquist = math.pi / plant.Ts
 
     def inside(w: float) -> bool:
@@ -129,7 +190,7 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
             lo, hi = max(w * (1 - width), 1e-9 * nyquist), min(w * (1 + width), nyquist)
             f_lo, f_hi = residual(lo), residual(hi)
             if math.isfinite(f_lo) and math.isfinite(f_hi) and f_lo * f_hi <= 0:
-                root = lo if f_lo == 0 else hi if f_hi == 0 else brentq(residual, lo, hi, xtol=1e-14 * hi, rtol=1e-14)
+                root = lo if f_lo == 0 else hi if f_hi == 0 else _root(residual, lo, hi, f_lo, f_hi)
                 return root if inside(root) else None
         return None  # no sign change in any bracket: the root lies off the circle
 

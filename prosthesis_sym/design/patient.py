@@ -66,7 +66,7 @@ from .rootlocus import DiscretePlant, desired_pole
 from .specs import DesignSpec
 
 __all__ = ["GainBox", "GlobalStage", "PatientSearch", "patient_designs", "linear_score", "linear_scorer",
-           "scan_points", "distinct_starts", "box_steps",
+           "scan_points", "sobol", "distinct_starts", "box_steps",
            "NonlinearStep", "RULE_NAME", "PID_CANDIDATES", "PI_CANDIDATES", "SOBOL_SEED", "LINEAR_EVALUATIONS",
            "NONLINEAR_EVALUATIONS", "ROBUST_EVALUATIONS", "SCENARIOS", "NOMINAL_CEILING"]
 
@@ -87,9 +87,9 @@ PID_STARTS, PI_STARTS = 3, 1
 """Starts of the polish: the best scan points at least :data:`START_SEPARATION` apart."""
 START_SEPARATION = 0.1
 """Smallest distance between two starts, in box widths (each gain's range scaled to [0, 1])."""
-LINEAR_EVALUATIONS = 300
+LINEAR_EVALUATIONS = 200
 """Nelder-Mead evaluations per start on the linear loop."""
-ROBUST_EVALUATIONS = 200
+ROBUST_EVALUATIONS = 150
 """Nelder-Mead evaluations of the robust polish (it starts from the patient PID, near its optimum)."""
 NONLINEAR_EVALUATIONS = 60
 """Largest number of nonlinear step runs of the nonlinear search (about 1 ms each with the compiled loop)."""
@@ -274,13 +274,55 @@ def distinct_starts(points: np.ndarray, scores: np.ndarray, box: GainBox, kind: 
     return picked
 
 
-def scan_points(box: GainBox, kind: str, count: int) -> np.ndarray:
-    """The global stage's scan: ``count`` points of a scrambled Sobol sequence (seed :data:`SOBOL_SEED`) in the
-    box, in box units, shape ``(count, 3 or 2)``."""
-    from scipy.stats import qmc
+_SOBOL_DIRECTIONS = ((0, ()), (0, (1,)), (1, (1, 3)))
+"""``(a, m)`` of the first three dimensions of Joe and Kuo's Sobol direction numbers (the first dimension is
+the van der Corput sequence), those of scipy.stats.qmc.Sobol."""
+_SOBOL_BITS = 32
 
+
+def sobol(dimension: int, count: int, seed: int | None = None) -> np.ndarray:
+    """The first ``count`` points of the Sobol sequence in ``[0, 1)^dimension`` (dimension <= 3), shape ``(count, dimension)``.
+
+    Gray-code order with Joe and Kuo's direction numbers, the unscrambled points of
+    ``scipy.stats.qmc.Sobol(scramble=False)`` (``tests/test_design_loop.py``); with a ``seed``, a random
+    digital shift (every coordinate's bits XORed with one seeded random word): the randomization that keeps
+    the sequence a (t, m, s)-net, the same for every run with that seed. In numpy: importing scipy.stats
+    would cost a patient's run two seconds.
+    """
+    if not 1 <= dimension <= len(_SOBOL_DIRECTIONS):
+        raise ValueError(f"sobol covers 1 to {len(_SOBOL_DIRECTIONS)} dimensions, got {dimension}")
+    if not 0 < count <= 2 ** _SOBOL_BITS:
+        raise ValueError(f"count must be in 1..2^{_SOBOL_BITS}, got {count}")
+    bits = _SOBOL_BITS
+    v = np.zeros((dimension, bits), np.uint64)
+    for d, (a, m0) in enumerate(_SOBOL_DIRECTIONS[:dimension]):
+        if d == 0:
+            m = [1] * bits
+        else:
+            s = len(m0)
+            m = list(m0)
+            for k in range(s, bits):
+                new = m[k - s] ^ (m[k - s] << s)
+                for i in range(1, s):
+                    if (a >> (s - 1 - i)) & 1:
+                        new ^= m[k - i] << i
+                m.append(new)
+        v[d] = [mk << (bits - 1 - k) for k, mk in enumerate(m)]
+    points = np.zeros((count, dimension), np.uint64)
+    x = np.zeros(dimension, np.uint64)
+    for i in range(1, count):
+        x = x ^ v[:, (i & -i).bit_length() - 1]  # Gray code: the lowest set bit of i changes
+        points[i] = x
+    if seed is not None:
+        points ^= np.random.default_rng(seed).integers(0, 2 ** bits, dimension, dtype=np.uint64)
+    return points.astype(float) / 2.0 ** bits
+
+
+def scan_points(box: GainBox, kind: str, count: int) -> np.ndarray:
+    """The global stage's scan: ``count`` points of the Sobol sequence, digitally shifted with seed
+    :data:`SOBOL_SEED` (:func:`sobol`), in the box, in box units, shape ``(count, 3 or 2)``."""
     lo, hi = box.bounds(kind)
-    return lo + qmc.Sobol(lo.size, scramble=True, seed=SOBOL_SEED).random(count) * (hi - lo)
+    return lo + sobol(lo.size, count, SOBOL_SEED) * (hi - lo)
 
 
 class _Search:

@@ -10,7 +10,7 @@ searched PI (:func:`~.report.build_report`) and the per-patient designs of
   metrics, the trajectory between samples from the integrator's dense output;
 * by python-control's gain and phase margins (:func:`~.margins.loop_margins`);
 * on the leg's perturbed family, when given (:class:`PerturbedFamily`, made by
-  ``population.perturbed.perturbed_family``): on every perturbed leg's linear
+  ``population.evaluate.perturbed_family``): on every perturbed leg's linear
   loop (:class:`~.loop.GainLoops`: the exact runs, the margins refined on the
   unit circle) and, with its nonlinear runs, on every perturbed nonlinear leg.
 
@@ -63,7 +63,7 @@ MARGIN_REFINEMENT = 12
 
 @dataclass(frozen=True)
 class PerturbedFamily:
-    """A patient's perturbed legs as the design layer takes them (``population.perturbed.perturbed_family``).
+    """A patient's perturbed legs as the design layer takes them (``population.evaluate.perturbed_family``).
 
     Attributes
     ----------
@@ -505,7 +505,7 @@ def design_patient(model: LinearModel, spec: DesignSpec, nonlinear: NonlinearRun
     subject : dict, optional
         ``height_m``, ``body_mass_kg`` for the report.
     family : PerturbedFamily, optional
-        The leg's perturbed family (``population.perturbed.perturbed_family``): the search adds the
+        The leg's perturbed family (``population.evaluate.perturbed_family``): the search adds the
         robust patient PID, and every design is also checked on each perturbed leg.
     """
     base = build_report(model, spec, None, model_source="linear model")

@@ -41,6 +41,7 @@ __all__ = [
     "spec_cost",
     "OVERSHOOT_MARGIN",
     "DEFAULT_FILTER_TIME_FACTOR",
+    "bounded_minimum",
 ]
 
 log = logging.getLogger(__name__)
@@ -255,6 +256,77 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
 
 # --------------------------------------------------------------------------- root-locus PID
 
+def bounded_minimum(func, lo: float, hi: float, xatol: float = 1e-5, maxiter: int = 500) -> tuple[float, float]:
+    """``(x, f(x))`` minimising ``func`` on ``[lo, hi]``: Brent's golden-section and parabolic search.
+
+    Line for line the algorithm of ``scipy.optimize.minimize_scalar(method="bounded")`` (its
+    ``_minimize_scalar_bounded``, after Forsythe, Malcolm and Moler's ``fmin``), so that the root-locus
+    PID is the same as before without importing scipy.optimize (a second of a patient's run).
+    """
+    sqrt_eps = math.sqrt(2.2e-16)
+    golden_mean = 0.5 * (3.0 - math.sqrt(5.0))
+    a, b = lo, hi
+    fulc = a + golden_mean * (b - a)
+    nfc, xf = fulc, fulc
+    rat = e = 0.0
+    fx = func(xf)
+    num = 1
+    ffulc = fnfc = fx
+    xm = 0.5 * (a + b)
+    tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+    tol2 = 2.0 * tol1
+    while abs(xf - xm) > (tol2 - 0.5 * (b - a)):
+        golden = True
+        if abs(e) > tol1:  # a parabola through the three best points
+            golden = False
+            r = (xf - nfc) * (fx - ffulc)
+            q = (xf - fulc) * (fx - fnfc)
+            p = (xf - fulc) * q - (xf - nfc) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            r = e
+            e = rat
+            if abs(p) < abs(0.5 * q * r) and p > q * (a - xf) and p < q * (b - xf):
+                rat = (p + 0.0) / q
+                x = xf + rat
+                if (x - a) < tol2 or (b - x) < tol2:
+                    rat = tol1 * (np.sign(xm - xf) + ((xm - xf) == 0))
+            else:
+                golden = True
+        if golden:
+            e = (a - xf) if xf >= xm else (b - xf)
+            rat = golden_mean * e
+        x = xf + (np.sign(rat) + (rat == 0)) * max(abs(rat), tol1)
+        fu = func(x)
+        num += 1
+        if fu <= fx:
+            if x >= xf:
+                a = xf
+            else:
+                b = xf
+            fulc, ffulc = nfc, fnfc
+            nfc, fnfc = xf, fx
+            xf, fx = x, fu
+        else:
+            if x < xf:
+                a = x
+            else:
+                b = x
+            if fu <= fnfc or nfc == xf:
+                fulc, ffulc = nfc, fnfc
+                nfc, fnfc = x, fu
+            elif fu <= ffulc or fulc == xf or fulc == nfc:
+                fulc, ffulc = x, fu
+        xm = 0.5 * (a + b)
+        tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+        tol2 = 2.0 * tol1
+        if num >= maxiter:
+            break
+    return float(xf), float(fx)
+
+
 def rootlocus_pid(plant: DiscretePlant, pole: DesiredPole, spec: DesignSpec,
                   filter_time_factor: float = DEFAULT_FILTER_TIME_FACTOR,
                   name: str = "root-locus PID", grid: int = 401) -> ControllerDesign:
@@ -269,8 +341,6 @@ def rootlocus_pid(plant: DiscretePlant, pole: DesiredPole, spec: DesignSpec,
     bounded scalar refinement), since the other closed-loop poles decide
     whether z_d actually dominates the step response.
     """
-    from scipy.optimize import minimize_scalar
-
     z = pole.z
     Ts = plant.Ts
     p = math.exp(-1.0 / filter_time_factor)
@@ -298,8 +368,8 @@ def rootlocus_pid(plant: DiscretePlant, pole: DesiredPole, spec: DesignSpec,
     values = np.minimum(_costs(loops, gains(scan)), 1e6)
     k = int(np.argmin(values))
     lo, hi = scan[max(k - 1, 0)], scan[min(k + 1, len(scan) - 1)]
-    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
-    kd = float(res.x) if res.fun <= values[k] else float(scan[k])
+    x_best, f_best = bounded_minimum(cost, lo, hi, xatol=1e-6)
+    kd = float(x_best) if f_best <= values[k] else float(scan[k])
     d = member(kd)
     poles = closed_loop_poles(plant, d.num, d.den)
     others = [q for q in poles if min(abs(q - z), abs(q - z.conjugate())) > 1e-6]

@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import ss2tf
 
 from ..errors import SpecificationError
 from ..linear import LinearModel
@@ -165,9 +164,12 @@ def knee_plant(model: LinearModel, sample_time_s: float, input_name: str = "tau2
         raise SpecificationError(str(exc.args[0])) from None
     ad, bd = zoh(ch.A, ch.B, sample_time_s)
     cd, dd = np.asarray(ch.C, float), np.asarray(ch.D, float)
-    num, den = ss2tf(ad, bd, cd, dd)
+    # The transfer function of the SISO state space, as scipy.signal.ss2tf computes it:
+    # den = det(zI - A), num = det(zI - A + B C) + (D - 1) den.
+    den = np.poly(ad)
+    num = np.poly(ad - bd @ cd) + (dd[0, 0] - 1.0) * den
     return DiscretePlant(np.asarray(ad), np.asarray(bd), np.asarray(cd), np.asarray(dd), float(sample_time_s),
-                         _trim(num[0]), _trim(den), input_name, output_name,
+                         _trim(num), _trim(den), input_name, output_name,
                          tuple(np.array(m, float) for m in (ch.A, ch.B, ch.C, ch.D)))
 
 
