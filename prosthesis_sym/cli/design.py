@@ -2,11 +2,11 @@
 
 The subject is given by height and body mass (Winter scaling, as ``sweep``
 does) or by a parameter file. One run designs the paper's root-locus PI and
-PID, the searched PI and the per-patient designs (the minimax-spec search of
+PID, the searched PI and the per-patient designs (the global minimax-spec search of
 :mod:`prosthesis_sym.design.patient`), verifies every one on the linear
 loop and on the nonlinear leg (the generated ``leg_rk4_step`` at Ts/N in a
-compiled loop, the knee angle kept between the samples), with python-control's
-margins, and on the leg's perturbed family (``--legs`` legs within
+compiled loop, the knee angle kept between the samples), with the margins of
+python-control's polynomial method, and on the leg's perturbed family (``--legs`` legs within
 ``--mass-tolerance``, ``--com-tolerance``, ``--inertia``,
 ``--friction-tolerance`` of the estimate; ``population.perturbed``, linear and
 nonlinear), and names the recommended design (``chosen``: the nominal

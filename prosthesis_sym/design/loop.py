@@ -18,8 +18,8 @@ what the verification, the reports and the figures use:
 * :meth:`Loop.metrics`: the metrics of :mod:`.metrics` at the samples and
   over the continuous knee angle, normalised by the exact final value
   ``r T(1)``;
-* :meth:`Loop.margins`: python-control's margins with the corrections of
-  :func:`~.margins.loop_margins`;
+* :meth:`Loop.margins`: :func:`~.margins.loop_margins`, every crossover from
+  python-control's polynomial method (restated in numpy), checked on the unit circle;
 * :meth:`Loop.ratios`, :meth:`Loop.score`, :meth:`Loop.failing`: the
   requirements of :mod:`.requirements` (continuous OV and ts, both margins).
 
@@ -352,7 +352,7 @@ class Loop:
                                                spec.disturbance_time_s, spec.settling_band))
 
     def margins(self) -> dict[str, float]:
-        """:func:`~.margins.loop_margins` (python-control, the crossovers checked on the unit circle)."""
+        """:func:`~.margins.loop_margins` (python-control's polynomial method, the crossovers checked on the unit circle)."""
         if self._margins is None:
             self._margins = loop_margins(self.plant, self.design)
         return self._margins

@@ -44,7 +44,7 @@ Rule ("global minimax-spec search"), for one subject's plant:
    (continuous OV and ts on the leg, the linear margins) not below 1,
    Nelder-Mead continues from it on the nonlinear score, a bounded number of runs.
 
-The result is checked again by python-control's margins and the exact
+The result is checked again by the exact margins (:func:`~.margins.loop_margins`) and the exact
 metrics (:class:`~.loop.Loop`), never by the search's own numbers.
 """
 
@@ -163,7 +163,7 @@ class GlobalStage:
     best_score : float
         The nominal linear score of the best design after the polish.
     failing : tuple of str
-        Its unmet requirements (exact metrics and python-control's margins), empty when it meets them.
+        Its unmet requirements (exact metrics and margins, :class:`~.loop.Loop`), empty when it meets them.
     scanned : bool
         Whether the box was scanned (False: the local polish alone, ``patient_designs(global_stage=False)``).
     """

@@ -8,7 +8,8 @@ searched PI (:func:`~.report.build_report`) and the per-patient designs of
   continuous knee angle (:mod:`.intersample`);
 * on the nonlinear leg, when a nonlinear run is given: the same two sets of
   metrics, the trajectory between samples from the integrator's dense output;
-* by python-control's gain and phase margins (:func:`~.margins.loop_margins`);
+* by the gain and phase margins of :func:`~.margins.loop_margins` (python-control's
+  polynomial method in numpy, every crossover checked on the unit circle);
 * on the leg's perturbed family, when given (:class:`PerturbedFamily`, made by
   ``population.evaluate.perturbed_family``): on every perturbed leg's linear
   loop (:class:`~.loop.GainLoops`: the exact runs, the margins refined on the

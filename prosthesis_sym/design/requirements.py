@@ -7,8 +7,8 @@ A design meets the specification when, on a stable loop,
 * the settling time over the continuous knee angle, in ``spec.settling_band``,
   is below ``spec.settling_time_s``,
 * the gain margin of ``C(z) G(z)`` is at least ``spec.gain_margin_dB`` and the
-  phase margin at least ``spec.phase_margin_deg`` (python-control's
-  ``stability_margins`` through :func:`~.margins.loop_margins`).
+  phase margin at least ``spec.phase_margin_deg`` (:func:`~.margins.loop_margins`: the
+  polynomial method of python-control's ``stability_margins``, restated in numpy).
 
 :func:`spec_ratios` expresses each requirement as a ratio that is below 1
 when it holds (``OV / OV_spec``, ``ts / ts_spec``, ``GM_spec / GM``,

@@ -125,11 +125,18 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
         finally:
             client.close()
         return
+    import dask
+
     n = default_workers() if workers is None else check_workers(workers)
     # The dashboard (bokeh) on a free port of the loopback interface: sweeps running side by side
     # (tests, benchmarks) must not fight over 8787, and nothing is served beyond this machine.
-    cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
-                           silence_logs=logging.ERROR)
+    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, so that glibc hands freed memory back at
+    # once; the evaluation's many numpy temporaries then fault their pages in again on every allocation
+    # (measured: 1.8 times the CPU per redesigned subject). The embedded cluster's workers keep glibc's own
+    # adaptive threshold (a value of None unsets the variable for the nanny).
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
+                               silence_logs=logging.ERROR)
     try:
         client = Client(cluster)
         try:
