@@ -213,7 +213,7 @@ class PatientSearch:
         The robust patient PID (``robust patient PID``), None when no perturbed legs were given.
     pid_score, pi_score, robust_score : float
         Their final search scores (nominal, nonlinear where searched again there; the robust one's
-        worst score over its scenario legs, NaN without it).
+        cost: the worst score over its scenario legs plus the nominal penalty, NaN without it).
     nonlinear_searched : tuple of str
         Names of the designs that failed on the nonlinear leg and were searched again there.
     evaluations : int
@@ -252,10 +252,14 @@ def linear_score(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpe
 def linear_scorer(plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None = None
                   ) -> Callable[[ControllerDesign], float]:
     """:func:`linear_score` for many designs on one plant (the intersample maps and grids built once)."""
-    loops = GainLoops([plant], spec, maps=None if maps is None else [maps])
+    maps = maps or intersample(plant)
+    by_pole: dict[float, GainLoops] = {}
 
     def score(design: ControllerDesign) -> float:
-        return float(loops.scores(np.array([design.gains]))[0])
+        pole = design.filter_pole if design.filter_pole is not None else math.exp(-1.0 / DEFAULT_FILTER_TIME_FACTOR)
+        if pole not in by_pole:  # the PID form's derivative filter pole is part of the loops
+            by_pole[pole] = GainLoops([plant], spec, pole, maps=[maps])
+        return float(by_pole[pole].scores(np.array([design.gains]))[0])
 
     return score
 
