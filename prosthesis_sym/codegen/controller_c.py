@@ -4,8 +4,9 @@ The step and the configuration checks are printed from the control layer's
 description (:func:`prosthesis_sym.control.knee.step_program` and
 :func:`~prosthesis_sym.control.knee.config_checks`), the same one the Python
 controller is printed from, so the two perform the same IEEE operations in
-the same order; the template pair ``codegen/templates/knee_controller.{c,h}``
-holds only what surrounds them (types, the fail-safe's helpers, the
+the same order (the printer is :class:`~.program_c.CPrinter`, shared with the
+walking controller's :mod:`.walk_controller_c`); the template pair
+``codegen/templates/knee_controller.{c,h}`` holds only what surrounds them (types, the fail-safe's helpers, the
 documentation). The configuration struct's fields and units come from the
 law (its ``fields``), the control layer and the model layout; the default
 configuration is printed with ``repr`` (17 significant digits, so the
@@ -23,10 +24,11 @@ from __future__ import annotations
 
 from ..control.knee import (CONFIG_ERRORS, CONFIG_OK, MODE_CODES, VOLTAGE_LAW_FIELDS, KneeControllerConfig,
                             config_checks, config_values, step_program)
-from ..control.program import Const, Expr, Let, Op, Program, Ref, Require, Result
+from ..control.program import Expr, Program
 from ..model import layout
 from ..templates import render
 from .header import header_comment
+from .program_c import CPrinter, real_literal
 
 __all__ = ["controller_sources", "CONTROLLER_BASENAME", "config_fields", "c_expression", "c_step_body"]
 
@@ -70,75 +72,27 @@ def config_fields(config: KneeControllerConfig) -> tuple[tuple[str, str, str], .
             *_VOLTAGE_LAW, *_LIMITS)
 
 
-_INFIX = {"+": "+", "-": "-", "*": "*", "/": "/", "<": "<", "<=": "<=", ">": ">", ">=": ">=", "==": "==",
-          "and": "&&", "or": "||"}
+def _printer(program: Program) -> CPrinter:
+    """The shared program printer (:mod:`.program_c`) with the knee controller's names."""
+    return CPrinter(program, "psym_knee", "psym_knee_fail_safe(state, out)")
 
 
 def _literal(value: float) -> str:
-    text = repr(float(value))
-    if "e" not in text and "." not in text and "inf" not in text and "nan" not in text:
-        text += ".0"
-    return f"PSYM_KNEE_REAL({text})"
+    return real_literal(value, "PSYM_KNEE")
 
 
 def c_expression(expr: Expr, program: Program) -> str:
     """C of one expression (every operation parenthesized, as the Python printer does)."""
-    if isinstance(expr, Const):
-        return _literal(expr.value)
-    if isinstance(expr, Ref):
-        if expr.space == "cfg":
-            return f"cfg->{expr.name}"
-        if expr.space == "mem":
-            return f"state->memory[{int(expr.name[1:])}]"
-        return expr.name
-    assert isinstance(expr, Op)
-    if expr.op == "==" and isinstance(expr.args[0], Ref) and expr.args[0].name in program.integer_fields:
-        return f"({c_expression(expr.args[0], program)} == {int(expr.args[1].value)})"
-    a = [c_expression(x, program) for x in expr.args]
-    if expr.op in _INFIX:
-        return f"({a[0]} {_INFIX[expr.op]} {a[1]})"
-    if expr.op == "neg":
-        return f"(-{a[0]})"
-    if expr.op == "not":
-        return f"(!{a[0]})"
-    if expr.op == "isfinite":
-        return f"psym_knee_isfinite({a[0]})"
-    if expr.op == "select":
-        return f"({a[0]} ? {a[1]} : {a[2]})"
-    if expr.op == "config_ok":
-        return "(psym_knee_check_config(cfg) == PSYM_KNEE_CONFIG_OK)"
-    raise ValueError(f"unknown operation {expr.op!r}")
+    return _printer(program).expression(expr)
 
 
 def c_step_body(program: Program) -> tuple[str, str]:
     """``(declarations, body)`` of ``psym_knee_step`` printed from the program."""
-    kinds = program.local_kinds()
-    reals = [name for name, boolean in kinds.items() if not boolean]
-    bools = [name for name, boolean in kinds.items() if boolean]
-    declarations = []
-    for type_name, names in (("psym_knee_real", reals), ("bool", bools)):
-        declarations += [f"    {type_name} {name};" for name in names]  # one per line (MISRA 12.3)
-    body = []
-    for st in program.statements:
-        if isinstance(st, Let):
-            body.append(f"    {st.name} = {c_expression(st.expr, program)};")
-        elif isinstance(st, Require):
-            body += [f"    if (!{c_expression(st.condition, program)}) {{ /* {st.reason} */",
-                     "        return psym_knee_fail_safe(state, out);", "    }"]
-        elif isinstance(st, Result):
-            body += [f"    out->{name} = {c_expression(value, program)};" for name, value in st.outputs.items()]
-            body.append("    out->fault = false;")
-            body += [f"    state->memory[{i}] = {c_expression(v, program)};" for i, v in enumerate(st.memory)]
-            body.append("    return PSYM_KNEE_STEP_OK;")
-    return "\n".join(declarations), "\n".join(body)
+    return _printer(program).step_body()
 
 
 def _checks(config: KneeControllerConfig, program: Program) -> str:
-    lines = []
-    for code, condition in config_checks(config.feedback):
-        lines += [f"    if (!{c_expression(condition, program)}) {{", f"        return PSYM_KNEE_{_CODE_NAMES[code]};",
-                  "    }"]
-    return "\n".join(lines)
+    return _printer(program).checks(config_checks(config.feedback), _CODE_NAMES)
 
 
 _PRODUCER = "prosthesis_sym.codegen.controller_c"
