@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): abb15dead2ace90633557ef0aef1485e8e903833852bd151024ebe253f774d2a
+ * Input hash (sha256): 6eb970794e484e3b04864531da309827fd6d8c1476ad80389bbe1df0fb0e94f7
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

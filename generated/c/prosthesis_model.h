@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): abb15dead2ace90633557ef0aef1485e8e903833852bd151024ebe253f774d2a
+ * Input hash (sha256): 6eb970794e484e3b04864531da309827fd6d8c1476ad80389bbe1df0fb0e94f7
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

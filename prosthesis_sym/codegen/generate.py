@@ -5,6 +5,7 @@ Output layout (``generated/``)::
     casadi/<name>.casadi        serialized CasADi Functions (load with casadi.Function.load)
     c/prosthesis_model.c, .h    CasADi's C code for every function (+ jac_<ode> for integrators)
     c/knee_controller.c, .h     the embeddable swing-phase knee controller (codegen.controller_c)
+    c/walk_controller.c, .h     the embeddable phase-aware walking controller (codegen.walk_controller_c)
     equations.md, equations.tex the derived equations
     manifest.json               signatures, parameter order, sha256 per file, versions, input hash
 
@@ -49,6 +50,7 @@ from ..templates import render, template_files
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
 from .soa import SOA_BASENAME, soa_sources
+from .walk_controller_c import WALK_CONTROLLER_BASENAME, default_walk_config, walk_controller_sources
 from .header import C_SYMBOL_PREFIX, header_comment, tool_versions
 
 __all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
@@ -98,7 +100,8 @@ def input_hash(segments: int = 2) -> str:
         digest.update(b"\0")
     params = generation_parameters(segments)
     values = {"leg": params.leg.as_dict(), "damper": params.damper.as_dict(),
-              "knee": dict(zip(params.knee.names(), params.knee.vector()))}
+              "knee": dict(zip(params.knee.names(), params.knee.vector())),
+              "walk_controller": dataclasses.asdict(default_walk_config())}
     versions = {k: v for k, v in tool_versions().items() if k in ("sympy", "casadi", "prosthesis_sym")}
     digest.update(json.dumps({"versions": versions, "segments": segments, "parameters": values},
                              sort_keys=True).encode())
@@ -237,6 +240,7 @@ GENERATION_STAGES = (
     "the batched (SoA) C",
     "the equation documents",
     "the knee controller's C",
+    "the walking controller's C",
 )
 """What :func:`render_outputs` does, in order (reported to its ``progress`` callback); :func:`generate`
 adds :data:`WRITING_STAGE`."""
@@ -267,6 +271,9 @@ def render_outputs(segments: int = 2, progress: Callable[[str], None] | None = N
     report(GENERATION_STAGES[5])
     controller = _controller_config(segments)
     files.update(controller_sources(controller, digest))
+    report(GENERATION_STAGES[6])
+    walk = default_walk_config()
+    files.update(walk_controller_sources(walk, digest))
     manifest = {
         "generator": "prosthesis_sym.codegen.generate",
         "versions": tool_versions(),
@@ -288,6 +295,12 @@ def render_outputs(segments: int = 2, progress: Callable[[str], None] | None = N
             "mode": controller.mode, "Ts": controller.Ts, "Kp": controller.feedback.Kp,
             "Ki": controller.feedback.Ki, "torque_limit": controller.torque_limit,
             "voltage_law": dataclasses.asdict(controller.voltage_law),
+        },
+        "c_walk_controller": {
+            "sources": [f"c/{WALK_CONTROLLER_BASENAME}.c", f"c/{WALK_CONTROLLER_BASENAME}.h"],
+            "design": "prosthesis_sym.control.walk.walk_controller_config of the default walking subject "
+                      "(codegen.walk_controller_c.default_walk_config)",
+            "config": dataclasses.asdict(walk),
         },
         "files": {name: _sha256(data) for name, data in sorted(files.items())},
     }

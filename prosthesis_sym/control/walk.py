@@ -312,8 +312,8 @@ def walk_initial_state(state: int = SWING_EXTENSION) -> WalkControllerState:
 def walk_step_values(values: Mapping, state: WalkControllerState, phi: float, phidot: float, load: float,
                      single: bool = False) -> tuple[WalkControllerState, WalkControllerOutput]:
     """:func:`walk_controller_step` on raw configuration values (valid or not: an invalid one faults)."""
-    if state.fault:
-        return state, WalkControllerOutput(_safe(values), state.phase, True)
+    if state.fault:  # latched: the state the memory holds, as the first faulted step reports it (-1 for none)
+        return state, WalkControllerOutput(_safe(values), state.phase if _known(state) else -1, True)
     step = _compiled(single)[1]
     memory_in = tuple(np.float32(m) for m in state.memory) if single else state.memory
     ok, out, memory = step(values, memory_in, phi, phidot, load)
