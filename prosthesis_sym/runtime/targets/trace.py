@@ -123,8 +123,9 @@ def disassemble(elf: Path) -> Disassembly:
 def traced_ranges(dis: Disassembly, function: str) -> list[tuple[int, int]]:
     """``[(start, end), ...]`` of the code a call of ``function`` may run, and of the callers it returns into.
 
-    The closure of ``function`` under direct calls and branches to other functions (``bl f``, ``b f``);
-    computed jumps inside a function (a ``switch``'s table) stay in it (:func:`call_traces` checks that they
+    The closure of ``function`` under direct calls and branches to other functions (``bl f``, ``b f``) and
+    under falling through the end of a function into the next (libgcc's ``__aeabi_dsub`` flips a sign and runs
+    on into ``__adddf3``); computed jumps inside a function (a ``switch``'s table) stay in it (:func:`call_traces` checks that they
     do). An indirect call (``blx r3``, ``bx r3``) cannot be followed and is a :class:`TargetError`.
     """
     reached, todo = set(), [function]
@@ -144,11 +145,32 @@ def traced_ranges(dis: Disassembly, function: str) -> list[tuple[int, int]]:
                                   "follow")
             if _is_branch(mnemonic) and (callee := _target(operands)) and callee in dis.functions:
                 todo.append(callee)
+        if _falls_through(dis, name) and (following := dis.owner(end)) is not None:
+            todo.append(following)  # an entry point that runs on into the next function (__aeabi_dsub)
     callers = {dis.owner(a) for a in dis.return_addresses(function)}
     return sorted(dis.functions[name] for name in reached | callers)
 
 
-_LOG = re.compile(rb"^(?:Trace \d+: 0x([0-9a-f]+) \[[0-9a-f]+/([0-9a-f]+)/|0x([0-9a-f]+):  )", re.M)
+def _falls_through(dis: Disassembly, function: str) -> bool:
+    """Whether the last instruction of ``function`` (padding ``nop`` and literal data skipped) can run on into
+    the code after it: anything but an unconditional branch or return."""
+    start, end = dis.functions[function]
+    for address in sorted((a for a in dis.instructions if start <= a < end), reverse=True):
+        mnemonic, operands, _ = dis.instructions[address]
+        if mnemonic.startswith(".") or mnemonic.split(".")[0] == "nop":
+            continue
+        plain = mnemonic.split(".")[0]
+        unconditional = plain == _base(mnemonic)
+        return not (unconditional and (plain == "b" or _is_return(mnemonic, operands)
+                                       or (_writes_pc(mnemonic, operands) and plain not in ("bl", "blx"))))
+    return False
+
+
+_LOG = re.compile(rb"Trace \d+: 0x([0-9a-f]+) \[[0-9a-f]+/([0-9a-f]+)/")
+"""A block's run: its host address (the log's name for it) and its guest address."""
+_EXEC = re.compile(rb"Trace \d+: 0x([0-9a-f]+) ")
+_TRANSLATION = re.compile(rb"\n0x([0-9a-f]+):  ")
+"""One instruction of a translation (``in_asm``), at the start of a line."""
 
 
 def executed_pcs(log, chunk: int = 1 << 22) -> np.ndarray:
@@ -178,27 +200,41 @@ def executed_pcs(log, chunk: int = 1 << 22) -> np.ndarray:
     sequence: list[int] = []
     rest = b""
 
+    def runs(data: bytes) -> None:
+        # "Trace" lines only: the first one after a translation is that block's first run (its host address
+        # names it from then on); every other one is looked up in one pass (the regex has a literal prefix,
+        # so this is the fast path through a log of millions of lines).
+        if pending:
+            m = _LOG.search(data)
+            if m is None:
+                return
+            block, pc = m.group(1), m.group(2)
+            if pending[0] != int(pc, 16):
+                raise TargetError(f"a translation of 0x{pending[0]:x} runs as the block at 0x{pc.decode()}")
+            blocks[block] = len(contents)
+            contents.append(pending.copy())
+            pending.clear()
+            data = data[m.start():]
+        try:
+            sequence.extend([blocks[ptr] for ptr in _EXEC.findall(data)])
+        except KeyError as exc:
+            raise TargetError(f"the block at host address 0x{exc.args[0].decode()} ran before its translation was "
+                              "logged") from None
+
     def scan(data: bytes) -> None:
-        for block, pc, instruction in _LOG.findall(data):
-            if instruction:
-                pending.append(int(instruction, 16))
-                continue
-            if pending:
-                if pending[0] != int(pc, 16):
-                    raise TargetError(f"a translation of 0x{pending[0]:x} runs as the block at 0x{pc.decode()}")
-                blocks[block] = len(contents)
-                contents.append(pending.copy())
-                pending.clear()
-            if block not in blocks:
-                raise TargetError(f"the block at 0x{pc.decode()} ran before its translation was logged")
-            sequence.append(blocks[block])
+        position = 0
+        for m in _TRANSLATION.finditer(data):  # the instructions of each new translation, in order
+            runs(data[position:m.start()])
+            pending.append(int(m.group(1), 16))
+            position = m.end()
+        runs(data[position:])
 
     while data := log.read(chunk):
         data = rest + data
         cut = data.rfind(b"\n") + 1
-        scan(data[:cut])
+        scan(b"\n" + data[:cut])  # every line, the chunk's first too, follows a newline
         rest = data[cut:]
-    scan(rest)
+    scan(b"\n" + rest)
     if not sequence:
         return np.zeros(0, np.int64)
     flat = np.array([a for c in contents for a in c], np.int64)
