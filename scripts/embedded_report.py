@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""The generated knee controller on emulated Cortex-M4F and Cortex-M0+: size, stack, instructions per step.
+"""The generated controllers on emulated Cortex-M4F and Cortex-M0+: size, stack, instructions per step.
 
-    python scripts/embedded_report.py [--steps N] [--json FILE]
+    python scripts/embedded_report.py [--controller knee|walk] [--steps N] [--json FILE]
 
 For each target (QEMU ``mps2-an386`` Cortex-M4F, ``microbit`` Cortex-M0 running Cortex-M0+ code) and precision
 (float, double): cross-compiles ``generated/c/knee_controller.c`` strict with ``-O2``, records
@@ -12,6 +12,12 @@ for the executed instructions, the cycle estimate and the measured stack depth o
 and libgcc's soft-float routines included). Prints a Markdown table (the one the documentation shows;
 ``tests/test_tables.py`` checks that they are the same); ``--json`` writes the numbers. All of it is
 :mod:`prosthesis_sym.runtime.targets`.
+
+``--controller walk`` does the same for the phase-aware walking controller (``generated/c/walk_controller.c``,
+:mod:`prosthesis_sym.runtime.targets.walk_measure`): the sensed inputs of a 10-stride walk of the default
+walking subject (recorded with the Python controller of each precision in the loop) and the fault sequences
+replayed on each target, the host and in Python, bit for bit, and one stride on the limit cycle traced for the
+instructions per step of each gait state (mean and max), the cycle estimate and the stack depth.
 
 Bad arguments give one line on stderr and exit status 2; a missing tool or a failed build or run gives one
 line and exit status 1. Nothing is written but the JSON (atomically, after everything ran).
@@ -30,8 +36,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from prosthesis_sym.files import write_atomic  # noqa: E402
+from prosthesis_sym.control.walk import STATES  # noqa: E402
 from prosthesis_sym.runtime.targets.replay import STEP_FUNCTION, measure  # noqa: E402
 from prosthesis_sym.runtime.targets.toolchain import DEBIAN_PACKAGES, missing_tools  # noqa: E402
+from prosthesis_sym.runtime.targets.walk_measure import TRACED_STRIDE, WALK_STRIDES, measure_walk  # noqa: E402
+from prosthesis_sym.runtime.targets.walk_link import STEP_FUNCTION as WALK_STEP  # noqa: E402
 
 ASSUMPTIONS = ("zero wait states (code and data in single-cycle memory: on a real part, flash at these clocks "
                "needs a cache/accelerator or adds wait states), no interrupt during the step (no FPU lazy "
@@ -58,13 +67,47 @@ def table(summaries: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def walk_table(summaries: list[dict]) -> str:
+    """The Markdown table of the walking controller's measurements (:meth:`~prosthesis_sym.runtime.targets.
+    walk_measure.WalkMeasurement.summary`): instructions per step mean / max in each gait state."""
+    head = ("| target | precision | text / data / bss [B] | stack: step frame / deepest frame / measured [B] | "
+            + " | ".join(STATES) + " | cycles per step max (est.) | share of 1 ms | bit-identical |")
+    lines = [head, "|" + "---|" * (7 + len(STATES))]
+    for r in summaries:
+        s, st = r["size"], r["stack_su"]
+        per = {c["name"]: c for c in r["per_state"]}
+        same = "yes" if (r["target_equals_host"] and r["host_equals_python"] and r["traced_run_equals_python"]
+                         and r["records_are_the_walk"]) else "**no**"
+        cells = " | ".join(f"{per[name]['instructions_mean']:.0f} / {per[name]['instructions_max']}" if name in per
+                           else "-" for name in STATES)
+        lines.append(
+            f"| {r['target']} ({r['machine']}) | {r['precision']} | {s['text']} / {s['data']} / {s['bss']} "
+            f"| {st[WALK_STEP]} / {st['deepest'][1]} ({st['deepest'][0]}) / {r['stack_measured_max']} "
+            f"| {cells} | {r['cycles_max']} at {r['clock_hz'] / 1e6:.0f} MHz "
+            f"| {100 * r['budget_share_max']:.2f} % | {same} |")
+    return "\n".join(lines)
+
+
+def _walk_note(summaries: list[dict]) -> str:
+    r = summaries[0]
+    return (f"Instructions per step (mean / max) by the gait state the step began in, over stride "
+            f"{TRACED_STRIDE + 1} of the recorded {WALK_STRIDES}-stride walk ({r['traced_steps']} steps, each traced); "
+            f"bit for bit over the whole walk ({r['walk_steps']} samples) and the fault sequences "
+            f"({r['records']} records in all).")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=None, help="swing samples to trace (default: all)")
+    parser.add_argument("--controller", choices=("knee", "walk"), default="knee",
+                        help="the swing knee controller (default) or the walking controller")
+    parser.add_argument("--steps", type=int, default=None, help="swing samples to trace (default: all; knee only)")
     parser.add_argument("--json", type=Path, default=None, help="write the numbers here")
     args = parser.parse_args(argv)
     if args.steps is not None and args.steps < 1:
         print(f"error: --steps must be a positive integer, got {args.steps}", file=sys.stderr)
+        return 2
+    if args.steps is not None and args.controller == "walk":
+        print("error: --steps is the knee's; the walking controller traces one whole stride", file=sys.stderr)
         return 2
     if args.json is not None and not args.json.parent.is_dir():
         print(f"error: --json: no folder {args.json.parent}", file=sys.stderr)
@@ -74,18 +117,25 @@ def main(argv=None) -> int:
     if missing:
         print(f"error: missing {', '.join(missing)} (install {' '.join(DEBIAN_PACKAGES)})", file=sys.stderr)
         return 1
+    walk = args.controller == "walk"
     try:
         with tempfile.TemporaryDirectory(prefix="psym_embedded_") as tmp:
-            summaries = [m.summary() for m in measure(Path(tmp), steps=args.steps)]
+            found = measure_walk(Path(tmp)) if walk else measure(Path(tmp), steps=args.steps)
+            summaries = [m.summary() for m in found]
     except (RuntimeError, OSError) as exc:
         print(f"error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
         return 1
-    print(table(summaries))
+    print(walk_table(summaries) if walk else table(summaries))
     print()
+    if walk:
+        print(_walk_note(summaries))
     print(f"Cycle estimate assumptions: {ASSUMPTIONS}.")
     if args.json is not None:
-        write_atomic(args.json, json.dumps({"assumptions": ASSUMPTIONS, "results": summaries}, indent=2) + "\n")
-    return 0 if all(r["target_equals_host"] and r["host_equals_python"] for r in summaries) else 1
+        write_atomic(args.json, json.dumps({"controller": args.controller, "assumptions": ASSUMPTIONS,
+                                            "results": summaries}, indent=2) + "\n")
+    same = [r["target_equals_host"] and r["host_equals_python"] and r.get("records_are_the_walk", True)
+            for r in summaries]
+    return 0 if all(same) else 1
 
 
 if __name__ == "__main__":

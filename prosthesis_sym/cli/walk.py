@@ -30,6 +30,7 @@ def add_parser(what) -> None:
     """Register ``walk`` under ``simulate``."""
     from . import add_format_option, add_json_option
     from ..runtime.walk import HIP_STIFFNESS, MAX_STRIDES
+    from .walk_target import add_target_option
 
     walk = what.add_parser(
         "walk", help="whole gait cycles: the loaded leg on the ground, the MR knee's controllers compared",
@@ -37,7 +38,8 @@ def add_parser(what) -> None:
                     "strike, with no reset between them: the wearer's hip drives the thigh, the other leg and a "
                     "soft support carry the body, the knee is the MR damper under a controller (or an ideal "
                     "torque actuator). Compared with Winter's normal-gait ensemble.")
-    walk.add_argument("--controller", choices=CHOICES, default="all", help="which controller (default: all)")
+    walk.add_argument("--controller", choices=CHOICES, default=None,
+                      help="which controller (default: all; semi-active with --controller-target)")
     walk.add_argument("--strides", type=int, default=10, metavar="N",
                       help=f"strides after the first heel strike, 1 to {MAX_STRIDES} (default 10)")
     walk.add_argument("--cadence", type=float, default=1.0, metavar="F",
@@ -55,6 +57,7 @@ def add_parser(what) -> None:
     walk.add_argument("--targets", action="store_true",
                       help="also run the target scenarios (a weak hip, 85 %% and 115 %% cadence) and print the "
                            "table of targets")
+    add_target_option(walk)
     add_json_option(walk, "the metrics and time series")
     walk.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
     add_format_option(walk)
@@ -112,7 +115,9 @@ def run_walk(args) -> int:
     from ..runtime.walk import (FIRST_STEADY_STRIDE, Wearer, check_fault_at, check_strides, hip_damping,
                                 simulate_walk, stance_after, walk_metrics, walking_targets)
     from ..runtime.walk_reference import CADENCE_RANGE
+    from .walk_target import check_controller_target, walk_on_target
 
+    target = check_controller_target(args)
     strides = check_strides(args.strides)
     validate.in_range("--cadence", args.cadence, *CADENCE_RANGE, error=InputError)
     fault_at = check_fault_at(args.fault_at) if args.fault_at is not None else None
@@ -125,16 +130,21 @@ def run_walk(args) -> int:
     fmt = figure_format(args, plot is not None)
     params = _subject(args)
     controllers = _ORDER if args.controller == "all" else (args.controller,)
-    runs = [simulate_walk(params, c, strides, args.cadence, wearer, fault_at=fault_at) for c in controllers]
+    device = walk_on_target(params, target, strides, args.cadence, wearer, fault_at) if target else None
+    runs = [device.run] if device else [simulate_walk(params, c, strides, args.cadence, wearer, fault_at=fault_at)
+                                        for c in controllers]
     metrics = [walk_metrics(r) for r in runs]
     targets = walking_targets(params, wearer, runs, metrics) if args.targets else None
     if plot is not None:
         write_plots(runs, metrics, Path(plot), fmt)
     ref = runs[0].reference
     if json_out is not None:
-        emit_json(json_out, json.dumps(_json(params, args, wearer, runs, metrics, targets), allow_nan=False))
+        data = _json(params, args, wearer, runs, metrics, targets)
+        if device:
+            data["controller_target"] = device.as_dict()
+        emit_json(json_out, json.dumps(data, allow_nan=False))
         if json_out == STDOUT:
-            return 0
+            return _device_status(device)
     body = params.walk
     print(f"walking: {params.source}, body {body.body_mass:g} kg; the wearer's cadence {args.cadence:g} of Winter's "
           f"(stride {ref.stride_time:.3f} s), speed {ref.speed:.3f} m/s")
@@ -155,7 +165,22 @@ def run_walk(args) -> int:
         print("targets (issue 21):")
         for line in format_targets(targets):
             print(line)
-    return 0
+    if device:
+        for line in device.lines():
+            print(line)
+    return _device_status(device)
+
+
+def _device_status(device) -> int:
+    """0, or 1 with one line when the device's walk differs from the Python float controller's (a broken
+    result)."""
+    import sys
+
+    if device is None or device.same_as_python:
+        return 0
+    print(f"prosthesis-sym: error: the walk on {device.report.target.name} differs from the Python "
+          "float controller's", file=sys.stderr)
+    return 1
 
 
 def _steady(metrics) -> str:
@@ -181,6 +206,8 @@ def format_targets(targets) -> list[str]:
 
 def _json(params, args, wearer, runs, metrics, targets) -> dict:
     import numpy as np
+
+    from ..runtime.walk import stance_after
 
     def clean(values):
         return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, float).tolist()]
