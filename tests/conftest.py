@@ -80,3 +80,18 @@ def embedded_measurements(tmp_path_factory):
 
     require_tools()
     return measure(tmp_path_factory.mktemp("embedded"))
+
+
+@pytest.fixture(scope="session")
+def walk_embedded_measurements(tmp_path_factory):
+    """The generated walking controller replayed on every emulated target and precision (a recorded 10-stride walk
+    and the fault sequences, bit for bit) and one stride traced
+    (:func:`prosthesis_sym.runtime.targets.walk_measure.measure_walk`, what ``scripts/embedded_report.py
+    --controller walk`` prints): built and run once per session, shared by ``test_walk_embedded.py`` and
+    ``test_tables.py``."""
+    from prosthesis_sym.runtime.targets.walk_measure import measure_walk
+
+    from .embedded_support import require_tools
+
+    require_tools()
+    return measure_walk(tmp_path_factory.mktemp("walk_embedded"))

@@ -1,8 +1,8 @@
-"""MISRA C:2012 on the generated knee controller: cppcheck's MISRA addon finds no mandatory or required rule
-(issue 12, item 5).
+"""MISRA C:2012 on the generated controllers: cppcheck's MISRA addon finds no mandatory or required rule
+(issue 12, item 5; the walking controller: issue 22, item 1).
 
-cppcheck 2.10 (``--addon=misra --enable=style --std=c99``) checks ``generated/c/knee_controller.c`` and its
-header in both precisions. Every finding is classified with the public MISRA C:2012 category of its rule
+cppcheck 2.10 (``--addon=misra --enable=style --std=c99``) checks ``generated/c/knee_controller.c`` and
+``walk_controller.c``, each with its header, in both precisions. Every finding is classified with the public MISRA C:2012 category of its rule
 (:data:`CATEGORY`, the rules seen so far); a mandatory or required finding fails, and so does a rule not in the
 table (classify it first: it may be required). The advisory findings that remain are listed in the test output
 (``-ra``/``-s``) and in :data:`ADVISORY_EXPECTED` with why each stays. cppcheck's addon checks a subset of the
@@ -24,7 +24,9 @@ from prosthesis_sym.runtime.functions import generated_dir
 
 from . import embedded_support as es
 
-SOURCES = [generated_dir() / "c" / "knee_controller.c", generated_dir() / "c" / "knee_controller.h"]
+CONTROLLERS = {name: ([generated_dir() / "c" / f"{name}_controller.c", generated_dir() / "c" / f"{name}_controller.h"],
+                      f"-DPSYM_{name.upper()}_DOUBLE") for name in ("knee", "walk")}
+"""Each generated controller: its sources and the define of its double build."""
 
 # MISRA C:2012 (with Amendments 1 and 2) category of each rule that cppcheck has reported on this code or on the
 # known-bad sample below; the public rule list, rule texts not needed.
@@ -40,14 +42,14 @@ CATEGORY = {
 
 # Why each advisory rule stays in the generated controller.
 ADVISORY_EXPECTED = {
-    "2.5": "the header defines macros for the caller (modes, return codes, PSYM_KNEE_TS) that the controller "
-           "itself does not use",
+    "2.5": "the header defines macros for the caller (modes, states, return codes, PSYM_KNEE_TS, PSYM_WALK_TS) "
+           "that the controller itself does not use",
     "12.3": "cppcheck reads the multi-name local declarations of psym_knee_step (`psym_knee_real error, ...;`) "
             "as comma operators; there is no comma operator in the code",
     "15.5": "the fail-safe and check_config return early, one return per refused condition, so that each "
             "check reads as one line of the description it is printed from",
-    "19.2": "psym_knee_isfinite reads a real's IEEE bits through a union, the portable C99 way that no "
-            "-ffast-math can fold away (memcpy would need string.h, a library call)",
+    "19.2": "psym_knee_isfinite and psym_walk_isfinite read a real's IEEE bits through a union, the portable "
+            "C99 way that no -ffast-math can fold away (memcpy would need string.h, a library call)",
 }
 
 _FINDING = re.compile(r"^(?P<file>[^:]+):(?P<line>\d+):(?P<id>[^:]+):(?P<severity>\w+)$")
@@ -96,9 +98,11 @@ def cppcheck_ready():
     es.require_tools(es.MISRA_TOOLS, host_compiler=False)
 
 
-@pytest.mark.parametrize("defines", [[], ["-DPSYM_KNEE_DOUBLE"]], ids=["float", "double"])
-def test_controller_has_no_mandatory_or_required_misra_finding(cppcheck_ready, tmp_path, defines):
-    findings = _classify(_cppcheck(SOURCES, defines, tmp_path))
+@pytest.mark.parametrize("double", [False, True], ids=["float", "double"])
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_controller_has_no_mandatory_or_required_misra_finding(cppcheck_ready, tmp_path, controller, double):
+    sources, define = CONTROLLERS[controller]
+    findings = _classify(_cppcheck(sources, [define] if double else [], tmp_path))
     blocking = {k: v for k, v in findings.items()
                 if k in ("mandatory", "required", "unclassified", "cppcheck-error", "cppcheck-warning")}
     assert not blocking, "\n".join(f"{k}: {f['file']}:{f['line']} {f.get('rule', f['id'])}"

@@ -2,9 +2,10 @@
 
 A table is marked in a page (``README.md`` or ``docs/*.md``) by ``<!-- NAME:begin -->`` and
 ``<!-- NAME:end -->``; the test of each tool runs it and compares (so the table may move between pages, it
-is found wherever it is, once). The embedded table comes from ``scripts/embedded_report.py`` run on the
-session's builds (``embedded_measurements``, which test_embedded.py checks too), so that the table costs no
-second build. The swing table (``simulate_gait``) is checked in test_gait_swing.py, on the comparison that
+is found wherever it is, once). The embedded tables come from ``scripts/embedded_report.py`` run on the
+session's builds (``embedded_measurements``, which test_embedded.py checks too, and
+``walk_embedded_measurements`` for ``--controller walk``, which test_walk_embedded.py checks), so that the
+tables cost no second build. The swing table (``simulate_gait``) is checked in test_gait_swing.py, on the comparison that
 module simulates anyway. The benchmark tables are checked against what ``make bench`` wrote (test_readme.py):
 they are timings, never reproduced in a test. The sweep's table (1000 subjects, redesigned and robust) is not
 rerun here: it takes minutes.
@@ -54,6 +55,20 @@ def test_the_embedded_table_is_what_embedded_report_prints(embedded_measurements
     page, block = marked_block("embedded_report")
     assert block.splitlines() == printed, (f"{page.name}'s embedded table differs from what "
                                            "scripts/embedded_report.py prints now: paste its table again")
+
+
+def test_the_walk_embedded_table_is_what_embedded_report_prints(walk_embedded_measurements, embedded_report,
+                                                                 monkeypatch, capsys):
+    monkeypatch.setattr(embedded_report, "measure_walk", lambda workdir: walk_embedded_measurements)
+    assert embedded_report.main(["--controller", "walk"]) == 0
+    out = capsys.readouterr().out
+    printed = [line for line in out.splitlines() if line.startswith("|")]
+    page, block = marked_block("walk_embedded_report")
+    assert block.splitlines() == printed, (f"{page.name}'s walking controller table differs from what "
+                                           "scripts/embedded_report.py --controller walk prints now: paste it again")
+    note = next(line for line in out.splitlines() if line.startswith("Instructions per step"))
+    text = re.sub(r"\s+", " ", page.read_text(encoding="utf-8"))
+    assert note in text, "the line under the walking controller's table is what the script prints"
 
 
 def test_the_header_and_the_readme_state_the_measured_cost_of_double_on_the_m4f(embedded_measurements):
