@@ -42,8 +42,10 @@ TRACED_STRIDE = FIRST_STEADY_STRIDE
 """The stride (counted from 0) replayed with the instruction log on: the first on the limit cycle."""
 
 
+@functools.lru_cache(maxsize=4)
 def recorded_walk(config: WalkControllerConfig, single: bool, strides: int = WALK_STRIDES):
-    """The default walking subject's walk with the Python walking controller (``single``: float32) in the loop."""
+    """The default walking subject's walk with the Python walking controller (``single``: float32) in the loop
+    (cached: the host tests and the targets' replay record the same walk; treat it as read-only)."""
     controller = PhaseAware("semi-active", config, step_function=functools.partial(walk_controller_step,
                                                                                    single=single))
     return simulate_walk(walking_subject(), controller, strides)
