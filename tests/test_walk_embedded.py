@@ -8,8 +8,8 @@ README's table is checked against (test_tables.py).
 
 Item 3, processor in the loop: the float build runs in QEMU inside the closed loop of ``simulate_walk``
 (:class:`~prosthesis_sym.runtime.targets.pil.TargetWalkController`) and the walk equals the Python float
-controller's bit for bit; a few strides here (ten take about ten seconds on the M4F with the instruction log,
-more on the M0+: the README states the ten-stride run).
+controller's bit for bit; two strides here (ten take 15 s on the M4F and two minutes on the M0+ with the
+instruction log: the README states that run).
 
 On a machine without the cross tools these tests skip with the reason; with ``CI`` set they fail instead.
 """
