@@ -91,7 +91,10 @@ tools:
 	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(EMBEDDED_PACKAGES); \
 	fi
 
+# Lint and format first (seconds): a finding fails the run before the long tests start.
 test: $(STAMP) tools
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
 	$(PY) -m pytest -q
 
 BENCH_STAMP := $(VENV)/.installed-bench

@@ -70,13 +70,18 @@ def _one_call(library, source, segments, reference_path=None):
     assert ext_err < 1e-12, ext_err
     f.inputs[0][:], f.inputs[1][:] = x[0], u[0]
     xa, ua, out = np.array(x[0]), np.array(u[0]), np.empty(2 * segments)
-    result = {"one_call_us": _timed_us(f.call), "one_call_copy_us": _timed_us(
-        functools.partial(f, x[0], u[0], None)), "natural_us": _timed_us(
-        functools.partial(natural, xa, ua, p)), "natural_out_us": _timed_us(
-        functools.partial(natural, xa, ua, p, out=out)), "check_error": max(err, ext_err),
-        "extension_compile_s": extension_compile_s}
-    for key, module_name, build in (("pinocchio", "pinocchio", peers.pinocchio_leg),
-                                    ("mujoco", "mujoco", peers.mujoco_leg)):
+    result = {
+        "one_call_us": _timed_us(f.call),
+        "one_call_copy_us": _timed_us(functools.partial(f, x[0], u[0], None)),
+        "natural_us": _timed_us(functools.partial(natural, xa, ua, p)),
+        "natural_out_us": _timed_us(functools.partial(natural, xa, ua, p, out=out)),
+        "check_error": max(err, ext_err),
+        "extension_compile_s": extension_compile_s,
+    }
+    for key, module_name, build in (
+        ("pinocchio", "pinocchio", peers.pinocchio_leg),
+        ("mujoco", "mujoco", peers.mujoco_leg),
+    ):
         if not peers.available(module_name):
             continue
         leg = build(p, segments)
@@ -99,14 +104,22 @@ def _leg_ode_source(spec, segments):
     from prosthesis_sym.codegen.generate import _renamed, silence_unused_parameters
     from prosthesis_sym.codegen.header import C_SYMBOL_PREFIX
 
-    generator = ca.CodeGenerator("prosthesis_model.c", {"with_header": True, "casadi_real": "double",
-                                                        "casadi_int": "long long int",
-                                                        "prefix": C_SYMBOL_PREFIX.rstrip("_")})
+    generator = ca.CodeGenerator(
+        "prosthesis_model.c",
+        {
+            "with_header": True,
+            "casadi_real": "double",
+            "casadi_int": "long long int",
+            "prefix": C_SYMBOL_PREFIX.rstrip("_"),
+        },
+    )
     generator.add(_renamed(spec.function, C_SYMBOL_PREFIX + spec.name))  # the symbols the runtime looks up
     with tempfile.TemporaryDirectory() as tmp:
         generator.generate(tmp + os.sep)
-        return (f"/* leg_ode of the {segments}-segment chain: benchmark source (benchmarks/gen_child.py). */\n"
-                + silence_unused_parameters(Path(tmp, "prosthesis_model.c").read_text()))
+        return (
+            f"/* leg_ode of the {segments}-segment chain: benchmark source (benchmarks/gen_child.py). */\n"
+            + silence_unused_parameters(Path(tmp, "prosthesis_model.c").read_text())
+        )
 
 
 def generate(out):
@@ -131,8 +144,14 @@ def generate(out):
     t2 = time.perf_counter()
     build_shared_library(Path(out) / "c" / "prosthesis_model.c", out_dir=Path(out) / "build")
     t3 = time.perf_counter()
-    return {"imports_s": t0 - T_START, "derivation_s": t1 - t0, "codegen_s": t2 - t1, "compile_s": t3 - t2,
-            "total_s": t3 - T_START, "in_process_import_s": t0 - t_import}
+    return {
+        "imports_s": t0 - T_START,
+        "derivation_s": t1 - t0,
+        "codegen_s": t2 - t1,
+        "compile_s": t3 - t2,
+        "total_s": t3 - T_START,
+        "in_process_import_s": t0 - t_import,
+    }
 
 
 def chain(n, out, full=False):
@@ -163,9 +182,15 @@ def chain(n, out, full=False):
     t2 = time.perf_counter()
     library = build_shared_library(source, out_dir=Path(out))
     t3 = time.perf_counter()
-    return {"derivation_s": t1 - t0, "codegen_s": t2 - t1, "compile_s": t3 - t2, "generation_s": t3 - t0,
-            "source_bytes": source.stat().st_size, "full": full,
-            **_one_call(library, source, n, Path(out) / "reference.json")}
+    return {
+        "derivation_s": t1 - t0,
+        "codegen_s": t2 - t1,
+        "compile_s": t3 - t2,
+        "generation_s": t3 - t0,
+        "source_bytes": source.stat().st_size,
+        "full": full,
+        **_one_call(library, source, n, Path(out) / "reference.json"),
+    }
 
 
 def symforce(n, reference_path=None):
@@ -180,8 +205,13 @@ def symforce(n, reference_path=None):
     x, u, p, ref = _reference(n, reference_path)
     err = models.relative_error(np.array([leg(a, b, p) for a, b in zip(x, u)]), ref)
     assert err < 1e-12, err
-    return {"derivation_s": leg.derivation_s, "codegen_s": leg.codegen_s, "generation_s": t1 - t0,
-            "one_call_us": _timed_us(leg.timed(x[0], u[0], p)), "check_error": err}
+    return {
+        "derivation_s": leg.derivation_s,
+        "codegen_s": leg.codegen_s,
+        "generation_s": t1 - t0,
+        "one_call_us": _timed_us(leg.timed(x[0], u[0], p)),
+        "check_error": err,
+    }
 
 
 def pydy(n):
@@ -200,8 +230,13 @@ def pydy(n):
     stacked = np.concatenate([x[0, 0::2], x[0, 1::2]])
     number = 20000
     call = min(timeit.repeat(lambda: leg.rhs(stacked, 0.0, u[0], p), number=number, repeat=5)) / number
-    return {"derivation_s": leg.derivation_s, "codegen_s": leg.generation_s, "generation_s": t1 - t0,
-            "one_call_us": call * 1e6, "check_error": err}
+    return {
+        "derivation_s": leg.derivation_s,
+        "codegen_s": leg.generation_s,
+        "generation_s": t1 - t0,
+        "one_call_us": call * 1e6,
+        "check_error": err,
+    }
 
 
 def casadi_codegen(out):
@@ -219,8 +254,9 @@ def casadi_codegen(out):
     Path(out).mkdir(parents=True, exist_ok=True)
     gen.generate(str(out) + "/")
     t1 = time.perf_counter()
-    subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-o", f"{out}/peer.so", f"{out}/peer_leg_ode.c", "-lm"],
-                   check=True)
+    subprocess.run(
+        ["gcc", "-O2", "-fPIC", "-shared", "-o", f"{out}/peer.so", f"{out}/peer_leg_ode.c", "-lm"], check=True
+    )
     t2 = time.perf_counter()
     return {"codegen_s": t1 - t0, "compile_s": t2 - t1, "generation_s": t2 - t0}
 

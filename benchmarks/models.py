@@ -16,7 +16,7 @@ from __future__ import annotations
 import tempfile
 import time
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import sympy as sp
@@ -26,9 +26,18 @@ from prosthesis_sym.symbolic.damper import derive_damper
 from prosthesis_sym.symbolic.leg import derive_leg
 from prosthesis_sym.symbolic.reference import damper_state_derivative, leg_state_derivative
 
-__all__ = ["leg_points", "leg_parameters", "damper_points", "leg_reference", "damper_reference", "leg_lambdified",
-           "damper_lambdified", "pydy_leg", "PydyLeg", "relative_error"]
-
+__all__ = [
+    "leg_points",
+    "leg_parameters",
+    "damper_points",
+    "leg_reference",
+    "damper_reference",
+    "leg_lambdified",
+    "damper_lambdified",
+    "pydy_leg",
+    "PydyLeg",
+    "relative_error",
+]
 
 
 def relative_error(value, reference) -> float:
@@ -57,8 +66,9 @@ def leg_parameters(segments: int) -> np.ndarray:
 def damper_points(count: int, seed: int = 11) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Random damper states, piston motions and voltages in the range of the 1.5 V cycle."""
     rng = np.random.default_rng(seed)
-    s = np.column_stack([rng.uniform(-0.015, 0.015, count), rng.uniform(-2e-3, 2e-3, count),
-                         rng.uniform(0.0, 2.25, count)])
+    s = np.column_stack(
+        [rng.uniform(-0.015, 0.015, count), rng.uniform(-2e-3, 2e-3, count), rng.uniform(0.0, 2.25, count)]
+    )
     xd = np.column_stack([rng.uniform(-0.015, 0.015, count), rng.uniform(-0.25, 0.25, count)])
     v = rng.uniform(0.0, 2.25, (count, 1))
     return s, xd, v, np.array(damper_preset().vector())
@@ -76,7 +86,7 @@ def damper_reference(s, xd, v, p) -> np.ndarray:
     return damper_state_derivative(s, xd, v, p)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _explicit_leg(segments: int):
     model = derive_leg(segments)
     s = model.symbols
@@ -101,15 +111,15 @@ def damper_lambdified(module: str):
     """``f(s, xd, v, p) -> sdot`` from ``sympy.lambdify`` with ``cse=True``."""
     model = derive_damper()
     sy = model.symbols
-    return sp.lambdify([list(sy.state), list(sy.drive), [sy.voltage], list(sy.params)],
-                       list(model.state_derivative), module, cse=True)
+    return sp.lambdify(
+        [list(sy.state), list(sy.drive), [sy.voltage], list(sy.params)], list(model.state_derivative), module, cse=True
+    )
 
 
 def damper_force_lambdified(module: str):
     model = derive_damper()
     sy = model.symbols
-    return sp.lambdify([list(sy.state), list(sy.drive), [sy.voltage], list(sy.params)], model.force, module,
-                       cse=True)
+    return sp.lambdify([list(sy.state), list(sy.drive), [sy.voltage], list(sy.params)], model.force, module, cse=True)
 
 
 @dataclass
@@ -175,7 +185,8 @@ def pydy_leg(segments: int = 2, tmp_dir: str | None = None) -> PydyLeg:
     t1 = time.perf_counter()
     constants = [*m, *l, *r, *inertias, *beta, g]
     with tempfile.TemporaryDirectory() as tmp:
-        rhs = generate_ode_function(forcing, q, w, constants, mass_matrix=mass, specifieds=tau,
-                                    generator="cython", tmp_dir=tmp_dir or tmp)
+        rhs = generate_ode_function(
+            forcing, q, w, constants, mass_matrix=mass, specifieds=tau, generator="cython", tmp_dir=tmp_dir or tmp
+        )
     t2 = time.perf_counter()
     return PydyLeg(n, rhs, t1 - t0, t2 - t1)

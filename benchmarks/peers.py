@@ -38,8 +38,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["split_parameters", "PinocchioLeg", "pinocchio_leg", "MujocoLeg", "mujoco_leg", "SymforceLeg",
-           "symforce_leg", "available"]
+__all__ = [
+    "split_parameters",
+    "PinocchioLeg",
+    "pinocchio_leg",
+    "MujocoLeg",
+    "mujoco_leg",
+    "SymforceLeg",
+    "symforce_leg",
+    "available",
+]
 
 
 def available(module: str) -> bool:
@@ -54,7 +62,7 @@ def split_parameters(p, segments: int) -> dict[str, np.ndarray | float]:
     sizes = {"m": n, "l": n - 1, "r": n, "I": n, "beta": n}
     out, k = {}, 0
     for name, size in sizes.items():
-        out[name] = p[k:k + size]
+        out[name] = p[k : k + size]
         k += size
     out["g"] = float(p[k])
     if k + 1 != p.size:
@@ -136,11 +144,15 @@ def mjcf(p, segments: int = 2) -> str:
         mr2 = float(par["m"][i] * par["r"][i] ** 2)
         side = num(max(float(par["I"][i]), mr2))
         inertia = f"{side} {num(max(float(par['I'][i]), 2e-15))} {side}"
-        body = (f'<body name="segment{i + 1}" pos="{pos}"><joint name="joint{i + 1}" type="hinge" axis="0 1 0"/>'
-                f'<inertial pos="0 0 {num(-par["r"][i])}" mass="{num(par["m"][i])}" diaginertia="{inertia}"/>'
-                f"{body}</body>")
-    return (f'<mujoco><option gravity="0 0 {num(-par["g"])}"><flag contact="disable"/></option>'
-            f"<worldbody>{body}</worldbody></mujoco>")
+        body = (
+            f'<body name="segment{i + 1}" pos="{pos}"><joint name="joint{i + 1}" type="hinge" axis="0 1 0"/>'
+            f'<inertial pos="0 0 {num(-par["r"][i])}" mass="{num(par["m"][i])}" diaginertia="{inertia}"/>'
+            f"{body}</body>"
+        )
+    return (
+        f'<mujoco><option gravity="0 0 {num(-par["g"])}"><flag contact="disable"/></option>'
+        f"<worldbody>{body}</worldbody></mujoco>"
+    )
 
 
 @dataclass
@@ -227,20 +239,32 @@ def symforce_leg(segments: int = 2, out_dir: str | Path | None = None) -> Symfor
         s, c = sf.sin(theta[i]), sf.cos(theta[i])
         cy = jy - r[i] * c  # height of the CoM (its horizontal position enters only through the velocity)
         vx, vy = jvx + r[i] * c * omega[i], jvy + r[i] * s * omega[i]
-        kinetic += m[i] * (vx ** 2 + vy ** 2) / 2 + inertia[i] * omega[i] ** 2 / 2
+        kinetic += m[i] * (vx**2 + vy**2) / 2 + inertia[i] * omega[i] ** 2 / 2
         potential += m[i] * g * cy
         if i < n - 1:
             jy = jy - l[i] * c
             jvx, jvy = jvx + l[i] * c * omega[i], jvy + l[i] * s * omega[i]
     dT_dw = [kinetic.diff(w) for w in omega]
     mass = sf.Matrix([[dT_dw[i].diff(omega[j]) for j in range(n)] for i in range(n)])
-    forcing = sf.Matrix([tau[i] - beta[i] * omega[i] + kinetic.diff(theta[i]) - potential.diff(theta[i])
-                         - sum(dT_dw[i].diff(theta[j]) * omega[j] for j in range(n)) for i in range(n)])
+    forcing = sf.Matrix(
+        [
+            tau[i]
+            - beta[i] * omega[i]
+            + kinetic.diff(theta[i])
+            - potential.diff(theta[i])
+            - sum(dT_dw[i].diff(theta[j]) * omega[j] for j in range(n))
+            for i in range(n)
+        ]
+    )
     x = sf.Matrix([v for i in range(n) for v in (theta[i], omega[i])])
     params = sf.Matrix([*m, *l, *r, *inertia, *beta, g])
     t1 = time.perf_counter()
-    codegen = Codegen(inputs=Values(x=x, u=sf.Matrix(tau), p=params), outputs=Values(M=mass, F=forcing),
-                      config=PythonConfig(), name="leg_dynamics")
+    codegen = Codegen(
+        inputs=Values(x=x, u=sf.Matrix(tau), p=params),
+        outputs=Values(M=mass, F=forcing),
+        config=PythonConfig(),
+        name="leg_dynamics",
+    )
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(out_dir or tmp)
         data = codegen.generate_function(output_dir=str(folder), skip_directory_nesting=True)

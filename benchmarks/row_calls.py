@@ -27,9 +27,22 @@ from prosthesis_sym.runtime.functions import GeneratedFilesMissing, build_dir, l
 from . import models, peers
 from .timing import time_call
 
-__all__ = ["leg_one_call_candidates", "damper_one_call_candidates", "leg_batched_candidates",
-           "leg_loop_candidates", "check_candidates", "one_call_rows", "batched_rows", "bench_soa_source",
-           "TOLERANCE", "BATCH", "LOOP_POINTS", "NATURAL_TARGET_US", "BATCH_TARGET_NS", "PINOCCHIO_FACTOR"]
+__all__ = [
+    "leg_one_call_candidates",
+    "damper_one_call_candidates",
+    "leg_batched_candidates",
+    "leg_loop_candidates",
+    "check_candidates",
+    "one_call_rows",
+    "batched_rows",
+    "bench_soa_source",
+    "TOLERANCE",
+    "BATCH",
+    "LOOP_POINTS",
+    "NATURAL_TARGET_US",
+    "BATCH_TARGET_NS",
+    "PINOCCHIO_FACTOR",
+]
 
 TOLERANCE = 1e-12
 BATCH = 100_000
@@ -60,11 +73,17 @@ def leg_peer_candidates(p, segments: int = 2) -> dict:
     if peers.available("pinocchio"):
         pin = peers.pinocchio_leg(p, segments)
         out[f"{PINOCCHIO} (relative angles, JointModelRY; conversion outside the timed call)"] = (
-            "peer", pin, pin.timed)
+            "peer",
+            pin,
+            pin.timed,
+        )
     if peers.available("mujoco"):
         mj = peers.mujoco_leg(p, segments)
         out["MuJoCo mj_forward(model, data) (MJCF hinges; state written into data outside the timed call)"] = (
-            "peer", mj, mj.timed)
+            "peer",
+            mj,
+            mj.timed,
+        )
     if peers.available("symforce"):
         sf = peers.symforce_leg(segments)
         out["SymForce generated (M, F) (Python codegen) + numpy.linalg.solve"] = ("peer", sf, sf.timed)
@@ -89,13 +108,25 @@ def leg_one_call_candidates(include_pydy: bool = True, include_peers: bool = Tru
 
     out = {
         "prosthesis-sym extension: f(x, u, p) -> new array (fastcall.extension, METH_FASTCALL)": (
-            "ours", natural, lambda *a: partial(natural, *a)),
+            "ours",
+            natural,
+            lambda *a: partial(natural, *a),
+        ),
         "prosthesis-sym extension: f(x, u, p, out=xdot)": (
-            "ours", lambda *a: natural(*a, out=xdot), lambda *a: partial(natural, *a, out=xdot)),
+            "ours",
+            lambda *a: natural(*a, out=xdot),
+            lambda *a: partial(natural, *a, out=xdot),
+        ),
         "prosthesis-sym fastcall (ctypes): call() on inputs in place": (
-            "ours", bound_call, lambda x, u, p_: (bound.bind(0, x), bound.bind(1, u), bound.call)[-1]),
+            "ours",
+            bound_call,
+            lambda x, u, p_: (bound.bind(0, x), bound.bind(1, u), bound.call)[-1],
+        ),
         "prosthesis-sym fastcall (ctypes): f(x, u) copying into buffers": (
-            "ours", lambda x, u, p_: fast(x, u, None), lambda x, u, p_: partial(fast, x, u, None)),
+            "ours",
+            lambda x, u, p_: fast(x, u, None),
+            lambda x, u, p_: partial(fast, x, u, None),
+        ),
         "sympy.lambdify (math, cse)": ("peer", lam, lambda *a: partial(lam, *a)),
         "CasADi Function (numpy in/out)": ("peer", cas, lambda *a: partial(cas, *a)),
     }
@@ -105,7 +136,10 @@ def leg_one_call_candidates(include_pydy: bool = True, include_peers: bool = Tru
         leg = models.pydy_leg(2)
         # PyDy's native call: rhs(x, t, r, p), state (q, u) stacked; the permutation is only for the check.
         out["PyDy cython rhs(x, t, r, p)"] = (
-            "peer", leg, lambda x, u, p_: partial(leg.rhs, np.concatenate([x[0::2], x[1::2]]), 0.0, u, p_))
+            "peer",
+            leg,
+            lambda x, u, p_: partial(leg.rhs, np.concatenate([x[0::2], x[1::2]]), 0.0, u, p_),
+        )
     return out
 
 
@@ -126,18 +160,31 @@ def damper_one_call_candidates() -> dict:
     return {
         "prosthesis-sym extension: f(s, xd, v, p) -> new array": ("ours", natural, lambda *a: partial(natural, *a)),
         "prosthesis-sym fastcall (ctypes): call() on inputs in place": (
-            "ours", bound_call,
-            lambda s, xd, v, p_: (bound.bind(0, s), bound.bind(1, xd), bound.bind(2, v), bound.call)[-1]),
+            "ours",
+            bound_call,
+            lambda s, xd, v, p_: (bound.bind(0, s), bound.bind(1, xd), bound.bind(2, v), bound.call)[-1],
+        ),
         "prosthesis-sym fastcall (ctypes): f(s, xd, v) copying into buffers": (
-            "ours", lambda s, xd, v, p_: fast(s, xd, v, None), lambda s, xd, v, p_: partial(fast, s, xd, v, None)),
+            "ours",
+            lambda s, xd, v, p_: fast(s, xd, v, None),
+            lambda s, xd, v, p_: partial(fast, s, xd, v, None),
+        ),
         "sympy.lambdify (math, cse)": ("peer", lam, lambda *a: partial(lam, *a)),
         "CasADi Function (numpy in/out)": ("peer", cas, lambda *a: partial(cas, *a)),
     }
 
 
 def _entry(name, who, timing, scale, err, note=""):
-    return {"name": name, "who": who, "median": timing["median"] * scale, "q1": timing["q1"] * scale,
-            "q3": timing["q3"] * scale, "repeats": timing["repeats"], "check_error": err, "note": note}
+    return {
+        "name": name,
+        "who": who,
+        "median": timing["median"] * scale,
+        "q1": timing["q1"] * scale,
+        "q3": timing["q3"] * scale,
+        "repeats": timing["repeats"],
+        "check_error": err,
+        "note": note,
+    }
 
 
 def _one_call_row(row_id, title, candidates, points, reference, timed_point, target):
@@ -150,18 +197,22 @@ def _one_call_row(row_id, title, candidates, points, reference, timed_point, tar
         if "(ctypes)" in name:
             entry.update(qualifies=False, note=NOT_NATURAL)
         if "out=" in name:
-            entry["note"] = ("timed as functools.partial(f, x, u, p, out=xdot), which merges its keyword into a "
-                             "new dict on every call (about 40 ns more than the positional calls)")
+            entry["note"] = (
+                "timed as functools.partial(f, x, u, p, out=xdot), which merges its keyword into a "
+                "new dict on every call (about 40 ns more than the positional calls)"
+            )
         entries.append(entry)
-    row = {"id": row_id, "title": title, "unit": "µs per call", "better": "lower", "target": target,
-           "entries": entries}
+    row = {"id": row_id, "title": title, "unit": "µs per call", "better": "lower", "target": target, "entries": entries}
     pin = next((e for e in entries if e["name"].startswith(PINOCCHIO)), None)
     if row_id == "a_leg":
         bound = NATURAL_TARGET_US if pin is None else min(NATURAL_TARGET_US, pin["median"] / PINOCCHIO_FACTOR)
         row["target"] = bound
-        row["target_text"] = (f"natural f(x, u, p) ≤ {NATURAL_TARGET_US:g} µs"
-                              + ("" if pin is None else f" and ≤ Pinocchio's aba / {PINOCCHIO_FACTOR:g} "
-                                 f"({pin['median'] / PINOCCHIO_FACTOR:.3g} µs) in the same run"))
+        row["target_text"] = f"natural f(x, u, p) ≤ {NATURAL_TARGET_US:g} µs" + (
+            ""
+            if pin is None
+            else f" and ≤ Pinocchio's aba / {PINOCCHIO_FACTOR:g} "
+            f"({pin['median'] / PINOCCHIO_FACTOR:.3g} µs) in the same run"
+        )
     return row
 
 
@@ -175,10 +226,24 @@ def one_call_rows(include_pydy: bool = True) -> list[dict]:
     dam_ref = models.damper_reference(s, xd, v, pd)
     # The timed point: numpy arrays for the array-based paths; lambdify(math) gets the same arrays.
     return [
-        _one_call_row("a_leg", "(a) one call of leg_ode from Python", leg_one_call_candidates(include_pydy),
-                      leg_pts, leg_ref, leg_pts[0], NATURAL_TARGET_US),
-        _one_call_row("a_damper", "(a) one call of damper_ode from Python", damper_one_call_candidates(),
-                      dam_pts, dam_ref, dam_pts[0], None),
+        _one_call_row(
+            "a_leg",
+            "(a) one call of leg_ode from Python",
+            leg_one_call_candidates(include_pydy),
+            leg_pts,
+            leg_ref,
+            leg_pts[0],
+            NATURAL_TARGET_US,
+        ),
+        _one_call_row(
+            "a_damper",
+            "(a) one call of damper_ode from Python",
+            damper_one_call_candidates(),
+            dam_pts,
+            dam_ref,
+            dam_pts[0],
+            None,
+        ),
     ]
 
 
@@ -218,10 +283,12 @@ def leg_batched_candidates(count: int) -> dict:
     rows = lambda X, U, p: (X, U, p)  # noqa: E731
     out = {
         "sympy.lambdify (numpy, cse)": ("peer", lambda X, U, p: np.array(lam(X.T, U.T, p)).T, rows),
-        "CasADi map of the compiled leg_ode (serial)": (
-            "peer", lambda X, U, p: np.array(serial(X.T, U.T, p)).T, rows),
+        "CasADi map of the compiled leg_ode (serial)": ("peer", lambda X, U, p: np.array(serial(X.T, U.T, p)).T, rows),
         f"CasADi map of the compiled leg_ode (thread, {threads})": (
-            "peer", lambda X, U, p: np.array(threaded(X.T, U.T, p)).T, rows),
+            "peer",
+            lambda X, U, p: np.array(threaded(X.T, U.T, p)).T,
+            rows,
+        ),
     }
     variants = {
         "prosthesis-sym C loop, inlined, 1 thread": BatchOptions(threads=1),
@@ -237,16 +304,19 @@ def leg_batched_candidates(count: int) -> dict:
     for t in sorted({1, threads}):
         soa = SoAFunction("leg_ode", SoAOptions(threads=t, source=source))
         buf = np.empty((4, count))
-        out[f"prosthesis-sym structure-of-arrays form (generated, omp simd + libmvec), {t} thread"
-            + ("s" if t > 1 else "")] = ("ours", lambda X, U, p, f=soa, o=buf: f(X, U, p, out=o), columns)
+        out[
+            f"prosthesis-sym structure-of-arrays form (generated, omp simd + libmvec), {t} thread"
+            + ("s" if t > 1 else "")
+        ] = ("ours", lambda X, U, p, f=soa, o=buf: f(X, U, p, out=o), columns)
     return out
 
 
 def leg_loop_candidates() -> dict:
     """``{name: (who, f(x, u, p) for one point)}``: the peers without a batched call, looped in Python."""
     p = models.leg_parameters(2)
-    return {f"{name.split(' (')[0]} in a Python loop": (who, leg)
-            for name, (who, leg, _) in leg_peer_candidates(p).items()}
+    return {
+        f"{name.split(' (')[0]} in a Python loop": (who, leg) for name, (who, leg, _) in leg_peer_candidates(p).items()
+    }
 
 
 def _soa_to_rows(value):
@@ -280,17 +350,37 @@ def batched_rows(count: int = BATCH) -> list[dict]:
             raise AssertionError(f"{name} disagrees: {err:.3g}")
         if hasattr(leg, "model"):  # Pinocchio, MuJoCo: the library's own call on prepared arguments
             calls = [leg.timed(a, b, p) for a, b in zip(loop_x, loop_u)]
+
             def loop(calls=calls):
                 for c in calls:
                     c()
+
             points = LOOP_POINTS
         else:  # SymForce's generated Python function + solve (about 25 µs a point): a tenth of the points
             points = LOOP_POINTS // 10
+
             def loop(leg=leg, xs=loop_x[:points], us=loop_u[:points]):
                 for a, b in zip(xs, us):
                     leg(a, b, p)
+
         timing = time_call(loop, target=0.1, repeats=3)
-        entries.append(_entry(name, who, timing, 1e9 / points, err,
-                              note=f"no batched call: Python loop over {points} points, per point"))
-    return [{"id": "b_leg", "title": f"(b) leg_ode batched over {count} points", "unit": "ns per point",
-             "better": "lower", "target": BATCH_TARGET_NS, "entries": entries}]
+        entries.append(
+            _entry(
+                name,
+                who,
+                timing,
+                1e9 / points,
+                err,
+                note=f"no batched call: Python loop over {points} points, per point",
+            )
+        )
+    return [
+        {
+            "id": "b_leg",
+            "title": f"(b) leg_ode batched over {count} points",
+            "unit": "ns per point",
+            "better": "lower",
+            "target": BATCH_TARGET_NS,
+            "entries": entries,
+        }
+    ]

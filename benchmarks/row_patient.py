@@ -28,8 +28,20 @@ SUBJECT = ("1.77", "80")
 
 
 def _command(out: Path) -> list[str]:
-    cmd = [sys.executable, "-m", "prosthesis_sym", "design", "--height", SUBJECT[0], "--mass", SUBJECT[1],
-           "--json", str(out / "patient.json"), "--c-out", str(out / "c")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "prosthesis_sym",
+        "design",
+        "--height",
+        SUBJECT[0],
+        "--mass",
+        SUBJECT[1],
+        "--json",
+        str(out / "patient.json"),
+        "--c-out",
+        str(out / "c"),
+    ]
     taskset = shutil.which("taskset")
     return ([taskset, "-c", "0"] if taskset else []) + cmd
 
@@ -45,13 +57,26 @@ def run(repeats: int = REPEATS) -> dict:
             subprocess.run(_command(out), check=True, capture_output=True)
             times.append(time.perf_counter() - t0)
     s = sorted(times)
-    entry = {"name": f"prosthesis-sym design --height {SUBJECT[0]} --mass {SUBJECT[1]} --json --c-out "
-                     "(one core, fresh process)", "who": "ours", "median": s[len(s) // 2], "q1": s[0],
-             "q3": s[-1], "repeats": repeats,
-             "note": "global and local search, nominal and 64 perturbed legs verified (linear and nonlinear), C written"}
-    return {"id": "h_patient", "title": "(h) one patient's controller, end to end", "unit": "s", "better": "lower",
-            "target": TARGET_S, "target_text": f"≤ {TARGET_S:g} s on one core", "spread": "min-max",
-            "entries": [entry]}
+    entry = {
+        "name": f"prosthesis-sym design --height {SUBJECT[0]} --mass {SUBJECT[1]} --json --c-out "
+        "(one core, fresh process)",
+        "who": "ours",
+        "median": s[len(s) // 2],
+        "q1": s[0],
+        "q3": s[-1],
+        "repeats": repeats,
+        "note": "global and local search, nominal and 64 perturbed legs verified (linear and nonlinear), C written",
+    }
+    return {
+        "id": "h_patient",
+        "title": "(h) one patient's controller, end to end",
+        "unit": "s",
+        "better": "lower",
+        "target": TARGET_S,
+        "target_text": f"≤ {TARGET_S:g} s on one core",
+        "spread": "min-max",
+        "entries": [entry],
+    }
 
 
 if __name__ == "__main__":

@@ -49,8 +49,7 @@ def leg_reference(duration=LEG_DURATION) -> np.ndarray:
     p = models.leg_parameters(2)
     u = [0.0, 0.0]
     grid = _leg_grid(duration)
-    sol = solve_ivp(lambda t, x: lam(x, u, p), (0, duration), LEG_X0, "DOP853", t_eval=grid, rtol=1e-12,
-                    atol=1e-12)
+    sol = solve_ivp(lambda t, x: lam(x, u, p), (0, duration), LEG_X0, "DOP853", t_eval=grid, rtol=1e-12, atol=1e-12)
     return sol.y.T
 
 
@@ -63,20 +62,31 @@ def leg_candidates(duration=LEG_DURATION) -> dict:
     lam = models.leg_lambdified("math")
 
     def lsoda():
-        sol = solve_ivp(lambda t, x: lam(x, u0, p), (0, duration), LEG_X0, "LSODA", t_eval=grid, rtol=RTOL,
-                        atol=RTOL)
+        sol = solve_ivp(lambda t, x: lam(x, u0, p), (0, duration), LEG_X0, "LSODA", t_eval=grid, rtol=RTOL, atol=RTOL)
         return sol.y.T
 
     sx = load_function("leg_ode", "serialized")
     x = ca.SX.sym("x", 4)
-    plain = ca.integrator("plain", "cvodes", {"x": x, "ode": sx(x, u0, p)}, 0.0, grid[1:],
-                          {"reltol": RTOL, "abstol": RTOL})
+    plain = ca.integrator(
+        "plain", "cvodes", {"x": x, "ode": sx(x, u0, p)}, 0.0, grid[1:], {"reltol": RTOL, "abstol": RTOL}
+    )
     ours_bdf = leg_integrator(grid, rtol=RTOL, atol=RTOL)
     ext = load_function("leg_ode", "compiled")
     xm = ca.MX.sym("x", 4)
-    ours_adams = ca.integrator("adams", "cvodes", {"x": xm, "ode": ext(xm, u0, p)}, 0.0, grid[1:],
-                               {"reltol": RTOL, "abstol": RTOL, "linear_multistep_method": "adams",
-                                "nonlinear_solver_iteration": "functional", "max_num_steps": 100000})
+    ours_adams = ca.integrator(
+        "adams",
+        "cvodes",
+        {"x": xm, "ode": ext(xm, u0, p)},
+        0.0,
+        grid[1:],
+        {
+            "reltol": RTOL,
+            "abstol": RTOL,
+            "linear_multistep_method": "adams",
+            "nonlinear_solver_iteration": "functional",
+            "max_num_steps": 100000,
+        },
+    )
 
     rk4 = StepAccumulator("leg_rk4_step")
     steps_per_sample = 4  # h = 2.5 ms: RK4's error stays below plain CVODES's at rtol 1e-8
@@ -88,16 +98,26 @@ def leg_candidates(duration=LEG_DURATION) -> dict:
     return {
         "scipy LSODA + lambdify (math, cse)": ("peer", lsoda),
         "CasADi CVODES, plain (SX, BDF)": ("peer", lambda: stack(plain(x0=LEG_X0)["xf"])),
-        "prosthesis-sym leg_integrator (compiled leg_ode + jac, CVODES BDF)":
-            ("ours", lambda: stack(ours_bdf(x0=LEG_X0, u=u0, p=p)["xf"])),
-        "prosthesis-sym compiled leg_ode + CVODES Adams (functional)":
-            ("ours", lambda: stack(ours_adams(x0=LEG_X0)["xf"])),
-        "prosthesis-sym simulate_free (public API, builds its integrator)":
-            ("ours", lambda: simulate_free(leg, LEG_X0, duration, LEG_DT, rtol=RTOL, atol=RTOL).state),
-        "prosthesis-sym fastcall StepAccumulator: generated leg_rk4_step in a C loop, h = 2.5 ms":
-            ("ours", lambda: rk4(LEG_X0, (len(grid) - 1) * steps_per_sample, steps_per_sample, u0, p, [h])),
-        "prosthesis-sym simulate_rk4 (h = 1 ms, public API)":
-            ("ours", lambda: simulate_rk4(leg, LEG_X0, duration, h=1e-3).state[::10]),
+        "prosthesis-sym leg_integrator (compiled leg_ode + jac, CVODES BDF)": (
+            "ours",
+            lambda: stack(ours_bdf(x0=LEG_X0, u=u0, p=p)["xf"]),
+        ),
+        "prosthesis-sym compiled leg_ode + CVODES Adams (functional)": (
+            "ours",
+            lambda: stack(ours_adams(x0=LEG_X0)["xf"]),
+        ),
+        "prosthesis-sym simulate_free (public API, builds its integrator)": (
+            "ours",
+            lambda: simulate_free(leg, LEG_X0, duration, LEG_DT, rtol=RTOL, atol=RTOL).state,
+        ),
+        "prosthesis-sym fastcall StepAccumulator: generated leg_rk4_step in a C loop, h = 2.5 ms": (
+            "ours",
+            lambda: rk4(LEG_X0, (len(grid) - 1) * steps_per_sample, steps_per_sample, u0, p, [h]),
+        ),
+        "prosthesis-sym simulate_rk4 (h = 1 ms, public API)": (
+            "ours",
+            lambda: simulate_rk4(leg, LEG_X0, duration, h=1e-3).state[::10],
+        ),
     }
 
 
@@ -109,23 +129,46 @@ def _row(row_id, title, candidates, reference, scale, duration, repeats):
         if not np.isfinite(err) or err > 1e-3:
             raise AssertionError(f"{name}: error {err:.3g} against the reference")
         timing, _ = time_once(run, repeats)
-        entries.append({"name": name, "who": who, "median": duration / timing["median"],
-                        "q1": duration / timing["q3"], "q3": duration / timing["q1"], "repeats": timing["repeats"],
-                        "wall_ms": timing["median"] * 1e3, "check_error": err, "note": f"error {err:.1e}"})
+        entries.append(
+            {
+                "name": name,
+                "who": who,
+                "median": duration / timing["median"],
+                "q1": duration / timing["q3"],
+                "q3": duration / timing["q1"],
+                "repeats": timing["repeats"],
+                "wall_ms": timing["median"] * 1e3,
+                "check_error": err,
+                "note": f"error {err:.1e}",
+            }
+        )
         if name.startswith("CasADi CVODES, plain"):
             plain_error = err
     for e in entries:
         e["qualifies"] = e["who"] == "ours" and e["check_error"] <= ACCURACY_SLACK * plain_error
     plain = next(e for e in entries if e["name"].startswith("CasADi CVODES, plain"))
-    return {"id": row_id, "title": title, "unit": "simulated s per wall s", "better": "higher",
-            "target": plain["median"], "target_text": f"≥ CasADi CVODES plain, error ≤ {ACCURACY_SLACK:g}× its "
-            f"{plain_error:.1e}", "entries": entries}
+    return {
+        "id": row_id,
+        "title": title,
+        "unit": "simulated s per wall s",
+        "better": "higher",
+        "target": plain["median"],
+        "target_text": f"≥ CasADi CVODES plain, error ≤ {ACCURACY_SLACK:g}× its {plain_error:.1e}",
+        "entries": entries,
+    }
 
 
 def free_leg_row(duration=LEG_DURATION, repeats=9) -> dict:
     reference = leg_reference(duration)
-    return _row("d_leg", f"(d) free leg, {duration:g} s, rtol {RTOL:g}", leg_candidates(duration), reference,
-                max(1.0, float(np.max(np.abs(reference)))), duration, repeats)
+    return _row(
+        "d_leg",
+        f"(d) free leg, {duration:g} s, rtol {RTOL:g}",
+        leg_candidates(duration),
+        reference,
+        max(1.0, float(np.max(np.abs(reference)))),
+        duration,
+        repeats,
+    )
 
 
 def _damper_grid(duration, frequency):
@@ -138,8 +181,14 @@ def _damper_sx_integrator(grid, rtol, atol, params):
     s, t = ca.SX.sym("s", 3), ca.SX.sym("t")
     amp, omega = damper_rt.DEFAULT_AMPLITUDE, 2 * math.pi * damper_rt.DEFAULT_FREQUENCY
     xd = ca.vertcat(amp * ca.sin(omega * t), amp * omega * ca.cos(omega * t))
-    return ca.integrator("damper_plain", "cvodes", {"x": s, "t": t, "ode": sx(s, xd, DAMPER_VOLTAGE, params)},
-                         0.0, grid[1:], {"reltol": rtol, "abstol": atol, "max_num_steps": 200000})
+    return ca.integrator(
+        "damper_plain",
+        "cvodes",
+        {"x": s, "t": t, "ode": sx(s, xd, DAMPER_VOLTAGE, params)},
+        0.0,
+        grid[1:],
+        {"reltol": rtol, "abstol": atol, "max_num_steps": 200000},
+    )
 
 
 def _forces(states, grid, params):
@@ -160,9 +209,15 @@ def damper_candidates(duration=DAMPER_DURATION) -> tuple[dict, np.ndarray, np.nd
     atol = 1e-10
 
     def lsoda():
-        sol = solve_ivp(lambda t, s: lam(s, [amp * math.sin(omega * t), amp * omega * math.cos(omega * t)],
-                                         [DAMPER_VOLTAGE], p), (0, duration), s0, "LSODA", t_eval=grid,
-                        rtol=RTOL, atol=atol)
+        sol = solve_ivp(
+            lambda t, s: lam(s, [amp * math.sin(omega * t), amp * omega * math.cos(omega * t)], [DAMPER_VOLTAGE], p),
+            (0, duration),
+            s0,
+            "LSODA",
+            t_eval=grid,
+            rtol=RTOL,
+            atol=atol,
+        )
         return _forces(sol.y.T, grid, p)
 
     plain = _damper_sx_integrator(grid, RTOL, atol, p)
@@ -173,14 +228,20 @@ def damper_candidates(duration=DAMPER_DURATION) -> tuple[dict, np.ndarray, np.nd
     rhs = damper_rt._rhs_with_jacobian(functions, params)
     sm, tm = functions.sym.sym("s", 3), functions.sym.sym("t")
     xdm = ca.vertcat(amp * ca.sin(omega * tm), amp * omega * ca.cos(omega * tm))
-    ours = ca.integrator("damper_ours", "cvodes", {"x": sm, "t": tm, "ode": rhs(sm, xdm, DAMPER_VOLTAGE)}, 0.0,
-                         grid[1:], {"reltol": RTOL, "abstol": atol, "newton_scheme": "direct",
-                                    "max_num_steps": 200000})
+    ours = ca.integrator(
+        "damper_ours",
+        "cvodes",
+        {"x": sm, "t": tm, "ode": rhs(sm, xdm, DAMPER_VOLTAGE)},
+        0.0,
+        grid[1:],
+        {"reltol": RTOL, "abstol": atol, "newton_scheme": "direct", "max_num_steps": 200000},
+    )
     cycles = int(round(duration * freq))
 
     def public():
-        cycle = damper_rt.simulate_cycle(params, DAMPER_VOLTAGE, cycles=cycles,
-                                         samples_per_cycle=DAMPER_SAMPLES_PER_CYCLE, functions=functions)
+        cycle = damper_rt.simulate_cycle(
+            params, DAMPER_VOLTAGE, cycles=cycles, samples_per_cycle=DAMPER_SAMPLES_PER_CYCLE, functions=functions
+        )
         return cycle.force
 
     def states(result):
@@ -189,8 +250,10 @@ def damper_candidates(duration=DAMPER_DURATION) -> tuple[dict, np.ndarray, np.nd
     candidates = {
         "scipy LSODA + lambdify (math, cse)": ("peer", lsoda),
         "CasADi CVODES, plain (SX, BDF)": ("peer", lambda: _forces(states(plain(x0=s0)["xf"]), grid, p)),
-        "prosthesis-sym runtime.damper integrator (generated SX functions inlined, CVODES BDF)":
-            ("ours", lambda: _forces(states(ours(x0=s0)["xf"]), grid, p)),
+        "prosthesis-sym runtime.damper integrator (generated SX functions inlined, CVODES BDF)": (
+            "ours",
+            lambda: _forces(states(ours(x0=s0)["xf"]), grid, p),
+        ),
         "prosthesis-sym simulate_cycle (public API, rtol 1e-9, last cycle only)": ("ours", public),
     }
     return candidates, grid, p
@@ -199,8 +262,9 @@ def damper_candidates(duration=DAMPER_DURATION) -> tuple[dict, np.ndarray, np.nd
 def damper_row(duration=DAMPER_DURATION, repeats=7) -> dict:
     candidates, grid, p = damper_candidates(duration)
     ref_int = _damper_sx_integrator(grid, 1e-12, 1e-14, p)
-    reference = _forces(np.vstack([[0.0, 0.0, DAMPER_VOLTAGE], np.array(ref_int(x0=[0.0, 0.0, DAMPER_VOLTAGE])["xf"]).T]),
-                        grid, p)
+    reference = _forces(
+        np.vstack([[0.0, 0.0, DAMPER_VOLTAGE], np.array(ref_int(x0=[0.0, 0.0, DAMPER_VOLTAGE])["xf"]).T]), grid, p
+    )
     scale = float(reference.max() - reference.min())
     last = slice(len(grid) - DAMPER_SAMPLES_PER_CYCLE - 1, len(grid))
     wrapped = {}
@@ -210,8 +274,15 @@ def damper_row(duration=DAMPER_DURATION, repeats=7) -> dict:
             wrapped[name] = (who, run)
         else:
             wrapped[name] = (who, lambda run=run: run()[last])
-    return _row("d_damper", f"(d) damper cycle, {duration:g} s at {DAMPER_VOLTAGE:g} V, rtol {RTOL:g}",
-                wrapped, reference[last], scale, duration, repeats)
+    return _row(
+        "d_damper",
+        f"(d) damper cycle, {duration:g} s at {DAMPER_VOLTAGE:g} V, rtol {RTOL:g}",
+        wrapped,
+        reference[last],
+        scale,
+        duration,
+        repeats,
+    )
 
 
 # --------------------------------------------------------------------------- (d) closed-loop swing
@@ -242,8 +313,14 @@ def gait_plain_integrator(reference, Ts, p_mr, rtol, atol):
     sx = load_function("knee_mr_ode", "serialized")
     x, t, q = ca.SX.sym("x", layout.knee_state(2).size), ca.SX.sym("t"), ca.SX.sym("q", 2)
     hip = fourier_series(reference.thigh, reference.omega, q[1] + t, 2, ca.cos, ca.sin)
-    return ca.integrator("knee_plain", "cvodes", {"x": x, "t": t, "p": q, "ode": sx(x, hip, q[0], p_mr)}, 0.0, Ts,
-                         {"reltol": rtol, "abstol": atol, "max_num_steps": 200000})
+    return ca.integrator(
+        "knee_plain",
+        "cvodes",
+        {"x": x, "t": t, "p": q, "ode": sx(x, hip, q[0], p_mr)},
+        0.0,
+        Ts,
+        {"reltol": rtol, "abstol": atol, "max_num_steps": 200000},
+    )
 
 
 def gait_plain_loop(integrator, params, reference, Ts, config) -> np.ndarray:
@@ -288,13 +365,19 @@ def gait_candidates() -> tuple[dict, float]:
     h_us = Ts / gait.rk4_substeps(Ts) * 1e6
     return {
         f"CasADi CVODES, plain (SX, BDF, rtol {GAIT_RTOL:g}) per sample, same loop": (
-            "peer", lambda: gait_plain_loop(plain, params, reference, Ts, config)),
+            "peer",
+            lambda: gait_plain_loop(plain, params, reference, Ts, config),
+        ),
         f"prosthesis-sym simulate_swing (public API, default: generated knee_mr_ode in a C RK4 loop, "
         f"h = {h_us:g} µs; + energy quadratures and outputs)": (
-            "ours", lambda: gait.simulate_swing(params, GAIT_CONTROLLER, 1, reference, Ts).phi),
-        f"prosthesis-sym simulate_swing(integrator=\"cvodes\") (public API, CVODES BDF rtol {GAIT_RTOL:g} "
+            "ours",
+            lambda: gait.simulate_swing(params, GAIT_CONTROLLER, 1, reference, Ts).phi,
+        ),
+        f'prosthesis-sym simulate_swing(integrator="cvodes") (public API, CVODES BDF rtol {GAIT_RTOL:g} '
         f"+ generated Jacobians)": (
-            "ours", lambda: gait.simulate_swing(params, GAIT_CONTROLLER, 1, reference, Ts, integrator="cvodes").phi),
+            "ours",
+            lambda: gait.simulate_swing(params, GAIT_CONTROLLER, 1, reference, Ts, integrator="cvodes").phi,
+        ),
     }, n * Ts
 
 
@@ -306,7 +389,14 @@ def gait_row(repeats=7) -> dict:
     """
     reference = gait_reference()
     candidates, duration = gait_candidates()
-    row = _row("d_gait", f"(d) closed-loop swing, semi-active MR knee at Ts = 1 ms, {duration:g} s, error in rad",
-               candidates, reference, 1.0, duration, repeats)
+    row = _row(
+        "d_gait",
+        f"(d) closed-loop swing, semi-active MR knee at Ts = 1 ms, {duration:g} s, error in rad",
+        candidates,
+        reference,
+        1.0,
+        duration,
+        repeats,
+    )
     row["error_definition"] = "max |phi - phi_ref(CVODES rtol 1e-12)| over the swing samples [rad]"
     return row

@@ -35,7 +35,8 @@ t3 = time.perf_counter()
 print(json.dumps({"import_s": t1 - t0, "derivation_s": t2 - t1, "translation_s": t3 - t2, "total_s": t3 - t0}))
 """
 
-_STRIDE = """
+_STRIDE = (
+    """
 import json, time
 from prosthesis_sym.runtime.walk import simulate_walk, walking_subject
 subject = walking_subject()
@@ -44,7 +45,9 @@ t0 = time.perf_counter()
 run = simulate_walk(subject, "semi-active", %d)
 wall = time.perf_counter() - t0
 print(json.dumps({"wall_s": wall, "strides": len(run.heel_strikes) - 1, "samples": int(run.time.size)}))
-""" % STRIDES
+"""
+    % STRIDES
+)
 
 
 def _python(code: str) -> dict:
@@ -56,8 +59,15 @@ def _python(code: str) -> dict:
 
 def _entry(name: str, samples: list[float], note: str) -> dict:
     s = sorted(samples)
-    return {"name": name, "who": "ours", "median": s[len(s) // 2], "q1": s[0], "q3": s[-1], "repeats": len(s),
-            "note": note}
+    return {
+        "name": name,
+        "who": "ours",
+        "median": s[len(s) // 2],
+        "q1": s[0],
+        "q3": s[-1],
+        "repeats": len(s),
+        "note": note,
+    }
 
 
 def run(repeats: int = REPEATS) -> list[dict]:
@@ -68,19 +78,40 @@ def run(repeats: int = REPEATS) -> list[dict]:
     per = [s["wall_s"] / s["strides"] for s in strides]
     samples = strides[0]["samples"] / strides[0]["strides"]
     return [
-        {"id": "i_walk_generate", "title": "(i) walking: the loaded leg's derivation and translation", "unit": "s",
-         "better": "lower", "target": GENERATION_TARGET_S, "target_text": f"≤ {GENERATION_TARGET_S:g} s",
-         "spread": "min-max",
-         "entries": [_entry("prosthesis-sym derive_walk (MR and torque knee) + walk_functions, fresh process",
-                            [g["total_s"] for g in gens],
-                            f"imports {mid['import_s']:.2f} s, derivation {mid['derivation_s']:.2f} s, translation "
-                            f"{mid['translation_s']:.2f} s")]},
-        {"id": "i_walk_stride", "title": "(i) walking: one stride of simulate walk, semi-active", "unit": "s",
-         "better": "lower", "target": STRIDE_TARGET_S, "target_text": f"≤ {STRIDE_TARGET_S:g} s on one core",
-         "spread": "min-max",
-         "entries": [_entry(f"prosthesis-sym simulate_walk, {STRIDES} strides / {STRIDES} (one core)", per,
-                            f"{samples:.0f} samples of 1 ms per stride, 8 RK4 steps each in C, the controller's "
-                            "Python print at every sample")]},
+        {
+            "id": "i_walk_generate",
+            "title": "(i) walking: the loaded leg's derivation and translation",
+            "unit": "s",
+            "better": "lower",
+            "target": GENERATION_TARGET_S,
+            "target_text": f"≤ {GENERATION_TARGET_S:g} s",
+            "spread": "min-max",
+            "entries": [
+                _entry(
+                    "prosthesis-sym derive_walk (MR and torque knee) + walk_functions, fresh process",
+                    [g["total_s"] for g in gens],
+                    f"imports {mid['import_s']:.2f} s, derivation {mid['derivation_s']:.2f} s, translation "
+                    f"{mid['translation_s']:.2f} s",
+                )
+            ],
+        },
+        {
+            "id": "i_walk_stride",
+            "title": "(i) walking: one stride of simulate walk, semi-active",
+            "unit": "s",
+            "better": "lower",
+            "target": STRIDE_TARGET_S,
+            "target_text": f"≤ {STRIDE_TARGET_S:g} s on one core",
+            "spread": "min-max",
+            "entries": [
+                _entry(
+                    f"prosthesis-sym simulate_walk, {STRIDES} strides / {STRIDES} (one core)",
+                    per,
+                    f"{samples:.0f} samples of 1 ms per stride, 8 RK4 steps each in C, the controller's "
+                    "Python print at every sample",
+                )
+            ],
+        },
     ]
 
 

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import json
 import math
-from importlib import metadata
 import os
 import platform
 import sys
 import tempfile
 import time
+from importlib import metadata
 from pathlib import Path
 
 if __package__ in (None, ""):
@@ -58,28 +58,56 @@ def generate_rows(tmp: Path) -> list[dict]:
 
     def entry(name, who, samples, note=""):
         s = sorted(samples)
-        return {"name": name, "who": who, "median": _median(s), "q1": s[0], "q3": s[-1], "repeats": len(s),
-                "note": note}
+        return {
+            "name": name,
+            "who": who,
+            "median": _median(s),
+            "q1": s[0],
+            "q3": s[-1],
+            "repeats": len(s),
+            "note": note,
+        }
 
     split = {k: _median([p[k] for p in parts]) for k in ("imports_s", "derivation_s", "codegen_s", "compile_s")}
     note = ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in split.items())
-    return [{
-        "id": "c_generate", "title": "(c) make generate from clean (+ compile of the library)", "unit": "s",
-        "better": "lower", "target": 5.0, "spread": "min-max",
-        "entries": [
-            entry("prosthesis-sym: whole process", "ours", total, note),
-            entry("prosthesis-sym: derivation", "ours", [p["derivation_s"] for p in parts]),
-            entry("prosthesis-sym: code generation (all of generated/)", "ours", [p["codegen_s"] for p in parts]),
-            entry("prosthesis-sym: compilation", "ours", [p["compile_s"] for p in parts]),
-            entry("PyDy cython backend (derive + generate + compile, in process)", "peer",
-                  [p["generation_s"] for p in pydy_parts]),
-            entry("CasADi generate + gcc of leg_ode alone (no derivation)", "peer",
-                  [p["generation_s"] for p in casadi_parts]),
-        ]}, {
-        "id": "f_generate_memory", "title": "(f) peak resident memory of make generate (+ compile)", "unit": "MB",
-        "better": "lower", "target": 1024.0, "spread": "min-max",
-        "entries": [entry("prosthesis-sym", "ours", [r["peak_rss_mb"] for r in runs]),
-                    entry("PyDy cython backend", "peer", [r["peak_rss_mb"] for r in pydy])]}]
+    return [
+        {
+            "id": "c_generate",
+            "title": "(c) make generate from clean (+ compile of the library)",
+            "unit": "s",
+            "better": "lower",
+            "target": 5.0,
+            "spread": "min-max",
+            "entries": [
+                entry("prosthesis-sym: whole process", "ours", total, note),
+                entry("prosthesis-sym: derivation", "ours", [p["derivation_s"] for p in parts]),
+                entry("prosthesis-sym: code generation (all of generated/)", "ours", [p["codegen_s"] for p in parts]),
+                entry("prosthesis-sym: compilation", "ours", [p["compile_s"] for p in parts]),
+                entry(
+                    "PyDy cython backend (derive + generate + compile, in process)",
+                    "peer",
+                    [p["generation_s"] for p in pydy_parts],
+                ),
+                entry(
+                    "CasADi generate + gcc of leg_ode alone (no derivation)",
+                    "peer",
+                    [p["generation_s"] for p in casadi_parts],
+                ),
+            ],
+        },
+        {
+            "id": "f_generate_memory",
+            "title": "(f) peak resident memory of make generate (+ compile)",
+            "unit": "MB",
+            "better": "lower",
+            "target": 1024.0,
+            "spread": "min-max",
+            "entries": [
+                entry("prosthesis-sym", "ours", [r["peak_rss_mb"] for r in runs]),
+                entry("PyDy cython backend", "peer", [r["peak_rss_mb"] for r in pydy]),
+            ],
+        },
+    ]
 
 
 def _slope(points: dict) -> float:
@@ -97,33 +125,70 @@ def chain_rows(tmp: Path) -> list[dict]:
     data = {"ours": {}, "symforce": {}, "pydy": {}}
     for n in CHAIN:
         r = _child("chain", n, tmp / f"chain{n}")
-        data["ours"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
-                           "wall_s": r["wall_s"]}
+        data["ours"][n] = {
+            **json.loads(r["stdout"].splitlines()[-1]),
+            "peak_rss_mb": r["peak_rss_mb"],
+            "wall_s": r["wall_s"],
+        }
         r = _child("symforce", n, tmp / f"chain{n}" / "reference.json")  # the chain child's reference points
-        data["symforce"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
-                               "wall_s": r["wall_s"]}
+        data["symforce"][n] = {
+            **json.loads(r["stdout"].splitlines()[-1]),
+            "peak_rss_mb": r["peak_rss_mb"],
+            "wall_s": r["wall_s"],
+        }
         if n in PYDY_CHAIN:
             r = _child("pydy", n)
-            data["pydy"][n] = {**json.loads(r["stdout"].splitlines()[-1]), "peak_rss_mb": r["peak_rss_mb"],
-                               "wall_s": r["wall_s"]}
-    growth = {"ours": _slope({n: d["generation_s"] for n, d in data["ours"].items()}),
-              "ours_derivation": _slope({n: d["derivation_s"] for n, d in data["ours"].items()}),
-              "symforce": _slope({n: d["generation_s"] for n, d in data["symforce"].items()}),
-              "pydy": _slope({n: d["generation_s"] for n, d in data["pydy"].items()})}
-    return [{"id": "e_chains", "title": "(e) chains of N segments", "data": data, "growth_exponent": growth,
-             "target": {"n10_generation_s_max": CHAIN_TARGET_S, "natural_faster_than_pinocchio": True}}]
+            data["pydy"][n] = {
+                **json.loads(r["stdout"].splitlines()[-1]),
+                "peak_rss_mb": r["peak_rss_mb"],
+                "wall_s": r["wall_s"],
+            }
+    growth = {
+        "ours": _slope({n: d["generation_s"] for n, d in data["ours"].items()}),
+        "ours_derivation": _slope({n: d["derivation_s"] for n, d in data["ours"].items()}),
+        "symforce": _slope({n: d["generation_s"] for n, d in data["symforce"].items()}),
+        "pydy": _slope({n: d["generation_s"] for n, d in data["pydy"].items()}),
+    }
+    return [
+        {
+            "id": "e_chains",
+            "title": "(e) chains of N segments",
+            "data": data,
+            "growth_exponent": growth,
+            "target": {"n10_generation_s_max": CHAIN_TARGET_S, "natural_faster_than_pinocchio": True},
+        }
+    ]
 
 
 def simulation_memory_row() -> dict:
     entries = []
-    for what, name in (("leg", "free leg 10 s (StepAccumulator RK4)"), ("damper", "damper 2 s (simulate_cycle)"),
-                       ("gait", "closed-loop swing 0.4 s (simulate_swing, semi-active)")):
+    for what, name in (
+        ("leg", "free leg 10 s (StepAccumulator RK4)"),
+        ("damper", "damper 2 s (simulate_cycle)"),
+        ("gait", "closed-loop swing 0.4 s (simulate_swing, semi-active)"),
+    ):
         runs = [_child("simulate", what) for _ in range(3)]
         s = sorted(r["peak_rss_mb"] for r in runs)
-        entries.append({"name": f"prosthesis-sym {name}, whole process", "who": "ours", "median": _median(s),
-                        "q1": s[0], "q3": s[-1], "repeats": 3, "note": ""})
-    return {"id": "f_sim_memory", "title": "(f) peak resident memory of the simulations", "unit": "MB",
-            "better": "lower", "target": None, "spread": "min-max", "entries": entries}
+        entries.append(
+            {
+                "name": f"prosthesis-sym {name}, whole process",
+                "who": "ours",
+                "median": _median(s),
+                "q1": s[0],
+                "q3": s[-1],
+                "repeats": 3,
+                "note": "",
+            }
+        )
+    return {
+        "id": "f_sim_memory",
+        "title": "(f) peak resident memory of the simulations",
+        "unit": "MB",
+        "better": "lower",
+        "target": None,
+        "spread": "min-max",
+        "entries": entries,
+    }
 
 
 SWEEP_SUBJECTS = 200
@@ -141,25 +206,62 @@ def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[d
     try:
         from benchmarks import sweep_throughput
     except ImportError as exc:
-        return [{"id": "g_sweep", "title": title, "unit": "subjects/s", "better": "higher", "target": None,
-                 "entries": [], "status": "not available yet", "note": f"benchmarks/sweep_throughput.py: {exc}"}]
+        return [
+            {
+                "id": "g_sweep",
+                "title": title,
+                "unit": "subjects/s",
+                "better": "higher",
+                "target": None,
+                "entries": [],
+                "status": "not available yet",
+                "note": f"benchmarks/sweep_throughput.py: {exc}",
+            }
+        ]
     r = sweep_throughput.run(subjects=subjects, full=full)
     best = f"best of {r['repeats']} sweeps of {r['subjects']} subjects on one warmed LocalCluster"
     tables = "the 1- and 2-worker tables are identical" if r["identical"] else "**the 1- and 2-worker tables DIFFER**"
-    rows = [{"id": "g_sweep_rate", "title": f"{title}, throughput", "unit": "subjects per s", "better": "higher",
-             "target": None, "sweep": r, "entries": [
-                 _single("prosthesis-sym sweep, 1 worker process", r["per_s_1"], best),
-                 _single("prosthesis-sym sweep, 2 worker processes", r["per_s_2"], tables)]},
-            {"id": "g_sweep_speedup", "title": f"{title}, 2 workers over 1", "unit": "×", "better": "higher",
-             "target": r["speedup_target"], "target_text": f"≥ {r['speedup_target']:g}× on 2 workers",
-             "entries": [_single("prosthesis-sym sweep, subjects/s with 2 workers / with 1", r["speedup"])]}]
+    rows = [
+        {
+            "id": "g_sweep_rate",
+            "title": f"{title}, throughput",
+            "unit": "subjects per s",
+            "better": "higher",
+            "target": None,
+            "sweep": r,
+            "entries": [
+                _single("prosthesis-sym sweep, 1 worker process", r["per_s_1"], best),
+                _single("prosthesis-sym sweep, 2 worker processes", r["per_s_2"], tables),
+            ],
+        },
+        {
+            "id": "g_sweep_speedup",
+            "title": f"{title}, 2 workers over 1",
+            "unit": "×",
+            "better": "higher",
+            "target": r["speedup_target"],
+            "target_text": f"≥ {r['speedup_target']:g}× on 2 workers",
+            "entries": [_single("prosthesis-sym sweep, subjects/s with 2 workers / with 1", r["speedup"])],
+        },
+    ]
     if r.get("full_wall_s") is not None:
-        rows.append({"id": "g_sweep_full", "title": f"{title}, {r['full_subjects']} subjects end to end",
-                     "unit": "s", "better": "lower", "target": r["full_target_s"],
-                     "target_text": f"< {r['full_target_s']:g} s",
-                     "entries": [_single(f"prosthesis-sym sweep --subjects {r['full_subjects']} --workers 2 "
-                                         "(cluster start, design, sweep, table, summary, figures)",
-                                         r["full_wall_s"])]})
+        rows.append(
+            {
+                "id": "g_sweep_full",
+                "title": f"{title}, {r['full_subjects']} subjects end to end",
+                "unit": "s",
+                "better": "lower",
+                "target": r["full_target_s"],
+                "target_text": f"< {r['full_target_s']:g} s",
+                "entries": [
+                    _single(
+                        f"prosthesis-sym sweep --subjects {r['full_subjects']} --workers 2 "
+                        "(cluster start, design, sweep, table, summary, figures)",
+                        r["full_wall_s"],
+                    )
+                ],
+            }
+        )
     return rows
 
 
@@ -168,11 +270,21 @@ def redesign_row(subjects: int = SWEEP_FULL) -> dict:
     from benchmarks import sweep_throughput
 
     r = sweep_throughput.redesign(subjects)
-    return {"id": "i_redesign", "title": f"(i) population sweep with the per-patient redesign, {subjects} subjects",
-            "unit": "s", "better": "lower", "target": r["target_s"],
-            "target_text": f"≤ {r['target_s']:g} s on 2 cores", "entries": [_single(
+    return {
+        "id": "i_redesign",
+        "title": f"(i) population sweep with the per-patient redesign, {subjects} subjects",
+        "unit": "s",
+        "better": "lower",
+        "target": r["target_s"],
+        "target_text": f"≤ {r['target_s']:g} s on 2 cores",
+        "entries": [
+            _single(
                 f"prosthesis-sym sweep --redesign --subjects {subjects} --workers 2 (the rule's global and robust "
-                "search per subject, its designs on 64 perturbed legs)", r["wall_s"])]}
+                "search per subject, its designs on 64 perturbed legs)",
+                r["wall_s"],
+            )
+        ],
+    }
 
 
 def _load() -> list[float] | None:
@@ -201,10 +313,20 @@ class StepProgress:
         self.tty = self.stream.isatty()
         known = previous is not None and all(label in previous for label in labels)
         self.weights = {label: max(float(previous[label]), 0.1) if known else 1.0 for label in labels}
-        bar_format = ("{desc}: {percentage:3.0f}% of the last run's time [{elapsed}<{remaining}]" if known
-                      else "{desc}: {n:.0f}/{total:.0f} steps [{elapsed}]")
-        self.bar = tqdm(total=sum(self.weights.values()), file=self.stream, disable=not self.tty, desc="bench",
-                        smoothing=0, dynamic_ncols=True, bar_format=bar_format)
+        bar_format = (
+            "{desc}: {percentage:3.0f}% of the last run's time [{elapsed}<{remaining}]"
+            if known
+            else "{desc}: {n:.0f}/{total:.0f} steps [{elapsed}]"
+        )
+        self.bar = tqdm(
+            total=sum(self.weights.values()),
+            file=self.stream,
+            disable=not self.tty,
+            desc="bench",
+            smoothing=0,
+            dynamic_ncols=True,
+            bar_format=bar_format,
+        )
 
     def start(self, label: str) -> None:
         self.bar.set_description_str(f"bench ({label})")
@@ -262,17 +384,29 @@ def main() -> int:
     import scipy
     import sympy
 
-    versions = {"sympy": sympy.__version__, "casadi": casadi.__version__, "pydy": pydy.__version__,
-                "numpy": numpy.__version__, "scipy": scipy.__version__}
+    versions = {
+        "sympy": sympy.__version__,
+        "casadi": casadi.__version__,
+        "pydy": pydy.__version__,
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+    }
     for dist in ("pin", "mujoco", "symforce"):
         try:
             versions[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             versions[dist] = "absent"
-    meta = {"python": platform.python_version(), "machine": platform.machine(), "cpus": report.cpu_count(),
-            "cpu": report.cpu_model(), "versions": versions,
-            "bench_wall_s": time.perf_counter() - t0, "step_wall_s": step_wall,
-            "load_before": load_before, "load_after": _load()}
+    meta = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": report.cpu_count(),
+        "cpu": report.cpu_model(),
+        "versions": versions,
+        "bench_wall_s": time.perf_counter() - t0,
+        "step_wall_s": step_wall,
+        "load_before": load_before,
+        "load_after": _load(),
+    }
     results = {"meta": meta, "rows": rows}
     from prosthesis_sym.files import output_set, write_atomic
 

@@ -58,8 +58,11 @@ def _throughput(workers: int, subjects, ctx, repeats: int) -> tuple[float, list[
 def _full(subjects: int, workers: int, *extra: str) -> float:
     from prosthesis_sym.cli import main
 
-    with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()), \
-            contextlib.redirect_stderr(io.StringIO()):
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        contextlib.redirect_stdout(io.StringIO()),
+        contextlib.redirect_stderr(io.StringIO()),
+    ):
         start = time.perf_counter()
         code = main(["sweep", "--subjects", str(subjects), "--workers", str(workers), *extra, "--out", tmp])
         wall = time.perf_counter() - start
@@ -70,8 +73,12 @@ def _full(subjects: int, workers: int, *extra: str) -> float:
 
 def redesign(subjects: int = 1000, workers: int = 2) -> dict:
     """The wall time of ``prosthesis-sym sweep --redesign --subjects N --workers 2`` as a user runs it [s]."""
-    return {"subjects": subjects, "workers": workers, "wall_s": _full(subjects, workers, "--redesign"),
-            "target_s": REDESIGN_TARGET_S}
+    return {
+        "subjects": subjects,
+        "workers": workers,
+        "wall_s": _full(subjects, workers, "--redesign"),
+        "target_s": REDESIGN_TARGET_S,
+    }
 
 
 def run(subjects: int = 200, full: int = 1000, seed: int = 1, repeats: int = 3) -> dict:
@@ -100,9 +107,18 @@ def run(subjects: int = 200, full: int = 1000, seed: int = 1, repeats: int = 3) 
     except AssertionError:
         identical = False
     full_wall = _full(full, 2) if full else None
-    return {"subjects": subjects, "repeats": repeats, "per_s_1": rate1, "per_s_2": rate2, "speedup": rate2 / rate1,
-            "speedup_target": SPEEDUP_TARGET, "identical": identical, "full_subjects": full,
-            "full_wall_s": full_wall, "full_target_s": FULL_TARGET_S}
+    return {
+        "subjects": subjects,
+        "repeats": repeats,
+        "per_s_1": rate1,
+        "per_s_2": rate2,
+        "speedup": rate2 / rate1,
+        "speedup_target": SPEEDUP_TARGET,
+        "identical": identical,
+        "full_subjects": full,
+        "full_wall_s": full_wall,
+        "full_target_s": FULL_TARGET_S,
+    }
 
 
 def main(argv=None) -> int:
@@ -112,8 +128,11 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     result = run(args.subjects, args.full)
     print(json.dumps(result, indent=2))
-    ok = (result["speedup"] >= SPEEDUP_TARGET and result["identical"]
-          and (result["full_wall_s"] is None or result["full_wall_s"] < FULL_TARGET_S))
+    ok = (
+        result["speedup"] >= SPEEDUP_TARGET
+        and result["identical"]
+        and (result["full_wall_s"] is None or result["full_wall_s"] < FULL_TARGET_S)
+    )
     return 0 if ok else 1
 
 

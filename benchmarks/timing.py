@@ -56,8 +56,9 @@ def run_measured(args: list[str], timeout: float = 300.0, env: dict | None = Non
     every other row.
     """
     cmd = [sys.executable, "-m", "benchmarks.memory", "--", *args]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT,
-                          env={**os.environ, **(env or {})})
+    proc = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT, env={**os.environ, **(env or {})}
+    )
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stderr[-3000:]}")
     *body, last = proc.stdout.rstrip("\n").split("\n")

@@ -26,8 +26,20 @@ from pathlib import Path
 
 from .files import write_atomic
 
-__all__ = ["FORMATS", "DEFAULT_FORMAT", "COLUMN_WIDTH", "PAGE_WIDTH", "STYLE", "house_style", "styled",
-           "new_figure", "save_figure", "figure_path", "plain_text", "clipped_texts"]
+__all__ = [
+    "FORMATS",
+    "DEFAULT_FORMAT",
+    "COLUMN_WIDTH",
+    "PAGE_WIDTH",
+    "STYLE",
+    "house_style",
+    "styled",
+    "new_figure",
+    "save_figure",
+    "figure_path",
+    "plain_text",
+    "clipped_texts",
+]
 
 FORMATS = ("png", "svg", "pdf")
 """File formats of ``--format``: raster PNG, vector SVG and PDF."""
@@ -78,7 +90,7 @@ def plain_text(text: str, limit: int | None = None) -> str:
     """
     text = str(text)
     if limit is not None and len(text) > limit:
-        text = "\N{HORIZONTAL ELLIPSIS}" + text[-(limit - 1):]
+        text = "\N{HORIZONTAL ELLIPSIS}" + text[-(limit - 1) :]
     return text.replace("$", r"\$")
 
 
@@ -142,8 +154,11 @@ def clipped_texts(fig) -> list[str]:
         for axis in (ax.xaxis, ax.yaxis):
             low, high = sorted(axis.get_view_interval())
             span = high - low
-            artists += [tick.label1 for tick in axis.get_major_ticks()
-                        if tick.label1.get_visible() and low - 1e-9 * span <= tick.get_loc() <= high + 1e-9 * span]
+            artists += [
+                tick.label1
+                for tick in axis.get_major_ticks()
+                if tick.label1.get_visible() and low - 1e-9 * span <= tick.get_loc() <= high + 1e-9 * span
+            ]
         if ax.get_legend() is not None:
             artists.append(ax.get_legend())
     clipped = []

@@ -41,13 +41,24 @@ import errno
 import os
 import stat
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
-__all__ = ["write_atomic", "output_set", "immediate", "commit_pending", "folder_lock", "check_folder_free",
-           "FolderBusy", "target_kind", "resolved_target", "OutputError", "KINDS",
-           "committing"]
+__all__ = [
+    "write_atomic",
+    "output_set",
+    "immediate",
+    "commit_pending",
+    "folder_lock",
+    "check_folder_free",
+    "FolderBusy",
+    "target_kind",
+    "resolved_target",
+    "OutputError",
+    "KINDS",
+    "committing",
+]
 
 KINDS = ("new", "file", "character device", "fifo", "block device", "socket", "folder", "unreachable", "other")
 """What :func:`target_kind` can answer."""
@@ -84,8 +95,14 @@ def target_kind(path: str | Path) -> str:
     except OSError:
         return "unreachable"  # a loop of links, a name too long, a folder that may not be searched
     mode = st.st_mode
-    for test, kind in ((stat.S_ISREG, "file"), (stat.S_ISCHR, "character device"), (stat.S_ISFIFO, "fifo"),
-                       (stat.S_ISBLK, "block device"), (stat.S_ISSOCK, "socket"), (stat.S_ISDIR, "folder")):
+    for test, kind in (
+        (stat.S_ISREG, "file"),
+        (stat.S_ISCHR, "character device"),
+        (stat.S_ISFIFO, "fifo"),
+        (stat.S_ISBLK, "block device"),
+        (stat.S_ISSOCK, "socket"),
+        (stat.S_ISDIR, "folder"),
+    ):
         if test(mode):
             return kind
     return "other"
@@ -239,8 +256,9 @@ def _open_fifo(path: Path) -> int:
         fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK | os.O_NOCTTY)
     except OSError as exc:
         if exc.errno == errno.ENXIO:
-            raise OutputError(errno.ENXIO, "a FIFO that no process reads (refused: writing would block)",
-                              str(path)) from None
+            raise OutputError(
+                errno.ENXIO, "a FIFO that no process reads (refused: writing would block)", str(path)
+            ) from None
         raise
     os.set_blocking(fd, True)
     return fd
@@ -251,7 +269,7 @@ def _write_in_place(path: Path, data: bytes, kind: str) -> None:
     try:
         view = memoryview(data)
         while view:
-            view = view[os.write(fd, view):]
+            view = view[os.write(fd, view) :]
     finally:
         os.close(fd)
 
@@ -263,7 +281,7 @@ def _staged_copy(path: Path, payload: bytes, mode: int) -> str:
         try:
             view = memoryview(payload)
             while view:
-                view = view[os.write(fd, view):]
+                view = view[os.write(fd, view) :]
         finally:
             os.close(fd)
         try:
@@ -306,8 +324,11 @@ def write_atomic(path: str | Path, data: bytes | str, mode: int = 0o644, *, tran
     if kind == "unreachable":
         os.stat(target)  # the file system's own reason (ELOOP, ENAMETOOLONG, EACCES)
     if kind in REFUSED:
-        raise OutputError(errno.EISDIR if kind == "folder" else errno.EINVAL,
-                          f"a {kind}, not a file (refused: never written over)", str(given))
+        raise OutputError(
+            errno.EISDIR if kind == "folder" else errno.EINVAL,
+            f"a {kind}, not a file (refused: never written over)",
+            str(given),
+        )
     pending = _PENDING.get() if transactional else None
     if kind in WRITTEN_IN_PLACE:
         # A FIFO is not opened to probe it: a reader such as cat would see the probe's close as the end.

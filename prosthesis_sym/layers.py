@@ -34,34 +34,43 @@ __all__ = ["ROOT", "LAYERS", "ALLOWED", "THIRD_PARTY_FORBIDDEN", "layer_of", "ma
 ROOT = "prosthesis_sym"
 
 LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
-    ("base",
-     ("prosthesis_sym.errors", "prosthesis_sym.validate", "prosthesis_sym.files",
-      "prosthesis_sym.figures", "prosthesis_sym.templates", "prosthesis_sym.layers", "prosthesis_sym.version"),
-     "errors, validation, atomic files, figure saving, C template rendering, the version"),
-    ("model",
-     ("prosthesis_sym.model", "prosthesis_sym.parameters", "prosthesis_sym.linear", "prosthesis_sym.data"),
-     "names, units and order of every model vector; parameter sets; the numeric state-space contract"),
-    ("symbolic",
-     ("prosthesis_sym.symbolic",),
-     "SymPy derivations; their 30-digit reference values"),
-    ("control",
-     ("prosthesis_sym.control",),
-     "controller laws, configuration, state and step; the voltage law"),
-    ("codegen",
-     ("prosthesis_sym.codegen",),
-     "SymPy to CasADi functions, C sources and equation documents in `generated/`"),
-    ("runtime",
-     ("prosthesis_sym.runtime",),
-     "loading the generated functions, integrators, simulations, fast calls; firmware on emulated targets"),
-    ("design",
-     ("prosthesis_sym.design",),
-     "specifications, root locus, PI/PID designs, verification, report"),
-    ("population",
-     ("prosthesis_sym.population",),
-     "population sweeps: sampling, evaluation, the Dask engine, results"),
-    ("cli",
-     ("prosthesis_sym.cli", "prosthesis_sym.__main__", ROOT),
-     "the `prosthesis-sym` command line and the package root"),
+    (
+        "base",
+        (
+            "prosthesis_sym.errors",
+            "prosthesis_sym.validate",
+            "prosthesis_sym.files",
+            "prosthesis_sym.figures",
+            "prosthesis_sym.templates",
+            "prosthesis_sym.layers",
+            "prosthesis_sym.version",
+        ),
+        "errors, validation, atomic files, figure saving, C template rendering, the version",
+    ),
+    (
+        "model",
+        ("prosthesis_sym.model", "prosthesis_sym.parameters", "prosthesis_sym.linear", "prosthesis_sym.data"),
+        "names, units and order of every model vector; parameter sets; the numeric state-space contract",
+    ),
+    ("symbolic", ("prosthesis_sym.symbolic",), "SymPy derivations; their 30-digit reference values"),
+    ("control", ("prosthesis_sym.control",), "controller laws, configuration, state and step; the voltage law"),
+    (
+        "codegen",
+        ("prosthesis_sym.codegen",),
+        "SymPy to CasADi functions, C sources and equation documents in `generated/`",
+    ),
+    (
+        "runtime",
+        ("prosthesis_sym.runtime",),
+        "loading the generated functions, integrators, simulations, fast calls; firmware on emulated targets",
+    ),
+    ("design", ("prosthesis_sym.design",), "specifications, root locus, PI/PID designs, verification, report"),
+    ("population", ("prosthesis_sym.population",), "population sweeps: sampling, evaluation, the Dask engine, results"),
+    (
+        "cli",
+        ("prosthesis_sym.cli", "prosthesis_sym.__main__", ROOT),
+        "the `prosthesis-sym` command line and the package root",
+    ),
 )
 
 _NAMES = tuple(name for name, _, _ in LAYERS)
@@ -91,11 +100,19 @@ THIRD_PARTY_FORBIDDEN: dict[str, frozenset[str]] = {
 }
 
 # Prefixes that are directories (sub-packages, or package data); the others are single modules.
-_DIRECTORIES = frozenset({
-    "prosthesis_sym.model", "prosthesis_sym.data", "prosthesis_sym.symbolic", "prosthesis_sym.control",
-    "prosthesis_sym.codegen", "prosthesis_sym.runtime", "prosthesis_sym.design", "prosthesis_sym.population",
-    "prosthesis_sym.cli",
-})
+_DIRECTORIES = frozenset(
+    {
+        "prosthesis_sym.model",
+        "prosthesis_sym.data",
+        "prosthesis_sym.symbolic",
+        "prosthesis_sym.control",
+        "prosthesis_sym.codegen",
+        "prosthesis_sym.runtime",
+        "prosthesis_sym.design",
+        "prosthesis_sym.population",
+        "prosthesis_sym.cli",
+    }
+)
 
 
 def layer_of(module_name: str) -> str:

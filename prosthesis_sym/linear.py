@@ -46,19 +46,30 @@ class LinearModel:
         """The model as a continuous python-control ``StateSpace`` with named signals."""
         import control
 
-        return control.ss(self.A, self.B, self.C, self.D, states=list(self.state),
-                          inputs=list(self.input), outputs=list(self.output))
+        return control.ss(
+            self.A, self.B, self.C, self.D, states=list(self.state), inputs=list(self.input), outputs=list(self.output)
+        )
 
-    def channel(self, input_name: str, output_name: str) -> "LinearModel":
+    def channel(self, input_name: str, output_name: str) -> LinearModel:
         """The single-input single-output part from ``input_name`` to ``output_name``."""
         try:
             j = self.input.index(input_name)
             i = self.output.index(output_name)
         except ValueError:
-            raise KeyError(f"no channel {input_name} -> {output_name}; inputs {self.input}, "
-                           f"outputs {self.output}") from None
-        return LinearModel(self.A, self.B[:, [j]], self.C[[i], :], self.D[[i]][:, [j]], self.state,
-                           (input_name,), (output_name,), self.x_eq, self.u_eq)
+            raise KeyError(
+                f"no channel {input_name} -> {output_name}; inputs {self.input}, outputs {self.output}"
+            ) from None
+        return LinearModel(
+            self.A,
+            self.B[:, [j]],
+            self.C[[i], :],
+            self.D[[i]][:, [j]],
+            self.state,
+            (input_name,),
+            (output_name,),
+            self.x_eq,
+            self.u_eq,
+        )
 
     def to_json_dict(self) -> dict[str, Any]:
         """The machine-readable contract of ``prosthesis-sym linearize --json``."""
@@ -75,11 +86,18 @@ class LinearModel:
         }
 
     @classmethod
-    def from_json_dict(cls, data: dict[str, Any]) -> "LinearModel":
-        return cls(np.array(data["A"], float), np.array(data["B"], float), np.array(data["C"], float),
-                   np.array(data["D"], float), tuple(data["state"]), tuple(data["input"]),
-                   tuple(data["output"]), np.array(data.get("x_eq", []), float),
-                   np.array(data.get("u_eq", []), float))
+    def from_json_dict(cls, data: dict[str, Any]) -> LinearModel:
+        return cls(
+            np.array(data["A"], float),
+            np.array(data["B"], float),
+            np.array(data["C"], float),
+            np.array(data["D"], float),
+            tuple(data["state"]),
+            tuple(data["input"]),
+            tuple(data["output"]),
+            np.array(data.get("x_eq", []), float),
+            np.array(data.get("u_eq", []), float),
+        )
 
     def dumps(self) -> str:
         return json.dumps(self.to_json_dict(), indent=2)

@@ -70,9 +70,10 @@ stop_smoothing      [1e-4, 0.1]            rad
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from . import validate
 from .errors import ParameterError
@@ -127,9 +128,9 @@ class WinterSegment:
 
 
 WINTER_SEGMENTS: tuple[WinterSegment, ...] = (
-    WinterSegment(0.100, 0.245, 0.433, 0.323),   # thigh
+    WinterSegment(0.100, 0.245, 0.433, 0.323),  # thigh
     WinterSegment(0.0465, 0.246, 0.433, 0.302),  # shank (leg)
-    WinterSegment(0.0145, 0.152, 0.50, 0.475),   # foot (length along the foot)
+    WinterSegment(0.0145, 0.152, 0.50, 0.475),  # foot (length along the foot)
 )
 """Winter's table, proximal to distal, as GAIT.md gives it."""
 
@@ -212,8 +213,9 @@ def _check_entries(obj, params: layout.Layout) -> None:
     check = {"positive": validate.positive, "nonnegative": validate.nonnegative, "real": validate.number}
     for entry in params:
         value = getattr(obj, entry.field or entry.name)
-        value = check[entry.sign](entry.name, value if entry.index is None else value[entry.index],
-                                  error=ParameterError)
+        value = check[entry.sign](
+            entry.name, value if entry.index is None else value[entry.index], error=ParameterError
+        )
         key = _range_key(params, entry)
         if key in PLAUSIBLE:
             plausible(key, entry.name, value)
@@ -260,13 +262,13 @@ class LegParams:
         for field, expected in (("l", n - 1), ("r", n), ("inertia", n), ("beta", n)):
             got = len(getattr(self, field))
             if got != expected:
-                raise ParameterError(
-                    f"{field} must have {expected} entries for {n} segments, got {got}")
+                raise ParameterError(f"{field} must have {expected} entries for {n} segments, got {got}")
         _check_entries(self, layout.leg_parameters(n))
         for i, (r_i, l_i) in enumerate(zip(self.r, self.l), 1):
             if r_i > l_i:
                 raise ParameterError(
-                    f"r{i} = {r_i} m lies beyond its segment: the CoM must satisfy r{i} <= l{i} = {l_i} m")
+                    f"r{i} = {r_i} m lies beyond its segment: the CoM must satisfy r{i} <= l{i} = {l_i} m"
+                )
 
     @property
     def segments(self) -> int:
@@ -293,7 +295,7 @@ class LegParams:
         return dict(zip(self.names(self.segments), self.vector()))
 
     @classmethod
-    def from_dict(cls, values: Mapping[str, float], segments: int, name: str = "custom") -> "LegParams":
+    def from_dict(cls, values: Mapping[str, float], segments: int, name: str = "custom") -> LegParams:
         """Build from a complete mapping keyed as :meth:`names`."""
         missing = [k for k in cls.names(segments) if k not in values]
         if missing:
@@ -308,8 +310,9 @@ class LegParams:
 _PAPER_BETA = (2.288, 0.175)
 
 
-def scaled_leg(height: float, body_mass: float, segments: int = 2,
-               with_inertia: bool = False, name: str | None = None) -> LegParams:
+def scaled_leg(
+    height: float, body_mass: float, segments: int = 2, with_inertia: bool = False, name: str | None = None
+) -> LegParams:
     """Leg parameters scaled from body height and mass with Winter's table.
 
     Parameters
@@ -342,8 +345,10 @@ def scaled_leg(height: float, body_mass: float, segments: int = 2,
     rows = WINTER_SEGMENTS[:segments]
     lengths = [row.length_fraction * height for row in rows]
     masses = [row.mass_fraction * body_mass for row in rows]
-    inertia = [m * (row.gyration_fraction * length) ** 2 if with_inertia else 0.0
-               for m, row, length in zip(masses, rows, lengths)]
+    inertia = [
+        m * (row.gyration_fraction * length) ** 2 if with_inertia else 0.0
+        for m, row, length in zip(masses, rows, lengths)
+    ]
     beta = [_PAPER_BETA[min(i, 1)] for i in range(segments)]
     return LegParams(
         m=tuple(masses),
@@ -364,23 +369,28 @@ def _paper_leg(segments: int) -> LegParams:
     shank length the paper's r2 implies, GAIT.md).
     """
     if segments == 2:
-        return LegParams(m=(8.0, 3.72), l=(0.45,), r=(0.195, 0.165), inertia=(0.0, 0.0),
-                         beta=_PAPER_BETA, g=GRAVITY, name="paper")
+        return LegParams(
+            m=(8.0, 3.72), l=(0.45,), r=(0.195, 0.165), inertia=(0.0, 0.0), beta=_PAPER_BETA, g=GRAVITY, name="paper"
+        )
     if segments == 3:
         foot = WINTER_SEGMENTS[2]
         shank_length = 0.165 / WINTER_SEGMENTS[1].com_fraction
-        return LegParams(m=(8.0, 3.72, foot.mass_fraction * 80.0), l=(0.45, shank_length),
-                         r=(0.195, 0.165, foot.com_fraction * foot.length_fraction * 1.77),
-                         inertia=(0.0, 0.0, 0.0), beta=(*_PAPER_BETA, _PAPER_BETA[1]),
-                         g=GRAVITY, name="paper+foot")
+        return LegParams(
+            m=(8.0, 3.72, foot.mass_fraction * 80.0),
+            l=(0.45, shank_length),
+            r=(0.195, 0.165, foot.com_fraction * foot.length_fraction * 1.77),
+            inertia=(0.0, 0.0, 0.0),
+            beta=(*_PAPER_BETA, _PAPER_BETA[1]),
+            g=GRAVITY,
+            name="paper+foot",
+        )
     raise ParameterError(f"the paper preset has 2 or 3 segments (with a foot), got {segments}")
 
 
 LEG_PRESETS = ("paper", "winter")
 
 
-def leg_preset(name: str = "paper", segments: int = 2, height: float = 1.77,
-               body_mass: float = 80.0) -> LegParams:
+def leg_preset(name: str = "paper", segments: int = 2, height: float = 1.77, body_mass: float = 80.0) -> LegParams:
     """A named leg parameter set: ``paper`` (default) or ``winter`` (scaled)."""
     _check_segments(segments)
     if name == "paper":
@@ -446,7 +456,8 @@ class DamperParams:
             raise ParameterError(f"n must be at least 1 (the model's exponent), got {self.n}")
         if self.gamma < abs(self.beta):
             raise ParameterError(
-                f"gamma = {self.gamma} < |beta| = {abs(self.beta)}: the hysteresis would not be dissipative")
+                f"gamma = {self.gamma} < |beta| = {abs(self.beta)}: the hysteresis would not be dissipative"
+            )
 
     @staticmethod
     def names() -> tuple[str, ...]:
@@ -471,9 +482,23 @@ class DamperParams:
         return v
 
 
-_PAPER_DAMPER = dict(c0a=2.71e3, c0b=3.50e2, c1a=2.83e4, c1b=2.95e2, alpha_a=1.40e4,
-                     alpha_b=6.95e4, k0=4.69e3, k1=500.0, x0=0.143, gamma=3.63e6,
-                     beta=3.63e6, A=301.0, n=2.0, eta=190.0, v_max=2.25)
+_PAPER_DAMPER = dict(
+    c0a=2.71e3,
+    c0b=3.50e2,
+    c1a=2.83e4,
+    c1b=2.95e2,
+    alpha_a=1.40e4,
+    alpha_b=6.95e4,
+    k0=4.69e3,
+    k1=500.0,
+    x0=0.143,
+    gamma=3.63e6,
+    beta=3.63e6,
+    A=301.0,
+    n=2.0,
+    eta=190.0,
+    v_max=2.25,
+)
 
 DAMPER_PRESETS: dict[str, dict[str, float]] = {
     "paper": _PAPER_DAMPER,
@@ -556,7 +581,11 @@ class KneeMount:
 
 
 WALKING_FRACTIONS = {
-    "foot_com_x": 0.0425, "foot_com_y": -0.0195, "heel_x": -0.035, "heel_y": -0.039, "ball_x": 0.085,
+    "foot_com_x": 0.0425,
+    "foot_com_y": -0.0195,
+    "heel_x": -0.035,
+    "heel_y": -0.039,
+    "ball_x": 0.085,
     "ball_y": -0.039,
 }
 """The foot's points in its own frame as fractions of body height (:class:`WalkParams`): the sole 0.039 H below
@@ -634,7 +663,7 @@ class WalkParams:
         return dict(zip(self.names(), self.vector()))
 
 
-def walking_parameters(height: float = 1.77, body_mass: float = 80.0, **overrides: float) -> "WalkParams":
+def walking_parameters(height: float = 1.77, body_mass: float = 80.0, **overrides: float) -> WalkParams:
     """:class:`WalkParams` scaled for a subject: the foot from :data:`WALKING_FRACTIONS` of ``height`` [m], the
     ankle's stiffness and damping per kg of ``body_mass`` [kg]; keyword ``overrides`` replace single values."""
     height = plausible("height", "height", height)
@@ -671,11 +700,13 @@ class ParameterSet:
         if self.walk is None:
             raise ParameterError("the walking model needs the body and ground parameters ([walk])")
         if self.leg.segments != layout.WALK_LEG_SEGMENTS:
-            raise ParameterError(f"the walking leg has {layout.WALK_LEG_SEGMENTS} segments (thigh, shank, foot), "
-                                 f"got {self.leg.segments}")
+            raise ParameterError(
+                f"the walking leg has {layout.WALK_LEG_SEGMENTS} segments (thigh, shank, foot), got {self.leg.segments}"
+            )
         if self.walk.body_mass <= sum(self.leg.m):
-            raise ParameterError(f"body_mass = {self.walk.body_mass} kg must exceed the leg's mass "
-                                 f"{sum(self.leg.m):g} kg")
+            raise ParameterError(
+                f"body_mass = {self.walk.body_mass} kg must exceed the leg's mass {sum(self.leg.m):g} kg"
+            )
         return (*self.leg.vector(), *self.walk.vector(), *self.damper.vector(), *self.knee.vector())
 
 
@@ -686,8 +717,9 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
     """Build a :class:`ParameterSet` from a parsed parameter file (see module docstring)."""
     unknown_tables = sorted(set(data) - {"leg", "damper", "knee"})
     if unknown_tables:
-        raise ParameterError(f"{source}: unknown table(s) {', '.join(unknown_tables)}; "
-                             "allowed: [leg], [damper], [knee]")
+        raise ParameterError(
+            f"{source}: unknown table(s) {', '.join(unknown_tables)}; allowed: [leg], [damper], [knee]"
+        )
     for table in ("leg", "damper", "knee"):
         if table in data and not isinstance(data[table], Mapping):
             raise ParameterError(f"{source}: {table} must be a table")
@@ -697,33 +729,39 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
     height = leg_data.pop("height", 1.77)
     body_mass = leg_data.pop("body_mass", 80.0)
     if preset != "winter" and ("height" in data.get("leg", {}) or "body_mass" in data.get("leg", {})):
-        raise ParameterError(f"{source}: [leg] height and body_mass only apply with preset = \"winter\"")
+        raise ParameterError(f'{source}: [leg] height and body_mass only apply with preset = "winter"')
     base = leg_preset(preset, segments, height, body_mass)
     allowed = set(LegParams.names(segments))
     unknown = sorted(set(leg_data) - allowed)
     if unknown:
-        raise ParameterError(f"{source}: unknown key(s) in [leg]: {', '.join(unknown)}; "
-                             f"allowed: {', '.join((*_LEG_META, *LegParams.names(segments)))}")
+        raise ParameterError(
+            f"{source}: unknown key(s) in [leg]: {', '.join(unknown)}; "
+            f"allowed: {', '.join((*_LEG_META, *LegParams.names(segments)))}"
+        )
     leg_values = {**base.as_dict(), **leg_data}
     leg = LegParams.from_dict(leg_values, segments, name=f"{base.name} + {source}" if leg_data else base.name)
 
     damper_data = dict(data.get("damper", {}))
-    damper_base = damper_preset(validate.one_of("[damper] preset", damper_data.pop("preset", "paper"),
-                                                DAMPER_PRESETS, error=ParameterError))
+    damper_base = damper_preset(
+        validate.one_of("[damper] preset", damper_data.pop("preset", "paper"), DAMPER_PRESETS, error=ParameterError)
+    )
     allowed = set(DamperParams.names()) | {"v_max"}
     unknown = sorted(set(damper_data) - allowed)
     if unknown:
-        raise ParameterError(f"{source}: unknown key(s) in [damper]: {', '.join(unknown)}; "
-                             f"allowed: preset, {', '.join(sorted(allowed))}")
-    damper = dataclasses.replace(damper_base, **damper_data,
-                                 name=f"{damper_base.name} + {source}" if damper_data else damper_base.name)
+        raise ParameterError(
+            f"{source}: unknown key(s) in [damper]: {', '.join(unknown)}; allowed: preset, {', '.join(sorted(allowed))}"
+        )
+    damper = dataclasses.replace(
+        damper_base, **damper_data, name=f"{damper_base.name} + {source}" if damper_data else damper_base.name
+    )
 
     knee_data = dict(data.get("knee", {}))
     allowed = set(KneeMount.names())
     unknown = sorted(set(knee_data) - allowed)
     if unknown:
-        raise ParameterError(f"{source}: unknown key(s) in [knee]: {', '.join(unknown)}; "
-                             f"allowed: {', '.join(sorted(allowed))}")
+        raise ParameterError(
+            f"{source}: unknown key(s) in [knee]: {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
+        )
     knee = KneeMount(**knee_data)
     return ParameterSet(leg=leg, damper=damper, knee=knee, source=source)
 

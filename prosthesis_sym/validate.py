@@ -21,15 +21,34 @@ import math
 import numbers
 import os
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from .errors import InputError, ResultError
 
-__all__ = ["number", "positive", "nonnegative", "integer", "one_of", "in_range", "ascii_float", "ascii_real", "ascii_int",
-           "output_dir", "output_file", "finite_result", "show_value", "Bound", "bounded",
-           "toml_document", "read_toml", "MAX_TOML_BYTES", "MAX_TOML_DEPTH"]
+__all__ = [
+    "number",
+    "positive",
+    "nonnegative",
+    "integer",
+    "one_of",
+    "in_range",
+    "ascii_float",
+    "ascii_real",
+    "ascii_int",
+    "output_dir",
+    "output_file",
+    "finite_result",
+    "show_value",
+    "Bound",
+    "bounded",
+    "toml_document",
+    "read_toml",
+    "MAX_TOML_BYTES",
+    "MAX_TOML_DEPTH",
+]
 
 _SHOWN = 40
 """Longest repr of a rejected value a message shows (a 400-digit integer is cut, the line stays short)."""
@@ -49,7 +68,7 @@ def show_value(value: Any) -> str:
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 3 * _MAX_DIGITS:
         return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
     text = repr(value)
-    return text if len(text) <= _SHOWN else f"{text[:_SHOWN - 12]}...({len(text)} chars)"
+    return text if len(text) <= _SHOWN else f"{text[: _SHOWN - 12]}...({len(text)} chars)"
 
 
 @dataclass(frozen=True)
@@ -124,8 +143,9 @@ def nonnegative(name: str, value: Any, *, error: type[InputError] = InputError) 
     return value
 
 
-def in_range(name: str, value: Any, low: float, high: float, *, unit: str = "",
-             error: type[InputError] = InputError) -> float:
+def in_range(
+    name: str, value: Any, low: float, high: float, *, unit: str = "", error: type[InputError] = InputError
+) -> float:
     """``value`` as a finite float in the closed interval [low, high], else ``error``."""
     value = number(name, value, error=error)
     if not low <= value <= high:
@@ -134,8 +154,14 @@ def in_range(name: str, value: Any, low: float, high: float, *, unit: str = "",
     return value
 
 
-def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None,
-            error: type[InputError] = InputError) -> int:
+def integer(
+    name: str,
+    value: Any,
+    *,
+    minimum: int | None = None,
+    maximum: int | None = None,
+    error: type[InputError] = InputError,
+) -> int:
     """``value`` as an int within ``[minimum, maximum]`` (either bound optional), else ``error``."""
     if not isinstance(value, numbers.Integral) or isinstance(value, bool):
         raise error(f"{name} must be an integer, got {show_value(value)}")
@@ -275,8 +301,7 @@ def toml_document(data: bytes, source: str, *, error: type[InputError] = InputEr
     lone = re.search(r"\r(?!\n)", text)
     if lone:
         line = text.count("\n", 0, lone.start()) + 1
-        raise error(f"{source}: a carriage return without a line feed on line {line}; TOML line ends are "
-                    "LF or CR LF")
+        raise error(f"{source}: a carriage return without a line feed on line {line}; TOML line ends are LF or CR LF")
     long = _LONG_NUMBER.search(text)
     if long:
         line = text.count("\n", 0, long.start()) + 1
@@ -313,8 +338,10 @@ def read_toml(path: str | os.PathLike, *, error: type[InputError] = InputError) 
             raise error(f"cannot read the parameters from standard input: {exc}") from None
         if not data.strip():
             # Nothing piped in is a mistake far more often than a request for the defaults.
-            raise error("standard input is empty: pipe a TOML parameter file into --params -, "
-                        "or leave --params out for the defaults")
+            raise error(
+                "standard input is empty: pipe a TOML parameter file into --params -, "
+                "or leave --params out for the defaults"
+            )
         return toml_document(data, "standard input", error=error), "<stdin>"
     if not text.strip():
         raise error("the parameter file name is empty")
@@ -453,6 +480,8 @@ def finite_result(name: str, values: Any, *, error: type[ResultError] = ResultEr
     array = np.asarray(values, dtype=float)
     if not np.all(np.isfinite(array)):
         bad = int(np.size(array) - np.count_nonzero(np.isfinite(array)))
-        raise error(f"{name} is not finite ({bad} of {np.size(array)} values NaN or infinite): "
-                    "the model overflowed for these inputs")
+        raise error(
+            f"{name} is not finite ({bad} of {np.size(array)} values NaN or infinite): "
+            "the model overflowed for these inputs"
+        )
     return values

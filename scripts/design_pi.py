@@ -38,10 +38,17 @@ import re
 import sys
 from pathlib import Path
 
-from prosthesis_sym import validate
-from prosthesis_sym import __version__
-from prosthesis_sym.cli import (STDOUT, OneLineParser, add_format_option, add_json_option, emit_json, figure_format,
-                                json_target, run_command)
+from prosthesis_sym import __version__, validate
+from prosthesis_sym.cli import (
+    STDOUT,
+    OneLineParser,
+    add_format_option,
+    add_json_option,
+    emit_json,
+    figure_format,
+    json_target,
+    run_command,
+)
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
 from prosthesis_sym.errors import InputError, ResultError
 from prosthesis_sym.parameters import load_parameters
@@ -65,11 +72,14 @@ def _paper_claims() -> dict:
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     add_spec_options(p)
-    p.add_argument("--params", default=None, metavar="FILE",
-                   help="parameter file (TOML; - reads standard input)")
+    p.add_argument("--params", default=None, metavar="FILE", help="parameter file (TOML; - reads standard input)")
     add_json_option(p, "the report (with - it replaces the text on standard output)")
-    p.add_argument("--plot", default=None, metavar="DIR",
-                   help="write the figures here (rootlocus, step, disturbance, bode, nyquist)")
+    p.add_argument(
+        "--plot",
+        default=None,
+        metavar="DIR",
+        help="write the figures here (rootlocus, step, disturbance, bode, nyquist)",
+    )
     add_format_option(p)
     p.add_argument("--linear-only", action="store_true", help="skip the nonlinear leg")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
@@ -85,9 +95,11 @@ def _check_finite_report(report, text: str) -> str:
         validate.finite_result(f"the closed-loop poles of {d.name}", [[p.real, p.imag] for p in r.poles])
     match = _NON_FINITE_WORD.search(text)
     if match:
-        line = text[:match.start()].count("\n") + 1
-        raise ResultError(f"the report came out with a non-finite number ({match.group(0)!r}, line {line}): "
-                          "the loop overflowed for these inputs")
+        line = text[: match.start()].count("\n") + 1
+        raise ResultError(
+            f"the report came out with a non-finite number ({match.group(0)!r}, line {line}): "
+            "the loop overflowed for these inputs"
+        )
     try:
         return json.dumps(report.to_json_dict(), indent=2, allow_nan=False) + "\n"
     except ValueError:
@@ -110,8 +122,9 @@ def run(args) -> int:
     validate.finite_result("the linear model (A, B)", [*model.A.ravel(), *model.B.ravel()])
     stepper = None if args.linear_only else LegStepper(leg, spec.sample_time_s)
     claims = _paper_claims()
-    report = build_report(model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})",
-                          paper_claims=claims, leg=leg)
+    report = build_report(
+        model, spec, stepper, model_source=f"runtime.leg.linear_model({leg.name})", paper_claims=claims, leg=leg
+    )
     text = report.format_text()
     json_text = _check_finite_report(report, text)
     if json_out != STDOUT:

@@ -35,71 +35,97 @@ from pathlib import Path
 # The checkout's package, also where it is not installed (a clean clone with the dependencies only).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from prosthesis_sym.files import write_atomic  # noqa: E402
 from prosthesis_sym.control.walk import STATES  # noqa: E402
+from prosthesis_sym.files import write_atomic  # noqa: E402
 from prosthesis_sym.runtime.targets.replay import STEP_FUNCTION, measure  # noqa: E402
 from prosthesis_sym.runtime.targets.toolchain import DEBIAN_PACKAGES, missing_tools  # noqa: E402
-from prosthesis_sym.runtime.targets.walk_measure import TRACED_STRIDE, WALK_STRIDES, measure_walk  # noqa: E402
 from prosthesis_sym.runtime.targets.walk_link import STEP_FUNCTION as WALK_STEP  # noqa: E402
+from prosthesis_sym.runtime.targets.walk_measure import TRACED_STRIDE, WALK_STRIDES, measure_walk  # noqa: E402
 
-ASSUMPTIONS = ("zero wait states (code and data in single-cycle memory: on a real part, flash at these clocks "
-               "needs a cache/accelerator or adds wait states), no interrupt during the step (no FPU lazy "
-               "stacking), loads counted at 2 cycles, a taken branch at 2-3 cycles (M4) or 2 (M0+, BL 3), "
-               "the M0+ single-cycle multiplier; instruction timings of the Cortex-M4 and Cortex-M0+ TRMs")
+ASSUMPTIONS = (
+    "zero wait states (code and data in single-cycle memory: on a real part, flash at these clocks "
+    "needs a cache/accelerator or adds wait states), no interrupt during the step (no FPU lazy "
+    "stacking), loads counted at 2 cycles, a taken branch at 2-3 cycles (M4) or 2 (M0+, BL 3), "
+    "the M0+ single-cycle multiplier; instruction timings of the Cortex-M4 and Cortex-M0+ TRMs"
+)
 
 
 def table(summaries: list[dict]) -> str:
     """The Markdown table of the measurements' summaries (:meth:`~prosthesis_sym.runtime.targets.replay.
     Measurement.summary`)."""
-    head = ("| target | precision | text / data / bss [B] | stack: step frame / deepest frame / measured [B] "
-            "| instructions per step mean / max | cycles per step max (est.) | share of 1 ms | bit-identical |")
+    head = (
+        "| target | precision | text / data / bss [B] | stack: step frame / deepest frame / measured [B] "
+        "| instructions per step mean / max | cycles per step max (est.) | share of 1 ms | bit-identical |"
+    )
     lines = [head, "|---|---|---|---|---|---|---|---|"]
     for r in summaries:
         s, st = r["size"], r["stack_su"]
-        same = "yes" if r["target_equals_host"] and r["host_equals_python"] and r["traced_run_equals_python"] \
-            else "**no**"
+        same = (
+            "yes" if r["target_equals_host"] and r["host_equals_python"] and r["traced_run_equals_python"] else "**no**"
+        )
         lines.append(
             f"| {r['target']} ({r['machine']}) | {r['precision']} | {s['text']} / {s['data']} / {s['bss']} "
             f"| {st[STEP_FUNCTION]} / {st['deepest'][1]} ({st['deepest'][0]}) / {r['stack_measured_max']} "
             f"| {r['instructions']['mean']:.0f} / {r['instructions']['max']} "
             f"| {r['cycles']['max']} at {r['clock_hz'] / 1e6:.0f} MHz "
-            f"| {100 * r['budget_share_max']:.2f} % | {same} |")
+            f"| {100 * r['budget_share_max']:.2f} % | {same} |"
+        )
     return "\n".join(lines)
 
 
 def walk_table(summaries: list[dict]) -> str:
     """The Markdown table of the walking controller's measurements (:meth:`~prosthesis_sym.runtime.targets.
     walk_measure.WalkMeasurement.summary`): instructions per step mean / max in each gait state."""
-    head = ("| target | precision | text / data / bss [B] | stack: step frame / deepest frame / measured [B] | "
-            + " | ".join(STATES) + " | cycles per step max (est.) | share of 1 ms | bit-identical |")
+    head = (
+        "| target | precision | text / data / bss [B] | stack: step frame / deepest frame / measured [B] | "
+        + " | ".join(STATES)
+        + " | cycles per step max (est.) | share of 1 ms | bit-identical |"
+    )
     lines = [head, "|" + "---|" * (7 + len(STATES))]
     for r in summaries:
         s, st = r["size"], r["stack_su"]
         per = {c["name"]: c for c in r["per_state"]}
-        same = "yes" if (r["target_equals_host"] and r["host_equals_python"] and r["traced_run_equals_python"]
-                         and r["records_are_the_walk"]) else "**no**"
-        cells = " | ".join(f"{per[name]['instructions_mean']:.0f} / {per[name]['instructions_max']}" if name in per
-                           else "-" for name in STATES)
+        same = (
+            "yes"
+            if (
+                r["target_equals_host"]
+                and r["host_equals_python"]
+                and r["traced_run_equals_python"]
+                and r["records_are_the_walk"]
+            )
+            else "**no**"
+        )
+        cells = " | ".join(
+            f"{per[name]['instructions_mean']:.0f} / {per[name]['instructions_max']}" if name in per else "-"
+            for name in STATES
+        )
         lines.append(
             f"| {r['target']} ({r['machine']}) | {r['precision']} | {s['text']} / {s['data']} / {s['bss']} "
             f"| {st[WALK_STEP]} / {st['deepest'][1]} ({st['deepest'][0]}) / {r['stack_measured_max']} "
             f"| {cells} | {r['cycles_max']} at {r['clock_hz'] / 1e6:.0f} MHz "
-            f"| {100 * r['budget_share_max']:.2f} % | {same} |")
+            f"| {100 * r['budget_share_max']:.2f} % | {same} |"
+        )
     return "\n".join(lines)
 
 
 def _walk_note(summaries: list[dict]) -> str:
     r = summaries[0]
-    return (f"Instructions per step (mean / max) by the gait state the step began in, over stride "
-            f"{TRACED_STRIDE + 1} of the recorded {WALK_STRIDES}-stride walk ({r['traced_steps']} steps, each traced); "
-            f"bit for bit over the whole walk ({r['walk_steps']} samples) and the fault sequences "
-            f"({r['records']} records in all).")
+    return (
+        f"Instructions per step (mean / max) by the gait state the step began in, over stride "
+        f"{TRACED_STRIDE + 1} of the recorded {WALK_STRIDES}-stride walk ({r['traced_steps']} steps, each traced); "
+        f"bit for bit over the whole walk ({r['walk_steps']} samples) and the fault sequences "
+        f"({r['records']} records in all)."
+    )
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--controller", choices=("knee", "walk"), default="knee",
-                        help="the swing knee controller (default) or the walking controller")
+    parser.add_argument(
+        "--controller",
+        choices=("knee", "walk"),
+        default="knee",
+        help="the swing knee controller (default) or the walking controller",
+    )
     parser.add_argument("--steps", type=int, default=None, help="swing samples to trace (default: all; knee only)")
     parser.add_argument("--json", type=Path, default=None, help="write the numbers here")
     args = parser.parse_args(argv)
@@ -131,10 +157,14 @@ def main(argv=None) -> int:
         print(_walk_note(summaries))
     print(f"Cycle estimate assumptions: {ASSUMPTIONS}.")
     if args.json is not None:
-        write_atomic(args.json, json.dumps({"controller": args.controller, "assumptions": ASSUMPTIONS,
-                                            "results": summaries}, indent=2) + "\n")
-    same = [r["target_equals_host"] and r["host_equals_python"] and r.get("records_are_the_walk", True)
-            for r in summaries]
+        write_atomic(
+            args.json,
+            json.dumps({"controller": args.controller, "assumptions": ASSUMPTIONS, "results": summaries}, indent=2)
+            + "\n",
+        )
+    same = [
+        r["target_equals_host"] and r["host_equals_python"] and r.get("records_are_the_walk", True) for r in summaries
+    ]
     return 0 if all(same) else 1
 
 

@@ -20,15 +20,15 @@ HYPOTHESIS_PROFILE_ENV = "PROSTHESIS_SYM_HYPOTHESIS_PROFILE"
 # that sets CI gets the profile without the variable. Per-test settings (max_examples, deadline) inherit it.
 settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
 _profile = os.environ.get(HYPOTHESIS_PROFILE_ENV) or (
-    "ci" if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no") else None)
+    "ci" if os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no") else None
+)
 if _profile:
     settings.load_profile(_profile)
 
 # The paper's linearization, to 4 decimals (MODEL.md section 3). Checks, never inputs.
-PAPER_A = np.array([[0, 1, 0, 0],
-                    [-104.2917, -7.5214, 53.9840, 1.5689],
-                    [0, 0, 0, 1],
-                    [284.4320, 20.5128, -206.6837, -6.0069]])
+PAPER_A = np.array(
+    [[0, 1, 0, 0], [-104.2917, -7.5214, 53.9840, 1.5689], [0, 0, 0, 1], [284.4320, 20.5128, -206.6837, -6.0069]]
+)
 PAPER_B = np.array([0, -8.9654, 0, 34.3250])
 
 

@@ -12,8 +12,16 @@ import numpy as np
 from prosthesis_sym.codegen.controller_c import config_fields
 from prosthesis_sym.control.knee import KneeControllerConfig
 from prosthesis_sym.runtime.functions import find_compiler, generated_dir
-from prosthesis_sym.runtime.targets.replay import (OP_FIELD, OP_INIT, OP_MEMORY, OP_MODE, OP_STEP,  # noqa: F401
-                                                   PRECISIONS, PythonMirror, fault_rows)
+from prosthesis_sym.runtime.targets.replay import (  # noqa: F401
+    OP_FIELD,
+    OP_INIT,
+    OP_MEMORY,
+    OP_MODE,
+    OP_STEP,
+    PRECISIONS,
+    PythonMirror,
+    fault_rows,
+)
 from prosthesis_sym.runtime.targets.toolchain import STRICT
 
 DRIVER = Path(__file__).with_name("c") / "knee_driver.c"
@@ -23,17 +31,42 @@ RECORD = np.dtype([("op", "<i4"), ("arg", "<i4"), ("v", "<f8", 4)])
 
 
 def result_dtype(memory: int) -> np.dtype:
-    return np.dtype([("code", "<i4"), ("fault", "<i4"), ("saturated", "<i4"), ("pad", "<i4"),
-                     ("torque", "<f8"), ("voltage", "<f8"), ("memory", "<f8", memory)])
+    return np.dtype(
+        [
+            ("code", "<i4"),
+            ("fault", "<i4"),
+            ("saturated", "<i4"),
+            ("pad", "<i4"),
+            ("torque", "<f8"),
+            ("voltage", "<f8"),
+            ("memory", "<f8", memory),
+        ]
+    )
 
 
-def build(tmp_path: Path, config: KneeControllerConfig, precision: str = "double", flags=(),
-          source_dir: Path | None = None, name: str = "driver") -> Path:
+def build(
+    tmp_path: Path,
+    config: KneeControllerConfig,
+    precision: str = "double",
+    flags=(),
+    source_dir: Path | None = None,
+    name: str = "driver",
+) -> Path:
     """Compile the driver against the controller C in ``source_dir`` (default generated/c); returns the executable."""
     source_dir = source_dir or generated_dir() / "c"
     exe = tmp_path / f"{name}_{precision}"
-    cmd = [find_compiler(), *STRICT, *PRECISIONS[precision], *flags, f"-DREAL_FIELDS={len(config_fields(config))}",
-           f"-I{source_dir}", str(DRIVER), str(source_dir / "knee_controller.c"), "-o", str(exe)]
+    cmd = [
+        find_compiler(),
+        *STRICT,
+        *PRECISIONS[precision],
+        *flags,
+        f"-DREAL_FIELDS={len(config_fields(config))}",
+        f"-I{source_dir}",
+        str(DRIVER),
+        str(source_dir / "knee_controller.c"),
+        "-o",
+        str(exe),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0 or proc.stderr:
         raise RuntimeError(proc.stderr)
@@ -61,8 +94,9 @@ class Interactive:
 
     def __init__(self, exe: Path, memory: int, mode: int = 1):
         self.dtype = result_dtype(memory)
-        self.proc = subprocess.Popen([str(exe), str(mode)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE)
+        self.proc = subprocess.Popen(
+            [str(exe), str(mode)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
 
     def send(self, op: int, arg: int = 0, v=(0.0, 0.0, 0.0, 0.0)):
         self.proc.stdin.write(records([(op, arg, v)]).tobytes())

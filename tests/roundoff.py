@@ -55,11 +55,14 @@ UNIT_ROUNDOFF = float(np.finfo(float).eps) / 2
 
 def _dyadic(number: sp.Number) -> bool:
     """A rational constant that a double holds exactly (integer over a power of two)."""
-    return bool(number.is_Rational and (number.q & (number.q - 1)) == 0 and abs(number.p) < 2 ** 53)
+    return bool(number.is_Rational and (number.q & (number.q - 1)) == 0 and abs(number.p) < 2**53)
 
 
-def running_error(exprs: Sequence[sp.Expr], values: Mapping[sp.Symbol, np.ndarray],
-                  errors: Mapping[sp.Symbol, np.ndarray] | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+def running_error(
+    exprs: Sequence[sp.Expr],
+    values: Mapping[sp.Symbol, np.ndarray],
+    errors: Mapping[sp.Symbol, np.ndarray] | None = None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """``(value, E)`` of each expression at N points, evaluated in double precision (see the module docstring).
 
     Parameters
@@ -103,14 +106,14 @@ def running_error(exprs: Sequence[sp.Expr], values: Mapping[sp.Symbol, np.ndarra
             b, eb = visit(e.base)
             if e.exp.is_Number:
                 k = float(e.exp)
-                v = b ** k
+                v = b**k
                 if k in (0.0, 1.0):
                     err = eb if k == 1.0 else zero
                 else:
                     err = np.abs(k * b ** (k - 1)) * eb + (2 if k == -0.5 else 1) * np.abs(v)
             else:  # pow(b, k) with a computed exponent (the damper's |z|**n)
                 k, ek = visit(e.exp)
-                v = b ** k
+                v = b**k
                 with np.errstate(divide="ignore"):
                     log_b = np.where(b == 0, 0.0, np.log(np.abs(np.where(b == 0, 1.0, b))))
                 err = np.abs(k * b ** (k - 1)) * eb + np.abs(v * log_b) * ek + 2 * np.abs(v)
@@ -126,9 +129,9 @@ def running_error(exprs: Sequence[sp.Expr], values: Mapping[sp.Symbol, np.ndarra
                 v, slope = np.cos(a), np.sin(a)
             elif isinstance(e, sp.tanh):
                 v = np.tanh(a)
-                slope = 1 - v ** 2
+                slope = 1 - v**2
             else:
-                v, slope = np.arcsinh(a), 1 / np.sqrt(1 + a ** 2)
+                v, slope = np.arcsinh(a), 1 / np.sqrt(1 + a**2)
             out = (v, np.abs(slope) * ea + 2 * np.abs(v))
         else:
             raise TypeError(f"no rounding model for {type(e).__name__}: {e}")
@@ -138,8 +141,9 @@ def running_error(exprs: Sequence[sp.Expr], values: Mapping[sp.Symbol, np.ndarra
     return [visit(sp.sympify(e)) for e in exprs]
 
 
-def solve_error(mass: np.ndarray, mass_error: np.ndarray, forcing_error: np.ndarray,
-                solution: np.ndarray) -> np.ndarray:
+def solve_error(
+    mass: np.ndarray, mass_error: np.ndarray, forcing_error: np.ndarray, solution: np.ndarray
+) -> np.ndarray:
     """``E`` of ``x`` from ``M x = F`` solved in double precision, with ``M`` and ``F`` known to ``u E_M``, ``u E_F``.
 
     First-order perturbation of the solution (Higham, section 7.1), with the solver's backward error taken

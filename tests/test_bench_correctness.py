@@ -32,11 +32,11 @@ def _check(candidates, points, reference):
 
 def test_one_call_candidates_agree_with_the_reference():
     x, u, p = models.leg_points(8)
-    _check(row_calls.leg_one_call_candidates(include_pydy=False), list(zip(x, u, [p] * 8)),
-           models.leg_reference(x, u, p))
+    _check(
+        row_calls.leg_one_call_candidates(include_pydy=False), list(zip(x, u, [p] * 8)), models.leg_reference(x, u, p)
+    )
     s, xd, v, pd = models.damper_points(8)
-    _check(row_calls.damper_one_call_candidates(), list(zip(s, xd, v, [pd] * 8)),
-           models.damper_reference(s, xd, v, pd))
+    _check(row_calls.damper_one_call_candidates(), list(zip(s, xd, v, [pd] * 8)), models.damper_reference(s, xd, v, pd))
 
 
 def test_pydy_peer_agrees_with_the_reference(tmp_path):
@@ -115,13 +115,24 @@ def test_report_of_the_chains_states_the_verdicts():
     from benchmarks import report
 
     def entry(gen, natural, pin):
-        return {"generation_s": gen, "derivation_s": gen / 2, "codegen_s": 0.1, "compile_s": 0.1,
-                "natural_us": natural, "one_call_us": 0.2, "pinocchio_us": pin, "mujoco_us": 1.0,
-                "peak_rss_mb": 100.0}
+        return {
+            "generation_s": gen,
+            "derivation_s": gen / 2,
+            "codegen_s": 0.1,
+            "compile_s": 0.1,
+            "natural_us": natural,
+            "one_call_us": 0.2,
+            "pinocchio_us": pin,
+            "mujoco_us": 1.0,
+            "peak_rss_mb": 100.0,
+        }
 
-    chains = {"id": "e_chains", "data": {"ours": {"2": entry(1.0, 0.1, 0.8), "10": entry(40.0, 3.0, 2.0)},
-                                         "symforce": {}, "pydy": {}},
-              "growth_exponent": {"ours": 2.3}, "target": {"n10_generation_s_max": 30.0}}
+    chains = {
+        "id": "e_chains",
+        "data": {"ours": {"2": entry(1.0, 0.1, 0.8), "10": entry(40.0, 3.0, 2.0)}, "symforce": {}, "pydy": {}},
+        "growth_exponent": {"ours": 2.3},
+        "target": {"n10_generation_s_max": 30.0},
+    }
     lines, verdicts = report._chain_section(chains)
     text = "\n".join(lines) + repr(verdicts)
     assert "**missed** by 1.33× (40.0 vs 30)" in text
@@ -162,8 +173,18 @@ def test_sweep_row_reuses_the_report_layout_and_states_missing_results():
     import benchmarks.run as bench_run
     from benchmarks import report
 
-    fake = {"subjects": 10, "repeats": 3, "per_s_1": 20.0, "per_s_2": 36.0, "speedup": 1.8, "speedup_target": 1.7,
-            "identical": True, "full_subjects": 1000, "full_wall_s": 60.0, "full_target_s": 120.0}
+    fake = {
+        "subjects": 10,
+        "repeats": 3,
+        "per_s_1": 20.0,
+        "per_s_2": 36.0,
+        "speedup": 1.8,
+        "speedup_target": 1.7,
+        "identical": True,
+        "full_subjects": 1000,
+        "full_wall_s": 60.0,
+        "full_target_s": 120.0,
+    }
     sweep = pytest.importorskip("benchmarks.sweep_throughput")
     original = sweep.run
     try:
@@ -172,8 +193,13 @@ def test_sweep_row_reuses_the_report_layout_and_states_missing_results():
     finally:
         sweep.run = original
     assert [r["id"] for r in rows] == ["g_sweep_rate", "g_sweep_speedup", "g_sweep_full"]
-    meta = {"cpus": 2, "cpu": "x", "python": "3", "bench_wall_s": 1.0,
-            "versions": {k: "0" for k in ("sympy", "casadi", "pydy", "numpy", "scipy")}}
+    meta = {
+        "cpus": 2,
+        "cpu": "x",
+        "python": "3",
+        "bench_wall_s": 1.0,
+        "versions": {k: "0" for k in ("sympy", "casadi", "pydy", "numpy", "scipy")},
+    }
     text = report.markdown({"meta": meta, "rows": rows})
     assert "met (1.8 ≥ 1.7)" in text and "met (60.0 ≤ 120)" in text
     fake.update(speedup=1.5, full_wall_s=130.0)

@@ -47,16 +47,23 @@ def _docstrings(tree: ast.AST) -> set[int]:
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
             first = node.body[0]
-            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value,
-                                                                                                    str):
+            if (
+                isinstance(first, ast.Expr)
+                and isinstance(first.value, ast.Constant)
+                and isinstance(first.value.value, str)
+            ):
                 out.add(id(first.value))
     # a string expression statement after an assignment is an attribute docstring
     for node in ast.walk(tree):
         body = getattr(node, "body", None)
         if isinstance(body, list):
             for before, after in zip(body, body[1:]):
-                if (isinstance(before, (ast.Assign, ast.AnnAssign)) and isinstance(after, ast.Expr)
-                        and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
+                if (
+                    isinstance(before, (ast.Assign, ast.AnnAssign))
+                    and isinstance(after, ast.Expr)
+                    and isinstance(after.value, ast.Constant)
+                    and isinstance(after.value.value, str)
+                ):
                     out.add(id(after.value))
     return out
 
@@ -70,21 +77,32 @@ def string_literals(source: str):
     for node in ast.walk(tree):
         if isinstance(node, ast.JoinedStr):
             yield node.lineno, "".join(v.value if isinstance(v, ast.Constant) else HOLE for v in node.values)
-        elif (isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skip
-              and id(node) not in inside_fstring):
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and id(node) not in skip
+            and id(node) not in inside_fstring
+        ):
             yield node.lineno, node.value
 
 
 def test_the_heuristic_sees_c_and_lets_printers_be():
-    assert c_source_reason('#include <math.h>\n') and c_source_reason('#include "' + HOLE + '"')
+    assert c_source_reason("#include <math.h>\n") and c_source_reason('#include "' + HOLE + '"')
     assert c_source_reason("#ifndef SOA_" + HOLE + "\n#define SOA_" + HOLE + " " + HOLE + "\n#endif\n")
     assert c_source_reason("#define PROSTHESIS_SOA_SIMD\n")
     assert c_source_reason("int f(void) {\n  return 0;\n}\n")
     assert c_source_reason("static PyObject* py_" + HOLE + "(PyObject* self) {\n  (void) self;\n  return x;\n}")
-    for printed in ("#define PSYM_KNEE_" + HOLE + " " + HOLE, HOLE + " = " + HOLE + " + " + HOLE + ";",
-                    "    if (!" + HOLE + ") {", "        return psym_knee_fail_safe(state, out);", "    }",
-                    "static const npy_intp " + HOLE + "_in_sizes[] = {" + HOLE + "};", "Abs(z)**(n - 1)",
-                    "# a comment\n", "{'a': 1}"):
+    for printed in (
+        "#define PSYM_KNEE_" + HOLE + " " + HOLE,
+        HOLE + " = " + HOLE + " + " + HOLE + ";",
+        "    if (!" + HOLE + ") {",
+        "        return psym_knee_fail_safe(state, out);",
+        "    }",
+        "static const npy_intp " + HOLE + "_in_sizes[] = {" + HOLE + "};",
+        "Abs(z)**(n - 1)",
+        "# a comment\n",
+        "{'a': 1}",
+    ):
         assert c_source_reason(printed) is None, printed
 
 
@@ -93,8 +111,13 @@ MODULES = sorted(PACKAGE.rglob("*.py"))
 
 @pytest.mark.parametrize("module", MODULES, ids=lambda p: p.relative_to(PACKAGE).as_posix())
 def test_no_module_keeps_c_source_in_a_string(module):
-    found = [(line, reason) for line, text in string_literals(module.read_text(encoding="utf-8"))
-             if (reason := c_source_reason(text))]
-    assert not found, (f"{module.relative_to(PACKAGE.parent)} keeps C in a string (move it into a template "
-                       f"file, rendered with prosthesis_sym.templates): "
-                       + "; ".join(f"line {line}: {reason}" for line, reason in found))
+    found = [
+        (line, reason)
+        for line, text in string_literals(module.read_text(encoding="utf-8"))
+        if (reason := c_source_reason(text))
+    ]
+    assert not found, (
+        f"{module.relative_to(PACKAGE.parent)} keeps C in a string (move it into a template "
+        f"file, rendered with prosthesis_sym.templates): "
+        + "; ".join(f"line {line}: {reason}" for line, reason in found)
+    )

@@ -15,8 +15,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_ci_runs_make_test_with_the_derandomized_hypothesis_profile():
-    lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
-             if line.strip() and not line.lstrip().startswith("#")]
+    lines = [
+        line.strip()
+        for line in (ROOT / ".ci" / "run").read_text().splitlines()
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
     export = f"export {HYPOTHESIS_PROFILE_ENV}=ci"
     assert export in lines and lines[-1] == "make test" and lines.index(export) < len(lines) - 1, lines
     profile = settings.get_profile("ci")
@@ -26,12 +29,15 @@ def test_ci_runs_make_test_with_the_derandomized_hypothesis_profile():
 def test_the_variable_loads_the_profile_before_any_test_module():
     """What a test module's ``@settings`` inherits: the profile conftest loaded (derandomized with the variable,
     Hypothesis' own default without it and without CI)."""
-    code = ("import tests.conftest; from hypothesis import settings; "
-            "print(settings.default.derandomize, settings(max_examples=3).derandomize)")
+    code = (
+        "import tests.conftest; from hypothesis import settings; "
+        "print(settings.default.derandomize, settings(max_examples=3).derandomize)"
+    )
     env = {k: v for k, v in os.environ.items() if k not in ("CI", HYPOTHESIS_PROFILE_ENV)}
     seen = {}
     for value in ("ci", None):
         run_env = {**env, HYPOTHESIS_PROFILE_ENV: value} if value else env
-        seen[value] = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=run_env, capture_output=True,
-                                     text=True, check=True, timeout=120).stdout.split()
+        seen[value] = subprocess.run(
+            [sys.executable, "-c", code], cwd=ROOT, env=run_env, capture_output=True, text=True, check=True, timeout=120
+        ).stdout.split()
     assert seen == {"ci": ["True", "True"], None: ["False", "False"]}, seen

@@ -17,8 +17,9 @@ SCRIPT = PROJECT_ROOT / "scripts" / "design_pi.py"
 
 
 def _cli(*args, stdin: str | None = None):
-    return subprocess.run([sys.executable, "-m", "prosthesis_sym", *args], capture_output=True, text=True,
-                          input=stdin, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", *args], capture_output=True, text=True, input=stdin, timeout=300
+    )
 
 
 def test_version(capsys):
@@ -30,8 +31,17 @@ def test_version(capsys):
     assert proc.returncode == 0 and __version__ in proc.stdout
 
 
-@pytest.mark.parametrize("argv", [["-v", "linearize"], ["linearize", "-v"], ["linearize", "--verbose"],
-                                  ["-v", "simulate", "leg"], ["simulate", "leg", "-v"], ["simulate", "-v", "leg"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["-v", "linearize"],
+        ["linearize", "-v"],
+        ["linearize", "--verbose"],
+        ["-v", "simulate", "leg"],
+        ["simulate", "leg", "-v"],
+        ["simulate", "-v", "leg"],
+    ],
+)
 def test_verbose_before_or_after_the_sub_command(argv):
     assert build_parser().parse_args(argv).verbose is True
 
@@ -41,8 +51,9 @@ def test_verbose_defaults_to_false(argv):
     assert build_parser().parse_args(argv).verbose is False
 
 
-@pytest.mark.parametrize("argv", [["linearize"], ["simulate", "leg"], ["simulate", "gait"], ["damper"], ["sweep"],
-                                  ["design"]])
+@pytest.mark.parametrize(
+    "argv", [["linearize"], ["simulate", "leg"], ["simulate", "gait"], ["damper"], ["sweep"], ["design"]]
+)
 def test_every_json_command_takes_a_file_a_dash_or_nothing(argv):
     parser = build_parser()
     assert parser.parse_args([*argv, "--json", "out.json"]).json == "out.json"
@@ -87,8 +98,9 @@ def test_params_from_standard_input():
 
 
 def test_design_pi_json_dash_prints_the_json_only():
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--linear-only", "--json", "-"], capture_output=True,
-                          text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--linear-only", "--json", "-"], capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     assert "specs" in json.loads(proc.stdout)
 
@@ -102,14 +114,25 @@ def test_sweep_progress_shows_an_eta_only_after_the_warm_up():
         bar.update(10)
         during = stream.getvalue()
         bar.update(10)
-        after = stream.getvalue()[len(during):]
+        after = stream.getvalue()[len(during) :]
     assert "warming up" in during and "<" not in during  # tqdm writes the ETA as elapsed<remaining
     assert "30/100" in after and "<" in after and "subject/s" in after
 
 
 def test_sweep_json_on_stdout_and_the_dashboard_address(tmp_path):
-    proc = _cli("sweep", "--subjects", "4", "--workers", "1", "--no-margins", "--no-figures",
-                "--out", str(tmp_path / "sweep"), "--json", "-")
+    proc = _cli(
+        "sweep",
+        "--subjects",
+        "4",
+        "--workers",
+        "1",
+        "--no-margins",
+        "--no-figures",
+        "--out",
+        str(tmp_path / "sweep"),
+        "--json",
+        "-",
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["subjects"] == 4

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from functools import lru_cache
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -37,8 +37,13 @@ from prosthesis_sym.codegen.generate import generate, render_outputs, silence_un
 from prosthesis_sym.codegen.translate import TranslationError, to_sx
 from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import KneeMount, ParameterSet, damper_preset, leg_preset
-from prosthesis_sym.runtime.functions import (CompilerError, build_shared_library, find_compiler, generated_dir,
-                                              load_function)
+from prosthesis_sym.runtime.functions import (
+    CompilerError,
+    build_shared_library,
+    find_compiler,
+    generated_dir,
+    load_function,
+)
 from prosthesis_sym.symbolic.damper import derive_damper
 from prosthesis_sym.symbolic.leg import derive_leg
 from prosthesis_sym.symbolic.reference import Rounded, reference_function, reference_values
@@ -52,7 +57,7 @@ C_STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 ROUNDOFF_FACTOR = 4.0  # times the rounding bound of the reference's tree (module docstring)
 
 
-@lru_cache(maxsize=None)
+@cache
 def leg_reference():
     """f(x, u, p) with the mass matrix inverted symbolically (fine for 2 segments, in a test)."""
     model = derive_leg(2)
@@ -81,7 +86,7 @@ def rk4_reference(x, u, p, h):
     return [reference_values((x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)).reshape(4, 1))]
 
 
-@lru_cache(maxsize=None)
+@cache
 def damper_reference():
     model = derive_damper()
     s = model.symbols
@@ -93,7 +98,7 @@ def damper_reference():
     }
 
 
-@lru_cache(maxsize=None)
+@cache
 def in_memory_functions():
     return {spec.name: spec.function for spec in all_functions(2)}
 
@@ -101,7 +106,7 @@ def in_memory_functions():
 BACKENDS = ["sx", "serialized"] + (["compiled"] if find_compiler() else [])
 
 
-@lru_cache(maxsize=None)
+@cache
 def _function(name, backend):
     if backend == "sx":
         return in_memory_functions()[name]
@@ -111,17 +116,21 @@ def _function(name, backend):
 def roundoff_excess(reference, function_outputs) -> float:
     """The largest ``|got - ref| / (ROUNDOFF_FACTOR * bound)`` over every entry of every output (> 1: the
     outputs differ by more than rounding)."""
-    return max(float(np.max(ref.error_ratio(np.array(got, float), ROUNDOFF_FACTOR)))
-               for ref, got in zip(reference, function_outputs))
+    return max(
+        float(np.max(ref.error_ratio(np.array(got, float), ROUNDOFF_FACTOR)))
+        for ref, got in zip(reference, function_outputs)
+    )
 
 
 def _agree(reference, function_outputs, where=""):
     excess = roundoff_excess(reference, function_outputs)
-    assert excess <= 1.0, (f"{where}: differs from the 30-digit reference by {excess:.3g} times the allowed "
-                           f"rounding ({ROUNDOFF_FACTOR} x the bound)"
-                           f"\nreference {[r.value.tolist() for r in reference]}"
-                           f"\nbound {[r.bound.tolist() for r in reference]}"
-                           f"\ngot {[np.array(g).tolist() for g in function_outputs]}")
+    assert excess <= 1.0, (
+        f"{where}: differs from the 30-digit reference by {excess:.3g} times the allowed "
+        f"rounding ({ROUNDOFF_FACTOR} x the bound)"
+        f"\nreference {[r.value.tolist() for r in reference]}"
+        f"\nbound {[r.bound.tolist() for r in reference]}"
+        f"\ngot {[np.array(g).tolist() for g in function_outputs]}"
+    )
 
 
 def _check_backends(name, reference, args):
@@ -145,8 +154,7 @@ def _leg_arguments(name, point):
     u = np.array(u)
     p = np.array(leg_preset().vector()) * np.array(scale)
     p[5:7] = scale[5:7]  # inertias around 1 kg m^2, not 0, so that they are exercised
-    return {"leg_mass_matrix": (x[::2], p), "leg_energy": (x, p), "leg_rk4_step": (x, u, p, 1e-3)}.get(name,
-                                                                                                      (x, u, p))
+    return {"leg_mass_matrix": (x[::2], p), "leg_energy": (x, p), "leg_rk4_step": (x, u, p, 1e-3)}.get(name, (x, u, p))
 
 
 def _leg_reference_at(name, args):
@@ -163,8 +171,12 @@ def test_leg_functions_agree_with_sympy_at_random_points(name, point):
 
 
 damper_points = st.tuples(
-    floats(-0.05, 0.05), st.one_of(st.just(0.0), floats(-0.02, 0.02)), floats(0, 2.25),
-    floats(-0.05, 0.05), floats(-1.0, 1.0), floats(0, 2.25),
+    floats(-0.05, 0.05),
+    st.one_of(st.just(0.0), floats(-0.02, 0.02)),
+    floats(0, 2.25),
+    floats(-0.05, 0.05),
+    floats(-1.0, 1.0),
+    floats(0, 2.25),
     st.lists(floats(0.5, 1.5), min_size=14, max_size=14),
 )
 
@@ -196,11 +208,13 @@ def test_damper_functions_are_finite_where_z_and_the_relative_velocity_vanish():
 
 # --- C: compiles clean, builds, errors carry stderr --------------------------------------------------
 
+
 @needs_cc
 def test_generated_c_compiles_clean_with_strict_flags(tmp_path):
     source = generated_dir() / "c" / "prosthesis_model.c"
-    proc = subprocess.run([find_compiler(), *C_STRICT, "-c", str(source), "-o", str(tmp_path / "m.o")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [find_compiler(), *C_STRICT, "-c", str(source), "-o", str(tmp_path / "m.o")], capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
 
@@ -223,14 +237,17 @@ def test_compiler_failure_carries_its_stderr(tmp_path):
 
 
 def test_silencing_unused_parameters_keeps_the_code_and_adds_casts():
-    src = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, " \
-          "int mem) {\n  return 0;\n}\nint g(void) {\n  return 1;\n}\n"
+    src = (
+        "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, "
+        "int mem) {\n  return 0;\n}\nint g(void) {\n  return 1;\n}\n"
+    )
     out = silence_unused_parameters(src)
     assert "(void)arg; (void)res; (void)iw; (void)w; (void)mem;" in out
     assert "int g(void) {\n  return 1;" in out
 
 
 # --- the translator: tiny printer cases ---------------------------------------------------------------
+
 
 def test_translator_prints_abs_and_sign_as_valid_c():
     a = sp.Symbol("a", real=True)
@@ -265,6 +282,7 @@ def test_translator_refuses_unknown_constructs_and_undeclared_symbols():
 
 
 # --- reproducibility, skipping, atomicity -------------------------------------------------------------
+
 
 def test_committed_generated_files_equal_a_fresh_generation():
     files, digest, _ = render_outputs(2)
@@ -313,11 +331,27 @@ def test_failed_generation_leaves_the_output_untouched(tmp_path, monkeypatch):
 def test_manifest_names_every_function_with_shapes_and_hashes():
     manifest = json.loads((generated_dir() / "manifest.json").read_text())
     names = [f["name"] for f in manifest["functions"]]
-    assert names == ["leg_ode", "leg_jacobians", "leg_mass_matrix", "leg_energy", "leg_rk4_step",
-                     "damper_ode", "damper_force", "damper_jacobians",
-                     "knee_mr_ode", "knee_mr_jacobian", "knee_mr_outputs", "knee_torque_ode",
-                     "walk_mr_ode", "walk_mr_outputs", "walk_mr_power", "walk_torque_ode", "walk_torque_outputs",
-                     "walk_mass_matrix", "walk_bias"]
+    assert names == [
+        "leg_ode",
+        "leg_jacobians",
+        "leg_mass_matrix",
+        "leg_energy",
+        "leg_rk4_step",
+        "damper_ode",
+        "damper_force",
+        "damper_jacobians",
+        "knee_mr_ode",
+        "knee_mr_jacobian",
+        "knee_mr_outputs",
+        "knee_torque_ode",
+        "walk_mr_ode",
+        "walk_mr_outputs",
+        "walk_mr_power",
+        "walk_torque_ode",
+        "walk_torque_outputs",
+        "walk_mass_matrix",
+        "walk_bias",
+    ]
     ode = manifest["functions"][0]
     assert [a["name"] for a in ode["inputs"]] == ["x", "u", "p"]
     assert ode["inputs"][0]["shape"] == [4, 1]
@@ -332,7 +366,7 @@ def test_manifest_names_every_function_with_shapes_and_hashes():
 def test_serialized_functions_load_in_a_fresh_process_with_only_casadi_and_numpy(tmp_path):
     script = f"""
 import sys, casadi, numpy as np
-f = casadi.Function.load({str(generated_dir() / 'casadi' / 'leg_ode.casadi')!r})
+f = casadi.Function.load({str(generated_dir() / "casadi" / "leg_ode.casadi")!r})
 out = np.array(f([0.3, 0.1, -0.2, 0.5], [0.0, 1.0], {list(leg_preset().vector())!r})).ravel()
 banned = [m for m in ("sympy", "prosthesis_sym") if m in sys.modules]
 print(repr(out.tolist()), banned)
@@ -340,14 +374,16 @@ print(repr(out.tolist()), banned)
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     values, banned = proc.stdout.rsplit(" ", 1)
     assert banned.strip() == "[]"
-    expected = np.array(in_memory_functions()["leg_ode"]([0.3, 0.1, -0.2, 0.5], [0.0, 1.0],
-                                                         leg_preset().vector())).ravel()
+    expected = np.array(
+        in_memory_functions()["leg_ode"]([0.3, 0.1, -0.2, 0.5], [0.0, 1.0], leg_preset().vector())
+    ).ravel()
     np.testing.assert_array_equal(np.array(eval(values)), expected)
 
 
 # --- the knee with the MR damper: every knee function against SymPy ----------------------------------
 
-@lru_cache(maxsize=None)
+
+@cache
 def knee_reference():
     """The knee functions from the SymPy model, solving the 1x1 distal block explicitly (a test may)."""
     from prosthesis_sym.symbolic.knee import derive_knee
@@ -361,18 +397,27 @@ def knee_reference():
     xdot = sp.Matrix([ls.qd[0], hip, ls.qd[1], qdd2, *model.damper_rates])
     state = sp.Matrix(model.state)
     args = (list(model.state), [hip], [model.voltage], list(model.params))
-    outputs = sp.Matrix([model.knee_flexion, model.knee_flexion_rate, model.piston, model.piston_rate, model.force,
-                         model.generalized_forces[1], model.stored_energy, model.damper_power,
-                         model.alpha_rate_power, model.stop_forces[1]])
+    outputs = sp.Matrix(
+        [
+            model.knee_flexion,
+            model.knee_flexion_rate,
+            model.piston,
+            model.piston_rate,
+            model.force,
+            model.generalized_forces[1],
+            model.stored_energy,
+            model.damper_power,
+            model.alpha_rate_power,
+            model.stop_forces[1],
+        ]
+    )
     leg = model.leg
     lm = leg.mass_matrix
-    t_qdd2 = ((leg.forcing[1] + model.stop_forces[1] - lm[1, 0] * hip) / lm[1, 1]).subs({ls.tau[0]: 0,
-                                                                                            ls.tau[1]: tau2})
+    t_qdd2 = ((leg.forcing[1] + model.stop_forces[1] - lm[1, 0] * hip) / lm[1, 1]).subs({ls.tau[0]: 0, ls.tau[1]: tau2})
     t_xdot = sp.Matrix([ls.qd[0], hip, ls.qd[1], t_qdd2])
     return {
         "knee_mr_ode": reference_function(args, [xdot]),
-        "knee_mr_jacobian": reference_function(args, [xdot.jacobian(state), xdot.diff(hip),
-                                                      xdot.diff(model.voltage)]),
+        "knee_mr_jacobian": reference_function(args, [xdot.jacobian(state), xdot.diff(hip), xdot.diff(model.voltage)]),
         "knee_mr_outputs": reference_function((list(model.state), [model.voltage], list(model.params)), [outputs]),
         "knee_torque_ode": reference_function((list(ls.state), [hip], [tau2], list(model.params)), [t_xdot]),
     }
@@ -380,18 +425,33 @@ def knee_reference():
 
 nonzero = lambda lo, hi: st.tuples(st.sampled_from([-1.0, 1.0]), floats(lo, hi)).map(lambda t: t[0] * t[1])  # noqa: E731,E501
 knee_points = st.tuples(
-    st.lists(floats(-1.0, 1.0), min_size=2, max_size=2), st.lists(floats(-6.0, 6.0), min_size=2, max_size=2),
-    floats(-0.02, 0.02), nonzero(1e-6, 6e-3), floats(0, 2.25), floats(-50, 50), floats(0, 2.25),
-    floats(0.005, 0.03), floats(-0.01, 0.01),
-    floats(-0.5, 0.5), floats(0.0, 5000.0), floats(0.0, 10.0), floats(1e-3, 0.05),  # the extension stop
+    st.lists(floats(-1.0, 1.0), min_size=2, max_size=2),
+    st.lists(floats(-6.0, 6.0), min_size=2, max_size=2),
+    floats(-0.02, 0.02),
+    nonzero(1e-6, 6e-3),
+    floats(0, 2.25),
+    floats(-50, 50),
+    floats(0, 2.25),
+    floats(0.005, 0.03),
+    floats(-0.01, 0.01),
+    floats(-0.5, 0.5),
+    floats(0.0, 5000.0),
+    floats(0.0, 10.0),
+    floats(1e-3, 0.05),  # the extension stop
 )
 
 
 def _knee_arguments(name, point):
     angles, rates, y, z, u, hip, v, arm, x_mid, stop_angle, stiffness, damping, smoothing = point
     x = np.array([angles[0], rates[0], angles[1], rates[1], y, z, u])
-    mount = KneeMount(moment_arm=arm, x_mid=x_mid, stop_angle=stop_angle, stop_stiffness=stiffness,
-                      stop_damping=damping, stop_smoothing=smoothing)
+    mount = KneeMount(
+        moment_arm=arm,
+        x_mid=x_mid,
+        stop_angle=stop_angle,
+        stop_stiffness=stiffness,
+        stop_damping=damping,
+        stop_smoothing=smoothing,
+    )
     p = np.array(ParameterSet(leg_preset(), damper_preset(), mount).knee_vector())
     if name == "knee_mr_outputs":
         return (x, [v], p)
@@ -416,19 +476,34 @@ def _random_point(group: str, rng: np.random.Generator) -> tuple:
         return u(-np.pi, np.pi, 2), u(-10, 10, 2), u(-50, 50, 2), u(0.5, 2.0, 10)
     if group == "damper":
         return u(-0.05, 0.05), u(-0.02, 0.02), u(0, 2.25), u(-0.05, 0.05), u(-1, 1), u(0, 2.25), u(0.5, 1.5, 14)
-    return (u(-1, 1, 2), u(-6, 6, 2), u(-0.02, 0.02), u(1e-6, 6e-3), u(0, 2.25), u(-50, 50), u(0, 2.25),
-            u(0.005, 0.03), u(-0.01, 0.01), u(-0.5, 0.5), u(0, 5000), u(0, 10), u(1e-3, 0.05))
+    return (
+        u(-1, 1, 2),
+        u(-6, 6, 2),
+        u(-0.02, 0.02),
+        u(1e-6, 6e-3),
+        u(0, 2.25),
+        u(-50, 50),
+        u(0, 2.25),
+        u(0.005, 0.03),
+        u(-0.01, 0.01),
+        u(-0.5, 0.5),
+        u(0, 5000),
+        u(0, 10),
+        u(1e-3, 0.05),
+    )
 
 
-@pytest.mark.parametrize("name, coefficient", [("leg_jacobians", "l1"), ("damper_ode", "c0a"),
-                                               ("knee_torque_ode", "m2")])
+@pytest.mark.parametrize(
+    "name, coefficient", [("leg_jacobians", "l1"), ("damper_ode", "c0a"), ("knee_torque_ode", "m2")]
+)
 def test_a_coefficient_off_by_1e_10_fails_the_agreement_check(name, coefficient):
     """The check has teeth: the generated function with one parameter scaled by 1 + 1e-10 (a coefficient typed
     wrong in the tenth digit) differs from the reference by more than its rounding at every one of 20 points,
     where the function itself agrees."""
     group = name.split("_")[0]
-    names = {"leg": layout.leg_parameters(2), "damper": layout.DAMPER_PARAMETERS,
-             "knee": layout.knee_parameters(2)}[group].names
+    names = {"leg": layout.leg_parameters(2), "damper": layout.DAMPER_PARAMETERS, "knee": layout.knee_parameters(2)}[
+        group
+    ].names
     f = in_memory_functions()[name]
     args_sx = f.sx_in()
     scale = np.ones(len(names))
@@ -468,9 +543,23 @@ def test_every_exported_symbol_of_the_generated_model_c_is_prefixed(tmp_path):
         source = generated_dir() / "c" / f"{name}.c"
         assert f'#include "{name}.h"' in source.read_text()
         obj = tmp_path / f"{name}.o"
-        subprocess.run([find_compiler(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c", str(source),
-                        "-o", str(obj)], check=True)
-        listing = subprocess.run([shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True,
-                                 text=True, check=True).stdout
+        subprocess.run(
+            [
+                find_compiler(),
+                "-std=c99",
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                "-pedantic",
+                "-c",
+                str(source),
+                "-o",
+                str(obj),
+            ],
+            check=True,
+        )
+        listing = subprocess.run(
+            [shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True, text=True, check=True
+        ).stdout
         exported = re.findall(r"^\S+ [A-Za-z] (\S+)$", listing, flags=re.M)
         assert exported and all(symbol.startswith(C_SYMBOL_PREFIX) for symbol in exported), exported

@@ -16,8 +16,15 @@ from prosthesis_sym.control.knee import controller_config, controller_step, init
 from prosthesis_sym.control.laws import PI, PID, DifferenceEquation, LeadLag
 from prosthesis_sym.control.swing import KneeFeedback, PassiveDamper
 from prosthesis_sym.model import layout
-from prosthesis_sym.parameters import (DAMPER_PRESETS, DamperParams, KneeMount, LegParams, ParameterSet,
-                                       load_parameters, parameters_from_mapping)
+from prosthesis_sym.parameters import (
+    DAMPER_PRESETS,
+    DamperParams,
+    KneeMount,
+    LegParams,
+    ParameterSet,
+    load_parameters,
+    parameters_from_mapping,
+)
 from prosthesis_sym.runtime.functions import generated_dir, manifest
 from prosthesis_sym.runtime.gait import simulate_swing, swing_metrics
 from prosthesis_sym.symbolic.damper import damper_symbols
@@ -41,9 +48,11 @@ def test_parameter_classes_and_symbols_take_their_order_from_the_layout(segments
 
 def test_manifest_and_c_header_are_derived_from_the_layout():
     info = manifest()
-    assert info["parameter_order"] == {"leg": list(layout.leg_parameters(2).names),
-                                       "damper": list(layout.DAMPER_PARAMETERS.names),
-                                       "knee": list(layout.knee_parameters(2).names)}
+    assert info["parameter_order"] == {
+        "leg": list(layout.leg_parameters(2).names),
+        "damper": list(layout.DAMPER_PARAMETERS.names),
+        "knee": list(layout.knee_parameters(2).names),
+    }
     functions = {f["name"]: f for f in info["functions"]}
     assert functions["knee_mr_ode"]["inputs"][0]["entries"] == list(layout.knee_state(2).labels)
     assert functions["knee_mr_ode"]["inputs"][3]["entries"] == list(layout.knee_parameters(2).labels)
@@ -54,8 +63,11 @@ def test_manifest_and_c_header_are_derived_from_the_layout():
 
 def test_parameter_values_follow_the_layout_order():
     params = load_parameters()
-    by_name = {**params.leg.as_dict(), **dict(zip(DamperParams.names(), params.damper.vector())),
-               **dict(zip(KneeMount.names(), params.knee.vector()))}
+    by_name = {
+        **params.leg.as_dict(),
+        **dict(zip(DamperParams.names(), params.damper.vector())),
+        **dict(zip(KneeMount.names(), params.knee.vector())),
+    }
     assert params.knee_vector() == tuple(by_name[n] for n in layout.knee_parameters(2).names)
 
 
@@ -64,12 +76,15 @@ def test_a_parameter_added_to_a_copy_of_the_layout_reaches_symbols_manifest_and_
     base = load_parameters()
     stop = layout.Entry("flexion_stop_angle", "rad", "knee flexion stop", "real")
     monkeypatch.setattr(layout, "KNEE_MOUNT", layout.Layout("knee mount", (*layout.KNEE_MOUNT.entries, stop)))
-    mount_cls = dataclasses.make_dataclass("KneeMountWithFlexionStop", [("flexion_stop_angle", float, 2.6)], bases=(KneeMount,),
-                                           frozen=True)
+    mount_cls = dataclasses.make_dataclass(
+        "KneeMountWithFlexionStop", [("flexion_stop_angle", float, 2.6)], bases=(KneeMount,), frozen=True
+    )
     derive_knee.cache_clear()
     try:
         params = ParameterSet(base.leg, base.damper, mount_cls())
-        assert KneeMount.names()[-1] == "flexion_stop_angle" and len(params.knee_vector()) == len(layout.knee_parameters(2))
+        assert KneeMount.names()[-1] == "flexion_stop_angle" and len(params.knee_vector()) == len(
+            layout.knee_parameters(2)
+        )
         assert str(derive_knee(2).params[-1]) == "flexion_stop_angle"
         specs = {spec.name: spec for spec in knee_functions(2)}
         ode = specs["knee_mr_ode"]
@@ -103,8 +118,11 @@ def test_a_new_damper_preset_is_one_entry_and_changes_nothing_generated(monkeypa
 def test_input_hash_covers_the_generation_parameters_and_the_templates(monkeypatch, tmp_path):
     before = generate.input_hash(2)
     paper = generate.generation_parameters(2)
-    monkeypatch.setattr(generate, "generation_parameters",
-                        lambda segments=2: dataclasses.replace(paper, knee=KneeMount(moment_arm=0.02)))
+    monkeypatch.setattr(
+        generate,
+        "generation_parameters",
+        lambda segments=2: dataclasses.replace(paper, knee=KneeMount(moment_arm=0.02)),
+    )
     assert generate.input_hash(2) != before
     monkeypatch.undo()
     template = tmp_path / "extra.c"
@@ -144,8 +162,9 @@ def test_laws_refuse_non_physical_gains_and_sample_times(bad):
 
 def test_knee_controller_runs_any_feedback_law_and_the_swing_any_controller():
     params = load_parameters()
-    pid = controller_config(params.leg, params.damper, params.knee, "semi-active",
-                            feedback=PID(9.0, 10.0, 0.05, math.exp(-1.0), 1e-3))
+    pid = controller_config(
+        params.leg, params.damper, params.knee, "semi-active", feedback=PID(9.0, 10.0, 0.05, math.exp(-1.0), 1e-3)
+    )
     state, out = controller_step(pid, initial_state(pid), 0.7, 0.6, -3.0, -4.0)
     assert len(state.memory) == 3 and out.voltage > 0.0
     run = simulate_swing(params, KneeFeedback("PID semi-active", pid))
@@ -164,8 +183,9 @@ def test_generated_c_controller_runs_any_law_bit_for_bit_like_python(tmp_path, l
     if find_compiler() is None:
         pytest.skip("no C compiler on this machine")
     params = load_parameters()
-    config = controller_config(params.leg, params.damper, params.knee, "torque",
-                               feedback=dataclasses.replace(law, Ts=1e-3))
+    config = controller_config(
+        params.leg, params.damper, params.knee, "torque", feedback=dataclasses.replace(law, Ts=1e-3)
+    )
     for name, data in controller_sources(config, "0" * 64).items():
         (tmp_path / name.split("/")[-1]).write_bytes(data)
     rng = np.random.default_rng(5)
@@ -174,14 +194,26 @@ def test_generated_c_controller_runs_any_law_bit_for_bit_like_python(tmp_path, l
     mirror = PythonMirror(config)
     for row, r in zip(rows, out):
         _, state, py = mirror.apply(*row)
-        assert np.array([py.torque, *state.memory], float).tobytes() == \
-            np.array([r["torque"], *r["memory"]], float).tobytes()
+        assert (
+            np.array([py.torque, *state.memory], float).tobytes()
+            == np.array([r["torque"], *r["memory"]], float).tobytes()
+        )
     assert not out["fault"].any() and np.ptp(out["torque"]) > 1.0
 
 
 def test_template_renderer_refuses_missing_and_unused_values():
-    values = dict(header="", sample_time="0.001", sample_time_repr="0.001", config_fields="", law_kind="PI",
-                  law_line="", memory_size=1, memory_doc="", config_codes="", code_defines="")
+    values = dict(
+        header="",
+        sample_time="0.001",
+        sample_time_repr="0.001",
+        config_fields="",
+        law_kind="PI",
+        law_line="",
+        memory_size=1,
+        memory_doc="",
+        config_codes="",
+        code_defines="",
+    )
     assert "PSYM_KNEE_TS PSYM_KNEE_REAL(0.001)" in render("prosthesis_sym.codegen", "knee_controller.h", **values)
     with pytest.raises(KeyError):
         render("prosthesis_sym.codegen", "knee_controller.h", **{k: v for k, v in values.items() if k != "header"})

@@ -10,14 +10,32 @@ import subprocess
 import numpy as np
 import pytest
 
-from prosthesis_sym.control.knee import (CONFIG_ERRORS, ControllerOutput, ControllerState, check_config,
-                                        controller_config, controller_step, initial_state)
+from prosthesis_sym.control.knee import (
+    CONFIG_ERRORS,
+    ControllerOutput,
+    ControllerState,
+    check_config,
+    controller_config,
+    controller_step,
+    initial_state,
+)
 from prosthesis_sym.parameters import load_parameters
 from prosthesis_sym.runtime.functions import find_compiler, generated_dir
 from prosthesis_sym.runtime.gait import simulate_swing, swing_metrics
 
-from .knee_c import (OP_INIT, OP_STEP, PRECISIONS, SANITIZE, STRICT, Interactive, PythonMirror, build, fault_rows,
-                     records, run_batch)
+from .knee_c import (
+    OP_INIT,
+    OP_STEP,
+    PRECISIONS,
+    SANITIZE,
+    STRICT,
+    Interactive,
+    PythonMirror,
+    build,
+    fault_rows,
+    records,
+    run_batch,
+)
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 SOURCE = generated_dir() / "c" / "knee_controller.c"
@@ -31,20 +49,35 @@ def config():
 
 @needs_cc
 @pytest.mark.parametrize("precision", PRECISIONS)
-@pytest.mark.parametrize("flags", [["-O0"], ["-O2"], ["-O3"], ["-Os"], ["-O2", "-Wconversion", "-Wshadow"],
-                                   ["-O2", "-funsafe-math-optimizations", "-fno-math-errno"]],
-                         ids=lambda f: " ".join(f))
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["-O0"],
+        ["-O2"],
+        ["-O3"],
+        ["-Os"],
+        ["-O2", "-Wconversion", "-Wshadow"],
+        ["-O2", "-funsafe-math-optimizations", "-fno-math-errno"],
+    ],
+    ids=lambda f: " ".join(f),
+)
 def test_knee_controller_compiles_warning_free(tmp_path, precision, flags):
-    proc = subprocess.run([find_compiler(), *STRICT, *PRECISIONS[precision], *flags, "-c", str(SOURCE), "-o",
-                           str(tmp_path / "k.o")], capture_output=True, text=True)
+    proc = subprocess.run(
+        [find_compiler(), *STRICT, *PRECISIONS[precision], *flags, "-c", str(SOURCE), "-o", str(tmp_path / "k.o")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
 
 
 @needs_cc
 @pytest.mark.parametrize("flags", [["-ffast-math"], ["-ffinite-math-only"], ["-Ofast"]], ids=lambda f: f[0])
 def test_knee_controller_refuses_flags_that_assume_no_nan(tmp_path, flags):
-    proc = subprocess.run([find_compiler(), *STRICT, *flags, "-c", str(SOURCE), "-o", str(tmp_path / "k.o")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [find_compiler(), *STRICT, *flags, "-c", str(SOURCE), "-o", str(tmp_path / "k.o")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode != 0 and "must not be compiled with -ffast-math" in proc.stderr
 
 
@@ -53,14 +86,29 @@ def test_knee_controller_uses_no_heap_no_globals_and_no_library():
     body = text.split("*/", 1)[1]
     includes = [line for line in body.splitlines() if line.startswith("#include")]
     assert includes == ['#include "knee_controller.h"', "#include <stddef.h>", "#include <stdint.h>"]
-    for banned in ("malloc", "calloc", "free(", "printf", "math.h", "fabs", " isfinite(", "static double",
-                   "static float"):
+    for banned in (
+        "malloc",
+        "calloc",
+        "free(",
+        "printf",
+        "math.h",
+        "fabs",
+        " isfinite(",
+        "static double",
+        "static float",
+    ):
         assert banned not in body, banned
     top_level = [line for line in body.splitlines() if line and not line[0].isspace() and line.endswith(";")]
     assert top_level == [], top_level  # no file-scope variables
     head = (generated_dir() / "c" / "knee_controller.h").read_text()
-    for promised in ("Ts = 0.001 s", "What the caller must do", "Return codes", "Example", "[rad/s]",
-                     *CONFIG_ERRORS.values()):
+    for promised in (
+        "Ts = 0.001 s",
+        "What the caller must do",
+        "Return codes",
+        "Example",
+        "[rad/s]",
+        *CONFIG_ERRORS.values(),
+    ):
         assert promised in head, promised
 
 
@@ -71,8 +119,9 @@ def test_every_exported_symbol_and_public_name_of_the_controller_is_prefixed(tmp
 
     obj = tmp_path / "k.o"
     subprocess.run([find_compiler(), *STRICT, "-c", str(SOURCE), "-o", str(obj)], check=True)
-    nm = subprocess.run([shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True,
-                        text=True, check=True).stdout.split()
+    nm = subprocess.run(
+        [shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True, text=True, check=True
+    ).stdout.split()
     exported = nm[2::3]
     assert exported and all(name.startswith("psym_knee_") for name in exported), exported
     code = re.sub(r"/\*.*?\*/", "", (generated_dir() / "c" / "knee_controller.h").read_text(), flags=re.S)
@@ -98,8 +147,7 @@ def test_c_controller_equals_python_bit_for_bit_in_the_closed_loop_swing(tmp_pat
     def c_step(cfg, state, phi_ref, phi, phidot, tau_ff):
         new_py, out_py = controller_step(cfg, state, phi_ref, phi, phidot, tau_ff, single=single)
         r = c.send(OP_STEP, 0, (phi_ref, phi, phidot, tau_ff))
-        got = (float(r["torque"]), float(r["voltage"]), bool(r["saturated"]), bool(r["fault"]),
-               float(r["memory"][0]))
+        got = (float(r["torque"]), float(r["voltage"]), bool(r["saturated"]), bool(r["fault"]), float(r["memory"][0]))
         want = (float(out_py.torque), float(out_py.voltage), out_py.saturated, out_py.fault, float(new_py.memory[0]))
         if _bits(*got) != _bits(*want):
             mismatches.append((phi, got, want))
@@ -155,9 +203,12 @@ def test_refused_configurations_name_the_requirement(config):
     from prosthesis_sym.errors import SpecificationError
 
     assert check_config(config) == 0
-    for change, words in ((dict(torque_limit=math.nan), "torque_limit"), (dict(phi_min=3.0), "plausible ranges"),
-                          (dict(voltage_law=replace(config.voltage_law, moment_arm=0.0)), "moment_arm"),
-                          (dict(feedback=PI(1.0, -1.0, 1e-3)), "Ki < 0")):
+    for change, words in (
+        (dict(torque_limit=math.nan), "torque_limit"),
+        (dict(phi_min=3.0), "plausible ranges"),
+        (dict(voltage_law=replace(config.voltage_law, moment_arm=0.0)), "moment_arm"),
+        (dict(feedback=PI(1.0, -1.0, 1e-3)), "Ki < 0"),
+    ):
         with pytest.raises(SpecificationError, match=words):
             replace(config, **change)
 

@@ -19,8 +19,24 @@ from .knee_c import OP_INIT, OP_STEP, PRECISIONS, RECORD, PythonMirror, build, r
 
 SAMPLES = 1_000_000
 REPLAYED = 20_000
-SPECIALS = np.array([np.nan, np.inf, -np.inf, 1e308, -1e308, 5e-324, -5e-324, 2.2250738585072014e-308, -0.0, 0.0,
-                     1e-45, 3.5e38, -3.5e38, 1e39])
+SPECIALS = np.array(
+    [
+        np.nan,
+        np.inf,
+        -np.inf,
+        1e308,
+        -1e308,
+        5e-324,
+        -5e-324,
+        2.2250738585072014e-308,
+        -0.0,
+        0.0,
+        1e-45,
+        3.5e38,
+        -3.5e38,
+        1e39,
+    ]
+)
 
 
 def _records(config, rng) -> np.ndarray:
@@ -29,9 +45,9 @@ def _records(config, rng) -> np.ndarray:
     lows = np.array([config.phi_min, config.phi_min, -config.phidot_max, -60.0])
     highs = np.array([config.phi_max, config.phi_max, config.phidot_max, 60.0])
     v = lows + (highs - lows) * rng.random((SAMPLES, 4))
-    special = rng.random((SAMPLES, 4)) < 0.004           # about 1.6 % of samples carry a special value
+    special = rng.random((SAMPLES, 4)) < 0.004  # about 1.6 % of samples carry a special value
     v[special] = rng.choice(SPECIALS, special.sum())
-    outside = rng.random((SAMPLES, 4)) < 0.002           # just outside a plausible range
+    outside = rng.random((SAMPLES, 4)) < 0.002  # just outside a plausible range
     v[outside] = (highs + 1e-3 * rng.random((SAMPLES, 4)))[outside]
     recs["v"] = v
     return recs
@@ -43,8 +59,15 @@ def _invalid(config, v: np.ndarray, single: bool) -> np.ndarray:
     with np.errstate(over="ignore"):
         x = v.astype(dtype)
         lo, hi, rate = (np.asarray(getattr(config, n), dtype) for n in ("phi_min", "phi_max", "phidot_max"))
-    in_range = ((x[:, 0] >= lo) & (x[:, 0] <= hi) & (x[:, 1] >= lo) & (x[:, 1] <= hi)
-                & (x[:, 2] >= -rate) & (x[:, 2] <= rate) & np.isfinite(x[:, 3]))
+    in_range = (
+        (x[:, 0] >= lo)
+        & (x[:, 0] <= hi)
+        & (x[:, 1] >= lo)
+        & (x[:, 1] <= hi)
+        & (x[:, 2] >= -rate)
+        & (x[:, 2] <= rate)
+        & np.isfinite(x[:, 3])
+    )
     return ~in_range
 
 
@@ -80,5 +103,7 @@ def test_a_million_random_samples_never_give_an_unsafe_output(tmp_path, precisio
         _, state, py = mirror.apply(op, 0, v)
         assert out["fault"][k] == state.fault, k
         if op == OP_STEP:
-            assert np.array([py.torque, py.voltage], float).tobytes() == \
-                np.array([out["torque"][k], out["voltage"][k]], float).tobytes(), k
+            assert (
+                np.array([py.torque, py.voltage], float).tobytes()
+                == np.array([out["torque"][k], out["voltage"][k]], float).tobytes()
+            ), k

@@ -59,8 +59,9 @@ def test_plots_are_valid_pngs_of_plausible_size(tmp_path, capsys):
     out_dir = tmp_path / "plots"
     assert main(["damper", "--plot", str(out_dir)]) == 0
     names = sorted(p.name for p in out_dir.iterdir())
-    assert names == sorted(["damper_force_displacement.png", "damper_force_velocity.png",
-                            "damper_force_time.png"])  # no temporary files left behind
+    assert names == sorted(
+        ["damper_force_displacement.png", "damper_force_velocity.png", "damper_force_time.png"]
+    )  # no temporary files left behind
     for name in names:
         path = out_dir / name
         width, height = _png_size(path)
@@ -68,18 +69,21 @@ def test_plots_are_valid_pngs_of_plausible_size(tmp_path, capsys):
         assert path.stat().st_size > 10_000  # four curves, labels and a legend
 
 
-@pytest.mark.parametrize("argv", [
-    ["--amplitude", "0"],
-    ["--amplitude", "-0.01"],
-    ["--amplitude", "nan"],
-    ["--amplitude", "inf"],
-    ["--frequency", "0"],
-    ["--frequency", "-2"],
-    ["--voltages", "-0.5"],
-    ["--voltages", "0,2.3"],
-    ["--voltages", "0,abc"],
-    ["--cycles", "1"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--amplitude", "0"],
+        ["--amplitude", "-0.01"],
+        ["--amplitude", "nan"],
+        ["--amplitude", "inf"],
+        ["--frequency", "0"],
+        ["--frequency", "-2"],
+        ["--voltages", "-0.5"],
+        ["--voltages", "0,2.3"],
+        ["--voltages", "0,abc"],
+        ["--cycles", "1"],
+    ],
+)
 def test_bad_input_exits_2_with_one_line(capsys, argv):
     assert main(["damper", *argv]) == 2
     err = capsys.readouterr().err
@@ -111,7 +115,8 @@ def test_plot_into_a_file_exits_2_with_one_line(tmp_path, capsys):
 
 @pytest.mark.skipif(not CONSOLE_SCRIPT.exists(), reason="console script not installed")
 def test_console_script_rejects_voltage_above_v_max():
-    proc = subprocess.run([str(CONSOLE_SCRIPT), "damper", "--voltages", "5"], capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run(
+        [str(CONSOLE_SCRIPT), "damper", "--voltages", "5"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "voltage" in proc.stderr

@@ -21,8 +21,22 @@ def test_spencer1997_differs_from_paper_only_in_c0a():
 
 def test_paper_preset_is_model_md_table_in_si_units():
     p = damper_preset("paper")
-    assert p.vector() == (2.71e3, 3.50e2, 2.83e4, 2.95e2, 1.40e4, 6.95e4, 4.69e3, 500.0, 0.143,
-                          3.63e6, 3.63e6, 301.0, 2.0, 190.0)
+    assert p.vector() == (
+        2.71e3,
+        3.50e2,
+        2.83e4,
+        2.95e2,
+        1.40e4,
+        6.95e4,
+        4.69e3,
+        500.0,
+        0.143,
+        3.63e6,
+        3.63e6,
+        301.0,
+        2.0,
+        190.0,
+    )
     assert p.v_max == 2.25
 
 
@@ -33,8 +47,7 @@ def test_vector_follows_names():
 
 
 def test_damper_table_overrides_the_preset():
-    params = parameters_from_mapping({"damper": {"preset": "spencer1997", "c1a": 3.0e4, "v_max": 3.0}},
-                                     source="t.toml")
+    params = parameters_from_mapping({"damper": {"preset": "spencer1997", "c1a": 3.0e4, "v_max": 3.0}}, source="t.toml")
     d = params.damper
     assert d.c0a == 2.10e3 and d.c1a == 3.0e4 and d.v_max == 3.0
     assert "spencer1997" in d.name
@@ -52,8 +65,7 @@ def test_unknown_damper_preset_is_rejected():
         damper_preset("lord")
 
 
-@pytest.mark.parametrize("change", [dict(gamma=1.0), dict(n=0.5), dict(eta=0.0), dict(c0a=-1.0),
-                                    dict(x0=float("nan"))])
+@pytest.mark.parametrize("change", [dict(gamma=1.0), dict(n=0.5), dict(eta=0.0), dict(c0a=-1.0), dict(x0=float("nan"))])
 def test_non_physical_damper_values_are_rejected(change):
     with pytest.raises(ParameterError):
         dataclasses.replace(damper_preset("paper"), **change)

@@ -12,9 +12,15 @@ from scipy.integrate import solve_ivp
 
 from prosthesis_sym.errors import InputError, ParameterError
 from prosthesis_sym.parameters import damper_preset
-from prosthesis_sym.runtime.damper import (DEFAULT_AMPLITUDE, DEFAULT_FREQUENCY, DEFAULT_VOLTAGES,
-                                           DamperFunctions, hysteresis_loops, simulate_cycle,
-                                           voltage_step_response)
+from prosthesis_sym.runtime.damper import (
+    DEFAULT_AMPLITUDE,
+    DEFAULT_FREQUENCY,
+    DEFAULT_VOLTAGES,
+    DamperFunctions,
+    hysteresis_loops,
+    simulate_cycle,
+    voltage_step_response,
+)
 from prosthesis_sym.symbolic.damper import derive_damper
 
 
@@ -28,8 +34,10 @@ def casadi_damper_functions() -> DamperFunctions:
 
     def to_sx(exprs):
         # Named stand-ins, so that lambdify's printer cannot inline sign as a Python conditional.
-        exprs = [sp.sympify(e).replace(sp.sign, sp.Function("ca_sign")).replace(sp.Abs, sp.Function("ca_fabs"))
-                 for e in exprs]
+        exprs = [
+            sp.sympify(e).replace(sp.sign, sp.Function("ca_sign")).replace(sp.Abs, sp.Function("ca_fabs"))
+            for e in exprs
+        ]
         return sp.lambdify(args, exprs, modules=[{"ca_fabs": ca.fabs, "ca_sign": ca.sign}, ca])(*values)
 
     def matrix(m):
@@ -37,12 +45,15 @@ def casadi_damper_functions() -> DamperFunctions:
 
     names_in = ["s", "xd", "v", "p"]
     return DamperFunctions(
-        ode=ca.Function("damper_ode", [s, xd, v, p], [ca.vertcat(*to_sx(model.state_derivative))],
-                        names_in, ["sdot"]),
+        ode=ca.Function("damper_ode", [s, xd, v, p], [ca.vertcat(*to_sx(model.state_derivative))], names_in, ["sdot"]),
         force=ca.Function("damper_force", [s, xd, v, p], [to_sx([model.force])[0]], names_in, ["F"]),
-        jacobians=ca.Function("damper_jacobians", [s, xd, v, p],
-                              [matrix(model.jacobian_state), matrix(model.jacobian_input)],
-                              names_in, ["J_s", "J_in"]),
+        jacobians=ca.Function(
+            "damper_jacobians",
+            [s, xd, v, p],
+            [matrix(model.jacobian_state), matrix(model.jacobian_input)],
+            names_in,
+            ["J_s", "J_in"],
+        ),
     )
 
 
@@ -62,8 +73,9 @@ def loops(paper, functions):
     return hysteresis_loops(paper, DEFAULT_VOLTAGES, functions=functions)
 
 
-def _reference_cycle(params, voltage, amplitude=DEFAULT_AMPLITUDE, frequency=DEFAULT_FREQUENCY,
-                     cycles=3, samples_per_cycle=400):
+def _reference_cycle(
+    params, voltage, amplitude=DEFAULT_AMPLITUDE, frequency=DEFAULT_FREQUENCY, cycles=3, samples_per_cycle=400
+):
     """MODEL.md section 2 written out with numpy, integrated by scipy's Radau: the last cycle."""
     c0a, c0b, c1a, c1b = params.c0a, params.c0b, params.c1a, params.c1b
     aa, ab, k0, k1, x0 = params.alpha_a, params.alpha_b, params.k0, params.k1, params.x0
@@ -88,13 +100,16 @@ def _reference_cycle(params, voltage, amplitude=DEFAULT_AMPLITUDE, frequency=DEF
 
     period = 1 / frequency
     grid = np.linspace(0, cycles * period, cycles * samples_per_cycle + 1)
-    sol = solve_ivp(rhs, (0, grid[-1]), [0.0, 0.0, voltage], method="Radau", t_eval=grid,
-                    rtol=1e-10, atol=1e-13)
+    sol = solve_ivp(rhs, (0, grid[-1]), [0.0, 0.0, voltage], method="Radau", t_eval=grid, rtol=1e-10, atol=1e-13)
     assert sol.success, sol.message
     keep = slice((cycles - 1) * samples_per_cycle, None)
     x, xdot = drive(grid[keep])
-    force = np.array([ydot_of(sol.y[:, i], xi, xdi)[1] * ydot_of(sol.y[:, i], xi, xdi)[0] + k1 * (xi - x0)
-                      for i, xi, xdi in zip(range(keep.start, grid.size), x, xdot)])
+    force = np.array(
+        [
+            ydot_of(sol.y[:, i], xi, xdi)[1] * ydot_of(sol.y[:, i], xi, xdi)[0] + k1 * (xi - x0)
+            for i, xi, xdi in zip(range(keep.start, grid.size), x, xdot)
+        ]
+    )
     energy = float(np.sum(0.5 * (force[1:] + force[:-1]) * np.diff(x)))
     return force, energy
 
@@ -177,8 +192,17 @@ def test_other_builds_of_the_functions_give_the_same_loops(paper, loops, backend
         assert other.energy_per_cycle == pytest.approx(cycle.energy_per_cycle, rel=1e-5)
 
 
-@pytest.mark.parametrize("kwargs", [dict(amplitude=0.0), dict(amplitude=-0.01), dict(amplitude=float("nan")),
-                                    dict(frequency=0.0), dict(frequency=float("inf")), dict(cycles=1)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(amplitude=0.0),
+        dict(amplitude=-0.01),
+        dict(amplitude=float("nan")),
+        dict(frequency=0.0),
+        dict(frequency=float("inf")),
+        dict(cycles=1),
+    ],
+)
 def test_bad_drive_is_an_input_error(paper, functions, kwargs):
     with pytest.raises(InputError):
         simulate_cycle(paper, 0.0, functions=functions, **kwargs)

@@ -37,8 +37,7 @@ def test_symbols_follow_the_public_argument_order(model):
 
 
 def test_expressions_use_only_abs_sign_and_pow(model):
-    exprs = [*model.state_derivative, model.force, *model.jacobian_state, *model.jacobian_input,
-             model.stored_energy]
+    exprs = [*model.state_derivative, model.force, *model.jacobian_state, *model.jacobian_input, model.stored_energy]
     functions = set()
     for e in exprs:
         functions |= {type(f) for f in e.atoms(sp.Function)}
@@ -62,7 +61,7 @@ def test_state_derivative_is_model_md_section_2(model):
     # z > 0 and z < 0 separately, so that z|z|^(n-1) has a closed form.
     zp = sp.Symbol("zp", positive=True)
     for sgn in (1, -1):
-        zdot = (-P["gamma"] * sp.Abs(w) * sgn * zp ** P["n"] - P["beta"] * w * zp ** P["n"] + P["A"] * w)
+        zdot = -P["gamma"] * sp.Abs(w) * sgn * zp ** P["n"] - P["beta"] * w * zp ** P["n"] + P["A"] * w
         expected = sp.Matrix([ydot, zdot, -P["eta"] * (u - v)]).subs(z, sgn * zp)
         got = model.state_derivative.subs(z, sgn * zp)
         assert sp.simplify(got - expected) == sp.zeros(3, 1)
@@ -77,14 +76,16 @@ def test_energy_balance_gives_the_three_dissipative_terms(model):
     P = {name: sym for name, sym in zip(DamperParams.names(), s.params)}
     ydot, zdot, udot = model.state_derivative
     alpha_dot = P["alpha_b"] * udot
-    balance = (model.force * xdot - model.time_derivative(model.stored_energy)
-               + alpha_dot / (2 * P["A"]) * z ** 2)
+    balance = model.force * xdot - model.time_derivative(model.stored_energy) + alpha_dot / (2 * P["A"]) * z**2
     c0 = P["c0a"] + P["c0b"] * u
     c1 = P["c1a"] + P["c1b"] * u
     alpha = P["alpha_a"] + P["alpha_b"] * u
     w = xdot - ydot
-    dissipated = (c1 * ydot ** 2 + c0 * w ** 2
-                  + alpha / P["A"] * sp.Abs(z) ** (P["n"] + 1) * (P["gamma"] * sp.Abs(w) + P["beta"] * w * sp.sign(z)))
+    dissipated = (
+        c1 * ydot**2
+        + c0 * w**2
+        + alpha / P["A"] * sp.Abs(z) ** (P["n"] + 1) * (P["gamma"] * sp.Abs(w) + P["beta"] * w * sp.sign(z))
+    )
     zp = sp.Symbol("zp", positive=True)
     for z_value in (zp, -zp, sp.Integer(0)):
         difference = (balance - dissipated).subs(z, z_value)
@@ -96,8 +97,11 @@ def test_stored_energy_is_model_md_section_5(model):
     y, z, u = s.state
     x, _ = s.drive
     P = {name: sym for name, sym in zip(DamperParams.names(), s.params)}
-    expected = (P["k1"] * (x - P["x0"]) ** 2 / 2 + P["k0"] * (x - y) ** 2 / 2
-                + (P["alpha_a"] + P["alpha_b"] * u) * z ** 2 / (2 * P["A"]))
+    expected = (
+        P["k1"] * (x - P["x0"]) ** 2 / 2
+        + P["k0"] * (x - y) ** 2 / 2
+        + (P["alpha_a"] + P["alpha_b"] * u) * z**2 / (2 * P["A"])
+    )
     assert sp.simplify(model.stored_energy - expected) == 0
 
 
@@ -150,9 +154,15 @@ def test_jacobians_agree_with_sympy_derivatives_away_from_the_kinks(model):
     jac_i = f.jacobian(sp.Matrix(s.inputs))
     rng = random.Random(3)
     for _ in range(5):
-        point = _values(model, y=rng.uniform(-0.01, 0.01), z=rng.choice((-1, 1)) * rng.uniform(1e-4, 5e-3),
-                        u=rng.uniform(0, 2.25), x=rng.uniform(-0.015, 0.015), xdot=rng.uniform(-0.25, 0.25),
-                        v=rng.uniform(0, 2.25))
+        point = _values(
+            model,
+            y=rng.uniform(-0.01, 0.01),
+            z=rng.choice((-1, 1)) * rng.uniform(1e-4, 5e-3),
+            u=rng.uniform(0, 2.25),
+            x=rng.uniform(-0.015, 0.015),
+            xdot=rng.uniform(-0.25, 0.25),
+            v=rng.uniform(0, 2.25),
+        )
         for mine, reference in ((model.jacobian_state, jac_s), (model.jacobian_input, jac_i)):
             a = mine.subs(point).evalf()
             b = reference.subs(point).evalf()

@@ -16,8 +16,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from prosthesis_sym.design import DesignSpec, build_report
-from prosthesis_sym.design import _figures
+from prosthesis_sym.design import DesignSpec, _figures, build_report
 from prosthesis_sym.design.margins import loop_crossovers, loop_margins, nyquist_count, open_loop
 from prosthesis_sym.design.patient_report import design_patient
 from prosthesis_sym.figures import FORMATS
@@ -42,8 +41,10 @@ def paper():
 @pytest.fixture(scope="module")
 def patients():
     spec = DesignSpec()
-    return {s: design_patient(_linear_model(scaled_leg(*s)), spec, subject={"height_m": s[0], "body_mass_kg": s[1]})
-            for s in SUBJECTS}
+    return {
+        s: design_patient(_linear_model(scaled_leg(*s)), spec, subject={"height_m": s[0], "body_mass_kg": s[1]})
+        for s in SUBJECTS
+    }
 
 
 def _cases(paper, patients):
@@ -81,6 +82,7 @@ def _sign_changes(values) -> np.ndarray:
 
 # --------------------------------------------------------------------------- every crossover
 
+
 def test_bode_marks_every_crossover_python_control_finds_on_the_unit_circle(paper, patients):
     """The marked crossovers are python-control's ``stability_margins(returnall=True)``, less the ones a
     dense frequency response shows are not crossovers, plus the Nyquist frequency when L(-1) < 0; and
@@ -106,8 +108,11 @@ def test_bode_marks_every_crossover_python_control_finds_on_the_unit_circle(pape
         grid_pc = list(w[idx[value.real[idx] < 0]])
         at_nyquist = value[-1]
         assert abs(at_nyquist.imag) < 1e-12 * abs(at_nyquist)
-        true_pc = [(wi, g) for wi, g in zip(w180, gms)
-                   if wi > 0 and np.min(np.abs(np.array(grid_pc) - wi), initial=np.inf) < near]
+        true_pc = [
+            (wi, g)
+            for wi, g in zip(w180, gms)
+            if wi > 0 and np.min(np.abs(np.array(grid_pc) - wi), initial=np.inf) < near
+        ]
         if at_nyquist.real < 0:
             assert np.min(np.abs(np.asarray(w180) - np.pi / plant.Ts), initial=np.inf) > 1e-6  # missed there
             true_pc.append((np.pi / plant.Ts, -1.0 / at_nyquist.real))
@@ -193,6 +198,7 @@ def test_a_crossover_off_the_unit_circle_does_not_decide_the_phase_margin(patien
 def test_the_bode_figure_draws_exactly_the_marks(paper):
     fig = _figures.bode_figure(paper.designs, paper.plant, "title")
     magnitude, phase = fig.axes[0], fig.axes[1]
+
     def drawn(ax, what, name):
         lines = [ln for ln in ax.get_lines() if ln.get_gid() in (f"{what}: {name}", f"{what}, reported: {name}")]
         xs = np.concatenate([ln.get_xdata() for ln in lines]) if lines else np.array([])
@@ -224,6 +230,7 @@ def test_the_bode_figure_draws_exactly_the_marks(paper):
 
 # --------------------------------------------------------------------------- Nyquist
 
+
 def test_nyquist_count_agrees_with_the_closed_loop_poles(paper, patients):
     """python-control's encirclements N = P_cl - P_ol, with P_cl from the design package's own
     closed-loop poles, for every design (stable and unstable ones)."""
@@ -245,8 +252,11 @@ def test_the_product_of_transfer_functions_puts_the_integrator_outside_the_circl
     roots of the denominator put the integrator's pole of some stable loops just outside the unit
     circle (by rounding: which loops depends on the last bits of the plant), and python-control then
     counts it in P (N = -1 for a stable loop)."""
-    outside = [(plant, res) for _, plant, res in _cases(paper, patients)
-               if res.stable and np.max(np.abs(_loop(plant, res.design).poles())) > 1.0]
+    outside = [
+        (plant, res)
+        for _, plant, res in _cases(paper, patients)
+        if res.stable and np.max(np.abs(_loop(plant, res.design).poles())) > 1.0
+    ]
     assert outside, "no stable design's product C G has its integrator's pole outside the circle"
     plant, res = outside[0]
     product = _loop(plant, res.design)
@@ -277,6 +287,7 @@ def test_the_nyquist_figure_shows_n_p_ol_and_p_cl(paper):
 
 # --------------------------------------------------------------------------- root locus
 
+
 def test_root_locus_map_takes_negative_gains_for_the_complementary_locus(paper):
     """The K < 0 panel needs no hand-written locus: python-control's root_locus_map at the root-locus
     PI's own (negative) K gives its closed-loop poles."""
@@ -290,6 +301,7 @@ def test_root_locus_map_takes_negative_gains_for_the_complementary_locus(paper):
 
 # --------------------------------------------------------------------------- files
 
+
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_every_figure_in_every_format_has_its_magic_bytes_and_is_reproducible(paper, patients, tmp_path, fmt):
     report = patients[SUBJECTS[0]]
@@ -299,8 +311,10 @@ def test_every_figure_in_every_format_has_its_magic_bytes_and_is_reproducible(pa
         paths = paper.write_figures(pi_dir, fmt) + report.write_figures(patient_dir, fmt)
         written[run] = {p.relative_to(tmp_path / run): p.read_bytes() for p in paths}
     names = sorted(str(p) for p in written["first"])
-    assert names == sorted([f"design_pi/{n}.{fmt}" for n in ("rootlocus", "step", "disturbance", "bode", "nyquist")]
-                           + [f"design/{n}.{fmt}" for n in ("rootlocus", "step", "bode", "nyquist")])
+    assert names == sorted(
+        [f"design_pi/{n}.{fmt}" for n in ("rootlocus", "step", "disturbance", "bode", "nyquist")]
+        + [f"design/{n}.{fmt}" for n in ("rootlocus", "step", "bode", "nyquist")]
+    )
     for name, data in written["first"].items():
         head = data[:200]
         assert head.startswith(MAGIC[fmt][0]) and all(m in head for m in MAGIC[fmt]), name
@@ -311,7 +325,10 @@ def test_every_figure_in_every_format_has_its_magic_bytes_and_is_reproducible(pa
 def test_format_option_of_design_pi_and_of_the_design_command(design_pi):
     from prosthesis_sym.cli import build_parser
 
-    for parser, prefix in ((design_pi.build_parser(), []), (build_parser(), ["design", "--height", "1.7", "--mass", "70"])):
+    for parser, prefix in (
+        (design_pi.build_parser(), []),
+        (build_parser(), ["design", "--height", "1.7", "--mass", "70"]),
+    ):
         assert parser.parse_args(prefix).figure_format is None  # png unless asked; refused without --plot
         for fmt in FORMATS:
             assert parser.parse_args([*prefix, "--format", fmt]).figure_format == fmt
@@ -323,6 +340,7 @@ def test_format_option_of_design_pi_and_of_the_design_command(design_pi):
 def test_design_pi_writes_the_figures_in_the_format_asked(tmp_path, capsys, design_pi):
     assert design_pi.main(["--linear-only", "--plot", str(tmp_path), "--format", "svg"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        f"{n}.svg" for n in ("rootlocus", "step", "disturbance", "bode", "nyquist"))
+        f"{n}.svg" for n in ("rootlocus", "step", "disturbance", "bode", "nyquist")
+    )
     err = capsys.readouterr().err
     assert err.count("wrote ") == 5

@@ -78,7 +78,7 @@ def test_interpolated_settling_time_is_at_most_one_step_below_the_exact_one():
     t = np.arange(2000) * step
     for _ in range(50):
         zeta, wn = rng.uniform(0.1, 0.9), rng.uniform(1.0, 8.0)
-        y = 1.0 - np.exp(-zeta * wn * t) * np.cos(wn * math.sqrt(1 - zeta ** 2) * t)
+        y = 1.0 - np.exp(-zeta * wn * t) * np.cos(wn * math.sqrt(1 - zeta**2) * t)
         exact = settling_time(t, y, 1.0, 0.02)
         interp = float(settling_time_interpolated(np.abs(y - 1.0), 0.02, step, t[-1]))
         assert exact - step - 1e-12 <= interp <= exact + 1e-12
@@ -181,8 +181,14 @@ def test_lockstep_nelder_mead_follows_scipy_start_by_start():
         return (x[0] - 1.0) ** 2 + 10.0 * (x[1] + 0.5) ** 2 + abs(x[-1]) + math.sin(3.0 * x[0])
 
     starts = [np.array([0.3, 0.2, 0.1]), np.array([2.0, -1.0]), np.array([-1.0, 1.0, 3.0])]
-    results = minimize_many(lambda pts: np.array([f(p) for p in pts]), [scipy_simplex(s) for s in starts],
-                            np.inf, xatol=1e-6, fatol=1e-8, maxiter=300)
+    results = minimize_many(
+        lambda pts: np.array([f(p) for p in pts]),
+        [scipy_simplex(s) for s in starts],
+        np.inf,
+        xatol=1e-6,
+        fatol=1e-8,
+        maxiter=300,
+    )
     for x0, res in zip(starts, results):
         ref = minimize(f, x0, method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-8, "maxiter": 300})
         assert np.array_equal(res.x, ref.x) and res.fun == ref.fun and res.nfev == ref.nfev

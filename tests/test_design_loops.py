@@ -8,9 +8,17 @@ import control as ct
 import numpy as np
 import pytest
 
-
-from prosthesis_sym.design import (DesignSpec, assess_linear, desired_pole, knee_plant, pi_design, rootlocus_pid,
-                                   simulate_linear, simulate_nonlinear, step_metrics)
+from prosthesis_sym.design import (
+    DesignSpec,
+    assess_linear,
+    desired_pole,
+    knee_plant,
+    pi_design,
+    rootlocus_pid,
+    simulate_linear,
+    simulate_nonlinear,
+    step_metrics,
+)
 from prosthesis_sym.parameters import leg_preset
 
 
@@ -42,7 +50,7 @@ def test_plant_matches_a_zoh_of_the_sympy_linearization(plant):
 def test_step_metrics_agree_with_control_step_info(seed):
     rng = np.random.default_rng(seed)
     zeta, wn, dt = rng.uniform(0.2, 0.9), rng.uniform(1, 6), 0.05
-    sys = ct.sample_system(ct.tf([wn ** 2], [1, 2 * zeta * wn, wn ** 2]), dt)
+    sys = ct.sample_system(ct.tf([wn**2], [1, 2 * zeta * wn, wn**2]), dt)
     t = np.arange(0, 15 + dt / 2, dt)
     _, y = ct.step_response(sys, T=t)
     m = step_metrics(t, y, y, 1.0, float(ct.dcgain(sys)))
@@ -66,8 +74,9 @@ def test_linear_loop_simulation_matches_the_closed_loop_transfer_function(plant)
     d = pi_design(3.0, 10.0, 0.1)
     resp = simulate_linear(plant, d.num, d.den, spec)
     t = np.arange(spec.samples + 1) * spec.sample_time_s
-    y = ct.forced_response(ct.feedback(d.to_tf() * plant.to_tf(), 1), T=t,
-                           U=np.full(t.size, spec.reference_rad)).outputs
+    y = ct.forced_response(
+        ct.feedback(d.to_tf() * plant.to_tf(), 1), T=t, U=np.full(t.size, spec.reference_rad)
+    ).outputs
     assert np.allclose(resp.y, y, atol=1e-12)
 
 

@@ -19,21 +19,30 @@ import control as ct
 import numpy as np
 import pytest
 
-
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "design_pi.py"
 
 # The paper's printed values (MODEL.md section 4): checks only.
 PAPER = {"xi": 0.5912, "wn": 3.3832, "wd": 2.7288, "z_abs": 0.8237, "z_angle": 0.2647, "z": 0.795 + 0.2155j}
 
-METRIC_KEYS = ("overshoot_pct", "settling_time_2pct_s", "settling_time_5pct_s", "rise_time_s",
-               "steady_state_error", "peak_torque_Nm")
+METRIC_KEYS = (
+    "overshoot_pct",
+    "settling_time_2pct_s",
+    "settling_time_5pct_s",
+    "rise_time_s",
+    "steady_state_error",
+    "peak_torque_Nm",
+)
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("design")
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--json", str(out / "design.json"), "--plot", str(out)],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--json", str(out / "design.json"), "--plot", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout, json.loads((out / "design.json").read_text()), out
 
@@ -54,9 +63,9 @@ def _recompute(sys_c, design: dict, specs: dict) -> dict:
     Ts = design["Ts"]
     g = ct.sample_system(sys_c, Ts, method="zoh")
     c = ct.tf(design["num"], design["den"], Ts)
-    loop_t = ct.feedback(c * g, 1)          # r -> theta2
-    loop_u = ct.feedback(c, g)              # r -> u
-    loop_d = ct.feedback(g, c)              # d (plant input) -> theta2
+    loop_t = ct.feedback(c * g, 1)  # r -> theta2
+    loop_u = ct.feedback(c, g)  # r -> u
+    loop_d = ct.feedback(g, c)  # d (plant input) -> theta2
     poles = ct.poles(loop_t)
     stable = bool(np.max(np.abs(poles)) < 1.0)
     t = np.arange(0, specs["horizon_s"] + Ts / 2, Ts)
@@ -77,9 +86,12 @@ def _recompute(sys_c, design: dict, specs: dict) -> dict:
         info2 = {"Overshoot": 0.0, "SettlingTime": math.nan, "RiseTime": math.nan}
         info5 = {"SettlingTime": math.nan}
     out.update(
-        overshoot_pct=info2["Overshoot"], settling_time_2pct_s=info2["SettlingTime"],
-        settling_time_5pct_s=info5["SettlingTime"], rise_time_s=info2["RiseTime"],
-        steady_state_error=r * (1 - yf), peak_torque_Nm=r * float(np.max(np.abs(u))),
+        overshoot_pct=info2["Overshoot"],
+        settling_time_2pct_s=info2["SettlingTime"],
+        settling_time_5pct_s=info5["SettlingTime"],
+        rise_time_s=info2["RiseTime"],
+        steady_state_error=r * (1 - yf),
+        peak_torque_Nm=r * float(np.max(np.abs(u))),
     )
     # Step plus a disturbance step at the plant input.
     d = np.where(t >= specs["disturbance_time_s"] - 1e-9, specs["disturbance_Nm"], 0.0)
@@ -115,9 +127,15 @@ def test_every_metric_of_every_design_is_recomputed_by_python_control(run, plant
         assert design["stable"] == ref["stable"]
         assert ref["stable"], f"{design['name']}: all reported designs are stable in this configuration"
         m = design["metrics"]
-        for key, tol in (("overshoot_pct", 1e-6), ("settling_time_2pct_s", 1e-9), ("settling_time_5pct_s", 1e-9),
-                         ("steady_state_error", 1e-9), ("peak_torque_Nm", 1e-6),
-                         ("disturbance_peak_deviation_rad", 1e-6), ("disturbance_recovery_time_s", 1e-9)):
+        for key, tol in (
+            ("overshoot_pct", 1e-6),
+            ("settling_time_2pct_s", 1e-9),
+            ("settling_time_5pct_s", 1e-9),
+            ("steady_state_error", 1e-9),
+            ("peak_torque_Nm", 1e-6),
+            ("disturbance_peak_deviation_rad", 1e-6),
+            ("disturbance_recovery_time_s", 1e-9),
+        ):
             assert _same(m[key], ref[key], tol), (design["name"], key, m[key], ref[key])
         # control.step_info's rise time, where it is defined (the response reaches 90 %)
         assert _same(m["rise_time_s"], ref["rise_time_s"], 1e-9), (design["name"], m["rise_time_s"])
@@ -130,8 +148,12 @@ def test_meets_specs_verdicts_agree_with_the_independent_simulation(run, plant):
     for design in data["designs"]:
         ref = _recompute(plant, design, specs)
         ts = ref["settling_time_2pct_s"] if specs["settling_band"] == 0.02 else ref["settling_time_5pct_s"]
-        own = bool(ref["stable"] and ref["overshoot_pct"] < specs["overshoot_pct"]
-                   and math.isfinite(ts) and ts < specs["settling_time_s"])
+        own = bool(
+            ref["stable"]
+            and ref["overshoot_pct"] < specs["overshoot_pct"]
+            and math.isfinite(ts)
+            and ts < specs["settling_time_s"]
+        )
         assert design["meets_specs"] == own, design["name"]
         assert ("meets the specifications" in design["verdict"].split("nonlinear leg")[0]) == own
         verdicts.append(own)
@@ -144,8 +166,20 @@ def test_json_has_the_contracted_shape(run):
     for row in data["paper_check"]:
         assert set(row) >= {"quantity", "paper", "toolkit", "verdict"}
     for d in data["designs"]:
-        assert set(d) >= {"name", "kind", "Kp", "Ki", "num", "den", "Ts", "closed_loop_poles", "stable",
-                          "metrics", "meets_specs", "verdict"}
+        assert set(d) >= {
+            "name",
+            "kind",
+            "Kp",
+            "Ki",
+            "num",
+            "den",
+            "Ts",
+            "closed_loop_poles",
+            "stable",
+            "metrics",
+            "meets_specs",
+            "verdict",
+        }
         assert set(d["metrics"]) >= set(METRIC_KEYS)
         assert all(len(p) == 2 for p in d["closed_loop_poles"])
         if d["kind"] == "PI":  # C(z) = Kp + Ki Ts z/(z - 1)
@@ -235,12 +269,16 @@ def test_the_default_run_prints_the_paper_table(run):
     assert "paper comparison not shown" not in stdout
 
 
-@pytest.mark.parametrize("case", [
-    ("params", "[leg]\nm2 = 3.9\n", "m2 = 3.9 kg (the paper's 3.72 kg)"),
-    ("params", '[leg]\npreset = "winter"\nheight = 1.6\nbody_mass = 55.0\n', "m1 = "),
-    ("option", ["--overshoot", "15"], "OV = 15 % (the paper's 10 %)"),
-    ("option", ["--ts", "0.05"], "Ts = 0.05 s (the paper's 0.1 s)"),
-], ids=["m2", "winter-subject", "overshoot", "sample-time"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        ("params", "[leg]\nm2 = 3.9\n", "m2 = 3.9 kg (the paper's 3.72 kg)"),
+        ("params", '[leg]\npreset = "winter"\nheight = 1.6\nbody_mass = 55.0\n', "m1 = "),
+        ("option", ["--overshoot", "15"], "OV = 15 % (the paper's 10 %)"),
+        ("option", ["--ts", "0.05"], "Ts = 0.05 s (the paper's 0.1 s)"),
+    ],
+    ids=["m2", "winter-subject", "overshoot", "sample-time"],
+)
 def test_another_subject_or_specification_gets_no_paper_table_and_one_line_why(design_pi, capsys, tmp_path, case):
     kind, value, why = case
     if kind == "params":
@@ -271,7 +309,8 @@ def test_paper_subject_differences_name_each_difference():
     assert paper_subject_differences(leg_preset(), DesignSpec()) == ()
     assert paper_subject_differences(leg_preset(), DesignSpec(reference_rad=1.0, disturbance_Nm=2.0)) == ()
     assert paper_subject_differences(leg_preset("paper", 3), DesignSpec()) == (
-        "a leg of 3 segments (the paper's has 2)",)
+        "a leg of 3 segments (the paper's has 2)",
+    )
     winter = paper_subject_differences(scaled_leg(1.77, 80.0), DesignSpec())
     assert winter and all("(the paper's" in d for d in winter)
     both = paper_subject_differences(leg_preset(), DesignSpec(overshoot_pct=5.0, settling_time_s=3.0))

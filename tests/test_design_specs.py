@@ -35,20 +35,23 @@ def test_desired_pole_follows_the_printed_formulas_not_the_printed_pole():
 def test_desired_pole_gives_the_requested_overshoot_for_a_second_order_system():
     for ov in (2.0, 10.0, 30.0):
         p = desired_pole(DesignSpec(overshoot_pct=ov))
-        assert 100 * math.exp(-math.pi * p.xi / math.sqrt(1 - p.xi ** 2)) == pytest.approx(ov, rel=1e-12)
+        assert 100 * math.exp(-math.pi * p.xi / math.sqrt(1 - p.xi**2)) == pytest.approx(ov, rel=1e-12)
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    ({"overshoot_pct": 0.0}, "overshoot"),
-    ({"overshoot_pct": 100.0}, "overshoot"),
-    ({"overshoot_pct": -3.0}, "overshoot"),
-    ({"settling_time_s": 0.0}, "settling time"),
-    ({"settling_time_s": -1.0}, "settling time"),
-    ({"sample_time_s": 0.0}, "Ts"),
-    ({"sample_time_s": -0.1}, "Ts"),
-    ({"sample_time_s": 0.5}, "not small"),
-    ({"overshoot_pct": float("nan")}, "finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"overshoot_pct": 0.0}, "overshoot"),
+        ({"overshoot_pct": 100.0}, "overshoot"),
+        ({"overshoot_pct": -3.0}, "overshoot"),
+        ({"settling_time_s": 0.0}, "settling time"),
+        ({"settling_time_s": -1.0}, "settling time"),
+        ({"sample_time_s": 0.0}, "Ts"),
+        ({"sample_time_s": -0.1}, "Ts"),
+        ({"sample_time_s": 0.5}, "not small"),
+        ({"overshoot_pct": float("nan")}, "finite"),
+    ],
+)
 def test_bad_specifications_raise(kwargs, words):
     with pytest.raises(SpecificationError, match=words):
         DesignSpec(**kwargs)
@@ -60,10 +63,20 @@ def test_sampling_rule_accepts_exactly_ten_samples_per_settling_time():
         DesignSpec(settling_time_s=2.0, sample_time_s=0.21)
 
 
-@pytest.mark.parametrize("args", [
-    ["--overshoot", "0"], ["--overshoot", "100"], ["--overshoot", "120"], ["--settling-time", "0"],
-    ["--settling-time", "-2"], ["--ts", "0"], ["--ts", "-0.1"], ["--ts", "0.5"], ["--overshoot", "abc"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--overshoot", "0"],
+        ["--overshoot", "100"],
+        ["--overshoot", "120"],
+        ["--settling-time", "0"],
+        ["--settling-time", "-2"],
+        ["--ts", "0"],
+        ["--ts", "-0.1"],
+        ["--ts", "0.5"],
+        ["--overshoot", "abc"],
+    ],
+)
 def test_script_bad_specification_is_one_line_and_status_2(args, capsys, design_pi):
     script = design_pi
     try:
@@ -79,14 +92,15 @@ def test_script_bad_specification_is_one_line_and_status_2(args, capsys, design_
 
 
 def test_script_process_exit_status_for_a_sampling_period_too_long():
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--ts", "0.3"], capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--ts", "0.3"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "not small against the settling time" in proc.stderr
 
 
 def test_design_package_does_not_import_sympy():
-    code = ("import sys, prosthesis_sym.design, prosthesis_sym.design.report; "
-            "sys.exit(1 if any(m == 'sympy' or m.startswith('sympy.') for m in sys.modules) else 0)")
+    code = (
+        "import sys, prosthesis_sym.design, prosthesis_sym.design.report; "
+        "sys.exit(1 if any(m == 'sympy' or m.startswith('sympy.') for m in sys.modules) else 0)"
+    )
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0

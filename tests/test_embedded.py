@@ -49,7 +49,7 @@ def test_host_replay_equals_the_python_controller(embedded_measurements, rows, p
     mismatches = [(a, b) for a, b in zip(host, m.expected_lines) if a != b]
     assert m.host_lines == m.expected_lines, mismatches[:3]
     # both paths exercised: the swing drives the damper, the fault sequence latches and re-arms
-    fields = [line.split() for line in host[:len(swing)]]
+    fields = [line.split() for line in host[: len(swing)]]
     assert len(fields) > 350 and sum(int(f[5], 16) != 0 for f in fields) > 50 and all(f[2] == "0" for f in fields)
     steps = [line.split() for line, row in zip(host, records) if row[0] == replay.OP_STEP]
     faults = sum(f[2] == "1" for f in steps)
@@ -69,8 +69,7 @@ def test_a_contracted_build_is_caught(embedded_measurements, rows, tmp_path):
     -std=gnu99 allows) differs from the host in the last bits, and the bit-for-bit check sees it."""
     host, target = _of(embedded_measurements, "cortex-m4f", "float").host_lines, TARGETS["cortex-m4f"]
     replay.write_records(tmp_path, rows["float"][1], replay.default_config())
-    firmware = replay.build_replay(target, "float", tmp_path, tmp_path, name="contracted",
-                                   flags=["-ffp-contract=fast"])
+    firmware = replay.build_replay(target, "float", tmp_path, tmp_path, name="contracted", flags=["-ffp-contract=fast"])
     lines = qemu.run(target, firmware.elf)
     assert len(lines) == len(host)
     assert sum(a != b for a, b in zip(lines, host)) > 0
@@ -113,8 +112,9 @@ def test_the_block_trace_equals_the_single_step_trace(short_replays, target, tmp
     ranges = trace.traced_ranges(dis, replay.STEP_FUNCTION)
     calls = {}
     for singlestep in (False, True):
-        _, pcs = qemu.run_traced(firmware.target, firmware.elf, tmp_path, trace.executed_pcs, trace_ranges=ranges,
-                                 singlestep=singlestep)
+        _, pcs = qemu.run_traced(
+            firmware.target, firmware.elf, tmp_path, trace.executed_pcs, trace_ranges=ranges, singlestep=singlestep
+        )
         calls[singlestep] = trace.call_traces(pcs, dis, replay.STEP_FUNCTION)
     assert len(calls[False]) == len(calls[True]) == SHORT
     for k in range(SHORT):
@@ -128,7 +128,8 @@ def test_a_call_into_code_outside_the_traced_ranges_is_caught(short_replays, tmp
     ranges = trace.traced_ranges(dis, replay.STEP_FUNCTION)
     callee = dis.functions["__aeabi_dmul"]
     assert callee in ranges
-    _, pcs = qemu.run_traced(firmware.target, firmware.elf, tmp_path, trace.executed_pcs,
-                             trace_ranges=[r for r in ranges if r != callee])
+    _, pcs = qemu.run_traced(
+        firmware.target, firmware.elf, tmp_path, trace.executed_pcs, trace_ranges=[r for r in ranges if r != callee]
+    )
     with pytest.raises(TargetError, match="callee was not traced"):
         trace.call_traces(pcs, dis, replay.STEP_FUNCTION)

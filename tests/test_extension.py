@@ -54,13 +54,28 @@ def _walk_arguments(name: str, rng: np.random.Generator, inputs: list[dict]) -> 
 
     th1 = rng.uniform(-0.4, 0.4)
     th2 = th1 - rng.uniform(-0.05, 1.2)
-    rigid = {"hip_x": rng.uniform(-1, 1), "hip_vx": rng.uniform(0, 1.5), "hip_y": rng.uniform(0.85, 0.98),
-             "hip_vy": rng.uniform(-0.3, 0.3), "theta1": th1, "omega1": rng.uniform(-3, 3), "theta2": th2,
-             "omega2": rng.uniform(-6, 6), "theta3": th2 + rng.uniform(-0.3, 0.3), "omega3": rng.uniform(-6, 6),
-             "y": rng.uniform(-0.02, 0.02), "z": rng.uniform(1e-6, 6e-3), "u": rng.uniform(0, 2.25)}
+    rigid = {
+        "hip_x": rng.uniform(-1, 1),
+        "hip_vx": rng.uniform(0, 1.5),
+        "hip_y": rng.uniform(0.85, 0.98),
+        "hip_vy": rng.uniform(-0.3, 0.3),
+        "theta1": th1,
+        "omega1": rng.uniform(-3, 3),
+        "theta2": th2,
+        "omega2": rng.uniform(-6, 6),
+        "theta3": th2 + rng.uniform(-0.3, 0.3),
+        "omega3": rng.uniform(-6, 6),
+        "y": rng.uniform(-0.02, 0.02),
+        "z": rng.uniform(1e-6, 6e-3),
+        "u": rng.uniform(0, 2.25),
+    }
     p = np.array(walking_subject().walk_vector())
-    values = {"u": rng.uniform(-1, 1, 3) * [100, 400, 800], "v": rng.uniform(0, 2.25, 1),
-              "tau_knee": rng.uniform(-50, 50, 1), "p": p}
+    values = {
+        "u": rng.uniform(-1, 1, 3) * [100, 400, 800],
+        "v": rng.uniform(0, 2.25, 1),
+        "tau_knee": rng.uniform(-50, 50, 1),
+        "p": p,
+    }
     out = []
     for a in inputs:
         if a["name"] in ("x", "q"):

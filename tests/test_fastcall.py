@@ -28,8 +28,12 @@ def test_one_call_matches_casadi_external_at_random_points(name):
             args = [rng.uniform(-2, 2, 4), rng.uniform(-5, 5, 2), np.array(leg_preset().vector())]
             args += [np.array([1e-3])] if name == "leg_rk4_step" else []
         else:
-            args = [rng.uniform(-0.01, 0.01, 3) * [1, 0.1, 100], rng.uniform(-0.1, 0.1, 2), rng.uniform(0, 2, 1),
-                    np.array(damper_preset().vector())]
+            args = [
+                rng.uniform(-0.01, 0.01, 3) * [1, 0.1, 100],
+                rng.uniform(-0.1, 0.1, 2),
+                rng.uniform(0, 2, 1),
+                np.array(damper_preset().vector()),
+            ]
         got = f(*args)
         want = ref(*args)
         got = got if isinstance(got, tuple) else (got,)
@@ -54,8 +58,15 @@ def test_none_keeps_an_input_and_bind_reads_the_callers_array():
         f(x[0], u[0])
 
 
-@pytest.mark.parametrize("options", [fastcall.BatchOptions(threads=1), fastcall.BatchOptions(threads=2),
-                                     fastcall.BatchOptions(threads=1, inline=False)], ids=["inline", "openmp", "library"])
+@pytest.mark.parametrize(
+    "options",
+    [
+        fastcall.BatchOptions(threads=1),
+        fastcall.BatchOptions(threads=2),
+        fastcall.BatchOptions(threads=1, inline=False),
+    ],
+    ids=["inline", "openmp", "library"],
+)
 def test_batched_matches_casadi_map_with_broadcast_parameters(options):
     x, u, p = _leg_points(5000)
     batched = fastcall.BatchedFunction("leg_ode", options)

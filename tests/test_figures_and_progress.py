@@ -16,8 +16,9 @@ MAGIC = {"png": (b"\x89PNG\r\n\x1a\n",), "svg": (b"<?xml", b"<svg"), "pdf": (b"%
 
 
 def _cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "prosthesis_sym", *args], capture_output=True, text=True,
-                          timeout=600, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", *args], capture_output=True, text=True, timeout=600, **kwargs
+    )
 
 
 def _has_magic(path: Path, fmt: str) -> bool:
@@ -70,12 +71,17 @@ def test_a_dollar_in_a_user_name_is_shown_as_text_not_parsed_as_mathtext(tmp_pat
         figures.save_figure(fig, tmp_path / "bad.png")
 
 
-@pytest.mark.parametrize("command, files", [
-    (["damper", "--voltages", "0,1.5", "--cycles", "2"],
-     ("damper_force_displacement", "damper_force_velocity", "damper_force_time")),
-    (["simulate", "leg", "--duration", "2"], ("leg_hip_angle", "leg_knee_angle")),
-    (["simulate", "gait", "--controller", "semi-active"], ("gait_knee_angle", "gait_voltage", "gait_torque")),
-])
+@pytest.mark.parametrize(
+    "command, files",
+    [
+        (
+            ["damper", "--voltages", "0,1.5", "--cycles", "2"],
+            ("damper_force_displacement", "damper_force_velocity", "damper_force_time"),
+        ),
+        (["simulate", "leg", "--duration", "2"], ("leg_hip_angle", "leg_knee_angle")),
+        (["simulate", "gait", "--controller", "semi-active"], ("gait_knee_angle", "gait_voltage", "gait_torque")),
+    ],
+)
 def test_every_plotting_command_writes_its_figures_in_the_format_asked(tmp_path, command, files):
     for fmt in ("svg", "pdf"):
         proc = _cli(*command, "--plot", str(tmp_path / fmt), "--format", fmt)
@@ -117,9 +123,16 @@ def test_generate_draws_no_progress_off_a_terminal_and_none_when_up_to_date(tmp_
     assert again.stderr == ""
 
 
-
-@pytest.mark.parametrize("command", [["damper"], ["simulate", "leg"], ["simulate", "gait"],
-                                     ["design", "--height", "1.7", "--mass", "70"], ["sweep", "--no-figures"]])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["damper"],
+        ["simulate", "leg"],
+        ["simulate", "gait"],
+        ["design", "--height", "1.7", "--mass", "70"],
+        ["sweep", "--no-figures"],
+    ],
+)
 def test_a_format_without_figures_to_write_is_refused_not_ignored(command):
     proc = _cli(*command, "--format", "svg")
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--format svg" in proc.stderr
@@ -129,10 +142,15 @@ def test_a_format_without_figures_to_write_is_refused_not_ignored(command):
 def test_design_pi_refuses_a_format_without_plot_too():
     from prosthesis_sym.runtime.functions import PROJECT_ROOT
 
-    proc = subprocess.run([sys.executable, str(PROJECT_ROOT / "scripts" / "design_pi.py"), "--format", "pdf"],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(PROJECT_ROOT / "scripts" / "design_pi.py"), "--format", "pdf"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 2 and proc.stderr.strip() == (
-        "design_pi.py: error: --format pdf needs --plot DIR: without it no figure is written")
+        "design_pi.py: error: --format pdf needs --plot DIR: without it no figure is written"
+    )
 
 
 @pytest.fixture()
@@ -153,12 +171,15 @@ def drawn(monkeypatch):
     return seen
 
 
-@pytest.mark.parametrize("command", [
-    ["damper", "--voltages", "0,0.75,1.5,2.25", "--cycles", "2"],
-    ["simulate", "leg", "--duration", "2"],
-    ["simulate", "gait"],
-    ["design", "--height", "1.6", "--mass", "55"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["damper", "--voltages", "0,0.75,1.5,2.25", "--cycles", "2"],
+        ["simulate", "leg", "--duration", "2"],
+        ["simulate", "gait"],
+        ["design", "--height", "1.6", "--mass", "55"],
+    ],
+)
 def test_no_title_label_tick_or_legend_runs_off_a_figure(tmp_path, capsys, drawn, command):
     from prosthesis_sym.cli import main
 

@@ -9,8 +9,14 @@ import numpy as np
 import pytest
 
 from prosthesis_sym.parameters import KneeMount, load_parameters
-from prosthesis_sym.runtime.gait import (CONTROLLERS, compare_controllers, feedforward_torque, load_reference,
-                                         simulate_swing, swing_metrics)
+from prosthesis_sym.runtime.gait import (
+    CONTROLLERS,
+    compare_controllers,
+    feedforward_torque,
+    load_reference,
+    simulate_swing,
+    swing_metrics,
+)
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +37,9 @@ def test_reference_is_periodic_smooth_and_close_to_the_table():
     assert 0.68 < peak < 0.74 and np.degrees(ref.knee_flexion(fine)).max() == pytest.approx(60, abs=2)
     # the rate is the derivative of the angle
     h = 1e-6
-    assert ref.thigh_angle(0.3, 1) == pytest.approx((ref.thigh_angle(0.3 + h) - ref.thigh_angle(0.3 - h)) / (2 * h),
-                                                    rel=1e-6)
+    assert ref.thigh_angle(0.3, 1) == pytest.approx(
+        (ref.thigh_angle(0.3 + h) - ref.thigh_angle(0.3 - h)) / (2 * h), rel=1e-6
+    )
 
 
 def test_the_thigh_follows_its_reference_by_prescribed_motion(comparison):
@@ -103,11 +110,14 @@ def test_cli_json_and_plots(cli, tmp_path):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize("args, needle", [
-    (("--cycles", "0"), "cycles"),
-    (("--controller", "bang-bang"), "invalid choice"),
-    (("--params", "NEG"), "moment_arm must be positive"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("--cycles", "0"), "cycles"),
+        (("--controller", "bang-bang"), "invalid choice"),
+        (("--params", "NEG"), "moment_arm must be positive"),
+    ],
+)
 def test_cli_bad_input_gives_one_line_and_status_2(cli, tmp_path, args, needle):
     bad = tmp_path / "neg.toml"
     bad.write_text("[knee]\nmoment_arm = -0.01\n")
@@ -126,7 +136,7 @@ def test_the_readme_table_is_what_simulate_gait_prints(comparison):
     printed = {}
     for line in format_table(comparison)[2:]:
         name = next(n for n in CONTROLLER_NAMES.values() if line.startswith(n + " "))
-        printed[name] = line[len(name):].split()
+        printed[name] = line[len(name) :].split()
     page, block = marked_block("simulate_gait")
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in block.splitlines()[2:]]
     # README columns after the name: RMS error, peak error, peak V, mean V, dissipated, passive; the printed ones:
@@ -140,5 +150,6 @@ def test_the_readme_table_is_what_simulate_gait_prints(comparison):
                 assert value == cell, (name, cell, value)
             else:
                 digits = len(cell.split(".")[1]) if "." in cell else 0
-                assert round(float(value), digits) == float(cell), (f"{page.name}: {name} shows {cell}, "
-                                                                    f"simulate gait prints {value}")
+                assert round(float(value), digits) == float(cell), (
+                    f"{page.name}: {name} shows {cell}, simulate gait prints {value}"
+                )

@@ -46,7 +46,7 @@ def _imports(module: str) -> list[str]:
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = _package_of(module).split(".")
-                base = ".".join(base[:len(base) - node.level + 1] + ([node.module] if node.module else []))
+                base = ".".join(base[: len(base) - node.level + 1] + ([node.module] if node.module else []))
             else:
                 base = node.module
             # `from pkg import a` imports the module pkg.a when there is one, else a name of pkg.
@@ -108,7 +108,7 @@ def _find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
                 state[path.pop()] = 2
                 stack.pop()
             elif state.get(nxt) == 1:
-                return path[path.index(nxt):] + [nxt]
+                return path[path.index(nxt) :] + [nxt]
             elif nxt not in state:
                 state[nxt] = 1
                 path.append(nxt)
@@ -127,21 +127,29 @@ def test_modules_import_each_other_without_cycles():
 
 def _loaded_by_importing(modules: list[str]) -> tuple[list[str], list[str]]:
     """(sys.modules, modules that do not exist) after a fresh interpreter imports those of ``modules`` that do."""
-    code = ("import importlib, importlib.util, json, sys\n"
-            f"wanted = {modules!r}\n"
-            "missing = [m for m in wanted if importlib.util.find_spec(m) is None]\n"
-            "for m in wanted:\n"
-            "    if m not in missing: importlib.import_module(m)\n"
-            "print(json.dumps([sorted(sys.modules), missing]))\n")
+    code = (
+        "import importlib, importlib.util, json, sys\n"
+        f"wanted = {modules!r}\n"
+        "missing = [m for m in wanted if importlib.util.find_spec(m) is None]\n"
+        "for m in wanted:\n"
+        "    if m not in missing: importlib.import_module(m)\n"
+        "print(json.dumps([sorted(sys.modules), missing]))\n"
+    )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
     assert run.returncode == 0, f"importing {', '.join(modules)} failed:\n{run.stderr.strip()}"
     loaded, missing = json.loads(run.stdout)
     return loaded, missing
 
 
-NUMERIC_MODULES = ["prosthesis_sym.runtime.leg", "prosthesis_sym.runtime.damper", "prosthesis_sym.runtime.gait",
-                   "prosthesis_sym.design", "prosthesis_sym.control", "prosthesis_sym.population.evaluate",
-                   "prosthesis_sym.linear"]
+NUMERIC_MODULES = [
+    "prosthesis_sym.runtime.leg",
+    "prosthesis_sym.runtime.damper",
+    "prosthesis_sym.runtime.gait",
+    "prosthesis_sym.design",
+    "prosthesis_sym.control",
+    "prosthesis_sym.population.evaluate",
+    "prosthesis_sym.linear",
+]
 
 
 def test_importing_the_numeric_modules_loads_no_sympy_at_run_time():
@@ -155,8 +163,11 @@ def test_importing_a_layer_loads_only_layers_it_may_import(layer):
     modules = sorted(m for m in MODULES if _layer_or_none(m) == layer)
     assert modules, f"layer {layer!r} has no modules under {PACKAGE} (yet?)"
     loaded, _ = _loaded_by_importing(modules)
-    forbidden = [f"{m} ({_layer_or_none(m)})" for m in loaded
-                 if m.startswith(ROOT + ".") and _layer_or_none(m) not in ALLOWED[layer]]
+    forbidden = [
+        f"{m} ({_layer_or_none(m)})"
+        for m in loaded
+        if m.startswith(ROOT + ".") and _layer_or_none(m) not in ALLOWED[layer]
+    ]
     # The package root itself is loaded as every module's parent; it imports nothing.
     assert not forbidden, f"importing the {layer} layer loads:\n" + "\n".join(forbidden)
 
@@ -165,5 +176,5 @@ def test_readme_layer_table_is_the_one_layers_renders():
     lines = (REPO / "README.md").read_text().splitlines()
     begin, end = "<!-- layers:begin -->", "<!-- layers:end -->"
     assert begin in lines and end in lines, f"README.md has no {begin} ... {end} block"
-    table = "\n".join(lines[lines.index(begin) + 1:lines.index(end)]).strip()
+    table = "\n".join(lines[lines.index(begin) + 1 : lines.index(end)]).strip()
     assert table == markdown_table(), "README's layer table is stale; paste prosthesis_sym.layers.markdown_table()"

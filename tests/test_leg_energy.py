@@ -28,8 +28,7 @@ def test_energy_lost_equals_rayleigh_dissipation_symbolic_model():
         qdd = np.linalg.solve(np.array(mass(q, qd, p), float), np.array(forcing(q, qd, p), float).ravel())
         return [*qd, *qdd, power(q, qd, p)]
 
-    sol = solve_ivp(rhs, (0, 10), [0.349, 0, 0, 0, 0], method="DOP853", rtol=1e-12, atol=1e-12,
-                    dense_output=True)
+    sol = solve_ivp(rhs, (0, 10), [0.349, 0, 0, 0, 0], method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
     for t in np.linspace(0, 10, 50):
         y = sol.sol(t)
         total = energy(y[:2], y[2:4], p) + y[4]

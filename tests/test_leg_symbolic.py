@@ -113,6 +113,7 @@ def _mechanics_leg(n):
             nxt.v2pt_theory(joint, world, frame)
             joint = nxt
     from sympy.physics.mechanics import Lagrangian
+
     lagrangian = Lagrangian(world, *bodies)
     method = LagrangesMethod(lagrangian, q, forcelist=forces, frame=world)
     method.form_lagranges_equations()

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from prosthesis_sym.errors import ParameterError
-from prosthesis_sym.parameters import (LegParams, damper_preset, leg_preset, load_parameters, scaled_leg)
+from prosthesis_sym.parameters import LegParams, damper_preset, leg_preset, load_parameters, scaled_leg
 
 
 def test_paper_preset_masses_are_winters_fractions_of_80_kg():
@@ -51,13 +51,16 @@ def test_spencer1997_differs_from_paper_only_in_c0a():
     assert {k for k in paper if paper[k] != spencer[k]} == {"c0a"}
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(m=(-8.0, 3.72)), "m1 must be positive"),
-    (dict(m=(float("nan"), 3.72)), "m1 must be finite"),
-    (dict(r=(0.5, 0.165)), "r1 = 0.5 m lies beyond its segment"),
-    (dict(l=(0.0,)), "l1 must be positive"),
-    (dict(beta=(-1.0, 0.1)), "beta1 must be non-negative"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(m=(-8.0, 3.72)), "m1 must be positive"),
+        (dict(m=(float("nan"), 3.72)), "m1 must be finite"),
+        (dict(r=(0.5, 0.165)), "r1 = 0.5 m lies beyond its segment"),
+        (dict(l=(0.0,)), "l1 must be positive"),
+        (dict(beta=(-1.0, 0.1)), "beta1 must be non-negative"),
+    ],
+)
 def test_leg_params_reject_non_physical_values(kwargs, message):
     base = dict(m=(8.0, 3.72), l=(0.45,), r=(0.195, 0.165), inertia=(0.0, 0.0), beta=(2.288, 0.175))
     with pytest.raises(ParameterError, match=message):
@@ -109,8 +112,9 @@ def test_usage_errors_are_one_line_too(cli):
 def test_console_script_prints_no_traceback_for_bad_input(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text("[leg]\nm1 = -1\n")
-    proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", "linearize", "--params", str(path)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", "linearize", "--params", str(path)], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith("prosthesis-sym: error: m1 must be positive")

@@ -78,8 +78,10 @@ def test_chosen_design_metrics_and_margins_equal_python_control(reports, subject
 
     edges = np.nonzero(np.signbit(np.abs(resp[:-1]) - 1.0) != np.signbit(np.abs(resp[1:]) - 1.0))[0]
     crossings = [brentq(excess, w[i], w[i + 1], xtol=1e-14) for i in edges]
-    pms = [np.remainder(np.degrees(np.angle(loop.frequency_response([c]).complex.ravel()[0])), 360.0) - 180.0
-           for c in crossings]
+    pms = [
+        np.remainder(np.degrees(np.angle(loop.frequency_response([c]).complex.ravel()[0])), 360.0) - 180.0
+        for c in crossings
+    ]
     pm = min(pms, key=abs) if pms else np.inf
     assert chosen.margins["phase_margin_deg"] == pytest.approx(pm, abs=1e-6)
     cross = np.nonzero((np.signbit(resp.imag[:-1]) != np.signbit(resp.imag[1:])) & (resp.real[:-1] < 0))[0]
@@ -121,17 +123,37 @@ def test_infeasible_specification_is_an_answer_with_the_failing_requirement(tmp_
     assert data["chosen"] in [d["name"] for d in data["designs"]]
     assert {"height_m": 1.7, "body_mass_kg": 70.0} == data["subject"]
     for d in data["designs"]:
-        assert {"name", "kind", "num", "den", "Ts", "closed_loop_poles", "stable", "metrics", "meets_specs",
-                "verdict", "margins", "metrics_continuous"} <= set(d)
+        assert {
+            "name",
+            "kind",
+            "num",
+            "den",
+            "Ts",
+            "closed_loop_poles",
+            "stable",
+            "metrics",
+            "meets_specs",
+            "verdict",
+            "margins",
+            "metrics_continuous",
+        } <= set(d)
         assert set(d["margins"]) >= {"gain_margin_dB", "phase_margin_deg"}
 
 
-BAD = [["--height", "0.5", "--mass", "70"], ["--height", "2.5", "--mass", "70"], ["--height", "1.7", "--mass", "10"],
-       ["--height", "1.7", "--mass", "300"], ["--height", "nan", "--mass", "70"], ["--height", "1.7", "--mass", "inf"],
-       ["--height", "1.7"], ["--height", "1.7", "--mass", "70", "--overshoot", "0"],
-       ["--height", "1.7", "--mass", "70", "--ts", "0.5"], ["--height", "1.7", "--mass", "70", "--band", "0.03"],
-       ["--height", "1.7", "--mass", "70", "--phase-margin", "200"],
-       ["--height", "1.7", "--mass", "70", "--gain-margin", "-1"]]
+BAD = [
+    ["--height", "0.5", "--mass", "70"],
+    ["--height", "2.5", "--mass", "70"],
+    ["--height", "1.7", "--mass", "10"],
+    ["--height", "1.7", "--mass", "300"],
+    ["--height", "nan", "--mass", "70"],
+    ["--height", "1.7", "--mass", "inf"],
+    ["--height", "1.7"],
+    ["--height", "1.7", "--mass", "70", "--overshoot", "0"],
+    ["--height", "1.7", "--mass", "70", "--ts", "0.5"],
+    ["--height", "1.7", "--mass", "70", "--band", "0.03"],
+    ["--height", "1.7", "--mass", "70", "--phase-margin", "200"],
+    ["--height", "1.7", "--mass", "70", "--gain-margin", "-1"],
+]
 
 
 @pytest.mark.parametrize("args", BAD, ids=lambda a: " ".join(a))
@@ -197,15 +219,31 @@ def test_patient_c_equals_python_in_the_nonlinear_loop(tmp_path):
     assert chosen["kind"] in ("PI", "PID")
     exe = tmp_path / "driver"
     (tmp_path / "driver.c").write_text(DRIVER)
-    cmd = [find_compiler(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DPSYM_KNEE_DOUBLE",
-           f"-I{c_out}", str(tmp_path / "driver.c"), str(c_out / "knee_controller.c"), "-o", str(exe), "-lm"]
+    cmd = [
+        find_compiler(),
+        "-std=c99",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-pedantic",
+        "-DPSYM_KNEE_DOUBLE",
+        f"-I{c_out}",
+        str(tmp_path / "driver.c"),
+        str(c_out / "knee_controller.c"),
+        "-o",
+        str(exe),
+        "-lm",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     leg = scaled_leg(1.6, 55.0)
     from prosthesis_sym.design.pi import pi_design, pid_design
 
-    design = (pid_design(chosen["Kp"], chosen["Ki"], chosen["Kd"], chosen["filter_pole"], chosen["Ts"])
-              if chosen["kind"] == "PID" else pi_design(chosen["Kp"], chosen["Ki"], chosen["Ts"]))
+    design = (
+        pid_design(chosen["Kp"], chosen["Ki"], chosen["Kd"], chosen["filter_pole"], chosen["Ts"])
+        if chosen["kind"] == "PID"
+        else pi_design(chosen["Kp"], chosen["Ki"], chosen["Ts"])
+    )
     config = design_config(design, leg, damper_preset(), KneeMount(), mode="torque")
     state = initial_state(config)
     states = layout.leg_state(2)
@@ -223,8 +261,10 @@ def test_patient_c_equals_python_in_the_nonlinear_loop(tmp_path):
         torque, *memory, fault = c.stdout.readline().split()
         state, py = controller_step(config, state, -r, phi, phidot, 0.0)
         assert fault == "0" and not py.fault
-        worst = max([worst, abs(float.fromhex(torque) - py.torque)]
-                    + [abs(float.fromhex(m) - v) for m, v in zip(memory, state.memory)])
+        worst = max(
+            [worst, abs(float.fromhex(torque) - py.torque)]
+            + [abs(float.fromhex(m) - v) for m, v in zip(memory, state.memory)]
+        )
         u = np.zeros(layout.leg_input(2).size)
         u[i_tau] = float.fromhex(torque)  # the C drives the leg
         x = stepper.step(x, u)

@@ -14,7 +14,6 @@ import json
 import re
 from pathlib import Path
 
-import control as ct
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -31,7 +30,7 @@ from prosthesis_sym.runtime.leg import LegStepper, linear_model
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = DesignSpec()
 # The issue's patient, and the corners of the sweep's population (height 1.50 to 1.95 m, BMI 18.5 to 35).
-SUBJECTS = [(1.93, 128.0), (1.50, round(18.5 * 1.50 ** 2, 3)), (1.95, round(35.0 * 1.95 ** 2, 3))]
+SUBJECTS = [(1.93, 128.0), (1.50, round(18.5 * 1.50**2, 3)), (1.95, round(35.0 * 1.95**2, 3))]
 
 
 class _CvodesBetweenSamples:
@@ -60,8 +59,13 @@ def _python_control_margins(plant, design) -> tuple[float, float]:
         return abs(complex(loop.frequency_response([freq]).complex.ravel()[0])) - 1.0
 
     edges = np.nonzero(np.signbit(np.abs(resp[:-1]) - 1.0) != np.signbit(np.abs(resp[1:]) - 1.0))[0]
-    pms = [np.remainder(np.degrees(np.angle(loop.frequency_response([brentq(excess, w[i], w[i + 1])]).complex
-                                             .ravel()[0])), 360.0) - 180.0 for i in edges]
+    pms = [
+        np.remainder(
+            np.degrees(np.angle(loop.frequency_response([brentq(excess, w[i], w[i + 1])]).complex.ravel()[0])), 360.0
+        )
+        - 180.0
+        for i in edges
+    ]
     cross = np.nonzero((np.signbit(resp.imag[:-1]) != np.signbit(resp.imag[1:])) & (resp.real[:-1] < 0))[0]
     gains = [-1.0 / resp.real[i] for i in cross] + ([-1.0 / resp.real[-1]] if resp.real[-1] < 0 else [])
     gm = min(gains, key=lambda g: abs(np.log(g))) if gains else np.inf
@@ -89,8 +93,9 @@ def test_design_meets_the_full_specification_checked_independently(tmp_path, cap
     plant = knee_plant(linear_model(leg), SPEC.sample_time_s)
     gm, pm = _python_control_margins(plant, design)
     assert gm >= SPEC.gain_margin_dB and pm >= SPEC.phase_margin_deg
-    run = simulate_nonlinear_dense(_CvodesBetweenSamples(leg, SPEC.sample_time_s), design.num, design.den, SPEC,
-                                   2, 1, 2)
+    run = simulate_nonlinear_dense(
+        _CvodesBetweenSamples(leg, SPEC.sample_time_s), design.num, design.den, SPEC, 2, 1, 2
+    )
     m = continuous_metrics(run)
     assert m.overshoot_pct < SPEC.overshoot_pct and m.settling_time(SPEC.settling_band) < SPEC.settling_time_s
     # Every design reports its perturbed legs; the chosen one meets the nominal specification on the most.
@@ -122,8 +127,21 @@ def test_global_stage_finds_a_design_the_local_search_alone_misses():
 def test_a_specification_no_design_in_the_box_meets_is_stated_plainly(tmp_path, capsys):
     """OV < 0.5 % and ts < 1 s (ten samples, the shortest ts a specification may ask): nothing in the box."""
     out = tmp_path / "design.json"
-    args = ["design", "--height", "1.7", "--mass", "70", "--overshoot", "0.5", "--settling-time", "1",
-            "--legs", "0", "--json", str(out)]
+    args = [
+        "design",
+        "--height",
+        "1.7",
+        "--mass",
+        "70",
+        "--overshoot",
+        "0.5",
+        "--settling-time",
+        "1",
+        "--legs",
+        "0",
+        "--json",
+        str(out),
+    ]
     assert main(args) == 0
     text = capsys.readouterr().out
     data = json.loads(out.read_text())
@@ -133,8 +151,9 @@ def test_a_specification_no_design_in_the_box_meets_is_stated_plainly(tmp_path, 
     for kind, stage in stages.items():
         assert stage["meets_specs"] is False and stage["scanned"] is True and stage["best_score"] > 1.0
         assert stage["candidates"] > 100 and stage["evaluations"] > stage["candidates"]
-        assert stage["failing"] and any(f.startswith(("overshoot", "settling time", "gain margin", "phase margin"))
-                                        for f in stage["failing"])
+        assert stage["failing"] and any(
+            f.startswith(("overshoot", "settling time", "gain margin", "phase margin")) for f in stage["failing"]
+        )
         statement = stage["statement"]
         assert statement.startswith(f"{kind}: no design in the box (Kp in [")
         assert f"{stage['candidates']} candidates scanned" in statement and f"{stage['best_score']:.3f}" in statement
@@ -145,7 +164,11 @@ def test_a_specification_no_design_in_the_box_meets_is_stated_plainly(tmp_path, 
 
 def test_no_result_is_called_a_local_minimum():
     """The words never describe a result: not in the README, the docs, the code or its JSON keys."""
-    files = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "prosthesis_sym").rglob("*.py"))]
+    files = [
+        ROOT / "README.md",
+        *sorted((ROOT / "docs").glob("*.md")),
+        *sorted((ROOT / "prosthesis_sym").rglob("*.py")),
+    ]
     hits = [str(f.relative_to(ROOT)) for f in files if re.search(r"local\s+minim", f.read_text(), re.IGNORECASE)]
     assert not hits
 
@@ -166,15 +189,29 @@ def test_perturbed_family_is_seeded_and_within_its_ranges():
         for i, row in enumerate(WINTER_SEGMENTS[:2]):
             length = p.leg.r[i] / row.com_fraction
             assert p.leg.inertia[i] <= p.leg.m[i] * (row.gyration_fraction * length) ** 2 * (1 + 1e-12)
-        assert np.allclose(p.leg.m, np.multiply(leg.m, p.mass)) and np.allclose(p.leg.beta, np.multiply(leg.beta, p.friction))
+        assert np.allclose(p.leg.m, np.multiply(leg.m, p.mass)) and np.allclose(
+            p.leg.beta, np.multiply(leg.beta, p.friction)
+        )
     spread = np.array([p.mass + p.com + p.inertia + p.friction for p in family])
-    assert np.all(spread.max(0) - spread.min(0) > 0.5 * np.array([2 * tol.mass] * 2 + [2 * tol.com] * 2
-                                                                  + [tol.inertia] * 2 + [2 * tol.friction] * 2))
+    assert np.all(
+        spread.max(0) - spread.min(0)
+        > 0.5 * np.array([2 * tol.mass] * 2 + [2 * tol.com] * 2 + [tol.inertia] * 2 + [2 * tol.friction] * 2)
+    )
 
 
-@pytest.mark.parametrize("args", [["--mass-tolerance", "1.5"], ["--com-tolerance", "-0.1"], ["--inertia", "nan"],
-                                  ["--friction-tolerance", "1"], ["--legs", "-1"], ["--legs", "5000"],
-                                  ["--leg-seed", "-3"]], ids=lambda a: " ".join(a))
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--mass-tolerance", "1.5"],
+        ["--com-tolerance", "-0.1"],
+        ["--inertia", "nan"],
+        ["--friction-tolerance", "1"],
+        ["--legs", "-1"],
+        ["--legs", "5000"],
+        ["--leg-seed", "-3"],
+    ],
+    ids=lambda a: " ".join(a),
+)
 def test_bad_leg_tolerances_are_one_line_and_exit_2(tmp_path, capsys, args):
     out = tmp_path / "r.json"
     try:

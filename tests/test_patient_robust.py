@@ -21,8 +21,9 @@ def test_robust_pid_reports_the_fraction_its_own_scores_give(monkeypatch):
     d = result.design
     assert d.kind == "PID" and d.Ki >= 0 and law_accepted(d.law)
     spec = DesignSpec()
-    scores = [linear_score(knee_plant(linear_model(s.leg()), spec.sample_time_s), d, spec)
-              for s in sample_population(train)]
+    scores = [
+        linear_score(knee_plant(linear_model(s.leg()), spec.sample_time_s), d, spec) for s in sample_population(train)
+    ]
     assert result.train_fraction_linear == pytest.approx(float(np.mean(np.array(scores) < 1.0)))
     assert f"{100 * result.train_fraction_linear:.1f} %" in d.placement
 

@@ -9,8 +9,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_readme_opens_with_the_two_newcomer_commands():
     head = (ROOT / "README.md").read_text().splitlines()[:8]
-    assert any(line.startswith("make ") or line.strip().startswith("make  ") or line.split("#")[0].strip() == "make"
-               for line in head)
+    assert any(
+        line.startswith("make ") or line.strip().startswith("make  ") or line.split("#")[0].strip() == "make"
+        for line in head
+    )
     assert any(line.split("#")[0].strip() == "make test" for line in head)
 
 

@@ -83,11 +83,14 @@ def test_simulate_leg_cli_writes_json_and_figures(cli, tmp_path):
         assert (tmp_path / name).stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--duration", "0"], "--duration must be positive"),
-    (["--dt", "-1"], "--dt must be in"),
-    (["--theta1", "nan"], "invalid _finite value"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--duration", "0"], "--duration must be positive"),
+        (["--dt", "-1"], "--dt must be in"),
+        (["--theta1", "nan"], "invalid _finite value"),
+    ],
+)
 def test_simulate_leg_bad_input_is_one_line_status_2(cli, args, message):
     result = cli("simulate", "leg", *args)
     assert result.code == 2 and len(result.err_lines) == 1

@@ -57,8 +57,21 @@ def test_sources_are_deterministic_and_open_with_the_header_comment(specs):
 
 def test_compiles_warning_free_as_strict_c99_with_and_without_the_simd_pragma(soa_source, tmp_path):
     build_shared_library(soa_source, out_dir=tmp_path)  # the project's -std=c99 -Wall -Wextra -Werror -pedantic
-    cmd = [find_compiler(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O3", "-fopenmp-simd",
-           "-DPROSTHESIS_SOA_VECTORIZE", "-c", "-o", str(tmp_path / "soa.o"), str(soa_source)]
+    cmd = [
+        find_compiler(),
+        "-std=c99",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-pedantic",
+        "-O3",
+        "-fopenmp-simd",
+        "-DPROSTHESIS_SOA_VECTORIZE",
+        "-c",
+        "-o",
+        str(tmp_path / "soa.o"),
+        str(soa_source),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
 
@@ -108,8 +121,10 @@ def test_equals_the_scalar_form_within_1e_13_at_every_point(functions, name):
 def test_one_thread_without_vector_math_and_out_and_strided_rows(soa_source):
     args = _points("leg_ode", 700, seed=4)
     want = fastcall_soa.SoAFunction("leg_ode", fastcall_soa.SoAOptions(threads=2, source=soa_source))(*args)
-    for options in (fastcall_soa.SoAOptions(threads=1, source=soa_source),
-                    fastcall_soa.SoAOptions(threads=1, vector_math=False, native=False, source=soa_source)):
+    for options in (
+        fastcall_soa.SoAOptions(threads=1, source=soa_source),
+        fastcall_soa.SoAOptions(threads=1, vector_math=False, native=False, source=soa_source),
+    ):
         f = fastcall_soa.SoAFunction("leg_ode", options)
         out = np.empty((4, 700))
         assert f(*args, out=out) is out
@@ -130,7 +145,7 @@ def test_one_thread_without_vector_math_and_out_and_strided_rows(soa_source):
 def test_nan_in_gives_nan_out_where_the_scalar_form_gives_nan(functions, name):
     args = _points(name, 64, seed=9)
     rng = np.random.default_rng(2)
-    for k, a in enumerate(args):
+    for a in args:
         if a.ndim == 2:
             for i in rng.choice(64, 6, replace=False):
                 a[rng.integers(a.shape[0]), i] = np.nan

@@ -20,15 +20,18 @@ def scheduler():
         yield client.scheduler.address
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--height-range", "1.95", "1.50"], "upside down"),
-    (["--subjects", "0"], "number of subjects"),
-    (["--workers", "0"], "workers"),
-    (["--damper-tolerance", "2"], "tolerance"),
-    (["--subjects", "many"], "integer"),
-    (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
-    (["--scheduler", "not an address"], "not of the form"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--height-range", "1.95", "1.50"], "upside down"),
+        (["--subjects", "0"], "number of subjects"),
+        (["--workers", "0"], "workers"),
+        (["--damper-tolerance", "2"], "tolerance"),
+        (["--subjects", "many"], "integer"),
+        (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
+        (["--scheduler", "not an address"], "not of the form"),
+    ],
+)
 def test_bad_input_is_one_line_and_status_2(cli, tmp_path, monkeypatch, args, words):
     """Refused before any work: an option error before the nominal design and the cluster (patched to fail);
     a scheduler's address when the client connects, within CONNECT_TIMEOUT_S (no wall-clock bound: a busy
@@ -77,7 +80,8 @@ def test_sweep_writes_table_summary_and_figures(cli, tmp_path, scheduler):
     assert frac == pytest.approx(table["pid_nl_meets_specs"].mean())
     assert len(summary["worst"]) == 8
     assert summary["percentiles"]["pid_nl_overshoot_pct"]["p50"] == pytest.approx(
-        table["pid_nl_overshoot_pct"].median())
+        table["pid_nl_overshoot_pct"].median()
+    )
     for name in FIGURES:
         assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the pass/fail figure's categories count what summary.json counts
@@ -88,7 +92,9 @@ def test_sweep_writes_table_summary_and_figures(cli, tmp_path, scheduler):
     assert summary["controller_names"]["pid_redesign"] == "root-locus PID redesigned per subject"
     assert "root-locus PID redesigned per subject" in result.out
     # The per-patient rule's chosen design on its perturbed legs: per subject, and summed up.
-    assert {"patient_design", "patient_perturbed_meets", "patient_perturbed_all", "patient_box_meets_specs"} <= set(table.columns)
+    assert {"patient_design", "patient_perturbed_meets", "patient_perturbed_all", "patient_box_meets_specs"} <= set(
+        table.columns
+    )
     perturbed = summary["perturbed"]
     assert perturbed["subjects"] == 8 and perturbed["tolerance"]["legs"] == 64
     assert perturbed["all_legs"] == pytest.approx(table["patient_perturbed_all"].astype(float).mean())
@@ -99,21 +105,42 @@ def test_sweep_writes_table_summary_and_figures(cli, tmp_path, scheduler):
 
 def test_same_seed_same_files(cli, tmp_path, scheduler):
     for name in ("a", "b"):
-        assert cli("sweep", "--subjects", "4", "--seed", "7", "--scheduler", scheduler, "--no-figures",
-                   "--out", str(tmp_path / name)).code == 0
+        assert (
+            cli(
+                "sweep",
+                "--subjects",
+                "4",
+                "--seed",
+                "7",
+                "--scheduler",
+                scheduler,
+                "--no-figures",
+                "--out",
+                str(tmp_path / name),
+            ).code
+            == 0
+        )
     assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
 
 
 # --------------------------------------------------------------------------- --params
+
 
 def _paper_file(path):
     """The paper's parameter set written out value by value (what the default must equal)."""
     leg = leg_preset("paper").as_dict()
     damper = damper_preset("paper").as_dict()
     knee = dict(zip(KneeMount.names(), KneeMount().vector()))
-    lines = ["[leg]", 'preset = "paper"', *(f"{k} = {v!r}" for k, v in leg.items()),
-             "[damper]", 'preset = "paper"', *(f"{k} = {v!r}" for k, v in damper.items()),
-             "[knee]", *(f"{k} = {v!r}" for k, v in knee.items())]
+    lines = [
+        "[leg]",
+        'preset = "paper"',
+        *(f"{k} = {v!r}" for k, v in leg.items()),
+        "[damper]",
+        'preset = "paper"',
+        *(f"{k} = {v!r}" for k, v in damper.items()),
+        "[knee]",
+        *(f"{k} = {v!r}" for k, v in knee.items()),
+    ]
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -138,8 +165,9 @@ def _without(summary: dict, *keys) -> dict:
 def test_the_default_is_the_paper_file_passed_explicitly(cli, tmp_path, scheduler, default_run):
     out = tmp_path / "paper"
     paper = _paper_file(tmp_path / "paper.toml")
-    result = cli("sweep", *SMALL, "--swing", "--no-figures", "--scheduler", scheduler, "--params", str(paper),
-                 "--out", str(out))
+    result = cli(
+        "sweep", *SMALL, "--swing", "--no-figures", "--scheduler", scheduler, "--params", str(paper), "--out", str(out)
+    )
     assert result.code == 0, result.err
     for name in ("results.csv", "sample.csv", "results.parquet"):
         assert (out / name).read_bytes() == (default_run / name).read_bytes(), name
@@ -148,8 +176,9 @@ def test_the_default_is_the_paper_file_passed_explicitly(cli, tmp_path, schedule
     assert default["parameters"]["source"] == "defaults" and ours["parameters"]["source"] == str(paper)
     for part in ("nominal_leg", "nominal_damper", "knee"):  # the same values, whatever the names
         assert _without(ours["parameters"][part], "name") == _without(default["parameters"][part], "name")
-    assert _without(ours, "parameters", "nominal_source", "run") == _without(default, "parameters",
-                                                                             "nominal_source", "run")
+    assert _without(ours, "parameters", "nominal_source", "run") == _without(
+        default, "parameters", "nominal_source", "run"
+    )
 
 
 def test_params_from_standard_input_change_the_drawn_dampers(cli, tmp_path, scheduler, default_run, monkeypatch):
@@ -159,8 +188,9 @@ def test_params_from_standard_input_change_the_drawn_dampers(cli, tmp_path, sche
     toml = b"[damper]\nc0a = 4000.0\nk0 = 3000.0\n"
     monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(toml), encoding="utf-8"))
     out = tmp_path / "stdin"
-    result = cli("sweep", *SMALL, "--swing", "--scheduler", scheduler, "--params", "-", "--format", "svg",
-                 "--out", str(out))
+    result = cli(
+        "sweep", *SMALL, "--swing", "--scheduler", scheduler, "--params", "-", "--format", "svg", "--out", str(out)
+    )
     assert result.code == 0, result.err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["parameters"]["source"] == "<stdin>"
@@ -172,8 +202,11 @@ def test_params_from_standard_input_change_the_drawn_dampers(cli, tmp_path, sche
     assert (ours["damper_c0a"] == 4000.0 * ours["damper_factor_c0a"]).all()  # ...around another damper
     assert (ours["damper_c0a"] != default["damper_c0a"]).all() and (ours["damper_k0"] != default["damper_k0"]).all()
     pd.testing.assert_series_equal(ours["damper_c1a"], default["damper_c1a"], check_exact=True)
-    pd.testing.assert_frame_equal(ours[["height_m", "body_mass_kg", "leg_m2", "leg_r2"]],
-                                  default[["height_m", "body_mass_kg", "leg_m2", "leg_r2"]], check_exact=True)
+    pd.testing.assert_frame_equal(
+        ours[["height_m", "body_mass_kg", "leg_m2", "leg_r2"]],
+        default[["height_m", "body_mass_kg", "leg_m2", "leg_r2"]],
+        check_exact=True,
+    )
     # the swing check runs with the drawn dampers, so its torques change; the knee step does not use the damper
     table, reference = pd.read_csv(out / "results.csv"), pd.read_csv(default_run / "results.csv")
     assert (table["swing_peak_torque_Nm"] != reference["swing_peak_torque_Nm"]).any()
@@ -183,15 +216,18 @@ def test_params_from_standard_input_change_the_drawn_dampers(cli, tmp_path, sche
         assert not (out / f"{name}.png").exists()
 
 
-@pytest.mark.parametrize("text, words", [
-    ("[damper]\nc0 = 1.0\n", "unknown key(s) in [damper]: c0"),
-    ("[leg]\nm2 = -3.0\n", "m2"),
-    ("[knee]\nmoment_arm = 1e9\n", "moment_arm"),
-    ("[leg\n", "invalid TOML"),
-    ("[leg]\nsegments = 3\n", "two-segment"),
-    ("[damper]\nc0a = 1.05\n", "tolerance"),  # +-10 % would draw c0a below its plausible 1 N s/m
-    (None, "not found"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[damper]\nc0 = 1.0\n", "unknown key(s) in [damper]: c0"),
+        ("[leg]\nm2 = -3.0\n", "m2"),
+        ("[knee]\nmoment_arm = 1e9\n", "moment_arm"),
+        ("[leg\n", "invalid TOML"),
+        ("[leg]\nsegments = 3\n", "two-segment"),
+        ("[damper]\nc0a = 1.05\n", "tolerance"),  # +-10 % would draw c0a below its plausible 1 N s/m
+        (None, "not found"),
+    ],
+)
 def test_a_bad_parameter_file_is_one_line_and_no_cluster(cli, tmp_path, monkeypatch, text, words):
     import prosthesis_sym.population.engine as engine
 

@@ -49,8 +49,9 @@ def test_compiled_loop_follows_the_legstepper_loop(ctx, subjects, which, key, di
     design = dict(ctx.controllers)[key]
     spec = ctx.spec
     ours = simulate_loop(leg.vector(), design, spec, disturbance)
-    ref = simulate_nonlinear(LegStepper(leg, spec.sample_time_s), design.num, design.den, spec, np.zeros(4),
-                             2, 1, 2, disturbance)
+    ref = simulate_nonlinear(
+        LegStepper(leg, spec.sample_time_s), design.num, design.den, spec, np.zeros(4), 2, 1, 2, disturbance
+    )
     assert np.max(np.abs(ours.y - ref.y)) < 1e-6  # rad, against a 0.1 rad step
     assert np.max(np.abs(ours.u - ref.u)) < 1e-4  # N m
     a = step_metrics(ours.t, ours.y, ours.u, spec.reference_rad)
@@ -77,7 +78,9 @@ def test_compiled_c_loop_equals_the_casadi_loop(ctx, subjects, monkeypatch):
                 # Up to the bound; beyond it (the step that leaves it) rounding grows with the blow-up.
                 ok = np.abs(np.nan_to_num(x, nan=np.inf)) < evaluate.DIVERGED_RAD
                 assert np.array_equal(ok, np.abs(np.nan_to_num(y, nan=np.inf)) < evaluate.DIVERGED_RAD)
-                assert np.max(np.abs(x[ok] - y[ok]), initial=0.0) <= 1e-12 * max(1.0, np.max(np.abs(x[ok]), initial=1.0))
+                assert np.max(np.abs(x[ok] - y[ok]), initial=0.0) <= 1e-12 * max(
+                    1.0, np.max(np.abs(x[ok]), initial=1.0)
+                )
     assert np.isnan(evaluate.simulate_loops_dense(legs[:1], wild, ctx.spec)[0].sampled.y[-1])
 
 
@@ -98,9 +101,17 @@ def test_row_has_every_design_metric_for_every_controller(ctx, subjects):
         for col in ("stable", "max_pole", "gain_margin_dB", "phase_margin_deg"):
             assert f"{key}_{col}" in row
         for where in ("lin", "nl"):
-            for col in ("overshoot_pct", "settling_time_2pct_s", "settling_time_5pct_s", "rise_time_s",
-                        "steady_state_error", "peak_torque_Nm", "dist_peak_deviation_rad",
-                        "dist_recovery_time_s", "meets_specs"):
+            for col in (
+                "overshoot_pct",
+                "settling_time_2pct_s",
+                "settling_time_5pct_s",
+                "rise_time_s",
+                "steady_state_error",
+                "peak_torque_Nm",
+                "dist_peak_deviation_rad",
+                "dist_recovery_time_s",
+                "meets_specs",
+            ):
                 assert f"{key}_{where}_{col}" in row
     assert row["error"] is None
     # the subject's own root-locus PID places z_d for its own plant: it meets the specs on the linear loop
@@ -112,8 +123,14 @@ def _giving_up_integrator(sample_time_s):
     """CVODES allowed 5 internal steps per sample: it gives up with a CasADi RuntimeError."""
     ode = load_function("leg_ode")
     x, u, p = ca.MX.sym("x", 4), ca.MX.sym("u", 2), ca.MX.sym("p", 10)
-    return ca.integrator("leg_cvodes_short", "cvodes", {"x": x, "u": u, "p": p, "ode": ode(x, u, p)}, 0.0,
-                         sample_time_s, {"max_num_steps": 5, "reltol": 1e-12, "abstol": 1e-14})
+    return ca.integrator(
+        "leg_cvodes_short",
+        "cvodes",
+        {"x": x, "u": u, "p": p, "ode": ode(x, u, p)},
+        0.0,
+        sample_time_s,
+        {"max_num_steps": 5, "reltol": 1e-12, "abstol": 1e-14},
+    )
 
 
 def test_integrator_that_gives_up_is_a_row_with_its_error(ctx, subjects, monkeypatch):
@@ -161,8 +178,10 @@ def test_swing_phase_with_the_semi_active_controller(ctx, subjects):
 def test_the_nominal_subject_of_a_parameter_file_is_the_one_the_controllers_are_designed_for(ctx):
     from prosthesis_sym.parameters import parameters_from_mapping
 
-    params = parameters_from_mapping({"leg": {"preset": "winter", "height": 1.6, "body_mass": 60.0},
-                                      "knee": {"moment_arm": 0.012}}, source="light.toml")
+    params = parameters_from_mapping(
+        {"leg": {"preset": "winter", "height": 1.6, "body_mass": 60.0}, "knee": {"moment_arm": 0.012}},
+        source="light.toml",
+    )
     light = nominal_context(parameters=params)
     assert light.nominal_leg == params.leg and light.knee.moment_arm == 0.012
     assert light.parameters_source == "light.toml" and "winter" in light.nominal_source
@@ -183,8 +202,12 @@ def test_a_nominal_leg_of_three_segments_is_refused():
 
 def test_controller_names_are_those_of_the_text_summary(ctx):
     names = dataclasses.replace(ctx, redesign=True).controller_names
-    assert names == {"pid": "root-locus PID", "pi": "searched PI",
-                     "pid_redesign": "root-locus PID redesigned per subject", "patient": "per-patient rule"}
+    assert names == {
+        "pid": "root-locus PID",
+        "pi": "searched PI",
+        "pid_redesign": "root-locus PID redesigned per subject",
+        "patient": "per-patient rule",
+    }
 
 
 @pytest.mark.skipif(not evaluate.swing_available(), reason="the gait simulation (runtime.gait) is not available")
@@ -199,12 +222,14 @@ def test_swing_phase_uses_the_knee_mount_of_the_context(ctx, subjects):
 
 
 def test_population_modules_never_import_sympy():
-    code = ("import sys\n"
-            "import prosthesis_sym.cli.sweep, prosthesis_sym.population.engine, prosthesis_sym.population.results\n"
-            "from prosthesis_sym.population.evaluate import evaluate_subject, nominal_context\n"
-            "from prosthesis_sym.population.sampling import PopulationSpec, sample_population\n"
-            "evaluate_subject(sample_population(PopulationSpec(subjects=1))[0], nominal_context())\n"
-            "assert 'sympy' not in sys.modules, 'sympy was imported'\n")
+    code = (
+        "import sys\n"
+        "import prosthesis_sym.cli.sweep, prosthesis_sym.population.engine, prosthesis_sym.population.results\n"
+        "from prosthesis_sym.population.evaluate import evaluate_subject, nominal_context\n"
+        "from prosthesis_sym.population.sampling import PopulationSpec, sample_population\n"
+        "evaluate_subject(sample_population(PopulationSpec(subjects=1))[0], nominal_context())\n"
+        "assert 'sympy' not in sys.modules, 'sympy was imported'\n"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
     for path in [*(ROOT / "prosthesis_sym" / "population").glob("*.py"), ROOT / "prosthesis_sym" / "cli" / "sweep.py"]:
         assert not re.search(r"^\s*(import|from)\s+sympy", path.read_text(), re.M), path

@@ -12,8 +12,16 @@ import pytest
 from prosthesis_sym.design import pid_design
 from prosthesis_sym.figures import FORMATS
 from prosthesis_sym.population.evaluate import evaluate_batch, nominal_context
-from prosthesis_sym.population.results import (FIGURES, SPEC_CATEGORIES, results_frame, spec_categories,
-                                               spec_counts, summarize, sweep_figures, write_figures)
+from prosthesis_sym.population.results import (
+    FIGURES,
+    SPEC_CATEGORIES,
+    results_frame,
+    spec_categories,
+    spec_counts,
+    summarize,
+    sweep_figures,
+    write_figures,
+)
 from prosthesis_sym.population.sampling import PopulationSpec, sample_population
 
 MAGIC = {"png": (b"\x89PNG\r\n\x1a\n",), "svg": (b"<svg", b"<?xml"), "pdf": (b"%PDF",)}
@@ -54,12 +62,21 @@ def test_spec_categories_split_the_subjects_by_what_they_meet(ctx):
         (True, math.nan, math.nan, "unstable or diverged"),  # diverged on the nonlinear leg
         (None, math.nan, math.nan, "unstable or diverged"),  # the subject's evaluation failed
     ]
-    df = pd.DataFrame({"k_stable": pd.array([r[0] for r in rows], dtype="boolean"),
-                       "k_nl_overshoot_pct": [r[1] for r in rows],
-                       "k_nl_settling_time_2pct_s": [r[2] for r in rows]})
+    df = pd.DataFrame(
+        {
+            "k_stable": pd.array([r[0] for r in rows], dtype="boolean"),
+            "k_nl_overshoot_pct": [r[1] for r in rows],
+            "k_nl_settling_time_2pct_s": [r[2] for r in rows],
+        }
+    )
     assert list(spec_categories(df, "k", ctx)) == [r[3] for r in rows]
-    assert spec_counts(df, "k", ctx) == {"both": 1, "overshoot only": 2, "settling time only": 1, "neither": 1,
-                                         "unstable or diverged": 3}
+    assert spec_counts(df, "k", ctx) == {
+        "both": 1,
+        "overshoot only": 2,
+        "settling time only": 1,
+        "neither": 1,
+        "unstable or diverged": 3,
+    }
 
 
 def test_pass_fail_counts_equal_the_summary(frame, ctx, population):
@@ -155,8 +172,14 @@ def test_no_title_label_or_legend_is_clipped(frame, ctx):
 
 def test_a_controller_every_run_failed_for_is_still_drawn_as_not_shown(ctx):
     """All rows errored: the figures keep every controller (each "5 not shown"), the pass/fail map included."""
-    df = pd.DataFrame({"subject": range(5), "height_m": np.linspace(1.5, 1.9, 5),
-                       "body_mass_kg": np.linspace(50.0, 90.0, 5), "error": ["failed"] * 5})
+    df = pd.DataFrame(
+        {
+            "subject": range(5),
+            "height_m": np.linspace(1.5, 1.9, 5),
+            "body_mass_kg": np.linspace(50.0, 90.0, 5),
+            "error": ["failed"] * 5,
+        }
+    )
     figures = sweep_figures(df, ctx)
     assert "specs_by_height_and_mass" in figures
     labels = {t.get_text() for t in figures["overshoot_hist"].axes[0].get_legend().get_texts()}

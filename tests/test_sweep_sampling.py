@@ -21,12 +21,11 @@ def test_subject_depends_only_on_seed_and_index():
 
 
 def test_sample_lies_in_the_ranges():
-    spec = PopulationSpec(subjects=300, seed=1, height_range=(1.6, 1.7), bmi_range=(20.0, 25.0),
-                          damper_tolerance=0.05)
+    spec = PopulationSpec(subjects=300, seed=1, height_range=(1.6, 1.7), bmi_range=(20.0, 25.0), damper_tolerance=0.05)
     for s in sample_population(spec):
         assert 1.6 <= s.height_m <= 1.7
         assert 20.0 <= s.bmi <= 25.0
-        assert math.isclose(s.body_mass_kg, s.bmi * s.height_m ** 2, rel_tol=1e-12)
+        assert math.isclose(s.body_mass_kg, s.bmi * s.height_m**2, rel_tol=1e-12)
         assert len(s.damper_factors) == len(PERTURBED_DAMPER)
         assert all(0.95 <= f <= 1.05 for f in s.damper_factors)
 
@@ -56,16 +55,19 @@ def test_sample_row_carries_body_leg_and_damper():
     assert row["damper_c0a"] == s.damper().c0a
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    ({"height_range": (1.95, 1.50)}, "upside down"),
-    ({"bmi_range": (35.0, 18.5)}, "upside down"),
-    ({"subjects": 0}, "between 1"),
-    ({"subjects": 2.5}, "integer"),
-    ({"seed": -1}, "non-negative"),
-    ({"damper_tolerance": 1.5}, "[0, 1)"),
-    ({"damper_tolerance": -0.1}, "[0, 1)"),
-    ({"height_range": (0.1, 1.0)}, "plausible"),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"height_range": (1.95, 1.50)}, "upside down"),
+        ({"bmi_range": (35.0, 18.5)}, "upside down"),
+        ({"subjects": 0}, "between 1"),
+        ({"subjects": 2.5}, "integer"),
+        ({"seed": -1}, "non-negative"),
+        ({"damper_tolerance": 1.5}, "[0, 1)"),
+        ({"damper_tolerance": -0.1}, "[0, 1)"),
+        ({"height_range": (0.1, 1.0)}, "plausible"),
+    ],
+)
 def test_bad_population_is_an_input_error(kwargs, words):
     with pytest.raises(InputError, match=None) as info:
         PopulationSpec(**kwargs)

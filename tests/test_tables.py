@@ -32,8 +32,12 @@ SCRIPT = ROOT / "scripts" / "embedded_report.py"
 def marked_block(name: str) -> tuple[Path, str]:
     """The one block marked ``name`` in the pages: ``(page, text between the markers)``."""
     pattern = re.compile(rf"<!-- {re.escape(name)}:begin -->\n(.*?)<!-- {re.escape(name)}:end -->", re.S)
-    found = [(page, m.group(1)) for page in PAGES if page.exists()
-             for m in pattern.finditer(page.read_text(encoding="utf-8"))]
+    found = [
+        (page, m.group(1))
+        for page in PAGES
+        if page.exists()
+        for m in pattern.finditer(page.read_text(encoding="utf-8"))
+    ]
     assert len(found) == 1, f"the block {name} must be marked once in the pages, found {len(found)}"
     return found[0]
 
@@ -47,25 +51,28 @@ def embedded_report():
     return module
 
 
-def test_the_embedded_table_is_what_embedded_report_prints(embedded_measurements, embedded_report, monkeypatch,
-                                                           capsys):
+def test_the_embedded_table_is_what_embedded_report_prints(embedded_measurements, embedded_report, monkeypatch, capsys):
     monkeypatch.setattr(embedded_report, "measure", lambda workdir, steps=None: embedded_measurements)
     assert embedded_report.main([]) == 0
     printed = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")]
     page, block = marked_block("embedded_report")
-    assert block.splitlines() == printed, (f"{page.name}'s embedded table differs from what "
-                                           "scripts/embedded_report.py prints now: paste its table again")
+    assert block.splitlines() == printed, (
+        f"{page.name}'s embedded table differs from what scripts/embedded_report.py prints now: paste its table again"
+    )
 
 
-def test_the_walk_embedded_table_is_what_embedded_report_prints(walk_embedded_measurements, embedded_report,
-                                                                 monkeypatch, capsys):
+def test_the_walk_embedded_table_is_what_embedded_report_prints(
+    walk_embedded_measurements, embedded_report, monkeypatch, capsys
+):
     monkeypatch.setattr(embedded_report, "measure_walk", lambda workdir: walk_embedded_measurements)
     assert embedded_report.main(["--controller", "walk"]) == 0
     out = capsys.readouterr().out
     printed = [line for line in out.splitlines() if line.startswith("|")]
     page, block = marked_block("walk_embedded_report")
-    assert block.splitlines() == printed, (f"{page.name}'s walking controller table differs from what "
-                                           "scripts/embedded_report.py --controller walk prints now: paste it again")
+    assert block.splitlines() == printed, (
+        f"{page.name}'s walking controller table differs from what "
+        "scripts/embedded_report.py --controller walk prints now: paste it again"
+    )
     note = next(line for line in out.splitlines() if line.startswith("Instructions per step"))
     text = re.sub(r"\s+", " ", page.read_text(encoding="utf-8"))
     assert note in text, "the line under the walking controller's table is what the script prints"
@@ -73,8 +80,11 @@ def test_the_walk_embedded_table_is_what_embedded_report_prints(walk_embedded_me
 
 def test_the_header_and_the_readme_state_the_measured_cost_of_double_on_the_m4f(embedded_measurements):
     """The generated header's and the README's "N times the instructions" is the M4F's double over float."""
-    mean = {m.precision: sum(m.instructions) / len(m.instructions) for m in embedded_measurements
-            if m.target.name == "cortex-m4f"}
+    mean = {
+        m.precision: sum(m.instructions) / len(m.instructions)
+        for m in embedded_measurements
+        if m.target.name == "cortex-m4f"
+    }
     ratio = round(mean["double"] / mean["float"])
     header = re.sub(r"\s*\n \*\s*", " ", (generated_dir() / "c" / "knee_controller.h").read_text())
     assert f"about {ratio} times the instructions per step" in header, "codegen/templates/knee_controller.h"
@@ -89,6 +99,7 @@ def test_embedded_report_imports_the_package_not_the_test_suite():
     imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
     assert not [name for name in imported if name == "tests" or name.startswith("tests.")], imported
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--steps", "0"], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT / "scripts")
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--steps", "0"], capture_output=True, text=True, timeout=120, cwd=ROOT / "scripts"
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--steps" in proc.stderr, proc.stderr

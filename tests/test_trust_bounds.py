@@ -49,18 +49,21 @@ def _refused(result, needle: str) -> None:
 DESIGN = ["design", "--height", "1.7", "--mass", "70"]
 
 
-@pytest.mark.parametrize("option, value, needle", [
-    ("--overshoot", "5e-324", "--overshoot must be in [0.01, 95] %"),   # was: math domain error
-    ("--overshoot", "99.99", "--overshoot must be in"),
-    ("--ts", "5e-324", "--ts must be in [0.001, 1] s"),                  # was: singular matrix
-    ("--ts", "1e-6", "--ts must be in"),                                 # was: empty sequence
-    ("--ts", "1e-4", "--ts must be in"),                                 # was: past 2 minutes
-    ("--settling-time", "123456789012345678901234567890", "--settling-time must be in"),  # maximum dimension
-    ("--disturbance", "1e29", "--disturbance must be in [-100, 100] N m"),  # was: exit 0
-    ("--reference", "1e29", "--reference must be in"),                   # was: exit 0
-    ("--gain-margin", "1e29", "--gain-margin must be in [0, 60] dB"),
-    ("--phase-margin", "180", "--phase-margin must be in [0, 180) deg"),
-])
+@pytest.mark.parametrize(
+    "option, value, needle",
+    [
+        ("--overshoot", "5e-324", "--overshoot must be in [0.01, 95] %"),  # was: math domain error
+        ("--overshoot", "99.99", "--overshoot must be in"),
+        ("--ts", "5e-324", "--ts must be in [0.001, 1] s"),  # was: singular matrix
+        ("--ts", "1e-6", "--ts must be in"),  # was: empty sequence
+        ("--ts", "1e-4", "--ts must be in"),  # was: past 2 minutes
+        ("--settling-time", "123456789012345678901234567890", "--settling-time must be in"),  # maximum dimension
+        ("--disturbance", "1e29", "--disturbance must be in [-100, 100] N m"),  # was: exit 0
+        ("--reference", "1e29", "--reference must be in"),  # was: exit 0
+        ("--gain-margin", "1e29", "--gain-margin must be in [0, 60] dB"),
+        ("--phase-margin", "180", "--phase-margin must be in [0, 180) deg"),
+    ],
+)
 def test_design_spec_options_are_bounded(cli, no_work, option, value, needle):
     _refused(cli(*DESIGN, option, value), needle)
 
@@ -84,13 +87,16 @@ def test_design_pi_overshoot_is_bounded(design_pi, capsys):
     assert code == 2 and err.count("\n") == 1 and "--overshoot must be in [0.01, 95] %" in err, err
 
 
-@pytest.mark.parametrize("kwargs, words", [
-    ({"overshoot_pct": 5e-324}, "overshoot must be in"),
-    ({"sample_time_s": 5e-324}, "sampling period Ts must be in"),
-    ({"settling_time_s": 1.2e29}, "settling time must be in"),
-    ({"disturbance_Nm": 1e29}, "disturbance must be in"),
-    ({"settling_time_s": 20.0, "sample_time_s": 0.001}, "more than 20000"),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"overshoot_pct": 5e-324}, "overshoot must be in"),
+        ({"sample_time_s": 5e-324}, "sampling period Ts must be in"),
+        ({"settling_time_s": 1.2e29}, "settling time must be in"),
+        ({"disturbance_Nm": 1e29}, "disturbance must be in"),
+        ({"settling_time_s": 20.0, "sample_time_s": 0.001}, "more than 20000"),
+    ],
+)
 def test_the_python_api_refuses_the_same_specifications(kwargs, words):
     with pytest.raises(SpecificationError, match=words):
         DesignSpec(**kwargs)
@@ -110,13 +116,16 @@ def test_a_damper_tolerance_of_minus_zero_is_zero(cli, no_work, tmp_path):
         cli(*SWEEP, "--damper-tolerance", "-0", "--out", str(tmp_path / "out"))
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--workers", "9999999999"], "the number of workers must be at most"),  # was: MemoryError
-    (["--height-range", "0.5", "2.5"], "outside the plausible 1 to 2.3 m"),  # was: inf printed, exit 0
-    (["--subjects", "100001"], "the number of subjects must be between 1 and 100000"),
-    (["--batch-size", "100000000"], "--batch-size must be at most"),
-    (["--bmi-range", "5", "20"], "plausible"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--workers", "9999999999"], "the number of workers must be at most"),  # was: MemoryError
+        (["--height-range", "0.5", "2.5"], "outside the plausible 1 to 2.3 m"),  # was: inf printed, exit 0
+        (["--subjects", "100001"], "the number of subjects must be between 1 and 100000"),
+        (["--batch-size", "100000000"], "--batch-size must be at most"),
+        (["--bmi-range", "5", "20"], "plausible"),
+    ],
+)
 def test_sweep_options_are_bounded(cli, no_work, tmp_path, args, needle):
     _refused(cli(*SWEEP, *args, "--out", str(tmp_path / "out")), needle)
     assert not (tmp_path / "out").exists()
@@ -124,23 +133,27 @@ def test_sweep_options_are_bounded(cli, no_work, tmp_path, args, needle):
 
 # ------------------------------------------------------------------ TOML: bounded, typed, its own line ends
 
+
 def _file(tmp_path, data: bytes) -> str:
     path = tmp_path / "p.toml"
     path.write_bytes(data)
     return str(path)
 
 
-@pytest.mark.parametrize("data, needle", [
-    (b"[leg]\nm1 = " + b"[" * 300 + b"]" * 300 + b"\n", "nested deeper than 16"),  # was: RecursionError
-    (b"[leg]\nm1 = " + b"9" * 5000 + b"\n", "a number of more than 1000 digits"),   # was: int-string limit
-    (b"[leg]\npreset = [1]\n", "unknown [leg] preset [1]"),                          # was: unhashable type
-    (b"[leg]\npreset = {a = 1}\n", "unknown [leg] preset"),
-    (b"[damper]\npreset = {a = 1}\n", "unknown [damper] preset"),                    # was: unhashable type
-    (b"[leg]\r\nm2 = 3.9\rg = 9.81\n", "a carriage return without a line feed on line 2"),  # was: accepted
-    (b"[leg]\nsegments = 1000000\n", "segments must be at most 3"),
-    (b"[leg]\nsegments = 2.0\n", "segments must be an integer"),
-    (b"x" * (2 ** 20 + 1), "larger than 1 MiB"),
-])
+@pytest.mark.parametrize(
+    "data, needle",
+    [
+        (b"[leg]\nm1 = " + b"[" * 300 + b"]" * 300 + b"\n", "nested deeper than 16"),  # was: RecursionError
+        (b"[leg]\nm1 = " + b"9" * 5000 + b"\n", "a number of more than 1000 digits"),  # was: int-string limit
+        (b"[leg]\npreset = [1]\n", "unknown [leg] preset [1]"),  # was: unhashable type
+        (b"[leg]\npreset = {a = 1}\n", "unknown [leg] preset"),
+        (b"[damper]\npreset = {a = 1}\n", "unknown [damper] preset"),  # was: unhashable type
+        (b"[leg]\r\nm2 = 3.9\rg = 9.81\n", "a carriage return without a line feed on line 2"),  # was: accepted
+        (b"[leg]\nsegments = 1000000\n", "segments must be at most 3"),
+        (b"[leg]\nsegments = 2.0\n", "segments must be an integer"),
+        (b"x" * (2**20 + 1), "larger than 1 MiB"),
+    ],
+)
 def test_a_hostile_parameter_file_is_one_line(cli, tmp_path, data, needle):
     _refused(cli("simulate", "leg", "--duration", "0.1", "--params", _file(tmp_path, data)), needle)
 
@@ -174,16 +187,20 @@ def test_toml_document_is_the_one_reader_and_names_its_source():
 
 # ------------------------------------------------------------------ values echoed short
 
-@pytest.mark.parametrize("argv", [
-    ["simulate", "leg", "--params", "x" * 10_000_000],
-    ["simulate", "gait", "--controller", "x" * 10_000_000],
-    ["design", "--overshoot", "1" * 10_000_000],
-    ["sweep", "--scheduler", "x" * 10_000_000],
-])
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "leg", "--params", "x" * 10_000_000],
+        ["simulate", "gait", "--controller", "x" * 10_000_000],
+        ["design", "--overshoot", "1" * 10_000_000],
+        ["sweep", "--scheduler", "x" * 10_000_000],
+    ],
+)
 def test_an_error_echoing_a_10_mb_value_is_a_short_line(cli, argv):
     result = cli(*argv)
     assert result.code == 2 and len(result.err_lines) == 1 and len(result.err) < 500, len(result.err)
 
 
 def test_an_integer_too_long_to_print_is_shown_by_its_size():
-    assert validate.show_value(10 ** 5000) == "an integer of about 5000 digits"
+    assert validate.show_value(10**5000) == "an integer of about 5000 digits"

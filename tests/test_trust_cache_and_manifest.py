@@ -129,9 +129,23 @@ def test_simulate_gait_with_a_truncated_cached_library_is_not_killed(warm_build,
     for library in sorted(folder.glob("*.so")):
         library.write_bytes(library.read_bytes()[:4096])
     env = {**os.environ, "PROSTHESIS_SYM_BUILD": str(folder)}
-    proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", "simulate", "gait", "--controller", "semi-active",
-                           "--json", str(tmp_path / "gait.json")], capture_output=True, text=True, env=env,
-                          timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "prosthesis_sym",
+            "simulate",
+            "gait",
+            "--controller",
+            "semi-active",
+            "--json",
+            str(tmp_path / "gait.json"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "compiling it again" in proc.stderr
     assert json.loads((tmp_path / "gait.json").read_text())["metrics"]
@@ -139,6 +153,7 @@ def test_simulate_gait_with_a_truncated_cached_library_is_not_killed(warm_build,
 
 
 # ------------------------------------------------------------------ the manifest's schema
+
 
 def _edit(gen: Path, edit) -> None:
     path = gen / "manifest.json"
@@ -159,10 +174,12 @@ def _swap_signatures(d):
 
 CONSISTENT_BUT_WRONG = {
     # case: (edit, the field the message names)
-    "a changed symbol prefix": (lambda d: d.update(c_symbol_prefix="xsym_",
-                                                   c_extra_functions=[n.replace("psym_", "xsym_")
-                                                                      for n in d["c_extra_functions"]]),
-                                "'c_symbol_prefix'"),
+    "a changed symbol prefix": (
+        lambda d: d.update(
+            c_symbol_prefix="xsym_", c_extra_functions=[n.replace("psym_", "xsym_") for n in d["c_extra_functions"]]
+        ),
+        "'c_symbol_prefix'",
+    ),
     "a prefix that is no identifier": (lambda d: d.update(c_symbol_prefix="p-sym"), "'c_symbol_prefix'"),
     "an empty function list": (lambda d: d.update(functions=[]), "'functions' is empty"),
     "a function list short of one": (lambda d: d["functions"].pop(), "'functions' lacks"),
@@ -221,6 +238,9 @@ def test_the_c_signatures_are_read_from_casadi_s_own_comments():
     table = rt.c_signatures(text)
     info = rt.manifest()
     assert set(table) == {info["c_symbol_prefix"] + f["name"] for f in info["functions"]} | set(
-        info["c_extra_functions"])
-    assert table["psym_leg_jacobians"] == ([("x", (4, 1)), ("u", (2, 1)), ("p", (10, 1))],
-                                           [("A", (4, 4)), ("B", (4, 2))])
+        info["c_extra_functions"]
+    )
+    assert table["psym_leg_jacobians"] == (
+        [("x", (4, 1)), ("u", (2, 1)), ("p", (10, 1))],
+        [("A", (4, 4)), ("B", (4, 2))],
+    )

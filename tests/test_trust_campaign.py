@@ -38,8 +38,21 @@ from prosthesis_sym.cli import build_parser, main
 
 ROOT = os.geteuid() == 0
 
-NUMBERS = ["nan", "-inf", "1e309", "5e-324", "-0", "0", "-1", "1e29", "123456789012345678901234567890",
-           "9" * 5000, "\u0661", "", "1_0"]
+NUMBERS = [
+    "nan",
+    "-inf",
+    "1e309",
+    "5e-324",
+    "-0",
+    "0",
+    "-1",
+    "1e29",
+    "123456789012345678901234567890",
+    "9" * 5000,
+    "\u0661",
+    "",
+    "1_0",
+]
 """Hostile numbers: non-finite, overflowing, subnormal, signed zero, huge, non-ASCII, other notations."""
 TEXT = ["", ",", "\n", "x" * 100_000, "1,nan", "0," * 5000, "\u0661,1"]
 """Hostile free text (lists of numbers, names)."""
@@ -69,30 +82,63 @@ def scratch(tmp_path_factory):
     sock.bind(str(base / "socket"))
     (base / "loop").symlink_to(base / "loop")
     (base / "dangling").symlink_to(base / "missing" / "target")
-    outputs = {"empty": "", "a file": str(a_file), "a folder": str(base / "a_folder"),
-               "under a file": str(a_file / "x"), "read-only": "/proc/new", "newline": str(base / "new\nline"),
-               "fifo": str(fifo), "socket": str(base / "socket"), "a link loop": str(base / "loop"),
-               "a dangling link": str(base / "dangling"), "a name too long": str(base / ("n" * 5000))}
+    outputs = {
+        "empty": "",
+        "a file": str(a_file),
+        "a folder": str(base / "a_folder"),
+        "under a file": str(a_file / "x"),
+        "read-only": "/proc/new",
+        "newline": str(base / "new\nline"),
+        "fifo": str(fifo),
+        "socket": str(base / "socket"),
+        "a link loop": str(base / "loop"),
+        "a dangling link": str(base / "dangling"),
+        "a name too long": str(base / ("n" * 5000)),
+    }
     if ROOT:
         os.mknod(base / "null", stat.S_IFCHR | 0o666, os.makedev(1, 3))
         os.mknod(base / "full", stat.S_IFCHR | 0o666, os.makedev(1, 7))
         os.mknod(base / "disk", stat.S_IFBLK | 0o600, os.makedev(240, 240))  # no driver behind it
-        outputs.update({"a character device": str(base / "null"), "a full device": str(base / "full"),
-                        "a block device": str(base / "disk")})
+        outputs.update(
+            {
+                "a character device": str(base / "null"),
+                "a full device": str(base / "full"),
+                "a block device": str(base / "disk"),
+            }
+        )
     params = {}
     for name, data in {
-            "deep": b"[leg]\nm1 = " + b"[" * 300 + b"]" * 300 + b"\n", "digits": b"[leg]\nm1 = " + b"9" * 5000 + b"\n",
-            "preset list": b"[leg]\npreset = [1]\n", "preset table": b"[damper]\npreset = {a = 1}\n",
-            "one segment": b'[leg]\npreset = "winter"\nsegments = 1\n', "lone CR": b"[leg]\rm2 = 3.9\r",
-            "not UTF-8": b"[leg]\nm1 = 8\xff\n", "huge": b"[leg]\nm2 = 1e308\n", "tiny": b"[leg]\nm1 = 5e-324\n",
-            "unknown key": b"[leg]\nmass = 1\n", "bad TOML": b"[leg\n", "a string": b'[leg]\nm1 = "8"\n',
-            "a bool": b"[knee]\nmoment_arm = true\n", "big file": b"#" * (2 ** 20 + 10), "empty": b"",
-            "NUL": b"[leg]\nm1 = 8\x00\n", "table as value": b"leg = 3\n", "segments float": b"[leg]\nsegments = 2.5\n"}.items():
+        "deep": b"[leg]\nm1 = " + b"[" * 300 + b"]" * 300 + b"\n",
+        "digits": b"[leg]\nm1 = " + b"9" * 5000 + b"\n",
+        "preset list": b"[leg]\npreset = [1]\n",
+        "preset table": b"[damper]\npreset = {a = 1}\n",
+        "one segment": b'[leg]\npreset = "winter"\nsegments = 1\n',
+        "lone CR": b"[leg]\rm2 = 3.9\r",
+        "not UTF-8": b"[leg]\nm1 = 8\xff\n",
+        "huge": b"[leg]\nm2 = 1e308\n",
+        "tiny": b"[leg]\nm1 = 5e-324\n",
+        "unknown key": b"[leg]\nmass = 1\n",
+        "bad TOML": b"[leg\n",
+        "a string": b'[leg]\nm1 = "8"\n',
+        "a bool": b"[knee]\nmoment_arm = true\n",
+        "big file": b"#" * (2**20 + 10),
+        "empty": b"",
+        "NUL": b"[leg]\nm1 = 8\x00\n",
+        "table as value": b"leg = 3\n",
+        "segments float": b"[leg]\nsegments = 2.5\n",
+    }.items():
         path = base / f"{name.replace(' ', '_')}.toml"
         path.write_bytes(data)
         params[name] = str(path)
-    params.update({"missing": str(base / "missing.toml"), "a folder": str(base / "a_folder"),
-                   "a socket": str(base / "socket"), "empty name": "", "a link loop": str(base / "loop")})
+    params.update(
+        {
+            "missing": str(base / "missing.toml"),
+            "a folder": str(base / "a_folder"),
+            "a socket": str(base / "socket"),
+            "empty name": "",
+            "a link loop": str(base / "loop"),
+        }
+    )
     yield {"base": base, "outputs": outputs, "params": params}
     sock.close()
 
@@ -124,9 +170,12 @@ def _programs():
     yield "design_pi.py", [], module.build_parser()
 
 
-BASE = {"simulate leg": [("--duration", "0.2")], "damper": [("--cycles", "2")],
-        "design": [("--height", "1.7"), ("--mass", "70")],
-        "sweep": [("--subjects", "3"), ("--no-figures",), ("--out", "sweep-out")]}
+BASE = {
+    "simulate leg": [("--duration", "0.2")],
+    "damper": [("--cycles", "2")],
+    "design": [("--height", "1.7"), ("--mass", "70")],
+    "sweep": [("--subjects", "3"), ("--no-figures",), ("--out", "sweep-out")],
+}
 """A cheap valid command line for each command (option and value), which the option under test replaces."""
 
 SKIPPED = {"--help", "--version", "--verbose", "--progress"}
@@ -163,8 +212,9 @@ def _cases(scratch):
             if kind == "flag":
                 values = [("given", [], None)]
             elif kind == "number":
-                values = [(repr(v[:20]), [v] * (action.nargs if isinstance(action.nargs, int) else 1), None)
-                          for v in NUMBERS]
+                values = [
+                    (repr(v[:20]), [v] * (action.nargs if isinstance(action.nargs, int) else 1), None) for v in NUMBERS
+                ]
             elif kind == "choice":
                 values = [(repr(v[:20]), [v], None) for v in ("", "X", "x" * 100_000, "png\n")]
             elif kind == "text":
@@ -175,9 +225,11 @@ def _cases(scratch):
                 values = [(name, [path], None) for name, path in scratch["outputs"].items()]
             elif kind == "params":
                 values = [(name, [path], None) for name, path in scratch["params"].items()]
-                values += [(f"stdin {name}", ["-"], Path(path).read_bytes()) for name, path in
-                           scratch["params"].items() if name in ("deep", "digits", "lone CR", "not UTF-8", "big file",
-                                                                 "empty")]
+                values += [
+                    (f"stdin {name}", ["-"], Path(path).read_bytes())
+                    for name, path in scratch["params"].items()
+                    if name in ("deep", "digits", "lone CR", "not UTF-8", "big file", "empty")
+                ]
             for label, given, stdin in values:
                 tail = [option, *given]
                 kept = [word for pair in base if pair[0] != option for word in pair]
@@ -207,11 +259,18 @@ def test_every_command_and_option_keeps_the_contract_on_hostile_input(scratch, m
 
     # Where each command's work takes seconds: the sweep's nominal designs (before its cluster), a design,
     # the gait and walk simulations, a generation, design_pi's report, SymPy's printing of the equations, the figures.
-    for module, name in ((evaluate, "nominal_context"), (patient_report, "design_patient"),
-                         (gait, "compare_controllers"), (walk, "simulate_walk"), (generate, "generate"),
-                         (design, "build_report"),
-                         (equations, "leg_sections"), (equations, "linear_sections"), (simulate, "write_plots"),
-                         (damper, "write_plots")):
+    for module, name in (
+        (evaluate, "nominal_context"),
+        (patient_report, "design_patient"),
+        (gait, "compare_controllers"),
+        (walk, "simulate_walk"),
+        (generate, "generate"),
+        (design, "build_report"),
+        (equations, "leg_sections"),
+        (equations, "linear_sections"),
+        (simulate, "write_plots"),
+        (damper, "write_plots"),
+    ):
         monkeypatch.setattr(module, name, _stop)
     base = scratch["base"]
     (base / "cwd").mkdir(exist_ok=True)
@@ -244,8 +303,9 @@ def test_every_command_and_option_keeps_the_contract_on_hostile_input(scratch, m
             problems.append("a temporary file left")
         if code in (1, 2, "work") and after - before:
             problems.append(f"left {sorted(after - before)[:3]}")
-        if any(not (p.is_char_device() or p.is_block_device()) or p.stat().st_rdev != rdev
-               for p, rdev in devices.items()):
+        if any(
+            not (p.is_char_device() or p.is_block_device()) or p.stat().st_rdev != rdev for p, rdev in devices.items()
+        ):
             problems.append("a device replaced")
         if problems:
             broken.append(f"{case}: {', '.join(problems)} | {(lines or [''])[-1][:160]}")

@@ -20,8 +20,9 @@ from prosthesis_sym.cli import main
 from prosthesis_sym.runtime import functions as rt
 from prosthesis_sym.runtime.functions import CompilerError, GeneratedFilesInvalid, GeneratedFilesMissing
 
-needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                              reason="no C compiler on this machine")
+needs_cc = pytest.mark.skipif(
+    shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler on this machine"
+)
 
 
 @pytest.fixture
@@ -87,7 +88,7 @@ def test_an_edited_c_source_is_neither_compiled_nor_loaded(gen, tmp_path, monkey
     text = source.read_text()
     body = text.index("/* psym_leg_jacobians:")  # double the first product of leg_jacobians' body
     product = text.index("*a", body)
-    source.write_text(text[:product] + "*2.*" + text[product + 1:])
+    source.write_text(text[:product] + "*2.*" + text[product + 1 :])
     with pytest.raises(GeneratedFilesInvalid, match=r"prosthesis_model\.c.*make generate"):
         rt.load_function("leg_jacobians", "compiled")
     from prosthesis_sym.runtime.fastcall import compiled_library
@@ -108,7 +109,7 @@ MANIFEST_DAMAGE = {
     "every sha256 zeros": lambda d: d["files"].update({k: "0" * 64 for k in d["files"]}),
     "one sha256 wrong": lambda d: d["files"].update({"casadi/leg_ode.casadi": "1" * 64}),
     "empty": lambda d: "",
-    "invalid JSON": lambda d: "{\"files\": ",
+    "invalid JSON": lambda d: '{"files": ',
     "not an object": lambda d: "[1, 2]",
     "missing files": lambda d: d.pop("files"),
     "segments a string": lambda d: d.update(segments="2"),
@@ -135,8 +136,9 @@ def test_a_missing_manifest_is_missing_not_invalid(gen):
     assert not isinstance(info.value, GeneratedFilesInvalid)
 
 
-@pytest.mark.parametrize("argv", [["simulate", "leg", "--duration", "1"],
-                                  ["damper", "--voltages", "0", "--cycles", "2"]])
+@pytest.mark.parametrize(
+    "argv", [["simulate", "leg", "--duration", "1"], ["damper", "--voltages", "0", "--cycles", "2"]]
+)
 def test_the_cli_prints_one_line_exit_1_and_nothing_computed(gen, capsys, argv):
     for name in ("leg_ode", "leg_energy", "damper_ode", "damper_force", "damper_jacobians"):
         _flip_byte(gen / "casadi" / f"{name}.casadi")
@@ -172,6 +174,7 @@ def test_design_pi_exits_1_when_generated_is_missing(tmp_path, monkeypatch, caps
 
 # ------------------------------------------------------------------ build/: mode, CC, disappearing folder
 
+
 @needs_cc
 def test_a_compiled_library_is_readable_by_others(tmp_path):
     source = tmp_path / "f.c"
@@ -188,7 +191,7 @@ def test_a_compiled_library_is_readable_by_others(tmp_path):
 def test_cc_is_honoured(tmp_path, monkeypatch):
     log = tmp_path / "cc.log"
     wrapper = tmp_path / "mycc"
-    wrapper.write_text(f"#!/bin/sh\necho \"$@\" >> {log}\nexec {shutil.which('cc') or shutil.which('gcc')} \"$@\"\n")
+    wrapper.write_text(f'#!/bin/sh\necho "$@" >> {log}\nexec {shutil.which("cc") or shutil.which("gcc")} "$@"\n')
     wrapper.chmod(0o755)
     monkeypatch.setenv("CC", str(wrapper))
     assert rt.find_compiler() == str(wrapper)
@@ -218,8 +221,13 @@ def test_build_folder_removed_during_a_run_is_recreated(gen, tmp_path, monkeypat
 def test_the_console_script_reports_a_corrupted_file_in_one_line(gen):
     _flip_byte(gen / "casadi" / "leg_ode.casadi")
     _flip_byte(gen / "c" / "prosthesis_model.c")
-    proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", "simulate", "leg", "--duration", "1"],
-                          capture_output=True, text=True, env={**os.environ}, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", "simulate", "leg", "--duration", "1"],
+        capture_output=True,
+        text=True,
+        env={**os.environ},
+        timeout=120,
+    )
     assert proc.returncode == 1, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
     assert "make generate" in proc.stderr and proc.stdout == ""

@@ -7,6 +7,7 @@ captured output; a few go through the real entry points.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -22,7 +23,6 @@ from prosthesis_sym.errors import ParameterError
 from prosthesis_sym.parameters import PLAUSIBLE, load_parameters, parameters_from_mapping
 
 
-
 @pytest.fixture
 def design(capsys, design_pi):
     module = design_pi
@@ -33,8 +33,15 @@ def design(capsys, design_pi):
         except SystemExit as exc:
             code = exc.code
         out, err = capsys.readouterr()
-        return code, out, [line for line in err.splitlines() if line.strip() and "Warning" not in line
-                           and "stability_margins(" not in line]
+        return (
+            code,
+            out,
+            [
+                line
+                for line in err.splitlines()
+                if line.strip() and "Warning" not in line and "stability_margins(" not in line
+            ],
+        )
 
     return run
 
@@ -47,6 +54,7 @@ def _one_line(result, code):
 
 # ------------------------------------------------------------------ valid input that crashed
 
+
 @pytest.mark.parametrize("duration", ["0.3", "0.05", "0.49"])
 def test_simulate_leg_shorter_than_half_a_second_works(cli, duration):
     # issue: `simulate leg --duration 0.3` ended in "ValueError: zero-size array"
@@ -57,24 +65,28 @@ def test_simulate_leg_shorter_than_half_a_second_works(cli, duration):
 
 # ------------------------------------------------------------------ out-of-range values: one line, exit 2
 
+
 def _param_file(tmp_path, text: str | bytes) -> str:
     path = tmp_path / "p.toml"
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
     return str(path)
 
 
-@pytest.mark.parametrize("text, needle", [
-    ("[leg]\nm2 = 1e308\n", "m2 must be in [0.01, 100] kg, got 1e+308"),
-    ("[leg]\nm1 = 1e-308\n", "m1 must be in [0.01, 100] kg"),
-    ("[leg]\nm1 = 5e-324\n", "m1 must be in [0.01, 100] kg"),
-    ("[leg]\ng = 1e308\n", "g must be in [1, 25] m/s^2"),
-    ("[leg]\nm1 = " + "9" * 400 + "\n", "m1 must be finite"),
-    ("[leg]\npreset = \"winter\"\nheight = 40\n", "height must be in [1, 2.3] m"),
-    ("[leg]\npreset = \"winter\"\nbody_mass = 1e9\n", "body_mass must be in [20, 250] kg"),
-    ("[damper]\nc0a = 1e300\n", "c0a must be in"),
-    ("[knee]\nmoment_arm = 1e3\n", "moment_arm must be in [0.001, 0.2] m"),
-    (b"[leg]\nm1 = 8\xff\n", "not UTF-8"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("[leg]\nm2 = 1e308\n", "m2 must be in [0.01, 100] kg, got 1e+308"),
+        ("[leg]\nm1 = 1e-308\n", "m1 must be in [0.01, 100] kg"),
+        ("[leg]\nm1 = 5e-324\n", "m1 must be in [0.01, 100] kg"),
+        ("[leg]\ng = 1e308\n", "g must be in [1, 25] m/s^2"),
+        ("[leg]\nm1 = " + "9" * 400 + "\n", "m1 must be finite"),
+        ('[leg]\npreset = "winter"\nheight = 40\n', "height must be in [1, 2.3] m"),
+        ('[leg]\npreset = "winter"\nbody_mass = 1e9\n', "body_mass must be in [20, 250] kg"),
+        ("[damper]\nc0a = 1e300\n", "c0a must be in"),
+        ("[knee]\nmoment_arm = 1e3\n", "moment_arm must be in [0.001, 0.2] m"),
+        (b"[leg]\nm1 = 8\xff\n", "not UTF-8"),
+    ],
+)
 @pytest.mark.parametrize("command", [["linearize"], ["simulate", "leg", "--duration", "0.1"]])
 def test_implausible_parameter_is_one_line_naming_key_value_and_range(cli, tmp_path, text, needle, command):
     result = cli(*command, "--params", _param_file(tmp_path, text))
@@ -87,44 +99,78 @@ def test_every_physical_parameter_has_a_range_and_the_presets_lie_inside():
     assert params.leg.g == 9.81
     from prosthesis_sym.parameters import WalkParams, walking_parameters
 
-    names = {"m", "l", "r", "inertia", "beta", "g", "height", "body_mass", "bmi", "v_max", *params.knee.names(),
-             "damper.beta", *(n for n in params.damper.names() if n != "beta"), *WalkParams.names()}
+    names = {
+        "m",
+        "l",
+        "r",
+        "inertia",
+        "beta",
+        "g",
+        "height",
+        "body_mass",
+        "bmi",
+        "v_max",
+        *params.knee.names(),
+        "damper.beta",
+        *(n for n in params.damper.names() if n != "beta"),
+        *WalkParams.names(),
+    }
     assert names == set(PLAUSIBLE)
-    for height, mass in ((PLAUSIBLE["height"].low, PLAUSIBLE["body_mass"].low),
-                         (PLAUSIBLE["height"].high, PLAUSIBLE["body_mass"].high)):
+    for height, mass in (
+        (PLAUSIBLE["height"].low, PLAUSIBLE["body_mass"].low),
+        (PLAUSIBLE["height"].high, PLAUSIBLE["body_mass"].high),
+    ):
         walking_parameters(height, mass)  # the walking body of any subject lies inside its ranges
     for key, bounds in PLAUSIBLE.items():
         assert bounds.low < bounds.high and math.isfinite(bounds.low) and math.isfinite(bounds.high), key
-    parameters_from_mapping({"leg": {"preset": "winter", "segments": 3, "height": PLAUSIBLE["height"].high,
-                                     "body_mass": PLAUSIBLE["body_mass"].high}})
+    parameters_from_mapping(
+        {
+            "leg": {
+                "preset": "winter",
+                "segments": 3,
+                "height": PLAUSIBLE["height"].high,
+                "body_mass": PLAUSIBLE["body_mass"].high,
+            }
+        }
+    )
     parameters_from_mapping({"damper": {"preset": "spencer1997"}})
     with pytest.raises(ParameterError, match=r"r1 must be in \[0.005, 2\] m"):
         parameters_from_mapping({"leg": {"r1": 0.001}})
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["simulate", "leg", "--duration", "1e308"], "--duration must be in"),
-    (["simulate", "leg", "--dt", "1e-300"], "--dt must be in"),
-    (["simulate", "leg", "--theta1", "7"], "--theta1 must be in"),
-    (["simulate", "leg", "--duration", "100", "--dt", "0.0001"], "samples"),
-    (["damper", "--frequency", "1e308"], "--frequency must be in [0.01, 50] Hz"),
-    (["damper", "--amplitude", "5"], "--amplitude must be in"),
-    (["damper", "--cycles", "1000000"], "--cycles must be at most 100"),
-    (["damper", "--voltages", ",".join(["0"] * 17)], "at most 16 voltages"),
-    (["sweep", "--height-range", "1.5", "2.2", "--bmi-range", "18", "60"], "body masses"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["simulate", "leg", "--duration", "1e308"], "--duration must be in"),
+        (["simulate", "leg", "--dt", "1e-300"], "--dt must be in"),
+        (["simulate", "leg", "--theta1", "7"], "--theta1 must be in"),
+        (["simulate", "leg", "--duration", "100", "--dt", "0.0001"], "samples"),
+        (["damper", "--frequency", "1e308"], "--frequency must be in [0.01, 50] Hz"),
+        (["damper", "--amplitude", "5"], "--amplitude must be in"),
+        (["damper", "--cycles", "1000000"], "--cycles must be at most 100"),
+        (["damper", "--voltages", ",".join(["0"] * 17)], "at most 16 voltages"),
+        (["sweep", "--height-range", "1.5", "2.2", "--bmi-range", "18", "60"], "body masses"),
+    ],
+)
 def test_out_of_range_option_is_one_line_exit_2(cli, argv, needle):
     result = cli(*argv)
     _one_line(result, 2)
     assert needle in result.err and result.out == ""
 
 
-@pytest.mark.parametrize("argv", [
-    ["simulate", "leg", "--theta1", "\u0661"], ["simulate", "leg", "--duration", "\u0661"],
-    ["damper", "--frequency", "\u0662"], ["damper", "--cycles", "\u0663"], ["damper", "--voltages", "0,\u0661"],
-    ["linearize", "--segments", "\u0662"], ["sweep", "--subjects", "\u0661\u0660"],
-    ["simulate", "gait", "--cycles", "\u0661"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "leg", "--theta1", "\u0661"],
+        ["simulate", "leg", "--duration", "\u0661"],
+        ["damper", "--frequency", "\u0662"],
+        ["damper", "--cycles", "\u0663"],
+        ["damper", "--voltages", "0,\u0661"],
+        ["linearize", "--segments", "\u0662"],
+        ["sweep", "--subjects", "\u0661\u0660"],
+        ["simulate", "gait", "--cycles", "\u0661"],
+    ],
+)
 def test_non_ascii_digits_are_not_numbers(cli, argv):
     # issue: "١" was taken as the number 1 (float("١") accepts it)
     result = cli(*argv)
@@ -132,14 +178,17 @@ def test_non_ascii_digits_are_not_numbers(cli, argv):
     assert result.out == ""
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["--ts", "1e-9"], "--ts must be in"),
-    (["--settling-time", "1e6"], "--settling-time must be in"),
-    (["--settling-time", "20", "--ts", "0.001"], "samples"),
-    (["--reference", "1e308"], "--reference must be in"),
-    (["--disturbance", "1e308"], "--disturbance must be in"),
-    (["--reference", "\u0661"], "ASCII"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--ts", "1e-9"], "--ts must be in"),
+        (["--settling-time", "1e6"], "--settling-time must be in"),
+        (["--settling-time", "20", "--ts", "0.001"], "samples"),
+        (["--reference", "1e308"], "--reference must be in"),
+        (["--disturbance", "1e308"], "--disturbance must be in"),
+        (["--reference", "\u0661"], "ASCII"),
+    ],
+)
 def test_design_pi_refuses_unbounded_or_implausible_specs_at_once(design, argv, needle):
     # issue: --ts 1e-9 was a traceback, --settling-time 1e6 ran > 400 s, --reference 1e308 printed "nan %"
     code, out, err = design(*argv)
@@ -148,6 +197,7 @@ def test_design_pi_refuses_unbounded_or_implausible_specs_at_once(design, argv, 
 
 
 # ------------------------------------------------------------------ output paths, before any work
+
 
 def _bad_paths(tmp_path):
     a_file = tmp_path / "a_file"
@@ -158,8 +208,12 @@ def _bad_paths(tmp_path):
         read_only.chmod(0o555)
     else:  # the superuser writes anywhere a mode allows; /proc refuses new files to everyone
         read_only = Path("/proc")
-    return {"a file": str(a_file), "under a file": str(a_file / "sub"), "read-only": str(read_only / "new"),
-            "empty": ""}
+    return {
+        "a file": str(a_file),
+        "under a file": str(a_file / "sub"),
+        "read-only": str(read_only / "new"),
+        "empty": "",
+    }
 
 
 FOLDER_OPTIONS = [
@@ -203,13 +257,15 @@ def test_design_pi_bad_output_path_is_one_line_before_any_work(design, tmp_path,
 
 def test_generate_with_an_empty_out_does_not_write_into_the_current_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", "generate", "--out", ""],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", "generate", "--out", ""], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
 
 
 # ------------------------------------------------------------------ non-finite results: exit 1, never printed
+
 
 def test_linearize_never_prints_nan(cli, monkeypatch):
     # issue: `[leg] m2 = 1e308` printed JSON with NaN; the range check stops that input now, and the
@@ -273,17 +329,21 @@ def test_finite_result_and_the_ascii_parsers():
     for text in ("1", "-2.5", ".5", "1e-3", "+4E2"):
         assert validate.ascii_float(text) == float(text)
     for text in ("nan", "inf", "1e999", "\u0661", "0x10", "1_000", "", "١.5", "\uff11"):
-        with pytest.raises(Exception):
+        with pytest.raises(argparse.ArgumentTypeError):
             validate.ascii_float(text)
     assert validate.ascii_int("42") == 42
     for text in ("4.0", "9" * 19, "\u0664\u0662"):
-        with pytest.raises(Exception):
+        with pytest.raises(argparse.ArgumentTypeError):
             validate.ascii_int(text)
 
 
 def test_the_console_script_refuses_a_huge_duration_in_one_line():
-    proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", "simulate", "leg", "--duration", "1e308"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", "simulate", "leg", "--duration", "1e308"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert "--duration" in proc.stderr and "Traceback" not in proc.stderr
     json.dumps(proc.stdout)

@@ -42,6 +42,7 @@ def _leftovers(folder: Path) -> list[str]:
 
 # ------------------------------------------------------------------ the writer's policy
 
+
 def test_a_regular_file_is_replaced_whole_and_keeps_its_permission_bits(tmp_path):
     target = tmp_path / "report.json"
     target.write_text("old")
@@ -157,6 +158,7 @@ def test_a_full_disk_leaves_the_old_file_and_nothing_of_the_new(tmp_path, monkey
 
 # ------------------------------------------------------------------ a command's files are one set
 
+
 def test_an_output_set_lands_whole_or_not_at_all(tmp_path):
     with output_set():
         write_atomic(tmp_path / "a.txt", "a")
@@ -182,6 +184,7 @@ def test_a_failing_device_write_keeps_the_regular_files_of_the_set_out(tmp_path)
 
 
 # ------------------------------------------------------------------ through the command line
+
 
 @pytest.mark.skipif(not ROOT, reason="making a character device node needs root")
 def test_linearize_json_to_a_character_device_leaves_the_device(cli, tmp_path):
@@ -214,8 +217,9 @@ def test_a_failure_after_the_first_figure_leaves_no_figure(cli, tmp_path, monkey
         return real(path, data, *args, **kwargs)
 
     monkeypatch.setattr(figures, "write_atomic", second_fails)
-    result = cli("simulate", "leg", "--duration", "0.1", "--plot", str(tmp_path / "plots"), "--json",
-                 str(tmp_path / "leg.json"))
+    result = cli(
+        "simulate", "leg", "--duration", "0.1", "--plot", str(tmp_path / "plots"), "--json", str(tmp_path / "leg.json")
+    )
     assert result.code == 1 and len(result.err_lines) == 1 and "No space left" in result.err, result.err
     assert len(calls) == 2
     assert not (tmp_path / "leg.json").exists()
@@ -224,9 +228,11 @@ def test_a_failure_after_the_first_figure_leaves_no_figure(cli, tmp_path, monkey
 
 def test_plot_and_c_out_refuse_an_empty_folder_name(cli, tmp_path):
     # issue: `design --c-out ''` wrote into the current folder (Path('') is '.')
-    for argv in (["design", "--height", "1.7", "--mass", "70", "--c-out", ""],
-                 ["design", "--height", "1.7", "--mass", "70", "--plot", ""],
-                 ["simulate", "leg", "--plot", ""]):
+    for argv in (
+        ["design", "--height", "1.7", "--mass", "70", "--c-out", ""],
+        ["design", "--height", "1.7", "--mass", "70", "--plot", ""],
+        ["simulate", "leg", "--plot", ""],
+    ):
         result = cli(*argv)
         assert result.code == 2 and len(result.err_lines) == 1 and "empty" in result.err, (argv, result.err)
 
@@ -250,16 +256,25 @@ def test_a_broken_pipe_in_process_is_one_line_exit_1(cli, monkeypatch):
 
 def _entry(*argv, **kwargs):
     env = {**os.environ, **kwargs.pop("env", {})}
-    return subprocess.run([sys.executable, "-m", "prosthesis_sym", *argv], capture_output=True, text=True,
-                          env=env, timeout=120, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", *argv], capture_output=True, text=True, env=env, timeout=120, **kwargs
+    )
 
 
 @pytest.mark.slow  # a subprocess or many runs: see --durations
 def test_a_closed_stdout_descriptor_is_one_line_exit_1_not_a_silent_success():
     # issue: `simulate leg >&-` exited 0 with nothing written
-    proc = subprocess.run([sys.executable, "-c", "import os, sys, runpy; os.close(1); sys.argv = ['x', 'simulate', "
-                           "'leg', '--duration', '0.1']; runpy.run_module('prosthesis_sym', run_name='__main__')"],
-                          stderr=subprocess.PIPE, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import os, sys, runpy; os.close(1); sys.argv = ['x', 'simulate', "
+            "'leg', '--duration', '0.1']; runpy.run_module('prosthesis_sym', run_name='__main__')",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 1, proc.stderr
     assert proc.stderr.strip() == "prosthesis-sym: error: standard output is closed"
 
@@ -269,8 +284,13 @@ def test_a_reader_gone_before_the_output_is_one_line_exit_1():
     read, write = os.pipe()
     os.close(read)  # the reader is gone before anything is written: EPIPE at the first write
     try:
-        proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", "simulate", "leg", "--duration", "0.1"],
-                              stdout=write, stderr=subprocess.PIPE, text=True, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "prosthesis_sym", "simulate", "leg", "--duration", "0.1"],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
     finally:
         os.close(write)
     assert proc.returncode == 1, proc.stderr
@@ -283,8 +303,9 @@ def test_an_ascii_terminal_and_a_non_ascii_path_is_one_line_not_a_traceback(tmp_
     folder = tmp_path / "m\u00fcller"
     folder.mkdir()
     (folder / "p.toml").write_text("[leg]\nmass = 1\n")
-    proc = _entry("simulate", "leg", "--duration", "0.1", "--params", str(folder / "p.toml"),
-                  env={"PYTHONIOENCODING": "ascii"})
+    proc = _entry(
+        "simulate", "leg", "--duration", "0.1", "--params", str(folder / "p.toml"), env={"PYTHONIOENCODING": "ascii"}
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and "m\\xfcller" in lines[0] and "unknown key(s) in [leg]: mass" in lines[0], lines

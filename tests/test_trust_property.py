@@ -24,19 +24,47 @@ from hypothesis import strategies as st
 
 from prosthesis_sym.cli import main
 
-
 # Derandomized in CI by the profile of tests/conftest.py; locally the examples vary.
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
-SPECIAL_NUMBERS = ["nan", "NaN", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e-308", "5e-324", "1e999", "0",
-                   "-0", "-1", "-1e-9", "1" + "0" * 400, "\u0661", "\u0661.5", "\uff11", "\u0966", "", " ", "abc",
-                   "1,5", "0x10", "1_0", "--", "-"]
+SPECIAL_NUMBERS = [
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "Infinity",
+    "1e308",
+    "-1e308",
+    "1e-308",
+    "5e-324",
+    "1e999",
+    "0",
+    "-0",
+    "-1",
+    "-1e-9",
+    "1" + "0" * 400,
+    "\u0661",
+    "\u0661.5",
+    "\uff11",
+    "\u0966",
+    "",
+    " ",
+    "abc",
+    "1,5",
+    "0x10",
+    "1_0",
+    "--",
+    "-",
+]
 """Numbers as a user might type them, every one but the plain ones wrong somewhere."""
 
 weird_text = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=12)
-numbers = st.one_of(st.sampled_from(SPECIAL_NUMBERS), weird_text,
-                    st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                    st.integers(min_value=-10**30, max_value=10**30).map(str))
+numbers = st.one_of(
+    st.sampled_from(SPECIAL_NUMBERS),
+    weird_text,
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(min_value=-(10**30), max_value=10**30).map(str),
+)
 
 
 def cheap(*valid: str):
@@ -55,9 +83,16 @@ def paths(tmp_path_factory):
         read_only.chmod(0o555)
     else:  # the superuser writes anywhere a mode allows; /proc refuses new files to everyone
         read_only = Path("/proc/sys")
-    return {"a file": str(a_file), "under a file": str(a_file / "x" / "y"), "read-only": str(read_only / "new"),
-            "proc": "/proc/new-folder", "empty": "", "newline": str(base / "new\nline"),
-            "param file": str(a_file), "folder": str(base)}
+    return {
+        "a file": str(a_file),
+        "under a file": str(a_file / "x" / "y"),
+        "read-only": str(read_only / "new"),
+        "proc": "/proc/new-folder",
+        "empty": "",
+        "newline": str(base / "new\nline"),
+        "param file": str(a_file),
+        "folder": str(base),
+    }
 
 
 def bad_path(paths):
@@ -101,10 +136,16 @@ FORMATS = st.sampled_from(["png", "svg", "pdf", "jpg", ""])
 def param_files(paths):
     base = Path(paths["folder"])
     files = {}
-    for name, text in {"huge": b"[leg]\nm2 = 1e308\n", "tiny": b"[leg]\nm1 = 5e-324\n",
-                       "bytes": b"[leg]\nm1 = 8\xff\n", "toml": b"[leg\n", "ok": b"[leg]\nm2 = 3.9\n",
-                       "damper": b"[damper]\nc0a = -1\n", "knee": b"[knee]\nmoment_arm = 1e9\n",
-                       "segments": b"[leg]\nsegments = 1000000\n"}.items():
+    for name, text in {
+        "huge": b"[leg]\nm2 = 1e308\n",
+        "tiny": b"[leg]\nm1 = 5e-324\n",
+        "bytes": b"[leg]\nm1 = 8\xff\n",
+        "toml": b"[leg\n",
+        "ok": b"[leg]\nm2 = 3.9\n",
+        "damper": b"[damper]\nc0a = -1\n",
+        "knee": b"[knee]\nmoment_arm = 1e9\n",
+        "segments": b"[leg]\nsegments = 1000000\n",
+    }.items():
         path = base / f"{name}.toml"
         path.write_bytes(text)
         files[name] = str(path)
@@ -115,20 +156,39 @@ def param_files(paths):
 @given(data=st.data())
 def test_show_and_linearize(capsys, paths, data):
     command = data.draw(st.sampled_from([["show", "leg"], ["show", "linear"], ["linearize"], ["show", "knee"]]))
-    argv = command + options(data.draw, {"--params": param_files(paths), "--segments": cheap("2"),
-                                         "--inputs": st.sampled_from(["knee", "all", "x"]),
-                                         **({"--format": st.sampled_from(["pretty", "latex", "markdown", "?"])}
-                                            if command[0] == "show" else {"--json": None})})
+    argv = command + options(
+        data.draw,
+        {
+            "--params": param_files(paths),
+            "--segments": cheap("2"),
+            "--inputs": st.sampled_from(["knee", "all", "x"]),
+            **(
+                {"--format": st.sampled_from(["pretty", "latex", "markdown", "?"])}
+                if command[0] == "show"
+                else {"--json": None}
+            ),
+        },
+    )
     _run_cli(capsys, argv)
 
 
 @settings(max_examples=40, **SETTINGS)
 @given(data=st.data())
 def test_simulate_leg(capsys, paths, data):
-    argv = ["simulate", "leg"] + options(data.draw, {
-        "--theta1": cheap("0.349", "-0.2"), "--theta2": cheap("0", "0.1"), "--duration": cheap("0.3", "0.05"),
-        "--dt": cheap("0.01", "0.05"), "--integrator": st.sampled_from(["cvodes", "rk4", "euler"]),
-        "--params": param_files(paths), "--json": None, "--plot": bad_path(paths), "--format": FORMATS})
+    argv = ["simulate", "leg"] + options(
+        data.draw,
+        {
+            "--theta1": cheap("0.349", "-0.2"),
+            "--theta2": cheap("0", "0.1"),
+            "--duration": cheap("0.3", "0.05"),
+            "--dt": cheap("0.01", "0.05"),
+            "--integrator": st.sampled_from(["cvodes", "rk4", "euler"]),
+            "--params": param_files(paths),
+            "--json": None,
+            "--plot": bad_path(paths),
+            "--format": FORMATS,
+        },
+    )
     if "--duration" not in argv:  # the default 10 s is valid and not cheap
         argv += ["--duration", data.draw(cheap("0.3"))]
     _run_cli(capsys, argv)
@@ -137,12 +197,29 @@ def test_simulate_leg(capsys, paths, data):
 @settings(max_examples=25, **SETTINGS)
 @given(data=st.data())
 def test_simulate_gait_with_one_invalid_value(capsys, paths, data):
-    invalid = data.draw(st.sampled_from([["--cycles", "0"], ["--cycles", "\u0661"], ["--cycles", "nan"],
-                                         ["--params", paths["a file"]], ["--controller", "x"],
-                                         ["--cycles", "-3"], ["--params", ""]]))
-    argv = ["simulate", "gait"] + options(data.draw, {
-        "--controller": st.sampled_from(["pi", "semi-active", "passive-0", "all", "none"]),
-        "--params": param_files(paths), "--json": None, "--plot": bad_path(paths), "--format": FORMATS})
+    invalid = data.draw(
+        st.sampled_from(
+            [
+                ["--cycles", "0"],
+                ["--cycles", "\u0661"],
+                ["--cycles", "nan"],
+                ["--params", paths["a file"]],
+                ["--controller", "x"],
+                ["--cycles", "-3"],
+                ["--params", ""],
+            ]
+        )
+    )
+    argv = ["simulate", "gait"] + options(
+        data.draw,
+        {
+            "--controller": st.sampled_from(["pi", "semi-active", "passive-0", "all", "none"]),
+            "--params": param_files(paths),
+            "--json": None,
+            "--plot": bad_path(paths),
+            "--format": FORMATS,
+        },
+    )
     code, _ = _run_cli(capsys, argv + invalid)
     assert code == 2
 
@@ -150,11 +227,19 @@ def test_simulate_gait_with_one_invalid_value(capsys, paths, data):
 @settings(max_examples=40, **SETTINGS)
 @given(data=st.data())
 def test_damper(capsys, paths, data):
-    argv = ["damper"] + options(data.draw, {
-        "--amplitude": cheap("0.015"), "--frequency": cheap("2.5"),
-        "--voltages": st.one_of(st.sampled_from(["0", "0,2.25", "0,abc", "", ",", "3", "0," * 20]), numbers),
-        "--cycles": cheap("2"), "--params": param_files(paths), "--json": None, "--plot": bad_path(paths),
-        "--format": FORMATS})
+    argv = ["damper"] + options(
+        data.draw,
+        {
+            "--amplitude": cheap("0.015"),
+            "--frequency": cheap("2.5"),
+            "--voltages": st.one_of(st.sampled_from(["0", "0,2.25", "0,abc", "", ",", "3", "0," * 20]), numbers),
+            "--cycles": cheap("2"),
+            "--params": param_files(paths),
+            "--json": None,
+            "--plot": bad_path(paths),
+            "--format": FORMATS,
+        },
+    )
     if "--voltages" not in argv:
         argv += ["--voltages", "1.5"]
     if "--cycles" not in argv:
@@ -176,16 +261,43 @@ def test_sweep_with_one_invalid_value(capsys, paths, data, monkeypatch):
     import prosthesis_sym.population.engine as engine
 
     monkeypatch.setattr(engine, "open_client", lambda *a, **k: pytest.fail("a cluster started"))
-    invalid = data.draw(st.sampled_from([
-        ["--subjects", "0"], ["--subjects", "\u0661"], ["--subjects", "nan"], ["--subjects", "1" * 30],
-        ["--out", ""], ["--out", paths["a file"]], ["--out", paths["under a file"]], ["--out", paths["proc"]],
-        ["--height-range", "nan", "2"], ["--bmi-range", "10", "1e308"], ["--damper-tolerance", "-1"],
-        ["--workers", "0"], ["--batch-size", "0"]]))
-    argv = ["sweep"] + options(data.draw, {
-        "--subjects": cheap("1"), "--seed": cheap("1"), "--damper-tolerance": cheap("0.1"),
-        "--workers": cheap("1"), "--batch-size": cheap("1"), "--redesign": None, "--swing": None,
-        "--nonlinear": st.sampled_from(["rk4", "cvodes", "x"]), "--no-margins": None, "--no-figures": None,
-        "--out": bad_path(paths), "--params": param_files(paths), "--format": FORMATS})
+    invalid = data.draw(
+        st.sampled_from(
+            [
+                ["--subjects", "0"],
+                ["--subjects", "\u0661"],
+                ["--subjects", "nan"],
+                ["--subjects", "1" * 30],
+                ["--out", ""],
+                ["--out", paths["a file"]],
+                ["--out", paths["under a file"]],
+                ["--out", paths["proc"]],
+                ["--height-range", "nan", "2"],
+                ["--bmi-range", "10", "1e308"],
+                ["--damper-tolerance", "-1"],
+                ["--workers", "0"],
+                ["--batch-size", "0"],
+            ]
+        )
+    )
+    argv = ["sweep"] + options(
+        data.draw,
+        {
+            "--subjects": cheap("1"),
+            "--seed": cheap("1"),
+            "--damper-tolerance": cheap("0.1"),
+            "--workers": cheap("1"),
+            "--batch-size": cheap("1"),
+            "--redesign": None,
+            "--swing": None,
+            "--nonlinear": st.sampled_from(["rk4", "cvodes", "x"]),
+            "--no-margins": None,
+            "--no-figures": None,
+            "--out": bad_path(paths),
+            "--params": param_files(paths),
+            "--format": FORMATS,
+        },
+    )
     code, _ = _run_cli(capsys, argv + invalid)
     assert code == 2
 
@@ -193,10 +305,20 @@ def test_sweep_with_one_invalid_value(capsys, paths, data, monkeypatch):
 @settings(max_examples=25, **SETTINGS)
 @given(data=st.data())
 def test_design_pi(capsys, paths, design_pi, data):
-    argv = ["--linear-only"] + options(data.draw, {
-        "--overshoot": cheap("10"), "--settling-time": cheap("2"), "--ts": cheap("0.1"),
-        "--reference": cheap("0.1"), "--disturbance": cheap("1"), "--params": param_files(paths),
-        "--json": bad_path(paths), "--plot": bad_path(paths), "--format": FORMATS})
+    argv = ["--linear-only"] + options(
+        data.draw,
+        {
+            "--overshoot": cheap("10"),
+            "--settling-time": cheap("2"),
+            "--ts": cheap("0.1"),
+            "--reference": cheap("0.1"),
+            "--disturbance": cheap("1"),
+            "--params": param_files(paths),
+            "--json": bad_path(paths),
+            "--plot": bad_path(paths),
+            "--format": FORMATS,
+        },
+    )
     try:
         code = design_pi.main(argv)
     except SystemExit as exc:
@@ -205,13 +327,26 @@ def test_design_pi(capsys, paths, design_pi, data):
     _check(code, err)
 
 
-@pytest.mark.parametrize("argv", [["simulate", "leg", "--dt", "\u0661"], ["damper", "--frequency", "1e308"],
-                                  ["generate", "--out", ""], ["nonsense"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "leg", "--dt", "\u0661"],
+        ["damper", "--frequency", "1e308"],
+        ["generate", "--out", ""],
+        ["nonsense"],
+    ],
+)
 def test_the_real_entry_point_agrees(argv, tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "prosthesis_sym", *argv], capture_output=True, text=True,
-                          timeout=120, cwd=tmp_path, env={**os.environ})
+    proc = subprocess.run(
+        [sys.executable, "-m", "prosthesis_sym", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+        env={**os.environ},
+    )
     _check(proc.returncode, proc.stderr)
     assert proc.returncode == 2 and list(tmp_path.iterdir()) == []

@@ -95,18 +95,36 @@ MODEL = "libprosthesis_model-"
 
 @needs_proc
 @pytest.mark.slow  # a subprocess each: see --durations
-@pytest.mark.parametrize("name, argv, signum, loaded, settle_s", [
-    ("design", [*PS, "design", "--height", "1.7", "--mass", "70", "--json", "d.json", "--plot", "plots",
-                "--c-out", "c"], signal.SIGINT, MODEL, 1.0),
-    ("simulate gait", [*PS, "simulate", "gait", "--cycles", "20", "--json", "g.json", "--plot", "plots"],
-     signal.SIGTERM, MODEL, 0.0),
-    ("linearize", [*PS, "linearize", "--segments", "3", "--json", "lin.json"], signal.SIGINT, None, 2.0),
-    ("generate", [*PS, "generate", "--out", "gen", "--force"], signal.SIGTERM, None, 2.0),
-    # CVODES polls for signals and would turn the KeyboardInterrupt into a RuntimeError, a traceback
-    ("damper", [*PS, "damper", "--cycles", "100", "--json", "dm.json"], signal.SIGINT, None, 3.0),
-    ("design_pi.py", [sys.executable, str(PROJECT_ROOT / "scripts" / "design_pi.py"), "--json", "d.json",
-                      "--plot", "plots"], signal.SIGINT, MODEL, 1.0),
-])
+@pytest.mark.parametrize(
+    "name, argv, signum, loaded, settle_s",
+    [
+        (
+            "design",
+            [*PS, "design", "--height", "1.7", "--mass", "70", "--json", "d.json", "--plot", "plots", "--c-out", "c"],
+            signal.SIGINT,
+            MODEL,
+            1.0,
+        ),
+        (
+            "simulate gait",
+            [*PS, "simulate", "gait", "--cycles", "20", "--json", "g.json", "--plot", "plots"],
+            signal.SIGTERM,
+            MODEL,
+            0.0,
+        ),
+        ("linearize", [*PS, "linearize", "--segments", "3", "--json", "lin.json"], signal.SIGINT, None, 2.0),
+        ("generate", [*PS, "generate", "--out", "gen", "--force"], signal.SIGTERM, None, 2.0),
+        # CVODES polls for signals and would turn the KeyboardInterrupt into a RuntimeError, a traceback
+        ("damper", [*PS, "damper", "--cycles", "100", "--json", "dm.json"], signal.SIGINT, None, 3.0),
+        (
+            "design_pi.py",
+            [sys.executable, str(PROJECT_ROOT / "scripts" / "design_pi.py"), "--json", "d.json", "--plot", "plots"],
+            signal.SIGINT,
+            MODEL,
+            1.0,
+        ),
+    ],
+)
 def test_a_signal_ends_the_command_in_one_line_and_leaves_no_file(tmp_path, name, argv, signum, loaded, settle_s):
     # issue: Ctrl-C printed a KeyboardInterrupt traceback of 36 to 90 lines
     code, lines = _interrupt(argv, signum, tmp_path, settle_s, loaded=loaded)
@@ -140,6 +158,7 @@ def test_a_second_sweep_into_a_folder_in_use_is_refused_in_one_line(cli, tmp_pat
 
 # ------------------------------------------------------------------ a scheduler address that does not answer
 
+
 @contextlib.contextmanager
 def _server(answer: bytes | None):
     """A loopback TCP server that accepts and sends ``answer`` (None: nothing) then waits; yields its address."""
@@ -172,12 +191,15 @@ def _server(answer: bytes | None):
         listener.close()
 
 
-@pytest.mark.parametrize("answer, why", [
-    (b"\xff" * 64, "not a Dask scheduler"),                      # a proxy: distributed read a length of exabytes
-    (b"HTTP/1.1 400 Bad Request\r\n\r\n", "not a Dask scheduler"),
-    (struct.pack("Q", 40) + b"\x07" * 40, "its first message is not Dask's"),
-    (None, "sent no Dask handshake"),                            # an HTTP server waiting for a request
-])
+@pytest.mark.parametrize(
+    "answer, why",
+    [
+        (b"\xff" * 64, "not a Dask scheduler"),  # a proxy: distributed read a length of exabytes
+        (b"HTTP/1.1 400 Bad Request\r\n\r\n", "not a Dask scheduler"),
+        (struct.pack("Q", 40) + b"\x07" * 40, "its first message is not Dask's"),
+        (None, "sent no Dask handshake"),  # an HTTP server waiting for a request
+    ],
+)
 def test_a_scheduler_address_that_does_not_answer_is_refused_within_the_timeout(cli, tmp_path, answer, why):
     # issue: --scheduler at a proxy allocated exabytes, at an HTTP server it ran on for minutes
     from prosthesis_sym.population.engine import CONNECT_TIMEOUT_S

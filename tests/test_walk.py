@@ -10,10 +10,22 @@ import pytest
 
 from prosthesis_sym.cli import main
 from prosthesis_sym.control.program import python_source
-from prosthesis_sym.control.walk import (STATES, walk_controller_config, walk_controller_step, walk_initial_state,
-                                         walk_step_program)
-from prosthesis_sym.runtime.walk import (FIRST_STEADY_STRIDE, RK4_SUBSTEPS, Wearer, simulate_walk, stride_cycles,
-                                         walk_metrics, walking_subject)
+from prosthesis_sym.control.walk import (
+    STATES,
+    walk_controller_config,
+    walk_controller_step,
+    walk_initial_state,
+    walk_step_program,
+)
+from prosthesis_sym.runtime.walk import (
+    FIRST_STEADY_STRIDE,
+    RK4_SUBSTEPS,
+    Wearer,
+    simulate_walk,
+    stride_cycles,
+    walk_metrics,
+    walking_subject,
+)
 from prosthesis_sym.runtime.walk_reference import walking_reference, walking_speed
 
 pytestmark = pytest.mark.compiler
@@ -36,6 +48,7 @@ def test_the_controller_senses_only_what_a_knee_can():
 
     def walk(expr):
         from prosthesis_sym.control.program import Op, Ref
+
         if isinstance(expr, Ref):
             refs.add((expr.space, expr.name))
         elif isinstance(expr, Op):
@@ -43,6 +56,7 @@ def test_the_controller_senses_only_what_a_knee_can():
                 walk(a)
 
     from prosthesis_sym.control.program import Let, Require, Result
+
     for st in program.statements:
         if isinstance(st, Let):
             walk(st.expr)
@@ -57,6 +71,7 @@ def test_the_controller_senses_only_what_a_knee_can():
 def test_the_python_controller_is_printed_from_its_program():
     source = python_source(walk_step_program())
     from prosthesis_sym.control import walk as module
+
     step = module._compiled(False)[1]
     assert step.__code__.co_filename.startswith("<walking controller step")
     assert "def step(cfg, mem, phi, phidot, load):" in source
@@ -66,16 +81,33 @@ def test_a_gait_cycle_of_sensed_values_visits_every_state_in_order(subject):
     config = walk_controller_config(subject.damper, subject.walk.body_mass, subject.leg.g)
     weight = config.body_weight
     # heel strike, weight acceptance, extension, unloading, toe-off, swing flexion, swing extension, heel strike
-    samples = [(0.05, 1.0, 0.3 * weight), (0.2, 0.5, 1.1 * weight), (0.25, -0.8, 1.0 * weight),
-               (0.1, -0.5, 0.45 * weight), (0.5, 3.0, 0.02 * weight), (1.0, 2.0, 0.0), (0.9, -4.0, 0.0),
-               (0.1, -2.0, 0.0), (0.05, -1.0, 0.3 * weight)]
+    samples = [
+        (0.05, 1.0, 0.3 * weight),
+        (0.2, 0.5, 1.1 * weight),
+        (0.25, -0.8, 1.0 * weight),
+        (0.1, -0.5, 0.45 * weight),
+        (0.5, 3.0, 0.02 * weight),
+        (1.0, 2.0, 0.0),
+        (0.9, -4.0, 0.0),
+        (0.1, -2.0, 0.0),
+        (0.05, -1.0, 0.3 * weight),
+    ]
     state, seen = walk_initial_state(), []
     for phi, rate, load in samples:
         state, out = walk_controller_step(config, state, phi, rate, load)
         assert not out.fault
         seen.append(STATES[out.state])
-    assert seen == ["stance flexion", "stance flexion", "stance extension", "pre-swing", "swing flexion",
-                    "swing flexion", "swing extension", "swing extension", "stance flexion"]
+    assert seen == [
+        "stance flexion",
+        "stance flexion",
+        "stance extension",
+        "pre-swing",
+        "swing flexion",
+        "swing flexion",
+        "swing extension",
+        "swing extension",
+        "stance flexion",
+    ]
 
 
 def test_a_fault_holds_the_safe_voltage_until_reset(subject):
@@ -136,16 +168,19 @@ def test_a_weak_hip_flexes_the_knee_more(subject):
     assert weak.max_stance_knee_deg > strong.max_stance_knee_deg
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--strides", "0"], "--strides must be at least 1"),
-    (["--strides", "31"], "--strides must be at most 30"),
-    (["--cadence", "-1"], "--cadence must be in"),
-    (["--cadence", "nan"], "--cadence must be finite"),
-    (["--cadence", "1e30"], "--cadence must be in"),
-    (["--hip-stiffness", "1e308"], "--hip-stiffness must be in"),
-    (["--height", "9"], "--height must be in"),
-    (["--format", "svg"], "--format svg needs --plot"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--strides", "0"], "--strides must be at least 1"),
+        (["--strides", "31"], "--strides must be at most 30"),
+        (["--cadence", "-1"], "--cadence must be in"),
+        (["--cadence", "nan"], "--cadence must be finite"),
+        (["--cadence", "1e30"], "--cadence must be in"),
+        (["--hip-stiffness", "1e308"], "--hip-stiffness must be in"),
+        (["--height", "9"], "--height must be in"),
+        (["--format", "svg"], "--format svg needs --plot"),
+    ],
+)
 def test_bad_input_to_simulate_walk_is_one_line_and_status_2(argv, message, capsys):
     assert main(["simulate", "walk", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -163,16 +198,24 @@ def test_the_json_has_every_run_and_its_metrics(capsys):
     assert main(["simulate", "walk", "--controller", "passive-0", "--strides", "1", "--json", "-"]) == 0
     data = json.loads(capsys.readouterr().out)
     run = data["runs"]["passive-0"]
-    assert set(run) >= {"t", "knee_flexion_rad", "vgrf_bw", "hip_height_m", "voltage", "state", "heel_strikes",
-                        "toe_offs"}
+    assert set(run) >= {
+        "t",
+        "knee_flexion_rad",
+        "vgrf_bw",
+        "hip_height_m",
+        "voltage",
+        "state",
+        "heel_strikes",
+        "toe_offs",
+    }
     assert len(run["t"]) == len(run["knee_flexion_rad"]) == len(run["vgrf_bw"]) == len(run["state"])
     assert run["heel_strikes"][0] == 0.0 and len(run["heel_strikes"]) == 2
     assert data["metrics"]["passive-0"]["passive"] is True
 
 
 def test_the_figures_are_drawn_and_nothing_runs_off_them(tmp_path, monkeypatch):
-    from prosthesis_sym.cli.walk import PLOT_FILES, write_plots
     from prosthesis_sym import figures
+    from prosthesis_sym.cli.walk import PLOT_FILES, write_plots
 
     clipped = []
     real_save = figures.save_figure

@@ -18,11 +18,20 @@ import subprocess
 import numpy as np
 import pytest
 
-from prosthesis_sym.codegen.walk_controller_c import (WALK_CODE_NAMES, WALK_CONFIG_FIELDS, default_walk_config,
-                                                      walk_printer)
+from prosthesis_sym.codegen.walk_controller_c import (
+    WALK_CODE_NAMES,
+    WALK_CONFIG_FIELDS,
+    default_walk_config,
+    walk_printer,
+)
 from prosthesis_sym.control.program import Require, python_source
-from prosthesis_sym.control.walk import (CONFIG_FIELDS, STATES, WALK_CONFIG_ERRORS, walk_controller_config,
-                                         walk_step_program)
+from prosthesis_sym.control.walk import (
+    CONFIG_FIELDS,
+    STATES,
+    WALK_CONFIG_ERRORS,
+    walk_controller_config,
+    walk_step_program,
+)
 from prosthesis_sym.runtime.functions import find_compiler, generated_dir
 from prosthesis_sym.runtime.targets import walk_link as wl
 from prosthesis_sym.runtime.targets.toolchain import STRICT
@@ -52,20 +61,36 @@ def drivers(tmp_path_factory):
 
 @needs_cc
 @pytest.mark.parametrize("precision", PRECISIONS)
-@pytest.mark.parametrize("flags", [["-O0"], ["-O1"], ["-O2"], ["-O3"], ["-Os"], ["-O2", "-Wconversion", "-Wshadow"],
-                                   ["-O2", "-funsafe-math-optimizations", "-fno-math-errno"]],
-                         ids=lambda f: " ".join(f))
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["-O0"],
+        ["-O1"],
+        ["-O2"],
+        ["-O3"],
+        ["-Os"],
+        ["-O2", "-Wconversion", "-Wshadow"],
+        ["-O2", "-funsafe-math-optimizations", "-fno-math-errno"],
+    ],
+    ids=lambda f: " ".join(f),
+)
 def test_walk_controller_compiles_warning_free(tmp_path, precision, flags):
-    proc = subprocess.run([find_compiler(), *STRICT, *wl.PRECISIONS[precision], *flags, "-c", str(SOURCE), "-o",
-                           str(tmp_path / "w.o")], capture_output=True, text=True)
+    proc = subprocess.run(
+        [find_compiler(), *STRICT, *wl.PRECISIONS[precision], *flags, "-c", str(SOURCE), "-o", str(tmp_path / "w.o")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
 
 
 @needs_cc
 @pytest.mark.parametrize("flags", [["-ffast-math"], ["-ffinite-math-only"], ["-Ofast"]], ids=lambda f: f[0])
 def test_walk_controller_refuses_flags_that_assume_no_nan(tmp_path, flags):
-    proc = subprocess.run([find_compiler(), *STRICT, *flags, "-c", str(SOURCE), "-o", str(tmp_path / "w.o")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [find_compiler(), *STRICT, *flags, "-c", str(SOURCE), "-o", str(tmp_path / "w.o")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode != 0 and "must not be compiled with -ffast-math" in proc.stderr
 
 
@@ -73,14 +98,31 @@ def test_walk_controller_uses_no_heap_no_globals_and_no_library():
     body = SOURCE.read_text().split("*/", 1)[1]
     includes = [line for line in body.splitlines() if line.startswith("#include")]
     assert includes == ['#include "walk_controller.h"', "#include <stddef.h>", "#include <stdint.h>"]
-    for banned in ("malloc", "calloc", "free(", "printf", "math.h", "fabs", " isfinite(", "static double",
-                   "static float"):
+    for banned in (
+        "malloc",
+        "calloc",
+        "free(",
+        "printf",
+        "math.h",
+        "fabs",
+        " isfinite(",
+        "static double",
+        "static float",
+    ):
         assert banned not in body, banned
     top_level = [line for line in body.splitlines() if line and not line[0].isspace() and line.endswith(";")]
     assert top_level == [], top_level  # no file-scope variables
     head = HEADER.read_text()
-    for promised in ("Ts = 0.001 s", "What the caller must do", "Return codes", "Example", "[rad/s]", "[N]",
-                     *WALK_CONFIG_ERRORS.values(), *STATES):
+    for promised in (
+        "Ts = 0.001 s",
+        "What the caller must do",
+        "Return codes",
+        "Example",
+        "[rad/s]",
+        "[N]",
+        *WALK_CONFIG_ERRORS.values(),
+        *STATES,
+    ):
         assert promised in head, promised
 
 
@@ -88,8 +130,9 @@ def test_walk_controller_uses_no_heap_no_globals_and_no_library():
 def test_every_exported_symbol_and_public_name_of_the_walk_controller_is_prefixed(tmp_path):
     obj = tmp_path / "w.o"
     subprocess.run([find_compiler(), *STRICT, "-c", str(SOURCE), "-o", str(obj)], check=True)
-    nm = subprocess.run([shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True,
-                        text=True, check=True).stdout.split()
+    nm = subprocess.run(
+        [shutil.which("nm") or "nm", "-g", "--defined-only", str(obj)], capture_output=True, text=True, check=True
+    ).stdout.split()
     exported = nm[2::3]
     assert exported and all(name.startswith("psym_walk_") for name in exported), exported
     code = re.sub(r"/\*.*?\*/", "", HEADER.read_text(), flags=re.S)
@@ -127,7 +170,7 @@ def test_c_equals_python_bit_for_bit_over_a_whole_walk_and_the_fault_sequences(d
     want = wl.expected_replies(config, rows, single)
     bad = [k for k in range(len(rows)) if got[k].tobytes() != want[k].tobytes()]
     assert bad == [], [(rows[k], got[k], want[k]) for k in bad[:3]]
-    walked = want[len(head):len(head) + len(walk)]
+    walked = want[len(head) : len(head) + len(walk)]
     assert walked["voltage"].astype(float).tobytes() == run.voltage.tobytes()
     assert np.array_equal(walked["state"], run.gait_state)
     # the walk went through every state and the fault sequences through the fail-safe and back
@@ -144,16 +187,27 @@ def test_the_c_refuses_a_safe_voltage_outside_0_vmax_and_then_holds_0_v(drivers,
     safe = CONFIG_FIELDS.index("safe_voltage")
     load = 1.1 * config.body_weight
     for value in (1.01 * config.v_max, -0.01, math.inf, math.nan):
-        rows = [*wl.config_rows(config), (wl.OP_SET_FIELD, safe, (value,)), (wl.OP_INIT, 0, ()),
-                (wl.OP_STEP, 0, (0.1, 0.0, load)), (wl.OP_STEP, 0, (0.1, 0.0, load))]
+        rows = [
+            *wl.config_rows(config),
+            (wl.OP_SET_FIELD, safe, (value,)),
+            (wl.OP_INIT, 0, ()),
+            (wl.OP_STEP, 0, (0.1, 0.0, load)),
+            (wl.OP_STEP, 0, (0.1, 0.0, load)),
+        ]
         got = wl.run_host_batch(drivers[precision], rows, single)
         assert got[-3]["code"] == 4, value  # PSYM_WALK_E_SAFE_VOLTAGE
         assert WALK_CODE_NAMES[4] == "E_SAFE_VOLTAGE"
         assert np.all(got[-2:]["fault"] == 1) and np.all(got[-2:]["voltage"] == 0.0), value
     # a valid safe voltage is held whatever the inputs, until a re-arm
-    rows = [*wl.config_rows(config), (wl.OP_SET_FIELD, safe, (0.4 * config.v_max,)), (wl.OP_INIT, 0, ()),
-            (wl.OP_STEP, 0, (math.nan, 0.0, load)), (wl.OP_STEP, 0, (0.1, 0.0, load)), (wl.OP_INIT, 0, ()),
-            (wl.OP_STEP, 0, (0.1, 0.0, load))]
+    rows = [
+        *wl.config_rows(config),
+        (wl.OP_SET_FIELD, safe, (0.4 * config.v_max,)),
+        (wl.OP_INIT, 0, ()),
+        (wl.OP_STEP, 0, (math.nan, 0.0, load)),
+        (wl.OP_STEP, 0, (0.1, 0.0, load)),
+        (wl.OP_INIT, 0, ()),
+        (wl.OP_STEP, 0, (0.1, 0.0, load)),
+    ]
     got = wl.run_host_batch(drivers[precision], rows, single)
     held = np.float32(0.4 * config.v_max) if single else 0.4 * config.v_max
     assert list(got[-5:]["fault"]) == [0, 1, 1, 0, 0] and np.all(got[-4:-2]["voltage"] == held)

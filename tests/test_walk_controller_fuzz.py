@@ -25,8 +25,24 @@ pytestmark = pytest.mark.compiler
 
 SAMPLES = 1_000_000
 REPLAYED = 20_000
-SPECIALS = np.array([np.nan, np.inf, -np.inf, 1e308, -1e308, 5e-324, -5e-324, 2.2250738585072014e-308, -0.0, 0.0,
-                     1e-45, 3.5e38, -3.5e38, 1e39])
+SPECIALS = np.array(
+    [
+        np.nan,
+        np.inf,
+        -np.inf,
+        1e308,
+        -1e308,
+        5e-324,
+        -5e-324,
+        2.2250738585072014e-308,
+        -0.0,
+        0.0,
+        1e-45,
+        3.5e38,
+        -3.5e38,
+        1e39,
+    ]
+)
 
 
 def _records(config, rng, single: bool) -> np.ndarray:
@@ -36,10 +52,10 @@ def _records(config, rng, single: bool) -> np.ndarray:
     lows = np.array([config.phi_min, -config.phidot_max, 0.0])
     highs = np.array([config.phi_max, config.phidot_max, 1.5 * weight])
     v = lows + (highs - lows) * rng.random((SAMPLES, 3))
-    special = rng.random((SAMPLES, 3)) < 0.004           # about 1.2 % of samples carry a special value
+    special = rng.random((SAMPLES, 3)) < 0.004  # about 1.2 % of samples carry a special value
     v[special] = rng.choice(SPECIALS, special.sum())
     limits = np.array([config.phi_max, config.phidot_max, LOAD_LIMIT_FRACTION * weight])
-    outside = rng.random((SAMPLES, 3)) < 0.002           # just outside a plausible range, either side
+    outside = rng.random((SAMPLES, 3)) < 0.002  # just outside a plausible range, either side
     sign = np.where(rng.random((SAMPLES, 3)) < 0.5, -1.0, 1.0)
     edge = np.where(sign > 0, limits, np.array([config.phi_min, -config.phidot_max, -limits[2]]))
     v[outside] = (edge * (1 + 1e-3 * rng.random((SAMPLES, 3))) + sign * 1e-3)[outside]
@@ -54,8 +70,15 @@ def _invalid(config, x: np.ndarray) -> np.ndarray:
     lo, hi, rate = (dtype(getattr(config, n)) for n in ("phi_min", "phi_max", "phidot_max"))
     limit = dtype(config.body_weight) * dtype(LOAD_LIMIT_FRACTION)
     with np.errstate(invalid="ignore"):
-        valid = ((x[:, 0] >= lo) & (x[:, 0] <= hi) & (x[:, 1] >= -rate) & (x[:, 1] <= rate)
-                 & np.isfinite(x[:, 2]) & (x[:, 2] >= -limit) & (x[:, 2] <= limit))
+        valid = (
+            (x[:, 0] >= lo)
+            & (x[:, 0] <= hi)
+            & (x[:, 1] >= -rate)
+            & (x[:, 1] <= rate)
+            & np.isfinite(x[:, 2])
+            & (x[:, 2] >= -limit)
+            & (x[:, 2] <= limit)
+        )
     return ~valid
 
 
@@ -63,8 +86,9 @@ def _invalid(config, x: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("precision", tuple(wl.PRECISIONS))
 def test_a_million_random_samples_never_give_an_unsafe_output(tmp_path, precision):
     subject = walking_subject()
-    config = walk_controller_config(subject.damper, subject.walk.body_mass, subject.leg.g,
-                                    safe_voltage=0.6 * subject.damper.v_max)  # a safe voltage no state law gives
+    config = walk_controller_config(
+        subject.damper, subject.walk.body_mass, subject.leg.g, safe_voltage=0.6 * subject.damper.v_max
+    )  # a safe voltage no state law gives
     single = precision == "float"
     real = np.float32 if single else np.float64
     recs = _records(config, np.random.default_rng(2026 if single else 1), single)
@@ -73,7 +97,7 @@ def test_a_million_random_samples_never_give_an_unsafe_output(tmp_path, precisio
     exe = wl.build_host_link(precision, tmp_path)
     proc = subprocess.run([str(exe)], input=messages, capture_output=True, timeout=600, check=False)
     assert proc.returncode == 0, proc.stderr
-    out = wl.decode(proc.stdout, single)[len(head):]
+    out = wl.decode(proc.stdout, single)[len(head) :]
     assert out.size == SAMPLES
 
     steps = recs["op"] == wl.OP_STEP
@@ -100,5 +124,6 @@ def test_a_million_random_samples_never_give_an_unsafe_output(tmp_path, precisio
         code, state, fault, voltage, m0, m1, _ = mirror.apply(int(recs["op"][k]), 0, tuple(recs["v"][k]))
         got = out[k]
         assert (int(got["code"]), int(got["state"]), int(got["fault"])) == (code, state, fault), k
-        assert np.array([voltage, m0, m1], real).tobytes() == \
-            np.array([got["voltage"], *got["memory"]], real).tobytes(), k
+        assert (
+            np.array([voltage, m0, m1], real).tobytes() == np.array([got["voltage"], *got["memory"]], real).tobytes()
+        ), k

@@ -38,8 +38,9 @@ def _of(measurements, target: str, precision: str):
 
 @pytest.mark.parametrize("precision", PRECISIONS)
 @pytest.mark.parametrize("target", TARGETS)
-def test_target_host_and_python_agree_bit_for_bit_over_the_walk_and_the_faults(walk_embedded_measurements,
-                                                                               target, precision):
+def test_target_host_and_python_agree_bit_for_bit_over_the_walk_and_the_faults(
+    walk_embedded_measurements, target, precision
+):
     m = _of(walk_embedded_measurements, target, precision)
     assert m.records_are_the_walk and m.host_equals_python
     assert m.target_equals_host and m.traced_equals_python
@@ -62,13 +63,16 @@ def test_size_stack_and_instructions_per_step_of_each_state(walk_embedded_measur
 
 def test_double_costs_more_than_float_on_both_cores(walk_embedded_measurements):
     """Sanity of the counts: soft double on the M4F and soft float on the M0+ cost several times the M4F's FPU."""
-    mean = {(m.target.name, m.precision): np.mean([c.instructions_mean for c in m.costs])
-            for m in walk_embedded_measurements}
+    mean = {
+        (m.target.name, m.precision): np.mean([c.instructions_mean for c in m.costs])
+        for m in walk_embedded_measurements
+    }
     assert mean[("cortex-m4f", "double")] > 5 * mean[("cortex-m4f", "float")]
     assert mean[("cortex-m0plus", "float")] > 5 * mean[("cortex-m4f", "float")]
 
 
 # --------------------------------------------------------------------------- processor in the loop
+
 
 @pytest.fixture(scope="module")
 def subject():
@@ -132,12 +136,15 @@ def test_a_firmware_that_stops_answering_is_an_error_not_a_hang(subject):
         device.close()
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["--controller-target", "m3"], "invalid choice"),
-    (["--controller-target", "m4f", "--controller", "constant"], "semi-active"),
-    (["--controller-target", "m4f", "--controller", "all"], "semi-active"),
-    (["--controller-target", "m0plus", "--targets"], "--targets"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--controller-target", "m3"], "invalid choice"),
+        (["--controller-target", "m4f", "--controller", "constant"], "semi-active"),
+        (["--controller-target", "m4f", "--controller", "all"], "semi-active"),
+        (["--controller-target", "m0plus", "--targets"], "--targets"),
+    ],
+)
 def test_bad_controller_target_input_is_one_line_and_status_2(cli, argv, words):
     result = cli("simulate", "walk", *argv)
     assert result.code == 2 and len(result.err_lines) == 1 and words in result.err, result.err

@@ -16,7 +16,7 @@ from the integrator's tolerance; each test's docstring states its formula. Rando
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import casadi as ca
 import mpmath
@@ -74,20 +74,31 @@ def plausible_states(rng: np.random.Generator, count: int, p: np.ndarray, ground
     th1 = rng.uniform(-0.6, 0.9, count)
     th2 = th1 - rng.uniform(-0.05, 1.2, count)
     th3 = th2 + rng.uniform(-0.4, 0.4, count)
-    x = np.column_stack([rng.uniform(-1, 1, count), rng.uniform(-2, 2, count), np.zeros(count),
-                         rng.uniform(-1, 1, count), th1, rng.uniform(-8, 8, count), th2,
-                         rng.uniform(-8, 8, count), th3, rng.uniform(-8, 8, count)])
+    x = np.column_stack(
+        [
+            rng.uniform(-1, 1, count),
+            rng.uniform(-2, 2, count),
+            np.zeros(count),
+            rng.uniform(-1, 1, count),
+            th1,
+            rng.uniform(-8, 8, count),
+            th2,
+            rng.uniform(-8, 8, count),
+            th3,
+            rng.uniform(-8, 8, count),
+        ]
+    )
     lowest = np.minimum(point_height(p, x, "heel"), point_height(p, x, "ball"))
     x[:, 2] = -lowest + (rng.uniform(-0.02, 0.02, count) if ground == "stance" else 1.0)
     return x
 
 
-@lru_cache(maxsize=None)
+@cache
 def model(actuator: str = "torque"):
     return derive_walk(actuator)
 
 
-@lru_cache(maxsize=None)
+@cache
 def function(name: str, backend: str) -> ca.Function:
     return load_function(name, backend)
 
@@ -97,7 +108,7 @@ def symbol_values(m, x: np.ndarray, p: np.ndarray, u=None, command=None) -> dict
     x = np.atleast_2d(x)
     count = len(x)
     p = np.broadcast_to(p, (count, PARAMS.size))
-    values = {s: x[:, i] for i, s in enumerate(m.state[:x.shape[1]])}
+    values = {s: x[:, i] for i, s in enumerate(m.state[: x.shape[1]])}
     values.update({s: p[:, i] for i, s in enumerate(m.params)})
     if u is not None:
         values.update({s: np.broadcast_to(u, (count, 3))[:, i] for i, s in enumerate(m.inputs)})
@@ -115,6 +126,7 @@ def rigid_errors(x: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- 1. the mass matrix
+
 
 def docstring_points(m) -> dict[str, sp.Matrix]:
     """The named points of the module docstring of :mod:`prosthesis_sym.symbolic.walk`, written here from it."""
@@ -143,11 +155,14 @@ def test_mass_matrix_is_symmetric_and_the_hessian_of_the_docstrings_kinetic_ener
     assert (m.mass_matrix - m.mass_matrix.T).applyfunc(sp.expand) == sp.zeros(NQ, NQ)
     p = {s.name: s for s in m.params}
     points, qd = docstring_points(m), sp.Matrix(m.qd)
-    masses = {"hip": p["body_mass"] - p["m1"] - p["m2"] - p["m3"], "thigh_com": p["m1"], "shank_com": p["m2"],
-              "foot_com": p["m3"]}
+    masses = {
+        "hip": p["body_mass"] - p["m1"] - p["m2"] - p["m3"],
+        "thigh_com": p["m1"],
+        "shank_com": p["m2"],
+        "foot_com": p["m3"],
+    }
     velocities = {name: points[name].jacobian(sp.Matrix(m.q)) * qd for name in masses}
-    kinetic = sum((mass * velocities[name].dot(velocities[name]) / 2 for name, mass in masses.items()),
-                  sp.Integer(0))
+    kinetic = sum((mass * velocities[name].dot(velocities[name]) / 2 for name, mass in masses.items()), sp.Integer(0))
     kinetic += sum((p[f"I{k}"] * m.qd[k + 1] ** 2 / 2 for k in (1, 2, 3)), sp.Integer(0))
     pythagoras = {sp.sin(angle) ** 2: 1 - sp.cos(angle) ** 2 for angle in m.q[2:]}
 
@@ -180,6 +195,7 @@ def test_mass_matrix_is_positive_definite_at_plausible_states():
 
 # --------------------------------------------------------------------------- 2. energy
 
+
 def _contact_power(m, qd: sp.Matrix) -> sp.Expr:
     """F . v at the heel and the ball, from the module docstring's contact law (written here, not taken from the
     model)."""
@@ -190,8 +206,8 @@ def _contact_power(m, qd: sp.Matrix) -> sp.Expr:
         point = points[name]
         v = point.jacobian(sp.Matrix(m.q)) * qd
         below = -point[1]
-        depth = (below + sp.sqrt(below ** 2 + p["contact_smoothing"] ** 2)) / 2  # s(-y), the smooth positive part
-        normal = p["contact_stiffness"] * depth ** 3 * (1 - p["contact_damping"] * v[1])
+        depth = (below + sp.sqrt(below**2 + p["contact_smoothing"] ** 2)) / 2  # s(-y), the smooth positive part
+        normal = p["contact_stiffness"] * depth**3 * (1 - p["contact_damping"] * v[1])
         power += normal * v[1] - p["friction_coefficient"] * normal * sp.tanh(v[0] / p["friction_speed"]) * v[0]
     return power
 
@@ -210,17 +226,25 @@ def test_power_balance_holds_identically():
     p = {s.name: s for s in m.params}
     q, qd, qdd = m.q, sp.Matrix(m.qd), sp.Matrix(m.qdd)
     energy = m.outputs["T"] + m.outputs["V"]
-    energy_rate = sum((sp.diff(energy, a) * b + sp.diff(energy, b) * c for a, b, c in zip(q, m.qd, m.qdd)),
-                      sp.Integer(0))
+    energy_rate = sum(
+        (sp.diff(energy, a) * b + sp.diff(energy, b) * c for a, b, c in zip(q, m.qd, m.qdd)), sp.Integer(0)
+    )
     tau_hip, force_x, force_y = m.inputs
     w1, w2, w3 = m.qd[2:]
     flexion_rate = w1 - w2
     stop = sp.Symbol("penetration", real=True)
-    positive_part = (stop + sp.sqrt(stop ** 2 + p["stop_smoothing"] ** 2)) / 2
+    positive_part = (stop + sp.sqrt(stop**2 + p["stop_smoothing"] ** 2)) / 2
     slope = sp.diff(positive_part, stop).subs(stop, p["stop_angle"] - (q[2] - q[3]))
-    nonconservative = (force_x * m.qd[0] + force_y * m.qd[1] + tau_hip * w1 + m.command * (w2 - w1)
-                       - p["knee_friction"] * flexion_rate ** 2 - p["ankle_damping"] * (w3 - w2) ** 2
-                       - p["stop_damping"] * slope * flexion_rate ** 2 + _contact_power(m, qd))
+    nonconservative = (
+        force_x * m.qd[0]
+        + force_y * m.qd[1]
+        + tau_hip * w1
+        + m.command * (w2 - w1)
+        - p["knee_friction"] * flexion_rate**2
+        - p["ankle_damping"] * (w3 - w2) ** 2
+        - p["stop_damping"] * slope * flexion_rate**2
+        + _contact_power(m, qd)
+    )
     balance = energy_rate - (qd.T * (m.mass_matrix * qdd - m.forcing))[0, 0] - nonconservative
     opaque = {a for a in balance.atoms(sp.Pow) if a.exp == 3} | balance.atoms(sp.tanh)
     assert len(opaque) == 4  # heel and ball: depth**3 and tanh, the same objects in the model and here
@@ -239,19 +263,29 @@ def _energy_in_flight(rtol: float, states: np.ndarray, p: np.ndarray, duration: 
     evaluate = ca.Function("energy", [x], [energy, ca.jacobian(energy, x)])
     atol = rtol / 10
     grid = np.linspace(0.0, duration, 41)[1:]
-    flow = ca.integrator("flight", "cvodes", {"x": x, "ode": ode(x, none, no_torque, p)}, 0.0, grid,
-                         {"reltol": rtol, "abstol": atol, "max_num_steps": 100000})
+    flow = ca.integrator(
+        "flight",
+        "cvodes",
+        {"x": x, "ode": ode(x, none, no_torque, p)},
+        0.0,
+        grid,
+        {"reltol": rtol, "abstol": atol, "max_num_steps": 100000},
+    )
     results = []
     for x0 in states:
         path = np.column_stack([x0, np.array(flow(x0=x0)["xf"])])
         e, grad = zip(*(evaluate(path[:, j]) for j in range(path.shape[1])))
         e = np.array([float(v) for v in e])
-        bound = max(float(np.abs(np.array(g)).ravel() @ (rtol * np.abs(path[:, j]) + atol))
-                    for j, g in enumerate(grad))
+        bound = max(float(np.abs(np.array(g)).ravel() @ (rtol * np.abs(path[:, j]) + atol)) for j, g in enumerate(grad))
         y = np.array([np.array(outputs(path[:, j], none, no_torque, p)).ravel() for j in range(path.shape[1])])
-        results.append({"drift": float(np.max(np.abs(e - e[0]))), "bound": bound,
-                        "lowest": float(np.min(y[:, [OUT.index("heel_y"), OUT.index("ball_y")]])),
-                        "stop": float(np.max(np.abs(y[:, OUT.index("tau_stop")])))})
+        results.append(
+            {
+                "drift": float(np.max(np.abs(e - e[0]))),
+                "bound": bound,
+                "lowest": float(np.min(y[:, [OUT.index("heel_y"), OUT.index("ball_y")]])),
+                "stop": float(np.max(np.abs(y[:, OUT.index("tau_stop")]))),
+            }
+        )
     return results
 
 
@@ -284,11 +318,7 @@ def test_energy_is_conserved_in_flight_without_contact_damping_or_torques():
 
 # --------------------------------------------------------------------------- 3. two rigid-body libraries
 
-TO_ABSOLUTE = np.array([[-1, 0, 0, 0, 0],
-                        [0, 1, 0, 0, 0],
-                        [0, 0, 1, 0, 0],
-                        [0, 0, 1, 1, 0],
-                        [0, 0, 1, 1, 1]], float)
+TO_ABSOLUTE = np.array([[-1, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0, 0, 1, 0, 0], [0, 0, 1, 1, 0], [0, 0, 1, 1, 1]], float)
 """T of ``q = T r + c`` from the libraries' joint coordinates r to this toolkit's q (``c = 0``).
 
 The libraries' chains live in their x-z plane with revolute joints about y (as :mod:`benchmarks.peers`): a
@@ -320,8 +350,15 @@ def _segments(p: np.ndarray) -> dict[str, float]:
     leg_size = layout.leg_parameters(layout.WALK_LEG_SEGMENTS).size
     leg = peers.split_parameters(p[:leg_size], layout.WALK_LEG_SEGMENTS)
     v = named(p)
-    return {"body": v["body_mass"] - float(np.sum(leg["m"])), "m": leg["m"], "l": leg["l"], "r": leg["r"],
-            "I": leg["I"], "g": leg["g"], "foot_com": (-v["foot_com_x"], v["foot_com_y"])}
+    return {
+        "body": v["body_mass"] - float(np.sum(leg["m"])),
+        "m": leg["m"],
+        "l": leg["l"],
+        "r": leg["r"],
+        "I": leg["I"],
+        "g": leg["g"],
+        "foot_com": (-v["foot_com_x"], v["foot_com_y"]),
+    }
 
 
 def pinocchio_chain(p: np.ndarray):
@@ -334,13 +371,17 @@ def pinocchio_chain(p: np.ndarray):
     slide = chain.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "hip_x")
     parent = chain.addJoint(slide, pin.JointModelPZ(), pin.SE3.Identity(), "hip_y")
     chain.appendBodyToJoint(parent, pin.Inertia(s["body"], np.zeros(3), np.zeros((3, 3))), pin.SE3.Identity())
-    coms = [np.array([0.0, 0.0, -s["r"][0]]), np.array([0.0, 0.0, -s["r"][1]]),
-            np.array([s["foot_com"][0], 0.0, s["foot_com"][1]])]
+    coms = [
+        np.array([0.0, 0.0, -s["r"][0]]),
+        np.array([0.0, 0.0, -s["r"][1]]),
+        np.array([s["foot_com"][0], 0.0, s["foot_com"][1]]),
+    ]
     for i, name in enumerate(("hip", "knee", "ankle")):
         offset = np.zeros(3) if i == 0 else np.array([0.0, 0.0, -s["l"][i - 1]])
         parent = chain.addJoint(parent, pin.JointModelRY(), pin.SE3(np.eye(3), offset), name)
-        chain.appendBodyToJoint(parent, pin.Inertia(float(s["m"][i]), coms[i], np.eye(3) * s["I"][i]),
-                                pin.SE3.Identity())
+        chain.appendBodyToJoint(
+            parent, pin.Inertia(float(s["m"][i]), coms[i], np.eye(3) * s["I"][i]), pin.SE3.Identity()
+        )
     chain.gravity.linear = np.array([0.0, 0.0, -s["g"]])
     data = chain.createData()
 
@@ -365,13 +406,17 @@ def mujoco_chain(p: np.ndarray):
     for i, name in reversed(list(enumerate(("hip", "knee", "ankle")))):
         pos = "0 0 0" if i == 0 else f"0 0 {num(-s['l'][i - 1])}"
         inertia = " ".join([num(s["I"][i])] * 3)
-        body = (f'<body name="{name}" pos="{pos}"><joint name="{name}" type="hinge" axis="0 1 0"/>'
-                f'<inertial pos="{coms[i]}" mass="{num(s["m"][i])}" diaginertia="{inertia}"/>{body}</body>')
-    xml = (f'<mujoco><option gravity="0 0 {num(-s["g"])}"><flag contact="disable"/></option><worldbody>'
-           f'<body name="pelvis"><joint name="hip_x" type="slide" axis="1 0 0"/>'
-           f'<joint name="hip_y" type="slide" axis="0 0 1"/>'
-           f'<inertial pos="0 0 0" mass="{num(s["body"])}" diaginertia="1 1 1"/>{body}</body>'
-           f"</worldbody></mujoco>")
+        body = (
+            f'<body name="{name}" pos="{pos}"><joint name="{name}" type="hinge" axis="0 1 0"/>'
+            f'<inertial pos="{coms[i]}" mass="{num(s["m"][i])}" diaginertia="{inertia}"/>{body}</body>'
+        )
+    xml = (
+        f'<mujoco><option gravity="0 0 {num(-s["g"])}"><flag contact="disable"/></option><worldbody>'
+        f'<body name="pelvis"><joint name="hip_x" type="slide" axis="1 0 0"/>'
+        f'<joint name="hip_y" type="slide" axis="0 0 1"/>'
+        f'<inertial pos="0 0 0" mass="{num(s["body"])}" diaginertia="1 1 1"/>{body}</body>'
+        f"</worldbody></mujoco>"
+    )
     chain = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(chain)
 
@@ -414,8 +459,18 @@ def library_scale(p: np.ndarray, rd: np.ndarray) -> tuple[np.ndarray, np.ndarray
     moved = [range(4), range(4), range(1, 4), range(2, 4), range(3, 4)]  # bodies each joint moves
     lever = [1.0, 1.0, length, length, length]
     hinge = [False, False, True, True, True]
-    mass = np.array([[sum(masses[k] * lever[i] * lever[j] + (inertias[k] if hinge[i] and hinge[j] else 0.0)
-                          for k in set(moved[i]) & set(moved[j])) for j in range(NQ)] for i in range(NQ)])
+    mass = np.array(
+        [
+            [
+                sum(
+                    masses[k] * lever[i] * lever[j] + (inertias[k] if hinge[i] and hinge[j] else 0.0)
+                    for k in set(moved[i]) & set(moved[j])
+                )
+                for j in range(NQ)
+            ]
+            for i in range(NQ)
+        ]
+    )
     acceleration = s["g"] + length * float(np.sum(np.abs(rd[2:]))) ** 2
     bias = np.array([sum(masses[k] for k in moved[i]) * lever[i] * acceleration for i in range(NQ)])
     return mass, bias
@@ -457,7 +512,8 @@ def test_mass_matrix_and_bias_equal_a_rigid_body_library(peer):
 
 # --------------------------------------------------------------------------- 4. generated functions and SymPy
 
-@lru_cache(maxsize=None)
+
+@cache
 def _mp_model(actuator: str):
     """The SymPy model as one mpmath function of ``(state, inputs, command, params, qdd)``: the entries of M, the
     forcing, the rigid bias, the damper rates (none of which depends on qdd) and the outputs (the axial load
@@ -470,7 +526,7 @@ def _mp_model(actuator: str):
 DIGITS = 30
 
 
-@lru_cache(maxsize=None)
+@cache
 def _reference_points(actuator: str):
     """Random points and, at each, the 30-digit values and running error bounds ``E`` of what the generated
     functions compute: ``M``, ``h``, ``xdot`` and the outputs (whose axial load carries the solved ``qdd``'s E).
@@ -488,8 +544,14 @@ def _reference_points(actuator: str):
     if actuator == "damper":  # the damper's state: y near the piston, z away from 0 (|z|**(n-1)), u in range
         piston = p[:, PARAMS.index("x_mid")] + p[:, PARAMS.index("moment_arm")] * (x[:, 6] - x[:, 4])
         sign = rng.choice([-1.0, 1.0], count)
-        x = np.column_stack([x, piston + rng.uniform(-2e-3, 2e-3, count), sign * rng.uniform(1e-5, 2e-3, count),
-                             rng.uniform(0.0, 2.25, count)])
+        x = np.column_stack(
+            [
+                x,
+                piston + rng.uniform(-2e-3, 2e-3, count),
+                sign * rng.uniform(1e-5, 2e-3, count),
+                rng.uniform(0.0, 2.25, count),
+            ]
+        )
         command = rng.uniform(0.0, 2.25, count)
     else:
         command = rng.uniform(-60.0, 60.0, count)
@@ -504,35 +566,53 @@ def _reference_points(actuator: str):
             mass = mpmath.matrix(NQ, NQ)
             for i in range(NQ * NQ):
                 mass[i // NQ, i % NQ] = first[i]
-            qdd = mpmath.lu_solve(mass, mpmath.matrix(first[NQ * NQ:NQ * NQ + NQ]))
+            qdd = mpmath.lu_solve(mass, mpmath.matrix(first[NQ * NQ : NQ * NQ + NQ]))
             values, start = evaluate(*args, *qdd), 0
             for key, size in sizes.items():
-                exact[key].append(np.array([float(v) for v in values[start:start + size]]))
+                exact[key].append(np.array([float(v) for v in values[start : start + size]]))
                 start += size
             exact["qdd"].append(np.array([float(a) for a in qdd]))
     exact = {key: np.array(v).reshape(count, -1) for key, v in exact.items()}
     exact["mass"] = exact["mass"].reshape(count, NQ, NQ)
     assert np.max(exact["outputs"][:, OUT.index("grf_y")]) > 100.0  # N: the contact is exercised
     values = symbol_values(m, x, p, u, command)
-    bound = {key: np.column_stack([e for _, e in running_error(list(exprs), values)] or [np.zeros((count, 0))])
-             for key, exprs in (("mass", m.mass_matrix), ("forcing", m.forcing), ("bias", m.rigid_bias),
-                                ("rates", m.damper_rates))}  # (the torque model has no damper rates)
-    qdd_error = np.array([solve_error(exact["mass"][k], bound["mass"][k].reshape(NQ, NQ), bound["forcing"][k],
-                                      exact["qdd"][k]) for k in range(count)])
+    bound = {
+        key: np.column_stack([e for _, e in running_error(list(exprs), values)] or [np.zeros((count, 0))])
+        for key, exprs in (
+            ("mass", m.mass_matrix),
+            ("forcing", m.forcing),
+            ("bias", m.rigid_bias),
+            ("rates", m.damper_rates),
+        )
+    }  # (the torque model has no damper rates)
+    qdd_error = np.array(
+        [
+            solve_error(exact["mass"][k], bound["mass"][k].reshape(NQ, NQ), bound["forcing"][k], exact["qdd"][k])
+            for k in range(count)
+        ]
+    )
     values.update({a: exact["qdd"][:, i] for i, a in enumerate(m.qdd)})
-    outputs = running_error([m.outputs[n] for n in OUT.names], values,
-                            {a: qdd_error[:, i] for i, a in enumerate(m.qdd)})
+    outputs = running_error(
+        [m.outputs[n] for n in OUT.names], values, {a: qdd_error[:, i] for i, a in enumerate(m.qdd)}
+    )
     bound["outputs"] = np.stack([e for _, e in outputs], axis=1)
     xdot = np.empty((count, len(m.state)))
     xdot_error = np.zeros_like(xdot)
-    xdot[:, 0:2 * NQ:2], xdot[:, 1:2 * NQ:2] = x[:, 1:2 * NQ:2], exact["qdd"]
-    xdot_error[:, 1:2 * NQ:2] = qdd_error
-    xdot[:, 2 * NQ:], xdot_error[:, 2 * NQ:] = exact["rates"], bound["rates"]
+    xdot[:, 0 : 2 * NQ : 2], xdot[:, 1 : 2 * NQ : 2] = x[:, 1 : 2 * NQ : 2], exact["qdd"]
+    xdot_error[:, 1 : 2 * NQ : 2] = qdd_error
+    xdot[:, 2 * NQ :], xdot_error[:, 2 * NQ :] = exact["rates"], bound["rates"]
     power = [OUT.index("P"), OUT.index("P_alpha")]
-    return {"x": x, "u": u, "command": command, "p": p,
-            "ode": (xdot, xdot_error), "outputs": (exact["outputs"], bound["outputs"]),
-            "power": (exact["outputs"][:, power], bound["outputs"][:, power]),
-            "mass_matrix": (exact["mass"].reshape(count, -1), bound["mass"]), "bias": (exact["bias"], bound["bias"])}
+    return {
+        "x": x,
+        "u": u,
+        "command": command,
+        "p": p,
+        "ode": (xdot, xdot_error),
+        "outputs": (exact["outputs"], bound["outputs"]),
+        "power": (exact["outputs"][:, power], bound["outputs"][:, power]),
+        "mass_matrix": (exact["mass"].reshape(count, -1), bound["mass"]),
+        "bias": (exact["bias"], bound["bias"]),
+    }
 
 
 WALK_FUNCTIONS = {  # generated name: (actuator, reference key, arguments of point k)
@@ -541,8 +621,8 @@ WALK_FUNCTIONS = {  # generated name: (actuator, reference key, arguments of poi
     "walk_mr_ode": ("damper", "ode", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
     "walk_mr_outputs": ("damper", "outputs", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
     "walk_mr_power": ("damper", "power", lambda r, k: (r["x"][k], r["command"][k], r["p"][k])),
-    "walk_mass_matrix": ("torque", "mass_matrix", lambda r, k: (r["x"][k][0:2 * NQ:2], r["p"][k])),
-    "walk_bias": ("torque", "bias", lambda r, k: (r["x"][k][:2 * NQ], r["p"][k])),
+    "walk_mass_matrix": ("torque", "mass_matrix", lambda r, k: (r["x"][k][0 : 2 * NQ : 2], r["p"][k])),
+    "walk_bias": ("torque", "bias", lambda r, k: (r["x"][k][: 2 * NQ], r["p"][k])),
 }
 
 
@@ -566,10 +646,15 @@ def test_walk_functions_agree_with_sympy_at_30_digits(name):
         for k in range(len(exact)):
             got = np.array(f(*arguments(reference, k))).ravel()
             assert np.all(np.abs(got - exact[k]) <= ULPS * U * (error[k] + np.abs(exact[k]))), (
-                name, backend, k, np.max(np.abs(got - exact[k]) / (U * (error[k] + np.abs(exact[k])))))
+                name,
+                backend,
+                k,
+                np.max(np.abs(got - exact[k]) / (U * (error[k] + np.abs(exact[k])))),
+            )
 
 
 # --------------------------------------------------------------------------- 5. contact, load cell, damper, knee
+
 
 def _flat_foot_states(rng: np.random.Generator, count: int, p: np.ndarray, height: float) -> np.ndarray:
     """Random leg states with heel and ball both ``height`` [m] above the ground (negative: in it)."""
@@ -594,7 +679,7 @@ def test_contact_force_vanishes_a_centimetre_above_the_ground_and_is_the_cubic_s
         air = _flat_foot_states(rng, 50, p, 0.01)
         ground = _flat_foot_states(rng, 5, p, -0.01)
         ground[:, 1::2] = 0.0
-        depth = (0.01 + np.sqrt(0.01 ** 2 + v["contact_smoothing"] ** 2)) / 2
+        depth = (0.01 + np.sqrt(0.01**2 + v["contact_smoothing"] ** 2)) / 2
         for name, extra in (("walk_torque_outputs", ()), ("walk_mr_outputs", (0.0, 0.0, 0.0))):
             f = function(name, "serialized")
             for xk in air:
@@ -603,7 +688,7 @@ def test_contact_force_vanishes_a_centimetre_above_the_ground_and_is_the_cubic_s
             for xk in ground:
                 y = np.array(f(np.concatenate([xk, extra]), [0, 0, 0], 0.0, p)).ravel()
                 assert y[OUT.index("grf_x")] == 0.0
-                assert y[OUT.index("grf_y")] == pytest.approx(2 * v["contact_stiffness"] * depth ** 3, rel=1e-13)
+                assert y[OUT.index("grf_y")] == pytest.approx(2 * v["contact_stiffness"] * depth**3, rel=1e-13)
 
 
 def test_standing_leg_load_cell_reads_the_weight_it_carries_less_the_foot():
@@ -648,8 +733,9 @@ def test_standing_leg_load_cell_reads_the_weight_it_carries_less_the_foot():
     carried = weight - support
     assert y[OUT.index("grf_y")] == pytest.approx(carried, abs=1e-9 * weight)
     assert abs(y[OUT.index("grf_x")]) < 1e-9 * weight
-    assert y[OUT.index("axial_load")] == pytest.approx((carried - v["m3"] * v["g"]) * np.cos(posture[6]),
-                                                       abs=1e-9 * weight)
+    assert y[OUT.index("axial_load")] == pytest.approx(
+        (carried - v["m3"] * v["g"]) * np.cos(posture[6]), abs=1e-9 * weight
+    )
     assert abs(posture[6]) > 1e-3  # the shank leans: the cos is exercised
 
 

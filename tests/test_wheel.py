@@ -51,22 +51,46 @@ def installed(tmp_path_factory):
         else:
             shutil.copy2(path, src / name)
     dist = root / "dist"
-    clean_env = {k: v for k, v in os.environ.items()
-                 if k not in ("PYTHONPATH", "PROSTHESIS_SYM_GENERATED", "PROSTHESIS_SYM_BUILD", "VIRTUAL_ENV")}
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-q",
-          "-w", str(dist), str(src)], cwd=root, env=clean_env)
+    clean_env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "PROSTHESIS_SYM_GENERATED", "PROSTHESIS_SYM_BUILD", "VIRTUAL_ENV")
+    }
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-q",
+            "-w",
+            str(dist),
+            str(src),
+        ],
+        cwd=root,
+        env=clean_env,
+    )
     (wheel,) = dist.glob("prosthesis_sym-*.whl")
 
     env_dir = root / "venv"
     venv.create(env_dir, with_pip=False)
     bin_dir = env_dir / "bin"
     py = bin_dir / "python"
-    site = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                     cwd=root, env=clean_env).stdout.strip())
+    site = Path(
+        _run(
+            [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=root, env=clean_env
+        ).stdout.strip()
+    )
     # The dependencies from the project venv (appended after the new venv's own site-packages).
     (site / "project_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index", "-q", str(wheel)],
-         cwd=root, env=clean_env)
+    _run(
+        [sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index", "-q", str(wheel)],
+        cwd=root,
+        env=clean_env,
+    )
     work = root / "elsewhere"
     work.mkdir()
     env = {**clean_env, "XDG_CACHE_HOME": str(root / "cache"), "PATH": f"{bin_dir}{os.pathsep}{clean_env['PATH']}"}
@@ -76,11 +100,15 @@ def installed(tmp_path_factory):
 def test_the_wheel_holds_every_package_and_the_generated_files(installed):
     wheel = installed[0]
     names = set(zipfile.ZipFile(wheel).namelist())
-    packages = {p.parent.relative_to(PROJECT_ROOT).as_posix() for p in (PROJECT_ROOT / "prosthesis_sym").rglob("__init__.py")}
+    packages = {
+        p.parent.relative_to(PROJECT_ROOT).as_posix() for p in (PROJECT_ROOT / "prosthesis_sym").rglob("__init__.py")
+    }
     missing = sorted(f"{p}/__init__.py" for p in packages if f"{p}/__init__.py" not in names)
     assert not missing, f"packages missing from the wheel (add them to pyproject.toml): {missing}"
-    folders = [PROJECT_ROOT / "prosthesis_sym" / "data",
-               *(p for p in (PROJECT_ROOT / "prosthesis_sym").rglob("templates") if p.is_dir())]
+    folders = [
+        PROJECT_ROOT / "prosthesis_sym" / "data",
+        *(p for p in (PROJECT_ROOT / "prosthesis_sym").rglob("templates") if p.is_dir()),
+    ]
     data = [p.relative_to(PROJECT_ROOT).as_posix() for folder in folders for p in folder.iterdir() if p.is_file()]
     assert "prosthesis_sym/runtime/targets/templates/startup.c" in data
     assert not sorted(set(data) - names), "data files missing from the wheel (add them to pyproject.toml)"
@@ -92,9 +120,16 @@ def test_the_wheel_holds_every_package_and_the_generated_files(installed):
 
 def test_installed_package_runs_outside_the_checkout(installed):
     _, bin_dir, env, work, site = installed
-    where = _run([str(bin_dir / "python"), "-c", "import prosthesis_sym, prosthesis_sym.runtime.functions as f; "
-                  "print(prosthesis_sym.__file__); print(f.generated_dir()); print(f.build_dir())"],
-                 cwd=work, env=env).stdout.split()
+    where = _run(
+        [
+            str(bin_dir / "python"),
+            "-c",
+            "import prosthesis_sym, prosthesis_sym.runtime.functions as f; "
+            "print(prosthesis_sym.__file__); print(f.generated_dir()); print(f.build_dir())",
+        ],
+        cwd=work,
+        env=env,
+    ).stdout.split()
     assert Path(where[0]).is_relative_to(site), where
     assert not Path(where[0]).resolve().is_relative_to(PROJECT_ROOT.resolve())
     assert Path(where[1]) == site / "prosthesis_sym" / "generated"
@@ -107,13 +142,17 @@ def test_installed_package_runs_outside_the_checkout(installed):
 
     # linearize: the installed package's A, B equal the checkout's
     lin = json.loads(_run([cli, "linearize", "--json"], cwd=work, env=env).stdout)
-    here = json.loads(subprocess.run([sys.executable, "-m", "prosthesis_sym", "linearize"], capture_output=True,
-                                     text=True, check=True).stdout)
+    here = json.loads(
+        subprocess.run(
+            [sys.executable, "-m", "prosthesis_sym", "linearize"], capture_output=True, text=True, check=True
+        ).stdout
+    )
     np.testing.assert_allclose(lin["A"], here["A"], rtol=1e-12)
     np.testing.assert_allclose(lin["B"], here["B"], rtol=1e-12)
 
-    report = json.loads(_run([cli, "design", "--height", "1.7", "--mass", "70", "--json", "-"], cwd=work,
-                             env=env).stdout)
+    report = json.loads(
+        _run([cli, "design", "--height", "1.7", "--mass", "70", "--json", "-"], cwd=work, env=env).stdout
+    )
     assert report["subject"] == {"height_m": 1.7, "body_mass_kg": 70.0}
     assert report["chosen"]
 

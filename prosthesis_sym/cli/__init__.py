@@ -73,14 +73,30 @@ import argparse
 import importlib
 import logging
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 from ..errors import InputError, ResultError
 from ..version import __version__
 
-__all__ = ["main", "OneLineParser", "run_command", "one_line", "show_text", "MAX_MESSAGE", "ascii_numbers", "COMMAND_MODULES",
-           "add_global_options", "add_json_option", "add_format_option", "figure_format", "progress_stream", "json_target", "emit_json", "STDOUT"]
+__all__ = [
+    "main",
+    "OneLineParser",
+    "run_command",
+    "one_line",
+    "show_text",
+    "MAX_MESSAGE",
+    "ascii_numbers",
+    "COMMAND_MODULES",
+    "add_global_options",
+    "add_json_option",
+    "add_format_option",
+    "figure_format",
+    "progress_stream",
+    "json_target",
+    "emit_json",
+    "STDOUT",
+]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "sweep", "design")
 """Modules of this package that define sub-commands, in the order of ``--help``."""
@@ -133,8 +149,7 @@ def run_command(prog: str, func: Callable[[], int | None]) -> int:
         # The output paths were checked before the work; this is the disk filling up, a folder
         # removed meanwhile, or a target the writer refuses (a FIFO nobody reads). One line, not a traceback.
         where = f" {exc.filename}" if exc.filename else ""
-        print(f"{prog}: error: {one_line(show_text(f'cannot write{where}: {exc.strerror or exc}'))}",
-              file=sys.stderr)
+        print(f"{prog}: error: {one_line(show_text(f'cannot write{where}: {exc.strerror or exc}'))}", file=sys.stderr)
         return 1
 
 
@@ -146,7 +161,7 @@ def show_text(text: str) -> str:
     """``text`` cut to :data:`MAX_MESSAGE` characters, saying how long it was."""
     if len(text) <= MAX_MESSAGE:
         return text
-    return f"{text[:MAX_MESSAGE - 30]}... ({len(text)} characters)"
+    return f"{text[: MAX_MESSAGE - 30]}... ({len(text)} characters)"
 
 
 STDOUT = "-"
@@ -160,8 +175,14 @@ def add_json_option(parser: argparse.ArgumentParser, what: str) -> None:
     before it took a file (backwards compatible); ``--json -`` says the same
     explicitly. Check the value with :func:`json_target` before any work.
     """
-    parser.add_argument("--json", nargs="?", const=STDOUT, default=None, metavar="FILE",
-                        help=f"write {what} as JSON to FILE (- or no FILE: standard output)")
+    parser.add_argument(
+        "--json",
+        nargs="?",
+        const=STDOUT,
+        default=None,
+        metavar="FILE",
+        help=f"write {what} as JSON to FILE (- or no FILE: standard output)",
+    )
 
 
 def add_format_option(parser: argparse.ArgumentParser, where: str = "--plot") -> None:
@@ -171,12 +192,18 @@ def add_format_option(parser: argparse.ArgumentParser, where: str = "--plot") ->
     """
     from ..figures import DEFAULT_FORMAT, FORMATS
 
-    parser.add_argument("--format", choices=FORMATS, default=None, dest="figure_format",
-                        help=f"file format of the figures written to {where} (default {DEFAULT_FORMAT})")
+    parser.add_argument(
+        "--format",
+        choices=FORMATS,
+        default=None,
+        dest="figure_format",
+        help=f"file format of the figures written to {where} (default {DEFAULT_FORMAT})",
+    )
 
 
-def figure_format(args: argparse.Namespace, writes_figures: bool,
-                  why_not: str = "needs --plot DIR: without it no figure is written") -> str:
+def figure_format(
+    args: argparse.Namespace, writes_figures: bool, why_not: str = "needs --plot DIR: without it no figure is written"
+) -> str:
     """The checked ``--format``: its value, or png; an :class:`InputError` when no figure would be written.
 
     A ``--format`` without ``--plot`` (or with the sweep's ``--no-figures``) would be ignored in
@@ -239,8 +266,9 @@ def add_global_options(parser: argparse.ArgumentParser, top: bool = True) -> arg
 
 
 def build_parser() -> OneLineParser:
-    parser = OneLineParser(prog="prosthesis-sym",
-                           description="Symbolic-to-numeric models of an MR-damped transfemoral prosthesis.")
+    parser = OneLineParser(
+        prog="prosthesis-sym", description="Symbolic-to-numeric models of an MR-damped transfemoral prosthesis."
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     for name in COMMAND_MODULES:
@@ -282,8 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         nonlocal parser
         parser = build_parser()
         args = parser.parse_args(argv)
-        logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                            format="%(name)s: %(message)s")
+        logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
         return args
 
     return run_program("prosthesis-sym", parse, lambda args: run_command(parser.prog, lambda: args.func(args)))

@@ -27,17 +27,38 @@ def register(sub) -> None:
     from . import add_format_option, add_json_option
 
     parser = sub.add_parser(
-        "damper", help="simulate the MR damper's hysteresis under x(t) = X sin(2 pi f t)",
+        "damper",
+        help="simulate the MR damper's hysteresis under x(t) = X sin(2 pi f t)",
         description="Force of the modified Bouc-Wen MR damper over one steady-state cycle of a "
-                    "sinusoidal piston motion, at constant voltages (MODEL.md section 2).")
-    parser.add_argument("--amplitude", type=validate.ascii_real, default=DEFAULT_AMPLITUDE, metavar="X",
-                        help=f"piston amplitude [m] (default {DEFAULT_AMPLITUDE})")
-    parser.add_argument("--frequency", type=validate.ascii_real, default=DEFAULT_FREQUENCY, metavar="F",
-                        help=f"drive frequency [Hz] (default {DEFAULT_FREQUENCY})")
-    parser.add_argument("--voltages", default=",".join(f"{v:g}" for v in DEFAULT_VOLTAGES), metavar="V,V,...",
-                        help="comma-separated constant coil voltages [V] (default %(default)s)")
-    parser.add_argument("--cycles", type=validate.ascii_int, default=3, metavar="N",
-                        help="cycles simulated, 2 to 100; the last is kept (default 3)")
+        "sinusoidal piston motion, at constant voltages (MODEL.md section 2).",
+    )
+    parser.add_argument(
+        "--amplitude",
+        type=validate.ascii_real,
+        default=DEFAULT_AMPLITUDE,
+        metavar="X",
+        help=f"piston amplitude [m] (default {DEFAULT_AMPLITUDE})",
+    )
+    parser.add_argument(
+        "--frequency",
+        type=validate.ascii_real,
+        default=DEFAULT_FREQUENCY,
+        metavar="F",
+        help=f"drive frequency [Hz] (default {DEFAULT_FREQUENCY})",
+    )
+    parser.add_argument(
+        "--voltages",
+        default=",".join(f"{v:g}" for v in DEFAULT_VOLTAGES),
+        metavar="V,V,...",
+        help="comma-separated constant coil voltages [V] (default %(default)s)",
+    )
+    parser.add_argument(
+        "--cycles",
+        type=validate.ascii_int,
+        default=3,
+        metavar="N",
+        help="cycles simulated, 2 to 100; the last is kept (default 3)",
+    )
     parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
     add_json_option(parser, "the loops")
     parser.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
@@ -109,8 +130,8 @@ def write_plots(cycles, directory: str | Path, title: str = "", fmt: str | None 
 
 def run_damper(args) -> int:
     from ..parameters import load_parameters
-    from . import STDOUT, emit_json, figure_format, json_target
     from ..runtime.damper import check_cycles, check_drive, hysteresis_loops
+    from . import STDOUT, emit_json, figure_format, json_target
 
     amplitude, frequency = check_drive(args.amplitude, args.frequency, names=("--amplitude", "--frequency"))
     voltages = parse_voltages(args.voltages)
@@ -128,8 +149,12 @@ def run_damper(args) -> int:
         validate.finite_result(f"the damper force at {c.voltage:g} V", [c.force_max, c.force_min, c.energy_per_cycle])
         validate.finite_result(f"the damper force at {c.voltage:g} V", c.force)
     if args.plot is not None:
-        write_plots(cycles, args.plot, fmt=fmt,
-                    title=f"MR damper {plain_text(repr(damper.name), 16)}, {1e3 * amplitude:g} mm at {frequency:g} Hz")
+        write_plots(
+            cycles,
+            args.plot,
+            fmt=fmt,
+            title=f"MR damper {plain_text(repr(damper.name), 16)}, {1e3 * amplitude:g} mm at {frequency:g} Hz",
+        )
     if json_out is not None:
         data = {
             "amplitude_m": amplitude,
@@ -141,8 +166,10 @@ def run_damper(args) -> int:
         if json_out == STDOUT:
             return 0
     out = sys.stdout
-    out.write(f"MR damper {damper.name!r}: x(t) = {amplitude:g} m sin(2 pi {frequency:g} Hz t), "
-              f"last of {args.cycles} cycles\n")
+    out.write(
+        f"MR damper {damper.name!r}: x(t) = {amplitude:g} m sin(2 pi {frequency:g} Hz t), "
+        f"last of {args.cycles} cycles\n"
+    )
     out.write(f"{'voltage [V]':>12} {'force_max [N]':>14} {'force_min [N]':>14} {'energy_per_cycle [J]':>21}\n")
     for c in cycles:
         out.write(f"{c.voltage:12.3f} {c.force_max:14.1f} {c.force_min:14.1f} {c.energy_per_cycle:21.3f}\n")

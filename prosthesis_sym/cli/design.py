@@ -51,21 +51,40 @@ MASS_RANGE_KG = (PLAUSIBLE["body_mass"].low, PLAUSIBLE["body_mass"].high)
 def register(sub) -> None:
     from . import add_format_option, add_json_option
 
-    p = sub.add_parser("design", help="design and verify the knee controller of one patient (PI/PID, C)",
-                       description=__doc__.splitlines()[0].strip("`").split(": ", 1)[-1])
-    p.add_argument("--height", type=validate.ascii_float, default=None, metavar="M",
-                   help=f"body height [m], {HEIGHT_RANGE_M[0]:g} to {HEIGHT_RANGE_M[1]:g} (with --mass)")
-    p.add_argument("--mass", type=validate.ascii_float, default=None, metavar="KG",
-                   help=f"body mass [kg], {MASS_RANGE_KG[0]:g} to {MASS_RANGE_KG[1]:g} (with --height)")
-    p.add_argument("--params", default=None, metavar="FILE",
-                   help="parameter file (TOML; - reads standard input) instead of --height/--mass")
+    p = sub.add_parser(
+        "design",
+        help="design and verify the knee controller of one patient (PI/PID, C)",
+        description=__doc__.splitlines()[0].strip("`").split(": ", 1)[-1],
+    )
+    p.add_argument(
+        "--height",
+        type=validate.ascii_float,
+        default=None,
+        metavar="M",
+        help=f"body height [m], {HEIGHT_RANGE_M[0]:g} to {HEIGHT_RANGE_M[1]:g} (with --mass)",
+    )
+    p.add_argument(
+        "--mass",
+        type=validate.ascii_float,
+        default=None,
+        metavar="KG",
+        help=f"body mass [kg], {MASS_RANGE_KG[0]:g} to {MASS_RANGE_KG[1]:g} (with --height)",
+    )
+    p.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="parameter file (TOML; - reads standard input) instead of --height/--mass",
+    )
     add_spec_options(p, margins=True)
     add_json_option(p, "the report (with - it replaces the text on standard output)")
-    p.add_argument("--plot", default=None, metavar="DIR",
-                   help="write the figures here (rootlocus, step, bode, nyquist)")
+    p.add_argument(
+        "--plot", default=None, metavar="DIR", help="write the figures here (rootlocus, step, bode, nyquist)"
+    )
     add_format_option(p)
-    p.add_argument("--c-out", default=None, metavar="DIR",
-                   help="write the chosen controller's C (knee_controller.c, .h) here")
+    p.add_argument(
+        "--c-out", default=None, metavar="DIR", help="write the chosen controller's C (knee_controller.c, .h) here"
+    )
     _add_tolerance_options(p)
     p.set_defaults(func=run)
 
@@ -75,19 +94,48 @@ def _add_tolerance_options(p) -> None:
     from ..population.perturbed import DEFAULT_FAMILY, DEFAULT_SEED, LegTolerance
 
     tol = LegTolerance()
-    p.add_argument("--legs", type=validate.ascii_int, default=DEFAULT_FAMILY, metavar="N",
-                   help=f"perturbed legs every design is also verified on (default {DEFAULT_FAMILY}; 0: none)")
-    p.add_argument("--leg-seed", type=validate.ascii_int, default=DEFAULT_SEED, metavar="SEED",
-                   help=f"seed of the perturbed legs (default {DEFAULT_SEED})")
-    p.add_argument("--mass-tolerance", type=validate.ascii_float, default=tol.mass, metavar="FRAC",
-                   help=f"segment masses within +-FRAC of the estimate (default {tol.mass:g})")
-    p.add_argument("--com-tolerance", type=validate.ascii_float, default=tol.com, metavar="FRAC",
-                   help=f"centres of mass within +-FRAC of the estimate (default {tol.com:g})")
-    p.add_argument("--inertia", type=validate.ascii_float, default=tol.inertia, metavar="FRAC",
-                   help="segment inertias from 0 to FRAC times Winter's radius-of-gyration inertia "
-                        f"(default {tol.inertia:g})")
-    p.add_argument("--friction-tolerance", type=validate.ascii_float, default=tol.friction, metavar="FRAC",
-                   help=f"friction coefficients within +-FRAC of the paper's (default {tol.friction:g})")
+    p.add_argument(
+        "--legs",
+        type=validate.ascii_int,
+        default=DEFAULT_FAMILY,
+        metavar="N",
+        help=f"perturbed legs every design is also verified on (default {DEFAULT_FAMILY}; 0: none)",
+    )
+    p.add_argument(
+        "--leg-seed",
+        type=validate.ascii_int,
+        default=DEFAULT_SEED,
+        metavar="SEED",
+        help=f"seed of the perturbed legs (default {DEFAULT_SEED})",
+    )
+    p.add_argument(
+        "--mass-tolerance",
+        type=validate.ascii_float,
+        default=tol.mass,
+        metavar="FRAC",
+        help=f"segment masses within +-FRAC of the estimate (default {tol.mass:g})",
+    )
+    p.add_argument(
+        "--com-tolerance",
+        type=validate.ascii_float,
+        default=tol.com,
+        metavar="FRAC",
+        help=f"centres of mass within +-FRAC of the estimate (default {tol.com:g})",
+    )
+    p.add_argument(
+        "--inertia",
+        type=validate.ascii_float,
+        default=tol.inertia,
+        metavar="FRAC",
+        help=f"segment inertias from 0 to FRAC times Winter's radius-of-gyration inertia (default {tol.inertia:g})",
+    )
+    p.add_argument(
+        "--friction-tolerance",
+        type=validate.ascii_float,
+        default=tol.friction,
+        metavar="FRAC",
+        help=f"friction coefficients within +-FRAC of the paper's (default {tol.friction:g})",
+    )
 
 
 def _tolerance(args, leg):
@@ -98,8 +146,14 @@ def _tolerance(args, leg):
     validate.integer("--leg-seed", args.leg_seed, minimum=0)
     if args.legs == 0:
         return None
-    tol = LegTolerance(mass=args.mass_tolerance, com=args.com_tolerance, inertia=args.inertia,
-                       friction=args.friction_tolerance, legs=args.legs, seed=args.leg_seed)
+    tol = LegTolerance(
+        mass=args.mass_tolerance,
+        com=args.com_tolerance,
+        inertia=args.inertia,
+        friction=args.friction_tolerance,
+        legs=args.legs,
+        seed=args.leg_seed,
+    )
     check_tolerance(leg, tol)
     return tol
 
@@ -119,8 +173,10 @@ def _subject(args):
     height = validate.in_range("--height", args.height, *HEIGHT_RANGE_M, unit="m")
     mass = validate.in_range("--mass", args.mass, *MASS_RANGE_KG, unit="kg")
     leg = scaled_leg(height, mass)
-    return (ParameterSet(leg=leg, damper=damper_preset(), knee=KneeMount(), source=leg.name),
-            {"height_m": height, "body_mass_kg": mass})
+    return (
+        ParameterSet(leg=leg, damper=damper_preset(), knee=KneeMount(), source=leg.name),
+        {"height_m": height, "body_mass_kg": mass},
+    )
 
 
 def nonlinear_run(leg, points: int):
@@ -145,13 +201,20 @@ def write_controller_c(report, params, folder: Path) -> list[Path]:
 
     chosen = report.chosen_design.design
     config = design_config(chosen, params.leg, params.damper, params.knee, mode="torque")
-    identity = {"subject": report.subject, "design": {"name": chosen.name, "kind": chosen.kind,
-                                                      "num": list(chosen.num), "den": list(chosen.den),
-                                                      "Ts": chosen.Ts}, "leg": params.leg.as_dict()}
+    identity = {
+        "subject": report.subject,
+        "design": {
+            "name": chosen.name,
+            "kind": chosen.kind,
+            "num": list(chosen.num),
+            "den": list(chosen.den),
+            "Ts": chosen.Ts,
+        },
+        "leg": params.leg.as_dict(),
+    }
     digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
     folder.mkdir(parents=True, exist_ok=True)
-    return [write_atomic(folder / Path(name).name, data)
-            for name, data in controller_sources(config, digest).items()]
+    return [write_atomic(folder / Path(name).name, data) for name, data in controller_sources(config, digest).items()]
 
 
 def run(args) -> int:
@@ -165,8 +228,10 @@ def run(args) -> int:
     spec = spec_from_args(args, MAX_SAMPLES)
     params, subject = _subject(args)
     tolerance = _tolerance(args, params.leg)
-    plot, c_out = (None if folder is None else validate.output_dir(option, folder)
-                   for option, folder in (("--plot", args.plot), ("--c-out", args.c_out)))
+    plot, c_out = (
+        None if folder is None else validate.output_dir(option, folder)
+        for option, folder in (("--plot", args.plot), ("--c-out", args.c_out))
+    )
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
     json_path = None if json_out in (None, STDOUT) else json_out

@@ -17,8 +17,12 @@ PLOT_FILES = ("gait_knee_angle.png", "gait_voltage.png", "gait_torque.png")
 
 _CHOICES = ("pi", "semi-active", "passive-0", "passive-max", "all")
 
-CONTROLLER_NAMES = {"pi": "ideal torque PI", "semi-active": "semi-active", "passive-0": "passive 0 V",
-                    "passive-max": "passive Vmax"}
+CONTROLLER_NAMES = {
+    "pi": "ideal torque PI",
+    "semi-active": "semi-active",
+    "passive-0": "passive 0 V",
+    "passive-max": "passive Vmax",
+}
 """How the table and the figures name each controller (``--controller`` and the JSON use the keys)."""
 _FIGURE_NAMES = {**CONTROLLER_NAMES, "passive-max": r"passive $V_\mathrm{max}$"}
 
@@ -28,12 +32,15 @@ def add_parser(what) -> None:
     from . import add_format_option, add_json_option
 
     gait = what.add_parser(
-        "gait", help="swing phase of gait: the MR knee under PI, semi-active and passive control",
+        "gait",
+        help="swing phase of gait: the MR knee under PI, semi-active and passive control",
         description="Swing phase (toe-off to heel strike) of normal gait (GAIT.md), the thigh on its "
-                    "reference by prescribed motion, the knee controlled: the ideal torque PI, the "
-                    "semi-active damper, and the damper at 0 V and at Vmax.")
-    gait.add_argument("--controller", choices=_CHOICES, default="all",
-                      help="which controller to simulate (default: all)")
+        "reference by prescribed motion, the knee controlled: the ideal torque PI, the "
+        "semi-active damper, and the damper at 0 V and at Vmax.",
+    )
+    gait.add_argument(
+        "--controller", choices=_CHOICES, default="all", help="which controller to simulate (default: all)"
+    )
     gait.add_argument("--cycles", type=int, default=1, metavar="N", help="gait cycles (swings) (default 1)")
     gait.add_argument("--params", metavar="FILE", help="TOML parameter file ([leg], [damper], [knee])")
     add_json_option(gait, "the metrics and time series")
@@ -50,19 +57,25 @@ def _fmt(value: float, spec: str) -> str:
 
 def format_table(comparison) -> list[str]:
     """The comparison table as text lines."""
-    head = (f"{'controller':<16} {'RMS err':>8} {'peak err':>8} {'peak V':>7} {'mean V':>7} {'W':>8} "
-            f"{'dissip.':>8} {'returned':>9} {'allowed':>8} {'passive':>8} {'peak tau':>8}")
-    units = (f"{'':<16} {'[deg]':>8} {'[deg]':>8} {'[V]':>7} {'[V]':>7} {'[J]':>8} {'[J]':>8} {'[J]':>9} "
-             f"{'[J]':>8} {'':>8} {'[N m]':>8}")
+    head = (
+        f"{'controller':<16} {'RMS err':>8} {'peak err':>8} {'peak V':>7} {'mean V':>7} {'W':>8} "
+        f"{'dissip.':>8} {'returned':>9} {'allowed':>8} {'passive':>8} {'peak tau':>8}"
+    )
+    units = (
+        f"{'':<16} {'[deg]':>8} {'[deg]':>8} {'[V]':>7} {'[V]':>7} {'[J]':>8} {'[J]':>8} {'[J]':>9} "
+        f"{'[J]':>8} {'':>8} {'[N m]':>8}"
+    )
     lines = [head, units]
     for m in comparison.metrics:
         mr = m.controller != "pi"
-        lines.append(f"{CONTROLLER_NAMES[m.controller]:<16} {m.rms_error_deg:8.3f} {m.peak_error_deg:8.3f} "
-                     f"{_fmt(m.peak_voltage, '7.3f')} {_fmt(m.mean_voltage, '7.3f')} "
-                     f"{_fmt(m.work if mr else math.nan, '8.4f')} {_fmt(m.dissipated if mr else math.nan, '8.4f')} "
-                     f"{_fmt(m.max_returned if mr else math.nan, '9.2e')} "
-                     f"{_fmt(m.accumulator_bound if mr else math.nan, '8.2e')} "
-                     f"{('yes' if m.passive else 'NO') if mr else '-':>8} {m.peak_torque:8.3f}")
+        lines.append(
+            f"{CONTROLLER_NAMES[m.controller]:<16} {m.rms_error_deg:8.3f} {m.peak_error_deg:8.3f} "
+            f"{_fmt(m.peak_voltage, '7.3f')} {_fmt(m.mean_voltage, '7.3f')} "
+            f"{_fmt(m.work if mr else math.nan, '8.4f')} {_fmt(m.dissipated if mr else math.nan, '8.4f')} "
+            f"{_fmt(m.max_returned if mr else math.nan, '9.2e')} "
+            f"{_fmt(m.accumulator_bound if mr else math.nan, '8.2e')} "
+            f"{('yes' if m.passive else 'NO') if mr else '-':>8} {m.peak_torque:8.3f}"
+        )
     return lines
 
 
@@ -79,8 +92,10 @@ def _improvements(comparison) -> list[str]:
                 out.append(f"{name}: zero error")
                 continue
             change = 100.0 * (b - semi) / b
-            out.append(f"semi-active vs {name}: RMS error {semi:.3f} vs {b:.3f} deg, "
-                       f"{abs(change):.1f} % {'lower' if change >= 0 else 'higher'}")
+            out.append(
+                f"semi-active vs {name}: RMS error {semi:.3f} vs {b:.3f} deg, "
+                f"{abs(change):.1f} % {'lower' if change >= 0 else 'higher'}"
+            )
     if "pi" in by:
         out.append(f"ideal torque PI (full actuation): RMS error {by['pi'].rms_error_deg:.3f} deg")
     return out
@@ -88,9 +103,9 @@ def _improvements(comparison) -> list[str]:
 
 def run_gait(args) -> int:
     from ..control.knee import SWING_SAMPLE_TIME, controller_config
-    from . import STDOUT, emit_json, figure_format, json_target
     from ..parameters import load_parameters
     from ..runtime.gait import CONTROLLERS, check_cycles, compare_controllers
+    from . import STDOUT, emit_json, figure_format, json_target
 
     cycles = check_cycles(args.cycles)
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
@@ -106,33 +121,58 @@ def run_gait(args) -> int:
     if plot is not None:
         write_plots(comparison, Path(plot), fmt)
     if json_out is not None:
-        emit_json(json_out, json.dumps({
-            "parameters": params.source, "Ts": comparison.Ts, "moment_arm": comparison.moment_arm,
-            "cycles": cycles, "stride_time": ref.stride_time, "toe_off": ref.toe_off, "reference": ref.source,
-            "pi": {"Kp": config.feedback.Kp, "Ki": config.feedback.Ki, "torque_limit": config.torque_limit},
-            "semi_active_law": "inverse Bingham model of the damper (prosthesis_sym.control.knee)",
-            "metrics": [m.as_dict() for m in comparison.metrics],
-            "runs": {r.controller: {"time": r.time.tolist(), "phi": r.phi.tolist(), "phi_ref": r.phi_ref.tolist(),
-                                    "voltage": [None if math.isnan(v) else v for v in r.voltage.tolist()],
-                                    "torque": r.torque.tolist(), "work": r.work.tolist(),
-                                    "passivity_margin": r.passivity_margin.tolist()}
-                     for r in comparison.runs},
-        }))
+        emit_json(
+            json_out,
+            json.dumps(
+                {
+                    "parameters": params.source,
+                    "Ts": comparison.Ts,
+                    "moment_arm": comparison.moment_arm,
+                    "cycles": cycles,
+                    "stride_time": ref.stride_time,
+                    "toe_off": ref.toe_off,
+                    "reference": ref.source,
+                    "pi": {"Kp": config.feedback.Kp, "Ki": config.feedback.Ki, "torque_limit": config.torque_limit},
+                    "semi_active_law": "inverse Bingham model of the damper (prosthesis_sym.control.knee)",
+                    "metrics": [m.as_dict() for m in comparison.metrics],
+                    "runs": {
+                        r.controller: {
+                            "time": r.time.tolist(),
+                            "phi": r.phi.tolist(),
+                            "phi_ref": r.phi_ref.tolist(),
+                            "voltage": [None if math.isnan(v) else v for v in r.voltage.tolist()],
+                            "torque": r.torque.tolist(),
+                            "work": r.work.tolist(),
+                            "passivity_margin": r.passivity_margin.tolist(),
+                        }
+                        for r in comparison.runs
+                    },
+                }
+            ),
+        )
         if json_out == STDOUT:
             return 0
-    print(f"swing phase of gait ({ref.source}: stride {ref.stride_time:.3f} s, toe-off at "
-          f"{100 * ref.toe_off:.1f} %), {cycles} cycle(s), hip by prescribed motion")
-    print(f"Ts = {comparison.Ts:g} s ({1 / comparison.Ts:g} Hz), moment arm a = {comparison.moment_arm:g} m, "
-          f"damper {params.damper.name} (Vmax = {params.damper.v_max:g} V)")
-    print(f"PI: Kp = {config.feedback.Kp:.4g} N m/rad, Ki = {config.feedback.Ki:.4g} N m/(rad s), |tau| <= "
-          f"{config.torque_limit:g} N m, plus the reference's inverse-dynamics feedforward; "
-          f"semi-active: inverse Bingham model of the damper")
+    print(
+        f"swing phase of gait ({ref.source}: stride {ref.stride_time:.3f} s, toe-off at "
+        f"{100 * ref.toe_off:.1f} %), {cycles} cycle(s), hip by prescribed motion"
+    )
+    print(
+        f"Ts = {comparison.Ts:g} s ({1 / comparison.Ts:g} Hz), moment arm a = {comparison.moment_arm:g} m, "
+        f"damper {params.damper.name} (Vmax = {params.damper.v_max:g} V)"
+    )
+    print(
+        f"PI: Kp = {config.feedback.Kp:.4g} N m/rad, Ki = {config.feedback.Ki:.4g} N m/(rad s), |tau| <= "
+        f"{config.torque_limit:g} N m, plus the reference's inverse-dynamics feedforward; "
+        f"semi-active: inverse Bingham model of the damper"
+    )
     for line in format_table(comparison):
         print(line)
     for line in _improvements(comparison):
         print(line)
-    print("passivity: returned = max energy the damper gave back to the leg, allowed = S0 - S + R at "
-          "that time (accumulator and springs, MODEL.md section 5); W = work done on the damper")
+    print(
+        "passivity: returned = max energy the damper gave back to the leg, allowed = S0 - S + R at "
+        "that time (accumulator and springs, MODEL.md section 5); W = work done on the damper"
+    )
     return 0
 
 
@@ -171,10 +211,16 @@ def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Pat
     fig, ax = new_figure(aspect=1.05)
     for run in runs:
         color, label = styles[run.controller]
-        ax.plot(*split(run, np.degrees(run.phi)), color=color, lw=2.0 if run.controller == "pi" else 1.3,
-                alpha=0.6 if run.controller == "pi" else 1.0, label=label)
-    ax.plot(*split(runs[0], np.degrees(runs[0].phi_ref)), color="k", lw=1.2, ls="--", zorder=5,
-            label="reference (Winter)")
+        ax.plot(
+            *split(run, np.degrees(run.phi)),
+            color=color,
+            lw=2.0 if run.controller == "pi" else 1.3,
+            alpha=0.6 if run.controller == "pi" else 1.0,
+            label=label,
+        )
+    ax.plot(
+        *split(runs[0], np.degrees(runs[0].phi_ref)), color="k", lw=1.2, ls="--", zorder=5, label="reference (Winter)"
+    )
     if comparison.stop_angle is not None:
         ax.axhline(np.degrees(comparison.stop_angle), color="0.4", lw=0.8, ls=":", label="extension stop")
     ax.set_xlabel(xlabel)
@@ -189,8 +235,14 @@ def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Pat
             continue
         color, label = styles[run.controller]
         # The semi-active law on top: at 0 V it would hide under the passive 0 V line.
-        ax.step(*split(run, run.voltage), where="post", color=color, lw=1.2, label=label,
-                zorder=3 if run.controller == "semi-active" else 2)
+        ax.step(
+            *split(run, run.voltage),
+            where="post",
+            color=color,
+            lw=1.2,
+            label=label,
+            zorder=3 if run.controller == "semi-active" else 2,
+        )
     ax.set_xlabel(xlabel)
     ax.set_ylabel("coil voltage $v$ [V]")
     ax.set_title(f"Coil voltage, held over each sample\n{note}")

@@ -7,11 +7,15 @@ __all__ = ["register", "StageProgress"]
 
 def register(sub) -> None:
     gen = sub.add_parser("generate", help="generate CasADi functions, C sources and equations into generated/")
-    gen.add_argument("--out", metavar="DIR", default=None, help="output folder (default: generated/ of the checkout, or $PROSTHESIS_SYM_GENERATED; "
-                          "required for an installed package)")
+    gen.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="output folder (default: generated/ of the checkout, or $PROSTHESIS_SYM_GENERATED; "
+        "required for an installed package)",
+    )
     gen.add_argument("--force", action="store_true", help="regenerate even if the input hash is unchanged")
-    gen.add_argument("--progress", action="store_true",
-                     help="show the progress bar even when stderr is not a terminal")
+    gen.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     gen.set_defaults(func=run)
 
 
@@ -33,9 +37,16 @@ class StageProgress:
         if first:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=len(self.stages), file=self.stream, disable=self.stream is None,
-                            desc="generate", unit="stage", leave=False, dynamic_ncols=True,
-                            bar_format="{desc}: {n}/{total} stages done [{elapsed}]")
+            self.bar = tqdm(
+                total=len(self.stages),
+                file=self.stream,
+                disable=self.stream is None,
+                desc="generate",
+                unit="stage",
+                leave=False,
+                dynamic_ncols=True,
+                bar_format="{desc}: {n}/{total} stages done [{elapsed}]",
+            )
         self.bar.set_description_str(f"generate ({stage})", refresh=False)
         if not first:
             self.bar.update(1)  # the previous stage is done
@@ -55,17 +66,19 @@ def run(args) -> int:
     import os
 
     from .. import validate
-    from . import progress_stream
     from ..codegen.generate import generate
     from ..errors import InputError
     from ..files import immediate
     from ..runtime.functions import in_checkout
+    from . import progress_stream
 
     if args.out is None and not os.environ.get("PROSTHESIS_SYM_GENERATED") and not in_checkout():
         # An installed package's generated/ lies in site-packages: shipped with the wheel, verified
         # by its manifest, and not ours to rewrite. A generation goes where the user says.
-        raise InputError("generation needs the project checkout or an output folder: give --out DIR "
-                         "(and PROSTHESIS_SYM_GENERATED=DIR to use what it writes)")
+        raise InputError(
+            "generation needs the project checkout or an output folder: give --out DIR "
+            "(and PROSTHESIS_SYM_GENERATED=DIR to use what it writes)"
+        )
     if args.out is not None:
         validate.output_dir("--out", args.out)  # before the minute of derivation, not after
     from ..codegen.generate import GENERATION_STAGES, WRITING_STAGE

@@ -36,13 +36,21 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator
+from typing import Any
 
 from ..files import committing
 
-__all__ = ["run_program", "Terminated", "StdoutClosed", "EXIT_INTERRUPTED", "EXIT_TERMINATED", "flush_stdout",
-           "raise_if_asked_to_stop"]
+__all__ = [
+    "run_program",
+    "Terminated",
+    "StdoutClosed",
+    "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
+    "flush_stdout",
+    "raise_if_asked_to_stop",
+]
 
 EXIT_INTERRUPTED = 128 + signal.SIGINT
 """Exit status after SIGINT (130)."""

@@ -14,23 +14,37 @@ __all__ = ["register"]
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
-    parser.add_argument("--segments", type=validate.ascii_int, default=None, metavar="N",
-                        help="number of leg segments (2 = thigh and shank, the paper; 3 adds a foot)")
+    parser.add_argument(
+        "--segments",
+        type=validate.ascii_int,
+        default=None,
+        metavar="N",
+        help="number of leg segments (2 = thigh and shank, the paper; 3 adds a foot)",
+    )
 
 
 def register(sub) -> None:
     show = sub.add_parser("show", help="print the derived equations of the leg or its linearization")
     show.add_argument("what", choices=("leg", "linear"))
     show.add_argument("--format", choices=("pretty", "latex", "markdown"), default="pretty")
-    show.add_argument("--inputs", choices=("knee", "all"), default="knee",
-                      help="columns of B: the knee torque tau2 (the paper) or all torques")
+    show.add_argument(
+        "--inputs",
+        choices=("knee", "all"),
+        default="knee",
+        help="columns of B: the knee torque tau2 (the paper) or all torques",
+    )
     _add_model_options(show)
     show.set_defaults(func=run_show)
 
     lin = sub.add_parser("linearize", help="print the linear model about the hanging equilibrium")
-    lin.add_argument("--json", nargs="?", const="-", default="-", metavar="FILE",
-                     help="write the JSON to FILE (default, - or no FILE: standard output; JSON is the "
-                          "only output)")
+    lin.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        default="-",
+        metavar="FILE",
+        help="write the JSON to FILE (default, - or no FILE: standard output; JSON is the only output)",
+    )
     lin.add_argument("--inputs", choices=("knee", "all"), default="knee")
     _add_model_options(lin)
     lin.set_defaults(func=run_linearize)
@@ -72,7 +86,8 @@ def run_linearize(args) -> int:
         # allow_nan=False: never print NaN or Infinity (not JSON) for anything the check above missed
         text = json.dumps(data, indent=2, allow_nan=False)
     except ValueError:
-        raise ResultError("the linear model has a non-finite entry: the model overflowed for these "
-                          "parameters") from None
+        raise ResultError(
+            "the linear model has a non-finite entry: the model overflowed for these parameters"
+        ) from None
     emit_json(target, text)
     return 0

@@ -34,7 +34,6 @@ _SETTLED_AFTER = 0.5
 """The text report's "max |theta1| after" time [s]: past the first swing of the free response."""
 
 
-
 def _finite(text: str) -> float:
     # argparse type: a ValueError becomes its usual one-line "invalid _finite value: 'nan'" usage error.
     try:
@@ -53,8 +52,12 @@ def register(sub) -> None:
     leg.add_argument("--theta2", type=_finite, default=0.0, help="initial shank angle [rad] (default 0)")
     leg.add_argument("--duration", type=_finite, default=10.0, help="simulated time [s] (default 10)")
     leg.add_argument("--dt", type=_finite, default=0.01, help="output sample step [s] (default 0.01)")
-    leg.add_argument("--integrator", choices=("cvodes", "rk4"), default="cvodes",
-                     help="CasADi CVODES (rtol 1e-10) or the generated fixed-step RK4 (1 ms)")
+    leg.add_argument(
+        "--integrator",
+        choices=("cvodes", "rk4"),
+        default="cvodes",
+        help="CasADi CVODES (rtol 1e-10) or the generated fixed-step RK4 (1 ms)",
+    )
     leg.add_argument("--params", metavar="FILE", help="TOML parameter file")
     add_json_option(leg, "the time series")
     leg.add_argument("--plot", metavar="DIR", help=f"write {' and '.join(PLOT_FILES)} to DIR")
@@ -69,8 +72,8 @@ def register(sub) -> None:
 
 def run_leg(args) -> int:
     from ..parameters import load_parameters
-    from . import STDOUT, emit_json, figure_format, json_target
     from ..runtime.leg import simulate_free, simulate_rk4
+    from . import STDOUT, emit_json, figure_format, json_target
 
     # Everything a user can get wrong is checked before the parameters are even loaded.
     for option, value in (("--theta1", args.theta1), ("--theta2", args.theta2)):
@@ -81,8 +84,10 @@ def run_leg(args) -> int:
         raise InputError(f"--dt must be in (0, duration], got {args.dt}")
     validate.in_range("--dt", args.dt, MIN_DT, args.duration, unit="s")
     if args.duration / args.dt > MAX_SAMPLES:
-        raise InputError(f"--duration / --dt gives {args.duration / args.dt:.3g} samples, more than "
-                         f"{MAX_SAMPLES}: raise --dt or shorten --duration")
+        raise InputError(
+            f"--duration / --dt gives {args.duration / args.dt:.3g} samples, more than "
+            f"{MAX_SAMPLES}: raise --dt or shorten --duration"
+        )
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
@@ -94,29 +99,46 @@ def run_leg(args) -> int:
         result = simulate_rk4(leg, x0, args.duration, 1e-3)
         stride = max(1, int(round(args.dt / 1e-3)))
         from ..runtime.leg import FreeResponse
-        result = FreeResponse(result.time[::stride], result.state[::stride], result.kinetic[::stride],
-                              result.potential[::stride])
+
+        result = FreeResponse(
+            result.time[::stride], result.state[::stride], result.kinetic[::stride], result.potential[::stride]
+        )
     validate.finite_result("the simulated leg state", result.state)
     validate.finite_result("the leg's energy", [result.kinetic, result.potential])
     if plot is not None:
         write_plots(result, plot, leg.name, args.integrator, fmt)
     if json_out is not None:
-        emit_json(json_out, json.dumps({
-            "parameters": leg.name, "integrator": args.integrator,
-            "time": result.time.tolist(), "theta1": result.theta1.tolist(),
-            "theta2": result.theta2.tolist(), "omega1": result.state[:, 1].tolist(),
-            "omega2": result.state[:, 3].tolist(), "kinetic_energy": result.kinetic.tolist(),
-            "potential_energy": result.potential.tolist()}))
+        emit_json(
+            json_out,
+            json.dumps(
+                {
+                    "parameters": leg.name,
+                    "integrator": args.integrator,
+                    "time": result.time.tolist(),
+                    "theta1": result.theta1.tolist(),
+                    "theta2": result.theta2.tolist(),
+                    "omega1": result.state[:, 1].tolist(),
+                    "omega2": result.state[:, 3].tolist(),
+                    "kinetic_energy": result.kinetic.tolist(),
+                    "potential_energy": result.potential.tolist(),
+                }
+            ),
+        )
     if json_out != STDOUT:
         e0 = result.kinetic[0] + result.potential[0]
         e1 = result.kinetic[-1] + result.potential[-1]
         print(f"free response of the leg ({leg.name}), {args.integrator}, {result.time[-1]:g} s")
         late = result.theta1[result.time >= _SETTLED_AFTER]
-        after = (f"max |theta1| after {_SETTLED_AFTER:g} s {abs(late).max():.4f} rad" if late.size
-                 else f"(shorter than {_SETTLED_AFTER:g} s)")
+        after = (
+            f"max |theta1| after {_SETTLED_AFTER:g} s {abs(late).max():.4f} rad"
+            if late.size
+            else f"(shorter than {_SETTLED_AFTER:g} s)"
+        )
         print(f"  theta1: {result.theta1[0]:+.4f} -> {result.theta1[-1]:+.6f} rad, {after}")
-        print(f"  theta2: {result.theta2[0]:+.4f} -> {result.theta2[-1]:+.6f} rad, "
-              f"peak |theta2| {abs(result.theta2).max():.4f} rad")
+        print(
+            f"  theta2: {result.theta2[0]:+.4f} -> {result.theta2[-1]:+.6f} rad, "
+            f"peak |theta2| {abs(result.theta2).max():.4f} rad"
+        )
         print(f"  T + V: {e0:.4f} -> {e1:.4f} J (dissipated by friction: {e0 - e1:.4f} J)")
     return 0
 
@@ -144,8 +166,9 @@ def write_plots(result, out: Path, name: str, integrator: str = "cvodes", fmt: s
     x0 = result.state[0]
     start = rf"from $\theta_1(0)$ = {x0[0]:.3g} rad, $\theta_2(0)$ = {x0[2]:.3g} rad"
     for column, label, filename, title in (
-            (0, r"thigh angle $\theta_1$ [rad]", PLOT_FILES[0], "Hip (thigh) angle, free response"),
-            (2, r"shank angle $\theta_2$ [rad]", PLOT_FILES[1], "Knee (shank) angle, free response")):
+        (0, r"thigh angle $\theta_1$ [rad]", PLOT_FILES[0], "Hip (thigh) angle, free response"),
+        (2, r"shank angle $\theta_2$ [rad]", PLOT_FILES[1], "Knee (shank) angle, free response"),
+    ):
         fig, ax = new_figure()
         ax.plot(result.time, result.state[:, column])
         ax.axhline(0.0, color="k", lw=0.6)

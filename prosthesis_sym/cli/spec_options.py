@@ -27,34 +27,75 @@ def _range(field: str) -> str:
 
 def add_spec_options(parser: argparse.ArgumentParser, margins: bool = False) -> None:
     """Add the specification options to ``parser`` (values stay unchecked until :func:`spec_from_args`)."""
-    parser.add_argument("--overshoot", type=validate.ascii_float, default=_DEFAULTS.overshoot_pct, metavar="PCT",
-                        help=f"largest overshoot OV [%%], {_range('overshoot_pct')} (default %(default)g)")
-    parser.add_argument("--settling-time", type=validate.ascii_float, default=_DEFAULTS.settling_time_s, metavar="S",
-                        help=f"largest settling time ts [s] in the settling band, {_range('settling_time_s')} "
-                             "(default %(default)g)")
-    parser.add_argument("--ts", type=validate.ascii_float, default=_DEFAULTS.sample_time_s, metavar="S",
-                        help=f"sampling period Ts [s], {_range('sample_time_s')} (default %(default)g); "
-                             "ts/Ts must be >= 10")
-    parser.add_argument("--band", type=validate.ascii_float, default=_DEFAULTS.settling_band, metavar="FRAC",
-                        help="settling band, one of %s (default %%(default)g)"
-                             % ", ".join(f"{b:g}" for b in SETTLING_BANDS))
-    parser.add_argument("--disturbance", type=validate.ascii_float, default=_DEFAULTS.disturbance_Nm, metavar="NM",
-                        help="step disturbance on tau2 at %g s [N m] (default %%(default)g)"
-                             % _DEFAULTS.disturbance_time_s)
-    parser.add_argument("--reference", type=validate.ascii_float, default=_DEFAULTS.reference_rad, metavar="RAD",
-                        help="knee-angle step [rad] (default %(default)g, small enough for the nonlinear leg to "
-                             "stay near the linearization; 1 = the paper's unit step)")
+    parser.add_argument(
+        "--overshoot",
+        type=validate.ascii_float,
+        default=_DEFAULTS.overshoot_pct,
+        metavar="PCT",
+        help=f"largest overshoot OV [%%], {_range('overshoot_pct')} (default %(default)g)",
+    )
+    parser.add_argument(
+        "--settling-time",
+        type=validate.ascii_float,
+        default=_DEFAULTS.settling_time_s,
+        metavar="S",
+        help=f"largest settling time ts [s] in the settling band, {_range('settling_time_s')} (default %(default)g)",
+    )
+    parser.add_argument(
+        "--ts",
+        type=validate.ascii_float,
+        default=_DEFAULTS.sample_time_s,
+        metavar="S",
+        help=f"sampling period Ts [s], {_range('sample_time_s')} (default %(default)g); ts/Ts must be >= 10",
+    )
+    parser.add_argument(
+        "--band",
+        type=validate.ascii_float,
+        default=_DEFAULTS.settling_band,
+        metavar="FRAC",
+        help="settling band, one of %s (default %%(default)g)" % ", ".join(f"{b:g}" for b in SETTLING_BANDS),
+    )
+    parser.add_argument(
+        "--disturbance",
+        type=validate.ascii_float,
+        default=_DEFAULTS.disturbance_Nm,
+        metavar="NM",
+        help="step disturbance on tau2 at %g s [N m] (default %%(default)g)" % _DEFAULTS.disturbance_time_s,
+    )
+    parser.add_argument(
+        "--reference",
+        type=validate.ascii_float,
+        default=_DEFAULTS.reference_rad,
+        metavar="RAD",
+        help="knee-angle step [rad] (default %(default)g, small enough for the nonlinear leg to "
+        "stay near the linearization; 1 = the paper's unit step)",
+    )
     if margins:
-        parser.add_argument("--gain-margin", type=validate.ascii_float, default=_DEFAULTS.gain_margin_dB, metavar="DB",
-                            help="smallest gain margin [dB] (default %(default)g)")
-        parser.add_argument("--phase-margin", type=validate.ascii_float, default=_DEFAULTS.phase_margin_deg, metavar="DEG",
-                            help="smallest phase margin [deg] (default %(default)g)")
+        parser.add_argument(
+            "--gain-margin",
+            type=validate.ascii_float,
+            default=_DEFAULTS.gain_margin_dB,
+            metavar="DB",
+            help="smallest gain margin [dB] (default %(default)g)",
+        )
+        parser.add_argument(
+            "--phase-margin",
+            type=validate.ascii_float,
+            default=_DEFAULTS.phase_margin_deg,
+            metavar="DEG",
+            help="smallest phase margin [deg] (default %(default)g)",
+        )
 
 
-OPTIONS = {"overshoot": ("--overshoot", "overshoot_pct"), "settling_time": ("--settling-time", "settling_time_s"),
-           "ts": ("--ts", "sample_time_s"), "disturbance": ("--disturbance", "disturbance_Nm"),
-           "reference": ("--reference", "reference_rad"), "gain_margin": ("--gain-margin", "gain_margin_dB"),
-           "phase_margin": ("--phase-margin", "phase_margin_deg")}
+OPTIONS = {
+    "overshoot": ("--overshoot", "overshoot_pct"),
+    "settling_time": ("--settling-time", "settling_time_s"),
+    "ts": ("--ts", "sample_time_s"),
+    "disturbance": ("--disturbance", "disturbance_Nm"),
+    "reference": ("--reference", "reference_rad"),
+    "gain_margin": ("--gain-margin", "gain_margin_dB"),
+    "phase_margin": ("--phase-margin", "phase_margin_deg"),
+}
 """``{argparse dest: (option, DesignSpec field)}``: each option is checked against ``SPEC_BOUNDS[field]``."""
 
 
@@ -78,8 +119,13 @@ def spec_from_args(args: argparse.Namespace, max_samples: int = MAX_SAMPLES) -> 
 
 
 def _spec(args: argparse.Namespace) -> DesignSpec:
-    return DesignSpec(overshoot_pct=args.overshoot, settling_time_s=args.settling_time, sample_time_s=args.ts,
-                      settling_band=getattr(args, "band", _DEFAULTS.settling_band),
-                      disturbance_Nm=args.disturbance, reference_rad=args.reference,
-                      gain_margin_dB=getattr(args, "gain_margin", _DEFAULTS.gain_margin_dB),
-                      phase_margin_deg=getattr(args, "phase_margin", _DEFAULTS.phase_margin_deg))
+    return DesignSpec(
+        overshoot_pct=args.overshoot,
+        settling_time_s=args.settling_time,
+        sample_time_s=args.ts,
+        settling_band=getattr(args, "band", _DEFAULTS.settling_band),
+        disturbance_Nm=args.disturbance,
+        reference_rad=args.reference,
+        gain_margin_dB=getattr(args, "gain_margin", _DEFAULTS.gain_margin_dB),
+        phase_margin_deg=getattr(args, "phase_margin", _DEFAULTS.phase_margin_deg),
+    )

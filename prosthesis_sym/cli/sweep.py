@@ -65,9 +65,11 @@ def _check_subject_ranges(height_range, bmi_range) -> None:
     mass = PLAUSIBLE["body_mass"]
     lightest, heaviest = bmi_range[0] * height_range[0] ** 2, bmi_range[1] * height_range[1] ** 2
     if lightest < mass.low or heaviest > mass.high:
-        raise InputError(f"--bmi-range {bmi_range[0]:g} {bmi_range[1]:g} with --height-range {height_range[0]:g} "
-                         f"{height_range[1]:g} gives body masses {lightest:.3g} to {heaviest:.3g} kg, outside the "
-                         f"plausible [{mass.low:g}, {mass.high:g}] kg")
+        raise InputError(
+            f"--bmi-range {bmi_range[0]:g} {bmi_range[1]:g} with --height-range {height_range[0]:g} "
+            f"{height_range[1]:g} gives body masses {lightest:.3g} to {heaviest:.3g} kg, outside the "
+            f"plausible [{mass.low:g}, {mass.high:g}] kg"
+        )
 
 
 def register(sub) -> None:
@@ -75,51 +77,111 @@ def register(sub) -> None:
     from ..population.sampling import DEFAULT_BMI_RANGE, DEFAULT_DAMPER_TOLERANCE, DEFAULT_HEIGHT_RANGE
     from . import add_format_option, add_json_option
 
-    p = sub.add_parser("sweep", help="Monte Carlo sweep over subjects and damper tolerances (Dask)",
-                       description="Population robustness of the knee controllers: a Monte Carlo sweep "
-                                   "over subjects (height, body-mass index) and damper tolerances on Dask. "
-                                   "Nominal controllers, designed for the nominal subject (the paper's, or "
-                                   "the [leg] of --params): the root-locus PID (pid, meets the "
-                                   "specifications on the paper's subject) and the searched PI (pi). With "
-                                   "--params, the file's [damper] is the nominal damper the tolerance draws "
-                                   "around and its [knee] the knee mount of --swing; every subject's leg is "
-                                   "still Winter-scaled from its height and body mass.")
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="TOML parameter file (- = standard input): [leg] the nominal subject the nominal "
-                        "controllers are designed for (two segments), [damper] the nominal damper the "
-                        "tolerance draws around, [knee] the knee mount of --swing; the subjects' legs "
-                        "come from --height-range and --bmi-range (default: the paper's set)")
+    p = sub.add_parser(
+        "sweep",
+        help="Monte Carlo sweep over subjects and damper tolerances (Dask)",
+        description="Population robustness of the knee controllers: a Monte Carlo sweep "
+        "over subjects (height, body-mass index) and damper tolerances on Dask. "
+        "Nominal controllers, designed for the nominal subject (the paper's, or "
+        "the [leg] of --params): the root-locus PID (pid, meets the "
+        "specifications on the paper's subject) and the searched PI (pi). With "
+        "--params, the file's [damper] is the nominal damper the tolerance draws "
+        "around and its [knee] the knee mount of --swing; every subject's leg is "
+        "still Winter-scaled from its height and body mass.",
+    )
+    p.add_argument(
+        "--params",
+        metavar="FILE",
+        default=None,
+        help="TOML parameter file (- = standard input): [leg] the nominal subject the nominal "
+        "controllers are designed for (two segments), [damper] the nominal damper the "
+        "tolerance draws around, [knee] the knee mount of --swing; the subjects' legs "
+        "come from --height-range and --bmi-range (default: the paper's set)",
+    )
     p.add_argument("--subjects", type=_int, default=1000, metavar="N", help="number of subjects (default 1000)")
     p.add_argument("--seed", type=_int, default=1, help="seed of the population (default 1)")
-    p.add_argument("--height-range", type=_float, nargs=2, default=DEFAULT_HEIGHT_RANGE, metavar=("LOW", "HIGH"),
-                   help="body height [m] (default %g %g)" % DEFAULT_HEIGHT_RANGE)
-    p.add_argument("--bmi-range", type=_float, nargs=2, default=DEFAULT_BMI_RANGE, metavar=("LOW", "HIGH"),
-                   help="body-mass index [kg/m^2] (default %g %g)" % DEFAULT_BMI_RANGE)
-    p.add_argument("--damper-tolerance", type=_float, default=DEFAULT_DAMPER_TOLERANCE, metavar="FRAC",
-                   help=f"relative tolerance of each damper coefficient (default {DEFAULT_DAMPER_TOLERANCE:g} = "
-                        f"+-{100 * DEFAULT_DAMPER_TOLERANCE:g} %%)")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="address of a running Dask scheduler (default: an embedded LocalCluster)")
-    p.add_argument("--workers", type=_int, default=None, metavar="N",
-                   help="worker processes of the embedded cluster (default: the usable cores)")
-    p.add_argument("--batch-size", type=_int, default=None, metavar="N",
-                   help="subjects per Dask task (default: about 8 tasks per worker, at most 20)")
-    p.add_argument("--redesign", action="store_true",
-                   help="also design for each subject: the root-locus PID and the per-patient rule (patient)")
-    p.add_argument("--robust", action="store_true",
-                   help="also fit one robust PID on a training population (--train-seed) and sweep it (robust)")
-    p.add_argument("--train-seed", type=_int, default=None, metavar="SEED",
-                   help="seed of the robust PID's training population (default 2; must differ from --seed)")
-    p.add_argument("--train-subjects", type=_int, default=None, metavar="N",
-                   help="subjects of the training population (default 100, at most 400)")
-    p.add_argument("--swing", action="store_true",
-                   help="also simulate one swing phase with the semi-active damper controller (runtime.gait)")
-    p.add_argument("--nonlinear", choices=NONLINEAR_METHODS, default="rk4",
-                   help=f"integrator of the nonlinear loop: RK4 at Ts/{DEFAULT_SUBSTEPS} in one CasADi call "
-                        "(default) or CVODES per sample (the design report's, ~20x slower)")
+    p.add_argument(
+        "--height-range",
+        type=_float,
+        nargs=2,
+        default=DEFAULT_HEIGHT_RANGE,
+        metavar=("LOW", "HIGH"),
+        help="body height [m] (default %g %g)" % DEFAULT_HEIGHT_RANGE,
+    )
+    p.add_argument(
+        "--bmi-range",
+        type=_float,
+        nargs=2,
+        default=DEFAULT_BMI_RANGE,
+        metavar=("LOW", "HIGH"),
+        help="body-mass index [kg/m^2] (default %g %g)" % DEFAULT_BMI_RANGE,
+    )
+    p.add_argument(
+        "--damper-tolerance",
+        type=_float,
+        default=DEFAULT_DAMPER_TOLERANCE,
+        metavar="FRAC",
+        help=f"relative tolerance of each damper coefficient (default {DEFAULT_DAMPER_TOLERANCE:g} = "
+        f"+-{100 * DEFAULT_DAMPER_TOLERANCE:g} %%)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="address of a running Dask scheduler (default: an embedded LocalCluster)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_int,
+        default=None,
+        metavar="N",
+        help="worker processes of the embedded cluster (default: the usable cores)",
+    )
+    p.add_argument(
+        "--batch-size",
+        type=_int,
+        default=None,
+        metavar="N",
+        help="subjects per Dask task (default: about 8 tasks per worker, at most 20)",
+    )
+    p.add_argument(
+        "--redesign",
+        action="store_true",
+        help="also design for each subject: the root-locus PID and the per-patient rule (patient)",
+    )
+    p.add_argument(
+        "--robust",
+        action="store_true",
+        help="also fit one robust PID on a training population (--train-seed) and sweep it (robust)",
+    )
+    p.add_argument(
+        "--train-seed",
+        type=_int,
+        default=None,
+        metavar="SEED",
+        help="seed of the robust PID's training population (default 2; must differ from --seed)",
+    )
+    p.add_argument(
+        "--train-subjects",
+        type=_int,
+        default=None,
+        metavar="N",
+        help="subjects of the training population (default 100, at most 400)",
+    )
+    p.add_argument(
+        "--swing",
+        action="store_true",
+        help="also simulate one swing phase with the semi-active damper controller (runtime.gait)",
+    )
+    p.add_argument(
+        "--nonlinear",
+        choices=NONLINEAR_METHODS,
+        default="rk4",
+        help=f"integrator of the nonlinear loop: RK4 at Ts/{DEFAULT_SUBSTEPS} in one CasADi call "
+        "(default) or CVODES per sample (the design report's, ~20x slower)",
+    )
     p.add_argument("--no-margins", action="store_true", help="skip the gain and phase margins (faster)")
-    p.add_argument("--out", default="out/sweep", metavar="DIR",
-                   help="output folder (default out/sweep)")
+    p.add_argument("--out", default="out/sweep", metavar="DIR", help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     add_format_option(p, where="--out")
     add_json_option(p, "the summary (summary.json's content; with - it replaces the text on standard output)")
@@ -132,8 +194,9 @@ def _training_population(args, population):
 
     seed = TRAIN_SEED if args.train_seed is None else args.train_seed
     if seed == population.seed:
-        raise InputError(f"--train-seed must differ from --seed ({seed}): the robust PID is tested on "
-                         "subjects it was not fitted to")
+        raise InputError(
+            f"--train-seed must differ from --seed ({seed}): the robust PID is tested on subjects it was not fitted to"
+        )
     subjects = TRAIN_SUBJECTS if args.train_subjects is None else args.train_subjects
     validate.integer("--train-subjects", subjects, minimum=5, maximum=400)
     return dataclasses.replace(population, seed=seed, subjects=subjects)
@@ -146,8 +209,11 @@ def _fit_robust(ctx, train, client):
     from ..population.robust import robust_pid
     from ..population.sampling import sample_population
 
-    print(f"fitting the robust PID on {train.subjects} training subjects (seed {train.seed}); this takes "
-          f"about {max(5, train.subjects // 3)} s", file=sys.stderr)
+    print(
+        f"fitting the robust PID on {train.subjects} training subjects (seed {train.seed}); this takes "
+        f"about {max(5, train.subjects // 3)} s",
+        file=sys.stderr,
+    )
     robust = robust_pid(ctx.spec, train, nominal_leg=ctx.nominal_leg)
     train_ctx = dataclasses.replace(ctx, controllers=(("robust", robust.design),), redesign=False, swing=False)
     rows = run_sweep(sample_population(train), train_ctx, client=client).rows
@@ -178,15 +244,25 @@ def run(args) -> int:
     json_out = json_target(args.json)
     fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
     parameters = load_parameters(args.params)
-    population = PopulationSpec(subjects=args.subjects, seed=args.seed, height_range=tuple(args.height_range),
-                                bmi_range=tuple(args.bmi_range), damper_tolerance=args.damper_tolerance,
-                                damper=parameters.damper)
+    population = PopulationSpec(
+        subjects=args.subjects,
+        seed=args.seed,
+        height_range=tuple(args.height_range),
+        bmi_range=tuple(args.bmi_range),
+        damper_tolerance=args.damper_tolerance,
+        damper=parameters.damper,
+    )
     _check_subject_ranges(population.height_range, population.bmi_range)
     train = _training_population(args, population) if args.robust else None
     # One sweep at a time per folder, until its files have landed: two would mix their sets.
     # The nominal designs need no cluster: a leg they refuse (check_nominal first) fails here, before one starts.
-    ctx = nominal_context(redesign=args.redesign, nonlinear=args.nonlinear, margins=not args.no_margins,
-                          swing=args.swing, parameters=parameters)
+    ctx = nominal_context(
+        redesign=args.redesign,
+        nonlinear=args.nonlinear,
+        margins=not args.no_margins,
+        swing=args.swing,
+        parameters=parameters,
+    )
     try:
         with folder_lock(out, "a sweep"):
             _sweep(args, out, json_out, fmt, ctx, population, train)
@@ -199,8 +275,7 @@ def run(args) -> int:
 def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
     """The sweep itself, once everything a user can get wrong is checked (see :func:`run`)."""
     from ..population.engine import open_client, run_sweep
-    from ..population.results import (format_summary, results_frame, summarize, summary_json, write_results,
-                                      write_sample)
+    from ..population.results import format_summary, results_frame, summarize, summary_json, write_results, write_sample
     from ..population.sampling import sample_population
     from . import STDOUT, emit_json, progress_stream
 
@@ -213,19 +288,37 @@ def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
             robust, train_summary = _fit_robust(ctx, train, client)
             ctx = dataclasses.replace(ctx, controllers=(*ctx.controllers, ("robust", robust.design)))
         write_sample(subjects, out)
-        sweep = run_sweep(subjects, ctx, client=client, batch_size=args.batch_size,
-                          progress=progress_stream(args.progress))
+        sweep = run_sweep(
+            subjects, ctx, client=client, batch_size=args.batch_size, progress=progress_stream(args.progress)
+        )
     total = time.perf_counter() - started
     df = results_frame(sweep.rows)
-    summary = summarize(df, ctx, population, run={
-        "workers": sweep.workers, "batch_size": sweep.batch_size, "wall_time_s": sweep.wall_time_s,
-        "subjects_per_s": sweep.subjects_per_s, "total_time_s": total, "scheduler": sweep.scheduler})
+    summary = summarize(
+        df,
+        ctx,
+        population,
+        run={
+            "workers": sweep.workers,
+            "batch_size": sweep.batch_size,
+            "wall_time_s": sweep.wall_time_s,
+            "subjects_per_s": sweep.subjects_per_s,
+            "total_time_s": total,
+            "scheduler": sweep.scheduler,
+        },
+    )
     if robust is not None:
-        summary["robust"] = {"Kp": robust.design.Kp, "Ki": robust.design.Ki, "Kd": robust.design.Kd,
-                             "filter_pole": robust.design.filter_pole, "placement": robust.design.placement,
-                             "train_seed": robust.train.seed, "train_subjects": robust.train.subjects,
-                             "train_fraction_linear_full": robust.train_fraction_linear,
-                             "train_meets_specs": train_summary, "test_meets_specs": summary["meets_specs"]["robust"]}
+        summary["robust"] = {
+            "Kp": robust.design.Kp,
+            "Ki": robust.design.Ki,
+            "Kd": robust.design.Kd,
+            "filter_pole": robust.design.filter_pole,
+            "placement": robust.design.placement,
+            "train_seed": robust.train.seed,
+            "train_subjects": robust.train.subjects,
+            "train_fraction_linear_full": robust.train_fraction_linear,
+            "train_meets_specs": train_summary,
+            "test_meets_specs": summary["meets_specs"]["robust"],
+        }
     paths = write_results(df, summary, ctx, out, figures=not args.no_figures, fmt=fmt)
     if json_out is not None:
         # summary.json's text (its non-finite values made JSON-safe as in the file)

@@ -19,44 +19,87 @@ FAULT_PLOT = "walk_fault.png"
 
 CHOICES = ("semi-active", "constant", "passive-0", "passive-max", "torque", "all")
 _ORDER = CHOICES[:-1]
-_COLORS = {"semi-active": "tab:blue", "constant": "tab:purple", "passive-0": "tab:orange", "passive-max": "tab:red",
-           "torque": "tab:green"}
-_FIGURE_NAMES = {"semi-active": "phase-aware semi-active", "constant": "constant voltage (tuned)",
-                 "passive-0": "passive 0 V", "passive-max": r"passive $V_\mathrm{max}$",
-                 "torque": "ideal torque actuator"}
+_COLORS = {
+    "semi-active": "tab:blue",
+    "constant": "tab:purple",
+    "passive-0": "tab:orange",
+    "passive-max": "tab:red",
+    "torque": "tab:green",
+}
+_FIGURE_NAMES = {
+    "semi-active": "phase-aware semi-active",
+    "constant": "constant voltage (tuned)",
+    "passive-0": "passive 0 V",
+    "passive-max": r"passive $V_\mathrm{max}$",
+    "torque": "ideal torque actuator",
+}
 
 
 def add_parser(what) -> None:
     """Register ``walk`` under ``simulate``."""
-    from . import add_format_option, add_json_option
     from ..runtime.walk import HIP_STIFFNESS, MAX_STRIDES
+    from . import add_format_option, add_json_option
     from .walk_target import add_target_option
 
     walk = what.add_parser(
-        "walk", help="whole gait cycles: the loaded leg on the ground, the MR knee's controllers compared",
+        "walk",
+        help="whole gait cycles: the loaded leg on the ground, the MR knee's controllers compared",
         description="Strides of the loaded leg (body, thigh, shank, foot on a compliant ground) from one heel "
-                    "strike, with no reset between them: the wearer's hip drives the thigh, the other leg and a "
-                    "soft support carry the body, the knee is the MR damper under a controller (or an ideal "
-                    "torque actuator). Compared with Winter's normal-gait ensemble.")
-    walk.add_argument("--controller", choices=CHOICES, default=None,
-                      help="which controller (default: all; semi-active with --controller-target)")
-    walk.add_argument("--strides", type=int, default=10, metavar="N",
-                      help=f"strides after the first heel strike, 1 to {MAX_STRIDES} (default 10)")
-    walk.add_argument("--cadence", type=float, default=1.0, metavar="F",
-                      help="the wearer's cadence as a fraction of Winter's (default 1)")
-    walk.add_argument("--height", type=float, default=None, metavar="M",
-                      help="body height [m]: the leg scaled with Winter's table (default 1.77)")
+        "strike, with no reset between them: the wearer's hip drives the thigh, the other leg and a "
+        "soft support carry the body, the knee is the MR damper under a controller (or an ideal "
+        "torque actuator). Compared with Winter's normal-gait ensemble.",
+    )
+    walk.add_argument(
+        "--controller",
+        choices=CHOICES,
+        default=None,
+        help="which controller (default: all; semi-active with --controller-target)",
+    )
+    walk.add_argument(
+        "--strides",
+        type=int,
+        default=10,
+        metavar="N",
+        help=f"strides after the first heel strike, 1 to {MAX_STRIDES} (default 10)",
+    )
+    walk.add_argument(
+        "--cadence",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="the wearer's cadence as a fraction of Winter's (default 1)",
+    )
+    walk.add_argument(
+        "--height",
+        type=float,
+        default=None,
+        metavar="M",
+        help="body height [m]: the leg scaled with Winter's table (default 1.77)",
+    )
     walk.add_argument("--mass", type=float, default=None, metavar="KG", help="body mass [kg] (default 80)")
-    walk.add_argument("--hip-stiffness", type=float, default=HIP_STIFFNESS, metavar="K",
-                      help=f"the wearer's hip stiffness [N m/rad] (default {HIP_STIFFNESS:g}; 300 is a weak hip)")
-    walk.add_argument("--params", metavar="FILE",
-                      help="TOML parameter file ([damper], [knee], [walk]; - reads standard input)")
-    walk.add_argument("--fault-at", type=float, default=None, metavar="PCT",
-                      help="inject a sensor fault (the knee encoder reads NaN from then on) at PCT %% of stride 4, "
-                           "0 to 100 (0: its heel strike)")
-    walk.add_argument("--targets", action="store_true",
-                      help="also run the target scenarios (a weak hip, 85 %% and 115 %% cadence) and print the "
-                           "table of targets")
+    walk.add_argument(
+        "--hip-stiffness",
+        type=float,
+        default=HIP_STIFFNESS,
+        metavar="K",
+        help=f"the wearer's hip stiffness [N m/rad] (default {HIP_STIFFNESS:g}; 300 is a weak hip)",
+    )
+    walk.add_argument(
+        "--params", metavar="FILE", help="TOML parameter file ([damper], [knee], [walk]; - reads standard input)"
+    )
+    walk.add_argument(
+        "--fault-at",
+        type=float,
+        default=None,
+        metavar="PCT",
+        help="inject a sensor fault (the knee encoder reads NaN from then on) at PCT %% of stride 4, "
+        "0 to 100 (0: its heel strike)",
+    )
+    walk.add_argument(
+        "--targets",
+        action="store_true",
+        help="also run the target scenarios (a weak hip, 85 %% and 115 %% cadence) and print the table of targets",
+    )
     add_target_option(walk)
     add_json_option(walk, "the metrics and time series")
     walk.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
@@ -75,10 +118,14 @@ def format_table(metrics) -> list[str]:
     """The comparison table as text lines: one row per controller (the limit cycle's metrics)."""
     from ..runtime.walk import CONTROLLER_NAMES
 
-    head = (f"{'controller':<26} {'stance pk':>12} {'swing pk':>12} {'at HS':>6} {'RMS':>5} {'load':>5} "
-            f"{'vGRF peaks':>10} {'vGRF':>5} {'stride':>6} {'passive':>7} {'hip tau':>9} {'support x/y':>11}")
-    units = (f"{'':<26} {'[deg @ %]':>12} {'[deg @ %]':>12} {'[deg]':>6} {'[deg]':>5} {'[%]':>5} "
-             f"{'[BW]':>10} {'RMS':>5} {'[s]':>6} {'':>7} {'RMS/pk':>9} {'RMS [BW]':>11}")
+    head = (
+        f"{'controller':<26} {'stance pk':>12} {'swing pk':>12} {'at HS':>6} {'RMS':>5} {'load':>5} "
+        f"{'vGRF peaks':>10} {'vGRF':>5} {'stride':>6} {'passive':>7} {'hip tau':>9} {'support x/y':>11}"
+    )
+    units = (
+        f"{'':<26} {'[deg @ %]':>12} {'[deg @ %]':>12} {'[deg]':>6} {'[deg]':>5} {'[%]':>5} "
+        f"{'[BW]':>10} {'RMS':>5} {'[s]':>6} {'':>7} {'RMS/pk':>9} {'RMS [BW]':>11}"
+    )
     lines = [head, units]
     for m in metrics:
         if m.strides == 0:
@@ -92,7 +139,8 @@ def format_table(metrics) -> list[str]:
             f"{_fmt(m.vgrf_peaks_bw[0], '4.2f')}, {_fmt(m.vgrf_peaks_bw[1], '4.2f')} {_fmt(m.vgrf_rms_bw, '5.2f')} "
             f"{_fmt(m.stride_time, '6.3f')} {('yes' if m.passive else 'NO'):>7} "
             f"{_fmt(m.hip_torque_rms, '4.0f')}/{_fmt(m.hip_torque_peak, '4.0f')} "
-            f"{_fmt(m.support_rms_bw[0], '5.3f')}/{_fmt(m.support_rms_bw[1], '5.3f')}")
+            f"{_fmt(m.support_rms_bw[0], '5.3f')}/{_fmt(m.support_rms_bw[1], '5.3f')}"
+        )
     return lines
 
 
@@ -101,20 +149,35 @@ def _subject(args):
     from ..parameters import PLAUSIBLE
     from ..runtime.walk import walking_subject, walking_subject_from_file
 
-    height = 1.77 if args.height is None else validate.in_range(
-        "--height", args.height, PLAUSIBLE["height"].low, PLAUSIBLE["height"].high, unit="m")
-    mass = 80.0 if args.mass is None else validate.in_range(
-        "--mass", args.mass, PLAUSIBLE["body_mass"].low, PLAUSIBLE["body_mass"].high, unit="kg")
+    height = (
+        1.77
+        if args.height is None
+        else validate.in_range("--height", args.height, PLAUSIBLE["height"].low, PLAUSIBLE["height"].high, unit="m")
+    )
+    mass = (
+        80.0
+        if args.mass is None
+        else validate.in_range("--mass", args.mass, PLAUSIBLE["body_mass"].low, PLAUSIBLE["body_mass"].high, unit="kg")
+    )
     if args.params is not None:
         return walking_subject_from_file(args.params, height, mass)
     return walking_subject(height, mass)
 
 
 def run_walk(args) -> int:
-    from . import STDOUT, emit_json, figure_format, json_target
-    from ..runtime.walk import (FIRST_STEADY_STRIDE, Wearer, check_fault_at, check_strides, hip_damping,
-                                simulate_walk, stance_after, walk_metrics, walking_targets)
+    from ..runtime.walk import (
+        FIRST_STEADY_STRIDE,
+        Wearer,
+        check_fault_at,
+        check_strides,
+        hip_damping,
+        simulate_walk,
+        stance_after,
+        walk_metrics,
+        walking_targets,
+    )
     from ..runtime.walk_reference import CADENCE_RANGE
+    from . import STDOUT, emit_json, figure_format, json_target
     from .walk_target import check_controller_target, walk_on_target
 
     target = check_controller_target(args)
@@ -122,8 +185,10 @@ def run_walk(args) -> int:
     validate.in_range("--cadence", args.cadence, *CADENCE_RANGE, error=InputError)
     fault_at = check_fault_at(args.fault_at) if args.fault_at is not None else None
     if fault_at is not None and strides < FIRST_STEADY_STRIDE + 2:
-        raise InputError(f"--fault-at needs --strides {FIRST_STEADY_STRIDE + 2} or more (the fault is in stride "
-                         f"{FIRST_STEADY_STRIDE + 1} and the stance after it is drawn)")
+        raise InputError(
+            f"--fault-at needs --strides {FIRST_STEADY_STRIDE + 2} or more (the fault is in stride "
+            f"{FIRST_STEADY_STRIDE + 1} and the stance after it is drawn)"
+        )
     wearer = Wearer(hip_stiffness=args.hip_stiffness)
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
@@ -131,8 +196,11 @@ def run_walk(args) -> int:
     params = _subject(args)
     controllers = _ORDER if args.controller == "all" else (args.controller,)
     device = walk_on_target(params, target, strides, args.cadence, wearer, fault_at) if target else None
-    runs = [device.run] if device else [simulate_walk(params, c, strides, args.cadence, wearer, fault_at=fault_at)
-                                        for c in controllers]
+    runs = (
+        [device.run]
+        if device
+        else [simulate_walk(params, c, strides, args.cadence, wearer, fault_at=fault_at) for c in controllers]
+    )
     metrics = [walk_metrics(r) for r in runs]
     targets = walking_targets(params, wearer, runs, metrics) if args.targets else None
     if plot is not None:
@@ -146,18 +214,24 @@ def run_walk(args) -> int:
         if json_out == STDOUT:
             return _device_status(device)
     body = params.walk
-    print(f"walking: {params.source}, body {body.body_mass:g} kg; the wearer's cadence {args.cadence:g} of Winter's "
-          f"(stride {ref.stride_time:.3f} s), speed {ref.speed:.3f} m/s")
-    print(f"hip PD {wearer.hip_stiffness:g} N m/rad, {hip_damping(params, wearer):.1f} N m s/rad; support "
-          f"{wearer.support_hz[0]:g} / {wearer.support_hz[1]:g} Hz (forward / up); moment arm "
-          f"{params.knee.moment_arm * 100:g} cm, damper {params.damper.name} (Vmax {params.damper.v_max:g} V); "
-          f"Ts = {runs[0].Ts * 1e3:g} ms; metrics over strides {_steady(metrics)} of {strides}, each from heel "
-          f"strike to heel strike")
+    print(
+        f"walking: {params.source}, body {body.body_mass:g} kg; the wearer's cadence {args.cadence:g} of Winter's "
+        f"(stride {ref.stride_time:.3f} s), speed {ref.speed:.3f} m/s"
+    )
+    print(
+        f"hip PD {wearer.hip_stiffness:g} N m/rad, {hip_damping(params, wearer):.1f} N m s/rad; support "
+        f"{wearer.support_hz[0]:g} / {wearer.support_hz[1]:g} Hz (forward / up); moment arm "
+        f"{params.knee.moment_arm * 100:g} cm, damper {params.damper.name} (Vmax {params.damper.v_max:g} V); "
+        f"Ts = {runs[0].Ts * 1e3:g} ms; metrics over strides {_steady(metrics)} of {strides}, each from heel "
+        f"strike to heel strike"
+    )
     for line in format_table(metrics):
         print(line)
     if fault_at is not None:
-        print(f"sensor fault at {fault_at:g} % of stride {FIRST_STEADY_STRIDE + 1} (from then on the knee encoder's "
-              "reading is not a number); the stance after it:")
+        print(
+            f"sensor fault at {fault_at:g} % of stride {FIRST_STEADY_STRIDE + 1} (from then on the knee encoder's "
+            "reading is not a number); the stance after it:"
+        )
         for run in runs:
             peak, fell = stance_after(run)
             print(f"  {run.controller:<12} knee peak {peak:5.1f} deg" + (" (fell)" if fell else ""))
@@ -178,8 +252,10 @@ def _device_status(device) -> int:
 
     if device is None or device.same_as_python:
         return 0
-    print(f"prosthesis-sym: error: the walk on {device.report.target.name} differs from the Python "
-          "float controller's", file=sys.stderr)
+    print(
+        f"prosthesis-sym: error: the walk on {device.report.target.name} differs from the Python float controller's",
+        file=sys.stderr,
+    )
     return 1
 
 
@@ -199,8 +275,9 @@ def format_targets(targets) -> list[str]:
     widths = [max(w, len(h)) for w, h in zip(widths, ("target", "measured", "wanted"))]
     lines = [f"{'target':<{widths[0]}}  {'measured':<{widths[1]}}  {'wanted':<{widths[2]}}  verdict"]
     for t in targets:
-        lines.append(f"{t.name:<{widths[0]}}  {t.measured:<{widths[1]}}  {t.wanted:<{widths[2]}}  "
-                     f"{'met' if t.met else 'MISSED'}")
+        lines.append(
+            f"{t.name:<{widths[0]}}  {t.measured:<{widths[1]}}  {t.wanted:<{widths[2]}}  {'met' if t.met else 'MISSED'}"
+        )
     return lines
 
 
@@ -213,20 +290,38 @@ def _json(params, args, wearer, runs, metrics, targets) -> dict:
         return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, float).tolist()]
 
     return {
-        "subject": params.source, "body_mass": params.walk.body_mass, "cadence": args.cadence,
-        "strides": args.strides, "Ts": runs[0].Ts, "speed": runs[0].reference.speed,
+        "subject": params.source,
+        "body_mass": params.walk.body_mass,
+        "cadence": args.cadence,
+        "strides": args.strides,
+        "Ts": runs[0].Ts,
+        "speed": runs[0].reference.speed,
         "stride_time": runs[0].reference.stride_time,
-        "wearer": {"hip_stiffness": wearer.hip_stiffness, "hip_damping_ratio": wearer.hip_damping_ratio,
-                   "support_hz": list(wearer.support_hz)},
+        "wearer": {
+            "hip_stiffness": wearer.hip_stiffness,
+            "hip_damping_ratio": wearer.hip_damping_ratio,
+            "support_hz": list(wearer.support_hz),
+        },
         **({"fault_at_pct": args.fault_at} if args.fault_at is not None else {}),
-        "runs": {r.controller: {"t": clean(r.time), "knee_flexion_rad": clean(r.knee_flexion),
-                                "vgrf_bw": clean(r.vgrf), "hip_height_m": clean(r.hip_height),
-                                "voltage": clean(r.voltage), "state": [int(s) for s in r.gait_state],
-                                "heel_strikes": [float(t) for t in r.heel_strikes],
-                                "toe_offs": [float(t) for t in r.toe_offs], "fell": bool(r.fell),
-                                **({"fault_time": r.fault_time, "stance_after_fault_deg": stance_after(r)[0]}
-                                   if r.fault_time is not None else {})}
-                 for r in runs},
+        "runs": {
+            r.controller: {
+                "t": clean(r.time),
+                "knee_flexion_rad": clean(r.knee_flexion),
+                "vgrf_bw": clean(r.vgrf),
+                "hip_height_m": clean(r.hip_height),
+                "voltage": clean(r.voltage),
+                "state": [int(s) for s in r.gait_state],
+                "heel_strikes": [float(t) for t in r.heel_strikes],
+                "toe_offs": [float(t) for t in r.toe_offs],
+                "fell": bool(r.fell),
+                **(
+                    {"fault_time": r.fault_time, "stance_after_fault_deg": stance_after(r)[0]}
+                    if r.fault_time is not None
+                    else {}
+                ),
+            }
+            for r in runs
+        },
         "metrics": {m.controller: m.as_dict() for m in metrics},
         **({"targets": [t.as_dict() for t in targets]} if targets is not None else {}),
     }
@@ -244,7 +339,7 @@ def write_plots(runs, metrics, directory: Path, fmt: str | None = None) -> list[
     import numpy as np
 
     from ..control.walk import STATES
-    from ..figures import new_figure, save_figure, PAGE_WIDTH
+    from ..figures import PAGE_WIDTH, new_figure, save_figure
     from ..runtime.walk import FIRST_STEADY_STRIDE, stride_cycles
     from ..runtime.walk_reference import winter_ensemble
 
@@ -265,8 +360,10 @@ def write_plots(runs, metrics, directory: Path, fmt: str | None = None) -> list[
         ax.plot(ensemble.percent, mean, color="k", lw=1.0, ls="--", label=label, zorder=5)
 
     params = runs[0].params
-    note = (f"{params.walk.body_mass:g} kg, cadence {runs[0].reference.cadence:g}, "
-            f"hip {runs[0].wearer.hip_stiffness:g} N m/rad")
+    note = (
+        f"{params.walk.body_mass:g} kg, cadence {runs[0].reference.cadence:g}, "
+        f"hip {runs[0].wearer.hip_stiffness:g} N m/rad"
+    )
     fig, ax = new_figure(aspect=1.05)
     band(ax, *ensemble.knee_flexion_deg("r"), "Winter")
     for run in runs:
@@ -306,7 +403,9 @@ def write_plots(runs, metrics, directory: Path, fmt: str | None = None) -> list[
         cycles = stride_cycles(semi[0], semi[0].gait_state.astype(float))
         if len(cycles):
             last = cycles[-1]
-            ax2.step(pct, np.round(last), where="post", color=_COLORS["semi-active"], label="semi-active: state, last stride")
+            ax2.step(
+                pct, np.round(last), where="post", color=_COLORS["semi-active"], label="semi-active: state, last stride"
+            )
     ax2.set_yticks(range(len(STATES)))
     ax2.set_yticklabels(STATES)
     ax2.set_xlabel(xlabel)
@@ -331,8 +430,12 @@ def write_plots(runs, metrics, directory: Path, fmt: str | None = None) -> list[
         t0 = faulted[0].fault_time
         for run in faulted:
             near = (run.time >= t0 - 1.5) & (run.time <= t0 + 2.5)
-            ax.plot(run.time[near] - t0, np.degrees(run.knee_flexion[near]), color=_COLORS[run.controller],
-                    label=_FIGURE_NAMES[run.controller])
+            ax.plot(
+                run.time[near] - t0,
+                np.degrees(run.knee_flexion[near]),
+                color=_COLORS[run.controller],
+                label=_FIGURE_NAMES[run.controller],
+            )
             if run.actuator == "damper":
                 ax2.step(run.time[near] - t0, run.voltage[near], where="post", color=_COLORS[run.controller])
         ax.axhline(25.0, color="0.4", lw=0.8, ls=":", label="25 deg")

@@ -22,10 +22,15 @@ def add_target_option(walk) -> None:
     """Register ``--controller-target`` on ``simulate walk``."""
     from ..runtime.targets.pil import PIL_TARGETS
 
-    walk.add_argument("--controller-target", choices=tuple(PIL_TARGETS), default=None, metavar="TARGET",
-                      help="run the semi-active controller's generated C on an emulated microcontroller in the "
-                           f"loop ({', '.join(PIL_TARGETS)}: Cortex-M4F or Cortex-M0+ in QEMU), checked bit for bit "
-                           "against the Python float controller")
+    walk.add_argument(
+        "--controller-target",
+        choices=tuple(PIL_TARGETS),
+        default=None,
+        metavar="TARGET",
+        help="run the semi-active controller's generated C on an emulated microcontroller in the "
+        f"loop ({', '.join(PIL_TARGETS)}: Cortex-M4F or Cortex-M0+ in QEMU), checked bit for bit "
+        "against the Python float controller",
+    )
 
 
 def check_controller_target(args) -> str | None:
@@ -37,8 +42,9 @@ def check_controller_target(args) -> str | None:
     if target is None:
         return None
     if args.controller != "semi-active":
-        raise InputError(f"--controller-target runs the semi-active controller on the device; not --controller "
-                         f"{args.controller}")
+        raise InputError(
+            f"--controller-target runs the semi-active controller on the device; not --controller {args.controller}"
+        )
     if args.targets:
         raise InputError("--targets runs the Python controllers' scenarios; not with --controller-target")
     return target
@@ -55,10 +61,12 @@ class TargetWalk:
 
     def lines(self) -> list[str]:
         steps = self.run.time.size
-        return [*self.report.lines(),
-                f"  the whole run {self.wall_s:.1f} s; the knee trajectory "
-                + ("equals" if self.same_as_python else "DIFFERS FROM")
-                + f" the Python float controller's in the loop, bit for bit over {steps} samples"]
+        return [
+            *self.report.lines(),
+            f"  the whole run {self.wall_s:.1f} s; the knee trajectory "
+            + ("equals" if self.same_as_python else "DIFFERS FROM")
+            + f" the Python float controller's in the loop, bit for bit over {steps} samples",
+        ]
 
     def as_dict(self) -> dict:
         return {**self.report.as_dict(), "wall_s": self.wall_s, "same_as_python_float": self.same_as_python}
@@ -79,8 +87,9 @@ def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fa
 
     missing = missing_tools()
     if missing:
-        raise ResultError(f"--controller-target needs {', '.join(missing)} (install {' '.join(DEBIAN_PACKAGES)}: "
-                          "make tools)")
+        raise ResultError(
+            f"--controller-target needs {', '.join(missing)} (install {' '.join(DEBIAN_PACKAGES)}: make tools)"
+        )
     start = time.perf_counter()
     controller = pil_controller(params, target)
     try:
@@ -89,6 +98,7 @@ def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fa
     except TargetError as exc:
         raise ResultError(f"--controller-target {target}: {str(exc).splitlines()[0]}") from exc
     wall = time.perf_counter() - start
-    python = simulate_walk(params, python_float_controller(controller.config), strides, cadence, wearer,
-                           fault_at=fault_at)
+    python = simulate_walk(
+        params, python_float_controller(controller.config), strides, cadence, wearer, fault_at=fault_at
+    )
     return TargetWalk(run, controller.report, same_walk(run, python), wall)

@@ -97,21 +97,32 @@ def leg_sections(model: LegModel) -> list[Section]:
     """Energies, Lagrangian, Euler-Lagrange equations, M and F of the leg."""
     s = model.symbols
     n = model.segments
-    energies = Section("Energies", (
-        Equation("T", model.kinetic_energy),
-        Equation("V", model.potential_energy),
-        Equation("D", model.dissipation),
-        Equation("L = T - V", model.lagrangian),
-    ), note=(f"Leg of {n} segments; absolute angles theta_i from the downward vertical [rad], "
-             "rates omega_i [rad/s], accelerations alpha_i [rad/s^2]."))
-    el = Section("Euler-Lagrange equations", tuple(
-        Equation(sp.Symbol(f"tau{j + 1}"), sp.expand(model.equations[j] + s.tau[j])) for j in range(n)),
-        note="d/dt dL/d(omega) - dL/d(theta) + dD/d(omega) = tau.")
-    mf = Section("Mass matrix and forcing", (
-        Equation("M(q)", model.mass_matrix),
-        Equation("F(q, qd, tau)", model.forcing, latex="F(q, \\dot q, \\tau)"),
-    ), note="M(q) qdd = F(q, qd, tau); the generated functions solve this system, M is never inverted "
-            "symbolically.")
+    energies = Section(
+        "Energies",
+        (
+            Equation("T", model.kinetic_energy),
+            Equation("V", model.potential_energy),
+            Equation("D", model.dissipation),
+            Equation("L = T - V", model.lagrangian),
+        ),
+        note=(
+            f"Leg of {n} segments; absolute angles theta_i from the downward vertical [rad], "
+            "rates omega_i [rad/s], accelerations alpha_i [rad/s^2]."
+        ),
+    )
+    el = Section(
+        "Euler-Lagrange equations",
+        tuple(Equation(sp.Symbol(f"tau{j + 1}"), sp.expand(model.equations[j] + s.tau[j])) for j in range(n)),
+        note="d/dt dL/d(omega) - dL/d(theta) + dD/d(omega) = tau.",
+    )
+    mf = Section(
+        "Mass matrix and forcing",
+        (
+            Equation("M(q)", model.mass_matrix),
+            Equation("F(q, qd, tau)", model.forcing, latex="F(q, \\dot q, \\tau)"),
+        ),
+        note="M(q) qdd = F(q, qd, tau); the generated functions solve this system, M is never inverted symbolically.",
+    )
     sections = [energies, el, mf]
     if n == 2:
         sections.append(paper_section(model))
@@ -127,15 +138,27 @@ def paper_section(model: LegModel) -> Section:
     for diff in compare_with_paper(model):
         k = diff.equation[1]
         eqs.append(Equation(f"tau{k} (paper)", diff.paper, latex=f"\\tau_{k}^{{\\mathrm{{paper}}}}"))
-        eqs.append(Equation(f"tau{k} (derived) - tau{k} (paper)", diff.difference,
-                            latex=f"\\tau_{k}^{{\\mathrm{{derived}}}} - \\tau_{k}^{{\\mathrm{{paper}}}}"))
-        notes.append(f"equation {diff.equation}: " + ("agrees with the derivation" if diff.agrees else
-                     "DIFFERS from the derivation by the term shown"))
-    notes.append("The paper's equation (2) prints the coupling term with the shank acceleration alpha2; "
-                 "the derivation gives the thigh acceleration alpha1 (M must be symmetric), and the paper's "
-                 "own A and B follow from alpha1, so the print is a typo.")
-    return Section("Comparison with the paper's equations (1) and (2) (point masses)", tuple(eqs),
-                   note="; ".join(notes[:-1]) + ". " + notes[-1])
+        eqs.append(
+            Equation(
+                f"tau{k} (derived) - tau{k} (paper)",
+                diff.difference,
+                latex=f"\\tau_{k}^{{\\mathrm{{derived}}}} - \\tau_{k}^{{\\mathrm{{paper}}}}",
+            )
+        )
+        notes.append(
+            f"equation {diff.equation}: "
+            + ("agrees with the derivation" if diff.agrees else "DIFFERS from the derivation by the term shown")
+        )
+    notes.append(
+        "The paper's equation (2) prints the coupling term with the shank acceleration alpha2; "
+        "the derivation gives the thigh acceleration alpha1 (M must be symmetric), and the paper's "
+        "own A and B follow from alpha1, so the print is a typo."
+    )
+    return Section(
+        "Comparison with the paper's equations (1) and (2) (point masses)",
+        tuple(eqs),
+        note="; ".join(notes[:-1]) + ". " + notes[-1],
+    )
 
 
 EXPLICIT_LINEARIZATION_MAX_SEGMENTS = 2
@@ -155,26 +178,36 @@ def linear_sections(model: LegModel, params: LegParams, inputs: str = "knee") ->
     where = f"x = ({', '.join(lin.state)}), u = ({', '.join(lin.input)}), about x = 0, u = 0."
     if model.segments <= EXPLICIT_LINEARIZATION_MAX_SEGMENTS:
         a_sym, b_sym = symbolic_linearization(model)
-        symbolic = Section("Linearization (symbolic)", (
-            Equation("A", a_sym), Equation("B", b_sym[:, cols])), note=where)
+        symbolic = Section(
+            "Linearization (symbolic)", (Equation("A", a_sym), Equation("B", b_sym[:, cols])), note=where
+        )
     else:
         parts = jacobian_parts(model)
-        symbolic = Section("Linearization (symbolic, implicit form)", (
-            Equation("M(q*)", parts.mass_matrix),
-            Equation("M(q*) d(qdd)/dx", parts.dforcing_dx, latex="M(q^*)\\,\\partial\\ddot q/\\partial x"),
-            Equation("M(q*) d(qdd)/du", parts.dforcing_du[:, cols],
-                     latex="M(q^*)\\,\\partial\\ddot q/\\partial u")),
+        symbolic = Section(
+            "Linearization (symbolic, implicit form)",
+            (
+                Equation("M(q*)", parts.mass_matrix),
+                Equation("M(q*) d(qdd)/dx", parts.dforcing_dx, latex="M(q^*)\\,\\partial\\ddot q/\\partial x"),
+                Equation("M(q*) d(qdd)/du", parts.dforcing_du[:, cols], latex="M(q^*)\\,\\partial\\ddot q/\\partial u"),
+            ),
             note=where + " A interleaves the identity rows d(theta_i)/dt = omega_i with the rows of "
-                         "d(qdd)/dx; B likewise with d(qdd)/du.")
+            "d(qdd)/dx; B likewise with d(qdd)/du.",
+        )
 
     def numeric(arr) -> sp.Matrix:
         return sp.Matrix(arr).applyfunc(lambda v: sp.Float(round(float(v), 4), 8))
 
     return [
         symbolic,
-        Section(f"Linearization (numeric, parameters: {params.name})", (
-            Equation("A", numeric(lin.A)), Equation("B", numeric(lin.B)),
-            Equation("C", sp.Matrix(lin.C.astype(int))), Equation("D", sp.Matrix(lin.D.astype(int))))),
+        Section(
+            f"Linearization (numeric, parameters: {params.name})",
+            (
+                Equation("A", numeric(lin.A)),
+                Equation("B", numeric(lin.B)),
+                Equation("C", sp.Matrix(lin.C.astype(int))),
+                Equation("D", sp.Matrix(lin.D.astype(int))),
+            ),
+        ),
     ]
 
 
@@ -184,9 +217,15 @@ def damper_sections() -> list[Section]:
 
     model = derive_damper()
     names = (("dy/dt", "\\dot y"), ("dz/dt", "\\dot z"), ("du/dt", "\\dot u"))
-    return [Section("MR damper (modified Bouc-Wen)", (
-        *(Equation(plain, model.state_derivative[i], latex=tex) for i, (plain, tex) in enumerate(names)),
-        Equation("F", model.force),
-        Equation("S", model.stored_energy),
-    ), note="States y [m], z [m], u [V]; piston displacement x [m] and rate [m/s]; commanded voltage v [V]. "
-            "S is the energy stored in the springs and the hysteretic element (MODEL.md section 5).")]
+    return [
+        Section(
+            "MR damper (modified Bouc-Wen)",
+            (
+                *(Equation(plain, model.state_derivative[i], latex=tex) for i, (plain, tex) in enumerate(names)),
+                Equation("F", model.force),
+                Equation("S", model.stored_energy),
+            ),
+            note="States y [m], z [m], u [V]; piston displacement x [m] and rate [m/s]; commanded voltage v [V]. "
+            "S is the energy stored in the springs and the hysteretic element (MODEL.md section 5).",
+        )
+    ]

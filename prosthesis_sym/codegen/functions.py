@@ -29,8 +29,8 @@ the SymPy derivatives of M and F: ``M dqdd/dx = dF/dx - d(M qdd)/dx``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import casadi as ca
 import sympy as sp
@@ -42,8 +42,16 @@ from ..symbolic.leg import derive_leg
 from ..symbolic.walk import derive_walk
 from .translate import SXTranslator
 
-__all__ = ["Arg", "FunctionSpec", "leg_functions", "damper_functions", "knee_functions", "walk_functions",
-           "all_functions", "ODE_FUNCTIONS"]
+__all__ = [
+    "Arg",
+    "FunctionSpec",
+    "leg_functions",
+    "damper_functions",
+    "knee_functions",
+    "walk_functions",
+    "all_functions",
+    "ODE_FUNCTIONS",
+]
 
 
 @dataclass(frozen=True)
@@ -56,8 +64,12 @@ class Arg:
     description: str
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "shape": list(self.shape), "entries": list(self.entries),
-                "description": self.description}
+        return {
+            "name": self.name,
+            "shape": list(self.shape),
+            "entries": list(self.entries),
+            "description": self.description,
+        }
 
 
 @dataclass(frozen=True)
@@ -71,9 +83,12 @@ class FunctionSpec:
     function: ca.Function
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "doc": self.doc,
-                "inputs": [a.as_dict() for a in self.inputs],
-                "outputs": [a.as_dict() for a in self.outputs]}
+        return {
+            "name": self.name,
+            "doc": self.doc,
+            "inputs": [a.as_dict() for a in self.inputs],
+            "outputs": [a.as_dict() for a in self.outputs],
+        }
 
 
 ODE_FUNCTIONS = ("leg_ode", "damper_ode", "knee_torque_ode")
@@ -162,22 +177,46 @@ def leg_functions(segments: int = 2) -> list[FunctionSpec]:
     x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
     return [
-        _make("leg_ode", (state_arg, input_arg, param_arg), (xdot_arg,), (x, u, p), (xdot,),
-              "Explicit first-order leg dynamics: qdd solves M(q) qdd = F(q, qd, u)."),
-        _make("leg_jacobians", (state_arg, input_arg, param_arg),
-              (Arg("A", (2 * n, 2 * n), (), "d xdot / d x"), Arg("B", (2 * n, n), (), "d xdot / d u")),
-              (x, u, p), (jac_a, jac_b),
-              "Jacobians of leg_ode, assembled from the symbolic derivatives of M and F."),
-        _make("leg_mass_matrix",
-              (_arg("q", angles, "absolute angles"), param_arg),
-              (Arg("M", (n, n), (), "mass matrix [kg m^2]"),), (q, p), (mass_q,),
-              "Mass matrix M(q)."),
-        _make("leg_energy", (state_arg, param_arg),
-              (Arg("T", (1, 1), ("T [J]",), "kinetic energy"), Arg("V", (1, 1), ("V [J]",), "potential energy")),
-              (x, p), (kinetic, potential), "Kinetic and potential energy."),
-        _make("leg_rk4_step", (state_arg, input_arg, param_arg, _col("h", ("h [s]",), "step size")),
-              (_col("x_next", state_arg.entries, "state after one RK4 step with u held"),),
-              (x, u, p, h), (x_next,), "One classical fixed-step RK4 step of leg_ode (embedded use)."),
+        _make(
+            "leg_ode",
+            (state_arg, input_arg, param_arg),
+            (xdot_arg,),
+            (x, u, p),
+            (xdot,),
+            "Explicit first-order leg dynamics: qdd solves M(q) qdd = F(q, qd, u).",
+        ),
+        _make(
+            "leg_jacobians",
+            (state_arg, input_arg, param_arg),
+            (Arg("A", (2 * n, 2 * n), (), "d xdot / d x"), Arg("B", (2 * n, n), (), "d xdot / d u")),
+            (x, u, p),
+            (jac_a, jac_b),
+            "Jacobians of leg_ode, assembled from the symbolic derivatives of M and F.",
+        ),
+        _make(
+            "leg_mass_matrix",
+            (_arg("q", angles, "absolute angles"), param_arg),
+            (Arg("M", (n, n), (), "mass matrix [kg m^2]"),),
+            (q, p),
+            (mass_q,),
+            "Mass matrix M(q).",
+        ),
+        _make(
+            "leg_energy",
+            (state_arg, param_arg),
+            (Arg("T", (1, 1), ("T [J]",), "kinetic energy"), Arg("V", (1, 1), ("V [J]",), "potential energy")),
+            (x, p),
+            (kinetic, potential),
+            "Kinetic and potential energy.",
+        ),
+        _make(
+            "leg_rk4_step",
+            (state_arg, input_arg, param_arg, _col("h", ("h [s]",), "step size")),
+            (_col("x_next", state_arg.entries, "state after one RK4 step with u held"),),
+            (x, u, p, h),
+            (x_next,),
+            "One classical fixed-step RK4 step of leg_ode (embedded use).",
+        ),
     ]
 
 
@@ -185,8 +224,12 @@ def damper_functions() -> list[FunctionSpec]:
     """The MR damper's generated functions (modified Bouc-Wen)."""
     model = derive_damper()
     sy = model.symbols
-    s, xd, v, p = (_sym("s", layout.DAMPER_STATE.size), _sym("xd", layout.DAMPER_DRIVE.size),
-                   _sym("v", layout.DAMPER_VOLTAGE.size), _sym("p", layout.DAMPER_PARAMETERS.size))
+    s, xd, v, p = (
+        _sym("s", layout.DAMPER_STATE.size),
+        _sym("xd", layout.DAMPER_DRIVE.size),
+        _sym("v", layout.DAMPER_VOLTAGE.size),
+        _sym("p", layout.DAMPER_PARAMETERS.size),
+    )
     table = {**_bind(sy.state, s), **_bind(sy.drive, xd), **_bind((sy.voltage,), v), **_bind(sy.params, p)}
     translate = SXTranslator(table)
     sdot = translate(model.state_derivative)
@@ -194,20 +237,38 @@ def damper_functions() -> list[FunctionSpec]:
     jac_s = translate(model.jacobian_state)
     jac_in = translate(model.jacobian_input)
 
-    state_arg = _arg("s", layout.DAMPER_STATE,
-                     "damper state: internal displacement, hysteretic variable, filtered voltage")
+    state_arg = _arg(
+        "s", layout.DAMPER_STATE, "damper state: internal displacement, hysteretic variable, filtered voltage"
+    )
     drive_arg = _arg("xd", layout.DAMPER_DRIVE, "piston displacement and rate")
     volt_arg = _arg("v", layout.DAMPER_VOLTAGE, "commanded coil voltage")
     param_arg = _arg("p", layout.DAMPER_PARAMETERS, "damper parameters, in the order of DamperParams.names")
     ins = (state_arg, drive_arg, volt_arg, param_arg)
     return [
-        _make("damper_ode", ins, (_rates("sdot", layout.DAMPER_STATE, "state derivative"),),
-              (s, xd, v, p), (sdot,), "Modified Bouc-Wen damper dynamics (Spencer et al. 1997)."),
-        _make("damper_force", ins, (_arg("F", _FORCE, "damper force on the piston"),),
-              (s, xd, v, p), (force,), "Damper force F = c1 ydot + k1 (x - x0)."),
-        _make("damper_jacobians", ins,
-              (Arg("J_s", (3, 3), (), "d sdot / d s"), Arg("J_in", (3, 3), (), "d sdot / d (x, xdot, v)")),
-              (s, xd, v, p), (jac_s, jac_in), "Symbolic Jacobians of damper_ode."),
+        _make(
+            "damper_ode",
+            ins,
+            (_rates("sdot", layout.DAMPER_STATE, "state derivative"),),
+            (s, xd, v, p),
+            (sdot,),
+            "Modified Bouc-Wen damper dynamics (Spencer et al. 1997).",
+        ),
+        _make(
+            "damper_force",
+            ins,
+            (_arg("F", _FORCE, "damper force on the piston"),),
+            (s, xd, v, p),
+            (force,),
+            "Damper force F = c1 ydot + k1 (x - x0).",
+        ),
+        _make(
+            "damper_jacobians",
+            ins,
+            (Arg("J_s", (3, 3), (), "d sdot / d s"), Arg("J_in", (3, 3), (), "d sdot / d (x, xdot, v)")),
+            (s, xd, v, p),
+            (jac_s, jac_in),
+            "Symbolic Jacobians of damper_ode.",
+        ),
     ]
 
 
@@ -221,10 +282,13 @@ def _knee_mr_functions(segments: int, qdd: list[ca.SX]) -> list[FunctionSpec]:
     n = segments
     states, params = layout.knee_state(n), layout.knee_parameters(n)
     nx = states.size
-    x, hip, v, p = (_sym("x", nx), _sym("hip", layout.KNEE_HIP.size), _sym("v", layout.DAMPER_VOLTAGE.size),
-                    _sym("p", params.size))
-    table = {**_bind(model.state, x), **_bind((model.voltage,), v), **_bind(model.params, p),
-             **dict(zip(ls.qdd, qdd))}
+    x, hip, v, p = (
+        _sym("x", nx),
+        _sym("hip", layout.KNEE_HIP.size),
+        _sym("v", layout.DAMPER_VOLTAGE.size),
+        _sym("p", params.size),
+    )
+    table = {**_bind(model.state, x), **_bind((model.voltage,), v), **_bind(model.params, p), **dict(zip(ls.qdd, qdd))}
     table.update({t: ca.SX(0) for t in ls.tau})  # no actuator: the damper is the only knee force
     translate = SXTranslator(table)
 
@@ -248,38 +312,74 @@ def _knee_mr_functions(segments: int, qdd: list[ca.SX]) -> list[FunctionSpec]:
     jac = ca.densify(ca.vertcat(*rows, translate(model.damper_rates_state_jacobian())))
     dqdd_r_hip = ca.solve(mass[1:, 1:], -mass[1:, 0])
     hip_rows = [ca.SX(1) if i == 0 else dqdd_r_hip[i - 1] for i in range(n)]
-    jac_hip = ca.densify(ca.vertcat(*[e for i in range(n) for e in (ca.SX(1, 1), hip_rows[i])],
-                                    ca.SX(layout.DAMPER_STATE.size, 1)))
+    jac_hip = ca.densify(
+        ca.vertcat(*[e for i in range(n) for e in (ca.SX(1, 1), hip_rows[i])], ca.SX(layout.DAMPER_STATE.size, 1))
+    )
     # The voltage enters only the coil filter: F depends on the filtered u, not on v.
     jac_v = ca.densify(ca.vertcat(ca.SX(2 * n, 1), translate(model.damper_jacobian_voltage)))
 
-    by_output = {"phi": model.knee_flexion, "phidot": model.knee_flexion_rate, "x": model.piston,
-                 "xdot": model.piston_rate, "F": model.force, "tau_d": model.generalized_forces[1],
-                 "S": model.stored_energy, "P": model.damper_power, "P_alpha": model.alpha_rate_power,
-                 "tau_stop": model.stop_forces[1]}
+    by_output = {
+        "phi": model.knee_flexion,
+        "phidot": model.knee_flexion_rate,
+        "x": model.piston,
+        "xdot": model.piston_rate,
+        "F": model.force,
+        "tau_d": model.generalized_forces[1],
+        "S": model.stored_energy,
+        "P": model.damper_power,
+        "P_alpha": model.alpha_rate_power,
+        "tau_stop": model.stop_forces[1],
+    }
     outputs = translate(sp.Matrix([by_output[name] for name in layout.KNEE_OUTPUTS.names]))
 
     state_arg = _arg("x", states, "leg state (absolute angles and rates, interleaved), then the damper state")
-    ins = (state_arg, _hip_arg(), _arg("v", layout.DAMPER_VOLTAGE, "commanded coil voltage"),
-           _arg("p", params, "leg parameters (LegParams.names), damper parameters (DamperParams.names), "
-                             "mounting and extension stop (KneeMount.names)"))
+    ins = (
+        state_arg,
+        _hip_arg(),
+        _arg("v", layout.DAMPER_VOLTAGE, "commanded coil voltage"),
+        _arg(
+            "p",
+            params,
+            "leg parameters (LegParams.names), damper parameters (DamperParams.names), "
+            "mounting and extension stop (KneeMount.names)",
+        ),
+    )
     return [
-        _make("knee_mr_ode", ins, (_rates("xdot", states, "state derivative"),), (x, hip, v, p), (xdot,),
-              "Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration."),
-        _make("knee_mr_jacobian", ins,
-              (Arg("J_x", (nx, nx), (), "d xdot / d x"), Arg("J_hip", (nx, 1), (), "d xdot / d hip"),
-               Arg("J_v", (nx, 1), (), "d xdot / d v")),
-              (x, hip, v, p), (jac, jac_hip, jac_v),
-              "Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0)."),
-        _make("knee_mr_outputs", (state_arg, ins[2], ins[3]), (_arg("y", layout.KNEE_OUTPUTS, "knee outputs"),),
-              (x, v, p), (outputs,),
-              "Knee flexion, piston motion, damper force and torque on the shank, energy terms."),
+        _make(
+            "knee_mr_ode",
+            ins,
+            (_rates("xdot", states, "state derivative"),),
+            (x, hip, v, p),
+            (xdot,),
+            "Leg with the MR damper across the knee (Q1 = a F, Q2 = -a F), hip by prescribed acceleration.",
+        ),
+        _make(
+            "knee_mr_jacobian",
+            ins,
+            (
+                Arg("J_x", (nx, nx), (), "d xdot / d x"),
+                Arg("J_hip", (nx, 1), (), "d xdot / d hip"),
+                Arg("J_v", (nx, 1), (), "d xdot / d v"),
+            ),
+            (x, hip, v, p),
+            (jac, jac_hip, jac_v),
+            "Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0).",
+        ),
+        _make(
+            "knee_mr_outputs",
+            (state_arg, ins[2], ins[3]),
+            (_arg("y", layout.KNEE_OUTPUTS, "knee outputs"),),
+            (x, v, p),
+            (outputs,),
+            "Knee flexion, piston motion, damper force and torque on the shank, energy terms.",
+        ),
     ]
 
 
 def _hip_arg() -> Arg:
-    return _arg("hip", layout.KNEE_HIP,
-                "prescribed thigh angular acceleration: the hip follows the thigh trajectory exactly")
+    return _arg(
+        "hip", layout.KNEE_HIP, "prescribed thigh angular acceleration: the hip follows the thigh trajectory exactly"
+    )
 
 
 def _knee_torque_function(segments: int, qdd: list[ca.SX]) -> FunctionSpec:
@@ -292,8 +392,12 @@ def _knee_torque_function(segments: int, qdd: list[ca.SX]) -> FunctionSpec:
     ls = leg.symbols
     n = segments
     states, torques, params = layout.leg_state(n), layout.knee_torque_input(n), layout.knee_parameters(n)
-    x, hip, tau, p = (_sym("x", states.size), _sym("hip", layout.KNEE_HIP.size), _sym("tau", torques.size),
-                      _sym("p", params.size))
+    x, hip, tau, p = (
+        _sym("x", states.size),
+        _sym("hip", layout.KNEE_HIP.size),
+        _sym("tau", torques.size),
+        _sym("p", params.size),
+    )
     table = {**_bind(ls.state, x), **_bind(model.params, p), **dict(zip(ls.qdd, qdd))}
     table[ls.tau[0]] = ca.SX(0)  # the hip torque is whatever the prescribed motion takes
     table.update(_bind(ls.tau[1:], tau))
@@ -302,12 +406,21 @@ def _knee_torque_function(segments: int, qdd: list[ca.SX]) -> FunctionSpec:
     forcing = translate(leg.forcing + model.stop_forces)
     acc = ca.vertcat(hip[0], ca.solve(mass[1:, 1:], forcing[1:] - mass[1:, 0] * hip[0]))
     xdot = ca.vertcat(*[e for i in range(n) for e in (x[2 * i + 1], acc[i])])
-    ins = (_arg("x", states, "leg state: absolute angles and rates, interleaved"), _hip_arg(),
-           _arg("tau", torques, "ideal actuator torques on the distal angles (tau[0] is the knee torque tau2)"),
-           _arg("p", params, "knee parameters (leg, damper, mount and stop; the damper's unused here)"))
-    return _make("knee_torque_ode", ins, (_rates("xdot", states, "state derivative"),), (x, hip, tau, p), (xdot,),
-                 "Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration "
-                 "(the PI benchmark).")
+    ins = (
+        _arg("x", states, "leg state: absolute angles and rates, interleaved"),
+        _hip_arg(),
+        _arg("tau", torques, "ideal actuator torques on the distal angles (tau[0] is the knee torque tau2)"),
+        _arg("p", params, "knee parameters (leg, damper, mount and stop; the damper's unused here)"),
+    )
+    return _make(
+        "knee_torque_ode",
+        ins,
+        (_rates("xdot", states, "state derivative"),),
+        (x, hip, tau, p),
+        (xdot,),
+        "Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration "
+        "(the PI benchmark).",
+    )
 
 
 def knee_functions(segments: int = 2) -> list[FunctionSpec]:
@@ -330,40 +443,89 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
     command_layout = layout.DAMPER_VOLTAGE if actuator == "damper" else layout.WALK_KNEE_TORQUE
     params = layout.walk_parameters()
     command_name = command_layout.names[0] if actuator == "torque" else "v"
-    x, u, c, p = (_sym("x", states.size), _sym("u", layout.WALK_INPUT.size), _sym(command_name, 1),
-                  _sym("p", params.size))
+    x, u, c, p = (
+        _sym("x", states.size),
+        _sym("u", layout.WALK_INPUT.size),
+        _sym(command_name, 1),
+        _sym("p", params.size),
+    )
     qdd = [ca.SX.sym(str(a)) for a in model.qdd]
-    translate = SXTranslator({**_bind(model.state, x), **_bind(model.inputs, u), model.command: c[0],
-                              **_bind(model.params, p), **dict(zip(model.qdd, qdd))})
+    translate = SXTranslator(
+        {
+            **_bind(model.state, x),
+            **_bind(model.inputs, u),
+            model.command: c[0],
+            **_bind(model.params, p),
+            **dict(zip(model.qdd, qdd)),
+        }
+    )
     acc = ca.solve(translate(model.mass_matrix), translate(model.forcing))
     rigid = [e for i in range(len(model.q)) for e in (x[2 * i + 1], acc[i])]
     xdot = ca.vertcat(*rigid, translate(model.damper_rates)) if actuator == "damper" else ca.vertcat(*rigid)
     outputs = translate(sp.Matrix([model.outputs[name] for name in layout.WALK_OUTPUTS.names]))
     outputs = ca.substitute(outputs, ca.vertcat(*qdd), acc)
     tag = "mr" if actuator == "damper" else "torque"
-    what = ("the MR damper across the knee (Q1 = a F, Q2 = -a F)" if actuator == "damper" else
-            "an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh)")
-    ins = (_arg("x", states, "body and leg coordinates and rates, interleaved" +
-                (", then the damper state" if actuator == "damper" else "")),
-           _arg("u", layout.WALK_INPUT, "the wearer's hip torque and the external force on the body at the hip"),
-           _arg(command_name, command_layout,
-                "commanded coil voltage" if actuator == "damper" else "ideal knee actuator torque"),
-           _arg("p", params, "walk parameters: 3-segment leg (LegParams.names), body and ground (WalkParams), "
-                             "damper (DamperParams.names), knee mount (KneeMount.names)"))
+    what = (
+        "the MR damper across the knee (Q1 = a F, Q2 = -a F)"
+        if actuator == "damper"
+        else "an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh)"
+    )
+    ins = (
+        _arg(
+            "x",
+            states,
+            "body and leg coordinates and rates, interleaved"
+            + (", then the damper state" if actuator == "damper" else ""),
+        ),
+        _arg("u", layout.WALK_INPUT, "the wearer's hip torque and the external force on the body at the hip"),
+        _arg(
+            command_name,
+            command_layout,
+            "commanded coil voltage" if actuator == "damper" else "ideal knee actuator torque",
+        ),
+        _arg(
+            "p",
+            params,
+            "walk parameters: 3-segment leg (LegParams.names), body and ground (WalkParams), "
+            "damper (DamperParams.names), knee mount (KneeMount.names)",
+        ),
+    )
     extra = []
     if actuator == "damper":
         power = translate(sp.Matrix([model.outputs["P"], model.outputs["P_alpha"]]))
-        power_arg = _arg("power", layout.Layout("damper power", tuple(layout.WALK_OUTPUTS.entry(n)
-                                                                     for n in ("P", "P_alpha"))),
-                         "the damper's power terms, integrated for the passivity check")
-        extra.append(_make("walk_mr_power", (ins[0], ins[2], ins[3]), (power_arg,), (x, c, p), (power,),
-                           "Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures."))
+        power_arg = _arg(
+            "power",
+            layout.Layout("damper power", tuple(layout.WALK_OUTPUTS.entry(n) for n in ("P", "P_alpha"))),
+            "the damper's power terms, integrated for the passivity check",
+        )
+        extra.append(
+            _make(
+                "walk_mr_power",
+                (ins[0], ins[2], ins[3]),
+                (power_arg,),
+                (x, c, p),
+                (power,),
+                "Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures.",
+            )
+        )
     return [
-        _make(f"walk_{tag}_ode", ins, (_rates("xdot", states, "state derivative"),), (x, u, c, p), (xdot,),
-              f"The loaded leg on the ground with {what}: qdd solves M(q) qdd = F (compliant heel and ball)."),
-        _make(f"walk_{tag}_outputs", ins, (_arg("y", layout.WALK_OUTPUTS, "walking outputs"),), (x, u, c, p),
-              (outputs,), "Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, "
-                          "contact points, damper and energy terms."),
+        _make(
+            f"walk_{tag}_ode",
+            ins,
+            (_rates("xdot", states, "state derivative"),),
+            (x, u, c, p),
+            (xdot,),
+            f"The loaded leg on the ground with {what}: qdd solves M(q) qdd = F (compliant heel and ball).",
+        ),
+        _make(
+            f"walk_{tag}_outputs",
+            ins,
+            (_arg("y", layout.WALK_OUTPUTS, "walking outputs"),),
+            (x, u, c, p),
+            (outputs,),
+            "Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, "
+            "contact points, damper and energy terms.",
+        ),
         *extra,
     ]
 
@@ -381,14 +543,34 @@ def walk_functions() -> list[FunctionSpec]:
     return [
         *_walk_model_functions("damper"),
         *_walk_model_functions("torque"),
-        _make("walk_mass_matrix", (_arg("q", layout.WALK_COORDINATES, "body and leg coordinates"), param_arg),
-              (Arg("M", (nq, nq), (), "mass matrix [kg, kg m, kg m^2 by entry]"),), (q, p), (mass,),
-              "Mass matrix M(q) of the loaded leg's rigid bodies."),
-        _make("walk_bias", (_arg("x", rigid, "body and leg coordinates and rates, interleaved"), param_arg),
-              (_arg("h", layout.Layout("walk bias", tuple(
-                  layout.Entry(f"h_{e.name}", "N" if e.unit == "m" else "N m", f"bias force on {e.name}")
-                  for e in layout.WALK_COORDINATES)), "Coriolis, centrifugal and gravity forces"),),
-              (x, p), (bias,), "Rigid-body bias h(q, qd): M qdd + h = 0 for the unforced, undamped bodies."),
+        _make(
+            "walk_mass_matrix",
+            (_arg("q", layout.WALK_COORDINATES, "body and leg coordinates"), param_arg),
+            (Arg("M", (nq, nq), (), "mass matrix [kg, kg m, kg m^2 by entry]"),),
+            (q, p),
+            (mass,),
+            "Mass matrix M(q) of the loaded leg's rigid bodies.",
+        ),
+        _make(
+            "walk_bias",
+            (_arg("x", rigid, "body and leg coordinates and rates, interleaved"), param_arg),
+            (
+                _arg(
+                    "h",
+                    layout.Layout(
+                        "walk bias",
+                        tuple(
+                            layout.Entry(f"h_{e.name}", "N" if e.unit == "m" else "N m", f"bias force on {e.name}")
+                            for e in layout.WALK_COORDINATES
+                        ),
+                    ),
+                    "Coriolis, centrifugal and gravity forces",
+                ),
+            ),
+            (x, p),
+            (bias,),
+            "Rigid-body bias h(q, qd): M qdd + h = 0 for the unforced, undamped bodies.",
+        ),
     ]
 
 

@@ -35,9 +35,9 @@ import shutil
 import signal
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import casadi as ca
 
@@ -49,12 +49,22 @@ from ..parameters import ParameterSet, damper_preset, leg_preset
 from ..templates import render, template_files
 from .controller_c import CONTROLLER_BASENAME, controller_sources
 from .functions import ODE_FUNCTIONS, FunctionSpec, all_functions
+from .header import C_SYMBOL_PREFIX, header_comment, tool_versions
 from .soa import SOA_BASENAME, soa_sources
 from .walk_controller_c import WALK_CONTROLLER_BASENAME, default_walk_config, walk_controller_sources
-from .header import C_SYMBOL_PREFIX, header_comment, tool_versions
 
-__all__ = ["GenerationResult", "generate", "input_hash", "tool_versions", "C_BASENAME", "default_output_dir",
-           "render_outputs", "generation_parameters", "GENERATION_STAGES", "WRITING_STAGE"]
+__all__ = [
+    "GenerationResult",
+    "generate",
+    "input_hash",
+    "tool_versions",
+    "C_BASENAME",
+    "default_output_dir",
+    "render_outputs",
+    "generation_parameters",
+    "GENERATION_STAGES",
+    "WRITING_STAGE",
+]
 
 log = logging.getLogger(__name__)
 
@@ -90,8 +100,10 @@ def input_hash(segments: int = 2) -> str:
     files = []
     for entry in HASHED_SOURCES:
         path = PACKAGE_DIR / entry
-        files += [(f.relative_to(PACKAGE_DIR).as_posix(), f) for f in
-                  (sorted(path.rglob("*.py")) if path.is_dir() else [path])]
+        files += [
+            (f.relative_to(PACKAGE_DIR).as_posix(), f)
+            for f in (sorted(path.rglob("*.py")) if path.is_dir() else [path])
+        ]
     files += [(f"codegen/templates/{f.name}", f) for f in template_files("prosthesis_sym.codegen")]
     for name, file in files:
         digest.update(name.encode())
@@ -99,12 +111,16 @@ def input_hash(segments: int = 2) -> str:
         digest.update(file.read_bytes())
         digest.update(b"\0")
     params = generation_parameters(segments)
-    values = {"leg": params.leg.as_dict(), "damper": params.damper.as_dict(),
-              "knee": dict(zip(params.knee.names(), params.knee.vector())),
-              "walk_controller": dataclasses.asdict(default_walk_config())}
+    values = {
+        "leg": params.leg.as_dict(),
+        "damper": params.damper.as_dict(),
+        "knee": dict(zip(params.knee.names(), params.knee.vector())),
+        "walk_controller": dataclasses.asdict(default_walk_config()),
+    }
     versions = {k: v for k, v in tool_versions().items() if k in ("sympy", "casadi", "prosthesis_sym")}
-    digest.update(json.dumps({"versions": versions, "segments": segments, "parameters": values},
-                             sort_keys=True).encode())
+    digest.update(
+        json.dumps({"versions": versions, "segments": segments, "parameters": values}, sort_keys=True).encode()
+    )
     return digest.hexdigest()
 
 
@@ -127,17 +143,22 @@ def _layout_comment(specs: list[FunctionSpec]) -> list[str]:
     return lines
 
 
-_MODEL_SOURCE = ["Source: the symbolic models of prosthesis_sym/symbolic (leg: Euler-Lagrange from T, V, D;",
-                 "damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by",
-                 "CasADi's C code generator."]
+_MODEL_SOURCE = [
+    "Source: the symbolic models of prosthesis_sym/symbolic (leg: Euler-Lagrange from T, V, D;",
+    "damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by",
+    "CasADi's C code generator.",
+]
 
 
 def c_header_comment(filename: str, specs: list[FunctionSpec], digest: str, extra: list[str] | None = None) -> str:
     """The comment that opens the generated model's C files: provenance, then the argument layout."""
-    body = ["Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,",
-            "casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;",
-            "dense arguments, column-major. Functions and argument layout [units]:",
-            *_layout_comment(specs), *(extra or [])]
+    body = [
+        "Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,",
+        "casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;",
+        "dense arguments, column-major. Functions and argument layout [units]:",
+        *_layout_comment(specs),
+        *(extra or []),
+    ]
     return header_comment(filename, "prosthesis_sym.codegen", _MODEL_SOURCE, digest, body)
 
 
@@ -187,9 +208,15 @@ def _renamed(function: ca.Function, name: str) -> ca.Function:
 def _c_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
     # Every exported symbol carries C_SYMBOL_PREFIX (psym_leg_ode, psym_jac_leg_ode, psym_casadi_*): the
     # functions are renamed, CasADi's own helpers take its "prefix" option.
-    generator = ca.CodeGenerator(f"{C_BASENAME}.c", {"with_header": True, "casadi_real": "double",
-                                                     "casadi_int": "long long int",
-                                                     "prefix": C_SYMBOL_PREFIX.rstrip("_")})
+    generator = ca.CodeGenerator(
+        f"{C_BASENAME}.c",
+        {
+            "with_header": True,
+            "casadi_real": "double",
+            "casadi_int": "long long int",
+            "prefix": C_SYMBOL_PREFIX.rstrip("_"),
+        },
+    )
     for spec in specs:
         function = _renamed(spec.function, C_SYMBOL_PREFIX + spec.name)
         generator.add(function)
@@ -199,12 +226,19 @@ def _c_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
         generator.generate(tmp + os.sep)
         c_text = silence_unused_parameters(Path(tmp, f"{C_BASENAME}.c").read_text())
         h_text = Path(tmp, f"{C_BASENAME}.h").read_text()
-    jac_note = ["", "Also generated: " + ", ".join(f"{C_SYMBOL_PREFIX}jac_{n}" for n in ODE_FUNCTIONS)
-                + " (CasADi's full Jacobian convention: inputs, then the outputs; one block per",
-                "input), which the runtime attaches as the exact derivatives of the implicit integrators."]
-    source = render("prosthesis_sym.codegen", f"{C_BASENAME}.c", header=c_header_comment(f"{C_BASENAME}.c", specs,
-                                                                                        digest, jac_note),
-                    casadi_code=c_text.removesuffix("\n"))
+    jac_note = [
+        "",
+        "Also generated: "
+        + ", ".join(f"{C_SYMBOL_PREFIX}jac_{n}" for n in ODE_FUNCTIONS)
+        + " (CasADi's full Jacobian convention: inputs, then the outputs; one block per",
+        "input), which the runtime attaches as the exact derivatives of the implicit integrators.",
+    ]
+    source = render(
+        "prosthesis_sym.codegen",
+        f"{C_BASENAME}.c",
+        header=c_header_comment(f"{C_BASENAME}.c", specs, digest, jac_note),
+        casadi_code=c_text.removesuffix("\n"),
+    )
     return {
         f"c/{C_BASENAME}.c": source.encode(),
         f"c/{C_BASENAME}.h": (c_header_comment(f"{C_BASENAME}.h", specs, digest, jac_note) + h_text).encode(),
@@ -226,11 +260,12 @@ def _equation_documents(segments: int) -> dict[str, bytes]:
     from .equations import damper_sections, leg_sections, linear_sections, render
 
     model = derive_leg(segments)
-    sections = [*leg_sections(model), *linear_sections(model, generation_parameters(segments).leg),
-                *damper_sections()]
+    sections = [*leg_sections(model), *linear_sections(model, generation_parameters(segments).leg), *damper_sections()]
     title = "Derived equations of prosthesis-sym"
-    return {"equations.md": render(sections, "markdown", title).encode(),
-            "equations.tex": render(sections, "latex", title).encode()}
+    return {
+        "equations.md": render(sections, "markdown", title).encode(),
+        "equations.tex": render(sections, "latex", title).encode(),
+    }
 
 
 GENERATION_STAGES = (
@@ -247,8 +282,9 @@ adds :data:`WRITING_STAGE`."""
 WRITING_STAGE = "writing the files"
 
 
-def render_outputs(segments: int = 2, progress: Callable[[str], None] | None = None
-                   ) -> tuple[dict[str, bytes], str, list[FunctionSpec]]:
+def render_outputs(
+    segments: int = 2, progress: Callable[[str], None] | None = None
+) -> tuple[dict[str, bytes], str, list[FunctionSpec]]:
     """Produce every output file in memory: ``({relative path: bytes}, input hash, specs)``.
 
     ``progress(stage)`` is called as each of :data:`GENERATION_STAGES` starts
@@ -279,27 +315,32 @@ def render_outputs(segments: int = 2, progress: Callable[[str], None] | None = N
         "versions": tool_versions(),
         "input_hash": digest,
         "segments": segments,
-        "parameter_order": {"leg": list(layout.leg_parameters(segments).names),
-                            "damper": list(layout.DAMPER_PARAMETERS.names),
-                            "knee": list(layout.knee_parameters(segments).names)},
+        "parameter_order": {
+            "leg": list(layout.leg_parameters(segments).names),
+            "damper": list(layout.DAMPER_PARAMETERS.names),
+            "knee": list(layout.knee_parameters(segments).names),
+        },
         "functions": [spec.as_dict() for spec in specs],
         "c_sources": [f"c/{C_BASENAME}.c"],
         "c_soa_sources": [f"c/{SOA_BASENAME}.c", f"c/{SOA_BASENAME}.h"],
         "c_symbol_prefix": C_SYMBOL_PREFIX,
         "c_extra_functions": [f"{C_SYMBOL_PREFIX}jac_{n}" for n in ODE_FUNCTIONS],
         "hip": "knee_mr_ode and knee_torque_ode: hip = prescribed thigh angular acceleration alpha1 "
-               "[rad/s^2]; theta1 and omega1 integrate it, so the thigh follows its trajectory exactly",
+        "[rad/s^2]; theta1 and omega1 integrate it, so the thigh follows its trajectory exactly",
         "c_controller": {
             "sources": [f"c/{CONTROLLER_BASENAME}.c", f"c/{CONTROLLER_BASENAME}.h"],
             "design": "prosthesis_sym.control.knee.controller_config of the generation parameters",
-            "mode": controller.mode, "Ts": controller.Ts, "Kp": controller.feedback.Kp,
-            "Ki": controller.feedback.Ki, "torque_limit": controller.torque_limit,
+            "mode": controller.mode,
+            "Ts": controller.Ts,
+            "Kp": controller.feedback.Kp,
+            "Ki": controller.feedback.Ki,
+            "torque_limit": controller.torque_limit,
             "voltage_law": dataclasses.asdict(controller.voltage_law),
         },
         "c_walk_controller": {
             "sources": [f"c/{WALK_CONTROLLER_BASENAME}.c", f"c/{WALK_CONTROLLER_BASENAME}.h"],
             "design": "prosthesis_sym.control.walk.walk_controller_config of the default walking subject "
-                      "(codegen.walk_controller_c.default_walk_config)",
+            "(codegen.walk_controller_c.default_walk_config)",
             "config": dataclasses.asdict(walk),
         },
         "files": {name: _sha256(data) for name, data in sorted(files.items())},
@@ -369,7 +410,7 @@ def _remove_leftovers(out: Path) -> None:
         return
     for suffix in (STAGING_SUFFIX, OLD_SUFFIX):
         for path in out.parent.glob(f"{glob.escape(out.name)}{suffix}*"):
-            pid = path.name[len(out.name) + len(suffix):]
+            pid = path.name[len(out.name) + len(suffix) :]
             if not pid.isdigit() or (int(pid) != os.getpid() and _pid_alive(int(pid))):
                 continue  # not ours, or a generator still running
             log.info("removing %s left by an interrupted run", path)
@@ -428,8 +469,12 @@ def _kept_files(out: Path, new: dict[str, bytes]) -> dict[str, bytes]:
     return kept
 
 
-def generate(output_dir: str | Path | None = None, force: bool = False, segments: int = 2,
-             progress: Callable[[str], None] | None = None) -> GenerationResult:
+def generate(
+    output_dir: str | Path | None = None,
+    force: bool = False,
+    segments: int = 2,
+    progress: Callable[[str], None] | None = None,
+) -> GenerationResult:
     """Generate every file into ``output_dir`` (default ``generated/``), replacing the folder as one set.
 
     The new set is written into a sibling staging folder

@@ -18,8 +18,12 @@ links into firmware without collisions; the manifest records it (``c_symbol_pref
 def tool_versions() -> dict[str, str]:
     """Versions of the tools that shape the output (sympy's from its distribution: the C of one controller,
     ``prosthesis-sym design --c-out``, then needs no SymPy import)."""
-    return {"prosthesis_sym": __version__, "sympy": _dist_version("sympy"), "casadi": ca.__version__,
-            "python_control": _dist_version("control")}
+    return {
+        "prosthesis_sym": __version__,
+        "sympy": _dist_version("sympy"),
+        "casadi": ca.__version__,
+        "python_control": _dist_version("control"),
+    }
 
 
 def _dist_version(name: str) -> str:

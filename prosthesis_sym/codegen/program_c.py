@@ -21,8 +21,19 @@ from ..control.program import Const, Expr, Let, Op, Program, Ref, Require, Resul
 
 __all__ = ["CPrinter", "real_literal"]
 
-_INFIX = {"+": "+", "-": "-", "*": "*", "/": "/", "<": "<", "<=": "<=", ">": ">", ">=": ">=", "==": "==",
-          "and": "&&", "or": "||"}
+_INFIX = {
+    "+": "+",
+    "-": "-",
+    "*": "*",
+    "/": "/",
+    "<": "<",
+    "<=": "<=",
+    ">": ">",
+    ">=": ">=",
+    "==": "==",
+    "and": "&&",
+    "or": "||",
+}
 
 
 def real_literal(value: float, macro: str) -> str:
@@ -111,13 +122,17 @@ class CPrinter:
             if isinstance(st, Let):
                 body.append(f"    {st.name} = {self.expression(st.expr)};")
             elif isinstance(st, Require):
-                body += [f"    if (!{self.expression(st.condition)}) {{ /* {st.reason} */",
-                         f"        return {self.fail_safe};", "    }"]
+                body += [
+                    f"    if (!{self.expression(st.condition)}) {{ /* {st.reason} */",
+                    f"        return {self.fail_safe};",
+                    "    }",
+                ]
             elif isinstance(st, Result):
                 for name, value in st.outputs.items():
                     text = self.expression(value)
-                    body.append(f"    out->{name} = (int){text};" if name in self.int_outputs
-                                else f"    out->{name} = {text};")
+                    body.append(
+                        f"    out->{name} = (int){text};" if name in self.int_outputs else f"    out->{name} = {text};"
+                    )
                 body += [f"    out->{name} = {value};" for name, value in self.extra_outputs]
                 body += [f"    state->memory[{i}] = {self.expression(v)};" for i, v in enumerate(st.memory)]
                 body.append(f"    return {self.macro}_STEP_OK;")
@@ -128,6 +143,9 @@ class CPrinter:
         returning ``<PREFIX>_<code_names[code]>`` when the condition fails."""
         lines = []
         for code, condition in checks:
-            lines += [f"    if (!{self.expression(condition)}) {{",
-                      f"        return {self.macro}_{code_names[code]};", "    }"]
+            lines += [
+                f"    if (!{self.expression(condition)}) {{",
+                f"        return {self.macro}_{code_names[code]};",
+                "    }",
+            ]
         return "\n".join(lines)

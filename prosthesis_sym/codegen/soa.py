@@ -48,19 +48,46 @@ __all__ = ["soa_sources", "soa_function_text", "SOA_BASENAME"]
 SOA_BASENAME = "prosthesis_model_soa"
 _PACKAGE = "prosthesis_sym.codegen"  # its templates/ folder holds the file and function templates
 
-_SOURCE = ["Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),",
-           "printed instruction by instruction as one loop over points (structure of arrays)."]
+_SOURCE = [
+    "Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),",
+    "printed instruction by instruction as one loop over points (structure of arrays).",
+]
 
 _BINARY = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
 _COMPARE = {ca.OP_LT: "<", ca.OP_LE: "<=", ca.OP_EQ: "==", ca.OP_NE: "!=", ca.OP_AND: "&&", ca.OP_OR: "||"}
 # Elementary functions: called through a macro each, so that the driver may choose the vector versions.
-_UNARY_CALL = {ca.OP_SIN: "SIN", ca.OP_COS: "COS", ca.OP_TAN: "TAN", ca.OP_ASIN: "ASIN", ca.OP_ACOS: "ACOS",
-               ca.OP_ATAN: "ATAN", ca.OP_EXP: "EXP", ca.OP_LOG: "LOG", ca.OP_SQRT: "SQRT", ca.OP_FABS: "FABS",
-               ca.OP_SINH: "SINH", ca.OP_COSH: "COSH", ca.OP_TANH: "TANH", ca.OP_ASINH: "ASINH",
-               ca.OP_ACOSH: "ACOSH", ca.OP_ATANH: "ATANH", ca.OP_ERF: "ERF", ca.OP_FLOOR: "FLOOR",
-               ca.OP_CEIL: "CEIL"}
-_BINARY_CALL = {ca.OP_POW: "POW", ca.OP_CONSTPOW: "POW", ca.OP_ATAN2: "ATAN2", ca.OP_FMIN: "FMIN",
-                ca.OP_FMAX: "FMAX", ca.OP_FMOD: "FMOD", ca.OP_COPYSIGN: "COPYSIGN"}
+_UNARY_CALL = {
+    ca.OP_SIN: "SIN",
+    ca.OP_COS: "COS",
+    ca.OP_TAN: "TAN",
+    ca.OP_ASIN: "ASIN",
+    ca.OP_ACOS: "ACOS",
+    ca.OP_ATAN: "ATAN",
+    ca.OP_EXP: "EXP",
+    ca.OP_LOG: "LOG",
+    ca.OP_SQRT: "SQRT",
+    ca.OP_FABS: "FABS",
+    ca.OP_SINH: "SINH",
+    ca.OP_COSH: "COSH",
+    ca.OP_TANH: "TANH",
+    ca.OP_ASINH: "ASINH",
+    ca.OP_ACOSH: "ACOSH",
+    ca.OP_ATANH: "ATANH",
+    ca.OP_ERF: "ERF",
+    ca.OP_FLOOR: "FLOOR",
+    ca.OP_CEIL: "CEIL",
+}
+_BINARY_CALL = {
+    ca.OP_POW: "POW",
+    ca.OP_CONSTPOW: "POW",
+    ca.OP_ATAN2: "ATAN2",
+    ca.OP_FMIN: "FMIN",
+    ca.OP_FMAX: "FMAX",
+    ca.OP_FMOD: "FMOD",
+    ca.OP_COPYSIGN: "COPYSIGN",
+}
+
+
 def _constant(value: float) -> str:
     if math.isnan(value):
         return "NAN"
@@ -135,23 +162,46 @@ def soa_function_text(spec: FunctionSpec) -> tuple[str, str]:
     inputs: dict = {}
     body = [_statement(func, k, inputs, outputs) for k in range(func.n_instructions())]
     body += [f"{name}[i] = 0.0;" for name in zeros]
-    sizes = [func.n_in(), func.n_out(), *(func.numel_in(k) for k in range(func.n_in())),
-             *(func.numel_out(j) for j in range(func.n_out()))]
-    names = dict(name=spec.name, function=f"{C_SYMBOL_PREFIX}{spec.name}_soa", size_count=len(sizes),
-                 inputs=", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.inputs),
-                 outputs=", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.outputs))
+    sizes = [
+        func.n_in(),
+        func.n_out(),
+        *(func.numel_in(k) for k in range(func.n_in())),
+        *(func.numel_out(j) for j in range(func.n_out())),
+    ]
+    names = dict(
+        name=spec.name,
+        function=f"{C_SYMBOL_PREFIX}{spec.name}_soa",
+        size_count=len(sizes),
+        inputs=", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.inputs),
+        outputs=", ".join(f"{a.name}[{a.shape[0] * a.shape[1]}]" for a in spec.outputs),
+    )
     rows = [f"  const double* const a{k}_{j} = arg[{k}] + {j} * ld_arg[{k}];" for k, j in sorted(inputs)]
-    rows += [f"  double* const r{j}_{pos} = res[{j}] + {pos} * ld_res[{j}];"
-             for j in range(func.n_out()) for pos in range(func.size1_out(j) * func.size2_out(j))]
-    used = {int(n[1:]) for line in body for n in line.replace("(", " ").replace(")", " ").replace(";", " ").split()
-            if n.startswith("w") and n[1:].isdigit()}
+    rows += [
+        f"  double* const r{j}_{pos} = res[{j}] + {pos} * ld_res[{j}];"
+        for j in range(func.n_out())
+        for pos in range(func.size1_out(j) * func.size2_out(j))
+    ]
+    used = {
+        int(n[1:])
+        for line in body
+        for n in line.replace("(", " ").replace(")", " ").replace(";", " ").split()
+        if n.startswith("w") and n[1:].isdigit()
+    }
     work = [f"w{i}" for i in sorted(used)]
-    decl = ["    double " + ", ".join(work[start:start + 12]) + ";" for start in range(0, len(work), 12)]
+    decl = ["    double " + ", ".join(work[start : start + 12]) + ";" for start in range(0, len(work), 12)]
     if not (rows and decl and body):
         raise ValueError(f"{spec.name}: a function without arguments, work or instructions")
     declaration = render(_PACKAGE, "soa_function.h", **names)
-    definition = render(_PACKAGE, "soa_function.c", **names, sizes=", ".join(map(str, sizes)), doc=spec.doc,
-                        pointers="\n".join(rows), work="\n".join(decl), body="\n".join("    " + line for line in body))
+    definition = render(
+        _PACKAGE,
+        "soa_function.c",
+        **names,
+        sizes=", ".join(map(str, sizes)),
+        doc=spec.doc,
+        pointers="\n".join(rows),
+        work="\n".join(decl),
+        body="\n".join("    " + line for line in body),
+    )
     return declaration.rstrip("\n"), definition.rstrip("\n")
 
 
@@ -183,15 +233,27 @@ def soa_sources(specs: list[FunctionSpec], digest: str) -> dict[str, bytes]:
         The source template does not define exactly the ``SOA_`` macros the printer calls.
     """
     pairs = [soa_function_text(spec) for spec in specs]
-    layout = ["Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]",
-              "(ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:",
-              *(f"  {C_SYMBOL_PREFIX}{spec.name}_soa: {spec.doc}" for spec in specs)]
-    header = render(_PACKAGE, f"{SOA_BASENAME}.h", declarations="\n\n".join(d for d, _ in pairs),
-                    header=header_comment(f"{SOA_BASENAME}.h", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout))
-    source = render(_PACKAGE, f"{SOA_BASENAME}.c", definitions="\n\n".join(c for _, c in pairs),
-                    header=header_comment(f"{SOA_BASENAME}.c", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout))
+    layout = [
+        "Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]",
+        "(ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:",
+        *(f"  {C_SYMBOL_PREFIX}{spec.name}_soa: {spec.doc}" for spec in specs),
+    ]
+    header = render(
+        _PACKAGE,
+        f"{SOA_BASENAME}.h",
+        declarations="\n\n".join(d for d, _ in pairs),
+        header=header_comment(f"{SOA_BASENAME}.h", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout),
+    )
+    source = render(
+        _PACKAGE,
+        f"{SOA_BASENAME}.c",
+        definitions="\n\n".join(c for _, c in pairs),
+        header=header_comment(f"{SOA_BASENAME}.c", "prosthesis_sym.codegen.soa", _SOURCE, digest, layout),
+    )
     defined, called = set(_MACRO.findall(source)), {*_UNARY_CALL.values(), *_BINARY_CALL.values()}
     if defined != called:
-        raise RuntimeError(f"templates/{SOA_BASENAME}.c defines SOA_ macros {sorted(defined - called)} that the "
-                           f"printer never calls and lacks {sorted(called - defined)}")
+        raise RuntimeError(
+            f"templates/{SOA_BASENAME}.c defines SOA_ macros {sorted(defined - called)} that the "
+            f"printer never calls and lacks {sorted(called - defined)}"
+        )
     return {f"c/{SOA_BASENAME}.c": source.encode(), f"c/{SOA_BASENAME}.h": header.encode()}

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import functools
 import operator
-from typing import Iterable, Mapping
+from collections.abc import Iterable, Mapping
 
 import casadi as ca
 import sympy as sp
@@ -29,15 +29,31 @@ class TranslationError(TypeError):
 
 
 _UNARY = {
-    sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.asin: ca.asin, sp.acos: ca.acos,
-    sp.atan: ca.atan, sp.sinh: ca.sinh, sp.cosh: ca.cosh, sp.tanh: ca.tanh, sp.asinh: ca.asinh,
-    sp.exp: ca.exp, sp.log: ca.log, sp.Abs: ca.fabs, sp.sign: ca.sign,
-    sp.floor: ca.floor, sp.ceiling: ca.ceil,
+    sp.sin: ca.sin,
+    sp.cos: ca.cos,
+    sp.tan: ca.tan,
+    sp.asin: ca.asin,
+    sp.acos: ca.acos,
+    sp.atan: ca.atan,
+    sp.sinh: ca.sinh,
+    sp.cosh: ca.cosh,
+    sp.tanh: ca.tanh,
+    sp.asinh: ca.asinh,
+    sp.exp: ca.exp,
+    sp.log: ca.log,
+    sp.Abs: ca.fabs,
+    sp.sign: ca.sign,
+    sp.floor: ca.floor,
+    sp.ceiling: ca.ceil,
 }
 
 _RELATIONS = {
-    sp.StrictLessThan: ca.lt, sp.LessThan: ca.le, sp.StrictGreaterThan: ca.gt,
-    sp.GreaterThan: ca.ge, sp.Equality: ca.eq, sp.Unequality: ca.ne,
+    sp.StrictLessThan: ca.lt,
+    sp.LessThan: ca.le,
+    sp.StrictGreaterThan: ca.gt,
+    sp.GreaterThan: ca.ge,
+    sp.Equality: ca.eq,
+    sp.Unequality: ca.ne,
 }
 
 

@@ -24,23 +24,50 @@ from __future__ import annotations
 
 import math
 
-from ..control.walk import (CONFIG_FIELDS, STATES, WALK_CONFIG_ERRORS, WALK_CONFIG_OK, WALK_SAMPLE_TIME,
-                            LOAD_LIMIT_FRACTION, WalkControllerConfig, walk_config_checks, walk_config_values,
-                            walk_controller_config, walk_initial_state, walk_step_program)
+from ..control.walk import (
+    CONFIG_FIELDS,
+    LOAD_LIMIT_FRACTION,
+    STATES,
+    WALK_CONFIG_ERRORS,
+    WALK_CONFIG_OK,
+    WALK_SAMPLE_TIME,
+    WalkControllerConfig,
+    walk_config_checks,
+    walk_config_values,
+    walk_controller_config,
+    walk_initial_state,
+    walk_step_program,
+)
 from ..model import layout
 from ..parameters import GRAVITY, WalkParams, damper_preset
 from ..templates import render
 from .header import header_comment
 from .program_c import CPrinter, real_literal
 
-__all__ = ["walk_controller_sources", "WALK_CONTROLLER_BASENAME", "WALK_CONFIG_FIELDS", "WALK_CODE_NAMES",
-           "walk_printer", "default_walk_config", "state_macro"]
+__all__ = [
+    "walk_controller_sources",
+    "WALK_CONTROLLER_BASENAME",
+    "WALK_CONFIG_FIELDS",
+    "WALK_CODE_NAMES",
+    "walk_printer",
+    "default_walk_config",
+    "state_macro",
+]
 
 WALK_CONTROLLER_BASENAME = "walk_controller"
 PREFIX = "psym_walk"
 
-WALK_CODE_NAMES = {0: "CONFIG_OK", 1: "E_NULL", 2: "E_SAMPLE_TIME", 3: "E_V_MAX", 4: "E_SAFE_VOLTAGE",
-                   5: "E_STATE_VOLTAGE", 6: "E_LOAD", 7: "E_SWITCHING", 8: "E_RANGE"}
+WALK_CODE_NAMES = {
+    0: "CONFIG_OK",
+    1: "E_NULL",
+    2: "E_SAMPLE_TIME",
+    3: "E_V_MAX",
+    4: "E_SAFE_VOLTAGE",
+    5: "E_STATE_VOLTAGE",
+    6: "E_LOAD",
+    7: "E_SWITCHING",
+    8: "E_RANGE",
+}
 """``PSYM_WALK_<name>`` of each code of :data:`~prosthesis_sym.control.walk.WALK_CONFIG_ERRORS`."""
 assert set(WALK_CODE_NAMES) == {WALK_CONFIG_OK, *WALK_CONFIG_ERRORS}
 
@@ -91,16 +118,20 @@ def _known_state() -> str:
     lines = []
     for code in range(len(STATES)):
         keyword = "if" if code == 0 else "} else if"
-        lines += [f"    {keyword} (state->memory[0] == {real_literal(float(code), PREFIX.upper())}) {{",
-                  f"        code = {state_macro(code)};"]
+        lines += [
+            f"    {keyword} (state->memory[0] == {real_literal(float(code), PREFIX.upper())}) {{",
+            f"        code = {state_macro(code)};",
+        ]
     lines += ["    } else {", "        code = -1;", "    }"]
     return "\n".join(lines)
 
 
 _PRODUCER = "prosthesis_sym.codegen.walk_controller_c"
-_SOURCE = ["Source: the walking controller of prosthesis_sym/control/walk.py (walk_step_program,",
-           "walk_config_checks) with the default walking subject's configuration, printed into",
-           "prosthesis_sym/codegen/templates/walk_controller.{c,h}."]
+_SOURCE = [
+    "Source: the walking controller of prosthesis_sym/control/walk.py (walk_step_program,",
+    "walk_config_checks) with the default walking subject's configuration, printed into",
+    "prosthesis_sym/codegen/templates/walk_controller.{c,h}.",
+]
 
 
 def walk_controller_sources(config: WalkControllerConfig, digest: str) -> dict[str, bytes]:
@@ -110,28 +141,51 @@ def walk_controller_sources(config: WalkControllerConfig, digest: str) -> dict[s
     values = walk_config_values(config)
     fields = "\n".join(f"    {PREFIX}_real {name}; /* [{unit}] {what} */" for name, unit, what in WALK_CONFIG_FIELDS)
     assigns = "\n".join(f"        cfg->{name} = {printer.literal(value)};" for name, value in values.items())
-    codes = "\n".join(f" *     {macro}_{WALK_CODE_NAMES[code]:<17} {code}  "
-                      f"{'valid' if code == WALK_CONFIG_OK else WALK_CONFIG_ERRORS[code]}"
-                      for code in sorted(WALK_CODE_NAMES))
+    codes = "\n".join(
+        f" *     {macro}_{WALK_CODE_NAMES[code]:<17} {code}  "
+        f"{'valid' if code == WALK_CONFIG_OK else WALK_CONFIG_ERRORS[code]}"
+        for code in sorted(WALK_CODE_NAMES)
+    )
     defines = "\n".join(f"#define {macro}_{WALK_CODE_NAMES[code]} {code}" for code in sorted(WALK_CODE_NAMES))
     state_defines = "\n".join(f"#define {state_macro(code)} {code} /* {name} */" for code, name in enumerate(STATES))
     initial = walk_initial_state()
     declarations, body = printer.step_body()
     checks = printer.checks(walk_config_checks(), WALK_CODE_NAMES)
     out = {}
-    for name, extra in ((f"{WALK_CONTROLLER_BASENAME}.h", dict(
-            sample_time=repr(float(WALK_SAMPLE_TIME)), config_fields=fields, config_codes=codes,
-            code_defines=defines, state_defines=state_defines, states=len(STATES), memory_size=len(initial.memory),
-            load_limit=f"{LOAD_LIMIT_FRACTION:g}", initial_state=state_macro(int(initial.memory[0])),
-            body_weight=f"{config.body_weight:.6g}", safe_voltage=f"{config.safe_voltage:g}",
-            v_max=f"{config.v_max:g}", brake=f"{math.degrees(config.swing_brake_start):g} to "
-                                             f"{math.degrees(config.swing_brake_full):g} deg",
-            terminal=f"{math.degrees(config.terminal_start):g} deg")),
-                        (f"{WALK_CONTROLLER_BASENAME}.c", dict(
-                            default_assignments=assigns, config_checks=checks, declarations=declarations,
-                            body=body, known_state=_known_state(),
-                            initial_memory="\n".join(f"    state->memory[{i}] = {printer.literal(m)};"
-                                                     for i, m in enumerate(initial.memory))))):
+    for name, extra in (
+        (
+            f"{WALK_CONTROLLER_BASENAME}.h",
+            dict(
+                sample_time=repr(float(WALK_SAMPLE_TIME)),
+                config_fields=fields,
+                config_codes=codes,
+                code_defines=defines,
+                state_defines=state_defines,
+                states=len(STATES),
+                memory_size=len(initial.memory),
+                load_limit=f"{LOAD_LIMIT_FRACTION:g}",
+                initial_state=state_macro(int(initial.memory[0])),
+                body_weight=f"{config.body_weight:.6g}",
+                safe_voltage=f"{config.safe_voltage:g}",
+                v_max=f"{config.v_max:g}",
+                brake=f"{math.degrees(config.swing_brake_start):g} to {math.degrees(config.swing_brake_full):g} deg",
+                terminal=f"{math.degrees(config.terminal_start):g} deg",
+            ),
+        ),
+        (
+            f"{WALK_CONTROLLER_BASENAME}.c",
+            dict(
+                default_assignments=assigns,
+                config_checks=checks,
+                declarations=declarations,
+                body=body,
+                known_state=_known_state(),
+                initial_memory="\n".join(
+                    f"    state->memory[{i}] = {printer.literal(m)};" for i, m in enumerate(initial.memory)
+                ),
+            ),
+        ),
+    ):
         header = header_comment(name, _PRODUCER, _SOURCE, digest)
         out[f"c/{name}"] = render("prosthesis_sym.codegen", name, header=header, **extra).encode()
     return out

@@ -11,13 +11,48 @@ imports none of them. Numbers only: no SymPy, no CasADi.
 - :mod:`.swing`: swing-phase controllers for the gait simulation, by name.
 """
 
-from .knee import (MODES, SWING_SAMPLE_TIME, TORQUE_LIMIT, ControllerOutput, ControllerState,
-                   KneeControllerConfig, VoltageLaw, check_config, controller_config, controller_step, initial_state,
-                   step_program, swing_pi_gains, voltage_law)
+from .knee import (
+    MODES,
+    SWING_SAMPLE_TIME,
+    TORQUE_LIMIT,
+    ControllerOutput,
+    ControllerState,
+    KneeControllerConfig,
+    VoltageLaw,
+    check_config,
+    controller_config,
+    controller_step,
+    initial_state,
+    step_program,
+    swing_pi_gains,
+    voltage_law,
+)
 from .laws import PI, PID, DifferenceEquation, FeedbackLaw, LawStep, LeadLag
 from .swing import SWING_CONTROLLERS, SwingCommand, SwingController, swing_controller
 
-__all__ = ["MODES", "SWING_SAMPLE_TIME", "TORQUE_LIMIT", "ControllerOutput", "ControllerState",
-           "KneeControllerConfig", "VoltageLaw", "controller_config", "controller_step", "initial_state",
-           "check_config", "step_program", "swing_pi_gains", "voltage_law", "PI", "PID", "LeadLag", "FeedbackLaw", "LawStep",
-           "DifferenceEquation", "SWING_CONTROLLERS", "SwingCommand", "SwingController", "swing_controller"]
+__all__ = [
+    "MODES",
+    "SWING_SAMPLE_TIME",
+    "TORQUE_LIMIT",
+    "ControllerOutput",
+    "ControllerState",
+    "KneeControllerConfig",
+    "VoltageLaw",
+    "controller_config",
+    "controller_step",
+    "initial_state",
+    "check_config",
+    "step_program",
+    "swing_pi_gains",
+    "voltage_law",
+    "PI",
+    "PID",
+    "LeadLag",
+    "FeedbackLaw",
+    "LawStep",
+    "DifferenceEquation",
+    "SWING_CONTROLLERS",
+    "SwingCommand",
+    "SwingController",
+    "swing_controller",
+]

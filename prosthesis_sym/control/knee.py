@@ -53,22 +53,62 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 
 from ..errors import SpecificationError
 from ..parameters import DamperParams, KneeMount, LegParams
 from .laws import PI, PID, FeedbackLaw, LeadLag
-from .program import (Const, Expr, Let, Op, Program, Ref, Require, Result, absolute, all_of, any_of,
-                      compile_checks, compile_python, isfinite, negate, select)
+from .program import (
+    Const,
+    Expr,
+    Let,
+    Op,
+    Program,
+    Ref,
+    Require,
+    Result,
+    absolute,
+    all_of,
+    any_of,
+    compile_checks,
+    compile_python,
+    isfinite,
+    negate,
+    select,
+)
 
-__all__ = ["SWING_SAMPLE_TIME", "SWING_BANDWIDTH_HZ", "TORQUE_LIMIT", "MODES", "MODE_CODES", "KNEE_FLEXION_RANGE",
-           "KNEE_RATE_LIMIT", "VoltageLaw", "KneeControllerConfig", "ControllerState", "ControllerOutput",
-           "swing_pi_gains", "voltage_law", "controller_config", "initial_state",
-           "controller_step", "step_values", "config_values", "check_config", "check_values", "config_checks",
-           "step_program", "law_accepted", "CONFIG_OK", "CONFIG_ERRORS", "FAULT", "VOLTAGE_LAW_FIELDS"]
+__all__ = [
+    "SWING_SAMPLE_TIME",
+    "SWING_BANDWIDTH_HZ",
+    "TORQUE_LIMIT",
+    "MODES",
+    "MODE_CODES",
+    "KNEE_FLEXION_RANGE",
+    "KNEE_RATE_LIMIT",
+    "VoltageLaw",
+    "KneeControllerConfig",
+    "ControllerState",
+    "ControllerOutput",
+    "swing_pi_gains",
+    "voltage_law",
+    "controller_config",
+    "initial_state",
+    "controller_step",
+    "step_values",
+    "config_values",
+    "check_config",
+    "check_values",
+    "config_checks",
+    "step_program",
+    "law_accepted",
+    "CONFIG_OK",
+    "CONFIG_ERRORS",
+    "FAULT",
+    "VOLTAGE_LAW_FIELDS",
+]
 
 SWING_SAMPLE_TIME = 1e-3
 """Ts of the swing controller [s]: ~400 samples over a 0.4 s swing, five times faster than the coil
@@ -232,8 +272,7 @@ class ControllerOutput:
 
 # --------------------------------------------------------------------------- the step, written once
 
-VOLTAGE_LAW_FIELDS = ("moment_arm", "x_mid", "k1", "x0", "ratio", "z_sat", "alpha_a", "alpha_b", "c0a", "c0b",
-                      "v_max")
+VOLTAGE_LAW_FIELDS = ("moment_arm", "x_mid", "k1", "x0", "ratio", "z_sat", "alpha_a", "alpha_b", "c0a", "c0b", "v_max")
 """Fields of :class:`VoltageLaw`, in the order of the C struct."""
 
 CONFIG_OK = 0
@@ -280,8 +319,12 @@ def config_checks(law: FeedbackLaw) -> tuple[tuple[int, Expr], ...]:
         (5, all_of(isfinite(_c("torque_limit")), _c("torque_limit") > 0.0)),
         (6, all_of(isfinite(_c("moment_arm")), _c("moment_arm") > 0.0)),
         (7, all_of(_finite_all(*(n for n in VOLTAGE_LAW_FIELDS if n != "moment_arm")), *law_signs)),
-        (8, all_of(_finite_all("phi_min", "phi_max", "phidot_max"), _c("phi_min") < _c("phi_max"),
-                   _c("phidot_max") > 0.0)),
+        (
+            8,
+            all_of(
+                _finite_all("phi_min", "phi_max", "phidot_max"), _c("phi_min") < _c("phi_max"), _c("phidot_max") > 0.0
+            ),
+        ),
     )
 
 
@@ -311,8 +354,16 @@ def step_program(law: FeedbackLaw) -> Program:
     statements = [
         Require(Op("config_ok", ()), "the configuration passes psym_knee_check_config"),
         Require(all_of(*(isfinite(m) for m in memory)) if memory else Const(1.0) > 0.0, "the memory is finite"),
-        Require(all_of(in_range(phi_ref), in_range(phi), phidot >= -_c("phidot_max"), phidot <= _c("phidot_max"),
-                       isfinite(tau_ff)), "finite inputs inside the plausible ranges"),
+        Require(
+            all_of(
+                in_range(phi_ref),
+                in_range(phi),
+                phidot >= -_c("phidot_max"),
+                phidot <= _c("phidot_max"),
+                isfinite(tau_ff),
+            ),
+            "finite inputs inside the plausible ranges",
+        ),
         Let("error", phi - phi_ref),
         *ex.lets,
         Let("command", ex.command),
@@ -330,26 +381,46 @@ def step_program(law: FeedbackLaw) -> Program:
         Let("v_raw", (absolute(local("force")) - local("passive")) / local("slope")),
         Let("at_zero", any_of(negate(local("dissipative")), local("v_raw") <= 0.0)),
         Let("at_max", all_of(negate(local("at_zero")), local("v_raw") >= v_max)),
-        Let("voltage", select(local("semi_active"),
-                              select(local("at_zero"), 0.0, select(local("at_max"), v_max, local("v_raw"))), 0.0)),
+        Let(
+            "voltage",
+            select(
+                local("semi_active"), select(local("at_zero"), 0.0, select(local("at_max"), v_max, local("v_raw"))), 0.0
+            ),
+        ),
         Let("push", ex.integrating * local("piston_rate")),
-        Let("hold", any_of(all_of(local("clipped_high"), ex.integrating > 0.0),
-                           all_of(local("clipped_low"), ex.integrating < 0.0),
-                           all_of(local("semi_active"), local("at_max"), local("push") < 0.0),
-                           all_of(local("semi_active"), local("at_zero"), local("push") > 0.0))),
+        Let(
+            "hold",
+            any_of(
+                all_of(local("clipped_high"), ex.integrating > 0.0),
+                all_of(local("clipped_low"), ex.integrating < 0.0),
+                all_of(local("semi_active"), local("at_max"), local("push") < 0.0),
+                all_of(local("semi_active"), local("at_zero"), local("push") > 0.0),
+            ),
+        ),
         *(Let(f"next{i}", select(local("hold"), h, adv)) for i, (adv, h) in enumerate(zip(ex.advance, ex.hold))),
-        Require(all_of(isfinite(local("torque")), local("torque") <= limit, local("torque") >= -limit,
-                       isfinite(local("voltage")), local("voltage") >= 0.0, local("voltage") <= v_max,
-                       *(isfinite(local(f"next{i}")) for i in range(law.memory_size))),
-                "every output finite and inside its range"),
-        Result({"torque": local("torque"), "voltage": local("voltage"), "saturated": local("hold")},
-               tuple(local(f"next{i}") for i in range(law.memory_size))),
+        Require(
+            all_of(
+                isfinite(local("torque")),
+                local("torque") <= limit,
+                local("torque") >= -limit,
+                isfinite(local("voltage")),
+                local("voltage") >= 0.0,
+                local("voltage") <= v_max,
+                *(isfinite(local(f"next{i}")) for i in range(law.memory_size)),
+            ),
+            "every output finite and inside its range",
+        ),
+        Result(
+            {"torque": local("torque"), "voltage": local("voltage"), "saturated": local("hold")},
+            tuple(local(f"next{i}") for i in range(law.memory_size)),
+        ),
     ]
-    return Program("knee controller", ("phi_ref", "phi", "phidot", "tau_ff"), tuple(statements),
-                   integer_fields=("mode",))
+    return Program(
+        "knee controller", ("phi_ref", "phi", "phidot", "tau_ff"), tuple(statements), integer_fields=("mode",)
+    )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled(law_type: type, single: bool):
     law = law_type.example()
     checks = compile_checks(config_checks(law), CONFIG_OK)
@@ -357,7 +428,7 @@ def _compiled(law_type: type, single: bool):
     return checks, step
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _gain_check(law_type: type):
     gains = dict(config_checks(law_type.example()))[4]
     return compile_checks(((4, gains),), CONFIG_OK)
@@ -395,7 +466,7 @@ def swing_pi_gains(leg: LegParams, bandwidth_hz: float = SWING_BANDWIDTH_HZ) -> 
     wc = 2.0 * math.pi * bandwidth_hz
     inertia = leg.m[1] * leg.r[1] ** 2 + leg.inertia[1]
     stiffness = leg.m[1] * leg.r[1] * leg.g
-    kp = max(inertia * wc ** 2 - stiffness, 0.0)
+    kp = max(inertia * wc**2 - stiffness, 0.0)
     ki = 0.5 * leg.beta[1] * (stiffness + kp) / inertia
     return kp, ki
 
@@ -403,19 +474,36 @@ def swing_pi_gains(leg: LegParams, bandwidth_hz: float = SWING_BANDWIDTH_HZ) -> 
 def voltage_law(damper: DamperParams, knee: KneeMount) -> VoltageLaw:
     """The inverse-model coefficients of :class:`VoltageLaw` from the damper's parameters."""
     z_sat = (damper.A / (damper.gamma + damper.beta)) ** (1.0 / damper.n)
-    return VoltageLaw(moment_arm=knee.moment_arm, x_mid=knee.x_mid, k1=damper.k1, x0=damper.x0,
-                      ratio=damper.c1a / (damper.c0a + damper.c1a), z_sat=z_sat, alpha_a=damper.alpha_a,
-                      alpha_b=damper.alpha_b, c0a=damper.c0a, c0b=damper.c0b, v_max=damper.v_max)
+    return VoltageLaw(
+        moment_arm=knee.moment_arm,
+        x_mid=knee.x_mid,
+        k1=damper.k1,
+        x0=damper.x0,
+        ratio=damper.c1a / (damper.c0a + damper.c1a),
+        z_sat=z_sat,
+        alpha_a=damper.alpha_a,
+        alpha_b=damper.alpha_b,
+        c0a=damper.c0a,
+        c0b=damper.c0b,
+        v_max=damper.v_max,
+    )
 
 
-def controller_config(leg: LegParams, damper: DamperParams, knee: KneeMount, mode: str = "semi-active",
-                      Ts: float = SWING_SAMPLE_TIME, torque_limit: float = TORQUE_LIMIT,
-                      feedback: FeedbackLaw | None = None) -> KneeControllerConfig:
+def controller_config(
+    leg: LegParams,
+    damper: DamperParams,
+    knee: KneeMount,
+    mode: str = "semi-active",
+    Ts: float = SWING_SAMPLE_TIME,
+    torque_limit: float = TORQUE_LIMIT,
+    feedback: FeedbackLaw | None = None,
+) -> KneeControllerConfig:
     """The controller of one mode from the parameters (the swing PI of :func:`swing_pi_gains` unless given)."""
     if feedback is None:
         feedback = PI(*swing_pi_gains(leg), Ts=float(Ts))
-    return KneeControllerConfig(mode=mode, feedback=feedback, torque_limit=float(torque_limit),
-                                voltage_law=voltage_law(damper, knee))
+    return KneeControllerConfig(
+        mode=mode, feedback=feedback, torque_limit=float(torque_limit), voltage_law=voltage_law(damper, knee)
+    )
 
 
 def initial_state(config: KneeControllerConfig) -> ControllerState:
@@ -426,9 +514,16 @@ def initial_state(config: KneeControllerConfig) -> ControllerState:
 _FAIL_SAFE = ControllerOutput(0.0, 0.0, True, True)
 
 
-def step_values(values: Mapping, state: ControllerState, phi_ref: float, phi: float, phidot: float,
-                tau_ff: float, single: bool = False, law_type: type | None = None
-                ) -> tuple[ControllerState, ControllerOutput]:
+def step_values(
+    values: Mapping,
+    state: ControllerState,
+    phi_ref: float,
+    phi: float,
+    phidot: float,
+    tau_ff: float,
+    single: bool = False,
+    law_type: type | None = None,
+) -> tuple[ControllerState, ControllerOutput]:
     """:func:`controller_step` on raw configuration values (:func:`config_values`), valid or not.
 
     The embedded controller's view: the configuration is whatever the caller
@@ -442,13 +537,21 @@ def step_values(values: Mapping, state: ControllerState, phi_ref: float, phi: fl
     ok, out, memory = step(values, memory_in, phi_ref, phi, phidot, tau_ff)
     if not ok:
         return ControllerState(state.memory, True), _FAIL_SAFE
-    return (ControllerState(memory, False),
-            ControllerOutput(out["torque"], out["voltage"], bool(out["saturated"]), False))
+    return (
+        ControllerState(memory, False),
+        ControllerOutput(out["torque"], out["voltage"], bool(out["saturated"]), False),
+    )
 
 
-def controller_step(config: KneeControllerConfig, state: ControllerState, phi_ref: float, phi: float,
-                    phidot: float, tau_ff: float = 0.0, single: bool = False
-                    ) -> tuple[ControllerState, ControllerOutput]:
+def controller_step(
+    config: KneeControllerConfig,
+    state: ControllerState,
+    phi_ref: float,
+    phi: float,
+    phidot: float,
+    tau_ff: float = 0.0,
+    single: bool = False,
+) -> tuple[ControllerState, ControllerOutput]:
     """One sample of the controller: ``(new state, output)``, printed from :func:`step_program`.
 
     Parameters

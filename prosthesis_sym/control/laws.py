@@ -128,13 +128,16 @@ def _mem(i: int) -> Ref:
     return Ref("mem", f"m{i}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _law_step(law_type: type, single: bool):
     """The compiled Python step of a law type (the same expressions for every instance of it)."""
     law = law_type.example()
     ex = law.expressions(Ref("in", "error"), Ref("in", "feedforward"))
-    program = Program(f"{law.kind} law", ("error", "feedforward"),
-                      (*ex.lets, Result({"command": ex.command}, (*ex.advance, *ex.hold))))
+    program = Program(
+        f"{law.kind} law",
+        ("error", "feedforward"),
+        (*ex.lets, Result({"command": ex.command}, (*ex.advance, *ex.hold))),
+    )
     return compile_python(program, single)
 
 
@@ -176,9 +179,11 @@ class PI(_Law):
     Ts: float
     kind: str = "PI"
 
-    fields = (("Kp", "N m/rad", "proportional gain"),
-              ("Ki", "N m/(rad s)", "integral gain"),
-              ("Ts", "s", "sample time"))
+    fields = (
+        ("Kp", "N m/rad", "proportional gain"),
+        ("Ki", "N m/(rad s)", "integral gain"),
+        ("Ts", "s", "sample time"),
+    )
     memory_size = 1
 
     def __post_init__(self) -> None:
@@ -187,7 +192,7 @@ class PI(_Law):
         _sample_time(self.Ts)
 
     @classmethod
-    def example(cls) -> "PI":
+    def example(cls) -> PI:
         return cls(1.0, 1.0, 1.0)
 
     def expressions(self, error: Expr, feedforward: Expr) -> LawExpressions:
@@ -223,11 +228,13 @@ class PID(_Law):
     Ts: float
     kind: str = "PID"
 
-    fields = (("Kp", "N m/rad", "proportional gain"),
-              ("Ki", "N m/(rad s)", "integral gain"),
-              ("Kd", "N m s/rad", "derivative gain"),
-              ("filter_pole", "-", "pole p = exp(-Ts/Tf) of the derivative filter"),
-              ("Ts", "s", "sample time"))
+    fields = (
+        ("Kp", "N m/rad", "proportional gain"),
+        ("Ki", "N m/(rad s)", "integral gain"),
+        ("Kd", "N m s/rad", "derivative gain"),
+        ("filter_pole", "-", "pole p = exp(-Ts/Tf) of the derivative filter"),
+        ("Ts", "s", "sample time"),
+    )
     memory_size = 3
 
     def __post_init__(self) -> None:
@@ -239,7 +246,7 @@ class PID(_Law):
         _sample_time(self.Ts)
 
     @classmethod
-    def example(cls) -> "PID":
+    def example(cls) -> PID:
         return cls(1.0, 1.0, 1.0, 0.5, 1.0)
 
     @property
@@ -250,18 +257,22 @@ class PID(_Law):
     def expressions(self, error: Expr, feedforward: Expr) -> LawExpressions:
         integral, derivative, previous = _mem(0), _mem(1), _mem(2)
         gain = _cfg("Kd") * (1.0 - _cfg("filter_pole")) / _cfg("Ts")
-        lets = (Let("law_increment", _cfg("Ki") * _cfg("Ts") * error),
-                Let("law_candidate", integral + Ref("local", "law_increment")),
-                Let("law_derivative", _cfg("filter_pole") * derivative + gain * (error - previous)))
+        lets = (
+            Let("law_increment", _cfg("Ki") * _cfg("Ts") * error),
+            Let("law_candidate", integral + Ref("local", "law_increment")),
+            Let("law_derivative", _cfg("filter_pole") * derivative + gain * (error - previous)),
+        )
         candidate, d = Ref("local", "law_candidate"), Ref("local", "law_derivative")
         command = feedforward + _cfg("Kp") * error + candidate + d
-        return LawExpressions(lets, command, (candidate, d, error), (integral, d, error),
-                              Ref("local", "law_increment"))
+        return LawExpressions(lets, command, (candidate, d, error), (integral, d, error), Ref("local", "law_increment"))
 
     def transfer_function(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         p = float(self.filter_pole)
-        num = (self.Kp * np.polymul([1.0, -1.0], [1.0, -p]) + self.Ki * self.Ts * np.array([1.0, -p, 0.0])
-               + self.derivative_gain * np.array([1.0, -2.0, 1.0]))
+        num = (
+            self.Kp * np.polymul([1.0, -1.0], [1.0, -p])
+            + self.Ki * self.Ts * np.array([1.0, -p, 0.0])
+            + self.derivative_gain * np.array([1.0, -2.0, 1.0])
+        )
         den = np.polymul([1.0, -1.0], [1.0, -p])
         return tuple(map(float, num)), tuple(map(float, den))
 
@@ -284,10 +295,12 @@ class LeadLag(_Law):
     Ts: float
     kind: str = "lead-lag"
 
-    fields = (("gain", "N m/rad", "gain K"),
-              ("zero", "-", "zero zc"),
-              ("pole", "-", "pole pc"),
-              ("Ts", "s", "sample time"))
+    fields = (
+        ("gain", "N m/rad", "gain K"),
+        ("zero", "-", "zero zc"),
+        ("pole", "-", "pole pc"),
+        ("Ts", "s", "sample time"),
+    )
     memory_size = 2
 
     def __post_init__(self) -> None:
@@ -299,7 +312,7 @@ class LeadLag(_Law):
         _sample_time(self.Ts)
 
     @classmethod
-    def example(cls) -> "LeadLag":
+    def example(cls) -> LeadLag:
         return cls(1.0, 0.5, 0.5, 1.0)
 
     def expressions(self, error: Expr, feedforward: Expr) -> LawExpressions:
@@ -324,8 +337,9 @@ class DifferenceEquation:
         den = np.asarray(den, float)
         if len(num) > len(den):
             raise ValueError("controller must be proper")
-        if not (math.isfinite(float(np.sum(np.abs(num)))) and math.isfinite(float(np.sum(np.abs(den))))
-                and den[0] != 0.0):
+        if not (
+            math.isfinite(float(np.sum(np.abs(num)))) and math.isfinite(float(np.sum(np.abs(den)))) and den[0] != 0.0
+        ):
             raise ValueError("controller coefficients must be finite, with den[0] != 0")
         self.b = np.concatenate([np.zeros(len(den) - len(num)), num]) / den[0]
         self.a = den / den[0]

@@ -38,14 +38,32 @@ Statements:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
 
 import numpy as np
 
-__all__ = ["Expr", "Const", "Ref", "Op", "Let", "Require", "Result", "Program", "select", "absolute",
-           "isfinite", "all_of", "any_of", "negate", "compile_python", "python_source", "compile_checks",
-           "checks_source", "BOOLEAN_OPS"]
+__all__ = [
+    "Expr",
+    "Const",
+    "Ref",
+    "Op",
+    "Let",
+    "Require",
+    "Result",
+    "Program",
+    "select",
+    "absolute",
+    "isfinite",
+    "all_of",
+    "any_of",
+    "negate",
+    "compile_python",
+    "python_source",
+    "compile_checks",
+    "checks_source",
+    "BOOLEAN_OPS",
+]
 
 SPACES = ("cfg", "mem", "in", "local")
 """Where a reference points: the configuration, the state's memory, the step's inputs, a local value."""
@@ -57,24 +75,49 @@ BOOLEAN_OPS = ("<", "<=", ">", ">=", "==", "and", "or", "not", "isfinite", "conf
 class Expr:
     """A node of the description. Python's operators build new nodes."""
 
-    def _wrap(self, other) -> "Expr":
+    def _wrap(self, other) -> Expr:
         return other if isinstance(other, Expr) else Const(float(other))
 
-    def __add__(self, other): return Op("+", (self, self._wrap(other)))
-    def __radd__(self, other): return Op("+", (self._wrap(other), self))
-    def __sub__(self, other): return Op("-", (self, self._wrap(other)))
-    def __rsub__(self, other): return Op("-", (self._wrap(other), self))
-    def __mul__(self, other): return Op("*", (self, self._wrap(other)))
-    def __rmul__(self, other): return Op("*", (self._wrap(other), self))
-    def __truediv__(self, other): return Op("/", (self, self._wrap(other)))
-    def __rtruediv__(self, other): return Op("/", (self._wrap(other), self))
-    def __neg__(self): return Op("neg", (self,))
-    def __lt__(self, other): return Op("<", (self, self._wrap(other)))
-    def __le__(self, other): return Op("<=", (self, self._wrap(other)))
-    def __gt__(self, other): return Op(">", (self, self._wrap(other)))
-    def __ge__(self, other): return Op(">=", (self, self._wrap(other)))
+    def __add__(self, other):
+        return Op("+", (self, self._wrap(other)))
 
-    def equals(self, other) -> "Expr":
+    def __radd__(self, other):
+        return Op("+", (self._wrap(other), self))
+
+    def __sub__(self, other):
+        return Op("-", (self, self._wrap(other)))
+
+    def __rsub__(self, other):
+        return Op("-", (self._wrap(other), self))
+
+    def __mul__(self, other):
+        return Op("*", (self, self._wrap(other)))
+
+    def __rmul__(self, other):
+        return Op("*", (self._wrap(other), self))
+
+    def __truediv__(self, other):
+        return Op("/", (self, self._wrap(other)))
+
+    def __rtruediv__(self, other):
+        return Op("/", (self._wrap(other), self))
+
+    def __neg__(self):
+        return Op("neg", (self,))
+
+    def __lt__(self, other):
+        return Op("<", (self, self._wrap(other)))
+
+    def __le__(self, other):
+        return Op("<=", (self, self._wrap(other)))
+
+    def __gt__(self, other):
+        return Op(">", (self, self._wrap(other)))
+
+    def __ge__(self, other):
+        return Op(">=", (self, self._wrap(other)))
+
+    def equals(self, other) -> Expr:
         """``self == other`` (a node; ``==`` itself keeps Python's identity meaning)."""
         return Op("==", (self, self._wrap(other)))
 
@@ -206,8 +249,19 @@ class Program:
 
 # --------------------------------------------------------------------------- Python printer
 
-_PY_INFIX = {"+": "+", "-": "-", "*": "*", "/": "/", "<": "<", "<=": "<=", ">": ">", ">=": ">=", "==": "==",
-             "and": "and", "or": "or"}
+_PY_INFIX = {
+    "+": "+",
+    "-": "-",
+    "*": "*",
+    "/": "/",
+    "<": "<",
+    "<=": "<=",
+    ">": ">",
+    ">=": ">=",
+    "==": "==",
+    "and": "and",
+    "or": "or",
+}
 
 
 def _py(expr: Expr, single: bool) -> str:
@@ -276,13 +330,13 @@ def checks_source(checks: tuple[tuple[int, Expr], ...], ok: int = 0) -> str:
 def compile_checks(checks: tuple[tuple[int, Expr], ...], ok: int = 0) -> Callable:
     """The configuration checks as a Python function ``check(cfg) -> int`` (see :func:`checks_source`)."""
     namespace = {"isfinite": _isfinite}
-    exec(compile(checks_source(checks, ok), "<configuration checks, generated from control.program>", "exec"),
-         namespace)  # noqa: S102 - printed from the checks above, never from input
+    exec(
+        compile(checks_source(checks, ok), "<configuration checks, generated from control.program>", "exec"), namespace
+    )  # noqa: S102 - printed from the checks above, never from input
     return namespace["check"]
 
 
-def compile_python(program: Program, single: bool = False, helpers: Mapping[str, Callable] | None = None
-                   ) -> Callable:
+def compile_python(program: Program, single: bool = False, helpers: Mapping[str, Callable] | None = None) -> Callable:
     """The step of ``program`` as a Python function (see :func:`python_source`).
 
     In single precision the configuration values must already be ``numpy.float32``
@@ -300,5 +354,6 @@ def compile_python(program: Program, single: bool = False, helpers: Mapping[str,
     def single_step(cfg, mem, *inputs):
         with np.errstate(all="ignore"):
             return step(cfg, mem, *inputs)
+
     single_step.__wrapped__ = step
     return single_step

@@ -17,14 +17,23 @@ one loop; adding a controller is one class (or one factory) and one entry of
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from ..parameters import ParameterSet
 from .knee import ControllerState, KneeControllerConfig, controller_config, controller_step, initial_state
 
-__all__ = ["ACTUATORS", "SwingController", "SwingCommand", "KneeFeedback", "PassiveDamper",
-           "SWING_CONTROLLERS", "swing_controller", "StepFunction"]
+__all__ = [
+    "ACTUATORS",
+    "SwingController",
+    "SwingCommand",
+    "KneeFeedback",
+    "PassiveDamper",
+    "SWING_CONTROLLERS",
+    "swing_controller",
+    "StepFunction",
+]
 
 ACTUATORS = ("torque", "damper")
 """``torque``: an ideal knee torque actuator (``knee_torque_ode``); ``damper``: the MR damper (``knee_mr_ode``)."""
@@ -74,8 +83,7 @@ class SwingController(Protocol):
     def start(self) -> Any:
         """The controller's state at toe-off."""
 
-    def step(self, state: Any, phi_ref: float, phi: float, phidot: float,
-             tau_ff: float) -> tuple[Any, SwingCommand]:
+    def step(self, state: Any, phi_ref: float, phi: float, phidot: float, tau_ff: float) -> tuple[Any, SwingCommand]:
         """One sample: knee flexion ``phi`` [rad], its rate [rad/s], reference [rad], feedforward [N m]."""
 
 
@@ -132,16 +140,23 @@ class PassiveDamper:
 
 
 def _feedback(mode: str) -> Callable[..., SwingController]:
-    def build(name: str, params: ParameterSet, Ts: float, config: KneeControllerConfig | None = None,
-              step: StepFunction | None = None) -> SwingController:
+    def build(
+        name: str,
+        params: ParameterSet,
+        Ts: float,
+        config: KneeControllerConfig | None = None,
+        step: StepFunction | None = None,
+    ) -> SwingController:
         config = config or controller_config(params.leg, params.damper, params.knee, mode, Ts)
         return KneeFeedback(name, config, step or controller_step)
+
     return build
 
 
 def _passive(which: str) -> Callable[..., SwingController]:
     def build(name: str, params: ParameterSet, Ts: float, config=None, step=None) -> SwingController:
         return PassiveDamper(name, params.damper.v_max if which == "max" else 0.0)
+
     return build
 
 
@@ -154,7 +169,12 @@ SWING_CONTROLLERS: dict[str, Callable[..., SwingController]] = {
 """Factories ``(name, params, Ts, config=None, step=None) -> SwingController``, by controller name."""
 
 
-def swing_controller(name: str, params: ParameterSet, Ts: float, config: KneeControllerConfig | None = None,
-                     step: StepFunction | None = None) -> SwingController:
+def swing_controller(
+    name: str,
+    params: ParameterSet,
+    Ts: float,
+    config: KneeControllerConfig | None = None,
+    step: StepFunction | None = None,
+) -> SwingController:
     """The controller registered as ``name`` for these parameters and sample time [s]."""
     return SWING_CONTROLLERS[name](name, params, Ts, config, step)

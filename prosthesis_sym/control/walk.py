@@ -72,21 +72,55 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Mapping
 
 import numpy as np
 
 from ..errors import SpecificationError
 from ..parameters import DamperParams
-from .program import (Const, Expr, Let, Op, Program, Ref, Require, Result, all_of, any_of, compile_checks,
-                      compile_python, isfinite, negate, select)
+from .program import (
+    Const,
+    Expr,
+    Let,
+    Op,
+    Program,
+    Ref,
+    Require,
+    Result,
+    all_of,
+    any_of,
+    compile_checks,
+    compile_python,
+    isfinite,
+    negate,
+    select,
+)
 
-__all__ = ["STATES", "STANCE_FLEXION", "STANCE_EXTENSION", "PRESWING", "SWING_FLEXION", "SWING_EXTENSION",
-           "WalkControllerConfig", "WalkControllerState", "WalkControllerOutput", "walk_controller_config",
-           "walk_initial_state", "walk_controller_step", "walk_step_values", "walk_config_values",
-           "walk_config_checks", "walk_step_program", "check_walk_values", "WALK_CONFIG_ERRORS", "WALK_CONFIG_OK",
-           "LOAD_LIMIT_FRACTION", "WALK_SAMPLE_TIME", "DEFAULT_SAFE_VOLTAGE"]
+__all__ = [
+    "STATES",
+    "STANCE_FLEXION",
+    "STANCE_EXTENSION",
+    "PRESWING",
+    "SWING_FLEXION",
+    "SWING_EXTENSION",
+    "WalkControllerConfig",
+    "WalkControllerState",
+    "WalkControllerOutput",
+    "walk_controller_config",
+    "walk_initial_state",
+    "walk_controller_step",
+    "walk_step_values",
+    "walk_config_values",
+    "walk_config_checks",
+    "walk_step_program",
+    "check_walk_values",
+    "WALK_CONFIG_ERRORS",
+    "WALK_CONFIG_OK",
+    "LOAD_LIMIT_FRACTION",
+    "WALK_SAMPLE_TIME",
+    "DEFAULT_SAFE_VOLTAGE",
+]
 
 STATES = ("stance flexion", "stance extension", "pre-swing", "swing flexion", "swing extension")
 """The gait phases of the state machine, by code (the memory's first entry)."""
@@ -230,14 +264,34 @@ def walk_config_checks() -> tuple[tuple[int, Expr], ...]:
         (3, all_of(isfinite(_c("v_max")), _c("v_max") > 0.0)),
         (4, all_of(isfinite(_c("safe_voltage")), _within(_c("safe_voltage"), Const(0.0), _c("v_max")))),
         (5, all_of(*(all_of(isfinite(_c(v)), _within(_c(v), Const(0.0), _c("v_max"))) for v in volts))),
-        (6, all_of(isfinite(_c("body_weight")), _c("body_weight") > 0.0,
-                   *(isfinite(_c(f)) for f in ("contact_fraction", "unload_fraction", "load_fraction")),
-                   _c("contact_fraction") > 0.0, _c("contact_fraction") < _c("unload_fraction"),
-                   _c("unload_fraction") < _c("load_fraction"))),
-        (7, all_of(*(isfinite(_c(a)) for a in angles), _c("swing_brake_start") < _c("swing_brake_full"),
-                   _c("terminal_start") > 0.0, _c("rate_threshold") >= 0.0)),
-        (8, all_of(*(isfinite(_c(n)) for n in ("phi_min", "phi_max", "phidot_max")), _c("phi_min") < _c("phi_max"),
-                   _c("phidot_max") > 0.0)),
+        (
+            6,
+            all_of(
+                isfinite(_c("body_weight")),
+                _c("body_weight") > 0.0,
+                *(isfinite(_c(f)) for f in ("contact_fraction", "unload_fraction", "load_fraction")),
+                _c("contact_fraction") > 0.0,
+                _c("contact_fraction") < _c("unload_fraction"),
+                _c("unload_fraction") < _c("load_fraction"),
+            ),
+        ),
+        (
+            7,
+            all_of(
+                *(isfinite(_c(a)) for a in angles),
+                _c("swing_brake_start") < _c("swing_brake_full"),
+                _c("terminal_start") > 0.0,
+                _c("rate_threshold") >= 0.0,
+            ),
+        ),
+        (
+            8,
+            all_of(
+                *(isfinite(_c(n)) for n in ("phi_min", "phi_max", "phidot_max")),
+                _c("phi_min") < _c("phi_max"),
+                _c("phidot_max") > 0.0,
+            ),
+        ),
     )
 
 
@@ -256,47 +310,102 @@ def walk_step_program() -> Program:
     known = any_of(*(is_state(code) for code in range(len(STATES))))
     statements = [
         Require(Op("config_ok", ()), "the configuration passes the check"),
-        Require(all_of(isfinite(state), isfinite(latch), known, any_of(latch.equals(0.0), latch.equals(1.0))),
-                "the memory is a known state and a 0/1 latch"),
-        Require(all_of(_within(phi, _c("phi_min"), _c("phi_max")), phidot >= -_c("phidot_max"),
-                       phidot <= _c("phidot_max"), isfinite(load), load >= -weight * LOAD_LIMIT_FRACTION,
-                       load <= weight * LOAD_LIMIT_FRACTION), "finite inputs inside the plausible ranges"),
+        Require(
+            all_of(isfinite(state), isfinite(latch), known, any_of(latch.equals(0.0), latch.equals(1.0))),
+            "the memory is a known state and a 0/1 latch",
+        ),
+        Require(
+            all_of(
+                _within(phi, _c("phi_min"), _c("phi_max")),
+                phidot >= -_c("phidot_max"),
+                phidot <= _c("phidot_max"),
+                isfinite(load),
+                load >= -weight * LOAD_LIMIT_FRACTION,
+                load <= weight * LOAD_LIMIT_FRACTION,
+            ),
+            "finite inputs inside the plausible ranges",
+        ),
         Let("contact", load > _c("contact_fraction") * weight),
         Let("loaded", load > _c("load_fraction") * weight),
         Let("unloading", all_of(latch.equals(1.0), load < _c("unload_fraction") * weight)),
         Let("extending", phidot < -_c("rate_threshold")),
-        Let("from_stance_flexion", select(local("unloading"), float(PRESWING),
-                                          select(local("extending"), float(STANCE_EXTENSION), float(STANCE_FLEXION)))),
+        Let(
+            "from_stance_flexion",
+            select(
+                local("unloading"),
+                float(PRESWING),
+                select(local("extending"), float(STANCE_EXTENSION), float(STANCE_FLEXION)),
+            ),
+        ),
         Let("from_stance_extension", select(local("unloading"), float(PRESWING), float(STANCE_EXTENSION))),
-        Let("from_preswing", select(negate(local("contact")), float(SWING_FLEXION),
-                                    select(local("loaded"), float(STANCE_FLEXION), float(PRESWING)))),
-        Let("from_swing_flexion", select(local("contact"), float(STANCE_FLEXION),
-                                         select(phidot < 0.0, float(SWING_EXTENSION), float(SWING_FLEXION)))),
+        Let(
+            "from_preswing",
+            select(
+                negate(local("contact")),
+                float(SWING_FLEXION),
+                select(local("loaded"), float(STANCE_FLEXION), float(PRESWING)),
+            ),
+        ),
+        Let(
+            "from_swing_flexion",
+            select(
+                local("contact"),
+                float(STANCE_FLEXION),
+                select(phidot < 0.0, float(SWING_EXTENSION), float(SWING_FLEXION)),
+            ),
+        ),
         Let("from_swing_extension", select(local("contact"), float(STANCE_FLEXION), float(SWING_EXTENSION))),
-        Let("next_state", select(is_state(STANCE_FLEXION), local("from_stance_flexion"),
-                                 select(is_state(STANCE_EXTENSION), local("from_stance_extension"),
-                                        select(is_state(PRESWING), local("from_preswing"),
-                                               select(is_state(SWING_FLEXION), local("from_swing_flexion"),
-                                                      local("from_swing_extension")))))),
+        Let(
+            "next_state",
+            select(
+                is_state(STANCE_FLEXION),
+                local("from_stance_flexion"),
+                select(
+                    is_state(STANCE_EXTENSION),
+                    local("from_stance_extension"),
+                    select(
+                        is_state(PRESWING),
+                        local("from_preswing"),
+                        select(is_state(SWING_FLEXION), local("from_swing_flexion"), local("from_swing_extension")),
+                    ),
+                ),
+            ),
+        ),
         Let("in_stance", local("next_state") < float(SWING_FLEXION)),
         Let("next_latch", select(all_of(local("in_stance"), any_of(latch.equals(1.0), local("loaded"))), 1.0, 0.0)),
-        Let("swing_brake", _c("v_max") * _clip01((phi - _c("swing_brake_start"))
-                                                 / (_c("swing_brake_full") - _c("swing_brake_start")))),
+        Let(
+            "swing_brake",
+            _c("v_max") * _clip01((phi - _c("swing_brake_start")) / (_c("swing_brake_full") - _c("swing_brake_start"))),
+        ),
         Let("terminal", _c("v_terminal") * _clip01((_c("terminal_start") - phi) / _c("terminal_start"))),
-        Let("voltage", select(local("next_state").equals(float(STANCE_FLEXION)), _c("v_stance_flexion"),
-                              select(local("next_state").equals(float(STANCE_EXTENSION)), _c("v_stance_extension"),
-                                     select(local("next_state").equals(float(PRESWING)), _c("v_preswing"),
-                                            select(local("next_state").equals(float(SWING_FLEXION)),
-                                                   local("swing_brake"), local("terminal")))))),
-        Require(all_of(isfinite(local("voltage")), local("voltage") >= 0.0, local("voltage") <= _c("v_max")),
-                "the voltage is finite and inside [0, v_max]"),
-        Result({"voltage": local("voltage"), "state": local("next_state")},
-               (local("next_state"), local("next_latch"))),
+        Let(
+            "voltage",
+            select(
+                local("next_state").equals(float(STANCE_FLEXION)),
+                _c("v_stance_flexion"),
+                select(
+                    local("next_state").equals(float(STANCE_EXTENSION)),
+                    _c("v_stance_extension"),
+                    select(
+                        local("next_state").equals(float(PRESWING)),
+                        _c("v_preswing"),
+                        select(
+                            local("next_state").equals(float(SWING_FLEXION)), local("swing_brake"), local("terminal")
+                        ),
+                    ),
+                ),
+            ),
+        ),
+        Require(
+            all_of(isfinite(local("voltage")), local("voltage") >= 0.0, local("voltage") <= _c("v_max")),
+            "the voltage is finite and inside [0, v_max]",
+        ),
+        Result({"voltage": local("voltage"), "state": local("next_state")}, (local("next_state"), local("next_latch"))),
     ]
     return Program("walking controller", ("phi", "phidot", "load"), tuple(statements))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled(single: bool):
     checks = compile_checks(walk_config_checks(), WALK_CONFIG_OK)
     return checks, compile_python(walk_step_program(), single, {"config_ok": checks})
@@ -307,17 +416,27 @@ def check_walk_values(values: Mapping) -> int:
     return _compiled(False)[0](values)
 
 
-def walk_controller_config(damper: DamperParams, body_mass: float, gravity: float, Ts: float = WALK_SAMPLE_TIME,
-                           safe_voltage: float | None = None, **settings: float) -> WalkControllerConfig:
+def walk_controller_config(
+    damper: DamperParams,
+    body_mass: float,
+    gravity: float,
+    Ts: float = WALK_SAMPLE_TIME,
+    safe_voltage: float | None = None,
+    **settings: float,
+) -> WalkControllerConfig:
     """The walking controller for a damper and a wearer of ``body_mass`` [kg] (defaults of the module docstring).
 
     ``safe_voltage`` defaults to :data:`DEFAULT_SAFE_VOLTAGE`; keyword ``settings`` replace any other field.
     """
     v_max = float(damper.v_max)
     defaults = {"v_stance_flexion": v_max, "v_stance_extension": 0.25 * v_max, "v_terminal": 0.5 * v_max}
-    return WalkControllerConfig(Ts=float(Ts), v_max=v_max, safe_voltage=DEFAULT_SAFE_VOLTAGE if safe_voltage is None else
-                                float(safe_voltage), body_weight=float(body_mass * gravity),
-                                **{**defaults, **settings})
+    return WalkControllerConfig(
+        Ts=float(Ts),
+        v_max=v_max,
+        safe_voltage=DEFAULT_SAFE_VOLTAGE if safe_voltage is None else float(safe_voltage),
+        body_weight=float(body_mass * gravity),
+        **{**defaults, **settings},
+    )
 
 
 def walk_initial_state(state: int = SWING_EXTENSION) -> WalkControllerState:
@@ -326,8 +445,9 @@ def walk_initial_state(state: int = SWING_EXTENSION) -> WalkControllerState:
     return WalkControllerState((float(state), 0.0), False)
 
 
-def walk_step_values(values: Mapping, state: WalkControllerState, phi: float, phidot: float, load: float,
-                     single: bool = False) -> tuple[WalkControllerState, WalkControllerOutput]:
+def walk_step_values(
+    values: Mapping, state: WalkControllerState, phi: float, phidot: float, load: float, single: bool = False
+) -> tuple[WalkControllerState, WalkControllerOutput]:
     """:func:`walk_controller_step` on raw configuration values (valid or not: an invalid one faults)."""
     if state.fault:  # latched: the state the memory holds, as the first faulted step reports it (-1 for none)
         return state, WalkControllerOutput(_safe(values), state.phase if _known(state) else -1, True)
@@ -337,8 +457,10 @@ def walk_step_values(values: Mapping, state: WalkControllerState, phi: float, ph
     if not ok:
         faulted = WalkControllerState(state.memory, True)
         return faulted, WalkControllerOutput(_safe(values), state.phase if _known(state) else -1, True)
-    return (WalkControllerState((float(memory[0]), float(memory[1])), False),
-            WalkControllerOutput(float(out["voltage"]), int(out["state"]), False))
+    return (
+        WalkControllerState((float(memory[0]), float(memory[1])), False),
+        WalkControllerOutput(float(out["voltage"]), int(out["state"]), False),
+    )
 
 
 def _known(state: WalkControllerState) -> bool:
@@ -357,8 +479,14 @@ def _values(config: WalkControllerConfig, single: bool) -> dict:
     return walk_config_values(config, single)
 
 
-def walk_controller_step(config: WalkControllerConfig, state: WalkControllerState, phi: float, phidot: float,
-                         load: float, single: bool = False) -> tuple[WalkControllerState, WalkControllerOutput]:
+def walk_controller_step(
+    config: WalkControllerConfig,
+    state: WalkControllerState,
+    phi: float,
+    phidot: float,
+    load: float,
+    single: bool = False,
+) -> tuple[WalkControllerState, WalkControllerOutput]:
     """One sample: ``(new state, output)``, printed from :func:`walk_step_program`.
 
     Parameters

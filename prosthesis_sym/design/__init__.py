@@ -11,21 +11,52 @@ No SymPy here: the linear model comes in as a :class:`~prosthesis_sym.linear.Lin
 from .loop import GainLoops, Loop
 from .margins import loop_margins
 from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, settling_time, step_metrics
-from .pi import (ControllerDesign, PISearch, RootLocusPI, pi_design, pid_design, rootlocus_pi, rootlocus_pid,
-                 search_pi)
+from .pi import ControllerDesign, PISearch, RootLocusPI, pi_design, pid_design, rootlocus_pi, rootlocus_pid, search_pi
 from .report import DesignReport, DesignResult, build_report, meets_specs
-from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, desired_pole, knee_plant,
-                        required_controller_angle_deg)
+from .rootlocus import (
+    DesiredPole,
+    DiscretePlant,
+    closed_loop_poles,
+    desired_pole,
+    knee_plant,
+    required_controller_angle_deg,
+)
 from .specs import MIN_SAMPLES_PER_SETTLING, DesignSpec
 from .verify import LoopMetrics, LoopResponse, assess_linear, assess_nonlinear, simulate_linear, simulate_nonlinear
 
 __all__ = [
-    "DesignSpec", "MIN_SAMPLES_PER_SETTLING",
-    "DesiredPole", "DiscretePlant", "desired_pole", "knee_plant", "required_controller_angle_deg",
+    "DesignSpec",
+    "MIN_SAMPLES_PER_SETTLING",
+    "DesiredPole",
+    "DiscretePlant",
+    "desired_pole",
+    "knee_plant",
+    "required_controller_angle_deg",
     "closed_loop_poles",
-    "ControllerDesign", "RootLocusPI", "PISearch", "pi_design", "pid_design", "rootlocus_pi", "search_pi",
+    "ControllerDesign",
+    "RootLocusPI",
+    "PISearch",
+    "pi_design",
+    "pid_design",
+    "rootlocus_pi",
+    "search_pi",
     "rootlocus_pid",
-    "StepMetrics", "DisturbanceMetrics", "step_metrics", "disturbance_metrics", "settling_time",
-    "LoopResponse", "LoopMetrics", "simulate_linear", "simulate_nonlinear", "assess_linear", "assess_nonlinear",
-    "DesignReport", "DesignResult", "build_report", "meets_specs", "loop_margins", "Loop", "GainLoops",
+    "StepMetrics",
+    "DisturbanceMetrics",
+    "step_metrics",
+    "disturbance_metrics",
+    "settling_time",
+    "LoopResponse",
+    "LoopMetrics",
+    "simulate_linear",
+    "simulate_nonlinear",
+    "assess_linear",
+    "assess_nonlinear",
+    "DesignReport",
+    "DesignResult",
+    "build_report",
+    "meets_specs",
+    "loop_margins",
+    "Loop",
+    "GainLoops",
 ]

@@ -58,9 +58,11 @@ def _spec_marks(axes, spec) -> list:
         a.axhspan(r * (1 - band), r * (1 + band), color="0.85", lw=0)
         a.axhline(r * (1 + spec.overshoot_pct / 100), color="k", ls=":", lw=0.8)
         a.axvline(spec.settling_time_s, color="k", ls="--", lw=0.8)
-    return [(Patch(color="0.85"), f"{band * 100:g} % band"),
-            (Line2D([], [], color="k", ls=":", lw=0.8), f"OV {spec.overshoot_pct:g} %"),
-            (Line2D([], [], color="k", ls="--", lw=0.8), rf"$t_s$ = {spec.settling_time_s:g} s")]
+    return [
+        (Patch(color="0.85"), f"{band * 100:g} % band"),
+        (Line2D([], [], color="k", ls=":", lw=0.8), f"OV {spec.overshoot_pct:g} %"),
+        (Line2D([], [], color="k", ls="--", lw=0.8), rf"$t_s$ = {spec.settling_time_s:g} s"),
+    ]
 
 
 def _spec_region(ax, spec, color="C2") -> None:
@@ -73,7 +75,7 @@ def _spec_region(ax, spec, color="C2") -> None:
     zeta, sigma, ts = pole.xi, pole.xi * pole.wn, spec.sample_time_s
     # Boundary: the constant-zeta spiral out to the constant-sigma circle, and back mirrored.
     wd = np.linspace(0.0, np.pi / ts, 400)
-    s_spiral = -zeta / np.sqrt(1 - zeta ** 2) * wd + 1j * wd
+    s_spiral = -zeta / np.sqrt(1 - zeta**2) * wd + 1j * wd
     s_spiral = s_spiral[s_spiral.real <= -sigma]
     z_spiral = np.exp(s_spiral * ts)
     r = pole.radius
@@ -81,8 +83,14 @@ def _spec_region(ax, spec, color="C2") -> None:
     arc = r * np.exp(1j * np.linspace(0.0, top_angle, 100))
     upper = np.concatenate([arc, z_spiral])
     boundary = np.concatenate([upper, upper[::-1].conj()])
-    ax.fill(boundary.real, boundary.imag, color=color, alpha=0.15, lw=0,
-            label=rf"OV and $t_s$ met ($\zeta \geq {zeta:.3f}$, $|z| \leq {r:.3f}$)")
+    ax.fill(
+        boundary.real,
+        boundary.imag,
+        color=color,
+        alpha=0.15,
+        lw=0,
+        label=rf"OV and $t_s$ met ($\zeta \geq {zeta:.3f}$, $|z| \leq {r:.3f}$)",
+    )
 
 
 def _z_plane(ax) -> None:
@@ -110,6 +118,7 @@ def _legend_in_spare_axes(fig, axes, used: int, handles, labels):
 
 # --------------------------------------------------------------------------- root locus (design_pi)
 
+
 def _pi_locus_loop(report):
     """``(z - a)/(z - 1) G(z)`` of the root-locus PI, its gain K left out, and the zero a."""
     import control
@@ -131,25 +140,37 @@ def _locus(report, folder: Path, fmt: str) -> Path:
     plant, rl, pole, spec = report.plant, report.rootlocus, report.pole, report.spec
     loop, a = _pi_locus_loop(report)
     fig, axes = new_figure(1, 2, width=PAGE_WIDTH, aspect=0.56)
-    for ax, sign, title in ((axes[0], 1.0, r"$K > 0$ (180° condition)"),
-                            (axes[1], -1.0, r"$K < 0$ (0° condition)")):
+    for ax, sign, title in ((axes[0], 1.0, r"$K > 0$ (180° condition)"), (axes[1], -1.0, r"$K < 0$ (0° condition)")):
         # root_locus_map takes negative gains as they are (the roots of den + K num): the K < 0 panel
         # is the complementary locus (tests/test_design_figures.py checks it at the design's K).
         loci = np.asarray(control.root_locus_map(loop, gains=locus_gains(sign)).loci)
         _spec_region(ax, spec)
         _unit_circle(ax)
         for j in range(loci.shape[1]):
-            ax.plot(loci[:, j].real, loci[:, j].imag, "-", color="C0", lw=1.0,
-                    label="root locus" if j == 0 else None)
+            ax.plot(loci[:, j].real, loci[:, j].imag, "-", color="C0", lw=1.0, label="root locus" if j == 0 else None)
         op, oz = loop.poles(), loop.zeros()
         ax.plot(op.real, op.imag, "x", color="k", ms=7, label="open-loop poles")
         ax.plot(oz.real, oz.imag, "o", mfc="none", color="k", ms=7, label="open-loop zeros")
-        ax.plot([pole.z.real, pole.z.real], [pole.z.imag, -pole.z.imag], "*", color="C3", ms=11,
-                label=rf"$z_d = {pole.z.real:.4f} \pm {pole.z.imag:.4f}j$")
+        ax.plot(
+            [pole.z.real, pole.z.real],
+            [pole.z.imag, -pole.z.imag],
+            "*",
+            color="C3",
+            ms=11,
+            label=rf"$z_d = {pole.z.real:.4f} \pm {pole.z.imag:.4f}j$",
+        )
         if (sign < 0) != rl.exists:
             cl = report.designs[0].poles
-            ax.plot(cl.real, cl.imag, "s", mfc="none", color="C1", ms=8, mew=1.2,
-                    label=f"{report.designs[0].design.name}: closed loop at K = {_num(rl.gain, 4)}")
+            ax.plot(
+                cl.real,
+                cl.imag,
+                "s",
+                mfc="none",
+                color="C1",
+                ms=8,
+                mew=1.2,
+                label=f"{report.designs[0].design.name}: closed loop at K = {_num(rl.gain, 4)}",
+            )
         _z_plane(ax)
         ax.set_title(title)
     handles = {}
@@ -163,11 +184,14 @@ def _locus(report, folder: Path, fmt: str) -> Path:
 
 # --------------------------------------------------------------------------- step and disturbance (design_pi)
 
+
 def _style_handles(nonlinear: bool, torque: bool = True):
     from matplotlib.lines import Line2D
 
-    out = [(Line2D([], [], color="k"), r"linear loop, $\theta_2(t)$ between the samples"),
-           (Line2D([], [], color="k", ls="none", marker="o", ms=3), "linear loop, samples")]
+    out = [
+        (Line2D([], [], color="k"), r"linear loop, $\theta_2(t)$ between the samples"),
+        (Line2D([], [], color="k", ls="none", marker="o", ms=3), "linear loop, samples"),
+    ]
     if nonlinear:
         out.append((Line2D([], [], color="k", ls="none", marker="s", mfc="none", ms=4), "nonlinear leg, samples"))
     if torque:
@@ -184,8 +208,7 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
 
     spec, plant = report.spec, report.plant
     disturbance = spec.disturbance_Nm if which == "disturbance" else 0.0
-    fig, (ax, axf, axu) = new_figure(3, 1, width=PAGE_WIDTH, aspect=1.0, sharex=True,
-                                     height_ratios=(2, 1.2, 1.2))
+    fig, (ax, axf, axu) = new_figure(3, 1, width=PAGE_WIDTH, aspect=1.0, sharex=True, height_ratios=(2, 1.2, 1.2))
     r = spec.reference_rad
     lin_y, lin_u, design_handles = [], [], []
     any_nonlinear = False
@@ -212,8 +235,12 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
     if which == "disturbance":
         for a in (ax, axf, axu):
             a.axvline(spec.disturbance_time_s, color="C3", ls="-.", lw=0.8)
-        marks.append((Line2D([], [], color="C3", ls="-.", lw=0.8),
-                      f"disturbance {_num(spec.disturbance_Nm)} N m at {spec.disturbance_time_s:g} s"))
+        marks.append(
+            (
+                Line2D([], [], color="C3", ls="-.", lw=0.8),
+                f"disturbance {_num(spec.disturbance_Nm)} N m at {spec.disturbance_time_s:g} s",
+            )
+        )
     ys = np.concatenate(lin_y)
     ys = ys[np.isfinite(ys)]
     span = max(np.max(np.abs(ys)), abs(r)) * 1.1
@@ -235,13 +262,16 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
     if which == "step":
         title = rf"Knee-angle step of $r$ = {_num(r)} rad, $T_s$ = {spec.sample_time_s:g} s"
     else:
-        title = (rf"Step disturbance of {_num(spec.disturbance_Nm)} N m on $\tau_2$ at "
-                 rf"{spec.disturbance_time_s:g} s during the $r$ = {_num(r)} rad step, $T_s$ = {spec.sample_time_s:g} s")
+        title = (
+            rf"Step disturbance of {_num(spec.disturbance_Nm)} N m on $\tau_2$ at "
+            rf"{spec.disturbance_time_s:g} s during the $r$ = {_num(r)} rad step, $T_s$ = {spec.sample_time_s:g} s"
+        )
     fig.suptitle(title)
     return save_figure(fig, folder / f"{which}.png", fmt)
 
 
 # --------------------------------------------------------------------------- Bode
+
 
 def _nyquist_frequency(Ts: float) -> float:
     """pi/Ts, rounded down until python-control accepts it as not above the Nyquist frequency."""
@@ -255,13 +285,11 @@ def _margin_label(name: str, c: Crossovers) -> str:
     def listed(values, unit, freqs):
         if not len(values):
             return None
-        return (", ".join(_num(v) + unit for v in values) + " at "
-                + ", ".join(_num(w) for w in freqs) + " rad/s")
+        return ", ".join(_num(v) + unit for v in values) + " at " + ", ".join(_num(w) for w in freqs) + " rad/s"
 
     pm = listed(c.phase_margin_deg, "°", c.gain_rad_s)
     gm = listed(c.gain_margin_dB, " dB", c.phase_rad_s)
-    return (f"{name}: PM " + (pm or "none (no gain crossover)") + "; GM "
-            + (gm or "infinite (no phase crossover)"))
+    return f"{name}: PM " + (pm or "none (no gain crossover)") + "; GM " + (gm or "infinite (no phase crossover)")
 
 
 @styled
@@ -292,12 +320,18 @@ def bode_figure(designs, plant, title: str, chosen=None):
         report_margins = res.margins  # the report's margins: the filled marks
         gc, pc = marks.gain_rad_s, marks.phase_rad_s  # the grid w holds them: interp is exact there
         for panel, freqs, ys, decisive, marker, what in (
-                (am, gc, np.zeros_like(gc), report_margins["gain_crossover_rad_s"], "o", "gain crossovers"),
-                (ap, gc, np.interp(gc, w, phase), report_margins["gain_crossover_rad_s"], "o",
-                 "gain crossovers (phase)"),
-                (ap, pc, np.interp(pc, w, phase), report_margins["phase_crossover_rad_s"], "^", "phase crossovers"),
-                (am, pc, np.interp(pc, w, mag_db), report_margins["phase_crossover_rad_s"], "^",
-                 "phase crossovers (magnitude)")):
+            (am, gc, np.zeros_like(gc), report_margins["gain_crossover_rad_s"], "o", "gain crossovers"),
+            (ap, gc, np.interp(gc, w, phase), report_margins["gain_crossover_rad_s"], "o", "gain crossovers (phase)"),
+            (ap, pc, np.interp(pc, w, phase), report_margins["phase_crossover_rad_s"], "^", "phase crossovers"),
+            (
+                am,
+                pc,
+                np.interp(pc, w, mag_db),
+                report_margins["phase_crossover_rad_s"],
+                "^",
+                "phase crossovers (magnitude)",
+            ),
+        ):
             freqs = np.asarray(freqs, float)
             if not freqs.size:
                 continue
@@ -305,8 +339,19 @@ def bode_figure(designs, plant, title: str, chosen=None):
             for sel, face, gid in ((~filled, "white", what), (filled, color, what + ", reported")):
                 if sel.any():  # an empty unclipped line has an infinite extent: the layout would collapse
                     # Unclipped, so that a crossover at the Nyquist frequency, the axis' end, shows whole.
-                    panel.plot(freqs[sel], ys[sel], marker, mfc=face, color=color, ms=6, mew=1.2, ls="none",
-                               clip_on=False, zorder=4, gid=f"{gid}: {d.name}")
+                    panel.plot(
+                        freqs[sel],
+                        ys[sel],
+                        marker,
+                        mfc=face,
+                        color=color,
+                        ms=6,
+                        mew=1.2,
+                        ls="none",
+                        clip_on=False,
+                        zorder=4,
+                        gid=f"{gid}: {d.name}",
+                    )
         labels.append((Line2D([], [], color=color), _margin_label(name, marks)))
     am.axhline(0.0, color="k", lw=0.8)
     for k in range(int(np.ceil((phase_range[0] + 180) / 360)), int(np.floor((phase_range[1] + 180) / 360)) + 1):
@@ -315,9 +360,11 @@ def bode_figure(designs, plant, title: str, chosen=None):
     am.set_ylabel(r"$|C G|$ [dB]")
     ap.set_ylabel(r"$\arg\, C G$ [deg]")
     ap.set_xlabel(r"$\omega$ [rad/s], up to the Nyquist frequency $\pi/T_s$")
-    keys = [(Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=6), "gain crossover: PM"),
-            (Line2D([], [], color="k", marker="^", mfc="white", ls="none", ms=6), r"phase crossover ($-180°$): GM"),
-            (Line2D([], [], color="k", marker="o", ls="none", ms=6), "filled: the margins of the report")]
+    keys = [
+        (Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=6), "gain crossover: PM"),
+        (Line2D([], [], color="k", marker="^", mfc="white", ls="none", ms=6), r"phase crossover ($-180°$): GM"),
+        (Line2D([], [], color="k", marker="o", ls="none", ms=6), "filled: the margins of the report"),
+    ]
     ap.legend([h for h, _ in keys], [lab for _, lab in keys], loc="lower left")
     _legend_below(fig, [h for h, _ in labels], [lab for _, lab in labels], ncol=1)
     fig.suptitle(title)
@@ -330,6 +377,7 @@ def _bode_title(Ts: float) -> str:
 
 # --------------------------------------------------------------------------- Nyquist
 
+
 @styled
 def nyquist_figure(designs, plant, title: str, chosen=None):
     """One Nyquist panel per design (python-control's ``nyquist_plot``), N, P_ol and P_cl in its title."""
@@ -340,31 +388,54 @@ def nyquist_figure(designs, plant, title: str, chosen=None):
     cols = min(n, 3)
     rows = int(np.ceil(n / cols))
     legend_below = rows * cols == n  # no spare panel for the legend
-    fig, axes = new_figure(rows, cols, width=PAGE_WIDTH, aspect=0.43 * rows + (0.2 if legend_below else 0.06),
-                           squeeze=False)
+    fig, axes = new_figure(
+        rows, cols, width=PAGE_WIDTH, aspect=0.43 * rows + (0.2 if legend_below else 0.06), squeeze=False
+    )
     limit = NYQUIST_RADIUS * 1.12
     blend = (1.0 - 0.15) * NYQUIST_RADIUS  # python-control's blend_fraction 0.15: unscaled below it
     for i, (ax, res) in enumerate(zip(axes.ravel(), designs)):
         d, color = res.design, _color(i)
         count = nyquist_count(plant, d, res.poles)
         _unit_circle(ax, color="0.55", lw=1.0)  # gray: python-control's black dashed one looked like a mirror
-        control.nyquist_plot(count.response, ax=ax, color=color, unit_circle=False,
-                             max_curve_magnitude=NYQUIST_RADIUS, arrows=2, arrow_size=6, rcParams=STYLE,
-                             show_legend=False, label=d.name, start_marker="", primary_style=["-", "-."],
-                             mirror_style=["--", ":"])
+        control.nyquist_plot(
+            count.response,
+            ax=ax,
+            color=color,
+            unit_circle=False,
+            max_curve_magnitude=NYQUIST_RADIUS,
+            arrows=2,
+            arrow_size=6,
+            rcParams=STYLE,
+            show_legend=False,
+            label=d.name,
+            start_marker="",
+            primary_style=["-", "-."],
+            mirror_style=["--", ":"],
+        )
         ax.plot([-1.0], [0.0], "+", color="r", ms=10, mew=1.6, zorder=5)
         marks = loop_crossovers(plant, d)
         margins = res.margins
         at_gc = np.array([loop_response(plant, d, w) for w in marks.gain_rad_s], complex)
         at_pc = -1.0 / marks.gain_margin
         for values, freqs, decisive, marker, what in (
-                (at_gc, marks.gain_rad_s, margins["gain_crossover_rad_s"], "o", "gain crossovers"),
-                (at_pc.astype(complex), marks.phase_rad_s, margins["phase_crossover_rad_s"], "^", "phase crossovers")):
+            (at_gc, marks.gain_rad_s, margins["gain_crossover_rad_s"], "o", "gain crossovers"),
+            (at_pc.astype(complex), marks.phase_rad_s, margins["phase_crossover_rad_s"], "^", "phase crossovers"),
+        ):
             keep = np.abs(values) <= blend  # beyond it the curve is drawn compressed: see the Bode plot
             filled = np.isclose(freqs, decisive, rtol=1e-12, atol=0.0)
             for sel, face in ((keep & ~filled, "white"), (keep & filled, color)):
-                ax.plot(values[sel].real, values[sel].imag, marker, color=color, mfc=face, ms=6, mew=1.2,
-                        ls="none", zorder=4, gid=f"{what}: {d.name}")
+                ax.plot(
+                    values[sel].real,
+                    values[sel].imag,
+                    marker,
+                    color=color,
+                    mfc=face,
+                    ms=6,
+                    mew=1.2,
+                    ls="none",
+                    zorder=4,
+                    gid=f"{what}: {d.name}",
+                )
         ax.set_xlim(-limit, limit)
         ax.set_ylim(-limit, limit)
         ax.set_aspect("equal")
@@ -375,38 +446,50 @@ def nyquist_figure(designs, plant, title: str, chosen=None):
             verdict += r", $N \neq P_\mathrm{cl} - P_\mathrm{ol}$!"
         pm = margins["phase_margin_deg"]
         name = d.name + (" (chosen)" if res is chosen else "")
-        ax.set_title(f"{name}\n" + rf"$N = {count.encirclements}$, $P_\mathrm{{ol}} = {count.open_loop_unstable}$, "
-                     rf"$P_\mathrm{{cl}} = {count.closed_loop_unstable}$: {verdict}" + "\n"
-                     + (f"PM {_num(pm)}°" if math.isfinite(pm) else "no gain crossover"))
-    keys = [(Line2D([], [], color="k"), r"$L(e^{j\omega T_s})$, $0 \leq \omega \leq \pi/T_s$"),
-            (Line2D([], [], color="k", ls="--"), r"mirror, $\omega < 0$"),
-            (Line2D([], [], color="k", ls="-."), rf"$|L| > {NYQUIST_RADIUS:g}$, drawn at radius {NYQUIST_RADIUS:g}"),
-            (Line2D([], [], color="k", ls=":"), "its mirror"),
-            (Line2D([], [], color="r", marker="+", ls="none", ms=10, mew=1.6), r"the point $-1$"),
-            (Line2D([], [], color="0.55", ls=":", lw=1.0), "unit circle"),
-            (Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=6), "gain crossover (PM)"),
-            (Line2D([], [], color="k", marker="^", mfc="white", ls="none", ms=6), "phase crossover (GM)"),
-            (Line2D([], [], color="k", marker="o", ls="none", ms=6), "filled: the report's margin")]
+        ax.set_title(
+            f"{name}\n" + rf"$N = {count.encirclements}$, $P_\mathrm{{ol}} = {count.open_loop_unstable}$, "
+            rf"$P_\mathrm{{cl}} = {count.closed_loop_unstable}$: {verdict}"
+            + "\n"
+            + (f"PM {_num(pm)}°" if math.isfinite(pm) else "no gain crossover")
+        )
+    keys = [
+        (Line2D([], [], color="k"), r"$L(e^{j\omega T_s})$, $0 \leq \omega \leq \pi/T_s$"),
+        (Line2D([], [], color="k", ls="--"), r"mirror, $\omega < 0$"),
+        (Line2D([], [], color="k", ls="-."), rf"$|L| > {NYQUIST_RADIUS:g}$, drawn at radius {NYQUIST_RADIUS:g}"),
+        (Line2D([], [], color="k", ls=":"), "its mirror"),
+        (Line2D([], [], color="r", marker="+", ls="none", ms=10, mew=1.6), r"the point $-1$"),
+        (Line2D([], [], color="0.55", ls=":", lw=1.0), "unit circle"),
+        (Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=6), "gain crossover (PM)"),
+        (Line2D([], [], color="k", marker="^", mfc="white", ls="none", ms=6), "phase crossover (GM)"),
+        (Line2D([], [], color="k", marker="o", ls="none", ms=6), "filled: the report's margin"),
+    ]
     _legend_in_spare_axes(fig, axes, n, [h for h, _ in keys], [lab for _, lab in keys])
     fig.suptitle(title)
     return fig
 
 
 def _nyquist_title() -> str:
-    return (r"Nyquist plots of $L = C(z)\,G(z)$: $N$ clockwise encirclements of $-1$, "
-            r"$N = P_\mathrm{cl} - P_\mathrm{ol}$" + "\n"
-            + r"$P_\mathrm{ol}$, $P_\mathrm{cl}$: unstable open- and closed-loop poles ($|z| > 1$; $|z| \geq 1$)")
+    return (
+        r"Nyquist plots of $L = C(z)\,G(z)$: $N$ clockwise encirclements of $-1$, "
+        r"$N = P_\mathrm{cl} - P_\mathrm{ol}$"
+        + "\n"
+        + r"$P_\mathrm{ol}$, $P_\mathrm{cl}$: unstable open- and closed-loop poles ($|z| > 1$; $|z| \geq 1$)"
+    )
 
 
 def write_all(report, folder: Path, fmt: str = "png") -> list[Path]:
     """The figures of ``scripts/design_pi.py``: rootlocus, step, disturbance, bode, nyquist."""
-    return [_locus(report, folder, fmt), _responses(report, folder, "step", fmt),
-            _responses(report, folder, "disturbance", fmt),
-            save_figure(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts)), folder / "bode.png", fmt),
-            save_figure(nyquist_figure(report.designs, report.plant, _nyquist_title()), folder / "nyquist.png", fmt)]
+    return [
+        _locus(report, folder, fmt),
+        _responses(report, folder, "step", fmt),
+        _responses(report, folder, "disturbance", fmt),
+        save_figure(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts)), folder / "bode.png", fmt),
+        save_figure(nyquist_figure(report.designs, report.plant, _nyquist_title()), folder / "nyquist.png", fmt),
+    ]
 
 
 # --------------------------------------------------------------------------- one patient (prosthesis-sym design)
+
 
 @styled
 def _patient_locus(report, folder: Path, fmt: str) -> Path:
@@ -425,8 +508,14 @@ def _patient_locus(report, folder: Path, fmt: str) -> Path:
         _spec_region(ax, report.spec)
         _unit_circle(ax)
         for j in range(loci.shape[1]):
-            ax.plot(loci[:, j].real, loci[:, j].imag, "-", lw=0.9, color="C0",
-                    label=r"locus of $k\,C(z)\,G(z)$" if j == 0 else None)
+            ax.plot(
+                loci[:, j].real,
+                loci[:, j].imag,
+                "-",
+                lw=0.9,
+                color="C0",
+                label=r"locus of $k\,C(z)\,G(z)$" if j == 0 else None,
+            )
         op, oz = loop.poles(), loop.zeros()
         ax.plot(op.real, op.imag, "x", color="k", ms=6, label="open-loop poles")
         ax.plot(oz.real, oz.imag, "o", mfc="none", color="k", ms=6, label="open-loop zeros")
@@ -466,8 +555,9 @@ def _patient_steps(report, folder: Path, fmt: str) -> Path:
             any_nonlinear = True
             nl = res.nonlinear.step
             ax.plot(nl.t, nl.y, "s", mfc="none", color=color, ms=3.0, mew=0.7)
-        entries.append((Line2D([], [], color=color, lw=2.0 if chosen else 1.1),
-                        res.design.name + (" (chosen)" if chosen else "")))
+        entries.append(
+            (Line2D([], [], color=color, lw=2.0 if chosen else 1.1), res.design.name + (" (chosen)" if chosen else ""))
+        )
     entries += _style_handles(any_nonlinear, torque=False) + _spec_marks((ax,), spec)
     ax.set_xlim(0, min(spec.horizon_s, 5 * spec.settling_time_s))
     lo, hi = sorted((-0.2 * r, 1.6 * r))
@@ -482,8 +572,13 @@ def _patient_steps(report, folder: Path, fmt: str) -> Path:
 def write_patient(report, folder: Path, fmt: str = "png") -> list[Path]:
     """The figures of ``prosthesis-sym design``: rootlocus, step, bode, nyquist."""
     chosen = report.chosen_design
-    return [_patient_locus(report, folder, fmt), _patient_steps(report, folder, fmt),
-            save_figure(bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts), chosen),
-                  folder / "bode.png", fmt),
-            save_figure(nyquist_figure(report.designs, report.plant, _nyquist_title(), chosen),
-                  folder / "nyquist.png", fmt)]
+    return [
+        _patient_locus(report, folder, fmt),
+        _patient_steps(report, folder, fmt),
+        save_figure(
+            bode_figure(report.designs, report.plant, _bode_title(report.plant.Ts), chosen), folder / "bode.png", fmt
+        ),
+        save_figure(
+            nyquist_figure(report.designs, report.plant, _nyquist_title(), chosen), folder / "nyquist.png", fmt
+        ),
+    ]

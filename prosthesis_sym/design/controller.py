@@ -92,10 +92,12 @@ def pi_design(Kp: float, Ki: float, Ts: float, name: str = "PI", placement: str 
     return ControllerDesign(name, "PI", float(Kp), float(Ki), float(Ts), num, den, placement)
 
 
-def pid_design(Kp: float, Ki: float, Kd: float, filter_pole: float, Ts: float, name: str = "PID",
-               placement: str = "given") -> ControllerDesign:
+def pid_design(
+    Kp: float, Ki: float, Kd: float, filter_pole: float, Ts: float, name: str = "PID", placement: str = "given"
+) -> ControllerDesign:
     """The filtered PID of the module docstring over the common denominator ``(z - 1)(z - p)``."""
     law = PID(float(Kp), float(Ki), float(Kd), float(filter_pole), float(Ts))
     num, den = law.transfer_function()
-    return ControllerDesign(name, "PID", law.Kp, law.Ki, law.Ts, num, den, placement, Kd=law.Kd,
-                            filter_pole=law.filter_pole)
+    return ControllerDesign(
+        name, "PID", law.Kp, law.Ki, law.Ts, num, den, placement, Kd=law.Kd, filter_pole=law.filter_pole
+    )

@@ -19,12 +19,29 @@ from typing import Protocol
 import numpy as np
 
 from ..control.laws import DifferenceEquation
-from .loop import (INTERSAMPLE_POINTS, DenseResponse, Intersample, LoopResponse, continuous_metrics,
-                   disturbance_samples, fine_grid, intersample, linear_final_value)
+from .loop import (
+    INTERSAMPLE_POINTS,
+    DenseResponse,
+    Intersample,
+    LoopResponse,
+    continuous_metrics,
+    disturbance_samples,
+    fine_grid,
+    intersample,
+    linear_final_value,
+)
 from .specs import DesignSpec
 
-__all__ = ["INTERSAMPLE_POINTS", "Intersample", "intersample", "DenseStepper", "DenseResponse",
-           "simulate_nonlinear_dense", "continuous_metrics", "linear_final_value"]
+__all__ = [
+    "INTERSAMPLE_POINTS",
+    "Intersample",
+    "intersample",
+    "DenseStepper",
+    "DenseResponse",
+    "simulate_nonlinear_dense",
+    "continuous_metrics",
+    "linear_final_value",
+]
 
 
 class DenseStepper(Protocol):
@@ -36,9 +53,18 @@ class DenseStepper(Protocol):
         """States at ``j Ts / N``, j = 1..N, shape (N, nx); the last row is the state at Ts."""
 
 
-def simulate_nonlinear_dense(stepper: DenseStepper, num, den, spec: DesignSpec, output_index: int,
-                             input_index: int, n_inputs: int, disturbance: float = 0.0, x_eq=None,
-                             u_eq=None) -> DenseResponse:
+def simulate_nonlinear_dense(
+    stepper: DenseStepper,
+    num,
+    den,
+    spec: DesignSpec,
+    output_index: int,
+    input_index: int,
+    n_inputs: int,
+    disturbance: float = 0.0,
+    x_eq=None,
+    u_eq=None,
+) -> DenseResponse:
     """The loop of :func:`~.verify.simulate_nonlinear` (from the equilibrium), also between the samples."""
     ctrl = DifferenceEquation(num, den)
     n = spec.samples
@@ -60,7 +86,7 @@ def simulate_nonlinear_dense(stepper: DenseStepper, num, den, spec: DesignSpec, 
         forces = u_eq.copy()
         forces[input_index] += u + d[k]
         states = np.asarray(stepper.step_dense(x, forces), float)
-        fine[1 + k * points:1 + (k + 1) * points] = states[:, output_index] - x_eq[output_index]
+        fine[1 + k * points : 1 + (k + 1) * points] = states[:, output_index] - x_eq[output_index]
         x = states[-1]
     t = np.arange(n + 1) * spec.sample_time_s
     tau = spec.sample_time_s / points * np.arange(1, points + 1)

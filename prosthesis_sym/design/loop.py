@@ -42,22 +42,37 @@ version: the runs to 1e-12, the margins to 1e-6, the settling times within one g
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign
 from .margins import grid_margins, loop_margins, margin_grid
-from .metrics import (DisturbanceMetrics, StepMetrics, disturbance_metrics, settling_time_interpolated,
-                      step_metrics)
+from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, settling_time_interpolated, step_metrics
 from .requirements import REQUIREMENTS, UNMET, failing_requirements, ratio_margin, spec_ratios, spec_score
 from .rootlocus import DiscretePlant, closed_loop_dc_gain, closed_loop_poles, zoh
 from .specs import DesignSpec
 
-__all__ = ["INTERSAMPLE_POINTS", "MARGIN_GRID_POINTS", "LoopResponse", "DenseResponse", "LoopMetrics",
-           "Intersample", "intersample", "closed_loop_recursion", "controller_realization", "Loop", "simulate_linear", "assess_linear",
-           "continuous_metrics", "linear_final_value", "GainLoops", "GainEvaluation", "disturbance_samples"]
+__all__ = [
+    "INTERSAMPLE_POINTS",
+    "MARGIN_GRID_POINTS",
+    "LoopResponse",
+    "DenseResponse",
+    "LoopMetrics",
+    "Intersample",
+    "intersample",
+    "closed_loop_recursion",
+    "controller_realization",
+    "Loop",
+    "simulate_linear",
+    "assess_linear",
+    "continuous_metrics",
+    "linear_final_value",
+    "GainLoops",
+    "GainEvaluation",
+    "disturbance_samples",
+]
 
 INTERSAMPLE_POINTS = 20
 """Points per sampling period N: Ts/20 = 5 ms at Ts = 0.1 s, the RK4 step of the population sweep's
@@ -73,6 +88,7 @@ about this times the machine epsilon); a loop above it is run by the recursion i
 
 
 # --------------------------------------------------------------------------- what a run gives
+
 
 @dataclass(frozen=True)
 class LoopResponse:
@@ -129,7 +145,7 @@ class LoopMetrics:
 def disturbance_samples(spec: DesignSpec, magnitude: float) -> np.ndarray:
     """``d[k]``, k = 0..samples: the step disturbance on the plant input, from its first sample on [N m]."""
     d = np.zeros(spec.samples + 1)
-    d[spec.disturbance_sample:] = magnitude
+    d[spec.disturbance_sample :] = magnitude
     return d
 
 
@@ -139,6 +155,7 @@ def fine_grid(sample_time_s: float, samples: int, tau: np.ndarray) -> np.ndarray
 
 
 # --------------------------------------------------------------------------- between the samples
+
 
 @dataclass(frozen=True)
 class Intersample:
@@ -186,8 +203,10 @@ def intersample(plant: DiscretePlant, points: int = INTERSAMPLE_POINTS) -> Inter
 
 # --------------------------------------------------------------------------- the recursion
 
-def closed_loop_recursion(M: np.ndarray, b_r: np.ndarray, b_d: np.ndarray, reference: float,
-                          d: np.ndarray) -> np.ndarray:
+
+def closed_loop_recursion(
+    M: np.ndarray, b_r: np.ndarray, b_d: np.ndarray, reference: float, d: np.ndarray
+) -> np.ndarray:
     """States ``z[0..K-1]`` of ``z[k+1] = M z[k] + b_r r + b_d d[k]`` from rest, for many loops at once.
 
     Parameters
@@ -223,6 +242,7 @@ def closed_loop_recursion(M: np.ndarray, b_r: np.ndarray, b_d: np.ndarray, refer
 
 # --------------------------------------------------------------------------- one design, exactly
 
+
 def controller_realization(num, den) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """``(A_c, b_c, c_c, d_c)`` of ``C(z) = num/den``: the controllable canonical form scipy.signal.tf2ss builds.
 
@@ -248,8 +268,16 @@ def controller_realization(num, den) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 def _polynomial_design(plant: DiscretePlant, num, den) -> ControllerDesign:
     """A controller given only by its polynomials (the ``simulate_linear(plant, num, den, ...)`` calls)."""
-    return ControllerDesign("C(z)", "given", math.nan, math.nan, plant.Ts, tuple(map(float, num)),
-                            tuple(map(float, den)), "given polynomials")
+    return ControllerDesign(
+        "C(z)",
+        "given",
+        math.nan,
+        math.nan,
+        plant.Ts,
+        tuple(map(float, num)),
+        tuple(map(float, den)),
+        "given polynomials",
+    )
 
 
 class Loop:
@@ -276,7 +304,7 @@ class Loop:
         self._margins: dict[str, float] | None = None
 
     @classmethod
-    def of_polynomials(cls, plant: DiscretePlant, num, den, maps: Intersample | None = None) -> "Loop":
+    def of_polynomials(cls, plant: DiscretePlant, num, den, maps: Intersample | None = None) -> Loop:
         """The loop of a controller given as ``C(z) = num/den`` (descending powers of z)."""
         return cls(plant, _polynomial_design(plant, num, den), maps)
 
@@ -332,8 +360,11 @@ class Loop:
         maps = self.maps
         fine = x[:-1] @ maps.c_phi.T + (u + d)[:-1, None] * maps.c_gamma[None, :]
         t = np.arange(d.size) * spec.sample_time_s
-        return DenseResponse(LoopResponse(t, y, u, d, r), fine_grid(spec.sample_time_s, spec.samples, maps.tau),
-                             np.concatenate([[y[0]], fine.ravel()]))
+        return DenseResponse(
+            LoopResponse(t, y, u, d, r),
+            fine_grid(spec.sample_time_s, spec.samples, maps.tau),
+            np.concatenate([[y[0]], fine.ravel()]),
+        )
 
     def metrics(self, spec: DesignSpec, response: DenseResponse | None = None) -> tuple[StepMetrics, StepMetrics]:
         """``(at the samples, over the continuous knee angle)`` of the step run, normalised by ``r T(1)``."""
@@ -347,9 +378,14 @@ class Loop:
         final = self.final_value(spec.reference_rad)
         step = self.run(spec).sampled
         dist = self.run(spec, spec.disturbance_Nm).sampled
-        return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad, final),
-                           disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
-                                               spec.disturbance_time_s, spec.settling_band))
+        return LoopMetrics(
+            step,
+            dist,
+            step_metrics(step.t, step.y, step.u, spec.reference_rad, final),
+            disturbance_metrics(
+                dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm, spec.disturbance_time_s, spec.settling_band
+            ),
+        )
 
     def margins(self) -> dict[str, float]:
         """:func:`~.margins.loop_margins` (python-control's polynomial method, the crossovers checked on the unit circle)."""
@@ -401,6 +437,7 @@ def linear_final_value(plant: DiscretePlant, num, den, spec: DesignSpec) -> floa
 
 
 # --------------------------------------------------------------------------- many gain sets at once
+
 
 @dataclass(frozen=True)
 class GainEvaluation:
@@ -473,9 +510,15 @@ class GainLoops:
         The plants' intersample maps, when already made.
     """
 
-    def __init__(self, plants: Sequence[DiscretePlant], spec: DesignSpec,
-                 filter_pole: float = math.exp(-1.0 / DEFAULT_FILTER_TIME_FACTOR), points: int = INTERSAMPLE_POINTS,
-                 grid: int = MARGIN_GRID_POINTS, maps: Sequence[Intersample] | None = None):
+    def __init__(
+        self,
+        plants: Sequence[DiscretePlant],
+        spec: DesignSpec,
+        filter_pole: float = math.exp(-1.0 / DEFAULT_FILTER_TIME_FACTOR),
+        points: int = INTERSAMPLE_POINTS,
+        grid: int = MARGIN_GRID_POINTS,
+        maps: Sequence[Intersample] | None = None,
+    ):
         plants = tuple(plants)
         if not plants:
             raise ValueError("GainLoops needs at least one plant")
@@ -665,7 +708,7 @@ class GainLoops:
         g = np.asarray(gains, float).reshape(-1, 3)
         spec = self.spec
         M, b_r, H, h_r, stable, modal, lam, out_modes, steady = self._modes(g)
-        L, K, N = stable.size, spec.samples, self.points
+        L, K = stable.size, spec.samples
         r = spec.reference_rad
         ov, exact, interp = (np.full(L, math.nan) for _ in range(3))
         i = np.nonzero(modal)[0]
@@ -697,8 +740,9 @@ class GainLoops:
         gm, pm = self.margins(g, margin_iterations)
         B = g.shape[0]
         shape = (B, self.size)
-        return GainEvaluation(stable.reshape(shape), ov.reshape(shape), exact.reshape(shape),
-                              interp.reshape(shape), gm, pm)
+        return GainEvaluation(
+            stable.reshape(shape), ov.reshape(shape), exact.reshape(shape), interp.reshape(shape), gm, pm
+        )
 
     def scores(self, gains: np.ndarray) -> np.ndarray:
         """Worst requirement ratio over the plants, shape ``(B,)``: what the searches minimise.
@@ -742,11 +786,11 @@ def _horner(coefficients: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Row i's polynomial at the points of row i of ``z``: ``coefficients (R, d+1)``, ``z (R, P)`` -> ``(R, P)``."""
     out = np.zeros(np.broadcast_shapes(z.shape, (coefficients.shape[0], 1)), complex)
     for k in range(coefficients.shape[1]):
-        out = out * z + coefficients[:, k:k + 1]
+        out = out * z + coefficients[:, k : k + 1]
     return out
 
 
 def _chunks_by(periods: np.ndarray, size: int = 64):
     """Index chunks of at most ``size`` loops of similar ``periods`` (sorted), so each chunk forms few extra periods."""
     order = np.argsort(periods, kind="stable")
-    return [order[k:k + size] for k in range(0, order.size, size)]
+    return [order[k : k + size] for k in range(0, order.size, size)]

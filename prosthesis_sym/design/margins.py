@@ -31,8 +31,21 @@ import numpy as np
 from .controller import ControllerDesign
 from .rootlocus import DiscretePlant, polyval_ratio
 
-__all__ = ["Crossovers", "crossing_estimates", "loop_crossovers", "loop_margins", "loop_response", "open_loop", "NyquistCount", "nyquist_count",
-           "ON_CIRCLE_TOLERANCE", "REFINE_BRACKET", "REFINE_NARROWING", "grid_margins", "margin_grid"]
+__all__ = [
+    "Crossovers",
+    "crossing_estimates",
+    "loop_crossovers",
+    "loop_margins",
+    "loop_response",
+    "open_loop",
+    "NyquistCount",
+    "nyquist_count",
+    "ON_CIRCLE_TOLERANCE",
+    "REFINE_BRACKET",
+    "REFINE_NARROWING",
+    "grid_margins",
+    "margin_grid",
+]
 
 ON_CIRCLE_TOLERANCE = 1e-6
 """Largest relative residual a crossover keeps after its refinement on the unit circle [-].
@@ -221,8 +234,12 @@ def loop_crossovers(plant: DiscretePlant, design: ControllerDesign) -> Crossover
         phase.append(nyquist)
         gm.append(1.0 / abs(at_nyquist))
     g_order, p_order = np.argsort(gain, kind="stable"), np.argsort(phase, kind="stable")
-    return Crossovers(np.asarray(gain, float)[g_order], np.asarray(pm, float)[g_order],
-                      np.asarray(phase, float)[p_order], np.asarray(gm, float)[p_order])
+    return Crossovers(
+        np.asarray(gain, float)[g_order],
+        np.asarray(pm, float)[g_order],
+        np.asarray(phase, float)[p_order],
+        np.asarray(gm, float)[p_order],
+    )
 
 
 def loop_margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]:
@@ -254,8 +271,13 @@ def loop_margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, fl
         pm, w_pm = float(c.phase_margin_deg[k]), float(c.gain_rad_s[k])
     else:
         pm, w_pm = math.inf, math.nan
-    return {"gain_margin": gm, "gain_margin_dB": 20.0 * math.log10(gm) if math.isfinite(gm) else math.inf,
-            "phase_margin_deg": pm, "phase_crossover_rad_s": w_gm, "gain_crossover_rad_s": w_pm}
+    return {
+        "gain_margin": gm,
+        "gain_margin_dB": 20.0 * math.log10(gm) if math.isfinite(gm) else math.inf,
+        "phase_margin_deg": pm,
+        "phase_crossover_rad_s": w_gm,
+        "gain_crossover_rad_s": w_pm,
+    }
 
 
 def margin_grid(Ts: float, points: int) -> np.ndarray:
@@ -264,8 +286,9 @@ def margin_grid(Ts: float, points: int) -> np.ndarray:
     return np.logspace(math.log10(1e-3 * nyquist), math.log10(nyquist), points)
 
 
-def _bracketed_roots(residual, lo: np.ndarray, hi: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray,
-                     iterations: int) -> np.ndarray:
+def _bracketed_roots(
+    residual, lo: np.ndarray, hi: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, iterations: int
+) -> np.ndarray:
     """Roots of ``residual(w)`` in brackets ``[lo, hi]`` (sign change), all at once: the Illinois method."""
     lo, hi, f_lo, f_hi = (np.array(v, float) for v in (lo, hi, f_lo, f_hi))
     side = np.zeros(lo.shape, int)
@@ -295,8 +318,9 @@ def _least(rows: np.ndarray, key: np.ndarray, values: np.ndarray, count: int, em
     return out
 
 
-def grid_margins(loop: np.ndarray, w: np.ndarray, at_nyquist: np.ndarray, evaluate=None,
-                 iterations: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def grid_margins(
+    loop: np.ndarray, w: np.ndarray, at_nyquist: np.ndarray, evaluate=None, iterations: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """``(gain margin [dB], phase margin [deg])`` of many loops sampled on one frequency grid.
 
     The selection of :func:`loop_margins`: every phase crossover (``Im L``
@@ -334,12 +358,19 @@ def grid_margins(loop: np.ndarray, w: np.ndarray, at_nyquist: np.ndarray, evalua
     # Phase crossovers.
     rows, cols = np.nonzero(np.signbit(im[:, :-1]) != np.signbit(im[:, 1:]))
     if refine and rows.size:
+
         def imaginary(omega):
             value = evaluate(omega, rows)
             return value.imag / np.abs(value)
 
-        at = _bracketed_roots(imaginary, w[cols], w[cols + 1], im[rows, cols] / mag[rows, cols],
-                              im[rows, cols + 1] / mag[rows, cols + 1], iterations)
+        at = _bracketed_roots(
+            imaginary,
+            w[cols],
+            w[cols + 1],
+            im[rows, cols] / mag[rows, cols],
+            im[rows, cols + 1] / mag[rows, cols + 1],
+            iterations,
+        )
         real = evaluate(at, rows).real
     else:
         frac = im[rows, cols] / (im[rows, cols] - im[rows, cols + 1])
@@ -355,8 +386,14 @@ def grid_margins(loop: np.ndarray, w: np.ndarray, at_nyquist: np.ndarray, evalua
     excess = mag - 1.0
     rows, cols = np.nonzero(np.signbit(excess[:, :-1]) != np.signbit(excess[:, 1:]))
     if refine and rows.size:
-        at = _bracketed_roots(lambda omega: np.abs(evaluate(omega, rows)) - 1.0, w[cols], w[cols + 1],
-                              excess[rows, cols], excess[rows, cols + 1], iterations)
+        at = _bracketed_roots(
+            lambda omega: np.abs(evaluate(omega, rows)) - 1.0,
+            w[cols],
+            w[cols + 1],
+            excess[rows, cols],
+            excess[rows, cols + 1],
+            iterations,
+        )
         value = evaluate(at, rows)
     else:
         frac = excess[rows, cols] / (excess[rows, cols] - excess[rows, cols + 1])

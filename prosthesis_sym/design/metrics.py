@@ -31,8 +31,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["StepMetrics", "DisturbanceMetrics", "step_metrics", "disturbance_metrics", "settling_time",
-           "settling_time_interpolated"]
+__all__ = [
+    "StepMetrics",
+    "DisturbanceMetrics",
+    "step_metrics",
+    "disturbance_metrics",
+    "settling_time",
+    "settling_time_interpolated",
+]
 
 
 @dataclass(frozen=True)
@@ -165,12 +171,18 @@ def step_metrics(t, y, u, reference: float, final_value: float | None = None) ->
     lo = np.nonzero(sgn * (y - 0.1 * yf) >= 0)[0]
     hi = np.nonzero(sgn * (y - 0.9 * yf) >= 0)[0]
     rise = float(t[hi[0]] - t[lo[0]]) if lo.size and hi.size else nan
-    return StepMetrics(overshoot, settling_time(t, y, yf, 0.02), settling_time(t, y, yf, 0.05), rise,
-                       float(reference - yf), float(np.max(np.abs(u))), yf)
+    return StepMetrics(
+        overshoot,
+        settling_time(t, y, yf, 0.02),
+        settling_time(t, y, yf, 0.05),
+        rise,
+        float(reference - yf),
+        float(np.max(np.abs(u))),
+        yf,
+    )
 
 
-def disturbance_metrics(t, y, reference: float, magnitude: float, time_s: float,
-                        band: float) -> DisturbanceMetrics:
+def disturbance_metrics(t, y, reference: float, magnitude: float, time_s: float, band: float) -> DisturbanceMetrics:
     """Peak deviation and recovery after a step disturbance starting at ``time_s``."""
     t, y = np.asarray(t, float).ravel(), np.asarray(y, float).ravel()
     after = t >= time_s - 1e-9

@@ -16,8 +16,8 @@ initial simplex (``tests/test_design_loop.py``).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -85,8 +85,14 @@ class _Simplex:
         """Reflected, expanded, outside- and inside-contracted points of this iteration."""
         xbar = np.add.reduce(self.sim[:-1], 0) / (self.sim.shape[0] - 1)  # as scipy writes it (same rounding)
         worst = self.sim[-1]
-        return np.vstack([(1 + RHO) * xbar - RHO * worst, (1 + RHO * CHI) * xbar - RHO * CHI * worst,
-                          (1 + PSI * RHO) * xbar - PSI * RHO * worst, (1 - PSI) * xbar + PSI * worst])
+        return np.vstack(
+            [
+                (1 + RHO) * xbar - RHO * worst,
+                (1 + RHO * CHI) * xbar - RHO * CHI * worst,
+                (1 + PSI * RHO) * xbar - PSI * RHO * worst,
+                (1 - PSI) * xbar + PSI * worst,
+            ]
+        )
 
     def take(self, points: np.ndarray, values: np.ndarray) -> bool:
         """Advance by the sequential method's choice among the trials; True when it must shrink."""
@@ -116,8 +122,14 @@ class _Simplex:
         return self.sim[1:]
 
 
-def minimize_many(cost: BatchCost, simplices: Sequence[np.ndarray], maxfev: float, xatol: float = 1e-4,
-                  fatol: float = 1e-4, maxiter: float = np.inf) -> list[NelderMeadResult]:
+def minimize_many(
+    cost: BatchCost,
+    simplices: Sequence[np.ndarray],
+    maxfev: float,
+    xatol: float = 1e-4,
+    fatol: float = 1e-4,
+    maxiter: float = np.inf,
+) -> list[NelderMeadResult]:
     """Nelder-Mead from every start, in lockstep (module docstring).
 
     Parameters
@@ -141,7 +153,7 @@ def minimize_many(cost: BatchCost, simplices: Sequence[np.ndarray], maxfev: floa
     at = 0
     for s in simplices:
         k = s.sim.shape[0]
-        s.fsim = np.asarray(values[at:at + k], float)
+        s.fsim = np.asarray(values[at : at + k], float)
         s.nfev = s.batched = k
         at += k
         s.order()
@@ -150,8 +162,11 @@ def minimize_many(cost: BatchCost, simplices: Sequence[np.ndarray], maxfev: floa
         for s in simplices:
             if s.done:
                 continue
-            if (s.nfev >= maxfev or s.iterations >= maxiter or (np.max(np.abs(s.sim[1:] - s.sim[0])) <= xatol
-                                     and np.max(np.abs(s.fsim[0] - s.fsim[1:])) <= fatol)):
+            if (
+                s.nfev >= maxfev
+                or s.iterations >= maxiter
+                or (np.max(np.abs(s.sim[1:] - s.sim[0])) <= xatol and np.max(np.abs(s.fsim[0] - s.fsim[1:])) <= fatol)
+            ):
                 s.done = True
                 continue
             active.append(s)
@@ -173,7 +188,7 @@ def minimize_many(cost: BatchCost, simplices: Sequence[np.ndarray], maxfev: floa
             at = 0
             for s, pts in zip(shrinking, points):
                 n = pts.shape[0]
-                s.fsim[1:] = values[at:at + n]
+                s.fsim[1:] = values[at : at + n]
                 s.nfev += n
                 s.batched += n
                 at += n

@@ -52,8 +52,8 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -65,10 +65,28 @@ from .requirements import UNMET, spec_ratios, spec_score
 from .rootlocus import DiscretePlant, desired_pole
 from .specs import DesignSpec
 
-__all__ = ["GainBox", "GlobalStage", "PatientSearch", "patient_designs", "linear_score", "linear_scorer",
-           "scan_points", "sobol", "distinct_starts", "box_steps",
-           "NonlinearStep", "RULE_NAME", "PID_CANDIDATES", "PI_CANDIDATES", "SOBOL_SEED", "LINEAR_EVALUATIONS",
-           "NONLINEAR_EVALUATIONS", "ROBUST_EVALUATIONS", "SCENARIOS", "NOMINAL_CEILING"]
+__all__ = [
+    "GainBox",
+    "GlobalStage",
+    "PatientSearch",
+    "patient_designs",
+    "linear_score",
+    "linear_scorer",
+    "scan_points",
+    "sobol",
+    "distinct_starts",
+    "box_steps",
+    "NonlinearStep",
+    "RULE_NAME",
+    "PID_CANDIDATES",
+    "PI_CANDIDATES",
+    "SOBOL_SEED",
+    "LINEAR_EVALUATIONS",
+    "NONLINEAR_EVALUATIONS",
+    "ROBUST_EVALUATIONS",
+    "SCENARIOS",
+    "NOMINAL_CEILING",
+]
 
 log = logging.getLogger(__name__)
 
@@ -138,13 +156,18 @@ class GainBox:
 
     def describe(self, kind: str, unit: np.ndarray) -> str:
         """The box in physical units, for the reports."""
-        names = (("Kp", "N m/rad"), ("Ki", "N m/(rad s)"), ("Kd", "N m s/rad"))[:3 if kind == "PID" else 2]
+        names = (("Kp", "N m/rad"), ("Ki", "N m/(rad s)"), ("Kd", "N m s/rad"))[: 3 if kind == "PID" else 2]
         lo, hi = self.bounds(kind)
-        return ", ".join(f"{n} in [{a * u:.4g}, {b * u:.4g}] {unit_}" for (n, unit_), a, b, u in zip(names, lo, hi, unit))
+        return ", ".join(
+            f"{n} in [{a * u:.4g}, {b * u:.4g}] {unit_}" for (n, unit_), a, b, u in zip(names, lo, hi, unit)
+        )
 
     def as_dict(self) -> dict:
-        return {"Kp_times_G_zd": list(self.kp), "Ki_times_G_zd_over_wn": list(self.ki),
-                "Kd_times_wn_G_zd": list(self.kd)}
+        return {
+            "Kp_times_G_zd": list(self.kp),
+            "Ki_times_G_zd_over_wn": list(self.ki),
+            "Kd_times_wn_G_zd": list(self.kd),
+        }
 
 
 @dataclass(frozen=True)
@@ -182,23 +205,39 @@ class GlobalStage:
 
     def statement(self) -> str:
         """One plain sentence: whether any gain set of the box meets the specification on the nominal leg."""
-        counted = (f"{self.candidates} candidates scanned, {self.evaluations} evaluated with the local polish; "
-                   f"best score {self.best_score:.3f}")
+        counted = (
+            f"{self.candidates} candidates scanned, {self.evaluations} evaluated with the local polish; "
+            f"best score {self.best_score:.3f}"
+        )
         if not self.scanned:
-            return (f"{self.kind}: the local polish alone (no scan of the box) "
-                    + ("found a design meeting the specification" if self.met
-                       else f"found no design meeting the specification, failing: {'; '.join(self.failing)}")
-                    + f" ({self.evaluations} evaluated; best score {self.best_score:.3f})")
+            return (
+                f"{self.kind}: the local polish alone (no scan of the box) "
+                + (
+                    "found a design meeting the specification"
+                    if self.met
+                    else f"found no design meeting the specification, failing: {'; '.join(self.failing)}"
+                )
+                + f" ({self.evaluations} evaluated; best score {self.best_score:.3f})"
+            )
         if self.met:
             return f"{self.kind}: the box ({self.box}) holds designs meeting the specification ({counted})"
-        return (f"{self.kind}: no design in the box ({self.box}) meets the specification on the nominal leg "
-                f"({counted}, failing: {'; '.join(self.failing)})")
+        return (
+            f"{self.kind}: no design in the box ({self.box}) meets the specification on the nominal leg "
+            f"({counted}, failing: {'; '.join(self.failing)})"
+        )
 
     def as_dict(self) -> dict:
-        return {"kind": self.kind, "box": self.box, "candidates": self.candidates, "evaluations": self.evaluations,
-                "best_score": self.best_score if math.isfinite(self.best_score) else None,
-                "meets_specs": self.met, "failing": list(self.failing), "scanned": self.scanned,
-                "statement": self.statement()}
+        return {
+            "kind": self.kind,
+            "box": self.box,
+            "candidates": self.candidates,
+            "evaluations": self.evaluations,
+            "best_score": self.best_score if math.isfinite(self.best_score) else None,
+            "meets_specs": self.met,
+            "failing": list(self.failing),
+            "scanned": self.scanned,
+            "statement": self.statement(),
+        }
 
 
 @dataclass(frozen=True)
@@ -249,8 +288,9 @@ def linear_score(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpe
     return linear_scorer(plant, spec)(design)
 
 
-def linear_scorer(plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None = None
-                  ) -> Callable[[ControllerDesign], float]:
+def linear_scorer(
+    plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None = None
+) -> Callable[[ControllerDesign], float]:
     """:func:`linear_score` for many designs on one plant (the intersample maps and grids built once)."""
     maps = maps or intersample(plant)
     by_pole: dict[float, GainLoops] = {}
@@ -295,7 +335,7 @@ def sobol(dimension: int, count: int, seed: int | None = None) -> np.ndarray:
     """
     if not 1 <= dimension <= len(_SOBOL_DIRECTIONS):
         raise ValueError(f"sobol covers 1 to {len(_SOBOL_DIRECTIONS)} dimensions, got {dimension}")
-    if not 0 < count <= 2 ** _SOBOL_BITS:
+    if not 0 < count <= 2**_SOBOL_BITS:
         raise ValueError(f"count must be in 1..2^{_SOBOL_BITS}, got {count}")
     bits = _SOBOL_BITS
     v = np.zeros((dimension, bits), np.uint64)
@@ -318,8 +358,8 @@ def sobol(dimension: int, count: int, seed: int | None = None) -> np.ndarray:
         x = x ^ v[:, (i & -i).bit_length() - 1]  # Gray code: the lowest set bit of i changes
         points[i] = x
     if seed is not None:
-        points ^= np.random.default_rng(seed).integers(0, 2 ** bits, dimension, dtype=np.uint64)
-    return points.astype(float) / 2.0 ** bits
+        points ^= np.random.default_rng(seed).integers(0, 2**bits, dimension, dtype=np.uint64)
+    return points.astype(float) / 2.0**bits
 
 
 def scan_points(box: GainBox, kind: str, count: int) -> np.ndarray:
@@ -332,8 +372,9 @@ def scan_points(box: GainBox, kind: str, count: int) -> np.ndarray:
 class _Search:
     """The evaluators of one subject: the scan's, the polish's, and the counts."""
 
-    def __init__(self, plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None, embeddable: bool,
-                 box: GainBox):
+    def __init__(
+        self, plant: DiscretePlant, spec: DesignSpec, maps: Intersample | None, embeddable: bool, box: GainBox
+    ):
         self.plant, self.spec, self.box = plant, spec, box
         self.embeddable = embeddable
         self.p = math.exp(-1.0 / DEFAULT_FILTER_TIME_FACTOR)
@@ -347,7 +388,7 @@ class _Search:
         """Physical ``(Kp, Ki, Kd)`` of box coordinates (Ki as |Ki| when embeddable: the C takes Ki >= 0)."""
         x = np.atleast_2d(np.asarray(x, float))
         g = np.zeros((x.shape[0], 3))
-        g[:, :x.shape[1]] = x * self.unit[:x.shape[1]]
+        g[:, : x.shape[1]] = x * self.unit[: x.shape[1]]
         if self.embeddable:
             g[:, 1] = np.abs(g[:, 1])
         return g
@@ -379,10 +420,17 @@ def box_steps(kind: str, box: GainBox) -> np.ndarray:
     return 0.05 * (hi - lo)
 
 
-def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: NonlinearStep | None = None,
-                    start: ControllerDesign | None = None, maps: Intersample | None = None,
-                    embeddable: bool = True, perturbed: Sequence[DiscretePlant] | GainLoops = (),
-                    box: GainBox | None = None, global_stage: bool = True) -> PatientSearch:
+def patient_designs(
+    plant: DiscretePlant,
+    spec: DesignSpec,
+    nonlinear: NonlinearStep | None = None,
+    start: ControllerDesign | None = None,
+    maps: Intersample | None = None,
+    embeddable: bool = True,
+    perturbed: Sequence[DiscretePlant] | GainLoops = (),
+    box: GainBox | None = None,
+    global_stage: bool = True,
+) -> PatientSearch:
     """Apply the rule of the module docstring to one plant.
 
     Parameters
@@ -413,10 +461,12 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
     s = _Search(plant, spec, maps, embeddable, box)
     start = start or rootlocus_pid(plant, desired_pole(spec), spec)
     band = f"{spec.settling_band:.0%}"
-    how = (f"{RULE_NAME}: {'Sobol scan of the box, then ' if global_stage else ''}Nelder-Mead on "
-           f"max(OV/OV_spec, ts/ts_spec, GM_spec/GM, "
-           f"PM_spec/PM), OV and ts ({band} band) over the continuous knee angle ({s.maps.tau.size} points per "
-           f"sample)")
+    how = (
+        f"{RULE_NAME}: {'Sobol scan of the box, then ' if global_stage else ''}Nelder-Mead on "
+        f"max(OV/OV_spec, ts/ts_spec, GM_spec/GM, "
+        f"PM_spec/PM), OV and ts ({band} band) over the continuous knee angle ({s.maps.tau.size} points per "
+        f"sample)"
+    )
     # Global stage, both forms in one batch of starts for the polish.
     rl = np.array(start.gains) / s.unit
     scanned = (PID_CANDIDATES, PI_CANDIDATES) if global_stage else (0, 0)
@@ -428,8 +478,9 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
             starts.append(points[i])
             kinds.append(kind)
     before = s.count
-    results = minimize_many(s.scores, [step_simplex(x, box_steps(k, box)) for x, k in zip(starts, kinds)],
-                            LINEAR_EVALUATIONS, XATOL, FATOL)
+    results = minimize_many(
+        s.scores, [step_simplex(x, box_steps(k, box)) for x, k in zip(starts, kinds)], LINEAR_EVALUATIONS, XATOL, FATOL
+    )
     s.count = before + sum(r.nfev for r in results)
     best = {}
     for kind, res in zip(kinds, results):
@@ -444,10 +495,20 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
     for kind, x, score, points in (("PID", pid_x, pid_score, pid_points), ("PI", pi_x, pi_score, pi_points)):
         failing = ()
         if not score < 1.0:  # the statement names the failing requirements, from the exact evaluation
-            failing = tuple(Loop(plant, s.design(x, kind, kind), s.maps).failing(spec, where="linear loop")
-                            ) or (f"score {score:.3f} on the search's grid",)
-        stages.append(GlobalStage(kind, box.describe(kind, s.unit), points.shape[0], points.shape[0] + polish[kind],
-                                  float(score), failing, global_stage))
+            failing = tuple(Loop(plant, s.design(x, kind, kind), s.maps).failing(spec, where="linear loop")) or (
+                f"score {score:.3f} on the search's grid",
+            )
+        stages.append(
+            GlobalStage(
+                kind,
+                box.describe(kind, s.unit),
+                points.shape[0],
+                points.shape[0] + polish[kind],
+                float(score),
+                failing,
+                global_stage,
+            )
+        )
     # Robust polish over the scenario legs.
     robust_x, robust_score, scenarios, ceiling = None, math.nan, (), max(NOMINAL_CEILING, float(pid_score))
     legs = None
@@ -471,13 +532,15 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
             terms = robust_terms(points)
             return np.max(terms[:, 1:], axis=1) + NOMINAL_PENALTY * np.maximum(0.0, terms[:, 0] - ceiling)
 
-        res = minimize_many(robust_cost, [step_simplex(pid_x, box_steps("PID", box))], ROBUST_EVALUATIONS, XATOL,
-                            FATOL)[0]
+        res = minimize_many(
+            robust_cost, [step_simplex(pid_x, box_steps("PID", box))], ROBUST_EVALUATIONS, XATOL, FATOL
+        )[0]
         robust_x, robust_score = np.asarray(res.x, float).copy(), float(res.fun)
         if embeddable:
             robust_x[1] = abs(robust_x[1])
     searched = []
     if nonlinear is not None:
+
         def nonlinear_scores(points: Sequence[np.ndarray], kind: str) -> np.ndarray:
             """Nominal scores with OV and ts of the nonlinear leg's step run (margins of the linear loop)."""
             g = np.vstack([s.gains(x, kind) for x in points])
@@ -496,8 +559,7 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
             return out
 
         def robust_nonlinear(points: Sequence[np.ndarray]) -> np.ndarray:
-            return (scenario_worst(points) + NOMINAL_PENALTY
-                    * np.maximum(0.0, nonlinear_scores(points, "PID") - ceiling))
+            return scenario_worst(points) + NOMINAL_PENALTY * np.maximum(0.0, nonlinear_scores(points, "PID") - ceiling)
 
         designs = [("patient PID", "PID", pid_score), ("patient PI", "PI", pi_score)]
         if robust_x is not None:
@@ -514,8 +576,9 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
             else:
                 cost = lambda pts, kind=kind: nonlinear_scores(pts, kind)  # noqa: E731
                 start_cost = float(nonlinear_scores([x], kind)[0])
-            res = minimize_many(cost, [step_simplex(x, 0.2 * box_steps(kind, box))], NONLINEAR_EVALUATIONS, XATOL,
-                                FATOL)[0]
+            res = minimize_many(
+                cost, [step_simplex(x, 0.2 * box_steps(kind, box))], NONLINEAR_EVALUATIONS, XATOL, FATOL
+            )[0]
             if res.fun < start_cost:
                 x = np.asarray(res.x, float).copy()
                 if embeddable:
@@ -527,23 +590,59 @@ def patient_designs(plant: DiscretePlant, spec: DesignSpec, nonlinear: Nonlinear
                 else:
                     robust_x, robust_score = x, float(res.fun)
     again = "; searched again on the nonlinear leg"
-    pid = s.design(pid_x, "PID", "patient PID",
-                   how + (f", from the best of {scanned[0]} PID candidates and the root-locus PID"
-                          if scanned[0] else ", from the root-locus PID (no global stage)")
-                   + f"; score {pid_score:.3f}" + (again if "patient PID" in searched else ""))
-    pi = s.design(pi_x, "PI", "patient PI",
-                  how + (f", from the best of {scanned[1]} PI candidates" if scanned[1]
-                         else ", from the root-locus PID's Kp, Ki (no global stage)") + f"; score {pi_score:.3f}"
-                  + (again if "patient PI" in searched else ""))
+    pid = s.design(
+        pid_x,
+        "PID",
+        "patient PID",
+        how
+        + (
+            f", from the best of {scanned[0]} PID candidates and the root-locus PID"
+            if scanned[0]
+            else ", from the root-locus PID (no global stage)"
+        )
+        + f"; score {pid_score:.3f}"
+        + (again if "patient PID" in searched else ""),
+    )
+    pi = s.design(
+        pi_x,
+        "PI",
+        "patient PI",
+        how
+        + (
+            f", from the best of {scanned[1]} PI candidates"
+            if scanned[1]
+            else ", from the root-locus PID's Kp, Ki (no global stage)"
+        )
+        + f"; score {pi_score:.3f}"
+        + (again if "patient PI" in searched else ""),
+    )
     robust = None
     if robust_x is not None:
-        robust = s.design(robust_x, "PID", "robust patient PID",
-                          f"{RULE_NAME}, robust polish: Nelder-Mead from the patient PID on the worst score over "
-                          f"{len(scenarios)} scenario legs (the perturbed legs {', '.join(map(str, scenarios))}, "
-                          f"where the patient PID scores worst), the nominal score held below "
-                          f"{ceiling:.3f}; cost {robust_score:.3f}"
-                          + (again if "robust patient PID" in searched else ""))
-    log.info("patient search: PID score %.4f, PI score %.4f, robust %.4f, %d evaluations", pid_score, pi_score,
-             robust_score, s.count)
-    return PatientSearch(pid, pi, float(pid_score), float(pi_score), tuple(searched), s.count, tuple(stages),
-                         robust, float(robust_score), scenarios)
+        robust = s.design(
+            robust_x,
+            "PID",
+            "robust patient PID",
+            f"{RULE_NAME}, robust polish: Nelder-Mead from the patient PID on the worst score over "
+            f"{len(scenarios)} scenario legs (the perturbed legs {', '.join(map(str, scenarios))}, "
+            f"where the patient PID scores worst), the nominal score held below "
+            f"{ceiling:.3f}; cost {robust_score:.3f}" + (again if "robust patient PID" in searched else ""),
+        )
+    log.info(
+        "patient search: PID score %.4f, PI score %.4f, robust %.4f, %d evaluations",
+        pid_score,
+        pi_score,
+        robust_score,
+        s.count,
+    )
+    return PatientSearch(
+        pid,
+        pi,
+        float(pid_score),
+        float(pi_score),
+        tuple(searched),
+        s.count,
+        tuple(stages),
+        robust,
+        float(robust_score),
+        scenarios,
+    )

@@ -32,9 +32,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -51,8 +52,20 @@ from .requirements import REQUIREMENTS, failing_requirements, spec_ratios, spec_
 from .rootlocus import DiscretePlant, knee_plant
 from .specs import DesignSpec
 
-__all__ = ["NonlinearRun", "FamilyRuns", "PerturbedFamily", "FamilyCheck", "VerifiedDesign", "PatientReport",
-           "verify_design", "check_family", "choose", "design_patient", "embeddable", "MARGIN_REFINEMENT"]
+__all__ = [
+    "NonlinearRun",
+    "FamilyRuns",
+    "PerturbedFamily",
+    "FamilyCheck",
+    "VerifiedDesign",
+    "PatientReport",
+    "verify_design",
+    "check_family",
+    "choose",
+    "design_patient",
+    "embeddable",
+    "MARGIN_REFINEMENT",
+]
 
 NonlinearRun = Callable[[ControllerDesign, float], DenseResponse]
 """The nonlinear leg's closed loop of a design with a step disturbance [N m] (0: the step run)."""
@@ -94,8 +107,12 @@ class PerturbedFamily:
         return tuple(knee_plant(m, sample_time_s) for m in self.models)
 
 
-_WORST = (("overshoot_pct", "OV", "%", max), ("settling_time_s", "ts", "s", max),
-          ("gain_margin_dB", "GM", "dB", min), ("phase_margin_deg", "PM", "deg", min))
+_WORST = (
+    ("overshoot_pct", "OV", "%", max),
+    ("settling_time_s", "ts", "s", max),
+    ("gain_margin_dB", "GM", "dB", min),
+    ("phase_margin_deg", "PM", "deg", min),
+)
 
 
 @dataclass(frozen=True)
@@ -162,16 +179,24 @@ class FamilyCheck:
             value, i = self.worst()[key]
             shown = "n/a" if not math.isfinite(value) else f"{value:.4g} {unit}"
             parts.append(f"{name} {shown} ({self.labels[i]})")
-        return (f"{self.passes}/{len(self.labels)} perturbed {where} meet the specification "
-                f"({100 * self.fraction:.1f} %); worst " + ", ".join(parts))
+        return (
+            f"{self.passes}/{len(self.labels)} perturbed {where} meet the specification "
+            f"({100 * self.fraction:.1f} %); worst " + ", ".join(parts)
+        )
 
     def as_json(self) -> dict[str, Any]:
         worst = self.worst()
-        return {"legs": len(self.labels), "meets_specs": self.passes, "fraction_meeting": self.fraction,
-                "nonlinear": self.nonlinear,
-                "worst": {key: {"value": _finite(worst[key][0]), "leg": worst[key][1], "label": self.labels[worst[key][1]]}
-                          for key, _, _, _ in _WORST},
-                "failing": [{"leg": i, "label": self.labels[i], "requirements": list(req)} for i, req in self.failing]}
+        return {
+            "legs": len(self.labels),
+            "meets_specs": self.passes,
+            "fraction_meeting": self.fraction,
+            "nonlinear": self.nonlinear,
+            "worst": {
+                key: {"value": _finite(worst[key][0]), "leg": worst[key][1], "label": self.labels[worst[key][1]]}
+                for key, _, _, _ in _WORST
+            },
+            "failing": [{"leg": i, "label": self.labels[i], "requirements": list(req)} for i, req in self.failing],
+        }
 
 
 @dataclass(frozen=True)
@@ -238,19 +263,28 @@ class VerifiedDesign:
     @property
     def verdict(self) -> str:
         largest = float(np.max(np.abs(self.poles)))
-        parts = [f"{'stable' if self.stable else 'UNSTABLE'} (largest |pole| {largest:.4f})",
-                 f"margins GM {margin_text(self.margins['gain_margin_dB'], ' dB', 'phase')}, "
-                 f"PM {margin_text(self.margins['phase_margin_deg'], ' deg', 'gain')}"]
+        parts = [
+            f"{'stable' if self.stable else 'UNSTABLE'} (largest |pole| {largest:.4f})",
+            f"margins GM {margin_text(self.margins['gain_margin_dB'], ' dB', 'phase')}, "
+            f"PM {margin_text(self.margins['phase_margin_deg'], ' deg', 'gain')}",
+        ]
         for where, sampled, cont, failing in (
-                ("linear loop", self.linear.step_metrics, self.linear_continuous, self.failing_linear),
-                ("nonlinear leg", self.nonlinear.step_metrics if self.nonlinear else None,
-                 self.nonlinear_continuous, self.failing_nonlinear)):
+            ("linear loop", self.linear.step_metrics, self.linear_continuous, self.failing_linear),
+            (
+                "nonlinear leg",
+                self.nonlinear.step_metrics if self.nonlinear else None,
+                self.nonlinear_continuous,
+                self.failing_nonlinear,
+            ),
+        ):
             if cont is None or failing is None:
                 continue
-            parts.append(f"{where}: OV {_num(cont.overshoot_pct)} % continuous ({_num(sampled.overshoot_pct)} % "
-                         f"at the samples), ts {_num(cont.settling_time_2pct_s)} s / {_num(cont.settling_time_5pct_s)} s "
-                         f"(2 % / 5 % band, continuous): "
-                         + ("meets the specification" if not failing else "FAILS: " + "; ".join(failing)))
+            parts.append(
+                f"{where}: OV {_num(cont.overshoot_pct)} % continuous ({_num(sampled.overshoot_pct)} % "
+                f"at the samples), ts {_num(cont.settling_time_2pct_s)} s / {_num(cont.settling_time_5pct_s)} s "
+                f"(2 % / 5 % band, continuous): "
+                + ("meets the specification" if not failing else "FAILS: " + "; ".join(failing))
+            )
         if self.family is not None:
             parts.append(self.family.summary())
         return "; ".join(parts)
@@ -260,19 +294,32 @@ def _num(v: float, digits: int = 4) -> str:
     return "n/a" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
 
 
-def _loop_metrics(step: DenseResponse, dist: DenseResponse, spec: DesignSpec,
-                  final: float | None) -> tuple[LoopMetrics, StepMetrics]:
+def _loop_metrics(
+    step: DenseResponse, dist: DenseResponse, spec: DesignSpec, final: float | None
+) -> tuple[LoopMetrics, StepMetrics]:
     s, d = step.sampled, dist.sampled
     sampled = step_metrics(s.t, s.y, s.u, spec.reference_rad, final)
-    loop = LoopMetrics(s, d, sampled, disturbance_metrics(d.t, d.y, spec.reference_rad, spec.disturbance_Nm,
-                                                          spec.disturbance_time_s, spec.settling_band))
+    loop = LoopMetrics(
+        s,
+        d,
+        sampled,
+        disturbance_metrics(
+            d.t, d.y, spec.reference_rad, spec.disturbance_Nm, spec.disturbance_time_s, spec.settling_band
+        ),
+    )
     return loop, continuous_metrics(step, final)
 
 
-def verify_design(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec,
-                  nonlinear: NonlinearRun | None = None, maps: Intersample | None = None,
-                  family: PerturbedFamily | None = None, family_loops: GainLoops | None = None,
-                  margins: dict[str, float] | None = None) -> VerifiedDesign:
+def verify_design(
+    plant: DiscretePlant,
+    design: ControllerDesign,
+    spec: DesignSpec,
+    nonlinear: NonlinearRun | None = None,
+    maps: Intersample | None = None,
+    family: PerturbedFamily | None = None,
+    family_loops: GainLoops | None = None,
+    margins: dict[str, float] | None = None,
+) -> VerifiedDesign:
     """Every check of the module docstring for one design.
 
     ``family_loops``: the family's :class:`~.loop.GainLoops`, when already made (one per patient);
@@ -297,8 +344,9 @@ def verify_design(plant: DiscretePlant, design: ControllerDesign, spec: DesignSp
     if family is not None:
         loops = family_loops or GainLoops(family.plants(spec.sample_time_s), spec)
         check = check_family(loops, design, spec, family)
-    return VerifiedDesign(design, poles, stable, linear, lin_c, nl, nl_c, margins, failing_lin, failing_nl, score,
-                          check)
+    return VerifiedDesign(
+        design, poles, stable, linear, lin_c, nl, nl_c, margins, failing_lin, failing_nl, score, check
+    )
 
 
 def _requirement_names(ratios: np.ndarray) -> tuple[str, ...]:
@@ -330,10 +378,12 @@ def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, f
             ratios[:, 0] = np.where(np.isfinite(ov) & stable, ov / spec.overshoot_pct, np.inf)
             ratios[:, 1] = np.where(np.isfinite(ts) & stable, ts / spec.settling_time_s, np.inf)
         meets = np.all(ratios < 1.0, axis=1)
-    failing = tuple((int(i), ("stability",) if not stable[i] else _requirement_names(ratios[i]))
-                    for i in np.nonzero(~meets)[0])
-    return FamilyCheck(family.labels, ov, ts, np.asarray(gm, float), np.asarray(pm, float), meets_linear, meets,
-                       failing, simulated)
+    failing = tuple(
+        (int(i), ("stability",) if not stable[i] else _requirement_names(ratios[i])) for i in np.nonzero(~meets)[0]
+    )
+    return FamilyCheck(
+        family.labels, ov, ts, np.asarray(gm, float), np.asarray(pm, float), meets_linear, meets, failing, simulated
+    )
 
 
 @dataclass(frozen=True)
@@ -386,11 +436,21 @@ class PatientReport:
             "failing": list(c.failing),
             "chosen_perturbed": c.family.as_json() if c.family is not None else None,
             "global_stage": [stage.as_dict() for stage in self.search.stages],
-            "perturbed_legs": None if self.family is None else {
-                "description": self.family.description, "tolerance": self.family.tolerance,
-                "nonlinear": self.family.nonlinear is not None, "legs": list(self.family.details)},
-            "plant": {"num": list(map(float, self.plant.num)), "den": list(map(float, self.plant.den)),
-                      "Ts": self.plant.Ts, "input": self.plant.input_name, "output": self.plant.output_name},
+            "perturbed_legs": None
+            if self.family is None
+            else {
+                "description": self.family.description,
+                "tolerance": self.family.tolerance,
+                "nonlinear": self.family.nonlinear is not None,
+                "legs": list(self.family.details),
+            },
+            "plant": {
+                "num": list(map(float, self.plant.num)),
+                "den": list(map(float, self.plant.den)),
+                "Ts": self.plant.Ts,
+                "input": self.plant.input_name,
+                "output": self.plant.output_name,
+            },
             "designs": [_design_json(r) for r in self.designs],
         }
 
@@ -403,17 +463,26 @@ class PatientReport:
     # ------------------------------------------------------------------ text
     def format_text(self) -> str:
         s = self.spec
-        who = (f"{self.subject['height_m']:g} m, {self.subject['body_mass_kg']:g} kg"
-               if self.subject.get("height_m") is not None else "from the parameter file")
-        lines = [f"Knee controller for one patient ({who}): OV < {s.overshoot_pct:g} %, ts < {s.settling_time_s:g} s "
-                 f"({s.settling_band * 100:g} % band) over the continuous knee angle, GM >= {s.gain_margin_dB:g} dB, "
-                 f"PM >= {s.phase_margin_deg:g} deg, Ts = {s.sample_time_s:g} s"]
+        who = (
+            f"{self.subject['height_m']:g} m, {self.subject['body_mass_kg']:g} kg"
+            if self.subject.get("height_m") is not None
+            else "from the parameter file"
+        )
+        lines = [
+            f"Knee controller for one patient ({who}): OV < {s.overshoot_pct:g} %, ts < {s.settling_time_s:g} s "
+            f"({s.settling_band * 100:g} % band) over the continuous knee angle, GM >= {s.gain_margin_dB:g} dB, "
+            f"PM >= {s.phase_margin_deg:g} deg, Ts = {s.sample_time_s:g} s"
+        ]
         for i, r in enumerate(self.designs):
             d = r.design
             gains = f"Kp {d.Kp:.6g}, Ki {d.Ki:.6g}" + (f", Kd {d.Kd:.6g}" if d.Kd is not None else "")
             mark = "  <- chosen" if i == self.chosen else ""
-            lines += ["", f"== {d.name} ({d.kind}): {gains}{mark}", f"  placement: {d.placement}",
-                      f"  verdict: {r.verdict}"]
+            lines += [
+                "",
+                f"== {d.name} ({d.kind}): {gains}{mark}",
+                f"  placement: {d.placement}",
+                f"  verdict: {r.verdict}",
+            ]
         if self.family is not None:
             lines += ["", f"perturbed legs: {self.family.description}"]
         lines += ["", "global stage:"] + [f"  {stage.statement()}" for stage in self.search.stages]
@@ -421,10 +490,17 @@ class PatientReport:
         perturbed = ""
         if c.family is not None:
             perturbed = f" on the nominal leg; on {c.family.passes} of {len(c.family.labels)} perturbed legs"
-        lines += ["", f"chosen: {c.design.name} (score {c.score:.3f}): "
-                      + (f"meets the specification{perturbed}" if c.meets_specs else
-                         "NO design meets the specification; best compromise, failing: " + "; ".join(c.failing)
-                         + (f"{perturbed.replace(' on the nominal leg; on', '; it meets it on')}" if perturbed else ""))]
+        lines += [
+            "",
+            f"chosen: {c.design.name} (score {c.score:.3f}): "
+            + (
+                f"meets the specification{perturbed}"
+                if c.meets_specs
+                else "NO design meets the specification; best compromise, failing: "
+                + "; ".join(c.failing)
+                + (f"{perturbed.replace(' on the nominal leg; on', '; it meets it on')}" if perturbed else "")
+            ),
+        ]
         return "\n".join(lines)
 
     # ------------------------------------------------------------------ figures
@@ -440,9 +516,13 @@ class PatientReport:
 def _metrics_cont_json(m: StepMetrics | None) -> dict[str, Any] | None:
     if m is None:
         return None
-    return {"overshoot_pct": _round(m.overshoot_pct), "settling_time_2pct_s": _round(m.settling_time_2pct_s),
-            "settling_time_5pct_s": _round(m.settling_time_5pct_s), "rise_time_s": _round(m.rise_time_s),
-            "final_value": _round(m.final_value, 9)}
+    return {
+        "overshoot_pct": _round(m.overshoot_pct),
+        "settling_time_2pct_s": _round(m.settling_time_2pct_s),
+        "settling_time_5pct_s": _round(m.settling_time_5pct_s),
+        "rise_time_s": _round(m.rise_time_s),
+        "final_value": _round(m.final_value, 9),
+    }
 
 
 def _finite(v):
@@ -452,22 +532,38 @@ def _finite(v):
 def _design_json(r: VerifiedDesign) -> dict[str, Any]:
     d = r.design
     out = {
-        "name": d.name, "kind": d.kind, "Kp": d.Kp, "Ki": d.Ki, "Kd": d.Kd, "filter_pole": d.filter_pole,
-        "num": list(d.num), "den": list(d.den), "Ts": d.Ts, "placement": d.placement,
-        "closed_loop_poles": [[float(q.real), float(q.imag)] for q in r.poles], "stable": r.stable,
-        "metrics": _metrics_json(r.linear), "metrics_continuous": _metrics_cont_json(r.linear_continuous),
-        "margins": {"gain_margin_dB": _finite(r.margins["gain_margin_dB"]),
-                    "phase_margin_deg": _finite(r.margins["phase_margin_deg"]),
-                    "phase_crossover_rad_s": _finite(r.margins["phase_crossover_rad_s"]),
-                    "gain_crossover_rad_s": _finite(r.margins["gain_crossover_rad_s"])},
+        "name": d.name,
+        "kind": d.kind,
+        "Kp": d.Kp,
+        "Ki": d.Ki,
+        "Kd": d.Kd,
+        "filter_pole": d.filter_pole,
+        "num": list(d.num),
+        "den": list(d.den),
+        "Ts": d.Ts,
+        "placement": d.placement,
+        "closed_loop_poles": [[float(q.real), float(q.imag)] for q in r.poles],
+        "stable": r.stable,
+        "metrics": _metrics_json(r.linear),
+        "metrics_continuous": _metrics_cont_json(r.linear_continuous),
+        "margins": {
+            "gain_margin_dB": _finite(r.margins["gain_margin_dB"]),
+            "phase_margin_deg": _finite(r.margins["phase_margin_deg"]),
+            "phase_crossover_rad_s": _finite(r.margins["phase_crossover_rad_s"]),
+            "gain_crossover_rad_s": _finite(r.margins["gain_crossover_rad_s"]),
+        },
         "meets_specs_linear": r.meets_specs_linear,
-        "meets_specs": r.meets_specs, "failing": list(r.failing), "score": _finite(r.score),
+        "meets_specs": r.meets_specs,
+        "failing": list(r.failing),
+        "score": _finite(r.score),
         "verdict": r.verdict,
     }
     if r.failing_nonlinear is not None:
-        out["nonlinear"] = {"metrics": _metrics_json(r.nonlinear) if r.nonlinear else None,
-                            "metrics_continuous": _metrics_cont_json(r.nonlinear_continuous),
-                            "meets_specs": r.meets_specs_nonlinear}
+        out["nonlinear"] = {
+            "metrics": _metrics_json(r.nonlinear) if r.nonlinear else None,
+            "metrics_continuous": _metrics_cont_json(r.nonlinear_continuous),
+            "meets_specs": r.meets_specs_nonlinear,
+        }
     if r.family is not None:
         out["perturbed"] = r.family.as_json()
     return out
@@ -485,13 +581,18 @@ def choose(verified: Sequence[VerifiedDesign]) -> int:
     """The recommended design: among the embeddable ones, the first by (meets the specification on the nominal
     leg, most perturbed legs meeting it, lowest score, order)."""
     runnable = [i for i, r in enumerate(verified) if embeddable(r.design)]
-    return min(runnable, key=lambda i: (not verified[i].meets_specs, -verified[i].perturbed_passes,
-                                        verified[i].score, i))
+    return min(
+        runnable, key=lambda i: (not verified[i].meets_specs, -verified[i].perturbed_passes, verified[i].score, i)
+    )
 
 
-def design_patient(model: LinearModel, spec: DesignSpec, nonlinear: NonlinearRun | None = None,
-                   subject: dict[str, float | None] | None = None,
-                   family: PerturbedFamily | None = None) -> PatientReport:
+def design_patient(
+    model: LinearModel,
+    spec: DesignSpec,
+    nonlinear: NonlinearRun | None = None,
+    subject: dict[str, float | None] | None = None,
+    family: PerturbedFamily | None = None,
+) -> PatientReport:
     """Design, verify and choose the knee controller of one patient.
 
     Parameters
@@ -514,9 +615,12 @@ def design_patient(model: LinearModel, spec: DesignSpec, nonlinear: NonlinearRun
     maps = intersample(plant)
     step = (lambda d: nonlinear(d, 0.0)) if nonlinear is not None else None
     loops = GainLoops(family.plants(spec.sample_time_s), spec) if family is not None else None
-    search = patient_designs(plant, spec, step, start=base.designs[2].design, maps=maps,
-                             perturbed=loops if loops is not None else ())
+    search = patient_designs(
+        plant, spec, step, start=base.designs[2].design, maps=maps, perturbed=loops if loops is not None else ()
+    )
     candidates = [(r.design, r.margins) for r in base.designs] + [(d, None) for d in search.designs]
-    verified = tuple(verify_design(plant, d, spec, nonlinear, maps, family, loops, margins) for d, margins in candidates)
+    verified = tuple(
+        verify_design(plant, d, spec, nonlinear, maps, family, loops, margins) for d, margins in candidates
+    )
     subject = subject or {"height_m": None, "body_mass_kg": None}
     return PatientReport(spec, subject, plant, base, search, verified, choose(verified), family)

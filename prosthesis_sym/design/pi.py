@@ -48,6 +48,7 @@ log = logging.getLogger(__name__)
 
 # --------------------------------------------------------------------------- root-locus PI
 
+
 @dataclass(frozen=True)
 class RootLocusPI:
     """The root-locus PI at z_d and whether it exists.
@@ -116,22 +117,28 @@ def rootlocus_pi(plant: DiscretePlant, pole: DesiredPole, name: str = "root-locu
     comp = None
     if exists:
         gain = abs(z - 1.0) / (abs(z - a) * abs(g))
-        placement = (f"root locus (K > 0): zero a = {a:.4f} from the angle condition, "
-                     f"K = {gain:.4f} from the magnitude condition at z_d")
+        placement = (
+            f"root locus (K > 0): zero a = {a:.4f} from the angle condition, "
+            f"K = {gain:.4f} from the magnitude condition at z_d"
+        )
     else:
         comp = _zero_for_angle(z, math.radians(theta - 180.0))
         a = comp
         gain = -abs(z - 1.0) / (abs(z - a) * abs(g))
-        placement = (f"complementary root locus (K < 0, 0 deg condition): no real zero gives -180 deg; "
-                     f"zero a = {a:.4f}, K = {gain:.4f} place z_d")
+        placement = (
+            f"complementary root locus (K < 0, 0 deg condition): no real zero gives -180 deg; "
+            f"zero a = {a:.4f}, K = {gain:.4f} place z_d"
+        )
     kp = gain * a
     ki = gain * (1.0 - a) / plant.Ts
     design = pi_design(kp, ki, plant.Ts, name=name, placement=placement)
-    return RootLocusPI(math.degrees(np.angle(g)), abs(g), phi_c, integ, theta, exists,
-                       a if exists else None, comp, gain, design)
+    return RootLocusPI(
+        math.degrees(np.angle(g)), abs(g), phi_c, integ, theta, exists, a if exists else None, comp, gain, design
+    )
 
 
 # --------------------------------------------------------------------------- gain search
+
 
 @dataclass(frozen=True)
 class PISearch:
@@ -210,8 +217,7 @@ def _sample_loops(plant: DiscretePlant, spec: DesignSpec, filter_pole: float = m
     return GainLoops([plant], spec, filter_pole=filter_pole, points=1, grid=2)
 
 
-def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
-              grid: int = 61) -> PISearch:
+def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI", grid: int = 61) -> PISearch:
     """Search (Kp, Ki) for a PI meeting OV and ts (in ``spec.settling_band``) on the linear loop.
 
     A ``grid x grid`` scan of ``Kp in [-2, 12] / G(1)`` and ``Ki in [0, 40] / (G(1) ts)``
@@ -222,8 +228,7 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
     kp_range = (-2.0 / g1, 12.0 / g1)
     ki_range = (0.0, 40.0 / (g1 * spec.settling_time_s))
     loops = _sample_loops(plant, spec)
-    kp, ki = (v.ravel() for v in np.meshgrid(np.linspace(*kp_range, grid), np.linspace(*ki_range, grid),
-                                             indexing="ij"))
+    kp, ki = (v.ravel() for v in np.meshgrid(np.linspace(*kp_range, grid), np.linspace(*ki_range, grid), indexing="ij"))
     costs = _costs(loops, np.stack([kp, ki, np.zeros_like(kp)], axis=1))
     count = costs.size
     finite = np.nonzero(np.isfinite(costs))[0]
@@ -235,8 +240,7 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
 
     # Nelder-Mead from the five best points (scipy's default simplex, every start in one batch per iteration).
     starts = [np.array([kp0, ki0]) for _, kp0, ki0 in best[:5]]
-    results = minimize_many(cost, [scipy_simplex(x) for x in starts], np.inf, xatol=1e-4, fatol=1e-6,
-                            maxiter=400)
+    results = minimize_many(cost, [scipy_simplex(x) for x in starts], np.inf, xatol=1e-4, fatol=1e-6, maxiter=400)
     candidates = [(float(c), float(a), float(b)) for c, a, b in best[:5]]
     for res in results:
         count += res.nfev
@@ -247,14 +251,18 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
     m = Loop(plant, best_design).assess(spec).step_metrics
     found = bool(m.overshoot_pct < spec.overshoot_pct and m.settling_time(spec.settling_band) < spec.settling_time_s)
     band = f"{spec.settling_band:.0%}"
-    placement = (f"grid {grid}x{grid} over Kp in [{kp_range[0]:.3g}, {kp_range[1]:.3g}], "
-                 f"Ki in [{ki_range[0]:.3g}, {ki_range[1]:.3g}] + Nelder-Mead; "
-                 f"cost t_s({band} band)/ts + overshoot penalty = {c:.3f}")
-    return PISearch(pi_design(kp, ki, plant.Ts, name=name, placement=placement), c, found, count,
-                    (*kp_range, *ki_range))
+    placement = (
+        f"grid {grid}x{grid} over Kp in [{kp_range[0]:.3g}, {kp_range[1]:.3g}], "
+        f"Ki in [{ki_range[0]:.3g}, {ki_range[1]:.3g}] + Nelder-Mead; "
+        f"cost t_s({band} band)/ts + overshoot penalty = {c:.3f}"
+    )
+    return PISearch(
+        pi_design(kp, ki, plant.Ts, name=name, placement=placement), c, found, count, (*kp_range, *ki_range)
+    )
 
 
 # --------------------------------------------------------------------------- root-locus PID
+
 
 def bounded_minimum(func, lo: float, hi: float, xatol: float = 1e-5, maxiter: int = 500) -> tuple[float, float]:
     """``(x, f(x))`` minimising ``func`` on ``[lo, hi]``: Brent's golden-section and parabolic search.
@@ -327,9 +335,14 @@ def bounded_minimum(func, lo: float, hi: float, xatol: float = 1e-5, maxiter: in
     return float(xf), float(fx)
 
 
-def rootlocus_pid(plant: DiscretePlant, pole: DesiredPole, spec: DesignSpec,
-                  filter_time_factor: float = DEFAULT_FILTER_TIME_FACTOR,
-                  name: str = "root-locus PID", grid: int = 401) -> ControllerDesign:
+def rootlocus_pid(
+    plant: DiscretePlant,
+    pole: DesiredPole,
+    spec: DesignSpec,
+    filter_time_factor: float = DEFAULT_FILTER_TIME_FACTOR,
+    name: str = "root-locus PID",
+    grid: int = 401,
+) -> ControllerDesign:
     """PID with a filtered derivative that puts a closed-loop pole exactly at z_d.
 
     ``C(z_d) = -1 / G(z_d)`` (the angle and the magnitude condition together)
@@ -374,8 +387,10 @@ def rootlocus_pid(plant: DiscretePlant, pole: DesiredPole, spec: DesignSpec,
     poles = closed_loop_poles(plant, d.num, d.den)
     others = [q for q in poles if min(abs(q - z), abs(q - z.conjugate())) > 1e-6]
     band = f"{spec.settling_band:.0%}"
-    placement = (f"root locus: C(z_d) = -1/G(z_d) fixes Kp, Ki for each Kd; Kd from a scan + bounded search "
-                 f"of the cost t_s({band} band)/ts + overshoot penalty = {cost(kd):.3f}; "
-                 f"other poles' largest |z| = {max(abs(q) for q in others):.4f}; "
-                 f"derivative filter Tf = {filter_time_factor:g} Ts, p = {p:.4f}")
+    placement = (
+        f"root locus: C(z_d) = -1/G(z_d) fixes Kp, Ki for each Kd; Kd from a scan + bounded search "
+        f"of the cost t_s({band} band)/ts + overshoot penalty = {cost(kd):.3f}; "
+        f"other poles' largest |z| = {max(abs(q) for q in others):.4f}; "
+        f"derivative filter Tf = {filter_time_factor:g} Ts, p = {p:.4f}"
+    )
     return pid_design(d.Kp, d.Ki, kd, p, Ts, name=name, placement=placement)

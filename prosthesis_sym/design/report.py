@@ -13,9 +13,10 @@ from __future__ import annotations
 import json
 import logging
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -27,8 +28,14 @@ from ..parameters import LegParams, leg_preset
 from .margins import loop_margins
 from .metrics import StepMetrics
 from .pi import ControllerDesign, PISearch, RootLocusPI, rootlocus_pi, rootlocus_pid, search_pi
-from .rootlocus import (DesiredPole, DiscretePlant, closed_loop_poles, desired_pole, knee_plant,
-                        required_controller_angle_deg)
+from .rootlocus import (
+    DesiredPole,
+    DiscretePlant,
+    closed_loop_poles,
+    desired_pole,
+    knee_plant,
+    required_controller_angle_deg,
+)
 from .specs import DesignSpec
 from .verify import LoopMetrics, Stepper, assess_linear, assess_nonlinear
 
@@ -40,8 +47,13 @@ log = logging.getLogger(__name__)
 def meets_specs(metrics: StepMetrics, spec: DesignSpec, stable: bool = True) -> bool:
     """OV < OV_spec and ts < ts_spec in ``spec.settling_band``, on a stable loop."""
     ts = metrics.settling_time(spec.settling_band)
-    return bool(stable and math.isfinite(metrics.overshoot_pct) and math.isfinite(ts)
-                and metrics.overshoot_pct < spec.overshoot_pct and ts < spec.settling_time_s)
+    return bool(
+        stable
+        and math.isfinite(metrics.overshoot_pct)
+        and math.isfinite(ts)
+        and metrics.overshoot_pct < spec.overshoot_pct
+        and ts < spec.settling_time_s
+    )
 
 
 def _band(spec: DesignSpec) -> str:
@@ -73,10 +85,14 @@ def _metrics_line(m: StepMetrics, spec: DesignSpec) -> str:
     if not math.isfinite(m.final_value):
         return f"DIVERGED (peak torque {_fmt(m.peak_torque_Nm, ' N m')})"
     if not math.isfinite(m.settling_time_2pct_s) and not math.isfinite(m.settling_time_5pct_s):
-        return (f"not settled within the {spec.horizon_s:g} s horizon (final value "
-                f"{_fmt(m.final_value, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')})")
-    return (f"OV {_fmt(m.overshoot_pct, ' %')}, ts {_fmt(m.settling_time_2pct_s, ' s')} (2 % band) / "
-            f"{_fmt(m.settling_time_5pct_s, ' s')} (5 % band)")
+        return (
+            f"not settled within the {spec.horizon_s:g} s horizon (final value "
+            f"{_fmt(m.final_value, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')})"
+        )
+    return (
+        f"OV {_fmt(m.overshoot_pct, ' %')}, ts {_fmt(m.settling_time_2pct_s, ' s')} (2 % band) / "
+        f"{_fmt(m.settling_time_5pct_s, ' s')} (5 % band)"
+    )
 
 
 @dataclass(frozen=True)
@@ -112,23 +128,45 @@ class DesignResult:
     verdict: str
 
 
-def _verdict(res_design: ControllerDesign, stable: bool, poles: np.ndarray, lin: StepMetrics,
-             nl: StepMetrics | None, ok: bool, ok_nl: bool | None, spec: DesignSpec) -> str:
-    parts = [f"stable (largest |pole| {np.max(np.abs(poles)):.4f})" if stable
-             else f"UNSTABLE (largest |pole| {np.max(np.abs(poles)):.4f})"]
+def _verdict(
+    res_design: ControllerDesign,
+    stable: bool,
+    poles: np.ndarray,
+    lin: StepMetrics,
+    nl: StepMetrics | None,
+    ok: bool,
+    ok_nl: bool | None,
+    spec: DesignSpec,
+) -> str:
+    parts = [
+        f"stable (largest |pole| {np.max(np.abs(poles)):.4f})"
+        if stable
+        else f"UNSTABLE (largest |pole| {np.max(np.abs(poles)):.4f})"
+    ]
     if stable:
-        parts.append(f"linear loop: {_metrics_line(lin, spec)}: "
-                     + ("meets the specifications" if ok else
-                        f"does NOT meet OV < {spec.overshoot_pct:g} % and ts < {spec.settling_time_s:g} s "
-                        f"({_band(spec)})"))
+        parts.append(
+            f"linear loop: {_metrics_line(lin, spec)}: "
+            + (
+                "meets the specifications"
+                if ok
+                else f"does NOT meet OV < {spec.overshoot_pct:g} % and ts < {spec.settling_time_s:g} s ({_band(spec)})"
+            )
+        )
     if nl is not None:
-        parts.append(f"nonlinear leg: {_metrics_line(nl, spec)}: "
-                     + ("meets the specifications" if ok_nl else "does NOT meet them"))
+        parts.append(
+            f"nonlinear leg: {_metrics_line(nl, spec)}: "
+            + ("meets the specifications" if ok_nl else "does NOT meet them")
+        )
     return "; ".join(parts)
 
 
-def _assess(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec,
-            nonlinear: Callable[[ControllerDesign], LoopMetrics] | None, prefix: str = "") -> DesignResult:
+def _assess(
+    plant: DiscretePlant,
+    design: ControllerDesign,
+    spec: DesignSpec,
+    nonlinear: Callable[[ControllerDesign], LoopMetrics] | None,
+    prefix: str = "",
+) -> DesignResult:
     poles = closed_loop_poles(plant, design.num, design.den)
     stable = bool(np.max(np.abs(poles)) < 1.0)
     lin = assess_linear(plant, design.num, design.den, spec)
@@ -136,17 +174,28 @@ def _assess(plant: DiscretePlant, design: ControllerDesign, spec: DesignSpec,
     nl = nonlinear(design) if nonlinear is not None and stable else None
     ok_nl = meets_specs(nl.step_metrics, spec) if nl is not None else None
     verdict = _verdict(design, stable, poles, lin.step_metrics, nl.step_metrics if nl else None, ok, ok_nl, spec)
-    return DesignResult(design, poles, stable, lin, nl, ok, ok_nl, loop_margins(plant, design),
-                        prefix + verdict)
+    return DesignResult(design, poles, stable, lin, nl, ok, ok_nl, loop_margins(plant, design), prefix + verdict)
 
 
-PAPER_CLAIM_KEYS = ("xi", "wn", "wd", "z_abs", "z_angle_rad", "z_angle_deg", "z_re", "z_im",
-                    "controller_angle_deg", "overshoot_pct", "settling_time_s")
+PAPER_CLAIM_KEYS = (
+    "xi",
+    "wn",
+    "wd",
+    "z_abs",
+    "z_angle_rad",
+    "z_angle_deg",
+    "z_re",
+    "z_im",
+    "controller_angle_deg",
+    "overshoot_pct",
+    "settling_time_s",
+)
 """Keys of the paper's printed claims (``scripts/paper_claims.toml`` holds the values)."""
 
 
-def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: DesignResult,
-                 claims: Mapping[str, float]) -> list[dict]:
+def _paper_check(
+    spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: DesignResult, claims: Mapping[str, float]
+) -> list[dict]:
     """Rows quantity | paper | toolkit | verdict; the paper's values are only compared, never used."""
     missing = [k for k in PAPER_CLAIM_KEYS if k not in claims]
     if missing:
@@ -158,70 +207,134 @@ def _paper_check(spec: DesignSpec, pole: DesiredPole, plant: DiscretePlant, rl: 
     def close(a: float, b: float, tol: float) -> bool:
         return abs(a - b) <= tol
 
-    for key, name, unit, value in (("xi", "xi", "", pole.xi), ("wn", "wn", " rad/s", pole.wn),
-                                   ("wd", "wd", " rad/s", pole.wd)):
+    for key, name, unit, value in (
+        ("xi", "xi", "", pole.xi),
+        ("wn", "wn", " rad/s", pole.wn),
+        ("wd", "wd", " rad/s", pole.wd),
+    ):
         same = close(value, p[key], 5e-5 * max(1.0, abs(p[key])))
-        rows.append({"quantity": name + (f" [{unit.strip()}]" if unit else ""), "paper": p[key],
-                     "toolkit": round(value, 6),
-                     "verdict": "reproduced (to the paper's 4 decimals)" if same else
-                                f"differs by {value - p[key]:+.4g}"})
+        rows.append(
+            {
+                "quantity": name + (f" [{unit.strip()}]" if unit else ""),
+                "paper": p[key],
+                "toolkit": round(value, 6),
+                "verdict": "reproduced (to the paper's 4 decimals)" if same else f"differs by {value - p[key]:+.4g}",
+            }
+        )
     # The paper's |z| and angle: which sampling period (or settling time) would they follow from?
     ts_from_radius = -math.log(p["z_abs"]) / (pole.xi * pole.wn)
     ts_from_angle = p["z_angle_rad"] / pole.wd
     consistent = abs(ts_from_radius - ts_from_angle) < 0.01 * spec.sample_time_s
     implied_ts = 4.0 * spec.sample_time_s / -math.log(p["z_abs"])
-    why = (f"the paper's |z| and angle both follow with Ts = {ts_from_radius:.4f} s / {ts_from_angle:.4f} s "
-           f"instead of {spec.sample_time_s:g} s (equivalently ts = {implied_ts:.3f} s with the same xi), "
-           f"not from its own formulas") if consistent else (
-           f"the paper's |z| implies Ts = {ts_from_radius:.4f} s and its angle Ts = {ts_from_angle:.4f} s: "
-           f"no single consistent choice")
-    rows.append({"quantity": "|z_d|", "paper": p["z_abs"], "toolkit": round(pole.radius, 6),
-                 "verdict": f"differs: exp(-Ts xi wn) = exp({-spec.sample_time_s * pole.xi * pole.wn:.4g}) "
-                            f"= {pole.radius:.4f}; {why}"})
-    rows.append({"quantity": "angle z_d [rad]", "paper": p["z_angle_rad"], "toolkit": round(pole.angle_rad, 6),
-                 "verdict": f"differs: Ts wd = {pole.angle_rad:.4f} rad "
-                            f"({math.degrees(pole.angle_rad):.4f} deg, paper {p['z_angle_deg']} deg); "
-                            f"same cause as |z_d|"})
+    why = (
+        (
+            f"the paper's |z| and angle both follow with Ts = {ts_from_radius:.4f} s / {ts_from_angle:.4f} s "
+            f"instead of {spec.sample_time_s:g} s (equivalently ts = {implied_ts:.3f} s with the same xi), "
+            f"not from its own formulas"
+        )
+        if consistent
+        else (
+            f"the paper's |z| implies Ts = {ts_from_radius:.4f} s and its angle Ts = {ts_from_angle:.4f} s: "
+            f"no single consistent choice"
+        )
+    )
+    rows.append(
+        {
+            "quantity": "|z_d|",
+            "paper": p["z_abs"],
+            "toolkit": round(pole.radius, 6),
+            "verdict": f"differs: exp(-Ts xi wn) = exp({-spec.sample_time_s * pole.xi * pole.wn:.4g}) "
+            f"= {pole.radius:.4f}; {why}",
+        }
+    )
+    rows.append(
+        {
+            "quantity": "angle z_d [rad]",
+            "paper": p["z_angle_rad"],
+            "toolkit": round(pole.angle_rad, 6),
+            "verdict": f"differs: Ts wd = {pole.angle_rad:.4f} rad "
+            f"({math.degrees(pole.angle_rad):.4f} deg, paper {p['z_angle_deg']} deg); "
+            f"same cause as |z_d|",
+        }
+    )
     zp = p["z"]
     self_consistent = abs(abs(zp) - p["z_abs"]) < 1e-3 and abs(np.angle(zp) - p["z_angle_rad"]) < 1e-3
-    rows.append({"quantity": "z_d", "paper": [zp.real, zp.imag], "toolkit": [round(pole.z.real, 6),
-                                                                         round(pole.z.imag, 6)],
-                 "verdict": f"differs by {abs(pole.z - zp):.4f}: follows from |z_d| and angle above; the paper's "
-                            f"z {'is' if self_consistent else 'is NOT'} consistent with its own |z| and angle"})
+    rows.append(
+        {
+            "quantity": "z_d",
+            "paper": [zp.real, zp.imag],
+            "toolkit": [round(pole.z.real, 6), round(pole.z.imag, 6)],
+            "verdict": f"differs by {abs(pole.z - zp):.4f}: follows from |z_d| and angle above; the paper's "
+            f"z {'is' if self_consistent else 'is NOT'} consistent with its own |z| and angle",
+        }
+    )
     phi = required_controller_angle_deg(plant, pole.z)
     g_angle = math.degrees(np.angle(plant(pole.z)))
     phi_at_paper_z = required_controller_angle_deg(plant, zp)
     implied_g = -180.0 - p["controller_angle_deg"]
     same = close(phi, p["controller_angle_deg"], 0.01)
-    rows.append({"quantity": "controller angle [deg]", "paper": p["controller_angle_deg"],
-                 "toolkit": round(phi, 4),
-                 "verdict": "reproduced" if same else
-                            f"differs: -180 - arg G(z_d) with arg G(z_d) = {g_angle:.4f} deg; the paper's value "
-                            f"implies arg G = {implied_g:+.4f} deg, and even at the paper's z this plant needs "
-                            f"{phi_at_paper_z:.4f} deg: the paper's plant angle is not reproduced"})
+    rows.append(
+        {
+            "quantity": "controller angle [deg]",
+            "paper": p["controller_angle_deg"],
+            "toolkit": round(phi, 4),
+            "verdict": "reproduced"
+            if same
+            else f"differs: -180 - arg G(z_d) with arg G(z_d) = {g_angle:.4f} deg; the paper's value "
+            f"implies arg G = {implied_g:+.4f} deg, and even at the paper's z this plant needs "
+            f"{phi_at_paper_z:.4f} deg: the paper's plant angle is not reproduced",
+        }
+    )
     m = rl.linear.step_metrics
     name = rl.design.name
     ov = m.overshoot_pct
-    rows.append({"quantity": "overshoot [%]", "paper": p["overshoot_pct"], "toolkit": _round(ov),
-                 "verdict": (f"{name}: " + ("UNSTABLE loop" if not rl.stable else
-                             f"{ov:.3g} % {'<' if ov < spec.overshoot_pct else '>='} {spec.overshoot_pct:g} %: "
-                             + ("meets" if ov < spec.overshoot_pct else "fails") + " the overshoot spec"
-                             + ("" if rl.meets_specs or ov >= spec.overshoot_pct
-                                else " (but the design fails, see its verdict)")))})
+    rows.append(
+        {
+            "quantity": "overshoot [%]",
+            "paper": p["overshoot_pct"],
+            "toolkit": _round(ov),
+            "verdict": (
+                f"{name}: "
+                + (
+                    "UNSTABLE loop"
+                    if not rl.stable
+                    else f"{ov:.3g} % {'<' if ov < spec.overshoot_pct else '>='} {spec.overshoot_pct:g} %: "
+                    + ("meets" if ov < spec.overshoot_pct else "fails")
+                    + " the overshoot spec"
+                    + ("" if rl.meets_specs or ov >= spec.overshoot_pct else " (but the design fails, see its verdict)")
+                )
+            ),
+        }
+    )
     y_min = float(np.min(rl.linear.step.y / spec.reference_rad))
     if rl.stable and y_min < 0.0:
         rows[-1]["verdict"] += f"; it first moves the wrong way, undershoot {-100.0 * y_min:.0f} %"
     ts = m.settling_time(spec.settling_band)
     slowest = float(np.max(np.abs(rl.poles)))
-    slow_note = (f" (slowest pole |z| = {slowest:.4f}, time constant {-spec.sample_time_s / math.log(slowest):.3g} s)"
-                 if 0.0 < slowest < 1.0 else "")
+    slow_note = (
+        f" (slowest pole |z| = {slowest:.4f}, time constant {-spec.sample_time_s / math.log(slowest):.3g} s)"
+        if 0.0 < slowest < 1.0
+        else ""
+    )
     ts_ok = math.isfinite(ts) and ts < spec.settling_time_s
-    rows.append({"quantity": f"settling time [s] ({_band(spec)})", "paper": p["settling_time_s"],
-                 "toolkit": _round(ts),
-                 "verdict": f"{name}: " + ("UNSTABLE loop" if not rl.stable else
-                            (f"not settled within the {spec.horizon_s:g} s horizon{slow_note}" if not math.isfinite(ts) else
-                             f"{ts:.3g} s: {'meets' if ts_ok else 'fails'} ts < {spec.settling_time_s:g} s"))
-                            + f" (the paper states no band; 5 % band: {_fmt(m.settling_time_5pct_s, ' s')})"})
+    rows.append(
+        {
+            "quantity": f"settling time [s] ({_band(spec)})",
+            "paper": p["settling_time_s"],
+            "toolkit": _round(ts),
+            "verdict": f"{name}: "
+            + (
+                "UNSTABLE loop"
+                if not rl.stable
+                else (
+                    f"not settled within the {spec.horizon_s:g} s horizon{slow_note}"
+                    if not math.isfinite(ts)
+                    else f"{ts:.3g} s: {'meets' if ts_ok else 'fails'} ts < {spec.settling_time_s:g} s"
+                )
+            )
+            + f" (the paper states no band; 5 % band: {_fmt(m.settling_time_5pct_s, ' s')})",
+        }
+    )
     return rows
 
 
@@ -254,9 +367,10 @@ def paper_subject_differences(leg: LegParams, spec: DesignSpec) -> tuple[str, ..
                 unit = "" if entry.unit == "-" else f" {entry.unit}"
                 out.append(f"{entry.name} = {value:.6g}{unit} (the paper's {paper:.6g}{unit})")
     for name, unit, value, paper in (
-            ("OV", "%", spec.overshoot_pct, paper_spec.overshoot_pct),
-            ("ts", "s", spec.settling_time_s, paper_spec.settling_time_s),
-            ("Ts", "s", spec.sample_time_s, paper_spec.sample_time_s)):
+        ("OV", "%", spec.overshoot_pct, paper_spec.overshoot_pct),
+        ("ts", "s", spec.settling_time_s, paper_spec.settling_time_s),
+        ("Ts", "s", spec.sample_time_s, paper_spec.sample_time_s),
+    ):
         if value != paper:
             out.append(f"{name} = {value:g} {unit} (the paper's {paper:g} {unit})")
     return tuple(out)
@@ -287,19 +401,40 @@ class DesignReport:
         return {
             "specs": self.spec.as_dict(),
             "model": self.model_source,
-            "plant": {"num": list(map(float, self.plant.num)), "den": list(map(float, self.plant.den)),
-                      "Ts": self.plant.Ts, "input": self.plant.input_name, "output": self.plant.output_name},
-            "desired_pole": {"xi": self.pole.xi, "wn": self.pole.wn, "wd": self.pole.wd,
-                             "abs": self.pole.radius, "angle_rad": self.pole.angle_rad,
-                             "angle_deg": math.degrees(self.pole.angle_rad), "z": _c(self.pole.z)},
-            "root_locus": {"plant_angle_deg": rl.plant_angle_deg, "plant_magnitude": rl.plant_magnitude,
-                           "controller_angle_deg": rl.controller_angle_deg,
-                           "integrator_angle_deg": rl.integrator_angle_deg,
-                           "zero_angle_required_deg": rl.zero_angle_deg, "pi_exists": rl.exists,
-                           "zero": rl.zero, "complementary_zero": rl.complementary_zero, "gain": rl.gain},
-            "pi_search": {"found": self.search.found, "cost": self.search.cost,
-                          "evaluated": self.search.evaluated, "box_Kp_Ki": list(self.search.box),
-                          "settling_band": self.spec.settling_band},
+            "plant": {
+                "num": list(map(float, self.plant.num)),
+                "den": list(map(float, self.plant.den)),
+                "Ts": self.plant.Ts,
+                "input": self.plant.input_name,
+                "output": self.plant.output_name,
+            },
+            "desired_pole": {
+                "xi": self.pole.xi,
+                "wn": self.pole.wn,
+                "wd": self.pole.wd,
+                "abs": self.pole.radius,
+                "angle_rad": self.pole.angle_rad,
+                "angle_deg": math.degrees(self.pole.angle_rad),
+                "z": _c(self.pole.z),
+            },
+            "root_locus": {
+                "plant_angle_deg": rl.plant_angle_deg,
+                "plant_magnitude": rl.plant_magnitude,
+                "controller_angle_deg": rl.controller_angle_deg,
+                "integrator_angle_deg": rl.integrator_angle_deg,
+                "zero_angle_required_deg": rl.zero_angle_deg,
+                "pi_exists": rl.exists,
+                "zero": rl.zero,
+                "complementary_zero": rl.complementary_zero,
+                "gain": rl.gain,
+            },
+            "pi_search": {
+                "found": self.search.found,
+                "cost": self.search.cost,
+                "evaluated": self.search.evaluated,
+                "box_Kp_Ki": list(self.search.box),
+                "settling_band": self.spec.settling_band,
+            },
             "paper_check": [{k: _jsonable(v) for k, v in row.items()} for row in self.paper_check],
             "paper_check_omitted": self.paper_note or None,
             "designs": [self._design_json(r) for r in self.designs],
@@ -308,12 +443,23 @@ class DesignReport:
     def _design_json(self, r: DesignResult) -> dict[str, Any]:
         d = r.design
         out = {
-            "name": d.name, "kind": d.kind, "Kp": d.Kp, "Ki": d.Ki, "Kd": d.Kd, "filter_pole": d.filter_pole,
-            "num": list(d.num), "den": list(d.den), "Ts": d.Ts, "zeros": [_c(q) for q in d.zeros],
+            "name": d.name,
+            "kind": d.kind,
+            "Kp": d.Kp,
+            "Ki": d.Ki,
+            "Kd": d.Kd,
+            "filter_pole": d.filter_pole,
+            "num": list(d.num),
+            "den": list(d.den),
+            "Ts": d.Ts,
+            "zeros": [_c(q) for q in d.zeros],
             "placement": d.placement,
-            "closed_loop_poles": [_c(q) for q in r.poles], "stable": r.stable,
-            "metrics": _metrics_json(r.linear), "margins": {k: _jsonable(v) for k, v in r.margins.items()},
-            "meets_specs": r.meets_specs, "verdict": r.verdict,
+            "closed_loop_poles": [_c(q) for q in r.poles],
+            "stable": r.stable,
+            "metrics": _metrics_json(r.linear),
+            "margins": {k: _jsonable(v) for k, v in r.margins.items()},
+            "meets_specs": r.meets_specs,
+            "verdict": r.verdict,
         }
         if r.nonlinear is not None:
             out["nonlinear"] = {"metrics": _metrics_json(r.nonlinear), "meets_specs": r.meets_specs_nonlinear}
@@ -325,11 +471,14 @@ class DesignReport:
     # ------------------------------------------------------------------ text
     def format_text(self) -> str:
         s, p, rl = self.spec, self.pole, self.rootlocus
-        lines = [f"Digital PI for the knee by root locus: OV < {s.overshoot_pct:g} %, "
-                 f"ts < {s.settling_time_s:g} s ({_band(s)}), Ts = {s.sample_time_s:g} s",
-                 f"plant {self.plant.input_name} -> {self.plant.output_name}, ZOH, model: {self.model_source}",
-                 f"  G(z) num {np.array2string(self.plant.num, precision=5)}",
-                 f"       den {np.array2string(self.plant.den, precision=5)}", ""]
+        lines = [
+            f"Digital PI for the knee by root locus: OV < {s.overshoot_pct:g} %, "
+            f"ts < {s.settling_time_s:g} s ({_band(s)}), Ts = {s.sample_time_s:g} s",
+            f"plant {self.plant.input_name} -> {self.plant.output_name}, ZOH, model: {self.model_source}",
+            f"  G(z) num {np.array2string(self.plant.num, precision=5)}",
+            f"       den {np.array2string(self.plant.den, precision=5)}",
+            "",
+        ]
         if self.paper_check:
             rows = [("quantity", "paper", "toolkit", "verdict")]
             for row in self.paper_check:
@@ -341,44 +490,61 @@ class DesignReport:
                     lines.append("-" * (w[0] + w[1] + w[2] + 9 + 7))
         elif self.paper_note:
             lines.append(self.paper_note)
-        lines += ["", f"root locus at z_d = {_cplx(p.z)}: arg G(z_d) = {rl.plant_angle_deg:.4f} deg, "
-                      f"|G(z_d)| = {rl.plant_magnitude:.5f} rad/(N m), controller angle "
-                      f"{rl.controller_angle_deg:.4f} deg, arg(z_d - 1) = {rl.integrator_angle_deg:.4f} deg",
-                  "  root-locus PI C = K (z - a)/(z - 1), K > 0: " + (
-                      f"exists, zero a = {rl.zero:.5f}" if rl.exists else
-                      f"does NOT exist: the zero must give arg(z_d - a) = {rl.zero_angle_deg:.4f} deg, a real a "
-                      f"gives only (0, 180) deg"),
-                  ("" if rl.exists else
-                   f"  complementary locus (K < 0): zero a = {rl.complementary_zero:.5f} "
-                   f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), "
-                   f"K = {rl.gain:.5f}"),
-                  f"  PI search ({_band(s)}): " + ("a PI meeting the specifications was found" if self.search.found
-                                                   else "NO PI in the search box meets the specifications; "
-                                                        "the best one is shown")]
+        lines += [
+            "",
+            f"root locus at z_d = {_cplx(p.z)}: arg G(z_d) = {rl.plant_angle_deg:.4f} deg, "
+            f"|G(z_d)| = {rl.plant_magnitude:.5f} rad/(N m), controller angle "
+            f"{rl.controller_angle_deg:.4f} deg, arg(z_d - 1) = {rl.integrator_angle_deg:.4f} deg",
+            "  root-locus PI C = K (z - a)/(z - 1), K > 0: "
+            + (
+                f"exists, zero a = {rl.zero:.5f}"
+                if rl.exists
+                else f"does NOT exist: the zero must give arg(z_d - a) = {rl.zero_angle_deg:.4f} deg, a real a "
+                f"gives only (0, 180) deg"
+            ),
+            (
+                ""
+                if rl.exists
+                else f"  complementary locus (K < 0): zero a = {rl.complementary_zero:.5f} "
+                f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), "
+                f"K = {rl.gain:.5f}"
+            ),
+            f"  PI search ({_band(s)}): "
+            + (
+                "a PI meeting the specifications was found"
+                if self.search.found
+                else "NO PI in the search box meets the specifications; the best one is shown"
+            ),
+        ]
         for r in self.designs:
             d, m = r.design, r.linear.step_metrics
             dm = r.linear.disturbance
-            lines += ["", f"== {d.name} ({d.kind}) ==",
-                      f"  placement: {d.placement}",
-                      f"  Kp = {d.Kp:.6g} N m/rad, Ki = {d.Ki:.6g} N m/(rad s)"
-                      + (f", Kd = {d.Kd:.6g} N m s/rad, filter pole {d.filter_pole:.4f}" if d.Kd is not None else ""),
-                      f"  C(z) num {_poly(d.num)}  den {_poly(d.den)}  Ts {d.Ts:g} s",
-                      "  closed-loop poles: " + ", ".join(_cplx(q) for q in r.poles),
-                      f"  margins: gain {margin_text(r.margins['gain_margin_dB'], ' dB', 'phase')}, "
-                      f"phase {margin_text(r.margins['phase_margin_deg'], ' deg', 'gain')}",
-                      f"  linear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
-                      f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
-                      f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
-                      f"disturbance {dm.magnitude_Nm:g} N m at {dm.time_s:g} s: peak deviation "
-                      f"{_fmt(dm.peak_deviation_rad, ' rad')}, recovery {_fmt(dm.recovery_time_s, ' s')} "
-                      f"({dm.band * 100:g} % band)"]
+            lines += [
+                "",
+                f"== {d.name} ({d.kind}) ==",
+                f"  placement: {d.placement}",
+                f"  Kp = {d.Kp:.6g} N m/rad, Ki = {d.Ki:.6g} N m/(rad s)"
+                + (f", Kd = {d.Kd:.6g} N m s/rad, filter pole {d.filter_pole:.4f}" if d.Kd is not None else ""),
+                f"  C(z) num {_poly(d.num)}  den {_poly(d.den)}  Ts {d.Ts:g} s",
+                "  closed-loop poles: " + ", ".join(_cplx(q) for q in r.poles),
+                f"  margins: gain {margin_text(r.margins['gain_margin_dB'], ' dB', 'phase')}, "
+                f"phase {margin_text(r.margins['phase_margin_deg'], ' deg', 'gain')}",
+                f"  linear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
+                f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
+                f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
+                f"disturbance {dm.magnitude_Nm:g} N m at {dm.time_s:g} s: peak deviation "
+                f"{_fmt(dm.peak_deviation_rad, ' rad')}, recovery {_fmt(dm.recovery_time_s, ' s')} "
+                f"({dm.band * 100:g} % band)",
+            ]
             if r.nonlinear is not None:
                 m, dm = r.nonlinear.step_metrics, r.nonlinear.disturbance
-                lines.append(f"  nonlinear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
-                             f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
-                             f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
-                             f"disturbance: peak deviation {_fmt(dm.peak_deviation_rad, ' rad')}, recovery "
-                             f"{_fmt(dm.recovery_time_s, ' s')} ({dm.band * 100:g} % band)")
+                lines.append(
+                    f"  nonlinear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
+                    f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
+                    f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
+                    f"disturbance: peak deviation {_fmt(dm.peak_deviation_rad, ' rad')}, recovery "
+                    f"{_fmt(dm.recovery_time_s, ' s')} ({dm.band * 100:g} % band)"
+                )
             lines.append(f"  verdict: {r.verdict}")
         return "\n".join(line for line in lines if line is not None)
 
@@ -421,20 +587,29 @@ def _jsonable(v):
 def _metrics_json(loop: LoopMetrics) -> dict[str, Any]:
     m, d = loop.step_metrics, loop.disturbance
     return {
-        "overshoot_pct": _round(m.overshoot_pct), "settling_time_2pct_s": _round(m.settling_time_2pct_s),
-        "settling_time_5pct_s": _round(m.settling_time_5pct_s), "rise_time_s": _round(m.rise_time_s),
-        "steady_state_error": _round(m.steady_state_error, 9), "peak_torque_Nm": _round(m.peak_torque_Nm),
+        "overshoot_pct": _round(m.overshoot_pct),
+        "settling_time_2pct_s": _round(m.settling_time_2pct_s),
+        "settling_time_5pct_s": _round(m.settling_time_5pct_s),
+        "rise_time_s": _round(m.rise_time_s),
+        "steady_state_error": _round(m.steady_state_error, 9),
+        "peak_torque_Nm": _round(m.peak_torque_Nm),
         "final_value": _round(m.final_value, 9),
-        "disturbance_Nm": d.magnitude_Nm, "disturbance_time_s": d.time_s,
+        "disturbance_Nm": d.magnitude_Nm,
+        "disturbance_time_s": d.time_s,
         "disturbance_peak_deviation_rad": _round(d.peak_deviation_rad),
-        "disturbance_recovery_time_s": _round(d.recovery_time_s), "disturbance_band": d.band,
+        "disturbance_recovery_time_s": _round(d.recovery_time_s),
+        "disturbance_band": d.band,
     }
 
 
-def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None = None,
-                 model_source: str = "linear model",
-                 paper_claims: Mapping[str, float] | None = None,
-                 leg: LegParams | None = None) -> DesignReport:
+def build_report(
+    model: LinearModel,
+    spec: DesignSpec,
+    stepper: Stepper | None = None,
+    model_source: str = "linear model",
+    paper_claims: Mapping[str, float] | None = None,
+    leg: LegParams | None = None,
+) -> DesignReport:
     """Design, verify and judge every controller.
 
     Parameters
@@ -475,13 +650,19 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
 
         nonlinear = run_nonlinear
 
-    rl_prefix = ("root-locus PI (K > 0) exists; " if rl.exists else
-                 f"no K > 0 PI satisfies the angle condition; this is the K < 0 (0 deg) locus PI, zero "
-                 f"a = {rl.complementary_zero:.4f} "
-                 f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), Kp < 0; ")
-    search_prefix = ("searched PI meets OV and ts on the linear loop; " if search.found else
-                     f"no PI in the search box meets OV < {spec.overshoot_pct:g} % and ts < "
-                     f"{spec.settling_time_s:g} s ({_band(spec)}); best found; ")
+    rl_prefix = (
+        "root-locus PI (K > 0) exists; "
+        if rl.exists
+        else f"no K > 0 PI satisfies the angle condition; this is the K < 0 (0 deg) locus PI, zero "
+        f"a = {rl.complementary_zero:.4f} "
+        f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), Kp < 0; "
+    )
+    search_prefix = (
+        "searched PI meets OV and ts on the linear loop; "
+        if search.found
+        else f"no PI in the search box meets OV < {spec.overshoot_pct:g} % and ts < "
+        f"{spec.settling_time_s:g} s ({_band(spec)}); best found; "
+    )
     designs = [
         _assess(plant, rl.design, spec, nonlinear, rl_prefix),
         _assess(plant, search.design, spec, nonlinear, search_prefix),
@@ -490,8 +671,10 @@ def build_report(model: LinearModel, spec: DesignSpec, stepper: Stepper | None =
     check, note = [], ""
     subject_differences = paper_subject_differences(leg, spec) if paper_claims else ()
     if paper_claims and subject_differences:
-        note = ("paper comparison not shown: the paper's numbers are for its own subject and specifications, "
-                "and this run differs: " + "; ".join(subject_differences))
+        note = (
+            "paper comparison not shown: the paper's numbers are for its own subject and specifications, "
+            "and this run differs: " + "; ".join(subject_differences)
+        )
     elif paper_claims:
         check = _paper_check(spec, pole, plant, designs[0], paper_claims)
     return DesignReport(spec, pole, plant, rl, search, designs, check, model_source, note)

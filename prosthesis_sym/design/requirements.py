@@ -45,9 +45,11 @@ def ratio_margin(required: float, value):
         out = np.zeros(value.shape)
     else:
         with np.errstate(divide="ignore", invalid="ignore"):
-            out = np.where(np.isposinf(value), 0.0,
-                           np.where(~np.isfinite(value), UNMET,
-                                    np.where(value <= 0.0, UNMET + np.abs(value), required / value)))
+            out = np.where(
+                np.isposinf(value),
+                0.0,
+                np.where(~np.isfinite(value), UNMET, np.where(value <= 0.0, UNMET + np.abs(value), required / value)),
+            )
     return float(out) if out.ndim == 0 else out
 
 
@@ -69,8 +71,9 @@ def spec_score(ratios: dict[str, float]) -> float:
     return float(max(ratios.values()))
 
 
-def failing_requirements(metrics: StepMetrics, margins: dict, spec: DesignSpec, stable: bool = True,
-                         where: str = "") -> list[str]:
+def failing_requirements(
+    metrics: StepMetrics, margins: dict, spec: DesignSpec, stable: bool = True, where: str = ""
+) -> list[str]:
     """One phrase per unmet requirement (empty when the design meets the specification)."""
     at = f" ({where})" if where else ""
     if not stable:
@@ -78,12 +81,17 @@ def failing_requirements(metrics: StepMetrics, margins: dict, spec: DesignSpec, 
     out = []
     ov, ts = metrics.overshoot_pct, metrics.settling_time(spec.settling_band)
     if not (math.isfinite(ov) and ov < spec.overshoot_pct):
-        out.append(f"overshoot{at}: {ov:.3g} % >= {spec.overshoot_pct:g} %" if math.isfinite(ov)
-                   else f"overshoot{at}: undefined (diverged)")
+        out.append(
+            f"overshoot{at}: {ov:.3g} % >= {spec.overshoot_pct:g} %"
+            if math.isfinite(ov)
+            else f"overshoot{at}: undefined (diverged)"
+        )
     if not (math.isfinite(ts) and ts < spec.settling_time_s):
-        out.append(f"settling time{at}: {ts:.3g} s >= {spec.settling_time_s:g} s "
-                   f"({spec.settling_band * 100:g} % band)" if math.isfinite(ts)
-                   else f"settling time{at}: not settled within the {spec.horizon_s:g} s horizon")
+        out.append(
+            f"settling time{at}: {ts:.3g} s >= {spec.settling_time_s:g} s ({spec.settling_band * 100:g} % band)"
+            if math.isfinite(ts)
+            else f"settling time{at}: not settled within the {spec.horizon_s:g} s horizon"
+        )
     gm, pm = margins["gain_margin_dB"], margins["phase_margin_deg"]
     if not gm >= spec.gain_margin_dB:
         out.append(f"gain margin: {gm:.3g} dB < {spec.gain_margin_dB:g} dB")

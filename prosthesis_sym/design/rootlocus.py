@@ -77,9 +77,9 @@ def desired_pole(spec: DesignSpec) -> DesiredPole:
     (0.5912, 3.3832, 0.8187)
     """
     log_ov = math.log(spec.overshoot_pct / 100.0)
-    xi = -log_ov / math.sqrt(math.pi ** 2 + log_ov ** 2)
+    xi = -log_ov / math.sqrt(math.pi**2 + log_ov**2)
     wn = 4.0 / (xi * spec.settling_time_s)
-    wd = wn * math.sqrt(1.0 - xi ** 2)
+    wd = wn * math.sqrt(1.0 - xi**2)
     radius = math.exp(-spec.sample_time_s * xi * wn)
     angle = spec.sample_time_s * wd
     return DesiredPole(xi, wn, wd, radius, angle, complex(radius * math.cos(angle), radius * math.sin(angle)))
@@ -144,8 +144,9 @@ class DiscretePlant:
         return np.roots(self.num) if self.num.size > 1 else np.zeros(0)
 
 
-def knee_plant(model: LinearModel, sample_time_s: float, input_name: str = "tau2",
-               output_name: str = "theta2") -> DiscretePlant:
+def knee_plant(
+    model: LinearModel, sample_time_s: float, input_name: str = "tau2", output_name: str = "theta2"
+) -> DiscretePlant:
     """ZOH discretization of the channel ``input_name -> output_name``.
 
     Parameters
@@ -168,14 +169,36 @@ def knee_plant(model: LinearModel, sample_time_s: float, input_name: str = "tau2
     # den = det(zI - A), num = det(zI - A + B C) + (D - 1) den.
     den = np.poly(ad)
     num = np.poly(ad - bd @ cd) + (dd[0, 0] - 1.0) * den
-    return DiscretePlant(np.asarray(ad), np.asarray(bd), np.asarray(cd), np.asarray(dd), float(sample_time_s),
-                         _trim(num), _trim(den), input_name, output_name,
-                         tuple(np.array(m, float) for m in (ch.A, ch.B, ch.C, ch.D)))
+    return DiscretePlant(
+        np.asarray(ad),
+        np.asarray(bd),
+        np.asarray(cd),
+        np.asarray(dd),
+        float(sample_time_s),
+        _trim(num),
+        _trim(den),
+        input_name,
+        output_name,
+        tuple(np.array(m, float) for m in (ch.A, ch.B, ch.C, ch.D)),
+    )
 
 
-_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0,
-           960960.0, 16380.0, 182.0, 1.0)
+_PADE13 = (
+    64764752532480000.0,
+    32382376266240000.0,
+    7771770303897600.0,
+    1187353796428800.0,
+    129060195264000.0,
+    10559470521600.0,
+    670442572800.0,
+    33522128640.0,
+    1323241920.0,
+    40840800.0,
+    960960.0,
+    16380.0,
+    182.0,
+    1.0,
+)
 _THETA13 = 5.371920351148152
 
 
@@ -192,7 +215,7 @@ def expm(a: np.ndarray) -> np.ndarray:
     n = a.shape[0]
     norm = float(np.max(np.sum(np.abs(a), axis=0))) if n else 0.0
     squarings = max(0, int(math.ceil(math.log2(norm / _THETA13)))) if norm > _THETA13 else 0
-    a = a / 2.0 ** squarings
+    a = a / 2.0**squarings
     b = _PADE13
     eye = np.eye(n)
     a2 = a @ a

@@ -64,8 +64,12 @@ MAX_SAMPLES = 20_000
 """Most samples per simulation (horizon / Ts) of any specification: ~25 s for ``scripts/design_pi.py``'s run."""
 
 
-def check_samples(spec: "DesignSpec", most: int = MAX_SAMPLES, options: tuple[str, str] = ("--settling-time", "--ts"),
-                  error: type[validate.InputError] = SpecificationError) -> None:
+def check_samples(
+    spec: DesignSpec,
+    most: int = MAX_SAMPLES,
+    options: tuple[str, str] = ("--settling-time", "--ts"),
+    error: type[validate.InputError] = SpecificationError,
+) -> None:
     """Refuse ``spec`` if its simulations run more than ``most`` samples (a command's own work bound).
 
     Raises
@@ -74,9 +78,11 @@ def check_samples(spec: "DesignSpec", most: int = MAX_SAMPLES, options: tuple[st
         Naming the two options whose ratio is too large, the horizon and the bound.
     """
     if spec.samples > most:
-        raise error(f"{options[0]} {spec.settling_time_s:g} s with {options[1]} {spec.sample_time_s:g} s gives a "
-                    f"{spec.horizon_s:g} s horizon of {spec.samples} samples, more than {most}: "
-                    f"raise {options[1]} or shorten {options[0]}")
+        raise error(
+            f"{options[0]} {spec.settling_time_s:g} s with {options[1]} {spec.sample_time_s:g} s gives a "
+            f"{spec.horizon_s:g} s horizon of {spec.samples} samples, more than {most}: "
+            f"raise {options[1]} or shorten {options[0]}"
+        )
 
 
 @dataclass(frozen=True)
@@ -133,13 +139,14 @@ class DesignSpec:
 
     def __post_init__(self) -> None:
         error = SpecificationError
-        ov = validate.bounded("overshoot", self.overshoot_pct, SPEC_BOUNDS["overshoot_pct"], error=error)
+        validate.bounded("overshoot", self.overshoot_pct, SPEC_BOUNDS["overshoot_pct"], error=error)
         ts = validate.bounded("settling time", self.settling_time_s, SPEC_BOUNDS["settling_time_s"], error=error)
         dt = validate.bounded("sampling period Ts", self.sample_time_s, SPEC_BOUNDS["sample_time_s"], error=error)
         if ts / dt < MIN_SAMPLES_PER_SETTLING:
             raise SpecificationError(
                 f"sampling period Ts = {dt:g} s is not small against the settling time ts = {ts:g} s: "
-                f"need ts/Ts >= {MIN_SAMPLES_PER_SETTLING}, got {ts / dt:.3g}")
+                f"need ts/Ts >= {MIN_SAMPLES_PER_SETTLING}, got {ts / dt:.3g}"
+            )
         band = validate.number("settling band", self.settling_band, error=error)
         if band not in SETTLING_BANDS:
             raise SpecificationError(f"settling band must be one of {SETTLING_BANDS}, got {band:g}")
@@ -147,16 +154,16 @@ class DesignSpec:
         if ref == 0.0:
             raise SpecificationError("reference step must be nonzero")
         validate.bounded("disturbance", self.disturbance_Nm, SPEC_BOUNDS["disturbance_Nm"], error=error)
-        td = validate.bounded("disturbance time", self.disturbance_time_s, SPEC_BOUNDS["disturbance_time_s"],
-                              error=error)
+        td = validate.bounded(
+            "disturbance time", self.disturbance_time_s, SPEC_BOUNDS["disturbance_time_s"], error=error
+        )
         validate.bounded("gain margin", self.gain_margin_dB, SPEC_BOUNDS["gain_margin_dB"], error=error)
         validate.bounded("phase margin", self.phase_margin_deg, SPEC_BOUNDS["phase_margin_deg"], error=error)
         if self.horizon_s is None:
             object.__setattr__(self, "horizon_s", max(20.0, 10.0 * ts, td + 5.0 * ts))
         horizon = validate.bounded("horizon", self.horizon_s, SPEC_BOUNDS["horizon_s"], error=error)
         if horizon <= max(ts, td) + dt:
-            raise SpecificationError(
-                f"horizon {horizon:g} s must exceed the settling time and the disturbance time")
+            raise SpecificationError(f"horizon {horizon:g} s must exceed the settling time and the disturbance time")
         check_samples(self, MAX_SAMPLES, ("settling time", "Ts"))
 
     @property

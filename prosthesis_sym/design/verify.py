@@ -19,8 +19,15 @@ from .loop import LoopMetrics, LoopResponse, assess_linear, disturbance_samples,
 from .metrics import disturbance_metrics, step_metrics
 from .specs import DesignSpec
 
-__all__ = ["LoopResponse", "Stepper", "simulate_linear", "simulate_nonlinear",
-           "LoopMetrics", "assess_linear", "assess_nonlinear"]
+__all__ = [
+    "LoopResponse",
+    "Stepper",
+    "simulate_linear",
+    "simulate_nonlinear",
+    "LoopMetrics",
+    "assess_linear",
+    "assess_nonlinear",
+]
 
 
 class Stepper(Protocol):
@@ -29,9 +36,19 @@ class Stepper(Protocol):
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
 
 
-def simulate_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x0, output_index: int,
-                       input_index: int, n_inputs: int, disturbance: float = 0.0,
-                       x_eq=None, u_eq=None) -> LoopResponse:
+def simulate_nonlinear(
+    stepper: Stepper,
+    num,
+    den,
+    spec: DesignSpec,
+    x0,
+    output_index: int,
+    input_index: int,
+    n_inputs: int,
+    disturbance: float = 0.0,
+    x_eq=None,
+    u_eq=None,
+) -> LoopResponse:
     """The loop on the nonlinear leg, the controller sampled and held.
 
     Parameters
@@ -67,16 +84,22 @@ def simulate_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x0, output_
     return LoopResponse(np.arange(n + 1) * spec.sample_time_s, ys, us, d, spec.reference_rad)
 
 
-def assess_nonlinear(stepper: Stepper, num, den, spec: DesignSpec, x_eq, u_eq, output_index: int,
-                     input_index: int) -> LoopMetrics:
+def assess_nonlinear(
+    stepper: Stepper, num, den, spec: DesignSpec, x_eq, u_eq, output_index: int, input_index: int
+) -> LoopMetrics:
     """Metrics on the nonlinear leg from the equilibrium; the final value is the last sample."""
     x_eq = np.asarray(x_eq, float)
     u_eq = np.asarray(u_eq, float)
     n_inputs = len(u_eq)
-    step = simulate_nonlinear(stepper, num, den, spec, x_eq, output_index, input_index, n_inputs,
-                              0.0, x_eq, u_eq)
-    dist = simulate_nonlinear(stepper, num, den, spec, x_eq, output_index, input_index, n_inputs,
-                              spec.disturbance_Nm, x_eq, u_eq)
-    return LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad),
-                       disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
-                                           spec.disturbance_time_s, spec.settling_band))
+    step = simulate_nonlinear(stepper, num, den, spec, x_eq, output_index, input_index, n_inputs, 0.0, x_eq, u_eq)
+    dist = simulate_nonlinear(
+        stepper, num, den, spec, x_eq, output_index, input_index, n_inputs, spec.disturbance_Nm, x_eq, u_eq
+    )
+    return LoopMetrics(
+        step,
+        dist,
+        step_metrics(step.t, step.y, step.u, spec.reference_rad),
+        disturbance_metrics(
+            dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm, spec.disturbance_time_s, spec.settling_band
+        ),
+    )

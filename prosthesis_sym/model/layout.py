@@ -27,14 +27,41 @@ imports nothing of the package.
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping
+from typing import Any
 
-__all__ = ["Entry", "Layout", "SIGNS", "leg_parameters", "leg_state", "leg_input", "leg_acceleration",
-           "DAMPER_PARAMETERS", "DAMPER_STATE", "DAMPER_DRIVE", "DAMPER_VOLTAGE", "DAMPER_FORCE", "KNEE_MOUNT",
-           "knee_parameters", "knee_state", "knee_torque_input", "KNEE_HIP", "KNEE_OUTPUTS",
-           "WALK_COORDINATES", "WALK_LEG_SEGMENTS", "WALK_BODY", "WALK_INPUT", "WALK_KNEE_TORQUE", "WALK_OUTPUTS",
-           "walk_state", "walk_torque_state", "walk_parameters", "values_of", "fields_from"]
+__all__ = [
+    "Entry",
+    "Layout",
+    "SIGNS",
+    "leg_parameters",
+    "leg_state",
+    "leg_input",
+    "leg_acceleration",
+    "DAMPER_PARAMETERS",
+    "DAMPER_STATE",
+    "DAMPER_DRIVE",
+    "DAMPER_VOLTAGE",
+    "DAMPER_FORCE",
+    "KNEE_MOUNT",
+    "knee_parameters",
+    "knee_state",
+    "knee_torque_input",
+    "KNEE_HIP",
+    "KNEE_OUTPUTS",
+    "WALK_COORDINATES",
+    "WALK_LEG_SEGMENTS",
+    "WALK_BODY",
+    "WALK_INPUT",
+    "WALK_KNEE_TORQUE",
+    "WALK_OUTPUTS",
+    "walk_state",
+    "walk_torque_state",
+    "walk_parameters",
+    "values_of",
+    "fields_from",
+]
 
 SIGNS = ("positive", "nonnegative", "real")
 """What values of an entry are physical: > 0, >= 0, or any finite number."""
@@ -95,7 +122,7 @@ class Layout:
     def __len__(self) -> int:
         return len(self.entries)
 
-    def __add__(self, other: "Layout") -> "Layout":
+    def __add__(self, other: Layout) -> Layout:
         return Layout(f"{self.name} + {other.name}", self.entries + other.entries)
 
     @property
@@ -149,6 +176,7 @@ def fields_from(layout: Layout, values: Mapping[str, Any]) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- leg
 
+
 def _indexed(prefix: str, count: int, unit: str, description: str, sign: str, field: str) -> tuple[Entry, ...]:
     return tuple(Entry(f"{prefix}{i + 1}", unit, f"{description} {i + 1}", sign, field, i) for i in range(count))
 
@@ -156,68 +184,86 @@ def _indexed(prefix: str, count: int, unit: str, description: str, sign: str, fi
 def leg_parameters(segments: int) -> Layout:
     """``p`` of the leg functions: ``(m1..mN, l1..l(N-1), r1..rN, I1..IN, beta1..betaN, g)``."""
     n = segments
-    return Layout("leg parameters", (
-        *_indexed("m", n, "kg", "mass of segment", "positive", "m"),
-        *_indexed("l", n - 1, "m", "length (joint to joint) of segment", "positive", "l"),
-        *_indexed("r", n, "m", "distance from the proximal joint to the CoM of segment", "positive", "r"),
-        *_indexed("I", n, "kg m^2", "moment of inertia about the CoM of segment", "nonnegative", "inertia"),
-        *_indexed("beta", n, "N m s/rad", "viscous friction on the absolute rate of segment", "nonnegative",
-                  "beta"),
-        Entry("g", "m/s^2", "gravity", "positive", "g"),
-    ))
+    return Layout(
+        "leg parameters",
+        (
+            *_indexed("m", n, "kg", "mass of segment", "positive", "m"),
+            *_indexed("l", n - 1, "m", "length (joint to joint) of segment", "positive", "l"),
+            *_indexed("r", n, "m", "distance from the proximal joint to the CoM of segment", "positive", "r"),
+            *_indexed("I", n, "kg m^2", "moment of inertia about the CoM of segment", "nonnegative", "inertia"),
+            *_indexed(
+                "beta", n, "N m s/rad", "viscous friction on the absolute rate of segment", "nonnegative", "beta"
+            ),
+            Entry("g", "m/s^2", "gravity", "positive", "g"),
+        ),
+    )
 
 
 def leg_state(segments: int) -> Layout:
     """``x`` of the leg: ``(theta1, omega1, theta2, omega2, ...)``, absolute angles from the downward vertical."""
     entries = []
     for i in range(1, segments + 1):
-        entries += [Entry(f"theta{i}", "rad", f"absolute angle of segment {i}"),
-                    Entry(f"omega{i}", "rad/s", f"absolute angular rate of segment {i}")]
+        entries += [
+            Entry(f"theta{i}", "rad", f"absolute angle of segment {i}"),
+            Entry(f"omega{i}", "rad/s", f"absolute angular rate of segment {i}"),
+        ]
     return Layout("leg state", tuple(entries))
 
 
 def leg_input(segments: int) -> Layout:
     """``u`` of the leg: generalized forces on the absolute angles (tau2 is the knee torque on the shank)."""
-    return Layout("leg input", tuple(Entry(f"tau{i}", "N m", f"generalized force on theta{i}")
-                                     for i in range(1, segments + 1)))
+    return Layout(
+        "leg input", tuple(Entry(f"tau{i}", "N m", f"generalized force on theta{i}") for i in range(1, segments + 1))
+    )
 
 
 def leg_acceleration(segments: int) -> Layout:
     """The accelerations ``qdd``: ``alpha_i = d omega_i / dt``."""
-    return Layout("leg acceleration", tuple(Entry(f"alpha{i}", "rad/s^2", f"angular acceleration of segment {i}")
-                                            for i in range(1, segments + 1)))
+    return Layout(
+        "leg acceleration",
+        tuple(Entry(f"alpha{i}", "rad/s^2", f"angular acceleration of segment {i}") for i in range(1, segments + 1)),
+    )
 
 
 # --------------------------------------------------------------------------- damper
 
-DAMPER_PARAMETERS = Layout("damper parameters", (
-    Entry("c0a", "N s/m", "viscous damping at large velocity, at 0 V", "positive"),
-    Entry("c0b", "N s/(m V)", "growth of c0 with the filtered voltage u", "nonnegative"),
-    Entry("c1a", "N s/m", "viscous damping at low velocity, at 0 V", "positive"),
-    Entry("c1b", "N s/(m V)", "growth of c1 with u", "nonnegative"),
-    Entry("alpha_a", "N/m", "hysteretic stiffness at 0 V", "nonnegative"),
-    Entry("alpha_b", "N/(m V)", "growth of alpha with u", "nonnegative"),
-    Entry("k0", "N/m", "stiffness at large velocity", "positive"),
-    Entry("k1", "N/m", "accumulator stiffness", "nonnegative"),
-    Entry("x0", "m", "accumulator spring's initial displacement", "real"),
-    Entry("gamma", "1/m^2", "hysteresis shape", "nonnegative"),
-    Entry("beta", "1/m^2", "hysteresis shape (mu in the paper)", "real"),
-    Entry("A", "-", "hysteresis scale", "positive"),
-    Entry("n", "-", "hysteresis exponent (>= 1)", "positive"),
-    Entry("eta", "1/s", "rate of the first-order coil filter", "positive"),
-))
+DAMPER_PARAMETERS = Layout(
+    "damper parameters",
+    (
+        Entry("c0a", "N s/m", "viscous damping at large velocity, at 0 V", "positive"),
+        Entry("c0b", "N s/(m V)", "growth of c0 with the filtered voltage u", "nonnegative"),
+        Entry("c1a", "N s/m", "viscous damping at low velocity, at 0 V", "positive"),
+        Entry("c1b", "N s/(m V)", "growth of c1 with u", "nonnegative"),
+        Entry("alpha_a", "N/m", "hysteretic stiffness at 0 V", "nonnegative"),
+        Entry("alpha_b", "N/(m V)", "growth of alpha with u", "nonnegative"),
+        Entry("k0", "N/m", "stiffness at large velocity", "positive"),
+        Entry("k1", "N/m", "accumulator stiffness", "nonnegative"),
+        Entry("x0", "m", "accumulator spring's initial displacement", "real"),
+        Entry("gamma", "1/m^2", "hysteresis shape", "nonnegative"),
+        Entry("beta", "1/m^2", "hysteresis shape (mu in the paper)", "real"),
+        Entry("A", "-", "hysteresis scale", "positive"),
+        Entry("n", "-", "hysteresis exponent (>= 1)", "positive"),
+        Entry("eta", "1/s", "rate of the first-order coil filter", "positive"),
+    ),
+)
 """``p`` of the damper functions (the limit ``v_max`` is not a model parameter)."""
 
-DAMPER_STATE = Layout("damper state", (
-    Entry("y", "m", "internal displacement"),
-    Entry("z", "m", "evolutionary hysteretic variable"),
-    Entry("u", "V", "filtered coil voltage"),
-))
+DAMPER_STATE = Layout(
+    "damper state",
+    (
+        Entry("y", "m", "internal displacement"),
+        Entry("z", "m", "evolutionary hysteretic variable"),
+        Entry("u", "V", "filtered coil voltage"),
+    ),
+)
 
-DAMPER_DRIVE = Layout("damper drive", (
-    Entry("x", "m", "piston displacement"),
-    Entry("xdot", "m/s", "piston rate"),
-))
+DAMPER_DRIVE = Layout(
+    "damper drive",
+    (
+        Entry("x", "m", "piston displacement"),
+        Entry("xdot", "m/s", "piston rate"),
+    ),
+)
 
 DAMPER_VOLTAGE = Layout("damper voltage", (Entry("v", "V", "commanded coil voltage"),))
 
@@ -226,14 +272,17 @@ DAMPER_FORCE = Layout("damper force", (Entry("F", "N", "damper force on the pist
 
 # --------------------------------------------------------------------------- knee (leg + damper)
 
-KNEE_MOUNT = Layout("knee mount", (
-    Entry("moment_arm", "m", "lever arm a of the piston about the knee", "positive"),
-    Entry("x_mid", "m", "piston displacement with the knee straight", "real"),
-    Entry("stop_angle", "rad", "knee flexion at which the extension stop engages", "real"),
-    Entry("stop_stiffness", "N m/rad", "stiffness of the extension stop (0: no stop)", "nonnegative"),
-    Entry("stop_damping", "N m s/rad", "damping of the extension stop while engaged", "nonnegative"),
-    Entry("stop_smoothing", "rad", "width of the stop's smooth engagement", "positive"),
-))
+KNEE_MOUNT = Layout(
+    "knee mount",
+    (
+        Entry("moment_arm", "m", "lever arm a of the piston about the knee", "positive"),
+        Entry("x_mid", "m", "piston displacement with the knee straight", "real"),
+        Entry("stop_angle", "rad", "knee flexion at which the extension stop engages", "real"),
+        Entry("stop_stiffness", "N m/rad", "stiffness of the extension stop (0: no stop)", "nonnegative"),
+        Entry("stop_damping", "N m s/rad", "damping of the extension stop while engaged", "nonnegative"),
+        Entry("stop_smoothing", "rad", "width of the stop's smooth engagement", "positive"),
+    ),
+)
 """The knee: how the damper is mounted across it and its extension stop; follows the leg and damper parameters
 in the knee's ``p``."""
 
@@ -255,18 +304,21 @@ def knee_torque_input(segments: int) -> Layout:
 
 KNEE_HIP = Layout("hip", (Entry("alpha1", "rad/s^2", "prescribed thigh angular acceleration"),))
 
-KNEE_OUTPUTS = Layout("knee outputs", (
-    Entry("phi", "rad", "knee flexion theta1 - theta2"),
-    Entry("phidot", "rad/s", "knee flexion rate"),
-    Entry("x", "m", "piston displacement"),
-    Entry("xdot", "m/s", "piston rate"),
-    Entry("F", "N", "damper force on the piston"),
-    Entry("tau_d", "N m", "damper torque on the shank, Q2 = -a F"),
-    Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
-    Entry("P", "W", "power into the damper, F xdot"),
-    Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
-    Entry("tau_stop", "N m", "extension stop's torque on the shank"),
-))
+KNEE_OUTPUTS = Layout(
+    "knee outputs",
+    (
+        Entry("phi", "rad", "knee flexion theta1 - theta2"),
+        Entry("phidot", "rad/s", "knee flexion rate"),
+        Entry("x", "m", "piston displacement"),
+        Entry("xdot", "m/s", "piston rate"),
+        Entry("F", "N", "damper force on the piston"),
+        Entry("tau_d", "N m", "damper torque on the shank, Q2 = -a F"),
+        Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
+        Entry("P", "W", "power into the damper, F xdot"),
+        Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
+        Entry("tau_stop", "N m", "extension stop's torque on the shank"),
+    ),
+)
 """``y`` of ``knee_mr_outputs``."""
 
 
@@ -275,20 +327,25 @@ KNEE_OUTPUTS = Layout("knee outputs", (
 WALK_LEG_SEGMENTS = 3
 """The walking leg's segments: thigh (residual limb and socket), shank (pylon) and foot."""
 
-WALK_COORDINATES = Layout("walk coordinates", (
-    Entry("hip_x", "m", "hip position, forward (the body's point mass)"),
-    Entry("hip_y", "m", "hip height above the ground"),
-    Entry("theta1", "rad", "thigh angle from the downward vertical, forward positive"),
-    Entry("theta2", "rad", "shank angle from the downward vertical, forward positive"),
-    Entry("theta3", "rad", "foot (sole) angle from the horizontal, toes up positive"),
-))
+WALK_COORDINATES = Layout(
+    "walk coordinates",
+    (
+        Entry("hip_x", "m", "hip position, forward (the body's point mass)"),
+        Entry("hip_y", "m", "hip height above the ground"),
+        Entry("theta1", "rad", "thigh angle from the downward vertical, forward positive"),
+        Entry("theta2", "rad", "shank angle from the downward vertical, forward positive"),
+        Entry("theta3", "rad", "foot (sole) angle from the horizontal, toes up positive"),
+    ),
+)
 """Generalized coordinates q of the loaded leg (:mod:`prosthesis_sym.symbolic.walk`)."""
 
-_WALK_RATES = {"hip_x": ("hip_vx", "m/s", "hip velocity, forward"),
-               "hip_y": ("hip_vy", "m/s", "hip velocity, upward"),
-               "theta1": ("omega1", "rad/s", "thigh angular rate"),
-               "theta2": ("omega2", "rad/s", "shank angular rate"),
-               "theta3": ("omega3", "rad/s", "foot angular rate")}
+_WALK_RATES = {
+    "hip_x": ("hip_vx", "m/s", "hip velocity, forward"),
+    "hip_y": ("hip_vy", "m/s", "hip velocity, upward"),
+    "theta1": ("omega1", "rad/s", "thigh angular rate"),
+    "theta2": ("omega2", "rad/s", "shank angular rate"),
+    "theta3": ("omega3", "rad/s", "foot angular rate"),
+}
 
 
 def walk_torque_state() -> Layout:
@@ -305,36 +362,47 @@ def walk_state() -> Layout:
     return Layout("walk MR state", (walk_torque_state() + DAMPER_STATE).entries)
 
 
-WALK_INPUT = Layout("walk input", (
-    Entry("tau_hip", "N m", "the wearer's hip torque on the thigh (from the pelvis, held upright)"),
-    Entry("force_x", "N", "external force on the body at the hip, forward (the other leg, the support)"),
-    Entry("force_y", "N", "external force on the body at the hip, upward"),
-))
+WALK_INPUT = Layout(
+    "walk input",
+    (
+        Entry("tau_hip", "N m", "the wearer's hip torque on the thigh (from the pelvis, held upright)"),
+        Entry("force_x", "N", "external force on the body at the hip, forward (the other leg, the support)"),
+        Entry("force_y", "N", "external force on the body at the hip, upward"),
+    ),
+)
 """``u`` of the walking functions: what the wearer and the world apply besides the prosthesis and the ground."""
 
-WALK_KNEE_TORQUE = Layout("walk knee torque", (
-    Entry("tau_knee", "N m", "ideal actuator torque extending the knee (on the shank, its reaction on the thigh)"),
-))
+WALK_KNEE_TORQUE = Layout(
+    "walk knee torque",
+    (Entry("tau_knee", "N m", "ideal actuator torque extending the knee (on the shank, its reaction on the thigh)"),),
+)
 
-WALK_BODY = Layout("walk body", (
-    Entry("body_mass", "kg", "body mass of the wearer, this leg included", "positive"),
-    Entry("foot_com_x", "m", "foot CoM ahead of the ankle, in the foot's frame"),
-    Entry("foot_com_y", "m", "foot CoM above the ankle, in the foot's frame (negative: below)"),
-    Entry("heel_x", "m", "heel contact point ahead of the ankle (negative: behind)"),
-    Entry("heel_y", "m", "heel contact point above the ankle (negative: below)"),
-    Entry("ball_x", "m", "ball-of-foot contact point ahead of the ankle"),
-    Entry("ball_y", "m", "ball-of-foot contact point above the ankle (negative: below)"),
-    Entry("knee_friction", "N m s/rad", "viscous friction of the knee joint on its flexion rate", "nonnegative"),
-    Entry("ankle_stiffness", "N m/rad", "rotational stiffness of the prosthetic foot's ankle", "nonnegative"),
-    Entry("ankle_damping", "N m s/rad", "rotational damping of the prosthetic foot's ankle", "nonnegative"),
-    Entry("ankle_neutral", "rad", "ankle angle theta3 - theta2 at which the foot's spring is relaxed"),
-    Entry("contact_stiffness", "N/m^3", "cubic ground stiffness of each contact point", "positive"),
-    Entry("contact_damping", "s/m", "ground damping of each contact point (multiplies the elastic force)",
-          "nonnegative"),
-    Entry("friction_coefficient", "-", "ground friction coefficient", "nonnegative"),
-    Entry("friction_speed", "m/s", "sliding speed over which friction develops (tanh)", "positive"),
-    Entry("contact_smoothing", "m", "width of the smooth onset of the penetration depth", "positive"),
-))
+WALK_BODY = Layout(
+    "walk body",
+    (
+        Entry("body_mass", "kg", "body mass of the wearer, this leg included", "positive"),
+        Entry("foot_com_x", "m", "foot CoM ahead of the ankle, in the foot's frame"),
+        Entry("foot_com_y", "m", "foot CoM above the ankle, in the foot's frame (negative: below)"),
+        Entry("heel_x", "m", "heel contact point ahead of the ankle (negative: behind)"),
+        Entry("heel_y", "m", "heel contact point above the ankle (negative: below)"),
+        Entry("ball_x", "m", "ball-of-foot contact point ahead of the ankle"),
+        Entry("ball_y", "m", "ball-of-foot contact point above the ankle (negative: below)"),
+        Entry("knee_friction", "N m s/rad", "viscous friction of the knee joint on its flexion rate", "nonnegative"),
+        Entry("ankle_stiffness", "N m/rad", "rotational stiffness of the prosthetic foot's ankle", "nonnegative"),
+        Entry("ankle_damping", "N m s/rad", "rotational damping of the prosthetic foot's ankle", "nonnegative"),
+        Entry("ankle_neutral", "rad", "ankle angle theta3 - theta2 at which the foot's spring is relaxed"),
+        Entry("contact_stiffness", "N/m^3", "cubic ground stiffness of each contact point", "positive"),
+        Entry(
+            "contact_damping",
+            "s/m",
+            "ground damping of each contact point (multiplies the elastic force)",
+            "nonnegative",
+        ),
+        Entry("friction_coefficient", "-", "ground friction coefficient", "nonnegative"),
+        Entry("friction_speed", "m/s", "sliding speed over which friction develops (tanh)", "positive"),
+        Entry("contact_smoothing", "m", "width of the smooth onset of the penetration depth", "positive"),
+    ),
+)
 """The loaded leg's parameters beyond the leg, damper and knee: the body, the foot, the ankle and the ground."""
 
 
@@ -345,29 +413,33 @@ def walk_parameters() -> Layout:
     given in its own frame (``foot_com_x``, ``foot_com_y``) and the only joint friction is the knee's
     (``knee_friction``; the hip's belongs to the wearer).
     """
-    return Layout("walk parameters", (leg_parameters(WALK_LEG_SEGMENTS) + WALK_BODY + DAMPER_PARAMETERS
-                                      + KNEE_MOUNT).entries)
+    return Layout(
+        "walk parameters", (leg_parameters(WALK_LEG_SEGMENTS) + WALK_BODY + DAMPER_PARAMETERS + KNEE_MOUNT).entries
+    )
 
 
-WALK_OUTPUTS = Layout("walk outputs", (
-    Entry("phi", "rad", "knee flexion theta1 - theta2"),
-    Entry("phidot", "rad/s", "knee flexion rate"),
-    Entry("axial_load", "N", "pylon's axial load at the ankle, compression positive (the load cell)"),
-    Entry("grf_x", "N", "ground reaction on the prosthetic foot, forward"),
-    Entry("grf_y", "N", "ground reaction on the prosthetic foot, upward"),
-    Entry("heel_y", "m", "height of the heel contact point"),
-    Entry("ball_y", "m", "height of the ball contact point"),
-    Entry("heel_vx", "m/s", "forward speed of the heel contact point"),
-    Entry("ball_vx", "m/s", "forward speed of the ball contact point"),
-    Entry("ankle_angle", "rad", "theta3 - theta2, dorsiflexion positive"),
-    Entry("tau_knee_total", "N m", "knee torque on the shank from the damper or actuator, the stop and friction"),
-    Entry("tau_d", "N m", "damper torque on the shank, -a F (0 for the torque actuator)"),
-    Entry("F", "N", "damper force on the piston (0 for the torque actuator)"),
-    Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
-    Entry("P", "W", "power into the damper, F xdot"),
-    Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
-    Entry("tau_stop", "N m", "extension stop's torque on the shank"),
-    Entry("T", "J", "kinetic energy"),
-    Entry("V", "J", "potential energy: gravity, the foot's spring and the stop"),
-))
+WALK_OUTPUTS = Layout(
+    "walk outputs",
+    (
+        Entry("phi", "rad", "knee flexion theta1 - theta2"),
+        Entry("phidot", "rad/s", "knee flexion rate"),
+        Entry("axial_load", "N", "pylon's axial load at the ankle, compression positive (the load cell)"),
+        Entry("grf_x", "N", "ground reaction on the prosthetic foot, forward"),
+        Entry("grf_y", "N", "ground reaction on the prosthetic foot, upward"),
+        Entry("heel_y", "m", "height of the heel contact point"),
+        Entry("ball_y", "m", "height of the ball contact point"),
+        Entry("heel_vx", "m/s", "forward speed of the heel contact point"),
+        Entry("ball_vx", "m/s", "forward speed of the ball contact point"),
+        Entry("ankle_angle", "rad", "theta3 - theta2, dorsiflexion positive"),
+        Entry("tau_knee_total", "N m", "knee torque on the shank from the damper or actuator, the stop and friction"),
+        Entry("tau_d", "N m", "damper torque on the shank, -a F (0 for the torque actuator)"),
+        Entry("F", "N", "damper force on the piston (0 for the torque actuator)"),
+        Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
+        Entry("P", "W", "power into the damper, F xdot"),
+        Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
+        Entry("tau_stop", "N m", "extension stop's torque on the shank"),
+        Entry("T", "J", "kinetic energy"),
+        Entry("V", "J", "potential energy: gravity, the foot's spring and the stop"),
+    ),
+)
 """``y`` of ``walk_mr_outputs`` and ``walk_torque_outputs``."""

@@ -27,8 +27,9 @@ import math
 import os
 import re
 import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Iterator, Sequence, TextIO
+from typing import TYPE_CHECKING, TextIO
 
 if TYPE_CHECKING:
     import distributed
@@ -38,9 +39,21 @@ from ..errors import InputError
 from .evaluate import SweepContext, evaluate_batch
 from .sampling import Subject
 
-__all__ = ["open_client", "submit_sweep", "collect_sweep", "run_sweep", "SweepRun", "default_workers",
-           "default_batch_size", "CONNECT_TIMEOUT_S", "MAX_BATCH", "WORKERS_PER_CORE", "max_workers", "check_workers",
-           "check_scheduler"]
+__all__ = [
+    "open_client",
+    "submit_sweep",
+    "collect_sweep",
+    "run_sweep",
+    "SweepRun",
+    "default_workers",
+    "default_batch_size",
+    "CONNECT_TIMEOUT_S",
+    "MAX_BATCH",
+    "WORKERS_PER_CORE",
+    "max_workers",
+    "check_workers",
+    "check_scheduler",
+]
 
 log = logging.getLogger(__name__)
 
@@ -169,8 +182,10 @@ def check_scheduler(scheduler: str, workers: int | None = None, timeout_s: float
         ``timeout_s`` (:func:`_probe_scheduler`).
     """
     if workers is not None:
-        raise InputError("--workers sets the size of the embedded cluster; an existing scheduler "
-                         "(--scheduler) brings its own workers")
+        raise InputError(
+            "--workers sets the size of the embedded cluster; an existing scheduler "
+            "(--scheduler) brings its own workers"
+        )
     address = _check_address(scheduler)
     _probe_scheduler(address, timeout_s)
     return address
@@ -201,8 +216,9 @@ def _interrupts_held() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def open_client(scheduler: str | None = None, workers: int | None = None,
-                timeout_s: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:
+def open_client(
+    scheduler: str | None = None, workers: int | None = None, timeout_s: float = CONNECT_TIMEOUT_S
+) -> Iterator[distributed.Client]:
     """A ``distributed.Client``: on an existing scheduler, or on an embedded LocalCluster.
 
     Parameters
@@ -232,14 +248,16 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
         try:
             client = Client(address, timeout=timeout_s)
         except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
-                             f"({type(exc).__name__}: {exc})") from None
+            raise InputError(
+                f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s ({type(exc).__name__}: {exc})"
+            ) from None
         try:
             try:
                 client.wait_for_workers(1, timeout=WORKER_WAIT_S)
             except TimeoutError:
-                raise InputError(f"the Dask scheduler at {address} has no workers "
-                                 f"(waited {WORKER_WAIT_S:g} s)") from None
+                raise InputError(
+                    f"the Dask scheduler at {address} has no workers (waited {WORKER_WAIT_S:g} s)"
+                ) from None
             yield client
         finally:
             client.close()
@@ -254,8 +272,13 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
     # (measured: 1.8 times the CPU per redesigned subject). The embedded cluster's workers keep glibc's own
     # adaptive threshold (a value of None unsets the variable for the nanny).
     with _interrupts_held(), dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
-        cluster = LocalCluster(n_workers=n, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
-                               silence_logs=logging.ERROR)
+        cluster = LocalCluster(
+            n_workers=n,
+            processes=True,
+            threads_per_worker=1,
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.ERROR,
+        )
     distributed_log = logging.getLogger("distributed")
     level = distributed_log.level
     try:
@@ -277,11 +300,12 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
 
 
 def _batches(subjects: Sequence[Subject], size: int) -> list[list[Subject]]:
-    return [list(subjects[i:i + size]) for i in range(0, len(subjects), size)]
+    return [list(subjects[i : i + size]) for i in range(0, len(subjects), size)]
 
 
-def submit_sweep(client, subjects: Sequence[Subject], ctx: SweepContext,
-                 batch_size: int | None = None) -> list[tuple[list[Subject], "distributed.Future"]]:
+def submit_sweep(
+    client, subjects: Sequence[Subject], ctx: SweepContext, batch_size: int | None = None
+) -> list[tuple[list[Subject], distributed.Future]]:
     """One task per batch of consecutive subjects; returns (batch, future) pairs in order."""
     if batch_size is None:
         batch_size = default_batch_size(len(subjects), max(1, len(client.nthreads())))
@@ -289,8 +313,14 @@ def submit_sweep(client, subjects: Sequence[Subject], ctx: SweepContext,
     pairs = []
     for i, batch in enumerate(_batches(subjects, batch_size)):
         # pure=False: a rerun of the same sweep is computed again, not served from a cache.
-        pairs.append((batch, client.submit(evaluate_batch, batch, ctx, pure=False,
-                                           key=f"prosthesis-sweep-batch-{i}-{os.urandom(4).hex()}")))
+        pairs.append(
+            (
+                batch,
+                client.submit(
+                    evaluate_batch, batch, ctx, pure=False, key=f"prosthesis-sweep-batch-{i}-{os.urandom(4).hex()}"
+                ),
+            )
+        )
     return pairs
 
 
@@ -320,8 +350,18 @@ class _SweepProgress:
     def _bar(self, initial: int, bar_format: str | None, leave: bool):
         from tqdm import tqdm
 
-        return tqdm(total=self.total, initial=initial, file=self.stream, disable=self.stream is None, desc="sweep",
-                    unit="subject", smoothing=0, dynamic_ncols=True, leave=leave, bar_format=bar_format)
+        return tqdm(
+            total=self.total,
+            initial=initial,
+            file=self.stream,
+            disable=self.stream is None,
+            desc="sweep",
+            unit="subject",
+            smoothing=0,
+            dynamic_ncols=True,
+            leave=leave,
+            bar_format=bar_format,
+        )
 
     def update(self, subjects: int) -> None:
         """``subjects`` more done, in one finished batch."""
@@ -341,7 +381,7 @@ class _SweepProgress:
     def close(self) -> None:
         self.bar.close()
 
-    def __enter__(self) -> "_SweepProgress":
+    def __enter__(self) -> _SweepProgress:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -415,9 +455,15 @@ class SweepRun:
         return len(self.rows) / self.wall_time_s if self.wall_time_s > 0 else math.nan
 
 
-def run_sweep(subjects: Sequence[Subject], ctx: SweepContext, client=None, scheduler: str | None = None,
-              workers: int | None = None, batch_size: int | None = None,
-              progress: TextIO | None = None) -> SweepRun:
+def run_sweep(
+    subjects: Sequence[Subject],
+    ctx: SweepContext,
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    batch_size: int | None = None,
+    progress: TextIO | None = None,
+) -> SweepRun:
     """Evaluate every subject on Dask.
 
     Parameters
@@ -446,4 +492,3 @@ def run_sweep(subjects: Sequence[Subject], ctx: SweepContext, client=None, sched
         rows = collect_sweep(pairs, progress, workers=n_workers)
         wall = time.perf_counter() - start
         return SweepRun(rows, n_workers, size, wall, str(client.scheduler.address))
-

@@ -53,17 +53,27 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..design import (ControllerDesign, DesignSpec, assess_linear, assess_nonlinear, closed_loop_poles,
-                      desired_pole, disturbance_metrics, knee_plant, meets_specs, rootlocus_pid, search_pi,
-                      step_metrics)
+from ..design import (
+    ControllerDesign,
+    DesignSpec,
+    assess_linear,
+    assess_nonlinear,
+    closed_loop_poles,
+    desired_pole,
+    disturbance_metrics,
+    knee_plant,
+    meets_specs,
+    rootlocus_pid,
+    search_pi,
+    step_metrics,
+)
+from ..design.loop import DenseResponse, GainLoops, Loop, continuous_metrics, intersample
 from ..design.margins import loop_margins
-from ..design.rootlocus import DiscretePlant
-from ..design.loop import DenseResponse, Loop, continuous_metrics, intersample
 from ..design.metrics import StepMetrics
-from ..design.loop import GainLoops
 from ..design.patient import PatientSearch, patient_designs
 from ..design.patient_report import PerturbedFamily, VerifiedDesign, check_family, choose, verify_design
 from ..design.requirements import failing_requirements
+from ..design.rootlocus import DiscretePlant
 from ..design.verify import LoopMetrics, LoopResponse
 from ..errors import InputError
 from ..model import layout
@@ -73,10 +83,26 @@ from ..runtime.leg import leg_integrator, linear_model, linear_models
 from .perturbed import LegTolerance, perturbed_legs
 from .sampling import PERTURBED_DAMPER, Subject
 
-__all__ = ["SweepContext", "nominal_context", "check_nominal", "PER_SUBJECT_CONTROLLERS", "evaluate_subject",
-           "evaluate_batch", "band_suffix", "loop_function", "simulate_loop", "simulate_loop_dense", "simulate_loops_dense",
-           "loop_backend", "NONLINEAR_METHODS", "DEFAULT_SUBSTEPS",
-           "CONTROLLER_ORDER", "swing_available", "swing_metrics", "warm_up"]
+__all__ = [
+    "SweepContext",
+    "nominal_context",
+    "check_nominal",
+    "PER_SUBJECT_CONTROLLERS",
+    "evaluate_subject",
+    "evaluate_batch",
+    "band_suffix",
+    "loop_function",
+    "simulate_loop",
+    "simulate_loop_dense",
+    "simulate_loops_dense",
+    "loop_backend",
+    "NONLINEAR_METHODS",
+    "DEFAULT_SUBSTEPS",
+    "CONTROLLER_ORDER",
+    "swing_available",
+    "swing_metrics",
+    "warm_up",
+]
 
 log = logging.getLogger(__name__)
 
@@ -95,8 +121,7 @@ OUTPUT_INDEX = _LEG_STATE.index("theta2")
 INPUT_INDEX = _LEG_INPUT.index("tau2")
 """The knee loop's input tau2 in the leg input."""
 
-PER_SUBJECT_CONTROLLERS = {"pid_redesign": "root-locus PID redesigned per subject",
-                           "patient": "per-patient rule"}
+PER_SUBJECT_CONTROLLERS = {"pid_redesign": "root-locus PID redesigned per subject", "patient": "per-patient rule"}
 """Column prefix and name (in the summary and the figures) of the controllers ``redesign`` designs per subject."""
 
 
@@ -174,16 +199,26 @@ def check_nominal(parameters: ParameterSet, swing: bool = False) -> None:
     the gait simulation. Cheap: a command checks it before it starts a cluster.
     """
     if parameters.leg.segments != 2:
-        raise InputError(f"the sweep's knee loop is the two-segment leg (thigh and shank); the nominal subject "
-                         f"({parameters.source}) has {parameters.leg.segments} segments")
+        raise InputError(
+            f"the sweep's knee loop is the two-segment leg (thigh and shank); the nominal subject "
+            f"({parameters.source}) has {parameters.leg.segments} segments"
+        )
     if swing and not swing_available():
-        raise InputError("the swing-phase check needs the gait simulation (prosthesis_sym.runtime.gait), "
-                         "which this installation lacks")
+        raise InputError(
+            "the swing-phase check needs the gait simulation (prosthesis_sym.runtime.gait), "
+            "which this installation lacks"
+        )
 
 
-def nominal_context(spec: DesignSpec | None = None, redesign: bool = False, nonlinear: str = "rk4",
-                    substeps: int = DEFAULT_SUBSTEPS, margins: bool = True,
-                    swing: bool = False, parameters: ParameterSet | None = None) -> SweepContext:
+def nominal_context(
+    spec: DesignSpec | None = None,
+    redesign: bool = False,
+    nonlinear: str = "rk4",
+    substeps: int = DEFAULT_SUBSTEPS,
+    margins: bool = True,
+    swing: bool = False,
+    parameters: ParameterSet | None = None,
+) -> SweepContext:
     """The nominal controllers, designed once for the nominal subject (by default the paper's).
 
     As in ``scripts/design_pi.py``: the root-locus PID (``pid``), the design the
@@ -221,13 +256,24 @@ def nominal_context(spec: DesignSpec | None = None, redesign: bool = False, nonl
     plant = knee_plant(linear_model(leg), spec.sample_time_s)
     pid = rootlocus_pid(plant, desired_pole(spec), spec)
     pi = search_pi(plant, spec).design
-    return SweepContext(spec, (("pid", pid), ("pi", pi)), redesign=redesign, nonlinear=nonlinear,
-                        substeps=substeps, margins=margins, swing=bool(swing), generated=str(generated_dir()),
-                        nominal_source=f"designed for the nominal subject, the {leg.name!r} leg",
-                        nominal_leg=leg, knee=parameters.knee, parameters_source=parameters.source)
+    return SweepContext(
+        spec,
+        (("pid", pid), ("pi", pi)),
+        redesign=redesign,
+        nonlinear=nonlinear,
+        substeps=substeps,
+        margins=margins,
+        swing=bool(swing),
+        generated=str(generated_dir()),
+        nominal_source=f"designed for the nominal subject, the {leg.name!r} leg",
+        nominal_leg=leg,
+        knee=parameters.knee,
+        parameters_source=parameters.source,
+    )
 
 
 # --------------------------------------------------------------------------- worker-side caches
+
 
 def _use_generated(ctx: SweepContext) -> None:
     """Point a worker without its own ``generated/`` at the client's (a shared file system)."""
@@ -237,7 +283,7 @@ def _use_generated(ctx: SweepContext) -> None:
             os.environ["PROSTHESIS_SYM_GENERATED"] = ctx.generated
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Function:
     """The sampled knee loop over ``samples`` periods as one CasADi function (built once per process).
 
@@ -258,8 +304,8 @@ def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Funct
     p = ca.SX.sym("p", step.size1_in(2))
     c = ca.SX.sym("c", 2 * order + 2)
     x = z[:nx]
-    e_past, u_past = z[nx:nx + order], z[nx + order:]
-    b, a, r = c[:order + 1], c[order + 1:2 * order + 1], c[2 * order + 1]
+    e_past, u_past = z[nx : nx + order], z[nx + order :]
+    b, a, r = c[: order + 1], c[order + 1 : 2 * order + 1], c[2 * order + 1]
     y = x[OUTPUT_INDEX]
     e = r - y
     u = b[0] * e + ca.dot(b[1:], e_past) - ca.dot(a, u_past)
@@ -271,16 +317,23 @@ def loop_function(samples: int, substeps: int, sample_time_s: float) -> ca.Funct
         x = step(x, forces, p, h)
         fine.append(x[OUTPUT_INDEX])
     z_next = ca.vertcat(x, e, e_past[:-1], u, u_past[:-1])
-    one = ca.Function("knee_loop_sample", [z, d, p, c], [z_next, y, u, ca.vertcat(*fine)],
-                      ["z", "d", "p", "c"], ["z_next", "y", "u", "y_fine"])
+    one = ca.Function(
+        "knee_loop_sample",
+        [z, d, p, c],
+        [z_next, y, u, ca.vertcat(*fine)],
+        ["z", "d", "p", "c"],
+        ["z_next", "y", "u", "y_fine"],
+    )
     return one.mapaccum("knee_loop", samples, [0], [0])
 
 
 def _coefficients(design: ControllerDesign, reference: float) -> np.ndarray:
     num, den = np.asarray(design.num, float), np.asarray(design.den, float)
     if len(den) > CONTROLLER_ORDER + 1 or len(num) > len(den):
-        raise ValueError(f"{design.name}: the compiled loop takes proper controllers up to order "
-                         f"{CONTROLLER_ORDER}, got num {len(num) - 1}, den {len(den) - 1}")
+        raise ValueError(
+            f"{design.name}: the compiled loop takes proper controllers up to order "
+            f"{CONTROLLER_ORDER}, got num {len(num) - 1}, den {len(den) - 1}"
+        )
     b = np.concatenate([np.zeros(len(den) - len(num)), num]) / den[0]
     a = den / den[0]
     pad = CONTROLLER_ORDER + 1
@@ -291,11 +344,11 @@ def _coefficients(design: ControllerDesign, reference: float) -> np.ndarray:
 
 def _disturbance(spec: DesignSpec, magnitude: float) -> np.ndarray:
     d = np.zeros(spec.samples + 1)
-    d[spec.disturbance_sample:] = magnitude
+    d[spec.disturbance_sample :] = magnitude
     return d
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled_loop():
     """The compiled loop (:class:`~prosthesis_sym.runtime.fastcall.SampledLoop`), None without a C compiler."""
     from ..runtime.fastcall import SampledLoop
@@ -308,8 +361,9 @@ def loop_backend() -> str:
     return "compiled C loop" if _compiled_loop() is not None else "CasADi mapaccum"
 
 
-def simulate_loops_dense(ps, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
-                         substeps: int = DEFAULT_SUBSTEPS) -> list[DenseResponse]:
+def simulate_loops_dense(
+    ps, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0, substeps: int = DEFAULT_SUBSTEPS
+) -> list[DenseResponse]:
     """:func:`simulate_loop_dense` of one design on many legs (parameter vectors ``ps``), in one call.
 
     The loop is the generated ``leg_rk4_step`` in a C loop
@@ -323,13 +377,24 @@ def simulate_loops_dense(ps, design: ControllerDesign, spec: DesignSpec, disturb
     coef = _coefficients(design, spec.reference_rad)
     compiled = _compiled_loop()
     if compiled is not None:
-        y, u, fine_all = compiled.run(ps, np.tile(coef, (ps.shape[0], 1)), np.tile(d, (ps.shape[0], 1)),
-                                      spec.sample_time_s / substeps, substeps, OUTPUT_INDEX, INPUT_INDEX, DIVERGED_RAD)
+        y, u, fine_all = compiled.run(
+            ps,
+            np.tile(coef, (ps.shape[0], 1)),
+            np.tile(d, (ps.shape[0], 1)),
+            spec.sample_time_s / substeps,
+            substeps,
+            OUTPUT_INDEX,
+            INPUT_INDEX,
+            DIVERGED_RAD,
+        )
         fine_all = fine_all[:, :-substeps]  # the last period runs past the horizon
     else:
         f = loop_function(n, substeps, spec.sample_time_s)
-        y, u, fine_all = (np.empty((ps.shape[0], n)), np.empty((ps.shape[0], n)),
-                          np.empty((ps.shape[0], (n - 1) * substeps)))
+        y, u, fine_all = (
+            np.empty((ps.shape[0], n)),
+            np.empty((ps.shape[0], n)),
+            np.empty((ps.shape[0], (n - 1) * substeps)),
+        )
         for i, p in enumerate(ps):
             out = f(z=np.zeros(f.size1_in(0)), d=d[None, :], p=p, c=coef)
             y[i], u[i] = np.array(out["y"]).ravel(), np.array(out["u"]).ravel()
@@ -342,15 +407,16 @@ def simulate_loops_dense(ps, design: ControllerDesign, spec: DesignSpec, disturb
         fine = np.concatenate([yi[:1], fi])
         bad = np.nonzero(~(np.isfinite(yi) & (np.abs(yi) < DIVERGED_RAD)))[0]
         if bad.size:
-            yi[bad[0] + 1:] = np.nan
-            ui[bad[0] + 1:] = np.nan
-            fine[1 + bad[0] * substeps:] = np.nan
+            yi[bad[0] + 1 :] = np.nan
+            ui[bad[0] + 1 :] = np.nan
+            fine[1 + bad[0] * substeps :] = np.nan
         runs.append(DenseResponse(LoopResponse(t, yi, ui, d, spec.reference_rad), t_fine, fine))
     return runs
 
 
-def simulate_loop_dense(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
-                        substeps: int = DEFAULT_SUBSTEPS) -> DenseResponse:
+def simulate_loop_dense(
+    p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0, substeps: int = DEFAULT_SUBSTEPS
+) -> DenseResponse:
     """The nonlinear knee loop from rest at the hanging equilibrium, RK4 at Ts/substeps, between samples too.
 
     Same loop as :func:`prosthesis_sym.design.simulate_nonlinear` (sample,
@@ -362,13 +428,14 @@ def simulate_loop_dense(p, design: ControllerDesign, spec: DesignSpec, disturban
     return simulate_loops_dense([p], design, spec, disturbance, substeps)[0]
 
 
-def simulate_loop(p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0,
-                  substeps: int = DEFAULT_SUBSTEPS) -> LoopResponse:
+def simulate_loop(
+    p, design: ControllerDesign, spec: DesignSpec, disturbance: float = 0.0, substeps: int = DEFAULT_SUBSTEPS
+) -> LoopResponse:
     """The samples of :func:`simulate_loop_dense`."""
     return simulate_loop_dense(p, design, spec, disturbance, substeps).sampled
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _cvodes(sample_time_s: float) -> ca.Function:
     return leg_integrator([0.0, sample_time_s], 1e-9, 1e-11)  # LegStepper's tolerances
 
@@ -389,19 +456,34 @@ def _nonlinear(p, design: ControllerDesign, ctx: SweepContext) -> tuple[LoopMetr
     (None with CVODES, which steps from sample to sample)."""
     spec = ctx.spec
     if ctx.nonlinear == "cvodes":
-        return assess_nonlinear(_ParamStepper(p, spec.sample_time_s), design.num, design.den, spec,
-                                np.zeros(_LEG_STATE.size), np.zeros(_LEG_INPUT.size), OUTPUT_INDEX,
-                                INPUT_INDEX), None
+        return assess_nonlinear(
+            _ParamStepper(p, spec.sample_time_s),
+            design.num,
+            design.den,
+            spec,
+            np.zeros(_LEG_STATE.size),
+            np.zeros(_LEG_INPUT.size),
+            OUTPUT_INDEX,
+            INPUT_INDEX,
+        ), None
     dense = simulate_loop_dense(p, design, spec, 0.0, ctx.substeps)
     step = dense.sampled
     dist = simulate_loop(p, design, spec, spec.disturbance_Nm, ctx.substeps)
-    return (LoopMetrics(step, dist, step_metrics(step.t, step.y, step.u, spec.reference_rad),
-                        disturbance_metrics(dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm,
-                                            spec.disturbance_time_s, spec.settling_band)),
-            continuous_metrics(dense))
+    return (
+        LoopMetrics(
+            step,
+            dist,
+            step_metrics(step.t, step.y, step.u, spec.reference_rad),
+            disturbance_metrics(
+                dist.t, dist.y, spec.reference_rad, spec.disturbance_Nm, spec.disturbance_time_s, spec.settling_band
+            ),
+        ),
+        continuous_metrics(dense),
+    )
 
 
 # --------------------------------------------------------------------------- metrics
+
 
 def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]:
     """Gain margin [dB] and phase margin [deg] (:func:`prosthesis_sym.design.margins.loop_margins`)."""
@@ -409,15 +491,27 @@ def _margins(plant: DiscretePlant, design: ControllerDesign) -> dict[str, float]
     return {"gain_margin_dB": margins["gain_margin_dB"], "phase_margin_deg": margins["phase_margin_deg"]}
 
 
-_STEP_FIELDS = ("overshoot_pct", "settling_time_2pct_s", "settling_time_5pct_s", "rise_time_s",
-                "steady_state_error", "peak_torque_Nm", "final_value")
+_STEP_FIELDS = (
+    "overshoot_pct",
+    "settling_time_2pct_s",
+    "settling_time_5pct_s",
+    "rise_time_s",
+    "steady_state_error",
+    "peak_torque_Nm",
+    "final_value",
+)
 
 
 def _loop_columns(prefix: str, loop: LoopMetrics | None, spec: DesignSpec, stable: bool) -> dict:
     if loop is None:
         row = {f"{prefix}_{k}": math.nan for k in _STEP_FIELDS}
-        row.update({f"{prefix}_dist_peak_deviation_rad": math.nan, f"{prefix}_dist_recovery_time_s": math.nan,
-                    f"{prefix}_meets_specs": False})
+        row.update(
+            {
+                f"{prefix}_dist_peak_deviation_rad": math.nan,
+                f"{prefix}_dist_recovery_time_s": math.nan,
+                f"{prefix}_meets_specs": False,
+            }
+        )
         return row
     m = loop.step_metrics.as_dict()
     row = {f"{prefix}_{k}": float(m[k]) for k in _STEP_FIELDS}
@@ -432,21 +526,28 @@ def band_suffix(settling_band: float) -> str:
     return "2pct" if settling_band == 0.02 else "5pct"
 
 
-def _full_spec_columns(prefix: str, metrics: StepMetrics | None, margins: dict | None, spec: DesignSpec,
-                       stable: bool) -> dict:
+def _full_spec_columns(
+    prefix: str, metrics: StepMetrics | None, margins: dict | None, spec: DesignSpec, stable: bool
+) -> dict:
     """Continuous-trajectory OV and ts and the verdict of the full specification (OV, ts, both margins)."""
     band = band_suffix(spec.settling_band)
     if metrics is None:
-        return {f"{prefix}_cont_overshoot_pct": math.nan, f"{prefix}_cont_settling_time_{band}_s": math.nan,
-                f"{prefix}_meets_full_spec": False}
+        return {
+            f"{prefix}_cont_overshoot_pct": math.nan,
+            f"{prefix}_cont_settling_time_{band}_s": math.nan,
+            f"{prefix}_meets_full_spec": False,
+        }
     full = margins is not None and not failing_requirements(metrics, margins, spec, stable)
-    return {f"{prefix}_cont_overshoot_pct": float(metrics.overshoot_pct),
-            f"{prefix}_cont_settling_time_{band}_s": float(metrics.settling_time(spec.settling_band)),
-            f"{prefix}_meets_full_spec": bool(full)}
+    return {
+        f"{prefix}_cont_overshoot_pct": float(metrics.overshoot_pct),
+        f"{prefix}_cont_settling_time_{band}_s": float(metrics.settling_time(spec.settling_band)),
+        f"{prefix}_meets_full_spec": bool(full),
+    }
 
 
-def _controller_columns(key: str, design: ControllerDesign, plant: DiscretePlant, p, ctx: SweepContext,
-                        maps=None) -> dict:
+def _controller_columns(
+    key: str, design: ControllerDesign, plant: DiscretePlant, p, ctx: SweepContext, maps=None
+) -> dict:
     spec = ctx.spec
     poles = closed_loop_poles(plant, design.num, design.den)
     largest = float(np.max(np.abs(poles)))
@@ -462,13 +563,19 @@ def _controller_columns(key: str, design: ControllerDesign, plant: DiscretePlant
     nl, nl_c = _nonlinear(p, design, ctx) if stable else (None, None)
     row.update(_loop_columns(f"{key}_nl", nl, spec, True))
     row.update(_full_spec_columns(f"{key}_nl", nl_c, margins, spec, stable))
-    row[f"{key}_nl_diverged"] = bool(nl is not None and not (np.all(np.isfinite(nl.step.y))
-                                                             and np.all(np.isfinite(nl.disturbed.y))))
+    row[f"{key}_nl_diverged"] = bool(
+        nl is not None and not (np.all(np.isfinite(nl.step.y)) and np.all(np.isfinite(nl.disturbed.y)))
+    )
     return row
 
 
-def perturbed_family(leg: LegParams, spec: DesignSpec, tolerance: LegTolerance | None = None,
-                     substeps: int = DEFAULT_SUBSTEPS, nonlinear: bool = True) -> PerturbedFamily:
+def perturbed_family(
+    leg: LegParams,
+    spec: DesignSpec,
+    tolerance: LegTolerance | None = None,
+    substeps: int = DEFAULT_SUBSTEPS,
+    nonlinear: bool = True,
+) -> PerturbedFamily:
     """The leg's perturbed family (:func:`~prosthesis_sym.population.perturbed.perturbed_legs`) for the design layer.
 
     Each perturbed leg is linearized at its hanging equilibrium; with ``nonlinear`` the family's step runs
@@ -482,12 +589,24 @@ def perturbed_family(leg: LegParams, spec: DesignSpec, tolerance: LegTolerance |
     def runs(design: ControllerDesign, legs) -> list[DenseResponse]:
         return simulate_loops_dense(ps[np.asarray(legs, int)], design, spec, 0.0, substeps)
 
-    return PerturbedFamily(models, tuple(p.describe() for p in legs), tuple(p.as_dict() for p in legs),
-                           tolerance.describe(), runs if nonlinear else None, tolerance.as_dict())
+    return PerturbedFamily(
+        models,
+        tuple(p.describe() for p in legs),
+        tuple(p.as_dict() for p in legs),
+        tolerance.describe(),
+        runs if nonlinear else None,
+        tolerance.as_dict(),
+    )
 
 
-def patient_controller(plant: DiscretePlant, p, ctx: SweepContext, start: ControllerDesign | None = None,
-                       maps=None, leg: LegParams | None = None) -> tuple[ControllerDesign, PatientSearch, VerifiedDesign]:
+def patient_controller(
+    plant: DiscretePlant,
+    p,
+    ctx: SweepContext,
+    start: ControllerDesign | None = None,
+    maps=None,
+    leg: LegParams | None = None,
+) -> tuple[ControllerDesign, PatientSearch, VerifiedDesign]:
     """The per-patient rule (:func:`prosthesis_sym.design.patient.patient_designs`) on one subject.
 
     The nonlinear leg is the compiled RK4 loop (the continuous knee angle at
@@ -512,14 +631,14 @@ def patient_controller(plant: DiscretePlant, p, ctx: SweepContext, start: Contro
         # would not change the choice, so only the contenders are checked there.
         contenders = [i for i, r in enumerate(verified) if r.meets_specs] or list(range(len(verified)))
         for i in contenders:
-            verified[i] = dataclasses.replace(verified[i], family=check_family(loops, verified[i].design, spec,
-                                                                               family))
+            verified[i] = dataclasses.replace(verified[i], family=check_family(loops, verified[i].design, spec, family))
         verified = [verified[i] for i in contenders]
     chosen = verified[choose(verified)]
     return chosen.design, search, chosen
 
 
 # --------------------------------------------------------------------------- swing phase
+
 
 def swing_available() -> bool:
     """True when the gait simulation (``prosthesis_sym.runtime.gait``) is importable."""
@@ -528,7 +647,7 @@ def swing_available() -> bool:
     return importlib.util.find_spec("prosthesis_sym.runtime.gait") is not None
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _gait_reference():
     from ..runtime.gait import load_reference
 
@@ -536,10 +655,16 @@ def _gait_reference():
 
 
 SWING_CONTROLLER = "semi-active"
-_SWING_FIELDS = (("rms_error_deg", "rms_error_deg"), ("peak_error_deg", "peak_error_deg"),
-                 ("peak_voltage", "peak_voltage_V"), ("mean_voltage", "mean_voltage_V"),
-                 ("dissipated", "dissipated_J"), ("work", "work_J"), ("passive", "passive"),
-                 ("peak_torque", "peak_torque_Nm"))
+_SWING_FIELDS = (
+    ("rms_error_deg", "rms_error_deg"),
+    ("peak_error_deg", "peak_error_deg"),
+    ("peak_voltage", "peak_voltage_V"),
+    ("mean_voltage", "mean_voltage_V"),
+    ("dissipated", "dissipated_J"),
+    ("work", "work_J"),
+    ("passive", "passive"),
+    ("peak_torque", "peak_torque_Nm"),
+)
 
 
 def swing_metrics(subject: Subject, knee: KneeMount | None = None) -> dict:
@@ -554,31 +679,46 @@ def swing_metrics(subject: Subject, knee: KneeMount | None = None) -> dict:
     does. Columns ``swing_*``: tracking error, voltages, damper energy, the
     passivity check and the peak knee torque.
     """
-    from ..runtime.gait import simulate_swing, swing_metrics as gait_metrics
+    from ..runtime.gait import simulate_swing
+    from ..runtime.gait import swing_metrics as gait_metrics
 
-    params = ParameterSet(leg=subject.leg(), damper=subject.damper(), knee=knee or KneeMount(),
-                          source=f"subject {subject.index}")
+    params = ParameterSet(
+        leg=subject.leg(), damper=subject.damper(), knee=knee or KneeMount(), source=f"subject {subject.index}"
+    )
     m = gait_metrics(simulate_swing(params, SWING_CONTROLLER, 1, _gait_reference()))
-    return {f"swing_{out}": (bool(getattr(m, attr)) if attr == "passive" else float(getattr(m, attr)))
-            for attr, out in _SWING_FIELDS}
+    return {
+        f"swing_{out}": (bool(getattr(m, attr)) if attr == "passive" else float(getattr(m, attr)))
+        for attr, out in _SWING_FIELDS
+    }
 
 
 # --------------------------------------------------------------------------- subjects
 
+
 def _patient_columns(chosen: ControllerDesign, search: PatientSearch, verified: VerifiedDesign) -> dict:
     """The per-patient rule's own columns: the chosen design, its global stage, its perturbed legs."""
     stage = search.stage(chosen.kind)
-    row = {"patient_design": chosen.name, "patient_is_pid": chosen.kind == "PID", "patient_Kp": chosen.Kp,
-           "patient_Ki": chosen.Ki, "patient_Kd": chosen.Kd if chosen.Kd is not None else math.nan,
-           "patient_score": verified.score,
-           "patient_searched_on_nonlinear": chosen.name in search.nonlinear_searched,
-           "patient_box_meets_specs": bool(stage.met) if stage is not None else None,
-           "patient_global_statement": stage.statement() if stage is not None and not stage.met else None}
+    row = {
+        "patient_design": chosen.name,
+        "patient_is_pid": chosen.kind == "PID",
+        "patient_Kp": chosen.Kp,
+        "patient_Ki": chosen.Ki,
+        "patient_Kd": chosen.Kd if chosen.Kd is not None else math.nan,
+        "patient_score": verified.score,
+        "patient_searched_on_nonlinear": chosen.name in search.nonlinear_searched,
+        "patient_box_meets_specs": bool(stage.met) if stage is not None else None,
+        "patient_global_statement": stage.statement() if stage is not None and not stage.met else None,
+    }
     family = verified.family
     if family is not None:
-        row.update({"patient_perturbed_legs": len(family.labels), "patient_perturbed_meets": family.passes,
-                    "patient_perturbed_all": family.passes == len(family.labels),
-                    "patient_perturbed_failing": ";".join(f"{i}:{'+'.join(req)}" for i, req in family.failing) or None})
+        row.update(
+            {
+                "patient_perturbed_legs": len(family.labels),
+                "patient_perturbed_meets": family.passes,
+                "patient_perturbed_all": family.passes == len(family.labels),
+                "patient_perturbed_failing": ";".join(f"{i}:{'+'.join(req)}" for i, req in family.failing) or None,
+            }
+        )
     return row
 
 
@@ -641,7 +781,7 @@ def warm_up(ctx: SweepContext) -> None:
     its first subject, a benchmark calls it to time only the steady state.
     """
     _use_generated(ctx)
-    evaluate_subject(Subject(-1, 1.77, 80.0, 80.0 / 1.77 ** 2, (1.0,) * len(PERTURBED_DAMPER)), ctx)
+    evaluate_subject(Subject(-1, 1.77, 80.0, 80.0 / 1.77**2, (1.0,) * len(PERTURBED_DAMPER)), ctx)
 
 
 def evaluate_batch(subjects: list[Subject], ctx: SweepContext) -> list[dict]:

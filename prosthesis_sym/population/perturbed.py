@@ -48,8 +48,16 @@ from .. import validate
 from ..errors import InputError, ParameterError
 from ..parameters import WINTER_SEGMENTS, LegParams
 
-__all__ = ["LegTolerance", "PerturbedLeg", "perturb", "perturbed_legs", "check_tolerance", "DEFAULT_FAMILY",
-           "DEFAULT_SEED", "MAX_FAMILY"]
+__all__ = [
+    "LegTolerance",
+    "PerturbedLeg",
+    "perturb",
+    "perturbed_legs",
+    "check_tolerance",
+    "DEFAULT_FAMILY",
+    "DEFAULT_SEED",
+    "MAX_FAMILY",
+]
 
 DEFAULT_FAMILY = 64
 """Perturbed legs each design is verified on."""
@@ -99,14 +107,22 @@ class LegTolerance:
         validate.integer("seed", self.seed, minimum=0)
 
     def as_dict(self) -> dict:
-        return {"mass": self.mass, "com": self.com, "inertia_of_winter": self.inertia, "friction": self.friction,
-                "legs": self.legs, "seed": self.seed}
+        return {
+            "mass": self.mass,
+            "com": self.com,
+            "inertia_of_winter": self.inertia,
+            "friction": self.friction,
+            "legs": self.legs,
+            "seed": self.seed,
+        }
 
     def describe(self) -> str:
         """One line for reports: the ranges, the family size and its seed."""
-        return (f"masses +-{100 * self.mass:g} %, centres of mass +-{100 * self.com:g} %, inertias 0 to "
-                f"{'' if self.inertia == 1 else f'{self.inertia:g} x '}Winter's radius of gyration, friction "
-                f"+-{100 * self.friction:g} %; {self.legs} legs, seed {self.seed}")
+        return (
+            f"masses +-{100 * self.mass:g} %, centres of mass +-{100 * self.com:g} %, inertias 0 to "
+            f"{'' if self.inertia == 1 else f'{self.inertia:g} x '}Winter's radius of gyration, friction "
+            f"+-{100 * self.friction:g} %; {self.legs} legs, seed {self.seed}"
+        )
 
 
 @dataclass(frozen=True)
@@ -133,22 +149,30 @@ class PerturbedLeg:
 
     def describe(self) -> str:
         """``"leg 17 (m x0.91/1.12, r x1.04/0.97, I 0.31/0.88 of Winter's, beta x1.40/0.62)"``."""
+
         def pair(values, fmt):
             return "/".join(fmt.format(v) for v in values)
 
-        return (f"leg {self.index} (m x{pair(self.mass, '{:.2f}')}, r x{pair(self.com, '{:.2f}')}, "
-                f"I {pair(self.inertia, '{:.2f}')} of Winter's, beta x{pair(self.friction, '{:.2f}')})")
+        return (
+            f"leg {self.index} (m x{pair(self.mass, '{:.2f}')}, r x{pair(self.com, '{:.2f}')}, "
+            f"I {pair(self.inertia, '{:.2f}')} of Winter's, beta x{pair(self.friction, '{:.2f}')})"
+        )
 
     def as_dict(self) -> dict:
-        return {"index": self.index, "mass_factor": list(self.mass), "com_factor": list(self.com),
-                "inertia_of_winter": list(self.inertia), "friction_factor": list(self.friction)}
+        return {
+            "index": self.index,
+            "mass_factor": list(self.mass),
+            "com_factor": list(self.com),
+            "inertia_of_winter": list(self.inertia),
+            "friction_factor": list(self.friction),
+        }
 
 
 def _winter_inertia(leg: LegParams, com_factors, mass_factors) -> np.ndarray:
     """Winter's ``m (k L)^2`` of each segment of the perturbed leg, ``L = r / c`` [kg m^2]."""
     if leg.segments > len(WINTER_SEGMENTS):
         raise InputError(f"Winter's table covers {len(WINTER_SEGMENTS)} segments, the leg has {leg.segments}")
-    rows = WINTER_SEGMENTS[:leg.segments]
+    rows = WINTER_SEGMENTS[: leg.segments]
     m = np.asarray(leg.m, float) * np.asarray(mass_factors, float)
     r = np.asarray(leg.r, float) * np.asarray(com_factors, float)
     length = r / np.array([row.com_fraction for row in rows])
@@ -161,12 +185,15 @@ def perturb(leg: LegParams, index: int, mass, com, inertia, friction) -> Perturb
     winter = _winter_inertia(leg, com, mass)
     r = np.asarray(leg.r, float) * com
     carried = np.asarray(leg.l, float)
-    r[:carried.size] = np.minimum(r[:carried.size], carried)  # r_i <= l_i (a CoM on its segment)
+    r[: carried.size] = np.minimum(r[: carried.size], carried)  # r_i <= l_i (a CoM on its segment)
     new = dataclasses.replace(
-        leg, m=tuple(float(v) for v in np.asarray(leg.m) * mass), r=tuple(float(v) for v in r),
+        leg,
+        m=tuple(float(v) for v in np.asarray(leg.m) * mass),
+        r=tuple(float(v) for v in r),
         inertia=tuple(float(leg.inertia[i] + inertia[i] * winter[i]) for i in range(leg.segments)),
         beta=tuple(float(v) for v in np.asarray(leg.beta) * friction),
-        name=f"{leg.name}, perturbed {index}")
+        name=f"{leg.name}, perturbed {index}",
+    )
     return PerturbedLeg(index, new, mass, com, inertia, friction)
 
 
@@ -193,8 +220,14 @@ def check_tolerance(leg: LegParams, tolerance: LegTolerance) -> None:
     n = leg.segments
     for sign in (-1.0, 1.0):
         try:
-            perturb(leg, 0, [1 + sign * tolerance.mass] * n, [1 + sign * tolerance.com] * n,
-                    [tolerance.inertia if sign > 0 else 0.0] * n, [1 + sign * tolerance.friction] * n)
+            perturb(
+                leg,
+                0,
+                [1 + sign * tolerance.mass] * n,
+                [1 + sign * tolerance.com] * n,
+                [tolerance.inertia if sign > 0 else 0.0] * n,
+                [1 + sign * tolerance.friction] * n,
+            )
         except ParameterError as exc:  # naming the key
             raise InputError(f"the leg tolerance ({tolerance.describe()}) leaves the physical range: {exc}") from None
     if not math.isfinite(float(np.sum(leg.vector()))):

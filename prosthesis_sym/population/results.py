@@ -34,8 +34,9 @@ from __future__ import annotations
 import io
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -46,9 +47,24 @@ from .evaluate import SweepContext, band_suffix, loop_backend
 from .perturbed import perturbed_legs
 from .sampling import PopulationSpec, Subject
 
-__all__ = ["results_frame", "sample_frame", "summarize", "format_summary", "write_results", "write_sample", "summary_json",
-           "write_figures", "sweep_figures", "PERCENTILES", "WORST", "spec_score", "spec_categories", "spec_counts",
-           "SPEC_CATEGORIES", "FIGURES"]
+__all__ = [
+    "results_frame",
+    "sample_frame",
+    "summarize",
+    "format_summary",
+    "write_results",
+    "write_sample",
+    "summary_json",
+    "write_figures",
+    "sweep_figures",
+    "PERCENTILES",
+    "WORST",
+    "spec_score",
+    "spec_categories",
+    "spec_counts",
+    "SPEC_CATEGORIES",
+    "FIGURES",
+]
 
 PERCENTILES = (0, 5, 25, 50, 75, 95, 100)
 WORST = 10
@@ -82,8 +98,10 @@ def results_frame(rows: Sequence[dict]) -> pd.DataFrame:
         if col == "error" or (present and all(isinstance(v, str) for v in present)):
             df[col] = pd.array([v if v else None for v in values], dtype="string")
         elif present and all(isinstance(v, (bool, np.bool_)) for v in present):
-            df[col] = pd.array([None if v is None or (isinstance(v, float) and math.isnan(v)) else bool(v)
-                                for v in values], dtype="boolean")
+            df[col] = pd.array(
+                [None if v is None or (isinstance(v, float) and math.isnan(v)) else bool(v) for v in values],
+                dtype="boolean",
+            )
         elif col == "subject":
             df[col] = df[col].astype("int64")
         else:
@@ -120,22 +138,31 @@ def _finite(v) -> Any:
 
 
 def _design_json(design) -> dict:
-    return {"name": design.name, "kind": design.kind, "Kp": design.Kp, "Ki": design.Ki, "Kd": design.Kd,
-            "filter_pole": design.filter_pole, "Ts": design.Ts, "num": list(design.num),
-            "den": list(design.den)}
+    return {
+        "name": design.name,
+        "kind": design.kind,
+        "Kp": design.Kp,
+        "Ki": design.Ki,
+        "Kd": design.Kd,
+        "filter_pole": design.filter_pole,
+        "Ts": design.Ts,
+        "num": list(design.num),
+        "den": list(design.den),
+    }
 
 
 def _parameters_json(ctx: SweepContext, population: PopulationSpec) -> dict:
     """Where the nominal subject came from, and its leg, damper and knee mount."""
     leg, damper, knee = ctx.nominal_leg, population.damper, ctx.knee
-    return {"source": ctx.parameters_source,
-            "nominal_leg": {"name": leg.name, **leg.as_dict()},
-            "nominal_damper": {"name": damper.name, **damper.as_dict()},
-            "knee": dict(zip(knee.names(), knee.vector()))}
+    return {
+        "source": ctx.parameters_source,
+        "nominal_leg": {"name": leg.name, **leg.as_dict()},
+        "nominal_damper": {"name": damper.name, **damper.as_dict()},
+        "knee": dict(zip(knee.names(), knee.vector())),
+    }
 
 
-def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
-              run: dict | None = None) -> dict:
+def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec, run: dict | None = None) -> dict:
     """Fractions meeting the specifications, percentiles of every metric, the worst subjects.
 
     The worst subjects are ranked by :func:`spec_score` of the first nominal
@@ -145,14 +172,15 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
     keys = ctx.controller_keys
     meets = {}
     for key in keys:
-        meets[key] = {"linear": _fraction(df.get(f"{key}_lin_meets_specs")),
-                      "nonlinear": _fraction(df.get(f"{key}_nl_meets_specs")),
-                      "stable": _fraction(df.get(f"{key}_stable")),
-                      # Without margins (--no-margins) the full specification is not judged: None, "n/a".
-                      "linear_full": _fraction(df.get(f"{key}_lin_meets_full_spec")) if ctx.margins else None,
-                      "nonlinear_full": _fraction(df.get(f"{key}_nl_meets_full_spec")) if ctx.margins else None}
-    metric_cols = [c for c in df.columns if not _is_sample(c) and c != "error"
-                   and pd.api.types.is_float_dtype(df[c])]
+        meets[key] = {
+            "linear": _fraction(df.get(f"{key}_lin_meets_specs")),
+            "nonlinear": _fraction(df.get(f"{key}_nl_meets_specs")),
+            "stable": _fraction(df.get(f"{key}_stable")),
+            # Without margins (--no-margins) the full specification is not judged: None, "n/a".
+            "linear_full": _fraction(df.get(f"{key}_lin_meets_full_spec")) if ctx.margins else None,
+            "nonlinear_full": _fraction(df.get(f"{key}_nl_meets_full_spec")) if ctx.margins else None,
+        }
+    metric_cols = [c for c in df.columns if not _is_sample(c) and c != "error" and pd.api.types.is_float_dtype(df[c])]
     percentiles = {}
     for col in metric_cols:
         values = df[col].to_numpy(float)
@@ -164,9 +192,22 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
     score = spec_score(df, primary, ctx)
     order = sorted(range(len(df)), key=lambda i: (-score.iloc[i], int(df["subject"].iloc[i])))[:WORST]
     band = band_suffix(ctx.spec.settling_band)
-    worst_cols = ["subject", "height_m", "body_mass_kg", "bmi", "leg_m1", "leg_m2", "leg_l1", "leg_r1", "leg_r2",
-                  f"{primary}_nl_overshoot_pct", f"{primary}_nl_settling_time_{band}_s",
-                  f"{primary}_nl_dist_peak_deviation_rad", f"{primary}_max_pole", "error"]
+    worst_cols = [
+        "subject",
+        "height_m",
+        "body_mass_kg",
+        "bmi",
+        "leg_m1",
+        "leg_m2",
+        "leg_l1",
+        "leg_r1",
+        "leg_r2",
+        f"{primary}_nl_overshoot_pct",
+        f"{primary}_nl_settling_time_{band}_s",
+        f"{primary}_nl_dist_peak_deviation_rad",
+        f"{primary}_max_pole",
+        "error",
+    ]
     worst = []
     for i in order:
         entry = {c: _finite(df[c].iloc[i]) for c in worst_cols if c in df.columns}
@@ -184,8 +225,11 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec,
         "controller_names": ctx.controller_names,
         "nominal_source": ctx.nominal_source,
         "redesign": ctx.redesign,
-        "nonlinear_integrator": (f"RK4 at Ts/{ctx.substeps}, {loop_backend()}" if ctx.nonlinear == "rk4"
-                                 else "CVODES over each sampling period (LegStepper)"),
+        "nonlinear_integrator": (
+            f"RK4 at Ts/{ctx.substeps}, {loop_backend()}"
+            if ctx.nonlinear == "rk4"
+            else "CVODES over each sampling period (LegStepper)"
+        ),
         "perturbed": perturbed_summary(df, ctx) if ctx.redesign else None,
         "swing": swing if ctx.swing else "not run (--swing)",
         "subjects": int(len(df)),
@@ -232,25 +276,40 @@ def perturbed_summary(df: pd.DataFrame, ctx: SweepContext) -> dict:
     labels = [p.describe() for p in perturbed_legs(leg_preset(), tol)]  # the factors, the same for every subject
     worst = sorted(counts.items(), key=lambda kv: (-kv[1]["subjects"], kv[0]))[:PERTURBED_WORST]
     n = len(df)
-    return {"description": tol.describe(), "tolerance": tol.as_dict(), "subjects": int(ran.sum()),
-            "all_legs": float(np.sum(np.nan_to_num(meets[ran]) == legs[ran]) / n) if n else None,
-            "mean_fraction": float(np.mean(meets[ran] / legs[ran])) if ran.any() else None,
-            "subjects_failing_by_requirement": dict(sorted(subjects_by_requirement.items(), key=lambda kv: -kv[1])),
-            "failing_legs": [{"leg": i, "label": labels[i] if i < len(labels) else str(i),
-                              "subjects": c["subjects"],
-                              "requirements": {k: v for k, v in c.items() if k != "subjects"}} for i, c in worst]}
+    return {
+        "description": tol.describe(),
+        "tolerance": tol.as_dict(),
+        "subjects": int(ran.sum()),
+        "all_legs": float(np.sum(np.nan_to_num(meets[ran]) == legs[ran]) / n) if n else None,
+        "mean_fraction": float(np.mean(meets[ran] / legs[ran])) if ran.any() else None,
+        "subjects_failing_by_requirement": dict(sorted(subjects_by_requirement.items(), key=lambda kv: -kv[1])),
+        "failing_legs": [
+            {
+                "leg": i,
+                "label": labels[i] if i < len(labels) else str(i),
+                "subjects": c["subjects"],
+                "requirements": {k: v for k, v in c.items() if k != "subjects"},
+            }
+            for i, c in worst
+        ],
+    }
 
 
 def _perturbed_lines(perturbed: dict | None, names: dict) -> list[str]:
     if not perturbed:
         return []
     name = names.get("patient", "patient")
-    lines = ["", f"{name} on its perturbed legs ({perturbed['description']}): the chosen design meets the full "
-                 f"specification on all of them for {_pct(perturbed['all_legs'])} of the subjects "
-                 f"(mean {_pct(perturbed['mean_fraction'])} of the legs)"]
+    lines = [
+        "",
+        f"{name} on its perturbed legs ({perturbed['description']}): the chosen design meets the full "
+        f"specification on all of them for {_pct(perturbed['all_legs'])} of the subjects "
+        f"(mean {_pct(perturbed['mean_fraction'])} of the legs)",
+    ]
     if perturbed["subjects_failing_by_requirement"]:
-        lines.append("  subjects with a perturbed leg failing, by requirement: "
-                     + ", ".join(f"{k} {v}" for k, v in perturbed["subjects_failing_by_requirement"].items()))
+        lines.append(
+            "  subjects with a perturbed leg failing, by requirement: "
+            + ", ".join(f"{k} {v}" for k, v in perturbed["subjects_failing_by_requirement"].items())
+        )
         lines.append("  the perturbed legs failing for the most subjects (requirement: subjects):")
         for entry in perturbed["failing_legs"]:
             reqs = ", ".join(f"{k} {v}" for k, v in sorted(entry["requirements"].items(), key=lambda kv: -kv[1]))
@@ -271,8 +330,10 @@ def _parameters_lines(parameters: dict | None) -> list[str]:
         return []
     source = parameters["source"]
     where = "the paper's set (no parameter file)" if source == "defaults" else source
-    return [f"parameters: {where}; nominal leg {parameters['nominal_leg']['name']!r}, nominal damper "
-            f"{parameters['nominal_damper']['name']!r}, knee moment arm {parameters['knee']['moment_arm']:g} m"]
+    return [
+        f"parameters: {where}; nominal leg {parameters['nominal_leg']['name']!r}, nominal damper "
+        f"{parameters['nominal_damper']['name']!r}, knee moment arm {parameters['knee']['moment_arm']:g} m"
+    ]
 
 
 def format_summary(summary: dict) -> str:
@@ -280,72 +341,93 @@ def format_summary(summary: dict) -> str:
     names = summary.get("controller_names", {})
     pop = summary["population"]
     s = summary["specs"]
-    lines = [f"population sweep: {summary['subjects']} subjects, seed {pop['seed']}, height "
-             f"{pop['height_range_m'][0]:g}-{pop['height_range_m'][1]:g} m, BMI "
-             f"{pop['bmi_range_kg_m2'][0]:g}-{pop['bmi_range_kg_m2'][1]:g} kg/m^2, damper +-"
-             f"{100 * pop['damper_tolerance']:g} %",
-             f"specifications: OV < {s['overshoot_pct']:g} %, ts < {s['settling_time_s']:g} s "
-             f"({100 * s['settling_band']:g} % band), Ts {s['sample_time_s']:g} s, step {s['reference_rad']:g} rad, "
-             f"disturbance {s['disturbance_Nm']:g} N m at {s['disturbance_time_s']:g} s",
-             *_parameters_lines(summary.get("parameters")),
-             f"nominal controllers ({summary['nominal_source']}):"]
+    lines = [
+        f"population sweep: {summary['subjects']} subjects, seed {pop['seed']}, height "
+        f"{pop['height_range_m'][0]:g}-{pop['height_range_m'][1]:g} m, BMI "
+        f"{pop['bmi_range_kg_m2'][0]:g}-{pop['bmi_range_kg_m2'][1]:g} kg/m^2, damper +-"
+        f"{100 * pop['damper_tolerance']:g} %",
+        f"specifications: OV < {s['overshoot_pct']:g} %, ts < {s['settling_time_s']:g} s "
+        f"({100 * s['settling_band']:g} % band), Ts {s['sample_time_s']:g} s, step {s['reference_rad']:g} rad, "
+        f"disturbance {s['disturbance_Nm']:g} N m at {s['disturbance_time_s']:g} s",
+        *_parameters_lines(summary.get("parameters")),
+        f"nominal controllers ({summary['nominal_source']}):",
+    ]
     for key, d in summary["nominal_controllers"].items():
         gains = f"Kp {d['Kp']:.5g}, Ki {d['Ki']:.5g}" + (f", Kd {d['Kd']:.5g}" if d["Kd"] is not None else "")
         lines.append(f"  {key}: {d['name']} ({gains})")
     if summary["redesign"]:
         lines.append(f"  pid_redesign: {names.get('pid_redesign', 'pid_redesign')}")
-        lines.append(f"  patient: {names.get('patient', 'patient')} (global minimax-spec search of PID and PI gains "
-                     "for each subject, robust polish over its perturbed legs; the design prosthesis-sym design "
-                     "would choose among the rule's)")
+        lines.append(
+            f"  patient: {names.get('patient', 'patient')} (global minimax-spec search of PID and PI gains "
+            "for each subject, robust polish over its perturbed legs; the design prosthesis-sym design "
+            "would choose among the rule's)"
+        )
     lines.append(f"nonlinear leg: {summary['nonlinear_integrator']}")
-    lines += ["", "fraction meeting the specifications (errors count as not met); OV and ts at the samples, "
-                  "and the full specification (OV and ts over the continuous knee angle, gain and phase margins):",
-              f"  {'controller (key)':<54} {'linear':>8} {'nonlinear':>10} {'stable':>8} {'full lin':>9} "
-              f"{'full nl':>9}"]
+    lines += [
+        "",
+        "fraction meeting the specifications (errors count as not met); OV and ts at the samples, "
+        "and the full specification (OV and ts over the continuous knee angle, gain and phase margins):",
+        f"  {'controller (key)':<54} {'linear':>8} {'nonlinear':>10} {'stable':>8} {'full lin':>9} {'full nl':>9}",
+    ]
 
     def named(key: str) -> str:
         """The summary's name of a controller with its key (the columns of results.csv use the key)."""
         return f"{names[key]} ({key})" if key in names else key
 
     for key, m in summary["meets_specs"].items():
-        lines.append(f"  {named(key):<54} {_pct(m['linear']):>8} {_pct(m['nonlinear']):>10} {_pct(m['stable']):>8} "
-                     f"{_pct(m.get('linear_full')):>9} {_pct(m.get('nonlinear_full')):>9}")
+        lines.append(
+            f"  {named(key):<54} {_pct(m['linear']):>8} {_pct(m['nonlinear']):>10} {_pct(m['stable']):>8} "
+            f"{_pct(m.get('linear_full')):>9} {_pct(m.get('nonlinear_full')):>9}"
+        )
     lines += _perturbed_lines(summary.get("perturbed"), names)
     swing = summary["swing"]
     if isinstance(swing, dict):
         lines.append(f"  swing phase, semi-active controller: passive in {_pct(swing['passive'])}")
         p = summary["percentiles"]
-        for col, label in (("swing_rms_error_deg", "RMS knee error [deg]"),
-                           ("swing_peak_voltage_V", "peak voltage [V]")):
+        for col, label in (
+            ("swing_rms_error_deg", "RMS knee error [deg]"),
+            ("swing_peak_voltage_V", "peak voltage [V]"),
+        ):
             if col in p:
                 lines.append(f"    {label}: median {_num(p[col]['p50'])}, 95th percentile {_num(p[col]['p95'])}")
     else:
         lines.append(f"  swing phase: {swing}")
-    lines.append(f"errors: {summary['errors']}" + (f" (e.g. {summary['error_examples'][0]})"
-                                                   if summary["errors"] else ""))
+    lines.append(
+        f"errors: {summary['errors']}" + (f" (e.g. {summary['error_examples'][0]})" if summary["errors"] else "")
+    )
     primary = summary["primary_controller"]
     lines += ["", f"percentiles of the {named(primary)} metrics (p5 / p50 / p95, undefined count):"]
     others = [k for k in summary["meets_specs"] if k != primary and k.startswith(primary + "_")]
     for col, entry in summary["percentiles"].items():
         if col.startswith(primary + "_") and not any(col.startswith(k + "_") for k in others):
-            lines.append(f"  {col:<40} {_num(entry['p5']):>10} {_num(entry['p50']):>10} {_num(entry['p95']):>10}"
-                         f"  {entry['undefined']}")
+            lines.append(
+                f"  {col:<40} {_num(entry['p5']):>10} {_num(entry['p50']):>10} {_num(entry['p95']):>10}"
+                f"  {entry['undefined']}"
+            )
     band = band_suffix(s["settling_band"])
-    lines += ["", f"ten worst subjects for the {named(primary)} on the nonlinear leg (score = max(OV/OV_spec, ts/ts_spec); "
-              "n/a: unstable, diverged or not settled, ranked first):",
-              f"  {'subject':>7} {'H [m]':>6} {'mass [kg]':>9} {'BMI':>5} {'m2 [kg]':>7} {'r2 [m]':>6} "
-              f"{'OV [%]':>7} {'ts [s]':>6} {'score':>6}  error"]
+    lines += [
+        "",
+        f"ten worst subjects for the {named(primary)} on the nonlinear leg (score = max(OV/OV_spec, ts/ts_spec); "
+        "n/a: unstable, diverged or not settled, ranked first):",
+        f"  {'subject':>7} {'H [m]':>6} {'mass [kg]':>9} {'BMI':>5} {'m2 [kg]':>7} {'r2 [m]':>6} "
+        f"{'OV [%]':>7} {'ts [s]':>6} {'score':>6}  error",
+    ]
     for w in summary["worst"]:
-        lines.append(f"  {w['subject']:>7} {w['height_m']:>6.3f} {w['body_mass_kg']:>9.1f} {w['bmi']:>5.1f} "
-                     f"{_num(w.get('leg_m2'), digits=3):>7} {_num(w.get('leg_r2'), digits=3):>6} "
-                     f"{_num(w.get(f'{primary}_nl_overshoot_pct'), digits=3):>7} "
-                     f"{_num(w.get(f'{primary}_nl_settling_time_{band}_s'), digits=3):>6} "
-                     f"{_num(w['score'], digits=3):>6}  {w.get('error') or ''}")
+        lines.append(
+            f"  {w['subject']:>7} {w['height_m']:>6.3f} {w['body_mass_kg']:>9.1f} {w['bmi']:>5.1f} "
+            f"{_num(w.get('leg_m2'), digits=3):>7} {_num(w.get('leg_r2'), digits=3):>6} "
+            f"{_num(w.get(f'{primary}_nl_overshoot_pct'), digits=3):>7} "
+            f"{_num(w.get(f'{primary}_nl_settling_time_{band}_s'), digits=3):>6} "
+            f"{_num(w['score'], digits=3):>6}  {w.get('error') or ''}"
+        )
     run = summary.get("run") or {}
     if run:
-        lines += ["", f"run: {run.get('workers')} workers, batches of {run.get('batch_size')}, "
-                      f"{run.get('wall_time_s', math.nan):.1f} s ({run.get('subjects_per_s', math.nan):.1f} subjects/s)"
-                      f", scheduler {run.get('scheduler')}"]
+        lines += [
+            "",
+            f"run: {run.get('workers')} workers, batches of {run.get('batch_size')}, "
+            f"{run.get('wall_time_s', math.nan):.1f} s ({run.get('subjects_per_s', math.nan):.1f} subjects/s)"
+            f", scheduler {run.get('scheduler')}",
+        ]
     return "\n".join(lines)
 
 
@@ -366,8 +448,13 @@ def write_sample(subjects: Sequence[Subject], folder: str | Path) -> Path:
     return _write_csv(sample_frame(subjects), Path(folder) / "sample.csv")
 
 
-FIGURES = ("overshoot_hist", "settling_time_hist", "overshoot_vs_body_mass", "overshoot_vs_height",
-           "specs_by_height_and_mass")
+FIGURES = (
+    "overshoot_hist",
+    "settling_time_hist",
+    "overshoot_vs_body_mass",
+    "overshoot_vs_height",
+    "specs_by_height_and_mass",
+)
 """The figures :func:`write_figures` writes, by file name without the suffix, in this order."""
 
 SPEC_CATEGORIES = ("both", "overshoot only", "settling time only", "neither", "unstable or diverged")
@@ -452,8 +539,7 @@ def _legend_above_data(ax, top: float, why: str | None, **kwargs):
     return legend
 
 
-def _histogram(df, ctx, keys, names, metric: str, xlabel: str, limit: float, limit_label: str, title: str,
-               why: str):
+def _histogram(df, ctx, keys, names, metric: str, xlabel: str, limit: float, limit_label: str, title: str, why: str):
     from matplotlib.ticker import MaxNLocator
 
     from ..figures import new_figure
@@ -474,8 +560,15 @@ def _histogram(df, ctx, keys, names, metric: str, xlabel: str, limit: float, lim
     for k, v in zip(keys, values):
         ok = v[np.isfinite(v)]
         missing += v.size - ok.size
-        counts, _, _ = ax.hist(ok, bins=bins, histtype="stepfilled", facecolor=(*colors[k], 0.3),
-                               edgecolor=colors[k], linewidth=1.2, label=names[k] + _undefined_note(v.size - ok.size))
+        counts, _, _ = ax.hist(
+            ok,
+            bins=bins,
+            histtype="stepfilled",
+            facecolor=(*colors[k], 0.3),
+            edgecolor=colors[k],
+            linewidth=1.2,
+            label=names[k] + _undefined_note(v.size - ok.size),
+        )
         top = max(top, float(np.max(counts, initial=0.0)))
     ax.axvline(limit, color="k", ls="--", lw=1, label=limit_label)
     ax.set_xlabel(xlabel)
@@ -509,15 +602,21 @@ def _scatter(df, ctx, keys, names, col: str, xlabel: str, title: str, why: str):
         y = _floats(df, f"{k}_nl_overshoot_pct")
         ok = np.isfinite(y) & np.isfinite(x)
         missing += int((~ok).sum())
-        ax.scatter(x[ok], y[ok], s=size, alpha=0.6, color=colors[k], linewidths=0,
-                   label=names[k] + _undefined_note(int((~ok).sum())))
+        ax.scatter(
+            x[ok],
+            y[ok],
+            s=size,
+            alpha=0.6,
+            color=colors[k],
+            linewidths=0,
+            label=names[k] + _undefined_note(int((~ok).sum())),
+        )
         top = max(top, float(np.max(y[ok], initial=-np.inf)))
     ax.axhline(spec.overshoot_pct, color="k", ls="--", lw=1, label=f"specification: OV < {spec.overshoot_pct:g} %")
     ax.set_xlabel(xlabel)
     ax.set_ylabel("overshoot OV [%]")
     ax.set_title(title)
-    _legend_above_data(ax, top, f"not shown: {why}" if missing else None,
-                       markerscale=max(1.0, (30.0 / size) ** 0.5))
+    _legend_above_data(ax, top, f"not shown: {why}" if missing else None, markerscale=max(1.0, (30.0 / size) ** 0.5))
     return fig
 
 
@@ -532,8 +631,7 @@ def _specs_map(df, ctx, keys, names):
     cols = 1 if n == 1 else 2  # panels of about a column's width each
     rows = -(-n // cols)
     width = COLUMN_WIDTH * 1.15 if n == 1 else PAGE_WIDTH
-    fig, axes = new_figure(rows, cols, figsize=(width, rows * 2.9 + 0.55), sharex=True, sharey=True,
-                           squeeze=False)
+    fig, axes = new_figure(rows, cols, figsize=(width, rows * 2.9 + 0.55), sharex=True, sharey=True, squeeze=False)
     height, mass = _floats(df, "height_m"), _floats(df, "body_mass_kg")
     size = float(np.clip(1500.0 / max(len(df), 1), 4.0, 18.0))
     for i, ax in enumerate(axes.flat):
@@ -550,20 +648,37 @@ def _specs_map(df, ctx, keys, names):
             if category == "unstable or diverged" and not mask.any():
                 continue  # shown only when it happens
             color, marker = _CATEGORY_STYLE[category]
-            ax.scatter(height[mask], mass[mask], s=size, color=color, marker=marker,
-                       linewidths=0.7 if marker == "x" else 0, label=f"{category} ({int(mask.sum())})")
+            ax.scatter(
+                height[mask],
+                mass[mask],
+                s=size,
+                color=color,
+                marker=marker,
+                linewidths=0.7 if marker == "x" else 0,
+                label=f"{category} ({int(mask.sum())})",
+            )
         # Above the axes, titled with the controller's name: inside, a legend hides subjects wherever it goes.
-        legend = ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False,
-                           title=names[key], markerscale=max(1.0, (18.0 / size) ** 0.5), handletextpad=0.2,
-                           columnspacing=1.0, borderaxespad=0.2)
+        legend = ax.legend(
+            loc="lower center",
+            bbox_to_anchor=(0.5, 1.0),
+            ncol=2,
+            frameon=False,
+            title=names[key],
+            markerscale=max(1.0, (18.0 / size) ** 0.5),
+            handletextpad=0.2,
+            columnspacing=1.0,
+            borderaxespad=0.2,
+        )
         legend.get_title().set_fontsize(rcParams["axes.titlesize"])
         if i // cols == rows - 1:
             ax.set_xlabel("body height [m]")
         if i % cols == 0:
             ax.set_ylabel("body mass [kg]")
-    fig.suptitle(f"Specifications met on the nonlinear leg, {len(df)} subjects: OV < {spec.overshoot_pct:g} % "
-                 f"and $t_s$ < {spec.settling_time_s:g} s ({100 * spec.settling_band:g} % band)\n"
-                 f"at the samples of the {spec.reference_rad:g} rad knee step")
+    fig.suptitle(
+        f"Specifications met on the nonlinear leg, {len(df)} subjects: OV < {spec.overshoot_pct:g} % "
+        f"and $t_s$ < {spec.settling_time_s:g} s ({100 * spec.settling_band:g} % band)\n"
+        f"at the samples of the {spec.reference_rad:g} rad knee step"
+    )
     return fig
 
 
@@ -584,18 +699,49 @@ def sweep_figures(df: pd.DataFrame, ctx: SweepContext) -> dict[str, Any]:
     not_settled = f"unstable, diverged or not settled in {spec.horizon_s:g} s"
     figures = {
         "overshoot_hist": _histogram(
-            df, ctx, keys, names, "overshoot_pct", "overshoot OV [%]", spec.overshoot_pct,
-            f"specification: OV < {spec.overshoot_pct:g} %", f"Overshoot {what}\n{step}", "unstable or diverged"),
+            df,
+            ctx,
+            keys,
+            names,
+            "overshoot_pct",
+            "overshoot OV [%]",
+            spec.overshoot_pct,
+            f"specification: OV < {spec.overshoot_pct:g} %",
+            f"Overshoot {what}\n{step}",
+            "unstable or diverged",
+        ),
         "settling_time_hist": _histogram(
-            df, ctx, keys, names, f"settling_time_{band}_s",
-            rf"settling time $t_s$ ({100 * spec.settling_band:g} % band) [s]", spec.settling_time_s,
-            rf"specification: $t_s$ < {spec.settling_time_s:g} s", f"Settling time {what}\n{step}", not_settled),
+            df,
+            ctx,
+            keys,
+            names,
+            f"settling_time_{band}_s",
+            rf"settling time $t_s$ ({100 * spec.settling_band:g} % band) [s]",
+            spec.settling_time_s,
+            rf"specification: $t_s$ < {spec.settling_time_s:g} s",
+            f"Settling time {what}\n{step}",
+            not_settled,
+        ),
         "overshoot_vs_body_mass": _scatter(
-            df, ctx, keys, names, "body_mass_kg", "body mass [kg]",
-            f"Overshoot against body mass\n{what}\n{step}", "unstable or diverged"),
+            df,
+            ctx,
+            keys,
+            names,
+            "body_mass_kg",
+            "body mass [kg]",
+            f"Overshoot against body mass\n{what}\n{step}",
+            "unstable or diverged",
+        ),
         "overshoot_vs_height": _scatter(
-            df, ctx, keys, names, "height_m", "body height [m]",
-            f"Overshoot against body height\n{what}\n{step}", "unstable or diverged"),
+            df,
+            ctx,
+            keys,
+            names,
+            "height_m",
+            "body height [m]",
+            f"Overshoot against body height\n{what}\n{step}",
+            "unstable or diverged",
+        ),
     }
     if keys:
         figures["specs_by_height_and_mass"] = _specs_map(df, ctx, keys, names)
@@ -617,13 +763,22 @@ def summary_json(summary: dict) -> str:
     return json.dumps(summary, indent=2, allow_nan=False, default=_finite) + "\n"
 
 
-def write_results(df: pd.DataFrame, summary: dict, ctx: SweepContext, folder: str | Path,
-                  figures: bool = True, fmt: str = DEFAULT_FORMAT) -> list[Path]:
+def write_results(
+    df: pd.DataFrame,
+    summary: dict,
+    ctx: SweepContext,
+    folder: str | Path,
+    figures: bool = True,
+    fmt: str = DEFAULT_FORMAT,
+) -> list[Path]:
     """The table (Parquet, CSV), the summary (JSON, text) and the figures in format ``fmt``; returns the paths."""
     folder = Path(folder)
-    paths = [_write_parquet(df, folder / "results.parquet"), _write_csv(df, folder / "results.csv"),
-             write_atomic(folder / "summary.json", summary_json(summary)),
-             write_atomic(folder / "summary.txt", format_summary(summary) + "\n")]
+    paths = [
+        _write_parquet(df, folder / "results.parquet"),
+        _write_csv(df, folder / "results.csv"),
+        write_atomic(folder / "summary.json", summary_json(summary)),
+        write_atomic(folder / "summary.txt", format_summary(summary) + "\n"),
+    ]
     if figures:
         paths += write_figures(df, ctx, folder, fmt)
     return paths

@@ -38,8 +38,16 @@ from ..design import DesignSpec, desired_pole, knee_plant, pid_design, rootlocus
 from ..design.controller import ControllerDesign
 from ..design.loop import GainLoops
 from ..design.neldermead import minimize_many, step_simplex
-from ..design.patient import (GLOBAL_GRID, GLOBAL_POINTS, PID_CANDIDATES, GainBox, box_steps, distinct_starts,
-                              patient_designs, scan_points)
+from ..design.patient import (
+    GLOBAL_GRID,
+    GLOBAL_POINTS,
+    PID_CANDIDATES,
+    GainBox,
+    box_steps,
+    distinct_starts,
+    patient_designs,
+    scan_points,
+)
 from ..design.requirements import UNMET
 from ..parameters import LegParams, leg_preset
 from ..runtime.leg import linear_model
@@ -81,8 +89,9 @@ class RobustPID:
     evaluations: int
 
 
-def robust_pid(spec: DesignSpec | None = None, train: PopulationSpec | None = None,
-               nominal_leg: LegParams | None = None) -> RobustPID:
+def robust_pid(
+    spec: DesignSpec | None = None, train: PopulationSpec | None = None, nominal_leg: LegParams | None = None
+) -> RobustPID:
     """Fit the robust PID on the training population (see the module docstring).
 
     Parameters
@@ -132,19 +141,31 @@ def robust_pid(spec: DesignSpec | None = None, train: PopulationSpec | None = No
         return -smooth_count(subject_scores(fine, points))
 
     scan = scan_points(box, "PID", PID_CANDIDATES)
-    scanned = -np.concatenate([smooth_count(subject_scores(coarse, scan[i:i + CHUNK]))
-                               for i in range(0, scan.shape[0], CHUNK)])
+    scanned = -np.concatenate(
+        [smooth_count(subject_scores(coarse, scan[i : i + CHUNK])) for i in range(0, scan.shape[0], CHUNK)]
+    )
     starts = [scan[i] for i in distinct_starts(scan, scanned, box, "PID", STARTS)]
     starts += [np.array([d.Kp, d.Ki, d.Kd]) / unit for d in (nominal, patient)]
-    results = minimize_many(cost, [step_simplex(x, box_steps("PID", box)) for x in starts], EVALUATIONS // len(starts),
-                            xatol=1e-3, fatol=1e-4)
+    results = minimize_many(
+        cost,
+        [step_simplex(x, box_steps("PID", box)) for x in starts],
+        EVALUATIONS // len(starts),
+        xatol=1e-3,
+        fatol=1e-4,
+    )
     best = min(results, key=lambda r: r.fun)
     final = design(gains(best.x)[0])
     fraction = float(np.mean(subject_scores(fine, [best.x])[0] < 1.0))
-    placement = (f"robust minimax-fraction search: the per-patient rule's global stage ({PID_CANDIDATES} Sobol "
-                 f"candidates of its box, in the units of the nominal subject's plant), then Nelder-Mead on the "
-                 f"smooth count of {len(subjects)} training subjects (seed {train.seed}) meeting the full "
-                 f"specification on the linear loop; {100 * fraction:.1f} % of them do")
+    placement = (
+        f"robust minimax-fraction search: the per-patient rule's global stage ({PID_CANDIDATES} Sobol "
+        f"candidates of its box, in the units of the nominal subject's plant), then Nelder-Mead on the "
+        f"smooth count of {len(subjects)} training subjects (seed {train.seed}) meeting the full "
+        f"specification on the linear loop; {100 * fraction:.1f} % of them do"
+    )
     log.info("robust PID: %s, training fraction %.3f, %d evaluations", final, fraction, count[0])
-    return RobustPID(pid_design(final.Kp, final.Ki, final.Kd, pole, Ts, name="robust PID", placement=placement),
-                     fraction, train, count[0] + PID_CANDIDATES)
+    return RobustPID(
+        pid_design(final.Kp, final.Ki, final.Kd, pole, Ts, name="robust PID", placement=placement),
+        fraction,
+        train,
+        count[0] + PID_CANDIDATES,
+    )

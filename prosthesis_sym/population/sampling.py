@@ -38,8 +38,17 @@ from .. import validate
 from ..errors import InputError, ParameterError
 from ..parameters import PLAUSIBLE, DamperParams, LegParams, damper_preset, scaled_leg
 
-__all__ = ["PopulationSpec", "Subject", "sample_population", "perturbed_damper", "PERTURBED_DAMPER",
-           "DEFAULT_HEIGHT_RANGE", "DEFAULT_BMI_RANGE", "DEFAULT_DAMPER_TOLERANCE", "MAX_SUBJECTS"]
+__all__ = [
+    "PopulationSpec",
+    "Subject",
+    "sample_population",
+    "perturbed_damper",
+    "PERTURBED_DAMPER",
+    "DEFAULT_HEIGHT_RANGE",
+    "DEFAULT_BMI_RANGE",
+    "DEFAULT_DAMPER_TOLERANCE",
+    "MAX_SUBJECTS",
+]
 
 DEFAULT_HEIGHT_RANGE = (1.50, 1.95)
 """Adult body heights [m]."""
@@ -52,8 +61,17 @@ MAX_SUBJECTS = 100_000
 almost certainly a typo, and would hold every subject in memory."""
 
 PERTURBED_DAMPER: tuple[tuple[str, ...], ...] = (
-    ("c0a",), ("c0b",), ("c1a",), ("c1b",), ("alpha_a",), ("alpha_b",), ("k0",), ("k1",),
-    ("gamma", "beta"), ("A",), ("eta",),
+    ("c0a",),
+    ("c0b",),
+    ("c1a",),
+    ("c1b",),
+    ("alpha_a",),
+    ("alpha_b",),
+    ("k0",),
+    ("k1",),
+    ("gamma", "beta"),
+    ("A",),
+    ("eta",),
 )
 """Groups of damper coefficients that receive one tolerance factor each, in the order of the draws."""
 
@@ -68,8 +86,9 @@ def _pair(name: str, value, lo_limit: float, hi_limit: float, unit: str) -> tupl
     if lo > hi:
         raise InputError(f"{name} is upside down: {lo:g} > {hi:g} {unit}; give the low end first")
     if lo < lo_limit or hi > hi_limit:
-        raise InputError(f"{name} {lo:g} to {hi:g} {unit} lies outside the plausible {lo_limit:g} to "
-                         f"{hi_limit:g} {unit}")
+        raise InputError(
+            f"{name} {lo:g} to {hi:g} {unit} lies outside the plausible {lo_limit:g} to {hi_limit:g} {unit}"
+        )
     return lo, hi
 
 
@@ -96,8 +115,10 @@ def _check_tolerance_box(nominal: DamperParams, tol: float) -> None:
         try:
             perturbed_damper(nominal, (factor,) * len(PERTURBED_DAMPER), name=f"{nominal.name}, {end} end")
         except ParameterError as exc:
-            raise InputError(f"the damper tolerance +-{100 * tol:g} % around the nominal damper "
-                             f"({nominal.name}) leaves the physical range at its {end} end: {exc}") from None
+            raise InputError(
+                f"the damper tolerance +-{100 * tol:g} % around the nominal damper "
+                f"({nominal.name}) leaves the physical range at its {end} end: {exc}"
+            ) from None
 
 
 @dataclass(frozen=True)
@@ -143,10 +164,10 @@ class PopulationSpec:
         object.__setattr__(self, "subjects", subjects)
         object.__setattr__(self, "seed", seed)
         height, bmi = PLAUSIBLE["height"], PLAUSIBLE["bmi"]
-        object.__setattr__(self, "height_range", _pair("height range", self.height_range, height.low, height.high,
-                                                       "m"))
-        object.__setattr__(self, "bmi_range", _pair("body-mass index range", self.bmi_range, bmi.low, bmi.high,
-                                                    "kg/m^2"))
+        object.__setattr__(self, "height_range", _pair("height range", self.height_range, height.low, height.high, "m"))
+        object.__setattr__(
+            self, "bmi_range", _pair("body-mass index range", self.bmi_range, bmi.low, bmi.high, "kg/m^2")
+        )
         tol = validate.number("the damper tolerance", self.damper_tolerance)
         if not 0.0 <= tol < 1.0:  # half-open: validate.in_range is closed
             raise InputError(f"the damper tolerance must lie in [0, 1) (a fraction, 0.1 = 10 %), got {tol:g}")
@@ -156,9 +177,14 @@ class PopulationSpec:
         _check_tolerance_box(self.damper, tol)
 
     def as_dict(self) -> dict:
-        return {"subjects": self.subjects, "seed": self.seed, "height_range_m": list(self.height_range),
-                "bmi_range_kg_m2": list(self.bmi_range), "damper_tolerance": self.damper_tolerance,
-                "perturbed_damper": [list(g) for g in PERTURBED_DAMPER]}
+        return {
+            "subjects": self.subjects,
+            "seed": self.seed,
+            "height_range_m": list(self.height_range),
+            "bmi_range_kg_m2": list(self.bmi_range),
+            "damper_tolerance": self.damper_tolerance,
+            "perturbed_damper": [list(g) for g in PERTURBED_DAMPER],
+        }
 
 
 @dataclass(frozen=True)
@@ -196,8 +222,12 @@ class Subject:
 
     def as_row(self) -> dict[str, float]:
         """The sample columns of the results table: subject, body, leg and damper values."""
-        row: dict[str, float] = {"subject": self.index, "height_m": self.height_m,
-                                 "body_mass_kg": self.body_mass_kg, "bmi": self.bmi}
+        row: dict[str, float] = {
+            "subject": self.index,
+            "height_m": self.height_m,
+            "body_mass_kg": self.body_mass_kg,
+            "bmi": self.bmi,
+        }
         row.update({f"leg_{k}": v for k, v in self.leg().as_dict().items() if k[0] in "mlr"})
         damper = self.damper()
         for group, factor in zip(PERTURBED_DAMPER, self.damper_factors):
@@ -213,7 +243,7 @@ def _draw(index: int, child: np.random.SeedSequence, spec: PopulationSpec) -> Su
     bmi = float(rng.uniform(*spec.bmi_range))
     tol = spec.damper_tolerance
     factors = tuple(float(f) for f in 1.0 + rng.uniform(-tol, tol, len(PERTURBED_DAMPER)))
-    return Subject(index, height, bmi * height ** 2, bmi, factors, spec.damper)
+    return Subject(index, height, bmi * height**2, bmi, factors, spec.damper)
 
 
 def sample_population(spec: PopulationSpec) -> list[Subject]:

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import casadi as ca
 import numpy as np
@@ -90,7 +90,7 @@ class DamperFunctions:
     jacobians: ca.Function
 
     @classmethod
-    def load(cls, backend: str = "serialized") -> "DamperFunctions":
+    def load(cls, backend: str = "serialized") -> DamperFunctions:
         """Load the generated functions with :func:`~prosthesis_sym.runtime.functions.load_function`.
 
         The default is the serialized SX functions: the integrators inline them
@@ -101,8 +101,11 @@ class DamperFunctions:
         """
         from .functions import load_function
 
-        return cls(ode=load_function("damper_ode", backend), force=load_function("damper_force", backend),
-                   jacobians=load_function("damper_jacobians", backend))
+        return cls(
+            ode=load_function("damper_ode", backend),
+            force=load_function("damper_force", backend),
+            jacobians=load_function("damper_jacobians", backend),
+        )
 
     @property
     def symbolic(self) -> bool:
@@ -196,8 +199,9 @@ class StepResponse:
         return (self.u - self.v_initial) / (self.v_final - self.v_initial)
 
 
-def check_drive(amplitude: float, frequency: float, *, names: tuple[str, str] = ("amplitude", "frequency")
-                ) -> tuple[float, float]:
+def check_drive(
+    amplitude: float, frequency: float, *, names: tuple[str, str] = ("amplitude", "frequency")
+) -> tuple[float, float]:
     """Validate the sinusoidal drive; return ``(amplitude [m], frequency [Hz])`` as floats.
 
     Parameters
@@ -213,8 +217,10 @@ def check_drive(amplitude: float, frequency: float, *, names: tuple[str, str] = 
     """
     amplitude = validate.positive(names[0], amplitude)
     frequency = validate.positive(names[1], frequency)
-    return (validate.in_range(names[0], amplitude, *AMPLITUDE_RANGE, unit="m"),
-            validate.in_range(names[1], frequency, *FREQUENCY_RANGE, unit="Hz"))
+    return (
+        validate.in_range(names[0], amplitude, *AMPLITUDE_RANGE, unit="m"),
+        validate.in_range(names[1], frequency, *FREQUENCY_RANGE, unit="Hz"),
+    )
 
 
 def check_cycles(cycles, name: str = "cycles") -> int:
@@ -236,18 +242,28 @@ def _rhs_with_jacobian(functions: DamperFunctions, params: DamperParams) -> ca.F
     ns, nd, nv = layout.DAMPER_STATE.size, layout.DAMPER_DRIVE.size, layout.DAMPER_VOLTAGE.size
     if functions.symbolic:
         s, xd, v = ca.SX.sym("s", ns), ca.SX.sym("xd", nd), ca.SX.sym("v", nv)
-        return ca.Function("damper_rhs", [s, xd, v], [functions.ode(s, xd, v, p)],
-                           ["s", "xd", "v"], ["sdot"])
+        return ca.Function("damper_rhs", [s, xd, v], [functions.ode(s, xd, v, p)], ["s", "xd", "v"], ["sdot"])
     s = ca.MX.sym("s", ns)
     xd = ca.MX.sym("xd", nd)
     v = ca.MX.sym("v", nv)
     sdot_out = ca.MX.sym("out_sdot", ns)
     j_s, j_in = functions.jacobians(s, xd, v, p)
     # J_in's columns are (x, xdot, v): the drive, then the voltage.
-    jac = ca.Function("jac_damper_rhs", [s, xd, v, sdot_out], [j_s, j_in[:, 0:nd], j_in[:, nd]],
-                      ["s", "xd", "v", "out_sdot"], ["jac_sdot_s", "jac_sdot_xd", "jac_sdot_v"])
-    return ca.Function("damper_rhs", [s, xd, v], [functions.ode(s, xd, v, p)],
-                       ["s", "xd", "v"], ["sdot"], {"custom_jacobian": jac, "jac_penalty": 0})
+    jac = ca.Function(
+        "jac_damper_rhs",
+        [s, xd, v, sdot_out],
+        [j_s, j_in[:, 0:nd], j_in[:, nd]],
+        ["s", "xd", "v", "out_sdot"],
+        ["jac_sdot_s", "jac_sdot_xd", "jac_sdot_v"],
+    )
+    return ca.Function(
+        "damper_rhs",
+        [s, xd, v],
+        [functions.ode(s, xd, v, p)],
+        ["s", "xd", "v"],
+        ["sdot"],
+        {"custom_jacobian": jac, "jac_penalty": 0},
+    )
 
 
 def _sinusoid_integrator(functions: DamperFunctions, params: DamperParams, grid: np.ndarray) -> ca.Function:
@@ -261,8 +277,13 @@ def _sinusoid_integrator(functions: DamperFunctions, params: DamperParams, grid:
     xd = ca.vertcat(amplitude * ca.sin(omega * t), amplitude * omega * ca.cos(omega * t))
     force = functions.force(s, xd, v, ca.DM(params.vector()))
     dae = {"x": s, "t": t, "p": q, "ode": rhs(s, xd, v), "quad": force * xd[1]}
-    opts = {"reltol": _RELTOL, "abstol": _ABSTOL, "linear_multistep_method": "bdf",
-            "newton_scheme": "direct", "max_num_steps": 200000}
+    opts = {
+        "reltol": _RELTOL,
+        "abstol": _ABSTOL,
+        "linear_multistep_method": "bdf",
+        "newton_scheme": "direct",
+        "max_num_steps": 200000,
+    }
     return ca.integrator("damper_sinusoid", "cvodes", dae, float(grid[0]), grid[1:], opts)
 
 
@@ -270,9 +291,16 @@ def _resolve(functions: DamperFunctions | None) -> DamperFunctions:
     return DamperFunctions.load() if functions is None else functions
 
 
-def simulate_cycle(params: DamperParams, voltage: float, amplitude: float = DEFAULT_AMPLITUDE,
-                   frequency: float = DEFAULT_FREQUENCY, *, cycles: int = 3, samples_per_cycle: int = 400,
-                   functions: DamperFunctions | None = None) -> HysteresisCycle:
+def simulate_cycle(
+    params: DamperParams,
+    voltage: float,
+    amplitude: float = DEFAULT_AMPLITUDE,
+    frequency: float = DEFAULT_FREQUENCY,
+    *,
+    cycles: int = 3,
+    samples_per_cycle: int = 400,
+    functions: DamperFunctions | None = None,
+) -> HysteresisCycle:
     """Simulate x(t) = X sin(2 pi f t) at constant voltage and keep the last cycle.
 
     The damper starts at rest (y = z = 0) with the coil filter already at the
@@ -325,8 +353,11 @@ def simulate_cycle(params: DamperParams, voltage: float, amplitude: float = DEFA
     span = float(kept.max() - kept.min())
     periodicity = float(np.max(np.abs(kept - force[previous])) / span) if span > 0 else 0.0
     if periodicity > _PERIODICITY_WARNING:
-        log.warning("damper at %g V: the last cycle differs from the previous by %.2g of its force range; "
-                    "simulate more cycles", voltage, periodicity)
+        log.warning(
+            "damper at %g V: the last cycle differs from the previous by %.2g of its force range; simulate more cycles",
+            voltage,
+            periodicity,
+        )
     return HysteresisCycle(
         voltage=voltage,
         amplitude=amplitude,
@@ -342,23 +373,39 @@ def simulate_cycle(params: DamperParams, voltage: float, amplitude: float = DEFA
     )
 
 
-def hysteresis_loops(params: DamperParams, voltages: Sequence[float] = DEFAULT_VOLTAGES, amplitude: float = DEFAULT_AMPLITUDE,
-                     frequency: float = DEFAULT_FREQUENCY, *, cycles: int = 3, samples_per_cycle: int = 400,
-                     functions: DamperFunctions | None = None) -> tuple[HysteresisCycle, ...]:
+def hysteresis_loops(
+    params: DamperParams,
+    voltages: Sequence[float] = DEFAULT_VOLTAGES,
+    amplitude: float = DEFAULT_AMPLITUDE,
+    frequency: float = DEFAULT_FREQUENCY,
+    *,
+    cycles: int = 3,
+    samples_per_cycle: int = 400,
+    functions: DamperFunctions | None = None,
+) -> tuple[HysteresisCycle, ...]:
     """:func:`simulate_cycle` at each voltage (all validated before any simulation)."""
     voltages = tuple(params.check_voltage(v) for v in voltages)
     if not voltages:
         raise InputError("give at least one voltage")
     check_drive(amplitude, frequency)
     functions = _resolve(functions)
-    return tuple(simulate_cycle(params, v, amplitude, frequency, cycles=cycles,
-                                samples_per_cycle=samples_per_cycle, functions=functions)
-                 for v in voltages)
+    return tuple(
+        simulate_cycle(
+            params, v, amplitude, frequency, cycles=cycles, samples_per_cycle=samples_per_cycle, functions=functions
+        )
+        for v in voltages
+    )
 
 
-def voltage_step_response(params: DamperParams, v_final: float, v_initial: float = 0.0, *,
-                          duration: float | None = None, samples: int = 501,
-                          functions: DamperFunctions | None = None) -> StepResponse:
+def voltage_step_response(
+    params: DamperParams,
+    v_final: float,
+    v_initial: float = 0.0,
+    *,
+    duration: float | None = None,
+    samples: int = 501,
+    functions: DamperFunctions | None = None,
+) -> StepResponse:
     """Step the commanded voltage from ``v_initial`` to ``v_final`` at t = 0, piston at rest at x = 0.
 
     Parameters
@@ -396,6 +443,7 @@ def voltage_step_response(params: DamperParams, v_final: float, v_initial: float
     s0 = ca.DM([v_initial if i == u else 0.0 for i in range(layout.DAMPER_STATE.size)])
     states = np.hstack([np.array(s0), np.array(integrator(x0=s0)["xf"])])
     force_map = functions.force.map(grid.size)
-    force = np.array(force_map(states, np.zeros((layout.DAMPER_DRIVE.size, grid.size)), v_final,
-                               ca.DM(params.vector()))).ravel()
+    force = np.array(
+        force_map(states, np.zeros((layout.DAMPER_DRIVE.size, grid.size)), v_final, ca.DM(params.vector()))
+    ).ravel()
     return StepResponse(v_initial=v_initial, v_final=v_final, time=grid, u=states[u], force=force)

@@ -33,11 +33,29 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["CompilerError", "GeneratedFilesMissing", "GeneratedFilesInvalid", "UnknownFunction", "model_c_source",
-           "check_c_source", "c_signatures", "generated_dir", "build_dir", "in_checkout", "manifest",
-           "check_manifest", "verified_file", "clear_caches", "find_compiler", "build_shared_library", "verified_library",
-           "load_function", "BACKENDS", "DIGEST_SUFFIX",
-           "c_symbol"]
+__all__ = [
+    "CompilerError",
+    "GeneratedFilesMissing",
+    "GeneratedFilesInvalid",
+    "UnknownFunction",
+    "model_c_source",
+    "check_c_source",
+    "c_signatures",
+    "generated_dir",
+    "build_dir",
+    "in_checkout",
+    "manifest",
+    "check_manifest",
+    "verified_file",
+    "clear_caches",
+    "find_compiler",
+    "build_shared_library",
+    "verified_library",
+    "load_function",
+    "BACKENDS",
+    "DIGEST_SUFFIX",
+    "c_symbol",
+]
 
 log = logging.getLogger(__name__)
 
@@ -79,9 +97,12 @@ def in_checkout() -> bool:
     return (PROJECT_ROOT / "pyproject.toml").is_file() and (PROJECT_ROOT / "prosthesis_sym").is_dir()
 
 
-FIX = ("run `make generate`" if in_checkout() else
-       "reinstall prosthesis-sym, or point PROSTHESIS_SYM_GENERATED to a folder written by "
-       "`prosthesis-sym generate --out DIR`")
+FIX = (
+    "run `make generate`"
+    if in_checkout()
+    else "reinstall prosthesis-sym, or point PROSTHESIS_SYM_GENERATED to a folder written by "
+    "`prosthesis-sym generate --out DIR`"
+)
 """What every message about a missing or invalid generated file tells the user to do."""
 
 
@@ -128,9 +149,17 @@ _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 # The manifest's schema: required key -> type. Only what the runtime relies on is required; the
 # rest (versions, the hip's note, ...) is documentation for people.
 _MANIFEST_KEYS: dict[str, type | tuple[type, ...]] = {
-    "generator": str, "input_hash": str, "segments": int, "parameter_order": dict,
-    "functions": list, "c_sources": list, "c_soa_sources": list, "c_symbol_prefix": str,
-    "c_extra_functions": list, "c_controller": dict, "files": dict,
+    "generator": str,
+    "input_hash": str,
+    "segments": int,
+    "parameter_order": dict,
+    "functions": list,
+    "c_sources": list,
+    "c_soa_sources": list,
+    "c_symbol_prefix": str,
+    "c_extra_functions": list,
+    "c_controller": dict,
+    "files": dict,
 }
 MAX_MANIFEST_BYTES = 8 * 2**20
 """Largest manifest read [bytes] (the generated one is about 30 kB)."""
@@ -141,8 +170,9 @@ _MAX_ENTRIES = 10**6
 
 # CasADi's code generator writes each function's signature as a comment above it, from the Function itself:
 #   /* psym_leg_ode:(x[4],u[2],p[10])->(xdot[4]) */      (x: 4x1; T alone: 1x1; A[4x4,10nz]: 4x4, sparse)
-_C_SIGNATURE = re.compile(r"^/\* (?P<symbol>[A-Za-z_][A-Za-z0-9_]*):\((?P<ins>[^()]*)\)->\((?P<outs>[^()]*)\) \*/$",
-                          re.MULTILINE)
+_C_SIGNATURE = re.compile(
+    r"^/\* (?P<symbol>[A-Za-z_][A-Za-z0-9_]*):\((?P<ins>[^()]*)\)->\((?P<outs>[^()]*)\) \*/$", re.MULTILINE
+)
 _C_ARGUMENT = re.compile(r"(?P<name>[A-Za-z_][A-Za-z0-9_]*)(?:\[(?P<rows>\d+)(?:x(?P<cols>\d+))?(?:,\d+nz)?\])?")
 
 
@@ -198,13 +228,19 @@ def _shape(path: Path, where: str, arg: object) -> tuple[str, tuple[int, int]]:
     if not isinstance(arg, dict) or not isinstance(arg.get("name"), str) or not _IDENTIFIER.match(arg["name"]):
         raise _invalid(path, f"{where} needs a name that is a C identifier")
     shape = arg.get("shape")
-    if not (isinstance(shape, list) and len(shape) == 2
-            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in shape)
-            and shape[0] * shape[1] <= _MAX_ENTRIES):
+    if not (
+        isinstance(shape, list)
+        and len(shape) == 2
+        and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in shape)
+        and shape[0] * shape[1] <= _MAX_ENTRIES
+    ):
         raise _invalid(path, f"{where} ({arg['name']}) needs a shape [rows, columns] of positive integers")
     entries = arg.get("entries", [])
-    if not isinstance(entries, list) or not all(isinstance(e, str) for e in entries) \
-            or len(entries) not in (0, shape[0] * shape[1]):
+    if (
+        not isinstance(entries, list)
+        or not all(isinstance(e, str) for e in entries)
+        or len(entries) not in (0, shape[0] * shape[1])
+    ):
         raise _invalid(path, f"{where} ({arg['name']}) has entries that do not match its shape")
     return arg["name"], (shape[0], shape[1])
 
@@ -217,8 +253,12 @@ def _check_functions(data: dict, path: Path) -> None:
     seen = set()
     for i, function in enumerate(functions):
         where = f"'functions[{i}]'"
-        if not (isinstance(function, dict) and isinstance(function.get("name"), str)
-                and isinstance(function.get("inputs"), list) and isinstance(function.get("outputs"), list)):
+        if not (
+            isinstance(function, dict)
+            and isinstance(function.get("name"), str)
+            and isinstance(function.get("inputs"), list)
+            and isinstance(function.get("outputs"), list)
+        ):
             raise _invalid(path, f"{where}: every entry of 'functions' needs a name, inputs and outputs")
         name = function["name"]
         if not _IDENTIFIER.match(name) or name in seen:
@@ -236,13 +276,17 @@ def _check_parameter_order(data: dict, path: Path) -> None:
     from ..model import layout
 
     segments = data["segments"]
-    expected = {"leg": layout.leg_parameters(segments).names, "damper": layout.DAMPER_PARAMETERS.names,
-                "knee": layout.knee_parameters(segments).names}
+    expected = {
+        "leg": layout.leg_parameters(segments).names,
+        "damper": layout.DAMPER_PARAMETERS.names,
+        "knee": layout.knee_parameters(segments).names,
+    }
     order = data["parameter_order"]
     for key, names in expected.items():
         if order.get(key) != list(names):
-            raise _invalid(path, f"'parameter_order.{key}' is not the order of prosthesis_sym.model.layout "
-                                 f"for {segments} segments")
+            raise _invalid(
+                path, f"'parameter_order.{key}' is not the order of prosthesis_sym.model.layout for {segments} segments"
+            )
 
 
 def _check_sources(data: dict, path: Path) -> None:
@@ -251,8 +295,11 @@ def _check_sources(data: dict, path: Path) -> None:
     controller = data["c_controller"].get("sources")
     if not isinstance(controller, list):
         raise _invalid(path, "'c_controller.sources' must be a list of file names")
-    for key, names in (("c_sources", data["c_sources"]), ("c_soa_sources", data["c_soa_sources"]),
-                       ("c_controller.sources", controller)):
+    for key, names in (
+        ("c_sources", data["c_sources"]),
+        ("c_soa_sources", data["c_soa_sources"]),
+        ("c_controller.sources", controller),
+    ):
         if not names or not all(isinstance(c, str) for c in names):
             raise _invalid(path, f"'{key}' must be a non-empty list of file names")
         for name in names:
@@ -269,8 +316,9 @@ def _check_sources(data: dict, path: Path) -> None:
         raise _invalid(path, f"'c_symbol_prefix' {prefix[:40]!r} is not the start of a C identifier")
     for extra in data["c_extra_functions"]:
         if not isinstance(extra, str) or not extra.startswith(prefix) or not _IDENTIFIER.match(extra):
-            raise _invalid(path, f"'c_extra_functions' names {str(extra)[:40]!r}, not a symbol with the prefix "
-                                 f"{prefix!r}")
+            raise _invalid(
+                path, f"'c_extra_functions' names {str(extra)[:40]!r}, not a symbol with the prefix {prefix!r}"
+            )
 
 
 def check_manifest(data: object, path: Path) -> dict:
@@ -319,7 +367,9 @@ def check_manifest(data: object, path: Path) -> dict:
     for name in (f"casadi/{n}.casadi" for n in names):
         if name not in files:
             raise _invalid(path, f"'files' has no sha256 for {name}")
-    serialized = sorted(n for n in files if n.startswith("casadi/") and n[len("casadi/"):-len(".casadi")] not in names)
+    serialized = sorted(
+        n for n in files if n.startswith("casadi/") and n[len("casadi/") : -len(".casadi")] not in names
+    )
     if serialized:
         raise _invalid(path, f"'functions' lacks the function of {serialized[0]}, which 'files' lists")
     return data
@@ -347,12 +397,17 @@ def check_c_source(info: dict, path: Path, c_text: str) -> None:
     for i, function in enumerate(info["functions"]):
         symbol = prefix + function["name"]
         if symbol not in declared:
-            raise _invalid(manifest_path, f"'functions[{i}]' ({function['name']}) with 'c_symbol_prefix' "
-                                          f"{prefix!r} names {symbol}, which {path.name} does not export")
+            raise _invalid(
+                manifest_path,
+                f"'functions[{i}]' ({function['name']}) with 'c_symbol_prefix' "
+                f"{prefix!r} names {symbol}, which {path.name} does not export",
+            )
         sides = tuple([(a["name"], tuple(a["shape"])) for a in function[side]] for side in ("inputs", "outputs"))
         if sides != declared[symbol]:
-            raise _invalid(manifest_path, f"'functions[{i}]' ({function['name']}): its inputs and outputs "
-                                          f"differ from those {path.name} exports")
+            raise _invalid(
+                manifest_path,
+                f"'functions[{i}]' ({function['name']}): its inputs and outputs differ from those {path.name} exports",
+            )
         expected[symbol] = sides
     for extra in info["c_extra_functions"]:
         if extra not in declared:
@@ -418,8 +473,7 @@ def _check_sha256(key: tuple[str, int, int, int], expected: str) -> None:
     except OSError as exc:
         raise _invalid(path, f"cannot read it ({exc.strerror})") from None
     if digest != expected:
-        raise _invalid(path, "its sha256 does not match generated/manifest.json (edited, truncated or "
-                             "corrupted)")
+        raise _invalid(path, "its sha256 does not match generated/manifest.json (edited, truncated or corrupted)")
 
 
 def verified_file(name: str) -> Path:
@@ -528,8 +582,9 @@ def verified_library(library: Path) -> bool:
     return library_key is not None and digest_key is not None and _matches_record(library_key, digest_key)
 
 
-def build_shared_library(source: Path, out_dir: Path | None = None, compiler: str | None = None,
-                         extra_flags: tuple[str, ...] = ()) -> Path:
+def build_shared_library(
+    source: Path, out_dir: Path | None = None, compiler: str | None = None, extra_flags: tuple[str, ...] = ()
+) -> Path:
     """The shared library of one C source, named after its content hash, compiled unless a verified copy exists.
 
     The name carries the sha256 of the source, the compiler and the flags,
@@ -566,8 +621,9 @@ def build_shared_library(source: Path, out_dir: Path | None = None, compiler: st
         _compile(source, target, compiler, extra_flags)
     if verified_library(target):
         return target
-    raise CompilerError(f"{target} keeps changing after it is compiled (another process writing it?); "
-                        "remove it and try again")
+    raise CompilerError(
+        f"{target} keeps changing after it is compiled (another process writing it?); remove it and try again"
+    )
 
 
 def _compile(source: Path, target: Path, compiler: str, extra_flags: tuple[str, ...]) -> None:
@@ -609,10 +665,11 @@ def _compiled_library(source: Path) -> Path:
     return build_shared_library(source)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _warn_no_compiler() -> None:
-    log.warning("no C compiler found: using the serialized CasADi functions of generated/casadi "
-                "(slower than the compiled C)")
+    log.warning(
+        "no C compiler found: using the serialized CasADi functions of generated/casadi (slower than the compiled C)"
+    )
 
 
 def load_function(name: str, backend: str = "auto") -> ca.Function:
@@ -641,8 +698,10 @@ def load_function(name: str, backend: str = "auto") -> ca.Function:
     info = manifest()
     names = [f["name"] for f in info["functions"]]
     if name not in names:
-        raise UnknownFunction(f"{generated_dir() / 'manifest.json'}: 'functions' lists no {name[:40]!r} "
-                              f"(generated: {', '.join(names)[:200]}); {FIX}")
+        raise UnknownFunction(
+            f"{generated_dir() / 'manifest.json'}: 'functions' lists no {name[:40]!r} "
+            f"(generated: {', '.join(names)[:200]}); {FIX}"
+        )
     if backend == "auto":
         if find_compiler() is None:
             _warn_no_compiler()
@@ -685,17 +744,24 @@ def _checked_c_source(key: tuple[str, int, int, int], manifest_key: tuple[str, i
 def _check_loaded(name: str, function: ca.Function, path: str) -> ca.Function:
     """``function`` (loaded from ``path``) if its name and arguments are the manifest's for ``name``."""
     record = next(f for f in manifest()["functions"] if f["name"] == name)
-    sides = ([(a["name"], tuple(a["shape"])) for a in record["inputs"]],
-             [(a["name"], tuple(a["shape"])) for a in record["outputs"]])
-    loaded = ([(function.name_in(i), function.size_in(i)) for i in range(function.n_in())],
-              [(function.name_out(i), function.size_out(i)) for i in range(function.n_out())])
+    sides = (
+        [(a["name"], tuple(a["shape"])) for a in record["inputs"]],
+        [(a["name"], tuple(a["shape"])) for a in record["outputs"]],
+    )
+    loaded = (
+        [(function.name_in(i), function.size_in(i)) for i in range(function.n_in())],
+        [(function.name_out(i), function.size_out(i)) for i in range(function.n_out())],
+    )
     if function.name() != name or loaded != sides:
-        raise _invalid(Path(path), f"holds the function {function.name()[:40]!r} with other inputs or outputs than "
-                                   f"'functions' records for {name}")
+        raise _invalid(
+            Path(path),
+            f"holds the function {function.name()[:40]!r} with other inputs or outputs than "
+            f"'functions' records for {name}",
+        )
     return function
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load(name: str, key: tuple) -> ca.Function:
     """Load one verified file once per version (``key``: its stat key and the backend)."""
     (path, *_), backend = key
@@ -715,8 +781,9 @@ def _load(name: str, key: tuple) -> ca.Function:
     # casadi.external finds a Jacobian only as jac_<symbol>; the generated one is prefixed like every other
     # exported symbol, so it is attached here as the function's custom Jacobian (exact, for implicit integrators).
     # (CasADi wants the custom Jacobian named jac_<name>: the external one is wrapped under that name).
-    return _wrapped(name, function, {"custom_jacobian": _wrapped(f"jac_{name}", ca.external(jacobian, library)),
-                                     "jac_penalty": 0})
+    return _wrapped(
+        name, function, {"custom_jacobian": _wrapped(f"jac_{name}", ca.external(jacobian, library)), "jac_penalty": 0}
+    )
 
 
 def _wrapped(name: str, function: ca.Function, options: dict | None = None) -> ca.Function:

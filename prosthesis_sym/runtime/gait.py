@@ -71,9 +71,25 @@ from ..parameters import ParameterSet
 from .functions import find_compiler, load_function
 from .leg import check_segments
 
-__all__ = ["HARMONICS", "CONTROLLERS", "GaitReference", "load_reference", "SwingRun", "SwingMetrics",
-           "simulate_swing", "swing_metrics", "compare_controllers", "check_cycles", "check_controller",
-           "PASSIVITY_TOLERANCE", "MAX_CYCLES", "INTEGRATORS", "RK4_MAX_STEP", "rk4_substeps", "feedforward_torque"]
+__all__ = [
+    "HARMONICS",
+    "CONTROLLERS",
+    "GaitReference",
+    "load_reference",
+    "SwingRun",
+    "SwingMetrics",
+    "simulate_swing",
+    "swing_metrics",
+    "compare_controllers",
+    "check_cycles",
+    "check_controller",
+    "PASSIVITY_TOLERANCE",
+    "MAX_CYCLES",
+    "INTEGRATORS",
+    "RK4_MAX_STEP",
+    "rk4_substeps",
+    "feedforward_torque",
+]
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +123,7 @@ module's rtol 1e-9: 6e-8 rad) and to 1e-8 rad, the damper work W to 4e-7 J (unde
 
 
 # --------------------------------------------------------------------------- reference
+
 
 @dataclass(frozen=True)
 class GaitReference:
@@ -160,8 +177,12 @@ class GaitReference:
     def leg_state(self, t) -> np.ndarray:
         """The leg state (:func:`~prosthesis_sym.model.layout.leg_state`) of the reference at time t [s]."""
         th1, w1 = self.thigh_angle(t), self.thigh_angle(t, 1)
-        values = {"theta1": th1, "omega1": w1, "theta2": th1 - self.knee_flexion(t),
-                  "omega2": w1 - self.knee_flexion(t, 1)}
+        values = {
+            "theta1": th1,
+            "omega1": w1,
+            "theta2": th1 - self.knee_flexion(t),
+            "omega2": w1 - self.knee_flexion(t, 1),
+        }
         return np.array([values[name] for name in _LEG_STATE.names], float)
 
     def hip_acceleration_mx(self, t: ca.MX) -> ca.MX:
@@ -195,7 +216,7 @@ def fourier_series(coef, omega: float, t, derivative: int = 0, cos=np.cos, sin=n
         elif derivative == 1:
             out = out + kw * (-a * s + b * c)
         else:
-            out = out - kw ** 2 * (a * c + b * s)
+            out = out - kw**2 * (a * c + b * s)
     return out
 
 
@@ -246,7 +267,9 @@ def load_reference(path: str | Path | None = None, harmonics: int = HARMONICS) -
         toe_off=(toe - strikes[0]) / frames,
         thigh=_fit(phase, np.radians(table[:, 2]), harmonics),
         flexion=_fit(phase, np.radians(table[:, 1]), harmonics),
-        percent=tuple(table[:, 0]), thigh_deg=tuple(table[:, 2]), flexion_deg=tuple(table[:, 1]),
+        percent=tuple(table[:, 0]),
+        thigh_deg=tuple(table[:, 2]),
+        flexion_deg=tuple(table[:, 1]),
         source=source,
     )
 
@@ -338,10 +361,21 @@ def _mr_rhs(p: np.ndarray) -> ca.Function:
     x, hip, v = ca.MX.sym("x", nx), ca.MX.sym("hip"), ca.MX.sym("v")
     out = ca.MX.sym("out_xdot", nx)
     j_x, j_hip, j_v = jacobians(x, hip, v, p)
-    jac = ca.Function("jac_knee_rhs", [x, hip, v, out], [j_x, j_hip, j_v], ["x", "hip", "v", "out_xdot"],
-                      ["jac_xdot_x", "jac_xdot_hip", "jac_xdot_v"])
-    return ca.Function("knee_rhs", [x, hip, v], [ode(x, hip, v, p)], ["x", "hip", "v"], ["xdot"],
-                       {"custom_jacobian": jac, "jac_penalty": 0})
+    jac = ca.Function(
+        "jac_knee_rhs",
+        [x, hip, v, out],
+        [j_x, j_hip, j_v],
+        ["x", "hip", "v", "out_xdot"],
+        ["jac_xdot_x", "jac_xdot_hip", "jac_xdot_v"],
+    )
+    return ca.Function(
+        "knee_rhs",
+        [x, hip, v],
+        [ode(x, hip, v, p)],
+        ["x", "hip", "v"],
+        ["xdot"],
+        {"custom_jacobian": jac, "jac_penalty": 0},
+    )
 
 
 def feedforward_torque(params: ParameterSet, reference: GaitReference, t) -> np.ndarray:
@@ -387,8 +421,11 @@ def _held_rk4(actuator: str):
 
     cache = _RK4_CACHE.__dict__.setdefault("steppers", {})
     if actuator not in cache:
-        cache[actuator] = (HeldRK4("knee_mr_ode", "knee_mr_outputs", _QUADRATURES, HARMONICS)
-                           if actuator == "damper" else HeldRK4("knee_torque_ode", harmonics=HARMONICS))
+        cache[actuator] = (
+            HeldRK4("knee_mr_ode", "knee_mr_outputs", _QUADRATURES, HARMONICS)
+            if actuator == "damper"
+            else HeldRK4("knee_torque_ode", harmonics=HARMONICS)
+        )
     return cache[actuator]
 
 
@@ -405,7 +442,7 @@ class _RK4Plant:
 
     def start(self, x0: np.ndarray) -> None:
         self.rk4.state[:] = 0.0
-        self.rk4.state[:self.nx] = x0
+        self.rk4.state[: self.nx] = x0
 
     def advance(self, held: float, t0: float) -> tuple[np.ndarray, float, float]:
         """``(x, W, R)`` at ``t0 + Ts`` with ``held`` on the actuator from ``t0`` [s]."""
@@ -415,16 +452,21 @@ class _RK4Plant:
         except FloatingPointError:
             raise RuntimeError(f"the simulation diverged at t = {t0:.4f} s") from None
         if self.quadratures:
-            return xa[:self.nx].copy(), float(xa[self.nx]), float(xa[self.nx + 1])
-        return xa[:self.nx].copy(), 0.0, 0.0
+            return xa[: self.nx].copy(), float(xa[self.nx]), float(xa[self.nx + 1])
+        return xa[: self.nx].copy(), 0.0, 0.0
 
 
 class _CvodesPlant:
     """The plant over one sample by CVODES (BDF, exact Jacobians), restarted at every sample."""
 
     def __init__(self, actuator: str, params: ParameterSet, reference: GaitReference, Ts: float):
-        opts = {"reltol": _RELTOL, "abstol": _ABSTOL, "linear_multistep_method": "bdf",
-                "newton_scheme": "direct", "max_num_steps": 100000}
+        opts = {
+            "reltol": _RELTOL,
+            "abstol": _ABSTOL,
+            "linear_multistep_method": "bdf",
+            "newton_scheme": "direct",
+            "max_num_steps": 100000,
+        }
         t, q = ca.MX.sym("t"), ca.MX.sym("q", 2)  # q = (held input, t0)
         hip = reference.hip_acceleration_mx(q[1] + t)
         self.quadratures = actuator == "damper"
@@ -432,8 +474,13 @@ class _CvodesPlant:
             p = np.asarray(params.knee_vector())
             x = ca.MX.sym("x", _KNEE_STATE.size)
             y = load_function("knee_mr_outputs")(x, q[0], p)
-            dae = {"x": x, "t": t, "p": q, "ode": _mr_rhs(p)(x, hip, q[0]),
-                   "quad": ca.vertcat(*(y[i] for i in _QUADRATURES))}
+            dae = {
+                "x": x,
+                "t": t,
+                "p": q,
+                "ode": _mr_rhs(p)(x, hip, q[0]),
+                "quad": ca.vertcat(*(y[i] for i in _QUADRATURES)),
+            }
         else:
             x = ca.MX.sym("x", _LEG_STATE.size)
             ode = load_function("knee_torque_ode")(x, hip, q[0], np.asarray(params.knee_vector()))
@@ -460,20 +507,26 @@ _PLANTS = {"rk4": _RK4Plant, "cvodes": _CvodesPlant}
 
 # --------------------------------------------------------------------------- simulation
 
+
 def _initial_state(controller: SwingController, params: ParameterSet, leg0: np.ndarray) -> np.ndarray:
     """The plant state at toe-off: the reference leg, and for the damper y = x (relaxed), z = 0, u at its coil."""
     if controller.actuator != "damper":
         return leg0.copy()
     th1, th2 = leg0[_LEG_STATE.index("theta1")], leg0[_LEG_STATE.index("theta2")]
-    damper = {"y": params.knee.x_mid + params.knee.moment_arm * (th2 - th1), "z": 0.0,
-              "u": controller.initial_voltage}
+    damper = {"y": params.knee.x_mid + params.knee.moment_arm * (th2 - th1), "z": 0.0, "u": controller.initial_voltage}
     return np.concatenate([leg0, [damper[name] for name in layout.DAMPER_STATE.names]])
 
 
-def simulate_swing(params: ParameterSet, controller: str | SwingController, cycles: int = 1,
-                   reference: GaitReference | None = None, Ts: float = SWING_SAMPLE_TIME,
-                   config: KneeControllerConfig | None = None, step: StepFunction | None = None,
-                   integrator: str = "auto") -> SwingRun:
+def simulate_swing(
+    params: ParameterSet,
+    controller: str | SwingController,
+    cycles: int = 1,
+    reference: GaitReference | None = None,
+    Ts: float = SWING_SAMPLE_TIME,
+    config: KneeControllerConfig | None = None,
+    step: StepFunction | None = None,
+    integrator: str = "auto",
+) -> SwingRun:
     """Simulate the swing phase of ``cycles`` strides under one controller.
 
     Parameters
@@ -540,12 +593,38 @@ def simulate_swing(params: ParameterSet, controller: str | SwingController, cycl
                     x, w_acc, r_acc = plant.advance(command.held, tk[k])
                 except RuntimeError as exc:
                     raise RuntimeError(f"{controller.name}: {exc}") from None
-    return _swing_run(controller, params, reference, Ts, m, cycles, states, voltage, demand, work, alpha_term,
-                      np.tile(np.asarray(phi_refs), cycles), tk)
+    return _swing_run(
+        controller,
+        params,
+        reference,
+        Ts,
+        m,
+        cycles,
+        states,
+        voltage,
+        demand,
+        work,
+        alpha_term,
+        np.tile(np.asarray(phi_refs), cycles),
+        tk,
+    )
 
 
-def _swing_run(controller: SwingController, params: ParameterSet, reference: GaitReference, Ts: float, m: int,
-               cycles: int, states, voltage, demand, work, alpha_term, phi_ref, tk) -> SwingRun:
+def _swing_run(
+    controller: SwingController,
+    params: ParameterSet,
+    reference: GaitReference,
+    Ts: float,
+    m: int,
+    cycles: int,
+    states,
+    voltage,
+    demand,
+    work,
+    alpha_term,
+    phi_ref,
+    tk,
+) -> SwingRun:
     """The :class:`SwingRun` of the sampled arrays, with the damper's torque and stored energy from its outputs."""
     cycle = np.repeat(np.arange(cycles), m)
     time = cycle * reference.stride_time + np.tile(tk, cycles)
@@ -558,13 +637,27 @@ def _swing_run(controller: SwingController, params: ParameterSet, reference: Gai
         energy = y[_OUTPUTS.index("S")]
         stored = energy - energy[::m][cycle]
     phi = states[:, _KNEE_STATE.index("theta1")] - states[:, _KNEE_STATE.index("theta2")]
-    return SwingRun(controller=controller.name, actuator=controller.actuator, Ts=float(Ts),
-                    moment_arm=float(params.knee.moment_arm), time=time, cycle=cycle, state=states, phi=phi,
-                    phi_ref=phi_ref, voltage=voltage, torque=torque, demand=demand, work=work, stored=stored,
-                    alpha_term=alpha_term)
+    return SwingRun(
+        controller=controller.name,
+        actuator=controller.actuator,
+        Ts=float(Ts),
+        moment_arm=float(params.knee.moment_arm),
+        time=time,
+        cycle=cycle,
+        state=states,
+        phi=phi,
+        phi_ref=phi_ref,
+        voltage=voltage,
+        torque=torque,
+        demand=demand,
+        work=work,
+        stored=stored,
+        alpha_term=alpha_term,
+    )
 
 
 # --------------------------------------------------------------------------- metrics
+
 
 @dataclass(frozen=True)
 class SwingMetrics:
@@ -618,7 +711,7 @@ def swing_metrics(run: SwingRun) -> SwingMetrics:
     k = int(np.argmax(-run.work)) if is_mr else 0
     return SwingMetrics(
         controller=run.controller,
-        rms_error_deg=float(np.sqrt(np.mean(err ** 2))),
+        rms_error_deg=float(np.sqrt(np.mean(err**2))),
         peak_error_deg=float(np.max(np.abs(err))),
         peak_voltage=float(np.max(run.voltage)) if is_mr else math.nan,
         mean_voltage=float(np.mean(run.voltage)) if is_mr else math.nan,
@@ -645,8 +738,13 @@ class Comparison:
     """Knee flexion of the extension stop [rad] (None without a stop)."""
 
 
-def compare_controllers(params: ParameterSet, controllers=CONTROLLERS, cycles: int = 1,
-                        reference: GaitReference | None = None, Ts: float = SWING_SAMPLE_TIME) -> Comparison:
+def compare_controllers(
+    params: ParameterSet,
+    controllers=CONTROLLERS,
+    cycles: int = 1,
+    reference: GaitReference | None = None,
+    Ts: float = SWING_SAMPLE_TIME,
+) -> Comparison:
     """:func:`simulate_swing` and :func:`swing_metrics` for each controller (validated first)."""
     controllers = tuple(check_controller(c) for c in controllers)
     cycles = check_cycles(cycles)
@@ -655,5 +753,6 @@ def compare_controllers(params: ParameterSet, controllers=CONTROLLERS, cycles: i
     for run in runs:
         log.info("%s: %d samples", run.controller, run.time.size)
     stop = params.knee.stop_angle if params.knee.stop_stiffness > 0.0 else None
-    return Comparison(runs, tuple(swing_metrics(r) for r in runs), float(Ts), params.knee.moment_arm, cycles,
-                      reference, stop)
+    return Comparison(
+        runs, tuple(swing_metrics(r) for r in runs), float(Ts), params.knee.moment_arm, cycles, reference, stop
+    )

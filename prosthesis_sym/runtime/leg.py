@@ -19,8 +19,16 @@ from ..model import layout
 from ..parameters import LegParams
 from .functions import load_function, manifest
 
-__all__ = ["linear_model", "linear_models", "LegStepper", "FreeResponse", "simulate_free", "simulate_rk4", "leg_integrator",
-           "check_segments"]
+__all__ = [
+    "linear_model",
+    "linear_models",
+    "LegStepper",
+    "FreeResponse",
+    "simulate_free",
+    "simulate_rk4",
+    "leg_integrator",
+    "check_segments",
+]
 
 DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-10
@@ -30,8 +38,10 @@ def check_segments(leg: LegParams) -> None:
     """The generated leg functions exist for one chain length; refuse parameters of another."""
     generated = manifest()["segments"]
     if leg.segments != generated:
-        raise InputError(f"the generated leg functions have {generated} segments, the parameters "
-                         f"{leg.segments}; regenerate or use {generated}-segment parameters")
+        raise InputError(
+            f"the generated leg functions have {generated} segments, the parameters "
+            f"{leg.segments}; regenerate or use {generated}-segment parameters"
+        )
 
 
 def linear_model(leg: LegParams, inputs: str = "knee", x_eq=None, u_eq=None) -> LinearModel:
@@ -63,9 +73,17 @@ def linear_model(leg: LegParams, inputs: str = "knee", x_eq=None, u_eq=None) -> 
     c = np.zeros((len(angles), states.size))
     for row, i in enumerate(angles):
         c[row, i] = 1.0
-    return LinearModel(A=a, B=b[:, cols], C=c, D=np.zeros((len(angles), len(cols))), state=states.names,
-                       input=tuple(torques.names[j] for j in cols), output=tuple(states.names[i] for i in angles),
-                       x_eq=x_eq, u_eq=u_eq)
+    return LinearModel(
+        A=a,
+        B=b[:, cols],
+        C=c,
+        D=np.zeros((len(angles), len(cols))),
+        state=states.names,
+        input=tuple(torques.names[j] for j in cols),
+        output=tuple(states.names[i] for i in angles),
+        x_eq=x_eq,
+        u_eq=u_eq,
+    )
 
 
 def linear_models(legs, inputs: str = "knee") -> list[LinearModel]:
@@ -88,22 +106,34 @@ def linear_models(legs, inputs: str = "knee") -> list[LinearModel]:
     if cols is None:
         raise InputError(f"unknown inputs {inputs!r}; choose knee or all")
     p = np.array([leg.vector() for leg in legs], float).T
-    a, b = load_function("leg_jacobians").map(len(legs))(np.tile(x_eq[:, None], (1, len(legs))),
-                                                          np.tile(u_eq[:, None], (1, len(legs))), p)
+    a, b = load_function("leg_jacobians").map(len(legs))(
+        np.tile(x_eq[:, None], (1, len(legs))), np.tile(u_eq[:, None], (1, len(legs))), p
+    )
     a, b = np.array(a), np.array(b)  # (nx, nx * legs), (nx, nu * legs)
     angles = [i for i, name in enumerate(states.names) if name.startswith("theta")]
     c = np.zeros((len(angles), states.size))
     for row, i in enumerate(angles):
         c[row, i] = 1.0
     nx, nu = states.size, torques.size
-    return [LinearModel(A=a[:, k * nx:(k + 1) * nx], B=b[:, k * nu:(k + 1) * nu][:, cols], C=c,
-                        D=np.zeros((len(angles), len(cols))), state=states.names,
-                        input=tuple(torques.names[j] for j in cols), output=tuple(states.names[i] for i in angles),
-                        x_eq=x_eq, u_eq=u_eq) for k in range(len(legs))]
+    return [
+        LinearModel(
+            A=a[:, k * nx : (k + 1) * nx],
+            B=b[:, k * nu : (k + 1) * nu][:, cols],
+            C=c,
+            D=np.zeros((len(angles), len(cols))),
+            state=states.names,
+            input=tuple(torques.names[j] for j in cols),
+            output=tuple(states.names[i] for i in angles),
+            x_eq=x_eq,
+            u_eq=u_eq,
+        )
+        for k in range(len(legs))
+    ]
 
 
-def leg_integrator(grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-                   backend: str = "serialized") -> ca.Function:
+def leg_integrator(
+    grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, backend: str = "serialized"
+) -> ca.Function:
     """CVODES (BDF, exact Jacobian) over a time grid [s].
 
     Returns a CasADi integrator with inputs ``x0``, ``u`` (held over the grid) and ``p``.
@@ -118,8 +148,14 @@ def leg_integrator(grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
     x, u, p = sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", np_)
     grid = np.asarray(grid, float)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 100000}
-    return ca.integrator("leg_cvodes", "cvodes", {"x": x, "u": u, "p": p, "ode": ode(x, u, p)},
-                         float(grid[0]), grid[1:] if grid.size > 1 else grid, opts)
+    return ca.integrator(
+        "leg_cvodes",
+        "cvodes",
+        {"x": x, "u": u, "p": p, "ode": ode(x, u, p)},
+        float(grid[0]),
+        grid[1:] if grid.size > 1 else grid,
+        opts,
+    )
 
 
 class LegStepper:
@@ -191,8 +227,15 @@ def _check_initial(x0, n) -> np.ndarray:
     return x0
 
 
-def simulate_free(leg: LegParams, x0, duration: float = 10.0, dt: float = 0.01,
-                  rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, u=None) -> FreeResponse:
+def simulate_free(
+    leg: LegParams,
+    x0,
+    duration: float = 10.0,
+    dt: float = 0.01,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    u=None,
+) -> FreeResponse:
     """Free (or constant-input) response with CVODES, sampled every ``dt`` [s] up to ``duration`` [s]."""
     check_segments(leg)
     if not (np.isfinite(duration) and duration > 0):

@@ -64,20 +64,54 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from .. import validate
-from ..control.walk import (STATES, WALK_SAMPLE_TIME, WalkControllerConfig, walk_controller_config,
-                            walk_controller_step, walk_initial_state)
+from ..control.walk import (
+    WALK_SAMPLE_TIME,
+    WalkControllerConfig,
+    walk_controller_config,
+    walk_controller_step,
+    walk_initial_state,
+)
 from ..errors import InputError, ParameterError
 from ..model import layout
 from ..parameters import DamperParams, KneeMount, ParameterSet, damper_preset, scaled_leg, walking_parameters
-from .walk_reference import HARMONICS, PATH_HARMONICS, WalkingReference, winter_ensemble, walking_reference
+from .walk_reference import HARMONICS, PATH_HARMONICS, WalkingReference, walking_reference, winter_ensemble
 
-__all__ = ["HIP_STIFFNESS", "WEAK_HIP_STIFFNESS", "HIP_STIFFNESS_RANGE", "Wearer", "hip_damping", "walking_subject",
-           "WALK_CONTROLLERS", "WalkCommand", "WalkController", "walk_controller", "WalkRun", "simulate_walk",
-           "WalkMetrics", "walk_metrics", "MAX_STRIDES", "RK4_SUBSTEPS", "CONTACT_ON", "CONTACT_OFF",
-           "tuned_constant_voltage", "stride_cycles", "check_strides", "check_controller", "CONTROLLER_NAMES",
-           "FIRST_STEADY_STRIDE", "TORQUE_GAINS", "TORQUE_LIMIT", "Target", "walking_targets",
-           "walking_subject_from_file", "TARGET_CADENCES", "check_fault_at", "stance_after", "safe_voltage_rule",
-           "SAFE_STANCE_KNEE"]
+__all__ = [
+    "HIP_STIFFNESS",
+    "WEAK_HIP_STIFFNESS",
+    "HIP_STIFFNESS_RANGE",
+    "Wearer",
+    "hip_damping",
+    "walking_subject",
+    "WALK_CONTROLLERS",
+    "WalkCommand",
+    "WalkController",
+    "walk_controller",
+    "WalkRun",
+    "simulate_walk",
+    "WalkMetrics",
+    "walk_metrics",
+    "MAX_STRIDES",
+    "RK4_SUBSTEPS",
+    "CONTACT_ON",
+    "CONTACT_OFF",
+    "tuned_constant_voltage",
+    "stride_cycles",
+    "check_strides",
+    "check_controller",
+    "CONTROLLER_NAMES",
+    "FIRST_STEADY_STRIDE",
+    "TORQUE_GAINS",
+    "TORQUE_LIMIT",
+    "Target",
+    "walking_targets",
+    "walking_subject_from_file",
+    "TARGET_CADENCES",
+    "check_fault_at",
+    "stance_after",
+    "safe_voltage_rule",
+    "SAFE_STANCE_KNEE",
+]
 
 log = logging.getLogger(__name__)
 
@@ -119,8 +153,13 @@ TORQUE_GAINS = (400.0, 0.7)
 TORQUE_LIMIT = 120.0
 """The ideal actuator's torque limit [N m] (1.5 N m/kg at 80 kg, above any knee moment of walking)."""
 
-CONTROLLER_NAMES = {"semi-active": "phase-aware semi-active", "constant": "constant voltage (tuned)",
-                    "passive-0": "passive 0 V", "passive-max": "passive Vmax", "torque": "ideal torque actuator"}
+CONTROLLER_NAMES = {
+    "semi-active": "phase-aware semi-active",
+    "constant": "constant voltage (tuned)",
+    "passive-0": "passive 0 V",
+    "passive-max": "passive Vmax",
+    "torque": "ideal torque actuator",
+}
 """How tables and figures name each controller (``--controller`` and the JSON use the keys)."""
 
 
@@ -141,30 +180,44 @@ class Wearer:
     support_hz: tuple[float, float] = SUPPORT_HZ
 
     def __post_init__(self) -> None:
-        validate.in_range("--hip-stiffness", self.hip_stiffness, *HIP_STIFFNESS_RANGE, unit="N m/rad",
-                          error=InputError)
+        validate.in_range("--hip-stiffness", self.hip_stiffness, *HIP_STIFFNESS_RANGE, unit="N m/rad", error=InputError)
         validate.in_range("hip damping ratio", self.hip_damping_ratio, 0.05, 5.0, error=InputError)
         for hz in self.support_hz:
             validate.in_range("support frequency", hz, 0.01, 20.0, unit="Hz", error=InputError)
 
 
-def walking_subject(height: float = 1.77, body_mass: float = 80.0, damper: DamperParams | None = None,
-                    knee: KneeMount | None = None, source: str | None = None) -> ParameterSet:
+def walking_subject(
+    height: float = 1.77,
+    body_mass: float = 80.0,
+    damper: DamperParams | None = None,
+    knee: KneeMount | None = None,
+    source: str | None = None,
+) -> ParameterSet:
     """The walking subject: Winter's three segments scaled to ``height`` [m] and ``body_mass`` [kg] with their
     moments of inertia (the loaded leg needs them: a point-mass foot has none about its own CoM), the body and
     ground of :func:`~prosthesis_sym.parameters.walking_parameters`, the paper's damper and the default knee."""
     leg = scaled_leg(height, body_mass, layout.WALK_LEG_SEGMENTS, with_inertia=True)
-    return ParameterSet(leg=leg, damper=damper or damper_preset(), knee=knee or KneeMount(),
-                        source=source or f"Winter-scaled subject, {height:g} m, {body_mass:g} kg",
-                        walk=walking_parameters(height, body_mass))
+    return ParameterSet(
+        leg=leg,
+        damper=damper or damper_preset(),
+        knee=knee or KneeMount(),
+        source=source or f"Winter-scaled subject, {height:g} m, {body_mass:g} kg",
+        walk=walking_parameters(height, body_mass),
+    )
 
 
 def _swing_inertia(params: ParameterSet) -> float:
     """The straight leg's moment of inertia about the hip [kg m^2] (thigh, shank, foot)."""
     leg, body = params.leg, params.walk
     foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
-    return (leg.m[0] * leg.r[0] ** 2 + leg.inertia[0] + leg.m[1] * (leg.l[0] + leg.r[1]) ** 2 + leg.inertia[1]
-            + leg.m[2] * (leg.l[0] + foot) ** 2 + leg.inertia[2])
+    return (
+        leg.m[0] * leg.r[0] ** 2
+        + leg.inertia[0]
+        + leg.m[1] * (leg.l[0] + leg.r[1]) ** 2
+        + leg.inertia[1]
+        + leg.m[2] * (leg.l[0] + foot) ** 2
+        + leg.inertia[2]
+    )
 
 
 def hip_damping(params: ParameterSet, wearer: Wearer) -> float:
@@ -176,10 +229,11 @@ def _shank_inertia(params: ParameterSet) -> float:
     """The shank and foot's moment of inertia about the knee [kg m^2] (the ideal actuator's load)."""
     leg, body = params.leg, params.walk
     foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
-    return leg.m[1] * leg.r[1] ** 2 + leg.inertia[1] + leg.m[2] * foot ** 2 + leg.inertia[2]
+    return leg.m[1] * leg.r[1] ** 2 + leg.inertia[1] + leg.m[2] * foot**2 + leg.inertia[2]
 
 
 # --------------------------------------------------------------------------- controllers
+
 
 @dataclass(frozen=True)
 class WalkCommand:
@@ -267,19 +321,28 @@ def _constant(params, reference, wearer, config):
 
 WALK_CONTROLLERS = {
     "semi-active": lambda params, reference, wearer, config: PhaseAware(
-        "semi-active", config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)),
+        "semi-active", config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)
+    ),
     "constant": _constant,
     "passive-0": lambda params, reference, wearer, config: ConstantVoltage("passive-0", 0.0),
     "passive-max": lambda params, reference, wearer, config: ConstantVoltage("passive-max", params.damper.v_max),
     "torque": lambda params, reference, wearer, config: IdealTorque(
-        "torque", reference, TORQUE_GAINS[0],
-        2.0 * TORQUE_GAINS[1] * math.sqrt(TORQUE_GAINS[0] * _shank_inertia(params))),
+        "torque",
+        reference,
+        TORQUE_GAINS[0],
+        2.0 * TORQUE_GAINS[1] * math.sqrt(TORQUE_GAINS[0] * _shank_inertia(params)),
+    ),
 }
 """Factories ``(params, reference, wearer, config) -> WalkController`` by name (:data:`CONTROLLER_NAMES`)."""
 
 
-def walk_controller(name: str, params: ParameterSet, reference: WalkingReference, wearer: Wearer,
-                    config: WalkControllerConfig | None = None) -> WalkController:
+def walk_controller(
+    name: str,
+    params: ParameterSet,
+    reference: WalkingReference,
+    wearer: Wearer,
+    config: WalkControllerConfig | None = None,
+) -> WalkController:
     """The controller registered as ``name``."""
     return WALK_CONTROLLERS[check_controller(name)](params, reference, wearer, config)
 
@@ -302,6 +365,7 @@ def check_strides(strides) -> int:
 
 
 # --------------------------------------------------------------------------- the simulation
+
 
 @dataclass(frozen=True)
 class WalkRun:
@@ -394,8 +458,9 @@ def _stepper(actuator: str, knots: int):
     return WalkStepper(actuator, WearerSeries(HARMONICS, PATH_HARMONICS, knots))
 
 
-def _initial_state(params: ParameterSet, reference: WalkingReference, actuator: str,
-                   voltage: float) -> tuple[np.ndarray, float]:
+def _initial_state(
+    params: ParameterSet, reference: WalkingReference, actuator: str, voltage: float
+) -> tuple[np.ndarray, float]:
     """The state at the first heel strike and the hip's height [m] there: the reference's thigh, the knee extended
     (a prosthetic knee lands straight; Winter's intact knee lands at 4 deg), the foot at Winter's ankle angle, the
     heel just touching the ground, the body on its path's velocity, the damper relaxed (y = x, z = 0) at
@@ -408,34 +473,71 @@ def _initial_state(params: ParameterSet, reference: WalkingReference, actuator: 
     ankle_y = -leg.l[0] * math.cos(th1) - leg.l[1] * math.cos(th2)
     heel_y = ankle_y + body.heel_x * math.sin(th3) + body.heel_y * math.cos(th3)
     vx, vy = (float(v) for v in reference.body_path(0.0, 1))
-    values = {"hip_x": 0.0, "hip_vx": vx, "hip_y": -heel_y, "hip_vy": vy, "theta1": th1, "omega1": w1,
-              "theta2": th2, "omega2": w2, "theta3": th3, "omega3": w3,
-              "y": params.knee.x_mid + params.knee.moment_arm * (th2 - th1), "z": 0.0, "u": voltage}
+    values = {
+        "hip_x": 0.0,
+        "hip_vx": vx,
+        "hip_y": -heel_y,
+        "hip_vy": vy,
+        "theta1": th1,
+        "omega1": w1,
+        "theta2": th2,
+        "omega2": w2,
+        "theta3": th3,
+        "omega3": w3,
+        "y": params.knee.x_mid + params.knee.moment_arm * (th2 - th1),
+        "z": 0.0,
+        "u": voltage,
+    }
     states = layout.walk_state() if actuator == "damper" else layout.walk_torque_state()
     return np.array([values[n] for n in states.names]), -heel_y
 
 
-def _wearer_array(params: ParameterSet, reference: WalkingReference, wearer: Wearer, hip_height: float,
-                  weight: float) -> np.ndarray:
+def _wearer_array(
+    params: ParameterSet, reference: WalkingReference, wearer: Wearer, hip_height: float, weight: float
+) -> np.ndarray:
     from .fastcall.walking import WEARER_FIELDS
-
     from .walk_reference import _fourier
 
     mass = params.walk.body_mass
     (fx, fy) = (2.0 * math.pi * hz for hz in wearer.support_hz)
-    head = {"omega": reference.omega, "hip_stiffness": wearer.hip_stiffness,
-            "hip_damping": hip_damping(params, wearer), "support_kx": mass * fx ** 2, "support_dx": 2 * mass * fx,
-            "support_ky": mass * fy ** 2, "support_dy": 2 * mass * fy, "speed": reference.speed,
-            "x0": -float(_fourier(reference.path_x, reference.omega, 0.0)),
-            "y0": hip_height - float(_fourier(reference.path_y, reference.omega, 0.0)), "weight": weight, "t0": 0.0}
-    return np.concatenate([[head[f] for f in WEARER_FIELDS], reference.thigh, reference.path_x, reference.path_y,
-                           reference.other_leg_x.coefficients.ravel(), reference.other_leg_y.coefficients.ravel()])
+    head = {
+        "omega": reference.omega,
+        "hip_stiffness": wearer.hip_stiffness,
+        "hip_damping": hip_damping(params, wearer),
+        "support_kx": mass * fx**2,
+        "support_dx": 2 * mass * fx,
+        "support_ky": mass * fy**2,
+        "support_dy": 2 * mass * fy,
+        "speed": reference.speed,
+        "x0": -float(_fourier(reference.path_x, reference.omega, 0.0)),
+        "y0": hip_height - float(_fourier(reference.path_y, reference.omega, 0.0)),
+        "weight": weight,
+        "t0": 0.0,
+    }
+    return np.concatenate(
+        [
+            [head[f] for f in WEARER_FIELDS],
+            reference.thigh,
+            reference.path_x,
+            reference.path_y,
+            reference.other_leg_x.coefficients.ravel(),
+            reference.other_leg_y.coefficients.ravel(),
+        ]
+    )
 
 
-def simulate_walk(params: ParameterSet, controller: str | WalkController, strides: int = 10, cadence: float = 1.0,
-                  wearer: Wearer | None = None, Ts: float = WALK_SAMPLE_TIME,
-                  config: WalkControllerConfig | None = None, substeps: int = RK4_SUBSTEPS,
-                  fault_at: float | None = None, fault_stride: int = FIRST_STEADY_STRIDE) -> WalkRun:
+def simulate_walk(
+    params: ParameterSet,
+    controller: str | WalkController,
+    strides: int = 10,
+    cadence: float = 1.0,
+    wearer: Wearer | None = None,
+    Ts: float = WALK_SAMPLE_TIME,
+    config: WalkControllerConfig | None = None,
+    substeps: int = RK4_SUBSTEPS,
+    fault_at: float | None = None,
+    fault_stride: int = FIRST_STEADY_STRIDE,
+) -> WalkRun:
     """Walk ``strides`` strides from one heel strike, with no reset between them.
 
     Parameters
@@ -478,13 +580,15 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
     stepper = _stepper(controller.actuator, reference.other_leg_x.knots)
     state0 = controller.start()
     first = controller.step(state0, 0.0, 0.0, 0.0, 0.0)[1]  # the coil's voltage at the start (damper only)
-    x0, hip_height = _initial_state(params, reference, controller.actuator,
-                                    first.voltage if controller.actuator == "damper" else 0.0)
+    x0, hip_height = _initial_state(
+        params, reference, controller.actuator, first.voltage if controller.actuator == "damper" else 0.0
+    )
     stepper.state[:] = 0.0
-    stepper.state[:x0.size] = x0
+    stepper.state[: x0.size] = x0
     stepper.p[:] = params.walk_vector()
     stepper.wearer[:] = _wearer_array(params, reference, wearer, hip_height, weight)
     from .fastcall.walking import WEARER_FIELDS
+
     i_t0, i_x0 = WEARER_FIELDS.index("t0"), WEARER_FIELDS.index("x0")
     from .walk_reference import _fourier
 
@@ -505,8 +609,7 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
     fault_time = math.inf
     if fault_at is not None:
         fault_at = check_fault_at(fault_at)
-        fault_stride = validate.integer("fault stride", fault_stride, minimum=1, maximum=strides - 1,
-                                        error=InputError)
+        fault_stride = validate.integer("fault stride", fault_stride, minimum=1, maximum=strides - 1, error=InputError)
     state = state0
     k = 0
     for k in range(n_max):
@@ -524,8 +627,11 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
             w = stepper.wearer
             phase = min((t - w[i_t0]) / reference.stride_time, 1.0)
             # The body's forward path stays continuous across the reset of the wearer's clock.
-            x_ref = w[i_x0] + reference.speed * (t - w[i_t0]) + float(
-                _fourier(reference.path_x, reference.omega, phase * reference.stride_time))
+            x_ref = (
+                w[i_x0]
+                + reference.speed * (t - w[i_t0])
+                + float(_fourier(reference.path_x, reference.omega, phase * reference.stride_time))
+            )
             w[i_x0] = x_ref - float(_fourier(reference.path_x, reference.omega, 0.0))
             w[i_t0] = t
             heel_strikes.append(t)
@@ -538,7 +644,7 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
         inputs[k] = stepper.u
         command[k], voltage[k], gait[k] = cmd.held, cmd.voltage, cmd.state
         if controller.actuator == "damper":
-            quad[k] = stepper.state[nx:nx + 2]
+            quad[k] = stepper.state[nx : nx + 2]
         if len(heel_strikes) > strides:
             break
         if stepper.state[i_hip_y] < FALLEN * hip_height:
@@ -553,15 +659,34 @@ def simulate_walk(params: ParameterSet, controller: str | WalkController, stride
             break
     n = k + 1
     other = inputs[:n, 5:7]
-    return WalkRun(controller=controller.name, actuator=controller.actuator, Ts=float(Ts), time=np.arange(n) * Ts,
-                   state=states[:n], outputs=outputs[:n], hip_torque=inputs[:n, 0], other_leg=other,
-                   support=inputs[:n, 3:5], command=command[:n], voltage=voltage[:n], gait_state=gait[:n],
-                   work=quad[:n, 0], alpha_term=quad[:n, 1], heel_strikes=tuple(heel_strikes),
-                   toe_offs=tuple(toe_offs), fell=fell, body_weight=weight, reference=reference, params=params,
-                   wearer=wearer, fault_time=fault_time if math.isfinite(fault_time) else None)
+    return WalkRun(
+        controller=controller.name,
+        actuator=controller.actuator,
+        Ts=float(Ts),
+        time=np.arange(n) * Ts,
+        state=states[:n],
+        outputs=outputs[:n],
+        hip_torque=inputs[:n, 0],
+        other_leg=other,
+        support=inputs[:n, 3:5],
+        command=command[:n],
+        voltage=voltage[:n],
+        gait_state=gait[:n],
+        work=quad[:n, 0],
+        alpha_term=quad[:n, 1],
+        heel_strikes=tuple(heel_strikes),
+        toe_offs=tuple(toe_offs),
+        fell=fell,
+        body_weight=weight,
+        reference=reference,
+        params=params,
+        wearer=wearer,
+        fault_time=fault_time if math.isfinite(fault_time) else None,
+    )
 
 
 # --------------------------------------------------------------------------- metrics
+
 
 def stride_cycles(run: WalkRun, values: np.ndarray, points: int = 101) -> np.ndarray:
     """``values`` of each complete stride resampled at ``points`` fractions of its cycle (0 to 100 %):
@@ -627,10 +752,30 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
     complete = len(run.heel_strikes) - 1
     start = first if complete > first else 0
     if complete < 1:
-        return WalkMetrics(run.controller, 0, True, nan, nan, nan, nan, nan, nan, nan, nan, nan, (nan, nan), nan, nan,
-                           bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
-                           float(np.sqrt(np.mean(run.hip_torque ** 2))), float(np.max(np.abs(run.hip_torque))),
-                           (nan, nan), (nan, nan), (nan, nan), float(np.degrees(np.max(run.knee_flexion))))
+        return WalkMetrics(
+            run.controller,
+            0,
+            True,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            (nan, nan),
+            nan,
+            nan,
+            bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
+            float(np.sqrt(np.mean(run.hip_torque**2))),
+            float(np.max(np.abs(run.hip_torque))),
+            (nan, nan),
+            (nan, nan),
+            (nan, nan),
+            float(np.degrees(np.max(run.knee_flexion))),
+        )
     knee = np.degrees(stride_cycles(run, run.knee_flexion))[start:]
     grf = stride_cycles(run, run.vgrf)[start:]
     pct = np.linspace(0.0, 100.0, knee.shape[1])
@@ -647,7 +792,7 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
     toe = [t for t in run.toe_offs]
     strikes = run.heel_strikes
     toe_pct = []
-    for a, b in zip(strikes[start:-1], strikes[start + 1:]):
+    for a, b in zip(strikes[start:-1], strikes[start + 1 :]):
         inside = [t for t in toe if a < t < b]
         if inside:
             toe_pct.append(100.0 * (inside[0] - a) / (b - a))
@@ -662,10 +807,15 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
     hip = run.hip_torque[window]
     stance_knee = [float(np.max(row[pct <= STANCE_WINDOW])) for row in knee]
     return WalkMetrics(
-        controller=run.controller, strides=len(knee), fell=run.fell,
-        stride_time=float(np.mean(np.diff(strikes[start:]))), toe_off_pct=toe_off,
-        stance_peak_deg=float(mean_knee[i_st]), stance_peak_pct=float(pct[i_st]),
-        swing_peak_deg=float(mean_knee[i_sw]), swing_peak_pct=float(pct[i_sw]),
+        controller=run.controller,
+        strides=len(knee),
+        fell=run.fell,
+        stride_time=float(np.mean(np.diff(strikes[start:]))),
+        toe_off_pct=toe_off,
+        stance_peak_deg=float(mean_knee[i_st]),
+        stance_peak_pct=float(pct[i_st]),
+        swing_peak_deg=float(mean_knee[i_sw]),
+        swing_peak_pct=float(pct[i_sw]),
         heel_strike_knee_deg=float(np.mean(knee[:, 0])),
         knee_rms_deg=float(np.sqrt(np.mean((knee_at - winter_knee) ** 2))),
         loading_pct=float(pct[loading]) if loading is not None else nan,
@@ -673,8 +823,9 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
         vgrf_rms_bw=float(np.sqrt(np.mean((grf_at[stance_mask] - winter_grf[stance_mask]) ** 2))),
         stride_change_deg=float(max(changes)) if changes else nan,
         passive=bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
-        hip_torque_rms=float(np.sqrt(np.mean(hip ** 2))), hip_torque_peak=float(np.max(np.abs(hip))),
-        support_rms_bw=tuple(float(v) for v in np.sqrt(np.mean(support ** 2, axis=0))),
+        hip_torque_rms=float(np.sqrt(np.mean(hip**2))),
+        hip_torque_peak=float(np.max(np.abs(hip))),
+        support_rms_bw=tuple(float(v) for v in np.sqrt(np.mean(support**2, axis=0))),
         support_mean_bw=tuple(float(v) for v in np.mean(support, axis=0)),
         support_peak_bw=tuple(float(v) for v in np.max(np.abs(support), axis=0)),
         max_stance_knee_deg=float(max(stance_knee)),
@@ -686,6 +837,7 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
     """The one voltage [V] in [0, v_max] that best walks at Winter's cadence: golden-section search on the knee's
     RMS difference from Winter's mean over the strides after the first two (a prosthetist tuning a single-speed
     hydraulic knee at the patient's usual speed). Cached per subject and wearer."""
+
     def cost(v: float) -> float:
         run = simulate_walk(params, ConstantVoltage("constant", v), strides, 1.0, wearer)
         m = walk_metrics(run, first=2)
@@ -730,8 +882,13 @@ def _within(value: float, low: float, high: float) -> bool:
     return math.isfinite(value) and low <= value <= high
 
 
-def walking_targets(params: ParameterSet, wearer: Wearer, runs: list[WalkRun] | None = None,
-                    metrics: list[WalkMetrics] | None = None, strides: int = 10) -> list[Target]:
+def walking_targets(
+    params: ParameterSet,
+    wearer: Wearer,
+    runs: list[WalkRun] | None = None,
+    metrics: list[WalkMetrics] | None = None,
+    strides: int = 10,
+) -> list[Target]:
     """The targets of issue 21 measured on this subject: the phase-aware knee's shape against Winter's, the ground
     reaction, what the controller adds over 0 V (at ``wearer``'s hip and at :data:`WEAK_HIP_STIFFNESS`), the limit
     cycle, passivity and the swing peak at :data:`TARGET_CADENCES`. ``runs`` and ``metrics`` at ``wearer``'s hip and
@@ -747,43 +904,91 @@ def walking_targets(params: ParameterSet, wearer: Wearer, runs: list[WalkRun] | 
     weak = Wearer(WEAK_HIP_STIFFNESS, wearer.hip_damping_ratio, wearer.support_hz)
     weak_semi, weak_zero = measured("semi-active", weak), measured("passive-0", weak)
     out = [
-        Target("semi-active: stance flexion peak", f"{semi.stance_peak_deg:.1f} deg at {semi.stance_peak_pct:.0f} %",
-               "10 to 25 deg at 8 to 20 %", _within(semi.stance_peak_deg, 10, 25) and
-               _within(semi.stance_peak_pct, 8, 20)),
-        Target("semi-active: swing flexion peak", f"{semi.swing_peak_deg:.1f} deg at {semi.swing_peak_pct:.0f} %",
-               "55 to 70 deg at 65 to 78 %", _within(semi.swing_peak_deg, 55, 70) and
-               _within(semi.swing_peak_pct, 65, 78)),
-        Target("semi-active: knee at heel strike", f"{semi.heel_strike_knee_deg:.1f} deg",
-               "within 5 deg of full extension", _within(semi.heel_strike_knee_deg, -5, 5)),
-        Target("semi-active: knee RMS against Winter", f"{semi.knee_rms_deg:.1f} deg", "<= 8 deg",
-               _within(semi.knee_rms_deg, 0, 8)),
-        Target("semi-active: loading after heel strike", f"{semi.loading_pct:.0f} % of the cycle",
-               f"<= 3 % (vGRF > {LOADING_LEVEL:g} BW)", _within(semi.loading_pct, 0, 3)),
-        Target("semi-active: vGRF peaks", f"{semi.vgrf_peaks_bw[0]:.2f} and {semi.vgrf_peaks_bw[1]:.2f} BW",
-               "0.9 to 1.4 BW each", all(_within(v, 0.9, 1.4) for v in semi.vgrf_peaks_bw)),
-        Target("semi-active: vGRF RMS over stance", f"{semi.vgrf_rms_bw:.2f} BW", "<= 0.2 BW",
-               _within(semi.vgrf_rms_bw, 0, 0.2)),
-        Target(f"0 V vs semi-active, hip {wearer.hip_stiffness:g} N m/rad",
-               f"{zero.max_stance_knee_deg:.1f} vs {semi.max_stance_knee_deg:.1f} deg (hip "
-               f"{zero.hip_torque_rms:.0f} vs {semi.hip_torque_rms:.0f} N m RMS)",
-               "0 V flexes >= 5 deg more", zero.max_stance_knee_deg - semi.max_stance_knee_deg >= 5.0),
-        Target(f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): 0 V",
-               f"{weak_zero.max_stance_knee_deg:.1f} deg" + (", fell" if weak_zero.fell else ""),
-               "buckles (> 35 deg, or falls)", weak_zero.fell or weak_zero.max_stance_knee_deg > 35.0),
-        Target(f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): semi-active",
-               f"{weak_semi.max_stance_knee_deg:.1f} deg" + (", fell" if weak_semi.fell else ""), "<= 25 deg",
-               not weak_semi.fell and weak_semi.max_stance_knee_deg <= 25.0),
-        Target("semi-active: stride-to-stride change", f"{semi.stride_change_deg:.2f} deg RMS",
-               f"<= 1 deg after stride {FIRST_STEADY_STRIDE}", _within(semi.stride_change_deg, 0, 1.0)),
+        Target(
+            "semi-active: stance flexion peak",
+            f"{semi.stance_peak_deg:.1f} deg at {semi.stance_peak_pct:.0f} %",
+            "10 to 25 deg at 8 to 20 %",
+            _within(semi.stance_peak_deg, 10, 25) and _within(semi.stance_peak_pct, 8, 20),
+        ),
+        Target(
+            "semi-active: swing flexion peak",
+            f"{semi.swing_peak_deg:.1f} deg at {semi.swing_peak_pct:.0f} %",
+            "55 to 70 deg at 65 to 78 %",
+            _within(semi.swing_peak_deg, 55, 70) and _within(semi.swing_peak_pct, 65, 78),
+        ),
+        Target(
+            "semi-active: knee at heel strike",
+            f"{semi.heel_strike_knee_deg:.1f} deg",
+            "within 5 deg of full extension",
+            _within(semi.heel_strike_knee_deg, -5, 5),
+        ),
+        Target(
+            "semi-active: knee RMS against Winter",
+            f"{semi.knee_rms_deg:.1f} deg",
+            "<= 8 deg",
+            _within(semi.knee_rms_deg, 0, 8),
+        ),
+        Target(
+            "semi-active: loading after heel strike",
+            f"{semi.loading_pct:.0f} % of the cycle",
+            f"<= 3 % (vGRF > {LOADING_LEVEL:g} BW)",
+            _within(semi.loading_pct, 0, 3),
+        ),
+        Target(
+            "semi-active: vGRF peaks",
+            f"{semi.vgrf_peaks_bw[0]:.2f} and {semi.vgrf_peaks_bw[1]:.2f} BW",
+            "0.9 to 1.4 BW each",
+            all(_within(v, 0.9, 1.4) for v in semi.vgrf_peaks_bw),
+        ),
+        Target(
+            "semi-active: vGRF RMS over stance",
+            f"{semi.vgrf_rms_bw:.2f} BW",
+            "<= 0.2 BW",
+            _within(semi.vgrf_rms_bw, 0, 0.2),
+        ),
+        Target(
+            f"0 V vs semi-active, hip {wearer.hip_stiffness:g} N m/rad",
+            f"{zero.max_stance_knee_deg:.1f} vs {semi.max_stance_knee_deg:.1f} deg (hip "
+            f"{zero.hip_torque_rms:.0f} vs {semi.hip_torque_rms:.0f} N m RMS)",
+            "0 V flexes >= 5 deg more",
+            zero.max_stance_knee_deg - semi.max_stance_knee_deg >= 5.0,
+        ),
+        Target(
+            f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): 0 V",
+            f"{weak_zero.max_stance_knee_deg:.1f} deg" + (", fell" if weak_zero.fell else ""),
+            "buckles (> 35 deg, or falls)",
+            weak_zero.fell or weak_zero.max_stance_knee_deg > 35.0,
+        ),
+        Target(
+            f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): semi-active",
+            f"{weak_semi.max_stance_knee_deg:.1f} deg" + (", fell" if weak_semi.fell else ""),
+            "<= 25 deg",
+            not weak_semi.fell and weak_semi.max_stance_knee_deg <= 25.0,
+        ),
+        Target(
+            "semi-active: stride-to-stride change",
+            f"{semi.stride_change_deg:.2f} deg RMS",
+            f"<= 1 deg after stride {FIRST_STEADY_STRIDE}",
+            _within(semi.stride_change_deg, 0, 1.0),
+        ),
         Target("semi-active: passivity on every stride", "yes" if semi.passive else "NO", "yes", semi.passive),
-        Target("semi-active: support", f"{semi.support_rms_bw[0]:.3f} / {semi.support_rms_bw[1]:.3f} BW RMS",
-               "<= 0.15 BW RMS each", all(_within(v, 0, 0.15) for v in semi.support_rms_bw)),
+        Target(
+            "semi-active: support",
+            f"{semi.support_rms_bw[0]:.3f} / {semi.support_rms_bw[1]:.3f} BW RMS",
+            "<= 0.15 BW RMS each",
+            all(_within(v, 0, 0.15) for v in semi.support_rms_bw),
+        ),
     ]
     for cadence in TARGET_CADENCES:
         m = measured("semi-active", wearer, cadence)
-        out.append(Target(f"semi-active at {100 * cadence:.0f} % cadence: swing peak",
-                          f"{m.swing_peak_deg:.1f} deg" + (", fell" if m.fell else ""), "55 to 70 deg",
-                          not m.fell and _within(m.swing_peak_deg, 55, 70)))
+        out.append(
+            Target(
+                f"semi-active at {100 * cadence:.0f} % cadence: swing peak",
+                f"{m.swing_peak_deg:.1f} deg" + (", fell" if m.fell else ""),
+                "55 to 70 deg",
+                not m.fell and _within(m.swing_peak_deg, 55, 70),
+            )
+        )
     return out
 
 
@@ -795,8 +1000,10 @@ def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.
     data, source = validate.read_toml(path, error=ParameterError)
     unknown = sorted(set(data) - {"damper", "knee", "walk"})
     if unknown:
-        raise ParameterError(f"{source}: simulate walk reads [damper], [knee] and [walk]; not {', '.join(unknown)} "
-                             "(the leg is scaled from --height and --mass)")
+        raise ParameterError(
+            f"{source}: simulate walk reads [damper], [knee] and [walk]; not {', '.join(unknown)} "
+            "(the leg is scaled from --height and --mass)"
+        )
     from ..parameters import parameters_from_mapping
 
     swing = parameters_from_mapping({k: data[k] for k in ("damper", "knee") if k in data}, source)
@@ -806,11 +1013,13 @@ def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.
     allowed = set(layout.WALK_BODY.names)
     extra = sorted(set(walk) - allowed)
     if extra:
-        raise ParameterError(f"{source}: unknown key(s) in [walk]: {', '.join(extra)}; allowed: "
-                             f"{', '.join(layout.WALK_BODY.names)}")
+        raise ParameterError(
+            f"{source}: unknown key(s) in [walk]: {', '.join(extra)}; allowed: {', '.join(layout.WALK_BODY.names)}"
+        )
     subject = walking_subject(height, walk.get("body_mass", body_mass), swing.damper, swing.knee, source=source)
-    body = walking_parameters(height, walk.get("body_mass", body_mass),
-                              **{k: v for k, v in walk.items() if k != "body_mass"})
+    body = walking_parameters(
+        height, walk.get("body_mass", body_mass), **{k: v for k, v in walk.items() if k != "body_mass"}
+    )
     return ParameterSet(leg=subject.leg, damper=subject.damper, knee=subject.knee, source=source, walk=body)
 
 

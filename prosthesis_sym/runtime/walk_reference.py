@@ -52,7 +52,7 @@ import csv
 import io
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 
 import numpy as np
@@ -60,8 +60,19 @@ import numpy as np
 from .. import validate
 from ..errors import InputError
 
-__all__ = ["HARMONICS", "PATH_HARMONICS", "DATA_FILE", "WinterEnsemble", "winter_ensemble", "WalkingReference",
-           "walking_reference", "walking_speed", "PeriodicSpline", "CADENCE_RANGE", "SINGLE_SUPPORT_FORCE"]
+__all__ = [
+    "HARMONICS",
+    "PATH_HARMONICS",
+    "DATA_FILE",
+    "WinterEnsemble",
+    "winter_ensemble",
+    "WalkingReference",
+    "walking_reference",
+    "walking_speed",
+    "PeriodicSpline",
+    "CADENCE_RANGE",
+    "SINGLE_SUPPORT_FORCE",
+]
 
 HARMONICS = 6
 """Fourier harmonics of the thigh's reference angle (GAIT.md: "about 6")."""
@@ -119,7 +130,7 @@ class WinterEnsemble:
         return self.column(f"GRF_y_{side}"), self.column(f"GRF_y_{side}_sd")
 
 
-@lru_cache(maxsize=None)
+@cache
 def winter_ensemble() -> WinterEnsemble:
     """Read the ensemble shipped in the package (cached)."""
     text = resources.files("prosthesis_sym.data").joinpath(DATA_FILE).read_text(encoding="utf-8")
@@ -146,8 +157,13 @@ def _fourier(coef: np.ndarray, omega: float, t, derivative: int = 0):
         kw = k * omega
         c, s = np.cos(kw * t), np.sin(kw * t)
         a, b = coef[2 * k - 1], coef[2 * k]
-        out = out + ((a * c + b * s) if derivative == 0 else
-                     kw * (-a * s + b * c) if derivative == 1 else -kw ** 2 * (a * c + b * s))
+        out = out + (
+            (a * c + b * s)
+            if derivative == 0
+            else kw * (-a * s + b * c)
+            if derivative == 1
+            else -(kw**2) * (a * c + b * s)
+        )
     return out
 
 
@@ -162,7 +178,7 @@ class PeriodicSpline:
     coefficients: np.ndarray  # shape (n, 4): c0, c1, c2, c3 per interval
 
     @classmethod
-    def through(cls, values: np.ndarray) -> "PeriodicSpline":
+    def through(cls, values: np.ndarray) -> PeriodicSpline:
         """The C2 periodic cubic spline through ``values`` at phases ``i / n``."""
         from scipy.interpolate import CubicSpline
 
@@ -247,9 +263,11 @@ class WalkingReference:
         """``(x, y)`` of the hip's path [m] relative to its start (derivatives [m/s], [m/s^2]) at t [s]."""
         t = np.asarray(t, float)
         px = _fourier(self.path_x, self.omega, t, derivative) - (
-            _fourier(self.path_x, self.omega, 0.0) if derivative == 0 else 0.0)
+            _fourier(self.path_x, self.omega, 0.0) if derivative == 0 else 0.0
+        )
         py = _fourier(self.path_y, self.omega, t, derivative) - (
-            _fourier(self.path_y, self.omega, 0.0) if derivative == 0 else 0.0)
+            _fourier(self.path_y, self.omega, 0.0) if derivative == 0 else 0.0
+        )
         drift = self.speed * t if derivative == 0 else (np.full(t.shape, self.speed) if derivative == 1 else 0.0 * t)
         return px + drift, py
 
@@ -277,8 +295,9 @@ def walking_speed(l1: float, l2: float, ensemble: WinterEnsemble | None = None) 
     return float((offset[0] - offset[-1]) / (t1 - t0))
 
 
-def walking_reference(l1: float, l2: float, cadence: float = 1.0,
-                      ensemble: WinterEnsemble | None = None) -> WalkingReference:
+def walking_reference(
+    l1: float, l2: float, cadence: float = 1.0, ensemble: WinterEnsemble | None = None
+) -> WalkingReference:
     """The reference of one subject (thigh ``l1``, shank ``l2`` [m]) at ``cadence`` (a fraction of Winter's).
 
     Raises
@@ -301,14 +320,17 @@ def walking_reference(l1: float, l2: float, cadence: float = 1.0,
         coef = _fourier_fit(phase, acc, PATH_HARMONICS)
         path = np.zeros_like(coef)
         for k in range(1, PATH_HARMONICS + 1):
-            path[2 * k - 1: 2 * k + 1] = -coef[2 * k - 1: 2 * k + 1] / (k * omega) ** 2
+            path[2 * k - 1 : 2 * k + 1] = -coef[2 * k - 1 : 2 * k + 1] / (k * omega) ** 2
         paths[axis] = path
     return WalkingReference(
-        stride_time=stride, speed=cadence * walking_speed(l1, l2, ensemble), cadence=cadence,
+        stride_time=stride,
+        speed=cadence * walking_speed(l1, l2, ensemble),
+        cadence=cadence,
         thigh=_fourier_fit(phase, ensemble.column("hip_flexion_r"), HARMONICS),
         knee=_fourier_fit(phase, -ensemble.column("knee_angle_r"), HARMONICS),
         ankle=_fourier_fit(phase, ensemble.column("ankle_angle_r"), HARMONICS),
-        path_x=paths["x"], path_y=paths["y"],
+        path_x=paths["x"],
+        path_y=paths["y"],
         other_leg_x=PeriodicSpline.through(scale * ensemble.column("GRF_x_l")),
         other_leg_y=PeriodicSpline.through(scale * ensemble.column("GRF_y_l")),
         force_scale=scale,

@@ -42,7 +42,7 @@ instead, and they agree with SymPy's wherever z != 0.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
@@ -120,7 +120,8 @@ class _AbsPower(sp.Function):
 def _expand_powers(expr):
     """Replace the placeholder powers by Abs and Pow."""
     return expr.replace(_OddPower, lambda z, m: z * sp.Abs(z) ** (m - 1)).replace(
-        _AbsPower, lambda z, m: sp.Abs(z) ** m)
+        _AbsPower, lambda z, m: sp.Abs(z) ** m
+    )
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,7 @@ class DamperModel:
         return rate
 
 
-@lru_cache(maxsize=None)
+@cache
 def derive_damper() -> DamperModel:
     """Build the damper's equations and their Jacobians.
 
@@ -217,9 +218,7 @@ def derive_damper() -> DamperModel:
     wdot = xdot - ydot
 
     def rhs(odd_power, abs_power):
-        zdot = (-p["gamma"] * sp.Abs(wdot) * odd_power(z, n)
-                - p["beta"] * wdot * abs_power(z, n)
-                + p["A"] * wdot)
+        zdot = -p["gamma"] * sp.Abs(wdot) * odd_power(z, n) - p["beta"] * wdot * abs_power(z, n) + p["A"] * wdot
         udot = -p["eta"] * (u - v)
         return sp.Matrix([ydot, zdot, udot])
 
@@ -235,9 +234,11 @@ def derive_damper() -> DamperModel:
     jacobian_input = placeholder.jacobian(sp.Matrix(s.inputs)).applyfunc(_expand_powers)
 
     force = c1 * ydot + p["k1"] * (x - p["x0"])
-    stored_energy = (sp.Rational(1, 2) * p["k1"] * (x - p["x0"]) ** 2
-                     + sp.Rational(1, 2) * p["k0"] * (x - y) ** 2
-                     + alpha * z ** 2 / (2 * p["A"]))
+    stored_energy = (
+        sp.Rational(1, 2) * p["k1"] * (x - p["x0"]) ** 2
+        + sp.Rational(1, 2) * p["k0"] * (x - y) ** 2
+        + alpha * z**2 / (2 * p["A"])
+    )
     return DamperModel(
         symbols=s,
         alpha=alpha,

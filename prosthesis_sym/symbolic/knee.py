@@ -50,7 +50,7 @@ SymPy only (no CasADi).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
@@ -196,7 +196,7 @@ class KneeModel:
         return leg_part.row_join(self.damper_jacobian_state)
 
 
-@lru_cache(maxsize=None)
+@cache
 def derive_knee(segments: int = 2) -> KneeModel:
     """Build the combined leg + knee-damper model.
 
@@ -243,7 +243,7 @@ def derive_knee(segments: int = 2) -> KneeModel:
     alpha_b, area = ds.param("alpha_b"), ds.param("A")
     z = ds.state[1]
     udot = damper.state_derivative[2]
-    alpha_rate_power = (alpha_b * udot) * z ** 2 / (2 * area)
+    alpha_rate_power = (alpha_b * udot) * z**2 / (2 * area)
     qdd = sp.Matrix(ls.qdd)
     hip_torque = (leg.mass_matrix[0, :] * qdd)[0, 0] - (forcing[0] - ls.tau[0])
     return KneeModel(
@@ -296,12 +296,12 @@ def extension_stop(flexion: sp.Expr, coordinates, rates, mount: dict[str, sp.Sym
     """
     k, c, eps, angle = (mount[n] for n in ("stop_stiffness", "stop_damping", "stop_smoothing", "stop_angle"))
     u = sp.Dummy("u", real=True)
-    positive_part = (u + sp.sqrt(u ** 2 + eps ** 2)) / 2
+    positive_part = (u + sp.sqrt(u**2 + eps**2)) / 2
     penetration = angle - flexion
     # Differentiated as an integral with a variable limit (Leibniz: the integrand at the limit), so the
     # forces are k s(p) dp/dq rather than the derivative of the asinh closed form; the energy is the closed form.
     energy = k * sp.Integral(positive_part, (u, 0, penetration))
     flexion_rate = sum((sp.diff(flexion, q) * qd for q, qd in zip(coordinates, rates)), sp.Integer(0))
-    dissipation = c * sp.diff(positive_part, u).subs(u, penetration) * flexion_rate ** 2 / 2
+    dissipation = c * sp.diff(positive_part, u).subs(u, penetration) * flexion_rate**2 / 2
     forces = sp.Matrix([-sp.diff(energy, q).doit() - sp.diff(dissipation, qd) for q, qd in zip(coordinates, rates)])
     return forces.applyfunc(sp.factor_terms), energy.doit()

@@ -18,7 +18,7 @@ assumption comes from that layout.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
@@ -77,8 +77,7 @@ def symbol(entry: layout.Entry) -> sp.Symbol:
 def leg_symbols(segments: int) -> LegSymbols:
     """Build the symbols of an N-segment leg from :mod:`~prosthesis_sym.model.layout` (all real)."""
     params = layout.leg_parameters(segments)
-    by_field = {field: tuple(symbol(e) for e in params.select(field))
-                for field in ("m", "l", "r", "inertia", "beta")}
+    by_field = {field: tuple(symbol(e) for e in params.select(field)) for field in ("m", "l", "r", "inertia", "beta")}
     state = tuple(symbol(e) for e in layout.leg_state(segments))
     return LegSymbols(
         q=state[0::2],
@@ -143,7 +142,7 @@ def _bilinear_simplify(expr: sp.Expr) -> sp.Expr:
     return sp.trigsimp(sp.expand(expr))
 
 
-@lru_cache(maxsize=None)
+@cache
 def derive_leg(segments: int = 2) -> LegModel:
     """Derive the leg's equations of motion by Euler-Lagrange.
 
@@ -204,8 +203,9 @@ def derive_leg(segments: int = 2) -> LegModel:
     residuals = []
     for j in range(n):
         dl_dqd = sp.diff(lagrangian, s.qd[j])
-        ddt = sum((sp.diff(dl_dqd, s.q[k]) * s.qd[k] + sp.diff(dl_dqd, s.qd[k]) * s.qdd[k]
-                   for k in range(n)), sp.Integer(0))
+        ddt = sum(
+            (sp.diff(dl_dqd, s.q[k]) * s.qd[k] + sp.diff(dl_dqd, s.qd[k]) * s.qdd[k] for k in range(n)), sp.Integer(0)
+        )
         residual = ddt - sp.diff(lagrangian, s.q[j]) + sp.diff(dissipation, s.qd[j]) - s.tau[j]
         residuals.append(sp.expand(residual))
     equations = sp.Matrix(residuals)

@@ -55,8 +55,7 @@ def _point(model: LegModel, x_eq, u_eq) -> dict:
     x_eq = np.zeros(2 * n) if x_eq is None else np.asarray(x_eq, float)
     u_eq = np.zeros(n) if u_eq is None else np.asarray(u_eq, float)
     if x_eq.shape != (2 * n,) or u_eq.shape != (n,):
-        raise InputError(f"operating point must have {2 * n} states and {n} inputs, "
-                         f"got {x_eq.shape} and {u_eq.shape}")
+        raise InputError(f"operating point must have {2 * n} states and {n} inputs, got {x_eq.shape} and {u_eq.shape}")
     if not (np.all(np.isfinite(x_eq)) and np.all(np.isfinite(u_eq))):
         raise InputError("operating point must be finite")
     subs = {sym: sp.Float(v) if v else sp.Integer(0) for sym, v in zip(s.state, x_eq)}
@@ -128,8 +127,14 @@ def input_indices(model: LegModel, inputs: str | tuple[str, ...]) -> list[int]:
     return [names.index(c) for c in chosen]
 
 
-def linearize(model: LegModel, params: LegParams, x_eq=None, u_eq=None,
-              inputs: str | tuple[str, ...] = "knee", require_equilibrium: bool = True) -> LinearModel:
+def linearize(
+    model: LegModel,
+    params: LegParams,
+    x_eq=None,
+    u_eq=None,
+    inputs: str | tuple[str, ...] = "knee",
+    require_equilibrium: bool = True,
+) -> LinearModel:
     """Numeric linear model of the leg at an operating point.
 
     Parameters
@@ -178,6 +183,14 @@ def linearize(model: LegModel, params: LegParams, x_eq=None, u_eq=None,
     c = np.zeros((n, 2 * n))
     for i in range(n):
         c[i, 2 * i] = 1.0
-    return LinearModel(A=a, B=b, C=c, D=np.zeros((n, len(cols))), state=model.state_names,
-                       input=tuple(model.input_names[j] for j in cols),
-                       output=tuple(str(q) for q in s.q), x_eq=x_eq_arr, u_eq=u_eq_arr)
+    return LinearModel(
+        A=a,
+        B=b,
+        C=c,
+        D=np.zeros((n, len(cols))),
+        state=model.state_names,
+        input=tuple(model.input_names[j] for j in cols),
+        output=tuple(str(q) for q in s.q),
+        x_eq=x_eq_arr,
+        u_eq=u_eq_arr,
+    )

@@ -33,10 +33,20 @@ def paper_equations(model: LegModel) -> tuple[sp.Expr, sp.Expr]:
     r1, r2 = s.r[:2]
     b1, b2 = s.beta[:2]
     g = s.g
-    tau1 = (a1 * (m1 * r1**2 + m2 * l1**2) + m2 * l1 * r2 * a2 * sp.cos(th1 - th2)
-            + m2 * l1 * r2 * w2**2 * sp.sin(th1 - th2) + (m1 * r1 + m2 * l1) * g * sp.sin(th1) + b1 * w1)
-    tau2 = (a2 * m2 * l1 * r2 * sp.cos(th1 - th2) + m2 * r2**2 * a2 - m2 * l1 * r2 * w1**2 * sp.sin(th1 - th2)
-            + m2 * r2 * g * sp.sin(th2) + b2 * w2)
+    tau1 = (
+        a1 * (m1 * r1**2 + m2 * l1**2)
+        + m2 * l1 * r2 * a2 * sp.cos(th1 - th2)
+        + m2 * l1 * r2 * w2**2 * sp.sin(th1 - th2)
+        + (m1 * r1 + m2 * l1) * g * sp.sin(th1)
+        + b1 * w1
+    )
+    tau2 = (
+        a2 * m2 * l1 * r2 * sp.cos(th1 - th2)
+        + m2 * r2**2 * a2
+        - m2 * l1 * r2 * w1**2 * sp.sin(th1 - th2)
+        + m2 * r2 * g * sp.sin(th2)
+        + b2 * w2
+    )
     return tau1, tau2
 
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from fractions import Fraction
-from functools import lru_cache
+from functools import cache
 
 import mpmath
 import numpy as np
@@ -47,19 +47,28 @@ import sympy as sp
 from .damper import derive_damper
 from .leg import derive_leg
 
-__all__ = ["DIGITS", "UNIT_ROUNDOFF", "Rounded", "ReferenceFunction", "reference_function",
-           "ReferenceValues", "reference_values", "leg_state_derivative", "damper_state_derivative"]
+__all__ = [
+    "DIGITS",
+    "UNIT_ROUNDOFF",
+    "Rounded",
+    "ReferenceFunction",
+    "reference_function",
+    "ReferenceValues",
+    "reference_values",
+    "leg_state_derivative",
+    "damper_state_derivative",
+]
 
 DIGITS = 30
 """Significant decimal digits of every reference value (the double result is checked to its last bit)."""
-UNIT_ROUNDOFF = 2.0 ** -53
+UNIT_ROUNDOFF = 2.0**-53
 """``u`` of IEEE 754 double precision (round to nearest)."""
 
 _MP = mpmath.MPContext()
 _MP.dps = DIGITS
 _U = UNIT_ROUNDOFF
 _LIBM = 2.0 * UNIT_ROUNDOFF  # the C library's elementary functions: within one ulp
-_ETA = 2.0 ** -1074  # gradual underflow: a result below the normal range is off by up to a subnormal ulp
+_ETA = 2.0**-1074  # gradual underflow: a result below the normal range is off by up to a subnormal ulp
 
 
 class Rounded:
@@ -142,8 +151,11 @@ class Rounded:
             return NotImplemented
         other = _operand(other)
         r = self.approx * other.approx
-        return Rounded._of(self.value * other.value, r,
-                           abs(other.approx) * self.error + abs(self.approx) * other.error + _U * abs(r) + _ETA)
+        return Rounded._of(
+            self.value * other.value,
+            r,
+            abs(other.approx) * self.error + abs(self.approx) * other.error + _U * abs(r) + _ETA,
+        )
 
     __rmul__ = __mul__
 
@@ -239,6 +251,7 @@ def _smooth(exact, double, derivative):
         a = _operand(a)
         r = double(a.approx)
         return Rounded._of(exact(a.value), r, abs(derivative(a.approx)) * a.error + _LIBM * abs(r) + _ETA)
+
     return apply
 
 
@@ -259,6 +272,7 @@ _FUNCTIONS = {sp.sin: sin, sp.cos: cos, sp.exp: exp, sp.log: log, sp.tanh: tanh,
 
 
 # ------------------------------------------------------------------ SymPy expressions on Rounded numbers
+
 
 @dataclass(frozen=True)
 class ReferenceFunction:
@@ -306,8 +320,10 @@ class ReferenceFunction:
                 slots.append(abs(slots[operands[0]]))
             else:
                 slots.append(payload(slots[operands[0]]))
-        return [np.array([slots[k] for k in out], dtype=object).reshape(shape)
-                for out, shape in zip(self._outputs, self.shapes)]
+        return [
+            np.array([slots[k] for k in out], dtype=object).reshape(shape)
+            for out, shape in zip(self._outputs, self.shapes)
+        ]
 
     def __call__(self, *args) -> list[ReferenceValues]:
         """Each output's :class:`ReferenceValues` (value, rounding residue and bound, as float arrays)."""
@@ -429,7 +445,8 @@ def reference_values(array) -> ReferenceValues:
 
 # ------------------------------------------------------------------ the benchmarks' reference
 
-@lru_cache(maxsize=None)
+
+@cache
 def _leg_mp(segments: int):
     model = derive_leg(segments)
     s = model.symbols
@@ -469,7 +486,7 @@ def leg_state_derivative(x, u, p, segments: int = 2) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _damper_mp():
     model = derive_damper()
     sy = model.symbols

@@ -60,9 +60,9 @@ SymPy only (no CasADi).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Mapping
+from functools import cache
 
 import sympy as sp
 
@@ -84,7 +84,7 @@ POINTS = ("hip", "thigh_com", "knee", "shank_com", "ankle", "foot_com", "heel", 
 
 def smooth_positive(u: sp.Expr, eps: sp.Expr) -> sp.Expr:
     """``(u + sqrt(u^2 + eps^2)) / 2``: max(u, 0) as eps -> 0, infinitely differentiable (the stop's ramp too)."""
-    return (u + sp.sqrt(u ** 2 + eps ** 2)) / 2
+    return (u + sp.sqrt(u**2 + eps**2)) / 2
 
 
 @dataclass(frozen=True)
@@ -156,7 +156,7 @@ def _time_derivative(expr: sp.Expr, q, qd, qdd) -> sp.Expr:
     return sum((sp.diff(expr, a) * b + sp.diff(expr, b) * c for a, b, c in zip(q, qd, qdd)), sp.Integer(0))
 
 
-@lru_cache(maxsize=None)
+@cache
 def derive_walk(actuator: str = "damper") -> WalkModel:
     """Derive the loaded leg (see the module docstring).
 
@@ -202,9 +202,16 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     def on_foot(name: str) -> sp.Matrix:
         return ankle + p[f"{name}_x"] * forward + p[f"{name}_y"] * up
 
-    points = {"hip": hip, "thigh_com": hip + p["r1"] * down(th1), "knee": knee,
-              "shank_com": knee + p["r2"] * down(th2), "ankle": ankle, "foot_com": on_foot("foot_com"),
-              "heel": on_foot("heel"), "ball": on_foot("ball")}
+    points = {
+        "hip": hip,
+        "thigh_com": hip + p["r1"] * down(th1),
+        "knee": knee,
+        "shank_com": knee + p["r2"] * down(th2),
+        "ankle": ankle,
+        "foot_com": on_foot("foot_com"),
+        "heel": on_foot("heel"),
+        "ball": on_foot("ball"),
+    }
     m1, m2, m3 = p["m1"], p["m2"], p["m3"]
     body = p["body_mass"] - (m1 + m2 + m3)
     masses = {"hip": body, "thigh_com": m1, "shank_com": m2, "foot_com": m3}
@@ -238,7 +245,7 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     gravity = g * sum((mass * points[name][1] for name, mass in masses.items()), sp.Integer(0))
     ankle_energy = p["ankle_stiffness"] * (ankle_angle - p["ankle_neutral"]) ** 2 / 2
     potential = sp.expand(gravity) + ankle_energy  # the stop enters as its forces (they carry its damping)
-    dissipation = (p["knee_friction"] * flexion_rate ** 2 + p["ankle_damping"] * (w3 - w2) ** 2) / 2
+    dissipation = (p["knee_friction"] * flexion_rate**2 + p["ankle_damping"] * (w3 - w2) ** 2) / 2
 
     # Contact at the heel and the ball: point forces through the point's Jacobian.
     contact_forces = sp.zeros(n, 1)
@@ -247,7 +254,7 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
         point = points[name]
         velocity = point.jacobian(qvec) * qdvec
         depth = smooth_positive(-point[1], p["contact_smoothing"])
-        normal = p["contact_stiffness"] * depth ** 3 * (1 - p["contact_damping"] * velocity[1])
+        normal = p["contact_stiffness"] * depth**3 * (1 - p["contact_damping"] * velocity[1])
         tangential = -p["friction_coefficient"] * normal * sp.tanh(velocity[0] / p["friction_speed"])
         ground[name] = (sp.Matrix([tangential, normal]), velocity)
         contact_forces += point.jacobian(qvec).T * ground[name][0]
@@ -269,30 +276,39 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
         state = (*rigid_state, *ds.state)
         udot = damper_rates[2]
         z = ds.state[1]
-        damper_outputs = {"tau_d": knee_forces[3], "F": damper_force,
-                          "S": damper.stored_energy.subs(drive).subs(rename),
-                          "P": damper_force * piston_rate,
-                          "P_alpha": p["alpha_b"] * udot * z ** 2 / (2 * p["A"])}
+        damper_outputs = {
+            "tau_d": knee_forces[3],
+            "F": damper_force,
+            "S": damper.stored_energy.subs(drive).subs(rename),
+            "P": damper_force * piston_rate,
+            "P_alpha": p["alpha_b"] * udot * z**2 / (2 * p["A"]),
+        }
     else:
         command = symbol(layout.WALK_KNEE_TORQUE.entries[0])
         knee_forces = sp.Matrix([0, 0, -command, command, 0])
-        damper_outputs = {"tau_d": sp.Integer(0), "F": sp.Integer(0), "S": sp.Integer(0), "P": sp.Integer(0),
-                          "P_alpha": sp.Integer(0)}
+        damper_outputs = {
+            "tau_d": sp.Integer(0),
+            "F": sp.Integer(0),
+            "S": sp.Integer(0),
+            "P": sp.Integer(0),
+            "P_alpha": sp.Integer(0),
+        }
 
     lagrangian = kinetic - potential
     residuals = []
     rigid = []
     for j in range(n):
         dl_dqd = sp.diff(lagrangian, qd[j])
-        residual = (_time_derivative(dl_dqd, q, qd, qdd) - sp.diff(lagrangian, q[j])
-                    + sp.diff(dissipation, qd[j]))
+        residual = _time_derivative(dl_dqd, q, qd, qdd) - sp.diff(lagrangian, q[j]) + sp.diff(dissipation, qd[j])
         residuals.append(sp.expand(residual))
         rigid_l = kinetic - gravity
         rigid_dl = sp.diff(rigid_l, qd[j])
         rigid.append(sp.expand(_time_derivative(rigid_dl, q, qd, qdd) - sp.diff(rigid_l, q[j])))
     equations = sp.Matrix(residuals)
     zero_acc = {a: 0 for a in qdd}
-    forcing = (-equations.subs(zero_acc)).applyfunc(sp.factor_terms) + applied + knee_forces + stop_forces + contact_forces
+    forcing = (
+        (-equations.subs(zero_acc)).applyfunc(sp.factor_terms) + applied + knee_forces + stop_forces + contact_forces
+    )
     rigid_bias = sp.Matrix(rigid).subs(zero_acc)
 
     # The load cell: the force the shank applies to the foot at the ankle, along the shank's axis.
@@ -303,15 +319,41 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     grf = ground["heel"][0] + ground["ball"][0]
     knee_total = knee_forces[3] + stop_forces[3] + p["knee_friction"] * flexion_rate
     outputs = {
-        "phi": flexion, "phidot": flexion_rate, "axial_load": axial_load, "grf_x": grf[0], "grf_y": grf[1],
-        "heel_y": points["heel"][1], "ball_y": points["ball"][1], "heel_vx": ground["heel"][1][0],
-        "ball_vx": ground["ball"][1][0], "ankle_angle": ankle_angle, "tau_knee_total": knee_total,
-        **damper_outputs, "tau_stop": stop_forces[3], "T": kinetic, "V": potential + stop_energy,
+        "phi": flexion,
+        "phidot": flexion_rate,
+        "axial_load": axial_load,
+        "grf_x": grf[0],
+        "grf_y": grf[1],
+        "heel_y": points["heel"][1],
+        "ball_y": points["ball"][1],
+        "heel_vx": ground["heel"][1][0],
+        "ball_vx": ground["ball"][1][0],
+        "ankle_angle": ankle_angle,
+        "tau_knee_total": knee_total,
+        **damper_outputs,
+        "tau_stop": stop_forces[3],
+        "T": kinetic,
+        "V": potential + stop_energy,
     }
     missing = set(layout.WALK_OUTPUTS.names) ^ set(outputs)
     if missing:  # the layout is the contract: a renamed output must not be dropped in silence
         raise AssertionError(f"walk outputs and layout.WALK_OUTPUTS differ in {sorted(missing)}")
-    return WalkModel(actuator=actuator, q=q, qd=qd, qdd=qdd, state=state, inputs=inputs, command=command,
-                     params=params, points=points, kinetic_energy=kinetic, potential_energy=potential,
-                     dissipation=dissipation, mass_matrix=mass_matrix, rigid_bias=rigid_bias, forcing=forcing,
-                     damper_rates=damper_rates, outputs={k: outputs[k] for k in layout.WALK_OUTPUTS.names})
+    return WalkModel(
+        actuator=actuator,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        state=state,
+        inputs=inputs,
+        command=command,
+        params=params,
+        points=points,
+        kinetic_energy=kinetic,
+        potential_energy=potential,
+        dissipation=dissipation,
+        mass_matrix=mass_matrix,
+        rigid_bias=rigid_bias,
+        forcing=forcing,
+        damper_rates=damper_rates,
+        outputs={k: outputs[k] for k in layout.WALK_OUTPUTS.names},
+    )

@@ -37,5 +37,17 @@ from .extension import extension_function, extension_module
 from .soa import SoAFunction, SoAOptions
 from .stepping import HeldRK4, SampledLoop, StepAccumulator
 
-__all__ = ["CompiledFunction", "BatchedFunction", "StepAccumulator", "HeldRK4", "BatchOptions", "compiled_library",
-           "default_threads", "extension_function", "extension_module", "SoAFunction", "SoAOptions", "SampledLoop"]
+__all__ = [
+    "CompiledFunction",
+    "BatchedFunction",
+    "StepAccumulator",
+    "HeldRK4",
+    "BatchOptions",
+    "compiled_library",
+    "default_threads",
+    "extension_function",
+    "extension_module",
+    "SoAFunction",
+    "SoAOptions",
+    "SampledLoop",
+]

@@ -9,8 +9,15 @@ from pathlib import Path
 import numpy as np
 
 from ...templates import render
-from .driver import (_PACKAGE, _Signature, _compile_template, _generated_source, _signature, compiled_library,
-                     default_threads)
+from .driver import (
+    _PACKAGE,
+    _compile_template,
+    _generated_source,
+    _Signature,
+    _signature,
+    compiled_library,
+    default_threads,
+)
 
 
 @dataclass(frozen=True)
@@ -43,10 +50,20 @@ def _build_driver(sig: _Signature, library: Path, options: BatchOptions) -> Path
     flags = list(options.flags)
     if options.threads != 1:
         flags.append("-fopenmp")
-    return _compile_template(f"batch_{sig.name}", "batch.c", flags=flags, depends=source,
-                             function=sig.name, include=include, n_in=len(sig.in_sizes), n_out=len(sig.out_sizes),
-                             sz_arg=max(sig.sz_arg, 1), sz_res=max(sig.sz_res, 1), sz_iw=max(sig.sz_iw, 1),
-                             sz_w=max(sig.sz_w, 1))
+    return _compile_template(
+        f"batch_{sig.name}",
+        "batch.c",
+        flags=flags,
+        depends=source,
+        function=sig.name,
+        include=include,
+        n_in=len(sig.in_sizes),
+        n_out=len(sig.out_sizes),
+        sz_arg=max(sig.sz_arg, 1),
+        sz_res=max(sig.sz_res, 1),
+        sz_iw=max(sig.sz_iw, 1),
+        sz_w=max(sig.sz_w, 1),
+    )
 
 
 class BatchedFunction:
@@ -85,8 +102,14 @@ class BatchedFunction:
         self._lib = ctypes.CDLL(str(_build_driver(sig, library, options)))
         self._fn = getattr(self._lib, f"{sig.name}_batch")
         self._fn.restype = ctypes.c_int
-        self._fn.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                             ctypes.c_void_p, ctypes.c_int]
+        self._fn.argtypes = [
+            ctypes.c_longlong,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_int,
+        ]
         n_in, n_out = len(sig.in_sizes), len(sig.out_sizes)
         self._in_ptr = (ctypes.c_void_p * n_in)()
         self._in_stride = (ctypes.c_longlong * n_in)()

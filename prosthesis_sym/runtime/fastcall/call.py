@@ -15,8 +15,14 @@ _copyto = np.copyto  # bound once: looked up on every call otherwise
 class _CallContext(ctypes.Structure):
     """``struct prosthesis_call`` of ``templates/trampoline.c``: the five CasADi arguments behind one pointer."""
 
-    _fields_ = [("fn", ctypes.c_void_p), ("arg", ctypes.c_void_p), ("res", ctypes.c_void_p),
-                ("iw", ctypes.c_void_p), ("w", ctypes.c_void_p), ("mem", ctypes.c_int)]
+    _fields_ = [
+        ("fn", ctypes.c_void_p),
+        ("arg", ctypes.c_void_p),
+        ("res", ctypes.c_void_p),
+        ("iw", ctypes.c_void_p),
+        ("w", ctypes.c_void_p),
+        ("mem", ctypes.c_int),
+    ]
 
 
 def _trampoline() -> ctypes.CDLL:
@@ -72,9 +78,14 @@ class CompiledFunction:
         self._mem = int(checkout())
         self._release = getattr(self._lib, f"{sig.name}_release")
         self._keep = (arg, res, iw, w)
-        self._ctx = _CallContext(ctypes.cast(getattr(self._lib, sig.name), ctypes.c_void_p).value,
-                                 ctypes.addressof(arg), ctypes.addressof(res), ctypes.addressof(iw),
-                                 ctypes.addressof(w), self._mem)
+        self._ctx = _CallContext(
+            ctypes.cast(getattr(self._lib, sig.name), ctypes.c_void_p).value,
+            ctypes.addressof(arg),
+            ctypes.addressof(res),
+            ctypes.addressof(iw),
+            ctypes.addressof(w),
+            self._mem,
+        )
         self._arg = arg
         # argtypes stay unset: ctypes then passes the prebuilt context by reference without conversion.
         self._fn = _trampoline().prosthesis_call
@@ -118,8 +129,12 @@ class CompiledFunction:
             C-contiguous float64 of the input's size; kept alive by this object.
         """
         size = self.signature.in_sizes[index]
-        if not (isinstance(array, np.ndarray) and array.dtype == np.float64 and array.flags.c_contiguous
-                and array.size == size):
+        if not (
+            isinstance(array, np.ndarray)
+            and array.dtype == np.float64
+            and array.flags.c_contiguous
+            and array.size == size
+        ):
             raise ValueError(f"input {index} of {self.name} needs a C-contiguous float64 array of {size} entries")
         inputs = list(self.inputs)
         inputs[index] = array

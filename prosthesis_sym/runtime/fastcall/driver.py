@@ -128,8 +128,9 @@ def _compile_driver(prefix: str, text: str, flags=(), depends: Path | None = Non
     return build_shared_library(driver, extra_flags=tuple(flags))
 
 
-def _compile_template(prefix: str, template: str, /, *, flags=(), depends: Path | None = None,
-                      **values: object) -> Path:
+def _compile_template(
+    prefix: str, template: str, /, *, flags=(), depends: Path | None = None, **values: object
+) -> Path:
     """Render template ``template`` of this package with ``values`` and compile it (see :func:`_compile_driver`).
 
     ``prefix`` and ``template`` are positional-only so that any placeholder

@@ -61,14 +61,21 @@ def _include_flags() -> tuple[str, ...]:
     # (and so does CPython's Py_mod_exec slot); every other warning stays an error.
     # -fvisibility=hidden and -Wl,-Bsymbolic: the included generated functions bind to this module's own
     # copies, never to same-named symbols of a library loaded with RTLD_GLOBAL (e.g. another chain's leg_ode).
-    return (f"-I{sysconfig.get_paths()['include']}", f"-I{numpy.get_include()}", "-Wno-pedantic",
-            "-fvisibility=hidden", "-Wl,-Bsymbolic")
+    return (
+        f"-I{sysconfig.get_paths()['include']}",
+        f"-I{numpy.get_include()}",
+        "-Wno-pedantic",
+        "-fvisibility=hidden",
+        "-Wl,-Bsymbolic",
+    )
 
 
 def _argument_names(names: tuple[str, ...]) -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     """``{function: (input names, output names)}`` from the manifest (for the error messages)."""
-    table = {f["name"]: (tuple(a["name"] for a in f["inputs"]), tuple(a["name"] for a in f["outputs"]))
-             for f in manifest()["functions"]}
+    table = {
+        f["name"]: (tuple(a["name"] for a in f["inputs"]), tuple(a["name"] for a in f["outputs"]))
+        for f in manifest()["functions"]
+    }
     return {n: table[n] for n in names if n in table}
 
 
@@ -76,8 +83,9 @@ def _c_strings(values) -> str:
     return ", ".join('"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"' for v in values)
 
 
-def _render_values(source: Path, library: Path, names: tuple[str, ...],
-                   arg_names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]) -> dict[str, str]:
+def _render_values(
+    source: Path, library: Path, names: tuple[str, ...], arg_names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]
+) -> dict[str, str]:
     lib = ctypes.CDLL(str(library))
     sigs = [_signature(lib, n, sparse_outputs=True) for n in names]
     tables, entries, stubs, methods = [], [], [], []
@@ -92,30 +100,44 @@ def _render_values(source: Path, library: Path, names: tuple[str, ...],
                 tables.append(f"static const npy_intp {n}_out{j}_positions[] = {{{', '.join(map(str, pos))}}};")
                 scatter.append((str(len(pos)), f"{n}_out{j}_positions"))
                 max_nnz += len(pos)
-        tables += [f"static const npy_intp {n}_out_nnz[] = {{{', '.join(s[0] for s in scatter)}}};",
-                   f"static const npy_intp* const {n}_out_positions[] = {{{', '.join(s[1] for s in scatter)}}};"]
-        ins, outs = arg_names.get(n, (tuple(f"arg{k}" for k in range(len(sig.in_sizes))),
-                                      tuple(f"res{k}" for k in range(len(sig.out_sizes)))))
-        tables += [f"static const npy_intp {n}_in_sizes[] = {{{', '.join(map(str, sig.in_sizes))}}};",
-                   f"static const npy_intp {n}_out_sizes[] = {{{', '.join(map(str, sig.out_sizes))}}};",
-                   f"static const char* const {n}_in_names[] = {{{_c_strings(ins)}}};",
-                   f"static const char* const {n}_out_names[] = {{{_c_strings(outs)}}};"]
-        entries.append(f'  {{"{n}", {symbol}, {symbol}_checkout, {len(sig.in_sizes)}, {len(sig.out_sizes)}, {n}_in_sizes, '
-                       f"{n}_out_sizes, {n}_out_nnz, {n}_out_positions, {n}_in_names, {n}_out_names, 0}}")
+        tables += [
+            f"static const npy_intp {n}_out_nnz[] = {{{', '.join(s[0] for s in scatter)}}};",
+            f"static const npy_intp* const {n}_out_positions[] = {{{', '.join(s[1] for s in scatter)}}};",
+        ]
+        ins, outs = arg_names.get(
+            n, (tuple(f"arg{k}" for k in range(len(sig.in_sizes))), tuple(f"res{k}" for k in range(len(sig.out_sizes))))
+        )
+        tables += [
+            f"static const npy_intp {n}_in_sizes[] = {{{', '.join(map(str, sig.in_sizes))}}};",
+            f"static const npy_intp {n}_out_sizes[] = {{{', '.join(map(str, sig.out_sizes))}}};",
+            f"static const char* const {n}_in_names[] = {{{_c_strings(ins)}}};",
+            f"static const char* const {n}_out_names[] = {{{_c_strings(outs)}}};",
+        ]
+        entries.append(
+            f'  {{"{n}", {symbol}, {symbol}_checkout, {len(sig.in_sizes)}, {len(sig.out_sizes)}, {n}_in_sizes, '
+            f"{n}_out_sizes, {n}_out_nnz, {n}_out_positions, {n}_in_names, {n}_out_names, 0}}"
+        )
         stubs.append(render(_PACKAGE, "extension_method.c", name=n, index=i).rstrip("\n"))
-        doc = f"{n}({', '.join(ins)}, out=None) -> {', '.join(outs)}: float64 arrays of shapes " \
-              f"{', '.join(f'({s},)' for s in sig.in_sizes)} -> {', '.join(f'({s},)' for s in sig.out_sizes)}"
-        methods.append(f'  {{"{n}", (PyCFunction) (void (*)(void)) py_{n}, METH_FASTCALL | METH_KEYWORDS, '
-                       f'"{doc}"}},')
-    return {"source": str(source), "tables": "\n".join(tables), "specs": ",\n".join(entries),
-            "stubs": "\n\n".join(stubs),
-            "methods": "\n".join(methods),
-            "max_arg": str(max([1] + [s.sz_arg for s in sigs])), "max_res": str(max([1] + [s.sz_res for s in sigs])),
-            "max_iw": str(max([1] + [s.sz_iw for s in sigs])), "max_w": str(max([1] + [s.sz_w for s in sigs])),
-            "max_nnz": str(max_nnz)}
+        doc = (
+            f"{n}({', '.join(ins)}, out=None) -> {', '.join(outs)}: float64 arrays of shapes "
+            f"{', '.join(f'({s},)' for s in sig.in_sizes)} -> {', '.join(f'({s},)' for s in sig.out_sizes)}"
+        )
+        methods.append(f'  {{"{n}", (PyCFunction) (void (*)(void)) py_{n}, METH_FASTCALL | METH_KEYWORDS, "{doc}"}},')
+    return {
+        "source": str(source),
+        "tables": "\n".join(tables),
+        "specs": ",\n".join(entries),
+        "stubs": "\n\n".join(stubs),
+        "methods": "\n".join(methods),
+        "max_arg": str(max([1] + [s.sz_arg for s in sigs])),
+        "max_res": str(max([1] + [s.sz_res for s in sigs])),
+        "max_iw": str(max([1] + [s.sz_iw for s in sigs])),
+        "max_w": str(max([1] + [s.sz_w for s in sigs])),
+        "max_nnz": str(max_nnz),
+    }
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load(source: Path, names: tuple[str, ...] | None, arg_names_key: tuple | None) -> ModuleType:
     if names is None:
         names = tuple(f["name"] for f in manifest()["functions"])
@@ -126,8 +148,9 @@ def _load(source: Path, names: tuple[str, ...] | None, arg_names_key: tuple | No
         library = build_shared_library(source, out_dir=build_dir())
     values = _render_values(source, library, names, arg_names)
     # The module name (which PyInit_<name> must match) carries the hash of everything that shapes the module.
-    digest = hashlib.sha256(source.read_bytes() + template_text(_PACKAGE, _TEMPLATE).encode()
-                            + repr(sorted(values.items())).encode()).hexdigest()[:12]
+    digest = hashlib.sha256(
+        source.read_bytes() + template_text(_PACKAGE, _TEMPLATE).encode() + repr(sorted(values.items())).encode()
+    ).hexdigest()[:12]
     module = f"prosthesis_ext_{digest}"
     path = _compile_template(module, _TEMPLATE, flags=_include_flags(), depends=source, module=module, **values)
     spec = importlib.util.spec_from_file_location(module, path)

@@ -96,8 +96,7 @@ def _flags(options: SoAOptions) -> list[str]:
         flags += ["-march=native", "-mprefer-vector-width=512"]
     if options.vector_math and _libmvec():
         # -fno-builtin-*: no sincos merge (and the calls go to the simd declarations of the driver).
-        flags += ["-DPROSTHESIS_SOA_LIBMVEC", "-fno-builtin-sin", "-fno-builtin-cos", "-Wl,--no-as-needed",
-                  "-lmvec"]
+        flags += ["-DPROSTHESIS_SOA_LIBMVEC", "-fno-builtin-sin", "-fno-builtin-cos", "-Wl,--no-as-needed", "-lmvec"]
     if options.threads != 1:
         flags.append("-fopenmp")
     return flags
@@ -139,22 +138,42 @@ class SoAFunction:
         symbol = f"{c_symbol(name)}_soa"
         if f"int {symbol}(" not in text:
             raise KeyError(f"{source.name} has no function {name!r}")
-        max_arg = max(int(line.split("[")[1].split("]")[0]) for line in text.splitlines()
-                      if line.startswith("const long long int ") and "_soa_sizes[" in line)
-        path = _compile_template("soa_batch", "soa_batch.c", flags=_flags(options), depends=source,
-                                 source=source, max_in=max_arg, max_out=max_arg, chunk=CHUNK)
+        max_arg = max(
+            int(line.split("[")[1].split("]")[0])
+            for line in text.splitlines()
+            if line.startswith("const long long int ") and "_soa_sizes[" in line
+        )
+        path = _compile_template(
+            "soa_batch",
+            "soa_batch.c",
+            flags=_flags(options),
+            depends=source,
+            source=source,
+            max_in=max_arg,
+            max_out=max_arg,
+            chunk=CHUNK,
+        )
         self._lib = lib = ctypes.CDLL(str(path))
         sizes = (ctypes.c_longlong * 2).in_dll(lib, f"{symbol}_sizes")
         n_in, n_out = int(sizes[0]), int(sizes[1])
         table = (ctypes.c_longlong * (2 + n_in + n_out)).in_dll(lib, f"{symbol}_sizes")
-        self.in_sizes = tuple(int(v) for v in table[2:2 + n_in])
-        self.out_sizes = tuple(int(v) for v in table[2 + n_in:])
+        self.in_sizes = tuple(int(v) for v in table[2 : 2 + n_in])
+        self.out_sizes = tuple(int(v) for v in table[2 + n_in :])
         self._fn = ctypes.cast(getattr(lib, symbol), ctypes.c_void_p).value
         self._batch = lib.prosthesis_soa_batch
         self._batch.restype = ctypes.c_int
-        self._batch.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_int, ctypes.c_void_p,
-                                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
-                                ctypes.c_int]
+        self._batch.argtypes = [
+            ctypes.c_void_p,
+            ctypes.c_longlong,
+            ctypes.c_int,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_int,
+        ]
         self._in_size = (ctypes.c_longlong * n_in)(*self.in_sizes)
 
     def __call__(self, *args, out=None):
@@ -204,8 +223,7 @@ class SoAFunction:
             if len(outs) != n_out:
                 raise ValueError(f"{self.name}: out must hold {n_out} arrays")
             for o, size in zip(outs, self.out_sizes):
-                if (o.shape != (size, n) or o.dtype != np.float64 or o.strides[1] != 8
-                        or not o.flags.writeable):
+                if o.shape != (size, n) or o.dtype != np.float64 or o.strides[1] != 8 or not o.flags.writeable:
                     raise ValueError(f"{self.name}: out must be float64 of shape ({size}, {n}) with contiguous rows")
         optr = (ctypes.c_void_p * n_out)(*(o.ctypes.data for o in outs))
         old = (ctypes.c_longlong * n_out)(*((o.strides[0] // 8) if o.shape[0] > 1 else n for o in outs))

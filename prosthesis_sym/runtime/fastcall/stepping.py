@@ -39,15 +39,24 @@ class StepAccumulator:
             raise ValueError(f"{name}: the first input and output must both be the state")
         self.name = name
         source = _generated_source()
-        path = _compile_template(f"accumulate_{name}", "accumulate.c", flags=flags, depends=source,
-                                 function=sig.name, source=source, sz_arg=max(sig.sz_arg, 1), sz_res=max(sig.sz_res, 1),
-                                 sz_iw=max(sig.sz_iw, 1), sz_w=max(sig.sz_w, 1), nx=sig.in_sizes[0],
-                                 n_in=len(sig.in_sizes))
+        path = _compile_template(
+            f"accumulate_{name}",
+            "accumulate.c",
+            flags=flags,
+            depends=source,
+            function=sig.name,
+            source=source,
+            sz_arg=max(sig.sz_arg, 1),
+            sz_res=max(sig.sz_res, 1),
+            sz_iw=max(sig.sz_iw, 1),
+            sz_w=max(sig.sz_w, 1),
+            nx=sig.in_sizes[0],
+            n_in=len(sig.in_sizes),
+        )
         self._lib = ctypes.CDLL(str(path))
         self._fn = getattr(self._lib, f"{sig.name}_accumulate")
         self._fn.restype = ctypes.c_int
-        self._fn.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
-                             ctypes.c_void_p]
+        self._fn.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
 
     def __call__(self, x0, steps: int, every: int, *others) -> np.ndarray:
         """States after every ``every`` steps, from ``x0`` (row 0) to step ``steps``: shape ``(steps // every + 1, nx)``.
@@ -118,8 +127,14 @@ class HeldRK4:
         Input buffers: write into them (or use :meth:`set_parameters`).
     """
 
-    def __init__(self, ode: str, quad: str | None = None, quad_index: tuple[int, ...] = (),
-                 harmonics: int = 6, flags: tuple[str, ...] = ("-O2", "-fno-math-errno")):
+    def __init__(
+        self,
+        ode: str,
+        quad: str | None = None,
+        quad_index: tuple[int, ...] = (),
+        harmonics: int = 6,
+        flags: tuple[str, ...] = ("-O2", "-fno-math-errno"),
+    ):
         library = compiled_library()
         lib = ctypes.CDLL(str(library))
         sig = _signature(lib, ode)
@@ -145,16 +160,38 @@ class HeldRK4:
         # because held_rhs always sets arg[0..3]. Without quad, NQ = 0 compiles the quadrature out, and the
         # placeholders still need values (quad_index "0" fills a one-entry array that is never read).
         path = _compile_template(
-            f"heldrk4_{tag}", "held_rk4.c", flags=flags, depends=source,
-            ode=sig.name, quad=qsig.name if quad is not None else sig.name, source=source, nx=self.nx, nq=self.nq, nq_alloc=max(self.nq, 1),
-            quad_index=", ".join(map(str, self.quad_index)) or "0", ny=ny, tag=tag,
-            sz_arg=max(max(s.sz_arg for s in sizes), 4), sz_res=max(max(s.sz_res for s in sizes), 1),
-            sz_iw=max(max(s.sz_iw for s in sizes), 1), sz_w=max(max(s.sz_w for s in sizes), 1))
+            f"heldrk4_{tag}",
+            "held_rk4.c",
+            flags=flags,
+            depends=source,
+            ode=sig.name,
+            quad=qsig.name if quad is not None else sig.name,
+            source=source,
+            nx=self.nx,
+            nq=self.nq,
+            nq_alloc=max(self.nq, 1),
+            quad_index=", ".join(map(str, self.quad_index)) or "0",
+            ny=ny,
+            tag=tag,
+            sz_arg=max(max(s.sz_arg for s in sizes), 4),
+            sz_res=max(max(s.sz_res for s in sizes), 1),
+            sz_iw=max(max(s.sz_iw for s in sizes), 1),
+            sz_w=max(max(s.sz_w for s in sizes), 1),
+        )
         self._lib = ctypes.CDLL(str(path))
         fn = getattr(self._lib, f"{tag}_advance")
         fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
-                       ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+        fn.argtypes = [
+            ctypes.c_longlong,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_double,
+        ]
         self._fn = fn
         self.state = np.zeros(self.nx + self.nq)
         self.held = np.zeros(sig.in_sizes[2])
@@ -168,7 +205,9 @@ class HeldRK4:
         """Parameters of the ODE, the Fourier coefficients ``(c0, a1, b1, ...)`` and frequency [rad/s] of w(t)."""
         coef = np.asarray(coef, float)
         if coef.size != self.coef.size:
-            raise ValueError(f"need {self.coef.size} Fourier coefficients ({self.harmonics} harmonics), got {coef.size}")
+            raise ValueError(
+                f"need {self.coef.size} Fourier coefficients ({self.harmonics} harmonics), got {coef.size}"
+            )
         _copyto(self.p, p)
         _copyto(self.coef, coef)
         self.omega = float(omega)
@@ -218,8 +257,7 @@ class SampledLoop:
     ((1, 11), (1, 44))
     """
 
-    def __init__(self, step: str = "leg_rk4_step", order: int = 2,
-                 flags: tuple[str, ...] = ("-O2", "-fno-math-errno")):
+    def __init__(self, step: str = "leg_rk4_step", order: int = 2, flags: tuple[str, ...] = ("-O2", "-fno-math-errno")):
         library = compiled_library()
         sig = _signature(ctypes.CDLL(str(library)), step)
         if len(sig.in_sizes) != 4 or sig.in_sizes[3] != 1 or sig.out_sizes[0] != sig.in_sizes[0]:
@@ -228,19 +266,41 @@ class SampledLoop:
         self.nx, self.nu, self.np = sig.in_sizes[:3]
         source = _generated_source()
         tag = f"{step}_loop{self.order}"
-        path = _compile_template(f"sampled_loop_{tag}", "sampled_loop.c", flags=flags, depends=source,
-                                 function=sig.name, source=source, nx=self.nx, nu=self.nu, np=self.np,
-                                 order=self.order, tag=tag, substeps_name="substeps", sz_arg=max(sig.sz_arg, 4),
-                                 sz_res=max(sig.sz_res, 1), sz_iw=max(sig.sz_iw, 1), sz_w=max(sig.sz_w, 1))
+        path = _compile_template(
+            f"sampled_loop_{tag}",
+            "sampled_loop.c",
+            flags=flags,
+            depends=source,
+            function=sig.name,
+            source=source,
+            nx=self.nx,
+            nu=self.nu,
+            np=self.np,
+            order=self.order,
+            tag=tag,
+            substeps_name="substeps",
+            sz_arg=max(sig.sz_arg, 4),
+            sz_res=max(sig.sz_res, 1),
+            sz_iw=max(sig.sz_iw, 1),
+            sz_w=max(sig.sz_w, 1),
+        )
         self._lib = ctypes.CDLL(str(path))
         fn = getattr(self._lib, f"{tag}_run")
         fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double,
-                       ctypes.c_longlong, ctypes.c_longlong, ctypes.c_double] + [ctypes.c_void_p] * 6
+        fn.argtypes = [
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            ctypes.c_double,
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            ctypes.c_double,
+        ] + [ctypes.c_void_p] * 6
         self._fn = fn
 
-    def run(self, p, coef, d, h: float, substeps: int, output: int, input: int,
-            diverged: float = 1e3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def run(
+        self, p, coef, d, h: float, substeps: int, output: int, input: int, diverged: float = 1e3
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(y, u, fine)`` of every run: shapes ``(runs, samples)``, ``(runs, samples)``, ``(runs, samples substeps)``.
 
         Parameters
@@ -263,13 +323,27 @@ class SampledLoop:
         p, coef, d = (np.ascontiguousarray(a, dtype=float) for a in (p, coef, d))
         runs, samples = d.shape
         if p.shape != (runs, self.np) or coef.shape != (runs, 2 * self.order + 2):
-            raise ValueError(f"p must be ({runs}, {self.np}) and coef ({runs}, {2 * self.order + 2}), got "
-                             f"{p.shape} and {coef.shape}")
+            raise ValueError(
+                f"p must be ({runs}, {self.np}) and coef ({runs}, {2 * self.order + 2}), got {p.shape} and {coef.shape}"
+            )
         if not (0 <= output < self.nx and 0 <= input < self.nu and substeps >= 1):
             raise ValueError(f"output {output}, input {input} or substeps {substeps} out of range")
         y, u = np.empty((runs, samples)), np.empty((runs, samples))
         fine = np.empty((runs, samples * substeps))
-        if self._fn(runs, samples, substeps, float(h), output, input, float(diverged), p.ctypes.data,
-                    coef.ctypes.data, d.ctypes.data, y.ctypes.data, u.ctypes.data, fine.ctypes.data):
+        if self._fn(
+            runs,
+            samples,
+            substeps,
+            float(h),
+            output,
+            input,
+            float(diverged),
+            p.ctypes.data,
+            coef.ctypes.data,
+            d.ctypes.data,
+            y.ctypes.data,
+            u.ctypes.data,
+            fine.ctypes.data,
+        ):
             raise RuntimeError(f"{self.step} returned an error")
         return y, u, fine

@@ -20,8 +20,20 @@ from .driver import _compile_template, _generated_source, _signature, compiled_l
 
 __all__ = ["WalkStepper", "WEARER_FIELDS", "WearerSeries"]
 
-WEARER_FIELDS = ("omega", "hip_stiffness", "hip_damping", "support_kx", "support_dx", "support_ky", "support_dy",
-                 "speed", "x0", "y0", "weight", "t0")
+WEARER_FIELDS = (
+    "omega",
+    "hip_stiffness",
+    "hip_damping",
+    "support_kx",
+    "support_dx",
+    "support_ky",
+    "support_dy",
+    "speed",
+    "x0",
+    "y0",
+    "weight",
+    "t0",
+)
 """The scalar head of the wearer's array, in the order of ``walk_rk4.c``'s ``W_*`` offsets."""
 
 
@@ -35,8 +47,13 @@ class WearerSeries:
 
     @property
     def size(self) -> int:
-        return (len(WEARER_FIELDS) + 2 * self.thigh_harmonics + 1 + 2 * (2 * self.path_harmonics + 1)
-                + 2 * 4 * self.spline_knots)
+        return (
+            len(WEARER_FIELDS)
+            + 2 * self.thigh_harmonics
+            + 1
+            + 2 * (2 * self.path_harmonics + 1)
+            + 2 * 4 * self.spline_knots
+        )
 
 
 class WalkStepper:
@@ -81,12 +98,27 @@ class WalkStepper:
         source = _generated_source()
         name = f"walk_{tag}_rk4"
         path = _compile_template(
-            f"walkrk4_{tag}", "walk_rk4.c", flags=flags, depends=source, source=source, ode=ode.name,
-            outputs=outputs.name, power=power_name, tag=name, nx=self.nx, nq=nq, ny=outputs.out_sizes[0],
-            thigh_harmonics=series.thigh_harmonics, path_harmonics=series.path_harmonics,
+            f"walkrk4_{tag}",
+            "walk_rk4.c",
+            flags=flags,
+            depends=source,
+            source=source,
+            ode=ode.name,
+            outputs=outputs.name,
+            power=power_name,
+            tag=name,
+            nx=self.nx,
+            nq=nq,
+            ny=outputs.out_sizes[0],
+            thigh_harmonics=series.thigh_harmonics,
+            path_harmonics=series.path_harmonics,
             spline_knots=series.spline_knots,
-            sz_arg=max(max(s.sz_arg for s in sigs), 4), sz_res=max(max(s.sz_res for s in sigs), 1),
-            sz_iw=max(max(s.sz_iw for s in sigs), 1), sz_w=max(max(s.sz_w for s in sigs), 1), **index)
+            sz_arg=max(max(s.sz_arg for s in sigs), 4),
+            sz_res=max(max(s.sz_res for s in sigs), 1),
+            sz_iw=max(max(s.sz_iw for s in sigs), 1),
+            sz_w=max(max(s.sz_w for s in sigs), 1),
+            **index,
+        )
         self._lib = ctypes.CDLL(str(path))
         size = getattr(self._lib, f"{name}_wearer_size")
         size.restype = ctypes.c_int

@@ -39,11 +39,32 @@ from ..walk import PhaseAware, WalkCommand
 from .qemu import Session
 from .toolchain import TARGETS, Target, TargetError
 from .trace import call_traces, cycles, disassemble, executed_pcs, stack_depths, traced_ranges
-from .walk_link import (OP_SET_FAULT, OP_SET_MEMORY, OP_STEP, STEP_FUNCTION, build_target_link, config_rows,
-                        decode, encode, quit_message, reply_dtype)
+from .walk_link import (
+    OP_SET_FAULT,
+    OP_SET_MEMORY,
+    OP_STEP,
+    STEP_FUNCTION,
+    build_target_link,
+    config_rows,
+    decode,
+    encode,
+    quit_message,
+    reply_dtype,
+)
 
-__all__ = ["PIL_TARGETS", "PilState", "StateCost", "PilReport", "TargetWalkController", "pil_target",
-           "pil_controller", "python_float_controller", "same_walk", "state_costs", "FAULT_CLASS"]
+__all__ = [
+    "PIL_TARGETS",
+    "PilState",
+    "StateCost",
+    "PilReport",
+    "TargetWalkController",
+    "pil_target",
+    "pil_controller",
+    "python_float_controller",
+    "same_walk",
+    "state_costs",
+    "FAULT_CLASS",
+]
 
 log = logging.getLogger(__name__)
 
@@ -60,8 +81,9 @@ def pil_target(name: str) -> Target:
     return TARGETS[PIL_TARGETS[name]]
 
 
-def pil_controller(params: ParameterSet, target: str, config: WalkControllerConfig | None = None,
-                   **options) -> "TargetWalkController":
+def pil_controller(
+    params: ParameterSet, target: str, config: WalkControllerConfig | None = None, **options
+) -> TargetWalkController:
     """The semi-active walking controller of a walking subject on the target named ``target``
     (:data:`PIL_TARGETS`): ``config``, by default the configuration ``simulate walk`` gives the semi-active knee
     of ``params`` (:func:`~prosthesis_sym.control.walk.walk_controller_config` of its damper, body mass and
@@ -78,9 +100,13 @@ def python_float_controller(config: WalkControllerConfig, name: str = "semi-acti
 def same_walk(a, b) -> bool:
     """Two walks (:class:`~prosthesis_sym.runtime.walk.WalkRun`) equal bit for bit: the same samples, the same
     knee trajectory, the same held voltages and gait states."""
-    return (a.time.size == b.time.size and np.array_equal(a.time, b.time)
-            and a.knee_flexion.tobytes() == b.knee_flexion.tobytes()
-            and a.voltage.tobytes() == b.voltage.tobytes() and np.array_equal(a.gait_state, b.gait_state))
+    return (
+        a.time.size == b.time.size
+        and np.array_equal(a.time, b.time)
+        and a.knee_flexion.tobytes() == b.knee_flexion.tobytes()
+        and a.voltage.tobytes() == b.voltage.tobytes()
+        and np.array_equal(a.gait_state, b.gait_state)
+    )
 
 
 @dataclass(frozen=True)
@@ -122,16 +148,25 @@ def state_costs(classes, calls, dis, core: str) -> tuple[StateCost, ...]:
     """
     classes = np.array(classes, dtype=object)
     if len(calls) != len(classes):
-        raise TargetError(f"the instruction log holds {len(calls)} calls of {calls.function}, the run made "
-                          f"{len(classes)} steps")
+        raise TargetError(
+            f"the instruction log holds {len(calls)} calls of {calls.function}, the run made {len(classes)} steps"
+        )
     instructions = calls.instructions
     estimate, stack = cycles(calls, dis, core), stack_depths(calls, dis)
     out = []
     for name in (*STATES, FAULT_CLASS):
         mask = classes == name
         if mask.any():
-            out.append(StateCost(name, int(mask.sum()), float(instructions[mask].mean()),
-                                 int(instructions[mask].max()), int(estimate[mask].max()), int(stack[mask].max())))
+            out.append(
+                StateCost(
+                    name,
+                    int(mask.sum()),
+                    float(instructions[mask].mean()),
+                    int(instructions[mask].max()),
+                    int(estimate[mask].max()),
+                    int(stack[mask].max()),
+                )
+            )
     return tuple(out)
 
 
@@ -159,26 +194,41 @@ class PilReport:
     traced: bool
 
     def as_dict(self) -> dict:
-        return {"target": self.target.name, "machine": self.target.machine, "precision": PRECISION,
-                "steps": self.steps, "traced": self.traced,
-                "per_state": [dict(c.__dict__) for c in self.costs],
-                "stride_wall_s": list(self.stride_wall_s), "clock_hz": self.target.clock_hz}
+        return {
+            "target": self.target.name,
+            "machine": self.target.machine,
+            "precision": PRECISION,
+            "steps": self.steps,
+            "traced": self.traced,
+            "per_state": [dict(c.__dict__) for c in self.costs],
+            "stride_wall_s": list(self.stride_wall_s),
+            "clock_hz": self.target.clock_hz,
+        }
 
     def lines(self) -> list[str]:
         """The report as text lines."""
         t = self.target
-        out = [f"processor in the loop: {t.name} (QEMU -M {t.machine}), the {PRECISION} build of "
-               f"generated/c/walk_controller.c, {self.steps} steps"]
+        out = [
+            f"processor in the loop: {t.name} (QEMU -M {t.machine}), the {PRECISION} build of "
+            f"generated/c/walk_controller.c, {self.steps} steps"
+        ]
         if self.costs:
             width = max(len(c.name) for c in self.costs)
-            out.append(f"  {'state':<{width}}  {'steps':>6}  {'instructions mean / max':>23}  "
-                       f"{'cycles max (est.)':>17}  {'stack [B]':>9}")
-            out += [f"  {c.name:<{width}}  {c.steps:>6}  {c.instructions_mean:>15.1f} / {c.instructions_max:<5}  "
-                    f"{c.cycles_max:>17}  {c.stack_max:>9}" for c in self.costs]
+            out.append(
+                f"  {'state':<{width}}  {'steps':>6}  {'instructions mean / max':>23}  "
+                f"{'cycles max (est.)':>17}  {'stack [B]':>9}"
+            )
+            out += [
+                f"  {c.name:<{width}}  {c.steps:>6}  {c.instructions_mean:>15.1f} / {c.instructions_max:<5}  "
+                f"{c.cycles_max:>17}  {c.stack_max:>9}"
+                for c in self.costs
+            ]
         if self.stride_wall_s:
             walls = np.array(self.stride_wall_s)
-            out.append(f"  wall time per stride: {walls.mean():.2f} s mean, {walls.max():.2f} s max over "
-                       f"{walls.size} strides (QEMU{' with its instruction log' if self.traced else ''})")
+            out.append(
+                f"  wall time per stride: {walls.mean():.2f} s mean, {walls.max():.2f} s max over "
+                f"{walls.size} strides (QEMU{' with its instruction log' if self.traced else ''})"
+            )
         return out
 
 
@@ -204,8 +254,16 @@ class TargetWalkController:
 
     actuator = "damper"
 
-    def __init__(self, config: WalkControllerConfig, target: Target, *, name: str = "semi-active",
-                 trace: bool = True, workdir: Path | None = None, source_dir: Path | None = None):
+    def __init__(
+        self,
+        config: WalkControllerConfig,
+        target: Target,
+        *,
+        name: str = "semi-active",
+        trace: bool = True,
+        workdir: Path | None = None,
+        source_dir: Path | None = None,
+    ):
         self.config, self.target, self.name, self.trace = config, target, name, trace
         self._tmp = None if workdir is not None else tempfile.TemporaryDirectory(prefix="psym_pil_")
         self.workdir = Path(workdir) if workdir is not None else Path(self._tmp.name)
@@ -238,8 +296,9 @@ class TargetWalkController:
             raise TargetError(f"{self.target.name}: the device refused the configuration (code {int(reply['code'])})")
         return self._state(reply)
 
-    def step(self, state: PilState, phi: float, phidot: float, load: float, clock: float
-             ) -> tuple[PilState, WalkCommand]:
+    def step(
+        self, state: PilState, phi: float, phidot: float, load: float, clock: float
+    ) -> tuple[PilState, WalkCommand]:
         """One sample on the device: ``(phi [rad], phidot [rad/s], load [N])`` in, the voltage [V] out."""
         if state.serial != self._serial:  # a state the device does not hold: write it back first
             self._send(OP_SET_MEMORY, 0, (state.memory[0],))
@@ -262,13 +321,13 @@ class TargetWalkController:
         if self.trace:
             self._dis = disassemble(self._firmware.elf)
             ranges, consume = traced_ranges(self._dis, STEP_FUNCTION), executed_pcs
-        self._session = Session(self.target, self._firmware.elf, workdir=self.workdir, consume=consume,
-                                trace_ranges=ranges or ())
+        self._session = Session(
+            self.target, self._firmware.elf, workdir=self.workdir, consume=consume, trace_ranges=ranges or ()
+        )
         self._finalizer = weakref.finalize(self, Session.kill, self._session)
 
     def _send(self, op: int, arg: int, values) -> np.void:
-        reply = decode(self._session.exchange(encode([(op, arg, values)], True), reply_dtype(True).itemsize),
-                       True)[0]
+        reply = decode(self._session.exchange(encode([(op, arg, values)], True), reply_dtype(True).itemsize), True)[0]
         self._serial += 1
         return reply
 
@@ -306,7 +365,7 @@ class TargetWalkController:
         walls = tuple(float(b - a) for a, b in zip(wall[first[:-1]], wall[first[1:]]))
         return PilReport(self.target, len(self._classes), costs, walls, self.trace)
 
-    def __enter__(self) -> "TargetWalkController":
+    def __enter__(self) -> TargetWalkController:
         return self
 
     def __exit__(self, kind, value, traceback) -> None:

@@ -18,8 +18,9 @@ import os
 import selectors
 import subprocess
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, TypeVar
+from typing import TypeVar
 
 from .toolchain import Target, TargetError
 
@@ -31,8 +32,9 @@ QEMU_TIMEOUT = 120.0
 T = TypeVar("T")
 
 
-def qemu_command(target: Target, elf: Path, *, trace_log: Path | None = None, trace_ranges=(),
-                 singlestep: bool = False) -> list[str]:
+def qemu_command(
+    target: Target, elf: Path, *, trace_log: Path | None = None, trace_ranges=(), singlestep: bool = False
+) -> list[str]:
     """The ``qemu-system-arm`` command that runs ``elf`` on ``target`` with semihosting on stdout.
 
     Parameters
@@ -45,8 +47,20 @@ def qemu_command(target: Target, elf: Path, *, trace_log: Path | None = None, tr
     singlestep : bool
         One instruction per block (``-singlestep``): the same addresses, about five times slower.
     """
-    cmd = ["qemu-system-arm", "-M", target.machine, "-nographic", "-monitor", "none", "-serial", "none",
-           "-semihosting-config", "enable=on,target=native", "-kernel", str(elf)]
+    cmd = [
+        "qemu-system-arm",
+        "-M",
+        target.machine,
+        "-nographic",
+        "-monitor",
+        "none",
+        "-serial",
+        "none",
+        "-semihosting-config",
+        "enable=on,target=native",
+        "-kernel",
+        str(elf),
+    ]
     if trace_log is not None:
         cmd += [*(["-singlestep"] if singlestep else []), "-d", "in_asm,exec,nochain", "-D", str(trace_log)]
         if trace_ranges:
@@ -63,13 +77,13 @@ def run(target: Target, elf: Path, *, timeout: float = QEMU_TIMEOUT) -> list[str
         The program ended with a non-zero status (a fault handler exits with one) or did not end in time.
     """
     try:
-        proc = subprocess.run(qemu_command(target, elf), capture_output=True, text=True, check=False,
-                              timeout=timeout)
+        proc = subprocess.run(qemu_command(target, elf), capture_output=True, text=True, check=False, timeout=timeout)
     except subprocess.TimeoutExpired as exc:
         raise TargetError(f"{target.name}: {elf.name} did not end within {timeout:g} s") from exc
     if proc.returncode != 0:
-        raise TargetError(f"{target.name}: {elf.name} ended with status {proc.returncode}\n{proc.stderr}\n"
-                          f"{proc.stdout[-2000:]}")
+        raise TargetError(
+            f"{target.name}: {elf.name} ended with status {proc.returncode}\n{proc.stderr}\n{proc.stdout[-2000:]}"
+        )
     return proc.stdout.splitlines()
 
 
@@ -127,9 +141,18 @@ class TraceLog:
         return self._result["value"]
 
 
-def run_traced(target: Target, elf: Path, workdir: Path, consume: Callable[[object], T], *, trace_ranges=(),
-               singlestep: bool = False, timeout: float = QEMU_TIMEOUT, stdin: Path | None = None,
-               text: bool = True) -> tuple[list[str] | bytes, T]:
+def run_traced(
+    target: Target,
+    elf: Path,
+    workdir: Path,
+    consume: Callable[[object], T],
+    *,
+    trace_ranges=(),
+    singlestep: bool = False,
+    timeout: float = QEMU_TIMEOUT,
+    stdin: Path | None = None,
+    text: bool = True,
+) -> tuple[list[str] | bytes, T]:
     """Run ``elf`` with its executed instructions logged; ``consume`` reads the log as it is written.
 
     Parameters
@@ -163,16 +186,23 @@ def run_traced(target: Target, elf: Path, workdir: Path, consume: Callable[[obje
     stdout = workdir / f"trace_{target.name}_{os.getpid()}.out"
     try:
         with open(stdout, "wb") as out, open(stdin or os.devnull, "rb") as source:
-            proc = subprocess.run(qemu_command(target, elf, trace_log=log.path, trace_ranges=trace_ranges,
-                                               singlestep=singlestep), stdout=out, stdin=source,
-                                  stderr=subprocess.PIPE, check=False, timeout=timeout)
+            proc = subprocess.run(
+                qemu_command(target, elf, trace_log=log.path, trace_ranges=trace_ranges, singlestep=singlestep),
+                stdout=out,
+                stdin=source,
+                stderr=subprocess.PIPE,
+                check=False,
+                timeout=timeout,
+            )
     except subprocess.TimeoutExpired as exc:
         raise TargetError(f"{target.name}: traced {elf.name} did not end within {timeout:g} s") from exc
     finally:
         value = _finish_quietly(log)
     if proc.returncode != 0:
-        raise TargetError(f"{target.name}: traced {elf.name} ended with status {proc.returncode}\n"
-                          f"{proc.stderr.decode(errors='replace')}")
+        raise TargetError(
+            f"{target.name}: traced {elf.name} ended with status {proc.returncode}\n"
+            f"{proc.stderr.decode(errors='replace')}"
+        )
     output = stdout.read_bytes()
     stdout.unlink()
     return (output.decode().splitlines() if text else output), value()
@@ -188,6 +218,7 @@ def _finish_quietly(log: TraceLog) -> Callable[[], T]:
 
         def fail():
             raise error
+
         return fail
     return lambda: value
 
@@ -214,13 +245,22 @@ class Session:
         The longest a reply may take (a hung firmware is a :class:`TargetError`, never a hang).
     """
 
-    def __init__(self, target: Target, elf: Path, *, workdir: Path | None = None,
-                 consume: Callable[[object], T] | None = None, trace_ranges=(), timeout: float = QEMU_TIMEOUT):
+    def __init__(
+        self,
+        target: Target,
+        elf: Path,
+        *,
+        workdir: Path | None = None,
+        consume: Callable[[object], T] | None = None,
+        trace_ranges=(),
+        timeout: float = QEMU_TIMEOUT,
+    ):
         self.target, self.elf, self.timeout = target, elf, timeout
         self._log = TraceLog(workdir, f"{target.name}_session", consume) if consume is not None else None
         cmd = qemu_command(target, elf, trace_log=self._log.path if self._log else None, trace_ranges=trace_ranges)
-        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                      bufsize=0)
+        self._proc = subprocess.Popen(
+            cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
+        )
         self._selector = selectors.DefaultSelector()
         self._selector.register(self._proc.stdout, selectors.EVENT_READ)
 
@@ -286,8 +326,10 @@ class Session:
             self._proc.stdout.close()
             self._proc.stderr.close()
         if self._proc.returncode != 0:
-            raise TargetError(f"{self.target.name}: {self.elf.name} ended with status {self._proc.returncode}"
-                              f"{': ' + err if err else ''}")
+            raise TargetError(
+                f"{self.target.name}: {self.elf.name} ended with status {self._proc.returncode}"
+                f"{': ' + err if err else ''}"
+            )
         return value()
 
     def kill(self) -> None:

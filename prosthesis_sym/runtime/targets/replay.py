@@ -23,20 +23,57 @@ from pathlib import Path
 
 import numpy as np
 
-from ...control.knee import (MODE_CODES, ControllerOutput, ControllerState, KneeControllerConfig, check_values,
-                             config_values, controller_config, controller_step, initial_state, step_values)
+from ...control.knee import (
+    MODE_CODES,
+    ControllerOutput,
+    ControllerState,
+    KneeControllerConfig,
+    check_values,
+    config_values,
+    controller_config,
+    controller_step,
+    initial_state,
+    step_values,
+)
 from ...parameters import load_parameters
 from ...templates import render
 from ..functions import find_compiler, generated_dir
 from ..gait import simulate_swing
 from .qemu import run, run_traced
-from .toolchain import (STRICT, TARGETS, CrossObject, Target, TargetError, code_size, compile_c, link_firmware,
-                        stack_usage)
+from .toolchain import (
+    STRICT,
+    TARGETS,
+    CrossObject,
+    Target,
+    TargetError,
+    code_size,
+    compile_c,
+    link_firmware,
+    stack_usage,
+)
 from .trace import Calls, Disassembly, call_traces, cycles, disassemble, executed_pcs, stack_depths, traced_ranges
 
-__all__ = ["OP_STEP", "OP_INIT", "OP_FIELD", "OP_MODE", "OP_MEMORY", "PRECISIONS", "STEP_FUNCTION",
-           "default_config", "real_field_names", "swing_rows", "fault_rows", "PythonMirror", "expected_lines",
-           "write_records", "ReplayFirmware", "build_replay", "run_host", "Measurement", "measure"]
+__all__ = [
+    "OP_STEP",
+    "OP_INIT",
+    "OP_FIELD",
+    "OP_MODE",
+    "OP_MEMORY",
+    "PRECISIONS",
+    "STEP_FUNCTION",
+    "default_config",
+    "real_field_names",
+    "swing_rows",
+    "fault_rows",
+    "PythonMirror",
+    "expected_lines",
+    "write_records",
+    "ReplayFirmware",
+    "build_replay",
+    "run_host",
+    "Measurement",
+    "measure",
+]
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +100,7 @@ def real_field_names(config: KneeControllerConfig) -> list[str]:
 
 # --------------------------------------------------------------------------- records
 
+
 def swing_rows(config: KneeControllerConfig, single: bool) -> list[tuple]:
     """The controller's inputs ``(phi_ref, phi, phidot, tau_ff)`` of each sample of the closed-loop semi-active
     swing, with the Python controller (in ``single`` precision or double) in the loop; one step record each."""
@@ -86,18 +124,41 @@ def fault_rows(config: KneeControllerConfig) -> list[tuple]:
             inputs = list(ok)
             inputs[position] = bad
             rows += [(OP_STEP, 0, tuple(inputs)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    rows += [(OP_STEP, 0, (0.7, 0.6, 29.0, 0.0)), (OP_STEP, 0, (0.7, 0.6, 31.0, 0.0)), (OP_INIT, 0, ()),
-             (OP_STEP, 0, (2.9, 0.6, 1.0, 0.0)), (OP_INIT, 0, ()), (OP_STEP, 0, (0.7, -0.7, 1.0, 0.0)),
-             (OP_INIT, 0, ()), (OP_STEP, 0, (5e-324, -0.0, -0.0, 5e-324))]
+    rows += [
+        (OP_STEP, 0, (0.7, 0.6, 29.0, 0.0)),
+        (OP_STEP, 0, (0.7, 0.6, 31.0, 0.0)),
+        (OP_INIT, 0, ()),
+        (OP_STEP, 0, (2.9, 0.6, 1.0, 0.0)),
+        (OP_INIT, 0, ()),
+        (OP_STEP, 0, (0.7, -0.7, 1.0, 0.0)),
+        (OP_INIT, 0, ()),
+        (OP_STEP, 0, (5e-324, -0.0, -0.0, 5e-324)),
+    ]
     rows += [(OP_MEMORY, 0, (math.nan,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
     defaults = config_values(config)
     for name in ("Ts", "Kp", "Ki", "torque_limit", "moment_arm", "v_max", "alpha_b", "phidot_max"):
         i = names.index(name)
         for bad in (math.nan, math.inf, 0.0, -1.0):
-            rows += [(OP_FIELD, i, (bad,)), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_STEP, 0, ok),
-                     (OP_FIELD, i, (defaults[name],)), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
-    rows += [(OP_MODE, 7, ()), (OP_STEP, 0, ok), (OP_INIT, 0, ()), (OP_MODE, 0, ()), (OP_INIT, 0, ()),
-             (OP_STEP, 0, ok), (OP_MODE, 1, ()), (OP_INIT, 0, ()), (OP_STEP, 0, ok)]
+            rows += [
+                (OP_FIELD, i, (bad,)),
+                (OP_STEP, 0, ok),
+                (OP_INIT, 0, ()),
+                (OP_STEP, 0, ok),
+                (OP_FIELD, i, (defaults[name],)),
+                (OP_INIT, 0, ()),
+                (OP_STEP, 0, ok),
+            ]
+    rows += [
+        (OP_MODE, 7, ()),
+        (OP_STEP, 0, ok),
+        (OP_INIT, 0, ()),
+        (OP_MODE, 0, ()),
+        (OP_INIT, 0, ()),
+        (OP_STEP, 0, ok),
+        (OP_MODE, 1, ()),
+        (OP_INIT, 0, ()),
+        (OP_STEP, 0, ok),
+    ]
     return rows
 
 
@@ -119,8 +180,9 @@ class PythonMirror:
         """One record: ``(return code, state, output)`` after it, as the C driver reports them."""
         code = 0
         if op == OP_STEP:
-            self.state, self.out = step_values(self.values, self.state, *v, single=self.single,
-                                               law_type=type(self.config.feedback))
+            self.state, self.out = step_values(
+                self.values, self.state, *v, single=self.single, law_type=type(self.config.feedback)
+            )
             code = int(self.out.fault)
         elif op == OP_INIT:
             code = check_values(self.values)
@@ -155,13 +217,16 @@ def expected_lines(config: KneeControllerConfig, rows, single: bool, mode: int |
         for k, (op, arg, v) in enumerate(rows):
             v = tuple(real(x) for x in v)  # the inputs as the C build holds them
             code, state, out = mirror.apply(op, arg, v)
-            lines.append(f"{k} {code} {int(state.fault)} {int(out.saturated)} {_bits(out.torque, single)} "
-                         f"{_bits(out.voltage, single)} " + " ".join(_bits(m, single) for m in state.memory))
+            lines.append(
+                f"{k} {code} {int(state.fault)} {int(out.saturated)} {_bits(out.torque, single)} "
+                f"{_bits(out.voltage, single)} " + " ".join(_bits(m, single) for m in state.memory)
+            )
     return [*lines, f"end {len(rows)}"]
 
 
 def write_records(folder: Path, rows, config: KneeControllerConfig) -> Path:
     """The records as ``folder/replay_data.h`` (both precisions, chosen by ``PSYM_KNEE_DOUBLE``)."""
+
     def table(single: bool) -> str:
         suffix = "UL" if single else "ULL"
         lines = []
@@ -172,13 +237,22 @@ def write_records(folder: Path, rows, config: KneeControllerConfig) -> Path:
 
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "replay_data.h"
-    path.write_text(render(_PACKAGE, "replay_data.h", mode=MODE_CODES[config.mode],
-                           real_fields=len(real_field_names(config)), count=len(rows), float_records=table(True),
-                           double_records=table(False)))
+    path.write_text(
+        render(
+            _PACKAGE,
+            "replay_data.h",
+            mode=MODE_CODES[config.mode],
+            real_fields=len(real_field_names(config)),
+            count=len(rows),
+            float_records=table(True),
+            double_records=table(False),
+        )
+    )
     return path
 
 
 # --------------------------------------------------------------------------- builds and runs
+
 
 @dataclass(frozen=True)
 class ReplayFirmware:
@@ -194,21 +268,36 @@ class ReplayFirmware:
         return self.controller.target
 
 
-def build_replay(target: Target, precision: str, records: Path, workdir: Path, *, name: str = "replay",
-                 source_dir: Path | None = None, flags=()) -> ReplayFirmware:
+def build_replay(
+    target: Target,
+    precision: str,
+    records: Path,
+    workdir: Path,
+    *,
+    name: str = "replay",
+    source_dir: Path | None = None,
+    flags=(),
+) -> ReplayFirmware:
     """Cross-compile ``knee_controller.c`` (strict, ``-fstack-usage``, the precision's flags, then ``flags``) and
     the replay driver of the header in folder ``records``, and link them for ``target``."""
     source_dir = source_dir or generated_dir() / "c"
     stem = f"{name}_{target.name}_{precision}"
     out = workdir / stem
     defines = (*PRECISIONS[precision], *flags)
-    controller = compile_c(target, source_dir / "knee_controller.c", out / "knee_controller.o", flags=defines,
-                           include_dirs=[source_dir], stack_usage=True)
+    controller = compile_c(
+        target,
+        source_dir / "knee_controller.c",
+        out / "knee_controller.o",
+        flags=defines,
+        include_dirs=[source_dir],
+        stack_usage=True,
+    )
     driver_c = out / "replay.c"
     driver_c.write_text(render(_PACKAGE, "replay.c"))
     driver = compile_c(target, driver_c, out / "replay.o", flags=defines, include_dirs=[source_dir, records])
-    return ReplayFirmware(controller, link_firmware(target, [driver.path, controller.path], out / f"{stem}.elf"),
-                          precision)
+    return ReplayFirmware(
+        controller, link_firmware(target, [driver.path, controller.path], out / f"{stem}.elf"), precision
+    )
 
 
 def run_host(records: Path, precision: str, workdir: Path, source_dir: Path | None = None) -> list[str]:
@@ -227,8 +316,18 @@ def run_host(records: Path, precision: str, workdir: Path, source_dir: Path | No
     driver_c = workdir / "replay.c"
     driver_c.write_text(render(_PACKAGE, "replay.c"))
     exe = workdir / f"replay_host_{precision}"
-    cmd = [*cc.split(), *STRICT, *PRECISIONS[precision], "-O2", f"-I{source_dir}", f"-I{records}", str(driver_c),
-           str(source_dir / "knee_controller.c"), "-o", str(exe)]
+    cmd = [
+        *cc.split(),
+        *STRICT,
+        *PRECISIONS[precision],
+        "-O2",
+        f"-I{source_dir}",
+        f"-I{records}",
+        str(driver_c),
+        str(source_dir / "knee_controller.c"),
+        "-o",
+        str(exe),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0 or proc.stderr.strip():
         raise TargetError(f"{' '.join(cmd)}\n{proc.stderr}")
@@ -239,6 +338,7 @@ def run_host(records: Path, precision: str, workdir: Path, source_dir: Path | No
 
 
 # --------------------------------------------------------------------------- measurement
+
 
 @dataclass(frozen=True)
 class Measurement:
@@ -283,25 +383,35 @@ class Measurement:
     @property
     def bit_identical(self) -> bool:
         """Target, host and Python controller agree on every line, the traced run too."""
-        return (self.target_lines == self.host_lines == self.expected_lines
-                and self.traced_lines == self.traced_expected)
+        return self.target_lines == self.host_lines == self.expected_lines and self.traced_lines == self.traced_expected
 
     def summary(self) -> dict:
         """The numbers, for JSON."""
         deepest = max(self.stack_usage, key=lambda name: self.stack_usage[name][0])
         instructions, cycles_ = np.array(self.instructions), np.array(self.cycles)
         return {
-            "target": self.target.name, "machine": self.target.machine, "precision": self.precision,
-            "cpu_flags": list(self.target.cpu), "size": dict(self.size),
-            "stack_su": {STEP_FUNCTION: self.stack_usage[STEP_FUNCTION][0],
-                         "deepest": [deepest, self.stack_usage[deepest][0]],
-                         "lines": {k: v[0] for k, v in self.stack_usage.items()}},
-            "stack_measured_max": max(self.stack_depths), "steps_traced": len(self.instructions),
-            "instructions": {"mean": float(instructions.mean()), "max": int(instructions.max()),
-                             "min": int(instructions.min())},
+            "target": self.target.name,
+            "machine": self.target.machine,
+            "precision": self.precision,
+            "cpu_flags": list(self.target.cpu),
+            "size": dict(self.size),
+            "stack_su": {
+                STEP_FUNCTION: self.stack_usage[STEP_FUNCTION][0],
+                "deepest": [deepest, self.stack_usage[deepest][0]],
+                "lines": {k: v[0] for k, v in self.stack_usage.items()},
+            },
+            "stack_measured_max": max(self.stack_depths),
+            "steps_traced": len(self.instructions),
+            "instructions": {
+                "mean": float(instructions.mean()),
+                "max": int(instructions.max()),
+                "min": int(instructions.min()),
+            },
             "cycles": {"mean": float(cycles_.mean()), "max": int(cycles_.max())},
-            "clock_hz": self.target.clock_hz, "budget_cycles": self.budget_cycles,
-            "budget_share_max": float(cycles_.max() / self.budget_cycles), "records": self.records,
+            "clock_hz": self.target.clock_hz,
+            "budget_cycles": self.budget_cycles,
+            "budget_share_max": float(cycles_.max() / self.budget_cycles),
+            "records": self.records,
             "target_equals_host": self.target_lines == self.host_lines,
             "host_equals_python": self.host_lines == self.expected_lines,
             "traced_run_equals_python": self.traced_lines == self.traced_expected,
@@ -311,13 +421,20 @@ class Measurement:
 def _trace_steps(firmware: ReplayFirmware, workdir: Path) -> tuple[list[str], Calls, Disassembly]:
     """Run ``firmware`` with its steps traced: its output, the steps' traces, the disassembly."""
     dis = disassemble(firmware.elf)
-    lines, pcs = run_traced(firmware.target, firmware.elf, workdir, executed_pcs,
-                            trace_ranges=traced_ranges(dis, STEP_FUNCTION))
+    lines, pcs = run_traced(
+        firmware.target, firmware.elf, workdir, executed_pcs, trace_ranges=traced_ranges(dis, STEP_FUNCTION)
+    )
     return lines, call_traces(pcs, dis, STEP_FUNCTION), dis
 
 
-def measure(workdir: Path, *, steps: int | None = None, config: KneeControllerConfig | None = None,
-            targets=None, precisions=tuple(PRECISIONS)) -> list[Measurement]:
+def measure(
+    workdir: Path,
+    *,
+    steps: int | None = None,
+    config: KneeControllerConfig | None = None,
+    targets=None,
+    precisions=tuple(PRECISIONS),
+) -> list[Measurement]:
     """Replay the swing and the fault sequences on every target and precision, on the host and in Python, and
     trace the steps of the swing.
 
@@ -355,7 +472,7 @@ def measure(workdir: Path, *, steps: int | None = None, config: KneeControllerCo
         write_records(folder, rows, config)
         write_records(folder / "traced", traced, config)
         expected = expected_lines(config, rows, single)
-        traced_expected = tuple(expected[:len(traced)]) + (f"end {len(traced)}",)
+        traced_expected = tuple(expected[: len(traced)]) + (f"end {len(traced)}",)
         host = run_host(folder, precision, folder / "host")
         for target in targets:
             log.info("%s %s", target.name, precision)
@@ -363,12 +480,22 @@ def measure(workdir: Path, *, steps: int | None = None, config: KneeControllerCo
             lines = run(target, firmware.elf)
             traced_firmware = build_replay(target, precision, folder / "traced", folder / "traced", name="traced")
             traced_lines, calls, dis = _trace_steps(traced_firmware, folder / "traced")
-            results.append(Measurement(
-                target=target, precision=precision, records=len(rows), size=code_size(firmware.controller.path),
-                stack_usage=stack_usage(firmware.controller.stack_usage),
-                instructions=tuple(int(n) for n in calls.instructions),
-                cycles=tuple(int(n) for n in cycles(calls, dis, target.name)),
-                stack_depths=tuple(int(n) for n in stack_depths(calls, dis)),
-                budget_cycles=target.clock_hz * config.Ts, target_lines=tuple(lines), host_lines=tuple(host),
-                expected_lines=tuple(expected), traced_lines=tuple(traced_lines), traced_expected=traced_expected))
+            results.append(
+                Measurement(
+                    target=target,
+                    precision=precision,
+                    records=len(rows),
+                    size=code_size(firmware.controller.path),
+                    stack_usage=stack_usage(firmware.controller.stack_usage),
+                    instructions=tuple(int(n) for n in calls.instructions),
+                    cycles=tuple(int(n) for n in cycles(calls, dis, target.name)),
+                    stack_depths=tuple(int(n) for n in stack_depths(calls, dis)),
+                    budget_cycles=target.clock_hz * config.Ts,
+                    target_lines=tuple(lines),
+                    host_lines=tuple(host),
+                    expected_lines=tuple(expected),
+                    traced_lines=tuple(traced_lines),
+                    traced_expected=traced_expected,
+                )
+            )
     return results

@@ -22,8 +22,22 @@ from pathlib import Path
 
 from ...templates import render
 
-__all__ = ["Target", "TARGETS", "TargetError", "CrossObject", "STRICT", "OPTIMIZE", "CROSS_TOOLS",
-           "DEBIAN_PACKAGES", "missing_tools", "run_tool", "compile_c", "link_firmware", "code_size", "stack_usage"]
+__all__ = [
+    "Target",
+    "TARGETS",
+    "TargetError",
+    "CrossObject",
+    "STRICT",
+    "OPTIMIZE",
+    "CROSS_TOOLS",
+    "DEBIAN_PACKAGES",
+    "missing_tools",
+    "run_tool",
+    "compile_c",
+    "link_firmware",
+    "code_size",
+    "stack_usage",
+]
 
 _PACKAGE = "prosthesis_sym.runtime.targets"  # its templates/ folder holds the start-up code and the linker script
 
@@ -68,11 +82,23 @@ class Target:
 _KIB = 1024
 TARGETS: dict[str, Target] = {
     # QEMU's MPS2 AN386 board (Cortex-M4 with the single-precision FPU): 4 MB of code and 4 MB of data memory.
-    "cortex-m4f": Target("cortex-m4f", ("-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"),
-                         "mps2-an386", (0x00000000, 4096 * _KIB), (0x20000000, 4096 * _KIB), 80e6),
+    "cortex-m4f": Target(
+        "cortex-m4f",
+        ("-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"),
+        "mps2-an386",
+        (0x00000000, 4096 * _KIB),
+        (0x20000000, 4096 * _KIB),
+        80e6,
+    ),
     # Cortex-M0+ code on QEMU's micro:bit (an nRF51, a Cortex-M0: the same ARMv6-M instruction set).
-    "cortex-m0plus": Target("cortex-m0plus", ("-mcpu=cortex-m0plus", "-mthumb", "-mfloat-abi=soft"), "microbit",
-                            (0x00000000, 256 * _KIB), (0x20000000, 16 * _KIB), 48e6),
+    "cortex-m0plus": Target(
+        "cortex-m0plus",
+        ("-mcpu=cortex-m0plus", "-mthumb", "-mfloat-abi=soft"),
+        "microbit",
+        (0x00000000, 256 * _KIB),
+        (0x20000000, 16 * _KIB),
+        48e6,
+    ),
 }
 """The targets the generated controller is built and measured for."""
 
@@ -103,8 +129,9 @@ class CrossObject:
     stack_usage: Path | None
 
 
-def compile_c(target: Target, source: Path, obj: Path, *, flags=(), include_dirs=(),
-              stack_usage: bool = False) -> CrossObject:
+def compile_c(
+    target: Target, source: Path, obj: Path, *, flags=(), include_dirs=(), stack_usage: bool = False
+) -> CrossObject:
     """Compile one C file for ``target``: :data:`STRICT`, :data:`OPTIMIZE`, then ``flags`` (which may override).
 
     Parameters
@@ -123,9 +150,23 @@ def compile_c(target: Target, source: Path, obj: Path, *, flags=(), include_dirs
         The compiler failed or warned.
     """
     obj.parent.mkdir(parents=True, exist_ok=True)
-    run_tool(["arm-none-eabi-gcc", *target.cpu, *STRICT, *OPTIMIZE, *flags, "-ffunction-sections",
-              "-fdata-sections", *(["-fstack-usage"] if stack_usage else []), *(f"-I{d}" for d in include_dirs),
-              "-c", source, "-o", obj])
+    run_tool(
+        [
+            "arm-none-eabi-gcc",
+            *target.cpu,
+            *STRICT,
+            *OPTIMIZE,
+            *flags,
+            "-ffunction-sections",
+            "-fdata-sections",
+            *(["-fstack-usage"] if stack_usage else []),
+            *(f"-I{d}" for d in include_dirs),
+            "-c",
+            source,
+            "-o",
+            obj,
+        ]
+    )
     return CrossObject(target, obj, obj.with_suffix(".su") if stack_usage else None)
 
 
@@ -143,11 +184,34 @@ def link_firmware(target: Target, objects, elf: Path) -> Path:
     startup = compile_c(target, startup_c, startup_c.with_suffix(".o")).path
     script = folder / f"{target.name}.ld"
     (flash_origin, flash_length), (ram_origin, ram_length) = target.flash, target.ram
-    script.write_text(render(_PACKAGE, "cortex-m.ld", target=target.name, machine=target.machine,
-                             flash_origin=f"0x{flash_origin:08X}", flash_kib=flash_length // _KIB,
-                             ram_origin=f"0x{ram_origin:08X}", ram_kib=ram_length // _KIB))
-    run_tool(["arm-none-eabi-gcc", *target.cpu, "--specs=rdimon.specs", "-nostartfiles", "-T", script,
-              "-Wl,--gc-sections", startup, *objects, "-lm", "-o", elf])
+    script.write_text(
+        render(
+            _PACKAGE,
+            "cortex-m.ld",
+            target=target.name,
+            machine=target.machine,
+            flash_origin=f"0x{flash_origin:08X}",
+            flash_kib=flash_length // _KIB,
+            ram_origin=f"0x{ram_origin:08X}",
+            ram_kib=ram_length // _KIB,
+        )
+    )
+    run_tool(
+        [
+            "arm-none-eabi-gcc",
+            *target.cpu,
+            "--specs=rdimon.specs",
+            "-nostartfiles",
+            "-T",
+            script,
+            "-Wl,--gc-sections",
+            startup,
+            *objects,
+            "-lm",
+            "-o",
+            elf,
+        ]
+    )
     return elf
 
 

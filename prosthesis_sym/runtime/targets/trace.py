@@ -30,8 +30,17 @@ import numpy as np
 
 from .toolchain import TargetError, run_tool
 
-__all__ = ["Disassembly", "Calls", "disassemble", "traced_ranges", "executed_pcs", "call_traces", "cycles",
-           "stack_depths", "CORES"]
+__all__ = [
+    "Disassembly",
+    "Calls",
+    "disassemble",
+    "traced_ranges",
+    "executed_pcs",
+    "call_traces",
+    "cycles",
+    "stack_depths",
+    "CORES",
+]
 
 CORES = ("cortex-m4f", "cortex-m0plus")
 """The cores of the cycle model (:func:`cycles`), by :class:`~.toolchain.Target` name."""
@@ -78,8 +87,7 @@ class Disassembly:
         for address, (mnemonic, operands, size) in self.instructions.items():
             if f"<{function}>" in operands.split(";")[0] and _is_branch(mnemonic):
                 if _base(mnemonic) != "bl":
-                    raise TargetError(f"{function} is tail-called at 0x{address:x}; the trace cannot delimit its "
-                                      "calls")
+                    raise TargetError(f"{function} is tail-called at 0x{address:x}; the trace cannot delimit its calls")
                 returns.add(address + size)
         if not returns:
             raise TargetError(f"nothing calls {function}")
@@ -141,8 +149,7 @@ def traced_ranges(dis: Disassembly, function: str) -> list[tuple[int, int]]:
             mnemonic, operands, _ = dis.instructions[address]
             base, dest = _base(mnemonic), operands.split(";")[0].split(",")[0].strip()
             if base in ("blx", "bx") and dest != "lr" and "<" not in operands:
-                raise TargetError(f"{name} at 0x{address:x}: an indirect {mnemonic} {operands} the trace cannot "
-                                  "follow")
+                raise TargetError(f"{name} at 0x{address:x}: an indirect {mnemonic} {operands} the trace cannot follow")
             if _is_branch(mnemonic) and (callee := _target(operands)) and callee in dis.functions:
                 todo.append(callee)
         if _falls_through(dis, name) and (following := dis.owner(end)) is not None:
@@ -161,8 +168,14 @@ def _falls_through(dis: Disassembly, function: str) -> bool:
             continue
         plain = mnemonic.split(".")[0]
         unconditional = plain == _base(mnemonic)
-        return not (unconditional and (plain == "b" or _is_return(mnemonic, operands)
-                                       or (_writes_pc(mnemonic, operands) and plain not in ("bl", "blx"))))
+        return not (
+            unconditional
+            and (
+                plain == "b"
+                or _is_return(mnemonic, operands)
+                or (_writes_pc(mnemonic, operands) and plain not in ("bl", "blx"))
+            )
+        )
     return False
 
 
@@ -214,17 +227,18 @@ def executed_pcs(log, chunk: int = 1 << 22) -> np.ndarray:
             blocks[block] = len(contents)
             contents.append(pending.copy())
             pending.clear()
-            data = data[m.start():]
+            data = data[m.start() :]
         try:
             sequence.extend([blocks[ptr] for ptr in _EXEC.findall(data)])
         except KeyError as exc:
-            raise TargetError(f"the block at host address 0x{exc.args[0].decode()} ran before its translation was "
-                              "logged") from None
+            raise TargetError(
+                f"the block at host address 0x{exc.args[0].decode()} ran before its translation was logged"
+            ) from None
 
     def scan(data: bytes) -> None:
         position = 0
         for m in _TRANSLATION.finditer(data):  # the instructions of each new translation, in order
-            runs(data[position:m.start()])
+            runs(data[position : m.start()])
             pending.append(int(m.group(1), 16))
             position = m.end()
         runs(data[position:])
@@ -275,7 +289,7 @@ class Calls:
 
     def trace(self, k: int) -> np.ndarray:
         """The instructions of call ``k``, then the address it returned to."""
-        return self.pcs[self.starts[k]:self.ends[k] + 1]
+        return self.pcs[self.starts[k] : self.ends[k] + 1]
 
     def steps(self) -> tuple[np.ndarray, np.ndarray]:
         """``(pc, following)`` of every executed instruction of every call, call after call."""
@@ -328,8 +342,11 @@ def _check_steps(dis: Disassembly, calls: Calls) -> None:
     taken = ~fell
     problems = [
         (fell & t.call[pc], "the callee was not traced"),
-        (taken & ~t.writes_pc[pc], "an instruction that cannot branch was followed by another address (code "
-                                   "outside the traced ranges, or a block the log misread)"),
+        (
+            taken & ~t.writes_pc[pc],
+            "an instruction that cannot branch was followed by another address (code "
+            "outside the traced ranges, or a block the log misread)",
+        ),
         (taken & (t.target[pc] >= 0) & (following != t.target[pc]), "a direct branch landed elsewhere"),
         (taken & t.returns[pc] & ~t.return_site[following], "a return to an address that follows no call"),
         (taken & t.computed[pc] & (t.owner[pc] != t.owner[following]), "a computed jump left its function"),
@@ -373,8 +390,9 @@ def stack_depths(calls: Calls, dis: Disassembly) -> np.ndarray:
     unmodelled = np.flatnonzero(t.unmodelled_sp[pc])
     if len(unmodelled):
         mnemonic, operands, _ = dis.instructions[int(pc[unmodelled[0]])]
-        raise TargetError(f"0x{int(pc[unmodelled[0]]):x} {mnemonic} {operands}: a change of sp the replay does not "
-                          "model")
+        raise TargetError(
+            f"0x{int(pc[unmodelled[0]]):x} {mnemonic} {operands}: a change of sp the replay does not model"
+        )
     delta = np.where(fell, t.stack_fall[pc], t.stack_taken[pc])
     depth = np.cumsum(delta)
     before = np.concatenate([[0], depth])[np.concatenate([[0], np.cumsum(calls.instructions)[:-1]])]
@@ -387,22 +405,23 @@ def stack_depths(calls: Calls, dis: Disassembly) -> np.ndarray:
 
 # --------------------------------------------------------------------------- the rules of one instruction
 
+
 @dataclass(frozen=True)
 class _Tables:
     """Per-address arrays: what :func:`call_traces`, :func:`cycles` and :func:`stack_depths` look up."""
 
-    known: np.ndarray          # an instruction starts here
-    size: np.ndarray           # [bytes]
-    writes_pc: np.ndarray      # can change the flow
-    call: np.ndarray           # an unconditional bl / blx
-    target: np.ndarray         # a direct branch's destination, else -1
-    returns: np.ndarray        # pop {..., pc}, bx lr, ...
-    computed: np.ndarray       # another write of pc (a jump table): must stay in its function
-    return_site: np.ndarray    # the address after a call
-    owner: np.ndarray          # index of the function that holds the address, -1 outside
-    cycles_fall: dict          # core -> cycles when the instruction falls through
-    cycles_taken: dict         # core -> cycles when it branches
-    stack_fall: np.ndarray     # bytes pushed (negative: popped) when it falls through
+    known: np.ndarray  # an instruction starts here
+    size: np.ndarray  # [bytes]
+    writes_pc: np.ndarray  # can change the flow
+    call: np.ndarray  # an unconditional bl / blx
+    target: np.ndarray  # a direct branch's destination, else -1
+    returns: np.ndarray  # pop {..., pc}, bx lr, ...
+    computed: np.ndarray  # another write of pc (a jump table): must stay in its function
+    return_site: np.ndarray  # the address after a call
+    owner: np.ndarray  # index of the function that holds the address, -1 outside
+    cycles_fall: dict  # core -> cycles when the instruction falls through
+    cycles_taken: dict  # core -> cycles when it branches
+    stack_fall: np.ndarray  # bytes pushed (negative: popped) when it falls through
     stack_taken: np.ndarray
     unmodelled_sp: np.ndarray  # changes sp in a way the replay does not model
 
@@ -415,7 +434,7 @@ def _tables(dis: Disassembly) -> _Tables:
     cycles_taken = {core: np.zeros(n, np.int64) for core in CORES}
     stack_fall, stack_taken = np.zeros(n, np.int64), np.zeros(n, np.int64)
     for k, (start, end) in enumerate(dis.functions.values()):
-        owner[start:min(end, n)] = k
+        owner[start : min(end, n)] = k
     for address, (mnemonic, operands, sz) in dis.instructions.items():
         base, plain = _base(mnemonic), mnemonic.split(".")[0]
         known[address], size[address] = True, sz
@@ -437,22 +456,85 @@ def _tables(dis: Disassembly) -> _Tables:
             stack_taken[address] = _stack_change(mnemonic, operands, True)
         except ValueError:
             unmodelled[address] = True
-    return _Tables(known, size, writes_pc, call, target, returns, computed, return_site, owner, cycles_fall,
-                   cycles_taken, stack_fall, stack_taken, unmodelled)
+    return _Tables(
+        known,
+        size,
+        writes_pc,
+        call,
+        target,
+        returns,
+        computed,
+        return_site,
+        owner,
+        cycles_fall,
+        cycles_taken,
+        stack_fall,
+        stack_taken,
+        unmodelled,
+    )
 
 
 def _is_return(mnemonic: str, operands: str) -> bool:
     base, destination = _base(mnemonic), operands.split(";")[0].replace(" ", "")
-    return ((base in ("pop", "ldm", "ldmia") and "pc" in destination) or (base == "bx" and destination == "lr")
-            or (base == "mov" and destination == "pc,lr") or (base == "ldr" and destination.startswith("pc,[sp")))
+    return (
+        (base in ("pop", "ldm", "ldmia") and "pc" in destination)
+        or (base == "bx" and destination == "lr")
+        or (base == "mov" and destination == "pc,lr")
+        or (base == "ldr" and destination.startswith("pc,[sp"))
+    )
 
 
 _CONDITIONS = ("eq", "ne", "cs", "hs", "cc", "lo", "mi", "pl", "vs", "vc", "hi", "ls", "ge", "lt", "gt", "le", "al")
 _BRANCHES = ("b", "bl", "blx", "bx", "cbz", "cbnz", "tbb", "tbh")
-_CONDITIONAL = frozenset((*_BRANCHES, "pop", "push", "ldr", "ldrb", "ldrh", "ldrd", "str", "strb", "strh", "strd",
-                          "ldm", "stm", "mov", "movs", "mvn", "add", "adds", "sub", "subs", "rsb", "orr", "orrs",
-                          "and", "ands", "eor", "cmp", "cmn", "lsl", "lsls", "lsr", "lsrs", "asr", "asrs", "vmov",
-                          "vneg", "vabs", "vadd", "vsub", "vmul", "vdiv", "vldr", "vstr", "vcmp", "vcmpe"))
+_CONDITIONAL = frozenset(
+    (
+        *_BRANCHES,
+        "pop",
+        "push",
+        "ldr",
+        "ldrb",
+        "ldrh",
+        "ldrd",
+        "str",
+        "strb",
+        "strh",
+        "strd",
+        "ldm",
+        "stm",
+        "mov",
+        "movs",
+        "mvn",
+        "add",
+        "adds",
+        "sub",
+        "subs",
+        "rsb",
+        "orr",
+        "orrs",
+        "and",
+        "ands",
+        "eor",
+        "cmp",
+        "cmn",
+        "lsl",
+        "lsls",
+        "lsr",
+        "lsrs",
+        "asr",
+        "asrs",
+        "vmov",
+        "vneg",
+        "vabs",
+        "vadd",
+        "vsub",
+        "vmul",
+        "vdiv",
+        "vldr",
+        "vstr",
+        "vcmp",
+        "vcmpe",
+    )
+)
 
 
 def _base(mnemonic: str) -> str:
@@ -470,8 +552,12 @@ def _is_branch(mnemonic: str) -> bool:
 def _skipped(mnemonic: str, operands: str, taken: bool) -> bool:
     """A conditional (IT-block) instruction that writes pc and fell through: its condition failed, it did not
     execute (a skipped conditional instruction that does not write pc cannot be told apart in the trace)."""
-    return (not taken and mnemonic.split(".")[0] != _base(mnemonic) and _base(mnemonic) not in _BRANCHES
-            and _writes_pc(mnemonic, operands))
+    return (
+        not taken
+        and mnemonic.split(".")[0] != _base(mnemonic)
+        and _base(mnemonic) not in _BRANCHES
+        and _writes_pc(mnemonic, operands)
+    )
 
 
 def _writes_pc(mnemonic: str, operands: str) -> bool:
@@ -480,12 +566,13 @@ def _writes_pc(mnemonic: str, operands: str) -> bool:
         return True
     destination = operands.split(";")[0]
     return (mnemonic.startswith(("pop", "ldm")) and "pc" in destination) or (
-        mnemonic.startswith(("ldr", "mov", "add")) and destination.split(",")[0].strip() == "pc")
+        mnemonic.startswith(("ldr", "mov", "add")) and destination.split(",")[0].strip() == "pc"
+    )
 
 
 def _register_count(operands: str) -> int:
     """Registers in a ``{...}`` list (a d register counts as two words)."""
-    inside = operands[operands.find("{") + 1:operands.find("}")]
+    inside = operands[operands.find("{") + 1 : operands.find("}")]
     count = 0
     for item in (x.strip() for x in inside.split(",") if x.strip()):
         if "-" in item:

@@ -23,25 +23,62 @@ from pathlib import Path
 
 import numpy as np
 
-from ...control.walk import (CONFIG_FIELDS, WalkControllerConfig, WalkControllerOutput, WalkControllerState,
-                             check_walk_values, walk_config_values, walk_initial_state, walk_step_values)
+from ...control.walk import (
+    CONFIG_FIELDS,
+    WalkControllerConfig,
+    WalkControllerOutput,
+    WalkControllerState,
+    check_walk_values,
+    walk_config_values,
+    walk_initial_state,
+    walk_step_values,
+)
 from ...templates import render
 from ..functions import find_compiler, generated_dir
 from .qemu import QEMU_TIMEOUT, qemu_command
 from .toolchain import STRICT, CrossObject, Target, TargetError, compile_c, link_firmware
 
-__all__ = ["OP_STEP", "OP_INIT", "OP_SET_FIELD", "OP_SET_MEMORY", "OP_SET_FAULT", "OP_GET_FIELD", "OP_QUIT", "OPS",
-           "PRECISIONS", "STEP_FUNCTION", "SOURCE", "message_dtype", "reply_dtype", "encode", "decode",
-           "config_rows", "walk_rows", "fault_rows", "WalkMirror", "expected_replies", "LinkFirmware",
-           "build_target_link", "build_host_link", "run_host_batch", "run_target_batch", "quit_message"]
+__all__ = [
+    "OP_STEP",
+    "OP_INIT",
+    "OP_SET_FIELD",
+    "OP_SET_MEMORY",
+    "OP_SET_FAULT",
+    "OP_GET_FIELD",
+    "OP_QUIT",
+    "OPS",
+    "PRECISIONS",
+    "STEP_FUNCTION",
+    "SOURCE",
+    "message_dtype",
+    "reply_dtype",
+    "encode",
+    "decode",
+    "config_rows",
+    "walk_rows",
+    "fault_rows",
+    "WalkMirror",
+    "expected_replies",
+    "LinkFirmware",
+    "build_target_link",
+    "build_host_link",
+    "run_host_batch",
+    "run_target_batch",
+    "quit_message",
+]
 
 _PACKAGE = "prosthesis_sym.runtime.targets"
 
 OP_STEP, OP_INIT, OP_SET_FIELD, OP_SET_MEMORY, OP_SET_FAULT, OP_GET_FIELD, OP_QUIT = range(7)
-OPS = {OP_STEP: "psym_walk_step with v = (phi, phidot, load)", OP_INIT: "psym_walk_init",
-       OP_SET_FIELD: "set configuration field arg to v[0]", OP_SET_MEMORY: "set memory entry arg to v[0]",
-       OP_SET_FAULT: "set the latched fault flag to arg", OP_GET_FIELD: "read configuration field arg",
-       OP_QUIT: "end the run (no reply)"}
+OPS = {
+    OP_STEP: "psym_walk_step with v = (phi, phidot, load)",
+    OP_INIT: "psym_walk_init",
+    OP_SET_FIELD: "set configuration field arg to v[0]",
+    OP_SET_MEMORY: "set memory entry arg to v[0]",
+    OP_SET_FAULT: "set the latched fault flag to arg",
+    OP_GET_FIELD: "read configuration field arg",
+    OP_QUIT: "end the run (no reply)",
+}
 """The driver's operations (template ``walk_link.c``)."""
 PRECISIONS = {"float": (), "double": ("-DPSYM_WALK_DOUBLE",)}
 """The controller's builds and their compiler flags."""
@@ -61,8 +98,17 @@ def message_dtype(single: bool) -> np.dtype:
 def reply_dtype(single: bool) -> np.dtype:
     """A reply of the driver: the step's code, the output's gait state, the latched fault, then the voltage,
     the memory and the value of :data:`OP_GET_FIELD`."""
-    return np.dtype([("code", "<i4"), ("state", "<i4"), ("fault", "<i4"), ("pad", "<i4"),
-                     ("voltage", _real(single)), ("memory", _real(single), 2), ("value", _real(single))])
+    return np.dtype(
+        [
+            ("code", "<i4"),
+            ("state", "<i4"),
+            ("fault", "<i4"),
+            ("pad", "<i4"),
+            ("voltage", _real(single)),
+            ("memory", _real(single), 2),
+            ("value", _real(single)),
+        ]
+    )
 
 
 def encode(rows, single: bool) -> bytes:
@@ -90,6 +136,7 @@ def decode(data: bytes, single: bool) -> np.ndarray:
 
 # --------------------------------------------------------------------------- records
 
+
 def config_rows(config: WalkControllerConfig) -> list[tuple]:
     """Every field of ``config`` set, then ``psym_walk_init``: the driver holds ``config`` whatever its default."""
     values = walk_config_values(config)
@@ -102,8 +149,10 @@ def walk_rows(run) -> list[tuple]:
     gave them to its controller."""
     phi, phidot, load = (run.output(name) for name in ("phi", "phidot", "axial_load"))
     faulted = run.time >= run.fault_time if run.fault_time is not None else np.zeros(run.time.size, bool)
-    return [(OP_STEP, 0, (math.nan if bad else float(a), float(b), float(c)))
-            for a, b, c, bad in zip(phi, phidot, load, faulted)]
+    return [
+        (OP_STEP, 0, (math.nan if bad else float(a), float(b), float(c)))
+        for a, b, c, bad in zip(phi, phidot, load, faulted)
+    ]
 
 
 def fault_rows(config: WalkControllerConfig) -> list[tuple]:
@@ -119,39 +168,83 @@ def fault_rows(config: WalkControllerConfig) -> list[tuple]:
     values = walk_config_values(config)
     weight, rate = config.body_weight, config.rate_threshold
     to_states = [  # (phi, phidot, load): each a sample of a gait
-        (0.05, 0.5, 0.3 * weight), (0.15, 0.5, 1.1 * weight), (0.25, -3 * rate - 0.5, 1.0 * weight),
-        (0.15, -0.5, 0.3 * weight), (0.3, 2.0, 0.02 * weight), (1.0, 4.0, 0.0), (1.05, -1.0, 0.0),
-        (0.2, -2.0, 0.0), (0.01, -0.1, 0.0), (0.02, 0.1, 0.5 * weight)]
+        (0.05, 0.5, 0.3 * weight),
+        (0.15, 0.5, 1.1 * weight),
+        (0.25, -3 * rate - 0.5, 1.0 * weight),
+        (0.15, -0.5, 0.3 * weight),
+        (0.3, 2.0, 0.02 * weight),
+        (1.0, 4.0, 0.0),
+        (1.05, -1.0, 0.0),
+        (0.2, -2.0, 0.0),
+        (0.01, -0.1, 0.0),
+        (0.02, 0.1, 0.5 * weight),
+    ]
     rows = config_rows(config) + [(OP_STEP, 0, v) for v in to_states]
-    limits = ((config.phi_min, config.phi_max), (-config.phidot_max, config.phidot_max),
-              (-5.0 * weight, 5.0 * weight))
+    limits = ((config.phi_min, config.phi_max), (-config.phidot_max, config.phidot_max), (-5.0 * weight, 5.0 * weight))
     for k, v in enumerate(to_states[:9]):
         for position in range(3):
             low, high = limits[position]
-            for bad in (math.nan, math.inf, -math.inf, 1e308, -1e308, high * (1 + 1e-3) + 1e-3,
-                        low * (1 + 1e-3) - 1e-3):
+            for bad in (
+                math.nan,
+                math.inf,
+                -math.inf,
+                1e308,
+                -1e308,
+                high * (1 + 1e-3) + 1e-3,
+                low * (1 + 1e-3) - 1e-3,
+            ):
                 inputs = list(v)
                 inputs[position] = bad
-                rows += [(OP_STEP, 0, tuple(inputs)), (OP_STEP, 0, v), (OP_INIT, 0, ()),
-                         *((OP_STEP, 0, w) for w in to_states[:k + 1])]
+                rows += [
+                    (OP_STEP, 0, tuple(inputs)),
+                    (OP_STEP, 0, v),
+                    (OP_INIT, 0, ()),
+                    *((OP_STEP, 0, w) for w in to_states[: k + 1]),
+                ]
         rows += [(OP_STEP, 0, (5e-324, -0.0, -0.0)), (OP_STEP, 0, (-0.0, 5e-324, 1e-45)), (OP_INIT, 0, ())]
-    for entry, bad in ((0, math.nan), (0, 2.5), (0, 7.0), (0, -1.0), (0, -0.0), (1, 0.5), (1, math.inf),
-                       (1, -0.0)):
-        rows += [(OP_SET_MEMORY, entry, (bad,)), (OP_STEP, 0, to_states[0]), (OP_STEP, 0, to_states[1]),
-                 (OP_INIT, 0, ()), (OP_STEP, 0, to_states[0])]
+    for entry, bad in ((0, math.nan), (0, 2.5), (0, 7.0), (0, -1.0), (0, -0.0), (1, 0.5), (1, math.inf), (1, -0.0)):
+        rows += [
+            (OP_SET_MEMORY, entry, (bad,)),
+            (OP_STEP, 0, to_states[0]),
+            (OP_STEP, 0, to_states[1]),
+            (OP_INIT, 0, ()),
+            (OP_STEP, 0, to_states[0]),
+        ]
     for i, name in enumerate(CONFIG_FIELDS):
         for bad in (math.nan, math.inf, -math.inf, 0.0, -1.0, 1e30):
-            rows += [(OP_SET_FIELD, i, (bad,)), (OP_STEP, 0, to_states[0]), (OP_INIT, 0, ()),
-                     (OP_STEP, 0, to_states[1]), (OP_SET_FIELD, i, (values[name],)), (OP_INIT, 0, ()),
-                     (OP_STEP, 0, to_states[0])]
+            rows += [
+                (OP_SET_FIELD, i, (bad,)),
+                (OP_STEP, 0, to_states[0]),
+                (OP_INIT, 0, ()),
+                (OP_STEP, 0, to_states[1]),
+                (OP_SET_FIELD, i, (values[name],)),
+                (OP_INIT, 0, ()),
+                (OP_STEP, 0, to_states[0]),
+            ]
     safe, top = CONFIG_FIELDS.index("safe_voltage"), CONFIG_FIELDS.index("v_max")
-    for v_max, v_safe in ((values["v_max"], 1.5 * values["v_max"]), (values["v_max"], -0.1),
-                          (math.inf, 0.5 * values["v_max"]), (values["v_max"], 0.5 * values["v_max"])):
-        rows += [(OP_SET_FIELD, top, (v_max,)), (OP_SET_FIELD, safe, (v_safe,)), (OP_INIT, 0, ()),
-                 (OP_STEP, 0, to_states[1]), (OP_STEP, 0, (math.nan, 0.0, 0.0)), (OP_SET_FAULT, 0, ()),
-                 (OP_STEP, 0, to_states[1]), (OP_SET_FAULT, 1, ()), (OP_STEP, 0, to_states[1])]
-    rows += [(OP_SET_FIELD, top, (values["v_max"],)), (OP_SET_FIELD, safe, (values["safe_voltage"],)),
-             (OP_INIT, 0, ()), *((OP_GET_FIELD, i, ()) for i in range(len(CONFIG_FIELDS)))]
+    for v_max, v_safe in (
+        (values["v_max"], 1.5 * values["v_max"]),
+        (values["v_max"], -0.1),
+        (math.inf, 0.5 * values["v_max"]),
+        (values["v_max"], 0.5 * values["v_max"]),
+    ):
+        rows += [
+            (OP_SET_FIELD, top, (v_max,)),
+            (OP_SET_FIELD, safe, (v_safe,)),
+            (OP_INIT, 0, ()),
+            (OP_STEP, 0, to_states[1]),
+            (OP_STEP, 0, (math.nan, 0.0, 0.0)),
+            (OP_SET_FAULT, 0, ()),
+            (OP_STEP, 0, to_states[1]),
+            (OP_SET_FAULT, 1, ()),
+            (OP_STEP, 0, to_states[1]),
+        ]
+    rows += [
+        (OP_SET_FIELD, top, (values["v_max"],)),
+        (OP_SET_FIELD, safe, (values["safe_voltage"],)),
+        (OP_INIT, 0, ()),
+        *((OP_GET_FIELD, i, ()) for i in range(len(CONFIG_FIELDS))),
+    ]
     return rows
 
 
@@ -178,8 +271,9 @@ class WalkMirror:
         code, value = 0, 0.0
         with np.errstate(over="ignore"):
             if op == OP_STEP:
-                self.state, self.out = walk_step_values(self.values, self.state, *(self.real(x) for x in v),
-                                                        single=self.single)
+                self.state, self.out = walk_step_values(
+                    self.values, self.state, *(self.real(x) for x in v), single=self.single
+                )
                 code = int(self.out.fault)
             elif op == OP_INIT:
                 code = check_walk_values(self.values)
@@ -213,6 +307,7 @@ def expected_replies(config: WalkControllerConfig, rows, single: bool) -> np.nda
 
 # --------------------------------------------------------------------------- builds and runs
 
+
 @dataclass(frozen=True)
 class LinkFirmware:
     """The link driver built for a target: the controller's object (for its size and stack usage) and the ELF."""
@@ -231,22 +326,30 @@ def _driver_source(folder: Path) -> Path:
     return path
 
 
-def build_target_link(target: Target, precision: str, workdir: Path, source_dir: Path | None = None,
-                      flags=(), name: str = "walk_link") -> LinkFirmware:
+def build_target_link(
+    target: Target, precision: str, workdir: Path, source_dir: Path | None = None, flags=(), name: str = "walk_link"
+) -> LinkFirmware:
     """The generated controller (``source_dir``, default ``generated/c``) and the link driver compiled strict
     for ``target`` and linked; in ``workdir/<name>_<target>_<precision>``."""
     source_dir = source_dir or generated_dir() / "c"
     out = workdir / f"{name}_{target.name}_{precision}"
     defines = (*PRECISIONS[precision], *flags)
-    controller = compile_c(target, source_dir / SOURCE, out / "walk_controller.o", flags=defines,
-                           include_dirs=[source_dir], stack_usage=True)
+    controller = compile_c(
+        target,
+        source_dir / SOURCE,
+        out / "walk_controller.o",
+        flags=defines,
+        include_dirs=[source_dir],
+        stack_usage=True,
+    )
     driver = compile_c(target, _driver_source(out), out / "walk_link.o", flags=defines, include_dirs=[source_dir])
     elf = link_firmware(target, [driver.path, controller.path], out / f"{name}_{target.name}_{precision}.elf")
     return LinkFirmware(target, precision, controller, elf)
 
 
-def build_host_link(precision: str, workdir: Path, source_dir: Path | None = None, flags=("-O2",),
-                    name: str = "walk_link") -> Path:
+def build_host_link(
+    precision: str, workdir: Path, source_dir: Path | None = None, flags=("-O2",), name: str = "walk_link"
+) -> Path:
     """The link driver and the controller built for the host (:data:`~.toolchain.STRICT`, then ``flags``); the
     executable.
 
@@ -261,8 +364,17 @@ def build_host_link(precision: str, workdir: Path, source_dir: Path | None = Non
         raise TargetError("no host C compiler")
     out = workdir / f"{name}_host_{precision}"
     exe = out / f"{name}_host_{precision}"
-    cmd = [*cc.split(), *STRICT, *PRECISIONS[precision], *flags, f"-I{source_dir}", str(_driver_source(out)),
-           str(source_dir / SOURCE), "-o", str(exe)]
+    cmd = [
+        *cc.split(),
+        *STRICT,
+        *PRECISIONS[precision],
+        *flags,
+        f"-I{source_dir}",
+        str(_driver_source(out)),
+        str(source_dir / SOURCE),
+        "-o",
+        str(exe),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0 or proc.stderr.strip():
         raise TargetError(f"{' '.join(cmd)}\n{proc.stderr}")
@@ -276,8 +388,7 @@ def _batch(cmd: list[str], rows, single: bool, what: str, timeout: float) -> np.
     except subprocess.TimeoutExpired as exc:
         raise TargetError(f"{what} did not end within {timeout:g} s") from exc
     if proc.returncode != 0 or b"runtime error" in proc.stderr or b"Sanitizer" in proc.stderr:
-        raise TargetError(f"{what} ended with status {proc.returncode}\n"
-                          f"{proc.stderr.decode(errors='replace')[-2000:]}")
+        raise TargetError(f"{what} ended with status {proc.returncode}\n{proc.stderr.decode(errors='replace')[-2000:]}")
     replies = decode(proc.stdout, single)
     expected = sum(1 for op, _, _ in rows if op != OP_QUIT)
     if len(replies) != expected:
@@ -292,6 +403,10 @@ def run_host_batch(exe: Path, rows, single: bool, timeout: float = 600.0) -> np.
 
 def run_target_batch(firmware: LinkFirmware, rows, timeout: float = QEMU_TIMEOUT) -> np.ndarray:
     """Every row through the driver on its emulated target at once (QEMU started once); its replies."""
-    return _batch(qemu_command(firmware.target, firmware.elf), rows, firmware.precision == "float",
-                  f"{firmware.target.name}: {firmware.elf.name}", timeout)
-
+    return _batch(
+        qemu_command(firmware.target, firmware.elf),
+        rows,
+        firmware.precision == "float",
+        f"{firmware.target.name}: {firmware.elf.name}",
+        timeout,
+    )

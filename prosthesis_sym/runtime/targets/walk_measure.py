@@ -28,9 +28,22 @@ from .pil import FAULT_CLASS, StateCost, state_costs
 from .qemu import run_traced
 from .toolchain import TARGETS, Target, code_size, stack_usage
 from .trace import call_traces, disassemble, executed_pcs, traced_ranges
-from .walk_link import (OP_QUIT, OP_SET_MEMORY, PRECISIONS, STEP_FUNCTION, build_host_link, build_target_link,
-                        config_rows, decode, encode, expected_replies, fault_rows, run_host_batch, run_target_batch,
-                        walk_rows)
+from .walk_link import (
+    OP_QUIT,
+    OP_SET_MEMORY,
+    PRECISIONS,
+    STEP_FUNCTION,
+    build_host_link,
+    build_target_link,
+    config_rows,
+    decode,
+    encode,
+    expected_replies,
+    fault_rows,
+    run_host_batch,
+    run_target_batch,
+    walk_rows,
+)
 
 __all__ = ["WALK_STRIDES", "TRACED_STRIDE", "recorded_walk", "WalkMeasurement", "measure_walk"]
 
@@ -46,8 +59,7 @@ TRACED_STRIDE = FIRST_STEADY_STRIDE
 def recorded_walk(config: WalkControllerConfig, single: bool, strides: int = WALK_STRIDES):
     """The default walking subject's walk with the Python walking controller (``single``: float32) in the loop
     (cached: the host tests and the targets' replay record the same walk; treat it as read-only)."""
-    controller = PhaseAware("semi-active", config, step_function=functools.partial(walk_controller_step,
-                                                                                   single=single))
+    controller = PhaseAware("semi-active", config, step_function=functools.partial(walk_controller_step, single=single))
     return simulate_walk(walking_subject(), controller, strides)
 
 
@@ -91,25 +103,40 @@ class WalkMeasurement:
 
     @property
     def bit_identical(self) -> bool:
-        return (self.target_equals_host and self.host_equals_python and self.traced_equals_python
-                and self.records_are_the_walk)
+        return (
+            self.target_equals_host
+            and self.host_equals_python
+            and self.traced_equals_python
+            and self.records_are_the_walk
+        )
 
     def summary(self) -> dict:
         """The numbers, for JSON."""
         deepest = max(self.stack_usage, key=lambda name: self.stack_usage[name][0])
         cycles_max = max(c.cycles_max for c in self.costs)
         return {
-            "target": self.target.name, "machine": self.target.machine, "precision": self.precision,
-            "cpu_flags": list(self.target.cpu), "size": dict(self.size),
-            "stack_su": {STEP_FUNCTION: self.stack_usage[STEP_FUNCTION][0],
-                         "deepest": [deepest, self.stack_usage[deepest][0]],
-                         "lines": {k: v[0] for k, v in self.stack_usage.items()}},
+            "target": self.target.name,
+            "machine": self.target.machine,
+            "precision": self.precision,
+            "cpu_flags": list(self.target.cpu),
+            "size": dict(self.size),
+            "stack_su": {
+                STEP_FUNCTION: self.stack_usage[STEP_FUNCTION][0],
+                "deepest": [deepest, self.stack_usage[deepest][0]],
+                "lines": {k: v[0] for k, v in self.stack_usage.items()},
+            },
             "stack_measured_max": max(c.stack_max for c in self.costs),
-            "records": self.records, "walk_steps": self.walk_steps, "traced_steps": self.traced_steps,
-            "traced_stride": TRACED_STRIDE, "per_state": [dict(c.__dict__) for c in self.costs],
-            "cycles_max": cycles_max, "clock_hz": self.target.clock_hz, "budget_cycles": self.budget_cycles,
+            "records": self.records,
+            "walk_steps": self.walk_steps,
+            "traced_steps": self.traced_steps,
+            "traced_stride": TRACED_STRIDE,
+            "per_state": [dict(c.__dict__) for c in self.costs],
+            "cycles_max": cycles_max,
+            "clock_hz": self.target.clock_hz,
+            "budget_cycles": self.budget_cycles,
             "budget_share_max": float(cycles_max / self.budget_cycles),
-            "target_equals_host": self.target_equals_host, "host_equals_python": self.host_equals_python,
+            "target_equals_host": self.target_equals_host,
+            "host_equals_python": self.host_equals_python,
             "traced_run_equals_python": self.traced_equals_python,
             "records_are_the_walk": self.records_are_the_walk,
         }
@@ -131,8 +158,14 @@ def _classes(before: np.ndarray, replies: np.ndarray) -> list[str]:
     return out
 
 
-def measure_walk(workdir: Path, *, config: WalkControllerConfig | None = None, targets=None,
-                 precisions=tuple(PRECISIONS), strides: int = WALK_STRIDES) -> list[WalkMeasurement]:
+def measure_walk(
+    workdir: Path,
+    *,
+    config: WalkControllerConfig | None = None,
+    targets=None,
+    precisions=tuple(PRECISIONS),
+    strides: int = WALK_STRIDES,
+) -> list[WalkMeasurement]:
     """Replay the walk and the fault sequences on every target and precision, on the host and in Python, and
     trace one stride (see the module docstring).
 
@@ -166,35 +199,54 @@ def measure_walk(workdir: Path, *, config: WalkControllerConfig | None = None, t
         head, walk = config_rows(config), walk_rows(run)
         rows = head + walk + fault_rows(config)
         expected = expected_replies(config, rows, single)
-        walked = expected[len(head):len(head) + len(walk)]
+        walked = expected[len(head) : len(head) + len(walk)]
         records_are_the_walk = walked["voltage"].astype(float).tobytes() == run.voltage.tobytes()
         # the traced stride: the controller's state before its first sample written to the device, its steps
         stride = _stride(run)
-        before = expected["memory"][len(head) - 1:len(head) + len(walk) - 1]  # each step's memory before it
+        before = expected["memory"][len(head) - 1 : len(head) + len(walk) - 1]  # each step's memory before it
         memory = before[stride.start]
-        traced_rows = [*head, (OP_SET_MEMORY, 0, (float(memory[0]),)), (OP_SET_MEMORY, 1, (float(memory[1]),)),
-                       *walk[stride]]
+        traced_rows = [
+            *head,
+            (OP_SET_MEMORY, 0, (float(memory[0]),)),
+            (OP_SET_MEMORY, 1, (float(memory[1]),)),
+            *walk[stride],
+        ]
         traced_expected = walked[stride]
         classes = _classes(before[stride, 0], traced_expected)
         host = run_host_batch(build_host_link(precision, folder), rows, single)
         firmware = {t.name: build_target_link(t, precision, folder) for t in targets}
         with ThreadPoolExecutor(max_workers=2) as pool:  # one QEMU per core: the log, not the Python, is the cost
-            traced = dict(zip(firmware, pool.map(lambda f: _traced(f, traced_rows, folder / f"traced_{f.target.name}"),
-                                                 firmware.values())))
+            traced = dict(
+                zip(
+                    firmware,
+                    pool.map(
+                        lambda f, rows=traced_rows, out=folder: _traced(f, rows, out / f"traced_{f.target.name}"),
+                        firmware.values(),
+                    ),
+                )
+            )
         for target in targets:
             log.info("walk %s %s", target.name, precision)
             fw = firmware[target.name]
             replies = run_target_batch(fw, rows)
             traced_replies, calls, dis = traced[target.name]
-            results.append(WalkMeasurement(
-                target=target, precision=precision, records=len(rows), walk_steps=len(walk),
-                traced_steps=len(classes), size=code_size(fw.controller.path),
-                stack_usage=stack_usage(fw.controller.stack_usage),
-                costs=state_costs(classes, calls, dis, target.name), budget_cycles=target.clock_hz * config.Ts,
-                target_equals_host=replies.tobytes() == host.tobytes(),
-                host_equals_python=host.tobytes() == expected.tobytes(),
-                traced_equals_python=traced_replies[len(head) + 2:].tobytes() == traced_expected.tobytes(),
-                records_are_the_walk=records_are_the_walk))
+            results.append(
+                WalkMeasurement(
+                    target=target,
+                    precision=precision,
+                    records=len(rows),
+                    walk_steps=len(walk),
+                    traced_steps=len(classes),
+                    size=code_size(fw.controller.path),
+                    stack_usage=stack_usage(fw.controller.stack_usage),
+                    costs=state_costs(classes, calls, dis, target.name),
+                    budget_cycles=target.clock_hz * config.Ts,
+                    target_equals_host=replies.tobytes() == host.tobytes(),
+                    host_equals_python=host.tobytes() == expected.tobytes(),
+                    traced_equals_python=traced_replies[len(head) + 2 :].tobytes() == traced_expected.tobytes(),
+                    records_are_the_walk=records_are_the_walk,
+                )
+            )
     return results
 
 
@@ -204,6 +256,13 @@ def _traced(firmware, rows, workdir: Path):
     dis = disassemble(firmware.elf)
     messages = workdir / "messages.bin"
     messages.write_bytes(encode([*rows, (OP_QUIT, 0, ())], firmware.precision == "float"))
-    data, pcs = run_traced(firmware.target, firmware.elf, workdir, executed_pcs,
-                           trace_ranges=traced_ranges(dis, STEP_FUNCTION), stdin=messages, text=False)
+    data, pcs = run_traced(
+        firmware.target,
+        firmware.elf,
+        workdir,
+        executed_pcs,
+        trace_ranges=traced_ranges(dis, STEP_FUNCTION),
+        stdin=messages,
+        text=False,
+    )
     return decode(data, firmware.precision == "float"), call_traces(pcs, dis, STEP_FUNCTION), dis
