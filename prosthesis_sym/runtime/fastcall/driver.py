@@ -108,15 +108,16 @@ def _signature(lib: ctypes.CDLL, function: str, sparse_outputs: bool = False) ->
     return _Signature(name, tuple(d for d, _ in inputs), tuple(d for d, _ in outputs), *(int(s.value) for s in sizes))
 
 
-def _compile_driver(prefix: str, text: str, flags=(), depends: Path | None = None) -> Path:
+def _compile_driver(prefix: str, text: str, flags=(), depends: Path | tuple[Path, ...] | None = None) -> Path:
     """Write a driver C source to ``build/`` under a content-hash name and compile it.
 
     The name carries the hash of the driver text and of ``depends`` (the
-    generated source a driver includes), so a stale copy is never used; the
+    generated sources a driver includes: one path or several), so a stale copy is never used; the
     source is written atomically because several processes (Dask workers)
     may build the same driver at once.
     """
-    extra = depends.read_bytes() if depends is not None else b""
+    paths = () if depends is None else (depends,) if isinstance(depends, Path) else depends
+    extra = b"".join(path.read_bytes() for path in paths)
     tag = hashlib.sha256(extra + text.encode()).hexdigest()[:12]
     driver = build_dir() / f"{prefix}_{tag}.c"
     try:

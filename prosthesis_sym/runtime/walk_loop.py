@@ -1,0 +1,287 @@
+"""The walk of :func:`~prosthesis_sym.runtime.walk.simulate_walk`, its whole sampled loop in C.
+
+:func:`simulate_walk_c` is :func:`~prosthesis_sym.runtime.walk.simulate_walk`
+for the controllers a population needs (:data:`C_CONTROLLERS`: the phase-aware
+``semi-active`` knee as the generated C ``psym_walk_step``, and the passive
+``passive-0`` and ``passive-max``), run by one C call
+(:class:`~prosthesis_sym.runtime.fastcall.walk_loop.WalkLoop`) instead of a
+Python loop over the 1 ms samples: the same initial state, the same wearer,
+the same events and fault, the same record, so the :class:`WalkRun` is the
+same. ``simulate_walk`` stays the reference: with the Python controller of the
+same precision (``walk_controller_step``, double or ``single``) the two walks
+are equal to the bit (``tests/test_walk_loop.py``), as long as NumPy's float64
+``cos`` and ``sin`` are the C library's (the heel strike's path offset is
+evaluated by both; they are on x86-64 without AVX-512, where NumPy calls libm).
+
+:func:`walk_and_fault` adds the walk with a sensor fault at a point of stride
+``fault_stride`` without walking its first strides twice: until that stride's
+heel strike the faulted walk is the walk without the fault, so the loop keeps
+its state there (a snapshot) and the faulted walk resumes from it. Equal to
+the bit to ``simulate_walk(..., fault_at=..., strides=fault_strides)``.
+
+No SymPy.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import validate
+from ..control.walk import WALK_SAMPLE_TIME, WalkControllerConfig, walk_config_values, walk_controller_config
+from ..errors import InputError
+from ..parameters import ParameterSet
+from .fastcall.walk_loop import (
+    KIND_CONSTANT,
+    KIND_PHASE_AWARE,
+    MODE_PLAIN,
+    MODE_RECORD,
+    MODE_RESUME,
+    WalkLoop,
+    WalkLoopResult,
+)
+from .fastcall.walking import WearerSeries
+from .walk import (
+    CONTACT_OFF,
+    CONTACT_ON,
+    FALLEN,
+    FIRST_STEADY_STRIDE,
+    LOADED,
+    RK4_SUBSTEPS,
+    WalkRun,
+    Wearer,
+    _initial_state,
+    _wearer_array,
+    check_fault_at,
+    check_strides,
+)
+from .walk_reference import HARMONICS, PATH_HARMONICS, WalkingReference, walking_reference
+
+__all__ = ["C_CONTROLLERS", "simulate_walk_c", "walk_and_fault", "FaultBranch"]
+
+C_CONTROLLERS = ("semi-active", "passive-0", "passive-max")
+"""The controllers the C loop runs (the names of :data:`~prosthesis_sym.runtime.walk.WALK_CONTROLLERS`)."""
+
+
+@functools.lru_cache(maxsize=4)
+def _loop(knots: int, precision: str) -> WalkLoop:
+    return WalkLoop(WearerSeries(HARMONICS, PATH_HARMONICS, knots), precision)
+
+
+@dataclass(frozen=True)
+class _Walk:
+    """What one subject's walks share: the reference, the wearer's array, the start, the parameters."""
+
+    params: ParameterSet
+    wearer: Wearer
+    reference: WalkingReference
+    weight: float
+    hip_height: float
+    x0: np.ndarray
+    p: np.ndarray
+    wearer_array: np.ndarray
+    config: WalkControllerConfig
+    Ts: float
+    substeps: int
+
+    def setup(self, controller: str, strides: int, fault_at: float | None, fault_stride: int) -> dict[str, float]:
+        """``SETUP_FIELDS`` of one walk of ``strides`` strides (``n_max`` as :func:`simulate_walk`'s)."""
+        kind, volts = KIND_PHASE_AWARE, 0.0
+        if controller == "passive-0":
+            kind = KIND_CONSTANT
+        elif controller == "passive-max":
+            kind, volts = KIND_CONSTANT, self.params.damper.v_max
+        ref = self.reference
+        return {
+            "Ts": self.Ts,
+            "h": self.Ts / self.substeps,
+            "substeps": self.substeps,
+            "n_max": int(math.ceil(2 * strides * ref.stride_time / self.Ts)) + 1,
+            "strides": strides,
+            "weight": self.weight,
+            "hip_height": self.hip_height,
+            "fallen": FALLEN,
+            "loaded": LOADED,
+            "contact_off": CONTACT_OFF,
+            "contact_on": CONTACT_ON,
+            "stride_time": ref.stride_time,
+            "speed": ref.speed,
+            "omega": ref.omega,
+            "kind": kind,
+            "voltage": volts,
+            "fault_stride": fault_stride,
+            "fault_at": math.nan if fault_at is None else fault_at,
+        }
+
+    def run(self, controller: str, result: WalkLoopResult, fault_time: float | None = None) -> WalkRun:
+        n = result.command.size
+        return WalkRun(
+            controller=controller,
+            actuator="damper",
+            Ts=float(self.Ts),
+            time=np.arange(n) * self.Ts,
+            state=result.states,
+            outputs=result.outputs,
+            hip_torque=result.inputs[:, 0],
+            other_leg=result.inputs[:, 5:7],
+            support=result.inputs[:, 3:5],
+            command=result.command,
+            voltage=result.voltage,
+            gait_state=result.gait,
+            work=result.quad[:, 0],
+            alpha_term=result.quad[:, 1],
+            heel_strikes=result.heel_strikes,
+            toe_offs=result.toe_offs,
+            fell=result.fell,
+            body_weight=self.weight,
+            reference=self.reference,
+            params=self.params,
+            wearer=self.wearer,
+            fault_time=fault_time,
+        )
+
+
+def _prepare(
+    params: ParameterSet,
+    cadence: float,
+    wearer: Wearer | None,
+    config: WalkControllerConfig | None,
+    Ts: float,
+    substeps: int,
+) -> _Walk:
+    """:func:`simulate_walk`'s prelude: the reference, the start (its coil voltage set in C), the wearer."""
+    wearer = wearer or Wearer()
+    p = params.walk_vector()  # a walking subject, or a ParameterError naming what is missing
+    reference = walking_reference(params.leg.l[0], params.leg.l[1], cadence)
+    weight = params.walk.body_mass * params.leg.g
+    x0, hip_height = _initial_state(params, reference, "damper", 0.0)
+    config = config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)
+    return _Walk(
+        params=params,
+        wearer=wearer,
+        reference=reference,
+        weight=weight,
+        hip_height=hip_height,
+        x0=x0,
+        p=np.asarray(p, dtype=float),
+        wearer_array=_wearer_array(params, reference, wearer, hip_height, weight),
+        config=config,
+        Ts=float(Ts),
+        substeps=validate.integer("substeps", substeps, minimum=1),
+    )
+
+
+def _config_array(config: WalkControllerConfig) -> np.ndarray:
+    return np.array(list(walk_config_values(config).values()), dtype=float)
+
+
+def _check_controller(controller: str) -> str:
+    return validate.one_of("controller", controller, C_CONTROLLERS)
+
+
+def _fault_time(result: WalkLoopResult, fault_at: float, fault_stride: int) -> float | None:
+    strikes = result.heel_strikes
+    if len(strikes) <= fault_stride:
+        return None
+    t = strikes[fault_stride]
+    return t + fault_at / 100.0 * (t - strikes[fault_stride - 1])
+
+
+def simulate_walk_c(
+    params: ParameterSet,
+    controller: str,
+    strides: int = 10,
+    cadence: float = 1.0,
+    wearer: Wearer | None = None,
+    Ts: float = WALK_SAMPLE_TIME,
+    config: WalkControllerConfig | None = None,
+    substeps: int = RK4_SUBSTEPS,
+    fault_at: float | None = None,
+    fault_stride: int = FIRST_STEADY_STRIDE,
+    precision: str = "double",
+) -> WalkRun:
+    """:func:`~prosthesis_sym.runtime.walk.simulate_walk` of one of :data:`C_CONTROLLERS`, its loop in C.
+
+    The parameters are ``simulate_walk``'s, and ``precision`` (``"double"``, or ``"float"`` as the device
+    runs it) is the arithmetic of the phase-aware controller's C.
+    """
+    controller = _check_controller(controller)
+    strides = check_strides(strides)
+    walk = _prepare(params, cadence, wearer, config, Ts, substeps)
+    if fault_at is not None:
+        fault_at = check_fault_at(fault_at)
+        fault_stride = validate.integer("fault stride", fault_stride, minimum=1, maximum=strides - 1, error=InputError)
+    loop = _loop(walk.reference.other_leg_x.knots, precision)
+    setup = walk.setup(controller, strides, fault_at, fault_stride)
+    result = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, _config_array(walk.config), MODE_PLAIN)
+    fault_time = _fault_time(result, fault_at, fault_stride) if fault_at is not None else None
+    return walk.run(controller, result, fault_time)
+
+
+@dataclass(frozen=True)
+class FaultBranch:
+    """The phase-aware knee's walk and the same walk with a sensor fault (:func:`walk_and_fault`).
+
+    Attributes
+    ----------
+    walk : WalkRun
+        ``strides`` strides without a fault.
+    fault : WalkRun
+        ``fault_strides`` strides with the fault at ``fault_at`` % of stride ``fault_stride``.
+    resumed : bool
+        The faulted walk was resumed from the walk's state at the fault's heel strike (False: walked from the
+        start, because the walk never reached that heel strike within the faulted walk's samples).
+    """
+
+    walk: WalkRun
+    fault: WalkRun
+    resumed: bool
+
+
+def walk_and_fault(
+    params: ParameterSet,
+    strides: int = 10,
+    fault_at: float = 0.0,
+    fault_stride: int = FIRST_STEADY_STRIDE,
+    fault_strides: int | None = None,
+    cadence: float = 1.0,
+    wearer: Wearer | None = None,
+    config: WalkControllerConfig | None = None,
+    precision: str = "double",
+    Ts: float = WALK_SAMPLE_TIME,
+    substeps: int = RK4_SUBSTEPS,
+) -> FaultBranch:
+    """The ``semi-active`` walk of ``strides`` strides, and the walk of ``fault_strides`` strides (default
+    ``fault_stride + 1``: to the heel strike after the faulted stride) with the sensor fault at ``fault_at`` % of
+    stride ``fault_stride``, the faulted walk resumed from the first at that stride's heel strike.
+
+    Each equals :func:`simulate_walk_c` (and ``simulate_walk``) with the same arguments, to the bit.
+    """
+    strides = check_strides(strides)
+    fault_at = check_fault_at(fault_at)
+    fault_strides = check_strides(fault_stride + 1 if fault_strides is None else fault_strides)
+    fault_stride = validate.integer(
+        "fault stride", fault_stride, minimum=1, maximum=min(strides, fault_strides) - 1, error=InputError
+    )
+    walk = _prepare(params, cadence, wearer, config, Ts, substeps)
+    loop = _loop(walk.reference.other_leg_x.knots, precision)
+    cfg = _config_array(walk.config)
+    main = loop.walk(
+        walk.setup("semi-active", strides, None, fault_stride), walk.p, walk.wearer_array, walk.x0, cfg, MODE_RECORD
+    )
+    setup = walk.setup("semi-active", fault_strides, fault_at, fault_stride)
+    snapshot = main.snapshot
+    if snapshot is not None and int(snapshot[-1]) < setup["n_max"]:
+        faulted = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, MODE_RESUME, snapshot, main)
+        resumed = True
+    else:
+        faulted = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, MODE_PLAIN)
+        resumed = False
+    return FaultBranch(
+        walk.run("semi-active", main),
+        walk.run("semi-active", faulted, _fault_time(faulted, fault_at, fault_stride)),
+        resumed,
+    )
