@@ -23,7 +23,18 @@ it means, table by table:
 - ``[knee]``: the damper's mounting at the knee in the ``--swing`` check.
 
 Without ``--params`` all three are the paper's set (the ``paper`` presets),
-exactly as a file naming the paper's values would give. ``summary.json``
+exactly as a file naming the paper's values would give.
+
+``--walk`` sweeps the whole gait cycle instead (:mod:`prosthesis_sym.population.walking`):
+ten strides of every subject on the loaded leg with the phase-aware
+semi-active knee and the passive baselines, and the semi-active knee's walk
+with a sensor fault at heel strike; the fractions that walk without buckling,
+within the gait targets and after the fault, the worst subjects and the
+figures (:mod:`prosthesis_sym.population.walk_results`). It draws the same
+subjects (``--seed``, ``--height-range``, ``--bmi-range``,
+``--damper-tolerance``) and runs on the same Dask engine (``--scheduler``,
+``--workers``, ``--batch-size``); it refuses, with one line and exit status 2,
+the options of the step sweep it cannot honour (:data:`NOT_WITH_WALK`). ``summary.json``
 records the source (``parameters.source``: ``"defaults"``, the file's path or
 ``"<stdin>"``) and the nominal leg, damper and knee mount. A file that does
 not load (unknown key, non-physical value, unreadable), a leg of other than
@@ -181,6 +192,18 @@ def register(sub) -> None:
         "(default) or CVODES per sample (the design report's, ~20x slower)",
     )
     p.add_argument("--no-margins", action="store_true", help="skip the gain and phase margins (faster)")
+    p.add_argument(
+        "--walk",
+        action="store_true",
+        help="instead of the step checks, walk every subject ten strides on the loaded leg (Winter-scaled) "
+        "with the phase-aware semi-active knee (the generated C) and the passive 0 V and Vmax dampers, and "
+        "the semi-active knee once with a sensor fault at heel strike; report per controller the fraction "
+        "that walks without buckling (no fall, stance knee <= 25 deg in every stride), the fraction within "
+        "the per-walk gait targets of simulate walk (stance and swing flexion peaks and their timing, knee "
+        "within 5 deg of extension at heel strike, knee RMS <= 8 deg against Winter, loading <= 3 %%, vGRF "
+        "peaks 0.9-1.4 BW and RMS <= 0.2 BW, stride-to-stride change <= 1 deg), the fraction still walking "
+        "after the fault, the worst subjects and figures over height and body mass",
+    )
     p.add_argument("--out", default="out/sweep", metavar="DIR", help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     add_format_option(p, where="--out")
@@ -221,6 +244,31 @@ def _fit_robust(ctx, train, client):
     return robust, train_summary
 
 
+NOT_WITH_WALK = (
+    ("redesign", "--redesign"),
+    ("robust", "--robust"),
+    ("swing", "--swing"),
+    ("no_margins", "--no-margins"),
+    ("params", "--params"),
+    ("train_seed", "--train-seed"),
+    ("train_subjects", "--train-subjects"),
+)
+"""Options of the step sweep that ``--walk`` refuses: they change the step checks it does not run, or (``--params``)
+the walking subjects are Winter-scaled with the paper's damper and knee mount, which a file's [leg] cannot set."""
+
+
+def _check_walk_options(args) -> None:
+    """``--walk`` with an option it cannot honour: InputError naming it."""
+    given = [flag for attr, flag in NOT_WITH_WALK if getattr(args, attr, None) not in (None, False)]
+    if args.nonlinear != "rk4":
+        given.append("--nonlinear")
+    if given:
+        raise InputError(
+            f"--walk cannot be combined with {', '.join(given)}: those options belong to the step sweep "
+            "(the walk sweep draws Winter-scaled walking subjects around the paper's damper)"
+        )
+
+
 def run(args) -> int:
     from ..files import FolderBusy, check_folder_free, commit_pending, folder_lock
     from ..parameters import load_parameters
@@ -230,6 +278,8 @@ def run(args) -> int:
     from . import figure_format, json_target
 
     # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
+    if args.walk:
+        _check_walk_options(args)
     if args.workers is not None:
         check_workers(args.workers)
     if args.scheduler is not None:
@@ -253,6 +303,14 @@ def run(args) -> int:
         damper=parameters.damper,
     )
     _check_subject_ranges(population.height_range, population.bmi_range)
+    if args.walk:
+        try:
+            with folder_lock(out, "a sweep"):
+                _walk_sweep(args, out, json_out, fmt, population)
+                commit_pending()
+        except FolderBusy as exc:
+            raise InputError(f"--out {out}: {exc.strerror}; wait for it to finish or give another --out") from None
+        return 0
     train = _training_population(args, population) if args.robust else None
     # One sweep at a time per folder, until its files have landed: two would mix their sets.
     # The nominal designs need no cluster: a leg they refuse (check_nominal first) fails here, before one starts.
@@ -325,5 +383,54 @@ def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
         emit_json(json_out, summary_json(summary))
     if json_out != STDOUT:
         print(format_summary(summary))
+    for path in paths:
+        print(f"wrote {path}", file=sys.stderr)
+
+
+def _walk_sweep(args, out, json_out, fmt, population) -> None:
+    """``--walk``: the walks of every subject on Dask, then the table, the summary and the figures."""
+    from ..population.engine import open_client, run_sweep
+    from ..population.results import results_frame, summary_json, write_sample
+    from ..population.sampling import sample_population
+    from ..population.walk_results import format_walk_summary, summarize_walk, write_walk_results
+    from ..population.walking import WALK_MAX_BATCH, WalkSweepContext, evaluate_walk_batch
+    from . import STDOUT, emit_json, progress_stream
+
+    ctx = WalkSweepContext()
+    started = time.perf_counter()
+    with open_client(args.scheduler, args.workers) as client:
+        print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
+        subjects = sample_population(population)
+        write_sample(subjects, out)
+        workers = max(1, len(client.nthreads()))
+        batch = args.batch_size or max(1, min(WALK_MAX_BATCH, -(-len(subjects) // (8 * workers))))
+        sweep = run_sweep(
+            subjects,
+            ctx,
+            client=client,
+            batch_size=batch,
+            progress=progress_stream(args.progress),
+            evaluate=evaluate_walk_batch,
+        )
+    total = time.perf_counter() - started
+    df = results_frame(sweep.rows)
+    summary = summarize_walk(
+        df,
+        ctx,
+        population,
+        run={
+            "workers": sweep.workers,
+            "batch_size": sweep.batch_size,
+            "wall_time_s": sweep.wall_time_s,
+            "subjects_per_s": sweep.subjects_per_s,
+            "total_time_s": total,
+            "scheduler": sweep.scheduler,
+        },
+    )
+    paths = write_walk_results(df, summary, ctx, out, figures=not args.no_figures, fmt=fmt)
+    if json_out is not None:
+        emit_json(json_out, summary_json(summary))
+    if json_out != STDOUT:
+        print(format_walk_summary(summary))
     for path in paths:
         print(f"wrote {path}", file=sys.stderr)

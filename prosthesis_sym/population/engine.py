@@ -27,9 +27,9 @@ import math
 import os
 import re
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 if TYPE_CHECKING:
     import distributed
@@ -303,10 +303,20 @@ def _batches(subjects: Sequence[Subject], size: int) -> list[list[Subject]]:
     return [list(subjects[i : i + size]) for i in range(0, len(subjects), size)]
 
 
+Evaluate = Callable[[list[Subject], Any], list[dict]]
+"""A batch's evaluation, ``(subjects, context) -> rows``: :func:`~.evaluate.evaluate_batch` (the step and
+disturbance checks) or :func:`~.walking.evaluate_walk_batch` (the walks of ``sweep --walk``)."""
+
+
 def submit_sweep(
-    client, subjects: Sequence[Subject], ctx: SweepContext, batch_size: int | None = None
+    client,
+    subjects: Sequence[Subject],
+    ctx: Any,
+    batch_size: int | None = None,
+    evaluate: Evaluate = evaluate_batch,
 ) -> list[tuple[list[Subject], distributed.Future]]:
-    """One task per batch of consecutive subjects; returns (batch, future) pairs in order."""
+    """One task per batch of consecutive subjects, ``evaluate(batch, ctx)``; returns (batch, future) pairs in
+    order."""
     if batch_size is None:
         batch_size = default_batch_size(len(subjects), max(1, len(client.nthreads())))
     batch_size = validate.integer("the batch size", batch_size, minimum=1)
@@ -317,7 +327,7 @@ def submit_sweep(
             (
                 batch,
                 client.submit(
-                    evaluate_batch, batch, ctx, pure=False, key=f"prosthesis-sweep-batch-{i}-{os.urandom(4).hex()}"
+                    evaluate, batch, ctx, pure=False, key=f"prosthesis-sweep-batch-{i}-{os.urandom(4).hex()}"
                 ),
             )
         )
@@ -457,12 +467,13 @@ class SweepRun:
 
 def run_sweep(
     subjects: Sequence[Subject],
-    ctx: SweepContext,
+    ctx: SweepContext | Any,
     client=None,
     scheduler: str | None = None,
     workers: int | None = None,
     batch_size: int | None = None,
     progress: TextIO | None = None,
+    evaluate: Evaluate = evaluate_batch,
 ) -> SweepRun:
     """Evaluate every subject on Dask.
 
@@ -479,6 +490,9 @@ def run_sweep(
         Subjects per task; default :func:`default_batch_size`.
     progress : text stream, optional
         Where to draw the progress bar.
+    evaluate : callable
+        The evaluation of a batch (:data:`Evaluate`; default the step and disturbance checks, with a
+        :class:`~.evaluate.SweepContext`).
     """
     if not subjects:
         raise InputError("the sweep needs at least one subject")
@@ -488,7 +502,7 @@ def run_sweep(
         n_workers = len(client.nthreads())
         size = batch_size or default_batch_size(len(subjects), n_workers)
         start = time.perf_counter()
-        pairs = submit_sweep(client, subjects, ctx, size)
+        pairs = submit_sweep(client, subjects, ctx, size, evaluate)
         rows = collect_sweep(pairs, progress, workers=n_workers)
         wall = time.perf_counter() - start
         return SweepRun(rows, n_workers, size, wall, str(client.scheduler.address))

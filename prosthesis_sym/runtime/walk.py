@@ -111,6 +111,8 @@ __all__ = [
     "stance_after",
     "safe_voltage_rule",
     "SAFE_STANCE_KNEE",
+    "WALK_TARGETS",
+    "walk_targets",
 ]
 
 log = logging.getLogger(__name__)
@@ -882,6 +884,87 @@ def _within(value: float, low: float, high: float) -> bool:
     return math.isfinite(value) and low <= value <= high
 
 
+WALK_TARGETS = (
+    "stance_peak",
+    "swing_peak",
+    "heel_strike",
+    "knee_rms",
+    "loading",
+    "vgrf_peaks",
+    "vgrf_rms",
+    "stride_change",
+    "passivity",
+    "support",
+)
+"""The targets of issue 21 that are a property of one walk (:func:`walk_targets`), by key, in the table's order. The
+others compare walks (0 V against the semi-active knee, a weak hip, other cadences)."""
+
+
+def walk_targets(m: WalkMetrics, label: str = "semi-active") -> dict[str, Target]:
+    """The targets of issue 21 that one walk's metrics ``m`` meet or not, by key of :data:`WALK_TARGETS` (named
+    ``"<label>: ..."``): the knee's stance and swing peaks (value and timing), the knee at heel strike, the knee's
+    RMS against Winter's mean, the loading after heel strike, the vertical ground reaction's peaks and RMS over
+    stance, the stride-to-stride change (the limit cycle), passivity and the support's RMS. An undefined metric
+    (NaN: too few strides) meets none."""
+    return {
+        "stance_peak": Target(
+            f"{label}: stance flexion peak",
+            f"{m.stance_peak_deg:.1f} deg at {m.stance_peak_pct:.0f} %",
+            "10 to 25 deg at 8 to 20 %",
+            _within(m.stance_peak_deg, 10, 25) and _within(m.stance_peak_pct, 8, 20),
+        ),
+        "swing_peak": Target(
+            f"{label}: swing flexion peak",
+            f"{m.swing_peak_deg:.1f} deg at {m.swing_peak_pct:.0f} %",
+            "55 to 70 deg at 65 to 78 %",
+            _within(m.swing_peak_deg, 55, 70) and _within(m.swing_peak_pct, 65, 78),
+        ),
+        "heel_strike": Target(
+            f"{label}: knee at heel strike",
+            f"{m.heel_strike_knee_deg:.1f} deg",
+            "within 5 deg of full extension",
+            _within(m.heel_strike_knee_deg, -5, 5),
+        ),
+        "knee_rms": Target(
+            f"{label}: knee RMS against Winter",
+            f"{m.knee_rms_deg:.1f} deg",
+            "<= 8 deg",
+            _within(m.knee_rms_deg, 0, 8),
+        ),
+        "loading": Target(
+            f"{label}: loading after heel strike",
+            f"{m.loading_pct:.0f} % of the cycle",
+            f"<= 3 % (vGRF > {LOADING_LEVEL:g} BW)",
+            _within(m.loading_pct, 0, 3),
+        ),
+        "vgrf_peaks": Target(
+            f"{label}: vGRF peaks",
+            f"{m.vgrf_peaks_bw[0]:.2f} and {m.vgrf_peaks_bw[1]:.2f} BW",
+            "0.9 to 1.4 BW each",
+            all(_within(v, 0.9, 1.4) for v in m.vgrf_peaks_bw),
+        ),
+        "vgrf_rms": Target(
+            f"{label}: vGRF RMS over stance",
+            f"{m.vgrf_rms_bw:.2f} BW",
+            "<= 0.2 BW",
+            _within(m.vgrf_rms_bw, 0, 0.2),
+        ),
+        "stride_change": Target(
+            f"{label}: stride-to-stride change",
+            f"{m.stride_change_deg:.2f} deg RMS",
+            f"<= 1 deg after stride {FIRST_STEADY_STRIDE}",
+            _within(m.stride_change_deg, 0, 1.0),
+        ),
+        "passivity": Target(f"{label}: passivity on every stride", "yes" if m.passive else "NO", "yes", m.passive),
+        "support": Target(
+            f"{label}: support",
+            f"{m.support_rms_bw[0]:.3f} / {m.support_rms_bw[1]:.3f} BW RMS",
+            "<= 0.15 BW RMS each",
+            all(_within(v, 0, 0.15) for v in m.support_rms_bw),
+        ),
+    }
+
+
 def walking_targets(
     params: ParameterSet,
     wearer: Wearer,
@@ -903,49 +986,10 @@ def walking_targets(
     semi, zero = measured("semi-active"), measured("passive-0")
     weak = Wearer(WEAK_HIP_STIFFNESS, wearer.hip_damping_ratio, wearer.support_hz)
     weak_semi, weak_zero = measured("semi-active", weak), measured("passive-0", weak)
-    out = [
-        Target(
-            "semi-active: stance flexion peak",
-            f"{semi.stance_peak_deg:.1f} deg at {semi.stance_peak_pct:.0f} %",
-            "10 to 25 deg at 8 to 20 %",
-            _within(semi.stance_peak_deg, 10, 25) and _within(semi.stance_peak_pct, 8, 20),
-        ),
-        Target(
-            "semi-active: swing flexion peak",
-            f"{semi.swing_peak_deg:.1f} deg at {semi.swing_peak_pct:.0f} %",
-            "55 to 70 deg at 65 to 78 %",
-            _within(semi.swing_peak_deg, 55, 70) and _within(semi.swing_peak_pct, 65, 78),
-        ),
-        Target(
-            "semi-active: knee at heel strike",
-            f"{semi.heel_strike_knee_deg:.1f} deg",
-            "within 5 deg of full extension",
-            _within(semi.heel_strike_knee_deg, -5, 5),
-        ),
-        Target(
-            "semi-active: knee RMS against Winter",
-            f"{semi.knee_rms_deg:.1f} deg",
-            "<= 8 deg",
-            _within(semi.knee_rms_deg, 0, 8),
-        ),
-        Target(
-            "semi-active: loading after heel strike",
-            f"{semi.loading_pct:.0f} % of the cycle",
-            f"<= 3 % (vGRF > {LOADING_LEVEL:g} BW)",
-            _within(semi.loading_pct, 0, 3),
-        ),
-        Target(
-            "semi-active: vGRF peaks",
-            f"{semi.vgrf_peaks_bw[0]:.2f} and {semi.vgrf_peaks_bw[1]:.2f} BW",
-            "0.9 to 1.4 BW each",
-            all(_within(v, 0.9, 1.4) for v in semi.vgrf_peaks_bw),
-        ),
-        Target(
-            "semi-active: vGRF RMS over stance",
-            f"{semi.vgrf_rms_bw:.2f} BW",
-            "<= 0.2 BW",
-            _within(semi.vgrf_rms_bw, 0, 0.2),
-        ),
+    own = walk_targets(semi)
+    out = [own[key] for key in ("stance_peak", "swing_peak", "heel_strike", "knee_rms", "loading")]
+    out += [own["vgrf_peaks"], own["vgrf_rms"]]
+    out += [
         Target(
             f"0 V vs semi-active, hip {wearer.hip_stiffness:g} N m/rad",
             f"{zero.max_stance_knee_deg:.1f} vs {semi.max_stance_knee_deg:.1f} deg (hip "
@@ -965,20 +1009,8 @@ def walking_targets(
             "<= 25 deg",
             not weak_semi.fell and weak_semi.max_stance_knee_deg <= 25.0,
         ),
-        Target(
-            "semi-active: stride-to-stride change",
-            f"{semi.stride_change_deg:.2f} deg RMS",
-            f"<= 1 deg after stride {FIRST_STEADY_STRIDE}",
-            _within(semi.stride_change_deg, 0, 1.0),
-        ),
-        Target("semi-active: passivity on every stride", "yes" if semi.passive else "NO", "yes", semi.passive),
-        Target(
-            "semi-active: support",
-            f"{semi.support_rms_bw[0]:.3f} / {semi.support_rms_bw[1]:.3f} BW RMS",
-            "<= 0.15 BW RMS each",
-            all(_within(v, 0, 0.15) for v in semi.support_rms_bw),
-        ),
     ]
+    out += [own["stride_change"], own["passivity"], own["support"]]
     for cadence in TARGET_CADENCES:
         m = measured("semi-active", wearer, cadence)
         out.append(
