@@ -8,8 +8,9 @@ chains of N = 2..10 segments (this toolkit, Pinocchio, MuJoCo, SymForce; PyDy to
 (f) peak resident memory, (g) the population sweep
 on Dask (``benchmarks/sweep_throughput.py``), (h) one patient's controller end
 to end (``benchmarks/row_patient.py``), (i) the sweep with the per-patient
-redesign. Every timed function is checked against the reference at the same
-points first.
+redesign, and the population that walks (``benchmarks/row_walk_sweep.py``).
+Every timed function is checked against the reference at the same points
+first.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     __package__ = "benchmarks"
 
-from benchmarks import report, row_calls, row_patient, row_simulate, row_walk  # noqa: E402
+from benchmarks import report, row_calls, row_patient, row_simulate, row_walk, row_walk_sweep  # noqa: E402
 from benchmarks.timing import run_measured  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -365,6 +366,7 @@ def main() -> int:
             ("population sweep", lambda: sweep_rows()),
             ("one patient", lambda: [row_patient.run()]),
             ("walking", row_walk.run),
+            ("walk sweep", lambda: [row_walk_sweep.run()]),
             ("redesign sweep", lambda: [redesign_row()]),
         ]
         progress = StepProgress([label for label, _ in steps], _previous_step_times())

@@ -70,6 +70,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -198,7 +199,7 @@ def _columns(key: str, run: WalkRun, metrics: WalkMetrics, wanted: int) -> dict:
     complete = len(run.heel_strikes) - 1
     walks = walk_ok(run.fell, complete, wanted, stance)
     targets = walk_targets(metrics, key)
-    row: dict = {
+    row: dict[str, Any] = {
         f"{key}_walks": walks,
         f"{key}_fell": bool(run.fell),
         f"{key}_complete_strides": complete,
@@ -217,10 +218,11 @@ def _columns(key: str, run: WalkRun, metrics: WalkMetrics, wanted: int) -> dict:
 
 def walk_row(subject: Subject, ctx: WalkSweepContext) -> dict:
     """One row of the results table (see the module docstring); never raises for a subject (``error``)."""
-    row = {k: v for k, v in subject.as_row().items() if not k.startswith("leg_")}  # the swing model's 2-segment leg
+    # the sample's columns without the swing model's 2-segment leg, which is not the walking subject's
+    row: dict[str, Any] = {k: v for k, v in subject.as_row().items() if not k.startswith("leg_")}
     try:
         params = walking_subject(subject.height_m, subject.body_mass_kg, damper=subject.damper())
-        config = walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)
+        config = walk_controller_config(params.damper, subject.body_mass_kg, params.leg.g)
         branch = walk_and_fault(
             params,
             ctx.strides,

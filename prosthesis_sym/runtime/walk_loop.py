@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import validate
 from ..control.walk import WALK_SAMPLE_TIME, WalkControllerConfig, walk_config_values, walk_controller_config
-from ..errors import InputError
+from ..errors import InputError, ParameterError
 from ..parameters import ParameterSet
 from .fastcall.walk_loop import (
     KIND_CONSTANT,
@@ -155,10 +155,13 @@ def _prepare(
     """:func:`simulate_walk`'s prelude: the reference, the start (its coil voltage set in C), the wearer."""
     wearer = wearer or Wearer()
     p = params.walk_vector()  # a walking subject, or a ParameterError naming what is missing
+    body = params.walk
+    if body is None:  # walk_vector refuses it first; this tells the type checker
+        raise ParameterError(f"{params.source}: not a walking subject (no walk parameters)")
     reference = walking_reference(params.leg.l[0], params.leg.l[1], cadence)
-    weight = params.walk.body_mass * params.leg.g
+    weight = body.body_mass * params.leg.g
     x0, hip_height = _initial_state(params, reference, "damper", 0.0)
-    config = config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)
+    config = config or walk_controller_config(params.damper, body.body_mass, params.leg.g)
     return _Walk(
         params=params,
         wearer=wearer,
