@@ -10,9 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from prosthesis_sym.figures import clipped_texts
 from prosthesis_sym.population.sampling import PopulationSpec, sample_population
-from prosthesis_sym.population.walk_results import WALK_FIGURES, WORST
-from prosthesis_sym.population.walking import COLUMN_KEYS, GAIT_TARGETS, WALK_STRIDES
+from prosthesis_sym.population.walk_results import WALK_FIGURES, WORST, walk_figures
+from prosthesis_sym.population.walking import COLUMN_KEYS, GAIT_TARGETS, WALK_STRIDES, WalkSweepContext
 from prosthesis_sym.runtime.functions import find_compiler
 from prosthesis_sym.runtime.walk import SAFE_STANCE_KNEE, simulate_walk, walk_metrics, walking_subject
 
@@ -45,6 +46,9 @@ def test_the_walk_sweep_writes_its_table_summary_and_figures(walk_sweep):
     drawn = sample_population(PopulationSpec(subjects=SUBJECTS, seed=1))
     assert np.array_equal(df["height_m"].to_numpy(), [s.height_m for s in drawn])
     assert not any(c.startswith("leg_") for c in df.columns)  # the swing model's leg is not the walking subject's
+    figures = walk_figures(df, WalkSweepContext())
+    assert list(figures) == list(WALK_FIGURES)
+    assert all(clipped_texts(fig) == [] for fig in figures.values())
 
 
 def test_the_fractions_are_those_of_the_per_subject_table(walk_sweep):

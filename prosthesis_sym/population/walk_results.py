@@ -32,7 +32,18 @@ from ..control.walk import DEFAULT_SAFE_VOLTAGE
 from ..figures import DEFAULT_FORMAT, save_figure, styled
 from ..files import write_atomic
 from ..runtime.walk import HIP_STIFFNESS, SAFE_STANCE_KNEE, STANCE_WINDOW, WALK_TARGETS, walk_targets
-from .results import PERCENTILES, _finite, _floats, _fraction, _is_sample, _num, _pct, _write_csv, _write_parquet
+from .results import (
+    PERCENTILES,
+    _finite,
+    _floats,
+    _fraction,
+    _is_sample,
+    _legend_above_data,
+    _num,
+    _pct,
+    _write_csv,
+    _write_parquet,
+)
 from .results import summary_json as _summary_json
 from .sampling import PERTURBED_DAMPER, PopulationSpec
 from .walking import GAIT_TARGETS, WalkSweepContext
@@ -271,10 +282,19 @@ def _fractions_figure(df: pd.DataFrame, ctx: WalkSweepContext, col: str, xlabel:
         ax.set_ylim(-5.0, 105.0)
     axes[0].set_ylabel("subjects [%]")
     _, _, counts = _binned_fraction(x, np.ones(len(x), dtype=bool), edges)
+    if not any(_trues(df, f"{key}_within_targets").any() for key in names):
+        axes[1].text(
+            0.5,
+            0.5,
+            f"no subject meets all {len(GAIT_TARGETS)} targets\nwith any controller:\nsummary.txt gives each one",
+            transform=axes[1].transAxes,
+            ha="center",
+            va="center",
+        )
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2, frameon=False)
     fig.suptitle(
-        f"{what}: {len(df)} subjects, {ctx.strides} strides each, in {len(edges) - 1} bins "
-        f"({int(counts.min()) if counts.size else 0} to {int(counts.max()) if counts.size else 0} subjects a bin)"
+        f"{what}: {len(df)} subjects, {ctx.strides} strides each\n{len(edges) - 1} bins of "
+        f"{int(counts.min()) if counts.size else 0} to {int(counts.max()) if counts.size else 0} subjects"
     )
     return fig
 
@@ -287,17 +307,19 @@ def _stance_knee_hist(df: pd.DataFrame, ctx: WalkSweepContext):
     values = {k: _floats(df, f"{k}_max_stance_knee_deg") for k in names}
     finite = np.concatenate([v[np.isfinite(v)] for v in values.values()])
     bins = np.linspace(finite.min(), finite.max(), 41) if finite.size and np.ptp(finite) > 0 else 20
+    top = 0.0
     for i, (key, name) in enumerate(names.items()):
         v = values[key]
         ok = v[np.isfinite(v)]
         missing = v.size - ok.size
-        ax.hist(ok, bins=bins, histtype="step", color=f"C{i}", linewidth=1.2,
-                label=name + (f" ({missing} not shown: no stride)" if missing else ""))  # fmt: skip
+        counts, _, _ = ax.hist(ok, bins=bins, histtype="step", color=f"C{i}", linewidth=1.2,
+                               label=name + (f" ({missing} not shown: no stride)" if missing else ""))  # fmt: skip
+        top = max(top, float(np.max(counts, initial=0.0)))
     ax.axvline(SAFE_STANCE_KNEE, color="k", ls="--", lw=1, label=f"buckling limit {SAFE_STANCE_KNEE:g} deg")
-    ax.set_xlabel(f"largest knee flexion in stance (first {STANCE_WINDOW:g} %) [deg]")
+    ax.set_xlabel("largest stance knee flexion [deg]")
     ax.set_ylabel("subjects")
-    ax.set_title(f"Stance knee flexion, {len(df)} subjects\n{ctx.strides} strides each")
-    ax.legend(loc="upper center")
+    ax.set_title(f"Stance knee flexion, {len(df)} subjects\n{ctx.strides} strides, first {STANCE_WINDOW:g} % of each")
+    _legend_above_data(ax, top, None)
     return fig
 
 

@@ -155,7 +155,7 @@ class WalkLoop:
             _PACKAGE,
             "walk_loop.c",
             substeps_name="substeps",
-            controller_precision="#define PSYM_WALK_DOUBLE 1" if precision == "double" else "",
+            double_controller=int(precision == "double"),
             controller=controller,
             nsetup=len(SETUP_FIELDS),
             setup_offsets="\n".join(f"#define S_{f.upper()} {i}" for i, f in enumerate(SETUP_FIELDS)),

@@ -7,7 +7,9 @@
  * loaded leg with the command held (walk_rk4.c's advance: this file follows it in one translation unit).
  * A template rendered by prosthesis_sym.runtime.fastcall (walk_loop.py); the model and the controller are the
  * verified generated sources, the setup's layout the offsets below (walk_loop.py's SETUP_FIELDS). */
-${controller_precision}
+#if ${double_controller} /* the controller in double, as the Python print's double; else the device's float */
+#define PSYM_WALK_DOUBLE 1
+#endif
 #include "${controller}"
 
 #define NSETUP ${nsetup}
