@@ -194,6 +194,39 @@ def test_a_params_file_with_a_leg_table_is_refused(tmp_path, capsys):
     assert "the leg is scaled from --height and --mass" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "table, message",
+    [
+        ("[controller]\nsafe_voltage = 9.0\n", "safe_voltage = 9 V is outside [0, v_max = 2.25 V]"),
+        ("[controller]\nsafe_voltage = -0.1\n", "is outside [0, v_max"),
+        ("[controller]\nsafe_voltage = nan\n", "must be finite"),
+        ("[controller]\nsafe_voltage = '1'\n", "must be a number"),
+        ("[controller]\nvoltage = 1.0\n", "unknown key(s) in [controller]: voltage"),
+        ("controller = 1.0\n", "controller must be a table"),
+    ],
+)
+def test_a_safe_voltage_outside_0_vmax_in_the_params_file_is_refused(table, message, tmp_path, capsys):
+    path = tmp_path / "p.toml"
+    path.write_text(table)
+    assert main(["simulate", "walk", "--params", str(path), "--strides", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_the_params_files_safe_voltage_is_what_the_controller_holds_after_a_fault(tmp_path):
+    from prosthesis_sym.runtime.walk import walking_setup_from_file
+
+    path = tmp_path / "p.toml"
+    path.write_text("[controller]\nsafe_voltage = 1.25\n")
+    params, config = walking_setup_from_file(path)
+    assert config is not None and config.safe_voltage == 1.25
+    run = simulate_walk(params, "semi-active", 5, config=config, fault_at=50.0)
+    after = run.time >= run.fault_time
+    assert after.any() and np.all(run.voltage[after] == 1.25)
+    path.write_text("")
+    assert walking_setup_from_file(path)[1] is None  # without the table: the default configuration
+
+
 def test_the_json_has_every_run_and_its_metrics(capsys):
     assert main(["simulate", "walk", "--controller", "passive-0", "--strides", "1", "--json", "-"]) == 0
     data = json.loads(capsys.readouterr().out)

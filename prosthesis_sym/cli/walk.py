@@ -85,7 +85,9 @@ def add_parser(what) -> None:
         help=f"the wearer's hip stiffness [N m/rad] (default {HIP_STIFFNESS:g}; 300 is a weak hip)",
     )
     walk.add_argument(
-        "--params", metavar="FILE", help="TOML parameter file ([damper], [knee], [walk]; - reads standard input)"
+        "--params",
+        metavar="FILE",
+        help="TOML parameter file ([damper], [knee], [walk], [controller] safe_voltage; - reads standard input)",
     )
     walk.add_argument(
         "--fault-at",
@@ -145,9 +147,10 @@ def format_table(metrics) -> list[str]:
 
 
 def _subject(args):
-    """``(ParameterSet, description)`` from ``--height``, ``--mass`` and ``--params``, every value checked."""
+    """``(ParameterSet, semi-active configuration or None)`` from ``--height``, ``--mass`` and ``--params``, every
+    value checked."""
     from ..parameters import PLAUSIBLE
-    from ..runtime.walk import walking_subject, walking_subject_from_file
+    from ..runtime.walk import walking_setup_from_file, walking_subject
 
     height = (
         1.77
@@ -160,8 +163,8 @@ def _subject(args):
         else validate.in_range("--mass", args.mass, PLAUSIBLE["body_mass"].low, PLAUSIBLE["body_mass"].high, unit="kg")
     )
     if args.params is not None:
-        return walking_subject_from_file(args.params, height, mass)
-    return walking_subject(height, mass)
+        return walking_setup_from_file(args.params, height, mass)
+    return walking_subject(height, mass), None
 
 
 def run_walk(args) -> int:
@@ -193,13 +196,24 @@ def run_walk(args) -> int:
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
-    params = _subject(args)
+    params, config = _subject(args)
     controllers = _ORDER if args.controller == "all" else (args.controller,)
-    device = walk_on_target(params, target, strides, args.cadence, wearer, fault_at) if target else None
+    device = walk_on_target(params, target, strides, args.cadence, wearer, fault_at, config) if target else None
     runs = (
         [device.run]
         if device
-        else [simulate_walk(params, c, strides, args.cadence, wearer, fault_at=fault_at) for c in controllers]
+        else [
+            simulate_walk(
+                params,
+                c,
+                strides,
+                args.cadence,
+                wearer,
+                config=config if c == "semi-active" else None,
+                fault_at=fault_at,
+            )
+            for c in controllers
+        ]
     )
     metrics = [walk_metrics(r) for r in runs]
     targets = walking_targets(params, wearer, runs, metrics) if args.targets else None

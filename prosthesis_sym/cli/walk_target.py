@@ -72,9 +72,9 @@ class TargetWalk:
         return {**self.report.as_dict(), "wall_s": self.wall_s, "same_as_python_float": self.same_as_python}
 
 
-def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fault_at) -> TargetWalk:
-    """The walk of ``params`` with the semi-active controller on ``target``, and the same walk with the Python
-    float controller.
+def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fault_at, config=None) -> TargetWalk:
+    """The walk of ``params`` with the semi-active controller (``config``, default the subject's) on ``target``,
+    and the same walk with the Python float controller.
 
     Raises
     ------
@@ -91,7 +91,7 @@ def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fa
             f"--controller-target needs {', '.join(missing)} (install {' '.join(DEBIAN_PACKAGES)}: make tools)"
         )
     start = time.perf_counter()
-    controller = pil_controller(params, target)
+    controller = pil_controller(params, target, config)
     try:
         with controller:
             run = simulate_walk(params, controller, strides, cadence, wearer, fault_at=fault_at)

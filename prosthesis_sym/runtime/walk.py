@@ -110,6 +110,8 @@ __all__ = [
     "check_fault_at",
     "stance_after",
     "safe_voltage_rule",
+    "walking_setup_from_file",
+    "WALK_CONTROLLER_KEYS",
     "SAFE_STANCE_KNEE",
 ]
 
@@ -992,16 +994,38 @@ def walking_targets(
     return out
 
 
+WALK_CONTROLLER_KEYS = ("safe_voltage",)
+"""The keys of a walking parameter file's ``[controller]`` table: the semi-active controller's settings that a
+prosthetist configures (``safe_voltage`` [V], held after a fault; in [0, the damper's v_max])."""
+
+
 def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.0) -> ParameterSet:
     """The walking subject of ``height`` [m] and ``body_mass`` [kg] with the ``[damper]``, ``[knee]`` and ``[walk]``
-    tables of a parameter file (``-``: standard input). The leg is always Winter's, scaled: a ``[leg]`` table is
-    refused (its presets are the swing model's point-mass legs); ``[walk]`` overrides single values of
-    :class:`~prosthesis_sym.parameters.WalkParams`."""
+    tables of a parameter file (``-``: standard input); see :func:`walking_setup_from_file`."""
+    return walking_setup_from_file(path, height, body_mass)[0]
+
+
+def walking_setup_from_file(
+    path, height: float = 1.77, body_mass: float = 80.0
+) -> tuple[ParameterSet, WalkControllerConfig | None]:
+    """The walking subject and the semi-active controller's configuration from a parameter file (``-``: standard
+    input).
+
+    The leg is always Winter's, scaled to ``height`` [m] and ``body_mass`` [kg]: a ``[leg]`` table is refused (its
+    presets are the swing model's point-mass legs); ``[damper]`` and ``[knee]`` as for the swing; ``[walk]``
+    overrides single values of :class:`~prosthesis_sym.parameters.WalkParams`; ``[controller]`` sets the keys of
+    :data:`WALK_CONTROLLER_KEYS` (the configuration is None without it: the default's).
+
+    Raises
+    ------
+    ParameterError
+        An unknown table or key, a value that is not a number, a safe voltage outside [0, v_max] of the damper.
+    """
     data, source = validate.read_toml(path, error=ParameterError)
-    unknown = sorted(set(data) - {"damper", "knee", "walk"})
+    unknown = sorted(set(data) - {"damper", "knee", "walk", "controller"})
     if unknown:
         raise ParameterError(
-            f"{source}: simulate walk reads [damper], [knee] and [walk]; not {', '.join(unknown)} "
+            f"{source}: simulate walk reads [damper], [knee], [walk] and [controller]; not {', '.join(unknown)} "
             "(the leg is scaled from --height and --mass)"
         )
     from ..parameters import parameters_from_mapping
@@ -1020,7 +1044,30 @@ def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.
     body = walking_parameters(
         height, walk.get("body_mass", body_mass), **{k: v for k, v in walk.items() if k != "body_mass"}
     )
-    return ParameterSet(leg=subject.leg, damper=subject.damper, knee=subject.knee, source=source, walk=body)
+    params = ParameterSet(leg=subject.leg, damper=subject.damper, knee=subject.knee, source=source, walk=body)
+    return params, _controller_from_table(data.get("controller"), params, source)
+
+
+def _controller_from_table(table, params: ParameterSet, source: str) -> WalkControllerConfig | None:
+    """The ``[controller]`` table's configuration of the semi-active knee (None without the table)."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ParameterError(f"{source}: controller must be a table")
+    extra = sorted(set(table) - set(WALK_CONTROLLER_KEYS))
+    if extra:
+        raise ParameterError(
+            f"{source}: unknown key(s) in [controller]: {', '.join(extra)}; allowed: {', '.join(WALK_CONTROLLER_KEYS)}"
+        )
+    safe = table.get("safe_voltage")
+    if safe is not None:
+        v_max = params.damper.v_max
+        safe = validate.number("[controller] safe_voltage", safe, error=ParameterError)
+        if not 0.0 <= safe <= v_max:
+            raise ParameterError(
+                f"{source}: [controller] safe_voltage = {safe:g} V is outside [0, v_max = {v_max:g} V] of the damper"
+            )
+    return walk_controller_config(params.damper, params.walk.body_mass, params.leg.g, safe_voltage=safe)
 
 
 # --------------------------------------------------------------------------- faults
