@@ -221,3 +221,12 @@ def test_bad_leg_tolerances_are_one_line_and_exit_2(tmp_path, capsys, args):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+def test_a_tolerance_of_minus_zero_is_no_tolerance():
+    """-0 passes the range check and is kept as 0: the family is the nominal leg (NumPy refuses uniform(0, -0))."""
+    tol = LegTolerance(mass=-0.0, com=-0.0, inertia=-0.0, friction=-0.0, legs=3)
+    assert all(np.copysign(1.0, v) == 1.0 for v in (tol.mass, tol.com, tol.inertia, tol.friction))
+    leg = scaled_leg(1.77, 80.0)
+    for p in perturbed_legs(leg, tol):
+        assert np.array_equal(p.leg.m, leg.m) and np.array_equal(p.leg.r, leg.r)

@@ -193,14 +193,19 @@ def check_scheduler(scheduler: str, workers: int | None = None, timeout_s: float
 
 @contextlib.contextmanager
 def _interrupts_held() -> Iterator[None]:
-    """Start the cluster with SIGINT blocked in this thread, so that its threads and worker processes inherit it.
+    """Start the cluster with SIGINT ignored, so that its worker processes inherit the ignored disposition.
 
     Ctrl-C in a terminal signals the whole process group: worker processes that
     took it would each die printing a KeyboardInterrupt traceback, and their
-    nannies another. With SIGINT blocked where they are started (a signal mask
-    is inherited by new threads and across fork and exec) only this process
-    takes it; it then closes the cluster, whose workers exit cleanly. A SIGINT
-    that arrives meanwhile waits, and is taken as soon as the cluster is up.
+    nannies another. A process started while SIGINT is ignored keeps it
+    ignored across fork and exec (and Python leaves an inherited SIG_IGN
+    alone), so only this process takes it; it then closes the cluster, whose
+    workers exit cleanly. A blocked signal mask alone is not enough: the
+    worker's multiprocessing resource tracker unblocks SIGINT when it starts
+    (seen as a worker traceback in about one Ctrl-C test in two). SIGINT is
+    also blocked here meanwhile, so a Ctrl-C during the start waits (Linux
+    keeps a blocked signal pending even while it is ignored) and is taken by
+    the restored handler as soon as the cluster is up.
     """
     import signal
     import threading
@@ -209,9 +214,11 @@ def _interrupts_held() -> Iterator[None]:
         yield
         return
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
+        signal.signal(signal.SIGINT, handler)
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 

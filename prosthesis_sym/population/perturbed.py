@@ -100,9 +100,12 @@ class LegTolerance:
             v = validate.number(f"{name} tolerance", value)
             if not 0.0 <= v < high:
                 raise InputError(f"the {name} tolerance must lie in [0, {high:g}), got {v:g}")
+            # The checked value is kept: -0 becomes 0 (NumPy's uniform(-t, t) refuses t = -0 as high < low).
+            object.__setattr__(self, name, v)
         v = validate.number("inertia fraction", self.inertia)
         if not 0.0 <= v <= 4.0:
             raise InputError(f"the inertia fraction must lie in [0, 4] (of Winter's), got {v:g}")
+        object.__setattr__(self, "inertia", v)
         validate.integer("legs", self.legs, minimum=1, maximum=MAX_FAMILY)
         validate.integer("seed", self.seed, minimum=0)
 
