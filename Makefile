@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
-.PHONY: all install tools generate design patient figures sweep docs test bench clean .FORCE
+.PHONY: all install tools generate design patient figures sweep docs docs-figures test bench clean .FORCE
 # A recipe that fails leaves no target behind that would look up to date.
 .DELETE_ON_ERROR:
 
@@ -78,10 +78,16 @@ sweep: $(SWEEP)
 $(SWEEP): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
 	$(VENV)/bin/prosthesis-sym sweep --subjects 1000 --out $(OUT)/sweep
 
-# The API reference; tests/test_docs.py runs the same build (warnings are errors) in `make test`.
+# The documentation (user guide, command reference, notebook executed, API reference); tests/test_docs.py runs
+# the same build (warnings are errors) in `make test`. The pages show committed copies of the figures (a clean
+# clone builds without drawing them): `make docs-figures` redraws what is stale and copies it (docs/figures.py).
 docs: $(DOCS)
-$(DOCS): $(PKG_SOURCES) $(wildcard docs/*.py docs/*.rst docs/*.md docs/_templates/*/*) README.md | $(STAMP)
+$(DOCS): $(PKG_SOURCES) $(wildcard docs/*.py docs/*.rst docs/*.md docs/*.ipynb docs/_ext/*.py docs/_templates/*/*) \
+         $(shell find docs/_static -type f) examples/patient_design.ipynb scripts/design_pi.py README.md | $(STAMP)
 	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+
+docs-figures: design patient figures sweep
+	$(PY) docs/figures.py $(OUT)
 
 tools:
 	@missing=""; for t in $(EMBEDDED_TOOLS); do command -v $$t >/dev/null 2>&1 || missing="$$missing $$t"; done; \
@@ -107,4 +113,4 @@ bench: $(BENCH_STAMP) generate
 	$(PY) -m benchmarks.readme_section
 
 clean:
-	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info docs/_build docs/_autosummary
+	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info docs/_build docs/_autosummary docs/jupyter_execute

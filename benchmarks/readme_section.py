@@ -1,12 +1,10 @@
-"""Paste ``benchmarks/results.md`` into ``benchmarks/README_SECTION.md`` and that section into ``README.md``.
+"""Paste ``benchmarks/results.md`` into the benchmarks page, ``docs/benchmarks.md``.
 
-``python -m benchmarks.readme_section`` after ``make bench``. README_SECTION.md is
-the README's benchmark section: the text before the table (up to the line that
-opens with "Measured by `make bench`"), the table ``results.md`` holds, and the
-text after it (from the first line opening with one of ``AFTER``). README.md's
-benchmark section runs from its ``## Benchmarks`` heading to the end of the
-file; nothing else of README.md is touched. ``tests/test_readme.py`` checks
-that the two agree with results.md.
+``python -m benchmarks.readme_section`` after ``make bench`` (``make bench`` runs it). The page holds the text
+before the table (up to the line that opens with "Measured by `make bench`"), the table ``results.md`` holds, and
+the text after it (from the first line opening with one of ``AFTER``); only the table is replaced, atomically.
+The README links to the page and holds no benchmark table (it would repeat the page). ``tests/test_docs.py``
+checks that the page's table is results.md.
 """
 
 from __future__ import annotations
@@ -21,7 +19,7 @@ from prosthesis_sym.files import write_atomic  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-HEADING = "## Benchmarks"
+PAGE = ROOT / "docs" / "benchmarks.md"
 TABLE_START = "Measured by `make bench`"
 AFTER = ("Why ", "How ", "What the new targets")
 
@@ -35,18 +33,10 @@ def section_with(results: str, section: str) -> str:
     return "\n".join(body).rstrip("\n") + "\n"
 
 
-def readme_with(section: str, readme: str) -> str:
-    """``readme`` with everything from its benchmark heading on replaced by ``section``."""
-    at = readme.index(f"\n{HEADING}\n") + 1
-    return readme[:at] + section
-
-
 def main() -> int:
     results = (HERE / "results.md").read_text()
-    section = section_with(results, (HERE / "README_SECTION.md").read_text())
-    write_atomic(HERE / "README_SECTION.md", section)
-    write_atomic(ROOT / "README.md", readme_with(section, (ROOT / "README.md").read_text()))
-    print("pasted benchmarks/results.md into benchmarks/README_SECTION.md and README.md")
+    write_atomic(PAGE, section_with(results, PAGE.read_text()))
+    print(f"pasted benchmarks/results.md into {PAGE.relative_to(ROOT)}")
     return 0
 
 

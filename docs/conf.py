@@ -1,8 +1,22 @@
-"""Sphinx configuration of the API reference (``make docs``; checked with ``-W --keep-going`` by tests/test_docs.py)."""
+"""Sphinx configuration of the documentation (``make docs``; built with ``-W --keep-going`` by tests/test_docs.py).
+
+The user guide is MyST Markdown; the example notebook is executed at build time by myst-nb (``nb_execution_mode
+= "force"``: the committed notebook has no outputs, and its test reads the rendered page); the command reference
+is sphinx-argparse on the parsers themselves; the tables of plausible ranges and specification bounds are rendered
+from the code by ``_ext/psym_tables.py``. The figures are committed copies under ``_static/figures`` of what
+``make`` draws (``make docs-figures`` refreshes them), so that a clean clone builds the pages without drawing.
+"""
 
 import re
+import sys
+from pathlib import Path
 
 from prosthesis_sym import __version__
+
+DOCS = Path(__file__).resolve().parent
+# The local extensions, and the scripts whose parsers the command reference documents (imported as modules).
+sys.path.insert(0, str(DOCS / "_ext"))
+sys.path.insert(0, str(DOCS.parent / "scripts"))
 
 project = "prosthesis-sym"
 author = "prosthesis-sym developers"
@@ -13,10 +27,12 @@ extensions = [
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
     "numpydoc",
-    "myst_parser",
+    "myst_nb",
+    "sphinxarg.ext",
+    "psym_tables",
 ]
-source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build"]
+source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}
+exclude_patterns = ["_build", "jupyter_execute"]
 templates_path = ["_templates"]
 
 autosummary_generate = True
@@ -33,8 +49,25 @@ numpydoc_xref_param_type = False
 suppress_warnings = ["ref.python"]
 
 myst_heading_anchors = 3
-html_theme = "alabaster"
-html_static_path = []
+myst_enable_extensions = ["colon_fence"]
+
+# The notebook runs once per build, from the docs folder (its generated functions come from the package).
+nb_execution_mode = "force"
+nb_execution_timeout = 180
+nb_execution_raise_on_error = True
+nb_execution_show_tb = True
+
+html_theme = "pydata_sphinx_theme"
+html_title = f"prosthesis-sym {release}"
+html_static_path = ["_static"]
+html_theme_options = {
+    "navigation_with_keys": False,
+    "show_toc_level": 2,
+    "secondary_sidebar_items": ["page-toc"],
+    "footer_start": ["copyright"],
+    "footer_end": [],
+}
+html_sidebars = {"**": ["sidebar-nav-bs"]}
 
 
 # The docstrings write absolute values as in the physics, |theta| [rad]; reStructuredText reads

@@ -1,7 +1,7 @@
 """The package's layers and the imports allowed between them.
 
 This module is the one place the layering is written down. The layer table
-in ``README.md`` (between ``<!-- layers:begin -->`` and ``<!-- layers:end -->``)
+in ``docs/codegen.md`` (between ``<!-- layers:begin -->`` and ``<!-- layers:end -->``)
 is rendered from it by :func:`markdown_table`, and ``tests/test_layers.py``
 checks the package's imports, static and at run time, against it.
 
@@ -153,7 +153,7 @@ def _path(prefix: str) -> str:
 
 
 def markdown_table() -> str:
-    """The layer table of the README, in Markdown, bottom layer first.
+    """The layer table of the documentation (docs/codegen.md), in Markdown, bottom layer first.
 
     Returns
     -------

@@ -95,3 +95,22 @@ def walk_embedded_measurements(tmp_path_factory):
 
     require_tools()
     return measure_walk(tmp_path_factory.mktemp("walk_embedded"))
+
+
+@pytest.fixture(scope="session")
+def built_docs(tmp_path_factory):
+    """The documentation built once per session as ``make docs`` builds it (warnings are errors; the notebook
+    executed by myst-nb): ``(html folder, completed process)``. test_docs, test_notebook and test_readme read it,
+    so the build (about a minute on two busy cores) and the notebook's execution are paid once."""
+    import subprocess
+    import sys
+
+    from prosthesis_sym.runtime.functions import PROJECT_ROOT
+
+    root = tmp_path_factory.mktemp("docs")
+    out = root / "html"
+    argv = ["-W", "--keep-going", "-q", "-b", "html", "-d", str(root / "doctrees"), str(PROJECT_ROOT / "docs")]
+    proc = subprocess.run(
+        [sys.executable, "-m", "sphinx", *argv, str(out)], capture_output=True, text=True, timeout=600
+    )
+    return out, proc

@@ -5,7 +5,7 @@ import of a ``prosthesis_sym`` module goes to a layer its importer may import,
 no layer imports a third-party module it must not, and modules import each
 other without cycles. At run time (fresh interpreters): the numeric modules
 load no SymPy, and importing a layer loads no module of a layer it may not
-import. The README's layer table is the one ``markdown_table()`` renders.
+import. The layer table of the documentation (docs/codegen.md) is the one ``markdown_table()`` renders.
 """
 
 from __future__ import annotations
@@ -172,9 +172,10 @@ def test_importing_a_layer_loads_only_layers_it_may_import(layer):
     assert not forbidden, f"importing the {layer} layer loads:\n" + "\n".join(forbidden)
 
 
-def test_readme_layer_table_is_the_one_layers_renders():
-    lines = (REPO / "README.md").read_text().splitlines()
-    begin, end = "<!-- layers:begin -->", "<!-- layers:end -->"
-    assert begin in lines and end in lines, f"README.md has no {begin} ... {end} block"
-    table = "\n".join(lines[lines.index(begin) + 1 : lines.index(end)]).strip()
-    assert table == markdown_table(), "README's layer table is stale; paste prosthesis_sym.layers.markdown_table()"
+def test_the_documented_layer_table_is_the_one_layers_renders():
+    from .test_tables import marked_block
+
+    page, block = marked_block("layers")
+    assert block.strip() == markdown_table(), (
+        f"{page.name}'s layer table is stale; paste prosthesis_sym.layers.markdown_table()"
+    )

@@ -6,9 +6,11 @@ is found wherever it is, once). The embedded tables come from ``scripts/embedded
 session's builds (``embedded_measurements``, which test_embedded.py checks too, and
 ``walk_embedded_measurements`` for ``--controller walk``, which test_walk_embedded.py checks), so that the
 tables cost no second build. The swing table (``simulate_gait``) is checked in test_gait_swing.py, on the comparison that
-module simulates anyway. The benchmark tables are checked against what ``make bench`` wrote (test_readme.py):
-they are timings, never reproduced in a test. The sweep's table (1000 subjects, redesigned and robust) is not
-rerun here: it takes minutes.
+module simulates anyway. The walk's table (``simulate_walk``, in docs/gait.md) is anchored by the README's tour,
+whose test runs ``simulate walk --controller semi-active``: the tour's row must be the table's, and the README's
+fault statement quotes the table's passive 0 V row. The benchmark tables are checked against what ``make bench``
+wrote (test_docs.py): they are timings, never reproduced in a test. The sweep's table (1000 subjects, redesigned
+and robust) is not rerun here: it takes minutes; the README's compact form of it must be the sweeps page's.
 """
 
 from __future__ import annotations
@@ -78,8 +80,8 @@ def test_the_walk_embedded_table_is_what_embedded_report_prints(
     assert note in text, "the line under the walking controller's table is what the script prints"
 
 
-def test_the_header_and_the_readme_state_the_measured_cost_of_double_on_the_m4f(embedded_measurements):
-    """The generated header's and the README's "N times the instructions" is the M4F's double over float."""
+def test_the_header_and_the_pages_state_the_measured_cost_of_double_on_the_m4f(embedded_measurements):
+    """The generated header's and the embedded page's "N times the instructions" is the M4F's double over float."""
     mean = {
         m.precision: sum(m.instructions) / len(m.instructions)
         for m in embedded_measurements
@@ -88,8 +90,8 @@ def test_the_header_and_the_readme_state_the_measured_cost_of_double_on_the_m4f(
     ratio = round(mean["double"] / mean["float"])
     header = re.sub(r"\s*\n \*\s*", " ", (generated_dir() / "c" / "knee_controller.h").read_text())
     assert f"about {ratio} times the instructions per step" in header, "codegen/templates/knee_controller.h"
-    readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
-    assert f"({ratio} times the instructions, below)" in readme
+    pages = [re.sub(r"\s+", " ", page.read_text(encoding="utf-8")) for page in PAGES]
+    assert any(f"({ratio} times the instructions, below)" in text for text in pages), "docs/embedded.md"
 
 
 def test_embedded_report_imports_the_package_not_the_test_suite():
@@ -103,3 +105,26 @@ def test_embedded_report_imports_the_package_not_the_test_suite():
         [sys.executable, str(SCRIPT), "--steps", "0"], capture_output=True, text=True, timeout=120, cwd=ROOT / "scripts"
     )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--steps" in proc.stderr, proc.stderr
+
+
+def test_the_walk_table_holds_the_row_the_readme_tour_runs_and_the_fault_statement_quotes():
+    _, walk = marked_block("simulate_walk")
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    tour_row = next(line for line in readme.splitlines() if line.startswith("phase-aware semi-active"))
+    assert tour_row in walk.splitlines(), "docs/gait.md's walk table and the README's tour differ: run the walk again"
+    passive = next(line for line in walk.splitlines() if line.startswith("passive 0 V")).split()
+    stance, swing = passive[3], passive[6]
+    assert f"({stance} deg stance peak, {swing} deg swing peak)" in re.sub(r"\s+", " ", readme)
+
+
+def test_the_readme_population_fractions_are_the_sweeps_pages():
+    """The README's compact table is the full specification on the nonlinear leg ("full nl") of each controller
+    in the sweeps page's ``summary.txt``, in the same order."""
+    _, compact = marked_block("population")
+    shown = re.findall(r"([\d.]+) %", compact.splitlines()[-1])
+    summary = (ROOT / "docs" / "sweeps.md").read_text(encoding="utf-8")
+    rows = re.findall(
+        r"^  \S.*\((\w+)\)\s+([\d.]+) %\s+([\d.]+) %\s+([\d.]+) %\s+([\d.]+) %\s+([\d.]+) %$", summary, re.M
+    )
+    assert [r[0] for r in rows] == ["pid", "pi", "robust", "pid_redesign", "patient"]
+    assert shown == [r[5] for r in rows], "README's population fractions differ from docs/sweeps.md"
