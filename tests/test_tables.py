@@ -6,7 +6,7 @@ is found wherever it is, once). The embedded tables come from ``scripts/embedded
 session's builds (``embedded_measurements``, which test_embedded.py checks too, and
 ``walk_embedded_measurements`` for ``--controller walk``, which test_walk_embedded.py checks), so that the
 tables cost no second build. The swing table (``simulate_gait``) is checked in test_gait_swing.py, on the comparison that
-module simulates anyway. The walk's table (``simulate_walk``, in docs/gait.md) is anchored by the README's tour,
+module simulates anyway. The walk's table (``simulate_walk``, in the README, included by docs/gait.md) is anchored by the README's tour,
 whose test runs ``simulate walk --controller semi-active``: the tour's row must be the table's, and the README's
 fault statement quotes the table's passive 0 V row. The benchmark tables are checked against what ``make bench``
 wrote (test_docs.py): they are timings, never reproduced in a test. The sweep's table (1000 subjects, redesigned
@@ -110,8 +110,9 @@ def test_embedded_report_imports_the_package_not_the_test_suite():
 def test_the_walk_table_holds_the_row_the_readme_tour_runs_and_the_fault_statement_quotes():
     _, walk = marked_block("simulate_walk")
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    tour_row = next(line for line in readme.splitlines() if line.startswith("phase-aware semi-active"))
-    assert tour_row in walk.splitlines(), "docs/gait.md's walk table and the README's tour differ: run the walk again"
+    tour = readme[readme.index("<!-- tour:begin -->") : readme.index("<!-- tour:end -->")]
+    tour_row = next(line for line in tour.splitlines() if line.startswith("phase-aware semi-active"))
+    assert tour_row in walk.splitlines(), "the README's walk table and its tour differ: run the walk again"
     passive = next(line for line in walk.splitlines() if line.startswith("passive 0 V")).split()
     stance, swing = passive[3], passive[6]
     assert f"({stance} deg stance peak, {swing} deg swing peak)" in re.sub(r"\s+", " ", readme)
