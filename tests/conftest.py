@@ -32,6 +32,22 @@ PAPER_A = np.array(
 PAPER_B = np.array([0, -8.9654, 0, 34.3250])
 
 
+# Under pytest-xdist (`make test` runs two workers, ``--dist loadgroup``) each test module runs whole on one
+# worker, so its module fixtures are built once; the modules that share a session fixture (the docs build, the
+# emulated targets' measurements) run on the same worker, so that it too is built once.
+SHARED_SESSION_GROUPS = {
+    "docs": ("test_docs", "test_notebook", "test_readme"),
+    "targets": ("test_embedded", "test_tables", "test_walk_embedded", "test_walk_controller_c"),
+}
+_GROUP_OF = {module: group for group, modules in SHARED_SESSION_GROUPS.items() for module in modules}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        module = item.path.stem
+        item.add_marker(pytest.mark.xdist_group(_GROUP_OF.get(module, module)))
+
+
 class CliResult:
     def __init__(self, code, out, err):
         self.code, self.out, self.err = code, out, err
