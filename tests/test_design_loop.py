@@ -20,7 +20,7 @@ from prosthesis_sym.design.controller import pi_design, pid_design
 from prosthesis_sym.design.loop import GainLoops, Loop
 from prosthesis_sym.design.metrics import settling_time, settling_time_interpolated
 from prosthesis_sym.design.neldermead import minimize_many, scipy_simplex
-from prosthesis_sym.design.pi import _costs, _sample_loops, spec_cost
+from prosthesis_sym.design.pi import _costs, _sample_loops, rootlocus_pi, spec_cost
 from prosthesis_sym.design.rootlocus import expm, zoh
 from prosthesis_sym.parameters import scaled_leg
 from prosthesis_sym.runtime.leg import linear_model
@@ -193,3 +193,22 @@ def test_lockstep_nelder_mead_follows_scipy_start_by_start():
         ref = minimize(f, x0, method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-8, "maxiter": 300})
         assert np.array_equal(res.x, ref.x) and res.fun == ref.fun and res.nfev == ref.nfev
         assert res.batched > res.nfev  # the speculative points
+
+
+def test_a_pole_no_real_pi_zero_places_is_a_value_error_not_a_type_error():
+    """A plant whose phase at z_d equals arg(z_d - 1) asks for the PI zero at infinity on both loci.
+
+    Before, the complementary branch computed with the zero None (``TypeError`` from ``z - None``).
+    """
+    pole = desired_pole(DesignSpec())
+
+    class PhaseOfIntegrator:
+        """G(z) = z - 1: arg G(z_d) = arg(z_d - 1), so arg(z_d - a) must be 0 or 180 deg."""
+
+        Ts = DesignSpec().sample_time_s
+
+        def __call__(self, z: complex) -> complex:
+            return z - 1.0
+
+    with pytest.raises(ValueError, match="no real PI zero places z_d"):
+        rootlocus_pi(PhaseOfIntegrator(), pole)  # duck-typed: rootlocus_pi reads only G(z) and Ts

@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 4b6a965e479c36becd0b076ce5e3cbeecfaf372b4134d1c8f87ea920f06b5147
+ * Input hash (sha256): 36714a0f2f955ae91bce42bd60bb518469d451b0dfc07390f210bfb7b8dda204
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

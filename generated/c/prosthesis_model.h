@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 4b6a965e479c36becd0b076ce5e3cbeecfaf372b4134d1c8f87ea920f06b5147
+ * Input hash (sha256): 36714a0f2f955ae91bce42bd60bb518469d451b0dfc07390f210bfb7b8dda204
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

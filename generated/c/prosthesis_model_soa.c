@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 4b6a965e479c36becd0b076ce5e3cbeecfaf372b4134d1c8f87ea920f06b5147
+ * Input hash (sha256): 36714a0f2f955ae91bce42bd60bb518469d451b0dfc07390f210bfb7b8dda204
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

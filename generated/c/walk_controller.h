@@ -5,7 +5,7 @@
  * walk_config_checks) with the default walking subject's configuration, printed into
  * prosthesis_sym/codegen/templates/walk_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 4b6a965e479c36becd0b076ce5e3cbeecfaf372b4134d1c8f87ea920f06b5147
+ * Input hash (sha256): 36714a0f2f955ae91bce42bd60bb518469d451b0dfc07390f210bfb7b8dda204
  */
 /*
  * Phase-aware semi-active knee controller for walking, on what a knee can sense: its flexion angle and

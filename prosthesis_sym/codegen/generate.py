@@ -332,8 +332,9 @@ def render_outputs(
             "design": "prosthesis_sym.control.knee.controller_config of the generation parameters",
             "mode": controller.mode,
             "Ts": controller.Ts,
-            "Kp": controller.feedback.Kp,
-            "Ki": controller.feedback.Ki,
+            # The generation's law is the swing PI (controller_config's default): its gains by field name.
+            "Kp": controller.feedback.values()["Kp"],
+            "Ki": controller.feedback.values()["Ki"],
             "torque_limit": controller.torque_limit,
             "voltage_law": dataclasses.asdict(controller.voltage_law),
         },
@@ -457,7 +458,7 @@ def _kept_files(out: Path, new: dict[str, bytes]) -> dict[str, bytes]:
 
     Stale generated files (under ``casadi/`` and ``c/``, not in the new set) are not carried over.
     """
-    kept = {}
+    kept: dict[str, bytes] = {}
     if not out.is_dir():
         return kept
     for path in sorted(out.rglob("*")):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import metadata
 
 import casadi as ca
@@ -33,7 +34,7 @@ def _dist_version(name: str) -> str:
         return "absent"
 
 
-def header_comment(filename: str, producer: str, source: list[str], digest: str, body: list[str] = ()) -> str:
+def header_comment(filename: str, producer: str, source: list[str], digest: str, body: Sequence[str] = ()) -> str:
     """``/* ... */`` naming the file, what produced it from what, the tool versions and the input hash.
 
     Parameters
@@ -46,7 +47,7 @@ def header_comment(filename: str, producer: str, source: list[str], digest: str,
         Lines saying what it was generated from (the first starts with ``Source:``).
     digest : str
         The generator's input hash (sha256 hex).
-    body : list of str
+    body : sequence of str
         Further lines (the argument layout with units, ...).
     """
     v = tool_versions()

@@ -92,7 +92,9 @@ class CPrinter:
             return expr.name
         assert isinstance(expr, Op)
         if expr.op == "==" and isinstance(expr.args[0], Ref) and expr.args[0].name in self.program.integer_fields:
-            return f"({self.expression(expr.args[0])} == {int(expr.args[1].value)})"
+            code = expr.args[1]
+            assert isinstance(code, Const), "an integer field is compared with a constant code"
+            return f"({self.expression(expr.args[0])} == {int(code.value)})"
         a = [self.expression(x) for x in expr.args]
         if expr.op in _INFIX:
             return f"({a[0]} {_INFIX[expr.op]} {a[1]})"

@@ -421,7 +421,7 @@ def step_program(law: FeedbackLaw) -> Program:
 
 
 @functools.cache
-def _compiled(law_type: type, single: bool):
+def _compiled(law_type: type[FeedbackLaw], single: bool):
     law = law_type.example()
     checks = compile_checks(config_checks(law), CONFIG_OK)
     step = compile_python(step_program(law), single, {"config_ok": checks})
@@ -429,7 +429,7 @@ def _compiled(law_type: type, single: bool):
 
 
 @functools.cache
-def _gain_check(law_type: type):
+def _gain_check(law_type: type[FeedbackLaw]):
     gains = dict(config_checks(law_type.example()))[4]
     return compile_checks(((4, gains),), CONFIG_OK)
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import ClassVar, Protocol, cast, runtime_checkable
 
 import numpy as np
 
@@ -104,8 +104,13 @@ class FeedbackLaw(Protocol):
         Entries of the law's memory.
     """
 
-    kind: str
-    Ts: float
+    # Read-only properties, not plain attributes: the laws are frozen dataclasses, and a protocol's plain
+    # attribute asks for a settable one.
+    @property
+    def kind(self) -> str: ...
+
+    @property
+    def Ts(self) -> float: ...
 
     @property
     def fields(self) -> tuple[tuple[str, str, str], ...]: ...
@@ -119,6 +124,20 @@ class FeedbackLaw(Protocol):
     def transfer_function(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(num, den)`` of C(z), descending powers of z."""
 
+    # What every law inherits from _Law, and its example instance (the compiled steps are built on it).
+    @classmethod
+    def example(cls) -> FeedbackLaw:
+        """An instance with valid gains (which ones does not matter: the step's expressions are on the fields)."""
+
+    def values(self) -> dict[str, float]:
+        """``{field: value}`` of the gains, in the order of :attr:`fields`."""
+
+    def initial_memory(self) -> tuple[float, ...]:
+        """The memory at rest."""
+
+    def step(self, memory: tuple[float, ...], error: float, feedforward: float) -> LawStep:
+        """One sample on the error ``e[k]`` [rad], in double precision."""
+
 
 def _cfg(name: str) -> Ref:
     return Ref("cfg", name)
@@ -129,7 +148,7 @@ def _mem(i: int) -> Ref:
 
 
 @functools.cache
-def _law_step(law_type: type, single: bool):
+def _law_step(law_type: type[FeedbackLaw], single: bool):
     """The compiled Python step of a law type (the same expressions for every instance of it)."""
     law = law_type.example()
     ex = law.expressions(Ref("in", "error"), Ref("in", "feedforward"))
@@ -144,6 +163,10 @@ def _law_step(law_type: type, single: bool):
 class _Law:
     """The parts every law shares: its configuration values and its step, printed from :meth:`expressions`."""
 
+    # Each law states these as class attributes (not dataclass fields).
+    fields: ClassVar[tuple[tuple[str, str, str], ...]]
+    memory_size: ClassVar[int]
+
     def values(self) -> dict[str, float]:
         """``{field: value}`` of the gains, in the order of :attr:`fields`."""
         return {name: float(getattr(self, name)) for name, _, _ in self.fields}
@@ -154,7 +177,9 @@ class _Law:
 
     def step(self, memory: tuple[float, ...], error: float, feedforward: float) -> LawStep:
         """One sample on the error ``e[k]`` [rad], in double precision."""
-        _, out, mem = _law_step(type(self), False)(self.values(), tuple(memory), float(error), float(feedforward))
+        # _Law is only the shared base of the concrete laws, each of which implements FeedbackLaw.
+        law_type = cast("type[FeedbackLaw]", type(self))
+        _, out, mem = _law_step(law_type, False)(self.values(), tuple(memory), float(error), float(feedforward))
         n = self.memory_size
         return LawStep(out["command"], mem[:n], mem[n:])
 

@@ -355,5 +355,6 @@ def compile_python(program: Program, single: bool = False, helpers: Mapping[str,
         with np.errstate(all="ignore"):
             return step(cfg, mem, *inputs)
 
-    single_step.__wrapped__ = step
+    # A function's attributes are settable at run time; mypy does not model them.
+    single_step.__wrapped__ = step  # type: ignore[attr-defined]
     return single_step

@@ -75,10 +75,19 @@ class SwingController(Protocol):
         The coil's filtered voltage at toe-off (damper only).
     """
 
-    name: str
-    actuator: str
-    uses_feedforward: bool
-    initial_voltage: float
+    # Read-only properties, not plain attributes: the controllers are frozen dataclasses (or compute these),
+    # and a protocol's plain attribute asks for a settable one.
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def actuator(self) -> str: ...
+
+    @property
+    def uses_feedforward(self) -> bool: ...
+
+    @property
+    def initial_voltage(self) -> float: ...
 
     def start(self) -> Any:
         """The controller's state at toe-off."""

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -173,7 +174,7 @@ def _locus(report, folder: Path, fmt: str) -> Path:
             )
         _z_plane(ax)
         ax.set_title(title)
-    handles = {}
+    handles: dict[str, Any] = {}  # legend label -> its artist
     for ax in axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)

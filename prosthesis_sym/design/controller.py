@@ -77,6 +77,7 @@ class ControllerDesign:
     def law(self) -> FeedbackLaw:
         """The control layer's law with these gains (what the knee controller runs)."""
         if self.kind == "PID":
+            assert self.Kd is not None and self.filter_pole is not None, "a PID design states Kd and its filter pole"
             return PID(self.Kp, self.Ki, self.Kd, self.filter_pole, self.Ts)
         return PI(self.Kp, self.Ki, self.Ts)
 

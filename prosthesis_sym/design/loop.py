@@ -693,6 +693,7 @@ class GainLoops:
         last = n - 1 - np.argmax(outside[..., ::-1], axis=-1)
         exact = np.where(outside.any(axis=-1), (last + 1) * h, 0.0)
         exact = np.where(outside[..., -1], math.nan, exact)
+        assert spec.horizon_s is not None, "DesignSpec.__post_init__ fills the horizon"
         return ov, exact, settling_time_interpolated(err, band, h, spec.horizon_s)
 
     def evaluate(self, gains: np.ndarray, margin_iterations: int = 0) -> GainEvaluation:

@@ -148,10 +148,10 @@ def minimize_many(
         Stop a start when every vertex lies within ``xatol`` of the best (per coordinate) and every
         cost within ``fatol`` of the best one, as scipy does.
     """
-    simplices = [_Simplex(sim) for sim in simplices]
-    values = cost([v for s in simplices for v in s.sim])
+    starts = [_Simplex(sim) for sim in simplices]
+    values = cost([v for s in starts for v in s.sim])
     at = 0
-    for s in simplices:
+    for s in starts:
         k = s.sim.shape[0]
         s.fsim = np.asarray(values[at : at + k], float)
         s.nfev = s.batched = k
@@ -159,7 +159,7 @@ def minimize_many(
         s.order()
     while True:
         active = []
-        for s in simplices:
+        for s in starts:
             if s.done:
                 continue
             if (
@@ -193,4 +193,4 @@ def minimize_many(
                 s.batched += n
                 at += n
                 s.order()
-    return [NelderMeadResult(s.sim[0].copy(), float(s.fsim[0]), s.nfev, s.batched) for s in simplices]
+    return [NelderMeadResult(s.sim[0].copy(), float(s.fsim[0]), s.nfev, s.batched) for s in starts]

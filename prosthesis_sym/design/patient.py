@@ -50,6 +50,7 @@ metrics (:class:`~.loop.Loop`), never by the search's own numbers.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -59,7 +60,7 @@ import numpy as np
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign, pi_design, pid_design
 from .loop import DenseResponse, GainLoops, Intersample, Loop, continuous_metrics, intersample
-from .neldermead import minimize_many, step_simplex
+from .neldermead import NelderMeadResult, minimize_many, step_simplex
 from .pi import rootlocus_pid
 from .requirements import UNMET, spec_ratios, spec_score
 from .rootlocus import DiscretePlant, desired_pole
@@ -482,7 +483,7 @@ def patient_designs(
         s.scores, [step_simplex(x, box_steps(k, box)) for x, k in zip(starts, kinds)], LINEAR_EVALUATIONS, XATOL, FATOL
     )
     s.count = before + sum(r.nfev for r in results)
-    best = {}
+    best: dict[str, NelderMeadResult] = {}
     for kind, res in zip(kinds, results):
         if kind not in best or res.fun < best[kind].fun:
             best[kind] = res
@@ -493,7 +494,7 @@ def patient_designs(
     stages = []
     polish = {k: sum(r.nfev for kk, r in zip(kinds, results) if kk == k) for k in ("PID", "PI")}
     for kind, x, score, points in (("PID", pid_x, pid_score, pid_points), ("PI", pi_x, pi_score, pi_points)):
-        failing = ()
+        failing: tuple[str, ...] = ()
         if not score < 1.0:  # the statement names the failing requirements, from the exact evaluation
             failing = tuple(Loop(plant, s.design(x, kind, kind), s.maps).failing(spec, where="linear loop")) or (
                 f"score {score:.3f} on the search's grid",
@@ -510,14 +511,15 @@ def patient_designs(
             )
         )
     # Robust polish over the scenario legs.
-    robust_x, robust_score, scenarios, ceiling = None, math.nan, (), max(NOMINAL_CEILING, float(pid_score))
-    legs = None
+    robust_x: np.ndarray | None = None
+    scenarios: tuple[int, ...] = ()
+    robust_score, ceiling = math.nan, max(NOMINAL_CEILING, float(pid_score))
     if isinstance(perturbed, GainLoops) or len(perturbed):
         family = perturbed if isinstance(perturbed, GainLoops) else GainLoops(list(perturbed), spec, s.p)
         perturbed = family.plants
         worst = np.max(family.evaluate(s.gains(pid_x, "PID")).ratios(spec), axis=-1)[0]
         scenarios = tuple(int(i) for i in np.argsort(-worst, kind="stable")[:SCENARIOS])
-        legs = GainLoops([plant] + [perturbed[i] for i in scenarios], spec, s.p)
+        legs = GainLoops([plant] + [perturbed[i] for i in scenarios], spec, s.p)  # the nominal leg first
 
         def robust_terms(points: Sequence[np.ndarray]) -> np.ndarray:
             """``(points, 1 + scenarios)``: the nominal and every scenario leg's score."""
@@ -561,20 +563,20 @@ def patient_designs(
         def robust_nonlinear(points: Sequence[np.ndarray]) -> np.ndarray:
             return scenario_worst(points) + NOMINAL_PENALTY * np.maximum(0.0, nonlinear_scores(points, "PID") - ceiling)
 
-        designs = [("patient PID", "PID", pid_score), ("patient PI", "PI", pi_score)]
+        designs = [("patient PID", "PID", pid_score, pid_x), ("patient PI", "PI", pi_score, pi_x)]
         if robust_x is not None:
-            designs.append(("robust patient PID", "PID", robust_score))
-        for name, kind, linear in designs:
-            x = {"patient PID": pid_x, "patient PI": pi_x, "robust patient PID": robust_x}[name]
+            designs.append(("robust patient PID", "PID", robust_score, robust_x))
+        for name, kind, linear, x in designs:
             if name != "robust patient PID" and not linear < 1.0:
                 continue  # the linear loop already fails: the box holds nothing for the nonlinear leg to keep
             if nonlinear_scores([x], kind)[0] < 1.0:
                 continue
             searched.append(name)
+            cost: Callable[[Sequence[np.ndarray]], np.ndarray]
             if name == "robust patient PID":
                 cost, start_cost = robust_nonlinear, float(robust_nonlinear([x])[0])
             else:
-                cost = lambda pts, kind=kind: nonlinear_scores(pts, kind)  # noqa: E731
+                cost = functools.partial(nonlinear_scores, kind=kind)
                 start_cost = float(nonlinear_scores([x], kind)[0])
             res = minimize_many(
                 cost, [step_simplex(x, 0.2 * box_steps(kind, box))], NONLINEAR_EVALUATIONS, XATOL, FATOL

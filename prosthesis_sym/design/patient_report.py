@@ -69,8 +69,9 @@ __all__ = [
 
 NonlinearRun = Callable[[ControllerDesign, float], DenseResponse]
 """The nonlinear leg's closed loop of a design with a step disturbance [N m] (0: the step run)."""
-FamilyRuns = Callable[[ControllerDesign, Sequence[int]], Sequence[DenseResponse]]
-"""The step runs of a design on the perturbed nonlinear legs of the given indices, in that order."""
+FamilyRuns = Callable[[ControllerDesign, Sequence[int] | np.ndarray], Sequence[DenseResponse]]
+"""The step runs of a design on the perturbed nonlinear legs of the given indices (a sequence or an integer
+array), in that order."""
 MARGIN_REFINEMENT = 12
 """Illinois steps that locate each crossover of a perturbed leg's loop on the unit circle (to rounding)."""
 
@@ -277,7 +278,7 @@ class VerifiedDesign:
                 self.failing_nonlinear,
             ),
         ):
-            if cont is None or failing is None:
+            if sampled is None or cont is None or failing is None:
                 continue
             parts.append(
                 f"{where}: OV {_num(cont.overshoot_pct)} % continuous ({_num(sampled.overshoot_pct)} % "
@@ -366,11 +367,12 @@ def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, f
     gm, pm = e.gain_margin_dB[0], e.phase_margin_deg[0]
     stable = e.stable[0]
     meets = meets_linear
-    simulated = family.nonlinear is not None
-    if simulated:
+    runs = family.nonlinear
+    simulated = runs is not None
+    if runs is not None:
         ov, ts = np.full(stable.size, math.nan), np.full(stable.size, math.nan)
         legs = np.nonzero(stable)[0]  # an unstable linear loop fails there whatever the nonlinear leg does
-        for i, run in zip(legs, family.nonlinear(design, legs) if legs.size else ()):
+        for i, run in zip(legs, runs(design, legs) if legs.size else ()):
             m = continuous_metrics(run)
             ov[i], ts[i] = m.overshoot_pct, m.settling_time(spec.settling_band)
         with np.errstate(invalid="ignore"):

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign, pi_design, pid_design
 from .loop import GainLoops, Loop
@@ -113,16 +114,22 @@ def rootlocus_pi(plant: DiscretePlant, pole: DesiredPole, name: str = "root-locu
     integ = math.degrees(np.angle(z - 1.0))
     theta = wrap_deg(phi_c + integ, 360.0)  # in (0, 360]
     a = _zero_for_angle(z, math.radians(theta))
-    exists = a is not None
     comp = None
-    if exists:
+    if a is not None:
+        exists = True
         gain = abs(z - 1.0) / (abs(z - a) * abs(g))
         placement = (
             f"root locus (K > 0): zero a = {a:.4f} from the angle condition, "
             f"K = {gain:.4f} from the magnitude condition at z_d"
         )
     else:
+        exists = False
         comp = _zero_for_angle(z, math.radians(theta - 180.0))
+        if comp is None:
+            # theta at 0 or 180 deg: z_d - a would have to be real, which no real a gives for Im z_d > 0.
+            raise ValueError(
+                f"no real PI zero places z_d = {z:.6g} on either root locus (required zero angle {theta:.6g} deg)"
+            )
         a = comp
         gain = -abs(z - 1.0) / (abs(z - a) * abs(g))
         placement = (
@@ -180,6 +187,7 @@ def sampled_cost(y: np.ndarray, spec: DesignSpec) -> np.ndarray:
 
     y = np.asarray(y, float)
     overshoot = np.maximum(0.0, (np.max(y, axis=-1) - 1.0) * 100.0)
+    assert spec.horizon_s is not None, "DesignSpec.__post_init__ fills the horizon"
     t_settle = settling_time_interpolated(np.abs(y - 1.0), spec.settling_band, spec.sample_time_s, spec.horizon_s)
     penalty = 100.0 * np.maximum(0.0, overshoot / (OVERSHOOT_MARGIN * spec.overshoot_pct) - 1.0)
     cost = t_settle / spec.settling_time_s + penalty
@@ -245,9 +253,9 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
     for res in results:
         count += res.nfev
         candidates.append((float(res.fun), float(res.x[0]), float(res.x[1])))
-    c, kp, ki = min(candidates)
-    log.info("PI search: best cost %.4f at Kp=%.4f Ki=%.4f (%d evaluations)", c, kp, ki, count)
-    best_design = pi_design(kp, ki, plant.Ts)
+    c, best_kp, best_ki = min(candidates)
+    log.info("PI search: best cost %.4f at Kp=%.4f Ki=%.4f (%d evaluations)", c, best_kp, best_ki, count)
+    best_design = pi_design(best_kp, best_ki, plant.Ts)
     m = Loop(plant, best_design).assess(spec).step_metrics
     found = bool(m.overshoot_pct < spec.overshoot_pct and m.settling_time(spec.settling_band) < spec.settling_time_s)
     band = f"{spec.settling_band:.0%}"
@@ -257,7 +265,7 @@ def search_pi(plant: DiscretePlant, spec: DesignSpec, name: str = "searched PI",
         f"cost t_s({band} band)/ts + overshoot penalty = {c:.3f}"
     )
     return PISearch(
-        pi_design(kp, ki, plant.Ts, name=name, placement=placement), c, found, count, (*kp_range, *ki_range)
+        pi_design(best_kp, best_ki, plant.Ts, name=name, placement=placement), c, found, count, (*kp_range, *ki_range)
     )
 
 
@@ -361,7 +369,7 @@ def rootlocus_pid(
     alpha = Ts * z / (z - 1.0)
     beta = (1.0 - p) * (z - 1.0) / (Ts * (z - p))
 
-    def gains(kd: np.ndarray) -> np.ndarray:
+    def gains(kd: npt.ArrayLike) -> np.ndarray:
         rhs = w - np.asarray(kd, float) * beta
         ki = rhs.imag / alpha.imag
         kp = rhs.real - ki * alpha.real

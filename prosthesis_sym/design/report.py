@@ -56,6 +56,13 @@ def meets_specs(metrics: StepMetrics, spec: DesignSpec, stable: bool = True) -> 
     )
 
 
+def _circle_side(zero: float | None) -> str:
+    """Whether a zero lies ``outside`` or ``inside`` the unit circle (``""`` for none: the K > 0 PI exists)."""
+    if zero is None:
+        return ""
+    return "outside" if abs(zero) > 1 else "inside"
+
+
 def _band(spec: DesignSpec) -> str:
     return f"{spec.settling_band * 100:g} % band"
 
@@ -200,7 +207,7 @@ def _paper_check(
     missing = [k for k in PAPER_CLAIM_KEYS if k not in claims]
     if missing:
         raise InputError(f"paper claims lack {', '.join(missing)}")
-    p = dict(claims)
+    p: dict[str, Any] = dict(claims)  # the printed numbers, and z as a complex number
     p["z"] = complex(p["z_re"], p["z_im"])
     rows: list[dict[str, Any]] = []
 
@@ -483,9 +490,9 @@ class DesignReport:
             rows = [("quantity", "paper", "toolkit", "verdict")]
             for row in self.paper_check:
                 rows.append((row["quantity"], _show(row["paper"]), _show(row["toolkit"]), row["verdict"]))
-            w = [max(len(r[i]) for r in rows) for i in range(3)]
-            for i, r in enumerate(rows):
-                lines.append(f"{r[0]:<{w[0]}} | {r[1]:<{w[1]}} | {r[2]:<{w[2]}} | {r[3]}")
+            w = [max(len(cells[i]) for cells in rows) for i in range(3)]
+            for i, cells in enumerate(rows):
+                lines.append(f"{cells[0]:<{w[0]}} | {cells[1]:<{w[1]}} | {cells[2]:<{w[2]}} | {cells[3]}")
                 if i == 0:
                     lines.append("-" * (w[0] + w[1] + w[2] + 9 + 7))
         elif self.paper_note:
@@ -506,7 +513,7 @@ class DesignReport:
                 ""
                 if rl.exists
                 else f"  complementary locus (K < 0): zero a = {rl.complementary_zero:.5f} "
-                f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), "
+                f"({_circle_side(rl.complementary_zero)} the unit circle), "
                 f"K = {rl.gain:.5f}"
             ),
             f"  PI search ({_band(s)}): "
@@ -655,7 +662,7 @@ def build_report(
         if rl.exists
         else f"no K > 0 PI satisfies the angle condition; this is the K < 0 (0 deg) locus PI, zero "
         f"a = {rl.complementary_zero:.4f} "
-        f"({'outside' if abs(rl.complementary_zero) > 1 else 'inside'} the unit circle), Kp < 0; "
+        f"({_circle_side(rl.complementary_zero)} the unit circle), Kp < 0; "
     )
     search_prefix = (
         "searched PI meets OV and ts on the linear loop; "
@@ -669,7 +676,7 @@ def build_report(
         _assess(plant, pid, spec, nonlinear, "z_d placed exactly by the root-locus conditions; "),
     ]
     check, note = [], ""
-    subject_differences = paper_subject_differences(leg, spec) if paper_claims else ()
+    subject_differences = paper_subject_differences(leg, spec) if paper_claims and leg is not None else ()
     if paper_claims and subject_differences:
         note = (
             "paper comparison not shown: the paper's numbers are for its own subject and specifications, "

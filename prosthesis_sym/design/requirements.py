@@ -53,11 +53,14 @@ def ratio_margin(required: float, value):
     return float(out) if out.ndim == 0 else out
 
 
-def spec_ratios(metrics: StepMetrics, margins: dict, spec: DesignSpec, stable: bool = True) -> dict[str, float]:
-    """Each requirement as ``value / limit`` (below 1 when met); :data:`UNMET` where undefined."""
+def spec_ratios(metrics: StepMetrics | None, margins: dict, spec: DesignSpec, stable: bool = True) -> dict[str, float]:
+    """Each requirement as ``value / limit`` (below 1 when met); :data:`UNMET` where undefined.
+
+    ``metrics`` may be None for an unstable loop (it is not read then).
+    """
     if not stable:
         return dict.fromkeys(REQUIREMENTS, UNMET)
-    ov, ts = metrics.overshoot_pct, metrics.settling_time(spec.settling_band)
+    ov, ts = _step_values(metrics, spec)
     return {
         "overshoot": ov / spec.overshoot_pct if math.isfinite(ov) else UNMET,
         "settling_time": ts / spec.settling_time_s if math.isfinite(ts) else UNMET,
@@ -71,15 +74,25 @@ def spec_score(ratios: dict[str, float]) -> float:
     return float(max(ratios.values()))
 
 
+def _step_values(metrics: StepMetrics | None, spec: DesignSpec) -> tuple[float, float]:
+    """``(OV [%], ts [s])`` of a stable loop's step metrics."""
+    if metrics is None:
+        raise ValueError("a stable loop's requirements are read from its step metrics, got None")
+    return metrics.overshoot_pct, metrics.settling_time(spec.settling_band)
+
+
 def failing_requirements(
-    metrics: StepMetrics, margins: dict, spec: DesignSpec, stable: bool = True, where: str = ""
+    metrics: StepMetrics | None, margins: dict, spec: DesignSpec, stable: bool = True, where: str = ""
 ) -> list[str]:
-    """One phrase per unmet requirement (empty when the design meets the specification)."""
+    """One phrase per unmet requirement (empty when the design meets the specification).
+
+    ``metrics`` may be None for an unstable loop (it is not read then).
+    """
     at = f" ({where})" if where else ""
     if not stable:
         return [f"stability{at}: the closed loop is unstable"]
     out = []
-    ov, ts = metrics.overshoot_pct, metrics.settling_time(spec.settling_band)
+    ov, ts = _step_values(metrics, spec)
     if not (math.isfinite(ov) and ov < spec.overshoot_pct):
         out.append(
             f"overshoot{at}: {ov:.3g} % >= {spec.overshoot_pct:g} %"

@@ -179,7 +179,7 @@ def knee_plant(
         _trim(den),
         input_name,
         output_name,
-        tuple(np.array(m, float) for m in (ch.A, ch.B, ch.C, ch.D)),
+        (np.array(ch.A, float), np.array(ch.B, float), np.array(ch.C, float), np.array(ch.D, float)),
     )
 
 

@@ -169,6 +169,7 @@ class DesignSpec:
     @property
     def samples(self) -> int:
         """Number of sampling periods in the horizon."""
+        assert self.horizon_s is not None, "__post_init__ fills the horizon"
         return int(round(self.horizon_s / self.sample_time_s))
 
     @property
@@ -177,6 +178,7 @@ class DesignSpec:
         return int(math.ceil(self.disturbance_time_s / self.sample_time_s - 1e-9))
 
     def as_dict(self) -> dict[str, float]:
+        assert self.horizon_s is not None, "__post_init__ fills the horizon"
         return {
             "overshoot_pct": self.overshoot_pct,
             "settling_time_s": self.settling_time_s,

@@ -369,6 +369,8 @@ def reference_function(arguments, outputs) -> ReferenceFunction:
     program: list = []
 
     def slot(expr) -> int:
+        # (head, its datum: a Rounded constant, an exponent, a function or None, argument slots)
+        entry: tuple[str, object, tuple[int, ...]]
         if expr in index:
             return index[expr]
         if isinstance(expr, sp.Symbol):

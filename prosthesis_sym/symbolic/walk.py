@@ -314,8 +314,8 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     # The load cell: the force the shank applies to the foot at the ankle, along the shank's axis.
     foot_velocity = points["foot_com"].jacobian(qvec) * qdvec
     foot_acceleration = foot_velocity.applyfunc(lambda e: _time_derivative(e, q, qd, qdd))
-    on_foot = m3 * foot_acceleration - sp.Matrix([0, -m3 * g]) - ground["heel"][0] - ground["ball"][0]
-    axial_load = (on_foot.T * down(th2))[0, 0]
+    shank_on_foot = m3 * foot_acceleration - sp.Matrix([0, -m3 * g]) - ground["heel"][0] - ground["ball"][0]
+    axial_load = (shank_on_foot.T * down(th2))[0, 0]
     grf = ground["heel"][0] + ground["ball"][0]
     knee_total = knee_forces[3] + stop_forces[3] + p["knee_friction"] * flexion_rate
     outputs = {
