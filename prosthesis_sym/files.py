@@ -41,7 +41,7 @@ import errno
 import os
 import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -114,7 +114,7 @@ class _Pending:
 
     renames: list[tuple[str, Path]] = field(default_factory=list)
     in_place: list[tuple[Path, bytes, str]] = field(default_factory=list)
-    before_commit: object = None
+    before_commit: Callable[[], object] | None = None
 
 
 _PENDING: contextvars.ContextVar[_Pending | None] = contextvars.ContextVar("prosthesis_sym_output_set", default=None)
@@ -135,7 +135,7 @@ def _discard(pending: _Pending) -> None:
 
 
 @contextlib.contextmanager
-def output_set(before_commit=None) -> Iterator[None]:
+def output_set(before_commit: Callable[[], object] | None = None) -> Iterator[None]:
     """Collect the writes of the block into one set: all of them land when it ends well, none otherwise.
 
     Nested blocks join the outer one. ``before_commit()``, if given, runs just

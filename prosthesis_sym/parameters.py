@@ -205,7 +205,10 @@ def plausible(key: str, name: str, value: Any) -> float:
 def _range_key(params: layout.Layout, entry: layout.Entry) -> str:
     if params is layout.DAMPER_PARAMETERS and entry.name == "beta":
         return "damper.beta"
-    return entry.field if entry.index is not None else entry.name
+    if entry.index is not None:
+        assert entry.field is not None, "an indexed layout entry names the tuple field it indexes"
+        return entry.field
+    return entry.name
 
 
 def _check_entries(obj, params: layout.Layout) -> None:
@@ -688,6 +691,19 @@ class ParameterSet:
     def knee_vector(self) -> tuple[float, ...]:
         """``p`` of the generated knee functions (:func:`~.model.layout.knee_parameters`)."""
         return (*self.leg.vector(), *self.damper.vector(), *self.knee.vector())
+
+    @property
+    def walking(self) -> WalkParams:
+        """:attr:`walk`, which the walking model needs.
+
+        Raises
+        ------
+        ParameterError
+            Without it.
+        """
+        if self.walk is None:
+            raise ParameterError("the walking model needs the body and ground parameters ([walk])")
+        return self.walk
 
     def walk_vector(self) -> tuple[float, ...]:
         """``p`` of the generated walking functions (:func:`~.model.layout.walk_parameters`).

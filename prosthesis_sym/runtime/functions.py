@@ -121,7 +121,10 @@ def generated_dir() -> Path:
     if in_checkout():
         return PROJECT_ROOT / "generated"
     # A regular (non-zipped) install: files() is a real folder.
-    return Path(os.fspath(importlib.resources.files("prosthesis_sym") / "generated"))
+    folder = importlib.resources.files("prosthesis_sym") / "generated"
+    if not isinstance(folder, os.PathLike):  # a zipped install: no folder to load the compiled files from
+        raise TypeError(f"the installed package's generated files are not a folder: {folder!r}")
+    return Path(os.fspath(folder))
 
 
 def build_dir() -> Path:
@@ -148,7 +151,7 @@ _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 # The manifest's schema: required key -> type. Only what the runtime relies on is required; the
 # rest (versions, the hip's note, ...) is documentation for people.
-_MANIFEST_KEYS: dict[str, type | tuple[type, ...]] = {
+_MANIFEST_KEYS: dict[str, type] = {
     "generator": str,
     "input_hash": str,
     "segments": int,

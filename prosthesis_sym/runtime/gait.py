@@ -55,9 +55,11 @@ import logging
 import math
 import re
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
@@ -502,7 +504,18 @@ class _CvodesPlant:
         return self.x, self.work, self.alpha_term
 
 
-_PLANTS = {"rk4": _RK4Plant, "cvodes": _CvodesPlant}
+class _Plant(Protocol):
+    """What the swing loop needs of an integrator: a start at toe-off and one sample under a held input."""
+
+    def start(self, x0: np.ndarray) -> None: ...
+
+    def advance(self, held: float, t0: float) -> tuple[np.ndarray, float, float]: ...
+
+
+_PLANTS: dict[str, Callable[[str, ParameterSet, GaitReference, float], _Plant]] = {
+    "rk4": _RK4Plant,
+    "cvodes": _CvodesPlant,
+}
 
 
 # --------------------------------------------------------------------------- simulation

@@ -208,7 +208,7 @@ def walking_subject(
 
 def _swing_inertia(params: ParameterSet) -> float:
     """The straight leg's moment of inertia about the hip [kg m^2] (thigh, shank, foot)."""
-    leg, body = params.leg, params.walk
+    leg, body = params.leg, params.walking
     foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
     return (
         leg.m[0] * leg.r[0] ** 2
@@ -227,7 +227,7 @@ def hip_damping(params: ParameterSet, wearer: Wearer) -> float:
 
 def _shank_inertia(params: ParameterSet) -> float:
     """The shank and foot's moment of inertia about the knee [kg m^2] (the ideal actuator's load)."""
-    leg, body = params.leg, params.walk
+    leg, body = params.leg, params.walking
     foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
     return leg.m[1] * leg.r[1] ** 2 + leg.inertia[1] + leg.m[2] * foot**2 + leg.inertia[2]
 
@@ -253,8 +253,13 @@ class WalkController(Protocol):
     and the wearer's time into the stride [s] (only the ideal actuator may read it).
     """
 
-    name: str
-    actuator: str
+    # Read-only properties, not plain attributes: the controllers are frozen dataclasses, and a protocol's plain
+    # attribute asks for a settable one.
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def actuator(self) -> str: ...
 
     def start(self) -> Any: ...
 
@@ -321,7 +326,7 @@ def _constant(params, reference, wearer, config):
 
 WALK_CONTROLLERS = {
     "semi-active": lambda params, reference, wearer, config: PhaseAware(
-        "semi-active", config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)
+        "semi-active", config or walk_controller_config(params.damper, params.walking.body_mass, params.leg.g)
     ),
     "constant": _constant,
     "passive-0": lambda params, reference, wearer, config: ConstantVoltage("passive-0", 0.0),
@@ -466,7 +471,7 @@ def _initial_state(
     heel just touching the ground, the body on its path's velocity, the damper relaxed (y = x, z = 0) at
     ``voltage``. The height sets the body's path (:func:`_wearer_array`): the straight prosthetic leg reaches the
     ground at the reference's heel strike."""
-    leg, body = params.leg, params.walk
+    leg, body = params.leg, params.walking
     th1, w1 = float(reference.thigh_angle(0.0)), float(reference.thigh_angle(0.0, 1))
     th2, w2 = th1, w1 - float(reference.knee_flexion(0.0, 1))
     th3, w3 = th2 + float(reference.ankle_angle(0.0)), w2
@@ -498,7 +503,7 @@ def _wearer_array(
     from .fastcall.walking import WEARER_FIELDS
     from .walk_reference import _fourier
 
-    mass = params.walk.body_mass
+    mass = params.walking.body_mass
     (fx, fy) = (2.0 * math.pi * hz for hz in wearer.support_hz)
     head = {
         "omega": reference.omega,
@@ -576,7 +581,7 @@ def simulate_walk(
     reference = walking_reference(params.leg.l[0], params.leg.l[1], cadence)
     if isinstance(controller, str):
         controller = walk_controller(controller, params, reference, wearer, config)
-    weight = params.walk.body_mass * params.leg.g
+    weight = params.walking.body_mass * params.leg.g
     stepper = _stepper(controller.actuator, reference.other_leg_x.knots)
     state0 = controller.start()
     first = controller.step(state0, 0.0, 0.0, 0.0, 0.0)[1]  # the coil's voltage at the start (damper only)
@@ -825,11 +830,17 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
         passive=bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
         hip_torque_rms=float(np.sqrt(np.mean(hip**2))),
         hip_torque_peak=float(np.max(np.abs(hip))),
-        support_rms_bw=tuple(float(v) for v in np.sqrt(np.mean(support**2, axis=0))),
-        support_mean_bw=tuple(float(v) for v in np.mean(support, axis=0)),
-        support_peak_bw=tuple(float(v) for v in np.max(np.abs(support), axis=0)),
+        support_rms_bw=_pair(np.sqrt(np.mean(support**2, axis=0))),
+        support_mean_bw=_pair(np.mean(support, axis=0)),
+        support_peak_bw=_pair(np.max(np.abs(support), axis=0)),
         max_stance_knee_deg=float(max(stance_knee)),
     )
+
+
+def _pair(values: np.ndarray) -> tuple[float, float]:
+    """The two columns of the hip support (horizontal, vertical) as floats."""
+    horizontal, vertical = values
+    return float(horizontal), float(vertical)
 
 
 @functools.lru_cache(maxsize=32)
@@ -1055,7 +1066,7 @@ def safe_voltage_rule(params: ParameterSet, wearer: Wearer, steps: int = 8, stri
     from ..control.walk import walk_controller_config
 
     def ok(voltage: float) -> bool:
-        config = walk_controller_config(params.damper, params.walk.body_mass, params.leg.g, safe_voltage=voltage)
+        config = walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=voltage)
         run = simulate_walk(params, "semi-active", strides, 1.0, wearer, config=config, fault_at=0.0)
         peak, fell = stance_after(run)
         return not fell and math.isfinite(peak) and peak < SAFE_STANCE_KNEE

@@ -70,7 +70,7 @@ def _positions(lib: ctypes.CDLL, name: str, kind: str, count: int) -> list[tuple
     sparsity = getattr(lib, f"{name}_sparsity_{kind}")
     sparsity.restype = ctypes.POINTER(_INT)
     sparsity.argtypes = [_INT]
-    out = []
+    out: list[tuple[int, list[int] | None]] = []
     for i in range(count):
         sp = sparsity(i)
         rows, cols = int(sp[0]), int(sp[1])

@@ -154,6 +154,8 @@ def _load(source: Path, names: tuple[str, ...] | None, arg_names_key: tuple | No
     module = f"prosthesis_ext_{digest}"
     path = _compile_template(module, _TEMPLATE, flags=_include_flags(), depends=source, module=module, **values)
     spec = importlib.util.spec_from_file_location(module, path)
+    if spec is None or spec.loader is None:  # not a path importlib can load an extension module from
+        raise ImportError(f"cannot load the compiled extension {path}")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

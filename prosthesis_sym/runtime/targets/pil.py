@@ -38,12 +38,13 @@ from ...parameters import ParameterSet
 from ..walk import PhaseAware, WalkCommand
 from .qemu import Session
 from .toolchain import TARGETS, Target, TargetError
-from .trace import call_traces, cycles, disassemble, executed_pcs, stack_depths, traced_ranges
+from .trace import Disassembly, call_traces, cycles, disassemble, executed_pcs, stack_depths, traced_ranges
 from .walk_link import (
     OP_SET_FAULT,
     OP_SET_MEMORY,
     OP_STEP,
     STEP_FUNCTION,
+    LinkFirmware,
     build_target_link,
     config_rows,
     decode,
@@ -88,7 +89,7 @@ def pil_controller(
     (:data:`PIL_TARGETS`): ``config``, by default the configuration ``simulate walk`` gives the semi-active knee
     of ``params`` (:func:`~prosthesis_sym.control.walk.walk_controller_config` of its damper, body mass and
     gravity); ``options`` as :class:`TargetWalkController`."""
-    config = config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)
+    config = config or walk_controller_config(params.damper, params.walking.body_mass, params.leg.g)
     return TargetWalkController(config, pil_target(target), **options)
 
 
@@ -265,17 +266,22 @@ class TargetWalkController:
         source_dir: Path | None = None,
     ):
         self.config, self.target, self.name, self.trace = config, target, name, trace
-        self._tmp = None if workdir is not None else tempfile.TemporaryDirectory(prefix="psym_pil_")
-        self.workdir = Path(workdir) if workdir is not None else Path(self._tmp.name)
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        if workdir is not None:
+            self.workdir = Path(workdir)
+        else:
+            self._tmp = tempfile.TemporaryDirectory(prefix="psym_pil_")
+            self.workdir = Path(self._tmp.name)
         self.source_dir = source_dir
         self._session: Session | None = None
-        self._firmware = self._dis = None
+        self._firmware: LinkFirmware | None = None
+        self._dis: Disassembly | None = None
         self._serial = 0
         self._classes: list[str] = []
         self._clock: list[float] = []
         self._wall: list[float] = []
         self.report: PilReport | None = None
-        self._finalizer = None
+        self._finalizer: weakref.finalize | None = None
 
     # ------------------------------------------------------------------ the WalkController protocol
 
@@ -289,9 +295,7 @@ class TargetWalkController:
         """
         if self._session is None:
             self._launch()
-        reply = None
-        for row in config_rows(self.config):
-            reply = self._send(*row)
+        reply = [self._send(*row) for row in config_rows(self.config)][-1]  # the reply to the last row
         if int(reply["code"]) != 0:
             raise TargetError(f"{self.target.name}: the device refused the configuration (code {int(reply['code'])})")
         return self._state(reply)
@@ -316,17 +320,19 @@ class TargetWalkController:
     # ------------------------------------------------------------------ the session
 
     def _launch(self) -> None:
-        self._firmware = build_target_link(self.target, PRECISION, self.workdir, self.source_dir, name="pil")
+        firmware = build_target_link(self.target, PRECISION, self.workdir, self.source_dir, name="pil")
+        self._firmware = firmware
         consume = ranges = None
         if self.trace:
-            self._dis = disassemble(self._firmware.elf)
+            self._dis = disassemble(firmware.elf)
             ranges, consume = traced_ranges(self._dis, STEP_FUNCTION), executed_pcs
         self._session = Session(
-            self.target, self._firmware.elf, workdir=self.workdir, consume=consume, trace_ranges=ranges or ()
+            self.target, firmware.elf, workdir=self.workdir, consume=consume, trace_ranges=ranges or ()
         )
         self._finalizer = weakref.finalize(self, Session.kill, self._session)
 
     def _send(self, op: int, arg: int, values) -> np.void:
+        assert self._session is not None, "start() launches the session before the first message"
         reply = decode(self._session.exchange(encode([(op, arg, values)], True), reply_dtype(True).itemsize), True)[0]
         self._serial += 1
         return reply
@@ -345,7 +351,8 @@ class TargetWalkController:
         if self._session is None:
             return self.report
         session, self._session = self._session, None
-        self._finalizer.detach()
+        if self._finalizer is not None:  # set with the session
+            self._finalizer.detach()
         try:
             pcs = session.close(quit_message(True))
             self.report = self._report(pcs)
@@ -355,8 +362,9 @@ class TargetWalkController:
         return self.report
 
     def _report(self, pcs) -> PilReport:
-        costs = ()
+        costs: tuple[StateCost, ...] = ()
         if self.trace:
+            assert self._dis is not None, "a traced run disassembled its firmware at launch"
             calls = call_traces(pcs, self._dis, STEP_FUNCTION)
             costs = state_costs(self._classes, calls, self._dis, self.target.name)
         clock, wall = np.array(self._clock), np.array(self._wall)
@@ -374,7 +382,8 @@ class TargetWalkController:
             return
         if self._session is not None:  # an error in the loop: end QEMU without waiting for a report
             session, self._session = self._session, None
-            self._finalizer.detach()
+            if self._finalizer is not None:  # set with the session
+                self._finalizer.detach()
             session.kill()
         if self._tmp is not None:
             self._tmp.cleanup()

@@ -20,7 +20,7 @@ import subprocess
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import TypeVar
+from typing import Generic, Literal, TypeVar, overload
 
 from .toolchain import Target, TargetError
 
@@ -87,7 +87,7 @@ def run(target: Target, elf: Path, *, timeout: float = QEMU_TIMEOUT) -> list[str
     return proc.stdout.splitlines()
 
 
-class TraceLog:
+class TraceLog(Generic[T]):
     """A FIFO that QEMU writes its instruction log into (``-D``), and the thread that consumes it as it fills.
 
     Parameters
@@ -139,6 +139,36 @@ class TraceLog:
         if "value" not in self._result:
             raise TargetError(f"the instruction log {self.path.name} was not read to its end")
         return self._result["value"]
+
+
+@overload
+def run_traced(
+    target: Target,
+    elf: Path,
+    workdir: Path,
+    consume: Callable[[object], T],
+    *,
+    trace_ranges=...,
+    singlestep: bool = ...,
+    timeout: float = ...,
+    stdin: Path | None = ...,
+    text: Literal[True] = ...,
+) -> tuple[list[str], T]: ...
+
+
+@overload
+def run_traced(
+    target: Target,
+    elf: Path,
+    workdir: Path,
+    consume: Callable[[object], T],
+    *,
+    trace_ranges=...,
+    singlestep: bool = ...,
+    timeout: float = ...,
+    stdin: Path | None = ...,
+    text: Literal[False],
+) -> tuple[bytes, T]: ...
 
 
 def run_traced(
@@ -208,7 +238,7 @@ def run_traced(
     return (output.decode().splitlines() if text else output), value()
 
 
-def _finish_quietly(log: TraceLog) -> Callable[[], T]:
+def _finish_quietly(log: TraceLog[T]) -> Callable[[], T]:
     """:meth:`TraceLog.finish` now; its value or its exception when the returned function is called (so that a
     failure of the run is reported before a failure to read its log)."""
     try:
@@ -223,7 +253,7 @@ def _finish_quietly(log: TraceLog) -> Callable[[], T]:
     return lambda: value
 
 
-class Session:
+class Session(Generic[T]):
     """A program running on the emulated target that exchanges binary messages with the host (processor in the
     loop): QEMU started once, its semihosting console on pipes.
 
@@ -256,13 +286,20 @@ class Session:
         timeout: float = QEMU_TIMEOUT,
     ):
         self.target, self.elf, self.timeout = target, elf, timeout
-        self._log = TraceLog(workdir, f"{target.name}_session", consume) if consume is not None else None
+        self._log: TraceLog[T] | None = None
+        if consume is not None:
+            if workdir is None:
+                raise ValueError("Session: an instruction log (consume) needs the workdir its FIFO is made in")
+            self._log = TraceLog(workdir, f"{target.name}_session", consume)
         cmd = qemu_command(target, elf, trace_log=self._log.path if self._log else None, trace_ranges=trace_ranges)
         self._proc = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
         )
+        # All three are pipes (PIPE above), so Popen made every stream.
+        assert self._proc.stdin is not None and self._proc.stdout is not None and self._proc.stderr is not None
+        self._stdin, self._stdout, self._stderr = self._proc.stdin, self._proc.stdout, self._proc.stderr
         self._selector = selectors.DefaultSelector()
-        self._selector.register(self._proc.stdout, selectors.EVENT_READ)
+        self._selector.register(self._stdout, selectors.EVENT_READ)
 
     @property
     def running(self) -> bool:
@@ -277,14 +314,14 @@ class Session:
             The firmware ended or did not answer within the timeout.
         """
         try:
-            self._proc.stdin.write(message)
+            self._stdin.write(message)
         except BrokenPipeError as exc:
             raise TargetError(self._ended("ended before a message")) from exc
         reply = b""
         while len(reply) < reply_size:
             if not self._selector.select(self.timeout):
                 raise TargetError(f"{self.target.name}: {self.elf.name} did not answer within {self.timeout:g} s")
-            chunk = os.read(self._proc.stdout.fileno(), reply_size - len(reply))
+            chunk = os.read(self._stdout.fileno(), reply_size - len(reply))
             if not chunk:
                 raise TargetError(self._ended("ended before its reply"))
             reply += chunk
@@ -296,7 +333,7 @@ class Session:
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self._proc.wait()
-        err = self._proc.stderr.read().decode(errors="replace").strip()
+        err = self._stderr.read().decode(errors="replace").strip()
         return f"{self.target.name}: {self.elf.name} {what} (status {self._proc.returncode}){': ' + err if err else ''}"
 
     def close(self, final: bytes = b"") -> T | None:
@@ -310,8 +347,8 @@ class Session:
         """
         try:
             if final and self.running:
-                self._proc.stdin.write(final)
-            self._proc.stdin.close()
+                self._stdin.write(final)
+            self._stdin.close()
         except BrokenPipeError:
             pass
         try:
@@ -322,9 +359,9 @@ class Session:
         finally:
             self._selector.close()
             value = _finish_quietly(self._log) if self._log is not None else (lambda: None)
-            err = self._proc.stderr.read().decode(errors="replace").strip()
-            self._proc.stdout.close()
-            self._proc.stderr.close()
+            err = self._stderr.read().decode(errors="replace").strip()
+            self._stdout.close()
+            self._stderr.close()
         if self._proc.returncode != 0:
             raise TargetError(
                 f"{self.target.name}: {self.elf.name} ended with status {self._proc.returncode}"

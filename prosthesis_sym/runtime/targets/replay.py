@@ -118,7 +118,7 @@ def fault_rows(config: KneeControllerConfig) -> list[tuple]:
     """Valid and invalid inputs, configurations and states interleaved, with re-arming."""
     names = real_field_names(config)
     ok = (0.7, 0.6, -3.0, -4.0)
-    rows = [(OP_STEP, 0, ok)]
+    rows: list[tuple[int, int, tuple[float, ...]]] = [(OP_STEP, 0, ok)]
     for position in range(4):
         for bad in (math.nan, math.inf, -math.inf, 1e308, -1e308):
             inputs = list(ok)
@@ -180,8 +180,16 @@ class PythonMirror:
         """One record: ``(return code, state, output)`` after it, as the C driver reports them."""
         code = 0
         if op == OP_STEP:
+            phi_ref, phi, phidot, tau_ff = v
             self.state, self.out = step_values(
-                self.values, self.state, *v, single=self.single, law_type=type(self.config.feedback)
+                self.values,
+                self.state,
+                phi_ref,
+                phi,
+                phidot,
+                tau_ff,
+                single=self.single,
+                law_type=type(self.config.feedback),
             )
             code = int(self.out.fault)
         elif op == OP_INIT:

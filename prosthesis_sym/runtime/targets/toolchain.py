@@ -221,8 +221,14 @@ def code_size(obj: Path) -> dict[str, int]:
     return {"text": int(line[0]), "data": int(line[1]), "bss": int(line[2])}
 
 
-def stack_usage(su: Path) -> dict[str, tuple[int, str]]:
-    """``{function: (bytes, qualifier)}`` from a ``-fstack-usage`` file (``static``: a bounded frame)."""
+def stack_usage(su: Path | None) -> dict[str, tuple[int, str]]:
+    """``{function: (bytes, qualifier)}`` from a ``-fstack-usage`` file (``static``: a bounded frame).
+
+    ``su`` is a :class:`CrossObject`'s ``stack_usage``: None (compiled without ``-fstack-usage``) is a
+    :class:`TargetError`.
+    """
+    if su is None:
+        raise TargetError("the object was compiled without -fstack-usage: it has no stack usage to read")
     usage = {}
     for line in su.read_text().splitlines():
         where, size, kind = line.rsplit("\t", 2)

@@ -154,7 +154,12 @@ def traced_ranges(dis: Disassembly, function: str) -> list[tuple[int, int]]:
                 todo.append(callee)
         if _falls_through(dis, name) and (following := dis.owner(end)) is not None:
             todo.append(following)  # an entry point that runs on into the next function (__aeabi_dsub)
-    callers = {dis.owner(a) for a in dis.return_addresses(function)}
+    callers = set()
+    for address in dis.return_addresses(function):
+        caller = dis.owner(address)
+        if caller is None:
+            raise TargetError(f"{function} returns to 0x{address:x}, outside every function of the disassembly")
+        callers.add(caller)
     return sorted(dis.functions[name] for name in reached | callers)
 
 

@@ -271,9 +271,8 @@ class WalkMirror:
         code, value = 0, 0.0
         with np.errstate(over="ignore"):
             if op == OP_STEP:
-                self.state, self.out = walk_step_values(
-                    self.values, self.state, *(self.real(x) for x in v), single=self.single
-                )
+                phi, phidot, load = (self.real(x) for x in v)
+                self.state, self.out = walk_step_values(self.values, self.state, phi, phidot, load, single=self.single)
                 code = int(self.out.fault)
             elif op == OP_INIT:
                 code = check_walk_values(self.values)

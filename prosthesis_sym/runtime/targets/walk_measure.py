@@ -189,7 +189,7 @@ def measure_walk(
     from ...control.walk import walk_controller_config
 
     subject = walking_subject()
-    config = config or walk_controller_config(subject.damper, subject.walk.body_mass, subject.leg.g)
+    config = config or walk_controller_config(subject.damper, subject.walking.body_mass, subject.leg.g)
     targets = list(TARGETS.values()) if targets is None else list(targets)
     results = []
     for precision in precisions:
