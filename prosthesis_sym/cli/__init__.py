@@ -75,6 +75,7 @@ import logging
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from ..errors import InputError, ResultError
 from ..version import __version__
@@ -110,7 +111,7 @@ def one_line(text: str) -> str:
 class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line, exit status 2."""
 
-    def error(self, message: str) -> None:  # noqa: D401 - argparse's API
+    def error(self, message: str) -> NoReturn:  # noqa: D401 - argparse's API
         self.exit(2, f"{self.prog}: error: {one_line(show_text(message))}\n")
 
 
@@ -304,7 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status (:func:`~.process.run_program`)."""
     from .process import run_program
 
-    parser = None
+    parser: argparse.ArgumentParser | None = None
 
     def parse():
         nonlocal parser
@@ -313,7 +314,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
         return args
 
-    return run_program("prosthesis-sym", parse, lambda args: run_command(parser.prog, lambda: args.func(args)))
+    def command(args):
+        assert parser is not None, "run_program parses (and so builds the parser) before it runs the command"
+        return run_command(parser.prog, lambda: args.func(args))
+
+    return run_program("prosthesis-sym", parse, command)
 
 
 if __name__ == "__main__":

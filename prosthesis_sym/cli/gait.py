@@ -101,6 +101,12 @@ def _improvements(comparison) -> list[str]:
     return out
 
 
+def _pi_gains(config) -> dict[str, float]:
+    """``{"Kp", "Ki"}`` of the swing PI (the gait comparison's feedback law), by field name."""
+    gains = config.feedback.values()
+    return {"Kp": gains["Kp"], "Ki": gains["Ki"]}
+
+
 def run_gait(args) -> int:
     from ..control.knee import SWING_SAMPLE_TIME, controller_config
     from ..parameters import load_parameters
@@ -132,7 +138,7 @@ def run_gait(args) -> int:
                     "stride_time": ref.stride_time,
                     "toe_off": ref.toe_off,
                     "reference": ref.source,
-                    "pi": {"Kp": config.feedback.Kp, "Ki": config.feedback.Ki, "torque_limit": config.torque_limit},
+                    "pi": {**_pi_gains(config), "torque_limit": config.torque_limit},
                     "semi_active_law": "inverse Bingham model of the damper (prosthesis_sym.control.knee)",
                     "metrics": [m.as_dict() for m in comparison.metrics],
                     "runs": {
@@ -161,7 +167,7 @@ def run_gait(args) -> int:
         f"damper {params.damper.name} (Vmax = {params.damper.v_max:g} V)"
     )
     print(
-        f"PI: Kp = {config.feedback.Kp:.4g} N m/rad, Ki = {config.feedback.Ki:.4g} N m/(rad s), |tau| <= "
+        f"PI: Kp = {_pi_gains(config)['Kp']:.4g} N m/rad, Ki = {_pi_gains(config)['Ki']:.4g} N m/(rad s), |tau| <= "
         f"{config.torque_limit:g} N m, plus the reference's inverse-dynamics feedforward; "
         f"semi-active: inverse Bingham model of the damper"
     )

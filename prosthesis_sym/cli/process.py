@@ -38,6 +38,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from types import FrameType
 from typing import Any
 
 from ..files import committing
@@ -247,7 +248,7 @@ def _raise_at_next_line(stop: _Stop) -> None:
         return tracer
 
     sys.settrace(tracer)
-    frame = sys._getframe(2)  # the frame the signal interrupted (below the handler and this function)
+    frame: FrameType | None = sys._getframe(2)  # the frame the signal interrupted (below the handler and this function)
     while frame is not None:
         frame.f_trace = tracer
         frame = frame.f_back

@@ -12,8 +12,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ..errors import InputError, ResultError
+
+if TYPE_CHECKING:  # the runtime is imported when a command runs, not when the parser is built
+    from ..runtime.targets.pil import PilReport
+    from ..runtime.walk import WalkRun
 
 __all__ = ["add_target_option", "check_controller_target", "TargetWalk", "walk_on_target"]
 
@@ -54,8 +59,8 @@ def check_controller_target(args) -> str | None:
 class TargetWalk:
     """The walk with the device in the loop, its report, and whether it equals the Python float controller's."""
 
-    run: object
-    report: object
+    run: WalkRun
+    report: PilReport
     same_as_python: bool
     wall_s: float
 
@@ -101,4 +106,6 @@ def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fa
     python = simulate_walk(
         params, python_float_controller(controller.config), strides, cadence, wearer, fault_at=fault_at
     )
-    return TargetWalk(run, controller.report, same_walk(run, python), wall)
+    report = controller.report
+    assert report is not None, "simulate_walk started the device, so closing it made the report"
+    return TargetWalk(run, report, same_walk(run, python), wall)

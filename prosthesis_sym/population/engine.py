@@ -128,7 +128,9 @@ def _probe_scheduler(address: str, timeout_s: float) -> None:
     import socket
     import struct
 
-    scheme, host, port = _ADDRESS.match(address).groups()
+    match = _ADDRESS.match(address)
+    assert match is not None, "the caller passes an address _check_address accepted"
+    scheme, host, port = match.groups()
     if scheme not in (None, "tcp"):
         return  # other transports have their own handshakes; distributed's timeout applies
     host = host.strip("[]")

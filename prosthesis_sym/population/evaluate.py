@@ -623,10 +623,12 @@ def patient_controller(
         return simulate_loop_dense(p, design, spec, disturbance, ctx.substeps)
 
     family = perturbed_family(leg, spec, ctx.tolerance, ctx.substeps) if leg is not None else None
-    loops = GainLoops(family.plants(spec.sample_time_s), spec) if family is not None else ()
-    search = patient_designs(plant, spec, lambda d: run(d, 0.0), start=start, maps=maps, perturbed=loops)
+    loops = GainLoops(family.plants(spec.sample_time_s), spec) if family is not None else None
+    search = patient_designs(
+        plant, spec, lambda d: run(d, 0.0), start=start, maps=maps, perturbed=loops if loops is not None else ()
+    )
     verified = [verify_design(plant, d, spec, run, maps) for d in search.designs]
-    if family is not None:
+    if family is not None and loops is not None:  # both or neither
         # A design failing on the nominal leg cannot be chosen while another meets it: its perturbed legs
         # would not change the choice, so only the contenders are checked there.
         contenders = [i for i, r in enumerate(verified) if r.meets_specs] or list(range(len(verified)))

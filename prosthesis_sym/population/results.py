@@ -548,6 +548,7 @@ def _histogram(df, ctx, keys, names, metric: str, xlabel: str, limit: float, lim
     fig, ax = new_figure()
     values = [_floats(df, f"{k}_nl_{metric}") for k in keys]
     finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.zeros(0)
+    bins: int | np.ndarray  # a count, or the edges
     if not finite.size or np.ptp(finite) == 0:
         bins = 20
     elif metric.startswith("settling"):  # sampled: multiples of Ts, one bin each

@@ -155,6 +155,7 @@ def robust_pid(
     )
     best = min(results, key=lambda r: r.fun)
     final = design(gains(best.x)[0])
+    assert final.Kd is not None, "a PID design states its Kd"
     fraction = float(np.mean(subject_scores(fine, [best.x])[0] < 1.0))
     placement = (
         f"robust minimax-fraction search: the per-patient rule's global stage ({PID_CANDIDATES} Sobol "

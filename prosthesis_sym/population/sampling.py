@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -220,9 +221,10 @@ class Subject:
         base = self.nominal_damper
         return perturbed_damper(base, self.damper_factors, name=f"{base.name} +- tolerance, subject {self.index}")
 
-    def as_row(self) -> dict[str, float]:
+    def as_row(self) -> dict[str, Any]:
         """The sample columns of the results table: subject, body, leg and damper values."""
-        row: dict[str, float] = {
+        # The sample's numbers; the evaluation adds its columns to the row (strings, flags and None among them).
+        row: dict[str, Any] = {
             "subject": self.index,
             "height_m": self.height_m,
             "body_mass_kg": self.body_mass_kg,
