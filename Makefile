@@ -91,10 +91,11 @@ tools:
 	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(EMBEDDED_PACKAGES); \
 	fi
 
-# Lint and format first (seconds): a finding fails the run before the long tests start.
+# Lint, format and types first (seconds): a finding fails the run before the long tests start.
 test: $(STAMP) tools
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
+	$(PY) -m mypy prosthesis_sym
 	$(PY) -m pytest -q
 
 BENCH_STAMP := $(VENV)/.installed-bench
@@ -107,4 +108,4 @@ bench: $(BENCH_STAMP) generate
 	$(PY) -m benchmarks.readme_section
 
 clean:
-	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info docs/_build docs/_autosummary
+	rm -rf $(VENV) build $(OUT) .pytest_cache .mypy_cache .hypothesis *.egg-info docs/_build docs/_autosummary
