@@ -97,12 +97,15 @@ tools:
 	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(EMBEDDED_PACKAGES); \
 	fi
 
+# The suite on every core up to 4 (pytest-xdist; a module runs whole on one worker, see tests/conftest.py);
+# PYTEST_WORKERS= (empty) runs it in one process.
+PYTEST_WORKERS ?= -n auto --maxprocesses 4 --dist loadgroup
 # Lint, format and types first (seconds): a finding fails the run before the long tests start.
 test: $(STAMP) tools
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	$(PY) -m mypy prosthesis_sym
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(PYTEST_WORKERS) --durations=25
 
 BENCH_STAMP := $(VENV)/.installed-bench
 $(BENCH_STAMP): $(STAMP)

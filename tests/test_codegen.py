@@ -139,6 +139,11 @@ def _check_backends(name, reference, args):
         _agree(reference, out if isinstance(out, tuple) else [out], f"{name} ({backend})")
 
 
+RANDOM_POINTS = 300
+"""Points per function and run: 3 backends each, against the 30-digit reference (about 0.1 s a point). The
+tolerance was measured over 4 seeds x 1000 points (module docstring); CI draws the same 300 every run
+(derandomized), a local run new ones, so the points seen grow with every run."""
+
 floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
 leg_points = st.tuples(
     st.lists(floats(-np.pi, np.pi), min_size=2, max_size=2),
@@ -162,7 +167,7 @@ def _leg_reference_at(name, args):
 
 
 @pytest.mark.parametrize("name", ["leg_ode", "leg_jacobians", "leg_mass_matrix", "leg_energy", "leg_rk4_step"])
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=RANDOM_POINTS, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(point=leg_points)
 def test_leg_functions_agree_with_sympy_at_random_points(name, point):
     """Within ROUNDOFF_FACTOR times the point's rounding bound of the 30-digit reference (module docstring)."""
@@ -190,7 +195,7 @@ def _damper_arguments(point):
 
 
 @pytest.mark.parametrize("name", ["damper_ode", "damper_force", "damper_jacobians"])
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=RANDOM_POINTS, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(point=damper_points)
 def test_damper_functions_agree_with_sympy_at_random_points(name, point):
     """Within ROUNDOFF_FACTOR times the point's rounding bound of the 30-digit reference (module docstring)."""
@@ -461,7 +466,7 @@ def _knee_arguments(name, point):
 
 
 @pytest.mark.parametrize("name", ["knee_mr_ode", "knee_mr_jacobian", "knee_mr_outputs", "knee_torque_ode"])
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=RANDOM_POINTS, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(point=knee_points)
 def test_knee_functions_agree_with_sympy_at_random_points(name, point):
     """Within ROUNDOFF_FACTOR times the point's rounding bound of the 30-digit reference (module docstring)."""

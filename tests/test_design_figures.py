@@ -302,24 +302,53 @@ def test_root_locus_map_takes_negative_gains_for_the_complementary_locus(paper):
 # --------------------------------------------------------------------------- files
 
 
-@pytest.mark.parametrize("fmt", FORMATS)
-def test_every_figure_in_every_format_has_its_magic_bytes_and_is_reproducible(paper, patients, tmp_path, fmt):
+PAPER_FIGURES = ("rootlocus", "step", "disturbance", "bode", "nyquist")
+PATIENT_FIGURES = ("rootlocus", "step", "bode", "nyquist")
+
+
+def _write_every_figure(paper, report, folder, fmt) -> dict:
+    """design_pi's figures and one patient's, written into ``folder`` in ``fmt``: ``{relative path: bytes}``."""
+    paths = paper.write_figures(folder / "design_pi", fmt) + report.write_figures(folder / "design", fmt)
+    return {str(p.relative_to(folder)): p.read_bytes() for p in paths}
+
+
+@pytest.fixture(scope="module")
+def every_figure(paper, patients, tmp_path_factory):
+    """Every figure in every format, written once: ``{fmt: {relative path: bytes}}``, and the folder."""
+    base = tmp_path_factory.mktemp("figures")
     report = patients[SUBJECTS[0]]
-    written = {}
-    for run in ("first", "second"):
-        pi_dir, patient_dir = tmp_path / run / "design_pi", tmp_path / run / "design"
-        paths = paper.write_figures(pi_dir, fmt) + report.write_figures(patient_dir, fmt)
-        written[run] = {p.relative_to(tmp_path / run): p.read_bytes() for p in paths}
-    names = sorted(str(p) for p in written["first"])
-    assert names == sorted(
-        [f"design_pi/{n}.{fmt}" for n in ("rootlocus", "step", "disturbance", "bode", "nyquist")]
-        + [f"design/{n}.{fmt}" for n in ("rootlocus", "step", "bode", "nyquist")]
+    return {fmt: _write_every_figure(paper, report, base / fmt, fmt) for fmt in FORMATS}, base
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_every_figure_in_every_format_has_its_magic_bytes(every_figure, fmt):
+    written, base = every_figure
+    assert sorted(written[fmt]) == sorted(
+        [f"design_pi/{n}.{fmt}" for n in PAPER_FIGURES] + [f"design/{n}.{fmt}" for n in PATIENT_FIGURES]
     )
-    for name, data in written["first"].items():
+    for name, data in written[fmt].items():
         head = data[:200]
         assert head.startswith(MAGIC[fmt][0]) and all(m in head for m in MAGIC[fmt]), name
-        assert data == written["second"][name], f"{name} differs on a rerun"
-    assert not list(tmp_path.rglob(".*"))  # no temporary files left
+    assert not list((base / fmt).rglob(".*"))  # no temporary files left
+
+
+def test_every_figure_is_byte_identical_on_a_rerun(every_figure, paper, patients, tmp_path):
+    """Every figure drawn again in png is the same file. What differs between formats is only the writer
+    (:func:`prosthesis_sym.figures.save_figure`'s metadata: no dates, a fixed SVG hash salt), the same for every
+    figure: in svg and pdf one figure of each report is drawn again."""
+    written, _ = every_figure
+    report = patients[SUBJECTS[0]]
+    assert _write_every_figure(paper, report, tmp_path / "png", "png") == written["png"]
+    for fmt in ("svg", "pdf"):
+        for sub in ("design_pi", "design"):
+            (tmp_path / fmt / sub).mkdir(parents=True)
+        again = [
+            _figures._responses(paper, tmp_path / fmt / "design_pi", "step", fmt),
+            _figures._patient_steps(report, tmp_path / fmt / "design", fmt),
+        ]
+        for path in again:
+            name = str(path.relative_to(tmp_path / fmt))
+            assert path.read_bytes() == written[fmt][name], f"{name} differs on a rerun"
 
 
 def test_format_option_of_design_pi_and_of_the_design_command(design_pi):

@@ -71,30 +71,6 @@ def test_a_dollar_in_a_user_name_is_shown_as_text_not_parsed_as_mathtext(tmp_pat
         figures.save_figure(fig, tmp_path / "bad.png")
 
 
-@pytest.mark.parametrize(
-    "command, files",
-    [
-        (
-            ["damper", "--voltages", "0,1.5", "--cycles", "2"],
-            ("damper_force_displacement", "damper_force_velocity", "damper_force_time"),
-        ),
-        (["simulate", "leg", "--duration", "2"], ("leg_hip_angle", "leg_knee_angle")),
-        (["simulate", "gait", "--controller", "semi-active"], ("gait_knee_angle", "gait_voltage", "gait_torque")),
-    ],
-)
-def test_every_plotting_command_writes_its_figures_in_the_format_asked(tmp_path, command, files):
-    for fmt in ("svg", "pdf"):
-        proc = _cli(*command, "--plot", str(tmp_path / fmt), "--format", fmt)
-        assert proc.returncode == 0, proc.stderr
-        written = sorted(p.name for p in (tmp_path / fmt).iterdir())
-        assert written == sorted(f"{name}.{fmt}" for name in files)
-        assert all(_has_magic(tmp_path / fmt / name, fmt) for name in written)
-    rerun = _cli(*command, "--plot", str(tmp_path / "again"), "--format", "pdf")
-    assert rerun.returncode == 0, rerun.stderr
-    for name in files:
-        assert (tmp_path / "again" / f"{name}.pdf").read_bytes() == (tmp_path / "pdf" / f"{name}.pdf").read_bytes()
-
-
 def test_a_bad_format_is_one_line_and_status_2(tmp_path):
     proc = _cli("damper", "--plot", str(tmp_path), "--format", "jpg")
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "invalid choice: 'jpg'" in proc.stderr
@@ -172,18 +148,40 @@ def drawn(monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "command",
+    "command, files",
     [
-        ["damper", "--voltages", "0,0.75,1.5,2.25", "--cycles", "2"],
-        ["simulate", "leg", "--duration", "2"],
-        ["simulate", "gait"],
-        ["design", "--height", "1.6", "--mass", "55"],
+        (
+            ["damper", "--voltages", "0,0.75,1.5,2.25", "--cycles", "2"],
+            ("damper_force_displacement", "damper_force_velocity", "damper_force_time"),
+        ),
+        (["simulate", "leg", "--duration", "2"], ("leg_hip_angle", "leg_knee_angle")),
+        (["simulate", "gait"], ("gait_knee_angle", "gait_voltage", "gait_torque")),
     ],
 )
-def test_no_title_label_tick_or_legend_runs_off_a_figure(tmp_path, capsys, drawn, command):
+def test_every_plotting_command_writes_its_figures_in_the_format_asked_with_no_text_off_them(
+    tmp_path, capsys, drawn, command, files
+):
+    """svg and pdf (png is the default every other test draws): the files asked for, each with its format's magic
+    bytes, byte-identical on a rerun; and no title, label, tick or legend runs off a figure (checked on the figures
+    as they are saved, whatever the format)."""
     from prosthesis_sym.cli import main
 
-    assert main([*command, "--plot", str(tmp_path)]) == 0
+    for fmt in ("svg", "pdf"):
+        assert main([*command, "--plot", str(tmp_path / fmt), "--format", fmt]) == 0
+        written = sorted(p.name for p in (tmp_path / fmt).iterdir())
+        assert written == sorted(f"{name}.{fmt}" for name in files)
+        assert all(_has_magic(tmp_path / fmt / name, fmt) for name in written)
+    assert drawn and all(clipped == [] for clipped in drawn.values()), drawn
+    assert main([*command, "--plot", str(tmp_path / "again"), "--format", "pdf"]) == 0
+    capsys.readouterr()
+    for name in files:
+        assert (tmp_path / "again" / f"{name}.pdf").read_bytes() == (tmp_path / "pdf" / f"{name}.pdf").read_bytes()
+
+
+def test_no_title_label_tick_or_legend_runs_off_the_design_figures(tmp_path, capsys, drawn):
+    from prosthesis_sym.cli import main
+
+    assert main(["design", "--height", "1.6", "--mass", "55", "--plot", str(tmp_path)]) == 0
     capsys.readouterr()
     assert drawn and all(clipped == [] for clipped in drawn.values()), drawn
 
