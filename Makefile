@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
-.PHONY: all install tools generate design patient figures sweep docs test bench clean .FORCE
+.PHONY: all install tools generate design patient figures sweep docs docs-figures test bench clean .FORCE
 # A recipe that fails leaves no target behind that would look up to date.
 .DELETE_ON_ERROR:
 
@@ -78,10 +78,16 @@ sweep: $(SWEEP)
 $(SWEEP): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
 	$(VENV)/bin/prosthesis-sym sweep --subjects 1000 --out $(OUT)/sweep
 
-# The API reference; tests/test_docs.py runs the same build (warnings are errors) in `make test`.
+# The documentation (user guide, command reference, notebook executed, API reference); tests/test_docs.py runs
+# the same build (warnings are errors) in `make test`. The pages show committed copies of the figures (a clean
+# clone builds without drawing them): `make docs-figures` redraws what is stale and copies it (docs/figures.py).
 docs: $(DOCS)
-$(DOCS): $(PKG_SOURCES) $(wildcard docs/*.py docs/*.rst docs/*.md docs/_templates/*/*) README.md | $(STAMP)
+$(DOCS): $(PKG_SOURCES) $(wildcard docs/*.py docs/*.rst docs/*.md docs/*.ipynb docs/_ext/*.py docs/_templates/*/*) \
+         $(shell find docs/_static -type f) examples/patient_design.ipynb scripts/design_pi.py README.md | $(STAMP)
 	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+
+docs-figures: design patient figures sweep
+	$(PY) docs/figures.py $(OUT)
 
 tools:
 	@missing=""; for t in $(EMBEDDED_TOOLS); do command -v $$t >/dev/null 2>&1 || missing="$$missing $$t"; done; \
@@ -91,11 +97,15 @@ tools:
 	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(EMBEDDED_PACKAGES); \
 	fi
 
-# Lint and format first (seconds): a finding fails the run before the long tests start.
+# The suite on every core up to 4 (pytest-xdist; a module runs whole on one worker, see tests/conftest.py);
+# PYTEST_WORKERS= (empty) runs it in one process.
+PYTEST_WORKERS ?= -n auto --maxprocesses 4 --dist loadgroup
+# Lint, format and types first (seconds): a finding fails the run before the long tests start.
 test: $(STAMP) tools
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
-	$(PY) -m pytest -q
+	$(PY) -m mypy prosthesis_sym
+	$(PY) -m pytest -q $(PYTEST_WORKERS) --durations=25
 
 BENCH_STAMP := $(VENV)/.installed-bench
 $(BENCH_STAMP): $(STAMP)
@@ -107,4 +117,4 @@ bench: $(BENCH_STAMP) generate
 	$(PY) -m benchmarks.readme_section
 
 clean:
-	rm -rf $(VENV) build $(OUT) .pytest_cache .hypothesis *.egg-info docs/_build docs/_autosummary
+	rm -rf $(VENV) build $(OUT) .pytest_cache .mypy_cache .hypothesis *.egg-info docs/_build docs/_autosummary docs/jupyter_execute

@@ -110,6 +110,8 @@ __all__ = [
     "check_fault_at",
     "stance_after",
     "safe_voltage_rule",
+    "walking_setup_from_file",
+    "WALK_CONTROLLER_KEYS",
     "SAFE_STANCE_KNEE",
     "WALK_TARGETS",
     "walk_targets",
@@ -210,7 +212,7 @@ def walking_subject(
 
 def _swing_inertia(params: ParameterSet) -> float:
     """The straight leg's moment of inertia about the hip [kg m^2] (thigh, shank, foot)."""
-    leg, body = params.leg, params.walk
+    leg, body = params.leg, params.walking
     foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
     return (
         leg.m[0] * leg.r[0] ** 2
@@ -229,7 +231,7 @@ def hip_damping(params: ParameterSet, wearer: Wearer) -> float:
 
 def _shank_inertia(params: ParameterSet) -> float:
     """The shank and foot's moment of inertia about the knee [kg m^2] (the ideal actuator's load)."""
-    leg, body = params.leg, params.walk
+    leg, body = params.leg, params.walking
     foot = math.hypot(body.foot_com_x, leg.l[1] - body.foot_com_y)
     return leg.m[1] * leg.r[1] ** 2 + leg.inertia[1] + leg.m[2] * foot**2 + leg.inertia[2]
 
@@ -255,8 +257,13 @@ class WalkController(Protocol):
     and the wearer's time into the stride [s] (only the ideal actuator may read it).
     """
 
-    name: str
-    actuator: str
+    # Read-only properties, not plain attributes: the controllers are frozen dataclasses, and a protocol's plain
+    # attribute asks for a settable one.
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def actuator(self) -> str: ...
 
     def start(self) -> Any: ...
 
@@ -323,7 +330,7 @@ def _constant(params, reference, wearer, config):
 
 WALK_CONTROLLERS = {
     "semi-active": lambda params, reference, wearer, config: PhaseAware(
-        "semi-active", config or walk_controller_config(params.damper, params.walk.body_mass, params.leg.g)
+        "semi-active", config or walk_controller_config(params.damper, params.walking.body_mass, params.leg.g)
     ),
     "constant": _constant,
     "passive-0": lambda params, reference, wearer, config: ConstantVoltage("passive-0", 0.0),
@@ -468,7 +475,7 @@ def _initial_state(
     heel just touching the ground, the body on its path's velocity, the damper relaxed (y = x, z = 0) at
     ``voltage``. The height sets the body's path (:func:`_wearer_array`): the straight prosthetic leg reaches the
     ground at the reference's heel strike."""
-    leg, body = params.leg, params.walk
+    leg, body = params.leg, params.walking
     th1, w1 = float(reference.thigh_angle(0.0)), float(reference.thigh_angle(0.0, 1))
     th2, w2 = th1, w1 - float(reference.knee_flexion(0.0, 1))
     th3, w3 = th2 + float(reference.ankle_angle(0.0)), w2
@@ -500,7 +507,7 @@ def _wearer_array(
     from .fastcall.walking import WEARER_FIELDS
     from .walk_reference import _fourier
 
-    mass = params.walk.body_mass
+    mass = params.walking.body_mass
     (fx, fy) = (2.0 * math.pi * hz for hz in wearer.support_hz)
     head = {
         "omega": reference.omega,
@@ -578,7 +585,7 @@ def simulate_walk(
     reference = walking_reference(params.leg.l[0], params.leg.l[1], cadence)
     if isinstance(controller, str):
         controller = walk_controller(controller, params, reference, wearer, config)
-    weight = params.walk.body_mass * params.leg.g
+    weight = params.walking.body_mass * params.leg.g
     stepper = _stepper(controller.actuator, reference.other_leg_x.knots)
     state0 = controller.start()
     first = controller.step(state0, 0.0, 0.0, 0.0, 0.0)[1]  # the coil's voltage at the start (damper only)
@@ -827,11 +834,17 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
         passive=bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
         hip_torque_rms=float(np.sqrt(np.mean(hip**2))),
         hip_torque_peak=float(np.max(np.abs(hip))),
-        support_rms_bw=tuple(float(v) for v in np.sqrt(np.mean(support**2, axis=0))),
-        support_mean_bw=tuple(float(v) for v in np.mean(support, axis=0)),
-        support_peak_bw=tuple(float(v) for v in np.max(np.abs(support), axis=0)),
+        support_rms_bw=_pair(np.sqrt(np.mean(support**2, axis=0))),
+        support_mean_bw=_pair(np.mean(support, axis=0)),
+        support_peak_bw=_pair(np.max(np.abs(support), axis=0)),
         max_stance_knee_deg=float(max(stance_knee)),
     )
+
+
+def _pair(values: np.ndarray) -> tuple[float, float]:
+    """The two columns of the hip support (horizontal, vertical) as floats."""
+    horizontal, vertical = values
+    return float(horizontal), float(vertical)
 
 
 @functools.lru_cache(maxsize=32)
@@ -1024,16 +1037,38 @@ def walking_targets(
     return out
 
 
+WALK_CONTROLLER_KEYS = ("safe_voltage",)
+"""The keys of a walking parameter file's ``[controller]`` table: the semi-active controller's settings that a
+prosthetist configures (``safe_voltage`` [V], held after a fault; in [0, the damper's v_max])."""
+
+
 def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.0) -> ParameterSet:
     """The walking subject of ``height`` [m] and ``body_mass`` [kg] with the ``[damper]``, ``[knee]`` and ``[walk]``
-    tables of a parameter file (``-``: standard input). The leg is always Winter's, scaled: a ``[leg]`` table is
-    refused (its presets are the swing model's point-mass legs); ``[walk]`` overrides single values of
-    :class:`~prosthesis_sym.parameters.WalkParams`."""
+    tables of a parameter file (``-``: standard input); see :func:`walking_setup_from_file`."""
+    return walking_setup_from_file(path, height, body_mass)[0]
+
+
+def walking_setup_from_file(
+    path, height: float = 1.77, body_mass: float = 80.0
+) -> tuple[ParameterSet, WalkControllerConfig | None]:
+    """The walking subject and the semi-active controller's configuration from a parameter file (``-``: standard
+    input).
+
+    The leg is always Winter's, scaled to ``height`` [m] and ``body_mass`` [kg]: a ``[leg]`` table is refused (its
+    presets are the swing model's point-mass legs); ``[damper]`` and ``[knee]`` as for the swing; ``[walk]``
+    overrides single values of :class:`~prosthesis_sym.parameters.WalkParams`; ``[controller]`` sets the keys of
+    :data:`WALK_CONTROLLER_KEYS` (the configuration is None without it: the default's).
+
+    Raises
+    ------
+    ParameterError
+        An unknown table or key, a value that is not a number, a safe voltage outside [0, v_max] of the damper.
+    """
     data, source = validate.read_toml(path, error=ParameterError)
-    unknown = sorted(set(data) - {"damper", "knee", "walk"})
+    unknown = sorted(set(data) - {"damper", "knee", "walk", "controller"})
     if unknown:
         raise ParameterError(
-            f"{source}: simulate walk reads [damper], [knee] and [walk]; not {', '.join(unknown)} "
+            f"{source}: simulate walk reads [damper], [knee], [walk] and [controller]; not {', '.join(unknown)} "
             "(the leg is scaled from --height and --mass)"
         )
     from ..parameters import parameters_from_mapping
@@ -1052,7 +1087,30 @@ def walking_subject_from_file(path, height: float = 1.77, body_mass: float = 80.
     body = walking_parameters(
         height, walk.get("body_mass", body_mass), **{k: v for k, v in walk.items() if k != "body_mass"}
     )
-    return ParameterSet(leg=subject.leg, damper=subject.damper, knee=subject.knee, source=source, walk=body)
+    params = ParameterSet(leg=subject.leg, damper=subject.damper, knee=subject.knee, source=source, walk=body)
+    return params, _controller_from_table(data.get("controller"), params, source)
+
+
+def _controller_from_table(table, params: ParameterSet, source: str) -> WalkControllerConfig | None:
+    """The ``[controller]`` table's configuration of the semi-active knee (None without the table)."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ParameterError(f"{source}: controller must be a table")
+    extra = sorted(set(table) - set(WALK_CONTROLLER_KEYS))
+    if extra:
+        raise ParameterError(
+            f"{source}: unknown key(s) in [controller]: {', '.join(extra)}; allowed: {', '.join(WALK_CONTROLLER_KEYS)}"
+        )
+    safe = table.get("safe_voltage")
+    if safe is not None:
+        v_max = params.damper.v_max
+        safe = validate.number("[controller] safe_voltage", safe, error=ParameterError)
+        if not 0.0 <= safe <= v_max:
+            raise ParameterError(
+                f"{source}: [controller] safe_voltage = {safe:g} V is outside [0, v_max = {v_max:g} V] of the damper"
+            )
+    return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe)
 
 
 # --------------------------------------------------------------------------- faults
@@ -1087,7 +1145,7 @@ def safe_voltage_rule(params: ParameterSet, wearer: Wearer, steps: int = 8, stri
     from ..control.walk import walk_controller_config
 
     def ok(voltage: float) -> bool:
-        config = walk_controller_config(params.damper, params.walk.body_mass, params.leg.g, safe_voltage=voltage)
+        config = walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=voltage)
         run = simulate_walk(params, "semi-active", strides, 1.0, wearer, config=config, fault_at=0.0)
         peak, fell = stance_after(run)
         return not fell and math.isfinite(peak) and peak < SAFE_STANCE_KNEE
