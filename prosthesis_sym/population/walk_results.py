@@ -184,8 +184,9 @@ def format_walk_summary(summary: dict) -> str:
     knee = p.get("fault_stance_knee_deg", {})
     lines += [
         "",
-        f"sensor fault at heel strike (the knee encoder reads NaN from {walk['fault_at_pct']:g} % of stride "
-        f"{walk['fault_stride']} on; the controller latches and holds its safe voltage, {walk['safe_voltage_V']:g} V):",
+        "sensor fault at heel strike (the knee encoder fails, its reading not a number, from "
+        f"{walk['fault_at_pct']:g} % of stride {walk['fault_stride']} on; the controller latches and holds its "
+        f"safe voltage, {walk['safe_voltage_V']:g} V):",
         f"  still walks (no fall, the next stance knee at most {walk['stance_knee_limit_deg']:g} deg, the stride "
         f"completed): {_pct(fault['still_walks'])}; fell {_pct(fault['fell'])}; stance knee after the fault p50 "
         f"{_num(knee.get('p50'), ' deg', 3)}, p95 {_num(knee.get('p95'), ' deg', 3)}, max "
