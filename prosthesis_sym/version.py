@@ -1,3 +1,3 @@
 """The toolkit's version (base layer, so that every layer, the generator's headers included, can name it)."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
