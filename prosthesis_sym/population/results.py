@@ -53,6 +53,7 @@ __all__ = [
     "summarize",
     "format_summary",
     "write_results",
+    "write_table_and_summary",
     "write_sample",
     "summary_json",
     "write_figures",
@@ -764,6 +765,17 @@ def summary_json(summary: dict) -> str:
     return json.dumps(summary, indent=2, allow_nan=False, default=_finite) + "\n"
 
 
+def write_table_and_summary(df: pd.DataFrame, summary: dict, text: str, folder: Path) -> list[Path]:
+    """``results.parquet``, ``results.csv``, ``summary.json`` and ``summary.txt`` (``text``) into ``folder``, each
+    written atomically (every sweep's files, the step and the walk sweep's alike); returns the paths."""
+    return [
+        _write_parquet(df, folder / "results.parquet"),
+        _write_csv(df, folder / "results.csv"),
+        write_atomic(folder / "summary.json", summary_json(summary)),
+        write_atomic(folder / "summary.txt", text + "\n"),
+    ]
+
+
 def write_results(
     df: pd.DataFrame,
     summary: dict,
@@ -774,12 +786,7 @@ def write_results(
 ) -> list[Path]:
     """The table (Parquet, CSV), the summary (JSON, text) and the figures in format ``fmt``; returns the paths."""
     folder = Path(folder)
-    paths = [
-        _write_parquet(df, folder / "results.parquet"),
-        _write_csv(df, folder / "results.csv"),
-        write_atomic(folder / "summary.json", summary_json(summary)),
-        write_atomic(folder / "summary.txt", format_summary(summary) + "\n"),
-    ]
+    paths = write_table_and_summary(df, summary, format_summary(summary), folder)
     if figures:
         paths += write_figures(df, ctx, folder, fmt)
     return paths

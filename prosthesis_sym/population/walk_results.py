@@ -30,7 +30,6 @@ import pandas as pd
 
 from ..control.walk import DEFAULT_SAFE_VOLTAGE
 from ..figures import DEFAULT_FORMAT, save_figure, styled
-from ..files import write_atomic
 from ..runtime.walk import HIP_STIFFNESS, SAFE_STANCE_KNEE, STANCE_WINDOW, WALK_TARGETS, walk_targets
 from .results import (
     PERCENTILES,
@@ -41,10 +40,8 @@ from .results import (
     _legend_above_data,
     _num,
     _pct,
-    _write_csv,
-    _write_parquet,
+    write_table_and_summary,
 )
-from .results import summary_json as _summary_json
 from .sampling import PERTURBED_DAMPER, PopulationSpec
 from .walking import GAIT_TARGETS, WalkSweepContext
 
@@ -354,12 +351,7 @@ def write_walk_results(
 ) -> list[Path]:
     """The table (Parquet, CSV), the summary (JSON, text) and the figures in format ``fmt``; returns the paths."""
     folder = Path(folder)
-    paths = [
-        _write_parquet(df, folder / "results.parquet"),
-        _write_csv(df, folder / "results.csv"),
-        write_atomic(folder / "summary.json", _summary_json(summary)),
-        write_atomic(folder / "summary.txt", format_walk_summary(summary) + "\n"),
-    ]
+    paths = write_table_and_summary(df, summary, format_walk_summary(summary), folder)
     if figures:
         paths += write_walk_figures(df, ctx, folder, fmt)
     return paths
