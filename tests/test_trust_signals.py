@@ -91,6 +91,8 @@ def _outputs_left(tmp_path: Path) -> list[str]:
 
 MODEL = "libprosthesis_model-"
 """The compiled generated functions: mapped once a command's simulation begins."""
+CVODES = "libcasadi_integrator_cvodes"
+"""CasADi's CVODES plugin: mapped when a CVODES integrator is first made (the damper's simulation)."""
 
 
 @needs_proc
@@ -103,7 +105,7 @@ MODEL = "libprosthesis_model-"
             [*PS, "design", "--height", "1.7", "--mass", "70", "--json", "d.json", "--plot", "plots", "--c-out", "c"],
             signal.SIGINT,
             MODEL,
-            1.0,
+            0.2,
         ),
         (
             "simulate gait",
@@ -112,16 +114,19 @@ MODEL = "libprosthesis_model-"
             MODEL,
             0.0,
         ),
-        ("linearize", [*PS, "linearize", "--segments", "3", "--json", "lin.json"], signal.SIGINT, None, 2.0),
+        # Signalled as soon as its handlers are in: the derivation after them lasts about 1.5 s here (a settle of
+        # 2 s, as before, let a quiet machine finish first), so a machine many times faster is still in the work.
+        ("linearize", [*PS, "linearize", "--segments", "3", "--json", "lin.json"], signal.SIGINT, None, 0.0),
         ("generate", [*PS, "generate", "--out", "gen", "--force"], signal.SIGTERM, None, 2.0),
-        # CVODES polls for signals and would turn the KeyboardInterrupt into a RuntimeError, a traceback
-        ("damper", [*PS, "damper", "--cycles", "100", "--json", "dm.json"], signal.SIGINT, None, 3.0),
+        # CVODES polls for signals and would turn the KeyboardInterrupt into a RuntimeError, a traceback: the
+        # signal comes once CasADi's CVODES plugin is loaded (the integration has begun), not after a guessed time.
+        ("damper", [*PS, "damper", "--cycles", "100", "--json", "dm.json"], signal.SIGINT, CVODES, 0.2),
         (
             "design_pi.py",
             [sys.executable, str(PROJECT_ROOT / "scripts" / "design_pi.py"), "--json", "d.json", "--plot", "plots"],
             signal.SIGINT,
             MODEL,
-            1.0,
+            0.2,
         ),
     ],
 )
