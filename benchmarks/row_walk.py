@@ -15,6 +15,8 @@ import shutil
 import subprocess
 import sys
 
+from prosthesis_sym.runtime.walk import RK4_SUBSTEPS
+
 __all__ = ["run", "GENERATION_TARGET_S", "STRIDE_TARGET_S", "REPEATS"]
 
 GENERATION_TARGET_S = 30.0
@@ -107,7 +109,7 @@ def run(repeats: int = REPEATS) -> list[dict]:
                 _entry(
                     f"prosthesis-sym simulate_walk, {STRIDES} strides / {STRIDES} (one core)",
                     per,
-                    f"{samples:.0f} samples of 1 ms per stride, 8 RK4 steps each in C, the controller's "
+                    f"{samples:.0f} samples of 1 ms per stride, {RK4_SUBSTEPS} RK4 steps each in C, the controller's "
                     "Python print at every sample",
                 )
             ],
