@@ -197,8 +197,8 @@ def test_a_params_file_with_a_leg_table_is_refused(tmp_path, capsys):
 @pytest.mark.parametrize(
     "table, message",
     [
-        ("[controller]\nsafe_voltage = 9.0\n", "safe_voltage = 9 V is outside [0, v_max = 2.25 V]"),
-        ("[controller]\nsafe_voltage = -0.1\n", "is outside [0, v_max"),
+        ("[controller]\nsafe_voltage = 9.0\n", "safe_voltage = 9 V: walking controller configuration refused"),
+        ("[controller]\nsafe_voltage = -0.1\n", "lies outside [0, v_max]"),
         ("[controller]\nsafe_voltage = nan\n", "must be finite"),
         ("[controller]\nsafe_voltage = '1'\n", "must be a number"),
         ("[controller]\nvoltage = 1.0\n", "unknown key(s) in [controller]: voltage"),

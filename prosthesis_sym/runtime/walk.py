@@ -71,7 +71,7 @@ from ..control.walk import (
     walk_controller_step,
     walk_initial_state,
 )
-from ..errors import InputError, ParameterError
+from ..errors import InputError, ParameterError, SpecificationError
 from ..model import layout
 from ..parameters import DamperParams, KneeMount, ParameterSet, damper_preset, scaled_leg, walking_parameters
 from .walk_reference import HARMONICS, PATH_HARMONICS, WalkingReference, walking_reference, winter_ensemble
@@ -1104,13 +1104,12 @@ def _controller_from_table(table, params: ParameterSet, source: str) -> WalkCont
         )
     safe = table.get("safe_voltage")
     if safe is not None:
-        v_max = params.damper.v_max
         safe = validate.number("[controller] safe_voltage", safe, error=ParameterError)
-        if not 0.0 <= safe <= v_max:
-            raise ParameterError(
-                f"{source}: [controller] safe_voltage = {safe:g} V is outside [0, v_max = {v_max:g} V] of the damper"
-            )
-    return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe)
+    # The range [0, v_max] is the controller's own configuration check (the one its C runs too), not a second one.
+    try:
+        return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe)
+    except SpecificationError as exc:
+        raise ParameterError(f"{source}: [controller] safe_voltage = {safe:g} V: {exc}") from None
 
 
 # --------------------------------------------------------------------------- faults
