@@ -6,24 +6,22 @@ import argparse
 import json
 import logging
 import sys
-from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
-from ..figures import plain_text, styled
+from ..figures import plain_text
 
-__all__ = ["register", "parse_voltages", "write_plots", "PLOT_FILES"]
+__all__ = ["register", "parse_voltages"]
 
 log = logging.getLogger(__name__)
 
-PLOT_FILES = ("damper_force_displacement.png", "damper_force_velocity.png", "damper_force_time.png")
-"""Files written by ``--plot DIR``."""
 MAX_VOLTAGES = 16
 """Most voltages of one ``--voltages`` list (one simulation and one curve each)."""
 
 
 def register(sub) -> None:
     from ..simulate.damper import DEFAULT_AMPLITUDE, DEFAULT_FREQUENCY, DEFAULT_VOLTAGES
+    from ..simulate.damper_figures import FIGURE_FILES
     from . import add_format_option, add_json_option
 
     parser = sub.add_parser(
@@ -61,7 +59,7 @@ def register(sub) -> None:
     )
     parser.add_argument("--params", metavar="FILE", help="TOML parameter file (default: the paper's set)")
     add_json_option(parser, "the loops")
-    parser.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
+    parser.add_argument("--plot", metavar="DIR", help=f"write {', '.join(FIGURE_FILES)} into DIR")
     add_format_option(parser)
     parser.set_defaults(func=run_damper)
 
@@ -81,53 +79,6 @@ def parse_voltages(text: str) -> tuple[float, ...]:
     return tuple(values)
 
 
-@styled
-def write_plots(cycles, directory: str | Path, title: str = "", fmt: str | None = None) -> list[Path]:
-    """Force vs displacement, vs velocity and vs time, one curve per voltage.
-
-    Parameters
-    ----------
-    cycles : sequence of HysteresisCycle
-    directory : str or Path
-        Created if missing.
-    title : str
-        What is driven (e.g. the damper set and the drive), the first line of each title.
-    fmt : {"png", "svg", "pdf"}, optional
-        File format (default: the suffix of :data:`PLOT_FILES`, PNG).
-
-    Returns
-    -------
-    list of Path
-        The files written, in the order of :data:`PLOT_FILES`.
-    """
-    from ..figures import new_figure, save_figure
-
-    directory = validate.output_dir("--plot", directory)
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--plot: cannot create {directory}: {exc.strerror}") from None
-
-    panels = (
-        ("force against displacement", "piston displacement $x$ [mm]", lambda c: 1e3 * c.x),
-        ("force against velocity", r"piston velocity $\dot{x}$ [m/s]", lambda c: c.xdot),
-        ("force over one steady-state cycle", "time $t$ [s]", lambda c: c.time),
-    )
-    written = []
-    for filename, (name, xlabel, abscissa) in zip(PLOT_FILES, panels):
-        fig, ax = new_figure(aspect=0.95)
-        for cycle in cycles:
-            ax.plot(abscissa(cycle), cycle.force, label=f"{cycle.voltage:g} V")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel("damper force $F$ [N]")
-        ax.set_title(f"{title}\n{name}" if title else name)
-        fig.legend(title="coil voltage $v$", loc="outside lower center", ncol=min(len(cycles), 4))
-        path = save_figure(fig, directory / filename, fmt)
-        log.info("wrote %s", validate.quote(path))
-        written.append(path)
-    return written
-
-
 def run_damper(args) -> int:
     from ..parameters import load_parameters
     from ..simulate.damper import check_cycles, check_drive, hysteresis_loops
@@ -136,10 +87,9 @@ def run_damper(args) -> int:
     amplitude, frequency = check_drive(args.amplitude, args.frequency, names=("--amplitude", "--frequency"))
     voltages = parse_voltages(args.voltages)
     check_cycles(args.cycles, "--cycles")
-    if args.plot is not None:
-        validate.output_dir("--plot", args.plot)
+    plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
-    fmt = figure_format(args, args.plot is not None)
+    fmt = figure_format(args, plot is not None)
     damper = load_parameters(args.params).damper
     for v in voltages:
         damper.check_voltage(v)
@@ -148,13 +98,16 @@ def run_damper(args) -> int:
     for c in cycles:
         validate.finite_result(f"the damper force at {c.voltage:g} V", [c.force_max, c.force_min, c.energy_per_cycle])
         validate.finite_result(f"the damper force at {c.voltage:g} V", c.force)
-    if args.plot is not None:
-        write_plots(
-            cycles,
-            args.plot,
-            fmt=fmt,
-            title=f"MR damper {plain_text(repr(damper.name), 16)}, {1e3 * amplitude:g} mm at {frequency:g} Hz",
-        )
+    if plot is not None:
+        from ..simulate.damper_figures import damper_figures
+
+        try:
+            plot.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"--plot: cannot create {plot}: {exc.strerror}") from None
+        title = f"MR damper {plain_text(repr(damper.name), 16)}, {1e3 * amplitude:g} mm at {frequency:g} Hz"
+        for path in damper_figures(cycles, plot, title, fmt):
+            log.info("wrote %s", validate.quote(path))
     if json_out is not None:
         data = {
             "amplitude_m": amplitude,

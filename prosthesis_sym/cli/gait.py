@@ -8,12 +8,8 @@ from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
-from ..figures import styled
 
-__all__ = ["add_parser", "run_gait", "write_plots", "PLOT_FILES", "format_table", "CONTROLLER_NAMES"]
-
-PLOT_FILES = ("gait_knee_angle.png", "gait_voltage.png", "gait_torque.png")
-"""Files written by ``--plot DIR``."""
+__all__ = ["add_parser", "run_gait", "format_table", "CONTROLLER_NAMES"]
 
 _CHOICES = ("pi", "semi-active", "passive-0", "passive-max", "all")
 
@@ -23,12 +19,13 @@ CONTROLLER_NAMES = {
     "passive-0": "passive 0 V",
     "passive-max": "passive Vmax",
 }
-"""How the table and the figures name each controller (``--controller`` and the JSON use the keys)."""
-_FIGURE_NAMES = {**CONTROLLER_NAMES, "passive-max": r"passive $V_\mathrm{max}$"}
+"""How the table names each controller (``--controller`` and the JSON use the keys; the figures'
+legends: :data:`prosthesis_sym.simulate.swing_figures.FIGURE_NAMES`)."""
 
 
 def add_parser(what) -> None:
     """Register ``gait`` under ``simulate``."""
+    from ..simulate.swing_figures import FIGURE_FILES
     from . import add_format_option, add_json_option
 
     gait = what.add_parser(
@@ -44,7 +41,7 @@ def add_parser(what) -> None:
     gait.add_argument("--cycles", type=int, default=1, metavar="N", help="gait cycles (swings) (default 1)")
     gait.add_argument("--params", metavar="FILE", help="TOML parameter file ([leg], [damper], [knee])")
     add_json_option(gait, "the metrics and time series")
-    gait.add_argument("--plot", metavar="DIR", help=f"write {', '.join(PLOT_FILES)} into DIR")
+    gait.add_argument("--plot", metavar="DIR", help=f"write {', '.join(FIGURE_FILES)} into DIR")
     add_format_option(gait)
     gait.set_defaults(func=run_gait)
 
@@ -125,7 +122,9 @@ def run_gait(args) -> int:
     config = controller_config(params.leg, params.damper, params.knee)
     ref = comparison.reference
     if plot is not None:
-        write_plots(comparison, Path(plot), fmt)
+        from ..simulate.swing_figures import swing_figures
+
+        swing_figures(comparison, Path(plot), fmt)
     if json_out is not None:
         emit_json(
             json_out,
@@ -180,88 +179,3 @@ def run_gait(args) -> int:
         "that time (accumulator and springs, MODEL.md section 5); W = work done on the damper"
     )
     return 0
-
-
-@styled
-def write_plots(comparison, directory: Path, fmt: str | None = None) -> list[Path]:
-    """Knee angle against the reference, voltage and knee torque over % of the gait cycle, one curve per controller.
-
-    The reference is drawn last (black, dashed) so that no controller's curve hides it; the extension
-    stop's angle is marked; the held voltage is a staircase (it is held: a zero-order hold is what the
-    coil receives), the simulated angle and torque are lines. ``fmt`` is the file format (png, svg,
-    pdf; :data:`PLOT_FILES` names the PNGs).
-    """
-    import numpy as np
-
-    from ..figures import new_figure, save_figure
-
-    directory = Path(directory)
-    runs = comparison.runs
-    stride = comparison.reference.stride_time
-    colors = {"pi": "tab:green", "semi-active": "tab:blue", "passive-0": "tab:orange", "passive-max": "tab:red"}
-    styles = {key: (colors[key], _FIGURE_NAMES[key]) for key in colors}
-    note = f"$T_s$ = {comparison.Ts * 1e3:g} ms, moment arm $a$ = {comparison.moment_arm * 100:g} cm"
-    xlabel = "gait cycle [%] (heel strike at 0 %)"
-    paths = []
-
-    def split(run, values):
-        # One line per swing: NaN between swings so that they are not joined.
-        t, v = [], []
-        for c in np.unique(run.cycle):
-            sel = run.cycle == c
-            t += [100.0 * run.time[sel] / stride, [np.nan]]
-            v += [values[sel], [np.nan]]
-        return np.concatenate(t), np.concatenate(v)
-
-    # Column-wide figures: the legends go below the axes, where they hide no curve.
-    fig, ax = new_figure(aspect=1.05)
-    for run in runs:
-        color, label = styles[run.controller]
-        ax.plot(
-            *split(run, np.degrees(run.phi)),
-            color=color,
-            lw=2.0 if run.controller == "pi" else 1.3,
-            alpha=0.6 if run.controller == "pi" else 1.0,
-            label=label,
-        )
-    ax.plot(
-        *split(runs[0], np.degrees(runs[0].phi_ref)), color="k", lw=1.2, ls="--", zorder=5, label="reference (Winter)"
-    )
-    if comparison.stop_angle is not None:
-        ax.axhline(np.degrees(comparison.stop_angle), color="0.4", lw=0.8, ls=":", label="extension stop")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(r"knee flexion $\varphi = \theta_1 - \theta_2$ [deg]")
-    ax.set_title(f"Knee angle in the swing phase\n{note}")
-    fig.legend(loc="outside lower center", ncol=2)
-    paths.append(save_figure(fig, directory / PLOT_FILES[0], fmt))
-
-    fig, ax = new_figure(aspect=0.95)
-    for run in runs:
-        if run.actuator != "damper":
-            continue
-        color, label = styles[run.controller]
-        # The semi-active law on top: at 0 V it would hide under the passive 0 V line.
-        ax.step(
-            *split(run, run.voltage),
-            where="post",
-            color=color,
-            lw=1.2,
-            label=label,
-            zorder=3 if run.controller == "semi-active" else 2,
-        )
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("coil voltage $v$ [V]")
-    ax.set_title(f"Coil voltage, held over each sample\n{note}")
-    fig.legend(loc="outside lower center", ncol=2)
-    paths.append(save_figure(fig, directory / PLOT_FILES[1], fmt))
-
-    fig, ax = new_figure(aspect=1.0)
-    for run in runs:
-        color, label = styles[run.controller]
-        ax.plot(*split(run, run.torque), color=color, lw=1.2, label=label)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(r"knee torque on the shank $\tau_2$ [N m]")
-    ax.set_title(f"Knee torque (damper: $-aF$)\n{note}")
-    fig.legend(loc="outside lower center", ncol=2)
-    paths.append(save_figure(fig, directory / PLOT_FILES[2], fmt))
-    return paths

@@ -10,16 +10,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
-from ..figures import styled
 
-__all__ = ["register", "write_plots", "PLOT_FILES", "MAX_DURATION", "MIN_DT", "MAX_SAMPLES", "MAX_ANGLE"]
-
-PLOT_FILES = ("leg_hip_angle.png", "leg_knee_angle.png")
-"""Files written by ``simulate leg --plot DIR`` (the suffix follows ``--format``)."""
+__all__ = ["register", "MAX_DURATION", "MIN_DT", "MAX_SAMPLES", "MAX_ANGLE"]
 
 MAX_DURATION = 120.0
 """Longest simulated time of ``simulate leg`` [s]: the free response has died out long before (~10 s);
@@ -43,6 +38,7 @@ def _finite(text: str) -> float:
 
 
 def register(sub) -> None:
+    from ..simulate.leg_figures import FIGURE_FILES
     from . import add_format_option, add_json_option
 
     sim = sub.add_parser("simulate", help="simulate the leg (free response) or the swing phase of gait")
@@ -60,7 +56,7 @@ def register(sub) -> None:
     )
     leg.add_argument("--params", metavar="FILE", help="TOML parameter file")
     add_json_option(leg, "the time series")
-    leg.add_argument("--plot", metavar="DIR", help=f"write {' and '.join(PLOT_FILES)} to DIR")
+    leg.add_argument("--plot", metavar="DIR", help=f"write {' and '.join(FIGURE_FILES)} to DIR")
     add_format_option(leg)
     leg.set_defaults(func=run_leg)
     from .gait import add_parser
@@ -106,7 +102,9 @@ def run_leg(args) -> int:
     validate.finite_result("the simulated leg state", result.state)
     validate.finite_result("the leg's energy", [result.kinetic, result.potential])
     if plot is not None:
-        write_plots(result, plot, leg.name, args.integrator, fmt)
+        from ..simulate.leg_figures import leg_figures
+
+        leg_figures(result, plot, leg.name, args.integrator, fmt)
     if json_out is not None:
         emit_json(
             json_out,
@@ -141,39 +139,3 @@ def run_leg(args) -> int:
         )
         print(f"  T + V: {e0:.4f} -> {e1:.4f} J (dissipated by friction: {e0 - e1:.4f} J)")
     return 0
-
-
-@styled
-def write_plots(result, out: Path, name: str, integrator: str = "cvodes", fmt: str | None = None) -> list[Path]:
-    """Hip and knee angle of the free response (paper, Figures 2 and 3) over time; returns the paths.
-
-    Parameters
-    ----------
-    result : FreeResponse
-        From :func:`prosthesis_sym.simulate.leg.simulate_free` or ``simulate_rk4``.
-    out : Path
-        Existing folder.
-    name : str
-        The parameter set's name (shown in the titles).
-    integrator : str
-        ``"cvodes"`` or ``"rk4"`` (shown in the titles).
-    fmt : {"png", "svg", "pdf"}, optional
-        File format (default PNG).
-    """
-    from ..figures import new_figure, plain_text, save_figure
-
-    paths = []
-    x0 = result.state[0]
-    start = rf"from $\theta_1(0)$ = {x0[0]:.3g} rad, $\theta_2(0)$ = {x0[2]:.3g} rad"
-    for column, label, filename, title in (
-        (0, r"thigh angle $\theta_1$ [rad]", PLOT_FILES[0], "Hip (thigh) angle, free response"),
-        (2, r"shank angle $\theta_2$ [rad]", PLOT_FILES[1], "Knee (shank) angle, free response"),
-    ):
-        fig, ax = new_figure()
-        ax.plot(result.time, result.state[:, column])
-        ax.axhline(0.0, color="k", lw=0.6)
-        ax.set_xlabel("time $t$ [s]")
-        ax.set_ylabel(label)
-        ax.set_title(f"{title}\nleg {plain_text(repr(name), 16)}, {integrator.upper()}\n{start}")
-        paths.append(save_figure(fig, out / filename, fmt))
-    return paths

@@ -247,13 +247,13 @@ def _listing(base: Path) -> set[str]:
 @pytest.mark.slow  # about a thousand in-process runs: see --durations
 def test_every_command_and_option_keeps_the_contract_on_hostile_input(scratch, monkeypatch, capsys, design_pi):
     # issue: 131 of 1,252 hostile cases broke the contract; this is the campaign, kept
-    import prosthesis_sym.cli.damper as damper
-    import prosthesis_sym.cli.simulate as simulate
     import prosthesis_sym.codegen.equations as equations
     import prosthesis_sym.codegen.generate as generate
     import prosthesis_sym.design as design
     import prosthesis_sym.design.patient_report as patient_report
     import prosthesis_sym.population.evaluate as evaluate
+    import prosthesis_sym.simulate.damper_figures as damper_figures
+    import prosthesis_sym.simulate.leg_figures as leg_figures
     import prosthesis_sym.simulate.swing as gait
     import prosthesis_sym.simulate.walk.simulation as walk
 
@@ -268,8 +268,8 @@ def test_every_command_and_option_keeps_the_contract_on_hostile_input(scratch, m
         (design, "build_report"),
         (equations, "leg_sections"),
         (equations, "linear_sections"),
-        (simulate, "write_plots"),
-        (damper, "write_plots"),
+        (leg_figures, "leg_figures"),
+        (damper_figures, "damper_figures"),
     ):
         monkeypatch.setattr(module, name, _stop)
     base = scratch["base"]
