@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
+from ..formatting import table_cell
 
 __all__ = ["add_parser", "run_gait", "format_table", "CONTROLLER_NAMES"]
 
@@ -46,12 +47,6 @@ def add_parser(what) -> None:
     gait.set_defaults(func=run_gait)
 
 
-def _fmt(value: float, spec: str) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return f"{'-':>{int(spec.split('.')[0])}}"
-    return format(value, spec)
-
-
 def format_table(comparison) -> list[str]:
     """The comparison table as text lines."""
     head = (
@@ -67,10 +62,10 @@ def format_table(comparison) -> list[str]:
         mr = m.controller != "pi"
         lines.append(
             f"{CONTROLLER_NAMES[m.controller]:<16} {m.rms_error_deg:8.3f} {m.peak_error_deg:8.3f} "
-            f"{_fmt(m.peak_voltage, '7.3f')} {_fmt(m.mean_voltage, '7.3f')} "
-            f"{_fmt(m.work if mr else math.nan, '8.4f')} {_fmt(m.dissipated if mr else math.nan, '8.4f')} "
-            f"{_fmt(m.max_returned if mr else math.nan, '9.2e')} "
-            f"{_fmt(m.accumulator_bound if mr else math.nan, '8.2e')} "
+            f"{table_cell(m.peak_voltage, '7.3f')} {table_cell(m.mean_voltage, '7.3f')} "
+            f"{table_cell(m.work if mr else math.nan, '8.4f')} {table_cell(m.dissipated if mr else math.nan, '8.4f')} "
+            f"{table_cell(m.max_returned if mr else math.nan, '9.2e')} "
+            f"{table_cell(m.accumulator_bound if mr else math.nan, '8.2e')} "
             f"{('yes' if m.passive else 'NO') if mr else '-':>8} {m.peak_torque:8.3f}"
         )
     return lines

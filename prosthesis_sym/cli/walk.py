@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
+from ..formatting import table_cell
 
 __all__ = ["add_parser", "run_walk", "format_table", "CHOICES"]
 
@@ -94,13 +95,6 @@ def add_parser(what) -> None:
     walk.set_defaults(func=run_walk)
 
 
-def _fmt(value, spec: str) -> str:
-    width = int(spec.split(".")[0]) if spec[0].isdigit() else 0
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return f"{'-':>{width}}"
-    return format(value, spec)
-
-
 def format_table(metrics) -> list[str]:
     """The comparison table as text lines: one row per controller (the limit cycle's metrics)."""
     from ..simulate.walk.simulation import CONTROLLER_NAMES
@@ -120,13 +114,13 @@ def format_table(metrics) -> list[str]:
             continue
         name = CONTROLLER_NAMES[m.controller] + (" (fell)" if m.fell else "")
         lines.append(
-            f"{name:<26} {_fmt(m.stance_peak_deg, '5.1f')} @ {_fmt(m.stance_peak_pct, '3.0f'):>3} "
-            f"{_fmt(m.swing_peak_deg, '5.1f')} @ {_fmt(m.swing_peak_pct, '3.0f'):>3} "
-            f"{_fmt(m.heel_strike_knee_deg, '6.1f')} {_fmt(m.knee_rms_deg, '5.1f')} {_fmt(m.loading_pct, '5.0f')} "
-            f"{_fmt(m.vgrf_peaks_bw[0], '4.2f')}, {_fmt(m.vgrf_peaks_bw[1], '4.2f')} {_fmt(m.vgrf_rms_bw, '5.2f')} "
-            f"{_fmt(m.stride_time, '6.3f')} {('yes' if m.passive else 'NO'):>7} "
-            f"{_fmt(m.hip_torque_rms, '4.0f')}/{_fmt(m.hip_torque_peak, '4.0f')} "
-            f"{_fmt(m.support_rms_bw[0], '5.3f')}/{_fmt(m.support_rms_bw[1], '5.3f')}"
+            f"{name:<26} {table_cell(m.stance_peak_deg, '5.1f')} @ {table_cell(m.stance_peak_pct, '3.0f'):>3} "
+            f"{table_cell(m.swing_peak_deg, '5.1f')} @ {table_cell(m.swing_peak_pct, '3.0f'):>3} "
+            f"{table_cell(m.heel_strike_knee_deg, '6.1f')} {table_cell(m.knee_rms_deg, '5.1f')} {table_cell(m.loading_pct, '5.0f')} "
+            f"{table_cell(m.vgrf_peaks_bw[0], '4.2f')}, {table_cell(m.vgrf_peaks_bw[1], '4.2f')} {table_cell(m.vgrf_rms_bw, '5.2f')} "
+            f"{table_cell(m.stride_time, '6.3f')} {('yes' if m.passive else 'NO'):>7} "
+            f"{table_cell(m.hip_torque_rms, '4.0f')}/{table_cell(m.hip_torque_peak, '4.0f')} "
+            f"{table_cell(m.support_rms_bw[0], '5.3f')}/{table_cell(m.support_rms_bw[1], '5.3f')}"
         )
     return lines
 

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..figures import PAGE_WIDTH, STYLE, new_figure, save_figure, styled
+from ..formatting import label_number
 from .margins import Crossovers, loop_crossovers, loop_response, nyquist_count
 from .rootlocus import desired_pole
 
@@ -32,16 +33,9 @@ NYQUIST_RADIUS = 2.5
 """Nyquist plots: ``|L|`` beyond this is drawn compressed onto the circle of this radius (python-control's
 ``max_curve_magnitude``), so that the arcs closing the curve at the integrator's pole stay in view."""
 
-_MATH_MINUS = "\N{MINUS SIGN}"
-
 
 def _color(i: int) -> str:
     return f"C{i % 10}"
-
-
-def _num(v: float, digits: int = 3) -> str:
-    """A number for a label, with a typographic minus."""
-    return f"{v:.{digits}g}".replace("-", _MATH_MINUS)
 
 
 def _unit_circle(ax, color: str = "k", lw: float = 0.8) -> None:
@@ -170,7 +164,7 @@ def _locus(report, folder: Path, fmt: str) -> Path:
                 color="C1",
                 ms=8,
                 mew=1.2,
-                label=f"{report.designs[0].design.name}: closed loop at K = {_num(rl.gain, 4)}",
+                label=f"{report.designs[0].design.name}: closed loop at K = {label_number(rl.gain, 4)}",
             )
         _z_plane(ax)
         ax.set_title(title)
@@ -239,7 +233,7 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
         marks.append(
             (
                 Line2D([], [], color="C3", ls="-.", lw=0.8),
-                f"disturbance {_num(spec.disturbance_Nm)} N m at {spec.disturbance_time_s:g} s",
+                f"disturbance {label_number(spec.disturbance_Nm)} N m at {spec.disturbance_time_s:g} s",
             )
         )
     ys = np.concatenate(lin_y)
@@ -261,11 +255,11 @@ def _responses(report, folder: Path, which: str, fmt: str) -> Path:
     entries = design_handles + _style_handles(any_nonlinear) + marks
     _legend_below(fig, [h for h, _ in entries], [lab for _, lab in entries], ncol=3)
     if which == "step":
-        title = rf"Knee-angle step of $r$ = {_num(r)} rad, $T_s$ = {spec.sample_time_s:g} s"
+        title = rf"Knee-angle step of $r$ = {label_number(r)} rad, $T_s$ = {spec.sample_time_s:g} s"
     else:
         title = (
-            rf"Step disturbance of {_num(spec.disturbance_Nm)} N m on $\tau_2$ at "
-            rf"{spec.disturbance_time_s:g} s during the $r$ = {_num(r)} rad step, $T_s$ = {spec.sample_time_s:g} s"
+            rf"Step disturbance of {label_number(spec.disturbance_Nm)} N m on $\tau_2$ at "
+            rf"{spec.disturbance_time_s:g} s during the $r$ = {label_number(r)} rad step, $T_s$ = {spec.sample_time_s:g} s"
         )
     fig.suptitle(title)
     return save_figure(fig, folder / f"{which}.png", fmt)
@@ -286,7 +280,12 @@ def _margin_label(name: str, c: Crossovers) -> str:
     def listed(values, unit, freqs):
         if not len(values):
             return None
-        return ", ".join(_num(v) + unit for v in values) + " at " + ", ".join(_num(w) for w in freqs) + " rad/s"
+        return (
+            ", ".join(label_number(v) + unit for v in values)
+            + " at "
+            + ", ".join(label_number(w) for w in freqs)
+            + " rad/s"
+        )
 
     pm = listed(c.phase_margin_deg, "°", c.gain_rad_s)
     gm = listed(c.gain_margin_dB, " dB", c.phase_rad_s)
@@ -451,7 +450,7 @@ def nyquist_figure(designs, plant, title: str, chosen=None):
             f"{name}\n" + rf"$N = {count.encirclements}$, $P_\mathrm{{ol}} = {count.open_loop_unstable}$, "
             rf"$P_\mathrm{{cl}} = {count.closed_loop_unstable}$: {verdict}"
             + "\n"
-            + (f"PM {_num(pm)}°" if math.isfinite(pm) else "no gain crossover")
+            + (f"PM {label_number(pm)}°" if math.isfinite(pm) else "no gain crossover")
         )
     keys = [
         (Line2D([], [], color="k"), r"$L(e^{j\omega T_s})$, $0 \leq \omega \leq \pi/T_s$"),
@@ -566,7 +565,9 @@ def _patient_steps(report, folder: Path, fmt: str) -> Path:
     ax.set_xlabel(r"$t$ [s]")
     ax.set_ylabel(r"$\theta_2$ [rad]")
     _legend_below(fig, [h for h, _ in entries], [lab for _, lab in entries], ncol=3)
-    fig.suptitle(rf"Knee-angle step of $r$ = {_num(r)} rad for each stable design, $T_s$ = {spec.sample_time_s:g} s")
+    fig.suptitle(
+        rf"Knee-angle step of $r$ = {label_number(r)} rad for each stable design, $T_s$ = {spec.sample_time_s:g} s"
+    )
     return save_figure(fig, folder / "step.png", fmt)
 
 

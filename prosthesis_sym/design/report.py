@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..files import write_atomic
-from ..formatting import rounded
+from ..formatting import metric_or_na, rounded
 from ..linear import LinearModel
 from ..model import layout
 from ..parameters import LegParams, leg_preset
@@ -73,12 +73,6 @@ def _band(spec: DesignSpec) -> str:
     return f"{spec.settling_band * 100:g} % band"
 
 
-def _fmt(v: float, unit: str = "", digits: int = 4) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "n/a"
-    return f"{v:.{digits}g}{unit}"
-
-
 def margin_text(value: float, unit: str, crossover: str) -> str:
     """A margin for a text report: ``"7.12 dB"``, or "infinite (no phase crossover)" (never "inf dB").
 
@@ -87,7 +81,7 @@ def margin_text(value: float, unit: str, crossover: str) -> str:
     """
     if math.isinf(value) and value > 0:
         return f"infinite (no {crossover} crossover)"
-    return _fmt(value, unit)
+    return metric_or_na(value, unit)
 
 
 def _cplx(z: complex) -> str:
@@ -96,15 +90,15 @@ def _cplx(z: complex) -> str:
 
 def _metrics_line(m: StepMetrics, spec: DesignSpec) -> str:
     if not math.isfinite(m.final_value):
-        return f"DIVERGED (peak torque {_fmt(m.peak_torque_Nm, ' N m')})"
+        return f"DIVERGED (peak torque {metric_or_na(m.peak_torque_Nm, ' N m')})"
     if not math.isfinite(m.settling_time_2pct_s) and not math.isfinite(m.settling_time_5pct_s):
         return (
             f"not settled within the {spec.horizon_s:g} s horizon (final value "
-            f"{_fmt(m.final_value, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')})"
+            f"{metric_or_na(m.final_value, ' rad')}, peak torque {metric_or_na(m.peak_torque_Nm, ' N m')})"
         )
     return (
-        f"OV {_fmt(m.overshoot_pct, ' %')}, ts {_fmt(m.settling_time_2pct_s, ' s')} (2 % band) / "
-        f"{_fmt(m.settling_time_5pct_s, ' s')} (5 % band)"
+        f"OV {metric_or_na(m.overshoot_pct, ' %')}, ts {metric_or_na(m.settling_time_2pct_s, ' s')} (2 % band) / "
+        f"{metric_or_na(m.settling_time_5pct_s, ' s')} (5 % band)"
     )
 
 
@@ -349,7 +343,7 @@ def _paper_check(
                     else f"{ts:.3g} s: {'meets' if ts_ok else 'fails'} ts < {spec.settling_time_s:g} s"
                 )
             )
-            + f" (the paper states no band; 5 % band: {_fmt(m.settling_time_5pct_s, ' s')})",
+            + f" (the paper states no band; 5 % band: {metric_or_na(m.settling_time_5pct_s, ' s')})",
         }
     )
     return rows
@@ -536,21 +530,21 @@ class DesignReport:
                 "  closed-loop poles: " + ", ".join(_cplx(q) for q in r.poles),
                 f"  margins: gain {margin_text(r.margins['gain_margin_dB'], ' dB', 'phase')}, "
                 f"phase {margin_text(r.margins['phase_margin_deg'], ' deg', 'gain')}",
-                f"  linear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
-                f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
-                f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
+                f"  linear: OV {metric_or_na(m.overshoot_pct, ' %')}, ts2% {metric_or_na(m.settling_time_2pct_s, ' s')}, "
+                f"ts5% {metric_or_na(m.settling_time_5pct_s, ' s')}, rise {metric_or_na(m.rise_time_s, ' s')}, "
+                f"ess {metric_or_na(m.steady_state_error, ' rad')}, peak torque {metric_or_na(m.peak_torque_Nm, ' N m')}; "
                 f"disturbance {dm.magnitude_Nm:g} N m at {dm.time_s:g} s: peak deviation "
-                f"{_fmt(dm.peak_deviation_rad, ' rad')}, recovery {_fmt(dm.recovery_time_s, ' s')} "
+                f"{metric_or_na(dm.peak_deviation_rad, ' rad')}, recovery {metric_or_na(dm.recovery_time_s, ' s')} "
                 f"({dm.band * 100:g} % band)",
             ]
             if r.nonlinear is not None:
                 m, dm = r.nonlinear.step_metrics, r.nonlinear.disturbance
                 lines.append(
-                    f"  nonlinear: OV {_fmt(m.overshoot_pct, ' %')}, ts2% {_fmt(m.settling_time_2pct_s, ' s')}, "
-                    f"ts5% {_fmt(m.settling_time_5pct_s, ' s')}, rise {_fmt(m.rise_time_s, ' s')}, "
-                    f"ess {_fmt(m.steady_state_error, ' rad')}, peak torque {_fmt(m.peak_torque_Nm, ' N m')}; "
-                    f"disturbance: peak deviation {_fmt(dm.peak_deviation_rad, ' rad')}, recovery "
-                    f"{_fmt(dm.recovery_time_s, ' s')} ({dm.band * 100:g} % band)"
+                    f"  nonlinear: OV {metric_or_na(m.overshoot_pct, ' %')}, ts2% {metric_or_na(m.settling_time_2pct_s, ' s')}, "
+                    f"ts5% {metric_or_na(m.settling_time_5pct_s, ' s')}, rise {metric_or_na(m.rise_time_s, ' s')}, "
+                    f"ess {metric_or_na(m.steady_state_error, ' rad')}, peak torque {metric_or_na(m.peak_torque_Nm, ' N m')}; "
+                    f"disturbance: peak deviation {metric_or_na(dm.peak_deviation_rad, ' rad')}, recovery "
+                    f"{metric_or_na(dm.recovery_time_s, ' s')} ({dm.band * 100:g} % band)"
                 )
             lines.append(f"  verdict: {r.verdict}")
         return "\n".join(line for line in lines if line is not None)
