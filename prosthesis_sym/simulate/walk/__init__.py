@@ -3,101 +3,23 @@
 - :mod:`.reference`: Winter's normal-gait ensemble, the wearer's reference (Fourier series and splines);
 - :mod:`.simulation`: the wearer, the controllers, :func:`simulate_walk`, the metrics, the targets and faults;
 - :mod:`.stepper` and :mod:`.c_driver`: the compiled RK4 step of the walk and the whole sampled walk in C;
-- :mod:`.c_loop`: :func:`simulate_walk_c` and :func:`walk_and_fault`, the walk in one C call.
+- :mod:`.c_loop`: :func:`simulate_walk_c` and :func:`walk_and_fault`, the walk in one C call;
+- :mod:`.figures`: :func:`~.figures.walk_figures`, what ``simulate walk --plot`` draws.
 
-The names below are the public API of the walk (``from prosthesis_sym.simulate.walk import simulate_walk``).
+The public API of the walk (``from prosthesis_sym.simulate.walk import simulate_walk``) is every name of the
+``__all__`` of :mod:`.reference`, :mod:`.simulation` and :mod:`.c_loop`, taken from those lists (a name added to
+one of them is exported here with it). The engine's parts (:mod:`.stepper`, :mod:`.c_driver`) and the drawing
+(:mod:`.figures`) are imported by their module's name.
 """
 
 from __future__ import annotations
 
-from .c_loop import (
-    C_CONTROLLERS,
-    FaultBranch,
-    simulate_walk_c,
-    walk_and_fault,
-)
-from .simulation import (
-    CONTACT_OFF,
-    CONTACT_ON,
-    CONTROLLER_NAMES,
-    FALLEN,
-    FIRST_STEADY_STRIDE,
-    HIP_STIFFNESS,
-    HIP_STIFFNESS_RANGE,
-    MAX_STRIDES,
-    RK4_SUBSTEPS,
-    SAFE_STANCE_KNEE,
-    STANCE_WINDOW,
-    TARGET_CADENCES,
-    TORQUE_GAINS,
-    TORQUE_LIMIT,
-    WALK_CONTROLLERS,
-    WALK_TARGETS,
-    WEAK_HIP_STIFFNESS,
-    PhaseAware,
-    Target,
-    WalkCommand,
-    WalkController,
-    WalkMetrics,
-    WalkRun,
-    Wearer,
-    check_controller,
-    check_fault_at,
-    check_strides,
-    controller_from_settings,
-    hip_damping,
-    safe_voltage_rule,
-    simulate_walk,
-    stance_after,
-    stride_cycles,
-    tuned_constant_voltage,
-    walk_controller,
-    walk_metrics,
-    walk_targets,
-    walking_targets,
-)
+from . import c_loop, reference, simulation
+from .c_loop import *  # noqa: F403
+from .reference import *  # noqa: F403
+from .simulation import *  # noqa: F403
 
-__all__ = [
-    "HIP_STIFFNESS",
-    "WEAK_HIP_STIFFNESS",
-    "HIP_STIFFNESS_RANGE",
-    "Wearer",
-    "hip_damping",
-    "WALK_CONTROLLERS",
-    "WalkCommand",
-    "WalkController",
-    "walk_controller",
-    "WalkRun",
-    "simulate_walk",
-    "WalkMetrics",
-    "walk_metrics",
-    "MAX_STRIDES",
-    "RK4_SUBSTEPS",
-    "CONTACT_ON",
-    "CONTACT_OFF",
-    "tuned_constant_voltage",
-    "stride_cycles",
-    "check_strides",
-    "check_controller",
-    "CONTROLLER_NAMES",
-    "FIRST_STEADY_STRIDE",
-    "TORQUE_GAINS",
-    "TORQUE_LIMIT",
-    "Target",
-    "walking_targets",
-    "TARGET_CADENCES",
-    "check_fault_at",
-    "stance_after",
-    "safe_voltage_rule",
-    "SAFE_STANCE_KNEE",
-    "WALK_TARGETS",
-    "walk_targets",
-    "controller_from_settings",
-    "FALLEN",
-    "PhaseAware",
-    "STANCE_WINDOW",
-    "C_CONTROLLERS",
-    "simulate_walk_c",
-    "walk_and_fault",
-    "FaultBranch",
-]
+__all__: list[str] = []
+__all__ += reference.__all__
+__all__ += simulation.__all__
+__all__ += c_loop.__all__
