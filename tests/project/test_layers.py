@@ -11,6 +11,7 @@ import. The layer table of the documentation (docs/codegen.md) is the one ``mark
 from __future__ import annotations
 
 import ast
+import importlib
 import json
 import subprocess
 import sys
@@ -199,3 +200,21 @@ def test_no_module_imports_a_private_name_of_another_module():
                     source = "." * node.level + (node.module or "")
                     offending.append(f"{module}: from {source} import {alias.name}")
     assert not offending, "private names imported across modules:\n" + "\n".join(offending)
+
+
+def test_the_design_package_exports_lazily_what_its_type_checker_imports_name():
+    # Its names are imported on first use (module __getattr__); the TYPE_CHECKING imports name them for mypy.
+    import prosthesis_sym.design as design
+
+    tree = ast.parse(FILES["prosthesis_sym.design"].read_text())
+    guarded = next(n for n in tree.body if isinstance(n, ast.If) and ast.unparse(n.test) == "TYPE_CHECKING")
+    typed = {
+        (node.module, alias.name) for node in guarded.body if isinstance(node, ast.ImportFrom) for alias in node.names
+    }
+    exported = {(module, name) for module, names in design.EXPORTS.items() for name in names}
+    assert typed == exported, f"only typed: {sorted(typed - exported)}; only exported: {sorted(exported - typed)}"
+    loaded, _ = _loaded_by_importing(["prosthesis_sym.design"])
+    assert not [m for m in loaded if m.startswith("prosthesis_sym.design.") or m == "casadi"], loaded
+    for module, name in sorted(exported):
+        assert getattr(design, name) is getattr(importlib.import_module(f"prosthesis_sym.design.{module}"), name)
+    assert sorted(design.__all__) == sorted(name for _, name in exported)
