@@ -68,7 +68,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     (
         "simulate",
         ("prosthesis_sym.simulate",),
-        "the leg, the damper, the swing phase and the walk: integrators and sampled loops on the generated functions",
+        "the leg, the damper, the swing phase and the walk: integrators and sampled loops on the generated functions, "
+        "and their figures",
     ),
     (
         "embedded",
