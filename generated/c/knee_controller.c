@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 0defdc406e17f69fee49f21a808e6aae5a96517cd9b85fe03a4e1e699d34e5ed
+ * Input hash (sha256): 4a392f4c7ab20d1cc8c2fd62fa9dac59f576ba9bc620655c90fa55f528c68e44
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 0defdc406e17f69fee49f21a808e6aae5a96517cd9b85fe03a4e1e699d34e5ed
+ * Input hash (sha256): 4a392f4c7ab20d1cc8c2fd62fa9dac59f576ba9bc620655c90fa55f528c68e44
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
@@ -100,7 +100,7 @@
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dy/dt, dz/dt, du/dt
  *   psym_walk_mr_outputs(x[13], u[3], v[1], p[51]) -> (y[19])
- *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], y [m], z [m], u [V]
  *       u: tau_hip [N m], force_x [N], force_y [N]
  *       v: v [V]
@@ -120,12 +120,32 @@
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt
  *   psym_walk_torque_outputs(x[10], u[3], tau_knee[1], p[51]) -> (y[19])
- *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
  *       u: tau_hip [N m], force_x [N], force_y [N]
  *       tau_knee: tau_knee [N m]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], heel_vx [m/s], ball_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_rotary_ode(x[11], u[3], v[1], p[73]) -> (xdot[11])
+ *       The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (compliant heel and ball).
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dcoil_current/dt
+ *   psym_walk_rotary_outputs(x[11], u[3], v[1], p[73]) -> (y[19])
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], heel_vx [m/s], ball_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_rotary_power(x[11], v[1], p[73]) -> (power[2])
+ *       Power into the rotary brake tau_knee phidot (dissipated) and 0 (no alpha term), for quadratures.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       power: P [W], P_alpha [W]
  *   psym_walk_mass_matrix(q[5], p[51]) -> (M[25])
  *       Mass matrix M(q) of the loaded leg's rigid bodies.
  *       q: hip_x [m], hip_y [m], theta1 [rad], theta2 [rad], theta3 [rad]
@@ -212,6 +232,9 @@ extern "C" {
 #define casadi_f23 CASADI_PREFIX(f23)
 #define casadi_f24 CASADI_PREFIX(f24)
 #define casadi_f25 CASADI_PREFIX(f25)
+#define casadi_f26 CASADI_PREFIX(f26)
+#define casadi_f27 CASADI_PREFIX(f27)
+#define casadi_f28 CASADI_PREFIX(f28)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -244,6 +267,8 @@ extern "C" {
 #define casadi_s28 CASADI_PREFIX(s28)
 #define casadi_s29 CASADI_PREFIX(s29)
 #define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s30 CASADI_PREFIX(s30)
+#define casadi_s31 CASADI_PREFIX(s31)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
@@ -345,9 +370,11 @@ static const casadi_int casadi_s23[43] =
 static const casadi_int casadi_s24[3] = {13, 1, 1};
 static const casadi_int casadi_s25[3] = {51, 1, 1};
 static const casadi_int casadi_s26[3] = {19, 1, 1};
-static const casadi_int casadi_s27[3] = {5, 1, 1};
-static const casadi_int casadi_s28[3] = {5, 5, 1};
-static const casadi_int casadi_s29[3] = {22, 1, 1};
+static const casadi_int casadi_s27[3] = {11, 1, 1};
+static const casadi_int casadi_s28[3] = {73, 1, 1};
+static const casadi_int casadi_s29[3] = {5, 1, 1};
+static const casadi_int casadi_s30[3] = {5, 5, 1};
+static const casadi_int casadi_s31[3] = {22, 1, 1};
 
 /* psym_leg_ode:(x[4],u[2],p[10])->(xdot[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -8516,8 +8543,2574 @@ CASADI_SYMBOL_EXPORT int psym_walk_torque_outputs_work_bytes(casadi_int *sz_arg,
   return 0;
 }
 
-/* psym_walk_mass_matrix:(q[5],p[51])->(M[5x5]) */
+/* psym_walk_rotary_ode:(x[11],u[3],v,p[73])->(xdot[11]) */
 static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76, a77, a78, a79;
+  a00=arg[0]? arg[0][1] : 0;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[3]? arg[3][15] : 0;
+  a02=casadi_sq(a01);
+  a03=arg[3]? arg[3][3] : 0;
+  a04=arg[3]? arg[3][1] : 0;
+  a05=(a03*a04);
+  a06=arg[0]? arg[0][4] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a08=arg[3]? arg[3][2] : 0;
+  a09=(a03*a08);
+  a09=(a09*a07);
+  a05=(a05+a09);
+  a09=arg[3]? arg[3][0] : 0;
+  a10=arg[3]? arg[3][5] : 0;
+  a11=(a09*a10);
+  a11=(a11*a07);
+  a05=(a05+a11);
+  a11=casadi_sq(a05);
+  a02=(a02+a11);
+  a11=arg[3]? arg[3][4] : 0;
+  a12=(a11*a08);
+  a13=arg[0]? arg[0][6] : 0;
+  a14=cos(a13);
+  a12=(a12*a14);
+  a15=arg[3]? arg[3][6] : 0;
+  a16=(a04*a15);
+  a16=(a16*a14);
+  a12=(a12+a16);
+  a16=casadi_sq(a12);
+  a02=(a02+a16);
+  a16=arg[3]? arg[3][16] : 0;
+  a17=arg[0]? arg[0][8] : 0;
+  a18=sin(a17);
+  a19=(a16*a18);
+  a20=arg[3]? arg[3][17] : 0;
+  a21=cos(a17);
+  a22=(a20*a21);
+  a19=(a19+a22);
+  a19=(a08*a19);
+  a22=casadi_sq(a19);
+  a02=(a02+a22);
+  a02=sqrt(a02);
+  a22=(a01/a02);
+  a23=arg[1]? arg[1][1] : 0;
+  a24=(a16*a08);
+  a25=arg[0]? arg[0][9] : 0;
+  a26=casadi_sq(a25);
+  a24=(a24*a26);
+  a24=(a24*a21);
+  a23=(a23+a24);
+  a24=(a03*a04);
+  a27=arg[0]? arg[0][5] : 0;
+  a28=casadi_sq(a27);
+  a24=(a24*a28);
+  a29=sin(a06);
+  a24=(a24*a29);
+  a23=(a23+a24);
+  a24=(a03*a08);
+  a24=(a24*a28);
+  a24=(a24*a29);
+  a23=(a23+a24);
+  a24=(a11*a08);
+  a30=arg[0]? arg[0][7] : 0;
+  a31=casadi_sq(a30);
+  a24=(a24*a31);
+  a32=sin(a13);
+  a24=(a24*a32);
+  a23=(a23+a24);
+  a24=(a09*a10);
+  a24=(a24*a28);
+  a24=(a24*a29);
+  a23=(a23+a24);
+  a24=(a04*a15);
+  a24=(a24*a31);
+  a24=(a24*a32);
+  a23=(a23+a24);
+  a24=(a20*a08);
+  a24=(a24*a26);
+  a24=(a24*a18);
+  a23=(a23-a24);
+  a24=arg[3]? arg[3][28] : 0;
+  a33=arg[3]? arg[3][26] : 0;
+  a34=(a24*a33);
+  a35=5.0000000000000000e-01;
+  a36=arg[3]? arg[3][30] : 0;
+  a36=casadi_sq(a36);
+  a37=(a03*a07);
+  a38=arg[0]? arg[0][2] : 0;
+  a39=(a37-a38);
+  a40=(a11*a14);
+  a39=(a39+a40);
+  a41=arg[3]? arg[3][20] : 0;
+  a42=(a41*a18);
+  a39=(a39-a42);
+  a43=arg[3]? arg[3][21] : 0;
+  a44=(a43*a21);
+  a39=(a39-a44);
+  a39=casadi_sq(a39);
+  a39=(a36+a39);
+  a39=sqrt(a39);
+  a39=(a35*a39);
+  a45=-5.0000000000000000e-01;
+  a46=(a45*a38);
+  a39=(a39+a46);
+  a47=(a35*a03);
+  a47=(a47*a07);
+  a39=(a39+a47);
+  a48=(a35*a11);
+  a48=(a48*a14);
+  a39=(a39+a48);
+  a49=(a45*a41);
+  a49=(a49*a18);
+  a39=(a39+a49);
+  a49=(a45*a43);
+  a49=(a49*a21);
+  a39=(a39+a49);
+  a49=casadi_sq(a39);
+  a39=(a39*a49);
+  a34=(a34*a39);
+  a49=1.;
+  a50=arg[3]? arg[3][27] : 0;
+  a51=arg[0]? arg[0][3] : 0;
+  a41=(a41*a21);
+  a43=(a43*a18);
+  a41=(a41-a43);
+  a43=(a25*a41);
+  a43=(a51+a43);
+  a52=(a27*a03);
+  a52=(a52*a29);
+  a43=(a43+a52);
+  a53=(a30*a11);
+  a53=(a53*a32);
+  a43=(a43+a53);
+  a43=(a50*a43);
+  a43=(a49-a43);
+  a34=(a34*a43);
+  a42=(a42+a44);
+  a44=(a25*a42);
+  a44=(a00-a44);
+  a54=(a27*a03);
+  a54=(a54*a07);
+  a44=(a44+a54);
+  a55=(a30*a11);
+  a55=(a55*a14);
+  a44=(a44+a55);
+  a56=arg[3]? arg[3][29] : 0;
+  a44=(a44/a56);
+  a44=tanh(a44);
+  a34=(a34*a44);
+  a23=(a23-a34);
+  a34=(a24*a33);
+  a37=(a37-a38);
+  a37=(a37+a40);
+  a40=arg[3]? arg[3][18] : 0;
+  a38=(a40*a18);
+  a37=(a37-a38);
+  a57=arg[3]? arg[3][19] : 0;
+  a58=(a57*a21);
+  a37=(a37-a58);
+  a37=casadi_sq(a37);
+  a36=(a36+a37);
+  a36=sqrt(a36);
+  a35=(a35*a36);
+  a35=(a35+a46);
+  a35=(a35+a47);
+  a35=(a35+a48);
+  a48=(a45*a40);
+  a48=(a48*a18);
+  a35=(a35+a48);
+  a48=(a45*a57);
+  a48=(a48*a21);
+  a35=(a35+a48);
+  a48=casadi_sq(a35);
+  a35=(a35*a48);
+  a34=(a34*a35);
+  a40=(a40*a21);
+  a57=(a57*a18);
+  a40=(a40-a57);
+  a57=(a25*a40);
+  a57=(a51+a57);
+  a57=(a57+a52);
+  a57=(a57+a53);
+  a50=(a50*a57);
+  a50=(a49-a50);
+  a34=(a34*a50);
+  a38=(a38+a58);
+  a58=(a25*a38);
+  a00=(a00-a58);
+  a00=(a00+a54);
+  a00=(a00+a55);
+  a00=(a00/a56);
+  a00=tanh(a00);
+  a34=(a34*a00);
+  a23=(a23-a34);
+  a34=(a22*a23);
+  a56=(a05/a02);
+  a55=arg[1]? arg[1][0] : 0;
+  a54=arg[3]? arg[3][48] : 0;
+  a58=arg[3]? arg[3][47] : 0;
+  a57=(a06-a58);
+  a57=(a57-a13);
+  a53=arg[3]? arg[3][50] : 0;
+  a53=casadi_sq(a53);
+  a52=(a58+a13);
+  a52=(a52-a06);
+  a48=casadi_sq(a52);
+  a53=(a53+a48);
+  a48=sqrt(a53);
+  a57=(a57-a48);
+  a57=(a54*a57);
+  a47=arg[3]? arg[3][49] : 0;
+  a53=sqrt(a53);
+  a52=(a52/a53);
+  a52=(a49+a52);
+  a53=(a47*a52);
+  a46=(a27-a30);
+  a53=(a53*a46);
+  a57=(a57+a53);
+  a57=(a45*a57);
+  a55=(a55+a57);
+  a57=arg[3]? arg[3][22] : 0;
+  a53=(a30*a57);
+  a55=(a55+a53);
+  a53=(a27*a57);
+  a55=(a55-a53);
+  a53=arg[3]? arg[3][65] : 0;
+  a36=arg[3]? arg[3][64] : 0;
+  a36=(a46/a36);
+  a36=tanh(a36);
+  a37=(a53*a36);
+  a55=(a55-a37);
+  a37=-5.2359877559829882e-01;
+  a59=arg[3]? arg[3][51] : 0;
+  a37=(a37*a59);
+  a60=arg[3]? arg[3][61] : 0;
+  a61=arg[3]? arg[3][54] : 0;
+  a60=(a60/a61);
+  a60=(a60*a46);
+  a46=-3.;
+  a62=arg[3]? arg[3][52] : 0;
+  a63=casadi_sq(a62);
+  a63=casadi_sq(a63);
+  a46=(a46*a63);
+  a63=3.;
+  a64=arg[3]? arg[3][53] : 0;
+  a65=casadi_sq(a64);
+  a65=casadi_sq(a65);
+  a63=(a63*a65);
+  a46=(a46+a63);
+  a60=(a60*a46);
+  a46=arg[3]? arg[3][59] : 0;
+  a63=-5000000.;
+  a65=arg[3]? arg[3][58] : 0;
+  a63=(a63*a65);
+  a66=arg[3]? arg[3][57] : 0;
+  a63=(a63*a66);
+  a67=arg[3]? arg[3][68] : 0;
+  a63=(a63*a67);
+  a68=arg[3]? arg[3][62] : 0;
+  a63=(a63/a68);
+  a69=arg[3]? arg[3][60] : 0;
+  a63=(a63/a69);
+  a69=1.9999999999999999e-07;
+  a70=arg[0]? arg[0][10] : 0;
+  a71=(a69*a70);
+  a71=(a71*a68);
+  a72=arg[3]? arg[3][66] : 0;
+  a71=(a71*a72);
+  a71=(a71/a65);
+  a71=(a71/a66);
+  a71=(a71/a67);
+  a61=(a61*a59);
+  a73=arg[3]? arg[3][67] : 0;
+  a73=(a68/a73);
+  a74=(a65-a62);
+  a74=(a74-a64);
+  a75=(2.*a66);
+  a74=(a74+a75);
+  a74=(a74+a61);
+  a75=arg[3]? arg[3][55] : 0;
+  a75=(2.*a75);
+  a76=(a49+a59);
+  a75=(a75*a76);
+  a74=(a74+a75);
+  a73=(a73*a74);
+  a61=(a61+a73);
+  a71=(a71/a61);
+  a73=3.1415926535897931e+00;
+  a74=casadi_sq(a62);
+  a75=(a73*a74);
+  a76=-3.1415926535897931e+00;
+  a77=casadi_sq(a64);
+  a78=(a76*a77);
+  a75=(a75+a78);
+  a71=(a71*a75);
+  a71=tanh(a71);
+  a71=(a71/a75);
+  a71=casadi_fabs(a71);
+  a63=(a63*a71);
+  a63=exp(a63);
+  a49=(a49-a63);
+  a46=(a46*a49);
+  a49=-4.;
+  a63=casadi_sq(a62);
+  a62=(a62*a63);
+  a49=(a49*a62);
+  a62=4.;
+  a63=casadi_sq(a64);
+  a64=(a64*a63);
+  a62=(a62*a64);
+  a49=(a49+a62);
+  a46=(a46*a49);
+  a46=(a46*a36);
+  a60=(a60+a46);
+  a37=(a37*a60);
+  a55=(a55+a37);
+  a37=arg[3]? arg[3][14] : 0;
+  a46=(a37*a03);
+  a46=(a46*a04);
+  a46=(a46*a29);
+  a55=(a55-a46);
+  a46=(a37*a03);
+  a46=(a46*a08);
+  a46=(a46*a29);
+  a55=(a55-a46);
+  a46=(a37*a09);
+  a46=(a46*a10);
+  a46=(a46*a29);
+  a55=(a55-a46);
+  a46=(a16*a03);
+  a46=(a46*a08);
+  a46=(a46*a26);
+  a49=(a06-a17);
+  a62=cos(a49);
+  a46=(a46*a62);
+  a55=(a55+a46);
+  a46=(a20*a03);
+  a46=(a46*a08);
+  a46=(a46*a26);
+  a49=sin(a49);
+  a46=(a46*a49);
+  a55=(a55+a46);
+  a46=(a33*a03);
+  a46=(a46*a39);
+  a46=(a46*a43);
+  a46=(a46*a29);
+  a55=(a55+a46);
+  a46=(a33*a03);
+  a46=(a46*a35);
+  a46=(a46*a50);
+  a46=(a46*a29);
+  a55=(a55+a46);
+  a46=(a03*a11);
+  a46=(a46*a08);
+  a46=(a46*a31);
+  a64=(a06-a13);
+  a63=sin(a64);
+  a46=(a46*a63);
+  a55=(a55-a46);
+  a46=(a03*a04);
+  a46=(a46*a15);
+  a46=(a46*a31);
+  a46=(a46*a63);
+  a55=(a55-a46);
+  a46=(a24*a33);
+  a46=(a46*a03);
+  a46=(a46*a39);
+  a46=(a46*a43);
+  a46=(a46*a07);
+  a46=(a46*a44);
+  a55=(a55-a46);
+  a46=(a24*a33);
+  a46=(a46*a03);
+  a46=(a46*a35);
+  a46=(a46*a50);
+  a46=(a46*a07);
+  a46=(a46*a00);
+  a55=(a55-a46);
+  a46=(a56*a55);
+  a34=(a34+a46);
+  a46=(a12/a02);
+  a58=(a58+a13);
+  a58=(a58+a48);
+  a58=(a58-a06);
+  a54=(a54*a58);
+  a47=(a47*a52);
+  a52=(a30-a27);
+  a47=(a47*a52);
+  a54=(a54+a47);
+  a45=(a45*a54);
+  a54=(a27*a57);
+  a45=(a45+a54);
+  a54=arg[3]? arg[3][24] : 0;
+  a47=(a25*a54);
+  a45=(a45+a47);
+  a47=arg[3]? arg[3][23] : 0;
+  a52=(a17*a47);
+  a45=(a45+a52);
+  a53=(a53*a36);
+  a45=(a45+a53);
+  a53=arg[3]? arg[3][25] : 0;
+  a36=(a53*a47);
+  a45=(a45-a36);
+  a36=(a30*a54);
+  a45=(a45-a36);
+  a57=(a30*a57);
+  a45=(a45-a57);
+  a57=(a13*a47);
+  a45=(a45-a57);
+  a57=5.2359877559829882e-01;
+  a57=(a57*a59);
+  a57=(a57*a60);
+  a45=(a45+a57);
+  a57=(a37*a11);
+  a57=(a57*a08);
+  a57=(a57*a32);
+  a45=(a45-a57);
+  a57=(a37*a04);
+  a57=(a57*a15);
+  a57=(a57*a32);
+  a45=(a45-a57);
+  a57=(a16*a11);
+  a57=(a57*a08);
+  a57=(a57*a26);
+  a60=(a13-a17);
+  a59=cos(a60);
+  a57=(a57*a59);
+  a45=(a45+a57);
+  a57=(a20*a11);
+  a57=(a57*a08);
+  a57=(a57*a26);
+  a60=sin(a60);
+  a57=(a57*a60);
+  a45=(a45+a57);
+  a57=(a33*a11);
+  a57=(a57*a39);
+  a57=(a57*a43);
+  a57=(a57*a32);
+  a45=(a45+a57);
+  a57=(a33*a11);
+  a57=(a57*a35);
+  a57=(a57*a50);
+  a57=(a57*a32);
+  a45=(a45+a57);
+  a57=(a03*a11);
+  a57=(a57*a08);
+  a57=(a57*a28);
+  a57=(a57*a63);
+  a45=(a45+a57);
+  a57=(a03*a04);
+  a57=(a57*a15);
+  a57=(a57*a28);
+  a57=(a57*a63);
+  a45=(a45+a57);
+  a57=(a24*a33);
+  a57=(a57*a11);
+  a57=(a57*a39);
+  a57=(a57*a43);
+  a57=(a57*a14);
+  a57=(a57*a44);
+  a45=(a45-a57);
+  a57=(a24*a33);
+  a57=(a57*a11);
+  a57=(a57*a35);
+  a57=(a57*a50);
+  a57=(a57*a14);
+  a57=(a57*a00);
+  a45=(a45-a57);
+  a57=(a46*a45);
+  a34=(a34+a57);
+  a57=(a19/a02);
+  a53=(a53*a47);
+  a63=(a30*a54);
+  a53=(a53+a63);
+  a13=(a13*a47);
+  a53=(a53+a13);
+  a54=(a25*a54);
+  a53=(a53-a54);
+  a17=(a17*a47);
+  a53=(a53-a17);
+  a17=(a20*a37);
+  a17=(a17*a08);
+  a17=(a17*a18);
+  a53=(a53+a17);
+  a17=(a33*a39);
+  a17=(a17*a43);
+  a17=(a17*a41);
+  a53=(a53+a17);
+  a17=(a33*a35);
+  a17=(a17*a50);
+  a17=(a17*a40);
+  a53=(a53+a17);
+  a17=(a16*a37);
+  a17=(a17*a08);
+  a17=(a17*a21);
+  a53=(a53-a17);
+  a17=(a16*a03);
+  a17=(a17*a08);
+  a17=(a17*a28);
+  a17=(a17*a62);
+  a53=(a53-a17);
+  a17=(a16*a11);
+  a17=(a17*a08);
+  a17=(a17*a31);
+  a17=(a17*a59);
+  a53=(a53-a17);
+  a17=(a20*a03);
+  a17=(a17*a08);
+  a17=(a17*a28);
+  a17=(a17*a49);
+  a53=(a53-a17);
+  a17=(a20*a11);
+  a17=(a17*a08);
+  a17=(a17*a31);
+  a17=(a17*a60);
+  a53=(a53-a17);
+  a17=(a24*a33);
+  a17=(a17*a39);
+  a17=(a17*a43);
+  a17=(a17*a42);
+  a17=(a17*a44);
+  a53=(a53+a17);
+  a24=(a24*a33);
+  a24=(a24*a35);
+  a24=(a24*a50);
+  a24=(a24*a38);
+  a24=(a24*a00);
+  a53=(a53+a24);
+  a24=(a57*a53);
+  a34=(a34-a24);
+  a24=(a03*a08);
+  a49=(a16*a49);
+  a62=(a20*a62);
+  a49=(a49-a62);
+  a24=(a24*a49);
+  a49=(a24*a56);
+  a62=(a19*a22);
+  a49=(a49-a62);
+  a62=(a11*a08);
+  a60=(a16*a60);
+  a59=(a20*a59);
+  a60=(a60-a59);
+  a62=(a62*a60);
+  a60=(a62*a46);
+  a49=(a49+a60);
+  a60=arg[3]? arg[3][10] : 0;
+  a59=casadi_sq(a16);
+  a00=casadi_sq(a20);
+  a59=(a59+a00);
+  a59=(a08*a59);
+  a60=(a60+a59);
+  a59=(a60*a57);
+  a49=(a49-a59);
+  a59=(a49*a22);
+  a19=(a19+a59);
+  a59=(a03*a04);
+  a59=(a59*a29);
+  a00=(a03*a08);
+  a00=(a00*a29);
+  a59=(a59+a00);
+  a00=(a09*a10);
+  a00=(a00*a29);
+  a59=(a59+a00);
+  a00=(a59*a56);
+  a29=(a11*a08);
+  a29=(a29*a32);
+  a38=(a04*a15);
+  a38=(a38*a32);
+  a29=(a29+a38);
+  a38=(a29*a46);
+  a00=(a00+a38);
+  a38=(a16*a21);
+  a32=(a20*a18);
+  a38=(a38-a32);
+  a38=(a08*a38);
+  a32=(a38*a57);
+  a00=(a00-a32);
+  a32=(a00*a22);
+  a17=casadi_sq(a32);
+  a44=casadi_sq(a01);
+  a17=(a17+a44);
+  a44=(a00*a56);
+  a44=(a59-a44);
+  a42=casadi_sq(a44);
+  a17=(a17+a42);
+  a42=(a00*a46);
+  a42=(a29-a42);
+  a40=casadi_sq(a42);
+  a17=(a17+a40);
+  a40=(a00*a57);
+  a40=(a38+a40);
+  a41=casadi_sq(a40);
+  a17=(a17+a41);
+  a17=sqrt(a17);
+  a32=(a32/a17);
+  a41=(a19*a32);
+  a47=(a01/a17);
+  a54=(a38*a47);
+  a41=(a41+a54);
+  a54=(a49*a56);
+  a54=(a24-a54);
+  a44=(a44/a17);
+  a13=(a54*a44);
+  a41=(a41+a13);
+  a13=(a49*a46);
+  a13=(a62-a13);
+  a42=(a42/a17);
+  a63=(a13*a42);
+  a41=(a41+a63);
+  a63=(a49*a57);
+  a60=(a60+a63);
+  a40=(a40/a17);
+  a63=(a60*a40);
+  a41=(a41+a63);
+  a63=(a41*a32);
+  a63=(a63-a19);
+  a19=(a05*a22);
+  a36=arg[3]? arg[3][8] : 0;
+  a52=casadi_sq(a10);
+  a52=(a09*a52);
+  a36=(a36+a52);
+  a52=casadi_sq(a03);
+  a58=(a04*a52);
+  a36=(a36+a58);
+  a52=(a08*a52);
+  a36=(a36+a52);
+  a52=(a36*a56);
+  a19=(a19+a52);
+  a52=(a03*a11);
+  a52=(a52*a08);
+  a64=cos(a64);
+  a52=(a52*a64);
+  a58=(a03*a04);
+  a58=(a58*a15);
+  a58=(a58*a64);
+  a52=(a52+a58);
+  a58=(a52*a46);
+  a19=(a19+a58);
+  a58=(a24*a57);
+  a19=(a19-a58);
+  a58=(a19*a22);
+  a05=(a05-a58);
+  a58=(a59*a47);
+  a64=(a05*a32);
+  a58=(a58-a64);
+  a64=(a19*a56);
+  a36=(a36-a64);
+  a64=(a36*a44);
+  a58=(a58+a64);
+  a64=(a19*a46);
+  a64=(a52-a64);
+  a06=(a64*a42);
+  a58=(a58+a06);
+  a06=(a19*a57);
+  a24=(a24+a06);
+  a06=(a24*a40);
+  a58=(a58+a06);
+  a06=(a58*a32);
+  a05=(a05+a06);
+  a06=casadi_sq(a05);
+  a48=(a58*a47);
+  a59=(a59-a48);
+  a48=casadi_sq(a59);
+  a06=(a06+a48);
+  a48=(a58*a44);
+  a36=(a36-a48);
+  a48=casadi_sq(a36);
+  a06=(a06+a48);
+  a48=(a58*a42);
+  a64=(a64-a48);
+  a48=casadi_sq(a64);
+  a06=(a06+a48);
+  a48=(a58*a40);
+  a24=(a24-a48);
+  a48=casadi_sq(a24);
+  a06=(a06+a48);
+  a06=sqrt(a06);
+  a05=(a05/a06);
+  a48=(a63*a05);
+  a71=(a41*a47);
+  a38=(a38-a71);
+  a59=(a59/a06);
+  a71=(a38*a59);
+  a48=(a48+a71);
+  a71=(a41*a44);
+  a54=(a54-a71);
+  a36=(a36/a06);
+  a71=(a54*a36);
+  a48=(a48+a71);
+  a71=(a41*a42);
+  a13=(a13-a71);
+  a64=(a64/a06);
+  a71=(a13*a64);
+  a48=(a48+a71);
+  a71=(a41*a40);
+  a60=(a60-a71);
+  a24=(a24/a06);
+  a71=(a60*a24);
+  a48=(a48+a71);
+  a71=(a48*a05);
+  a63=(a63-a71);
+  a71=(a12*a22);
+  a75=(a52*a56);
+  a71=(a71+a75);
+  a75=arg[3]? arg[3][9] : 0;
+  a78=casadi_sq(a15);
+  a78=(a04*a78);
+  a75=(a75+a78);
+  a78=casadi_sq(a11);
+  a78=(a08*a78);
+  a75=(a75+a78);
+  a78=(a75*a46);
+  a71=(a71+a78);
+  a78=(a62*a57);
+  a71=(a71-a78);
+  a22=(a71*a22);
+  a12=(a12-a22);
+  a22=(a29*a47);
+  a78=(a12*a32);
+  a22=(a22-a78);
+  a56=(a71*a56);
+  a52=(a52-a56);
+  a56=(a52*a44);
+  a22=(a22+a56);
+  a46=(a71*a46);
+  a75=(a75-a46);
+  a46=(a75*a42);
+  a22=(a22+a46);
+  a57=(a71*a57);
+  a62=(a62+a57);
+  a57=(a62*a40);
+  a22=(a22+a57);
+  a57=(a22*a32);
+  a12=(a12+a57);
+  a57=(a12*a05);
+  a46=(a22*a47);
+  a29=(a29-a46);
+  a46=(a29*a59);
+  a57=(a57+a46);
+  a46=(a22*a44);
+  a52=(a52-a46);
+  a46=(a52*a36);
+  a57=(a57+a46);
+  a46=(a22*a42);
+  a75=(a75-a46);
+  a46=(a75*a64);
+  a57=(a57+a46);
+  a46=(a22*a40);
+  a62=(a62-a46);
+  a46=(a62*a24);
+  a57=(a57+a46);
+  a46=(a57*a05);
+  a12=(a12-a46);
+  a46=casadi_sq(a12);
+  a56=(a57*a59);
+  a29=(a29-a56);
+  a56=casadi_sq(a29);
+  a46=(a46+a56);
+  a56=(a57*a36);
+  a52=(a52-a56);
+  a56=casadi_sq(a52);
+  a46=(a46+a56);
+  a56=(a57*a64);
+  a75=(a75-a56);
+  a56=casadi_sq(a75);
+  a46=(a46+a56);
+  a56=(a57*a24);
+  a62=(a62-a56);
+  a56=casadi_sq(a62);
+  a46=(a46+a56);
+  a46=sqrt(a46);
+  a12=(a12/a46);
+  a56=(a63*a12);
+  a78=(a48*a59);
+  a38=(a38-a78);
+  a29=(a29/a46);
+  a78=(a38*a29);
+  a56=(a56+a78);
+  a78=(a48*a36);
+  a54=(a54-a78);
+  a52=(a52/a46);
+  a78=(a54*a52);
+  a56=(a56+a78);
+  a78=(a48*a64);
+  a13=(a13-a78);
+  a75=(a75/a46);
+  a78=(a13*a75);
+  a56=(a56+a78);
+  a78=(a48*a24);
+  a60=(a60-a78);
+  a62=(a62/a46);
+  a78=(a60*a62);
+  a56=(a56+a78);
+  a78=(a56*a12);
+  a63=(a63-a78);
+  a78=casadi_sq(a63);
+  a79=(a56*a29);
+  a38=(a38-a79);
+  a79=casadi_sq(a38);
+  a78=(a78+a79);
+  a79=(a56*a52);
+  a54=(a54-a79);
+  a79=casadi_sq(a54);
+  a78=(a78+a79);
+  a79=(a56*a75);
+  a13=(a13-a79);
+  a79=casadi_sq(a13);
+  a78=(a78+a79);
+  a79=(a56*a62);
+  a60=(a60-a79);
+  a79=casadi_sq(a60);
+  a78=(a78+a79);
+  a78=sqrt(a78);
+  a63=(a63/a78);
+  a63=(a63*a23);
+  a38=(a38/a78);
+  a79=arg[1]? arg[1][2] : 0;
+  a01=(a01*a37);
+  a79=(a79-a01);
+  a39=(a33*a39);
+  a39=(a39*a43);
+  a79=(a79+a39);
+  a33=(a33*a35);
+  a33=(a33*a50);
+  a79=(a79+a33);
+  a16=(a16*a08);
+  a16=(a16*a26);
+  a16=(a16*a18);
+  a79=(a79+a16);
+  a20=(a20*a08);
+  a20=(a20*a26);
+  a20=(a20*a21);
+  a79=(a79+a20);
+  a20=(a03*a04);
+  a20=(a20*a28);
+  a20=(a20*a07);
+  a79=(a79-a20);
+  a03=(a03*a08);
+  a03=(a03*a28);
+  a03=(a03*a07);
+  a79=(a79-a03);
+  a11=(a11*a08);
+  a11=(a11*a31);
+  a11=(a11*a14);
+  a79=(a79-a11);
+  a09=(a09*a10);
+  a09=(a09*a28);
+  a09=(a09*a07);
+  a79=(a79-a09);
+  a04=(a04*a15);
+  a04=(a04*a31);
+  a04=(a04*a14);
+  a79=(a79-a04);
+  a38=(a38*a79);
+  a63=(a63+a38);
+  a54=(a54/a78);
+  a54=(a54*a55);
+  a63=(a63+a54);
+  a13=(a13/a78);
+  a13=(a13*a45);
+  a63=(a63+a13);
+  a60=(a60/a78);
+  a60=(a60*a53);
+  a63=(a63+a60);
+  a63=(a63/a78);
+  a49=(a49*a63);
+  a34=(a34-a49);
+  a12=(a12*a23);
+  a29=(a29*a79);
+  a12=(a12+a29);
+  a52=(a52*a55);
+  a12=(a12+a52);
+  a75=(a75*a45);
+  a12=(a12+a75);
+  a62=(a62*a53);
+  a12=(a12+a62);
+  a56=(a56*a63);
+  a12=(a12-a56);
+  a12=(a12/a46);
+  a71=(a71*a12);
+  a34=(a34-a71);
+  a05=(a05*a23);
+  a59=(a59*a79);
+  a05=(a05+a59);
+  a36=(a36*a55);
+  a05=(a05+a36);
+  a64=(a64*a45);
+  a05=(a05+a64);
+  a24=(a24*a53);
+  a05=(a05+a24);
+  a48=(a48*a63);
+  a05=(a05-a48);
+  a57=(a57*a12);
+  a05=(a05-a57);
+  a05=(a05/a06);
+  a19=(a19*a05);
+  a34=(a34-a19);
+  a47=(a47*a79);
+  a32=(a32*a23);
+  a47=(a47-a32);
+  a44=(a44*a55);
+  a47=(a47+a44);
+  a42=(a42*a45);
+  a47=(a47+a42);
+  a40=(a40*a53);
+  a47=(a47+a40);
+  a41=(a41*a63);
+  a47=(a47-a41);
+  a22=(a22*a12);
+  a47=(a47-a22);
+  a58=(a58*a05);
+  a47=(a47-a58);
+  a47=(a47/a17);
+  a00=(a00*a47);
+  a34=(a34-a00);
+  a34=(a34/a02);
+  if (res[0]!=0) res[0][1]=a34;
+  if (res[0]!=0) res[0][2]=a51;
+  if (res[0]!=0) res[0][3]=a47;
+  if (res[0]!=0) res[0][4]=a27;
+  if (res[0]!=0) res[0][5]=a05;
+  if (res[0]!=0) res[0][6]=a30;
+  if (res[0]!=0) res[0][7]=a12;
+  if (res[0]!=0) res[0][8]=a25;
+  if (res[0]!=0) res[0][9]=a63;
+  a63=7.9577471545947669e+05;
+  a63=(a63/a68);
+  a25=casadi_sq(a72);
+  a63=(a63/a25);
+  a73=(a73*a77);
+  a76=(a76*a74);
+  a73=(a73+a76);
+  a63=(a63/a73);
+  a69=(a69*a70);
+  a69=(a69*a68);
+  a69=(a69*a72);
+  a69=(a69/a65);
+  a69=(a69/a66);
+  a69=(a69/a67);
+  a69=(a69/a61);
+  a69=(a69*a73);
+  a69=cosh(a69);
+  a69=casadi_sq(a69);
+  a63=(a63*a69);
+  a69=arg[2]? arg[2][0] : 0;
+  a73=-8.;
+  a73=(a73*a70);
+  a70=arg[3]? arg[3][56] : 0;
+  a73=(a73*a70);
+  a73=(a73*a72);
+  a72=arg[3]? arg[3][71] : 0;
+  a73=(a73*a72);
+  a72=arg[3]? arg[3][70] : 0;
+  a72=casadi_sq(a72);
+  a73=(a73/a72);
+  a69=(a69+a73);
+  a63=(a63*a69);
+  a63=(a63*a61);
+  if (res[0]!=0) res[0][10]=a63;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f20(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_ode_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_ode_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_ode_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_ode_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_ode_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_ode_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real psym_walk_rotary_ode_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_ode_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "v";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_ode_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "xdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_ode_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s9;
+    case 2: return casadi_s8;
+    case 3: return casadi_s28;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_ode_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s27;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* psym_walk_rotary_outputs:(x[11],u[3],v,p[73])->(y[19]) */
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
+  casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
+  casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
+  casadi_real a036, a037, a038, a039, a040, a041, a042, a043, a044, a045, a046, a047;
+  casadi_real a048, a049, a050, a051, a052, a053, a054, a055, a056, a057, a058, a059;
+  casadi_real a060, a061, a062, a063, a064, a065, a066, a067, a068, a069, a070, a071;
+  casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
+  casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
+  casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117;
+  a000=arg[0]? arg[0][4] : 0;
+  a001=arg[0]? arg[0][6] : 0;
+  a002=(a000-a001);
+  if (res[0]!=0) res[0][0]=a002;
+  a003=arg[0]? arg[0][5] : 0;
+  a004=arg[0]? arg[0][7] : 0;
+  a005=(a003-a004);
+  if (res[0]!=0) res[0][1]=a005;
+  a006=arg[3]? arg[3][2] : 0;
+  a007=arg[3]? arg[3][15] : 0;
+  a008=casadi_sq(a007);
+  a009=arg[3]? arg[3][3] : 0;
+  a010=arg[3]? arg[3][1] : 0;
+  a011=(a009*a010);
+  a012=cos(a000);
+  a011=(a011*a012);
+  a013=(a009*a006);
+  a013=(a013*a012);
+  a011=(a011+a013);
+  a013=arg[3]? arg[3][0] : 0;
+  a014=arg[3]? arg[3][5] : 0;
+  a015=(a013*a014);
+  a015=(a015*a012);
+  a011=(a011+a015);
+  a015=casadi_sq(a011);
+  a008=(a008+a015);
+  a015=arg[3]? arg[3][4] : 0;
+  a016=(a015*a006);
+  a017=cos(a001);
+  a016=(a016*a017);
+  a018=arg[3]? arg[3][6] : 0;
+  a019=(a010*a018);
+  a019=(a019*a017);
+  a016=(a016+a019);
+  a019=casadi_sq(a016);
+  a008=(a008+a019);
+  a019=arg[3]? arg[3][16] : 0;
+  a020=arg[0]? arg[0][8] : 0;
+  a021=sin(a020);
+  a022=(a019*a021);
+  a023=arg[3]? arg[3][17] : 0;
+  a024=cos(a020);
+  a025=(a023*a024);
+  a022=(a022+a025);
+  a025=(a006*a022);
+  a026=casadi_sq(a025);
+  a008=(a008+a026);
+  a008=sqrt(a008);
+  a026=(a007/a008);
+  a027=arg[1]? arg[1][1] : 0;
+  a028=(a019*a006);
+  a029=arg[0]? arg[0][9] : 0;
+  a030=casadi_sq(a029);
+  a028=(a028*a030);
+  a028=(a028*a024);
+  a027=(a027+a028);
+  a028=(a009*a010);
+  a031=casadi_sq(a003);
+  a028=(a028*a031);
+  a032=sin(a000);
+  a028=(a028*a032);
+  a027=(a027+a028);
+  a028=(a009*a006);
+  a028=(a028*a031);
+  a028=(a028*a032);
+  a027=(a027+a028);
+  a028=(a015*a006);
+  a033=casadi_sq(a004);
+  a028=(a028*a033);
+  a034=sin(a001);
+  a028=(a028*a034);
+  a027=(a027+a028);
+  a028=(a013*a014);
+  a028=(a028*a031);
+  a028=(a028*a032);
+  a027=(a027+a028);
+  a028=(a010*a018);
+  a028=(a028*a033);
+  a028=(a028*a034);
+  a027=(a027+a028);
+  a028=(a023*a006);
+  a028=(a028*a030);
+  a028=(a028*a021);
+  a027=(a027-a028);
+  a028=arg[3]? arg[3][28] : 0;
+  a035=arg[3]? arg[3][26] : 0;
+  a036=(a028*a035);
+  a037=5.0000000000000000e-01;
+  a038=arg[3]? arg[3][30] : 0;
+  a038=casadi_sq(a038);
+  a039=(a009*a012);
+  a040=arg[0]? arg[0][2] : 0;
+  a041=(a039-a040);
+  a042=(a015*a017);
+  a041=(a041+a042);
+  a043=arg[3]? arg[3][20] : 0;
+  a044=(a043*a021);
+  a041=(a041-a044);
+  a045=arg[3]? arg[3][21] : 0;
+  a046=(a045*a024);
+  a041=(a041-a046);
+  a041=casadi_sq(a041);
+  a041=(a038+a041);
+  a041=sqrt(a041);
+  a041=(a037*a041);
+  a047=-5.0000000000000000e-01;
+  a048=(a047*a040);
+  a041=(a041+a048);
+  a049=(a037*a009);
+  a049=(a049*a012);
+  a041=(a041+a049);
+  a050=(a037*a015);
+  a050=(a050*a017);
+  a041=(a041+a050);
+  a051=(a047*a043);
+  a051=(a051*a021);
+  a041=(a041+a051);
+  a051=(a047*a045);
+  a051=(a051*a024);
+  a041=(a041+a051);
+  a051=casadi_sq(a041);
+  a041=(a041*a051);
+  a036=(a036*a041);
+  a051=1.;
+  a052=arg[3]? arg[3][27] : 0;
+  a053=arg[0]? arg[0][3] : 0;
+  a054=(a043*a024);
+  a055=(a045*a021);
+  a054=(a054-a055);
+  a055=(a029*a054);
+  a055=(a053+a055);
+  a056=(a003*a009);
+  a056=(a056*a032);
+  a055=(a055+a056);
+  a057=(a004*a015);
+  a057=(a057*a034);
+  a055=(a055+a057);
+  a055=(a052*a055);
+  a055=(a051-a055);
+  a036=(a036*a055);
+  a058=arg[0]? arg[0][1] : 0;
+  a044=(a044+a046);
+  a046=(a029*a044);
+  a046=(a058-a046);
+  a059=(a003*a009);
+  a059=(a059*a012);
+  a046=(a046+a059);
+  a060=(a004*a015);
+  a060=(a060*a017);
+  a046=(a046+a060);
+  a061=arg[3]? arg[3][29] : 0;
+  a062=(a046/a061);
+  a062=tanh(a062);
+  a036=(a036*a062);
+  a027=(a027-a036);
+  a063=(a028*a035);
+  a039=(a039-a040);
+  a039=(a039+a042);
+  a042=arg[3]? arg[3][18] : 0;
+  a064=(a042*a021);
+  a039=(a039-a064);
+  a065=arg[3]? arg[3][19] : 0;
+  a066=(a065*a024);
+  a039=(a039-a066);
+  a039=casadi_sq(a039);
+  a038=(a038+a039);
+  a038=sqrt(a038);
+  a038=(a037*a038);
+  a038=(a038+a048);
+  a038=(a038+a049);
+  a038=(a038+a050);
+  a050=(a047*a042);
+  a050=(a050*a021);
+  a038=(a038+a050);
+  a050=(a047*a065);
+  a050=(a050*a024);
+  a038=(a038+a050);
+  a050=casadi_sq(a038);
+  a038=(a038*a050);
+  a063=(a063*a038);
+  a050=(a042*a024);
+  a049=(a065*a021);
+  a050=(a050-a049);
+  a049=(a029*a050);
+  a049=(a053+a049);
+  a049=(a049+a056);
+  a049=(a049+a057);
+  a052=(a052*a049);
+  a052=(a051-a052);
+  a063=(a063*a052);
+  a064=(a064+a066);
+  a066=(a029*a064);
+  a066=(a058-a066);
+  a066=(a066+a059);
+  a066=(a066+a060);
+  a061=(a066/a061);
+  a061=tanh(a061);
+  a063=(a063*a061);
+  a027=(a027-a063);
+  a060=(a026*a027);
+  a059=(a011/a008);
+  a049=arg[1]? arg[1][0] : 0;
+  a057=arg[3]? arg[3][48] : 0;
+  a056=arg[3]? arg[3][47] : 0;
+  a048=(a000-a056);
+  a048=(a048-a001);
+  a039=arg[3]? arg[3][50] : 0;
+  a067=casadi_sq(a039);
+  a068=(a056+a001);
+  a068=(a068-a000);
+  a069=casadi_sq(a068);
+  a070=(a067+a069);
+  a071=sqrt(a070);
+  a048=(a048-a071);
+  a048=(a057*a048);
+  a072=arg[3]? arg[3][49] : 0;
+  a070=sqrt(a070);
+  a070=(a068/a070);
+  a070=(a051+a070);
+  a073=(a072*a070);
+  a073=(a073*a005);
+  a048=(a048+a073);
+  a048=(a047*a048);
+  a049=(a049+a048);
+  a048=arg[3]? arg[3][22] : 0;
+  a073=(a004*a048);
+  a049=(a049+a073);
+  a073=(a003*a048);
+  a049=(a049-a073);
+  a073=arg[3]? arg[3][65] : 0;
+  a074=arg[3]? arg[3][64] : 0;
+  a074=(a005/a074);
+  a074=tanh(a074);
+  a075=(a073*a074);
+  a049=(a049-a075);
+  a075=-5.2359877559829882e-01;
+  a076=arg[3]? arg[3][51] : 0;
+  a075=(a075*a076);
+  a077=arg[3]? arg[3][61] : 0;
+  a078=arg[3]? arg[3][54] : 0;
+  a077=(a077/a078);
+  a077=(a077*a005);
+  a079=-3.;
+  a080=arg[3]? arg[3][52] : 0;
+  a081=casadi_sq(a080);
+  a081=casadi_sq(a081);
+  a079=(a079*a081);
+  a081=3.;
+  a082=arg[3]? arg[3][53] : 0;
+  a083=casadi_sq(a082);
+  a083=casadi_sq(a083);
+  a081=(a081*a083);
+  a079=(a079+a081);
+  a077=(a077*a079);
+  a079=arg[3]? arg[3][59] : 0;
+  a081=-5000000.;
+  a083=arg[3]? arg[3][58] : 0;
+  a081=(a081*a083);
+  a084=arg[3]? arg[3][57] : 0;
+  a081=(a081*a084);
+  a085=arg[3]? arg[3][68] : 0;
+  a081=(a081*a085);
+  a086=arg[3]? arg[3][62] : 0;
+  a081=(a081/a086);
+  a087=arg[3]? arg[3][60] : 0;
+  a081=(a081/a087);
+  a087=1.9999999999999999e-07;
+  a088=arg[0]? arg[0][10] : 0;
+  a087=(a087*a088);
+  a087=(a087*a086);
+  a088=arg[3]? arg[3][66] : 0;
+  a087=(a087*a088);
+  a087=(a087/a083);
+  a087=(a087/a084);
+  a087=(a087/a085);
+  a078=(a078*a076);
+  a085=arg[3]? arg[3][67] : 0;
+  a086=(a086/a085);
+  a083=(a083-a080);
+  a083=(a083-a082);
+  a084=(2.*a084);
+  a083=(a083+a084);
+  a083=(a083+a078);
+  a084=arg[3]? arg[3][55] : 0;
+  a084=(2.*a084);
+  a085=(a051+a076);
+  a084=(a084*a085);
+  a083=(a083+a084);
+  a086=(a086*a083);
+  a078=(a078+a086);
+  a087=(a087/a078);
+  a078=3.1415926535897931e+00;
+  a086=casadi_sq(a080);
+  a078=(a078*a086);
+  a086=-3.1415926535897931e+00;
+  a083=casadi_sq(a082);
+  a086=(a086*a083);
+  a078=(a078+a086);
+  a087=(a087*a078);
+  a087=tanh(a087);
+  a087=(a087/a078);
+  a087=casadi_fabs(a087);
+  a081=(a081*a087);
+  a081=exp(a081);
+  a051=(a051-a081);
+  a079=(a079*a051);
+  a051=-4.;
+  a081=casadi_sq(a080);
+  a080=(a080*a081);
+  a051=(a051*a080);
+  a080=4.;
+  a081=casadi_sq(a082);
+  a082=(a082*a081);
+  a080=(a080*a082);
+  a051=(a051+a080);
+  a079=(a079*a051);
+  a079=(a079*a074);
+  a077=(a077+a079);
+  a075=(a075*a077);
+  a049=(a049+a075);
+  a075=arg[3]? arg[3][14] : 0;
+  a079=(a075*a009);
+  a079=(a079*a010);
+  a079=(a079*a032);
+  a049=(a049-a079);
+  a079=(a075*a009);
+  a079=(a079*a006);
+  a079=(a079*a032);
+  a049=(a049-a079);
+  a079=(a075*a013);
+  a079=(a079*a014);
+  a079=(a079*a032);
+  a049=(a049-a079);
+  a079=(a019*a009);
+  a079=(a079*a006);
+  a079=(a079*a030);
+  a051=(a000-a020);
+  a080=cos(a051);
+  a079=(a079*a080);
+  a049=(a049+a079);
+  a079=(a023*a009);
+  a079=(a079*a006);
+  a079=(a079*a030);
+  a051=sin(a051);
+  a079=(a079*a051);
+  a049=(a049+a079);
+  a079=(a035*a009);
+  a079=(a079*a041);
+  a079=(a079*a055);
+  a079=(a079*a032);
+  a049=(a049+a079);
+  a079=(a035*a009);
+  a079=(a079*a038);
+  a079=(a079*a052);
+  a079=(a079*a032);
+  a049=(a049+a079);
+  a079=(a009*a015);
+  a079=(a079*a006);
+  a079=(a079*a033);
+  a082=sin(a002);
+  a079=(a079*a082);
+  a049=(a049-a079);
+  a079=(a009*a010);
+  a079=(a079*a018);
+  a079=(a079*a033);
+  a079=(a079*a082);
+  a049=(a049-a079);
+  a079=(a028*a035);
+  a079=(a079*a009);
+  a079=(a079*a041);
+  a079=(a079*a055);
+  a079=(a079*a012);
+  a079=(a079*a062);
+  a049=(a049-a079);
+  a079=(a028*a035);
+  a079=(a079*a009);
+  a079=(a079*a038);
+  a079=(a079*a052);
+  a079=(a079*a012);
+  a079=(a079*a061);
+  a049=(a049-a079);
+  a079=(a059*a049);
+  a060=(a060+a079);
+  a079=(a016/a008);
+  a056=(a056+a001);
+  a056=(a056+a071);
+  a056=(a056-a000);
+  a056=(a057*a056);
+  a072=(a072*a070);
+  a070=(a004-a003);
+  a072=(a072*a070);
+  a056=(a056+a072);
+  a047=(a047*a056);
+  a056=(a003*a048);
+  a056=(a047+a056);
+  a072=arg[3]? arg[3][24] : 0;
+  a070=(a029*a072);
+  a056=(a056+a070);
+  a070=arg[3]? arg[3][23] : 0;
+  a000=(a020*a070);
+  a056=(a056+a000);
+  a073=(a073*a074);
+  a056=(a056+a073);
+  a074=arg[3]? arg[3][25] : 0;
+  a000=(a074*a070);
+  a056=(a056-a000);
+  a000=(a004*a072);
+  a056=(a056-a000);
+  a000=(a004*a048);
+  a056=(a056-a000);
+  a000=(a001*a070);
+  a056=(a056-a000);
+  a000=5.2359877559829882e-01;
+  a000=(a000*a076);
+  a000=(a000*a077);
+  a056=(a056+a000);
+  a077=(a075*a015);
+  a077=(a077*a006);
+  a077=(a077*a034);
+  a056=(a056-a077);
+  a077=(a075*a010);
+  a077=(a077*a018);
+  a077=(a077*a034);
+  a056=(a056-a077);
+  a077=(a019*a015);
+  a077=(a077*a006);
+  a077=(a077*a030);
+  a076=(a001-a020);
+  a081=cos(a076);
+  a077=(a077*a081);
+  a056=(a056+a077);
+  a077=(a023*a015);
+  a077=(a077*a006);
+  a077=(a077*a030);
+  a076=sin(a076);
+  a077=(a077*a076);
+  a056=(a056+a077);
+  a077=(a035*a015);
+  a077=(a077*a041);
+  a077=(a077*a055);
+  a077=(a077*a034);
+  a056=(a056+a077);
+  a077=(a035*a015);
+  a077=(a077*a038);
+  a077=(a077*a052);
+  a077=(a077*a034);
+  a056=(a056+a077);
+  a077=(a009*a015);
+  a077=(a077*a006);
+  a077=(a077*a031);
+  a077=(a077*a082);
+  a056=(a056+a077);
+  a077=(a009*a010);
+  a077=(a077*a018);
+  a077=(a077*a031);
+  a077=(a077*a082);
+  a056=(a056+a077);
+  a077=(a028*a035);
+  a077=(a077*a015);
+  a077=(a077*a041);
+  a077=(a077*a055);
+  a077=(a077*a017);
+  a077=(a077*a062);
+  a056=(a056-a077);
+  a077=(a028*a035);
+  a077=(a077*a015);
+  a077=(a077*a038);
+  a077=(a077*a052);
+  a077=(a077*a017);
+  a077=(a077*a061);
+  a056=(a056-a077);
+  a077=(a079*a056);
+  a060=(a060+a077);
+  a077=(a025/a008);
+  a082=(a074*a070);
+  a087=(a004*a072);
+  a082=(a082+a087);
+  a087=(a001*a070);
+  a082=(a082+a087);
+  a072=(a029*a072);
+  a082=(a082-a072);
+  a072=(a020*a070);
+  a082=(a082-a072);
+  a072=(a023*a075);
+  a072=(a072*a006);
+  a072=(a072*a021);
+  a082=(a082+a072);
+  a072=(a035*a041);
+  a072=(a072*a055);
+  a072=(a072*a054);
+  a082=(a082+a072);
+  a072=(a035*a038);
+  a072=(a072*a052);
+  a072=(a072*a050);
+  a082=(a082+a072);
+  a072=(a019*a075);
+  a072=(a072*a006);
+  a072=(a072*a024);
+  a082=(a082-a072);
+  a072=(a019*a009);
+  a072=(a072*a006);
+  a072=(a072*a031);
+  a072=(a072*a080);
+  a082=(a082-a072);
+  a072=(a019*a015);
+  a072=(a072*a006);
+  a072=(a072*a033);
+  a072=(a072*a081);
+  a082=(a082-a072);
+  a072=(a023*a009);
+  a072=(a072*a006);
+  a072=(a072*a031);
+  a072=(a072*a051);
+  a082=(a082-a072);
+  a072=(a023*a015);
+  a072=(a072*a006);
+  a072=(a072*a033);
+  a072=(a072*a076);
+  a082=(a082-a072);
+  a072=(a028*a035);
+  a072=(a072*a041);
+  a072=(a072*a055);
+  a072=(a072*a044);
+  a072=(a072*a062);
+  a082=(a082+a072);
+  a072=(a028*a035);
+  a072=(a072*a038);
+  a072=(a072*a052);
+  a072=(a072*a064);
+  a072=(a072*a061);
+  a082=(a082+a072);
+  a072=(a077*a082);
+  a060=(a060-a072);
+  a072=(a009*a006);
+  a064=(a019*a051);
+  a044=(a023*a080);
+  a064=(a064-a044);
+  a072=(a072*a064);
+  a064=(a072*a059);
+  a044=(a025*a026);
+  a064=(a064-a044);
+  a044=(a015*a006);
+  a050=(a019*a076);
+  a054=(a023*a081);
+  a050=(a050-a054);
+  a044=(a044*a050);
+  a050=(a044*a079);
+  a064=(a064+a050);
+  a050=arg[3]? arg[3][10] : 0;
+  a054=casadi_sq(a019);
+  a087=casadi_sq(a023);
+  a078=(a054+a087);
+  a078=(a006*a078);
+  a078=(a050+a078);
+  a086=(a078*a077);
+  a064=(a064-a086);
+  a086=(a064*a026);
+  a025=(a025+a086);
+  a086=(a009*a010);
+  a086=(a086*a032);
+  a083=(a009*a006);
+  a083=(a083*a032);
+  a086=(a086+a083);
+  a083=(a013*a014);
+  a083=(a083*a032);
+  a086=(a086+a083);
+  a083=(a086*a059);
+  a084=(a015*a006);
+  a084=(a084*a034);
+  a085=(a010*a018);
+  a085=(a085*a034);
+  a084=(a084+a085);
+  a085=(a084*a079);
+  a083=(a083+a085);
+  a085=(a019*a024);
+  a088=(a023*a021);
+  a085=(a085-a088);
+  a088=(a006*a085);
+  a089=(a088*a077);
+  a083=(a083-a089);
+  a089=(a083*a026);
+  a090=casadi_sq(a089);
+  a091=casadi_sq(a007);
+  a090=(a090+a091);
+  a091=(a083*a059);
+  a091=(a086-a091);
+  a092=casadi_sq(a091);
+  a090=(a090+a092);
+  a092=(a083*a079);
+  a092=(a084-a092);
+  a093=casadi_sq(a092);
+  a090=(a090+a093);
+  a093=(a083*a077);
+  a093=(a088+a093);
+  a094=casadi_sq(a093);
+  a090=(a090+a094);
+  a090=sqrt(a090);
+  a089=(a089/a090);
+  a094=(a025*a089);
+  a095=(a007/a090);
+  a096=(a088*a095);
+  a094=(a094+a096);
+  a096=(a064*a059);
+  a096=(a072-a096);
+  a091=(a091/a090);
+  a097=(a096*a091);
+  a094=(a094+a097);
+  a097=(a064*a079);
+  a097=(a044-a097);
+  a092=(a092/a090);
+  a098=(a097*a092);
+  a094=(a094+a098);
+  a098=(a064*a077);
+  a078=(a078+a098);
+  a093=(a093/a090);
+  a098=(a078*a093);
+  a094=(a094+a098);
+  a098=(a094*a089);
+  a098=(a098-a025);
+  a025=(a011*a026);
+  a099=arg[3]? arg[3][8] : 0;
+  a100=casadi_sq(a014);
+  a101=(a013*a100);
+  a101=(a099+a101);
+  a102=casadi_sq(a009);
+  a103=(a010*a102);
+  a101=(a101+a103);
+  a103=(a006*a102);
+  a101=(a101+a103);
+  a103=(a101*a059);
+  a025=(a025+a103);
+  a103=(a009*a015);
+  a103=(a103*a006);
+  a002=cos(a002);
+  a103=(a103*a002);
+  a104=(a009*a010);
+  a104=(a104*a018);
+  a104=(a104*a002);
+  a103=(a103+a104);
+  a104=(a103*a079);
+  a025=(a025+a104);
+  a104=(a072*a077);
+  a025=(a025-a104);
+  a104=(a025*a026);
+  a011=(a011-a104);
+  a104=(a086*a095);
+  a105=(a011*a089);
+  a104=(a104-a105);
+  a105=(a025*a059);
+  a101=(a101-a105);
+  a105=(a101*a091);
+  a104=(a104+a105);
+  a105=(a025*a079);
+  a105=(a103-a105);
+  a106=(a105*a092);
+  a104=(a104+a106);
+  a106=(a025*a077);
+  a072=(a072+a106);
+  a106=(a072*a093);
+  a104=(a104+a106);
+  a106=(a104*a089);
+  a011=(a011+a106);
+  a106=casadi_sq(a011);
+  a107=(a104*a095);
+  a086=(a086-a107);
+  a107=casadi_sq(a086);
+  a106=(a106+a107);
+  a107=(a104*a091);
+  a101=(a101-a107);
+  a107=casadi_sq(a101);
+  a106=(a106+a107);
+  a107=(a104*a092);
+  a105=(a105-a107);
+  a107=casadi_sq(a105);
+  a106=(a106+a107);
+  a107=(a104*a093);
+  a072=(a072-a107);
+  a107=casadi_sq(a072);
+  a106=(a106+a107);
+  a106=sqrt(a106);
+  a011=(a011/a106);
+  a107=(a098*a011);
+  a108=(a094*a095);
+  a088=(a088-a108);
+  a086=(a086/a106);
+  a108=(a088*a086);
+  a107=(a107+a108);
+  a108=(a094*a091);
+  a096=(a096-a108);
+  a101=(a101/a106);
+  a108=(a096*a101);
+  a107=(a107+a108);
+  a108=(a094*a092);
+  a097=(a097-a108);
+  a105=(a105/a106);
+  a108=(a097*a105);
+  a107=(a107+a108);
+  a108=(a094*a093);
+  a078=(a078-a108);
+  a072=(a072/a106);
+  a108=(a078*a072);
+  a107=(a107+a108);
+  a108=(a107*a011);
+  a098=(a098-a108);
+  a108=(a016*a026);
+  a109=(a103*a059);
+  a108=(a108+a109);
+  a109=arg[3]? arg[3][9] : 0;
+  a110=casadi_sq(a018);
+  a111=(a010*a110);
+  a111=(a109+a111);
+  a112=casadi_sq(a015);
+  a113=(a006*a112);
+  a111=(a111+a113);
+  a113=(a111*a079);
+  a108=(a108+a113);
+  a113=(a044*a077);
+  a108=(a108-a113);
+  a026=(a108*a026);
+  a016=(a016-a026);
+  a026=(a084*a095);
+  a113=(a016*a089);
+  a026=(a026-a113);
+  a059=(a108*a059);
+  a103=(a103-a059);
+  a059=(a103*a091);
+  a026=(a026+a059);
+  a079=(a108*a079);
+  a111=(a111-a079);
+  a079=(a111*a092);
+  a026=(a026+a079);
+  a077=(a108*a077);
+  a044=(a044+a077);
+  a077=(a044*a093);
+  a026=(a026+a077);
+  a077=(a026*a089);
+  a016=(a016+a077);
+  a077=(a016*a011);
+  a079=(a026*a095);
+  a084=(a084-a079);
+  a079=(a084*a086);
+  a077=(a077+a079);
+  a079=(a026*a091);
+  a103=(a103-a079);
+  a079=(a103*a101);
+  a077=(a077+a079);
+  a079=(a026*a092);
+  a111=(a111-a079);
+  a079=(a111*a105);
+  a077=(a077+a079);
+  a079=(a026*a093);
+  a044=(a044-a079);
+  a079=(a044*a072);
+  a077=(a077+a079);
+  a079=(a077*a011);
+  a016=(a016-a079);
+  a079=casadi_sq(a016);
+  a059=(a077*a086);
+  a084=(a084-a059);
+  a059=casadi_sq(a084);
+  a079=(a079+a059);
+  a059=(a077*a101);
+  a103=(a103-a059);
+  a059=casadi_sq(a103);
+  a079=(a079+a059);
+  a059=(a077*a105);
+  a111=(a111-a059);
+  a059=casadi_sq(a111);
+  a079=(a079+a059);
+  a059=(a077*a072);
+  a044=(a044-a059);
+  a059=casadi_sq(a044);
+  a079=(a079+a059);
+  a079=sqrt(a079);
+  a016=(a016/a079);
+  a059=(a098*a016);
+  a113=(a107*a086);
+  a088=(a088-a113);
+  a084=(a084/a079);
+  a113=(a088*a084);
+  a059=(a059+a113);
+  a113=(a107*a101);
+  a096=(a096-a113);
+  a103=(a103/a079);
+  a113=(a096*a103);
+  a059=(a059+a113);
+  a113=(a107*a105);
+  a097=(a097-a113);
+  a111=(a111/a079);
+  a113=(a097*a111);
+  a059=(a059+a113);
+  a113=(a107*a072);
+  a078=(a078-a113);
+  a044=(a044/a079);
+  a113=(a078*a044);
+  a059=(a059+a113);
+  a113=(a059*a016);
+  a098=(a098-a113);
+  a113=casadi_sq(a098);
+  a114=(a059*a084);
+  a088=(a088-a114);
+  a114=casadi_sq(a088);
+  a113=(a113+a114);
+  a114=(a059*a103);
+  a096=(a096-a114);
+  a114=casadi_sq(a096);
+  a113=(a113+a114);
+  a114=(a059*a111);
+  a097=(a097-a114);
+  a114=casadi_sq(a097);
+  a113=(a113+a114);
+  a114=(a059*a044);
+  a078=(a078-a114);
+  a114=casadi_sq(a078);
+  a113=(a113+a114);
+  a113=sqrt(a113);
+  a098=(a098/a113);
+  a098=(a098*a027);
+  a088=(a088/a113);
+  a114=arg[1]? arg[1][2] : 0;
+  a115=(a007*a075);
+  a114=(a114-a115);
+  a115=(a035*a041);
+  a115=(a115*a055);
+  a114=(a114+a115);
+  a116=(a035*a038);
+  a116=(a116*a052);
+  a114=(a114+a116);
+  a117=(a019*a006);
+  a117=(a117*a030);
+  a117=(a117*a021);
+  a114=(a114+a117);
+  a117=(a023*a006);
+  a117=(a117*a030);
+  a117=(a117*a024);
+  a114=(a114+a117);
+  a117=(a009*a010);
+  a117=(a117*a031);
+  a117=(a117*a012);
+  a114=(a114-a117);
+  a117=(a009*a006);
+  a117=(a117*a031);
+  a117=(a117*a012);
+  a114=(a114-a117);
+  a117=(a015*a006);
+  a117=(a117*a033);
+  a117=(a117*a017);
+  a114=(a114-a117);
+  a117=(a013*a014);
+  a117=(a117*a031);
+  a117=(a117*a012);
+  a114=(a114-a117);
+  a117=(a010*a018);
+  a117=(a117*a033);
+  a117=(a117*a017);
+  a114=(a114-a117);
+  a088=(a088*a114);
+  a098=(a098+a088);
+  a096=(a096/a113);
+  a096=(a096*a049);
+  a098=(a098+a096);
+  a097=(a097/a113);
+  a097=(a097*a056);
+  a098=(a098+a097);
+  a078=(a078/a113);
+  a078=(a078*a082);
+  a098=(a098+a078);
+  a098=(a098/a113);
+  a064=(a064*a098);
+  a060=(a060-a064);
+  a016=(a016*a027);
+  a084=(a084*a114);
+  a016=(a016+a084);
+  a103=(a103*a049);
+  a016=(a016+a103);
+  a111=(a111*a056);
+  a016=(a016+a111);
+  a044=(a044*a082);
+  a016=(a016+a044);
+  a059=(a059*a098);
+  a016=(a016-a059);
+  a016=(a016/a079);
+  a108=(a108*a016);
+  a060=(a060-a108);
+  a011=(a011*a027);
+  a086=(a086*a114);
+  a011=(a011+a086);
+  a101=(a101*a049);
+  a011=(a011+a101);
+  a105=(a105*a056);
+  a011=(a011+a105);
+  a072=(a072*a082);
+  a011=(a011+a072);
+  a107=(a107*a098);
+  a011=(a011-a107);
+  a077=(a077*a016);
+  a011=(a011-a077);
+  a011=(a011/a106);
+  a025=(a025*a011);
+  a060=(a060-a025);
+  a095=(a095*a114);
+  a089=(a089*a027);
+  a095=(a095-a089);
+  a091=(a091*a049);
+  a095=(a095+a091);
+  a092=(a092*a056);
+  a095=(a095+a092);
+  a093=(a093*a082);
+  a095=(a095+a093);
+  a094=(a094*a098);
+  a095=(a095-a094);
+  a026=(a026*a016);
+  a095=(a095-a026);
+  a104=(a104*a011);
+  a095=(a095-a104);
+  a095=(a095/a090);
+  a083=(a083*a095);
+  a060=(a060-a083);
+  a060=(a060/a008);
+  a008=(a098*a022);
+  a060=(a060-a008);
+  a008=(a023*a021);
+  a083=(a019*a024);
+  a008=(a008-a083);
+  a008=(a030*a008);
+  a060=(a060+a008);
+  a008=(a011*a009);
+  a008=(a008*a012);
+  a060=(a060+a008);
+  a008=(a016*a015);
+  a008=(a008*a017);
+  a060=(a060+a008);
+  a008=(a009*a031);
+  a008=(a008*a032);
+  a060=(a060-a008);
+  a008=(a015*a033);
+  a008=(a008*a034);
+  a060=(a060-a008);
+  a060=(a006*a060);
+  a008=(a028*a035);
+  a008=(a008*a041);
+  a008=(a008*a055);
+  a008=(a008*a062);
+  a060=(a060+a008);
+  a028=(a028*a035);
+  a028=(a028*a038);
+  a028=(a028*a052);
+  a028=(a028*a061);
+  a060=(a060+a028);
+  a060=(a060*a034);
+  a028=(a075*a006);
+  a098=(a098*a085);
+  a095=(a095+a098);
+  a022=(a030*a022);
+  a095=(a095-a022);
+  a011=(a011*a009);
+  a011=(a011*a032);
+  a095=(a095+a011);
+  a016=(a016*a015);
+  a016=(a016*a034);
+  a095=(a095+a016);
+  a016=(a009*a031);
+  a016=(a016*a012);
+  a095=(a095+a016);
+  a016=(a015*a033);
+  a016=(a016*a017);
+  a095=(a095+a016);
+  a095=(a006*a095);
+  a028=(a028+a095);
+  a041=(a035*a041);
+  a041=(a041*a055);
+  a028=(a028-a041);
+  a035=(a035*a038);
+  a035=(a035*a052);
+  a028=(a028-a035);
+  a028=(a028*a017);
+  a060=(a060-a028);
+  if (res[0]!=0) res[0][2]=a060;
+  a036=(a036+a063);
+  a036=(-a036);
+  if (res[0]!=0) res[0][3]=a036;
+  a115=(a115+a116);
+  if (res[0]!=0) res[0][4]=a115;
+  a042=(a042*a021);
+  a042=(a040+a042);
+  a065=(a065*a024);
+  a042=(a042+a065);
+  a065=(a009*a012);
+  a042=(a042-a065);
+  a115=(a015*a017);
+  a042=(a042-a115);
+  if (res[0]!=0) res[0][5]=a042;
+  a043=(a043*a021);
+  a043=(a040+a043);
+  a045=(a045*a024);
+  a043=(a043+a045);
+  a043=(a043-a065);
+  a043=(a043-a115);
+  if (res[0]!=0) res[0][6]=a043;
+  if (res[0]!=0) res[0][7]=a066;
+  if (res[0]!=0) res[0][8]=a046;
+  a046=(a020-a001);
+  if (res[0]!=0) res[0][9]=a046;
+  a048=(a048*a005);
+  a048=(a047+a048);
+  a048=(a048+a073);
+  a048=(a048+a000);
+  if (res[0]!=0) res[0][10]=a048;
+  a073=(a073+a000);
+  if (res[0]!=0) res[0][11]=a073;
+  a000=0.;
+  if (res[0]!=0) res[0][12]=a000;
+  if (res[0]!=0) res[0][13]=a000;
+  a005=(a005*a073);
+  if (res[0]!=0) res[0][14]=a005;
+  if (res[0]!=0) res[0][15]=a000;
+  if (res[0]!=0) res[0][16]=a047;
+  a099=(a037*a099);
+  a099=(a099*a031);
+  a109=(a037*a109);
+  a109=(a109*a033);
+  a099=(a099+a109);
+  a050=(a037*a050);
+  a050=(a050*a030);
+  a099=(a099+a050);
+  a050=(a037*a007);
+  a109=casadi_sq(a058);
+  a050=(a050*a109);
+  a099=(a099+a050);
+  a050=(a037*a007);
+  a109=casadi_sq(a053);
+  a050=(a050*a109);
+  a099=(a099+a050);
+  a050=(a037*a013);
+  a050=(a050*a031);
+  a050=(a050*a100);
+  a099=(a099+a050);
+  a050=(a037*a010);
+  a050=(a050*a031);
+  a050=(a050*a102);
+  a099=(a099+a050);
+  a050=(a037*a010);
+  a050=(a050*a033);
+  a050=(a050*a110);
+  a099=(a099+a050);
+  a050=(a037*a006);
+  a050=(a050*a054);
+  a050=(a050*a030);
+  a099=(a099+a050);
+  a050=(a037*a006);
+  a050=(a050*a087);
+  a050=(a050*a030);
+  a099=(a099+a050);
+  a050=(a037*a006);
+  a050=(a050*a031);
+  a050=(a050*a102);
+  a099=(a099+a050);
+  a050=(a037*a006);
+  a050=(a050*a033);
+  a050=(a050*a112);
+  a099=(a099+a050);
+  a050=(a019*a053);
+  a050=(a050*a029);
+  a050=(a050*a006);
+  a050=(a050*a024);
+  a099=(a099+a050);
+  a050=(a058*a003);
+  a050=(a050*a009);
+  a050=(a050*a010);
+  a050=(a050*a012);
+  a099=(a099+a050);
+  a050=(a058*a003);
+  a050=(a050*a009);
+  a050=(a050*a006);
+  a050=(a050*a012);
+  a099=(a099+a050);
+  a050=(a058*a003);
+  a050=(a050*a013);
+  a050=(a050*a014);
+  a050=(a050*a012);
+  a099=(a099+a050);
+  a050=(a058*a004);
+  a050=(a050*a015);
+  a050=(a050*a006);
+  a050=(a050*a017);
+  a099=(a099+a050);
+  a050=(a058*a004);
+  a050=(a050*a010);
+  a050=(a050*a018);
+  a050=(a050*a017);
+  a099=(a099+a050);
+  a050=(a053*a003);
+  a050=(a050*a009);
+  a050=(a050*a010);
+  a050=(a050*a032);
+  a099=(a099+a050);
+  a050=(a053*a003);
+  a050=(a050*a009);
+  a050=(a050*a006);
+  a050=(a050*a032);
+  a099=(a099+a050);
+  a050=(a053*a003);
+  a050=(a050*a013);
+  a050=(a050*a014);
+  a050=(a050*a032);
+  a099=(a099+a050);
+  a050=(a053*a004);
+  a050=(a050*a015);
+  a050=(a050*a006);
+  a050=(a050*a034);
+  a099=(a099+a050);
+  a050=(a053*a004);
+  a050=(a050*a010);
+  a050=(a050*a018);
+  a050=(a050*a034);
+  a099=(a099+a050);
+  a050=(a019*a058);
+  a050=(a050*a029);
+  a050=(a050*a006);
+  a050=(a050*a021);
+  a099=(a099-a050);
+  a058=(a023*a058);
+  a058=(a058*a029);
+  a058=(a058*a006);
+  a058=(a058*a024);
+  a099=(a099-a058);
+  a053=(a023*a053);
+  a053=(a053*a029);
+  a053=(a053*a006);
+  a053=(a053*a021);
+  a099=(a099-a053);
+  a053=(a019*a003);
+  a053=(a053*a029);
+  a053=(a053*a009);
+  a053=(a053*a006);
+  a053=(a053*a051);
+  a099=(a099+a053);
+  a053=(a019*a004);
+  a053=(a053*a029);
+  a053=(a053*a015);
+  a053=(a053*a006);
+  a053=(a053*a076);
+  a099=(a099+a053);
+  a053=(a003*a004);
+  a053=(a053*a009);
+  a053=(a053*a015);
+  a053=(a053*a006);
+  a053=(a053*a002);
+  a099=(a099+a053);
+  a053=(a003*a004);
+  a053=(a053*a009);
+  a053=(a053*a010);
+  a053=(a053*a018);
+  a053=(a053*a002);
+  a099=(a099+a053);
+  a003=(a023*a003);
+  a003=(a003*a029);
+  a003=(a003*a009);
+  a003=(a003*a006);
+  a003=(a003*a080);
+  a099=(a099-a003);
+  a004=(a023*a004);
+  a004=(a004*a029);
+  a004=(a004*a015);
+  a004=(a004*a006);
+  a004=(a004*a081);
+  a099=(a099-a004);
+  if (res[0]!=0) res[0][17]=a099;
+  a099=2.5000000000000000e-01;
+  a069=(a099*a069);
+  a067=(a099*a067);
+  a039=(a068/a039);
+  a039=asinh(a039);
+  a067=(a067*a039);
+  a069=(a069+a067);
+  a099=(a099*a071);
+  a099=(a099*a068);
+  a069=(a069+a099);
+  a057=(a057*a069);
+  a037=(a037*a070);
+  a020=(a020-a074);
+  a020=(a020-a001);
+  a020=casadi_sq(a020);
+  a037=(a037*a020);
+  a057=(a057+a037);
+  a040=(a040*a007);
+  a040=(a040*a075);
+  a057=(a057+a040);
+  a019=(a019*a075);
+  a019=(a019*a006);
+  a019=(a019*a021);
+  a057=(a057+a019);
+  a023=(a023*a075);
+  a023=(a023*a006);
+  a023=(a023*a024);
+  a057=(a057+a023);
+  a023=(a075*a009);
+  a023=(a023*a010);
+  a023=(a023*a012);
+  a057=(a057-a023);
+  a009=(a075*a009);
+  a009=(a009*a006);
+  a009=(a009*a012);
+  a057=(a057-a009);
+  a015=(a075*a015);
+  a015=(a015*a006);
+  a015=(a015*a017);
+  a057=(a057-a015);
+  a013=(a075*a013);
+  a013=(a013*a014);
+  a013=(a013*a012);
+  a057=(a057-a013);
+  a075=(a075*a010);
+  a075=(a075*a018);
+  a075=(a075*a017);
+  a057=(a057-a075);
+  if (res[0]!=0) res[0][18]=a057;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f21(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_outputs_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_outputs_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_outputs_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_outputs_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_outputs_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_outputs_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real psym_walk_rotary_outputs_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_outputs_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "v";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_outputs_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_outputs_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s9;
+    case 2: return casadi_s8;
+    case 3: return casadi_s28;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_outputs_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s26;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* psym_walk_rotary_power:(x[11],v,p[73])->(power[2]) */
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17;
+  a00=arg[0]? arg[0][5] : 0;
+  a01=arg[0]? arg[0][7] : 0;
+  a00=(a00-a01);
+  a01=arg[2]? arg[2][65] : 0;
+  a02=arg[2]? arg[2][64] : 0;
+  a02=(a00/a02);
+  a02=tanh(a02);
+  a01=(a01*a02);
+  a03=5.2359877559829882e-01;
+  a04=arg[2]? arg[2][51] : 0;
+  a03=(a03*a04);
+  a05=arg[2]? arg[2][61] : 0;
+  a06=arg[2]? arg[2][54] : 0;
+  a05=(a05/a06);
+  a05=(a05*a00);
+  a07=-3.;
+  a08=arg[2]? arg[2][52] : 0;
+  a09=casadi_sq(a08);
+  a09=casadi_sq(a09);
+  a07=(a07*a09);
+  a09=3.;
+  a10=arg[2]? arg[2][53] : 0;
+  a11=casadi_sq(a10);
+  a11=casadi_sq(a11);
+  a09=(a09*a11);
+  a07=(a07+a09);
+  a05=(a05*a07);
+  a07=arg[2]? arg[2][59] : 0;
+  a09=1.;
+  a11=-5000000.;
+  a12=arg[2]? arg[2][58] : 0;
+  a11=(a11*a12);
+  a13=arg[2]? arg[2][57] : 0;
+  a11=(a11*a13);
+  a14=arg[2]? arg[2][68] : 0;
+  a11=(a11*a14);
+  a15=arg[2]? arg[2][62] : 0;
+  a11=(a11/a15);
+  a16=arg[2]? arg[2][60] : 0;
+  a11=(a11/a16);
+  a16=1.9999999999999999e-07;
+  a17=arg[0]? arg[0][10] : 0;
+  a16=(a16*a17);
+  a16=(a16*a15);
+  a17=arg[2]? arg[2][66] : 0;
+  a16=(a16*a17);
+  a16=(a16/a12);
+  a16=(a16/a13);
+  a16=(a16/a14);
+  a06=(a06*a04);
+  a14=arg[2]? arg[2][67] : 0;
+  a15=(a15/a14);
+  a12=(a12-a08);
+  a12=(a12-a10);
+  a13=(2.*a13);
+  a12=(a12+a13);
+  a12=(a12+a06);
+  a13=arg[2]? arg[2][55] : 0;
+  a13=(2.*a13);
+  a04=(a09+a04);
+  a13=(a13*a04);
+  a12=(a12+a13);
+  a15=(a15*a12);
+  a06=(a06+a15);
+  a16=(a16/a06);
+  a06=3.1415926535897931e+00;
+  a15=casadi_sq(a08);
+  a06=(a06*a15);
+  a15=-3.1415926535897931e+00;
+  a12=casadi_sq(a10);
+  a15=(a15*a12);
+  a06=(a06+a15);
+  a16=(a16*a06);
+  a16=tanh(a16);
+  a16=(a16/a06);
+  a16=casadi_fabs(a16);
+  a11=(a11*a16);
+  a11=exp(a11);
+  a09=(a09-a11);
+  a07=(a07*a09);
+  a09=-4.;
+  a11=casadi_sq(a08);
+  a08=(a08*a11);
+  a09=(a09*a08);
+  a08=4.;
+  a11=casadi_sq(a10);
+  a10=(a10*a11);
+  a08=(a08*a10);
+  a09=(a09+a08);
+  a07=(a07*a09);
+  a07=(a07*a02);
+  a05=(a05+a07);
+  a03=(a03*a05);
+  a01=(a01+a03);
+  a00=(a00*a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=0.;
+  if (res[0]!=0) res[0][1]=a00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_power(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f22(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_power_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_power_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_power_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_power_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_power_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_power_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real psym_walk_rotary_power_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_power_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "v";
+    case 2: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_power_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "power";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_power_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s8;
+    case 2: return casadi_s28;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_power_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_power_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_power_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* psym_walk_mass_matrix:(q[5],p[51])->(M[5x5]) */
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
@@ -8652,7 +11245,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_mass_matrix_checkout(void) {
@@ -8700,7 +11293,7 @@ CASADI_SYMBOL_EXPORT const char* psym_walk_mass_matrix_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_mass_matrix_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s27;
+    case 0: return casadi_s29;
     case 1: return casadi_s25;
     default: return 0;
   }
@@ -8709,7 +11302,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_mass_matrix_sparsity_in(casadi_
 CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_mass_matrix_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s28;
+    case 0: return casadi_s30;
     default: return 0;
   }
 }
@@ -8733,7 +11326,7 @@ CASADI_SYMBOL_EXPORT int psym_walk_mass_matrix_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* psym_walk_bias:(x[10],p[51])->(h[5]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -8921,7 +11514,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_bias_checkout(void) {
@@ -8978,7 +11571,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_bias_sparsity_in(casadi_int i) 
 CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_bias_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s27;
+    case 0: return casadi_s29;
     default: return 0;
   }
 }
@@ -9002,7 +11595,7 @@ CASADI_SYMBOL_EXPORT int psym_walk_bias_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* psym_rotary_knee_torque:(phidot,i,p[22])->(tau_knee) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16;
@@ -9103,7 +11696,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f25(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_torque_checkout(void) {
@@ -9154,7 +11747,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* psym_rotary_knee_torque_sparsity_in(casad
   switch (i) {
     case 0: return casadi_s8;
     case 1: return casadi_s8;
-    case 2: return casadi_s29;
+    case 2: return casadi_s31;
     default: return 0;
   }
 }
@@ -9186,7 +11779,7 @@ CASADI_SYMBOL_EXPORT int psym_rotary_knee_torque_work_bytes(casadi_int *sz_arg, 
 }
 
 /* psym_rotary_knee_coil:(i,v,p[22])->(didt) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
@@ -9259,7 +11852,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_coil(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f26(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_coil_checkout(void) {
@@ -9310,7 +11903,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* psym_rotary_knee_coil_sparsity_in(casadi_
   switch (i) {
     case 0: return casadi_s8;
     case 1: return casadi_s8;
-    case 2: return casadi_s29;
+    case 2: return casadi_s31;
     default: return 0;
   }
 }
@@ -9342,7 +11935,7 @@ CASADI_SYMBOL_EXPORT int psym_rotary_knee_coil_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* psym_rotary_knee_power:(i,p[22])->(P_coil) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1;
   a0=8.;
@@ -9363,7 +11956,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_power(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f27(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_power_checkout(void) {
@@ -9412,7 +12005,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* psym_rotary_knee_power_sparsity_in(casadi
   (void)i;
   switch (i) {
     case 0: return casadi_s8;
-    case 1: return casadi_s29;
+    case 1: return casadi_s31;
     default: return 0;
   }
 }
@@ -9444,7 +12037,7 @@ CASADI_SYMBOL_EXPORT int psym_rotary_knee_power_work_bytes(casadi_int *sz_arg, c
 }
 
 /* psym_rotary_knee_mass:(p[22])->(mass) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[0]? arg[0][18] : 0;
@@ -9510,7 +12103,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f25(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_mass_checkout(void) {
@@ -9557,7 +12150,7 @@ CASADI_SYMBOL_EXPORT const char* psym_rotary_knee_mass_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* psym_rotary_knee_mass_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s29;
+    case 0: return casadi_s31;
     default: return 0;
   }
 }

@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 0defdc406e17f69fee49f21a808e6aae5a96517cd9b85fe03a4e1e699d34e5ed
+ * Input hash (sha256): 4a392f4c7ab20d1cc8c2fd62fa9dac59f576ba9bc620655c90fa55f528c68e44
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
@@ -100,7 +100,7 @@
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dy/dt, dz/dt, du/dt
  *   psym_walk_mr_outputs(x[13], u[3], v[1], p[51]) -> (y[19])
- *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], y [m], z [m], u [V]
  *       u: tau_hip [N m], force_x [N], force_y [N]
  *       v: v [V]
@@ -120,12 +120,32 @@
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt
  *   psym_walk_torque_outputs(x[10], u[3], tau_knee[1], p[51]) -> (y[19])
- *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
  *       u: tau_hip [N m], force_x [N], force_y [N]
  *       tau_knee: tau_knee [N m]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], heel_vx [m/s], ball_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_rotary_ode(x[11], u[3], v[1], p[73]) -> (xdot[11])
+ *       The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (compliant heel and ball).
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dcoil_current/dt
+ *   psym_walk_rotary_outputs(x[11], u[3], v[1], p[73]) -> (y[19])
+ *       Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], heel_vx [m/s], ball_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_rotary_power(x[11], v[1], p[73]) -> (power[2])
+ *       Power into the rotary brake tau_knee phidot (dissipated) and 0 (no alpha term), for quadratures.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], heel_y [m], ball_x [m], ball_y [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       power: P [W], P_alpha [W]
  *   psym_walk_mass_matrix(q[5], p[51]) -> (M[25])
  *       Mass matrix M(q) of the loaded leg's rigid bodies.
  *       q: hip_x [m], hip_y [m], theta1 [rad], theta2 [rad], theta3 [rad]
@@ -540,6 +560,60 @@ int psym_walk_torque_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define psym_walk_torque_outputs_SZ_RES 1
 #define psym_walk_torque_outputs_SZ_IW 0
 #define psym_walk_torque_outputs_SZ_W 0
+int psym_walk_rotary_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_rotary_ode_checkout(void);
+void psym_walk_rotary_ode_release(int mem);
+void psym_walk_rotary_ode_incref(void);
+void psym_walk_rotary_ode_decref(void);
+casadi_int psym_walk_rotary_ode_n_in(void);
+casadi_int psym_walk_rotary_ode_n_out(void);
+casadi_real psym_walk_rotary_ode_default_in(casadi_int i);
+const char* psym_walk_rotary_ode_name_in(casadi_int i);
+const char* psym_walk_rotary_ode_name_out(casadi_int i);
+const casadi_int* psym_walk_rotary_ode_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_rotary_ode_sparsity_out(casadi_int i);
+int psym_walk_rotary_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_rotary_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_rotary_ode_SZ_ARG 4
+#define psym_walk_rotary_ode_SZ_RES 1
+#define psym_walk_rotary_ode_SZ_IW 0
+#define psym_walk_rotary_ode_SZ_W 0
+int psym_walk_rotary_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_rotary_outputs_checkout(void);
+void psym_walk_rotary_outputs_release(int mem);
+void psym_walk_rotary_outputs_incref(void);
+void psym_walk_rotary_outputs_decref(void);
+casadi_int psym_walk_rotary_outputs_n_in(void);
+casadi_int psym_walk_rotary_outputs_n_out(void);
+casadi_real psym_walk_rotary_outputs_default_in(casadi_int i);
+const char* psym_walk_rotary_outputs_name_in(casadi_int i);
+const char* psym_walk_rotary_outputs_name_out(casadi_int i);
+const casadi_int* psym_walk_rotary_outputs_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_rotary_outputs_sparsity_out(casadi_int i);
+int psym_walk_rotary_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_rotary_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_rotary_outputs_SZ_ARG 4
+#define psym_walk_rotary_outputs_SZ_RES 1
+#define psym_walk_rotary_outputs_SZ_IW 0
+#define psym_walk_rotary_outputs_SZ_W 0
+int psym_walk_rotary_power(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_rotary_power_checkout(void);
+void psym_walk_rotary_power_release(int mem);
+void psym_walk_rotary_power_incref(void);
+void psym_walk_rotary_power_decref(void);
+casadi_int psym_walk_rotary_power_n_in(void);
+casadi_int psym_walk_rotary_power_n_out(void);
+casadi_real psym_walk_rotary_power_default_in(casadi_int i);
+const char* psym_walk_rotary_power_name_in(casadi_int i);
+const char* psym_walk_rotary_power_name_out(casadi_int i);
+const casadi_int* psym_walk_rotary_power_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_rotary_power_sparsity_out(casadi_int i);
+int psym_walk_rotary_power_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_rotary_power_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_rotary_power_SZ_ARG 3
+#define psym_walk_rotary_power_SZ_RES 1
+#define psym_walk_rotary_power_SZ_IW 0
+#define psym_walk_rotary_power_SZ_W 0
 int psym_walk_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int psym_walk_mass_matrix_checkout(void);
 void psym_walk_mass_matrix_release(int mem);

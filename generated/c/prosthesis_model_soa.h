@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 0defdc406e17f69fee49f21a808e6aae5a96517cd9b85fe03a4e1e699d34e5ed
+ * Input hash (sha256): 4a392f4c7ab20d1cc8c2fd62fa9dac59f576ba9bc620655c90fa55f528c68e44
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:
@@ -21,10 +21,13 @@
  *   psym_knee_mr_outputs_soa: Knee flexion, piston motion, damper force and torque on the shank, energy terms.
  *   psym_knee_torque_ode_soa: Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration (the PI benchmark).
  *   psym_walk_mr_ode_soa: The loaded leg on the ground with the MR damper across the knee (Q1 = a F, Q2 = -a F): qdd solves M(q) qdd = F (compliant heel and ball).
- *   psym_walk_mr_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *   psym_walk_mr_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
  *   psym_walk_mr_power_soa: Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures.
  *   psym_walk_torque_ode_soa: The loaded leg on the ground with an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh): qdd solves M(q) qdd = F (compliant heel and ball).
- *   psym_walk_torque_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, damper and energy terms.
+ *   psym_walk_torque_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
+ *   psym_walk_rotary_ode_soa: The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (compliant heel and ball).
+ *   psym_walk_rotary_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
+ *   psym_walk_rotary_power_soa: Power into the rotary brake tau_knee phidot (dissipated) and 0 (no alpha term), for quadratures.
  *   psym_walk_mass_matrix_soa: Mass matrix M(q) of the loaded leg's rigid bodies.
  *   psym_walk_bias_soa: Rigid-body bias h(q, qd): M qdd + h = 0 for the unforced, undamped bodies.
  *   psym_rotary_knee_torque_soa: Multi-plate MR brake: the Bingham shear stress (smooth yield, viscous) integrated over the plates, plus the seals' friction.
@@ -119,6 +122,21 @@ extern const long long int psym_walk_torque_ode_soa_sizes[7];
  * dense size of each input and output. */
 int psym_walk_torque_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_torque_outputs_soa_sizes[7];
+
+/* walk_rotary_ode(x[11], u[3], v[1], p[73]) -> (xdot[11]) at n points; psym_walk_rotary_ode_soa_sizes: n_in, n_out, then the
+ * dense size of each input and output. */
+int psym_walk_rotary_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_walk_rotary_ode_soa_sizes[7];
+
+/* walk_rotary_outputs(x[11], u[3], v[1], p[73]) -> (y[19]) at n points; psym_walk_rotary_outputs_soa_sizes: n_in, n_out, then the
+ * dense size of each input and output. */
+int psym_walk_rotary_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_walk_rotary_outputs_soa_sizes[7];
+
+/* walk_rotary_power(x[11], v[1], p[73]) -> (power[2]) at n points; psym_walk_rotary_power_soa_sizes: n_in, n_out, then the
+ * dense size of each input and output. */
+int psym_walk_rotary_power_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_walk_rotary_power_soa_sizes[6];
 
 /* walk_mass_matrix(q[5], p[51]) -> (M[25]) at n points; psym_walk_mass_matrix_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */

@@ -18,6 +18,8 @@ Function names and argument orders are public API:
 - ``walk_mr_outputs(x, u, v, p) -> y`` (knee, load cell, ground reaction, damper and energy terms)
 - ``walk_mr_power(x, v, p) -> (P, P_alpha)`` (the damper's power terms, for the passivity quadratures)
 - ``walk_torque_ode(x, u, tau, p) -> xdot`` and ``walk_torque_outputs(x, u, tau, p) -> y`` (ideal knee actuator)
+- ``walk_rotary_ode(x, u, v, p) -> xdot``, ``walk_rotary_outputs(x, u, v, p) -> y`` and
+  ``walk_rotary_power(x, v, p) -> (P, P_alpha)`` (the rotary MR knee, its coil current the last state)
 - ``walk_mass_matrix(q, p) -> M`` and ``walk_bias(x, p) -> h`` (the rigid bodies: ``M qdd + h = 0`` unforced)
 - ``rotary_knee_torque(phidot, i, p) -> tau_knee`` (the multi-plate MR brake, :mod:`..symbolic.rotary_knee`)
 - ``rotary_knee_coil(i, v, p) -> didt`` (its coil: ``L(i) di/dt = v - R i``)
@@ -441,12 +443,37 @@ def knee_functions(segments: int = 2) -> list[FunctionSpec]:
     return [*_knee_mr_functions(segments, qdd), _knee_torque_function(segments, qdd)]
 
 
+_WALK_TAGS = {"damper": "mr", "torque": "torque", "rotary": "rotary"}
+"""The generated name of each knee actuator of the loaded leg: ``walk_<tag>_ode``."""
+
+_WALK_KNEES = {
+    "damper": (
+        "the MR damper across the knee (Q1 = a F, Q2 = -a F)",
+        ", then the damper state",
+        "damper (DamperParams.names), knee mount (KneeMount.names)",
+    ),
+    "torque": (
+        "an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh)",
+        "",
+        "damper (DamperParams.names), knee mount (KneeMount.names)",
+    ),
+    "rotary": (
+        "the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; "
+        "the coil L(i) di/dt = v - R i)",
+        ", then the coil current",
+        "damper (DamperParams.names, unused), knee mount (KneeMount.names), rotary knee (RotaryKneeParams.names)",
+    ),
+}
+"""What each knee is, what its state adds, what its parameter vector holds after the leg, body and ground."""
+
+
 def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
-    """``walk_<mr|torque>_ode`` and ``walk_<mr|torque>_outputs``: the loaded leg with one knee actuator."""
+    """``walk_<tag>_ode`` and ``walk_<tag>_outputs`` (and ``walk_<tag>_power`` for the damper and the rotary
+    knee): the loaded leg with one knee actuator."""
     model = derive_walk(actuator)
-    states = layout.walk_state() if actuator == "damper" else layout.walk_torque_state()
-    command_layout = layout.DAMPER_VOLTAGE if actuator == "damper" else layout.WALK_KNEE_TORQUE
-    params = layout.walk_parameters()
+    states = layout.walk_actuator_state(actuator)
+    command_layout = layout.WALK_KNEE_TORQUE if actuator == "torque" else layout.DAMPER_VOLTAGE
+    params = layout.walk_actuator_parameters(actuator)
     command_name = command_layout.names[0] if actuator == "torque" else "v"
     x, u, c, p = (
         _sym("x", states.size),
@@ -466,51 +493,43 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
     )
     acc = ca.solve(translate(model.mass_matrix), translate(model.forcing))
     rigid = [e for i in range(len(model.q)) for e in (x[2 * i + 1], acc[i])]
-    xdot = ca.vertcat(*rigid, translate(model.damper_rates)) if actuator == "damper" else ca.vertcat(*rigid)
+    xdot = ca.vertcat(*rigid, translate(model.damper_rates)) if model.damper_rates.rows else ca.vertcat(*rigid)
     outputs = translate(sp.Matrix([model.outputs[name] for name in layout.WALK_OUTPUTS.names]))
     outputs = ca.substitute(outputs, ca.vertcat(*qdd), acc)
-    tag = "mr" if actuator == "damper" else "torque"
-    what = (
-        "the MR damper across the knee (Q1 = a F, Q2 = -a F)"
-        if actuator == "damper"
-        else "an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh)"
-    )
+    tag = _WALK_TAGS[actuator]
+    what, state_extra, param_extra = _WALK_KNEES[actuator]
     ins = (
-        _arg(
-            "x",
-            states,
-            "body and leg coordinates and rates, interleaved"
-            + (", then the damper state" if actuator == "damper" else ""),
-        ),
+        _arg("x", states, "body and leg coordinates and rates, interleaved" + state_extra),
         _arg("u", layout.WALK_INPUT, "the wearer's hip torque and the external force on the body at the hip"),
         _arg(
             command_name,
             command_layout,
-            "commanded coil voltage" if actuator == "damper" else "ideal knee actuator torque",
+            "ideal knee actuator torque" if actuator == "torque" else "commanded coil voltage",
         ),
         _arg(
             "p",
             params,
-            "walk parameters: 3-segment leg (LegParams.names), body and ground (WalkParams), "
-            "damper (DamperParams.names), knee mount (KneeMount.names)",
+            "walk parameters: 3-segment leg (LegParams.names), body and ground (WalkParams), " + param_extra,
         ),
     )
     extra = []
-    if actuator == "damper":
+    if actuator != "torque":
         power = translate(sp.Matrix([model.outputs["P"], model.outputs["P_alpha"]]))
         power_arg = _arg(
             "power",
-            layout.Layout("damper power", tuple(layout.WALK_OUTPUTS.entry(n) for n in ("P", "P_alpha"))),
-            "the damper's power terms, integrated for the passivity check",
+            layout.Layout(f"{tag} power", tuple(layout.WALK_OUTPUTS.entry(n) for n in ("P", "P_alpha"))),
+            "the knee's power terms, integrated for the passivity check",
         )
         extra.append(
             _make(
-                "walk_mr_power",
+                f"walk_{tag}_power",
                 (ins[0], ins[2], ins[3]),
                 (power_arg,),
                 (x, c, p),
                 (power,),
-                "Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures.",
+                "Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures."
+                if actuator == "damper"
+                else "Power into the rotary brake tau_knee phidot (dissipated) and 0 (no alpha term), for quadratures.",
             )
         )
     return [
@@ -529,7 +548,7 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
             (x, u, c, p),
             (outputs,),
             "Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, "
-            "contact points, damper and energy terms.",
+            "contact points, knee actuator and energy terms.",
         ),
         *extra,
     ]
@@ -548,6 +567,7 @@ def walk_functions() -> list[FunctionSpec]:
     return [
         *_walk_model_functions("damper"),
         *_walk_model_functions("torque"),
+        *_walk_model_functions("rotary"),
         _make(
             "walk_mass_matrix",
             (_arg("q", layout.WALK_COORDINATES, "body and leg coordinates"), param_arg),
@@ -582,8 +602,8 @@ def walk_functions() -> list[FunctionSpec]:
 def rotary_knee_functions() -> list[FunctionSpec]:
     """The rotary MR knee's functions: its torque ``(phidot, i, p)``, its coil ``(i, v, p)``, power and mass.
 
-    The loaded leg can take ``rotary_knee_torque`` as its knee torque ``tau_knee`` (same sign convention:
-    extending the knee) with the coil current as one more state, integrated with ``rotary_knee_coil``.
+    The loaded leg takes the same torque as its knee torque ``tau_knee`` (same sign convention: extending the
+    knee) with the coil current as one more state (``walk_rotary_*``).
     """
     model = derive_rotary_knee()
     sy = model.symbols

@@ -66,6 +66,12 @@ __all__ = [
     "walk_state",
     "walk_torque_state",
     "walk_parameters",
+    "WALK_COIL",
+    "walk_rotary_state",
+    "walk_rotary_parameters",
+    "WALK_STATES",
+    "walk_actuator_state",
+    "walk_actuator_parameters",
     "values_of",
     "fields_from",
 ]
@@ -369,6 +375,15 @@ def walk_state() -> Layout:
     return Layout("walk MR state", (walk_torque_state() + DAMPER_STATE).entries)
 
 
+WALK_COIL = Layout("walk coil", (Entry("coil_current", "A", "the rotary knee's coil current"),))
+"""The rotary knee's state in the loaded leg: its coil current (``L(i) di/dt = v - R i``)."""
+
+
+def walk_rotary_state() -> Layout:
+    """``x`` of ``walk_rotary_ode``: the rigid state (:func:`walk_torque_state`), then the coil current."""
+    return Layout("walk rotary state", (walk_torque_state() + WALK_COIL).entries)
+
+
 WALK_INPUT = Layout(
     "walk input",
     (
@@ -425,6 +440,27 @@ def walk_parameters() -> Layout:
     )
 
 
+def walk_rotary_parameters() -> Layout:
+    """``p`` of the rotary knee's walking functions: :func:`walk_parameters` (all of them, the damper's unused, so
+    that one subject's vector serves every knee), then :data:`ROTARY_KNEE_PARAMETERS`."""
+    return Layout("walk rotary parameters", (walk_parameters() + ROTARY_KNEE_PARAMETERS).entries)
+
+
+WALK_STATES = {"damper": walk_state, "torque": walk_torque_state, "rotary": walk_rotary_state}
+"""The loaded leg's state by knee actuator (:data:`~prosthesis_sym.symbolic.walk.ACTUATORS`)."""
+
+
+def walk_actuator_state(actuator: str) -> Layout:
+    """``x`` of the loaded leg with ``actuator`` (``"damper"``, ``"torque"`` or ``"rotary"``)."""
+    return WALK_STATES[actuator]()
+
+
+def walk_actuator_parameters(actuator: str) -> Layout:
+    """``p`` of the loaded leg with ``actuator``: :func:`walk_rotary_parameters` for the rotary knee, else
+    :func:`walk_parameters`."""
+    return walk_rotary_parameters() if actuator == "rotary" else walk_parameters()
+
+
 WALK_OUTPUTS = Layout(
     "walk outputs",
     (
@@ -439,17 +475,17 @@ WALK_OUTPUTS = Layout(
         Entry("ball_vx", "m/s", "forward speed of the ball contact point"),
         Entry("ankle_angle", "rad", "theta3 - theta2, dorsiflexion positive"),
         Entry("tau_knee_total", "N m", "knee torque on the shank from the damper or actuator, the stop and friction"),
-        Entry("tau_d", "N m", "damper torque on the shank, -a F (0 for the torque actuator)"),
-        Entry("F", "N", "damper force on the piston (0 for the torque actuator)"),
-        Entry("S", "J", "energy stored in the damper's springs and hysteresis"),
-        Entry("P", "W", "power into the damper, F xdot"),
-        Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5"),
+        Entry("tau_d", "N m", "damper (-a F) or rotary brake torque on the shank (0 for the torque actuator)"),
+        Entry("F", "N", "damper force on the piston (0 for the torque actuator and the rotary knee)"),
+        Entry("S", "J", "energy stored in the damper's springs and hysteresis (0 for the others)"),
+        Entry("P", "W", "power into the damper, F xdot, or into the rotary brake, tau phidot (0 for the torque)"),
+        Entry("P_alpha", "W", "(d alpha/dt) z^2 / (2A), MODEL.md section 5 (0 but for the damper)"),
         Entry("tau_stop", "N m", "extension stop's torque on the shank"),
         Entry("T", "J", "kinetic energy"),
         Entry("V", "J", "potential energy: gravity, the foot's spring and the stop"),
     ),
 )
-"""``y`` of ``walk_mr_outputs`` and ``walk_torque_outputs``."""
+"""``y`` of ``walk_mr_outputs``, ``walk_torque_outputs`` and ``walk_rotary_outputs``."""
 
 
 # --------------------------------------------------------------------------- the rotary MR knee (multi-plate brake)

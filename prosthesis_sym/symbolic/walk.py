@@ -38,7 +38,11 @@ Generalized forces through virtual power (``Q = sum J_P^T F_P``):
 - the MR damper across the knee (:mod:`.damper`, mounted as in
   :mod:`.knee`: piston ``x = x_mid + a (theta2 - theta1)``, so
   ``Q_theta1 = a F``, ``Q_theta2 = -a F``), or, for the ideal actuator, a knee
-  torque ``tau_knee`` on the shank with its reaction on the thigh;
+  torque ``tau_knee`` on the shank with its reaction on the thigh, or the rotary
+  MR knee (:mod:`.rotary_knee`, a multi-plate brake on the knee's axis): its
+  torque ``tau_knee(phidot, i)`` acting as the ideal actuator's does (on the
+  shank, its reaction on the thigh), with the coil current ``i`` one more state
+  (``L(i) di/dt = v - R i``, the command the coil voltage ``v``);
 - the ground, a compliant contact at the heel and at the ball of the foot
   (Hunt-Crossley with a cubic spring, as gait2d; Ackermann and van den Bogert
   2010): with the penetration ``d = s(-y_P)`` of a point at height ``y_P``,
@@ -72,11 +76,13 @@ from ..model import layout
 from .damper import derive_damper
 from .knee import extension_stop
 from .leg import symbol
+from .rotary_knee import derive_rotary_knee
 
 __all__ = ["WalkModel", "derive_walk", "smooth_positive", "ACTUATORS", "POINTS"]
 
-ACTUATORS = ("damper", "torque")
-"""What drives the knee: the MR damper (``walk_mr_*``) or an ideal torque actuator (``walk_torque_*``)."""
+ACTUATORS = ("damper", "torque", "rotary")
+"""What drives the knee: the MR damper (``walk_mr_*``), an ideal torque actuator (``walk_torque_*``) or the rotary
+MR knee (``walk_rotary_*``)."""
 
 POINTS = ("hip", "thigh_com", "knee", "shank_com", "ankle", "foot_com", "heel", "ball")
 """The named points of :attr:`WalkModel.points`, proximal to distal."""
@@ -93,17 +99,19 @@ class WalkModel:
 
     Attributes
     ----------
-    actuator : {"damper", "torque"}
+    actuator : {"damper", "torque", "rotary"}
     q, qd, qdd : tuple of Symbol
         Coordinates [m, m, rad, rad, rad], rates and accelerations.
     state : tuple of Symbol
-        ``(hip_x, hip_vx, ..., theta3, omega3)`` then, with the damper, ``(y, z, u)``.
+        ``(hip_x, hip_vx, ..., theta3, omega3)`` then, with the damper, ``(y, z, u)``, with the rotary knee the
+        coil current ``coil_current`` [A] (:func:`~prosthesis_sym.model.layout.walk_actuator_state`).
     inputs : tuple of Symbol
         ``(tau_hip, force_x, force_y)`` [N m, N, N].
     command : Symbol
-        The knee's command: the coil voltage v [V] (damper) or ``tau_knee`` [N m] (torque).
+        The knee's command: the coil voltage v [V] (damper, rotary) or ``tau_knee`` [N m] (torque).
     params : tuple of Symbol
-        In the order of :func:`~prosthesis_sym.model.layout.walk_parameters`.
+        In the order of :func:`~prosthesis_sym.model.layout.walk_actuator_parameters`: the walk parameters, then,
+        for the rotary knee, :data:`~prosthesis_sym.model.layout.ROTARY_KNEE_PARAMETERS`.
     points : dict of str to Matrix, shape(2, 1)
         Positions [m] of :data:`POINTS`.
     kinetic_energy, potential_energy, dissipation : Expr
@@ -116,11 +124,18 @@ class WalkModel:
         free, unforced, undamped body (what Pinocchio calls the nonlinear effects).
     forcing : Matrix, shape(5, 1)
         Everything on the right of ``M qdd = forcing`` [N, N m].
-    damper_rates : Matrix, shape(3, 1)
-        ``(ydot, zdot, udot)`` with the piston driven by the knee (empty for the torque actuator).
+    damper_rates : Matrix, shape(k, 1)
+        The knee actuator's own state rates: ``(ydot, zdot, udot)`` with the piston driven by the knee (damper),
+        ``di/dt`` [A/s] of the coil (rotary), none (torque).
     outputs : dict of str to Expr
         The entries of :data:`~prosthesis_sym.model.layout.WALK_OUTPUTS`, in terms of the state, the inputs, the
-        command, the parameters and ``qdd`` (the axial load).
+        command, the parameters and ``qdd`` (the axial load). The actuator's five entries are, for the damper,
+        its torque on the shank ``tau_d = -a F``, the force ``F``, the stored energy ``S``, the power into it
+        ``P = F xdot`` and the alpha term ``P_alpha``; for the rotary knee ``tau_d`` is the brake's torque on the
+        shank (``tau_knee``, extending while the knee flexes), ``P = tau_knee phidot`` the mechanical power into
+        the brake (>= 0: dissipated in the fluid and the seals), and ``F = S = P_alpha = 0`` (no piston, no
+        stored energy: the passivity margin ``W - (S - S0) + R`` is then the brake's dissipated work); for the
+        torque actuator all five are 0.
     """
 
     actuator: str
@@ -143,7 +158,7 @@ class WalkModel:
 
     def param(self, name: str) -> sp.Symbol:
         """The parameter symbol called ``name`` (an entry of :func:`~prosthesis_sym.model.layout.walk_parameters`)."""
-        return self.params[layout.walk_parameters().index(name)]
+        return self.params[layout.walk_actuator_parameters(self.actuator).index(name)]
 
 
 def _simplified(expr: sp.Expr) -> sp.Expr:
@@ -162,9 +177,11 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
 
     Parameters
     ----------
-    actuator : {"damper", "torque"}
-        The MR damper across the knee (state with the damper's ``(y, z, u)``, command the coil voltage) or an
-        ideal knee torque actuator (command ``tau_knee``).
+    actuator : {"damper", "torque", "rotary"}
+        The MR damper across the knee (state with the damper's ``(y, z, u)``, command the coil voltage), an
+        ideal knee torque actuator (command ``tau_knee``) or the rotary MR knee (state with the coil current,
+        command the coil voltage; the knee torque and the coil are :func:`.rotary_knee.derive_rotary_knee`'s,
+        its symbols renamed to the walk's: its rate is the flexion rate ``omega1 - omega2``).
 
     Returns
     -------
@@ -182,7 +199,7 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     q, qd = rigid_state[0::2], rigid_state[1::2]
     qdd = tuple(sp.Symbol(f"d{rate}", real=True) for rate in qd)
     assert q == coordinates
-    entries = layout.walk_parameters()
+    entries = layout.walk_actuator_parameters(actuator)
     params = tuple(symbol(e) for e in entries)
     p = dict(zip(entries.names, params))
     tau_hip, force_x, force_y = inputs = tuple(symbol(e) for e in layout.WALK_INPUT)
@@ -282,6 +299,28 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
             "S": damper.stored_energy.subs(drive).subs(rename),
             "P": damper_force * piston_rate,
             "P_alpha": p["alpha_b"] * udot * z**2 / (2 * p["A"]),
+        }
+    elif actuator == "rotary":
+        brake = derive_rotary_knee()
+        rs = brake.symbols
+        command = symbol(layout.ROTARY_KNEE_VOLTAGE.entries[0])
+        current = symbol(layout.WALK_COIL.entries[0])
+        rename = {
+            rs.rate: flexion_rate,
+            rs.current: current,
+            rs.voltage: command,
+            **{old: p[name] for old, name in zip(rs.params, layout.ROTARY_KNEE_PARAMETERS.names)},
+        }
+        brake_torque = brake.knee_torque.xreplace(rename)
+        knee_forces = sp.Matrix([0, 0, -brake_torque, brake_torque, 0])
+        damper_rates = sp.Matrix([brake.current_rate.xreplace(rename)])
+        state = (*rigid_state, current)
+        damper_outputs = {
+            "tau_d": brake_torque,
+            "F": sp.Integer(0),
+            "S": sp.Integer(0),
+            "P": brake_torque * flexion_rate,
+            "P_alpha": sp.Integer(0),
         }
     else:
         command = symbol(layout.WALK_KNEE_TORQUE.entries[0])
