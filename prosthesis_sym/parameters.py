@@ -82,6 +82,7 @@ __all__ = [
     "KNEE_ACTUATORS",
     "MRF132DG_YIELD_STRESS",
     "rotary_knee_preset",
+    "with_knee",
 ]
 
 GRAVITY = 9.81
@@ -852,11 +853,13 @@ def walking_subject(
     knee: KneeMount | None = None,
     source: str | None = None,
     body: Mapping[str, float] | None = None,
+    rotary_knee: RotaryKneeParams | None = None,
 ) -> ParameterSet:
     """The walking subject: Winter's three segments scaled to ``height`` [m] and ``body_mass`` [kg] with their
     moments of inertia (the loaded leg needs them: a point-mass foot has none about its own CoM), the body and
     ground of :func:`walking_parameters` (``body`` overrides single values of :class:`WalkParams`), the damper
-    (default: the paper's) and the knee mount (default: :class:`KneeMount`'s).
+    (default: the paper's) and the knee mount (default: :class:`KneeMount`'s); ``rotary_knee``, when given, is the
+    knee that walks instead of the damper (:attr:`ParameterSet.rotary_knee`).
 
     Height and mass are checked once, here; the leg and the body are built from the checked values.
 
@@ -873,6 +876,7 @@ def walking_subject(
         knee=knee or KneeMount(),
         source=source or f"Winter-scaled subject, {height:g} m, {body_mass:g} kg",
         walk=_walking_body(height, body_mass, body or {}),
+        rotary_knee=rotary_knee,
     )
 
 
@@ -918,7 +922,13 @@ def load_walking_parameters(
         )
     body = {k: v for k, v in walk.items() if k != "body_mass"}
     params = walking_subject(
-        height, walk.get("body_mass", body_mass), swing.damper, swing.knee, source=source, body=body
+        height,
+        walk.get("body_mass", body_mass),
+        swing.damper,
+        swing.knee,
+        source=source,
+        body=body,
+        rotary_knee=swing.rotary_knee,
     )
     return params, _controller_table(data.get("controller"), source)
 
@@ -1102,6 +1112,25 @@ rotary-knee`` prints its figures as the tool computes them; ``tests/symbolic/tes
 KNEE_ACTUATORS = ("paper", *ROTARY_KNEE_PRESETS)
 """What ``[knee] actuator`` may name: ``paper``, the paper's linear damper (:class:`DamperParams` through the
 knee mount; the default of every command that reproduces the paper), or a rotary knee preset."""
+
+
+def with_knee(params: ParameterSet, actuator: str) -> ParameterSet:
+    """``params`` with the knee ``actuator`` of :data:`KNEE_ACTUATORS` (``--knee``): ``paper`` takes the rotary knee
+    away (the damper walks), a rotary preset puts it in, unless ``params`` already has that preset (its
+    ``[knee.rotary]`` overrides are kept).
+
+    Raises
+    ------
+    ParameterError
+        An unknown actuator.
+    """
+    actuator = validate.one_of("--knee", actuator, KNEE_ACTUATORS, error=ParameterError)
+    if actuator == "paper":
+        return dataclasses.replace(params, rotary_knee=None)
+    current = params.rotary_knee
+    if current is not None and current.name.split(" + ")[0] == actuator:
+        return params
+    return dataclasses.replace(params, rotary_knee=rotary_knee_preset(actuator))
 
 
 def rotary_knee_preset(name: str = "rotary") -> RotaryKneeParams:

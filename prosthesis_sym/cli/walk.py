@@ -18,7 +18,7 @@ _ORDER = CHOICES[:-1]
 
 def add_parser(what) -> None:
     """Register ``walk`` under ``simulate``."""
-    from ..parameters import PAPER_BODY_MASS, PAPER_HEIGHT
+    from ..parameters import KNEE_ACTUATORS, PAPER_BODY_MASS, PAPER_HEIGHT
     from ..simulate.walk.figures import FIGURE_FILES
     from ..simulate.walk.simulation import HIP_STIFFNESS, MAX_STRIDES
     from . import add_format_option, add_json_option
@@ -73,6 +73,13 @@ def add_parser(what) -> None:
         "--params",
         metavar="FILE",
         help="TOML parameter file ([damper], [knee], [walk], [controller] safe_voltage; - reads standard input)",
+    )
+    walk.add_argument(
+        "--knee",
+        choices=KNEE_ACTUATORS,
+        default=None,
+        help="the knee that walks: paper (the paper's linear MR damper) or rotary (the multi-plate MR brake "
+        "preset); default: the --params file's [knee] actuator, else paper",
     )
     walk.add_argument(
         "--fault-at",
@@ -137,7 +144,14 @@ def _subject(args):
     The two options are checked here, where they enter (the messages name them); the parameter file's values
     where it is read.
     """
-    from ..parameters import PAPER_BODY_MASS, PAPER_HEIGHT, PLAUSIBLE, load_walking_parameters, walking_subject
+    from ..parameters import (
+        PAPER_BODY_MASS,
+        PAPER_HEIGHT,
+        PLAUSIBLE,
+        load_walking_parameters,
+        walking_subject,
+        with_knee,
+    )
     from ..simulate.walk.simulation import controller_from_settings
 
     height = (
@@ -150,9 +164,12 @@ def _subject(args):
         if args.mass is None
         else validate.in_range("--mass", args.mass, PLAUSIBLE["body_mass"].low, PLAUSIBLE["body_mass"].high, unit="kg")
     )
+    knee = getattr(args, "knee", None)
     if args.params is None:
-        return walking_subject(height, mass), None
+        subject = walking_subject(height, mass)
+        return (with_knee(subject, knee) if knee else subject), None
     params, settings = load_walking_parameters(args.params, height, mass)
+    params = with_knee(params, knee) if knee else params
     return params, controller_from_settings(params, settings)
 
 
@@ -164,6 +181,7 @@ def run_walk(args) -> int:
         check_fault_at,
         check_strides,
         hip_damping,
+        knee_description,
         simulate_walk,
         stance_after,
         walk_metrics,
@@ -225,8 +243,8 @@ def run_walk(args) -> int:
     )
     print(
         f"hip PD {wearer.hip_stiffness:g} N m/rad, {hip_damping(params, wearer):.1f} N m s/rad; support "
-        f"{wearer.support_hz[0]:g} / {wearer.support_hz[1]:g} Hz (forward / up); moment arm "
-        f"{params.knee.moment_arm * 100:g} cm, damper {params.damper.name} (Vmax {params.damper.v_max:g} V); "
+        f"{wearer.support_hz[0]:g} / {wearer.support_hz[1]:g} Hz (forward / up); "
+        f"{knee_description(params)['text']}; "
         f"Ts = {runs[0].Ts * 1e3:g} ms; metrics over strides {_steady(metrics)} of {strides}, each from heel "
         f"strike to heel strike"
     )
@@ -289,7 +307,7 @@ def format_targets(targets) -> list[str]:
 def _json(params, args, wearer, runs, metrics, targets) -> dict:
     import numpy as np
 
-    from ..simulate.walk.simulation import stance_after
+    from ..simulate.walk.simulation import knee_description, stance_after
 
     def clean(values):
         return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, float).tolist()]
@@ -297,6 +315,7 @@ def _json(params, args, wearer, runs, metrics, targets) -> dict:
     return {
         "subject": params.source,
         "body_mass": params.walk.body_mass,
+        "knee": {k: v for k, v in knee_description(params).items() if k != "text"},
         "cadence": args.cadence,
         "strides": args.strides,
         "Ts": runs[0].Ts,

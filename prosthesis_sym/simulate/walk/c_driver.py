@@ -8,7 +8,8 @@ wearer, rendered as for the stepper) followed by ``walk_loop.c`` (the loop),
 which ``#include``\\ s the generated, verified ``generated/c/walk_controller.c``
 (``psym_walk_step``, in float or, with ``PSYM_WALK_DOUBLE``, double), so the
 phase-aware controller in the loop is the device's C. The passive
-controllers are a constant voltage. The loop's operations are
+controllers are a constant voltage. The knee is the paper's damper (``walk_mr_*``)
+or the rotary MR knee (``walk_rotary_*``), one compiled loop each. The loop's operations are
 ``simulate_walk``'s, in the same order, so the walk is the same to the bit
 (``tests/simulate/test_walk_c_loop.py``).
 
@@ -27,7 +28,7 @@ from ...model import layout
 from ...runtime.fastcall.driver import compile_driver, compiled_library, generated_source, signature
 from ...runtime.functions import verified_file
 from ...templates import render
-from .stepper import WALK_TEMPLATES, WearerSeries
+from .stepper import WALK_TAGS, WALK_TEMPLATES, WearerSeries
 
 __all__ = [
     "WalkLoop",
@@ -61,8 +62,12 @@ SETUP_FIELDS = (
     "voltage",
     "fault_stride",
     "fault_at",
+    "start_resistance",
 )
-"""The scalars of one walk, in the order of ``walk_loop.c``'s ``S_*`` offsets (see :meth:`WalkLoop.walk`)."""
+"""The scalars of one walk, in the order of ``walk_loop.c``'s ``S_*`` offsets (see :meth:`WalkLoop.walk`).
+``start_resistance`` [ohm]: the knee's actuator state at the start is the first voltage over it (1 for the damper,
+whose filtered voltage u starts at the voltage; the coil's resistance for the rotary knee, whose current starts at
+the voltage's steady current), as :func:`~prosthesis_sym.simulate.walk.simulation.initial_state` computes it."""
 
 PRECISIONS = ("double", "float")
 """The phase-aware controller's arithmetic: the C compiled with ``PSYM_WALK_DOUBLE``, or the device's float."""
@@ -105,7 +110,7 @@ class WalkLoopResult:
 
 
 class WalkLoop:
-    """The compiled loop for one actuator model (``walk_mr_*``) and controller precision.
+    """The compiled loop for one knee model (``walk_mr_*`` or ``walk_rotary_*``) and controller precision.
 
     Parameters
     ----------
@@ -113,23 +118,34 @@ class WalkLoop:
         The sizes of the wearer's series (as for :class:`~.walking.WalkStepper`).
     precision : {"double", "float"}
     flags : tuple of str
+    actuator : {"damper", "rotary"}
+        The knee: the paper's damper or the rotary MR knee (both driven by the coil voltage).
     """
 
-    def __init__(self, series: WearerSeries, precision: str = "double", flags: tuple[str, ...] = LOOP_FLAGS):
+    def __init__(
+        self,
+        series: WearerSeries,
+        precision: str = "double",
+        flags: tuple[str, ...] = LOOP_FLAGS,
+        actuator: str = "damper",
+    ):
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+        if actuator not in ("damper", "rotary"):
+            raise ValueError(f"the C loop drives a voltage knee (damper or rotary), got {actuator!r}")
+        model = WALK_TAGS[actuator]
         lib = ctypes.CDLL(str(compiled_library()))
-        ode, outputs, power = (signature(lib, f"walk_mr_{n}") for n in ("ode", "outputs", "power"))
-        states = layout.walk_state()
+        ode, outputs, power = (signature(lib, f"walk_{model}_{n}") for n in ("ode", "outputs", "power"))
+        states = layout.walk_actuator_state(actuator)
         if ode.in_sizes[0] != states.size or outputs.out_sizes[0] != layout.WALK_OUTPUTS.size:
-            raise ValueError("walk_mr_ode does not have the layout's sizes")
+            raise ValueError(f"walk_{model}_ode does not have the layout's sizes")
         self.nx, self.ny, self.nq = states.size, outputs.out_sizes[0], power.out_sizes[0]
         self.np = ode.in_sizes[3]
         source = generated_source()
         controller = verified_file("c/walk_controller.c")
         header = verified_file("c/walk_controller.h")
         sigs = (ode, outputs, power)
-        tag = f"walkloop_{precision}"
+        tag = f"walkloop_{precision}" if actuator == "damper" else f"walkloop_{model}_{precision}"
         rk4 = render(
             WALK_TEMPLATES,
             "walk_rk4.c",
@@ -161,7 +177,7 @@ class WalkLoop:
             setup_offsets="\n".join(f"#define S_{f.upper()} {i}" for i, f in enumerate(SETUP_FIELDS)),
             ncfg=len(CONFIG_FIELDS),
             config_fields="\n".join(f"  cfg->{f} = (psym_walk_real)c[{i}];" for i, f in enumerate(CONFIG_FIELDS)),
-            i_u=states.index("u"),
+            i_u=states.index("u" if actuator == "damper" else "coil_current"),
             i_phi=Y.index("phi"),
             i_rate=Y.index("phidot"),
             i_load=Y.index("axial_load"),
@@ -184,7 +200,7 @@ class WalkLoop:
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_longlong] + [ctypes.c_void_p] * 11
         self._fn = fn
-        self.series, self.precision = series, precision
+        self.series, self.precision, self.actuator = series, precision, actuator
 
     def walk(
         self,

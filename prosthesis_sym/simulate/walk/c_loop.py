@@ -7,7 +7,8 @@ for the controllers a population needs (:data:`C_CONTROLLERS`: the phase-aware
 (:class:`~prosthesis_sym.simulate.walk.c_driver.WalkLoop`) instead of a
 Python loop over the 1 ms samples: the same initial state, the same wearer,
 the same events and fault, the same record, so the :class:`WalkRun` is the
-same. ``simulate_walk`` stays the reference: with the Python controller of the
+same, with the subject's knee (the paper's damper, or the rotary MR knee when
+``params.rotary_knee`` is set: :func:`~.simulation.knee_model`). ``simulate_walk`` stays the reference: with the Python controller of the
 same precision (``walk_controller_step``, double or ``single``) the two walks
 are equal to the bit (``tests/simulate/test_walk_c_loop.py``), as long as NumPy's float64
 ``cos`` and ``sin`` are the C library's (the heel strike's path offset is
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ... import validate
-from ...control.walk import WALK_SAMPLE_TIME, WalkControllerConfig, walk_config_values, walk_controller_config
+from ...control.walk import WALK_SAMPLE_TIME, WalkControllerConfig, walk_config_values
 from ...errors import InputError, ParameterError
 from ...parameters import ParameterSet
 from .c_driver import (
@@ -55,7 +56,12 @@ from .simulation import (
     Wearer,
     check_fault_at,
     check_strides,
+    coil_resistance,
     initial_state,
+    knee_controller_config,
+    knee_model,
+    knee_voltage_max,
+    walk_model_vector,
     wearer_array,
 )
 from .stepper import WearerSeries
@@ -67,8 +73,8 @@ C_CONTROLLERS = ("semi-active", "passive-0", "passive-max")
 
 
 @functools.lru_cache(maxsize=4)
-def _loop(knots: int, precision: str) -> WalkLoop:
-    return WalkLoop(WearerSeries(HARMONICS, PATH_HARMONICS, knots), precision)
+def _loop(knots: int, precision: str, actuator: str = "damper") -> WalkLoop:
+    return WalkLoop(WearerSeries(HARMONICS, PATH_HARMONICS, knots), precision, actuator=actuator)
 
 
 @dataclass(frozen=True)
@@ -76,6 +82,7 @@ class _Walk:
     """What one subject's walks share: the reference, the wearer's array, the start, the parameters."""
 
     params: ParameterSet
+    actuator: str
     wearer: Wearer
     reference: WalkingReference
     weight: float
@@ -93,7 +100,7 @@ class _Walk:
         if controller == "passive-0":
             kind = KIND_CONSTANT
         elif controller == "passive-max":
-            kind, volts = KIND_CONSTANT, self.params.damper.v_max
+            kind, volts = KIND_CONSTANT, knee_voltage_max(self.params)
         ref = self.reference
         return {
             "Ts": self.Ts,
@@ -114,13 +121,14 @@ class _Walk:
             "voltage": volts,
             "fault_stride": fault_stride,
             "fault_at": math.nan if fault_at is None else fault_at,
+            "start_resistance": coil_resistance(self.params) if self.actuator == "rotary" else 1.0,
         }
 
     def run(self, controller: str, result: WalkLoopResult, fault_time: float | None = None) -> WalkRun:
         n = result.command.size
         return WalkRun(
             controller=controller,
-            actuator="damper",
+            actuator=self.actuator,
             Ts=float(self.Ts),
             time=np.arange(n) * self.Ts,
             state=result.states,
@@ -154,16 +162,18 @@ def _prepare(
 ) -> _Walk:
     """:func:`simulate_walk`'s prelude: the reference, the start (its coil voltage set in C), the wearer."""
     wearer = wearer or Wearer()
-    p = params.walk_vector()  # a walking subject, or a ParameterError naming what is missing
+    actuator = knee_model(params, "damper")
+    p = walk_model_vector(params, actuator)  # a walking subject, or a ParameterError naming what is missing
     body = params.walk
     if body is None:  # walk_vector refuses it first; this tells the type checker
         raise ParameterError(f"{params.source}: not a walking subject (no walk parameters)")
     reference = walking_reference(params.leg.l[0], params.leg.l[1], cadence)
     weight = body.body_mass * params.leg.g
-    x0, hip_height = initial_state(params, reference, "damper", 0.0)
-    config = config or walk_controller_config(params.damper, body.body_mass, params.leg.g)
+    x0, hip_height = initial_state(params, reference, actuator, 0.0)
+    config = config or knee_controller_config(params)
     return _Walk(
         params=params,
+        actuator=actuator,
         wearer=wearer,
         reference=reference,
         weight=weight,
@@ -217,7 +227,7 @@ def simulate_walk_c(
     if fault_at is not None:
         fault_at = check_fault_at(fault_at)
         fault_stride = validate.integer("fault stride", fault_stride, minimum=1, maximum=strides - 1, error=InputError)
-    loop = _loop(walk.reference.other_leg_x.knots, precision)
+    loop = _loop(walk.reference.other_leg_x.knots, precision, walk.actuator)
     setup = walk.setup(controller, strides, fault_at, fault_stride)
     result = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, _config_array(walk.config), MODE_PLAIN)
     fault_time = _fault_time(result, fault_at, fault_stride) if fault_at is not None else None
@@ -270,7 +280,7 @@ def walk_and_fault(
         "fault stride", fault_stride, minimum=1, maximum=min(strides, fault_strides) - 1, error=InputError
     )
     walk = _prepare(params, cadence, wearer, config, Ts, substeps)
-    loop = _loop(walk.reference.other_leg_x.knots, precision)
+    loop = _loop(walk.reference.other_leg_x.knots, precision, walk.actuator)
     cfg = _config_array(walk.config)
     main = loop.walk(
         walk.setup("semi-active", strides, None, fault_stride), walk.p, walk.wearer_array, walk.x0, cfg, MODE_RECORD

@@ -104,7 +104,7 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
 
     fig, (ax, ax2) = figures.new_figure(2, 1, width=figures.PAGE_WIDTH, aspect=0.55, sharex=True)
     for run in runs:
-        if run.actuator != "damper":
+        if run.actuator == "torque":  # no coil
             continue
         curve = steady(run, run.voltage)
         if curve is not None:
@@ -149,7 +149,7 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
                 color=COLORS[run.controller],
                 label=FIGURE_NAMES[run.controller],
             )
-            if run.actuator == "damper":
+            if run.actuator != "torque":
                 ax2.step(run.time[near] - t0, run.voltage[near], where="post", color=COLORS[run.controller])
         ax.axhline(SAFE_STANCE_KNEE, color="0.4", lw=0.8, ls=":", label=f"{SAFE_STANCE_KNEE:g} deg")
         for a in (ax, ax2):

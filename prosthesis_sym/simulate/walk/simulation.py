@@ -32,6 +32,12 @@ had landed and drop the body onto it. The prosthesis' own stride time is
 therefore a result (:attr:`WalkMetrics.stride_time`), and ``cadence`` is the
 wearer's.
 
+The knee is the paper's MR damper, or, for a subject whose ``rotary_knee`` is
+set (``[knee] actuator = "rotary"``), the rotary MR knee (``walk_rotary_*``:
+its brake torque on the shank, its coil current a state): every voltage
+controller below then drives the rotary knee's coil, over [0, its driver's
+``voltage_max``] (:func:`knee_model`, :func:`knee_voltage_max`).
+
 Controllers (:data:`WALK_CONTROLLERS`), sampled at Ts = 1 ms with the output
 held; each senses only what its hardware could:
 
@@ -55,6 +61,7 @@ No SymPy.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -84,6 +91,12 @@ __all__ = [
     "Wearer",
     "hip_damping",
     "WALK_CONTROLLERS",
+    "knee_model",
+    "knee_voltage_max",
+    "knee_controller_config",
+    "walk_model_vector",
+    "knee_description",
+    "coil_resistance",
     "WalkCommand",
     "WalkController",
     "walk_controller",
@@ -305,17 +318,86 @@ class IdealTorque:
         return state, WalkCommand(torque, math.nan)
 
 
+def knee_model(params: ParameterSet, actuator: str) -> str:
+    """The loaded leg's model for a controller's ``actuator`` (:data:`~prosthesis_sym.symbolic.walk.ACTUATORS`):
+    a voltage (``"damper"``) drives the rotary knee's coil when the subject has one (``"rotary"``), else the
+    paper's damper; the ideal torque actuator stays ``"torque"``."""
+    if actuator == "damper" and params.rotary_knee is not None:
+        return "rotary"
+    return actuator
+
+
+def knee_voltage_max(params: ParameterSet) -> float:
+    """The largest coil voltage [V] of the subject's knee: the rotary knee's driver's ``voltage_max``, else the
+    paper's damper's ``v_max``."""
+    rotary = params.rotary_knee
+    return float(params.damper.v_max if rotary is None else rotary.voltage_max)
+
+
+def knee_controller_config(params: ParameterSet, safe_voltage: float | None = None) -> WalkControllerConfig:
+    """The semi-active controller's default configuration for the subject's knee
+    (:func:`~prosthesis_sym.control.walk.walk_controller_config`, its ``v_max`` :func:`knee_voltage_max`)."""
+    drive = dataclasses.replace(params.damper, v_max=knee_voltage_max(params))
+    return walk_controller_config(drive, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage)
+
+
+def knee_description(params: ParameterSet) -> dict[str, Any]:
+    """Which knee walks, for the tables and the JSON: ``actuator`` (a key of
+    :data:`~prosthesis_sym.parameters.KNEE_ACTUATORS`), ``name`` (the preset and its source), ``voltage_max`` [V]
+    (:func:`knee_voltage_max`), ``text`` (one phrase)."""
+    rotary = params.rotary_knee
+    if rotary is None:
+        name = params.damper.name
+        text = f"knee: the paper's damper {name} on a {params.knee.moment_arm * 100:g} cm arm"
+    else:
+        name = rotary.name
+        text = f"knee: rotary MR brake {name} (coil {coil_resistance(params):.2f} ohm)"
+    return {
+        "actuator": params.knee_actuator,
+        "name": name,
+        "voltage_max": knee_voltage_max(params),
+        "text": f"{text}, Vmax {knee_voltage_max(params):g} V",
+    }
+
+
+def walk_model_vector(params: ParameterSet, model: str) -> tuple[float, ...]:
+    """``p`` of the generated walking functions of ``model``
+    (:func:`~prosthesis_sym.model.layout.walk_actuator_parameters`): the walk vector, then for the rotary knee its
+    parameters."""
+    p = params.walk_vector()  # a walking subject, or a ParameterError naming what is missing
+    if model != "rotary":
+        return p
+    if params.rotary_knee is None:
+        raise ParameterError(f"{params.source}: the rotary knee's walk needs a rotary knee ([knee] actuator)")
+    return (*p, *params.rotary_knee.vector())
+
+
+@functools.lru_cache(maxsize=16)
+def _resistance(values: tuple[float, ...]) -> float:
+    from ...runtime.functions import load_function
+
+    return float(load_function("rotary_knee_power")(1.0, list(values)))
+
+
+def coil_resistance(params: ParameterSet) -> float:
+    """The rotary knee's coil resistance R [ohm] (the generated ``rotary_knee_power`` at 1 A: R i^2); 1 without a
+    rotary knee, so that ``v / coil_resistance`` is the initial actuator state of either knee (the damper's
+    filtered voltage u, the rotary coil's steady current)."""
+    rotary = params.rotary_knee
+    return 1.0 if rotary is None else _resistance(rotary.vector())
+
+
 def _constant(params, reference, wearer, config):
     return ConstantVoltage("constant", tuned_constant_voltage(params, wearer))
 
 
 WALK_CONTROLLERS = {
     "semi-active": lambda params, reference, wearer, config: PhaseAware(
-        "semi-active", config or walk_controller_config(params.damper, params.walking.body_mass, params.leg.g)
+        "semi-active", config or knee_controller_config(params)
     ),
     "constant": _constant,
     "passive-0": lambda params, reference, wearer, config: ConstantVoltage("passive-0", 0.0),
-    "passive-max": lambda params, reference, wearer, config: ConstantVoltage("passive-max", params.damper.v_max),
+    "passive-max": lambda params, reference, wearer, config: ConstantVoltage("passive-max", knee_voltage_max(params)),
     "torque": lambda params, reference, wearer, config: IdealTorque(
         "torque",
         reference,
@@ -363,11 +445,14 @@ class WalkRun:
 
     Attributes
     ----------
-    controller, actuator : str
+    controller : str
+    actuator : str
+        The loaded leg's model that walked (:data:`~prosthesis_sym.symbolic.walk.ACTUATORS`): ``"damper"`` (the
+        paper's), ``"rotary"`` or ``"torque"``.
     Ts : float [s]
     time : ndarray [s]
     state : ndarray, shape(n, nx)
-        The walking state (:func:`~prosthesis_sym.model.layout.walk_state` or ``walk_torque_state``).
+        The walking state (:func:`~prosthesis_sym.model.layout.walk_actuator_state`).
     outputs : ndarray, shape(n, ny)
         :data:`~prosthesis_sym.model.layout.WALK_OUTPUTS` at each sample.
     hip_torque : ndarray [N m]
@@ -379,7 +464,8 @@ class WalkRun:
     gait_state : ndarray of int
         The controller's gait state (:data:`~prosthesis_sym.control.walk.STATES`), -1 without one.
     work, alpha_term : ndarray [J]
-        ``W = int F xdot dt`` and ``R = int (alpha_dot / 2A) z^2 dt`` from the start (0 for the torque actuator).
+        ``W = int P dt`` (the damper's ``F xdot``, the rotary brake's ``tau_knee phidot``) and
+        ``R = int (alpha_dot / 2A) z^2 dt`` (0 but for the damper) from the start (0 for the torque actuator).
     heel_strikes, toe_offs : tuple of float [s]
         The prosthetic foot's events; the first heel strike is t = 0.
     fell : bool
@@ -426,8 +512,7 @@ class WalkRun:
 
     @property
     def hip_height(self) -> np.ndarray:
-        states = layout.walk_state() if self.actuator == "damper" else layout.walk_torque_state()
-        return self.state[:, states.index("hip_y")]
+        return self.state[:, layout.walk_actuator_state(self.actuator).index("hip_y")]
 
     @property
     def vgrf(self) -> np.ndarray:
@@ -436,7 +521,8 @@ class WalkRun:
 
     @property
     def passivity_margin(self) -> np.ndarray:
-        """``W - (S - S0) + R`` [J]: the energy dissipated inside the damper since the start, >= 0 (MODEL.md 5)."""
+        """``W - (S - S0) + R`` [J]: the energy dissipated inside the damper (or the rotary brake: ``W``) since the
+        start, >= 0 (MODEL.md 5)."""
         stored = self.output("S")
         return self.work - (stored - stored[0]) + self.alpha_term
 
@@ -454,8 +540,9 @@ def initial_state(
     """The state at the first heel strike and the hip's height [m] there: the reference's thigh, the knee extended
     (a prosthetic knee lands straight; Winter's intact knee lands at 4 deg), the foot at Winter's ankle angle, the
     heel just touching the ground, the body on its path's velocity, the damper relaxed (y = x, z = 0) at
-    ``voltage``. The height sets the body's path (:func:`wearer_array`): the straight prosthetic leg reaches the
-    ground at the reference's heel strike."""
+    ``voltage``, or the rotary knee's coil at the steady current of ``voltage`` (``v / R``,
+    :func:`coil_resistance`). ``actuator`` is the model (:func:`knee_model`). The height sets the body's path
+    (:func:`wearer_array`): the straight prosthetic leg reaches the ground at the reference's heel strike."""
     leg, body = params.leg, params.walking
     th1, w1 = float(reference.thigh_angle(0.0)), float(reference.thigh_angle(0.0, 1))
     th2, w2 = th1, w1 - float(reference.knee_flexion(0.0, 1))
@@ -477,8 +564,9 @@ def initial_state(
         "y": params.knee.x_mid + params.knee.moment_arm * (th2 - th1),
         "z": 0.0,
         "u": voltage,
+        "coil_current": voltage / coil_resistance(params) if actuator == "rotary" else 0.0,
     }
-    states = layout.walk_state() if actuator == "damper" else layout.walk_torque_state()
+    states = layout.walk_actuator_state(actuator)
     return np.array([values[n] for n in states.names]), -heel_y
 
 
@@ -566,15 +654,14 @@ def simulate_walk(
     if isinstance(controller, str):
         controller = walk_controller(controller, params, reference, wearer, config)
     weight = params.walking.body_mass * params.leg.g
-    stepper = _stepper(controller.actuator, reference.other_leg_x.knots)
+    model = knee_model(params, controller.actuator)
+    stepper = _stepper(model, reference.other_leg_x.knots)
     state0 = controller.start()
-    first = controller.step(state0, 0.0, 0.0, 0.0, 0.0)[1]  # the coil's voltage at the start (damper only)
-    x0, hip_height = initial_state(
-        params, reference, controller.actuator, first.voltage if controller.actuator == "damper" else 0.0
-    )
+    first = controller.step(state0, 0.0, 0.0, 0.0, 0.0)[1]  # the coil's voltage at the start (voltage only)
+    x0, hip_height = initial_state(params, reference, model, first.voltage if model != "torque" else 0.0)
     stepper.state[:] = 0.0
     stepper.state[: x0.size] = x0
-    stepper.p[:] = params.walk_vector()
+    stepper.p[:] = walk_model_vector(params, model)
     stepper.wearer[:] = wearer_array(params, reference, wearer, hip_height, weight)
     from .stepper import WEARER_FIELDS
 
@@ -630,7 +717,7 @@ def simulate_walk(
         outputs[k] = y
         inputs[k] = stepper.u
         command[k], voltage[k], gait[k] = cmd.held, cmd.voltage, cmd.state
-        if controller.actuator == "damper":
+        if model != "torque":
             quad[k] = stepper.state[nx : nx + 2]
         if len(heel_strikes) > strides:
             break
@@ -648,7 +735,7 @@ def simulate_walk(
     other = inputs[:n, 5:7]
     return WalkRun(
         controller=controller.name,
-        actuator=controller.actuator,
+        actuator=model,
         Ts=float(Ts),
         time=np.arange(n) * Ts,
         state=states[:n],
@@ -755,7 +842,7 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
             (nan, nan),
             nan,
             nan,
-            bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
+            bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator != "torque" else True,
             float(np.sqrt(np.mean(run.hip_torque**2))),
             float(np.max(np.abs(run.hip_torque))),
             (nan, nan),
@@ -809,7 +896,7 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
         vgrf_peaks_bw=(float(np.max(mean_grf[first_half])), float(np.max(mean_grf[second_half]))),
         vgrf_rms_bw=float(np.sqrt(np.mean((grf_at[stance_mask] - winter_grf[stance_mask]) ** 2))),
         stride_change_deg=float(max(changes)) if changes else nan,
-        passive=bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator == "damper" else True,
+        passive=bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator != "torque" else True,
         hip_torque_rms=float(np.sqrt(np.mean(hip**2))),
         hip_torque_peak=float(np.max(np.abs(hip))),
         support_rms_bw=_pair(np.sqrt(np.mean(support**2, axis=0))),
@@ -837,7 +924,7 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
         return m.knee_rms_deg if not m.fell and math.isfinite(m.knee_rms_deg) else 1e3 + v
 
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
-    lo, hi = 0.0, params.damper.v_max
+    lo, hi = 0.0, knee_voltage_max(params)
     c, d = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
     fc, fd = cost(c), cost(d)
     for _ in range(8):
@@ -1031,7 +1118,7 @@ def controller_from_settings(params: ParameterSet, settings: dict[str, float] | 
         return None
     safe = settings.get("safe_voltage")
     try:
-        return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe)
+        return knee_controller_config(params, safe_voltage=safe)
     except SpecificationError as exc:
         raise ParameterError(
             f"{validate.quote(params.source)}: [controller] safe_voltage = {safe:g} V: {exc}"
@@ -1067,15 +1154,14 @@ def safe_voltage_rule(params: ParameterSet, wearer: Wearer, steps: int = 8, stri
     :data:`SAFE_STANCE_KNEE`: bisection on [0, v_max] of the phase-aware controller's walk with the fault
     at 0 % of stride :data:`FIRST_STEADY_STRIDE`, its safe voltage the candidate. Returns v_max when even v_max does
     not keep the knee under the bound (the stiffest there is)."""
-    from ...control.walk import walk_controller_config
 
     def ok(voltage: float) -> bool:
-        config = walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=voltage)
+        config = knee_controller_config(params, safe_voltage=voltage)
         run = simulate_walk(params, "semi-active", strides, 1.0, wearer, config=config, fault_at=0.0)
         peak, fell = stance_after(run)
         return not fell and math.isfinite(peak) and peak < SAFE_STANCE_KNEE
 
-    low, high = 0.0, params.damper.v_max
+    low, high = 0.0, knee_voltage_max(params)
     if ok(low):
         return 0.0
     if not ok(high):

@@ -1,6 +1,6 @@
 """The loaded leg's RK4 over one sampling period, in C, with the wearer evaluated in C (``templates/walk_rk4.c``).
 
-The generated ``walk_mr_ode`` (or ``walk_torque_ode``) takes the wearer's
+The generated ``walk_mr_ode`` (or ``walk_torque_ode``, ``walk_rotary_ode``) takes the wearer's
 inputs ``u = (tau_hip, force_x, force_y)``; they depend on time and on the
 state (a PD of the hip, a PD of the body's path, the other leg's force), so
 the driver evaluates them at every RK4 stage from a flat array of the wearer's
@@ -21,7 +21,11 @@ from ...runtime.fastcall.driver import compile_template, compiled_library, gener
 WALK_TEMPLATES = "prosthesis_sym.simulate.walk"
 """The package whose ``templates/`` folder holds the walk's C drivers (``walk_rk4.c``, ``walk_loop.c``)."""
 
-__all__ = ["WalkStepper", "WEARER_FIELDS", "WearerSeries"]
+__all__ = ["WalkStepper", "WEARER_FIELDS", "WearerSeries", "WALK_TAGS"]
+
+WALK_TAGS = {"damper": "mr", "torque": "torque", "rotary": "rotary"}
+"""The generated functions of each loaded-leg model: ``walk_<tag>_ode``, ``_outputs`` and (but for the torque
+actuator) ``_power``."""
 
 WEARER_FIELDS = (
     "omega",
@@ -64,15 +68,16 @@ class WalkStepper:
 
     Parameters
     ----------
-    actuator : {"damper", "torque"}
-        ``walk_mr_*`` (with the damper's work and alpha term as quadratures) or ``walk_torque_*``.
+    actuator : {"damper", "torque", "rotary"}
+        ``walk_mr_*`` (with the damper's work and alpha term as quadratures), ``walk_torque_*`` or
+        ``walk_rotary_*`` (with the brake's work and a zero alpha term as quadratures).
     series : WearerSeries
     flags : tuple of str
 
     Attributes
     ----------
     state : ndarray
-        ``(x, W, R)`` for the damper, ``x`` for the torque actuator; advanced in place.
+        ``(x, W, R)`` for the damper and the rotary knee, ``x`` for the torque actuator; advanced in place.
     held, p, wearer : ndarray
         Input buffers: the knee's command, the walk parameters, the wearer's array.
     y : ndarray
@@ -82,18 +87,18 @@ class WalkStepper:
     """
 
     def __init__(self, actuator: str, series: WearerSeries, flags: tuple[str, ...] = ("-O2", "-fno-math-errno")):
-        tag = "mr" if actuator == "damper" else "torque"
+        tag = WALK_TAGS[actuator]
         lib = ctypes.CDLL(str(compiled_library()))
         ode = signature(lib, f"walk_{tag}_ode")
         outputs = signature(lib, f"walk_{tag}_outputs")
         sigs = [ode, outputs]
         nq = 0
         power_name = ode.name
-        if actuator == "damper":
-            power = signature(lib, "walk_mr_power")
+        if actuator != "torque":
+            power = signature(lib, f"walk_{tag}_power")
             sigs.append(power)
             nq, power_name = power.out_sizes[0], power.name
-        states = layout.walk_state() if actuator == "damper" else layout.walk_torque_state()
+        states = layout.walk_actuator_state(actuator)
         if ode.in_sizes[0] != states.size or outputs.out_sizes[0] != layout.WALK_OUTPUTS.size:
             raise ValueError(f"walk_{tag}_ode does not have the layout's sizes")
         self.nx, self.nq = states.size, nq

@@ -65,8 +65,8 @@ CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const
                                     long long* gait, double* quad, double* strikes, double* toes, long long* counts);
 
 /* One walk (see the file's comment). setup: SETUP_FIELDS; p: the walk parameters; wr0: the wearer's array at the
- * start; x0: the state at the first heel strike (its coil voltage is set here, from the controller's first
- * output); ccfg: the controller's configuration (CONFIG_FIELDS; phase-aware only). Arrays of S_N_MAX samples:
+ * start; x0: the state at the first heel strike (its knee actuator's state is set here, from the controller's
+ * first output over S_START_RESISTANCE: the damper's filtered voltage, or the rotary coil's steady current); ccfg: the controller's configuration (CONFIG_FIELDS; phase-aware only). Arrays of S_N_MAX samples:
  * states (NX each), outputs (NY), inputs (NU: tau_hip, force_x, force_y, support, other leg), command, voltage,
  * gait (-1 without a gait state), quad (W, R); strikes and toes hold S_STRIDES + 2 times each.
  * mode MODE_RECORD: a walk without a fault that writes the snapshot at heel strike S_FAULT_STRIDE, before that
@@ -124,7 +124,7 @@ CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const
       start = setup[S_VOLTAGE];
     }
 #if NQ > 0
-    x[I_U] = start;
+    x[I_U] = start / setup[S_START_RESISTANCE]; /* the filtered voltage (over 1), or the coil's steady current */
 #else
     (void)start;
 #endif
