@@ -155,7 +155,10 @@ RK4_SUBSTEPS = 4
 """RK4 steps per 1 ms sample (250 us): the stiffest modes are the damper's hysteresis (about -4e3 1/s at 1 cm) and
 the heel and ball on the ground (about -3e3 1/s), inside RK4's bound 2.79/|lambda| ~ 0.7 ms; over ten strides the
 knee's metrics agree with 8 and 32 steps per sample to 0.01 deg, and the knee angle with 16 steps to 0.5 deg at every
-sample (tests/simulate/test_walk.py)."""
+sample (tests/simulate/test_walk.py). The rotary knee needs them too, though its coil (L/R up to 15 ms below the
+driver's current limit) is slow: its brake's smooth yield (about 110 N m s/rad at zero rate at 3.2 A) and the
+ground are not; over ten strides its knee angle agrees with 32 steps per sample to 0.01 deg at every sample with 4
+steps, and is 1 deg off with 2 (tests/simulate/test_walk_rotary.py)."""
 CONTACT_ON = 0.02
 """Heel strike: the prosthetic foot's vertical ground reaction rises above this fraction of body weight, after the
 foot has been off the ground."""
@@ -328,10 +331,18 @@ def knee_model(params: ParameterSet, actuator: str) -> str:
 
 
 def knee_voltage_max(params: ParameterSet) -> float:
-    """The largest coil voltage [V] of the subject's knee: the rotary knee's driver's ``voltage_max``, else the
-    paper's damper's ``v_max``."""
+    """The largest coil voltage [V] a controller holds on the subject's knee: the paper's damper's ``v_max``, or,
+    for the rotary knee, the voltage whose steady current is the driver's ``current_max`` (``R current_max``,
+    :func:`coil_resistance`), unless the supply ``voltage_max`` is lower.
+
+    The voltage is held over a sample and the model has no current limit, so a held ``voltage_max`` would drive
+    the default preset's coil to ``voltage_max / R`` = 10.4 A, three times its driver's 3.2 A, deep into the
+    housing's saturation, where the differential inductance has fallen from 34 mH to 0.07 mH (L/R from 15 ms to
+    32 us): a current no driver gives, and a coil stiffer than the walk's RK4 step resolves."""
     rotary = params.rotary_knee
-    return float(params.damper.v_max if rotary is None else rotary.voltage_max)
+    if rotary is None:
+        return float(params.damper.v_max)
+    return float(min(rotary.voltage_max, coil_resistance(params) * rotary.current_max))
 
 
 def knee_controller_config(params: ParameterSet, safe_voltage: float | None = None) -> WalkControllerConfig:
@@ -356,7 +367,7 @@ def knee_description(params: ParameterSet) -> dict[str, Any]:
         "actuator": params.knee_actuator,
         "name": name,
         "voltage_max": knee_voltage_max(params),
-        "text": f"{text}, Vmax {knee_voltage_max(params):g} V",
+        "text": f"{text}, Vmax {knee_voltage_max(params):.3g} V",
     }
 
 

@@ -1,0 +1,165 @@
+"""The walk on the rotary MR knee: the Python stepper and the C loop walk the same walk, the semi-active knee walks
+ten strides without a fall, the brake only dissipates, the fixed step resolves it, the command line selects it.
+
+The C loop and ``simulate_walk`` perform the same floating-point operations in the same order (as for the paper's
+damper, ``tests/simulate/test_walk_c_loop.py``), so their comparison is of the bytes, with no tolerance. A subject
+other than the default (1.6 m, 70 kg, a brake off its preset's plates and coil) so that nothing the default hides
+passes by accident.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from prosthesis_sym.cli import main
+from prosthesis_sym.model import layout
+from prosthesis_sym.parameters import rotary_knee_preset, walking_subject, with_knee
+from prosthesis_sym.runtime.compiler import find_compiler
+from prosthesis_sym.simulate.walk import RK4_SUBSTEPS, WalkRun, simulate_walk, walk_metrics
+from prosthesis_sym.simulate.walk.c_loop import simulate_walk_c
+from prosthesis_sym.simulate.walk.simulation import coil_resistance, knee_controller_config, knee_voltage_max
+
+pytestmark = [
+    pytest.mark.compiler,
+    pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine"),
+]
+
+ARRAYS = ("time", "state", "outputs", "hip_torque", "other_leg", "support", "command", "voltage", "gait_state")
+ARRAYS += ("work", "alpha_term")
+COIL = layout.walk_rotary_state().index("coil_current")
+
+
+@pytest.fixture(scope="module")
+def subject():
+    brake = dataclasses.replace(rotary_knee_preset(), surfaces=18.0, r_outer=0.044, turns=60.0, name="perturbed")
+    return walking_subject(1.6, 70.0, rotary_knee=brake)
+
+
+@pytest.fixture(scope="module")
+def default_rotary():
+    return with_knee(walking_subject(), "rotary")
+
+
+@pytest.fixture(scope="module")
+def semi_run(default_rotary):
+    return simulate_walk(default_rotary, "semi-active", 10)
+
+
+def assert_same_walk(got: WalkRun, want: WalkRun) -> None:
+    for name in ARRAYS:
+        a, b = getattr(got, name), getattr(want, name)
+        assert a.shape == b.shape and a.dtype == b.dtype, name
+        assert a.tobytes() == b.tobytes(), (name, np.flatnonzero(a.ravel() != b.ravel())[:5])
+    assert got.heel_strikes == want.heel_strikes and got.toe_offs == want.toe_offs
+    assert (got.fell, got.actuator, got.controller) == (want.fell, want.actuator, want.controller)
+
+
+@pytest.mark.parametrize("controller", ["semi-active", "passive-0", "passive-max"])
+def test_the_c_loop_walks_the_python_steppers_rotary_walk_to_the_bit(subject, controller):
+    python = simulate_walk(subject, controller, 3)
+    assert python.actuator == "rotary"
+    assert_same_walk(simulate_walk_c(subject, controller, 3), python)
+
+
+def test_the_coil_starts_at_the_steady_current_of_the_first_command(subject):
+    run = simulate_walk(subject, "passive-max", 1)
+    volts = knee_voltage_max(subject)
+    assert run.state[0, COIL] == volts / coil_resistance(subject)
+    assert run.state[0, COIL] == pytest.approx(subject.rotary_knee.current_max, rel=1e-12)  # R i_max held
+
+
+def test_the_voltage_controllers_drive_the_coil_within_the_drivers_current(subject):
+    """The controllers' largest voltage is the one whose steady current is the driver's current_max, so from any
+    current below it the coil current stays below it (to the RK4's rounding)."""
+    assert knee_controller_config(subject).v_max == knee_voltage_max(subject)
+    assert knee_voltage_max(subject) <= subject.rotary_knee.voltage_max
+    run = simulate_walk(subject, "semi-active", 3)
+    assert np.all(run.voltage <= knee_voltage_max(subject)) and np.all(run.voltage >= 0.0)
+    assert np.max(run.state[:, COIL]) <= subject.rotary_knee.current_max * (1 + 1e-9)
+
+
+def test_ten_semi_active_strides_on_the_rotary_knee_walk_without_a_fall(semi_run):
+    m = walk_metrics(semi_run)
+    assert not semi_run.fell and len(semi_run.heel_strikes) == 11
+    assert semi_run.actuator == "rotary"
+    assert np.max(semi_run.state[:, COIL]) > 1.0  # A: the controller did drive the coil
+    assert m.passive
+
+
+def test_the_brake_only_dissipates(semi_run):
+    """``P = tau_knee phidot`` is the power into the brake: >= 0 at every sample (its torque has the sign of the
+    knee rate, so the power it gives the leg, ``-P``, is never positive), and its integral W never decreases."""
+    power = semi_run.output("P")
+    torque, rate = semi_run.output("tau_d"), semi_run.output("phidot")
+    assert np.all(power >= 0.0)
+    assert np.array_equal(power == 0.0, torque * rate == 0.0)
+    assert np.all(np.diff(semi_run.work) >= 0.0)
+    assert np.all(semi_run.output("S") == 0.0) and np.all(semi_run.alpha_term == 0.0)
+
+
+def test_the_fixed_step_agrees_with_an_eight_times_finer_step(default_rotary):
+    """The semi-active walk's knee angle at every sample with RK4_SUBSTEPS and with 8 times as many (the
+    docstring of RK4_SUBSTEPS: 0.01 deg measured; the damper's test allows 0.5 deg against a 4 times finer step)."""
+    coarse = simulate_walk(default_rotary, "semi-active", 2)
+    fine = simulate_walk(default_rotary, "semi-active", 2, substeps=8 * RK4_SUBSTEPS)
+    n = min(coarse.time.size, fine.time.size)
+    assert coarse.heel_strikes == pytest.approx(fine.heel_strikes, abs=2 * coarse.Ts)
+    assert np.max(np.abs(np.degrees(coarse.knee_flexion[:n] - fine.knee_flexion[:n]))) < 0.5
+
+
+def test_the_ideal_torque_actuator_stays_the_torque_model_with_a_rotary_knee(subject):
+    run = simulate_walk(subject, "torque", 1)
+    assert run.actuator == "torque" and run.state.shape[1] == layout.walk_torque_state().size
+
+
+def _rotary_file(tmp_path, extra: str = "") -> str:
+    path = tmp_path / "rotary.toml"
+    path.write_text('[knee]\nactuator = "rotary"\n' + extra)
+    return str(path)
+
+
+def test_simulate_walk_walks_the_params_files_rotary_knee_and_says_so(tmp_path, capsys):
+    argv = ["simulate", "walk", "--controller", "passive-0", "--strides", "1", "--json", "-"]
+    assert main([*argv, "--params", _rotary_file(tmp_path)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["knee"]["actuator"] == "rotary" and data["knee"]["name"] == "rotary"
+    assert main([*argv, "--knee", "rotary"]) == 0
+    assert json.loads(capsys.readouterr().out)["knee"] == data["knee"]
+    assert main([*argv]) == 0
+    assert json.loads(capsys.readouterr().out)["knee"]["actuator"] == "paper"
+    assert main(["simulate", "walk", "--controller", "passive-0", "--strides", "1", "--knee", "rotary"]) == 0
+    assert "knee: rotary MR brake rotary" in capsys.readouterr().out
+
+
+def test_knee_paper_walks_the_damper_whatever_the_file_says(tmp_path, capsys):
+    argv = ["simulate", "walk", "--controller", "passive-0", "--strides", "1", "--json", "-", "--knee", "paper"]
+    assert main([*argv, "--params", _rotary_file(tmp_path)]) == 0
+    assert json.loads(capsys.readouterr().out)["knee"]["actuator"] == "paper"
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ("[knee.rotary]\nsurfaces = 0.0\n", "surfaces"),
+        ("[knee.rotary]\nsurfaces = 2.5\n", "surfaces must be a whole number"),
+        ("[knee.rotary]\nr_inner = 0.05\n", "r_inner = 0.05 m must be less than r_outer"),
+        ("[knee.rotary]\ngap = -1e-4\n", "gap"),
+        ("[knee.rotary]\nplates = 20\n", "unknown key(s) in [knee.rotary]: plates"),
+    ],
+)
+def test_a_bad_rotary_knee_in_the_params_file_is_one_line_and_status_2(extra, message, tmp_path, capsys):
+    assert main(["simulate", "walk", "--params", _rotary_file(tmp_path, extra), "--strides", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_an_unknown_knee_is_one_line_and_status_2(capsys):
+    with pytest.raises(SystemExit) as exit_:  # argparse's choices: its exit, through the one-line parser
+        main(["simulate", "walk", "--knee", "hydraulic"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--knee" in err[0], err
