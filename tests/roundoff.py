@@ -68,7 +68,8 @@ def running_error(
     Parameters
     ----------
     exprs : sequence of Expr
-        Built from ``Add``, ``Mul``, ``Pow``, ``sin``, ``cos``, ``tanh``, ``asinh``, ``Abs``, numbers and symbols.
+        Built from ``Add``, ``Mul``, ``Pow``, ``sin``, ``cos``, ``tanh``, ``asinh``, ``exp``, ``cosh``, ``Abs``,
+        numbers and symbols.
     values : mapping of Symbol to array, shape(N,)
         The value of every free symbol at each point.
     errors : mapping of Symbol to array, shape(N,), optional
@@ -90,9 +91,9 @@ def running_error(
             return hit
         if e.is_Symbol:
             out = (np.broadcast_to(np.asarray(values[e], float), (count,)), errors.get(e, zero))
-        elif e.is_Number:
+        elif e.is_Number or e.is_NumberSymbol:  # a NumberSymbol (pi) is printed rounded to a double
             v = np.full(count, float(e))
-            out = (v, zero if _dyadic(e) else np.abs(v))
+            out = (v, zero if e.is_Number and _dyadic(e) else np.abs(v))
         elif isinstance(e, (sp.Add, sp.Mul)):
             parts = [visit(a) for a in e.args]
             v, err = parts[0]
@@ -121,9 +122,13 @@ def running_error(
         elif isinstance(e, sp.Abs):
             a, ea = visit(e.args[0])
             out = (np.abs(a), ea)
-        elif isinstance(e, (sp.sin, sp.cos, sp.tanh, sp.asinh)):
+        elif isinstance(e, (sp.sin, sp.cos, sp.tanh, sp.asinh, sp.exp, sp.cosh)):
             a, ea = visit(e.args[0])
-            if isinstance(e, sp.sin):
+            if isinstance(e, sp.exp):
+                v = slope = np.exp(a)
+            elif isinstance(e, sp.cosh):
+                v, slope = np.cosh(a), np.sinh(a)
+            elif isinstance(e, sp.sin):
                 v, slope = np.sin(a), np.cos(a)
             elif isinstance(e, sp.cos):
                 v, slope = np.cos(a), np.sin(a)

@@ -25,7 +25,7 @@ import pytest
 import sympy as sp
 
 from prosthesis_sym.model import layout
-from prosthesis_sym.parameters import walking_subject
+from prosthesis_sym.parameters import rotary_knee_preset, walking_subject
 from prosthesis_sym.runtime.compiler import find_compiler
 from prosthesis_sym.runtime.functions import load_function, manifest
 from prosthesis_sym.symbolic.walk import derive_walk
@@ -108,7 +108,7 @@ def symbol_values(m, x: np.ndarray, p: np.ndarray, u=None, command=None) -> dict
     """Arrays of the model's symbols at N points (x: N rows of the state; p: one vector or N rows)."""
     x = np.atleast_2d(x)
     count = len(x)
-    p = np.broadcast_to(p, (count, PARAMS.size))
+    p = np.broadcast_to(p, (count, len(m.params)))
     values = {s: x[:, i] for i, s in enumerate(m.state[: x.shape[1]])}
     values.update({s: p[:, i] for i, s in enumerate(m.params)})
     if u is not None:
@@ -537,10 +537,13 @@ def _reference_points(actuator: str):
     dict
         ``x, u, command, p`` (N rows each) and, per quantity, ``(value, E)`` arrays.
     """
-    rng = np.random.default_rng(24 if actuator == "damper" else 7)
+    rng = np.random.default_rng({"damper": 24, "torque": 7, "rotary": 11}[actuator])
     m = model(actuator)
     count = 16
     p = np.array([walk_vector(*SUBJECTS[k % len(SUBJECTS)]) for k in range(count)])
+    if actuator == "rotary":  # the brake's parameters: the preset's, each scaled by 0.8 to 1.25
+        brake = np.array(rotary_knee_preset().vector())
+        p = np.column_stack([p, brake * np.exp(rng.uniform(np.log(0.8), np.log(1.25), (count, brake.size)))])
     x = np.vstack([plausible_states(rng, 1, p[k], "stance" if k % 4 else "air") for k in range(count)])
     if actuator == "damper":  # the damper's state: y near the piston, z away from 0 (|z|**(n-1)), u in range
         piston = p[:, PARAMS.index("x_mid")] + p[:, PARAMS.index("moment_arm")] * (x[:, 6] - x[:, 4])
@@ -554,6 +557,9 @@ def _reference_points(actuator: str):
             ]
         )
         command = rng.uniform(0.0, 2.25, count)
+    elif actuator == "rotary":  # the coil current through its linear range into the housing's saturation
+        x = np.column_stack([x, rng.uniform(0.0, 6.0, count)])
+        command = rng.uniform(0.0, 24.0, count)
     else:
         command = rng.uniform(-60.0, 60.0, count)
     u = np.column_stack([rng.uniform(-80, 80, count), rng.uniform(-300, 300, count), rng.uniform(-300, 900, count)])
@@ -622,6 +628,9 @@ WALK_FUNCTIONS = {  # generated name: (actuator, reference key, arguments of poi
     "walk_mr_ode": ("damper", "ode", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
     "walk_mr_outputs": ("damper", "outputs", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
     "walk_mr_power": ("damper", "power", lambda r, k: (r["x"][k], r["command"][k], r["p"][k])),
+    "walk_rotary_ode": ("rotary", "ode", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
+    "walk_rotary_outputs": ("rotary", "outputs", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
+    "walk_rotary_power": ("rotary", "power", lambda r, k: (r["x"][k], r["command"][k], r["p"][k])),
     "walk_mass_matrix": ("torque", "mass_matrix", lambda r, k: (r["x"][k][0 : 2 * NQ : 2], r["p"][k])),
     "walk_bias": ("torque", "bias", lambda r, k: (r["x"][k][: 2 * NQ], r["p"][k])),
 }
