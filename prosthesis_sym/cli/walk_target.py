@@ -88,7 +88,7 @@ def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fa
     """
     from ..embedded.pil import pil_controller, python_float_controller, same_walk
     from ..embedded.toolchain import DEBIAN_PACKAGES, TargetError, missing_tools
-    from ..simulate.walk.simulation import simulate_walk
+    from ..simulate.walk.simulation import knee_controller_config, simulate_walk
 
     missing = missing_tools()
     if missing:
@@ -96,7 +96,7 @@ def walk_on_target(params, target: str, strides: int, cadence: float, wearer, fa
             f"--controller-target needs {', '.join(missing)} (install {' '.join(DEBIAN_PACKAGES)}: make tools)"
         )
     start = time.perf_counter()
-    controller = pil_controller(params, target, config)
+    controller = pil_controller(params, target, config or knee_controller_config(params))  # the knee's v_max
     try:
         with controller:
             run = simulate_walk(params, controller, strides, cadence, wearer, fault_at=fault_at)
