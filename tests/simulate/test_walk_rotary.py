@@ -132,7 +132,7 @@ def test_simulate_walk_walks_the_params_files_rotary_knee_and_says_so(tmp_path, 
     assert main([*argv]) == 0
     assert json.loads(capsys.readouterr().out)["knee"]["actuator"] == "paper"
     assert main(["simulate", "walk", "--controller", "passive-0", "--strides", "1", "--knee", "rotary"]) == 0
-    assert "knee: rotary MR brake rotary" in capsys.readouterr().out
+    assert "rotary MR knee rotary (coil" in capsys.readouterr().out
 
 
 def test_knee_paper_walks_the_damper_whatever_the_file_says(tmp_path, capsys):

@@ -357,18 +357,14 @@ def knee_description(params: ParameterSet) -> dict[str, Any]:
     :data:`~prosthesis_sym.parameters.KNEE_ACTUATORS`), ``name`` (the preset and its source), ``voltage_max`` [V]
     (:func:`knee_voltage_max`), ``text`` (one phrase)."""
     rotary = params.rotary_knee
+    volts = knee_voltage_max(params)
     if rotary is None:
         name = params.damper.name
-        text = f"knee: the paper's damper {name} on a {params.knee.moment_arm * 100:g} cm arm"
+        text = f"moment arm {params.knee.moment_arm * 100:g} cm, damper {name} (Vmax {volts:g} V)"
     else:
         name = rotary.name
-        text = f"knee: rotary MR brake {name} (coil {coil_resistance(params):.2f} ohm)"
-    return {
-        "actuator": params.knee_actuator,
-        "name": name,
-        "voltage_max": knee_voltage_max(params),
-        "text": f"{text}, Vmax {knee_voltage_max(params):.3g} V",
-    }
+        text = f"rotary MR knee {name} (coil {coil_resistance(params):.2f} ohm, Vmax {volts:.3g} V)"
+    return {"actuator": params.knee_actuator, "name": name, "voltage_max": volts, "text": text}
 
 
 def walk_model_vector(params: ParameterSet, model: str) -> tuple[float, ...]:
