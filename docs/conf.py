@@ -8,6 +8,7 @@ from the code by ``_ext/psym_tables.py``. The figures are committed copies under
 """
 
 import re
+import shutil
 import sys
 from pathlib import Path
 
@@ -36,6 +37,10 @@ exclude_patterns = ["_build", "jupyter_execute"]
 templates_path = ["_templates"]
 
 autosummary_generate = True
+# autosummary writes its stubs into the source folder and never removes one: a module that moved would leave a
+# stub naming its old path, and the build would fail on an import error in a working copy (a clean clone has none).
+# The stubs are derived, so every build starts without them.
+shutil.rmtree(Path(__file__).resolve().parent / "_autosummary", ignore_errors=True)
 autosummary_imported_members = False
 autodoc_default_options = {"members": True, "show-inheritance": False}
 # numpydoc renders the Parameters/Returns sections; its class members come from autosummary's pages.
