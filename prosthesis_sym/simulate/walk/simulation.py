@@ -93,6 +93,8 @@ __all__ = [
     "WALK_CONTROLLERS",
     "knee_model",
     "knee_voltage_max",
+    "ROTARY_WALK_SETTINGS",
+    "rotary_walk_config",
     "knee_controller_config",
     "walk_model_vector",
     "knee_description",
@@ -125,6 +127,10 @@ __all__ = [
     "SAFE_STANCE_KNEE",
     "WALK_TARGETS",
     "walk_targets",
+    "WALK_TARGET_BOUNDS",
+    "HOLD_MARGIN_DEG",
+    "BUCKLE_DEG",
+    "HELD_STANCE_DEG",
     "controller_from_settings",
     "FALLEN",
     "PhaseAware",
@@ -345,9 +351,55 @@ def knee_voltage_max(params: ParameterSet) -> float:
     return float(min(rotary.voltage_max, coil_resistance(params) * rotary.current_max))
 
 
+ROTARY_WALK_SETTINGS: dict[str, float] = {
+    "v_stance_flexion": 0.105,
+    "v_stance_extension": 0.059,
+    "v_preswing": 0.048,
+    "swing_brake_start": 48.8,
+    "swing_brake_full": 66.7,
+    "v_terminal": 0.334,
+    "terminal_start": 16.3,
+    "load_fraction": 0.701,
+    "unload_fraction": 0.44,
+}
+"""The walking controller's settings for the rotary knee: voltages (``v_*``) as fractions of the knee's
+:func:`knee_voltage_max`, angles in degrees, load thresholds as fractions of the body weight
+(:class:`~prosthesis_sym.control.walk.WalkControllerConfig`'s fields). Read by :func:`knee_controller_config`
+for any subject with a rotary knee; the paper's damper keeps the controller's own defaults.
+
+The same state machine as for the paper's damper, its thresholds set for a brake: the rotary knee's yield
+torque does not fall with the rate as a viscous damper's force does, so the stance flexion is resisted at about
+a tenth of the voltage (a yielding knee, 18 to 20 deg of stance flexion; at full current it locks the straight
+knee and the heel strike's load peak rises past 1.4 BW), the swing brake starts later, and the terminal damping
+acts only over the last 16 deg. Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine
+settings on the default subject, scored by how far each walking target of :func:`walking_targets` is missed;
+its docstring gives the command and the result)."""
+
+_ANGLE_SETTINGS = ("swing_brake_start", "swing_brake_full", "terminal_start")
+
+
+def rotary_walk_config(params: ParameterSet, settings: dict[str, float], safe_voltage: float | None = None):
+    """:func:`~prosthesis_sym.control.walk.walk_controller_config` for the subject's knee from settings in the
+    units of :data:`ROTARY_WALK_SETTINGS` (voltages as fractions of :func:`knee_voltage_max`, angles [deg])."""
+    v_max = knee_voltage_max(params)
+    values = {}
+    for name, value in settings.items():
+        if name.startswith("v_"):
+            values[name] = float(value) * v_max
+        elif name in _ANGLE_SETTINGS:
+            values[name] = math.radians(float(value))
+        else:
+            values[name] = float(value)
+    drive = dataclasses.replace(params.damper, v_max=v_max)
+    return walk_controller_config(drive, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage, **values)
+
+
 def knee_controller_config(params: ParameterSet, safe_voltage: float | None = None) -> WalkControllerConfig:
     """The semi-active controller's default configuration for the subject's knee
-    (:func:`~prosthesis_sym.control.walk.walk_controller_config`, its ``v_max`` :func:`knee_voltage_max`)."""
+    (:func:`~prosthesis_sym.control.walk.walk_controller_config`, its ``v_max`` :func:`knee_voltage_max`): the
+    controller's defaults for the paper's damper, :data:`ROTARY_WALK_SETTINGS` for a rotary knee."""
+    if params.rotary_knee is not None:
+        return rotary_walk_config(params, ROTARY_WALK_SETTINGS, safe_voltage)
     drive = dataclasses.replace(params.damper, v_max=knee_voltage_max(params))
     return walk_controller_config(drive, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage)
 
@@ -985,67 +1037,107 @@ WALK_TARGETS = (
 others compare walks (0 V against the semi-active knee, a weak hip, other cadences)."""
 
 
+WALK_TARGET_BOUNDS: dict[str, tuple[float, float]] = {
+    "stance_peak_deg": (10.0, 25.0),
+    "stance_peak_pct": (8.0, 20.0),
+    "swing_peak_deg": (55.0, 70.0),
+    "swing_peak_pct": (65.0, 78.0),
+    "heel_strike_knee_deg": (-5.0, 5.0),
+    "knee_rms_deg": (0.0, 8.0),
+    "loading_pct": (0.0, 3.0),
+    "vgrf_peaks_bw": (0.9, 1.3),
+    "vgrf_rms_bw": (0.0, 0.2),
+    "stride_change_deg": (0.0, 1.0),
+    "support_rms_bw": (0.0, 0.15),
+}
+"""The closed ranges of the metrics (:class:`WalkMetrics`' names; a pair's values each) that :func:`walk_targets`
+asks for: Winter's normal gait's stance and swing peaks and their timing, the knee straight at heel strike, its
+RMS against Winter's mean, the vertical ground reaction's two peaks of normal gait (about 1.1 to 1.2 BW) and its
+RMS against Winter's over stance, the limit cycle, the support's share."""
+
+
+HOLD_MARGIN_DEG = 5.0
+"""How much more the stance knee must flex at 0 V than under the semi-active controller [deg]: what holding it means."""
+BUCKLE_DEG = 35.0
+"""A stance knee past this flexion [deg] has buckled (with the weak hip, 0 V must: the knee is what holds the leg)."""
+HELD_STANCE_DEG = 25.0
+"""The most stance flexion [deg] a held knee may reach with the weak hip."""
+
+
+def _bounded(m: WalkMetrics, name: str) -> bool:
+    low, high = WALK_TARGET_BOUNDS[name]
+    value = getattr(m, name)
+    values = value if isinstance(value, tuple) else (value,)
+    return all(_within(v, low, high) for v in values)
+
+
+def _range_text(name: str, unit: str) -> str:
+    low, high = WALK_TARGET_BOUNDS[name]
+    return f"{low:g} to {high:g}{unit}"
+
+
 def walk_targets(m: WalkMetrics, label: str = "semi-active") -> dict[str, Target]:
     """The gait targets that one walk's metrics ``m`` meet or not, by key of :data:`WALK_TARGETS` (named
-    ``"<label>: ..."``): the knee's stance and swing peaks (value and timing), the knee at heel strike, the knee's
-    RMS against Winter's mean, the loading after heel strike, the vertical ground reaction's peaks and RMS over
-    stance, the stride-to-stride change (the limit cycle), passivity and the support's RMS. An undefined metric
-    (NaN: too few strides) meets none."""
+    ``"<label>: ..."``), each a range of :data:`WALK_TARGET_BOUNDS`: the knee's stance and swing peaks (value and
+    timing), the knee at heel strike, the knee's RMS against Winter's mean, the loading after heel strike, the
+    vertical ground reaction's peaks and RMS over stance, the stride-to-stride change (the limit cycle), passivity
+    and the support's RMS. An undefined metric (NaN: too few strides) meets none."""
+    high = {name: bounds[1] for name, bounds in WALK_TARGET_BOUNDS.items()}
     return {
         "stance_peak": Target(
             f"{label}: stance flexion peak",
             f"{m.stance_peak_deg:.1f} deg at {m.stance_peak_pct:.0f} %",
-            "10 to 25 deg at 8 to 20 %",
-            _within(m.stance_peak_deg, 10, 25) and _within(m.stance_peak_pct, 8, 20),
+            f"{_range_text('stance_peak_deg', '')} deg at {_range_text('stance_peak_pct', ' %')}",
+            _bounded(m, "stance_peak_deg") and _bounded(m, "stance_peak_pct"),
         ),
         "swing_peak": Target(
             f"{label}: swing flexion peak",
             f"{m.swing_peak_deg:.1f} deg at {m.swing_peak_pct:.0f} %",
-            "55 to 70 deg at 65 to 78 %",
-            _within(m.swing_peak_deg, 55, 70) and _within(m.swing_peak_pct, 65, 78),
+            f"{_range_text('swing_peak_deg', '')} deg at {_range_text('swing_peak_pct', ' %')}",
+            _bounded(m, "swing_peak_deg") and _bounded(m, "swing_peak_pct"),
         ),
         "heel_strike": Target(
             f"{label}: knee at heel strike",
             f"{m.heel_strike_knee_deg:.1f} deg",
-            "within 5 deg of full extension",
-            _within(m.heel_strike_knee_deg, -5, 5),
+            f"within {high['heel_strike_knee_deg']:g} deg of full extension",
+            _bounded(m, "heel_strike_knee_deg"),
         ),
         "knee_rms": Target(
             f"{label}: knee RMS against Winter",
             f"{m.knee_rms_deg:.1f} deg",
-            "<= 8 deg",
-            _within(m.knee_rms_deg, 0, 8),
+            f"<= {high['knee_rms_deg']:g} deg",
+            _bounded(m, "knee_rms_deg"),
         ),
         "loading": Target(
             f"{label}: loading after heel strike",
             f"{m.loading_pct:.0f} % of the cycle",
-            f"<= 3 % (vGRF > {LOADING_LEVEL:g} BW)",
-            _within(m.loading_pct, 0, 3),
+            f"<= {high['loading_pct']:g} % (vGRF > {LOADING_LEVEL:g} BW)",
+            _bounded(m, "loading_pct"),
         ),
         "vgrf_peaks": Target(
             f"{label}: vGRF peaks",
             f"{m.vgrf_peaks_bw[0]:.2f} and {m.vgrf_peaks_bw[1]:.2f} BW",
-            "0.9 to 1.4 BW each",
-            all(_within(v, 0.9, 1.4) for v in m.vgrf_peaks_bw),
+            f"{_range_text('vgrf_peaks_bw', ' BW')} each",
+            _bounded(m, "vgrf_peaks_bw"),
         ),
         "vgrf_rms": Target(
             f"{label}: vGRF RMS over stance",
             f"{m.vgrf_rms_bw:.2f} BW",
-            "<= 0.2 BW",
-            _within(m.vgrf_rms_bw, 0, 0.2),
+            f"<= {high['vgrf_rms_bw']:g} BW",
+            _bounded(m, "vgrf_rms_bw"),
         ),
         "stride_change": Target(
             f"{label}: stride-to-stride change",
             f"{m.stride_change_deg:.2f} deg RMS",
-            f"<= 1 deg after stride {FIRST_STEADY_STRIDE}",
-            _within(m.stride_change_deg, 0, 1.0),
+            f"<= {high['stride_change_deg']:g} deg after stride {FIRST_STEADY_STRIDE}",
+            _bounded(m, "stride_change_deg"),
         ),
         "passivity": Target(f"{label}: passivity on every stride", "yes" if m.passive else "NO", "yes", m.passive),
         "support": Target(
             f"{label}: support",
             f"{m.support_rms_bw[0]:.3f} / {m.support_rms_bw[1]:.3f} BW RMS",
-            "<= 0.15 BW RMS each",
-            all(_within(v, 0, 0.15) for v in m.support_rms_bw),
+            f"<= {high['support_rms_bw']:g} BW RMS each",
+            _bounded(m, "support_rms_bw"),
         ),
     }
 
@@ -1079,20 +1171,20 @@ def walking_targets(
             f"0 V vs semi-active, hip {wearer.hip_stiffness:g} N m/rad",
             f"{zero.max_stance_knee_deg:.1f} vs {semi.max_stance_knee_deg:.1f} deg (hip "
             f"{zero.hip_torque_rms:.0f} vs {semi.hip_torque_rms:.0f} N m RMS)",
-            "0 V flexes >= 5 deg more",
-            zero.max_stance_knee_deg - semi.max_stance_knee_deg >= 5.0,
+            f"0 V flexes >= {HOLD_MARGIN_DEG:g} deg more",
+            zero.max_stance_knee_deg - semi.max_stance_knee_deg >= HOLD_MARGIN_DEG,
         ),
         Target(
             f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): 0 V",
             f"{weak_zero.max_stance_knee_deg:.1f} deg" + (", fell" if weak_zero.fell else ""),
-            "buckles (> 35 deg, or falls)",
-            weak_zero.fell or weak_zero.max_stance_knee_deg > 35.0,
+            f"buckles (> {BUCKLE_DEG:g} deg, or falls)",
+            weak_zero.fell or weak_zero.max_stance_knee_deg > BUCKLE_DEG,
         ),
         Target(
             f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): semi-active",
             f"{weak_semi.max_stance_knee_deg:.1f} deg" + (", fell" if weak_semi.fell else ""),
-            "<= 25 deg",
-            not weak_semi.fell and weak_semi.max_stance_knee_deg <= 25.0,
+            f"<= {HELD_STANCE_DEG:g} deg",
+            not weak_semi.fell and weak_semi.max_stance_knee_deg <= HELD_STANCE_DEG,
         ),
     ]
     out += [own["stride_change"], own["passivity"], own["support"]]
@@ -1102,8 +1194,8 @@ def walking_targets(
             Target(
                 f"semi-active at {100 * cadence:.0f} % cadence: swing peak",
                 f"{m.swing_peak_deg:.1f} deg" + (", fell" if m.fell else ""),
-                "55 to 70 deg",
-                not m.fell and _within(m.swing_peak_deg, 55, 70),
+                f"{_range_text('swing_peak_deg', '')} deg",
+                not m.fell and _bounded(m, "swing_peak_deg"),
             )
         )
     return out

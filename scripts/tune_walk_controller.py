@@ -1,0 +1,172 @@
+#!/usr/bin/env python3
+"""Search the walking controller's settings for a knee: how ``ROTARY_WALK_SETTINGS`` was found.
+
+    python scripts/tune_walk_controller.py [--knee rotary] [--evaluations 300] [--seed 1] [--height M] [--mass KG]
+
+The controller (:mod:`prosthesis_sym.control.walk`) is a state machine with nine settings that its laws and
+transitions read (:data:`prosthesis_sym.simulate.walk.simulation.ROTARY_WALK_SETTINGS`: three stance and
+pre-swing voltages, the swing brake's two angles, the terminal damping's voltage and angle, two load
+thresholds). A setting is good when the walks meet the gait targets (:func:`~prosthesis_sym.simulate.walk.
+walking_targets`), so the score of a setting is how far they are missed: each target's distance outside its range
+(:data:`~prosthesis_sym.simulate.walk.simulation.WALK_TARGET_BOUNDS`, the hold and buckle margins), divided by a
+scale of that target (5 deg for the peaks, 0.05 BW for the vGRF peaks, ...), summed; a fall counts 50. The
+walks are the compiled C loop's (:func:`~prosthesis_sym.simulate.walk.simulate_walk_c`, the C controller in
+double), ten strides at the default subject's hip, then, for a setting whose own walk scores under 3, the
+comparisons: 0 V at the same hip, the weak hip (300 N m/rad) at 0 V and semi-active, 85 % and 115 % cadence.
+
+The search is a seeded random search (deterministic for a seed and a number of evaluations): it starts at the
+knee's present settings, and then each evaluation either draws a point uniformly from the box (one in five) or
+moves about half the settings of the best point by a normal step of 6 % of the box. It prints each improvement
+and, at the end, the best settings in the units of ``ROTARY_WALK_SETTINGS`` and the targets they miss. Nothing is
+written: a setting goes into the package by hand, with the command that found it.
+
+``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset (the default subject, 1.77 m and 80 kg):
+two searches with the foot's ankle stiffness, damping and rest angle free too (the ankle stayed within 3 % of the
+default foot, so the foot was kept), then this script's settings polish. The best found meets every target of one
+walk but the knee at heel strike (5.1 deg) and the first vGRF peak (1.31 BW); of the comparisons, the swing at
+85 % cadence is missed by any setting: with no current at all, the free knee swings to only 53.8 deg at that
+cadence, so no brake reaches 55 deg there (a brake only takes energy out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+import numpy as np
+
+from prosthesis_sym.parameters import PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
+from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
+from prosthesis_sym.simulate.walk.simulation import (
+    BUCKLE_DEG,
+    HELD_STANCE_DEG,
+    HOLD_MARGIN_DEG,
+    ROTARY_WALK_SETTINGS,
+    TARGET_CADENCES,
+    WALK_TARGET_BOUNDS,
+    WEAK_HIP_STIFFNESS,
+    Wearer,
+    rotary_walk_config,
+)
+
+BOX = {
+    "v_stance_flexion": (0.0, 0.6),
+    "v_stance_extension": (0.0, 0.6),
+    "v_preswing": (0.0, 0.15),
+    "swing_brake_start": (30.0, 65.0),
+    "swing_brake_full": (50.0, 95.0),
+    "v_terminal": (0.0, 0.5),
+    "terminal_start": (5.0, 80.0),
+    "load_fraction": (0.4, 0.9),
+    "unload_fraction": (0.2, 0.7),
+}
+"""The searched box, in the units of ``ROTARY_WALK_SETTINGS`` (fractions of v_max, degrees, fractions of W)."""
+
+SCALES = {
+    "stance_peak_deg": 5.0,
+    "stance_peak_pct": 4.0,
+    "swing_peak_deg": 5.0,
+    "swing_peak_pct": 4.0,
+    "heel_strike_knee_deg": 2.0,
+    "knee_rms_deg": 1.0,
+    "loading_pct": 1.0,
+    "vgrf_peaks_bw": 0.05,
+    "vgrf_rms_bw": 0.02,
+    "stride_change_deg": 0.5,
+    "support_rms_bw": 0.02,
+}
+"""What counts as one unit of a miss, per metric of ``WALK_TARGET_BOUNDS``."""
+
+FALL = 50.0
+
+
+def outside(value: float, low: float, high: float, scale: float) -> float:
+    """How far ``value`` lies outside [low, high], in units of ``scale`` (10 for a NaN)."""
+    if not math.isfinite(value):
+        return 10.0
+    return max(low - value, 0.0, value - high) / scale
+
+
+def walk_score(m) -> float:
+    """The summed misses of one walk's metrics against ``WALK_TARGET_BOUNDS``."""
+    if m.fell:
+        return FALL
+    score = 0.0
+    for name, (low, high) in WALK_TARGET_BOUNDS.items():
+        value = getattr(m, name)
+        for v in value if isinstance(value, tuple) else (value,):
+            score += outside(v, low, high, SCALES[name])
+    return score
+
+
+def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float]]:
+    """The score of ``settings`` on ``params`` and what the comparisons measured."""
+    if settings["unload_fraction"] >= settings["load_fraction"]:
+        return 200.0, {}
+    config = rotary_walk_config(params, settings)
+
+    def walk(name: str, hip: float = 800.0, cadence: float = 1.0):
+        own = config if name == "semi-active" else None
+        return walk_metrics(simulate_walk_c(params, name, 10, cadence, Wearer(hip), config=own))
+
+    semi = walk("semi-active")
+    score = walk_score(semi)
+    seen = {"stance": semi.max_stance_knee_deg}
+    if score >= 3.0:
+        return score + 20.0, seen
+    zero, weak_zero, weak_semi = walk("passive-0"), walk("passive-0", WEAK_HIP_STIFFNESS), walk(
+        "semi-active", WEAK_HIP_STIFFNESS
+    )
+    score += max(0.0, HOLD_MARGIN_DEG - (zero.max_stance_knee_deg - semi.max_stance_knee_deg)) / 2.0
+    if not (weak_zero.fell or weak_zero.max_stance_knee_deg > BUCKLE_DEG):
+        score += (BUCKLE_DEG - weak_zero.max_stance_knee_deg) / 5.0
+    score += FALL / 10 if weak_semi.fell else outside(weak_semi.max_stance_knee_deg, 0.0, HELD_STANCE_DEG, 2.0)
+    seen.update(zero=zero.max_stance_knee_deg, weak_zero=weak_zero.max_stance_knee_deg)
+    seen["weak_semi"] = weak_semi.max_stance_knee_deg
+    low, high = WALK_TARGET_BOUNDS["swing_peak_deg"]
+    for cadence in TARGET_CADENCES:
+        m = walk("semi-active", cadence=cadence)
+        score += FALL / 10 if m.fell else outside(m.swing_peak_deg, low, high, 5.0)
+        seen[f"swing at {cadence:g}"] = m.swing_peak_deg
+    return score, seen
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--knee", default="rotary", help="a rotary knee preset (default rotary)")
+    parser.add_argument("--evaluations", type=int, default=300, help="settings tried (default 300)")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--height", type=float, default=PAPER_HEIGHT)
+    parser.add_argument("--mass", type=float, default=PAPER_BODY_MASS)
+    args = parser.parse_args(argv)
+    if args.knee == "paper":
+        parser.error("the paper's damper keeps the controller's own defaults; name a rotary preset")
+    params = with_knee(walking_subject(args.height, args.mass), args.knee)
+    names = list(BOX)
+    low = np.array([BOX[n][0] for n in names])
+    high = np.array([BOX[n][1] for n in names])
+    rng = np.random.default_rng(args.seed)
+    best_x = np.array([ROTARY_WALK_SETTINGS[n] for n in names], float)
+    best, seen = evaluate(params, dict(zip(names, best_x)))
+    print(f"start: score {best:.3f} {seen}", flush=True)
+    t0 = time.perf_counter()
+    for n in range(1, args.evaluations):
+        if rng.random() < 0.2:
+            x = low + rng.random(low.size) * (high - low)
+        else:
+            move = rng.random(low.size) < 0.5
+            x = np.clip(best_x + rng.normal(0.0, 0.06, low.size) * (high - low) * move, low, high)
+        score, what = evaluate(params, dict(zip(names, x)))
+        if score < best:
+            best, best_x, seen = score, x, what
+            print(f"{n} ({time.perf_counter() - t0:.0f} s): score {best:.3f} {np.round(x, 3).tolist()} {seen}", flush=True)
+    print(f"best score {best:.3f} after {args.evaluations} evaluations; settings:")
+    for name, value in zip(names, best_x):
+        print(f"    {name!r}: {value:.3g},")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
