@@ -116,8 +116,10 @@ def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float
     seen = {"stance": semi.max_stance_knee_deg}
     if score >= 3.0:
         return score + 20.0, seen
-    zero, weak_zero, weak_semi = walk("passive-0"), walk("passive-0", WEAK_HIP_STIFFNESS), walk(
-        "semi-active", WEAK_HIP_STIFFNESS
+    zero, weak_zero, weak_semi = (
+        walk("passive-0"),
+        walk("passive-0", WEAK_HIP_STIFFNESS),
+        walk("semi-active", WEAK_HIP_STIFFNESS),
     )
     score += max(0.0, HOLD_MARGIN_DEG - (zero.max_stance_knee_deg - semi.max_stance_knee_deg)) / 2.0
     if not (weak_zero.fell or weak_zero.max_stance_knee_deg > BUCKLE_DEG):
@@ -161,7 +163,9 @@ def main(argv: list[str] | None = None) -> int:
         score, what = evaluate(params, dict(zip(names, x)))
         if score < best:
             best, best_x, seen = score, x, what
-            print(f"{n} ({time.perf_counter() - t0:.0f} s): score {best:.3f} {np.round(x, 3).tolist()} {seen}", flush=True)
+            print(
+                f"{n} ({time.perf_counter() - t0:.0f} s): score {best:.3f} {np.round(x, 3).tolist()} {seen}", flush=True
+            )
     print(f"best score {best:.3f} after {args.evaluations} evaluations; settings:")
     for name, value in zip(names, best_x):
         print(f"    {name!r}: {value:.3g},")
