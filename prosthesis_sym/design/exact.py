@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,7 @@ __all__ = [
     "ExactRead",
     "exact_maps",
     "exact_read",
+    "exact_reads",
     "FIRST_SPLIT",
     "SPLIT",
     "TIME_TOLERANCE",
@@ -275,3 +277,216 @@ def exact_read(
             ts[band] = float(min(max(upper[b], latest[b]), K * Ts))
             lower[band] = float(latest[b])
     return ExactRead(overshoot, best_t, ts, lower, count)
+
+
+def exact_reads(
+    maps: Sequence[ExactMaps],
+    x: np.ndarray,
+    v: np.ndarray,
+    finals: Sequence[float],
+    bands=(0.02, 0.05),
+    sample_time_s: float = 0.0,
+) -> list[ExactRead]:
+    """:func:`exact_read` of many runs of the same horizon, each on its own plant (``maps[i]``), in one batch.
+
+    Every leg's pieces are cut and bounded together, each with its own plant's maps; a leg's arithmetic is
+    that of :func:`exact_read` on it alone (the same products, summed in the same order), so each read is
+    the one :func:`exact_read` gives, bit for bit (``tests/design/test_exact_read.py``).
+
+    Parameters
+    ----------
+    maps : sequence of ExactMaps
+        One per run, all of the same sampling period and state size.
+    x : ndarray, shape(R, K + 1, n)
+    v : ndarray, shape(R, K + 1) [N m]
+    finals : sequence of float [rad]
+    bands, sample_time_s :
+        As :func:`exact_read`.
+    """
+    maps = list(maps)
+    x, v = np.asarray(x, float), np.asarray(v, float)
+    finals = [float(f) for f in finals]
+    R, K = len(maps), x.shape[1] - 1 if x.ndim == 3 else 0
+    reads: list[ExactRead | None] = [None] * R
+    if not R:
+        return []
+    first = maps[0]
+    alike = all(m.a_aug.shape == first.a_aug.shape and np.array_equal(m.widths, first.widths) for m in maps)
+    batch = []
+    for i in range(R):
+        valid = (
+            alike
+            and K >= 1
+            and bool(np.all(np.isfinite(x[i])))
+            and bool(np.all(np.isfinite(v[i, :K])))
+            and math.isfinite(finals[i])
+            and finals[i] != 0.0
+        )
+        if valid:
+            batch.append(i)
+        else:
+            reads[i] = exact_read(maps[i], x[i], v[i], finals[i], bands, sample_time_s)
+    if batch:
+        for i, read in zip(
+            batch,
+            _exact_batch(
+                [maps[i] for i in batch], x[batch], v[batch], [finals[i] for i in batch], bands, sample_time_s
+            ),
+        ):
+            reads[i] = read
+    return [r for r in reads if r is not None]
+
+
+class _Legs:
+    """The stacked maps of a batch of legs and the per-leg steps of :func:`_cut` (:func:`_exact_batch`)."""
+
+    def __init__(self, maps: list[ExactMaps], sgn: np.ndarray):
+        self.maps = maps
+        self.widths = maps[0].widths
+        self.a_aug = np.stack([m.a_aug for m in maps])
+        self.signed_rows = np.stack([s * m.rows.T for m, s in zip(maps, sgn)])  # (G, m, 2), as sgn * rows.T
+        self.growth = np.stack([m.growth for m in maps])
+        self.slope_norm = np.array([m.slope_norm for m in maps])
+
+    def cut_top(self, w: np.ndarray, t: np.ndarray):
+        """:func:`_cut` at level 0 of every leg: ``w (G, K, m)`` -> pieces ``(G, K S, ...)``."""
+        cuts = np.stack([m.splits[0] for m in self.maps])
+        nodes = np.einsum("ljab,lcb->lcja", cuts, w)  # (G, K, S + 1, m)
+        f = nodes @ self.signed_rows[:, None]
+        G, m = w.shape[0], w.shape[2]
+        first = nodes[:, :, :-1].reshape(G, -1, m)
+        start = (t[:, None] + self.widths[1] * np.arange(cuts.shape[1] - 1)[None, :]).ravel()
+        dev = np.linalg.norm(first @ self.a_aug.transpose(0, 2, 1), axis=-1)
+        return first, start, f[:, :, :-1].reshape(G, -1, 2), f[:, :, 1:].reshape(G, -1, 2), dev
+
+    def cut(self, level: int, w: np.ndarray, t: np.ndarray, leg: np.ndarray):
+        """:func:`_cut` of pieces of several legs (``leg``: each piece's, non-decreasing)."""
+        present, where = np.unique(leg, return_inverse=True)
+        cuts = np.stack([self.maps[i].splits[level] for i in present])[where]  # (c, S + 1, m, m)
+        nodes = np.einsum("cjab,cb->cja", cuts, w)
+        f = nodes @ self.signed_rows[leg]
+        children = cuts.shape[1] - 1
+        first = nodes[:, :-1].reshape(-1, w.shape[1])
+        start = (t[:, None] + self.widths[level + 1] * np.arange(children)[None, :]).ravel()
+        leg = np.repeat(leg, children)
+        product = np.empty_like(first)
+        edges = np.concatenate([[0], np.flatnonzero(np.diff(leg)) + 1, [leg.size]])
+        for a, b in zip(edges[:-1], edges[1:]):  # one product per leg, as exact_read forms it
+            product[a:b] = first[a:b] @ self.a_aug[leg[a]].T
+        dev = np.linalg.norm(product, axis=1)
+        return first, start, f[:, :-1].reshape(-1, 2), f[:, 1:].reshape(-1, 2), dev, leg
+
+    def bounds(self, level: int, fl, fr, dev, leg):
+        """:func:`_bounds` of pieces of several legs."""
+        L = self.widths[level]
+        reach = self.slope_norm[leg] * self.growth[leg, level] * dev * L * L / 8.0
+        from_left, from_right = fl[:, 0] + fl[:, 1] * L / 2, fr[:, 0] - fr[:, 1] * L / 2
+        ends_hi, ends_lo = np.maximum(fl[:, 0], fr[:, 0]), np.minimum(fl[:, 0], fr[:, 0])
+        upper = np.maximum(ends_hi, np.maximum(from_left, from_right) + reach)
+        lower = np.minimum(ends_lo, np.minimum(from_left, from_right) - reach)
+        return upper, lower
+
+
+def _exact_batch(maps, x, v, finals, bands, sample_time_s) -> list[ExactRead]:
+    """:func:`exact_read` of valid runs (finite, ``final != 0``) on plants of one period, batched.
+
+    The first pieces' bounds are formed once and shared by the overshoot and every band (the same values
+    :func:`exact_read` forms for each), and a band's pieces are those its bound and its latest point outside
+    keep: the work of the first cut, the bulk of it, is done once.
+    """
+    G, K = x.shape[0], x.shape[1] - 1
+    Ts = sample_time_s or float(maps[0].widths[0])
+    sgn = np.array([math.copysign(1.0, f) for f in finals])
+    legs = _Legs(maps, sgn)
+    w0 = np.concatenate([x[:, :K], v[:, :K, None]], axis=2)
+    top_w, top_t, top_fl, top_fr, top_dev = legs.cut_top(w0, np.arange(K) * Ts)
+    P, m = top_t.size, w0.shape[2]
+    counts = np.full(G, P)
+    W = legs.widths
+    leg = np.repeat(np.arange(G), P)
+    w, t = top_w.reshape(-1, m), np.tile(top_t, G)
+    fl, fr, dev = top_fl.reshape(-1, 2), top_fr.reshape(-1, 2), top_dev.ravel()
+    top_up, top_down = legs.bounds(1, fl, fr, dev, leg)
+
+    # ---- overshoot, every leg's branch and bound together.
+    i = np.argmax(top_fr[:, :, 0], axis=1)
+    peak = top_fr[np.arange(G), i, 0]
+    y0 = top_fl[:, 0, 0]
+    best = np.where(peak > y0, peak, y0)
+    best_t = np.where(peak > y0, top_t[i] + W[1], 0.0)
+    tol = np.array([PEAK_TOLERANCE * abs(f) for f in finals])
+    for level in range(1, _LEVELS + 1):
+        bound = top_up if level == 1 else legs.bounds(level, fl, fr, dev, leg)[0]
+        keep = bound > best[leg] + tol[leg]
+        if not keep.any() or level == _LEVELS:
+            break
+        w, t, fl, fr, dev, leg = legs.cut(level, w[keep], t[keep], leg[keep])
+        counts += np.bincount(leg, minlength=G)
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(leg)) + 1])
+        y = fr[:, 0]
+        group = np.repeat(np.arange(starts.size), np.diff(np.append(starts, y.size)))
+        hit = np.flatnonzero(y == np.maximum.reduceat(y, starts)[group])
+        _, first_hit = np.unique(group[hit], return_index=True)
+        j = hit[first_hit]  # each leg's first piece at its largest value, as argmax
+        better = y[j] > best[leg[j]]
+        best[leg[j[better]]] = y[j[better]]
+        best_t[leg[j[better]]] = t[j[better]] + W[level + 1]
+
+    # ---- settling: groups (leg, band), g = leg * B + band; every group's pieces cut together.
+    band_list = list(bands)
+    B = len(band_list)
+    scale = np.array([abs(f) for f in finals])
+    hi = scale[:, None] * (1.0 + np.asarray(band_list, float))[None, :]  # (G, B): outside at or above
+    lo = scale[:, None] * (1.0 - np.asarray(band_list, float))[None, :]
+    settled = (top_fr[:, -1, 0][:, None] < hi) & (top_fr[:, -1, 0][:, None] > lo)
+    latest, upper = np.zeros((G, B)), np.zeros((G, B))  # y(0) = 0 is outside every band
+    L = W[1]
+    y = top_fr[:, None, :, 0]  # (G, 1, P)
+    out = ((y >= hi[:, :, None]) | (y <= lo[:, :, None])) & settled[:, :, None]
+    latest = np.maximum(latest, np.max(np.where(out, top_t + L, 0.0), axis=2))
+    keep = (
+        ((top_up.reshape(G, 1, P) >= hi[:, :, None]) | (top_down.reshape(G, 1, P) <= lo[:, :, None]))
+        & (top_t + L > latest[:, :, None])
+        & settled[:, :, None]
+    )
+    latest, upper, hi, lo = latest.ravel(), upper.ravel(), hi.ravel(), lo.ravel()
+    if _LEVELS == 1 or L <= TIME_TOLERANCE:
+        np.maximum.at(upper, np.nonzero(keep.reshape(G * B, P))[0], np.broadcast_to(top_t + L, keep.shape)[keep])
+        t = np.zeros(0)
+    else:
+        g, b, k = np.nonzero(keep)  # in the order of exact_read: by leg, then band, then time
+        tag = np.repeat(g * B + b, maps[0].splits[1].shape[0] - 1)
+        w, t, fl, fr, dev, leg = legs.cut(1, top_w[g, k], top_t[k], g)
+        if t.size:
+            counts += np.bincount(leg, minlength=G)
+    for level in range(2, _LEVELS + 1):
+        if not t.size:
+            break
+        L = W[level]
+        out = (fr[:, 0] >= hi[tag]) | (fr[:, 0] <= lo[tag])
+        np.maximum.at(latest, tag[out], t[out] + L)
+        up, down = legs.bounds(level, fl, fr, dev, leg)
+        keep = ((up >= hi[tag]) | (down <= lo[tag])) & (t + L > latest[tag])
+        if level == _LEVELS or L <= TIME_TOLERANCE:
+            np.maximum.at(upper, tag[keep], t[keep] + L)
+            break
+        if not keep.any():
+            break
+        children = maps[0].splits[level].shape[0] - 1
+        tag = np.repeat(tag[keep], children)
+        w, t, fl, fr, dev, leg = legs.cut(level, w[keep], t[keep], leg[keep])
+        counts += np.bincount(leg, minlength=G)
+    settled = settled.ravel()
+    reads = []
+    for g in range(G):
+        overshoot = max(0.0, 100.0 * (float(best[g]) - abs(finals[g])) / abs(finals[g]))
+        ts, lower = {}, {}
+        for b, band in enumerate(band_list):
+            k = g * B + b
+            if not settled[k]:
+                ts[band], lower[band] = math.nan, math.nan
+            else:
+                ts[band] = float(min(max(upper[k], latest[k]), K * Ts))
+                lower[band] = float(latest[k])
+        reads.append(ExactRead(overshoot, float(best_t[g]), ts, lower, int(counts[g])))
+    return reads

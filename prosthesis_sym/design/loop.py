@@ -51,10 +51,11 @@ import numpy as np
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign
 from .exact import ExactRead, exact_maps, exact_read
+from .exact import exact_reads as batch_exact_reads
 from .margins import grid_margins, loop_margins, margin_grid
 from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, settling_time_interpolated, step_metrics
 from .requirements import REQUIREMENTS, UNMET, failing_requirements, ratio_margin, spec_ratios, spec_score
-from .rootlocus import DiscretePlant, closed_loop_dc_gain, closed_loop_poles, zoh
+from .rootlocus import DiscretePlant, zoh
 from .specs import DesignSpec
 
 __all__ = [
@@ -70,6 +71,7 @@ __all__ = [
     "Loop",
     "simulate_linear",
     "assess_linear",
+    "exact_reads",
     "continuous_metrics",
     "DenseRead",
     "dense_read",
@@ -302,6 +304,39 @@ def controller_realization(num, den) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return a, b, num[1:] - num[0] * den[1:], float(num[0])
 
 
+def _polymul(a, b) -> np.ndarray:
+    """``np.polymul(a, b)`` of coefficient sequences: the convolution of both without their leading zeros."""
+    return np.convolve(_without_leading_zeros(a), _without_leading_zeros(b))
+
+
+def _without_leading_zeros(c) -> np.ndarray:
+    """What ``np.poly1d(c)`` keeps of ``c``: at least one coefficient, no leading zero (``[0]`` if all are)."""
+    c = np.atleast_1d(c)
+    nonzero = np.flatnonzero(c)
+    return c[nonzero[0] :] if nonzero.size else np.zeros(1, c.dtype)
+
+
+def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.polyadd(a, b)``: the shorter padded with leading zeros."""
+    diff = b.size - a.size
+    if diff > 0:
+        return np.concatenate((np.zeros(diff, a.dtype), a)) + b
+    if diff < 0:
+        return a + np.concatenate((np.zeros(-diff, b.dtype), b))
+    return a + b
+
+
+def _trim_leading(poly: np.ndarray, rel: float = 1e-12) -> np.ndarray:
+    """The leading coefficients that are round-off dropped, as :func:`~.rootlocus.closed_loop_poles` does
+    before its roots (e.g. the z^n term of a strictly proper plant)."""
+    poly = np.atleast_1d(np.asarray(poly, float).ravel())
+    scale = np.max(np.abs(poly)) if poly.size else 0.0
+    k = 0
+    while k < poly.size - 1 and abs(poly[k]) <= rel * scale:
+        k += 1
+    return poly[k:]
+
+
 def _polynomial_design(plant: DiscretePlant, num, den) -> ControllerDesign:
     """A controller given only by its polynomials (the ``simulate_linear(plant, num, den, ...)`` calls)."""
     return ControllerDesign(
@@ -337,6 +372,7 @@ class Loop:
         self.plant, self.design = plant, design
         self._maps = maps
         self._poles: np.ndarray | None = None
+        self._characteristic: tuple[np.ndarray, np.ndarray] | None = None
         self._margins: dict[str, float] | None = None
 
     @classmethod
@@ -350,11 +386,22 @@ class Loop:
             self._maps = intersample(self.plant)
         return self._maps
 
+    def _polynomials(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(num_c num_g, den_c den_g + num_c num_g)``: the open loop's numerator and the characteristic
+        polynomial, as :func:`~.rootlocus.closed_loop_poles` and :func:`~.rootlocus.closed_loop_dc_gain`
+        form them (the same convolutions and sums, without np.polymul's poly1d objects: they cost most of
+        a read of a perturbed leg)."""
+        if self._characteristic is None:
+            ng = _polymul(self.design.num, self.plant.num)
+            self._characteristic = ng, _polyadd(_polymul(self.design.den, self.plant.den), ng)
+        return self._characteristic
+
     @property
     def poles(self) -> np.ndarray:
-        """Closed-loop poles, largest modulus first (:func:`~.rootlocus.closed_loop_poles`)."""
+        """Closed-loop poles, largest modulus first (the values of :func:`~.rootlocus.closed_loop_poles`)."""
         if self._poles is None:
-            self._poles = closed_loop_poles(self.plant, self.design.num, self.design.den)
+            roots = np.roots(_trim_leading(self._polynomials()[1]))
+            self._poles = roots[np.argsort(-np.abs(roots), kind="stable")]
         return self._poles
 
     @property
@@ -366,7 +413,8 @@ class Loop:
         """``r T(1)`` of the stable loop [rad] (exact for an integrating controller), NaN if unstable."""
         if not self.stable:
             return math.nan
-        return reference * closed_loop_dc_gain(self.plant, self.design.num, self.design.den)
+        ng, char = self._polynomials()  # closed_loop_dc_gain's arithmetic
+        return reference * float(np.polyval(ng, 1.0) / np.polyval(char, 1.0))
 
     def _state_space(self):
         ac, bcv, cc, dc = controller_realization(self.design.num, self.design.den)
@@ -489,6 +537,36 @@ def assess_linear(plant: DiscretePlant, num, den, spec: DesignSpec) -> LoopMetri
     return Loop.of_polynomials(plant, num, den).assess(spec)
 
 
+def exact_reads(plants: Sequence[DiscretePlant], design: ControllerDesign, spec: DesignSpec) -> list[ExactRead]:
+    """:meth:`Loop.exact` of one design on many plants (a leg's perturbed family), the reads in one batch.
+
+    Each read is the one :meth:`Loop.exact` gives, bit for bit (:func:`~.exact.exact_reads`); a loop without
+    a finite final value (unstable) is read alone, to NaN.
+    """
+    loops = [Loop(p, design) for p in plants]
+    reads: list[ExactRead | None] = [None] * len(loops)
+    batch, maps, xs, vs, finals = [], [], [], [], []
+    for i, loop in enumerate(loops):
+        final = loop.final_value(spec.reference_rad)
+        if loop.plant.continuous is None or not math.isfinite(final):
+            reads[i] = loop.exact(spec)
+            continue
+        a, b, c, _ = loop.plant.continuous
+        x, _, u, d = loop._states(spec)
+        batch.append(i)
+        maps.append(exact_maps(a, b, c, loop.plant.Ts))
+        xs.append(x)
+        vs.append(u + d)
+        finals.append(final)
+    if batch:
+        Ts = loops[batch[0]].plant.Ts
+        if any(loops[i].plant.Ts != Ts for i in batch):
+            raise ValueError("the plants of one batch of exact reads share their sampling period")
+        for i, read in zip(batch, batch_exact_reads(maps, np.stack(xs), np.stack(vs), finals, STEP_BANDS, Ts)):
+            reads[i] = read
+    return [r for r in reads if r is not None]
+
+
 def continuous_metrics(response: DenseResponse, final_value: float | None = None) -> StepMetrics:
     """:func:`~.metrics.step_metrics` over the continuous trajectory (settling judged at every point).
 
@@ -562,8 +640,11 @@ def dense_read(response: DenseResponse, final_value: float | None = None, bands=
     at_crit = ((c0[:, None] * crit + c1[:, None]) * crit + c2[:, None]) * crit + start[:, None]
     ends = np.stack([start, Y[:, 1:].reshape(-1)], axis=1)
     valid = ~np.isnan(at_crit)
-    top = np.maximum(np.max(ends, axis=1), np.max(np.where(valid, at_crit, -np.inf), axis=1))
-    bottom = np.minimum(np.min(ends, axis=1), np.min(np.where(valid, at_crit, np.inf), axis=1))
+    # The largest and smallest of two columns, as np.maximum and np.minimum (a reduction along an axis of two
+    # is many times slower, and gives the same values).
+    above, below = np.where(valid, at_crit, -np.inf), np.where(valid, at_crit, np.inf)
+    top = np.maximum(np.maximum(ends[:, 0], ends[:, 1]), np.maximum(above[:, 0], above[:, 1]))
+    bottom = np.minimum(np.minimum(ends[:, 0], ends[:, 1]), np.minimum(below[:, 0], below[:, 1]))
     overshoot = max(0.0, 100.0 * (float(np.max(top)) - abs(final)) / abs(final))
     tolerance = math.nan
     if coarse is not None:

@@ -59,6 +59,7 @@ from .loop import (
     LoopMetrics,
     continuous_metrics,
     dense_metrics,
+    exact_reads,
     intersample,
 )
 from .metrics import StepMetrics, disturbance_metrics, step_metrics
@@ -403,8 +404,8 @@ def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, f
     h = spec.sample_time_s / loops.points
     with np.errstate(invalid="ignore"):
         near = stable & (ov < spec.overshoot_pct) & (ts < spec.settling_time_s + h)
-    for i in np.nonzero(near)[0]:
-        read = Loop(loops.plants[i], design).exact(spec)
+    near_legs = np.nonzero(near)[0]
+    for i, read in zip(near_legs, exact_reads([loops.plants[i] for i in near_legs], design, spec)):
         ov[i], ts[i] = read.overshoot_pct, read.settling_time_s[spec.settling_band]
     exact = GainEvaluation(e.stable, ov[None], ts[None], ts[None], e.gain_margin_dB, e.phase_margin_deg)
     ratios = exact.ratios(spec, interpolated=False)[0]  # (legs, 4)
