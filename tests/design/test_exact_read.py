@@ -181,3 +181,60 @@ def test_dense_read_of_the_grid_is_within_its_stated_tolerance_of_the_exact_read
         for band in (0.02, 0.05):
             gap = abs(dense.settling_time_s[band] - exact.settling_time_s[band])
             assert gap <= dense.settling_tolerance_s[band], (loop.design.gains, band)
+
+
+def _read_fields(read) -> tuple:
+    """Every number of an exact read, NaN written as None (so that equal reads compare equal)."""
+    values = [read.overshoot_pct, read.peak_time_s, *read.settling_time_s.values(), *read.settling_lower_s.values()]
+    return tuple(None if math.isnan(v) else v for v in values) + (read.pieces,)
+
+
+def test_batched_reads_of_a_perturbed_family_are_the_single_reads_bit_for_bit():
+    """:func:`~prosthesis_sym.design.loop.exact_reads` (every leg's pieces cut and bounded together) gives each
+    leg the very read :meth:`Loop.exact` gives it alone, on random PIDs and PIs, unstable ones included."""
+    from prosthesis_sym.design.controller import pi_design
+    from prosthesis_sym.design.family import perturbed_family
+    from prosthesis_sym.design.loop import exact_reads
+
+    plants = perturbed_family(scaled_leg(1.93, 128.0), SPEC, nonlinear=False).plants(SPEC.sample_time_s)[:24]
+    rng = np.random.default_rng(7)
+    designs = [pid_design(-2.6225, 19.072, 1.0848, P, SPEC.sample_time_s)]
+    designs += [
+        pid_design(rng.uniform(-3, 6), rng.uniform(2, 40), rng.uniform(-0.5, 2), P, SPEC.sample_time_s)
+        for _ in range(3)
+    ]
+    designs += [pi_design(rng.uniform(0, 8), rng.uniform(2, 20), SPEC.sample_time_s)]
+    unstable = 0
+    for design in designs:
+        batched = exact_reads(plants, design, SPEC)
+        assert len(batched) == len(plants)
+        for plant, read in zip(plants, batched):
+            loop = Loop(plant, design)
+            unstable += not loop.stable
+            assert _read_fields(read) == _read_fields(loop.exact(SPEC))
+    assert 0 < unstable < len(designs) * len(plants)  # both kinds of leg were read
+
+
+def test_loop_poles_and_final_value_are_those_of_rootlocus_bit_for_bit():
+    """:class:`Loop` forms the closed-loop polynomials itself (np.polymul's convolution without poly1d): its
+    poles and ``r T(1)`` are :func:`~.rootlocus.closed_loop_poles`' and ``closed_loop_dc_gain``'s exactly."""
+    from prosthesis_sym.design.controller import pi_design
+    from prosthesis_sym.design.rootlocus import closed_loop_dc_gain, closed_loop_poles
+
+    rng = np.random.default_rng(11)
+    plants = [knee_plant(linear_model(scaled_leg(h, m)), SPEC.sample_time_s) for h, m in ((1.55, 50.0), (1.93, 128.0))]
+    for _ in range(40):
+        kp, ki = rng.uniform(-3, 8), rng.uniform(0, 40)
+        design = (
+            pid_design(kp, ki, rng.uniform(-0.5, 2), P, SPEC.sample_time_s)
+            if rng.random() < 0.7
+            else pi_design(kp, ki, SPEC.sample_time_s)
+        )
+        for plant in plants:
+            loop = Loop(plant, design)
+            poles = closed_loop_poles(plant, design.num, design.den)
+            assert np.array_equal(loop.poles, poles)
+            if np.max(np.abs(poles)) < 1.0:
+                assert loop.final_value(0.1) == 0.1 * closed_loop_dc_gain(plant, design.num, design.den)
+            else:
+                assert math.isnan(loop.final_value(0.1))
