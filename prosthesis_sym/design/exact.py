@@ -33,8 +33,9 @@ The verdicts of :mod:`.patient_report` take OV and ts from here (:meth:`.loop.Lo
 
 from __future__ import annotations
 
-import functools
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -44,6 +45,8 @@ __all__ = [
     "ExactMaps",
     "ExactRead",
     "exact_maps",
+    "exact_maps_many",
+    "MAPS_KEPT",
     "exact_read",
     "exact_reads",
     "FIRST_SPLIT",
@@ -96,51 +99,91 @@ class ExactMaps:
 def exact_maps(a: np.ndarray, b: np.ndarray, c: np.ndarray, sample_time_s: float) -> ExactMaps:
     """:class:`ExactMaps` of the continuous channel ``(A_c, B_c, C_c)`` held over ``sample_time_s`` [s].
 
-    Kept for the last 256 plants (a patient's designs are all read on its leg and its perturbed legs).
+    Kept for the last :data:`MAPS_KEPT` plants (a patient's designs are all read on its leg and its perturbed
+    legs).
     """
-    a = np.asarray(a, float)
-    b = np.asarray(b, float).reshape(a.shape[0], -1)[:, 0]
-    c = np.asarray(c, float).ravel()
-    return _exact_maps(a.shape[0], a.tobytes(), b.tobytes(), c.tobytes(), float(sample_time_s))
+    return exact_maps_many([(a, b, c)], sample_time_s)[0]
 
 
-@functools.lru_cache(maxsize=256)
-def _exact_maps(n: int, a_bytes: bytes, b_bytes: bytes, c_bytes: bytes, sample_time_s: float) -> ExactMaps:
-    a = np.frombuffer(a_bytes).reshape(n, n)
-    b, c = np.frombuffer(b_bytes), np.frombuffer(c_bytes)
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n], aug[:n, n] = a, b
-    ct = np.concatenate([c, [0.0]])
-    rows = np.stack([ct, ct @ aug])
+MAPS_KEPT = 256
+"""Plants whose :class:`ExactMaps` are kept (a patient's leg and its perturbed legs, several times over)."""
+_KEPT: OrderedDict[tuple, ExactMaps] = OrderedDict()
+_KEPT_LOCK = threading.Lock()
+
+
+def exact_maps_many(channels: Sequence[tuple], sample_time_s: float) -> list[ExactMaps]:
+    """:func:`exact_maps` of many channels ``(A_c, B_c, C_c)`` (a leg's perturbed family), those not kept
+    made in one batch: every plant's products are those it has alone, so its maps are the same, bit for bit."""
+    keys = []
+    for a, b, c in channels:
+        a = np.asarray(a, float)
+        b = np.asarray(b, float).reshape(a.shape[0], -1)[:, 0]
+        c = np.asarray(c, float).ravel()
+        keys.append((a.shape[0], a.tobytes(), b.tobytes(), c.tobytes(), float(sample_time_s)))
+    with _KEPT_LOCK:
+        missing = [k for k in dict.fromkeys(keys) if k not in _KEPT]
+    made: dict[tuple, ExactMaps] = {}
+    for n in sorted({k[0] for k in missing}):
+        group = [k for k in missing if k[0] == n]
+        made.update(zip(group, _make_maps(group)))
+    with _KEPT_LOCK:
+        out = []
+        for k in keys:
+            maps = _KEPT.get(k) or made[k]
+            _KEPT[k] = maps
+            _KEPT.move_to_end(k)
+            out.append(maps)
+        while len(_KEPT) > MAPS_KEPT:
+            _KEPT.popitem(last=False)
+    return out
+
+
+def _make_maps(keys: list[tuple]) -> list[ExactMaps]:
+    """The maps of channels of one state size n: ``(n, A_c bytes, B_c bytes, C_c bytes, Ts)`` each."""
+    G, n = len(keys), keys[0][0]
+    aug = np.zeros((G, n + 1, n + 1))
+    ct = np.zeros((G, n + 1))
+    for g, (_, a_bytes, b_bytes, c_bytes, _) in enumerate(keys):
+        aug[g, :n, :n], aug[g, :n, n] = np.frombuffer(a_bytes).reshape(n, n), np.frombuffer(b_bytes)
+        ct[g, :n] = np.frombuffer(c_bytes)
+    rows = [np.stack([ct[g], ct[g] @ aug[g]]) for g in range(G)]
     counts = [FIRST_SPLIT] + [SPLIT] * _LEVELS
-    widths = sample_time_s / np.cumprod([1.0] + [float(c) for c in counts])
-    steps = _exponentials(aug, widths[1:])  # exp(Ã W_(l+1)), l = 0.._LEVELS
-    splits: list[np.ndarray] = []
+    Ts = np.array([k[4] for k in keys])
+    widths = Ts[:, None] / np.cumprod([1.0] + [float(c) for c in counts])[None, :]
+    steps = _exponentials(aug, widths[:, 1:])  # (G, _LEVELS + 1): exp(Ã W_(l+1)), l = 0.._LEVELS
+    levels = []
     for first in (0, 1):  # the first level, then every deeper one (same count) in one batch
-        group = steps[:1] if first == 0 else steps[1:]
+        group = steps[:, :1] if first == 0 else steps[:, 1:]
         count = counts[0] if first == 0 else SPLIT
-        cuts = np.empty((group.shape[0], count + 1, n + 1, n + 1))
-        cuts[:, 0] = np.eye(n + 1)
+        cuts = np.empty(group.shape[:2] + (count + 1, n + 1, n + 1))
+        cuts[:, :, 0] = np.eye(n + 1)
         for j in range(count):
-            cuts[:, j + 1] = group @ cuts[:, j]
-        splits.extend(cuts)
-    mu = max(0.0, float(np.max(np.linalg.eigvalsh(0.5 * (aug + aug.T)))))
-    return ExactMaps(aug, rows, tuple(splits), widths, np.exp(mu * widths), float(np.linalg.norm(rows[1])))
+            cuts[:, :, j + 1] = group @ cuts[:, :, j]
+        levels.append(cuts)
+    mu = np.max(np.linalg.eigvalsh(0.5 * (aug + aug.transpose(0, 2, 1))), axis=1)
+    out = []
+    for g in range(G):
+        splits = (levels[0][g, 0],) + tuple(levels[1][g])
+        m = max(0.0, float(mu[g]))
+        out.append(
+            ExactMaps(aug[g], rows[g], splits, widths[g], np.exp(m * widths[g]), float(np.linalg.norm(rows[g][1])))
+        )
+    return out
 
 
 def _exponentials(aug: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """``exp(aug t)`` for every t of ``times``, by scaling and squaring in one batch.
+    """``exp(aug[g] t)`` for every t of ``times[g]``, by scaling and squaring in one batch: ``(G, T, m, m)``.
 
     Each ``aug t`` is halved ``s`` times until ``||aug t / 2^s|| <= 1/8``, where the Taylor series to the 16th
     power is exact to rounding (its remainder is below ``8^-17 / 17!``), then squared ``s`` times.
     """
-    norm = float(np.linalg.norm(aug, 2))
-    halvings = np.maximum(0, np.ceil(np.log2(np.maximum(norm * times, 1e-300) / 0.125))).astype(int)
+    norm = np.linalg.norm(aug, 2, axis=(1, 2))
+    halvings = np.maximum(0, np.ceil(np.log2(np.maximum(norm[:, None] * times, 1e-300) / 0.125))).astype(int)
     t = times / 2.0**halvings
-    term = np.broadcast_to(np.eye(aug.shape[0]), (t.size,) + aug.shape).copy()
+    term = np.broadcast_to(np.eye(aug.shape[1]), t.shape + aug.shape[1:]).copy()
     total = term.copy()
     for j in range(1, 17):
-        term = term @ aug * (t / j)[:, None, None]
+        term = term @ aug[:, None] * (t / j)[:, :, None, None]
         total += term
     for k in range(int(halvings.max(initial=0))):
         more = halvings > k

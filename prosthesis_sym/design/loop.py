@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .controller import DEFAULT_FILTER_TIME_FACTOR, ControllerDesign
-from .exact import ExactRead, exact_maps, exact_read
+from .exact import ExactRead, exact_maps, exact_maps_many, exact_read
 from .exact import exact_reads as batch_exact_reads
 from .margins import grid_margins, loop_margins, margin_grid
 from .metrics import DisturbanceMetrics, StepMetrics, disturbance_metrics, settling_time_interpolated, step_metrics
@@ -545,16 +545,15 @@ def exact_reads(plants: Sequence[DiscretePlant], design: ControllerDesign, spec:
     """
     loops = [Loop(p, design) for p in plants]
     reads: list[ExactRead | None] = [None] * len(loops)
-    batch, maps, xs, vs, finals = [], [], [], [], []
+    batch, channels, xs, vs, finals = [], [], [], [], []
     for i, loop in enumerate(loops):
         final = loop.final_value(spec.reference_rad)
         if loop.plant.continuous is None or not math.isfinite(final):
             reads[i] = loop.exact(spec)
             continue
-        a, b, c, _ = loop.plant.continuous
         x, _, u, d = loop._states(spec)
         batch.append(i)
-        maps.append(exact_maps(a, b, c, loop.plant.Ts))
+        channels.append(loop.plant.continuous[:3])
         xs.append(x)
         vs.append(u + d)
         finals.append(final)
@@ -562,6 +561,7 @@ def exact_reads(plants: Sequence[DiscretePlant], design: ControllerDesign, spec:
         Ts = loops[batch[0]].plant.Ts
         if any(loops[i].plant.Ts != Ts for i in batch):
             raise ValueError("the plants of one batch of exact reads share their sampling period")
+        maps = exact_maps_many(channels, Ts)
         for i, read in zip(batch, batch_exact_reads(maps, np.stack(xs), np.stack(vs), finals, STEP_BANDS, Ts)):
             reads[i] = read
     return [r for r in reads if r is not None]

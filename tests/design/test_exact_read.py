@@ -238,3 +238,23 @@ def test_loop_poles_and_final_value_are_those_of_rootlocus_bit_for_bit():
                 assert loop.final_value(0.1) == 0.1 * closed_loop_dc_gain(plant, design.num, design.den)
             else:
                 assert math.isnan(loop.final_value(0.1))
+
+
+def test_maps_made_in_one_batch_are_those_made_alone_bit_for_bit():
+    """:func:`~prosthesis_sym.design.exact.exact_maps_many` makes a family's maps together; each is the one
+    its plant gets alone (the cache emptied between the two)."""
+    from prosthesis_sym.design import exact
+    from prosthesis_sym.design.family import perturbed_family
+
+    plants = perturbed_family(scaled_leg(1.55, 50.0), SPEC, nonlinear=False).plants(SPEC.sample_time_s)[:12]
+    channels = [p.continuous[:3] for p in plants]
+    exact._KEPT.clear()
+    together = exact.exact_maps_many(channels, SPEC.sample_time_s)
+    for channel, maps in zip(channels, together):
+        exact._KEPT.clear()
+        alone = exact_maps(*channel, SPEC.sample_time_s)
+        assert alone is not maps
+        for field in ("a_aug", "rows", "widths", "growth"):
+            assert np.array_equal(getattr(alone, field), getattr(maps, field))
+        assert alone.slope_norm == maps.slope_norm and len(alone.splits) == len(maps.splits)
+        assert all(np.array_equal(x, y) for x, y in zip(alone.splits, maps.splits))
