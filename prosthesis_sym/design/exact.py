@@ -403,21 +403,23 @@ class _Legs:
         return first, start, f[:, :, :-1].reshape(G, -1, 2), f[:, :, 1:].reshape(G, -1, 2), dev
 
     def cut(self, level: int, w: np.ndarray, t: np.ndarray, leg: np.ndarray):
-        """:func:`_cut` of pieces of several legs (``leg``: each piece's, non-decreasing)."""
-        present, where = np.unique(leg, return_inverse=True)
-        cuts = np.stack([self.maps[i].splits[level] for i in present])[where]  # (c, S + 1, m, m)
-        nodes = np.einsum("cjab,cb->cja", cuts, w)
-        f = nodes @ self.signed_rows[leg]
-        children = cuts.shape[1] - 1
-        first = nodes[:, :-1].reshape(-1, w.shape[1])
-        start = (t[:, None] + self.widths[level + 1] * np.arange(children)[None, :]).ravel()
-        leg = np.repeat(leg, children)
-        product = np.empty_like(first)
+        """:func:`_cut` of pieces of several legs (``leg``: each piece's, non-decreasing), a leg at a time: each
+        leg's products are those :func:`exact_read` forms for it (and no matrix is copied per piece)."""
+        children = self.maps[0].splits[level].shape[0] - 1
+        m = w.shape[1]
+        nodes = np.empty((w.shape[0], children + 1, m))
+        f = np.empty((w.shape[0], children + 1, 2))
+        product = np.empty((w.shape[0] * children, m))
         edges = np.concatenate([[0], np.flatnonzero(np.diff(leg)) + 1, [leg.size]])
-        for a, b in zip(edges[:-1], edges[1:]):  # one product per leg, as exact_read forms it
-            product[a:b] = first[a:b] @ self.a_aug[leg[a]].T
+        for a, b in zip(edges[:-1], edges[1:]):
+            i = leg[a]
+            nodes[a:b] = np.einsum("jab,cb->cja", self.maps[i].splits[level], w[a:b])
+            f[a:b] = nodes[a:b] @ self.signed_rows[i]
+            product[a * children : b * children] = nodes[a:b, :-1].reshape(-1, m) @ self.a_aug[i].T
+        first = nodes[:, :-1].reshape(-1, m)
+        start = (t[:, None] + self.widths[level + 1] * np.arange(children)[None, :]).ravel()
         dev = np.linalg.norm(product, axis=1)
-        return first, start, f[:, :-1].reshape(-1, 2), f[:, 1:].reshape(-1, 2), dev, leg
+        return first, start, f[:, :-1].reshape(-1, 2), f[:, 1:].reshape(-1, 2), dev, np.repeat(leg, children)
 
     def bounds(self, level: int, fl, fr, dev, leg):
         """:func:`_bounds` of pieces of several legs."""
