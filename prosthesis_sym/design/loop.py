@@ -373,6 +373,7 @@ class Loop:
         self._maps = maps
         self._poles: np.ndarray | None = None
         self._characteristic: tuple[np.ndarray, np.ndarray] | None = None
+        self._runs: dict[tuple[DesignSpec, float], tuple[np.ndarray, ...]] = {}
         self._margins: dict[str, float] | None = None
 
     @classmethod
@@ -430,7 +431,16 @@ class Loop:
         return M, np.concatenate([bp * dc, bcv]), np.concatenate([bp, np.zeros(m)]), cp, cc, dc, n
 
     def _states(self, spec: DesignSpec, disturbance: float = 0.0):
-        """``(x (K+1, n), y, u, d)`` of the run from rest: the plant's states, the samples and the inputs."""
+        """``(x (K+1, n), y, u, d)`` of the run from rest: the plant's states, the samples and the inputs.
+
+        Kept per (spec, disturbance): :meth:`metrics` reads the step run on the grid and exactly.
+        """
+        key = (spec, float(disturbance))
+        if key not in self._runs:
+            self._runs[key] = self._run_states(spec, disturbance)
+        return tuple(a.copy() for a in self._runs[key])  # the caller's own arrays (responses keep them)
+
+    def _run_states(self, spec: DesignSpec, disturbance: float):
         M, b_r, b_d, cp, cc, dc, n = self._state_space()
         d = disturbance_samples(spec, disturbance)
         r = spec.reference_rad
@@ -740,9 +750,14 @@ def _not_a_knot(pieces: int, step: float) -> np.ndarray:
     return out
 
 
-def dense_metrics(response: DenseResponse, final_value: float | None = None) -> StepMetrics:
-    """:func:`continuous_metrics` with OV and ts of :func:`dense_read` (between the points)."""
-    grid = continuous_metrics(response, final_value)
+def dense_metrics(
+    response: DenseResponse, final_value: float | None = None, continuous: StepMetrics | None = None
+) -> StepMetrics:
+    """:func:`continuous_metrics` with OV and ts of :func:`dense_read` (between the points).
+
+    ``continuous``: the response's :func:`continuous_metrics` (with the same ``final_value``), when made.
+    """
+    grid = continuous if continuous is not None else continuous_metrics(response, final_value)
     if not (math.isfinite(grid.final_value) and math.isfinite(grid.overshoot_pct)):
         return grid
     read = dense_read(response, final_value)

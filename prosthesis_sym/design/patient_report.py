@@ -428,7 +428,7 @@ def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, f
             # last point outside: a leg the points fail (by more than a step in ts) fails on the dense read too.
             h_nl = float(run.t[1] - run.t[0])
             if margins_met[i] and ov[i] < spec.overshoot_pct and ts[i] < spec.settling_time_s + h_nl:
-                m = dense_metrics(run)
+                m = dense_metrics(run, continuous=m)
                 ov[i], ts[i] = m.overshoot_pct, m.settling_time(spec.settling_band)
         with np.errstate(invalid="ignore"):
             ratios = ratios.copy()
