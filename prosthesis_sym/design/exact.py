@@ -269,13 +269,16 @@ def exact_read(
     top = _cut(maps, 0, w0, np.arange(K) * Ts, sgn)
     count = top[1].size
 
+    # The first pieces' bounds, formed once: the overshoot's and every band's first step reads them.
+    top_up, top_down = _bounds(maps, 1, top[2], top[3], top[4])
+
     # ---- overshoot: branch and bound on sgn y.
     w, t, fl, fr, dev = top
     i = int(np.argmax(fr[:, 0]))
     best, best_t = (float(fr[i, 0]), float(t[i] + maps.widths[1])) if fr[i, 0] > fl[0, 0] else (float(fl[0, 0]), 0.0)
     tol = PEAK_TOLERANCE * abs(final)
     for level in range(1, _LEVELS + 1):
-        keep = _bounds(maps, level, fl, fr, dev)[0] > best + tol
+        keep = (top_up if level == 1 else _bounds(maps, level, fl, fr, dev)[0]) > best + tol
         if not keep.any() or level == _LEVELS:
             break
         w, t, fl, fr, dev = _cut(maps, level, w[keep], t[keep], sgn)
@@ -292,10 +295,23 @@ def exact_read(
     w, t, fl, fr, dev = top
     settled = (fr[-1, 0] < hi) & (fr[-1, 0] > lo)
     B = len(band_list)
-    tag = np.repeat(np.nonzero(settled)[0], t.size)  # each piece once per settled band
-    w, t, fl, fr, dev = (np.tile(a, (int(settled.sum()),) + (1,) * (a.ndim - 1)) for a in (w, t, fl, fr, dev))
-    latest, upper = np.zeros(B), np.zeros(B)  # y(0) = 0 is outside every band
-    for level in range(1, _LEVELS + 1):
+    # The first step, each band's view of the first pieces (band b, piece k): its latest point outside (y(0)
+    # = 0 is outside every band), then the pieces its bounds and that point keep.
+    L = maps.widths[1]
+    y = fr[:, 0][None, :]
+    out = ((y >= hi[:, None]) | (y <= lo[:, None])) & settled[:, None]
+    latest = np.max(np.where(out, t + L, 0.0), axis=1)
+    upper = np.zeros(B)
+    keep = ((top_up >= hi[:, None]) | (top_down <= lo[:, None])) & (t + L > latest[:, None]) & settled[:, None]
+    if _LEVELS == 1 or L <= TIME_TOLERANCE:
+        upper = np.max(np.where(keep, t + L, 0.0), axis=1)
+        t = t[:0]
+    else:
+        band, k = np.nonzero(keep)  # band by band, each in time order
+        tag = np.repeat(band, maps.splits[1].shape[0] - 1)
+        w, t, fl, fr, dev = _cut(maps, 1, w[k], t[k], sgn)
+        count += t.size
+    for level in range(2, _LEVELS + 1):
         if not t.size:
             break
         L = maps.widths[level]
