@@ -5,7 +5,9 @@ horizon), then the overshoot and the 2 % and 5 % settling times of the continuou
 bounds of every sampling period (:func:`prosthesis_sym.design.exact.exact_read`). Target: at most
 5 ms. The subject is the issue's 1.93 m / 128 kg patient and the design the robust PID the sampled grid
 called a pass (it settles at 2.08 s); the plant's exponentials are made once, before the timing, as a
-patient's designs share them.
+patient's designs share them. A second entry times the patient report's read of one design on the
+subject's 64 perturbed legs (:func:`prosthesis_sym.design.loop.exact_reads`, every leg's pieces bounded in
+one batch), per leg: the read each verified design costs on the family, its maps made once as well.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ def run() -> dict:
     """The row: the median time of one exact read (``Loop.exact``), and whether the target is met."""
     from prosthesis_sym.design import DesignSpec, knee_plant
     from prosthesis_sym.design.controller import pid_design
-    from prosthesis_sym.design.loop import Loop
+    from prosthesis_sym.design.family import perturbed_family
+    from prosthesis_sym.design.loop import Loop, exact_reads
     from prosthesis_sym.parameters import scaled_leg
     from prosthesis_sym.simulate.leg import linear_model
 
@@ -32,6 +35,19 @@ def run() -> dict:
     loop = Loop(plant, pid_design(-2.6225, 19.072, 1.0848, math.exp(-1.0), spec.sample_time_s))
     read = loop.exact(spec)  # builds the plant's exponentials, untimed
     t = time_call(lambda: loop.exact(spec), target=0.2, repeats=9)
+    plants = perturbed_family(scaled_leg(1.93, 128.0), spec, nonlinear=False).plants(spec.sample_time_s)
+    exact_reads(plants, loop.design, spec)  # the legs' exponentials, untimed
+    family = time_call(lambda: exact_reads(plants, loop.design, spec), target=0.5, repeats=5)
+    per_leg = {k: v / len(plants) if k != "repeats" else v for k, v in family.items()}
+    batched = {
+        "name": f"exact_reads: the same design on its {len(plants)} perturbed legs in one batch, per leg",
+        "who": "ours",
+        "median": per_leg["median"],
+        "q1": per_leg["q1"],
+        "q3": per_leg["q3"],
+        "repeats": family["repeats"],
+        "note": f"{family['median'] * 1e3:.1f} ms for the {len(plants)} legs",
+    }
     entry = {
         "name": "Loop.exact: OV and ts (2 %, 5 %) of the continuous knee angle, 200 periods",
         "who": "ours",
@@ -49,7 +65,7 @@ def run() -> dict:
         "target": TARGET_S,
         "target_text": f"≤ {TARGET_S * 1e3:g} ms on one core",
         "spread": "quartiles",
-        "entries": [entry],
+        "entries": [entry, batched],
     }
 
 

@@ -307,6 +307,7 @@ def _meets(slack: dict[str, float] | None) -> str:
 
 
 def _num(v: float, digits: int = 4) -> str:
+    # Not formatting.number_or_na: that one prints NaN and inf as numbers; a verdict shows n/a for them.
     return "n/a" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
 
 
@@ -599,6 +600,7 @@ def _slack_json(slack: dict[str, float] | None) -> dict[str, Any] | None:
 
 
 def _finite(v):
+    # Not formatting.rounded: the report's JSON keeps every digit (rounded cuts to 6 decimals).
     return float(v) if v is not None and math.isfinite(v) else None
 
 
