@@ -539,15 +539,15 @@ def _exact_batch(maps, x, v, finals, bands, sample_time_s) -> list[ExactRead]:
         counts += np.bincount(leg, minlength=G)
     settled = settled.ravel()
     reads = []
-    for g in range(G):
-        overshoot = max(0.0, 100.0 * (float(best[g]) - abs(finals[g])) / abs(finals[g]))
+    for run in range(G):
+        overshoot = max(0.0, 100.0 * (float(best[run]) - abs(finals[run])) / abs(finals[run]))
         ts, lower = {}, {}
-        for b, band in enumerate(band_list):
-            k = g * B + b
-            if not settled[k]:
+        for b_, band in enumerate(band_list):
+            q = run * B + b_
+            if not settled[q]:
                 ts[band], lower[band] = math.nan, math.nan
             else:
-                ts[band] = float(min(max(upper[k], latest[k]), K * Ts))
-                lower[band] = float(latest[k])
-        reads.append(ExactRead(overshoot, float(best_t[g]), ts, lower, int(counts[g])))
+                ts[band] = float(min(max(upper[q], latest[q]), K * Ts))
+                lower[band] = float(latest[q])
+        reads.append(ExactRead(overshoot, float(best_t[run]), ts, lower, int(counts[run])))
     return reads

@@ -483,41 +483,76 @@ def patient_designs(
     box = box or GainBox()
     s = _Search(plant, spec, maps, embeddable, box)
     start = start or rootlocus_pid(plant, desired_pole(spec), spec)
-    band = f"{spec.settling_band:.0%}"
-    how = (
-        f"{RULE_NAME}: {'Sobol scan of the box, then ' if global_stage else ''}Nelder-Mead on "
-        f"max(OV/OV_spec, ts/ts_spec, GM_spec/GM, "
-        f"PM_spec/PM), OV and ts ({band} band) over the continuous knee angle ({s.maps.tau.size} points per "
-        f"sample)"
-    )
-    # Global stage, both forms in one batch of starts for the polish.
-    rl = np.array(start.gains) / s.unit
     scanned = (PID_CANDIDATES, PI_CANDIDATES) if global_stage else (0, 0)
+    polished = _scan_and_polish(s, start, scanned, global_stage)
+    found, exact_continued = _continue_on_the_exact_read(s, polished.best)
+    stages = _stage_statements(s, found, polished, global_stage)
+    robust = None
+    if isinstance(perturbed, GainLoops) or len(perturbed):
+        robust = _robust_polish(s, perturbed, found["PID"], exact_continued)
+        found["robust"] = robust.x, robust.score
+    searched: tuple[str, ...] = ()
+    if nonlinear is not None:
+        found, searched = _nonlinear_search(s, nonlinear, found, robust)
+    return _search_result(s, found, robust, searched, scanned, tuple(exact_continued), tuple(stages), global_stage)
+
+
+# --------------------------------------------------------------------------- the rule's stages
+
+Found = dict[str, tuple[np.ndarray, float]]
+"""Each form's best box point and its score so far: ``"PID"``, ``"PI"`` and, after the robust polish, ``"robust"``."""
+
+
+@dataclass(frozen=True)
+class _Polished:
+    """The global stage and the local polish (:func:`_scan_and_polish`)."""
+
+    points: dict[str, np.ndarray]  # each form's scanned points (box units)
+    polish_evaluations: dict[str, int]
+    best: Found
+
+
+def _scan_and_polish(s: _Search, start: ControllerDesign, scanned: tuple[int, int], global_stage: bool) -> _Polished:
+    """Steps 3 and 4 of the rule: the scan of the box (the start among the PID points), then Nelder-Mead from
+    the best distinct points of both forms, every start in one batch."""
+    rl = np.array(start.gains) / s.unit
     pid_points, pid_scan = s.global_stage("PID", scanned[0], rl[None])
     pi_points, pi_scan = s.global_stage("PI", scanned[1], None if global_stage else rl[None, :2])
     starts, kinds = [], []
     for kind, points, scan, count in (("PID", pid_points, pid_scan, PID_STARTS), ("PI", pi_points, pi_scan, PI_STARTS)):
-        for i in distinct_starts(points, scan, box, kind, count):
+        for i in distinct_starts(points, scan, s.box, kind, count):
             starts.append(points[i])
             kinds.append(kind)
     before = s.count
     results = minimize_many(
-        s.scores, [step_simplex(x, box_steps(k, box)) for x, k in zip(starts, kinds)], LINEAR_EVALUATIONS, XATOL, FATOL
+        s.scores,
+        [step_simplex(x, box_steps(k, s.box)) for x, k in zip(starts, kinds)],
+        LINEAR_EVALUATIONS,
+        XATOL,
+        FATOL,
     )
     s.count = before + sum(r.nfev for r in results)
     best: dict[str, NelderMeadResult] = {}
     for kind, res in zip(kinds, results):
         if kind not in best or res.fun < best[kind].fun:
             best[kind] = res
-    pid_x, pid_score = np.asarray(best["PID"].x, float).copy(), best["PID"].fun
-    pi_x, pi_score = np.asarray(best["PI"].x, float).copy(), best["PI"].fun
-    if embeddable:
-        pid_x[1], pi_x[1] = abs(pid_x[1]), abs(pi_x[1])
-    # The grid's score is a proxy: where the best meets on it but not by the exact read, the search goes on
-    # on the exact score.
+    found: Found = {}
+    for kind in ("PID", "PI"):
+        x = np.asarray(best[kind].x, float).copy()
+        if s.embeddable:
+            x[1] = abs(x[1])
+        found[kind] = x, best[kind].fun
+    polish = {k: sum(r.nfev for kk, r in zip(kinds, results) if kk == k) for k in ("PID", "PI")}
+    return _Polished({"PID": pid_points, "PI": pi_points}, polish, found)
+
+
+def _continue_on_the_exact_read(s: _Search, found: Found) -> tuple[Found, list[str]]:
+    """The grid's score is a proxy: where a form's best meets on it but not by the exact read, Nelder-Mead goes
+    on from it on the exact score. Returns the forms' points and scores, and the forms that went on."""
+    found = dict(found)
     exact_continued = []
     for kind in ("PID", "PI"):
-        x, score = (pid_x, pid_score) if kind == "PID" else (pi_x, pi_score)
+        x, score = found[kind]
         if not score < 1.0:
             continue
         exact = float(s.exact_scores([x], kind)[0])
@@ -525,138 +560,201 @@ def patient_designs(
             continue
         res = minimize_many(
             functools.partial(s.exact_scores, kind=kind),
-            [step_simplex(x, 0.2 * box_steps(kind, box))],
+            [step_simplex(x, 0.2 * box_steps(kind, s.box))],
             EXACT_EVALUATIONS,
             XATOL,
             FATOL,
         )[0]
         exact_continued.append(kind)
         x, score = (np.asarray(res.x, float).copy(), float(res.fun)) if res.fun < exact else (x, exact)
-        if embeddable:
+        if s.embeddable:
             x[1] = abs(x[1])
-        if kind == "PID":
-            pid_x, pid_score = x, score
-        else:
-            pi_x, pi_score = x, score
+        found[kind] = x, score
+    return found, exact_continued
+
+
+def _stage_statements(s: _Search, found: Found, polished: _Polished, global_stage: bool) -> list[GlobalStage]:
+    """Each form's :class:`GlobalStage`: its failing requirements from the exact evaluation when it fails."""
     stages = []
-    polish = {k: sum(r.nfev for kk, r in zip(kinds, results) if kk == k) for k in ("PID", "PI")}
-    for kind, x, score, points in (("PID", pid_x, pid_score, pid_points), ("PI", pi_x, pi_score, pi_points)):
+    for kind in ("PID", "PI"):
+        x, score = found[kind]
+        points = polished.points[kind]
         failing: tuple[str, ...] = ()
         if not score < 1.0:  # the statement names the failing requirements, from the exact evaluation
-            failing = tuple(Loop(plant, s.design(x, kind, kind), s.maps).failing(spec, where="linear loop")) or (
+            failing = tuple(Loop(s.plant, s.design(x, kind, kind), s.maps).failing(s.spec, where="linear loop")) or (
                 f"score {score:.3f} on the search's grid",
             )
         stages.append(
             GlobalStage(
                 kind,
-                box.describe(kind, s.unit),
+                s.box.describe(kind, s.unit),
                 points.shape[0],
-                points.shape[0] + polish[kind],
+                points.shape[0] + polished.polish_evaluations[kind],
                 float(score),
                 failing,
                 global_stage,
             )
         )
-    # Robust polish over the scenario legs.
-    robust_x: np.ndarray | None = None
-    scenarios: tuple[int, ...] = ()
-    robust_score, ceiling = math.nan, max(NOMINAL_CEILING, float(pid_score))
-    if isinstance(perturbed, GainLoops) or len(perturbed):
-        family = perturbed if isinstance(perturbed, GainLoops) else GainLoops(list(perturbed), spec, s.p)
-        perturbed = family.plants
-        worst = np.max(family.evaluate(s.gains(pid_x, "PID")).ratios(spec), axis=-1)[0]
-        scenarios = tuple(int(i) for i in np.argsort(-worst, kind="stable")[:SCENARIOS])
-        legs = GainLoops([plant] + [perturbed[i] for i in scenarios], spec, s.p)  # the nominal leg first
+    return stages
 
-        def robust_terms(points: Sequence[np.ndarray]) -> np.ndarray:
-            """``(points, 1 + scenarios)``: the nominal and every scenario leg's score."""
-            s.count += len(points)
-            e = legs.evaluate(np.vstack([s.gains(x, "PID") for x in points]))
-            return np.where(e.stable, np.max(e.ratios(spec), axis=-1), 10.0 * UNMET)
 
-        def scenario_worst(points: Sequence[np.ndarray]) -> np.ndarray:
-            return np.max(robust_terms(points)[:, 1:], axis=1)
+@dataclass(frozen=True)
+class _Robust:
+    """The robust polish's result and what the nonlinear search needs of it (:func:`_robust_polish`)."""
 
-        def robust_cost(points: Sequence[np.ndarray]) -> np.ndarray:
-            terms = robust_terms(points)
-            return np.max(terms[:, 1:], axis=1) + NOMINAL_PENALTY * np.maximum(0.0, terms[:, 0] - ceiling)
+    x: np.ndarray
+    score: float
+    scenarios: tuple[int, ...]
+    ceiling: float
+    legs: GainLoops  # the nominal leg first, then the scenario legs
 
+
+def _ceiling(pid_score: float) -> float:
+    """The nominal score the robust polish keeps the robust PID below."""
+    return max(NOMINAL_CEILING, float(pid_score))
+
+
+def _robust_terms(s: _Search, legs: GainLoops, points: Sequence[np.ndarray]) -> np.ndarray:
+    """``(points, 1 + scenarios)``: the nominal and every scenario leg's score."""
+    s.count += len(points)
+    e = legs.evaluate(np.vstack([s.gains(x, "PID") for x in points]))
+    return np.where(e.stable, np.max(e.ratios(s.spec), axis=-1), 10.0 * UNMET)
+
+
+def _scenario_worst(s: _Search, legs: GainLoops, points: Sequence[np.ndarray]) -> np.ndarray:
+    return np.max(_robust_terms(s, legs, points)[:, 1:], axis=1)
+
+
+def _robust_polish(
+    s: _Search, perturbed: Sequence[DiscretePlant] | GainLoops, pid: tuple[np.ndarray, float], exact_continued: list
+) -> _Robust:
+    """Step 5 of the rule: Nelder-Mead from the patient PID on the worst score over the scenario legs, the
+    nominal score held below the ceiling (by the exact read where the grid's holds but the read's does not).
+    Appends ``"robust PID"`` to ``exact_continued`` when it went on by the exact read."""
+    spec, plant = s.spec, s.plant
+    pid_x, pid_score = pid
+    ceiling = _ceiling(pid_score)
+    family = perturbed if isinstance(perturbed, GainLoops) else GainLoops(list(perturbed), spec, s.p)
+    plants = family.plants
+    worst = np.max(family.evaluate(s.gains(pid_x, "PID")).ratios(spec), axis=-1)[0]
+    scenarios = tuple(int(i) for i in np.argsort(-worst, kind="stable")[:SCENARIOS])
+    legs = GainLoops([plant] + [plants[i] for i in scenarios], spec, s.p)  # the nominal leg first
+
+    def robust_cost(points: Sequence[np.ndarray]) -> np.ndarray:
+        terms = _robust_terms(s, legs, points)
+        return np.max(terms[:, 1:], axis=1) + NOMINAL_PENALTY * np.maximum(0.0, terms[:, 0] - ceiling)
+
+    res = minimize_many(robust_cost, [step_simplex(pid_x, box_steps("PID", s.box))], ROBUST_EVALUATIONS, XATOL, FATOL)[
+        0
+    ]
+    robust_x, robust_score = np.asarray(res.x, float).copy(), float(res.fun)
+    if s.embeddable:
+        robust_x[1] = abs(robust_x[1])
+    exact_nominal = float(s.exact_scores([robust_x], "PID")[0])
+    if exact_nominal > ceiling and _robust_terms(s, legs, [robust_x])[0, 0] <= ceiling:
+        # The nominal leg's ceiling holds on the grid only: go on with the exact read's nominal score.
+
+        def robust_exact(points: Sequence[np.ndarray]) -> np.ndarray:
+            nominal = s.exact_scores(points, "PID")
+            return _scenario_worst(s, legs, points) + NOMINAL_PENALTY * np.maximum(0.0, nominal - ceiling)
+
+        start_cost = float(robust_exact([robust_x])[0])
         res = minimize_many(
-            robust_cost, [step_simplex(pid_x, box_steps("PID", box))], ROBUST_EVALUATIONS, XATOL, FATOL
+            robust_exact, [step_simplex(robust_x, 0.2 * box_steps("PID", s.box))], EXACT_EVALUATIONS, XATOL, FATOL
         )[0]
-        robust_x, robust_score = np.asarray(res.x, float).copy(), float(res.fun)
-        if embeddable:
-            robust_x[1] = abs(robust_x[1])
-        exact_nominal = float(s.exact_scores([robust_x], "PID")[0])
-        if exact_nominal > ceiling and robust_terms([robust_x])[0, 0] <= ceiling:
-            # The nominal leg's ceiling holds on the grid only: go on with the exact read's nominal score.
+        exact_continued.append("robust PID")
+        if res.fun < start_cost:
+            robust_x, robust_score = np.asarray(res.x, float).copy(), float(res.fun)
+            if s.embeddable:
+                robust_x[1] = abs(robust_x[1])
+        else:
+            robust_score = start_cost
+    return _Robust(robust_x, robust_score, scenarios, ceiling, legs)
 
-            def robust_exact(points: Sequence[np.ndarray]) -> np.ndarray:
-                nominal = s.exact_scores(points, "PID")
-                return scenario_worst(points) + NOMINAL_PENALTY * np.maximum(0.0, nominal - ceiling)
 
-            start_cost = float(robust_exact([robust_x])[0])
-            res = minimize_many(
-                robust_exact, [step_simplex(robust_x, 0.2 * box_steps("PID", box))], EXACT_EVALUATIONS, XATOL, FATOL
-            )[0]
-            exact_continued.append("robust PID")
-            if res.fun < start_cost:
-                robust_x, robust_score = np.asarray(res.x, float).copy(), float(res.fun)
-                if embeddable:
-                    robust_x[1] = abs(robust_x[1])
-            else:
-                robust_score = start_cost
-    searched = []
-    if nonlinear is not None:
+_NONLINEAR_NAMES = {"PID": "patient PID", "PI": "patient PI", "robust": "robust patient PID"}
 
-        def nonlinear_scores(points: Sequence[np.ndarray], kind: str) -> np.ndarray:
-            """Nominal scores with OV and ts of the nonlinear leg's step run (margins of the linear loop)."""
-            g = np.vstack([s.gains(x, kind) for x in points])
-            gm, pm = s.fine.margins(g)
-            out = np.full(len(points), 10.0 * UNMET)
-            for i, x in enumerate(points):
-                d = s.design(x, kind, kind)
-                if not Loop(plant, d, s.maps).stable:
-                    continue
-                r = nonlinear(d)
-                s.count += 1
-                final = float(r.sampled.y[-1])
-                if np.all(np.isfinite(r.y)) and math.isfinite(final) and final != 0.0:
-                    margins = {"gain_margin_dB": float(gm[i, 0]), "phase_margin_deg": float(pm[i, 0])}
-                    out[i] = spec_score(spec_ratios(dense_metrics(r), margins, spec))
-            return out
 
-        def robust_nonlinear(points: Sequence[np.ndarray]) -> np.ndarray:
-            return scenario_worst(points) + NOMINAL_PENALTY * np.maximum(0.0, nonlinear_scores(points, "PID") - ceiling)
+def _nonlinear_search(
+    s: _Search, nonlinear: NonlinearStep, found: Found, robust: _Robust | None
+) -> tuple[Found, tuple[str, ...]]:
+    """Step 6 of the rule: a design meeting on the linear loop (the robust PID always) whose nonlinear score
+    is not below 1 is searched on from there on the nonlinear score. Returns the points and scores, and the
+    names of the designs searched again."""
+    spec, plant = s.spec, s.plant
+    found = dict(found)
 
-        designs = [("patient PID", "PID", pid_score, pid_x), ("patient PI", "PI", pi_score, pi_x)]
-        if robust_x is not None:
-            designs.append(("robust patient PID", "PID", robust_score, robust_x))
-        for name, kind, linear, x in designs:
-            if name != "robust patient PID" and not linear < 1.0:
-                continue  # the linear loop already fails: the box holds nothing for the nonlinear leg to keep
-            if nonlinear_scores([x], kind)[0] < 1.0:
+    def nonlinear_scores(points: Sequence[np.ndarray], kind: str) -> np.ndarray:
+        """Nominal scores with OV and ts of the nonlinear leg's step run (margins of the linear loop)."""
+        g = np.vstack([s.gains(x, kind) for x in points])
+        gm, pm = s.fine.margins(g)
+        out = np.full(len(points), 10.0 * UNMET)
+        for i, x in enumerate(points):
+            d = s.design(x, kind, kind)
+            if not Loop(plant, d, s.maps).stable:
                 continue
-            searched.append(name)
-            cost: Callable[[Sequence[np.ndarray]], np.ndarray]
-            if name == "robust patient PID":
-                cost, start_cost = robust_nonlinear, float(robust_nonlinear([x])[0])
-            else:
-                cost = functools.partial(nonlinear_scores, kind=kind)
-                start_cost = float(nonlinear_scores([x], kind)[0])
-            res = minimize_many(
-                cost, [step_simplex(x, 0.2 * box_steps(kind, box))], NONLINEAR_EVALUATIONS, XATOL, FATOL
-            )[0]
-            if res.fun < start_cost:
-                x = np.asarray(res.x, float).copy()
-                if embeddable:
-                    x[1] = abs(x[1])
-                if name == "patient PID":
-                    pid_x, pid_score = x, float(res.fun)
-                elif name == "patient PI":
-                    pi_x, pi_score = x, float(res.fun)
-                else:
-                    robust_x, robust_score = x, float(res.fun)
+            r = nonlinear(d)
+            s.count += 1
+            final = float(r.sampled.y[-1])
+            if np.all(np.isfinite(r.y)) and math.isfinite(final) and final != 0.0:
+                margins = {"gain_margin_dB": float(gm[i, 0]), "phase_margin_deg": float(pm[i, 0])}
+                out[i] = spec_score(spec_ratios(dense_metrics(r), margins, spec))
+        return out
+
+    def robust_nonlinear(points: Sequence[np.ndarray]) -> np.ndarray:
+        assert robust is not None
+        return _scenario_worst(s, robust.legs, points) + NOMINAL_PENALTY * np.maximum(
+            0.0, nonlinear_scores(points, "PID") - robust.ceiling
+        )
+
+    searched = []
+    for key in ("PID", "PI", "robust"):
+        if key not in found:
+            continue
+        name, kind = _NONLINEAR_NAMES[key], "PI" if key == "PI" else "PID"
+        x, linear = found[key]
+        if key != "robust" and not linear < 1.0:
+            continue  # the linear loop already fails: the box holds nothing for the nonlinear leg to keep
+        if nonlinear_scores([x], kind)[0] < 1.0:
+            continue
+        searched.append(name)
+        cost: Callable[[Sequence[np.ndarray]], np.ndarray]
+        if key == "robust":
+            cost, start_cost = robust_nonlinear, float(robust_nonlinear([x])[0])
+        else:
+            cost = functools.partial(nonlinear_scores, kind=kind)
+            start_cost = float(nonlinear_scores([x], kind)[0])
+        res = minimize_many(cost, [step_simplex(x, 0.2 * box_steps(kind, s.box))], NONLINEAR_EVALUATIONS, XATOL, FATOL)[
+            0
+        ]
+        if res.fun < start_cost:
+            x = np.asarray(res.x, float).copy()
+            if s.embeddable:
+                x[1] = abs(x[1])
+            found[key] = x, float(res.fun)
+    return found, tuple(searched)
+
+
+def _search_result(
+    s: _Search,
+    found: Found,
+    robust: _Robust | None,
+    searched: tuple[str, ...],
+    scanned: tuple[int, int],
+    exact_continued: tuple[str, ...],
+    stages: tuple[GlobalStage, ...],
+    global_stage: bool,
+) -> PatientSearch:
+    """The designs with their placements (how each was found) and the :class:`PatientSearch`."""
+    spec = s.spec
+    band = f"{spec.settling_band:.0%}"
+    how = (
+        f"{RULE_NAME}: {'Sobol scan of the box, then ' if global_stage else ''}Nelder-Mead on "
+        f"max(OV/OV_spec, ts/ts_spec, GM_spec/GM, "
+        f"PM_spec/PM), OV and ts ({band} band) over the continuous knee angle ({s.maps.tau.size} points per "
+        f"sample)"
+    )
+    (pid_x, pid_score), (pi_x, pi_score) = found["PID"], found["PI"]
     again = "; searched again on the nonlinear leg"
     exact_again = "; searched on by the exact read (it missed there)"
     pid = s.design(
@@ -687,16 +785,19 @@ def patient_designs(
         + (exact_again if "PI" in exact_continued else "")
         + (again if "patient PI" in searched else ""),
     )
-    robust = None
-    if robust_x is not None:
-        robust = s.design(
+    robust_design, robust_score = None, math.nan
+    scenarios: tuple[int, ...] = ()
+    if robust is not None:
+        robust_x, robust_score = found["robust"]
+        scenarios = robust.scenarios
+        robust_design = s.design(
             robust_x,
             "PID",
             "robust patient PID",
             f"{RULE_NAME}, robust polish: Nelder-Mead from the patient PID on the worst score over "
             f"{len(scenarios)} scenario legs (the perturbed legs {', '.join(map(str, scenarios))}, "
             f"where the patient PID scores worst), the nominal score held below "
-            f"{ceiling:.3f}; cost {robust_score:.3f}"
+            f"{robust.ceiling:.3f}; cost {robust_score:.3f}"
             + (exact_again if "robust PID" in exact_continued else "")
             + (again if "robust patient PID" in searched else ""),
         )
@@ -712,10 +813,10 @@ def patient_designs(
         pi,
         float(pid_score),
         float(pi_score),
-        tuple(searched),
+        searched,
         s.count,
-        tuple(stages),
-        robust,
+        stages,
+        robust_design,
         float(robust_score),
         scenarios,
     )

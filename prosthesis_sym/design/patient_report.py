@@ -406,8 +406,9 @@ def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, f
     h = spec.sample_time_s / loops.points
     with np.errstate(invalid="ignore"):
         near = stable & (ov < spec.overshoot_pct) & (ts < spec.settling_time_s + h)
-    if all(p.continuous is not None for p in loops.plants):  # every leg's maps at once: most are read by some design
-        exact_maps_many([p.continuous[:3] for p in loops.plants], spec.sample_time_s)
+    channels = [p.continuous[:3] for p in loops.plants if p.continuous is not None]
+    if len(channels) == len(loops.plants):  # every leg's maps at once: most legs are read by some design
+        exact_maps_many(channels, spec.sample_time_s)
     near_legs = np.nonzero(near)[0]
     for i, read in zip(near_legs, exact_reads([loops.plants[i] for i in near_legs], design, spec)):
         ov[i], ts[i] = read.overshoot_pct, read.settling_time_s[spec.settling_band]
