@@ -34,7 +34,8 @@ def run() -> dict:
     plant = knee_plant(linear_model(scaled_leg(1.93, 128.0)), spec.sample_time_s)
     loop = Loop(plant, pid_design(-2.6225, 19.072, 1.0848, math.exp(-1.0), spec.sample_time_s))
     read = loop.exact(spec)  # builds the plant's exponentials, untimed
-    t = time_call(lambda: loop.exact(spec), target=0.2, repeats=9)
+    # A new loop each call: the run and the final value are part of the read (a loop keeps its runs).
+    t = time_call(lambda: Loop(plant, loop.design).exact(spec), target=0.2, repeats=9)
     plants = perturbed_family(scaled_leg(1.93, 128.0), spec, nonlinear=False).plants(spec.sample_time_s)
     exact_reads(plants, loop.design, spec)  # the legs' exponentials, untimed
     family = time_call(lambda: exact_reads(plants, loop.design, spec), target=0.5, repeats=5)
