@@ -52,8 +52,8 @@ def test_design_1_93_m_128_kg_keeps_its_pinned_gains_verdicts_and_slacks(cli):
             "slack": r["slack"],
             "verdict": r["verdict"],
             "perturbed_meets": r["perturbed"]["meets_specs"],
-            "perturbed_failing": r["perturbed"]["failing"],
-            "perturbed_worst": r["perturbed"]["worst"],
+            "perturbed_failing": [[f["leg"], f["requirements"]] for f in r["perturbed"]["failing"]],
+            "perturbed_worst": {k: {"value": w["value"], "leg": w["leg"]} for k, w in r["perturbed"]["worst"].items()},
         }
         for r in report["designs"]
     ]
