@@ -49,6 +49,7 @@ from ..files import write_atomic
 from ..formatting import rounded
 from ..linear import LinearModel
 from .controller import ControllerDesign
+from .exact import exact_maps_many
 from .family import PerturbedFamily
 from .loop import (
     DenseResponse,
@@ -59,6 +60,7 @@ from .loop import (
     LoopMetrics,
     continuous_metrics,
     dense_metrics,
+    exact_reads,
     intersample,
 )
 from .metrics import StepMetrics, disturbance_metrics, step_metrics
@@ -305,6 +307,7 @@ def _meets(slack: dict[str, float] | None) -> str:
 
 
 def _num(v: float, digits: int = 4) -> str:
+    # Not formatting.number_or_na: that one prints NaN and inf as numbers; a verdict shows n/a for them.
     return "n/a" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
 
 
@@ -403,8 +406,11 @@ def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, f
     h = spec.sample_time_s / loops.points
     with np.errstate(invalid="ignore"):
         near = stable & (ov < spec.overshoot_pct) & (ts < spec.settling_time_s + h)
-    for i in np.nonzero(near)[0]:
-        read = Loop(loops.plants[i], design).exact(spec)
+    channels = [p.continuous[:3] for p in loops.plants if p.continuous is not None]
+    if len(channels) == len(loops.plants):  # every leg's maps at once: most legs are read by some design
+        exact_maps_many(channels, spec.sample_time_s)
+    near_legs = np.nonzero(near)[0]
+    for i, read in zip(near_legs, exact_reads([loops.plants[i] for i in near_legs], design, spec)):
         ov[i], ts[i] = read.overshoot_pct, read.settling_time_s[spec.settling_band]
     exact = GainEvaluation(e.stable, ov[None], ts[None], ts[None], e.gain_margin_dB, e.phase_margin_deg)
     ratios = exact.ratios(spec, interpolated=False)[0]  # (legs, 4)
@@ -424,7 +430,7 @@ def check_family(loops: GainLoops, design: ControllerDesign, spec: DesignSpec, f
             # last point outside: a leg the points fail (by more than a step in ts) fails on the dense read too.
             h_nl = float(run.t[1] - run.t[0])
             if margins_met[i] and ov[i] < spec.overshoot_pct and ts[i] < spec.settling_time_s + h_nl:
-                m = dense_metrics(run)
+                m = dense_metrics(run, continuous=m)
                 ov[i], ts[i] = m.overshoot_pct, m.settling_time(spec.settling_band)
         with np.errstate(invalid="ignore"):
             ratios = ratios.copy()
@@ -595,6 +601,7 @@ def _slack_json(slack: dict[str, float] | None) -> dict[str, Any] | None:
 
 
 def _finite(v):
+    # Not formatting.rounded: the report's JSON keeps every digit (rounded cuts to 6 decimals).
     return float(v) if v is not None and math.isfinite(v) else None
 
 
