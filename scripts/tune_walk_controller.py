@@ -21,11 +21,13 @@ and, at the end, the best settings in the units of ``ROTARY_WALK_SETTINGS`` and 
 written: a setting goes into the package by hand, with the command that found it.
 
 ``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset (the default subject, 1.77 m and 80 kg):
-two searches with the foot's ankle stiffness, damping and rest angle free too (the ankle stayed within 3 % of the
-default foot, so the foot was kept), then this script's settings polish. The best found meets every target of one
-walk but the knee at heel strike (5.1 deg) and the first vGRF peak (1.31 BW); of the comparisons, the swing at
-85 % cadence is missed by any setting: with no current at all, the free knee swings to only 53.8 deg at that
-cadence, so no brake reaches 55 deg there (a brake only takes energy out).
+two exploratory searches with the foot's ankle stiffness, damping and rest angle free too (the best kept the
+ankle within 3 % of the default foot, so the foot was kept), then ``--evaluations 300 --seed 1`` from their best
+(score 2.56 -> 2.30). What is left of the score is a trade the settings cannot escape, measured by scanning
+``v_stance_flexion`` alone: the stance flexes 21.0 deg at 0, 18.9 at 0.1, 15.4 at 0.3 and 10.7 deg at 1.0 of
+v_max while the first vGRF peak rises 1.24, 1.30, 1.41, 1.52 BW; 0 V flexes the stance 20.7 deg, so "0 V flexes
+5 deg more" asks for a first peak of about 1.4 BW where the vGRF target allows 1.3. At 85 % cadence the knee
+swings to 53.8 deg with no current at all and to 54.5 deg with the best settings found.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import time
 
 import numpy as np
 
+from prosthesis_sym.errors import SpecificationError
 from prosthesis_sym.parameters import PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
 from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
 from prosthesis_sym.simulate.walk.simulation import (
@@ -103,9 +106,10 @@ def walk_score(m) -> float:
 
 def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float]]:
     """The score of ``settings`` on ``params`` and what the comparisons measured."""
-    if settings["unload_fraction"] >= settings["load_fraction"]:
+    try:
+        config = rotary_walk_config(params, settings)
+    except SpecificationError:  # the controller's own check refuses it (the brake's angles crossed, ...)
         return 200.0, {}
-    config = rotary_walk_config(params, settings)
 
     def walk(name: str, hip: float = 800.0, cadence: float = 1.0):
         own = config if name == "semi-active" else None

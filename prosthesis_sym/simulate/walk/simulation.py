@@ -111,6 +111,7 @@ __all__ = [
     "CONTACT_ON",
     "CONTACT_OFF",
     "tuned_constant_voltage",
+    "CONSTANT_SCAN",
     "stride_cycles",
     "check_strides",
     "check_controller",
@@ -352,15 +353,15 @@ def knee_voltage_max(params: ParameterSet) -> float:
 
 
 ROTARY_WALK_SETTINGS: dict[str, float] = {
-    "v_stance_flexion": 0.105,
-    "v_stance_extension": 0.059,
-    "v_preswing": 0.048,
-    "swing_brake_start": 48.8,
-    "swing_brake_full": 66.7,
-    "v_terminal": 0.334,
-    "terminal_start": 16.3,
-    "load_fraction": 0.701,
-    "unload_fraction": 0.44,
+    "v_stance_flexion": 0.0862,
+    "v_stance_extension": 0.00752,
+    "v_preswing": 0.0536,
+    "swing_brake_start": 52.1,
+    "swing_brake_full": 62.1,
+    "v_terminal": 0.322,
+    "terminal_start": 16.8,
+    "load_fraction": 0.631,
+    "unload_fraction": 0.461,
 }
 """The walking controller's settings for the rotary knee: voltages (``v_*``) as fractions of the knee's
 :func:`knee_voltage_max`, angles in degrees, load thresholds as fractions of the body weight
@@ -973,20 +974,29 @@ def _pair(values: np.ndarray) -> tuple[float, float]:
 
 @functools.lru_cache(maxsize=32)
 def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 5) -> float:
-    """The one voltage [V] in [0, v_max] that best walks at Winter's cadence: golden-section search on the knee's
-    RMS difference from Winter's mean over the strides after the first two (a prosthetist tuning a single-speed
-    hydraulic knee at the patient's usual speed). Cached per subject and wearer."""
+    """The one voltage [V] in [0, v_max] that best walks at Winter's cadence: the knee's RMS difference from
+    Winter's mean over the strides after the first two, least over a scan of :data:`CONSTANT_SCAN` voltages, then
+    a golden-section search between the best scanned voltage's neighbours (a prosthetist tuning a single-speed
+    hydraulic knee at the patient's usual speed).
+
+    The scan comes first because the RMS is not unimodal in the voltage: the rotary knee's brake walks best near
+    a twentieth of its v_max, worse at 0 V, and locks the swing above about an eighth, where the RMS has further
+    local minima (a golden section over the whole range settles in one of them, at 44 % of v_max)."""
 
     def cost(v: float) -> float:
         run = simulate_walk(params, ConstantVoltage("constant", v), strides, 1.0, wearer)
         m = walk_metrics(run, first=2)
         return m.knee_rms_deg if not m.fell and math.isfinite(m.knee_rms_deg) else 1e3 + v
 
+    v_max = knee_voltage_max(params)
+    scan = [0.0, *(v_max * f for f in CONSTANT_SCAN)]
+    costs = [cost(v) for v in scan]
+    best = int(np.argmin(costs))
+    lo, hi = scan[max(best - 1, 0)], scan[min(best + 1, len(scan) - 1)]
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
-    lo, hi = 0.0, knee_voltage_max(params)
     c, d = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
     fc, fd = cost(c), cost(d)
-    for _ in range(8):
+    for _ in range(6):
         if fc < fd:
             hi, d, fd = d, c, fc
             c = hi - ratio * (hi - lo)
@@ -995,7 +1005,15 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
             lo, c, fc = c, d, fd
             d = lo + ratio * (hi - lo)
             fd = cost(d)
-    return float(round((lo + hi) / 2.0, 3))
+    found = (lo + hi) / 2.0
+    if costs[best] <= min(fc, fd):  # the scan's point itself, when the bracket's interior is no better
+        found = scan[best]
+    return float(round(found, 3))
+
+
+CONSTANT_SCAN = (1 / 64, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
+"""The fractions of v_max that :func:`tuned_constant_voltage` scans (besides 0 V): halving toward 0, where a
+brake's torque changes fastest with the voltage."""
 
 
 # --------------------------------------------------------------------------- the gait targets
