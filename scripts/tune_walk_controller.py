@@ -24,9 +24,9 @@ written: a setting goes into the package by hand, with the command that found it
 two exploratory searches with the foot's ankle stiffness, damping and rest angle free too (the best kept the
 ankle within 3 % of the default foot, so the foot was kept), then ``--evaluations 300 --seed 1`` from their best
 (score 2.56 -> 2.30). What is left of the score is a trade the settings cannot escape, measured by scanning
-``v_stance_flexion`` alone: the stance flexes 21.0 deg at 0, 18.9 at 0.1, 15.4 at 0.3 and 10.7 deg at 1.0 of
-v_max while the first vGRF peak rises 1.24, 1.30, 1.41, 1.52 BW; 0 V flexes the stance 20.7 deg, so "0 V flexes
-5 deg more" asks for a first peak of about 1.4 BW where the vGRF target allows 1.3. At 85 % cadence the knee
+``v_stance_flexion`` alone from the settings found: the stance flexes 20.9 deg at 0, 18.9 at 0.1, 15.4 at 0.3
+and 10.8 deg at 1.0 of v_max while the first vGRF peak rises 1.25, 1.31, 1.42, 1.54 BW; 0 V flexes the stance
+20.7 deg, so "0 V flexes 5 deg more" asks for a first peak of about 1.4 BW where the vGRF target allows 1.3. At 85 % cadence the knee
 swings to 53.8 deg with no current at all and to 54.5 deg with the best settings found.
 """
 
