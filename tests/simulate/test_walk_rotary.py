@@ -163,3 +163,50 @@ def test_an_unknown_knee_is_one_line_and_status_2(capsys):
     assert exit_.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--knee" in err[0], err
+
+
+def test_the_rotary_knee_walks_under_its_own_settings_not_the_paper_dampers():
+    """knee_controller_config gives the rotary knee ROTARY_WALK_SETTINGS, in their units (fractions of v_max,
+    degrees, fractions of the weight); the paper's damper keeps the controller's defaults."""
+    from prosthesis_sym.control.walk import walk_controller_config
+    from prosthesis_sym.simulate.walk.simulation import ROTARY_WALK_SETTINGS
+
+    rotary = with_knee(walking_subject(), "rotary")
+    config = knee_controller_config(rotary)
+    v_max = knee_voltage_max(rotary)
+    assert config.v_max == v_max
+    assert config.v_stance_flexion == ROTARY_WALK_SETTINGS["v_stance_flexion"] * v_max
+    assert config.swing_brake_start == np.radians(ROTARY_WALK_SETTINGS["swing_brake_start"])
+    assert config.load_fraction == ROTARY_WALK_SETTINGS["load_fraction"]
+    paper = walking_subject()
+    assert knee_controller_config(paper) == walk_controller_config(paper.damper, paper.walking.body_mass, paper.leg.g)
+
+
+def test_least_by_scan_finds_the_lower_of_two_minima_a_golden_section_misses():
+    """The tuned constant voltage's search: on a cost with a narrow minimum near 0 V and a wide one at 60 % of
+    v_max (the rotary knee's shape: it walks best near a twentieth of v_max), the scan finds the narrow one's
+    bracket and the golden section its minimum."""
+    from prosthesis_sym.simulate.walk.simulation import least_by_scan
+
+    def cost(v):
+        return min(1.0 + (v - 0.35) ** 2, 3.0 + 0.1 * (v - 4.4) ** 2)
+
+    found = least_by_scan(cost, 7.4, iterations=30)
+    assert abs(found - 0.35) < 1e-3
+    assert cost(found) < 3.0
+
+
+def test_the_controller_search_script_scores_the_present_settings_first(capsys):
+    """scripts/tune_walk_controller.py starts from ROTARY_WALK_SETTINGS and reports their score and the best."""
+    import importlib.util
+
+    from prosthesis_sym.runtime.functions import PROJECT_ROOT
+
+    spec = importlib.util.spec_from_file_location("tune", PROJECT_ROOT / "scripts" / "tune_walk_controller.py")
+    tune = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tune)
+    assert tune.main(["--evaluations", "1"]) == 0
+    out = capsys.readouterr().out
+    start = float(out.split("start: score ")[1].split()[0])
+    best = float(out.split("best score ")[1].split()[0])
+    assert best == start and 0.0 <= start < 5.0, out

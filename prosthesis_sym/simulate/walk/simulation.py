@@ -112,6 +112,7 @@ __all__ = [
     "CONTACT_OFF",
     "tuned_constant_voltage",
     "CONSTANT_SCAN",
+    "least_by_scan",
     "stride_cycles",
     "check_strides",
     "check_controller",
@@ -988,7 +989,14 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
         m = walk_metrics(run, first=2)
         return m.knee_rms_deg if not m.fell and math.isfinite(m.knee_rms_deg) else 1e3 + v
 
-    v_max = knee_voltage_max(params)
+    return float(round(least_by_scan(cost, knee_voltage_max(params)), 3))
+
+
+def least_by_scan(cost, v_max: float, iterations: int = 6) -> float:
+    """The voltage in [0, ``v_max``] of least ``cost(v)``: the least of 0 V and :data:`CONSTANT_SCAN`'s fractions
+    of ``v_max``, then ``iterations`` golden-section steps between its scanned neighbours (the scanned point
+    itself when the bracket's interior is no better). A minimum narrower than the scan's spacing can be missed;
+    one that a golden section over the whole range would miss for a second minimum elsewhere is not."""
     scan = [0.0, *(v_max * f for f in CONSTANT_SCAN)]
     costs = [cost(v) for v in scan]
     best = int(np.argmin(costs))
@@ -996,7 +1004,7 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
     c, d = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
     fc, fd = cost(c), cost(d)
-    for _ in range(6):
+    for _ in range(iterations):
         if fc < fd:
             hi, d, fd = d, c, fc
             c = hi - ratio * (hi - lo)
@@ -1005,10 +1013,7 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
             lo, c, fc = c, d, fd
             d = lo + ratio * (hi - lo)
             fd = cost(d)
-    found = (lo + hi) / 2.0
-    if costs[best] <= min(fc, fd):  # the scan's point itself, when the bracket's interior is no better
-        found = scan[best]
-    return float(round(found, 3))
+    return scan[best] if costs[best] <= min(fc, fd) else (lo + hi) / 2.0
 
 
 CONSTANT_SCAN = (1 / 64, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
