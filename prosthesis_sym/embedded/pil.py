@@ -33,9 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.walk import STATES, WalkControllerConfig, walk_controller_config, walk_controller_step
+from ..control.walk import STATES, WalkControllerConfig, walk_controller_step
 from ..parameters import ParameterSet
-from ..simulate.walk.simulation import PhaseAware, WalkCommand
+from ..simulate.walk.simulation import PhaseAware, WalkCommand, knee_controller_config
 from .qemu import Session
 from .toolchain import TARGETS, Target, TargetError
 from .trace import Disassembly, call_traces, cycles, disassemble, executed_pcs, stack_depths, traced_ranges
@@ -87,9 +87,10 @@ def pil_controller(
 ) -> TargetWalkController:
     """The semi-active walking controller of a walking subject on the target named ``target``
     (:data:`PIL_TARGETS`): ``config``, by default the configuration ``simulate walk`` gives the semi-active knee
-    of ``params`` (:func:`~prosthesis_sym.control.walk.walk_controller_config` of its damper, body mass and
-    gravity); ``options`` as :class:`TargetWalkController`."""
-    config = config or walk_controller_config(params.damper, params.walking.body_mass, params.leg.g)
+    of ``params`` (:func:`~prosthesis_sym.simulate.walk.simulation.knee_controller_config`: the controller's
+    defaults for the paper's damper, the rotary knee's own settings); ``options`` as
+    :class:`TargetWalkController`."""
+    config = config or knee_controller_config(params)
     return TargetWalkController(config, pil_target(target), **options)
 
 

@@ -149,3 +149,20 @@ def test_a_firmware_that_stops_answering_is_an_error_not_a_hang(subject):
 def test_bad_controller_target_input_is_one_line_and_status_2(cli, argv, words):
     result = cli("simulate", "walk", *argv)
     assert result.code == 2 and len(result.err_lines) == 1 and words in result.err, result.err
+
+
+@pytest.mark.parametrize("target", ["m4f", "m0plus"])
+def test_the_rotary_knees_controller_in_the_loop_walks_as_the_python_float_controller(target):
+    """The rotary knee's walk with its own settings (knee_controller_config) and the device in the loop on each
+    core: one stride, bit for bit the Python float controller's walk."""
+    from prosthesis_sym.parameters import with_knee
+    from prosthesis_sym.simulate.walk.simulation import knee_controller_config
+
+    es.require_tools()
+    rotary = with_knee(walking_subject(), "rotary")
+    config = knee_controller_config(rotary)
+    want = simulate_walk(rotary, pil.python_float_controller(config), 1)
+    with pil.pil_controller(rotary, target, trace=False) as device:
+        assert device.config == config
+        run = simulate_walk(rotary, device, 1)
+    assert run.actuator == "rotary" and pil.same_walk(run, want)

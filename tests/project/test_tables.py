@@ -6,9 +6,10 @@ is found wherever it is, once). The embedded tables come from ``scripts/embedded
 session's builds (``embedded_measurements``, which embedded/test_knee_controller_on_targets.py checks too, and
 ``walk_embedded_measurements`` for ``--controller walk``, which test_walk_embedded.py checks), so that the
 tables cost no second build. The swing table (``simulate_gait``) is checked in simulate/test_swing.py, on the comparison that
-module simulates anyway. The walk's table (``simulate_walk``, in the README, included by docs/gait.md) is anchored by the README's tour,
-whose test runs ``simulate walk --controller semi-active``: the tour's row must be the table's, and the README's
-fault statement quotes the table's passive 0 V row. The benchmark tables are checked against what ``make bench``
+module simulates anyway. The walk's tables (``simulate_walk``, the paper's damper, in docs/gait.md; ``simulate_walk_rotary``, the rotary
+knee, in the README) are anchored by the README's tour, whose test runs ``simulate walk --controller semi-active``
+with each knee: the tour's rows must be the tables', and the README's fault statement quotes the table's passive
+0 V row. The benchmark tables are checked against what ``make bench``
 wrote (test_docs.py): they are timings, never reproduced in a test. The sweep's table (1000 subjects, redesigned
 and robust) is not rerun here: it takes minutes; the README's compact form of it must be the sweeps page's.
 """
@@ -113,6 +114,11 @@ def test_the_walk_table_holds_the_row_the_readme_tour_runs_and_the_fault_stateme
     tour = readme[readme.index("<!-- tour:begin -->") : readme.index("<!-- tour:end -->")]
     tour_row = next(line for line in tour.splitlines() if line.startswith("phase-aware semi-active"))
     assert tour_row in walk.splitlines(), "the README's walk table and its tour differ: run the walk again"
+    _, rotary = marked_block("simulate_walk_rotary")
+    after = tour[tour.index("simulate walk --knee rotary --controller semi-active") :].splitlines()[1]
+    assert after.startswith("phase-aware semi-active") and after in rotary.splitlines(), (
+        "the README's rotary walk table and its tour differ: run the walk again"
+    )
     passive = next(line for line in walk.splitlines() if line.startswith("passive 0 V")).split()
     stance, swing = passive[3], passive[6]
     assert f"({stance} deg stance peak, {swing} deg swing peak)" in re.sub(r"\s+", " ", readme)
