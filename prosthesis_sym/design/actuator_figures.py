@@ -1,0 +1,60 @@
+"""The figure of the rotary knee's sizing (:mod:`.actuator`), in the house style of :mod:`prosthesis_sym.figures`.
+
+``prosthesis-sym size-knee --plot DIR`` writes ``sizing.png``: every walked candidate's brake mass against its
+worst normalized target margin (:func:`.walk_margins.worst`; below 0 a target is missed), those that meet every
+target filled, the reference preset and the chosen knee marked, the paper's damper (no mass estimate) as a
+horizontal line at its worst margin.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..figures import new_figure, save_figure, styled
+from .actuator import Candidate, Sizing
+
+__all__ = ["FIGURE_FILES", "sizing_figure", "write_sizing"]
+
+FIGURE_FILES = ("sizing.png",)
+"""The files :func:`write_sizing` writes (their suffix that of the format)."""
+
+
+def _worst(c: Candidate) -> float:
+    pair = c.worst
+    assert pair is not None, "only walked candidates are drawn"
+    return pair[0]
+
+
+@styled
+def sizing_figure(sizing: Sizing):
+    """Mass [kg] against the worst normalized target margin [-] of each walked candidate."""
+    fig, ax = new_figure(aspect=0.85)
+    walked = [c for c in sizing.candidates if c.walks is not None and c.mass is not None]
+    meets = [c for c in walked if c.meets]
+    misses = [c for c in walked if not c.meets]
+    for group, style, label in (
+        (misses, dict(marker="o", facecolors="none", edgecolors="C0"), "misses a target"),
+        (meets, dict(marker="o", color="C2"), "meets every target"),
+    ):
+        if group:
+            ax.scatter([c.mass for c in group], [_worst(c) for c in group], s=14, label=label, **style)
+    for c in walked:
+        if c.label == "rotary preset":
+            ax.scatter([c.mass], [_worst(c)], marker="s", s=40, facecolors="none", edgecolors="C3", label="preset")
+    if sizing.chosen is not None:
+        c = sizing.chosen
+        ax.scatter([c.mass], [_worst(c)], marker="*", s=80, color="C1", label="chosen", zorder=3)
+    paper = [c for c in sizing.candidates if c.label == "paper damper" and c.walks is not None]
+    if paper:
+        ax.axhline(_worst(paper[0]), color="C7", linestyle="--", linewidth=0.8, label="paper's damper")
+    ax.axhline(0.0, color="k", linewidth=0.6)
+    ax.set_xlabel("brake mass [kg]")
+    ax.set_ylabel("worst target margin [-]")
+    ax.set_title(f"{len(walked)} knees walked, {len(meets)} meet every target")
+    ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def write_sizing(sizing: Sizing, folder: Path, fmt: str = "png") -> list[Path]:
+    """Write :data:`FIGURE_FILES` into ``folder``; the paths written."""
+    return [save_figure(sizing_figure(sizing), Path(folder) / FIGURE_FILES[0], fmt)]
