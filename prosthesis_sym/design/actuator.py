@@ -290,6 +290,8 @@ def voltage_for_torque(
     """
     torque = validate.nonnegative("yield torque", torque)
     v_max = _drive(knee)[1]
+    if torque == 0.0:
+        return 0.0, False  # no current, no yield
     if steady_yield_torque(knee, v_max) < torque:
         return v_max, True
     low, high = 0.0, v_max
