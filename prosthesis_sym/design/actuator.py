@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from .. import validate
+from ..control.walk import WalkControllerConfig
 from ..errors import InputError, ParameterError
 from ..model import layout
 from ..parameters import (
@@ -73,7 +74,7 @@ from ..simulate.walk.simulation import (
     CONTACT_ON,
     MAX_STRIDES,
     WEAK_HIP_STIFFNESS,
-    WalkControllerConfig,
+    WalkMetrics,
     Wearer,
     coil_resistance,
     knee_controller_config,
@@ -340,6 +341,8 @@ class CandidateWalks:
         The largest brake torque magnitude while the foot was on the ground, over the semi-active walks at
         Winter's cadence (first cadence) and the normal hip.
     walks : int
+    by_subject : tuple of (str, tuple of TargetMargin)
+        Each subject's margins (``"1.77 m/80 kg"``: the worst over its cadences, and its falls).
     """
 
     margins: tuple[TargetMargin, ...]
@@ -347,6 +350,7 @@ class CandidateWalks:
     coil_power_mean: float | None
     stance_torque_peak: float
     walks: int
+    by_subject: tuple[tuple[str, tuple[TargetMargin, ...]], ...] = ()
 
 
 def walk_candidate(
@@ -358,9 +362,12 @@ def walk_candidate(
     its semi-active controller the tuned one with ``voltages`` (:func:`map_voltages`; None: the tuned one as it
     is)."""
     normal, weak = Wearer(), Wearer(WEAK_HIP_STIFFNESS)
-    groups, counted = [], []
+    groups: list[list[TargetMargin]] = []
+    counted: list[WalkMetrics] = []
     powers, means, stance = [], [], 0.0
+    by_subject = []
     for height, mass in case.subjects:
+        own_groups, own_counted = len(groups), len(counted)
         subject = walking_subject(height, mass)
         params = with_knee(subject, "paper") if knee is None else _with(knee, subject)
         config = mapped_config(params, voltages) if knee is not None and voltages is not None else None
@@ -386,6 +393,8 @@ def walk_candidate(
             groups.append([swing_margin(m, cadence)])
             counted.append(m)
             semi_runs.append(run)
+        own = worst_over(groups[own_groups:]) + [falls_margin(counted[own_counted:])]
+        by_subject.append((f"{height:g} m/{mass:g} kg", tuple(own)))
         if knee is not None:
             index = layout.walk_actuator_state(semi_run.actuator).index("coil_current")
             for run in semi_runs:
@@ -399,6 +408,7 @@ def walk_candidate(
         coil_power_mean=float(np.mean(means)) if means else None,
         stance_torque_peak=stance,
         walks=len(counted) + len(case.subjects),
+        by_subject=tuple(by_subject),
     )
 
 
@@ -474,6 +484,7 @@ class Candidate:
             "coil_power_peak_w": walks.coil_power_peak if walks else None,
             "coil_power_mean_w": walks.coil_power_mean if walks else None,
             "margins": [t.as_dict() for t in walks.margins] if walks else [],
+            "margins_by_subject": {name: [t.as_dict() for t in own] for name, own in walks.by_subject} if walks else {},
         }
 
 

@@ -3,7 +3,7 @@
 ``prosthesis-sym size-knee --plot DIR`` writes ``sizing.png``: every walked candidate's brake mass against its
 worst normalized target margin (:func:`.walk_margins.worst`; below 0 a target is missed), those that meet every
 target filled, the reference preset and the chosen knee marked, the paper's damper (no mass estimate) as a
-horizontal line at its worst margin.
+horizontal line at its worst margin; a margin below :data:`FLOOR` on the floor.
 """
 
 from __future__ import annotations
@@ -13,16 +13,20 @@ from pathlib import Path
 from ..figures import new_figure, save_figure, styled
 from .actuator import Candidate, Sizing
 
-__all__ = ["FIGURE_FILES", "sizing_figure", "write_sizing"]
+__all__ = ["FIGURE_FILES", "FLOOR", "sizing_figure", "write_sizing"]
 
 FIGURE_FILES = ("sizing.png",)
 """The files :func:`write_sizing` writes (their suffix that of the format)."""
+
+FLOOR = -20.0
+"""The lowest worst margin [-] drawn where it is: a knee below it (a fall counts -10 a walk) is drawn on it as a
+downward triangle, so that one fallen knee does not flatten the others."""
 
 
 def _worst(c: Candidate) -> float:
     pair = c.worst
     assert pair is not None, "only walked candidates are drawn"
-    return pair[0]
+    return max(pair[0], FLOOR)
 
 
 @styled
@@ -38,6 +42,11 @@ def sizing_figure(sizing: Sizing):
     ):
         if group:
             ax.scatter([c.mass for c in group], [_worst(c) for c in group], s=14, label=label, **style)
+    below = [c for c in walked if c.worst is not None and c.worst[0] < FLOOR]
+    if below:
+        ax.scatter(
+            [c.mass for c in below], [FLOOR] * len(below), marker="v", s=24, color="C0", label=f"below {FLOOR:g}"
+        )
     for c in walked:
         if c.label == "rotary preset":
             ax.scatter([c.mass], [_worst(c)], marker="s", s=40, facecolors="none", edgecolors="C3", label="preset")

@@ -176,3 +176,15 @@ def test_the_sizing_figure_keeps_its_text_inside(tiny, tmp_path):
     assert clipped_texts(sizing_figure(tiny)) == []
     paths = write_sizing(tiny, tmp_path)
     assert [p.name for p in paths] == ["sizing.png"] and paths[0].stat().st_size > 0
+
+
+def test_the_margin_of_a_target_is_the_worst_of_its_subjects(tiny):
+    for c in tiny.candidates:
+        if c.walks is None:
+            continue
+        assert [name for name, _ in c.walks.by_subject] == ["1.77 m/80 kg"]
+        for _, own in c.walks.by_subject:
+            mine = {t.name: t.margin for t in own}
+            for t in c.walks.margins:
+                if math.isfinite(t.margin) and math.isfinite(mine[t.name]):
+                    assert t.margin <= mine[t.name]
