@@ -43,6 +43,12 @@ outside it, one line and exit status 2), with where each bound lives:
   (``design.specs.SPEC_BOUNDS``); at most 2000 samples per simulation for
   ``design`` and 20000 for ``design_pi.py`` (``cli.design.MAX_SAMPLES``,
   ``design.specs.MAX_SAMPLES``);
+- ``size-knee``: each value of ``--surfaces``, ``--r-inner``, ``--r-outer``, ``--gap``, ``--turns`` a knee
+  ``parameters.RotaryKneeParams`` accepts (whole surfaces >= 1, r_inner < r_outer, a positive gap, each in
+  its ``parameters.PLAUSIBLE`` range), at most 16 values a list and 16 subjects (``cli.size_knee.MAX_VALUES``);
+  ``--subjects`` within the plausible height and mass; ``--cadences`` in [0.5, 1.5]
+  (``simulate.walk.reference.CADENCE_RANGE``); ``--strides`` 2 to 30 (``simulate.walk.simulation.MAX_STRIDES``);
+  ``--workers`` 1 to 8 (``design.actuator.MAX_WORKERS``);
 - ``sweep``: ``--subjects`` and ``--batch-size`` 1 to 100000
   (``population.sampling.MAX_SUBJECTS``); ``--seed`` and ``--train-seed`` 0 to
   10^18 - 1; ``--height-range`` within [1, 2.3] m and ``--bmi-range`` within

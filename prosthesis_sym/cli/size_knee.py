@@ -65,7 +65,7 @@ def register(sub) -> None:
         "--cadences",
         default=_listed(DEFAULT_CADENCES),
         metavar="C,C,...",
-        help="cadences, fractions of Winter's, 0.5 to 1.5; the first is where every one-walk target and the "
+        help="cadences, fractions of Winter's, 0.5 to 1.5 (CADENCE_RANGE); the first is where every one-walk target and the "
         "comparisons are measured, the others the swing peak (default %(default)s)",
     )
     p.add_argument("--strides", type=validate.ascii_int, default=10, metavar="N", help="strides per walk (default 10)")

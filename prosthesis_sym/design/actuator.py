@@ -70,6 +70,7 @@ from ..parameters import (
 )
 from ..runtime.functions import load_function
 from ..simulate.walk import simulate_walk_c, walk_metrics
+from ..simulate.walk.reference import CADENCE_RANGE
 from ..simulate.walk.simulation import (
     CONTACT_ON,
     MAX_STRIDES,
@@ -199,7 +200,7 @@ class SizingCase:
         for height, mass in self.subjects:
             walking_subject(height, mass)  # a ParameterError naming an implausible one
         for cadence in self.cadences:
-            validate.in_range("cadence", cadence, 0.5, 1.5, error=InputError)
+            validate.in_range("--cadences", cadence, *CADENCE_RANGE, error=InputError)
         validate.integer("--strides", self.strides, minimum=2, maximum=MAX_STRIDES, error=InputError)
 
 
