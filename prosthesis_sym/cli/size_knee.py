@@ -177,6 +177,9 @@ def _lines(sizing) -> list[str]:
                 text = _cell(t.margin, 3) + ("" if t.met else " MISS")
                 row += f"{text:>15}"
         lines.append(row)
+    for name, c in shown:
+        if c.missed():
+            lines.append(f"{name} misses: {', '.join(c.missed())}")
     lines.append(
         "margins in the target's units, negative = missed; 'worst' is the smallest margin over its target's "
         f"scale (an undefined metric counts {UNDEFINED_MARGIN:g})"
