@@ -10,7 +10,7 @@ from .. import validate
 from ..errors import InputError
 from ..formatting import table_cell
 
-__all__ = ["add_parser", "run_walk", "format_table", "CHOICES"]
+__all__ = ["add_parser", "run_walk", "format_table", "format_fault_table", "CHOICES"]
 
 
 CHOICES = ("semi-active", "constant", "passive-0", "passive-max", "torque", "all")
@@ -89,6 +89,17 @@ def add_parser(what) -> None:
         metavar="PCT",
         help="inject a sensor fault (the knee encoder reads NaN from then on) at PCT %% of stride 4, "
         "0 to 100 (0: its heel strike)",
+    )
+    walk.add_argument(
+        "--faults",
+        action="store_true",
+        help="instead of the controllers' table, print the fault table of the semi-active knee: a fault at heel "
+        "strike, mid stance (20 %%) and 60, 70, 80 and 90 %% of stride 4, in both failure modes (safe state: "
+        "the controller detects the fault, latches it and holds its safe voltage, [controller] safe_voltage of "
+        "--params or the knee's default; loss of power: 0 V from the fault on, the coil's current decaying "
+        "with its L/R), at the --hip-stiffness hip and the weak hip (300 N m/rad): the knee's peak flexion "
+        "under the weight after the fault and whether it holds (<= 25 deg), flexes, buckles (> 35 deg) or "
+        "falls",
     )
     walk.add_argument(
         "--targets",
@@ -184,6 +195,8 @@ def run_walk(args) -> int:
     from . import STDOUT, emit_json, figure_format, json_target
     from .walk_target import check_controller_target, walk_on_target
 
+    if getattr(args, "faults", False):
+        return _run_faults(args)
     target = check_controller_target(args)
     strides = check_strides(args.strides)
     validate.in_range("--cadence", args.cadence, *CADENCE_RANGE, error=InputError)
@@ -260,6 +273,84 @@ def run_walk(args) -> int:
         for line in device.lines():
             print(line)
     return _device_status(device)
+
+
+FAULTS_NOT_WITH = (
+    ("controller", "--controller"),
+    ("fault_at", "--fault-at"),
+    ("targets", "--targets"),
+    ("plot", "--plot"),
+    ("controller_target", "--controller-target"),
+)
+"""Options ``--faults`` refuses: the table is the semi-active knee's, at every fault point, walked in C."""
+
+
+def _run_faults(args) -> int:
+    """``--faults``: the fault table (:func:`~prosthesis_sym.simulate.walk.faults.fault_table`), as text or JSON."""
+    from ..simulate.walk.reference import CADENCE_RANGE
+    from ..simulate.walk.simulation import Wearer, knee_description
+    from . import STDOUT, emit_json, json_target
+
+    given = [flag for attr, flag in FAULTS_NOT_WITH if getattr(args, attr, None) not in (None, False)]
+    if given:
+        raise InputError(
+            f"--faults cannot be combined with {', '.join(given)}: it walks the semi-active knee at every fault point"
+        )
+    validate.in_range("--cadence", args.cadence, *CADENCE_RANGE, error=InputError)
+    wearer = Wearer(hip_stiffness=args.hip_stiffness)
+    json_out = json_target(args.json)
+    params, config = _subject(args)
+    from ..simulate.walk.faults import fault_table
+
+    table = fault_table(params, wearer, config, args.cadence)
+    if json_out is not None:
+        data = {
+            "subject": params.source,
+            "body_mass": params.walk.body_mass,
+            "knee": {k: v for k, v in knee_description(params).items() if k != "text"},
+            "cadence": args.cadence,
+            **table.as_dict(),
+        }
+        emit_json(json_out, json.dumps(data, allow_nan=False))
+        if json_out == STDOUT:
+            return 0
+    print(
+        f"faults: {params.source}, body {params.walk.body_mass:g} kg, cadence {args.cadence:g} of Winter's; "
+        f"{knee_description(params)['text']}; the semi-active knee"
+    )
+    for line in format_fault_table(table):
+        print(line)
+    return 0
+
+
+def format_fault_table(table) -> list[str]:
+    """The fault table as text lines: one row per hip and fault point, both failure modes side by side."""
+    from ..simulate.walk.faults import FAULT_MODES, FAULT_POINTS
+    from ..simulate.walk.simulation import BUCKLE_DEG, SAFE_STANCE_KNEE, STANCE_WINDOW
+
+    titles = {
+        "safe-state": f"safe state ({table.safe_voltage:.3g} V)",
+        "power-loss": "loss of power (0 V)",
+    }
+    lines = [
+        f"a fault at each point of stride {table.fault_stride + 1}: safe state, the controller latches the fault "
+        f"and holds its safe voltage {table.safe_voltage:.3g} V (of {table.voltage_max:.3g} V); loss of power, "
+        "0 V from the fault on whatever the code does (the knee's actuator decays with its own lag)",
+        f"the knee's peak flexion under the weight after the fault (the first {STANCE_WINDOW:g} % of the faulted "
+        f"stride from the fault on, and of the next): holds <= {SAFE_STANCE_KNEE:g} deg, flexes <= "
+        f"{BUCKLE_DEG:g} deg, buckles beyond, or falls",
+        f"{'hip [N m/rad]':>13}  {'fault at':<18}" + "".join(f"  {titles[m]:<20}" for m in FAULT_MODES).rstrip(),
+    ]
+    for hip, unfaulted in table.unfaulted_peaks.items():
+        for point, pct in FAULT_POINTS.items():
+            cells = []
+            for mode in FAULT_MODES:
+                c = table.case(hip, point, mode)
+                cells.append(f"  {table_cell(c.stance_peak_deg, '5.1f') + ' deg ' + c.verdict:<20}")
+            where = point if point.endswith("%") else f"{point} ({pct:g} %)"
+            lines.append((f"{hip:>13g}  {where:<18}" + "".join(cells)).rstrip())
+        lines.append(f"{hip:>13g}  {'no fault':<18}  {table_cell(unfaulted, '5.1f')} deg")
+    return lines
 
 
 def _device_status(device) -> int:

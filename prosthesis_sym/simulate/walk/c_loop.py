@@ -25,6 +25,7 @@ No SymPy.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -66,7 +67,7 @@ from .simulation import (
 )
 from .stepper import WearerSeries
 
-__all__ = ["C_CONTROLLERS", "simulate_walk_c", "walk_and_fault", "FaultBranch"]
+__all__ = ["C_CONTROLLERS", "simulate_walk_c", "walk_and_fault", "FaultBranch", "walk_and_faults", "FaultWalk"]
 
 C_CONTROLLERS = ("semi-active", "passive-0", "passive-max")
 """The controllers the C loop runs (the names of :data:`~prosthesis_sym.simulate.walk.WALK_CONTROLLERS`)."""
@@ -273,28 +274,96 @@ def walk_and_fault(
 
     Each equals :func:`simulate_walk_c` (and ``simulate_walk``) with the same arguments, to the bit.
     """
+    walk, faults = walk_and_faults(
+        params,
+        ((fault_at, None),),
+        strides,
+        fault_stride,
+        fault_strides,
+        cadence,
+        wearer,
+        config,
+        precision,
+        Ts,
+        substeps,
+    )
+    return FaultBranch(walk, faults[0].fault, faults[0].resumed)
+
+
+@dataclass(frozen=True)
+class FaultWalk:
+    """One faulted walk of :func:`walk_and_faults`.
+
+    Attributes
+    ----------
+    fault_at : float [%]
+        The fault's point in stride ``fault_stride``.
+    safe_voltage : float [V]
+        What the controller held from the fault on (its configured safe voltage).
+    fault : WalkRun
+    resumed : bool
+        Resumed from the walk without the fault at the faulted stride's heel strike (False: walked from the start).
+    """
+
+    fault_at: float
+    safe_voltage: float
+    fault: WalkRun
+    resumed: bool
+
+
+def walk_and_faults(
+    params: ParameterSet,
+    faults: tuple[tuple[float, float | None], ...],
+    strides: int = 10,
+    fault_stride: int = FIRST_STEADY_STRIDE,
+    fault_strides: int | None = None,
+    cadence: float = 1.0,
+    wearer: Wearer | None = None,
+    config: WalkControllerConfig | None = None,
+    precision: str = "double",
+    Ts: float = WALK_SAMPLE_TIME,
+    substeps: int = RK4_SUBSTEPS,
+) -> tuple[WalkRun, tuple[FaultWalk, ...]]:
+    """The ``semi-active`` walk of ``strides`` strides once, and from its state at the heel strike of stride
+    ``fault_stride`` one faulted walk of ``fault_strides`` strides (default ``fault_stride + 1``) per entry
+    ``(fault_at [%], safe_voltage [V] or None: the configuration's)`` of ``faults``.
+
+    The faulted walks share the walk's configuration but for the safe voltage, which acts only once the
+    controller has latched a fault, so until the faulted stride's heel strike each is the walk without the
+    fault (as long as the controller has not latched a fault of its own before it, as a walking controller on a
+    valid configuration and plausible readings does not). A safe voltage of 0 is a loss of power: the sensor
+    fault latches the controller at the fault's first sample, and from then on the coil is driven with no
+    voltage, whatever the controller's state. Each faulted walk equals :func:`simulate_walk_c` (and
+    ``simulate_walk``) with its configuration and ``fault_at``, to the bit.
+    """
     strides = check_strides(strides)
-    fault_at = check_fault_at(fault_at)
     fault_strides = check_strides(fault_stride + 1 if fault_strides is None else fault_strides)
     fault_stride = validate.integer(
         "fault stride", fault_stride, minimum=1, maximum=min(strides, fault_strides) - 1, error=InputError
     )
     walk = _prepare(params, cadence, wearer, config, Ts, substeps)
     loop = _loop(walk.reference.other_leg_x.knots, precision, walk.actuator)
-    cfg = _config_array(walk.config)
     main = loop.walk(
-        walk.setup("semi-active", strides, None, fault_stride), walk.p, walk.wearer_array, walk.x0, cfg, MODE_RECORD
+        walk.setup("semi-active", strides, None, fault_stride),
+        walk.p,
+        walk.wearer_array,
+        walk.x0,
+        _config_array(walk.config),
+        MODE_RECORD,
     )
-    setup = walk.setup("semi-active", fault_strides, fault_at, fault_stride)
-    snapshot = main.snapshot
-    if snapshot is not None and int(snapshot[-1]) < setup["n_max"]:
-        faulted = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, MODE_RESUME, snapshot, main)
-        resumed = True
-    else:
-        faulted = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, MODE_PLAIN)
-        resumed = False
-    return FaultBranch(
-        walk.run("semi-active", main),
-        walk.run("semi-active", faulted, _fault_time(faulted, fault_at, fault_stride)),
-        resumed,
-    )
+    out = []
+    for fault_at, safe in faults:
+        fault_at = check_fault_at(fault_at)
+        config = walk.config if safe is None else dataclasses.replace(walk.config, safe_voltage=float(safe))
+        cfg = _config_array(config)
+        setup = walk.setup("semi-active", fault_strides, fault_at, fault_stride)
+        snapshot = main.snapshot
+        if snapshot is not None and int(snapshot[-1]) < setup["n_max"]:
+            faulted = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, MODE_RESUME, snapshot, main)
+            resumed = True
+        else:
+            faulted = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, MODE_PLAIN)
+            resumed = False
+        run = walk.run("semi-active", faulted, _fault_time(faulted, fault_at, fault_stride))
+        out.append(FaultWalk(fault_at, float(config.safe_voltage), run, resumed))
+    return walk.run("semi-active", main), tuple(out)

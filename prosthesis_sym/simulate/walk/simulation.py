@@ -1233,19 +1233,35 @@ STANCE_WINDOW = 45.0
 
 
 def stance_after(run: WalkRun) -> tuple[float, bool]:
-    """``(peak knee flexion [deg] in the first stance after the fault, fell)``. The stance is the first
-    :data:`STANCE_WINDOW` % of the stride that begins at the first heel strike at or after the fault (its length
-    taken as the stride before it), where the weight flexes the knee; the flexion toward toe-off comes after."""
+    """``(peak knee flexion [deg] under the weight after the fault, fell)``: over the rest of the stance the fault
+    falls in (a fault in the first :data:`STANCE_WINDOW` % of a stride, from the fault on) and over the first
+    stance that begins at the first heel strike at or after the fault. A stance is the first
+    :data:`STANCE_WINDOW` % of its stride (the stride's length taken as its own, or the stride before it), where
+    the weight flexes the knee; the flexion toward toe-off comes after. Without a heel strike after the fault the
+    next stance never came: ``fell`` is True (the peak is the rest of the faulted stance's, or NaN)."""
     if run.fault_time is None:
         raise ValueError("the run has no fault")
-    strikes = [t for t in run.heel_strikes if t >= run.fault_time - run.Ts / 2]
-    if not strikes:
-        return math.nan, True
-    start = strikes[0]
-    before = [t for t in run.heel_strikes if t < start]
-    length = start - before[-1] if before else run.reference.stride_time
-    window = (run.time >= start) & (run.time <= start + STANCE_WINDOW / 100.0 * length)
-    return float(np.degrees(np.max(run.knee_flexion[window]))), run.fell
+    fault, strikes = run.fault_time, run.heel_strikes
+    later = [t for t in strikes if t >= fault - run.Ts / 2]
+    earlier = [t for t in strikes if t < fault - run.Ts / 2]
+    windows = []
+    if earlier:
+        length = (later[0] if later else fault) - earlier[-1]
+        if not later and len(earlier) > 1:
+            length = earlier[-1] - earlier[-2]
+        end = earlier[-1] + STANCE_WINDOW / 100.0 * length
+        if fault < end:
+            windows.append((fault, end))
+    if later:
+        start = later[0]
+        before = [t for t in strikes if t < start]
+        length = start - before[-1] if before else run.reference.stride_time
+        windows.append((start, start + STANCE_WINDOW / 100.0 * length))
+    inside = np.zeros(run.time.size, dtype=bool)
+    for a, b in windows:
+        inside |= (run.time >= a) & (run.time <= b)
+    peak = float(np.degrees(np.max(run.knee_flexion[inside]))) if inside.any() else math.nan
+    return peak, run.fell or not later
 
 
 def safe_voltage_rule(params: ParameterSet, wearer: Wearer, steps: int = 8, strides: int = 5) -> float:

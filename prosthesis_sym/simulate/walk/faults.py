@@ -1,0 +1,269 @@
+"""The walk's faults by fault point and failure mode: what the stance after a fault does (``simulate walk --faults``).
+
+Two failure modes of the semi-active knee (:data:`FAULT_MODES`), each injected
+at every point of :data:`FAULT_POINTS` of stride
+:data:`~.simulation.FIRST_STEADY_STRIDE` (on the limit cycle):
+
+- ``safe-state``: the controller detects the fault (the knee encoder reads NaN
+  from the fault on, as a broken wire would), latches it and holds its
+  configured ``safe_voltage`` (the subject's default, what
+  :func:`~.simulation.safe_voltage_rule` picked, or a parameter file's
+  ``[controller] safe_voltage``);
+- ``power-loss``: the knee loses its power: no coil current whatever the code
+  does. The voltage is 0 from the fault on, and the knee's actuator follows its
+  own dynamics there: the rotary knee's coil current decays with its L/R, the
+  paper's damper's filtered voltage with its first-order lag. In the loop it is
+  the same sensor fault with a safe voltage of 0 (the controller latches at the
+  fault's first sample, so the voltage is 0 from that sample on, whatever state
+  the controller was in); :class:`PowerLoss` is the same failure as a controller
+  that wraps any other, for :func:`~.simulation.simulate_walk`, and the two are
+  equal to the bit (``tests/simulate/test_walk_faults.py``).
+
+For each, at the subject's hip and at the weak hip
+(:data:`~.simulation.WEAK_HIP_STIFFNESS`), :func:`fault_table` reports the knee
+flexion under the weight after the fault (:func:`~.simulation.stance_after`:
+the rest of the faulted stance and the next one) and its verdict
+(:data:`VERDICTS`). The walks run in C (:func:`~.c_loop.walk_and_faults`: one
+walk to the faulted stride's heel strike, each faulted walk resumed from it).
+
+No SymPy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ...control.walk import WALK_SAMPLE_TIME, WalkControllerConfig
+from ...parameters import ParameterSet
+from .c_loop import walk_and_faults
+from .simulation import (
+    BUCKLE_DEG,
+    FIRST_STEADY_STRIDE,
+    SAFE_STANCE_KNEE,
+    STANCE_WINDOW,
+    WEAK_HIP_STIFFNESS,
+    WalkCommand,
+    WalkController,
+    WalkRun,
+    Wearer,
+    knee_controller_config,
+    stance_after,
+)
+
+__all__ = [
+    "FAULT_POINTS",
+    "MID_STANCE_PCT",
+    "FAULT_MODES",
+    "VERDICTS",
+    "FaultCase",
+    "FaultTable",
+    "fault_table",
+    "fault_verdict",
+    "PowerLoss",
+]
+
+MID_STANCE_PCT = 20.0
+"""Mid stance [% of the stride]: the middle of Perry's mid-stance phase (10 to 30 % of the gait cycle), the knee
+under the body's weight after its stance flexion."""
+FAULT_POINTS: dict[str, float] = {
+    "heel strike": 0.0,
+    "mid stance": MID_STANCE_PCT,
+    "60 %": 60.0,
+    "70 %": 70.0,
+    "80 %": 80.0,
+    "90 %": 90.0,
+}
+"""Where in the stride [%] a fault begins, by name: the heel strike, mid stance, and 60 to 90 % (toe-off, the
+swing's flexion, its extension, terminal swing)."""
+FAULT_MODES = ("safe-state", "power-loss")
+"""The failure modes (see the module docstring)."""
+VERDICTS = ("holds", "flexes", "buckles", "falls")
+"""The verdict on the stance after a fault (:func:`fault_verdict`): the knee stays at most
+:data:`~.simulation.SAFE_STANCE_KNEE`; flexes past it but not past :data:`~.simulation.BUCKLE_DEG`; buckles past
+it; the body falls (or the next stance never comes)."""
+
+
+def fault_verdict(peak_deg: float, fell: bool) -> str:
+    """The :data:`VERDICTS` entry of a stance after a fault that peaked at ``peak_deg`` [deg]."""
+    if fell or not math.isfinite(peak_deg):
+        return "falls"
+    if peak_deg <= SAFE_STANCE_KNEE:
+        return "holds"
+    return "flexes" if peak_deg <= BUCKLE_DEG else "buckles"
+
+
+@dataclass(frozen=True)
+class PowerLoss:
+    """A loss of the knee's power under any controller: from the first sample whose knee reading is not a number
+    (the fault of :func:`~.simulation.simulate_walk`'s ``fault_at``) on, 0 V, whatever ``controller`` commands
+    (it goes on stepping, its output unused; the record keeps its gait state)."""
+
+    controller: WalkController
+
+    @property
+    def name(self) -> str:
+        return self.controller.name
+
+    @property
+    def actuator(self) -> str:
+        return self.controller.actuator
+
+    def start(self) -> tuple[Any, bool]:
+        return self.controller.start(), False
+
+    def step(self, state, phi, phidot, load, clock):
+        inner, lost = state
+        lost = lost or not math.isfinite(phi)
+        inner, cmd = self.controller.step(inner, phi, phidot, load, clock)
+        if lost:
+            return (inner, lost), WalkCommand(0.0, 0.0, cmd.state)
+        return (inner, lost), cmd
+
+
+@dataclass(frozen=True)
+class FaultCase:
+    """One faulted walk of the table.
+
+    Attributes
+    ----------
+    hip_stiffness : float [N m/rad]
+    point : str
+        A key of :data:`FAULT_POINTS`.
+    fault_at : float [% of the stride]
+    mode : str
+        One of :data:`FAULT_MODES`.
+    voltage : float [V]
+        The voltage held from the fault on.
+    stance_peak_deg : float [deg]
+        The knee's peak flexion under the weight after the fault (:func:`~.simulation.stance_after`; NaN when the
+        walk fell before any).
+    fell : bool
+        The body fell, or the next stance never came.
+    verdict : str
+        :func:`fault_verdict`.
+    """
+
+    hip_stiffness: float
+    point: str
+    fault_at: float
+    mode: str
+    voltage: float
+    stance_peak_deg: float
+    fell: bool
+    verdict: str
+
+    def as_dict(self) -> dict:
+        out = dict(self.__dict__)
+        if not math.isfinite(self.stance_peak_deg):
+            out["stance_peak_deg"] = None
+        return out
+
+
+@dataclass(frozen=True)
+class FaultTable:
+    """:func:`fault_table`'s result.
+
+    Attributes
+    ----------
+    safe_voltage : float [V]
+        The configured safe state's voltage.
+    voltage_max : float [V]
+        The knee's largest voltage (the configuration's ``v_max``).
+    fault_stride : int
+        The faulted stride (counted from 0).
+    unfaulted_peaks : dict of float -> float
+        Hip stiffness [N m/rad] -> the faulted stride's stance knee peak [deg] without a fault (the reference).
+    cases : tuple of FaultCase
+        By hip, then point, then mode.
+    """
+
+    safe_voltage: float
+    voltage_max: float
+    fault_stride: int
+    unfaulted_peaks: dict[float, float]
+    cases: tuple[FaultCase, ...]
+
+    def case(self, hip_stiffness: float, point: str, mode: str) -> FaultCase:
+        """The case at one hip [N m/rad], point and mode (KeyError when the table has none)."""
+        for c in self.cases:
+            if c.hip_stiffness == hip_stiffness and c.point == point and c.mode == mode:
+                return c
+        raise KeyError((hip_stiffness, point, mode))
+
+    def as_dict(self) -> dict:
+        return {
+            "safe_voltage": self.safe_voltage,
+            "voltage_max": self.voltage_max,
+            "fault_stride": self.fault_stride,
+            "unfaulted_stance_peak_deg": {
+                f"{k:g}": (v if math.isfinite(v) else None) for k, v in self.unfaulted_peaks.items()
+            },
+            "cases": [c.as_dict() for c in self.cases],
+        }
+
+
+def fault_table(
+    params: ParameterSet,
+    wearer: Wearer | None = None,
+    config: WalkControllerConfig | None = None,
+    cadence: float = 1.0,
+    fault_stride: int = FIRST_STEADY_STRIDE,
+    precision: str = "double",
+    Ts: float = WALK_SAMPLE_TIME,
+) -> FaultTable:
+    """Every fault point of :data:`FAULT_POINTS` in both :data:`FAULT_MODES`, at ``wearer``'s hip and at the weak
+    hip (once when ``wearer``'s is the weak one), for the semi-active knee of ``config`` (default
+    :func:`~.simulation.knee_controller_config`, its safe voltage the subject's default) at ``cadence``.
+
+    Each faulted walk runs to the heel strike two strides after the faulted stride's (``fault_stride + 2``
+    strides), so that the stance after a fault late in the stride is walked too.
+    """
+    wearer = wearer or Wearer()
+    config = config or knee_controller_config(params)
+    hips = [wearer]
+    if wearer.hip_stiffness != WEAK_HIP_STIFFNESS:
+        hips.append(Wearer(WEAK_HIP_STIFFNESS, wearer.hip_damping_ratio, wearer.support_hz))
+    volts = {"safe-state": float(config.safe_voltage), "power-loss": 0.0}
+    requests = tuple((pct, volts[mode]) for pct in FAULT_POINTS.values() for mode in FAULT_MODES)
+    cases, unfaulted = [], {}
+    for hip in hips:
+        walk, faulted = walk_and_faults(
+            params,
+            requests,
+            strides=fault_stride + 2,
+            fault_stride=fault_stride,
+            fault_strides=fault_stride + 2,
+            cadence=cadence,
+            wearer=hip,
+            config=config,
+            precision=precision,
+            Ts=Ts,
+        )
+        unfaulted[hip.hip_stiffness] = _stance_peak(walk, fault_stride)
+        runs = iter(faulted)
+        for point, pct in FAULT_POINTS.items():
+            for mode in FAULT_MODES:
+                branch = next(runs)
+                if branch.fault.fault_time is None:  # the walk fell before the faulted stride
+                    peak, fell = math.nan, True
+                else:
+                    peak, fell = stance_after(branch.fault)
+                cases.append(
+                    FaultCase(hip.hip_stiffness, point, pct, mode, volts[mode], peak, fell, fault_verdict(peak, fell))
+                )
+    return FaultTable(volts["safe-state"], float(config.v_max), fault_stride, unfaulted, tuple(cases))
+
+
+def _stance_peak(run: WalkRun, stride: int) -> float:
+    """The knee's peak flexion [deg] over the first :data:`~.simulation.STANCE_WINDOW` % of stride ``stride`` of
+    a walk without a fault (NaN when the walk did not complete it)."""
+    strikes = run.heel_strikes
+    if len(strikes) <= stride + 1:
+        return math.nan
+    a, b = strikes[stride], strikes[stride + 1]
+    inside = (run.time >= a) & (run.time <= a + STANCE_WINDOW / 100.0 * (b - a))
+    return float(np.degrees(np.max(run.knee_flexion[inside])))
