@@ -28,7 +28,8 @@ exactly as a file naming the paper's values would give.
 ``--walk`` sweeps the whole gait cycle instead (:mod:`prosthesis_sym.population.walking`):
 ten strides of every subject on the loaded leg with the phase-aware
 semi-active knee and the passive baselines, and the semi-active knee's walk
-with a sensor fault at heel strike; the fractions that walk without buckling,
+with a sensor fault at heel strike, on the subject's damper or (``--knee rotary``)
+the rotary MR knee; the fractions that walk without buckling,
 within the gait targets and after the fault, the worst subjects and the
 figures (:mod:`prosthesis_sym.population.walk_results`). It draws the same
 subjects (``--seed``, ``--height-range``, ``--bmi-range``,
@@ -84,6 +85,7 @@ def _check_subject_ranges(height_range, bmi_range) -> None:
 
 
 def register(sub) -> None:
+    from ..parameters import KNEE_ACTUATORS
     from ..population.evaluate import NONLINEAR_METHODS
     from ..population.sampling import DEFAULT_BMI_RANGE, DEFAULT_DAMPER_TOLERANCE, DEFAULT_HEIGHT_RANGE
     from ..simulate.knee_loop import DEFAULT_SUBSTEPS
@@ -202,8 +204,16 @@ def register(sub) -> None:
         "that walks without buckling (no fall, stance knee <= 25 deg in every stride), the fraction within "
         "the per-walk gait targets of simulate walk (stance and swing flexion peaks and their timing, knee "
         "within 5 deg of extension at heel strike, knee RMS <= 8 deg against Winter, loading <= 3 %%, vGRF "
-        "peaks 0.9-1.4 BW and RMS <= 0.2 BW, stride-to-stride change <= 1 deg), the fraction still walking "
+        "peaks 0.9-1.3 BW and RMS <= 0.2 BW, stride-to-stride change <= 1 deg), the fraction still walking "
         "after the fault, the worst subjects and figures over height and body mass",
+    )
+    p.add_argument(
+        "--knee",
+        choices=KNEE_ACTUATORS,
+        default=None,
+        help="with --walk: the knee every subject walks on, paper (the subject's damper, drawn around the "
+        "paper's) or rotary (the rotary MR knee's preset, the same brake for every subject, under its own "
+        "controller settings); default paper",
     )
     p.add_argument("--out", default="out/sweep", metavar="DIR", help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
@@ -281,6 +291,8 @@ def run(args) -> int:
     # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
     if args.walk:
         _check_walk_options(args)
+    elif args.knee is not None:
+        raise InputError(f"--knee {args.knee} chooses the knee the walking subjects walk on: it needs --walk")
     if args.workers is not None:
         check_workers(args.workers)
     if args.scheduler is not None:
@@ -399,7 +411,7 @@ def _walk_sweep(args, out, json_out, fmt, population) -> None:
     from ..population.walking import WALK_MAX_BATCH, WalkSweepContext, evaluate_walk_batch
     from . import STDOUT, emit_json, progress_stream
 
-    ctx = WalkSweepContext()
+    ctx = WalkSweepContext(knee=args.knee or "paper")
     started = time.perf_counter()
     with open_client(args.scheduler, args.workers, scratch=out) as client:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)

@@ -153,6 +153,13 @@ def _percent_off(factor: float | None) -> str:
     return f"{'n/a':>7}" if factor is None else f"{100.0 * (factor - 1.0):>+7.1f}"
 
 
+def _knee_text(knee: str) -> str:
+    """The knee the subjects walked on, in words (``WalkSweepContext.knee``)."""
+    if knee == "paper":
+        return "paper, the paper's linear MR damper, each subject's drawn within its tolerance"
+    return f"{knee}, the rotary MR knee's preset (the same brake for every subject; the damper draws do not walk)"
+
+
 def format_walk_summary(summary: dict) -> str:
     """The summary as text (what ``prosthesis-sym sweep --walk`` prints)."""
     pop, walk, names = summary["population"], summary["walk"], summary["controller_names"]
@@ -165,6 +172,7 @@ def format_walk_summary(summary: dict) -> str:
         f"each subject: {walk['strides']} strides from one heel strike at Winter's cadence, Winter-scaled loaded leg, "
         f"hip {walk['hip_stiffness_N_m_rad']:g} N m/rad; the phase-aware controller is the generated C "
         f"({walk['precision']})",
+        f"the knee: {_knee_text(walk.get('knee', 'paper'))}",
         f"walks without buckling: no fall, all {walk['strides']} strides, the stance knee (first "
         f"{walk['stance_window_pct']:g} % of every stride) at most {walk['stance_knee_limit_deg']:g} deg",
         "within the gait targets: walks, and on the strides after the third meets each of",

@@ -10,10 +10,12 @@ Per subject (``prosthesis-sym sweep --walk``):
    :meth:`~prosthesis_sym.population.sampling.Subject.damper`), the default
    knee mount and wearer (a hip of
    :data:`~prosthesis_sym.simulate.walk.HIP_STIFFNESS`), Winter's cadence;
+   with ``--knee rotary`` (:attr:`WalkSweepContext.knee`) the rotary MR knee's
+   preset walks in place of the damper, the same brake for every subject;
 2. :data:`WALK_STRIDES` strides from one heel strike with each controller of
    :data:`WALK_SWEEP_CONTROLLERS`: the phase-aware ``semi-active`` knee (the
    generated C ``psym_walk_step``, configured for the subject's weight and
-   damper by :func:`~prosthesis_sym.control.walk.walk_controller_config`, safe
+   knee by :func:`~prosthesis_sym.simulate.walk.knee_controller_config`, safe
    voltage the default) and the passive baselines ``passive-0`` and
    ``passive-max``; the loop is :mod:`prosthesis_sym.simulate.walk.c_loop`, equal
    to the bit to :func:`~prosthesis_sym.simulate.walk.simulate_walk`;
@@ -43,7 +45,7 @@ What a row says, per controller key ``K`` (:data:`COLUMN_KEYS`: ``semi_active``,
   flexion peak (10 to 25 deg at 8 to 20 %), the swing flexion peak (55 to 70
   deg at 65 to 78 %), the knee within 5 deg of full extension at heel strike,
   the knee's RMS against Winter's mean (at most 8 deg), loading within 3 % of
-  the cycle, both vertical ground reaction peaks in 0.9 to 1.4 body weights,
+  the cycle, both vertical ground reaction peaks in 0.9 to 1.3 body weights,
   its RMS against Winter's over stance (at most 0.2 body weights) and the
   stride-to-stride change (at most 1 deg RMS). ``K_target_<key>`` says which
   are met, for every key of :data:`~prosthesis_sym.simulate.walk.WALK_TARGETS`:
@@ -74,8 +76,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.walk import walk_controller_config
-from ..parameters import walking_subject
+from ..parameters import KNEE_ACTUATORS, walking_subject, with_knee
 from ..simulate.walk.c_loop import simulate_walk_c, walk_and_fault
 from ..simulate.walk.simulation import (
     CONTROLLER_NAMES,
@@ -85,6 +86,7 @@ from ..simulate.walk.simulation import (
     WALK_TARGETS,
     WalkMetrics,
     WalkRun,
+    knee_controller_config,
     stance_after,
     stride_cycles,
     walk_metrics,
@@ -153,12 +155,21 @@ class WalkSweepContext:
     precision : {"double", "float"}
         The phase-aware controller's arithmetic (double: as ``prosthesis-sym simulate walk``'s Python controller;
         float: as the device).
+    knee : str
+        The knee every subject walks on, a key of :data:`~prosthesis_sym.parameters.KNEE_ACTUATORS` (``--knee``):
+        ``"paper"``, the subject's damper (the nominal damper with its tolerance factors), or a rotary MR knee
+        preset, the same nominal brake for every subject (the damper's draws then do not walk).
     """
 
     strides: int = WALK_STRIDES
     fault_at: float = FAULT_AT
     fault_stride: int = FIRST_STEADY_STRIDE
     precision: str = "double"
+    knee: str = "paper"
+
+    def __post_init__(self) -> None:
+        if self.knee not in KNEE_ACTUATORS:
+            raise ValueError(f"knee must be one of {', '.join(KNEE_ACTUATORS)}, got {self.knee!r}")
 
     @property
     def controller_names(self) -> dict[str, str]:
@@ -172,6 +183,7 @@ class WalkSweepContext:
             "fault_at_pct": self.fault_at,
             "fault_stride": self.fault_stride,
             "precision": self.precision,
+            "knee": self.knee,
             "stance_knee_limit_deg": SAFE_STANCE_KNEE,
             "stance_window_pct": STANCE_WINDOW,
             "gait_targets": list(GAIT_TARGETS),
@@ -221,8 +233,8 @@ def walk_row(subject: Subject, ctx: WalkSweepContext) -> dict:
     # the sample's columns without the swing model's 2-segment leg, which is not the walking subject's
     row: dict[str, Any] = {k: v for k, v in subject.as_row().items() if not k.startswith("leg_")}
     try:
-        params = walking_subject(subject.height_m, subject.body_mass_kg, damper=subject.damper())
-        config = walk_controller_config(params.damper, subject.body_mass_kg, params.leg.g)
+        params = with_knee(walking_subject(subject.height_m, subject.body_mass_kg, damper=subject.damper()), ctx.knee)
+        config = knee_controller_config(params)
         branch = walk_and_fault(
             params,
             ctx.strides,
