@@ -4,12 +4,13 @@
 - :mod:`.simulation`: the wearer, the controllers, :func:`simulate_walk`, the metrics, the targets and faults;
 - :mod:`.stepper` and :mod:`.c_driver`: the compiled RK4 step of the walk and the whole sampled walk in C;
 - :mod:`.c_loop`: :func:`simulate_walk_c` and :func:`walk_and_fault`, the walk in one C call;
+- :mod:`.faults`: :func:`~.faults.fault_table`, the faults by point and failure mode (``simulate walk --faults``);
 - :mod:`.figures`: :func:`~.figures.walk_figures`, what ``simulate walk --plot`` draws.
 
 The public API of the walk (``from prosthesis_sym.simulate.walk import simulate_walk``) is every name of the
 ``__all__`` of :mod:`.reference`, :mod:`.simulation` and :mod:`.c_loop`, taken from those lists (a name added to
-one of them is exported here with it). The engine's parts (:mod:`.stepper`, :mod:`.c_driver`) and the drawing
-(:mod:`.figures`) are imported by their module's name.
+one of them is exported here with it). The engine's parts (:mod:`.stepper`, :mod:`.c_driver`) the drawing
+(:mod:`.figures`) and the fault table (:mod:`.faults`) are imported by their module's name.
 """
 
 from __future__ import annotations
