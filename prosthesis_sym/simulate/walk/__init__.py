@@ -9,7 +9,7 @@
 
 The public API of the walk (``from prosthesis_sym.simulate.walk import simulate_walk``) is every name of the
 ``__all__`` of :mod:`.reference`, :mod:`.simulation` and :mod:`.c_loop`, taken from those lists (a name added to
-one of them is exported here with it). The engine's parts (:mod:`.stepper`, :mod:`.c_driver`) the drawing
+one of them is exported here with it). The engine's parts (:mod:`.stepper`, :mod:`.c_driver`), the drawing
 (:mod:`.figures`) and the fault table (:mod:`.faults`) are imported by their module's name.
 """
 
