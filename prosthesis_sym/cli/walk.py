@@ -20,8 +20,16 @@ _ORDER = CHOICES[:-1]
 def add_parser(what) -> None:
     """Register ``walk`` under ``simulate``."""
     from ..parameters import KNEE_ACTUATORS, PAPER_BODY_MASS, PAPER_HEIGHT
+    from ..simulate.walk.faults import FAULT_POINTS
     from ..simulate.walk.figures import FIGURE_FILES
-    from ..simulate.walk.simulation import HIP_STIFFNESS, MAX_STRIDES
+    from ..simulate.walk.simulation import (
+        BUCKLE_DEG,
+        FIRST_STEADY_STRIDE,
+        HIP_STIFFNESS,
+        MAX_STRIDES,
+        SAFE_STANCE_KNEE,
+        WEAK_HIP_STIFFNESS,
+    )
     from . import add_format_option, add_json_option
     from .walk_target import add_target_option
 
@@ -93,13 +101,14 @@ def add_parser(what) -> None:
     walk.add_argument(
         "--faults",
         action="store_true",
-        help="instead of the controllers' table, print the fault table of the semi-active knee: a fault at heel "
-        "strike, mid stance (20 %%) and 60, 70, 80 and 90 %% of stride 4, in both failure modes (safe state: "
-        "the controller detects the fault, latches it and holds its safe voltage, [controller] safe_voltage of "
-        "--params or the knee's default; loss of power: 0 V from the fault on, the coil's current decaying "
-        "with its L/R), at the --hip-stiffness hip and the weak hip (300 N m/rad): the knee's peak flexion "
-        "under the weight after the fault and whether it holds (<= 25 deg), flexes, buckles (> 35 deg) or "
-        "falls",
+        help="instead of the controllers' table, print the fault table of the semi-active knee: a fault at "
+        f"{', '.join(f'{name} ({pct:g} %%)' if not name.endswith('%') else name + '%' for name, pct in FAULT_POINTS.items())} "
+        f"of stride {FIRST_STEADY_STRIDE + 1}, in both failure modes (safe state: the controller detects the "
+        "fault, latches it and holds its safe voltage, [controller] safe_voltage of --params or the knee's "
+        "default; loss of power: 0 V from the fault on, the coil's current decaying with its L/R), at the "
+        f"--hip-stiffness hip and the weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): the knee's peak flexion under "
+        f"the weight after the fault and whether it holds (<= {SAFE_STANCE_KNEE:g} deg), flexes, buckles "
+        f"(> {BUCKLE_DEG:g} deg) or falls; --strides does not apply",
     )
     walk.add_argument(
         "--targets",
