@@ -79,11 +79,12 @@ def test_the_verdicts_follow_the_stance_limits():
     assert fault_verdict(10.0, True) == "falls" and fault_verdict(math.nan, False) == "falls"
 
 
-def test_a_loss_of_power_at_heel_strike_with_the_weak_hip_flexes_the_rotary_knee_to_27_5_deg(table):
-    """Measured: the weak hip's stance knee reaches 27.5 deg with no coil current from heel strike on (21.8 deg
-    without a fault): past the 25 deg a held stance may reach, short of buckling."""
+def test_a_loss_of_power_at_heel_strike_with_the_weak_hip_flexes_the_rotary_knee_to_27_8_deg(table):
+    """Measured with ROTARY_WALK_SETTINGS (a pinned value: new settings move it, and this test with them): the
+    weak hip's stance knee reaches 27.8 deg with no coil current from heel strike on (22.9 deg without a fault):
+    past the 25 deg a held stance may reach, short of buckling."""
     case = table.case(WEAK_HIP_STIFFNESS, "heel strike", "power-loss")
-    assert case.stance_peak_deg == pytest.approx(27.5, abs=0.05)
+    assert case.stance_peak_deg == pytest.approx(27.8, abs=0.05)
     assert not case.fell and case.verdict == "flexes"
     assert table.unfaulted_peaks[WEAK_HIP_STIFFNESS] < case.stance_peak_deg
 
