@@ -39,6 +39,7 @@ import time
 
 import numpy as np
 
+from prosthesis_sym.design.walk_margins import TARGET_SCALES
 from prosthesis_sym.errors import SpecificationError
 from prosthesis_sym.parameters import PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
 from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
@@ -67,20 +68,8 @@ BOX = {
 }
 """The searched box, in the units of ``ROTARY_WALK_SETTINGS`` (fractions of v_max, degrees, fractions of W)."""
 
-SCALES = {
-    "stance_peak_deg": 5.0,
-    "stance_peak_pct": 4.0,
-    "swing_peak_deg": 5.0,
-    "swing_peak_pct": 4.0,
-    "heel_strike_knee_deg": 2.0,
-    "knee_rms_deg": 1.0,
-    "loading_pct": 1.0,
-    "vgrf_peaks_bw": 0.05,
-    "vgrf_rms_bw": 0.02,
-    "stride_change_deg": 0.5,
-    "support_rms_bw": 0.02,
-}
-"""What counts as one unit of a miss, per metric of ``WALK_TARGET_BOUNDS``."""
+SCALES = TARGET_SCALES
+"""What counts as one unit of a miss, per metric of ``WALK_TARGET_BOUNDS`` (the sizing's scales too)."""
 
 FALL = 50.0
 

@@ -5,7 +5,7 @@ walk's metrics) and the comparisons of :func:`~prosthesis_sym.simulate.walk.walk
 semi-active knee, the weak hip at 0 V and semi-active, the swing peak at other cadences). A target's margin is
 its distance inside its range, the nearer end (``min(value - low, high - value)``; for a pair of values, the
 worse one): positive when met, negative when missed, in the target's units. :func:`normalized` divides it by the
-target's :data:`TARGET_SCALES` (the scales ``scripts/tune_walk_controller.py`` scores a miss by), so that
+target's :data:`TARGET_SCALES` (the scales ``scripts/tune_walk_controller.py`` scores a miss by too), so that
 targets of different units can be compared, and :func:`worst` takes the smallest.
 
 No SymPy.
