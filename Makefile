@@ -72,6 +72,9 @@ $(FIGURES): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
 	$(VENV)/bin/prosthesis-sym damper --plot $(OUT)/damper
 	$(VENV)/bin/prosthesis-sym simulate gait --controller all --plot $(OUT)/gait
 	$(VENV)/bin/prosthesis-sym simulate walk --controller all --targets --plot $(OUT)/walk > $(OUT)/walk.txt
+	$(VENV)/bin/prosthesis-sym simulate walk --knee rotary --controller all --targets --plot $(OUT)/walk_rotary > $(OUT)/walk_rotary.txt
+	$(VENV)/bin/prosthesis-sym simulate walk --knee rotary --faults > $(OUT)/walk_faults.txt
+	$(VENV)/bin/prosthesis-sym size-knee --plot $(OUT)/sizing > $(OUT)/sizing.txt
 	touch $@
 
 sweep: $(SWEEP)
