@@ -250,20 +250,25 @@ def test_every_command_and_option_keeps_the_contract_on_hostile_input(scratch, m
     import prosthesis_sym.codegen.equations as equations
     import prosthesis_sym.codegen.generate as generate
     import prosthesis_sym.design as design
+    import prosthesis_sym.design.actuator as actuator
     import prosthesis_sym.design.patient_report as patient_report
     import prosthesis_sym.population.evaluate as evaluate
     import prosthesis_sym.simulate.damper_figures as damper_figures
     import prosthesis_sym.simulate.leg_figures as leg_figures
     import prosthesis_sym.simulate.swing as gait
+    import prosthesis_sym.simulate.walk.faults as faults
     import prosthesis_sym.simulate.walk.simulation as walk
 
     # Where each command's work takes seconds: the sweep's nominal designs (before its cluster), a design,
-    # the gait and walk simulations, a generation, design_pi's report, SymPy's printing of the equations, the figures.
+    # the gait and walk simulations, the walk's fault table, the knee's sizing (minutes: a grid of walks), a
+    # generation, design_pi's report, SymPy's printing of the equations, the figures.
     for module, name in (
         (evaluate, "nominal_context"),
         (patient_report, "design_patient"),
         (gait, "compare_controllers"),
         (walk, "simulate_walk"),
+        (faults, "fault_table"),
+        (actuator, "size_knee"),
         (generate, "generate"),
         (design, "build_report"),
         (equations, "leg_sections"),
