@@ -32,16 +32,17 @@ swings to 53.8 deg with no current at all and to 54.5 deg with the best settings
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
 
 import numpy as np
 
+from prosthesis_sym import validate
+from prosthesis_sym.cli import OneLineParser, run_command
 from prosthesis_sym.design.walk_margins import TARGET_SCALES
-from prosthesis_sym.errors import SpecificationError
-from prosthesis_sym.parameters import PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
+from prosthesis_sym.errors import InputError, SpecificationError
+from prosthesis_sym.parameters import KNEE_ACTUATORS, PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
 from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
 from prosthesis_sym.simulate.walk.simulation import (
     BUCKLE_DEG,
@@ -128,16 +129,26 @@ def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float
     return score, seen
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+PROG = "tune_walk_controller.py"
+
+
+def build_parser() -> OneLineParser:
+    """The script's options, on the sub-commands' parser (:class:`~prosthesis_sym.cli.OneLineParser`)."""
+    parser = OneLineParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("--knee", default="rotary", help="a rotary knee preset (default rotary)")
-    parser.add_argument("--evaluations", type=int, default=300, help="settings tried (default 300)")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--height", type=float, default=PAPER_HEIGHT)
-    parser.add_argument("--mass", type=float, default=PAPER_BODY_MASS)
-    args = parser.parse_args(argv)
-    if args.knee == "paper":
-        parser.error("the paper's damper keeps the controller's own defaults; name a rotary preset")
+    parser.add_argument("--evaluations", type=int, default=300, help="settings tried, 1 to 100000 (default 300)")
+    parser.add_argument("--seed", type=int, default=1, help="the search's seed, >= 0 (default 1)")
+    parser.add_argument("--height", type=float, default=PAPER_HEIGHT, help="body height [m] (default 1.77)")
+    parser.add_argument("--mass", type=float, default=PAPER_BODY_MASS, help="body mass [kg] (default 80)")
+    return parser
+
+
+def run(args) -> int:
+    """The search of the module docstring, on checked arguments."""
+    validate.integer("--evaluations", args.evaluations, minimum=1, maximum=100_000, error=InputError)
+    validate.integer("--seed", args.seed, minimum=0, maximum=2**32 - 1, error=InputError)
+    rotary = tuple(name for name in KNEE_ACTUATORS if name != "paper")
+    validate.one_of("--knee", args.knee, rotary, error=InputError)
     params = with_knee(walking_subject(args.height, args.mass), args.knee)
     names = list(BOX)
     low = np.array([BOX[n][0] for n in names])
@@ -163,6 +174,13 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in zip(names, best_x):
         print(f"    {name!r}: {value:.3g},")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: parse, then run as every command runs (:func:`~prosthesis_sym.cli.process.run_program`)."""
+    from prosthesis_sym.cli.process import run_program
+
+    return run_program(PROG, lambda: build_parser().parse_args(argv), lambda args: run_command(PROG, lambda: run(args)))
 
 
 if __name__ == "__main__":

@@ -75,11 +75,18 @@ def _walk_arguments(name: str, rng: np.random.Generator, inputs: list[dict]) -> 
         "y": rng.uniform(-0.02, 0.02),
         "z": rng.uniform(1e-6, 6e-3),
         "u": rng.uniform(0, 2.25),
+        "coil_current": rng.uniform(0, 3.2),
     }
-    p = np.array(walking_subject().walk_vector())
+    if name.startswith("walk_rotary"):  # the walk vector, then the rotary knee's parameters
+        from prosthesis_sym.parameters import with_knee
+        from prosthesis_sym.simulate.walk.simulation import walk_model_vector
+
+        p = np.array(walk_model_vector(with_knee(walking_subject(), "rotary"), "rotary"))
+    else:
+        p = np.array(walking_subject().walk_vector())
     values = {
         "u": rng.uniform(-1, 1, 3) * [100, 400, 800],
-        "v": rng.uniform(0, 2.25, 1),
+        "v": rng.uniform(0, 7.4 if name.startswith("walk_rotary") else 2.25, 1),
         "tau_knee": rng.uniform(-50, 50, 1),
         "p": p,
     }

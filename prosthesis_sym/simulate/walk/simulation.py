@@ -981,8 +981,8 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
     hydraulic knee at the patient's usual speed).
 
     The scan comes first because the RMS is not unimodal in the voltage: the rotary knee's brake walks best near
-    a twentieth of its v_max, worse at 0 V, and locks the swing above about an eighth, where the RMS has further
-    local minima (a golden section over the whole range settles in one of them, at 44 % of v_max)."""
+    a twentieth of its v_max, worse at 0 V, and locks the swing above about an eighth, where the RMS has
+    further dips (a golden section over the whole range settles in one of them, at 44 % of v_max)."""
 
     def cost(v: float) -> float:
         run = simulate_walk(params, ConstantVoltage("constant", v), strides, 1.0, wearer)
