@@ -23,7 +23,8 @@ written: a setting goes into the package by hand, with the command that found it
 ``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset (the default subject, 1.77 m and 80 kg):
 two exploratory searches with the foot's ankle stiffness, damping and rest angle free too (the best kept the
 ankle within 3 % of the default foot, so the foot was kept), then ``--evaluations 300 --seed 1`` from their best
-(score 2.56 -> 2.30). What is left of the score is a trade the settings cannot escape, measured by scanning
+(score 2.56 -> 2.30; 2.31 with the settings rounded to three digits, as kept).
+What is left of the score is a trade the settings cannot escape, measured by scanning
 ``v_stance_flexion`` alone from the settings found: the stance flexes 20.9 deg at 0, 18.9 at 0.1, 15.4 at 0.3
 and 10.8 deg at 1.0 of v_max while the first vGRF peak rises 1.25, 1.31, 1.42, 1.54 BW; 0 V flexes the stance
 20.7 deg, so "0 V flexes 5 deg more" asks for a first peak of about 1.4 BW where the vGRF target allows 1.3. At 85 % cadence the knee
@@ -32,7 +33,6 @@ swings to 53.8 deg with no current at all and to 54.5 deg with the best settings
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 
@@ -40,17 +40,13 @@ import numpy as np
 
 from prosthesis_sym import validate
 from prosthesis_sym.cli import OneLineParser, run_command
-from prosthesis_sym.design.walk_margins import TARGET_SCALES
+from prosthesis_sym.design.walk_margins import comparison_margins, normalized, swing_margin, walk_margins
 from prosthesis_sym.errors import InputError, SpecificationError
 from prosthesis_sym.parameters import KNEE_ACTUATORS, PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
 from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
 from prosthesis_sym.simulate.walk.simulation import (
-    BUCKLE_DEG,
-    HELD_STANCE_DEG,
-    HOLD_MARGIN_DEG,
     ROTARY_WALK_SETTINGS,
     TARGET_CADENCES,
-    WALK_TARGET_BOUNDS,
     WEAK_HIP_STIFFNESS,
     Wearer,
     rotary_walk_config,
@@ -69,29 +65,14 @@ BOX = {
 }
 """The searched box, in the units of ``ROTARY_WALK_SETTINGS`` (fractions of v_max, degrees, fractions of W)."""
 
-SCALES = TARGET_SCALES
-"""What counts as one unit of a miss, per metric of ``WALK_TARGET_BOUNDS`` (the sizing's scales too)."""
-
 FALL = 50.0
+"""The score of a walk of the knee's own settings that falls."""
 
 
-def outside(value: float, low: float, high: float, scale: float) -> float:
-    """How far ``value`` lies outside [low, high], in units of ``scale`` (10 for a NaN)."""
-    if not math.isfinite(value):
-        return 10.0
-    return max(low - value, 0.0, value - high) / scale
-
-
-def walk_score(m) -> float:
-    """The summed misses of one walk's metrics against ``WALK_TARGET_BOUNDS``."""
-    if m.fell:
-        return FALL
-    score = 0.0
-    for name, (low, high) in WALK_TARGET_BOUNDS.items():
-        value = getattr(m, name)
-        for v in value if isinstance(value, tuple) else (value,):
-            score += outside(v, low, high, SCALES[name])
-    return score
+def missed(margins) -> float:
+    """The summed misses of ``margins`` (:mod:`prosthesis_sym.design.walk_margins`), each in units of its target's
+    scale (``TARGET_SCALES``: 5 deg for the peaks, 0.05 BW for the vGRF peaks, ...; 10 for an undefined one)."""
+    return sum(max(0.0, -normalized(t)) for t in margins)
 
 
 def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float]]:
@@ -103,28 +84,25 @@ def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float
 
     def walk(name: str, hip: float = 800.0, cadence: float = 1.0):
         own = config if name == "semi-active" else None
-        return walk_metrics(simulate_walk_c(params, name, 10, cadence, Wearer(hip), config=own))
+        run = simulate_walk_c(params, name, 10, cadence, Wearer(hip), config=own)
+        return run, walk_metrics(run)
 
-    semi = walk("semi-active")
-    score = walk_score(semi)
+    run, semi = walk("semi-active")
+    score = FALL if semi.fell else missed(walk_margins(semi, run))
     seen = {"stance": semi.max_stance_knee_deg}
     if score >= 3.0:
         return score + 20.0, seen
     zero, weak_zero, weak_semi = (
-        walk("passive-0"),
-        walk("passive-0", WEAK_HIP_STIFFNESS),
-        walk("semi-active", WEAK_HIP_STIFFNESS),
+        walk("passive-0")[1],
+        walk("passive-0", WEAK_HIP_STIFFNESS)[1],
+        walk("semi-active", WEAK_HIP_STIFFNESS)[1],
     )
-    score += max(0.0, HOLD_MARGIN_DEG - (zero.max_stance_knee_deg - semi.max_stance_knee_deg)) / 2.0
-    if not (weak_zero.fell or weak_zero.max_stance_knee_deg > BUCKLE_DEG):
-        score += (BUCKLE_DEG - weak_zero.max_stance_knee_deg) / 5.0
-    score += FALL / 10 if weak_semi.fell else outside(weak_semi.max_stance_knee_deg, 0.0, HELD_STANCE_DEG, 2.0)
+    score += missed(comparison_margins(semi, zero, weak_semi, weak_zero))
     seen.update(zero=zero.max_stance_knee_deg, weak_zero=weak_zero.max_stance_knee_deg)
     seen["weak_semi"] = weak_semi.max_stance_knee_deg
-    low, high = WALK_TARGET_BOUNDS["swing_peak_deg"]
     for cadence in TARGET_CADENCES:
-        m = walk("semi-active", cadence=cadence)
-        score += FALL / 10 if m.fell else outside(m.swing_peak_deg, low, high, 5.0)
+        m = walk("semi-active", cadence=cadence)[1]
+        score += missed([swing_margin(m, cadence)])
         seen[f"swing at {cadence:g}"] = m.swing_peak_deg
     return score, seen
 

@@ -21,8 +21,9 @@ import numpy as np
 
 from ..simulate.walk.simulation import (
     BUCKLE_DEG,
-    HELD_STANCE_DEG,
     HOLD_MARGIN_DEG,
+    PASSIVITY_TOLERANCE,
+    SAFE_STANCE_KNEE,
     WALK_TARGET_BOUNDS,
     WalkMetrics,
     WalkRun,
@@ -68,10 +69,6 @@ comparisons, 5 deg for the weak hip's buckling at 0 V, 0.01 J of passivity; a fa
 UNDEFINED_MARGIN = -10.0
 """The normalized margin of a target whose metric is undefined (NaN: a walk with too few strides): missed, by
 the score a NaN gets in ``scripts/tune_walk_controller.py``."""
-
-PASSIVITY_TOLERANCE = 1e-6
-"""The energy [J] by which the dissipated energy may dip below zero and the walk still count as passive (the
-tolerance of :func:`~prosthesis_sym.simulate.walk.walk_metrics`)."""
 
 
 @dataclass(frozen=True)
@@ -148,13 +145,13 @@ def walk_margins(m: WalkMetrics, run: WalkRun) -> list[TargetMargin]:
 def comparison_margins(semi: WalkMetrics, zero: WalkMetrics, weak_semi: WalkMetrics, weak_zero: WalkMetrics):
     """The margins of the comparisons [deg]: 0 V flexes at least ``HOLD_MARGIN_DEG`` more in stance than the
     semi-active knee; with the weak hip, 0 V buckles (past ``BUCKLE_DEG``; a fall is a buckle, met at the margin
-    it flexed past the bound, or 0) and the semi-active knee stays at or below ``HELD_STANCE_DEG`` (a fall misses:
+    it flexed past the bound, or 0) and the semi-active knee stays at or below ``SAFE_STANCE_KNEE`` (a fall misses:
     it is counted by :func:`falls_margin`)."""
     hold = zero.max_stance_knee_deg - semi.max_stance_knee_deg - HOLD_MARGIN_DEG
     buckle = weak_zero.max_stance_knee_deg - BUCKLE_DEG
     if weak_zero.fell:
         buckle = max(buckle, 0.0) if math.isfinite(buckle) else 0.0
-    held = HELD_STANCE_DEG - weak_semi.max_stance_knee_deg
+    held = SAFE_STANCE_KNEE - weak_semi.max_stance_knee_deg
     return [
         TargetMargin("hold_deg", "deg", float(hold), TARGET_SCALES["hold_deg"]),
         TargetMargin("weak_hip_0v_buckles_deg", "deg", float(buckle), TARGET_SCALES["weak_hip_0v_buckles_deg"]),

@@ -108,6 +108,7 @@ __all__ = [
     "walk_metrics",
     "MAX_STRIDES",
     "RK4_SUBSTEPS",
+    "PASSIVITY_TOLERANCE",
     "CONTACT_ON",
     "CONTACT_OFF",
     "tuned_constant_voltage",
@@ -132,7 +133,6 @@ __all__ = [
     "WALK_TARGET_BOUNDS",
     "HOLD_MARGIN_DEG",
     "BUCKLE_DEG",
-    "HELD_STANCE_DEG",
     "controller_from_settings",
     "FALLEN",
     "PhaseAware",
@@ -167,6 +167,9 @@ sample (tests/simulate/test_walk.py). The rotary knee needs them too, though its
 driver's current limit) is slow: its brake's smooth yield (about 110 N m s/rad at zero rate at 3.2 A) and the
 ground are not; over ten strides its knee angle agrees with 32 steps per sample to 0.01 deg at every sample with 4
 steps, and is 1 deg off with 2 (tests/simulate/test_walk_rotary.py)."""
+PASSIVITY_TOLERANCE = 1e-6
+"""The energy [J] by which the knee's dissipated energy may dip below zero and the walk still count as passive
+(the quadratures' round-off)."""
 CONTACT_ON = 0.02
 """Heel strike: the prosthetic foot's vertical ground reaction rises above this fraction of body weight, after the
 foot has been off the ground."""
@@ -402,8 +405,7 @@ def knee_controller_config(params: ParameterSet, safe_voltage: float | None = No
     controller's defaults for the paper's damper, :data:`ROTARY_WALK_SETTINGS` for a rotary knee."""
     if params.rotary_knee is not None:
         return rotary_walk_config(params, ROTARY_WALK_SETTINGS, safe_voltage)
-    drive = dataclasses.replace(params.damper, v_max=knee_voltage_max(params))
-    return walk_controller_config(drive, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage)
+    return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage)
 
 
 def knee_description(params: ParameterSet) -> dict[str, Any]:
@@ -903,7 +905,7 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
             (nan, nan),
             nan,
             nan,
-            bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator != "torque" else True,
+            bool(np.all(run.passivity_margin >= -PASSIVITY_TOLERANCE)) if run.actuator != "torque" else True,
             float(np.sqrt(np.mean(run.hip_torque**2))),
             float(np.max(np.abs(run.hip_torque))),
             (nan, nan),
@@ -957,7 +959,7 @@ def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
         vgrf_peaks_bw=(float(np.max(mean_grf[first_half])), float(np.max(mean_grf[second_half]))),
         vgrf_rms_bw=float(np.sqrt(np.mean((grf_at[stance_mask] - winter_grf[stance_mask]) ** 2))),
         stride_change_deg=float(max(changes)) if changes else nan,
-        passive=bool(np.all(run.passivity_margin >= -1e-6)) if run.actuator != "torque" else True,
+        passive=bool(np.all(run.passivity_margin >= -PASSIVITY_TOLERANCE)) if run.actuator != "torque" else True,
         hip_torque_rms=float(np.sqrt(np.mean(hip**2))),
         hip_torque_peak=float(np.max(np.abs(hip))),
         support_rms_bw=_pair(np.sqrt(np.mean(support**2, axis=0))),
@@ -1083,8 +1085,6 @@ HOLD_MARGIN_DEG = 5.0
 """How much more the stance knee must flex at 0 V than under the semi-active controller [deg]: what holding it means."""
 BUCKLE_DEG = 35.0
 """A stance knee past this flexion [deg] has buckled (with the weak hip, 0 V must: the knee is what holds the leg)."""
-HELD_STANCE_DEG = 25.0
-"""The most stance flexion [deg] a held knee may reach with the weak hip."""
 
 
 def _bounded(m: WalkMetrics, name: str) -> bool:
@@ -1206,8 +1206,8 @@ def walking_targets(
         Target(
             f"weak hip ({WEAK_HIP_STIFFNESS:g} N m/rad): semi-active",
             f"{weak_semi.max_stance_knee_deg:.1f} deg" + (", fell" if weak_semi.fell else ""),
-            f"<= {HELD_STANCE_DEG:g} deg",
-            not weak_semi.fell and weak_semi.max_stance_knee_deg <= HELD_STANCE_DEG,
+            f"<= {SAFE_STANCE_KNEE:g} deg",
+            not weak_semi.fell and weak_semi.max_stance_knee_deg <= SAFE_STANCE_KNEE,
         ),
     ]
     out += [own["stride_change"], own["passivity"], own["support"]]
@@ -1250,7 +1250,7 @@ def controller_from_settings(params: ParameterSet, settings: dict[str, float] | 
 # --------------------------------------------------------------------------- faults
 
 SAFE_STANCE_KNEE = 25.0
-"""The knee flexion [deg] a stance after a fault must stay under."""
+"""The knee flexion [deg] a held stance stays within: after a fault, and with the weak hip."""
 STANCE_WINDOW = 45.0
 """The part of a stride [%] over which a stance's knee flexion under the weight is taken (the metrics' too)."""
 
