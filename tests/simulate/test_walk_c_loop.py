@@ -43,12 +43,14 @@ def subject():
 
 
 def assert_same_walk(got: WalkRun, want: WalkRun) -> None:
+    """Two walks equal to the bit: every array, the events, the fall, the fault, the model and the controller."""
     for name in ARRAYS:
         a, b = getattr(got, name), getattr(want, name)
         assert a.shape == b.shape and a.dtype == b.dtype, name
         assert a.tobytes() == b.tobytes(), (name, np.flatnonzero(a.ravel() != b.ravel())[:5])
     assert got.heel_strikes == want.heel_strikes and got.toe_offs == want.toe_offs
-    assert (got.fell, got.fault_time, got.controller) == (want.fell, want.fault_time, want.controller)
+    same = (got.fell, got.fault_time, got.actuator, got.controller)
+    assert same == (want.fell, want.fault_time, want.actuator, want.controller)
 
 
 def _python_controller(subject, precision: str):

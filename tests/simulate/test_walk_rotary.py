@@ -19,17 +19,17 @@ from prosthesis_sym.cli import main
 from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import rotary_knee_preset, walking_subject, with_knee
 from prosthesis_sym.runtime.compiler import find_compiler
-from prosthesis_sym.simulate.walk import RK4_SUBSTEPS, WalkRun, simulate_walk, walk_metrics
+from prosthesis_sym.simulate.walk import RK4_SUBSTEPS, simulate_walk, walk_metrics
 from prosthesis_sym.simulate.walk.c_loop import simulate_walk_c
 from prosthesis_sym.simulate.walk.simulation import coil_resistance, knee_controller_config, knee_voltage_max
+
+from .test_walk_c_loop import assert_same_walk
 
 pytestmark = [
     pytest.mark.compiler,
     pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine"),
 ]
 
-ARRAYS = ("time", "state", "outputs", "hip_torque", "other_leg", "support", "command", "voltage", "gait_state")
-ARRAYS += ("work", "alpha_term")
 COIL = layout.walk_rotary_state().index("coil_current")
 
 
@@ -47,15 +47,6 @@ def default_rotary():
 @pytest.fixture(scope="module")
 def semi_run(default_rotary):
     return simulate_walk(default_rotary, "semi-active", 10)
-
-
-def assert_same_walk(got: WalkRun, want: WalkRun) -> None:
-    for name in ARRAYS:
-        a, b = getattr(got, name), getattr(want, name)
-        assert a.shape == b.shape and a.dtype == b.dtype, name
-        assert a.tobytes() == b.tobytes(), (name, np.flatnonzero(a.ravel() != b.ravel())[:5])
-    assert got.heel_strikes == want.heel_strikes and got.toe_offs == want.toe_offs
-    assert (got.fell, got.actuator, got.controller) == (want.fell, want.actuator, want.controller)
 
 
 @pytest.mark.parametrize("controller", ["semi-active", "passive-0", "passive-max"])
