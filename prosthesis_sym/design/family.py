@@ -44,6 +44,15 @@ predict with errors of 10 to 40 % (Durkin and Dowling 2003; Rossi et al. 2013, a
 (+-50 %). Both segments then carry their own inertia (the device's measured one, the residual limb's from
 Winter's radius of gyration), so the inertia too is a factor ``I_i * (1 + U(-t, t))`` on the estimate's, not an
 added fraction of Winter's. The draws keep the order above, one value per segment each.
+
+**An identified leg** (:class:`IdentifiedTolerance`, ``design --identified``): the parameters a test identified
+(a pendulum test's ``r2`` and ``I2``, its ``beta2`` when the decay determines it) are drawn jointly, uniformly
+within their 95 % confidence ellipsoid ``(x - x_hat)^T S^-1 (x - x_hat) <= chi2_k(0.95)`` of the fit's covariance
+``S`` (``k`` of them), after the segments' draws and from the same generator (a direction from ``k`` normal
+draws, then a radius ``U(0, 1)^(1/k)``); each replaces its uniform draw as a factor on the estimate, so the
+correlations the test measured are kept (a pendulum determines ``m2 r2`` and ``I2 + m2 r2^2``, not ``r2`` and
+``I2`` apart). A bounded region, as the other ranges are: the family is the legs the test leaves possible, not a
+sample of a distribution's tails. Parameters the fit could not identify keep their segment's ranges.
 """
 
 from __future__ import annotations
@@ -71,7 +80,9 @@ __all__ = [
     "LegTolerance",
     "SegmentTolerance",
     "RESIDUAL_THIGH",
+    "IdentifiedTolerance",
     "device_tolerance",
+    "identified_tolerance",
     "PerturbedLeg",
     "perturb",
     "perturbed_legs",
@@ -138,6 +149,102 @@ RESIDUAL_THIGH = SegmentTolerance(0.30, 0.15, 0.40, 0.5, "thigh (residual limb a
 cannot say of a residual limb and its socket; the hip's friction the paper's guess."""
 
 
+CONFIDENCE = 0.95
+"""The identified parameters' region in a family: their 95 % confidence ellipsoid."""
+_PERTURBED = {"m": "mass", "r": "com", "I": "inertia", "beta": "friction"}
+"""The leg parameters a family perturbs (by the prefix of their name) and the factor each one's draw sets."""
+
+
+def _quantity(name: str) -> tuple[str, int]:
+    """``("com", 1)`` for ``"r2"``: the family's factor a leg parameter sets and its segment's index."""
+    prefix = name.rstrip("0123456789")
+    if prefix not in _PERTURBED or prefix == name:
+        raise InputError(f"{name} is not a parameter the family perturbs (masses m, CoMs r, inertias I, friction beta)")
+    return _PERTURBED[prefix], int(name[len(prefix) :]) - 1
+
+
+@dataclass(frozen=True)
+class IdentifiedTolerance:
+    """Leg parameters a test identified, drawn jointly within their confidence ellipsoid (module docstring).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Leg parameter names (``"r2"``, ``"I2"``, ``"beta2"``; masses ``m``, CoMs ``r``, inertias ``I``,
+        friction ``beta``).
+    values : tuple of float
+        The estimates, each in its parameter's unit: the leg the family is drawn around must hold them.
+    covariance : tuple of tuple of float
+        Their covariance (units squared), rows in the order of ``names``; symmetric positive semidefinite.
+    source : str
+        The test and file they come from, for the report.
+    """
+
+    names: tuple[str, ...]
+    values: tuple[float, ...]
+    covariance: tuple[tuple[float, ...], ...]
+    source: str
+
+    def __post_init__(self) -> None:
+        k = len(self.names)
+        if k == 0 or len(self.values) != k:
+            raise InputError("an identified family needs one value per identified parameter, and at least one")
+        for name in self.names:
+            _quantity(name)
+        cov = np.asarray(self.covariance, float)
+        if cov.shape != (k, k) or not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T, rtol=1e-9, atol=0):
+            raise InputError(f"the identified covariance must be a finite symmetric {k} x {k} matrix")
+        scale = float(np.max(np.diag(cov)))
+        if np.min(np.linalg.eigvalsh(cov)) < -1e-9 * scale:
+            raise InputError("the identified covariance is not positive semidefinite")
+        for v in self.values:
+            validate.number("identified value", v)
+
+    def radius(self) -> float:
+        """``sqrt(chi2_k(0.95))``: the ellipsoid's radius in standard deviations (1.96 for one parameter)."""
+        from scipy.stats import chi2
+
+        return float(math.sqrt(chi2.ppf(CONFIDENCE, len(self.names))))
+
+    def semi_axes(self) -> np.ndarray:
+        """The ellipsoid's map from the unit ball: ``x = x_hat + A u`` with ``|u| <= 1`` (``A A^T = r^2 S``)."""
+        lam, vec = np.linalg.eigh(np.asarray(self.covariance, float))
+        return self.radius() * vec * np.sqrt(np.clip(lam, 0.0, None))[None, :]
+
+    def draw(self, rng: np.random.Generator) -> np.ndarray:
+        """One point uniform in the ellipsoid (a direction from ``k`` normals, a radius ``U(0, 1)^(1/k)``)."""
+        k = len(self.names)
+        direction = rng.standard_normal(k)
+        direction /= np.linalg.norm(direction)
+        u = direction * rng.uniform() ** (1.0 / k)
+        return np.asarray(self.values, float) + self.semi_axes() @ u
+
+    def extremes(self) -> np.ndarray:
+        """Each parameter's smallest and largest value in the ellipsoid, ``(k, 2)``."""
+        half = self.radius() * np.sqrt(np.diag(np.asarray(self.covariance, float)))
+        values = np.asarray(self.values, float)
+        return np.stack([values - half, values + half], axis=1)
+
+    def as_dict(self) -> dict:
+        return {
+            "names": list(self.names),
+            "values": list(self.values),
+            "covariance": [list(row) for row in self.covariance],
+            "confidence": CONFIDENCE,
+            "source": self.source,
+        }
+
+    def describe(self) -> str:
+        sd = np.sqrt(np.diag(np.asarray(self.covariance, float)))
+        spread = ", ".join(
+            f"{n} +-{100 * self.radius() * s / abs(v):.2g} %" for n, v, s in zip(self.names, self.values, sd)
+        )
+        return (
+            f"{', '.join(self.names)} {self.source}: within the fit's 95 % confidence ellipsoid ({spread}), "
+            "in place of their ranges"
+        )
+
+
 @dataclass(frozen=True)
 class LegTolerance:
     """How far a patient's real leg may lie from its estimate, and how the family is drawn.
@@ -160,6 +267,9 @@ class LegTolerance:
     segments : tuple of SegmentTolerance, optional
         Each segment's own ranges (a measured device's family, :func:`device_tolerance`): then ``mass``, ``com``,
         ``inertia`` and ``friction`` are unused and every inertia is a factor on the estimate's own.
+    identified : IdentifiedTolerance, optional
+        Parameters a test identified, drawn within their confidence ellipsoid instead of their segment's ranges
+        (needs ``segments``).
     """
 
     mass: float = 0.15
@@ -169,8 +279,11 @@ class LegTolerance:
     legs: int = DEFAULT_FAMILY
     seed: int = DEFAULT_SEED
     segments: tuple[SegmentTolerance, ...] | None = None
+    identified: IdentifiedTolerance | None = None
 
     def __post_init__(self) -> None:
+        if self.identified is not None and self.segments is None:
+            raise InputError("an identified family needs each segment's own ranges (segments)")
         for name, value, high in (("mass", self.mass, 0.9), ("com", self.com, 0.9), ("friction", self.friction, 1.0)):
             v = validate.number(f"{name} tolerance", value)
             if not 0.0 <= v < high:
@@ -186,7 +299,10 @@ class LegTolerance:
 
     def as_dict(self) -> dict:
         if self.segments is not None:
-            return {"segments": [seg.as_dict() for seg in self.segments], "legs": self.legs, "seed": self.seed}
+            out = {"segments": [seg.as_dict() for seg in self.segments], "legs": self.legs, "seed": self.seed}
+            if self.identified is not None:
+                out["identified"] = self.identified.as_dict()
+            return out
         return {
             "mass": self.mass,
             "com": self.com,
@@ -200,7 +316,10 @@ class LegTolerance:
         """One line for reports: the ranges (of each segment, and where they come from), the family size and its
         seed."""
         if self.segments is not None:
-            return "; ".join(seg.describe() for seg in self.segments) + f"; {self.legs} legs, seed {self.seed}"
+            parts = [seg.describe() for seg in self.segments]
+            if self.identified is not None:
+                parts.append(self.identified.describe())
+            return "; ".join(parts) + f"; {self.legs} legs, seed {self.seed}"
         return (
             f"masses +-{100 * self.mass:g} %, centres of mass +-{100 * self.com:g} %, inertias 0 to "
             f"{'' if self.inertia == 1 else f'{self.inertia:g} x '}Winter's radius of gyration, friction "
@@ -216,6 +335,24 @@ def device_tolerance(device, legs: int = DEFAULT_FAMILY, seed: int = DEFAULT_SEE
         tol.shank_mass, tol.shank_com, tol.shank_inertia, tol.knee_friction, f"shank (device {device.name}, measured)"
     )
     return LegTolerance(legs=legs, seed=seed, segments=(RESIDUAL_THIGH, shank))
+
+
+def identified_tolerance(
+    identified: IdentifiedTolerance | None, device=None, legs: int = DEFAULT_FAMILY, seed: int = DEFAULT_SEED
+) -> LegTolerance:
+    """The family of a leg a test identified: the identified parameters within their ellipsoid, the shank's other
+    values within the device's tolerances (``device``, a :class:`~prosthesis_sym.parameters.DeviceParams`; None:
+    the default :class:`~prosthesis_sym.parameters.DeviceTolerance`, a prosthesis weighed and measured on the
+    bench), the residual thigh's :data:`RESIDUAL_THIGH`. ``identified`` None (a test that identified no leg
+    parameter, a damper bench test): the device's family."""
+    from ..parameters import DeviceTolerance
+
+    if device is not None:
+        tol, name = device.tolerance, f"device {device.name}, measured"
+    else:
+        tol, name = DeviceTolerance(), "the fitted prosthesis, weighed: the default device tolerances"
+    shank = SegmentTolerance(tol.shank_mass, tol.shank_com, tol.shank_inertia, tol.knee_friction, f"shank ({name})")
+    return LegTolerance(legs=legs, seed=seed, segments=(RESIDUAL_THIGH, shank), identified=identified)
 
 
 @dataclass(frozen=True)
@@ -335,14 +472,42 @@ def _segment_ranges(leg: LegParams, tol: LegTolerance) -> dict[str, np.ndarray]:
 
 
 def _perturbed_by_segment(leg: LegParams, tol: LegTolerance) -> tuple[PerturbedLeg, ...]:
-    """:func:`perturbed_legs` of a family whose segments have their own ranges; the inertia a factor."""
+    """:func:`perturbed_legs` of a family whose segments have their own ranges; the inertia a factor.
+
+    With :attr:`LegTolerance.identified` the identified parameters' factors are then drawn from their ellipsoid
+    (module docstring), from the same generator."""
     half = _segment_ranges(leg, tol)
+    targets = _identified_targets(leg, tol.identified)
     out = []
     for i, child in enumerate(np.random.SeedSequence(tol.seed).spawn(tol.legs)):
         rng = np.random.default_rng(child)
-        mass, com, inertia, friction = (1.0 + rng.uniform(-half[k], half[k]) for k in half)
-        out.append(perturb(leg, i, mass, com, inertia, friction, inertia_is_factor=True))
+        factors = {k: 1.0 + rng.uniform(-half[k], half[k]) for k in half}
+        if tol.identified is not None:
+            for (quantity, segment, centre), value in zip(targets, tol.identified.draw(rng)):
+                factors[quantity][segment] = value / centre
+        out.append(perturb(leg, i, factors["mass"], factors["com"], factors["inertia"], factors["friction"], True))
     return tuple(out)
+
+
+def _identified_targets(leg: LegParams, identified: IdentifiedTolerance | None) -> list[tuple[str, int, float]]:
+    """``(factor, segment index, the leg's value)`` of each identified parameter; the leg must hold the
+    estimates, since each draw becomes a factor on the leg's value."""
+    if identified is None:
+        return []
+    values = leg.as_dict()
+    out = []
+    for name, estimate in zip(identified.names, identified.values):
+        quantity, segment = _quantity(name)
+        if name not in values:
+            raise InputError(f"the identified {name} is not a parameter of the {leg.segments}-segment leg")
+        centre = values[name]
+        if centre == 0 or abs(centre - estimate) > 1e-12 * abs(estimate):
+            raise InputError(
+                f"the leg's {name} = {centre:.6g} is not the identified estimate {estimate:.6g}: design on the "
+                "identified leg"
+            )
+        out.append((quantity, segment, centre))
+    return out
 
 
 def check_tolerance(leg: LegParams, tolerance: LegTolerance) -> None:
@@ -352,8 +517,13 @@ def check_tolerance(leg: LegParams, tolerance: LegTolerance) -> None:
         try:
             if tolerance.segments is not None:
                 half = _segment_ranges(leg, tolerance)
-                mass, com, inertia, friction = (1 + sign * half[k] for k in half)
-                perturb(leg, 0, mass, com, inertia, friction, inertia_is_factor=True)
+                factors = {k: 1 + sign * half[k] for k in half}
+                ellipsoid = tolerance.identified
+                if ellipsoid is not None:  # each parameter's extreme in the ellipsoid, with the others' corner
+                    targets = _identified_targets(leg, ellipsoid)
+                    for (quantity, segment, centre), ends in zip(targets, ellipsoid.extremes()):
+                        factors[quantity][segment] = ends[int(sign > 0)] / centre
+                perturb(leg, 0, factors["mass"], factors["com"], factors["inertia"], factors["friction"], True)
                 continue
             perturb(
                 leg,
