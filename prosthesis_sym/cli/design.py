@@ -4,6 +4,12 @@ The subject is given by height and body mass (Winter scaling, as ``sweep``
 does) or by a parameter file; with ``--device FILE`` (or the ``[device]`` table of
 ``--params``) the leg is the measured prosthesis's shank on the subject's residual
 thigh (:func:`prosthesis_sym.parameters.device_leg`), and the report names the device.
+With ``--identified FILE`` (a file ``prosthesis-sym identify`` wrote) the fit's
+estimates replace their values in the subject's leg and damper, and the perturbed
+family is drawn from what is still unknown (``--family identified``,
+:func:`prosthesis_sym.design.family.identified_tolerance`): the identified
+parameters within their 95 % confidence ellipsoid, the shank's other values within
+the device's tolerances, the residual thigh within anthropometric ranges.
 One run designs the paper's root-locus PI and PID, the searched PI and the
 per-patient designs (the global minimax-spec search of
 :mod:`prosthesis_sym.design.patient`), verifies every one on the linear loop and
@@ -81,6 +87,13 @@ def register(sub) -> None:
         help="parameter file (TOML; - reads standard input) instead of --height/--mass",
     )
     add_device_option(p)
+    p.add_argument(
+        "--identified",
+        default=None,
+        metavar="FILE",
+        help="a parameter file prosthesis-sym identify wrote: its estimates replace their values in the leg and "
+        "damper, and the perturbed family is drawn from its covariance (--family identified)",
+    )
     add_spec_options(p, margins=True)
     add_json_option(p, "the report (with - it replaces the text on standard output)")
     p.add_argument(
@@ -118,8 +131,9 @@ def _add_tolerance_options(p) -> None:
         choices=FAMILIES,
         default=None,
         help="the perturbed legs' ranges: table (the same ranges for every segment, the options below; the "
-        "default without a device) or device (the shank's from the device file's tolerances, the residual "
-        "thigh's anthropometric; the default with --device or a [device] table)",
+        "default without a device), device (the shank's from the device file's tolerances, the residual "
+        "thigh's anthropometric; the default with --device or a [device] table) or identified (the identified "
+        "parameters' from the fit's covariance, the rest as device; the default with --identified)",
     )
     p.add_argument(
         "--mass-tolerance",
@@ -151,30 +165,37 @@ def _add_tolerance_options(p) -> None:
     )
 
 
-FAMILIES = ("table", "device")
+FAMILIES = ("table", "device", "identified")
 """``--family``: the perturbed legs' ranges (:func:`_tolerance`)."""
 
 
-def _tolerance(args, params):
+def _tolerance(args, params, fit=None):
     """The perturbed family's :class:`~prosthesis_sym.design.family.LegTolerance`, None for ``--legs 0``.
+
+    ``--family identified`` (the default with ``--identified``: ``fit``, an
+    :class:`~prosthesis_sym.identify.fitfile.IdentifiedFile`) draws the fit's identified leg parameters within
+    their confidence ellipsoid and the rest as the device family does
+    (:func:`~prosthesis_sym.design.family.identified_tolerance`).
 
     ``--family device`` (the default when the leg is a device's) takes the device file's tolerances for the
     shank and the residual thigh's anthropometric ranges (:func:`~prosthesis_sym.design.family.device_tolerance`);
     the table options then do not apply. ``--family table`` is today's family, the same ranges for each segment.
     """
-    from ..design.family import MAX_FAMILY, LegTolerance, check_tolerance, device_tolerance
+    from ..design.family import MAX_FAMILY, LegTolerance, check_tolerance, device_tolerance, identified_tolerance
 
     validate.integer("--legs", args.legs, minimum=0, maximum=MAX_FAMILY)
     validate.integer("--leg-seed", args.leg_seed, minimum=0)
-    family = args.family or ("device" if params.device is not None else "table")
+    family = args.family or ("identified" if fit is not None else "device" if params.device is not None else "table")
     ranges = {  # the table family's options; None: not given
         "--mass-tolerance": ("mass", args.mass_tolerance),
         "--com-tolerance": ("com", args.com_tolerance),
         "--inertia": ("inertia", args.inertia),
         "--friction-tolerance": ("friction", args.friction_tolerance),
     }
-    if family == "device":
-        if params.device is None:
+    if family == "identified" and fit is None:
+        raise InputError("--family identified needs --identified FILE")
+    if family in ("device", "identified"):
+        if family == "device" and params.device is None:
             raise InputError("--family device needs a device (--device FILE, or a [device] table in --params)")
         given = [flag for flag, (_, value) in ranges.items() if value is not None]
         if given:
@@ -182,6 +203,10 @@ def _tolerance(args, params):
     if args.legs == 0:
         return None
     leg = params.leg
+    if family == "identified":
+        tol = identified_tolerance(_ellipsoid(fit), params.device, args.legs, args.leg_seed)
+        check_tolerance(leg, tol)
+        return tol
     if family == "device":
         tol = device_tolerance(params.device, args.legs, args.leg_seed)
         check_tolerance(leg, tol)
@@ -194,6 +219,33 @@ def _tolerance(args, params):
     )
     check_tolerance(leg, tol)
     return tol
+
+
+def _ellipsoid(fit):
+    """The :class:`~prosthesis_sym.design.family.IdentifiedTolerance` of the fit's identified leg parameters, None
+    when it identified none (a damper bench test)."""
+    from ..design.family import IdentifiedTolerance
+
+    names = fit.leg_names()
+    if not names:
+        return None
+    cov = fit.covariance(names)
+    return IdentifiedTolerance(
+        names,
+        tuple(fit.value_of(n) for n in names),
+        tuple(tuple(float(c) for c in row) for row in cov),
+        f"(identified from the {fit.test()})",
+    )
+
+
+def _identified(args, params, subject):
+    """``(params, subject, fit)`` with ``--identified``'s estimates in place (``fit`` None without it)."""
+    from ..identify.fitfile import read_identified, with_identified
+
+    if args.identified is None:
+        return params, subject, None
+    fit = read_identified(args.identified)
+    return with_identified(params, fit), {**subject, "identified": fit.as_dict()}, fit
 
 
 def _subject(args):
@@ -276,8 +328,8 @@ def run(args) -> int:
 
     # Everything a user can get wrong is checked before anything is computed or written.
     spec = spec_from_args(args, MAX_SAMPLES)
-    params, subject = _subject(args)
-    tolerance = _tolerance(args, params)
+    params, subject, fit = _identified(args, *_subject(args))
+    tolerance = _tolerance(args, params, fit)
     plot, c_out = (
         None if folder is None else validate.output_dir(option, folder)
         for option, folder in (("--plot", args.plot), ("--c-out", args.c_out))
@@ -294,6 +346,8 @@ def run(args) -> int:
     else:
         if params.device is not None:
             print(f"{params.device.describe()}; leg {params.leg.name}")
+        if fit is not None:
+            print(f"leg and damper with the estimates of the {fit.describe()}")
         print(report.format_text())
     if json_path is not None:
         report.write_json(json_path)

@@ -36,7 +36,7 @@ def register(sub) -> None:
         description="Nonlinear least squares of a pendulum-test record (Radau collocation, IPOPT: the knee's "
         "friction, the shank, the damper's off-state and voltage terms) or of a damper bench-test record (Radau "
         "collocation interval by interval, trust-region least squares: the modified Bouc-Wen parameters): "
-        "estimates with 95 %% intervals from the Gauss-Newton covariance; poorly identifiable parameters are "
+        "estimates with 95 % intervals from the Gauss-Newton covariance; poorly identifiable parameters are "
         "kept at their prior values and named. Writes a parameter file the other commands read (--params).",
     )
     parser.add_argument(
