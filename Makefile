@@ -78,6 +78,7 @@ $(FIGURES): $(PKG_SOURCES) $(MANIFEST) | $(STAMP) $(GEN_STAMP)
 	@mkdir -p $(OUT)/identify
 	$(VENV)/bin/prosthesis-sym simulate pendulum --csv $(OUT)/identify/pendulum.csv > /dev/null
 	$(VENV)/bin/prosthesis-sym identify $(OUT)/identify/pendulum.csv --out $(OUT)/identify/pendulum_fit.toml --plot $(OUT)/identify > $(OUT)/identify/pendulum_fit.txt
+	$(VENV)/bin/prosthesis-sym design --height 1.77 --mass 80 --identified $(OUT)/identify/pendulum_fit.toml --plot $(OUT)/identify/design > $(OUT)/identify/design.txt
 	$(VENV)/bin/prosthesis-sym simulate bench --csv $(OUT)/identify/bench.csv > /dev/null
 	$(VENV)/bin/prosthesis-sym identify $(OUT)/identify/bench.csv --out $(OUT)/identify/bench_fit.toml --plot $(OUT)/identify > $(OUT)/identify/bench_fit.txt
 	touch $@

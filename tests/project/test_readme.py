@@ -92,15 +92,19 @@ def tour_folder(tmp_path_factory):
 def test_the_readme_tour_shows_what_each_command_prints(command, tour_folder):
     """Runs each command of the tour in one folder (about 2 s each; ``generate`` on a copy of generated/, where
     it finds the input hash unchanged and skips) and finds every shown line in what it printed. A command that
-    reads a file an earlier command of the tour writes (``--csv FILE``) runs that command first if the file is
-    not there yet (the test run alone)."""
+    reads a file an earlier command of the tour writes (``--csv FILE``, ``--out FILE``) runs that command first if
+    the file is not there yet (the test run alone)."""
     shown = dict(_tour())[command]
     argv = shlex.split(command)[1:]
-    for earlier, _ in _tour()[: [c for c, _ in _tour()].index(command)]:
-        before = shlex.split(earlier)[1:]
-        if "--csv" in before and before[before.index("--csv") + 1] in argv:
-            if not (tour_folder / before[before.index("--csv") + 1]).exists():
-                assert _run_tour_command(before, tour_folder).returncode == 0
+    earlier = [shlex.split(c)[1:] for c, _ in _tour()[: [c for c, _ in _tour()].index(command)]]
+    needed, first = set(argv), []  # the earlier commands that write what this one reads, and what they read
+    for before in reversed(earlier):
+        written = {before[i + 1] for i, a in enumerate(before[:-1]) if a in ("--csv", "--out")}
+        if any(name in needed and not (tour_folder / name).exists() for name in written):
+            first.insert(0, before)
+            needed |= set(before)
+    for before in first:
+        assert _run_tour_command(before, tour_folder).returncode == 0
     if argv[0] == "generate":
         shutil.copytree(ROOT / "generated", tour_folder / "generated", dirs_exist_ok=True)
         argv += ["--out", str(tour_folder / "generated")]
