@@ -83,7 +83,11 @@ LAYERS: tuple[tuple[str, tuple[str, ...], str], ...] = (
         "parameter file",
     ),
     ("design", ("prosthesis_sym.design",), "specifications, root locus, PI/PID designs, verification, report"),
-    ("population", ("prosthesis_sym.population",), "population sweeps: sampling, evaluation, the Dask engine, results"),
+    (
+        "population",
+        ("prosthesis_sym.population",),
+        "population sweeps: sampling, evaluation, the end to end with a pendulum test, the Dask engine, results",
+    ),
     (
         "cli",
         ("prosthesis_sym.cli", "prosthesis_sym.__main__", ROOT),
@@ -104,7 +108,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "embedded": frozenset({"base", "model", "control", "runtime", "simulate", "embedded"}),
     "identify": frozenset({"base", "model", "control", "runtime", "simulate", "identify"}),
     "design": frozenset({"base", "model", "control", "runtime", "simulate", "design"}),
-    "population": frozenset({"base", "model", "control", "runtime", "simulate", "design", "population"}),
+    "population": frozenset({"base", "model", "control", "runtime", "simulate", "identify", "design", "population"}),
     "cli": frozenset(_NAMES),
 }
 

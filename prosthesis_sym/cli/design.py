@@ -181,7 +181,14 @@ def _tolerance(args, params, fit=None):
     shank and the residual thigh's anthropometric ranges (:func:`~prosthesis_sym.design.family.device_tolerance`);
     the table options then do not apply. ``--family table`` is today's family, the same ranges for each segment.
     """
-    from ..design.family import MAX_FAMILY, LegTolerance, check_tolerance, device_tolerance, identified_tolerance
+    from ..design.family import (
+        MAX_FAMILY,
+        LegTolerance,
+        check_tolerance,
+        device_tolerance,
+        identified_ellipsoid,
+        identified_tolerance,
+    )
 
     validate.integer("--legs", args.legs, minimum=0, maximum=MAX_FAMILY)
     validate.integer("--leg-seed", args.leg_seed, minimum=0)
@@ -204,7 +211,7 @@ def _tolerance(args, params, fit=None):
         return None
     leg = params.leg
     if family == "identified":
-        tol = identified_tolerance(_ellipsoid(fit), params.device, args.legs, args.leg_seed)
+        tol = identified_tolerance(identified_ellipsoid(fit), params.device, args.legs, args.leg_seed)
         check_tolerance(leg, tol)
         return tol
     if family == "device":
@@ -219,23 +226,6 @@ def _tolerance(args, params, fit=None):
     )
     check_tolerance(leg, tol)
     return tol
-
-
-def _ellipsoid(fit):
-    """The :class:`~prosthesis_sym.design.family.IdentifiedTolerance` of the fit's identified leg parameters, None
-    when it identified none (a damper bench test)."""
-    from ..design.family import IdentifiedTolerance
-
-    names = fit.leg_names()
-    if not names:
-        return None
-    cov = fit.covariance(names)
-    return IdentifiedTolerance(
-        names,
-        tuple(fit.value_of(n) for n in names),
-        tuple(tuple(float(c) for c in row) for row in cov),
-        f"(identified from the {fit.test()})",
-    )
 
 
 def _identified(args, params, subject):

@@ -34,6 +34,15 @@ height`` and ``body_mass`` (default the paper's subject), and the device's dampe
 the sweep gave before devices existed. A device given twice (``--device`` and a ``[device]`` in ``--params``)
 is one line and exit status 2.
 
+``--redesign --identify`` is the end to end with a pendulum test (:mod:`prosthesis_sym.population.identified`):
+each subject wears the device (``--device``, else the ``typical`` preset, the nominal subject staying the
+parameters' leg) on a hidden true leg drawn within the
+residual thigh's and the device's uncertainty; its pendulum test is simulated from that leg with 1 % noise,
+identified, and three per-patient designs (on the true leg itself, on the identified leg with the identified
+family, on the Winter-scaled leg with the table family) are verified on the true leg. The summary states the
+three fractions of true legs meeting the full specification, and the identified design's fraction of those the
+true-leg design meets (:mod:`prosthesis_sym.population.identified_results`).
+
 ``--walk`` sweeps the whole gait cycle instead (:mod:`prosthesis_sym.population.walking`):
 ten strides of every subject on the loaded leg with the phase-aware
 semi-active knee and the passive baselines, and the semi-active knee's walk
@@ -174,6 +183,13 @@ def register(sub) -> None:
         help="also design for each subject: the root-locus PID and the per-patient rule (patient)",
     )
     p.add_argument(
+        "--identify",
+        action="store_true",
+        help="with --redesign, the end to end: give each subject a hidden true leg, simulate its pendulum test "
+        "(1 %% noise), identify, design on the identified leg and family, and verify on the true leg, beside "
+        "designing on the true leg itself and on the Winter-scaled leg (true_leg, identified, table_rule)",
+    )
+    p.add_argument(
         "--robust",
         action="store_true",
         help="also fit one robust PID on a training population (--train-seed) and sweep it (robust)",
@@ -267,6 +283,7 @@ def _fit_robust(ctx, train, client):
 
 NOT_WITH_WALK = (
     ("redesign", "--redesign"),
+    ("identify", "--identify"),
     ("robust", "--robust"),
     ("swing", "--swing"),
     ("no_margins", "--no-margins"),
@@ -321,6 +338,10 @@ def run(args) -> int:
     json_out = json_target(args.json)
     fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
     parameters = load_parameters(args.params, device=args.device)
+    if args.identify and parameters.device is None:  # a pendulum test is a test of a fitted prosthesis
+        from ..parameters import device_preset
+
+        parameters = dataclasses.replace(parameters, device=device_preset())
     population = PopulationSpec(
         subjects=args.subjects,
         seed=args.seed,
@@ -341,6 +362,8 @@ def run(args) -> int:
                 f"--out {validate.quote(out)}: {exc.strerror}; wait for it to finish or give another --out"
             ) from None
         return 0
+    if args.identify and not args.redesign:
+        raise InputError("--identify designs for each subject on its identified leg: it needs --redesign")
     train = _training_population(args, population) if args.robust else None
     # One sweep at a time per folder, until its files have landed: two would mix their sets.
     # The nominal designs need no cluster: a leg they refuse (check_nominal first) fails here, before one starts.
@@ -351,6 +374,10 @@ def run(args) -> int:
         swing=args.swing,
         parameters=parameters,
     )
+    if args.identify:
+        from ..population.evaluate import IdentifyOptions
+
+        ctx = dataclasses.replace(ctx, identify=IdentifyOptions(seed=population.seed))
     try:
         with folder_lock(out, "a sweep"):
             _sweep(args, out, json_out, fmt, ctx, population, train)

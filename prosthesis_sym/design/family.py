@@ -83,6 +83,7 @@ __all__ = [
     "IdentifiedTolerance",
     "device_tolerance",
     "identified_tolerance",
+    "identified_ellipsoid",
     "PerturbedLeg",
     "perturb",
     "perturbed_legs",
@@ -353,6 +354,22 @@ def identified_tolerance(
         tol, name = DeviceTolerance(), "the fitted prosthesis, weighed: the default device tolerances"
     shank = SegmentTolerance(tol.shank_mass, tol.shank_com, tol.shank_inertia, tol.knee_friction, f"shank ({name})")
     return LegTolerance(legs=legs, seed=seed, segments=(RESIDUAL_THIGH, shank), identified=identified)
+
+
+def identified_ellipsoid(fit) -> IdentifiedTolerance | None:
+    """The :class:`IdentifiedTolerance` of the leg parameters an identified file holds (an
+    :class:`~prosthesis_sym.identify.fitfile.IdentifiedFile`: its ``leg_names()``, ``covariance(names)``,
+    ``value_of(name)`` and ``test()``); None when it identified none (a damper bench test)."""
+    names = fit.leg_names()
+    if not names:
+        return None
+    cov = fit.covariance(names)
+    return IdentifiedTolerance(
+        names,
+        tuple(fit.value_of(n) for n in names),
+        tuple(tuple(float(c) for c in row) for row in cov),
+        f"(identified from the {fit.test()})",
+    )
 
 
 @dataclass(frozen=True)

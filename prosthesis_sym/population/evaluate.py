@@ -53,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import validate
 from ..design import (
     ControllerDesign,
     DesignSpec,
@@ -95,6 +96,10 @@ __all__ = [
     "nominal_context",
     "check_nominal",
     "PER_SUBJECT_CONTROLLERS",
+    "IDENTIFY_CONTROLLERS",
+    "IdentifyOptions",
+    "patient_columns",
+    "controller_columns",
     "evaluate_subject",
     "evaluate_batch",
     "band_suffix",
@@ -108,6 +113,35 @@ log = logging.getLogger(__name__)
 NONLINEAR_METHODS = ("rk4", "cvodes")
 PER_SUBJECT_CONTROLLERS = {"pid_redesign": "root-locus PID redesigned per subject", "patient": "per-patient rule"}
 """Column prefix and name (in the summary and the figures) of the controllers ``redesign`` designs per subject."""
+IDENTIFY_CONTROLLERS = {
+    "true_leg": "per-patient rule on the true leg",
+    "identified": "per-patient rule on the identified leg",
+    "table_rule": "per-patient rule on the Winter-scaled leg",
+}
+"""Column prefix and name of the three designs of the end to end (``redesign`` with ``identify``,
+:mod:`.identified`): on the subject's hidden true leg, on the leg its pendulum test identified with the identified
+family, and today's rule (the Winter-scaled nominal leg with the table family); each verified on the true leg."""
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    """The end to end's settings (:mod:`.identified`).
+
+    Attributes
+    ----------
+    seed : int
+        Seed of the hidden true legs and the records' noise (the population's seed: subject ``i`` of a seed is the
+        same person whatever the number of subjects).
+    noise : float [-]
+        The pendulum record's noise, a fraction of the knee angle's range (``simulate pendulum --noise``).
+    """
+
+    seed: int = 1
+    noise: float = 0.01
+
+    def __post_init__(self) -> None:
+        validate.integer("identify seed", self.seed, minimum=0)
+        object.__setattr__(self, "noise", validate.in_range("--noise", self.noise, 0.0, 1.0))
 
 
 @dataclass(frozen=True)
@@ -143,6 +177,10 @@ class SweepContext:
     tolerance : LegTolerance
         The perturbed family each subject's per-patient designs are checked on (with ``redesign``); a subject who
         wears a device gets the device's family of the same size and seed (:func:`_family_tolerance`).
+    identify : IdentifyOptions, optional
+        The end to end with a pendulum test (``sweep --redesign --identify``, :mod:`.identified`): each subject's
+        row is then its hidden true leg's, and the per-patient controllers are the three of
+        :data:`~.identified.IDENTIFY_CONTROLLERS` instead of :data:`PER_SUBJECT_CONTROLLERS`.
     """
 
     spec: DesignSpec
@@ -158,23 +196,32 @@ class SweepContext:
     knee: KneeMount = field(default_factory=KneeMount)
     parameters_source: str = "defaults"
     tolerance: LegTolerance = field(default_factory=LegTolerance)
+    identify: IdentifyOptions | None = None
 
     def __post_init__(self) -> None:
+        if self.identify is not None and not self.redesign:
+            raise InputError("the end to end with a pendulum test designs per subject: it needs redesign (--redesign)")
         if self.nonlinear not in NONLINEAR_METHODS:
             raise ValueError(f"unknown nonlinear method {self.nonlinear!r}; choose {', '.join(NONLINEAR_METHODS)}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise ValueError(f"substeps must be a positive integer, got {self.substeps!r}")
 
     @property
+    def per_subject_controllers(self) -> dict[str, str]:
+        """Column prefix -> name of the controllers designed per subject (none without ``redesign``)."""
+        if not self.redesign:
+            return {}
+        return dict(IDENTIFY_CONTROLLERS) if self.identify is not None else dict(PER_SUBJECT_CONTROLLERS)
+
+    @property
     def controller_keys(self) -> tuple[str, ...]:
-        return tuple(k for k, _ in self.controllers) + (tuple(PER_SUBJECT_CONTROLLERS) if self.redesign else ())
+        return tuple(k for k, _ in self.controllers) + tuple(self.per_subject_controllers)
 
     @property
     def controller_names(self) -> dict[str, str]:
         """Column prefix -> the controller's name in the summary and the figures (``pid`` -> "root-locus PID")."""
         names = {k: d.name for k, d in self.controllers}
-        if self.redesign:
-            names.update(PER_SUBJECT_CONTROLLERS)
+        names.update(self.per_subject_controllers)
         return names
 
 
@@ -358,9 +405,12 @@ def _full_spec_columns(
     }
 
 
-def _controller_columns(
+def controller_columns(
     key: str, design: ControllerDesign, plant: DiscretePlant, p, ctx: SweepContext, maps=None
 ) -> dict:
+    """``{key}_*`` columns of ``design`` judged on the leg of ``plant`` (its discrete knee channel) and ``p`` (its
+    parameter vector): poles, margins, the linear loop (at the samples and by the exact read between them) and
+    the nonlinear leg (at the samples and over its dense output), each with its verdict."""
     spec = ctx.spec
     poles = closed_loop_poles(plant, design.num, design.den)
     largest = float(np.max(np.abs(poles)))
@@ -490,32 +540,34 @@ def _slack_columns(verified: VerifiedDesign) -> dict[str, float]:
     return {f"{k}_{u}": float(slack.get(k, math.nan)) for k, u in units.items()}
 
 
-def _patient_columns(chosen: ControllerDesign, search: PatientSearch, verified: VerifiedDesign) -> dict:
-    """The per-patient rule's own columns: the chosen design, its global stage, its perturbed legs."""
+def patient_columns(
+    chosen: ControllerDesign, search: PatientSearch, verified: VerifiedDesign, prefix: str = "patient"
+) -> dict:
+    """The per-patient rule's own columns, ``{prefix}_*``: the chosen design, its global stage, its perturbed legs."""
     stage = search.stage(chosen.kind)
     row = {
-        "patient_design": chosen.name,
-        "patient_is_pid": chosen.kind == "PID",
-        "patient_Kp": chosen.Kp,
-        "patient_Ki": chosen.Ki,
-        "patient_Kd": chosen.Kd if chosen.Kd is not None else math.nan,
-        "patient_score": verified.score,
-        "patient_meets_specs": verified.meets_specs,
+        f"{prefix}_design": chosen.name,
+        f"{prefix}_is_pid": chosen.kind == "PID",
+        f"{prefix}_Kp": chosen.Kp,
+        f"{prefix}_Ki": chosen.Ki,
+        f"{prefix}_Kd": chosen.Kd if chosen.Kd is not None else math.nan,
+        f"{prefix}_score": verified.score,
+        f"{prefix}_meets_specs": verified.meets_specs,
         # How far inside each limit the chosen design is (the linear loop's exact read and the nonlinear
         # leg's dense output, the smaller of the two), in the limit's units.
-        **{f"patient_slack_{k}": v for k, v in _slack_columns(verified).items()},
-        "patient_searched_on_nonlinear": chosen.name in search.nonlinear_searched,
-        "patient_box_meets_specs": bool(stage.met) if stage is not None else None,
-        "patient_global_statement": stage.statement() if stage is not None and not stage.met else None,
+        **{f"{prefix}_slack_{k}": v for k, v in _slack_columns(verified).items()},
+        f"{prefix}_searched_on_nonlinear": chosen.name in search.nonlinear_searched,
+        f"{prefix}_box_meets_specs": bool(stage.met) if stage is not None else None,
+        f"{prefix}_global_statement": stage.statement() if stage is not None and not stage.met else None,
     }
     family = verified.family
     if family is not None:
         row.update(
             {
-                "patient_perturbed_legs": len(family.labels),
-                "patient_perturbed_meets": family.passes,
-                "patient_perturbed_all": family.passes == len(family.labels),
-                "patient_perturbed_failing": ";".join(f"{i}:{'+'.join(req)}" for i, req in family.failing) or None,
+                f"{prefix}_perturbed_legs": len(family.labels),
+                f"{prefix}_perturbed_meets": family.passes,
+                f"{prefix}_perturbed_all": family.passes == len(family.labels),
+                f"{prefix}_perturbed_failing": ";".join(f"{i}:{'+'.join(req)}" for i, req in family.failing) or None,
             }
         )
     return row
@@ -528,6 +580,10 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
     column (``"<controller>: <Exception>: <message>"``, several joined by
     ``"; "``), the metrics it prevented stay NaN.
     """
+    if ctx.identify is not None:
+        from .identified import evaluate_identified
+
+        return evaluate_identified(subject, ctx)
     row = subject.as_row()
     errors: list[str] = []
     spec = ctx.spec
@@ -555,13 +611,13 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
                 plant, p, ctx, start=pid, maps=maps, leg=leg, tolerance=_family_tolerance(subject, ctx)
             )
             controllers.append(("patient", chosen))
-            row.update(_patient_columns(chosen, search, verified))
+            row.update(patient_columns(chosen, search, verified))
         except Exception as exc:
             log.warning("subject %d: per-patient design failed: %s", subject.index, exc)
             errors.append(f"patient: {type(exc).__name__}: {exc}")
     for key, design in controllers:
         try:
-            row.update(_controller_columns(key, design, plant, p, ctx, maps))
+            row.update(controller_columns(key, design, plant, p, ctx, maps))
         except Exception as exc:  # e.g. CVODES giving up (RuntimeError from CasADi)
             log.warning("subject %d, %s: %s", subject.index, key, exc)
             errors.append(f"{key}: {type(exc).__name__}: {exc}")

@@ -49,6 +49,7 @@ from ..files import write_atomic
 from ..formatting import number_or_na, percent_text
 from ..simulate.knee_loop import loop_backend
 from .evaluate import SweepContext, band_suffix
+from .identified_results import identified_lines, identified_summary
 from .sampling import PopulationSpec, Subject
 
 __all__ = [
@@ -231,7 +232,8 @@ def summarize(df: pd.DataFrame, ctx: SweepContext, population: PopulationSpec, r
             if ctx.nonlinear == "rk4"
             else "CVODES over each sampling period (LegStepper)"
         ),
-        "perturbed": perturbed_summary(df, ctx) if ctx.redesign else None,
+        "perturbed": perturbed_summary(df, ctx) if ctx.redesign and ctx.identify is None else None,
+        "identify": identified_summary(df) if ctx.identify is not None else None,
         "swing": swing if ctx.swing else "not run (--swing)",
         "subjects": int(len(df)),
         "errors": int(errors.sum()),
@@ -348,7 +350,13 @@ def format_summary(summary: dict) -> str:
     for key, d in summary["nominal_controllers"].items():
         gains = f"Kp {d['Kp']:.5g}, Ki {d['Ki']:.5g}" + (f", Kd {d['Kd']:.5g}" if d["Kd"] is not None else "")
         lines.append(f"  {key}: {d['name']} ({gains})")
-    if summary["redesign"]:
+    if summary.get("identify"):
+        lines.append(
+            "  true_leg, identified, table_rule: the per-patient rule (as prosthesis-sym design chooses) on the "
+            "subject's true leg, on the leg its pendulum test identified (the identified family), and on the "
+            "Winter-scaled leg (the table family)"
+        )
+    elif summary["redesign"]:
         lines.append(f"  pid_redesign: {names.get('pid_redesign', 'pid_redesign')}")
         lines.append(
             f"  patient: {names.get('patient', 'patient')} (global minimax-spec search of PID and PI gains "
@@ -374,6 +382,8 @@ def format_summary(summary: dict) -> str:
             f"{percent_text(m.get('linear_full')):>9} {percent_text(m.get('nonlinear_full')):>9}"
         )
     lines += _perturbed_lines(summary.get("perturbed"), names)
+    if summary.get("identify"):
+        lines += identified_lines(summary["identify"], names)
     swing = summary["swing"]
     if isinstance(swing, dict):
         lines.append(f"  swing phase, semi-active controller: passive in {percent_text(swing['passive'])}")

@@ -30,6 +30,8 @@ def scheduler():
         (["--subjects", "many"], "integer"),
         (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
         (["--scheduler", "not an address"], "not of the form"),
+        (["--identify"], "needs --redesign"),
+        (["--walk", "--identify"], "--identify"),
     ],
 )
 def test_bad_input_is_one_line_and_status_2(cli, tmp_path, monkeypatch, args, words):
