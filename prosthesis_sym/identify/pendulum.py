@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .. import validate
-from ..errors import InputError, ResultError
+from ..errors import InputError, ParameterError, ResultError
 from ..model import layout
 from ..parameters import DamperParams, LegParams, ParameterSet
 from ..runtime.functions import load_function
@@ -431,6 +431,9 @@ class _Problem:
         out = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
         w = np.array(out["x"]).ravel()
         k, r = len(self.free), len(self.record.runs)
+        # IPOPT relaxes every bound by its bound_relax_factor (1e-8): a friction at its bound 0 came back as
+        # -1.7e-9, which the parameter set of the refit's first iterate refuses (a short record, seed 0)
+        w[:k] = np.clip(w[:k], self.lbx[:k], self.ubx[:k])
         return w[:k], w[k : k + r], w[k + r :], self.solver.stats()
 
     def jacobian(self, theta: np.ndarray, releases: np.ndarray, states: np.ndarray):
@@ -451,6 +454,19 @@ class _Problem:
         jac = sparse(r_w) @ dw_dz
         jac[:, : len(self.free)] /= self.scale
         return np.array(r).ravel(), jac
+
+
+def _fitted(prior: ParameterSet, values: dict[str, float], source: str) -> ParameterSet:
+    """:func:`with_values` of the fit's ``values``; values outside the plausible ranges are a failed fit
+    (ResultError), not bad input: a solve stopped at its iteration limit can leave a parameter the data do not
+    determine at its bound (a short record: c0a at 1e-6 of its prior)."""
+    try:
+        return with_values(prior, values, source)
+    except ParameterError as exc:
+        raise ResultError(
+            f"the pendulum fit's estimates are not a valid device ({exc}); "
+            "start from a prior closer to the device (--params, --height, --mass)"
+        ) from None
 
 
 def fit_pendulum(record: Record, prior: ParameterSet, candidates: Sequence[str] = CANDIDATES) -> PendulumFit:
@@ -531,10 +547,10 @@ def fit_pendulum(record: Record, prior: ParameterSet, candidates: Sequence[str] 
             raise ResultError("no parameter is identifiable from this pendulum record")
         theta[candidates.index(worst.name)] = problem.theta0[candidates.index(worst.name)]
         current = {name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free}
-        states = problem.guess(with_values(prior, current, "fit"), releases)
+        states = problem.guess(_fitted(prior, current, "fit"), releases)
         log.info("pendulum fit: %s poorly identifiable (%s); refitting without it", worst.name, worst.reason)
     estimates = {e.name: e.value for e in statistics.estimates if e.name in free}
-    params = with_values(prior, estimates, "identified")
+    params = _fitted(prior, estimates, "identified")
     predicted = []
     for j, run in enumerate(record.runs):
         nodes = states[problem.node_slices[j]].reshape(len(_NODE), -1, order="F")
