@@ -34,8 +34,22 @@ def _fmt(v: float) -> str:
     return f"{v:.3g}"
 
 
+def _band_verdict(row, low, high):
+    """A band target (a coverage's 90 to 99 %): met when every qualifying entry of ours lies in [low, high]."""
+    judged = [e for e in row["entries"] if e["who"] == "ours" and e.get("qualifies", True)]
+    if not judged:
+        return "–"
+    outside = [e for e in judged if not low <= e["median"] <= high]
+    if not outside:
+        return f"met (all {len(judged)} in [{_fmt(low)}, {_fmt(high)}])"
+    names = ", ".join(f"{e.get('label', e['name'])} {_fmt(e['median'])}" for e in outside)
+    return f"**missed** ({names} outside [{_fmt(low)}, {_fmt(high)}])"
+
+
 def _verdict(row, best_ours):
     target = row.get("target")
+    if isinstance(target, (list, tuple)):
+        return _band_verdict(row, *target)
     if target is None or best_ours is None:
         return "–"
     lower = row["better"] == "lower"
@@ -57,7 +71,8 @@ def _table_row(row):
         and e.get("qualifies", True)
         and not e["name"].endswith(("derivation", "code generation (all of generated/)", "compilation"))
     ]
-    best_ours = (min if lower else max)(eligible, key=lambda e: e["median"]) if eligible else None
+    band = isinstance(row.get("target"), (list, tuple))  # every entry is judged, none is the best
+    best_ours = (min if lower else max)(eligible, key=lambda e: e["median"]) if eligible and not band else None
     lines = []
     for e in row["entries"]:
         if best_peer is None:
