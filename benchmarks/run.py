@@ -8,7 +8,9 @@ chains of N = 2..10 segments (this toolkit, Pinocchio, MuJoCo, SymForce; PyDy to
 (f) peak resident memory, (g) the population sweep
 on Dask (``benchmarks/sweep_throughput.py``), (h) one patient's controller end
 to end (``benchmarks/row_patient.py``), (i) the sweep with the per-patient
-redesign, and the population that walks (``benchmarks/row_walk_sweep.py``).
+redesign, and the population that walks (``benchmarks/row_walk_sweep.py``), (j) the exact read of one
+design (``benchmarks/row_exact.py``), (k) the identification of the pendulum and the damper bench test from
+50 synthetic records each (``benchmarks/row_identify.py``).
 Every timed function is checked against the reference at the same points
 first.
 """
@@ -29,7 +31,16 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     __package__ = "benchmarks"
 
-from benchmarks import report, row_calls, row_exact, row_patient, row_simulate, row_walk, row_walk_sweep  # noqa: E402
+from benchmarks import (  # noqa: E402
+    report,
+    row_calls,
+    row_exact,
+    row_identify,
+    row_patient,
+    row_simulate,
+    row_walk,
+    row_walk_sweep,
+)
 from benchmarks.timing import run_measured  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -371,6 +382,7 @@ STEP_ROWS = {
     "walking": lambda tmp: row_walk.run(),
     "walk sweep": lambda tmp: [row_walk_sweep.run()],
     "redesign sweep": lambda tmp: [redesign_row()],
+    "identification": lambda tmp: row_identify.run(),
 }
 """The bench's steps in the order they run (``--only`` names some of them): label -> rows measured now, given the
 run's scratch folder."""
