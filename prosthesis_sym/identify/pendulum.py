@@ -18,7 +18,10 @@ The free parameters are :data:`CANDIDATES`, each scaled by its prior value (the 
 device as built or as last identified). After the fit the covariance (:mod:`.statistics`) of a single
 shooting's Jacobian (the parameters and each run's release angle) says which are identifiable; the
 poorly identifiable ones are fixed at their prior values and the rest refitted, until every free one is
-identifiable (subset selection).
+identifiable (subset selection). Each parameter is bounded by its plausible range (what a parameter file
+accepts); an estimate a solve leaves at a bound is poorly identifiable too, and fixed first: the data push it
+out of the range (on the records of a device whose unfitted damper terms differ from the prior's, ``c0a``
+driven to 1e-3 of its unit, ``alpha_b`` below zero), and no interval describes it.
 
 No SymPy here.
 """
@@ -38,7 +41,7 @@ import numpy as np
 from .. import validate
 from ..errors import InputError, ParameterError, ResultError
 from ..model import layout
-from ..parameters import DamperParams, LegParams, ParameterSet
+from ..parameters import PLAUSIBLE, DamperParams, LegParams, ParameterSet
 from ..runtime.functions import load_function
 from ..simulate.pendulum import pendulum_states
 from .collocation import radau_defects
@@ -80,6 +83,8 @@ MAX_ITERATIONS = 100
 far from the device (give a better ``--params``) and the fit says so instead of running for minutes."""
 
 MAX_RATIO = 1e3
+BOUND_TOLERANCE = 1e-6
+"""An estimate within this of a bound (relative, in scaled units) is at it (:func:`_at_bound`)."""
 """A fitted parameter stays below this multiple of its scale (:func:`candidate_scale`): a direction the data
 do not determine must not carry the iterations off to where the model overflows."""
 
@@ -340,17 +345,12 @@ class _Problem:
         g = ca.vertcat(*defects, *initial)
         r = ca.vertcat(*residuals) * RESIDUAL_SCALE
         self.nz = z.size1()
-        lower = [
-            1e-6
-            if _PARAMS.entry(name).sign == "positive"
-            else 0.0
-            if _PARAMS.entry(name).sign == "nonnegative"
-            else -np.inf
-            for name in self.free
-        ]
-        self.lbx = np.concatenate([lower, np.full(len(record.runs), -np.inf), np.full(w_states.size1(), -np.inf)])
+        bounds = np.array([_bounds(name) for name in self.free]).reshape(-1, 2) / self.scale[:, None]
+        self.lbx = np.concatenate(
+            [bounds[:, 0], np.full(len(record.runs), -np.inf), np.full(w_states.size1(), -np.inf)]
+        )
         self.ubx = np.full(self.lbx.size, np.inf)
-        self.ubx[: len(self.free)] = MAX_RATIO
+        self.ubx[: len(self.free)] = np.minimum(bounds[:, 1], MAX_RATIO)
         self.theta0 = p_prior[index] / self.scale
         self.x = x = ca.vertcat(z, w_states)
         self.f = f = 0.5 * ca.sumsqr(r / RESIDUAL_SCALE)
@@ -456,6 +456,31 @@ class _Problem:
         return np.array(r).ravel(), jac
 
 
+def _bounds(name: str) -> tuple[float, float]:
+    """The bounds [unit] of candidate ``name`` in the fit: its plausible range
+    (:data:`~prosthesis_sym.parameters.PLAUSIBLE`, what a parameter file accepts), its sign's where tighter (a
+    positive parameter above 1e-6 of its unit)."""
+    entry = _PARAMS.entry(name)
+    key = entry.field if entry.field is not None and entry.index is not None else entry.name
+    plausible = PLAUSIBLE[key]
+    low = max(plausible.low, 1e-6 if entry.sign == "positive" else 0.0 if entry.sign == "nonnegative" else -np.inf)
+    return low, plausible.high
+
+
+def _at_bound(problem: _Problem, theta: np.ndarray, free: Sequence[str]) -> list[tuple[str, str]]:
+    """``(name, reason)`` of the free parameters a solve left at one of their bounds (:func:`_bounds`, relative
+    :data:`BOUND_TOLERANCE` of the scale): there the data push the estimate out of the plausible range, and the
+    Gauss-Newton covariance of an interior minimum does not apply."""
+    out = []
+    for name in free:
+        i = problem.free.index(name)
+        unit = _PARAMS.entry(name).unit
+        for bound, end in ((problem.lbx[i], "lower"), (problem.ubx[i], "upper")):
+            if np.isfinite(bound) and abs(theta[i] - bound) <= BOUND_TOLERANCE * max(1.0, abs(bound)):
+                out.append((name, f"at the {end} end of its range in the fit ({bound * problem.scale[i]:.4g} {unit})"))
+    return out
+
+
 def _fitted(prior: ParameterSet, values: dict[str, float], source: str) -> ParameterSet:
     """:func:`with_values` of the fit's ``values``; values outside the plausible ranges are a failed fit
     (ResultError), not bad input: a solve stopped at its iteration limit can leave a parameter the data do not
@@ -529,7 +554,13 @@ def fit_pendulum(record: Record, prior: ParameterSet, candidates: Sequence[str] 
         names = [*free, *(f"release{run.number}" for run in record.runs)]
         values = np.concatenate([theta * problem.scale, releases])[columns]
         statistics = fit_statistics(names, values, jacobian[:, columns], residuals)
-        worst = statistics.worst_unidentifiable(free)
+        at_bound = _at_bound(problem, theta, free)
+        worst: Estimate | None
+        if at_bound:  # fixed first: no interval describes an estimate the bounds hold
+            name, reason = at_bound[0]
+            worst = dataclasses.replace(statistics.estimate(name), identifiable=False, reason=reason)
+        else:
+            worst = statistics.worst_unidentifiable(free)
         if worst is None:
             if not converged:
                 raise ResultError(
