@@ -79,6 +79,7 @@ from .errors import ParameterError
 from .model import layout
 
 __all__ = [
+    "DAMPER_TOLERANCE_GROUPS",
     "LegParams",
     "DamperParams",
     "KneeMount",
@@ -1347,6 +1348,25 @@ the paper's subject (Winter: 0.061 of 80 kg, 4.9 kg).
 
 _RESIDUAL_FRACTION = validate.Bound(0.0, 1.0, "-", low_open=True)
 _TOLERANCE = validate.Bound(0.0, 1.0, "-", high_open=True)
+
+
+DAMPER_TOLERANCE_GROUPS: tuple[tuple[str, ...], ...] = (
+    ("c0a",),
+    ("c0b",),
+    ("c1a",),
+    ("c1b",),
+    ("alpha_a",),
+    ("alpha_b",),
+    ("k0",),
+    ("k1",),
+    ("gamma", "beta"),
+    ("A",),
+    ("eta",),
+)
+"""Groups of damper coefficients that a damper tolerance (:attr:`DeviceTolerance.damper`, a sweep's
+``--damper-tolerance``) varies, one factor per group: ``gamma`` and ``beta`` share one (the model is dissipative
+only for ``gamma >= |beta|``); the exponent ``n``, the accumulator offset ``x0`` and ``v_max`` are not
+tolerance-bearing coefficients."""
 
 
 @dataclass(frozen=True)

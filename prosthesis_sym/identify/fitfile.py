@@ -44,6 +44,7 @@ _KEYS = frozenset(
         "seconds",
         "parameters",
         "poorly_identifiable",
+        "considered",
         "correlation",
         "estimates",
         "poor",
@@ -212,6 +213,9 @@ def identified_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
     poor = table.get("poorly_identifiable", [])
     if not isinstance(poor, list) or not all(isinstance(n, str) and n in known for n in poor):
         raise _bad(source, "[identified] poorly_identifiable must list knee-model parameter names")
+    considered = table.get("considered", [])
+    if not isinstance(considered, list) or not all(isinstance(n, str) and n in known for n in considered):
+        raise _bad(source, "[identified] considered must list knee-model parameter names")
     record = table["record"]
     if not isinstance(record, str):
         raise _bad(source, "[identified] record must be a string")

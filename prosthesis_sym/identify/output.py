@@ -8,7 +8,9 @@ commands that only need the parameters ignore:
 ``[identified]``
     ``experiment`` (``"pendulum"`` or ``"bench"``), ``record`` (the file fitted), ``samples``, ``residual_rms``
     [rad], ``seconds`` (wall time of the fit), ``parameters`` (the identified names, in order),
-    ``poorly_identifiable`` (the candidates fixed at their prior values), ``correlation`` (the
+    ``poorly_identifiable`` (the candidates fixed at their prior values), ``considered`` (the fixed parameters
+    whose uncertainty, a device file's tolerances, the intervals carry: a consider covariance,
+    :func:`~.statistics.with_consider`; empty for intervals given the fixed values), ``correlation`` (the
     identified parameters' correlation matrix, rows in the order of ``parameters``);
 ``[identified.estimates.NAME]``
     ``value``, ``std``, ``low``, ``high`` (the 95 % interval) and ``unit`` of each identified parameter;
@@ -45,6 +47,7 @@ def identified_table(fit: PendulumFit | BenchFit, record: str) -> dict[str, Any]
         "seconds": fit.seconds,
         "parameters": [e.name for e in stats.estimates],
         "poorly_identifiable": [e.name for e in fit.poorly_identifiable],
+        "considered": list(getattr(fit, "considered", ())),
         "correlation": [[float(c) for c in row] for row in stats.correlation],
         "estimates": {
             e.name: {"value": e.value, "std": e.std, "low": e.low, "high": e.high, "unit": _PARAMS.entry(e.name).unit}

@@ -41,12 +41,12 @@ import numpy as np
 from .. import validate
 from ..errors import InputError, ParameterError, ResultError
 from ..model import layout
-from ..parameters import PLAUSIBLE, DamperParams, LegParams, ParameterSet
+from ..parameters import DAMPER_TOLERANCE_GROUPS, PLAUSIBLE, DamperParams, LegParams, ParameterSet
 from ..runtime.functions import load_function
 from ..simulate.pendulum import pendulum_states
 from .collocation import radau_defects
 from .records import Record
-from .statistics import Estimate, FitStatistics, fit_statistics
+from .statistics import Estimate, FitStatistics, fit_statistics, with_consider
 
 __all__ = [
     "CANDIDATES",
@@ -55,6 +55,8 @@ __all__ = [
     "MAX_RATIO",
     "MAX_ITERATIONS",
     "PendulumFit",
+    "Uncertainty",
+    "device_uncertainty",
     "fit_pendulum",
     "candidate_scale",
     "with_values",
@@ -277,6 +279,84 @@ class PendulumFit:
     voltages: tuple[float, ...]
     iterations: int
     seconds: float
+    considered: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """What is known of the knee parameters a fit holds fixed: a covariance over some of them.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Knee parameters (:func:`~prosthesis_sym.model.layout.knee_parameters`).
+    covariance : ndarray, shape (len(names), len(names))
+        In their units squared.
+    source : str
+        Where it comes from, for the report.
+    """
+
+    names: tuple[str, ...]
+    covariance: np.ndarray
+    source: str
+
+    def restricted_to(self, names: Sequence[str]) -> np.ndarray:
+        """The covariance of ``names`` (a subset of :attr:`names`), in that order."""
+        index = [self.names.index(name) for name in names]
+        return self.covariance[np.ix_(index, index)]
+
+
+def device_uncertainty(params: ParameterSet) -> Uncertainty | None:
+    """The uncertainty a device file states (:attr:`~prosthesis_sym.parameters.ParameterSet.device`'s
+    tolerances), None without a device: each tolerance ``+-t`` of a value ``v`` a uniform error, variance
+    ``(t v)^2 / 3``; the shank's mass, CoM, inertia and the knee's friction, and the damper's coefficients in
+    their tolerance groups (:data:`~prosthesis_sym.parameters.DAMPER_TOLERANCE_GROUPS`, one factor per group:
+    ``gamma`` and ``beta`` fully correlated)."""
+    device = params.device
+    if device is None:
+        return None
+    tol = device.tolerance
+    values = dict(zip(_PARAMS.names, params.knee_vector()))
+    n = params.leg.segments
+    groups = [
+        ((f"m{n}",), tol.shank_mass),
+        ((f"r{n}",), tol.shank_com),
+        ((f"I{n}",), tol.shank_inertia),
+        ((f"beta{n}",), tol.knee_friction),
+        *((group, tol.damper) for group in DAMPER_TOLERANCE_GROUPS),
+    ]
+    names = tuple(name for group, _ in groups for name in group)
+    covariance = np.zeros((len(names), len(names)))
+    at = 0
+    for group, t in groups:
+        spread = np.array([t * values[name] for name in group])
+        covariance[at : at + len(group), at : at + len(group)] = np.outer(spread, spread) / 3.0
+        at += len(group)
+    return Uncertainty(names, covariance, f"the tolerances of device {device.name}")
+
+
+def _considered(
+    record: Record,
+    prior: ParameterSet,
+    statistics: FitStatistics,
+    jacobian: np.ndarray,
+    theta: dict[str, float],
+    releases: np.ndarray,
+    states: np.ndarray,
+    uncertainty: Uncertainty,
+) -> tuple[FitStatistics, tuple[str, ...]]:
+    """``statistics`` with the uncertainty of the fixed parameters of ``uncertainty`` added (consider covariance,
+    :func:`~.statistics.with_consider`), and their names. ``theta`` holds the free parameters' estimates [their
+    units]; ``jacobian`` the statistics' columns (the free parameters, then each run's release)."""
+    consider = tuple(name for name in uncertainty.names if name not in theta)
+    if not consider:
+        return statistics, ()
+    free = tuple(theta)
+    problem = _Problem(record, prior, (*free, *consider), solver=False)
+    scaled = np.array([theta[name] for name in free]) / problem.scale[: len(free)]
+    _, full = problem.jacobian(np.concatenate([scaled, problem.theta0[len(free) :]]), releases, states)
+    consider_jacobian = full[:, len(free) : len(free) + len(consider)]
+    return with_consider(statistics, jacobian, consider_jacobian, uncertainty.restricted_to(consider)), consider
 
 
 class _Problem:
@@ -287,7 +367,8 @@ class _Problem:
     collocation defects and each run's release state.
     """
 
-    def __init__(self, record: Record, prior: ParameterSet, free: Sequence[str]):
+    def __init__(self, record: Record, prior: ParameterSet, free: Sequence[str], solver: bool = True):
+        """``solver`` False builds only what :meth:`jacobian` needs (no Hessian, no IPOPT, no start)."""
         self.record, self.prior, self.free = record, prior, tuple(free)
         p_prior = np.array(prior.knee_vector(), float)
         self.scale = np.array([candidate_scale(prior, name) for name in self.free])
@@ -339,7 +420,8 @@ class _Problem:
             )
             measured = run.signals["knee_angle_rad"]
             residuals.append((measured - (run.thigh_angle - nodes[0, :].T)) / RESIDUAL_SCALE)
-        self.states_guess = self.guess(prior, np.array([run.signals["knee_angle_rad"][0] for run in record.runs]))
+        if solver:
+            self.states_guess = self.guess(prior, np.array([run.signals["knee_angle_rad"][0] for run in record.runs]))
         w_states = ca.vertcat(*states)
         z = ca.vertcat(theta, release)
         g = ca.vertcat(*defects, *initial)
@@ -355,8 +437,19 @@ class _Problem:
         self.x = x = ca.vertcat(z, w_states)
         self.f = f = 0.5 * ca.sumsqr(r / RESIDUAL_SCALE)
         self.g = g
-        lam_f = ca.MX.sym("lam_f")
         releases = ca.vertcat(*initial)
+        rows, cols = (np.concatenate(i) for i in zip(*jac_at))
+        jacobian = ca.vertcat(
+            _assembled((defect_offset, x.size1()), rows, cols, ca.vertcat(*jac_blocks)), ca.jacobian(releases, x)
+        )
+        jac_g = ca.Function("pendulum_jac_g", [x, ca.MX.sym("p", 0)], [g, jacobian], ["x", "p"], ["g", "jac_g_x"])
+        # The residuals and their Jacobian w.r.t. the states, and the constraints' Jacobian (its first columns
+        # the parameters and the releases): the sensitivities through the constraints.
+        self.jac_g = jac_g
+        self.residuals = ca.Function("pendulum_residuals", [x], [r, ca.jacobian(r, w_states)])
+        if not solver:
+            return
+        lam_f = ca.MX.sym("lam_f")
         rows, cols = (np.concatenate(i) for i in zip(*hess_at))
         upper = np.flatnonzero(rows <= cols)  # a symmetric block holds each off-diagonal pair twice: keep one
         hessian = _assembled((x.size1(), x.size1()), rows[upper], cols[upper], ca.vertcat(*hess_blocks)[upper.tolist()])
@@ -369,11 +462,7 @@ class _Problem:
             ["x", "p", "lam_f", "lam_g"],
             ["triu_hess_gamma_x_x"],
         )
-        rows, cols = (np.concatenate(i) for i in zip(*jac_at))
-        jacobian = ca.vertcat(
-            _assembled((defect_offset, x.size1()), rows, cols, ca.vertcat(*jac_blocks)), ca.jacobian(releases, x)
-        )
-        jac_g = ca.Function("pendulum_jac_g", [x, ca.MX.sym("p", 0)], [g, jacobian], ["x", "p"], ["g", "jac_g_x"])
+        self.hess_lag = hess_lag
         self.solver = ca.nlpsol(
             "pendulum_fit",
             "ipopt",
@@ -399,10 +488,6 @@ class _Problem:
                 "jac_g": jac_g,
             },
         )
-        # The residuals and their Jacobian w.r.t. the states, and the constraints' Jacobian (its first columns
-        # the parameters and the releases): the sensitivities through the constraints.
-        self.jac_g, self.hess_lag = jac_g, hess_lag
-        self.residuals = ca.Function("pendulum_residuals", [x], [r, ca.jacobian(r, w_states)])
 
     def guess(self, params: ParameterSet, releases: np.ndarray) -> np.ndarray:
         """States of each run's release simulated by CVODES with ``params`` from ``releases`` [rad]: an
@@ -461,7 +546,10 @@ def _bounds(name: str) -> tuple[float, float]:
     (:data:`~prosthesis_sym.parameters.PLAUSIBLE`, what a parameter file accepts), its sign's where tighter (a
     positive parameter above 1e-6 of its unit)."""
     entry = _PARAMS.entry(name)
-    key = entry.field if entry.field is not None and entry.index is not None else entry.name
+    if entry.field is not None and entry.index is not None:
+        key = entry.field  # a leg segment's (m2 -> m)
+    else:
+        key = "damper.beta" if name == "beta" else name  # the damper's beta, not the leg's friction
     plausible = PLAUSIBLE[key]
     low = max(plausible.low, 1e-6 if entry.sign == "positive" else 0.0 if entry.sign == "nonnegative" else -np.inf)
     return low, plausible.high
@@ -494,8 +582,17 @@ def _fitted(prior: ParameterSet, values: dict[str, float], source: str) -> Param
         ) from None
 
 
-def fit_pendulum(record: Record, prior: ParameterSet, candidates: Sequence[str] = CANDIDATES) -> PendulumFit:
+def fit_pendulum(
+    record: Record,
+    prior: ParameterSet,
+    candidates: Sequence[str] = CANDIDATES,
+    uncertainty: Uncertainty | None | str = "device",
+) -> PendulumFit:
     """Identify ``candidates`` from a pendulum record, starting from (and fixing the rest at) ``prior``.
+
+    The intervals are the noise's, given the fixed parameters' values; with ``uncertainty`` they also carry
+    what is known of the fixed ones (a consider covariance, :func:`~.statistics.with_consider`): a fixed
+    damper coefficient 10 % off moves the shank's estimates by several of their noise-only intervals.
 
     Parameters
     ----------
@@ -505,6 +602,9 @@ def fit_pendulum(record: Record, prior: ParameterSet, candidates: Sequence[str] 
         The device as known before the test; every voltage of the record must lie in [0, v_max].
     candidates : sequence of str
         Knee parameters to fit (default :data:`CANDIDATES`).
+    uncertainty : Uncertainty, None or "device"
+        The fixed parameters' uncertainty; ``"device"`` (the default): the prior's device file's tolerances
+        (:func:`device_uncertainty`; none without a device); None: the intervals given the fixed values.
 
     Returns
     -------
@@ -586,6 +686,15 @@ def fit_pendulum(record: Record, prior: ParameterSet, candidates: Sequence[str] 
     for j, run in enumerate(record.runs):
         nodes = states[problem.node_slices[j]].reshape(len(_NODE), -1, order="F")
         predicted.append(run.thigh_angle - nodes[0])
+    if isinstance(uncertainty, str):
+        if uncertainty != "device":
+            raise InputError(f"unknown uncertainty {uncertainty!r}: give an Uncertainty, None or 'device'")
+        uncertainty = device_uncertainty(prior)
+    considered: tuple[str, ...] = ()
+    if uncertainty is not None:
+        statistics, considered = _considered(
+            record, prior, statistics, jacobian[:, columns], estimates, releases, states, uncertainty
+        )
     final = statistics.restricted_to(free)
     prior_values = dict(zip(_PARAMS.names, prior.knee_vector()))
     return PendulumFit(
@@ -599,4 +708,5 @@ def fit_pendulum(record: Record, prior: ParameterSet, candidates: Sequence[str] 
         voltages=tuple(run.voltage for run in record.runs),
         iterations=iterations,
         seconds=time.perf_counter() - start,
+        considered=considered,
     )

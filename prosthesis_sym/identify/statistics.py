@@ -17,7 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Z95", "MAX_RELATIVE_HALF_WIDTH", "MAX_CORRELATION", "Estimate", "FitStatistics", "fit_statistics"]
+__all__ = [
+    "Z95",
+    "MAX_RELATIVE_HALF_WIDTH",
+    "MAX_CORRELATION",
+    "Estimate",
+    "FitStatistics",
+    "fit_statistics",
+    "with_consider",
+]
 
 Z95 = 1.959963984540054
 """The standard normal's 97.5 % quantile: a 95 % two-sided interval is the estimate +- Z95 sigma."""
@@ -138,3 +146,48 @@ def fit_statistics(
             Estimate(name, float(values[i]), float(std[i]), float(low), float(high), not reasons, "; ".join(reasons))
         )
     return FitStatistics(tuple(estimates), correlation, float(np.sqrt(residuals @ residuals / n)), n)
+
+
+def with_consider(
+    statistics: FitStatistics, jacobian: np.ndarray, consider_jacobian: np.ndarray, consider_covariance: np.ndarray
+) -> FitStatistics:
+    """The statistics with the uncertainty of parameters held fixed added to the noise's (a consider covariance).
+
+    A fit that holds ``c`` at its prior value, when ``c`` is known only to a covariance ``S_c``, moves its estimate
+    by ``A dc`` for an error ``dc`` of ``c``, ``A = (J^T J)^-1 J^T J_c`` (the least-squares sensitivity). The
+    estimate's covariance is then ``S + A S_c A^T`` (Schmidt's consider covariance), ``S`` the noise's
+    (:func:`fit_statistics`). The intervals and correlations are those of the sum; each estimate's
+    identifiability verdict stays the noise's (what the data determine; the consider term is what they cannot).
+
+    Parameters
+    ----------
+    statistics : FitStatistics
+        Of the fit, its estimates in the order of ``jacobian``'s columns.
+    jacobian : ndarray, shape (N, P)
+        d residual / d estimate, as given to :func:`fit_statistics`.
+    consider_jacobian : ndarray, shape (N, Q)
+        d residual / d fixed parameter, in residual units per parameter unit.
+    consider_covariance : ndarray, shape (Q, Q)
+        The fixed parameters' covariance, in their units squared.
+    """
+    jacobian = np.asarray(jacobian, float)
+    consider_jacobian = np.asarray(consider_jacobian, float)
+    consider_covariance = np.asarray(consider_covariance, float)
+    std = np.array([e.std for e in statistics.estimates])
+    covariance = statistics.correlation * np.outer(std, std)
+    norms = np.linalg.norm(jacobian, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = jacobian / norms
+    sensitivity = (np.linalg.pinv(scaled.T @ scaled, rcond=1e-14) @ scaled.T @ consider_jacobian) / norms[:, None]
+    total = covariance + sensitivity @ consider_covariance @ sensitivity.T
+    std = np.sqrt(np.clip(np.diag(total), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        correlation = np.nan_to_num(total / np.outer(std, std), nan=1.0)
+    np.fill_diagonal(correlation, 1.0)
+    estimates = tuple(
+        Estimate(
+            e.name, e.value, float(s), e.value - Z95 * float(s), e.value + Z95 * float(s), e.identifiable, e.reason
+        )
+        for e, s in zip(statistics.estimates, std)
+    )
+    return FitStatistics(estimates, correlation, statistics.residual_rms, statistics.samples)

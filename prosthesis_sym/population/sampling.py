@@ -41,7 +41,16 @@ import numpy as np
 
 from .. import validate
 from ..errors import InputError, ParameterError
-from ..parameters import PLAUSIBLE, DamperParams, DeviceParams, LegParams, damper_preset, device_leg, scaled_leg
+from ..parameters import (
+    DAMPER_TOLERANCE_GROUPS,
+    PLAUSIBLE,
+    DamperParams,
+    DeviceParams,
+    LegParams,
+    damper_preset,
+    device_leg,
+    scaled_leg,
+)
 
 __all__ = [
     "PopulationSpec",
@@ -65,20 +74,9 @@ MAX_SUBJECTS = 100_000
 """Most subjects of one sweep: about an hour on two cores (30 subjects/s) and 100 MB of table; more is
 almost certainly a typo, and would hold every subject in memory."""
 
-PERTURBED_DAMPER: tuple[tuple[str, ...], ...] = (
-    ("c0a",),
-    ("c0b",),
-    ("c1a",),
-    ("c1b",),
-    ("alpha_a",),
-    ("alpha_b",),
-    ("k0",),
-    ("k1",),
-    ("gamma", "beta"),
-    ("A",),
-    ("eta",),
-)
-"""Groups of damper coefficients that receive one tolerance factor each, in the order of the draws."""
+PERTURBED_DAMPER = DAMPER_TOLERANCE_GROUPS
+"""Groups of damper coefficients that receive one tolerance factor each, in the order of the draws
+(:data:`~prosthesis_sym.parameters.DAMPER_TOLERANCE_GROUPS`)."""
 
 
 def _pair(name: str, value, lo_limit: float, hi_limit: float, unit: str) -> tuple[float, float]:
