@@ -592,7 +592,9 @@ def fit_pendulum(
 
     The intervals are the noise's, given the fixed parameters' values; with ``uncertainty`` they also carry
     what is known of the fixed ones (a consider covariance, :func:`~.statistics.with_consider`): a fixed
-    damper coefficient 10 % off moves the shank's estimates by several of their noise-only intervals.
+    damper coefficient 10 % off moves the shank's estimates by several of their noise-only intervals. The
+    subset selection then judges each estimate on that sum: a parameter the fixed ones' errors leave undetermined
+    is fixed at its prior value (and its own uncertainty considered) like one the noise leaves undetermined.
 
     Parameters
     ----------
@@ -629,8 +631,13 @@ def fit_pendulum(
     unknown = [name for name in candidates if name not in CANDIDATES]
     if unknown:
         raise InputError(f"unknown candidate parameter(s) {', '.join(unknown)}; choose from {', '.join(CANDIDATES)}")
+    if isinstance(uncertainty, str):
+        if uncertainty != "device":
+            raise InputError(f"unknown uncertainty {uncertainty!r}: give an Uncertainty, None or 'device'")
+        uncertainty = device_uncertainty(prior)
     start = time.perf_counter()
     problem = _Problem(record, prior, candidates)
+    considered: tuple[str, ...] = ()
     free = list(candidates)
     flagged: list[Estimate] = []
     iterations = 0
@@ -654,6 +661,13 @@ def fit_pendulum(
         names = [*free, *(f"release{run.number}" for run in record.runs)]
         values = np.concatenate([theta * problem.scale, releases])[columns]
         statistics = fit_statistics(names, values, jacobian[:, columns], residuals)
+        if uncertainty is not None:  # judged with what the fixed parameters leave unknown
+            estimated = {
+                name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free
+            }
+            statistics, considered = _considered(
+                record, prior, statistics, jacobian[:, columns], estimated, releases, states, uncertainty
+            )
         at_bound = _at_bound(problem, theta, free)
         worst: Estimate | None
         if at_bound:  # fixed first: no interval describes an estimate the bounds hold
@@ -686,15 +700,6 @@ def fit_pendulum(
     for j, run in enumerate(record.runs):
         nodes = states[problem.node_slices[j]].reshape(len(_NODE), -1, order="F")
         predicted.append(run.thigh_angle - nodes[0])
-    if isinstance(uncertainty, str):
-        if uncertainty != "device":
-            raise InputError(f"unknown uncertainty {uncertainty!r}: give an Uncertainty, None or 'device'")
-        uncertainty = device_uncertainty(prior)
-    considered: tuple[str, ...] = ()
-    if uncertainty is not None:
-        statistics, considered = _considered(
-            record, prior, statistics, jacobian[:, columns], estimates, releases, states, uncertainty
-        )
     final = statistics.restricted_to(free)
     prior_values = dict(zip(_PARAMS.names, prior.knee_vector()))
     return PendulumFit(

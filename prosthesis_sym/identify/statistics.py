@@ -124,6 +124,14 @@ def fit_statistics(
     norms[norms == 0] = 1.0
     scaled = jacobian / norms
     covariance = variance * np.linalg.pinv(scaled.T @ scaled, rcond=1e-14) / np.outer(norms, norms)
+    return _judged(names, values, covariance, float(np.sqrt(residuals @ residuals / n)), n)
+
+
+def _judged(
+    names: Sequence[str], values: np.ndarray, covariance: np.ndarray, residual_rms: float, samples: int
+) -> FitStatistics:
+    """The estimates of ``values`` with ``covariance``: intervals, correlations and the verdicts."""
+    p = len(names)
     std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         correlation = covariance / np.outer(std, std)
@@ -145,7 +153,7 @@ def fit_statistics(
         estimates.append(
             Estimate(name, float(values[i]), float(std[i]), float(low), float(high), not reasons, "; ".join(reasons))
         )
-    return FitStatistics(tuple(estimates), correlation, float(np.sqrt(residuals @ residuals / n)), n)
+    return FitStatistics(tuple(estimates), correlation, residual_rms, samples)
 
 
 def with_consider(
@@ -156,8 +164,8 @@ def with_consider(
     A fit that holds ``c`` at its prior value, when ``c`` is known only to a covariance ``S_c``, moves its estimate
     by ``A dc`` for an error ``dc`` of ``c``, ``A = (J^T J)^-1 J^T J_c`` (the least-squares sensitivity). The
     estimate's covariance is then ``S + A S_c A^T`` (Schmidt's consider covariance), ``S`` the noise's
-    (:func:`fit_statistics`). The intervals and correlations are those of the sum; each estimate's
-    identifiability verdict stays the noise's (what the data determine; the consider term is what they cannot).
+    (:func:`fit_statistics`). The intervals, the correlations and the verdicts are those of the sum: a parameter
+    the fixed ones' errors move by more than half its value is not determined by the test, whatever the noise.
 
     Parameters
     ----------
@@ -180,14 +188,6 @@ def with_consider(
     scaled = jacobian / norms
     sensitivity = (np.linalg.pinv(scaled.T @ scaled, rcond=1e-14) @ scaled.T @ consider_jacobian) / norms[:, None]
     total = covariance + sensitivity @ consider_covariance @ sensitivity.T
-    std = np.sqrt(np.clip(np.diag(total), 0.0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        correlation = np.nan_to_num(total / np.outer(std, std), nan=1.0)
-    np.fill_diagonal(correlation, 1.0)
-    estimates = tuple(
-        Estimate(
-            e.name, e.value, float(s), e.value - Z95 * float(s), e.value + Z95 * float(s), e.identifiable, e.reason
-        )
-        for e, s in zip(statistics.estimates, std)
-    )
-    return FitStatistics(estimates, correlation, statistics.residual_rms, statistics.samples)
+    values = np.array([e.value for e in statistics.estimates])
+    names = [e.name for e in statistics.estimates]
+    return _judged(names, values, total, statistics.residual_rms, statistics.samples)

@@ -10,9 +10,12 @@ import pytest
 
 from prosthesis_sym.identify.pendulum import device_uncertainty, fit_pendulum
 from prosthesis_sym.identify.records import Record, Run, with_noise
-from prosthesis_sym.identify.statistics import fit_statistics, with_consider
+from prosthesis_sym.identify.statistics import MAX_CORRELATION, MAX_RELATIVE_HALF_WIDTH, fit_statistics, with_consider
+from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import DAMPER_TOLERANCE_GROUPS, KneeMount, ParameterSet, device_leg, device_preset
 from prosthesis_sym.simulate.pendulum import pendulum_runs
+
+KNEE = layout.knee_parameters(2)
 
 
 def test_on_a_linear_fit_the_consider_term_is_the_spread_of_refits_over_the_fixed_parameters_error():
@@ -26,7 +29,7 @@ def test_on_a_linear_fit_the_consider_term_is_the_spread_of_refits_over_the_fixe
     estimate, *_ = np.linalg.lstsq(design, y, rcond=None)
     residuals = design @ estimate - y
     noise_only = fit_statistics(["a", "b"], estimate, design, residuals)
-    sigma_c = 0.3
+    sigma_c = 3.0  # enough to leave b undetermined: the verdict must follow the sum, not the noise
     considered = with_consider(noise_only, design, s[:, None], np.array([[sigma_c**2]]))
     shift = np.linalg.lstsq(design, s, rcond=None)[0]  # d estimate / d c
     noise_cov = np.diag([e.std for e in noise_only.estimates]) @ noise_only.correlation
@@ -35,8 +38,13 @@ def test_on_a_linear_fit_the_consider_term_is_the_spread_of_refits_over_the_fixe
     got = np.diag([e.std for e in considered.estimates])
     got = got @ considered.correlation @ got
     assert np.allclose(got, expected, rtol=1e-9, atol=0.0)
+    assert [e.identifiable for e in noise_only.estimates] == [True, True]
+    assert not all(e.identifiable for e in considered.estimates)
+    correlated = abs(considered.correlation[0, 1]) > MAX_CORRELATION
     for before, after in zip(noise_only.estimates, considered.estimates):
-        assert after.value == before.value and after.identifiable == before.identifiable
+        assert after.value == before.value
+        # judged on the sum: its interval and its correlation
+        assert after.identifiable == (after.relative_half_width <= MAX_RELATIVE_HALF_WIDTH and not correlated)
         assert after.high - after.low >= before.high - before.low
 
 
@@ -63,12 +71,16 @@ def test_device_tolerances_become_uniform_variances_with_gamma_and_beta_one_fact
     assert device_uncertainty(dataclasses.replace(params, device=None)) is None
 
 
+def device_fits_prior() -> ParameterSet:
+    device = device_preset()
+    return ParameterSet(device_leg(1.77, 80.0, device), device.damper, KneeMount(), device=device)
+
+
 @pytest.fixture(scope="module")
 def device_fits():
     """One short record of a device whose damper is 8 % stiffer than its file says, fitted twice from the
     device's prior: with its tolerances considered and without."""
-    device = device_preset()
-    prior = ParameterSet(device_leg(1.77, 80.0, device), device.damper, KneeMount(), device=device)
+    prior = device_fits_prior()
     truth = dataclasses.replace(prior, damper=dataclasses.replace(prior.damper, k0=prior.damper.k0 * 1.08))
     runs = pendulum_runs(truth, (0.0, 1.0, 2.0), duration=1.5)
     record = Record(
@@ -79,12 +91,18 @@ def device_fits():
     return fit_pendulum(record, prior), fit_pendulum(record, prior, uncertainty=None)
 
 
-def test_a_device_prior_widens_every_interval_and_keeps_the_estimates(device_fits):
+def test_a_device_prior_considers_what_it_holds_fixed_and_its_intervals_hold_the_truth(device_fits):
+    """The truth differs from the prior only in a fixed term (k0): the noise-only intervals are narrow around
+    estimates it moved; those that consider the device's tolerances must hold the truth, and each estimate kept
+    is determined on their sum."""
     considered, plain = device_fits
     assert plain.considered == ()
-    assert "k0" in considered.considered and "m2" in considered.considered
-    assert not set(considered.considered) & {e.name for e in considered.statistics.estimates}
-    assert [e.name for e in considered.statistics.estimates] == [e.name for e in plain.statistics.estimates]
-    for wide, narrow in zip(considered.statistics.estimates, plain.statistics.estimates):
-        assert wide.value == narrow.value
-        assert wide.std >= narrow.std
+    prior = device_fits_prior()
+    u = device_uncertainty(prior)
+    assert u is not None
+    estimated = {e.name for e in considered.statistics.estimates}
+    assert set(considered.considered) == set(u.names) - estimated
+    truth = dict(zip(KNEE.names, prior.knee_vector()))
+    for e in considered.statistics.estimates:
+        assert e.identifiable and e.relative_half_width <= MAX_RELATIVE_HALF_WIDTH
+        assert e.low <= truth[e.name] <= e.high, (e.name, e.low, truth[e.name], e.high)
