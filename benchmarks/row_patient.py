@@ -1,4 +1,6 @@
-"""Row (h): ``prosthesis-sym design`` for one patient, end to end (search, every verification, C, no figures).
+"""Rows (h) and (l): one patient's controller end to end, from the height and mass, and from a pendulum record.
+
+(h) ``prosthesis-sym design`` for one patient (search, every verification, C, no figures).
 
 What one run does: the paper's designs, the per-patient rule's global stage
 (a Sobol scan of the box) and its local polish, the robust polish over the
@@ -9,6 +11,10 @@ command in a fresh process (``taskset`` to one core where available), so that
 the imports, the loading of the generated functions and of the compiled loop
 are counted as a user meets them; the compiled libraries are built once before
 the timed repeats (a user's first run builds them into the cache).
+
+(l) the patient as measured: ``prosthesis-sym identify`` of the pendulum test's record (``simulate pendulum``'s
+default, written once before the timed repeats), then ``design --identified`` of the file it wrote, with the C:
+both commands, each in a fresh process on one core, timed together. Target: at most :data:`IDENTIFIED_TARGET_S`.
 """
 
 from __future__ import annotations
@@ -20,30 +26,29 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["run", "TARGET_S", "REPEATS"]
+__all__ = ["run", "run_identified", "TARGET_S", "IDENTIFIED_TARGET_S", "REPEATS"]
 
 TARGET_S = 5.0
+IDENTIFIED_TARGET_S = 10.0
 REPEATS = 3
 SUBJECT = ("1.77", "80")
 
 
-def _command(out: Path) -> list[str]:
-    cmd = [
-        sys.executable,
-        "-m",
-        "prosthesis_sym",
-        "design",
-        "--height",
-        SUBJECT[0],
-        "--mass",
-        SUBJECT[1],
-        "--json",
-        str(out / "patient.json"),
-        "--c-out",
-        str(out / "c"),
-    ]
+def _one_core(*args: str) -> list[str]:
+    """``python -m prosthesis_sym ARGS`` on one core (``taskset`` where available)."""
     taskset = shutil.which("taskset")
-    return ([taskset, "-c", "0"] if taskset else []) + cmd
+    return ([taskset, "-c", "0"] if taskset else []) + [sys.executable, "-m", "prosthesis_sym", *args]
+
+
+def _command(out: Path, *extra: str) -> list[str]:
+    subject = ("--height", SUBJECT[0], "--mass", SUBJECT[1])
+    return _one_core("design", *subject, *extra, "--json", str(out / "patient.json"), "--c-out", str(out / "c"))
+
+
+def _identify(out: Path) -> list[str]:
+    return _one_core(
+        "identify", str(out / "rec.csv"), "--height", SUBJECT[0], "--mass", SUBJECT[1], "--out", str(out / "fit.toml")
+    )
 
 
 def run(repeats: int = REPEATS) -> dict:
@@ -79,5 +84,44 @@ def run(repeats: int = REPEATS) -> dict:
     }
 
 
+def run_identified(repeats: int = REPEATS) -> dict:
+    """Row (l): identify a pendulum record, then design on it with the C (one core, fresh processes)."""
+    times = []
+    with tempfile.TemporaryDirectory(prefix="prosthesis-identified-") as tmp:
+        out = Path(tmp)
+        record = _one_core("simulate", "pendulum", "--height", SUBJECT[0], "--mass", SUBJECT[1])
+        subprocess.run([*record, "--csv", str(out / "rec.csv")], check=True, capture_output=True)
+        design = _command(out, "--identified", str(out / "fit.toml"))
+        subprocess.run(_identify(out), check=True, capture_output=True)
+        subprocess.run(design, check=True, capture_output=True)  # builds the compiled loop, untimed
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run(_identify(out), check=True, capture_output=True)
+            subprocess.run(design, check=True, capture_output=True)
+            times.append(time.perf_counter() - t0)
+    s = sorted(times)
+    entry = {
+        "name": f"prosthesis-sym identify rec.csv, then design --height {SUBJECT[0]} --mass {SUBJECT[1]} "
+        "--identified fit.toml --json --c-out (one core, fresh processes)",
+        "who": "ours",
+        "median": s[len(s) // 2],
+        "q1": s[0],
+        "q3": s[-1],
+        "repeats": repeats,
+        "note": "the pendulum test's default record (9 s) fitted; the design's perturbed legs from the fit's ellipsoid",
+    }
+    return {
+        "id": "l_identified_patient",
+        "title": "(l) one patient from a pendulum record, end to end",
+        "unit": "s",
+        "better": "lower",
+        "target": IDENTIFIED_TARGET_S,
+        "target_text": f"≤ {IDENTIFIED_TARGET_S:g} s on one core",
+        "spread": "min-max",
+        "entries": [entry],
+    }
+
+
 if __name__ == "__main__":
     print(run())
+    print(run_identified())

@@ -10,7 +10,8 @@ on Dask (``benchmarks/sweep_throughput.py``), (h) one patient's controller end
 to end (``benchmarks/row_patient.py``), (i) the sweep with the per-patient
 redesign, and the population that walks (``benchmarks/row_walk_sweep.py``), (j) the exact read of one
 design (``benchmarks/row_exact.py``), (k) the identification of the pendulum and the damper bench test from
-50 synthetic records each (``benchmarks/row_identify.py``).
+50 synthetic records each (``benchmarks/row_identify.py``), (l) one patient from a pendulum record to the C
+(``benchmarks/row_patient.py``).
 Every timed function is checked against the reference at the same points
 first.
 """
@@ -383,6 +384,7 @@ STEP_ROWS = {
     "walk sweep": lambda tmp: [row_walk_sweep.run()],
     "redesign sweep": lambda tmp: [redesign_row()],
     "identification": lambda tmp: row_identify.run(),
+    "identified patient": lambda tmp: [row_patient.run_identified()],
 }
 """The bench's steps in the order they run (``--only`` names some of them): label -> rows measured now, given the
 run's scratch folder."""
