@@ -275,7 +275,9 @@ def _fit_robust(ctx, train, client):
         file=sys.stderr,
     )
     robust = robust_pid(ctx.spec, train, nominal_leg=ctx.nominal_leg)
-    train_ctx = dataclasses.replace(ctx, controllers=(("robust", robust.design),), redesign=False, swing=False)
+    train_ctx = dataclasses.replace(
+        ctx, controllers=(("robust", robust.design),), redesign=False, swing=False, identify=None
+    )
     rows = run_sweep(sample_population(train), train_ctx, client=client).rows
     train_summary = summarize(results_frame(rows), train_ctx, train, run={})["meets_specs"]["robust"]
     return robust, train_summary
@@ -392,6 +394,7 @@ def run(args) -> int:
 def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
     """The sweep itself, once everything a user can get wrong is checked (see :func:`run`)."""
     from ..population.engine import open_client, run_sweep
+    from ..population.evaluate import evaluate_batch
     from ..population.results import format_summary, results_frame, summarize, summary_json, write_results, write_sample
     from ..population.sampling import sample_population
     from . import STDOUT, emit_json, progress_stream
@@ -405,8 +408,16 @@ def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
             robust, train_summary = _fit_robust(ctx, train, client)
             ctx = dataclasses.replace(ctx, controllers=(*ctx.controllers, ("robust", robust.design)))
         write_sample(subjects, out)
+        evaluate = evaluate_batch
+        if ctx.identify is not None:
+            from ..population.identified import evaluate_identified_batch as evaluate
         sweep = run_sweep(
-            subjects, ctx, client=client, batch_size=args.batch_size, progress=progress_stream(args.progress)
+            subjects,
+            ctx,
+            client=client,
+            batch_size=args.batch_size,
+            progress=progress_stream(args.progress),
+            evaluate=evaluate,
         )
     total = time.perf_counter() - started
     df = results_frame(sweep.rows)

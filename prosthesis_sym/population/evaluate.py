@@ -102,6 +102,7 @@ __all__ = [
     "controller_columns",
     "evaluate_subject",
     "evaluate_batch",
+    "use_generated",
     "band_suffix",
     "NONLINEAR_METHODS",
     "swing_metrics",
@@ -581,9 +582,7 @@ def evaluate_subject(subject: Subject, ctx: SweepContext) -> dict:
     ``"; "``), the metrics it prevented stay NaN.
     """
     if ctx.identify is not None:
-        from .identified import evaluate_identified
-
-        return evaluate_identified(subject, ctx)
+        raise ValueError("the end to end's rows are population.identified.evaluate_identified's, not these")
     row = subject.as_row()
     errors: list[str] = []
     spec = ctx.spec
@@ -640,6 +639,11 @@ def warm_up(ctx: SweepContext) -> None:
     _use_generated(ctx)
     h, m = PAPER_HEIGHT, PAPER_BODY_MASS
     evaluate_subject(Subject(-1, h, m, m / h**2, (1.0,) * len(PERTURBED_DAMPER)), ctx)
+
+
+def use_generated(ctx: SweepContext) -> None:
+    """Point a worker without its own ``generated/`` at the client's (see :func:`_use_generated`)."""
+    _use_generated(ctx)
 
 
 def evaluate_batch(subjects: list[Subject], ctx: SweepContext) -> list[dict]:

@@ -65,7 +65,14 @@ from ..identify.records import Record, Run, with_noise
 from ..parameters import DeviceParams, LegParams, ParameterSet, device_leg, device_preset, scaled_leg
 from ..simulate.leg import linear_model
 from ..simulate.pendulum import DEFAULT_VOLTAGES, pendulum_runs
-from .evaluate import IDENTIFY_CONTROLLERS, SweepContext, controller_columns, patient_columns, patient_controller
+from .evaluate import (
+    IDENTIFY_CONTROLLERS,
+    SweepContext,
+    controller_columns,
+    patient_columns,
+    patient_controller,
+    use_generated,
+)
 from .sampling import Subject
 
 __all__ = [
@@ -77,6 +84,7 @@ __all__ = [
     "pendulum_record",
     "identify_subject",
     "evaluate_identified",
+    "evaluate_identified_batch",
 ]
 
 log = logging.getLogger(__name__)
@@ -235,3 +243,9 @@ def evaluate_identified(subject: Subject, ctx: SweepContext) -> dict:
     assert set(IDENTIFY_CONTROLLERS) == {key for key, _, _ in estimates}
     row["error"] = "; ".join(errors) if errors else None
     return row
+
+
+def evaluate_identified_batch(subjects: list[Subject], ctx: SweepContext) -> list[dict]:
+    """Rows of a batch of subjects, in the batch's order (the Dask task of ``sweep --redesign --identify``)."""
+    use_generated(ctx)
+    return [evaluate_identified(s, ctx) for s in subjects]

@@ -3,24 +3,22 @@ row, and the summary's fractions counted as documented."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
+import json
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from prosthesis_sym.cli import main
+from prosthesis_sym.design.family import DEFAULT_FAMILY
 from prosthesis_sym.errors import InputError
 from prosthesis_sym.parameters import device_leg, device_preset
-from prosthesis_sym.population.evaluate import IDENTIFY_CONTROLLERS, IdentifyOptions, nominal_context
-from prosthesis_sym.population.identified import (
-    NOISE_STREAM,
-    TRUE_LEG_STREAM,
-    evaluate_identified,
-    true_leg,
-    true_leg_seed,
-)
+from prosthesis_sym.population.evaluate import IDENTIFY_CONTROLLERS, IdentifyOptions, evaluate_subject, nominal_context
+from prosthesis_sym.population.identified import NOISE_STREAM, TRUE_LEG_STREAM, true_leg, true_leg_seed
 from prosthesis_sym.population.identified_results import identified_lines, identified_summary, meets_on_true_leg
-from prosthesis_sym.population.results import format_summary, results_frame, summarize
 from prosthesis_sym.population.sampling import PopulationSpec, sample_population
 
 DEVICE = device_preset()
@@ -104,37 +102,54 @@ def test_a_design_meets_on_the_true_leg_only_when_linear_and_nonlinear_both_do()
 
 
 @pytest.fixture(scope="module")
-def one_subject():
-    ctx = dataclasses.replace(nominal_context(redesign=True), identify=IdentifyOptions(seed=1))
-    subject = _subjects(1)[0]
-    return ctx, subject, evaluate_identified(subject, ctx)
+def one_subject(tmp_path_factory):
+    """``sweep --redesign --identify`` of one subject, as a user runs it: its row (results.parquet), its summary
+    (summary.json) and what it printed."""
+    out = tmp_path_factory.mktemp("e2e") / "out"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(io.StringIO()):
+        code = main(
+            ["sweep", "--redesign", "--identify", "--subjects", "1", "--workers", "1", "--no-figures"]
+            + ["--out", str(out)]
+        )
+    assert code == 0
+    row = pd.read_parquet(out / "results.parquet").iloc[0].to_dict()
+    summary = json.loads((out / "summary.json").read_text())
+    return row, summary, printed.getvalue()
 
 
 def test_one_subject_is_identified_designed_three_ways_and_verified_on_its_true_leg(one_subject):
-    ctx, subject, row = one_subject
+    row, summary, _ = one_subject
     assert row["error"] is None, row["error"]
-    assert row["fit_converged"] is True and row["fit_cpu_s"] > 0
+    assert row["fit_converged"] and row["fit_cpu_s"] > 0
+    subject = _subjects(1)[0]  # the sweep's subject 0 of seed 1, wearing the typical device
     truth, _ = true_leg(subject, 1)
     assert row["true_r2"] == truth.r[1] and row["true_I2"] == truth.inertia[1]
+    assert row["height_m"] == subject.height_m and row["leg_m2"] == DEVICE.shank_mass
     assert set(row["fit_parameters"].split()) >= {"r2", "I2"}  # what a pendulum identifies of the shank
     for key in IDENTIFY_CONTROLLERS:
         for column in ("stable", "lin_meets_specs", "nl_meets_specs", "meets_specs", "box_has_design", "Kp"):
             assert f"{key}_{column}" in row, (key, column)
     # The true-leg design is judged on the leg it was designed for: its own verdict is the true leg's.
     assert row["true_leg_meets_specs"] == (row["true_leg_lin_meets_specs"] and row["true_leg_nl_meets_specs"])
-    # The identified design went through the identified family; the true-leg design through none.
-    assert row["identified_perturbed_legs"] == ctx.tolerance.legs
-    assert "true_leg_perturbed_legs" not in row
+    # The identified design went through the identified family, the Winter-scaled one through the table's;
+    # the true-leg design through none.
+    assert row["identified_perturbed_legs"] == DEFAULT_FAMILY
+    assert row["table_rule_perturbed_legs"] == DEFAULT_FAMILY
+    assert "true_leg_perturbed_legs" not in row or pd.isna(row["true_leg_perturbed_legs"])
 
 
 def test_the_summary_of_an_identified_sweep_states_the_fractions(one_subject):
-    ctx, subject, row = one_subject
-    df = results_frame([row])
-    summary = summarize(df, ctx, PopulationSpec(subjects=1, seed=1, device=DEVICE))
+    row, summary, printed = one_subject
     assert summary["perturbed"] is None and summary["identify"]["subjects"] == 1
     assert set(summary["meets_specs"]) == {"pid", "pi", *IDENTIFY_CONTROLLERS}
-    text = format_summary(summary)
-    assert "end to end" in text
-    assert ("of the 1 whose true-leg design meets it" in text) == bool(
-        summary["identify"]["meets"]["true_leg"]["subjects"]
-    )
+    assert summary["population"]["device"]["name"] == "typical"
+    assert "end to end" in printed
+    met = summary["identify"]["meets"]["true_leg"]["subjects"]
+    assert ("of the 1 whose true-leg design meets it" in printed) == bool(met)
+
+
+def test_a_step_sweeps_evaluation_refuses_an_end_to_end_context():
+    ctx = dataclasses.replace(nominal_context(redesign=True), identify=IdentifyOptions())
+    with pytest.raises(ValueError, match="identified"):
+        evaluate_subject(_subjects(1)[0], ctx)
