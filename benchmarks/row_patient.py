@@ -51,75 +51,66 @@ def _identify(out: Path) -> list[str]:
     )
 
 
-def run(repeats: int = REPEATS) -> dict:
-    """The row: median, spread and whether the target is met (one core, fresh process per repeat)."""
+def _timed(commands: list[list[str]], repeats: int) -> list[float]:
+    """Wall time [s] of ``commands`` run one after the other, once untimed (builds the compiled loop) and then
+    ``repeats`` times."""
+    for cmd in commands:
+        subprocess.run(cmd, check=True, capture_output=True)
     times = []
-    with tempfile.TemporaryDirectory(prefix="prosthesis-patient-") as tmp:
-        out = Path(tmp)
-        subprocess.run(_command(out), check=True, capture_output=True)  # builds the compiled loop, untimed
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            subprocess.run(_command(out), check=True, capture_output=True)
-            times.append(time.perf_counter() - t0)
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for cmd in commands:
+            subprocess.run(cmd, check=True, capture_output=True)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def _row(row_id: str, title: str, target: float, name: str, note: str, times: list[float]) -> dict:
+    """The row of one timed entry: median, spread (min - max), the target."""
     s = sorted(times)
-    entry = {
-        "name": f"prosthesis-sym design --height {SUBJECT[0]} --mass {SUBJECT[1]} --json --c-out "
-        "(one core, fresh process)",
-        "who": "ours",
-        "median": s[len(s) // 2],
-        "q1": s[0],
-        "q3": s[-1],
-        "repeats": repeats,
-        "note": "global and local search, nominal and 64 perturbed legs verified (linear and nonlinear), C written",
-    }
+    entry = {"name": name, "who": "ours", "median": s[len(s) // 2], "q1": s[0], "q3": s[-1]}
     return {
-        "id": "h_patient",
-        "title": "(h) one patient's controller, end to end",
+        "id": row_id,
+        "title": title,
         "unit": "s",
         "better": "lower",
-        "target": TARGET_S,
-        "target_text": f"≤ {TARGET_S:g} s on one core",
+        "target": target,
+        "target_text": f"≤ {target:g} s on one core",
         "spread": "min-max",
-        "entries": [entry],
+        "entries": [{**entry, "repeats": len(times), "note": note}],
     }
+
+
+def run(repeats: int = REPEATS) -> dict:
+    """Row (h): median, spread and whether the target is met (one core, fresh process per repeat)."""
+    with tempfile.TemporaryDirectory(prefix="prosthesis-patient-") as tmp:
+        times = _timed([_command(Path(tmp))], repeats)
+    return _row(
+        "h_patient",
+        "(h) one patient's controller, end to end",
+        TARGET_S,
+        f"prosthesis-sym design --height {SUBJECT[0]} --mass {SUBJECT[1]} --json --c-out (one core, fresh process)",
+        "global and local search, nominal and 64 perturbed legs verified (linear and nonlinear), C written",
+        times,
+    )
 
 
 def run_identified(repeats: int = REPEATS) -> dict:
     """Row (l): identify a pendulum record, then design on it with the C (one core, fresh processes)."""
-    times = []
     with tempfile.TemporaryDirectory(prefix="prosthesis-identified-") as tmp:
         out = Path(tmp)
         record = _one_core("simulate", "pendulum", "--height", SUBJECT[0], "--mass", SUBJECT[1])
         subprocess.run([*record, "--csv", str(out / "rec.csv")], check=True, capture_output=True)
-        design = _command(out, "--identified", str(out / "fit.toml"))
-        subprocess.run(_identify(out), check=True, capture_output=True)
-        subprocess.run(design, check=True, capture_output=True)  # builds the compiled loop, untimed
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            subprocess.run(_identify(out), check=True, capture_output=True)
-            subprocess.run(design, check=True, capture_output=True)
-            times.append(time.perf_counter() - t0)
-    s = sorted(times)
-    entry = {
-        "name": f"prosthesis-sym identify rec.csv, then design --height {SUBJECT[0]} --mass {SUBJECT[1]} "
+        times = _timed([_identify(out), _command(out, "--identified", str(out / "fit.toml"))], repeats)
+    return _row(
+        "l_identified_patient",
+        "(l) one patient from a pendulum record, end to end",
+        IDENTIFIED_TARGET_S,
+        f"prosthesis-sym identify rec.csv, then design --height {SUBJECT[0]} --mass {SUBJECT[1]} "
         "--identified fit.toml --json --c-out (one core, fresh processes)",
-        "who": "ours",
-        "median": s[len(s) // 2],
-        "q1": s[0],
-        "q3": s[-1],
-        "repeats": repeats,
-        "note": "the pendulum test's default record (9 s) fitted; the design's perturbed legs from the fit's ellipsoid",
-    }
-    return {
-        "id": "l_identified_patient",
-        "title": "(l) one patient from a pendulum record, end to end",
-        "unit": "s",
-        "better": "lower",
-        "target": IDENTIFIED_TARGET_S,
-        "target_text": f"≤ {IDENTIFIED_TARGET_S:g} s on one core",
-        "spread": "min-max",
-        "entries": [entry],
-    }
+        "the pendulum test's default record (9 s) fitted; the design's perturbed legs from the fit's ellipsoid",
+        times,
+    )
 
 
 if __name__ == "__main__":
