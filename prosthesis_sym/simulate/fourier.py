@@ -5,6 +5,15 @@ A periodic signal of the stride phase is ``c0 + sum_k a_k cos(k w t) + b_k sin(k
 (:func:`fourier_fit`) and evaluated, or differentiated once or twice in time, by :func:`fourier_series` on
 floats, NumPy arrays or CasADi expressions. The generated C steppers (``held_rk4.c``, ``walk_rk4.c``)
 evaluate the same sums.
+
+The fit gives the same bits on every machine: a least-squares solve through LAPACK does not (OpenBLAS picks its
+kernels by the CPU, and a Zen and an AVX-512 core round the coefficients differently in the last bits), and every
+walk and swing starts from these coefficients, so the emulated controller's instruction counts, which follow the
+soft-float operands' bits, would depend on the machine that recorded them. :func:`fourier_fit` therefore forms
+the normal equations with correctly rounded sums (:func:`math.fsum`) of a basis computed by :mod:`math`, and
+solves them by a Cholesky factorization in plain float arithmetic. The Fourier basis over a stride's samples is
+close to orthogonal (its Gram matrix is about ``N/2`` times the identity for ``N`` evenly spread samples), so the
+normal equations lose nothing that matters; a basis too ill-conditioned for them is refused.
 """
 
 from __future__ import annotations
@@ -13,7 +22,7 @@ import math
 
 import numpy as np
 
-__all__ = ["fourier_fit", "fourier_series"]
+__all__ = ["fourier_fit", "fourier_series", "GRAM_PIVOT_MIN"]
 
 
 def fourier_fit(phase: np.ndarray, values: np.ndarray, harmonics: int) -> np.ndarray:
@@ -31,12 +40,63 @@ def fourier_fit(phase: np.ndarray, values: np.ndarray, harmonics: int) -> np.nda
     Returns
     -------
     ndarray, shape (2 H + 1,)
+
+    Raises
+    ------
+    ValueError
+        Too few samples for the harmonics, a sample that is not finite, or phases so bunched that the basis is not
+        independent (the normal equations' smallest pivot under :data:`GRAM_PIVOT_MIN` of their largest).
     """
-    cols = [np.ones_like(phase)]
+    phases = [float(p) for p in np.asarray(phase, dtype=float).ravel()]
+    samples = [float(v) for v in np.asarray(values, dtype=float).ravel()]
+    if len(phases) != len(samples) or len(phases) < 2 * harmonics + 1:
+        raise ValueError(
+            f"a fit of {harmonics} harmonics needs at least {2 * harmonics + 1} samples of phase and value"
+        )
+    if not all(math.isfinite(x) for x in (*phases, *samples)):
+        raise ValueError("a Fourier fit needs finite phases and values")
+    rows = [_basis(p, harmonics) for p in phases]
+    columns = list(zip(*rows))
+    size = len(columns)
+    gram = [[math.fsum(a * b for a, b in zip(columns[i], columns[j])) for j in range(size)] for i in range(size)]
+    right = [math.fsum(a * v for a, v in zip(columns[i], samples)) for i in range(size)]
+    return np.array(_cholesky_solve(gram, right))
+
+
+GRAM_PIVOT_MIN = 1e-10
+"""Smallest accepted ratio of the normal equations' Cholesky pivots (squared) to their largest: below it the
+basis is too ill-conditioned for the normal equations (see the module docstring)."""
+
+
+def _basis(phase: float, harmonics: int) -> list[float]:
+    """``(1, cos 2 pi p, sin 2 pi p, ..., cos 2 pi H p, sin 2 pi H p)`` at phase ``p``, by :mod:`math`."""
+    out = [1.0]
     for k in range(1, harmonics + 1):
-        cols += [np.cos(2 * math.pi * k * phase), np.sin(2 * math.pi * k * phase)]
-    coef, *_ = np.linalg.lstsq(np.column_stack(cols), values, rcond=None)
-    return coef
+        angle = 2 * math.pi * k * phase
+        out += [math.cos(angle), math.sin(angle)]
+    return out
+
+
+def _cholesky_solve(gram: list[list[float]], right: list[float]) -> list[float]:
+    """``x`` of ``G x = r`` for a symmetric positive definite ``G``, by ``G = L L^T`` in plain float arithmetic
+    (each inner product a correctly rounded :func:`math.fsum`)."""
+    size = len(right)
+    lower = [[0.0] * size for _ in range(size)]
+    largest = max(gram[i][i] for i in range(size))
+    for j in range(size):
+        pivot = gram[j][j] - math.fsum(lower[j][k] ** 2 for k in range(j))
+        if not pivot > GRAM_PIVOT_MIN * largest:
+            raise ValueError("the samples' phases are too bunched for a Fourier fit of these harmonics")
+        lower[j][j] = math.sqrt(pivot)
+        for i in range(j + 1, size):
+            lower[i][j] = (gram[i][j] - math.fsum(lower[i][k] * lower[j][k] for k in range(j))) / lower[j][j]
+    y = [0.0] * size
+    for i in range(size):
+        y[i] = (right[i] - math.fsum(lower[i][k] * y[k] for k in range(i))) / lower[i][i]
+    x = [0.0] * size
+    for i in reversed(range(size)):
+        x[i] = (y[i] - math.fsum(lower[k][i] * x[k] for k in range(i + 1, size))) / lower[i][i]
+    return x
 
 
 def fourier_series(coef, omega: float, t, derivative: int = 0, cos=np.cos, sin=np.sin):

@@ -230,11 +230,16 @@ def load_reference(path: str | Path | None = None, harmonics: int = HARMONICS) -
         raise InputError(f"{validate.quote(source)}: need at least {2 * harmonics + 1} rows of percent, knee, thigh")
     phase = table[:, 0] / 100.0
     frames = strikes[1] - strikes[0]
+    try:
+        thigh = fourier_fit(phase, np.radians(table[:, 2]), harmonics)
+        flexion = fourier_fit(phase, np.radians(table[:, 1]), harmonics)
+    except ValueError as exc:
+        raise InputError(f"{validate.quote(source)}: {exc}") from None
     return GaitReference(
         stride_time=frames / rate,
         toe_off=(toe - strikes[0]) / frames,
-        thigh=tuple(float(c) for c in fourier_fit(phase, np.radians(table[:, 2]), harmonics)),
-        flexion=tuple(float(c) for c in fourier_fit(phase, np.radians(table[:, 1]), harmonics)),
+        thigh=tuple(float(c) for c in thigh),
+        flexion=tuple(float(c) for c in flexion),
         percent=tuple(table[:, 0]),
         thigh_deg=tuple(table[:, 2]),
         flexion_deg=tuple(table[:, 1]),
