@@ -5,7 +5,8 @@ must leave every chosen gain, every printed verdict and slack, every perturbed l
 perturbed legs (``prosthesis-sym design --height 1.93 --mass 128 --json``, and the patient columns of the
 first two subjects of the default 20-subject population, ``sweep --redesign``). Strings, booleans and
 counts must be equal; numbers equal to 1e-9 relative (the computation is deterministic: the allowance is for
-another BLAS's rounding of the last bits, far below any printed digit).
+another BLAS's rounding of the last bits, far below any printed digit), except downstream of the root-locus
+PID's Kd (:data:`ROOT_LOCUS_REL`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,21 @@ from pathlib import Path
 import pytest
 
 PINNED = json.loads((Path(__file__).with_name("pinned_results.json")).read_text())
+
+REL = 1e-9
+"""Relative agreement of a pinned number: a deterministic computation, another BLAS's last bits."""
+ROOT_LOCUS_REL = 1e-5
+"""Relative agreement downstream of the root-locus PID's Kd (its gains, margins, slacks and metrics).
+
+``rootlocus_pid`` picks Kd by a bounded scalar minimisation to ``xatol = 1e-6`` [N m s/rad]: Kd is determined to
+that, 6e-7 of the 1.73 of the 1.93 m subject, and its path follows the cost's last bits. Between OpenBLAS's
+kernels (Prescott, Haswell and SkylakeX, ``OPENBLAS_CORETYPE``) the gains moved 1e-10 to 6e-10 and the margins,
+through the loop's crossings, 1e-9 to 5.7e-9 relative; 1e-5 is the minimiser's tolerance with room for the
+margins' amplification (about ten times the gains' shift here)."""
+
+
+def _rel(where: str) -> float:
+    return ROOT_LOCUS_REL if "pid_redesign" in where or "root-locus PID" in where else REL
 
 
 def _assert_same(got, want, where: str) -> None:
@@ -31,7 +47,7 @@ def _assert_same(got, want, where: str) -> None:
     elif isinstance(want, bool) or want is None or isinstance(want, (str, int)):
         assert got == want, where
     else:
-        assert isinstance(got, float) and got == pytest.approx(want, rel=1e-9, abs=1e-12), where
+        assert isinstance(got, float) and got == pytest.approx(want, rel=_rel(where), abs=1e-12), where
 
 
 def test_design_1_93_m_128_kg_keeps_its_pinned_gains_verdicts_and_slacks(cli):
@@ -57,7 +73,9 @@ def test_design_1_93_m_128_kg_keeps_its_pinned_gains_verdicts_and_slacks(cli):
         }
         for r in report["designs"]
     ]
-    _assert_same(got, want["designs"], "designs")
+    for design, pinned in zip(got, want["designs"]):
+        _assert_same(design, pinned, f"designs[{pinned['name']}]")
+    assert len(got) == len(want["designs"])
 
 
 def test_redesign_sweep_subjects_keep_their_pinned_patient_columns():
