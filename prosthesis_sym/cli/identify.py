@@ -36,7 +36,8 @@ def register(sub) -> None:
         description="Nonlinear least squares of a pendulum-test record (Radau collocation, IPOPT: the knee's "
         "friction, the shank, the damper's off-state and voltage terms) or of a damper bench-test record (Radau "
         "collocation interval by interval, trust-region least squares: the modified Bouc-Wen parameters): "
-        "estimates with 95 % intervals from the Gauss-Newton covariance; poorly identifiable parameters are "
+        "estimates with 95 % intervals from the Gauss-Newton covariance (a bench test with --profile: from the "
+        "profile likelihood where the model is not quadratic); poorly identifiable parameters are "
         "kept at their prior values and named. Writes a parameter file the other commands read (--params).",
     )
     parser.add_argument(
@@ -53,6 +54,12 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--mass", type=validate.ascii_real, default=None, metavar="KG", help="subject body mass [kg] (default 80)"
+    )
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="a bench test: judge each interval's ends by the profile likelihood (refits with the parameter "
+        "held) and replace those where the model is not quadratic (about 10 to 20 refits, each about a fit)",
     )
     add_json_option(parser, "the estimates, intervals, correlations and fitted series")
     parser.add_argument(
@@ -88,13 +95,18 @@ def run_identify(args) -> int:
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
     kind = _kind(args.record)
+    if args.profile and kind != "bench":
+        raise InputError(
+            "--profile is for a damper bench test: a pendulum test's intervals carry the device's tolerances "
+            "(a consider covariance), which a profile of the noise's likelihood does not"
+        )
     record = read_record(args.record, kind)
     prior = prior_parameters(args.params, args.height, args.mass)
     fit: PendulumFit | BenchFit
     if kind == "bench":
         from ..identify.bench import fit_bench
 
-        fit = fit_bench(record, prior)
+        fit = fit_bench(record, prior, profile=args.profile)
     else:
         from ..identify.pendulum import fit_pendulum
 
@@ -134,7 +146,14 @@ def run_identify(args) -> int:
     for e in stats.estimates:
         w(
             f"{e.name:<10} {e.value:12.5g} [{e.low:12.5g}, {e.high:12.5g}] {fit.prior[e.name]:12.5g} "
-            f"{units.entry(e.name).unit}\n"
+            f"{units.entry(e.name).unit}{' (profile likelihood)' if e.interval == 'profile' else ''}\n"
+        )
+    refits = getattr(fit, "profile_refits", 0)
+    if refits:
+        profiled = [e.name for e in stats.estimates if e.interval == "profile"]
+        w(
+            f"profile likelihood: {refits} refits; not quadratic, the interval the profile's: "
+            f"{', '.join(profiled) or 'none'}\n"
         )
     for e in fit.poorly_identifiable:
         w(f"{e.name:<10} poorly identifiable ({e.reason}): kept at its prior {fit.prior[e.name]:.5g}\n")

@@ -31,7 +31,9 @@ No SymPy here.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -47,6 +49,7 @@ from ..parameters import ParameterSet
 from ..runtime.functions import load_function
 from .collocation import radau_defects
 from .pendulum import with_values
+from .profile import profile_end, with_profile
 from .records import Record
 from .statistics import Estimate, FitStatistics, fit_statistics
 
@@ -163,6 +166,9 @@ class BenchFit:
         Least-squares iterations (Jacobian evaluations) over all rounds.
     evaluations : int
         Residual evaluations (simulations of the record) of the least squares over all rounds.
+    profile_refits : int
+        Refits of the profile likelihood (:func:`_profiled`): the ends of intervals where the model is not
+        quadratic.
     seconds : float [s]
         Wall time of the identification (all rounds, covariance included).
     cpu_seconds : float [s]
@@ -184,6 +190,7 @@ class BenchFit:
     initial_states: tuple[np.ndarray, ...]
     iterations: int
     evaluations: int
+    profile_refits: int
     seconds: float
     cpu_seconds: float
 
@@ -547,7 +554,61 @@ def _screen(
     return flagged
 
 
-def fit_bench(record: Record, prior: ParameterSet, candidates: Sequence[str] = CANDIDATES) -> BenchFit:
+def _profiled(
+    problem: _Problem,
+    theta: np.ndarray,
+    initial: np.ndarray,
+    candidates: Sequence[str],
+    free: Sequence[str],
+    statistics: FitStatistics,
+    residuals: np.ndarray,
+) -> tuple[FitStatistics, int]:
+    """``statistics`` (of ``free`` and the runs' initial states) with the profile likelihood's interval of each
+    free parameter where the model is not quadratic about the estimate (:mod:`.profile`), and the refits it took.
+
+    A refit holds the parameter at ``v`` and refits every other free parameter and the initial states, within
+    their bounds, from the quadratic model's conditional optimum ``z + C e_i (v - theta_i) / sigma_i^2`` (``C``
+    the covariance of every unknown), where it converges in a few steps.
+    """
+    fixed = [name for name in candidates if name not in free]
+    columns = [candidates.index(name) for name in free]
+    tiles = np.tile(problem.state_scale, len(problem.record.runs))
+    units = np.concatenate([problem.scale[columns], tiles])  # every unknown's unit over its scaled value
+    best = float(residuals @ residuals)
+    variance = best / max(residuals.size - len(statistics.estimates), 1)
+    std = np.array([e.std for e in statistics.estimates])
+    covariance = statistics.correlation * np.outer(std, std)
+    refits = [0]
+    estimates = list(statistics.estimates)
+    for j, name in enumerate(free):
+        i = candidates.index(name)
+
+        def profile(v: float, i: int = i, j: int = j, name: str = name) -> float:
+            refits[0] += 1
+            step = covariance[:, j] * (v - statistics.estimates[j].value) / std[j] ** 2 / units
+            held, start = theta.copy(), initial + step[len(free) :]
+            held[columns] += step[: len(free)]
+            held = np.clip(held, problem.lower[: len(candidates)], problem.upper[: len(candidates)])
+            held[i] = v / problem.scale[i]
+            try:
+                t, s0, _ = problem.solve(held, start, [*fixed, name])
+                r = problem.residuals(np.concatenate([t, s0]))
+            except RuntimeError:  # a collocation step that fails: no profile at v
+                return math.nan
+            return float(r @ r)
+
+        estimate = statistics.estimate(name)
+        low, high = (
+            profile_end(profile, estimate.value, start, bound * problem.scale[i], best, variance)
+            for start, bound in ((estimate.low, problem.lower[i]), (estimate.high, problem.upper[i]))
+        )
+        estimates[j] = with_profile(estimate, low, high)
+    return dataclasses.replace(statistics, estimates=tuple(estimates)), refits[0]
+
+
+def fit_bench(
+    record: Record, prior: ParameterSet, candidates: Sequence[str] = CANDIDATES, profile: bool = False
+) -> BenchFit:
     """Identify ``candidates`` from a damper bench record, starting from (and fixing the rest at) ``prior``.
 
     Parameters
@@ -559,6 +620,10 @@ def fit_bench(record: Record, prior: ParameterSet, candidates: Sequence[str] = C
         in [0, v_max].
     candidates : sequence of str
         Damper parameters to fit (default :data:`CANDIDATES`).
+    profile : bool
+        Judge each interval's ends by the profile likelihood and replace those where the model is not quadratic
+        (:mod:`.profile`, ``identify --profile``; a refit per end at least); a parameter whose profile does
+        not close its interval is then poorly identifiable, and the fit goes on without it.
 
     Returns
     -------
@@ -592,7 +657,7 @@ def fit_bench(record: Record, prior: ParameterSet, candidates: Sequence[str] = C
     free = [name for name in candidates if name not in {e.name for e in flagged}]
     if not free:
         raise ResultError("no parameter is identifiable from this bench record")
-    iterations = evaluations = 0
+    iterations = evaluations = profile_refits = 0
     for _ in range(k):
         fixed = [name for name in candidates if name not in free]
         theta, initial, result = problem.solve(theta, initial, fixed)
@@ -604,6 +669,10 @@ def fit_bench(record: Record, prior: ParameterSet, candidates: Sequence[str] = C
         values = np.concatenate([theta * problem.scale, initial * np.tile(problem.state_scale, len(record.runs))])
         statistics = fit_statistics([*free, *initial_names], values[columns], jacobian[:, columns], residuals)
         worst = statistics.worst_unidentifiable(free)
+        if worst is None and converged and profile:
+            statistics, refits = _profiled(problem, theta, initial, candidates, free, statistics, residuals)
+            profile_refits += refits
+            worst = statistics.worst_unidentifiable(free)
         if worst is None:
             if not converged:
                 raise ResultError(
@@ -650,6 +719,7 @@ def fit_bench(record: Record, prior: ParameterSet, candidates: Sequence[str] = C
         initial_states=tuple(m[:, 0] for m in nodes),
         iterations=iterations,
         evaluations=evaluations,
+        profile_refits=profile_refits,
         seconds=time.perf_counter() - start,
         cpu_seconds=time.process_time() - cpu_start,
     )

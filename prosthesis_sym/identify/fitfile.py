@@ -50,7 +50,8 @@ _KEYS = frozenset(
         "poor",
     }
 )
-_ESTIMATE_KEYS = frozenset({"value", "std", "low", "high", "unit"})
+_ESTIMATE_KEYS = frozenset({"value", "std", "low", "high", "interval", "unit"})
+_INTERVALS = ("gauss-newton", "profile")
 _SYMMETRY = 1e-9
 """Largest asymmetry of the correlation matrix, and most negative eigenvalue relative to the largest, taken as
 rounding (the file holds each entry to 17 digits)."""
@@ -80,6 +81,9 @@ class IdentifiedFile:
         Their correlation matrix, rows in the order of ``names``.
     poorly_identifiable : tuple of str
         The candidates the fit kept at their prior values.
+    intervals : tuple of str
+        Per identified parameter, where its 95 % interval came from: ``"gauss-newton"`` or ``"profile"``
+        (``identify --profile``); the covariance is the Gauss-Newton one either way.
     """
 
     source: str
@@ -91,6 +95,12 @@ class IdentifiedFile:
     std: tuple[float, ...]
     correlation: tuple[tuple[float, ...], ...]
     poorly_identifiable: tuple[str, ...]
+    intervals: tuple[str, ...] = ()
+
+    def interval(self, name: str) -> str:
+        """Where the 95 % interval of ``name`` came from (``"gauss-newton"`` when the file does not say)."""
+        i = self.names.index(name)
+        return self.intervals[i] if i < len(self.intervals) else "gauss-newton"
 
     def covariance(self, names: tuple[str, ...] | None = None) -> np.ndarray:
         """The covariance ``D C D`` of ``names`` (default all identified ones), in their units squared."""
@@ -187,11 +197,11 @@ def identified_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
     if not isinstance(estimates, Mapping) or set(estimates) != set(names):
         raise _bad(source, "[identified.estimates] must have one table per identified parameter, no other")
     tables = {**params.leg.as_dict(), **params.damper.as_dict()}
-    values, stds = [], []
+    values, stds, intervals = [], [], []
     for name in names:
         entry = estimates[name]
         if not isinstance(entry, Mapping) or not set(entry) <= _ESTIMATE_KEYS or not {"value", "std"} <= set(entry):
-            raise _bad(source, f"[identified.estimates.{name}] must hold value and std (and low, high, unit)")
+            raise _bad(source, f"[identified.estimates.{name}] must hold value and std (and low, high, interval, unit)")
         value = _finite(source, f"estimates.{name}.value", entry["value"])
         std = _finite(source, f"estimates.{name}.std", entry["std"])
         if std <= 0:
@@ -199,6 +209,11 @@ def identified_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
         for bound in ("low", "high"):
             if bound in entry:
                 _finite(source, f"estimates.{name}.{bound}", entry[bound])
+        if entry.get("interval", "gauss-newton") not in _INTERVALS:
+            raise _bad(
+                source,
+                f"[identified.estimates.{name}] interval must be one of {', '.join(map(validate.quote, _INTERVALS))}",
+            )
         if not entry.get("low", value) <= value <= entry.get("high", value):
             raise _bad(source, f"[identified.estimates.{name}] the interval does not contain the estimate")
         if name in tables and abs(tables[name] - value) > _AGREEMENT * max(abs(value), abs(tables[name])):
@@ -209,6 +224,7 @@ def identified_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
             )
         values.append(value)
         stds.append(std)
+        intervals.append(entry.get("interval", "gauss-newton"))
     corr = _correlation(source, table["correlation"], len(names))
     poor = table.get("poorly_identifiable", [])
     if not isinstance(poor, list) or not all(isinstance(n, str) and n in known for n in poor):
@@ -229,6 +245,7 @@ def identified_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
         tuple(stds),
         tuple(tuple(float(c) for c in row) for row in corr),
         tuple(poor),
+        tuple(intervals),
     )
 
 

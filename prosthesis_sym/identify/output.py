@@ -13,7 +13,9 @@ commands that only need the parameters ignore:
     :func:`~.statistics.with_consider`; empty for intervals given the fixed values), ``correlation`` (the
     identified parameters' correlation matrix, rows in the order of ``parameters``);
 ``[identified.estimates.NAME]``
-    ``value``, ``std``, ``low``, ``high`` (the 95 % interval) and ``unit`` of each identified parameter;
+    ``value``, ``std``, ``low``, ``high`` (the 95 % interval), ``interval`` (``"gauss-newton"``, or
+    ``"profile"`` where ``identify --profile`` found the model not quadratic, :mod:`.profile`) and ``unit`` of
+    each identified parameter;
 ``[identified.poor.NAME]``
     ``prior`` (the value kept), ``fitted`` (what the fit that flagged it estimated), ``unit`` and
     ``reason`` (the interval or the correlation that made it poorly identifiable).
@@ -50,7 +52,14 @@ def identified_table(fit: PendulumFit | BenchFit, record: str) -> dict[str, Any]
         "considered": list(getattr(fit, "considered", ())),
         "correlation": [[float(c) for c in row] for row in stats.correlation],
         "estimates": {
-            e.name: {"value": e.value, "std": e.std, "low": e.low, "high": e.high, "unit": _PARAMS.entry(e.name).unit}
+            e.name: {
+                "value": e.value,
+                "std": e.std,
+                "low": e.low,
+                "high": e.high,
+                "interval": e.interval,
+                "unit": _PARAMS.entry(e.name).unit,
+            }
             for e in stats.estimates
         },
         "poor": {

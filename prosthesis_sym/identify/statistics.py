@@ -51,6 +51,9 @@ class Estimate:
     identifiable : bool
     reason : str
         Why not (empty when identifiable).
+    interval : {"gauss-newton", "profile"}
+        Where ``low`` and ``high`` come from: ``value +- Z95 std``, or the profile likelihood
+        (:mod:`.profile`, where the model is not quadratic about the estimate).
     """
 
     name: str
@@ -60,6 +63,7 @@ class Estimate:
     high: float
     identifiable: bool
     reason: str = ""
+    interval: str = "gauss-newton"
 
     @property
     def relative_half_width(self) -> float:

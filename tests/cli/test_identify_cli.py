@@ -117,3 +117,28 @@ def test_pendulum_options_are_checked_before_any_work(tmp_path, cli):
     ):
         result = cli("simulate", "pendulum", "--csv", str(tmp_path / "r.csv"), *args)
         assert result.code == 2 and message in result.err, result.err
+
+
+def test_identify_profile_prints_and_writes_which_intervals_are_the_profile_likelihoods(tmp_path, cli):
+    from prosthesis_sym.identify.fitfile import read_identified
+
+    path = tmp_path / "bench.csv"
+    assert cli("simulate", "bench", "--csv", str(path), "--seed", "0").code == 0
+    out = tmp_path / "fit.toml"
+    result = cli("identify", str(path), "--out", str(out), "--profile")
+    assert result.code == 0, result.err
+    line = next(line for line in result.out.splitlines() if line.startswith("profile likelihood:"))
+    profiled = line.split(": ")[-1].split(", ")
+    assert profiled != ["none"]
+    for name in profiled:
+        assert any(row.startswith(name) and row.endswith("(profile likelihood)") for row in result.out.splitlines())
+    identified = read_identified(out)
+    assert sorted(n for n in identified.names if identified.interval(n) == "profile") == sorted(profiled)
+
+
+def test_identify_profile_of_a_pendulum_record_is_one_line_and_exit_2(record_text, tmp_path, cli):
+    path = tmp_path / "rec.csv"
+    path.write_text(record_text)
+    result = cli("identify", str(path), "--out", str(tmp_path / "fit.toml"), "--profile")
+    assert result.code == 2 and len(result.err.strip().splitlines()) == 1 and "--profile" in result.err, result.err
+    assert not (tmp_path / "fit.toml").exists()
