@@ -11,13 +11,15 @@ kernels by the CPU, and a Zen and an AVX-512 core round the coefficients differe
 walk and swing starts from these coefficients, so the emulated controller's instruction counts, which follow the
 soft-float operands' bits, would depend on the machine that recorded them. :func:`fourier_fit` therefore forms
 the normal equations with correctly rounded sums (:func:`math.fsum`) of a basis computed by :mod:`math`, and
-solves them by a Cholesky factorization in plain float arithmetic. The Fourier basis over a stride's samples is
+solves them by a Cholesky factorization in plain float arithmetic; a fit is remembered by its samples' bytes
+(every walk fits the same Winter series). The Fourier basis over a stride's samples is
 close to orthogonal (its Gram matrix is about ``N/2`` times the identity for ``N`` evenly spread samples), so the
 normal equations lose nothing that matters; a basis too ill-conditioned for them is refused.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -47,20 +49,31 @@ def fourier_fit(phase: np.ndarray, values: np.ndarray, harmonics: int) -> np.nda
         Too few samples for the harmonics, a sample that is not finite, or phases so bunched that the basis is not
         independent (the normal equations' smallest pivot under :data:`GRAM_PIVOT_MIN` of their largest).
     """
-    phases = [float(p) for p in np.asarray(phase, dtype=float).ravel()]
-    samples = [float(v) for v in np.asarray(values, dtype=float).ravel()]
-    if len(phases) != len(samples) or len(phases) < 2 * harmonics + 1:
+    phase = np.asarray(phase, dtype=float).ravel()
+    values = np.asarray(values, dtype=float).ravel()
+    if phase.size != values.size or phase.size < 2 * harmonics + 1:
         raise ValueError(
             f"a fit of {harmonics} harmonics needs at least {2 * harmonics + 1} samples of phase and value"
         )
-    if not all(math.isfinite(x) for x in (*phases, *samples)):
+    if not (np.all(np.isfinite(phase)) and np.all(np.isfinite(values))):
         raise ValueError("a Fourier fit needs finite phases and values")
-    rows = [_basis(p, harmonics) for p in phases]
-    columns = list(zip(*rows))
-    size = len(columns)
-    gram = [[math.fsum(a * b for a, b in zip(columns[i], columns[j])) for j in range(size)] for i in range(size)]
-    right = [math.fsum(a * v for a, v in zip(columns[i], samples)) for i in range(size)]
-    return np.array(_cholesky_solve(gram, right))
+    return np.array(_fit(phase.tobytes(), values.tobytes(), int(harmonics)))
+
+
+@functools.lru_cache(maxsize=64)
+def _fit(phase: bytes, values: bytes, harmonics: int) -> tuple[float, ...]:
+    """:func:`fourier_fit` of the samples' bytes (every walk fits the same Winter series: they are fitted once)."""
+    phases = np.frombuffer(phase, dtype=float)
+    samples = np.frombuffer(values, dtype=float)
+    basis = np.array([_basis(float(p), harmonics) for p in phases])  # (N, 2 H + 1)
+    size = basis.shape[1]
+    gram = [[0.0] * size for _ in range(size)]
+    for i in range(size):
+        for j in range(i, size):
+            # an elementwise product is one rounding per element on every machine; fsum rounds the sum once
+            gram[i][j] = gram[j][i] = math.fsum((basis[:, i] * basis[:, j]).tolist())
+    right = [math.fsum((basis[:, i] * samples).tolist()) for i in range(size)]
+    return tuple(_cholesky_solve(gram, right))
 
 
 GRAM_PIVOT_MIN = 1e-10
