@@ -1,12 +1,13 @@
-"""Row (i): the population that walks: ``prosthesis-sym sweep --walk --subjects 1000 --workers 2``
+"""Rows (i): the population that walks: ``prosthesis-sym sweep --walk --subjects 1000 --workers 2 [--knee rotary]``
 end to end, as a user runs it (cluster start, the sample, ten strides of every subject with the phase-aware knee and
-the two passive dampers, the faulted walk, the table, the summary and the figures), in a fresh process.
+the two passive baselines, the faulted walk, the table, the summary and the figures), in a fresh process; on the
+paper's damper and on the rotary MR knee.
 
-Target: at most 10 minutes on 2 cores. The note records the sweep's own wall time (``run.wall_time_s`` of
-summary.json: the walks alone) and the machine's load before and after, which a shared machine makes part of the
-number.
+Targets (:data:`TARGETS_S`): at most 10 minutes on 2 cores on the damper, 5 minutes on the rotary knee. The note
+records the sweep's own wall time (``run.wall_time_s`` of summary.json: the walks alone) and the machine's load
+before and after, which a shared machine makes part of the number.
 
-    python benchmarks/row_walk_sweep.py [--subjects 1000]
+    python benchmarks/row_walk_sweep.py [--subjects 1000] [--knee paper|rotary]
 """
 
 from __future__ import annotations
@@ -20,10 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["run", "TARGET_S", "SUBJECTS", "WORKERS"]
+__all__ = ["run", "TARGETS_S", "SUBJECTS", "WORKERS"]
 
-TARGET_S = 600.0
-"""1000 subjects in at most 10 minutes on 2 cores."""
+TARGETS_S = {"paper": 600.0, "rotary": 300.0}
+"""1000 subjects in at most 10 minutes on 2 cores on the paper's damper, 5 minutes on the rotary knee."""
 SUBJECTS = 1000
 WORKERS = 2
 
@@ -35,13 +36,14 @@ def _load() -> list[float] | None:
         return None
 
 
-def run(subjects: int = SUBJECTS, workers: int = WORKERS) -> dict:
-    """The row: wall time of one ``sweep --walk`` [s] (one repeat: it is ten minutes of work)."""
+def run(subjects: int = SUBJECTS, workers: int = WORKERS, knee: str = "paper") -> dict:
+    """The row of ``knee``: wall time of one ``sweep --walk`` [s] (one repeat: it is minutes of work)."""
+    target = TARGETS_S[knee]
     load_before = _load()
     with tempfile.TemporaryDirectory(prefix="prosthesis-walk-sweep-") as tmp:
         out = Path(tmp) / "sweep"
         cmd = [sys.executable, "-m", "prosthesis_sym", "sweep", "--walk", "--subjects", str(subjects), "--seed", "1"]
-        cmd += ["--workers", str(workers), "--out", str(out)]
+        cmd += ["--workers", str(workers), "--knee", knee, "--out", str(out)]
         start = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - start
@@ -52,17 +54,18 @@ def run(subjects: int = SUBJECTS, workers: int = WORKERS) -> dict:
         f"{sweep['batch_size']}); semi-active walks {100 * summary['walks']['semi_active']:.1f} %, after the fault "
         f"{100 * summary['fault']['still_walks']:.1f} %; load {load_before} before, {_load()} after"
     )
+    rotary = knee == "rotary"
     return {
-        "id": "i_walk_sweep",
-        "title": f"(i) walking: the population that walks, {subjects} subjects",
+        "id": "i_walk_sweep_rotary" if rotary else "i_walk_sweep",
+        "title": f"(i) walking: the population that walks, {subjects} subjects" + (", rotary knee" if rotary else ""),
         "unit": "s",
         "better": "lower",
-        "target": TARGET_S,
-        "target_text": f"≤ {TARGET_S:g} s on {workers} cores",
+        "target": target,
+        "target_text": f"≤ {target:g} s on {workers} cores",
         "entries": [
             {
-                "name": f"prosthesis-sym sweep --walk --subjects {subjects} --workers {workers} (10 strides x 3 "
-                "controllers + the faulted stride per subject, the loop in C)",
+                "name": f"prosthesis-sym sweep --walk{' --knee rotary' if rotary else ''} --subjects {subjects} "
+                f"--workers {workers} (10 strides x 3 controllers + the faulted stride per subject, the loop in C)",
                 "who": "ours",
                 "median": wall,
                 "q1": wall,
@@ -77,10 +80,11 @@ def run(subjects: int = SUBJECTS, workers: int = WORKERS) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--subjects", type=int, default=SUBJECTS)
+    p.add_argument("--knee", choices=tuple(TARGETS_S), default="paper")
     args = p.parse_args(argv)
-    row = run(args.subjects)
+    row = run(args.subjects, knee=args.knee)
     print(json.dumps(row, indent=1))
-    return 0 if row["entries"][0]["median"] <= TARGET_S else 1
+    return 0 if row["entries"][0]["median"] <= row["target"] else 1
 
 
 if __name__ == "__main__":

@@ -381,7 +381,7 @@ STEP_ROWS = {
     "exact read": lambda tmp: [row_exact.run()],
     "one patient": lambda tmp: [row_patient.run()],
     "walking": lambda tmp: row_walk.run(),
-    "walk sweep": lambda tmp: [row_walk_sweep.run()],
+    "walk sweep": lambda tmp: [row_walk_sweep.run(), row_walk_sweep.run(knee="rotary")],
     "redesign sweep": lambda tmp: [redesign_row()],
     "identification": lambda tmp: row_identify.run(),
     "identified patient": lambda tmp: [row_patient.run_identified()],
