@@ -99,7 +99,7 @@ def profile_end(
     profile : callable
         ``S_i(v)``: the least residual sum of squares with the parameter held at ``v`` (a refit); may raise
         :class:`ArithmeticError` or return a non-finite value where the refit fails, and then the end is not
-        profiled (None: the Gauss-Newton end stays).
+        profiled (None: the Gauss-Newton end stays; also when a secant step lands back past the estimate).
     estimate : float
         The parameter's estimate.
     start : float
@@ -127,6 +127,8 @@ def profile_end(
     points: list[tuple[float, float]] = [(estimate, 0.0)]
     v = clip(start)
     for refits in range(1, MAX_REFITS + 1):
+        if not side * (v - estimate) > 0:  # a step back past the estimate: the profile is not monotone here
+            return None
         r = signed_root(v)
         if not math.isfinite(r):
             return None

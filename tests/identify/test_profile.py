@@ -132,3 +132,10 @@ def test_a_profile_whose_end_the_secant_does_not_find_is_unbounded():
     profile, calls = _profile_of(lambda v: 0.05 * math.copysign(abs((v - ESTIMATE) / STD) ** 0.05, v - ESTIMATE))
     end = profile_end(profile, ESTIMATE, ESTIMATE + Z95 * STD, math.inf, BEST, VARIANCE)
     assert end is not None and end.value == math.inf and len(calls) == MAX_REFITS
+
+
+def test_a_secant_step_back_past_the_estimate_keeps_the_gauss_newton_end():
+    # nearly flat above Z95 on the way in: the second secant step lands below the estimate
+    profile, calls = _profile_of(lambda v: 3.0 if v > ESTIMATE + 1.5 * STD else 2.99)
+    end = profile_end(profile, ESTIMATE, ESTIMATE + Z95 * STD, math.inf, BEST, VARIANCE)
+    assert end is None and len(calls) == 2
