@@ -41,7 +41,8 @@ import numpy as np
 
 from prosthesis_sym.cli.experiments import DEFAULT_NOISE, prior_parameters
 from prosthesis_sym.errors import ResultError
-from prosthesis_sym.identify.records import Record, Run, with_noise
+from prosthesis_sym.identify import records
+from prosthesis_sym.identify.records import Record, with_noise
 from prosthesis_sym.model import layout
 from prosthesis_sym.simulate.damper import DEFAULT_VOLTAGES as BENCH_VOLTAGES
 from prosthesis_sym.simulate.pendulum import DEFAULT_DURATION
@@ -98,12 +99,7 @@ def pendulum_record(truth, voltages=PENDULUM_VOLTAGES, duration: float = DEFAULT
     """The noise-free pendulum record of ``truth`` that ``simulate pendulum`` writes (``duration`` [s] a run)."""
     from prosthesis_sym.simulate.pendulum import pendulum_runs
 
-    runs = pendulum_runs(truth, voltages, duration=duration)
-    return Record(
-        "pendulum",
-        tuple(Run(i, r.voltage, r.time, {"knee_angle_rad": r.knee_angle}, r.thigh_angle) for i, r in enumerate(runs)),
-        "synthetic pendulum record",
-    )
+    return records.pendulum_record(pendulum_runs(truth, voltages, duration=duration), "synthetic pendulum record")
 
 
 def bench_record(truth, voltages=BENCH_VOLTAGES, samples_per_cycle: int = 400) -> Record:
@@ -113,11 +109,7 @@ def bench_record(truth, voltages=BENCH_VOLTAGES, samples_per_cycle: int = 400) -
     cycles = hysteresis_loops(
         truth.damper, voltages, DEFAULT_AMPLITUDE, DEFAULT_FREQUENCY, samples_per_cycle=samples_per_cycle
     )
-    return Record(
-        "bench",
-        tuple(Run(i, c.voltage, c.time, {"displacement_m": c.x, "force_N": c.force}) for i, c in enumerate(cycles)),
-        "synthetic bench record",
-    )
+    return records.bench_record(cycles, "synthetic bench record")
 
 
 def _duration(record: Record) -> float:

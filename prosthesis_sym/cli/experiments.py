@@ -142,7 +142,7 @@ def _write(path, record) -> None:
 
 
 def run_pendulum(args) -> int:
-    from ..identify.records import Record, Run, with_noise
+    from ..identify.records import pendulum_record, with_noise
     from ..simulate.pendulum import DEFAULT_VOLTAGES, pendulum_runs
     from .damper import parse_voltages
 
@@ -159,11 +159,7 @@ def run_pendulum(args) -> int:
         duration=validate.positive("--duration", args.duration),
         sample_time=validate.positive("--dt", args.dt),
     )
-    record = Record(
-        "pendulum",
-        tuple(Run(i, r.voltage, r.time, {"knee_angle_rad": r.knee_angle}, r.thigh_angle) for i, r in enumerate(runs)),
-    )
-    record = with_noise(record, noise, seed, ["knee_angle_rad"])
+    record = with_noise(pendulum_record(runs), noise, seed, ["knee_angle_rad"])
     _write(csv_path, record)
     sys.stdout.write(
         f"pendulum test of leg {params.leg.name!r} and damper {params.damper.name!r}: {len(runs)} releases "
@@ -180,7 +176,7 @@ def run_pendulum(args) -> int:
 
 
 def run_bench(args) -> int:
-    from ..identify.records import Record, Run, with_noise
+    from ..identify.records import bench_record, with_noise
     from ..parameters import load_parameters
     from ..simulate.damper import DEFAULT_VOLTAGES, check_drive, hysteresis_loops
     from .damper import parse_voltages
@@ -194,11 +190,7 @@ def run_bench(args) -> int:
     cycles = hysteresis_loops(damper, voltages, amplitude, frequency)
     for c in cycles:
         validate.finite_result(f"the damper force at {c.voltage:g} V", c.force)
-    record = Record(
-        "bench",
-        tuple(Run(i, c.voltage, c.time, {"displacement_m": c.x, "force_N": c.force}) for i, c in enumerate(cycles)),
-    )
-    record = with_noise(record, noise, seed, ["force_N"])
+    record = with_noise(bench_record(cycles), noise, seed, ["force_N"])
     _write(csv_path, record)
     sys.stdout.write(
         f"bench test of damper {damper.name!r}: {amplitude:g} m at {frequency:g} Hz, {len(cycles)} voltages, "

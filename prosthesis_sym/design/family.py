@@ -331,11 +331,14 @@ class LegTolerance:
 def device_tolerance(device, legs: int = DEFAULT_FAMILY, seed: int = DEFAULT_SEED) -> LegTolerance:
     """The family of a leg whose shank is the measured ``device`` (a :class:`~prosthesis_sym.parameters.
     DeviceParams`): the residual thigh's :data:`RESIDUAL_THIGH`, the shank's the device file's tolerances."""
-    tol = device.tolerance
-    shank = SegmentTolerance(
-        tol.shank_mass, tol.shank_com, tol.shank_inertia, tol.knee_friction, f"shank (device {device.name}, measured)"
-    )
+    shank = _measured_shank(device.tolerance, f"device {device.name}, measured")
     return LegTolerance(legs=legs, seed=seed, segments=(RESIDUAL_THIGH, shank))
+
+
+def _measured_shank(tol, source: str) -> SegmentTolerance:
+    """The shank's ranges of a prosthesis weighed and measured to ``tol`` (a
+    :class:`~prosthesis_sym.parameters.DeviceTolerance`), ``source`` naming it."""
+    return SegmentTolerance(tol.shank_mass, tol.shank_com, tol.shank_inertia, tol.knee_friction, f"shank ({source})")
 
 
 def identified_tolerance(
@@ -352,8 +355,9 @@ def identified_tolerance(
         tol, name = device.tolerance, f"device {device.name}, measured"
     else:
         tol, name = DeviceTolerance(), "the fitted prosthesis, weighed: the default device tolerances"
-    shank = SegmentTolerance(tol.shank_mass, tol.shank_com, tol.shank_inertia, tol.knee_friction, f"shank ({name})")
-    return LegTolerance(legs=legs, seed=seed, segments=(RESIDUAL_THIGH, shank), identified=identified)
+    return LegTolerance(
+        legs=legs, seed=seed, segments=(RESIDUAL_THIGH, _measured_shank(tol, name)), identified=identified
+    )
 
 
 def identified_ellipsoid(fit) -> IdentifiedTolerance | None:

@@ -576,8 +576,8 @@ def _profiled(
     units = np.concatenate([problem.scale[columns], tiles])  # every unknown's unit over its scaled value
     best = float(residuals @ residuals)
     variance = best / max(residuals.size - len(statistics.estimates), 1)
+    covariance = statistics.covariance
     std = np.array([e.std for e in statistics.estimates])
-    covariance = statistics.correlation * np.outer(std, std)
     refits = [0]
     estimates = list(statistics.estimates)
     for j, name in enumerate(free):

@@ -95,12 +95,11 @@ class IdentifiedFile:
     std: tuple[float, ...]
     correlation: tuple[tuple[float, ...], ...]
     poorly_identifiable: tuple[str, ...]
-    intervals: tuple[str, ...] = ()
+    intervals: tuple[str, ...]
 
     def interval(self, name: str) -> str:
-        """Where the 95 % interval of ``name`` came from (``"gauss-newton"`` when the file does not say)."""
-        i = self.names.index(name)
-        return self.intervals[i] if i < len(self.intervals) else "gauss-newton"
+        """Where the 95 % interval of ``name`` came from."""
+        return self.intervals[self.names.index(name)]
 
     def covariance(self, names: tuple[str, ...] | None = None) -> np.ndarray:
         """The covariance ``D C D`` of ``names`` (default all identified ones), in their units squared."""
@@ -209,7 +208,8 @@ def identified_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
         for bound in ("low", "high"):
             if bound in entry:
                 _finite(source, f"estimates.{name}.{bound}", entry[bound])
-        if entry.get("interval", "gauss-newton") not in _INTERVALS:
+        interval = entry.get("interval", "gauss-newton")  # a file written before --profile has none
+        if interval not in _INTERVALS:
             raise _bad(
                 source,
                 f"[identified.estimates.{name}] interval must be one of {', '.join(map(validate.quote, _INTERVALS))}",
@@ -224,7 +224,7 @@ def identified_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") 
             )
         values.append(value)
         stds.append(std)
-        intervals.append(entry.get("interval", "gauss-newton"))
+        intervals.append(interval)
     corr = _correlation(source, table["correlation"], len(names))
     poor = table.get("poorly_identifiable", [])
     if not isinstance(poor, list) or not all(isinstance(n, str) and n in known for n in poor):

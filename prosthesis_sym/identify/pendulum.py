@@ -85,10 +85,10 @@ MAX_ITERATIONS = 100
 far from the device (give a better ``--params``) and the fit says so instead of running for minutes."""
 
 MAX_RATIO = 1e3
-BOUND_TOLERANCE = 1e-6
-"""An estimate within this of a bound (relative, in scaled units) is at it (:func:`_at_bound`)."""
 """A fitted parameter stays below this multiple of its scale (:func:`candidate_scale`): a direction the data
 do not determine must not carry the iterations off to where the model overflows."""
+BOUND_TOLERANCE = 1e-6
+"""An estimate within this of a bound (relative, in scaled units) is at it (:func:`_at_bound`)."""
 
 RELAXED_Z = 1e-12
 """The hysteretic variable at release [m]: relaxed, but not exactly 0, where the second derivative of
@@ -336,8 +336,7 @@ def device_uncertainty(params: ParameterSet) -> Uncertainty | None:
 
 
 def _considered(
-    record: Record,
-    prior: ParameterSet,
+    problem: _Problem,
     statistics: FitStatistics,
     jacobian: np.ndarray,
     theta: dict[str, float],
@@ -346,16 +345,18 @@ def _considered(
     uncertainty: Uncertainty,
 ) -> tuple[FitStatistics, tuple[str, ...]]:
     """``statistics`` with the uncertainty of the fixed parameters of ``uncertainty`` added (consider covariance,
-    :func:`~.statistics.with_consider`), and their names. ``theta`` holds the free parameters' estimates [their
-    units]; ``jacobian`` the statistics' columns (the free parameters, then each run's release)."""
+    :func:`~.statistics.with_consider`), and their names. ``problem`` (built once per fit, ``solver=False``) has
+    every candidate and every parameter of ``uncertainty`` free; ``theta`` holds the free parameters' estimates
+    [their units], the rest are at the prior; ``jacobian`` the statistics' columns (the free parameters, then each
+    run's release)."""
     consider = tuple(name for name in uncertainty.names if name not in theta)
     if not consider:
         return statistics, ()
-    free = tuple(theta)
-    problem = _Problem(record, prior, (*free, *consider), solver=False)
-    scaled = np.array([theta[name] for name in free]) / problem.scale[: len(free)]
-    _, full = problem.jacobian(np.concatenate([scaled, problem.theta0[len(free) :]]), releases, states)
-    consider_jacobian = full[:, len(free) : len(free) + len(consider)]
+    scaled = np.array(
+        [theta[name] / problem.scale[i] if name in theta else problem.theta0[i] for i, name in enumerate(problem.free)]
+    )
+    _, full = problem.jacobian(scaled, releases, states)
+    consider_jacobian = full[:, [problem.free.index(name) for name in consider]]
     return with_consider(statistics, jacobian, consider_jacobian, uncertainty.restricted_to(consider)), consider
 
 
@@ -638,6 +639,7 @@ def fit_pendulum(
     start = time.perf_counter()
     problem = _Problem(record, prior, candidates)
     considered: tuple[str, ...] = ()
+    consider_problem: _Problem | None = None
     free = list(candidates)
     flagged: list[Estimate] = []
     iterations = 0
@@ -665,8 +667,11 @@ def fit_pendulum(
             estimated = {
                 name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free
             }
+            if consider_problem is None:  # the parameters the fit may hold fixed do not change: one problem
+                extra = tuple(name for name in uncertainty.names if name not in candidates)
+                consider_problem = _Problem(record, prior, (*candidates, *extra), solver=False)
             statistics, considered = _considered(
-                record, prior, statistics, jacobian[:, columns], estimated, releases, states, uncertainty
+                consider_problem, statistics, jacobian[:, columns], estimated, releases, states, uncertainty
             )
         at_bound = _at_bound(problem, theta, free)
         worst: Estimate | None

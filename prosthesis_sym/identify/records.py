@@ -47,6 +47,8 @@ __all__ = [
     "read_record",
     "record_csv",
     "with_noise",
+    "pendulum_record",
+    "bench_record",
 ]
 
 PENDULUM_COLUMNS = ("run", "time_s", "knee_angle_rad", "voltage_V", "thigh_angle_rad")
@@ -135,6 +137,26 @@ def record_csv(record: Record) -> str:
                     row.append(f"{run.signals[name][k]:.9g}")
             out.write(",".join(row) + "\n")
     return out.getvalue()
+
+
+def pendulum_record(runs, source: str = "<record>") -> Record:
+    """The record of simulated pendulum releases (:func:`~prosthesis_sym.simulate.pendulum.pendulum_runs`: each
+    with ``voltage``, ``time``, ``knee_angle`` and ``thigh_angle``), one run each, noise free."""
+    return Record(
+        "pendulum",
+        tuple(Run(i, r.voltage, r.time, {"knee_angle_rad": r.knee_angle}, r.thigh_angle) for i, r in enumerate(runs)),
+        source,
+    )
+
+
+def bench_record(cycles, source: str = "<record>") -> Record:
+    """The record of simulated bench cycles (:func:`~prosthesis_sym.simulate.damper.hysteresis_loops`: each with
+    ``voltage``, ``time``, ``x`` and ``force``), one run each, noise free."""
+    return Record(
+        "bench",
+        tuple(Run(i, c.voltage, c.time, {"displacement_m": c.x, "force_N": c.force}) for i, c in enumerate(cycles)),
+        source,
+    )
 
 
 def with_noise(record: Record, fraction: float, seed: int, signals: Sequence[str]) -> Record:

@@ -80,6 +80,12 @@ class FitStatistics:
     residual_rms: float
     samples: int
 
+    @property
+    def covariance(self) -> np.ndarray:
+        """The estimates' covariance ``D C D`` (``D`` their standard deviations, ``C`` :attr:`correlation`)."""
+        std = np.array([e.std for e in self.estimates])
+        return self.correlation * np.outer(std, std)
+
     def estimate(self, name: str) -> Estimate:
         """The estimate named ``name``."""
         return next(e for e in self.estimates if e.name == name)
@@ -123,12 +129,17 @@ def fit_statistics(
     n, p = jacobian.shape
     dof = max(n - p, 1)
     variance = float(residuals @ residuals) / dof
-    # Columns scaled to unit norm first: J^T J of raw units spans many decades.
+    covariance = variance * _normal_inverse(jacobian)
+    return _judged(names, values, covariance, float(np.sqrt(residuals @ residuals / n)), n)
+
+
+def _normal_inverse(jacobian: np.ndarray) -> np.ndarray:
+    """``(J^T J)^+`` in the parameters' units, its columns scaled to unit norm first (``J^T J`` of raw units spans
+    many decades)."""
     norms = np.linalg.norm(jacobian, axis=0)
     norms[norms == 0] = 1.0
     scaled = jacobian / norms
-    covariance = variance * np.linalg.pinv(scaled.T @ scaled, rcond=1e-14) / np.outer(norms, norms)
-    return _judged(names, values, covariance, float(np.sqrt(residuals @ residuals / n)), n)
+    return np.linalg.pinv(scaled.T @ scaled, rcond=1e-14) / np.outer(norms, norms)
 
 
 def _judged(
@@ -185,13 +196,8 @@ def with_consider(
     jacobian = np.asarray(jacobian, float)
     consider_jacobian = np.asarray(consider_jacobian, float)
     consider_covariance = np.asarray(consider_covariance, float)
-    std = np.array([e.std for e in statistics.estimates])
-    covariance = statistics.correlation * np.outer(std, std)
-    norms = np.linalg.norm(jacobian, axis=0)
-    norms[norms == 0] = 1.0
-    scaled = jacobian / norms
-    sensitivity = (np.linalg.pinv(scaled.T @ scaled, rcond=1e-14) @ scaled.T @ consider_jacobian) / norms[:, None]
-    total = covariance + sensitivity @ consider_covariance @ sensitivity.T
+    sensitivity = _normal_inverse(jacobian) @ jacobian.T @ consider_jacobian
+    total = statistics.covariance + sensitivity @ consider_covariance @ sensitivity.T
     values = np.array([e.value for e in statistics.estimates])
     names = [e.name for e in statistics.estimates]
     return _judged(names, values, total, statistics.residual_rms, statistics.samples)

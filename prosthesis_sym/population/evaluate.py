@@ -304,7 +304,7 @@ def nominal_context(
 # --------------------------------------------------------------------------- worker-side caches
 
 
-def _use_generated(ctx: SweepContext) -> None:
+def use_generated(ctx: SweepContext) -> None:
     """Point a worker without its own ``generated/`` at the client's (a shared file system)."""
     if ctx.generated and "PROSTHESIS_SYM_GENERATED" not in os.environ:
         here = generated_dir()
@@ -636,17 +636,12 @@ def warm_up(ctx: SweepContext) -> None:
     Evaluates one subject of the paper's build; a sweep does this implicitly on
     its first subject, a benchmark calls it to time only the steady state.
     """
-    _use_generated(ctx)
+    use_generated(ctx)
     h, m = PAPER_HEIGHT, PAPER_BODY_MASS
     evaluate_subject(Subject(-1, h, m, m / h**2, (1.0,) * len(PERTURBED_DAMPER)), ctx)
 
 
-def use_generated(ctx: SweepContext) -> None:
-    """Point a worker without its own ``generated/`` at the client's (see :func:`_use_generated`)."""
-    _use_generated(ctx)
-
-
 def evaluate_batch(subjects: list[Subject], ctx: SweepContext) -> list[dict]:
     """Rows of a batch of subjects, in the batch's order (the Dask task)."""
-    _use_generated(ctx)
+    use_generated(ctx)
     return [evaluate_subject(s, ctx) for s in subjects]

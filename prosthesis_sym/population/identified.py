@@ -58,10 +58,11 @@ from ..design import desired_pole, knee_plant, rootlocus_pid
 from ..design.family import LegTolerance, device_tolerance, identified_ellipsoid, identified_tolerance, perturbed_legs
 from ..design.loop import intersample
 from ..errors import ResultError
+from ..identify import records
 from ..identify.fitfile import identified_from_mapping, with_identified
 from ..identify.output import parameter_toml
 from ..identify.pendulum import fit_pendulum
-from ..identify.records import Record, Run, with_noise
+from ..identify.records import Record, with_noise
 from ..parameters import DeviceParams, LegParams, ParameterSet, device_leg, device_preset, scaled_leg
 from ..simulate.leg import linear_model
 from ..simulate.pendulum import DEFAULT_VOLTAGES, pendulum_runs
@@ -116,12 +117,7 @@ def true_leg(subject: Subject, seed: int) -> tuple[LegParams, str]:
 
 def pendulum_record(truth: ParameterSet, noise: float, seed: int) -> Record:
     """``simulate pendulum``'s default record of the device ``truth``, with ``noise`` [-] of the range (seed)."""
-    runs = pendulum_runs(truth, DEFAULT_VOLTAGES)
-    record = Record(
-        "pendulum",
-        tuple(Run(i, r.voltage, r.time, {"knee_angle_rad": r.knee_angle}, r.thigh_angle) for i, r in enumerate(runs)),
-    )
-    return with_noise(record, noise, seed, ["knee_angle_rad"])
+    return with_noise(records.pendulum_record(pendulum_runs(truth, DEFAULT_VOLTAGES)), noise, seed, ["knee_angle_rad"])
 
 
 def identify_subject(prior: ParameterSet, record: Record, label: str):

@@ -51,7 +51,9 @@ def fourier_fit(phase: np.ndarray, values: np.ndarray, harmonics: int) -> np.nda
     """
     phase = np.asarray(phase, dtype=float).ravel()
     values = np.asarray(values, dtype=float).ravel()
-    if phase.size != values.size or phase.size < 2 * harmonics + 1:
+    if phase.size != values.size:
+        raise ValueError(f"a Fourier fit needs a value per phase, got {phase.size} phases and {values.size} values")
+    if phase.size < 2 * harmonics + 1:
         raise ValueError(
             f"a fit of {harmonics} harmonics needs at least {2 * harmonics + 1} samples of phase and value"
         )

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from prosthesis_sym.identify.pendulum import device_uncertainty, fit_pendulum
-from prosthesis_sym.identify.records import Record, Run, with_noise
+from prosthesis_sym.identify.records import pendulum_record, with_noise
 from prosthesis_sym.identify.statistics import MAX_CORRELATION, MAX_RELATIVE_HALF_WIDTH, fit_statistics, with_consider
 from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import DAMPER_TOLERANCE_GROUPS, KneeMount, ParameterSet, device_leg, device_preset
@@ -83,10 +83,7 @@ def device_fits():
     prior = device_fits_prior()
     truth = dataclasses.replace(prior, damper=dataclasses.replace(prior.damper, k0=prior.damper.k0 * 1.08))
     runs = pendulum_runs(truth, (0.0, 1.0, 2.0), duration=1.5)
-    record = Record(
-        "pendulum",
-        tuple(Run(i, r.voltage, r.time, {"knee_angle_rad": r.knee_angle}, r.thigh_angle) for i, r in enumerate(runs)),
-    )
+    record = pendulum_record(runs)
     record = with_noise(record, 0.01, 0, ["knee_angle_rad"])
     return fit_pendulum(record, prior), fit_pendulum(record, prior, uncertainty=None)
 

@@ -8,7 +8,7 @@ import pytest
 from prosthesis_sym.cli.experiments import prior_parameters
 from prosthesis_sym.identify.output import parameter_toml
 from prosthesis_sym.identify.pendulum import fit_pendulum, with_values
-from prosthesis_sym.identify.records import Record, Run, read_record, record_csv, with_noise
+from prosthesis_sym.identify.records import pendulum_record, read_record, record_csv, with_noise
 from prosthesis_sym.identify.statistics import fit_statistics
 from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import load_parameters
@@ -19,10 +19,7 @@ KNEE = layout.knee_parameters(2)
 
 def _record(params, noise, seed):
     runs = pendulum_runs(params)
-    clean = Record(
-        "pendulum",
-        tuple(Run(i, r.voltage, r.time, {"knee_angle_rad": r.knee_angle}, r.thigh_angle) for i, r in enumerate(runs)),
-    )
+    clean = pendulum_record(runs)
     return with_noise(clean, noise, seed, ["knee_angle_rad"])
 
 
@@ -89,10 +86,7 @@ def test_assembled_derivatives_are_casadis_own(prior):
     from prosthesis_sym.identify.pendulum import CANDIDATES, _Problem
 
     runs = pendulum_runs(prior, (0.0, 2.0), duration=0.2)
-    record = Record(
-        "pendulum",
-        tuple(Run(i, r.voltage, r.time, {"knee_angle_rad": r.knee_angle}, r.thigh_angle) for i, r in enumerate(runs)),
-    )
+    record = pendulum_record(runs)
     problem = _Problem(record, prior, CANDIDATES)
     x, f, g = problem.x, problem.f, problem.g
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.size1())

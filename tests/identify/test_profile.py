@@ -111,20 +111,20 @@ def test_bench_profile_ends_hold_the_chi_square_quantile_when_refitted(bench_see
     r = problem.residuals(np.concatenate([theta, initial]))
     best = float(r @ r)
     variance = best / (r.size - len(free) - initial.size)
-    gauss_newton_ends = 0
+    refitted = 0
     for e in profiled:
         i = free.index(e.name)
         for value in (e.low, e.high):
             if value in (e.value - Z95 * e.std, e.value + Z95 * e.std):
-                gauss_newton_ends += 1  # this end was quadratic: kept
-                continue
+                continue  # this end was quadratic: the Gauss-Newton end, kept
+            refitted += 1
             held = theta.copy()
             held[i] = value / problem.scale[i]
             t, s0, _ = problem.solve(held, initial, [e.name])
             r = problem.residuals(np.concatenate([t, s0]))
             statistic = (float(r @ r) - best) / variance
             assert abs(math.sqrt(statistic) - Z95) <= 2 * ROOT_TOLERANCE * Z95, (e.name, value, statistic)
-    assert gauss_newton_ends < 2 * len(profiled)
+    assert refitted >= len(profiled)  # every profiled parameter has an end that is not the Gauss-Newton one
 
 
 def test_a_profile_whose_end_the_secant_does_not_find_is_unbounded():

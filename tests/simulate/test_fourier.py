@@ -34,11 +34,12 @@ def test_fit_is_the_least_squares_solution(samples, harmonics):
 
 
 def test_fit_recovers_a_series_sampled_exactly():
-    coef = np.array([0.3, 0.5, -0.2, 0.1, 0.05, -0.01])
+    coef = np.array([0.3, 0.5, -0.2, 0.1, 0.05])
     phase = np.arange(40) / 40.0
     values = fourier_series(coef, 2 * math.pi, phase)  # omega 2 pi: t is the phase
-    np.testing.assert_allclose(fourier_fit(phase, values, 2)[:5], coef[:5], rtol=0, atol=1e-15)
-    assert fourier_fit(phase, values, 2).shape == (5,)
+    fitted = fourier_fit(phase, values, 2)
+    assert fitted.shape == (5,)
+    np.testing.assert_allclose(fitted, coef, rtol=0, atol=1e-15)
 
 
 _PRINT_WINTER_FITS = """
@@ -86,6 +87,7 @@ def test_winter_fits_are_the_same_bits_whatever_blas_kernel_runs():
     ("phase", "values", "message"),
     [
         (np.linspace(0, 1, 4), np.zeros(4), "at least 5 samples"),
+        (np.linspace(0, 1, 6), np.zeros(5), "a value per phase"),
         (np.array([0.0, 0.1, np.nan, 0.3, 0.4, 0.5]), np.zeros(6), "finite"),
         (np.linspace(0, 1, 6), np.array([0.0, 1.0, np.inf, 0.0, 1.0, 0.0]), "finite"),
         (np.full(8, 0.25), np.zeros(8), "too bunched"),
