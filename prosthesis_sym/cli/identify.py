@@ -139,6 +139,9 @@ def run_identify(args) -> int:
         f"{test} {validate.quote(args.record)}: {len(record.runs)} runs, {stats.samples} samples, "
         f"residual RMS {stats.residual_rms:.3g} {unit}, {fit.iterations} {solver} iterations, {fit.seconds:.1f} s\n"
     )
+    convergence = getattr(fit, "convergence", "converged")
+    if convergence != "converged":
+        w(f"IPOPT: {convergence}\n")
     w(f"{'parameter':<10} {'estimate':>12} {'95 % interval':>27} {'prior':>12} unit\n")
     from ..model import layout
 

@@ -84,6 +84,17 @@ MAX_ITERATIONS = 100
 """IPOPT iterations of one solve: a record the prior explains converges in 10 to 40; beyond, the prior is too
 far from the device (give a better ``--params``) and the fit says so instead of running for minutes."""
 
+STALL_STEP = 0.1
+"""A solve stopped at the iteration limit is at a minimum when the Gauss-Newton step from its iterate moves every
+estimate (and every release) by at most this fraction of its standard error (:func:`_stalled_at_minimum`): where
+the damper's hysteresis switches branch inside a sample interval the collocation equations have a kink at the
+optimum and IPOPT's steps cross it back and forth while the parameters no longer move (docs/identify.md)."""
+
+STALL_AGREEMENT = 1e-2
+"""... and when the knee angle CVODES simulates at the estimates differs from the collocation's by at most this
+fraction of the residuals' norm: the iterate is the model's solution, not an artefact of the discretization
+(the stalled fits that were not at a minimum differed by 0.3 to 8 times the residuals)."""
+
 MAX_RATIO = 1e3
 """A fitted parameter stays below this multiple of its scale (:func:`candidate_scale`): a direction the data
 do not determine must not carry the iterations off to where the model overflows."""
@@ -267,6 +278,11 @@ class PendulumFit:
         IPOPT iterations over all rounds.
     seconds : float [s]
         Wall time of the identification (all rounds, covariance included).
+    considered : tuple of str
+        The fixed parameters whose uncertainty the intervals carry.
+    convergence : str
+        ``"converged"``, or how a last solve that stopped at the iteration limit was recovered
+        (:func:`fit_pendulum`, "A stalled solve"): a restart that converged, or an iterate shown to be at a minimum.
     """
 
     params: ParameterSet
@@ -280,6 +296,7 @@ class PendulumFit:
     iterations: int
     seconds: float
     considered: tuple[str, ...] = ()
+    convergence: str = "converged"
 
 
 @dataclass(frozen=True)
@@ -646,7 +663,9 @@ def fit_pendulum(
     theta = problem.theta0.copy()
     releases = np.array([run.signals["knee_angle_rad"][0] for run in record.runs])
     states = problem.states_guess
-    for _ in range(len(candidates)):
+    convergence = "converged"
+    restarts = ["the stalled estimates", "the prior"]
+    for _ in range(len(candidates) + len(restarts)):
         fixed = [name for name in candidates if name not in free]
         for name in fixed:
             theta[candidates.index(name)] = problem.theta0[candidates.index(name)]
@@ -663,6 +682,7 @@ def fit_pendulum(
         names = [*free, *(f"release{run.number}" for run in record.runs)]
         values = np.concatenate([theta * problem.scale, releases])[columns]
         statistics = fit_statistics(names, values, jacobian[:, columns], residuals)
+        noise_statistics = statistics
         if uncertainty is not None:  # judged with what the fixed parameters leave unknown
             estimated = {
                 name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free
@@ -681,13 +701,39 @@ def fit_pendulum(
         else:
             worst = statistics.worst_unidentifiable(free)
         if worst is None:
-            if not converged:
+            if converged:
+                break
+            current = {
+                name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free
+            }
+            stalled = _stalled_at_minimum(
+                problem,
+                _fitted(prior, current, "fit"),
+                theta,
+                releases,
+                states,
+                residuals,
+                jacobian[:, columns],
+                noise_statistics,
+            )
+            if stalled is not None:
+                convergence = stalled
+                break
+            if not restarts:
                 raise ResultError(
-                    f"the pendulum fit did not converge in {MAX_ITERATIONS} IPOPT iterations: its estimates "
-                    "are not reported (a damper whose hysteresis switches branch inside a sample interval can "
-                    "stall it, docs/identify.md; a prior far from the device too: --params, --height, --mass)"
+                    f"the pendulum fit did not converge in {MAX_ITERATIONS} IPOPT iterations, nor from two restarts: "
+                    "its estimates are not reported (a prior far from the device: --params, --height, --mass)"
                 )
-            break
+            start_from = restarts.pop(0)
+            if start_from == "the prior":
+                theta = problem.theta0.copy()
+                current = _prior_values(prior, free)
+            states = problem.guess(_fitted(prior, current, "fit"), releases)
+            convergence = (
+                f"converged from a restart at {start_from} (the first solve stopped at {MAX_ITERATIONS} iterations)"
+            )
+            log.info("pendulum fit: stopped at the iteration limit; restarting from %s", start_from)
+            continue
         # A solve stopped by the iteration limit with a direction the data do not determine (IPOPT wanders
         # along it) is judged at its last iterate: the covariance says which direction, and the refit without it
         # must converge.
@@ -719,4 +765,51 @@ def fit_pendulum(
         iterations=iterations,
         seconds=time.perf_counter() - start,
         considered=considered,
+        convergence=convergence,
+    )
+
+
+def _prior_values(prior: ParameterSet, names: Sequence[str]) -> dict[str, float]:
+    """The knee parameters ``names`` of ``prior`` [their units]."""
+    values = dict(zip(_PARAMS.names, prior.knee_vector()))
+    return {name: float(values[name]) for name in names}
+
+
+def _stalled_at_minimum(
+    problem: _Problem,
+    params: ParameterSet,
+    theta: np.ndarray,
+    releases: np.ndarray,
+    states: np.ndarray,
+    residuals: np.ndarray,
+    jacobian: np.ndarray,
+    statistics: FitStatistics,
+) -> str | None:
+    """Whether a solve stopped at the iteration limit is at a minimum of the least squares, and how it was judged
+    (None: it is not).
+
+    Two checks of the iterate, both outside the collocation whose kink stalls IPOPT: CVODES simulates each run at
+    the estimates ``params`` from the fitted releases, and its knee angle must differ from the collocation's by at
+    most :data:`STALL_AGREEMENT` of the residuals' norm; the Gauss-Newton step ``-J^+ r`` of the residuals
+    ``residuals`` and their Jacobian ``jacobian`` (the statistics' columns, in their units) must move every
+    estimate by at most :data:`STALL_STEP` of its standard error in ``statistics`` (the noise's, before any
+    consider covariance).
+    """
+    simulated = problem.guess(params, releases)
+    shot, _ = problem.residuals(np.concatenate([theta, releases, simulated]))
+    disagreement = float(np.linalg.norm(np.array(shot).ravel() - residuals) / np.linalg.norm(residuals))
+    step = np.linalg.lstsq(jacobian, -residuals, rcond=None)[0]
+    std = np.array([e.std for e in statistics.estimates])
+    moved = float(np.max(np.abs(step) / std))
+    log.info(
+        "pendulum fit: stalled; simulation differs by %.3g of the residuals, Gauss-Newton step %.3g sd",
+        disagreement,
+        moved,
+    )
+    if disagreement > STALL_AGREEMENT or not moved <= STALL_STEP:
+        return None
+    return (
+        f"stopped at {MAX_ITERATIONS} IPOPT iterations at a minimum: the Gauss-Newton step from it moves each "
+        f"estimate by at most {moved:.2g} of its standard error, and the simulated record agrees with the fitted one "
+        f"to {disagreement:.1g} of the residuals"
     )

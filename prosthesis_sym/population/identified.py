@@ -141,6 +141,7 @@ def _fit_columns(identified, fit, cpu: float, truth: LegParams) -> dict:
         "fit_poorly_identifiable": " ".join(identified.poorly_identifiable) or None,
         "fit_residual_rms_rad": float(fit.statistics.residual_rms),
         "fit_iterations": int(fit.iterations),
+        "fit_convergence": fit.convergence,
         "fit_cpu_s": float(cpu),
     }
     true_values = truth.as_dict()

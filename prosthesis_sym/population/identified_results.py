@@ -49,6 +49,9 @@ def identified_summary(df: pd.DataFrame) -> dict[str, Any]:
     box = df.get("true_leg_box_has_design", pd.Series(pd.NA, index=df.index)).astype("boolean")
     no_design = (~box).fillna(False).to_numpy(dtype=bool)
     converged = _trues(df, "fit_converged")
+    convergence = df.get("fit_convergence", pd.Series(dtype=object)).dropna().astype(str)
+    restarted = int(convergence.str.startswith("converged from a restart").sum())
+    at_minimum = int(convergence.str.startswith("stopped at").sum())
     coverage = {}
     for col in sorted(c for c in df.columns if c.startswith("fit_") and c.endswith("_covered")):
         name = col[len("fit_") : -len("_covered")]
@@ -73,6 +76,8 @@ def identified_summary(df: pd.DataFrame) -> dict[str, Any]:
         "target_met": conditional["identified"] is not None and conditional["identified"] >= TARGET,
         "fits": {
             "converged": _count(converged),
+            "restarted": restarted,
+            "stalled_at_minimum": at_minimum,
             "coverage": coverage,
             "cpu_s": {"median": float(np.median(cpu)), "max": float(np.max(cpu))} if cpu.size else None,
         },
@@ -90,6 +95,12 @@ def identified_lines(summary: dict[str, Any], names: dict[str, str]) -> list[str
         "end to end: each subject's hidden true leg, its pendulum test (0, 1, 2 V), the fit, three designs, each "
         "verified on the true leg (linear exact read and nonlinear leg, full specification):",
         f"  pendulum fits converged: {fits['converged']} of {n}"
+        + (
+            f" ({fits['restarted']} after a restart, {fits['stalled_at_minimum']} stopped at the iteration limit at "
+            "a minimum)"
+            if fits.get("restarted") or fits.get("stalled_at_minimum")
+            else ""
+        )
         + (
             f" (CPU per fit: median {fits['cpu_s']['median']:.1f} s, slowest {fits['cpu_s']['max']:.1f} s)"
             if fits["cpu_s"]
