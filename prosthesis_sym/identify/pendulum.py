@@ -93,7 +93,8 @@ optimum and IPOPT's steps cross it back and forth while the parameters no longer
 STALL_AGREEMENT = 1e-2
 """... and when the knee angle CVODES simulates at the estimates differs from the collocation's by at most this
 fraction of the residuals' norm: the iterate is the model's solution, not an artefact of the discretization
-(the stalled fits that were not at a minimum differed by 0.3 to 8 times the residuals)."""
+(at the stalled estimates of three end-to-end fits that were not at a minimum, the simulated record's RMS residual
+was 3.0 to 3.3 times the collocation's)."""
 
 MAX_RATIO = 1e3
 """A fitted parameter stays below this multiple of its scale (:func:`candidate_scale`): a direction the data
