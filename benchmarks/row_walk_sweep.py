@@ -8,6 +8,9 @@ records the sweep's own wall time (``run.wall_time_s`` of summary.json: the walk
 before and after, which a shared machine makes part of the number.
 
     python benchmarks/row_walk_sweep.py [--subjects 1000] [--knee paper|rotary]
+
+With ``PSYM_BENCH_KEEP=DIR`` in the environment the sweep's ``summary.txt`` is kept as ``DIR/walk_<knee>.txt``
+(the docs quote it; the timed run is the one quoted).
 """
 
 from __future__ import annotations
@@ -48,6 +51,10 @@ def run(subjects: int = SUBJECTS, workers: int = WORKERS, knee: str = "paper") -
         subprocess.run(cmd, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - start
         summary = json.loads((out / "summary.json").read_text())
+        keep = os.environ.get("PSYM_BENCH_KEEP")
+        if keep:
+            Path(keep).mkdir(parents=True, exist_ok=True)
+            (Path(keep) / f"walk_{knee}.txt").write_text((out / "summary.txt").read_text())
     sweep = summary["run"]
     note = (
         f"walks {sweep['wall_time_s']:.0f} s ({sweep['subjects_per_s']:.2f} subjects/s, batches of "

@@ -2,6 +2,7 @@
 """Search the walking controller's settings for a knee: how ``ROTARY_WALK_SETTINGS`` was found.
 
     python scripts/tune_walk_controller.py [--knee rotary] [--evaluations 300] [--seed 1] [--height M] [--mass KG]
+        [--ignore TARGET ...]
 
 The controller (:mod:`prosthesis_sym.control.walk`) is a state machine with nine settings that its laws and
 transitions read (:data:`prosthesis_sym.simulate.walk.simulation.ROTARY_WALK_SETTINGS`: three stance and
@@ -29,6 +30,13 @@ What is left of the score is a trade the settings cannot escape, measured by sca
 and 10.8 deg at 1.0 of v_max while the first vGRF peak rises 1.25, 1.31, 1.42, 1.54 BW; 0 V flexes the stance
 20.7 deg, so "0 V flexes 5 deg more" asks for a first peak of about 1.4 BW where the vGRF target allows 1.3. At 85 % cadence the knee
 swings to 53.8 deg with no current at all and to 54.5 deg with the best settings found.
+
+With the hold left out of the score (``--ignore hold_deg``: 300 evaluations with seed 1 from
+``ROTARY_WALK_SETTINGS``, then 600 with seed 2 from their best; score 0.54 -> 0.265), the settings still miss
+two targets by hundredths: the vGRF's RMS over stance (0.2047 BW) and the knee at heel strike (5.06 deg); the
+85 % swing is met by 0.004 deg and the weak hip's hold by 0.07 deg, while the semi-active stance flexes 20.2 deg
+against 0 V's 20.7. Those settings trade one miss for margins no subject's variation keeps, so they were not
+kept.
 """
 
 from __future__ import annotations
@@ -40,7 +48,13 @@ import numpy as np
 
 from prosthesis_sym import validate
 from prosthesis_sym.cli import OneLineParser, run_command
-from prosthesis_sym.design.walk_margins import comparison_margins, normalized, swing_margin, walk_margins
+from prosthesis_sym.design.walk_margins import (
+    TARGET_SCALES,
+    comparison_margins,
+    normalized,
+    swing_margin,
+    walk_margins,
+)
 from prosthesis_sym.errors import InputError, SpecificationError
 from prosthesis_sym.parameters import KNEE_ACTUATORS, PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
 from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
@@ -69,14 +83,18 @@ FALL = 50.0
 """The score of a walk of the knee's own settings that falls."""
 
 
-def missed(margins) -> float:
+def missed(margins, ignore: frozenset[str] = frozenset()) -> float:
     """The summed misses of ``margins`` (:mod:`prosthesis_sym.design.walk_margins`), each in units of its target's
-    scale (``TARGET_SCALES``: 5 deg for the peaks, 0.05 BW for the vGRF peaks, ...; 10 for an undefined one)."""
-    return sum(max(0.0, -normalized(t)) for t in margins)
+    scale (``TARGET_SCALES``: 5 deg for the peaks, 0.05 BW for the vGRF peaks, ...; 10 for an undefined one), but
+    for the targets named in ``ignore``."""
+    return sum(max(0.0, -normalized(t)) for t in margins if t.name not in ignore)
 
 
-def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float]]:
-    """The score of ``settings`` on ``params`` and what the comparisons measured."""
+def evaluate(
+    params, settings: dict[str, float], ignore: frozenset[str] = frozenset()
+) -> tuple[float, dict[str, float]]:
+    """The score of ``settings`` on ``params`` (the targets in ``ignore`` left out) and what the comparisons
+    measured."""
     try:
         config = rotary_walk_config(params, settings)
     except SpecificationError:  # the controller's own check refuses it (the brake's angles crossed, ...)
@@ -88,7 +106,7 @@ def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float
         return run, walk_metrics(run)
 
     run, semi = walk("semi-active")
-    score = FALL if semi.fell else missed(walk_margins(semi, run))
+    score = FALL if semi.fell else missed(walk_margins(semi, run), ignore)
     seen = {"stance": semi.max_stance_knee_deg}
     if score >= 3.0:
         return score + 20.0, seen
@@ -97,12 +115,12 @@ def evaluate(params, settings: dict[str, float]) -> tuple[float, dict[str, float
         walk("passive-0", WEAK_HIP_STIFFNESS)[1],
         walk("semi-active", WEAK_HIP_STIFFNESS)[1],
     )
-    score += missed(comparison_margins(semi, zero, weak_semi, weak_zero))
+    score += missed(comparison_margins(semi, zero, weak_semi, weak_zero), ignore)
     seen.update(zero=zero.max_stance_knee_deg, weak_zero=weak_zero.max_stance_knee_deg)
     seen["weak_semi"] = weak_semi.max_stance_knee_deg
     for cadence in TARGET_CADENCES:
         m = walk("semi-active", cadence=cadence)[1]
-        score += missed([swing_margin(m, cadence)])
+        score += missed([swing_margin(m, cadence)], ignore)
         seen[f"swing at {cadence:g}"] = m.swing_peak_deg
     return score, seen
 
@@ -118,6 +136,13 @@ def build_parser() -> OneLineParser:
     parser.add_argument("--seed", type=int, default=1, help="the search's seed, >= 0 (default 1)")
     parser.add_argument("--height", type=float, default=PAPER_HEIGHT, help="body height [m] (default 1.77)")
     parser.add_argument("--mass", type=float, default=PAPER_BODY_MASS, help="body mass [kg] (default 80)")
+    parser.add_argument(
+        "--ignore",
+        action="append",
+        default=[],
+        metavar="TARGET",
+        help="leave a target out of the score (a key of TARGET_SCALES, e.g. hold_deg; repeatable)",
+    )
     return parser
 
 
@@ -127,13 +152,16 @@ def run(args) -> int:
     validate.integer("--seed", args.seed, minimum=0, maximum=2**32 - 1, error=InputError)
     rotary = tuple(name for name in KNEE_ACTUATORS if name != "paper")
     validate.one_of("--knee", args.knee, rotary, error=InputError)
+    for name in args.ignore:
+        validate.one_of("--ignore", name, tuple(TARGET_SCALES), error=InputError)
+    ignore = frozenset(args.ignore)
     params = with_knee(walking_subject(args.height, args.mass), args.knee)
     names = list(BOX)
     low = np.array([BOX[n][0] for n in names])
     high = np.array([BOX[n][1] for n in names])
     rng = np.random.default_rng(args.seed)
     best_x = np.array([ROTARY_WALK_SETTINGS[n] for n in names], float)
-    best, seen = evaluate(params, dict(zip(names, best_x)))
+    best, seen = evaluate(params, dict(zip(names, best_x)), ignore)
     print(f"start: score {best:.3f} {seen}", flush=True)
     t0 = time.perf_counter()
     for n in range(1, args.evaluations):
@@ -142,7 +170,7 @@ def run(args) -> int:
         else:
             move = rng.random(low.size) < 0.5
             x = np.clip(best_x + rng.normal(0.0, 0.06, low.size) * (high - low) * move, low, high)
-        score, what = evaluate(params, dict(zip(names, x)))
+        score, what = evaluate(params, dict(zip(names, x)), ignore)
         if score < best:
             best, best_x, seen = score, x, what
             print(

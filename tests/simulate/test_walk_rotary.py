@@ -201,3 +201,25 @@ def test_the_controller_search_script_scores_the_present_settings_first(capsys):
     start = float(out.split("start: score ")[1].split()[0])
     best = float(out.split("best score ")[1].split()[0])
     assert best == start and 0.0 <= start < 5.0, out
+
+
+def test_the_controller_search_leaves_an_ignored_target_out_of_its_score_and_refuses_an_unknown_one(capsys):
+    """``--ignore hold_deg`` scores the present settings by every target but the hold (which alone misses by
+    1.77 of its scale there); an unknown target is one line and exit status 2."""
+    import importlib.util
+
+    from prosthesis_sym.runtime.functions import PROJECT_ROOT
+
+    spec = importlib.util.spec_from_file_location("tune", PROJECT_ROOT / "scripts" / "tune_walk_controller.py")
+    tune = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tune)
+
+    def start(*extra: str) -> float:
+        assert tune.main(["--evaluations", "1", *extra]) == 0
+        return float(capsys.readouterr().out.split("start: score ")[1].split()[0])
+
+    whole, without_hold = start(), start("--ignore", "hold_deg")
+    assert 1.5 < whole - without_hold < 2.0
+    assert tune.main(["--evaluations", "1", "--ignore", "nope"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--ignore" in err and "\n" not in err

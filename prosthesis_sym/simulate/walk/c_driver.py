@@ -63,11 +63,14 @@ SETUP_FIELDS = (
     "fault_stride",
     "fault_at",
     "start_resistance",
+    "stalled",
 )
 """The scalars of one walk, in the order of ``walk_loop.c``'s ``S_*`` offsets (see :meth:`WalkLoop.walk`).
 ``start_resistance`` [ohm]: the knee's actuator state at the start is the first voltage over it (1 for the damper,
 whose filtered voltage u starts at the voltage; the coil's resistance for the rotary knee, whose current starts at
-the voltage's steady current), as :func:`~prosthesis_sym.simulate.walk.simulation.initial_state` computes it."""
+the voltage's steady current), as :func:`~prosthesis_sym.simulate.walk.simulation.initial_state` computes it.
+``stalled`` [s]: the walk ends when this long has passed since the last heel strike
+(:data:`~prosthesis_sym.simulate.walk.simulation.STALLED` wearer strides)."""
 
 PRECISIONS = ("double", "float")
 """The phase-aware controller's arithmetic: the C compiled with ``PSYM_WALK_DOUBLE``, or the device's float."""

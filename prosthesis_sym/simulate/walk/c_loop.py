@@ -53,6 +53,7 @@ from .simulation import (
     FIRST_STEADY_STRIDE,
     LOADED,
     RK4_SUBSTEPS,
+    STALLED,
     WalkRun,
     Wearer,
     check_fault_at,
@@ -123,6 +124,7 @@ class _Walk:
             "fault_stride": fault_stride,
             "fault_at": math.nan if fault_at is None else fault_at,
             "start_resistance": coil_resistance(self.params) if self.actuator == "rotary" else 1.0,
+            "stalled": STALLED * ref.stride_time,
         }
 
     def run(self, controller: str, result: WalkLoopResult, fault_time: float | None = None) -> WalkRun:

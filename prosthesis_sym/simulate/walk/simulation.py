@@ -134,6 +134,7 @@ __all__ = [
     "BUCKLE_DEG",
     "controller_from_settings",
     "FALLEN",
+    "STALLED",
     "PhaseAware",
     "STANCE_WINDOW",
 ]
@@ -179,6 +180,11 @@ LOADED = 0.5
 detection waits for it, so the touch at heel strike is not taken for a toe-off)."""
 FALLEN = 0.6
 """The body has fallen when the hip is below this fraction of its height at the first heel strike."""
+STALLED = 2.0
+"""A walk has stopped when the wearer's clock has run this many of its strides since the last heel strike: the leg
+no longer strides (a brake held at Vmax locks the knee and the foot stays down), and the walk ends there instead
+of running on to its cap of twice the strides' time (a subject's passive Vmax walk took half its sweep's CPU).
+Every stride of a walk that goes on striding is far shorter (the wearer's stride is the clock's)."""
 TORQUE_GAINS = (400.0, 0.7)
 """The ideal actuator's PD: stiffness [N m/rad] and damping ratio on the shank's inertia about the knee."""
 TORQUE_LIMIT = 120.0
@@ -706,8 +712,8 @@ def simulate_walk(
     Returns
     -------
     WalkRun
-        Until ``strides`` heel strikes after the first, or until the body fell (``fell``), or at most
-        ``2 strides`` wearer cycles.
+        Until ``strides`` heel strikes after the first, or until the body fell (``fell``), or until the leg stopped
+        striding (:data:`STALLED` wearer cycles without a heel strike), or at most ``2 strides`` wearer cycles.
     """
     strides = check_strides(strides)
     wearer = wearer or Wearer()
@@ -785,6 +791,9 @@ def simulate_walk(
             break
         if stepper.state[i_hip_y] < FALLEN * hip_height:
             fell = True
+            break
+        if t - stepper.wearer[i_t0] > STALLED * reference.stride_time:
+            log.info("%s: no heel strike since t = %.3f s, the walk has stopped", controller.name, stepper.wearer[i_t0])
             break
         stepper.held[0] = cmd.held
         try:

@@ -205,6 +205,7 @@ CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const
       fell = 1;
       break;
     }
+    if (t - wr[W_T0] > setup[S_STALLED]) break; /* no heel strike for STALLED strides: the walk has stopped */
     held[0] = cmd;
     code = ${advance}(substeps, h, t, x, held, p, wr, y, u);
     if (code == 2) { /* the state is no longer finite: the walk diverged, counted as a fall */
