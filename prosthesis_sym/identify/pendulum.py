@@ -283,7 +283,8 @@ class PendulumFit:
         The fixed parameters whose uncertainty the intervals carry.
     convergence : str
         ``"converged"``, or how a last solve that stopped at the iteration limit was recovered
-        (:func:`fit_pendulum`, "A stalled solve"): a restart that converged, or an iterate shown to be at a minimum.
+        (:func:`fit_pendulum`, "A solve that stops at the iteration limit"): a restart that converged, or an iterate
+        shown to be at a minimum.
     """
 
     params: ParameterSet
@@ -615,6 +616,12 @@ def fit_pendulum(
     subset selection then judges each estimate on that sum: a parameter the fixed ones' errors leave undetermined
     is fixed at its prior value (and its own uncertainty considered) like one the noise leaves undetermined.
 
+    A solve that stops at the iteration limit: one that leaves a parameter poorly identifiable drops it, as any
+    solve does; the last one (every free parameter identifiable) is accepted when :func:`_stalled_at_minimum` shows
+    its iterate to be a minimum (the hysteresis's kink inside a sample interval stalls IPOPT there), and otherwise
+    restarts, from the stalled estimates and then from the prior, each from the release CVODES simulates at those
+    parameters; still stalled, the fit fails (ResultError). :attr:`PendulumFit.convergence` says which.
+
     Parameters
     ----------
     record : Record
@@ -712,7 +719,6 @@ def fit_pendulum(
                 _fitted(prior, current, "fit"),
                 theta,
                 releases,
-                states,
                 residuals,
                 jacobian[:, columns],
                 noise_statistics,
@@ -731,7 +737,7 @@ def fit_pendulum(
                 current = _prior_values(prior, free)
             states = problem.guess(_fitted(prior, current, "fit"), releases)
             convergence = (
-                f"converged from a restart at {start_from} (the first solve stopped at {MAX_ITERATIONS} iterations)"
+                f"converged from a restart at {start_from} (a solve had stopped at {MAX_ITERATIONS} iterations)"
             )
             log.info("pendulum fit: stopped at the iteration limit; restarting from %s", start_from)
             continue
@@ -781,7 +787,6 @@ def _stalled_at_minimum(
     params: ParameterSet,
     theta: np.ndarray,
     releases: np.ndarray,
-    states: np.ndarray,
     residuals: np.ndarray,
     jacobian: np.ndarray,
     statistics: FitStatistics,

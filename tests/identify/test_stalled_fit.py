@@ -53,7 +53,7 @@ def _solved(prior, record, iterations, monkeypatch, start=1.0):
     statistics = fit_statistics(names, values, jacobian, residuals)
     estimates = dict(zip(FREE, theta * problem.scale))
     params = with_values(prior, estimates, "fit")
-    return stats, _stalled_at_minimum(problem, params, theta, releases, states, residuals, jacobian, statistics)
+    return stats, _stalled_at_minimum(problem, params, theta, releases, residuals, jacobian, statistics)
 
 
 def test_a_converged_iterate_passes_the_stall_check(short_problem, monkeypatch):

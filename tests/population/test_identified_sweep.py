@@ -158,7 +158,7 @@ def test_a_step_sweeps_evaluation_refuses_an_end_to_end_context():
 def test_summary_counts_the_fits_recovered_by_a_restart_or_at_a_minimum():
     rows = [_row({"true_leg": True, "identified": True, "table_rule": False}) for _ in range(4)]
     rows[0]["fit_convergence"] = "converged"
-    rows[1]["fit_convergence"] = "converged from a restart at the prior (the first solve stopped at 100 iterations)"
+    rows[1]["fit_convergence"] = "converged from a restart at the prior (a solve had stopped at 100 iterations)"
     rows[2]["fit_convergence"] = "stopped at 100 IPOPT iterations at a minimum: ..."
     rows[3]["fit_converged"] = False  # failed: no convergence column
     summary = identified_summary(pd.DataFrame(rows))
