@@ -153,6 +153,26 @@ def format_table(metrics) -> list[str]:
     return lines
 
 
+def stopped_lines(runs, metrics, strides: int) -> list[str]:
+    """One line per walk that ended short of its ``strides`` strides without a fall: it stopped striding
+    (:data:`~prosthesis_sym.simulate.walk.simulation.STALLED` wearer strides without a heel strike), so its row's
+    metrics are over fewer strides than the header's."""
+    from ..simulate.walk.simulation import CONTROLLER_NAMES, STALLED
+
+    lines = []
+    for run, m in zip(runs, metrics):
+        complete = len(run.heel_strikes) - 1
+        if run.fell or complete >= strides:
+            continue
+        over = metric_strides(run)
+        lines.append(
+            f"{CONTROLLER_NAMES[m.controller]}: stopped striding after {complete} of {strides} strides (no heel "
+            f"strike in the {STALLED:g} wearer strides after t = {run.heel_strikes[-1]:.3f} s); its metrics: "
+            + ("none" if over == "none" else f"strides {over}")
+        )
+    return lines
+
+
 def _subject(args):
     """``(ParameterSet, semi-active configuration or None)`` from ``--height``, ``--mass`` and ``--params``.
 
@@ -262,10 +282,12 @@ def run_walk(args) -> int:
         f"hip PD {wearer.hip_stiffness:g} N m/rad, {hip_damping(params, wearer):.1f} N m s/rad; support "
         f"{wearer.support_hz[0]:g} / {wearer.support_hz[1]:g} Hz (forward / up); "
         f"{knee_description(params)['text']}; "
-        f"Ts = {runs[0].Ts * 1e3:g} ms; metrics over strides {_steady(metrics)} of {strides}, each from heel "
+        f"Ts = {runs[0].Ts * 1e3:g} ms; metrics over strides {_steady(runs)} of {strides}, each from heel "
         f"strike to heel strike"
     )
     for line in format_table(metrics):
+        print(line)
+    for line in stopped_lines(runs, metrics, strides):
         print(line)
     if fault_at is not None:
         print(
@@ -386,14 +408,21 @@ def _device_status(device) -> int:
     return 1
 
 
-def _steady(metrics) -> str:
+def metric_strides(run) -> str:
+    """The strides ``walk_metrics`` reads of ``run``: from :data:`~prosthesis_sym.simulate.walk.simulation.
+    FIRST_STEADY_STRIDE` on, all of them when the walk has no more ("1 to 2"), "none" without a complete one."""
     from ..simulate.walk.simulation import FIRST_STEADY_STRIDE
 
-    counts = [m.strides for m in metrics if m.strides]
-    if not counts:
+    complete = len(run.heel_strikes) - 1
+    if complete < 1:
         return "none"
-    first = FIRST_STEADY_STRIDE if max(counts) > 1 and max(counts) < 100 else 0
-    return f"{first + 1} to {first + max(counts)}"
+    start = FIRST_STEADY_STRIDE if complete > FIRST_STEADY_STRIDE else 0
+    return f"{start + 1} to {complete}"
+
+
+def _steady(runs) -> str:
+    """The header's strides: those of the walk with the most strides (a shorter one says its own below)."""
+    return metric_strides(max(runs, key=lambda run: len(run.heel_strikes)))
 
 
 def format_targets(targets) -> list[str]:

@@ -223,3 +223,19 @@ def test_the_controller_search_leaves_an_ignored_target_out_of_its_score_and_ref
     assert tune.main(["--evaluations", "1", "--ignore", "nope"]) == 2
     err = capsys.readouterr().err.strip()
     assert "--ignore" in err and "\n" not in err
+
+
+def test_a_walk_that_stopped_striding_says_so_and_its_header_names_the_strides_its_metrics_read(cli):
+    """The brake held at Vmax stops the 1.7 m, 70 kg subject after two strides: the header reads strides 1 to 2
+    (what walk_metrics reads of a shorter walk), and a line under the table says the walk stopped and when."""
+    result = cli(
+        "simulate", "walk", "--knee", "rotary", "--controller", "passive-max", "--height", "1.7", "--mass", "70"
+    )
+    assert result.code == 0, result.err
+    text = result.out
+    assert "metrics over strides 1 to 2 of 10" in text
+    assert (
+        "passive Vmax: stopped striding after 2 of 10 strides (no heel strike in the 2 wearer strides after "
+        "t = 1.946 s); its metrics: strides 1 to 2" in text
+    )
+    assert "stopped striding" not in cli("simulate", "walk", "--knee", "rotary", "--controller", "semi-active").out
