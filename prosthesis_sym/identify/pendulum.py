@@ -541,6 +541,10 @@ class _Problem:
         w[:k] = np.clip(w[:k], self.lbx[:k], self.ubx[:k])
         return w[:k], w[k : k + r], w[k + r :], self.solver.stats()
 
+    def values(self, theta: np.ndarray, names: Sequence[str]) -> dict[str, float]:
+        """The parameters ``names`` (of :attr:`free`) of the scaled ``theta``, in their units."""
+        return {name: float(theta[self.free.index(name)] * self.scale[self.free.index(name)]) for name in names}
+
     def jacobian(self, theta: np.ndarray, releases: np.ndarray, states: np.ndarray):
         """Residuals [rad] and their Jacobian w.r.t. (free parameters in their units, releases [rad])."""
         from scipy.sparse import csc_matrix
@@ -692,9 +696,7 @@ def fit_pendulum(
         statistics = fit_statistics(names, values, jacobian[:, columns], residuals)
         noise_statistics = statistics
         if uncertainty is not None:  # judged with what the fixed parameters leave unknown
-            estimated = {
-                name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free
-            }
+            estimated = problem.values(theta, free)
             if consider_problem is None:  # the parameters the fit may hold fixed do not change: one problem
                 extra = tuple(name for name in uncertainty.names if name not in candidates)
                 consider_problem = _Problem(record, prior, (*candidates, *extra), solver=False)
@@ -711,12 +713,10 @@ def fit_pendulum(
         if worst is None:
             if converged:
                 break
-            current = {
-                name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free
-            }
+            at = _fitted(prior, problem.values(theta, free), "fit")
             stalled = _stalled_at_minimum(
                 problem,
-                _fitted(prior, current, "fit"),
+                at,
                 theta,
                 releases,
                 residuals,
@@ -732,10 +732,9 @@ def fit_pendulum(
                     "its estimates are not reported (a prior far from the device: --params, --height, --mass)"
                 )
             start_from = restarts.pop(0)
-            if start_from == "the prior":
-                theta = problem.theta0.copy()
-                current = _prior_values(prior, free)
-            states = problem.guess(_fitted(prior, current, "fit"), releases)
+            if start_from == "the prior":  # every candidate at its prior value: the prior itself
+                theta, at = problem.theta0.copy(), prior
+            states = problem.guess(at, releases)
             convergence = (
                 f"converged from a restart at {start_from} (a solve had stopped at {MAX_ITERATIONS} iterations)"
             )
@@ -749,7 +748,7 @@ def fit_pendulum(
         if not free:
             raise ResultError("no parameter is identifiable from this pendulum record")
         theta[candidates.index(worst.name)] = problem.theta0[candidates.index(worst.name)]
-        current = {name: float(theta[candidates.index(name)] * problem.scale[candidates.index(name)]) for name in free}
+        current = problem.values(theta, free)
         states = problem.guess(_fitted(prior, current, "fit"), releases)
         log.info("pendulum fit: %s poorly identifiable (%s); refitting without it", worst.name, worst.reason)
     estimates = {e.name: e.value for e in statistics.estimates if e.name in free}
@@ -774,12 +773,6 @@ def fit_pendulum(
         considered=considered,
         convergence=convergence,
     )
-
-
-def _prior_values(prior: ParameterSet, names: Sequence[str]) -> dict[str, float]:
-    """The knee parameters ``names`` of ``prior`` [their units]."""
-    values = dict(zip(_PARAMS.names, prior.knee_vector()))
-    return {name: float(values[name]) for name in names}
 
 
 def _stalled_at_minimum(
