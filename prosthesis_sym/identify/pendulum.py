@@ -96,6 +96,13 @@ fraction of the residuals' norm: the iterate is the model's solution, not an art
 (at the stalled estimates of three end-to-end fits that were not at a minimum, the simulated record's RMS residual
 was 3.0 to 3.3 times the collocation's)."""
 
+SCOUT_ITERATIONS = 20
+"""IPOPT iterations of a subset's first solve (:func:`fit_pendulum`). A solve with a parameter the record does not
+determine crawls along it (subject 1 of the end-to-end sweep, every candidate free: 89 iterations, the residual
+sum of squares falling by 0.05 of the residual variance after the 10th); the covariance at the 20th iterate already names that parameter,
+which the subset selection drops. A solve whose every parameter is identifiable at its 20th iterate goes on from
+there for up to :data:`MAX_ITERATIONS`."""
+
 MAX_RATIO = 1e3
 """A fitted parameter stays below this multiple of its scale (:func:`candidate_scale`): a direction the data
 do not determine must not carry the iterations off to where the model overflows."""
@@ -483,7 +490,15 @@ class _Problem:
             ["triu_hess_gamma_x_x"],
         )
         self.hess_lag = hess_lag
-        self.solver = ca.nlpsol(
+        self.solver, self.scout = (
+            self._ipopt(x, f, g, hess_lag, jac_g, iterations)
+            for iterations in (MAX_ITERATIONS, min(SCOUT_ITERATIONS, MAX_ITERATIONS))
+        )
+
+    @staticmethod
+    def _ipopt(x, f, g, hess_lag, jac_g, iterations: int):
+        """IPOPT on the collocation NLP, stopping after ``iterations``."""
+        return ca.nlpsol(
             "pendulum_fit",
             "ipopt",
             {"x": x, "f": f, "g": g},
@@ -491,7 +506,7 @@ class _Problem:
                 "ipopt.print_level": 5 if log.isEnabledFor(logging.DEBUG) else 0,
                 "print_time": False,
                 "ipopt.sb": "yes",
-                "ipopt.max_iter": MAX_ITERATIONS,
+                "ipopt.max_iter": iterations,
                 # the subset selection fixes parameters by lbx = ubx; as IPOPT's parameters (its default) the
                 # refit's restoration failed at its first step on the paper's record, with the bounds relaxed it converges
                 "ipopt.fixed_variable_treatment": "relax_bounds",
@@ -526,20 +541,29 @@ class _Problem:
         ).reshape(nodes.shape[0], -1)
         return np.concatenate([nodes.ravel(order="F"), inner.ravel(order="F")])
 
-    def solve(self, theta0: np.ndarray, release0: np.ndarray, states0: np.ndarray, fixed: Sequence[str] = ()):
-        """IPOPT from the given start, the parameters ``fixed`` held at ``theta0``; (theta, releases, states, stats)."""
+    def solve(
+        self,
+        theta0: np.ndarray,
+        release0: np.ndarray,
+        states0: np.ndarray,
+        fixed: Sequence[str] = (),
+        scout: bool = False,
+    ):
+        """IPOPT from the given start, the parameters ``fixed`` held at ``theta0``, for at most
+        :data:`MAX_ITERATIONS` (``scout``: :data:`SCOUT_ITERATIONS`) iterations; (theta, releases, states, stats)."""
         w0 = np.concatenate([theta0, release0, states0])
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         for name in fixed:
             i = self.free.index(name)
             lbx[i] = ubx[i] = theta0[i]
-        out = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        solver = self.scout if scout else self.solver
+        out = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
         w = np.array(out["x"]).ravel()
         k, r = len(self.free), len(self.record.runs)
         # IPOPT relaxes every bound by its bound_relax_factor (1e-8): a friction at its bound 0 came back as
         # -1.7e-9, which the parameter set of the refit's first iterate refuses (a short record, seed 0)
         w[:k] = np.clip(w[:k], self.lbx[:k], self.ubx[:k])
-        return w[:k], w[k : k + r], w[k + r :], self.solver.stats()
+        return w[:k], w[k : k + r], w[k + r :], solver.stats()
 
     def values(self, theta: np.ndarray, names: Sequence[str]) -> dict[str, float]:
         """The parameters ``names`` (of :attr:`free`) of the scaled ``theta``, in their units."""
@@ -620,8 +644,10 @@ def fit_pendulum(
     subset selection then judges each estimate on that sum: a parameter the fixed ones' errors leave undetermined
     is fixed at its prior value (and its own uncertainty considered) like one the noise leaves undetermined.
 
-    A solve that stops at the iteration limit: one that leaves a parameter poorly identifiable drops it, as any
-    solve does; the last one (every free parameter identifiable) is accepted when :func:`_stalled_at_minimum` shows
+    Each subset's first solve is a scout of at most :data:`SCOUT_ITERATIONS`: judged at its last iterate, it drops
+    the parameter it shows to be poorly identifiable, or, all identifiable, goes on from that iterate as a full
+    solve. A solve that stops at the iteration limit: one that leaves a parameter poorly identifiable drops it, as
+    any solve does; the last one (every free parameter identifiable) is accepted when :func:`_stalled_at_minimum` shows
     its iterate to be a minimum (the hysteresis's kink inside a sample interval stalls IPOPT there), and otherwise
     restarts, from the stalled estimates and then from the prior, each from the release CVODES simulates at those
     parameters; still stalled, the fit fails (ResultError). :attr:`PendulumFit.convergence` says which.
@@ -677,11 +703,12 @@ def fit_pendulum(
     states = problem.states_guess
     convergence = "converged"
     restarts = ["the stalled estimates", "the prior"]
-    for _ in range(len(candidates) + len(restarts)):
+    scouting = True  # each subset's first solve: at most SCOUT_ITERATIONS
+    for _ in range(2 * len(candidates) + len(restarts)):
         fixed = [name for name in candidates if name not in free]
         for name in fixed:
             theta[candidates.index(name)] = problem.theta0[candidates.index(name)]
-        theta, releases, states, stats = problem.solve(theta, releases, states, fixed)
+        theta, releases, states, stats = problem.solve(theta, releases, states, fixed, scout=scouting)
         iterations += int(stats.get("iter_count", 0))
         converged = bool(stats.get("success", False))
         if not converged and stats.get("return_status") != "Maximum_Iterations_Exceeded":
@@ -713,6 +740,9 @@ def fit_pendulum(
         if worst is None:
             if converged:
                 break
+            if scouting:  # every free parameter identifiable: the same solve goes on from its iterate
+                scouting = False
+                continue
             at = _fitted(prior, problem.values(theta, free), "fit")
             stalled = _stalled_at_minimum(
                 problem,
@@ -744,6 +774,7 @@ def fit_pendulum(
         # along it) is judged at its last iterate: the covariance says which direction, and the refit without it
         # must converge.
         flagged.append(worst)
+        scouting = True
         free.remove(worst.name)
         if not free:
             raise ResultError("no parameter is identifiable from this pendulum record")

@@ -98,3 +98,19 @@ def test_the_sweep_subject_whose_fit_stalled_at_the_kink_now_reports_estimates_h
     assert {e.name for e in leg_estimates} == {"r2", "I2"}
     for e in leg_estimates:
         assert e.low <= true_values[e.name] <= e.high, (e.name, e.low, true_values[e.name], e.high)
+
+
+def test_a_scouted_subset_goes_on_to_the_minimum_one_uninterrupted_solve_reaches(short_problem, monkeypatch):
+    """A subset's first solve stops after SCOUT_ITERATIONS; when every parameter is identifiable there, the same
+    solve goes on from its iterate, and the fit ends where one solve of up to MAX_ITERATIONS ends (to a thousandth
+    of each standard error)."""
+    prior, record = short_problem
+    monkeypatch.setattr(pendulum, "SCOUT_ITERATIONS", 2)
+    scouted = fit_pendulum(record, prior, candidates=FREE, uncertainty=None)
+    monkeypatch.setattr(pendulum, "SCOUT_ITERATIONS", pendulum.MAX_ITERATIONS)
+    single = fit_pendulum(record, prior, candidates=FREE, uncertainty=None)
+    assert scouted.convergence == single.convergence == "converged"
+    assert scouted.iterations > 2
+    for a, b in zip(scouted.statistics.estimates, single.statistics.estimates, strict=True):
+        assert a.name == b.name
+        assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
