@@ -99,9 +99,17 @@ was 3.0 to 3.3 times the collocation's)."""
 SCOUT_ITERATIONS = 20
 """IPOPT iterations of a subset's first solve (:func:`fit_pendulum`). A solve with a parameter the record does not
 determine crawls along it (subject 1 of the end-to-end sweep, every candidate free: 89 iterations, the residual
-sum of squares falling by 0.05 of the residual variance after the 10th); the covariance at the 20th iterate already names that parameter,
-which the subset selection drops. A solve whose every parameter is identifiable at its 20th iterate goes on from
-there for up to :data:`MAX_ITERATIONS`."""
+sum of squares falling by 0.05 of the residual variance after the 10th); the covariance at the 20th iterate, when
+that iterate is near its minimum (:data:`SCOUT_STEP`), already names that parameter, which the subset selection
+drops. A scout whose iterate is not near its minimum, or whose every parameter is identifiable there, goes on from
+that iterate for up to :data:`MAX_ITERATIONS`."""
+
+SCOUT_STEP = 1.0
+"""A scout's iterate is judged only when the Gauss-Newton step from it moves every estimate and release by at most
+this many standard errors (:func:`_gauss_newton_moves`): near its minimum. Farther, the covariance there would judge
+a parameter on an estimate still on its way (subjects 11 and 16 of the end-to-end sweep, steps of 11 standard
+errors, dropped ``alpha_a`` that the converged solve keeps; subject 608, 18, ended far from its minimum with two
+damper terms dropped), and the solve goes on from the iterate."""
 
 MAX_RATIO = 1e3
 """A fitted parameter stays below this multiple of its scale (:func:`candidate_scale`): a direction the data
@@ -644,11 +652,12 @@ def fit_pendulum(
     subset selection then judges each estimate on that sum: a parameter the fixed ones' errors leave undetermined
     is fixed at its prior value (and its own uncertainty considered) like one the noise leaves undetermined.
 
-    Each subset's first solve is a scout of at most :data:`SCOUT_ITERATIONS`: judged at its last iterate, it drops
-    the parameter it shows to be poorly identifiable, or, all identifiable, goes on from that iterate as a full
-    solve. A solve that stops at the iteration limit: one that leaves a parameter poorly identifiable drops it, as
-    any solve does; the last one (every free parameter identifiable) is accepted when :func:`_stalled_at_minimum` shows
-    its iterate to be a minimum (the hysteresis's kink inside a sample interval stalls IPOPT there), and otherwise
+    Each subset's first solve is a scout of at most :data:`SCOUT_ITERATIONS`: judged at its last iterate when that
+    is within :data:`SCOUT_STEP` standard errors of its minimum, it drops the parameter it shows to be poorly
+    identifiable; otherwise (or all identifiable) the solve goes on from that iterate. A solve that stops at the
+    iteration limit: one that leaves a parameter poorly identifiable drops it, as any solve does; the last one
+    (every free parameter identifiable) is accepted when :func:`_stalled_at_minimum` shows its iterate to be a
+    minimum (the hysteresis's kink inside a sample interval stalls IPOPT there), and otherwise
     restarts, from the stalled estimates and then from the prior, each from the release CVODES simulates at those
     parameters; still stalled, the fit fails (ResultError). :attr:`PendulumFit.convergence` says which.
 
@@ -716,12 +725,25 @@ def fit_pendulum(
                 f"the pendulum fit did not converge (IPOPT: {stats.get('return_status')}); "
                 "start from a prior closer to the device (--params, --height, --mass)"
             )
-        residuals, jacobian = problem.jacobian(theta, releases, states)
+        try:
+            residuals, jacobian = problem.jacobian(theta, releases, states)
+        except RuntimeError:  # the collocation equations' Jacobian is singular at the iterate (SuperLU)
+            if not scouting or converged:
+                raise
+            scouting = False  # a scout's iterate that cannot be judged: the solve goes on from it
+            continue
         columns = [candidates.index(name) for name in free] + [len(candidates) + j for j in range(len(record.runs))]
         names = [*free, *(f"release{run.number}" for run in record.runs)]
         values = np.concatenate([theta * problem.scale, releases])[columns]
         statistics = fit_statistics(names, values, jacobian[:, columns], residuals)
         noise_statistics = statistics
+        if (
+            scouting
+            and not converged
+            and not _gauss_newton_moves(residuals, jacobian[:, columns], statistics) <= SCOUT_STEP
+        ):
+            scouting = False  # a scout's iterate more than a standard error from its minimum: the solve goes on
+            continue
         if uncertainty is not None:  # judged with what the fixed parameters leave unknown
             estimated = problem.values(theta, free)
             if consider_problem is None:  # the parameters the fit may hold fixed do not change: one problem
@@ -806,6 +828,14 @@ def fit_pendulum(
     )
 
 
+def _gauss_newton_moves(residuals: np.ndarray, jacobian: np.ndarray, statistics: FitStatistics) -> float:
+    """The largest move of an estimate (or a release) by the Gauss-Newton step ``-J^+ r`` from the iterate, in its
+    standard errors in ``statistics``: how far the iterate is from the minimum of the linearized least squares."""
+    step = np.linalg.lstsq(jacobian, -residuals, rcond=None)[0]
+    std = np.array([e.std for e in statistics.estimates])
+    return float(np.max(np.abs(step) / std))
+
+
 def _stalled_at_minimum(
     problem: _Problem,
     params: ParameterSet,
@@ -828,9 +858,7 @@ def _stalled_at_minimum(
     simulated = problem.guess(params, releases)
     shot, _ = problem.residuals(np.concatenate([theta, releases, simulated]))
     disagreement = float(np.linalg.norm(np.array(shot).ravel() - residuals) / np.linalg.norm(residuals))
-    step = np.linalg.lstsq(jacobian, -residuals, rcond=None)[0]
-    std = np.array([e.std for e in statistics.estimates])
-    moved = float(np.max(np.abs(step) / std))
+    moved = _gauss_newton_moves(residuals, jacobian, statistics)
     log.info(
         "pendulum fit: stalled; simulation differs by %.3g of the residuals, Gauss-Newton step %.3g sd",
         disagreement,
