@@ -101,12 +101,14 @@ SCOUT_ITERATIONS = 20
 determine crawls along it (subject 1 of the end-to-end sweep, every candidate free: 89 iterations, the residual
 sum of squares falling by 0.05 of the residual variance after the 10th); the covariance at the 20th iterate, when
 that iterate is near its minimum (:data:`SCOUT_STEP`), already names that parameter, which the subset selection
-drops. A scout whose iterate is not near its minimum, or whose every parameter is identifiable there, goes on from
-that iterate for up to :data:`MAX_ITERATIONS`."""
+drops. When the scout's iterate is not near its minimum, when its collocation Jacobian is singular there (no
+covariance), or when every parameter is identifiable there, a full solve of up to :data:`MAX_ITERATIONS` starts
+from it (a fresh IPOPT run: its barrier and multipliers start again), so a subset may take 20 + 100 iterations."""
 
 SCOUT_STEP = 1.0
 """A scout's iterate is judged only when the Gauss-Newton step from it moves every estimate and release by at most
-this many standard errors (:func:`_gauss_newton_moves`): near its minimum. Farther, the covariance there would judge
+this many of its standard errors (the noise's, before any consider covariance; :func:`_gauss_newton_moves`): near
+its minimum. Farther, the covariance there would judge
 a parameter on an estimate still on its way (subjects 11 and 16 of the end-to-end sweep, steps of 11 standard
 errors, dropped ``alpha_a`` that the converged solve keeps; subject 608, 18, ended far from its minimum with two
 damper terms dropped), and the solve goes on from the iterate."""
@@ -653,8 +655,9 @@ def fit_pendulum(
     is fixed at its prior value (and its own uncertainty considered) like one the noise leaves undetermined.
 
     Each subset's first solve is a scout of at most :data:`SCOUT_ITERATIONS`: judged at its last iterate when that
-    is within :data:`SCOUT_STEP` standard errors of its minimum, it drops the parameter it shows to be poorly
-    identifiable; otherwise (or all identifiable) the solve goes on from that iterate. A solve that stops at the
+    is within :data:`SCOUT_STEP` of the noise's standard errors of its minimum, it drops the parameter it shows to be
+    poorly identifiable; otherwise (all identifiable there, or a singular collocation Jacobian) a full solve starts
+    from that iterate. A solve that stops at the
     iteration limit: one that leaves a parameter poorly identifiable drops it, as any solve does; the last one
     (every free parameter identifiable) is accepted when :func:`_stalled_at_minimum` shows its iterate to be a
     minimum (the hysteresis's kink inside a sample interval stalls IPOPT there), and otherwise
@@ -682,7 +685,7 @@ def fit_pendulum(
     InputError
         A record that is not a pendulum test, a voltage above the damper's v_max, an unknown candidate.
     ResultError
-        IPOPT fails, or no candidate is identifiable.
+        IPOPT fails, no candidate is identifiable, or the collocation equations are singular at the estimates.
     """
     if record.kind != "pendulum":
         raise InputError(f"{validate.quote(record.source)} is a {record.kind} record, not a pendulum test")
@@ -727,10 +730,15 @@ def fit_pendulum(
             )
         try:
             residuals, jacobian = problem.jacobian(theta, releases, states)
-        except RuntimeError:  # the collocation equations' Jacobian is singular at the iterate (SuperLU)
-            if not scouting or converged:
+        except RuntimeError as exc:  # SuperLU: the collocation equations' Jacobian is singular at the iterate
+            if "singular" not in str(exc):
                 raise
-            scouting = False  # a scout's iterate that cannot be judged: the solve goes on from it
+            if not scouting or converged:
+                raise ResultError(
+                    "the pendulum fit's collocation equations are singular at its last iterate (no covariance); "
+                    "start from a prior closer to the device (--params, --height, --mass)"
+                ) from None
+            scouting = False  # a scout's iterate that cannot be judged: a full solve starts from it
             continue
         columns = [candidates.index(name) for name in free] + [len(candidates) + j for j in range(len(record.runs))]
         names = [*free, *(f"release{run.number}" for run in record.runs)]
@@ -742,7 +750,7 @@ def fit_pendulum(
             and not converged
             and not _gauss_newton_moves(residuals, jacobian[:, columns], statistics) <= SCOUT_STEP
         ):
-            scouting = False  # a scout's iterate more than a standard error from its minimum: the solve goes on
+            scouting = False  # a scout's iterate more than a standard error from its minimum: a full solve from it
             continue
         if uncertainty is not None:  # judged with what the fixed parameters leave unknown
             estimated = problem.values(theta, free)
@@ -762,7 +770,7 @@ def fit_pendulum(
         if worst is None:
             if converged:
                 break
-            if scouting:  # every free parameter identifiable: the same solve goes on from its iterate
+            if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
                 scouting = False
                 continue
             at = _fitted(prior, problem.values(theta, free), "fit")

@@ -8,6 +8,8 @@ estimates whose intervals hold its true leg.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -100,17 +102,101 @@ def test_the_sweep_subject_whose_fit_stalled_at_the_kink_now_reports_estimates_h
         assert e.low <= true_values[e.name] <= e.high, (e.name, e.low, true_values[e.name], e.high)
 
 
-def test_a_scouted_subset_goes_on_to_the_minimum_one_uninterrupted_solve_reaches(short_problem, monkeypatch):
-    """A subset's first solve stops after SCOUT_ITERATIONS; when every parameter is identifiable there, the same
-    solve goes on from its iterate, and the fit ends where one solve of up to MAX_ITERATIONS ends (to a thousandth
-    of each standard error)."""
+def _recorded_fit(record, prior, monkeypatch, candidates=FREE, **constants):
+    """fit_pendulum over ``candidates`` with the module's ``constants`` set, and each solve's (scout, iterations,
+    status)."""
+    for name, value in constants.items():
+        monkeypatch.setattr(pendulum, name, value)
+    solves = []
+    solve = _Problem.solve
+
+    def recorded(self, *args, **kwargs):
+        out = solve(self, *args, **kwargs)
+        solves.append((kwargs.get("scout", False), out[3]["iter_count"], out[3]["return_status"]))
+        return out
+
+    monkeypatch.setattr(_Problem, "solve", recorded)
+    fit = fit_pendulum(record, prior, candidates=candidates, uncertainty=None)
+    monkeypatch.setattr(_Problem, "solve", solve)
+    return fit, solves
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(short_problem):
+    """The fit over FREE with scouts as long as a full solve: one solve, converged."""
     prior, record = short_problem
-    monkeypatch.setattr(pendulum, "SCOUT_ITERATIONS", 2)
-    scouted = fit_pendulum(record, prior, candidates=FREE, uncertainty=None)
-    monkeypatch.setattr(pendulum, "SCOUT_ITERATIONS", pendulum.MAX_ITERATIONS)
-    single = fit_pendulum(record, prior, candidates=FREE, uncertainty=None)
-    assert scouted.convergence == single.convergence == "converged"
-    assert scouted.iterations > 2
-    for a, b in zip(scouted.statistics.estimates, single.statistics.estimates, strict=True):
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        fit, solves = _recorded_fit(record, prior, monkeypatch, SCOUT_ITERATIONS=pendulum.MAX_ITERATIONS)
+    assert len(solves) == 1 and solves[0][2] == "Solve_Succeeded", solves
+    return fit
+
+
+@pytest.mark.parametrize(
+    "step, judged",
+    [
+        (0.0, "not near its minimum: a full solve starts from the scout's iterate"),
+        (math.inf, "every parameter identifiable there"),
+    ],
+)
+def test_a_scout_stopped_early_hands_its_iterate_to_a_full_solve_that_ends_at_the_uninterrupted_minimum(
+    short_problem, uninterrupted, monkeypatch, step, judged
+):
+    """A scout stopped after 2 iterations, whichever way its iterate is judged (SCOUT_STEP 0: never near its minimum;
+    inf: always, and every parameter of FREE identifiable), is followed by one full solve, and the fit ends where one
+    uninterrupted solve ends (to a thousandth of each standard error)."""
+    prior, record = short_problem
+    fit, solves = _recorded_fit(record, prior, monkeypatch, SCOUT_ITERATIONS=2, SCOUT_STEP=step)
+    assert solves[0] == (True, 2, "Maximum_Iterations_Exceeded"), judged
+    assert [scout for scout, _, _ in solves[1:]] == [False] and solves[1][2] == "Solve_Succeeded", solves
+    assert fit.convergence == "converged" and fit.iterations == 2 + solves[1][1]
+    for a, b in zip(fit.statistics.estimates, uninterrupted.statistics.estimates, strict=True):
         assert a.name == b.name
+        assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
+
+
+def test_a_scout_whose_collocation_jacobian_is_singular_hands_its_iterate_to_a_full_solve(
+    short_problem, uninterrupted, monkeypatch
+):
+    """SuperLU's singular factor at a scout's iterate (no covariance there): a full solve starts from it; at a full
+    solve's estimates the same failure is a one-line ResultError."""
+    prior, record = short_problem
+    jacobian = _Problem.jacobian
+    calls = []
+
+    def singular_once(self, *args):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("Factor is exactly singular")
+        return jacobian(self, *args)
+
+    monkeypatch.setattr(_Problem, "jacobian", singular_once)
+    fit, solves = _recorded_fit(record, prior, monkeypatch, SCOUT_ITERATIONS=2)
+    assert [scout for scout, _, _ in solves] == [True, False]
+    for a, b in zip(fit.statistics.estimates, uninterrupted.statistics.estimates, strict=True):
+        assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
+
+    def always_singular(self, *args):
+        raise RuntimeError("Factor is exactly singular")
+
+    monkeypatch.setattr(_Problem, "jacobian", always_singular)
+    with pytest.raises(ResultError, match="singular at its last iterate") as info:
+        fit_pendulum(record, prior, candidates=FREE, uncertainty=None)
+    assert "\n" not in str(info.value)
+
+
+def test_a_scout_drops_a_parameter_only_from_an_iterate_near_its_minimum(short_problem, monkeypatch):
+    """With c0b a candidate too (a pendulum record never determines it): a scout trusted at any iterate (SCOUT_STEP
+    inf) drops it right after its 2 iterations; one never trusted (SCOUT_STEP 0) hands its iterate to a full solve,
+    which converges before c0b is dropped. Both end with c0b dropped and at the same estimates."""
+    prior, record = short_problem
+    candidates = (*FREE, "c0b")
+    trusted, trusted_solves = _recorded_fit(
+        record, prior, monkeypatch, candidates, SCOUT_ITERATIONS=2, SCOUT_STEP=math.inf
+    )
+    gated, gated_solves = _recorded_fit(record, prior, monkeypatch, candidates, SCOUT_ITERATIONS=2, SCOUT_STEP=0.0)
+    assert [e.name for e in trusted.poorly_identifiable] == [e.name for e in gated.poorly_identifiable] == ["c0b"]
+    assert [scout for scout, _, _ in trusted_solves[:2]] == [True, True], trusted_solves  # dropped at the scout
+    assert [scout for scout, _, _ in gated_solves[:3]] == [True, False, True], gated_solves  # after a full solve
+    assert gated_solves[1][2] == "Solve_Succeeded"
+    for a, b in zip(trusted.statistics.estimates, gated.statistics.estimates, strict=True):
         assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
