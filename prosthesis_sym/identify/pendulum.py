@@ -108,10 +108,9 @@ from it (a fresh IPOPT run: its barrier and multipliers start again), so a subse
 SCOUT_STEP = 1.0
 """A scout's iterate is judged only when the Gauss-Newton step from it moves every estimate and release by at most
 this many of its standard errors (the noise's, before any consider covariance; :func:`_gauss_newton_moves`): near
-its minimum. Farther, the covariance there would judge
-a parameter on an estimate still on its way (subjects 11 and 16 of the end-to-end sweep, steps of 11 standard
-errors, dropped ``alpha_a`` that the converged solve keeps; subject 608, 18, ended far from its minimum with two
-damper terms dropped), and the solve goes on from the iterate."""
+its minimum. Farther, the covariance there would judge a parameter on an estimate still on its way (subjects 11
+and 16 of the end-to-end sweep, steps of 11 standard errors, dropped ``alpha_a`` that the converged solve keeps;
+subject 608, 18, ended far from its minimum with two damper terms dropped), and a full solve starts from it."""
 
 MAX_RATIO = 1e3
 """A fitted parameter stays below this multiple of its scale (:func:`candidate_scale`): a direction the data
@@ -657,12 +656,12 @@ def fit_pendulum(
     Each subset's first solve is a scout of at most :data:`SCOUT_ITERATIONS`: judged at its last iterate when that
     is within :data:`SCOUT_STEP` of the noise's standard errors of its minimum, it drops the parameter it shows to be
     poorly identifiable; otherwise (all identifiable there, or a singular collocation Jacobian) a full solve starts
-    from that iterate. A solve that stops at the
-    iteration limit: one that leaves a parameter poorly identifiable drops it, as any solve does; the last one
-    (every free parameter identifiable) is accepted when :func:`_stalled_at_minimum` shows its iterate to be a
-    minimum (the hysteresis's kink inside a sample interval stalls IPOPT there), and otherwise
-    restarts, from the stalled estimates and then from the prior, each from the release CVODES simulates at those
-    parameters; still stalled, the fit fails (ResultError). :attr:`PendulumFit.convergence` says which.
+    from that iterate. A full solve that stops at the iteration limit: one that leaves a parameter poorly
+    identifiable drops it, as any solve does; the last one (every free parameter identifiable) is accepted when
+    :func:`_stalled_at_minimum` shows its iterate to be a minimum (the hysteresis's kink inside a sample interval
+    stalls IPOPT there), and otherwise restarts, from the stalled estimates and then from the prior, each from the
+    release CVODES simulates at those parameters; still stalled, the fit fails (ResultError).
+    :attr:`PendulumFit.convergence` says which.
 
     Parameters
     ----------
