@@ -15,7 +15,10 @@ library's fit (:func:`~prosthesis_sym.identify.pendulum.fit_pendulum`,
   (:data:`COVERAGE_TARGET`) for each parameter identified in at least :data:`JUDGED_FRACTION` of the converged
   fits (a coverage over a handful of fits says nothing); the rest are listed, not judged;
 - the bench's loops: the RMS of the fitted force minus the noise-free record's, over that run's peak
-  ``max |F|``, the worst run of each fit. Target: at most :data:`LOOP_TARGET_PERCENT`.
+  ``max |F|``, the worst run of each fit. Target: at most :data:`LOOP_TARGET_PERCENT`;
+- coverage with the profile likelihood (``identify --profile``): each record fitted again with ``profile=True``,
+  its intervals counted the same way, against the same band. The profile's CPU time is not part of the time
+  row (it is asked for, not the default); its refits and CPU time ride along in the summary.
 
 The records are built as the commands build them (the same simulation and :func:`with_noise` with the seed),
 without the CSV round trip (which rounds to 9 digits). BLAS may use more threads than one core: the CPU time
@@ -117,13 +120,27 @@ def _duration(record: Record) -> float:
     return float(sum(run.time[-1] - run.time[0] for run in record.runs))
 
 
-def _fit_one(experiment: str, fit, clean: Record, signal: str, truth_values, seed: int, noise: float, prior) -> dict:
+def _fit_one(
+    experiment: str, fit, clean: Record, signal: str, truth_values, seed: int, noise: float, prior, profile: bool
+) -> dict:
     """One seed's fit of the noisy ``clean`` record: its CPU time [s], whether it converged, per identified
-    parameter whether its 95 % interval holds the truth, the poorly identifiable ones, the bench's loop errors."""
+    parameter whether its 95 % interval holds the truth, the poorly identifiable ones, the bench's loop errors;
+    with ``profile``, under ``"profile"`` the same of the fit with the profile likelihood, and its refits."""
     record = with_noise(clean, noise, seed, [signal])
+    out = _fitted(experiment, fit, record, clean, truth_values, seed, prior, {})
+    if profile:
+        again = _fitted(experiment, fit, record, clean, truth_values, seed, prior, {"profile": True})
+        out["profile"] = {
+            key: again[key] for key in ("cpu_s", "converged", "covered", "poor", "refits") if key in again
+        }
+    return out
+
+
+def _fitted(experiment: str, fit, record: Record, clean: Record, truth_values, seed: int, prior, options) -> dict:
+    """One fit of ``record`` with ``options`` (the keywords of ``fit``), measured as :func:`_fit_one` says."""
     t0 = time.process_time()
     try:
-        result = fit(record, prior)
+        result = fit(record, prior, **options)
     except ResultError as exc:
         return {"seed": seed, "cpu_s": time.process_time() - t0, "converged": False, "failure": str(exc)}
     out = {
@@ -132,6 +149,7 @@ def _fit_one(experiment: str, fit, clean: Record, signal: str, truth_values, see
         "converged": True,
         "covered": {e.name: bool(e.low <= truth_values[e.name] <= e.high) for e in result.statistics.estimates},
         "poor": [e.name for e in result.poorly_identifiable],
+        "refits": result.profile_refits,
     }
     if experiment == "bench":
         true = [run.signals["force_N"] for run in clean.runs]
@@ -142,12 +160,13 @@ def _fit_one(experiment: str, fit, clean: Record, signal: str, truth_values, see
     return out
 
 
-def fits(experiment: str, seeds, noise: float = NOISE, **record) -> dict:
+def fits(experiment: str, seeds, noise: float = NOISE, profile: bool = True, **record) -> dict:
     """Fit the record of ``experiment`` (``"pendulum"`` or ``"bench"``) with the noise of every seed, here.
 
     The truth and the prior are the default device (``prior_parameters(None, None, None)``: what ``simulate``
     and ``identify`` take without ``--params``). ``record`` are the keywords of :func:`pendulum_record` or
-    :func:`bench_record` (a shorter record for the tests). Returns ``{"record": its runs, samples, duration [s]
+    :func:`bench_record` (a shorter record for the tests); ``profile``: each record fitted with the profile
+    likelihood too (:func:`_fit_one`). Returns ``{"record": its runs, samples, duration [s]
     and voltages [V], "candidates": the fit's, "fits": one dict per seed}``.
     """
     truth = prior_parameters(None, None, None)
@@ -169,7 +188,7 @@ def fits(experiment: str, seeds, noise: float = NOISE, **record) -> dict:
             "voltages": [run.voltage for run in clean.runs],
         },
         "candidates": list(candidates),
-        "fits": [_fit_one(experiment, fit, clean, signal, values, int(seed), noise, truth) for seed in seeds],
+        "fits": [_fit_one(experiment, fit, clean, signal, values, int(seed), noise, truth, profile) for seed in seeds],
     }
 
 
@@ -184,14 +203,7 @@ def summarize(experiment: str, measured: dict, noise: float = NOISE) -> dict:
     cpu = [f["cpu_s"] * RECORD_S / duration for f in trials]
     worst = int(np.argmax(cpu))
     converged = [f for f in trials if f["converged"]]
-    counts = {}
-    for name in measured["candidates"]:
-        identified = [f["covered"][name] for f in converged if name in f["covered"]]
-        counts[name] = {
-            "identified": len(identified),
-            "covered": sum(identified),
-            "poor": sum(name in f["poor"] for f in converged),
-        }
+    counts = _counts(measured["candidates"], converged)
     summary = {
         "experiment": experiment,
         "record": measured["record"],
@@ -206,7 +218,30 @@ def summarize(experiment: str, measured: dict, noise: float = NOISE) -> dict:
     if converged and "loop_error_percent" in converged[0]:
         summary["loop_error_percent"] = _range([f["loop_error_percent"] for f in converged])
         summary["loop_residual_percent"] = _range([f["loop_residual_percent"] for f in converged])
+    if all("profile" in f for f in trials):
+        profiled = [f["profile"] for f in trials]
+        ok = [f for f in profiled if f["converged"]]
+        summary["profile"] = {
+            "converged": len(ok),
+            "failures": [t["seed"] for t in trials if not t["profile"]["converged"]],
+            "parameters": _counts(measured["candidates"], ok),
+            "refits": _range([f["refits"] for f in ok]) if ok else None,
+            "cpu_per_record_s": _range([f["cpu_s"] * RECORD_S / duration for f in profiled]),
+        }
     return summary
+
+
+def _counts(candidates, converged) -> dict:
+    """Per candidate: the fits identifying it, those whose interval holds the truth, those keeping it at its prior."""
+    counts = {}
+    for name in candidates:
+        identified = [f["covered"][name] for f in converged if name in f["covered"]]
+        counts[name] = {
+            "identified": len(identified),
+            "covered": sum(identified),
+            "poor": sum(name in f["poor"] for f in converged),
+        }
+    return counts
 
 
 def _describe(summary: dict) -> str:
@@ -275,27 +310,30 @@ def _judged(summary: dict, counts: dict) -> bool:
     return counts["identified"] > 0 and counts["identified"] >= JUDGED_FRACTION * summary["converged"]
 
 
-def coverage_row(summary: dict) -> dict:
-    """The row of the 95 % intervals' coverage [%], one entry per candidate; the summary rides along."""
+def coverage_row(summary: dict, profile: bool = False) -> dict:
+    """The row of the 95 % intervals' coverage [%], one entry per candidate; the summary rides along. ``profile``:
+    the intervals of the fits with the profile likelihood (``summary["profile"]``)."""
     experiment = summary["experiment"]
+    counted = summary["profile"] if profile else summary
+    failures = [str(seed) for seed in counted["failures"]]
     entries = [
         _entry(
             f"fits converged, of {summary['fits']} seeds",
-            100 * summary["converged"] / summary["fits"],
+            100 * counted["converged"] / summary["fits"],
             repeats=summary["fits"],
-            note=f"{summary['converged']} of {summary['fits']}"
-            + (f"; failed: seeds {', '.join(summary['failures'])}" if summary["failures"] else ""),
+            note=f"{counted['converged']} of {summary['fits']}"
+            + (f"; failed: seeds {', '.join(failures)}" if failures else ""),
             qualifies=False,
         )
     ]
-    for name, c in summary["parameters"].items():
+    for name, c in counted["parameters"].items():
         n, k = c["identified"], c["covered"]
         poor = f"poorly identifiable in {_fits(c['poor'])}"
         if n == 0:
             entries.append(_entry(f"{name}: never identified", None, note=poor, qualifies=False, label=name))
             continue
         low, high = _binomial_interval(k, n)
-        judged = _judged(summary, c)
+        judged = _judged(counted, c)
         note = (
             f"{k} of {n} intervals hold the truth (exact 95 % interval of the coverage {100 * low:.0f} – "
             f"{100 * high:.0f} %); {poor}" + ("" if judged else "; not judged: identified in too few fits")
@@ -304,9 +342,10 @@ def coverage_row(summary: dict) -> dict:
             _entry(f"{name}: identified in {_fits(n)}", 100 * k / n, repeats=n, note=note, qualifies=judged, label=name)
         )
     low, high = COVERAGE_TARGET
-    return {
-        "id": f"k_{experiment}_coverage",
-        "title": f"(k) identification, {_LABEL[experiment]}: 95 % intervals holding the truth",
+    row = {
+        "id": f"k_{experiment}_coverage" + ("_profile" if profile else ""),
+        "title": f"(k) identification, {_LABEL[experiment]}: 95 % intervals holding the truth"
+        + (", with the profile likelihood (--profile)" if profile else ""),
         "unit": "%",
         "better": "higher",
         "target": [low, high],
@@ -314,8 +353,10 @@ def coverage_row(summary: dict) -> dict:
         f"{100 * JUDGED_FRACTION:g} % of the converged fits ({_describe(summary)}, seeds "
         f"{summary['seeds'][0]} to {summary['seeds'][1]})",
         "entries": entries,
-        "identification": summary,
     }
+    if not profile:
+        row["identification"] = summary
+    return row
 
 
 def loop_row(summary: dict) -> dict:
@@ -354,6 +395,7 @@ def loop_row(summary: dict) -> dict:
 def rows(pendulum: dict, bench: dict) -> list[dict]:
     """The step's rows from the two summaries."""
     out = [time_row(pendulum), coverage_row(pendulum), time_row(bench), coverage_row(bench)]
+    out += [coverage_row(summary, profile=True) for summary in (pendulum, bench) if "profile" in summary]
     if "loop_error_percent" in bench:
         out.append(loop_row(bench))
     return out
@@ -397,13 +439,8 @@ def coverage_table(summary: dict) -> str:
     lines = [
         f"{_LABEL[summary['experiment']]}: seeds {summary['seeds'][0]} to {summary['seeds'][1]} of the default "
         f"record ({_describe(summary)}), {summary['converged']} of {summary['fits']} fits converged",
-        f"{'parameter':<10} {'identified':>10} {'truth inside':>13} {'coverage':>9} {'poorly identifiable':>20}",
+        *_count_lines(summary),
     ]
-    for name, c in summary["parameters"].items():
-        n, k = c["identified"], c["covered"]
-        coverage = f"{100 * k / n:7.1f} %" if n else f"{'-':>9}"
-        mark = "" if n == 0 or _judged(summary, c) else "  (not judged)"
-        lines.append(f"{name:<10} {n:>10} {k:>13} {coverage} {c['poor']:>20}{mark}")
     for seed, reason in summary["failures"].items():
         lines.append(f"seed {seed} failed: {reason}")
     lines.append(
@@ -416,7 +453,30 @@ def coverage_table(summary: dict) -> str:
             f"fitted minus true loop, RMS over the run's peak force (worst run of each fit): median {e['median']:.2f} %, "
             f"worst {e['max']:.2f} %"
         )
+    if "profile" in summary:
+        p = summary["profile"]
+        refits, t = p["refits"], p["cpu_per_record_s"]
+        lines.append(
+            f"with the profile likelihood (--profile): {p['converged']} of {summary['fits']} fits converged"
+            + (f" (failed: seeds {', '.join(map(str, p['failures']))})" if p["failures"] else "")
+        )
+        lines += _count_lines(p)
+        if refits is not None:
+            lines.append(
+                f"refits per fit: median {refits['median']:g}, {refits['min']:g} to {refits['max']:g}; CPU time per "
+                f"fit per {RECORD_S:g} s of record: median {t['median']:.2f} s, slowest {t['max']:.2f} s"
+            )
     return "\n".join(lines) + "\n"
+
+
+def _count_lines(counted: dict) -> list[str]:
+    lines = [f"{'parameter':<10} {'identified':>10} {'truth inside':>13} {'coverage':>9} {'poorly identifiable':>20}"]
+    for name, c in counted["parameters"].items():
+        n, k = c["identified"], c["covered"]
+        coverage = f"{100 * k / n:7.1f} %" if n else f"{'-':>9}"
+        mark = "" if n == 0 or _judged(counted, c) else "  (not judged)"
+        lines.append(f"{name:<10} {n:>10} {k:>13} {coverage} {c['poor']:>20}{mark}")
+    return lines
 
 
 def main(argv=None) -> int:

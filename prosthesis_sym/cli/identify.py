@@ -36,8 +36,8 @@ def register(sub) -> None:
         description="Nonlinear least squares of a pendulum-test record (Radau collocation, IPOPT: the knee's "
         "friction, the shank, the damper's off-state and voltage terms) or of a damper bench-test record (Radau "
         "collocation interval by interval, trust-region least squares: the modified Bouc-Wen parameters): "
-        "estimates with 95 % intervals from the Gauss-Newton covariance (a bench test with --profile: from the "
-        "profile likelihood where the model is not quadratic); poorly identifiable parameters are "
+        "estimates with 95 % intervals from the Gauss-Newton covariance (with --profile: from the profile "
+        "likelihood where the model is not quadratic); poorly identifiable parameters are "
         "kept at their prior values and named. Writes a parameter file the other commands read (--params).",
     )
     parser.add_argument(
@@ -58,8 +58,8 @@ def register(sub) -> None:
     parser.add_argument(
         "--profile",
         action="store_true",
-        help="a bench test: judge each interval's ends by the profile likelihood (refits with the parameter "
-        "held) and replace those where the model is not quadratic (about 10 to 20 refits, each about a fit)",
+        help="judge each interval's ends by the profile likelihood (refits with the parameter held) and replace "
+        "those where the model is not quadratic (about 10 to 20 refits, each a few IPOPT iterations to a fit)",
     )
     add_json_option(parser, "the estimates, intervals, correlations and fitted series")
     parser.add_argument(
@@ -95,11 +95,6 @@ def run_identify(args) -> int:
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
     kind = _kind(args.record)
-    if args.profile and kind != "bench":
-        raise InputError(
-            "--profile is for a damper bench test: a pendulum test's intervals carry the device's tolerances "
-            "(a consider covariance), which a profile of the noise's likelihood does not"
-        )
     record = read_record(args.record, kind)
     prior = prior_parameters(args.params, args.height, args.mass)
     fit: PendulumFit | BenchFit
@@ -110,7 +105,7 @@ def run_identify(args) -> int:
     else:
         from ..identify.pendulum import fit_pendulum
 
-        fit = fit_pendulum(record, prior)
+        fit = fit_pendulum(record, prior, profile=args.profile)
     validate.finite_result("the identified parameters", [e.value for e in fit.statistics.estimates])
     from ..files import write_atomic
 

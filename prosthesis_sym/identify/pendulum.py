@@ -29,6 +29,7 @@ No SymPy here.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import time
@@ -45,8 +46,9 @@ from ..parameters import DAMPER_TOLERANCE_GROUPS, PLAUSIBLE, DamperParams, LegPa
 from ..runtime.functions import load_function
 from ..simulate.pendulum import pendulum_states
 from .collocation import radau_defects
+from .profile import ProfileEnd, profile_end, with_profile
 from .records import Record
-from .statistics import Estimate, FitStatistics, fit_statistics, with_consider
+from .statistics import Z95, Estimate, FitStatistics, fit_statistics, with_consider
 
 __all__ = [
     "CANDIDATES",
@@ -301,6 +303,8 @@ class PendulumFit:
         ``"converged"``, or how a last solve that stopped at the iteration limit was recovered
         (:func:`fit_pendulum`, "A solve that stops at the iteration limit"): a restart that converged, or an iterate
         shown to be at a minimum.
+    profile_refits : int
+        Refits of the profile likelihood (``profile=True``, :func:`_profiled`); 0 without it.
     """
 
     params: ParameterSet
@@ -315,6 +319,7 @@ class PendulumFit:
     seconds: float
     considered: tuple[str, ...] = ()
     convergence: str = "converged"
+    profile_refits: int = 0
 
 
 @dataclass(frozen=True)
@@ -644,6 +649,7 @@ def fit_pendulum(
     prior: ParameterSet,
     candidates: Sequence[str] = CANDIDATES,
     uncertainty: Uncertainty | None | str = "device",
+    profile: bool = False,
 ) -> PendulumFit:
     """Identify ``candidates`` from a pendulum record, starting from (and fixing the rest at) ``prior``.
 
@@ -674,6 +680,12 @@ def fit_pendulum(
     uncertainty : Uncertainty, None or "device"
         The fixed parameters' uncertainty; ``"device"`` (the default): the prior's device file's tolerances
         (:func:`device_uncertainty`; none without a device); None: the intervals given the fixed values.
+    profile : bool
+        Judge each interval's ends by the profile likelihood of the noise (:mod:`.profile`, ``identify
+        --profile``; a refit per end at least) and replace those where the model is not quadratic, with the
+        fixed parameters' uncertainty added to the profiled end as the consider covariance adds it
+        (:func:`_profiled`); a parameter whose profile does not close a 95 % interval is poorly identifiable,
+        fixed at its prior, and the rest refitted.
 
     Returns
     -------
@@ -715,6 +727,7 @@ def fit_pendulum(
     convergence = "converged"
     restarts = ["the stalled estimates", "the prior"]
     scouting = True  # each subset's first solve: at most SCOUT_ITERATIONS
+    profile_refits = 0
     for _ in range(2 * len(candidates) + len(restarts)):
         fixed = [name for name in candidates if name not in free]
         for name in fixed:
@@ -767,38 +780,53 @@ def fit_pendulum(
         else:
             worst = statistics.worst_unidentifiable(free)
         if worst is None:
-            if converged:
-                break
-            if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
-                scouting = False
-                continue
-            at = _fitted(prior, problem.values(theta, free), "fit")
-            stalled = _stalled_at_minimum(
-                problem,
-                at,
-                theta,
-                releases,
-                residuals,
-                jacobian[:, columns],
-                noise_statistics,
-            )
-            if stalled is not None:
-                convergence = stalled
-                break
-            if not restarts:
-                raise ResultError(
-                    f"the pendulum fit did not converge in {MAX_ITERATIONS} IPOPT iterations, nor from two restarts: "
-                    "its estimates are not reported (a prior far from the device: --params, --height, --mass)"
+            if not converged:
+                if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
+                    scouting = False
+                    continue
+                at = _fitted(prior, problem.values(theta, free), "fit")
+                stalled = _stalled_at_minimum(
+                    problem,
+                    at,
+                    theta,
+                    releases,
+                    residuals,
+                    jacobian[:, columns],
+                    noise_statistics,
                 )
-            start_from = restarts.pop(0)
-            if start_from == "the prior":  # every candidate at its prior value: the prior itself
-                theta, at = problem.theta0.copy(), prior
-            states = problem.guess(at, releases)
-            convergence = (
-                f"converged from a restart at {start_from} (a solve had stopped at {MAX_ITERATIONS} iterations)"
-            )
-            log.info("pendulum fit: stopped at the iteration limit; restarting from %s", start_from)
-            continue
+                if stalled is None:
+                    if not restarts:
+                        raise ResultError(
+                            f"the pendulum fit did not converge in {MAX_ITERATIONS} IPOPT iterations, nor from two "
+                            "restarts: its estimates are not reported (a prior far from the device: --params, "
+                            "--height, --mass)"
+                        )
+                    start_from = restarts.pop(0)
+                    if start_from == "the prior":  # every candidate at its prior value: the prior itself
+                        theta, at = problem.theta0.copy(), prior
+                    states = problem.guess(at, releases)
+                    convergence = (
+                        f"converged from a restart at {start_from} (a solve had stopped at {MAX_ITERATIONS} iterations)"
+                    )
+                    log.info("pendulum fit: stopped at the iteration limit; restarting from %s", start_from)
+                    continue
+                convergence = stalled
+            if not profile:
+                break
+            try:
+                statistics, refits = _profiled(
+                    problem, candidates, free, (theta, releases, states), noise_statistics, statistics, residuals
+                )
+            except _BetterMinimum as better:  # the solve stopped at a local minimum: a full solve from the refit's
+                profile_refits += better.refits
+                theta, releases, states = better.optimum
+                scouting = False
+                log.info("pendulum fit: a profile refit found a lower minimum; a full solve starts from it")
+                continue
+            profile_refits += refits
+            worst = statistics.worst_unidentifiable(free)
+            if worst is None:
+                break
         # A solve stopped by the iteration limit with a direction the data do not determine (IPOPT wanders
         # along it) is judged at its last iterate: the covariance says which direction, and the refit without it
         # must converge.
@@ -832,7 +860,105 @@ def fit_pendulum(
         seconds=time.perf_counter() - start,
         considered=considered,
         convergence=convergence,
+        profile_refits=profile_refits,
     )
+
+
+BETTER_MINIMUM = 0.01
+"""A profile refit whose likelihood-ratio statistic ``(S_i(v) - S) / s^2`` is below ``-BETTER_MINIMUM`` has found
+a lower minimum than the fit's (IPOPT's tolerance puts the optimum's own statistic within 1e-6 of 0)."""
+
+
+class _BetterMinimum(Exception):
+    """A profile refit below the fit's optimum (:data:`BETTER_MINIMUM`): its iterate, and the refits so far."""
+
+    def __init__(self, optimum: tuple[np.ndarray, np.ndarray, np.ndarray], refits: int):
+        super().__init__("a profile refit found a lower minimum")
+        self.optimum, self.refits = optimum, refits
+
+
+def _profiled(
+    problem: _Problem,
+    candidates: Sequence[str],
+    free: Sequence[str],
+    optimum: tuple[np.ndarray, np.ndarray, np.ndarray],
+    noise: FitStatistics,
+    total: FitStatistics,
+    residuals: np.ndarray,
+) -> tuple[FitStatistics, int]:
+    """``total`` (the statistics of ``free`` and the runs' releases, the noise's ``noise`` with any consider
+    covariance added) with the profile likelihood's interval of each free parameter where the model is not
+    quadratic about the estimate (:mod:`.profile`), and the refits it took.
+
+    A refit holds the parameter at ``v`` and refits every other free parameter and the releases (IPOPT, every
+    state free) from the quadratic model's conditional optimum ``z + C e_i (v - theta_i) / sigma_i^2``, ``C`` the
+    noise's covariance, and the collocation states of the ``optimum`` (scaled parameters, releases [rad],
+    states), in at most :data:`SCOUT_ITERATIONS` IPOPT iterations: from there a refit converges in 6 to 8 on
+    the default record, and one that does not stalls (at the hysteresis's kink: 100 iterations to the limit on
+    two refits of seed 19, 4 s each). A refit IPOPT does not solve within them leaves that end the Gauss-Newton
+    one. The profile is the noise's likelihood, given the fixed parameters' values. Where the intervals carry
+    their uncertainty too (``total`` not ``noise``), it is added to a profiled end as the consider covariance
+    adds it to a Gauss-Newton one, in quadrature: the end's distance from the estimate becomes
+    ``sqrt(d^2 + Z95^2 (sigma_total^2 - sigma_noise^2))``, ``d`` the profile's distance. That is exact for a
+    quadratic model and to first order in the fixed parameters' errors otherwise; a likelihood that carries the
+    device's prior for them is not built.
+
+    Raises
+    ------
+    _BetterMinimum
+        A refit's residual sum of squares is below the optimum's: the fit stopped at a local minimum (seed 26 of
+        the default record: the refit of ``I2`` at its Gauss-Newton end, 14 below in the statistic). The fit then
+        solves again from the refit's iterate, every free parameter free.
+    """
+    theta, releases, states = optimum
+    fixed = [name for name in candidates if name not in free]
+    columns = [candidates.index(name) for name in free]
+    units = np.concatenate([problem.scale[columns], np.ones(releases.size)])  # each unknown's unit per scaled value
+    best = float(residuals @ residuals)
+    variance = best / max(residuals.size - len(noise.estimates), 1)
+    refits = 0
+    estimates = list(total.estimates)
+
+    def profile(v: float, i: int, j: int) -> float:
+        nonlocal refits
+        refits += 1
+        e = noise.estimates[j]
+        step = noise.covariance[:, j] * (v - e.value) / e.std**2 / units
+        held = theta.copy()
+        held[columns] += step[: len(free)]
+        held = np.clip(held, problem.lbx[: len(candidates)], problem.ubx[: len(candidates)])
+        held[i] = v / problem.scale[i]
+        t, r0, w, stats = problem.solve(held, releases + step[len(free) :], states, [*fixed, candidates[i]], scout=True)
+        if not stats.get("success", False):
+            return math.nan
+        r = np.array(problem.residuals(np.concatenate([t, r0, w]))[0]).ravel()
+        total = float(r @ r)
+        if (total - best) / variance < -BETTER_MINIMUM:
+            raise _BetterMinimum((t, r0, w), refits)
+        return total
+
+    for j, name in enumerate(free):
+        i = candidates.index(name)
+        e = noise.estimates[j]
+        held = functools.partial(profile, i=i, j=j)
+        ends = (
+            profile_end(held, e.value, start, bound * problem.scale[i], best, variance)
+            for start, bound in ((e.low, problem.lbx[i]), (e.high, problem.ubx[i]))
+        )
+        extra = max(total.estimates[j].std ** 2 - e.std**2, 0.0)
+        low, high = (_with_consider(end, e.value, extra) for end in ends)
+        estimates[j] = with_profile(total.estimates[j], low, high)
+    return dataclasses.replace(total, estimates=tuple(estimates)), refits
+
+
+def _with_consider(end: ProfileEnd | None, value: float, extra: float) -> ProfileEnd | None:
+    """A profiled ``end`` of the estimate ``value`` with the consider variance ``extra`` [unit^2] added in
+    quadrature (:func:`_profiled`); a quadratic end (the consider's Gauss-Newton end stays), a bound, an unbounded
+    end and no end are left as they are."""
+    if end is None or end.quadratic or end.at_bound or not math.isfinite(end.value) or extra == 0.0:
+        return end
+    distance = end.value - value
+    return dataclasses.replace(end, value=value + math.copysign(math.sqrt(distance**2 + Z95**2 * extra), distance))
 
 
 def _gauss_newton_moves(residuals: np.ndarray, jacobian: np.ndarray, statistics: FitStatistics) -> float:

@@ -136,9 +136,21 @@ def test_identify_profile_prints_and_writes_which_intervals_are_the_profile_like
     assert sorted(n for n in identified.names if identified.interval(n) == "profile") == sorted(profiled)
 
 
-def test_identify_profile_of_a_pendulum_record_is_one_line_and_exit_2(record_text, tmp_path, cli):
+def test_identify_profile_of_a_pendulum_record_reports_its_refits_and_writes_each_intervals_source(
+    record_text, tmp_path, cli
+):
+    from prosthesis_sym.identify.fitfile import read_identified
+
     path = tmp_path / "rec.csv"
     path.write_text(record_text)
-    result = cli("identify", str(path), "--out", str(tmp_path / "fit.toml"), "--profile")
-    assert result.code == 2 and len(result.err.strip().splitlines()) == 1 and "--profile" in result.err, result.err
-    assert not (tmp_path / "fit.toml").exists()
+    out = tmp_path / "fit.toml"
+    result = cli("identify", str(path), "--out", str(out), "--profile")
+    assert result.code == 0, result.err
+    line = next(line for line in result.out.splitlines() if line.startswith("profile likelihood:"))
+    refits = int(line.split(":")[1].split()[0])
+    identified = read_identified(out)
+    assert refits >= 2 * len(identified.names)  # a refit at each Gauss-Newton end at least
+    profiled = line.split(": ")[-1].split(", ")
+    assert sorted(n for n in identified.names if identified.interval(n) == "profile") == sorted(
+        name for name in profiled if name != "none"
+    )

@@ -125,14 +125,38 @@ def test_time_and_loop_verdicts_follow_the_numbers(rows):
 
 def test_coverage_table_states_each_parameters_counts_and_judges_as_the_row_does(summaries):
     for experiment, s in summaries.items():
-        lines = row_identify.coverage_table(s).splitlines()
+        table = row_identify.coverage_table(s).splitlines()
+        split = next(i for i, line in enumerate(table) if line.startswith("with the profile likelihood"))
+        lines, profiled = table[:split], table[split:]
         assert f"{s['converged']} of {s['fits']} fits converged" in lines[0]
-        for name, c in s["parameters"].items():
-            line = next(line for line in lines if line.split()[0] == name)
-            assert line.split()[1:3] == [str(c["identified"]), str(c["covered"])], line
-            assert line.endswith("(not judged)") == (c["identified"] > 0 and not row_identify._judged(s, c)), line
+        assert f"{s['profile']['converged']} of {s['fits']} fits converged" in profiled[0]
+        for part, counted in ((lines, s), (profiled, s["profile"])):
+            for name, c in counted["parameters"].items():
+                line = next(line for line in part if line.split()[0] == name)
+                assert line.split()[1:3] == [str(c["identified"]), str(c["covered"])], line
+                judged = c["identified"] > 0 and not row_identify._judged(counted, c)
+                assert line.endswith("(not judged)") == judged, line
         assert sum(line.startswith("seed ") for line in lines) == s["fits"] - s["converged"]
         assert ("fitted minus true loop" in lines[-1]) == (experiment == "bench")
+        assert profiled[-1].startswith("refits per fit") == (s["profile"]["converged"] > 0)
+
+
+@pytest.mark.parametrize("experiment", sorted(SHORT))
+def test_the_profile_counts_add_up_and_its_row_is_their_coverage(summaries, rows, experiment):
+    s, p = summaries[experiment], summaries[experiment]["profile"]
+    assert p["converged"] + len(p["failures"]) == s["fits"]
+    for name, c in p["parameters"].items():
+        assert c["identified"] + c["poor"] == p["converged"], name
+        assert 0 <= c["covered"] <= c["identified"], name
+    assert p["refits"]["min"] >= 2  # each fit refits at least at its first parameter's two Gauss-Newton ends
+    row = next(r for r in rows if r["id"] == f"k_{experiment}_coverage_profile")
+    assert "identification" not in row  # the summary rides along once, on the Gauss-Newton row
+    by_label = {e["label"]: e for e in row["entries"] if "label" in e}
+    for name, c in p["parameters"].items():
+        if c["identified"]:
+            assert by_label[name]["median"] == pytest.approx(100 * c["covered"] / c["identified"])
+        else:
+            assert by_label[name]["median"] is None
 
 
 def test_the_table_is_read_back_from_the_rows_results_json_holds(rows, summaries, tmp_path, monkeypatch, capsys):
