@@ -89,7 +89,8 @@ JUDGED_FRACTION = 0.5
 converged fits."""
 
 WORKERS = 1
-"""Processes of the step: one fits the 100 records in about five minutes on an idle machine."""
+"""Processes of the step: one fits the 100 records in about five minutes on an idle machine, and again with the
+profile likelihood in about ten more."""
 ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """The workers' environment: with BLAS's threads (numpy's, scipy's and CasADi's OpenBLAS, gomp) the CPU time of
 a fit was 30 % larger on an idle two-core machine, and is not one core's."""

@@ -294,15 +294,15 @@ class PendulumFit:
         Per run: the samples [s], the recorded and the fitted knee angle [rad].
     voltages : tuple of float [V]
     iterations : int
-        IPOPT iterations over all rounds.
+        IPOPT iterations of the fit's solves over all rounds (not of the profile's refits: :attr:`profile_refits`).
     seconds : float [s]
-        Wall time of the identification (all rounds, covariance included).
+        Wall time of the identification (all rounds, covariance and profile included).
     considered : tuple of str
         The fixed parameters whose uncertainty the intervals carry.
     convergence : str
         ``"converged"``, or how a last solve that stopped at the iteration limit was recovered
         (:func:`fit_pendulum`, "A solve that stops at the iteration limit"): a restart that converged, or an iterate
-        shown to be at a minimum.
+        shown to be at a minimum, or a full solve from a profile refit's lower minimum (``profile=True``).
     profile_refits : int
         Refits of the profile likelihood (``profile=True``, :func:`_profiled`); 0 without it.
     """
@@ -685,7 +685,8 @@ def fit_pendulum(
         --profile``; a refit per end at least) and replace those where the model is not quadratic, with the
         fixed parameters' uncertainty added to the profiled end as the consider covariance adds it
         (:func:`_profiled`); a parameter whose profile does not close a 95 % interval is poorly identifiable,
-        fixed at its prior, and the rest refitted.
+        fixed at its prior, and the rest refitted; a refit below the fit's optimum (:data:`BETTER_MINIMUM`)
+        starts a full solve from its iterate, the fit having stopped at a local minimum.
 
     Returns
     -------
@@ -728,7 +729,8 @@ def fit_pendulum(
     restarts = ["the stalled estimates", "the prior"]
     scouting = True  # each subset's first solve: at most SCOUT_ITERATIONS
     profile_refits = 0
-    for _ in range(2 * len(candidates) + len(restarts)):
+    lower_minima = 0  # full solves started from a profile refit below the optimum
+    for _ in range(2 * len(candidates) + len(restarts) + MAX_LOWER_MINIMA):
         fixed = [name for name in candidates if name not in free]
         for name in fixed:
             theta[candidates.index(name)] = problem.theta0[candidates.index(name)]
@@ -819,14 +821,22 @@ def fit_pendulum(
                 )
             except _BetterMinimum as better:  # the solve stopped at a local minimum: a full solve from the refit's
                 profile_refits += better.refits
+                lower_minima += 1
+                if lower_minima > MAX_LOWER_MINIMA:
+                    raise ResultError(
+                        f"the pendulum fit's profile found a lower minimum {lower_minima} times: the least squares "
+                        "has several minima here and its estimates are not reported"
+                    ) from None
                 theta, releases, states = better.optimum
                 scouting = False
+                convergence = "converged from a profile refit's lower minimum"
                 log.info("pendulum fit: a profile refit found a lower minimum; a full solve starts from it")
                 continue
             profile_refits += refits
             worst = statistics.worst_unidentifiable(free)
             if worst is None:
                 break
+            convergence = "converged"  # the next subset's solves say how it converged
         # A solve stopped by the iteration limit with a direction the data do not determine (IPOPT wanders
         # along it) is judged at its last iterate: the covariance says which direction, and the refit without it
         # must converge.
@@ -839,6 +849,8 @@ def fit_pendulum(
         current = problem.values(theta, free)
         states = problem.guess(_fitted(prior, current, "fit"), releases)
         log.info("pendulum fit: %s poorly identifiable (%s); refitting without it", worst.name, worst.reason)
+    else:  # every pass used (each subset's two solves, the restarts, the lower minima): never reached, by the count
+        raise ResultError("the pendulum fit did not settle on a subset of identifiable parameters")
     estimates = {e.name: e.value for e in statistics.estimates if e.name in free}
     params = _fitted(prior, estimates, "identified")
     predicted = []
@@ -867,6 +879,8 @@ def fit_pendulum(
 BETTER_MINIMUM = 0.01
 """A profile refit whose likelihood-ratio statistic ``(S_i(v) - S) / s^2`` is below ``-BETTER_MINIMUM`` has found
 a lower minimum than the fit's (IPOPT's tolerance puts the optimum's own statistic within 1e-6 of 0)."""
+MAX_LOWER_MINIMA = 2
+"""Full solves a fit starts from profile refits below its optimum; one more and the fit fails (ResultError)."""
 
 
 class _BetterMinimum(Exception):
@@ -903,12 +917,14 @@ def _profiled(
     quadratic model and to first order in the fixed parameters' errors otherwise; a likelihood that carries the
     device's prior for them is not built.
 
+    ``v`` is in the parameter's unit, ``S`` and ``s^2`` (from ``residuals`` [rad]) in rad^2.
+
     Raises
     ------
     _BetterMinimum
-        A refit's residual sum of squares is below the optimum's: the fit stopped at a local minimum (seed 26 of
-        the default record: the refit of ``I2`` at its Gauss-Newton end, 14 below in the statistic). The fit then
-        solves again from the refit's iterate, every free parameter free.
+        A refit's statistic is below ``-BETTER_MINIMUM``: the fit stopped at a local minimum (seed 26 of the
+        default record: the refit of ``I2`` at its Gauss-Newton end, 14 below). The fit then solves again from the
+        refit's iterate, every free parameter free (at most :data:`MAX_LOWER_MINIMA` times).
     """
     theta, releases, states = optimum
     fixed = [name for name in candidates if name not in free]
@@ -932,10 +948,10 @@ def _profiled(
         if not stats.get("success", False):
             return math.nan
         r = np.array(problem.residuals(np.concatenate([t, r0, w]))[0]).ravel()
-        total = float(r @ r)
-        if (total - best) / variance < -BETTER_MINIMUM:
+        sum_of_squares = float(r @ r)
+        if (sum_of_squares - best) / variance < -BETTER_MINIMUM:
             raise _BetterMinimum((t, r0, w), refits)
-        return total
+        return sum_of_squares
 
     for j, name in enumerate(free):
         i = candidates.index(name)
