@@ -686,7 +686,7 @@ def fit_pendulum(
         fixed parameters' uncertainty added to the profiled end as the consider covariance adds it
         (:func:`_profiled`); a parameter whose profile does not close a 95 % interval is poorly identifiable,
         fixed at its prior, and the rest refitted; a refit below the fit's optimum (:data:`BETTER_MINIMUM`)
-        starts a full solve from its iterate, the fit having stopped at a local minimum.
+        starts a full solve from its iterate, the fit having stopped at a minimum that is not the lowest.
 
     Returns
     -------
@@ -819,7 +819,7 @@ def fit_pendulum(
                 statistics, refits = _profiled(
                     problem, candidates, free, (theta, releases, states), noise_statistics, statistics, residuals
                 )
-            except _BetterMinimum as better:  # the solve stopped at a local minimum: a full solve from the refit's
+            except _BetterMinimum as better:  # a minimum that is not the lowest: a full solve from the refit
                 profile_refits += better.refits
                 lower_minima += 1
                 if lower_minima > MAX_LOWER_MINIMA:
@@ -922,7 +922,7 @@ def _profiled(
     Raises
     ------
     _BetterMinimum
-        A refit's statistic is below ``-BETTER_MINIMUM``: the fit stopped at a local minimum (seed 26 of the
+        A refit's statistic is below ``-BETTER_MINIMUM``: the fit stopped at a higher minimum (seed 26 of the
         default record: the refit of ``I2`` at its Gauss-Newton end, 14 below). The fit then solves again from the
         refit's iterate, every free parameter free (at most :data:`MAX_LOWER_MINIMA` times).
     """
