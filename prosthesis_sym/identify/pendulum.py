@@ -956,9 +956,9 @@ def _profiled(
     for j, name in enumerate(free):
         i = candidates.index(name)
         e = noise.estimates[j]
-        held = functools.partial(profile, i=i, j=j)
+        refit = functools.partial(profile, i=i, j=j)
         ends = (
-            profile_end(held, e.value, start, bound * problem.scale[i], best, variance)
+            profile_end(refit, e.value, start, bound * problem.scale[i], best, variance)
             for start, bound in ((e.low, problem.lbx[i]), (e.high, problem.ubx[i]))
         )
         extra = max(total.estimates[j].std ** 2 - e.std**2, 0.0)
