@@ -8,7 +8,8 @@ chains of N = 2..10 segments (this toolkit, Pinocchio, MuJoCo, SymForce; PyDy to
 (f) peak resident memory, (g) the population sweep
 on Dask (``benchmarks/sweep_throughput.py``), (h) one patient's controller end
 to end (``benchmarks/row_patient.py``), (i) the sweep with the per-patient
-redesign, and the population that walks (``benchmarks/row_walk_sweep.py``), (j) the exact read of one
+redesign, the population that walks (``benchmarks/row_walk_sweep.py``) and the rotary knee's sizing
+(``benchmarks/row_size_knee.py``), (j) the exact read of one
 design (``benchmarks/row_exact.py``), (k) the identification of the pendulum and the damper bench test from
 50 synthetic records each (``benchmarks/row_identify.py``), (l) one patient from a pendulum record to the C
 (``benchmarks/row_patient.py``).
@@ -39,6 +40,7 @@ from benchmarks import (  # noqa: E402
     row_identify,
     row_patient,
     row_simulate,
+    row_size_knee,
     row_walk,
     row_walk_sweep,
 )
@@ -382,6 +384,7 @@ STEP_ROWS = {
     "one patient": lambda tmp: [row_patient.run()],
     "walking": lambda tmp: row_walk.run(),
     "walk sweep": lambda tmp: [row_walk_sweep.run(), row_walk_sweep.run(knee="rotary")],
+    "sizing": lambda tmp: [row_size_knee.run()],
     "redesign sweep": lambda tmp: [redesign_row()],
     "identification": lambda tmp: row_identify.run(),
     "identified patient": lambda tmp: [row_patient.run_identified()],

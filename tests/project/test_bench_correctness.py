@@ -301,3 +301,21 @@ def test_a_rerun_without_a_whole_run_is_refused_in_one_line(tmp_path, monkeypatc
     assert bench_run.main(["--only", "exact read"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "whole run" in err
+
+
+def test_sizing_row_names_the_chosen_knee_or_says_none_meets():
+    """The sizing row's note states the search's verdict from ``size-knee --json``: the chosen candidate's label
+    and mass, or that no candidate meets every target, and how many were walked."""
+    from benchmarks.row_size_knee import verdict
+
+    candidates = [
+        {"label": "rotary preset", "mass_kg": 1.1, "walked": True},
+        {"label": "grid 3", "mass_kg": 0.8, "walked": True},
+        {"label": "grid 4", "mass_kg": 0.6, "walked": False},
+    ]
+    assert verdict({"candidates": candidates, "chosen": None}) == (
+        "2 of 3 candidates walked; no candidate meets every target"
+    )
+    assert verdict({"candidates": candidates, "chosen": 1}) == (
+        "2 of 3 candidates walked; the lightest meeting every target: grid 3, 0.80 kg"
+    )
