@@ -12,25 +12,22 @@ a shared machine makes part of the number.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: the project root on the path, for benchmarks.timing
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.timing import load_average, single_entry  # noqa: E402
+
 __all__ = ["run", "TARGET_S", "WORKERS"]
 
 TARGET_S = 600.0
 """The sizing in at most 10 minutes on 2 cores."""
 WORKERS = 2
-
-
-def _load() -> list[float] | None:
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:
-        return None
 
 
 def verdict(result: dict) -> str:
@@ -49,7 +46,7 @@ def verdict(result: dict) -> str:
 
 def run(workers: int = WORKERS) -> dict:
     """The row: wall time of one ``size-knee`` [s] (one repeat: it is minutes of work)."""
-    load_before = _load()
+    load_before = load_average()
     with tempfile.TemporaryDirectory(prefix="prosthesis-size-knee-") as tmp:
         out = Path(tmp)
         cmd = [sys.executable, "-m", "prosthesis_sym", "size-knee", "--workers", str(workers)]
@@ -58,7 +55,7 @@ def run(workers: int = WORKERS) -> dict:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - start
         result = json.loads((out / "sizing.json").read_text())
-    note = f"{verdict(result)}; load {load_before} before, {_load()} after"
+    note = f"{verdict(result)}; load {load_before} before, {load_average()} after"
     return {
         "id": "i_size_knee",
         "title": "(i) sizing the rotary knee, size-knee with its default grid",
@@ -67,16 +64,12 @@ def run(workers: int = WORKERS) -> dict:
         "target": TARGET_S,
         "target_text": f"≤ {TARGET_S:g} s on 2 cores",
         "entries": [
-            {
-                "name": f"prosthesis-sym size-knee --workers {workers} (the grid screened, every candidate walked "
+            single_entry(
+                f"prosthesis-sym size-knee --workers {workers} (the grid screened, every candidate walked "
                 "at 3 subjects x 3 cadences with the comparisons, the table and the figure)",
-                "who": "ours",
-                "median": wall,
-                "q1": wall,
-                "q3": wall,
-                "repeats": 1,
-                "note": note,
-            }
+                wall,
+                note,
+            )
         ],
     }
 

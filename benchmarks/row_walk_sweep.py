@@ -24,6 +24,11 @@ import tempfile
 import time
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: the project root on the path, for benchmarks.timing
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.timing import load_average, single_entry  # noqa: E402
+
 __all__ = ["run", "TARGETS_S", "SUBJECTS", "WORKERS"]
 
 TARGETS_S = {"paper": 600.0, "rotary": 300.0}
@@ -32,17 +37,10 @@ SUBJECTS = 1000
 WORKERS = 2
 
 
-def _load() -> list[float] | None:
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:
-        return None
-
-
 def run(subjects: int = SUBJECTS, workers: int = WORKERS, knee: str = "paper") -> dict:
     """The row of ``knee``: wall time of one ``sweep --walk`` [s] (one repeat: it is minutes of work)."""
     target = TARGETS_S[knee]
-    load_before = _load()
+    load_before = load_average()
     with tempfile.TemporaryDirectory(prefix="prosthesis-walk-sweep-") as tmp:
         out = Path(tmp) / "sweep"
         cmd = [sys.executable, "-m", "prosthesis_sym", "sweep", "--walk", "--subjects", str(subjects), "--seed", "1"]
@@ -59,7 +57,7 @@ def run(subjects: int = SUBJECTS, workers: int = WORKERS, knee: str = "paper") -
     note = (
         f"walks {sweep['wall_time_s']:.0f} s ({sweep['subjects_per_s']:.2f} subjects/s, batches of "
         f"{sweep['batch_size']}); semi-active walks {100 * summary['walks']['semi_active']:.1f} %, after the fault "
-        f"{100 * summary['fault']['still_walks']:.1f} %; load {load_before} before, {_load()} after"
+        f"{100 * summary['fault']['still_walks']:.1f} %; load {load_before} before, {load_average()} after"
     )
     rotary = knee == "rotary"
     return {
@@ -70,16 +68,12 @@ def run(subjects: int = SUBJECTS, workers: int = WORKERS, knee: str = "paper") -
         "target": target,
         "target_text": f"≤ {target:g} s on {workers} cores",
         "entries": [
-            {
-                "name": f"prosthesis-sym sweep --walk{' --knee rotary' if rotary else ''} --subjects {subjects} "
+            single_entry(
+                f"prosthesis-sym sweep --walk{' --knee rotary' if rotary else ''} --subjects {subjects} "
                 f"--workers {workers} (10 strides x 3 controllers + the faulted stride per subject, the loop in C)",
-                "who": "ours",
-                "median": wall,
-                "q1": wall,
-                "q3": wall,
-                "repeats": 1,
-                "note": note,
-            }
+                wall,
+                note,
+            )
         ],
     }
 

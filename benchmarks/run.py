@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import platform
 import sys
 import tempfile
@@ -44,7 +43,7 @@ from benchmarks import (  # noqa: E402
     row_walk,
     row_walk_sweep,
 )
-from benchmarks.timing import run_measured  # noqa: E402
+from benchmarks.timing import load_average, run_measured, single_entry  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 CHAIN = tuple(range(2, 11))
@@ -210,10 +209,6 @@ SWEEP_SUBJECTS = 200
 SWEEP_FULL = 1000
 
 
-def _single(name, value, note=""):
-    return {"name": name, "who": "ours", "median": value, "q1": value, "q3": value, "repeats": 1, "note": note}
-
-
 def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[dict]:
     """Row (g) from ``benchmarks.sweep_throughput.run``: subjects/s with 1 and 2 workers, their ratio, and the
     wall time of a ``full``-subject ``prosthesis-sym sweep`` (or a "not available yet" row without the script)."""
@@ -245,8 +240,8 @@ def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[d
             "target": None,
             "sweep": r,
             "entries": [
-                _single("prosthesis-sym sweep, 1 worker process", r["per_s_1"], best),
-                _single("prosthesis-sym sweep, 2 worker processes", r["per_s_2"], tables),
+                single_entry("prosthesis-sym sweep, 1 worker process", r["per_s_1"], best),
+                single_entry("prosthesis-sym sweep, 2 worker processes", r["per_s_2"], tables),
             ],
         },
         {
@@ -256,7 +251,7 @@ def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[d
             "better": "higher",
             "target": r["speedup_target"],
             "target_text": f"≥ {r['speedup_target']:g}× on 2 workers",
-            "entries": [_single("prosthesis-sym sweep, subjects/s with 2 workers / with 1", r["speedup"])],
+            "entries": [single_entry("prosthesis-sym sweep, subjects/s with 2 workers / with 1", r["speedup"])],
         },
     ]
     if r.get("full_wall_s") is not None:
@@ -269,7 +264,7 @@ def sweep_rows(subjects: int = SWEEP_SUBJECTS, full: int = SWEEP_FULL) -> list[d
                 "target": r["full_target_s"],
                 "target_text": f"< {r['full_target_s']:g} s",
                 "entries": [
-                    _single(
+                    single_entry(
                         f"prosthesis-sym sweep --subjects {r['full_subjects']} --workers 2 "
                         "(cluster start, design, sweep, table, summary, figures)",
                         r["full_wall_s"],
@@ -300,7 +295,7 @@ def redesign_row(subjects: int = SWEEP_FULL) -> dict:
         "target": r["target_s"],
         "target_text": f"≤ {r['target_s']:g} s on 2 cores",
         "entries": [
-            _single(
+            single_entry(
                 f"prosthesis-sym sweep --redesign --subjects {subjects} --workers 2 (the rule's global and robust "
                 "search per subject, its designs on 64 perturbed legs)",
                 r["wall_s"],
@@ -308,13 +303,6 @@ def redesign_row(subjects: int = SWEEP_FULL) -> dict:
             )
         ],
     }
-
-
-def _load() -> list[float] | None:
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:
-        return None
 
 
 class StepProgress:
@@ -431,7 +419,7 @@ def main(argv=None) -> int:
             return 2
     labels = [label for label in STEPS if not args.only or label in args.only]
     t0 = time.perf_counter()
-    load_before = _load()
+    load_before = load_average()
     rows = []
     with tempfile.TemporaryDirectory(prefix="prosthesis-bench-") as tmp:
         tmp = Path(tmp)
@@ -473,7 +461,7 @@ def main(argv=None) -> int:
         "bench_wall_s": time.perf_counter() - t0,
         "step_wall_s": step_wall,
         "load_before": load_before,
-        "load_after": _load(),
+        "load_after": load_average(),
     }
     if previous is None:
         results = {"meta": run_meta, "rows": rows}

@@ -11,9 +11,23 @@ import time
 import timeit
 from pathlib import Path
 
-__all__ = ["Timing", "time_call", "time_once", "run_measured", "ROOT"]
+__all__ = ["Timing", "time_call", "time_once", "run_measured", "load_average", "single_entry", "ROOT"]
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_average() -> list[float] | None:
+    """The machine's 1-, 5- and 15-minute load averages, rounded to 0.01 (None where the OS has none): a row
+    that runs for minutes states them before and after, since a shared machine makes them part of its number."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:
+        return None
+
+
+def single_entry(name: str, value: float, note: str = "") -> dict:
+    """A row's entry of this toolkit measured once (a run of minutes): ``value`` is its median and its spread."""
+    return {"name": name, "who": "ours", "median": value, "q1": value, "q3": value, "repeats": 1, "note": note}
 
 
 class Timing(dict):
