@@ -531,6 +531,7 @@ def _screen(
     """
     residuals, jacobian = problem.jacobian(theta, initial)
     values = np.concatenate([theta * problem.scale, initial * np.tile(problem.state_scale, len(problem.record.runs))])
+    scales = np.concatenate([problem.scale, np.full(initial.size, math.nan)])  # an initial state: its own value
     k = len(candidates)
     free = list(candidates)
     flagged: list[Estimate] = []
@@ -544,7 +545,9 @@ def _screen(
         j = jacobian[:, columns]
         step = -np.linalg.pinv(normal[np.ix_(columns, columns)], rcond=1e-14) @ gradient[columns]
         delta = step / norms[columns]
-        statistics = fit_statistics([*free, *initial_names], values[columns] + delta, j, residuals + j @ delta)
+        statistics = fit_statistics(
+            [*free, *initial_names], values[columns] + delta, j, residuals + j @ delta, scales[columns]
+        )
         worst = statistics.worst_unidentifiable(free)
         if worst is None:
             break
@@ -667,7 +670,10 @@ def fit_bench(
         residuals, jacobian = problem.jacobian(theta, initial)
         columns = [candidates.index(name) for name in free] + list(range(k, jacobian.shape[1]))
         values = np.concatenate([theta * problem.scale, initial * np.tile(problem.state_scale, len(record.runs))])
-        statistics = fit_statistics([*free, *initial_names], values[columns], jacobian[:, columns], residuals)
+        scales = np.concatenate([problem.scale, np.full(initial.size, math.nan)])
+        statistics = fit_statistics(
+            [*free, *initial_names], values[columns], jacobian[:, columns], residuals, scales[columns]
+        )
         worst = statistics.worst_unidentifiable(free)
         if worst is None and converged and profile:
             statistics, refits = _profiled(problem, theta, initial, candidates, free, statistics, residuals)

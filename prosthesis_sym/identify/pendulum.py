@@ -757,7 +757,8 @@ def fit_pendulum(
         columns = [candidates.index(name) for name in free] + [len(candidates) + j for j in range(len(record.runs))]
         names = [*free, *(f"release{run.number}" for run in record.runs)]
         values = np.concatenate([theta * problem.scale, releases])[columns]
-        statistics = fit_statistics(names, values, jacobian[:, columns], residuals)
+        scales = np.concatenate([problem.scale, np.full(len(record.runs), math.nan)])[columns]  # a release: its own
+        statistics = fit_statistics(names, values, jacobian[:, columns], residuals, scales)
         noise_statistics = statistics
         if (
             scouting

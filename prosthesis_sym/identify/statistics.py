@@ -4,14 +4,22 @@ For residuals ``r(theta)`` of N samples and P parameters at the optimum, the cov
 ``s^2 (J^T J)^-1`` with ``J = dr/dtheta`` and the residual variance ``s^2 = |r|^2 / (N - P)``; a 95 %
 interval is the estimate plus or minus :data:`Z95` standard deviations (the normal quantile: N is in the
 hundreds). A parameter is *poorly identifiable* when its interval's half width exceeds
-:data:`MAX_RELATIVE_HALF_WIDTH` of its estimate, or when its correlation with another parameter exceeds
+:data:`MAX_RELATIVE_HALF_WIDTH` of its scale, or when its correlation with another parameter exceeds
 :data:`MAX_CORRELATION` in magnitude: the data determine a combination of them, not each.
+
+The scale is the value the fit is scaled by, the prior's (:attr:`Estimate.scale`), not the estimate: the half
+width hardly moves with the noise's draw while the estimate does, so a width judged against the estimate keeps
+a parameter only when its estimate happens to be high. Judged so, the pendulum fit dropped ``beta2`` exactly when
+its estimate fell below 0.85 of the truth (24 % of records), and the ``beta2`` it kept, and ``r2`` at a
+correlation of 0.95, covered the truth in 99 to 100 % of 50 records instead of 95 (docs/identify.md). An
+unknown without a prior (a run's release angle or initial state) is judged against its estimate.
 
 No SymPy, no CasADi: plain NumPy on the Jacobian the fit returns.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -30,7 +38,7 @@ __all__ = [
 Z95 = 1.959963984540054
 """The standard normal's 97.5 % quantile: a 95 % two-sided interval is the estimate +- Z95 sigma."""
 MAX_RELATIVE_HALF_WIDTH = 0.5
-"""An interval wider than +-50 % of its estimate says the data do not determine the parameter."""
+"""An interval wider than +-50 % of its scale (the prior's value) says the data do not determine the parameter."""
 MAX_CORRELATION = 0.99
 """Above this |correlation| two parameters are determined only as a combination."""
 
@@ -54,6 +62,9 @@ class Estimate:
     interval : {"gauss-newton", "profile"}
         Where ``low`` and ``high`` come from: ``value +- Z95 std``, or the profile likelihood
         (:mod:`.profile`, where the model is not quadratic about the estimate).
+    scale : float
+        What the interval's width is judged against (same unit): the prior's value the fit scaled the parameter
+        by; NaN for an unknown without one, judged against ``|value|``.
     """
 
     name: str
@@ -64,11 +75,18 @@ class Estimate:
     identifiable: bool
     reason: str = ""
     interval: str = "gauss-newton"
+    scale: float = math.nan
+
+    @property
+    def reference(self) -> float:
+        """The magnitude the interval is judged against: :attr:`scale`, or ``|value|`` without one."""
+        return _reference(self.value, self.scale)
 
     @property
     def relative_half_width(self) -> float:
-        """Half the interval over |value| (inf for a zero estimate)."""
-        return (self.high - self.low) / 2 / abs(self.value) if self.value != 0 else float("inf")
+        """Half the interval over :attr:`reference` (inf for a zero reference)."""
+        reference = self.reference
+        return (self.high - self.low) / 2 / reference if reference != 0 else math.inf
 
 
 @dataclass(frozen=True)
@@ -108,8 +126,17 @@ class FitStatistics:
         return max(bad, key=lambda e: e.relative_half_width) if bad else None
 
 
+def _reference(value: float, scale: float) -> float:
+    """``|scale|``, or ``|value|`` for a NaN scale (:attr:`Estimate.reference`)."""
+    return abs(scale) if math.isfinite(scale) else abs(value)
+
+
 def fit_statistics(
-    names: Sequence[str], values: np.ndarray, jacobian: np.ndarray, residuals: np.ndarray
+    names: Sequence[str],
+    values: np.ndarray,
+    jacobian: np.ndarray,
+    residuals: np.ndarray,
+    scales: Sequence[float] | np.ndarray | None = None,
 ) -> FitStatistics:
     """Covariance ``s^2 (J^T J)^-1`` of the estimate and its verdicts (see the module docstring).
 
@@ -122,6 +149,8 @@ def fit_statistics(
     jacobian : ndarray, shape (N, P)
         d residual / d parameter at the estimate, in residual units per parameter unit.
     residuals : ndarray, shape (N,)
+    scales : sequence of float, shape (P,), optional
+        Each parameter's scale (:attr:`Estimate.scale`; NaN where it has none); default none.
     """
     values = np.asarray(values, float)
     jacobian = np.asarray(jacobian, float)
@@ -130,7 +159,8 @@ def fit_statistics(
     dof = max(n - p, 1)
     variance = float(residuals @ residuals) / dof
     covariance = variance * _normal_inverse(jacobian)
-    return _judged(names, values, covariance, float(np.sqrt(residuals @ residuals / n)), n)
+    scales = np.full(p, math.nan) if scales is None else np.asarray(scales, float)
+    return _judged(names, values, covariance, float(np.sqrt(residuals @ residuals / n)), n, scales)
 
 
 def _normal_inverse(jacobian: np.ndarray) -> np.ndarray:
@@ -143,7 +173,12 @@ def _normal_inverse(jacobian: np.ndarray) -> np.ndarray:
 
 
 def _judged(
-    names: Sequence[str], values: np.ndarray, covariance: np.ndarray, residual_rms: float, samples: int
+    names: Sequence[str],
+    values: np.ndarray,
+    covariance: np.ndarray,
+    residual_rms: float,
+    samples: int,
+    scales: np.ndarray,
 ) -> FitStatistics:
     """The estimates of ``values`` with ``covariance``: intervals, correlations and the verdicts."""
     p = len(names)
@@ -155,9 +190,10 @@ def _judged(
     estimates = []
     for i, name in enumerate(names):
         low, high = values[i] - Z95 * std[i], values[i] + Z95 * std[i]
+        reference = _reference(values[i], scales[i])
         reasons = []
-        if values[i] == 0 or Z95 * std[i] > MAX_RELATIVE_HALF_WIDTH * abs(values[i]):
-            reasons.append(f"95 % interval +-{100 * Z95 * std[i] / abs(values[i]) if values[i] else np.inf:.3g} %")
+        if reference == 0 or Z95 * std[i] > MAX_RELATIVE_HALF_WIDTH * reference:
+            reasons.append(f"95 % interval +-{100 * Z95 * std[i] / reference if reference else np.inf:.3g} %")
         partners = [
             f"{names[j]} ({correlation[i, j]:+.4f})"
             for j in range(p)
@@ -166,7 +202,16 @@ def _judged(
         if partners:
             reasons.append("correlated with " + ", ".join(partners))
         estimates.append(
-            Estimate(name, float(values[i]), float(std[i]), float(low), float(high), not reasons, "; ".join(reasons))
+            Estimate(
+                name,
+                float(values[i]),
+                float(std[i]),
+                float(low),
+                float(high),
+                not reasons,
+                "; ".join(reasons),
+                scale=float(scales[i]),
+            )
         )
     return FitStatistics(tuple(estimates), correlation, residual_rms, samples)
 
@@ -200,4 +245,5 @@ def with_consider(
     total = statistics.covariance + sensitivity @ consider_covariance @ sensitivity.T
     values = np.array([e.value for e in statistics.estimates])
     names = [e.name for e in statistics.estimates]
-    return _judged(names, values, total, statistics.residual_rms, statistics.samples)
+    scales = np.array([e.scale for e in statistics.estimates])
+    return _judged(names, values, total, statistics.residual_rms, statistics.samples, scales)
