@@ -96,3 +96,13 @@ def test_noise_free_record_recovers_the_truth_to_its_discretization(tmp_path_fac
     assert stats.residual_rms < 1e-4 * peak
     for e in stats.estimates:
         assert abs(e.value - truth[e.name]) <= bound * e.std, (e.name, e.value, truth[e.name], e.std)
+
+
+def test_each_parameter_is_judged_against_its_prior_value(fit, prior):
+    # the verdict's scale is the prior's value (every candidate of the paper's damper is non-zero), so whether a
+    # parameter is kept does not depend on where the noise put its estimate (docs/identify.md)
+    values = prior.damper.as_dict()
+    for e in fit.statistics.estimates:
+        assert e.scale == values[e.name], e.name
+    for e in fit.poorly_identifiable:
+        assert e.scale == values[e.name], e.name
