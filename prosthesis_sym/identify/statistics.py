@@ -11,8 +11,9 @@ The scale is the value the fit is scaled by, the prior's (:attr:`Estimate.scale`
 width hardly moves with the noise's draw while the estimate does, so a width judged against the estimate keeps
 a parameter only when its estimate happens to be high. Judged so, the pendulum fit dropped ``beta2`` exactly when
 its estimate fell below 0.85 of the truth (24 % of records), and the ``beta2`` it kept, and ``r2`` at a
-correlation of 0.95, covered the truth in 99 to 100 % of 50 records instead of 95 (docs/identify.md). An
-unknown without a prior (a run's release angle or initial state) is judged against its estimate.
+correlation of 0.95, held the truth in every one of 34 and 50 records instead of 95 % of them
+(docs/identify.md). An unknown without a prior (a run's release angle or initial state) is judged against its
+estimate.
 
 No SymPy, no CasADi: plain NumPy on the Jacobian the fit returns.
 """
