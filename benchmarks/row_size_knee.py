@@ -31,17 +31,19 @@ WORKERS = 2
 
 
 def verdict(result: dict) -> str:
-    """What the search found, in words: the chosen knee's label and mass, or that none meets every target, and
-    the candidates walked (``size-knee --json``'s document)."""
+    """What the search found, in words: the rotary knees walked (of those the grid gave; the paper's damper, the
+    candidate without a geometry, is walked beside them), and the chosen knee's label and mass or that none meets
+    every target (``size-knee --json``'s document)."""
     candidates = result["candidates"]
-    walked = sum(1 for c in candidates if c["walked"])
+    rotary = [c for c in candidates if c["geometry"] is not None]
+    walked = sum(1 for c in rotary if c["walked"])
     chosen = result["chosen"]
     if chosen is None:
         found = "no candidate meets every target"
     else:
         knee = candidates[chosen]
         found = f"the lightest meeting every target: {knee['label']}, {knee['mass_kg']:.2f} kg"
-    return f"{walked} of {len(candidates)} candidates walked; {found}"
+    return f"{walked} of {len(rotary)} rotary knees walked, and the paper's damper; {found}"
 
 
 def run(workers: int = WORKERS) -> dict:

@@ -304,18 +304,21 @@ def test_a_rerun_without_a_whole_run_is_refused_in_one_line(tmp_path, monkeypatc
 
 
 def test_sizing_row_names_the_chosen_knee_or_says_none_meets():
-    """The sizing row's note states the search's verdict from ``size-knee --json``: the chosen candidate's label
-    and mass, or that no candidate meets every target, and how many were walked."""
+    """The sizing row's note states the search's verdict from ``size-knee --json``: how many of the grid's rotary
+    knees were walked (the paper's damper counted apart), and the chosen candidate's label and mass or that no
+    candidate meets every target."""
     from benchmarks.row_size_knee import verdict
 
+    knee = {"surfaces": 8.0}
     candidates = [
-        {"label": "rotary preset", "mass_kg": 1.1, "walked": True},
-        {"label": "grid 3", "mass_kg": 0.8, "walked": True},
-        {"label": "grid 4", "mass_kg": 0.6, "walked": False},
+        {"label": "rotary preset", "mass_kg": 1.1, "walked": True, "geometry": knee},
+        {"label": "grid 3", "mass_kg": 0.8, "walked": True, "geometry": knee},
+        {"label": "grid 4", "mass_kg": 0.6, "walked": False, "geometry": knee},
+        {"label": "paper's damper", "mass_kg": 1.5, "walked": True, "geometry": None},
     ]
     assert verdict({"candidates": candidates, "chosen": None}) == (
-        "2 of 3 candidates walked; no candidate meets every target"
+        "2 of 3 rotary knees walked, and the paper's damper; no candidate meets every target"
     )
     assert verdict({"candidates": candidates, "chosen": 1}) == (
-        "2 of 3 candidates walked; the lightest meeting every target: grid 3, 0.80 kg"
+        "2 of 3 rotary knees walked, and the paper's damper; the lightest meeting every target: grid 3, 0.80 kg"
     )
