@@ -37,13 +37,15 @@ def verdict(result: dict) -> str:
     candidates = result["candidates"]
     rotary = [c for c in candidates if c["geometry"] is not None]
     walked = sum(1 for c in rotary if c["walked"])
+    damper = any(c["walked"] for c in candidates if c["geometry"] is None)
     chosen = result["chosen"]
     if chosen is None:
         found = "no candidate meets every target"
     else:
         knee = candidates[chosen]
         found = f"the lightest meeting every target: {knee['label']}, {knee['mass_kg']:.2f} kg"
-    return f"{walked} of {len(rotary)} rotary knees walked, and the paper's damper; {found}"
+    beside = ", and the paper's damper" if damper else ""
+    return f"{walked} of {len(rotary)} rotary knees walked{beside}; {found}"
 
 
 def run(workers: int = WORKERS) -> dict:

@@ -334,6 +334,9 @@ class _Problem:
         self.state_scale = np.array([amplitude, saturated_z(prior)])
         p_prior = np.array(prior.damper.vector(), float)
         self.scale = np.array([bench_scale(prior, name, amplitude) for name in self.free])
+        # what each unknown's interval is judged against (statistics.Estimate.scale): a candidate's scale, and NaN
+        # (its own value) for each run's initial (y, z), which has no prior
+        self.verdict_scale = np.concatenate([self.scale, np.full(self.state_scale.size * len(record.runs), math.nan)])
         rate, force = _damper_model(p_prior, self.free, self.scale, self.state_scale)
         self.collocation = _collocation_function(rate, len(self.free))
         step, sensitivity = _interval_functions(self.collocation, len(self.free))
@@ -531,7 +534,6 @@ def _screen(
     """
     residuals, jacobian = problem.jacobian(theta, initial)
     values = np.concatenate([theta * problem.scale, initial * np.tile(problem.state_scale, len(problem.record.runs))])
-    scales = np.concatenate([problem.scale, np.full(initial.size, math.nan)])  # an initial state: its own value
     k = len(candidates)
     free = list(candidates)
     flagged: list[Estimate] = []
@@ -546,7 +548,7 @@ def _screen(
         step = -np.linalg.pinv(normal[np.ix_(columns, columns)], rcond=1e-14) @ gradient[columns]
         delta = step / norms[columns]
         statistics = fit_statistics(
-            [*free, *initial_names], values[columns] + delta, j, residuals + j @ delta, scales[columns]
+            [*free, *initial_names], values[columns] + delta, j, residuals + j @ delta, problem.verdict_scale[columns]
         )
         worst = statistics.worst_unidentifiable(free)
         if worst is None:
@@ -670,9 +672,8 @@ def fit_bench(
         residuals, jacobian = problem.jacobian(theta, initial)
         columns = [candidates.index(name) for name in free] + list(range(k, jacobian.shape[1]))
         values = np.concatenate([theta * problem.scale, initial * np.tile(problem.state_scale, len(record.runs))])
-        scales = np.concatenate([problem.scale, np.full(initial.size, math.nan)])
         statistics = fit_statistics(
-            [*free, *initial_names], values[columns], jacobian[:, columns], residuals, scales[columns]
+            [*free, *initial_names], values[columns], jacobian[:, columns], residuals, problem.verdict_scale[columns]
         )
         worst = statistics.worst_unidentifiable(free)
         if worst is None and converged and profile:

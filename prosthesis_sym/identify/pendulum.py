@@ -413,6 +413,9 @@ class _Problem:
         self.record, self.prior, self.free = record, prior, tuple(free)
         p_prior = np.array(prior.knee_vector(), float)
         self.scale = np.array([candidate_scale(prior, name) for name in self.free])
+        # what each unknown's interval is judged against (statistics.Estimate.scale): a candidate's scale, and NaN
+        # (its own value) for each run's release, which has no prior
+        self.verdict_scale = np.concatenate([self.scale, np.full(len(record.runs), math.nan)])
         index = [_PARAMS.index(name) for name in self.free]
         collocation = _collocation_function(_node_rate(p_prior, self.free, self.scale), len(self.free))
         d = COLLOCATION_DEGREE
@@ -757,8 +760,7 @@ def fit_pendulum(
         columns = [candidates.index(name) for name in free] + [len(candidates) + j for j in range(len(record.runs))]
         names = [*free, *(f"release{run.number}" for run in record.runs)]
         values = np.concatenate([theta * problem.scale, releases])[columns]
-        scales = np.concatenate([problem.scale, np.full(len(record.runs), math.nan)])[columns]  # a release: its own
-        statistics = fit_statistics(names, values, jacobian[:, columns], residuals, scales)
+        statistics = fit_statistics(names, values, jacobian[:, columns], residuals, problem.verdict_scale[columns])
         noise_statistics = statistics
         if (
             scouting

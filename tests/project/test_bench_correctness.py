@@ -322,3 +322,8 @@ def test_sizing_row_names_the_chosen_knee_or_says_none_meets():
     assert verdict({"candidates": candidates, "chosen": 1}) == (
         "2 of 3 rotary knees walked, and the paper's damper; the lightest meeting every target: grid 3, 0.80 kg"
     )
+    candidates[-1]["walked"] = False
+    assert (
+        verdict({"candidates": candidates, "chosen": None})
+        == "2 of 3 rotary knees walked; no candidate meets every target"
+    )
