@@ -204,9 +204,10 @@ PLAUSIBLE: dict[str, PlausibleRange] = {
     "foot_com_x": PlausibleRange(-0.5, 0.5, "m"),
     "foot_com_y": PlausibleRange(-0.5, 0.5, "m"),
     "heel_x": PlausibleRange(-0.5, 0.5, "m"),
-    "heel_y": PlausibleRange(-0.5, 0.0, "m"),
     "ball_x": PlausibleRange(0.0, 0.5, "m"),
-    "ball_y": PlausibleRange(-0.5, 0.0, "m"),
+    "sole_y": PlausibleRange(-0.5, 0.0, "m"),
+    "rollover_x": PlausibleRange(-0.5, 0.5, "m"),
+    "rollover_radius": PlausibleRange(0.05, 5.0, "m"),
     "knee_friction": PlausibleRange(0.0, 100.0, "N m s/rad"),
     "ankle_stiffness": PlausibleRange(0.0, 1e5, "N m/rad"),
     "ankle_damping": PlausibleRange(0.0, 1e3, "N m s/rad"),
@@ -644,14 +645,19 @@ WALKING_FRACTIONS = {
     "foot_com_x": 0.0425,
     "foot_com_y": -0.0195,
     "heel_x": -0.035,
-    "heel_y": -0.039,
     "ball_x": 0.085,
-    "ball_y": -0.039,
+    "sole_y": -0.039,
+    "rollover_x": 0.0128,
+    "rollover_radius": 0.22,
 }
-"""The foot's points in its own frame as fractions of body height (:class:`WalkParams`): the sole 0.039 H below
-the ankle (Winter's foot height), the ball 0.085 H ahead of it (0.15 m at 1.77 m, where the foot rolls off:
-a contact at the toe tip would scuff in swing), the heel 0.035 H behind (6 cm: the calcaneus behind the
-malleolus), the CoM halfway along the ankle-ball line (Winter's 0.50 of the foot segment)."""
+"""The foot in its own frame as fractions of body height (:class:`WalkParams`): the sole's lowest point 0.039 H
+below the ankle (Winter's foot height) and 0.0128 H ahead of it (2.3 cm at 1.77 m), the sole's roll-over arc of
+radius 0.22 H (Hansen and Meier's roll-over shapes of walking feet, about 0.2 of stature, quoted, not checked
+against the source here), from the heel 0.035 H behind the ankle (6 cm: the calcaneus behind the malleolus) to
+the ball 0.085 H ahead of it (0.15 m at 1.77 m, where the foot rolls off: an arc to the toe tip would scuff in
+swing); the CoM halfway along the ankle-ball line (Winter's 0.50 of the foot segment). The rotary knee's
+controller was tuned on this foot; the lowest point's place, from 0 to 0.0255 H ahead of the ankle, was measured
+with it (docs/gait.md, "The roll-over foot")."""
 
 
 @dataclass(frozen=True)
@@ -664,9 +670,9 @@ class WalkParams:
     ----------
     body_mass : float [kg]
         The wearer's body mass, this leg included (the rest sits at the hip).
-    foot_com_x, foot_com_y, heel_x, heel_y, ball_x, ball_y : float [m]
-        The foot's CoM and contact points in its frame (forward, up) from the ankle
-        (:data:`WALKING_FRACTIONS` of height).
+    foot_com_x, foot_com_y, heel_x, ball_x, sole_y, rollover_x, rollover_radius : float [m]
+        The foot's CoM, its sole's ends, the sole's lowest point and its roll-over radius in the foot's frame
+        (forward, up) from the ankle (:data:`WALKING_FRACTIONS` of height; :mod:`.symbolic.walk`).
     knee_friction : float [N m s/rad]
         The knee joint's viscous friction on its flexion rate: the paper's knee value, 0.175.
     ankle_stiffness : float [N m/rad]
@@ -677,12 +683,12 @@ class WalkParams:
     ankle_neutral : float [rad]
         The ankle angle at which the foot's spring is relaxed (0: the sole square to the pylon). The ankle angle
         ``theta3 - theta2`` is dorsiflexion positive, so a plantarflexed rest angle is negative. A rest angle of
-        0 to -0.25 rad with gait2d's prosthetic ankle (450 to 600 N m/rad and 15 N m s/rad) was measured and
-        rejected. Its plantarflexion moment extends the knee and does not flex it in terminal stance
-        (docs/gait.md, "No push-off from a spring foot").
+        0 to -0.25 rad with gait2d's prosthetic ankle (450 to 600 N m/rad and 15 N m s/rad) was measured on the
+        two-point foot the roll-over sole replaced and rejected: its plantarflexion moment extended the knee and
+        did not flex it in terminal stance (docs/gait.md, "The roll-over foot").
     contact_stiffness, contact_damping : float [N/m^3], [s/m]
-        5e7 N/m^3 and 0.85 s/m: gait2d's Hunt-Crossley contact (Ackermann and van den Bogert 2010); each point
-        sinks about 2 cm under half the body weight.
+        5e7 N/m^3 and 0.85 s/m: gait2d's Hunt-Crossley contact (Ackermann and van den Bogert 2010), for each of
+        its points; the sole's one contact sinks about 2.5 cm under the body weight.
     friction_coefficient : float [-]
         1.0 (gait2d).
     friction_speed : float [m/s]
@@ -698,9 +704,10 @@ class WalkParams:
     foot_com_x: float = WALKING_FRACTIONS["foot_com_x"] * PAPER_HEIGHT
     foot_com_y: float = WALKING_FRACTIONS["foot_com_y"] * PAPER_HEIGHT
     heel_x: float = WALKING_FRACTIONS["heel_x"] * PAPER_HEIGHT
-    heel_y: float = WALKING_FRACTIONS["heel_y"] * PAPER_HEIGHT
     ball_x: float = WALKING_FRACTIONS["ball_x"] * PAPER_HEIGHT
-    ball_y: float = WALKING_FRACTIONS["ball_y"] * PAPER_HEIGHT
+    sole_y: float = WALKING_FRACTIONS["sole_y"] * PAPER_HEIGHT
+    rollover_x: float = WALKING_FRACTIONS["rollover_x"] * PAPER_HEIGHT
+    rollover_radius: float = WALKING_FRACTIONS["rollover_radius"] * PAPER_HEIGHT
     knee_friction: float = 0.175
     ankle_stiffness: float = 5.0 * PAPER_BODY_MASS
     ankle_damping: float = 0.01 * 5.0 * PAPER_BODY_MASS
@@ -713,8 +720,17 @@ class WalkParams:
 
     def __post_init__(self) -> None:
         _check_entries(self, layout.WALK_BODY)
-        if not self.heel_x < self.ball_x:
-            raise ParameterError(f"heel_x = {self.heel_x} m must lie behind ball_x = {self.ball_x} m")
+        if not self.heel_x < self.rollover_x < self.ball_x:
+            raise ParameterError(
+                f"the sole's lowest point rollover_x = {self.rollover_x:g} m must lie between its heel, heel_x = "
+                f"{self.heel_x:g} m, and its ball, ball_x = {self.ball_x:g} m"
+            )
+        reach = max(self.rollover_x - self.heel_x, self.ball_x - self.rollover_x)
+        if not reach < self.rollover_radius:
+            raise ParameterError(
+                f"rollover_radius = {self.rollover_radius:g} m must exceed the sole's reach from its lowest point "
+                f"({reach:g} m): the arc cannot span the sole"
+            )
 
     @staticmethod
     def names() -> tuple[str, ...]:
@@ -1313,7 +1329,7 @@ def _rod(name: str, mass: float, top: float, bottom: float) -> ShankPart:
 
 
 _TYPICAL_ANKLE = WINTER_SEGMENTS[1].length_fraction * PAPER_HEIGHT
-_TYPICAL_FOOT_HEIGHT = -WALKING_FRACTIONS["heel_y"] * PAPER_HEIGHT
+_TYPICAL_FOOT_HEIGHT = -WALKING_FRACTIONS["sole_y"] * PAPER_HEIGHT
 _TYPICAL_KNEE_UNIT = 0.20
 
 TYPICAL_SHANK_PARTS: tuple[ShankPart, ...] = (

@@ -21,22 +21,22 @@ moves about half the settings of the best point by a normal step of 6 % of the b
 and, at the end, the best settings in the units of ``ROTARY_WALK_SETTINGS`` and the targets they miss. Nothing is
 written: a setting goes into the package by hand, with the command that found it.
 
-``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset (the default subject, 1.77 m and 80 kg):
-two exploratory searches with the foot's ankle stiffness, damping and rest angle free too (the best kept the
-ankle within 3 % of the default foot, so the foot was kept), then ``--evaluations 300 --seed 1`` from their best
-(score 2.56 -> 2.30; 2.31 with the settings rounded to three digits, as kept).
-What is left of the score is a trade the settings cannot escape, measured by scanning
-``v_stance_flexion`` alone from the settings found: the stance flexes 20.9 deg at 0, 18.9 at 0.1, 15.4 at 0.3
-and 10.8 deg at 1.0 of v_max while the first vGRF peak rises 1.25, 1.31, 1.42, 1.54 BW; 0 V flexes the stance
-20.7 deg, so "0 V flexes 5 deg more" asks for a first peak of about 1.4 BW where the vGRF target allows 1.3. At 85 % cadence the knee
-swings to 53.8 deg with no current at all and to 54.5 deg with the best settings found.
+``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset on the roll-over foot (the default
+subject, 1.77 m and 80 kg). Searches on trial builds of the foot (its lowest point from 0 to 0.0255 H ahead of the
+ankle, radius 0.15 to 0.30 H) gave the start ``v_stance_flexion`` 0.155, ``v_stance_extension`` 0.00842,
+``v_preswing`` 0.0266, ``swing_brake_start`` 54.4, ``swing_brake_full`` 55.6, ``v_terminal`` 0.378,
+``terminal_start`` 15.8, ``load_fraction`` 0.67, ``unload_fraction`` 0.424; from it ``--evaluations 600 --seed
+1`` (score 0.605), then ``--evaluations 600 --seed 2`` from that best (0.551, as kept). What is left of the score
+is the swing at 85 % cadence (52.3 deg against 55) and margins of hundredths on the swing peak (55.0 deg), the
+knee at heel strike (5.0 deg) and the vGRF's RMS (0.20 BW). A brake only takes energy out of the swing: at 85 %
+cadence the same settings with the swing brake moved past the swing (``swing_brake_start`` 65,
+``swing_brake_full`` 95) reach 55.7 deg, but at 100 % cadence that knee swings to 67 deg and lands at 41 deg of
+flexion. A trial build whose swing brake acted on ``phi + tau phidot`` (``tau`` searched from 0 to 0.08 s, 600
+evaluations with seed 1 from these settings) kept ``tau`` at 0.004 s and the 85 % swing at 52.4 deg (not built).
 
-With the hold left out of the score (``--ignore hold_deg``: 300 evaluations with seed 1 from
-``ROTARY_WALK_SETTINGS``, then 600 with seed 2 from their best; score 0.54 -> 0.265), the settings still miss
-two targets by hundredths: the vGRF's RMS over stance (0.2047 BW) and the knee at heel strike (5.06 deg); the
-85 % swing is met by 0.004 deg and the weak hip's hold by 0.07 deg, while the semi-active stance flexes 20.2 deg
-against 0 V's 20.7. Those settings trade one miss for margins no subject's variation keeps, so they were not
-kept.
+The same search on the toolkit's earlier two-point foot (a heel and a ball on a flat sole, replaced by the roll-over sole) ended
+at a score of 2.31, the stance hold and the vGRF missed: on that foot the limp knee flexed the stance only 1.5 deg
+more than the controlled one, and a harder stance brake raised the first vGRF peak past 1.4 BW.
 """
 
 from __future__ import annotations

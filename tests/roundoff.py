@@ -68,7 +68,7 @@ def running_error(
     Parameters
     ----------
     exprs : sequence of Expr
-        Built from ``Add``, ``Mul``, ``Pow``, ``sin``, ``cos``, ``tanh``, ``asinh``, ``exp``, ``cosh``, ``Abs``,
+        Built from ``Add``, ``Mul``, ``Pow``, ``sin``, ``cos``, ``tanh``, ``asinh``, ``asin``, ``exp``, ``cosh``, ``Abs``,
         numbers and symbols.
     values : mapping of Symbol to array, shape(N,)
         The value of every free symbol at each point.
@@ -122,7 +122,7 @@ def running_error(
         elif isinstance(e, sp.Abs):
             a, ea = visit(e.args[0])
             out = (np.abs(a), ea)
-        elif isinstance(e, (sp.sin, sp.cos, sp.tanh, sp.asinh, sp.exp, sp.cosh)):
+        elif isinstance(e, (sp.sin, sp.cos, sp.tanh, sp.asinh, sp.asin, sp.exp, sp.cosh)):
             a, ea = visit(e.args[0])
             if isinstance(e, sp.exp):
                 v = slope = np.exp(a)
@@ -135,6 +135,8 @@ def running_error(
             elif isinstance(e, sp.tanh):
                 v = np.tanh(a)
                 slope = 1 - v**2
+            elif isinstance(e, sp.asin):
+                v, slope = np.arcsin(a), 1 / np.sqrt(1 - a**2)
             else:
                 v, slope = np.arcsinh(a), 1 / np.sqrt(1 + a**2)
             out = (v, np.abs(slope) * ea + 2 * np.abs(v))

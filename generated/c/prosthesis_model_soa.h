@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 442f5858d4edc4b586003699c39d5a12f623abee2331cf80071d2b5e51ba1e8f
+ * Input hash (sha256): 00d849d8807420d0b9edca9dd08b4c151eb52c5144b0b0420b45a1bf4c11f261
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:
@@ -20,13 +20,13 @@
  *   psym_knee_mr_jacobian_soa: Jacobians of knee_mr_ode from the symbolic derivatives (valid at z = 0).
  *   psym_knee_mr_outputs_soa: Knee flexion, piston motion, damper force and torque on the shank, energy terms.
  *   psym_knee_torque_ode_soa: Leg with an ideal knee torque actuator and the extension stop, hip by prescribed acceleration (the PI benchmark).
- *   psym_walk_mr_ode_soa: The loaded leg on the ground with the MR damper across the knee (Q1 = a F, Q2 = -a F): qdd solves M(q) qdd = F (compliant heel and ball).
- *   psym_walk_mr_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
+ *   psym_walk_mr_ode_soa: The loaded leg on the ground with the MR damper across the knee (Q1 = a F, Q2 = -a F): qdd solves M(q) qdd = F (a compliant roll-over sole).
+ *   psym_walk_mr_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, the sole's ends and its contact, knee actuator and energy terms.
  *   psym_walk_mr_power_soa: Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures.
- *   psym_walk_torque_ode_soa: The loaded leg on the ground with an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh): qdd solves M(q) qdd = F (compliant heel and ball).
- *   psym_walk_torque_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
- *   psym_walk_rotary_ode_soa: The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (compliant heel and ball).
- *   psym_walk_rotary_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, contact points, knee actuator and energy terms.
+ *   psym_walk_torque_ode_soa: The loaded leg on the ground with an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh): qdd solves M(q) qdd = F (a compliant roll-over sole).
+ *   psym_walk_torque_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, the sole's ends and its contact, knee actuator and energy terms.
+ *   psym_walk_rotary_ode_soa: The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (a compliant roll-over sole).
+ *   psym_walk_rotary_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, the sole's ends and its contact, knee actuator and energy terms.
  *   psym_walk_rotary_power_soa: Power into the rotary brake tau_knee phidot (dissipated) and 0 (no alpha term), for quadratures.
  *   psym_walk_mass_matrix_soa: Mass matrix M(q) of the loaded leg's rigid bodies.
  *   psym_walk_bias_soa: Rigid-body bias h(q, qd): M qdd + h = 0 for the unforced, undamped bodies.
@@ -98,52 +98,52 @@ extern const long long int psym_knee_mr_outputs_soa_sizes[6];
 int psym_knee_torque_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_knee_torque_ode_soa_sizes[7];
 
-/* walk_mr_ode(x[13], u[3], v[1], p[51]) -> (xdot[13]) at n points; psym_walk_mr_ode_soa_sizes: n_in, n_out, then the
+/* walk_mr_ode(x[13], u[3], v[1], p[52]) -> (xdot[13]) at n points; psym_walk_mr_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_mr_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_mr_ode_soa_sizes[7];
 
-/* walk_mr_outputs(x[13], u[3], v[1], p[51]) -> (y[19]) at n points; psym_walk_mr_outputs_soa_sizes: n_in, n_out, then the
+/* walk_mr_outputs(x[13], u[3], v[1], p[52]) -> (y[19]) at n points; psym_walk_mr_outputs_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_mr_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_mr_outputs_soa_sizes[7];
 
-/* walk_mr_power(x[13], v[1], p[51]) -> (power[2]) at n points; psym_walk_mr_power_soa_sizes: n_in, n_out, then the
+/* walk_mr_power(x[13], v[1], p[52]) -> (power[2]) at n points; psym_walk_mr_power_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_mr_power_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_mr_power_soa_sizes[6];
 
-/* walk_torque_ode(x[10], u[3], tau_knee[1], p[51]) -> (xdot[10]) at n points; psym_walk_torque_ode_soa_sizes: n_in, n_out, then the
+/* walk_torque_ode(x[10], u[3], tau_knee[1], p[52]) -> (xdot[10]) at n points; psym_walk_torque_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_torque_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_torque_ode_soa_sizes[7];
 
-/* walk_torque_outputs(x[10], u[3], tau_knee[1], p[51]) -> (y[19]) at n points; psym_walk_torque_outputs_soa_sizes: n_in, n_out, then the
+/* walk_torque_outputs(x[10], u[3], tau_knee[1], p[52]) -> (y[19]) at n points; psym_walk_torque_outputs_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_torque_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_torque_outputs_soa_sizes[7];
 
-/* walk_rotary_ode(x[11], u[3], v[1], p[73]) -> (xdot[11]) at n points; psym_walk_rotary_ode_soa_sizes: n_in, n_out, then the
+/* walk_rotary_ode(x[11], u[3], v[1], p[74]) -> (xdot[11]) at n points; psym_walk_rotary_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_rotary_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_rotary_ode_soa_sizes[7];
 
-/* walk_rotary_outputs(x[11], u[3], v[1], p[73]) -> (y[19]) at n points; psym_walk_rotary_outputs_soa_sizes: n_in, n_out, then the
+/* walk_rotary_outputs(x[11], u[3], v[1], p[74]) -> (y[19]) at n points; psym_walk_rotary_outputs_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_rotary_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_rotary_outputs_soa_sizes[7];
 
-/* walk_rotary_power(x[11], v[1], p[73]) -> (power[2]) at n points; psym_walk_rotary_power_soa_sizes: n_in, n_out, then the
+/* walk_rotary_power(x[11], v[1], p[74]) -> (power[2]) at n points; psym_walk_rotary_power_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_rotary_power_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_rotary_power_soa_sizes[6];
 
-/* walk_mass_matrix(q[5], p[51]) -> (M[25]) at n points; psym_walk_mass_matrix_soa_sizes: n_in, n_out, then the
+/* walk_mass_matrix(q[5], p[52]) -> (M[25]) at n points; psym_walk_mass_matrix_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_mass_matrix_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_mass_matrix_soa_sizes[5];
 
-/* walk_bias(x[10], p[51]) -> (h[5]) at n points; psym_walk_bias_soa_sizes: n_in, n_out, then the
+/* walk_bias(x[10], p[52]) -> (h[5]) at n points; psym_walk_bias_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_bias_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_bias_soa_sizes[5];

@@ -5,7 +5,7 @@
  * walk_config_checks) with the default walking subject's configuration, printed into
  * prosthesis_sym/codegen/templates/walk_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 442f5858d4edc4b586003699c39d5a12f623abee2331cf80071d2b5e51ba1e8f
+ * Input hash (sha256): 00d849d8807420d0b9edca9dd08b4c151eb52c5144b0b0420b45a1bf4c11f261
  */
 /*
  * Phase-aware semi-active knee controller for walking, on what a knee can sense: its flexion angle and

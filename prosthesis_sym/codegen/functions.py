@@ -539,7 +539,7 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
             (_rates("xdot", states, "state derivative"),),
             (x, u, c, p),
             (xdot,),
-            f"The loaded leg on the ground with {what}: qdd solves M(q) qdd = F (compliant heel and ball).",
+            f"The loaded leg on the ground with {what}: qdd solves M(q) qdd = F (a compliant roll-over sole).",
         ),
         _make(
             f"walk_{tag}_outputs",
@@ -548,7 +548,7 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
             (x, u, c, p),
             (outputs,),
             "Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, "
-            "contact points, knee actuator and energy terms.",
+            "the sole's ends and its contact, knee actuator and energy terms.",
         ),
         *extra,
     ]

@@ -53,22 +53,22 @@ configured ``safe_voltage`` (a configured constant, never a value computed
 from the readings that just failed), until the state is reset with
 :func:`walk_initial_state`.
 
-The default safe voltage, :data:`DEFAULT_SAFE_VOLTAGE`, was chosen from the
-loaded leg by the safe-voltage rule
-(:func:`prosthesis_sym.simulate.walk.faults.safe_voltage_rule`): of nine
+The configuration's default safe voltage, :data:`DEFAULT_SAFE_VOLTAGE` (0 V),
+is what a configuration built without one holds. The walking simulation
+gives each knee the voltage the safe-voltage rule picks for it
+(:func:`prosthesis_sym.simulate.walk.faults.safe_voltage_rule`: of nine
 voltages on [0, v_max], the smallest whose stance after a sensor fault at
 every fault point of the stride (heel strike, mid stance, 60 to 90 %), at the
 subject's hip and at a weak hip of 300 N m/rad, stays under 25 deg, or when
-none does, the one whose worst such stance flexes least. For the default
-walking subject (1.77 m, 80 kg) that is 0 V on either knee. On the paper's
-damper (1 cm mount) 0 V holds after every fault: the damper gives at most
-about 7 N m in stance against knee moments of tens of N m, so the hip and the
-ground, not the damper, decide the stance. On the rotary brake nothing holds
-after every fault with the weak hip and any current is worse than none: held
-through a swing, the brake locks the knee flexed and the next stance lands on
-it. The measured stances are the fault table's (``simulate walk --faults``,
-docs/gait.md). ``tests/simulate/test_walk.py`` checks the
-rule still gives this value for both knees.
+none does, the one whose worst such stance flexes least), recorded as
+:data:`prosthesis_sym.simulate.walk.simulation.SAFE_VOLTAGE_FRACTIONS`. For
+the default walking subject (1.77 m, 80 kg) on the roll-over foot that is a
+quarter of v_max on the paper's damper and 0 V on the rotary brake: on the
+brake nothing holds after every fault with the weak hip, and any current is
+worse than none, since held through a swing the brake locks the knee flexed
+and the next stance lands on it. The measured stances are the fault table's
+(``simulate walk --faults``, docs/gait.md); ``tests/simulate/test_walk.py``
+checks the rule still gives these values.
 """
 
 from __future__ import annotations

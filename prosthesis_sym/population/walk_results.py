@@ -28,10 +28,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..control.walk import DEFAULT_SAFE_VOLTAGE
 from ..figures import DEFAULT_FORMAT, save_figure, styled
 from ..formatting import number_or_na, percent_text
-from ..simulate.walk.simulation import HIP_STIFFNESS, SAFE_STANCE_KNEE, STANCE_WINDOW, WALK_TARGETS, walk_targets
+from ..simulate.walk.simulation import (
+    HIP_STIFFNESS,
+    SAFE_STANCE_KNEE,
+    SAFE_VOLTAGE_FRACTIONS,
+    STANCE_WINDOW,
+    WALK_TARGETS,
+    walk_targets,
+)
 from .results import (
     PERCENTILES,
     column_floats,
@@ -128,7 +134,11 @@ def summarize_walk(
     return {
         "kind": "walk",
         "population": population.as_dict(),
-        "walk": {**ctx.as_dict(), "hip_stiffness_N_m_rad": HIP_STIFFNESS, "safe_voltage_V": DEFAULT_SAFE_VOLTAGE},
+        "walk": {
+            **ctx.as_dict(),
+            "hip_stiffness_N_m_rad": HIP_STIFFNESS,
+            "safe_voltage_fraction": SAFE_VOLTAGE_FRACTIONS["paper" if ctx.knee == "paper" else "rotary"],
+        },
         "controller_names": names,
         "target_labels": TARGET_LABELS,
         "subjects": int(len(df)),
@@ -192,7 +202,7 @@ def format_walk_summary(summary: dict) -> str:
         "",
         "sensor fault at heel strike (the knee encoder fails, its reading not a number, from "
         f"{walk['fault_at_pct']:g} % of stride {walk['fault_stride']} on; the controller latches and holds its "
-        f"safe voltage, {walk['safe_voltage_V']:g} V):",
+        f"safe voltage, {walk['safe_voltage_fraction']:g} of its v_max):",
         f"  still walks (no fall, the next stance knee at most {walk['stance_knee_limit_deg']:g} deg, the stride "
         f"completed): {percent_text(fault['still_walks'])}; fell {percent_text(fault['fell'])}; stance knee after the fault p50 "
         f"{number_or_na(knee.get('p50'), ' deg', 3)}, p95 {number_or_na(knee.get('p95'), ' deg', 3)}, max "

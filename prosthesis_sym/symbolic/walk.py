@@ -15,9 +15,12 @@ coordinates of :data:`~prosthesis_sym.model.layout.WALK_COORDINATES`::
   ``hip + l1 d(theta1)``, the ankle at ``knee + l2 d(theta2)``, with
   ``d(theta) = (sin theta, -cos theta)``;
 - the foot, a rigid body at the ankle whose sole makes the angle ``theta3``
-  with the horizontal (toes up positive); its CoM, heel and ball are points
-  given in the foot's frame ``(forward, up) = ((cos theta3, sin theta3),
-  (-sin theta3, cos theta3))`` relative to the ankle.
+  with the horizontal (toes up positive); its CoM is a point given in the
+  foot's frame ``(forward, up) = ((cos theta3, sin theta3), (-sin theta3,
+  cos theta3))`` relative to the ankle. Its sole is a roll-over shape: an arc
+  of radius ``R = rollover_radius`` whose lowest point, with the sole level,
+  is ``(rollover_x, sole_y)`` in that frame, from the heel at ``heel_x`` to
+  the ball at ``ball_x`` (the points ``heel`` and ``ball`` are its ends).
 
 Energies and dissipation, from which the equations follow
 (``d/dt dL/dqd - dL/dq + dD/dqd = Q``, ``L = T - V``):
@@ -43,19 +46,32 @@ Generalized forces through virtual power (``Q = sum J_P^T F_P``):
   torque ``tau_knee(phidot, i)`` acting as the ideal actuator's does (on the
   shank, its reaction on the thigh), with the coil current ``i`` one more state
   (``L(i) di/dt = v - R i``, the command the coil voltage ``v``);
-- the ground, a compliant contact at the heel and at the ball of the foot
-  (Hunt-Crossley with a cubic spring, as gait2d; Ackermann and van den Bogert
-  2010): with the penetration ``d = s(-y_P)`` of a point at height ``y_P``,
-  ``s`` the smooth positive part of :func:`smooth_positive`,
+- the ground, a compliant contact at the sole's lowest point (Hunt-Crossley
+  with a cubic spring, as gait2d; Ackermann and van den Bogert 2010): with the
+  penetration ``d = s(-y_P)`` of the contact point at height ``y_P``, ``s``
+  the smooth positive part of :func:`smooth_positive`,
 
       F_n = k_c d^3 (1 - b_c ydot_P),    F_t = -mu F_n tanh(xdot_P / v_s).
+
+  The foot rolls on its arc: the lowest point of the circle of centre
+  ``C = ankle + rollover_x forward + (sole_y + R) up`` is ``C - R (0, 1)``,
+  the arc's point at the angle ``theta3`` from the sole's lowest point; past
+  the arc's ends (a foot tilted more than its heel's angle
+  ``asin((rollover_x - heel_x) / R)`` at heel strike, or than its ball's
+  toward toe-off) the contact stays at the end, so the angle is ``theta3``
+  clamped smoothly to the arc (:func:`smooth_positive` over
+  :data:`ROLLOVER_SMOOTHING`). The force acts on the foot's material point
+  there (its velocity ``v_C + omega3 x (P - C)`` for the damping and the
+  friction, its Jacobian for the generalized forces) and the point moves
+  along the sole as the foot rolls: the centre of pressure goes from heel to
+  ball through stance, which two point contacts cannot do.
 
   Swing and stance are one set of equations: in the air ``d`` is of the order
   of ``eps^2 / |y_P|`` and the force vanishes (below 1e-12 N a centimetre up).
 
 The pylon's load cell (what the controller senses) measures the axial force
 the shank transmits to the foot at the ankle, compression positive: with the
-foot's Newton equation, ``F_shank->foot = m3 a_foot - m3 g - F_heel - F_ball``
+foot's Newton equation, ``F_shank->foot = m3 a_foot - m3 g - F_ground``
 projected on the shank's axis ``d(theta2)``; it needs the accelerations, which
 the generated function solves for (``M qdd = F``, never a symbolic inverse).
 
@@ -78,14 +94,18 @@ from .knee import extension_stop
 from .leg import symbol
 from .rotary_knee import derive_rotary_knee
 
-__all__ = ["WalkModel", "derive_walk", "smooth_positive", "ACTUATORS", "POINTS"]
+__all__ = ["WalkModel", "derive_walk", "smooth_positive", "ACTUATORS", "POINTS", "ROLLOVER_SMOOTHING"]
 
 ACTUATORS = ("damper", "torque", "rotary")
 """What drives the knee: the MR damper (``walk_mr_*``), an ideal torque actuator (``walk_torque_*``) or the rotary
 MR knee (``walk_rotary_*``)."""
 
-POINTS = ("hip", "thigh_com", "knee", "shank_com", "ankle", "foot_com", "heel", "ball")
-"""The named points of :attr:`WalkModel.points`, proximal to distal."""
+POINTS = ("hip", "thigh_com", "knee", "shank_com", "ankle", "foot_com", "heel", "ball", "contact")
+"""The named points of :attr:`WalkModel.points`, proximal to distal: ``heel`` and ``ball`` are the sole's ends,
+``contact`` the sole's point on which the foot rests (its lowest, clamped to the arc)."""
+
+ROLLOVER_SMOOTHING = 0.02
+"""Width [rad] of the smooth clamp of the sole's contact angle to the arc's ends (1.1 deg)."""
 
 
 def smooth_positive(u: sp.Expr, eps: sp.Expr) -> sp.Expr:
@@ -216,8 +236,22 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     knee = hip + p["l1"] * down(th1)
     ankle = knee + p["l2"] * down(th2)
 
-    def on_foot(name: str) -> sp.Matrix:
-        return ankle + p[f"{name}_x"] * forward + p[f"{name}_y"] * up
+    # The sole: an arc of radius R about the centre (rollover_x, sole_y + R) of the foot's frame; its point at the
+    # angle a from the lowest is centre + R (-sin a, -cos a), a = asin((rollover_x - x) / R) at abscissa x.
+    radius = p["rollover_radius"]
+    centre_x, centre_y = p["rollover_x"], p["sole_y"] + radius
+
+    def on_sole(angle: sp.Expr) -> sp.Matrix:
+        return ankle + (centre_x - radius * sp.sin(angle)) * forward + (centre_y - radius * sp.cos(angle)) * up
+
+    heel_angle = sp.asin((centre_x - p["heel_x"]) / radius)
+    ball_angle = sp.asin((centre_x - p["ball_x"]) / radius)
+    smoothing = sp.Float(ROLLOVER_SMOOTHING)
+    contact_angle = (
+        ball_angle + smooth_positive(th3 - ball_angle, smoothing) - smooth_positive(th3 - heel_angle, smoothing)
+    )
+    frozen = sp.Dummy("a", real=True)  # the contact's angle held fixed: the foot's material point there
+    material = on_sole(frozen)
 
     points = {
         "hip": hip,
@@ -225,9 +259,10 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
         "knee": knee,
         "shank_com": knee + p["r2"] * down(th2),
         "ankle": ankle,
-        "foot_com": on_foot("foot_com"),
-        "heel": on_foot("heel"),
-        "ball": on_foot("ball"),
+        "foot_com": ankle + p["foot_com_x"] * forward + p["foot_com_y"] * up,
+        "heel": on_sole(heel_angle),
+        "ball": on_sole(ball_angle),
+        "contact": material.subs(frozen, contact_angle),
     }
     m1, m2, m3 = p["m1"], p["m2"], p["m3"]
     body = p["body_mass"] - (m1 + m2 + m3)
@@ -264,17 +299,14 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     potential = sp.expand(gravity) + ankle_energy  # the stop enters as its forces (they carry its damping)
     dissipation = (p["knee_friction"] * flexion_rate**2 + p["ankle_damping"] * (w3 - w2) ** 2) / 2
 
-    # Contact at the heel and the ball: point forces through the point's Jacobian.
-    contact_forces = sp.zeros(n, 1)
-    ground = {}
-    for name in ("heel", "ball"):
-        point = points[name]
-        velocity = point.jacobian(qvec) * qdvec
-        depth = smooth_positive(-point[1], p["contact_smoothing"])
-        normal = p["contact_stiffness"] * depth**3 * (1 - p["contact_damping"] * velocity[1])
-        tangential = -p["friction_coefficient"] * normal * sp.tanh(velocity[0] / p["friction_speed"])
-        ground[name] = (sp.Matrix([tangential, normal]), velocity)
-        contact_forces += point.jacobian(qvec).T * ground[name][0]
+    # Contact at the sole's lowest point: the force on the foot's material point there, through its Jacobian.
+    contact_jacobian = material.jacobian(qvec).subs(frozen, contact_angle)
+    contact_velocity = contact_jacobian * qdvec
+    depth = smooth_positive(-points["contact"][1], p["contact_smoothing"])
+    normal = p["contact_stiffness"] * depth**3 * (1 - p["contact_damping"] * contact_velocity[1])
+    tangential = -p["friction_coefficient"] * normal * sp.tanh(contact_velocity[0] / p["friction_speed"])
+    ground_force = sp.Matrix([tangential, normal])
+    contact_forces = contact_jacobian.T * ground_force
 
     applied = sp.Matrix([force_x, force_y, tau_hip, 0, 0])
     damper_rates = sp.zeros(0, 1)
@@ -353,9 +385,9 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
     # The load cell: the force the shank applies to the foot at the ankle, along the shank's axis.
     foot_velocity = points["foot_com"].jacobian(qvec) * qdvec
     foot_acceleration = foot_velocity.applyfunc(lambda e: _time_derivative(e, q, qd, qdd))
-    shank_on_foot = m3 * foot_acceleration - sp.Matrix([0, -m3 * g]) - ground["heel"][0] - ground["ball"][0]
+    shank_on_foot = m3 * foot_acceleration - sp.Matrix([0, -m3 * g]) - ground_force
     axial_load = (shank_on_foot.T * down(th2))[0, 0]
-    grf = ground["heel"][0] + ground["ball"][0]
+    grf = ground_force
     knee_total = knee_forces[3] + stop_forces[3] + p["knee_friction"] * flexion_rate
     outputs = {
         "phi": flexion,
@@ -365,8 +397,8 @@ def derive_walk(actuator: str = "damper") -> WalkModel:
         "grf_y": grf[1],
         "heel_y": points["heel"][1],
         "ball_y": points["ball"][1],
-        "heel_vx": ground["heel"][1][0],
-        "ball_vx": ground["ball"][1][0],
+        "contact_x": (points["contact"] - ankle).dot(forward),
+        "contact_vx": contact_velocity[0],
         "ankle_angle": ankle_angle,
         "tau_knee_total": knee_total,
         **damper_outputs,

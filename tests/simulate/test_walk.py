@@ -198,6 +198,27 @@ def test_a_params_file_with_a_leg_table_is_refused(tmp_path, capsys):
 @pytest.mark.parametrize(
     "table, message",
     [
+        ("[walk]\nrollover_x = 0.2\n", "the sole's lowest point rollover_x = 0.2 m must lie between its heel"),
+        ("[walk]\nrollover_x = -0.1\n", "must lie between its heel"),
+        ("[walk]\nrollover_radius = 0.1\n", "rollover_radius = 0.1 m must exceed the sole's reach"),
+        ("[walk]\nrollover_radius = 0.0\n", "rollover_radius"),
+        ("[walk]\nrollover_radius = nan\n", "rollover_radius"),
+        ("[walk]\nheel_y = -0.07\n", "unknown key(s) in [walk]: heel_y"),
+    ],
+)
+def test_a_sole_that_is_no_arc_from_heel_to_ball_is_refused(table, message, tmp_path, capsys):
+    """The roll-over sole's lowest point lies between its heel and its ball, and its radius reaches both ends; the
+    two-point foot's ``heel_y`` is no longer a key."""
+    path = tmp_path / "p.toml"
+    path.write_text(table)
+    assert main(["simulate", "walk", "--params", str(path), "--strides", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+@pytest.mark.parametrize(
+    "table, message",
+    [
         ("[controller]\nsafe_voltage = 9.0\n", "safe_voltage = 9 V: walking controller configuration refused"),
         ("[controller]\nsafe_voltage = -0.1\n", "lies outside [0, v_max]"),
         ("[controller]\nsafe_voltage = nan\n", "must be finite"),
@@ -269,17 +290,19 @@ def test_the_figures_are_drawn_and_nothing_runs_off_them(tmp_path, monkeypatch):
     assert clipped == []
 
 
-@pytest.mark.parametrize("knee", ["paper", "rotary"])
-def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject(subject, knee):
-    """The rule over every fault point and both hips picks the default 0 V for either knee: on the paper's damper
-    0 V holds everywhere (the first candidate, nothing else walked); on the rotary knee nothing holds with the
-    weak hip and 0 V flexes least (every current locks a swing faulted at 70 %)."""
-    from prosthesis_sym.control.walk import DEFAULT_SAFE_VOLTAGE
+@pytest.mark.parametrize("knee, fraction", [("paper", 0.25), ("rotary", 0.0)])
+def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject(subject, knee, fraction):
+    """The rule over every fault point and both hips picks each knee's default (SAFE_VOLTAGE_FRACTIONS of its
+    v_max): a quarter of v_max on the paper's damper, 0 V on the rotary knee, where every current held through a
+    swing locks the knee flexed and the next stance buckles or falls."""
+    from prosthesis_sym.simulate.walk import SAFE_VOLTAGE_FRACTIONS, default_safe_voltage, knee_voltage_max
     from prosthesis_sym.simulate.walk.faults import safe_voltage_rule
 
     params = with_knee(subject, knee)
-    assert knee_controller_config(params).safe_voltage == DEFAULT_SAFE_VOLTAGE
-    assert safe_voltage_rule(params, Wearer()) == DEFAULT_SAFE_VOLTAGE
+    assert SAFE_VOLTAGE_FRACTIONS[knee] == fraction
+    assert knee_controller_config(params).safe_voltage == default_safe_voltage(params)
+    assert default_safe_voltage(params) == fraction * knee_voltage_max(params)
+    assert safe_voltage_rule(params, Wearer()) == default_safe_voltage(params)
 
 
 @pytest.mark.parametrize("fault_at", [0.0, 80.0])

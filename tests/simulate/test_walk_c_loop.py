@@ -23,7 +23,7 @@ from prosthesis_sym.errors import InputError
 from prosthesis_sym.parameters import damper_preset, walking_subject
 from prosthesis_sym.population.sampling import PERTURBED_DAMPER, perturbed_damper
 from prosthesis_sym.runtime.compiler import find_compiler
-from prosthesis_sym.simulate.walk import PhaseAware, WalkRun, simulate_walk
+from prosthesis_sym.simulate.walk import PhaseAware, WalkRun, knee_controller_config, simulate_walk
 from prosthesis_sym.simulate.walk.c_loop import simulate_walk_c, walk_and_fault
 
 pytestmark = [
@@ -81,7 +81,8 @@ def test_the_faulted_walk_resumed_at_the_faults_heel_strike_is_simulate_walks_fa
     want = simulate_walk(subject, "semi-active", 4, fault_at=0.0, fault_stride=3)
     assert_same_walk(branch.fault, want)
     after = branch.fault.time >= want.fault_time
-    assert want.fault_time == want.heel_strikes[3] and np.all(branch.fault.voltage[after] == 0.0)
+    safe = knee_controller_config(subject).safe_voltage
+    assert want.fault_time == want.heel_strikes[3] and np.all(branch.fault.voltage[after] == safe)
     assert np.any(branch.walk.voltage[: after.size][after] > 0.0)  # without the fault the knee was resisting
 
 
@@ -106,7 +107,7 @@ def test_the_c_loop_refuses_what_simulate_walk_refuses(subject, kwargs, words):
 
 
 def test_a_walk_whose_leg_stops_striding_ends_two_wearer_strides_after_its_last_heel_strike_in_c_as_in_python():
-    """The rotary brake held at Vmax locks the 1.7 m, 70 kg subject's knee: two strides, then the foot stays down.
+    """The rotary brake held at Vmax locks the 1.7 m, 70 kg subject's knee: three strides, then the foot stays down.
     Both loops end the walk :data:`STALLED` wearer strides after the last heel strike, not at the 20-stride cap,
     to the bit alike."""
     from prosthesis_sym.parameters import with_knee
@@ -114,7 +115,7 @@ def test_a_walk_whose_leg_stops_striding_ends_two_wearer_strides_after_its_last_
 
     subject = with_knee(walking_subject(1.7, 70.0), "rotary")
     want = simulate_walk(subject, "passive-max", 10)
-    assert len(want.heel_strikes) == 3 and not want.fell
+    assert len(want.heel_strikes) == 4 and not want.fell
     stopped = want.heel_strikes[-1] + STALLED * want.reference.stride_time
     assert stopped < want.time[-1] <= stopped + want.Ts
     assert_same_walk(simulate_walk_c(subject, "passive-max", 10), want)

@@ -83,14 +83,16 @@ def test_the_verdicts_follow_the_stance_limits():
     assert fault_verdict(10.0, True) == "falls" and fault_verdict(math.nan, False) == "falls"
 
 
-def test_a_loss_of_power_at_heel_strike_with_the_weak_hip_flexes_the_rotary_knee_to_27_8_deg(table):
-    """Measured with ROTARY_WALK_SETTINGS (a pinned value: new settings move it, and this test with them): the
-    weak hip's stance knee reaches 27.8 deg with no coil current from heel strike on (22.9 deg without a fault):
-    past the 25 deg a held stance may reach, short of buckling."""
+def test_a_loss_of_power_at_heel_strike_with_the_weak_hip_buckles_the_rotary_knee_at_37_2_deg(table):
+    """Measured with ROTARY_WALK_SETTINGS on the roll-over foot (a pinned value: new settings move it, and this test
+    with them): the weak hip's stance knee reaches 37.2 deg with no coil current from heel strike on (24.9 deg
+    without a fault): past the 35 deg of a buckle, where Vmax held from heel strike keeps it at 12.4 deg."""
     case = table.case(WEAK_HIP_STIFFNESS, "heel strike", "power-loss")
-    assert case.stance_peak_deg == pytest.approx(27.8, abs=0.05)
-    assert not case.fell and case.verdict == "flexes"
-    assert table.unfaulted_peaks[WEAK_HIP_STIFFNESS] < case.stance_peak_deg
+    assert case.stance_peak_deg == pytest.approx(37.2, abs=0.05)
+    assert not case.fell and case.verdict == "buckles"
+    assert table.unfaulted_peaks[WEAK_HIP_STIFFNESS] < SAFE_STANCE_KNEE < case.stance_peak_deg
+    braked = table.case(WEAK_HIP_STIFFNESS, "heel strike", "high-resistance")
+    assert braked.verdict == "holds" and braked.stance_peak_deg == pytest.approx(12.4, abs=0.05)
 
 
 def test_a_loss_of_power_in_c_is_the_python_walk_of_a_controller_whose_output_is_cut(rotary):

@@ -158,7 +158,8 @@ def test_an_unknown_knee_is_one_line_and_status_2(capsys):
 
 def test_the_rotary_knee_walks_under_its_own_settings_not_the_paper_dampers():
     """knee_controller_config gives the rotary knee ROTARY_WALK_SETTINGS, in their units (fractions of v_max,
-    degrees, fractions of the weight); the paper's damper keeps the controller's defaults."""
+    degrees, fractions of the weight); the paper's damper keeps the controller's defaults, but for the safe voltage
+    the rule picked for it (a quarter of v_max, :data:`SAFE_VOLTAGE_FRACTIONS`)."""
     from prosthesis_sym.control.walk import walk_controller_config
     from prosthesis_sym.simulate.walk.simulation import ROTARY_WALK_SETTINGS
 
@@ -170,7 +171,9 @@ def test_the_rotary_knee_walks_under_its_own_settings_not_the_paper_dampers():
     assert config.swing_brake_start == np.radians(ROTARY_WALK_SETTINGS["swing_brake_start"])
     assert config.load_fraction == ROTARY_WALK_SETTINGS["load_fraction"]
     paper = walking_subject()
-    assert knee_controller_config(paper) == walk_controller_config(paper.damper, paper.walking.body_mass, paper.leg.g)
+    assert knee_controller_config(paper) == walk_controller_config(
+        paper.damper, paper.walking.body_mass, paper.leg.g, safe_voltage=0.25 * paper.damper.v_max
+    )
 
 
 def test_least_by_scan_finds_the_lower_of_two_minima_a_golden_section_misses():
@@ -204,8 +207,9 @@ def test_the_controller_search_script_scores_the_present_settings_first(capsys):
 
 
 def test_the_controller_search_leaves_an_ignored_target_out_of_its_score_and_refuses_an_unknown_one(capsys):
-    """``--ignore hold_deg`` scores the present settings by every target but the hold (which alone misses by
-    1.77 of its scale there); an unknown target is one line and exit status 2."""
+    """``--ignore hold_deg`` scores the present settings by every target but the hold: for the 1.6 m, 55 kg
+    subject the hold misses by 0.5 deg (0 V flexes 4.5 deg more than the controller, 0.25 of its 2 deg scale),
+    the score falls by that; an unknown target is one line and exit status 2."""
     import importlib.util
 
     from prosthesis_sym.runtime.functions import PROJECT_ROOT
@@ -215,27 +219,27 @@ def test_the_controller_search_leaves_an_ignored_target_out_of_its_score_and_ref
     spec.loader.exec_module(tune)
 
     def start(*extra: str) -> float:
-        assert tune.main(["--evaluations", "1", *extra]) == 0
+        assert tune.main(["--evaluations", "1", "--height", "1.6", "--mass", "55", *extra]) == 0
         return float(capsys.readouterr().out.split("start: score ")[1].split()[0])
 
     whole, without_hold = start(), start("--ignore", "hold_deg")
-    assert 1.5 < whole - without_hold < 2.0
+    assert 0.15 < whole - without_hold < 0.35
     assert tune.main(["--evaluations", "1", "--ignore", "nope"]) == 2
     err = capsys.readouterr().err.strip()
     assert "--ignore" in err and "\n" not in err
 
 
 def test_a_walk_that_stopped_striding_says_so_and_its_header_names_the_strides_its_metrics_read(cli):
-    """The brake held at Vmax stops the 1.7 m, 70 kg subject after two strides: the header reads strides 1 to 2
+    """The brake held at Vmax stops the 1.7 m, 70 kg subject after three strides: the header reads strides 1 to 3
     (what walk_metrics reads of a shorter walk), and a line under the table says the walk stopped and when."""
     result = cli(
         "simulate", "walk", "--knee", "rotary", "--controller", "passive-max", "--height", "1.7", "--mass", "70"
     )
     assert result.code == 0, result.err
     text = result.out
-    assert "metrics over strides 1 to 2 of 10" in text
+    assert "metrics over strides 1 to 3 of 10" in text
     assert (
-        "passive Vmax: stopped striding after 2 of 10 strides (no heel strike in the 2 wearer strides after "
-        "t = 1.946 s); its metrics: strides 1 to 2" in text
+        "passive Vmax: stopped striding after 3 of 10 strides (no heel strike in the 2 wearer strides after "
+        "t = 3.368 s); its metrics: strides 1 to 3" in text
     )
     assert "stopped striding" not in cli("simulate", "walk", "--knee", "rotary", "--controller", "semi-active").out

@@ -28,7 +28,7 @@ from prosthesis_sym.model import layout
 from prosthesis_sym.parameters import rotary_knee_preset, walking_subject
 from prosthesis_sym.runtime.compiler import find_compiler
 from prosthesis_sym.runtime.functions import load_function, manifest
-from prosthesis_sym.symbolic.walk import derive_walk
+from prosthesis_sym.symbolic.walk import ROLLOVER_SMOOTHING, derive_walk
 
 from ..roundoff import UNIT_ROUNDOFF as U
 from ..roundoff import running_error, solve_error
@@ -57,19 +57,37 @@ def named(p: np.ndarray) -> dict[str, float]:
     return dict(zip(PARAMS.names, (float(v) for v in p)))
 
 
+def sole_point(v: dict[str, float], abscissa: float) -> tuple[float, float]:
+    """The sole's point at ``abscissa`` [m] ahead of the ankle, ``(forward, up)`` in the foot's frame: the arc's
+    height there from the circle's equation (not from the model)."""
+    radius, x0 = v["rollover_radius"], v["rollover_x"]
+    return abscissa, v["sole_y"] + radius - np.sqrt(radius**2 - (abscissa - x0) ** 2)
+
+
 def point_height(p: np.ndarray, x: np.ndarray, point: str) -> np.ndarray:
-    """Height [m] of the heel or the ball from the module docstring's geometry (not from the model)."""
+    """Height [m] of the sole's heel or ball end from the module docstring's geometry (not from the model)."""
     v = named(p)
     x = np.atleast_2d(x)
     ankle = x[:, 2] - v["l1"] * np.cos(x[:, 4]) - v["l2"] * np.cos(x[:, 6])
-    return ankle + v[f"{point}_x"] * np.sin(x[:, 8]) + v[f"{point}_y"] * np.cos(x[:, 8])
+    fx, fy = sole_point(v, v[f"{point}_x"])
+    return ankle + fx * np.sin(x[:, 8]) + fy * np.cos(x[:, 8])
+
+
+def lowest_sole_height(p: np.ndarray, x: np.ndarray, samples: int = 20001) -> np.ndarray:
+    """Height [m] of the sole's lowest point: the minimum over ``samples`` points of the arc from heel to ball, by
+    brute force (not the model's clamped angle); within ``R (pi / samples)^2 / 8``-ish of the exact minimum."""
+    v = named(p)
+    x = np.atleast_2d(x)
+    ankle = x[:, 2] - v["l1"] * np.cos(x[:, 4]) - v["l2"] * np.cos(x[:, 6])
+    fx, fy = sole_point(v, np.linspace(v["heel_x"], v["ball_x"], samples))
+    return ankle + np.min(np.outer(np.sin(x[:, 8]), fx) + np.outer(np.cos(x[:, 8]), fy), axis=1)
 
 
 def plausible_states(rng: np.random.Generator, count: int, p: np.ndarray, ground: str = "stance") -> np.ndarray:
     """Rigid states ``(hip_x, hip_vx, ..., theta3, omega3)`` within the ranges of gait and somewhat beyond.
 
     Thigh -0.6 to 0.9 rad, knee flexion -0.05 (on the stop) to 1.2 rad, ankle -0.4 to 0.4 rad; hip speeds to
-    2 m/s, segment rates to 8 rad/s. ``ground``: "stance" puts the lower of heel and ball within 2 cm of the
+    2 m/s, segment rates to 8 rad/s. ``ground``: "stance" puts the sole's lowest point within 2 cm of the
     ground (in it or above it, so that the contact works); "air" puts the hip 1 m high.
     """
     th1 = rng.uniform(-0.6, 0.9, count)
@@ -89,8 +107,7 @@ def plausible_states(rng: np.random.Generator, count: int, p: np.ndarray, ground
             rng.uniform(-8, 8, count),
         ]
     )
-    lowest = np.minimum(point_height(p, x, "heel"), point_height(p, x, "ball"))
-    x[:, 2] = -lowest + (rng.uniform(-0.02, 0.02, count) if ground == "stance" else 1.0)
+    x[:, 2] = -lowest_sole_height(p, x) + (rng.uniform(-0.02, 0.02, count) if ground == "stance" else 1.0)
     return x
 
 
@@ -142,8 +159,22 @@ def docstring_points(m) -> dict[str, sp.Matrix]:
     ankle = knee + p["l2"] * down(th2)
     forward, up = sp.Matrix([sp.cos(th3), sp.sin(th3)]), sp.Matrix([-sp.sin(th3), sp.cos(th3)])
     points = {"hip": hip, "thigh_com": hip + p["r1"] * down(th1), "shank_com": knee + p["r2"] * down(th2)}
-    for name in ("foot_com", "heel", "ball"):
-        points[name] = ankle + p[f"{name}_x"] * forward + p[f"{name}_y"] * up
+    points["foot_com"] = ankle + p["foot_com_x"] * forward + p["foot_com_y"] * up
+    radius, x0 = p["rollover_radius"], p["rollover_x"]
+    centre = ankle + x0 * forward + (p["sole_y"] + radius) * up
+    points["centre"] = centre
+    for name in ("heel", "ball"):  # the arc's ends: the circle's height at their abscissa
+        x = p[f"{name}_x"]
+        points[name] = ankle + x * forward + (p["sole_y"] + radius - sp.sqrt(radius**2 - (x - x0) ** 2)) * up
+    # the lowest point of the circle is straight below its centre; clamped to the arc, smoothly
+    heel, ball = sp.asin((x0 - p["heel_x"]) / radius), sp.asin((x0 - p["ball_x"]) / radius)
+    eps = sp.Float(ROLLOVER_SMOOTHING)
+
+    def ramp(u):
+        return (u + sp.sqrt(u**2 + eps**2)) / 2
+
+    angle = ball + ramp(th3 - ball) - ramp(th3 - heel)
+    points["contact"] = centre - radius * sp.sin(angle) * forward - radius * sp.cos(angle) * up
     return points
 
 
@@ -198,19 +229,17 @@ def test_mass_matrix_is_positive_definite_at_plausible_states():
 
 
 def _contact_power(m, qd: sp.Matrix) -> sp.Expr:
-    """F . v at the heel and the ball, from the module docstring's contact law (written here, not taken from the
-    model)."""
+    """F . v at the sole's contact, from the module docstring's contact law (written here, not taken from the
+    model): v the foot's material point there, ``v_C + omega3 x (P - C)`` (C the arc's centre, fixed in the foot)."""
     p = {s.name: s for s in m.params}
     points = docstring_points(m)
-    power = sp.Integer(0)
-    for name in ("heel", "ball"):
-        point = points[name]
-        v = point.jacobian(sp.Matrix(m.q)) * qd
-        below = -point[1]
-        depth = (below + sp.sqrt(below**2 + p["contact_smoothing"] ** 2)) / 2  # s(-y), the smooth positive part
-        normal = p["contact_stiffness"] * depth**3 * (1 - p["contact_damping"] * v[1])
-        power += normal * v[1] - p["friction_coefficient"] * normal * sp.tanh(v[0] / p["friction_speed"]) * v[0]
-    return power
+    point, centre = points["contact"], points["centre"]
+    arm = point - centre
+    v = centre.jacobian(sp.Matrix(m.q)) * qd + m.qd[4] * sp.Matrix([-arm[1], arm[0]])
+    below = -point[1]
+    depth = (below + sp.sqrt(below**2 + p["contact_smoothing"] ** 2)) / 2  # s(-y), the smooth positive part
+    normal = p["contact_stiffness"] * depth**3 * (1 - p["contact_damping"] * v[1])
+    return normal * v[1] - p["friction_coefficient"] * normal * sp.tanh(v[0] / p["friction_speed"]) * v[0]
 
 
 def test_power_balance_holds_identically():
@@ -218,7 +247,8 @@ def test_power_balance_holds_identically():
 
     ``P_nc`` is written here from the docstring: the hip torque and the force at the hip, the knee torque
     (``tau_knee (omega2 - omega1)``), the knee friction and the ankle damping (``-2 D``), the stop's damping
-    (``-c_s s'(p) phidot^2``) and the contact (``F . v`` at heel and ball). ``V`` is the output (gravity, the ankle
+    (``-c_s s'(p) phidot^2``) and the contact (``F . v`` at the sole's contact point, v the foot's material point's
+    velocity there). ``V`` is the output (gravity, the ankle
     spring, the stop). The contact's cubes and tanh are replaced by symbols before expanding (they enter both
     sides as the same factors; expanding them costs 10 s), and what is left, the derivative of the stop's
     ``asinh`` closed form over the stop's force, cancels over a common denominator (``eps > 0``).
@@ -248,8 +278,14 @@ def test_power_balance_holds_identically():
     )
     balance = energy_rate - (qd.T * (m.mass_matrix * qdd - m.forcing))[0, 0] - nonconservative
     opaque = {a for a in balance.atoms(sp.Pow) if a.exp == 3} | balance.atoms(sp.tanh)
-    assert len(opaque) == 4  # heel and ball: depth**3 and tanh, the same objects in the model and here
-    rest = sp.expand(balance.xreplace({a: sp.Dummy() for a in opaque}))
+    # the model and this test write the contact's depth and slip in different forms: one symbol per value
+    dummies: dict[sp.Expr, sp.Dummy] = {}
+    for a in opaque:
+        dummies.setdefault(sp.expand(a.func(*(sp.expand(arg) for arg in a.args))), sp.Dummy())
+    assert len(dummies) == 2  # the sole's contact: depth**3 and tanh, one of each in the model and here
+    rest = sp.expand(
+        balance.xreplace({a: dummies[sp.expand(a.func(*(sp.expand(arg) for arg in a.args)))] for a in opaque})
+    )
     assert sp.cancel(rest) == 0
 
 
@@ -283,7 +319,7 @@ def _energy_in_flight(rtol: float, states: np.ndarray, p: np.ndarray, duration: 
             {
                 "drift": float(np.max(np.abs(e - e[0]))),
                 "bound": bound,
-                "lowest": float(np.min(y[:, [OUT.index("heel_y"), OUT.index("ball_y")]])),
+                "lowest": float(np.min(lowest_sole_height(p, path.T))),
                 "stop": float(np.max(np.abs(y[:, OUT.index("tau_stop")]))),
             }
         )
@@ -454,7 +490,7 @@ def library_scale(p: np.ndarray, rd: np.ndarray) -> tuple[np.ndarray, np.ndarray
     difference of terms ~ m3 L^2 ~ 1 kg m^2 (Pinocchio, in joint frames, stays well inside it).
     """
     s, v = _segments(p), named(p)
-    reach = np.hypot(max(abs(v["heel_x"]), abs(v["ball_x"])), max(abs(v["heel_y"]), abs(v["ball_y"])))
+    reach = max(np.hypot(*sole_point(v, v[f"{end}_x"])) for end in ("heel", "ball", "rollover"))
     length = float(s["l"][0] + s["l"][1] + reach)
     masses, inertias = [s["body"], *s["m"]], [0.0, *s["I"]]
     moved = [range(4), range(4), range(1, 4), range(2, 4), range(3, 4)]  # bodies each joint moves
@@ -666,28 +702,70 @@ def test_walk_functions_agree_with_sympy_at_30_digits(name):
 # --------------------------------------------------------------------------- 5. contact, load cell, damper, knee
 
 
-def _flat_foot_states(rng: np.random.Generator, count: int, p: np.ndarray, height: float) -> np.ndarray:
-    """Random leg states with heel and ball both ``height`` [m] above the ground (negative: in it)."""
+def contact_height(p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Height [m] of the sole's contact point from the module docstring (numpy, not the model): the circle's
+    lowest point, its angle ``theta3`` clamped smoothly to the arc's ends."""
     v = named(p)
+    x = np.atleast_2d(x)
+    radius, x0 = v["rollover_radius"], v["rollover_x"]
+    heel, ball = np.arcsin((x0 - v["heel_x"]) / radius), np.arcsin((x0 - v["ball_x"]) / radius)
+
+    def ramp(u):
+        return (u + np.sqrt(u**2 + ROLLOVER_SMOOTHING**2)) / 2
+
+    angle = ball + ramp(x[:, 8] - ball) - ramp(x[:, 8] - heel)
+    fx, fy = x0 - radius * np.sin(angle), v["sole_y"] + radius - radius * np.cos(angle)
+    ankle = x[:, 2] - v["l1"] * np.cos(x[:, 4]) - v["l2"] * np.cos(x[:, 6])
+    return ankle + fx * np.sin(x[:, 8]) + fy * np.cos(x[:, 8])
+
+
+def _grounded_states(rng: np.random.Generator, count: int, p: np.ndarray, height: float) -> np.ndarray:
+    """Random leg states with the sole's contact point ``height`` [m] above the ground (negative: in it)."""
     x = plausible_states(rng, count, p)
-    # the sole's angle that puts heel and ball level: (heel_x - ball_x) sin + (heel_y - ball_y) cos = 0
-    x[:, 8] = np.arctan2(v["ball_y"] - v["heel_y"], v["heel_x"] - v["ball_x"]) + np.pi
-    x[:, 8] = np.arctan2(np.sin(x[:, 8]), np.cos(x[:, 8]))
-    x[:, 2] += height - point_height(p, x, "heel")
-    assert np.allclose(point_height(p, x, "ball"), height, rtol=0, atol=1e-12)
+    x[:, 2] += height - contact_height(p, x)
     return x
+
+
+def test_sole_contact_is_the_arcs_lowest_point_and_its_end_past_it():
+    """The contact's height (the docstring's clamped angle, :func:`contact_height`) is the lowest of 20001 points
+    of the arc from heel to ball (brute force, :func:`lowest_sole_height`), over random sole angles from -0.6 to
+    0.6 rad (both ends reached: the heel's angle is 0.22 rad, the ball's -0.33). Within ``3 R eps^2 / 8``
+    plus the sampling's ``R (dtheta)^2 / 8``, ``eps`` the clamp's smoothing: at an end the smooth clamp stops
+    ``eps / 2`` short of it (``R eps^2 / 8`` higher); a tilt ``t`` past it leaves the angle ``eps^2 / (4 t)``
+    short, which raises the point by ``R sin(t) eps^2 / (4 t) <= R eps^2 / 4``. The model's outputs agree: its
+    heel and ball are the arc's ends (``heel_y``, ``ball_y`` against the circle's equation) and its centre of
+    pressure ``contact_x`` lies on the sole between them."""
+    rng = np.random.default_rng(11)
+    f = function("walk_torque_outputs", "serialized")
+    for height, mass in SUBJECTS:
+        p = walk_vector(height, mass)
+        v = named(p)
+        x = plausible_states(rng, 200, p)
+        x[:, 8] = rng.uniform(-0.6, 0.6, 200)
+        radius = v["rollover_radius"]
+        span = np.arcsin((v["ball_x"] - v["heel_x"]) / radius)
+        # even steps in abscissa are steps in angle of at most 1 / cos(0.33) of span / 20000: a factor 2 covers it
+        sampling = 2 * radius * (span / 20000) ** 2 / 8 + 1e-15
+        found, brute = contact_height(p, x), lowest_sole_height(p, x)
+        assert np.all(found - brute >= -sampling) and np.all(found - brute <= 3 * radius * ROLLOVER_SMOOTHING**2 / 8)
+        for xk in x[:20]:
+            y = np.array(f(xk, [0, 0, 0], 0.0, p)).ravel()
+            assert y[OUT.index("heel_y")] == pytest.approx(point_height(p, xk, "heel")[0], abs=1e-12)
+            assert y[OUT.index("ball_y")] == pytest.approx(point_height(p, xk, "ball")[0], abs=1e-12)
+            assert v["heel_x"] - 1e-12 <= y[OUT.index("contact_x")] <= v["ball_x"] + 1e-12
 
 
 def test_contact_force_vanishes_a_centimetre_above_the_ground_and_is_the_cubic_spring_in_it():
     """1 cm up, at the plausible states' speeds, |grf| < 1e-9 N (the docstring: below 1e-12 N). 1 cm down at rest,
-    each point pushes ``k_c d^3`` with the smooth depth ``d = (1 cm + sqrt((1 cm)^2 + eps^2)) / 2``, no friction
-    (to 1e-13 relative: a few roundings of the cube)."""
+    the sole's one contact pushes ``k_c d^3`` with the smooth depth ``d = (1 cm + sqrt((1 cm)^2 + eps^2)) / 2``, no
+    friction (to 1e-12 relative: a few roundings of the cube, and the point's height, ~1 m, rounded to ~1e-16 m
+    against a 1 cm depth)."""
     rng = np.random.default_rng(5)
     for height, mass in SUBJECTS:
         p = walk_vector(height, mass)
         v = named(p)
-        air = _flat_foot_states(rng, 50, p, 0.01)
-        ground = _flat_foot_states(rng, 5, p, -0.01)
+        air = _grounded_states(rng, 50, p, 0.01)
+        ground = _grounded_states(rng, 5, p, -0.01)
         ground[:, 1::2] = 0.0
         depth = (0.01 + np.sqrt(0.01**2 + v["contact_smoothing"] ** 2)) / 2
         for name, extra in (("walk_torque_outputs", ()), ("walk_mr_outputs", (0.0, 0.0, 0.0))):
@@ -698,7 +776,7 @@ def test_contact_force_vanishes_a_centimetre_above_the_ground_and_is_the_cubic_s
             for xk in ground:
                 y = np.array(f(np.concatenate([xk, extra]), [0, 0, 0], 0.0, p)).ravel()
                 assert y[OUT.index("grf_x")] == 0.0
-                assert y[OUT.index("grf_y")] == pytest.approx(2 * v["contact_stiffness"] * depth**3, rel=1e-13)
+                assert y[OUT.index("grf_y")] == pytest.approx(v["contact_stiffness"] * depth**3, rel=1e-12)
 
 
 def test_standing_leg_load_cell_reads_the_weight_it_carries_less_the_foot():
@@ -724,7 +802,7 @@ def test_standing_leg_load_cell_reads_the_weight_it_carries_less_the_foot():
     u = ca.vertcat(tau_hip, -200.0 * hip_vx, support - 800.0 * hip_vy)
     rhs = ode(x, u, tau_knee, p)
     x0 = np.array([0.0, 0.0, 0.0, 0.0, 0.05, 0.0, -0.05, 0.0, 0.0, 0.0])
-    x0[2] = 0.015 - min(point_height(p, x0, "heel")[0], point_height(p, x0, "ball")[0])  # 1.5 cm in the ground
+    x0[2] = 0.015 - lowest_sole_height(p, x0)[0]  # 1.5 cm in the ground
     settle = ca.integrator("settle", "cvodes", {"x": x, "ode": rhs}, 0.0, 2.0, {"reltol": 1e-9, "abstol": 1e-11})
     settled = np.array(settle(x0=x0)["xf"]).ravel()
     assert np.max(np.abs(settled[1::2])) < 0.05  # near rest: the basin of a stable posture

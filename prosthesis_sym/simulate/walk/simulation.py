@@ -80,7 +80,7 @@ from ...control.walk import (
 )
 from ...errors import InputError, ParameterError, SpecificationError
 from ...model import layout
-from ...parameters import ParameterSet
+from ...parameters import ParameterSet, WalkParams
 from ..fourier import fourier_series
 from .reference import HARMONICS, PATH_HARMONICS, WalkingReference, walking_reference, winter_ensemble
 
@@ -96,6 +96,8 @@ __all__ = [
     "ROTARY_WALK_SETTINGS",
     "rotary_walk_config",
     "knee_controller_config",
+    "default_safe_voltage",
+    "SAFE_VOLTAGE_FRACTIONS",
     "walk_model_vector",
     "knee_description",
     "coil_resistance",
@@ -161,7 +163,7 @@ FIRST_STEADY_STRIDE = 3
 """Strides 0 to 2 settle from the initial state; the metrics of the limit cycle are over the strides after."""
 RK4_SUBSTEPS = 4
 """RK4 steps per 1 ms sample (250 us): the stiffest modes are the damper's hysteresis (about -4e3 1/s at 1 cm) and
-the heel and ball on the ground (about -3e3 1/s), inside RK4's bound 2.79/|lambda| ~ 0.7 ms; over ten strides the
+the sole on the ground (about -3e3 1/s), inside RK4's bound 2.79/|lambda| ~ 0.7 ms; over ten strides the
 knee's metrics agree with 8 and 32 steps per sample to 0.01 deg, and the knee angle with 16 steps to 0.5 deg at every
 sample (tests/simulate/test_walk.py). The rotary knee needs them too, though its coil (L/R up to 15 ms below the
 driver's current limit) is slow: its brake's smooth yield (about 110 N m s/rad at zero rate at 3.2 A) and the
@@ -362,28 +364,28 @@ def knee_voltage_max(params: ParameterSet) -> float:
 
 
 ROTARY_WALK_SETTINGS: dict[str, float] = {
-    "v_stance_flexion": 0.0862,
-    "v_stance_extension": 0.00752,
-    "v_preswing": 0.0536,
-    "swing_brake_start": 52.1,
-    "swing_brake_full": 62.1,
-    "v_terminal": 0.322,
-    "terminal_start": 16.8,
-    "load_fraction": 0.631,
-    "unload_fraction": 0.461,
+    "v_stance_flexion": 0.151,
+    "v_stance_extension": 0.247,
+    "v_preswing": 0.0,
+    "swing_brake_start": 47.1,
+    "swing_brake_full": 67.3,
+    "v_terminal": 0.213,
+    "terminal_start": 19.0,
+    "load_fraction": 0.685,
+    "unload_fraction": 0.589,
 }
 """The walking controller's settings for the rotary knee: voltages (``v_*``) as fractions of the knee's
 :func:`knee_voltage_max`, angles in degrees, load thresholds as fractions of the body weight
 (:class:`~prosthesis_sym.control.walk.WalkControllerConfig`'s fields). Read by :func:`knee_controller_config`
 for any subject with a rotary knee; the paper's damper keeps the controller's own defaults.
 
-The same state machine as for the paper's damper, its thresholds set for a brake: the rotary knee's yield
-torque does not fall with the rate as a viscous damper's force does, so the stance flexion is resisted at about
-a tenth of the voltage (a yielding knee, 18 to 20 deg of stance flexion; at full current it locks the straight
-knee and the heel strike's load peak rises past 1.4 BW), the swing brake starts later, and the terminal damping
-acts only over the last 16 deg. Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine
-settings on the default subject, scored by how far each walking target of :func:`walking_targets` is missed;
-its docstring gives the command and the result)."""
+The same state machine as for the paper's damper, its thresholds set for a brake on the roll-over foot: the
+stance flexion is resisted at about 0.15 of the voltage (a yielding knee, 14 deg of stance flexion, where the
+limp knee buckles to 46 deg), the stance extension at a quarter (the knee stays off its stop in terminal stance),
+the pre-swing is free, the swing brake rises from 47 to 67 deg, and the terminal damping acts over the last 19 deg.
+Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine settings on the default subject,
+scored by how far each walking target of :func:`walking_targets` is missed; its docstring gives the commands and
+the result)."""
 
 _ANGLE_SETTINGS = ("swing_brake_start", "swing_brake_full", "terminal_start")
 
@@ -404,13 +406,31 @@ def rotary_walk_config(params: ParameterSet, settings: dict[str, float], safe_vo
     return walk_controller_config(drive, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage, **values)
 
 
+SAFE_VOLTAGE_FRACTIONS = {"paper": 0.25, "rotary": 0.0}
+"""The safe voltage each knee's controller holds after a fault by default, as a fraction of its
+:func:`knee_voltage_max`: what :func:`~.faults.safe_voltage_rule` picks for the default walking subject (1.77 m,
+80 kg) on the roll-over foot. The paper's damper: a quarter of v_max (0.5625 V), the least voltage at which the
+worst stance after a fault flexes least (no voltage holds with the weak hip; 0 V holds at the subject's hip). The
+rotary knee: 0 V (no voltage holds everywhere; a brake held through the swing locks the knee flexed and the next
+stance buckles or falls, so the limp knee flexes least). ``tests/simulate/test_walk.py`` checks both against the
+rule."""
+
+
+def default_safe_voltage(params: ParameterSet) -> float:
+    """The safe voltage [V] the subject's knee holds after a fault unless configured (:data:`SAFE_VOLTAGE_FRACTIONS`)."""
+    knee = "paper" if params.rotary_knee is None else "rotary"
+    return SAFE_VOLTAGE_FRACTIONS[knee] * knee_voltage_max(params)
+
+
 def knee_controller_config(params: ParameterSet, safe_voltage: float | None = None) -> WalkControllerConfig:
     """The semi-active controller's default configuration for the subject's knee
     (:func:`~prosthesis_sym.control.walk.walk_controller_config`, its ``v_max`` :func:`knee_voltage_max`): the
-    controller's defaults for the paper's damper, :data:`ROTARY_WALK_SETTINGS` for a rotary knee."""
+    controller's defaults for the paper's damper, :data:`ROTARY_WALK_SETTINGS` for a rotary knee; ``safe_voltage``
+    [V] by default :func:`default_safe_voltage`."""
+    safe = default_safe_voltage(params) if safe_voltage is None else safe_voltage
     if params.rotary_knee is not None:
-        return rotary_walk_config(params, ROTARY_WALK_SETTINGS, safe_voltage)
-    return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage)
+        return rotary_walk_config(params, ROTARY_WALK_SETTINGS, safe)
+    return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe)
 
 
 def knee_description(params: ParameterSet) -> dict[str, Any]:
@@ -602,12 +622,27 @@ def _stepper(actuator: str, knots: int):
     return WalkStepper(actuator, WearerSeries(HARMONICS, PATH_HARMONICS, knots))
 
 
+def sole_height(body: WalkParams, theta3: float) -> float:
+    """Height [m] of the sole's lowest point above the ankle with the sole at ``theta3`` [rad] (toes up positive).
+
+    The arc's lowest point (:mod:`~prosthesis_sym.symbolic.walk`), its angle clamped to the arc's ends; the
+    model clamps it smoothly over 0.02 rad, which moves the point by less than 0.1 mm at an end.
+    """
+    radius = body.rollover_radius
+    heel = math.asin((body.rollover_x - body.heel_x) / radius)
+    ball = math.asin((body.rollover_x - body.ball_x) / radius)
+    angle = min(max(theta3, ball), heel)
+    x = body.rollover_x - radius * math.sin(angle)
+    y = body.sole_y + radius - radius * math.cos(angle)
+    return x * math.sin(theta3) + y * math.cos(theta3)
+
+
 def initial_state(
     params: ParameterSet, reference: WalkingReference, actuator: str, voltage: float
 ) -> tuple[np.ndarray, float]:
     """The state at the first heel strike and the hip's height [m] there: the reference's thigh, the knee extended
     (a prosthetic knee lands straight; Winter's intact knee lands at 4 deg), the foot at Winter's ankle angle, the
-    heel just touching the ground, the body on its path's velocity, the damper relaxed (y = x, z = 0) at
+    sole just touching the ground, the body on its path's velocity, the damper relaxed (y = x, z = 0) at
     ``voltage``, or the rotary knee's coil at the steady current of ``voltage`` (``v / R``,
     :func:`coil_resistance`). ``actuator`` is the model (:func:`knee_model`). The height sets the body's path
     (:func:`wearer_array`): the straight prosthetic leg reaches the ground at the reference's heel strike."""
@@ -616,7 +651,7 @@ def initial_state(
     th2, w2 = th1, w1 - float(reference.knee_flexion(0.0, 1))
     th3, w3 = th2 + float(reference.ankle_angle(0.0)), w2
     ankle_y = -leg.l[0] * math.cos(th1) - leg.l[1] * math.cos(th2)
-    heel_y = ankle_y + body.heel_x * math.sin(th3) + body.heel_y * math.cos(th3)
+    heel_y = ankle_y + sole_height(body, th3)
     vx, vy = (float(v) for v in reference.body_path(0.0, 1))
     values = {
         "hip_x": 0.0,
