@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 00d849d8807420d0b9edca9dd08b4c151eb52c5144b0b0420b45a1bf4c11f261
+ * Input hash (sha256): f901a4964e16e4bf1ab1a34bbf41ba185b7128ca1c685065f8f7e00e4eb87125
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see knee_controller.h. */
 #include "knee_controller.h"

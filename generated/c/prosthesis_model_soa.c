@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 00d849d8807420d0b9edca9dd08b4c151eb52c5144b0b0420b45a1bf4c11f261
+ * Input hash (sha256): f901a4964e16e4bf1ab1a34bbf41ba185b7128ca1c685065f8f7e00e4eb87125
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:

@@ -27,6 +27,7 @@ import math
 from ..control.walk import (
     CONFIG_FIELDS,
     LOAD_LIMIT_FRACTION,
+    SAFE_VOLTAGE_FRACTIONS,
     STATES,
     WALK_CONFIG_ERRORS,
     WALK_CONFIG_OK,
@@ -108,9 +109,12 @@ def walk_printer() -> CPrinter:
 
 def default_walk_config() -> WalkControllerConfig:
     """The walking controller of the default walking subject: the generation parameters' damper (the paper's),
-    the default body mass (:class:`~prosthesis_sym.parameters.WalkParams`) and gravity; what ``simulate walk``
-    uses for the semi-active knee of its default subject."""
-    return walk_controller_config(damper_preset("paper"), WalkParams().body_mass, GRAVITY)
+    the default body mass (:class:`~prosthesis_sym.parameters.WalkParams`) and gravity, the safe voltage the rule
+    picked for the paper's damper (:data:`~prosthesis_sym.control.walk.SAFE_VOLTAGE_FRACTIONS`); what ``simulate
+    walk`` uses for the semi-active knee of its default subject."""
+    damper = damper_preset("paper")
+    safe = SAFE_VOLTAGE_FRACTIONS["paper"] * damper.v_max
+    return walk_controller_config(damper, WalkParams().body_mass, GRAVITY, safe_voltage=safe)
 
 
 def _known_state() -> str:

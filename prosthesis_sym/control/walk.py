@@ -60,8 +60,8 @@ gives each knee the voltage the safe-voltage rule picks for it
 voltages on [0, v_max], the smallest whose stance after a sensor fault at
 every fault point of the stride (heel strike, mid stance, 60 to 90 %), at the
 subject's hip and at a weak hip of 300 N m/rad, stays under 25 deg, or when
-none does, the one whose worst such stance flexes least), recorded as
-:data:`prosthesis_sym.simulate.walk.simulation.SAFE_VOLTAGE_FRACTIONS`. For
+none does, the one whose worst such stance flexes least), recorded here as
+:data:`SAFE_VOLTAGE_FRACTIONS`. For
 the default walking subject (1.77 m, 80 kg) on the roll-over foot that is a
 quarter of v_max on the paper's damper and 0 V on the rotary brake: on the
 brake nothing holds after every fault with the weak hip, and any current is
@@ -123,6 +123,7 @@ __all__ = [
     "LOAD_LIMIT_FRACTION",
     "WALK_SAMPLE_TIME",
     "DEFAULT_SAFE_VOLTAGE",
+    "SAFE_VOLTAGE_FRACTIONS",
 ]
 
 STATES = ("stance flexion", "stance extension", "pre-swing", "swing flexion", "swing extension")
@@ -133,7 +134,16 @@ WALK_SAMPLE_TIME = 1e-3
 """Ts of the walking controller [s] (1 kHz, as the swing controller: MODEL.md section 5)."""
 
 DEFAULT_SAFE_VOLTAGE = 0.0
-"""The safe voltage [V] a fault holds by default (see the module docstring for how it was chosen)."""
+"""The safe voltage [V] of a configuration built without one (:func:`walk_controller_config`)."""
+
+SAFE_VOLTAGE_FRACTIONS = {"paper": 0.25, "rotary": 0.0}
+"""The safe voltage each knee's controller holds after a fault by default, as a fraction of the knee's v_max: what
+the safe-voltage rule picks for the default walking subject (1.77 m, 80 kg) on the roll-over foot (see the module
+docstring). The paper's damper (``"paper"``): a quarter of v_max (0.5625 V), the least voltage whose worst stance
+after a fault flexes least (no voltage holds with the weak hip; 0 V holds at the subject's hip). The rotary knee
+(``"rotary"``): 0 V (no voltage holds everywhere; a brake held through the swing locks the knee flexed and the
+next stance buckles or falls, so the limp knee flexes least). ``tests/simulate/test_walk.py`` checks both against
+the rule; the generated default configuration (:mod:`prosthesis_sym.codegen.walk_controller_c`) holds the paper's."""
 
 LOAD_LIMIT_FRACTION = 5.0
 """Plausible axial loads, as a multiple of the configured body weight: a reading beyond +-5 W (a jump from a

@@ -202,7 +202,7 @@ def format_walk_summary(summary: dict) -> str:
         "",
         "sensor fault at heel strike (the knee encoder fails, its reading not a number, from "
         f"{walk['fault_at_pct']:g} % of stride {walk['fault_stride']} on; the controller latches and holds its "
-        f"safe voltage, {walk['safe_voltage_fraction']:g} of its v_max):",
+        f"safe voltage, {_safe_voltage_text(walk)}):",
         f"  still walks (no fall, the next stance knee at most {walk['stance_knee_limit_deg']:g} deg, the stride "
         f"completed): {percent_text(fault['still_walks'])}; fell {percent_text(fault['fell'])}; stance knee after the fault p50 "
         f"{number_or_na(knee.get('p50'), ' deg', 3)}, p95 {number_or_na(knee.get('p95'), ' deg', 3)}, max "
@@ -273,6 +273,14 @@ def _binned_fraction(x: np.ndarray, yes: np.ndarray, edges: np.ndarray) -> tuple
             fractions.append(100.0 * float(np.mean(yes[inside])))
             counts.append(int(inside.sum()))
     return np.array(centres), np.array(fractions), np.array(counts)
+
+
+def _safe_voltage_text(walk: dict) -> str:
+    """The safe voltage of a summary's ``walk`` entry: a fraction of v_max, or in volts (summaries before the
+    per-knee default wrote ``safe_voltage_V``)."""
+    if "safe_voltage_fraction" in walk:
+        return f"{walk['safe_voltage_fraction']:g} of its v_max"
+    return f"{walk['safe_voltage_V']:g} V"
 
 
 def _fractions_figure(df: pd.DataFrame, ctx: WalkSweepContext, col: str, xlabel: str, what: str):

@@ -64,7 +64,10 @@ Generalized forces through virtual power (``Q = sum J_P^T F_P``):
   there (its velocity ``v_C + omega3 x (P - C)`` for the damping and the
   friction, its Jacobian for the generalized forces) and the point moves
   along the sole as the foot rolls: the centre of pressure goes from heel to
-  ball through stance, which two point contacts cannot do.
+  ball through stance, which two point contacts cannot do. On the arc the
+  normal force does no work through the point's motion along the sole (the
+  point is the lowest); within the clamp's smoothing of an end it is not quite
+  the lowest, a lever of at most ``R eps / 2`` (4 mm at R = 0.39 m).
 
   Swing and stance are one set of equations: in the air ``d`` is of the order
   of ``eps^2 / |y_P|`` and the force vanishes (below 1e-12 N a centimetre up).
@@ -101,8 +104,8 @@ ACTUATORS = ("damper", "torque", "rotary")
 MR knee (``walk_rotary_*``)."""
 
 POINTS = ("hip", "thigh_com", "knee", "shank_com", "ankle", "foot_com", "heel", "ball", "contact")
-"""The named points of :attr:`WalkModel.points`, proximal to distal: ``heel`` and ``ball`` are the sole's ends,
-``contact`` the sole's point on which the foot rests (its lowest, clamped to the arc)."""
+"""The named points of :attr:`WalkModel.points`, proximal to distal, then the sole's: ``heel`` and ``ball`` its
+ends, ``contact`` the point on which the foot rests (its lowest, clamped to the arc)."""
 
 ROLLOVER_SMOOTHING = 0.02
 """Width [rad] of the smooth clamp of the sole's contact angle to the arc's ends (1.1 deg)."""

@@ -315,3 +315,31 @@ def test_a_fault_at_heel_strike_or_in_mid_swing_keeps_the_next_stance_under_25_d
     assert not fell and peak < SAFE_STANCE_KNEE
     after = run.time >= run.fault_time
     assert np.all(run.voltage[after] == run.voltage[after][0])  # the fault holds one voltage
+
+
+@pytest.mark.parametrize("height, mass", [(1.77, 80.0), (1.55, 52.0), (1.95, 118.0)])
+def test_the_walk_starts_with_the_soles_lowest_point_on_the_ground(height, mass):
+    """``initial_state`` puts the sole's contact on the ground: the model's vertical ground reaction there is at
+    most the contact law's ``k_c (eps_c / 2 + 3 R eps^2 / 8)^3`` (the smooth depth at zero, plus the most by which
+    :func:`sole_height`'s exact clamp and the model's smooth one differ in height), and a millimetre lower at least
+    ``k_c (1 mm - 3 R eps^2 / 8)^3``."""
+    from prosthesis_sym.model import layout
+    from prosthesis_sym.runtime.functions import load_function
+    from prosthesis_sym.simulate.walk import walking_reference
+    from prosthesis_sym.simulate.walk.simulation import initial_state
+    from prosthesis_sym.symbolic.walk import ROLLOVER_SMOOTHING
+
+    params = walking_subject(height, mass)
+    body = params.walking
+    reference = walking_reference(params.leg.l[0], params.leg.l[1])
+    x0, _ = initial_state(params, reference, "torque", 0.0)
+    outputs = load_function("walk_torque_outputs", "serialized")
+    p = params.walk_vector()
+    slack = 3 * body.rollover_radius * ROLLOVER_SMOOTHING**2 / 8
+    k = body.contact_stiffness
+    touching = float(np.array(outputs(x0, [0, 0, 0], 0.0, p)).ravel()[layout.WALK_OUTPUTS.index("grf_y")])
+    assert 0.0 <= touching <= k * (body.contact_smoothing / 2 + slack) ** 3
+    lower = x0.copy()
+    lower[layout.walk_torque_state().index("hip_y")] -= 1e-3
+    pressed = float(np.array(outputs(lower, [0, 0, 0], 0.0, p)).ravel()[layout.WALK_OUTPUTS.index("grf_y")])
+    assert pressed >= k * (1e-3 - slack) ** 3

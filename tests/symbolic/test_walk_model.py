@@ -74,8 +74,8 @@ def point_height(p: np.ndarray, x: np.ndarray, point: str) -> np.ndarray:
 
 
 def lowest_sole_height(p: np.ndarray, x: np.ndarray, samples: int = 20001) -> np.ndarray:
-    """Height [m] of the sole's lowest point: the minimum over ``samples`` points of the arc from heel to ball, by
-    brute force (not the model's clamped angle); within ``R (pi / samples)^2 / 8``-ish of the exact minimum."""
+    """Height [m] of the sole's lowest point: the minimum over ``samples`` points of the arc from heel to ball,
+    evenly spaced in abscissa, by brute force (not the model's clamped angle)."""
     v = named(p)
     x = np.atleast_2d(x)
     ankle = x[:, 2] - v["l1"] * np.cos(x[:, 4]) - v["l2"] * np.cos(x[:, 6])
@@ -734,7 +734,7 @@ def test_sole_contact_is_the_arcs_lowest_point_and_its_end_past_it():
     ``eps / 2`` short of it (``R eps^2 / 8`` higher); a tilt ``t`` past it leaves the angle ``eps^2 / (4 t)``
     short, which raises the point by ``R sin(t) eps^2 / (4 t) <= R eps^2 / 4``. The model's outputs agree: its
     heel and ball are the arc's ends (``heel_y``, ``ball_y`` against the circle's equation) and its centre of
-    pressure ``contact_x`` lies on the sole between them."""
+    pressure ``contact_x`` is the clamped angle's abscissa ``rollover_x - R sin(angle)``, between them."""
     rng = np.random.default_rng(11)
     f = function("walk_torque_outputs", "serialized")
     for height, mass in SUBJECTS:
@@ -748,10 +748,17 @@ def test_sole_contact_is_the_arcs_lowest_point_and_its_end_past_it():
         sampling = 2 * radius * (span / 20000) ** 2 / 8 + 1e-15
         found, brute = contact_height(p, x), lowest_sole_height(p, x)
         assert np.all(found - brute >= -sampling) and np.all(found - brute <= 3 * radius * ROLLOVER_SMOOTHING**2 / 8)
-        for xk in x[:20]:
+        heel, ball = (
+            np.arcsin((v["rollover_x"] - v["heel_x"]) / radius),
+            np.arcsin((v["rollover_x"] - v["ball_x"]) / radius),
+        )
+        ramp = lambda u: (u + np.sqrt(u**2 + ROLLOVER_SMOOTHING**2)) / 2  # noqa: E731
+        for xk in x[:40]:
             y = np.array(f(xk, [0, 0, 0], 0.0, p)).ravel()
             assert y[OUT.index("heel_y")] == pytest.approx(point_height(p, xk, "heel")[0], abs=1e-12)
             assert y[OUT.index("ball_y")] == pytest.approx(point_height(p, xk, "ball")[0], abs=1e-12)
+            angle = ball + ramp(xk[8] - ball) - ramp(xk[8] - heel)  # the docstring's clamped angle
+            assert y[OUT.index("contact_x")] == pytest.approx(v["rollover_x"] - radius * np.sin(angle), abs=1e-12)
             assert v["heel_x"] - 1e-12 <= y[OUT.index("contact_x")] <= v["ball_x"] + 1e-12
 
 
@@ -802,7 +809,7 @@ def test_standing_leg_load_cell_reads_the_weight_it_carries_less_the_foot():
     u = ca.vertcat(tau_hip, -200.0 * hip_vx, support - 800.0 * hip_vy)
     rhs = ode(x, u, tau_knee, p)
     x0 = np.array([0.0, 0.0, 0.0, 0.0, 0.05, 0.0, -0.05, 0.0, 0.0, 0.0])
-    x0[2] = 0.015 - lowest_sole_height(p, x0)[0]  # 1.5 cm in the ground
+    x0[2] = 0.015 - lowest_sole_height(p, x0)[0]  # the sole 1.5 cm above the ground: the settling lands it
     settle = ca.integrator("settle", "cvodes", {"x": x, "ode": rhs}, 0.0, 2.0, {"reltol": 1e-9, "abstol": 1e-11})
     settled = np.array(settle(x0=x0)["xf"]).ravel()
     assert np.max(np.abs(settled[1::2])) < 0.05  # near rest: the basin of a stable posture

@@ -72,6 +72,7 @@ import numpy as np
 
 from ... import validate
 from ...control.walk import (
+    SAFE_VOLTAGE_FRACTIONS,
     WALK_SAMPLE_TIME,
     WalkControllerConfig,
     walk_controller_config,
@@ -406,18 +407,9 @@ def rotary_walk_config(params: ParameterSet, settings: dict[str, float], safe_vo
     return walk_controller_config(drive, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage, **values)
 
 
-SAFE_VOLTAGE_FRACTIONS = {"paper": 0.25, "rotary": 0.0}
-"""The safe voltage each knee's controller holds after a fault by default, as a fraction of its
-:func:`knee_voltage_max`: what :func:`~.faults.safe_voltage_rule` picks for the default walking subject (1.77 m,
-80 kg) on the roll-over foot. The paper's damper: a quarter of v_max (0.5625 V), the least voltage at which the
-worst stance after a fault flexes least (no voltage holds with the weak hip; 0 V holds at the subject's hip). The
-rotary knee: 0 V (no voltage holds everywhere; a brake held through the swing locks the knee flexed and the next
-stance buckles or falls, so the limp knee flexes least). ``tests/simulate/test_walk.py`` checks both against the
-rule."""
-
-
 def default_safe_voltage(params: ParameterSet) -> float:
-    """The safe voltage [V] the subject's knee holds after a fault unless configured (:data:`SAFE_VOLTAGE_FRACTIONS`)."""
+    """The safe voltage [V] the subject's knee holds after a fault unless configured
+    (:data:`~prosthesis_sym.control.walk.SAFE_VOLTAGE_FRACTIONS` of its :func:`knee_voltage_max`)."""
     knee = "paper" if params.rotary_knee is None else "rotary"
     return SAFE_VOLTAGE_FRACTIONS[knee] * knee_voltage_max(params)
 
@@ -625,8 +617,9 @@ def _stepper(actuator: str, knots: int):
 def sole_height(body: WalkParams, theta3: float) -> float:
     """Height [m] of the sole's lowest point above the ankle with the sole at ``theta3`` [rad] (toes up positive).
 
-    The arc's lowest point (:mod:`~prosthesis_sym.symbolic.walk`), its angle clamped to the arc's ends; the
-    model clamps it smoothly over 0.02 rad, which moves the point by less than 0.1 mm at an end.
+    The arc's lowest point (:mod:`~prosthesis_sym.symbolic.walk`), its angle clamped to the arc's ends. The
+    model clamps it smoothly (over ``ROLLOVER_SMOOTHING``, 0.02 rad), which moves the point along the sole by up to
+    a few millimetres near an end but its height by at most ``3 R eps^2 / 8`` (0.05 mm at R = 0.39 m).
     """
     radius = body.rollover_radius
     heel = math.asin((body.rollover_x - body.heel_x) / radius)
@@ -651,12 +644,12 @@ def initial_state(
     th2, w2 = th1, w1 - float(reference.knee_flexion(0.0, 1))
     th3, w3 = th2 + float(reference.ankle_angle(0.0)), w2
     ankle_y = -leg.l[0] * math.cos(th1) - leg.l[1] * math.cos(th2)
-    heel_y = ankle_y + sole_height(body, th3)
+    contact_y = ankle_y + sole_height(body, th3)
     vx, vy = (float(v) for v in reference.body_path(0.0, 1))
     values = {
         "hip_x": 0.0,
         "hip_vx": vx,
-        "hip_y": -heel_y,
+        "hip_y": -contact_y,
         "hip_vy": vy,
         "theta1": th1,
         "omega1": w1,
@@ -670,7 +663,7 @@ def initial_state(
         "coil_current": voltage / coil_resistance(params) if actuator == "rotary" else 0.0,
     }
     states = layout.walk_actuator_state(actuator)
-    return np.array([values[n] for n in states.names]), -heel_y
+    return np.array([values[n] for n in states.names]), -contact_y
 
 
 def wearer_array(
