@@ -30,12 +30,13 @@ import pandas as pd
 
 from ..figures import DEFAULT_FORMAT, save_figure, styled
 from ..formatting import number_or_na, percent_text
+from ..parameters import walking_subject, with_knee
 from ..simulate.walk.simulation import (
     HIP_STIFFNESS,
     SAFE_STANCE_KNEE,
-    SAFE_VOLTAGE_FRACTIONS,
     STANCE_WINDOW,
     WALK_TARGETS,
+    default_safe_voltage,
     walk_targets,
 )
 from .results import (
@@ -137,7 +138,8 @@ def summarize_walk(
         "walk": {
             **ctx.as_dict(),
             "hip_stiffness_N_m_rad": HIP_STIFFNESS,
-            "safe_voltage_fraction": SAFE_VOLTAGE_FRACTIONS["paper" if ctx.knee == "paper" else "rotary"],
+            # the knee's default (the same for every subject: the draws leave v_max alone)
+            "safe_voltage_V": default_safe_voltage(with_knee(walking_subject(), ctx.knee)),
         },
         "controller_names": names,
         "target_labels": TARGET_LABELS,
@@ -202,7 +204,7 @@ def format_walk_summary(summary: dict) -> str:
         "",
         "sensor fault at heel strike (the knee encoder fails, its reading not a number, from "
         f"{walk['fault_at_pct']:g} % of stride {walk['fault_stride']} on; the controller latches and holds its "
-        f"safe voltage, {_safe_voltage_text(walk)}):",
+        f"safe voltage, {walk['safe_voltage_V']:g} V):",
         f"  still walks (no fall, the next stance knee at most {walk['stance_knee_limit_deg']:g} deg, the stride "
         f"completed): {percent_text(fault['still_walks'])}; fell {percent_text(fault['fell'])}; stance knee after the fault p50 "
         f"{number_or_na(knee.get('p50'), ' deg', 3)}, p95 {number_or_na(knee.get('p95'), ' deg', 3)}, max "
@@ -273,14 +275,6 @@ def _binned_fraction(x: np.ndarray, yes: np.ndarray, edges: np.ndarray) -> tuple
             fractions.append(100.0 * float(np.mean(yes[inside])))
             counts.append(int(inside.sum()))
     return np.array(centres), np.array(fractions), np.array(counts)
-
-
-def _safe_voltage_text(walk: dict) -> str:
-    """The safe voltage of a summary's ``walk`` entry: a fraction of v_max, or in volts (summaries before the
-    per-knee default wrote ``safe_voltage_V``)."""
-    if "safe_voltage_fraction" in walk:
-        return f"{walk['safe_voltage_fraction']:g} of its v_max"
-    return f"{walk['safe_voltage_V']:g} V"
 
 
 def _fractions_figure(df: pd.DataFrame, ctx: WalkSweepContext, col: str, xlabel: str, what: str):

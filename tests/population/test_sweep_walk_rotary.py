@@ -40,6 +40,9 @@ def test_the_walk_sweep_names_the_rotary_knee_in_its_summary(rotary_sweep):
     assert summary["walk"]["knee"] == "rotary" and summary["subjects"] == SUBJECTS and summary["errors"] == 0
     assert "the knee: rotary, the rotary MR knee's preset" in (out / "summary.txt").read_text()
     assert df["error"].isna().all()
+    # the fault's safe voltage is the rotary knee's default, not the paper damper's quarter of its v_max
+    assert summary["walk"]["safe_voltage_V"] == 0.0
+    assert "holds its safe voltage, 0 V)" in (out / "summary.txt").read_text()
 
 
 def test_a_subjects_row_is_its_walk_on_the_rotary_knee(rotary_sweep):
@@ -78,12 +81,3 @@ def test_a_bad_knee_is_one_line_and_status_2(cli, tmp_path, monkeypatch, args, w
     assert len(result.err_lines) == 1 and words in result.err_lines[0], result.err
     assert "Traceback" not in result.err
     assert not (tmp_path / "out").exists()
-
-
-def test_a_summary_names_the_safe_voltage_as_a_share_of_vmax_and_reads_an_older_one_in_volts():
-    """Each knee's fault holds its own share of v_max (``safe_voltage_fraction``); a summary written before that
-    (``safe_voltage_V``) still prints."""
-    from prosthesis_sym.population.walk_results import _safe_voltage_text
-
-    assert _safe_voltage_text({"safe_voltage_fraction": 0.25}) == "0.25 of its v_max"
-    assert _safe_voltage_text({"safe_voltage_V": 0.0}) == "0 V"

@@ -295,7 +295,8 @@ def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject
     """The rule over every fault point and both hips picks each knee's default (SAFE_VOLTAGE_FRACTIONS of its
     v_max): a quarter of v_max on the paper's damper, 0 V on the rotary knee, where every current held through a
     swing locks the knee flexed and the next stance buckles or falls."""
-    from prosthesis_sym.simulate.walk import SAFE_VOLTAGE_FRACTIONS, default_safe_voltage, knee_voltage_max
+    from prosthesis_sym.control.walk import SAFE_VOLTAGE_FRACTIONS
+    from prosthesis_sym.simulate.walk import default_safe_voltage, knee_voltage_max
     from prosthesis_sym.simulate.walk.faults import safe_voltage_rule
 
     params = with_knee(subject, knee)

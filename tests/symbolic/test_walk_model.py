@@ -702,18 +702,25 @@ def test_walk_functions_agree_with_sympy_at_30_digits(name):
 # --------------------------------------------------------------------------- 5. contact, load cell, damper, knee
 
 
-def contact_height(p: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Height [m] of the sole's contact point from the module docstring (numpy, not the model): the circle's
-    lowest point, its angle ``theta3`` clamped smoothly to the arc's ends."""
-    v = named(p)
-    x = np.atleast_2d(x)
+def contact_angle(v: dict[str, float], theta3: np.ndarray) -> np.ndarray:
+    """The sole's contact angle [rad] from the module docstring (numpy, not the model): ``theta3`` clamped smoothly
+    to the arc's ends, ``asin((rollover_x - end_x) / R)``."""
     radius, x0 = v["rollover_radius"], v["rollover_x"]
     heel, ball = np.arcsin((x0 - v["heel_x"]) / radius), np.arcsin((x0 - v["ball_x"]) / radius)
 
     def ramp(u):
         return (u + np.sqrt(u**2 + ROLLOVER_SMOOTHING**2)) / 2
 
-    angle = ball + ramp(x[:, 8] - ball) - ramp(x[:, 8] - heel)
+    return ball + ramp(theta3 - ball) - ramp(theta3 - heel)
+
+
+def contact_height(p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Height [m] of the sole's contact point from the module docstring (numpy, not the model): the circle's
+    point at :func:`contact_angle` from its lowest."""
+    v = named(p)
+    x = np.atleast_2d(x)
+    radius, x0 = v["rollover_radius"], v["rollover_x"]
+    angle = contact_angle(v, x[:, 8])
     fx, fy = x0 - radius * np.sin(angle), v["sole_y"] + radius - radius * np.cos(angle)
     ankle = x[:, 2] - v["l1"] * np.cos(x[:, 4]) - v["l2"] * np.cos(x[:, 6])
     return ankle + fx * np.sin(x[:, 8]) + fy * np.cos(x[:, 8])
@@ -748,17 +755,12 @@ def test_sole_contact_is_the_arcs_lowest_point_and_its_end_past_it():
         sampling = 2 * radius * (span / 20000) ** 2 / 8 + 1e-15
         found, brute = contact_height(p, x), lowest_sole_height(p, x)
         assert np.all(found - brute >= -sampling) and np.all(found - brute <= 3 * radius * ROLLOVER_SMOOTHING**2 / 8)
-        heel, ball = (
-            np.arcsin((v["rollover_x"] - v["heel_x"]) / radius),
-            np.arcsin((v["rollover_x"] - v["ball_x"]) / radius),
-        )
-        ramp = lambda u: (u + np.sqrt(u**2 + ROLLOVER_SMOOTHING**2)) / 2  # noqa: E731
         for xk in x[:40]:
             y = np.array(f(xk, [0, 0, 0], 0.0, p)).ravel()
             assert y[OUT.index("heel_y")] == pytest.approx(point_height(p, xk, "heel")[0], abs=1e-12)
             assert y[OUT.index("ball_y")] == pytest.approx(point_height(p, xk, "ball")[0], abs=1e-12)
-            angle = ball + ramp(xk[8] - ball) - ramp(xk[8] - heel)  # the docstring's clamped angle
-            assert y[OUT.index("contact_x")] == pytest.approx(v["rollover_x"] - radius * np.sin(angle), abs=1e-12)
+            abscissa = v["rollover_x"] - radius * np.sin(contact_angle(v, xk[8]))
+            assert y[OUT.index("contact_x")] == pytest.approx(abscissa, abs=1e-12)
             assert v["heel_x"] - 1e-12 <= y[OUT.index("contact_x")] <= v["ball_x"] + 1e-12
 
 

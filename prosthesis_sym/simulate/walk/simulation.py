@@ -98,7 +98,6 @@ __all__ = [
     "rotary_walk_config",
     "knee_controller_config",
     "default_safe_voltage",
-    "SAFE_VOLTAGE_FRACTIONS",
     "walk_model_vector",
     "knee_description",
     "coil_resistance",
