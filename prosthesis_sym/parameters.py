@@ -681,11 +681,13 @@ class WalkParams:
     ankle_damping : float [N m s/rad]
         0.01 s times the stiffness: the foot's keel losses.
     ankle_neutral : float [rad]
-        The ankle angle at which the foot's spring is relaxed (0: the sole square to the pylon). The ankle angle
-        ``theta3 - theta2`` is dorsiflexion positive, so a plantarflexed rest angle is negative. A rest angle of
-        0 to -0.25 rad with gait2d's prosthetic ankle (450 to 600 N m/rad and 15 N m s/rad) was measured on the
-        two-point foot the roll-over sole replaced and rejected: its plantarflexion moment extended the knee and
-        did not flex it in terminal stance (docs/gait.md, "The roll-over foot").
+        The ankle angle at which the foot's spring is relaxed: -0.15 rad, 8.6 deg of plantarflexion (0 would be
+        the sole square to the pylon). The ankle angle ``theta3 - theta2`` is dorsiflexion positive, so a
+        plantarflexed rest angle is negative. On the roll-over sole the spring's plantarflexion moment in terminal
+        stance lifts the heel and starts the knee's flexion before toe-off, as Winter's knee flexes (15 deg at
+        55 % of the cycle, 26.8 in Winter's mean, against 6.7 with the spring relaxed at 0); the rest angle was
+        chosen by the scan of docs/gait.md ("The roll-over foot": 0 to -0.2 rad). On the two-point foot the
+        roll-over sole replaced, the same rest angles extended the knee instead and were rejected.
     contact_stiffness, contact_damping : float [N/m^3], [s/m]
         5e7 N/m^3 and 0.85 s/m: gait2d's Hunt-Crossley contact (Ackermann and van den Bogert 2010), for each of
         its points; the sole's one contact sinks about 2.5 cm under the body weight.
@@ -711,7 +713,7 @@ class WalkParams:
     knee_friction: float = 0.175
     ankle_stiffness: float = 5.0 * PAPER_BODY_MASS
     ankle_damping: float = 0.01 * 5.0 * PAPER_BODY_MASS
-    ankle_neutral: float = 0.0
+    ankle_neutral: float = -0.15
     contact_stiffness: float = 5e7
     contact_damping: float = 0.85
     friction_coefficient: float = 1.0

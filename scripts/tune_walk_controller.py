@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
-"""Search the walking controller's settings for a knee: how ``ROTARY_WALK_SETTINGS`` was found.
+"""Search the walking controller's settings for a knee and a wearer: how ``ROTARY_WALK_SETTINGS`` and the nodes
+of ``ROTARY_WALK_SCHEDULE`` were found.
 
     python scripts/tune_walk_controller.py [--knee rotary] [--evaluations 300] [--seed 1] [--height M] [--mass KG]
-        [--ignore TARGET ...]
+        [--margin 0] [--ignore TARGET ...]
 
 The controller (:mod:`prosthesis_sym.control.walk`) is a state machine with nine settings that its laws and
 transitions read (:data:`prosthesis_sym.simulate.walk.simulation.ROTARY_WALK_SETTINGS`: three stance and
@@ -16,33 +17,43 @@ double), ten strides at the default subject's hip, then, for a setting whose own
 comparisons: 0 V at the same hip, the weak hip (300 N m/rad) at 0 V and semi-active, 85 % and 115 % cadence.
 
 The search is a seeded random search (deterministic for a seed and a number of evaluations): it starts at the
-knee's present settings, and then each evaluation either draws a point uniformly from the box (one in five) or
+wearer's present settings (:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_settings`, the schedule at
+that height and mass), and then each evaluation either draws a point uniformly from the box (one in five) or
 moves about half the settings of the best point by a normal step of 6 % of the box. It prints each improvement
-and, at the end, the best settings in the units of ``ROTARY_WALK_SETTINGS`` and the targets they miss. Nothing is
+and, at the end, the best settings in the units of ``ROTARY_WALK_SETTINGS`` (to 3 decimals: the walks are
+sensitive to the settings' fourth digit) and the score and misses of those printed values. Nothing is
 written: a setting goes into the package by hand, with the command that found it.
 
-``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset on the roll-over foot (the default
-subject, 1.77 m and 80 kg). Searches on trial builds of the foot (its lowest point from 0 to 0.0255 H ahead of the
-ankle, radius 0.15 to 0.30 H) gave the start ``v_stance_flexion`` 0.155, ``v_stance_extension`` 0.00842,
-``v_preswing`` 0.0266, ``swing_brake_start`` 54.4, ``swing_brake_full`` 55.6, ``v_terminal`` 0.378,
-``terminal_start`` 15.8, ``load_fraction`` 0.67, ``unload_fraction`` 0.424; from it ``--evaluations 600 --seed
-1`` (score 0.605), then ``--evaluations 600 --seed 2`` from that best (0.551, as kept). What is left of the score
-is the swing at 85 % cadence (52.3 deg against 55) and margins of hundredths on the swing peak (55.0 deg), the
-knee at heel strike (5.0 deg) and the vGRF's RMS (0.20 BW). A brake only takes energy out of the swing: at 85 %
-cadence the same settings with the swing brake moved past the swing (``swing_brake_start`` 65,
-``swing_brake_full`` 95) reach 55.7 deg, but at 100 % cadence that knee swings to 67 deg and lands at 41 deg of
-flexion. A trial build whose swing brake acted on ``phi + tau phidot`` (``tau`` searched from 0 to 0.08 s, 600
-evaluations with seed 1 from these settings) kept ``tau`` at 0.004 s and the 85 % swing at 52.4 deg (not built).
+``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset on the roll-over foot with the ankle's spring
+at rest 0.15 rad plantarflexed (the default subject, 1.77 m and 80 kg): from the settings tuned on the relaxed
+ankle (``v_stance_flexion`` 0.151, ``v_stance_extension`` 0.247, ``v_preswing`` 0, ``swing_brake_start`` 47.1,
+``swing_brake_full`` 67.3, ``v_terminal`` 0.213, ``terminal_start`` 19, ``load_fraction`` 0.685,
+``unload_fraction`` 0.589), ``--evaluations 300 --seed 1`` at a rest angle of 0.1 rad of plantarflexion, then ``--evaluations 400
+--seed 4 --margin 0.2`` at 0.15 rad (rounded as printed: score 0.256). What it misses is the swing at 85 % cadence
+(54.2 deg against 55); every other target is met, the swing peak by 2.4 deg and the knee at heel strike by 0.6.
+The other nodes of ``ROTARY_WALK_SCHEDULE`` are ``--evaluations 400 --seed 1 --margin 0.2 --height H --mass M``
+from these settings (its docstring lists what each misses).
 
-The same search on the toolkit's earlier two-point foot (a heel and a ball on a flat sole, replaced by the roll-over sole) ended
-at a score of 2.31, the stance hold and the vGRF missed: on that foot the limp knee flexed the stance only 1.5 deg
-more than the controlled one, and a harder stance brake raised the first vGRF peak past 1.4 BW.
+``--margin m`` asks more than meeting: a target met by less than ``m`` of its scale costs half of what it lacks
+(:func:`missed`), so that the search moves inside the ranges where it can; a wearer between the schedule's nodes
+walks on settings none of them was tuned for. On the relaxed ankle the same search without a margin ended every
+node on the edge of the swing peak, the heel strike and the vGRF's RMS.
+
+Measured on the relaxed ankle, with the settings tuned for it: a swing brake moved past the swing
+(``swing_brake_start`` 65, ``swing_brake_full`` 95) reached 55.7 deg at 85 % cadence, but at 100 % cadence that
+knee swung to 67 deg and landed at 41 deg of flexion; a trial build whose swing brake acted on ``phi + tau
+phidot`` (``tau`` searched from 0 to 0.08 s, 600 evaluations) kept ``tau`` at 0.004 s and the 85 % swing at
+52.4 deg (not built). The same search on the toolkit's earlier two-point foot (a heel and a ball on a flat sole,
+replaced by the roll-over sole) ended at a score of 2.31, the stance hold and the vGRF missed: on that foot the limp
+knee flexed the stance only 1.5 deg more than the controlled one, and a harder stance brake raised the first vGRF
+peak past 1.4 BW.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -58,8 +69,8 @@ from prosthesis_sym.design.walk_margins import (
 from prosthesis_sym.errors import InputError, SpecificationError
 from prosthesis_sym.parameters import KNEE_ACTUATORS, PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
 from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
+from prosthesis_sym.simulate.walk.schedule import rotary_walk_settings
 from prosthesis_sym.simulate.walk.simulation import (
-    ROTARY_WALK_SETTINGS,
     TARGET_CADENCES,
     WEAK_HIP_STIFFNESS,
     Wearer,
@@ -83,18 +94,38 @@ FALL = 50.0
 """The score of a walk of the knee's own settings that falls."""
 
 
-def missed(margins, ignore: frozenset[str] = frozenset()) -> float:
+UNMARGINED = ("loading_pct", "passivity_j")
+"""Targets ``--margin`` does not ask more of: the loading is counted in whole percent of the cycle from 0 to 3 %
+(its margin is at most 1.5 and 0 at either end), and passivity is the brake's physics (its margin the round-off
+tolerance)."""
+
+
+def missed(margins, ignore: frozenset[str] = frozenset(), margin: float = 0.0) -> float:
     """The summed misses of ``margins`` (:mod:`prosthesis_sym.design.walk_margins`), each in units of its target's
     scale (``TARGET_SCALES``: 5 deg for the peaks, 0.05 BW for the vGRF peaks, ...; 10 for an undefined one), but
-    for the targets named in ``ignore``."""
-    return sum(max(0.0, -normalized(t)) for t in margins if t.name not in ignore)
+    for the targets named in ``ignore``.
+
+    With ``margin`` > 0 (``--margin``) a target met by less than ``margin`` of its scales costs half of what it
+    lacks, and a missed one its miss and half the margin: the search moves the settings inside the ranges where it
+    can (a wearer between the schedule's nodes walks on settings none of them was tuned for), at a price below a
+    miss's. The targets of :data:`UNMARGINED` are asked only to be met."""
+    total = 0.0
+    for t in margins:
+        if t.name in ignore:
+            continue
+        n = normalized(t)
+        total += max(0.0, -n)
+        if t.name not in UNMARGINED:
+            total += 0.5 * min(margin, max(0.0, margin - n))
+    return total
 
 
 def evaluate(
-    params, settings: dict[str, float], ignore: frozenset[str] = frozenset()
+    params, settings: dict[str, float], ignore: frozenset[str] = frozenset(), margin: float = 0.0
 ) -> tuple[float, dict[str, float]]:
-    """The score of ``settings`` on ``params`` (the targets in ``ignore`` left out) and what the comparisons
-    measured."""
+    """The score of ``settings`` on ``params`` (the targets in ``ignore`` left out, each asked to be met by
+    ``margin`` of its scale, :func:`missed`) and what the walks measured: the stance peaks of the comparisons and
+    ``missed``, the targets missed with their margins [their units]."""
     try:
         config = rotary_walk_config(params, settings)
     except SpecificationError:  # the controller's own check refuses it (the brake's angles crossed, ...)
@@ -105,23 +136,31 @@ def evaluate(
         run = simulate_walk_c(params, name, 10, cadence, Wearer(hip), config=own)
         return run, walk_metrics(run)
 
+    def seen_missed():
+        return [f"{t.name} {t.margin:+.3g}" for t in every if not t.met and t.name not in ignore]
+
     run, semi = walk("semi-active")
-    score = FALL if semi.fell else missed(walk_margins(semi, run), ignore)
-    seen = {"stance": semi.max_stance_knee_deg}
+    every = walk_margins(semi, run)
+    score = FALL if semi.fell else missed(every, ignore, margin)
+    seen: dict[str, Any] = {"stance": semi.max_stance_knee_deg}
     if score >= 3.0:
-        return score + 20.0, seen
+        return score + 20.0, {**seen, "missed": seen_missed()}
     zero, weak_zero, weak_semi = (
         walk("passive-0")[1],
         walk("passive-0", WEAK_HIP_STIFFNESS)[1],
         walk("semi-active", WEAK_HIP_STIFFNESS)[1],
     )
-    score += missed(comparison_margins(semi, zero, weak_semi, weak_zero), ignore)
+    compared = comparison_margins(semi, zero, weak_semi, weak_zero)
+    every += compared
+    score += missed(compared, ignore, margin)
     seen.update(zero=zero.max_stance_knee_deg, weak_zero=weak_zero.max_stance_knee_deg)
     seen["weak_semi"] = weak_semi.max_stance_knee_deg
     for cadence in TARGET_CADENCES:
         m = walk("semi-active", cadence=cadence)[1]
-        score += missed([swing_margin(m, cadence)], ignore)
+        every.append(swing_margin(m, cadence))
+        score += missed(every[-1:], ignore, margin)
         seen[f"swing at {cadence:g}"] = m.swing_peak_deg
+    seen["missed"] = seen_missed()
     return score, seen
 
 
@@ -136,6 +175,12 @@ def build_parser() -> OneLineParser:
     parser.add_argument("--seed", type=int, default=1, help="the search's seed, >= 0 (default 1)")
     parser.add_argument("--height", type=float, default=PAPER_HEIGHT, help="body height [m] (default 1.77)")
     parser.add_argument("--mass", type=float, default=PAPER_BODY_MASS, help="body mass [kg] (default 80)")
+    parser.add_argument(
+        "--margin",
+        type=float,
+        default=0.0,
+        help="count a target as met only this far inside its range, in units of its scale, 0 to 1 (default 0)",
+    )
     parser.add_argument(
         "--ignore",
         action="append",
@@ -155,13 +200,15 @@ def run(args) -> int:
     for name in args.ignore:
         validate.one_of("--ignore", name, tuple(TARGET_SCALES), error=InputError)
     ignore = frozenset(args.ignore)
+    margin = validate.in_range("--margin", args.margin, 0.0, 1.0, error=InputError)
     params = with_knee(walking_subject(args.height, args.mass), args.knee)
     names = list(BOX)
     low = np.array([BOX[n][0] for n in names])
     high = np.array([BOX[n][1] for n in names])
     rng = np.random.default_rng(args.seed)
-    best_x = np.array([ROTARY_WALK_SETTINGS[n] for n in names], float)
-    best, seen = evaluate(params, dict(zip(names, best_x)), ignore)
+    start = rotary_walk_settings(params)  # the subject's present settings, the schedule's
+    best_x = np.array([start[n] for n in names], float)
+    best, seen = evaluate(params, dict(zip(names, best_x)), ignore, margin)
     print(f"start: score {best:.3f} {seen}", flush=True)
     t0 = time.perf_counter()
     for n in range(1, args.evaluations):
@@ -170,15 +217,18 @@ def run(args) -> int:
         else:
             move = rng.random(low.size) < 0.5
             x = np.clip(best_x + rng.normal(0.0, 0.06, low.size) * (high - low) * move, low, high)
-        score, what = evaluate(params, dict(zip(names, x)), ignore)
+        score, what = evaluate(params, dict(zip(names, x)), ignore, margin)
         if score < best:
             best, best_x, seen = score, x, what
             print(
                 f"{n} ({time.perf_counter() - t0:.0f} s): score {best:.3f} {np.round(x, 3).tolist()} {seen}", flush=True
             )
     print(f"best score {best:.3f} after {args.evaluations} evaluations; settings:")
-    for name, value in zip(names, best_x):
-        print(f"    {name!r}: {value:.3g},")
+    rounded = {name: round(float(value), 3) for name, value in zip(names, best_x)}
+    for name, value in rounded.items():
+        print(f"    {name!r}: {value:g},")
+    score, what = evaluate(params, rounded, ignore, margin)
+    print(f"rounded as printed: score {score:.3f}, missed: {', '.join(what.get('missed', [])) or 'none'}")
     return 0
 
 

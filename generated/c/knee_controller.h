@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): f901a4964e16e4bf1ab1a34bbf41ba185b7128ca1c685065f8f7e00e4eb87125
+ * Input hash (sha256): c985dbb4efed6cefe07f26602635c40dbace9b0efa854a639f71b1b89a997b06
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee

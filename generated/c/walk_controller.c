@@ -5,7 +5,7 @@
  * walk_config_checks) with the default walking subject's configuration, printed into
  * prosthesis_sym/codegen/templates/walk_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): f901a4964e16e4bf1ab1a34bbf41ba185b7128ca1c685065f8f7e00e4eb87125
+ * Input hash (sha256): c985dbb4efed6cefe07f26602635c40dbace9b0efa854a639f71b1b89a997b06
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see walk_controller.h. */
 #include "walk_controller.h"
@@ -75,7 +75,7 @@ void psym_walk_default_config(psym_walk_config *cfg) {
     if (cfg != NULL) {
         cfg->Ts = PSYM_WALK_REAL(0.001);
         cfg->v_max = PSYM_WALK_REAL(2.25);
-        cfg->safe_voltage = PSYM_WALK_REAL(0.5625);
+        cfg->safe_voltage = PSYM_WALK_REAL(0.0);
         cfg->body_weight = PSYM_WALK_REAL(784.8000000000001);
         cfg->contact_fraction = PSYM_WALK_REAL(0.1);
         cfg->load_fraction = PSYM_WALK_REAL(0.7);

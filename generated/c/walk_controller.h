@@ -5,7 +5,7 @@
  * walk_config_checks) with the default walking subject's configuration, printed into
  * prosthesis_sym/codegen/templates/walk_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): f901a4964e16e4bf1ab1a34bbf41ba185b7128ca1c685065f8f7e00e4eb87125
+ * Input hash (sha256): c985dbb4efed6cefe07f26602635c40dbace9b0efa854a639f71b1b89a997b06
  */
 /*
  * Phase-aware semi-active knee controller for walking, on what a knee can sense: its flexion angle and
@@ -14,7 +14,7 @@
  * memory, every input and the output, and on any failure latches a fault and holds the configured safe
  * voltage. The step is printed from the same description as the Python controller
  * (prosthesis_sym.control.walk.walk_step_program); the default configuration is the controller of the
- * default walking subject (body weight 784.8 N, v_max = 2.25 V, safe voltage 0.5625 V).
+ * default walking subject (body weight 784.8 N, v_max = 2.25 V, safe voltage 0 V).
  *
  * Sample time: Ts = 0.001 s (call psym_walk_step once every Ts).
  * Precision: float by default (the Cortex-M4F's FPU is single precision); compile with

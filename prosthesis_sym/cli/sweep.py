@@ -238,8 +238,8 @@ def register(sub) -> None:
         choices=KNEE_ACTUATORS,
         default=None,
         help="with --walk: the knee every subject walks on, paper (the subject's damper, drawn around the "
-        "paper's) or rotary (the rotary MR knee's preset, the same brake for every subject, under its own "
-        "controller settings); default paper",
+        "paper's) or rotary (the rotary MR knee's preset, the same brake for every subject, its controller's "
+        "settings fitted to each wearer); default paper",
     )
     p.add_argument("--out", default="out/sweep", metavar="DIR", help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")

@@ -62,11 +62,13 @@ every fault point of the stride (heel strike, mid stance, 60 to 90 %), at the
 subject's hip and at a weak hip of 300 N m/rad, stays under 25 deg, or when
 none does, the one whose worst such stance flexes least), recorded here as
 :data:`SAFE_VOLTAGE_FRACTIONS`. For
-the default walking subject (1.77 m, 80 kg) on the roll-over foot that is a
-quarter of v_max on the paper's damper and 0 V on the rotary brake: on the
-brake nothing holds after every fault with the weak hip, and any current is
-worse than none, since held through a swing the brake locks the knee flexed
-and the next stance lands on it. The measured stances are the fault table's
+the default walking subject (1.77 m, 80 kg) on the roll-over foot that is
+0 V on both knees: the paper's damper at 0 V holds the stance after every
+fault at both hips (its stance flexes at most 17 deg with no current, little
+more than with the controller: the damper decides little of the stance), and
+on the brake nothing holds after every fault with the weak hip, and any
+current is worse than none, since held through a swing the brake locks the
+knee flexed and the next stance lands on it. The measured stances are the fault table's
 (``simulate walk --faults``, docs/gait.md); ``tests/simulate/test_walk.py``
 checks the rule still gives these values.
 """
@@ -136,11 +138,11 @@ WALK_SAMPLE_TIME = 1e-3
 DEFAULT_SAFE_VOLTAGE = 0.0
 """The safe voltage [V] of a configuration built without one (:func:`walk_controller_config`)."""
 
-SAFE_VOLTAGE_FRACTIONS = {"paper": 0.25, "rotary": 0.0}
+SAFE_VOLTAGE_FRACTIONS = {"paper": 0.0, "rotary": 0.0}
 """The safe voltage each knee's controller holds after a fault by default, as a fraction of the knee's v_max: what
 the safe-voltage rule picks for the default walking subject (1.77 m, 80 kg) on the roll-over foot (see the module
-docstring). The paper's damper (``"paper"``): a quarter of v_max (0.5625 V), the least voltage whose worst stance
-after a fault flexes least (no voltage holds with the weak hip; 0 V holds at the subject's hip). The rotary knee
+docstring). The paper's damper (``"paper"``): 0 V, the least voltage that holds the stance after every fault at
+both hips (at most 17.1 deg; Vmax held through a swing buckles the next stance). The rotary knee
 (``"rotary"``): 0 V (no voltage holds everywhere; a brake held through the swing locks the knee flexed and the
 next stance buckles or falls, so the limp knee flexes least). ``tests/simulate/test_walk.py`` checks both against
 the rule; the generated default configuration (:mod:`prosthesis_sym.codegen.walk_controller_c`) holds the paper's."""

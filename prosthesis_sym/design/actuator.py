@@ -24,15 +24,16 @@ semi-active: the walks :func:`~prosthesis_sym.simulate.walk.walking_targets` mea
 the subjects: every one-walk target at Winter's cadence, the comparisons, the swing peak at the other cadences,
 and the falls.
 
-The controller is the one tuned for the reference (:data:`~prosthesis_sym.simulate.walk.simulation.
-ROTARY_WALK_SETTINGS`), mapped to the candidate in torque terms, not in volts: a candidate of another geometry
-gives another torque at the same voltage (:func:`map_voltages`). Each voltage of the reference's configuration
-(its ``v_max``, to which the swing brake rises, the stance, pre-swing and terminal voltages, the safe voltage)
-is taken to the reference's steady yield torque at that voltage's steady current ``v / R``; the candidate's
-voltage is the one whose steady current gives the candidate the same yield torque, by bisection on the generated
-torque function. A torque beyond the candidate's reach saturates at its ``knee_voltage_max``, and is reported:
-it is one reason the candidate may miss. The paper's damper walks the same walks with its own default
-controller, as the row that shows what it cannot do.
+The controller is the one tuned for the reference on each subject (:func:`~prosthesis_sym.simulate.walk.
+schedule.rotary_walk_settings`, the settings fitted to the wearer), mapped to the candidate in torque terms, not
+in volts: a candidate of another geometry gives another torque at the same voltage (:func:`map_voltages`). Each
+voltage of the reference's configuration on a subject (its ``v_max``, to which the swing brake rises, the stance,
+pre-swing and terminal voltages, the safe voltage) is taken to the reference's steady yield torque at that
+voltage's steady current ``v / R``; the candidate's voltage is the one whose steady current gives the candidate
+the same yield torque, by bisection on the generated torque function. A torque beyond the candidate's reach
+saturates at its ``knee_voltage_max``, and is reported (on any subject): it is one reason the candidate may
+miss. The paper's damper walks the same walks with its own default controller, as the row that shows what it
+cannot do.
 
 Yield torque. The brake's torque is ``T(omega, i) = T_y(i) tanh(omega / yield_rate) + viscous(omega) +
 seals(omega)`` (:mod:`prosthesis_sym.symbolic.rotary_knee`), and the fluid yields not at all without current
@@ -109,6 +110,7 @@ __all__ = [
     "free_swing_torque",
     "voltage_for_torque",
     "map_voltages",
+    "subject_voltages",
     "mapped_config",
     "knee_mass",
     "CandidateWalks",
@@ -320,6 +322,14 @@ def map_voltages(
     return out, tuple(saturated)
 
 
+def subject_voltages(
+    reference: RotaryKneeParams, candidate: RotaryKneeParams, subject: ParameterSet
+) -> tuple[dict[str, float], tuple[str, ...]]:
+    """:func:`map_voltages` of the reference's configuration on ``subject`` (the settings fitted to that wearer,
+    :func:`~prosthesis_sym.simulate.walk.simulation.knee_controller_config`)."""
+    return map_voltages(reference, candidate, knee_controller_config(_with(reference, subject)))
+
+
 def mapped_config(params: ParameterSet, voltages: dict[str, float]) -> WalkControllerConfig:
     """The candidate's controller on subject ``params`` (its rotary knee the candidate): the tuned
     configuration (:func:`~prosthesis_sym.simulate.walk.simulation.knee_controller_config`: angles, load
@@ -357,11 +367,11 @@ class CandidateWalks:
 def walk_candidate(
     knee: RotaryKneeParams | None,
     case: SizingCase,
-    voltages: dict[str, float] | None = None,
+    reference: RotaryKneeParams | None = None,
 ) -> CandidateWalks:
     """Walk ``knee`` (None: the paper's damper, its own default controller) over ``case`` (module docstring),
-    its semi-active controller the tuned one with ``voltages`` (:func:`map_voltages`; None: the tuned one as it
-    is)."""
+    its semi-active controller on each subject the one tuned for ``reference`` on that subject, its voltages
+    mapped to ``knee`` (:func:`subject_voltages`; None: the knee's own configuration as it is)."""
     normal, weak = Wearer(), Wearer(WEAK_HIP_STIFFNESS)
     groups: list[list[TargetMargin]] = []
     counted: list[WalkMetrics] = []
@@ -371,7 +381,9 @@ def walk_candidate(
         own_groups, own_counted = len(groups), len(counted)
         subject = walking_subject(height, mass)
         params = with_knee(subject, "paper") if knee is None else _with(knee, subject)
-        config = mapped_config(params, voltages) if knee is not None and voltages is not None else None
+        config = None
+        if knee is not None and reference is not None:
+            config = mapped_config(params, subject_voltages(reference, knee, subject)[0])
         resistance = coil_resistance(params)
 
         def walk(controller: str, cadence: float, wearer: Wearer, params=params, config=config):
@@ -534,8 +546,8 @@ def _describe(label: str, knee: RotaryKneeParams) -> Candidate:
 
 
 def _walk_task(args: tuple) -> CandidateWalks:
-    knee, case, voltages = args
-    return walk_candidate(knee, case, voltages)
+    knee, case, reference = args
+    return walk_candidate(knee, case, reference)
 
 
 def _mapper(workers: int) -> tuple[Callable, Callable[[], None]]:
@@ -579,7 +591,7 @@ def size_knee(
     reference = rotary_knee_preset(preset)
     knees = grid_candidates(reference, grid)
     say = progress or (lambda text: None)
-    ref_config = knee_controller_config(_with(reference))
+    subjects = [walking_subject(height, mass) for height, mass in case.subjects]
     run_map, close = _mapper(workers)
     try:
         ref_walks, paper_walks = run_map(_walk_task, [(reference, case, None), (None, case, None)])
@@ -595,9 +607,9 @@ def size_knee(
             if strong < need:
                 rows.append(dataclasses.replace(row, rejected=f"yield {strong:.1f} N m"))
                 continue
-            voltages, saturated = map_voltages(reference, knee, ref_config)
-            rows.append(dataclasses.replace(row, saturated=saturated))
-            tasks.append((len(rows) - 1, (knee, case, voltages)))
+            saturated = {name for subject in subjects for name in subject_voltages(reference, knee, subject)[1]}
+            rows.append(dataclasses.replace(row, saturated=tuple(n for n in VOLTAGE_FIELDS if n in saturated)))
+            tasks.append((len(rows) - 1, (knee, case, reference)))
         say(f"{len(tasks)} of {len(knees)} grid knees pass the constraints; walking them")
         for done, ((index, _), walks) in enumerate(
             zip(tasks, run_map(_walk_task, [task for _, task in tasks])), start=1

@@ -169,7 +169,10 @@ def _knee_text(knee: str) -> str:
     """The knee the subjects walked on, in words (``WalkSweepContext.knee``)."""
     if knee == "paper":
         return "paper, the paper's linear MR damper, each subject's drawn within its tolerance"
-    return f"{knee}, the rotary MR knee's preset (the same brake for every subject; the damper draws do not walk)"
+    return (
+        f"{knee}, the rotary MR knee's preset (the same brake for every subject, its controller's settings fitted "
+        "to each wearer; the damper draws do not walk)"
+    )
 
 
 def format_walk_summary(summary: dict) -> str:

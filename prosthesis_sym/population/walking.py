@@ -11,7 +11,9 @@ Per subject (``prosthesis-sym sweep --walk``):
    knee mount and wearer (a hip of
    :data:`~prosthesis_sym.simulate.walk.HIP_STIFFNESS`), Winter's cadence;
    with ``--knee rotary`` (:attr:`WalkSweepContext.knee`) the rotary MR knee's
-   preset walks in place of the damper, the same brake for every subject;
+   preset walks in place of the damper, the same brake for every subject, its
+   controller's settings fitted to the subject's stature and body-mass index
+   (:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_settings`);
 2. :data:`WALK_STRIDES` strides from one heel strike with each controller of
    :data:`WALK_SWEEP_CONTROLLERS`: the phase-aware ``semi-active`` knee (the
    generated C ``psym_walk_step``, configured for the subject's weight and

@@ -222,11 +222,11 @@ def test_the_generated_default_configuration_is_the_default_walking_subjects(dri
     import dataclasses
     import json
 
-    from prosthesis_sym.simulate.walk import knee_controller_config
+    from prosthesis_sym.simulate.walk import default_safe_voltage, knee_controller_config
 
     subject = walking_subject()
     walk = knee_controller_config(subject)
-    assert walk.safe_voltage == 0.25 * subject.damper.v_max  # the rule's pick, not the bare configuration's 0 V
+    assert walk.safe_voltage == default_safe_voltage(subject) == 0.0  # the rule's pick for the paper's damper
     assert default_walk_config() == walk
     rows = [(wl.OP_GET_FIELD, i, ()) for i in range(len(CONFIG_FIELDS))]
     got = wl.run_host_batch(drivers["double"], rows, False)

@@ -17,6 +17,7 @@ from prosthesis_sym.design.actuator import (
     mapped_config,
     size_knee,
     steady_yield_torque,
+    subject_voltages,
     voltage_for_torque,
     yield_torque,
 )
@@ -83,6 +84,24 @@ def test_the_reference_mapped_to_itself_keeps_its_voltages():
         assert voltages[name] == pytest.approx(getattr(config, name), abs=1e-6), name
     mapped = mapped_config(mapped_config_subject(REFERENCE), voltages)
     assert mapped.swing_brake_start == config.swing_brake_start and mapped.body_weight == config.body_weight
+
+
+def test_each_subject_maps_its_own_fitted_settings():
+    """subject_voltages maps the reference's configuration on that subject (the settings fitted to the wearer): the
+    reference mapped to itself gives back each subject's own voltages, and a light and a heavy subject, whose fitted
+    stance resistances differ, get different voltages on the same candidate."""
+    import dataclasses
+
+    light, heavy = walking_subject(1.6, 55.0), walking_subject(1.93, 128.0)
+    for subject in (light, heavy):
+        own = knee_controller_config(dataclasses.replace(subject, rotary_knee=REFERENCE))
+        voltages, saturated = subject_voltages(REFERENCE, REFERENCE, subject)
+        assert saturated == ()
+        for name in VOLTAGE_FIELDS:
+            assert voltages[name] == pytest.approx(getattr(own, name), abs=1e-6), name
+    on_light = subject_voltages(REFERENCE, SMALLER, light)[0]
+    on_heavy = subject_voltages(REFERENCE, SMALLER, heavy)[0]
+    assert abs(on_light["v_stance_flexion"] - on_heavy["v_stance_flexion"]) > 0.1
 
 
 def test_voltage_for_a_torque_refuses_a_negative_torque():

@@ -76,8 +76,8 @@ def test_the_fractions_are_those_of_the_per_subject_table(walk_sweep):
     assert summary["fault"]["still_walks"] == pytest.approx(fault.mean(), abs=0)
     # The phase-aware knee walks this population: a sweep that walks nobody would pass the checks above too.
     assert summary["walks"]["semi_active"] == 1.0 and summary["fault"]["still_walks"] == 1.0
-    # the fault holds the paper damper's default, the quarter of its v_max the safe-voltage rule picked
-    assert summary["walk"]["safe_voltage_V"] == 0.5625 and "holds its safe voltage, 0.5625 V)" in text
+    # the fault holds the paper damper's default, the 0 V the safe-voltage rule picked on this foot
+    assert summary["walk"]["safe_voltage_V"] == 0.0 and "holds its safe voltage, 0 V)" in text
 
 
 def test_the_worst_subjects_are_ranked_by_the_stance_knee_with_their_draws(walk_sweep):

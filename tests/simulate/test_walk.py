@@ -163,10 +163,13 @@ def test_stride_cycles_run_from_heel_strike_to_heel_strike(semi_run):
     assert np.all(np.max(cycles, axis=1) > 0.8)
 
 
-def test_a_weak_hip_flexes_the_knee_more(subject):
-    strong = walk_metrics(simulate_walk(subject, "passive-0", FIRST_STEADY_STRIDE + 1))
-    weak = walk_metrics(simulate_walk(subject, "passive-0", FIRST_STEADY_STRIDE + 1, wearer=Wearer(300.0)))
-    assert weak.max_stance_knee_deg > strong.max_stance_knee_deg
+def test_a_weak_hip_flexes_the_limp_knee_more(subject):
+    """With no current the rotary knee yields under the weight, and a hip that holds the thigh less lets it flex
+    further (on the paper's damper the stance is the hip's and the ground's either way: 17 deg at both hips)."""
+    limp = with_knee(subject, "rotary")
+    strong = walk_metrics(simulate_walk(limp, "passive-0", FIRST_STEADY_STRIDE + 1))
+    weak = walk_metrics(simulate_walk(limp, "passive-0", FIRST_STEADY_STRIDE + 1, wearer=Wearer(300.0)))
+    assert weak.max_stance_knee_deg > strong.max_stance_knee_deg + 5.0
 
 
 @pytest.mark.parametrize(
@@ -290,11 +293,11 @@ def test_the_figures_are_drawn_and_nothing_runs_off_them(tmp_path, monkeypatch):
     assert clipped == []
 
 
-@pytest.mark.parametrize("knee, fraction", [("paper", 0.25), ("rotary", 0.0)])
+@pytest.mark.parametrize("knee, fraction", [("paper", 0.0), ("rotary", 0.0)])
 def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject(subject, knee, fraction):
     """The rule over every fault point and both hips picks each knee's default (SAFE_VOLTAGE_FRACTIONS of its
-    v_max): a quarter of v_max on the paper's damper, 0 V on the rotary knee, where every current held through a
-    swing locks the knee flexed and the next stance buckles or falls."""
+    v_max): 0 V on the paper's damper, which holds every stance after a fault at 0 V, and 0 V on the rotary knee,
+    where every current held through a swing locks the knee flexed and the next stance buckles or falls."""
     from prosthesis_sym.control.walk import SAFE_VOLTAGE_FRACTIONS
     from prosthesis_sym.simulate.walk import default_safe_voltage, knee_voltage_max
     from prosthesis_sym.simulate.walk.faults import safe_voltage_rule

@@ -77,7 +77,7 @@ def test_ten_semi_active_strides_on_the_rotary_knee_walk_without_a_fall(semi_run
     m = walk_metrics(semi_run)
     assert not semi_run.fell and len(semi_run.heel_strikes) == 11
     assert semi_run.actuator == "rotary"
-    assert np.max(semi_run.state[:, COIL]) > 1.0  # A: the controller did drive the coil
+    assert np.max(semi_run.state[:, COIL]) > 0.5  # A: the controller did drive the coil (0.92 A at most here)
     assert m.passive
 
 
@@ -157,9 +157,9 @@ def test_an_unknown_knee_is_one_line_and_status_2(capsys):
 
 
 def test_the_rotary_knee_walks_under_its_own_settings_not_the_paper_dampers():
-    """knee_controller_config gives the rotary knee ROTARY_WALK_SETTINGS, in their units (fractions of v_max,
+    """knee_controller_config gives the default subject's rotary knee ROTARY_WALK_SETTINGS, in their units (fractions of v_max,
     degrees, fractions of the weight); the paper's damper keeps the controller's defaults, but for the safe voltage
-    the rule picked for it (a quarter of v_max, :data:`SAFE_VOLTAGE_FRACTIONS`)."""
+    the rule picked for it (0 V, :data:`SAFE_VOLTAGE_FRACTIONS`)."""
     from prosthesis_sym.control.walk import walk_controller_config
     from prosthesis_sym.simulate.walk.simulation import ROTARY_WALK_SETTINGS
 
@@ -172,7 +172,7 @@ def test_the_rotary_knee_walks_under_its_own_settings_not_the_paper_dampers():
     assert config.load_fraction == ROTARY_WALK_SETTINGS["load_fraction"]
     paper = walking_subject()
     assert knee_controller_config(paper) == walk_controller_config(
-        paper.damper, paper.walking.body_mass, paper.leg.g, safe_voltage=0.25 * paper.damper.v_max
+        paper.damper, paper.walking.body_mass, paper.leg.g, safe_voltage=0.0
     )
 
 
@@ -206,10 +206,10 @@ def test_the_controller_search_script_scores_the_present_settings_first(capsys):
     assert best == start and 0.0 <= start < 5.0, out
 
 
-def test_the_controller_search_leaves_an_ignored_target_out_of_its_score_and_refuses_an_unknown_one(capsys):
-    """``--ignore hold_deg`` scores the present settings by every target but the hold: for the 1.6 m, 55 kg
-    subject the hold misses by 0.5 deg (0 V flexes 4.5 deg more than the controller, 0.25 of its 2 deg scale),
-    the score falls by that; an unknown target is one line and exit status 2."""
+def test_the_controller_search_leaves_an_ignored_target_out_and_refuses_an_unknown_one_or_a_bad_margin(capsys):
+    """``--ignore vgrf_rms_bw`` scores the present settings by every target but the vGRF's RMS: for the 1.6 m, 55 kg
+    subject (on its settings from the schedule) that RMS misses by 0.0103 BW, 0.51 of its 0.02 BW scale, and the
+    score falls by that; an unknown target, or a margin outside [0, 1], is one line and exit status 2."""
     import importlib.util
 
     from prosthesis_sym.runtime.functions import PROJECT_ROOT
@@ -222,11 +222,35 @@ def test_the_controller_search_leaves_an_ignored_target_out_of_its_score_and_ref
         assert tune.main(["--evaluations", "1", "--height", "1.6", "--mass", "55", *extra]) == 0
         return float(capsys.readouterr().out.split("start: score ")[1].split()[0])
 
-    whole, without_hold = start(), start("--ignore", "hold_deg")
-    assert 0.15 < whole - without_hold < 0.35
-    assert tune.main(["--evaluations", "1", "--ignore", "nope"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "--ignore" in err and "\n" not in err
+    whole, without_rms = start(), start("--ignore", "vgrf_rms_bw")
+    assert 0.4 < whole - without_rms < 0.6
+    for option, value in (("--ignore", "nope"), ("--margin", "2"), ("--margin", "nan")):
+        assert tune.main(["--evaluations", "1", option, value]) == 2
+        err = capsys.readouterr().err.strip()
+        assert option in err and "\n" not in err
+
+
+def test_the_controller_searchs_margin_prices_shallow_targets_below_a_miss():
+    """``--margin m``: a target met by less than m of its scales costs half of what it lacks, a missed one its
+    miss and half of m, so that no depth elsewhere pays for a miss of the same size; the loading and the passivity
+    are asked only to be met; without a margin the score is the misses alone."""
+    import importlib.util
+
+    from prosthesis_sym.design.walk_margins import TargetMargin
+    from prosthesis_sym.runtime.functions import PROJECT_ROOT
+
+    spec = importlib.util.spec_from_file_location("tune", PROJECT_ROOT / "scripts" / "tune_walk_controller.py")
+    tune = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tune)
+    deep = TargetMargin("swing_peak_deg", "deg", 2.0, 5.0)  # 0.4 scales inside
+    shallow = TargetMargin("heel_strike_knee_deg", "deg", 0.1, 2.0)  # 0.05 scales inside
+    miss = TargetMargin("knee_rms_deg", "deg", -0.3, 1.0)  # 0.3 scales outside
+    loading = TargetMargin("loading_pct", "%", 0.0, 1.0)  # met, on the end of its range
+    assert tune.missed([deep, shallow, miss, loading]) == pytest.approx(0.3, abs=1e-15)
+    got = tune.missed([deep, shallow, miss, loading], margin=0.2)
+    assert got == pytest.approx(0.3 + 0.5 * (0.2 - 0.05) + 0.5 * 0.2, abs=1e-15)
+    assert tune.missed([deep, shallow, loading], margin=0.2) < tune.missed([deep, miss, loading], margin=0.2)
+    assert tune.missed([shallow], margin=0.2, ignore=frozenset({"heel_strike_knee_deg"})) == 0.0
 
 
 def test_a_walk_that_stopped_striding_says_so_and_its_header_names_the_strides_its_metrics_read(cli):
@@ -240,6 +264,6 @@ def test_a_walk_that_stopped_striding_says_so_and_its_header_names_the_strides_i
     assert "metrics over strides 1 to 3 of 10" in text
     assert (
         "passive Vmax: stopped striding after 3 of 10 strides (no heel strike in the 2 wearer strides after "
-        "t = 3.368 s); its metrics: strides 1 to 3" in text
+        "t = 2.980 s); its metrics: strides 1 to 3" in text
     )
     assert "stopped striding" not in cli("simulate", "walk", "--knee", "rotary", "--controller", "semi-active").out

@@ -2,6 +2,7 @@
 
 - :mod:`.reference`: Winter's normal-gait ensemble, the wearer's reference (Fourier series and splines);
 - :mod:`.simulation`: the wearer, the controllers, :func:`simulate_walk`, the metrics, the targets and faults;
+- :mod:`.schedule`: the rotary knee's controller settings fitted to each wearer (stature and body-mass index);
 - :mod:`.stepper` and :mod:`.c_driver`: the compiled RK4 step of the walk and the whole sampled walk in C;
 - :mod:`.c_loop`: :func:`simulate_walk_c` and :func:`walk_and_fault`, the walk in one C call;
 - :mod:`.faults`: :func:`~.faults.fault_table`, the faults by point and failure mode (``simulate walk --faults``);

@@ -65,6 +65,7 @@ import dataclasses
 import functools
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -84,6 +85,7 @@ from ...model import layout
 from ...parameters import ParameterSet, WalkParams
 from ..fourier import fourier_series
 from .reference import HARMONICS, PATH_HARMONICS, WalkingReference, walking_reference, winter_ensemble
+from .schedule import ROTARY_WALK_SETTINGS, rotary_walk_settings
 
 __all__ = [
     "HIP_STIFFNESS",
@@ -363,34 +365,10 @@ def knee_voltage_max(params: ParameterSet) -> float:
     return float(min(rotary.voltage_max, coil_resistance(params) * rotary.current_max))
 
 
-ROTARY_WALK_SETTINGS: dict[str, float] = {
-    "v_stance_flexion": 0.151,
-    "v_stance_extension": 0.247,
-    "v_preswing": 0.0,
-    "swing_brake_start": 47.1,
-    "swing_brake_full": 67.3,
-    "v_terminal": 0.213,
-    "terminal_start": 19.0,
-    "load_fraction": 0.685,
-    "unload_fraction": 0.589,
-}
-"""The walking controller's settings for the rotary knee: voltages (``v_*``) as fractions of the knee's
-:func:`knee_voltage_max`, angles in degrees, load thresholds as fractions of the body weight
-(:class:`~prosthesis_sym.control.walk.WalkControllerConfig`'s fields). Read by :func:`knee_controller_config`
-for any subject with a rotary knee; the paper's damper keeps the controller's own defaults.
-
-The same state machine as for the paper's damper, its thresholds set for a brake on the roll-over foot: the
-stance flexion is resisted at about 0.15 of the voltage (a yielding knee, 14 deg of stance flexion, where the
-limp knee buckles to 46 deg), the stance extension at a quarter (the knee stays off its stop in terminal stance),
-the pre-swing is free, the swing brake rises from 47 to 67 deg, and the terminal damping acts over the last 19 deg.
-Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine settings on the default subject,
-scored by how far each walking target of :func:`walking_targets` is missed; its docstring gives the commands and
-the result)."""
-
 _ANGLE_SETTINGS = ("swing_brake_start", "swing_brake_full", "terminal_start")
 
 
-def rotary_walk_config(params: ParameterSet, settings: dict[str, float], safe_voltage: float | None = None):
+def rotary_walk_config(params: ParameterSet, settings: Mapping[str, float], safe_voltage: float | None = None):
     """:func:`~prosthesis_sym.control.walk.walk_controller_config` for the subject's knee from settings in the
     units of :data:`ROTARY_WALK_SETTINGS` (voltages as fractions of :func:`knee_voltage_max`, angles [deg])."""
     v_max = knee_voltage_max(params)
@@ -416,11 +394,13 @@ def default_safe_voltage(params: ParameterSet) -> float:
 def knee_controller_config(params: ParameterSet, safe_voltage: float | None = None) -> WalkControllerConfig:
     """The semi-active controller's default configuration for the subject's knee
     (:func:`~prosthesis_sym.control.walk.walk_controller_config`, its ``v_max`` :func:`knee_voltage_max`): the
-    controller's defaults for the paper's damper, :data:`ROTARY_WALK_SETTINGS` for a rotary knee; ``safe_voltage``
-    [V] by default :func:`default_safe_voltage`."""
+    controller's defaults for the paper's damper; for a rotary knee the settings fitted to the wearer
+    (:func:`~.schedule.rotary_walk_settings`: :data:`~.schedule.ROTARY_WALK_SCHEDULE` at the subject's stature and
+    body-mass index, :data:`ROTARY_WALK_SETTINGS` at the default subject); ``safe_voltage`` [V] by default
+    :func:`default_safe_voltage`."""
     safe = default_safe_voltage(params) if safe_voltage is None else safe_voltage
     if params.rotary_knee is not None:
-        return rotary_walk_config(params, ROTARY_WALK_SETTINGS, safe)
+        return rotary_walk_config(params, rotary_walk_settings(params), safe)
     return walk_controller_config(params.damper, params.walking.body_mass, params.leg.g, safe_voltage=safe)
 
 

@@ -1,0 +1,99 @@
+"""The rotary knee's settings fitted to the wearer (:mod:`prosthesis_sym.simulate.walk.schedule`): the nodes are
+what was tuned, between them the settings are bilinear and inside the four corners, outside the grid they are the
+edge's, and every wearer of the population's range gets a configuration the controller accepts.
+
+No walks here: the walks with these settings are tested where the walk is (``test_walk_rotary.py``) and measured
+by ``sweep --walk --knee rotary``.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from prosthesis_sym.parameters import walking_subject, with_knee
+from prosthesis_sym.population.sampling import DEFAULT_BMI_RANGE, DEFAULT_HEIGHT_RANGE
+from prosthesis_sym.simulate.walk.schedule import (
+    ROTARY_WALK_SCHEDULE,
+    ROTARY_WALK_SETTINGS,
+    SETTING_NAMES,
+    SettingsSchedule,
+    rotary_walk_settings,
+    subject_stature,
+)
+from prosthesis_sym.simulate.walk.simulation import knee_controller_config, rotary_walk_config
+
+SCHEDULE = ROTARY_WALK_SCHEDULE
+
+
+def rotary(height: float, bmi: float):
+    return with_knee(walking_subject(height, bmi * height**2), "rotary")
+
+
+def test_the_default_subject_walks_on_the_tuned_settings_exactly():
+    params = with_knee(walking_subject(), "rotary")
+    assert rotary_walk_settings(params) == dict(ROTARY_WALK_SETTINGS)
+    assert knee_controller_config(params) == rotary_walk_config(params, ROTARY_WALK_SETTINGS)
+
+
+def test_a_winter_subjects_stature_is_the_height_it_was_scaled_from():
+    for height in (1.5, 1.6180339, 1.77, 1.95):
+        assert subject_stature(rotary(height, 22.0)) == pytest.approx(height, rel=4e-16, abs=0.0)
+
+
+@pytest.mark.parametrize(("i", "j"), list(itertools.product(range(3), range(3))))
+def test_each_node_is_given_exactly_at_its_wearer(i, j):
+    height, bmi = SCHEDULE.statures[i], SCHEDULE.bmis[j]
+    assert rotary_walk_settings(rotary(height, bmi)) == dict(SCHEDULE.nodes[i][j])
+
+
+def test_between_nodes_the_settings_are_bilinear_and_inside_their_four_corners():
+    """At points drawn across every cell: the value against the bilinear formula written out here, and within the
+    smallest and largest of the cell's corners (a convex combination)."""
+    rng = np.random.default_rng(3)
+    for i, j in itertools.product(range(2), range(2)):
+        h0, h1 = SCHEDULE.statures[i : i + 2]
+        b0, b1 = SCHEDULE.bmis[j : j + 2]
+        for s, t in rng.random((5, 2)):
+            got = SCHEDULE.at(h0 + s * (h1 - h0), b0 + t * (b1 - b0))
+            corners = [SCHEDULE.nodes[i + a][j + b] for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))]
+            for name in SETTING_NAMES:
+                c00, c10, c01, c11 = (c[name] for c in corners)
+                expected = c00 * (1 - s) * (1 - t) + c10 * s * (1 - t) + c01 * (1 - s) * t + c11 * s * t
+                scale = max(abs(c) for c in (c00, c10, c01, c11)) or 1.0
+                assert got[name] == pytest.approx(expected, rel=0.0, abs=1e-13 * scale), name
+                assert min(c00, c10, c01, c11) - 1e-13 * scale <= got[name] <= max(c00, c10, c01, c11) + 1e-13 * scale
+
+
+def test_beyond_the_grid_a_wearer_gets_the_edges_settings():
+    assert SCHEDULE.at(2.2, 40.0) == dict(SCHEDULE.nodes[-1][-1])
+    assert SCHEDULE.at(1.2, 15.0) == dict(SCHEDULE.nodes[0][0])
+    assert SCHEDULE.at(2.2, SCHEDULE.bmis[1]) == dict(SCHEDULE.nodes[-1][1])
+    middle = 0.5 * (SCHEDULE.bmis[0] + SCHEDULE.bmis[1])
+    assert SCHEDULE.at(1.0, middle) == SCHEDULE.at(SCHEDULE.statures[0], middle)
+
+
+def test_every_wearer_of_the_population_gets_a_configuration_the_controller_accepts():
+    """The controller's configuration check (ordered brake angles and load thresholds, voltages within v_max) on
+    a 7 x 7 grid over the population's heights and body-mass indices."""
+    for height in np.linspace(*DEFAULT_HEIGHT_RANGE, 7):
+        for bmi in np.linspace(*DEFAULT_BMI_RANGE, 7):
+            params = rotary(float(height), float(bmi))
+            config = knee_controller_config(params)
+            assert 0.0 <= config.v_stance_flexion <= config.v_max
+            assert config.swing_brake_start < config.swing_brake_full
+            assert config.unload_fraction < config.load_fraction
+
+
+def test_a_schedule_refuses_an_axis_out_of_order_a_missing_setting_and_a_point_that_is_not_finite():
+    node = dict(ROTARY_WALK_SETTINGS)
+    with pytest.raises(ValueError, match="increasing"):
+        SettingsSchedule((1.8, 1.7), (20.0,), ((node,), (node,)))
+    with pytest.raises(ValueError, match="one node per"):
+        SettingsSchedule((1.7, 1.8), (20.0,), ((node,),))
+    with pytest.raises(ValueError, match="exactly"):
+        SettingsSchedule((1.7,), (20.0,), (({k: v for k, v in node.items() if k != "v_preswing"},),))
+    with pytest.raises(ValueError, match="finite"):
+        SCHEDULE.at(float("nan"), 20.0)
