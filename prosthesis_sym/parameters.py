@@ -102,6 +102,8 @@ __all__ = [
     "PAPER_HEIGHT",
     "PAPER_BODY_MASS",
     "walking_subject",
+    "subject_stature",
+    "PAPER_BMI",
     "load_walking_parameters",
     "WALK_CONTROLLER_KEYS",
     "RotaryKneeParams",
@@ -684,9 +686,10 @@ class WalkParams:
         The ankle angle at which the foot's spring is relaxed: -0.15 rad, 8.6 deg of plantarflexion (0 would be
         the sole square to the pylon). The ankle angle ``theta3 - theta2`` is dorsiflexion positive, so a
         plantarflexed rest angle is negative. On the roll-over sole the spring's plantarflexion moment in terminal
-        stance lifts the heel and starts the knee's flexion before toe-off, as Winter's knee flexes (15 deg at
-        55 % of the cycle, 26.8 in Winter's mean, against 6.7 with the spring relaxed at 0); the rest angle was
-        chosen by the scan of docs/gait.md ("The roll-over foot": 0 to -0.2 rad). On the two-point foot the
+        stance lifts the heel and starts the knee's flexion before toe-off, as Winter's knee flexes (15.2 deg at
+        55 % of the cycle, 26.8 in Winter's mean, against 6.3 with the spring relaxed at 0 and the same controller
+        settings); the rest angle was chosen by the scan of docs/gait.md ("The ankle's rest angle": 0 to -0.25
+        rad). On the two-point foot the
         roll-over sole replaced, the same rest angles extended the knee instead and were rejected.
     contact_stiffness, contact_damping : float [N/m^3], [s/m]
         5e7 N/m^3 and 0.85 s/m: gait2d's Hunt-Crossley contact (Ackermann and van den Bogert 2010), for each of
@@ -995,6 +998,17 @@ def walking_subject(
         walk=_walking_body(height, body_mass, body or {}),
         rotary_knee=rotary_knee,
     )
+
+
+PAPER_BMI = PAPER_BODY_MASS / PAPER_HEIGHT**2
+"""The default subject's body-mass index [kg/m^2] (25.5)."""
+
+
+def subject_stature(params: ParameterSet) -> float:
+    """The stature [m] a walking subject's thigh and shank stand for: their lengths over Winter's length fractions
+    (:data:`WINTER_SEGMENTS`), the height a Winter-scaled subject was scaled from."""
+    thigh, shank = params.leg.l[:2]
+    return (thigh + shank) / (WINTER_SEGMENTS[0].length_fraction + WINTER_SEGMENTS[1].length_fraction)
 
 
 WALK_CONTROLLER_KEYS = ("safe_voltage",)

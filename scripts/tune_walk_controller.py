@@ -3,10 +3,10 @@
 of ``ROTARY_WALK_SCHEDULE`` were found.
 
     python scripts/tune_walk_controller.py [--knee rotary] [--evaluations 300] [--seed 1] [--height M] [--mass KG]
-        [--margin 0] [--ignore TARGET ...]
+        [--margin 0] [--start schedule|default] [--ignore TARGET ...]
 
 The controller (:mod:`prosthesis_sym.control.walk`) is a state machine with nine settings that its laws and
-transitions read (:data:`prosthesis_sym.simulate.walk.simulation.ROTARY_WALK_SETTINGS`: three stance and
+transitions read (:data:`prosthesis_sym.simulate.walk.schedule.ROTARY_WALK_SETTINGS`: three stance and
 pre-swing voltages, the swing brake's two angles, the terminal damping's voltage and angle, two load
 thresholds). A setting is good when the walks meet the gait targets (:func:`~prosthesis_sym.simulate.walk.
 walking_targets`), so the score of a setting is how far they are missed: each target's distance outside its range
@@ -16,13 +16,13 @@ walks are the compiled C loop's (:func:`~prosthesis_sym.simulate.walk.simulate_w
 double), ten strides at the default subject's hip, then, for a setting whose own walk scores under 3, the
 comparisons: 0 V at the same hip, the weak hip (300 N m/rad) at 0 V and semi-active, 85 % and 115 % cadence.
 
-The search is a seeded random search (deterministic for a seed and a number of evaluations): it starts at the
-wearer's present settings (:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_settings`, the schedule at
-that height and mass), and then each evaluation either draws a point uniformly from the box (one in five) or
-moves about half the settings of the best point by a normal step of 6 % of the box. It prints each improvement
-and, at the end, the best settings in the units of ``ROTARY_WALK_SETTINGS`` (to 3 decimals: the walks are
-sensitive to the settings' fourth digit) and the score and misses of those printed values. Nothing is
-written: a setting goes into the package by hand, with the command that found it.
+The search is a seeded random search (deterministic for a seed and a number of evaluations): it starts at the wearer's
+present settings (:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_settings`, the schedule at that height and
+mass; ``--start default``: at ``ROTARY_WALK_SETTINGS``, the default subject's), and then each evaluation either draws
+a point uniformly from the box (one in five) or moves about half the settings of the best point by a normal step
+of 6 % of the box. It prints each improvement and, at the end, the best settings in the units of ``ROTARY_WALK_SETTINGS``
+(to 3 decimals: the walks are sensitive to the settings' fourth digit) and the score and misses of those printed
+values. Nothing is written: a setting goes into the package by hand, with the command that found it.
 
 ``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset on the roll-over foot with the ankle's spring
 at rest 0.15 rad plantarflexed (the default subject, 1.77 m and 80 kg): from the settings tuned on the relaxed
@@ -31,8 +31,9 @@ ankle (``v_stance_flexion`` 0.151, ``v_stance_extension`` 0.247, ``v_preswing`` 
 ``unload_fraction`` 0.589), ``--evaluations 300 --seed 1`` at a rest angle of 0.1 rad of plantarflexion, then ``--evaluations 400
 --seed 4 --margin 0.2`` at 0.15 rad (rounded as printed: score 0.256). What it misses is the swing at 85 % cadence
 (54.2 deg against 55); every other target is met, the swing peak by 2.4 deg and the knee at heel strike by 0.6.
-The other nodes of ``ROTARY_WALK_SCHEDULE`` are ``--evaluations 400 --seed 1 --margin 0.2 --height H --mass M``
-from these settings (its docstring lists what each misses).
+The other nodes of ``ROTARY_WALK_SCHEDULE`` are ``--evaluations 400 --seed 1 --margin 0.2 --start default
+--height H --mass M`` (its docstring lists what each misses). The first step at 0.1 rad ran on a trial build with
+that rest angle as the default (the script walks the package's foot).
 
 ``--margin m`` asks more than meeting: a target met by less than ``m`` of its scale costs half of what it lacks
 (:func:`missed`), so that the search moves inside the ranges where it can; a wearer between the schedule's nodes
@@ -69,7 +70,7 @@ from prosthesis_sym.design.walk_margins import (
 from prosthesis_sym.errors import InputError, SpecificationError
 from prosthesis_sym.parameters import KNEE_ACTUATORS, PAPER_BODY_MASS, PAPER_HEIGHT, walking_subject, with_knee
 from prosthesis_sym.simulate.walk import simulate_walk_c, walk_metrics
-from prosthesis_sym.simulate.walk.schedule import rotary_walk_settings
+from prosthesis_sym.simulate.walk.schedule import ROTARY_WALK_SETTINGS, rotary_walk_settings
 from prosthesis_sym.simulate.walk.simulation import (
     TARGET_CADENCES,
     WEAK_HIP_STIFFNESS,
@@ -122,7 +123,7 @@ def missed(margins, ignore: frozenset[str] = frozenset(), margin: float = 0.0) -
 
 def evaluate(
     params, settings: dict[str, float], ignore: frozenset[str] = frozenset(), margin: float = 0.0
-) -> tuple[float, dict[str, float]]:
+) -> tuple[float, dict[str, Any]]:
     """The score of ``settings`` on ``params`` (the targets in ``ignore`` left out, each asked to be met by
     ``margin`` of its scale, :func:`missed`) and what the walks measured: the stance peaks of the comparisons and
     ``missed``, the targets missed with their margins [their units]."""
@@ -176,6 +177,12 @@ def build_parser() -> OneLineParser:
     parser.add_argument("--height", type=float, default=PAPER_HEIGHT, help="body height [m] (default 1.77)")
     parser.add_argument("--mass", type=float, default=PAPER_BODY_MASS, help="body mass [kg] (default 80)")
     parser.add_argument(
+        "--start",
+        choices=("schedule", "default"),
+        default="schedule",
+        help="where the search starts: the wearer's scheduled settings, or ROTARY_WALK_SETTINGS (default schedule)",
+    )
+    parser.add_argument(
         "--margin",
         type=float,
         default=0.0,
@@ -206,7 +213,7 @@ def run(args) -> int:
     low = np.array([BOX[n][0] for n in names])
     high = np.array([BOX[n][1] for n in names])
     rng = np.random.default_rng(args.seed)
-    start = rotary_walk_settings(params)  # the subject's present settings, the schedule's
+    start = rotary_walk_settings(params) if args.start == "schedule" else ROTARY_WALK_SETTINGS
     best_x = np.array([start[n] for n in names], float)
     best, seen = evaluate(params, dict(zip(names, best_x)), ignore, margin)
     print(f"start: score {best:.3f} {seen}", flush=True)

@@ -68,9 +68,9 @@ fault at both hips (its stance flexes at most 17 deg with no current, little
 more than with the controller: the damper decides little of the stance), and
 on the brake nothing holds after every fault with the weak hip, and any
 current is worse than none, since held through a swing the brake locks the
-knee flexed and the next stance lands on it. The measured stances are the fault table's
-(``simulate walk --faults``, docs/gait.md); ``tests/simulate/test_walk.py``
-checks the rule still gives these values.
+knee flexed and the next stance lands on it. The measured stances are the fault
+tables' (``simulate walk --faults``, and with ``--knee rotary``, the README's);
+``tests/simulate/test_walk.py`` checks the rule still gives these values.
 """
 
 from __future__ import annotations

@@ -450,7 +450,7 @@ class Candidate:
     rejected : str or None
         Why it was not walked (a constraint), None when walked.
     saturated : tuple of str
-        The controller's voltages whose torque it cannot reach (:func:`map_voltages`).
+        The controller's voltages whose torque it cannot reach on any subject (:func:`subject_voltages`).
     walks : CandidateWalks or None
     """
 

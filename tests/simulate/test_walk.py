@@ -309,6 +309,21 @@ def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject
     assert safe_voltage_rule(params, Wearer()) == default_safe_voltage(params)
 
 
+def test_the_knees_safe_voltage_fraction_reaches_its_configuration(subject, monkeypatch):
+    """Both knees' fractions are 0 today, as a configuration built without a safe voltage holds: a fraction that is
+    not 0 (monkeypatched) must reach the configuration every walk and sweep builds (``knee_controller_config``, its
+    default ``default_safe_voltage``, which the walk sweep's summary states), or the rule's pick would be lost and
+    nothing would notice."""
+    from prosthesis_sym.control.walk import SAFE_VOLTAGE_FRACTIONS
+    from prosthesis_sym.simulate.walk import default_safe_voltage, knee_voltage_max
+
+    for knee in ("paper", "rotary"):
+        monkeypatch.setitem(SAFE_VOLTAGE_FRACTIONS, knee, 0.375)
+        params = with_knee(subject, knee)
+        assert knee_controller_config(params).safe_voltage == 0.375 * knee_voltage_max(params)
+        assert default_safe_voltage(params) == 0.375 * knee_voltage_max(params)
+
+
 @pytest.mark.parametrize("fault_at", [0.0, 80.0])
 def test_a_fault_at_heel_strike_or_in_mid_swing_keeps_the_next_stance_under_25_deg(subject, fault_at):
     from prosthesis_sym.simulate.walk import SAFE_STANCE_KNEE, stance_after

@@ -161,7 +161,7 @@ def test_the_rotary_knee_walks_under_its_own_settings_not_the_paper_dampers():
     degrees, fractions of the weight); the paper's damper keeps the controller's defaults, but for the safe voltage
     the rule picked for it (0 V, :data:`SAFE_VOLTAGE_FRACTIONS`)."""
     from prosthesis_sym.control.walk import walk_controller_config
-    from prosthesis_sym.simulate.walk.simulation import ROTARY_WALK_SETTINGS
+    from prosthesis_sym.simulate.walk.schedule import ROTARY_WALK_SETTINGS
 
     rotary = with_knee(walking_subject(), "rotary")
     config = knee_controller_config(rotary)
@@ -191,7 +191,8 @@ def test_least_by_scan_finds_the_lower_of_two_minima_a_golden_section_misses():
 
 
 def test_the_controller_search_script_scores_the_present_settings_first(capsys):
-    """scripts/tune_walk_controller.py starts from ROTARY_WALK_SETTINGS and reports their score and the best."""
+    """scripts/tune_walk_controller.py starts from the wearer's scheduled settings (ROTARY_WALK_SETTINGS for the
+    default subject) and reports their score and the best."""
     import importlib.util
 
     from prosthesis_sym.runtime.functions import PROJECT_ROOT

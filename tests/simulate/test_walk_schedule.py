@@ -49,22 +49,39 @@ def test_each_node_is_given_exactly_at_its_wearer(i, j):
     assert rotary_walk_settings(rotary(height, bmi)) == dict(SCHEDULE.nodes[i][j])
 
 
-def test_between_nodes_the_settings_are_bilinear_and_inside_their_four_corners():
-    """At points drawn across every cell: the value against the bilinear formula written out here, and within the
-    smallest and largest of the cell's corners (a convex combination)."""
+def test_between_nodes_the_settings_are_scipys_linear_grid_interpolation_and_inside_their_corners():
+    """Against scipy's ``RegularGridInterpolator`` (linear) on the same nodes, an interpolation written elsewhere, at
+    points drawn across the grid, on the cells' shared edges, and a micrometre off the centre node; and within the
+    smallest and largest node of the cell (a convex combination). A picometre off a node is the node itself
+    (NODE_SNAP)."""
+    from scipy.interpolate import RegularGridInterpolator
+
     rng = np.random.default_rng(3)
-    for i, j in itertools.product(range(2), range(2)):
-        h0, h1 = SCHEDULE.statures[i : i + 2]
-        b0, b1 = SCHEDULE.bmis[j : j + 2]
-        for s, t in rng.random((5, 2)):
-            got = SCHEDULE.at(h0 + s * (h1 - h0), b0 + t * (b1 - b0))
-            corners = [SCHEDULE.nodes[i + a][j + b] for a, b in ((0, 0), (1, 0), (0, 1), (1, 1))]
-            for name in SETTING_NAMES:
-                c00, c10, c01, c11 = (c[name] for c in corners)
-                expected = c00 * (1 - s) * (1 - t) + c10 * s * (1 - t) + c01 * (1 - s) * t + c11 * s * t
-                scale = max(abs(c) for c in (c00, c10, c01, c11)) or 1.0
-                assert got[name] == pytest.approx(expected, rel=0.0, abs=1e-13 * scale), name
-                assert min(c00, c10, c01, c11) - 1e-13 * scale <= got[name] <= max(c00, c10, c01, c11) + 1e-13 * scale
+    heights, bmis = np.array(SCHEDULE.statures), np.array(SCHEDULE.bmis)
+    points = list(zip(rng.uniform(heights[0], heights[-1], 40), rng.uniform(bmis[0], bmis[-1], 40)))
+    points += [(heights[1], b) for b in rng.uniform(bmis[0], bmis[-1], 5)]  # the edge between two cells
+    points += [(h, bmis[1]) for h in rng.uniform(heights[0], heights[-1], 5)]
+    points += [(heights[1] + d, bmis[1] - d) for d in (1e-6, -1e-6)]
+    for d in (1e-12, -1e-12):
+        assert SCHEDULE.at(heights[1] + d, bmis[1] - d) == dict(SCHEDULE.nodes[1][1])
+    for name in SETTING_NAMES:
+        values = np.array([[node[name] for node in row] for row in SCHEDULE.nodes])
+        oracle = RegularGridInterpolator((heights, bmis), values, method="linear")
+        scale = float(np.max(np.abs(values))) or 1.0
+        for h, b in points:
+            got = SCHEDULE.at(float(h), float(b))[name]
+            assert got == pytest.approx(float(oracle([h, b])[0]), rel=0.0, abs=1e-12 * scale), (name, h, b)
+            i = min(int(np.searchsorted(heights, h, side="right")) - 1, len(heights) - 2)
+            j = min(int(np.searchsorted(bmis, b, side="right")) - 1, len(bmis) - 2)
+            corners = values[i : i + 2, j : j + 2]
+            assert corners.min() - 1e-12 * scale <= got <= corners.max() + 1e-12 * scale
+
+
+def test_the_grid_spans_the_populations_range():
+    """The schedule's edges are the population's heights and body-mass indices, so no subject of a default sweep
+    walks on clamped settings."""
+    assert (SCHEDULE.statures[0], SCHEDULE.statures[-1]) == DEFAULT_HEIGHT_RANGE
+    assert (SCHEDULE.bmis[0], SCHEDULE.bmis[-1]) == DEFAULT_BMI_RANGE
 
 
 def test_beyond_the_grid_a_wearer_gets_the_edges_settings():
@@ -97,3 +114,5 @@ def test_a_schedule_refuses_an_axis_out_of_order_a_missing_setting_and_a_point_t
         SettingsSchedule((1.7,), (20.0,), (({k: v for k, v in node.items() if k != "v_preswing"},),))
     with pytest.raises(ValueError, match="finite"):
         SCHEDULE.at(float("nan"), 20.0)
+    with pytest.raises(ValueError, match="finite"):
+        SettingsSchedule((1.7,), (20.0,), (({**node, "v_terminal": float("inf")},),))

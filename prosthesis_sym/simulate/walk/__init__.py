@@ -9,19 +9,21 @@
 - :mod:`.figures`: :func:`~.figures.walk_figures`, what ``simulate walk --plot`` draws.
 
 The public API of the walk (``from prosthesis_sym.simulate.walk import simulate_walk``) is every name of the
-``__all__`` of :mod:`.reference`, :mod:`.simulation` and :mod:`.c_loop`, taken from those lists (a name added to
+``__all__`` of :mod:`.reference`, :mod:`.schedule`, :mod:`.simulation` and :mod:`.c_loop`, taken from those lists (a name added to
 one of them is exported here with it). The engine's parts (:mod:`.stepper`, :mod:`.c_driver`), the drawing
 (:mod:`.figures`) and the fault table (:mod:`.faults`) are imported by their module's name.
 """
 
 from __future__ import annotations
 
-from . import c_loop, reference, simulation
+from . import c_loop, reference, schedule, simulation
 from .c_loop import *  # noqa: F403
 from .reference import *  # noqa: F403
+from .schedule import *  # noqa: F403
 from .simulation import *  # noqa: F403
 
 __all__: list[str] = []
 __all__ += reference.__all__
+__all__ += schedule.__all__
 __all__ += simulation.__all__
 __all__ += c_loop.__all__

@@ -4,8 +4,9 @@ interpolated.
 A prosthetist fits a microprocessor knee to its wearer: the resistances and thresholds are set for the person's
 weight and build, not once for everyone. The walking controller's settings (:data:`ROTARY_WALK_SETTINGS`, the
 state machine's voltages, angles and load thresholds) were found by ``scripts/tune_walk_controller.py`` for the
-default subject (1.77 m, 80 kg); the same search at other wearers finds other settings (a light wearer needs
-less stance resistance of the same brake, a heavy one more). :data:`ROTARY_WALK_SCHEDULE` holds the settings the
+default subject (1.77 m, 80 kg); the same search at other wearers finds other settings (the short wearers' nodes
+resist the stance's flexion at about half the voltage, where the limp knee does not buckle, the heaviest wearer's
+not at all, its stance held by the extension and terminal laws instead). :data:`ROTARY_WALK_SCHEDULE` holds the settings the
 search found at the nodes of a grid over the population's range (:data:`~prosthesis_sym.population.sampling.
 DEFAULT_HEIGHT_RANGE`, :data:`~prosthesis_sym.population.sampling.DEFAULT_BMI_RANGE`), and
 :func:`rotary_walk_settings` gives a wearer the settings interpolated between the four nodes around it (bilinear
@@ -27,14 +28,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from ...parameters import PAPER_BODY_MASS, PAPER_HEIGHT, WINTER_SEGMENTS, ParameterSet
+from ...errors import ParameterError
+from ...parameters import PAPER_BMI, PAPER_HEIGHT, ParameterSet, subject_stature
 
 __all__ = [
     "ROTARY_WALK_SETTINGS",
     "SettingsSchedule",
     "ROTARY_WALK_SCHEDULE",
     "rotary_walk_settings",
-    "subject_stature",
+    "SETTING_NAMES",
+    "NODE_SNAP",
 ]
 
 SETTING_NAMES = (
@@ -68,12 +71,13 @@ ROTARY_WALK_SETTINGS: Mapping[str, float] = MappingProxyType(
 fractions of the body weight (:class:`~prosthesis_sym.control.walk.WalkControllerConfig`'s fields); the centre
 node of :data:`ROTARY_WALK_SCHEDULE`.
 
-The same state machine as for the paper's damper, its thresholds set for a brake on the roll-over foot: the
-stance flexion is resisted at about 0.15 of the voltage (a yielding knee, 14 deg of stance flexion, where the
-limp knee buckles to 46 deg), the stance extension at a quarter (the knee stays off its stop in terminal stance),
-the pre-swing is free, the swing brake rises from 47 to 67 deg, and the terminal damping acts over the last 19 deg.
-Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine settings on the default subject,
-scored by how far each walking target of :func:`~.simulation.walking_targets` is missed; its docstring gives the
+The same state machine as for the paper's damper, its thresholds set for a brake on the roll-over foot with its
+ankle at rest 0.15 rad plantarflexed: the stance flexion is resisted at about 0.15 of the voltage (a yielding knee,
+16.5 deg of stance flexion, where the limp knee buckles to 45 deg), the stance extension at a fifth (the knee stays
+off its stop in terminal stance), the pre-swing is free, the swing brake rises from 50 to 75 deg, and the terminal
+damping acts over the last 25 deg. Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine
+settings on the default subject, scored by how far each walking target of :func:`~.simulation.walking_targets` is
+missed, with ``--margin 0.2`` by how far each is met by less than a fifth of its scale; its docstring gives the
 commands and the result)."""
 
 NODE_SNAP = 1e-9
@@ -110,6 +114,8 @@ class SettingsSchedule:
             for node in row:
                 if set(node) != set(SETTING_NAMES):
                     raise ValueError(f"a schedule's node must hold exactly {', '.join(SETTING_NAMES)}")
+                if not all(math.isfinite(v) for v in node.values()):
+                    raise ValueError(f"a schedule's settings must be finite, got {dict(node)}")
 
     def at(self, stature: float, bmi: float) -> dict[str, float]:
         """The settings [units of :data:`ROTARY_WALK_SETTINGS`] at ``stature`` [m] and ``bmi`` [kg/m^2]: bilinear
@@ -132,7 +138,7 @@ def _cell(axis: tuple[float, ...], value: float) -> tuple[int, float]:
     """The cell of ``axis`` holding ``value`` and the fraction [0, 1] across it (0 at a node within
     :data:`NODE_SNAP`, clamped outside the axis)."""
     if not math.isfinite(value):
-        raise ValueError(f"a schedule is read at finite points, got {value}")
+        raise ParameterError(f"a schedule is read at finite points, got {value}")
     for k, node in enumerate(axis):
         if abs(value - node) <= NODE_SNAP:
             return k, 0.0
@@ -142,10 +148,6 @@ def _cell(axis: tuple[float, ...], value: float) -> tuple[int, float]:
         return len(axis) - 1, 0.0
     k = max(k for k, node in enumerate(axis) if node < value)
     return k, (value - axis[k]) / (axis[k + 1] - axis[k])
-
-
-PAPER_BMI = PAPER_BODY_MASS / PAPER_HEIGHT**2
-"""The default subject's body-mass index [kg/m^2] (25.5)."""
 
 
 def _node(**values: float) -> Mapping[str, float]:
@@ -256,7 +258,10 @@ ROTARY_WALK_SCHEDULE = SettingsSchedule(
 """The rotary knee's settings over the population's range: statures 1.50, 1.77 and 1.95 m, body-mass indices
 18.5, 25.5 (the default subject's) and 35 kg/m^2; the centre node :data:`ROTARY_WALK_SETTINGS`. Each other node
 is the best of ``scripts/tune_walk_controller.py --evaluations 400 --seed 1 --margin 0.2 --height H --mass M``
-at that wearer, started from the centre's settings (to the 3 decimals it prints). What each node still misses,
+at that wearer, started from the centre's settings (``--start default``; to the 3 decimals it prints). Settings on
+the search's box are the box's bounds: ``v_stance_flexion`` 0.6 at 1.50 m and 41.6 kg and 0 at 1.95 m and 133.1
+kg, ``v_terminal`` 0.5 at 1.95 m and 133.1 kg, ``unload_fraction`` 0.7 at 1.50 m and 41.6 and 78.8 kg (and
+``v_preswing`` 0, a free pre-swing, at five nodes); a wider box was not searched. What each node still misses,
 with the targets of :func:`~.simulation.walking_targets` (one walk, the comparisons and the other cadences):
 
 ============  ===========  ==============================================================================
@@ -276,15 +281,8 @@ stature [m]   mass [kg]    missed
 ============  ===========  ==============================================================================
 
 The light and short wearers' limp knee does not buckle with the weak hip: the brake's hold is not needed there.
-The heaviest wearer needs more than the brake's yield torque in a weak hip's stance."""
-
-
-def subject_stature(params: ParameterSet) -> float:
-    """The stature [m] a walking subject's thigh and shank stand for: their lengths over Winter's length fractions
-    (:data:`~prosthesis_sym.parameters.WINTER_SEGMENTS`), the height a Winter-scaled subject was scaled from."""
-    fraction = WINTER_SEGMENTS[0].length_fraction + WINTER_SEGMENTS[1].length_fraction
-    thigh, shank = params.leg.l[:2]
-    return (thigh + shank) / fraction
+The heaviest wearer's weak-hip stance flexes past 25 deg on every setting the search tried (its best resists no
+stance flexion at all, on the box's bound)."""
 
 
 def rotary_walk_settings(params: ParameterSet) -> dict[str, float]:

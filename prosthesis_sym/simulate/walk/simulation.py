@@ -85,7 +85,7 @@ from ...model import layout
 from ...parameters import ParameterSet, WalkParams
 from ..fourier import fourier_series
 from .reference import HARMONICS, PATH_HARMONICS, WalkingReference, walking_reference, winter_ensemble
-from .schedule import ROTARY_WALK_SETTINGS, rotary_walk_settings
+from .schedule import rotary_walk_settings
 
 __all__ = [
     "HIP_STIFFNESS",
@@ -96,7 +96,6 @@ __all__ = [
     "WALK_CONTROLLERS",
     "knee_model",
     "knee_voltage_max",
-    "ROTARY_WALK_SETTINGS",
     "rotary_walk_config",
     "knee_controller_config",
     "default_safe_voltage",
