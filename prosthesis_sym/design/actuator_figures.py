@@ -3,7 +3,8 @@
 ``prosthesis-sym size-knee --plot DIR`` writes ``sizing.png``: every walked candidate's brake mass against its
 worst normalized target margin (:func:`.walk_margins.worst`; below 0 a target is missed), those that meet every
 target filled, the reference preset and the chosen knee marked, the paper's damper (no mass estimate) as a
-horizontal line at its worst margin; a margin below :data:`FLOOR` on the floor.
+horizontal line at its worst margin; a margin below :data:`FLOOR` on the floor (the paper's damper's line there
+names its own margin in the legend).
 """
 
 from __future__ import annotations
@@ -55,7 +56,9 @@ def sizing_figure(sizing: Sizing):
         ax.scatter([c.mass], [_worst(c)], marker="*", s=80, color="C1", label="chosen", zorder=3)
     paper = [c for c in sizing.candidates if c.label == "paper damper" and c.walks is not None]
     if paper:
-        ax.axhline(_worst(paper[0]), color="C7", linestyle="--", linewidth=0.8, label="paper's damper")
+        own = paper[0].worst[0] if paper[0].worst is not None else FLOOR
+        label = "paper's damper" if own >= FLOOR else f"paper's damper (at {own:.1f}, on the floor)"
+        ax.axhline(_worst(paper[0]), color="C7", linestyle="--", linewidth=0.8, label=label)
     ax.axhline(0.0, color="k", linewidth=0.6)
     ax.set_xlabel("brake mass [kg]")
     ax.set_ylabel("worst target margin [-]")

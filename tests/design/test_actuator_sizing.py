@@ -197,6 +197,18 @@ def test_the_sizing_figure_keeps_its_text_inside(tiny, tmp_path):
     assert [p.name for p in paths] == ["sizing.png"] and paths[0].stat().st_size > 0
 
 
+def test_the_sizing_figure_names_the_paper_dampers_margin_when_its_line_is_on_the_floor(tiny):
+    """The paper's damper's line is drawn at max(its worst margin, FLOOR); on the floor its legend says where it
+    really is, so that the line is not read as its margin."""
+    from prosthesis_sym.design.actuator_figures import FLOOR, sizing_figure
+
+    paper = next(c for c in tiny.candidates if c.label == "paper damper")
+    worst = paper.worst[0]
+    labels = [t.get_text() for t in sizing_figure(tiny).axes[0].get_legend().get_texts()]
+    expected = "paper's damper" if worst >= FLOOR else f"paper's damper (at {worst:.1f}, on the floor)"
+    assert expected in labels, (worst, labels)
+
+
 def test_the_margin_of_a_target_is_the_worst_of_its_subjects(tiny):
     for c in tiny.candidates:
         if c.walks is None:
