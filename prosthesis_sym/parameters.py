@@ -689,8 +689,8 @@ class WalkParams:
         stance lifts the heel and starts the knee's flexion before toe-off, as Winter's knee flexes (15.2 deg at
         55 % of the cycle, 26.8 in Winter's mean, against 6.3 with the spring relaxed at 0 and the same controller
         settings); the rest angle was chosen by the scan of docs/gait.md ("The ankle's rest angle": 0 to -0.25
-        rad). On the two-point foot the
-        roll-over sole replaced, the same rest angles extended the knee instead and were rejected.
+        rad). On the two-point foot the roll-over sole replaced, the same rest angles extended the knee instead and
+        were rejected.
     contact_stiffness, contact_damping : float [N/m^3], [s/m]
         5e7 N/m^3 and 0.85 s/m: gait2d's Hunt-Crossley contact (Ackermann and van den Bogert 2010), for each of
         its points; the sole's one contact sinks about 2.5 cm under the body weight.

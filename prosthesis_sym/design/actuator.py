@@ -49,7 +49,7 @@ import dataclasses
 import functools
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -367,23 +367,21 @@ class CandidateWalks:
 def walk_candidate(
     knee: RotaryKneeParams | None,
     case: SizingCase,
-    reference: RotaryKneeParams | None = None,
+    voltages: Sequence[dict[str, float]] | None = None,
 ) -> CandidateWalks:
     """Walk ``knee`` (None: the paper's damper, its own default controller) over ``case`` (module docstring),
-    its semi-active controller on each subject the one tuned for ``reference`` on that subject, its voltages
-    mapped to ``knee`` (:func:`subject_voltages`; None: the knee's own configuration as it is)."""
+    its semi-active controller on each subject the knee's own configuration with that subject's ``voltages``
+    (one per subject of ``case``, :func:`subject_voltages`; None: the configuration as it is)."""
     normal, weak = Wearer(), Wearer(WEAK_HIP_STIFFNESS)
     groups: list[list[TargetMargin]] = []
     counted: list[WalkMetrics] = []
     powers, means, stance = [], [], 0.0
     by_subject = []
-    for height, mass in case.subjects:
+    for index, (height, mass) in enumerate(case.subjects):
         own_groups, own_counted = len(groups), len(counted)
         subject = walking_subject(height, mass)
         params = with_knee(subject, "paper") if knee is None else _with(knee, subject)
-        config = None
-        if knee is not None and reference is not None:
-            config = mapped_config(params, subject_voltages(reference, knee, subject)[0])
+        config = mapped_config(params, voltages[index]) if knee is not None and voltages is not None else None
         resistance = coil_resistance(params)
 
         def walk(controller: str, cadence: float, wearer: Wearer, params=params, config=config):
@@ -546,8 +544,8 @@ def _describe(label: str, knee: RotaryKneeParams) -> Candidate:
 
 
 def _walk_task(args: tuple) -> CandidateWalks:
-    knee, case, reference = args
-    return walk_candidate(knee, case, reference)
+    knee, case, voltages = args
+    return walk_candidate(knee, case, voltages)
 
 
 def _mapper(workers: int) -> tuple[Callable, Callable[[], None]]:
@@ -607,9 +605,10 @@ def size_knee(
             if strong < need:
                 rows.append(dataclasses.replace(row, rejected=f"yield {strong:.1f} N m"))
                 continue
-            saturated = {name for subject in subjects for name in subject_voltages(reference, knee, subject)[1]}
+            mapped = [subject_voltages(reference, knee, subject) for subject in subjects]
+            saturated = {name for _, hit in mapped for name in hit}
             rows.append(dataclasses.replace(row, saturated=tuple(n for n in VOLTAGE_FIELDS if n in saturated)))
-            tasks.append((len(rows) - 1, (knee, case, reference)))
+            tasks.append((len(rows) - 1, (knee, case, tuple(v for v, _ in mapped))))
         say(f"{len(tasks)} of {len(knees)} grid knees pass the constraints; walking them")
         for done, ((index, _), walks) in enumerate(
             zip(tasks, run_map(_walk_task, [task for _, task in tasks])), start=1

@@ -252,6 +252,9 @@ def test_the_controller_searchs_margin_prices_shallow_targets_below_a_miss():
     assert got == pytest.approx(0.3 + 0.5 * (0.2 - 0.05) + 0.5 * 0.2, abs=1e-15)
     assert tune.missed([deep, shallow, loading], margin=0.2) < tune.missed([deep, miss, loading], margin=0.2)
     assert tune.missed([shallow], margin=0.2, ignore=frozenset({"heel_strike_knee_deg"})) == 0.0
+    from prosthesis_sym.simulate.walk.schedule import SETTING_NAMES
+
+    assert tuple(tune.BOX) == SETTING_NAMES  # the search's box spans every setting a schedule holds
 
 
 def test_a_walk_that_stopped_striding_says_so_and_its_header_names_the_strides_its_metrics_read(cli):

@@ -122,8 +122,6 @@ class SettingsSchedule:
         between the four nodes around the point, clamped to the grid's edges."""
         i, s = _cell(self.statures, stature)
         j, t = _cell(self.bmis, bmi)
-        if s == 0.0 and t == 0.0:
-            return dict(self.nodes[i][j])
         i1, j1 = min(i + 1, len(self.statures) - 1), min(j + 1, len(self.bmis) - 1)
         corners = (
             (self.nodes[i][j], (1 - s) * (1 - t)),
@@ -131,6 +129,7 @@ class SettingsSchedule:
             (self.nodes[i][j1], (1 - s) * t),
             (self.nodes[i1][j1], s * t),
         )
+        # corners of weight 0 are left out, so that a node (weight 1) is given exactly
         return {name: sum(w * node[name] for node, w in corners if w != 0.0) for name in SETTING_NAMES}
 
 

@@ -369,7 +369,7 @@ _ANGLE_SETTINGS = ("swing_brake_start", "swing_brake_full", "terminal_start")
 
 def rotary_walk_config(params: ParameterSet, settings: Mapping[str, float], safe_voltage: float | None = None):
     """:func:`~prosthesis_sym.control.walk.walk_controller_config` for the subject's knee from settings in the
-    units of :data:`ROTARY_WALK_SETTINGS` (voltages as fractions of :func:`knee_voltage_max`, angles [deg])."""
+    units of :data:`~.schedule.ROTARY_WALK_SETTINGS` (voltages as fractions of :func:`knee_voltage_max`, angles [deg])."""
     v_max = knee_voltage_max(params)
     values = {}
     for name, value in settings.items():
@@ -395,7 +395,7 @@ def knee_controller_config(params: ParameterSet, safe_voltage: float | None = No
     (:func:`~prosthesis_sym.control.walk.walk_controller_config`, its ``v_max`` :func:`knee_voltage_max`): the
     controller's defaults for the paper's damper; for a rotary knee the settings fitted to the wearer
     (:func:`~.schedule.rotary_walk_settings`: :data:`~.schedule.ROTARY_WALK_SCHEDULE` at the subject's stature and
-    body-mass index, :data:`ROTARY_WALK_SETTINGS` at the default subject); ``safe_voltage`` [V] by default
+    body-mass index, :data:`~.schedule.ROTARY_WALK_SETTINGS` at the default subject); ``safe_voltage`` [V] by default
     :func:`default_safe_voltage`."""
     safe = default_safe_voltage(params) if safe_voltage is None else safe_voltage
     if params.rotary_knee is not None:
