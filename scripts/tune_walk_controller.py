@@ -25,15 +25,18 @@ of 6 % of the box. It prints each improvement and, at the end, the best settings
 values. Nothing is written: a setting goes into the package by hand, with the command that found it.
 
 ``ROTARY_WALK_SETTINGS`` came from this search over the rotary preset on the roll-over foot with the ankle's spring
-at rest 0.15 rad plantarflexed (the default subject, 1.77 m and 80 kg): from the settings tuned on the relaxed
-ankle (``v_stance_flexion`` 0.151, ``v_stance_extension`` 0.247, ``v_preswing`` 0, ``swing_brake_start`` 47.1,
-``swing_brake_full`` 67.3, ``v_terminal`` 0.213, ``terminal_start`` 19, ``load_fraction`` 0.685,
-``unload_fraction`` 0.589), ``--evaluations 300 --seed 1`` at a rest angle of 0.1 rad of plantarflexion, then ``--evaluations 400
---seed 4 --margin 0.2`` at 0.15 rad (rounded as printed: score 0.256). What it misses is the swing at 85 % cadence
-(54.2 deg against 55); every other target is met, the swing peak by 2.4 deg and the knee at heel strike by 0.6.
-The other nodes of ``ROTARY_WALK_SCHEDULE`` are ``--evaluations 400 --seed 1 --margin 0.2 --start default
---height H --mass M`` (its docstring lists what each misses). The first step at 0.1 rad ran on a trial build with
-that rest angle as the default (the script walks the package's foot).
+at rest 0.15 rad plantarflexed and the support's forward frequency at 0.5 Hz (the default subject, 1.77 m and
+80 kg): ``--evaluations 400 --seed 1 --margin 0.2 --start default`` from the settings tuned with the support at
+1 Hz (``v_stance_flexion`` 0.148, ``v_stance_extension`` 0.199, ``v_preswing`` 0, ``swing_brake_start`` 49.9,
+``swing_brake_full`` 75.1, ``v_terminal`` 0.191, ``terminal_start`` 25.3, ``load_fraction`` 0.689,
+``unload_fraction`` 0.622; found the same way, from the relaxed ankle's), then the same command with ``--ignore
+'swing_peak_deg at 85 %'`` in today's box (rounded as printed: score 0.029, every other target met, the swing peak
+by 0.8 deg and the knee at heel strike by 0.4). The swing at 85 % cadence is left out because the brake does not reach it:
+with the swing brake never on (``swing_brake_start`` 89 deg, ``swing_brake_full`` 90) the default subject's knee swings to 54.6 deg at 85 %
+cadence (and lands 13.7 deg flexed at 100 %), against 55; searching it only spent the other targets' margins (the
+first search's best, 52.2 deg at 85 %, met the swing peak by 0.8 and the knee at heel strike by 0.3). The nodes
+of ``ROTARY_WALK_SCHEDULE`` (its docstring lists the commands and what each misses) are the same search at each
+wearer.
 
 ``--margin m`` asks more than meeting: a target met by less than ``m`` of its scale costs half of what it lacks
 (:func:`missed`), so that the search moves inside the ranges where it can; a wearer between the schedule's nodes
@@ -65,6 +68,7 @@ from prosthesis_sym.design.walk_margins import (
     comparison_margins,
     normalized,
     swing_margin,
+    swing_target_name,
     walk_margins,
 )
 from prosthesis_sym.errors import InputError, SpecificationError
@@ -79,17 +83,22 @@ from prosthesis_sym.simulate.walk.simulation import (
 )
 
 BOX = {
-    "v_stance_flexion": (0.0, 0.6),
-    "v_stance_extension": (0.0, 0.6),
+    "v_stance_flexion": (0.0, 1.0),
+    "v_stance_extension": (0.0, 1.0),
     "v_preswing": (0.0, 0.15),
     "swing_brake_start": (30.0, 65.0),
-    "swing_brake_full": (50.0, 95.0),
-    "v_terminal": (0.0, 0.5),
+    "swing_brake_full": (50.0, 120.0),
+    "v_terminal": (0.0, 1.0),
     "terminal_start": (5.0, 80.0),
     "load_fraction": (0.4, 0.9),
     "unload_fraction": (0.2, 0.7),
 }
-"""The searched box, in the units of ``ROTARY_WALK_SETTINGS`` (fractions of v_max, degrees, fractions of W)."""
+"""The searched box, in the units of ``ROTARY_WALK_SETTINGS`` (fractions of v_max, degrees, fractions of W). The
+voltages span the whole of [0, v_max] and the swing brake's full angle reaches past any swing (a gentler ramp): the
+nodes searched in a narrower box (voltages to 0.6 and 0.5 of v_max, the full angle to 95 deg) ended on its bounds."""
+
+CADENCE_TARGETS = tuple(swing_target_name(cadence) for cadence in TARGET_CADENCES)
+"""The swing peaks at the other cadences, by the names ``--ignore`` takes (an ignored one is not walked)."""
 
 FALL = 50.0
 """The score of a walk of the knee's own settings that falls."""
@@ -156,7 +165,9 @@ def evaluate(
     score += missed(compared, ignore, margin)
     seen.update(zero=zero.max_stance_knee_deg, weak_zero=weak_zero.max_stance_knee_deg)
     seen["weak_semi"] = weak_semi.max_stance_knee_deg
-    for cadence in TARGET_CADENCES:
+    for cadence, name in zip(TARGET_CADENCES, CADENCE_TARGETS):
+        if name in ignore:
+            continue
         m = walk("semi-active", cadence=cadence)[1]
         every.append(swing_margin(m, cadence))
         score += missed(every[-1:], ignore, margin)
@@ -193,7 +204,10 @@ def build_parser() -> OneLineParser:
         action="append",
         default=[],
         metavar="TARGET",
-        help="leave a target out of the score (a key of TARGET_SCALES, e.g. hold_deg; repeatable)",
+        help=(
+            "leave a target out of the score (a key of TARGET_SCALES, e.g. hold_deg, or a cadence's swing, "
+            "'swing_peak_deg at 85 %%'; repeatable)"
+        ),
     )
     return parser
 
@@ -205,7 +219,7 @@ def run(args) -> int:
     rotary = tuple(name for name in KNEE_ACTUATORS if name != "paper")
     validate.one_of("--knee", args.knee, rotary, error=InputError)
     for name in args.ignore:
-        validate.one_of("--ignore", name, tuple(TARGET_SCALES), error=InputError)
+        validate.one_of("--ignore", name, (*TARGET_SCALES, *CADENCE_TARGETS), error=InputError)
     ignore = frozenset(args.ignore)
     margin = validate.in_range("--margin", args.margin, 0.0, 1.0, error=InputError)
     params = with_knee(walking_subject(args.height, args.mass), args.knee)

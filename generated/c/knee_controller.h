@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 1d6329fb904fdba6fa646939e54f846ceee4d6d78ac706d2659e23a6c8a91a95
+ * Input hash (sha256): 71aeda5f06b9aba1472d2b922a976b5183ad026affedb12ef7deda9dfd644ed2
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee

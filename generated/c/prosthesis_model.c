@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 1d6329fb904fdba6fa646939e54f846ceee4d6d78ac706d2659e23a6c8a91a95
+ * Input hash (sha256): 71aeda5f06b9aba1472d2b922a976b5183ad026affedb12ef7deda9dfd644ed2
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

@@ -60,15 +60,17 @@ gives each knee the voltage the safe-voltage rule picks for it
 voltages on [0, v_max], the smallest whose stance after a sensor fault at
 every fault point of the stride (heel strike, mid stance, 60 to 90 %), at the
 subject's hip and at a weak hip of 300 N m/rad, stays under 25 deg, or when
-none does, the one whose worst such stance flexes least), recorded here as
+none does, the one that holds the most such stances, then the one whose worst
+flexes least), recorded here as
 :data:`SAFE_VOLTAGE_FRACTIONS`. For
 the default walking subject (1.77 m, 80 kg) on the roll-over foot that is
 0 V on both knees: the paper's damper at 0 V holds the stance after every
-fault at both hips (its stance flexes at most 17 deg with no current, little
+fault at both hips (its stance flexes at most 19 deg with no current, little
 more than with the controller: the damper decides little of the stance), and
-on the brake nothing holds after every fault with the weak hip, and any
-current is worse than none, since held through a swing the brake locks the
-knee flexed and the next stance lands on it. The measured stances are the fault
+on the brake nothing holds after every fault with the weak hip, and no
+current holds as many stances as none (six of the twelve, against three to
+five), since held through a swing the brake locks the knee flexed and the
+next stance lands on it. The measured stances are the fault
 tables' (``simulate walk --faults``, and with ``--knee rotary``, the README's);
 ``tests/simulate/test_walk.py`` checks the rule still gives these values.
 """
@@ -142,9 +144,9 @@ SAFE_VOLTAGE_FRACTIONS = {"paper": 0.0, "rotary": 0.0}
 """The safe voltage each knee's controller holds after a fault by default, as a fraction of the knee's v_max: what
 the safe-voltage rule picks for the default walking subject (1.77 m, 80 kg) on the roll-over foot (see the module
 docstring). The paper's damper (``"paper"``): 0 V, the least voltage that holds the stance after every fault at
-both hips (at most 17.1 deg; Vmax held through a swing buckles the next stance). The rotary knee
+both hips (at most 18.9 deg; Vmax held through a swing buckles the next stance). The rotary knee
 (``"rotary"``): 0 V (no voltage holds everywhere; a brake held through the swing locks the knee flexed and the
-next stance buckles or falls, so the limp knee flexes least). ``tests/simulate/test_walk.py`` checks both against
+next stance buckles or falls, so the limp knee holds the most stances). ``tests/simulate/test_walk.py`` checks both against
 the rule; the generated default configuration (:mod:`prosthesis_sym.codegen.walk_controller_c`) holds the paper's."""
 
 LOAD_LIMIT_FRACTION = 5.0

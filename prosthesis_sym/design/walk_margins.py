@@ -38,6 +38,7 @@ __all__ = [
     "walk_margins",
     "comparison_margins",
     "swing_margin",
+    "swing_target_name",
     "falls_margin",
     "worst_over",
     "normalized",
@@ -159,11 +160,16 @@ def comparison_margins(semi: WalkMetrics, zero: WalkMetrics, weak_semi: WalkMetr
     ]
 
 
+def swing_target_name(cadence: float) -> str:
+    """The name of the swing peak's target at ``cadence`` (a fraction of Winter's): ``"swing_peak_deg at 85 %"``."""
+    return f"swing_peak_deg at {100 * cadence:.0f} %"
+
+
 def swing_margin(m: WalkMetrics, cadence: float) -> TargetMargin:
     """The swing peak's margin [deg] at ``cadence`` (a fraction of Winter's), the target of the other cadences."""
     low, high = WALK_TARGET_BOUNDS["swing_peak_deg"]
     margin = range_margin(m.swing_peak_deg, low, high) if not m.fell else math.nan
-    return TargetMargin(f"swing_peak_deg at {100 * cadence:.0f} %", "deg", margin, TARGET_SCALES["swing_peak_deg"])
+    return TargetMargin(swing_target_name(cadence), "deg", margin, TARGET_SCALES["swing_peak_deg"])
 
 
 def falls_margin(metrics: Iterable[WalkMetrics]) -> TargetMargin:

@@ -297,7 +297,8 @@ def test_the_figures_are_drawn_and_nothing_runs_off_them(tmp_path, monkeypatch):
 def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject(subject, knee, fraction):
     """The rule over every fault point and both hips picks each knee's default (SAFE_VOLTAGE_FRACTIONS of its
     v_max): 0 V on the paper's damper, which holds every stance after a fault at 0 V, and 0 V on the rotary knee,
-    where every current held through a swing locks the knee flexed and the next stance buckles or falls."""
+    where no current holds as many stances after the faults (a current held through a swing locks the knee flexed
+    and the next stance buckles or falls)."""
     from prosthesis_sym.control.walk import SAFE_VOLTAGE_FRACTIONS
     from prosthesis_sym.simulate.walk import default_safe_voltage, knee_voltage_max
     from prosthesis_sym.simulate.walk.faults import safe_voltage_rule
@@ -307,6 +308,27 @@ def test_the_default_safe_voltage_is_what_the_rule_gives_for_the_default_subject
     assert knee_controller_config(params).safe_voltage == default_safe_voltage(params)
     assert default_safe_voltage(params) == fraction * knee_voltage_max(params)
     assert safe_voltage_rule(params, Wearer()) == default_safe_voltage(params)
+
+
+def test_when_no_voltage_holds_every_stance_the_rule_picks_the_one_holding_the_most():
+    """:func:`pick_safe_voltage`: the smallest voltage whose every stance holds; when none does, the one holding the
+    most stances, then the shallowest worst stance, then the smallest voltage. Four of the rotary knee's stances:
+    2.77 V holds one of them, 0 V three, their worst 67.824 and 67.838 deg: 0 V (by the worst stance alone, 2.77 V).
+    A fall (inf) is the worst stance, and a stance that is not a number counts as one; lists of stances that do not
+    pair with the voltages are refused."""
+    from prosthesis_sym.simulate.walk.faults import pick_safe_voltage
+
+    inf = float("inf")
+    assert pick_safe_voltage([0.0, 1.0, 2.0], [[30.0, 10.0], [20.0, 24.0], [5.0, 6.0]]) == 1.0
+    assert pick_safe_voltage([0.0, 2.77], [[21.2, 67.838, 17.0, 23.7], [13.1, 67.824, 46.2, 61.8]]) == 0.0
+    assert pick_safe_voltage([0.0, 1.0], [[30.0, 10.0], [40.0, 12.0]]) == 0.0  # equal holds: shallower worst
+    assert pick_safe_voltage([0.0, 1.0], [[30.0, 10.0], [30.0, 11.0]]) == 0.0  # all equal: the smallest
+    assert pick_safe_voltage([0.0, 1.0], [[inf, 10.0, 12.0], [60.0, 50.0, 12.0]]) == 0.0  # holds two, one falls
+    assert pick_safe_voltage([0.0, 1.0], [[inf, 30.0], [60.0, 30.0]]) == 1.0  # equal holds: the fall is worst
+    assert pick_safe_voltage([0.0, 1.0], [[float("nan"), 30.0], [60.0, 30.0]]) == 1.0  # NaN: a fall
+    for volts, stances in (([0.0, 1.0], [[10.0]]), ([], []), ([0.0], [[]]), ([0.0, 1.0], [[30.0, 10.0], [40.0]])):
+        with pytest.raises(ValueError):
+            pick_safe_voltage(volts, stances)
 
 
 def test_the_knees_safe_voltage_fraction_reaches_its_configuration(subject, monkeypatch):

@@ -107,7 +107,7 @@ def test_the_c_loop_refuses_what_simulate_walk_refuses(subject, kwargs, words):
 
 
 def test_a_walk_whose_leg_stops_striding_ends_two_wearer_strides_after_its_last_heel_strike_in_c_as_in_python():
-    """The rotary brake held at Vmax locks the 1.7 m, 70 kg subject's knee: three strides, then the foot stays down.
+    """The rotary brake held at Vmax locks the 1.7 m, 70 kg subject's knee: two strides, then the foot stays down.
     Both loops end the walk :data:`STALLED` wearer strides after the last heel strike, not at the 20-stride cap,
     to the bit alike."""
     from prosthesis_sym.parameters import with_knee
@@ -115,7 +115,7 @@ def test_a_walk_whose_leg_stops_striding_ends_two_wearer_strides_after_its_last_
 
     subject = with_knee(walking_subject(1.7, 70.0), "rotary")
     want = simulate_walk(subject, "passive-max", 10)
-    assert len(want.heel_strikes) == 4 and not want.fell
+    assert len(want.heel_strikes) == 3 and not want.fell
     stopped = want.heel_strikes[-1] + STALLED * want.reference.stride_time
     assert stopped < want.time[-1] <= stopped + want.Ts
     assert_same_walk(simulate_walk_c(subject, "passive-max", 10), want)

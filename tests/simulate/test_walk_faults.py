@@ -83,19 +83,19 @@ def test_the_verdicts_follow_the_stance_limits():
     assert fault_verdict(10.0, True) == "falls" and fault_verdict(math.nan, False) == "falls"
 
 
-def test_a_loss_of_power_in_mid_stance_with_the_weak_hip_buckles_the_rotary_knee_at_66_5_deg(table):
-    """Measured with ROTARY_WALK_SETTINGS on the roll-over foot, its ankle at rest 0.15 rad plantarflexed (a pinned
-    value: new settings move it, and this test with them): the weak hip's stance knee reaches 66.5 deg with no coil
-    current from mid stance on, past the 35 deg of a buckle, where Vmax held from there keeps it at 17.9 deg; a loss
-    of power at heel strike, before the knee has flexed, holds (20.4 deg)."""
+def test_a_loss_of_power_in_mid_stance_with_the_weak_hip_buckles_the_rotary_knee(table):
+    """Measured with ROTARY_WALK_SETTINGS on the roll-over foot, its ankle at rest 0.15 rad plantarflexed, the
+    support at 0.5 Hz forward (a pinned value: new settings move it, and this test with them): the weak hip's stance
+    knee reaches 67.4 deg with no coil current from mid stance on, past the 35 deg of a buckle, where Vmax held from
+    there keeps it at 13.0 deg; a loss of power at heel strike, before the knee has flexed, holds (17.0 deg)."""
     case = table.case(WEAK_HIP_STIFFNESS, "mid stance", "power-loss")
-    assert case.stance_peak_deg == pytest.approx(66.5, abs=0.05)
+    assert case.stance_peak_deg == pytest.approx(67.36, abs=0.05)
     assert not case.fell and case.verdict == "buckles"
     assert table.unfaulted_peaks[WEAK_HIP_STIFFNESS] < SAFE_STANCE_KNEE < case.stance_peak_deg
     braked = table.case(WEAK_HIP_STIFFNESS, "mid stance", "high-resistance")
-    assert braked.verdict == "holds" and braked.stance_peak_deg == pytest.approx(17.9, abs=0.05)
+    assert braked.verdict == "holds" and braked.stance_peak_deg == pytest.approx(13.03, abs=0.05)
     early = table.case(WEAK_HIP_STIFFNESS, "heel strike", "power-loss")
-    assert early.verdict == "holds" and early.stance_peak_deg == pytest.approx(20.4, abs=0.05)
+    assert early.verdict == "holds" and early.stance_peak_deg == pytest.approx(16.97, abs=0.05)
 
 
 def test_a_loss_of_power_in_c_is_the_python_walk_of_a_controller_whose_output_is_cut(rotary):

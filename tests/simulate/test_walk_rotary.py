@@ -21,7 +21,13 @@ from prosthesis_sym.parameters import rotary_knee_preset, walking_subject, with_
 from prosthesis_sym.runtime.compiler import find_compiler
 from prosthesis_sym.simulate.walk import RK4_SUBSTEPS, simulate_walk, walk_metrics
 from prosthesis_sym.simulate.walk.c_loop import simulate_walk_c
-from prosthesis_sym.simulate.walk.simulation import coil_resistance, knee_controller_config, knee_voltage_max
+from prosthesis_sym.simulate.walk.simulation import (
+    Wearer,
+    coil_resistance,
+    knee_controller_config,
+    knee_voltage_max,
+    rotary_walk_config,
+)
 
 from .test_walk_c_loop import assert_same_walk
 
@@ -190,6 +196,29 @@ def test_least_by_scan_finds_the_lower_of_two_minima_a_golden_section_misses():
     assert cost(found) < 3.0
 
 
+def test_the_tuned_constant_voltage_is_one_whose_walk_takes_every_stride(monkeypatch):
+    """A voltage whose walk stops striding costs more than any that walks every stride, however small its knee
+    RMS over the strides it took (the rotary knee's least RMS was 0.515 V, a walk standing still after two strides).
+    The walks here are stand-ins: below 3 V a walk stops after two strides with an RMS of 5 deg; at and above,
+    it takes every stride with an RMS growing from 10 deg; the search must pick 3 V's neighbourhood, not 0."""
+    from types import SimpleNamespace
+
+    from prosthesis_sym.simulate.walk import simulation
+
+    def walk(params, controller, strides, cadence, wearer):
+        v = controller.voltage
+        kept = strides if v >= 3.0 else 2
+        return SimpleNamespace(heel_strikes=tuple(range(kept + 1)), rms=5.0 if v < 3.0 else 10.0 + v)
+
+    monkeypatch.setattr(simulation, "simulate_walk", walk)
+    monkeypatch.setattr(
+        simulation, "walk_metrics", lambda run, first: SimpleNamespace(fell=False, knee_rms_deg=run.rms)
+    )
+    monkeypatch.setattr(simulation, "knee_voltage_max", lambda params: 7.4)
+    found = simulation.tuned_constant_voltage(None, simulation.Wearer(), strides=5)
+    assert 3.0 <= found < 3.0 + 0.125 * 7.4
+
+
 def test_the_controller_search_script_scores_the_present_settings_first(capsys):
     """scripts/tune_walk_controller.py starts from the wearer's scheduled settings (ROTARY_WALK_SETTINGS for the
     default subject) and reports their score and the best."""
@@ -208,12 +237,16 @@ def test_the_controller_search_script_scores_the_present_settings_first(capsys):
 
 
 def test_the_controller_search_leaves_an_ignored_target_out_and_refuses_an_unknown_one_or_a_bad_margin(capsys):
-    """``--ignore vgrf_rms_bw`` scores the present settings by every target but the vGRF's RMS: for the 1.6 m, 55 kg
-    subject (on its settings from the schedule) that RMS misses by 0.0103 BW, 0.51 of its 0.02 BW scale, and the
-    score falls by that; an unknown target, or a margin outside [0, 1], is one line and exit status 2."""
+    """``--ignore 'swing_peak_deg at 85 %'`` scores the present settings by every target but the swing at 85 %
+    cadence, which the 1.6 m, 55 kg subject (on its settings from the schedule) misses: the score falls by that
+    miss in units of its scale, measured here by its own walk; ``--ignore vgrf_rms_bw`` by the vGRF RMS's miss (0 when
+    met) and ``'swing_peak_deg at 115 %'`` is accepted; an unknown target, or a margin outside [0, 1], is one line and
+    exit status 2."""
     import importlib.util
 
+    from prosthesis_sym.design.walk_margins import normalized, swing_margin, walk_margins
     from prosthesis_sym.runtime.functions import PROJECT_ROOT
+    from prosthesis_sym.simulate.walk.schedule import rotary_walk_settings
 
     spec = importlib.util.spec_from_file_location("tune", PROJECT_ROOT / "scripts" / "tune_walk_controller.py")
     tune = importlib.util.module_from_spec(spec)
@@ -223,8 +256,17 @@ def test_the_controller_search_leaves_an_ignored_target_out_and_refuses_an_unkno
         assert tune.main(["--evaluations", "1", "--height", "1.6", "--mass", "55", *extra]) == 0
         return float(capsys.readouterr().out.split("start: score ")[1].split()[0])
 
-    whole, without_rms = start(), start("--ignore", "vgrf_rms_bw")
-    assert 0.4 < whole - without_rms < 0.6
+    params = with_knee(walking_subject(1.6, 55.0), "rotary")
+    config = rotary_walk_config(params, rotary_walk_settings(params))
+    slow = walk_metrics(simulate_walk_c(params, "semi-active", 10, 0.85, Wearer(800.0), config=config))
+    miss = -normalized(swing_margin(slow, 0.85))
+    assert miss > 0.0, slow.swing_peak_deg
+    whole, without_slow = start(), start("--ignore", "swing_peak_deg at 85 %")
+    assert whole - without_slow == pytest.approx(miss, abs=2e-3)  # the scores print to 3 decimals
+    run = simulate_walk_c(params, "semi-active", 10, 1.0, Wearer(800.0), config=config)
+    rms = next(t for t in walk_margins(walk_metrics(run), run) if t.name == "vgrf_rms_bw")
+    assert whole - start("--ignore", "vgrf_rms_bw") == pytest.approx(max(0.0, -normalized(rms)), abs=2e-3)
+    start("--ignore", "swing_peak_deg at 115 %")
     for option, value in (("--ignore", "nope"), ("--margin", "2"), ("--margin", "nan")):
         assert tune.main(["--evaluations", "1", option, value]) == 2
         err = capsys.readouterr().err.strip()
@@ -258,16 +300,16 @@ def test_the_controller_searchs_margin_prices_shallow_targets_below_a_miss():
 
 
 def test_a_walk_that_stopped_striding_says_so_and_its_header_names_the_strides_its_metrics_read(cli):
-    """The brake held at Vmax stops the 1.7 m, 70 kg subject after three strides: the header reads strides 1 to 3
+    """The brake held at Vmax stops the 1.7 m, 70 kg subject after two strides: the header reads strides 1 to 2
     (what walk_metrics reads of a shorter walk), and a line under the table says the walk stopped and when."""
     result = cli(
         "simulate", "walk", "--knee", "rotary", "--controller", "passive-max", "--height", "1.7", "--mass", "70"
     )
     assert result.code == 0, result.err
     text = result.out
-    assert "metrics over strides 1 to 3 of 10" in text
+    assert "metrics over strides 1 to 2 of 10" in text
     assert (
-        "passive Vmax: stopped striding after 3 of 10 strides (no heel strike in the 2 wearer strides after "
-        "t = 2.980 s); its metrics: strides 1 to 3" in text
+        "passive Vmax: stopped striding after 2 of 10 strides (no heel strike in the 2 wearer strides after "
+        "t = 1.925 s); its metrics: strides 1 to 2" in text
     )
     assert "stopped striding" not in cli("simulate", "walk", "--knee", "rotary", "--controller", "semi-active").out

@@ -43,7 +43,7 @@ def test_a_winter_subjects_stature_is_the_height_it_was_scaled_from():
         assert subject_stature(rotary(height, 22.0)) == pytest.approx(height, rel=4e-16, abs=0.0)
 
 
-@pytest.mark.parametrize(("i", "j"), list(itertools.product(range(3), range(3))))
+@pytest.mark.parametrize(("i", "j"), list(itertools.product(range(len(SCHEDULE.statures)), range(len(SCHEDULE.bmis)))))
 def test_each_node_is_given_exactly_at_its_wearer(i, j):
     height, bmi = SCHEDULE.statures[i], SCHEDULE.bmis[j]
     assert rotary_walk_settings(rotary(height, bmi)) == dict(SCHEDULE.nodes[i][j])
@@ -51,7 +51,7 @@ def test_each_node_is_given_exactly_at_its_wearer(i, j):
 
 def test_between_nodes_the_settings_are_scipys_linear_grid_interpolation_and_inside_their_corners():
     """Against scipy's ``RegularGridInterpolator`` (linear) on the same nodes, an interpolation written elsewhere, at
-    points drawn across the grid, on the cells' shared edges, and a micrometre off the centre node; and within the
+    points drawn across the grid, on the cells' shared edges, and a micrometre off an interior node; and within the
     smallest and largest node of the cell (a convex combination). A picometre off a node is the node itself
     (NODE_SNAP)."""
     from scipy.interpolate import RegularGridInterpolator
@@ -75,6 +75,23 @@ def test_between_nodes_the_settings_are_scipys_linear_grid_interpolation_and_ins
             j = min(int(np.searchsorted(bmis, b, side="right")) - 1, len(bmis) - 2)
             corners = values[i : i + 2, j : j + 2]
             assert corners.min() - 1e-12 * scale <= got <= corners.max() + 1e-12 * scale
+
+
+def test_a_setting_equal_at_a_cells_corners_is_that_value_exactly_between_them():
+    """A convex combination of equal values is that value; summed in floating point it can miss it by an ulp, and a
+    voltage of 1.0 of v_max at four corners became 1.0000000000000002, which the controller's check refused (a
+    1.92 m, 94.6 kg wearer of the walking population). At 200 points of a schedule whose nodes hold the voltage
+    range's top, its bottom, and values of no exact binary form, each setting is exactly its nodes' value (without
+    the hold inside the corners' range, 24 of the points missed 1.0 and 79 missed 1/3)."""
+    values = {name: 1.0 for name in SETTING_NAMES}
+    values.update(v_preswing=0.0, swing_brake_start=0.1 * 3, terminal_start=1.0 / 3.0, load_fraction=0.7)
+    axis = (1.5, 1.635, 1.77, 1.86, 1.95)
+    bmis = (18.5, 22.0, 25.5, 30.25, 35.0)
+    node = dict(values)
+    flat = SettingsSchedule(axis, bmis, tuple(tuple(node for _ in bmis) for _ in axis))
+    rng = np.random.default_rng(5)
+    for h, b in zip(rng.uniform(axis[0], axis[-1], 200), rng.uniform(bmis[0], bmis[-1], 200)):
+        assert flat.at(float(h), float(b)) == values, (h, b)
 
 
 def test_the_grid_spans_the_populations_range():

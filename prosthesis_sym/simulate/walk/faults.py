@@ -35,6 +35,7 @@ No SymPy.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,6 +72,7 @@ __all__ = [
     "PowerLoss",
     "SAFE_VOLTAGE_CANDIDATES",
     "safe_voltage_rule",
+    "pick_safe_voltage",
 ]
 
 MID_STANCE_PCT = 20.0
@@ -307,10 +309,13 @@ def safe_voltage_rule(
 
     Each of ``candidates`` voltages evenly spaced on [0, v_max] is held after a sensor fault at every point of
     :data:`FAULT_POINTS` of stride ``fault_stride``, at ``wearer``'s hip and at the weak hip
-    (:data:`~.simulation.WEAK_HIP_STIFFNESS`), and judged by the worst stance after those faults
+    (:data:`~.simulation.WEAK_HIP_STIFFNESS`), and judged by the stances after those faults
     (:func:`~.simulation.stance_after`; a fall, or a next stance that never comes, is worst of all). The rule
-    returns the smallest voltage whose worst stance holds (at most :data:`~.simulation.SAFE_STANCE_KNEE`), and when
-    none holds, the one whose worst stance flexes least (the smallest of equals).
+    returns the smallest voltage whose every stance holds (at most :data:`~.simulation.SAFE_STANCE_KNEE`), and when
+    none holds everywhere, the one that holds the most stances, of those the one whose worst stance flexes least,
+    and of equals the smallest (:func:`pick_safe_voltage`). Ranked by the worst stance alone, a voltage that held
+    three of the twelve stances beat one that held six, its worst stance 0.014 deg shallower (the rotary knee at
+    2.77 V against 0 V, both buckling to 67.8 deg with the weak hip after a fault at 60 or 70 %).
 
     Every fault point counts because the safe state is held through the rest of the stride: a voltage that
     holds a stance faulted at its heel strike can be held through the swing that follows, where a brake locks
@@ -330,20 +335,41 @@ def safe_voltage_rule(
     )
     volts = [float(v) for v in np.linspace(0.0, float(config.v_max), count)]
 
-    def worst(tried: list[float]) -> list[float]:
-        """The worst stance after a fault [deg] at each voltage of ``tried`` (inf for a fall)."""
-        out = [-math.inf] * len(tried)
+    def stances(tried: list[float]) -> list[list[float]]:
+        """The stances after the faults [deg] at each voltage of ``tried``, every fault point at every hip (inf for
+        a fall)."""
+        out: list[list[float]] = [[] for _ in tried]
         for hip in hips:
             requests = tuple((pct, v) for v in tried for pct in FAULT_POINTS.values())
-            _, stances = _stances_after_faults(params, requests, hip, config, cadence, fault_stride)
-            for i, (peak, fell) in enumerate(stances):
-                k = i // len(FAULT_POINTS)
-                out[k] = max(out[k], math.inf if fell or not math.isfinite(peak) else peak)
+            _, walked = _stances_after_faults(params, requests, hip, config, cadence, fault_stride)
+            for i, (peak, fell) in enumerate(walked):
+                out[i // len(FAULT_POINTS)].append(math.inf if fell or not math.isfinite(peak) else peak)
         return out
 
-    first = worst(volts[:1])[0]  # 0 V first: when it holds everywhere nothing else need be walked
-    if first <= SAFE_STANCE_KNEE:
+    first = stances(volts[:1])  # 0 V first: when it holds everywhere nothing else need be walked
+    if max(first[0]) <= SAFE_STANCE_KNEE:
         return volts[0]
-    peaks = [first, *worst(volts[1:])]
-    holding = [v for v, peak in zip(volts, peaks) if peak <= SAFE_STANCE_KNEE]
-    return holding[0] if holding else volts[int(np.argmin(peaks))]
+    return pick_safe_voltage(volts, [*first, *stances(volts[1:])])
+
+
+def pick_safe_voltage(volts: Sequence[float], stances: Sequence[Sequence[float]]) -> float:
+    """The safe voltage [V] among ``volts`` (increasing) from each one's stances after the faults [deg]
+    (``stances[k]``, every fault point at every hip, in the same order for every voltage; inf for a fall, and a
+    stance that is not a number counts as one): the smallest whose every stance holds (at most
+    :data:`~.simulation.SAFE_STANCE_KNEE`); when none does, the one holding the most stances, then the one whose
+    worst stance flexes least, then the smallest.
+
+    Raises
+    ------
+    ValueError
+        No voltage, or not one list of stances per voltage, all of one length and none empty."""
+    if len(volts) == 0 or len(volts) != len(stances) or len({len(row) for row in stances}) != 1 or not len(stances[0]):
+        raise ValueError("one list of stances per voltage, all of one length and none empty, and at least one voltage")
+    peaks = [[peak if math.isfinite(peak) or peak == math.inf else math.inf for peak in row] for row in stances]
+
+    def rank(k: int) -> tuple[int, float, int]:
+        held = sum(1 for peak in peaks[k] if peak <= SAFE_STANCE_KNEE)
+        return (-held, max(peaks[k]), k)
+
+    holding = [k for k in range(len(volts)) if max(peaks[k]) <= SAFE_STANCE_KNEE]
+    return float(volts[holding[0]] if holding else volts[min(range(len(volts)), key=rank)])

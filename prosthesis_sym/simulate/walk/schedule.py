@@ -4,9 +4,9 @@ interpolated.
 A prosthetist fits a microprocessor knee to its wearer: the resistances and thresholds are set for the person's
 weight and build, not once for everyone. The walking controller's settings (:data:`ROTARY_WALK_SETTINGS`, the
 state machine's voltages, angles and load thresholds) were found by ``scripts/tune_walk_controller.py`` for the
-default subject (1.77 m, 80 kg); the same search at other wearers finds other settings (the short wearers' nodes
-resist the stance's flexion at about half the voltage, where the limp knee does not buckle, the heaviest wearer's
-not at all, its stance held by the extension and terminal laws instead). :data:`ROTARY_WALK_SCHEDULE` holds the settings the
+default subject (1.77 m, 80 kg); the same search at other wearers finds other settings (most of the tallest
+wearers' nodes resist the stance's extension at the whole voltage, the short and light wearers' resist its flexion
+less). :data:`ROTARY_WALK_SCHEDULE` holds the settings the
 search found at the nodes of a grid over the population's range (:data:`~prosthesis_sym.population.sampling.
 DEFAULT_HEIGHT_RANGE`, :data:`~prosthesis_sym.population.sampling.DEFAULT_BMI_RANGE`), and
 :func:`rotary_walk_settings` gives a wearer the settings interpolated between the four nodes around it (bilinear
@@ -55,15 +55,15 @@ SETTING_NAMES = (
 
 ROTARY_WALK_SETTINGS: Mapping[str, float] = MappingProxyType(
     {
-        "v_stance_flexion": 0.148,
-        "v_stance_extension": 0.199,
-        "v_preswing": 0.0,
-        "swing_brake_start": 49.9,
-        "swing_brake_full": 75.1,
-        "v_terminal": 0.191,
-        "terminal_start": 25.3,
-        "load_fraction": 0.689,
-        "unload_fraction": 0.622,
+        "v_stance_flexion": 0.37,
+        "v_stance_extension": 0.59,
+        "v_preswing": 0.005,
+        "swing_brake_start": 45.81,
+        "swing_brake_full": 86.799,
+        "v_terminal": 0.464,
+        "terminal_start": 13.431,
+        "load_fraction": 0.741,
+        "unload_fraction": 0.7,
     }
 )
 """The walking controller's settings for the rotary knee at the default subject (1.77 m, 80 kg): voltages
@@ -72,13 +72,14 @@ fractions of the body weight (:class:`~prosthesis_sym.control.walk.WalkControlle
 node of :data:`ROTARY_WALK_SCHEDULE`.
 
 The same state machine as for the paper's damper, its thresholds set for a brake on the roll-over foot with its
-ankle at rest 0.15 rad plantarflexed: the stance flexion is resisted at about 0.15 of the voltage (a yielding knee,
-16.5 deg of stance flexion, where the limp knee buckles to 45 deg), the stance extension at a fifth (the knee stays
-off its stop in terminal stance), the pre-swing is free, the swing brake rises from 50 to 75 deg, and the terminal
-damping acts over the last 25 deg. Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine
-settings on the default subject, scored by how far each walking target of :func:`~.simulation.walking_targets` is
-missed, with ``--margin 0.2`` by how far each is met by less than a fifth of its scale; its docstring gives the
-commands and the result)."""
+ankle at rest 0.15 rad plantarflexed, the wearer's support at 0.5 Hz forward (:data:`~.simulation.SUPPORT_HZ`): the
+stance flexion is resisted at 0.37 of the voltage (a yielding knee, 12.9 deg of stance flexion, where the limp knee
+buckles to 37 deg), the stance extension at 0.59 (the knee stays off its stop in terminal stance), the pre-swing is
+nearly free, the swing brake rises from 46 to 87 deg, and the terminal damping (0.46) acts over the last 13 deg.
+Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine settings on the default subject,
+scored by how far each walking target of :func:`~.simulation.walking_targets` is missed, with ``--margin 0.2`` by
+how far each is met by less than a fifth of its scale, the swing at 85 % cadence left out: the brake does not reach it;
+its docstring gives the commands and the result)."""
 
 NODE_SNAP = 1e-9
 """A wearer this close to a node's stature [m] or body-mass index [kg/m^2] gets that node's settings exactly (the
@@ -119,7 +120,8 @@ class SettingsSchedule:
 
     def at(self, stature: float, bmi: float) -> dict[str, float]:
         """The settings [units of :data:`ROTARY_WALK_SETTINGS`] at ``stature`` [m] and ``bmi`` [kg/m^2]: bilinear
-        between the four nodes around the point, clamped to the grid's edges."""
+        between the four nodes around the point, clamped to the grid's edges, each setting held inside its corners'
+        range (where a convex combination lies: the hold removes round-off only)."""
         i, s = _cell(self.statures, stature)
         j, t = _cell(self.bmis, bmi)
         i1, j1 = min(i + 1, len(self.statures) - 1), min(j + 1, len(self.bmis) - 1)
@@ -129,8 +131,15 @@ class SettingsSchedule:
             (self.nodes[i][j1], (1 - s) * t),
             (self.nodes[i1][j1], s * t),
         )
-        # corners of weight 0 are left out, so that a node (weight 1) is given exactly
-        return {name: sum(w * node[name] for node, w in corners if w != 0.0) for name in SETTING_NAMES}
+        # corners of weight 0 are left out, so that a node (weight 1) is given exactly; the sum is held inside its
+        # corners' range, where a convex combination lies (its round-off alone can leave it: four corners at a
+        # voltage of 1.0 of v_max summed to 1.0000000000000002, which the controller's check refuses)
+        used = [(node, w) for node, w in corners if w != 0.0]
+        out: dict[str, float] = {}
+        for name in SETTING_NAMES:
+            values = [node[name] for node, _ in used]
+            out[name] = min(max(sum(w * node[name] for node, w in used), min(values)), max(values))
+        return out
 
 
 def _cell(axis: tuple[float, ...], value: float) -> tuple[int, float]:
@@ -154,134 +163,323 @@ def _node(**values: float) -> Mapping[str, float]:
 
 
 ROTARY_WALK_SCHEDULE = SettingsSchedule(
-    statures=(1.50, PAPER_HEIGHT, 1.95),
-    bmis=(18.5, PAPER_BMI, 35.0),
+    statures=(1.50, 1.635, PAPER_HEIGHT, 1.86, 1.95),
+    bmis=(18.5, 22.0, PAPER_BMI, 30.25, 35.0),
     nodes=(
         (
             _node(
-                v_stance_flexion=0.6,
-                v_stance_extension=0.382,
+                v_stance_flexion=0.278,
+                v_stance_extension=0.949,
                 v_preswing=0.0,
-                swing_brake_start=59.89,
-                swing_brake_full=75.718,
-                v_terminal=0.081,
-                terminal_start=15.898,
-                load_fraction=0.803,
+                swing_brake_start=58.773,
+                swing_brake_full=105.106,
+                v_terminal=0.38,
+                terminal_start=7.693,
+                load_fraction=0.77,
                 unload_fraction=0.7,
             ),
             _node(
-                v_stance_flexion=0.457,
-                v_stance_extension=0.209,
-                v_preswing=0.038,
-                swing_brake_start=55.872,
-                swing_brake_full=91.184,
-                v_terminal=0.115,
-                terminal_start=18.2,
-                load_fraction=0.886,
-                unload_fraction=0.516,
+                v_stance_flexion=0.306,
+                v_stance_extension=0.858,
+                v_preswing=0.0,
+                swing_brake_start=57.588,
+                swing_brake_full=108.443,
+                v_terminal=0.295,
+                terminal_start=9.262,
+                load_fraction=0.814,
+                unload_fraction=0.7,
             ),
             _node(
-                v_stance_flexion=0.474,
-                v_stance_extension=0.144,
-                v_preswing=0.0,
-                swing_brake_start=54.866,
-                swing_brake_full=63.538,
-                v_terminal=0.158,
-                terminal_start=21.303,
-                load_fraction=0.748,
-                unload_fraction=0.7,
+                v_stance_flexion=0.313,
+                v_stance_extension=0.753,
+                v_preswing=0.006,
+                swing_brake_start=55.311,
+                swing_brake_full=101.991,
+                v_terminal=0.361,
+                terminal_start=9.962,
+                load_fraction=0.8,
+                unload_fraction=0.631,
+            ),
+            _node(
+                v_stance_flexion=0.321,
+                v_stance_extension=1.0,
+                v_preswing=0.03,
+                swing_brake_start=58.101,
+                swing_brake_full=87.683,
+                v_terminal=0.303,
+                terminal_start=11.44,
+                load_fraction=0.66,
+                unload_fraction=0.572,
+            ),
+            _node(
+                v_stance_flexion=0.373,
+                v_stance_extension=0.913,
+                v_preswing=0.114,
+                swing_brake_start=57.398,
+                swing_brake_full=70.079,
+                v_terminal=0.249,
+                terminal_start=14.135,
+                load_fraction=0.636,
+                unload_fraction=0.544,
             ),
         ),
         (
             _node(
-                v_stance_flexion=0.169,
-                v_stance_extension=0.184,
-                v_preswing=0.017,
-                swing_brake_start=53.125,
-                swing_brake_full=71.056,
-                v_terminal=0.159,
-                terminal_start=20.924,
-                load_fraction=0.767,
-                unload_fraction=0.606,
+                v_stance_flexion=0.409,
+                v_stance_extension=0.974,
+                v_preswing=0.005,
+                swing_brake_start=52.239,
+                swing_brake_full=102.46,
+                v_terminal=0.246,
+                terminal_start=11.429,
+                load_fraction=0.75,
+                unload_fraction=0.551,
+            ),
+            _node(
+                v_stance_flexion=0.365,
+                v_stance_extension=0.968,
+                v_preswing=0.016,
+                swing_brake_start=51.403,
+                swing_brake_full=113.519,
+                v_terminal=0.32,
+                terminal_start=11.439,
+                load_fraction=0.775,
+                unload_fraction=0.564,
+            ),
+            _node(
+                v_stance_flexion=0.376,
+                v_stance_extension=0.815,
+                v_preswing=0.006,
+                swing_brake_start=50.212,
+                swing_brake_full=91.45,
+                v_terminal=0.352,
+                terminal_start=12.028,
+                load_fraction=0.652,
+                unload_fraction=0.562,
+            ),
+            _node(
+                v_stance_flexion=0.453,
+                v_stance_extension=1.0,
+                v_preswing=0.0,
+                swing_brake_start=49.287,
+                swing_brake_full=79.122,
+                v_terminal=0.333,
+                terminal_start=14.463,
+                load_fraction=0.672,
+                unload_fraction=0.549,
+            ),
+            _node(
+                v_stance_flexion=0.56,
+                v_stance_extension=0.959,
+                v_preswing=0.044,
+                swing_brake_start=47.881,
+                swing_brake_full=82.234,
+                v_terminal=0.449,
+                terminal_start=14.381,
+                load_fraction=0.676,
+                unload_fraction=0.551,
+            ),
+        ),
+        (
+            _node(
+                v_stance_flexion=0.418,
+                v_stance_extension=0.812,
+                v_preswing=0.0,
+                swing_brake_start=48.594,
+                swing_brake_full=87.575,
+                v_terminal=0.314,
+                terminal_start=12.781,
+                load_fraction=0.627,
+                unload_fraction=0.583,
+            ),
+            _node(
+                v_stance_flexion=0.394,
+                v_stance_extension=0.621,
+                v_preswing=0.0,
+                swing_brake_start=47.209,
+                swing_brake_full=87.189,
+                v_terminal=0.393,
+                terminal_start=13.163,
+                load_fraction=0.669,
+                unload_fraction=0.622,
             ),
             ROTARY_WALK_SETTINGS,
             _node(
-                v_stance_flexion=0.313,
-                v_stance_extension=0.213,
+                v_stance_flexion=0.455,
+                v_stance_extension=0.972,
                 v_preswing=0.0,
-                swing_brake_start=44.918,
-                swing_brake_full=77.458,
-                v_terminal=0.261,
-                terminal_start=28.891,
-                load_fraction=0.69,
-                unload_fraction=0.664,
+                swing_brake_start=43.353,
+                swing_brake_full=89.951,
+                v_terminal=0.516,
+                terminal_start=14.925,
+                load_fraction=0.71,
+                unload_fraction=0.548,
+            ),
+            _node(
+                v_stance_flexion=0.596,
+                v_stance_extension=0.832,
+                v_preswing=0.005,
+                swing_brake_start=42.337,
+                swing_brake_full=87.843,
+                v_terminal=0.673,
+                terminal_start=14.271,
+                load_fraction=0.73,
+                unload_fraction=0.602,
             ),
         ),
         (
             _node(
-                v_stance_flexion=0.197,
-                v_stance_extension=0.218,
+                v_stance_flexion=0.445,
+                v_stance_extension=1.0,
                 v_preswing=0.0,
-                swing_brake_start=46.567,
-                swing_brake_full=78.493,
-                v_terminal=0.24,
-                terminal_start=22.307,
-                load_fraction=0.64,
-                unload_fraction=0.639,
+                swing_brake_start=45.673,
+                swing_brake_full=92.727,
+                v_terminal=0.385,
+                terminal_start=13.34,
+                load_fraction=0.671,
+                unload_fraction=0.556,
             ),
             _node(
-                v_stance_flexion=0.307,
-                v_stance_extension=0.444,
-                v_preswing=0.136,
-                swing_brake_start=39.856,
-                swing_brake_full=78.828,
-                v_terminal=0.338,
-                terminal_start=27.169,
-                load_fraction=0.829,
-                unload_fraction=0.555,
+                v_stance_flexion=0.405,
+                v_stance_extension=0.753,
+                v_preswing=0.015,
+                swing_brake_start=45.285,
+                swing_brake_full=73.391,
+                v_terminal=0.456,
+                terminal_start=14.703,
+                load_fraction=0.736,
+                unload_fraction=0.655,
             ),
             _node(
-                v_stance_flexion=0.0,
-                v_stance_extension=0.133,
-                v_preswing=0.037,
-                swing_brake_start=43.82,
-                swing_brake_full=67.023,
-                v_terminal=0.5,
-                terminal_start=16.049,
-                load_fraction=0.631,
-                unload_fraction=0.334,
+                v_stance_flexion=0.534,
+                v_stance_extension=1.0,
+                v_preswing=0.0,
+                swing_brake_start=43.979,
+                swing_brake_full=78.129,
+                v_terminal=0.568,
+                terminal_start=14.491,
+                load_fraction=0.809,
+                unload_fraction=0.65,
+            ),
+            _node(
+                v_stance_flexion=0.456,
+                v_stance_extension=1.0,
+                v_preswing=0.0,
+                swing_brake_start=40.63,
+                swing_brake_full=90.85,
+                v_terminal=0.757,
+                terminal_start=14.241,
+                load_fraction=0.739,
+                unload_fraction=0.56,
+            ),
+            _node(
+                v_stance_flexion=0.663,
+                v_stance_extension=1.0,
+                v_preswing=0.0,
+                swing_brake_start=37.2,
+                swing_brake_full=95.069,
+                v_terminal=0.873,
+                terminal_start=14.817,
+                load_fraction=0.761,
+                unload_fraction=0.556,
+            ),
+        ),
+        (
+            _node(
+                v_stance_flexion=0.148,
+                v_stance_extension=0.915,
+                v_preswing=0.004,
+                swing_brake_start=44.342,
+                swing_brake_full=89.681,
+                v_terminal=0.588,
+                terminal_start=12.215,
+                load_fraction=0.669,
+                unload_fraction=0.607,
+            ),
+            _node(
+                v_stance_flexion=0.207,
+                v_stance_extension=1.0,
+                v_preswing=0.002,
+                swing_brake_start=43.666,
+                swing_brake_full=73.299,
+                v_terminal=0.754,
+                terminal_start=12.805,
+                load_fraction=0.704,
+                unload_fraction=0.627,
+            ),
+            _node(
+                v_stance_flexion=0.416,
+                v_stance_extension=1.0,
+                v_preswing=0.0,
+                swing_brake_start=42.983,
+                swing_brake_full=71.781,
+                v_terminal=0.739,
+                terminal_start=13.4,
+                load_fraction=0.8,
+                unload_fraction=0.7,
+            ),
+            _node(
+                v_stance_flexion=0.753,
+                v_stance_extension=1.0,
+                v_preswing=0.001,
+                swing_brake_start=34.531,
+                swing_brake_full=95.531,
+                v_terminal=0.978,
+                terminal_start=14.664,
+                load_fraction=0.809,
+                unload_fraction=0.554,
+            ),
+            _node(
+                v_stance_flexion=0.726,
+                v_stance_extension=1.0,
+                v_preswing=0.0,
+                swing_brake_start=30.216,
+                swing_brake_full=105.683,
+                v_terminal=0.861,
+                terminal_start=15.937,
+                load_fraction=0.849,
+                unload_fraction=0.528,
             ),
         ),
     ),
 )
-"""The rotary knee's settings over the population's range: statures 1.50, 1.77 and 1.95 m, body-mass indices
-18.5, 25.5 (the default subject's) and 35 kg/m^2; the centre node :data:`ROTARY_WALK_SETTINGS`. Each other node
-is the best of ``scripts/tune_walk_controller.py --evaluations 400 --seed 1 --margin 0.2 --height H --mass M``
-at that wearer, started from the centre's settings (``--start default``; to the 3 decimals it prints). Settings on
-the search's box are the box's bounds: ``v_stance_flexion`` 0.6 at 1.50 m and 41.6 kg and 0 at 1.95 m and 133.1
-kg, ``v_terminal`` 0.5 at 1.95 m and 133.1 kg, ``unload_fraction`` 0.7 at 1.50 m and 41.6 and 78.8 kg (and
-``v_preswing`` 0, a free pre-swing, at five nodes); a wider box was not searched. What each node still misses,
-with the targets of :func:`~.simulation.walking_targets` (one walk, the comparisons and the other cadences):
+"""The rotary knee's settings over the population's range: statures 1.50, 1.635, 1.77, 1.86 and 1.95 m by
+body-mass indices 18.5, 22, 25.5 (the default subject's), 30.25 and 35 kg/m^2; the centre node
+:data:`ROTARY_WALK_SETTINGS`. Each node is the best of ``scripts/tune_walk_controller.py --evaluations 400 --seed 1
+--margin 0.2 --ignore 'swing_peak_deg at 85 %' --height H --mass M`` at its wearer (to the 3 decimals it prints;
+M is the body-mass index times H^2, to 0.01 kg), in two rounds: the eight nodes of the outer 3 x 3 grid (statures
+1.50, 1.77, 1.95 by indices 18.5, 25.5, 35) started from the centre's settings (``--start default``), then the
+sixteen between them from the outer grid's interpolation at the wearer (``--start schedule``, with only the outer
+grid in the schedule). On the outer grid alone 60.5 % of 200 walking subjects met every per-walk target; with
+the nodes between, 73.5 %: the settings of neighbouring nodes are not always in one basin, and a wearer between
+two is walked on neither's. Settings on the search's box are its bounds: ``v_stance_extension`` at the whole
+voltage at ten nodes (eight of them at 1.86 and 1.95 m), ``v_preswing`` 0 at twelve, ``unload_fraction`` 0.7 at four.
+
+What each node still misses, with the targets of :func:`~.simulation.walking_targets` (one walk and the
+comparisons; the swing at 85 % cadence, which the brake does not reach, is left out):
 
 ============  ===========  ==============================================================================
 stature [m]   mass [kg]    missed
 ============  ===========  ==============================================================================
-1.50          41.6         swing peak (54.3 deg), heel strike (5.5 deg), vGRF RMS (+0.006 BW), weak hip
-                           0 V does not buckle, 85 % swing
-1.50          57.5         vGRF RMS (+0.009 BW), weak hip 0 V does not buckle, 85 % swing
-1.50          78.8         heel strike (5.1 deg), vGRF RMS (+0.006 BW), weak hip 0 V does not buckle, 85 % swing
-1.77          58.0         85 % swing (54.2 deg)
-1.77          80.0         85 % swing (54.2 deg)
-1.77          109.7        85 % swing (53.2 deg)
-1.95          70.4         85 % swing (53.6 deg)
-1.95          97.1         heel strike (5.4 deg), weak hip 0 V does not buckle, 85 % swing
-1.95          133.1        knee RMS (9.0 deg), vGRF RMS (+0.020 BW), weak hip 0 V (31 deg) and held (30 deg),
-                           85 % swing
+1.50          41.6         swing peak (53.6 deg), weak hip 0 V does not buckle
+1.50          49.5         swing peak (54.7 deg), vGRF RMS (+0.0002 BW), weak hip 0 V does not buckle
+1.50          57.5, 78.8   weak hip 0 V does not buckle
+1.50          68.1         vGRF RMS (+0.0002 BW), weak hip 0 V does not buckle
+1.635         49.5         weak hip 0 V does not buckle
+1.635         93.6         heel strike (5.03 deg)
+1.77          109.7        vGRF RMS (+0.0018 BW)
+1.86          121.1        heel strike (5.03 deg), limit cycle (1.09 deg)
+1.95          83.7         weak hip 0 V does not buckle
+1.95          97.1         weak hip 0 V does not buckle, weak hip held (26.7 deg)
+1.95          115.0        swing peak (54.8 deg), heel strike (5.1 deg), knee RMS (8.2 deg), limit cycle
+                           (1.01 deg), weak hip 0 V does not buckle
+1.95          133.1        swing peak (54.7 deg), knee RMS (8.3 deg), vGRF RMS (+0.0016 BW), limit cycle
+                           (1.39 deg), weak hip 0 V (31.7 deg) and held (27.7 deg)
 ============  ===========  ==============================================================================
 
-The light and short wearers' limp knee does not buckle with the weak hip: the brake's hold is not needed there.
-The heaviest wearer's weak-hip stance flexes past 25 deg on every setting the search tried (its best resists no
-stance flexion at all, on the box's bound)."""
+The other twelve nodes meet every target of one walk and the comparisons. The light and short wearers' limp knee
+does not buckle with the weak hip (the brake's hold is not needed there); the tallest and heaviest wearers'
+stance with the weak hip flexes past 25 deg on the best settings found."""
 
 
 def rotary_walk_settings(params: ParameterSet) -> dict[str, float]:

@@ -153,10 +153,29 @@ HIP_STIFFNESS_RANGE = (50.0, 5000.0)
 """``--hip-stiffness`` [N m/rad]: from a hip that barely holds the thigh to one far stiffer than a person's."""
 HIP_DAMPING_RATIO = 0.7
 """The hip PD's damping ratio on the swinging leg's inertia about the hip [-]."""
-SUPPORT_HZ = (1.0, 0.7)
+SUPPORT_HZ = (0.5, 0.7)
 """Natural frequencies of the support toward the body's path, forward and up [Hz], critically damped on the body
-mass: soft (below the stride's 0.9 Hz and its harmonics the body is free to move), so that what it applies is the
-legs' shortfall, and a knee that gives way lets the body sink."""
+mass: soft, below the stride's 0.88 Hz (and its harmonics), so that the body is free to move over the legs, what the
+support applies is the legs' shortfall, and a knee that gives way lets the body sink.
+
+The forward one was 1 Hz, above the stride's frequency: it held the body's forward speed to the path's, and the
+prosthetic leg's vertical force with it. Measured with the rotary knee's settings tuned at 1 Hz (strides 4 to 10;
+vGRF RMS against Winter's over stance, and the forward support's RMS, in body weights):
+
+=================  ===================  ===================  ===================================================
+forward [Hz]       1.77 m, 80 kg        1.50 m, 45 kg        the default subject's walk
+=================  ===================  ===================  ===================================================
+1.0                0.194, 0.096         0.208, 0.098         every one-walk target met
+0.7                0.183, 0.081         0.198, 0.082         knee at heel strike 5.2 deg
+0.5                0.173, 0.066         0.188, 0.066         knee at heel strike 6.0 deg
+0.4                0.168, 0.059         0.184, 0.057         heel strike 7.6 deg, the swing 2 deg lower
+0.3                0.308, 0.072         0.181, 0.047         no limit cycle: the stance knee flexes to 37 deg
+=================  ===================  ===================  ===================================================
+
+0.5 Hz: on the settings tuned at 1 Hz the vGRF's RMS, which every wearer under 1.7 m missed at 1 Hz, falls by
+0.02 BW and the support's forward force by a third; softer, the walk loses its limit cycle. The settings were then
+tuned again on it (:data:`~.schedule.ROTARY_WALK_SCHEDULE`), which spends part of that margin on the knee at heel
+strike (the default subject: vGRF RMS 0.196 BW, forward support 0.059 BW). The vertical one stays 0.7 Hz."""
 
 MAX_STRIDES = 30
 """Most strides one call simulates (``--strides``); ten take about a second."""
@@ -998,12 +1017,15 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
 
     The scan comes first because the RMS is not unimodal in the voltage: the rotary knee's brake walks best near
     a twentieth of its v_max, worse at 0 V, and locks the swing above about an eighth, where the RMS has
-    further dips (a golden section over the whole range settles in one of them, at 44 % of v_max)."""
+    further dips (a golden section over the whole range settles in one of them, at 44 % of v_max). A voltage whose
+    walk falls or stops striding (:data:`STALLED`) costs more than any that walks every stride: the rotary knee's
+    least RMS over walks that stopped after two strides was 0.515 V, whose walk stood still from 1.9 s on."""
 
     def cost(v: float) -> float:
         run = simulate_walk(params, ConstantVoltage("constant", v), strides, 1.0, wearer)
         m = walk_metrics(run, first=2)
-        return m.knee_rms_deg if not m.fell and math.isfinite(m.knee_rms_deg) else 1e3 + v
+        walked = not m.fell and len(run.heel_strikes) == strides + 1  # every stride: not stopped striding
+        return m.knee_rms_deg if walked and math.isfinite(m.knee_rms_deg) else 1e3 + v
 
     return float(round(least_by_scan(cost, knee_voltage_max(params)), 3))
 
