@@ -161,7 +161,7 @@ def stopped_lines(runs, metrics, strides: int) -> list[str]:
 
     lines = []
     for run, m in zip(runs, metrics):
-        complete = len(run.heel_strikes) - 1
+        complete = run.complete_strides
         if run.fell or complete >= strides:
             continue
         over = metric_strides(run)
@@ -413,7 +413,7 @@ def metric_strides(run) -> str:
     FIRST_STEADY_STRIDE` on, all of them when the walk has no more ("1 to 2"), "none" without a complete one."""
     from ..simulate.walk.simulation import FIRST_STEADY_STRIDE
 
-    complete = len(run.heel_strikes) - 1
+    complete = run.complete_strides
     if complete < 1:
         return "none"
     start = FIRST_STEADY_STRIDE if complete > FIRST_STEADY_STRIDE else 0

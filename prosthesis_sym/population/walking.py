@@ -210,7 +210,7 @@ def walk_ok(fell: bool, strides: int, wanted: int, stance_knee: float) -> bool:
 
 def _columns(key: str, run: WalkRun, metrics: WalkMetrics, wanted: int) -> dict:
     stance = _max_stance_knee(run)
-    complete = len(run.heel_strikes) - 1
+    complete = run.complete_strides
     walks = walk_ok(run.fell, complete, wanted, stance)
     targets = walk_targets(metrics, key)
     row: dict[str, Any] = {

@@ -184,7 +184,7 @@ def test_the_rotary_knee_walks_under_its_own_settings_not_the_paper_dampers():
 
 def test_least_by_scan_finds_the_lower_of_two_minima_a_golden_section_misses():
     """The tuned constant voltage's search: on a cost with a narrow minimum near 0 V and a wide one at 60 % of
-    v_max (the rotary knee's shape: it walks best near a twentieth of v_max), the scan finds the narrow one's
+    v_max (the rotary knee's shape on the two-point foot: it walked best near a twentieth of v_max), the scan finds the narrow one's
     bracket and the golden section its minimum."""
     from prosthesis_sym.simulate.walk.simulation import least_by_scan
 
@@ -208,7 +208,7 @@ def test_the_tuned_constant_voltage_is_one_whose_walk_takes_every_stride(monkeyp
     def walk(params, controller, strides, cadence, wearer):
         v = controller.voltage
         kept = strides if v >= 3.0 else 2
-        return SimpleNamespace(heel_strikes=tuple(range(kept + 1)), rms=5.0 if v < 3.0 else 10.0 + v)
+        return SimpleNamespace(complete_strides=kept, rms=5.0 if v < 3.0 else 10.0 + v)
 
     monkeypatch.setattr(simulation, "simulate_walk", walk)
     monkeypatch.setattr(

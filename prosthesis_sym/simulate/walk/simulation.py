@@ -579,6 +579,11 @@ class WalkRun:
     fault_time: float | None = None
     """When the injected sensor fault began [s] (None without one)."""
 
+    @property
+    def complete_strides(self) -> int:
+        """Strides walked from heel strike to heel strike (fewer than asked: the walk fell or stopped striding)."""
+        return len(self.heel_strikes) - 1
+
     def output(self, name: str) -> np.ndarray:
         """One output column (:data:`~prosthesis_sym.model.layout.WALK_OUTPUTS`)."""
         return self.outputs[:, layout.WALK_OUTPUTS.index(name)]
@@ -919,7 +924,7 @@ LOADING_LEVEL = 0.1
 def walk_metrics(run: WalkRun, first: int = FIRST_STEADY_STRIDE) -> WalkMetrics:
     """The metrics of one run (see :class:`WalkMetrics`)."""
     nan = math.nan
-    complete = len(run.heel_strikes) - 1
+    complete = run.complete_strides
     start = first if complete > first else 0
     if complete < 1:
         return WalkMetrics(
@@ -1015,16 +1020,17 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
     a golden-section search between the best scanned voltage's neighbours (a prosthetist tuning a single-speed
     hydraulic knee at the patient's usual speed).
 
-    The scan comes first because the RMS is not unimodal in the voltage: the rotary knee's brake walks best near
-    a twentieth of its v_max, worse at 0 V, and locks the swing above about an eighth, where the RMS has
-    further dips (a golden section over the whole range settles in one of them, at 44 % of v_max). A voltage whose
+    The scan comes first because the RMS need not be unimodal in the voltage: the rotary knee on the two-point
+    foot walked best near a twentieth of its v_max, worse at 0 V, and locked the swing above about an eighth,
+    where the RMS had further dips (a golden section over the whole range settled in one of them, at 44 % of
+    v_max). A voltage whose
     walk falls or stops striding (:data:`STALLED`) costs more than any that walks every stride: the rotary knee's
     least RMS over walks that stopped after two strides was 0.515 V, whose walk stood still from 1.9 s on."""
 
     def cost(v: float) -> float:
         run = simulate_walk(params, ConstantVoltage("constant", v), strides, 1.0, wearer)
         m = walk_metrics(run, first=2)
-        walked = not m.fell and len(run.heel_strikes) == strides + 1  # every stride: not stopped striding
+        walked = not m.fell and run.complete_strides == strides  # not stopped striding
         return m.knee_rms_deg if walked and math.isfinite(m.knee_rms_deg) else 1e3 + v
 
     return float(round(least_by_scan(cost, knee_voltage_max(params)), 3))
