@@ -165,7 +165,7 @@ def test_stride_cycles_run_from_heel_strike_to_heel_strike(semi_run):
 
 def test_a_weak_hip_flexes_the_limp_knee_more(subject):
     """With no current the rotary knee yields under the weight, and a hip that holds the thigh less lets it flex
-    further (on the paper's damper the stance is the hip's and the ground's either way: 17 deg at both hips)."""
+    further (on the paper's damper the stance is the hip's and the ground's either way: 18 to 19 deg at both hips)."""
     limp = with_knee(subject, "rotary")
     strong = walk_metrics(simulate_walk(limp, "passive-0", FIRST_STEADY_STRIDE + 1))
     weak = walk_metrics(simulate_walk(limp, "passive-0", FIRST_STEADY_STRIDE + 1, wearer=Wearer(300.0)))
