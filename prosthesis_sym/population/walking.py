@@ -252,11 +252,10 @@ def walk_row(subject: Subject, ctx: WalkSweepContext) -> dict:
             row.update(_columns(COLUMN_KEYS[name], run, walk_metrics(run), ctx.strides))
         reached = branch.fault.fault_time is not None
         peak, fell = stance_after(branch.fault) if reached else (math.nan, True)
-        complete = len(branch.fault.heel_strikes) - 1
         row["fault_reached"] = reached
         row["fault_fell"] = bool(fell)
         row["fault_stance_knee_deg"] = peak
-        row["fault_walks"] = reached and walk_ok(fell, complete, ctx.fault_stride + 1, peak)
+        row["fault_walks"] = reached and walk_ok(fell, branch.fault.complete_strides, ctx.fault_stride + 1, peak)
         row["error"] = None
     except Exception as exc:  # a subject the model cannot walk: record it, do not stop the sweep
         log.warning("subject %d: walk failed: %s", subject.index, exc)
