@@ -78,8 +78,8 @@ buckles to 37 deg), the stance extension at 0.59 (the knee stays off its stop in
 nearly free, the swing brake rises from 46 to 87 deg, and the terminal damping (0.46) acts over the last 13 deg.
 Found by ``scripts/tune_walk_controller.py`` (a seeded search over these nine settings on the default subject,
 scored by how far each walking target of :func:`~.simulation.walking_targets` is missed, with ``--margin 0.2`` by
-how far each is met by less than a fifth of its scale, the swing at 85 % cadence left out: the brake does not reach it;
-its docstring gives the commands and the result)."""
+how far each is met by less than a fifth of its scale, the swing at 85 % cadence left out: the brake reaches it
+only with the knee landing flexed; its docstring gives the commands and the result)."""
 
 NODE_SNAP = 1e-9
 """A wearer this close to a node's stature [m] or body-mass index [kg/m^2] gets that node's settings exactly (the
@@ -456,7 +456,7 @@ two is walked on neither's. Settings on the search's box are its bounds: ``v_sta
 voltage at ten nodes (eight of them at 1.86 and 1.95 m), ``v_preswing`` 0 at twelve, ``unload_fraction`` 0.7 at four.
 
 What each node still misses, with the targets of :func:`~.simulation.walking_targets` (one walk and the
-comparisons; the swing at 85 % cadence, which the brake does not reach, is left out):
+comparisons; the swing at 85 % cadence, which the brake reaches only with the knee landing flexed, is left out):
 
 ============  ===========  ==============================================================================
 stature [m]   mass [kg]    missed
