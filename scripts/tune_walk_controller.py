@@ -31,8 +31,9 @@ at rest 0.15 rad plantarflexed and the support's forward frequency at 0.5 Hz (th
 ``swing_brake_full`` 75.1, ``v_terminal`` 0.191, ``terminal_start`` 25.3, ``load_fraction`` 0.689,
 ``unload_fraction`` 0.622; found the same way, from the relaxed ankle's), then the same command with ``--ignore
 'swing_peak_deg at 85 %'`` in today's box (rounded as printed: score 0.029, every other target met, the swing peak
-by 0.8 deg and the knee at heel strike by 0.4). The swing at 85 % cadence is left out because the brake does not reach it:
-with the swing brake never on (``swing_brake_start`` 89 deg, ``swing_brake_full`` 90) the default subject's knee swings to 54.6 deg at 85 %
+by 0.8 deg and the knee at heel strike by 0.4). The swing at 85 % cadence is left out because the brake reaches it
+only with the knee landing flexed (docs/gait.md has the searches): with the swing brake never on
+(``swing_brake_start`` 89 deg, ``swing_brake_full`` 90) the default subject's knee swings to 54.6 deg at 85 %
 cadence (and lands 13.7 deg flexed at 100 %), against 55; searching it only spent the other targets' margins (the
 first search's best, 52.2 deg at 85 %, met the swing peak by 0.8 and the knee at heel strike by 0.3). The nodes
 of ``ROTARY_WALK_SCHEDULE`` (its docstring lists the commands and what each misses) are the same search at each
