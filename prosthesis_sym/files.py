@@ -124,6 +124,8 @@ class _Pending:
     before_commit: Callable[[], object] | None = None
     folders: list[Path] = field(default_factory=list)
     """Folders that did not exist when the set began to write into them: removed (if empty) when it fails."""
+    paths: dict[str, tuple[str, str]] = field(default_factory=dict)
+    """Every path the command declared (:func:`declare_path`), resolved: ``(option, role)``."""
 
 
 _PENDING: contextvars.ContextVar[_Pending | None] = contextvars.ContextVar("prosthesis_sym_output_set", default=None)
@@ -146,6 +148,36 @@ def _discard(pending: _Pending) -> None:
         with contextlib.suppress(OSError):
             os.rmdir(folder)
     pending.folders.clear()
+
+
+PATH_ROLES = {"file": "output file", "folder": "output folder", "input": "input"}
+"""What a declared path is to the command (:func:`declare_path`), as its messages name it."""
+
+
+def declare_path(option: str, path: str | os.PathLike, role: str) -> tuple[str, str] | None:
+    """Note that the current command reads or writes ``path`` as ``role`` (:data:`PATH_ROLES`); returns the earlier
+    declaration ``(option, role)`` the path conflicts with, or None (the path noted).
+
+    ``option`` names an output's option (``--json``) or an input as messages say it (``the parameter file``). A
+    conflict: an output file that is another output (file or folder) or an input of the same command. Two
+    options that name one output folder, one input read twice, or one option checked twice are not. Paths are
+    compared resolved (symbolic links followed). Outside an output set (a library call) nothing is noted and
+    nothing conflicts. :func:`prosthesis_sym.validate.claim_path` turns a conflict into the user's error.
+    """
+    pending = _PENDING.get()
+    if pending is None:
+        return None
+    if role not in PATH_ROLES:
+        raise ValueError(f"unknown path role {role!r}")
+    key = os.path.realpath(os.fspath(path))
+    earlier = pending.paths.get(key)
+    if earlier is None:
+        pending.paths[key] = (option, role)
+        return None
+    other, other_role = earlier
+    if role == other_role and (role != "file" or other == option):
+        return None
+    return earlier
 
 
 def will_create(folder: str | Path) -> None:
@@ -396,6 +428,10 @@ def write_atomic(path: str | Path, data: bytes | str, mode: int = 0o644, *, tran
             pending.in_place.append((target, payload, kind))
         return given
     if pending is not None:
+        if any(staged == target for _, staged in pending.renames):
+            # two outputs of one command that name one file (--json c/knee_controller.c --c-out c): the second
+            # would replace the first unseen; the set fails and neither lands
+            raise OutputError(errno.EEXIST, "written twice by this command (two of its outputs name it)", str(given))
         pending.folders.extend(_missing_parts(target.parent))
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = _staged_copy(target, payload, mode)

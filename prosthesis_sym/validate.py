@@ -40,6 +40,8 @@ __all__ = [
     "ascii_int",
     "output_dir",
     "output_file",
+    "claim_path",
+    "declare_input",
     "finite_result",
     "show_value",
     "quote",
@@ -418,7 +420,40 @@ def read_toml(path: str | os.PathLike, *, error: type[InputError] = InputError) 
         raise error(f"parameter file not found: {quote(text)}") from None
     except OSError as exc:
         raise error(f"cannot read parameter file {quote(text)}: {exc.strerror or exc}") from None
+    declare_input("the parameter file", text, error=error)
     return toml_document(data, text, error=error), text
+
+
+def declare_input(what: str, path: str | os.PathLike, *, error: type[InputError] = InputError) -> None:
+    """Note that the command reads the regular file ``path`` (``what``: how a message names it): an output of the
+    command may not be it (:func:`claim_path`). Devices, FIFOs and standard input are not files an output could
+    replace, and are not declared."""
+    if os.path.isfile(path):
+        claim_path(what, path, "input", error=error)
+
+
+def claim_path(option: str, path: str | os.PathLike, role: str, *, error: type[InputError] = InputError) -> None:
+    """Declare ``path`` to the command's output set as ``role`` (:func:`prosthesis_sym.files.declare_path`) and
+    refuse, before any work, a path two of its options would share: ``identify rec.csv --out rec.csv`` would
+    replace the record with its fit, ``--json X --plot X`` would find X taken by the other only at the end.
+
+    Raises
+    ------
+    error
+        Naming both options (or the input), with what to do.
+    """
+    from .files import PATH_ROLES, declare_path
+
+    earlier = declare_path(option, path, role)
+    if earlier is None:
+        return
+    other, other_role = earlier
+    shown = quote(os.fspath(path))
+    if other_role == "input":
+        raise error(f"{option}: {shown} is {other}, which this command reads; write the output elsewhere")
+    if role == "input":
+        raise error(f"{other}: {shown} is {option}, which this command reads; write the output elsewhere")
+    raise error(f"{option}: {shown} is also {other}'s {PATH_ROLES[other_role]}; give each output its own path")
 
 
 _NAME_MAX = 255
@@ -487,6 +522,7 @@ def output_dir(option: str, path: Any, *, error: type[InputError] = InputError) 
     _check_writable_folder(option, anchor, error=error)
     from .files import will_create
 
+    claim_path(option, folder, "folder", error=error)  # no output file of the command may be this folder
     will_create(folder)  # a command that fails after it made the folder removes it
     return folder
 
@@ -536,6 +572,7 @@ def output_file(option: str, path: Any, *, error: type[InputError] = InputError)
         raise error(f"{option}: {quote(given)} lies under {quote(parent)}, which is a file")
     # write_atomic writes a sibling temporary and renames it: the folder must be writable.
     _check_writable_folder(option, anchor, error=error)
+    claim_path(option, given, "file", error=error)  # not another output or an input of the command
     return given
 
 

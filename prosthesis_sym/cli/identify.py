@@ -72,14 +72,21 @@ def register(sub) -> None:
     parser.set_defaults(func=run_identify)
 
 
+HEADER_BYTES = 2**16
+"""Most characters read for a record's header line [-]."""
+
+
 def _kind(path: str) -> str:
-    """``pendulum`` or ``bench`` from the record's header (one line, exit 2 for anything else)."""
+    """``pendulum`` or ``bench`` from the record's header (one line, exit 2 for anything else): a bench test's own
+    column (``force_N`` or ``displacement_m``) without the pendulum's ``knee_angle_rad`` makes it a bench test, so
+    that :func:`~prosthesis_sym.identify.records.read_record` names the bench columns it lacks. At most
+    :data:`HEADER_BYTES` are read for the header (a file with no line end, ``/dev/zero``, is not read whole)."""
     try:
         with open(path, encoding="utf-8", errors="replace") as handle:
-            header = {cell.strip() for cell in handle.readline().split(",")}
+            header = {cell.strip() for cell in handle.readline(HEADER_BYTES).split(",")}
     except OSError as exc:
         raise InputError(f"cannot read {validate.quote(path)} ({exc.strerror})") from None
-    if "force_N" in header and "knee_angle_rad" not in header:
+    if header & {"force_N", "displacement_m"} and "knee_angle_rad" not in header:
         return "bench"  # read_record names any bench column missing
     return "pendulum"
 

@@ -17,7 +17,6 @@ table as strictly as the loader checks the others, since a design's perturbed fa
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -149,12 +148,12 @@ def read_identified(path: str | Path) -> IdentifiedFile:
     """
     source = str(path)
     try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        with open(path, "rb") as handle:
+            raw = handle.read(validate.MAX_TOML_BYTES + 1)  # a bound before the parser, as every TOML read has
     except OSError as exc:
-        raise InputError(f"cannot read the identified file {validate.quote(source)}: {exc.strerror}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{validate.quote(source)} is not a TOML file: {exc}") from None
-    return identified_from_mapping(data, source)
+        raise InputError(f"cannot read the identified file {validate.quote(source)}: {exc.strerror or exc}") from None
+    validate.declare_input("the identified file", path)
+    return identified_from_mapping(validate.toml_document(raw, source), source)
 
 
 def _bad(source: str, what: str) -> InputError:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from array import array
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -187,33 +188,43 @@ def with_noise(record: Record, fraction: float, seed: int, signals: Sequence[str
 
 
 def _parse(text: str, source: str, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
-    rows = list(csv.reader(io.StringIO(text)))
-    if not rows:
-        raise InputError(f"{validate.quote(source)}: the file is empty")
-    header = [cell.strip() for cell in rows[0]]
-    missing = [name for name in columns if name not in header]
-    if missing:
-        raise InputError(
-            f"{validate.quote(source)}: missing column(s) {', '.join(missing)}; a record needs {', '.join(columns)}"
-        )
-    index = {name: header.index(name) for name in columns}
-    values = {name: np.empty(len(rows) - 1) for name in columns}
-    for line, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise InputError(f"{validate.quote(source)} line {line}: {len(row)} fields, the header has {len(header)}")
-        for name, i in index.items():
-            try:
-                value = float(row[i])
-            except ValueError:
+    """The ``columns`` of a CSV ``text`` as arrays, read row by row into typed buffers (8 bytes a value: a record of
+    :data:`MAX_BYTES` never holds its cells as Python objects at once)."""
+    if "\0" in text:
+        line = text.count("\n", 0, text.index("\0")) + 1
+        raise InputError(f"{validate.quote(source)} line {line}: a NUL byte; a record is CSV text")
+    reader = csv.reader(io.StringIO(text))
+    try:
+        header = [cell.strip() for cell in next(reader, [])]
+        if not header:
+            raise InputError(f"{validate.quote(source)}: the file is empty")
+        missing = [name for name in columns if name not in header]
+        if missing:
+            raise InputError(
+                f"{validate.quote(source)}: missing column(s) {', '.join(missing)}; a record needs {', '.join(columns)}"
+            )
+        index = {name: header.index(name) for name in columns}
+        buffers = {name: array("d") for name in columns}
+        for line, row in enumerate(reader, start=2):
+            if len(row) != len(header):
                 raise InputError(
-                    f"{validate.quote(source)} line {line}: {name} = {validate.quote(row[i])} is not a number"
-                ) from None
-            if not math.isfinite(value):
-                raise InputError(
-                    f"{validate.quote(source)} line {line}: {name} is {row[i].strip()}, not a finite number"
+                    f"{validate.quote(source)} line {line}: {len(row)} fields, the header has {len(header)}"
                 )
-            values[name][line - 2] = value
-    return values
+            for name, i in index.items():
+                try:
+                    value = float(row[i])
+                except ValueError:
+                    raise InputError(
+                        f"{validate.quote(source)} line {line}: {name} = {validate.quote(row[i])} is not a number"
+                    ) from None
+                if not math.isfinite(value):
+                    raise InputError(
+                        f"{validate.quote(source)} line {line}: {name} is {row[i].strip()}, not a finite number"
+                    )
+                buffers[name].append(value)
+    except csv.Error as exc:  # a field past csv's size limit, an unterminated quote
+        raise InputError(f"{validate.quote(source)} line {reader.line_num}: not a CSV record ({exc})") from None
+    return {name: np.frombuffer(buffer, dtype=float).copy() for name, buffer in buffers.items()}
 
 
 def _check_range(source: str, name: str, values: np.ndarray) -> None:
@@ -243,6 +254,7 @@ def read_record(path: str | Path, kind: str) -> Record:
             data = handle.read(MAX_BYTES + 1)
     except OSError as exc:
         raise InputError(f"cannot read {validate.quote(source)} ({exc.strerror})") from None
+    validate.declare_input("the record", path)
     if len(data) > MAX_BYTES:
         raise InputError(f"{validate.quote(source)} is larger than {MAX_BYTES // 2**20} MiB")
     try:

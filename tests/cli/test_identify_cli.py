@@ -108,6 +108,34 @@ def test_a_bench_record_missing_a_column_is_one_line_and_exit_2(tmp_path, cli):
     assert not (tmp_path / "fit.toml").exists()
 
 
+def test_a_bench_record_missing_its_force_is_told_the_bench_columns(tmp_path, cli):
+    path = tmp_path / "bench.csv"
+    assert cli("simulate", "bench", "--csv", str(path), "--voltages", "0").code == 0
+    lines = path.read_text().splitlines()
+    drop = lines[0].split(",").index("force_N")
+    path.write_text("\n".join(",".join(c for i, c in enumerate(l.split(",")) if i != drop) for l in lines) + "\n")
+    result = cli("identify", str(path), "--out", str(tmp_path / "fit.toml"))
+    assert result.code == 2 and len(result.err_lines) == 1, result.err
+    assert "missing column(s) force_N" in result.err and "displacement_m" in result.err  # the bench's columns
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"run,time_s,knee_angle_rad,voltage_V,thigh_angle_rad\n1,0\x00,0,0,1.5\n", "line 2: a NUL byte"),
+        (b"\x00" * 200_000, "line 1: a NUL byte"),  # no line end: the header is not read whole
+        (b"run,time_s,knee_angle_rad,voltage_V,thigh_angle_rad\n1," + b"9" * 200_000 + b",0,0,1\n", "not a CSV"),
+    ],
+    ids=["nul in a row", "nul and no line end", "a field past csv's limit"],
+)
+def test_a_file_that_is_not_csv_text_is_one_line_and_exit_2(tmp_path, cli, content, message):
+    path = tmp_path / "rec.csv"
+    path.write_bytes(content)
+    result = cli("identify", str(path), "--out", str(tmp_path / "fit.toml"))
+    assert result.code == 2 and len(result.err_lines) == 1 and message in result.err, result.err
+    assert not (tmp_path / "fit.toml").exists()
+
+
 def test_pendulum_options_are_checked_before_any_work(tmp_path, cli):
     for args, message in (
         (("--noise", "2"), "--noise"),

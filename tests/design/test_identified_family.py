@@ -204,6 +204,24 @@ def test_design_on_an_identified_leg_reports_the_fit_and_the_family_it_drew(cli,
 
 
 @pytest.mark.parametrize(
+    "content, words",
+    [
+        (b"a = " + b"[" * 100_000, "nested deeper than 16"),
+        (b"# " + b"x" * (2**20 + 10), "larger than 1 MiB"),
+        (b"[identified]\rnames = []\n", "a carriage return without a line feed"),
+        (b"\xff\xfe", "not UTF-8"),
+    ],
+    ids=["deep", "large", "lone cr", "not utf-8"],
+)
+def test_an_identified_file_is_read_within_the_bounds_of_every_toml_file(cli, tmp_path, content, words):
+    path = tmp_path / "fit.toml"
+    path.write_bytes(content)
+    result = cli("design", "--height", "1.77", "--mass", "80", "--identified", str(path))
+    assert result.code == 2
+    assert len(result.err_lines) == 1 and words in result.err_lines[0], result.err
+
+
+@pytest.mark.parametrize(
     "extra, words",
     [
         (("--identified", "MISSING"), "cannot read the identified file"),

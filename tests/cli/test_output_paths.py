@@ -1,0 +1,81 @@
+"""One path, one role: a command refuses, before its work, an output that is another output or one of its inputs.
+
+:func:`prosthesis_sym.validate.claim_path`: ``identify rec.csv --out rec.csv`` would replace the record with its fit,
+``--json X --plot X`` would find X taken by the other at the end, and two outputs that write one file inside a
+folder (``--json c/knee_controller.c --c-out c``) would lose the first unseen.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from prosthesis_sym.files import output_set
+from prosthesis_sym.validate import claim_path
+
+
+@pytest.fixture
+def record(cli, tmp_path):
+    path = tmp_path / "rec.csv"
+    assert cli("simulate", "pendulum", "--csv", str(path), "--voltages", "0").code == 0
+    return path
+
+
+def test_an_output_that_is_the_record_it_reads_is_refused_and_the_record_kept(cli, record):
+    before = record.read_bytes()
+    result = cli("identify", str(record), "--out", str(record))
+    assert result.code == 2 and len(result.err_lines) == 1, result.err
+    assert "is the record, which this command reads" in result.err
+    assert record.read_bytes() == before
+
+
+def test_an_output_that_is_the_parameter_file_it_reads_is_refused_and_the_file_kept(cli, tmp_path):
+    params = tmp_path / "device.toml"
+    params.write_text("[walk]\n")
+    result = cli("simulate", "pendulum", "--csv", str(params), "--params", str(params))
+    assert result.code == 2 and len(result.err_lines) == 1, result.err
+    assert "is the parameter file, which this command reads" in result.err
+    assert params.read_text() == "[walk]\n"
+
+
+def test_two_outputs_on_one_path_are_refused_before_the_work(cli, record, tmp_path):
+    target = tmp_path / "same"
+    result = cli("identify", str(record), "--out", str(target), "--json", str(target))
+    assert result.code == 2 and len(result.err_lines) == 1, result.err
+    assert "--json" in result.err and "is also --out's output file" in result.err
+    assert not target.exists()
+    result = cli("design", "--height", "1.7", "--mass", "70", "--json", str(target), "--plot", str(target))
+    assert result.code == 2 and "is also --plot's output folder" in result.err, result.err
+    assert not target.exists() and not list(tmp_path.glob(".same*"))  # not a temporary file left either
+
+
+def test_two_outputs_writing_one_file_in_a_folder_fail_and_neither_lands(cli, tmp_path):
+    folder = tmp_path / "c"
+    result = cli(
+        "design", "--height", "1.7", "--mass", "70", "--json", str(folder / "knee_controller.c"), "--c-out", str(folder)
+    )
+    assert result.code == 1 and len(result.err_lines) == 1, result.err
+    assert "written twice by this command" in result.err
+    assert not folder.exists()
+
+
+def test_one_folder_for_two_outputs_and_one_input_read_twice_are_allowed(tmp_path):
+    with output_set():
+        claim_path("--plot", tmp_path / "out", "folder")
+        claim_path("--c-out", tmp_path / "out", "folder")
+        claim_path("the parameter file", tmp_path / "p.toml", "input")
+        claim_path("the parameter file", tmp_path / "p.toml", "input")
+        claim_path("--json", tmp_path / "r.json", "file")
+        claim_path("--json", tmp_path / "r.json", "file")  # the same option checked twice
+    claim_path("--json", tmp_path / "out", "file")  # outside a command's output set: nothing to compare
+
+
+def test_a_symbolic_link_to_an_input_is_that_input(tmp_path):
+    from prosthesis_sym.errors import InputError
+
+    real = tmp_path / "rec.csv"
+    real.write_text("x")
+    link = tmp_path / "link.csv"
+    link.symlink_to(real)
+    with output_set(), pytest.raises(InputError, match="which this command reads"):
+        claim_path("the record", real, "input")
+        claim_path("--out", link, "file")
