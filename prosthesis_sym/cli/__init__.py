@@ -24,7 +24,8 @@ stderr raw. A command that fails after it made folders removes them
 The bounds of every option, in one place (each is checked before any work;
 outside it, one line and exit status 2), with where each bound lives:
 
-- ``show`` / ``linearize --segments``: 1 to 3 (``parameters.MAX_SEGMENTS``);
+- ``show`` / ``linearize --segments``: 2 or 3 (the paper's leg has no 1-segment form; a parameter file's
+  ``[leg] segments`` is 1 to ``parameters.MAX_SEGMENTS``, 3);
 - ``simulate leg``: ``--theta1``/``--theta2`` in [-pi, pi] rad, ``--duration``
   in (0, 120] s, ``--dt`` in [1e-4 s, duration] and at most 200000 samples
   (``cli.simulate.MAX_ANGLE``, ``MAX_DURATION``, ``MIN_DT``, ``MAX_SAMPLES``);

@@ -13,7 +13,6 @@ residual thigh of the file's ``[leg] height`` and ``body_mass``, :func:`prosthes
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 
@@ -35,14 +34,6 @@ _SETTLED_AFTER = 0.5
 """The text report's "max |theta1| after" time [s]: past the first swing of the free response."""
 
 
-def _finite(text: str) -> float:
-    # argparse type: a ValueError becomes its usual one-line "invalid _finite value: 'nan'" usage error.
-    try:
-        return validate.ascii_float(text)
-    except argparse.ArgumentTypeError as exc:
-        raise ValueError(str(exc)) from None
-
-
 def register(sub) -> None:
     from ..simulate.leg_figures import FIGURE_FILES
     from . import add_device_option, add_format_option, add_json_option
@@ -50,10 +41,12 @@ def register(sub) -> None:
     sim = sub.add_parser("simulate", help="simulate the leg (free response) or the swing phase of gait")
     what = sim.add_subparsers(dest="what", required=True, parser_class=type(sim))
     leg = what.add_parser("leg", help="free response from an initial angle (paper, Figures 2 and 3)")
-    leg.add_argument("--theta1", type=_finite, default=0.349, help="initial thigh angle [rad] (default 0.349)")
-    leg.add_argument("--theta2", type=_finite, default=0.0, help="initial shank angle [rad] (default 0)")
-    leg.add_argument("--duration", type=_finite, default=10.0, help="simulated time [s] (default 10)")
-    leg.add_argument("--dt", type=_finite, default=0.01, help="output sample step [s] (default 0.01)")
+    leg.add_argument(
+        "--theta1", type=validate.ascii_float, default=0.349, help="initial thigh angle [rad] (default 0.349)"
+    )
+    leg.add_argument("--theta2", type=validate.ascii_float, default=0.0, help="initial shank angle [rad] (default 0)")
+    leg.add_argument("--duration", type=validate.ascii_float, default=10.0, help="simulated time [s] (default 10)")
+    leg.add_argument("--dt", type=validate.ascii_float, default=0.01, help="output sample step [s] (default 0.01)")
     leg.add_argument(
         "--integrator",
         choices=("cvodes", "rk4"),
@@ -88,9 +81,9 @@ def run_leg(args) -> int:
     if not 0 < args.dt <= args.duration:
         raise InputError(f"--dt must be in (0, duration], got {args.dt}")
     validate.in_range("--dt", args.dt, MIN_DT, args.duration, unit="s")
-    if args.duration / args.dt > MAX_SAMPLES:
+    if args.duration / args.dt > MAX_SAMPLES * (1 + 1e-9):  # 120 s / 0.6 ms is 200000 samples, not 200000.0000003
         raise InputError(
-            f"--duration / --dt gives {args.duration / args.dt:.3g} samples, more than "
+            f"--duration / --dt gives {args.duration / args.dt:.0f} samples, more than "
             f"{MAX_SAMPLES}: raise --dt or shorten --duration"
         )
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None

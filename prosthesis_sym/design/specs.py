@@ -60,6 +60,8 @@ SPEC_BOUNDS: dict[str, validate.Bound] = {
 }
 """The range of every specification value (the table of the module docstring), keyed by :class:`DesignSpec` field."""
 
+MIN_HORIZON_S = 20.0
+"""Shortest default horizon [s] (ten settling times, or the disturbance's time plus five, when longer)."""
 MAX_SAMPLES = 20_000
 """Most samples per simulation (horizon / Ts) of any specification: ~25 s for ``scripts/design_pi.py``'s run."""
 
@@ -78,10 +80,17 @@ def check_samples(
         Naming the two options whose ratio is too large, the horizon and the bound.
     """
     if spec.samples > most:
+        assert spec.horizon_s is not None, "__post_init__ fills the horizon"
+        floor = spec.horizon_s <= MIN_HORIZON_S  # a shorter settling time does not shorten it
+        advice = (
+            f"the horizon is never below {MIN_HORIZON_S:g} s, so {options[1]} must be at least "
+            f"{MIN_HORIZON_S / most:g} s here"
+            if floor
+            else f"raise {options[1]} or shorten {options[0]}"
+        )
         raise error(
             f"{options[0]} {spec.settling_time_s:g} s with {options[1]} {spec.sample_time_s:g} s gives a "
-            f"{spec.horizon_s:g} s horizon of {spec.samples} samples, more than {most}: "
-            f"raise {options[1]} or shorten {options[0]}"
+            f"{spec.horizon_s:g} s horizon of {spec.samples} samples, more than {most}: {advice}"
         )
 
 
@@ -160,7 +169,7 @@ class DesignSpec:
         validate.bounded("gain margin", self.gain_margin_dB, SPEC_BOUNDS["gain_margin_dB"], error=error)
         validate.bounded("phase margin", self.phase_margin_deg, SPEC_BOUNDS["phase_margin_deg"], error=error)
         if self.horizon_s is None:
-            object.__setattr__(self, "horizon_s", max(20.0, 10.0 * ts, td + 5.0 * ts))
+            object.__setattr__(self, "horizon_s", max(MIN_HORIZON_S, 10.0 * ts, td + 5.0 * ts))
         horizon = validate.bounded("horizon", self.horizon_s, SPEC_BOUNDS["horizon_s"], error=error)
         if horizon <= max(ts, td) + dt:
             raise SpecificationError(f"horizon {horizon:g} s must exceed the settling time and the disturbance time")

@@ -88,7 +88,7 @@ def test_simulate_leg_cli_writes_json_and_figures(cli, tmp_path):
     [
         (["--duration", "0"], "--duration must be positive"),
         (["--dt", "-1"], "--dt must be in"),
-        (["--theta1", "nan"], "invalid _finite value"),
+        (["--theta1", "nan"], "expected a number in ASCII digits"),
     ],
 )
 def test_simulate_leg_bad_input_is_one_line_status_2(cli, args, message):

@@ -73,6 +73,11 @@ def test_design_refuses_a_horizon_of_more_samples_than_its_work_bound(cli, no_wo
     _refused(cli(*DESIGN, "--ts", "0.002"), "samples, more than 2000")
 
 
+def test_a_horizon_at_its_floor_says_the_smallest_ts_rather_than_a_shorter_settling_time(cli, no_work):
+    # the horizon is at least 20 s: no settling time lets --ts 0.005 s under design's 2000 samples
+    _refused(cli(*DESIGN, "--ts", "0.005", "--settling-time", "0.1"), "--ts must be at least 0.01 s here")
+
+
 def test_design_accepts_the_ends_of_every_range(cli, no_work):
     for option, field in (("--overshoot", "overshoot_pct"), ("--gain-margin", "gain_margin_dB")):
         for value in (SPEC_BOUNDS[field].low, SPEC_BOUNDS[field].high):
