@@ -97,26 +97,23 @@ def test_identify_fits_a_bench_record_writes_a_loadable_file_and_draws_its_loops
     assert (tmp_path / "figs" / BENCH_FIGURE_FILES[0]).stat().st_size > 10_000
 
 
-def test_a_bench_record_missing_a_column_is_one_line_and_exit_2(tmp_path, cli):
+@pytest.mark.parametrize(
+    ("dropped", "message"),
+    [
+        ("displacement_m", "missing column(s) displacement_m"),
+        # a bench record without its force is still a bench record: told the bench's columns, not the pendulum's
+        ("force_N", "missing column(s) force_N; a record needs run, time_s, displacement_m"),
+    ],
+)
+def test_a_bench_record_missing_a_column_is_one_line_and_exit_2(tmp_path, cli, dropped, message):
     path = tmp_path / "bench.csv"
     assert cli("simulate", "bench", "--csv", str(path), "--voltages", "0").code == 0
     lines = path.read_text().splitlines()
-    drop = lines[0].split(",").index("displacement_m")
+    drop = lines[0].split(",").index(dropped)
     path.write_text("\n".join(",".join(c for i, c in enumerate(l.split(",")) if i != drop) for l in lines) + "\n")
     result = cli("identify", str(path), "--out", str(tmp_path / "fit.toml"))
-    assert result.code == 2 and len(result.err.strip().splitlines()) == 1 and "displacement_m" in result.err, result.err
+    assert result.code == 2 and len(result.err_lines) == 1 and message in result.err, result.err
     assert not (tmp_path / "fit.toml").exists()
-
-
-def test_a_bench_record_missing_its_force_is_told_the_bench_columns(tmp_path, cli):
-    path = tmp_path / "bench.csv"
-    assert cli("simulate", "bench", "--csv", str(path), "--voltages", "0").code == 0
-    lines = path.read_text().splitlines()
-    drop = lines[0].split(",").index("force_N")
-    path.write_text("\n".join(",".join(c for i, c in enumerate(l.split(",")) if i != drop) for l in lines) + "\n")
-    result = cli("identify", str(path), "--out", str(tmp_path / "fit.toml"))
-    assert result.code == 2 and len(result.err_lines) == 1, result.err
-    assert "missing column(s) force_N" in result.err and "displacement_m" in result.err  # the bench's columns
 
 
 @pytest.mark.parametrize(
