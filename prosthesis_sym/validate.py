@@ -50,6 +50,7 @@ __all__ = [
     "bounded",
     "toml_document",
     "read_toml",
+    "read_toml_file",
     "MAX_TOML_BYTES",
     "MAX_TOML_DEPTH",
 ]
@@ -411,17 +412,32 @@ def read_toml(path: str | os.PathLike, *, error: type[InputError] = InputError) 
                 "or leave --params out for the defaults"
             )
         return toml_document(data, "standard input", error=error), "<stdin>"
+    return read_toml_file(text, error=error), text
+
+
+def read_toml_file(
+    path: str | os.PathLike, what: str = "parameter file", *, error: type[InputError] = InputError
+) -> dict:
+    """The TOML document in the file at ``path`` (``what`` names it in messages): at most :data:`MAX_TOML_BYTES` +
+    1 bytes read, then :func:`toml_document`; the file is an input of the command (:func:`declare_input`).
+
+    Raises
+    ------
+    error
+        For an empty name, a missing or unreadable file and every refusal of :func:`toml_document`.
+    """
+    text = os.fspath(path)
     if not text.strip():
-        raise error("the parameter file name is empty")
+        raise error(f"the {what} name is empty")
     try:
         with open(text, "rb") as handle:
             data = handle.read(MAX_TOML_BYTES + 1)
     except FileNotFoundError:
-        raise error(f"parameter file not found: {quote(text)}") from None
+        raise error(f"{what} not found: {quote(text)}") from None
     except OSError as exc:
-        raise error(f"cannot read parameter file {quote(text)}: {exc.strerror or exc}") from None
-    declare_input("the parameter file", text, error=error)
-    return toml_document(data, text, error=error), text
+        raise error(f"cannot read {what} {quote(text)}: {exc.strerror or exc}") from None
+    declare_input(f"the {what}", text, error=error)
+    return toml_document(data, text, error=error)
 
 
 def declare_input(what: str, path: str | os.PathLike, *, error: type[InputError] = InputError) -> None:

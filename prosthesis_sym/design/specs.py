@@ -81,7 +81,7 @@ def check_samples(
     """
     if spec.samples > most:
         assert spec.horizon_s is not None, "__post_init__ fills the horizon"
-        floor = spec.horizon_s <= MIN_HORIZON_S  # a shorter settling time does not shorten it
+        floor = spec.horizon_s == MIN_HORIZON_S  # the default's floor: a shorter settling time does not shorten it
         advice = (
             f"the horizon is never below {MIN_HORIZON_S:g} s, so {options[1]} must be at least "
             f"{MIN_HORIZON_S / most:g} s here"

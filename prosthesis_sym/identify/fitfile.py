@@ -147,13 +147,7 @@ def read_identified(path: str | Path) -> IdentifiedFile:
         module docstring, with the reason in one line.
     """
     source = str(path)
-    try:
-        with open(path, "rb") as handle:
-            raw = handle.read(validate.MAX_TOML_BYTES + 1)  # a bound before the parser, as every TOML read has
-    except OSError as exc:
-        raise InputError(f"cannot read the identified file {validate.quote(source)}: {exc.strerror or exc}") from None
-    validate.declare_input("the identified file", path)
-    return identified_from_mapping(validate.toml_document(raw, source), source)
+    return identified_from_mapping(validate.read_toml_file(path, "identified file"), source)
 
 
 def _bad(source: str, what: str) -> InputError:

@@ -224,7 +224,7 @@ def _parse(text: str, source: str, columns: tuple[str, ...]) -> dict[str, np.nda
                 buffers[name].append(value)
     except csv.Error as exc:  # a field past csv's size limit, an unterminated quote
         raise InputError(f"{validate.quote(source)} line {reader.line_num}: not a CSV record ({exc})") from None
-    return {name: np.frombuffer(buffer, dtype=float).copy() for name, buffer in buffers.items()}
+    return {name: np.frombuffer(buffer, dtype=float) for name, buffer in buffers.items()}
 
 
 def _check_range(source: str, name: str, values: np.ndarray) -> None:

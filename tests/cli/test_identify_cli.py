@@ -116,11 +116,21 @@ def test_a_bench_record_missing_a_column_is_one_line_and_exit_2(tmp_path, cli, d
     assert not (tmp_path / "fit.toml").exists()
 
 
+def test_the_header_that_decides_the_record_kind_is_read_within_its_bound(tmp_path, monkeypatch):
+    from prosthesis_sym.cli import identify
+
+    path = tmp_path / "bench.csv"
+    path.write_text("run,time_s,displacement_m,voltage_V,force_N\n")
+    assert identify._kind(str(path)) == "bench"
+    monkeypatch.setattr(identify, "HEADER_BYTES", 8)  # "run,time": no bench column within the bound
+    assert identify._kind(str(path)) == "pendulum"
+
+
 @pytest.mark.parametrize(
     ("content", "message"),
     [
         (b"run,time_s,knee_angle_rad,voltage_V,thigh_angle_rad\n1,0\x00,0,0,1.5\n", "line 2: a NUL byte"),
-        (b"\x00" * 200_000, "line 1: a NUL byte"),  # no line end: the header is not read whole
+        (b"\x00" * 200_000, "line 1: a NUL byte"),
         (b"run,time_s,knee_angle_rad,voltage_V,thigh_angle_rad\n1," + b"9" * 200_000 + b",0,0,1\n", "not a CSV"),
     ],
     ids=["nul in a row", "nul and no line end", "a field past csv's limit"],

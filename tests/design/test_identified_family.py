@@ -224,7 +224,7 @@ def test_an_identified_file_is_read_within_the_bounds_of_every_toml_file(cli, tm
 @pytest.mark.parametrize(
     "extra, words",
     [
-        (("--identified", "MISSING"), "cannot read the identified file"),
+        (("--identified", "MISSING"), "identified file not found"),
         (("--family", "identified"), "--family identified needs --identified FILE"),
         (("--identified", "FIT", "--mass-tolerance", "0.1"), "--mass-tolerance set the table family's ranges"),
         (("--identified", "FIT", "--family", "device"), "--family device needs a device"),

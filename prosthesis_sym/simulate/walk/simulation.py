@@ -1023,9 +1023,9 @@ def tuned_constant_voltage(params: ParameterSet, wearer: Wearer, strides: int = 
     The scan comes first because the RMS need not be unimodal in the voltage: the rotary knee on the two-point
     foot walked best near a twentieth of its v_max, worse at 0 V, and locked the swing above about an eighth,
     where the RMS had further dips (a golden section over the whole range settled in one of them, at 44 % of
-    v_max). A voltage whose
-    walk falls or stops striding (:data:`STALLED`) costs more than any that walks every stride: the rotary knee's
-    least RMS over walks that stopped after two strides was 0.515 V, whose walk stood still from 1.9 s on."""
+    v_max). A voltage whose walk falls or stops striding (:data:`STALLED`) costs more than any that walks every
+    stride: the rotary knee's least RMS over walks that stopped after two strides was 0.515 V, whose walk stood
+    still from 1.9 s on."""
 
     def cost(v: float) -> float:
         run = simulate_walk(params, ConstantVoltage("constant", v), strides, 1.0, wearer)
