@@ -28,7 +28,9 @@ once (so a full disk is an error at the write), and the renames happen
 together when the block ends without an error; the in-place writes of
 devices and FIFOs happen then too, before the renames. An error, Ctrl-C
 (SIGINT) or SIGTERM inside the block removes every staged file, so a command
-leaves all of its files or none of them. The folders the set created (an
+leaves all of its files or none of them, and what it says of them
+(:func:`when_landed`: "wrote PATH") is said after they have landed, never of
+a set that failed. The folders the set created (an
 output folder checked by :func:`prosthesis_sym.validate.output_dir` and
 announced with :func:`will_create`, the folder of a new file, a folder
 :func:`folder_lock` made with its ``.lock``) are removed too when it fails,
@@ -65,6 +67,7 @@ __all__ = [
     "OutputError",
     "KINDS",
     "committing",
+    "when_landed",
 ]
 
 KINDS = ("new", "file", "character device", "fifo", "block device", "socket", "folder", "unreachable", "other")
@@ -126,6 +129,8 @@ class _Pending:
     """Folders that did not exist when the set began to write into them: removed (if empty) when it fails."""
     paths: dict[str, tuple[str, str]] = field(default_factory=dict)
     """Every path the command declared (:func:`declare_path`), resolved: ``(option, role)``."""
+    landed: list[Callable[[], object]] = field(default_factory=list)
+    """What to do once the set has landed (:func:`when_landed`), in the order asked; dropped when it fails."""
 
 
 _PENDING: contextvars.ContextVar[_Pending | None] = contextvars.ContextVar("prosthesis_sym_output_set", default=None)
@@ -143,6 +148,7 @@ def _discard(pending: _Pending) -> None:
             os.unlink(tmp)
     pending.renames.clear()
     pending.in_place.clear()
+    pending.landed.clear()
     # Deepest first; rmdir removes only an empty folder, so whatever else is there (put there meanwhile) stays.
     for folder in sorted(set(pending.folders), key=lambda f: len(f.parts), reverse=True):
         with contextlib.suppress(OSError):
@@ -221,6 +227,20 @@ def output_set(before_commit: Callable[[], object] | None = None) -> Iterator[No
         pending.folders.clear()
     finally:
         _PENDING.reset(token)
+
+
+def when_landed(action: Callable[[], object]) -> None:
+    """Run ``action()`` once the current output set has landed, and never if it fails; at once outside a set.
+
+    What a command says of its files ("wrote PATH") is said this way, so that it is true: a set discarded after
+    its files were staged (an error, SIGTERM just before the renames) says nothing of them. The actions run after
+    the renames, in the order asked.
+    """
+    pending = _PENDING.get()
+    if pending is None:
+        action()
+    else:
+        pending.landed.append(action)
 
 
 def commit_pending() -> None:
@@ -325,6 +345,10 @@ def _commit(pending: _Pending) -> None:
         pending.renames.clear()
     finally:
         _COMMIT_DEPTH[0] -= 1
+    actions = list(pending.landed)
+    pending.landed.clear()
+    for action in actions:
+        action()
 
 
 def _open_fifo(path: Path) -> int:

@@ -47,6 +47,7 @@ from prosthesis_sym.cli import (
     emit_json,
     figure_format,
     json_target,
+    report_written,
     run_command,
 )
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
@@ -133,7 +134,7 @@ def run(args) -> int:
         emit_json(json_out, json_text)
     if plot_dir is not None:
         for path in report.write_figures(plot_dir, fmt):
-            print(f"wrote {validate.quote(path)}", file=sys.stderr)
+            report_written(path)
     return 0
 
 

@@ -109,6 +109,7 @@ __all__ = [
     "progress_stream",
     "json_target",
     "emit_json",
+    "report_written",
     "STDOUT",
 ]
 
@@ -275,6 +276,22 @@ def json_target(value: str | None) -> Path | str | None:
     return validate.output_file("--json", value)
 
 
+def report_written(path, where: str | logging.Logger = "stderr") -> None:
+    """Say ``wrote PATH`` once the command's files have landed (:func:`prosthesis_sym.files.when_landed`), never
+    for a set that fails: on standard error (``"stderr"``), standard output (``"stdout"``) or at INFO on the
+    logger ``where`` (shown with ``--verbose``)."""
+    from ..files import when_landed
+    from ..validate import quote
+
+    line = f"wrote {quote(path)}"
+    if isinstance(where, logging.Logger):
+        when_landed(lambda: where.info("%s", line))
+    elif where in ("stderr", "stdout"):
+        when_landed(lambda: print(line, file=getattr(sys, where)))
+    else:
+        raise ValueError(f"report_written: unknown stream {where!r}")
+
+
 def emit_json(target, text: str) -> None:
     """Write ``text`` (one JSON document, newline added if missing) to standard output or atomically to a file."""
     from ..files import write_atomic
@@ -285,9 +302,7 @@ def emit_json(target, text: str) -> None:
         sys.stdout.write(text)
     else:
         write_atomic(target, text)
-        from ..validate import quote
-
-        logging.getLogger(__name__).info("wrote %s", quote(target))
+        report_written(target, logging.getLogger(__name__))
 
 
 def add_global_options(parser: argparse.ArgumentParser, top: bool = True) -> argparse.ArgumentParser:

@@ -82,7 +82,7 @@ def parse_voltages(text: str) -> tuple[float, ...]:
 def run_damper(args) -> int:
     from ..parameters import load_parameters
     from ..simulate.damper import check_cycles, check_drive, hysteresis_loops
-    from . import STDOUT, emit_json, figure_format, json_target
+    from . import STDOUT, emit_json, figure_format, json_target, report_written
 
     amplitude, frequency = check_drive(args.amplitude, args.frequency, names=("--amplitude", "--frequency"))
     voltages = parse_voltages(args.voltages)
@@ -107,7 +107,7 @@ def run_damper(args) -> int:
             raise InputError(f"--plot: cannot create {plot}: {exc.strerror}") from None
         title = f"MR damper {plain_text(repr(damper.name), 16)}, {1e3 * amplitude:g} mm at {frequency:g} Hz"
         for path in damper_figures(cycles, plot, title, fmt):
-            log.info("wrote %s", validate.quote(path))
+            report_written(path, log)
     if json_out is not None:
         data = {
             "amplitude_m": amplitude,

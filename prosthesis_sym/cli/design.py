@@ -314,7 +314,7 @@ def run(args) -> int:
     from ..design.loop import INTERSAMPLE_POINTS
     from ..design.patient_report import design_patient
     from ..simulate.leg import linear_model
-    from . import STDOUT, figure_format, json_target
+    from . import STDOUT, figure_format, json_target, report_written
 
     # Everything a user can get wrong is checked before anything is computed or written.
     spec = spec_from_args(args, MAX_SAMPLES)
@@ -343,8 +343,8 @@ def run(args) -> int:
         report.write_json(json_path)
     if c_out is not None:
         for path in write_controller_c(report, params, c_out):
-            print(f"wrote {validate.quote(path)}", file=sys.stderr)
+            report_written(path)
     if plot is not None:
         for path in report.write_figures(plot, fmt):
-            print(f"wrote {validate.quote(path)}", file=sys.stderr)
+            report_written(path)
     return 0

@@ -12,6 +12,7 @@ import sys
 
 from .. import validate
 from ..errors import InputError
+from . import report_written
 
 __all__ = ["add_parsers", "run_pendulum", "run_bench", "prior_parameters", "DEFAULT_NOISE"]
 
@@ -166,7 +167,7 @@ def run_pendulum(args) -> int:
         f"at {', '.join(f'{v:g}' for v in voltages)} V, {record.samples} samples, noise {noise:g} of the range "
         f"(seed {seed})\n"
     )
-    sys.stderr.write(f"wrote {validate.quote(csv_path)}\n")
+    report_written(csv_path)
     for r in runs:
         sys.stdout.write(
             f"  {r.voltage:5.2f} V: knee flexion {math.degrees(r.knee_angle[0]):6.1f} -> "
@@ -196,5 +197,5 @@ def run_bench(args) -> int:
         f"bench test of damper {damper.name!r}: {amplitude:g} m at {frequency:g} Hz, {len(cycles)} voltages, "
         f"{record.samples} samples, noise {noise:g} of the force range (seed {seed})\n"
     )
-    sys.stderr.write(f"wrote {validate.quote(csv_path)}\n")
+    report_written(csv_path)
     return 0

@@ -94,7 +94,7 @@ def _kind(path: str) -> str:
 def run_identify(args) -> int:
     from ..identify.output import fit_json, parameter_toml
     from ..identify.records import read_record
-    from . import STDOUT, emit_json, figure_format, json_target
+    from . import STDOUT, emit_json, figure_format, json_target, report_written
     from .experiments import prior_parameters
 
     out = validate.output_file("--out", args.out)
@@ -127,7 +127,7 @@ def run_identify(args) -> int:
         title = f"record {validate.quote(Path(args.record).name)}"
         draw = bench_figures if kind == "bench" else pendulum_figures
         for path in draw(fit, plot, title, fmt):
-            log.info("wrote %s", validate.quote(path))
+            report_written(path, log)
     if json_out is not None:
         emit_json(json_out, json.dumps(fit_json(fit, str(args.record)), indent=1))
         if json_out == STDOUT:
@@ -170,5 +170,5 @@ def run_identify(args) -> int:
     ]
     if big:
         w(f"correlations above 0.9: {', '.join(big)}\n")
-    w(f"wrote {validate.quote(out)}\n")
+    report_written(out, "stdout")
     return 0

@@ -190,7 +190,7 @@ def _lines(sizing) -> list[str]:
 def run_size_knee(args) -> int:
     from ..design.actuator import SizingCase, SizingGrid, size_knee
     from ..parameters import ROTARY_KNEE_PRESETS
-    from . import STDOUT, emit_json, figure_format, json_target
+    from . import STDOUT, emit_json, figure_format, json_target, report_written
 
     validate.one_of("--preset", args.preset, ROTARY_KNEE_PRESETS)
     grid = SizingGrid(
@@ -217,7 +217,7 @@ def run_size_knee(args) -> int:
         except OSError as exc:
             raise InputError(f"--plot: cannot create {plot}: {exc.strerror}") from None
         for path in write_sizing(sizing, plot, fmt):
-            log.info("wrote %s", validate.quote(path))
+            report_written(path, log)
     if json_out is not None:
         emit_json(json_out, json.dumps(sizing.as_dict(), indent=1, allow_nan=False))
         if json_out == STDOUT:

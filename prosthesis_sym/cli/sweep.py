@@ -397,7 +397,7 @@ def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
     from ..population.evaluate import evaluate_batch
     from ..population.results import format_summary, results_frame, summarize, summary_json, write_results, write_sample
     from ..population.sampling import sample_population
-    from . import STDOUT, emit_json, progress_stream
+    from . import STDOUT, emit_json, progress_stream, report_written
 
     started = time.perf_counter()
     with open_client(args.scheduler, args.workers, scratch=out) as client:
@@ -450,7 +450,7 @@ def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
     if json_out != STDOUT:
         print(format_summary(summary))
     for path in paths:
-        print(f"wrote {validate.quote(path)}", file=sys.stderr)
+        report_written(path)
 
 
 def _walk_sweep(args, out, json_out, fmt, population) -> None:
@@ -460,7 +460,7 @@ def _walk_sweep(args, out, json_out, fmt, population) -> None:
     from ..population.sampling import sample_population
     from ..population.walk_results import format_walk_summary, summarize_walk, write_walk_results
     from ..population.walking import WALK_MAX_BATCH, WalkSweepContext, evaluate_walk_batch
-    from . import STDOUT, emit_json, progress_stream
+    from . import STDOUT, emit_json, progress_stream, report_written
 
     ctx = WalkSweepContext(knee=args.knee or "paper")
     started = time.perf_counter()
@@ -499,4 +499,4 @@ def _walk_sweep(args, out, json_out, fmt, population) -> None:
     if json_out != STDOUT:
         print(format_walk_summary(summary))
     for path in paths:
-        print(f"wrote {validate.quote(path)}", file=sys.stderr)
+        report_written(path)

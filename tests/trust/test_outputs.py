@@ -309,3 +309,38 @@ def test_an_ascii_terminal_and_a_non_ascii_path_is_one_line_not_a_traceback(tmp_
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and "m\\xfcller" in lines[0] and "unknown key(s) in [leg]: mass" in lines[0], lines
+
+
+def test_what_a_set_says_of_its_files_is_said_after_they_land_and_never_for_a_set_that_fails(tmp_path):
+    said: list[bool] = []
+    with output_set():
+        write_atomic(tmp_path / "a.txt", "a")
+        files.when_landed(lambda: said.append((tmp_path / "a.txt").exists()))
+        assert said == []  # not yet: the file is only staged
+    assert said == [True]  # after the rename
+    with pytest.raises(RuntimeError):
+        with output_set(before_commit=lambda: (_ for _ in ()).throw(RuntimeError("stopped"))):
+            write_atomic(tmp_path / "b.txt", "b")
+            files.when_landed(lambda: said.append(True))
+    assert said == [True] and not (tmp_path / "b.txt").exists()
+    files.when_landed(lambda: said.append(False))  # outside a set: at once
+    assert said == [True, False]
+
+
+def test_a_command_stopped_just_before_its_files_land_says_nothing_of_them(cli, tmp_path, monkeypatch):
+    # issue: a SIGTERM between a sweep's staged writes and their renames printed "wrote PATH" for each file, then
+    # removed them; the lines are now printed once the files are in place
+    from prosthesis_sym.cli import process
+
+    record = tmp_path / "rec.csv"
+
+    def stop():
+        raise process.Terminated()
+
+    monkeypatch.setattr(process, "raise_if_asked_to_stop", stop)
+    result = cli("simulate", "pendulum", "--csv", str(record))
+    assert result.code == 143, result.err
+    assert "wrote" not in result.err and "wrote" not in result.out and not record.exists()
+    monkeypatch.undo()
+    result = cli("simulate", "pendulum", "--csv", str(record))
+    assert result.code == 0 and result.err_lines[-1] == f"wrote {record}" and record.exists(), result.err
