@@ -41,6 +41,7 @@ __all__ = [
     "output_dir",
     "output_file",
     "claim_path",
+    "claim_files",
     "declare_input",
     "finite_result",
     "show_value",
@@ -470,6 +471,14 @@ def claim_path(option: str, path: str | os.PathLike, role: str, *, error: type[I
     if role == "input":
         raise error(f"{other}: {shown} is {option}, which this command reads; write the output elsewhere")
     raise error(f"{option}: {shown} is also {other}'s {PATH_ROLES[other_role]}; give each output its own path")
+
+
+def claim_files(option: str, folder: str | os.PathLike, names, *, error: type[InputError] = InputError) -> None:
+    """:func:`claim_path` for each file ``names`` that the folder option ``option`` will write into ``folder``: no
+    other output of the command may name one (``sweep --out s --json s/summary.json`` would lose one of the two
+    at the end, after the work), refused before any work."""
+    for name in names:
+        claim_path(option, Path(folder) / name, "file", error=error)
 
 
 _NAME_MAX = 255

@@ -310,6 +310,7 @@ def write_controller_c(report, params, folder: Path) -> list[Path]:
 
 
 def run(args) -> int:
+    from ..codegen.controller_c import CONTROLLER_BASENAME
     from ..design.family import perturbed_family
     from ..design.loop import INTERSAMPLE_POINTS
     from ..design.patient_report import design_patient
@@ -324,6 +325,8 @@ def run(args) -> int:
         None if folder is None else validate.output_dir(option, folder)
         for option, folder in (("--plot", args.plot), ("--c-out", args.c_out))
     )
+    if c_out is not None:  # no --json may be one of the C files
+        validate.claim_files("--c-out", c_out, (f"{CONTROLLER_BASENAME}.c", f"{CONTROLLER_BASENAME}.h"))
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
     json_path = None if json_out in (None, STDOUT) else json_out

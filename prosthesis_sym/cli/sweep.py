@@ -316,6 +316,7 @@ def run(args) -> int:
     from ..parameters import load_parameters
     from ..population.engine import check_scheduler, check_workers
     from ..population.evaluate import nominal_context
+    from ..population.results import SAMPLE_FILE, TABLE_FILES
     from ..population.sampling import MAX_SUBJECTS, PopulationSpec
     from . import figure_format, json_target
 
@@ -331,6 +332,7 @@ def run(args) -> int:
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1, maximum=MAX_SUBJECTS)
     out = validate.output_dir("--out", args.out)
+    validate.claim_files("--out", out, (*TABLE_FILES, SAMPLE_FILE))  # no --json may be one of them
     try:
         check_folder_free(out)  # before the nominal designs; the lock itself is taken once they are done
     except FolderBusy as exc:

@@ -53,6 +53,8 @@ from .identified_results import identified_lines, identified_summary
 from .sampling import PopulationSpec, Subject
 
 __all__ = [
+    "TABLE_FILES",
+    "SAMPLE_FILE",
     "results_frame",
     "sample_frame",
     "summarize",
@@ -451,7 +453,7 @@ def _write_parquet(df: pd.DataFrame, path: Path) -> Path:
 
 def write_sample(subjects: Sequence[Subject], folder: str | Path) -> Path:
     """``sample.csv``: the drawn subjects (before any evaluation)."""
-    return _write_csv(sample_frame(subjects), Path(folder) / "sample.csv")
+    return _write_csv(sample_frame(subjects), Path(folder) / SAMPLE_FILE)
 
 
 FIGURES = (
@@ -771,14 +773,21 @@ def summary_json(summary: dict) -> str:
     return json.dumps(summary, indent=2, allow_nan=False, default=json_value) + "\n"
 
 
+TABLE_FILES = ("results.parquet", "results.csv", "summary.json", "summary.txt")
+"""The files :func:`write_table_and_summary` writes into a sweep's folder (every sweep's)."""
+SAMPLE_FILE = "sample.csv"
+"""The file :func:`write_sample` writes into a sweep's folder before the sweep starts."""
+
+
 def write_table_and_summary(df: pd.DataFrame, summary: dict, text: str, folder: Path) -> list[Path]:
     """``results.parquet``, ``results.csv``, ``summary.json`` and ``summary.txt`` (``text``) into ``folder``, each
     written atomically (every sweep's files, the step and the walk sweep's alike); returns the paths."""
+    parquet, csv, summary_file, text_file = (folder / name for name in TABLE_FILES)
     return [
-        _write_parquet(df, folder / "results.parquet"),
-        _write_csv(df, folder / "results.csv"),
-        write_atomic(folder / "summary.json", summary_json(summary)),
-        write_atomic(folder / "summary.txt", text + "\n"),
+        _write_parquet(df, parquet),
+        _write_csv(df, csv),
+        write_atomic(summary_file, summary_json(summary)),
+        write_atomic(text_file, text + "\n"),
     ]
 
 

@@ -2,7 +2,8 @@
 
 :func:`prosthesis_sym.validate.claim_path`: ``identify rec.csv --out rec.csv`` would replace the record with its fit,
 ``--json X --plot X`` would find X taken by the other at the end, and two outputs that write one file inside a
-folder (``--json c/knee_controller.c --c-out c``) would lose the first unseen.
+folder (``--json c/knee_controller.c --c-out c``, ``sweep --out s --json s/summary.json``) would lose one of them
+at the end.
 """
 
 from __future__ import annotations
@@ -48,14 +49,33 @@ def test_two_outputs_on_one_path_are_refused_before_the_work(cli, record, tmp_pa
     assert not target.exists() and not list(tmp_path.glob(".same*"))  # not a temporary file left either
 
 
-def test_two_outputs_writing_one_file_in_a_folder_fail_and_neither_lands(cli, tmp_path):
-    folder = tmp_path / "c"
-    result = cli(
-        "design", "--height", "1.7", "--mass", "70", "--json", str(folder / "knee_controller.c"), "--c-out", str(folder)
-    )
-    assert result.code == 1 and len(result.err_lines) == 1, result.err
-    assert "written twice by this command" in result.err
+@pytest.mark.parametrize(
+    "argv, inside",
+    [
+        (("design", "--height", "1.7", "--mass", "70"), ("--c-out", "knee_controller.c")),
+        (("sweep", "--subjects", "2"), ("--out", "summary.json")),
+        (("sweep", "--walk", "--knee", "rotary", "--subjects", "2"), ("--out", "sample.csv")),
+    ],
+)
+def test_an_output_that_is_a_file_a_folder_option_writes_is_refused_before_the_work(cli, tmp_path, argv, inside):
+    # issue: `sweep --out s --json s/summary.json` and `design --json c/knee_controller.c --c-out c` failed only at
+    # the end (exit 1, after the whole sweep or design); the folder option's files are claimed before the work
+    option, name = inside
+    folder = tmp_path / "folder"
+    result = cli(*argv, option, str(folder), "--json", str(folder / name))
+    assert result.code == 2 and len(result.err_lines) == 1, result.err
+    assert f"is also {option}'s output file" in result.err
     assert not folder.exists()
+
+
+def test_two_writes_of_one_file_in_one_set_fail_and_neither_lands(tmp_path):
+    # the writer's own guard, behind the claims: a set that writes one file twice fails whole
+    from prosthesis_sym.files import OutputError, write_atomic
+
+    with pytest.raises(OutputError, match="written twice"), output_set():
+        write_atomic(tmp_path / "a.txt", "first")
+        write_atomic(tmp_path / "a.txt", "second")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_one_folder_for_two_outputs_and_one_input_read_twice_are_allowed(tmp_path):
