@@ -6,6 +6,11 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 FORCE  ?=
 
+# The toolkit's matrices are small (the pendulum fit's sparse KKT systems, the knee loop's few states): a second
+# BLAS or OpenMP thread only spins beside the work, and the suite's workers are processes. One each, unless set.
+export OMP_NUM_THREADS ?= 1
+export OPENBLAS_NUM_THREADS ?= 1
+
 .PHONY: all install tools generate design patient figures sweep docs docs-figures test fuzz bench clean .FORCE
 # A recipe that fails leaves no target behind that would look up to date.
 .DELETE_ON_ERROR:

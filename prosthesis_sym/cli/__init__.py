@@ -76,7 +76,11 @@ Conventions shared by every command (and ``scripts/design_pi.py``):
 - ``--params FILE`` reads a TOML parameter file, ``--params -`` reads it from
   standard input (:func:`prosthesis_sym.parameters.load_parameters`);
 - ``--format png|svg|pdf`` on every command that plots chooses the figures'
-  file format (:func:`add_format_option`, :mod:`prosthesis_sym.figures`).
+  file format (:func:`add_format_option`, :mod:`prosthesis_sym.figures`);
+- OpenMP and OpenBLAS run on one thread (``OMP_NUM_THREADS``,
+  ``OPENBLAS_NUM_THREADS`` set to 1 unless already set,
+  :data:`LINEAR_ALGEBRA_THREADS`): the matrices are small and a second thread
+  only spins.
 """
 
 from __future__ import annotations
@@ -84,6 +88,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -111,6 +116,7 @@ __all__ = [
     "emit_json",
     "report_written",
     "STDOUT",
+    "LINEAR_ALGEBRA_THREADS",
 ]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "identify", "sweep", "design", "size_knee")
@@ -356,9 +362,19 @@ def ascii_numbers(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return parser
 
 
+LINEAR_ALGEBRA_THREADS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+"""What the command line sets in its own environment when the user has not (:func:`main`): one thread for OpenMP
+(CasADi's bundled OpenBLAS and MUMPS under IPOPT) and for numpy's OpenBLAS. The toolkit's matrices are small; a second thread
+only spins beside the work (``identify --profile`` on the default record: 12.5 s of CPU on two cores against
+6.7 s on one, the same wall time). Read when each library loads, which is after this."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status (:func:`~.process.run_program`)."""
     from .process import run_program
+
+    for name, value in LINEAR_ALGEBRA_THREADS.items():
+        os.environ.setdefault(name, value)
 
     parser: argparse.ArgumentParser | None = None
 

@@ -143,3 +143,16 @@ def test_sweep_json_on_stdout_and_the_dashboard_address(tmp_path):
 def test_params_dash_with_nothing_piped_in_is_refused_not_read_as_the_defaults():
     proc = _cli("damper", "--voltages", "0", "--params", "-", stdin="  \n")
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "standard input is empty" in proc.stderr
+
+
+def test_the_command_line_runs_its_linear_algebra_on_one_thread_unless_the_user_says_otherwise(cli, monkeypatch):
+    # a second thread of the linear algebra only spun beside the pendulum fit: twice its CPU, the same wall time
+    import os
+
+    from prosthesis_sym.cli import LINEAR_ALGEBRA_THREADS
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    assert cli("--version").code == 0
+    assert os.environ["OMP_NUM_THREADS"] == LINEAR_ALGEBRA_THREADS["OMP_NUM_THREADS"] == "1"
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "3"  # the user's own setting is kept
