@@ -68,6 +68,7 @@ __all__ = [
     "KINDS",
     "committing",
     "when_landed",
+    "LOCK_FILE",
 ]
 
 KINDS = ("new", "file", "character device", "fifo", "block device", "socket", "folder", "unreachable", "other")
@@ -243,6 +244,10 @@ def when_landed(action: Callable[[], object]) -> None:
         pending.landed.append(action)
 
 
+LOCK_FILE = ".lock"
+"""The lock file :func:`folder_lock` keeps in a folder."""
+
+
 def commit_pending() -> None:
     """Land the writes staged so far in the current output set now (a command that holds a lock until they have)."""
     pending = _PENDING.get()
@@ -268,7 +273,7 @@ def folder_lock(folder: str | Path, what: str) -> Iterator[None]:
     folder = Path(folder)
     will_create(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    lock = folder / ".lock"
+    lock = folder / LOCK_FILE
     created = not os.path.lexists(lock)
     fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
     try:
@@ -295,7 +300,7 @@ def check_folder_free(folder: str | Path) -> None:
     import fcntl
 
     try:
-        fd = os.open(Path(folder) / ".lock", os.O_RDWR)
+        fd = os.open(Path(folder) / LOCK_FILE, os.O_RDWR)
     except OSError:
         return  # no folder or no lock file: nobody holds it
     try:
@@ -343,12 +348,13 @@ def _commit(pending: _Pending) -> None:
         for tmp, target in pending.renames:
             os.replace(tmp, target)
         pending.renames.clear()
+        # still inside the commit: a signal that arrives while the set says what it wrote waits until it has said it
+        actions = list(pending.landed)
+        pending.landed.clear()
+        for action in actions:
+            action()
     finally:
         _COMMIT_DEPTH[0] -= 1
-    actions = list(pending.landed)
-    pending.landed.clear()
-    for action in actions:
-        action()
 
 
 def _open_fifo(path: Path) -> int:
@@ -453,8 +459,9 @@ def write_atomic(path: str | Path, data: bytes | str, mode: int = 0o644, *, tran
         return given
     if pending is not None:
         if any(staged == target for _, staged in pending.renames):
-            # two outputs of one command that name one file (--json c/knee_controller.c --c-out c): the second
-            # would replace the first unseen; the set fails and neither lands
+            # two outputs of one command that name one file (design --plot p --json p/step.png; the files a folder
+            # option names are claimed before the work): the second would replace the first unseen; the set fails
+            # and neither lands
             raise OutputError(errno.EEXIST, "written twice by this command (two of its outputs name it)", str(given))
         pending.folders.extend(_missing_parts(target.parent))
     target.parent.mkdir(parents=True, exist_ok=True)

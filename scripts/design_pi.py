@@ -47,6 +47,7 @@ from prosthesis_sym.cli import (
     emit_json,
     figure_format,
     json_target,
+    one_linear_algebra_thread,
     report_written,
     run_command,
 )
@@ -140,6 +141,8 @@ def run(args) -> int:
 
 def main(argv=None) -> int:
     from prosthesis_sym.cli.process import run_program
+
+    one_linear_algebra_thread()
 
     def parse():
         args = build_parser().parse_args(argv)

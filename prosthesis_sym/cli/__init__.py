@@ -77,10 +77,10 @@ Conventions shared by every command (and ``scripts/design_pi.py``):
   standard input (:func:`prosthesis_sym.parameters.load_parameters`);
 - ``--format png|svg|pdf`` on every command that plots chooses the figures'
   file format (:func:`add_format_option`, :mod:`prosthesis_sym.figures`);
-- OpenMP and OpenBLAS run on one thread (``OMP_NUM_THREADS``,
-  ``OPENBLAS_NUM_THREADS`` set to 1 unless already set,
-  :data:`LINEAR_ALGEBRA_THREADS`): the matrices are small and a second thread
-  only spins.
+- OpenMP and OpenBLAS run on one thread (``OMP_NUM_THREADS`` and
+  ``OPENBLAS_NUM_THREADS`` each set to 1 unless already set,
+  :func:`one_linear_algebra_thread`): the matrices are small and a second
+  thread only spins.
 """
 
 from __future__ import annotations
@@ -117,6 +117,7 @@ __all__ = [
     "report_written",
     "STDOUT",
     "LINEAR_ALGEBRA_THREADS",
+    "one_linear_algebra_thread",
 ]
 
 COMMAND_MODULES = ("show", "generate", "simulate", "damper", "identify", "sweep", "design", "size_knee")
@@ -369,12 +370,18 @@ only spins beside the work (``identify --profile`` on the default record: 12.5 s
 6.7 s on one, the same wall time). Read when each library loads, which is after this."""
 
 
+def one_linear_algebra_thread() -> None:
+    """Set :data:`LINEAR_ALGEBRA_THREADS` in this process's environment, each unless already set: called first by
+    every program's ``main`` (the console script's, ``scripts/design_pi.py``'s), before numpy or CasADi loads."""
+    for name, value in LINEAR_ALGEBRA_THREADS.items():
+        os.environ.setdefault(name, value)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status (:func:`~.process.run_program`)."""
     from .process import run_program
 
-    for name, value in LINEAR_ALGEBRA_THREADS.items():
-        os.environ.setdefault(name, value)
+    one_linear_algebra_thread()
 
     parser: argparse.ArgumentParser | None = None
 

@@ -312,7 +312,7 @@ def _check_walk_options(args) -> None:
 
 
 def run(args) -> int:
-    from ..files import FolderBusy, check_folder_free, commit_pending, folder_lock
+    from ..files import LOCK_FILE, FolderBusy, check_folder_free, commit_pending, folder_lock
     from ..parameters import load_parameters
     from ..population.engine import check_scheduler, check_workers
     from ..population.evaluate import nominal_context
@@ -332,7 +332,7 @@ def run(args) -> int:
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1, maximum=MAX_SUBJECTS)
     out = validate.output_dir("--out", args.out)
-    validate.claim_files("--out", out, (*TABLE_FILES, SAMPLE_FILE))  # no --json may be one of them
+    validate.claim_files("--out", out, (*TABLE_FILES, SAMPLE_FILE, LOCK_FILE))  # no --json may be one of them
     try:
         check_folder_free(out)  # before the nominal designs; the lock itself is taken once they are done
     except FolderBusy as exc:

@@ -151,7 +151,8 @@ def test_the_command_line_runs_its_linear_algebra_on_one_thread_unless_the_user_
 
     from prosthesis_sym.cli import LINEAR_ALGEBRA_THREADS
 
-    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "unset below")  # recorded as it was, so that the test leaves it so
+    monkeypatch.delenv("OMP_NUM_THREADS")
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
     assert cli("--version").code == 0
     assert os.environ["OMP_NUM_THREADS"] == LINEAR_ALGEBRA_THREADS["OMP_NUM_THREADS"] == "1"

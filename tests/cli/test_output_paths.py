@@ -55,6 +55,7 @@ def test_two_outputs_on_one_path_are_refused_before_the_work(cli, record, tmp_pa
         (("design", "--height", "1.7", "--mass", "70"), ("--c-out", "knee_controller.c")),
         (("sweep", "--subjects", "2"), ("--out", "summary.json")),
         (("sweep", "--walk", "--knee", "rotary", "--subjects", "2"), ("--out", "sample.csv")),
+        (("sweep", "--subjects", "2"), ("--out", ".lock")),  # the folder's lock, which --json would replace
     ],
 )
 def test_an_output_that_is_a_file_a_folder_option_writes_is_refused_before_the_work(cli, tmp_path, argv, inside):
