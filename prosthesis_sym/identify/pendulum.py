@@ -465,7 +465,7 @@ class _Problem:
             measured = run.signals["knee_angle_rad"]
             residuals.append((measured - (run.thigh_angle - nodes[0, :].T)) / RESIDUAL_SCALE)
         if solver:
-            self.states_guess = self.guess(prior, np.array([run.signals["knee_angle_rad"][0] for run in record.runs]))
+            self.states_guess = self.guess(prior, self.recorded_releases())
         w_states = ca.vertcat(*states)
         z = ca.vertcat(theta, release)
         g = ca.vertcat(*defects, *initial)
@@ -540,6 +540,10 @@ class _Problem:
                 "jac_g": jac_g,
             },
         )
+
+    def recorded_releases(self) -> np.ndarray:
+        """Each run's first recorded knee angle [rad]: the release a fit starts from."""
+        return np.array([run.signals["knee_angle_rad"][0] for run in self.record.runs])
 
     def guess(self, params: ParameterSet, releases: np.ndarray) -> np.ndarray:
         """States of each run's release simulated by CVODES with ``params`` from ``releases`` [rad]: an
@@ -669,8 +673,9 @@ def fit_pendulum(
     identifiable drops it, as any solve does; the last one (every free parameter identifiable) is accepted when
     :func:`_stalled_at_minimum` shows its iterate to be a minimum (the hysteresis's kink inside a sample interval
     stalls IPOPT there), and otherwise restarts, from the stalled estimates and then from the prior, each from the
-    release CVODES simulates at those parameters; still stalled, the fit fails (ResultError).
-    :attr:`PendulumFit.convergence` says which.
+    release CVODES simulates at those parameters; still stalled, the fit fails (ResultError). A solve that fails in
+    IPOPT's restoration phase (:data:`RESTARTED_STATUSES`) restarts the same way, from its estimates and then from
+    the prior (the two restarts are one budget). :attr:`PendulumFit.convergence` says which.
 
     Parameters
     ----------
@@ -726,7 +731,7 @@ def fit_pendulum(
     flagged: list[Estimate] = []
     iterations = 0
     theta = problem.theta0.copy()
-    releases = np.array([run.signals["knee_angle_rad"][0] for run in record.runs])
+    releases = problem.recorded_releases()
     states = problem.states_guess
     convergence = "converged"
     restarts = ["the stalled estimates", "the prior"]
@@ -740,9 +745,16 @@ def fit_pendulum(
         theta, releases, states, stats = problem.solve(theta, releases, states, fixed, scout=scouting)
         iterations += int(stats.get("iter_count", 0))
         converged = bool(stats.get("success", False))
-        if not converged and stats.get("return_status") != "Maximum_Iterations_Exceeded":
+        status = stats.get("return_status")
+        if not converged and status in RESTARTED_STATUSES and restarts:
+            theta, releases, states, start_from = _restart(problem, prior, free, theta, releases, restarts)
+            scouting = False
+            convergence = f"converged from a restart at {start_from} (a solve had failed: IPOPT {status})"
+            log.info("pendulum fit: IPOPT %s; restarting from %s", status, start_from)
+            continue
+        if not converged and status != "Maximum_Iterations_Exceeded":
             raise ResultError(
-                f"the pendulum fit did not converge (IPOPT: {stats.get('return_status')}); "
+                f"the pendulum fit did not converge (IPOPT: {status}); "
                 "start from a prior closer to the device (--params, --height, --mass)"
             )
         try:
@@ -877,6 +889,38 @@ def fit_pendulum(
         convergence=convergence,
         profile_refits=profile_refits,
     )
+
+
+RESTARTED_STATUSES = ("Restoration_Failed",)
+"""IPOPT's failures after which a fit restarts (:func:`_restart`) instead of failing, while it has restarts left (the
+two a fit has, shared with the solves stopped at the iteration limit). Subject 64 of the end-to-end sweep (seed 1):
+the full solve from its scout's iterate, every candidate free, failed in IPOPT's restoration phase after 67
+iterations; restarted from its estimates with the states CVODES simulates there, it converged in 21 and the subset
+selection went on to ``r2``, ``I2`` and ``alpha_a``. Before, 6 of the sweep's 1000 fits failed so."""
+
+
+def _restart(
+    problem: _Problem, prior: ParameterSet, free: Sequence[str], theta: np.ndarray, releases: np.ndarray, restarts: list
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """A failed solve's restart: ``(theta, releases, states, where)`` from the next of ``restarts`` ("the stalled
+    estimates" with their releases, then "the prior" with the recorded ones; popped), and the states those give
+    (CVODES, :meth:`_Problem.guess`). Estimates that are not a valid device (a failed solve can leave them anywhere)
+    are passed over for the prior."""
+    start_from = restarts.pop(0)
+    if start_from == "the stalled estimates":
+        try:
+            return (
+                theta,
+                releases,
+                problem.guess(_fitted(prior, problem.values(theta, free), "fit"), releases),
+                start_from,
+            )
+        except ResultError:
+            if not restarts:
+                raise
+            start_from = restarts.pop(0)
+    releases = problem.recorded_releases()
+    return problem.theta0.copy(), releases, problem.guess(prior, releases), start_from
 
 
 BETTER_MINIMUM = 0.01

@@ -200,3 +200,73 @@ def test_a_scout_drops_a_parameter_only_from_an_iterate_near_its_minimum(short_p
     assert gated_solves[1][2] == "Solve_Succeeded"
     for a, b in zip(trusted.statistics.estimates, gated.statistics.estimates, strict=True):
         assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
+
+
+def _failing_solves(monkeypatch, failures: int, far: bool = False):
+    """Make the first ``failures`` solves report IPOPT's restoration failure (their iterates kept, or with ``far``
+    the first one's r2 moved past its plausible range); returns the list of each solve's scout flag."""
+    solve = _Problem.solve
+    calls: list[bool] = []
+
+    def failing(self, *args, **kwargs):
+        theta, releases, states, stats = solve(self, *args, **kwargs)
+        calls.append(kwargs.get("scout", False))
+        if len(calls) <= failures:
+            stats = {**stats, "success": False, "return_status": "Restoration_Failed"}
+            if far and len(calls) == 1:
+                theta = theta.copy()
+                theta[self.free.index("r2")] *= 100.0
+        return theta, releases, states, stats
+
+    monkeypatch.setattr(_Problem, "solve", failing)
+    return calls
+
+
+@pytest.mark.parametrize("far, start", [(False, "the stalled estimates"), (True, "the prior")])
+def test_a_solve_failed_in_ipopts_restoration_restarts_and_the_fit_ends_at_the_uninterrupted_minimum(
+    short_problem, uninterrupted, monkeypatch, far, start
+):
+    """The first solve reports Restoration_Failed: the fit restarts from its estimates (from the prior when those are
+    no device: r2 past its range), with the states CVODES simulates there, and ends where one uninterrupted solve
+    ends (to a thousandth of each standard error), saying it restarted."""
+    prior, record = short_problem
+    calls = _failing_solves(monkeypatch, 1, far)
+    fit = fit_pendulum(record, prior, candidates=FREE, uncertainty=None)
+    assert calls[:2] == [True, False], calls  # the scout failed; a full solve restarted
+    assert fit.convergence == f"converged from a restart at {start} (a solve had failed: IPOPT Restoration_Failed)"
+    for a, b in zip(fit.statistics.estimates, uninterrupted.statistics.estimates, strict=True):
+        assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
+
+
+def test_a_fit_whose_solves_keep_failing_in_restoration_fails_in_one_line_after_its_two_restarts(
+    short_problem, monkeypatch
+):
+    prior, record = short_problem
+    calls = _failing_solves(monkeypatch, 10)
+    with pytest.raises(ResultError, match=r"did not converge \(IPOPT: Restoration_Failed\)") as info:
+        fit_pendulum(record, prior, candidates=FREE, uncertainty=None)
+    assert len(calls) == 3 and "\n" not in str(info.value)  # the solve and its two restarts
+
+
+def test_the_sweep_subject_whose_solve_failed_in_restoration_now_reports_estimates_holding_its_truth():
+    """Subject 64 of seed 1: the full solve after its scout failed in IPOPT's restoration phase and the fit failed
+    (one of six in the 1000); it now restarts, and the truth lies inside the intervals of r2 and I2."""
+    subject = sample_population(PopulationSpec(subjects=65, seed=1))[64]
+    device = end_to_end.subject_device(subject)
+    truth, _ = end_to_end.true_leg(subject, 1)
+    true_params = ParameterSet(truth, subject.damper(), KneeMount(), source="true", device=device)
+    prior = ParameterSet(
+        device_leg(subject.height_m, subject.body_mass_kg, device),
+        subject.nominal_damper,
+        KneeMount(),
+        source="prior",
+        device=device,
+    )
+    record = end_to_end.pendulum_record(true_params, 0.01, end_to_end.true_leg_seed(1, 64, end_to_end.NOISE_STREAM))
+    fit = fit_pendulum(record, prior)
+    assert "Restoration_Failed" in fit.convergence, fit.convergence  # the case this test is for
+    true_values = truth.as_dict()
+    leg_estimates = [e for e in fit.statistics.estimates if e.name in ("r2", "I2")]
+    assert {e.name for e in leg_estimates} == {"r2", "I2"}
+    for e in leg_estimates:
+        assert e.low <= true_values[e.name] <= e.high, (e.name, e.low, true_values[e.name], e.high)
