@@ -316,8 +316,9 @@ def run(args) -> int:
     from ..parameters import load_parameters
     from ..population.engine import check_scheduler, check_workers
     from ..population.evaluate import nominal_context
-    from ..population.results import SAMPLE_FILE, TABLE_FILES
+    from ..population.results import FIGURES, SAMPLE_FILE, TABLE_FILES
     from ..population.sampling import MAX_SUBJECTS, PopulationSpec
+    from ..population.walk_results import WALK_FIGURES
     from . import figure_format, json_target
 
     # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
@@ -332,7 +333,10 @@ def run(args) -> int:
     if args.batch_size is not None:
         validate.integer("--batch-size", args.batch_size, minimum=1, maximum=MAX_SUBJECTS)
     out = validate.output_dir("--out", args.out)
-    validate.claim_files("--out", out, (*TABLE_FILES, SAMPLE_FILE, LOCK_FILE))  # no --json may be one of them
+    fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
+    figures = () if args.no_figures else tuple(f"{name}.{fmt}" for name in (WALK_FIGURES if args.walk else FIGURES))
+    # no --json may be one of the folder's files (a figure's name too: found only after the sweep otherwise)
+    validate.claim_files("--out", out, (*TABLE_FILES, SAMPLE_FILE, LOCK_FILE, *figures))
     try:
         check_folder_free(out)  # before the nominal designs; the lock itself is taken once they are done
     except FolderBusy as exc:
@@ -340,7 +344,6 @@ def run(args) -> int:
             f"--out {validate.quote(out)}: {exc.strerror}; wait for it to finish or give another --out"
         ) from None
     json_out = json_target(args.json)
-    fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
     parameters = load_parameters(args.params, device=args.device)
     if args.identify and parameters.device is None:  # a pendulum test is a test of a fitted prosthesis
         from ..parameters import device_preset

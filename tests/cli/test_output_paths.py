@@ -56,6 +56,8 @@ def test_two_outputs_on_one_path_are_refused_before_the_work(cli, record, tmp_pa
         (("sweep", "--subjects", "2"), ("--out", "summary.json")),
         (("sweep", "--walk", "--knee", "rotary", "--subjects", "2"), ("--out", "sample.csv")),
         (("sweep", "--subjects", "2"), ("--out", ".lock")),  # the folder's lock, which --json would replace
+        (("sweep", "--subjects", "2"), ("--out", "overshoot_hist.png")),  # a figure's
+        (("sweep", "--walk", "--subjects", "2", "--format", "svg"), ("--out", "stance_knee_hist.svg")),
     ],
 )
 def test_an_output_that_is_a_file_a_folder_option_writes_is_refused_before_the_work(cli, tmp_path, argv, inside):
