@@ -82,7 +82,13 @@ def test_a_fit_that_cannot_converge_after_its_restarts_fails_in_one_line(short_p
 def test_the_sweep_subject_whose_fit_stalled_at_the_kink_now_reports_estimates_holding_its_truth():
     """Subject 110 of seed 1: its first solve stops at the iteration limit where the hysteresis switches branch
     inside a sample interval; the fit now reports estimates, and the truth lies inside their intervals."""
-    subject = sample_population(PopulationSpec(subjects=111, seed=1))[110]
+    _assert_holds_its_truth(*_end_to_end_fit(110))
+
+
+def _end_to_end_fit(index: int):
+    """The end-to-end sweep's subject ``index`` of seed 1 (``sweep --redesign --identify``): its pendulum record's fit
+    from the nominal device, and its true leg."""
+    subject = sample_population(PopulationSpec(subjects=index + 1, seed=1))[index]
     device = end_to_end.subject_device(subject)
     truth, _ = end_to_end.true_leg(subject, 1)
     true_params = ParameterSet(truth, subject.damper(), KneeMount(), source="true", device=device)
@@ -93,8 +99,12 @@ def test_the_sweep_subject_whose_fit_stalled_at_the_kink_now_reports_estimates_h
         source="prior",
         device=device,
     )
-    record = end_to_end.pendulum_record(true_params, 0.01, end_to_end.true_leg_seed(1, 110, end_to_end.NOISE_STREAM))
-    fit = fit_pendulum(record, prior)
+    noise_seed = end_to_end.true_leg_seed(1, index, end_to_end.NOISE_STREAM)
+    return fit_pendulum(end_to_end.pendulum_record(true_params, 0.01, noise_seed), prior), truth
+
+
+def _assert_holds_its_truth(fit, truth) -> None:
+    """r2 and I2 identified, the true leg's values inside their intervals."""
     true_values = truth.as_dict()
     leg_estimates = [e for e in fit.statistics.estimates if e.name in ("r2", "I2")]
     assert {e.name for e in leg_estimates} == {"r2", "I2"}
@@ -251,22 +261,6 @@ def test_a_fit_whose_solves_keep_failing_in_restoration_fails_in_one_line_after_
 def test_the_sweep_subject_whose_solve_failed_in_restoration_now_reports_estimates_holding_its_truth():
     """Subject 64 of seed 1: the full solve after its scout failed in IPOPT's restoration phase and the fit failed
     (one of six in the 1000); it now restarts, and the truth lies inside the intervals of r2 and I2."""
-    subject = sample_population(PopulationSpec(subjects=65, seed=1))[64]
-    device = end_to_end.subject_device(subject)
-    truth, _ = end_to_end.true_leg(subject, 1)
-    true_params = ParameterSet(truth, subject.damper(), KneeMount(), source="true", device=device)
-    prior = ParameterSet(
-        device_leg(subject.height_m, subject.body_mass_kg, device),
-        subject.nominal_damper,
-        KneeMount(),
-        source="prior",
-        device=device,
-    )
-    record = end_to_end.pendulum_record(true_params, 0.01, end_to_end.true_leg_seed(1, 64, end_to_end.NOISE_STREAM))
-    fit = fit_pendulum(record, prior)
+    fit, truth = _end_to_end_fit(64)
     assert "Restoration_Failed" in fit.convergence, fit.convergence  # the case this test is for
-    true_values = truth.as_dict()
-    leg_estimates = [e for e in fit.statistics.estimates if e.name in ("r2", "I2")]
-    assert {e.name for e in leg_estimates} == {"r2", "I2"}
-    for e in leg_estimates:
-        assert e.low <= true_values[e.name] <= e.high, (e.name, e.low, true_values[e.name], e.high)
+    _assert_holds_its_truth(fit, truth)
