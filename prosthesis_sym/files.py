@@ -459,9 +459,8 @@ def write_atomic(path: str | Path, data: bytes | str, mode: int = 0o644, *, tran
         return given
     if pending is not None:
         if any(staged == target for _, staged in pending.renames):
-            # two outputs of one command that name one file (design --plot p --json p/step.png; the files a folder
-            # option names are claimed before the work): the second would replace the first unseen; the set fails
-            # and neither lands
+            # two outputs of one command that name one file, which the claims before the work (validate.claim_path,
+            # claim_files) did not catch: the second would replace the first unseen; the set fails and neither lands
             raise OutputError(errno.EEXIST, "written twice by this command (two of its outputs name it)", str(given))
         pending.folders.extend(_missing_parts(target.parent))
     target.parent.mkdir(parents=True, exist_ok=True)

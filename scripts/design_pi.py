@@ -44,6 +44,7 @@ from prosthesis_sym.cli import (
     OneLineParser,
     add_format_option,
     add_json_option,
+    claim_figures,
     emit_json,
     figure_format,
     json_target,
@@ -52,6 +53,7 @@ from prosthesis_sym.cli import (
     run_command,
 )
 from prosthesis_sym.cli.spec_options import add_spec_options, spec_from_args
+from prosthesis_sym.design.plots import DESIGN_FIGURE_FILES
 from prosthesis_sym.errors import InputError, ResultError
 from prosthesis_sym.parameters import load_parameters
 
@@ -117,6 +119,7 @@ def run(args) -> int:
     json_out = json_target(args.json)
     plot_dir = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     fmt = figure_format(args, plot_dir is not None)
+    claim_figures(plot_dir, DESIGN_FIGURE_FILES, fmt)
     params = load_parameters(args.params)
     leg = params.leg
     # A missing or invalid generated/ propagates: one line and exit status 1 (run_command).

@@ -115,6 +115,7 @@ __all__ = [
     "json_target",
     "emit_json",
     "report_written",
+    "claim_figures",
     "STDOUT",
     "LINEAR_ALGEBRA_THREADS",
     "one_linear_algebra_thread",
@@ -281,6 +282,18 @@ def json_target(value: str | None) -> Path | str | None:
     if value is None or value == STDOUT:
         return value
     return validate.output_file("--json", value)
+
+
+def claim_figures(plot, files, fmt: str) -> None:
+    """Claim, before the work, the figures the ``--plot`` folder ``plot`` will hold: ``files`` (each ``NAME.png``, as
+    the figure modules list them) in the format ``fmt``. No other output of the command may be one (``--json
+    p/step.png`` would be found only when both are written, after the work). Nothing without ``--plot`` (None)."""
+    from pathlib import Path
+
+    from ..validate import claim_files
+
+    if plot is not None:
+        claim_files("--plot", plot, [Path(name).with_suffix(f".{fmt}").name for name in files])
 
 
 def report_written(path, where: str | logging.Logger = "stderr") -> None:

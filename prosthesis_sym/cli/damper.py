@@ -82,7 +82,7 @@ def parse_voltages(text: str) -> tuple[float, ...]:
 def run_damper(args) -> int:
     from ..parameters import load_parameters
     from ..simulate.damper import check_cycles, check_drive, hysteresis_loops
-    from . import STDOUT, emit_json, figure_format, json_target, report_written
+    from . import STDOUT, claim_figures, emit_json, figure_format, json_target, report_written
 
     amplitude, frequency = check_drive(args.amplitude, args.frequency, names=("--amplitude", "--frequency"))
     voltages = parse_voltages(args.voltages)
@@ -90,6 +90,10 @@ def run_damper(args) -> int:
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
+    if plot is not None:
+        from ..simulate.damper_figures import FIGURE_FILES
+
+        claim_figures(plot, FIGURE_FILES, fmt)
     damper = load_parameters(args.params).damper
     for v in voltages:
         damper.check_voltage(v)

@@ -314,8 +314,9 @@ def run(args) -> int:
     from ..design.family import perturbed_family
     from ..design.loop import INTERSAMPLE_POINTS
     from ..design.patient_report import design_patient
+    from ..design.plots import PATIENT_FIGURE_FILES
     from ..simulate.leg import linear_model
-    from . import STDOUT, figure_format, json_target, report_written
+    from . import STDOUT, claim_figures, figure_format, json_target, report_written
 
     # Everything a user can get wrong is checked before anything is computed or written.
     spec = spec_from_args(args, MAX_SAMPLES)
@@ -329,6 +330,7 @@ def run(args) -> int:
         validate.claim_files("--c-out", c_out, (f"{CONTROLLER_BASENAME}.c", f"{CONTROLLER_BASENAME}.h"))
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
+    claim_figures(plot, PATIENT_FIGURE_FILES, fmt)
     json_path = None if json_out in (None, STDOUT) else json_out
     model = linear_model(params.leg, inputs="knee")
     run_loop = nonlinear_run(params.leg, INTERSAMPLE_POINTS)

@@ -104,12 +104,16 @@ def run_gait(args) -> int:
     from ..control.knee import SWING_SAMPLE_TIME, controller_config
     from ..parameters import load_parameters
     from ..simulate.swing import CONTROLLERS, check_cycles, compare_controllers
-    from . import STDOUT, emit_json, figure_format, json_target
+    from . import STDOUT, claim_figures, emit_json, figure_format, json_target
 
     cycles = check_cycles(args.cycles)
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
+    if plot is not None:
+        from ..simulate.swing_figures import FIGURE_FILES
+
+        claim_figures(plot, FIGURE_FILES, fmt)
     params = load_parameters(args.params, device=args.device)
     if params.leg.segments != 2:
         raise InputError(f"simulate gait needs the 2-segment leg, got {params.leg.segments} segments")

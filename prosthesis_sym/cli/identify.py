@@ -94,7 +94,7 @@ def _kind(path: str) -> str:
 def run_identify(args) -> int:
     from ..identify.output import fit_json, parameter_toml
     from ..identify.records import read_record
-    from . import STDOUT, emit_json, figure_format, json_target, report_written
+    from . import STDOUT, claim_figures, emit_json, figure_format, json_target, report_written
     from .experiments import prior_parameters
 
     out = validate.output_file("--out", args.out)
@@ -102,6 +102,10 @@ def run_identify(args) -> int:
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
     kind = _kind(args.record)
+    if plot is not None:
+        from ..identify.figures import BENCH_FIGURE_FILES, FIGURE_FILES
+
+        claim_figures(plot, BENCH_FIGURE_FILES if kind == "bench" else FIGURE_FILES, fmt)
     record = read_record(args.record, kind)
     prior = prior_parameters(args.params, args.height, args.mass)
     fit: PendulumFit | BenchFit

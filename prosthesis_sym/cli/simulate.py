@@ -71,7 +71,7 @@ def register(sub) -> None:
 def run_leg(args) -> int:
     from ..parameters import load_parameters
     from ..simulate.leg import simulate_free, simulate_rk4
-    from . import STDOUT, emit_json, figure_format, json_target
+    from . import STDOUT, claim_figures, emit_json, figure_format, json_target
 
     # Everything a user can get wrong is checked before the parameters are even loaded.
     for option, value in (("--theta1", args.theta1), ("--theta2", args.theta2)):
@@ -89,6 +89,10 @@ def run_leg(args) -> int:
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
+    if plot is not None:
+        from ..simulate.leg_figures import FIGURE_FILES
+
+        claim_figures(plot, FIGURE_FILES, fmt)
     leg = load_parameters(args.params, device=args.device).leg
     x0 = [args.theta1, 0.0, args.theta2, 0.0]
     if args.integrator == "cvodes":

@@ -190,7 +190,7 @@ def _lines(sizing) -> list[str]:
 def run_size_knee(args) -> int:
     from ..design.actuator import SizingCase, SizingGrid, size_knee
     from ..parameters import ROTARY_KNEE_PRESETS
-    from . import STDOUT, emit_json, figure_format, json_target, report_written
+    from . import STDOUT, claim_figures, emit_json, figure_format, json_target, report_written
 
     validate.one_of("--preset", args.preset, ROTARY_KNEE_PRESETS)
     grid = SizingGrid(
@@ -204,6 +204,10 @@ def run_size_knee(args) -> int:
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
+    if plot is not None:
+        from ..design.actuator_figures import FIGURE_FILES
+
+        claim_figures(plot, FIGURE_FILES, fmt)
     from ..design.actuator import grid_candidates
     from ..parameters import rotary_knee_preset
 

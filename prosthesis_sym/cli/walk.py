@@ -222,7 +222,7 @@ def run_walk(args) -> int:
         walk_metrics,
         walking_targets,
     )
-    from . import STDOUT, emit_json, figure_format, json_target
+    from . import STDOUT, claim_figures, emit_json, figure_format, json_target
     from .walk_target import check_controller_target, walk_on_target
 
     if getattr(args, "faults", False):
@@ -240,6 +240,10 @@ def run_walk(args) -> int:
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
+    if plot is not None:
+        from ..simulate.walk.figures import FAULT_FIGURE, FIGURE_FILES
+
+        claim_figures(plot, (*FIGURE_FILES, FAULT_FIGURE), fmt)
     params, config = _subject(args)
     controllers = _ORDER if args.controller == "all" else (args.controller,)
     device = walk_on_target(params, target, strides, args.cadence, wearer, fault_at, config) if target else None

@@ -27,6 +27,11 @@ from ..formatting import label_number
 from .margins import Crossovers, loop_crossovers, loop_response, nyquist_count
 from .rootlocus import desired_pole
 
+DESIGN_FIGURE_FILES = ("rootlocus.png", "step.png", "disturbance.png", "bode.png", "nyquist.png")
+"""The files :func:`write_all` writes (``scripts/design_pi.py --plot``), in the format asked for."""
+PATIENT_FIGURE_FILES = ("rootlocus.png", "step.png", "bode.png", "nyquist.png")
+"""The files :func:`write_patient` writes (``prosthesis-sym design --plot``), in the format asked for."""
+
 __all__ = ["write_all", "write_patient", "bode_figure", "nyquist_figure", "NYQUIST_RADIUS"]
 
 NYQUIST_RADIUS = 2.5

@@ -71,6 +71,60 @@ def test_an_output_that_is_a_file_a_folder_option_writes_is_refused_before_the_w
     assert not folder.exists()
 
 
+@pytest.mark.parametrize(
+    "argv, figure",
+    [
+        (("design", "--height", "1.7", "--mass", "70"), "step.png"),
+        (("design", "--height", "1.7", "--mass", "70", "--format", "svg"), "bode.svg"),
+        (("simulate", "walk", "--controller", "semi-active"), "walk_fault.png"),
+        (("simulate", "leg", "--duration", "0.1"), "leg_knee_angle.png"),
+        (("simulate", "gait"), "gait_torque.png"),
+        (("damper",), "damper_force_time.png"),
+        (("size-knee",), "sizing.png"),
+    ],
+)
+def test_an_output_that_is_one_of_the_plot_folders_figures_is_refused_before_the_work(cli, tmp_path, argv, figure):
+    # issue: `design --plot p --json p/step.png` failed after the work (exit 1): the figures' names are claimed too
+    folder = tmp_path / "plots"
+    result = cli(*argv, "--plot", str(folder), "--json", str(folder / figure))
+    assert result.code == 2 and len(result.err_lines) == 1, result.err
+    assert "--plot" in result.err and "is also --json's output file; give each output its own path" in result.err
+    assert not folder.exists()
+
+
+def test_identify_claims_the_figure_of_its_record_kind(cli, record, tmp_path):
+    folder = tmp_path / "plots"
+    argv = ("identify", str(record), "--out", str(tmp_path / "fit.toml"), "--plot", str(folder))
+    result = cli(*argv, "--json", str(folder / "identify_pendulum_fit.png"))
+    assert result.code == 2 and "is also --json's output file" in result.err, result.err
+    assert not folder.exists() and not (tmp_path / "fit.toml").exists()
+
+
+def test_the_design_figures_claimed_are_the_figures_written(cli, tmp_path):
+    """The design figures' names are listed beside their writers (design/plots.py): what each program writes is
+    what it claims, so that the refusal above can neither miss one nor refuse a name no figure has."""
+    import subprocess
+    import sys
+
+    from prosthesis_sym.design.plots import DESIGN_FIGURE_FILES, PATIENT_FIGURE_FILES
+    from prosthesis_sym.runtime.functions import PROJECT_ROOT
+
+    assert cli("design", "--height", "1.7", "--mass", "70", "--plot", str(tmp_path / "d"), "--format", "pdf").code == 0
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == sorted(
+        name.replace(".png", ".pdf") for name in PATIENT_FIGURE_FILES
+    )
+    script = PROJECT_ROOT / "scripts" / "design_pi.py"
+    proc = subprocess.run([sys.executable, str(script), "--plot", str(tmp_path / "p")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == sorted(DESIGN_FIGURE_FILES)
+    proc = subprocess.run(
+        [sys.executable, str(script), "--plot", str(tmp_path / "q"), "--json", str(tmp_path / "q" / "bode.png")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "is also --json's output file" in proc.stderr, proc.stderr
+
+
 def test_two_writes_of_one_file_in_one_set_fail_and_neither_lands(tmp_path):
     # the writer's own guard, behind the claims: a set that writes one file twice fails whole
     from prosthesis_sym.files import OutputError, write_atomic
