@@ -284,16 +284,16 @@ def json_target(value: str | None) -> Path | str | None:
     return validate.output_file("--json", value)
 
 
-def claim_figures(plot, files, fmt: str) -> None:
-    """Claim, before the work, the figures the ``--plot`` folder ``plot`` will hold: ``files`` (each ``NAME.png``, as
-    the figure modules list them) in the format ``fmt``. No other output of the command may be one (``--json
-    p/step.png`` would be found only when both are written, after the work). Nothing without ``--plot`` (None)."""
-    from pathlib import Path
-
+def claim_figures(plot, files, fmt: str, option: str = "--plot") -> None:
+    """Claim, before the work, the figures the folder ``plot`` of ``option`` will hold: ``files`` (each ``NAME.png``
+    or ``NAME``, as the figure modules list them) under the names :func:`prosthesis_sym.figures.save_figure` gives
+    them in the format ``fmt``. No other output of the command may be one (``--json p/step.png`` would be found
+    only when both are written, after the work). Nothing without the folder (None)."""
+    from ..figures import figure_path
     from ..validate import claim_files
 
     if plot is not None:
-        claim_files("--plot", plot, [Path(name).with_suffix(f".{fmt}").name for name in files])
+        claim_files(option, plot, [figure_path(f"{Path(name).stem}.png", fmt).name for name in files])
 
 
 def report_written(path, where: str | logging.Logger = "stderr") -> None:

@@ -319,7 +319,7 @@ def run(args) -> int:
     from ..population.results import FIGURES, SAMPLE_FILE, TABLE_FILES
     from ..population.sampling import MAX_SUBJECTS, PopulationSpec
     from ..population.walk_results import WALK_FIGURES
-    from . import figure_format, json_target
+    from . import claim_figures, figure_format, json_target
 
     # Everything a user can get wrong is checked before a cluster starts: the options, the parameter file.
     if args.walk:
@@ -334,9 +334,10 @@ def run(args) -> int:
         validate.integer("--batch-size", args.batch_size, minimum=1, maximum=MAX_SUBJECTS)
     out = validate.output_dir("--out", args.out)
     fmt = figure_format(args, not args.no_figures, why_not="and --no-figures contradict each other: drop one")
-    figures = () if args.no_figures else tuple(f"{name}.{fmt}" for name in (WALK_FIGURES if args.walk else FIGURES))
     # no --json may be one of the folder's files (a figure's name too: found only after the sweep otherwise)
-    validate.claim_files("--out", out, (*TABLE_FILES, SAMPLE_FILE, LOCK_FILE, *figures))
+    validate.claim_files("--out", out, (*TABLE_FILES, SAMPLE_FILE, LOCK_FILE))
+    if not args.no_figures:
+        claim_figures(out, WALK_FIGURES if args.walk else FIGURES, fmt, "--out")
     try:
         check_folder_free(out)  # before the nominal designs; the lock itself is taken once they are done
     except FolderBusy as exc:

@@ -818,10 +818,7 @@ def fit_pendulum(
                             "restarts: its estimates are not reported (a prior far from the device: --params, "
                             "--height, --mass)"
                         )
-                    start_from = restarts.pop(0)
-                    if start_from == "the prior":  # every candidate at its prior value: the prior itself
-                        theta, at = problem.theta0.copy(), prior
-                    states = problem.guess(at, releases)
+                    theta, releases, states, start_from = _restart(problem, prior, free, theta, releases, restarts)
                     convergence = (
                         f"converged from a restart at {start_from} (a solve had stopped at {MAX_ITERATIONS} iterations)"
                     )
@@ -902,8 +899,9 @@ selection went on to ``r2``, ``I2`` and ``alpha_a``. Before, 6 of the sweep's 10
 def _restart(
     problem: _Problem, prior: ParameterSet, free: Sequence[str], theta: np.ndarray, releases: np.ndarray, restarts: list
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """A failed solve's restart: ``(theta, releases, states, where)`` from the next of ``restarts`` ("the stalled
-    estimates" with their releases, then "the prior" with the recorded ones; popped), and the states those give
+    """The restart of a solve that failed (:data:`RESTARTED_STATUSES`) or stalled away from a minimum:
+    ``(theta, releases, states, where)`` from the next of ``restarts`` ("the stalled estimates" with their
+    releases, then "the prior" with the recorded ones, the prior itself; popped), and the states those give
     (CVODES, :meth:`_Problem.guess`). Estimates that are not a valid device (a failed solve can leave them anywhere)
     are passed over for the prior."""
     start_from = restarts.pop(0)
