@@ -98,14 +98,30 @@ fraction of the residuals' norm: the iterate is the model's solution, not an art
 (at the stalled estimates of three end-to-end fits that were not at a minimum, the simulated record's RMS residual
 was 3.0 to 3.3 times the collocation's)."""
 
-SCOUT_ITERATIONS = 20
+SCOUT_ITERATIONS = 10
 """IPOPT iterations of a subset's first solve (:func:`fit_pendulum`). A solve with a parameter the record does not
 determine crawls along it (subject 1 of the end-to-end sweep, every candidate free: 89 iterations, the residual
-sum of squares falling by 0.05 of the residual variance after the 10th); the covariance at the 20th iterate, when
-that iterate is near its minimum (:data:`SCOUT_STEP`), already names that parameter, which the subset selection
-drops. When the scout's iterate is not near its minimum, when its collocation Jacobian is singular there (no
-covariance), or when every parameter is identifiable there, a full solve of up to :data:`MAX_ITERATIONS` starts
-from it (a fresh IPOPT run: its barrier and multipliers start again), so a subset may take 20 + 100 iterations."""
+sum of squares falling by 0.05 of the residual variance after the 10th); the covariance at the 10th iterate, when
+that iterate is near its minimum (:data:`SCOUT_STEP`) or the parameter's interval is beyond doubt
+(:data:`DECISIVE_HALF_WIDTH`), already names that parameter, which the subset selection drops. When the scout's
+iterate is at a minimum (:func:`_stalled_at_minimum`) with every parameter identifiable, it is the fit's end.
+When it is not near its minimum, when its collocation Jacobian is singular there (no covariance), or when every
+parameter is identifiable there but the iterate is not yet at a minimum, a full solve of up to
+:data:`MAX_ITERATIONS` starts from it (a fresh IPOPT run: its barrier and multipliers start again), so a subset may
+take 10 + 100 iterations. 20 until the scouts were shortened; on subjects 0 to 39 of the end-to-end sweep the
+shorter scouts, with the two rules that judge them, took 2.2 times less CPU (docs/identify.md)."""
+
+PROFILE_ITERATIONS = 20
+"""IPOPT iterations of a profile likelihood's refit (:func:`_profiled`)."""
+
+DECISIVE_HALF_WIDTH = 50.0
+"""A scout's iterate that is not near its minimum (:data:`SCOUT_STEP`) still drops its worst parameter when that
+one's 95 % interval (the noise's) is wider than this many times its scale, +-5000 %: 100 times the widest an
+identifiable one may be (:data:`~prosthesis_sym.identify.statistics.MAX_RELATIVE_HALF_WIDTH`). No step of the
+iterate toward its minimum narrows an interval a hundredfold: at the scouts of subjects 0 to 39 of the end-to-end
+sweep the parameter so dropped was ``c0b`` every time (+-1950 % to +-8e7 %), which every converged solve of theirs
+called poorly identifiable too, and the widest interval the rule left alone was +-954 % (``alpha_b``). The scouts
+it failed before this rule went on as full solves of up to 100 iterations, most of a fit's time."""
 
 SCOUT_STEP = 1.0
 """A scout's iterate is judged only when the Gauss-Newton step from it moves every estimate and release by at most
@@ -507,10 +523,14 @@ class _Problem:
             ["triu_hess_gamma_x_x"],
         )
         self.hess_lag = hess_lag
-        self.solver, self.scout = (
-            self._ipopt(x, f, g, hess_lag, jac_g, iterations)
-            for iterations in (MAX_ITERATIONS, min(SCOUT_ITERATIONS, MAX_ITERATIONS))
-        )
+        self._nlp = (x, f, g, hess_lag, jac_g)
+        self._solvers: dict[int, ca.Function] = {}
+
+    def _solver(self, iterations: int) -> ca.Function:
+        """IPOPT stopping after ``iterations`` (built on first use: the profile's refits have their own limit)."""
+        if iterations not in self._solvers:
+            self._solvers[iterations] = self._ipopt(*self._nlp, iterations)
+        return self._solvers[iterations]
 
     @staticmethod
     def _ipopt(x, f, g, hess_lag, jac_g, iterations: int):
@@ -569,15 +589,18 @@ class _Problem:
         states0: np.ndarray,
         fixed: Sequence[str] = (),
         scout: bool = False,
+        iterations: int | None = None,
     ):
-        """IPOPT from the given start, the parameters ``fixed`` held at ``theta0``, for at most
-        :data:`MAX_ITERATIONS` (``scout``: :data:`SCOUT_ITERATIONS`) iterations; (theta, releases, states, stats)."""
+        """IPOPT from the given start, the parameters ``fixed`` held at ``theta0``, for at most ``iterations``
+        (by default :data:`MAX_ITERATIONS`; ``scout``: :data:`SCOUT_ITERATIONS`); (theta, releases, states, stats)."""
         w0 = np.concatenate([theta0, release0, states0])
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         for name in fixed:
             i = self.free.index(name)
             lbx[i] = ubx[i] = theta0[i]
-        solver = self.scout if scout else self.solver
+        if iterations is None:
+            iterations = min(SCOUT_ITERATIONS, MAX_ITERATIONS) if scout else MAX_ITERATIONS
+        solver = self._solver(iterations)
         out = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
         w = np.array(out["x"]).ravel()
         k, r = len(self.free), len(self.record.runs)
@@ -668,8 +691,10 @@ def fit_pendulum(
 
     Each subset's first solve is a scout of at most :data:`SCOUT_ITERATIONS`: judged at its last iterate when that
     is within :data:`SCOUT_STEP` of the noise's standard errors of its minimum, it drops the parameter it shows to be
-    poorly identifiable; otherwise (all identifiable there, or a singular collocation Jacobian) a full solve starts
-    from that iterate. A full solve that stops at the iteration limit: one that leaves a parameter poorly
+    poorly identifiable, or, all identifiable there and the iterate at a minimum (:func:`_stalled_at_minimum`), ends
+    the fit; farther, it drops a parameter only when its interval is wider than :data:`DECISIVE_HALF_WIDTH`;
+    otherwise (all identifiable there but not yet at a minimum, not near its minimum, or a singular collocation
+    Jacobian) a full solve starts from that iterate. A full solve that stops at the iteration limit: one that leaves a parameter poorly
     identifiable drops it, as any solve does; the last one (every free parameter identifiable) is accepted when
     :func:`_stalled_at_minimum` shows its iterate to be a minimum (the hysteresis's kink inside a sample interval
     stalls IPOPT there), and otherwise restarts, from the stalled estimates and then from the prior, each from the
@@ -779,6 +804,20 @@ def fit_pendulum(
             and not converged
             and not _gauss_newton_moves(residuals, jacobian[:, columns], statistics) <= SCOUT_STEP
         ):
+            decisive = statistics.worst_unidentifiable(free)
+            if decisive is not None and decisive.relative_half_width > DECISIVE_HALF_WIDTH:
+                # an interval no step toward the minimum narrows enough: dropped, and the next subset starts from
+                # the prior (the iterate's other estimates lean on the dropped one's value, far from its minimum)
+                flagged.append(decisive)
+                free.remove(decisive.name)
+                theta, releases = problem.theta0.copy(), problem.recorded_releases()
+                states = problem.guess(prior, releases)
+                log.info(
+                    "pendulum fit: %s poorly identifiable at a scout (%s); refitting without it",
+                    decisive.name,
+                    decisive.reason,
+                )
+                continue
             scouting = False  # a scout's iterate more than a standard error from its minimum: a full solve from it
             continue
         if uncertainty is not None:  # judged with what the fixed parameters leave unknown
@@ -799,6 +838,23 @@ def fit_pendulum(
         if worst is None:
             if not converged:
                 if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
+                    at = _fitted(prior, problem.values(theta, free), "fit")
+                    ended = _stalled_at_minimum(
+                        problem,
+                        at,
+                        theta,
+                        releases,
+                        residuals,
+                        jacobian[:, columns],
+                        noise_statistics,
+                        SCOUT_ITERATIONS,
+                    )
+                    if ended is not None:  # at a minimum already: the fit's end, as a stalled full solve's
+                        convergence = ended
+                        if not profile:
+                            break
+                        scouting = False  # the profile's refits start from a full solve's optimum
+                        continue
                     scouting = False
                     continue
                 at = _fitted(prior, problem.values(theta, free), "fit")
@@ -952,7 +1008,7 @@ def _profiled(
     A refit holds the parameter at ``v`` and refits every other free parameter and the releases (IPOPT, every
     state free) from the quadratic model's conditional optimum ``z + C e_i (v - theta_i) / sigma_i^2``, ``C`` the
     noise's covariance, and the collocation states of the ``optimum`` (scaled parameters, releases [rad],
-    states), in at most :data:`SCOUT_ITERATIONS` IPOPT iterations: from there a refit converges in 6 to 8 on
+    states), in at most :data:`PROFILE_ITERATIONS` IPOPT iterations: from there a refit converges in 6 to 8 on
     the default record, and one that does not stalls (at the hysteresis's kink: 100 iterations to the limit on
     two refits of seed 19, 4 s each). A refit IPOPT does not solve within them leaves that end the Gauss-Newton
     one. The profile is the noise's likelihood, given the fixed parameters' values. Where the intervals carry
@@ -989,7 +1045,9 @@ def _profiled(
         held[columns] += step[: len(free)]
         held = np.clip(held, problem.lbx[: len(candidates)], problem.ubx[: len(candidates)])
         held[i] = v / problem.scale[i]
-        t, r0, w, stats = problem.solve(held, releases + step[len(free) :], states, [*fixed, candidates[i]], scout=True)
+        t, r0, w, stats = problem.solve(
+            held, releases + step[len(free) :], states, [*fixed, candidates[i]], iterations=PROFILE_ITERATIONS
+        )
         if not stats.get("success", False):
             return math.nan
         r = np.array(problem.residuals(np.concatenate([t, r0, w]))[0]).ravel()
@@ -1038,9 +1096,10 @@ def _stalled_at_minimum(
     residuals: np.ndarray,
     jacobian: np.ndarray,
     statistics: FitStatistics,
+    iterations: int = MAX_ITERATIONS,
 ) -> str | None:
-    """Whether a solve stopped at the iteration limit is at a minimum of the least squares, and how it was judged
-    (None: it is not).
+    """Whether a solve stopped at its iteration limit (``iterations``: a full solve's, or a scout's) is at a
+    minimum of the least squares, and how it was judged (None: it is not).
 
     Two checks of the iterate, both outside the collocation whose kink stalls IPOPT: CVODES simulates each run at
     the estimates ``params`` from the fitted releases, and its knee angle must differ from the collocation's by at
@@ -1061,7 +1120,7 @@ def _stalled_at_minimum(
     if disagreement > STALL_AGREEMENT or not moved <= STALL_STEP:
         return None
     return (
-        f"stopped at {MAX_ITERATIONS} IPOPT iterations at a minimum: the Gauss-Newton step from it moves each "
+        f"stopped at {iterations} IPOPT iterations at a minimum: the Gauss-Newton step from it moves each "
         f"estimate by at most {moved:.2g} of its standard error, and the simulated record agrees with the fitted one "
         f"to {disagreement:.1g} of the residuals"
     )

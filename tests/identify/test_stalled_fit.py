@@ -152,10 +152,10 @@ def test_a_scout_stopped_early_hands_its_iterate_to_a_full_solve_that_ends_at_th
     short_problem, uninterrupted, monkeypatch, step, judged
 ):
     """A scout stopped after 2 iterations, whichever way its iterate is judged (SCOUT_STEP 0: never near its minimum;
-    inf: always, and every parameter of FREE identifiable), is followed by one full solve, and the fit ends where one
-    uninterrupted solve ends (to a thousandth of each standard error)."""
+    inf: always, and every parameter of FREE identifiable, but not at a minimum: STALL_STEP 0), is followed by one
+    full solve, and the fit ends where one uninterrupted solve ends (to a thousandth of each standard error)."""
     prior, record = short_problem
-    fit, solves = _recorded_fit(record, prior, monkeypatch, SCOUT_ITERATIONS=2, SCOUT_STEP=step)
+    fit, solves = _recorded_fit(record, prior, monkeypatch, SCOUT_ITERATIONS=2, SCOUT_STEP=step, STALL_STEP=0.0)
     assert solves[0] == (True, 2, "Maximum_Iterations_Exceeded"), judged
     assert [scout for scout, _, _ in solves[1:]] == [False] and solves[1][2] == "Solve_Succeeded", solves
     assert fit.convergence == "converged" and fit.iterations == 2 + solves[1][1]
@@ -196,20 +196,65 @@ def test_a_scout_whose_collocation_jacobian_is_singular_hands_its_iterate_to_a_f
 
 def test_a_scout_drops_a_parameter_only_from_an_iterate_near_its_minimum(short_problem, monkeypatch):
     """With c0b a candidate too (a pendulum record never determines it): a scout trusted at any iterate (SCOUT_STEP
-    inf) drops it right after its 2 iterations; one never trusted (SCOUT_STEP 0) hands its iterate to a full solve,
-    which converges before c0b is dropped. Both end with c0b dropped and at the same estimates."""
+    inf) drops it right after its 2 iterations; one never trusted (SCOUT_STEP 0, and no interval wide enough to be
+    beyond doubt: DECISIVE_HALF_WIDTH inf) hands its iterate to a full solve, which converges before c0b is dropped.
+    Both end with c0b dropped and at the same estimates."""
     prior, record = short_problem
     candidates = (*FREE, "c0b")
     trusted, trusted_solves = _recorded_fit(
         record, prior, monkeypatch, candidates, SCOUT_ITERATIONS=2, SCOUT_STEP=math.inf
     )
-    gated, gated_solves = _recorded_fit(record, prior, monkeypatch, candidates, SCOUT_ITERATIONS=2, SCOUT_STEP=0.0)
+    gated, gated_solves = _recorded_fit(
+        record, prior, monkeypatch, candidates, SCOUT_ITERATIONS=2, SCOUT_STEP=0.0, DECISIVE_HALF_WIDTH=math.inf
+    )
     assert [e.name for e in trusted.poorly_identifiable] == [e.name for e in gated.poorly_identifiable] == ["c0b"]
     assert [scout for scout, _, _ in trusted_solves[:2]] == [True, True], trusted_solves  # dropped at the scout
     assert [scout for scout, _, _ in gated_solves[:3]] == [True, False, True], gated_solves  # after a full solve
     assert gated_solves[1][2] == "Solve_Succeeded"
     for a, b in zip(trusted.statistics.estimates, gated.statistics.estimates, strict=True):
         assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
+
+
+def test_a_scout_far_from_its_minimum_drops_a_parameter_whose_interval_is_beyond_doubt(short_problem, monkeypatch):
+    """A scout never near its minimum (SCOUT_STEP 0) still drops c0b right after its 2 iterations: its interval there
+    is wider than DECISIVE_HALF_WIDTH times its scale. The fit ends where the gated one (a full solve before the
+    drop) ends. With the limit above that width, the scout hands its iterate to a full solve instead."""
+    prior, record = short_problem
+    candidates = (*FREE, "c0b")
+    decisive, solves = _recorded_fit(record, prior, monkeypatch, candidates, SCOUT_ITERATIONS=2, SCOUT_STEP=0.0)
+    assert [scout for scout, _, _ in solves[:2]] == [True, True], solves  # dropped at the scout
+    (dropped,) = decisive.poorly_identifiable
+    assert dropped.name == "c0b" and dropped.relative_half_width > pendulum.DECISIVE_HALF_WIDTH
+    _, above = _recorded_fit(
+        record,
+        prior,
+        monkeypatch,
+        candidates,
+        SCOUT_ITERATIONS=2,
+        SCOUT_STEP=0.0,
+        DECISIVE_HALF_WIDTH=2 * dropped.relative_half_width,
+    )
+    assert above[1][0] is False, above  # a full solve, not a scout's drop
+    gated, _ = _recorded_fit(
+        record, prior, monkeypatch, candidates, SCOUT_ITERATIONS=2, SCOUT_STEP=0.0, DECISIVE_HALF_WIDTH=math.inf
+    )
+    for a, b in zip(decisive.statistics.estimates, gated.statistics.estimates, strict=True):
+        assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
+
+
+def test_a_scout_stopped_at_a_minimum_with_every_parameter_identifiable_ends_the_fit(
+    short_problem, uninterrupted, monkeypatch
+):
+    """A scout one iteration short of the uninterrupted solve's convergence is at its minimum (the Gauss-Newton step
+    within STALL_STEP of each standard error, the simulated record agreeing): no full solve follows, the fit says
+    how it ended, and its estimates lie within STALL_STEP standard errors of the uninterrupted ones."""
+    prior, record = short_problem
+    short = uninterrupted.iterations - 1
+    fit, solves = _recorded_fit(record, prior, monkeypatch, SCOUT_ITERATIONS=short)
+    assert solves == [(True, short, "Maximum_Iterations_Exceeded")], solves
+    assert fit.convergence.startswith(f"stopped at {short} IPOPT iterations at a minimum"), fit.convergence
+    for a, b in zip(fit.statistics.estimates, uninterrupted.statistics.estimates, strict=True):
+        assert abs(a.value - b.value) <= pendulum.STALL_STEP * b.std, (a.name, a.value, b.value, b.std)
 
 
 def _failing_solves(monkeypatch, failures: int, far: bool = False):
@@ -259,8 +304,10 @@ def test_a_fit_whose_solves_keep_failing_in_restoration_fails_in_one_line_after_
 
 
 def test_the_sweep_subject_whose_solve_failed_in_restoration_now_reports_estimates_holding_its_truth():
-    """Subject 64 of seed 1: the full solve after its scout failed in IPOPT's restoration phase and the fit failed
-    (one of six in the 1000); it now restarts, and the truth lies inside the intervals of r2 and I2."""
+    """Subject 64 of seed 1: the full solve after its scout, every candidate free, failed in IPOPT's restoration
+    phase and the fit failed (one of six in the 1000); then it restarted. Since a scout drops a parameter whose
+    interval is beyond doubt (DECISIVE_HALF_WIDTH) that full solve is not run at all (the restart is tested above,
+    on solves made to fail); the fit converges, and the truth lies inside the intervals of r2 and I2."""
     fit, truth = _end_to_end_fit(64)
-    assert "Restoration_Failed" in fit.convergence, fit.convergence  # the case this test is for
+    assert fit.convergence == "converged", fit.convergence
     _assert_holds_its_truth(fit, truth)
