@@ -808,6 +808,7 @@ def fit_pendulum(
             if decisive is not None and decisive.relative_half_width > DECISIVE_HALF_WIDTH:
                 # an interval no step toward the minimum narrows enough: dropped, and the next subset starts from
                 # the prior (the iterate's other estimates lean on the dropped one's value, far from its minimum)
+                decisive = dataclasses.replace(decisive, reason=f"{decisive.reason}, at a scout's iterate")
                 flagged.append(decisive)
                 free.remove(decisive.name)
                 theta, releases = problem.theta0.copy(), problem.recorded_releases()
