@@ -109,7 +109,7 @@ When it is not near its minimum, when its collocation Jacobian is singular there
 parameter is identifiable there but the iterate is not yet at a minimum, a full solve of up to
 :data:`MAX_ITERATIONS` starts from it (a fresh IPOPT run: its barrier and multipliers start again), so a subset may
 take 10 + 100 iterations. 20 until the scouts were shortened; on subjects 0 to 39 of the end-to-end sweep the
-shorter scouts, with the two rules that judge them, took 2.2 times less CPU (docs/identify.md)."""
+shorter scouts, with the two rules that judge them, took 1.9 times less CPU (docs/identify.md)."""
 
 PROFILE_ITERATIONS = 20
 """IPOPT iterations of a profile likelihood's refit (:func:`_profiled`)."""
@@ -120,8 +120,9 @@ one's 95 % interval (the noise's) is wider than this many times its scale, +-500
 identifiable one may be (:data:`~prosthesis_sym.identify.statistics.MAX_RELATIVE_HALF_WIDTH`). No step of the
 iterate toward its minimum narrows an interval a hundredfold: at the scouts of subjects 0 to 39 of the end-to-end
 sweep the parameter so dropped was ``c0b`` every time (+-1950 % to +-8e7 %), which every converged solve of theirs
-called poorly identifiable too, and the widest interval the rule left alone was +-954 % (``alpha_b``). The scouts
-it failed before this rule went on as full solves of up to 100 iterations, most of a fit's time."""
+called poorly identifiable too, and the widest interval the rule left alone was +-954 % (``alpha_b``). Before
+this rule such scouts went on as full solves of up to 100 iterations, most of a fit's time. Judged on the noise's
+interval (a consider covariance only widens it), which is the reason the dropped estimate carries."""
 
 SCOUT_STEP = 1.0
 """A scout's iterate is judged only when the Gauss-Newton step from it moves every estimate and release by at most
@@ -690,17 +691,19 @@ def fit_pendulum(
     is fixed at its prior value (and its own uncertainty considered) like one the noise leaves undetermined.
 
     Each subset's first solve is a scout of at most :data:`SCOUT_ITERATIONS`: judged at its last iterate when that
-    is within :data:`SCOUT_STEP` of the noise's standard errors of its minimum, it drops the parameter it shows to be
-    poorly identifiable, or, all identifiable there and the iterate at a minimum (:func:`_stalled_at_minimum`), ends
-    the fit; farther, it drops a parameter only when its interval is wider than :data:`DECISIVE_HALF_WIDTH`;
+    is within :data:`SCOUT_STEP` of the noise's standard errors of its minimum, it drops the parameter it shows to
+    be poorly identifiable, or, all identifiable there and the iterate at a minimum (:func:`_stalled_at_minimum`),
+    ends the fit (not with ``profile``, whose refits start from a converged optimum: its estimates may then differ
+    from the plain fit's by up to :data:`STALL_STEP` of their standard errors); farther, it drops a parameter only
+    when its interval is wider than :data:`DECISIVE_HALF_WIDTH`, and the next subset starts from the prior;
     otherwise (all identifiable there but not yet at a minimum, not near its minimum, or a singular collocation
-    Jacobian) a full solve starts from that iterate. A full solve that stops at the iteration limit: one that leaves a parameter poorly
-    identifiable drops it, as any solve does; the last one (every free parameter identifiable) is accepted when
-    :func:`_stalled_at_minimum` shows its iterate to be a minimum (the hysteresis's kink inside a sample interval
-    stalls IPOPT there), and otherwise restarts, from the stalled estimates and then from the prior, each from the
-    release CVODES simulates at those parameters; still stalled, the fit fails (ResultError). A solve that fails in
-    IPOPT's restoration phase (:data:`RESTARTED_STATUSES`) restarts the same way, from its estimates and then from
-    the prior (the two restarts are one budget). :attr:`PendulumFit.convergence` says which.
+    Jacobian) a full solve starts from that iterate. A full solve that stops at the iteration limit: one that leaves
+    a parameter poorly identifiable drops it, as any solve does; the last one (every free parameter identifiable) is
+    accepted when :func:`_stalled_at_minimum` shows its iterate to be a minimum (the hysteresis's kink inside a
+    sample interval stalls IPOPT there), and otherwise restarts, from the stalled estimates and then from the prior,
+    each from the release CVODES simulates at those parameters; still stalled, the fit fails (ResultError). A solve
+    that fails in IPOPT's restoration phase (:data:`RESTARTED_STATUSES`) restarts the same way, from its estimates
+    and then from the prior (the two restarts are one budget). :attr:`PendulumFit.convergence` says which.
 
     Parameters
     ----------
@@ -811,8 +814,9 @@ def fit_pendulum(
                 decisive = dataclasses.replace(decisive, reason=f"{decisive.reason}, at a scout's iterate")
                 flagged.append(decisive)
                 free.remove(decisive.name)
-                theta, releases = problem.theta0.copy(), problem.recorded_releases()
-                states = problem.guess(prior, releases)
+                if not free:
+                    raise ResultError("no parameter is identifiable from this pendulum record")
+                theta, releases, states = problem.theta0.copy(), problem.recorded_releases(), problem.states_guess
                 log.info(
                     "pendulum fit: %s poorly identifiable at a scout (%s); refitting without it",
                     decisive.name,
@@ -839,23 +843,21 @@ def fit_pendulum(
         if worst is None:
             if not converged:
                 if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
-                    at = _fitted(prior, problem.values(theta, free), "fit")
-                    ended = _stalled_at_minimum(
-                        problem,
-                        at,
-                        theta,
-                        releases,
-                        residuals,
-                        jacobian[:, columns],
-                        noise_statistics,
-                        SCOUT_ITERATIONS,
-                    )
-                    if ended is not None:  # at a minimum already: the fit's end, as a stalled full solve's
-                        convergence = ended
-                        if not profile:
+                    if not profile:  # unless the scout is at a minimum (the profile's refits need an optimum)
+                        ended = _stalled_at_minimum(
+                            problem,
+                            _fitted(prior, problem.values(theta, free), "fit"),
+                            theta,
+                            releases,
+                            residuals,
+                            jacobian[:, columns],
+                            noise_statistics,
+                            int(stats.get("iter_count", 0)),
+                            scout=True,
+                        )
+                        if ended is not None:  # the fit's end, as a stalled full solve's
+                            convergence = ended
                             break
-                        scouting = False  # the profile's refits start from a full solve's optimum
-                        continue
                     scouting = False
                     continue
                 at = _fitted(prior, problem.values(theta, free), "fit")
@@ -867,6 +869,7 @@ def fit_pendulum(
                     residuals,
                     jacobian[:, columns],
                     noise_statistics,
+                    int(stats.get("iter_count", 0)),
                 )
                 if stalled is None:
                     if not restarts:
@@ -950,7 +953,9 @@ RESTARTED_STATUSES = ("Restoration_Failed",)
 two a fit has, shared with the solves stopped at the iteration limit). Subject 64 of the end-to-end sweep (seed 1):
 the full solve from its scout's iterate, every candidate free, failed in IPOPT's restoration phase after 67
 iterations; restarted from its estimates with the states CVODES simulates there, it converged in 21 and the subset
-selection went on to ``r2``, ``I2`` and ``alpha_a``. Before, 6 of the sweep's 1000 fits failed so."""
+selection went on to ``r2``, ``I2`` and ``alpha_a``. Before, 6 of the sweep's 1000 fits failed so. (Since a scout
+drops a parameter whose interval is beyond doubt, :data:`DECISIVE_HALF_WIDTH`, subject 64's scout drops ``c0b`` and
+that full solve is not run.)"""
 
 
 def _restart(
@@ -1097,10 +1102,12 @@ def _stalled_at_minimum(
     residuals: np.ndarray,
     jacobian: np.ndarray,
     statistics: FitStatistics,
-    iterations: int = MAX_ITERATIONS,
+    iterations: int,
+    scout: bool = False,
 ) -> str | None:
-    """Whether a solve stopped at its iteration limit (``iterations``: a full solve's, or a scout's) is at a
-    minimum of the least squares, and how it was judged (None: it is not).
+    """Whether a solve stopped at its iteration limit after ``iterations`` (a full solve, or a ``scout``) is at a
+    minimum of the least squares, and how it was judged (None: it is not; a scout's verdict begins "a scout
+    stopped at", a full solve's "stopped at").
 
     Two checks of the iterate, both outside the collocation whose kink stalls IPOPT: CVODES simulates each run at
     the estimates ``params`` from the fitted releases, and its knee angle must differ from the collocation's by at
@@ -1114,14 +1121,15 @@ def _stalled_at_minimum(
     disagreement = float(np.linalg.norm(np.array(shot).ravel() - residuals) / np.linalg.norm(residuals))
     moved = _gauss_newton_moves(residuals, jacobian, statistics)
     log.info(
-        "pendulum fit: stalled; simulation differs by %.3g of the residuals, Gauss-Newton step %.3g sd",
+        "pendulum fit: %s at its iteration limit; simulation differs by %.3g of the residuals, Gauss-Newton step %.3g sd",
+        "a scout" if scout else "stalled",
         disagreement,
         moved,
     )
     if disagreement > STALL_AGREEMENT or not moved <= STALL_STEP:
         return None
     return (
-        f"stopped at {iterations} IPOPT iterations at a minimum: the Gauss-Newton step from it moves each "
+        f"{'a scout stopped' if scout else 'stopped'} at {iterations} IPOPT iterations at a minimum: the Gauss-Newton step from it moves each "
         f"estimate by at most {moved:.2g} of its standard error, and the simulated record agrees with the fitted one "
         f"to {disagreement:.1g} of the residuals"
     )

@@ -51,7 +51,8 @@ def identified_summary(df: pd.DataFrame) -> dict[str, Any]:
     converged = _trues(df, "fit_converged")
     convergence = df.get("fit_convergence", pd.Series(dtype=object)).dropna().astype(str)
     restarted = int(convergence.str.startswith("converged from a restart").sum())
-    at_minimum = int(convergence.str.startswith("stopped at").sum())
+    at_minimum = int(convergence.str.startswith("stopped at").sum())  # a full solve stalled at the kink
+    scout_end = int(convergence.str.startswith("a scout stopped at").sum())  # a fit ended at a scout's minimum
     coverage = {}
     for col in sorted(c for c in df.columns if c.startswith("fit_") and c.endswith("_covered")):
         name = col[len("fit_") : -len("_covered")]
@@ -78,6 +79,7 @@ def identified_summary(df: pd.DataFrame) -> dict[str, Any]:
             "converged": _count(converged),
             "restarted": restarted,
             "stalled_at_minimum": at_minimum,
+            "scout_at_minimum": scout_end,
             "coverage": coverage,
             "cpu_s": {"median": float(np.median(cpu)), "max": float(np.max(cpu))} if cpu.size else None,
         },
@@ -97,8 +99,8 @@ def identified_lines(summary: dict[str, Any], names: dict[str, str]) -> list[str
         f"  pendulum fits converged: {fits['converged']} of {n}"
         + (
             f" ({fits['restarted']} after a restart, {fits['stalled_at_minimum']} stopped at the iteration limit at "
-            "a minimum)"
-            if fits.get("restarted") or fits.get("stalled_at_minimum")
+            f"a minimum, {fits.get('scout_at_minimum', 0)} ended at a scout at a minimum)"
+            if fits.get("restarted") or fits.get("stalled_at_minimum") or fits.get("scout_at_minimum")
             else ""
         )
         + (

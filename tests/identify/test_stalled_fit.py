@@ -55,7 +55,9 @@ def _solved(prior, record, iterations, monkeypatch, start=1.0):
     statistics = fit_statistics(names, values, jacobian, residuals)
     estimates = dict(zip(FREE, theta * problem.scale))
     params = with_values(prior, estimates, "fit")
-    return stats, _stalled_at_minimum(problem, params, theta, releases, residuals, jacobian, statistics)
+    return stats, _stalled_at_minimum(
+        problem, params, theta, releases, residuals, jacobian, statistics, int(stats["iter_count"])
+    )
 
 
 def test_a_converged_iterate_passes_the_stall_check(short_problem, monkeypatch):
@@ -225,6 +227,7 @@ def test_a_scout_far_from_its_minimum_drops_a_parameter_whose_interval_is_beyond
     assert [scout for scout, _, _ in solves[:2]] == [True, True], solves  # dropped at the scout
     (dropped,) = decisive.poorly_identifiable
     assert dropped.name == "c0b" and dropped.relative_half_width > pendulum.DECISIVE_HALF_WIDTH
+    assert dropped.reason.endswith("at a scout's iterate"), dropped.reason
     _, above = _recorded_fit(
         record,
         prior,
@@ -242,6 +245,28 @@ def test_a_scout_far_from_its_minimum_drops_a_parameter_whose_interval_is_beyond
         assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
 
 
+def test_with_the_profile_a_scout_at_a_minimum_hands_its_iterate_to_a_full_solve(
+    short_problem, uninterrupted, monkeypatch
+):
+    """The profile's refits start from a converged optimum: the same scout as below is followed by a full solve, and
+    the fit says it converged."""
+    prior, record = short_problem
+    short = uninterrupted.iterations - 1
+    monkeypatch.setattr(pendulum, "SCOUT_ITERATIONS", short)
+    solves = []
+    solve = _Problem.solve
+
+    def recorded(self, *args, **kwargs):
+        out = solve(self, *args, **kwargs)
+        solves.append((kwargs.get("scout", False), kwargs.get("iterations")))
+        return out
+
+    monkeypatch.setattr(_Problem, "solve", recorded)
+    fit = fit_pendulum(record, prior, candidates=FREE, uncertainty=None, profile=True)
+    assert solves[:2] == [(True, None), (False, None)], solves  # then the profile's refits
+    assert fit.convergence == "converged", fit.convergence
+
+
 def test_a_scout_stopped_at_a_minimum_with_every_parameter_identifiable_ends_the_fit(
     short_problem, uninterrupted, monkeypatch
 ):
@@ -252,7 +277,7 @@ def test_a_scout_stopped_at_a_minimum_with_every_parameter_identifiable_ends_the
     short = uninterrupted.iterations - 1
     fit, solves = _recorded_fit(record, prior, monkeypatch, SCOUT_ITERATIONS=short)
     assert solves == [(True, short, "Maximum_Iterations_Exceeded")], solves
-    assert fit.convergence.startswith(f"stopped at {short} IPOPT iterations at a minimum"), fit.convergence
+    assert fit.convergence.startswith(f"a scout stopped at {short} IPOPT iterations at a minimum"), fit.convergence
     for a, b in zip(fit.statistics.estimates, uninterrupted.statistics.estimates, strict=True):
         assert abs(a.value - b.value) <= pendulum.STALL_STEP * b.std, (a.name, a.value, b.value, b.std)
 
@@ -303,7 +328,7 @@ def test_a_fit_whose_solves_keep_failing_in_restoration_fails_in_one_line_after_
     assert len(calls) == 3 and "\n" not in str(info.value)  # the solve and its two restarts
 
 
-def test_the_sweep_subject_whose_solve_failed_in_restoration_now_reports_estimates_holding_its_truth():
+def test_the_sweep_subject_whose_full_solve_once_failed_in_restoration_reports_estimates_holding_its_truth():
     """Subject 64 of seed 1: the full solve after its scout, every candidate free, failed in IPOPT's restoration
     phase and the fit failed (one of six in the 1000); then it restarted. Since a scout drops a parameter whose
     interval is beyond doubt (DECISIVE_HALF_WIDTH) that full solve is not run at all (the restart is tested above,

@@ -156,13 +156,18 @@ def test_a_step_sweeps_evaluation_refuses_an_end_to_end_context():
 
 
 def test_summary_counts_the_fits_recovered_by_a_restart_or_at_a_minimum():
-    rows = [_row({"true_leg": True, "identified": True, "table_rule": False}) for _ in range(4)]
+    rows = [_row({"true_leg": True, "identified": True, "table_rule": False}) for _ in range(5)]
     rows[0]["fit_convergence"] = "converged"
     rows[1]["fit_convergence"] = "converged from a restart at the prior (a solve had stopped at 100 iterations)"
     rows[2]["fit_convergence"] = "stopped at 100 IPOPT iterations at a minimum: ..."
-    rows[3]["fit_converged"] = False  # failed: no convergence column
+    rows[3]["fit_convergence"] = "a scout stopped at 10 IPOPT iterations at a minimum: ..."
+    rows[4]["fit_converged"] = False  # failed: no convergence column
     summary = identified_summary(pd.DataFrame(rows))
-    assert summary["fits"]["converged"] == 3
-    assert (summary["fits"]["restarted"], summary["fits"]["stalled_at_minimum"]) == (1, 1)
+    assert summary["fits"]["converged"] == 4
+    fits = summary["fits"]
+    assert (fits["restarted"], fits["stalled_at_minimum"], fits["scout_at_minimum"]) == (1, 1, 1)
     text = "\n".join(identified_lines(summary, dict(IDENTIFY_CONTROLLERS)))
-    assert "converged: 3 of 4 (1 after a restart, 1 stopped at the iteration limit at a minimum)" in text
+    assert (
+        "converged: 4 of 5 (1 after a restart, 1 stopped at the iteration limit at a minimum, "
+        "1 ended at a scout at a minimum)" in text
+    )
