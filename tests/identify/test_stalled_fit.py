@@ -245,6 +245,16 @@ def test_a_scout_far_from_its_minimum_drops_a_parameter_whose_interval_is_beyond
         assert abs(a.value - b.value) <= 1e-3 * b.std, (a.name, a.value, b.value, b.std)
 
 
+def test_a_drop_at_a_scout_that_leaves_no_parameter_fails_in_one_line(short_problem, monkeypatch):
+    """c0b alone, its scout never near its minimum (SCOUT_STEP 0): dropped as beyond doubt, nothing is left to fit."""
+    prior, record = short_problem
+    monkeypatch.setattr(pendulum, "SCOUT_ITERATIONS", 2)
+    monkeypatch.setattr(pendulum, "SCOUT_STEP", 0.0)
+    with pytest.raises(ResultError, match="no parameter is identifiable") as info:
+        fit_pendulum(record, prior, candidates=("c0b",), uncertainty=None)
+    assert "\n" not in str(info.value)
+
+
 def test_with_the_profile_a_scout_at_a_minimum_hands_its_iterate_to_a_full_solve(
     short_problem, uninterrupted, monkeypatch
 ):
