@@ -119,10 +119,11 @@ DECISIVE_HALF_WIDTH = 50.0
 one's 95 % interval (the noise's) is wider than this many times its scale, +-5000 %: 100 times the widest an
 identifiable one may be (:data:`~prosthesis_sym.identify.statistics.MAX_RELATIVE_HALF_WIDTH`). No step of the
 iterate toward its minimum narrows an interval a hundredfold: at the scouts of subjects 0 to 39 of the end-to-end
-sweep the parameter so dropped was ``c0b`` every time (+-1950 % to +-8e7 %), which every converged solve of theirs
-called poorly identifiable too, and the widest interval the rule left alone was +-954 % (``alpha_b``). Before
-this rule such scouts went on as full solves of up to 100 iterations, most of a fit's time. Judged on the noise's
-interval (a consider covariance only widens it), which is the reason the dropped estimate carries."""
+sweep the parameters so dropped (``c0b`` 27 times, ``alpha_b`` 4 times, +-5468 % to +-3.8e8 %) were ones the
+converged solves without the rule called poorly identifiable too, and the widest interval the rule left alone was
++-1238 % (``alpha_b``). Before this rule such scouts went on as full solves of up to 100 iterations, most of a
+fit's time. Judged on the noise's interval (a consider covariance only widens it), which is the reason the dropped
+estimate carries."""
 
 SCOUT_STEP = 1.0
 """A scout's iterate is judged only when the Gauss-Newton step from it moves every estimate and release by at most
