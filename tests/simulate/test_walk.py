@@ -286,8 +286,8 @@ def test_the_figures_are_drawn_and_nothing_runs_off_them(tmp_path, monkeypatch):
 
     monkeypatch.setattr(figures, "save_figure", save)
     subject = walking_subject()
-    runs = [simulate_walk(subject, c, 1) for c in ("semi-active", "passive-0")]
-    paths = walk_figures(runs, tmp_path)
+    runs = [simulate_walk(subject, c, 1) for c in ("semi-active", "constant", "passive-0", "passive-max", "torque")]
+    paths = walk_figures(runs, tmp_path)  # every controller: the legend's widest
     assert [p.name for p in paths] == list(FIGURE_FILES)
     assert all(p.stat().st_size > 10_000 for p in paths)
     assert clipped == []
@@ -384,3 +384,39 @@ def test_the_walk_starts_with_the_soles_lowest_point_on_the_ground(height, mass)
     lower[layout.walk_torque_state().index("hip_y")] -= 1e-3
     pressed = float(np.array(outputs(lower, [0, 0, 0], 0.0, p)).ravel()[layout.WALK_OUTPUTS.index("grf_y")])
     assert pressed >= k * (1e-3 - slack) ** 3
+
+
+def test_a_walk_that_repeats_another_to_the_bit_is_drawn_dashed_and_named_after_it(tmp_path, monkeypatch):
+    """A tuned constant voltage of 0 V walks the passive 0 V walk: drawn solid, the later curve would hide the
+    earlier one, so the later is dashed and its legend names the walk it repeats."""
+    import dataclasses
+
+    from prosthesis_sym import figures
+    from prosthesis_sym.simulate.walk.figures import FIGURE_NAMES, SHORT_NAMES, _same_walks, walk_figures
+
+    subject = walking_subject()
+    semi, zero = (simulate_walk(subject, c, 1) for c in ("semi-active", "passive-0"))
+    constant = dataclasses.replace(zero, controller="constant")
+    assert _same_walks([semi, constant, zero]) == {"passive-0": "constant"}
+    assert _same_walks([semi, zero]) == {}
+
+    legends, clipped = [], []
+    real_save = figures.save_figure
+
+    def save(fig, path, fmt=None, dpi=figures.DPI):
+        clipped.extend(figures.clipped_texts(fig))
+        legends.append(
+            {
+                text.get_text(): handle.get_linestyle()
+                for legend in fig.legends
+                for text, handle in zip(legend.get_texts(), legend.legend_handles, strict=True)
+            }
+        )
+        return real_save(fig, path, fmt, dpi)
+
+    monkeypatch.setattr(figures, "save_figure", save)
+    walk_figures([semi, constant, zero], tmp_path)
+    knee = legends[0]
+    assert knee[f"{FIGURE_NAMES['passive-0']} (= {SHORT_NAMES['constant']})"] == "--"
+    assert knee[FIGURE_NAMES["constant"]] == "-" and knee[FIGURE_NAMES["semi-active"]] == "-"
+    assert clipped == []

@@ -40,6 +40,36 @@ FIGURE_NAMES = {
     "torque": "ideal torque actuator",
 }
 """How the figures' legends name each controller."""
+SHORT_NAMES = {
+    "semi-active": "semi-active",
+    "constant": "tuned",
+    "passive-0": "0 V",
+    "passive-max": r"$V_\mathrm{max}$",
+    "torque": "torque",
+}
+"""How a legend names the controller whose walk another one repeats to the bit (``passive 0 V (= tuned)``)."""
+NARROW_LEGEND = {"handlelength": 1.5, "columnspacing": 1.0}
+"""The column-wide figures' two-column legends, tighter than matplotlib's default (2 and 2 font sizes): with all five
+controllers the default reached past the figure's edges."""
+
+
+def _same_walks(runs: Sequence[WalkRun]) -> dict[str, str]:
+    """Controller -> the earlier controller whose walk it repeats to the bit (the same time, knee angle and voltage:
+    a tuned constant voltage of 0 V is the passive 0 V walk). Drawn solid, the later would hide the earlier."""
+    twins: dict[str, str] = {}
+    for i, run in enumerate(runs):
+        for earlier in runs[:i]:
+            if earlier.controller not in twins and all(
+                np.array_equal(a, b)
+                for a, b in (
+                    (run.time, earlier.time),
+                    (run.knee_flexion, earlier.knee_flexion),
+                    (run.voltage, earlier.voltage),
+                )
+            ):
+                twins[run.controller] = earlier.controller
+                break
+    return twins
 
 
 @figures.styled
@@ -49,7 +79,9 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
     with the semi-active controller's state, and the body (hip height, support and other leg's forces).
 
     Each controller's curve is the mean of its steady strides (the first three settle), drawn as a line; the held
-    voltage is a staircase. With a fault, :data:`FAULT_FIGURE` too: the knee and the voltage around it.
+    voltage is a staircase. A controller whose walk repeats an earlier one's to the bit (on the rotary knee the tuned
+    constant voltage is 0 V) is dashed over it and its legend says so: ``passive 0 V (= tuned)``.
+    With a fault, :data:`FAULT_FIGURE` too: the knee and the voltage around it.
 
     Returns
     -------
@@ -72,6 +104,14 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
         ax.fill_between(ensemble.percent, mean - sd, mean + sd, color="0.85", lw=0, label=f"{label} $\\pm$ SD")
         ax.plot(ensemble.percent, mean, color="k", lw=1.0, ls="--", label=label, zorder=5)
 
+    twins = _same_walks(runs)
+
+    def draw(ax, run, curve, **kwargs):
+        """One controller's curve; one whose walk is another's to the bit dashed on top of it, and named so."""
+        twin = twins.get(run.controller)
+        label = FIGURE_NAMES[run.controller] + (f" (= {SHORT_NAMES[twin]})" if twin else "")
+        ax.plot(pct, curve, color=COLORS[run.controller], label=label, ls="--" if twin else "-", **kwargs)
+
     params = runs[0].params
     note = (
         f"{params.walking.body_mass:g} kg, cadence {runs[0].reference.cadence:g}, "
@@ -82,11 +122,11 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
     for run in runs:
         curve = steady(run, np.degrees(run.knee_flexion))
         if curve is not None:
-            ax.plot(pct, curve, color=COLORS[run.controller], label=FIGURE_NAMES[run.controller])
+            draw(ax, run, curve)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(r"knee flexion $\varphi$ [deg]")
     ax.set_title(f"Knee angle over the gait cycle\n{note}", fontsize=8)
-    fig.legend(loc="outside lower center", ncol=2)
+    fig.legend(loc="outside lower center", ncol=2, **NARROW_LEGEND)
     paths.append(figures.save_figure(fig, directory / FIGURE_FILES[0], fmt))
 
     fig, ax = figures.new_figure(aspect=1.0)
@@ -95,11 +135,11 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
     for run in runs:
         curve = steady(run, run.vgrf)
         if curve is not None:
-            ax.plot(pct, curve, color=COLORS[run.controller], label=FIGURE_NAMES[run.controller])
+            draw(ax, run, curve)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("vertical GRF [body weights]")
     ax.set_title(f"Prosthetic foot's vertical ground reaction\n{note}", fontsize=8)
-    fig.legend(loc="outside lower center", ncol=2)
+    fig.legend(loc="outside lower center", ncol=2, **NARROW_LEGEND)
     paths.append(figures.save_figure(fig, directory / FIGURE_FILES[1], fmt))
 
     fig, (ax, ax2) = figures.new_figure(2, 1, width=figures.PAGE_WIDTH, aspect=0.55, sharex=True)
@@ -108,7 +148,7 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
             continue
         curve = steady(run, run.voltage)
         if curve is not None:
-            ax.step(pct, curve, where="post", color=COLORS[run.controller], label=FIGURE_NAMES[run.controller])
+            draw(ax, run, curve, drawstyle="steps-post")
     ax.set_ylabel("coil voltage $v$ [V]")
     ax.set_title("Coil voltage (mean of the steady strides) and the semi-active controller's state")
     semi = [r for r in runs if r.controller == "semi-active"]
