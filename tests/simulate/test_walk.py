@@ -416,7 +416,8 @@ def test_a_walk_that_repeats_another_to_the_bit_is_drawn_dashed_and_named_after_
 
     monkeypatch.setattr(figures, "save_figure", save)
     walk_figures([semi, constant, zero], tmp_path)
-    knee = legends[0]
-    assert knee[f"{FIGURE_NAMES['passive-0']} (= {SHORT_NAMES['constant']})"] == "--"
-    assert knee[FIGURE_NAMES["constant"]] == "-" and knee[FIGURE_NAMES["semi-active"]] == "-"
+    assert len(legends) == 4  # knee, vGRF, voltage, body
+    for legend in legends:
+        assert legend[f"{FIGURE_NAMES['passive-0']} (= {SHORT_NAMES['constant']})"] == "--"
+        assert legend[FIGURE_NAMES["constant"]] == "-" and legend[FIGURE_NAMES["semi-active"]] == "-"
     assert clipped == []

@@ -106,11 +106,11 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
 
     twins = _same_walks(runs)
 
-    def draw(ax, run, curve, **kwargs):
+    def draw(ax, run, curve, x=pct, **kwargs):
         """One controller's curve; one whose walk is another's to the bit dashed on top of it, and named so."""
         twin = twins.get(run.controller)
         label = FIGURE_NAMES[run.controller] + (f" (= {SHORT_NAMES[twin]})" if twin else "")
-        ax.plot(pct, curve, color=COLORS[run.controller], label=label, ls="--" if twin else "-", **kwargs)
+        ax.plot(x, curve, color=COLORS[run.controller], label=label, ls="--" if twin else "-", **kwargs)
 
     params = runs[0].params
     note = (
@@ -168,7 +168,9 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
     fig, (ax, ax2) = figures.new_figure(2, 1, width=figures.PAGE_WIDTH, aspect=0.55, sharex=True)
     for run in runs:
         t = run.time
-        ax.plot(t, run.hip_height, color=COLORS[run.controller], label=FIGURE_NAMES[run.controller])
+        draw(ax, run, run.hip_height, x=t)
+        if run.controller in twins:  # its support's lines are the earlier walk's, which they would hide
+            continue
         ax2.plot(t, run.support[:, 1] / run.body_weight, color=COLORS[run.controller])
         ax2.plot(t, run.support[:, 0] / run.body_weight, color=COLORS[run.controller], ls=":")
     ax.set_ylabel("hip height [m]")
