@@ -843,28 +843,9 @@ def fit_pendulum(
             worst = statistics.worst_unidentifiable(free)
         if worst is None:
             if not converged:
-                if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
-                    if not profile:  # unless the scout is at a minimum (the profile's refits need an optimum)
-                        ended = _stalled_at_minimum(
-                            problem,
-                            _fitted(prior, problem.values(theta, free), "fit"),
-                            theta,
-                            releases,
-                            residuals,
-                            jacobian[:, columns],
-                            noise_statistics,
-                            int(stats.get("iter_count", 0)),
-                            scout=True,
-                        )
-                        if ended is not None:  # the fit's end, as a stalled full solve's
-                            convergence = ended
-                            break
-                    scouting = False
-                    continue
                 at = _fitted(prior, problem.values(theta, free), "fit")
-                stalled = _stalled_at_minimum(
-                    problem,
-                    at,
+                # what shows the iterate at a minimum: it, its residuals and Jacobian, their statistics, the solve's
+                evidence = (
                     theta,
                     releases,
                     residuals,
@@ -872,6 +853,15 @@ def fit_pendulum(
                     noise_statistics,
                     int(stats.get("iter_count", 0)),
                 )
+                if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
+                    if not profile:  # unless the scout is at a minimum (the profile's refits need an optimum)
+                        ended = _stalled_at_minimum(problem, at, *evidence, scout=True)
+                        if ended is not None:  # the fit's end, as a stalled full solve's
+                            convergence = ended
+                            break
+                    scouting = False
+                    continue
+                stalled = _stalled_at_minimum(problem, at, *evidence)
                 if stalled is None:
                     if not restarts:
                         raise ResultError(
