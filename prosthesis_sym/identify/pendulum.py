@@ -843,8 +843,8 @@ def fit_pendulum(
             worst = statistics.worst_unidentifiable(free)
         if worst is None:
             if not converged:
-                at = _fitted(prior, problem.values(theta, free), "fit")
                 # what shows the iterate at a minimum: it, its residuals and Jacobian, their statistics, the solve's
+                # iteration count (the estimates as a device are built only where the check runs: they may fail)
                 evidence = (
                     theta,
                     releases,
@@ -855,12 +855,14 @@ def fit_pendulum(
                 )
                 if scouting:  # every free parameter identifiable: a full solve starts from the scout's iterate
                     if not profile:  # unless the scout is at a minimum (the profile's refits need an optimum)
+                        at = _fitted(prior, problem.values(theta, free), "fit")
                         ended = _stalled_at_minimum(problem, at, *evidence, scout=True)
                         if ended is not None:  # the fit's end, as a stalled full solve's
                             convergence = ended
                             break
                     scouting = False
                     continue
+                at = _fitted(prior, problem.values(theta, free), "fit")
                 stalled = _stalled_at_minimum(problem, at, *evidence)
                 if stalled is None:
                     if not restarts:
