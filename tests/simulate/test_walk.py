@@ -395,10 +395,12 @@ def test_a_walk_that_repeats_another_to_the_bit_is_drawn_dashed_and_named_after_
     from prosthesis_sym.simulate.walk.figures import FIGURE_NAMES, SHORT_NAMES, _same_walks, walk_figures
 
     subject = walking_subject()
-    semi, zero = (simulate_walk(subject, c, 1) for c in ("semi-active", "passive-0"))
+    semi, zero, vmax, torque = (
+        simulate_walk(subject, c, 1) for c in ("semi-active", "passive-0", "passive-max", "torque")
+    )
     constant = dataclasses.replace(zero, controller="constant")
     assert _same_walks([semi, constant, zero]) == {"passive-0": "constant"}
-    assert _same_walks([semi, zero]) == {}
+    assert _same_walks([semi, zero, vmax, torque]) == {}
 
     legends, clipped = [], []
     real_save = figures.save_figure
@@ -415,7 +417,7 @@ def test_a_walk_that_repeats_another_to_the_bit_is_drawn_dashed_and_named_after_
         return real_save(fig, path, fmt, dpi)
 
     monkeypatch.setattr(figures, "save_figure", save)
-    walk_figures([semi, constant, zero], tmp_path)
+    walk_figures([semi, constant, zero, vmax, torque], tmp_path)  # every controller and the longest label
     assert len(legends) == 4  # knee, vGRF, voltage, body
     for legend in legends:
         assert legend[f"{FIGURE_NAMES['passive-0']} (= {SHORT_NAMES['constant']})"] == "--"
