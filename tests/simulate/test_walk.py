@@ -423,3 +423,32 @@ def test_a_walk_that_repeats_another_to_the_bit_is_drawn_dashed_and_named_after_
         assert legend[f"{FIGURE_NAMES['passive-0']} (= {SHORT_NAMES['constant']})"] == "--"
         assert legend[FIGURE_NAMES["constant"]] == "-" and legend[FIGURE_NAMES["semi-active"]] == "-"
     assert clipped == []
+
+
+def test_a_faulted_walk_that_repeats_another_is_dashed_in_the_fault_figure_too(tmp_path, monkeypatch):
+    import dataclasses
+
+    from prosthesis_sym import figures
+    from prosthesis_sym.simulate.walk.figures import FAULT_FIGURE, FIGURE_NAMES, SHORT_NAMES, walk_figures
+
+    faulted = simulate_walk(walking_subject(), "semi-active", 2, fault_at=50.0, fault_stride=1)
+    copy = dataclasses.replace(faulted, controller="constant")
+    styles = {}
+    real_save = figures.save_figure
+
+    def save(fig, path, fmt=None, dpi=figures.DPI):
+        if path.name == FAULT_FIGURE:
+            for legend in fig.legends:
+                styles.update(
+                    {
+                        t.get_text(): h.get_linestyle()
+                        for t, h in zip(legend.get_texts(), legend.legend_handles, strict=True)
+                    }
+                )
+        return real_save(fig, path, fmt, dpi)
+
+    monkeypatch.setattr(figures, "save_figure", save)
+    paths = walk_figures([faulted, copy], tmp_path)
+    assert paths[-1].name == FAULT_FIGURE
+    assert styles[FIGURE_NAMES["semi-active"]] == "-"
+    assert styles[f"{FIGURE_NAMES['constant']} (= {SHORT_NAMES['semi-active']})"] == "--"

@@ -80,7 +80,7 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
 
     Each controller's curve is the mean of its steady strides (the first three settle), drawn as a line; the held
     voltage is a staircase. A controller whose walk repeats an earlier one's to the bit (on the rotary knee the tuned
-    constant voltage is 0 V) is dashed over it and its legend says so: ``passive 0 V (= tuned)``.
+    constant voltage is 0 V) is dashed over it and its legend says so: ``passive 0 V (= tuned)``, in every figure.
     With a fault, :data:`FAULT_FIGURE` too: the knee and the voltage around it.
 
     Returns
@@ -106,9 +106,10 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
 
     twins = _same_walks(runs)
 
-    def draw(ax, run, curve, x=pct, **kwargs):
-        """One controller's curve; one whose walk is another's to the bit dashed on top of it, and named so."""
-        twin = twins.get(run.controller)
+    def draw(ax, run, curve, x=pct, same=None, **kwargs):
+        """One controller's curve; one whose walk is another's to the bit (``same``, else ``twins``) dashed on top of
+        it, and named so."""
+        twin = (twins if same is None else same).get(run.controller)
         label = FIGURE_NAMES[run.controller] + (f" (= {SHORT_NAMES[twin]})" if twin else "")
         ax.plot(x, curve, color=COLORS[run.controller], label=label, ls="--" if twin else "-", **kwargs)
 
@@ -183,16 +184,13 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
     if faulted:
         fig, (ax, ax2) = figures.new_figure(2, 1, width=figures.PAGE_WIDTH, aspect=0.55, sharex=True)
         t0 = next(r.fault_time for r in faulted if r.fault_time is not None)
+        fault_twins = _same_walks(faulted)  # among the faulted walks, the ones this figure shows
         for run in faulted:
             near = (run.time >= t0 - 1.5) & (run.time <= t0 + 2.5)
-            ax.plot(
-                run.time[near] - t0,
-                np.degrees(run.knee_flexion[near]),
-                color=COLORS[run.controller],
-                label=FIGURE_NAMES[run.controller],
-            )
+            draw(ax, run, np.degrees(run.knee_flexion[near]), x=run.time[near] - t0, same=fault_twins)
             if run.actuator != "torque":
-                ax2.step(run.time[near] - t0, run.voltage[near], where="post", color=COLORS[run.controller])
+                style = "--" if run.controller in fault_twins else "-"
+                ax2.step(run.time[near] - t0, run.voltage[near], where="post", color=COLORS[run.controller], ls=style)
         ax.axhline(SAFE_STANCE_KNEE, color="0.4", lw=0.8, ls=":", label=f"{SAFE_STANCE_KNEE:g} deg")
         for a in (ax, ax2):
             a.axvline(0.0, color="k", lw=0.8)
