@@ -386,6 +386,15 @@ def test_the_walk_starts_with_the_soles_lowest_point_on_the_ground(height, mass)
     assert pressed >= k * (1e-3 - slack) ** 3
 
 
+def _legend_styles(fig) -> dict[str, str]:
+    """Each entry of the figure's legends: its text -> its line's style."""
+    return {
+        text.get_text(): handle.get_linestyle()
+        for legend in fig.legends
+        for text, handle in zip(legend.get_texts(), legend.legend_handles, strict=True)
+    }
+
+
 def test_a_walk_that_repeats_another_to_the_bit_is_drawn_dashed_and_named_after_it(tmp_path, monkeypatch):
     """A tuned constant voltage of 0 V walks the passive 0 V walk: drawn solid, the later curve would hide the
     earlier one, so the later is dashed and its legend names the walk it repeats."""
@@ -401,19 +410,16 @@ def test_a_walk_that_repeats_another_to_the_bit_is_drawn_dashed_and_named_after_
     constant = dataclasses.replace(zero, controller="constant")
     assert _same_walks([semi, constant, zero]) == {"passive-0": "constant"}
     assert _same_walks([semi, zero, vmax, torque]) == {}
+    assert (
+        _same_walks([dataclasses.replace(semi, fault_time=1.0), dataclasses.replace(semi, controller="constant")]) == {}
+    )
 
     legends, clipped = [], []
     real_save = figures.save_figure
 
     def save(fig, path, fmt=None, dpi=figures.DPI):
         clipped.extend(figures.clipped_texts(fig))
-        legends.append(
-            {
-                text.get_text(): handle.get_linestyle()
-                for legend in fig.legends
-                for text, handle in zip(legend.get_texts(), legend.legend_handles, strict=True)
-            }
-        )
+        legends.append(_legend_styles(fig))
         return real_save(fig, path, fmt, dpi)
 
     monkeypatch.setattr(figures, "save_figure", save)
@@ -438,13 +444,7 @@ def test_a_faulted_walk_that_repeats_another_is_dashed_in_the_fault_figure_too(t
 
     def save(fig, path, fmt=None, dpi=figures.DPI):
         if path.name == FAULT_FIGURE:
-            for legend in fig.legends:
-                styles.update(
-                    {
-                        t.get_text(): h.get_linestyle()
-                        for t, h in zip(legend.get_texts(), legend.legend_handles, strict=True)
-                    }
-                )
+            styles.update(_legend_styles(fig))
         return real_save(fig, path, fmt, dpi)
 
     monkeypatch.setattr(figures, "save_figure", save)

@@ -54,17 +54,22 @@ controllers the default reached past the figure's edges."""
 
 
 def _same_walks(runs: Sequence[WalkRun]) -> dict[str, str]:
-    """Controller -> the earlier controller whose walk it repeats to the bit (the same time, knee angle and voltage:
-    a tuned constant voltage of 0 V is the passive 0 V walk). Drawn solid, the later would hide the earlier."""
+    """Controller -> the earlier controller whose walk it repeats to the bit (the same fault, time, knee angle and
+    voltage: a tuned constant voltage of 0 V is the passive 0 V walk). Drawn solid, the later would hide the
+    earlier."""
     twins: dict[str, str] = {}
     for i, run in enumerate(runs):
         for earlier in runs[:i]:
-            if earlier.controller not in twins and all(
-                np.array_equal(a, b)
-                for a, b in (
-                    (run.time, earlier.time),
-                    (run.knee_flexion, earlier.knee_flexion),
-                    (run.voltage, earlier.voltage),
+            if (
+                earlier.controller not in twins
+                and run.fault_time == earlier.fault_time
+                and all(
+                    np.array_equal(a, b)
+                    for a, b in (
+                        (run.time, earlier.time),
+                        (run.knee_flexion, earlier.knee_flexion),
+                        (run.voltage, earlier.voltage),
+                    )
                 )
             ):
                 twins[run.controller] = earlier.controller
@@ -106,10 +111,9 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
 
     twins = _same_walks(runs)
 
-    def draw(ax, run, curve, x=pct, same=None, **kwargs):
-        """One controller's curve; one whose walk is another's to the bit (``same``, else ``twins``) dashed on top of
-        it, and named so."""
-        twin = (twins if same is None else same).get(run.controller)
+    def draw(ax, run, curve, x=pct, **kwargs):
+        """One controller's curve; one whose walk is another's to the bit dashed on top of it, and named so."""
+        twin = twins.get(run.controller)
         label = FIGURE_NAMES[run.controller] + (f" (= {SHORT_NAMES[twin]})" if twin else "")
         ax.plot(x, curve, color=COLORS[run.controller], label=label, ls="--" if twin else "-", **kwargs)
 
@@ -184,12 +188,11 @@ def walk_figures(runs: Sequence[WalkRun], directory: Path, fmt: str | None = Non
     if faulted:
         fig, (ax, ax2) = figures.new_figure(2, 1, width=figures.PAGE_WIDTH, aspect=0.55, sharex=True)
         t0 = next(r.fault_time for r in faulted if r.fault_time is not None)
-        fault_twins = _same_walks(faulted)  # among the faulted walks, the ones this figure shows
         for run in faulted:
             near = (run.time >= t0 - 1.5) & (run.time <= t0 + 2.5)
-            draw(ax, run, np.degrees(run.knee_flexion[near]), x=run.time[near] - t0, same=fault_twins)
+            draw(ax, run, np.degrees(run.knee_flexion[near]), x=run.time[near] - t0)
             if run.actuator != "torque":
-                style = "--" if run.controller in fault_twins else "-"
+                style = "--" if run.controller in twins else "-"  # a twin's faulted walk is faulted alike
                 ax2.step(run.time[near] - t0, run.voltage[near], where="post", color=COLORS[run.controller], ls=style)
         ax.axhline(SAFE_STANCE_KNEE, color="0.4", lw=0.8, ls=":", label=f"{SAFE_STANCE_KNEE:g} deg")
         for a in (ax, ax2):
