@@ -109,6 +109,22 @@ def test_beyond_the_grid_a_wearer_gets_the_edges_settings():
     assert SCHEDULE.at(1.0, middle) == SCHEDULE.at(SCHEDULE.statures[0], middle)
 
 
+def test_the_nodes_around_a_wearer_are_its_cells_corners_the_heaviest_first():
+    """Between nodes: the four corners of the cell, each once, ordered by their weight in the blend (a wearer a
+    quarter of the way from the (1, 2) node toward (2, 3) has (1, 2) first and (2, 3) last); on a node, that node
+    first; beyond the grid, the edge's cell; the settings a fitting session starts its candidates from."""
+    h = SCHEDULE.statures[1] + 0.25 * (SCHEDULE.statures[2] - SCHEDULE.statures[1])
+    b = SCHEDULE.bmis[2] + 0.4 * (SCHEDULE.bmis[3] - SCHEDULE.bmis[2])
+    around = SCHEDULE.around(h, b)
+    corners = [SCHEDULE.nodes[1][2], SCHEDULE.nodes[1][3], SCHEDULE.nodes[2][2], SCHEDULE.nodes[2][3]]
+    assert around == tuple(dict(n) for n in corners)  # weights 0.45, 0.30, 0.15, 0.10
+    assert SCHEDULE.around(SCHEDULE.statures[2], SCHEDULE.bmis[2])[0] == dict(SCHEDULE.nodes[2][2])
+    last = SCHEDULE.around(2.2, 40.0)
+    assert last == (dict(SCHEDULE.nodes[-1][-1]),)  # the corner cell clamped to one node
+    edge = SCHEDULE.around(2.2, SCHEDULE.bmis[1] + 0.5 * (SCHEDULE.bmis[2] - SCHEDULE.bmis[1]))
+    assert edge == (dict(SCHEDULE.nodes[-1][1]), dict(SCHEDULE.nodes[-1][2]))
+
+
 def test_every_wearer_of_the_population_gets_a_configuration_the_controller_accepts():
     """The controller's configuration check (ordered brake angles and load thresholds, voltages within v_max) on
     a 7 x 7 grid over the population's heights and body-mass indices."""

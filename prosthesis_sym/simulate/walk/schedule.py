@@ -36,6 +36,7 @@ __all__ = [
     "SettingsSchedule",
     "ROTARY_WALK_SCHEDULE",
     "rotary_walk_settings",
+    "rotary_walk_neighbours",
     "SETTING_NAMES",
     "NODE_SNAP",
 ]
@@ -140,6 +141,25 @@ class SettingsSchedule:
             values = [node[name] for node, _ in used]
             out[name] = min(max(sum(w * node[name] for node, w in used), min(values)), max(values))
         return out
+
+    def around(self, stature: float, bmi: float) -> tuple[dict[str, float], ...]:
+        """The nodes of the grid's cell that holds the point (clamped as :meth:`at` is), each once, the heaviest in
+        :meth:`at`'s blend first (ties in the grid's order): the settings tuned at the wearers nearest this one,
+        which a fitting session tries first (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`)."""
+        i, s = _cell(self.statures, stature)
+        j, t = _cell(self.bmis, bmi)
+        i1, j1 = min(i + 1, len(self.statures) - 1), min(j + 1, len(self.bmis) - 1)
+        weighted = [
+            ((i, j), (1 - s) * (1 - t)),
+            ((i1, j), s * (1 - t)),
+            ((i, j1), (1 - s) * t),
+            ((i1, j1), s * t),
+        ]
+        seen: list[tuple[int, int]] = []
+        for index, _ in sorted(weighted, key=lambda e: -e[1]):  # sorted is stable: ties keep the grid's order
+            if index not in seen:
+                seen.append(index)
+        return tuple(dict(self.nodes[a][b]) for a, b in seen)
 
 
 def _cell(axis: tuple[float, ...], value: float) -> tuple[int, float]:
@@ -480,6 +500,13 @@ stature [m]   mass [kg]    missed
 The other twelve nodes meet every target of one walk and the comparisons. The light and short wearers' limp knee
 does not buckle with the weak hip (the brake's hold is not needed there); the tallest and heaviest wearers'
 stance with the weak hip flexes past 25 deg on the best settings found."""
+
+
+def rotary_walk_neighbours(params: ParameterSet) -> tuple[dict[str, float], ...]:
+    """The settings of :data:`ROTARY_WALK_SCHEDULE`'s nodes around the subject of ``params``
+    (:meth:`SettingsSchedule.around` at its :func:`subject_stature` and body-mass index), the nearest first."""
+    stature = subject_stature(params)
+    return ROTARY_WALK_SCHEDULE.around(stature, params.walking.body_mass / stature**2)
 
 
 def rotary_walk_settings(params: ParameterSet) -> dict[str, float]:
