@@ -57,7 +57,14 @@ def run(subjects: int = SUBJECTS, workers: int = WORKERS, knee: str = "paper") -
     note = (
         f"walks {sweep['wall_time_s']:.0f} s ({sweep['subjects_per_s']:.2f} subjects/s, batches of "
         f"{sweep['batch_size']}); semi-active walks {100 * summary['walks']['semi_active']:.1f} %, after the fault "
-        f"{100 * summary['fault']['still_walks']:.1f} %; load {load_before} before, {load_average()} after"
+        f"{100 * summary['fault']['still_walks']:.1f} %"
+        + (
+            f", within every per-walk target {100 * summary['within_targets']['semi_active']:.1f} % "
+            f"({100 * summary['fitting']['scheduled_within_targets']:.1f} % on the schedule's settings alone)"
+            if summary.get("fitting")
+            else ""
+        )
+        + f"; load {load_before} before, {load_average()} after"
     )
     rotary = knee == "rotary"
     return {
@@ -70,7 +77,9 @@ def run(subjects: int = SUBJECTS, workers: int = WORKERS, knee: str = "paper") -
         "entries": [
             single_entry(
                 f"prosthesis-sym sweep --walk{' --knee rotary' if rotary else ''} --subjects {subjects} "
-                f"--workers {workers} (10 strides x 3 controllers + the faulted stride per subject, the loop in C)",
+                f"--workers {workers} (10 strides x 3 controllers + the faulted stride per subject"
+                + (", a fitting session where the schedule's settings miss a target" if rotary else "")
+                + ", the loop in C)",
                 wall,
                 note,
             )

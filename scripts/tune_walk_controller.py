@@ -40,9 +40,9 @@ of ``ROTARY_WALK_SCHEDULE`` (its docstring lists the commands and what each miss
 wearer.
 
 ``--margin m`` asks more than meeting: a target met by less than ``m`` of its scale costs half of what it lacks
-(:func:`missed`), so that the search moves inside the ranges where it can; a wearer between the schedule's nodes
-walks on settings none of them was tuned for. On the relaxed ankle the same search without a margin ended every
-node on the edge of the swing peak, the heel strike and the vGRF's RMS.
+(:func:`~prosthesis_sym.design.walk_margins.missed`), so that the search moves inside the ranges where it can; a
+wearer between the schedule's nodes walks on settings none of them was tuned for. On the relaxed ankle the same
+search without a margin ended every node on the edge of the swing peak, the heel strike and the vGRF's RMS.
 
 Measured on the relaxed ankle, with the settings tuned for it: a swing brake moved past the swing
 (``swing_brake_start`` 65, ``swing_brake_full`` 95) reached 55.7 deg at 85 % cadence, but at 100 % cadence that
@@ -64,10 +64,11 @@ import numpy as np
 
 from prosthesis_sym import validate
 from prosthesis_sym.cli import OneLineParser, run_command
+from prosthesis_sym.design.walk_fitting import SETTINGS_BOX
 from prosthesis_sym.design.walk_margins import (
     TARGET_SCALES,
     comparison_margins,
-    normalized,
+    missed,
     swing_margin,
     swing_target_name,
     walk_margins,
@@ -83,52 +84,14 @@ from prosthesis_sym.simulate.walk.simulation import (
     rotary_walk_config,
 )
 
-BOX = {
-    "v_stance_flexion": (0.0, 1.0),
-    "v_stance_extension": (0.0, 1.0),
-    "v_preswing": (0.0, 0.15),
-    "swing_brake_start": (30.0, 65.0),
-    "swing_brake_full": (50.0, 120.0),
-    "v_terminal": (0.0, 1.0),
-    "terminal_start": (5.0, 80.0),
-    "load_fraction": (0.4, 0.9),
-    "unload_fraction": (0.2, 0.7),
-}
-"""The searched box, in the units of ``ROTARY_WALK_SETTINGS`` (fractions of v_max, degrees, fractions of W). The
-voltages span the whole of [0, v_max] and the swing brake's full angle reaches past any swing (a gentler ramp): the
-nodes searched in a narrower box (voltages to 0.6 and 0.5 of v_max, the full angle to 95 deg) ended on its bounds."""
+BOX = SETTINGS_BOX
+"""The searched box (:data:`~prosthesis_sym.design.walk_fitting.SETTINGS_BOX`, which the fitting session moves in too)."""
 
 CADENCE_TARGETS = tuple(swing_target_name(cadence) for cadence in TARGET_CADENCES)
 """The swing peaks at the other cadences, by the names ``--ignore`` takes (an ignored one is not walked)."""
 
 FALL = 50.0
 """The score of a walk of the knee's own settings that falls."""
-
-
-UNMARGINED = ("loading_pct", "passivity_j")
-"""Targets ``--margin`` does not ask more of: the loading is counted in whole percent of the cycle from 0 to 3 %
-(its margin is at most 1.5 and 0 at either end), and passivity is the brake's physics (its margin the round-off
-tolerance)."""
-
-
-def missed(margins, ignore: frozenset[str] = frozenset(), margin: float = 0.0) -> float:
-    """The summed misses of ``margins`` (:mod:`prosthesis_sym.design.walk_margins`), each in units of its target's
-    scale (``TARGET_SCALES``: 5 deg for the peaks, 0.05 BW for the vGRF peaks, ...; 10 for an undefined one), but
-    for the targets named in ``ignore``.
-
-    With ``margin`` > 0 (``--margin``) a target met by less than ``margin`` of its scales costs half of what it
-    lacks, and a missed one its miss and half the margin: the search moves the settings inside the ranges where it
-    can (a wearer between the schedule's nodes walks on settings none of them was tuned for), at a price below a
-    miss's. The targets of :data:`UNMARGINED` are asked only to be met."""
-    total = 0.0
-    for t in margins:
-        if t.name in ignore:
-            continue
-        n = normalized(t)
-        total += max(0.0, -n)
-        if t.name not in UNMARGINED:
-            total += 0.5 * min(margin, max(0.0, margin - n))
-    return total
 
 
 def evaluate(

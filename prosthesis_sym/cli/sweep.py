@@ -103,6 +103,7 @@ def _check_subject_ranges(height_range, bmi_range) -> None:
 
 
 def register(sub) -> None:
+    from ..design.walk_fitting import FITTING_WALKS
     from ..parameters import KNEE_ACTUATORS
     from ..population.evaluate import NONLINEAR_METHODS
     from ..population.sampling import DEFAULT_BMI_RANGE, DEFAULT_DAMPER_TOLERANCE, DEFAULT_HEIGHT_RANGE
@@ -241,6 +242,15 @@ def register(sub) -> None:
         "paper's) or rotary (the rotary MR knee's preset, the same brake for every subject, its controller's "
         "settings fitted to each wearer); default paper",
     )
+    p.add_argument(
+        "--fitting-walks",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --walk --knee rotary: each subject's fitting session walks at most N times, the semi-active "
+        "knee's settings moved from the schedule's until the walk meets every per-walk gait target; 0: the "
+        f"schedule's settings alone (default {FITTING_WALKS})",
+    )
     p.add_argument("--out", default="out/sweep", metavar="DIR", help="output folder (default out/sweep)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     add_format_option(p, where="--out")
@@ -312,6 +322,7 @@ def _check_walk_options(args) -> None:
 
 
 def run(args) -> int:
+    from ..design.walk_fitting import MAX_FITTING_WALKS
     from ..files import LOCK_FILE, FolderBusy, check_folder_free, commit_pending, folder_lock
     from ..parameters import load_parameters
     from ..population.engine import check_scheduler, check_workers
@@ -326,6 +337,12 @@ def run(args) -> int:
         _check_walk_options(args)
     elif args.knee is not None:
         raise InputError(f"--knee {args.knee} chooses the knee the walking subjects walk on: it needs --walk")
+    if args.fitting_walks is not None:
+        if not args.walk or (args.knee or "paper") == "paper":
+            raise InputError(
+                "--fitting-walks fits the rotary knee's settings to each wearer: it needs --walk --knee rotary"
+            )
+        validate.integer("--fitting-walks", args.fitting_walks, minimum=0, maximum=MAX_FITTING_WALKS)
     if args.workers is not None:
         check_workers(args.workers)
     if args.scheduler is not None:
@@ -461,6 +478,7 @@ def _sweep(args, out, json_out, fmt, ctx, population, train) -> None:
 
 def _walk_sweep(args, out, json_out, fmt, population) -> None:
     """``--walk``: the walks of every subject on Dask, then the table, the summary and the figures."""
+    from ..design.walk_fitting import FITTING_WALKS
     from ..population.engine import open_client, run_sweep
     from ..population.results import results_frame, summary_json, write_sample
     from ..population.sampling import sample_population
@@ -468,7 +486,8 @@ def _walk_sweep(args, out, json_out, fmt, population) -> None:
     from ..population.walking import WALK_MAX_BATCH, WalkSweepContext, evaluate_walk_batch
     from . import STDOUT, emit_json, progress_stream, report_written
 
-    ctx = WalkSweepContext(knee=args.knee or "paper")
+    knee = args.knee or "paper"
+    ctx = WalkSweepContext(knee=knee, fitting_walks=FITTING_WALKS if args.fitting_walks is None else args.fitting_walks)
     started = time.perf_counter()
     with open_client(args.scheduler, args.workers, scratch=out) as client:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)

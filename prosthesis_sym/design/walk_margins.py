@@ -43,6 +43,8 @@ __all__ = [
     "worst_over",
     "normalized",
     "worst",
+    "UNMARGINED",
+    "missed",
 ]
 
 TARGET_SCALES: dict[str, float] = {
@@ -205,3 +207,29 @@ def worst(margins: Iterable[TargetMargin] | Mapping[str, TargetMargin]) -> tuple
     values = list(margins.values()) if isinstance(margins, Mapping) else list(margins)
     t = min(values, key=normalized)
     return normalized(t), t.name
+
+
+UNMARGINED = ("loading_pct", "passivity_j")
+"""Targets :func:`missed` does not ask more of with a margin: the loading is counted in whole percent of the cycle
+from 0 to 3 % (its margin is at most 1.5 and 0 at either end), and passivity is the brake's physics (its margin the
+round-off tolerance)."""
+
+
+def missed(margins: Iterable[TargetMargin], ignore: Iterable[str] = (), margin: float = 0.0) -> float:
+    """The summed misses of ``margins``, each in units of its target's scale (:data:`TARGET_SCALES`; an undefined
+    one :data:`UNDEFINED_MARGIN`), but for the targets named in ``ignore``: 0 when every target is met.
+
+    With ``margin`` > 0 a target met by less than ``margin`` of its scales costs half of what it lacks, and a missed
+    one its miss and half the margin: a search on this score moves the settings inside the ranges where it can, at a
+    price below a miss's (``scripts/tune_walk_controller.py --margin``, the fitting session of
+    :mod:`.walk_fitting`). The targets of :data:`UNMARGINED` are asked only to be met."""
+    skip = frozenset(ignore)
+    total = 0.0
+    for t in margins:
+        if t.name in skip:
+            continue
+        n = normalized(t)
+        total += max(0.0, -n)
+        if t.name not in UNMARGINED:
+            total += 0.5 * min(margin, max(0.0, margin - n))
+    return total

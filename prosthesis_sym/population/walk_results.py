@@ -132,6 +132,17 @@ def summarize_walk(
     ]
     worst = [{c: json_value(df[c].iloc[i]) for c in worst_cols if c in df.columns} for i in order]
     errors = df["error"].notna() if "error" in df.columns else pd.Series(False, index=df.index)
+    fitting: dict[str, Any] = {}
+    if f"{PRIMARY}_fitting_walks" in df.columns:
+        sessions = column_floats(df, f"{PRIMARY}_fitting_walks")
+        done = sessions[np.isfinite(sessions)]
+        fitting = {
+            "scheduled_within_targets": fraction_true(df.get(f"{PRIMARY}_scheduled_within_targets")),
+            "settings_moved": int(_trues(df, f"{PRIMARY}_settings_moved").sum()),
+            "walks_total": int(done.sum()),
+            "walks_max": int(done.max()) if done.size else 0,
+            "strides_total": int(np.nansum(column_floats(df, f"{PRIMARY}_fitting_strides"))),
+        }
     return {
         "kind": "walk",
         "population": population.as_dict(),
@@ -150,6 +161,7 @@ def summarize_walk(
         "within_targets": within,
         "fell": fell,
         "targets_met": targets,
+        "fitting": fitting,
         "fault": {
             "still_walks": fraction_true(df.get("fault_walks")),
             "fell": fraction_true(df.get("fault_fell")),
@@ -170,8 +182,8 @@ def _knee_text(knee: str) -> str:
     if knee == "paper":
         return "paper, the paper's linear MR damper, each subject's drawn within its tolerance"
     return (
-        f"{knee}, the rotary MR knee's preset (the same brake for every subject, its controller's settings fitted "
-        "to each wearer; the damper draws do not walk)"
+        f"{knee}, the rotary MR knee's preset (the same brake for every subject, its controller's settings the "
+        "schedule's at each wearer's stature and body-mass index; the damper draws do not walk)"
     )
 
 
@@ -200,6 +212,17 @@ def format_walk_summary(summary: dict) -> str:
             f"  {f'{name} ({key})':<42} {percent_text(summary['walks'][key]):>8} "
             f"{percent_text(summary['within_targets'][key]):>15} {percent_text(summary['fell'][key]):>8}"
         )
+    fitting = summary.get("fitting") or {}
+    if fitting:
+        lines += [
+            "",
+            f"fitting session (each wearer's own walk, the semi-active knee's settings moved from the schedule's "
+            f"until it meets every per-walk target, at most {walk['fitting_walks']} settings tried): on the "
+            f"schedule's settings alone {percent_text(fitting['scheduled_within_targets'])} within every per-walk "
+            f"target; settings moved for {fitting['settings_moved']} subjects; {fitting['walks_total']} settings "
+            f"tried (at most {fitting['walks_max']} a subject), {fitting['strides_total']} strides walked beyond "
+            "the sweep's own",
+        ]
     fault = summary["fault"]
     p = summary["percentiles"]
     knee = p.get("fault_stance_knee_deg", {})

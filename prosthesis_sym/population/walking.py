@@ -12,13 +12,21 @@ Per subject (``prosthesis-sym sweep --walk``):
    :data:`~prosthesis_sym.simulate.walk.HIP_STIFFNESS`), Winter's cadence;
    with ``--knee rotary`` (:attr:`WalkSweepContext.knee`) the rotary MR knee's
    preset walks in place of the damper, the same brake for every subject, its
-   controller's settings fitted to the subject's stature and body-mass index
-   (:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_settings`);
+   controller's settings the schedule's at the subject's stature and body-mass
+   index (:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_settings`),
+   then fitted on the subject's own walk: a fitting session
+   (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`, at most
+   :attr:`WalkSweepContext.fitting_walks` walks, seeded by the subject's index)
+   moves them until the walk meets every gait target, and the subject walks on
+   the settings it kept (columns ``semi_active_scheduled_within_targets``, the
+   schedule's own verdict, ``semi_active_fitting_walks``,
+   ``semi_active_fitting_strides``, ``semi_active_settings_moved`` and
+   ``semi_active_setting_<name>``);
 2. :data:`WALK_STRIDES` strides from one heel strike with each controller of
    :data:`WALK_SWEEP_CONTROLLERS`: the phase-aware ``semi-active`` knee (the
    generated C ``psym_walk_step``, configured for the subject's weight and
-   knee by :func:`~prosthesis_sym.simulate.walk.knee_controller_config`, safe
-   voltage the default) and the passive baselines ``passive-0`` and
+   knee by :func:`~prosthesis_sym.simulate.walk.knee_controller_config`, or on
+   the rotary knee by the fitted settings, safe voltage the default) and the passive baselines ``passive-0`` and
    ``passive-max``; the loop is :mod:`prosthesis_sym.simulate.walk.c_loop`, equal
    to the bit to :func:`~prosthesis_sym.simulate.walk.simulate_walk`;
 3. the sensor fault at heel strike: the ``semi-active`` walk with the knee
@@ -76,22 +84,25 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
+from ..design.walk_fitting import FITTING_WALKS, FittedSettings, fit_walk_settings
 from ..parameters import KNEE_ACTUATORS, walking_subject, with_knee
-from ..simulate.walk.c_loop import simulate_walk_c, walk_and_fault
+from ..simulate.walk.c_loop import FaultBranch, simulate_walk_c, walk_and_fault
 from ..simulate.walk.simulation import (
     CONTROLLER_NAMES,
     FIRST_STEADY_STRIDE,
+    GAIT_TARGETS,
     SAFE_STANCE_KNEE,
     STANCE_WINDOW,
     WALK_TARGETS,
     WalkMetrics,
     WalkRun,
+    default_safe_voltage,
     knee_controller_config,
+    max_stance_knee,
+    rotary_walk_config,
     stance_after,
-    stride_cycles,
     walk_metrics,
+    walk_ok,
     walk_targets,
 )
 from .sampling import Subject
@@ -117,9 +128,6 @@ WALK_SWEEP_CONTROLLERS = ("semi-active", "passive-0", "passive-max")
 """The controllers walked, by name of :data:`~prosthesis_sym.simulate.walk.WALK_CONTROLLERS`."""
 COLUMN_KEYS = {name: name.replace("-", "_") for name in WALK_SWEEP_CONTROLLERS}
 """The column prefix of each controller (``semi_active_walks``, ...)."""
-GAIT_TARGETS = WALK_TARGETS[:8]
-"""The targets ``K_within_targets`` asks for: those of :data:`~prosthesis_sym.simulate.walk.WALK_TARGETS` that
-describe the gait (the knee's shape, the ground reaction, the limit cycle), not passivity or the support."""
 WALK_MAX_BATCH = 5
 """Largest batch of ``sweep --walk`` by default: about 4 s of work (0.7 s a subject on one core), so the last
 batches leave no worker idle for long."""
@@ -161,6 +169,11 @@ class WalkSweepContext:
         The knee every subject walks on, a key of :data:`~prosthesis_sym.parameters.KNEE_ACTUATORS` (``--knee``):
         ``"paper"``, the subject's damper (the nominal damper with its tolerance factors), or a rotary MR knee
         preset, the same nominal brake for every subject (the damper's draws then do not walk).
+    fitting_walks : int
+        On a rotary knee, the walks of each subject's fitting session at most
+        (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`, ``--fitting-walks``): the semi-active
+        knee walks on the settings the session kept, from the schedule's; 0: on the schedule's settings alone.
+        The paper's damper has no settings to fit (its controller's defaults).
     """
 
     strides: int = WALK_STRIDES
@@ -168,10 +181,18 @@ class WalkSweepContext:
     fault_stride: int = FIRST_STEADY_STRIDE
     precision: str = "double"
     knee: str = "paper"
+    fitting_walks: int = FITTING_WALKS
 
     def __post_init__(self) -> None:
         if self.knee not in KNEE_ACTUATORS:
             raise ValueError(f"knee must be one of {', '.join(KNEE_ACTUATORS)}, got {self.knee!r}")
+        if isinstance(self.fitting_walks, bool) or not isinstance(self.fitting_walks, int) or self.fitting_walks < 0:
+            raise ValueError(f"fitting_walks must be an integer >= 0, got {self.fitting_walks!r}")
+
+    @property
+    def fits_settings(self) -> bool:
+        """Each subject's settings are fitted (a rotary knee and a session of at least one walk)."""
+        return self.knee != "paper" and self.fitting_walks > 0
 
     @property
     def controller_names(self) -> dict[str, str]:
@@ -186,6 +207,7 @@ class WalkSweepContext:
             "fault_stride": self.fault_stride,
             "precision": self.precision,
             "knee": self.knee,
+            "fitting_walks": self.fitting_walks if self.fits_settings else 0,
             "stance_knee_limit_deg": SAFE_STANCE_KNEE,
             "stance_window_pct": STANCE_WINDOW,
             "gait_targets": list(GAIT_TARGETS),
@@ -193,23 +215,8 @@ class WalkSweepContext:
         }
 
 
-def _max_stance_knee(run: WalkRun) -> float:
-    """The largest knee flexion [deg] over the first :data:`STANCE_WINDOW` % of every complete stride (NaN if
-    none)."""
-    if len(run.heel_strikes) < 2:
-        return math.nan
-    knee = np.degrees(stride_cycles(run, run.knee_flexion))
-    pct = np.linspace(0.0, 100.0, knee.shape[1])
-    return float(np.max(knee[:, pct <= STANCE_WINDOW]))
-
-
-def walk_ok(fell: bool, strides: int, wanted: int, stance_knee: float) -> bool:
-    """Walks without buckling: no fall, ``wanted`` strides walked, the stance knee at most 25 deg."""
-    return (not fell) and strides >= wanted and math.isfinite(stance_knee) and stance_knee <= SAFE_STANCE_KNEE
-
-
 def _columns(key: str, run: WalkRun, metrics: WalkMetrics, wanted: int) -> dict:
-    stance = _max_stance_knee(run)
+    stance = max_stance_knee(run)
     complete = run.complete_strides
     walks = walk_ok(run.fell, complete, wanted, stance)
     targets = walk_targets(metrics, key)
@@ -230,21 +237,51 @@ def _columns(key: str, run: WalkRun, metrics: WalkMetrics, wanted: int) -> dict:
     return row
 
 
+def _fitting_columns(fitted: FittedSettings) -> dict[str, Any]:
+    """The fitting session's columns: the schedule's verdict, the settings the session tried and the strides it
+    walked beyond the sweep's own walk, whether it moved the settings, and the settings kept
+    (``semi_active_setting_<name>``, the units of ``ROTARY_WALK_SETTINGS``)."""
+    row: dict[str, Any] = {
+        "semi_active_scheduled_within_targets": bool(fitted.start_met),
+        "semi_active_fitting_walks": int(fitted.walks),
+        "semi_active_fitting_strides": int(fitted.strides_walked),
+        "semi_active_settings_moved": bool(fitted.moved),
+    }
+    row.update({f"semi_active_setting_{name}": float(value) for name, value in fitted.settings.items()})
+    return row
+
+
 def walk_row(subject: Subject, ctx: WalkSweepContext) -> dict:
     """One row of the results table (see the module docstring); never raises for a subject (``error``)."""
     # the sample's columns without the swing model's 2-segment leg, which is not the walking subject's
     row: dict[str, Any] = {k: v for k, v in subject.as_row().items() if not k.startswith("leg_")}
     try:
         params = with_knee(walking_subject(subject.height_m, subject.body_mass_kg, damper=subject.damper()), ctx.knee)
-        config = knee_controller_config(params)
         branch = walk_and_fault(
             params,
             ctx.strides,
             fault_at=ctx.fault_at,
             fault_stride=ctx.fault_stride,
-            config=config,
+            config=knee_controller_config(params),
             precision=ctx.precision,
         )
+        if ctx.fits_settings:
+            fitted = fit_walk_settings(
+                params, ctx.fitting_walks, subject.index, ctx.strides, start_walk=branch.walk, precision=ctx.precision
+            )
+            row.update(_fitting_columns(fitted))
+            if fitted.moved:  # the session's walk, and the fault walked afresh on its settings
+                config = rotary_walk_config(params, fitted.settings, default_safe_voltage(params))
+                fault = simulate_walk_c(
+                    params,
+                    "semi-active",
+                    ctx.fault_stride + 1,
+                    config=config,
+                    fault_at=ctx.fault_at,
+                    fault_stride=ctx.fault_stride,
+                    precision=ctx.precision,
+                )
+                branch = FaultBranch(fitted.walk, fault, resumed=False)
         runs = {"semi-active": branch.walk}
         for name in WALK_SWEEP_CONTROLLERS[1:]:
             runs[name] = simulate_walk_c(params, name, ctx.strides)

@@ -129,6 +129,10 @@ __all__ = [
     "TARGET_CADENCES",
     "check_fault_at",
     "stance_after",
+    "max_stance_knee",
+    "walk_ok",
+    "GAIT_TARGETS",
+    "within_gait_targets",
     "SAFE_STANCE_KNEE",
     "WALK_TARGETS",
     "walk_targets",
@@ -1295,6 +1299,35 @@ SAFE_STANCE_KNEE = 25.0
 """The knee flexion [deg] a held stance stays within: after a fault, and with the weak hip."""
 STANCE_WINDOW = 45.0
 """The part of a stride [%] over which a stance's knee flexion under the weight is taken (the metrics' too)."""
+
+
+def max_stance_knee(run: WalkRun) -> float:
+    """The largest knee flexion [deg] over the first :data:`STANCE_WINDOW` % of every complete stride, the settling
+    strides included (a knee that buckles in the second stride has buckled); NaN without a complete stride."""
+    if len(run.heel_strikes) < 2:
+        return math.nan
+    knee = np.degrees(stride_cycles(run, run.knee_flexion))
+    pct = np.linspace(0.0, 100.0, knee.shape[1])
+    return float(np.max(knee[:, pct <= STANCE_WINDOW]))
+
+
+def walk_ok(fell: bool, strides: int, wanted: int, stance_knee: float) -> bool:
+    """Walks without buckling: no fall, ``wanted`` strides walked, the stance knee at most :data:`SAFE_STANCE_KNEE`."""
+    return (not fell) and strides >= wanted and math.isfinite(stance_knee) and stance_knee <= SAFE_STANCE_KNEE
+
+
+GAIT_TARGETS = WALK_TARGETS[:8]
+"""The targets a walk must meet to be within the gait targets: those of :data:`WALK_TARGETS` that describe the gait
+(the knee's shape, the ground reaction, the limit cycle), not passivity (the brake's physics) or the support (what
+the simulated wearer had to add), which are reported."""
+
+
+def within_gait_targets(run: WalkRun, metrics: WalkMetrics, wanted: int) -> bool:
+    """The verdict of a walk of ``wanted`` strides: it walks without buckling (:func:`walk_ok`) and meets every
+    target of :data:`GAIT_TARGETS` (:func:`walk_targets`)."""
+    targets = walk_targets(metrics)
+    walks = walk_ok(run.fell, run.complete_strides, wanted, max_stance_knee(run))
+    return walks and all(targets[t].met for t in GAIT_TARGETS)
 
 
 def stance_after(run: WalkRun) -> tuple[float, bool]:
