@@ -247,7 +247,7 @@ def register(sub) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="with --walk --knee rotary: each subject's fitting session walks at most N times, the semi-active "
+        help="with --walk --knee rotary: each subject's fitting session tries at most N settings, the semi-active "
         "knee's settings moved from the schedule's until the walk meets every per-walk gait target; 0: the "
         f"schedule's settings alone (default {FITTING_WALKS})",
     )

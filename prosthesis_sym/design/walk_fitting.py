@@ -6,21 +6,31 @@ resistances and thresholds are adjusted until the gait looks right. The schedule
 between them) is where the session starts; :func:`fit_walk_settings` is the session: the wearer walks on the
 scheduled settings (:func:`~prosthesis_sym.simulate.walk.simulate_walk_c`, ten strides, the controller's C), and
 while the walk misses a target of :data:`~prosthesis_sym.simulate.walk.GAIT_TARGETS` (the gait targets of one
-walk, judged by :func:`~prosthesis_sym.simulate.walk.within_gait_targets`) the settings are moved and walked
-again, at most :data:`FITTING_WALKS` walks in all.
+walk, judged by :func:`~prosthesis_sym.simulate.walk.within_gait_targets`) other settings are tried, at most
+:data:`FITTING_WALKS` settings in all (the start's included).
 
-The candidates: first the settings of the schedule's nodes around the wearer
-(:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_neighbours`, the nearest first: neighbouring nodes'
-settings do not always lie in one basin, and a wearer between them may walk on one node's and not on their blend),
-then a seeded local random search, the one ``scripts/tune_walk_controller.py`` runs without its draws from the
-whole box: each candidate moves about half of the nine settings from the best so far by a normal step of
-:data:`FITTING_STEP` of :data:`SETTINGS_BOX`'s width (clipped to the box), and is kept when its score is lower.
-The score is :func:`~.walk_margins.missed` of the walk's margins (:func:`~.walk_margins.walk_margins`) with a
-margin of :data:`FITTING_MARGIN`, passivity and the support left out (reported, not asked), a fall :data:`FALL`.
-A candidate walks :data:`SCREEN_STRIDES` strides first; one that meets every target there is walked in full and
-judged on the full walk. The session ends at the first full walk that meets every gait target; a session that
-finds none keeps the lowest score it walked (walked in full; the scheduled settings when nothing scored lower),
-and says so (``met`` False).
+The candidates: first the settings of the schedule's nodes around the wearer (up to four, the nearest first, one
+equal to the start left out: :func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_neighbours`; neighbouring
+nodes' settings do not always lie in one basin, and a wearer between them may walk on one node's and not on their
+blend), then a seeded local random search, the one ``scripts/tune_walk_controller.py`` runs without its draws from
+the whole box: each candidate moves about half of the nine settings from the search's centre by a normal step of
+:data:`FITTING_STEP` of :data:`SETTINGS_BOX`'s width (clipped to the box). The score is
+:func:`~.walk_margins.missed` of the walk's margins (:func:`~.walk_margins.walk_margins`) with a margin of
+:data:`FITTING_MARGIN`, passivity and the support left out (reported, not asked), a fall :data:`FALL`.
+
+Each candidate walks :data:`SCREEN_STRIDES` strides first, and a score is only ever compared with a score of a walk
+of the same length (the two differ by a few hundredths):
+
+- the search's centre moves to a candidate whose short walk scores lower than the centre's (the start's short walk
+  is walked for this);
+- a candidate that meets every target on its short walk is walked in full and judged there; the session ends at the
+  first full walk that meets every gait target;
+- a session that finds none keeps, of the settings walked in full (the start, the candidates that met on their short
+  walk, and at the end the search's last centre), the one whose full walk scores lowest, and says so (``met``
+  False): the scheduled settings when none scored lower.
+
+The session stops at the first walk that meets every target, however thinly: the margin ranks the candidates while
+they miss, it does not choose between walks that meet.
 
 What this is and is not: the settings are chosen on the same deterministic walk that is then judged, as a
 fitting session judges the gait it watches. It is not a second check of the settings on another walk; the
@@ -44,6 +54,7 @@ from types import MappingProxyType
 import numpy as np
 
 from .. import validate
+from ..control.walk import WalkControllerConfig
 from ..errors import InputError, SpecificationError
 from ..parameters import ParameterSet
 from ..simulate.walk.c_loop import simulate_walk_c
@@ -91,12 +102,12 @@ any swing (a gentler ramp): the nodes searched in a narrower box (voltages to 0.
 to 95 deg) ended on its bounds."""
 
 FITTING_WALKS = 40
-"""Walks of a fitting session at most, the scheduled settings' included (``sweep --walk --fitting-walks``). On the
-first 200 subjects of the walking population a session of 40 fixed 41 of the 53 the schedule left missing a
-target; the fixed ones took 2 to 37 walks."""
+"""Settings a fitting session tries at most, the scheduled settings included (``sweep --walk --fitting-walks``):
+the sessions of the 1000 walking subjects that fixed a wearer took 2 to 40 tries (docs/sweeps.md has the
+measurement)."""
 
 MAX_FITTING_WALKS = 10_000
-"""The most walks a session may be given (``--fitting-walks``): about 20 minutes of one core."""
+"""The most settings a session may be given to try (``--fitting-walks``): about 10 minutes of one core."""
 
 FITTING_STEP = 0.03
 """The normal step of a moved setting, as a fraction of its :data:`SETTINGS_BOX` width: a local search, since the
@@ -136,13 +147,14 @@ class FittedSettings:
     moved : bool
         The kept settings are not the start's (a candidate scored lower, or met every target).
     walks : int
-        Candidate settings the session tried, the start's included (1: the schedule met every target); each is
-        walked once, but for settings the controller's configuration check refuses (not walked).
+        Settings the session tried, the start's included (1: the schedule met every target). A tried setting is
+        walked once short, and again in full when it met every target there; settings the controller's
+        configuration check refuses are counted and not walked.
     score : float
         :func:`settings_score` of the kept walk (0 with every target met by the margin).
     strides_walked : int
-        Strides the session walked (its cost: the start's walk, each candidate's short walk, the full walks), 0
-        for the start's walk when it was given.
+        Strides the session walked (its cost: the start's walks, each candidate's short walk, the full walks; the
+        start's full walk not counted when it was given).
     """
 
     settings: Mapping[str, float]
@@ -212,31 +224,40 @@ def fit_walk_settings(
     screen = min(SCREEN_STRIDES, strides)
     walked = [0]  # strides walked
 
-    def walk(settings: Mapping[str, float], length: int) -> WalkRun | None:
+    def configured(settings: Mapping[str, float]) -> WalkControllerConfig | None:
         try:
-            config = rotary_walk_config(params, settings, safe)
+            return rotary_walk_config(params, settings, safe)
         except SpecificationError:  # the controller's own check refuses it (the brake's angles crossed, ...)
             return None
-        walked[0] += length
-        return simulate_walk_c(params, "semi-active", length, config=config, precision=precision)
 
-    def judged(run: WalkRun, length: int) -> tuple[bool, float]:
-        return within_gait_targets(run, walk_metrics(run), length), settings_score(run)
+    def walk(config: WalkControllerConfig, length: int) -> tuple[WalkRun, bool, float]:
+        walked[0] += length
+        run = simulate_walk_c(params, "semi-active", length, config=config, precision=precision)
+        return run, within_gait_targets(run, walk_metrics(run), length), settings_score(run)
 
     nodes: list[dict[str, float]] = []
     if start is None:
         start, nodes = rotary_walk_settings(params), list(rotary_walk_neighbours(params))
     start = {name: float(start[name]) for name in names}
-    run = start_walk if start_walk is not None else walk(start, strides)
-    if run is None:
+    start_config = configured(start)
+    if start_config is None:
         raise InputError(f"{params.source}: the controller refuses the fitting session's starting settings")
-    start_met, score = judged(run, strides)
-    best = first = FittedSettings(MappingProxyType(start), run, start_met, start_met, False, 1, score)
+    if start_walk is not None:
+        run = start_walk
+        start_met, score = within_gait_targets(run, walk_metrics(run), strides), settings_score(run)
+    else:
+        run, start_met, score = walk(start_config, strides)
+    # the lowest score of a full walk (the kept settings), and the search's centre with its short walk's score
+    best = FittedSettings(MappingProxyType(start), run, start_met, start_met, False, 1, score)
+    tried = 1
+    if start_met or walks == 1:
+        return dataclasses.replace(best, strides_walked=walked[0])
     nodes = [node for node in nodes if node != start]
     rng = np.random.default_rng(seed)
     x = np.array([start[n] for n in names], dtype=float)
-    tried, kept_length = 1, strides
-    while not best.met and tried < walks:
+    centre_score = walk(start_config, screen)[2] if screen < strides else score
+    centre: tuple[dict[str, float], WalkControllerConfig] | None = None  # None: the start, walked in full
+    while tried < walks:
         tried += 1
         if nodes:
             node = nodes.pop(0)
@@ -245,24 +266,26 @@ def fit_walk_settings(
             move = rng.random(x.size) < 0.5
             y = np.clip(x + rng.normal(0.0, FITTING_STEP, x.size) * (high - low) * move, low, high)
         settings = {name: float(v) for name, v in zip(names, y)}
-        candidate = walk(settings, screen)
-        if candidate is None:
+        config = configured(settings)
+        if config is None:
             continue
-        length = screen
-        met, score = judged(candidate, length)
+        short, met, short_score = walk(config, screen)
+        full = None
         if met and screen < strides:  # met on the short walk: the verdict is the whole walk's
-            candidate, length = walk(settings, strides), strides
-            assert candidate is not None  # the same settings the check accepted a moment ago
-            met, score = judged(candidate, length)
-        if met or score < best.score:
-            best = FittedSettings(MappingProxyType(settings), candidate, met, start_met, True, tried, score)
-            x, kept_length = y, length
-    if kept_length < strides:
-        # the kept walk was a short one: walk it in full, so that what the session returns is a verdict's walk
-        full = walk(best.settings, strides)
-        assert full is not None
-        met, score = judged(full, strides)
-        best = dataclasses.replace(best, walk=full, met=met, score=score)
-        if not met and score >= first.score:  # the short walk's promise not kept: the start's walk scores lower
-            best = first
+            full, met, full_score = walk(config, strides)
+        elif screen == strides:
+            full, full_score = short, short_score
+        if full is not None and (met or full_score < best.score):
+            best = FittedSettings(MappingProxyType(settings), full, met, False, True, tried, full_score)
+            if met:
+                break
+        if short_score < centre_score:
+            x, centre_score = y, short_score
+            centre = None if full is not None else (settings, config)
+    if not best.met and centre is not None:
+        # the search's centre was walked short only: its full walk is a candidate for the kept settings too
+        settings, config = centre
+        full, met, full_score = walk(config, strides)
+        if met or full_score < best.score:
+            best = FittedSettings(MappingProxyType(settings), full, met, False, True, tried, full_score)
     return dataclasses.replace(best, walks=tried, strides_walked=walked[0])

@@ -139,8 +139,8 @@ def summarize_walk(
         fitting = {
             "scheduled_within_targets": fraction_true(df.get(f"{PRIMARY}_scheduled_within_targets")),
             "settings_moved": int(_trues(df, f"{PRIMARY}_settings_moved").sum()),
-            "walks_total": int(done.sum()),
-            "walks_max": int(done.max()) if done.size else 0,
+            "settings_tried": int(done.sum()),
+            "settings_tried_max": int(done.max()) if done.size else 0,
             "strides_total": int(np.nansum(column_floats(df, f"{PRIMARY}_fitting_strides"))),
         }
     return {
@@ -177,13 +177,16 @@ def _percent_off(factor: float | None) -> str:
     return f"{'n/a':>7}" if factor is None else f"{100.0 * (factor - 1.0):>+7.1f}"
 
 
-def _knee_text(knee: str) -> str:
-    """The knee the subjects walked on, in words (``WalkSweepContext.knee``)."""
+def _knee_text(knee: str, fitted: bool) -> str:
+    """The knee the subjects walked on, in words (``WalkSweepContext.knee``; ``fitted``: with fitting sessions)."""
     if knee == "paper":
         return "paper, the paper's linear MR damper, each subject's drawn within its tolerance"
+    settings = "the schedule's at each wearer's stature and body-mass index"
+    if fitted:
+        settings += ", then fitted on the wearer's own walk"
     return (
-        f"{knee}, the rotary MR knee's preset (the same brake for every subject, its controller's settings the "
-        "schedule's at each wearer's stature and body-mass index; the damper draws do not walk)"
+        f"{knee}, the rotary MR knee's preset (the same brake for every subject, its controller's settings "
+        f"{settings}; the damper draws do not walk)"
     )
 
 
@@ -199,7 +202,7 @@ def format_walk_summary(summary: dict) -> str:
         f"each subject: {walk['strides']} strides from one heel strike at Winter's cadence, Winter-scaled loaded leg, "
         f"hip {walk['hip_stiffness_N_m_rad']:g} N m/rad; the phase-aware controller is the generated C "
         f"({walk['precision']})",
-        f"the knee: {_knee_text(walk.get('knee', 'paper'))}",
+        f"the knee: {_knee_text(walk.get('knee', 'paper'), bool(walk.get('fitting_walks')))}",
         f"walks without buckling: no fall, all {walk['strides']} strides, the stance knee (first "
         f"{walk['stance_window_pct']:g} % of every stride) at most {walk['stance_knee_limit_deg']:g} deg",
         "within the gait targets: walks, and on the strides after the third meets each of",
@@ -219,8 +222,8 @@ def format_walk_summary(summary: dict) -> str:
             f"fitting session (each wearer's own walk, the semi-active knee's settings moved from the schedule's "
             f"until it meets every per-walk target, at most {walk['fitting_walks']} settings tried): on the "
             f"schedule's settings alone {percent_text(fitting['scheduled_within_targets'])} within every per-walk "
-            f"target; settings moved for {fitting['settings_moved']} subjects; {fitting['walks_total']} settings "
-            f"tried (at most {fitting['walks_max']} a subject), {fitting['strides_total']} strides walked beyond "
+            f"target; settings moved for {fitting['settings_moved']} subjects; {fitting['settings_tried']} settings "
+            f"tried (at most {fitting['settings_tried_max']} a subject), {fitting['strides_total']} strides walked beyond "
             "the sweep's own",
         ]
     fault = summary["fault"]

@@ -16,7 +16,8 @@ Per subject (``prosthesis-sym sweep --walk``):
    index (:func:`~prosthesis_sym.simulate.walk.schedule.rotary_walk_settings`),
    then fitted on the subject's own walk: a fitting session
    (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`, at most
-   :attr:`WalkSweepContext.fitting_walks` walks, seeded by the subject's index)
+   :attr:`WalkSweepContext.fitting_walks` settings tried, seeded by the
+   subject's index)
    moves them until the walk meets every gait target, and the subject walks on
    the settings it kept (columns ``semi_active_scheduled_within_targets``, the
    schedule's own verdict, ``semi_active_fitting_walks``,
@@ -170,7 +171,7 @@ class WalkSweepContext:
         ``"paper"``, the subject's damper (the nominal damper with its tolerance factors), or a rotary MR knee
         preset, the same nominal brake for every subject (the damper's draws then do not walk).
     fitting_walks : int
-        On a rotary knee, the walks of each subject's fitting session at most
+        On a rotary knee, the settings each subject's fitting session tries at most
         (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`, ``--fitting-walks``): the semi-active
         knee walks on the settings the session kept, from the schedule's; 0: on the schedule's settings alone.
         The paper's damper has no settings to fit (its controller's defaults).

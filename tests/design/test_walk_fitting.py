@@ -1,7 +1,8 @@
 """The fitting session (``design/walk_fitting.py``): a wearer the schedule fits walks once on the schedule's
 settings; a wearer it misses gets settings moved until the walk meets every gait target, settings that give that
-walk again when walked on their own; the session is deterministic for its seed, keeps its lowest score when it
-finds no walk that meets them all, and refuses what it cannot fit."""
+walk again when walked on their own; past the schedule's nodes the session is deterministic for its seed; one
+that meets nothing keeps a full walk no worse than the schedule's; it walks in the precision it is given and
+refuses what it cannot fit."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from prosthesis_sym.runtime.compiler import find_compiler
 from prosthesis_sym.simulate.walk import (
     GAIT_TARGETS,
     ROTARY_WALK_SETTINGS,
+    rotary_walk_neighbours,
     rotary_walk_settings,
     simulate_walk_c,
     walk_metrics,
@@ -79,13 +81,45 @@ def test_the_fitted_settings_walked_on_their_own_give_the_sessions_walk(missed_w
     assert settings_score(again) == fitted.score
 
 
-def test_a_short_session_is_deterministic_and_keeps_its_lowest_score():
-    params = _subject(MISSED_BY_THE_SCHEDULE)
-    start_score = settings_score(fit_walk_settings(params, 1).walk)
-    a, b = (fit_walk_settings(params, 4, seed=7) for _ in range(2))
-    assert dict(a.settings) == dict(b.settings) and a.walks == b.walks == 4 and a.score == b.score
-    assert not a.met and a.score <= start_score
-    assert a.moved == (a.score < start_score)
+HARD_TO_FIT = 56
+"""Subject 56 of seed 1 (1.51 m, BMI 18.6): its swing peak stays short of 55 deg on every setting a session of 40
+tries (the knee's drag), so a short session ends without a walk that meets every target."""
+
+
+@pytest.fixture(scope="module")
+def hard_wearer():
+    params = _subject(HARD_TO_FIT)
+    return params, [fit_walk_settings(params, 10, seed=7) for _ in range(2)]
+
+
+def test_a_session_past_the_nodes_is_deterministic_for_its_seed(hard_wearer):
+    params, (a, b) = hard_wearer
+    assert a.walks == 10 > 1 + len(rotary_walk_neighbours(params))  # the seeded search has drawn candidates
+    assert dict(a.settings) == dict(b.settings) and a.score == b.score and a.strides_walked == b.strides_walked
+    np.testing.assert_array_equal(a.walk.knee_flexion, b.walk.knee_flexion)
+
+
+def test_a_session_that_meets_nothing_keeps_a_full_walk_no_worse_than_the_start(hard_wearer):
+    """The kept walk is a full one (ten strides, not a candidate's short walk), its score is the full walk's, and
+    it scores no higher than the schedule's own walk: the session never hands back worse settings than it began
+    with."""
+    params, (fitted, _) = hard_wearer
+    start = fit_walk_settings(params, 1)
+    assert not fitted.met and not start.met
+    assert fitted.walk.complete_strides == 10
+    assert fitted.score == settings_score(fitted.walk) <= start.score
+    assert fitted.moved == (dict(fitted.settings) != dict(start.settings))
+    again = simulate_walk_c(params, "semi-active", 10, config=rotary_walk_config(params, fitted.settings))
+    assert settings_score(again) == fitted.score
+
+
+def test_the_session_walks_in_the_precision_it_is_given():
+    params = with_knee(walking_subject(), "rotary")
+    fitted = fit_walk_settings(params, 1, precision="float")
+    device = simulate_walk_c(
+        params, "semi-active", 10, config=rotary_walk_config(params, ROTARY_WALK_SETTINGS), precision="float"
+    )
+    np.testing.assert_array_equal(fitted.walk.knee_flexion, device.knee_flexion)
 
 
 @pytest.mark.parametrize(

@@ -94,7 +94,7 @@ def test_the_rows_record_each_wearers_fitting_session(rotary_sweep):
     for name, value in rotary_walk_settings(params).items():
         assert df.iloc[1][f"semi_active_setting_{name}"] == value
     assert summary["walk"]["fitting_walks"] == FITTING_WALKS
-    assert summary["fitting"]["settings_moved"] == 0 and summary["fitting"]["walks_total"] == SUBJECTS
+    assert summary["fitting"]["settings_moved"] == 0 and summary["fitting"]["settings_tried"] == SUBJECTS
 
 
 def test_a_wearer_the_schedule_misses_walks_and_faults_on_the_fitted_settings():

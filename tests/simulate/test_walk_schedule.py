@@ -111,7 +111,8 @@ def test_beyond_the_grid_a_wearer_gets_the_edges_settings():
 
 def test_the_nodes_around_a_wearer_are_its_cells_corners_the_heaviest_first():
     """Between nodes: the four corners of the cell, each once, ordered by their weight in the blend (a wearer a
-    quarter of the way from the (1, 2) node toward (2, 3) has (1, 2) first and (2, 3) last); on a node, that node
+    quarter of the cell's stature and 0.4 of its body-mass index from the (1, 2) node has (1, 2) first and (2, 3)
+    last); on a node, that node
     first; beyond the grid, the edge's cell; the settings a fitting session starts its candidates from."""
     h = SCHEDULE.statures[1] + 0.25 * (SCHEDULE.statures[2] - SCHEDULE.statures[1])
     b = SCHEDULE.bmis[2] + 0.4 * (SCHEDULE.bmis[3] - SCHEDULE.bmis[2])
