@@ -38,8 +38,8 @@ population's summary reports the schedule's verdict beside the fitted one. The s
 comparisons (0 V, the weak hip, other cadences), which need other walks.
 
 Measured on the 53 of the first 200 subjects of the walking population (seed 1) whose scheduled settings miss a
-gait target, 40 settings tried at most: the random search alone (every walk in full) fixed 41 of them in 10 290
-strides walked; the nodes first and the short walks fixed 45 in 6 471.
+gait target, 40 settings tried at most: the random search alone, every walk in full, fixed 41 of them in 10 290
+strides walked; this session (the nodes first, the short walks) fixes 44 in 5 225, after 2 to 38 tries.
 
 No SymPy, no CasADi: the walks are the compiled C loop's.
 """
