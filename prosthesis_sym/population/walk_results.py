@@ -217,12 +217,13 @@ def format_walk_summary(summary: dict) -> str:
         )
     fitting = summary.get("fitting") or {}
     if fitting:
+        moved = fitting["settings_moved"]
         lines += [
             "",
             f"fitting session (each wearer's own walk, the semi-active knee's settings moved from the schedule's "
             f"until it meets every per-walk target, at most {walk['fitting_walks']} settings tried): on the "
             f"schedule's settings alone {percent_text(fitting['scheduled_within_targets'])} within every per-walk "
-            f"target; settings moved for {fitting['settings_moved']} subject{'' if fitting['settings_moved'] == 1 else 's'}; {fitting['settings_tried']} settings "
+            f"target; settings moved for {moved} subject{'' if moved == 1 else 's'}; {fitting['settings_tried']} settings "
             f"tried (at most {fitting['settings_tried_max']} a subject), {fitting['strides_total']} strides walked beyond "
             "the sweep's own",
         ]
