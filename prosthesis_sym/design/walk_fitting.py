@@ -60,6 +60,7 @@ from ..parameters import ParameterSet
 from ..simulate.walk.c_loop import simulate_walk_c
 from ..simulate.walk.schedule import SETTING_NAMES, rotary_walk_neighbours, rotary_walk_settings
 from ..simulate.walk.simulation import (
+    WalkMetrics,
     WalkRun,
     default_safe_voltage,
     rotary_walk_config,
@@ -167,10 +168,11 @@ class FittedSettings:
     strides_walked: int = 0
 
 
-def settings_score(run: WalkRun, margin: float = FITTING_MARGIN) -> float:
+def settings_score(run: WalkRun, margin: float = FITTING_MARGIN, metrics: WalkMetrics | None = None) -> float:
     """The session's score of one walk [-]: :data:`FALL` for a fall, else the summed misses of its gait margins in
-    units of their scales with ``margin`` (:func:`~.walk_margins.missed`, :data:`REPORTED_ONLY` left out)."""
-    metrics = walk_metrics(run)
+    units of their scales with ``margin`` (:func:`~.walk_margins.missed`, :data:`REPORTED_ONLY` left out).
+    ``metrics``: the walk's :func:`~prosthesis_sym.simulate.walk.walk_metrics` when already computed."""
+    metrics = walk_metrics(run) if metrics is None else metrics
     if metrics.fell:
         return FALL
     return missed(walk_margins(metrics, run), REPORTED_ONLY, margin)
@@ -233,7 +235,8 @@ def fit_walk_settings(
     def walk(config: WalkControllerConfig, length: int) -> tuple[WalkRun, bool, float]:
         walked[0] += length
         run = simulate_walk_c(params, "semi-active", length, config=config, precision=precision)
-        return run, within_gait_targets(run, walk_metrics(run), length), settings_score(run)
+        metrics = walk_metrics(run)
+        return run, within_gait_targets(run, metrics, length), settings_score(run, metrics=metrics)
 
     nodes: list[dict[str, float]] = []
     if start is None:
@@ -244,7 +247,8 @@ def fit_walk_settings(
         raise InputError(f"{params.source}: the controller refuses the fitting session's starting settings")
     if start_walk is not None:
         run = start_walk
-        start_met, score = within_gait_targets(run, walk_metrics(run), strides), settings_score(run)
+        metrics = walk_metrics(run)
+        start_met, score = within_gait_targets(run, metrics, strides), settings_score(run, metrics=metrics)
     else:
         run, start_met, score = walk(start_config, strides)
     # the lowest score of a full walk (the kept settings), and the search's centre with its short walk's score

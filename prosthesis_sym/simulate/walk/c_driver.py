@@ -76,9 +76,11 @@ PRECISIONS = ("double", "float")
 """The phase-aware controller's arithmetic: the C compiled with ``PSYM_WALK_DOUBLE``, or the device's float."""
 KIND_PHASE_AWARE, KIND_CONSTANT = 0, 1
 MODE_PLAIN, MODE_RECORD, MODE_RESUME = 0, 1, 2
-LOOP_FLAGS = ("-O3", "-fno-math-errno")
+LOOP_FLAGS = ("-O3", "-fno-math-errno", "-fno-semantic-interposition")
 """The loop's compiler flags (beside the project's strict ``-std=c99``, which contracts no multiply-add): -O3
-changes no floating-point result, only the speed (about 15 % over -O2, measured on the RK4)."""
+changes no floating-point result, only the speed (about 15 % over -O2, measured on the RK4);
+``-fno-semantic-interposition`` lets the compiler inline the generated model's helpers (``psym_sq``, exported
+from the shared library and otherwise called through its PLT), the same arithmetic."""
 _NU = 7
 
 

@@ -52,7 +52,7 @@ import csv
 import io
 import math
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from importlib import resources
 
 import numpy as np
@@ -73,6 +73,7 @@ __all__ = [
     "PeriodicSpline",
     "CADENCE_RANGE",
     "SINGLE_SUPPORT_FORCE",
+    "REFERENCES_KEPT",
 ]
 
 HARMONICS = 6
@@ -92,6 +93,10 @@ walking much outside this range (running, or a shuffle)."""
 SINGLE_SUPPORT_FORCE = 0.02
 """The other leg's vertical force [body weights] under which it is taken to be off the ground (single support on
 the prosthesis), for :func:`walking_speed`."""
+
+REFERENCES_KEPT = 256
+"""Winter's references :func:`walking_reference` keeps (by leg lengths and cadence): a sweep's worker walks one
+wearer at a time, a few cadences each."""
 
 GRAVITY = 9.81
 
@@ -281,7 +286,24 @@ def walking_reference(
         If the cadence is not a finite number in :data:`CADENCE_RANGE`.
     """
     cadence = validate.in_range("--cadence", cadence, *CADENCE_RANGE, error=InputError)
-    ensemble = ensemble or winter_ensemble()
+    if ensemble is None:
+        return _winter_reference(float(l1), float(l2), cadence)
+    return _reference(l1, l2, cadence, ensemble)
+
+
+@lru_cache(maxsize=REFERENCES_KEPT)
+def _winter_reference(l1: float, l2: float, cadence: float) -> WalkingReference:
+    """Winter's reference, kept: a wearer's walks (the sweep's controllers and faults, a fitting session's settings)
+    share it. Its arrays are read-only, so that no caller changes the kept one."""
+    reference = _reference(l1, l2, cadence, winter_ensemble())
+    for value in vars(reference).values():
+        for array in (value, getattr(value, "coefficients", None)):
+            if isinstance(array, np.ndarray):
+                array.setflags(write=False)
+    return reference
+
+
+def _reference(l1: float, l2: float, cadence: float, ensemble: WinterEnsemble) -> WalkingReference:
     phase = ensemble.percent / 100.0
     stride = ensemble.stride_time / cadence
     omega = 2.0 * math.pi / stride

@@ -85,38 +85,60 @@ static double wearer_phase(const double* wr, double t) {
   return phase < 0.0 ? 0.0 : (phase > 1.0 ? 1.0 : phase);
 }
 
-/* u = (tau_hip, force_x, force_y) at time t and state x; extra = (support_x, support_y, other_x, other_y): the
- * support's share (a PD toward the body's path) and the other leg's (Winter's force). The patterns are functions of
- * the wearer's phase (their rates vanish while it is held); the body's forward progress goes on at W_SPEED. */
-static void wearer_inputs(const double* wr, const casadi_real* x, double t, double* u, double* extra) {
-  double th, dth, px, dpx, py, dpy;
+/* The wearer's patterns at time t: the parts of the inputs that depend on time alone (the Fourier series and the
+ * spline, most of the inputs' cost). RK4's middle stages share their time and each step's last stage is the next
+ * step's first, so advance() evaluates them once per distinct time (9 of a sample's 16 stages with 4 steps): the same
+ * arithmetic on the same doubles, so the walk is the same to the bit. */
+typedef struct {
+  double t, th, dth, px, dpx, py, dpy, other_x, other_y;
+  int held;
+} wearer_pattern;
+
+/* The patterns are functions of the wearer's phase (their rates vanish while it is held); the body's forward progress
+ * goes on at W_SPEED. */
+static void wearer_patterns(const double* wr, double t, wearer_pattern* pt) {
   double phase = wearer_phase(wr, t), tau = phase * TWO_PI / wr[W_OMEGA];
-  int held = phase >= 1.0;
+  pt->t = t;
+  pt->held = phase >= 1.0;
   /* The hip does not wait: it goes on into the next stride's pattern (the thigh retracting toward the ground). */
-  fourier(wr + W_THIGH, HT, wr[W_OMEGA], t - wr[W_T0], &th, &dth);
-  fourier(wr + W_PATH_X, HP, wr[W_OMEGA], tau, &px, &dpx);
-  fourier(wr + W_PATH_Y, HP, wr[W_OMEGA], tau, &py, &dpy);
-  if (held) {
-    dpx = 0.0;
-    dpy = 0.0;
+  fourier(wr + W_THIGH, HT, wr[W_OMEGA], t - wr[W_T0], &pt->th, &pt->dth);
+  fourier(wr + W_PATH_X, HP, wr[W_OMEGA], tau, &pt->px, &pt->dpx);
+  fourier(wr + W_PATH_Y, HP, wr[W_OMEGA], tau, &pt->py, &pt->dpy);
+  if (pt->held) {
+    pt->dpx = 0.0;
+    pt->dpy = 0.0;
   }
-  extra[0] = wr[W_SUPPORT_KX] * (wr[W_X0] + wr[W_SPEED] * (t - wr[W_T0]) + px - x[I_HIP_X])
-             + wr[W_SUPPORT_DX] * (wr[W_SPEED] + dpx - x[I_HIP_VX]);
-  extra[1] = wr[W_SUPPORT_KY] * (wr[W_Y0] + py - x[I_HIP_Y]) + wr[W_SUPPORT_DY] * (dpy - x[I_HIP_VY]);
   /* While the wearer waits for the prosthesis to land, the other leg stands: it carries the body's weight and no
    * more (its push-off waits for the heel strike it would follow). */
-  extra[2] = held ? 0.0 : wr[W_WEIGHT] * spline(wr + W_OTHER_X, phase);
-  extra[3] = held ? wr[W_WEIGHT] : wr[W_WEIGHT] * spline(wr + W_OTHER_Y, phase);
-  u[0] = wr[W_HIP_K] * (th - x[I_THETA1]) + wr[W_HIP_D] * (dth - x[I_OMEGA1]);
+  pt->other_x = pt->held ? 0.0 : wr[W_WEIGHT] * spline(wr + W_OTHER_X, phase);
+  pt->other_y = pt->held ? wr[W_WEIGHT] : wr[W_WEIGHT] * spline(wr + W_OTHER_Y, phase);
+}
+
+/* The patterns at time t: pt's own when it holds that time already, else evaluated into it. */
+static const wearer_pattern* patterns_at(const double* wr, double t, wearer_pattern* pt) {
+  if (pt->t != t) wearer_patterns(wr, t, pt);
+  return pt;
+}
+
+/* u = (tau_hip, force_x, force_y) at the patterns' time t and state x; extra = (support_x, support_y, other_x,
+ * other_y): the support's share (a PD toward the body's path) and the other leg's (Winter's force). */
+static void wearer_inputs(const double* wr, const wearer_pattern* pt, const casadi_real* x, double* u, double* extra) {
+  extra[0] = wr[W_SUPPORT_KX] * (wr[W_X0] + wr[W_SPEED] * (pt->t - wr[W_T0]) + pt->px - x[I_HIP_X])
+             + wr[W_SUPPORT_DX] * (wr[W_SPEED] + pt->dpx - x[I_HIP_VX]);
+  extra[1] = wr[W_SUPPORT_KY] * (wr[W_Y0] + pt->py - x[I_HIP_Y]) + wr[W_SUPPORT_DY] * (pt->dpy - x[I_HIP_VY]);
+  extra[2] = pt->other_x;
+  extra[3] = pt->other_y;
+  u[0] = wr[W_HIP_K] * (pt->th - x[I_THETA1]) + wr[W_HIP_D] * (pt->dth - x[I_OMEGA1]);
   u[1] = extra[0] + extra[2];
   u[2] = extra[1] + extra[3];
 }
 
-static int rhs(const casadi_real* x, double t, const casadi_real* held, const casadi_real* p, const double* wr,
-               casadi_real* dx, const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w) {
+static int rhs(const casadi_real* x, const wearer_pattern* pt, const casadi_real* held, const casadi_real* p,
+               const double* wr, casadi_real* dx, const casadi_real** arg, casadi_real** res, casadi_int* iw,
+               casadi_real* w) {
   double u[3], extra[4];
   int k;
-  wearer_inputs(wr, x, t, u, extra);
+  wearer_inputs(wr, pt, x, u, extra);
   for (k = 0; k < SZ_ARG; ++k) arg[k] = 0;
   for (k = 0; k < SZ_RES; ++k) res[k] = 0;
   arg[0] = x; arg[1] = u; arg[2] = held; arg[3] = p; res[0] = dx;
@@ -146,23 +168,31 @@ CASADI_SYMBOL_EXPORT int ${tag}_advance(long long steps, double h, double t0, do
   casadi_real w[SZ_W];
   casadi_real k1[NA], k2[NA], k3[NA], k4[NA], tmp[NA];
   double u[3], extra[4], t = t0;
+  /* the patterns at a step's start and end (swapped each step: one step's end is the next one's start, when the two
+   * times are the same double) and at its middle; NAN: no time yet */
+  wearer_pattern ends[2], middle;
+  wearer_pattern *start = &ends[0], *end = &ends[1], *swap;
   long long s;
   int i;
+  ends[0].t = ends[1].t = middle.t = NAN;
   for (s = 0; s < steps; ++s) {
     t = t0 + s * h;
-    if (rhs(x, t, held, p, wr, k1, arg, res, iw, w)) return 1;
+    if (rhs(x, patterns_at(wr, t, start), held, p, wr, k1, arg, res, iw, w)) return 1;
     for (i = 0; i < NX; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
-    if (rhs(tmp, t + 0.5 * h, held, p, wr, k2, arg, res, iw, w)) return 1;
+    if (rhs(tmp, patterns_at(wr, t + 0.5 * h, &middle), held, p, wr, k2, arg, res, iw, w)) return 1;
     for (i = 0; i < NX; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
-    if (rhs(tmp, t + 0.5 * h, held, p, wr, k3, arg, res, iw, w)) return 1;
+    if (rhs(tmp, &middle, held, p, wr, k3, arg, res, iw, w)) return 1;
     for (i = 0; i < NX; ++i) tmp[i] = x[i] + h * k3[i];
-    if (rhs(tmp, t + h, held, p, wr, k4, arg, res, iw, w)) return 1;
+    if (rhs(tmp, patterns_at(wr, t + h, end), held, p, wr, k4, arg, res, iw, w)) return 1;
     for (i = 0; i < NA; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    swap = start;
+    start = end;
+    end = swap;
   }
   for (i = 0; i < NA; ++i)
     if (!isfinite(x[i])) return 2;
   t = t0 + steps * h;
-  wearer_inputs(wr, x, t, u, extra);
+  wearer_inputs(wr, patterns_at(wr, t, start), x, u, extra);
   for (i = 0; i < SZ_ARG; ++i) arg[i] = 0;
   for (i = 0; i < SZ_RES; ++i) res[i] = 0;
   arg[0] = x; arg[1] = u; arg[2] = held; arg[3] = p; res[0] = y;
