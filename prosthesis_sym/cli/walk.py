@@ -112,6 +112,15 @@ def add_parser(what) -> None:
         f"(> {BUCKLE_DEG:g} deg) or falls; --strides does not apply",
     )
     walk.add_argument(
+        "--fitting-walks",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the rotary knee only: first a fitting session on this wearer (at most N settings tried on the walk "
+        "asked for, its cadence, hip and strides; seed 0), then every semi-active walk, --targets' too, on the "
+        "settings it kept; 0: the schedule's settings, as without it",
+    )
+    walk.add_argument(
         "--targets",
         action="store_true",
         help="also run the target scenarios (a weak hip, 85 %% and 115 %% cadence) and print the table of targets",
@@ -245,6 +254,7 @@ def run_walk(args) -> int:
 
         claim_figures(plot, (*FIGURE_FILES, FAULT_FIGURE), fmt)
     params, config = _subject(args)
+    fitted, config = _fitting_session(args, params, config, strides, wearer)
     controllers = _ORDER if args.controller == "all" else (args.controller,)
     device = walk_on_target(params, target, strides, args.cadence, wearer, fault_at, config) if target else None
     runs = (
@@ -264,7 +274,7 @@ def run_walk(args) -> int:
         ]
     )
     metrics = [walk_metrics(r) for r in runs]
-    targets = walking_targets(params, wearer, runs, metrics) if args.targets else None
+    targets = walking_targets(params, wearer, runs, metrics, strides, config) if args.targets else None
     if plot is not None:
         from ..simulate.walk.figures import walk_figures
 
@@ -272,6 +282,8 @@ def run_walk(args) -> int:
     ref = runs[0].reference
     if json_out is not None:
         data = _json(params, args, wearer, runs, metrics, targets)
+        if fitted is not None:
+            data["fitting"] = _fitting_json(fitted, params)
         if device:
             data["controller_target"] = device.as_dict()
         emit_json(json_out, json.dumps(data, allow_nan=False))
@@ -289,6 +301,9 @@ def run_walk(args) -> int:
         f"Ts = {runs[0].Ts * 1e3:g} ms; metrics over strides {_steady(runs)} of {strides}, each from heel "
         f"strike to heel strike"
     )
+    if fitted is not None:
+        for line in fitting_lines(fitted, params, args.fitting_walks):
+            print(line)
     for line in format_table(metrics):
         print(line)
     for line in stopped_lines(runs, metrics, strides):
@@ -317,8 +332,78 @@ FAULTS_NOT_WITH = (
     ("targets", "--targets"),
     ("plot", "--plot"),
     ("controller_target", "--controller-target"),
+    ("fitting_walks", "--fitting-walks"),
 )
 """Options ``--faults`` refuses: the table is the semi-active knee's, at every fault point, walked in C."""
+
+
+def _fitting_session(args, params, config, strides: int, wearer):
+    """``(FittedSettings or None, the semi-active configuration)``: with ``--fitting-walks N`` (N > 0) the rotary
+    knee's fitting session (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`, seed 0) on the walk asked
+    for, and the configuration of the settings it kept (the ``[controller]`` safe voltage of ``--params`` kept)."""
+    if getattr(args, "fitting_walks", None) is None:
+        return None, config
+    from ..design.walk_fitting import MAX_FITTING_WALKS, fit_walk_settings
+    from ..simulate.walk.simulation import FIRST_STEADY_STRIDE, default_safe_voltage, rotary_walk_config
+
+    walks = validate.integer("--fitting-walks", args.fitting_walks, minimum=0, maximum=MAX_FITTING_WALKS)
+    if params.rotary_knee is None:
+        raise InputError(
+            "--fitting-walks fits the rotary knee's settings to the wearer: it needs --knee rotary "
+            '(or a --params file\'s [knee] actuator = "rotary")'
+        )
+    if strides < FIRST_STEADY_STRIDE + 2:
+        raise InputError(
+            f"--fitting-walks needs --strides {FIRST_STEADY_STRIDE + 2} or more (a session reads the targets on "
+            f"the strides after the {FIRST_STEADY_STRIDE}rd, at least two of them)"
+        )
+    if walks == 0:
+        return None, config
+    fitted = fit_walk_settings(params, walks, seed=0, strides=strides, cadence=args.cadence, wearer=wearer)
+    safe = config.safe_voltage if config is not None else default_safe_voltage(params)
+    return fitted, rotary_walk_config(params, fitted.settings, safe)
+
+
+def fitting_lines(fitted, params, walks: int) -> list[str]:
+    """The fitting session's lines of ``simulate walk``: its verdict, and each setting kept beside the
+    schedule's where it moved (voltages as fractions of the knee's largest, angles in degrees, loads in body
+    weights: :data:`~prosthesis_sym.simulate.walk.schedule.ROTARY_WALK_SETTINGS`' units)."""
+    from ..simulate.walk.schedule import rotary_walk_settings
+
+    head = f"fitting session (at most {walks} settings tried, seed 0): "
+    if fitted.start_met:
+        head += "the schedule's settings meet every per-walk target: kept"
+    else:
+        head += (
+            f"{fitted.walks} settings tried, {fitted.strides_walked} strides walked; the schedule's settings miss a "
+            "per-walk target, the kept ones "
+            + ("meet every one" if fitted.met else "miss one too (the walk that missed least is kept)")
+        )
+    lines = [head]
+    scheduled = rotary_walk_settings(params)
+    cells = []
+    for name, value in fitted.settings.items():
+        unit = " Vmax" if name.startswith("v_") else (" BW" if name.endswith("_fraction") else " deg")
+        cell = f"{name} {value:.4g}{unit}"
+        if value != scheduled[name]:
+            cell += f" (schedule {scheduled[name]:.4g})"
+        cells.append(cell)
+    lines.append("  settings: " + ", ".join(cells))
+    return lines
+
+
+def _fitting_json(fitted, params) -> dict:
+    from ..simulate.walk.schedule import rotary_walk_settings
+
+    return {
+        "settings_tried": int(fitted.walks),
+        "strides_walked": int(fitted.strides_walked),
+        "scheduled_met": bool(fitted.start_met),
+        "met": bool(fitted.met),
+        "moved": bool(fitted.moved),
+        "settings": {k: float(v) for k, v in fitted.settings.items()},
+        "scheduled_settings": {k: float(v) for k, v in rotary_walk_settings(params).items()},
+    }
 
 
 def _run_faults(args) -> int:

@@ -62,6 +62,7 @@ from ..simulate.walk.schedule import SETTING_NAMES, rotary_walk_neighbours, rota
 from ..simulate.walk.simulation import (
     WalkMetrics,
     WalkRun,
+    Wearer,
     default_safe_voltage,
     rotary_walk_config,
     walk_metrics,
@@ -186,6 +187,8 @@ def fit_walk_settings(
     start: Mapping[str, float] | None = None,
     start_walk: WalkRun | None = None,
     precision: str = "double",
+    cadence: float = 1.0,
+    wearer: Wearer | None = None,
 ) -> FittedSettings:
     """The fitting session of the module docstring for the rotary-knee subject ``params``.
 
@@ -208,6 +211,10 @@ def fit_walk_settings(
         again; the same walk :func:`~prosthesis_sym.simulate.walk.simulate_walk_c` gives.
     precision : {"double", "float"}
         The controller's arithmetic in every walk (:func:`~prosthesis_sym.simulate.walk.simulate_walk_c`).
+    cadence : float
+        The wearer's cadence in every walk, a fraction of Winter's (the session fits the walk it watches).
+    wearer : Wearer, optional
+        The wearer's hip and support in every walk (default :class:`~prosthesis_sym.simulate.walk.Wearer`).
 
     Raises
     ------
@@ -234,7 +241,7 @@ def fit_walk_settings(
 
     def walk(config: WalkControllerConfig, length: int) -> tuple[WalkRun, bool, float]:
         walked[0] += length
-        run = simulate_walk_c(params, "semi-active", length, config=config, precision=precision)
+        run = simulate_walk_c(params, "semi-active", length, cadence, wearer, config=config, precision=precision)
         metrics = walk_metrics(run)
         return run, within_gait_targets(run, metrics, length), settings_score(run, metrics=metrics)
 

@@ -1217,17 +1217,21 @@ def walking_targets(
     runs: list[WalkRun] | None = None,
     metrics: list[WalkMetrics] | None = None,
     strides: int = 10,
+    config: WalkControllerConfig | None = None,
 ) -> list[Target]:
     """The gait targets measured on this subject: the phase-aware knee's shape against Winter's, the ground
     reaction, what the controller adds over 0 V (at ``wearer``'s hip and at :data:`WEAK_HIP_STIFFNESS`), the limit
     cycle, passivity and the swing peak at :data:`TARGET_CADENCES`. ``runs`` and ``metrics`` at ``wearer``'s hip and
-    Winter's cadence are reused where given (``semi-active`` and ``passive-0``)."""
+    Winter's cadence are reused where given (``semi-active`` and ``passive-0``); ``config`` is the semi-active
+    knee's configuration in every walk (default :func:`knee_controller_config`'s, the schedule's settings for the
+    rotary knee)."""
     by = {m.controller: (r, m) for r, m in zip(runs or [], metrics or [])}
 
     def measured(name: str, hip: Wearer = wearer, cadence: float = 1.0) -> WalkMetrics:
         if hip == wearer and cadence == 1.0 and name in by:
             return by[name][1]
-        return walk_metrics(simulate_walk(params, name, strides, cadence, hip))
+        own = config if name == "semi-active" else None
+        return walk_metrics(simulate_walk(params, name, strides, cadence, hip, config=own))
 
     semi, zero = measured("semi-active"), measured("passive-0")
     weak = Wearer(WEAK_HIP_STIFFNESS, wearer.hip_damping_ratio, wearer.support_hz)
