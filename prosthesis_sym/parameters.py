@@ -105,6 +105,7 @@ __all__ = [
     "subject_stature",
     "PAPER_BMI",
     "load_walking_parameters",
+    "ROTARY_CONTROLLER_KEYS",
     "WALK_CONTROLLER_KEYS",
     "RotaryKneeParams",
     "ROTARY_KNEE_PRESETS",
@@ -1011,10 +1012,27 @@ def subject_stature(params: ParameterSet) -> float:
     return (thigh + shank) / (WINTER_SEGMENTS[0].length_fraction + WINTER_SEGMENTS[1].length_fraction)
 
 
-WALK_CONTROLLER_KEYS = ("safe_voltage",)
+ROTARY_CONTROLLER_KEYS = (
+    "v_stance_flexion",
+    "v_stance_extension",
+    "v_preswing",
+    "swing_brake_start",
+    "swing_brake_full",
+    "v_terminal",
+    "terminal_start",
+    "load_fraction",
+    "unload_fraction",
+)
+"""The rotary knee's walking settings (``simulate/walk/schedule.py``: ``SETTING_NAMES``, in the units of its
+``ROTARY_WALK_SETTINGS``: voltages as fractions of the knee's largest, angles [deg], loads as fractions of the body
+weight), which a walking parameter file's ``[controller]`` may set for a rotary knee, as a fitting session keeps
+them (``simulate walk --fitting-walks N --write-settings FILE``)."""
+
+WALK_CONTROLLER_KEYS = ("safe_voltage", *ROTARY_CONTROLLER_KEYS)
 """The keys of a walking parameter file's ``[controller]`` table: the semi-active controller's settings that a
-prosthetist configures (``safe_voltage`` [V], held after a fault; in [0, the damper's v_max], which the
-controller's own configuration check enforces)."""
+prosthetist configures: ``safe_voltage`` [V], held after a fault (in [0, the knee's v_max], which the controller's
+own configuration check enforces), and for the rotary knee :data:`ROTARY_CONTROLLER_KEYS` (the ones not given are
+the schedule's at the wearer)."""
 
 
 def load_walking_parameters(

@@ -121,6 +121,13 @@ def add_parser(what) -> None:
         "settings it kept; 0: the schedule's settings, as without it",
     )
     walk.add_argument(
+        "--write-settings",
+        metavar="FILE",
+        default=None,
+        help="the rotary knee only: write the semi-active knee's settings (the fitting session's, else the "
+        "schedule's or --params') as a parameter file's [controller] table, which --params FILE reads back",
+    )
+    walk.add_argument(
         "--targets",
         action="store_true",
         help="also run the target scenarios (a weak hip, 85 %% and 115 %% cadence) and print the table of targets",
@@ -183,7 +190,8 @@ def stopped_lines(runs, metrics, strides: int) -> list[str]:
 
 
 def _subject(args):
-    """``(ParameterSet, semi-active configuration or None)`` from ``--height``, ``--mass`` and ``--params``.
+    """``(ParameterSet, semi-active configuration or None, the rotary knee's nine settings or None)`` from
+    ``--height``, ``--mass`` and ``--params`` (the settings when its ``[controller]`` sets any of them).
 
     The two options are checked here, where they enter (the messages name them); the parameter file's values
     where it is read.
@@ -196,7 +204,7 @@ def _subject(args):
         walking_subject,
         with_knee,
     )
-    from ..simulate.walk.simulation import controller_from_settings
+    from ..simulate.walk.simulation import controller_from_settings, rotary_settings_from
 
     height = (
         PAPER_HEIGHT
@@ -211,10 +219,10 @@ def _subject(args):
     knee = getattr(args, "knee", None)
     if args.params is None:
         subject = walking_subject(height, mass)
-        return (with_knee(subject, knee) if knee else subject), None
+        return (with_knee(subject, knee) if knee else subject), None, None
     params, settings = load_walking_parameters(args.params, height, mass)
     params = with_knee(params, knee) if knee else params
-    return params, controller_from_settings(params, settings)
+    return params, controller_from_settings(params, settings), rotary_settings_from(params, settings)
 
 
 def run_walk(args) -> int:
@@ -231,7 +239,7 @@ def run_walk(args) -> int:
         walk_metrics,
         walking_targets,
     )
-    from . import STDOUT, claim_figures, emit_json, figure_format, json_target
+    from . import STDOUT, claim_figures, emit_json, figure_format, json_target, report_written
     from .walk_target import check_controller_target, walk_on_target
 
     if getattr(args, "faults", False):
@@ -247,14 +255,18 @@ def run_walk(args) -> int:
         )
     wearer = Wearer(hip_stiffness=args.hip_stiffness)
     plot = validate.output_dir("--plot", args.plot) if args.plot is not None else None
+    write = validate.output_file("--write-settings", args.write_settings) if args.write_settings else None
     json_out = json_target(args.json)
     fmt = figure_format(args, plot is not None)
     if plot is not None:
         from ..simulate.walk.figures import FAULT_FIGURE, FIGURE_FILES
 
         claim_figures(plot, (*FIGURE_FILES, FAULT_FIGURE), fmt)
-    params, config = _subject(args)
-    fitted, config = _fitting_session(args, params, config, strides, wearer)
+    params, config, settings = _subject(args)
+    fitted, config = _fitting_session(args, params, config, settings, strides, wearer)
+    if write is not None:  # lands with the command's other files, once it has succeeded
+        _write_settings(write, params, config, fitted, settings, args)
+        report_written(write, "stderr" if json_out == STDOUT else "stdout")
     controllers = _ORDER if args.controller == "all" else (args.controller,)
     device = walk_on_target(params, target, strides, args.cadence, wearer, fault_at, config) if target else None
     runs = (
@@ -333,14 +345,16 @@ FAULTS_NOT_WITH = (
     ("plot", "--plot"),
     ("controller_target", "--controller-target"),
     ("fitting_walks", "--fitting-walks"),
+    ("write_settings", "--write-settings"),
 )
 """Options ``--faults`` refuses: the table is the semi-active knee's, at every fault point, walked in C."""
 
 
-def _fitting_session(args, params, config, strides: int, wearer):
+def _fitting_session(args, params, config, settings, strides: int, wearer):
     """``(FittedSettings or None, the semi-active configuration)``: with ``--fitting-walks N`` (N > 0) the rotary
     knee's fitting session (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`, seed 0) on the walk asked
-    for, and the configuration of the settings it kept (the ``[controller]`` safe voltage of ``--params`` kept)."""
+    for, from the ``[controller]`` settings of ``--params`` when it gives them (else the schedule's and its nodes),
+    and the configuration of the settings it kept (the ``[controller]`` safe voltage of ``--params`` kept)."""
     if getattr(args, "fitting_walks", None) is None:
         return None, config
     from ..design.walk_fitting import MAX_FITTING_WALKS, fit_walk_settings
@@ -359,9 +373,41 @@ def _fitting_session(args, params, config, strides: int, wearer):
         )
     if walks == 0:
         return None, config
-    fitted = fit_walk_settings(params, walks, seed=0, strides=strides, cadence=args.cadence, wearer=wearer)
+    fitted = fit_walk_settings(
+        params, walks, seed=0, strides=strides, start=settings, cadence=args.cadence, wearer=wearer
+    )
     safe = config.safe_voltage if config is not None else default_safe_voltage(params)
     return fitted, rotary_walk_config(params, fitted.settings, safe)
+
+
+def _write_settings(path, params, config, fitted, settings, args) -> None:
+    """``--write-settings``: the semi-active knee's settings as a ``[controller]`` table (each value exactly, so
+    that ``--params`` reads back the same walk), written atomically."""
+    from ..files import write_atomic
+    from ..simulate.walk.schedule import rotary_walk_settings
+    from ..simulate.walk.simulation import default_safe_voltage
+
+    if params.rotary_knee is None:
+        raise InputError(
+            "--write-settings writes the rotary knee's walking settings: it needs --knee rotary "
+            '(or a --params file\'s [knee] actuator = "rotary")'
+        )
+    kept = fitted.settings if fitted is not None else (settings or rotary_walk_settings(params))
+    if fitted is not None:
+        origin = f"the fitting session's (at most {args.fitting_walks} settings tried, seed 0)"
+    else:
+        origin = "--params'" if settings else "the schedule's"
+    safe = config.safe_voltage if config is not None else default_safe_voltage(params)
+    lines = [
+        f"# prosthesis-sym simulate walk: the rotary knee's walking settings, {origin}, for the wearer of "
+        f"{params.source}",
+        "# (voltages as fractions of the knee's largest, angles in degrees, loads as fractions of the body weight);",
+        '# read back by simulate walk --params FILE (with --knee rotary, or a [knee] actuator = "rotary" table)',
+        "[controller]",
+        f"safe_voltage = {float(safe)!r}",
+        *(f"{name} = {float(value)!r}" for name, value in kept.items()),
+    ]
+    write_atomic(path, "\n".join(lines) + "\n")
 
 
 def fitting_lines(fitted, params, walks: int) -> list[str]:
@@ -420,7 +466,7 @@ def _run_faults(args) -> int:
     validate.in_range("--cadence", args.cadence, *CADENCE_RANGE, error=InputError)
     wearer = Wearer(hip_stiffness=args.hip_stiffness)
     json_out = json_target(args.json)
-    params, config = _subject(args)
+    params, config, _ = _subject(args)
     from ..simulate.walk.faults import fault_table
 
     table = fault_table(params, wearer, config, args.cadence)

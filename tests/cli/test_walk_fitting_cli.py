@@ -1,7 +1,9 @@
 """``prosthesis-sym simulate walk --fitting-walks N``: a wearer the rotary knee's schedule misses is fitted before
 the walks, and every semi-active walk (the targets' other hips and cadences too) is on the settings the session
-kept; a wearer the schedule fits keeps the schedule's settings; a session on a knee without settings, on too few
-strides, with a bad budget or with ``--faults`` is one line and exit status 2."""
+kept; a wearer the schedule fits keeps the schedule's settings; ``--write-settings`` writes the kept settings as a
+``[controller]`` table that ``--params`` reads back into the same walk, to the bit; a session or a settings file
+on a knee without settings, on too few strides, with a bad budget or with ``--faults``, and a ``[controller]``
+table the controller refuses, are one line and exit status 2."""
 
 from __future__ import annotations
 
@@ -33,12 +35,12 @@ def wearer():
     return subject, params
 
 
-def test_a_wearer_the_schedule_misses_walks_and_is_judged_on_the_settings_the_session_kept(cli, wearer):
+def test_a_wearer_the_schedule_misses_walks_and_is_judged_on_the_settings_the_session_kept(cli, wearer, tmp_path):
     subject, params = wearer
     args = ["--height", repr(subject.height_m), "--mass", repr(subject.body_mass_kg), "--knee", "rotary"]
-    result = cli(
-        "simulate", "walk", *args, "--controller", "semi-active", "--fitting-walks", "40", "--targets", "--json", "-"
-    )
+    settings = tmp_path / "fitted.toml"
+    session = ["--fitting-walks", "40", "--targets", "--write-settings", str(settings)]
+    result = cli("simulate", "walk", *args, "--controller", "semi-active", *session, "--json", "-")
     assert result.code == 0, result.err
     data = json.loads(result.out)
     fitting = data["fitting"]
@@ -50,6 +52,9 @@ def test_a_wearer_the_schedule_misses_walks_and_is_judged_on_the_settings_the_se
     slower = walk_metrics(simulate_walk_c(params, "semi-active", 10, cadence=0.85, config=config))
     row = next(t for t in data["targets"] if "85 % cadence" in t["name"])
     assert row["measured"].startswith(f"{slower.swing_peak_deg:.1f} deg")
+    again = cli("simulate", "walk", *args, "--controller", "semi-active", "--params", str(settings), "--json", "-")
+    assert again.code == 0, again.err
+    assert json.loads(again.out)["runs"]["semi-active"] == data["runs"]["semi-active"]
 
 
 def test_a_wearer_the_schedule_fits_keeps_the_schedules_settings(cli):
@@ -67,10 +72,31 @@ def test_a_wearer_the_schedule_fits_keeps_the_schedules_settings(cli):
         (["--knee", "rotary", "--fitting-walks", "-1"], "--fitting-walks"),
         (["--knee", "rotary", "--fitting-walks", "3", "--strides", "4"], "--fitting-walks needs --strides 5 or more"),
         (["--knee", "rotary", "--faults", "--fitting-walks", "3"], "--faults cannot be combined with --fitting-walks"),
+        (["--write-settings", "{tmp}/s.toml"], "--write-settings writes the rotary knee's walking settings: it needs"),
+        (
+            ["--knee", "rotary", "--faults", "--write-settings", "{tmp}/s.toml"],
+            "cannot be combined with --write-settings",
+        ),
+        (
+            ["--params", "{tmp}/rotary.toml"],
+            "the rotary knee's walking settings, and this subject's knee is the paper's",
+        ),
+        (
+            ["--knee", "rotary", "--params", "{tmp}/crossed.toml"],
+            "[controller] swing_brake_start = 80, swing_brake_full = 60",
+        ),
+        (
+            ["--knee", "rotary", "--params", "{tmp}/unknown.toml"],
+            "unknown key(s) in [controller]: v_swing; allowed: safe_voltage",
+        ),
     ],
 )
-def test_a_bad_fitting_session_is_one_line_and_status_2(cli, args, words):
-    result = cli("simulate", "walk", *args)
+def test_a_bad_fitting_session_or_settings_file_is_one_line_and_status_2(cli, tmp_path, args, words):
+    (tmp_path / "rotary.toml").write_text("[controller]\nv_terminal = 0.4\n")
+    (tmp_path / "crossed.toml").write_text("[controller]\nswing_brake_start = 80\nswing_brake_full = 60\n")
+    (tmp_path / "unknown.toml").write_text("[controller]\nv_swing = 0.4\n")
+    result = cli("simulate", "walk", *(a.replace("{tmp}", str(tmp_path)) for a in args))
     assert result.code == 2
     assert len(result.err_lines) == 1 and words in result.err_lines[0], result.err
     assert "Traceback" not in result.err
+    assert not (tmp_path / "s.toml").exists()

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from ...errors import ParameterError
-from ...parameters import PAPER_BMI, PAPER_HEIGHT, ParameterSet, subject_stature
+from ...parameters import PAPER_BMI, PAPER_HEIGHT, ROTARY_CONTROLLER_KEYS, ParameterSet, subject_stature
 
 __all__ = [
     "ROTARY_WALK_SETTINGS",
@@ -41,18 +41,9 @@ __all__ = [
     "NODE_SNAP",
 ]
 
-SETTING_NAMES = (
-    "v_stance_flexion",
-    "v_stance_extension",
-    "v_preswing",
-    "swing_brake_start",
-    "swing_brake_full",
-    "v_terminal",
-    "terminal_start",
-    "load_fraction",
-    "unload_fraction",
-)
-"""The settings a schedule holds, in the units of :data:`ROTARY_WALK_SETTINGS`."""
+SETTING_NAMES = ROTARY_CONTROLLER_KEYS
+"""The settings a schedule holds, in the units of :data:`ROTARY_WALK_SETTINGS` (the keys a parameter file's
+``[controller]`` may set for the rotary knee: :data:`~prosthesis_sym.parameters.ROTARY_CONTROLLER_KEYS`)."""
 
 ROTARY_WALK_SETTINGS: Mapping[str, float] = MappingProxyType(
     {

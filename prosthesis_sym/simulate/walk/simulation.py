@@ -140,6 +140,7 @@ __all__ = [
     "HOLD_MARGIN_DEG",
     "BUCKLE_DEG",
     "controller_from_settings",
+    "rotary_settings_from",
     "FALLEN",
     "STALLED",
     "PhaseAware",
@@ -1278,23 +1279,51 @@ def controller_from_settings(params: ParameterSet, settings: dict[str, float] | 
     """The semi-active controller's configuration from a parameter file's ``[controller]`` settings
     (:func:`~prosthesis_sym.parameters.load_walking_parameters`); None without them (the default configuration).
 
-    The safe voltage's range, [0, v_max] of the subject's damper, is the controller's own configuration check
-    (the one its C runs too), not a second copy of it.
+    ``safe_voltage`` [V] is held after a fault; a rotary knee's walking settings
+    (:data:`~prosthesis_sym.parameters.ROTARY_CONTROLLER_KEYS`, :func:`rotary_settings_from` fills in the others
+    from the schedule) replace the schedule's. The ranges are the controller's own configuration check (the one its
+    C runs too), not a second copy of it.
 
     Raises
     ------
     ParameterError
-        A safe voltage the controller's configuration refuses.
+        A rotary knee's setting for a subject without one, or settings the controller's configuration refuses.
     """
     if settings is None:
         return None
     safe = settings.get("safe_voltage")
+    source = validate.quote(params.source)
+    rotary = rotary_settings_from(params, settings)
     try:
+        if rotary is not None:
+            return rotary_walk_config(params, rotary, default_safe_voltage(params) if safe is None else safe)
         return knee_controller_config(params, safe_voltage=safe)
     except SpecificationError as exc:
+        given = ", ".join(f"{k} = {v:g}" for k, v in settings.items())
+        raise ParameterError(f"{source}: [controller] {given}: {exc}") from None
+
+
+def rotary_settings_from(params: ParameterSet, settings: Mapping[str, float] | None) -> dict[str, float] | None:
+    """The rotary knee's nine walking settings (the units of :data:`~.schedule.ROTARY_WALK_SETTINGS`) of a
+    ``[controller]`` table that sets any of them, the others the schedule's at the subject
+    (:func:`~.schedule.rotary_walk_settings`); None when it sets none.
+
+    Raises
+    ------
+    ParameterError
+        Settings of the rotary knee for a subject on the paper's damper.
+    """
+    from .schedule import SETTING_NAMES, rotary_walk_settings
+
+    given = {k: float(v) for k, v in (settings or {}).items() if k in SETTING_NAMES}
+    if not given:
+        return None
+    if params.rotary_knee is None:
         raise ParameterError(
-            f"{validate.quote(params.source)}: [controller] safe_voltage = {safe:g} V: {exc}"
-        ) from None
+            f"{validate.quote(params.source)}: [controller] {', '.join(given)}: the rotary knee's walking settings, "
+            "and this subject's knee is the paper's damper ([knee] actuator = \"rotary\", or --knee rotary)"
+        )
+    return {**rotary_walk_settings(params), **given}
 
 
 # --------------------------------------------------------------------------- faults
