@@ -269,6 +269,18 @@ def progress_stream(force: bool = False):
     return sys.stderr if force or sys.stderr.isatty() else None
 
 
+def given_options(args, table) -> list[str]:
+    """The flags of ``table`` (``(attribute, flag)`` pairs) given on the command line: an attribute that is neither
+    None (an option's default) nor False (a switch's). A value 0 counts as given (``not in (None, False)`` would
+    miss it: ``0 == False``), as ``--fault-at 0`` or ``--train-seed 0`` are."""
+    given = []
+    for attr, flag in table:
+        value = getattr(args, attr, None)
+        if value is not None and value is not False:
+            given.append(flag)
+    return given
+
+
 def json_target(value: str | None) -> Path | str | None:
     """The checked ``--json`` value: None (not asked), :data:`STDOUT`, or a writable file path.
 

@@ -311,7 +311,9 @@ a device cannot set."""
 
 def _check_walk_options(args) -> None:
     """``--walk`` with an option it cannot honour: InputError naming it."""
-    given = [flag for attr, flag in NOT_WITH_WALK if getattr(args, attr, None) not in (None, False)]
+    from . import given_options
+
+    given = given_options(args, NOT_WITH_WALK)
     if args.nonlinear != "rk4":
         given.append("--nonlinear")
     if given:

@@ -263,7 +263,7 @@ def run_walk(args) -> int:
 
         claim_figures(plot, (*FIGURE_FILES, FAULT_FIGURE), fmt)
     params, config, settings = _subject(args)
-    fitted, config = _fitting_session(args, params, config, settings, strides, wearer)
+    fitted, config = _fitting_session(args, params, config, settings, strides, wearer, target)
     if write is not None:  # lands with the command's other files, once it has succeeded
         _write_settings(write, params, config, fitted, settings, args)
         report_written(write, "stderr" if json_out == STDOUT else "stdout")
@@ -286,7 +286,14 @@ def run_walk(args) -> int:
         ]
     )
     metrics = [walk_metrics(r) for r in runs]
-    targets = walking_targets(params, wearer, runs, metrics, strides, config) if args.targets else None
+    # the runs stand for the targets' nominal walks only when they are those walks: Winter's cadence, no fault, no
+    # device in the loop; else the targets walk their own
+    nominal = args.cadence == 1.0 and fault_at is None and device is None
+    targets = (
+        walking_targets(params, wearer, runs if nominal else None, metrics if nominal else None, strides, config)
+        if args.targets
+        else None
+    )
     if plot is not None:
         from ..simulate.walk.figures import walk_figures
 
@@ -295,7 +302,7 @@ def run_walk(args) -> int:
     if json_out is not None:
         data = _json(params, args, wearer, runs, metrics, targets)
         if fitted is not None:
-            data["fitting"] = _fitting_json(fitted, params)
+            data["fitting"] = _fitting_json(fitted, params, settings)
         if device:
             data["controller_target"] = device.as_dict()
         emit_json(json_out, json.dumps(data, allow_nan=False))
@@ -314,7 +321,7 @@ def run_walk(args) -> int:
         f"strike to heel strike"
     )
     if fitted is not None:
-        for line in fitting_lines(fitted, params, args.fitting_walks):
+        for line in fitting_lines(fitted, params, args.fitting_walks, settings):
             print(line)
     for line in format_table(metrics):
         print(line)
@@ -350,11 +357,12 @@ FAULTS_NOT_WITH = (
 """Options ``--faults`` refuses: the table is the semi-active knee's, at every fault point, walked in C."""
 
 
-def _fitting_session(args, params, config, settings, strides: int, wearer):
+def _fitting_session(args, params, config, settings, strides: int, wearer, target=None):
     """``(FittedSettings or None, the semi-active configuration)``: with ``--fitting-walks N`` (N > 0) the rotary
     knee's fitting session (:func:`~prosthesis_sym.design.walk_fitting.fit_walk_settings`, seed 0) on the walk asked
     for, from the ``[controller]`` settings of ``--params`` when it gives them (else the schedule's and its nodes),
-    and the configuration of the settings it kept (the ``[controller]`` safe voltage of ``--params`` kept)."""
+    and the configuration of the settings it kept (the ``[controller]`` safe voltage of ``--params`` kept, in the
+    session's walks too)."""
     if getattr(args, "fitting_walks", None) is None:
         return None, config
     from ..design.walk_fitting import MAX_FITTING_WALKS, fit_walk_settings
@@ -371,12 +379,17 @@ def _fitting_session(args, params, config, settings, strides: int, wearer):
             f"--fitting-walks needs --strides {FIRST_STEADY_STRIDE + 2} or more (a session reads the targets on "
             f"the strides after the {FIRST_STEADY_STRIDE}rd, at least two of them)"
         )
+    if args.controller not in ("semi-active", "all") and not args.targets and target is None:
+        raise InputError(
+            f"--fitting-walks fits the semi-active knee's settings: --controller {args.controller} does not walk it "
+            "(--controller semi-active or all, or --targets)"
+        )
     if walks == 0:
         return None, config
-    fitted = fit_walk_settings(
-        params, walks, seed=0, strides=strides, start=settings, cadence=args.cadence, wearer=wearer
-    )
     safe = config.safe_voltage if config is not None else default_safe_voltage(params)
+    fitted = fit_walk_settings(
+        params, walks, seed=0, strides=strides, start=settings, cadence=args.cadence, wearer=wearer, safe_voltage=safe
+    )
     return fitted, rotary_walk_config(params, fitted.settings, safe)
 
 
@@ -410,45 +423,52 @@ def _write_settings(path, params, config, fitted, settings, args) -> None:
     write_atomic(path, "\n".join(lines) + "\n")
 
 
-def fitting_lines(fitted, params, walks: int) -> list[str]:
-    """The fitting session's lines of ``simulate walk``: its verdict, and each setting kept beside the
-    schedule's where it moved (voltages as fractions of the knee's largest, angles in degrees, loads in body
-    weights: :data:`~prosthesis_sym.simulate.walk.schedule.ROTARY_WALK_SETTINGS`' units)."""
+def _session_start(params, settings) -> tuple[str, dict]:
+    """Where a session started (``"schedule"``, or ``"params"`` for a ``[controller]`` table's settings) and the
+    settings there."""
     from ..simulate.walk.schedule import rotary_walk_settings
 
+    return ("params", dict(settings)) if settings else ("schedule", dict(rotary_walk_settings(params)))
+
+
+def fitting_lines(fitted, params, walks: int, settings=None) -> list[str]:
+    """The fitting session's lines of ``simulate walk``: its verdict, and each setting kept beside the starting
+    one where it moved (the schedule's, or ``--params``'; voltages as fractions of the knee's largest, angles in
+    degrees, loads in body weights: :data:`~prosthesis_sym.simulate.walk.schedule.ROTARY_WALK_SETTINGS`' units)."""
+    origin, start = _session_start(params, settings)
+    name_of = {"schedule": "the schedule's settings", "params": "--params' settings"}[origin]
     head = f"fitting session (at most {walks} settings tried, seed 0): "
     if fitted.start_met:
-        head += "the schedule's settings meet every per-walk target: kept"
+        head += f"{name_of} meet every per-walk target: kept"
     else:
         head += (
-            f"{fitted.walks} settings tried, {fitted.strides_walked} strides walked; the schedule's settings miss a "
-            "per-walk target, the kept ones "
+            f"{fitted.walks} settings tried, {fitted.strides_walked} strides walked; {name_of} miss a per-walk "
+            "target, the kept ones "
             + ("meet every one" if fitted.met else "miss one too (the walk that missed least is kept)")
         )
     lines = [head]
-    scheduled = rotary_walk_settings(params)
     cells = []
     for name, value in fitted.settings.items():
         unit = " Vmax" if name.startswith("v_") else (" BW" if name.endswith("_fraction") else " deg")
         cell = f"{name} {value:.4g}{unit}"
-        if value != scheduled[name]:
-            cell += f" (schedule {scheduled[name]:.4g})"
+        if value != start[name]:
+            cell += f" ({'schedule' if origin == 'schedule' else '--params'} {start[name]:.4g})"
         cells.append(cell)
     lines.append("  settings: " + ", ".join(cells))
     return lines
 
 
-def _fitting_json(fitted, params) -> dict:
-    from ..simulate.walk.schedule import rotary_walk_settings
-
+def _fitting_json(fitted, params, settings=None) -> dict:
+    origin, start = _session_start(params, settings)
     return {
         "settings_tried": int(fitted.walks),
         "strides_walked": int(fitted.strides_walked),
-        "scheduled_met": bool(fitted.start_met),
+        "start": origin,
+        "start_met": bool(fitted.start_met),
         "met": bool(fitted.met),
         "moved": bool(fitted.moved),
         "settings": {k: float(v) for k, v in fitted.settings.items()},
-        "scheduled_settings": {k: float(v) for k, v in rotary_walk_settings(params).items()},
+        "start_settings": {k: float(v) for k, v in start.items()},
     }
 
 
@@ -456,9 +476,9 @@ def _run_faults(args) -> int:
     """``--faults``: the fault table (:func:`~prosthesis_sym.simulate.walk.faults.fault_table`), as text or JSON."""
     from ..simulate.walk.reference import CADENCE_RANGE
     from ..simulate.walk.simulation import Wearer, knee_description
-    from . import STDOUT, emit_json, json_target
+    from . import STDOUT, emit_json, given_options, json_target
 
-    given = [flag for attr, flag in FAULTS_NOT_WITH if getattr(args, attr, None) not in (None, False)]
+    given = given_options(args, FAULTS_NOT_WITH)
     if given:
         raise InputError(
             f"--faults cannot be combined with {', '.join(given)}: it walks the semi-active knee at every fault point"

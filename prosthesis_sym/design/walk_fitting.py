@@ -189,6 +189,7 @@ def fit_walk_settings(
     precision: str = "double",
     cadence: float = 1.0,
     wearer: Wearer | None = None,
+    safe_voltage: float | None = None,
 ) -> FittedSettings:
     """The fitting session of the module docstring for the rotary-knee subject ``params``.
 
@@ -215,6 +216,9 @@ def fit_walk_settings(
         The wearer's cadence in every walk, a fraction of Winter's (the session fits the walk it watches).
     wearer : Wearer, optional
         The wearer's hip and support in every walk (default :class:`~prosthesis_sym.simulate.walk.Wearer`).
+    safe_voltage : float, optional
+        The controller's safe voltage [V] in every walk (default
+        :func:`~prosthesis_sym.simulate.walk.simulation.default_safe_voltage`), as the walks judged after it hold.
 
     Raises
     ------
@@ -226,7 +230,7 @@ def fit_walk_settings(
     seed = validate.integer("fitting seed", seed, minimum=0, maximum=2**32 - 1, error=InputError)
     if params.rotary_knee is None:
         raise InputError(f"{params.source}: a fitting session needs a rotary knee ([knee] actuator)")
-    safe = default_safe_voltage(params)
+    safe = default_safe_voltage(params) if safe_voltage is None else float(safe_voltage)
     names = list(SETTING_NAMES)
     low = np.array([SETTINGS_BOX[n][0] for n in names])
     high = np.array([SETTINGS_BOX[n][1] for n in names])

@@ -22,6 +22,7 @@ from prosthesis_sym.runtime.compiler import find_compiler
 from prosthesis_sym.simulate.walk import (
     GAIT_TARGETS,
     ROTARY_WALK_SETTINGS,
+    Wearer,
     rotary_walk_neighbours,
     rotary_walk_settings,
     simulate_walk_c,
@@ -111,6 +112,16 @@ def test_a_session_that_meets_nothing_keeps_a_full_walk_no_worse_than_the_start(
     assert fitted.moved == (dict(fitted.settings) != dict(start.settings))
     again = simulate_walk_c(params, "semi-active", 10, config=rotary_walk_config(params, fitted.settings))
     assert settings_score(again) == fitted.score
+
+
+def test_the_session_walks_at_the_cadence_and_hip_it_is_given():
+    params = with_knee(walking_subject(1.77, 80.0), "rotary")
+    wearer = Wearer(hip_stiffness=600.0)
+    fitted = fit_walk_settings(params, 1, cadence=0.9, wearer=wearer)
+    config = rotary_walk_config(params, rotary_walk_settings(params), default_safe_voltage(params))
+    want = simulate_walk_c(params, "semi-active", 10, 0.9, wearer, config=config)
+    assert fitted.walk.state.tobytes() == want.state.tobytes() and fitted.walk.heel_strikes == want.heel_strikes
+    assert fitted.walk.reference.cadence == 0.9 and fitted.walk.wearer == wearer
 
 
 def test_the_session_walks_in_the_precision_it_is_given():

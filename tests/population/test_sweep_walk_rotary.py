@@ -1,8 +1,8 @@
 """``prosthesis-sym sweep --walk --knee rotary`` on two subjects: every subject walks on the rotary MR knee under its
 own controller settings (a row is ``simulate_walk``'s walk of that subject on that knee), the knee is named in the
 summary and its text, each wearer's fitting session is in its row (a wearer the schedule misses walks, and faults,
-on the settings its session kept), and a bad ``--knee`` or ``--fitting-walks`` is one line and exit status 2
-before any cluster starts."""
+on the settings its session kept), and a bad ``--knee`` or ``--fitting-walks``, or a step sweep's option (a 0
+given counts), is one line and exit status 2 before any cluster starts."""
 
 from __future__ import annotations
 
@@ -122,6 +122,8 @@ def test_a_wearer_the_schedule_misses_walks_and_faults_on_the_fitted_settings():
         (["--knee", "rotary"], "--knee rotary chooses the knee the walking subjects walk on: it needs --walk"),
         (["--walk", "--fitting-walks", "3"], "--fitting-walks fits the rotary knee's settings to each wearer"),
         (["--walk", "--knee", "rotary", "--fitting-walks", "-1"], "--fitting-walks"),
+        (["--walk", "--train-seed", "0"], "--walk cannot be combined with --train-seed"),  # a 0 is given too
+        (["--walk", "--redesign"], "--walk cannot be combined with --redesign"),
     ],
 )
 def test_a_bad_knee_is_one_line_and_status_2(cli, tmp_path, monkeypatch, args, words):
