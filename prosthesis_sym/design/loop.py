@@ -263,21 +263,24 @@ def _step_states(M: np.ndarray, b: np.ndarray, count: int) -> np.ndarray:
     """States ``z[0..count-1]`` of ``z[k+1] = M z[k] + b`` from rest: ``z[k] = sum_(j<k) M^j b``.
 
     The terms ``M^j b`` are formed a block of :data:`_BLOCK` at a time (the next block is ``M^BLOCK`` times
-    the last), then summed in order: the recursion's sums, in a few matrix products instead of one a sample.
+    the last), then summed in order: the recursion's sums, in a few matrix products instead of one a sample. An
+    unstable loop's states grow past the largest double into inf and NaN, as its recursion's would: no warning, the
+    callers judge them (a response that is not finite meets nothing).
     """
     size = b.size
     terms = np.empty((count, size))
     block = np.empty((_BLOCK, size))
-    block[0] = b
-    for j in range(1, _BLOCK):
-        block[j] = M @ block[j - 1]
-    power = np.linalg.matrix_power(M, _BLOCK)
-    for start in range(0, count, _BLOCK):
-        stop = min(count, start + _BLOCK)
-        terms[start:stop] = block[: stop - start]
-        block = block @ power.T
-    out = np.zeros((count, size))
-    np.cumsum(terms[:-1], axis=0, out=out[1:])
+    with np.errstate(over="ignore", invalid="ignore"):
+        block[0] = b
+        for j in range(1, _BLOCK):
+            block[j] = M @ block[j - 1]
+        power = np.linalg.matrix_power(M, _BLOCK)
+        for start in range(0, count, _BLOCK):
+            stop = min(count, start + _BLOCK)
+            terms[start:stop] = block[: stop - start]
+            block = block @ power.T
+        out = np.zeros((count, size))
+        np.cumsum(terms[:-1], axis=0, out=out[1:])
     return out
 
 
