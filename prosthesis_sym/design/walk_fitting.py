@@ -22,9 +22,11 @@ Each candidate walks :data:`SCREEN_STRIDES` strides first, and a score is only e
 of the same length (the two differ by a few hundredths):
 
 - the search's centre moves to a candidate whose short walk scores lower than the centre's (the start's short walk
-  is walked for this);
-- a candidate that meets every target on its short walk is walked in full and judged there; the session ends at the
-  first full walk that meets every gait target;
+  is the first strides of its full walk, :meth:`~prosthesis_sym.simulate.walk.WalkRun.first_strides`);
+- a candidate that meets every target on its short walk is walked in full and judged there (the full walk goes on
+  from the short one's last heel strike, :func:`~prosthesis_sym.simulate.walk.c_loop.walk_further`: the same walk
+  to the bit as walked from the start, half the strides); the session ends at the first full walk that meets every
+  gait target;
 - a session that finds none keeps, of the settings walked in full (the start, the candidates that met on their short
   walk, and at the end the search's last centre), the one whose full walk scores lowest, and says so (``met``
   False): the scheduled settings when none scored lower.
@@ -39,7 +41,8 @@ comparisons (0 V, the weak hip, other cadences), which need other walks.
 
 Measured on the 53 of the first 200 subjects of the walking population (seed 1) whose scheduled settings miss a
 gait target, 40 settings tried at most: the random search alone, every walk in full, fixed 41 of them in 10 290
-strides walked; this session (the nodes first, the short walks) fixes 44 in 5 225, after 2 to 38 tries.
+strides walked; this session (the nodes first, the short walks) fixes 44 in 5 225, after 2 to 38 tries (4 625
+since neither the start's short walk nor a full walk's first strides are walked twice: the same sessions).
 
 No SymPy, no CasADi: the walks are the compiled C loop's.
 """
@@ -57,7 +60,7 @@ from .. import validate
 from ..control.walk import WalkControllerConfig
 from ..errors import InputError, SpecificationError
 from ..parameters import ParameterSet
-from ..simulate.walk.c_loop import simulate_walk_c
+from ..simulate.walk.c_loop import WalkRecord, record_walk, simulate_walk_c, walk_further
 from ..simulate.walk.schedule import SETTING_NAMES, rotary_walk_neighbours, rotary_walk_settings
 from ..simulate.walk.simulation import (
     WalkMetrics,
@@ -118,7 +121,7 @@ scheduled settings are near. 0.06 and 0.015 each fixed 5 of 6 that 0.03 had left
 SCREEN_STRIDES = 5
 """Strides of a candidate's first walk: the targets read on strides 4 and 5 (the largest stride-to-stride change is
 the one from stride 4 to 5, where the start's transient is largest); a candidate that meets them all there is
-walked again in full and judged on that walk. A short walk costs half a full one."""
+walked on in full and judged on that walk. A short walk costs half a full one."""
 
 FITTING_MARGIN = 0.2
 """The margin :func:`~.walk_margins.missed` asks of each target while the session searches (the schedule's nodes
@@ -155,8 +158,8 @@ class FittedSettings:
     score : float
         :func:`settings_score` of the kept walk (0 with every target met by the margin).
     strides_walked : int
-        Strides the session walked (its cost: the start's walks, each candidate's short walk, the full walks; the
-        start's full walk not counted when it was given).
+        Strides the session walked (its cost: the start's full walk unless it was given, each candidate's short
+        walk, the strides the full walks add to them).
     """
 
     settings: Mapping[str, float]
@@ -243,11 +246,27 @@ def fit_walk_settings(
         except SpecificationError:  # the controller's own check refuses it (the brake's angles crossed, ...)
             return None
 
-    def walk(config: WalkControllerConfig, length: int) -> tuple[WalkRun, bool, float]:
-        walked[0] += length
-        run = simulate_walk_c(params, "semi-active", length, cadence, wearer, config=config, precision=precision)
+    def judged(run: WalkRun, length: int) -> tuple[WalkRun, bool, float]:
         metrics = walk_metrics(run)
         return run, within_gait_targets(run, metrics, length), settings_score(run, metrics=metrics)
+
+    def walk(config: WalkControllerConfig, length: int) -> tuple[WalkRun, bool, float]:
+        walked[0] += length
+        return judged(
+            simulate_walk_c(params, "semi-active", length, cadence, wearer, config=config, precision=precision), length
+        )
+
+    def walk_short(config: WalkControllerConfig) -> tuple[tuple[WalkRun, bool, float], WalkRecord]:
+        """A candidate's short walk, kept at its last heel strike so that its full walk goes on from there."""
+        walked[0] += screen
+        run, record = record_walk(params, screen, config, precision, cadence, wearer)
+        return judged(run, screen), record
+
+    def walk_on(record: WalkRecord) -> tuple[WalkRun, bool, float]:
+        """The full walk of a short one: its strides after the short walk's (all of them when it did not end at a
+        heel strike), the same walk to the bit as walked from the start."""
+        walked[0] += strides - screen if record.reached else strides
+        return judged(walk_further(record, strides), strides)
 
     nodes: list[dict[str, float]] = []
     if start is None:
@@ -270,8 +289,9 @@ def fit_walk_settings(
     nodes = [node for node in nodes if node != start]
     rng = np.random.default_rng(seed)
     x = np.array([start[n] for n in names], dtype=float)
-    centre_score = walk(start_config, screen)[2] if screen < strides else score
-    centre: tuple[dict[str, float], WalkControllerConfig] | None = None  # None: the start, walked in full
+    # the start's short walk is the one its full walk begins with (WalkRun.first_strides): not walked again
+    centre_score = settings_score(run.first_strides(screen)) if screen < strides else score
+    centre: tuple[dict[str, float], WalkRecord] | None = None  # None: the start, walked in full
     while tried < walks:
         tried += 1
         if nodes:
@@ -284,10 +304,13 @@ def fit_walk_settings(
         config = configured(settings)
         if config is None:
             continue
-        short, met, short_score = walk(config, screen)
+        if screen < strides:
+            (short, met, short_score), record = walk_short(config)
+        else:
+            short, met, short_score = walk(config, screen)
         full = None
         if met and screen < strides:  # met on the short walk: the verdict is the whole walk's
-            full, met, full_score = walk(config, strides)
+            full, met, full_score = walk_on(record)
         elif screen == strides:
             full, full_score = short, short_score
         if full is not None and (met or full_score < best.score):
@@ -296,11 +319,11 @@ def fit_walk_settings(
                 break
         if short_score < centre_score:
             x, centre_score = y, short_score
-            centre = None if full is not None else (settings, config)
+            centre = None if full is not None else (settings, record)
     if not best.met and centre is not None:
         # the search's centre was walked short only: its full walk is a candidate for the kept settings too
-        settings, config = centre
-        full, met, full_score = walk(config, strides)
+        settings, record = centre
+        full, met, full_score = walk_on(record)
         if met or full_score < best.score:
             best = FittedSettings(MappingProxyType(settings), full, met, False, True, tried, full_score)
     return dataclasses.replace(best, walks=tried, strides_walked=walked[0])

@@ -20,11 +20,11 @@ import pytest
 
 from prosthesis_sym.control.walk import walk_controller_config, walk_controller_step
 from prosthesis_sym.errors import InputError
-from prosthesis_sym.parameters import damper_preset, walking_subject
+from prosthesis_sym.parameters import damper_preset, walking_subject, with_knee
 from prosthesis_sym.population.sampling import PERTURBED_DAMPER, perturbed_damper
 from prosthesis_sym.runtime.compiler import find_compiler
 from prosthesis_sym.simulate.walk import PhaseAware, WalkRun, knee_controller_config, simulate_walk
-from prosthesis_sym.simulate.walk.c_loop import simulate_walk_c, walk_and_fault
+from prosthesis_sym.simulate.walk.c_loop import record_walk, simulate_walk_c, walk_and_fault, walk_further
 
 pytestmark = [
     pytest.mark.compiler,
@@ -84,6 +84,41 @@ def test_the_faulted_walk_resumed_at_the_faults_heel_strike_is_simulate_walks_fa
     safe = knee_controller_config(subject).safe_voltage
     assert want.fault_time == want.heel_strikes[3] and np.all(branch.fault.voltage[after] == safe)
     assert np.any(branch.walk.voltage[: after.size][after] > 0.0)  # without the fault the knee was resisting
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_a_walk_kept_at_its_last_heel_strike_and_walked_further_is_the_longer_walk(subject, precision):
+    """record_walk is simulate_walk_c's walk; walk_further goes on from its last heel strike (the snapshot resumed
+    without a fault) and gives the walk of more strides, to the bit."""
+    run, record = record_walk(subject, 2, precision=precision)
+    assert record.reached
+    assert_same_walk(run, simulate_walk_c(subject, "semi-active", 2, precision=precision))
+    assert_same_walk(walk_further(record, 4), simulate_walk_c(subject, "semi-active", 4, precision=precision))
+    with pytest.raises(InputError, match="walks on to more strides"):
+        walk_further(record, 2)
+
+
+@pytest.mark.parametrize(
+    "knee, controller, ends",
+    [
+        ("paper", "semi-active", "at its heel strike"),
+        ("rotary", "passive-max", "stopped striding"),  # the brake held at Vmax locks the knee: the leg stops
+        ("rotary", "passive-0", "fell"),  # the limp knee under 90 kg: three strides, then the body falls
+    ],
+)
+def test_the_first_strides_of_a_walk_are_the_shorter_walk(knee, controller, ends):
+    """WalkRun.first_strides: the shorter walk as it would have ended, where the longer one walked on, stopped or
+    fell (a subject and controllers whose walks end each way)."""
+    params = walking_subject(1.7, 90.0 if ends == "fell" else 70.0)
+    params = with_knee(params, knee)
+    longer = simulate_walk_c(params, controller, 6)
+    assert {
+        "at its heel strike": longer.complete_strides == 6 and not longer.fell,
+        "stopped striding": longer.complete_strides < 3 and not longer.fell,
+        "fell": longer.fell,
+    }[ends]
+    for strides in (1, 3, 5):
+        assert_same_walk(longer.first_strides(strides), simulate_walk_c(params, controller, strides))
 
 
 def test_a_fault_in_mid_swing_walked_from_the_start_is_simulate_walks(subject):

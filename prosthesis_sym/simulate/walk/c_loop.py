@@ -19,6 +19,9 @@ evaluated by both; they are on x86-64 without AVX-512, where NumPy calls libm).
 heel strike the faulted walk is the walk without the fault, so the loop keeps
 its state there (a snapshot) and the faulted walk resumes from it. Equal to
 the bit to ``simulate_walk(..., fault_at=..., strides=fault_strides)``.
+:func:`record_walk` and :func:`walk_further` use the same snapshot without a
+fault: a walk kept at the heel strike that ended it and walked on to more
+strides (a fitting session's candidates, ``design/walk_fitting.py``).
 
 No SymPy.
 """
@@ -64,11 +67,22 @@ from .simulation import (
     knee_model,
     knee_voltage_max,
     walk_model_vector,
+    walk_samples,
     wearer_array,
 )
 from .stepper import WearerSeries
 
-__all__ = ["C_CONTROLLERS", "simulate_walk_c", "walk_and_fault", "FaultBranch", "walk_and_faults", "FaultWalk"]
+__all__ = [
+    "C_CONTROLLERS",
+    "simulate_walk_c",
+    "walk_and_fault",
+    "FaultBranch",
+    "walk_and_faults",
+    "FaultWalk",
+    "WalkRecord",
+    "record_walk",
+    "walk_further",
+]
 
 C_CONTROLLERS = ("semi-active", "passive-0", "passive-max")
 """The controllers the C loop runs (the names of :data:`~prosthesis_sym.simulate.walk.WALK_CONTROLLERS`)."""
@@ -108,7 +122,7 @@ class _Walk:
             "Ts": self.Ts,
             "h": self.Ts / self.substeps,
             "substeps": self.substeps,
-            "n_max": int(math.ceil(2 * strides * ref.stride_time / self.Ts)) + 1,
+            "n_max": walk_samples(strides, ref.stride_time, self.Ts),
             "strides": strides,
             "weight": self.weight,
             "hip_height": self.hip_height,
@@ -369,3 +383,64 @@ def walk_and_faults(
         run = walk.run("semi-active", faulted, _fault_time(faulted, fault_at, fault_stride))
         out.append(FaultWalk(fault_at, float(config.safe_voltage), run, resumed))
     return walk.run("semi-active", main), tuple(out)
+
+
+@dataclass(frozen=True)
+class WalkRecord:
+    """A phase-aware walk kept at the heel strike that ended it, to walk on from there (:func:`record_walk`,
+    :func:`walk_further`)."""
+
+    walk: _Walk
+    loop: WalkLoop
+    result: WalkLoopResult
+    precision: str
+
+    @property
+    def reached(self) -> bool:
+        """The walk ended at its last heel strike (not by a fall, a stop or its cap of samples)."""
+        return self.result.snapshot is not None
+
+
+def record_walk(
+    params: ParameterSet,
+    strides: int,
+    config: WalkControllerConfig | None = None,
+    precision: str = "double",
+    cadence: float = 1.0,
+    wearer: Wearer | None = None,
+    Ts: float = WALK_SAMPLE_TIME,
+    substeps: int = RK4_SUBSTEPS,
+) -> tuple[WalkRun, WalkRecord]:
+    """The ``semi-active`` walk of :func:`simulate_walk_c` (the same to the bit), with the loop's state kept at the
+    heel strike that ends it, so that :func:`walk_further` walks it on without walking its strides again."""
+    strides = check_strides(strides)
+    walk = _prepare(params, cadence, wearer, config, Ts, substeps)
+    loop = _loop(walk.reference.other_leg_x.knots, precision, walk.actuator)
+    setup = walk.setup("semi-active", strides, None, strides)  # the snapshot at heel strike strides + 1: the end
+    result = loop.walk(setup, walk.p, walk.wearer_array, walk.x0, _config_array(walk.config), MODE_RECORD)
+    return walk.run("semi-active", result), WalkRecord(walk, loop, result, precision)
+
+
+def walk_further(record: WalkRecord, strides: int) -> WalkRun:
+    """The recorded walk walked on to ``strides`` strides: :func:`simulate_walk_c`'s walk of ``strides`` strides on
+    the same settings, to the bit, its first strides not walked again (walked afresh when the record did not end at
+    a heel strike: :attr:`WalkRecord.reached`).
+
+    Raises
+    ------
+    InputError
+        ``strides`` not more than the recorded walk's.
+    """
+    strides = check_strides(strides)
+    walk = record.walk
+    recorded = len(record.result.heel_strikes) - 1
+    if strides <= recorded:
+        raise InputError(f"a walk of {recorded} strides walks on to more strides, not {strides}")
+    setup = walk.setup("semi-active", strides, None, recorded)
+    cfg = _config_array(walk.config)
+    if record.reached and int(record.result.snapshot[-1]) < setup["n_max"]:
+        mode, snapshot, prefix = MODE_RESUME, record.result.snapshot, record.result
+    else:
+        mode, snapshot, prefix = MODE_PLAIN, None, None
+    result = record.loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, mode, snapshot, prefix)
+    return walk.run("semi-active", result)

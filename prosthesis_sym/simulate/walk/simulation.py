@@ -141,6 +141,7 @@ __all__ = [
     "BUCKLE_DEG",
     "controller_from_settings",
     "rotary_settings_from",
+    "walk_samples",
     "FALLEN",
     "STALLED",
     "PhaseAware",
@@ -521,6 +522,12 @@ def check_strides(strides) -> int:
 # --------------------------------------------------------------------------- the simulation
 
 
+def walk_samples(strides: int, stride_time: float, Ts: float) -> int:
+    """The most samples a walk of ``strides`` strides takes: twice the wearer's strides' time (a walk whose leg is
+    slower than the wearer's ends there)."""
+    return int(math.ceil(2 * strides * stride_time / Ts)) + 1
+
+
 @dataclass(frozen=True)
 class WalkRun:
     """One controller over ``strides`` strides, sampled at ``Ts``.
@@ -588,6 +595,38 @@ class WalkRun:
     def complete_strides(self) -> int:
         """Strides walked from heel strike to heel strike (fewer than asked: the walk fell or stopped striding)."""
         return len(self.heel_strikes) - 1
+
+    def first_strides(self, strides: int) -> WalkRun:
+        """The walk of ``strides`` strides (fewer than this one's) that this walk begins with, as that walk ends:
+        at its heel strike after them, at its cap of samples (:func:`walk_samples`), or where this one fell or
+        stopped striding before either. The same to the bit as walking it: a walk does not depend on the strides it
+        is asked for until it ends.
+
+        Raises
+        ------
+        ValueError
+            A walk with a fault (its fault's stride depends on the strides asked), or ``strides`` not below the
+            strides this walk was asked for.
+        """
+        if self.fault_time is not None:
+            raise ValueError("a faulted walk does not begin with a shorter walk without its fault")
+        cap = walk_samples(strides, self.reference.stride_time, self.Ts)
+        if len(self.heel_strikes) > strides:
+            end, fell = int(np.searchsorted(self.time, self.heel_strikes[strides])), False
+        else:
+            end, fell = self.time.size - 1, self.fell
+        if end > cap - 1:
+            end, fell = cap - 1, False
+        n, t_end = end + 1, self.time[end]
+        arrays = ("time", "state", "outputs", "hip_torque", "other_leg", "support", "command", "voltage")
+        arrays += ("gait_state", "work", "alpha_term")
+        return dataclasses.replace(
+            self,
+            **{name: getattr(self, name)[:n] for name in arrays},
+            heel_strikes=tuple(t for t in self.heel_strikes if t <= t_end),
+            toe_offs=tuple(t for t in self.toe_offs if t <= t_end),
+            fell=fell,
+        )
 
     def output(self, name: str) -> np.ndarray:
         """One output column (:data:`~prosthesis_sym.model.layout.WALK_OUTPUTS`)."""
@@ -769,7 +808,7 @@ def simulate_walk(
     from .stepper import WEARER_FIELDS
 
     i_t0, i_x0 = WEARER_FIELDS.index("t0"), WEARER_FIELDS.index("x0")
-    n_max = int(math.ceil(2 * strides * reference.stride_time / Ts)) + 1
+    n_max = walk_samples(strides, reference.stride_time, Ts)
     nx, ny = x0.size, stepper.y.size
     states, outputs = np.empty((n_max, nx)), np.empty((n_max, ny))
     inputs = np.empty((n_max, 7))

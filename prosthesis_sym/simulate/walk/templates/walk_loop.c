@@ -70,8 +70,8 @@ CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const
  * states (NX each), outputs (NY), inputs (NU: tau_hip, force_x, force_y, support, other leg), command, voltage,
  * gait (-1 without a gait state), quad (W, R); strikes and toes hold S_STRIDES + 2 times each.
  * mode MODE_RECORD: a walk without a fault that writes the snapshot at heel strike S_FAULT_STRIDE, before that
- * sample's controller step; MODE_RESUME: the walk from that snapshot on with the fault (the arrays must hold the
- * recorded walk's samples and events before it). counts = (samples, heel strikes, toe-offs, fell, snapshot
+ * sample's controller step; MODE_RESUME: the walk from that snapshot on with the fault, or without one for a NaN
+ * S_FAULT_AT (the arrays must hold the recorded walk's samples and events before it). counts = (samples, heel strikes, toe-offs, fell, snapshot
  * taken). Outside MODE_RECORD a finite S_FAULT_AT injects the fault at heel strike S_FAULT_STRIDE, as
  * simulate_walk's fault_at does. Returns 0, 1 (a generated function failed) or 3 (the event arrays are full). */
 CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const double* wr0, const double* x0,
@@ -109,8 +109,10 @@ CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const
     n_toes = (long long)snapshot[SN_FLAGS + 3];
     k = (long long)snapshot[SN_FLAGS + 4];
     resumed = 1; /* the snapshot's sample has had its events: the loop takes it up at the controller's step */
-    /* the heel strike of the snapshot is the fault's stride: the fault begins fault_at % into it */
-    fault_time = strikes[n_strikes - 1] + fault_at / 100.0 * (strikes[n_strikes - 1] - strikes[n_strikes - 2]);
+    /* the heel strike of the snapshot is the fault's stride: the fault begins fault_at % into it (none with a NaN
+     * fault_at: the walk goes on from its snapshot) */
+    if (!isnan(fault_at))
+      fault_time = strikes[n_strikes - 1] + fault_at / 100.0 * (strikes[n_strikes - 1] - strikes[n_strikes - 2]);
   } else {
     double start = 0.0;
     for (i = 0; i < NA; ++i) x[i] = 0.0;
