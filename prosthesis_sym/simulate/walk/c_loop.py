@@ -438,9 +438,10 @@ def walk_further(record: WalkRecord, strides: int) -> WalkRun:
         raise InputError(f"a walk of {recorded} strides walks on to more strides, not {strides}")
     setup = walk.setup("semi-active", strides, None, recorded)
     cfg = _config_array(walk.config)
-    if record.reached and int(record.result.snapshot[-1]) < setup["n_max"]:
-        mode, snapshot, prefix = MODE_RESUME, record.result.snapshot, record.result
-    else:
+    snapshot: np.ndarray | None = record.result.snapshot
+    prefix: WalkLoopResult | None = record.result
+    mode = MODE_RESUME
+    if snapshot is None or int(snapshot[-1]) >= setup["n_max"]:
         mode, snapshot, prefix = MODE_PLAIN, None, None
     result = record.loop.walk(setup, walk.p, walk.wearer_array, walk.x0, cfg, mode, snapshot, prefix)
     return walk.run("semi-active", result)

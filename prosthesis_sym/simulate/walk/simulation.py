@@ -618,8 +618,10 @@ class WalkRun:
         if end > cap - 1:
             end, fell = cap - 1, False
         n, t_end = end + 1, self.time[end]
-        arrays = ("time", "state", "outputs", "hip_torque", "other_leg", "support", "command", "voltage")
-        arrays += ("gait_state", "work", "alpha_term")
+        arrays = (
+            *("time", "state", "outputs", "hip_torque", "other_leg", "support", "command", "voltage"),
+            *("gait_state", "work", "alpha_term"),
+        )
         return dataclasses.replace(
             self,
             **{name: getattr(self, name)[:n] for name in arrays},
