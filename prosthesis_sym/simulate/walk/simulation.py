@@ -1340,7 +1340,7 @@ def controller_from_settings(params: ParameterSet, settings: dict[str, float] | 
             return rotary_walk_config(params, rotary, default_safe_voltage(params) if safe is None else safe)
         return knee_controller_config(params, safe_voltage=safe)
     except SpecificationError as exc:
-        given = ", ".join(f"{k} = {v:g}" for k, v in settings.items())
+        given = ", ".join(f"{k} = {v:g}{' V' if k == 'safe_voltage' else ''}" for k, v in settings.items())
         raise ParameterError(f"{source}: [controller] {given}: {exc}") from None
 
 
