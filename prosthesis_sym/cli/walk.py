@@ -366,14 +366,10 @@ def _fitting_session(args, params, config, settings, strides: int, wearer, targe
     if getattr(args, "fitting_walks", None) is None:
         return None, config
     from ..design.walk_fitting import MAX_FITTING_WALKS, fit_walk_settings
-    from ..simulate.walk.simulation import FIRST_STEADY_STRIDE, default_safe_voltage, rotary_walk_config
+    from ..simulate.walk.simulation import FIRST_STEADY_STRIDE, rotary_walk_config
 
     walks = validate.integer("--fitting-walks", args.fitting_walks, minimum=0, maximum=MAX_FITTING_WALKS)
-    if params.rotary_knee is None:
-        raise InputError(
-            "--fitting-walks fits the rotary knee's settings to the wearer: it needs --knee rotary "
-            '(or a --params file\'s [knee] actuator = "rotary")'
-        )
+    _needs_rotary(params, "--fitting-walks fits the rotary knee's settings to the wearer")
     if strides < FIRST_STEADY_STRIDE + 2:
         raise InputError(
             f"--fitting-walks needs --strides {FIRST_STEADY_STRIDE + 2} or more (a session reads the targets on "
@@ -386,11 +382,24 @@ def _fitting_session(args, params, config, settings, strides: int, wearer, targe
         )
     if walks == 0:
         return None, config
-    safe = config.safe_voltage if config is not None else default_safe_voltage(params)
+    safe = _safe_voltage(params, config)
     fitted = fit_walk_settings(
         params, walks, seed=0, strides=strides, start=settings, cadence=args.cadence, wearer=wearer, safe_voltage=safe
     )
     return fitted, rotary_walk_config(params, fitted.settings, safe)
+
+
+def _needs_rotary(params, what: str) -> None:
+    """InputError ``what: it needs --knee rotary`` for a subject on the paper's damper."""
+    if params.rotary_knee is None:
+        raise InputError(f'{what}: it needs --knee rotary (or a --params file\'s [knee] actuator = "rotary")')
+
+
+def _safe_voltage(params, config) -> float:
+    """The semi-active knee's safe voltage [V]: ``--params``' configuration's, else the knee's default."""
+    from ..simulate.walk.simulation import default_safe_voltage
+
+    return config.safe_voltage if config is not None else default_safe_voltage(params)
 
 
 def _write_settings(path, params, config, fitted, settings, args) -> None:
@@ -398,19 +407,14 @@ def _write_settings(path, params, config, fitted, settings, args) -> None:
     that ``--params`` reads back the same walk), written atomically."""
     from ..files import write_atomic
     from ..simulate.walk.schedule import rotary_walk_settings
-    from ..simulate.walk.simulation import default_safe_voltage
 
-    if params.rotary_knee is None:
-        raise InputError(
-            "--write-settings writes the rotary knee's walking settings: it needs --knee rotary "
-            '(or a --params file\'s [knee] actuator = "rotary")'
-        )
+    _needs_rotary(params, "--write-settings writes the rotary knee's walking settings")
     kept = fitted.settings if fitted is not None else (settings or rotary_walk_settings(params))
     if fitted is not None:
         origin = f"the fitting session's (at most {args.fitting_walks} settings tried, seed 0)"
     else:
         origin = "--params'" if settings else "the schedule's"
-    safe = config.safe_voltage if config is not None else default_safe_voltage(params)
+    safe = _safe_voltage(params, config)
     lines = [
         f"# prosthesis-sym simulate walk: the rotary knee's walking settings, {origin}, for the wearer of "
         f"{params.source}",

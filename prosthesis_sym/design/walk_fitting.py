@@ -250,14 +250,9 @@ def fit_walk_settings(
         metrics = walk_metrics(run)
         return run, within_gait_targets(run, metrics, length), settings_score(run, metrics=metrics)
 
-    def walk(config: WalkControllerConfig, length: int) -> tuple[WalkRun, bool, float]:
-        walked[0] += length
-        return judged(
-            simulate_walk_c(params, "semi-active", length, cadence, wearer, config=config, precision=precision), length
-        )
-
     def walk_short(config: WalkControllerConfig) -> tuple[tuple[WalkRun, bool, float], WalkRecord]:
-        """A candidate's short walk, kept at its last heel strike so that its full walk goes on from there."""
+        """A candidate's short walk (its full walk when ``screen`` is ``strides``), kept at its last heel strike so
+        that its full walk goes on from there."""
         walked[0] += screen
         run, record = record_walk(params, screen, config, precision, cadence, wearer)
         return judged(run, screen), record
@@ -275,12 +270,12 @@ def fit_walk_settings(
     start_config = configured(start)
     if start_config is None:
         raise InputError(f"{params.source}: the controller refuses the fitting session's starting settings")
-    if start_walk is not None:
-        run = start_walk
-        metrics = walk_metrics(run)
-        start_met, score = within_gait_targets(run, metrics, strides), settings_score(run, metrics=metrics)
-    else:
-        run, start_met, score = walk(start_config, strides)
+    if start_walk is None:
+        walked[0] += strides
+        start_walk = simulate_walk_c(
+            params, "semi-active", strides, cadence, wearer, config=start_config, precision=precision
+        )
+    run, start_met, score = judged(start_walk, strides)
     # the lowest score of a full walk (the kept settings), and the search's centre with its short walk's score
     best = FittedSettings(MappingProxyType(start), run, start_met, start_met, False, 1, score)
     tried = 1
@@ -304,10 +299,7 @@ def fit_walk_settings(
         config = configured(settings)
         if config is None:
             continue
-        if screen < strides:
-            (short, met, short_score), record = walk_short(config)
-        else:
-            short, met, short_score = walk(config, screen)
+        (short, met, short_score), record = walk_short(config)
         full = None
         if met and screen < strides:  # met on the short walk: the verdict is the whole walk's
             full, met, full_score = walk_on(record)

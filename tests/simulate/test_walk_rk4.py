@@ -38,7 +38,8 @@ pytestmark = [
 ROUND_OFF = 1e-11
 """Relative agreement asked of one sample (four RK4 steps): the two evaluate the same sums in a different order
 (the recurrence against cos and sin of each harmonic, 1e-15 relative), which the ground's stiffness and the brake's
-smooth yield amplify by a few decades over a sample; a wrong stage (a pattern of another time) is 1e-4 off or more."""
+smooth yield amplify by a few decades over a sample; a wrong stage fails it (checked once by feeding the last stage
+the middle stages' patterns)."""
 
 
 def _wearer_inputs(wr: np.ndarray, x: np.ndarray, t: float, index: dict[str, int], knots: int) -> np.ndarray:

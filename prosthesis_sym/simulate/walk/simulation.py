@@ -602,12 +602,15 @@ class WalkRun:
         stopped striding before either. The same to the bit as walking it: a walk does not depend on the strides it
         is asked for until it ends.
 
+        ``strides`` must be fewer than this walk was asked for, which a walk does not record: the caller knows it.
+
         Raises
         ------
         ValueError
-            A walk with a fault (its fault's stride depends on the strides asked), or ``strides`` not below the
-            strides this walk was asked for.
+            A walk with a fault (its fault's stride depends on the strides asked), or ``strides`` below 1.
         """
+        if strides < 1:
+            raise ValueError(f"a walk of at least one stride, not {strides}")
         if self.fault_time is not None:
             raise ValueError("a faulted walk does not begin with a shorter walk without its fault")
         cap = walk_samples(strides, self.reference.stride_time, self.Ts)
