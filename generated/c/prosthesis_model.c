@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 71aeda5f06b9aba1472d2b922a976b5183ad026affedb12ef7deda9dfd644ed2
+ * Input hash (sha256): 7b253dbceb3d4fb1b6c6ec94b8881d9b46f08bd34438ccf14c86e74edd162a24
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
@@ -112,6 +112,14 @@
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       power: P [W], P_alpha [W]
+ *   psym_walk_mr_rates(x[13], u[3], v[1], p[52]) -> (xdot[13], power[2])
+ *       walk_mr_ode's xdot and walk_mr_power's power terms, their common subexpressions computed once: the fixed-step integrators' right-hand side.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], y [m], z [m], u [V]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dy/dt, dz/dt, du/dt
+ *       power: P [W], P_alpha [W]
  *   psym_walk_torque_ode(x[10], u[3], tau_knee[1], p[52]) -> (xdot[10])
  *       The loaded leg on the ground with an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh): qdd solves M(q) qdd = F (a compliant roll-over sole).
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
@@ -126,6 +134,13 @@
  *       tau_knee: tau_knee [N m]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], contact_x [m], contact_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_torque_rates(x[10], u[3], tau_knee[1], p[52]) -> (xdot[10])
+ *       walk_torque_ode's xdot, their common subexpressions computed once: the fixed-step integrators' right-hand side.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       tau_knee: tau_knee [N m]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt
  *   psym_walk_rotary_ode(x[11], u[3], v[1], p[74]) -> (xdot[11])
  *       The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (a compliant roll-over sole).
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
@@ -145,6 +160,14 @@
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       power: P [W], P_alpha [W]
+ *   psym_walk_rotary_rates(x[11], u[3], v[1], p[74]) -> (xdot[11], power[2])
+ *       walk_rotary_ode's xdot and walk_rotary_power's power terms, their common subexpressions computed once: the fixed-step integrators' right-hand side.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dcoil_current/dt
  *       power: P [W], P_alpha [W]
  *   psym_walk_mass_matrix(q[5], p[52]) -> (M[25])
  *       Mass matrix M(q) of the loaded leg's rigid bodies.
@@ -235,7 +258,10 @@ extern "C" {
 #define casadi_f26 CASADI_PREFIX(f26)
 #define casadi_f27 CASADI_PREFIX(f27)
 #define casadi_f28 CASADI_PREFIX(f28)
+#define casadi_f29 CASADI_PREFIX(f29)
 #define casadi_f3 CASADI_PREFIX(f3)
+#define casadi_f30 CASADI_PREFIX(f30)
+#define casadi_f31 CASADI_PREFIX(f31)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
@@ -6305,8 +6331,915 @@ CASADI_SYMBOL_EXPORT int psym_walk_mr_power_work_bytes(casadi_int *sz_arg, casad
   return 0;
 }
 
-/* psym_walk_torque_ode:(x[10],u[3],tau_knee,p[52])->(xdot[10]) */
+/* psym_walk_mr_rates:(x[13],u[3],v,p[52])->(xdot[13],power[2]) */
 static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76, a77, a78, a79, a80, a81, a82, a83;
+  casadi_real a84, a85, a86, a87, a88;
+  a00=arg[0]? arg[0][1] : 0;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[3]? arg[3][15] : 0;
+  a02=casadi_sq(a01);
+  a03=arg[3]? arg[3][3] : 0;
+  a04=arg[3]? arg[3][1] : 0;
+  a05=(a03*a04);
+  a06=arg[0]? arg[0][4] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a09=arg[3]? arg[3][2] : 0;
+  a10=(a03*a09);
+  a11=(a10*a07);
+  a08=(a08+a11);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=arg[3]? arg[3][5] : 0;
+  a13=(a11*a12);
+  a14=(a13*a07);
+  a08=(a08+a14);
+  a14=casadi_sq(a08);
+  a14=(a02+a14);
+  a15=arg[3]? arg[3][4] : 0;
+  a16=(a15*a09);
+  a17=arg[0]? arg[0][6] : 0;
+  a18=cos(a17);
+  a19=(a16*a18);
+  a20=arg[3]? arg[3][6] : 0;
+  a21=(a04*a20);
+  a22=(a21*a18);
+  a19=(a19+a22);
+  a22=casadi_sq(a19);
+  a14=(a14+a22);
+  a22=arg[3]? arg[3][16] : 0;
+  a23=arg[0]? arg[0][8] : 0;
+  a24=sin(a23);
+  a25=(a22*a24);
+  a26=arg[3]? arg[3][17] : 0;
+  a27=cos(a23);
+  a28=(a26*a27);
+  a25=(a25+a28);
+  a25=(a09*a25);
+  a28=casadi_sq(a25);
+  a14=(a14+a28);
+  a14=sqrt(a14);
+  a28=(a01/a14);
+  a29=arg[1]? arg[1][1] : 0;
+  a30=(a22*a09);
+  a31=arg[0]? arg[0][9] : 0;
+  a32=casadi_sq(a31);
+  a30=(a30*a32);
+  a33=(a30*a27);
+  a29=(a29+a33);
+  a33=arg[0]? arg[0][5] : 0;
+  a34=casadi_sq(a33);
+  a35=(a05*a34);
+  a36=sin(a06);
+  a37=(a35*a36);
+  a29=(a29+a37);
+  a37=(a10*a34);
+  a38=(a37*a36);
+  a29=(a29+a38);
+  a38=arg[0]? arg[0][7] : 0;
+  a39=casadi_sq(a38);
+  a40=(a16*a39);
+  a41=sin(a17);
+  a42=(a40*a41);
+  a29=(a29+a42);
+  a42=(a13*a34);
+  a43=(a42*a36);
+  a29=(a29+a43);
+  a43=(a21*a39);
+  a44=(a43*a41);
+  a29=(a29+a44);
+  a44=(a26*a09);
+  a44=(a44*a32);
+  a45=(a44*a24);
+  a29=(a29-a45);
+  a45=arg[3]? arg[3][29] : 0;
+  a46=arg[3]? arg[3][27] : 0;
+  a45=(a45*a46);
+  a47=5.0000000000000000e-01;
+  a48=arg[3]? arg[3][31] : 0;
+  a48=casadi_sq(a48);
+  a49=(a03*a07);
+  a50=arg[0]? arg[0][2] : 0;
+  a49=(a49-a50);
+  a51=(a15*a18);
+  a49=(a49+a51);
+  a51=arg[3]? arg[3][21] : 0;
+  a52=arg[3]? arg[3][22] : 0;
+  a53=4.0000000000000002e-04;
+  a54=arg[3]? arg[3][19] : 0;
+  a54=(a51-a54);
+  a54=(a54/a52);
+  a54=asin(a54);
+  a55=(a23-a54);
+  a55=casadi_sq(a55);
+  a55=(a53+a55);
+  a55=sqrt(a55);
+  a55=(a47*a55);
+  a54=(a47*a54);
+  a55=(a55+a54);
+  a54=arg[3]? arg[3][18] : 0;
+  a54=(a51-a54);
+  a54=(a54/a52);
+  a54=asin(a54);
+  a56=(a47*a54);
+  a55=(a55+a56);
+  a56=-5.0000000000000000e-01;
+  a54=(a23-a54);
+  a54=casadi_sq(a54);
+  a53=(a53+a54);
+  a53=sqrt(a53);
+  a53=(a56*a53);
+  a55=(a55+a53);
+  a53=sin(a55);
+  a53=(a52*a53);
+  a51=(a51-a53);
+  a53=(a51*a24);
+  a49=(a49-a53);
+  a54=arg[3]? arg[3][20] : 0;
+  a54=(a54+a52);
+  a55=cos(a55);
+  a52=(a52*a55);
+  a54=(a54-a52);
+  a52=(a54*a27);
+  a49=(a49-a52);
+  a49=casadi_sq(a49);
+  a48=(a48+a49);
+  a48=sqrt(a48);
+  a48=(a47*a48);
+  a50=(a56*a50);
+  a48=(a48+a50);
+  a50=(a47*a03);
+  a50=(a50*a07);
+  a48=(a48+a50);
+  a47=(a47*a15);
+  a47=(a47*a18);
+  a48=(a48+a47);
+  a47=(a56*a51);
+  a47=(a47*a24);
+  a48=(a48+a47);
+  a47=(a56*a54);
+  a47=(a47*a27);
+  a48=(a48+a47);
+  a47=casadi_sq(a48);
+  a48=(a48*a47);
+  a47=(a45*a48);
+  a50=1.;
+  a49=arg[3]? arg[3][28] : 0;
+  a55=arg[0]? arg[0][3] : 0;
+  a51=(a51*a27);
+  a54=(a54*a24);
+  a51=(a51-a54);
+  a54=(a31*a51);
+  a54=(a55+a54);
+  a57=(a33*a03);
+  a58=(a57*a36);
+  a54=(a54+a58);
+  a58=(a38*a15);
+  a59=(a58*a41);
+  a54=(a54+a59);
+  a49=(a49*a54);
+  a49=(a50-a49);
+  a47=(a47*a49);
+  a53=(a53+a52);
+  a52=(a31*a53);
+  a00=(a00-a52);
+  a57=(a57*a07);
+  a00=(a00+a57);
+  a58=(a58*a18);
+  a00=(a00+a58);
+  a58=arg[3]? arg[3][30] : 0;
+  a00=(a00/a58);
+  a00=tanh(a00);
+  a58=(a47*a00);
+  a29=(a29-a58);
+  a58=(a28*a29);
+  a57=(a08/a14);
+  a52=arg[1]? arg[1][0] : 0;
+  a54=arg[3]? arg[3][49] : 0;
+  a59=arg[3]? arg[3][48] : 0;
+  a60=(a06-a59);
+  a60=(a60-a17);
+  a61=arg[3]? arg[3][51] : 0;
+  a61=casadi_sq(a61);
+  a59=(a59+a17);
+  a62=(a59-a06);
+  a63=casadi_sq(a62);
+  a61=(a61+a63);
+  a61=sqrt(a61);
+  a60=(a60-a61);
+  a60=(a54*a60);
+  a63=arg[3]? arg[3][50] : 0;
+  a62=(a62/a61);
+  a50=(a50+a62);
+  a63=(a63*a50);
+  a50=(a33-a38);
+  a62=(a63*a50);
+  a60=(a60+a62);
+  a60=(a56*a60);
+  a52=(a52+a60);
+  a60=arg[3]? arg[3][23] : 0;
+  a62=(a38*a60);
+  a52=(a52+a62);
+  a64=arg[3]? arg[3][46] : 0;
+  a65=arg[3]? arg[3][39] : 0;
+  a66=arg[3]? arg[3][47] : 0;
+  a67=arg[3]? arg[3][40] : 0;
+  a67=(a66-a67);
+  a68=(a17-a06);
+  a68=(a64*a68);
+  a67=(a67+a68);
+  a65=(a65*a67);
+  a67=arg[3]? arg[3][34] : 0;
+  a69=arg[0]? arg[0][12] : 0;
+  a70=arg[3]? arg[3][35] : 0;
+  a70=(a69*a70);
+  a71=(a67+a70);
+  a72=arg[3]? arg[3][32] : 0;
+  a67=(a72+a67);
+  a73=arg[3]? arg[3][33] : 0;
+  a73=(a69*a73);
+  a67=(a67+a73);
+  a67=(a67+a70);
+  a71=(a71/a67);
+  a70=arg[0]? arg[0][11] : 0;
+  a74=arg[3]? arg[3][36] : 0;
+  a75=arg[3]? arg[3][37] : 0;
+  a76=(a69*a75);
+  a74=(a74+a76);
+  a74=(a70*a74);
+  a76=arg[3]? arg[3][38] : 0;
+  a77=arg[0]? arg[0][10] : 0;
+  a78=(a66-a77);
+  a78=(a78+a68);
+  a78=(a76*a78);
+  a78=(a74+a78);
+  a68=(a38-a33);
+  a79=(a64*a68);
+  a72=(a72+a73);
+  a73=(a79*a72);
+  a78=(a78+a73);
+  a71=(a71*a78);
+  a65=(a65+a71);
+  a71=(a64*a65);
+  a52=(a52+a71);
+  a60=(a33*a60);
+  a52=(a52-a60);
+  a73=arg[3]? arg[3][14] : 0;
+  a80=(a73*a03);
+  a81=(a80*a04);
+  a81=(a81*a36);
+  a52=(a52-a81);
+  a80=(a80*a09);
+  a80=(a80*a36);
+  a52=(a52-a80);
+  a80=(a73*a11);
+  a80=(a80*a12);
+  a80=(a80*a36);
+  a52=(a52-a80);
+  a80=(a22*a03);
+  a80=(a80*a09);
+  a81=(a80*a32);
+  a82=(a06-a23);
+  a83=cos(a82);
+  a81=(a81*a83);
+  a52=(a52+a81);
+  a81=(a26*a03);
+  a81=(a81*a09);
+  a84=(a81*a32);
+  a82=sin(a82);
+  a84=(a84*a82);
+  a52=(a52+a84);
+  a84=(a46*a03);
+  a84=(a84*a48);
+  a84=(a84*a49);
+  a84=(a84*a36);
+  a52=(a52+a84);
+  a84=(a03*a15);
+  a84=(a84*a09);
+  a85=(a84*a39);
+  a86=(a06-a17);
+  a87=sin(a86);
+  a85=(a85*a87);
+  a52=(a52-a85);
+  a85=(a05*a20);
+  a88=(a85*a39);
+  a88=(a88*a87);
+  a52=(a52-a88);
+  a88=(a45*a03);
+  a88=(a88*a48);
+  a88=(a88*a49);
+  a88=(a88*a07);
+  a88=(a88*a00);
+  a52=(a52-a88);
+  a88=(a57*a52);
+  a58=(a58+a88);
+  a88=(a19/a14);
+  a59=(a59+a61);
+  a59=(a59-a06);
+  a54=(a54*a59);
+  a63=(a63*a68);
+  a54=(a54+a63);
+  a54=(a56*a54);
+  a54=(a54+a60);
+  a60=arg[3]? arg[3][25] : 0;
+  a63=(a31*a60);
+  a54=(a54+a63);
+  a68=arg[3]? arg[3][24] : 0;
+  a59=(a23*a68);
+  a54=(a54+a59);
+  a06=arg[3]? arg[3][26] : 0;
+  a06=(a06*a68);
+  a54=(a54-a06);
+  a60=(a38*a60);
+  a54=(a54-a60);
+  a54=(a54-a62);
+  a68=(a17*a68);
+  a54=(a54-a68);
+  a54=(a54-a71);
+  a71=(a73*a15);
+  a71=(a71*a09);
+  a71=(a71*a41);
+  a54=(a54-a71);
+  a71=(a73*a04);
+  a71=(a71*a20);
+  a71=(a71*a41);
+  a54=(a54-a71);
+  a71=(a22*a15);
+  a71=(a71*a09);
+  a62=(a71*a32);
+  a17=(a17-a23);
+  a23=cos(a17);
+  a62=(a62*a23);
+  a54=(a54+a62);
+  a62=(a26*a15);
+  a62=(a62*a09);
+  a32=(a62*a32);
+  a17=sin(a17);
+  a32=(a32*a17);
+  a54=(a54+a32);
+  a32=(a46*a15);
+  a32=(a32*a48);
+  a32=(a32*a49);
+  a32=(a32*a41);
+  a54=(a54+a32);
+  a32=(a84*a34);
+  a32=(a32*a87);
+  a54=(a54+a32);
+  a32=(a85*a34);
+  a32=(a32*a87);
+  a54=(a54+a32);
+  a45=(a45*a15);
+  a45=(a45*a48);
+  a45=(a45*a49);
+  a45=(a45*a18);
+  a45=(a45*a00);
+  a54=(a54-a45);
+  a45=(a88*a54);
+  a58=(a58+a45);
+  a45=(a25/a14);
+  a06=(a06+a60);
+  a06=(a06+a68);
+  a06=(a06-a63);
+  a06=(a06-a59);
+  a59=(a26*a73);
+  a59=(a59*a09);
+  a59=(a59*a24);
+  a06=(a06+a59);
+  a46=(a46*a48);
+  a46=(a46*a49);
+  a51=(a46*a51);
+  a06=(a06+a51);
+  a51=(a22*a73);
+  a51=(a51*a09);
+  a51=(a51*a27);
+  a06=(a06-a51);
+  a80=(a80*a34);
+  a80=(a80*a83);
+  a06=(a06-a80);
+  a71=(a71*a39);
+  a71=(a71*a23);
+  a06=(a06-a71);
+  a81=(a81*a34);
+  a81=(a81*a82);
+  a06=(a06-a81);
+  a62=(a62*a39);
+  a62=(a62*a17);
+  a06=(a06-a62);
+  a47=(a47*a53);
+  a47=(a47*a00);
+  a06=(a06+a47);
+  a47=(a45*a06);
+  a58=(a58-a47);
+  a82=(a22*a82);
+  a83=(a26*a83);
+  a82=(a82-a83);
+  a82=(a10*a82);
+  a83=(a82*a57);
+  a47=(a25*a28);
+  a83=(a83-a47);
+  a17=(a22*a17);
+  a23=(a26*a23);
+  a17=(a17-a23);
+  a17=(a16*a17);
+  a23=(a17*a88);
+  a83=(a83+a23);
+  a23=arg[3]? arg[3][10] : 0;
+  a47=casadi_sq(a22);
+  a00=casadi_sq(a26);
+  a47=(a47+a00);
+  a47=(a09*a47);
+  a23=(a23+a47);
+  a47=(a23*a45);
+  a83=(a83-a47);
+  a47=(a83*a28);
+  a25=(a25+a47);
+  a05=(a05*a36);
+  a10=(a10*a36);
+  a05=(a05+a10);
+  a13=(a13*a36);
+  a05=(a05+a13);
+  a13=(a05*a57);
+  a16=(a16*a41);
+  a21=(a21*a41);
+  a16=(a16+a21);
+  a21=(a16*a88);
+  a13=(a13+a21);
+  a22=(a22*a27);
+  a26=(a26*a24);
+  a22=(a22-a26);
+  a22=(a09*a22);
+  a26=(a22*a45);
+  a13=(a13-a26);
+  a26=(a13*a28);
+  a21=casadi_sq(a26);
+  a21=(a21+a02);
+  a02=(a13*a57);
+  a02=(a05-a02);
+  a41=casadi_sq(a02);
+  a21=(a21+a41);
+  a41=(a13*a88);
+  a41=(a16-a41);
+  a36=casadi_sq(a41);
+  a21=(a21+a36);
+  a36=(a13*a45);
+  a36=(a22+a36);
+  a10=casadi_sq(a36);
+  a21=(a21+a10);
+  a21=sqrt(a21);
+  a26=(a26/a21);
+  a10=(a25*a26);
+  a47=(a01/a21);
+  a00=(a22*a47);
+  a10=(a10+a00);
+  a00=(a83*a57);
+  a00=(a82-a00);
+  a02=(a02/a21);
+  a53=(a00*a02);
+  a10=(a10+a53);
+  a53=(a83*a88);
+  a53=(a17-a53);
+  a41=(a41/a21);
+  a62=(a53*a41);
+  a10=(a10+a62);
+  a62=(a83*a45);
+  a23=(a23+a62);
+  a36=(a36/a21);
+  a62=(a23*a36);
+  a10=(a10+a62);
+  a62=(a10*a26);
+  a62=(a62-a25);
+  a25=(a08*a28);
+  a39=arg[3]? arg[3][8] : 0;
+  a12=casadi_sq(a12);
+  a11=(a11*a12);
+  a39=(a39+a11);
+  a03=casadi_sq(a03);
+  a11=(a04*a03);
+  a39=(a39+a11);
+  a03=(a09*a03);
+  a39=(a39+a03);
+  a03=(a39*a57);
+  a25=(a25+a03);
+  a03=cos(a86);
+  a84=(a84*a03);
+  a85=(a85*a03);
+  a84=(a84+a85);
+  a85=(a84*a88);
+  a25=(a25+a85);
+  a85=(a82*a45);
+  a25=(a25-a85);
+  a85=(a25*a28);
+  a08=(a08-a85);
+  a85=(a05*a47);
+  a03=(a08*a26);
+  a85=(a85-a03);
+  a03=(a25*a57);
+  a39=(a39-a03);
+  a03=(a39*a02);
+  a85=(a85+a03);
+  a03=(a25*a88);
+  a03=(a84-a03);
+  a11=(a03*a41);
+  a85=(a85+a11);
+  a11=(a25*a45);
+  a82=(a82+a11);
+  a11=(a82*a36);
+  a85=(a85+a11);
+  a11=(a85*a26);
+  a08=(a08+a11);
+  a11=casadi_sq(a08);
+  a12=(a85*a47);
+  a05=(a05-a12);
+  a12=casadi_sq(a05);
+  a11=(a11+a12);
+  a12=(a85*a02);
+  a39=(a39-a12);
+  a12=casadi_sq(a39);
+  a11=(a11+a12);
+  a12=(a85*a41);
+  a03=(a03-a12);
+  a12=casadi_sq(a03);
+  a11=(a11+a12);
+  a12=(a85*a36);
+  a82=(a82-a12);
+  a12=casadi_sq(a82);
+  a11=(a11+a12);
+  a11=sqrt(a11);
+  a08=(a08/a11);
+  a12=(a62*a08);
+  a81=(a10*a47);
+  a22=(a22-a81);
+  a05=(a05/a11);
+  a81=(a22*a05);
+  a12=(a12+a81);
+  a81=(a10*a02);
+  a00=(a00-a81);
+  a39=(a39/a11);
+  a81=(a00*a39);
+  a12=(a12+a81);
+  a81=(a10*a41);
+  a53=(a53-a81);
+  a03=(a03/a11);
+  a81=(a53*a03);
+  a12=(a12+a81);
+  a81=(a10*a36);
+  a23=(a23-a81);
+  a82=(a82/a11);
+  a81=(a23*a82);
+  a12=(a12+a81);
+  a81=(a12*a08);
+  a62=(a62-a81);
+  a81=(a19*a28);
+  a34=(a84*a57);
+  a81=(a81+a34);
+  a34=arg[3]? arg[3][9] : 0;
+  a20=casadi_sq(a20);
+  a04=(a04*a20);
+  a34=(a34+a04);
+  a15=casadi_sq(a15);
+  a09=(a09*a15);
+  a34=(a34+a09);
+  a09=(a34*a88);
+  a81=(a81+a09);
+  a09=(a17*a45);
+  a81=(a81-a09);
+  a28=(a81*a28);
+  a19=(a19-a28);
+  a28=(a16*a47);
+  a09=(a19*a26);
+  a28=(a28-a09);
+  a57=(a81*a57);
+  a84=(a84-a57);
+  a57=(a84*a02);
+  a28=(a28+a57);
+  a88=(a81*a88);
+  a34=(a34-a88);
+  a88=(a34*a41);
+  a28=(a28+a88);
+  a45=(a81*a45);
+  a17=(a17+a45);
+  a45=(a17*a36);
+  a28=(a28+a45);
+  a45=(a28*a26);
+  a19=(a19+a45);
+  a45=(a19*a08);
+  a88=(a28*a47);
+  a16=(a16-a88);
+  a88=(a16*a05);
+  a45=(a45+a88);
+  a88=(a28*a02);
+  a84=(a84-a88);
+  a88=(a84*a39);
+  a45=(a45+a88);
+  a88=(a28*a41);
+  a34=(a34-a88);
+  a88=(a34*a03);
+  a45=(a45+a88);
+  a88=(a28*a36);
+  a17=(a17-a88);
+  a88=(a17*a82);
+  a45=(a45+a88);
+  a88=(a45*a08);
+  a19=(a19-a88);
+  a88=casadi_sq(a19);
+  a57=(a45*a05);
+  a16=(a16-a57);
+  a57=casadi_sq(a16);
+  a88=(a88+a57);
+  a57=(a45*a39);
+  a84=(a84-a57);
+  a57=casadi_sq(a84);
+  a88=(a88+a57);
+  a57=(a45*a03);
+  a34=(a34-a57);
+  a57=casadi_sq(a34);
+  a88=(a88+a57);
+  a57=(a45*a82);
+  a17=(a17-a57);
+  a57=casadi_sq(a17);
+  a88=(a88+a57);
+  a88=sqrt(a88);
+  a19=(a19/a88);
+  a57=(a62*a19);
+  a09=(a12*a05);
+  a22=(a22-a09);
+  a16=(a16/a88);
+  a09=(a22*a16);
+  a57=(a57+a09);
+  a09=(a12*a39);
+  a00=(a00-a09);
+  a84=(a84/a88);
+  a09=(a00*a84);
+  a57=(a57+a09);
+  a09=(a12*a03);
+  a53=(a53-a09);
+  a34=(a34/a88);
+  a09=(a53*a34);
+  a57=(a57+a09);
+  a09=(a12*a82);
+  a23=(a23-a09);
+  a17=(a17/a88);
+  a09=(a23*a17);
+  a57=(a57+a09);
+  a09=(a57*a19);
+  a62=(a62-a09);
+  a09=casadi_sq(a62);
+  a15=(a57*a16);
+  a22=(a22-a15);
+  a15=casadi_sq(a22);
+  a09=(a09+a15);
+  a15=(a57*a84);
+  a00=(a00-a15);
+  a15=casadi_sq(a00);
+  a09=(a09+a15);
+  a15=(a57*a34);
+  a53=(a53-a15);
+  a15=casadi_sq(a53);
+  a09=(a09+a15);
+  a15=(a57*a17);
+  a23=(a23-a15);
+  a15=casadi_sq(a23);
+  a09=(a09+a15);
+  a09=sqrt(a09);
+  a62=(a62/a09);
+  a62=(a62*a29);
+  a22=(a22/a09);
+  a15=arg[1]? arg[1][2] : 0;
+  a01=(a01*a73);
+  a15=(a15-a01);
+  a15=(a15+a46);
+  a30=(a30*a24);
+  a15=(a15+a30);
+  a44=(a44*a27);
+  a15=(a15+a44);
+  a35=(a35*a07);
+  a15=(a15-a35);
+  a37=(a37*a07);
+  a15=(a15-a37);
+  a40=(a40*a18);
+  a15=(a15-a40);
+  a42=(a42*a07);
+  a15=(a15-a42);
+  a43=(a43*a18);
+  a15=(a15-a43);
+  a22=(a22*a15);
+  a62=(a62+a22);
+  a00=(a00/a09);
+  a00=(a00*a52);
+  a62=(a62+a00);
+  a53=(a53/a09);
+  a53=(a53*a54);
+  a62=(a62+a53);
+  a23=(a23/a09);
+  a23=(a23*a06);
+  a62=(a62+a23);
+  a62=(a62/a09);
+  a83=(a83*a62);
+  a58=(a58-a83);
+  a19=(a19*a29);
+  a16=(a16*a15);
+  a19=(a19+a16);
+  a84=(a84*a52);
+  a19=(a19+a84);
+  a34=(a34*a54);
+  a19=(a19+a34);
+  a17=(a17*a06);
+  a19=(a19+a17);
+  a57=(a57*a62);
+  a19=(a19-a57);
+  a19=(a19/a88);
+  a81=(a81*a19);
+  a58=(a58-a81);
+  a08=(a08*a29);
+  a05=(a05*a15);
+  a08=(a08+a05);
+  a39=(a39*a52);
+  a08=(a08+a39);
+  a03=(a03*a54);
+  a08=(a08+a03);
+  a82=(a82*a06);
+  a08=(a08+a82);
+  a12=(a12*a62);
+  a08=(a08-a12);
+  a45=(a45*a19);
+  a08=(a08-a45);
+  a08=(a08/a11);
+  a25=(a25*a08);
+  a58=(a58-a25);
+  a47=(a47*a15);
+  a26=(a26*a29);
+  a47=(a47-a26);
+  a02=(a02*a52);
+  a47=(a47+a02);
+  a41=(a41*a54);
+  a47=(a47+a41);
+  a36=(a36*a06);
+  a47=(a47+a36);
+  a10=(a10*a62);
+  a47=(a47-a10);
+  a28=(a28*a19);
+  a47=(a47-a28);
+  a85=(a85*a08);
+  a47=(a47-a85);
+  a47=(a47/a21);
+  a13=(a13*a47);
+  a58=(a58-a13);
+  a58=(a58/a14);
+  if (res[0]!=0) res[0][1]=a58;
+  if (res[0]!=0) res[0][2]=a55;
+  if (res[0]!=0) res[0][3]=a47;
+  if (res[0]!=0) res[0][4]=a33;
+  if (res[0]!=0) res[0][5]=a08;
+  if (res[0]!=0) res[0][6]=a38;
+  if (res[0]!=0) res[0][7]=a19;
+  if (res[0]!=0) res[0][8]=a31;
+  if (res[0]!=0) res[0][9]=a62;
+  a78=(a78/a67);
+  if (res[0]!=0) res[0][10]=a78;
+  a62=arg[3]? arg[3][43] : 0;
+  a78=(a79-a78);
+  a31=(a62*a78);
+  a19=arg[3]? arg[3][42] : 0;
+  a38=casadi_fabs(a70);
+  a08=arg[3]? arg[3][44] : 0;
+  a33=pow(a38,a08);
+  a19=(a19*a33);
+  a19=(a19*a78);
+  a31=(a31-a19);
+  a19=arg[3]? arg[3][41] : 0;
+  a19=(a70*a19);
+  a78=-1.;
+  a78=(a78+a08);
+  a38=pow(a38,a78);
+  a19=(a19*a38);
+  a50=(a64*a50);
+  a77=(a77-a66);
+  a64=(a64*a86);
+  a77=(a77+a64);
+  a76=(a76*a77);
+  a76=(a76-a74);
+  a72=(a50*a72);
+  a76=(a76+a72);
+  a76=(a76/a67);
+  a50=(a50-a76);
+  a50=casadi_fabs(a50);
+  a19=(a19*a50);
+  a31=(a31-a19);
+  if (res[0]!=0) res[0][11]=a31;
+  a31=arg[3]? arg[3][45] : 0;
+  a19=arg[2]? arg[2][0] : 0;
+  a69=(a69-a19);
+  a19=(a31*a69);
+  a19=(-a19);
+  if (res[0]!=0) res[0][12]=a19;
+  a79=(a79*a65);
+  if (res[1]!=0) res[1][0]=a79;
+  a56=(a56*a75);
+  a56=(a56*a31);
+  a70=casadi_sq(a70);
+  a56=(a56*a70);
+  a56=(a56/a62);
+  a56=(a56*a69);
+  if (res[1]!=0) res[1][1]=a56;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_mr_rates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f18(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_mr_rates_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_mr_rates_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_mr_rates_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_mr_rates_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_mr_rates_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_mr_rates_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real psym_walk_mr_rates_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_mr_rates_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "v";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_mr_rates_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "xdot";
+    case 1: return "power";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_mr_rates_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s24;
+    case 1: return casadi_s9;
+    case 2: return casadi_s8;
+    case 3: return casadi_s25;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_mr_rates_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s24;
+    case 1: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_mr_rates_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_mr_rates_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* psym_walk_torque_ode:(x[10],u[3],tau_knee,p[52])->(xdot[10]) */
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -7102,7 +8035,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_torque_ode_checkout(void) {
@@ -7187,7 +8120,7 @@ CASADI_SYMBOL_EXPORT int psym_walk_torque_ode_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* psym_walk_torque_outputs:(x[10],u[3],tau_knee,p[52])->(y[19]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -8285,7 +9218,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_torque_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_torque_outputs_checkout(void) {
@@ -8369,8 +9302,826 @@ CASADI_SYMBOL_EXPORT int psym_walk_torque_outputs_work_bytes(casadi_int *sz_arg,
   return 0;
 }
 
+/* psym_walk_torque_rates:(x[10],u[3],tau_knee,p[52])->(xdot[10]) */
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73;
+  a00=arg[0]? arg[0][1] : 0;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[3]? arg[3][15] : 0;
+  a02=casadi_sq(a01);
+  a03=arg[3]? arg[3][3] : 0;
+  a04=arg[3]? arg[3][1] : 0;
+  a05=(a03*a04);
+  a06=arg[0]? arg[0][4] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a09=arg[3]? arg[3][2] : 0;
+  a10=(a03*a09);
+  a11=(a10*a07);
+  a08=(a08+a11);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=arg[3]? arg[3][5] : 0;
+  a13=(a11*a12);
+  a14=(a13*a07);
+  a08=(a08+a14);
+  a14=casadi_sq(a08);
+  a14=(a02+a14);
+  a15=arg[3]? arg[3][4] : 0;
+  a16=(a15*a09);
+  a17=arg[0]? arg[0][6] : 0;
+  a18=cos(a17);
+  a19=(a16*a18);
+  a20=arg[3]? arg[3][6] : 0;
+  a21=(a04*a20);
+  a22=(a21*a18);
+  a19=(a19+a22);
+  a22=casadi_sq(a19);
+  a14=(a14+a22);
+  a22=arg[3]? arg[3][16] : 0;
+  a23=arg[0]? arg[0][8] : 0;
+  a24=sin(a23);
+  a25=(a22*a24);
+  a26=arg[3]? arg[3][17] : 0;
+  a27=cos(a23);
+  a28=(a26*a27);
+  a25=(a25+a28);
+  a25=(a09*a25);
+  a28=casadi_sq(a25);
+  a14=(a14+a28);
+  a14=sqrt(a14);
+  a28=(a01/a14);
+  a29=arg[1]? arg[1][1] : 0;
+  a30=(a22*a09);
+  a31=arg[0]? arg[0][9] : 0;
+  a32=casadi_sq(a31);
+  a30=(a30*a32);
+  a33=(a30*a27);
+  a29=(a29+a33);
+  a33=arg[0]? arg[0][5] : 0;
+  a34=casadi_sq(a33);
+  a35=(a05*a34);
+  a36=sin(a06);
+  a37=(a35*a36);
+  a29=(a29+a37);
+  a37=(a10*a34);
+  a38=(a37*a36);
+  a29=(a29+a38);
+  a38=arg[0]? arg[0][7] : 0;
+  a39=casadi_sq(a38);
+  a40=(a16*a39);
+  a41=sin(a17);
+  a42=(a40*a41);
+  a29=(a29+a42);
+  a42=(a13*a34);
+  a43=(a42*a36);
+  a29=(a29+a43);
+  a43=(a21*a39);
+  a44=(a43*a41);
+  a29=(a29+a44);
+  a44=(a26*a09);
+  a44=(a44*a32);
+  a45=(a44*a24);
+  a29=(a29-a45);
+  a45=arg[3]? arg[3][29] : 0;
+  a46=arg[3]? arg[3][27] : 0;
+  a45=(a45*a46);
+  a47=5.0000000000000000e-01;
+  a48=arg[3]? arg[3][31] : 0;
+  a48=casadi_sq(a48);
+  a49=(a03*a07);
+  a50=arg[0]? arg[0][2] : 0;
+  a49=(a49-a50);
+  a51=(a15*a18);
+  a49=(a49+a51);
+  a51=arg[3]? arg[3][21] : 0;
+  a52=arg[3]? arg[3][22] : 0;
+  a53=4.0000000000000002e-04;
+  a54=arg[3]? arg[3][19] : 0;
+  a54=(a51-a54);
+  a54=(a54/a52);
+  a54=asin(a54);
+  a55=(a23-a54);
+  a55=casadi_sq(a55);
+  a55=(a53+a55);
+  a55=sqrt(a55);
+  a55=(a47*a55);
+  a54=(a47*a54);
+  a55=(a55+a54);
+  a54=arg[3]? arg[3][18] : 0;
+  a54=(a51-a54);
+  a54=(a54/a52);
+  a54=asin(a54);
+  a56=(a47*a54);
+  a55=(a55+a56);
+  a56=-5.0000000000000000e-01;
+  a54=(a23-a54);
+  a54=casadi_sq(a54);
+  a53=(a53+a54);
+  a53=sqrt(a53);
+  a53=(a56*a53);
+  a55=(a55+a53);
+  a53=sin(a55);
+  a53=(a52*a53);
+  a51=(a51-a53);
+  a53=(a51*a24);
+  a49=(a49-a53);
+  a54=arg[3]? arg[3][20] : 0;
+  a54=(a54+a52);
+  a55=cos(a55);
+  a52=(a52*a55);
+  a54=(a54-a52);
+  a52=(a54*a27);
+  a49=(a49-a52);
+  a49=casadi_sq(a49);
+  a48=(a48+a49);
+  a48=sqrt(a48);
+  a48=(a47*a48);
+  a50=(a56*a50);
+  a48=(a48+a50);
+  a50=(a47*a03);
+  a50=(a50*a07);
+  a48=(a48+a50);
+  a47=(a47*a15);
+  a47=(a47*a18);
+  a48=(a48+a47);
+  a47=(a56*a51);
+  a47=(a47*a24);
+  a48=(a48+a47);
+  a47=(a56*a54);
+  a47=(a47*a27);
+  a48=(a48+a47);
+  a47=casadi_sq(a48);
+  a48=(a48*a47);
+  a47=(a45*a48);
+  a50=1.;
+  a49=arg[3]? arg[3][28] : 0;
+  a55=arg[0]? arg[0][3] : 0;
+  a51=(a51*a27);
+  a54=(a54*a24);
+  a51=(a51-a54);
+  a54=(a31*a51);
+  a54=(a55+a54);
+  a57=(a33*a03);
+  a58=(a57*a36);
+  a54=(a54+a58);
+  a58=(a38*a15);
+  a59=(a58*a41);
+  a54=(a54+a59);
+  a49=(a49*a54);
+  a49=(a50-a49);
+  a47=(a47*a49);
+  a53=(a53+a52);
+  a52=(a31*a53);
+  a00=(a00-a52);
+  a57=(a57*a07);
+  a00=(a00+a57);
+  a58=(a58*a18);
+  a00=(a00+a58);
+  a58=arg[3]? arg[3][30] : 0;
+  a00=(a00/a58);
+  a00=tanh(a00);
+  a58=(a47*a00);
+  a29=(a29-a58);
+  a58=(a28*a29);
+  a57=(a08/a14);
+  a52=arg[1]? arg[1][0] : 0;
+  a54=arg[2]? arg[2][0] : 0;
+  a52=(a52-a54);
+  a59=arg[3]? arg[3][49] : 0;
+  a60=arg[3]? arg[3][48] : 0;
+  a61=(a06-a60);
+  a61=(a61-a17);
+  a62=arg[3]? arg[3][51] : 0;
+  a62=casadi_sq(a62);
+  a60=(a60+a17);
+  a63=(a60-a06);
+  a64=casadi_sq(a63);
+  a62=(a62+a64);
+  a62=sqrt(a62);
+  a61=(a61-a62);
+  a61=(a59*a61);
+  a64=arg[3]? arg[3][50] : 0;
+  a63=(a63/a62);
+  a50=(a50+a63);
+  a64=(a64*a50);
+  a50=(a33-a38);
+  a50=(a64*a50);
+  a61=(a61+a50);
+  a61=(a56*a61);
+  a52=(a52+a61);
+  a61=arg[3]? arg[3][23] : 0;
+  a50=(a38*a61);
+  a52=(a52+a50);
+  a61=(a33*a61);
+  a52=(a52-a61);
+  a63=arg[3]? arg[3][14] : 0;
+  a65=(a63*a03);
+  a66=(a65*a04);
+  a66=(a66*a36);
+  a52=(a52-a66);
+  a65=(a65*a09);
+  a65=(a65*a36);
+  a52=(a52-a65);
+  a65=(a63*a11);
+  a65=(a65*a12);
+  a65=(a65*a36);
+  a52=(a52-a65);
+  a65=(a22*a03);
+  a65=(a65*a09);
+  a66=(a65*a32);
+  a67=(a06-a23);
+  a68=cos(a67);
+  a66=(a66*a68);
+  a52=(a52+a66);
+  a66=(a26*a03);
+  a66=(a66*a09);
+  a69=(a66*a32);
+  a67=sin(a67);
+  a69=(a69*a67);
+  a52=(a52+a69);
+  a69=(a46*a03);
+  a69=(a69*a48);
+  a69=(a69*a49);
+  a69=(a69*a36);
+  a52=(a52+a69);
+  a69=(a03*a15);
+  a69=(a69*a09);
+  a70=(a69*a39);
+  a71=(a06-a17);
+  a72=sin(a71);
+  a70=(a70*a72);
+  a52=(a52-a70);
+  a70=(a05*a20);
+  a73=(a70*a39);
+  a73=(a73*a72);
+  a52=(a52-a73);
+  a73=(a45*a03);
+  a73=(a73*a48);
+  a73=(a73*a49);
+  a73=(a73*a07);
+  a73=(a73*a00);
+  a52=(a52-a73);
+  a73=(a57*a52);
+  a58=(a58+a73);
+  a73=(a19/a14);
+  a60=(a60+a62);
+  a60=(a60-a06);
+  a59=(a59*a60);
+  a60=(a38-a33);
+  a64=(a64*a60);
+  a59=(a59+a64);
+  a56=(a56*a59);
+  a54=(a54+a56);
+  a54=(a54+a61);
+  a61=arg[3]? arg[3][25] : 0;
+  a56=(a31*a61);
+  a54=(a54+a56);
+  a59=arg[3]? arg[3][24] : 0;
+  a64=(a23*a59);
+  a54=(a54+a64);
+  a60=arg[3]? arg[3][26] : 0;
+  a60=(a60*a59);
+  a54=(a54-a60);
+  a61=(a38*a61);
+  a54=(a54-a61);
+  a54=(a54-a50);
+  a59=(a17*a59);
+  a54=(a54-a59);
+  a50=(a63*a15);
+  a50=(a50*a09);
+  a50=(a50*a41);
+  a54=(a54-a50);
+  a50=(a63*a04);
+  a50=(a50*a20);
+  a50=(a50*a41);
+  a54=(a54-a50);
+  a50=(a22*a15);
+  a50=(a50*a09);
+  a06=(a50*a32);
+  a17=(a17-a23);
+  a23=cos(a17);
+  a06=(a06*a23);
+  a54=(a54+a06);
+  a06=(a26*a15);
+  a06=(a06*a09);
+  a32=(a06*a32);
+  a17=sin(a17);
+  a32=(a32*a17);
+  a54=(a54+a32);
+  a32=(a46*a15);
+  a32=(a32*a48);
+  a32=(a32*a49);
+  a32=(a32*a41);
+  a54=(a54+a32);
+  a32=(a69*a34);
+  a32=(a32*a72);
+  a54=(a54+a32);
+  a32=(a70*a34);
+  a32=(a32*a72);
+  a54=(a54+a32);
+  a45=(a45*a15);
+  a45=(a45*a48);
+  a45=(a45*a49);
+  a45=(a45*a18);
+  a45=(a45*a00);
+  a54=(a54-a45);
+  a45=(a73*a54);
+  a58=(a58+a45);
+  a45=(a25/a14);
+  a60=(a60+a61);
+  a60=(a60+a59);
+  a60=(a60-a56);
+  a60=(a60-a64);
+  a64=(a26*a63);
+  a64=(a64*a09);
+  a64=(a64*a24);
+  a60=(a60+a64);
+  a46=(a46*a48);
+  a46=(a46*a49);
+  a51=(a46*a51);
+  a60=(a60+a51);
+  a51=(a22*a63);
+  a51=(a51*a09);
+  a51=(a51*a27);
+  a60=(a60-a51);
+  a65=(a65*a34);
+  a65=(a65*a68);
+  a60=(a60-a65);
+  a50=(a50*a39);
+  a50=(a50*a23);
+  a60=(a60-a50);
+  a66=(a66*a34);
+  a66=(a66*a67);
+  a60=(a60-a66);
+  a06=(a06*a39);
+  a06=(a06*a17);
+  a60=(a60-a06);
+  a47=(a47*a53);
+  a47=(a47*a00);
+  a60=(a60+a47);
+  a47=(a45*a60);
+  a58=(a58-a47);
+  a67=(a22*a67);
+  a68=(a26*a68);
+  a67=(a67-a68);
+  a67=(a10*a67);
+  a68=(a67*a57);
+  a47=(a25*a28);
+  a68=(a68-a47);
+  a17=(a22*a17);
+  a23=(a26*a23);
+  a17=(a17-a23);
+  a17=(a16*a17);
+  a23=(a17*a73);
+  a68=(a68+a23);
+  a23=arg[3]? arg[3][10] : 0;
+  a47=casadi_sq(a22);
+  a00=casadi_sq(a26);
+  a47=(a47+a00);
+  a47=(a09*a47);
+  a23=(a23+a47);
+  a47=(a23*a45);
+  a68=(a68-a47);
+  a47=(a68*a28);
+  a25=(a25+a47);
+  a05=(a05*a36);
+  a10=(a10*a36);
+  a05=(a05+a10);
+  a13=(a13*a36);
+  a05=(a05+a13);
+  a13=(a05*a57);
+  a16=(a16*a41);
+  a21=(a21*a41);
+  a16=(a16+a21);
+  a21=(a16*a73);
+  a13=(a13+a21);
+  a22=(a22*a27);
+  a26=(a26*a24);
+  a22=(a22-a26);
+  a22=(a09*a22);
+  a26=(a22*a45);
+  a13=(a13-a26);
+  a26=(a13*a28);
+  a21=casadi_sq(a26);
+  a21=(a21+a02);
+  a02=(a13*a57);
+  a02=(a05-a02);
+  a41=casadi_sq(a02);
+  a21=(a21+a41);
+  a41=(a13*a73);
+  a41=(a16-a41);
+  a36=casadi_sq(a41);
+  a21=(a21+a36);
+  a36=(a13*a45);
+  a36=(a22+a36);
+  a10=casadi_sq(a36);
+  a21=(a21+a10);
+  a21=sqrt(a21);
+  a26=(a26/a21);
+  a10=(a25*a26);
+  a47=(a01/a21);
+  a00=(a22*a47);
+  a10=(a10+a00);
+  a00=(a68*a57);
+  a00=(a67-a00);
+  a02=(a02/a21);
+  a53=(a00*a02);
+  a10=(a10+a53);
+  a53=(a68*a73);
+  a53=(a17-a53);
+  a41=(a41/a21);
+  a06=(a53*a41);
+  a10=(a10+a06);
+  a06=(a68*a45);
+  a23=(a23+a06);
+  a36=(a36/a21);
+  a06=(a23*a36);
+  a10=(a10+a06);
+  a06=(a10*a26);
+  a06=(a06-a25);
+  a25=(a08*a28);
+  a39=arg[3]? arg[3][8] : 0;
+  a12=casadi_sq(a12);
+  a11=(a11*a12);
+  a39=(a39+a11);
+  a03=casadi_sq(a03);
+  a11=(a04*a03);
+  a39=(a39+a11);
+  a03=(a09*a03);
+  a39=(a39+a03);
+  a03=(a39*a57);
+  a25=(a25+a03);
+  a71=cos(a71);
+  a69=(a69*a71);
+  a70=(a70*a71);
+  a69=(a69+a70);
+  a70=(a69*a73);
+  a25=(a25+a70);
+  a70=(a67*a45);
+  a25=(a25-a70);
+  a70=(a25*a28);
+  a08=(a08-a70);
+  a70=(a05*a47);
+  a71=(a08*a26);
+  a70=(a70-a71);
+  a71=(a25*a57);
+  a39=(a39-a71);
+  a71=(a39*a02);
+  a70=(a70+a71);
+  a71=(a25*a73);
+  a71=(a69-a71);
+  a03=(a71*a41);
+  a70=(a70+a03);
+  a03=(a25*a45);
+  a67=(a67+a03);
+  a03=(a67*a36);
+  a70=(a70+a03);
+  a03=(a70*a26);
+  a08=(a08+a03);
+  a03=casadi_sq(a08);
+  a11=(a70*a47);
+  a05=(a05-a11);
+  a11=casadi_sq(a05);
+  a03=(a03+a11);
+  a11=(a70*a02);
+  a39=(a39-a11);
+  a11=casadi_sq(a39);
+  a03=(a03+a11);
+  a11=(a70*a41);
+  a71=(a71-a11);
+  a11=casadi_sq(a71);
+  a03=(a03+a11);
+  a11=(a70*a36);
+  a67=(a67-a11);
+  a11=casadi_sq(a67);
+  a03=(a03+a11);
+  a03=sqrt(a03);
+  a08=(a08/a03);
+  a11=(a06*a08);
+  a12=(a10*a47);
+  a22=(a22-a12);
+  a05=(a05/a03);
+  a12=(a22*a05);
+  a11=(a11+a12);
+  a12=(a10*a02);
+  a00=(a00-a12);
+  a39=(a39/a03);
+  a12=(a00*a39);
+  a11=(a11+a12);
+  a12=(a10*a41);
+  a53=(a53-a12);
+  a71=(a71/a03);
+  a12=(a53*a71);
+  a11=(a11+a12);
+  a12=(a10*a36);
+  a23=(a23-a12);
+  a67=(a67/a03);
+  a12=(a23*a67);
+  a11=(a11+a12);
+  a12=(a11*a08);
+  a06=(a06-a12);
+  a12=(a19*a28);
+  a66=(a69*a57);
+  a12=(a12+a66);
+  a66=arg[3]? arg[3][9] : 0;
+  a20=casadi_sq(a20);
+  a04=(a04*a20);
+  a66=(a66+a04);
+  a15=casadi_sq(a15);
+  a09=(a09*a15);
+  a66=(a66+a09);
+  a09=(a66*a73);
+  a12=(a12+a09);
+  a09=(a17*a45);
+  a12=(a12-a09);
+  a28=(a12*a28);
+  a19=(a19-a28);
+  a28=(a16*a47);
+  a09=(a19*a26);
+  a28=(a28-a09);
+  a57=(a12*a57);
+  a69=(a69-a57);
+  a57=(a69*a02);
+  a28=(a28+a57);
+  a73=(a12*a73);
+  a66=(a66-a73);
+  a73=(a66*a41);
+  a28=(a28+a73);
+  a45=(a12*a45);
+  a17=(a17+a45);
+  a45=(a17*a36);
+  a28=(a28+a45);
+  a45=(a28*a26);
+  a19=(a19+a45);
+  a45=(a19*a08);
+  a73=(a28*a47);
+  a16=(a16-a73);
+  a73=(a16*a05);
+  a45=(a45+a73);
+  a73=(a28*a02);
+  a69=(a69-a73);
+  a73=(a69*a39);
+  a45=(a45+a73);
+  a73=(a28*a41);
+  a66=(a66-a73);
+  a73=(a66*a71);
+  a45=(a45+a73);
+  a73=(a28*a36);
+  a17=(a17-a73);
+  a73=(a17*a67);
+  a45=(a45+a73);
+  a73=(a45*a08);
+  a19=(a19-a73);
+  a73=casadi_sq(a19);
+  a57=(a45*a05);
+  a16=(a16-a57);
+  a57=casadi_sq(a16);
+  a73=(a73+a57);
+  a57=(a45*a39);
+  a69=(a69-a57);
+  a57=casadi_sq(a69);
+  a73=(a73+a57);
+  a57=(a45*a71);
+  a66=(a66-a57);
+  a57=casadi_sq(a66);
+  a73=(a73+a57);
+  a57=(a45*a67);
+  a17=(a17-a57);
+  a57=casadi_sq(a17);
+  a73=(a73+a57);
+  a73=sqrt(a73);
+  a19=(a19/a73);
+  a57=(a06*a19);
+  a09=(a11*a05);
+  a22=(a22-a09);
+  a16=(a16/a73);
+  a09=(a22*a16);
+  a57=(a57+a09);
+  a09=(a11*a39);
+  a00=(a00-a09);
+  a69=(a69/a73);
+  a09=(a00*a69);
+  a57=(a57+a09);
+  a09=(a11*a71);
+  a53=(a53-a09);
+  a66=(a66/a73);
+  a09=(a53*a66);
+  a57=(a57+a09);
+  a09=(a11*a67);
+  a23=(a23-a09);
+  a17=(a17/a73);
+  a09=(a23*a17);
+  a57=(a57+a09);
+  a09=(a57*a19);
+  a06=(a06-a09);
+  a09=casadi_sq(a06);
+  a15=(a57*a16);
+  a22=(a22-a15);
+  a15=casadi_sq(a22);
+  a09=(a09+a15);
+  a15=(a57*a69);
+  a00=(a00-a15);
+  a15=casadi_sq(a00);
+  a09=(a09+a15);
+  a15=(a57*a66);
+  a53=(a53-a15);
+  a15=casadi_sq(a53);
+  a09=(a09+a15);
+  a15=(a57*a17);
+  a23=(a23-a15);
+  a15=casadi_sq(a23);
+  a09=(a09+a15);
+  a09=sqrt(a09);
+  a06=(a06/a09);
+  a06=(a06*a29);
+  a22=(a22/a09);
+  a15=arg[1]? arg[1][2] : 0;
+  a01=(a01*a63);
+  a15=(a15-a01);
+  a15=(a15+a46);
+  a30=(a30*a24);
+  a15=(a15+a30);
+  a44=(a44*a27);
+  a15=(a15+a44);
+  a35=(a35*a07);
+  a15=(a15-a35);
+  a37=(a37*a07);
+  a15=(a15-a37);
+  a40=(a40*a18);
+  a15=(a15-a40);
+  a42=(a42*a07);
+  a15=(a15-a42);
+  a43=(a43*a18);
+  a15=(a15-a43);
+  a22=(a22*a15);
+  a06=(a06+a22);
+  a00=(a00/a09);
+  a00=(a00*a52);
+  a06=(a06+a00);
+  a53=(a53/a09);
+  a53=(a53*a54);
+  a06=(a06+a53);
+  a23=(a23/a09);
+  a23=(a23*a60);
+  a06=(a06+a23);
+  a06=(a06/a09);
+  a68=(a68*a06);
+  a58=(a58-a68);
+  a19=(a19*a29);
+  a16=(a16*a15);
+  a19=(a19+a16);
+  a69=(a69*a52);
+  a19=(a19+a69);
+  a66=(a66*a54);
+  a19=(a19+a66);
+  a17=(a17*a60);
+  a19=(a19+a17);
+  a57=(a57*a06);
+  a19=(a19-a57);
+  a19=(a19/a73);
+  a12=(a12*a19);
+  a58=(a58-a12);
+  a08=(a08*a29);
+  a05=(a05*a15);
+  a08=(a08+a05);
+  a39=(a39*a52);
+  a08=(a08+a39);
+  a71=(a71*a54);
+  a08=(a08+a71);
+  a67=(a67*a60);
+  a08=(a08+a67);
+  a11=(a11*a06);
+  a08=(a08-a11);
+  a45=(a45*a19);
+  a08=(a08-a45);
+  a08=(a08/a03);
+  a25=(a25*a08);
+  a58=(a58-a25);
+  a47=(a47*a15);
+  a26=(a26*a29);
+  a47=(a47-a26);
+  a02=(a02*a52);
+  a47=(a47+a02);
+  a41=(a41*a54);
+  a47=(a47+a41);
+  a36=(a36*a60);
+  a47=(a47+a36);
+  a10=(a10*a06);
+  a47=(a47-a10);
+  a28=(a28*a19);
+  a47=(a47-a28);
+  a70=(a70*a08);
+  a47=(a47-a70);
+  a47=(a47/a21);
+  a13=(a13*a47);
+  a58=(a58-a13);
+  a58=(a58/a14);
+  if (res[0]!=0) res[0][1]=a58;
+  if (res[0]!=0) res[0][2]=a55;
+  if (res[0]!=0) res[0][3]=a47;
+  if (res[0]!=0) res[0][4]=a33;
+  if (res[0]!=0) res[0][5]=a08;
+  if (res[0]!=0) res[0][6]=a38;
+  if (res[0]!=0) res[0][7]=a19;
+  if (res[0]!=0) res[0][8]=a31;
+  if (res[0]!=0) res[0][9]=a06;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_torque_rates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f21(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_torque_rates_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_torque_rates_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_torque_rates_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_torque_rates_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_torque_rates_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_torque_rates_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real psym_walk_torque_rates_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_torque_rates_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "tau_knee";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_torque_rates_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "xdot";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_torque_rates_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s2;
+    case 1: return casadi_s9;
+    case 2: return casadi_s8;
+    case 3: return casadi_s25;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_torque_rates_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_torque_rates_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_torque_rates_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* psym_walk_rotary_ode:(x[11],u[3],v,p[74])->(xdot[11]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -9295,7 +11046,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_rotary_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f22(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_rotary_ode_checkout(void) {
@@ -9380,7 +11131,7 @@ CASADI_SYMBOL_EXPORT int psym_walk_rotary_ode_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* psym_walk_rotary_outputs:(x[11],u[3],v,p[74])->(y[19]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -10575,7 +12326,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_rotary_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_rotary_outputs_checkout(void) {
@@ -10660,7 +12411,7 @@ CASADI_SYMBOL_EXPORT int psym_walk_rotary_outputs_work_bytes(casadi_int *sz_arg,
 }
 
 /* psym_walk_rotary_power:(x[11],v,p[74])->(power[2]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17;
@@ -10766,7 +12517,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_rotary_power(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_rotary_power_checkout(void) {
@@ -10848,8 +12599,950 @@ CASADI_SYMBOL_EXPORT int psym_walk_rotary_power_work_bytes(casadi_int *sz_arg, c
   return 0;
 }
 
+/* psym_walk_rotary_rates:(x[11],u[3],v,p[74])->(xdot[11],power[2]) */
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76, a77, a78, a79, a80, a81, a82, a83;
+  casadi_real a84, a85;
+  a00=arg[0]? arg[0][1] : 0;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[3]? arg[3][15] : 0;
+  a02=casadi_sq(a01);
+  a03=arg[3]? arg[3][3] : 0;
+  a04=arg[3]? arg[3][1] : 0;
+  a05=(a03*a04);
+  a06=arg[0]? arg[0][4] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a09=arg[3]? arg[3][2] : 0;
+  a10=(a03*a09);
+  a11=(a10*a07);
+  a08=(a08+a11);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=arg[3]? arg[3][5] : 0;
+  a13=(a11*a12);
+  a14=(a13*a07);
+  a08=(a08+a14);
+  a14=casadi_sq(a08);
+  a14=(a02+a14);
+  a15=arg[3]? arg[3][4] : 0;
+  a16=(a15*a09);
+  a17=arg[0]? arg[0][6] : 0;
+  a18=cos(a17);
+  a19=(a16*a18);
+  a20=arg[3]? arg[3][6] : 0;
+  a21=(a04*a20);
+  a22=(a21*a18);
+  a19=(a19+a22);
+  a22=casadi_sq(a19);
+  a14=(a14+a22);
+  a22=arg[3]? arg[3][16] : 0;
+  a23=arg[0]? arg[0][8] : 0;
+  a24=sin(a23);
+  a25=(a22*a24);
+  a26=arg[3]? arg[3][17] : 0;
+  a27=cos(a23);
+  a28=(a26*a27);
+  a25=(a25+a28);
+  a25=(a09*a25);
+  a28=casadi_sq(a25);
+  a14=(a14+a28);
+  a14=sqrt(a14);
+  a28=(a01/a14);
+  a29=arg[1]? arg[1][1] : 0;
+  a30=(a22*a09);
+  a31=arg[0]? arg[0][9] : 0;
+  a32=casadi_sq(a31);
+  a30=(a30*a32);
+  a33=(a30*a27);
+  a29=(a29+a33);
+  a33=arg[0]? arg[0][5] : 0;
+  a34=casadi_sq(a33);
+  a35=(a05*a34);
+  a36=sin(a06);
+  a37=(a35*a36);
+  a29=(a29+a37);
+  a37=(a10*a34);
+  a38=(a37*a36);
+  a29=(a29+a38);
+  a38=arg[0]? arg[0][7] : 0;
+  a39=casadi_sq(a38);
+  a40=(a16*a39);
+  a41=sin(a17);
+  a42=(a40*a41);
+  a29=(a29+a42);
+  a42=(a13*a34);
+  a43=(a42*a36);
+  a29=(a29+a43);
+  a43=(a21*a39);
+  a44=(a43*a41);
+  a29=(a29+a44);
+  a44=(a26*a09);
+  a44=(a44*a32);
+  a45=(a44*a24);
+  a29=(a29-a45);
+  a45=arg[3]? arg[3][29] : 0;
+  a46=arg[3]? arg[3][27] : 0;
+  a45=(a45*a46);
+  a47=5.0000000000000000e-01;
+  a48=arg[3]? arg[3][31] : 0;
+  a48=casadi_sq(a48);
+  a49=(a03*a07);
+  a50=arg[0]? arg[0][2] : 0;
+  a49=(a49-a50);
+  a51=(a15*a18);
+  a49=(a49+a51);
+  a51=arg[3]? arg[3][21] : 0;
+  a52=arg[3]? arg[3][22] : 0;
+  a53=4.0000000000000002e-04;
+  a54=arg[3]? arg[3][19] : 0;
+  a54=(a51-a54);
+  a54=(a54/a52);
+  a54=asin(a54);
+  a55=(a23-a54);
+  a55=casadi_sq(a55);
+  a55=(a53+a55);
+  a55=sqrt(a55);
+  a55=(a47*a55);
+  a54=(a47*a54);
+  a55=(a55+a54);
+  a54=arg[3]? arg[3][18] : 0;
+  a54=(a51-a54);
+  a54=(a54/a52);
+  a54=asin(a54);
+  a56=(a47*a54);
+  a55=(a55+a56);
+  a56=-5.0000000000000000e-01;
+  a54=(a23-a54);
+  a54=casadi_sq(a54);
+  a53=(a53+a54);
+  a53=sqrt(a53);
+  a53=(a56*a53);
+  a55=(a55+a53);
+  a53=sin(a55);
+  a53=(a52*a53);
+  a51=(a51-a53);
+  a53=(a51*a24);
+  a49=(a49-a53);
+  a54=arg[3]? arg[3][20] : 0;
+  a54=(a54+a52);
+  a55=cos(a55);
+  a52=(a52*a55);
+  a54=(a54-a52);
+  a52=(a54*a27);
+  a49=(a49-a52);
+  a49=casadi_sq(a49);
+  a48=(a48+a49);
+  a48=sqrt(a48);
+  a48=(a47*a48);
+  a50=(a56*a50);
+  a48=(a48+a50);
+  a50=(a47*a03);
+  a50=(a50*a07);
+  a48=(a48+a50);
+  a47=(a47*a15);
+  a47=(a47*a18);
+  a48=(a48+a47);
+  a47=(a56*a51);
+  a47=(a47*a24);
+  a48=(a48+a47);
+  a47=(a56*a54);
+  a47=(a47*a27);
+  a48=(a48+a47);
+  a47=casadi_sq(a48);
+  a48=(a48*a47);
+  a47=(a45*a48);
+  a50=1.;
+  a49=arg[3]? arg[3][28] : 0;
+  a55=arg[0]? arg[0][3] : 0;
+  a51=(a51*a27);
+  a54=(a54*a24);
+  a51=(a51-a54);
+  a54=(a31*a51);
+  a54=(a55+a54);
+  a57=(a33*a03);
+  a58=(a57*a36);
+  a54=(a54+a58);
+  a58=(a38*a15);
+  a59=(a58*a41);
+  a54=(a54+a59);
+  a49=(a49*a54);
+  a49=(a50-a49);
+  a47=(a47*a49);
+  a53=(a53+a52);
+  a52=(a31*a53);
+  a00=(a00-a52);
+  a57=(a57*a07);
+  a00=(a00+a57);
+  a58=(a58*a18);
+  a00=(a00+a58);
+  a58=arg[3]? arg[3][30] : 0;
+  a00=(a00/a58);
+  a00=tanh(a00);
+  a58=(a47*a00);
+  a29=(a29-a58);
+  a58=(a28*a29);
+  a57=(a08/a14);
+  a52=arg[1]? arg[1][0] : 0;
+  a54=arg[3]? arg[3][49] : 0;
+  a59=arg[3]? arg[3][48] : 0;
+  a60=(a06-a59);
+  a60=(a60-a17);
+  a61=arg[3]? arg[3][51] : 0;
+  a61=casadi_sq(a61);
+  a59=(a59+a17);
+  a62=(a59-a06);
+  a63=casadi_sq(a62);
+  a61=(a61+a63);
+  a61=sqrt(a61);
+  a60=(a60-a61);
+  a60=(a54*a60);
+  a63=arg[3]? arg[3][50] : 0;
+  a62=(a62/a61);
+  a62=(a50+a62);
+  a63=(a63*a62);
+  a62=(a33-a38);
+  a64=(a63*a62);
+  a60=(a60+a64);
+  a60=(a56*a60);
+  a52=(a52+a60);
+  a60=arg[3]? arg[3][23] : 0;
+  a64=(a38*a60);
+  a52=(a52+a64);
+  a60=(a33*a60);
+  a52=(a52-a60);
+  a65=arg[3]? arg[3][66] : 0;
+  a66=arg[3]? arg[3][65] : 0;
+  a66=(a62/a66);
+  a66=tanh(a66);
+  a65=(a65*a66);
+  a52=(a52-a65);
+  a67=-5.2359877559829882e-01;
+  a68=arg[3]? arg[3][52] : 0;
+  a67=(a67*a68);
+  a69=arg[3]? arg[3][62] : 0;
+  a70=arg[3]? arg[3][55] : 0;
+  a69=(a69/a70);
+  a69=(a69*a62);
+  a71=-3.;
+  a72=arg[3]? arg[3][53] : 0;
+  a73=casadi_sq(a72);
+  a74=casadi_sq(a73);
+  a71=(a71*a74);
+  a74=3.;
+  a75=arg[3]? arg[3][54] : 0;
+  a76=casadi_sq(a75);
+  a77=casadi_sq(a76);
+  a74=(a74*a77);
+  a71=(a71+a74);
+  a69=(a69*a71);
+  a71=arg[3]? arg[3][60] : 0;
+  a74=-5000000.;
+  a77=arg[3]? arg[3][59] : 0;
+  a74=(a74*a77);
+  a78=arg[3]? arg[3][58] : 0;
+  a74=(a74*a78);
+  a79=arg[3]? arg[3][69] : 0;
+  a74=(a74*a79);
+  a80=arg[3]? arg[3][63] : 0;
+  a74=(a74/a80);
+  a81=arg[3]? arg[3][61] : 0;
+  a74=(a74/a81);
+  a81=1.9999999999999999e-07;
+  a82=arg[0]? arg[0][10] : 0;
+  a81=(a81*a82);
+  a81=(a81*a80);
+  a83=arg[3]? arg[3][67] : 0;
+  a81=(a81*a83);
+  a81=(a81/a77);
+  a81=(a81/a78);
+  a81=(a81/a79);
+  a70=(a70*a68);
+  a79=arg[3]? arg[3][68] : 0;
+  a79=(a80/a79);
+  a77=(a77-a72);
+  a77=(a77-a75);
+  a78=(2.*a78);
+  a77=(a77+a78);
+  a77=(a77+a70);
+  a78=arg[3]? arg[3][56] : 0;
+  a78=(2.*a78);
+  a84=(a50+a68);
+  a78=(a78*a84);
+  a77=(a77+a78);
+  a79=(a79*a77);
+  a70=(a70+a79);
+  a81=(a81/a70);
+  a79=3.1415926535897931e+00;
+  a77=(a79*a73);
+  a78=-3.1415926535897931e+00;
+  a84=(a78*a76);
+  a77=(a77+a84);
+  a84=(a81*a77);
+  a84=tanh(a84);
+  a84=(a84/a77);
+  a84=casadi_fabs(a84);
+  a74=(a74*a84);
+  a74=exp(a74);
+  a50=(a50-a74);
+  a71=(a71*a50);
+  a50=-4.;
+  a72=(a72*a73);
+  a50=(a50*a72);
+  a72=4.;
+  a75=(a75*a76);
+  a72=(a72*a75);
+  a50=(a50+a72);
+  a71=(a71*a50);
+  a71=(a71*a66);
+  a69=(a69+a71);
+  a67=(a67*a69);
+  a52=(a52+a67);
+  a67=arg[3]? arg[3][14] : 0;
+  a71=(a67*a03);
+  a66=(a71*a04);
+  a66=(a66*a36);
+  a52=(a52-a66);
+  a71=(a71*a09);
+  a71=(a71*a36);
+  a52=(a52-a71);
+  a71=(a67*a11);
+  a71=(a71*a12);
+  a71=(a71*a36);
+  a52=(a52-a71);
+  a71=(a22*a03);
+  a71=(a71*a09);
+  a66=(a71*a32);
+  a50=(a06-a23);
+  a72=cos(a50);
+  a66=(a66*a72);
+  a52=(a52+a66);
+  a66=(a26*a03);
+  a66=(a66*a09);
+  a75=(a66*a32);
+  a50=sin(a50);
+  a75=(a75*a50);
+  a52=(a52+a75);
+  a75=(a46*a03);
+  a75=(a75*a48);
+  a75=(a75*a49);
+  a75=(a75*a36);
+  a52=(a52+a75);
+  a75=(a03*a15);
+  a75=(a75*a09);
+  a74=(a75*a39);
+  a84=(a06-a17);
+  a77=sin(a84);
+  a74=(a74*a77);
+  a52=(a52-a74);
+  a74=(a05*a20);
+  a85=(a74*a39);
+  a85=(a85*a77);
+  a52=(a52-a85);
+  a85=(a45*a03);
+  a85=(a85*a48);
+  a85=(a85*a49);
+  a85=(a85*a07);
+  a85=(a85*a00);
+  a52=(a52-a85);
+  a85=(a57*a52);
+  a58=(a58+a85);
+  a85=(a19/a14);
+  a59=(a59+a61);
+  a59=(a59-a06);
+  a54=(a54*a59);
+  a59=(a38-a33);
+  a63=(a63*a59);
+  a54=(a54+a63);
+  a56=(a56*a54);
+  a56=(a56+a60);
+  a60=arg[3]? arg[3][25] : 0;
+  a54=(a31*a60);
+  a56=(a56+a54);
+  a63=arg[3]? arg[3][24] : 0;
+  a59=(a23*a63);
+  a56=(a56+a59);
+  a56=(a56+a65);
+  a06=arg[3]? arg[3][26] : 0;
+  a06=(a06*a63);
+  a56=(a56-a06);
+  a60=(a38*a60);
+  a56=(a56-a60);
+  a56=(a56-a64);
+  a63=(a17*a63);
+  a56=(a56-a63);
+  a64=5.2359877559829882e-01;
+  a64=(a64*a68);
+  a64=(a64*a69);
+  a56=(a56+a64);
+  a69=(a67*a15);
+  a69=(a69*a09);
+  a69=(a69*a41);
+  a56=(a56-a69);
+  a69=(a67*a04);
+  a69=(a69*a20);
+  a69=(a69*a41);
+  a56=(a56-a69);
+  a69=(a22*a15);
+  a69=(a69*a09);
+  a68=(a69*a32);
+  a17=(a17-a23);
+  a23=cos(a17);
+  a68=(a68*a23);
+  a56=(a56+a68);
+  a68=(a26*a15);
+  a68=(a68*a09);
+  a32=(a68*a32);
+  a17=sin(a17);
+  a32=(a32*a17);
+  a56=(a56+a32);
+  a32=(a46*a15);
+  a32=(a32*a48);
+  a32=(a32*a49);
+  a32=(a32*a41);
+  a56=(a56+a32);
+  a32=(a75*a34);
+  a32=(a32*a77);
+  a56=(a56+a32);
+  a32=(a74*a34);
+  a32=(a32*a77);
+  a56=(a56+a32);
+  a45=(a45*a15);
+  a45=(a45*a48);
+  a45=(a45*a49);
+  a45=(a45*a18);
+  a45=(a45*a00);
+  a56=(a56-a45);
+  a45=(a85*a56);
+  a58=(a58+a45);
+  a45=(a25/a14);
+  a06=(a06+a60);
+  a06=(a06+a63);
+  a06=(a06-a54);
+  a06=(a06-a59);
+  a59=(a26*a67);
+  a59=(a59*a09);
+  a59=(a59*a24);
+  a06=(a06+a59);
+  a46=(a46*a48);
+  a46=(a46*a49);
+  a51=(a46*a51);
+  a06=(a06+a51);
+  a51=(a22*a67);
+  a51=(a51*a09);
+  a51=(a51*a27);
+  a06=(a06-a51);
+  a71=(a71*a34);
+  a71=(a71*a72);
+  a06=(a06-a71);
+  a69=(a69*a39);
+  a69=(a69*a23);
+  a06=(a06-a69);
+  a66=(a66*a34);
+  a66=(a66*a50);
+  a06=(a06-a66);
+  a68=(a68*a39);
+  a68=(a68*a17);
+  a06=(a06-a68);
+  a47=(a47*a53);
+  a47=(a47*a00);
+  a06=(a06+a47);
+  a47=(a45*a06);
+  a58=(a58-a47);
+  a50=(a22*a50);
+  a72=(a26*a72);
+  a50=(a50-a72);
+  a50=(a10*a50);
+  a72=(a50*a57);
+  a47=(a25*a28);
+  a72=(a72-a47);
+  a17=(a22*a17);
+  a23=(a26*a23);
+  a17=(a17-a23);
+  a17=(a16*a17);
+  a23=(a17*a85);
+  a72=(a72+a23);
+  a23=arg[3]? arg[3][10] : 0;
+  a47=casadi_sq(a22);
+  a00=casadi_sq(a26);
+  a47=(a47+a00);
+  a47=(a09*a47);
+  a23=(a23+a47);
+  a47=(a23*a45);
+  a72=(a72-a47);
+  a47=(a72*a28);
+  a25=(a25+a47);
+  a05=(a05*a36);
+  a10=(a10*a36);
+  a05=(a05+a10);
+  a13=(a13*a36);
+  a05=(a05+a13);
+  a13=(a05*a57);
+  a16=(a16*a41);
+  a21=(a21*a41);
+  a16=(a16+a21);
+  a21=(a16*a85);
+  a13=(a13+a21);
+  a22=(a22*a27);
+  a26=(a26*a24);
+  a22=(a22-a26);
+  a22=(a09*a22);
+  a26=(a22*a45);
+  a13=(a13-a26);
+  a26=(a13*a28);
+  a21=casadi_sq(a26);
+  a21=(a21+a02);
+  a02=(a13*a57);
+  a02=(a05-a02);
+  a41=casadi_sq(a02);
+  a21=(a21+a41);
+  a41=(a13*a85);
+  a41=(a16-a41);
+  a36=casadi_sq(a41);
+  a21=(a21+a36);
+  a36=(a13*a45);
+  a36=(a22+a36);
+  a10=casadi_sq(a36);
+  a21=(a21+a10);
+  a21=sqrt(a21);
+  a26=(a26/a21);
+  a10=(a25*a26);
+  a47=(a01/a21);
+  a00=(a22*a47);
+  a10=(a10+a00);
+  a00=(a72*a57);
+  a00=(a50-a00);
+  a02=(a02/a21);
+  a53=(a00*a02);
+  a10=(a10+a53);
+  a53=(a72*a85);
+  a53=(a17-a53);
+  a41=(a41/a21);
+  a68=(a53*a41);
+  a10=(a10+a68);
+  a68=(a72*a45);
+  a23=(a23+a68);
+  a36=(a36/a21);
+  a68=(a23*a36);
+  a10=(a10+a68);
+  a68=(a10*a26);
+  a68=(a68-a25);
+  a25=(a08*a28);
+  a39=arg[3]? arg[3][8] : 0;
+  a12=casadi_sq(a12);
+  a11=(a11*a12);
+  a39=(a39+a11);
+  a03=casadi_sq(a03);
+  a11=(a04*a03);
+  a39=(a39+a11);
+  a03=(a09*a03);
+  a39=(a39+a03);
+  a03=(a39*a57);
+  a25=(a25+a03);
+  a84=cos(a84);
+  a75=(a75*a84);
+  a74=(a74*a84);
+  a75=(a75+a74);
+  a74=(a75*a85);
+  a25=(a25+a74);
+  a74=(a50*a45);
+  a25=(a25-a74);
+  a74=(a25*a28);
+  a08=(a08-a74);
+  a74=(a05*a47);
+  a84=(a08*a26);
+  a74=(a74-a84);
+  a84=(a25*a57);
+  a39=(a39-a84);
+  a84=(a39*a02);
+  a74=(a74+a84);
+  a84=(a25*a85);
+  a84=(a75-a84);
+  a03=(a84*a41);
+  a74=(a74+a03);
+  a03=(a25*a45);
+  a50=(a50+a03);
+  a03=(a50*a36);
+  a74=(a74+a03);
+  a03=(a74*a26);
+  a08=(a08+a03);
+  a03=casadi_sq(a08);
+  a11=(a74*a47);
+  a05=(a05-a11);
+  a11=casadi_sq(a05);
+  a03=(a03+a11);
+  a11=(a74*a02);
+  a39=(a39-a11);
+  a11=casadi_sq(a39);
+  a03=(a03+a11);
+  a11=(a74*a41);
+  a84=(a84-a11);
+  a11=casadi_sq(a84);
+  a03=(a03+a11);
+  a11=(a74*a36);
+  a50=(a50-a11);
+  a11=casadi_sq(a50);
+  a03=(a03+a11);
+  a03=sqrt(a03);
+  a08=(a08/a03);
+  a11=(a68*a08);
+  a12=(a10*a47);
+  a22=(a22-a12);
+  a05=(a05/a03);
+  a12=(a22*a05);
+  a11=(a11+a12);
+  a12=(a10*a02);
+  a00=(a00-a12);
+  a39=(a39/a03);
+  a12=(a00*a39);
+  a11=(a11+a12);
+  a12=(a10*a41);
+  a53=(a53-a12);
+  a84=(a84/a03);
+  a12=(a53*a84);
+  a11=(a11+a12);
+  a12=(a10*a36);
+  a23=(a23-a12);
+  a50=(a50/a03);
+  a12=(a23*a50);
+  a11=(a11+a12);
+  a12=(a11*a08);
+  a68=(a68-a12);
+  a12=(a19*a28);
+  a66=(a75*a57);
+  a12=(a12+a66);
+  a66=arg[3]? arg[3][9] : 0;
+  a20=casadi_sq(a20);
+  a04=(a04*a20);
+  a66=(a66+a04);
+  a15=casadi_sq(a15);
+  a09=(a09*a15);
+  a66=(a66+a09);
+  a09=(a66*a85);
+  a12=(a12+a09);
+  a09=(a17*a45);
+  a12=(a12-a09);
+  a28=(a12*a28);
+  a19=(a19-a28);
+  a28=(a16*a47);
+  a09=(a19*a26);
+  a28=(a28-a09);
+  a57=(a12*a57);
+  a75=(a75-a57);
+  a57=(a75*a02);
+  a28=(a28+a57);
+  a85=(a12*a85);
+  a66=(a66-a85);
+  a85=(a66*a41);
+  a28=(a28+a85);
+  a45=(a12*a45);
+  a17=(a17+a45);
+  a45=(a17*a36);
+  a28=(a28+a45);
+  a45=(a28*a26);
+  a19=(a19+a45);
+  a45=(a19*a08);
+  a85=(a28*a47);
+  a16=(a16-a85);
+  a85=(a16*a05);
+  a45=(a45+a85);
+  a85=(a28*a02);
+  a75=(a75-a85);
+  a85=(a75*a39);
+  a45=(a45+a85);
+  a85=(a28*a41);
+  a66=(a66-a85);
+  a85=(a66*a84);
+  a45=(a45+a85);
+  a85=(a28*a36);
+  a17=(a17-a85);
+  a85=(a17*a50);
+  a45=(a45+a85);
+  a85=(a45*a08);
+  a19=(a19-a85);
+  a85=casadi_sq(a19);
+  a57=(a45*a05);
+  a16=(a16-a57);
+  a57=casadi_sq(a16);
+  a85=(a85+a57);
+  a57=(a45*a39);
+  a75=(a75-a57);
+  a57=casadi_sq(a75);
+  a85=(a85+a57);
+  a57=(a45*a84);
+  a66=(a66-a57);
+  a57=casadi_sq(a66);
+  a85=(a85+a57);
+  a57=(a45*a50);
+  a17=(a17-a57);
+  a57=casadi_sq(a17);
+  a85=(a85+a57);
+  a85=sqrt(a85);
+  a19=(a19/a85);
+  a57=(a68*a19);
+  a09=(a11*a05);
+  a22=(a22-a09);
+  a16=(a16/a85);
+  a09=(a22*a16);
+  a57=(a57+a09);
+  a09=(a11*a39);
+  a00=(a00-a09);
+  a75=(a75/a85);
+  a09=(a00*a75);
+  a57=(a57+a09);
+  a09=(a11*a84);
+  a53=(a53-a09);
+  a66=(a66/a85);
+  a09=(a53*a66);
+  a57=(a57+a09);
+  a09=(a11*a50);
+  a23=(a23-a09);
+  a17=(a17/a85);
+  a09=(a23*a17);
+  a57=(a57+a09);
+  a09=(a57*a19);
+  a68=(a68-a09);
+  a09=casadi_sq(a68);
+  a15=(a57*a16);
+  a22=(a22-a15);
+  a15=casadi_sq(a22);
+  a09=(a09+a15);
+  a15=(a57*a75);
+  a00=(a00-a15);
+  a15=casadi_sq(a00);
+  a09=(a09+a15);
+  a15=(a57*a66);
+  a53=(a53-a15);
+  a15=casadi_sq(a53);
+  a09=(a09+a15);
+  a15=(a57*a17);
+  a23=(a23-a15);
+  a15=casadi_sq(a23);
+  a09=(a09+a15);
+  a09=sqrt(a09);
+  a68=(a68/a09);
+  a68=(a68*a29);
+  a22=(a22/a09);
+  a15=arg[1]? arg[1][2] : 0;
+  a01=(a01*a67);
+  a15=(a15-a01);
+  a15=(a15+a46);
+  a30=(a30*a24);
+  a15=(a15+a30);
+  a44=(a44*a27);
+  a15=(a15+a44);
+  a35=(a35*a07);
+  a15=(a15-a35);
+  a37=(a37*a07);
+  a15=(a15-a37);
+  a40=(a40*a18);
+  a15=(a15-a40);
+  a42=(a42*a07);
+  a15=(a15-a42);
+  a43=(a43*a18);
+  a15=(a15-a43);
+  a22=(a22*a15);
+  a68=(a68+a22);
+  a00=(a00/a09);
+  a00=(a00*a52);
+  a68=(a68+a00);
+  a53=(a53/a09);
+  a53=(a53*a56);
+  a68=(a68+a53);
+  a23=(a23/a09);
+  a23=(a23*a06);
+  a68=(a68+a23);
+  a68=(a68/a09);
+  a72=(a72*a68);
+  a58=(a58-a72);
+  a19=(a19*a29);
+  a16=(a16*a15);
+  a19=(a19+a16);
+  a75=(a75*a52);
+  a19=(a19+a75);
+  a66=(a66*a56);
+  a19=(a19+a66);
+  a17=(a17*a06);
+  a19=(a19+a17);
+  a57=(a57*a68);
+  a19=(a19-a57);
+  a19=(a19/a85);
+  a12=(a12*a19);
+  a58=(a58-a12);
+  a08=(a08*a29);
+  a05=(a05*a15);
+  a08=(a08+a05);
+  a39=(a39*a52);
+  a08=(a08+a39);
+  a84=(a84*a56);
+  a08=(a08+a84);
+  a50=(a50*a06);
+  a08=(a08+a50);
+  a11=(a11*a68);
+  a08=(a08-a11);
+  a45=(a45*a19);
+  a08=(a08-a45);
+  a08=(a08/a03);
+  a25=(a25*a08);
+  a58=(a58-a25);
+  a47=(a47*a15);
+  a26=(a26*a29);
+  a47=(a47-a26);
+  a02=(a02*a52);
+  a47=(a47+a02);
+  a41=(a41*a56);
+  a47=(a47+a41);
+  a36=(a36*a06);
+  a47=(a47+a36);
+  a10=(a10*a68);
+  a47=(a47-a10);
+  a28=(a28*a19);
+  a47=(a47-a28);
+  a74=(a74*a08);
+  a47=(a47-a74);
+  a47=(a47/a21);
+  a13=(a13*a47);
+  a58=(a58-a13);
+  a58=(a58/a14);
+  if (res[0]!=0) res[0][1]=a58;
+  if (res[0]!=0) res[0][2]=a55;
+  if (res[0]!=0) res[0][3]=a47;
+  if (res[0]!=0) res[0][4]=a33;
+  if (res[0]!=0) res[0][5]=a08;
+  if (res[0]!=0) res[0][6]=a38;
+  if (res[0]!=0) res[0][7]=a19;
+  if (res[0]!=0) res[0][8]=a31;
+  if (res[0]!=0) res[0][9]=a68;
+  a68=7.9577471545947669e+05;
+  a68=(a68/a80);
+  a80=casadi_sq(a83);
+  a68=(a68/a80);
+  a79=(a79*a76);
+  a78=(a78*a73);
+  a79=(a79+a78);
+  a68=(a68/a79);
+  a81=(a81*a79);
+  a81=cosh(a81);
+  a81=casadi_sq(a81);
+  a68=(a68*a81);
+  a81=arg[2]? arg[2][0] : 0;
+  a79=-8.;
+  a79=(a79*a82);
+  a82=arg[3]? arg[3][57] : 0;
+  a79=(a79*a82);
+  a79=(a79*a83);
+  a83=arg[3]? arg[3][72] : 0;
+  a79=(a79*a83);
+  a83=arg[3]? arg[3][71] : 0;
+  a83=casadi_sq(a83);
+  a79=(a79/a83);
+  a81=(a81+a79);
+  a68=(a68*a81);
+  a68=(a68*a70);
+  if (res[0]!=0) res[0][10]=a68;
+  a65=(a65+a64);
+  a62=(a62*a65);
+  if (res[1]!=0) res[1][0]=a62;
+  a62=0.;
+  if (res[1]!=0) res[1][1]=a62;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_rates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f25(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_rates_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_rates_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_rates_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void psym_walk_rotary_rates_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_rates_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int psym_walk_rotary_rates_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real psym_walk_rotary_rates_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_rates_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "v";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* psym_walk_rotary_rates_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "xdot";
+    case 1: return "power";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_rates_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s9;
+    case 2: return casadi_s8;
+    case 3: return casadi_s28;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* psym_walk_rotary_rates_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_rates_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int psym_walk_rotary_rates_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* psym_walk_mass_matrix:(q[5],p[52])->(M[5x5]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
@@ -10984,7 +13677,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f26(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_mass_matrix_checkout(void) {
@@ -11065,7 +13758,7 @@ CASADI_SYMBOL_EXPORT int psym_walk_mass_matrix_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* psym_walk_bias:(x[10],p[52])->(h[5]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -11253,7 +13946,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f27(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_walk_bias_checkout(void) {
@@ -11334,7 +14027,7 @@ CASADI_SYMBOL_EXPORT int psym_walk_bias_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* psym_rotary_knee_torque:(phidot,i,p[22])->(tau_knee) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16;
@@ -11435,7 +14128,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f25(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_torque_checkout(void) {
@@ -11518,7 +14211,7 @@ CASADI_SYMBOL_EXPORT int psym_rotary_knee_torque_work_bytes(casadi_int *sz_arg, 
 }
 
 /* psym_rotary_knee_coil:(i,v,p[22])->(didt) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
@@ -11591,7 +14284,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_coil(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f26(arg, res, iw, w, mem);
+  return casadi_f29(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_coil_checkout(void) {
@@ -11674,7 +14367,7 @@ CASADI_SYMBOL_EXPORT int psym_rotary_knee_coil_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* psym_rotary_knee_power:(i,p[22])->(P_coil) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1;
   a0=8.;
@@ -11695,7 +14388,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_power(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f27(arg, res, iw, w, mem);
+  return casadi_f30(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_power_checkout(void) {
@@ -11776,7 +14469,7 @@ CASADI_SYMBOL_EXPORT int psym_rotary_knee_power_work_bytes(casadi_int *sz_arg, c
 }
 
 /* psym_rotary_knee_mass:(p[22])->(mass) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[0]? arg[0][18] : 0;
@@ -11842,7 +14535,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f28(arg, res, iw, w, mem);
+  return casadi_f31(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int psym_rotary_knee_mass_checkout(void) {

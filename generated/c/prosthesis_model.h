@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 71aeda5f06b9aba1472d2b922a976b5183ad026affedb12ef7deda9dfd644ed2
+ * Input hash (sha256): 7b253dbceb3d4fb1b6c6ec94b8881d9b46f08bd34438ccf14c86e74edd162a24
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;
@@ -112,6 +112,14 @@
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       power: P [W], P_alpha [W]
+ *   psym_walk_mr_rates(x[13], u[3], v[1], p[52]) -> (xdot[13], power[2])
+ *       walk_mr_ode's xdot and walk_mr_power's power terms, their common subexpressions computed once: the fixed-step integrators' right-hand side.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], y [m], z [m], u [V]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dy/dt, dz/dt, du/dt
+ *       power: P [W], P_alpha [W]
  *   psym_walk_torque_ode(x[10], u[3], tau_knee[1], p[52]) -> (xdot[10])
  *       The loaded leg on the ground with an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh): qdd solves M(q) qdd = F (a compliant roll-over sole).
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
@@ -126,6 +134,13 @@
  *       tau_knee: tau_knee [N m]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
  *       y: phi [rad], phidot [rad/s], axial_load [N], grf_x [N], grf_y [N], heel_y [m], ball_y [m], contact_x [m], contact_vx [m/s], ankle_angle [rad], tau_knee_total [N m], tau_d [N m], F [N], S [J], P [W], P_alpha [W], tau_stop [N m], T [J], V [J]
+ *   psym_walk_torque_rates(x[10], u[3], tau_knee[1], p[52]) -> (xdot[10])
+ *       walk_torque_ode's xdot, their common subexpressions computed once: the fixed-step integrators' right-hand side.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       tau_knee: tau_knee [N m]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt
  *   psym_walk_rotary_ode(x[11], u[3], v[1], p[74]) -> (xdot[11])
  *       The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (a compliant roll-over sole).
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
@@ -145,6 +160,14 @@
  *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
  *       v: v [V]
  *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       power: P [W], P_alpha [W]
+ *   psym_walk_rotary_rates(x[11], u[3], v[1], p[74]) -> (xdot[11], power[2])
+ *       walk_rotary_ode's xdot and walk_rotary_power's power terms, their common subexpressions computed once: the fixed-step integrators' right-hand side.
+ *       x: hip_x [m], hip_vx [m/s], hip_y [m], hip_vy [m/s], theta1 [rad], omega1 [rad/s], theta2 [rad], omega2 [rad/s], theta3 [rad], omega3 [rad/s], coil_current [A]
+ *       u: tau_hip [N m], force_x [N], force_y [N]
+ *       v: v [V]
+ *       p: m1 [kg], m2 [kg], m3 [kg], l1 [m], l2 [m], r1 [m], r2 [m], r3 [m], I1 [kg m^2], I2 [kg m^2], I3 [kg m^2], beta1 [N m s/rad], beta2 [N m s/rad], beta3 [N m s/rad], g [m/s^2], body_mass [kg], foot_com_x [m], foot_com_y [m], heel_x [m], ball_x [m], sole_y [m], rollover_x [m], rollover_radius [m], knee_friction [N m s/rad], ankle_stiffness [N m/rad], ankle_damping [N m s/rad], ankle_neutral [rad], contact_stiffness [N/m^3], contact_damping [s/m], friction_coefficient [-], friction_speed [m/s], contact_smoothing [m], c0a [N s/m], c0b [N s/(m V)], c1a [N s/m], c1b [N s/(m V)], alpha_a [N/m], alpha_b [N/(m V)], k0 [N/m], k1 [N/m], x0 [m], gamma [1/m^2], beta [1/m^2], A [-], n [-], eta [1/s], moment_arm [m], x_mid [m], stop_angle [rad], stop_stiffness [N m/rad], stop_damping [N m s/rad], stop_smoothing [rad], surfaces [-], r_inner [m], r_outer [m], gap [m], plate_thickness [m], r_coil [m], r_housing [m], housing_wall [m], yield_saturation [Pa], yield_field [A/m], viscosity [Pa s], fluid_permeability [-], fluid_density [kg/m^3], yield_rate [rad/s], seal_torque [N m], turns [-], steel_permeability [-], steel_saturation [T], steel_density [kg/m^3], wire_diameter [m], wire_resistivity [ohm m], copper_density [kg/m^3]
+ *       xdot: dhip_x/dt, dhip_vx/dt, dhip_y/dt, dhip_vy/dt, dtheta1/dt, domega1/dt, dtheta2/dt, domega2/dt, dtheta3/dt, domega3/dt, dcoil_current/dt
  *       power: P [W], P_alpha [W]
  *   psym_walk_mass_matrix(q[5], p[52]) -> (M[25])
  *       Mass matrix M(q) of the loaded leg's rigid bodies.
@@ -524,6 +547,24 @@ int psym_walk_mr_power_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define psym_walk_mr_power_SZ_RES 1
 #define psym_walk_mr_power_SZ_IW 0
 #define psym_walk_mr_power_SZ_W 0
+int psym_walk_mr_rates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_mr_rates_checkout(void);
+void psym_walk_mr_rates_release(int mem);
+void psym_walk_mr_rates_incref(void);
+void psym_walk_mr_rates_decref(void);
+casadi_int psym_walk_mr_rates_n_in(void);
+casadi_int psym_walk_mr_rates_n_out(void);
+casadi_real psym_walk_mr_rates_default_in(casadi_int i);
+const char* psym_walk_mr_rates_name_in(casadi_int i);
+const char* psym_walk_mr_rates_name_out(casadi_int i);
+const casadi_int* psym_walk_mr_rates_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_mr_rates_sparsity_out(casadi_int i);
+int psym_walk_mr_rates_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_mr_rates_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_mr_rates_SZ_ARG 4
+#define psym_walk_mr_rates_SZ_RES 2
+#define psym_walk_mr_rates_SZ_IW 0
+#define psym_walk_mr_rates_SZ_W 0
 int psym_walk_torque_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int psym_walk_torque_ode_checkout(void);
 void psym_walk_torque_ode_release(int mem);
@@ -560,6 +601,24 @@ int psym_walk_torque_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define psym_walk_torque_outputs_SZ_RES 1
 #define psym_walk_torque_outputs_SZ_IW 0
 #define psym_walk_torque_outputs_SZ_W 0
+int psym_walk_torque_rates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_torque_rates_checkout(void);
+void psym_walk_torque_rates_release(int mem);
+void psym_walk_torque_rates_incref(void);
+void psym_walk_torque_rates_decref(void);
+casadi_int psym_walk_torque_rates_n_in(void);
+casadi_int psym_walk_torque_rates_n_out(void);
+casadi_real psym_walk_torque_rates_default_in(casadi_int i);
+const char* psym_walk_torque_rates_name_in(casadi_int i);
+const char* psym_walk_torque_rates_name_out(casadi_int i);
+const casadi_int* psym_walk_torque_rates_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_torque_rates_sparsity_out(casadi_int i);
+int psym_walk_torque_rates_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_torque_rates_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_torque_rates_SZ_ARG 4
+#define psym_walk_torque_rates_SZ_RES 1
+#define psym_walk_torque_rates_SZ_IW 0
+#define psym_walk_torque_rates_SZ_W 0
 int psym_walk_rotary_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int psym_walk_rotary_ode_checkout(void);
 void psym_walk_rotary_ode_release(int mem);
@@ -614,6 +673,24 @@ int psym_walk_rotary_power_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define psym_walk_rotary_power_SZ_RES 1
 #define psym_walk_rotary_power_SZ_IW 0
 #define psym_walk_rotary_power_SZ_W 0
+int psym_walk_rotary_rates(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int psym_walk_rotary_rates_checkout(void);
+void psym_walk_rotary_rates_release(int mem);
+void psym_walk_rotary_rates_incref(void);
+void psym_walk_rotary_rates_decref(void);
+casadi_int psym_walk_rotary_rates_n_in(void);
+casadi_int psym_walk_rotary_rates_n_out(void);
+casadi_real psym_walk_rotary_rates_default_in(casadi_int i);
+const char* psym_walk_rotary_rates_name_in(casadi_int i);
+const char* psym_walk_rotary_rates_name_out(casadi_int i);
+const casadi_int* psym_walk_rotary_rates_sparsity_in(casadi_int i);
+const casadi_int* psym_walk_rotary_rates_sparsity_out(casadi_int i);
+int psym_walk_rotary_rates_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int psym_walk_rotary_rates_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define psym_walk_rotary_rates_SZ_ARG 4
+#define psym_walk_rotary_rates_SZ_RES 2
+#define psym_walk_rotary_rates_SZ_IW 0
+#define psym_walk_rotary_rates_SZ_W 0
 int psym_walk_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int psym_walk_mass_matrix_checkout(void);
 void psym_walk_mass_matrix_release(int mem);

@@ -4,7 +4,7 @@
  * Source: the SX algorithms of the generated functions (prosthesis_sym.codegen.functions),
  * printed instruction by instruction as one loop over points (structure of arrays).
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 71aeda5f06b9aba1472d2b922a976b5183ad026affedb12ef7deda9dfd644ed2
+ * Input hash (sha256): 7b253dbceb3d4fb1b6c6ec94b8881d9b46f08bd34438ccf14c86e74edd162a24
  *
  * Structure of arrays: entry j of point i of argument k is arg[k][j * ld_arg[k] + i]
  * (ld >= n), outputs likewise, dense and column-major. Returns 0. Functions [sizes]:
@@ -23,11 +23,14 @@
  *   psym_walk_mr_ode_soa: The loaded leg on the ground with the MR damper across the knee (Q1 = a F, Q2 = -a F): qdd solves M(q) qdd = F (a compliant roll-over sole).
  *   psym_walk_mr_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, the sole's ends and its contact, knee actuator and energy terms.
  *   psym_walk_mr_power_soa: Power into the damper F xdot and the alpha term (MODEL.md section 5), for quadratures.
+ *   psym_walk_mr_rates_soa: walk_mr_ode's xdot and walk_mr_power's power terms, their common subexpressions computed once: the fixed-step integrators' right-hand side.
  *   psym_walk_torque_ode_soa: The loaded leg on the ground with an ideal knee torque actuator (tau_knee on the shank, its reaction on the thigh): qdd solves M(q) qdd = F (a compliant roll-over sole).
  *   psym_walk_torque_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, the sole's ends and its contact, knee actuator and energy terms.
+ *   psym_walk_torque_rates_soa: walk_torque_ode's xdot, their common subexpressions computed once: the fixed-step integrators' right-hand side.
  *   psym_walk_rotary_ode_soa: The loaded leg on the ground with the rotary MR knee (its brake torque tau_knee(phidot, i) on the shank, its reaction on the thigh; the coil L(i) di/dt = v - R i): qdd solves M(q) qdd = F (a compliant roll-over sole).
  *   psym_walk_rotary_outputs_soa: Knee flexion and rate, the pylon's axial load (the load cell), the ground reaction, the sole's ends and its contact, knee actuator and energy terms.
  *   psym_walk_rotary_power_soa: Power into the rotary brake tau_knee phidot (dissipated) and 0 (no alpha term), for quadratures.
+ *   psym_walk_rotary_rates_soa: walk_rotary_ode's xdot and walk_rotary_power's power terms, their common subexpressions computed once: the fixed-step integrators' right-hand side.
  *   psym_walk_mass_matrix_soa: Mass matrix M(q) of the loaded leg's rigid bodies.
  *   psym_walk_bias_soa: Rigid-body bias h(q, qd): M qdd + h = 0 for the unforced, undamped bodies.
  *   psym_rotary_knee_torque_soa: Multi-plate MR brake: the Bingham shear stress (smooth yield, viscous) integrated over the plates, plus the seals' friction.
@@ -113,6 +116,11 @@ extern const long long int psym_walk_mr_outputs_soa_sizes[7];
 int psym_walk_mr_power_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_mr_power_soa_sizes[6];
 
+/* walk_mr_rates(x[13], u[3], v[1], p[52]) -> (xdot[13], power[2]) at n points; psym_walk_mr_rates_soa_sizes: n_in, n_out, then the
+ * dense size of each input and output. */
+int psym_walk_mr_rates_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_walk_mr_rates_soa_sizes[8];
+
 /* walk_torque_ode(x[10], u[3], tau_knee[1], p[52]) -> (xdot[10]) at n points; psym_walk_torque_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
 int psym_walk_torque_ode_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
@@ -122,6 +130,11 @@ extern const long long int psym_walk_torque_ode_soa_sizes[7];
  * dense size of each input and output. */
 int psym_walk_torque_outputs_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_torque_outputs_soa_sizes[7];
+
+/* walk_torque_rates(x[10], u[3], tau_knee[1], p[52]) -> (xdot[10]) at n points; psym_walk_torque_rates_soa_sizes: n_in, n_out, then the
+ * dense size of each input and output. */
+int psym_walk_torque_rates_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_walk_torque_rates_soa_sizes[7];
 
 /* walk_rotary_ode(x[11], u[3], v[1], p[74]) -> (xdot[11]) at n points; psym_walk_rotary_ode_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */
@@ -137,6 +150,11 @@ extern const long long int psym_walk_rotary_outputs_soa_sizes[7];
  * dense size of each input and output. */
 int psym_walk_rotary_power_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
 extern const long long int psym_walk_rotary_power_soa_sizes[6];
+
+/* walk_rotary_rates(x[11], u[3], v[1], p[74]) -> (xdot[11], power[2]) at n points; psym_walk_rotary_rates_soa_sizes: n_in, n_out, then the
+ * dense size of each input and output. */
+int psym_walk_rotary_rates_soa(long long int n, const double* const* arg, const long long int* ld_arg, double* const* res, const long long int* ld_res);
+extern const long long int psym_walk_rotary_rates_soa_sizes[8];
 
 /* walk_mass_matrix(q[5], p[52]) -> (M[25]) at n points; psym_walk_mass_matrix_soa_sizes: n_in, n_out, then the
  * dense size of each input and output. */

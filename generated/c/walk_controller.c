@@ -5,7 +5,7 @@
  * walk_config_checks) with the default walking subject's configuration, printed into
  * prosthesis_sym/codegen/templates/walk_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 71aeda5f06b9aba1472d2b922a976b5183ad026affedb12ef7deda9dfd644ed2
+ * Input hash (sha256): 7b253dbceb3d4fb1b6c6ec94b8881d9b46f08bd34438ccf14c86e74edd162a24
  */
 /* The algorithm, its inputs and outputs, the return codes and an example: see walk_controller.h. */
 #include "walk_controller.h"

@@ -20,6 +20,8 @@ Function names and argument orders are public API:
 - ``walk_torque_ode(x, u, tau, p) -> xdot`` and ``walk_torque_outputs(x, u, tau, p) -> y`` (ideal knee actuator)
 - ``walk_rotary_ode(x, u, v, p) -> xdot``, ``walk_rotary_outputs(x, u, v, p) -> y`` and
   ``walk_rotary_power(x, v, p) -> (P, P_alpha)`` (the rotary MR knee, its coil current the last state)
+- ``walk_<tag>_rates(x, u, v, p) -> (xdot, power)`` (``xdot`` alone for the torque actuator): the two above in
+  one function, common subexpressions once (the fixed-step loops' right-hand side)
 - ``walk_mass_matrix(q, p) -> M`` and ``walk_bias(x, p) -> h`` (the rigid bodies: ``M qdd + h = 0`` unforced)
 - ``rotary_knee_torque(phidot, i, p) -> tau_knee`` (the multi-plate MR brake, :mod:`..symbolic.rotary_knee`)
 - ``rotary_knee_coil(i, v, p) -> didt`` (its coil: ``L(i) di/dt = v - R i``)
@@ -512,6 +514,9 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
             "walk parameters: 3-segment leg (LegParams.names), body and ground (WalkParams), " + param_extra,
         ),
     )
+    xdot_arg = _rates("xdot", states, "state derivative")
+    # the integrators' right-hand side (walk_<tag>_rates): xdot and the power terms in one function
+    rates_out, rates_sx = [xdot_arg], [xdot]
     extra = []
     if actuator != "torque":
         power = translate(sp.Matrix([model.outputs["P"], model.outputs["P_alpha"]]))
@@ -532,11 +537,26 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
                 else "Power into the rotary brake tau_knee phidot (dissipated) and 0 (no alpha term), for quadratures.",
             )
         )
+        rates_out.append(power_arg)
+        rates_sx.append(power)
+    # their common subexpressions (the knee's torque, the solve's pivots) computed once by CasADi's cse: the same
+    # operations on the same doubles as walk_<tag>_ode and walk_<tag>_power, so the same values to the bit
+    # (tests/codegen/test_walk_rates.py)
+    rates = _make(
+        f"walk_{tag}_rates",
+        ins,
+        rates_out,
+        (x, u, c, p),
+        tuple(ca.cse(rates_sx)),
+        f"walk_{tag}_ode's xdot"
+        + ("" if actuator == "torque" else f" and walk_{tag}_power's power terms")
+        + ", their common subexpressions computed once: the fixed-step integrators' right-hand side.",
+    )
     return [
         _make(
             f"walk_{tag}_ode",
             ins,
-            (_rates("xdot", states, "state derivative"),),
+            (xdot_arg,),
             (x, u, c, p),
             (xdot,),
             f"The loaded leg on the ground with {what}: qdd solves M(q) qdd = F (a compliant roll-over sole).",
@@ -551,6 +571,7 @@ def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
             "the sole's ends and its contact, knee actuator and energy terms.",
         ),
         *extra,
+        rates,
     ]
 
 

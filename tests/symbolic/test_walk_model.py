@@ -653,6 +653,12 @@ def _reference_points(actuator: str):
         "ode": (xdot, xdot_error),
         "outputs": (exact["outputs"], bound["outputs"]),
         "power": (exact["outputs"][:, power], bound["outputs"][:, power]),
+        # walk_<tag>_rates: xdot, then (but for the torque actuator) the power terms
+        "rates": (
+            (xdot, xdot_error)
+            if actuator == "torque"
+            else (np.hstack([xdot, exact["outputs"][:, power]]), np.hstack([xdot_error, bound["outputs"][:, power]]))
+        ),
         "mass_matrix": (exact["mass"].reshape(count, -1), bound["mass"]),
         "bias": (exact["bias"], bound["bias"]),
     }
@@ -667,6 +673,9 @@ WALK_FUNCTIONS = {  # generated name: (actuator, reference key, arguments of poi
     "walk_rotary_ode": ("rotary", "ode", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
     "walk_rotary_outputs": ("rotary", "outputs", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
     "walk_rotary_power": ("rotary", "power", lambda r, k: (r["x"][k], r["command"][k], r["p"][k])),
+    "walk_torque_rates": ("torque", "rates", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
+    "walk_mr_rates": ("damper", "rates", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
+    "walk_rotary_rates": ("rotary", "rates", lambda r, k: (r["x"][k], r["u"][k], r["command"][k], r["p"][k])),
     "walk_mass_matrix": ("torque", "mass_matrix", lambda r, k: (r["x"][k][0 : 2 * NQ : 2], r["p"][k])),
     "walk_bias": ("torque", "bias", lambda r, k: (r["x"][k][: 2 * NQ], r["p"][k])),
 }
@@ -690,7 +699,8 @@ def test_walk_functions_agree_with_sympy_at_30_digits(name):
     for backend in BACKENDS:
         f = function(name, backend)
         for k in range(len(exact)):
-            got = np.array(f(*arguments(reference, k))).ravel()
+            out = f(*arguments(reference, k))
+            got = np.concatenate([np.array(o).ravel() for o in (out if isinstance(out, tuple) else (out,))])
             assert np.all(np.abs(got - exact[k]) <= ULPS * U * (error[k] + np.abs(exact[k]))), (
                 name,
                 backend,

@@ -140,24 +140,23 @@ class WalkLoop:
             raise ValueError(f"the C loop drives a voltage knee (damper or rotary), got {actuator!r}")
         model = WALK_TAGS[actuator]
         lib = ctypes.CDLL(str(compiled_library()))
-        ode, outputs, power = (signature(lib, f"walk_{model}_{n}") for n in ("ode", "outputs", "power"))
+        rates, outputs = (signature(lib, f"walk_{model}_{n}") for n in ("rates", "outputs"))
         states = layout.walk_actuator_state(actuator)
-        if ode.in_sizes[0] != states.size or outputs.out_sizes[0] != layout.WALK_OUTPUTS.size:
-            raise ValueError(f"walk_{model}_ode does not have the layout's sizes")
-        self.nx, self.ny, self.nq = states.size, outputs.out_sizes[0], power.out_sizes[0]
-        self.np = ode.in_sizes[3]
+        if rates.in_sizes[0] != states.size or outputs.out_sizes[0] != layout.WALK_OUTPUTS.size:
+            raise ValueError(f"walk_{model}_rates does not have the layout's sizes")
+        self.nx, self.ny, self.nq = states.size, outputs.out_sizes[0], rates.out_sizes[1]
+        self.np = rates.in_sizes[3]
         source = generated_source()
         controller = verified_file("c/walk_controller.c")
         header = verified_file("c/walk_controller.h")
-        sigs = (ode, outputs, power)
+        sigs = (rates, outputs)
         tag = f"walkloop_{precision}" if actuator == "damper" else f"walkloop_{model}_{precision}"
         rk4 = render(
             WALK_TEMPLATES,
             "walk_rk4.c",
             source=source,
-            ode=ode.name,
+            rates=rates.name,
             outputs=outputs.name,
-            power=power.name,
             tag=f"{tag}_rk4",
             nx=self.nx,
             nq=self.nq,

@@ -1,7 +1,7 @@
 """The loaded leg's RK4 over one sampling period, in C, with the wearer evaluated in C (``templates/walk_rk4.c``).
 
-The generated ``walk_mr_ode`` (or ``walk_torque_ode``, ``walk_rotary_ode``) takes the wearer's
-inputs ``u = (tau_hip, force_x, force_y)``; they depend on time and on the
+The generated ``walk_mr_rates`` (the ODE and the knee's power terms in one function; ``walk_torque_rates``,
+``walk_rotary_rates``) takes the wearer's inputs ``u = (tau_hip, force_x, force_y)``; they depend on time and on the
 state (a PD of the hip, a PD of the body's path, the other leg's force), so
 the driver evaluates them at every RK4 stage from a flat array of the wearer's
 settings (:data:`WEARER_FIELDS`, then the series). One ctypes call advances one
@@ -24,8 +24,8 @@ WALK_TEMPLATES = "prosthesis_sym.simulate.walk"
 __all__ = ["WalkStepper", "WEARER_FIELDS", "WearerSeries", "WALK_TAGS"]
 
 WALK_TAGS = {"damper": "mr", "torque": "torque", "rotary": "rotary"}
-"""The generated functions of each loaded-leg model: ``walk_<tag>_ode``, ``_outputs`` and (but for the torque
-actuator) ``_power``."""
+"""The generated functions of each loaded-leg model: ``walk_<tag>_ode``, ``_outputs``, (but for the torque
+actuator) ``_power``, and ``_rates``, the ODE and the power in one function, which the RK4 drivers call."""
 
 WEARER_FIELDS = (
     "omega",
@@ -89,18 +89,13 @@ class WalkStepper:
     def __init__(self, actuator: str, series: WearerSeries, flags: tuple[str, ...] = ("-O2", "-fno-math-errno")):
         tag = WALK_TAGS[actuator]
         lib = ctypes.CDLL(str(compiled_library()))
-        ode = signature(lib, f"walk_{tag}_ode")
+        rates = signature(lib, f"walk_{tag}_rates")
         outputs = signature(lib, f"walk_{tag}_outputs")
-        sigs = [ode, outputs]
-        nq = 0
-        power_name = ode.name
-        if actuator != "torque":
-            power = signature(lib, f"walk_{tag}_power")
-            sigs.append(power)
-            nq, power_name = power.out_sizes[0], power.name
+        sigs = [rates, outputs]
+        nq = rates.out_sizes[1] if actuator != "torque" else 0
         states = layout.walk_actuator_state(actuator)
-        if ode.in_sizes[0] != states.size or outputs.out_sizes[0] != layout.WALK_OUTPUTS.size:
-            raise ValueError(f"walk_{tag}_ode does not have the layout's sizes")
+        if rates.in_sizes[0] != states.size or outputs.out_sizes[0] != layout.WALK_OUTPUTS.size:
+            raise ValueError(f"walk_{tag}_rates does not have the layout's sizes")
         self.nx, self.nq = states.size, nq
         index = {f"i_{n}": states.index(n) for n in ("hip_x", "hip_vx", "hip_y", "hip_vy", "theta1", "omega1")}
         source = generated_source()
@@ -112,9 +107,8 @@ class WalkStepper:
             flags=flags,
             depends=source,
             source=source,
-            ode=ode.name,
+            rates=rates.name,
             outputs=outputs.name,
-            power=power_name,
             tag=name,
             nx=self.nx,
             nq=nq,
@@ -140,7 +134,7 @@ class WalkStepper:
         self.series = series
         self.state = np.zeros(self.nx + self.nq)
         self.held = np.zeros(1)
-        self.p = np.zeros(ode.in_sizes[3])
+        self.p = np.zeros(rates.in_sizes[3])
         self.wearer = np.zeros(series.size)
         self.y = np.zeros(outputs.out_sizes[0])
         self.u = np.zeros(7)

@@ -1,10 +1,10 @@
-/* walk_rk4.c: fixed-step RK4 of the generated loaded leg ${ode}(x, u(t, x), held, p) over one sampling period.
+/* walk_rk4.c: fixed-step RK4 of the generated loaded leg ${rates}(x, u(t, x), held, p) over one sampling period.
  * The wearer's inputs u = (tau_hip, force_x, force_y) are evaluated here at every stage: the hip's PD toward the
  * thigh's reference angle (a Fourier series of time), the other leg's ground reaction on the body (a periodic
  * cubic spline of the phase, in body weights) and the support that holds the body on its path (a PD toward a
- * Fourier path about a constant speed). ${power}(x, held, p) is integrated alongside as quadratures (the damper's
- * work and the alpha term). At the end, the outputs ${outputs}(x, u, held, p) and the inputs are written for the
- * controller's next sample. A template rendered by prosthesis_sym.runtime.fastcall (walking.py); the model is in
+ * Fourier path about a constant speed). The knee's power terms, ${rates}' second output, are integrated alongside
+ * as quadratures (the damper's work and the alpha term). At the end, the outputs ${outputs}(x, u, held, p) and the
+ * inputs are written for the controller's next sample. A template rendered by prosthesis_sym.runtime.fastcall (walking.py); the model is in
  * the generated source, the wearer's layout in the offsets below (the same as walking.py's). */
 #include <math.h>
 #include "${source}"
@@ -67,6 +67,28 @@ static void fourier(const double* c, int harmonics, double omega, double t, doub
   }
 }
 
+/* Two series of the same harmonics at the same time (the body's path, forward and up): fourier() of each, with the
+ * cosines and sines of k w t computed once for both (the same operations, so the same values to the bit). */
+static void fourier_pair(const double* cx, const double* cy, int harmonics, double omega, double t, double* fx,
+                         double* dfx, double* fy, double* dfy) {
+  double c1 = cos(omega * t), s1 = sin(omega * t), ck = c1, sk = s1;
+  int k;
+  *fx = cx[0];
+  *dfx = 0.0;
+  *fy = cy[0];
+  *dfy = 0.0;
+  for (k = 1; k <= harmonics; ++k) {
+    double ax = cx[2 * k - 1], bx = cx[2 * k], ay = cy[2 * k - 1], by = cy[2 * k], kw = k * omega, next;
+    *fx += ax * ck + bx * sk;
+    *dfx += kw * (bx * ck - ax * sk);
+    *fy += ay * ck + by * sk;
+    *dfy += kw * (by * ck - ay * sk);
+    next = ck * c1 - sk * s1;
+    sk = sk * c1 + ck * s1;
+    ck = next;
+  }
+}
+
 /* The periodic spline's value at phase in [0, 1): interval i, local coordinate s = phase - i / NS. */
 static double spline(const double* c, double phase) {
   int i = (int)(phase * NS);
@@ -102,8 +124,7 @@ static void wearer_patterns(const double* wr, double t, wearer_pattern* pt) {
   pt->held = phase >= 1.0;
   /* The hip does not wait: it goes on into the next stride's pattern (the thigh retracting toward the ground). */
   fourier(wr + W_THIGH, HT, wr[W_OMEGA], t - wr[W_T0], &pt->th, &pt->dth);
-  fourier(wr + W_PATH_X, HP, wr[W_OMEGA], tau, &pt->px, &pt->dpx);
-  fourier(wr + W_PATH_Y, HP, wr[W_OMEGA], tau, &pt->py, &pt->dpy);
+  fourier_pair(wr + W_PATH_X, wr + W_PATH_Y, HP, wr[W_OMEGA], tau, &pt->px, &pt->dpx, &pt->py, &pt->dpy);
   if (pt->held) {
     pt->dpx = 0.0;
     pt->dpy = 0.0;
@@ -142,13 +163,10 @@ static int rhs(const casadi_real* x, const wearer_pattern* pt, const casadi_real
   for (k = 0; k < SZ_ARG; ++k) arg[k] = 0;
   for (k = 0; k < SZ_RES; ++k) res[k] = 0;
   arg[0] = x; arg[1] = u; arg[2] = held; arg[3] = p; res[0] = dx;
-  if (${ode}(arg, res, iw, w, 0)) return 1;
 #if NQ > 0
-  for (k = 0; k < SZ_ARG; ++k) arg[k] = 0;
-  arg[0] = x; arg[1] = held; arg[2] = p; res[0] = dx + NX;
-  if (${power}(arg, res, iw, w, 0)) return 1;
+  res[1] = dx + NX;
 #endif
-  return 0;
+  return ${rates}(arg, res, iw, w, 0) ? 1 : 0;
 }
 
 CASADI_SYMBOL_EXPORT int ${tag}_wearer_size(void);
