@@ -4,8 +4,9 @@
  * cubic spline of the phase, in body weights) and the support that holds the body on its path (a PD toward a
  * Fourier path about a constant speed). The knee's power terms, ${rates}' second output, are integrated alongside
  * as quadratures (the damper's work and the alpha term). At the end, the outputs ${outputs}(x, u, held, p) and the
- * inputs are written for the controller's next sample. A template rendered by prosthesis_sym.runtime.fastcall (walking.py); the model is in
- * the generated source, the wearer's layout in the offsets below (the same as walking.py's). */
+ * inputs are written for the controller's next sample. A template rendered by prosthesis_sym.runtime.fastcall
+ * (walking.py); the model is in the generated source, the wearer's layout in the offsets below (the same as
+ * walking.py's). */
 #include <math.h>
 #include "${source}"
 
