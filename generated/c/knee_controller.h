@@ -4,7 +4,7 @@
  * Source: the knee controller of prosthesis_sym/control/knee.py (step_program, config_checks) with
  * its default configuration, printed into prosthesis_sym/codegen/templates/knee_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 7b253dbceb3d4fb1b6c6ec94b8881d9b46f08bd34438ccf14c86e74edd162a24
+ * Input hash (sha256): 3c92089262244b683ee344643121b98d3c396bd7b7c77f7024bf0a6c2bf63240
  */
 /*
  * Swing-phase knee controller of the MR-damped prosthesis: a discrete PI on the knee

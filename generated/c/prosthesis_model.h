@@ -5,7 +5,7 @@
  * damper: modified Bouc-Wen, Spencer et al. 1997), translated to CasADi SX and printed by
  * CasADi's C code generator.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 7b253dbceb3d4fb1b6c6ec94b8881d9b46f08bd34438ccf14c86e74edd162a24
+ * Input hash (sha256): 3c92089262244b683ee344643121b98d3c396bd7b7c77f7024bf0a6c2bf63240
  *
  * Calling convention (CasADi): int f(const casadi_real** arg, casadi_real** res,
  * casadi_int* iw, casadi_real* w, int mem), with f_work() giving the work sizes;

@@ -5,7 +5,7 @@
  * walk_config_checks) with the default walking subject's configuration, printed into
  * prosthesis_sym/codegen/templates/walk_controller.{c,h}.
  * Tools: sympy 1.14.0, casadi 3.8.2.
- * Input hash (sha256): 7b253dbceb3d4fb1b6c6ec94b8881d9b46f08bd34438ccf14c86e74edd162a24
+ * Input hash (sha256): 3c92089262244b683ee344643121b98d3c396bd7b7c77f7024bf0a6c2bf63240
  */
 /*
  * Phase-aware semi-active knee controller for walking, on what a knee can sense: its flexion angle and

@@ -20,8 +20,8 @@ Function names and argument orders are public API:
 - ``walk_torque_ode(x, u, tau, p) -> xdot`` and ``walk_torque_outputs(x, u, tau, p) -> y`` (ideal knee actuator)
 - ``walk_rotary_ode(x, u, v, p) -> xdot``, ``walk_rotary_outputs(x, u, v, p) -> y`` and
   ``walk_rotary_power(x, v, p) -> (P, P_alpha)`` (the rotary MR knee, its coil current the last state)
-- ``walk_<tag>_rates(x, u, v, p) -> (xdot, power)`` (``xdot`` alone for the torque actuator): the two above in
-  one function, common subexpressions once (the fixed-step loops' right-hand side)
+- ``walk_<tag>_rates(x, u, v, p) -> (xdot, power)`` (``(x, u, tau, p) -> xdot`` for the torque actuator): the
+  ODE and the power above in one function, common subexpressions once (the fixed-step loops' right-hand side)
 - ``walk_mass_matrix(q, p) -> M`` and ``walk_bias(x, p) -> h`` (the rigid bodies: ``M qdd + h = 0`` unforced)
 - ``rotary_knee_torque(phidot, i, p) -> tau_knee`` (the multi-plate MR brake, :mod:`..symbolic.rotary_knee`)
 - ``rotary_knee_coil(i, v, p) -> didt`` (its coil: ``L(i) di/dt = v - R i``)
@@ -471,7 +471,8 @@ _WALK_KNEES = {
 
 def _walk_model_functions(actuator: str) -> list[FunctionSpec]:
     """``walk_<tag>_ode`` and ``walk_<tag>_outputs`` (and ``walk_<tag>_power`` for the damper and the rotary
-    knee): the loaded leg with one knee actuator."""
+    knee), and ``walk_<tag>_rates``, the ODE and the power in one function: the loaded leg with one knee
+    actuator."""
     model = derive_walk(actuator)
     states = layout.walk_actuator_state(actuator)
     command_layout = layout.WALK_KNEE_TORQUE if actuator == "torque" else layout.DAMPER_VOLTAGE
