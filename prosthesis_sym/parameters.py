@@ -72,6 +72,7 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from . import validate
@@ -106,6 +107,7 @@ __all__ = [
     "PAPER_BMI",
     "load_walking_parameters",
     "ROTARY_CONTROLLER_KEYS",
+    "ROTARY_CONTROLLER_UNITS",
     "WALK_CONTROLLER_KEYS",
     "RotaryKneeParams",
     "ROTARY_KNEE_PRESETS",
@@ -1012,21 +1014,27 @@ def subject_stature(params: ParameterSet) -> float:
     return (thigh + shank) / (WINTER_SEGMENTS[0].length_fraction + WINTER_SEGMENTS[1].length_fraction)
 
 
-ROTARY_CONTROLLER_KEYS = (
-    "v_stance_flexion",
-    "v_stance_extension",
-    "v_preswing",
-    "swing_brake_start",
-    "swing_brake_full",
-    "v_terminal",
-    "terminal_start",
-    "load_fraction",
-    "unload_fraction",
+ROTARY_CONTROLLER_UNITS: Mapping[str, str] = MappingProxyType(
+    {
+        "v_stance_flexion": "Vmax",
+        "v_stance_extension": "Vmax",
+        "v_preswing": "Vmax",
+        "swing_brake_start": "deg",
+        "swing_brake_full": "deg",
+        "v_terminal": "Vmax",
+        "terminal_start": "deg",
+        "load_fraction": "BW",
+        "unload_fraction": "BW",
+    }
 )
-"""The rotary knee's walking settings (``simulate/walk/schedule.py``: ``SETTING_NAMES``, in the units of its
-``ROTARY_WALK_SETTINGS``: voltages as fractions of the knee's largest, angles [deg], loads as fractions of the body
-weight), which a walking parameter file's ``[controller]`` may set for a rotary knee, as a fitting session keeps
-them (``simulate walk --fitting-walks N --write-settings FILE``)."""
+"""The unit of each of the rotary knee's walking settings, as a parameter file, a schedule and a fitting session
+give them: ``Vmax`` a fraction of the knee's largest voltage, ``deg`` an angle in degrees, ``BW`` a fraction of the
+body weight (``simulate/walk/simulation.py``'s ``rotary_walk_config`` converts them for the controller)."""
+
+ROTARY_CONTROLLER_KEYS = tuple(ROTARY_CONTROLLER_UNITS)
+"""The rotary knee's walking settings (``simulate/walk/schedule.py``: ``SETTING_NAMES``, in the units of
+:data:`ROTARY_CONTROLLER_UNITS`), which a walking parameter file's ``[controller]`` may set for a rotary knee, as a
+fitting session keeps them (``simulate walk --fitting-walks N --write-settings FILE``)."""
 
 WALK_CONTROLLER_KEYS = ("safe_voltage", *ROTARY_CONTROLLER_KEYS)
 """The keys of a walking parameter file's ``[controller]`` table: the semi-active controller's settings that a

@@ -438,7 +438,9 @@ def _session_start(params, settings) -> tuple[str, dict]:
 def fitting_lines(fitted, params, walks: int, settings=None) -> list[str]:
     """The fitting session's lines of ``simulate walk``: its verdict, and each setting kept beside the starting
     one where it moved (the schedule's, or ``--params``'; voltages as fractions of the knee's largest, angles in
-    degrees, loads in body weights: :data:`~prosthesis_sym.simulate.walk.schedule.ROTARY_WALK_SETTINGS`' units)."""
+    degrees, loads in body weights: :data:`~prosthesis_sym.parameters.ROTARY_CONTROLLER_UNITS`)."""
+    from ..parameters import ROTARY_CONTROLLER_UNITS
+
     origin, start = _session_start(params, settings)
     name_of = {"schedule": "the schedule's settings", "params": "--params' settings"}[origin]
     head = f"fitting session (at most {walks} settings tried, seed 0): "
@@ -453,8 +455,7 @@ def fitting_lines(fitted, params, walks: int, settings=None) -> list[str]:
     lines = [head]
     cells = []
     for name, value in fitted.settings.items():
-        unit = " Vmax" if name.startswith("v_") else (" BW" if name.endswith("_fraction") else " deg")
-        cell = f"{name} {value:.4g}{unit}"
+        cell = f"{name} {value:.4g} {ROTARY_CONTROLLER_UNITS[name]}"
         if value != start[name]:
             cell += f" ({'schedule' if origin == 'schedule' else '--params'} {start[name]:.4g})"
         cells.append(cell)

@@ -82,7 +82,7 @@ from ...control.walk import (
 )
 from ...errors import InputError, ParameterError, SpecificationError
 from ...model import layout
-from ...parameters import ParameterSet, WalkParams
+from ...parameters import ROTARY_CONTROLLER_UNITS, ParameterSet, WalkParams
 from ..fourier import fourier_series
 from .reference import HARMONICS, PATH_HARMONICS, WalkingReference, walking_reference, winter_ensemble
 from .schedule import rotary_walk_settings
@@ -389,21 +389,13 @@ def knee_voltage_max(params: ParameterSet) -> float:
     return float(min(rotary.voltage_max, coil_resistance(params) * rotary.current_max))
 
 
-_ANGLE_SETTINGS = ("swing_brake_start", "swing_brake_full", "terminal_start")
-
-
 def rotary_walk_config(params: ParameterSet, settings: Mapping[str, float], safe_voltage: float | None = None):
     """:func:`~prosthesis_sym.control.walk.walk_controller_config` for the subject's knee from settings in the
-    units of :data:`~.schedule.ROTARY_WALK_SETTINGS` (voltages as fractions of :func:`knee_voltage_max`, angles [deg])."""
+    units of :data:`~prosthesis_sym.parameters.ROTARY_CONTROLLER_UNITS` (voltages as fractions of
+    :func:`knee_voltage_max`, angles [deg], loads as fractions of the body weight)."""
     v_max = knee_voltage_max(params)
-    values = {}
-    for name, value in settings.items():
-        if name.startswith("v_"):
-            values[name] = float(value) * v_max
-        elif name in _ANGLE_SETTINGS:
-            values[name] = math.radians(float(value))
-        else:
-            values[name] = float(value)
+    convert = {"Vmax": lambda v: v * v_max, "deg": math.radians, "BW": lambda v: v}
+    values = {name: convert[ROTARY_CONTROLLER_UNITS[name]](float(value)) for name, value in settings.items()}
     drive = dataclasses.replace(params.damper, v_max=v_max)
     return walk_controller_config(drive, params.walking.body_mass, params.leg.g, safe_voltage=safe_voltage, **values)
 

@@ -65,15 +65,16 @@ CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const
                                     long long* gait, double* quad, double* strikes, double* toes, long long* counts);
 
 /* One walk (see the file's comment). setup: SETUP_FIELDS; p: the walk parameters; wr0: the wearer's array at the
- * start; x0: the state at the first heel strike (its knee actuator's state is set here, from the controller's
- * first output over S_START_RESISTANCE: the damper's filtered voltage, or the rotary coil's steady current); ccfg: the controller's configuration (CONFIG_FIELDS; phase-aware only). Arrays of S_N_MAX samples:
- * states (NX each), outputs (NY), inputs (NU: tau_hip, force_x, force_y, support, other leg), command, voltage,
- * gait (-1 without a gait state), quad (W, R); strikes and toes hold S_STRIDES + 2 times each.
- * mode MODE_RECORD: a walk without a fault that writes the snapshot at heel strike S_FAULT_STRIDE, before that
- * sample's controller step; MODE_RESUME: the walk from that snapshot on with the fault, or without one for a NaN
- * S_FAULT_AT (the arrays must hold the recorded walk's samples and events before it). counts = (samples, heel strikes, toe-offs, fell, snapshot
- * taken). Outside MODE_RECORD a finite S_FAULT_AT injects the fault at heel strike S_FAULT_STRIDE, as
- * simulate_walk's fault_at does. Returns 0, 1 (a generated function failed) or 3 (the event arrays are full). */
+ * start; x0: the state at the first heel strike (its knee actuator's state is set here, from the controller's first
+ * output over S_START_RESISTANCE: the damper's filtered voltage, or the rotary coil's steady current); ccfg: the
+ * controller's configuration (CONFIG_FIELDS; phase-aware only). Arrays of S_N_MAX samples: states (NX each), outputs
+ * (NY), inputs (NU: tau_hip, force_x, force_y, support, other leg), command, voltage, gait (-1 without a gait state),
+ * quad (W, R); strikes and toes hold S_STRIDES + 2 times each. mode MODE_RECORD: a walk without a fault that writes the
+ * snapshot at heel strike S_FAULT_STRIDE, before that sample's controller step; MODE_RESUME: the walk from that
+ * snapshot on with the fault, or without one for a NaN S_FAULT_AT (the arrays must hold the recorded walk's samples and
+ * events before it). counts = (samples, heel strikes, toe-offs, fell, snapshot taken). Outside MODE_RECORD a finite
+ * S_FAULT_AT injects the fault at heel strike S_FAULT_STRIDE, as simulate_walk's fault_at does. Returns 0, 1 (a
+ * generated function failed) or 3 (the event arrays are full). */
 CASADI_SYMBOL_EXPORT int ${tag}_walk(const double* setup, const double* p, const double* wr0, const double* x0,
                                     const double* ccfg, long long mode, double* snapshot, double* states,
                                     double* outputs, double* inputs, double* command, double* voltage,

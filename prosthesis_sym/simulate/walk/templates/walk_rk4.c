@@ -177,8 +177,8 @@ CASADI_SYMBOL_EXPORT int ${tag}_advance(long long steps, double h, double t0, do
                                        const double* p, const double* wr, double* y, double* u_out);
 
 /* steps RK4 steps of h [s] from t0 [s] on x (state and quadratures, in place); then y = outputs and
- * u_out = (tau_hip, force_x, force_y, support_x, support_y, other_x, other_y) at t0 + steps h. Returns 0, 1 (a function failed)
- * or 2 (the state is no longer finite). */
+ * u_out = (tau_hip, force_x, force_y, support_x, support_y, other_x, other_y) at t0 + steps h. Returns 0, 1 (a
+ * function failed) or 2 (the state is no longer finite). */
 CASADI_SYMBOL_EXPORT int ${tag}_advance(long long steps, double h, double t0, double* x, const double* held,
                                        const double* p, const double* wr, double* y, double* u_out) {
   const casadi_real* arg[SZ_ARG];
